@@ -1,0 +1,40 @@
+"""Locate the data folders shipped with the package (urdf/, control/, datasets/).
+
+In a wheel they live in ``fdi/_data/<kind>``; in an editable checkout they are
+the top-level folders beside ``fdi/``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["data_dir", "list_names"]
+
+_KINDS = ("urdf", "control", "datasets")
+
+
+def data_dir(kind: str) -> Path:
+    """Return the folder holding the shipped data of one kind.
+
+    Args:
+        kind: One of ``"urdf"``, ``"control"``, ``"datasets"``.
+
+    Returns:
+        The existing folder.
+
+    Raises:
+        ValueError: If ``kind`` is not one of the shipped kinds.
+        FileNotFoundError: If neither the wheel nor the checkout location exists.
+    """
+    if kind not in _KINDS:
+        raise ValueError(f"unknown data kind {kind!r}; valid: {', '.join(_KINDS)}")
+    here = Path(__file__).resolve().parent
+    for candidate in (here / "_data" / kind, here.parent / kind):
+        if candidate.is_dir():
+            return candidate
+    raise FileNotFoundError(f"shipped data folder {kind!r} not found beside {here}")
+
+
+def list_names(kind: str, suffix: str) -> list[str]:
+    """Names (file stems) of the shipped files of one kind with a given suffix, sorted."""
+    return sorted(p.stem for p in data_dir(kind).glob(f"*{suffix}"))

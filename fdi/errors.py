@@ -1,0 +1,65 @@
+"""Exceptions raised by pin-fdi.
+
+Every error the toolkit raises on bad input derives from :class:`FdiError`;
+subclasses also derive from the built-in exception that fits, so callers may
+catch either. Messages name the file, key, joint or value at fault and what
+would be valid.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "ConfigError",
+    "FdiError",
+    "LimitViolation",
+    "LogFormatError",
+    "RobotLoadError",
+    "UnreachableTarget",
+]
+
+
+class FdiError(Exception):
+    """Base class of every error raised by pin-fdi."""
+
+
+class ConfigError(FdiError, ValueError):
+    """A scenario, rule base or other configuration file is invalid.
+
+    Attributes:
+        key: Dotted key path of the offending entry (``""`` when the file itself is at fault).
+        source: File or name the configuration came from.
+    """
+
+    def __init__(self, message: str, *, key: str = "", source: str = "") -> None:
+        prefix = ""
+        if source:
+            prefix += f"{source}: "
+        if key:
+            prefix += f"{key}: "
+        super().__init__(prefix + message)
+        self.key = key
+        self.source = source
+
+
+class RobotLoadError(FdiError, ValueError):
+    """A robot description cannot be loaded or is unfit for dynamics."""
+
+
+class UnreachableTarget(FdiError, ValueError):
+    """An inverse-kinematics target lies outside the arm's workspace."""
+
+
+class LimitViolation(FdiError, ValueError):
+    """A planned reference leaves a joint's position or velocity limit.
+
+    Attributes:
+        violations: One entry per violated limit (see :mod:`fdi.trajectory.limits`).
+    """
+
+    def __init__(self, message: str, violations: list | None = None) -> None:
+        super().__init__(message)
+        self.violations = list(violations or [])
+
+
+class LogFormatError(FdiError, ValueError):
+    """A run log is missing, truncated or not written by pin-fdi."""
