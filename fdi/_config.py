@@ -1,0 +1,176 @@
+"""Build typed frozen dataclasses from parsed TOML, naming the key path of any error.
+
+Only the annotations the project's configuration classes use are supported:
+``bool``, ``int``, ``float``, ``str``, ``Enum`` subclasses, ``X | None``,
+``tuple[T, ...]``, fixed ``tuple[T1, T2]``, nested dataclasses, and
+``tuple[Dataclass, ...]`` for arrays of tables.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import sys
+import types
+import typing
+from pathlib import Path
+from typing import Any, TypeVar
+
+from fdi.errors import ConfigError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+__all__ = ["from_dict", "read_toml", "to_dict"]
+
+T = TypeVar("T")
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """Parse a TOML file.
+
+    Raises:
+        ConfigError: If the file is missing or is not valid TOML (the message
+            carries the parser's line and column).
+    """
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError as e:
+        raise ConfigError("file not found", source=str(path)) from e
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"invalid TOML: {e}", source=str(path)) from e
+
+
+def _type_name(tp: Any) -> str:
+    if isinstance(tp, type):
+        if issubclass(tp, enum.Enum):
+            return "one of " + ", ".join(repr(m.value) for m in tp)
+        return tp.__name__
+    return str(tp).replace("typing.", "")
+
+
+def _convert(value: Any, tp: Any, key: str, source: str) -> Any:
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        rest = [a for a in args if a is not type(None)]
+        if len(rest) == 1:
+            return _convert(value, rest[0], key, source)
+        for a in rest:
+            try:
+                return _convert(value, a, key, source)
+            except ConfigError:
+                continue
+        raise ConfigError(
+            f"{value!r} matches none of {', '.join(_type_name(a) for a in rest)}",
+            key=key,
+            source=source,
+        )
+    if origin is tuple:
+        if not isinstance(value, list | tuple):
+            raise ConfigError(
+                f"expected an array, got {type(value).__name__} {value!r}", key=key, source=source
+            )
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(v, args[0], f"{key}[{i}]", source) for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ConfigError(
+                f"expected an array of {len(args)} values, got {len(value)}",
+                key=key,
+                source=source,
+            )
+        pairs = enumerate(zip(value, args, strict=True))
+        return tuple(_convert(v, a, f"{key}[{i}]", source) for i, (v, a) in pairs)
+    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+        if not isinstance(value, dict):
+            raise ConfigError(
+                f"expected a table, got {type(value).__name__} {value!r}", key=key, source=source
+            )
+        return from_dict(tp, value, key=key, source=source)
+    if isinstance(tp, type) and issubclass(tp, enum.Enum):
+        try:
+            return tp(value)
+        except ValueError as e:
+            raise ConfigError(
+                f"unknown value {value!r}; valid: {', '.join(repr(m.value) for m in tp)}",
+                key=key,
+                source=source,
+            ) from e
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(
+                f"expected a number, got {type(value).__name__} {value!r}", key=key, source=source
+            )
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(
+                f"expected an integer, got {type(value).__name__} {value!r}", key=key, source=source
+            )
+        return value
+    if tp is bool or tp is str:
+        if not isinstance(value, tp):
+            raise ConfigError(
+                f"expected {tp.__name__}, got {type(value).__name__} {value!r}",
+                key=key,
+                source=source,
+            )
+        return value
+    if tp is Any:
+        return value
+    raise TypeError(f"unsupported configuration annotation {tp!r} at {key}")
+
+
+def from_dict(cls: type[T], data: dict[str, Any], *, key: str = "", source: str = "") -> T:
+    """Build the frozen dataclass ``cls`` from a parsed table.
+
+    Args:
+        cls: A dataclass type whose fields carry the supported annotations.
+        data: The parsed table.
+        key: Key path of ``data`` inside the file (``""`` at the top level).
+        source: File or name the table came from, for error messages.
+
+    Raises:
+        ConfigError: On an unknown key (listing the valid keys), a missing
+            required key, or a value of the wrong type, naming the key path.
+    """
+    if not (dataclasses.is_dataclass(cls) and isinstance(cls, type)):
+        raise TypeError(f"{cls!r} is not a dataclass")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    prefix = f"{key}." if key else ""
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise ConfigError(
+            f"unknown key {unknown[0]!r}; valid keys: {', '.join(sorted(fields))}",
+            key=prefix + unknown[0],
+            source=source,
+        )
+    kwargs = {}
+    for name, f in fields.items():
+        if name in data:
+            kwargs[name] = _convert(data[name], hints[name], prefix + name, source)
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise ConfigError("required key is missing", key=prefix + name, source=source)
+    try:
+        return cls(**kwargs)
+    except ConfigError:
+        raise
+    except (ValueError, TypeError) as e:
+        raise ConfigError(str(e), key=key, source=source) from e
+
+
+def to_dict(obj: Any) -> Any:
+    """Turn a configuration dataclass back into plain TOML/JSON-compatible values."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, enum.Enum):
+        return obj.value
+    if isinstance(obj, tuple | list):
+        return [to_dict(v) for v in obj]
+    return obj
