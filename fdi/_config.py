@@ -159,8 +159,10 @@ def from_dict(cls: type[T], data: dict[str, Any], *, key: str = "", source: str 
             raise ConfigError("required key is missing", key=prefix + name, source=source)
     try:
         return cls(**kwargs)
-    except ConfigError:
-        raise
+    except ConfigError as e:
+        # Checks in __post_init__ name keys relative to their own table.
+        full = prefix + e.key if e.key else key
+        raise ConfigError(e.detail, key=full, source=e.source or source) from e
     except (ValueError, TypeError) as e:
         raise ConfigError(str(e), key=key, source=source) from e
 

@@ -26,6 +26,7 @@ class ConfigError(FdiError, ValueError):
     """A scenario, rule base or other configuration file is invalid.
 
     Attributes:
+        detail: The message without the source and key prefix.
         key: Dotted key path of the offending entry (``""`` when the file itself is at fault).
         source: File or name the configuration came from.
     """
@@ -37,6 +38,7 @@ class ConfigError(FdiError, ValueError):
         if key:
             prefix += f"{key}: "
         super().__init__(prefix + message)
+        self.detail = message
         self.key = key
         self.source = source
 
