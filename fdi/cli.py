@@ -1,0 +1,179 @@
+"""The ``fdi`` command: run scenarios, list robots and scenarios, inspect run logs."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from fdi.errors import FdiError
+
+__all__ = ["main"]
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="fdi",
+        description="Model-based fault detection and isolation for URDF robot arms.",
+    )
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    run = sub.add_parser(
+        "run",
+        help="run a scenario with its controller and, for a fuzzy PID, the fixed PID beside it",
+        description=(
+            "Run a scenario once with its controller and, when that is the fuzzy self-tuning "
+            "PID, once more with the fixed PID of the same base gains. Writes one MCAP log per "
+            "run and PNG figures to --out, and prints tracking RMSE, peak error and recovery "
+            "time after each disturbance for each run."
+        ),
+    )
+    run.add_argument("scenario", help="shipped scenario name (see `fdi scenarios`) or TOML path")
+    run.add_argument("--out", type=Path, default=Path("out"), help="output folder (default: out)")
+    run.add_argument(
+        "--no-compare", action="store_true", help="run only the scenario's own controller"
+    )
+    run.add_argument("--no-figures", action="store_true", help="do not write PNG figures")
+    run.add_argument("--json", action="store_true", help="print the results as JSON")
+
+    robots = sub.add_parser("robots", help="list the robots that load by name")
+    robots.add_argument("--json", action="store_true", help="print the list as JSON")
+
+    scen = sub.add_parser("scenarios", help="list the shipped scenarios")
+    scen.add_argument("--json", action="store_true", help="print the list as JSON")
+
+    insp = sub.add_parser("inspect", help="show the channels, counts and metadata of a run log")
+    insp.add_argument("file", type=Path, help="an .mcap run log")
+    insp.add_argument("--json", action="store_true", help="print the summary as JSON")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``fdi`` console command.
+
+    Returns:
+        The process exit code: 0 on success, 1 when a run diverged, 2 on bad input.
+    """
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "run":
+            return _cmd_run(args)
+        if args.command == "robots":
+            return _cmd_robots(args)
+        if args.command == "scenarios":
+            return _cmd_scenarios(args)
+        return _cmd_inspect(args)
+    except FdiError as e:
+        print(f"fdi: error: {_one_line(str(e))}", file=sys.stderr)
+        return 2
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
+
+
+def _print_json(obj: Any) -> None:
+    json.dump(obj, sys.stdout, indent=2, default=str)
+    sys.stdout.write("\n")
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from fdi.analysis import compare, format_table, write_figures
+    from fdi.control import ControllerKind
+    from fdi.scenario import Scenario
+    from fdi.sim.simulate import simulate
+
+    base = Scenario.load(args.scenario)
+    variants = [base.replace(name=f"{base.name}-{base.controller.kind.value}")]
+    if base.controller.kind is ControllerKind.FUZZY_PID and not args.no_compare:
+        fixed = base.replace(
+            name=f"{base.name}-{ControllerKind.PID.value}",
+            controller=dataclasses.replace(base.controller, kind=ControllerKind.PID),
+        )
+        variants.append(fixed)
+    runs = simulate(variants, log_dir=args.out)
+    by_name = {r.name: r for r in runs}
+    figures = [] if args.no_figures else write_figures(by_name, args.out)
+    table = compare(by_name)
+    violations = runs[0].metadata.get("limit_violations", [])
+    result = {
+        "scenario": base.name,
+        "limits_relaxed": base.relax_limits,
+        "limit_violations": violations,
+        "runs": {
+            r.name: {"status": r.status, "file": str(r.path), "metrics": r.metrics} for r in runs
+        },
+        "comparison": table,
+        "figures": [str(f) for f in figures],
+    }
+    if args.json:
+        _print_json(result)
+    else:
+        if violations:
+            print(f"{base.name}: the reference leaves the joint limits; run with limits relaxed:")
+            for v in violations:
+                print(f"  {_violation_line(v)}")
+        print(format_table(table))
+        for r in runs:
+            print(f"log: {r.path} ({r.status})")
+        for f in figures:
+            print(f"figure: {f}")
+    return 0 if all(r.status == "ok" for r in runs) else 1
+
+
+def _violation_line(v: dict[str, Any]) -> str:
+    return str(v.get("message") or v)
+
+
+def _cmd_robots(args: argparse.Namespace) -> int:
+    from fdi.robot import available_robots
+
+    robots = available_robots()
+    if args.json:
+        _print_json(robots)
+    else:
+        width = max(len(n) for n in robots)
+        for name, text in robots.items():
+            print(f"{name:<{width}}  {text}")
+    return 0
+
+
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    from fdi.scenario import Scenario, available_scenarios
+
+    rows = {n: Scenario.load(n).description for n in available_scenarios()}
+    if args.json:
+        _print_json(rows)
+    else:
+        width = max(len(n) for n in rows)
+        for name, text in rows.items():
+            print(f"{name:<{width}}  {text}")
+    return 0
+
+
+def _cmd_inspect(args: argparse.Namespace) -> int:
+    from fdi.io import inspect_log
+
+    info = inspect_log(args.file)
+    if args.json:
+        _print_json(info)
+        return 0
+    print(f"file: {args.file}")
+    for key in ("messages", "start_time_ns", "end_time_ns", "duration_s"):
+        if key in info:
+            print(f"{key}: {info[key]}")
+    print("channels:")
+    for ch in info["channels"]:
+        print(f"  {ch['topic']:<28} {ch['schema']:<28} {ch['count']:>8} messages")
+    print("metadata:")
+    for name, record in info["metadata"].items():
+        print(f"  {name}: {', '.join(sorted(record))}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
