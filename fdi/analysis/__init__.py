@@ -1,0 +1,67 @@
+"""Analysis of runs: tracking metrics, comparison tables and figures.
+
+Typical use, comparing a fuzzy self-tuning PID with a fixed one::
+
+    from fdi.analysis import build_report, format_report, write_figures
+
+    runs = {"fuzzy": fuzzy_run, "fixed": fixed_run}
+    report = build_report(runs, baseline="fixed")
+    print(format_report(report))
+    write_figures(runs, "out/")
+"""
+
+from __future__ import annotations
+
+from fdi.analysis.figures import (
+    FIGURE_FILES,
+    gains_figure,
+    path_plane,
+    paths_figure,
+    plot_gains,
+    plot_paths,
+    plot_torques,
+    plot_tracking_error,
+    torques_figure,
+    tracking_error_figure,
+    write_figures,
+)
+from fdi.analysis.metrics import (
+    DisturbanceWindow,
+    MetricSettings,
+    disturbance_windows,
+    injection_point,
+    tracking_metrics,
+)
+from fdi.analysis.report import (
+    build_report,
+    compare,
+    compare_metrics,
+    format_report,
+    format_table,
+    write_report,
+)
+
+__all__ = [
+    "FIGURE_FILES",
+    "DisturbanceWindow",
+    "MetricSettings",
+    "build_report",
+    "compare",
+    "compare_metrics",
+    "disturbance_windows",
+    "format_report",
+    "format_table",
+    "gains_figure",
+    "injection_point",
+    "path_plane",
+    "paths_figure",
+    "plot_gains",
+    "plot_paths",
+    "plot_torques",
+    "plot_tracking_error",
+    "torques_figure",
+    "tracking_error_figure",
+    "tracking_metrics",
+    "write_figures",
+    "write_report",
+]

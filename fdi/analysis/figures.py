@@ -1,0 +1,395 @@
+"""PNG figures comparing runs: paths, tracking error, controller output, gains.
+
+Figures are built on :class:`matplotlib.figure.Figure` with an explicit
+:class:`~matplotlib.backends.backend_agg.FigureCanvasAgg`; :mod:`matplotlib.pyplot`
+is never imported, so using this module leaves the caller's backend and open
+figures alone. Each ``*_figure`` builder returns the figure (for notebooks or
+further edits); each ``plot_*`` builds and writes one PNG; :func:`write_figures`
+writes all four. Long series are decimated to at most ``max_points`` samples
+per line, keeping each bucket's minimum and maximum so that peaks survive.
+
+``runs`` is a mapping from legend label to :class:`~fdi.sim.run.Run`, or a
+sequence of runs (labelled by ``Run.name``). Disturbance windows, taken from the
+first run's events, are shaded by injection point.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from fdi.analysis.metrics import DisturbanceWindow, disturbance_windows
+from fdi.errors import ConfigError
+from fdi.sim.run import Run
+
+__all__ = [
+    "DPI",
+    "FIGURE_FILES",
+    "MAX_POINTS",
+    "gains_figure",
+    "path_plane",
+    "paths_figure",
+    "plot_gains",
+    "plot_paths",
+    "plot_torques",
+    "plot_tracking_error",
+    "torques_figure",
+    "tracking_error_figure",
+    "write_figures",
+]
+
+#: Resolution of every figure, dots per inch.
+DPI = 100
+#: Default upper bound on plotted samples per line.
+MAX_POINTS = 4000
+#: File names written by :func:`write_figures`, by figure.
+FIGURE_FILES = {
+    "paths": "paths.png",
+    "tracking_error": "tracking_error.png",
+    "controller_output": "controller_output.png",
+    "gains": "gains.png",
+}
+
+_AXES = ("x", "y", "z")
+_SHADE = {"reference": "tab:green", "actuator": "tab:red", "sensor": "tab:purple"}
+_GAINS = (("K_p", "N·m/rad"), ("K_i", "N·m/(rad·s)"), ("K_d", "N·m·s/rad"))
+
+RunsLike = Mapping[str, Run] | Iterable[Run]
+
+
+def path_plane(points: np.ndarray) -> tuple[int, int]:
+    """Choose the two world axes that show a path best.
+
+    Args:
+        points: Positions ``(n, 3)``, m.
+
+    Returns:
+        Indices ``(i, j)``, ``i < j``, of the two axes with the largest spread
+        (peak to peak, ignoring non-finite samples); ties go to the lower index.
+        For the seed's arm, moving in the world x-z plane, this is ``(0, 2)``.
+
+    Raises:
+        ConfigError: When ``points`` is not ``(n, 3)`` with at least one finite row.
+    """
+    p = np.asarray(points, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ConfigError(f"expected positions of shape (n, 3), got {p.shape}", key="points")
+    finite = p[np.all(np.isfinite(p), axis=1)]
+    if finite.shape[0] == 0:
+        raise ConfigError("no finite position to choose a plane from", key="points")
+    spread = np.ptp(finite, axis=0)
+    i, j = np.argsort(-spread, kind="stable")[:2]
+    return (int(min(i, j)), int(max(i, j)))
+
+
+def paths_figure(runs: RunsLike, *, max_points: int = MAX_POINTS) -> Figure:
+    """Reference and tracked end-effector paths in the plane of the reference.
+
+    The left panel shows the whole path to scale; when the run has disturbances,
+    the right panel zooms on the stretch of path they affect (axes not to scale,
+    so that millimetre deviations show).
+    """
+    named = _named(runs)
+    first = next(iter(named.values()))
+    i, j = path_plane(first.ee_ref)
+    windows = _windows(first)
+    span = _zoom_span(first, windows)
+    spans: list[tuple[float, float] | None] = [None] if span is None else [None, span]
+    fig, grid = _figure(11.0, 5.5, 1, len(spans))
+    axes = grid[0]
+    for ax, sp in zip(axes, spans, strict=True):
+        ref = _clip(first, first.ee_ref, sp)
+        idx = _decimate(ref, max_points)
+        ax.plot(ref[idx, i], ref[idx, j], "k--", lw=1.2, label="reference")
+        for c, (label, run) in enumerate(named.items()):
+            pos = _clip(run, run.ee_pos, sp)
+            idx = _decimate(pos, max_points)
+            ax.plot(pos[idx, i], pos[idx, j], color=f"C{c}", lw=1.0, label=label)
+        for w in windows:
+            at = min(int(np.searchsorted(first.t, w.onset)), first.n_steps - 1)
+            ax.plot(
+                first.ee_ref[at, i],
+                first.ee_ref[at, j],
+                "o",
+                color=_SHADE.get(w.point, "tab:gray"),
+                ms=6,
+                label=f"D{w.index} {w.point} onset",
+            )
+        ax.set_xlabel(f"{_AXES[i]} (m)")
+        ax.set_ylabel(f"{_AXES[j]} (m)")
+        ax.grid(True, alpha=0.3)
+        if sp is None:
+            ax.set_aspect("equal", adjustable="datalim")
+            ax.set_title("End-effector path")
+            ax.legend(loc="best", fontsize="small")
+        else:
+            ax.set_title(f"Zoom, t in [{sp[0]:.2f}, {sp[1]:.2f}] s (not to scale)")
+    return fig
+
+
+def tracking_error_figure(runs: RunsLike, *, max_points: int = MAX_POINTS) -> Figure:
+    """Cartesian tracking error ``||ee_ref - ee_pos||`` in mm against time.
+
+    The top panel covers the whole run; when the run has disturbances, the
+    bottom panel zooms on them.
+    """
+    named = _named(runs)
+    first = next(iter(named.values()))
+    windows = _windows(first)
+    span = _zoom_span(first, windows)
+    fig, grid = _figure(10.0, 7.0 if span else 4.5, 2 if span else 1, 1, hgap=0.8)
+    axes = grid[:, 0]
+    for k, ax in enumerate(axes):
+        for c, (label, run) in enumerate(named.items()):
+            e = np.linalg.norm(run.ee_error, axis=1) * 1e3  # m -> mm
+            idx = _decimate(e[:, None], max_points, run.t, None if k == 0 else span)
+            ax.plot(run.t[idx], e[idx], color=f"C{c}", lw=1.0, label=label)
+        _shade(ax, windows, float(first.t[-1]))
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("error (mm)")
+        ax.grid(True, alpha=0.3)
+        if k == 1:
+            ax.set_xlim(*span)  # type: ignore[misc]
+            ax.set_title("Zoom on the disturbances")
+        else:
+            ax.set_title("Cartesian tracking error ||ee_ref - ee_pos||")
+            ax.legend(loc="upper right", fontsize="small")
+    return fig
+
+
+def torques_figure(runs: RunsLike, *, max_points: int = MAX_POINTS) -> Figure:
+    """Controller output ``tau_cmd`` per joint (rows) in N·m against time.
+
+    A second column zooms on the disturbances when the run has any.
+    """
+    named = _named(runs)
+    first = next(iter(named.values()))
+    windows = _windows(first)
+    span = _zoom_span(first, windows)
+    nv = first.nv
+    fig, grid = _figure(12.0 if span else 9.0, 1.1 + 2.4 * nv, nv, 2 if span else 1, sharex="col")
+    for r in range(nv):
+        for k, ax in enumerate(grid[r]):
+            for c, (label, run) in enumerate(named.items()):
+                y = run.tau_cmd[:, r]
+                idx = _decimate(y[:, None], max_points, run.t, None if k == 0 else span)
+                ax.plot(run.t[idx], y[idx], color=f"C{c}", lw=1.0, label=label)
+            _shade(ax, windows, float(first.t[-1]))
+            ax.set_ylabel(f"joint {r + 1} torque (N·m)")
+            ax.grid(True, alpha=0.3)
+            if k == 1:
+                ax.set_xlim(*span)  # type: ignore[misc]
+            if r == nv - 1:
+                ax.set_xlabel("time (s)")
+    grid[0, 0].set_title("Controller output tau_cmd")
+    if span:
+        grid[0, 1].set_title("Zoom on the disturbances")
+    grid[0, 0].legend(loc="upper right", fontsize="small")
+    return fig
+
+
+def gains_figure(runs: RunsLike, *, max_points: int = MAX_POINTS) -> Figure:
+    """Controller gains ``Kp, Ki, Kd`` (columns) per joint (rows) against time."""
+    named = _named(runs)
+    first = next(iter(named.values()))
+    windows = _windows(first)
+    nv = first.nv
+    fig, grid = _figure(12.0, 1.4 + 2.4 * nv, nv, 3, sharex=True, top=0.85)
+    for r in range(nv):
+        for g, (name, unit) in enumerate(_GAINS):
+            ax = grid[r, g]
+            for c, (label, run) in enumerate(named.items()):
+                y = run.gains[:, r, g]
+                idx = _decimate(y[:, None], max_points)
+                ax.plot(run.t[idx], y[idx], color=f"C{c}", lw=1.0, label=label)
+            _shade(ax, windows, float(first.t[-1]))
+            ax.set_ylabel(f"joint {r + 1} ${name}$ ({unit})")
+            ax.grid(True, alpha=0.3)
+            if r == 0:
+                ax.set_title(f"${name}$")
+            if r == nv - 1:
+                ax.set_xlabel("time (s)")
+    grid[0, 0].legend(loc="best", fontsize="small")
+    fig.suptitle("Controller gains")
+    return fig
+
+
+def plot_paths(runs: RunsLike, path: str | Path, *, max_points: int = MAX_POINTS) -> Path:
+    """Write :func:`paths_figure` as a PNG and return its path."""
+    return _save(paths_figure(runs, max_points=max_points), path)
+
+
+def plot_tracking_error(runs: RunsLike, path: str | Path, *, max_points: int = MAX_POINTS) -> Path:
+    """Write :func:`tracking_error_figure` as a PNG and return its path."""
+    return _save(tracking_error_figure(runs, max_points=max_points), path)
+
+
+def plot_torques(runs: RunsLike, path: str | Path, *, max_points: int = MAX_POINTS) -> Path:
+    """Write :func:`torques_figure` as a PNG and return its path."""
+    return _save(torques_figure(runs, max_points=max_points), path)
+
+
+def plot_gains(runs: RunsLike, path: str | Path, *, max_points: int = MAX_POINTS) -> Path:
+    """Write :func:`gains_figure` as a PNG and return its path."""
+    return _save(gains_figure(runs, max_points=max_points), path)
+
+
+def write_figures(
+    runs: RunsLike, out_dir: str | Path, *, max_points: int = MAX_POINTS
+) -> list[Path]:
+    """Write the four figures of :data:`FIGURE_FILES` into ``out_dir`` (created if needed).
+
+    Returns:
+        The written files, in the order paths, tracking error, controller output, gains.
+    """
+    named = _named(runs)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    writers = {
+        "paths": plot_paths,
+        "tracking_error": plot_tracking_error,
+        "controller_output": plot_torques,
+        "gains": plot_gains,
+    }
+    return [
+        writer(named, out / FIGURE_FILES[key], max_points=max_points)
+        for key, writer in writers.items()
+    ]
+
+
+def _named(runs: RunsLike) -> dict[str, Run]:
+    """Normalise ``runs`` to a non-empty label -> run dict."""
+    named = dict(runs) if isinstance(runs, Mapping) else {r.name: r for r in runs}
+    if not named:
+        raise ConfigError("no runs to plot; pass at least one Run", key="runs")
+    for label, run in named.items():
+        if not isinstance(run, Run):
+            raise ConfigError(f"expected a Run, got {type(run).__name__}", key=f"runs[{label!r}]")
+    return named
+
+
+def _figure(
+    width: float,
+    height: float,
+    nrows: int,
+    ncols: int,
+    *,
+    sharex: bool | Literal["none", "all", "row", "col"] = False,
+    top: float = 0.45,
+    hgap: float = 0.35,
+) -> tuple[Figure, np.ndarray]:
+    """A ``width x height`` inch figure on its own Agg canvas with a grid of axes.
+
+    Margins and gaps are fixed in inches (a layout engine would double the
+    drawing time); ``top`` is the top margin and ``hgap`` the gap between rows.
+    """
+    fig = Figure(figsize=(width, height), dpi=DPI)
+    FigureCanvasAgg(fig)
+    left, right, bottom, wgap = 0.9, 0.25, 0.6, 0.95
+    aw = (width - left - right - (ncols - 1) * wgap) / ncols
+    ah = (height - top - bottom - (nrows - 1) * hgap) / nrows
+    grid = fig.subplots(
+        nrows,
+        ncols,
+        squeeze=False,
+        sharex=sharex,
+        gridspec_kw={
+            "left": left / width,
+            "right": 1.0 - right / width,
+            "bottom": bottom / height,
+            "top": 1.0 - top / height,
+            "wspace": wgap / aw,
+            "hspace": hgap / ah,
+        },
+    )
+    return fig, grid
+
+
+def _save(fig: Figure, path: str | Path) -> Path:
+    """Write ``fig`` as PNG at :data:`DPI` (size = figsize x DPI pixels)."""
+    out = Path(path)
+    fig.savefig(out, format="png", dpi=DPI)
+    return out
+
+
+def _windows(run: Run) -> list[DisturbanceWindow]:
+    """The run's disturbance windows (empty for an empty run)."""
+    return disturbance_windows(run.events, float(run.t[-1])) if run.n_steps else []
+
+
+def _zoom_span(run: Run, windows: list[DisturbanceWindow]) -> tuple[float, float] | None:
+    """Time span around the disturbances, or ``None`` when no zoom is worth it."""
+    if not windows:
+        return None
+    t0, t1 = float(run.t[0]), float(run.t[-1])
+    first = min(w.onset for w in windows)
+    last = max(w.onset if w.end is None else w.end for w in windows)
+    lo = max(t0, first - 0.05)
+    hi = min(t1, last + max(0.2, 0.5 * (last - first)))
+    return (lo, hi) if hi - lo < 0.5 * (t1 - t0) else None
+
+
+def _clip(run: Run, series: np.ndarray, span: tuple[float, float] | None) -> np.ndarray:
+    """Rows of ``series`` with ``run.t`` inside ``span`` (all rows when ``None``)."""
+    if span is None:
+        return np.asarray(series)
+    return np.asarray(series)[(run.t >= span[0]) & (run.t <= span[1])]
+
+
+def _shade(ax: Axes, windows: list[DisturbanceWindow], t_final: float) -> None:
+    """Shade each disturbance from onset to end, one legend entry per point."""
+    seen: set[str] = set()
+    for w in windows:
+        label = None if w.point in seen else f"{w.point} disturbance"
+        seen.add(w.point)
+        end = t_final if w.end is None else w.end
+        ax.axvspan(
+            w.onset,
+            max(end, w.onset + 1e-4),
+            color=_SHADE.get(w.point, "tab:gray"),
+            alpha=0.15,
+            lw=0,
+            label=label,
+        )
+
+
+def _decimate(
+    y: np.ndarray,
+    max_points: int,
+    t: np.ndarray | None = None,
+    span: tuple[float, float] | None = None,
+) -> np.ndarray:
+    """Indices of at most about ``max_points`` samples of ``y`` ``(n, k)``.
+
+    Samples are split into buckets; each bucket keeps its first sample and, per
+    column, its minimum and maximum, so extremes survive. When ``span`` is
+    given, only samples with ``t`` inside it are considered (plus one on each side).
+    """
+    y2 = np.asarray(y, dtype=float).reshape(len(y), -1)
+    base = np.arange(y2.shape[0])
+    if span is not None and t is not None:
+        lo = max(int(np.searchsorted(t, span[0])) - 1, 0)
+        hi = min(int(np.searchsorted(t, span[1], side="right")) + 1, y2.shape[0])
+        base = base[lo:hi]
+    n = base.size
+    if n <= max(max_points, 2):
+        return base
+    per = 1 + 2 * y2.shape[1]
+    buckets = max(1, max_points // per)
+    size = -(-n // buckets)  # ceil
+    pad = buckets * size - n
+    block = np.pad(y2[base], ((0, pad), (0, 0)), mode="edge").reshape(buckets, size, -1)
+    offsets = (np.arange(buckets) * size)[:, None]
+    filled = np.where(np.isfinite(block), block, 0.0)
+    picks = [offsets[:, 0]]
+    picks += list((np.argmin(filled, axis=1) + offsets).T)
+    picks += list((np.argmax(filled, axis=1) + offsets).T)
+    idx = np.unique(np.clip(np.concatenate(picks), 0, n - 1))
+    idx = np.union1d(idx, [n - 1])
+    return base[idx]
