@@ -1,0 +1,259 @@
+"""Check a URDF file before Pinocchio builds a model from it.
+
+Pinocchio's URDF parser reports a bad file as a C++ exception, or not at all
+(a massless moving link gives a singular mass matrix that only shows up as
+NaN accelerations). :func:`check_urdf` reads the file with a strict XML parser
+(for line numbers) and with yourdfpy, and raises :class:`~fdi.errors.RobotLoadError`
+naming the file, the element and what would be valid.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yourdfpy
+from lxml import etree
+
+from fdi.errors import RobotLoadError
+
+__all__ = ["SUPPORTED_JOINT_TYPES", "UrdfSummary", "check_urdf"]
+
+#: Joint types the dynamics layer accepts. ``continuous`` would make nq != nv
+#: (Pinocchio stores cos/sin), ``floating`` and ``planar`` are not arm joints.
+SUPPORTED_JOINT_TYPES = ("revolute", "prismatic", "fixed")
+_MOVING = ("revolute", "prismatic")
+
+
+@dataclass(frozen=True)
+class UrdfSummary:
+    """What :func:`check_urdf` learnt about a valid file.
+
+    Attributes:
+        path: The file.
+        robot_name: The ``name`` attribute of ``<robot>``.
+        link_names: Every link, in file order.
+        moving_joints: Revolute and prismatic joints, in file order.
+        description: First line of the file's leading XML comment (``""`` if none).
+    """
+
+    path: Path
+    robot_name: str
+    link_names: tuple[str, ...]
+    moving_joints: tuple[str, ...]
+    description: str
+
+
+def _fail(path: Path, message: str, line: int | None = None) -> RobotLoadError:
+    where = f"{path}:{line}" if line else f"{path}"
+    return RobotLoadError(f"{where}: {message}")
+
+
+def _parse_xml(path: Path) -> Any:
+    """Strictly parse the XML and return the root element (lxml)."""
+    if not path.is_file():
+        raise RobotLoadError(f"{path}: no such URDF file")
+    try:
+        tree = etree.parse(str(path), etree.XMLParser(remove_comments=False))
+    except etree.XMLSyntaxError as e:
+        raise _fail(path, f"malformed XML: {e.msg}", e.lineno) from e
+    except OSError as e:
+        raise RobotLoadError(f"{path}: cannot read the file: {e}") from e
+    return tree.getroot()
+
+
+def _leading_comment(root: Any) -> str:
+    node = root.getprevious()
+    while node is not None and not isinstance(node, etree._Comment):
+        node = node.getprevious()
+    if node is None:
+        return ""
+    for line in (node.text or "").splitlines():
+        if line.strip():
+            return line.strip()
+    return ""
+
+
+def _children(root: Any, tag: str) -> list[Any]:
+    return [el for el in root if isinstance(el.tag, str) and el.tag == tag]
+
+
+def _structure(path: Path, root: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Check names, types and the tree shape; return link and joint elements by name."""
+    if root.tag != "robot":
+        raise _fail(path, f"root element is <{root.tag}>, expected <robot>", root.sourceline)
+    if not root.get("name"):
+        raise _fail(path, "<robot> has no 'name' attribute", root.sourceline)
+    links: dict[str, Any] = {}
+    for el in _children(root, "link"):
+        name = el.get("name")
+        if not name:
+            raise _fail(path, "<link> has no 'name' attribute", el.sourceline)
+        if name in links:
+            raise _fail(path, f"link {name!r} is defined twice", el.sourceline)
+        links[name] = el
+    joints: dict[str, Any] = {}
+    parent_of: dict[str, str] = {}
+    for el in _children(root, "joint"):
+        name = el.get("name")
+        if not name:
+            raise _fail(path, "<joint> has no 'name' attribute", el.sourceline)
+        if name in joints:
+            raise _fail(path, f"joint {name!r} is defined twice", el.sourceline)
+        jtype = el.get("type")
+        if jtype not in SUPPORTED_JOINT_TYPES:
+            raise _fail(
+                path,
+                f"joint {name!r} has type {jtype!r}, which is not supported; "
+                f"supported joint types: {', '.join(SUPPORTED_JOINT_TYPES)}",
+                el.sourceline,
+            )
+        for role in ("parent", "child"):
+            sub = el.find(role)
+            link = None if sub is None else sub.get("link")
+            if not link:
+                raise _fail(path, f"joint {name!r} has no <{role} link=...>", el.sourceline)
+            if link not in links:
+                raise _fail(
+                    path,
+                    f"joint {name!r} names {role} link {link!r}, which is not defined",
+                    el.sourceline,
+                )
+        child = el.find("child").get("link")
+        if child in parent_of:
+            raise _fail(
+                path,
+                f"link {child!r} is the child of both joint {parent_of[child]!r} "
+                f"and joint {name!r}",
+                el.sourceline,
+            )
+        parent_of[child] = name
+        joints[name] = el
+    roots = [n for n in links if n not in parent_of]
+    if len(roots) != 1:
+        raise _fail(path, f"the links must form one tree with one root; root links found: {roots}")
+    children: dict[str, list[str]] = {n: [] for n in links}
+    for el in joints.values():
+        children[el.find("parent").get("link")].append(el.find("child").get("link"))
+    reached, stack = set(roots), list(roots)
+    while stack:
+        for child in children[stack.pop()]:
+            if child not in reached:
+                reached.add(child)
+                stack.append(child)
+    if len(reached) != len(links):
+        loose = [n for n in links if n not in reached]
+        raise _fail(path, f"links {loose} are not connected to root link {roots[0]!r} (a loop?)")
+    return links, joints
+
+
+def _read_yourdfpy(path: Path) -> yourdfpy.URDF:
+    try:
+        urdf = yourdfpy.URDF.load(
+            str(path),
+            build_scene_graph=False,
+            build_collision_scene_graph=False,
+            load_meshes=False,
+            load_collision_meshes=False,
+        )
+    except Exception as e:  # yourdfpy raises KeyError/ValueError/AttributeError on bad values
+        raise RobotLoadError(f"{path}: cannot read the URDF ({type(e).__name__}: {e})") from e
+    errors: list[Any] = []
+
+    def collect(errs: list[Any]) -> bool:
+        errors.extend(errs)
+        return not errs
+
+    if not urdf.validate(validation_fn=collect):
+        raise RobotLoadError(f"{path}: invalid URDF: " + "; ".join(str(e) for e in errors))
+    return urdf
+
+
+def _subtree_mass(
+    link: str, mass: Mapping[str, float], child_joints: Mapping[str, list[Any]]
+) -> float:
+    # m_subtree(link) = m(link) + sum over child joints of m_subtree(child link)
+    return mass[link] + sum(_subtree_mass(j.child, mass, child_joints) for j in child_joints[link])
+
+
+def _check_inertia(path: Path, urdf: yourdfpy.URDF, links: Mapping[str, Any]) -> None:
+    """Physical inertias and no massless moving subtree (singular mass matrix)."""
+    mass: dict[str, float] = {}
+    for link in urdf.robot.links:
+        inertial = link.inertial
+        m = 0.0 if inertial is None or inertial.mass is None else float(inertial.mass)
+        line = links[link.name].sourceline
+        if not np.isfinite(m) or m < 0.0:
+            raise _fail(path, f"link {link.name!r} has mass {m}; a mass must be >= 0 kg", line)
+        if inertial is not None and inertial.inertia is not None:
+            inertia = np.asarray(inertial.inertia, dtype=float)
+            scale = max(float(np.trace(inertia)), 1.0)
+            if not np.all(np.isfinite(inertia)) or np.linalg.eigvalsh(inertia)[0] < -1e-9 * scale:
+                raise _fail(
+                    path,
+                    f"link {link.name!r} has an inertia tensor that is not positive "
+                    f"semi-definite: {inertia.tolist()}",
+                    line,
+                )
+        mass[link.name] = m
+    child_joints: dict[str, list[Any]] = {name: [] for name in mass}
+    for joint in urdf.robot.joints:
+        child_joints[joint.parent].append(joint)
+    for joint in urdf.robot.joints:
+        if joint.type in _MOVING and _subtree_mass(joint.child, mass, child_joints) <= 0.0:
+            raise _fail(
+                path,
+                f"link {joint.child!r}, moved by {joint.type} joint {joint.name!r}, has no mass "
+                "and carries none (no <inertial>, or mass 0), so the mass matrix would be "
+                f"singular; give link {joint.child!r} an <inertial> with a mass > 0 and an inertia",
+                links[joint.child].sourceline,
+            )
+
+
+def check_urdf(path: str | Path) -> UrdfSummary:
+    """Check that a URDF file describes a fixed-base arm fit for dynamics.
+
+    Checks, in order: the file exists; the XML is well formed; the root is
+    ``<robot name=...>``; links and joints are named, joints name existing parent
+    and child links and have a supported type (:data:`SUPPORTED_JOINT_TYPES`);
+    the links form one tree; yourdfpy reads and validates the file (limits
+    present on moving joints); at least one joint moves; masses are >= 0 and
+    inertia tensors positive semi-definite; every moving joint moves some mass
+    (else column ``i`` of M(q) is zero). A revolute joint whose mass sits on its
+    axis with no inertia passes here; the mass-matrix check after the build
+    catches it.
+
+    Args:
+        path: The ``.urdf`` file.
+
+    Returns:
+        A summary of the file.
+
+    Raises:
+        RobotLoadError: Naming the file (and line), the element and what is expected.
+    """
+    path = Path(path)
+    root = _parse_xml(path)
+    links, joints = _structure(path, root)
+    urdf = _read_yourdfpy(path)
+    moving = tuple(j.name for j in urdf.robot.joints if j.type in _MOVING)
+    if not moving:
+        raise _fail(
+            path,
+            f"robot {root.get('name')!r} has no movable joint (found "
+            f"{len(joints)} fixed joint(s)); an arm needs revolute or prismatic joints",
+        )
+    for j in urdf.robot.joints:
+        if j.type in _MOVING and not np.linalg.norm(j.axis) > 0.0:
+            raise _fail(path, f"joint {j.name!r} has a zero <axis>", joints[j.name].sourceline)
+    _check_inertia(path, urdf, links)
+    return UrdfSummary(
+        path=path,
+        robot_name=str(root.get("name")),
+        link_names=tuple(links),
+        moving_joints=moving,
+        description=_leading_comment(root),
+    )

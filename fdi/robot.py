@@ -1,0 +1,439 @@
+"""A fixed-base arm over Pinocchio: kinematics and rigid-body dynamics.
+
+:class:`Robot` wraps a ``pin.Model`` and one ``pin.Data``. Every method takes one
+state (arrays of shape ``(nv,)``) or a batch (``(B, nv)``) and returns the
+matching leading shape. The single-state path is a direct Pinocchio call; hot
+loops may also call Pinocchio on :attr:`Robot.model` and :attr:`Robot.data`
+themselves, e.g. ``pin.aba(robot.model, robot.data, q, v, tau)``.
+
+Dynamics (all in joint space, SI units)::
+
+    tau = M(q) a + C(q, v) v + g(q)
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from fdi._data import data_dir, list_names
+from fdi._urdf_check import check_urdf
+from fdi.errors import RobotLoadError
+
+__all__ = ["JointLimits", "Robot", "available_robots"]
+
+
+@dataclass(frozen=True)
+class _ExampleArm:
+    loader: str  # class name in example_robot_data.robots_loader
+    ee_frame: str
+    locked: tuple[str, ...]  # joints held at their neutral position (grippers)
+    description: str
+
+
+# Arms of example-robot-data that load as fixed-base revolute chains (verified by the tests).
+# Left out: kinova and bravo7 (continuous joints are not supported) and so100 (its jaw joint and
+# a link are both named "gripper", which pin.buildReducedModel cannot lock).
+_EXAMPLE_ARMS = {
+    "panda": _ExampleArm(
+        "PandaLoader",
+        "panda_hand",
+        ("panda_finger_joint1", "panda_finger_joint2"),
+        "Franka Emika Panda, 7 DOF (fingers locked), example-robot-data",
+    ),
+    "so101": _ExampleArm(
+        "SO101Loader",
+        "gripper_frame_link",
+        ("gripper",),
+        "SO-101 desktop arm, 5 DOF (jaw locked), example-robot-data",
+    ),
+    "ur10": _ExampleArm(
+        "UR10Loader", "tool0", (), "Universal Robots UR10, 6 DOF, example-robot-data"
+    ),
+    "ur3": _ExampleArm("UR3Loader", "tool0", (), "Universal Robots UR3, 6 DOF, example-robot-data"),
+    "ur5": _ExampleArm("UR5Loader", "tool0", (), "Universal Robots UR5, 6 DOF, example-robot-data"),
+    "xarm7": _ExampleArm(
+        "xArm7Loader", "link_eef", (), "UFACTORY xArm 7, 7 DOF, example-robot-data"
+    ),
+    "z1": _ExampleArm(
+        "Z1Loader",
+        "gripperStator",
+        ("jointGripper",),
+        "Unitree Z1, 6 DOF (gripper locked), example-robot-data",
+    ),
+}
+
+
+def available_robots() -> dict[str, str]:
+    """Robots :meth:`Robot.load` accepts by name, with a short description.
+
+    Returns:
+        Name -> description: the URDFs shipped in ``urdf/`` first, then the
+        example-robot-data arms, each group sorted by name.
+    """
+    out: dict[str, str] = {}
+    for name in list_names("urdf", ".urdf"):
+        text = check_urdf(data_dir("urdf") / f"{name}.urdf").description
+        out[name] = text.removeprefix(f"{name}:").strip() or f"shipped URDF {name}.urdf"
+    for name in sorted(_EXAMPLE_ARMS):
+        out.setdefault(name, _EXAMPLE_ARMS[name].description)
+    return out
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Joint limits in joint-space order (rad or m, rad/s or m/s, N m or N).
+
+    Attributes:
+        joint_names: Moving joints.
+        q_min: Lower position limits, shape ``(nv,)``.
+        q_max: Upper position limits.
+        v_max: Velocity limits (absolute value).
+        effort_max: Effort limits (absolute value).
+    """
+
+    joint_names: tuple[str, ...]
+    q_min: np.ndarray
+    q_max: np.ndarray
+    v_max: np.ndarray
+    effort_max: np.ndarray
+
+
+def _frozen(x: Any) -> np.ndarray:
+    arr = np.array(x, dtype=np.float64)  # a copy the caller cannot change
+    arr.flags.writeable = False
+    return arr
+
+
+def _frame_id(model: pin.Model, name: str, source: str) -> int:
+    """Frame id of ``name``, preferring a link (BODY) frame when names repeat."""
+    if model.existFrame(name, pin.FrameType.BODY):
+        return int(model.getFrameId(name, pin.FrameType.BODY))
+    if model.existFrame(name):
+        return int(model.getFrameId(name))
+    names = list(dict.fromkeys(f.name for f in model.frames if f.name != "universe"))
+    raise RobotLoadError(
+        f"{source}: end-effector frame {name!r} does not exist; available frames: "
+        + ", ".join(names)
+    )
+
+
+def _default_ee_frame(model: pin.Model) -> str:
+    """``tool0`` if present, else the last link frame on the deepest joint."""
+    if model.existFrame("tool0"):
+        return "tool0"
+    bodies = [f for f in model.frames if f.type == pin.FrameType.BODY]
+    return str(max(reversed(bodies), key=lambda f: f.parentJoint).name)
+
+
+def _example_robot_path(name: str) -> Path:
+    try:
+        from example_robot_data import robots_loader
+
+        loader = getattr(robots_loader, _EXAMPLE_ARMS[name].loader)
+        sub = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
+        return Path(robots_loader.getModelPath(sub)) / sub
+    except (ImportError, AttributeError, OSError) as e:
+        raise RobotLoadError(
+            f"robot {name!r}: the example-robot-data URDF cannot be found ({e}); "
+            "install example-robot-data-loaders >= 5.0"
+        ) from e
+
+
+def _resolve(name_or_path: str | os.PathLike[str]) -> tuple[str | None, Path]:
+    """Return (known name or None, URDF path) for a shipped name, example name or path."""
+    text = os.fspath(name_or_path)
+    if isinstance(name_or_path, os.PathLike) or text.endswith(".urdf") or os.sep in text:
+        return None, Path(text)
+    if text in list_names("urdf", ".urdf"):
+        return text, data_dir("urdf") / f"{text}.urdf"
+    if text in _EXAMPLE_ARMS:
+        return text, _example_robot_path(text)
+    raise RobotLoadError(
+        f"unknown robot {text!r}; valid names: {', '.join(available_robots())}, "
+        "or a path to a .urdf file"
+    )
+
+
+class Robot:
+    """A fixed-base arm with revolute and prismatic joints (so nq == nv).
+
+    Build with :meth:`load`, or from an existing ``pin.Model`` (which is copied).
+
+    Attributes:
+        name: Robot name.
+        urdf_path: File the model came from (``None`` for a model built in code).
+        model: The Pinocchio model (with any payload added).
+        data: The Pinocchio data used by every method (not thread-safe).
+        nq: Configuration size (== nv).
+        nv: Number of moving joints.
+        joint_names: Moving joints in joint-space order.
+        q_min: Lower position limits (rad or m), read-only ``(nv,)``.
+        q_max: Upper position limits.
+        v_max: Velocity limits (rad/s or m/s).
+        effort_max: Effort limits (N m or N).
+        ee_frame: End-effector frame name.
+        ee_frame_id: Its Pinocchio frame id.
+        payload_kg: Point mass added at the end-effector frame (kg).
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        *,
+        ee_frame: str,
+        name: str | None = None,
+        urdf_path: str | os.PathLike[str] | None = None,
+        payload_kg: float = 0.0,
+    ) -> None:
+        source = os.fspath(urdf_path) if urdf_path is not None else f"model {model.name!r}"
+        if model.nv == 0:
+            raise RobotLoadError(f"{source}: the model has no movable joint")
+        if model.nq != model.nv:
+            raise RobotLoadError(
+                f"{source}: nq = {model.nq} != nv = {model.nv}; only revolute, prismatic and "
+                "fixed joints are supported"
+            )
+        if not (math.isfinite(payload_kg) and payload_kg >= 0.0):
+            raise RobotLoadError(
+                f"{source}: payload_kg must be a finite mass >= 0, got {payload_kg}"
+            )
+        model = pin.Model(model)  # copy: the payload edit must not reach the caller's model
+        fid = _frame_id(model, ee_frame, source)
+        if payload_kg > 0.0:
+            # Point mass at the frame origin, expressed in the parent joint's frame:
+            # I_joint += X_frame * Inertia(m, c = 0, I_c = 0)
+            frame = model.frames[fid]
+            point = pin.Inertia(float(payload_kg), np.zeros(3), np.zeros((3, 3)))
+            model.inertias[frame.parentJoint] = model.inertias[
+                frame.parentJoint
+            ] + frame.placement.act(point)
+        self.name = name if name is not None else str(model.name)
+        self.urdf_path = Path(urdf_path) if urdf_path is not None else None
+        self.model = model
+        self.data = model.createData()
+        self.nq = int(model.nq)
+        self.nv = int(model.nv)
+        self.joint_names = tuple(str(n) for n in list(model.names)[1:])
+        self.q_min = _frozen(model.lowerPositionLimit)
+        self.q_max = _frozen(model.upperPositionLimit)
+        self.v_max = _frozen(model.velocityLimit)
+        self.effort_max = _frozen(model.effortLimit)
+        self.ee_frame = ee_frame
+        self.ee_frame_id = fid
+        self.payload_kg = float(payload_kg)
+        self._lower = np.tril_indices(self.nv, -1)
+        self._fill_lower = True
+        self._check_mass_matrix(source)
+
+    @classmethod
+    def load(
+        cls,
+        name_or_path: str | os.PathLike[str],
+        *,
+        payload_kg: float = 0.0,
+        ee_frame: str | None = None,
+    ) -> Robot:
+        """Load a robot by name (see :func:`available_robots`) or from a ``.urdf`` path.
+
+        The file is checked first (:func:`fdi._urdf_check.check_urdf`); no mesh is read.
+
+        Args:
+            name_or_path: A shipped name (``"arm2dof"``), an example-robot-data arm
+                (``"ur5"``, ``"panda"``, ...) or a path to a URDF file.
+            payload_kg: Point mass (kg) added at the end-effector frame.
+            ee_frame: End-effector frame; default ``tool0`` for the shipped and UR
+                arms, the arm's flange for the other named arms, else ``tool0``
+                if present or the last link of the deepest joint.
+
+        Returns:
+            The robot.
+
+        Raises:
+            RobotLoadError: Unknown name, missing or invalid file, unknown frame,
+                or a model whose mass matrix is not positive definite.
+        """
+        known, path = _resolve(name_or_path)
+        summary = check_urdf(path)
+        try:
+            model = pin.buildModelFromUrdf(str(path))
+        except (RuntimeError, ValueError) as e:
+            raise RobotLoadError(f"{path}: Pinocchio cannot build the model: {e}") from e
+        arm = _EXAMPLE_ARMS.get(known or "")
+        if arm is not None and arm.locked:
+            ids = [int(model.getJointId(j)) for j in arm.locked]
+            model = pin.buildReducedModel(model, ids, pin.neutral(model))
+        if ee_frame is None:
+            ee_frame = arm.ee_frame if arm is not None else _default_ee_frame(model)
+        return cls(
+            model,
+            ee_frame=ee_frame,
+            name=known or summary.robot_name,
+            urdf_path=path,
+            payload_kg=payload_kg,
+        )
+
+    def _check_mass_matrix(self, source: str) -> None:
+        """M(q) must be positive definite at q = 0 (clipped) and three seeded random q."""
+        rng = np.random.default_rng(0)
+        lo = np.where(np.isfinite(self.q_min), self.q_min, -np.pi)
+        hi = np.where(np.isfinite(self.q_max), self.q_max, np.pi)
+        for q in [np.clip(np.zeros(self.nv), lo, hi), *rng.uniform(lo, hi, (3, self.nv))]:
+            m_raw = pin.crba(self.model, self.data, q)
+            self._fill_lower = not np.array_equal(m_raw, m_raw.T)
+            mass = self._mass1(q)
+            eigval, eigvec = np.linalg.eigh(mass)
+            if not eigval[0] > 1e-12 * max(1.0, float(eigval[-1])):
+                j = int(np.argmax(np.abs(eigvec[:, 0])))
+                link = next(
+                    f.name
+                    for f in self.model.frames
+                    if f.parentJoint == j + 1 and f.type == pin.FrameType.BODY
+                )
+                raise RobotLoadError(
+                    f"{source}: the mass matrix is not positive definite at q = {q.tolist()} "
+                    f"(smallest eigenvalue {eigval[0]:.3g}); joint {self.joint_names[j]!r} moves "
+                    f"link {link!r}, which has no inertia about the joint axis; give it a mass "
+                    "away from the axis or a positive inertia"
+                )
+
+    def __repr__(self) -> str:
+        return (
+            f"Robot(name={self.name!r}, nv={self.nv}, ee_frame={self.ee_frame!r}, "
+            f"payload_kg={self.payload_kg}, urdf_path={os.fspath(self.urdf_path or '')!r})"
+        )
+
+    @property
+    def limits(self) -> JointLimits:
+        """Joint limits as one record."""
+        return JointLimits(self.joint_names, self.q_min, self.q_max, self.v_max, self.effort_max)
+
+    # -- kernels: one state, float arrays of the right size ---------------------------------
+
+    def _mass1(self, q: np.ndarray) -> np.ndarray:
+        mass = pin.crba(self.model, self.data, q)
+        if self._fill_lower:  # crba fills the upper triangle only: M = M^T
+            mass[self._lower] = mass.T[self._lower]
+        return mass
+
+    def _ee1(self, q: np.ndarray) -> np.ndarray:
+        pin.forwardKinematics(self.model, self.data, q)
+        return pin.updateFramePlacement(self.model, self.data, self.ee_frame_id).translation.copy()
+
+    def _jac1(self, q: np.ndarray) -> np.ndarray:
+        # J = [v; w] of the frame, world-aligned axes at the frame origin
+        return pin.computeFrameJacobian(
+            self.model, self.data, q, self.ee_frame_id, pin.LOCAL_WORLD_ALIGNED
+        )
+
+    def _rnea1(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        return pin.rnea(self.model, self.data, q, v, a)
+
+    def _aba1(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        return pin.aba(self.model, self.data, q, v, tau)
+
+    def _coriolis1(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return pin.computeCoriolisMatrix(self.model, self.data, q, v)
+
+    def _gravity1(self, q: np.ndarray) -> np.ndarray:
+        return pin.computeGeneralizedGravity(self.model, self.data, q)
+
+    def _call(
+        self, method: str, kernel: Callable[..., np.ndarray], out: tuple[int, ...], *arrays: Any
+    ) -> np.ndarray:
+        """Run ``kernel`` on one state or on each row of a batch, after converting the inputs."""
+        xs = [np.asarray(x, dtype=np.float64) for x in arrays]
+        if xs[0].ndim == 1:
+            try:
+                return kernel(*xs)
+            except (ValueError, TypeError) as e:
+                raise self._shape_error(method, xs) from e
+        if any(x.shape != xs[0].shape for x in xs) or xs[0].ndim != 2 or xs[0].shape[1] != self.nv:
+            raise self._shape_error(method, xs)
+        res = np.empty((xs[0].shape[0], *out))
+        for i in range(xs[0].shape[0]):
+            res[i] = kernel(*(x[i] for x in xs))
+        return res
+
+    def _shape_error(self, method: str, xs: list[np.ndarray]) -> ValueError:
+        return ValueError(
+            f"Robot {self.name!r}: {method} takes arrays of shape ({self.nv},) or "
+            f"(B, {self.nv}), all alike; got shapes {[x.shape for x in xs]}"
+        )
+
+    # -- public API ----------------------------------------------------------------------------
+    # Each method first tries the direct call (one float ndarray state, no conversion); anything
+    # else (batches, lists, wrong sizes) goes through _call, which converts, loops or explains.
+
+    def end_effector_position(self, q: Any) -> np.ndarray:
+        """World position (m) of the end-effector frame: (3,) or (B, 3)."""
+        try:
+            if q.ndim == 1:
+                return self._ee1(q)
+        except (AttributeError, TypeError, ValueError):
+            pass
+        return self._call("end_effector_position", self._ee1, (3,), q)
+
+    def jacobian(self, q: Any) -> np.ndarray:
+        """End-effector Jacobian (LOCAL_WORLD_ALIGNED, linear rows first): (6, nv) or (B, 6, nv)."""
+        try:
+            if q.ndim == 1:
+                return self._jac1(q)
+        except (AttributeError, TypeError, ValueError):
+            pass
+        return self._call("jacobian", self._jac1, (6, self.nv), q)
+
+    def inverse_dynamics(self, q: Any, v: Any, a: Any) -> np.ndarray:
+        """Joint efforts tau = M(q) a + C(q, v) v + g(q) (RNEA): (nv,) or (B, nv)."""
+        try:
+            if q.ndim == 1:
+                return pin.rnea(self.model, self.data, q, v, a)
+        except (AttributeError, TypeError, ValueError):
+            pass
+        return self._call("inverse_dynamics", self._rnea1, (self.nv,), q, v, a)
+
+    def forward_dynamics(self, q: Any, v: Any, tau: Any) -> np.ndarray:
+        """Joint accelerations a = M(q)^-1 (tau - C(q, v) v - g(q)) (ABA): (nv,) or (B, nv)."""
+        try:
+            if q.ndim == 1:
+                return pin.aba(self.model, self.data, q, v, tau)
+        except (AttributeError, TypeError, ValueError):
+            pass
+        return self._call("forward_dynamics", self._aba1, (self.nv,), q, v, tau)
+
+    def mass_matrix(self, q: Any) -> np.ndarray:
+        """Joint-space inertia M(q), symmetric (CRBA): (nv, nv) or (B, nv, nv)."""
+        try:
+            if q.ndim == 1:
+                return self._mass1(q)
+        except (AttributeError, TypeError, ValueError):
+            pass
+        return self._call("mass_matrix", self._mass1, (self.nv, self.nv), q)
+
+    def coriolis(self, q: Any, v: Any) -> np.ndarray:
+        """Coriolis and centrifugal matrix C(q, v) (N m s): (nv, nv) or (B, nv, nv).
+
+        It satisfies C(q, v) v = rnea(q, v, 0) - g(q), and dM/dt = C + C^T.
+        """
+        try:
+            if q.ndim == 1:
+                return pin.computeCoriolisMatrix(self.model, self.data, q, v)
+        except (AttributeError, TypeError, ValueError):
+            pass
+        return self._call("coriolis", self._coriolis1, (self.nv, self.nv), q, v)
+
+    def gravity(self, q: Any) -> np.ndarray:
+        """Generalised gravity g(q) (N m or N): (nv,) or (B, nv)."""
+        try:
+            if q.ndim == 1:
+                return pin.computeGeneralizedGravity(self.model, self.data, q)
+        except (AttributeError, TypeError, ValueError):
+            pass
+        return self._call("gravity", self._gravity1, (self.nv,), q)
