@@ -26,6 +26,7 @@ __all__ = ["SUPPORTED_JOINT_TYPES", "UrdfSummary", "check_urdf"]
 #: (Pinocchio stores cos/sin), ``floating`` and ``planar`` are not arm joints.
 SUPPORTED_JOINT_TYPES = ("revolute", "prismatic", "fixed")
 _MOVING = ("revolute", "prismatic")
+_LIMIT_ATTRS = ("lower", "upper", "effort", "velocity")
 
 
 @dataclass(frozen=True)
@@ -111,6 +112,16 @@ def _structure(path: Path, root: Any) -> tuple[dict[str, Any], dict[str, Any]]:
                 f"supported joint types: {', '.join(SUPPORTED_JOINT_TYPES)}",
                 el.sourceline,
             )
+        limit = el.find("limit")
+        if jtype in _MOVING:
+            missing = [a for a in _LIMIT_ATTRS if limit is None or limit.get(a) is None]
+            if missing:
+                raise _fail(
+                    path,
+                    f"{jtype} joint {name!r} needs <limit {' '.join(_LIMIT_ATTRS)}>; "
+                    f"missing: {', '.join(missing)}",
+                    el.sourceline,
+                )
         for role in ("parent", "child"):
             sub = el.find(role)
             link = None if sub is None else sub.get("link")

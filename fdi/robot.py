@@ -139,7 +139,7 @@ def _example_robot_path(name: str) -> Path:
 
         loader = getattr(robots_loader, _EXAMPLE_ARMS[name].loader)
         sub = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
-        return Path(robots_loader.getModelPath(sub)) / sub
+        return (Path(robots_loader.getModelPath(sub)) / sub).resolve()
     except (ImportError, AttributeError, OSError) as e:
         raise RobotLoadError(
             f"robot {name!r}: the example-robot-data URDF cannot be found ({e}); "
