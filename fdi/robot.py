@@ -212,9 +212,8 @@ class Robot:
             # I_joint += X_frame * Inertia(m, c = 0, I_c = 0)
             frame = model.frames[fid]
             point = pin.Inertia(float(payload_kg), np.zeros(3), np.zeros((3, 3)))
-            model.inertias[frame.parentJoint] = model.inertias[
-                frame.parentJoint
-            ] + frame.placement.act(point)
+            body = model.inertias[frame.parentJoint]
+            model.inertias[frame.parentJoint] = body + frame.placement.act(point)
         self.name = name if name is not None else str(model.name)
         self.urdf_path = Path(urdf_path) if urdf_path is not None else None
         self.model = model
@@ -230,7 +229,7 @@ class Robot:
         self.ee_frame_id = fid
         self.payload_kg = float(payload_kg)
         self._lower = np.tril_indices(self.nv, -1)
-        self._fill_lower = True
+        self._fill_lower = False  # set by _check_mass_matrix if crba leaves the lower triangle
         self._check_mass_matrix(source)
 
     @classmethod
@@ -287,7 +286,8 @@ class Robot:
         hi = np.where(np.isfinite(self.q_max), self.q_max, np.pi)
         for q in [np.clip(np.zeros(self.nv), lo, hi), *rng.uniform(lo, hi, (3, self.nv))]:
             m_raw = pin.crba(self.model, self.data, q)
-            self._fill_lower = not np.array_equal(m_raw, m_raw.T)
+            if not np.array_equal(m_raw, m_raw.T):
+                self._fill_lower = True
             mass = self._mass1(q)
             eigval, eigvec = np.linalg.eigh(mass)
             if not eigval[0] > 1e-12 * max(1.0, float(eigval[-1])):
