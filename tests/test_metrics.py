@@ -273,7 +273,8 @@ def test_compare_rows_and_table_numbers():
     assert fuzzy == pytest.approx(2e-3 / math.sqrt(2), rel=1e-12)
     assert by_key["disturbances[0].recovery_s"]["values"]["fixed"] is None
     assert by_key["disturbances[1].peak_error_m"]["label"] == "D2 actuator @ 1.200 s: peak error"
-    assert [r["key"] for r in rows[:4]] == [
+    assert [r["key"] for r in rows[:5]] == [
+        "duration_s",
         "rmse_m",
         "rmse_after_transient_m",
         "rmse_undisturbed_m",
@@ -294,6 +295,8 @@ def test_compare_rows_and_table_numbers():
     ]
     line = next(x for x in lines if x.startswith("D1 reference @ 0.500 s: recovery (ms)"))
     assert line.split()[-2:] == ["-", "-"]  # fixed never recovers, so no change either
+    line = next(x for x in lines if x.startswith("Simulated time (s)"))
+    assert line.split()[-3:] == ["1.999", "1.999", "+0.0%"]
     line = next(x for x in lines if x.startswith("Joint 2 torque RMS (N·m)"))
     assert line.split()[-3:] == ["4.00", "4.00", "+0.0%"]
     with pytest.raises(ConfigError, match=r"unknown run 'pid'; valid: fuzzy, fixed"):
@@ -313,3 +316,13 @@ def test_report_is_strict_json_and_formats():
     assert format_table(report["table"], baseline="fixed") in text
     with pytest.raises(ConfigError, match="no runs"):
         build_report({})
+
+
+def test_compare_tolerates_a_run_without_samples():
+    runs = _pair()
+    empty = make_run(grid(0.0), np.zeros(0), name="empty")
+    runs["empty"] = empty
+    rows = compare(runs)
+    assert all(r["values"]["empty"] is None for r in rows)
+    assert rows[1]["values"]["fuzzy"] == pytest.approx(2e-3 / math.sqrt(2))
+    assert "empty" in format_table(rows).splitlines()[0]

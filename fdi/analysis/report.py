@@ -8,7 +8,8 @@ A table is a list of rows, each a JSON-compatible dict::
 ``key`` is the metric's path in :func:`~fdi.analysis.metrics.tracking_metrics`
 (``"disturbances[0].recovery_s"``, ``"joint_rmse_rad[1]"``), values are in SI
 units (``unit``) and ``None`` where a metric is not available. The terminal form
-(:func:`format_table`) shows the same numbers in display units: mm, ms, mrad, N·m.
+(:func:`format_table`) shows the same numbers in display units: mm, ms, mrad, N·m,
+or the row's optional ``"display": [unit, scale, decimals]``.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from typing import Any
 from fdi.analysis.figures import RunsLike, _named, write_figures
 from fdi.analysis.metrics import MetricSettings, tracking_metrics
 from fdi.errors import ConfigError
+from fdi.sim.run import Run
 
 __all__ = [
     "build_report",
@@ -54,16 +56,17 @@ def compare(runs: RunsLike, *, settings: MetricSettings | None = None) -> list[d
         The rows of :func:`compare_metrics`.
     """
     named = _named(runs)
-    return compare_metrics({k: tracking_metrics(r, settings=settings) for k, r in named.items()})
+    return compare_metrics({k: _metrics(r, settings) for k, r in named.items()})
 
 
 def compare_metrics(metrics: Mapping[str, Mapping[str, Any]]) -> list[dict[str, Any]]:
     """Rows comparing precomputed :func:`~fdi.analysis.metrics.tracking_metrics` dicts.
 
-    Rows, in order: Cartesian RMSE over the whole run, after the transient and
-    outside the disturbances; peak Cartesian error; joint RMSE per joint; for
-    each disturbance (matched by position), its peak error and recovery time;
-    RMS controller output per joint. A run lacking a metric shows ``None``.
+    Rows, in order: simulated time (shorter for a diverged run); Cartesian RMSE
+    over the whole run, after the transient and outside the disturbances; peak
+    Cartesian error; joint RMSE per joint; for each disturbance (matched by
+    position), its peak error and recovery time; RMS controller output per
+    joint. A run lacking a metric shows ``None``.
 
     Raises:
         ConfigError: When ``metrics`` is empty.
@@ -73,7 +76,10 @@ def compare_metrics(metrics: Mapping[str, Mapping[str, Any]]) -> list[dict[str, 
     names = list(metrics)
     first = metrics[names[0]]
     transient = first.get("settings", {}).get("transient_s", MetricSettings().transient_s)
+    duration = _row(metrics, "duration_s", "Simulated time", "s")
+    duration["display"] = ["s", 1.0, 3]  # a run cut short (diverged) shows here
     rows = [
+        duration,
         _row(metrics, "rmse_m", "Cartesian RMSE, whole run", "m"),
         _row(metrics, "rmse_after_transient_m", f"Cartesian RMSE, t >= {transient:g} s", "m"),
         _row(metrics, "rmse_undisturbed_m", "Cartesian RMSE, undisturbed", "m"),
@@ -83,7 +89,9 @@ def compare_metrics(metrics: Mapping[str, Mapping[str, Any]]) -> list[dict[str, 
     rows += [_row(metrics, f"joint_rmse_rad[{j}]", f"Joint {j + 1} RMSE", "rad") for j in range(nv)]
     n_dist = max(len(m.get("disturbances", [])) for m in metrics.values())
     for d in range(n_dist):
-        info = next(m["disturbances"][d] for m in metrics.values() if len(m["disturbances"]) > d)
+        info = next(
+            m["disturbances"][d] for m in metrics.values() if len(m.get("disturbances", [])) > d
+        )
         name = f"D{d + 1} {info['point']} @ {info['onset_s']:.3f} s"
         rows.append(_row(metrics, f"disturbances[{d}].peak_error_m", f"{name}: peak error", "m"))
         rows.append(_row(metrics, f"disturbances[{d}].recovery_s", f"{name}: recovery", "s"))
@@ -120,7 +128,7 @@ def format_table(rows: list[dict[str, Any]], *, baseline: str | None = None) -> 
         header[1 + len(names) :] = [f"{o} vs {baseline}" for o in others]
     body = []
     for row in rows:
-        unit, scale, decimals = _DISPLAY.get(row["unit"], (row["unit"], 1.0, 3))
+        unit, scale, decimals = row.get("display") or _DISPLAY.get(row["unit"], (row["unit"], 1, 3))
         values = [row["values"].get(n) for n in names]
         cells = [f"{row['label']} ({unit})"]
         cells += [_MISSING if v is None else f"{v * scale:.{decimals}f}" for v in values]
@@ -152,7 +160,7 @@ def build_report(
     if baseline is not None and baseline not in named:
         raise ConfigError(f"unknown run {baseline!r}; valid: {', '.join(named)}", key="baseline")
     s = settings if settings is not None else MetricSettings()
-    metrics = {k: tracking_metrics(r, settings=s) for k, r in named.items()}
+    metrics = {k: _metrics(r, s) for k, r in named.items()}
     notes: list[str] = []
     for label, run in named.items():
         extra = run.metadata.get("notes", [])
@@ -195,6 +203,13 @@ def write_report(
     report = build_report(named, settings=settings, baseline=baseline)
     report["figures"] = [str(p) for p in write_figures(named, out_dir)]
     return report
+
+
+def _metrics(run: Run, settings: MetricSettings | None) -> dict[str, Any]:
+    """Tracking metrics, or only the status for a run without samples."""
+    if run.n_steps == 0:
+        return {"status": str(run.status)}
+    return tracking_metrics(run, settings=settings)
 
 
 def _row(metrics: Mapping[str, Mapping[str, Any]], key: str, label: str, unit: str) -> dict:
