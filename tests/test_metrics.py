@@ -326,3 +326,14 @@ def test_compare_tolerates_a_run_without_samples():
     assert all(r["values"]["empty"] is None for r in rows)
     assert rows[1]["values"]["fuzzy"] == pytest.approx(2e-3 / math.sqrt(2))
     assert "empty" in format_table(rows).splitlines()[0]
+
+
+def test_back_to_back_disturbances_close_each_other_s_window():
+    t = grid(1.0)
+    e = np.full(t.size, 1e-3)
+    events = step(0.2, 0.3) + step(0.3, 0.4, "actuator", 1) + step(0.35, 0.5, "sensor", 2)
+    w1, w2, w3 = disturbance_windows(events, t_final=float(t[-1]))
+    assert w1.limit == pytest.approx(0.3)  # the next one starts as it ends
+    assert w2.limit == pytest.approx(float(t[-1]))  # D3 starts before D2 ends: ignored
+    d1 = tracking_metrics(make_run(t, e, events=events))["disturbances"][0]
+    assert d1["recovery_s"] is None  # no time left to hold the band

@@ -12,7 +12,8 @@ norm in m and the samples uniform in time (one per control step):
 * ``joint_rmse_rad[j] = sqrt(mean((q_ref_j - q_j)^2))`` per joint.
 * Per disturbance (an onset event paired with the next end event of the same
   injection point and joint): the window runs from the onset to the earliest of
-  the next onset after its end, ``end + post_window_s`` and the end of the run.
+  the next other onset at or after its end (overlapping disturbances share a
+  window), ``end + post_window_s`` and the end of the run.
   ``peak_error_m`` is ``max e`` over the window. The band is
   ``band_m = max(band_factor * rms(e over baseline), band_floor_m)``, the
   baseline being the last ``baseline_window_s`` worth of samples before onset
@@ -56,6 +57,9 @@ INJECTION_POINTS = ("reference", "actuator", "sensor")
 
 _ONSET = "disturbance_onset"
 _END = "disturbance_end"
+#: Tolerance when comparing event times with sample times, s (event times are
+#: computed as ``k * dt`` and may differ from ``t[k]`` in the last bits).
+_EPS = 1e-9
 
 
 @dataclass(frozen=True)
@@ -171,7 +175,9 @@ def disturbance_windows(
     for i, (on, end) in enumerate(paired):
         stop = t_final if end is None else end
         limit = min(t_final, stop + post_window_s)
-        later = onset_times[onset_times > stop]
+        # other disturbances starting at or after this one's end close its window
+        others = np.delete(onset_times, i)
+        later = others[others >= stop - _EPS]
         if later.size:
             limit = min(limit, float(later.min()))
         windows.append(
@@ -219,7 +225,7 @@ def tracking_metrics(run: Run, *, settings: MetricSettings | None = None) -> dic
     tau = np.asarray(run.tau_cmd, float)
     windows = disturbance_windows(run.events, float(t[-1]), s.post_window_s)
 
-    after = t >= s.transient_s
+    after = t >= s.transient_s - _EPS
     excluded = np.zeros(n, dtype=bool)  # from each onset to its recovery or window end
     dist_rows = []
     for w in windows:
@@ -227,9 +233,9 @@ def tracking_metrics(run: Run, *, settings: MetricSettings | None = None) -> dic
         dist_rows.append(row)
         recovery = row["recovery_s"]
         stop = w.limit if recovery is None or w.end is None else w.end + recovery
-        excluded |= (t >= w.onset) & (t < max(stop, w.onset))
-        if recovery is None and w.limit >= t[-1]:
-            excluded[t >= w.onset] = True
+        excluded |= (t >= w.onset - _EPS) & (t < max(stop, w.onset) - _EPS)
+        if recovery is None and w.limit >= t[-1] - _EPS:
+            excluded[t >= w.onset - _EPS] = True
 
     peak_i = _argmax(e)
     return {
@@ -257,12 +263,12 @@ def _disturbance_row(
 ) -> dict[str, Any]:
     """Peak, band and recovery of one disturbance; ``excluded`` marks earlier ones."""
     n = t.shape[0]
-    i0 = int(np.searchsorted(t, w.onset, side="left"))
-    i1 = n if w.limit >= t[-1] else int(np.searchsorted(t, w.limit, side="left"))
+    i0 = int(np.searchsorted(t, w.onset - _EPS, side="left"))
+    i1 = n if w.limit >= t[-1] - _EPS else int(np.searchsorted(t, w.limit - _EPS, side="left"))
     # baseline: the last baseline_window_s of undisturbed samples before onset,
     # after the transient when there are any
-    before = (t < w.onset) & ~excluded
-    idx = np.flatnonzero(before & (t >= s.transient_s))
+    before = (t < w.onset - _EPS) & ~excluded
+    idx = np.flatnonzero(before & (t >= s.transient_s - _EPS))
     if idx.size == 0:
         idx = np.flatnonzero(before)
     dt = float(np.median(np.diff(t))) if n > 1 else s.baseline_window_s
@@ -291,7 +297,7 @@ def _recovery(
     t: np.ndarray, e: np.ndarray, end: float, i1: int, band: float, hold: float
 ) -> float | None:
     """Time from ``end`` until ``e`` enters ``band`` and stays for ``hold`` (before ``i1``)."""
-    j0 = int(np.searchsorted(t, end, side="left"))
+    j0 = int(np.searchsorted(t, end - _EPS, side="left"))
     seg = e[j0:i1]
     if seg.size == 0 or not np.all(np.isfinite(seg)):
         return None
@@ -300,8 +306,7 @@ def _recovery(
     edges = np.diff(np.concatenate(([0], inside.astype(np.int8), [0])))
     starts = np.flatnonzero(edges == 1)
     stops = np.flatnonzero(edges == -1) - 1
-    tol = 1e-9 * max(1.0, abs(float(t[-1])))
-    ok = t[j0 + stops] - t[j0 + starts] >= hold - tol
+    ok = t[j0 + stops] - t[j0 + starts] >= hold - _EPS
     if not ok.any():
         return None
     k = j0 + int(starts[np.argmax(ok)])
