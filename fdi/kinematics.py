@@ -16,6 +16,9 @@ Inverse kinematics (the seed's Sec. 3.2, corrected), with ``r^2 = x^2 + y^2``::
     q1 = a2 - a1,  q2 = pi - a3                   # Elbow.DOWN  (q2 >= 0)
     q1 = a2 + a1,  q2 = -(pi - a3)                # Elbow.UP    (q2 <= 0)
 
+each angle as atan2(sin, cos), the sines from the triangle's area (Heron), which
+stays exact at the annulus bounds (straight or folded arm).
+
 Any arm: :func:`ik_dls` solves the position-only problem by damped least squares
 through the Pinocchio model of a :class:`fdi.robot.Robot`.
 """
@@ -154,14 +157,18 @@ def ik_2r(
             f"(l1 = {l1:.6g} m, l2 = {l2:.6g} m); {int(bad.sum())} of {bad.size} targets "
             "are unreachable"
         )
-    # cos a3 = (l1^2 + l2^2 - r^2) / (2 l1 l2)
-    c3 = np.clip((l1 * l1 + l2 * l2 - r2) / (2.0 * l1 * l2), -1.0, 1.0)
-    a3 = np.arctan2(np.sqrt(1.0 - c3 * c3), c3)
-    # cos a1 = (l1^2 + r^2 - l2^2) / (2 r l1); at r = 0 (only when l1 = l2) a1 = pi/2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        c1 = np.where(r > 0.0, (l1 * l1 + r2 - l2 * l2) / (2.0 * np.where(r > 0, r, 1) * l1), 0.0)
-    c1 = np.clip(c1, -1.0, 1.0)
-    a1 = np.arctan2(np.sqrt(1.0 - c1 * c1), c1)
+    # atan2(sin, cos) with cos a3 = (l1^2 + l2^2 - r^2) / (2 l1 l2),
+    # cos a1 = (l1^2 + r^2 - l2^2) / (2 r l1) and both sines from the triangle's area
+    # (Heron): h = 4 area = sqrt((l1+l2+r)(l2-l1+r)(l1-l2+r)(l1+l2-r)),
+    # sin a3 = h / (2 l1 l2), sin a1 = h / (2 r l1); exact near the annulus bounds
+    h = np.sqrt(
+        np.clip(l1 + l2 + r, 0.0, None)
+        * np.clip(l2 - l1 + r, 0.0, None)
+        * np.clip(l1 - l2 + r, 0.0, None)
+        * np.clip(l1 + l2 - r, 0.0, None)
+    )
+    a3 = np.arctan2(h, l1 * l1 + l2 * l2 - r2)
+    a1 = np.arctan2(h, l1 * l1 + r2 - l2 * l2)
     a2 = np.arctan2(y, x)
     sign = 1.0 if elbow is Elbow.DOWN else -1.0
     # q1 = a2 - a1, q2 = pi - a3 (DOWN); mirrored signs for UP

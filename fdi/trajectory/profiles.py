@@ -235,6 +235,8 @@ class SCurve(Profile):
         sdd = a0 + jk * tau
         held = (t >= self.duration) | (t < 0.0)
         end = t >= self.duration
+        # clip the rounding of the integrated states so s never passes D
+        s = np.clip(s, 0.0, self.distance)
         return (
             np.where(end, self.distance, np.where(t < 0.0, 0.0, s)),
             np.where(held, 0.0, sd),
