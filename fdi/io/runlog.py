@@ -1,0 +1,410 @@
+"""One :class:`fdi.sim.run.Run` per MCAP file, and back.
+
+Channels (protobuf, one message per control step, log time
+``EPOCH_NS + round(t * 1e9)`` ns with the epoch 2000-01-01T00:00:00Z):
+
+=========================  ===================  ==========================================
+topic                      message              fields (Run series)
+=========================  ===================  ==========================================
+``/reference``             ``fdi.Reference``    t (t), position (q_ref), velocity (v_ref),
+                                                acceleration (a_ref), ee_position (ee_ref)
+``/joint_state/measured``  ``fdi.JointState``   position (q_meas), velocity (v_meas)
+``/joint_state/true``      ``fdi.JointState``   position (q), velocity (v)
+``/torque``                ``fdi.Torque``       commanded (tau_cmd), applied (tau_applied)
+``/gains``                 ``fdi.Gains``        kp, ki, kd (gains[..., 0|1|2])
+``/tracking_error``        ``fdi.TrackingError`` joint (q_ref - q), cartesian (ee_ref - ee_pos)
+``/end_effector``          ``fdi.EndEffector``  position (ee_pos)
+``/events``                ``fdi.Event``        one message per :class:`~fdi.sim.run.Event`
+=========================  ===================  ==========================================
+
+Metadata records (maps of strings): ``pin-fdi`` (format version, package
+version, git revision, run name, status, seed, step count, joints, epoch),
+``scenario`` (its text, format and JSON), ``run.metadata`` and ``run.metrics``
+(one JSON value per key of :attr:`Run.metadata` / :attr:`Run.metrics`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import math
+import os
+import subprocess
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fdi.errors import LogFormatError
+from fdi.io.encode import EPOCH_ISO, EPOCH_NS, ChannelData, log_times
+from fdi.io.reader import McapLog
+from fdi.io.schema import (
+    END_EFFECTOR,
+    EVENT,
+    GAINS,
+    JOINT_STATE,
+    REFERENCE,
+    TORQUE,
+    TRACKING_ERROR,
+    MessageSpec,
+)
+from fdi.io.writer import DEFAULT_CHUNK_BYTES, DEFAULT_ZSTD_LEVEL, McapWriter
+from fdi.sim.run import SERIES, Event, Run
+
+__all__ = [
+    "CHANNELS",
+    "EVENTS_TOPIC",
+    "FORMAT_VERSION",
+    "ChannelMap",
+    "Source",
+    "git_revision",
+    "load_run",
+    "write_run",
+]
+
+#: Version of the file layout below; :func:`load_run` reads this version only.
+FORMAT_VERSION = "1"
+#: Topic of the events channel.
+EVENTS_TOPIC = "/events"
+
+
+@dataclass(frozen=True)
+class Source:
+    """Where one message field comes from.
+
+    Attributes:
+        field: Message field name.
+        series: :class:`Run` attribute written to the field and read back from it
+            (``"t"`` or a name in :data:`fdi.sim.run.SERIES`); ``None`` for a derived field.
+        component: Index into the series' last axis (e.g. ``0`` for ``Kp`` of ``gains``).
+        derive: For a derived field, computes it from the run (written only).
+    """
+
+    field: str
+    series: str | None = None
+    component: int | None = None
+    derive: Callable[[Run], np.ndarray] | None = None
+
+    def value(self, run: Run) -> np.ndarray:
+        """The field's values over the run."""
+        if self.derive is not None:
+            return self.derive(run)
+        a = getattr(run, str(self.series))
+        return a if self.component is None else a[..., self.component]
+
+
+@dataclass(frozen=True)
+class ChannelMap:
+    """A channel of the run log and the Run arrays behind its fields."""
+
+    topic: str
+    message: MessageSpec
+    sources: tuple[Source, ...]
+
+
+#: The per-step channels of a run log, in the order of the records of each step.
+CHANNELS: tuple[ChannelMap, ...] = (
+    ChannelMap(
+        "/reference",
+        REFERENCE,
+        (
+            Source("t", "t"),
+            Source("position", "q_ref"),
+            Source("velocity", "v_ref"),
+            Source("acceleration", "a_ref"),
+            Source("ee_position", "ee_ref"),
+        ),
+    ),
+    ChannelMap(
+        "/joint_state/measured",
+        JOINT_STATE,
+        (Source("position", "q_meas"), Source("velocity", "v_meas")),
+    ),
+    ChannelMap(
+        "/joint_state/true", JOINT_STATE, (Source("position", "q"), Source("velocity", "v"))
+    ),
+    ChannelMap(
+        "/torque", TORQUE, (Source("commanded", "tau_cmd"), Source("applied", "tau_applied"))
+    ),
+    ChannelMap(
+        "/gains",
+        GAINS,
+        (Source("kp", "gains", 0), Source("ki", "gains", 1), Source("kd", "gains", 2)),
+    ),
+    ChannelMap(
+        "/tracking_error",
+        TRACKING_ERROR,
+        (
+            Source("joint", derive=lambda r: r.q_ref - r.q),  # e = q_ref - q
+            Source("cartesian", derive=lambda r: r.ee_ref - r.ee_pos),  # e_x = ee_ref - ee_pos
+        ),
+    ),
+    ChannelMap("/end_effector", END_EFFECTOR, (Source("position", "ee_pos"),)),
+)
+
+
+def _check_table() -> None:
+    stored = {s.series for c in CHANNELS for s in c.sources if s.series}
+    missing = sorted({"t", *SERIES} - stored)
+    if missing:
+        raise LogFormatError(f"the run-log channel table stores no field for Run.{missing}")
+
+
+@functools.lru_cache(maxsize=1)
+def git_revision() -> str:
+    """The git revision of the pin-fdi checkout this module runs from (cached).
+
+    Returns:
+        The commit hash, with ``"-dirty"`` when tracked files have changes, or
+        ``"unknown"`` when pin-fdi is not run from a git checkout (e.g. installed
+        from a wheel) or git is unavailable.
+    """
+    root = Path(__file__).resolve().parents[2]
+
+    def git(*args: str) -> str:
+        return subprocess.run(
+            ["git", "-C", str(root), *args], capture_output=True, text=True, timeout=10, check=True
+        ).stdout.strip()
+
+    try:
+        top, rev = git("rev-parse", "--show-toplevel", "HEAD").split("\n")
+        if Path(top).resolve() != root:
+            return "unknown"
+        dirty = git("status", "--porcelain", "--untracked-files=no")
+    except (OSError, ValueError, subprocess.SubprocessError):
+        return "unknown"
+    return rev + ("-dirty" if dirty else "")
+
+
+def write_run(
+    run: Run,
+    path: str | os.PathLike[str],
+    *,
+    scenario_text: str = "",
+    scenario: Mapping[str, Any] | None = None,
+    scenario_format: str = "toml",
+    seed: int | None = None,
+    git_rev: str | None = None,
+    zstd_level: int = DEFAULT_ZSTD_LEVEL,
+    chunk_bytes: int = DEFAULT_CHUNK_BYTES,
+) -> Path:
+    """Write a run's log: one ``.mcap`` file, complete or absent.
+
+    The file is written as ``<file>.partial`` and renamed when complete; on any
+    error nothing is left behind. The same run and arguments give the same bytes.
+
+    Args:
+        run: The run; its arrays are stored bit for bit.
+        path: The ``.mcap`` file, or an existing folder to write ``<run.name>.mcap`` into.
+        scenario_text: The scenario file's text as given (TOML or JSON).
+        scenario: The scenario as a JSON-compatible mapping.
+        scenario_format: ``"toml"`` or ``"json"``: the format of ``scenario_text``.
+        seed: The scenario's seed; defaults to ``run.metadata["seed"]`` when present.
+        git_rev: Git revision to record; defaults to :func:`git_revision`.
+        zstd_level: zstd level of the chunks.
+        chunk_bytes: Target uncompressed bytes per chunk.
+
+    Returns:
+        The written file.
+
+    Raises:
+        LogFormatError: If an array has the wrong shape, the times are not finite and
+            non-decreasing, or a metadata or metric value cannot be stored as JSON.
+    """
+    import fdi  # late: fdi/__init__ may import this module
+
+    _check_table()
+    target = Path(path)
+    if target.is_dir():
+        if not run.name or os.sep in run.name or run.name in (".", ".."):
+            raise LogFormatError(f"{target}: run name {run.name!r} is not a file name")
+        target = target / f"{run.name}.mcap"
+    t, arrays = _validated(run, target)
+    log_time = log_times(t)
+    channels = [
+        ChannelData(c.topic, c.message, {s.field: s.value(arrays) for s in c.sources})
+        for c in CHANNELS
+    ]
+    events = sorted(run.events, key=lambda e: e.time)
+    event_times = log_times(np.array([e.time for e in events], dtype=np.float64))
+    event_class = EVENT.message_class()
+    payloads = [
+        event_class(
+            time=e.time, kind=e.kind, joint=e.joint, value=e.value, message=e.message
+        ).SerializeToString(deterministic=True)
+        for e in events
+    ]
+    if seed is None:
+        seed = run.metadata.get("seed")
+    with McapWriter(
+        target, chunk_bytes=chunk_bytes, zstd_level=zstd_level, library=f"pin-fdi/{fdi.__version__}"
+    ) as w:
+        w.write_steps(log_time, channels)
+        w.write_messages(EVENTS_TOPIC, EVENT, event_times.tolist(), payloads)
+        w.add_metadata(
+            "pin-fdi",
+            {
+                "format_version": FORMAT_VERSION,
+                "fdi_version": fdi.__version__,
+                "git_revision": git_revision() if git_rev is None else git_rev,
+                "name": run.name,
+                "status": run.status,
+                "seed": "" if seed is None else str(seed),
+                "n_steps": str(t.shape[0]),
+                "nv": str(arrays.q.shape[1]),
+                "events": str(len(events)),
+                "epoch": EPOCH_ISO,
+                "epoch_ns": str(EPOCH_NS),
+                "log_time": "epoch_ns + round(t * 1e9); t exactly in /reference.t",
+            },
+        )
+        w.add_metadata(
+            "scenario",
+            {
+                "format": scenario_format,
+                "text": scenario_text,
+                "json": "" if scenario is None else _json(scenario, target, "scenario"),
+            },
+        )
+        w.add_metadata("run.metadata", _json_map(run.metadata, target, "metadata"))
+        w.add_metadata("run.metrics", _json_map(run.metrics, target, "metrics"))
+    return target
+
+
+def load_run(path: str | os.PathLike[str]) -> Run:
+    """Read a run log written by :func:`write_run` back into the same :class:`Run`.
+
+    Arrays come back bit-identical (float64); events, metadata, metrics, name and
+    status equal those written (numpy scalars in metadata come back as Python numbers,
+    arrays as lists); :attr:`Run.path` is set to ``path``.
+
+    Raises:
+        LogFormatError: If the file is missing, not an MCAP file, truncated, corrupt,
+            or not a pin-fdi run log.
+    """
+    _check_table()
+    log = McapLog(path)
+    if "pin-fdi" not in log.metadata_names:
+        raise LogFormatError(
+            f"{log.path}: not a pin-fdi run log (no 'pin-fdi' metadata record; it has "
+            f"{list(log.metadata_names)})"
+        )
+    info = log.metadata("pin-fdi")
+    if info.get("format_version") != FORMAT_VERSION:
+        raise LogFormatError(
+            f"{log.path}: run-log format version {info.get('format_version')!r}; this pin-fdi "
+            f"reads version {FORMAT_VERSION!r}"
+        )
+    n = int(info["n_steps"])
+    wanted = [c for c in CHANNELS if any(s.series for s in c.sources)]
+    data = log.read([c.topic for c in wanted])
+    series: dict[str, np.ndarray] = {}
+    parts: dict[str, dict[int, np.ndarray]] = {}
+    for c in wanted:
+        fields = data[c.topic].fields
+        for s in c.sources:
+            if s.series is None:
+                continue
+            a = fields[s.field]
+            if a.shape[0] != n:
+                raise LogFormatError(f"{log.path}: {c.topic} has {a.shape[0]} of {n} steps")
+            if s.component is None:
+                series[s.series] = a
+            else:
+                parts.setdefault(s.series, {})[s.component] = a
+    for name, comps in parts.items():
+        series[name] = np.stack([comps[k] for k in sorted(comps)], axis=-1)
+    kwargs: dict[str, Any] = dict(series)
+    kwargs.update(
+        name=info.get("name", ""),
+        events=_events(log),
+        metadata=_from_json_map(log, "run.metadata"),
+        metrics=_from_json_map(log, "run.metrics"),
+        status=info.get("status", ""),
+        path=log.path,
+    )
+    return Run(**kwargs)
+
+
+# -- helpers -------------------------------------------------------------------------------
+def _validated(run: Run, target: Path) -> tuple[np.ndarray, Run]:
+    """``run.t`` and a shallow copy of the run whose arrays are checked float64."""
+    t = np.asarray(run.t, dtype=np.float64)
+    if t.ndim != 1:
+        raise LogFormatError(f"{target}: Run.t has shape {t.shape}, expected (n,)")
+    q = np.asarray(run.q)
+    if q.ndim != 2:
+        raise LogFormatError(f"{target}: Run.q has shape {q.shape}, expected (n, nv)")
+    nv = q.shape[1]
+    arrays: dict[str, Any] = {"t": t}
+    for name, dims in SERIES.items():
+        a = np.asarray(getattr(run, name), dtype=np.float64)
+        want = (t.shape[0], *(nv if d == "nv" else d for d in dims))
+        if a.shape != want:
+            raise LogFormatError(f"{target}: Run.{name} has shape {a.shape}, expected {want}")
+        arrays[name] = a
+    try:
+        log_times(t)
+    except LogFormatError as e:
+        raise LogFormatError(f"{target}: Run.t: {e}") from e
+    for ev in run.events:
+        if not math.isfinite(ev.time) or ev.time < 0:
+            raise LogFormatError(
+                f"{target}: event {ev.kind!r} at {ev.time} s: its time must be finite and >= 0"
+            )
+    return t, dataclasses.replace(run, **arrays)
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"{type(value).__name__} is not JSON-serialisable")
+
+
+def _json(value: Any, target: Path, what: str) -> str:
+    try:
+        return json.dumps(value, default=_json_default, ensure_ascii=False)
+    except (TypeError, ValueError) as e:
+        raise LogFormatError(
+            f"{target}: {what} cannot be stored as JSON ({e}); use str, int, float, bool, None, "
+            "lists and dicts"
+        ) from e
+
+
+def _json_map(values: Mapping[str, Any], target: Path, what: str) -> dict[str, str]:
+    out = {}
+    for key, value in values.items():
+        if not isinstance(key, str):
+            raise LogFormatError(f"{target}: Run.{what} key {key!r} is not a string")
+        out[key] = _json(value, target, f"Run.{what}[{key!r}]")
+    return out
+
+
+def _from_json_map(log: McapLog, name: str) -> dict[str, Any]:
+    try:
+        return {k: json.loads(v) for k, v in log.metadata(name).items()}
+    except json.JSONDecodeError as e:
+        raise LogFormatError(f"{log.path}: metadata record {name!r} holds bad JSON: {e}") from e
+
+
+def _events(log: McapLog) -> list[Event]:
+    if EVENTS_TOPIC not in log.channels:
+        return []
+    if log.channels[EVENTS_TOPIC].schema_name != EVENT.full_name:
+        raise LogFormatError(f"{log.path}: {EVENTS_TOPIC} does not carry {EVENT.full_name}")
+    cls = EVENT.message_class()
+    events = []
+    for _, payload in log.read_messages(EVENTS_TOPIC):
+        try:
+            m = cls.FromString(payload)
+        except Exception as e:  # protobuf DecodeError
+            raise LogFormatError(f"{log.path}: bad {EVENTS_TOPIC} message: {e}") from e
+        events.append(
+            Event(time=m.time, kind=m.kind, joint=m.joint, value=m.value, message=m.message)
+        )
+    return events

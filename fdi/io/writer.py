@@ -1,0 +1,381 @@
+"""Chunked, indexed MCAP writing with the per-step bulk encoded by numpy.
+
+File layout (MCAP spec): magic, Header, Schema and Channel records, zstd Chunks
+each followed by its MessageIndex records, Metadata records, DataEnd (with the
+data-section CRC), then the summary section (Schemas, Channels, Statistics,
+ChunkIndexes, MetadataIndexes, SummaryOffsets), the Footer (with the summary
+CRC) and the magic again. The file is written as ``<name>.partial`` and renamed
+over ``<name>`` (``os.replace``) only once complete; on any failure the partial
+file is removed.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import struct
+import zlib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import BinaryIO
+
+import numpy as np
+import zstandard
+
+from fdi.errors import LogFormatError
+from fdi.io import _records
+from fdi.io.encode import ChannelData, StepLayout, step_layout
+from fdi.io.schema import MessageSpec
+
+__all__ = ["DEFAULT_CHUNK_BYTES", "DEFAULT_ZSTD_LEVEL", "MAGIC", "McapWriter"]
+
+#: The 8 bytes that open and close every MCAP file.
+MAGIC = b"\x89MCAP0\r\n"
+#: Target uncompressed size of one chunk (bytes).
+DEFAULT_CHUNK_BYTES = 1 << 20
+#: zstd level of the chunks. zstd's fast mode (negative levels) compresses run data
+#: (noisy float64) about 1.5x faster than level 1 for about 10 % more bytes, and
+#: decompresses faster too; compression dominates the cost of writing a log.
+DEFAULT_ZSTD_LEVEL = -3
+
+_CHUNK_HEAD = struct.Struct("<BQQQQI")  # opcode, length, start, end, uncompressed size, crc
+_INDEX_HEAD = struct.Struct("<BQHI")  # opcode, length, channel id, byte length of entries
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log/publish time
+
+
+@dataclass(frozen=True)
+class _Channel:
+    id: int
+    schema_id: int
+    widths: tuple[int, ...] | None
+
+
+@functools.lru_cache(maxsize=256)
+def _schema_record(schema_id: int, message: MessageSpec) -> bytes:
+    return _records.schema(schema_id, message.full_name, "protobuf", message.descriptor_set())
+
+
+@functools.lru_cache(maxsize=1024)
+def _channel_record(
+    channel_id: int, schema_id: int, topic: str, widths: tuple[int, ...] | None
+) -> bytes:
+    meta = {"fdi.layout": "variable" if widths is None else "fixed"}
+    if widths is not None:
+        meta["fdi.widths"] = ",".join(map(str, widths))
+    return _records.channel(channel_id, schema_id, topic, "protobuf", meta)
+
+
+class McapWriter:
+    """Writes one MCAP file; use as a context manager.
+
+    Example:
+        >>> with McapWriter(path) as w:  # doctest: +SKIP
+        ...     w.write_steps(log_time, [ChannelData("/torque", TORQUE, {...})])
+        ...     w.add_metadata("pin-fdi", {"name": "run"})
+
+    Args:
+        path: Final file name; ``<path>.partial`` holds the file until :meth:`close`.
+        chunk_bytes: Target uncompressed bytes per chunk.
+        zstd_level: zstd compression level of the chunks.
+        library: Header ``library`` string.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        chunk_bytes: int = DEFAULT_CHUNK_BYTES,
+        zstd_level: int = DEFAULT_ZSTD_LEVEL,
+        library: str = "pin-fdi",
+    ) -> None:
+        if chunk_bytes < 1:
+            raise LogFormatError(f"chunk_bytes must be >= 1, got {chunk_bytes}")
+        self.path = Path(path)
+        self.partial = self.path.with_name(self.path.name + ".partial")
+        self._chunk_bytes = int(chunk_bytes)
+        self._zstd = zstandard.ZstdCompressor(level=zstd_level)
+        self._library = library
+        self._file: BinaryIO | None = None
+        self._pos = 0
+        self._crc = 0
+        self._schemas: dict[str, tuple[int, bytes]] = {}  # full name -> id, record
+        self._channels: dict[str, _Channel] = {}
+        self._channel_records: list[bytes] = []
+        self._counts: dict[int, int] = {}
+        self._chunk_indexes: list[bytes] = []
+        self._metadata_indexes: list[bytes] = []
+        self._start_time: int | None = None
+        self._end_time = 0
+
+    # -- lifecycle -------------------------------------------------------------------------
+    def __enter__(self) -> McapWriter:
+        self.open()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+    def open(self) -> None:
+        """Create ``<path>.partial`` and write the magic and the Header record."""
+        if self._file is not None:
+            raise LogFormatError(f"{self.partial}: already open")
+        try:
+            self._file = open(self.partial, "wb")
+        except OSError as e:
+            raise LogFormatError(f"{self.path}: cannot create {self.partial.name}: {e}") from e
+        self._write(MAGIC)
+        self._write(_records.header("", self._library))
+
+    def close(self) -> Path:
+        """Write DataEnd, the summary and the footer; rename the partial file to ``path``.
+
+        Returns:
+            The final path.
+        """
+        f = self._require_open()
+        try:
+            self._write(_records.data_end(self._crc))
+            self._write_summary()
+            f.close()
+            os.replace(self.partial, self.path)
+        except BaseException:
+            self.abort()
+            raise
+        self._file = None
+        return self.path
+
+    def abort(self) -> None:
+        """Close and delete the partial file (nothing is left at ``path``)."""
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+        self.partial.unlink(missing_ok=True)
+
+    # -- schemas and channels --------------------------------------------------------------
+    def channel_id(
+        self, topic: str, message: MessageSpec, widths: Sequence[int] | None = None
+    ) -> int:
+        """Register (once) the channel ``topic`` carrying ``message`` and return its id.
+
+        Fixed-size channels record their field widths in the channel metadata
+        (``"fdi.widths"``, comma-separated, 0 for a ``double``) so that readers
+        can lay out the records without parsing a message.
+        """
+        self._require_open()
+        widths_t = None if widths is None else tuple(int(w) for w in widths)
+        known = self._channels.get(topic)
+        if known is not None:
+            if self._schemas[message.full_name][0] != known.schema_id or known.widths != widths_t:
+                raise LogFormatError(
+                    f"{self.path}: channel {topic} was registered with another message or widths"
+                )
+            return known.id
+        if message.full_name not in self._schemas:
+            sid = len(self._schemas) + 1
+            record = _schema_record(sid, message)
+            self._schemas[message.full_name] = (sid, record)
+            self._write(record)
+        schema_id = self._schemas[message.full_name][0]
+        cid = len(self._channels) + 1
+        record = _channel_record(cid, schema_id, topic, widths_t)
+        self._channels[topic] = _Channel(cid, schema_id, widths_t)
+        self._channel_records.append(record)
+        self._counts[cid] = 0
+        self._write(record)
+        return cid
+
+    # -- messages --------------------------------------------------------------------------
+    def write_steps(self, log_time: np.ndarray, channels: Sequence[ChannelData]) -> None:
+        """Write one message per step on each fixed-size channel, in zstd chunks.
+
+        May be called again with the next steps of the same channels; sequence
+        numbers continue.
+
+        Args:
+            log_time: Log time of each step, ns, ``(n,)`` non-decreasing.
+            channels: Channels whose arrays all have ``n`` rows.
+        """
+        self._require_open()
+        log_time = np.asarray(log_time, dtype=np.uint64)
+        n = log_time.shape[0]
+        for c in channels:
+            if c.n != n:
+                raise LogFormatError(f"channel {c.topic}: {c.n} messages for {n} log times")
+        if n == 0 or not channels:
+            return
+        if n > 1 and np.any(log_time[1:] < log_time[:-1]):
+            raise LogFormatError(f"{self.path}: log times must be non-decreasing")
+        ids = [self.channel_id(c.topic, c.message, c.widths) for c in channels]
+        layout: StepLayout = step_layout(
+            tuple((i, c.message, c.widths) for i, c in zip(ids, channels, strict=True))
+        )
+        per_chunk = max(1, min(n, self._chunk_bytes // layout.itemsize))
+        buffer = layout.empty(per_chunk)
+        views = layout.field_views(buffer)
+        counter = np.arange(per_chunk, dtype=np.uint32)
+        for start in range(0, n, per_chunk):
+            stop = min(n, start + per_chunk)
+            m = stop - start
+            t = log_time[start:stop]
+            for cid, c, v in zip(ids, channels, views, strict=True):
+                v["sequence"][:m] = counter[:m] + np.uint32(self._counts[cid])
+                v["log_time"][:m] = t
+                v["publish_time"][:m] = t
+                for name, a in c.arrays.items():
+                    v[name][:m] = a[start:stop]
+            steps = np.arange(m, dtype=np.uint64) * np.uint64(layout.itemsize)
+            offsets = {
+                cid: steps + np.uint64(off) for cid, off in zip(ids, layout.offsets, strict=True)
+            }
+            self._write_chunk(buffer[:m].view(np.uint8).data, t, offsets)
+            for cid in ids:
+                self._counts[cid] += m
+
+    def write_messages(
+        self, topic: str, message: MessageSpec, log_time: Sequence[int], payloads: Sequence[bytes]
+    ) -> None:
+        """Write a few variable-size messages (e.g. events) in chunks of their own.
+
+        Args:
+            topic: Channel topic.
+            message: The protobuf message the payloads encode.
+            log_time: Log time of each message, ns.
+            payloads: Serialized messages.
+        """
+        cid = self.channel_id(topic, message)
+        if len(log_time) != len(payloads):
+            raise LogFormatError(
+                f"channel {topic}: {len(payloads)} messages for {len(log_time)} log times"
+            )
+        order = sorted(range(len(payloads)), key=lambda i: int(log_time[i]))
+        i = 0
+        while i < len(order):
+            parts: list[bytes] = []
+            times: list[int] = []
+            offsets: list[int] = []
+            size = 0
+            while i < len(order) and (not parts or size < self._chunk_bytes):
+                k = order[i]
+                t = int(log_time[k])
+                data = bytes(payloads[k])
+                offsets.append(size)
+                times.append(t)
+                rec = _MESSAGE_HEAD.pack(0x05, 22 + len(data), cid, self._counts[cid], t, t) + data
+                parts.append(rec)
+                size += len(rec)
+                self._counts[cid] += 1
+                i += 1
+            self._write_chunk(
+                b"".join(parts),
+                np.asarray(times, np.uint64),
+                {cid: np.asarray(offsets, np.uint64)},
+            )
+
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """Write a Metadata record (a named map of strings) and index it."""
+        self._require_open()
+        for k, v in data.items():
+            if not isinstance(k, str) or not isinstance(v, str):
+                raise LogFormatError(
+                    f"{self.path}: metadata {name!r} entry {k!r} must map str to str, got "
+                    f"{type(k).__name__} -> {type(v).__name__}"
+                )
+        record = _records.metadata(name, data)
+        self._metadata_indexes.append(_records.metadata_index(self._pos, len(record), name))
+        self._write(record)
+
+    # -- internals -------------------------------------------------------------------------
+    def _require_open(self) -> BinaryIO:
+        if self._file is None:
+            raise LogFormatError(f"{self.path}: the writer is not open")
+        return self._file
+
+    def _write(self, data: bytes | memoryview) -> None:
+        self._require_open().write(data)
+        self._pos += len(data)
+        self._crc = zlib.crc32(data, self._crc)
+
+    def _write_chunk(
+        self, records: bytes | memoryview, log_time: np.ndarray, offsets: Mapping[int, np.ndarray]
+    ) -> None:
+        """Compress one chunk of Message records; write it and its MessageIndex records."""
+        start, end = int(log_time.min()), int(log_time.max())
+        compressed = self._zstd.compress(records)
+        crc = zlib.crc32(records)
+        body = 8 + 8 + 8 + 4 + 4 + 4 + 8 + len(compressed)
+        chunk_offset = self._pos
+        self._write(_CHUNK_HEAD.pack(0x06, body, start, end, len(records), crc))
+        self._write(b"\x04\x00\x00\x00zstd" + struct.pack("<Q", len(compressed)))
+        self._write(compressed)
+        index_start = self._pos
+        index_offsets: dict[int, int] = {}
+        for cid, off in offsets.items():
+            entries = np.empty((off.shape[0], 2), "<u8")  # (log_time, offset in the chunk)
+            entries[:, 0] = log_time
+            entries[:, 1] = off
+            index_offsets[cid] = self._pos
+            self._write(_INDEX_HEAD.pack(0x07, 6 + entries.nbytes, cid, entries.nbytes))
+            self._write(entries.tobytes())
+        self._chunk_indexes.append(
+            _records.chunk_index(
+                start,
+                end,
+                chunk_offset,
+                index_start - chunk_offset,
+                index_offsets,
+                self._pos - index_start,
+                "zstd",
+                len(compressed),
+                len(records),
+            )
+        )
+        self._start_time = start if self._start_time is None else min(self._start_time, start)
+        self._end_time = max(self._end_time, end)
+
+    def _write_summary(self) -> None:
+        summary_start = self._pos
+        stats = _records.statistics(
+            sum(self._counts.values()),
+            len(self._schemas),
+            len(self._channels),
+            0,
+            len(self._metadata_indexes),
+            len(self._chunk_indexes),
+            self._start_time or 0,
+            self._end_time,
+            self._counts,
+        )
+        groups = [
+            (0x03, [r for _, r in self._schemas.values()]),
+            (0x04, self._channel_records),
+            (0x0B, [stats]),
+            (0x08, self._chunk_indexes),
+            (0x0D, self._metadata_indexes),
+        ]
+        parts: list[bytes] = []
+        offsets: list[bytes] = []
+        pos = summary_start
+        for opcode, records in groups:
+            if records:
+                group = b"".join(records)
+                offsets.append(_records.summary_offset(opcode, pos, len(group)))
+                parts.append(group)
+                pos += len(group)
+        summary_offset_start = pos
+        summary = b"".join(parts + offsets)
+        # summary_crc covers the summary section and the footer up to its crc field.
+        footer = _records.footer(summary_start, summary_offset_start, 0)
+        summary_crc = zlib.crc32(footer[:-4], zlib.crc32(summary))
+        self._write(summary)
+        self._write(_records.footer(summary_start, summary_offset_start, summary_crc))
+        self._write(MAGIC)
