@@ -114,7 +114,7 @@ def ik_2r(
     xy: ArrayLike,
     l1: float,
     l2: float,
-    elbow: Elbow = Elbow.DOWN,
+    elbow: Elbow = Elbow.UP,
     *,
     times: ArrayLike | None = None,
 ) -> FloatArray:
@@ -357,7 +357,7 @@ class Planar2R:
     def ik(
         self,
         p: ArrayLike,
-        elbow: Elbow = Elbow.DOWN,
+        elbow: Elbow = Elbow.UP,
         *,
         times: ArrayLike | None = None,
         plane_tol: float = 1e-6,

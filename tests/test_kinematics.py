@@ -87,7 +87,8 @@ def test_ik_vectorised_over_batches() -> None:
 def test_boundary_points_are_reachable() -> None:
     # straight and folded arm, exactly (the sines come from Heron's area, not 1 - cos^2)
     np.testing.assert_allclose(ik_2r([0.8, 0.0], L1, L2), [0.0, 0.0], atol=1e-15)
-    np.testing.assert_allclose(ik_2r([0.0, -0.2], L1, L2), [-np.pi / 2, np.pi], atol=1e-15)
+    folded = ik_2r([0.0, -0.2], L1, L2, Elbow.DOWN)
+    np.testing.assert_allclose(folded, [-np.pi / 2, np.pi], atol=1e-15)
     for p in ([0.0, 0.2], [-0.8, 0.0], [0.8 * np.cos(1.0), 0.8 * np.sin(1.0)]):
         np.testing.assert_allclose(fk_2r(ik_2r(p, L1, L2), L1, L2), p, atol=1e-15)
     # l1 = l2: the base itself is reachable, folded, with any q1
