@@ -211,11 +211,11 @@ class McapWriter:
         for c in channels:
             if c.n != n:
                 raise LogFormatError(f"channel {c.topic}: {c.n} messages for {n} log times")
-        if n == 0 or not channels:
-            return
         if n > 1 and np.any(log_time[1:] < log_time[:-1]):
             raise LogFormatError(f"{self.path}: log times must be non-decreasing")
         ids = [self.channel_id(c.topic, c.message, c.widths) for c in channels]
+        if n == 0 or not channels:
+            return
         layout: StepLayout = step_layout(
             tuple((i, c.message, c.widths) for i, c in zip(ids, channels, strict=True))
         )
