@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import zstandard
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -217,8 +218,6 @@ def test_message_indexes_point_at_their_messages(log_file: Path) -> None:
     data = log_file.read_bytes()
     stream = StreamReader(io.BytesIO(data), emit_chunks=True)
     chunk = None
-    import zstandard
-
     for r in stream.records:
         if isinstance(r, Chunk):
             chunk = zstandard.decompress(r.data, r.uncompressed_size)
