@@ -27,7 +27,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.records import Channel, ChunkIndex, Metadata, MetadataIndex, Schema, Statistics
 
 from fdi.errors import LogFormatError
-from fdi.io.encode import StepLayout
+from fdi.io.encode import StepLayout, step_layout
 from fdi.io.schema import MessageSpec, spec_from_schema
 from fdi.io.writer import MAGIC
 
@@ -245,11 +245,15 @@ class McapLog:
         out = {}
         for c in wanted:
             chunks = parts[c.id]
-            log_time = np.concatenate([p[0] for p in chunks]) if chunks else np.empty(0, np.uint64)
+            log_time = (
+                np.concatenate([p[0] for p in chunks], dtype=np.uint64)
+                if chunks
+                else np.empty(0, np.uint64)
+            )
             fields = {}
             for name, w in zip(_spec(c).field_names, c.widths or (), strict=True):
                 if chunks:
-                    fields[name] = np.concatenate([p[1][name] for p in chunks])
+                    fields[name] = np.concatenate([p[1][name] for p in chunks], dtype=np.float64)
                 else:
                     fields[name] = np.empty((0,) if w == 0 else (0, w))
             if log_time.size > 1 and np.any(log_time[1:] < log_time[:-1]):
@@ -389,7 +393,7 @@ class McapLog:
 
     def _layout(self, ids: tuple[int, ...]) -> StepLayout:
         chans = [self._by_id[i] for i in ids]
-        return StepLayout([(c.id, c.message, c.widths) for c in chans])  # type: ignore[misc]
+        return step_layout(tuple((c.id, _spec(c), c.widths or ()) for c in chans))
 
 
 def _scan(buf: bytes, cid: int) -> list[int]:

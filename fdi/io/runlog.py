@@ -3,19 +3,23 @@
 Channels (protobuf, one message per control step, log time
 ``EPOCH_NS + round(t * 1e9)`` ns with the epoch 2000-01-01T00:00:00Z):
 
-=========================  ===================  ==========================================
-topic                      message              fields (Run series)
-=========================  ===================  ==========================================
-``/reference``             ``fdi.Reference``    t (t), position (q_ref), velocity (v_ref),
-                                                acceleration (a_ref), ee_position (ee_ref)
-``/joint_state/measured``  ``fdi.JointState``   position (q_meas), velocity (v_meas)
-``/joint_state/true``      ``fdi.JointState``   position (q), velocity (v)
-``/torque``                ``fdi.Torque``       commanded (tau_cmd), applied (tau_applied)
-``/gains``                 ``fdi.Gains``        kp, ki, kd (gains[..., 0|1|2])
-``/tracking_error``        ``fdi.TrackingError`` joint (q_ref - q), cartesian (ee_ref - ee_pos)
-``/end_effector``          ``fdi.EndEffector``  position (ee_pos)
-``/events``                ``fdi.Event``        one message per :class:`~fdi.sim.run.Event`
-=========================  ===================  ==========================================
+=========================  ======================  ==========================================
+topic                      message                 fields (Run series)
+=========================  ======================  ==========================================
+``/reference``             ``fdi.Reference``       t (t), position (q_ref), velocity (v_ref),
+                                                   acceleration (a_ref), ee_position (ee_ref)
+``/joint_state/measured``  ``fdi.JointState``      position (q_meas), velocity (v_meas)
+``/joint_state/true``      ``fdi.JointState``      position (q), velocity (v)
+``/torque``                ``fdi.Torque``          commanded (tau_cmd), applied (tau_applied)
+``/gains``                 ``fdi.Gains``           kp, ki, kd (gains[..., 0|1|2])
+``/tracking_error``        ``fdi.TrackingError``   joint (q_ref - q), cartesian (ee_ref - ee_pos)
+``/end_effector``          ``fdi.EndEffector``     position (ee_pos)
+``/events``                ``fdi.Event``           one message per :class:`~fdi.sim.run.Event`
+=========================  ======================  ==========================================
+
+Every per-joint field is a packed ``repeated double`` (one value per joint, in
+joint order); ``t`` is a ``double`` (s). Foxglove plots e.g.
+``/joint_state/measured.position[0]`` against ``/reference.position[0]``.
 
 Metadata records (maps of strings): ``pin-fdi`` (format version, package
 version, git revision, run name, status, seed, step count, joints, epoch),
