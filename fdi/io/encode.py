@@ -205,7 +205,7 @@ class ChannelData:
 def encode_payloads(channel: ChannelData) -> np.ndarray:
     """Encode every message of a channel: ``(n,)`` array, row ``i`` is message ``i``'s bytes.
 
-    ``bytes(out[i])`` or ``out.view(np.uint8).reshape(n, -1)[i]`` gives one payload.
+    ``out[i].tobytes()`` or ``out.view(np.uint8).reshape(n, -1)[i]`` gives one payload.
     """
     dtype = payload_dtype(channel.message, channel.widths)
     out = np.empty(channel.n, dtype)
