@@ -8,7 +8,7 @@ step once) of ``--steps`` control steps with 2 and 6 joints it reports:
 median and best of the repeats), file size and bytes per step; the same
 messages through ``mcap.writer.Writer.add_message`` one by one; read-back speed
 (:func:`fdi.io.load_run` and :meth:`fdi.io.McapLog.read`, in run-steps per second
-and float64 values per second; the mcap library's ``iter_messages`` for
+messages and float64 values per second; the mcap library's ``iter_messages`` for
 comparison); and, for 2 joints, the write cost and size per zstd level, and the
 write cost for incompressible (random) data.
 """
@@ -193,6 +193,9 @@ def bench_read(path: Path, n: int, repeat: int) -> dict:
     return {
         "load_run_steps_per_s": round(n / statistics.median(load)),
         "read_all_channels_steps_per_s": round(n / statistics.median(read_all)),
+        "read_all_channels_messages_per_s": round(
+            n * sum(c.fixed for c in log.channels.values()) / statistics.median(read_all)
+        ),
         "read_all_channels_values_per_s": round(values / statistics.median(read_all)),
         "read_one_channel_steps_per_s": round(n / statistics.median(read_one)),
         "mcap_iter_messages_steps_per_s": round(n / mcap_iter[0]),
