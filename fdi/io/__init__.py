@@ -9,6 +9,7 @@ further channels: :class:`MessageSpec` (protobuf schema), :class:`ChannelData`
 from __future__ import annotations
 
 from fdi.io.encode import EPOCH_ISO, EPOCH_NS, ChannelData, StepLayout, encode_payloads, log_times
+from fdi.io.inspect import inspect_log
 from fdi.io.reader import ChannelArrays, ChannelInfo, McapLog
 from fdi.io.runlog import (
     CHANNELS,
@@ -42,6 +43,7 @@ __all__ = [
     "StepLayout",
     "encode_payloads",
     "git_revision",
+    "inspect_log",
     "load_run",
     "log_times",
     "spec_from_schema",
