@@ -1,0 +1,1 @@
+"""The closed-loop simulator: planning, the batched 1 kHz loop, and run records."""

@@ -1,0 +1,103 @@
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import fdi
+from fdi.control import ControllerKind
+from fdi.errors import LimitViolation
+from fdi.robot import Robot
+from fdi.scenario import Scenario
+
+
+def _short(name="paper-feasible", duration=0.6, **changes):
+    return Scenario.load(name).replace(duration=duration, **changes)
+
+
+@pytest.fixture(scope="module")
+def feasible_run():
+    return fdi.simulate(_short())
+
+
+def test_plant_integration_is_semi_implicit_euler_on_aba(feasible_run):
+    run = feasible_run
+    robot = Robot.load("arm2dof")
+    dt = 1e-3
+    for k in (0, 100, 260, 599 - 1):
+        a = pin.aba(robot.model, robot.data, run.q[k], run.v[k], run.tau_applied[k])
+        np.testing.assert_allclose(run.v[k + 1], run.v[k] + a * dt, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(run.q[k + 1], run.q[k] + run.v[k + 1] * dt, rtol=0, atol=1e-12)
+
+
+def test_disturbances_enter_at_their_points(feasible_run):
+    run = feasible_run
+    t = run.t
+    in_act = (t >= 0.25 - 1e-9) & (t < 0.30 - 1e-9)
+    unsat = np.all(np.abs(run.tau_applied) < Robot.load("arm2dof").effort_max, axis=1)
+    diff = run.tau_applied - run.tau_cmd
+    np.testing.assert_allclose(diff[in_act & unsat], -10.0, atol=1e-9)
+    np.testing.assert_allclose(diff[~in_act & unsat], 0.0, atol=1e-9)
+    # Sensor step of -0.01 rad on both joints, noise 2e-5 rad, encoder step 4.8e-5 rad.
+    in_sens = (t >= 0.35 - 1e-9) & (t < 0.40 - 1e-9)
+    dev = run.q_meas - run.q
+    assert np.all(np.abs(dev[in_sens] + 0.01) < 2e-4)
+    assert np.all(np.abs(dev[~in_sens]) < 2e-4)
+    # Reference step of +10 mm on x: the joint reference moves, the nominal path does not.
+    in_ref = (t >= 0.15 - 1e-9) & (t < 0.20 - 1e-9)
+    ref = Robot.load("arm2dof").end_effector_position(run.q_ref)
+    np.testing.assert_allclose(ref[in_ref] - run.ee_ref[in_ref], [[0.01, 0, 0]], atol=1e-9)
+    np.testing.assert_allclose(ref[~in_ref] - run.ee_ref[~in_ref], 0.0, atol=1e-9)
+
+
+def test_tracking_and_events(feasible_run):
+    run = feasible_run
+    assert run.status == "ok" and run.n_steps == 600 and run.nv == 2
+    assert run.metrics["rmse_m"] < 0.01
+    kinds = [(e.kind, round(e.time, 3)) for e in run.events]
+    assert kinds == [
+        ("disturbance_onset", 0.15),
+        ("disturbance_end", 0.2),
+        ("disturbance_onset", 0.25),
+        ("disturbance_end", 0.3),
+        ("disturbance_onset", 0.35),
+        ("disturbance_end", 0.4),
+    ]
+    assert run.metadata["limits_relaxed"] is False and run.metadata["limit_violations"] == []
+    assert run.metadata["scenario"]["name"] == "paper-feasible"
+
+
+def test_seeded_determinism_independent_of_batch(feasible_run):
+    other = _short(seed=7, name="other")
+    again, _ = fdi.simulate([_short(), other])
+    for name in fdi.sim.run.SERIES:
+        np.testing.assert_array_equal(getattr(again, name), getattr(feasible_run, name))
+    assert not np.array_equal(_.q_meas, feasible_run.q_meas)
+
+
+def test_computed_torque_tracks_the_nominal_plant_exactly():
+    s = _short(duration=0.5, disturbances=(), sensors=fdi.scenario.SensorSpec())
+    s = s.replace(controller=s.controller.__class__(kind=ControllerKind.COMPUTED_TORQUE))
+    run = fdi.simulate(s)
+    assert np.max(np.abs(run.error)) < 1e-6
+
+
+def test_paper_runs_with_limits_relaxed_and_records_them():
+    run = fdi.simulate(_short("paper", duration=0.5))
+    assert run.metadata["limits_relaxed"] is True
+    found = {(v["joint"], v["kind"]) for v in run.metadata["limit_violations"]}
+    assert (2, "position") in found
+    assert any(e.kind == "limit_violation" and e.joint == 2 for e in run.events)
+
+
+def test_paper_with_limits_enforced_fails_before_running():
+    with pytest.raises(LimitViolation, match=r"joint 2 'elbow' leaves its position limit"):
+        fdi.simulate(_short("paper", duration=0.5, relax_limits=False))
+
+
+def test_logged_run_reads_back_identical(tmp_path):
+    run = fdi.simulate(_short(duration=0.3), log_dir=tmp_path)
+    assert run.path == tmp_path / "paper-feasible.mcap" and run.path.exists()
+    back = fdi.load_run(run.path)
+    for name in fdi.sim.run.SERIES:
+        np.testing.assert_array_equal(getattr(back, name), getattr(run, name))
+    np.testing.assert_array_equal(back.t, run.t)
+    assert back.events == run.events and back.metrics == run.metrics
