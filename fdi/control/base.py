@@ -1,0 +1,94 @@
+"""The controller interface shared by every joint-space controller.
+
+All arrays are batched: ``B`` scenarios by ``nv`` joints. A controller is
+configured at construction only; :meth:`Controller.reset` allocates its state
+for a batch size and :meth:`Controller.step` runs one control period.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["Controller", "NominalModel"]
+
+
+class NominalModel(Protocol):
+    """What a controller needs from the nominal robot (:class:`fdi.robot.Robot` provides it).
+
+    Each method takes one state ``(nv,)`` or a batch ``(B, nv)`` and returns the
+    matching leading shape.
+    """
+
+    @property
+    def nv(self) -> int:
+        """Number of joints."""
+        ...
+
+    @property
+    def effort_max(self) -> NDArray[np.float64]:
+        """Effort limit per joint, N·m, shape ``(nv,)``."""
+        ...
+
+    def gravity(self, q: ArrayLike) -> NDArray[np.float64]:
+        """Generalised gravity torque ``g(q)``, N·m."""
+        ...
+
+    def inverse_dynamics(self, q: ArrayLike, v: ArrayLike, a: ArrayLike) -> NDArray[np.float64]:
+        """``tau = M(q) a + C(q, v) v + g(q)``, N·m."""
+        ...
+
+    def mass_matrix(self, q: ArrayLike) -> NDArray[np.float64]:
+        """Joint-space inertia ``M(q)``, shape ``(nv, nv)`` or ``(B, nv, nv)``."""
+        ...
+
+
+class Controller(abc.ABC):
+    """A batched joint-space controller running at a fixed period.
+
+    Attributes:
+        nv: Number of joints.
+        dt: Control period, s.
+    """
+
+    nv: int
+    dt: float
+
+    @abc.abstractmethod
+    def reset(self, batch: int) -> None:
+        """Allocate and zero the controller state for ``batch`` scenarios."""
+
+    @abc.abstractmethod
+    def step(
+        self,
+        q_ref: NDArray[np.float64],
+        v_ref: NDArray[np.float64],
+        a_ref: NDArray[np.float64],
+        q_meas: NDArray[np.float64],
+        v_meas: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """Run one control period.
+
+        Args:
+            q_ref: Reference positions ``(B, nv)``, rad.
+            v_ref: Reference velocities ``(B, nv)``, rad/s.
+            a_ref: Reference accelerations ``(B, nv)``, rad/s².
+            q_meas: Measured positions ``(B, nv)``, rad.
+            v_meas: Measured velocities ``(B, nv)``, rad/s.
+
+        Returns:
+            Commanded joint torques ``(B, nv)``, N·m, within the effort limits.
+        """
+
+    @property
+    @abc.abstractmethod
+    def gains(self) -> NDArray[np.float64]:
+        """Gains in use at the last step, ``(B, nv, 3)`` holding ``Kp, Ki, Kd``."""
+
+    def _check_batch(self, batch: int) -> int:
+        if isinstance(batch, bool) or not isinstance(batch, int | np.integer) or batch < 1:
+            raise ValueError(f"batch must be a positive integer, got {batch!r}")
+        return int(batch)

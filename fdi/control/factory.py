@@ -1,0 +1,214 @@
+"""Controller choice and options, as filled from a scenario's ``[controller]`` table.
+
+Example::
+
+    [controller]
+    kind = "fuzzy_pid"          # "pid", "fuzzy_pid" or "computed_torque"
+    rules = "liu7x7"
+    gravity_compensation = true
+
+Base gains come from, in order of precedence: ``kp``/``ki``/``kd`` given
+explicitly, a ``gain_preset`` from ``control/gains/``, or pole placement
+(:func:`fdi.control.tuning.tune_pid`) with ``bandwidth`` or, when it is not
+set, the bandwidth rule. Computed torque uses the same ``ω`` per joint
+(``Kp = ω²``, ``Kd = 2ω``), so that its error dynamics are as fast as the PID's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from fdi.control.base import Controller, NominalModel
+from fdi.control.computed_torque import ComputedTorque
+from fdi.control.fuzzy_pid import FuzzyPID
+from fdi.control.gains import PIDGains, load_gain_preset
+from fdi.control.inference import InferenceMethod
+from fdi.control.pid import PID, AntiWindup, DerivativeMode, PIDOptions
+from fdi.control.rulebase import load_rule_base, rule_base_names
+from fdi.control.tuning import PolePlacement, tune_pid
+from fdi.errors import ConfigError
+
+__all__ = ["ControllerConfig", "ControllerKind", "make_controller"]
+
+
+class ControllerKind(enum.Enum):
+    """The controllers :func:`make_controller` builds."""
+
+    PID = "pid"
+    FUZZY_PID = "fuzzy_pid"
+    COMPUTED_TORQUE = "computed_torque"
+
+
+def _is_path(name: str) -> bool:
+    return name.endswith(".toml") or "/" in name or "\\" in name
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Controller options (the ``[controller]`` table of a scenario).
+
+    Attributes:
+        kind: ``pid``, ``fuzzy_pid`` or ``computed_torque``.
+        rules: Rule base of the fuzzy PID: a shipped name (``control/*.toml``)
+            or a path to a ``.toml`` file.
+        inference: ``surface`` (interpolated, for the loop) or ``exact``.
+        bandwidth: Pole magnitude ``ω``, rad/s, for all joints; ``None`` applies
+            the bandwidth rule per joint.
+        expected_error: Error of the bandwidth rule's effort check, rad.
+        effort_fraction: Fraction of the effort limit the rule's proportional
+            action may use at ``expected_error``.
+        gain_preset: Name or path of a gain preset (``control/gains/*.toml``).
+        kp: Base proportional gains per joint, N·m/rad (with ``ki`` and ``kd``).
+        ki: Base integral gains per joint, N·m/(rad·s).
+        kd: Base derivative gains per joint, N·m·s/rad.
+        gravity_compensation: Add ``g(q_meas)`` of the nominal model (PID kinds).
+        feedforward: Add ``M(q_ref) a_ref + C(q_ref, v_ref) v_ref`` (PID kinds).
+        derivative: ``error_rate`` (``Kd (v_ref - v_meas)``) or ``measurement``
+            (``-Kd v_meas``).
+        anti_windup: ``clamping`` (conditional integration) or ``none``.
+        e_range: Error at the rule base's universe edge, rad (default: the rule base's).
+        ec_range: Error rate at the universe edge, rad/s (default: the rule base's).
+    """
+
+    kind: ControllerKind = ControllerKind.FUZZY_PID
+    rules: str = "liu7x7"
+    inference: InferenceMethod = InferenceMethod.SURFACE
+    bandwidth: float | None = None
+    expected_error: float = 0.05
+    effort_fraction: float = 0.5
+    gain_preset: str | None = None
+    kp: tuple[float, ...] | None = None
+    ki: tuple[float, ...] | None = None
+    kd: tuple[float, ...] | None = None
+    gravity_compensation: bool = True
+    feedforward: bool = False
+    derivative: DerivativeMode = DerivativeMode.ERROR_RATE
+    anti_windup: AntiWindup = AntiWindup.CLAMPING
+    e_range: float | None = None
+    ec_range: float | None = None
+
+    def __post_init__(self) -> None:
+        if not _is_path(self.rules) and self.rules not in rule_base_names():
+            raise ConfigError(
+                f"unknown rule base {self.rules!r}; shipped rule bases: "
+                f"{', '.join(rule_base_names())}; or give a path to a .toml file",
+                key="rules",
+            )
+        positive = ("bandwidth", "expected_error", "e_range", "ec_range")
+        for name in positive:
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value > 0):
+                raise ConfigError(f"must be a finite number > 0, got {value}", key=name)
+        if not 0 < self.effort_fraction <= 1:
+            raise ConfigError(
+                f"must be in (0, 1], got {self.effort_fraction}", key="effort_fraction"
+            )
+        given = [g for g in ("kp", "ki", "kd") if getattr(self, g) is not None]
+        if given and len(given) != 3:
+            missing = sorted({"kp", "ki", "kd"} - set(given))
+            raise ConfigError(
+                f"give kp, ki and kd together; missing {', '.join(missing)}", key=missing[0]
+            )
+        for name in given:
+            values = getattr(self, name)
+            if not values or any(not (math.isfinite(x) and x >= 0) for x in values):
+                raise ConfigError(
+                    f"must be finite values >= 0, one per joint, got {list(values)}", key=name
+                )
+        if given and self.gain_preset is not None:
+            raise ConfigError("give either gain_preset or kp/ki/kd, not both", key="gain_preset")
+
+    @property
+    def options(self) -> PIDOptions:
+        """The PID law options of this configuration."""
+        return PIDOptions(
+            gravity_compensation=self.gravity_compensation,
+            feedforward=self.feedforward,
+            derivative=self.derivative,
+            anti_windup=self.anti_windup,
+        )
+
+    def base_gains(self, robot: NominalModel, *, dt: float) -> PIDGains:
+        """The PID base gains for ``robot`` (see the module docstring for the precedence)."""
+        nv = robot.nv
+        if self.kp is not None and self.ki is not None and self.kd is not None:
+            for name in ("kp", "ki", "kd"):
+                if len(getattr(self, name)) != nv:
+                    raise ConfigError(
+                        f"needs {nv} values (one per joint), got {len(getattr(self, name))}",
+                        key=name,
+                    )
+            return PIDGains.from_values(self.kp, self.ki, self.kd)
+        if self.gain_preset is not None:
+            return load_gain_preset(self.gain_preset, nv=nv)
+        return self._tuned(robot, dt=dt).gains
+
+    def _tuned(self, robot: NominalModel, *, dt: float) -> PolePlacement:
+        return tune_pid(
+            robot,
+            dt=dt,
+            omega=self.bandwidth,
+            expected_error=self.expected_error,
+            effort_fraction=self.effort_fraction,
+        )
+
+
+def make_controller(
+    kind: ControllerConfig | ControllerKind | str,
+    robot: NominalModel,
+    *,
+    dt: float,
+    **options: Any,
+) -> Controller:
+    """Build a controller for the nominal ``robot``.
+
+    Args:
+        kind: A full :class:`ControllerConfig`, or a kind (``"pid"``,
+            ``"fuzzy_pid"``, ``"computed_torque"``) completed by ``options``.
+        robot: The nominal model the controller uses.
+        dt: Control period, s.
+        **options: :class:`ControllerConfig` fields, overriding ``kind``'s.
+
+    Raises:
+        ConfigError: Unknown kind or option, invalid option values, an unknown
+            rule base or gain preset (listing the shipped ones), or gains of the
+            wrong length.
+    """
+    try:
+        if isinstance(kind, ControllerConfig):
+            config = dataclasses.replace(kind, **options) if options else kind
+        else:
+            try:
+                k = ControllerKind(kind)
+            except ValueError as e:
+                raise ConfigError(
+                    f"unknown controller kind {kind!r}; valid: "
+                    f"{', '.join(m.value for m in ControllerKind)}",
+                    key="kind",
+                ) from e
+            config = ControllerConfig(kind=k, **options)
+    except TypeError as e:
+        valid = ", ".join(f.name for f in dataclasses.fields(ControllerConfig))
+        raise ConfigError(f"{e}; valid options: {valid}") from e
+    if config.kind is ControllerKind.COMPUTED_TORQUE:
+        omega = config._tuned(robot, dt=dt).omega
+        return ComputedTorque(robot=robot, omega=omega, dt=dt)
+    gains = config.base_gains(robot, dt=dt)
+    if config.kind is ControllerKind.PID:
+        return PID(robot=robot, gains=gains, dt=dt, options=config.options)
+    rules = load_rule_base(Path(config.rules) if _is_path(config.rules) else config.rules)
+    return FuzzyPID(
+        robot=robot,
+        gains=gains,
+        dt=dt,
+        rule_base=rules,
+        method=config.inference,
+        options=config.options,
+        e_range=config.e_range,
+        ec_range=config.ec_range,
+    )

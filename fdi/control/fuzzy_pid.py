@@ -1,0 +1,139 @@
+"""Fuzzy self-tuning PID: the PID law with gains scheduled by a Mamdani rule base.
+
+Per joint and step (the seed's eqs. 17–19, corrected), from the error
+``e = q_ref - q_meas`` and its rate ``ec = v_ref - v_meas``:
+
+    E  = clip(k_e e, universe),   EC = clip(k_ec ec, universe),   k = edge / range
+    (dKp, dKi, dKd) = s ⊙ K0 ⊙ F(E, EC)          F: Mamdani inference, s: output scales
+    K  = clip(K0 + dK, K_min, K_max),   K_min = min ⊙ K0,   K_max = max ⊙ K0
+
+for each of ``K = Kp, Ki, Kd``, then the PID law of :class:`fdi.control.pid.PID`
+(same anti-windup, saturation and compensation options) with these gains.
+
+The error rate is ``v_ref - v_meas``: the planner's analytic reference
+velocity minus the measured velocity. It needs no numerical differentiation
+(a finite difference of ``e`` at 1 kHz would amplify position noise and
+quantisation by 1000 per radian) and is the same signal the derivative term
+uses.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fdi.control.base import NominalModel
+from fdi.control.gains import PIDGains
+from fdi.control.inference import InferenceMethod, MamdaniInference
+from fdi.control.pid import PID, PIDOptions
+from fdi.control.rulebase import RuleBase
+from fdi.control.surface import DEFAULT_CELLS_PER_SPACING
+
+__all__ = ["FuzzyPID"]
+
+
+def _per_joint(value: ArrayLike | None, default: float, nv: int, name: str) -> NDArray[np.float64]:
+    a = np.array(default if value is None else value, dtype=float, copy=True).reshape(-1)
+    if a.size == 1:
+        a = np.full(nv, a[0])
+    if a.shape != (nv,) or np.any(~(a > 0)) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be one value > 0 or {nv} values > 0, got {a.tolist()}")
+    return a
+
+
+class FuzzyPID(PID):
+    """PID whose gains a fuzzy rule base adapts at every step.
+
+    Args:
+        robot: The nominal model.
+        gains: Base gains ``K0`` per joint.
+        dt: Control period, s.
+        rule_base: The rule base (see :func:`fdi.control.rulebase.load_rule_base`).
+        method: ``surface`` (the default, for the loop) or ``exact``.
+        options: PID law options.
+        effort_max: Output limit per joint, N·m; defaults to ``robot.effort_max``.
+        e_range: Error at the universe edge, rad (one value or one per joint);
+            defaults to the rule base's ``e.range``.
+        ec_range: Error rate at the universe edge, rad/s; defaults to ``ec.range``.
+        cells_per_spacing: Surface grid resolution (``surface`` only).
+    """
+
+    def __init__(
+        self,
+        *,
+        robot: NominalModel,
+        gains: PIDGains,
+        dt: float,
+        rule_base: RuleBase,
+        method: InferenceMethod = InferenceMethod.SURFACE,
+        options: PIDOptions | None = None,
+        effort_max: ArrayLike | None = None,
+        e_range: ArrayLike | None = None,
+        ec_range: ArrayLike | None = None,
+        cells_per_spacing: int = DEFAULT_CELLS_PER_SPACING,
+    ) -> None:
+        self.rule_base = rule_base
+        self.inference = MamdaniInference(
+            rule_base, method=method, cells_per_spacing=cells_per_spacing
+        )
+        nv = int(robot.nv)
+        self.e_range = _per_joint(e_range, rule_base.e.range, nv, "e_range")
+        self.ec_range = _per_joint(ec_range, rule_base.ec.range, nv, "ec_range")
+        rules = rule_base.gain_rules()
+        self._out_scale = np.array([r.scale for r in rules])
+        self._rel_min = np.array([r.min for r in rules])
+        self._rel_max = np.array([r.max for r in rules])
+        super().__init__(robot=robot, gains=gains, dt=dt, options=options, effort_max=effort_max)
+
+    @property
+    def gain_bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Lower and upper gain bounds, each ``(nv, 3)`` (columns ``Kp, Ki, Kd``)."""
+        k0 = self.base_gains.as_array()
+        return k0 * self._rel_min, k0 * self._rel_max
+
+    def reset(self, batch: int) -> None:
+        """Zero the integral terms and size the state for ``batch`` scenarios."""
+        super().reset(batch)
+        shape = (3, self.batch * self.nv)
+        k0 = self._g0.reshape(shape)
+        rel = np.empty(shape)
+        rel[:] = self._out_scale[:, None]
+        self._dk = rel * k0  # dK per unit of output: s K0
+        rel[:] = self._rel_min[:, None]
+        self._k_lo = rel * k0
+        rel[:] = self._rel_max[:, None]
+        self._k_hi = rel * k0
+        self._gains_now = self._g0.copy()
+        # Scaled inputs E = k e, EC = k ec, folded with the surface's grid scaling.
+        k_in = np.stack(
+            [
+                self.rule_base.e.universe[1] / self.e_range,
+                self.rule_base.ec.universe[1] / self.ec_range,
+            ]
+        )
+        self._k_in = np.ascontiguousarray(np.broadcast_to(k_in[:, None, :], self._eec.shape))
+        surface = self.inference._surface
+        if surface is not None:
+            self._g_scale = self._k_in * surface.grid_scale[:, None, None]
+            self._g_offset = surface.grid_offset[:, None, None].copy()
+
+    def _schedule(
+        self, eec: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        surface = self.inference._surface
+        if surface is not None:
+            # Grid coordinates of (E, EC), then the surface lookup: (3, B nv).
+            g = eec * self._g_scale
+            g += self._g_offset
+            d = surface.lookup(g.reshape(2, -1))
+        else:
+            z = eec * self._k_in
+            d = np.moveaxis(self.inference.exact(z[0], z[1]), -1, 0).reshape(3, -1)
+        # K = clip(K0 + s K0 out, K_min, K_max)
+        k = d * self._dk
+        k += self._g0.reshape(k.shape)
+        np.maximum(k, self._k_lo, out=k)
+        np.minimum(k, self._k_hi, out=k)
+        k = k.reshape(self._g0.shape)
+        self._gains_now = k
+        return k[0], k[1] * self.dt, k[2]

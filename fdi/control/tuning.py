@@ -1,0 +1,179 @@
+"""Base PID gains by pole placement on the decoupled, linearised joint dynamics.
+
+With gravity compensated and the coupling neglected, joint ``j`` is the double
+integrator ``m_j q̈ = u`` with ``m_j = max_q M_jj(q)``, the largest diagonal
+inertia over the workspace (a grid or a seeded sample of configurations within
+the joint limits). The PID ``u = Kp e + Ki ∫e + Kd ė`` closes the loop with the
+characteristic polynomial ``m s³ + Kd s² + Kp s + Ki``; a triple pole at
+``-ω`` gives
+
+    Kp = 3 m ω²,   Ki = m ω³,   Kd = 3 m ω.
+
+Tuning on the largest inertia is conservative: at a configuration with
+inertia ``m' < m`` the polynomial ``s³ + 3rω s² + 3rω² s + rω³`` with
+``r = m/m' > 1`` still satisfies Routh–Hurwitz (``9 r² > r``), and is only
+faster.
+
+The bandwidth of each joint is the smallest of two limits:
+
+- sampling: ``ω dt <= omega_dt`` (default 0.05: the closed-loop time constant
+  ``1/ω`` spans at least 20 control periods, 50 rad/s at 1 kHz), so the
+  discrete loop behaves like the continuous design;
+- effort: the proportional action for the expected error must stay within a
+  fraction of the effort limit, ``Kp e_exp = 3 m ω² e_exp <= f τ_max``, i.e.
+  ``ω <= sqrt(f τ_max / (3 m e_exp))`` (defaults ``e_exp = 0.05`` rad,
+  ``f = 0.5``), leaving the rest of the effort for gravity and the dynamics.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fdi.control.base import NominalModel
+from fdi.control.gains import PIDGains
+
+__all__ = [
+    "PolePlacement",
+    "bandwidth",
+    "joint_inertia",
+    "pole_placement_gains",
+    "tune_pid",
+    "workspace_samples",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class PolePlacement:
+    """Result of :func:`tune_pid`.
+
+    Attributes:
+        inertia: ``m_j = max_q M_jj(q)`` per joint, kg·m² (or kg for a prismatic joint).
+        omega: Pole magnitude per joint, rad/s.
+        omega_sampling: The sampling limit ``omega_dt / dt``, rad/s.
+        omega_effort: The effort limit per joint, rad/s.
+        gains: ``Kp = 3 m ω²``, ``Ki = m ω³``, ``Kd = 3 m ω``.
+    """
+
+    inertia: NDArray[np.float64]
+    omega: NDArray[np.float64]
+    omega_sampling: float
+    omega_effort: NDArray[np.float64]
+    gains: PIDGains
+
+
+def workspace_samples(
+    q_min: ArrayLike, q_max: ArrayLike, *, per_joint: int = 25, max_samples: int = 4096
+) -> NDArray[np.float64]:
+    """Configurations covering the joint ranges (infinite limits taken as ±π).
+
+    A full grid of ``per_joint`` values per joint when it has at most
+    ``max_samples`` points, else ``max_samples`` uniform draws from a generator
+    seeded with 0 (plus the grid's centre), shape ``(n, nv)``.
+    """
+    lo = np.where(np.isfinite(q_min), q_min, -math.pi).astype(float)
+    hi = np.where(np.isfinite(q_max), q_max, math.pi).astype(float)
+    nv = lo.size
+    if per_joint**nv <= max_samples:
+        axes = [np.linspace(a, b, per_joint) for a, b in zip(lo, hi, strict=True)]
+        return np.array(list(itertools.product(*axes)), dtype=float).reshape(-1, nv)
+    rng = np.random.default_rng(0)
+    draws = rng.uniform(lo, hi, size=(max_samples - 1, nv))
+    return np.vstack([(lo + hi) / 2, draws])
+
+
+def joint_inertia(robot: NominalModel, q_samples: ArrayLike | None = None) -> NDArray[np.float64]:
+    """Largest diagonal inertia ``max_q M_jj(q)`` per joint over the samples.
+
+    Args:
+        robot: The nominal model (with ``q_min``, ``q_max`` if no samples are given).
+        q_samples: Configurations ``(n, nv)``; defaults to :func:`workspace_samples`.
+    """
+    if q_samples is None:
+        q_samples = workspace_samples(robot.q_min, robot.q_max)  # type: ignore[attr-defined]
+    qs = np.asarray(q_samples, dtype=float).reshape(-1, robot.nv)
+    m = np.asarray(robot.mass_matrix(qs)).reshape(-1, robot.nv, robot.nv)
+    return np.diagonal(m, axis1=1, axis2=2).max(axis=0).copy()
+
+
+def bandwidth(
+    inertia: ArrayLike,
+    effort_max: ArrayLike,
+    *,
+    dt: float,
+    expected_error: float = 0.05,
+    effort_fraction: float = 0.5,
+    omega_dt: float = 0.05,
+) -> tuple[NDArray[np.float64], float, NDArray[np.float64]]:
+    """Pole magnitude per joint: ``min(omega_dt / dt, sqrt(f τ_max / (3 m e_exp)))``.
+
+    Returns:
+        ``(omega, omega_sampling, omega_effort)`` in rad/s.
+    """
+    m = np.asarray(inertia, dtype=float)
+    tau = np.asarray(effort_max, dtype=float)
+    if not (dt > 0 and expected_error > 0 and 0 < effort_fraction <= 1 and omega_dt > 0):
+        raise ValueError(
+            "need dt > 0, expected_error > 0, 0 < effort_fraction <= 1 and omega_dt > 0, got "
+            f"{dt}, {expected_error}, {effort_fraction}, {omega_dt}"
+        )
+    w_s = omega_dt / dt
+    w_e = np.sqrt(effort_fraction * tau / (3.0 * m * expected_error))
+    return np.minimum(w_s, w_e), float(w_s), w_e
+
+
+def pole_placement_gains(inertia: ArrayLike, omega: ArrayLike) -> PIDGains:
+    """Gains placing the three poles of ``m s³ + Kd s² + Kp s + Ki`` at ``-ω``.
+
+    ``Kp = 3 m ω²``, ``Ki = m ω³``, ``Kd = 3 m ω`` per joint.
+    """
+    m = np.asarray(inertia, dtype=float)
+    w = np.broadcast_to(np.asarray(omega, dtype=float), m.shape)
+    if np.any(~(m > 0)) or np.any(~(w > 0)):
+        raise ValueError(f"inertia and omega must be > 0, got {m.tolist()} and {w.tolist()}")
+    return PIDGains.from_values(kp=3 * m * w**2, ki=m * w**3, kd=3 * m * w)
+
+
+def tune_pid(
+    robot: NominalModel,
+    *,
+    dt: float,
+    omega: float | ArrayLike | None = None,
+    expected_error: float = 0.05,
+    effort_fraction: float = 0.5,
+    omega_dt: float = 0.05,
+    q_samples: ArrayLike | None = None,
+) -> PolePlacement:
+    """Base gains of a robot by pole placement (see the module docstring).
+
+    Args:
+        robot: The nominal model.
+        dt: Control period, s.
+        omega: Pole magnitude, rad/s (one value or one per joint); by default
+            the bandwidth rule of :func:`bandwidth`.
+        expected_error: Error the proportional action must handle, rad.
+        effort_fraction: Fraction of the effort limit it may use.
+        omega_dt: Largest ``ω dt``.
+        q_samples: Configurations for the inertia (default: the workspace grid).
+    """
+    m = joint_inertia(robot, q_samples)
+    w_rule, w_s, w_e = bandwidth(
+        m,
+        robot.effort_max,
+        dt=dt,
+        expected_error=expected_error,
+        effort_fraction=effort_fraction,
+        omega_dt=omega_dt,
+    )
+    w = w_rule if omega is None else np.broadcast_to(np.asarray(omega, dtype=float), m.shape)
+    return PolePlacement(
+        inertia=m,
+        omega=np.array(w, dtype=float),
+        omega_sampling=w_s,
+        omega_effort=w_e,
+        gains=pole_placement_gains(m, w),
+    )
