@@ -63,7 +63,10 @@ def test_round_trip_and_types():
             {"name": "a", "inner": {"gain": 1, "color": "green"}},
             "f.toml: inner.color: unknown value 'green'; valid: 'red', 'blue'",
         ),
-        ({"name": "a", "items": [{"gain": 1}, {"gain": -1}]}, "f.toml: items[1].gain: must be >= 0"),
+        (
+            {"name": "a", "items": [{"gain": 1}, {"gain": -1}]},
+            "f.toml: items[1].gain: must be >= 0",
+        ),
         ({"name": "a", "inner": 3}, "f.toml: inner: expected a table, got int 3"),
     ],
 )

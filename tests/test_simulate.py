@@ -44,7 +44,8 @@ def test_disturbances_enter_at_their_points(feasible_run):
     # Reference step of +10 mm on x: the joint reference moves, the nominal path does not.
     in_ref = (t >= 0.15 - 1e-9) & (t < 0.20 - 1e-9)
     ref = Robot.load("arm2dof").end_effector_position(run.q_ref)
-    np.testing.assert_allclose(ref[in_ref] - run.ee_ref[in_ref], [[0.01, 0, 0]], atol=1e-9)
+    d = ref[in_ref] - run.ee_ref[in_ref]
+    np.testing.assert_allclose(d, np.broadcast_to([0.01, 0, 0], d.shape), atol=1e-9)
     np.testing.assert_allclose(ref[~in_ref] - run.ee_ref[~in_ref], 0.0, atol=1e-9)
 
 
@@ -66,18 +67,23 @@ def test_tracking_and_events(feasible_run):
 
 
 def test_seeded_determinism_independent_of_batch(feasible_run):
-    other = _short(seed=7, name="other")
+    other = _short(seed=7).replace(name="other")
     again, _ = fdi.simulate([_short(), other])
     for name in fdi.sim.run.SERIES:
         np.testing.assert_array_equal(getattr(again, name), getattr(feasible_run, name))
     assert not np.array_equal(_.q_meas, feasible_run.q_meas)
 
 
-def test_computed_torque_tracks_the_nominal_plant_exactly():
-    s = _short(duration=0.5, disturbances=(), sensors=fdi.scenario.SensorSpec())
-    s = s.replace(controller=s.controller.__class__(kind=ControllerKind.COMPUTED_TORQUE))
-    run = fdi.simulate(s)
-    assert np.max(np.abs(run.error)) < 1e-6
+def test_computed_torque_tracks_the_nominal_plant_to_the_integration_error():
+    # With an exact model and no noise the only error left is the 1 ms step of
+    # semi-implicit Euler against the exact reference, which shrinks at least as fast as dt.
+    errors = []
+    for dt in (1e-3, 5e-4):
+        s = _short(duration=0.5, disturbances=(), sensors=fdi.scenario.SensorSpec(), dt=dt)
+        s = s.replace(controller=s.controller.__class__(kind=ControllerKind.COMPUTED_TORQUE))
+        errors.append(np.max(np.abs(fdi.simulate(s).error)))
+    assert errors[0] < 1e-5
+    assert errors[1] < 0.6 * errors[0]
 
 
 def test_paper_runs_with_limits_relaxed_and_records_them():
@@ -94,7 +100,7 @@ def test_paper_with_limits_enforced_fails_before_running():
 
 
 def test_logged_run_reads_back_identical(tmp_path):
-    run = fdi.simulate(_short(duration=0.3), log_dir=tmp_path)
+    run = fdi.simulate(_short(duration=0.4), log_dir=tmp_path)
     assert run.path == tmp_path / "paper-feasible.mcap" and run.path.exists()
     back = fdi.load_run(run.path)
     for name in fdi.sim.run.SERIES:

@@ -1,0 +1,110 @@
+"""Closed-loop throughput of the paper scenario (fuzzy PID), printed as JSON.
+
+Run-steps per second at batch 1 and at a large batch, with logging off and on,
+the logging cost per run-step on its own, and the cost of the bare Pinocchio
+calls one step needs (measured in the same process, so the ratios hold on a
+noisy machine). One process, one core: BLAS threads are pinned to 1.
+
+    python benchmarks/throughput.py [--batch 256] [--duration 8] [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
+import pinocchio as pin  # noqa: E402
+
+import fdi  # noqa: E402
+from fdi.robot import Robot  # noqa: E402
+
+
+def _scenarios(batch: int, duration: float) -> list[fdi.Scenario]:
+    base = fdi.Scenario.load("paper").replace(duration=duration)
+    return [base.replace(name=f"paper-{i:04d}", seed=base.seed + i) for i in range(batch)]
+
+
+def _best(fn, repeat: int) -> float:
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def _loop_rate(scenarios, repeat: int, log: bool) -> dict:
+    steps = sum(s.n_steps for s in scenarios)
+    with tempfile.TemporaryDirectory() as tmp:
+        seconds = _best(lambda: fdi.simulate(scenarios, log_dir=tmp if log else None), repeat)
+    return {"seconds": round(seconds, 4), "run_steps_per_s": round(steps / seconds)}
+
+
+def _pinocchio_per_step(robot: Robot, gravity: bool, n: int = 20000) -> float:
+    """µs per run-step of the Pinocchio calls alone: ABA for the plant (+ g for the controller)."""
+    rng = np.random.default_rng(0)
+    q = rng.uniform(-1, 1, (n, robot.nv))
+    v = rng.uniform(-1, 1, (n, robot.nv))
+    tau = rng.uniform(-10, 10, (n, robot.nv))
+    model, data = robot.model, robot.data
+    t0 = time.perf_counter()
+    for i in range(n):
+        pin.aba(model, data, q[i], v[i], tau[i])
+        if gravity:
+            pin.computeGeneralizedGravity(model, data, q[i])
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--batch", type=int, default=256)
+    p.add_argument("--duration", type=float, default=8.0, help="simulated seconds per run")
+    p.add_argument("--repeat", type=int, default=3, help="best of this many timings")
+    args = p.parse_args(argv)
+
+    one = _scenarios(1, args.duration)
+    many = _scenarios(args.batch, args.duration)
+    fdi.simulate(_scenarios(1, 0.05))  # warm caches (URDF, rule base, surface)
+
+    b1_off = _loop_rate(one, args.repeat, log=False)
+    b1_on = _loop_rate(one, args.repeat, log=True)
+    bn_off = _loop_rate(many, max(1, args.repeat - 1), log=False)
+    bn_on = _loop_rate(many, max(1, args.repeat - 1), log=True)
+
+    runs = fdi.simulate(many[: min(32, args.batch)])
+    steps = sum(r.n_steps for r in runs)
+    with tempfile.TemporaryDirectory() as tmp:
+        log_s = _best(lambda: [fdi.write_run(r, f"{tmp}/{r.name}.mcap") for r in runs], 3)
+
+    robot = Robot.load("arm2dof")
+    gravity = bool(one[0].controller.gravity_compensation)
+    result = {
+        "scenario": "paper",
+        "controller": one[0].controller.kind.value,
+        "duration_s": args.duration,
+        "steps_per_run": one[0].n_steps,
+        "batch_1": {"logging_off": b1_off, "logging_on": b1_on},
+        f"batch_{args.batch}": {"logging_off": bn_off, "logging_on": bn_on},
+        "logging_us_per_run_step": round(log_s / steps * 1e6, 3),
+        "pinocchio_us_per_run_step": round(_pinocchio_per_step(robot, gravity), 3),
+        "pinocchio_calls_per_run_step": "aba + computeGeneralizedGravity" if gravity else "aba",
+        "targets_run_steps_per_s": {"batch_1_logging_on": 20000, "batch_256_logging_on": 150000},
+        "python": sys.version.split()[0],
+        "numpy": np.__version__,
+        "pinocchio": pin.__version__,
+    }
+    json.dump(result, sys.stdout, indent=2)
+    sys.stdout.write("\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,363 @@
+"""Scenarios: one closed-loop experiment, loaded from TOML into frozen dataclasses.
+
+A scenario names the robot, the planned trajectory, the controller, the sensor
+model, the plant's integrator and true-model changes, and the disturbances to
+inject. Shipped scenarios live in ``datasets/`` and load by name::
+
+    scenario = Scenario.load("paper")
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from fdi._config import from_dict, read_toml, to_dict
+from fdi._data import data_dir, list_names
+from fdi.control import ControllerConfig
+from fdi.errors import ConfigError
+
+__all__ = [
+    "DisturbanceSpec",
+    "Injection",
+    "Integrator",
+    "PathKind",
+    "PlantSpec",
+    "Scenario",
+    "SensorSpec",
+    "TimingKind",
+    "TrajectorySpec",
+    "available_scenarios",
+]
+
+_AXES = ("x", "y", "z")
+
+
+class PathKind(enum.Enum):
+    """Shape of the Cartesian path."""
+
+    ELLIPSE = "ellipse"
+    CIRCLE = "circle"
+    LINE = "line"
+    POLYLINE = "polyline"
+
+
+class TimingKind(enum.Enum):
+    """How the path is traversed in time.
+
+    ``native`` runs an ellipse or circle at a constant angular rate ``omega``
+    (the seed's eq. 20); ``trapezoid`` and ``scurve`` run the arc length with a
+    velocity profile.
+    """
+
+    NATIVE = "native"
+    TRAPEZOID = "trapezoid"
+    SCURVE = "scurve"
+
+
+class Injection(enum.Enum):
+    """Where a disturbance enters the loop (the seed's three injection points)."""
+
+    REFERENCE = "reference"
+    ACTUATOR = "actuator"
+    SENSOR = "sensor"
+
+
+class Integrator(enum.Enum):
+    """Plant integrator.
+
+    ``semi_implicit_euler`` (the default) needs one forward-dynamics call per
+    step, ``v += a dt`` then ``q += v dt``; it is symplectic, so a 1 ms step keeps
+    the energy of the arm bounded. ``rk4`` costs four calls per step with the
+    torque held over the step.
+    """
+
+    SEMI_IMPLICIT_EULER = "semi_implicit_euler"
+    RK4 = "rk4"
+
+
+@dataclass(frozen=True)
+class TrajectorySpec:
+    """The planned end-effector path and its timing.
+
+    Attributes:
+        path: Shape of the path.
+        center: Centre of an ellipse or circle, world frame, m.
+        semi_axes: Ellipse semi-axes along ``axes[0]`` and ``axes[1]``, m.
+        radius: Circle radius, m.
+        axes: The two world axes spanning the path's plane; the seed's ``(x, y)``
+            plane is the arm's world ``("x", "z")``.
+        phase_deg: Start angle on an ellipse or circle, degrees.
+        points: Vertices of a line (two) or polyline (two or more), world, m.
+        timing: How the path is traversed in time.
+        omega: Angular rate for ``native`` timing, rad/s (the seed: π/4).
+        v_max: Path speed limit for a profile, m/s.
+        a_max: Path acceleration limit for a profile, m/s².
+        j_max: Path jerk limit for the S-curve, m/s³.
+        elbow: Elbow branch of the planar inverse kinematics, ``"up"`` or ``"down"``.
+    """
+
+    path: PathKind = PathKind.ELLIPSE
+    center: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    semi_axes: tuple[float, float] | None = None
+    radius: float | None = None
+    axes: tuple[str, str] = ("x", "z")
+    phase_deg: float = 0.0
+    points: tuple[tuple[float, float, float], ...] = ()
+    timing: TimingKind = TimingKind.NATIVE
+    omega: float | None = None
+    v_max: float | None = None
+    a_max: float | None = None
+    j_max: float | None = None
+    elbow: str = "up"
+
+    def __post_init__(self) -> None:
+        for i, ax in enumerate(self.axes):
+            if ax not in _AXES:
+                raise ConfigError(f"unknown axis {ax!r}; valid: x, y, z", key=f"axes[{i}]")
+        if self.axes[0] == self.axes[1]:
+            raise ConfigError(f"the two axes must differ, got {self.axes}", key="axes")
+        if self.elbow not in ("up", "down"):
+            raise ConfigError(f"unknown branch {self.elbow!r}; valid: up, down", key="elbow")
+        if self.path is PathKind.ELLIPSE and self.semi_axes is None:
+            raise ConfigError("an ellipse needs semi_axes = [a, b] in m", key="semi_axes")
+        if self.path is PathKind.CIRCLE and self.radius is None:
+            raise ConfigError("a circle needs radius in m", key="radius")
+        if self.path is PathKind.LINE and len(self.points) != 2:
+            raise ConfigError("a line needs exactly two points", key="points")
+        if self.path is PathKind.POLYLINE and len(self.points) < 2:
+            raise ConfigError("a polyline needs at least two points", key="points")
+        _positive(self, ("semi_axes", "radius", "omega", "v_max", "a_max", "j_max"))
+        if self.timing is TimingKind.NATIVE:
+            if self.path not in (PathKind.ELLIPSE, PathKind.CIRCLE):
+                raise ConfigError(
+                    f"native timing needs an ellipse or circle, got {self.path.value!r}; "
+                    "use timing = 'trapezoid' or 'scurve'",
+                    key="timing",
+                )
+            if self.omega is None:
+                raise ConfigError("native timing needs omega in rad/s", key="omega")
+        else:
+            for name in ("v_max", "a_max") + (
+                ("j_max",) if self.timing is TimingKind.SCURVE else ()
+            ):
+                if getattr(self, name) is None:
+                    raise ConfigError(f"{self.timing.value} timing needs {name}", key=name)
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """Joint sensor model: encoder quantisation plus seeded Gaussian noise.
+
+    Attributes:
+        position_noise_std: Standard deviation of position noise, rad.
+        velocity_noise_std: Standard deviation of velocity noise, rad/s.
+        encoder_counts_per_rev: Encoder resolution; the position is rounded to
+            multiples of 2π / counts (0 disables quantisation).
+    """
+
+    position_noise_std: float = 0.0
+    velocity_noise_std: float = 0.0
+    encoder_counts_per_rev: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("position_noise_std", "velocity_noise_std", "encoder_counts_per_rev"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"must be >= 0, got {getattr(self, name)}", key=name)
+
+    @property
+    def resolution(self) -> float:
+        """Encoder step, rad (0 when not quantised)."""
+        if self.encoder_counts_per_rev == 0:
+            return 0.0
+        return 2.0 * math.pi / self.encoder_counts_per_rev
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """The simulated plant: the true model and its integrator.
+
+    Attributes:
+        payload_kg: Mass carried at the end-effector by the true model only, kg.
+            The controller's nominal model does not know it.
+        integrator: Numerical integrator of the forward dynamics.
+    """
+
+    payload_kg: float = 0.0
+    integrator: Integrator = Integrator.SEMI_IMPLICIT_EULER
+
+    def __post_init__(self) -> None:
+        if self.payload_kg < 0:
+            raise ConfigError(f"must be >= 0 kg, got {self.payload_kg}", key="payload_kg")
+
+
+@dataclass(frozen=True)
+class DisturbanceSpec:
+    """A step disturbance at one of the seed's injection points.
+
+    Attributes:
+        point: Where it enters: the Cartesian reference, the controller output
+            (actuator) or the measured joint position (sensor).
+        t: Onset, s from the start of the run.
+        size: Signed step size: m along ``axis`` for ``reference``, N·m for
+            ``actuator``, rad for ``sensor``.
+        duration: How long it lasts, s; absent means until the end of the run.
+        joint: Joint index from 1 for ``actuator`` and ``sensor``; absent means
+            every joint.
+        axis: World axis of a ``reference`` step.
+    """
+
+    point: Injection
+    t: float
+    size: float
+    duration: float | None = None
+    joint: int | None = None
+    axis: str = "x"
+
+    def __post_init__(self) -> None:
+        if self.t < 0:
+            raise ConfigError(f"onset must be >= 0 s, got {self.t}", key="t")
+        if self.duration is not None and self.duration <= 0:
+            raise ConfigError(f"must be > 0 s, got {self.duration}", key="duration")
+        if self.axis not in _AXES:
+            raise ConfigError(f"unknown axis {self.axis!r}; valid: x, y, z", key="axis")
+        if self.joint is not None and self.point is Injection.REFERENCE:
+            raise ConfigError("a reference disturbance takes an axis, not a joint", key="joint")
+
+    @property
+    def end(self) -> float:
+        """End time, s (infinity when permanent)."""
+        return math.inf if self.duration is None else self.t + self.duration
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One closed-loop experiment.
+
+    Attributes:
+        name: Short name, used for log file names.
+        robot: Shipped robot name or URDF path.
+        duration: Length of the run, s.
+        dt: Control and integration period, s.
+        seed: Seed of every random draw of the run.
+        trajectory: The planned path and timing.
+        controller: The controller and its options.
+        sensors: The sensor model.
+        plant: The true model's changes and the integrator.
+        disturbances: Disturbances to inject.
+        relax_limits: Run even when the reference leaves the joint position or
+            velocity limits (the violations are recorded in the run's metadata
+            and events); otherwise such a reference is an error.
+        description: Free text.
+    """
+
+    name: str
+    robot: str
+    duration: float
+    trajectory: TrajectorySpec
+    dt: float = 1e-3
+    seed: int = 0
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    sensors: SensorSpec = field(default_factory=SensorSpec)
+    plant: PlantSpec = field(default_factory=PlantSpec)
+    disturbances: tuple[DisturbanceSpec, ...] = ()
+    relax_limits: bool = False
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if self.duration <= 0:
+            raise ConfigError(f"must be > 0 s, got {self.duration}", key="duration")
+        if not 0 < self.dt <= 0.1:
+            raise ConfigError(f"must be in (0, 0.1] s, got {self.dt}", key="dt")
+        n = self.duration / self.dt
+        if abs(n - round(n)) > 1e-6:
+            raise ConfigError(
+                f"duration {self.duration} s is not a whole number of steps of dt = {self.dt} s",
+                key="duration",
+            )
+        for i, d in enumerate(self.disturbances):
+            if d.t >= self.duration:
+                raise ConfigError(
+                    f"onset {d.t} s is outside the run [0, {self.duration}) s",
+                    key=f"disturbances[{i}].t",
+                )
+
+    @property
+    def n_steps(self) -> int:
+        """Number of control steps, ``duration / dt``."""
+        return int(round(self.duration / self.dt))
+
+    @classmethod
+    def load(cls, name_or_path: str | Path) -> Scenario:
+        """Load a shipped scenario by name, or a scenario file by path.
+
+        Args:
+            name_or_path: A name from :func:`available_scenarios` or a path to a
+                ``.toml`` file.
+
+        Raises:
+            ConfigError: Unknown name (listing the shipped ones), unreadable
+                TOML, or an unknown, missing or mistyped key (naming its path).
+        """
+        path = Path(name_or_path)
+        if path.suffix != ".toml" and not path.exists():
+            candidate = data_dir("datasets") / f"{name_or_path}.toml"
+            if not candidate.is_file():
+                raise ConfigError(
+                    f"unknown scenario {str(name_or_path)!r}; shipped scenarios: "
+                    f"{', '.join(available_scenarios())}; or give a path to a .toml file"
+                )
+            path = candidate
+        return cls.from_dict(read_toml(path), source=str(path))
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], *, source: str = "<dict>") -> Scenario:
+        """Build a scenario from a parsed table (see :meth:`load` for errors).
+
+        The TOML array of tables ``[[disturbance]]`` maps to ``disturbances``.
+        """
+        data = dict(data)
+        if "disturbance" in data:
+            if "disturbances" in data:
+                raise ConfigError(
+                    "give either [[disturbance]] tables or disturbances, not both",
+                    key="disturbance",
+                    source=source,
+                )
+            data["disturbances"] = data.pop("disturbance")
+        return from_dict(cls, data, source=source)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The scenario as plain JSON/TOML-compatible values (round-trips :meth:`from_dict`)."""
+        out: dict[str, Any] = to_dict(self)
+        return _drop_none(out)
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with some fields changed (``dataclasses.replace``)."""
+        return dataclasses.replace(self, **changes)
+
+
+def available_scenarios() -> list[str]:
+    """Names of the scenarios shipped in ``datasets/``."""
+    return list_names("datasets", ".toml")
+
+
+def _positive(obj: object, names: tuple[str, ...]) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        values = value if isinstance(value, tuple) else (value,)
+        for v in values:
+            if v is not None and not v > 0:
+                raise ConfigError(f"must be > 0, got {value}", key=name)
+
+
+def _drop_none(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _drop_none(v) for k, v in value.items() if v is not None}
+    if isinstance(value, list):
+        return [_drop_none(v) for v in value]
+    return value

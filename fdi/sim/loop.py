@@ -1,0 +1,187 @@
+"""The batched closed loop: sensors, controller, actuator, plant, at a fixed period.
+
+For every step ``k`` with ``t = k dt`` and every scenario of the batch::
+
+    y_q = Q(q + n_q) + d_sensor          measured position (encoder quantiser Q)
+    y_v = v + n_v                        measured velocity
+    tau_cmd = controller(ref_k, y_q, y_v)
+    tau = clip(tau_cmd + d_actuator, -tau_max, tau_max)
+    a = ABA(q, v, tau)                   true model (may carry a payload)
+    v += a dt ; q += v dt                semi-implicit Euler
+
+The loop is vectorised over the batch; the only per-scenario Python loop is the
+Pinocchio forward-dynamics call. Series are written into preallocated arrays
+``(steps, batch, ...)`` and handed out per scenario at the end.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from fdi.control import make_controller
+from fdi.robot import Robot
+from fdi.scenario import Injection, Integrator, Scenario
+from fdi.sim.disturbances import StepSchedule
+
+__all__ = ["BatchResult", "DIVERGENCE_BOUND", "run_batch"]
+
+#: A state beyond these bounds (|q| rad or m, |v| rad/s or m/s) marks a run as diverged.
+DIVERGENCE_BOUND = (1.0e4, 1.0e4)
+
+
+@dataclass
+class BatchResult:
+    """Raw series of a batch, time-major: ``(steps, batch, ...)``.
+
+    Attributes:
+        series: Array name (see :data:`fdi.sim.run.SERIES`) -> array.
+        diverged_at: Per row, the step at which the state left the bounds, or -1.
+    """
+
+    series: dict[str, np.ndarray]
+    diverged_at: np.ndarray
+
+
+def run_batch(
+    scenarios: Sequence[Scenario],
+    nominal: Robot,
+    plants: Sequence[Robot],
+    q_ref: np.ndarray,
+    v_ref: np.ndarray,
+    a_ref: np.ndarray,
+) -> BatchResult:
+    """Simulate scenarios that share a robot, controller and time grid, in lockstep.
+
+    Args:
+        scenarios: The batch; all share ``robot``, ``dt``, ``n_steps``,
+            ``controller`` and ``plant.integrator``.
+        nominal: The controller's model.
+        plants: Per row, the true model (payload included).
+        q_ref: Reference positions ``(steps, batch, nv)``, rad.
+        v_ref: Reference velocities ``(steps, batch, nv)``, rad/s.
+        a_ref: Reference accelerations ``(steps, batch, nv)``, rad/s².
+
+    Returns:
+        The series of every row (a diverged row's series stop being meaningful
+        from its divergence step on).
+    """
+    first = scenarios[0]
+    dt, n, nv, batch = first.dt, first.n_steps, nominal.nv, len(scenarios)
+    rk4 = first.plant.integrator is Integrator.RK4
+
+    controller = make_controller(first.controller, nominal, dt=dt)
+    controller.reset(batch)
+
+    # Pre-drawn sensor noise, one generator per scenario so that a scenario's
+    # draws do not depend on the batch it runs in.
+    noise_q = np.empty((n, batch, nv))
+    noise_v = np.empty((n, batch, nv))
+    for b, s in enumerate(scenarios):
+        rng = np.random.default_rng(np.random.SeedSequence(s.seed))
+        noise_q[:, b] = rng.standard_normal((n, nv)) * s.sensors.position_noise_std
+        noise_v[:, b] = rng.standard_normal((n, nv)) * s.sensors.velocity_noise_std
+    resolution = np.array([s.sensors.resolution for s in scenarios])[:, None]
+    quantised = bool(np.any(resolution > 0))
+    res_safe = np.where(resolution > 0, resolution, 1.0)
+
+    specs = [s.disturbances for s in scenarios]
+    act = StepSchedule.build(specs, Injection.ACTUATOR, nv, dt, n)
+    sens = StepSchedule.build(specs, Injection.SENSOR, nv, dt, n)
+
+    tau_max = nominal.effort_max
+    models = [(p.model, p.data) for p in plants]
+
+    out = {
+        name: np.empty((n, batch, nv))
+        for name in ("q", "v", "q_meas", "v_meas", "tau_cmd", "tau_applied")
+    }
+    out["gains"] = np.empty((n, batch, nv, 3))
+    oq, ov, oqm, ovm = out["q"], out["v"], out["q_meas"], out["v_meas"]
+    otc, ota, og = out["tau_cmd"], out["tau_applied"], out["gains"]
+
+    q = np.ascontiguousarray(q_ref[0], dtype=float).copy()
+    v = np.ascontiguousarray(v_ref[0], dtype=float).copy()
+    acc = np.zeros((batch, nv))
+    diverged_at = np.full(batch, -1, dtype=np.int64)
+    alive = list(range(batch))
+    q_bound, v_bound = DIVERGENCE_BOUND
+
+    for k in range(n):
+        # y_q = Q(q + n_q) + d_sensor ; y_v = v + n_v
+        y_q = q + noise_q[k]
+        if quantised:
+            y_q = np.where(resolution > 0, np.round(y_q / res_safe) * res_safe, y_q)
+        if sens is not None:
+            sens.advance(k)
+            y_q = y_q + sens.offset
+        y_v = v + noise_v[k]
+
+        tau_cmd = controller.step(q_ref[k], v_ref[k], a_ref[k], y_q, y_v)
+        # tau = clip(tau_cmd + d_actuator, -tau_max, tau_max)
+        if act is not None:
+            act.advance(k)
+            tau = np.clip(tau_cmd + act.offset, -tau_max, tau_max)
+        else:
+            tau = np.clip(tau_cmd, -tau_max, tau_max)
+
+        oq[k] = q
+        ov[k] = v
+        oqm[k] = y_q
+        ovm[k] = y_v
+        otc[k] = tau_cmd
+        ota[k] = tau
+        og[k] = controller.gains
+
+        if rk4:
+            q, v = _rk4(models, alive, q, v, tau, dt)
+        else:
+            for b in alive:
+                model, data = models[b]
+                acc[b] = pin.aba(model, data, q[b], v[b], tau[b])
+            # v_{k+1} = v_k + a dt ; q_{k+1} = q_k + v_{k+1} dt
+            v = v + acc * dt
+            q = q + v * dt
+
+        if not (np.all(np.abs(q) < q_bound) and np.all(np.abs(v) < v_bound)):
+            bad = ~(np.all(np.abs(q) < q_bound, axis=1) & np.all(np.abs(v) < v_bound, axis=1))
+            for row in np.flatnonzero(bad).tolist():
+                if diverged_at[row] < 0:
+                    diverged_at[row] = k + 1
+                    alive.remove(row)
+            # Park diverged rows at a finite state so the batch goes on.
+            q[bad] = 0.0
+            v[bad] = 0.0
+            acc[bad] = 0.0
+
+    return BatchResult(series=out, diverged_at=diverged_at)
+
+
+def _rk4(
+    models: list[tuple[pin.Model, pin.Data]],
+    alive: list[int],
+    q: np.ndarray,
+    v: np.ndarray,
+    tau: np.ndarray,
+    dt: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One classical Runge-Kutta step of ``(q, v)' = (v, ABA(q, v, tau))``, tau held."""
+
+    def accel(qq: np.ndarray, vv: np.ndarray) -> np.ndarray:
+        a = np.zeros_like(vv)
+        for b in alive:
+            model, data = models[b]
+            a[b] = pin.aba(model, data, qq[b], vv[b], tau[b])
+        return a
+
+    k1q, k1v = v, accel(q, v)
+    k2q, k2v = v + 0.5 * dt * k1v, accel(q + 0.5 * dt * k1q, v + 0.5 * dt * k1v)
+    k3q, k3v = v + 0.5 * dt * k2v, accel(q + 0.5 * dt * k2q, v + 0.5 * dt * k2v)
+    k4q, k4v = v + dt * k3v, accel(q + dt * k3q, v + dt * k3v)
+    # x_{k+1} = x_k + dt/6 (k1 + 2 k2 + 2 k3 + k4)
+    q_next = q + dt / 6.0 * (k1q + 2.0 * k2q + 2.0 * k3q + k4q)
+    v_next = v + dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+    return q_next, v_next
