@@ -172,7 +172,7 @@ def _make_run(
             "joint_names": list(nominal.joint_names),
             "dt": scenario.dt,
             "limits_relaxed": scenario.relax_limits,
-            "limit_violations": [to_dict(v) for v in plan.violations],
+            "limit_violations": [{**to_dict(v), "message": v.describe()} for v in plan.violations],
             "integrator": scenario.plant.integrator.value,
         },
         **arrays,

@@ -1,0 +1,123 @@
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from fdi.cli import main
+from fdi.scenario import Scenario
+
+FDI = [sys.executable, "-m", "fdi.cli"]
+
+
+def _short_scenario(tmp_path: Path, **changes) -> Path:
+    """A 0.6 s copy of paper-feasible written as TOML (the three disturbances included)."""
+    d = Scenario.load("paper-feasible").to_dict()
+    d.update(duration=0.6, name="short", **changes)
+    lines = []
+
+    def value(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return json.dumps(v)
+        if isinstance(v, list):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        return repr(v)
+
+    tables = {k: v for k, v in d.items() if isinstance(v, dict)}
+    arrays = d.pop("disturbances")
+    for k, v in d.items():
+        if not isinstance(v, dict):
+            lines.append(f"{k} = {value(v)}")
+    for name, table in tables.items():
+        lines.append(f"[{name}]")
+        lines += [f"{k} = {value(v)}" for k, v in table.items()]
+    for item in arrays:
+        lines.append("[[disturbance]]")
+        lines += [f"{k} = {value(v)}" for k, v in item.items()]
+    path = tmp_path / "short.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_run_writes_logs_figures_and_json(tmp_path, capsys):
+    spec = _short_scenario(tmp_path)
+    out = tmp_path / "out"
+    assert main(["run", str(spec), "--out", str(out), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert set(result["runs"]) == {"short-fuzzy_pid", "short-pid"}
+    for name, info in result["runs"].items():
+        assert info["status"] == "ok"
+        assert Path(info["file"]) == out / f"{name}.mcap" and Path(info["file"]).is_file()
+        assert info["metrics"]["n_steps"] == 600
+    assert sorted(Path(f).name for f in result["figures"]) == [
+        "controller_output.png",
+        "gains.png",
+        "paths.png",
+        "tracking_error.png",
+    ]
+    keys = [row["key"] for row in result["comparison"]]
+    assert "rmse_m" in keys and any("recovery" in k for k in keys)
+    rmse = next(r for r in result["comparison"] if r["key"] == "rmse_m")["values"]
+    assert rmse["short-fuzzy_pid"] == result["runs"]["short-fuzzy_pid"]["metrics"]["rmse_m"]
+
+    # The same content as text.
+    assert main(["run", str(spec), "--out", str(out), "--no-figures"]) == 0
+    text = capsys.readouterr().out
+    assert "short-fuzzy_pid" in text and "short-pid" in text and "log: " in text
+
+
+def test_inspect_lists_channels_counts_and_metadata(tmp_path, capsys):
+    spec = _short_scenario(tmp_path)
+    assert main(["run", str(spec), "--out", str(tmp_path), "--no-figures", "--no-compare"]) == 0
+    capsys.readouterr()
+    log = tmp_path / "short-fuzzy_pid.mcap"
+    assert main(["inspect", str(log), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    counts = {c["topic"]: c["count"] for c in info["channels"]}
+    for topic in ("/reference", "/joint_state/true", "/joint_state/measured", "/torque", "/gains"):
+        assert counts[topic] == 600
+    assert counts["/events"] == 6
+    assert info["start_time_ns"] > 0 and info["duration_s"] == pytest.approx(0.599)
+    assert main(["inspect", str(log)]) == 0
+    text = capsys.readouterr().out
+    assert "/torque" in text and "600 messages" in text
+
+
+def test_robots_and_scenarios(capsys):
+    assert main(["robots", "--json"]) == 0
+    robots = json.loads(capsys.readouterr().out)
+    assert {"arm2dof", "ur5", "panda"} <= set(robots)
+    assert main(["scenarios"]) == 0
+    assert "paper-feasible" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["run", "nosuch"], "fdi: error: unknown scenario 'nosuch'; shipped scenarios: paper"),
+        (["inspect", "missing.mcap"], "fdi: error: missing.mcap: no such run log"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(args, message):
+    proc = subprocess.run(FDI + args, capture_output=True, text=True, check=False)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(message)
+    assert "Traceback" not in proc.stderr
+
+
+def test_bad_scenario_key_names_it(tmp_path, capsys):
+    spec = _short_scenario(tmp_path)
+    spec.write_text(spec.read_text().replace("[sensors]", "[sensors]\nnoise = 1.0"))
+    assert main(["run", str(spec), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "sensors.noise: unknown key 'noise'" in err and "short.toml" in err
+
+
+@pytest.mark.parametrize("command", [[], ["run"], ["robots"], ["scenarios"], ["inspect"]])
+def test_help_everywhere(command):
+    proc = subprocess.run(FDI + command + ["--help"], capture_output=True, text=True, check=False)
+    assert proc.returncode == 0 and "usage: fdi" in proc.stdout
