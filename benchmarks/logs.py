@@ -1,6 +1,6 @@
 """Cost of writing and reading MCAP run logs; prints JSON, asserts nothing about time.
 
-Run: ``.venv/bin/python benchmarks/logging.py [--steps 8000] [--repeat 7]``.
+Run: ``.venv/bin/python benchmarks/logs.py [--steps 8000] [--repeat 7]``.
 
 For a synthetic run (smooth references, tracking with sensor noise, gains that
 step once) of ``--steps`` control steps with 2 and 6 joints it reports:
@@ -15,19 +15,11 @@ write cost for incompressible (random) data.
 
 from __future__ import annotations
 
-import os
-import sys
-
-# This file is named like the standard library's logging module: keep its folder off
-# the import path so that ``import logging`` anywhere below finds the real one.
-_here = os.path.dirname(os.path.abspath(__file__))
-sys.path[:] = [p for p in sys.path if os.path.abspath(p or os.curdir) != _here]
-
-import argparse  # noqa: E402
-import json  # noqa: E402
-import statistics  # noqa: E402
-import tempfile  # noqa: E402
-import time  # noqa: E402
+import argparse
+import json
+import statistics
+import tempfile
+import time
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
