@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
 
     one = _scenarios(1, args.duration)
     many = _scenarios(args.batch, args.duration)
-    fdi.simulate(_scenarios(1, 0.05))  # warm caches (URDF, rule base, surface)
+    fdi.simulate(_scenarios(1, 0.5))  # warm caches (URDF, rule base, surface)
 
     b1_off = _loop_rate(one, args.repeat, log=False)
     b1_on = _loop_rate(one, args.repeat, log=True)

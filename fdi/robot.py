@@ -41,6 +41,10 @@ class _ExampleArm:
 # Arms of example-robot-data that load as fixed-base revolute chains (verified by the tests).
 # Left out: kinova and bravo7 (continuous joints are not supported) and so100 (its jaw joint and
 # a link are both named "gripper", which pin.buildReducedModel cannot lock).
+# Forward dynamics in the world convention everywhere, so that one state and a
+# batch (Pinocchio's abaInParallel uses it) give bit-identical accelerations.
+_WORLD = pin.Convention.WORLD
+
 _EXAMPLE_ARMS = {
     "panda": _ExampleArm(
         "PandaLoader",
@@ -230,6 +234,7 @@ class Robot:
         self.payload_kg = float(payload_kg)
         self._lower = np.tril_indices(self.nv, -1)
         self._fill_lower = False  # set by _check_mass_matrix if crba leaves the lower triangle
+        self._pool: pin.ModelPool | None = None  # for the batched kernels, made on first use
         self._check_mass_matrix(source)
 
     @classmethod
@@ -337,7 +342,7 @@ class Robot:
         return pin.rnea(self.model, self.data, q, v, a)
 
     def _aba1(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        return pin.aba(self.model, self.data, q, v, tau)
+        return pin.aba(self.model, self.data, q, v, tau, _WORLD)
 
     def _coriolis1(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         return pin.computeCoriolisMatrix(self.model, self.data, q, v)
@@ -360,6 +365,29 @@ class Robot:
         res = np.empty((xs[0].shape[0], *out))
         for i in range(xs[0].shape[0]):
             res[i] = kernel(*(x[i] for x in xs))
+        return res
+
+    def _batch(self, parallel: Callable[..., None], *arrays: Any) -> np.ndarray | None:
+        """Run a Pinocchio ``*InParallel`` kernel on a ``(B, nv)`` batch in one call.
+
+        The kernels take column-major ``(nv, B)`` matrices, which is the transpose
+        view of a C-contiguous ``(B, nv)`` array, so nothing is copied. Returns
+        ``None`` when the inputs are not such float arrays (the caller falls back
+        to the row loop, which converts and explains).
+        """
+        b = arrays[0].shape[0] if getattr(arrays[0], "ndim", 0) == 2 else -1
+        for x in arrays:
+            if not (
+                isinstance(x, np.ndarray)
+                and x.dtype == np.float64
+                and x.shape == (b, self.nv)
+                and x.flags.c_contiguous
+            ):
+                return None
+        if self._pool is None:
+            self._pool = pin.ModelPool(self.model, 1)
+        res = np.empty((b, self.nv))
+        parallel(1, self._pool, *(x.T for x in arrays), res.T)
         return res
 
     def _shape_error(self, method: str, xs: list[np.ndarray]) -> ValueError:
@@ -397,15 +425,21 @@ class Robot:
                 return pin.rnea(self.model, self.data, q, v, a)
         except (AttributeError, TypeError, ValueError):
             pass
+        res = self._batch(pin.rneaInParallel, q, v, a)
+        if res is not None:
+            return res
         return self._call("inverse_dynamics", self._rnea1, (self.nv,), q, v, a)
 
     def forward_dynamics(self, q: Any, v: Any, tau: Any) -> np.ndarray:
         """Joint accelerations a = M(q)^-1 (tau - C(q, v) v - g(q)) (ABA): (nv,) or (B, nv)."""
         try:
             if q.ndim == 1:
-                return pin.aba(self.model, self.data, q, v, tau)
+                return pin.aba(self.model, self.data, q, v, tau, _WORLD)
         except (AttributeError, TypeError, ValueError):
             pass
+        res = self._batch(pin.abaInParallel, q, v, tau)
+        if res is not None:
+            return res
         return self._call("forward_dynamics", self._aba1, (self.nv,), q, v, tau)
 
     def mass_matrix(self, q: Any) -> np.ndarray:
@@ -436,4 +470,10 @@ class Robot:
                 return pin.computeGeneralizedGravity(self.model, self.data, q)
         except (AttributeError, TypeError, ValueError):
             pass
+        if getattr(q, "ndim", 0) == 2:
+            # g(q) = rnea(q, 0, 0)
+            zeros = np.zeros(q.shape)
+            res = self._batch(pin.rneaInParallel, q, zeros, zeros)
+            if res is not None:
+                return res
         return self._call("gravity", self._gravity1, (self.nv,), q)

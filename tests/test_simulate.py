@@ -52,6 +52,8 @@ def test_disturbances_enter_at_their_points(feasible_run):
 def test_tracking_and_events(feasible_run):
     run = feasible_run
     assert run.status == "ok" and run.n_steps == 600 and run.nv == 2
+    robot = Robot.load("arm2dof")
+    np.testing.assert_allclose(run.ee_pos, robot.end_effector_position(run.q), atol=1e-12)
     assert run.metrics["rmse_m"] < 0.01
     kinds = [(e.kind, round(e.time, 3)) for e in run.events]
     assert kinds == [

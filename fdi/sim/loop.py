@@ -9,9 +9,10 @@ For every step ``k`` with ``t = k dt`` and every scenario of the batch::
     a = ABA(q, v, tau)                   true model (may carry a payload)
     v += a dt ; q += v dt                semi-implicit Euler
 
-The loop is vectorised over the batch; the only per-scenario Python loop is the
-Pinocchio forward-dynamics call. Series are written into preallocated arrays
-``(steps, batch, ...)`` and handed out per scenario at the end.
+The loop is vectorised over the batch, Pinocchio included: rows that share a
+plant model go through one batched forward-dynamics call (``abaInParallel``).
+Series are written into preallocated arrays ``(steps, batch, ...)`` and handed
+out per scenario at the end.
 """
 
 from __future__ import annotations
@@ -20,7 +21,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
 from fdi.control import make_controller
 from fdi.robot import Robot
@@ -93,7 +93,12 @@ def run_batch(
     sens = StepSchedule.build(specs, Injection.SENSOR, nv, dt, n)
 
     tau_max = nominal.effort_max
-    models = [(p.model, p.data) for p in plants]
+    # Rows sharing a plant model integrate in one batched Pinocchio call.
+    plant_rows: dict[int, tuple[Robot, np.ndarray]] = {}
+    for b, p in enumerate(plants):
+        robot, rows = plant_rows.get(id(p), (p, np.zeros(0, dtype=np.intp)))
+        plant_rows[id(p)] = (robot, np.append(rows, b))
+    groups = [(robot, None if len(rows) == batch else rows) for robot, rows in plant_rows.values()]
 
     out = {
         name: np.empty((n, batch, nv))
@@ -105,9 +110,7 @@ def run_batch(
 
     q = np.ascontiguousarray(q_ref[0], dtype=float).copy()
     v = np.ascontiguousarray(v_ref[0], dtype=float).copy()
-    acc = np.zeros((batch, nv))
     diverged_at = np.full(batch, -1, dtype=np.int64)
-    alive = list(range(batch))
     q_bound, v_bound = DIVERGENCE_BOUND
 
     for k in range(n):
@@ -137,11 +140,9 @@ def run_batch(
         og[k] = controller.gains
 
         if rk4:
-            q, v = _rk4(models, alive, q, v, tau, dt)
+            q, v = _rk4(groups, q, v, tau, dt)
         else:
-            for b in alive:
-                model, data = models[b]
-                acc[b] = pin.aba(model, data, q[b], v[b], tau[b])
+            acc = _accelerations(groups, q, v, tau)
             # v_{k+1} = v_k + a dt ; q_{k+1} = q_k + v_{k+1} dt
             v = v + acc * dt
             q = q + v * dt
@@ -151,36 +152,39 @@ def run_batch(
             for row in np.flatnonzero(bad).tolist():
                 if diverged_at[row] < 0:
                     diverged_at[row] = k + 1
-                    alive.remove(row)
             # Park diverged rows at a finite state so the batch goes on.
             q[bad] = 0.0
             v[bad] = 0.0
-            acc[bad] = 0.0
 
     return BatchResult(series=out, diverged_at=diverged_at)
 
 
+_Groups = list[tuple[Robot, "np.ndarray | None"]]
+
+
+def _accelerations(groups: _Groups, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """Forward dynamics ``a = ABA(q, v, tau)`` of every row, one batched call per plant model."""
+    if len(groups) == 1 and groups[0][1] is None:
+        return groups[0][0].forward_dynamics(q, v, tau)
+    acc = np.empty_like(v)
+    for robot, rows in groups:
+        acc[rows] = robot.forward_dynamics(
+            np.ascontiguousarray(q[rows]), np.ascontiguousarray(v[rows]), tau[rows]
+        )
+    return acc
+
+
 def _rk4(
-    models: list[tuple[pin.Model, pin.Data]],
-    alive: list[int],
-    q: np.ndarray,
-    v: np.ndarray,
-    tau: np.ndarray,
-    dt: float,
+    groups: _Groups, q: np.ndarray, v: np.ndarray, tau: np.ndarray, dt: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """One classical Runge-Kutta step of ``(q, v)' = (v, ABA(q, v, tau))``, tau held."""
-
-    def accel(qq: np.ndarray, vv: np.ndarray) -> np.ndarray:
-        a = np.zeros_like(vv)
-        for b in alive:
-            model, data = models[b]
-            a[b] = pin.aba(model, data, qq[b], vv[b], tau[b])
-        return a
-
-    k1q, k1v = v, accel(q, v)
-    k2q, k2v = v + 0.5 * dt * k1v, accel(q + 0.5 * dt * k1q, v + 0.5 * dt * k1v)
-    k3q, k3v = v + 0.5 * dt * k2v, accel(q + 0.5 * dt * k2q, v + 0.5 * dt * k2v)
-    k4q, k4v = v + dt * k3v, accel(q + dt * k3q, v + dt * k3v)
+    k1q, k1v = v, _accelerations(groups, q, v, tau)
+    k2q = v + 0.5 * dt * k1v
+    k2v = _accelerations(groups, q + 0.5 * dt * k1q, k2q, tau)
+    k3q = v + 0.5 * dt * k2v
+    k3v = _accelerations(groups, q + 0.5 * dt * k2q, k3q, tau)
+    k4q = v + dt * k3v
+    k4v = _accelerations(groups, q + dt * k3q, k4q, tau)
     # x_{k+1} = x_k + dt/6 (k1 + 2 k2 + 2 k3 + k4)
     q_next = q + dt / 6.0 * (k1q + 2.0 * k2q + 2.0 * k3q + k4q)
     v_next = v + dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)

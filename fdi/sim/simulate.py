@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, overload
@@ -12,8 +13,9 @@ import fdi
 from fdi._config import to_dict
 from fdi.analysis.metrics import tracking_metrics
 from fdi.io import git_revision, write_run
+from fdi.kinematics import Planar2R
 from fdi.robot import Robot
-from fdi.scenario import Scenario
+from fdi.scenario import Injection, Scenario
 from fdi.sim.disturbances import disturbance_events
 from fdi.sim.loop import run_batch
 from fdi.sim.plan import PlannedReference, plan_reference
@@ -91,8 +93,23 @@ def simulate(
             robots[key] = Robot.load(name, payload_kg=payload)
         return robots[key]
 
-    # Plan everything first: errors surface before any run starts.
-    plans = [plan_reference(s, robot(s.robot)) for s in loaded]
+    # Plan everything first: errors surface before any run starts. Scenarios that
+    # differ only in what the plan does not depend on (seed, sensors, controller,
+    # actuator and sensor disturbances) share one plan.
+    cache: dict[tuple[Any, ...], PlannedReference] = {}
+    plans = []
+    for s in loaded:
+        key = (
+            s.robot,
+            s.trajectory,
+            tuple(d for d in s.disturbances if d.point is Injection.REFERENCE),
+            s.dt,
+            s.n_steps,
+            s.relax_limits,
+        )
+        if key not in cache:
+            cache[key] = plan_reference(s, robot(s.robot))
+        plans.append(cache[key])
     for s in loaded:
         robot(s.robot, s.plant.payload_kg)
 
@@ -123,6 +140,25 @@ def simulate(
                     on_run(run)
     done = [r for r in runs if r is not None]
     return done[0] if single else done
+
+
+@functools.lru_cache(maxsize=16)
+def _planar(robot: Robot) -> Planar2R | None:
+    return Planar2R.of(robot)
+
+
+def _ee_positions(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """End-effector positions ``(n, 3)`` of joint positions ``(n, nv)``.
+
+    A planar 2R uses its closed-form kinematics over the whole series at once;
+    other arms take one Pinocchio forward-kinematics call per sample.
+    """
+    if q.shape[0] == 0:
+        return np.zeros((0, 3))
+    planar = _planar(robot)
+    if planar is not None:
+        return np.asarray(planar.fk(q))
+    return robot.end_effector_position(q)
 
 
 def _make_run(
@@ -159,7 +195,7 @@ def _make_run(
         q_ref=np.ascontiguousarray(plan.q[:n]),
         v_ref=np.ascontiguousarray(plan.qd[:n]),
         a_ref=np.ascontiguousarray(plan.qdd[:n]),
-        ee_pos=nominal.end_effector_position(arrays["q"]) if n else np.zeros((0, 3)),
+        ee_pos=_ee_positions(nominal, arrays["q"]),
         ee_ref=np.ascontiguousarray(plan.x_nominal[:n]),
         events=events,
         status=status,
