@@ -367,27 +367,42 @@ class Robot:
             res[i] = kernel(*(x[i] for x in xs))
         return res
 
-    def _batch(self, parallel: Callable[..., None], *arrays: Any) -> np.ndarray | None:
+    def _batch(
+        self,
+        parallel: Callable[..., None],
+        single: Callable[..., np.ndarray],
+        *arrays: Any,
+    ) -> np.ndarray | None:
         """Run a Pinocchio ``*InParallel`` kernel on a ``(B, nv)`` batch in one call.
 
         The kernels take column-major ``(nv, B)`` matrices, which is the transpose
-        view of a C-contiguous ``(B, nv)`` array, so nothing is copied. Returns
-        ``None`` when the inputs are not such float arrays (the caller falls back
-        to the row loop, which converts and explains).
+        view of a C-contiguous ``(B, nv)`` array, so nothing is copied. A batch of
+        one goes through the single-state kernel, which is cheaper to call and
+        gives the same numbers. Returns ``None`` when the inputs are not such
+        float arrays (the caller falls back to the row loop, which converts and
+        explains).
         """
-        b = arrays[0].shape[0] if getattr(arrays[0], "ndim", 0) == 2 else -1
+        first = arrays[0]
+        shape = getattr(first, "shape", None)
+        if shape is None or len(shape) != 2 or shape[1] != self.nv:
+            return None
+        if shape[0] == 1:
+            try:
+                return single(*[x[0] for x in arrays])[None, :]
+            except (TypeError, ValueError, IndexError):
+                return None
         for x in arrays:
             if not (
-                isinstance(x, np.ndarray)
+                type(x) is np.ndarray
                 and x.dtype == np.float64
-                and x.shape == (b, self.nv)
+                and x.shape == shape
                 and x.flags.c_contiguous
             ):
                 return None
         if self._pool is None:
             self._pool = pin.ModelPool(self.model, 1)
-        res = np.empty((b, self.nv))
-        parallel(1, self._pool, *(x.T for x in arrays), res.T)
+        res = np.empty(shape)
+        parallel(1, self._pool, *[x.T for x in arrays], res.T)
         return res
 
     def _shape_error(self, method: str, xs: list[np.ndarray]) -> ValueError:
@@ -425,7 +440,7 @@ class Robot:
                 return pin.rnea(self.model, self.data, q, v, a)
         except (AttributeError, TypeError, ValueError):
             pass
-        res = self._batch(pin.rneaInParallel, q, v, a)
+        res = self._batch(pin.rneaInParallel, self._rnea1, q, v, a)
         if res is not None:
             return res
         return self._call("inverse_dynamics", self._rnea1, (self.nv,), q, v, a)
@@ -437,7 +452,7 @@ class Robot:
                 return pin.aba(self.model, self.data, q, v, tau, _WORLD)
         except (AttributeError, TypeError, ValueError):
             pass
-        res = self._batch(pin.abaInParallel, q, v, tau)
+        res = self._batch(pin.abaInParallel, self._aba1, q, v, tau)
         if res is not None:
             return res
         return self._call("forward_dynamics", self._aba1, (self.nv,), q, v, tau)
@@ -471,9 +486,11 @@ class Robot:
         except (AttributeError, TypeError, ValueError):
             pass
         if getattr(q, "ndim", 0) == 2:
+            if q.shape[0] == 1 and type(q) is np.ndarray and q.dtype == np.float64:
+                return self._gravity1(q[0])[None, :]
             # g(q) = rnea(q, 0, 0)
             zeros = np.zeros(q.shape)
-            res = self._batch(pin.rneaInParallel, q, zeros, zeros)
+            res = self._batch(pin.rneaInParallel, self._rnea1, q, zeros, zeros)
             if res is not None:
                 return res
         return self._call("gravity", self._gravity1, (self.nv,), q)

@@ -86,13 +86,16 @@ def run_batch(
         noise_v[:, b] = rng.standard_normal((n, nv)) * s.sensors.velocity_noise_std
     resolution = np.array([s.sensors.resolution for s in scenarios])[:, None]
     quantised = bool(np.any(resolution > 0))
+    all_quantised = bool(np.all(resolution > 0))
     res_safe = np.where(resolution > 0, resolution, 1.0)
+    inv_res = 1.0 / res_safe
 
     specs = [s.disturbances for s in scenarios]
     act = StepSchedule.build(specs, Injection.ACTUATOR, nv, dt, n)
     sens = StepSchedule.build(specs, Injection.SENSOR, nv, dt, n)
 
     tau_max = nominal.effort_max
+    neg_tau_max = -tau_max
     # Rows sharing a plant model integrate in one batched Pinocchio call.
     plant_rows: dict[int, tuple[Robot, np.ndarray]] = {}
     for b, p in enumerate(plants):
@@ -100,61 +103,71 @@ def run_batch(
         plant_rows[id(p)] = (robot, np.append(rows, b))
     groups = [(robot, None if len(rows) == batch else rows) for robot, rows in plant_rows.values()]
 
-    out = {
-        name: np.empty((n, batch, nv))
-        for name in ("q", "v", "q_meas", "v_meas", "tau_cmd", "tau_applied")
-    }
+    # The state lives in the output buffers: step k reads row k and writes row k + 1.
+    oq = np.empty((n + 1, batch, nv))
+    ov = np.empty((n + 1, batch, nv))
+    out = {"q": oq[:n], "v": ov[:n]}
+    for name in ("q_meas", "v_meas", "tau_cmd", "tau_applied"):
+        out[name] = np.empty((n, batch, nv))
     out["gains"] = np.empty((n, batch, nv, 3))
-    oq, ov, oqm, ovm = out["q"], out["v"], out["q_meas"], out["v_meas"]
+    oqm, ovm = out["q_meas"], out["v_meas"]
     otc, ota, og = out["tau_cmd"], out["tau_applied"], out["gains"]
 
-    q = np.ascontiguousarray(q_ref[0], dtype=float).copy()
-    v = np.ascontiguousarray(v_ref[0], dtype=float).copy()
+    oq[0] = q_ref[0]
+    ov[0] = v_ref[0]
     diverged_at = np.full(batch, -1, dtype=np.int64)
     q_bound, v_bound = DIVERGENCE_BOUND
+    checked = 0  # states up to this index have been checked against the bounds
 
     for k in range(n):
+        q, v = oq[k], ov[k]
         # y_q = Q(q + n_q) + d_sensor ; y_v = v + n_v
-        y_q = q + noise_q[k]
-        if quantised:
-            y_q = np.where(resolution > 0, np.round(y_q / res_safe) * res_safe, y_q)
+        y_q = np.add(q, noise_q[k], out=oqm[k])
+        if all_quantised:
+            np.multiply(np.rint(y_q * inv_res), res_safe, out=y_q)
+        elif quantised:
+            y_q[...] = np.where(resolution > 0, np.rint(y_q * inv_res) * res_safe, y_q)
         if sens is not None:
             sens.advance(k)
-            y_q = y_q + sens.offset
-        y_v = v + noise_v[k]
+            np.add(y_q, sens.offset, out=y_q)
+        y_v = np.add(v, noise_v[k], out=ovm[k])
 
         tau_cmd = controller.step(q_ref[k], v_ref[k], a_ref[k], y_q, y_v)
+        otc[k] = tau_cmd
+        og[k] = controller.gains
         # tau = clip(tau_cmd + d_actuator, -tau_max, tau_max)
+        tau = ota[k]
         if act is not None:
             act.advance(k)
-            tau = np.clip(tau_cmd + act.offset, -tau_max, tau_max)
+            np.add(tau_cmd, act.offset, out=tau)
         else:
-            tau = np.clip(tau_cmd, -tau_max, tau_max)
-
-        oq[k] = q
-        ov[k] = v
-        oqm[k] = y_q
-        ovm[k] = y_v
-        otc[k] = tau_cmd
-        ota[k] = tau
-        og[k] = controller.gains
+            tau[...] = tau_cmd
+        np.minimum(np.maximum(tau, neg_tau_max, out=tau), tau_max, out=tau)
 
         if rk4:
-            q, v = _rk4(groups, q, v, tau, dt)
+            oq[k + 1], ov[k + 1] = _rk4(groups, q, v, tau, dt)
         else:
             acc = _accelerations(groups, q, v, tau)
             # v_{k+1} = v_k + a dt ; q_{k+1} = q_k + v_{k+1} dt
-            v = v + acc * dt
-            q = q + v * dt
+            v_next = np.add(v, acc * dt, out=ov[k + 1])
+            np.add(q, v_next * dt, out=oq[k + 1])
 
-        if not (np.all(np.abs(q) < q_bound) and np.all(np.abs(v) < v_bound)):
-            bad = ~(np.all(np.abs(q) < q_bound, axis=1) & np.all(np.abs(v) < v_bound, axis=1))
-            for row in np.flatnonzero(bad).tolist():
-                if diverged_at[row] < 0:
-                    diverged_at[row] = k + 1
-            # Park diverged rows at a finite state so the batch goes on.
-            q[bad] = 0.0
-            v[bad] = 0.0
+        # |v| is checked every step (it also catches NaN, since NaN < bound is
+        # false), |q| every 32 steps; the first bad state is found exactly.
+        if not np.abs(ov[k + 1]).max() < v_bound or (k + 1) % 32 == 0 or k + 1 == n:
+            start = checked + 1
+            seg_ok = np.all(np.abs(oq[start : k + 2]) < q_bound, axis=2) & np.all(
+                np.abs(ov[start : k + 2]) < v_bound, axis=2
+            )
+            checked = k + 1
+            if not seg_ok.all():
+                bad = ~seg_ok.all(axis=0)
+                for row in np.flatnonzero(bad).tolist():
+                    if diverged_at[row] < 0:
+                        diverged_at[row] = start + int(np.argmin(seg_ok[:, row]))
+                # Park diverged rows at a finite state so the batch goes on.
+                oq[k + 1, bad] = 0.0
+                ov[k + 1, bad] = 0.0
 
     return BatchResult(series=out, diverged_at=diverged_at)
 
