@@ -96,13 +96,18 @@ class FuzzyPID(PID):
         super().reset(batch)
         shape = (3, self.batch * self.nv)
         k0 = self._g0.reshape(shape)
-        rel = np.empty(shape)
-        rel[:] = self._out_scale[:, None]
-        self._dk = rel * k0  # dK per unit of output: s K0
-        rel[:] = self._rel_min[:, None]
-        self._k_lo = rel * k0
-        rel[:] = self._rel_max[:, None]
-        self._k_hi = rel * k0
+        self._dk = self._out_scale[:, None] * k0  # dK per unit of output: s K0
+        self._k_lo = self._rel_min[:, None] * k0
+        self._k_hi = self._rel_max[:, None] * k0
+        # The clamp can only act if K0 + s K0 out leaves [min K0, max K0] for some
+        # out in the output universe (the centroid never leaves it).
+        u_lo, u_hi = self.rule_base.output.universe
+        ext = np.stack([1 + self._out_scale * u_lo, 1 + self._out_scale * u_hi])
+        margin = 1e-6  # against float32 rounding of the surface
+        self._clamp = bool(
+            np.any(ext.min(axis=0) < self._rel_min + margin)
+            or np.any(ext.max(axis=0) > self._rel_max - margin)
+        )
         self._gains_now = self._g0.copy()
         # Scaled inputs E = k e, EC = k ec, folded with the surface's grid scaling.
         k_in = np.stack(
@@ -114,26 +119,30 @@ class FuzzyPID(PID):
         self._k_in = np.ascontiguousarray(np.broadcast_to(k_in[:, None, :], self._eec.shape))
         surface = self.inference._surface
         if surface is not None:
-            self._g_scale = self._k_in * surface.grid_scale[:, None, None]
-            self._g_offset = surface.grid_offset[:, None, None].copy()
+            self._h_scale = self._k_in * surface.half_scale[:, None, None]
+            self._h_offset = np.ascontiguousarray(
+                np.broadcast_to(surface.half_offset[:, None, None], self._eec.shape)
+            )
+            self._h = np.empty(self._eec.shape)
+            self._work = surface.workspace(self.batch * self.nv)
+        self._k0 = self._g0.reshape(shape)
+        self._k = np.empty(shape)
 
-    def _schedule(
-        self, eec: NDArray[np.float64]
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    def _schedule(self, eec: NDArray[np.float64]) -> NDArray[np.float64]:
         surface = self.inference._surface
         if surface is not None:
-            # Grid coordinates of (E, EC), then the surface lookup: (3, B nv).
-            g = eec * self._g_scale
-            g += self._g_offset
-            d = surface.lookup(g.reshape(2, -1))
+            # Half grid coordinates of (E, EC), then the surface lookup: (3, B nv).
+            h = np.multiply(eec, self._h_scale, out=self._h)
+            h += self._h_offset
+            d = surface.lookup(h.reshape(2, -1), self._work)
         else:
             z = eec * self._k_in
             d = np.moveaxis(self.inference.exact(z[0], z[1]), -1, 0).reshape(3, -1)
         # K = clip(K0 + s K0 out, K_min, K_max)
-        k = d * self._dk
-        k += self._g0.reshape(k.shape)
-        np.maximum(k, self._k_lo, out=k)
-        np.minimum(k, self._k_hi, out=k)
-        k = k.reshape(self._g0.shape)
-        self._gains_now = k
-        return k[0], k[1] * self.dt, k[2]
+        k = np.multiply(d, self._dk, out=self._k)
+        k += self._k0
+        if self._clamp:
+            np.maximum(k, self._k_lo, out=k)
+            np.minimum(k, self._k_hi, out=k)
+        self._gains_now = k3 = k.reshape(self._g0.shape)
+        return k3

@@ -124,12 +124,19 @@ class PID(Controller):
         # in the loop are several times faster than broadcasting a (nv,) row.
         self._tau_hi = np.ascontiguousarray(np.broadcast_to(self.effort_max, shape))
         self._tau_lo = -self._tau_hi
-        self._eec = np.zeros((2,) + shape)  # e, ec of the current step
+        # e and the derivative input d = ec or -v_meas; eec = (e, ec) for the schedule.
+        self._ed = np.zeros((2,) + shape)
+        self._ec = self._ed[1] if self._on_error_rate else np.zeros(shape)
+        self._eec = np.stack([self._ed[0], self._ec]) if not self._on_error_rate else self._ed
         g = np.empty((3,) + shape)
         g[:] = self.base_gains.as_array().T[:, None, :]
         self._g0 = g  # rows Kp0, Ki0, Kd0
         self._ki0_dt = g[1] * self.dt
         self._gains_now = g
+        self._u = np.empty(shape)
+        self._inc = np.empty(shape)
+        self._tmp = np.empty(shape)
+        self._keep = np.empty(shape, dtype=bool)
 
     @property
     def integral(self) -> NDArray[np.float64]:
@@ -143,12 +150,12 @@ class PID(Controller):
         view.flags.writeable = False
         return view
 
-    def _schedule(
-        self, eec: NDArray[np.float64]
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """Gains ``(Kp, Ki dt, Kd)`` for this step, each ``(B, nv)``, from ``eec = (e, ec)``."""
-        g = self._g0
-        return g[0], self._ki0_dt, g[2]
+    def _schedule(self, eec: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """Gains ``(3, B, nv)`` (rows ``Kp, Ki, Kd``) for this step from ``eec = (e, ec)``.
+
+        Returns ``None`` for the fixed base gains.
+        """
+        return None
 
     def _compensation(
         self,
@@ -178,29 +185,36 @@ class PID(Controller):
         v_meas: NDArray[np.float64],
     ) -> NDArray[np.float64]:
         """One control period (see :meth:`Controller.step`); returns ``tau_cmd (B, nv)``."""
-        eec = self._eec
-        e, ec = eec[0], eec[1]
+        ed = self._ed
+        e = ed[0]
         np.subtract(q_ref, q_meas, out=e)  # e = q_ref - q_meas
-        np.subtract(v_ref, v_meas, out=ec)  # ec = v_ref - v_meas
-        kp, ki_dt, kd = self._schedule(eec)
-        d = ec if self._on_error_rate else -np.asarray(v_meas, dtype=float)
-        # u = Kp e + Kd d + tau_c + I
-        u = kp * e
-        u += kd * d
+        np.subtract(v_ref, v_meas, out=self._ec)  # ec = v_ref - v_meas
+        if not self._on_error_rate:
+            np.negative(v_meas, out=ed[1])  # d = -v_meas
+            self._eec[0] = e
+        k = self._schedule(self._eec)
+        u, inc = self._u, self._inc
+        # u = Kp e + Kd d ; inc = Ki dt e
+        if k is None:
+            k = self._g0
+            np.multiply(self._ki0_dt, e, out=inc)
+        else:
+            np.multiply(k[1], e, out=inc)
+            inc *= self.dt
+        np.multiply(k[0], e, out=u)
+        u += np.multiply(k[2], ed[1], out=self._tmp)
         tau_c = self._compensation(q_ref, v_ref, a_ref, q_meas)
         if tau_c is not None:
             u += tau_c
         u += self._integral
-        # inc = Ki e dt
-        inc = ki_dt * e
         if self._clamping:
             # Hold the integral where e pushes an output beyond the limit further out:
             # sign(e) (u + inc) > tau_max.
-            u_new = u + inc
+            u_new = np.add(u, inc, out=self._tmp)
             u_new *= np.sign(e)
-            inc *= u_new <= self._tau_hi
+            inc *= np.less_equal(u_new, self._tau_hi, out=self._keep)
         u += inc
         self._integral += inc
-        # tau = clip(u, -tau_max, tau_max)
-        np.minimum(u, self._tau_hi, out=u)
-        return np.maximum(u, self._tau_lo, out=u)
+        # tau = clip(u, -tau_max, tau_max), returned as a new array
+        out = np.minimum(u, self._tau_hi)
+        return np.maximum(out, self._tau_lo, out=out)

@@ -5,32 +5,37 @@ pair, too slow for hundreds of joints per millisecond. The surface evaluates it
 once, at load time, on a regular grid of ``(E, EC)`` and interpolates in the
 loop. Two choices keep the interpolation accurate:
 
-- **Criss-cross triangles, aligned with the kinks.** Max-min inference has
-  kinks along the lines where two memberships are equal. For evenly spaced
-  triangular sets these are the lines ``E = const`` and ``EC = const`` through
-  the set peaks and crossings, and the diagonals ``±(E - E_i)/ΔE =
-  ±(EC - EC_j)/ΔEC`` in units of the set spacings ``ΔE, ΔEC``. The grid step
-  of each axis is its set spacing divided by the same even ``m``, and every
-  grid cell is split by both diagonals into four triangles (its centre is a
-  grid node too), so every kink lies on a triangle edge and the
-  piecewise-linear interpolant is second-order accurate everywhere. Bilinear
-  interpolation on the same grid cannot follow the diagonal kinks and is only
-  first-order accurate near them.
+- **Triangles aligned with the kinks.** Max-min inference has kinks along the
+  lines where two memberships are equal. For evenly spaced triangular sets
+  these are the lines ``E = const`` and ``EC = const`` through the set peaks
+  and crossings, and the diagonals ``±(E - E_i)/ΔE = ±(EC - EC_j)/ΔEC``
+  through the peaks, in units of the set spacings ``ΔE, ΔEC``. The grid step
+  of each axis is its set spacing divided by the same even ``m``, and the
+  cells are split into two triangles along alternating diagonals (cell
+  ``(i, j)`` along its main diagonal when ``i + j`` is even, its anti-diagonal
+  when odd: a union-jack pattern), so every kink lies on a triangle edge and
+  the piecewise-linear interpolant is second-order accurate everywhere.
+  Bilinear interpolation cannot follow the diagonal kinks: on a 481 × 481 grid
+  it still deviates by 2e-3 of the output range.
 - **Interpolating area and moment, not their ratio.** The centroid
   ``M / A`` varies steeply where a weakly firing rule adds a small area; the
   area ``A = ∫mu`` and moment ``M = ∫y mu`` are piecewise polynomials of low
   degree in the inputs and interpolate well; the loop divides the interpolated
-  ``M`` by the interpolated ``A``.
+  ``M`` by the interpolated ``A``. Inside a triangle this ratio is a weighted
+  mediant of the node centroids, so it never leaves the output universe.
 
-For the shipped rule bases and the default ``m = 32``, the maximum deviation
-from the exact inference is below 1.5e-4 of the output range (measured in the
-tests on random points and cell centres of a finer grid).
+For the shipped rule bases and the default ``m = 32`` (193 × 193 nodes for
+``liu7x7``, 193 × 257 for ``seed7x9``), the largest deviation from the exact
+inference is 1.5e-4 and 2.3e-4 of the output range (measured in the tests on
+random points and on a grid offset from the nodes); interpolating the centroid
+itself on the same grid would give 1.9e-3 and 2.9e-3.
 
-Inside a cell with lower-left corner ``(i, j)`` and offsets ``(u, w)`` from its
-centre (in grid steps, ``|u|, |w| <= 1/2``), the triangle is the one facing the
-larger of ``|u|, |w|``; with ``r`` that offset, ``o`` the other, and corner
-values ``V1, V2`` of the triangle's edge on the cell boundary (ordered by the
-other axis), ``V(u, w) = (1 - 2|r|) Vc + (|r| - o) V1 + (|r| + o) V2``.
+In the loop each cell is read in mirrored coordinates: with ``h = g/2`` (``g``
+the grid coordinate), ``r = rint(h)`` and ``d = h - r``, the cell is
+``floor(g) = 2r - [d < 0]`` and ``phi = |d|`` in ``[0, 1/2]``, which maps every
+cell onto one whose split runs from ``phi = (0, 0)`` to ``(1/2, 1/2)``. The
+triangle is ``t = [phi_x < phi_y]`` and the value ``c0 + phi_x cx + phi_y cy``
+with ``(c0, cx, cy)`` stored per triangle.
 """
 
 from __future__ import annotations
@@ -38,7 +43,7 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from fdi.control._compiled import compile_rules
 from fdi.control.rulebase import FuzzyVariable, RuleBase
@@ -86,83 +91,101 @@ class ControlSurface:
         empty = v[..., :3] <= 0
         v[..., :3][empty] = 1e-12
         v[..., 3:][empty] = 0.0
-        v00, v10, v01, v11 = v[:-1, :-1], v[1:, :-1], v[:-1, 1:], v[1:, 1:]
-        # Affine pieces V = c0 + fx cx + fy cy of the two triangles of every cell, for
-        # a cell split along its main diagonal (t = 0: fx >= fy, t = 1: fx < fy) and
-        # along its anti-diagonal (t = 0: fx + fy <= 1, t = 1: fx + fy > 1).
-        main = np.stack(
-            [np.stack([v00, v10 - v00, v11 - v10], -2), np.stack([v00, v11 - v01, v01 - v00], -2)],
-            axis=2,
-        )
-        anti = np.stack(
-            [
-                np.stack([v00, v10 - v00, v01 - v00], -2),
-                np.stack([v10 + v01 - v11, v11 - v01, v11 - v10], -2),
-            ],
-            axis=2,
-        )
-        # Kinks run along the main diagonal in the lower-left and upper-right quarters
-        # of each set-spacing square, along the anti-diagonal in the other two.
-        half = m // 2
-        qi = (np.arange(ne - 1) // half)[:, None]
-        qj = (np.arange(nc - 1) // half)[None, :]
-        self.anti = ((qi + qj) % 2).astype(bool)  # (ne - 1, nc - 1)
-        coef = np.where(self.anti[:, :, None, None, None], anti, main)  # (ne-1, nc-1, 2, 3, 6)
+        # Union-jack triangulation: cell (i, j) is split along its main diagonal when
+        # i + j is even and along its anti-diagonal when odd. Every kink line of the
+        # inference (through the set peaks, slope +-1 in set-spacing units) then runs
+        # along triangle edges, because m is even. In the loop each cell is read in
+        # mirrored coordinates phi = (distance of the grid coordinate to the nearest
+        # even integer) / 2, in [0, 1/2], which turns every split into the main one.
+        ii = np.arange(ne - 1)[:, None]
+        jj = np.arange(nc - 1)[None, :]
+        px, py = ii % 2, jj % 2
+        v00 = v[ii + px, jj + py]  # corner at phi = (0, 0)
+        v10 = v[ii + 1 - px, jj + py]  # phi = (1/2, 0)
+        v01 = v[ii + px, jj + 1 - py]  # phi = (0, 1/2)
+        v11 = v[ii + 1 - px, jj + 1 - py]  # phi = (1/2, 1/2)
+        # V = c0 + phi_x cx + phi_y cy on triangle t = 0 (phi_x >= phi_y) and t = 1.
+        tri0 = np.stack([v00, 2 * (v10 - v00), 2 * (v11 - v10)], axis=-2)
+        tri1 = np.stack([v00, 2 * (v11 - v01), 2 * (v01 - v00)], axis=-2)
+        coef = np.stack([tri0, tri1], axis=2)  # (ne - 1, nc - 1, 2, 3, 6)
         # float32 halves the table; its rounding (1e-7 relative) is far below the
         # interpolation error.
         self.table = np.ascontiguousarray(coef.reshape(-1, 18), dtype=np.float32)
         self.table.setflags(write=False)
-        self._anti_flat = self.anti.reshape(-1).copy()
         self.rule_base = rule_base
         self.cells_per_spacing = m
         self.shape = (ne, nc)
-        #: Grid coordinates of the scaled inputs: ``g = (E, EC) * grid_scale + grid_offset``.
-        self.grid_scale = np.array([(ne - 1) / (e_hi - e_lo), (nc - 1) / (c_hi - c_lo)])
-        self.grid_offset = -np.array([e_lo, c_lo]) * self.grid_scale
-        self._top = np.array([[ne - 1.0], [nc - 1.0]])
-        self._last = np.array([[ne - 2], [nc - 2]], dtype=np.intp)
+        #: Half grid coordinates of the scaled inputs (the loop works on them):
+        #: ``h = (E, EC) * half_scale + half_offset``, in units of two grid steps.
+        self.half_scale = np.array([(ne - 1) / (e_hi - e_lo), (nc - 1) / (c_hi - c_lo)]) / 2
+        self.half_offset = -np.array([e_lo, c_lo]) * self.half_scale
+        # Upper clip a hair below the last node, so that the cell stays valid.
+        self._top = np.array([[(ne - 1) / 2], [(nc - 1) / 2]]) * (1.0 - 1e-13)
+        # With r = rint(h), d = h - r, b = (d < 0): cell = 2 r - b, and the table row
+        # 2 ((nc - 1) i + j) + t is a dot product with (r_x, r_y, b_x, b_y, t).
+        self._row = np.array([4.0 * (nc - 1), 4.0, -2.0 * (nc - 1), -2.0, 1.0])
 
     @property
     def nbytes(self) -> int:
         """Memory held by the coefficient table, bytes."""
         return int(self.table.nbytes)
 
-    def __call__(self, e: NDArray[np.float64], ec: NDArray[np.float64]) -> NDArray[np.float64]:
+    def __call__(self, e: ArrayLike, ec: ArrayLike) -> NDArray[np.float64]:
         """Normalised increments ``(..., 3)`` at scaled inputs ``e, ec`` (clipped here)."""
         e_a, ec_a = np.broadcast_arrays(np.asarray(e, dtype=float), np.asarray(ec, dtype=float))
-        g = np.stack([e_a.reshape(-1), ec_a.reshape(-1)])
-        g *= self.grid_scale[:, None]
-        g += self.grid_offset[:, None]
-        return np.moveaxis(self.lookup(g), 0, -1).reshape(e_a.shape + (3,))
+        h = np.stack([e_a.reshape(-1), ec_a.reshape(-1)])
+        h *= self.half_scale[:, None]
+        h += self.half_offset[:, None]
+        return np.moveaxis(self.lookup(h), 0, -1).reshape(e_a.shape + (3,))
 
-    def lookup(self, g: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Increments at grid coordinates, the loop's entry point.
+    def workspace(self, m: int) -> _Work:
+        """Scratch buffers for :meth:`lookup` on ``m`` points."""
+        return _Work(m)
+
+    def lookup(self, h: NDArray[np.float64], work: _Work | None = None) -> NDArray[np.float64]:
+        """Increments at half grid coordinates, the loop's entry point.
 
         Args:
-            g: Grid coordinates ``(2, M)`` of ``(E, EC)`` (see :attr:`grid_scale`);
-                clipped to the grid in place.
+            h: Half grid coordinates ``(2, M)`` of ``(E, EC)`` (see
+                :attr:`half_scale`); clipped to the grid in place.
+            work: Scratch buffers from :meth:`workspace` (allocated if omitted).
 
         Returns:
-            ``(3, M)``: rows ``dKp, dKi, dKd`` in output-universe units.
+            ``(3, M)``: rows ``dKp, dKi, dKd`` in output-universe units (a view of
+            ``work``, overwritten by the next call with the same buffers).
         """
-        np.maximum(g, 0.0, out=g)
-        np.minimum(g, self._top, out=g)
-        ij = g.astype(np.intp)
-        np.minimum(ij, self._last, out=ij)
-        f = g - ij
-        fx, fy = f[0], f[1]
-        cell = ij[0] * (self.shape[1] - 1)
-        cell += ij[1]
-        # Triangle t of the cell: which side of its split diagonal the point is on.
-        t = np.where(self._anti_flat.take(cell), fx + fy > 1.0, fx < fy)
-        cell *= 2
-        cell += t
-        c = self.table.take(cell, axis=0).T  # (18, M)
-        # A, M = c0 + fx cx + fy cy for (A_kp, A_ki, A_kd, M_kp, M_ki, M_kd)
-        am = fx * c[6:12]
-        am += c[0:6]
-        am += fy * c[12:18]
-        return am[3:] / am[:3]
+        w = self.workspace(h.shape[1]) if work is None else work
+        np.maximum(h, 0.0, out=h)
+        np.minimum(h, self._top, out=h)
+        # Nearest even grid node 2 r, offset d = h - r in [-1/2, 1/2]; the cell is
+        # floor(2 h) = 2 r - (d < 0), the mirrored coordinates in it phi = |d|.
+        r = np.rint(h, out=w.idx[0:2])
+        d = np.subtract(h, r, out=w.d)
+        np.less(d, 0.0, out=w.idx[2:4])
+        phi = np.abs(d, out=w.phi)
+        np.less(phi[0], phi[1], out=w.idx[4])  # triangle t
+        np.matmul(self._row, w.idx, out=w.rowf)
+        np.copyto(w.row, w.rowf, casting="unsafe")
+        c = w.coef
+        np.copyto(c, self.table.take(w.row, axis=0).T)  # (18, M)
+        # A, M = c0 + phi_x cx + phi_y cy for (A_kp, A_ki, A_kd, M_kp, M_ki, M_kd)
+        am = np.einsum("km,kqm->qm", w.weights, c.reshape(3, 6, -1), out=w.am)
+        return np.divide(am[3:], am[:3], out=w.out)
+
+
+class _Work:
+    """Preallocated buffers of :meth:`ControlSurface.lookup` for ``m`` points."""
+
+    def __init__(self, m: int) -> None:
+        self.weights = np.ones((3, m))  # (1, phi_x, phi_y)
+        self.phi = self.weights[1:]
+        self.d = np.empty((2, m))
+        self.idx = np.empty((5, m))
+        self.rowf = np.empty(m)
+        self.row = np.empty(m, dtype=np.intp)
+        self.coef = np.empty((18, m))
+        self.am = np.empty((6, m))
+        self.out = np.empty((3, m))
 
 
 @functools.lru_cache(maxsize=16)
