@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import textwrap
 from pathlib import Path
 
@@ -14,6 +15,7 @@ from hypothesis import strategies as st
 from skfuzzy import control as skctrl
 
 from fdi.control import (
+    DerivativeMode,
     FuzzyPID,
     InferenceMethod,
     MamdaniInference,
@@ -253,13 +255,18 @@ def _skfuzzy_lowlevel(rb: RuleBase, e: np.ndarray, ec: np.ndarray) -> np.ndarray
     return out
 
 
+@functools.cache
+def _oracle_grid(name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    g = np.linspace(-3, 3, 15)
+    ee, cc = (a.ravel() for a in np.meshgrid(g, g, indexing="ij"))
+    return ee, cc, _skfuzzy_lowlevel(load_rule_base(name), ee, cc)
+
+
 @pytest.mark.parametrize("name", SHIPPED)
 @pytest.mark.parametrize("method", list(InferenceMethod))
 def test_inference_matches_skfuzzy_lowlevel(name: str, method: InferenceMethod) -> None:
     rb = load_rule_base(name)
-    g = np.linspace(-3, 3, 15)
-    ee, cc = (a.ravel() for a in np.meshgrid(g, g, indexing="ij"))
-    ref = _skfuzzy_lowlevel(rb, ee, cc)
+    ee, cc, ref = _oracle_grid(name)
     got = MamdaniInference(rb, method=method)(ee, cc)
     width = rb.output.universe[1] - rb.output.universe[0]
     assert np.abs(got - ref).max() < 1e-3 * width
@@ -405,6 +412,33 @@ def test_fuzzy_pid_at_zero_error(robot: Robot) -> None:
     # Only rule (ZO, ZO) fires, fully: ZO for Kp and Ki (centroid 0), NS for Kd (centroid -1
     # of the triangle [-2, -1, 0]): Kd = Kd0 (1 + 0.15 * -1).
     np.testing.assert_allclose(c.gains[0], base.as_array() * [1.0, 1.0, 0.85], rtol=1e-6)
+
+
+def test_fuzzy_pid_schedules_on_the_error_rate_in_both_derivative_modes(robot: Robot) -> None:
+    base = PIDGains.from_values([1000.0, 200.0], [5000.0, 900.0], [60.0, 8.0])
+    rb = load_rule_base("liu7x7")
+    q_ref, v_ref, a, q, v = (
+        np.array([[0.02, -0.01]]),
+        np.array([[0.3, 0.1]]),
+        np.zeros((1, 2)),
+        np.zeros((1, 2)),
+        np.array([[0.1, 0.4]]),
+    )
+    taus, gains = [], []
+    for mode in (DerivativeMode.ERROR_RATE, DerivativeMode.MEASUREMENT):
+        c = FuzzyPID(
+            robot=robot,
+            gains=base,
+            dt=1e-3,
+            rule_base=rb,
+            options=PIDOptions(gravity_compensation=False, derivative=mode),
+        )
+        taus.append(c.step(q_ref, v_ref, a, q, v))
+        gains.append(np.array(c.gains))
+    np.testing.assert_array_equal(gains[0], gains[1])
+    kd = gains[0][0, :, 2]
+    # The two laws differ by Kd v_ref exactly.
+    np.testing.assert_allclose(taus[0] - taus[1], kd * v_ref, rtol=1e-10)
 
 
 @settings(max_examples=40, deadline=None)

@@ -108,7 +108,6 @@ class FuzzyPID(PID):
             np.any(ext.min(axis=0) < self._rel_min + margin)
             or np.any(ext.max(axis=0) > self._rel_max - margin)
         )
-        self._gains_now = self._g0.copy()
         # Scaled inputs E = k e, EC = k ec, folded with the surface's grid scaling.
         k_in = np.stack(
             [
@@ -124,9 +123,11 @@ class FuzzyPID(PID):
                 np.broadcast_to(surface.half_offset[:, None, None], self._eec.shape)
             )
             self._h = np.empty(self._eec.shape)
+            self._h2 = self._h.reshape(2, -1)
             self._work = surface.workspace(self.batch * self.nv)
         self._k0 = self._g0.reshape(shape)
-        self._k = np.empty(shape)
+        self._k = self._k0.copy()  # gains of the last step, rows Kp, Ki, Kd
+        self._gains_now = self._k.reshape(self._g0.shape)
 
     def _schedule(self, eec: NDArray[np.float64]) -> NDArray[np.float64]:
         surface = self.inference._surface
@@ -134,7 +135,7 @@ class FuzzyPID(PID):
             # Half grid coordinates of (E, EC), then the surface lookup: (3, B nv).
             h = np.multiply(eec, self._h_scale, out=self._h)
             h += self._h_offset
-            d = surface.lookup(h.reshape(2, -1), self._work)
+            d = surface.lookup(self._h2, self._work)
         else:
             z = eec * self._k_in
             d = np.moveaxis(self.inference.exact(z[0], z[1]), -1, 0).reshape(3, -1)
@@ -144,5 +145,4 @@ class FuzzyPID(PID):
         if self._clamp:
             np.maximum(k, self._k_lo, out=k)
             np.minimum(k, self._k_hi, out=k)
-        self._gains_now = k3 = k.reshape(self._g0.shape)
-        return k3
+        return self._gains_now

@@ -15,8 +15,8 @@ over the output universe (0 where no rule fires). The three tables
   per input pair for the three outputs. For analysis and as the reference.
 - ``surface``: the exact method evaluated once on a grid, interpolated in the
   loop (:mod:`fdi.control.surface`); about 0.1 µs per input pair in a batch,
-  within 1.5e-4 of the output range of the exact method for the shipped rule
-  bases.
+  within 1.5e-4 (``liu7x7``) and 2.3e-4 (``seed7x9``) of the output range of
+  the exact method.
 """
 
 from __future__ import annotations

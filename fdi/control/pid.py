@@ -124,10 +124,9 @@ class PID(Controller):
         # in the loop are several times faster than broadcasting a (nv,) row.
         self._tau_hi = np.ascontiguousarray(np.broadcast_to(self.effort_max, shape))
         self._tau_lo = -self._tau_hi
-        # e and the derivative input d = ec or -v_meas; eec = (e, ec) for the schedule.
-        self._ed = np.zeros((2,) + shape)
-        self._ec = self._ed[1] if self._on_error_rate else np.zeros(shape)
-        self._eec = np.stack([self._ed[0], self._ec]) if not self._on_error_rate else self._ed
+        # eec = (e, ec) for the schedule; ed = (e, d) with d = ec or -v_meas for the law.
+        self._eec = np.zeros((2,) + shape)
+        self._ed = self._eec if self._on_error_rate else np.zeros((2,) + shape)
         g = np.empty((3,) + shape)
         g[:] = self.base_gains.as_array().T[:, None, :]
         self._g0 = g  # rows Kp0, Ki0, Kd0
@@ -145,7 +144,7 @@ class PID(Controller):
 
     @property
     def gains(self) -> NDArray[np.float64]:
-        """Gains used at the last step, ``(B, nv, 3)`` (a read-only view)."""
+        """Gains of the last step, ``(B, nv, 3)``: a read-only view, valid until the next step."""
         view = self._gains_now.transpose(1, 2, 0)
         view.flags.writeable = False
         return view
@@ -185,14 +184,14 @@ class PID(Controller):
         v_meas: NDArray[np.float64],
     ) -> NDArray[np.float64]:
         """One control period (see :meth:`Controller.step`); returns ``tau_cmd (B, nv)``."""
-        ed = self._ed
-        e = ed[0]
+        eec, ed = self._eec, self._ed
+        e = eec[0]
         np.subtract(q_ref, q_meas, out=e)  # e = q_ref - q_meas
-        np.subtract(v_ref, v_meas, out=self._ec)  # ec = v_ref - v_meas
-        if not self._on_error_rate:
+        np.subtract(v_ref, v_meas, out=eec[1])  # ec = v_ref - v_meas
+        if ed is not eec:
+            np.copyto(ed[0], e)
             np.negative(v_meas, out=ed[1])  # d = -v_meas
-            self._eec[0] = e
-        k = self._schedule(self._eec)
+        k = self._schedule(eec)
         u, inc = self._u, self._inc
         # u = Kp e + Kd d ; inc = Ki dt e
         if k is None:

@@ -1,0 +1,187 @@
+"""The controller contract, the factory and its configuration, computed torque."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from fdi._config import from_dict, to_dict
+from fdi.control import (
+    PID,
+    AntiWindup,
+    ComputedTorque,
+    ControllerConfig,
+    ControllerKind,
+    DerivativeMode,
+    FuzzyPID,
+    InferenceMethod,
+    make_controller,
+)
+from fdi.errors import ConfigError
+from fdi.robot import Robot
+
+DT = 1e-3
+KINDS = list(ControllerKind)
+
+
+@pytest.fixture(scope="module")
+def robot() -> Robot:
+    return Robot.load("arm2dof")
+
+
+def _inputs(batch: int, seed: int = 0) -> tuple[np.ndarray, ...]:
+    rng = np.random.default_rng(seed)
+    q_ref = rng.uniform(-1, 1, (batch, 2))
+    v_ref = rng.uniform(-0.5, 0.5, (batch, 2))
+    a_ref = rng.uniform(-1, 1, (batch, 2))
+    q_meas = q_ref + rng.uniform(-0.05, 0.05, (batch, 2))
+    v_meas = v_ref + rng.uniform(-0.5, 0.5, (batch, 2))
+    return q_ref, v_ref, a_ref, q_meas, v_meas
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_contract_shapes_limits_and_batch_independence(robot: Robot, kind: ControllerKind) -> None:
+    c = make_controller(kind, robot, dt=DT)
+    assert c.nv == 2 and c.dt == DT
+    batch = 5
+    c.reset(batch)
+    steps = [_inputs(batch, seed) for seed in range(4)]
+    outs, gains = [], []
+    for x in steps:
+        tau = c.step(*x)
+        assert tau.shape == (batch, 2)
+        assert np.all(np.abs(tau) <= robot.effort_max)
+        assert c.gains.shape == (batch, 2, 3)
+        outs.append(tau.copy())
+        gains.append(np.array(c.gains))
+    # Row b of the batch is the run of scenario b alone.
+    single = make_controller(kind, robot, dt=DT)
+    for b in (0, 3):
+        single.reset(1)
+        for k, x in enumerate(steps):
+            tau = single.step(*(a[b : b + 1] for a in x))
+            np.testing.assert_allclose(tau[0], outs[k][b], rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(single.gains[0], gains[k][b], rtol=1e-12)
+    # reset() forgets the state.
+    c.reset(batch)
+    np.testing.assert_allclose(c.step(*steps[0]), outs[0], rtol=1e-12)
+
+
+def test_factory_builds_each_kind(robot: Robot) -> None:
+    assert type(make_controller("pid", robot, dt=DT)) is PID
+    assert type(make_controller(ControllerKind.FUZZY_PID, robot, dt=DT)) is FuzzyPID
+    assert type(make_controller("computed_torque", robot, dt=DT)) is ComputedTorque
+    fz = make_controller(ControllerConfig(rules="seed7x9", e_range=0.1), robot, dt=DT)
+    assert isinstance(fz, FuzzyPID)
+    assert fz.rule_base.name == "seed7x9"
+    np.testing.assert_allclose(fz.e_range, 0.1)
+    # Base gains: explicit > preset > pole placement.
+    pid = make_controller("pid", robot, dt=DT, kp=(1.0, 2.0), ki=(3.0, 4.0), kd=(5.0, 6.0))
+    np.testing.assert_array_equal(pid.base_gains.as_array(), [[1, 3, 5], [2, 4, 6]])
+    pid = make_controller("pid", robot, dt=DT, gain_preset="arm2dof_payload20")
+    assert pid.base_gains.kp[1] == pytest.approx(905.9)
+    pid = make_controller("pid", robot, dt=DT, bandwidth=10.0)
+    m = np.diag(robot.mass_matrix(np.zeros(2)))
+    np.testing.assert_allclose(pid.base_gains.kp, 3 * m * 100.0)
+    ct = make_controller("computed_torque", robot, dt=DT, bandwidth=10.0)
+    np.testing.assert_allclose(ct.gains[0], [[100.0, 0.0, 20.0]] * 2)
+
+
+def test_config_errors(robot: Robot) -> None:
+    with pytest.raises(
+        ConfigError,
+        match=r"kind: unknown controller kind 'lqr'; valid: pid, fuzzy_pid, computed_torque",
+    ):
+        make_controller("lqr", robot, dt=DT)
+    with pytest.raises(
+        ConfigError, match=r"rules: unknown rule base 'liu9x9'; shipped rule bases: liu7x7, seed7x9"
+    ):
+        ControllerConfig(rules="liu9x9")
+    with pytest.raises(ConfigError, match=r"valid options: kind, rules, inference"):
+        make_controller("pid", robot, dt=DT, gain=3.0)
+    with pytest.raises(ConfigError, match=r"kd: give kp, ki and kd together; missing kd, ki"):
+        ControllerConfig(kp=(1.0, 2.0))
+    with pytest.raises(ConfigError, match=r"kp: needs 2 values \(one per joint\), got 3"):
+        make_controller("pid", robot, dt=DT, kp=(1.0, 2.0, 3.0), ki=(1.0, 1, 1), kd=(1.0, 1, 1))
+    with pytest.raises(ConfigError, match=r"bandwidth: must be a finite number > 0, got -1.0"):
+        ControllerConfig(bandwidth=-1.0)
+    with pytest.raises(ConfigError, match=r"gain_preset: give either gain_preset or kp/ki/kd"):
+        ControllerConfig(gain_preset="arm2dof", kp=(1.0, 1), ki=(1.0, 1), kd=(1.0, 1))
+
+
+def test_config_from_toml_table() -> None:
+    table = {
+        "kind": "pid",
+        "rules": "seed7x9",
+        "inference": "exact",
+        "derivative": "measurement",
+        "anti_windup": "none",
+        "gravity_compensation": False,
+        "bandwidth": 20,
+    }
+    cfg = from_dict(ControllerConfig, table, key="controller", source="s.toml")
+    assert cfg.kind is ControllerKind.PID
+    assert cfg.inference is InferenceMethod.EXACT
+    assert cfg.derivative is DerivativeMode.MEASUREMENT
+    assert cfg.anti_windup is AntiWindup.NONE
+    assert cfg.bandwidth == 20.0
+    assert from_dict(ControllerConfig, to_dict(cfg)) == cfg
+    with pytest.raises(ConfigError, match=r"s\.toml: controller\.rule: unknown key 'rule'"):
+        from_dict(ControllerConfig, {"rule": "liu7x7"}, key="controller", source="s.toml")
+    with pytest.raises(ConfigError, match=r"controller\.rules: unknown rule base 'x'"):
+        from_dict(ControllerConfig, {"rules": "x"}, key="controller", source="s.toml")
+    defaults = ControllerConfig()
+    assert defaults.kind is ControllerKind.FUZZY_PID and defaults.rules == "liu7x7"
+    assert dataclasses.replace(defaults, kind=ControllerKind.PID).rules == "liu7x7"
+
+
+# --- computed torque --------------------------------------------------------------------
+
+
+def test_computed_torque_is_rnea(robot: Robot) -> None:
+    c = ComputedTorque(robot=robot, omega=[20.0, 30.0], dt=DT)
+    c.reset(6)
+    q_ref, v_ref, a_ref, q, v = _inputs(6, seed=4)
+    kp, kd = np.array([400.0, 900.0]), np.array([40.0, 60.0])
+    a_cmd = a_ref + kp * (q_ref - q) + kd * (v_ref - v)
+    expect = np.clip(robot.inverse_dynamics(q, v, a_cmd), -robot.effort_max, robot.effort_max)
+    np.testing.assert_allclose(c.step(q_ref, v_ref, a_ref, q, v), expect, rtol=1e-12)
+    np.testing.assert_array_equal(c.gains[2], [[400.0, 0.0, 40.0], [900.0, 0.0, 60.0]])
+
+
+def test_computed_torque_tracks_the_nominal_plant_exactly(robot: Robot) -> None:
+    # Reference: a smooth acceleration, integrated by the plant's own scheme (semi-implicit
+    # Euler) from the plant's initial state. On the nominal plant a = a_cmd = a_ref, so the
+    # error stays zero up to rounding; a PID on the same run does not.
+    n = 500
+    t = np.arange(n) * DT
+    a_ref = np.stack([2.0 * np.sin(3 * t), -1.5 * np.cos(2 * t)], axis=1)
+    q_ref, v_ref = np.zeros((n, 2)), np.zeros((n, 2))
+    q_ref[0], v_ref[0] = [0.3, -0.4], [0.1, 0.2]
+    for k in range(n - 1):
+        v_ref[k + 1] = v_ref[k] + DT * a_ref[k]
+        q_ref[k + 1] = q_ref[k] + DT * v_ref[k + 1]
+    errors = {}
+    for kind in (ControllerKind.COMPUTED_TORQUE, ControllerKind.PID):
+        c = make_controller(kind, robot, dt=DT)
+        c.reset(1)
+        q, v = q_ref[:1].copy(), v_ref[:1].copy()
+        err = 0.0
+        for k in range(n - 1):
+            tau = c.step(q_ref[k : k + 1], v_ref[k : k + 1], a_ref[k : k + 1], q, v)
+            a = robot.forward_dynamics(q[0], v[0], tau[0])
+            v = v + DT * a
+            q = q + DT * v
+            err = max(err, float(np.abs(q[0] - q_ref[k + 1]).max()))
+        errors[kind] = err
+    assert errors[ControllerKind.COMPUTED_TORQUE] < 1e-10
+    assert errors[ControllerKind.PID] > 1e-5
+
+
+def test_computed_torque_validation(robot: Robot) -> None:
+    with pytest.raises(ValueError, match="omega must be one value or 2 values > 0"):
+        ComputedTorque(robot=robot, omega=[1.0, 2.0, 3.0], dt=DT)
+    with pytest.raises(ValueError, match="dt must be > 0"):
+        ComputedTorque(robot=robot, omega=10.0, dt=-1.0)
