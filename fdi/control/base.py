@@ -33,6 +33,16 @@ class NominalModel(Protocol):
         """Effort limit per joint, N·m, shape ``(nv,)``."""
         ...
 
+    @property
+    def q_min(self) -> NDArray[np.float64]:
+        """Lower position limits, rad, shape ``(nv,)`` (for tuning over the workspace)."""
+        ...
+
+    @property
+    def q_max(self) -> NDArray[np.float64]:
+        """Upper position limits, rad, shape ``(nv,)``."""
+        ...
+
     def gravity(self, q: ArrayLike) -> NDArray[np.float64]:
         """Generalised gravity torque ``g(q)``, N·m."""
         ...

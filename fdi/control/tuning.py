@@ -23,6 +23,22 @@ The bandwidth of each joint is the smallest of two limits:
   fraction of the effort limit, ``Kp e_exp = 3 m ω² e_exp <= f τ_max``, i.e.
   ``ω <= sqrt(f τ_max / (3 m e_exp))`` (defaults ``e_exp = 0.05`` rad,
   ``f = 0.5``), leaving the rest of the effort for gravity and the dynamics.
+
+For ``arm2dof`` at 1 kHz (``τ_max = 286.2, 90.59`` N·m), shoulder then elbow:
+
+==================  ==================  ============  ========  =========  ======
+model               m (kg·m²)           ω (rad/s)     Kp        Ki         Kd
+==================  ==================  ============  ========  =========  ======
+no payload          1.71443, 0.0541872  23.589, 50    2862      22504      121.33
+                                                      406.40    6773.4     8.1281
+20 kg payload       14.5144, 1.85419    8.1073,       2862      7734.3     353.02
+                                        12.762        905.90    3853.6     70.987
+==================  ==================  ============  ========  =========  ======
+
+(the inertia maximum is at the stretched arm, ``q2 = 0``; the shoulder is
+effort-limited in both cases, so its ``Kp e_exp = f τ_max``; the elbow is
+sampling-limited without payload). Both sets ship as gain presets
+(``control/gains/arm2dof.toml``, ``arm2dof_payload20.toml``).
 """
 
 from __future__ import annotations
@@ -94,7 +110,7 @@ def joint_inertia(robot: NominalModel, q_samples: ArrayLike | None = None) -> ND
         q_samples: Configurations ``(n, nv)``; defaults to :func:`workspace_samples`.
     """
     if q_samples is None:
-        q_samples = workspace_samples(robot.q_min, robot.q_max)  # type: ignore[attr-defined]
+        q_samples = workspace_samples(robot.q_min, robot.q_max)
     qs = np.asarray(q_samples, dtype=float).reshape(-1, robot.nv)
     m = np.asarray(robot.mass_matrix(qs)).reshape(-1, robot.nv, robot.nv)
     return np.diagonal(m, axis1=1, axis2=2).max(axis=0).copy()
