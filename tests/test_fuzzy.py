@@ -47,6 +47,9 @@ LIU = {
 }
 
 
+_ROBOT = Robot.load("arm2dof")  # for the hypothesis test, which cannot take fixtures
+
+
 @pytest.fixture(scope="module")
 def robot() -> Robot:
     return Robot.load("arm2dof")
@@ -473,6 +476,3 @@ def test_fuzzy_pid_gains_stay_within_bounds(e, ec, k0, scale, name) -> None:
     g = c.gains
     assert np.all(g >= lo[None] * (1 - 1e-12)) and np.all(g <= hi[None] * (1 + 1e-12))
     assert np.all(np.isfinite(g))
-
-
-_ROBOT = Robot.load("arm2dof")
