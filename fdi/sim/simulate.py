@@ -115,8 +115,8 @@ def simulate(
 
     groups: dict[tuple[Any, ...], list[int]] = {}
     for i, s in enumerate(loaded):
-        key = (s.robot, s.dt, s.n_steps, s.controller, s.plant.integrator)
-        groups.setdefault(key, []).append(i)
+        group = (s.robot, s.dt, s.n_steps, s.controller, s.plant.integrator)
+        groups.setdefault(group, []).append(i)
 
     runs: list[Run | None] = [None] * len(loaded)
     for members in groups.values():
