@@ -31,18 +31,18 @@ def test_plant_integration_is_semi_implicit_euler_on_aba(feasible_run):
 def test_disturbances_enter_at_their_points(feasible_run):
     run = feasible_run
     t = run.t
-    in_act = (t >= 0.25 - 1e-9) & (t < 0.30 - 1e-9)
+    in_act = (t >= 0.25 - 1e-9) & (t < 0.28 - 1e-9)
     unsat = np.all(np.abs(run.tau_applied) < Robot.load("arm2dof").effort_max, axis=1)
     diff = run.tau_applied - run.tau_cmd
     np.testing.assert_allclose(diff[in_act & unsat], -10.0, atol=1e-9)
     np.testing.assert_allclose(diff[~in_act & unsat], 0.0, atol=1e-9)
     # Sensor step of -0.01 rad on both joints, noise 2e-5 rad, encoder step 4.8e-5 rad.
-    in_sens = (t >= 0.35 - 1e-9) & (t < 0.40 - 1e-9)
+    in_sens = (t >= 0.35 - 1e-9) & (t < 0.38 - 1e-9)
     dev = run.q_meas - run.q
     assert np.all(np.abs(dev[in_sens] + 0.01) < 2e-4)
     assert np.all(np.abs(dev[~in_sens]) < 2e-4)
     # Reference step of +10 mm on x: the joint reference moves, the nominal path does not.
-    in_ref = (t >= 0.15 - 1e-9) & (t < 0.20 - 1e-9)
+    in_ref = (t >= 0.15 - 1e-9) & (t < 0.18 - 1e-9)
     ref = Robot.load("arm2dof").end_effector_position(run.q_ref)
     d = ref[in_ref] - run.ee_ref[in_ref]
     np.testing.assert_allclose(d, np.broadcast_to([0.01, 0, 0], d.shape), atol=1e-9)
@@ -58,11 +58,11 @@ def test_tracking_and_events(feasible_run):
     kinds = [(e.kind, round(e.time, 3)) for e in run.events]
     assert kinds == [
         ("disturbance_onset", 0.15),
-        ("disturbance_end", 0.2),
+        ("disturbance_end", 0.18),
         ("disturbance_onset", 0.25),
-        ("disturbance_end", 0.3),
+        ("disturbance_end", 0.28),
         ("disturbance_onset", 0.35),
-        ("disturbance_end", 0.4),
+        ("disturbance_end", 0.38),
     ]
     assert run.metadata["limits_relaxed"] is False and run.metadata["limit_violations"] == []
     assert run.metadata["scenario"]["name"] == "paper-feasible"
