@@ -117,7 +117,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             print(f"{base.name}: the reference leaves the joint limits; run with limits relaxed:")
             for v in violations:
                 print(f"  {_violation_line(v)}")
-        print(format_table(table))
+        baseline = variants[1].name if len(variants) > 1 else None
+        print(format_table(table, baseline=baseline))
         for r in runs:
             print(f"log: {r.path} ({r.status})")
         for f in figures:
