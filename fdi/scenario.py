@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from fdi._config import from_dict, read_toml, to_dict
-from fdi._data import data_dir, list_names
+from fdi._data import data_dir, list_names, resolve_file
 from fdi.control import ControllerConfig
 from fdi.errors import ConfigError
 
@@ -303,15 +303,7 @@ class Scenario:
             ConfigError: Unknown name (listing the shipped ones), unreadable
                 TOML, or an unknown, missing or mistyped key (naming its path).
         """
-        path = Path(name_or_path)
-        if path.suffix != ".toml" and not path.exists():
-            candidate = data_dir("datasets") / f"{name_or_path}.toml"
-            if not candidate.is_file():
-                raise ConfigError(
-                    f"unknown scenario {str(name_or_path)!r}; shipped scenarios: "
-                    f"{', '.join(available_scenarios())}; or give a path to a .toml file"
-                )
-            path = candidate
+        path = resolve_file(data_dir("datasets"), name_or_path, "scenario")
         return cls.from_dict(read_toml(path), source=str(path))
 
     @classmethod

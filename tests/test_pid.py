@@ -231,7 +231,7 @@ def test_gain_presets(tmp_path, robot: Robot) -> None:
     g = load_gain_preset("arm2dof", nv=2)
     assert g.nv == 2 and np.all(g.kp > 0)
     with pytest.raises(
-        ConfigError, match=r"unknown gain preset 'nope'; shipped presets: .*arm2dof"
+        ConfigError, match=r"unknown gain preset 'nope'; shipped gain presets: .*arm2dof"
     ):
         load_gain_preset("nope")
     path = tmp_path / "p.toml"

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fdi._config import from_dict, read_toml
-from fdi._data import data_dir
+from fdi._data import data_dir, resolve_file
 from fdi.errors import ConfigError
 
 __all__ = ["PIDGains", "gain_preset_names", "load_gain_preset"]
@@ -104,15 +104,7 @@ def load_gain_preset(name_or_path: str | Path, *, nv: int | None = None) -> PIDG
         ConfigError: Unknown name (listing the shipped ones), invalid content, or
             a number of joints other than ``nv``, naming the file and key.
     """
-    path = Path(name_or_path)
-    if path.suffix != ".toml" and not path.exists():
-        candidate = _preset_dir() / f"{name_or_path}.toml"
-        if not candidate.is_file():
-            raise ConfigError(
-                f"unknown gain preset {str(name_or_path)!r}; shipped presets: "
-                f"{', '.join(gain_preset_names()) or '(none)'}; or give a path to a .toml file"
-            )
-        path = candidate
+    path = resolve_file(_preset_dir(), name_or_path, "gain preset")
     spec = from_dict(_PresetFile, read_toml(path), source=str(path))
     for key in ("kp", "ki", "kd"):
         values = getattr(spec, key)

@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fdi._config import from_dict, read_toml
-from fdi._data import data_dir, list_names
+from fdi._data import data_dir, list_names, resolve_file
 from fdi.control.membership import MembershipFunction, MFKind
 from fdi.errors import ConfigError
 
@@ -284,15 +284,7 @@ def load_rule_base(name_or_path: str | Path) -> RuleBase:
         ConfigError: Unknown name (listing the shipped ones), unreadable TOML, or
             invalid content (naming the key path and file).
     """
-    path = Path(name_or_path)
-    if path.suffix != ".toml" and not path.exists():
-        candidate = data_dir("control") / f"{name_or_path}.toml"
-        if not candidate.is_file():
-            raise ConfigError(
-                f"unknown rule base {str(name_or_path)!r}; shipped rule bases: "
-                f"{', '.join(rule_base_names())}; or give a path to a .toml file"
-            )
-        path = candidate
+    path = resolve_file(data_dir("control"), name_or_path, "rule base")
     data = read_toml(path)
     data.setdefault("name", path.stem)
     return RuleBase.from_dict(data, source=str(path))
