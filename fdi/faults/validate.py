@@ -149,7 +149,7 @@ def _check_run(
     n_steps = int(round(duration / dt))
     if not 0 <= spec.t < duration:
         raise ConfigError(
-            f"onset {spec.t} s is outside the run; valid: [0, {duration}) s",
+            f"onset {spec.t} s is outside the run; valid: [0, {duration:.9g}) s",
             key=f"{key}.t",
             source=src,
         )
