@@ -1,0 +1,71 @@
+"""Change detectors on residuals and innovations, events, and threshold calibration.
+
+Detectors (batched, online, with an exact offline twin): a fixed threshold with
+debounce and hold, the two-sided CUSUM, a sliding-window GLR for a mean change
+of unknown size, and a windowed χ² test on the NIS. Thresholds are calibrated
+from fault-free series to a target false-alarm rate per hour, and the
+calibration is saved to a TOML or JSON file that later runs reuse::
+
+    cal = calibrate(fault_free_residual, CusumConfig(shift=1.0), dt=1e-3,
+                    target=CalibrationTarget(false_alarms_per_hour=1.0), robot="arm2dof")
+    cal.save("cusum.toml")
+    det = Calibration.load("cusum.toml", robot="arm2dof", nv=2).make_detector()
+    trace = det.run(residual)            # (n, nv) -> alarms, statistic
+    events = trace.events(min_separation=0.5)
+"""
+
+from __future__ import annotations
+
+from fdi.detect.arl import ArlMethod, cusum_arl, cusum_arl_one_sided, cusum_threshold_for_arl
+from fdi.detect.base import DetectionEvent, Detector, DetectorKind, DetectorTrace
+from fdi.detect.calibrate import calibrate
+from fdi.detect.calibration import (
+    Calibration,
+    CalibrationData,
+    CalibrationMethod,
+    CalibrationTarget,
+)
+from fdi.detect.chi2 import Chi2Config, Chi2Detector
+from fdi.detect.cusum import CusumConfig, CusumDetector
+from fdi.detect.events import OnsetTracker, alarm_events, alarm_onsets
+from fdi.detect.factory import (
+    DetectorConfig,
+    detector_config_from_dict,
+    detector_config_to_dict,
+    make_detector,
+)
+from fdi.detect.glr import GlrConfig, GlrDetector
+from fdi.detect.noise import NoiseModel
+from fdi.detect.threshold import ThresholdConfig, ThresholdDetector
+
+__all__ = [
+    "ArlMethod",
+    "Calibration",
+    "CalibrationData",
+    "CalibrationMethod",
+    "CalibrationTarget",
+    "Chi2Config",
+    "Chi2Detector",
+    "CusumConfig",
+    "CusumDetector",
+    "DetectionEvent",
+    "Detector",
+    "DetectorConfig",
+    "DetectorKind",
+    "DetectorTrace",
+    "GlrConfig",
+    "GlrDetector",
+    "NoiseModel",
+    "OnsetTracker",
+    "ThresholdConfig",
+    "ThresholdDetector",
+    "alarm_events",
+    "alarm_onsets",
+    "calibrate",
+    "cusum_arl",
+    "cusum_arl_one_sided",
+    "cusum_threshold_for_arl",
+    "detector_config_from_dict",
+    "detector_config_to_dict",
+    "make_detector",
+]

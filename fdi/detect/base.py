@@ -1,0 +1,275 @@
+"""The batched online detector interface, its offline twin, and detection events.
+
+A detector watches ``nv`` channels (one per joint, usually) of a statistic in
+each of ``B`` runs at once::
+
+    det.reset(batch=B, nv=nv)
+    for k in range(n):
+        alarms = det.update(r[k], t[k])     # r[k]: (B, nv) -> alarms: (B, nv) bool
+
+Each channel is first normalised, ``z = (r - offset) / scale``
+(:class:`~fdi.detect.noise.NoiseModel`; the identity when none is given), then
+the detector updates its decision statistic ``s`` and raises an alarm where
+``s > h``. :meth:`Detector.run` does the same over a whole series ``(n, nv)`` or
+``(n, B, nv)`` and returns exactly the alarms of the online loop.
+"""
+
+from __future__ import annotations
+
+import abc
+import enum
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fdi.detect.noise import NoiseModel, as_series
+from fdi.sim.run import Event
+
+__all__ = ["DetectionEvent", "Detector", "DetectorKind", "DetectorTrace"]
+
+
+class DetectorKind(enum.Enum):
+    """The detectors of :mod:`fdi.detect`."""
+
+    THRESHOLD = "threshold"
+    CUSUM = "cusum"
+    GLR = "glr"
+    CHI2 = "chi2"
+
+
+@dataclass(frozen=True)
+class DetectionEvent:
+    """The onset of an alarm on one joint.
+
+    Attributes:
+        time: Seconds from the start of the run.
+        joint: Joint index from 1 (0 for a statistic that covers every joint).
+        statistic: The detector's decision statistic at the onset.
+        threshold: The threshold it exceeded (same unit as ``statistic``).
+        detector: Name of the detector.
+    """
+
+    time: float
+    joint: int
+    statistic: float
+    threshold: float
+    detector: str
+
+    def to_event(self) -> Event:
+        """The detection as a run :class:`~fdi.sim.run.Event` of kind ``"detection"``."""
+        where = f"joint {self.joint}" if self.joint else "all joints"
+        return Event(
+            time=self.time,
+            kind="detection",
+            joint=self.joint,
+            value=self.statistic,
+            message=(
+                f"{self.detector}: statistic {self.statistic:.4g} > threshold "
+                f"{self.threshold:.4g} on {where}"
+            ),
+        )
+
+
+@dataclass(frozen=True)
+class DetectorTrace:
+    """A detector's output over a whole series (see :meth:`Detector.run`).
+
+    Attributes:
+        detector: Name of the detector.
+        t: Sample times, s, ``(n,)``.
+        alarms: Alarm flags, shaped like the input series (``(n, nv)`` or ``(n, B, nv)``).
+        statistic: Decision statistic, same shape (NaN where undefined).
+        threshold: Threshold per channel, ``(nv,)``, same unit as ``statistic``.
+    """
+
+    detector: str
+    t: NDArray[np.float64]
+    alarms: NDArray[np.bool_]
+    statistic: NDArray[np.float64]
+    threshold: NDArray[np.float64]
+
+    def events_by_run(
+        self, *, min_separation: float = 0.0, joints: tuple[int, ...] | None = None
+    ) -> list[list[DetectionEvent]]:
+        """Onset events of each run (one list for an unbatched trace).
+
+        Args:
+            min_separation: Alarms closer than this after the previous alarm on
+                the same channel belong to the same episode, s (see
+                :func:`fdi.detect.events.alarm_onsets`).
+            joints: Joint index reported for each channel (default ``1..nv``).
+        """
+        from fdi.detect.events import alarm_events
+
+        alarms = self.alarms if self.alarms.ndim == 3 else self.alarms[:, None, :]
+        stat = self.statistic if self.statistic.ndim == 3 else self.statistic[:, None, :]
+        return [
+            alarm_events(
+                alarms[:, b],
+                self.t,
+                stat[:, b],
+                self.threshold,
+                self.detector,
+                min_separation=min_separation,
+                joints=joints,
+            )
+            for b in range(alarms.shape[1])
+        ]
+
+    def events(
+        self, *, min_separation: float = 0.0, joints: tuple[int, ...] | None = None
+    ) -> list[DetectionEvent]:
+        """Onset events of an unbatched trace, in time order.
+
+        Raises:
+            ValueError: If the trace holds a batch of runs (use :meth:`events_by_run`).
+        """
+        if self.alarms.ndim != 2:
+            raise ValueError(
+                f"trace holds a batch of {self.alarms.shape[1]} runs; use events_by_run()"
+            )
+        return self.events_by_run(min_separation=min_separation, joints=joints)[0]
+
+
+class Detector(abc.ABC):
+    """A batched, stateful change detector on ``nv`` channels.
+
+    Subclasses implement :meth:`_reset_state` and :meth:`_step` on the
+    normalised input ``z`` and may override :meth:`_run` with a vectorised
+    offline pass that gives the same result as the loop.
+
+    Attributes:
+        name: Name reported in events.
+        dt: Sampling period, s.
+        noise: Input normalisation, or ``None`` for the identity.
+        batch: Batch size of the last :meth:`reset` (0 before).
+        nv: Channels of the last :meth:`reset` (0 before).
+        time: Time of the last :meth:`update`, s.
+    """
+
+    kind: ClassVar[DetectorKind]
+
+    def __init__(
+        self, *, noise: NoiseModel | None = None, dt: float = 1e-3, name: str | None = None
+    ) -> None:
+        if not (isinstance(dt, int | float) and dt > 0):
+            raise ValueError(f"dt must be > 0 s, got {dt!r}")
+        self.name = name if name is not None else self.kind.value
+        self.dt = float(dt)
+        self.noise = noise
+        self.batch = 0
+        self.nv = 0
+        self.time = float("nan")
+        self._offset = np.zeros(0)
+        self._inv_scale = np.ones(0)
+        self._z = np.zeros((0, 0))
+        self._stat = np.zeros((0, 0))
+
+    # -- the online interface -------------------------------------------------
+
+    def reset(self, batch: int, nv: int) -> None:
+        """Allocate and clear the state for ``batch`` runs of ``nv`` channels.
+
+        Raises:
+            ValueError: If ``batch`` or ``nv`` is not a positive integer, or the
+                noise model has another number of channels.
+        """
+        for label, value in (("batch", batch), ("nv", nv)):
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+                raise ValueError(f"{label} must be a positive integer, got {value!r}")
+        if self.noise is not None and self.noise.nv != nv:
+            raise ValueError(
+                f"detector {self.name!r} is normalised for {self.noise.nv} channels, "
+                f"reset asked for nv = {nv}"
+            )
+        self.batch, self.nv = int(batch), int(nv)
+        if self.noise is None:
+            self._offset = np.zeros(self.nv)
+            self._inv_scale = np.ones(self.nv)
+        else:
+            offset, scale = self.noise.arrays()
+            self._offset = offset
+            self._inv_scale = 1.0 / scale
+        self._z = np.zeros((self.batch, self.nv))
+        self._stat = np.zeros((self.batch, self.nv))
+        self.time = float("nan")
+        self._reset_state()
+
+    def update(self, stat: ArrayLike, t: float) -> NDArray[np.bool_]:
+        """Take one sample per run and channel; return the alarms.
+
+        Args:
+            stat: The monitored statistic ``(B, nv)`` (a residual, in its unit, or a
+                NIS); NaN marks a missing sample, which raises no alarm.
+            t: Time of the sample, s.
+
+        Returns:
+            A new boolean array ``(B, nv)``: ``True`` where the channel is in alarm.
+        """
+        x = np.asarray(stat, dtype=np.float64)
+        if x.shape != self._z.shape:
+            raise ValueError(
+                f"detector {self.name!r} was reset for shape {self._z.shape}, got {x.shape}"
+            )
+        # z = (r - offset) / scale
+        np.subtract(x, self._offset, out=self._z)
+        np.multiply(self._z, self._inv_scale, out=self._z)
+        self.time = float(t)
+        return self._step(self._z)
+
+    @property
+    def statistic(self) -> NDArray[np.float64]:
+        """Decision statistic at the last update, ``(B, nv)`` (overwritten by the next one)."""
+        return self._stat
+
+    @property
+    @abc.abstractmethod
+    def threshold(self) -> NDArray[np.float64]:
+        """Threshold per channel ``(nv,)`` in the unit of :attr:`statistic`."""
+
+    # -- offline ----------------------------------------------------------------
+
+    def run(self, series: ArrayLike, t: ArrayLike | None = None) -> DetectorTrace:
+        """Run the detector over a whole series from a fresh state.
+
+        The result equals exactly that of a :meth:`reset` followed by one
+        :meth:`update` per sample. The detector is left in the state after the
+        last sample.
+
+        Args:
+            series: The statistic ``(n, nv)`` or ``(n, B, nv)``.
+            t: Sample times, s, ``(n,)``; default ``k · dt``.
+        """
+        x = as_series(series)
+        n, batch, nv = x.shape
+        times = np.asarray(np.arange(n) * self.dt if t is None else t, dtype=np.float64)
+        if times.shape != (n,):
+            raise ValueError(f"t must have shape ({n},), got {times.shape}")
+        self.reset(batch, nv)
+        alarms, stat = self._run(x, times)
+        if np.ndim(series) == 2:
+            alarms, stat = alarms[:, 0, :], stat[:, 0, :]
+        return DetectorTrace(self.name, times, alarms, stat, self.threshold.copy())
+
+    def _run(
+        self, x: NDArray[np.float64], t: NDArray[np.float64]
+    ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+        """Offline pass over ``x (n, B, nv)`` after :meth:`reset` (default: the online loop)."""
+        alarms = np.zeros(x.shape, dtype=bool)
+        stat = np.empty(x.shape)
+        for k in range(x.shape[0]):
+            alarms[k] = self.update(x[k], t[k])
+            stat[k] = self._stat
+        return alarms, stat
+
+    # -- for subclasses -----------------------------------------------------------
+
+    @abc.abstractmethod
+    def _reset_state(self) -> None:
+        """Allocate the state for ``self.batch`` runs of ``self.nv`` channels."""
+
+    @abc.abstractmethod
+    def _step(self, z: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Update on the normalised sample ``z (B, nv)``, fill ``self._stat``, return alarms."""

@@ -1,0 +1,258 @@
+"""Thresholds calibrated from fault-free series to a target false-alarm rate per hour.
+
+Given a fault-free series of the detector's input (``(n, nv)`` or a batch of
+runs ``(n, B, nv)``, sampled every ``dt``) and a target of ``λ`` false alarms
+per hour of operation of one run (summed over its ``nv`` channels, so
+``λ / nv`` per channel):
+
+1. **Noise.** Fit the offset and scale of each channel
+   (:meth:`NoiseModel.fit`: median and ``1.4826 · MAD`` when robust; for a NIS,
+   :meth:`NoiseModel.fit_nis`), and the lag-1 autocorrelation ``ρ₁`` of the
+   normalised series.
+2. **Theory**, where it exists and the normalised series is white
+   (``|ρ₁| <= max_autocorrelation`` on every channel), with ``c = (λ / nv) dt / 3600``
+   alarms per sample and channel:
+
+   * fixed threshold, debounce ``n``: onsets occur with probability
+     ``(1 - p) pⁿ`` per sample, ``p = 2 Q(h)``; solve ``(1 - p) pⁿ = c`` and
+     ``h = Q⁻¹(p / 2)``;
+   * CUSUM (with reset): alarms form a renewal process of mean spacing ARL₀, so
+     ``h`` solves ``ARL₀(k, h) = 1 / c`` (two-sided, integral equation; see
+     :mod:`fdi.detect.arl`);
+   * χ² test: each onset is an exceedance, so ``p = c`` bounds the rate and
+     ``h = chi2.isf(c, m W)``.
+
+   With ``method = auto`` the theory threshold is then checked on the data:
+   if it raises more alarms there than a Poisson count of mean ``λ T`` makes
+   plausible (tail probability < 0.001), the empirical method is used instead.
+3. **Empirical** otherwise (the GLR, coloured or heavy-tailed residuals): run
+   the detector with an infinite threshold to get its statistic ``s``, map it
+   to the log-likelihood scale (``y = s² / 2`` for the fixed threshold, ``y = s``
+   otherwise), and fit a peaks-over-threshold model: above the level ``u``
+   (the ``tail_quantile`` of ``y``), the ``N_u`` excursions per run-hour have
+   peaks with an exponential excess of mean ``β``, so excursions above ``y``
+   occur at the rate ``r(y) = N_u exp(-(y - u) / β)``. Solve ``r(y*) = λ``,
+   map back to ``h*`` and take ``h = safety_factor · h*``.
+
+The :class:`~fdi.detect.calibration.Calibration` records the detector
+configuration with its threshold, the noise model, the method used, the
+predicted false-alarm rate, the sensor model and a description of the data; it
+saves to and loads from TOML or JSON.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import optimize, stats
+
+from fdi.detect.arl import cusum_arl, cusum_threshold_for_arl
+from fdi.detect.base import DetectorKind
+from fdi.detect.calibration import (
+    Calibration,
+    CalibrationData,
+    CalibrationMethod,
+    CalibrationTarget,
+)
+from fdi.detect.chi2 import Chi2Config
+from fdi.detect.cusum import CusumConfig
+from fdi.detect.events import alarm_onsets
+from fdi.detect.factory import DetectorConfig, make_detector
+from fdi.detect.noise import NoiseModel, as_series
+from fdi.detect.threshold import ThresholdConfig
+from fdi.errors import ConfigError
+from fdi.scenario import SensorSpec
+
+__all__ = ["calibrate"]
+
+_SECONDS_PER_HOUR = 3600.0
+_MIN_EXCURSIONS = 10
+_POISSON_CHECK = 1e-3
+
+
+def calibrate(
+    residuals: ArrayLike,
+    detector: DetectorConfig,
+    *,
+    dt: float = 1e-3,
+    target: CalibrationTarget | None = None,
+    robot: str = "",
+    joint_names: tuple[str, ...] = (),
+    sensors: SensorSpec | None = None,
+    source: str = "",
+) -> Calibration:
+    """Calibrate ``detector``'s threshold on a fault-free series (see the module docstring).
+
+    Args:
+        residuals: The detector's fault-free input ``(n, nv)`` or ``(n, B, nv)``
+            (a residual, or a NIS for the χ² test); NaN samples are ignored.
+        detector: The detector configuration; its threshold is replaced.
+        dt: Sampling period, s.
+        target: False-alarm target and method (default: 1 per hour, automatic).
+        robot: Robot name, recorded and checked on load.
+        joint_names: Joint name of each channel, recorded.
+        sensors: Sensor model of the runs, recorded.
+        source: Description of the data, recorded.
+
+    Raises:
+        ConfigError: If ``method = theory`` for a detector without theory (GLR).
+        ValueError: If the series is too short or flat to fit the noise or the tail.
+    """
+    target = target if target is not None else CalibrationTarget()
+    if not dt > 0:
+        raise ValueError(f"dt must be > 0 s, got {dt}")
+    x = as_series(residuals, name="residuals")
+    n, batch, nv = x.shape
+    if joint_names and len(joint_names) != nv:
+        raise ValueError(f"joint_names must name {nv} channels, got {len(joint_names)}")
+    kind = type(detector).kind
+    if isinstance(detector, Chi2Config):
+        noise = NoiseModel.fit_nis(x, detector.dof, robust=target.robust)
+    else:
+        noise = NoiseModel.fit(x, robust=target.robust)
+    z = noise.normalise(x)
+    rho = _lag1(z if kind is not DetectorKind.CHI2 else z - np.nanmean(z, axis=(0, 1)))
+    hours = n * batch * dt / _SECONDS_PER_HOUR
+    lam = target.false_alarms_per_hour
+    stat = make_detector(_with_threshold(detector, math.inf), noise=noise, dt=dt).run(x).statistic
+    has_theory = kind is not DetectorKind.GLR and not (
+        isinstance(detector, CusumConfig) and not detector.reset
+    )
+    method = target.method
+    if method is CalibrationMethod.THEORY and kind is DetectorKind.GLR:
+        raise ConfigError(
+            "the GLR has no closed-form false-alarm rate; use 'empirical' or 'auto'", key="method"
+        )
+    tail: tuple[float, float, int] | None = None
+    config: DetectorConfig
+    seen: int | None
+    if method is CalibrationMethod.EMPIRICAL or (
+        method is CalibrationMethod.AUTO
+        and (not has_theory or float(np.nanmax(np.abs(rho))) > target.max_autocorrelation)
+    ):
+        config, rate, tail = _empirical(detector, stat, hours, lam, target)
+        used = CalibrationMethod.EMPIRICAL
+        seen = None
+    else:
+        config, rate = _theory(detector, dt, lam / nv)
+        rate *= nv
+        used = CalibrationMethod.THEORY
+        seen = _alarms(config, noise, dt, x)
+        if (
+            method is CalibrationMethod.AUTO
+            and seen
+            and stats.poisson.sf(seen - 1, lam * hours) < _POISSON_CHECK
+        ):
+            # More alarms on the data than the theory allows: its tails are heavier.
+            config, rate, tail = _empirical(detector, stat, hours, lam, target)
+            used = CalibrationMethod.EMPIRICAL
+            seen = None
+    record = CalibrationData(
+        dt=float(dt),
+        n_samples=n,
+        n_runs=batch,
+        hours=hours,
+        autocorrelation=tuple(float(r) for r in rho),
+        max_statistic=float(np.nanmax(stat)),
+        alarms=_alarms(config, noise, dt, x) if seen is None else seen,
+        source=source,
+        tail_level=None if tail is None else tail[0],
+        tail_scale=None if tail is None else tail[1],
+        excursions=None if tail is None else tail[2],
+    )
+    return Calibration(
+        detector=config,
+        noise=noise,
+        method=used,
+        false_alarms_per_hour=float(rate),
+        target=target,
+        data=record,
+        robot=robot,
+        joint_names=tuple(joint_names),
+        sensors=sensors,
+    )
+
+
+def _with_threshold(config: DetectorConfig, h: float) -> DetectorConfig:
+    return dataclasses.replace(config, threshold=h)
+
+
+def _alarms(config: DetectorConfig, noise: NoiseModel, dt: float, x: NDArray) -> int:
+    trace = make_detector(config, noise=noise, dt=dt).run(x)
+    return int(np.count_nonzero(alarm_onsets(trace.alarms, trace.t)))
+
+
+def _lag1(z: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Lag-1 autocorrelation per channel of ``z (n, B, nv)``, pooling runs, ignoring NaN."""
+    a, b = z[:-1], z[1:]
+    ok = ~(np.isnan(a) | np.isnan(b))
+    a, b = np.where(ok, a, 0.0), np.where(ok, b, 0.0)
+    num = np.sum(a * b, axis=(0, 1))
+    den = np.sqrt(np.sum(a * a, axis=(0, 1)) * np.sum(b * b, axis=(0, 1)))
+    return np.divide(num, den, out=np.zeros_like(num), where=den > 0)
+
+
+def _theory(config: DetectorConfig, dt: float, per_channel: float) -> tuple[DetectorConfig, float]:
+    """Threshold for ``per_channel`` false alarms per hour on white input; the rate it gives."""
+    c = per_channel * dt / _SECONDS_PER_HOUR  # alarms per sample
+    if isinstance(config, ThresholdConfig):
+        n = config.debounce
+        # (1 - p) p^n = c on p in (0, n / (n + 1)], where the left side increases.
+        top = n / (n + 1.0)
+        if (1.0 - top) * top**n <= c:
+            p = top
+        else:
+            p = optimize.brentq(
+                lambda q: n * math.log(q) + math.log1p(-q) - math.log(c), 1e-300, top, xtol=1e-300
+            )
+        h = float(stats.norm.isf(p / 2.0))
+        return _with_threshold(config, h), (1.0 - p) * p**n / dt * _SECONDS_PER_HOUR
+    if isinstance(config, CusumConfig):
+        h = cusum_threshold_for_arl(1.0 / c, config.k)
+        return _with_threshold(config, h), _SECONDS_PER_HOUR / (dt * cusum_arl(config.k, h))
+    if isinstance(config, Chi2Config):
+        return dataclasses.replace(config, false_alarm_probability=c, threshold=None), per_channel
+    raise ConfigError(f"no theory for {type(config).kind.value}", key="method")
+
+
+def _empirical(
+    config: DetectorConfig,
+    stat: NDArray[np.float64],
+    hours: float,
+    lam: float,
+    target: CalibrationTarget,
+) -> tuple[DetectorConfig, float, tuple[float, float, int]]:
+    """Peaks-over-threshold fit of the statistic ``(n, B, nv)``; threshold and predicted rate."""
+    squared = isinstance(config, ThresholdConfig)
+    # y on the log-likelihood scale: s²/2 for |z|, s itself for CUSUM, GLR and χ².
+    y = 0.5 * stat * stat if squared else stat
+    rows = np.moveaxis(y, 0, -1).reshape(-1, y.shape[0])  # one row per run and channel
+    u = float(np.nanquantile(rows, target.tail_quantile))
+    above = rows > u
+    prev = np.zeros_like(above)
+    prev[:, 1:] = above[:, :-1]
+    start = (above & ~prev)[above]  # in the compressed array of samples above u
+    peaks = np.maximum.reduceat(rows[above], np.flatnonzero(start)) if start.any() else np.zeros(0)
+    count = int(peaks.size)
+    if count < _MIN_EXCURSIONS:
+        raise ValueError(
+            f"only {count} excursions of the statistic above its {target.tail_quantile} "
+            f"quantile in {hours * 3600:.4g} s of data; the tail fit needs {_MIN_EXCURSIONS}: "
+            "give a longer fault-free series or a lower tail_quantile"
+        )
+    beta = float(np.mean(peaks - u))
+    rate_u = count / hours
+    # r(y) = N_u exp(-(y - u) / β) = λ
+    y_star = u + beta * math.log(rate_u / lam) if rate_u > lam else u
+    h_star = math.sqrt(2.0 * y_star) if squared else y_star
+    h = target.safety_factor * h_star
+    y_h = 0.5 * h * h if squared else h
+    rate = rate_u * math.exp(-(y_h - u) / beta)
+    if isinstance(config, Chi2Config):
+        out: DetectorConfig = dataclasses.replace(config, threshold=h)
+    else:
+        out = _with_threshold(config, h)
+    return out, rate, (u, beta, count)

@@ -1,0 +1,144 @@
+"""χ² test on the normalised innovation squared (NIS) of a Kalman filter.
+
+For a consistent filter the NIS ``ε_k = νₖᵀ S_k⁻¹ νₖ`` of an ``m``-dimensional
+innovation is ``χ²(m)`` and independent over time, so the sum over a sliding
+window of ``W`` samples (Bar-Shalom, Li & Kirubarajan 2001, §5.4) is
+
+    s_k = Σ_{i=0}^{W-1} ε_{k-i} / scale ~ χ²(m W),
+
+and the test alarms when ``s_k > h`` with ``h = F⁻¹_{χ²(mW)}(1 - p)``
+(``scipy.stats.chi2.isf(p, m W)``), which gives a per-sample false-alarm
+probability of exactly ``p``. ``scale`` (from the noise model, 1 by default)
+divides out a known inflation of the NIS. Samples before the start and missing
+(NaN) samples contribute 0. The window sum is ``C_k - C_{k-W}`` of the running
+sum ``C_k = C_{k-1} + ε_k / scale`` (rounding error about ``1e-16 C_k``).
+
+Each channel is one NIS: per joint (``m`` innovations of that joint), or one
+channel for the whole innovation vector (report it as joint 0).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import stats
+
+from fdi.detect.base import Detector, DetectorKind
+from fdi.detect.noise import NoiseModel
+from fdi.errors import ConfigError
+
+__all__ = ["Chi2Config", "Chi2Detector"]
+
+
+@dataclass(frozen=True)
+class Chi2Config:
+    """χ²-test settings.
+
+    Attributes:
+        false_alarm_probability: Per-sample false-alarm probability ``p`` under
+            the χ² hypothesis, in (0, 1).
+        dof: Degrees of freedom ``m`` of each NIS sample (innovation dimension), >= 1.
+        window: Samples ``W`` summed, >= 1.
+        threshold: Explicit threshold on the windowed NIS, > 0, replacing the one
+            from ``false_alarm_probability`` (set by an empirical calibration).
+    """
+
+    kind: ClassVar[DetectorKind] = DetectorKind.CHI2
+
+    false_alarm_probability: float = 1e-6
+    dof: int = 1
+    window: int = 1
+    threshold: float | None = None
+
+    def __post_init__(self) -> None:
+        p = self.false_alarm_probability
+        if not 0.0 < p < 1.0:
+            raise ConfigError(f"must be in (0, 1), got {p}", key="false_alarm_probability")
+        if self.dof < 1:
+            raise ConfigError(f"must be >= 1, got {self.dof}", key="dof")
+        if self.window < 1:
+            raise ConfigError(f"must be >= 1 sample, got {self.window}", key="window")
+        if self.threshold is not None and (math.isnan(self.threshold) or self.threshold <= 0):
+            raise ConfigError(f"must be > 0, got {self.threshold}", key="threshold")
+
+    @property
+    def h(self) -> float:
+        """Threshold in use: ``threshold`` or ``chi2.isf(p, dof · window)``."""
+        if self.threshold is not None:
+            return self.threshold
+        return float(stats.chi2.isf(self.false_alarm_probability, self.dof * self.window))
+
+
+class Chi2Detector(Detector):
+    """Windowed χ² test on NIS channels.
+
+    Args:
+        config: False-alarm probability, degrees of freedom and window.
+        noise: NIS inflation per channel (identity when ``None``); its offset should be 0.
+        dt: Sampling period, s.
+        name: Name reported in events (default ``"chi2"``).
+    """
+
+    kind = DetectorKind.CHI2
+
+    def __init__(
+        self,
+        config: Chi2Config | None = None,
+        *,
+        noise: NoiseModel | None = None,
+        dt: float = 1e-3,
+        name: str | None = None,
+    ) -> None:
+        super().__init__(noise=noise, dt=dt, name=name)
+        self.config = config if config is not None else Chi2Config()
+        self._h = self.config.h
+
+    @property
+    def threshold(self) -> NDArray[np.float64]:
+        """``h`` on every channel, ``(nv,)``."""
+        return np.full(self.nv, self._h)
+
+    def _reset_state(self) -> None:
+        self._csum = np.zeros((self.batch, self.nv))  # C_k
+        self._ring = np.zeros((self.config.window, self.batch, self.nv))  # C_{k-W..k-1}
+        self._pos = 0
+
+    def _step(self, z: NDArray[np.float64]) -> NDArray[np.bool_]:
+        if math.isnan(np.add.reduce(z, axis=None)):
+            np.copyto(z, 0.0, where=np.isnan(z))
+        if self.config.window == 1:
+            self._stat[...] = z
+        else:
+            # C_k = C_{k-1} + ε_k / scale;  s = C_k - C_{k-W}
+            np.add(self._csum, z, out=self._csum)
+            np.subtract(self._csum, self._ring[self._pos], out=self._stat)
+            self._ring[self._pos] = self._csum
+            self._pos = (self._pos + 1) % self.config.window
+        return self._stat > self._h
+
+    def _run(
+        self, x: NDArray[np.float64], t: NDArray[np.float64]
+    ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+        window = self.config.window
+        n = x.shape[0]
+        z = (x - self._offset) * self._inv_scale
+        np.copyto(z, 0.0, where=np.isnan(z))
+        if window == 1:
+            stat = z
+        else:
+            # The online operations over the whole series (cumsum is sequential).
+            csum = np.cumsum(z, axis=0)
+            cpad = np.concatenate([np.zeros((window,) + z.shape[1:]), csum])
+            stat = csum - cpad[:n]
+            # Leave the online state as after the last sample.
+            for j in range(max(0, n - window), n):
+                self._ring[j % window] = csum[j]
+            self._csum[...] = csum[-1]
+            self._pos = n % window
+        self._stat[...] = stat[-1]
+        self.time = float(t[-1])
+        return stat > self._h, stat

@@ -1,0 +1,162 @@
+"""Two-sided CUSUM (Page) for a mean shift of stated size on a normalised residual.
+
+With ``z_k = (r_k - offset) / scale`` (``N(0, 1)`` when healthy), a shift of
+``±δ`` standard deviations to detect, and the reference value (drift)
+``k = δ / 2`` by default:
+
+    S⁺_k = max(0, S⁺_{k-1} + z_k - k)
+    S⁻_k = max(0, S⁻_{k-1} - z_k - k)
+    s_k  = max(S⁺_k, S⁻_k),   alarm when s_k > h
+
+and, with ``reset`` (the default), both sums restart from 0 after an alarm, so
+alarms form a renewal process with mean spacing ARL₀ (see :mod:`fdi.detect.arl`).
+A missing (NaN) sample leaves the sums unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fdi.detect.base import Detector, DetectorKind
+from fdi.detect.noise import NoiseModel
+from fdi.errors import ConfigError
+
+__all__ = ["CusumConfig", "CusumDetector"]
+
+# Offline passes over at most this many channels, each at least this many times
+# longer than the channel count, run as scalar loops.
+_SCALAR_LOOP_CHANNELS = 16
+_SCALAR_LOOP_FACTOR = 64
+
+
+@dataclass(frozen=True)
+class CusumConfig:
+    """CUSUM settings, in standard deviations of the normalised residual.
+
+    Attributes:
+        shift: Size ``δ`` of the mean shift the test is tuned for, > 0.
+        drift: Reference value ``k``, >= 0; ``None`` means ``δ / 2`` (optimal for ``δ``).
+        threshold: Decision threshold ``h``, > 0.
+        reset: Restart both sums from 0 after an alarm.
+    """
+
+    kind: ClassVar[DetectorKind] = DetectorKind.CUSUM
+
+    shift: float = 1.0
+    drift: float | None = None
+    threshold: float = 5.0
+    reset: bool = True
+
+    def __post_init__(self) -> None:
+        if math.isnan(self.shift) or self.shift <= 0:
+            raise ConfigError(f"must be > 0 standard deviations, got {self.shift}", key="shift")
+        if self.drift is not None and not self.drift >= 0:
+            raise ConfigError(f"must be >= 0 standard deviations, got {self.drift}", key="drift")
+        if math.isnan(self.threshold) or self.threshold <= 0:
+            raise ConfigError(f"must be > 0, got {self.threshold}", key="threshold")
+
+    @property
+    def k(self) -> float:
+        """The reference value in use, ``drift`` or ``shift / 2``."""
+        return self.shift / 2.0 if self.drift is None else self.drift
+
+
+class CusumDetector(Detector):
+    """Two-sided CUSUM per channel.
+
+    Args:
+        config: Shift, drift, threshold and reset.
+        noise: Input normalisation (identity when ``None``).
+        dt: Sampling period, s.
+        name: Name reported in events (default ``"cusum"``).
+
+    Attributes:
+        upper: ``S⁺`` after the last update, ``(B, nv)``.
+        lower: ``S⁻`` after the last update, ``(B, nv)``.
+    """
+
+    kind = DetectorKind.CUSUM
+
+    def __init__(
+        self,
+        config: CusumConfig | None = None,
+        *,
+        noise: NoiseModel | None = None,
+        dt: float = 1e-3,
+        name: str | None = None,
+    ) -> None:
+        super().__init__(noise=noise, dt=dt, name=name)
+        self.config = config if config is not None else CusumConfig()
+        self.upper = np.zeros((0, 0))
+        self.lower = np.zeros((0, 0))
+
+    @property
+    def threshold(self) -> NDArray[np.float64]:
+        """``h`` on every channel, ``(nv,)``."""
+        return np.full(self.nv, self.config.threshold)
+
+    def _reset_state(self) -> None:
+        self.upper = np.zeros((self.batch, self.nv))
+        self.lower = np.zeros((self.batch, self.nv))
+        self._tmp = np.zeros((self.batch, self.nv))
+
+    def _step(self, z: NDArray[np.float64]) -> NDArray[np.bool_]:
+        k = self.config.k
+        held = math.isnan(np.add.reduce(z, axis=None))
+        if held:
+            missing = np.isnan(z)
+            old_upper, old_lower = self.upper.copy(), self.lower.copy()
+        # S+ = max(0, S+ + z - k)
+        np.subtract(z, k, out=self._tmp)
+        np.add(self.upper, self._tmp, out=self.upper)
+        np.maximum(self.upper, 0.0, out=self.upper)
+        # S- = max(0, S- - z - k)
+        np.add(z, k, out=self._tmp)
+        np.subtract(self.lower, self._tmp, out=self.lower)
+        np.maximum(self.lower, 0.0, out=self.lower)
+        if held:
+            np.copyto(self.upper, old_upper, where=missing)
+            np.copyto(self.lower, old_lower, where=missing)
+        # s = max(S+, S-)
+        np.maximum(self.upper, self.lower, out=self._stat)
+        alarms = self._stat > self.config.threshold
+        if self.config.reset and alarms.any():
+            self.upper[alarms] = 0.0
+            self.lower[alarms] = 0.0
+        return alarms
+
+    def _run(
+        self, x: NDArray[np.float64], t: NDArray[np.float64]
+    ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+        n, batch, nv = x.shape
+        if batch * nv * _SCALAR_LOOP_FACTOR > max(n, 1) or batch * nv > _SCALAR_LOOP_CHANNELS:
+            return super()._run(x, t)
+        # Few channels: a scalar loop per channel is faster than numpy calls per step and
+        # performs the same floating-point operations as _step, in the same order.
+        z = (x - self._offset) * self._inv_scale
+        k, h, reset = self.config.k, self.config.threshold, self.config.reset
+        stat = np.empty(x.shape)
+        for b in range(batch):
+            for j in range(nv):
+                sp, sm = float(self.upper[b, j]), float(self.lower[b, j])
+                out = []
+                for zk in z[:, b, j].tolist():
+                    if zk == zk:  # not NaN; a missing sample holds the sums
+                        sp = sp + (zk - k)  # S+ = max(0, S+ + z - k)
+                        sp = sp if sp >= 0.0 else 0.0
+                        sm = sm - (zk + k)  # S- = max(0, S- - z - k)
+                        sm = sm if sm >= 0.0 else 0.0
+                    g = sp if sp >= sm else sm
+                    out.append(g)
+                    if reset and g > h:
+                        sp = sm = 0.0
+                stat[:, b, j] = out
+                self.upper[b, j], self.lower[b, j] = sp, sm
+        self._stat[...] = stat[-1]
+        self.time = float(t[-1])
+        return stat > h, stat

@@ -1,0 +1,183 @@
+"""Generalised likelihood ratio (GLR) test for a mean change of unknown size, sliding window.
+
+With ``z_k = (r_k - offset) / scale`` (``N(0, 1)`` when healthy) and a change
+of unknown size ``ν`` starting ``n`` samples ago (``1 <= n <= L``), the
+log-likelihood ratio maximised over ``ν`` is
+
+    S_n = Σ_{i=0}^{n-1} z_{k-i},      ν̂_n = S_n / n,      g_n = S_n² / (2 n)
+
+and the decision statistic is ``s_k = max_n g_n``, alarm when ``s_k > h``
+(Willsky & Jones 1976; Basseville & Nikiforov 1993, §2.4.3). At the maximising
+``n*`` the estimated change size is ``ν̂ · scale`` (in the residual's unit) and
+its estimated onset ``n* - 1`` samples ago. Under no change ``2 g_n ~ χ²(1)``
+for each ``n``. Samples before the start, after a reset and missing or
+infinite samples count as ``z = 0``. With ``reset`` (the default) the window is
+cleared after an alarm.
+
+The window sums come from the running sum ``C_k = C_{k-1} + z_k`` (since the
+start or the last reset) as ``S_n = C_k - C_{k-n}``: ``O(L)`` per sample and
+channel in a few vectorised operations, with a rounding error of about
+``1e-16 |C_k|`` (negligible until ``|C_k|`` reaches ~1e10).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fdi.detect.base import Detector, DetectorKind
+from fdi.detect.noise import NoiseModel
+from fdi.errors import ConfigError
+
+__all__ = ["GlrConfig", "GlrDetector"]
+
+_CHUNK_ELEMENTS = 1 << 21  # samples times channels per chunk of the offline pass
+
+
+@dataclass(frozen=True)
+class GlrConfig:
+    """GLR settings.
+
+    Attributes:
+        window: Longest change age ``L`` considered, samples, >= 1.
+        threshold: Decision threshold ``h`` on the log-likelihood ratio, > 0.
+        reset: Clear the window after an alarm.
+    """
+
+    kind: ClassVar[DetectorKind] = DetectorKind.GLR
+
+    window: int = 50
+    threshold: float = 12.0
+    reset: bool = True
+
+    def __post_init__(self) -> None:
+        if self.window < 1:
+            raise ConfigError(f"must be >= 1 sample, got {self.window}", key="window")
+        if math.isnan(self.threshold) or self.threshold <= 0:
+            raise ConfigError(f"must be > 0, got {self.threshold}", key="threshold")
+
+
+class GlrDetector(Detector):
+    """Sliding-window GLR for a mean change of unknown size, per channel.
+
+    Args:
+        config: Window, threshold and reset.
+        noise: Input normalisation (identity when ``None``).
+        dt: Sampling period, s.
+        name: Name reported in events (default ``"glr"``).
+    """
+
+    kind = DetectorKind.GLR
+
+    def __init__(
+        self,
+        config: GlrConfig | None = None,
+        *,
+        noise: NoiseModel | None = None,
+        dt: float = 1e-3,
+        name: str | None = None,
+    ) -> None:
+        super().__init__(noise=noise, dt=dt, name=name)
+        self.config = config if config is not None else GlrConfig()
+        window = self.config.window
+        # 1 / (2 n) for n = 1..L
+        self._inv2n = 1.0 / (2.0 * np.arange(1, window + 1))
+
+    @property
+    def threshold(self) -> NDArray[np.float64]:
+        """``h`` on every channel, ``(nv,)``."""
+        return np.full(self.nv, self.config.threshold)
+
+    @property
+    def change_size(self) -> NDArray[np.float64]:
+        """Estimated change ``ν̂ · scale`` at the last update, ``(B, nv)``, in the input's unit."""
+        n = self.change_age
+        s = np.take_along_axis(self._sums, (n - 1)[None], axis=0)[0]
+        return s / n * (1.0 / self._inv_scale)
+
+    @property
+    def change_age(self) -> NDArray[np.int64]:
+        """Samples since the estimated change onset, ``n*``, at the last update, ``(B, nv)``."""
+        return np.argmax(self._llr, axis=0) + 1
+
+    @property
+    def change_onset(self) -> NDArray[np.float64]:
+        """Estimated change onset time ``t - (n* - 1) dt`` at the last update, s, ``(B, nv)``."""
+        return np.asarray(self.time - (self.change_age - 1) * self.dt, dtype=np.float64)
+
+    def _reset_state(self) -> None:
+        window = self.config.window
+        self._csum = np.zeros((self.batch, self.nv))  # C_k
+        # C_{k-1}, ..., C_{k-L} newest first, stored twice so ring[p:p + L] is the window.
+        self._ring = np.zeros((2 * window, self.batch, self.nv))
+        self._p = 0
+        self._sums = np.zeros((window, self.batch, self.nv))
+        self._llr = np.zeros((window, self.batch, self.nv))
+        self._c = self._inv2n[:, None, None]
+
+    def _step(self, z: NDArray[np.float64]) -> NDArray[np.bool_]:
+        window = self.config.window
+        if not math.isfinite(np.add.reduce(z, axis=None)):
+            np.copyto(z, 0.0, where=~np.isfinite(z))
+        p = self._p
+        # C_k = C_{k-1} + z_k;  S_n = C_k - C_{k-n}
+        np.add(self._csum, z, out=self._csum)
+        np.subtract(self._csum, self._ring[p : p + window], out=self._sums)
+        # g_n = S_n² / (2 n);  s = max_n g_n
+        np.multiply(self._sums, self._sums, out=self._llr)
+        np.multiply(self._llr, self._c, out=self._llr)
+        np.maximum.reduce(self._llr, axis=0, out=self._stat)
+        self._p = p = (p - 1) % window
+        self._ring[p] = self._csum
+        self._ring[p + window] = self._csum
+        alarms = self._stat > self.config.threshold
+        if self.config.reset and alarms.any():
+            self._csum[alarms] = 0.0
+            self._ring[:, alarms] = 0.0
+        return alarms
+
+    def _run(
+        self, x: NDArray[np.float64], t: NDArray[np.float64]
+    ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+        window = self.config.window
+        n, batch, nv = x.shape
+        z = (x - self._offset) * self._inv_scale
+        np.copyto(z, 0.0, where=~np.isfinite(z))
+        # The online operations over the whole series: C by a sequential cumulative
+        # sum, then S_n = C_k - C_{k-n} and g = max_n S_n² / (2 n).
+        cpad = np.concatenate([np.zeros((window, batch, nv)), np.cumsum(z, axis=0)])
+        csum = cpad[window:]
+        stat = np.empty(x.shape)
+        chunk = max(1, _CHUNK_ELEMENTS // (batch * nv))
+        for a in range(0, n, chunk):
+            b = min(n, a + chunk)
+            g = np.zeros((b - a, batch, nv))
+            sums = np.empty_like(g)
+            for i in range(1, window + 1):
+                np.subtract(csum[a:b], cpad[a + window - i : b + window - i], out=sums)
+                np.multiply(sums, sums, out=sums)
+                np.multiply(sums, self._inv2n[i - 1], out=sums)
+                np.maximum(g, sums, out=g)
+            stat[a:b] = g
+        alarms = stat > self.config.threshold
+        if self.config.reset and alarms.any():
+            # Resets make the pass recursive: replay the online loop.
+            self.reset(batch, nv)
+            return super()._run(x, t)
+        # Leave the online state as after the last sample.
+        newest = cpad[window + n - 1 :: -1][: window + 1]  # C_{n-1}, C_{n-2}, ..., C_{n-1-L}
+        np.subtract(newest[0], newest[1:], out=self._sums)
+        np.multiply(self._sums, self._sums, out=self._llr)
+        np.multiply(self._llr, self._c, out=self._llr)
+        self._csum[...] = newest[0]
+        self._p = (-n) % window
+        idx = (self._p + np.arange(window)) % window
+        self._ring[idx] = newest[:window]
+        self._ring[idx + window] = newest[:window]
+        self._stat[...] = stat[-1]
+        self.time = float(t[-1])
+        return alarms, stat

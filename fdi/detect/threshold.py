@@ -1,0 +1,143 @@
+"""Fixed threshold on the magnitude of the normalised residual, with debounce and hold.
+
+With ``z_k = (r_k - offset) / scale`` and a debounce of ``n`` samples, the
+decision statistic is the smallest magnitude over the last ``n`` samples,
+
+    s_k = min_{0 <= i < n} |z_{k-i}|,
+
+so ``s_k > h`` exactly when ``n`` consecutive samples exceed ``h``. The alarm
+then stays on for ``hold`` samples after the last such sample. A missing (NaN)
+sample breaks the run of exceedances. Samples before the start count as 0.
+
+For i.i.d. Gaussian ``z`` the per-sample exceedance probability is
+``p = 2 Q(h)`` (``Q`` the standard normal tail) and alarm onsets occur at the
+rate ``(1 - p) p^n`` per sample.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+from numpy.typing import NDArray
+
+from fdi.detect.base import Detector, DetectorKind
+from fdi.detect.noise import NoiseModel
+from fdi.errors import ConfigError
+
+__all__ = ["ThresholdConfig", "ThresholdDetector"]
+
+
+@dataclass(frozen=True)
+class ThresholdConfig:
+    """Fixed-threshold detector settings.
+
+    Attributes:
+        threshold: ``h`` on ``|z|``: in units of ``scale`` (standard deviations when
+            the detector has a fitted noise model, the residual's own unit
+            otherwise), > 0.
+        debounce: Consecutive samples above ``h`` needed to raise the alarm, >= 1.
+        hold: Samples the alarm stays on after the last exceeding run, >= 0.
+    """
+
+    kind: ClassVar[DetectorKind] = DetectorKind.THRESHOLD
+
+    threshold: float = 5.0
+    debounce: int = 1
+    hold: int = 0
+
+    def __post_init__(self) -> None:
+        if math.isnan(self.threshold) or self.threshold <= 0:
+            raise ConfigError(f"must be > 0, got {self.threshold}", key="threshold")
+        if self.debounce < 1:
+            raise ConfigError(f"must be >= 1 sample, got {self.debounce}", key="debounce")
+        if self.hold < 0:
+            raise ConfigError(f"must be >= 0 samples, got {self.hold}", key="hold")
+
+
+class ThresholdDetector(Detector):
+    """Alarm when ``debounce`` consecutive ``|z|`` exceed ``threshold``; hold it ``hold`` samples.
+
+    Args:
+        config: Threshold, debounce and hold.
+        noise: Input normalisation (identity when ``None``).
+        dt: Sampling period, s.
+        name: Name reported in events (default ``"threshold"``).
+    """
+
+    kind = DetectorKind.THRESHOLD
+
+    def __init__(
+        self,
+        config: ThresholdConfig | None = None,
+        *,
+        noise: NoiseModel | None = None,
+        dt: float = 1e-3,
+        name: str | None = None,
+    ) -> None:
+        super().__init__(noise=noise, dt=dt, name=name)
+        self.config = config if config is not None else ThresholdConfig()
+
+    @property
+    def threshold(self) -> NDArray[np.float64]:
+        """``h`` on every channel, ``(nv,)``."""
+        return np.full(self.nv, self.config.threshold)
+
+    def _reset_state(self) -> None:
+        n = self.config.debounce
+        self._abs = np.zeros((n, self.batch, self.nv))  # ring of the last n |z|
+        self._pos = 0
+        # Samples since the last raw alarm (large: none yet).
+        self._since = np.full((self.batch, self.nv), np.iinfo(np.int64).max // 2, dtype=np.int64)
+
+    def _step(self, z: NDArray[np.float64]) -> NDArray[np.bool_]:
+        cfg = self.config
+        if cfg.debounce == 1:
+            np.abs(z, out=self._stat)
+        else:
+            np.abs(z, out=self._abs[self._pos])
+            self._pos = (self._pos + 1) % cfg.debounce
+            # s = min over the last n samples of |z| (NaN propagates)
+            np.minimum.reduce(self._abs, axis=0, out=self._stat)
+        raw = self._stat > cfg.threshold
+        if cfg.hold == 0:
+            return raw
+        self._since += 1
+        self._since[raw] = 0
+        return self._since <= cfg.hold
+
+    def _run(
+        self, x: NDArray[np.float64], t: NDArray[np.float64]
+    ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+        cfg = self.config
+        n = x.shape[0]
+        z = (x - self._offset) * self._inv_scale
+        a = np.abs(z)
+        if cfg.debounce == 1:
+            stat = a
+        else:
+            pad = np.zeros((cfg.debounce - 1,) + a.shape[1:])
+            windows = sliding_window_view(np.concatenate([pad, a]), cfg.debounce, axis=0)
+            stat = np.minimum.reduce(windows, axis=-1)
+        raw = stat > cfg.threshold
+        if cfg.hold == 0:
+            alarms = raw
+        else:
+            # Index of the last raw alarm at or before k; alarm while k - last <= hold.
+            k = np.arange(n, dtype=np.int64)[:, None, None]
+            last = np.where(raw, k, -(np.iinfo(np.int64).max // 2))
+            np.maximum.accumulate(last, axis=0, out=last)
+            alarms = (k - last) <= cfg.hold
+            # Leave the online state as after the last sample.
+            self._since = (n - 1 - last[-1]).astype(np.int64)
+        if cfg.debounce > 1:
+            m = min(cfg.debounce, n)
+            for i in range(m):
+                self._abs[(n - m + i) % cfg.debounce] = a[n - m + i]
+            self._pos = n % cfg.debounce
+        self._stat[...] = stat[-1]
+        self.time = float(t[-1])
+        return alarms, np.ascontiguousarray(stat)
