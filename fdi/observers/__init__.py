@@ -1,0 +1,51 @@
+"""Model-based residuals and observers on the nominal model, batched for the 1 kHz loop.
+
+Each observer is driven once per control step with the measured joint
+positions and velocities and the commanded torque, arrays shaped
+``(batch, nv)``, and returns a residual ``(batch, nv)`` in N m that estimates
+the joint torque the nominal model does not explain (``r -> tau_ext`` for a
+true torque ``tau_cmd + tau_ext``)::
+
+    obs = MomentumObserver(robot, dt=0.001, config=MomentumObserverConfig(gain=100.0))
+    obs.reset(batch)
+    for k in range(n):
+        r = obs.update(q_meas[k], v_meas[k], tau_cmd[k])
+
+- :class:`InverseDynamicsResidual`: ``RNEA(q, v, a_hat) - tau`` with the
+  backward-difference acceleration and ``N`` first-order low-pass sections.
+- :class:`MomentumObserver`: first-order generalised-momentum observer, gain
+  ``K`` per joint, time constant ``1 / K``.
+- :class:`KalmanObserver`: Kalman filter on momentum plus a random-walk
+  disturbance torque; besides the residual ``d_hat`` it gives ``d_std``,
+  ``d_cov``, ``innovation``, ``innovation_cov`` and ``nis``.
+- :class:`ObserverBank` runs several on one model evaluation per step;
+  :func:`run_offline` runs one over logged series ``(n, nv)``.
+
+Noise covariances come from :class:`SensorNoise` (``SensorNoise.from_spec(scenario.sensors)``).
+"""
+
+from __future__ import annotations
+
+from fdi.observers.base import Observer, ObserverBank, run_offline
+from fdi.observers.batch_kf import BatchKalmanFilter
+from fdi.observers.inverse_dynamics import InverseDynamicsConfig, InverseDynamicsResidual
+from fdi.observers.kalman import KalmanConfig, KalmanObserver
+from fdi.observers.momentum import MomentumForm, MomentumObserver, MomentumObserverConfig
+from fdi.observers.sensor_model import SensorNoise
+from fdi.observers.terms import DynamicsTerms
+
+__all__ = [
+    "BatchKalmanFilter",
+    "DynamicsTerms",
+    "InverseDynamicsConfig",
+    "InverseDynamicsResidual",
+    "KalmanConfig",
+    "KalmanObserver",
+    "MomentumForm",
+    "MomentumObserver",
+    "MomentumObserverConfig",
+    "Observer",
+    "ObserverBank",
+    "SensorNoise",
+    "run_offline",
+]

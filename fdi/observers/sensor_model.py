@@ -1,0 +1,94 @@
+"""Joint sensor noise as variances, the input of the observers' noise covariances.
+
+The closed loop measures every joint as (see :mod:`fdi.sim.loop`)::
+
+    y_q = Q(q + n_q),   n_q ~ N(0, s_q^2),   Q rounds to multiples of the encoder step h
+    y_v = v + n_v,      n_v ~ N(0, s_v^2)
+
+Treating the rounding error as uniform on [-h/2, h/2] and independent of the
+noise, the measurement errors have the variances::
+
+    var(y_q - q) = s_q^2 + h^2 / 12
+    var(y_v - v) = s_v^2
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from fdi.errors import ConfigError
+
+if TYPE_CHECKING:
+    from fdi.scenario import SensorSpec
+
+__all__ = ["SensorNoise", "per_joint"]
+
+
+def per_joint(value: float | Sequence[float], nv: int, key: str) -> np.ndarray:
+    """One value per joint: a scalar broadcast to ``(nv,)`` or a sequence of length ``nv``.
+
+    Raises:
+        ConfigError: ``key`` names a sequence of the wrong length.
+    """
+    arr = np.array(value, dtype=np.float64)
+    if arr.ndim == 0:
+        return np.full(nv, float(arr))
+    if arr.shape != (nv,):
+        raise ConfigError(
+            f"expected one value or {nv} values (one per joint), got {value}", key=key
+        )
+    return arr
+
+
+def _check_nonnegative(value: float | tuple[float, ...], key: str) -> None:
+    values = value if isinstance(value, tuple) else (value,)
+    for i, x in enumerate(values):
+        if not (math.isfinite(x) and x >= 0.0):
+            where = f"{key}[{i}]" if isinstance(value, tuple) else key
+            raise ConfigError(f"must be a finite number >= 0, got {x}", key=where)
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Joint measurement noise: Gaussian noise plus encoder quantisation.
+
+    Each field is one value for every joint or a tuple with one value per joint.
+
+    Attributes:
+        position_std: Standard deviation s_q of the position noise, rad (m for a prismatic joint).
+        velocity_std: Standard deviation s_v of the velocity noise, rad/s.
+        resolution: Encoder step h, rad (0: no quantisation).
+    """
+
+    position_std: float | tuple[float, ...] = 0.0
+    velocity_std: float | tuple[float, ...] = 0.0
+    resolution: float | tuple[float, ...] = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("position_std", "velocity_std", "resolution"):
+            _check_nonnegative(getattr(self, name), name)
+
+    @classmethod
+    def from_spec(cls, spec: SensorSpec) -> SensorNoise:
+        """The noise of a scenario's sensor model (:class:`fdi.scenario.SensorSpec`)."""
+        return cls(
+            position_std=float(spec.position_noise_std),
+            velocity_std=float(spec.velocity_noise_std),
+            resolution=float(spec.resolution),
+        )
+
+    def position_variance(self, nv: int) -> np.ndarray:
+        """Variance of the position error per joint, s_q^2 + h^2 / 12, rad², shape ``(nv,)``."""
+        s_q = per_joint(self.position_std, nv, "position_std")
+        h = per_joint(self.resolution, nv, "resolution")
+        # var = s_q^2 + h^2 / 12 (uniform rounding error)
+        return s_q**2 + h**2 / 12.0
+
+    def velocity_variance(self, nv: int) -> np.ndarray:
+        """Variance of the velocity error per joint, s_v^2, (rad/s)², shape ``(nv,)``."""
+        return per_joint(self.velocity_std, nv, "velocity_std") ** 2

@@ -1,0 +1,165 @@
+"""Nominal-model quantities of one control step, computed once and shared by the observers.
+
+The loop calls the observers once per step ``k`` (time ``t_k = k dt``) with the
+measured ``q_k``, ``v_k`` and the commanded ``tau_k``, which is then held over
+``[t_k, t_{k+1}]``. Every observer of :mod:`fdi.observers` is built on the
+one-step inverse-dynamics residual, available from step 1 on::
+
+    a_{k-1}   = (v_k - v_{k-1}) / dt                          mean acceleration over the step
+    raw_k     = RNEA(q_{k-1}, v_{k-1}, a_{k-1}) - tau_{k-1}    (N m)
+
+For a plant integrated by semi-implicit Euler with the torque held (the loop's
+default), ``M(q_{k-1}) a_{k-1} = tau_{k-1} + tau_ext - C v - g`` exactly, so
+noise-free ``raw_k`` equals the unmodelled torque ``tau_ext`` of step ``k-1``; for a
+continuous plant it is first-order accurate in ``dt``. With ``with_mass`` the
+momentum quantities are added (one batched RNEA call of ``nv + 1`` columns per row,
+all at ``(q_k, v_k)``; RNEA is affine in the acceleration)::
+
+    n_k = RNEA(q_k, v_k, 0) = C(q_k, v_k) v_k + g(q_k)
+    M_k e_j = RNEA(q_k, v_k, e_j) - n_k           mass matrix, column j
+    p_k = M_k v_k                                 generalised momentum
+    du_k = p_k - p_{k-1} - dt raw_k
+         = (M_k - M_{k-1}) v_k + dt (tau_{k-1} - n_{k-1})
+
+``du_k`` is the integral of ``tau + C^T v - g`` over the step (``dM/dt = C + C^T``,
+so ``C^T v - g = dM/dt v - C v - g``, with ``dM/dt v`` taken as the exact
+increment ``(M_k - M_{k-1}) v_k / dt``); it needs no Coriolis matrix. Then
+``M_{k-1} a_{k-1} + n_{k-1}`` replaces the light mode's RNEA call (equal up to
+rounding).
+
+Measurements that are not finite (a sensor dropout) are replaced, row by row,
+by the last finite sample (zeros before the first); :attr:`DynamicsTerms.measured`
+flags the rows whose current sample was finite.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fdi.robot import Robot
+
+__all__ = ["DynamicsTerms"]
+
+
+class DynamicsTerms:
+    """Shared per-step quantities over a batch (see the module docstring for the equations).
+
+    Attributes:
+        robot: The nominal model.
+        dt: Control period, s.
+        with_mass: Whether ``mass``, ``nle``, ``momentum`` and ``input_increment`` are computed.
+        batch: Number of rows since the last :meth:`reset`.
+        step: Index ``k`` of the last update (-1 before the first).
+        q, v, tau: Held measured position, velocity and commanded torque of step ``k``, (B, nv).
+        measured: Rows whose position and velocity at step ``k`` were finite, (B,).
+        raw: One-step residual ``raw_k`` (zeros at step 0), (B, nv), N m.
+        mass: ``M(q_k)``, (B, nv, nv) (with_mass only).
+        nle: ``n_k = C(q_k, v_k) v_k + g(q_k)``, (B, nv) (with_mass only).
+        momentum: ``p_k = M(q_k) v_k``, (B, nv), N m s (with_mass only).
+        input_increment: ``du_k``, the integral of ``tau + C^T v - g`` over the last step,
+            (B, nv), N m s (zeros at step 0; with_mass only).
+    """
+
+    def __init__(self, robot: Robot, dt: float, *, with_mass: bool = False) -> None:
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"dt must be a finite period > 0 s, got {dt}")
+        self.robot = robot
+        self.dt = float(dt)
+        self.with_mass = bool(with_mass)
+        self.reset(1)
+
+    def reset(self, batch: int) -> None:
+        """Forget the past and size the buffers for ``batch`` rows."""
+        if isinstance(batch, bool) or not isinstance(batch, int | np.integer) or batch < 1:
+            raise ValueError(f"batch must be an integer >= 1, got {batch!r}")
+        nv = self.robot.nv
+        self.batch = b = int(batch)
+        self.step = -1
+        shape = (b, nv)
+        self.q, self.v, self.tau = np.zeros(shape), np.zeros(shape), np.zeros(shape)
+        self._q0, self._v0, self._tau0 = np.zeros(shape), np.zeros(shape), np.zeros(shape)
+        self.measured = np.ones(b, dtype=bool)
+        self.raw = np.zeros(shape)
+        self._acc = np.zeros(shape)
+        if self.with_mass:
+            self.mass, self._mass0 = np.zeros((b, nv, nv)), np.zeros((b, nv, nv))
+            self.nle, self._nle0 = np.zeros(shape), np.zeros(shape)
+            self.momentum, self._momentum0 = np.zeros(shape), np.zeros(shape)
+            self.input_increment = np.zeros(shape)
+            # Stacked RNEA inputs: block 0 has a = 0, block j + 1 has a = e_j.
+            self._qs = np.zeros((nv + 1, b, nv))
+            self._vs = np.zeros((nv + 1, b, nv))
+            self._as = np.zeros((nv + 1, b, nv))
+            for j in range(nv):
+                self._as[j + 1, :, j] = 1.0
+
+    def update(self, q_meas: np.ndarray, v_meas: np.ndarray, tau_cmd: np.ndarray) -> None:
+        """Take step ``k``'s measurements and command, arrays (B, nv); compute the terms."""
+        nv = self.robot.nv
+        shape = (self.batch, nv)
+        for name, x in (("q_meas", q_meas), ("v_meas", v_meas), ("tau_cmd", tau_cmd)):
+            if getattr(x, "shape", None) != shape:
+                raise ValueError(
+                    f"{name} must have shape {shape} (batch, nv), got {np.shape(x)}; "
+                    "call reset(batch) first"
+                )
+        # Swap buffers: what was step k is now step k - 1.
+        self._q0, self.q = self.q, self._q0
+        self._v0, self.v = self.v, self._v0
+        self._tau0, self.tau = self.tau, self._tau0
+        self._hold(q_meas, v_meas, tau_cmd)
+        self.step += 1
+        first = self.step == 0
+        if self.with_mass:
+            self._mass0, self.mass = self.mass, self._mass0
+            self._nle0, self.nle = self.nle, self._nle0
+            self._momentum0, self.momentum = self.momentum, self._momentum0
+            self._momentum_terms()
+        if first:
+            return
+        # a_{k-1} = (v_k - v_{k-1}) / dt
+        acc = np.subtract(self.v, self._v0, out=self._acc)
+        acc *= 1.0 / self.dt
+        if self.with_mass:
+            # raw_k = M_{k-1} a_{k-1} + n_{k-1} - tau_{k-1}
+            np.einsum("bij,bj->bi", self._mass0, acc, out=self.raw)
+            self.raw += self._nle0
+            self.raw -= self._tau0
+            # du_k = p_k - p_{k-1} - dt raw_k
+            du = np.subtract(self.momentum, self._momentum0, out=self.input_increment)
+            du -= self.dt * self.raw
+        else:
+            # raw_k = RNEA(q_{k-1}, v_{k-1}, a_{k-1}) - tau_{k-1}
+            np.subtract(
+                self.robot.inverse_dynamics(self._q0, self._v0, acc), self._tau0, out=self.raw
+            )
+
+    def _hold(self, q_meas: np.ndarray, v_meas: np.ndarray, tau_cmd: np.ndarray) -> None:
+        """Copy the inputs; rows that are not finite keep the previous step's values."""
+        np.copyto(self.q, q_meas)
+        np.copyto(self.v, v_meas)
+        np.copyto(self.tau, tau_cmd)
+        if math.isfinite(float(self.q.sum() + self.v.sum() + self.tau.sum())):
+            self.measured.fill(True)
+            return
+        # The previous buffers hold step k - 1 (zeros after a reset).
+        for cur, old in ((self.q, self._q0), (self.v, self._v0), (self.tau, self._tau0)):
+            bad = ~np.isfinite(cur)
+            cur[bad] = old[bad]
+        self.measured = np.isfinite(q_meas).all(axis=1) & np.isfinite(v_meas).all(axis=1)
+
+    def _momentum_terms(self) -> None:
+        """``n_k``, ``M_k`` and ``p_k`` from one batched RNEA call at ``(q_k, v_k)``."""
+        nv, b = self.robot.nv, self.batch
+        np.copyto(self._qs, self.q[None])
+        np.copyto(self._vs, self.v[None])
+        out = self.robot.inverse_dynamics(
+            self._qs.reshape(-1, nv), self._vs.reshape(-1, nv), self._as.reshape(-1, nv)
+        ).reshape(nv + 1, b, nv)
+        # n_k = RNEA(q_k, v_k, 0) ; M_k[:, i, j] = RNEA(q_k, v_k, e_j)_i - n_k,i
+        self.nle[...] = out[0]
+        np.subtract(out[1:].transpose(1, 2, 0), out[0][:, :, None], out=self.mass)
+        # p_k = M_k v_k
+        np.einsum("bij,bj->bi", self.mass, self.v, out=self.momentum)
