@@ -85,7 +85,18 @@ def fault_from_dict(table: Mapping[str, Any], *, key: str = "", source: str = ""
         )
     fault_type = _fault_type(table["type"], prefix + "type", source)
     _check_keys(fault_type, list(table), prefix, source)
+    _check_joint(table, prefix, source)
     return from_dict(FaultSpec, dict(table), key=key, source=source)
+
+
+def _check_joint(table: Mapping[str, Any], prefix: str, source: str) -> None:
+    joint = table.get("joint")
+    if joint is not None and (isinstance(joint, bool) or not isinstance(joint, int | str)):
+        raise ConfigError(
+            f"expected a joint index from 1 or a joint name, got {joint!r}",
+            key=prefix + "joint",
+            source=source,
+        )
 
 
 def _value(text: str) -> Any:
@@ -104,10 +115,14 @@ def _value(text: str) -> Any:
 
 
 def _split(body: str) -> list[str]:
-    """Split on commas outside brackets."""
-    items, depth, start = [], 0, 0
+    """Split on commas outside brackets and double quotes."""
+    items, depth, quoted, start = [], 0, False, 0
     for i, ch in enumerate(body):
-        if ch == "[":
+        if ch == '"':
+            quoted = not quoted
+        elif quoted:
+            continue
+        elif ch == "[":
             depth += 1
         elif ch == "]":
             depth -= 1
@@ -152,11 +167,14 @@ def parse_fault(text: str, *, key: str = "", source: str | None = None) -> Fault
             raise ConfigError("given twice", key=prefix + k, source=src)
         table[k] = _value(v)
     _check_keys(fault_type, list(table), prefix, src)
+    _check_joint(table, prefix, src)
     return from_dict(FaultSpec, table, key=key, source=src)
 
 
 def _format_value(value: Any) -> str:
     if isinstance(value, str):
+        if '"' in value:
+            raise ConfigError(f"a name with a double quote has no command-line form: {value!r}")
         plain = value and not re.search(r'[\s,=\[\]:"]', value)
         if plain and isinstance(_value(value), str):
             return value

@@ -39,12 +39,11 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 
 from fdi.errors import ConfigError
-from fdi.faults._streams import Draws
-from fdi.faults.plant import PlantChanges, friction_torque
-from fdi.faults.spec import FaultClass, FaultSpec, FaultType, SensorChannel
+from fdi.faults._families import ActuatorFaults, ExternalFaults, FrictionFaults, Items, SensorFaults
+from fdi.faults.plant import PlantChanges
+from fdi.faults.spec import FaultSpec, FaultType
 from fdi.faults.validate import ResolvedFault, validate_faults
 from fdi.robot import Robot
 
@@ -55,46 +54,6 @@ LABEL_DTYPE = np.int8
 
 _T = FaultType
 _Entry = tuple[int, ResolvedFault]  # (row, fault)
-
-
-class _Items:
-    """Arrays of one family: one item per fault entry (per entry and channel for sensors)."""
-
-    def __init__(self, entries: Sequence[_Entry], flat: Sequence[int], types: set[FaultType]):
-        sel = []
-        for e, (row, f) in zip(flat, entries, strict=True):
-            if f.spec.type not in types:
-                continue
-            ch = f.spec.channel or SensorChannel.POSITION
-            channels = {SensorChannel.POSITION: (0,), SensorChannel.VELOCITY: (1,)}.get(ch, (0, 1))
-            for c in channels if f.spec.fault_class is FaultClass.SENSOR else (0,):
-                sel.append((e, row, f, c))
-        self.n = len(sel)
-        self.e = np.array([s[0] for s in sel], dtype=np.intp)
-        self.row = np.array([s[1] for s in sel], dtype=np.intp)
-        self.joint = np.array([-1 if s[2].joint is None else s[2].joint for s in sel], np.intp)
-        self.channel = np.array([s[3] for s in sel], dtype=np.intp)
-        self.specs = [s[2].spec for s in sel]
-        self.faults = [s[2] for s in sel]
-        self.size = np.array([s.size if s.size is not None else 0.0 for s in self.specs])
-        self.type = [s.type for s in self.specs]
-
-    def of(self, *types: FaultType) -> np.ndarray:
-        """Boolean mask of the items of these types."""
-        return np.array([t in types for t in self.type], dtype=bool)
-
-
-def _dense(
-    shape: tuple[int, int],
-    fill: float,
-    rows: np.ndarray,
-    cols: np.ndarray,
-    values: np.ndarray,
-    ufunc: np.ufunc,
-) -> np.ndarray:
-    out = np.full(shape, fill)
-    ufunc.at(out, (rows, cols), values)
-    return out
 
 
 class FaultSchedule:
@@ -150,65 +109,17 @@ class FaultSchedule:
         self._k0 = np.array([f.k_start for _, f in ent], dtype=np.int64)
         self._k1 = np.array([f.k_end for _, f in ent], dtype=np.int64)
         self._changes = np.unique(np.concatenate([[0, self.n_steps], self._k0, self._k1]))
-        flat = list(range(len(ent)))
-        self._act = _Items(
-            ent,
-            flat,
-            {_T.ACTUATOR_BIAS, _T.LOSS_OF_EFFECTIVENESS, _T.ACTUATOR_SATURATION, _T.ACTUATOR_STUCK},
-        )
-        self._sen = _Items(ent, flat, {t for t in FaultType if t.fault_class is FaultClass.SENSOR})
-        self._ext = _Items(
-            ent, flat, {_T.EXTERNAL_STEP, _T.EXTERNAL_SINE, _T.EXTERNAL_IMPULSE, _T.COLLISION}
-        )
-        self._fri = _Items(ent, flat, {_T.FRICTION})
-        self._pay = _Items(ent, flat, {_T.PAYLOAD})
-        self._prepare_families()
+        shape = (batch, self.nv)
+        self._act = ActuatorFaults(Items(ent, ActuatorFaults.TYPES), shape)
+        self._sen = SensorFaults(Items(ent, SensorFaults.TYPES), shape, self.seeds, self.dt)
+        self._ext = ExternalFaults(Items(ent, ExternalFaults.TYPES), shape, robot, self.dt)
+        self._fri = FrictionFaults(Items(ent, FrictionFaults.TYPES), shape)
+        self._pay = Items(ent, {FaultType.PAYLOAD})
+        self._families = [f for f in (self._act, self._sen, self._ext, self._fri) if f.items.n]
         self._prepare_labels()
         self.reset()
 
     # -- construction ---------------------------------------------------------------------------
-
-    def _prepare_families(self) -> None:
-        s, x, fr = self._sen, self._ext, self._fri
-        # Random draws: entropy = the fault's seed, else its scenario's seed.
-        ent = np.array(
-            [
-                sp.seed if sp.seed is not None else self.seeds[r]
-                for sp, r in zip(s.specs, s.row, strict=True)
-            ],
-            dtype=object,
-        )
-        idx = np.array([f.index for f in s.faults], dtype=np.int64)
-        k0 = self._k0[s.e] if s.n else np.zeros(0, np.int64)
-        self._prob = np.array([sp.dropout_probability for sp in s.specs])
-        # Each random item gets a slot in the draws of its kind.
-        noisy = s.of(_T.SENSOR_NOISE)
-        lossy = s.of(_T.SENSOR_DROPOUT) & (self._prob < 1.0)
-        self._slot = np.full(s.n, -1, dtype=np.intp)
-        self._slot[noisy] = np.arange(int(noisy.sum()))
-        self._slot[lossy] = np.arange(int(lossy.sum()))
-        self._noise = Draws(ent[noisy], idx[noisy], s.channel[noisy], k0[noisy], normal=True)
-        self._uniform = Draws(ent[lossy], idx[lossy], s.channel[lossy], k0[lossy], normal=False)
-        self._t0 = np.array([sp.t for sp in s.specs])
-        # External: sine, impulse and collision parameters.
-        self._x_t0 = np.array([sp.t for sp in x.specs])
-        self._x_omega = np.array([2 * np.pi * (sp.frequency or 0.0) for sp in x.specs])
-        self._x_phase = np.array([sp.phase or 0.0 for sp in x.specs])
-        self._x_k0 = np.array([f.k_start for f in x.faults], dtype=np.int64)
-        self._x_n = np.array([max(f.n_window, 1) for f in x.faults], dtype=np.float64)
-        self._x_frame = [f.frame_id for f in x.faults]
-        self._x_point = [np.array(sp.point or (0.0, 0.0, 0.0)) for sp in x.specs]
-        self._x_force = [
-            sp.size * np.array(sp.direction) / np.linalg.norm(sp.direction)
-            if sp.direction is not None
-            else np.zeros(3)
-            for sp in x.specs
-        ]
-        self._data = self.robot.model.createData()  # own workspace for the collision kinematics
-        # Friction coefficients.
-        self._f_visc = np.array([sp.viscous or 0.0 for sp in fr.specs])
-        self._f_coul = np.array([sp.coulomb or 0.0 for sp in fr.specs])
-        self._f_eps = np.array([sp.friction_epsilon for sp in fr.specs])
 
     def _prepare_labels(self) -> None:
         """One label item per (fault, joint it marks), ranked by (onset, list order)."""
@@ -236,8 +147,8 @@ class FaultSchedule:
 
     def reset(self) -> None:
         """Forget the latched stuck torques and frozen values (before a new run)."""
-        self._latched = np.zeros(self._act.n + self._sen.n, dtype=bool)
-        self._latch = np.zeros(self._act.n + self._sen.n)
+        self._act.reset()
+        self._sen.reset()
         self._seg = (-1, -1)  # [k_lo, k_hi) of the cached segment
 
     def _segment(self, k: int) -> tuple[int, int]:
@@ -251,121 +162,42 @@ class FaultSchedule:
         return (self._k0 <= k) & (k < self._k1)
 
     def _at(self, k: int) -> None:
+        """Enter the segment of step ``k`` unless it is the current one."""
         lo, hi = self._seg
         if lo <= k < hi:
             return
         self._seg = self._segment(k)
         on = self.active(k)
-        shape = (self.batch, self.nv)
-        a, s, x, fr = self._act, self._sen, self._ext, self._fri
-
-        def pick(items: _Items, *types: FaultType) -> np.ndarray:
-            return np.flatnonzero(on[items.e] & items.of(*types)) if items.n else np.zeros(0, int)
-
-        # Actuator: products of gains, sums of biases, minimum of limits.
-        loe, bias, sat = (
-            pick(a, t) for t in (_T.LOSS_OF_EFFECTIVENESS, _T.ACTUATOR_BIAS, _T.ACTUATOR_SATURATION)
-        )
-        self._a_gain = (
-            _dense(shape, 1.0, a.row[loe], a.joint[loe], 1 - a.size[loe], np.multiply)
-            if loe.size
-            else None
-        )
-        self._a_bias = (
-            _dense(shape, 0.0, a.row[bias], a.joint[bias], a.size[bias], np.add)
-            if bias.size
-            else None
-        )
-        self._a_limit = (
-            _dense(shape, np.inf, a.row[sat], a.joint[sat], a.size[sat], np.minimum)
-            if sat.size
-            else None
-        )
-        self._a_stuck = pick(a, _T.ACTUATOR_STUCK)
-        self._a_hold: tuple[np.ndarray, np.ndarray] | None = None
-        # Sensor, per channel.
-        self._s: list[dict[str, Any]] = []
-        for c in (0, 1):
-
-            def ch(*types: FaultType, c: int = c) -> np.ndarray:
-                sel = pick(s, *types)
-                return sel[s.channel[sel] == c]
-
-            gain, sbias, drift = (ch(t) for t in (_T.SENSOR_GAIN, _T.SENSOR_BIAS, _T.SENSOR_DRIFT))
-            drop = ch(_T.SENSOR_DROPOUT)
-            certain = drop[self._prob[drop] >= 1.0]
-            self._s.append(
-                {
-                    "gain": _dense(
-                        shape, 1.0, s.row[gain], s.joint[gain], 1 + s.size[gain], np.multiply
-                    )
-                    if gain.size
-                    else None,
-                    "bias": _dense(shape, 0.0, s.row[sbias], s.joint[sbias], s.size[sbias], np.add)
-                    if sbias.size
-                    else None,
-                    # offset = sum size (t - t0) = rate t - sum size t0
-                    "rate": _dense(shape, 0.0, s.row[drift], s.joint[drift], s.size[drift], np.add)
-                    if drift.size
-                    else None,
-                    "rate_t0": _dense(
-                        shape,
-                        0.0,
-                        s.row[drift],
-                        s.joint[drift],
-                        s.size[drift] * self._t0[drift],
-                        np.add,
-                    )
-                    if drift.size
-                    else None,
-                    "noise": ch(_T.SENSOR_NOISE),
-                    "freeze": ch(_T.SENSOR_FREEZE),
-                    "hold": None,
-                    "lost": _dense(
-                        shape, 0.0, s.row[certain], s.joint[certain], np.ones(certain.size), np.add
-                    )
-                    > 0
-                    if certain.size
-                    else None,
-                    "maybe_lost": drop[self._prob[drop] < 1.0],
-                }
-            )
-        # External.
-        step = pick(x, _T.EXTERNAL_STEP)
-        self._x_step = (
-            _dense(shape, 0.0, x.row[step], x.joint[step], x.size[step], np.add)
-            if step.size
-            else None
-        )
-        self._x_sine = pick(x, _T.EXTERNAL_SINE)
-        self._x_imp = pick(x, _T.EXTERNAL_IMPULSE)
-        self._x_coll = pick(x, _T.COLLISION).tolist()
-        self._f_on = pick(fr, _T.FRICTION)
-        pay = pick(self._pay, _T.PAYLOAD)
+        for family in self._families:
+            family.enter(on)
+        pay = self._pay
         self._payload = np.zeros(self.batch)
-        np.add.at(self._payload, self._pay.row[pay], self._pay.size[pay])
+        if pay.n:
+            pay.set_active(on)
+            sel = pay.active(FaultType.PAYLOAD)
+            np.add.at(self._payload, pay.row[sel], pay.size[sel])
 
     # -- what the loop calls each step ---------------------------------------------------------
 
     @property
     def has_actuator(self) -> bool:
         """Whether some row has an actuator fault."""
-        return self._act.n > 0
+        return self._act.items.n > 0
 
     @property
     def has_sensor(self) -> bool:
         """Whether some row has a sensor fault."""
-        return self._sen.n > 0
+        return self._sen.items.n > 0
 
     @property
     def has_external(self) -> bool:
         """Whether some row has an external torque or collision."""
-        return self._ext.n > 0
+        return self._ext.items.n > 0
 
     @property
     def has_friction(self) -> bool:
         """Whether some row has a friction fault."""
-        return self._fri.n > 0
+        return self._fri.items.n > 0
 
     def actuator(self, tau_cmd: np.ndarray, k: int, out: np.ndarray | None = None) -> np.ndarray:
         """Torque the actuators deliver at step ``k`` for the commanded ``tau_cmd`` (B, nv).
@@ -380,33 +212,9 @@ class FaultSchedule:
             out = np.array(tau_cmd, dtype=np.float64)
         elif out is not tau_cmd:
             out[...] = tau_cmd
-        if self._a_gain is not None:
-            out *= self._a_gain  # tau = (1 - size) tau_cmd
-        if self._a_bias is not None:
-            out += self._a_bias  # tau += size
-        if self._a_limit is not None:
-            np.clip(out, -self._a_limit, self._a_limit, out=out)  # |tau| <= size
-        if self._a_stuck.size:
-            if self._a_hold is None:
-                self._a_hold = self._hold(self._a_stuck, 0, self._act, out)
-            np.copyto(out, self._a_hold[1], where=self._a_hold[0])  # tau = tau(k0)
+        if self._act.items.n:
+            self._act.apply(out)
         return out
-
-    def _hold(
-        self, sel: np.ndarray, base: int, items: _Items, y: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Latch the items not latched yet at their value in ``y``; (mask, values) to hold."""
-        slot = base + sel
-        rows, cols = items.row[sel], items.joint[sel]
-        old = self._latched[slot]
-        y[rows[old], cols[old]] = self._latch[slot[old]]
-        self._latch[slot[~old]] = y[rows[~old], cols[~old]]
-        self._latched[slot] = True
-        mask = np.zeros(y.shape, dtype=bool)
-        values = np.zeros(y.shape)
-        mask[rows, cols] = True
-        values[rows, cols] = self._latch[slot]
-        return mask, values
 
     def sensor(
         self,
@@ -430,31 +238,9 @@ class FaultSchedule:
             for src, dst in zip((q_meas, v_meas), out, strict=True):
                 if dst is not src:
                     dst[...] = src
-        for c, y in enumerate(out):
-            p = self._s[c]
-            if p["gain"] is not None:
-                y *= p["gain"]  # y = (1 + size) y
-            if p["bias"] is not None:
-                y += p["bias"]  # y += size
-            if p["rate"] is not None:
-                y += p["rate"] * (k * self.dt) - p["rate_t0"]  # y += size (t - t0)
-            sel = p["noise"]
-            if sel.size:  # y += size n_k, n_k ~ N(0, 1)
-                np.add.at(
-                    y,
-                    (self._sen.row[sel], self._sen.joint[sel]),
-                    self._sen.size[sel] * self._noise.values(self._slot[sel], k),
-                )
-            if p["freeze"].size:
-                if p["hold"] is None:
-                    p["hold"] = self._hold(p["freeze"], self._act.n, self._sen, y)
-                np.copyto(y, p["hold"][1], where=p["hold"][0])  # y = y(k0)
-            if p["lost"] is not None:
-                y[p["lost"]] = np.nan
-            sel = p["maybe_lost"]
-            if sel.size:  # lost with probability p: u_k < p, u_k ~ U[0, 1)
-                hit = sel[self._uniform.values(self._slot[sel], k) < self._prob[sel]]
-                y[self._sen.row[hit], self._sen.joint[hit]] = np.nan
+        if self._sen.items.n:
+            self._sen.apply(out[0], 0, k)
+            self._sen.apply(out[1], 1, k)
         return out
 
     def external(self, q: np.ndarray, k: int, out: np.ndarray | None = None) -> np.ndarray:
@@ -470,33 +256,9 @@ class FaultSchedule:
             out = np.zeros((self.batch, self.nv))
         else:
             out[...] = 0.0
-        x = self._ext
-        if self._x_step is not None:
-            out += self._x_step
-        sel = self._x_sine
-        if sel.size:  # A sin(2 pi f (t - t0) + phase)
-            arg = self._x_omega[sel] * (k * self.dt - self._x_t0[sel]) + self._x_phase[sel]
-            np.add.at(out, (x.row[sel], x.joint[sel]), x.size[sel] * np.sin(arg))
-        sel = self._x_imp
-        if sel.size:  # s sin(pi (k - k0 + 1/2) / N)
-            arg = np.pi * (k - self._x_k0[sel] + 0.5) / self._x_n[sel]
-            np.add.at(out, (x.row[sel], x.joint[sel]), x.size[sel] * np.sin(arg))
-        for i in self._x_coll:
-            out[x.row[i]] += self._collision(q[x.row[i]], i)
+        if self._ext.items.n:
+            self._ext.apply(out, q, k)
         return out
-
-    def _collision(self, q: np.ndarray, item: int) -> np.ndarray:
-        """Joint torque ``J_p(q)^T F`` of one collision item at one state ``q`` (nv,).
-
-        With the frame's Jacobian ``J = [J_v; J_w]`` (LOCAL_WORLD_ALIGNED) and the
-        point at ``r = R p`` from the frame origin (world axes), the point moves
-        with ``J_v - [r]x J_w``, so ``tau = J_v^T F + J_w^T (r x F)``.
-        """
-        model, data, fid = self.robot.model, self._data, self._x_frame[item]
-        jac = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)
-        r = pin.updateFramePlacement(model, data, fid).rotation @ self._x_point[item]
-        force = self._x_force[item]
-        return jac[:3].T @ force + jac[3:].T @ np.cross(r, force)
 
     def friction(self, v: np.ndarray, k: int, out: np.ndarray | None = None) -> np.ndarray:
         """Added friction torque at step ``k`` for the true velocities ``v`` (B, nv), N·m.
@@ -508,11 +270,8 @@ class FaultSchedule:
             out = np.zeros((self.batch, self.nv))
         else:
             out[...] = 0.0
-        sel, fr = self._f_on, self._fri
-        if sel.size:
-            vj = v[fr.row[sel], fr.joint[sel]]
-            tau = friction_torque(vj, self._f_visc[sel], self._f_coul[sel], self._f_eps[sel])
-            np.add.at(out, (fr.row[sel], fr.joint[sel]), tau)
+        if self._fri.items.n:
+            self._fri.apply(out, v)
         return out
 
     def payload_kg(self, k: int) -> np.ndarray:
@@ -523,9 +282,8 @@ class FaultSchedule:
     def plant_changes(self) -> PlantChanges:
         """When and how the true models of the batch change (payload masses, friction rows)."""
         p = self._pay
-        steps = sorted(
-            {int(x) for x in np.concatenate([self._k0[p.e], self._k1[p.e]])} - {self.n_steps}
-        )
+        bounds = np.concatenate([self._k0[p.e], self._k1[p.e]])
+        steps = sorted({int(x) for x in bounds} - {self.n_steps})
         masses: set[float] = set()
         for k in sorted(set(steps) | {0}):
             on = self.active(k)[p.e]
@@ -535,7 +293,7 @@ class FaultSchedule:
         return PlantChanges(
             payload_steps=tuple(steps),
             payload_masses=tuple(sorted(masses)) if steps else (),
-            friction_rows=tuple(sorted({int(r) for r in self._fri.row})),
+            friction_rows=tuple(sorted({int(r) for r in self._fri.items.row})),
         )
 
     # -- ground truth --------------------------------------------------------------------------

@@ -155,11 +155,18 @@ def _check_run(
         )
     k0 = step_index(spec.t, dt)
     k1 = n_steps if spec.duration is None else min(step_index(spec.end, dt), n_steps)
+    if k0 >= n_steps:
+        raise ConfigError(
+            f"onset {spec.t} s is after the last control step of the run; "
+            f"valid: [0, {(n_steps - 1) * dt:.9g}] s",
+            key=f"{key}.t",
+            source=src,
+        )
     if k1 <= k0:
         raise ConfigError(
-            f"the window [{spec.t}, {spec.end}) s holds no control step of dt = {dt} s; "
-            f"valid: a duration that reaches t = {k0 * dt:.9g} s or beyond",
-            key=f"{key}.duration" if spec.duration is not None else f"{key}.t",
+            f"the window [{spec.t:.9g}, {spec.end:.9g}) s holds no control step of dt = {dt} s; "
+            f"valid: duration > {k0 * dt - spec.t:.9g} s",
+            key=f"{key}.duration",
             source=src,
         )
     if spec.type is FaultType.ACTUATOR_SATURATION and j is not None and spec.size is not None:
