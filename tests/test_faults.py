@@ -411,3 +411,36 @@ def test_label_codes_and_classes():
         "payload",
         "friction",
     ]
+
+
+def test_off_grid_onset_takes_the_next_step_and_the_exact_t0(arm):
+    spec = FaultSpec(FaultType.SENSOR_DRIFT, t=0.0105, duration=0.002, joint=1, size=2.0)
+    schedule = FaultSchedule(arm, [[spec]], dt=DT, n_steps=20)
+    assert (schedule.faults[0][0].k_start, schedule.faults[0][0].k_end) == (11, 13)
+    zeros = np.zeros((1, 2))
+    drift = np.array([schedule.sensor(zeros, zeros, k)[0][0, 0] for k in range(20)])
+    expected = np.zeros(20)
+    expected[11:13] = 2.0 * (np.arange(11, 13) * DT - 0.0105)  # size (t - t0), t0 exact
+    np.testing.assert_allclose(drift, expected, rtol=0, atol=1e-15)
+    assert np.flatnonzero(schedule.label_series()[:, 0, 0]).tolist() == [11, 12]
+
+
+def test_faults_sharing_a_cell_or_a_row_add_up(arm):
+    sine = {"type": "external_sine", "t": 0.0, "joint": 1, "size": 2.0, "frequency": 5.0}
+    coll = {"type": "collision", "t": 0.0, "size": 10.0, "direction": [0, 0, -1]}
+    noise = {"type": "sensor_noise", "t": 0.0, "joint": 2, "size": 0.1}
+    pair = [sine, {**sine, "phase": 1.0}, coll, {**coll, "link": "upper_arm"}, noise, noise]
+    singles = [[f] for f in pair]
+    together = FaultSchedule(arm, [pair], dt=DT, n_steps=50, seeds=[5])
+    apart = FaultSchedule(arm, singles, dt=DT, n_steps=50, seeds=[5] * 6)
+    rng = np.random.default_rng(1)
+    for k in (0, 17, 49):
+        q = rng.uniform(-1, 1, (1, 2))
+        ext = together.external(q, k)
+        parts = apart.external(np.repeat(q, 6, axis=0), k)
+        np.testing.assert_allclose(ext[0], parts.sum(axis=0), rtol=0, atol=1e-12)
+    # Two noise faults on one joint: the sum of their two streams (fault indices 4 and 5).
+    zeros = np.zeros((1, 2))
+    y = np.array([together.sensor(zeros, zeros, k)[0][0, 1] for k in range(50)])
+    streams = [reference_draws(5, i, 0, 50, normal=True) for i in (4, 5)]
+    np.testing.assert_allclose(y, 0.1 * (streams[0] + streams[1]), rtol=0, atol=1e-15)

@@ -52,7 +52,6 @@ __all__ = ["LABEL_DTYPE", "FaultSchedule"]
 #: dtype of the ground-truth label arrays.
 LABEL_DTYPE = np.int8
 
-_T = FaultType
 _Entry = tuple[int, ResolvedFault]  # (row, fault)
 
 
@@ -69,6 +68,17 @@ class FaultSchedule:
         seeds: Per row, the scenario's seed (default 0), for random faults
             without a ``seed`` of their own.
         sources: Per row, a name for error messages (default ``"row <b>"``).
+
+    Attributes:
+        robot: The nominal arm.
+        dt: Control period, s.
+        n_steps: Steps in the run.
+        batch: Number of rows ``B``.
+        nv: Number of joints.
+        seeds: Per row, the seed of its random faults.
+        faults: Per row, its resolved faults (joints, frames, window steps).
+        entries: Every ``(row, fault)`` of the batch, row by row; the order of
+            :meth:`active`.
 
     Raises:
         ConfigError: On any bad fault, naming ``faults[i].<key>`` and its row.
@@ -89,6 +99,8 @@ class FaultSchedule:
             raise ConfigError("a fault schedule needs a batch of at least one row", key="faults")
         if seeds is not None and len(seeds) != batch:
             raise ConfigError(f"expected {batch} seeds, got {len(seeds)}", key="seeds")
+        if sources is not None and len(sources) != batch:
+            raise ConfigError(f"expected {batch} sources, got {len(sources)}", key="sources")
         if not (isinstance(n_steps, int | np.integer) and n_steps > 0):
             raise ConfigError(f"must be an integer > 0, got {n_steps!r}", key="n_steps")
         self.robot = robot
