@@ -6,7 +6,7 @@ row::
 
     predict:  x = F x + B u ;  P = F P F^T + Q
     update:   y = z - H x ;  S = H P H^T + R ;  K = P H^T S^-1
-              x = x + K y ;  P = P - K S K^T     (= filterpy's Joseph form at this optimal K)
+              x = x + K y ;  P = (I - K H) P (I - K H)^T + K R K^T     (Joseph form, as filterpy)
               nis = y^T S^-1 y                  (normalised innovation squared)
 
 The covariance is symmetrised after each step. Rows whose measurement is
@@ -109,6 +109,7 @@ class BatchKalmanFilter:
         self.dim_x, self.dim_z = n, self.H.shape[0]
         self._ft, self._ht = self.F.T.copy(), self.H.T.copy()
         self._bt = None if self.B is None else self.B.T.copy()
+        self._eye = np.eye(n)
         self.reset(np.zeros((1, n)), np.eye(n))
 
     @property
@@ -165,9 +166,13 @@ class BatchKalmanFilter:
         SI = _inv(S)
         # K = P H^T S^-1
         K = _bmm(pht, SI)
-        # x = x + K y ; P = P - K S K^T = P - K (P H^T)^T
+        # x = x + K y
         x = x_prior + _bmv(K, y)
-        P = p_prior - _bmm(K, pht.transpose(0, 2, 1))
+        # P = (I - K H) P (I - K H)^T + K R K^T
+        i_kh = self._eye - (K.reshape(b * n, m) @ self.H).reshape(b, n, n)
+        P = _bmm(_bmm(i_kh, p_prior), i_kh.transpose(0, 2, 1))
+        kt = K.transpose(0, 2, 1)
+        P += _bmm(_bmm(K, np.broadcast_to(R, (b, m, m))), kt)
         _symmetrise(P)
         # nis = y^T S^-1 y
         nis = np.einsum("bi,bi->b", y, _bmv(SI, y))
