@@ -29,10 +29,11 @@ approximation (Lucas & Crosier 1982),
 from __future__ import annotations
 
 import enum
+import functools
 import math
 
 import numpy as np
-from scipy import optimize, stats
+from scipy import optimize, special, stats
 
 __all__ = [
     "ArlMethod",
@@ -71,8 +72,14 @@ def _siegmund(drift: float, threshold: float, mean: float) -> float:
     return (math.expm1(-x) + x) / (2.0 * delta * delta)
 
 
+@functools.lru_cache(maxsize=64)
+def _legendre(nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    y, w = special.roots_legendre(nodes)
+    return y, w
+
+
 def _integral(drift: float, threshold: float, mean: float, nodes: int) -> float:
-    y, w = np.polynomial.legendre.leggauss(nodes)
+    y, w = _legendre(nodes)
     y = 0.5 * threshold * (y + 1.0)
     w = 0.5 * threshold * w
     c = drift - mean
@@ -119,7 +126,8 @@ def cusum_arl_one_sided(
         mean: Mean ``μ`` of the observations (0 for ARL₀, the shift for ARL₁).
         method: Approximation or numerical solution (see the module docstring).
         nodes: Quadrature nodes (integral) or states (Markov chain); default
-            ``max(48, 6 h)`` nodes, ``25 ×`` that many states.
+            ``max(48, 6 h)`` nodes (converged to ~1e-9) or ``max(200, 40 h)``
+            states (error ~1e-3, falling as ``1 / m²``).
 
     Returns:
         Expected number of observations to the first alarm, starting from ``S = 0``.
@@ -129,7 +137,7 @@ def cusum_arl_one_sided(
         return _siegmund(drift, threshold, mean)
     if method is ArlMethod.INTEGRAL:
         return _integral(drift, threshold, mean, nodes or _nodes(threshold))
-    return _markov(drift, threshold, mean, nodes or 25 * _nodes(threshold))
+    return _markov(drift, threshold, mean, nodes or max(200, math.ceil(40.0 * threshold)))
 
 
 def cusum_arl(
@@ -154,6 +162,8 @@ def cusum_threshold_for_arl(
 ) -> float:
     """Threshold ``h`` whose in-control ARL (``μ = 0``) equals ``arl0`` observations.
 
+    Siegmund's closed form gives the starting bracket; the chosen method refines it.
+
     Raises:
         ValueError: If ``arl0 <= 1`` or no ``h`` in (0, 200] reaches it.
     """
@@ -161,14 +171,21 @@ def cusum_threshold_for_arl(
         raise ValueError(f"arl0 must be > 1 observation, got {arl0}")
     arl = cusum_arl if two_sided else cusum_arl_one_sided
 
-    def gap(h: float) -> float:
-        return math.log(arl(drift, h, 0.0, method=method)) - math.log(arl0)
+    def gap(h: float, m: ArlMethod) -> float:
+        return math.log(arl(drift, h, 0.0, method=m)) - math.log(arl0)
 
-    lo, hi = 1e-6, 1.0
-    while gap(hi) < 0:
-        lo, hi = hi, 2.0 * hi
-        if hi > 200:
-            raise ValueError(f"no threshold up to 200 gives ARL0 = {arl0} with drift {drift}")
-    if gap(lo) > 0:
-        return lo
-    return float(optimize.brentq(gap, lo, hi, xtol=1e-10, rtol=1e-12))
+    def solve(m: ArlMethod, lo: float, hi: float) -> float:
+        while gap(hi, m) < 0:
+            lo, hi = hi, hi + 2.0 * (hi - lo) + 1.0
+            if hi > 200:
+                raise ValueError(f"no threshold up to 200 gives ARL0 = {arl0} with drift {drift}")
+        while lo > 1e-6 and gap(lo, m) > 0:
+            lo, hi = max(1e-6, lo - 2.0 * (hi - lo)), lo
+        if gap(lo, m) > 0:
+            return lo
+        return float(optimize.brentq(gap, lo, hi, args=(m,), xtol=1e-10, rtol=1e-12))
+
+    guess = solve(ArlMethod.SIEGMUND, 1e-6, 1.0)
+    if method is ArlMethod.SIEGMUND:
+        return guess
+    return solve(method, max(1e-6, guess - 0.25), guess + 0.25)

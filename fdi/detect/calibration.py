@@ -121,9 +121,11 @@ class CalibrationData:
         autocorrelation: Lag-1 autocorrelation ``ρ₁`` of each normalised channel.
         max_statistic: Largest decision statistic over the data (infinite threshold).
         alarms: Alarm onsets of the calibrated detector on the data itself.
-        tail_level: Empirical fit: the level ``u`` (log-likelihood scale), or ``None``.
-        tail_scale: Empirical fit: the mean excess ``β`` of excursion peaks, or ``None``.
-        excursions: Empirical fit: excursions above ``u`` in the data, or ``None``.
+        tail_level: Empirical fit: the level ``u₂`` of the exponential tail
+            (log-likelihood scale), or ``None``.
+        tail_scale: Empirical fit: the mean excess ``β`` of excursion peaks above
+            ``u₂``, or ``None``.
+        excursions: Empirical fit: excursions above the ``tail_quantile`` level, or ``None``.
     """
 
     dt: float

@@ -30,7 +30,7 @@ __all__ = ["CusumConfig", "CusumDetector"]
 
 # Offline passes over at most this many channels, each at least this many times
 # longer than the channel count, run as scalar loops.
-_SCALAR_LOOP_CHANNELS = 16
+_SCALAR_LOOP_CHANNELS = 64
 _SCALAR_LOOP_FACTOR = 64
 
 

@@ -143,41 +143,69 @@ class GlrDetector(Detector):
     def _run(
         self, x: NDArray[np.float64], t: NDArray[np.float64]
     ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
-        window = self.config.window
+        window, h, reset = self.config.window, self.config.threshold, self.config.reset
         n, batch, nv = x.shape
         z = (x - self._offset) * self._inv_scale
         np.copyto(z, 0.0, where=~np.isfinite(z))
-        # The online operations over the whole series: C by a sequential cumulative
-        # sum, then S_n = C_k - C_{k-n} and g = max_n S_n² / (2 n).
-        cpad = np.concatenate([np.zeros((window, batch, nv)), np.cumsum(z, axis=0)])
-        csum = cpad[window:]
         stat = np.empty(x.shape)
-        chunk = max(1, _CHUNK_ELEMENTS // (batch * nv))
-        for a in range(0, n, chunk):
-            b = min(n, a + chunk)
-            g = np.zeros((b - a, batch, nv))
-            sums = np.empty_like(g)
-            for i in range(1, window + 1):
-                np.subtract(csum[a:b], cpad[a + window - i : b + window - i], out=sums)
-                np.multiply(sums, sums, out=sums)
-                np.multiply(sums, self._inv2n[i - 1], out=sums)
-                np.maximum(g, sums, out=g)
-            stat[a:b] = g
-        alarms = stat > self.config.threshold
-        if self.config.reset and alarms.any():
-            # Resets make the pass recursive: replay the online loop.
-            self.reset(batch, nv)
-            return super()._run(x, t)
-        # Leave the online state as after the last sample.
-        newest = cpad[window + n - 1 :: -1][: window + 1]  # C_{n-1}, C_{n-2}, ..., C_{n-1-L}
-        np.subtract(newest[0], newest[1:], out=self._sums)
+        alarms = np.zeros(x.shape, dtype=bool)
+        # State after sample k: C_k and the last L running sums C_{k-L+1..k}, oldest first.
+        csum = np.zeros((batch, nv))
+        hist = np.zeros((window, batch, nv))
+        most = max(1, _CHUNK_ELEMENTS // (batch * nv))
+        size, pos = most, 0
+        while pos < n:
+            end = min(n, pos + size)
+            cpad, g = self._pass(z[pos:end], csum, hist)
+            hit = g > h
+            keep = end - pos
+            if reset and hit.any():
+                # Valid up to the first alarm anywhere; the reset changes what follows.
+                keep = int(np.argmax(hit.reshape(keep, -1).any(axis=1))) + 1
+                size = max(64, 2 * keep)
+            else:
+                size = min(most, 2 * size)
+            stat[pos : pos + keep] = g[:keep]
+            alarms[pos : pos + keep] = hit[:keep]
+            last = cpad[keep - 1 : keep + window]  # C_{k-L}, ..., C_k at the last kept k
+            csum = last[-1].copy()
+            hist = last[1:].copy()
+            if reset:
+                fired = hit[keep - 1]
+                csum[fired] = 0.0
+                hist[:, fired] = 0.0
+            pos += keep
+        # Leave the online state as after the last sample (sums before any reset there).
+        np.subtract(last[-1], last[-2::-1], out=self._sums)
         np.multiply(self._sums, self._sums, out=self._llr)
         np.multiply(self._llr, self._c, out=self._llr)
-        self._csum[...] = newest[0]
+        self._csum[...] = csum
         self._p = (-n) % window
         idx = (self._p + np.arange(window)) % window
-        self._ring[idx] = newest[:window]
-        self._ring[idx + window] = newest[:window]
+        self._ring[idx] = hist[::-1]
+        self._ring[idx + window] = hist[::-1]
         self._stat[...] = stat[-1]
         self.time = float(t[-1])
         return alarms, stat
+
+    def _pass(
+        self, z: NDArray[np.float64], csum: NDArray[np.float64], hist: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Statistic over ``z (m, B, nv)`` without resets, from the state ``csum``, ``hist``.
+
+        Performs the online operations in the same order: ``C`` by a sequential
+        cumulative sum from ``C_{a-1}``, then ``S_n = C_k - C_{k-n}`` and
+        ``g = max_n S_n² / (2 n)``. Returns ``C_{a-L}, ..., C_{b-1}`` and ``g``.
+        """
+        window = self.config.window
+        m = z.shape[0]
+        run = np.cumsum(np.concatenate([csum[None], z]), axis=0)[1:]  # C_a, ..., C_{b-1}
+        cpad = np.concatenate([hist, run])
+        g = np.zeros(z.shape)
+        sums = np.empty_like(g)
+        for i in range(1, window + 1):
+            np.subtract(run, cpad[window - i : window - i + m], out=sums)
+            np.multiply(sums, sums, out=sums)
+            np.multiply(sums, self._inv2n[i - 1], out=sums)
+            np.maximum(g, sums, out=g)
+        return cpad, g
