@@ -35,7 +35,7 @@ from fdi.errors import ConfigError
 
 __all__ = ["GlrConfig", "GlrDetector"]
 
-_CHUNK_ELEMENTS = 1 << 21  # samples times channels per chunk of the offline pass
+_CHUNK_ELEMENTS = 1 << 16  # samples times channels per chunk of the offline pass (fits in cache)
 
 
 @dataclass(frozen=True)
