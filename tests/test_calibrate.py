@@ -13,6 +13,7 @@ import pytest
 import tomllib
 
 from fdi.detect import (
+    ArlMethod,
     Calibration,
     CalibrationMethod,
     CalibrationTarget,
@@ -100,6 +101,12 @@ def test_theory_thresholds_by_hand() -> None:
     cus = calibrate(x, CusumConfig(shift=1.0), target=CalibrationTarget(1.0)).detector
     assert isinstance(cus, CusumConfig)
     assert cusum_arl(0.5, cus.threshold) == pytest.approx(1 / c, rel=1e-6)
+    assert cus.threshold == pytest.approx(14.631, abs=1e-3)
+    # Siegmund's approximation is 0.8 % off in ARL there: 0.008 in h.
+    target = CalibrationTarget(1.0, arl_method=ArlMethod.SIEGMUND)
+    sieg = calibrate(x, CusumConfig(shift=1.0), target=target).detector
+    assert isinstance(sieg, CusumConfig)
+    assert sieg.threshold == pytest.approx(cus.threshold, abs=0.02)
     chi = calibrate(nis(0), Chi2Config(), target=CalibrationTarget(1.0)).detector
     assert isinstance(chi, Chi2Config)
     assert chi.false_alarm_probability == pytest.approx(c) and chi.threshold is None

@@ -17,8 +17,8 @@ per hour of operation of one run (summed over its ``nv`` channels, so
      ``(1 - p) pⁿ`` per sample, ``p = 2 Q(h)``; solve ``(1 - p) pⁿ = c`` and
      ``h = Q⁻¹(p / 2)``;
    * CUSUM (with reset): alarms form a renewal process of mean spacing ARL₀, so
-     ``h`` solves ``ARL₀(k, h) = 1 / c`` (two-sided, integral equation; see
-     :mod:`fdi.detect.arl`);
+     ``h`` solves ``ARL₀(k, h) = 1 / c`` (two-sided; by the integral equation or
+     Siegmund's approximation, see :mod:`fdi.detect.arl`);
    * χ² test: each onset is an exceedance, so ``p = c`` bounds the rate and
      ``h = chi2.isf(c, m W)``.
 
@@ -55,7 +55,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import optimize, stats
 
-from fdi.detect.arl import cusum_arl, cusum_threshold_for_arl
+from fdi.detect.arl import ArlMethod, cusum_arl, cusum_threshold_for_arl
 from fdi.detect.base import DetectorKind
 from fdi.detect.calibration import (
     Calibration,
@@ -144,7 +144,7 @@ def calibrate(
         used = CalibrationMethod.EMPIRICAL
         seen = None
     else:
-        config, rate = _theory(detector, dt, lam / nv)
+        config, rate = _theory(detector, dt, lam / nv, target.arl_method)
         rate *= nv
         used = CalibrationMethod.THEORY
         seen = _alarms(config, noise, dt, x)
@@ -202,7 +202,9 @@ def _lag1(z: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.divide(num, den, out=np.zeros_like(num), where=den > 0)
 
 
-def _theory(config: DetectorConfig, dt: float, per_channel: float) -> tuple[DetectorConfig, float]:
+def _theory(
+    config: DetectorConfig, dt: float, per_channel: float, arl_method: ArlMethod
+) -> tuple[DetectorConfig, float]:
     """Threshold for ``per_channel`` false alarms per hour on white input; the rate it gives."""
     c = per_channel * dt / _SECONDS_PER_HOUR  # alarms per sample
     if isinstance(config, ThresholdConfig):
@@ -218,8 +220,9 @@ def _theory(config: DetectorConfig, dt: float, per_channel: float) -> tuple[Dete
         h = float(stats.norm.isf(p / 2.0))
         return _with_threshold(config, h), (1.0 - p) * p**n / dt * _SECONDS_PER_HOUR
     if isinstance(config, CusumConfig):
-        h = cusum_threshold_for_arl(1.0 / c, config.k)
-        return _with_threshold(config, h), _SECONDS_PER_HOUR / (dt * cusum_arl(config.k, h))
+        h = cusum_threshold_for_arl(1.0 / c, config.k, method=arl_method)
+        arl0 = cusum_arl(config.k, h, method=arl_method)
+        return _with_threshold(config, h), _SECONDS_PER_HOUR / (dt * arl0)
     if isinstance(config, Chi2Config):
         return dataclasses.replace(config, false_alarm_probability=c, threshold=None), per_channel
     raise ConfigError(f"no theory for {type(config).kind.value}", key="method")

@@ -32,6 +32,7 @@ from typing import Any
 
 from fdi._config import from_dict, read_toml, to_dict
 from fdi.detect import _toml
+from fdi.detect.arl import ArlMethod
 from fdi.detect.base import Detector
 from fdi.detect.factory import (
     DetectorConfig,
@@ -83,6 +84,8 @@ class CalibrationTarget:
             ``auto`` trusts the theory (which assumes white input), in [0, 1).
         tail_quantile: Quantile of the statistic where the empirical tail fit
             starts, in (0, 1).
+        arl_method: How the CUSUM's in-control ARL is computed for the theory
+            threshold (Siegmund's approximation or the integral equation).
     """
 
     false_alarms_per_hour: float = 1.0
@@ -91,6 +94,7 @@ class CalibrationTarget:
     robust: bool = True
     max_autocorrelation: float = 0.1
     tail_quantile: float = 0.99
+    arl_method: ArlMethod = ArlMethod.INTEGRAL
 
     def __post_init__(self) -> None:
         lam = self.false_alarms_per_hour
