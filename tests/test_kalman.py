@@ -138,34 +138,50 @@ def test_batch_filter_masked_rows_keep_the_prediction() -> None:
 # -- the disturbance observer ----------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("batch", [1, 3])
-def test_kalman_observer_equals_filterpy_on_every_step(arm: Robot, batch: int) -> None:
-    # Same F, B, H, Q, x0, P0, inputs u and measurements z, R; rows with different data.
+def _momentum_model(robot: Robot, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> tuple:
+    """z_k = M(q_k) v_k and u_{k-1} = ((M_k - M_{k-1}) v_k + dt (tau_{k-1} - C v - g)) / dt."""
+    mass = robot.mass_matrix(q)
+    nle = robot.inverse_dynamics(q, v, np.zeros_like(v))  # C(q, v) v + g(q)
+    z = np.einsum("kij,kj->ki", mass, v)
+    u = np.einsum("kij,kj->ki", mass[1:] - mass[:-1], v[1:]) / DT + tau[:-1] - nle[:-1]
+    return z, u
+
+
+@pytest.mark.parametrize(("batch", "mass_every"), [(1, 1), (3, 10)])
+def test_kalman_observer_equals_filterpy_on_every_step(
+    arm: Robot, batch: int, mass_every: int
+) -> None:
+    # filterpy's KalmanFilter with the observer's F, B, H, Q, x0 = [z0; 0], P0 and R, fed
+    # with z and u computed here from the Robot API; rows with different data.
     # A prior of 50 N m: with the default (the effort limit, P_dd = 8e4 (N m)² against
     # R ~ 1e-6 (N m s)²) the first steps' S has a condition number of 2e3 on top of that
     # range, and rounding in either implementation moves NIS by up to 3e-10 there.
     n = 300
     q, v, tau, _ = simulate(arm, n, batch=batch, ext=np.array([4.0, -1.0]), seed=batch)
-    config = KalmanConfig(disturbance_intensity=(0.5, 0.05), disturbance_prior_std=50.0)
+    config = KalmanConfig(
+        disturbance_intensity=(0.5, 0.05), disturbance_prior_std=50.0, mass_every=mass_every
+    )
     obs = KalmanObserver(arm, DT, SENSORS, config)
     obs.reset(batch)
     obs.update(q[0], v[0], tau[0])
-    kf = obs.kf
-    assert kf.Q.shape == (batch, 4, 4)
-    refs = [_filterpy(kf.F, kf.B, kf.H, kf.Q[b], kf.x[b], kf.P[b]) for b in range(batch)]
-    np.testing.assert_array_equal(kf.x[:, :2], obs.z)  # x0 = [z0; 0]
-    np.testing.assert_array_equal(kf.P[:, :2, :2], obs.R)  # P0 = blockdiag(R0, s_d0^2)
-    np.testing.assert_array_equal(obs.d_std[0], 50.0)
+    models = [_momentum_model(arm, q[:, b], v[:, b], tau[:, b]) for b in range(batch)]
+    assert obs.Q.shape == obs.P.shape == (batch, 4, 4)
+    np.testing.assert_array_equal(obs.P[:, :2, :2], obs.R)  # P0 = blockdiag(R0, s_d0^2)
+    np.testing.assert_array_equal(obs.d_std, 50.0)
+    refs = []
+    for b, (z, _) in enumerate(models):
+        refs.append(_filterpy(obs.F, obs.B, obs.H, obs.Q[b], np.r_[z[0], 0.0, 0.0], obs.P[b]))
     for k in range(1, n):
         obs.update(q[k], v[k], tau[k])
-        for b, f in enumerate(refs):
-            f.predict(u=obs.u[b].reshape(-1, 1))
-            f.update(obs.z[b].reshape(-1, 1), R=obs.R[b])
-            _close(kf.x[b, :2], f.x[:2, 0], f"p at step {k}")
+        P = obs.P
+        for b, (f, (z, u)) in enumerate(zip(refs, models, strict=True)):
+            f.predict(u=u[k - 1].reshape(-1, 1))
+            f.update(z[k].reshape(-1, 1), R=obs.R[b])
+            _close(z[k] - obs.momentum_error[b], f.x[:2, 0], f"p at step {k}")
             _close(obs.d_hat[b], f.x[2:, 0], f"d at step {k}")
             for block in (slice(0, 2), slice(2, 4)):
                 for other in (slice(0, 2), slice(2, 4)):
-                    _close(kf.P[b, block, other], f.P[block, other], f"P at step {k}")
+                    _close(P[b, block, other], f.P[block, other], f"P at step {k}")
             _close(obs.innovation[b], f.y[:, 0], f"y at step {k}")
             _close(obs.innovation_cov[b], f.S, f"S at step {k}")
             _close(obs.nis[b], (f.y.T @ f.SI @ f.y).item(), f"nis at step {k}")
@@ -174,26 +190,28 @@ def test_kalman_observer_equals_filterpy_on_every_step(arm: Robot, batch: int) -
 def test_kalman_matrices_follow_the_sensor_and_disturbance_models(arm: Robot) -> None:
     q_d = (0.5, 0.05)
     obs = KalmanObserver(arm, DT, SENSORS, KalmanConfig(disturbance_intensity=q_d))
-    q, v, tau, _ = simulate(arm, 2, seed=3)
+    q, v, tau, _ = simulate(arm, 12, seed=3)
     obs.reset(1)
     obs.update(q[0], v[0], tau[0])
-    kf = obs.kf
     eye = np.eye(2)
-    np.testing.assert_array_equal(kf.F, np.block([[eye, DT * eye], [0 * eye, eye]]))
-    np.testing.assert_array_equal(kf.B, np.vstack([DT * eye, 0 * eye]))
-    np.testing.assert_array_equal(kf.H, np.hstack([eye, 0 * eye]))
+    np.testing.assert_array_equal(obs.F, np.block([[eye, DT * eye], [0 * eye, eye]]))
+    np.testing.assert_array_equal(obs.B, np.vstack([DT * eye, 0 * eye]))
+    np.testing.assert_array_equal(obs.H, np.hstack([eye, 0 * eye]))
     # Q_dd = diag(q_d) dt ; Q_q = dt^2 G diag(s_q^2 + h^2/12) G^T
-    np.testing.assert_allclose(kf.Q[0, 2:, 2:], np.diag(q_d) * DT, rtol=1e-15)
-    np.testing.assert_array_equal(kf.Q[0, :2, 2:], 0.0)
+    Q = obs.Q[0]
+    np.testing.assert_allclose(Q[2:, 2:], np.diag(q_d) * DT, rtol=1e-15)
+    np.testing.assert_array_equal(Q[:2, 2:], 0.0)
     grad = np.array(
         [(arm.gravity(q[0, 0] + 1e-6 * e) - arm.gravity(q[0, 0] - 1e-6 * e)) / 2e-6 for e in eye]
     ).T
     var_q = 2e-5**2 + (2 * math.pi / 131072) ** 2 / 12
-    np.testing.assert_allclose(kf.Q[0, :2, :2], DT**2 * var_q * grad @ grad.T, rtol=1e-6)
-    # R = M diag(s_v^2) M, z = M v_meas
-    mass = arm.mass_matrix(q[0, 0])
-    np.testing.assert_allclose(obs.R[0], 1e-6 * mass @ mass, rtol=1e-12)
-    np.testing.assert_allclose(obs.z[0], mass @ v[0, 0], rtol=1e-12)
+    np.testing.assert_allclose(Q[:2, :2], DT**2 * var_q * grad @ grad.T, rtol=1e-6)
+    # R = M diag(s_v^2) M at q_0, refreshed at step 10 (mass_every = 10)
+    for k in range(1, 12):
+        obs.update(q[k], v[k], tau[k])
+        j = 10 if k >= 10 else 0
+        mass = arm.mass_matrix(q[j, 0])
+        np.testing.assert_allclose(obs.R[0], 1e-6 * mass @ mass, rtol=1e-12)
 
 
 def test_kalman_d_hat_tracks_a_constant_disturbance(arm: Robot) -> None:

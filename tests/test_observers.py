@@ -269,7 +269,7 @@ def test_bank_equals_separate_observers(arm: Robot) -> None:
     separate = {n: run_offline(o, q, v, tau)["residual"] for n, o in _observers(arm).items()}
     observers = _observers(arm)
     bank = ObserverBank(observers)
-    assert bank.terms.with_mass  # the Kalman observer needs the momentum terms
+    assert bank.terms.mass_every == 10  # the Kalman observer's refresh of M(q)
     bank.reset(2)
     for k in range(100):
         out = bank.update(q[k], v[k], tau[k])

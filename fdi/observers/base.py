@@ -20,7 +20,6 @@ from __future__ import annotations
 import abc
 import math
 from collections.abc import Iterable, Mapping
-from typing import ClassVar
 
 import numpy as np
 
@@ -33,21 +32,20 @@ __all__ = ["Observer", "ObserverBank", "run_offline"]
 class Observer(abc.ABC):
     """A batched residual generator on the nominal model.
 
-    Subclasses implement :meth:`_reset` and :meth:`step`; :attr:`needs_mass`
-    says whether :meth:`step` reads the momentum terms of :class:`DynamicsTerms`.
+    Subclasses implement :meth:`_reset` and :meth:`step`.
 
     Attributes:
         robot: The nominal model.
         dt: Control period, s.
+        mass_every: How often (steps) :meth:`step` needs ``terms.mass`` fresh (0: never).
     """
-
-    needs_mass: ClassVar[bool] = False
 
     def __init__(self, robot: Robot, dt: float) -> None:
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f"dt must be a finite period > 0 s, got {dt}")
         self.robot = robot
         self.dt = float(dt)
+        self.mass_every = 0
         self._terms: DynamicsTerms | None = None
         self._residual = np.zeros((1, robot.nv))
 
@@ -64,7 +62,7 @@ class Observer(abc.ABC):
     def reset(self, batch: int) -> None:
         """Start ``batch`` fresh rows (every row's state back to its initial value)."""
         if self._terms is None:
-            self._terms = DynamicsTerms(self.robot, self.dt, with_mass=self.needs_mass)
+            self._terms = DynamicsTerms(self.robot, self.dt, mass_every=self.mass_every)
         self._terms.reset(batch)
         self._residual = np.zeros((batch, self.robot.nv))
         self._reset(batch)
@@ -111,8 +109,9 @@ class ObserverBank:
                     f"the bank on robot {first.robot.name!r} at dt = {first.dt} s; "
                     "every observer of a bank must share the robot object and the period"
                 )
-        with_mass = any(obs.needs_mass for obs in self.observers.values())
-        self.terms = DynamicsTerms(first.robot, first.dt, with_mass=with_mass)
+        # M(q) at every step any observer needs it: the gcd of their intervals
+        mass_every = math.gcd(*(obs.mass_every for obs in self.observers.values()))
+        self.terms = DynamicsTerms(first.robot, first.dt, mass_every=mass_every)
 
     def reset(self, batch: int) -> None:
         """Reset the terms and every observer for ``batch`` rows."""

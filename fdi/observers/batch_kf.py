@@ -20,53 +20,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from fdi.observers._batched import bmm, bmv, inv, symmetrise
+
 __all__ = ["BatchKalmanFilter"]
-
-_LOOP_INNER = 8  # inner dimension up to which a batched product is a sum of broadcasts
-
-
-def _bmm(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise matrix product of (B, i, j) and (B, j, k) stacks."""
-    inner = a.shape[-1]
-    if inner > _LOOP_INNER:
-        return np.matmul(a, b)
-    out = a[:, :, 0, None] * b[:, None, 0, :]
-    for j in range(1, inner):
-        out += a[:, :, j, None] * b[:, None, j, :]
-    return out
-
-
-def _bmv(a: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Row-wise matrix-vector product of (B, i, j) and (B, j)."""
-    inner = a.shape[-1]
-    if inner > _LOOP_INNER:
-        return np.einsum("bij,bj->bi", a, x)
-    out = a[:, :, 0] * x[:, 0, None]
-    for j in range(1, inner):
-        out += a[:, :, j] * x[:, j, None]
-    return out
-
-
-def _inv(s: np.ndarray) -> np.ndarray:
-    """Row-wise inverse of a (B, m, m) stack (closed form for m <= 2)."""
-    m = s.shape[-1]
-    if m == 1:
-        return 1.0 / s
-    if m == 2:
-        a, b, c, d = s[:, 0, 0], s[:, 0, 1], s[:, 1, 0], s[:, 1, 1]
-        inv_det = 1.0 / (a * d - b * c)
-        out = np.empty_like(s)
-        out[:, 0, 0] = d * inv_det
-        out[:, 0, 1] = -b * inv_det
-        out[:, 1, 0] = -c * inv_det
-        out[:, 1, 1] = a * inv_det
-        return out
-    return np.linalg.inv(s)
-
-
-def _symmetrise(p: np.ndarray) -> None:
-    p += p.transpose(0, 2, 1)
-    p *= 0.5
 
 
 class BatchKalmanFilter:
@@ -143,7 +99,7 @@ class BatchKalmanFilter:
         pft = (self.P.reshape(b * n, n) @ self._ft).reshape(b, n, n)
         fpft = (pft.transpose(0, 2, 1).reshape(b * n, n) @ self._ft).reshape(b, n, n)
         P = fpft.transpose(0, 2, 1) + (self.Q if Q is None else Q)
-        _symmetrise(P)
+        symmetrise(P)
         self.x, self.P = x, P
 
     def update(self, z: np.ndarray, R: np.ndarray, mask: np.ndarray | None = None) -> None:
@@ -163,19 +119,19 @@ class BatchKalmanFilter:
         pht = (p_prior.reshape(b * n, n) @ self._ht).reshape(b, n, m)
         hpht = (pht.transpose(0, 2, 1).reshape(b * m, n) @ self._ht).reshape(b, m, m)
         S = hpht.transpose(0, 2, 1) + R
-        SI = _inv(S)
+        SI = inv(S)
         # K = P H^T S^-1
-        K = _bmm(pht, SI)
+        K = bmm(pht, SI)
         # x = x + K y
-        x = x_prior + _bmv(K, y)
+        x = x_prior + bmv(K, y)
         # P = (I - K H) P (I - K H)^T + K R K^T
         i_kh = self._eye - (K.reshape(b * n, m) @ self.H).reshape(b, n, n)
-        P = _bmm(_bmm(i_kh, p_prior), i_kh.transpose(0, 2, 1))
+        P = bmm(bmm(i_kh, p_prior), i_kh.transpose(0, 2, 1))
         kt = K.transpose(0, 2, 1)
-        P += _bmm(_bmm(K, np.broadcast_to(R, (b, m, m))), kt)
-        _symmetrise(P)
+        P += bmm(bmm(K, np.broadcast_to(R, (b, m, m))), kt)
+        symmetrise(P)
         # nis = y^T S^-1 y
-        nis = np.einsum("bi,bi->b", y, _bmv(SI, y))
+        nis = np.einsum("bi,bi->b", y, bmv(SI, y))
         if mask is not None and not mask.all():
             skip = ~mask
             x[skip] = x_prior[skip]

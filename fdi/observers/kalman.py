@@ -9,35 +9,48 @@ walks between steps with intensity ``q_d`` per joint ((N m)²/s):
     x_k = F x_{k-1} + B u_{k-1} + w,   F = [[I, dt I], [0, I]],   B = [[dt I], [0]]
     Q   = [[Q_q, 0], [0, diag(q_d) dt]]
     z_k = H x_k + e,                   H = [I, 0],   z_k = M(q_k) v_meas,k
-    R_k = M(q_k) diag(s_v²) M(q_k)
+    R   = M(q) diag(s_v²) M(q)
 
 The input ``u_{k-1}`` is the mean of ``tau + C^T v - g`` over the step, in the exact
 step form of :mod:`fdi.observers.terms`: ``dt u_{k-1} = (M_k - M_{k-1}) v_k + dt
 (tau_{k-1} - C v - g)``. The noise covariances come from the sensor model
-(:class:`fdi.observers.SensorNoise`): ``R_k`` from the velocity noise; ``Q_q = dt²
-G diag(s_q² + h²/12) G^T``, with ``G = dg/dq`` at each row's first measured
-configuration, from the position noise and the encoder step, which enter the
-input through ``g(q)``. On ``arm2dof`` with the shipped sensors ``Q_q`` is about
-1e-12 (N m s)² against ``R`` at 3e-6 and 3e-8 (N m s)²; the position noise's
-share in ``M(q)`` is smaller still and left out.
+(:class:`fdi.observers.SensorNoise`): ``R`` from the velocity noise, with ``M(q)``
+evaluated every ``mass_every`` steps (in 10 ms at its speed limit of 0.52 rad/s,
+the mass matrix of ``arm2dof`` changes by under 0.1 % in norm); and
+``Q_q = dt² G diag(s_q² + h²/12) G^T``, with ``G = dg/dq`` at each row's first
+measured configuration, from the position noise and the encoder step, which
+enter the input through ``g(q)``. On
+``arm2dof`` with the shipped sensors ``Q_q`` is about 1e-12 (N m s)² against
+``R`` at 2.5e-6 and 1.1e-8 (N m s)²; the position noise's share in ``M(q)`` is
+smaller still and left out.
 
-The filter (:class:`fdi.observers.BatchKalmanFilter`, equal to filterpy's
-``KalmanFilter`` on these matrices) starts at ``x_0 = [z_0; 0]``, ``P_0 =
-blockdiag(R_0, diag(s_d0²))``, with no innovation at step 0. From step 1 it
-predicts with ``u_{k-1}`` and corrects with ``z_k``, giving ``d_hat``, its
-covariance, the innovation ``y = z - H x_prior`` and ``nis = y^T S^-1 y``, which
-is chi-squared with nv degrees of freedom when the model holds. Rows with a
-non-finite measurement skip the correction (``y`` and ``nis`` are NaN).
+Computation. The filter starts at ``x_0 = [z_0; 0]``, ``P_0 = blockdiag(R_0,
+diag(s_d0²))``, with no innovation at step 0 (``y = 0``, ``nis = 0``). Since
+``z_k - z_{k-1} - dt u_{k-1} = dt raw_k`` (the momentum balance of
+:mod:`fdi.observers.terms`), the filter runs on the measured-minus-estimated
+momentum ``e = z - p_hat`` and needs neither ``z`` nor ``M`` at every step; with
+``P = [[A, C], [C^T, D]]`` and vectors and blocks stored batch-last::
+
+    predict:  A = A + dt (C + C^T) + dt² D + Q_q ;  C = C + dt D ;  D = D + diag(q_d) dt
+    update:   y = e + dt (raw_k - d_hat)                   (= z_k - H x_prior)
+              S = A + R ;  K_p = A S^-1 ;  K_d = C^T S^-1
+              e = (I - K_p) y ;  d_hat = d_hat + K_d y ;  nis = y^T S^-1 y
+              A = A - K_p A ;  C = C - K_p C ;  D = D - K_d C     (P = P - K S K^T)
+
+which is filterpy's ``KalmanFilter`` on ``F, B, H, Q, R`` fed with ``z_k`` and
+``u_{k-1}`` (the tests check every step to 1e-10). ``nis`` is chi-squared with nv
+degrees of freedom when the model holds. Rows with a non-finite measurement
+skip the correction (``y`` and ``nis`` are NaN), predicting from the held sample.
 
 Choosing ``q_d``: in steady state the disturbance estimate follows a step with
 a second-order response of natural frequency about ``(q_d / (R_ii dt))^(1/4)``
 rad/s, so ``q_d`` trades noise on ``d_hat`` for speed; and since a fault-free
 arm has a constant (zero) disturbance, the model's walk is not realised and the
 mean NIS falls below nv as ``q_d`` grows. On ``arm2dof`` with the shipped
-sensors (``R`` about 2.5e-6 and 1.1e-8 (N m s)²), ``q_d`` = 1e-3 (the default)
-gives a fault-free mean NIS about 3 % below nv and a 90 % rise of ``d_hat`` on
-joint 1 in about 0.1 s; 1e-2 gives 6 % and 60 ms; 1e-1 gives 10 % and 33 ms.
-An abrupt fault shows at once in the innovations (NIS), before ``d_hat`` follows.
+sensors, ``q_d`` = 1e-3 (the default) gives a fault-free mean NIS about 3.5 %
+below nv and brings ``d_hat`` within 1 % of a step in about 0.3 s (15 % off after
+0.1 s); 1e-2 gives 6 % below nv and a 90 % rise in 60 ms. An abrupt fault shows
+at once in the innovations (NIS), before ``d_hat`` follows.
 """
 
 from __future__ import annotations
@@ -49,8 +62,8 @@ import numpy as np
 import pinocchio as pin
 
 from fdi.errors import ConfigError
+from fdi.observers._batched import inv_last, mm_last, mv_last, symmetrise_last
 from fdi.observers.base import Observer
-from fdi.observers.batch_kf import BatchKalmanFilter
 from fdi.observers.sensor_model import SensorNoise, per_joint
 from fdi.observers.terms import DynamicsTerms
 from fdi.robot import Robot
@@ -79,14 +92,20 @@ class KalmanConfig:
             docstring for the trade-off.
         disturbance_prior_std: ``s_d0``, prior standard deviation of the disturbance at
             step 0, N m, one value or one per joint; ``None`` takes each joint's effort limit.
+        mass_every: Steps between evaluations of ``M(q)`` for the measurement covariance.
     """
 
     disturbance_intensity: float | tuple[float, ...] = 1.0e-3
     disturbance_prior_std: float | tuple[float, ...] | None = None
+    mass_every: int = 10
 
     def __post_init__(self) -> None:
         _check_positive(self.disturbance_intensity, "disturbance_intensity")
         _check_positive(self.disturbance_prior_std, "disturbance_prior_std")
+        if isinstance(self.mass_every, bool) or self.mass_every < 1:
+            raise ConfigError(
+                f"must be an integer >= 1 (steps), got {self.mass_every!r}", key="mass_every"
+            )
 
 
 class KalmanObserver(Observer):
@@ -103,13 +122,10 @@ class KalmanObserver(Observer):
             finite effort limit for the default prior.
 
     Attributes:
-        kf: The batch filter; ``kf.F``, ``kf.B``, ``kf.H``, ``kf.Q`` are its matrices.
-        z: The last measurement ``M(q) v_meas``, (B, nv), N m s.
-        u: The last input, mean ``tau + C^T v - g`` over the step, (B, nv), N m.
-        R: The last measurement covariance, (B, nv, nv), (N m s)².
+        F: State transition, (2 nv, 2 nv).
+        B: Input matrix, (2 nv, nv).
+        H: Measurement matrix, (nv, 2 nv).
     """
-
-    needs_mass = True
 
     def __init__(
         self,
@@ -122,6 +138,7 @@ class KalmanObserver(Observer):
         nv = robot.nv
         self.noise = noise
         self.config = config if config is not None else KalmanConfig()
+        self.mass_every = self.config.mass_every
         self._var_v = noise.velocity_variance(nv)
         self._var_q = noise.position_variance(nv)
         if not np.all(self._var_v > 0.0):
@@ -141,24 +158,26 @@ class KalmanObserver(Observer):
             s_d0 = np.array(robot.effort_max, dtype=np.float64)
         else:
             s_d0 = per_joint(self.config.disturbance_prior_std, nv, "disturbance_prior_std")
-        self._prior_var_d = s_d0**2
+        self._prior_d = np.diag(s_d0**2)
+        # Q_dd = diag(q_d) dt: d held over the step, var(d_k - d_{k-1}) = q_d dt
+        self._q_dd = np.diag(q_d * self.dt)
         eye, zero = np.eye(nv), np.zeros((nv, nv))
-        F = np.block([[eye, self.dt * eye], [zero, eye]])
-        B = np.vstack([self.dt * eye, zero])
-        H = np.hstack([eye, zero])
-        # Q = [[Q_q, 0], [0, diag(q_d) dt]]: d held over the step, var(d_k - d_{k-1}) = q_d dt
-        self._q_walk = np.zeros((2 * nv, 2 * nv))
-        self._q_walk[nv:, nv:] = np.diag(q_d * self.dt)
-        self.kf = BatchKalmanFilter(F, H, B, self._q_walk)
+        self.F = np.block([[eye, self.dt * eye], [zero, eye]])
+        self.B = np.vstack([self.dt * eye, zero])
+        self.H = np.hstack([eye, zero])
         self._reset(1)
 
     def _reset(self, batch: int) -> None:
+        # Batch-last storage (see fdi.observers._batched): vectors (nv, B), blocks (nv, nv, B).
         nv = self.robot.nv
-        self.kf.reset(np.zeros((batch, 2 * nv)), np.eye(2 * nv))
-        self.kf.Q = np.array(np.broadcast_to(self._q_walk, (batch, 2 * nv, 2 * nv)))
-        self.z = np.zeros((batch, nv))
-        self.u = np.zeros((batch, nv))
-        self.R = np.zeros((batch, nv, nv))
+        vec, square = (nv, batch), (nv, nv, batch)
+        self._e, self._dh, self._y = np.zeros(vec), np.zeros(vec), np.zeros(vec)
+        self._a, self._c, self._d = np.zeros(square), np.zeros(square), np.zeros(square)
+        self._q_pp, self._r, self._s = np.zeros(square), np.zeros(square), np.zeros(square)
+        self._nis = np.zeros(batch)
+        self._q_dd_last = np.ascontiguousarray(np.broadcast_to(self._q_dd[:, :, None], square))
+
+    # -- results ------------------------------------------------------------------------------
 
     @property
     def d_hat(self) -> np.ndarray:
@@ -168,59 +187,122 @@ class KalmanObserver(Observer):
     @property
     def d_cov(self) -> np.ndarray:
         """Covariance of the disturbance estimate, (B, nv, nv), (N m)²."""
-        nv = self.robot.nv
-        return self.kf.P[:, nv:, nv:]
+        return self._d.transpose(2, 0, 1)
 
     @property
     def d_std(self) -> np.ndarray:
         """Standard deviation of the disturbance estimate per joint, (B, nv), N m."""
-        return np.sqrt(np.diagonal(self.d_cov, axis1=1, axis2=2))
+        return np.sqrt(np.diagonal(self._d, axis1=0, axis2=1))
 
     @property
     def innovation(self) -> np.ndarray:
         """Innovation ``z - H x_prior`` of the last step, (B, nv), N m s (NaN: no update)."""
-        return self.kf.y
+        return self._y.T
 
     @property
     def innovation_cov(self) -> np.ndarray:
-        """Innovation covariance ``S``, (B, nv, nv), (N m s)²."""
-        return self.kf.S
+        """Innovation covariance ``S``, (B, nv, nv), (N m s)² (``R`` at step 0)."""
+        return self._s.transpose(2, 0, 1)
 
     @property
     def nis(self) -> np.ndarray:
         """Normalised innovation squared ``y^T S^-1 y``, (B,) (NaN: no update)."""
-        return self.kf.nis
+        return self._nis
+
+    @property
+    def momentum_error(self) -> np.ndarray:
+        """``e = z - p_hat``, measured minus estimated momentum (posterior), (B, nv), N m s."""
+        return self._e.T
+
+    @property
+    def R(self) -> np.ndarray:
+        """Measurement covariance used at the last step, (B, nv, nv), (N m s)²."""
+        return self._r.transpose(2, 0, 1)
+
+    @property
+    def P(self) -> np.ndarray:
+        """State covariance ``[[A, C], [C^T, D]]``, (B, 2 nv, 2 nv)."""
+        top = np.concatenate([self._a, self._c], axis=1)
+        bottom = np.concatenate([self._c.transpose(1, 0, 2), self._d], axis=1)
+        return np.concatenate([top, bottom], axis=0).transpose(2, 0, 1)
+
+    @property
+    def Q(self) -> np.ndarray:
+        """Process noise per row ``[[Q_q, 0], [0, diag(q_d) dt]]``, (B, 2 nv, 2 nv)."""
+        nv, b = self._q_pp.shape[1:]
+        q = np.zeros((b, 2 * nv, 2 * nv))
+        q[:, :nv, :nv] = self._q_pp.transpose(2, 0, 1)
+        q[:, nv:, nv:] = self._q_dd
+        return q
+
+    # -- the filter ---------------------------------------------------------------------------
 
     def step(self, terms: DynamicsTerms) -> np.ndarray:
         """Predict and correct with the terms of this step; return ``d_hat`` (B, nv)."""
-        nv = self.robot.nv
-        mass = terms.mass
-        # R_k = M_k diag(s_v^2) M_k^T
-        R = np.einsum("bik,k,bjk->bij", mass, self._var_v, mass, out=self.R)
-        np.copyto(self.z, terms.momentum)
+        if terms.step % self.mass_every == 0:
+            # R = M diag(s_v^2) M^T
+            mass = terms.mass.transpose(1, 2, 0)
+            self._r[...] = mm_last(mass * self._var_v[None, :, None], mass.transpose(1, 0, 2))
         if terms.step == 0:
             self._start(terms)
-        else:
-            # u_{k-1} = du_k / dt, the mean of tau + C^T v - g over the step
-            np.multiply(terms.input_increment, 1.0 / self.dt, out=self.u)
-            self.kf.predict(self.u)
-            self.kf.update(self.z, R, terms.measured)
-        self._residual[...] = self.kf.x[:, nv:]
+            return self._residual
+        dt, d_hat = self.dt, self._dh
+        # A = A + dt (C + C^T) + dt^2 D + Q_q ; C = C + dt D ; D = D + Q_dd
+        a = self._c + self._c.transpose(1, 0, 2)
+        a *= dt
+        a += self._a
+        a += (dt * dt) * self._d
+        a += self._q_pp
+        c = self._c + dt * self._d
+        d = self._d + self._q_dd_last
+        # y = e + dt (raw - d_hat)
+        y = terms.raw.T - d_hat
+        y *= dt
+        y += self._e
+        # S = A + R ; K_p = A S^-1 ; K_d = C^T S^-1
+        s = a + self._r
+        si = inv_last(s)
+        k_p = mm_last(a, si)
+        k_d = mm_last(c.transpose(1, 0, 2), si)
+        # e = (I - K_p) y ; d_hat = d_hat + K_d y ; nis = y^T S^-1 y
+        e = y - mv_last(k_p, y)
+        d_new = d_hat + mv_last(k_d, y)
+        nis = np.einsum("ib,ib->b", y, mv_last(si, y))
+        # A = A - K_p A ; C = C - K_p C ; D = D - K_d C
+        a_new = a - mm_last(k_p, a)
+        c_new = c - mm_last(k_p, c)
+        d_cov = d - mm_last(k_d, c)
+        symmetrise_last(a_new)
+        symmetrise_last(d_cov)
+        if not terms.measured.all():
+            # No correction: the posterior is the prior (e = z - p_prior = y).
+            skip = ~terms.measured
+            e[:, skip], d_new[:, skip] = y[:, skip], d_hat[:, skip]
+            a_new[..., skip], c_new[..., skip], d_cov[..., skip] = (
+                a[..., skip],
+                c[..., skip],
+                d[..., skip],
+            )
+            y[:, skip], nis[skip] = np.nan, np.nan
+        self._e, self._y, self._s, self._nis, self._dh = e, y, s, nis, d_new
+        self._a, self._c, self._d = a_new, c_new, d_cov
+        self._residual[...] = d_new.T
         return self._residual
 
     def _start(self, terms: DynamicsTerms) -> None:
         """x_0 = [z_0; 0], P_0 = blockdiag(R_0, diag(s_d0^2)); Q_q from dg/dq at q_0."""
-        nv, b = self.robot.nv, terms.batch
-        x0 = np.zeros((b, 2 * nv))
-        x0[:, :nv] = self.z
-        p0 = np.zeros((b, 2 * nv, 2 * nv))
-        p0[:, :nv, :nv] = self.R
-        p0[:, nv:, nv:] = np.diag(self._prior_var_d)
-        self.kf.reset(x0, p0)
-        self.kf.Q = np.array(np.broadcast_to(self._q_walk, (b, 2 * nv, 2 * nv)))
-        for i in range(b):
+        self._e.fill(0.0)
+        self._dh.fill(0.0)
+        self._residual.fill(0.0)
+        self._a[...] = self._r
+        self._c.fill(0.0)
+        self._d[...] = self._prior_d[:, :, None]
+        self._s[...] = self._r
+        self._y.fill(0.0)
+        self._nis.fill(0.0)
+        for i in range(terms.batch):
             # Q_q = dt^2 G diag(s_q^2 + h^2/12) G^T, G = dg/dq
             grad = pin.computeGeneralizedGravityDerivatives(
                 self.robot.model, self.robot.data, terms.q[i]
             )
-            self.kf.Q[i, :nv, :nv] += self.dt**2 * (grad * self._var_q) @ grad.T
+            self._q_pp[:, :, i] = self.dt**2 * (grad * self._var_q) @ grad.T

@@ -20,10 +20,10 @@ order in ``dt``.
 
 ``step`` (the default) takes the integral over each step exactly for a torque
 held over the step and a plant integrated by semi-implicit Euler, with
-``C^T v - g = dM/dt v - C v - g`` and ``dt dM/dt v = (M_k - M_{k-1}) v_k``. The
-momentum terms then cancel (see :mod:`fdi.observers.terms`) and the same
-observer reads, with the one-step residual
-``raw_k = RNEA(q_{k-1}, v_{k-1}, (v_k - v_{k-1}) / dt) - tau_{k-1}``::
+``C^T v - g = dM/dt v - C v - g`` and ``dt dM/dt v = (M_k - M_{k-1}) v_k``. Then
+``p_k - p_hat_k = p_{k-1} - p_hat_{k-1} + dt (raw_k - r_{k-1})`` with the one-step
+residual ``raw_k = RNEA(q_{k-1}, v_{k-1}, (v_k - v_{k-1}) / dt) - tau_{k-1}`` (see
+:mod:`fdi.observers.terms`), and the same observer reads::
 
     r_k = r_{k-1} + K dt (raw_k - r_{k-1})
 

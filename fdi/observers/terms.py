@@ -3,29 +3,26 @@
 The loop calls the observers once per step ``k`` (time ``t_k = k dt``) with the
 measured ``q_k``, ``v_k`` and the commanded ``tau_k``, which is then held over
 ``[t_k, t_{k+1}]``. Every observer of :mod:`fdi.observers` is built on the
-one-step inverse-dynamics residual, available from step 1 on::
+one-step inverse-dynamics residual, available from step 1 on (one batched RNEA
+call per step)::
 
-    a_{k-1}   = (v_k - v_{k-1}) / dt                          mean acceleration over the step
-    raw_k     = RNEA(q_{k-1}, v_{k-1}, a_{k-1}) - tau_{k-1}    (N m)
+    a_{k-1} = (v_k - v_{k-1}) / dt                          mean acceleration over the step
+    raw_k   = RNEA(q_{k-1}, v_{k-1}, a_{k-1}) - tau_{k-1}    (N m)
 
 For a plant integrated by semi-implicit Euler with the torque held (the loop's
 default), ``M(q_{k-1}) a_{k-1} = tau_{k-1} + tau_ext - C v - g`` exactly, so
 noise-free ``raw_k`` equals the unmodelled torque ``tau_ext`` of step ``k-1``; for a
-continuous plant it is first-order accurate in ``dt``. With ``with_mass`` the
-momentum quantities are added (one batched RNEA call of ``nv + 1`` columns per row,
-all at ``(q_k, v_k)``; RNEA is affine in the acceleration)::
+continuous plant it is first-order accurate in ``dt``. It also carries the whole
+momentum balance of the step: with ``p = M(q) v`` and ``dM/dt = C + C^T``,
 
-    n_k = RNEA(q_k, v_k, 0) = C(q_k, v_k) v_k + g(q_k)
-    M_k e_j = RNEA(q_k, v_k, e_j) - n_k           mass matrix, column j
-    p_k = M_k v_k                                 generalised momentum
-    du_k = p_k - p_{k-1} - dt raw_k
-         = (M_k - M_{k-1}) v_k + dt (tau_{k-1} - n_{k-1})
+    p_k - p_{k-1} = du_k + dt raw_k,   du_k = (M_k - M_{k-1}) v_k + dt (tau_{k-1} - C v - g)
 
-``du_k`` is the integral of ``tau + C^T v - g`` over the step (``dM/dt = C + C^T``,
-so ``C^T v - g = dM/dt v - C v - g``, with ``dM/dt v`` taken as the exact
-increment ``(M_k - M_{k-1}) v_k / dt``); it needs no Coriolis matrix. Then
-``M_{k-1} a_{k-1} + n_{k-1}`` replaces the light mode's RNEA call (equal up to
-rounding).
+where ``du_k`` is the integral of ``tau + C^T v - g`` over the step (``C^T v - g =
+dM/dt v - C v - g``, with ``dt dM/dt v = (M_k - M_{k-1}) v_k``, exact over the
+step). So the momentum observer and the Kalman filter need ``raw_k`` only; the
+mass matrix ``M(q_k)`` (``nv + 1`` more RNEA columns per row:
+``M e_j = RNEA(q, 0, e_j) - RNEA(q, 0, 0)``) is evaluated every ``mass_every``
+steps for the Kalman filter's measurement covariance.
 
 Measurements that are not finite (a sensor dropout) are replaced, row by row,
 by the last finite sample (zeros before the first); :attr:`DynamicsTerms.measured`
@@ -46,28 +43,30 @@ __all__ = ["DynamicsTerms"]
 class DynamicsTerms:
     """Shared per-step quantities over a batch (see the module docstring for the equations).
 
-    Attributes:
+    Args:
         robot: The nominal model.
         dt: Control period, s.
-        with_mass: Whether ``mass``, ``nle``, ``momentum`` and ``input_increment`` are computed.
+        mass_every: Evaluate ``M(q_k)`` at the steps ``k`` that are multiples of this
+            (0: never).
+
+    Attributes:
         batch: Number of rows since the last :meth:`reset`.
         step: Index ``k`` of the last update (-1 before the first).
         q, v, tau: Held measured position, velocity and commanded torque of step ``k``, (B, nv).
         measured: Rows whose position and velocity at step ``k`` were finite, (B,).
         raw: One-step residual ``raw_k`` (zeros at step 0), (B, nv), N m.
-        mass: ``M(q_k)``, (B, nv, nv) (with_mass only).
-        nle: ``n_k = C(q_k, v_k) v_k + g(q_k)``, (B, nv) (with_mass only).
-        momentum: ``p_k = M(q_k) v_k``, (B, nv), N m s (with_mass only).
-        input_increment: ``du_k``, the integral of ``tau + C^T v - g`` over the last step,
-            (B, nv), N m s (zeros at step 0; with_mass only).
+        mass: ``M(q_j)`` at the last evaluation step ``j <= k``, (B, nv, nv).
+        mass_updated: Whether ``mass`` was evaluated at this step.
     """
 
-    def __init__(self, robot: Robot, dt: float, *, with_mass: bool = False) -> None:
+    def __init__(self, robot: Robot, dt: float, *, mass_every: int = 0) -> None:
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f"dt must be a finite period > 0 s, got {dt}")
+        if isinstance(mass_every, bool) or not isinstance(mass_every, int) or mass_every < 0:
+            raise ValueError(f"mass_every must be an integer >= 0 (steps), got {mass_every!r}")
         self.robot = robot
         self.dt = float(dt)
-        self.with_mass = bool(with_mass)
+        self.mass_every = mass_every
         self.reset(1)
 
     def reset(self, batch: int) -> None:
@@ -83,22 +82,19 @@ class DynamicsTerms:
         self.measured = np.ones(b, dtype=bool)
         self.raw = np.zeros(shape)
         self._acc = np.zeros(shape)
-        if self.with_mass:
-            self.mass, self._mass0 = np.zeros((b, nv, nv)), np.zeros((b, nv, nv))
-            self.nle, self._nle0 = np.zeros(shape), np.zeros(shape)
-            self.momentum, self._momentum0 = np.zeros(shape), np.zeros(shape)
-            self.input_increment = np.zeros(shape)
-            # Stacked RNEA inputs: block 0 has a = 0, block j + 1 has a = e_j.
+        self.mass = np.zeros((b, nv, nv))
+        self.mass_updated = False
+        if self.mass_every:
+            # Stacked RNEA inputs at (q, 0): block 0 has a = 0, block j + 1 has a = e_j.
             self._qs = np.zeros((nv + 1, b, nv))
-            self._vs = np.zeros((nv + 1, b, nv))
+            self._zs = np.zeros((nv + 1, b, nv))
             self._as = np.zeros((nv + 1, b, nv))
             for j in range(nv):
                 self._as[j + 1, :, j] = 1.0
 
     def update(self, q_meas: np.ndarray, v_meas: np.ndarray, tau_cmd: np.ndarray) -> None:
         """Take step ``k``'s measurements and command, arrays (B, nv); compute the terms."""
-        nv = self.robot.nv
-        shape = (self.batch, nv)
+        shape = (self.batch, self.robot.nv)
         for name, x in (("q_meas", q_meas), ("v_meas", v_meas), ("tau_cmd", tau_cmd)):
             if getattr(x, "shape", None) != shape:
                 raise ValueError(
@@ -111,30 +107,16 @@ class DynamicsTerms:
         self._tau0, self.tau = self.tau, self._tau0
         self._hold(q_meas, v_meas, tau_cmd)
         self.step += 1
-        first = self.step == 0
-        if self.with_mass:
-            self._mass0, self.mass = self.mass, self._mass0
-            self._nle0, self.nle = self.nle, self._nle0
-            self._momentum0, self.momentum = self.momentum, self._momentum0
-            self._momentum_terms()
-        if first:
+        self.mass_updated = bool(self.mass_every) and self.step % self.mass_every == 0
+        if self.mass_updated:
+            self._mass()
+        if self.step == 0:
             return
         # a_{k-1} = (v_k - v_{k-1}) / dt
         acc = np.subtract(self.v, self._v0, out=self._acc)
         acc *= 1.0 / self.dt
-        if self.with_mass:
-            # raw_k = M_{k-1} a_{k-1} + n_{k-1} - tau_{k-1}
-            np.einsum("bij,bj->bi", self._mass0, acc, out=self.raw)
-            self.raw += self._nle0
-            self.raw -= self._tau0
-            # du_k = p_k - p_{k-1} - dt raw_k
-            du = np.subtract(self.momentum, self._momentum0, out=self.input_increment)
-            du -= self.dt * self.raw
-        else:
-            # raw_k = RNEA(q_{k-1}, v_{k-1}, a_{k-1}) - tau_{k-1}
-            np.subtract(
-                self.robot.inverse_dynamics(self._q0, self._v0, acc), self._tau0, out=self.raw
-            )
+        # raw_k = RNEA(q_{k-1}, v_{k-1}, a_{k-1}) - tau_{k-1}
+        np.subtract(self.robot.inverse_dynamics(self._q0, self._v0, acc), self._tau0, out=self.raw)
 
     def _hold(self, q_meas: np.ndarray, v_meas: np.ndarray, tau_cmd: np.ndarray) -> None:
         """Copy the inputs; rows that are not finite keep the previous step's values."""
@@ -150,16 +132,12 @@ class DynamicsTerms:
             cur[bad] = old[bad]
         self.measured = np.isfinite(q_meas).all(axis=1) & np.isfinite(v_meas).all(axis=1)
 
-    def _momentum_terms(self) -> None:
-        """``n_k``, ``M_k`` and ``p_k`` from one batched RNEA call at ``(q_k, v_k)``."""
+    def _mass(self) -> None:
+        """``M(q_k)`` from one batched RNEA call of ``nv + 1`` columns per row at ``(q_k, 0)``."""
         nv, b = self.robot.nv, self.batch
         np.copyto(self._qs, self.q[None])
-        np.copyto(self._vs, self.v[None])
         out = self.robot.inverse_dynamics(
-            self._qs.reshape(-1, nv), self._vs.reshape(-1, nv), self._as.reshape(-1, nv)
+            self._qs.reshape(-1, nv), self._zs.reshape(-1, nv), self._as.reshape(-1, nv)
         ).reshape(nv + 1, b, nv)
-        # n_k = RNEA(q_k, v_k, 0) ; M_k[:, i, j] = RNEA(q_k, v_k, e_j)_i - n_k,i
-        self.nle[...] = out[0]
+        # M[:, i, j] = RNEA(q, 0, e_j)_i - RNEA(q, 0, 0)_i
         np.subtract(out[1:].transpose(1, 2, 0), out[0][:, :, None], out=self.mass)
-        # p_k = M_k v_k
-        np.einsum("bij,bj->bi", self.mass, self.v, out=self.momentum)
