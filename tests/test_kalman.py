@@ -147,40 +147,48 @@ def _momentum_model(robot: Robot, q: np.ndarray, v: np.ndarray, tau: np.ndarray)
     return z, u
 
 
-@pytest.mark.parametrize(("batch", "mass_every"), [(1, 1), (3, 10)])
+@pytest.mark.parametrize(
+    ("name", "batch", "mass_every", "n"),
+    [("arm2dof", 1, 1, 300), ("arm2dof", 3, 10, 300), ("ur5", 2, 10, 60)],
+)
 def test_kalman_observer_equals_filterpy_on_every_step(
-    arm: Robot, batch: int, mass_every: int
+    name: str, batch: int, mass_every: int, n: int
 ) -> None:
     # filterpy's KalmanFilter with the observer's F, B, H, Q, x0 = [z0; 0], P0 and R, fed
     # with z and u computed here from the Robot API; rows with different data.
-    # A prior of 50 N m: with the default (the effort limit, P_dd = 8e4 (N m)² against
-    # R ~ 1e-6 (N m s)²) the first steps' S has a condition number of 2e3 on top of that
-    # range, and rounding in either implementation moves NIS by up to 3e-10 there.
-    n = 300
-    q, v, tau, _ = simulate(arm, n, batch=batch, ext=np.array([4.0, -1.0]), seed=batch)
+    # A prior of 5 N m: with a wide prior (the default is the effort limit, P_dd = 8e4 (N m)²
+    # against R ~ 1e-6 (N m s)²) and S's condition number of 2e3 (arm2dof) to 8e4 (ur5),
+    # rounding in either implementation moves NIS by up to 3e-10 in the first steps.
+    arm = Robot.load(name)
+    nv = arm.nv
+    ext = np.linspace(4.0, -1.0, nv)
+    q, v, tau, _ = simulate(arm, n, batch=batch, ext=ext, seed=batch)
     config = KalmanConfig(
-        disturbance_intensity=(0.5, 0.05), disturbance_prior_std=50.0, mass_every=mass_every
+        disturbance_intensity=tuple(np.linspace(0.5, 0.05, nv)),
+        disturbance_prior_std=5.0,
+        mass_every=mass_every,
     )
     obs = KalmanObserver(arm, DT, SENSORS, config)
     obs.reset(batch)
     obs.update(q[0], v[0], tau[0])
     models = [_momentum_model(arm, q[:, b], v[:, b], tau[:, b]) for b in range(batch)]
-    assert obs.Q.shape == obs.P.shape == (batch, 4, 4)
-    np.testing.assert_array_equal(obs.P[:, :2, :2], obs.R)  # P0 = blockdiag(R0, s_d0^2)
-    np.testing.assert_array_equal(obs.d_std, 50.0)
+    assert obs.Q.shape == obs.P.shape == (batch, 2 * nv, 2 * nv)
+    np.testing.assert_array_equal(obs.P[:, :nv, :nv], obs.R)  # P0 = blockdiag(R0, s_d0^2)
+    np.testing.assert_array_equal(obs.d_std, 5.0)
     refs = []
     for b, (z, _) in enumerate(models):
-        refs.append(_filterpy(obs.F, obs.B, obs.H, obs.Q[b], np.r_[z[0], 0.0, 0.0], obs.P[b]))
+        x0 = np.r_[z[0], np.zeros(nv)]
+        refs.append(_filterpy(obs.F, obs.B, obs.H, obs.Q[b], x0, obs.P[b]))
     for k in range(1, n):
         obs.update(q[k], v[k], tau[k])
         P = obs.P
         for b, (f, (z, u)) in enumerate(zip(refs, models, strict=True)):
             f.predict(u=u[k - 1].reshape(-1, 1))
             f.update(z[k].reshape(-1, 1), R=obs.R[b])
-            _close(z[k] - obs.momentum_error[b], f.x[:2, 0], f"p at step {k}")
-            _close(obs.d_hat[b], f.x[2:, 0], f"d at step {k}")
-            for block in (slice(0, 2), slice(2, 4)):
-                for other in (slice(0, 2), slice(2, 4)):
+            _close(z[k] - obs.momentum_error[b], f.x[:nv, 0], f"p at step {k}")
+            _close(obs.d_hat[b], f.x[nv:, 0], f"d at step {k}")
+            for block in (slice(0, nv), slice(nv, 2 * nv)):
+                for other in (slice(0, nv), slice(nv, 2 * nv)):
                     _close(P[b, block, other], f.P[block, other], f"P at step {k}")
             _close(obs.innovation[b], f.y[:, 0], f"y at step {k}")
             _close(obs.innovation_cov[b], f.S, f"S at step {k}")

@@ -14,12 +14,18 @@ true torque ``tau_cmd + tau_ext``)::
 - :class:`InverseDynamicsResidual`: ``RNEA(q, v, a_hat) - tau`` with the
   backward-difference acceleration and ``N`` first-order low-pass sections.
 - :class:`MomentumObserver`: first-order generalised-momentum observer, gain
-  ``K`` per joint, time constant ``1 / K``.
+  ``K`` per joint, time constant ``1 / K``; the ``step`` form (default) costs one
+  batched RNEA call per step, the ``coriolis`` form one Coriolis matrix per row.
 - :class:`KalmanObserver`: Kalman filter on momentum plus a random-walk
   disturbance torque; besides the residual ``d_hat`` it gives ``d_std``,
-  ``d_cov``, ``innovation``, ``innovation_cov`` and ``nis``.
-- :class:`ObserverBank` runs several on one model evaluation per step;
-  :func:`run_offline` runs one over logged series ``(n, nv)``.
+  ``d_cov``, ``innovation``, ``innovation_cov``, ``nis`` (chi-squared, nv degrees
+  of freedom), ``momentum_error``, and its matrices ``F``, ``B``, ``H``, ``Q``,
+  ``R``, ``P``.
+- :class:`ObserverBank` runs several on one model evaluation per step
+  (:class:`DynamicsTerms`); :func:`run_offline` runs one over logged series
+  ``(n, nv)`` or ``(n, batch, nv)``.
+- :class:`BatchKalmanFilter`: filterpy's ``KalmanFilter`` vectorised over a batch,
+  for any linear model.
 
 Noise covariances come from :class:`SensorNoise` (``SensorNoise.from_spec(scenario.sensors)``).
 """

@@ -23,8 +23,8 @@ the residual follows the filter's step response; with ``N = 1`` it is within 1 %
 after ``dt + T ln 100``. The mean (DC group) delay against the continuous-time
 torque is :attr:`InverseDynamicsResidual.delay` ``= dt / 2 + N dt e^(-dt/T) / alpha``
 (~ ``N T``). White velocity noise of std ``s_v`` gives, with ``N = 1``, a residual
-noise of std ``alpha sqrt(2 / (2 - alpha)) M s_v / dt`` per joint row of ``M`` (a
-low-passed difference of white noise).
+noise of std ``alpha sqrt(2 / (2 - alpha)) |M_i| s_v / dt`` on joint ``i``, with
+``|M_i|`` the norm of row ``i`` of ``M(q)`` (a low-passed difference of white noise).
 """
 
 from __future__ import annotations

@@ -239,6 +239,11 @@ class KalmanObserver(Observer):
 
     def step(self, terms: DynamicsTerms) -> np.ndarray:
         """Predict and correct with the terms of this step; return ``d_hat`` (B, nv)."""
+        if not terms.mass_every or self.mass_every % terms.mass_every:
+            raise ValueError(
+                f"the Kalman observer needs M(q) every {self.mass_every} steps; these terms "
+                f"evaluate it every {terms.mass_every} (0: never); use an ObserverBank"
+            )
         if terms.step % self.mass_every == 0:
             # R = M diag(s_v^2) M^T
             mass = terms.mass.transpose(1, 2, 0)
