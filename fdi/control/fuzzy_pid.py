@@ -94,8 +94,10 @@ class FuzzyPID(PID):
     def reset(self, batch: int) -> None:
         """Zero the integral terms and size the state for ``batch`` scenarios."""
         super().reset(batch)
-        shape = (3, self.batch * self.nv)
-        k0 = self._g0.reshape(shape)
+        m = self.batch * self.nv
+        k0 = self._k0.reshape(3, m)
+        self._k0_flat = k0
+        self._k_flat = self._k.reshape(3, m)
         self._dk = self._out_scale[:, None] * k0  # dK per unit of output: s K0
         self._k_lo = self._rel_min[:, None] * k0
         self._k_hi = self._rel_max[:, None] * k0
@@ -117,32 +119,78 @@ class FuzzyPID(PID):
         )
         self._k_in = np.ascontiguousarray(np.broadcast_to(k_in[:, None, :], self._eec.shape))
         surface = self.inference._surface
-        if surface is not None:
-            self._h_scale = self._k_in * surface.half_scale[:, None, None]
-            self._h_offset = np.ascontiguousarray(
-                np.broadcast_to(surface.half_offset[:, None, None], self._eec.shape)
+        self._surface = surface
+        if surface is None:
+            self._small = False  # the exact inference runs on numpy arrays only
+            return
+        self._h_scale = self._k_in * surface.half_scale[:, None, None]
+        self._h_offset = np.ascontiguousarray(
+            np.broadcast_to(surface.half_offset[:, None, None], self._eec.shape)
+        )
+        self._h = np.empty(self._eec.shape)
+        self._h2 = self._h.reshape(2, -1)
+        self._work = surface.workspace(m)
+        if self._small:
+            self._point = surface.point
+            self._gains_at = self._gains_at_small
+            self._h_offset_xy = [float(x) for x in surface.half_offset]
+            # Per element: the two input scales, s K0 and K0 of Kp, Ki, Kd, and the bounds.
+            self._fuzzy_consts = list(
+                zip(
+                    *(row.ravel().tolist() for row in self._h_scale),
+                    *(row.tolist() for row in self._dk),
+                    *(row.tolist() for row in k0),
+                    strict=True,
+                )
             )
-            self._h = np.empty(self._eec.shape)
-            self._h2 = self._h.reshape(2, -1)
-            self._work = surface.workspace(self.batch * self.nv)
-        self._k0 = self._g0.reshape(shape)
-        self._k = self._k0.copy()  # gains of the last step, rows Kp, Ki, Kd
-        self._gains_now = self._k.reshape(self._g0.shape)
+            self._bounds = list(
+                zip(*(row.tolist() for row in (*self._k_lo, *self._k_hi)), strict=True)
+            )
+        else:
+            self._gains_at = None
 
-    def _schedule(self, eec: NDArray[np.float64]) -> NDArray[np.float64]:
-        surface = self.inference._surface
+    def _schedule(self, eec: NDArray[np.float64]) -> bool:
+        surface = self._surface
         if surface is not None:
             # Half grid coordinates of (E, EC), then the surface lookup: (3, B nv).
-            h = np.multiply(eec, self._h_scale, out=self._h)
-            h += self._h_offset
+            h = _mul(eec, self._h_scale, self._h)
+            _add(h, self._h_offset, h)
             d = surface.lookup(self._h2, self._work)
         else:
             z = eec * self._k_in
             d = np.moveaxis(self.inference.exact(z[0], z[1]), -1, 0).reshape(3, -1)
         # K = clip(K0 + s K0 out, K_min, K_max)
-        k = np.multiply(d, self._dk, out=self._k)
-        k += self._k0
+        k = _mul(d, self._dk, self._k_flat)
+        _add(k, self._k0_flat, k)
         if self._clamp:
-            np.maximum(k, self._k_lo, out=k)
-            np.minimum(k, self._k_hi, out=k)
-        return self._gains_now
+            _max(k, self._k_lo, out=k)
+            _min(k, self._k_hi, out=k)
+        return True
+
+    def _gains_at_small(self, i: int, e: float, ec: float) -> tuple[float, float, float]:
+        hs_e, hs_ec, s_p, s_i, s_d, k0_p, k0_i, k0_d = self._fuzzy_consts[i]
+        ho_e, ho_ec = self._h_offset_xy
+        # h = (E, EC) in half grid units, then the surface: out = (dKp, dKi, dKd)
+        op, oi, od = self._point(e * hs_e + ho_e, ec * hs_ec + ho_ec)
+        # K = K0 + s K0 out
+        kp = op * s_p + k0_p
+        ki = oi * s_i + k0_i
+        kd = od * s_d + k0_d
+        if self._clamp:
+            # K = clip(K, K_min, K_max)
+            lo_p, lo_i, lo_d, hi_p, hi_i, hi_d = self._bounds[i]
+            kp = lo_p if kp < lo_p else kp
+            kp = hi_p if kp > hi_p else kp
+            ki = lo_i if ki < lo_i else ki
+            ki = hi_i if ki > hi_i else ki
+            kd = lo_d if kd < lo_d else kd
+            kd = hi_d if kd > hi_d else kd
+        g = self._gains_list
+        m = len(self._fuzzy_consts)
+        g[i] = kp
+        g[m + i] = ki
+        g[2 * m + i] = kd
+        return kp, ki, kd
+
+
+_add, _mul, _min, _max = np.add, np.multiply, np.minimum, np.maximum

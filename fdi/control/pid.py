@@ -22,16 +22,24 @@ changing ``Ki`` (:class:`fdi.control.fuzzy_pid.FuzzyPID`) does not make the
 integral term jump. Anti-windup is *conditional integration* (clamping): at a
 step where the unclamped command is beyond the effort limit and the error
 would push it further (``e · u > 0``), the integral is not updated.
+
+A batch of at most :data:`fdi.control._small.SMALL_BATCH` joint values (one run
+of an arm) runs the law on Python floats, since a numpy call costs about 1 µs
+whatever its size; larger batches run it on numpy arrays. Both paths do the same
+IEEE operations in the same order and give bit-identical results.
 """
 
 from __future__ import annotations
 
 import enum
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fdi.control._small import SMALL_BATCH, Packer, as_floats, floats_of, is_plain
 from fdi.control.base import Controller, NominalModel
 from fdi.control.gains import PIDGains
 
@@ -112,68 +120,97 @@ class PID(Controller):
         self.effort_max.setflags(write=False)
         self._clamping = self.options.anti_windup is AntiWindup.CLAMPING
         self._on_error_rate = self.options.derivative is DerivativeMode.ERROR_RATE
+        self._gravity = self.options.gravity_compensation
+        self._feedforward = self.options.feedforward
+        self._config = tuple(self.__dict__)  # what reset() does not rebuild
         self.reset(1)
+
+    def __getstate__(self) -> dict[str, Any]:
+        # The buffers of reset() are views of one another, which pickling would part:
+        # keep the configuration and the state, and rebuild the buffers on loading.
+        state = {name: self.__dict__[name] for name in self._config}
+        state["_config"] = self._config
+        state["_pickled"] = (self.batch, self.integral, np.array(self.gains))
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        batch, integral, gains = state.pop("_pickled")
+        self.__dict__.update(state)
+        self.reset(batch)
+        self._integral[...] = integral
+        self._k[...] = gains.transpose(2, 0, 1)
 
     def reset(self, batch: int) -> None:
         """Zero the integral terms and size the state for ``batch`` scenarios."""
         b = self._check_batch(batch)
         shape = (b, self.nv)
         self.batch = b
+        self._shape = shape
         self._integral = np.zeros(shape)
+        # The small-batch path keeps the integral as a flat list (None: the array holds it).
+        self._integral_list: list[float] | None = None
         # Per-joint constants broadcast to (B, nv) once: same-shape numpy operations
         # in the loop are several times faster than broadcasting a (nv,) row.
         self._tau_hi = np.ascontiguousarray(np.broadcast_to(self.effort_max, shape))
         self._tau_lo = -self._tau_hi
-        # eec = (e, ec) for the schedule; ed = (e, d) with d = ec or -v_meas for the law.
+        # eec = (e, ec) for the schedule; d = ec or -v_meas for the derivative term.
         self._eec = np.zeros((2,) + shape)
-        self._ed = self._eec if self._on_error_rate else np.zeros((2,) + shape)
-        g = np.empty((3,) + shape)
-        g[:] = self.base_gains.as_array().T[:, None, :]
-        self._g0 = g  # rows Kp0, Ki0, Kd0
-        self._ki0_dt = g[1] * self.dt
-        self._gains_now = g
+        self._d = self._eec[1] if self._on_error_rate else np.zeros(shape)
+        # Base gains, rows Kp0, Ki0, Kd0, and the gains in use (a schedule overwrites them).
+        k0 = np.empty((3,) + shape)
+        k0[:] = self.base_gains.as_array().T[:, None, :]
+        self._k0 = k0
+        self._ki0_dt = k0[1] * self.dt
+        self._k = k0.copy()
+        self._k_rows = (self._k[0], self._k[1], self._k[2])
+        view = self._k.transpose(1, 2, 0)
+        view.flags.writeable = False
+        self._gains_view = view
         self._u = np.empty(shape)
         self._inc = np.empty(shape)
         self._tmp = np.empty(shape)
+        self._sign = np.empty(shape)
         self._keep = np.empty(shape, dtype=bool)
+        # Small batches run the same law on Python floats (see fdi.control._small).
+        m = b * self.nv
+        self._small = m <= SMALL_BATCH
+        self._pack = Packer(m)
+        self._pack_gains = Packer(3 * m)
+        #: Gains of the step, flat (rows Kp, Ki, Kd), filled by :meth:`_gains_at`.
+        self._gains_list = k0.ravel().tolist()
+        # Per element: Kp0, Ki0 dt, Kd0, tau_max.
+        self._law_consts = list(
+            zip(
+                k0[0].ravel().tolist(),
+                self._ki0_dt.ravel().tolist(),
+                k0[2].ravel().tolist(),
+                self._tau_hi.ravel().tolist(),
+                strict=True,
+            )
+        )
 
     @property
     def integral(self) -> NDArray[np.float64]:
         """Integral terms ``∫ Ki e dt`` per scenario and joint, N·m (a copy)."""
+        if self._integral_list is not None:
+            return np.array(self._integral_list).reshape(self._shape)
         return self._integral.copy()
 
     @property
     def gains(self) -> NDArray[np.float64]:
         """Gains of the last step, ``(B, nv, 3)``: a read-only view, valid until the next step."""
-        view = self._gains_now.transpose(1, 2, 0)
-        view.flags.writeable = False
-        return view
+        return self._gains_view
 
-    def _schedule(self, eec: NDArray[np.float64]) -> NDArray[np.float64] | None:
-        """Gains ``(3, B, nv)`` (rows ``Kp, Ki, Kd``) for this step from ``eec = (e, ec)``.
+    def _schedule(self, eec: NDArray[np.float64]) -> bool:
+        """Write this step's gains into ``self._k`` (rows ``Kp, Ki, Kd``) from ``eec = (e, ec)``.
 
-        Returns ``None`` for the fixed base gains.
+        Returns ``False`` for the fixed base gains (nothing written).
         """
-        return None
+        return False
 
-    def _compensation(
-        self,
-        q_ref: NDArray[np.float64],
-        v_ref: NDArray[np.float64],
-        a_ref: NDArray[np.float64],
-        q_meas: NDArray[np.float64],
-    ) -> NDArray[np.float64] | None:
-        opts = self.options
-        tau_c: NDArray[np.float64] | None = None
-        if opts.gravity_compensation:
-            # tau_c = g(q_meas)
-            tau_c = np.asarray(self.robot.gravity(q_meas), dtype=float).reshape(q_meas.shape)
-        if opts.feedforward:
-            # tau_c += M(q_ref) a_ref + C(q_ref, v_ref) v_ref = RNEA(q_ref, v_ref, a_ref) - g(q_ref)
-            ff = np.asarray(self.robot.inverse_dynamics(q_ref, v_ref, a_ref), dtype=float)
-            ff = ff - np.asarray(self.robot.gravity(q_ref), dtype=float)
-            tau_c = ff.reshape(q_ref.shape) if tau_c is None else tau_c + ff.reshape(q_ref.shape)
-        return tau_c
+    #: Gains of element ``i`` from its ``(e, ec)`` on the small-batch path, as
+    #: ``(Kp, Ki, Kd)``, also written to ``_gains_list``; ``None`` for the base gains.
+    _gains_at: Callable[[int, float, float], tuple[float, float, float]] | None = None
 
     def step(
         self,
@@ -184,36 +221,151 @@ class PID(Controller):
         v_meas: NDArray[np.float64],
     ) -> NDArray[np.float64]:
         """One control period (see :meth:`Controller.step`); returns ``tau_cmd (B, nv)``."""
-        eec, ed = self._eec, self._ed
+        if self._small:
+            x = as_floats(self._shape, q_ref, v_ref, q_meas, v_meas)
+            if x is not None and (not self._feedforward or is_plain(a_ref, self._shape)):
+                return self._step_small(q_ref, v_ref, a_ref, q_meas, *x)
+        return self._step_batch(q_ref, v_ref, a_ref, q_meas, v_meas)
+
+    # -- numpy path ---------------------------------------------------------------------------
+
+    def _compensation(
+        self,
+        q_ref: NDArray[np.float64],
+        v_ref: NDArray[np.float64],
+        a_ref: NDArray[np.float64],
+        q_meas: NDArray[np.float64],
+    ) -> NDArray[np.float64] | None:
+        tau_c: NDArray[np.float64] | None = None
+        if self._gravity:
+            # tau_c = g(q_meas)
+            tau_c = np.asarray(self.robot.gravity(q_meas), dtype=float).reshape(self._shape)
+        if self._feedforward:
+            # tau_c += M(q_ref) a_ref + C(q_ref, v_ref) v_ref = RNEA(q_ref, v_ref, a_ref) - g(q_ref)
+            ff = np.asarray(self.robot.inverse_dynamics(q_ref, v_ref, a_ref), dtype=float)
+            ff = ff - np.asarray(self.robot.gravity(q_ref), dtype=float)
+            tau_c = ff.reshape(self._shape) if tau_c is None else tau_c + ff.reshape(self._shape)
+        return tau_c
+
+    def _step_batch(
+        self,
+        q_ref: NDArray[np.float64],
+        v_ref: NDArray[np.float64],
+        a_ref: NDArray[np.float64],
+        q_meas: NDArray[np.float64],
+        v_meas: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        if self._integral_list is not None:  # back from the small-batch path
+            self._pack.into(self._integral, self._integral_list)
+            self._integral_list = None
+        eec, d = self._eec, self._d
         e = eec[0]
-        np.subtract(q_ref, q_meas, out=e)  # e = q_ref - q_meas
-        np.subtract(v_ref, v_meas, out=eec[1])  # ec = v_ref - v_meas
-        if ed is not eec:
-            np.copyto(ed[0], e)
-            np.negative(v_meas, out=ed[1])  # d = -v_meas
-        k = self._schedule(eec)
-        u, inc = self._u, self._inc
+        _sub(q_ref, q_meas, e)  # e = q_ref - q_meas
+        _sub(v_ref, v_meas, eec[1])  # ec = v_ref - v_meas
+        if not self._on_error_rate:
+            _neg(v_meas, d)  # d = -v_meas
+        u, inc, tmp = self._u, self._inc, self._tmp
         # u = Kp e + Kd d ; inc = Ki dt e
-        if k is None:
-            k = self._g0
-            np.multiply(self._ki0_dt, e, out=inc)
+        if self._schedule(eec):
+            kp, ki, kd = self._k_rows
+            _mul(ki, e, inc)
+            _mul(inc, self.dt, inc)
         else:
-            np.multiply(k[1], e, out=inc)
-            inc *= self.dt
-        np.multiply(k[0], e, out=u)
-        u += np.multiply(k[2], ed[1], out=self._tmp)
+            kp, kd = self._k0[0], self._k0[2]
+            _mul(self._ki0_dt, e, inc)
+        _mul(kp, e, u)
+        _add(u, _mul(kd, d, tmp), u)
         tau_c = self._compensation(q_ref, v_ref, a_ref, q_meas)
         if tau_c is not None:
-            u += tau_c
-        u += self._integral
+            _add(u, tau_c, u)
+        _add(u, self._integral, u)
         if self._clamping:
             # Hold the integral where e pushes an output beyond the limit further out:
             # sign(e) (u + inc) > tau_max.
-            u_new = np.add(u, inc, out=self._tmp)
-            u_new *= np.sign(e)
-            inc *= np.less_equal(u_new, self._tau_hi, out=self._keep)
-        u += inc
-        self._integral += inc
+            u_new = _add(u, inc, tmp)
+            _mul(u_new, _sign(e, self._sign), u_new)
+            _mul(inc, _le(u_new, self._tau_hi, self._keep), inc)
+        _add(u, inc, u)
+        _add(self._integral, inc, self._integral)
         # tau = clip(u, -tau_max, tau_max), returned as a new array
-        out = np.minimum(u, self._tau_hi)
-        return np.maximum(out, self._tau_lo, out=out)
+        out = _min(u, self._tau_hi)
+        return _max(out, self._tau_lo, out=out)
+
+    # -- small-batch path: the same operations, in the same order, on Python floats ----------
+
+    def _compensation_small(
+        self,
+        q_ref: NDArray[np.float64],
+        v_ref: NDArray[np.float64],
+        a_ref: NDArray[np.float64],
+        q_meas: NDArray[np.float64],
+    ) -> list[float] | None:
+        robot = self.robot
+        one = self.batch == 1  # one state (nv,): the model's direct single-state call
+        tau_c: list[float] | None = None
+        if self._gravity:
+            # tau_c = g(q_meas)
+            tau_c = floats_of(robot.gravity(q_meas[0] if one else q_meas))
+        if self._feedforward:
+            # tau_c += RNEA(q_ref, v_ref, a_ref) - g(q_ref)
+            if one:
+                tau_id = robot.inverse_dynamics(q_ref[0], v_ref[0], a_ref[0])
+                g_ref = robot.gravity(q_ref[0])
+            else:
+                tau_id = robot.inverse_dynamics(q_ref, v_ref, a_ref)
+                g_ref = robot.gravity(q_ref)
+            ff = [a - b for a, b in zip(floats_of(tau_id), floats_of(g_ref), strict=True)]
+            tau_c = ff if tau_c is None else [a + b for a, b in zip(tau_c, ff, strict=True)]
+        return tau_c
+
+    def _step_small(
+        self,
+        q_ref: NDArray[np.float64],
+        v_ref: NDArray[np.float64],
+        a_ref: NDArray[np.float64],
+        q_meas: NDArray[np.float64],
+        qr: list[float],
+        vr: list[float],
+        qm: list[float],
+        vm: list[float],
+    ) -> NDArray[np.float64]:
+        tau_c = self._compensation_small(q_ref, v_ref, a_ref, q_meas)
+        integral = self._integral_list
+        if integral is None:
+            integral = self._integral_list = self._integral.ravel().tolist()
+        gains_at = self._gains_at
+        rate = self._on_error_rate
+        clamping = self._clamping
+        dt = self.dt
+        tau = []
+        for i, (kp, ki_dt, kd, lim) in enumerate(self._law_consts):
+            e = qr[i] - qm[i]  # e = q_ref - q_meas
+            ec = vr[i] - vm[i]  # ec = v_ref - v_meas
+            if gains_at is None:
+                inc = ki_dt * e  # inc = (Ki dt) e
+            else:
+                kp, ki, kd = gains_at(i, e, ec)
+                inc = ki * e * dt  # inc = (Ki e) dt
+            # u = Kp e + Kd d + tau_c + I,  d = ec or -v_meas
+            u = kp * e + kd * (ec if rate else -vm[i])
+            if tau_c is not None:
+                u += tau_c[i]
+            u += integral[i]
+            # Hold the integral where sign(e) (u + inc) > tau_max.
+            if clamping and not (u + inc) * ((e > 0.0) - (e < 0.0)) <= lim:
+                inc *= 0.0
+            u += inc
+            integral[i] += inc
+            # tau = clip(u, -tau_max, tau_max)
+            if u > lim:
+                u = lim
+            elif u < -lim:
+                u = -lim
+            tau.append(u)
+        if gains_at is not None:
+            self._pack_gains.into(self._k, self._gains_list)
+        return self._pack.new(self._shape, tau)
+
+
+_add, _sub, _mul, _neg = np.add, np.subtract, np.multiply, np.negative
+_min, _max, _sign, _le = np.minimum, np.maximum, np.sign, np.less_equal

@@ -41,6 +41,8 @@ with ``(c0, cx, cy)`` stored per triangle.
 from __future__ import annotations
 
 import functools
+import math
+import struct
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -109,8 +111,10 @@ class ControlSurface:
         tri1 = np.stack([v00, 2 * (v11 - v01), 2 * (v01 - v00)], axis=-2)
         coef = np.stack([tri0, tri1], axis=2)  # (ne - 1, nc - 1, 2, 3, 6)
         # float32 halves the table; its rounding (1e-7 relative) is far below the
-        # interpolation error.
+        # interpolation error. Adding 0 turns any -0.0 into +0.0, so that c0 + ... sums
+        # identically whether or not they start from an explicit zero.
         self.table = np.ascontiguousarray(coef.reshape(-1, 18), dtype=np.float32)
+        self.table += np.float32(0.0)
         self.table.setflags(write=False)
         self.rule_base = rule_base
         self.cells_per_spacing = m
@@ -121,9 +125,27 @@ class ControlSurface:
         self.half_offset = -np.array([e_lo, c_lo]) * self.half_scale
         # Upper clip a hair below the last node, so that the cell stays valid.
         self._top = np.array([[(ne - 1) / 2], [(nc - 1) / 2]]) * (1.0 - 1e-13)
-        # With r = rint(h), d = h - r, b = (d < 0): cell = 2 r - b, and the table row
-        # 2 ((nc - 1) i + j) + t is a dot product with (r_x, r_y, b_x, b_y, t).
-        self._row = np.array([4.0 * (nc - 1), 4.0, -2.0 * (nc - 1), -2.0, 1.0])
+        self._top_x, self._top_y = (float(t) for t in self._top[:, 0])
+        # With r = rint(h) and f = floor(h), the cell is 2 r - [h < r] = r + f and the
+        # table row 2 ((nc - 1) cell_x + cell_y) + t is a dot product with (r, f, t).
+        self._row = np.array([2.0 * (nc - 1), 2.0, 2.0 * (nc - 1), 2.0, 1.0])
+        self._nc1 = nc - 1
+        self._bind_rows()
+
+    def _bind_rows(self) -> None:
+        # Row reader of :meth:`point`: 18 float32 at a byte offset, as Python floats.
+        self._unpack = struct.Struct("=18f").unpack_from
+        self._bytes = self.table.data.cast("B")
+
+    def __getstate__(self) -> dict[str, object]:
+        state = self.__dict__.copy()
+        del state["_unpack"], state["_bytes"]
+        return state
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self.table.setflags(write=False)
+        self._bind_rows()
 
     @property
     def nbytes(self) -> int:
@@ -152,40 +174,98 @@ class ControlSurface:
 
         Returns:
             ``(3, M)``: rows ``dKp, dKi, dKd`` in output-universe units (a view of
-            ``work``, overwritten by the next call with the same buffers).
+            ``work``, overwritten by the next call with the same buffers). NaN
+            inputs give NaN.
         """
         w = self.workspace(h.shape[1]) if work is None else work
-        np.maximum(h, 0.0, out=h)
-        np.minimum(h, self._top, out=h)
-        # Nearest even grid node 2 r, offset d = h - r in [-1/2, 1/2]; the cell is
-        # floor(2 h) = 2 r - (d < 0), the mirrored coordinates in it phi = |d|.
-        r = np.rint(h, out=w.idx[0:2])
-        d = np.subtract(h, r, out=w.d)
-        np.less(d, 0.0, out=w.idx[2:4])
-        phi = np.abs(d, out=w.phi)
-        np.less(phi[0], phi[1], out=w.idx[4])  # triangle t
-        np.matmul(self._row, w.idx, out=w.rowf)
-        np.copyto(w.row, w.rowf, casting="unsafe")
+        top = w.top
+        if top is None:
+            top = w.top = np.ascontiguousarray(np.broadcast_to(self._top, h.shape))
+        _max(h, 0.0, out=h)
+        _min(h, top, out=h)
+        # Nearest even grid node 2 r and offset d = h - r in [-1/2, 1/2]: the cell is
+        # floor(2 h) = 2 r - [d < 0] = r + floor(h), the mirrored coordinates phi = |d|
+        # and the triangle t = [phi_x < phi_y] = ceil(phi_y - phi_x).
+        r = _rint(h, w.r)
+        _floor(h, w.f)
+        phi = _abs(_sub(h, r, w.d), w.phi)
+        _ceil(_sub(phi[1], phi[0], w.t), w.t)
+        _copyto(w.row, _dot(self._row, w.idx, w.rowf), casting="unsafe")
+        # Coefficients (M, 18) gathered, then laid out (18, M) for the arithmetic (numpy
+        # is fastest on operands of one shape: phi is repeated for the six rows too).
         c = w.coef
-        np.copyto(c, self.table.take(w.row, axis=0).T)  # (18, M)
+        _copyto(c, self.table.take(w.row, axis=0, out=w.gather, mode="clip").T)
+        _copyto(w.weights, phi[:, None, :])
         # A, M = c0 + phi_x cx + phi_y cy for (A_kp, A_ki, A_kd, M_kp, M_ki, M_kd)
-        am = np.einsum("km,kqm->qm", w.weights, c.reshape(3, 6, -1), out=w.am)
-        return np.divide(am[3:], am[:3], out=w.out)
+        p = _mul(c[6:18], w.weights12, w.p)
+        am = _add(c[0:6], p[0:6], w.am)
+        _add(am, p[6:12], am)
+        return _div(am[3:], am[:3], w.out)
+
+    def point(self, hx: float, hy: float) -> tuple[float, float, float]:
+        """:meth:`lookup` of one point on Python floats: the same operations, bit for bit.
+
+        Args:
+            hx: Half grid coordinate of ``E`` (not yet clipped).
+            hy: Half grid coordinate of ``EC``.
+
+        Returns:
+            ``(dKp, dKi, dKd)`` in output-universe units (NaN for a NaN input).
+        """
+        if hx < 0.0:
+            hx = 0.0
+        elif hx > self._top_x:
+            hx = self._top_x
+        if hy < 0.0:
+            hy = 0.0
+        elif hy > self._top_y:
+            hy = self._top_y
+        if hx != hx or hy != hy:
+            return _NAN3
+        rx = round(hx)  # rint: halves to even, like numpy
+        ry = round(hy)
+        dx = hx - rx
+        dy = hy - ry
+        px = abs(dx)
+        py = abs(dy)
+        row = 2 * (self._nc1 * (2 * rx - (dx < 0.0)) + 2 * ry - (dy < 0.0)) + (px < py)
+        a0, a1, a2, m0, m1, m2, xa0, xa1, xa2, xm0, xm1, xm2, ya0, ya1, ya2, ym0, ym1, ym2 = (
+            self._unpack(self._bytes, 72 * row)
+        )
+        # A, M = c0 + phi_x cx + phi_y cy ; out = M / A
+        return (
+            (m0 + px * xm0 + py * ym0) / (a0 + px * xa0 + py * ya0),
+            (m1 + px * xm1 + py * ym1) / (a1 + px * xa1 + py * ya1),
+            (m2 + px * xm2 + py * ym2) / (a2 + px * xa2 + py * ya2),
+        )
 
 
 class _Work:
     """Preallocated buffers of :meth:`ControlSurface.lookup` for ``m`` points."""
 
     def __init__(self, m: int) -> None:
-        self.weights = np.ones((3, m))  # (1, phi_x, phi_y)
-        self.phi = self.weights[1:]
+        self.idx = np.empty((5, m))  # r_x, r_y, f_x, f_y, t
+        self.r = self.idx[0:2]
+        self.f = self.idx[2:4]
+        self.t = self.idx[4]
+        self.top: NDArray[np.float64] | None = None  # upper clip per point, set on first use
         self.d = np.empty((2, m))
-        self.idx = np.empty((5, m))
+        self.phi = np.empty((2, m))
         self.rowf = np.empty(m)
         self.row = np.empty(m, dtype=np.intp)
+        self.gather = np.empty((m, 18), dtype=np.float32)
         self.coef = np.empty((18, m))
+        self.weights = np.empty((2, 6, m))  # phi_x six times, phi_y six times
+        self.weights12 = self.weights.reshape(12, m)
+        self.p = np.empty((12, m))
         self.am = np.empty((6, m))
         self.out = np.empty((3, m))
+
+
+_NAN3 = (math.nan, math.nan, math.nan)
+_add, _sub, _mul, _div, _abs = np.add, np.subtract, np.multiply, np.divide, np.abs
+_min, _max, _rint, _floor, _ceil = np.minimum, np.maximum, np.rint, np.floor, np.ceil
+_dot, _copyto = np.dot, np.copyto
 
 
 @functools.lru_cache(maxsize=16)
