@@ -32,7 +32,6 @@ IEEE operations in the same order and give bit-identical results.
 from __future__ import annotations
 
 import enum
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -176,8 +175,6 @@ class PID(Controller):
         self._small = m <= SMALL_BATCH
         self._pack = Packer(m)
         self._pack_gains = Packer(3 * m)
-        #: Gains of the step, flat (rows Kp, Ki, Kd), filled by :meth:`_gains_at`.
-        self._gains_list = k0.ravel().tolist()
         # Per element: Kp0, Ki0 dt, Kd0, tau_max.
         self._law_consts = list(
             zip(
@@ -207,10 +204,6 @@ class PID(Controller):
         Returns ``False`` for the fixed base gains (nothing written).
         """
         return False
-
-    #: Gains of element ``i`` from its ``(e, ec)`` on the small-batch path, as
-    #: ``(Kp, Ki, Kd)``, also written to ``_gains_list``; ``None`` for the base gains.
-    _gains_at: Callable[[int, float, float], tuple[float, float, float]] | None = None
 
     def step(
         self,
@@ -305,7 +298,8 @@ class PID(Controller):
         tau_c: list[float] | None = None
         if self._gravity:
             # tau_c = g(q_meas)
-            tau_c = floats_of(robot.gravity(q_meas[0] if one else q_meas))
+            g = robot.gravity(q_meas[0]) if one else robot.gravity(q_meas)
+            tau_c = g.tolist() if type(g) is np.ndarray and g.ndim == 1 else floats_of(g)
         if self._feedforward:
             # tau_c += RNEA(q_ref, v_ref, a_ref) - g(q_ref)
             if one:
@@ -330,24 +324,16 @@ class PID(Controller):
         vm: list[float],
     ) -> NDArray[np.float64]:
         tau_c = self._compensation_small(q_ref, v_ref, a_ref, q_meas)
-        integral = self._integral_list
-        if integral is None:
-            integral = self._integral_list = self._integral.ravel().tolist()
-        gains_at = self._gains_at
+        integral = self._integral_state()
         rate = self._on_error_rate
         clamping = self._clamping
-        dt = self.dt
         tau = []
+        # The law as in _step_batch (FuzzyPID._step_small repeats it with scheduled gains).
         for i, (kp, ki_dt, kd, lim) in enumerate(self._law_consts):
             e = qr[i] - qm[i]  # e = q_ref - q_meas
-            ec = vr[i] - vm[i]  # ec = v_ref - v_meas
-            if gains_at is None:
-                inc = ki_dt * e  # inc = (Ki dt) e
-            else:
-                kp, ki, kd = gains_at(i, e, ec)
-                inc = ki * e * dt  # inc = (Ki e) dt
-            # u = Kp e + Kd d + tau_c + I,  d = ec or -v_meas
-            u = kp * e + kd * (ec if rate else -vm[i])
+            inc = ki_dt * e  # inc = (Ki dt) e
+            # u = Kp e + Kd d + tau_c + I,  d = v_ref - v_meas or -v_meas
+            u = kp * e + kd * (vr[i] - vm[i] if rate else -vm[i])
             if tau_c is not None:
                 u += tau_c[i]
             u += integral[i]
@@ -362,9 +348,14 @@ class PID(Controller):
             elif u < -lim:
                 u = -lim
             tau.append(u)
-        if gains_at is not None:
-            self._pack_gains.into(self._k, self._gains_list)
         return self._pack.new(self._shape, tau)
+
+    def _integral_state(self) -> list[float]:
+        """The integral as the small-batch path's flat list (moved there from the array)."""
+        integral = self._integral_list
+        if integral is None:
+            integral = self._integral_list = self._integral.ravel().tolist()
+        return integral
 
 
 _add, _sub, _mul, _neg = np.add, np.subtract, np.multiply, np.negative

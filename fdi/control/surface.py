@@ -43,6 +43,7 @@ from __future__ import annotations
 import functools
 import math
 import struct
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -125,27 +126,20 @@ class ControlSurface:
         self.half_offset = -np.array([e_lo, c_lo]) * self.half_scale
         # Upper clip a hair below the last node, so that the cell stays valid.
         self._top = np.array([[(ne - 1) / 2], [(nc - 1) / 2]]) * (1.0 - 1e-13)
-        self._top_x, self._top_y = (float(t) for t in self._top[:, 0])
         # With r = rint(h) and f = floor(h), the cell is 2 r - [h < r] = r + f and the
         # table row 2 ((nc - 1) cell_x + cell_y) + t is a dot product with (r, f, t).
         self._row = np.array([2.0 * (nc - 1), 2.0, 2.0 * (nc - 1), 2.0, 1.0])
-        self._nc1 = nc - 1
-        self._bind_rows()
-
-    def _bind_rows(self) -> None:
-        # Row reader of :meth:`point`: 18 float32 at a byte offset, as Python floats.
-        self._unpack = struct.Struct("=18f").unpack_from
-        self._bytes = self.table.data.cast("B")
+        self._point = _point_reader(self.table, nc - 1, self._top)
 
     def __getstate__(self) -> dict[str, object]:
         state = self.__dict__.copy()
-        del state["_unpack"], state["_bytes"]
+        del state["_point"]
         return state
 
     def __setstate__(self, state: dict[str, object]) -> None:
         self.__dict__.update(state)
         self.table.setflags(write=False)
-        self._bind_rows()
+        self._point = _point_reader(self.table, self.shape[1] - 1, self._top)
 
     @property
     def nbytes(self) -> int:
@@ -212,25 +206,44 @@ class ControlSurface:
         Returns:
             ``(dKp, dKi, dKd)`` in output-universe units (NaN for a NaN input).
         """
+        return self._point(hx, hy)
+
+    def point_reader(self) -> Callable[[float, float], tuple[float, float, float]]:
+        """:meth:`point` as a plain function (for loops that call it at every step)."""
+        return self._point
+
+
+def _point_reader(
+    table: NDArray[np.float32], nc1: int, top: NDArray[np.float64]
+) -> Callable[[float, float], tuple[float, float, float]]:
+    """The lookup of :meth:`ControlSurface.point`, its constants bound as closure variables."""
+    unpack = struct.Struct("=18f").unpack_from  # one table row as 18 Python floats
+    rows = table.data.cast("B")
+    top_x, top_y = float(top[0, 0]), float(top[1, 0])
+    nan3 = (math.nan, math.nan, math.nan)
+
+    def point(hx: float, hy: float) -> tuple[float, float, float]:
+        # h = clip(h, 0, top), as np.maximum and np.minimum (NaN stays NaN)
         if hx < 0.0:
             hx = 0.0
-        elif hx > self._top_x:
-            hx = self._top_x
+        elif hx > top_x:
+            hx = top_x
         if hy < 0.0:
             hy = 0.0
-        elif hy > self._top_y:
-            hy = self._top_y
+        elif hy > top_y:
+            hy = top_y
         if hx != hx or hy != hy:
-            return _NAN3
+            return nan3
         rx = round(hx)  # rint: halves to even, like numpy
         ry = round(hy)
         dx = hx - rx
         dy = hy - ry
         px = abs(dx)
         py = abs(dy)
-        row = 2 * (self._nc1 * (2 * rx - (dx < 0.0)) + 2 * ry - (dy < 0.0)) + (px < py)
-        a0, a1, a2, m0, m1, m2, xa0, xa1, xa2, xm0, xm1, xm2, ya0, ya1, ya2, ym0, ym1, ym2 = (
-            self._unpack(self._bytes, 72 * row)
+        # cell = 2 r - [d < 0], row = 2 ((nc - 1) cell_x + cell_y) + [phi_x < phi_y]
+        row = 2 * (nc1 * (2 * rx - (dx < 0.0)) + 2 * ry - (dy < 0.0)) + (px < py)
+        a0, a1, a2, m0, m1, m2, xa0, xa1, xa2, xm0, xm1, xm2, ya0, ya1, ya2, ym0, ym1, ym2 = unpack(
+            rows, 72 * row
         )
         # A, M = c0 + phi_x cx + phi_y cy ; out = M / A
         return (
@@ -238,6 +251,8 @@ class ControlSurface:
             (m1 + px * xm1 + py * ym1) / (a1 + px * xa1 + py * ya1),
             (m2 + px * xm2 + py * ym2) / (a2 + px * xa2 + py * ya2),
         )
+
+    return point
 
 
 class _Work:
@@ -262,7 +277,6 @@ class _Work:
         self.out = np.empty((3, m))
 
 
-_NAN3 = (math.nan, math.nan, math.nan)
 _add, _sub, _mul, _div, _abs = np.add, np.subtract, np.multiply, np.divide, np.abs
 _min, _max, _rint, _floor, _ceil = np.minimum, np.maximum, np.rint, np.floor, np.ceil
 _dot, _copyto = np.dot, np.copyto
