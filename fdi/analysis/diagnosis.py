@@ -266,8 +266,17 @@ def aggregate(
         row["false_alarms"] = count if match else None
         row["false_alarms_per_hour"] = count / seconds * _HOUR if seconds > 0 else None
         rows.append(row)
-    rows.sort(key=lambda r: tuple((r[k] is not None, str(r[k])) for k in keys))
+    rows.sort(key=lambda r: tuple(_order(r[k]) for k in keys))
     return rows
+
+
+def _order(x: Any) -> tuple[int, float, str]:
+    """Sort key of a group value: ``None`` first, then numbers by value, then strings."""
+    if x is None:
+        return (0, 0.0, "")
+    if isinstance(x, int | float) and not isinstance(x, bool):
+        return (1, float(x), "")
+    return (2, 0.0, str(x))
 
 
 def _fault_figures(entries: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
