@@ -308,12 +308,8 @@ def _match_isolations(
     items = sorted((_isolation(x, i) for i, x in enumerate(isolations)), key=lambda item: item[0])
     taken = [False] * len(items)
     out: list[tuple[int | None, str, float | None] | None] = [None] * len(confirm)
-    order = sorted(
-        (i for i, d in enumerate(confirm) if d is not None),
-        key=lambda i: float(confirm[i].time),  # type: ignore[union-attr]
-    )
-    for i in order:
-        t_det = float(confirm[i].time)  # type: ignore[union-attr]
+    order = sorted((float(d.time), i) for i, d in enumerate(confirm) if d is not None)
+    for t_det, i in order:
         for k, (time, joint, fclass, conf) in enumerate(items):
             if not taken[k] and t_det - _EPS <= time < upper[i] - _EPS:
                 taken[k] = True
