@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 __all__ = ["SMALL_BATCH", "Packer", "as_floats", "floats_of", "is_plain"]
 
 #: Batches of at most this many joint values (``B * nv``) take the small-batch path.
-SMALL_BATCH = 12
+SMALL_BATCH = 8
 
 _F64 = np.dtype(np.float64)
 _ND = np.ndarray

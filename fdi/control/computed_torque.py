@@ -16,7 +16,6 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fdi.control._small import SMALL_BATCH, Packer, as_floats, floats_of, is_plain
 from fdi.control.base import Controller, NominalModel
 
 __all__ = ["ComputedTorque"]
@@ -81,18 +80,6 @@ class ComputedTorque(Controller):
         self._lo = -self._hi
         self._a = np.empty(shape)
         self._tmp = np.empty(shape)
-        # Small batches: the same operations on Python floats (see fdi.control._small).
-        m = b * self.nv
-        self._small = m <= SMALL_BATCH
-        self._pack = Packer(m)
-        self._consts = list(
-            zip(
-                self._kp.ravel().tolist(),
-                self._kd.ravel().tolist(),
-                self._hi.ravel().tolist(),
-                strict=True,
-            )
-        )
 
     @property
     def gains(self) -> NDArray[np.float64]:
@@ -108,48 +95,14 @@ class ComputedTorque(Controller):
         v_meas: NDArray[np.float64],
     ) -> NDArray[np.float64]:
         """One control period (see :meth:`Controller.step`); returns ``tau_cmd (B, nv)``."""
-        shape = self._shape
-        if self._small and is_plain(a_ref, shape):
-            x = as_floats(shape, q_ref, v_ref, q_meas, v_meas)
-            if x is not None:
-                return self._step_small(q_meas, v_meas, a_ref, *x)
         # a_cmd = a_ref + Kp e + Kd ė
         a_cmd = _mul(self._kp, _sub(q_ref, q_meas, self._a), self._a)
         _add(a_cmd, _mul(self._kd, _sub(v_ref, v_meas, self._tmp), self._tmp), a_cmd)
         _add(a_cmd, a_ref, a_cmd)
         # tau = M(q) a_cmd + C(q, v) v + g(q)   (RNEA on the nominal model), clipped
         tau = np.asarray(self.robot.inverse_dynamics(q_meas, v_meas, a_cmd), dtype=float)
-        out = _max(tau.reshape(shape), self._lo)
+        out = _max(tau.reshape(self._shape), self._lo)
         return _min(out, self._hi, out=out)
-
-    def _step_small(
-        self,
-        q_meas: NDArray[np.float64],
-        v_meas: NDArray[np.float64],
-        a_ref: NDArray[np.float64],
-        qr: list[float],
-        vr: list[float],
-        qm: list[float],
-        vm: list[float],
-    ) -> NDArray[np.float64]:
-        ar = a_ref.ravel().tolist()
-        # a_cmd = a_ref + Kp e + Kd ė
-        a_cmd = [
-            kp * (qr[i] - qm[i]) + kd * (vr[i] - vm[i]) + ar[i]
-            for i, (kp, kd, _) in enumerate(self._consts)
-        ]
-        one = self.batch == 1  # one state (nv,): the model's direct single-state call
-        a = self._pack.new((self.nv,) if one else self._shape, a_cmd)
-        if one:
-            tau = floats_of(self.robot.inverse_dynamics(q_meas[0], v_meas[0], a))
-        else:
-            tau = floats_of(self.robot.inverse_dynamics(q_meas, v_meas, a))
-        out = []
-        for x, (_, _, hi) in zip(tau, self._consts, strict=True):
-            # tau = clip(tau, -tau_max, tau_max)
-            x = -hi if x < -hi else x
-            out.append(hi if x > hi else x)
-        return self._pack.new(self._shape, out)
 
 
 _add, _sub, _mul, _min, _max = np.add, np.subtract, np.multiply, np.minimum, np.maximum
