@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import pickle
 
 import numpy as np
 import pytest
@@ -12,11 +13,13 @@ from fdi.control import (
     PID,
     AntiWindup,
     ComputedTorque,
+    Controller,
     ControllerConfig,
     ControllerKind,
     DerivativeMode,
     FuzzyPID,
     InferenceMethod,
+    load_rule_base,
     make_controller,
 )
 from fdi.errors import ConfigError
@@ -185,3 +188,141 @@ def test_computed_torque_validation(robot: Robot) -> None:
         ComputedTorque(robot=robot, omega=[1.0, 2.0, 3.0], dt=DT)
     with pytest.raises(ValueError, match="dt must be > 0"):
         ComputedTorque(robot=robot, omega=10.0, dt=-1.0)
+
+
+# --- small-batch and numpy paths ---------------------------------------------------------
+
+
+def _law_cases() -> list[tuple[str, dict[str, object]]]:
+    cases: list[tuple[str, dict[str, object]]] = []
+    for kind in ("pid", "fuzzy_pid"):
+        for grav, ff in ((False, False), (True, False), (True, True)):
+            for mode in DerivativeMode:
+                for aw in AntiWindup:
+                    opts = dict(
+                        gravity_compensation=grav, feedforward=ff, derivative=mode, anti_windup=aw
+                    )
+                    cases.append((kind, opts))
+    cases.append(("fuzzy_pid", dict(rules="seed7x9", e_range=0.02, ec_range=0.3)))
+    return cases
+
+
+def _clamped_fuzzy(robot: Robot) -> FuzzyPID:
+    # Increments large enough for the gain bounds to act.
+    rb = load_rule_base("liu7x7")
+    rb = dataclasses.replace(
+        rb, kp=dataclasses.replace(rb.kp, scale=0.6), kd=dataclasses.replace(rb.kd, scale=0.6)
+    )
+    gains = ControllerConfig().base_gains(robot, dt=DT)
+    return FuzzyPID(robot=robot, gains=gains, dt=DT, rule_base=rb, effort_max=[500.0, 200.0])
+
+
+def _run(c: Controller, batch: int, steps: int = 40) -> tuple[np.ndarray, ...]:
+    rng = np.random.default_rng(batch)
+    taus, gains = [], []
+    for k in range(steps):
+        scale = (1e-3, 0.05, 0.3, 2.0)[k % 4]  # from the universe centre to saturation
+        q_ref = rng.uniform(-1, 1, (batch, 2))
+        v_ref = rng.uniform(-0.5, 0.5, (batch, 2))
+        a_ref = rng.uniform(-1, 1, (batch, 2))
+        q = q_ref + rng.uniform(-scale, scale, (batch, 2))
+        v = v_ref + rng.uniform(-10 * scale, 10 * scale, (batch, 2))
+        if k == 5:
+            q[0, 0], v[0, 1] = q_ref[0, 0], v_ref[0, 1]  # exact zeros
+        taus.append(c.step(q_ref, v_ref, a_ref, q, v))
+        gains.append(np.array(c.gains))
+    return np.array(taus), np.array(gains), c.integral
+
+
+@pytest.mark.parametrize("batch", [1, 4])
+@pytest.mark.parametrize(("kind", "opts"), [*_law_cases(), ("clamped", {})])
+def test_small_batch_path_is_the_numpy_path_bit_for_bit(
+    robot: Robot, kind: str, opts: dict[str, object], batch: int
+) -> None:
+    # A batch of at most SMALL_BATCH joint values runs on Python floats; the same
+    # controller forced onto its numpy path must give the very same bits.
+    runs = []
+    for small in (True, False):
+        c = (
+            _clamped_fuzzy(robot)
+            if kind == "clamped"
+            else make_controller(kind, robot, dt=DT, **opts)
+        )
+        c.reset(batch)
+        assert c._small
+        c._small = small
+        runs.append(_run(c, batch))
+    for got, ref in zip(*runs, strict=True):
+        assert got.tobytes() == ref.tobytes()
+    if isinstance(c, FuzzyPID):  # the schedule acted, and for "clamped" the bounds too
+        gains = runs[0][1]
+        assert np.unique(gains[:, 0, 0, 0]).size > 10
+        lo, hi = c.gain_bounds
+        at_bound = ((gains == lo) | (gains == hi)).any()
+        assert at_bound == (kind == "clamped")
+
+
+@pytest.mark.parametrize("batch", [1, 16])  # the small-batch and the numpy path
+@pytest.mark.parametrize("kind", ["pid", "fuzzy_pid"])
+def test_nan_error_stays_in_its_joint(robot: Robot, kind: str, batch: int) -> None:
+    c = make_controller(kind, robot, dt=DT, gravity_compensation=False)
+    c.reset(batch)
+    q_ref, v_ref, a_ref, q, v = _inputs(batch, seed=3)
+    q[0, 1] = np.nan
+    with np.errstate(invalid="ignore"):
+        tau = c.step(q_ref, v_ref, a_ref, q, v)
+    assert np.isnan(tau[0, 1]) and np.isfinite(np.delete(tau.ravel(), 1)).all()
+    gains = c.gains.reshape(-1, 3)
+    if kind == "fuzzy_pid":
+        assert np.isnan(gains[1]).all()
+    assert np.isfinite(np.delete(gains, 1, axis=0)).all()
+
+
+@pytest.mark.parametrize("batch", [3, 16])
+@pytest.mark.parametrize("kind", KINDS)
+def test_pickled_controller_carries_on(robot: Robot, kind: ControllerKind, batch: int) -> None:
+    # No gravity compensation: the batched model calls set up a worker pool that does not pickle.
+    opts = {} if kind is ControllerKind.COMPUTED_TORQUE else {"gravity_compensation": False}
+    model = Robot.load("arm2dof")
+    c = make_controller(kind, model, dt=DT, **opts)
+    c.reset(batch)
+    if kind is ControllerKind.COMPUTED_TORQUE and batch > 1:
+        steps = []  # its batched RNEA call sets up the pool: pickle it fresh
+    else:
+        steps = [_inputs(batch, seed) for seed in range(3)]
+    for x in steps:
+        c.step(*x)
+    copy = pickle.loads(pickle.dumps(c))
+    np.testing.assert_array_equal(copy.gains, c.gains)
+    for seed in range(3, 6):
+        x = _inputs(batch, seed)
+        np.testing.assert_array_equal(copy.step(*x), c.step(*x))
+        np.testing.assert_array_equal(copy.gains, c.gains)
+    if isinstance(c, PID):
+        np.testing.assert_array_equal(copy.integral, c.integral)
+
+
+@pytest.mark.parametrize("batch", [1, 16])
+@pytest.mark.parametrize("kind", KINDS)
+def test_outputs_are_fresh_and_inputs_may_be_any_array_like(
+    robot: Robot, kind: ControllerKind, batch: int
+) -> None:
+    c, ref = make_controller(kind, robot, dt=DT), make_controller(kind, robot, dt=DT)
+    c.reset(batch)
+    ref.reset(batch)
+    x0, x1 = _inputs(batch, 0), _inputs(batch, 1)
+    tau0 = c.step(*x0)
+    kept = tau0.copy()
+    gains_view = c.gains
+    with pytest.raises(ValueError):
+        gains_view[0, 0, 0] = 1.0
+    tau1 = c.step(*x1)
+    np.testing.assert_array_equal(tau0, kept)  # a new array each step
+    assert tau1 is not tau0
+    # Nested lists and Fortran-ordered arrays give the results of C-ordered float64 arrays
+    # (to rounding: the model may evaluate them with another of its kernels).
+    for convert in (lambda a: a.tolist(), np.asfortranarray):
+        ref.reset(batch)
+        ref.step(*x0)
+        np.testing.assert_allclose(ref.step(*map(convert, x1)), tau1, rtol=1e-13, atol=1e-12)
+        np.testing.assert_allclose(ref.gains, c.gains, rtol=1e-13)

@@ -336,6 +336,25 @@ def test_surface_at_nodes_and_clipping() -> None:
     np.testing.assert_allclose(exact([10.0], [0.5]), exact([3.0], [0.5]))
 
 
+@pytest.mark.parametrize("name", SHIPPED)
+def test_surface_point_is_the_lookup_bit_for_bit(name: str) -> None:
+    # point() (Python floats, the small-batch loop) repeats lookup() (numpy) operation by
+    # operation: random points, every node and half-way tie, beyond the universe, NaN.
+    surface = control_surface(load_rule_base(name))
+    ne, nc = surface.shape
+    rng = np.random.default_rng(7)
+    ties = np.arange(0.0, (min(ne, nc) - 1) / 2, 0.5)  # nodes and half-way points
+    hx = np.r_[rng.uniform(-3, ne / 2 + 3, 3000), ties, -0.0]
+    hy = np.r_[rng.uniform(-3, nc / 2 + 3, 3000), ties[::-1], 0.0]
+    hx[:5], hy[5:10] = np.nan, np.nan
+    h = np.stack([hx, hy])
+    with np.errstate(invalid="ignore"):
+        ref = surface.lookup(h.copy()).T
+    got = np.array([surface.point(x, y) for x, y in zip(hx.tolist(), hy.tolist(), strict=True)])
+    assert got.tobytes() == ref.tobytes()
+    assert np.isnan(got[:10]).all() and not np.isnan(got[10:]).any()
+
+
 def test_centroid_kernel_paths_and_quadrature() -> None:
     rb = load_rule_base("seed7x9")
     k = CentroidKernel(rb.output.functions, rb.output.universe)
