@@ -37,8 +37,9 @@ from fdi.isolate.signatures import (
     Signature,
     force_fit,
     inconsistency,
-    line_fit,
+    observer_filter,
     payload_fit,
+    regress,
 )
 
 __all__ = [
@@ -50,6 +51,7 @@ __all__ = [
     "Signature",
     "force_fit",
     "inconsistency",
-    "line_fit",
+    "observer_filter",
     "payload_fit",
+    "regress",
 ]

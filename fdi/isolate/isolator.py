@@ -6,11 +6,17 @@ reference, ``split`` samples) to some time after it. Scores per class, each in
 
     s_sens = squash(z_inc / z_sensor)            (1 with non-finite samples)
     s_torq = squash(z_r / z_torque)              z_r: largest residual RMS / its noise
-    u      = 1 - squash(z_off / z_torque)        z_off: largest RMS / noise on the other joints
-    one joint (mass u):  actuator  R²(r_j ~ tau_j) ; model change  R²(r_j ~ v_j) ;
-                         external  the variation not explained (impulse, sine) ;
-                         the constant rest split equally between actuator and external
-    several (mass 1-u):  model change  payload-fit quality ; external  the rest
+    u      = 1 - squash(z_off / z_quiet)         z_off: largest RMS / noise on the other joints
+    one joint (mass u):  r_j fitted by a constant torque (relative residual rho_c), plus
+                         the filtered command (rho_t) or velocity (rho_v), slopes in range:
+                         z_t = sqrt(rho_c² - rho_t²) rms / sigma sqrt(n K dt / 2), z_v alike
+                         actuator  p_t = squash(z_t / z_variation) ; model change  p_v
+                         external  (1 - p_t - p_v) p_e, p_e from the unexplained variation
+                         rho rms / sigma (an impulse, a sine) ; the constant rest split
+                         equally between actuator and external
+    several (mass 1-u):  model change  payload-fit quality max(0, 1 - rho_m / tol), when
+                         dm > 0 and the fitted tool force is within payload_angle of
+                         gravity or fits worse than the payload ; external  the rest
     scores = (1 - s_sens) s_torq (torque split) + s_sens (sensor) + the unexplained
              rest spread evenly
 
@@ -32,7 +38,13 @@ import numpy as np
 
 from fdi.errors import ConfigError
 from fdi.faults.spec import FaultClass
-from fdi.isolate.signatures import force_fit, inconsistency, line_fit, payload_fit
+from fdi.isolate.signatures import (
+    force_fit,
+    inconsistency,
+    observer_filter,
+    payload_fit,
+    regress,
+)
 from fdi.observers.sensor_model import SensorNoise
 from fdi.robot import Robot
 
@@ -51,9 +63,16 @@ class IsolatorConfig:
             is 0.5 sure.
         residual_floor: Floor of the residual noise per joint, as a fraction of the
             joint's effort limit (guards a noiseless or short reference).
-        payload_angle: Largest angle between a fitted tool force and gravity for a payload,
-            rad.
+        payload_angle: Largest angle between a fitted constant tool force and gravity for a
+            payload, rad (unless the payload fit, with the tool's inertia, fits better).
         fit_tolerance: Relative fit residual at which a fit's quality reaches 0.
+        observer_gain: The momentum observer's gain ``K``, 1/s (one value), to filter the
+            command and velocity like the residual.
+        z_variation: Size (in noise standard deviations) at which a one-joint residual's
+            variation, explained by the command or velocity or unexplained, is 0.5 sure.
+        z_quiet: RMS (noise standard deviations) at which another joint's residual is 0.5
+            sure to be significant (the one-joint test).
+        tie_margin: Scores within this of the best count as tied.
         constant_torque_class: The class a constant one-joint torque (actuator bias or
             external step, indistinguishable) is given.
     """
@@ -63,10 +82,21 @@ class IsolatorConfig:
     residual_floor: float = 1e-3
     payload_angle: float = math.radians(15.0)
     fit_tolerance: float = 0.3
+    observer_gain: float = 100.0
+    z_variation: float = 3.0
+    z_quiet: float = 3.0
+    tie_margin: float = 0.05
     constant_torque_class: FaultClass = FaultClass.ACTUATOR
 
     def __post_init__(self) -> None:
-        for key in ("z_sensor", "z_torque", "residual_floor", "payload_angle", "fit_tolerance"):
+        for key in (
+            "z_sensor",
+            "z_torque",
+            "residual_floor",
+            "payload_angle",
+            "fit_tolerance",
+            "observer_gain",
+        ):
             value = getattr(self, key)
             if not (math.isfinite(value) and value > 0.0):
                 raise ConfigError(f"must be a finite number > 0, got {value}", key=key)
@@ -160,6 +190,12 @@ class Isolator:
         self._var_q = noise.position_variance(robot.nv)
         self._var_v = noise.velocity_variance(robot.nv)
         self._floor = self.config.residual_floor * np.asarray(robot.effort_max, dtype=np.float64)
+        self._kdt = self.config.observer_gain * self.dt
+        if self._kdt > 1.0:
+            raise ConfigError(
+                f"K dt must be <= 1, got K = {self.config.observer_gain} 1/s at dt = {dt} s",
+                key="observer_gain",
+            )
         self._g0 = np.array(robot.model.gravity.linear, dtype=np.float64)
 
     def isolate_many(self, windows: Sequence[ResidualWindow]) -> list[Isolation]:
@@ -193,9 +229,10 @@ class Isolator:
         feats["z_inconsistency"] = z_inc
 
         # -- torque: residual on the post window against the reference ---------------------
+        # robust reference: the detection may come some samples after the onset
         pre = w.residual[: w.split] if w.split >= 2 else w.residual[:1]
-        base = pre.mean(axis=0)
-        sigma = np.maximum(pre.std(axis=0), self._floor)
+        base = np.median(pre, axis=0)
+        sigma = np.maximum(1.4826 * np.median(np.abs(pre - base), axis=0), self._floor)
         dr = w.residual[w.split :] - base
         z_j = np.sqrt(np.mean(dr * dr, axis=0)) / sigma
         j_r = int(np.argmax(z_j))
@@ -203,28 +240,51 @@ class Isolator:
         s_torq = _squash(z_r / cfg.z_torque)
         # u: the other joints stay within noise
         off = float(np.max(np.delete(z_j, j_r))) if self.robot.nv > 1 else 0.0
-        u = 1.0 - _squash(off / cfg.z_torque)
+        u = 1.0 - _squash(off / cfg.z_quiet)
         feats.update(z_residual=z_r, single_joint_share=u)
 
         q_post, tau_post, v_post = w.q[w.split :], w.tau[w.split :], w.v[w.split :]
-        # one joint: command and velocity correlation
-        _, b_tau, r2_tau = line_fit(tau_post[:, j_r], dr[:, j_r])
-        r2_tau = r2_tau if -1.1 <= b_tau < 0.0 else 0.0
-        _, b_v, r2_v = line_fit(v_post[:, j_r], dr[:, j_r])
-        r2_v = r2_v if b_v < 0.0 else 0.0
+        # one joint: r_j ~ a + c f + b F[x] for x = tau_j (actuator) or v_j (friction)
         rj = dr[:, j_r]
-        mean_sq = float(np.mean(rj * rj))
-        varying = float(np.var(rj) / mean_sq) if mean_sq > 0 else 0.0
-        s_act = r2_tau
-        s_fric = min(r2_v, 1.0 - s_act)
-        s_ext = max(0.0, varying - s_act - s_fric)
-        rest = max(0.0, 1.0 - s_act - s_fric - s_ext)
-        feats.update(r2_command=r2_tau, slope_command=b_tau, r2_velocity=r2_v, varying=varying)
+        ones = np.ones(rj.shape[0])
+        f1 = observer_filter(ones, self._kdt)
+        _, rho_c = regress([ones, f1], rj)  # constant torque from the detection
+        coef_t, rho_t = regress([ones, f1, observer_filter(tau_post[:, j_r], self._kdt)], rj)
+        coef_v, rho_v = regress([ones, f1, observer_filter(v_post[:, j_r], self._kdt)], rj)
+        # explained by the command or the velocity: RMS of the explained part against the
+        # noise averaged over n_eff ~ n K dt / 2 independent samples of the filtered residual
+        rms, sig = float(np.sqrt(np.mean(rj * rj))), float(sigma[j_r])
+        root_n = math.sqrt(max(1.0, rj.shape[0] * self._kdt / 2.0))
+        ok_t = -1.05 <= coef_t[2] < 0.0 and rho_t < cfg.fit_tolerance
+        ok_v = coef_v[2] < 0.0 and rho_v < cfg.fit_tolerance
+        z_t = math.sqrt(max(rho_c**2 - rho_t**2, 0.0)) * rms / sig * root_n if ok_t else 0.0
+        z_v = math.sqrt(max(rho_c**2 - rho_v**2, 0.0)) * rms / sig * root_n if ok_v else 0.0
+        p_t = _squash(z_t / cfg.z_variation) if z_t >= z_v else 0.0
+        p_v = _squash(z_v / cfg.z_variation) if z_v > z_t else 0.0
+        # variation nothing explains, per sample (an impulse, a sine): external
+        rho_best = rho_t if p_t > 0 else (rho_v if p_v > 0 else rho_c)
+        z_e = rho_best * rms / sig
+        p_e = _squash(z_e / cfg.z_variation)
+        s_act, s_fric = p_t, p_v
+        s_ext = (1.0 - p_t - p_v) * p_e
+        rest = (1.0 - p_t - p_v) * (1.0 - p_e)  # a constant torque: actuator or external
+        feats.update(z_command=z_t, z_velocity=z_v, z_unexplained=z_e)
+        feats.update(
+            const_fit_residual=rho_c,
+            command_fit_residual=rho_t,
+            command_slope=float(coef_t[2]),
+            velocity_fit_residual=rho_v,
+            velocity_slope=float(coef_v[2]),
+        )
 
         # several joints: tool force and payload fits
         jac_p = self.robot.jacobian(q_post)[:, :3, :]
-        force, rho_f = force_fit(jac_p, dr)
-        dm, rho_m = payload_fit(jac_p, self._g0, dr)
+        force, rho_f = force_fit(jac_p, dr, self._kdt)
+        # tool acceleration a_k = J_p,k (v_{k+1} - v_k) / dt (the last sample repeated)
+        acc = np.diff(v_post, axis=0, append=v_post[-1:]) / self.dt
+        acc[-1] = acc[-2] if acc.shape[0] > 1 else 0.0
+        tool_acc = np.einsum("kij,kj->ki", jac_p, acc)
+        dm, rho_m = payload_fit(jac_p, self._g0, dr, self._kdt, tool_acc)
         fnorm = float(np.linalg.norm(force))
         angle = (
             math.acos(min(1.0, float(force @ self._g0) / (fnorm * float(np.linalg.norm(self._g0)))))
@@ -232,11 +292,14 @@ class Isolator:
             else math.pi
         )
         q_pay = max(0.0, 1.0 - rho_m / cfg.fit_tolerance) if dm > 0 else 0.0
-        if angle > cfg.payload_angle:
-            q_pay = 0.0
+        if angle > cfg.payload_angle and rho_m > rho_f:
+            q_pay = 0.0  # neither along gravity nor better fitted with the tool's inertia
         q_force = max(0.0, 1.0 - rho_f / cfg.fit_tolerance)
         feats.update(
             force_fit_residual=rho_f,
+            force_x=float(force[0]),
+            force_y=float(force[1]),
+            force_z=float(force[2]),
             payload_fit_residual=rho_m,
             payload_kg=dm,
             force_angle_to_gravity=angle,
@@ -258,7 +321,7 @@ class Isolator:
         scores = {k: s + spread for k, s in scores.items()}
 
         best = max(scores.values())
-        tied = [k for k in _CLASSES if scores[k] >= best - 1e-12]
+        tied = [k for k in _CLASSES if scores[k] >= best - cfg.tie_margin]
         cls = cfg.constant_torque_class if cfg.constant_torque_class in tied else tied[0]
         if found < 0.5:
             return Isolation(0, None, best, scores, "no residual feature stands out", feats)
@@ -267,13 +330,14 @@ class Isolator:
         elif u >= 0.5 and not (cls is FaultClass.MODEL_CHANGE and q_pay > s_fric):
             joint = j_r + 1
             why = (
-                f"residual on joint {joint} only (u = {u:.2f}); command R² {r2_tau:.2f}, "
-                f"velocity R² {r2_v:.2f}, varying {varying:.2f}"
+                f"residual on joint {joint} only (u = {u:.2f}); "
+                f"fit residual constant {rho_c:.2f}, with the command {rho_t:.2f} "
+                f"(slope {coef_t[2]:.2f}), with the velocity {rho_v:.2f}"
             )
         elif cls is FaultClass.MODEL_CHANGE:
             joint, why = 0, f"residual fits a tool mass of {dm:.2f} kg (fit residual {rho_m:.2f})"
         else:
-            significant = np.nonzero(z_j >= cfg.z_torque)[0]
+            significant = np.nonzero(z_j >= cfg.z_quiet)[0]
             joint = int(significant[-1]) + 1 if significant.size else j_r + 1
             why = (
                 f"residual fits a tool force {np.round(force, 2).tolist()} N "

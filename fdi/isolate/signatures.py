@@ -14,13 +14,19 @@ commanded ``tau`` and the Kalman NIS:
 - ``joint pattern``: ``r`` on one joint only (the others within noise).
 - ``force fit``: ``r_k ≈ J_p(q_k)^T F`` for one constant world force ``F`` at the
   tool point, fitted by least squares over the window; its relative fit residual.
-- ``payload fit``: ``r_k ≈ dm J_p(q_k)^T g0`` (``g0`` the gravity vector): a mass
-  ``dm`` at the tool changes ``g(q)`` by ``dm J_p^T (-g0)``, so the residual is
-  ``dm J_p^T g0`` (the inertial part ``-dm J_p^T J_p a`` is left out: slow arms).
-- ``command correlation``: ``r_j ≈ a + b tau_j`` with ``b`` in ``[-1, 0)`` explaining
-  the variation of ``r_j`` (loss of effectiveness ``b = -k``, stuck ``b = -1``,
-  saturation piecewise); ``velocity correlation``: ``r_j ≈ a + b v_j`` with ``b < 0``
-  (added friction).
+- ``payload fit``: ``r_k ≈ dm J_p(q_k)^T (g0 - a_k)`` (``g0`` the gravity vector,
+  ``a_k = J_p qdd`` the tool's acceleration from differenced velocities): a mass
+  ``dm`` at the tool changes ``g(q)`` by ``-dm J_p^T g0`` and ``M(q)`` by
+  ``dm J_p^T J_p``.
+- ``command correlation``: an actuator fault is a static map of the command, so
+  ``r_j ≈ a + c f_k + b F[tau_j]_k`` with ``b`` in ``[-1, 0)`` (loss of effectiveness
+  ``b = -k``, stuck ``b = -1``), ``F`` the observer's own first-order filter started
+  at the detection and ``f = F[1]`` its step response (``a`` and ``c`` absorb the
+  state at the detection). A feedback controller also makes the command follow
+  an external torque (``tau ≈ -d`` at low frequency), but through the closed loop,
+  with a lag: the fit at zero lag must explain the residual to
+  ``fit_tolerance``. ``velocity correlation``: the same with ``F[v_j]``, ``b < 0``
+  (added viscous friction).
 - ``NIS``: the Kalman filter's normalised innovations, mean over the window
   against ``nv``; reported, not scored (an abrupt torque raises it as much as a
   velocity-sensor jump does, so it does not separate the classes by itself).
@@ -64,6 +70,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.signal import lfilter
 
 from fdi.faults.spec import FaultClass
 
@@ -72,8 +79,9 @@ __all__ = [
     "Signature",
     "force_fit",
     "inconsistency",
-    "line_fit",
+    "observer_filter",
     "payload_fit",
+    "regress",
 ]
 
 
@@ -134,54 +142,96 @@ def inconsistency(
     return c, std
 
 
-def force_fit(jac_p: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, float]:
+def _stacked_fit(columns: np.ndarray, r: np.ndarray, kdt: float | None) -> tuple[np.ndarray, float]:
+    """Fit ``r ≈ sum_i c_i X_i`` for regressors ``X_i`` ``(m, n, nv)``; optionally filtered.
+
+    With ``kdt``, each regressor goes through the observer's filter from the first
+    sample and one column per joint, ``(1 - f_k) e_j`` (``f`` the filter's step
+    response), absorbs the residual's state at that sample.
+    """
+    m, n, nv = columns.shape
+    if kdt is not None:
+        columns = observer_filter(columns.transpose(1, 0, 2), kdt).transpose(1, 0, 2)
+        decay = 1.0 - observer_filter(np.ones(n), kdt)
+        extra = np.zeros((nv, n, nv))
+        extra[np.arange(nv), :, np.arange(nv)] = decay
+        columns = np.concatenate([columns, extra])
+    x = columns.reshape(columns.shape[0], n * nv).T
+    coef = np.linalg.lstsq(x, r.reshape(n * nv), rcond=1e-10)[0]
+    res = r.reshape(n * nv) - x @ coef
+    return coef[:m], _relative(res, r)
+
+
+def force_fit(
+    jac_p: np.ndarray, r: np.ndarray, kdt: float | None = None
+) -> tuple[np.ndarray, float]:
     """Least-squares world force ``F`` with ``r_k ≈ J_p,k^T F`` over a window.
 
-    Minimises ``sum_k |r_k - J_k^T F|²``: ``(sum_k J_k J_k^T) F = sum_k J_k r_k``,
-    solved by ``lstsq`` (minimum norm: a planar arm leaves the out-of-plane part 0).
+    Minimises ``sum_k |r_k - J_k^T F|²``, i.e. ``(sum_k J_k J_k^T) F = sum_k J_k r_k``,
+    by ``lstsq`` (minimum norm: a planar arm leaves the out-of-plane part 0).
 
     Args:
         jac_p: Point Jacobians ``(n, 3, nv)`` (linear rows, world-aligned).
         r: Residuals ``(n, nv)``, N m.
+        kdt: The momentum observer's ``K dt``: fit ``r`` to the filtered ``J_k^T F``
+            plus the decay of the residual's state at the first sample (a window
+            starting while the residual still rises). ``None``: the plain fit.
 
     Returns:
         ``F`` (3,), N, and the relative fit residual ``|r - J^T F| / |r|`` (1 for r = 0).
     """
-    a = np.einsum("kij,klj->il", jac_p, jac_p)  # sum_k J_k J_k^T
-    b = np.einsum("kij,kj->i", jac_p, r)  # sum_k J_k r_k
-    force = np.linalg.lstsq(a, b, rcond=1e-10)[0]
-    res = r - np.einsum("kij,i->kj", jac_p, force)
-    return force, _relative(res, r)
+    # columns X_i,k = J_k^T e_i
+    return _stacked_fit(jac_p.transpose(1, 0, 2), r, kdt)
 
 
-def payload_fit(jac_p: np.ndarray, g0: np.ndarray, r: np.ndarray) -> tuple[float, float]:
-    """Least-squares tool mass ``dm`` with ``r_k ≈ dm phi_k``, ``phi_k = J_p,k^T g0``.
+def payload_fit(
+    jac_p: np.ndarray,
+    g0: np.ndarray,
+    r: np.ndarray,
+    kdt: float | None = None,
+    tool_accel: np.ndarray | None = None,
+) -> tuple[float, float]:
+    """Least-squares tool mass ``dm`` with ``r_k ≈ dm phi_k``, ``phi_k = J_p,k^T (g0 - a_k)``.
 
-    ``dm = sum_k phi_k . r_k / sum_k |phi_k|²``.
+    A point mass ``dm`` at the tool adds ``dm J_p^T J_p`` to ``M(q)`` and ``-dm J_p^T g0``
+    to ``g(q)``, so the residual (nominal minus true) is ``dm J_p^T (g0 - a)`` with ``a``
+    the tool's acceleration (``J_p qdd``, the ``Jdot v`` part left out). The plain fit
+    is ``dm = sum_k phi_k . r_k / sum_k |phi_k|²``.
 
     Args:
         jac_p: Point Jacobians of the tool ``(n, 3, nv)``.
         g0: Gravity vector, m/s², (3,) (``(0, 0, -9.81)``).
         r: Residuals ``(n, nv)``, N m.
+        kdt: As for :func:`force_fit`.
+        tool_accel: Tool accelerations ``a_k`` ``(n, 3)``, m/s² (default 0: a static arm).
 
     Returns:
         ``dm`` (kg) and the relative fit residual.
     """
-    phi = np.einsum("kij,i->kj", jac_p, g0)  # phi_k = J_k^T g0
-    den = float(np.sum(phi * phi))
-    dm = float(np.sum(phi * r)) / den if den > 0.0 else 0.0
-    return dm, _relative(r - dm * phi, r)
+    acc = g0[None, :] if tool_accel is None else g0[None, :] - tool_accel
+    phi = np.einsum("kij,ki->kj", jac_p, np.broadcast_to(acc, (r.shape[0], 3)))  # J^T (g0 - a)
+    coef, rho = _stacked_fit(phi[None], r, kdt)
+    return float(coef[0]), rho
 
 
-def line_fit(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
-    """Fit ``y ≈ a + b x`` per window; return ``(a, b, R²)`` (R² = 0 when x or y is constant)."""
-    xc, yc = x - x.mean(), y - y.mean()
-    sxx, syy = float(xc @ xc), float(yc @ yc)
-    if sxx <= 0.0 or syy <= 0.0:
-        return float(y.mean()), 0.0, 0.0
-    b = float(xc @ yc) / sxx
-    r2 = b * b * sxx / syy
-    return float(y.mean() - b * x.mean()), b, min(max(r2, 0.0), 1.0)
+def observer_filter(x: np.ndarray, kdt: float) -> np.ndarray:
+    """A series filtered like the momentum residual, from 0 (first axis is time).
+
+    ``y_0 = 0``, ``y_k = y_{k-1} + K dt (x_{k-1} - y_{k-1})``.
+
+    Args:
+        x: Series ``(n,)`` or ``(n, m)``.
+        kdt: The observer's ``K dt`` in (0, 1].
+    """
+    # y_k = (1 - K dt) y_{k-1} + K dt x_{k-1}
+    return np.asarray(lfilter([0.0, kdt], [1.0, kdt - 1.0], x, axis=0), dtype=np.float64)
+
+
+def regress(columns: list[np.ndarray], y: np.ndarray) -> tuple[np.ndarray, float]:
+    """Least squares ``y ≈ X c`` on columns ``(n,)``; return ``c`` and ``|y - X c| / |y|``."""
+    x = np.stack(columns, axis=1)
+    coef = np.linalg.lstsq(x, y, rcond=1e-12)[0]
+    return coef, _relative(y - x @ coef, y)
 
 
 def _relative(res: np.ndarray, r: np.ndarray) -> float:

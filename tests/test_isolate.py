@@ -1,0 +1,268 @@
+"""Isolation on simulated faults of arm2dof, and the closed forms of the signature fits."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fdi.errors import ConfigError
+from fdi.faults import FaultClass, FaultSchedule
+from fdi.isolate import (
+    Isolation,
+    Isolator,
+    IsolatorConfig,
+    ResidualWindow,
+    force_fit,
+    inconsistency,
+    payload_fit,
+)
+from fdi.observers import (
+    KalmanObserver,
+    MomentumObserver,
+    MomentumObserverConfig,
+    ObserverBank,
+    SensorNoise,
+)
+from fdi.robot import Robot
+
+DT = 0.001
+N = 700
+ONSET = 0.3
+K_ON = round(ONSET / DT)
+DELAY = 10  # steps from onset to the (simulated) detection
+LEAD = 100  # healthy steps kept before the detection
+SENSORS = SensorNoise(position_std=2e-5, velocity_std=1e-3, resolution=2 * math.pi / 131072)
+
+CASES = {
+    "actuator_bias_1": f"actuator_bias:joint=1,t={ONSET},size=15",
+    "actuator_bias_2": f"actuator_bias:joint=2,t={ONSET},size=5",
+    "loe_2": f"loss_of_effectiveness:joint=2,t={ONSET},size=0.5",
+    "sensor_bias_2": f"sensor_bias:joint=2,t={ONSET},size=0.01",
+    "external_step_1": f"external_step:joint=1,t={ONSET},size=10",
+    "external_sine_2": f"external_sine:joint=2,t={ONSET},size=5,frequency=5",
+    "collision": f"collision:t={ONSET},size=30,direction=[1,0,0.5]",
+    "payload": f"payload:t={ONSET},size=5",
+}
+
+
+@pytest.fixture(scope="module")
+def arm() -> Robot:
+    return Robot.load("arm2dof")
+
+
+def _simulate(arm: Robot, faults: list[list[str]]) -> dict[str, np.ndarray]:
+    """Gravity-compensated PD tracking on the measurements, faults from a FaultSchedule.
+
+    Returns the series ``(n, B, nv)`` (``nis`` ``(n, B)``) of the measured q, v, the
+    commanded torque, the momentum residual and the Kalman NIS.
+    """
+    batch, nv = len(faults), arm.nv
+    sched = FaultSchedule(arm, faults, dt=DT, n_steps=N)
+    plants = sched.plant_changes().plants(arm)
+    bank = ObserverBank(
+        {
+            "momentum": MomentumObserver(arm, DT, MomentumObserverConfig(gain=100.0)),
+            "kalman": KalmanObserver(arm, DT, SENSORS),
+        }
+    )
+    bank.reset(batch)
+    rng = np.random.default_rng(3)
+    q0 = np.array([0.3, 0.5])
+    q, v = np.tile(q0, (batch, 1)), np.zeros((batch, nv))
+    inertia = np.diag(arm.mass_matrix(q0))
+    kp, kd = inertia * 400.0, inertia * 40.0
+    out = {k: np.empty((N, batch, nv)) for k in ("q", "v", "tau", "residual")}
+    nis = np.empty((N, batch))
+    h = SENSORS.resolution
+    for k in range(N):
+        t = k * DT
+        # reference: slow sinusoids, 0.1 rad at 0.5 Hz (under the velocity limit)
+        w = 2 * math.pi * 0.5
+        q_ref = q0 + 0.1 * np.array([math.sin(w * t), math.sin(w * t + 1.0)])
+        v_ref = 0.1 * w * np.array([math.cos(w * t), math.cos(w * t + 1.0)])
+        qm = np.rint((q + SENSORS.position_std * rng.standard_normal(q.shape)) / h) * h
+        vm = v + SENSORS.velocity_std * rng.standard_normal(v.shape)
+        qm, vm = sched.sensor(qm, vm, k)
+        # tau_cmd = g(q_m) + Kp (q_ref - q_m) + Kd (v_ref - v_m)
+        tau_cmd = arm.gravity(qm) + kp * (q_ref - qm) + kd * (v_ref - vm)
+        tau_cmd = np.clip(tau_cmd, -arm.effort_max, arm.effort_max)
+        res = bank.update(qm, vm, tau_cmd)
+        out["q"][k], out["v"][k], out["tau"][k] = qm, vm, tau_cmd
+        out["residual"][k] = res["momentum"]
+        nis[k] = bank.observers["kalman"].nis  # type: ignore[attr-defined]
+        tau = sched.actuator(tau_cmd, k)
+        tau = np.clip(tau, -arm.effort_max, arm.effort_max) + sched.external(q, k)
+        mass = sched.payload_kg(k)
+        a = np.stack(
+            [
+                plants.get(float(mass[b]), arm).forward_dynamics(q[b], v[b], tau[b])
+                for b in range(batch)
+            ]
+        )
+        # semi-implicit Euler
+        v = v + DT * a
+        q = q + DT * v
+    out["nis"] = nis
+    return out
+
+
+@pytest.fixture(scope="module")
+def isolations(arm: Robot) -> dict[str, Isolation]:
+    names = list(CASES)
+    series = _simulate(arm, [[CASES[n]] for n in names])
+    iso = Isolator(arm, DT, SENSORS)
+    k_det = K_ON + DELAY
+    lo = k_det - LEAD
+    out = {}
+    for b, name in enumerate(names):
+        window = ResidualWindow(
+            residual=series["residual"][lo:, b],
+            q=series["q"][lo:, b],
+            v=series["v"][lo:, b],
+            tau=series["tau"][lo:, b],
+            split=LEAD,
+            nis=series["nis"][lo:, b],
+        )
+        out[name] = iso.isolate(window)
+    return out
+
+
+@pytest.mark.parametrize(
+    ("name", "joint", "cls"),
+    [
+        ("actuator_bias_1", 1, FaultClass.ACTUATOR),
+        ("actuator_bias_2", 2, FaultClass.ACTUATOR),
+        ("loe_2", 2, FaultClass.ACTUATOR),
+        ("sensor_bias_2", 2, FaultClass.SENSOR),
+        ("external_sine_2", 2, FaultClass.EXTERNAL),
+        ("collision", 2, FaultClass.EXTERNAL),
+        ("payload", 0, FaultClass.MODEL_CHANGE),
+    ],
+)
+def test_isolated_joint_and_class(
+    isolations: dict[str, Isolation], name: str, joint: int, cls: FaultClass
+) -> None:
+    result = isolations[name]
+    assert (result.joint, result.fault_class) == (joint, cls), result
+    assert sum(result.scores.values()) == pytest.approx(1.0, abs=1e-12)
+    assert 0.0 <= result.confidence <= 1.0
+
+
+def test_external_step_ties_with_actuator_bias(isolations: dict[str, Isolation]) -> None:
+    # A constant torque on one joint: actuator bias and external step look the same.
+    result = isolations["external_step_1"]
+    assert result.joint == 1
+    assert result.fault_class is FaultClass.ACTUATOR  # the configured tie-break
+    s = result.scores
+    assert s[FaultClass.ACTUATOR] == pytest.approx(s[FaultClass.EXTERNAL], abs=0.05)
+    assert s[FaultClass.ACTUATOR] + s[FaultClass.EXTERNAL] > 0.9
+
+
+def test_clear_cases_are_more_confident_than_the_tie(isolations: dict[str, Isolation]) -> None:
+    tie = max(isolations[n].confidence for n in ("actuator_bias_1", "external_step_1"))
+    assert tie < 0.6
+    for name in ("sensor_bias_2", "collision", "payload", "external_sine_2"):
+        assert isolations[name].confidence > tie + 0.25, (name, isolations[name])
+    # a loss of effectiveness is told from a bias by the command it follows
+    assert isolations["loe_2"].confidence > tie + 0.15
+    assert isolations["loe_2"].features["command_slope"] == pytest.approx(-0.5, abs=0.02)
+
+
+def test_fits_on_the_simulated_residuals(isolations: dict[str, Isolation]) -> None:
+    assert isolations["payload"].features["payload_kg"] == pytest.approx(5.0, rel=0.05)
+    assert isolations["payload"].features["payload_fit_residual"] < 0.05
+    # collision 30 N along (1, 0, 0.5) at the tool
+    f = isolations["collision"].features
+    fitted = np.array([f["force_x"], f["force_y"], f["force_z"]])
+    np.testing.assert_allclose(fitted, 30.0 * np.array([1.0, 0.0, 0.5]) / math.sqrt(1.25), atol=0.5)
+    assert f["force_fit_residual"] < 0.1
+    assert isolations["collision"].features["payload_fit_residual"] > 0.5
+
+
+def test_constant_torque_class_switches_the_tie(arm: Robot) -> None:
+    series = _simulate(arm, [[CASES["external_step_1"]]])
+    lo = K_ON + DELAY - LEAD
+    window = ResidualWindow(*(series[k][lo:, 0] for k in ("residual", "q", "v", "tau")), split=LEAD)
+    cfg = IsolatorConfig(constant_torque_class=FaultClass.EXTERNAL)
+    result = Isolator(arm, DT, SENSORS, cfg).isolate(window)
+    assert (result.joint, result.fault_class) == (1, FaultClass.EXTERNAL)
+
+
+# -- closed forms ---------------------------------------------------------------------------
+
+
+def test_force_fit_recovers_a_known_force(arm: Robot) -> None:
+    rng = np.random.default_rng(0)
+    q = rng.uniform(-1.0, 1.0, (50, 2))
+    jac_p = arm.jacobian(q)[:, :3, :]
+    force = np.array([12.0, 0.0, -7.5])  # planar arm: no y component is observable
+    r = np.einsum("kij,i->kj", jac_p, force)  # r = J^T F
+    fitted, rho = force_fit(jac_p, r)
+    np.testing.assert_allclose(fitted, force, atol=1e-10)
+    assert rho < 1e-12
+
+
+def test_force_fit_residual_of_a_non_force_pattern(arm: Robot) -> None:
+    # A torque that changes sign while J barely changes is no constant tool force.
+    q = np.tile([0.3, 0.5], (40, 1))
+    r = np.zeros((40, 2))
+    r[:20, 1], r[20:, 1] = 3.0, -3.0
+    _, rho = force_fit(arm.jacobian(q)[:, :3, :], r)
+    assert rho == pytest.approx(1.0, abs=1e-9)
+
+
+def test_payload_fit_recovers_a_known_mass(arm: Robot) -> None:
+    rng = np.random.default_rng(1)
+    q = rng.uniform(-1.0, 1.0, (30, 2))
+    plant = Robot.load("arm2dof", payload_kg=2.5)
+    r = arm.gravity(q) - plant.gravity(q)  # r = g_nominal - g_true for a static arm
+    dm, rho = payload_fit(arm.jacobian(q)[:, :3, :], np.array([0.0, 0.0, -9.81]), r)
+    assert dm == pytest.approx(2.5, rel=1e-9)
+    assert rho < 1e-9
+
+
+def test_inconsistency_is_zero_on_the_integrator_and_steps_with_a_bias() -> None:
+    rng = np.random.default_rng(2)
+    v = rng.normal(0.0, 0.3, (100, 2))
+    q = np.zeros((100, 2))
+    for k in range(1, 100):
+        q[k] = q[k - 1] + DT * v[k]  # semi-implicit Euler
+    c, std = inconsistency(q, v, DT, np.array([1e-10, 1e-10]), np.array([1e-6, 1e-6]))
+    np.testing.assert_allclose(c, 0.0, atol=1e-14)
+    np.testing.assert_allclose(std[10], np.sqrt(2e-10 + 10 * DT**2 * 1e-6))
+    q[50:, 1] += 0.01
+    c, _ = inconsistency(q, v, DT, np.zeros(2), np.zeros(2))
+    np.testing.assert_allclose(c[50:, 1], 0.01, atol=1e-14)
+
+
+def test_dropout_is_a_sensor_fault(arm: Robot) -> None:
+    n = 50
+    q = np.tile([0.3, 0.5], (n, 1))
+    q[30:, 2 - 1] = np.nan
+    z = np.zeros((n, 2))
+    result = Isolator(arm, DT, SENSORS).isolate(ResidualWindow(z, q, z, z, split=20))
+    assert (result.joint, result.fault_class, result.confidence) == (2, FaultClass.SENSOR, 1.0)
+
+
+def test_quiet_window_finds_nothing(arm: Robot) -> None:
+    n = 200
+    rng = np.random.default_rng(4)
+    q = np.tile([0.3, 0.5], (n, 1))
+    r = rng.normal(0.0, 0.01, (n, 2))
+    z = np.zeros((n, 2))
+    result = Isolator(arm, DT, SENSORS).isolate(ResidualWindow(r, q, z, z, split=100))
+    assert (result.joint, result.fault_class) == (0, None)
+
+
+def test_bad_inputs(arm: Robot) -> None:
+    with pytest.raises(ConfigError, match="z_sensor"):
+        IsolatorConfig(z_sensor=0.0)
+    with pytest.raises(ConfigError, match="must be actuator or external"):
+        IsolatorConfig(constant_torque_class=FaultClass.SENSOR)
+    z = np.zeros((10, 2))
+    with pytest.raises(ValueError, match=r"q must be \(n, nv\)"):
+        ResidualWindow(z, np.zeros((10, 3)), z, z)
+    with pytest.raises(ValueError, match="split must be in"):
+        ResidualWindow(z, z, z, z, split=9)
