@@ -160,6 +160,7 @@ class PID(Controller):
         k0[:] = self.base_gains.as_array().T[:, None, :]
         self._k0 = k0
         self._ki0_dt = k0[1] * self.dt
+        self._dt = np.full(shape, self.dt)
         self._k = k0.copy()
         self._k_rows = (self._k[0], self._k[1], self._k[2])
         view = self._k.transpose(1, 2, 0)
@@ -262,7 +263,7 @@ class PID(Controller):
         if self._schedule(eec):
             kp, ki, kd = self._k_rows
             _mul(ki, e, inc)
-            _mul(inc, self.dt, inc)
+            _mul(inc, self._dt, inc)
         else:
             kp, kd = self._k0[0], self._k0[2]
             _mul(self._ki0_dt, e, inc)

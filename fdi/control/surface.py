@@ -175,7 +175,7 @@ class ControlSurface:
         top = w.top
         if top is None:
             top = w.top = np.ascontiguousarray(np.broadcast_to(self._top, h.shape))
-        _max(h, 0.0, out=h)
+        _max(h, w.zero, out=h)
         _min(h, top, out=h)
         # Nearest even grid node 2 r and offset d = h - r in [-1/2, 1/2]: the cell is
         # floor(2 h) = 2 r - [d < 0] = r + floor(h), the mirrored coordinates phi = |d|
@@ -263,7 +263,9 @@ class _Work:
         self.r = self.idx[0:2]
         self.f = self.idx[2:4]
         self.t = self.idx[4]
-        self.top: NDArray[np.float64] | None = None  # upper clip per point, set on first use
+        # Clip bounds per point (numpy is fastest when no operand broadcasts, scalars neither).
+        self.zero = np.zeros((2, m))
+        self.top: NDArray[np.float64] | None = None  # set on first use
         self.d = np.empty((2, m))
         self.phi = np.empty((2, m))
         self.rowf = np.empty(m)
