@@ -36,6 +36,11 @@ the grid coordinate), ``r = rint(h)`` and ``d = h - r``, the cell is
 cell onto one whose split runs from ``phi = (0, 0)`` to ``(1/2, 1/2)``. The
 triangle is ``t = [phi_x < phi_y]`` and the value ``c0 + phi_x cx + phi_y cy``
 with ``(c0, cx, cy)`` stored per triangle.
+
+:meth:`ControlSurface.lookup` does this on numpy arrays of points;
+:meth:`ControlSurface.point` does the same operations on Python floats for one
+point (for the small-batch loop, where a numpy call costs more than the
+arithmetic) and gives the same bits.
 """
 
 from __future__ import annotations
