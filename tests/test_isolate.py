@@ -44,6 +44,9 @@ CASES = {
     "external_sine_2": f"external_sine:joint=2,t={ONSET},size=5,frequency=5",
     "collision": f"collision:t={ONSET},size=30,direction=[1,0,0.5]",
     "payload": f"payload:t={ONSET},size=5",
+    "sensor_bias_v1": f"sensor_bias:joint=1,t={ONSET},size=0.02,channel=velocity",
+    "external_impulse_1": f"external_impulse:joint=1,t={ONSET},size=20,duration=0.05",
+    "friction_1": f"friction:joint=1,t={ONSET},viscous=30",
 }
 
 
@@ -94,6 +97,7 @@ def _simulate(arm: Robot, faults: list[list[str]]) -> dict[str, np.ndarray]:
         nis[k] = bank.observers["kalman"].nis  # type: ignore[attr-defined]
         tau = sched.actuator(tau_cmd, k)
         tau = np.clip(tau, -arm.effort_max, arm.effort_max) + sched.external(q, k)
+        tau += sched.friction(v, k)
         mass = sched.payload_kg(k)
         a = np.stack(
             [
@@ -139,6 +143,9 @@ def isolations(arm: Robot) -> dict[str, Isolation]:
         ("external_sine_2", 2, FaultClass.EXTERNAL),
         ("collision", 2, FaultClass.EXTERNAL),
         ("payload", 0, FaultClass.MODEL_CHANGE),
+        ("sensor_bias_v1", 1, FaultClass.SENSOR),
+        ("external_impulse_1", 1, FaultClass.EXTERNAL),
+        ("friction_1", 1, FaultClass.MODEL_CHANGE),
     ],
 )
 def test_isolated_joint_and_class(
@@ -179,6 +186,8 @@ def test_fits_on_the_simulated_residuals(isolations: dict[str, Isolation]) -> No
     np.testing.assert_allclose(fitted, 30.0 * np.array([1.0, 0.0, 0.5]) / math.sqrt(1.25), atol=0.5)
     assert f["force_fit_residual"] < 0.1
     assert isolations["collision"].features["payload_fit_residual"] > 0.5
+    # viscous friction 30 N m s/rad: r_j = -30 v_j
+    assert isolations["friction_1"].features["velocity_slope"] == pytest.approx(-30.0, rel=0.02)
 
 
 def test_constant_torque_class_switches_the_tie(arm: Robot) -> None:

@@ -4,7 +4,7 @@ The window holds the samples from a little before a detection (the healthy
 reference, ``split`` samples) to some time after it. Scores per class, each in
 [0, 1] and summing to 1 (see :mod:`fdi.isolate.signatures` for the features)::
 
-    s_sens = squash(z_inc / z_sensor)            (1 with non-finite samples)
+    s_sens = squash4(z_inc / z_sensor)           (1 with non-finite samples)
     s_torq = squash(z_r / z_torque)              z_r: largest residual RMS / its noise
     u      = 1 - squash(z_off / z_quiet)         z_off: largest RMS / noise on the other joints
     one joint (mass u):  r_j fitted by a constant torque (relative residual rho_c), plus
@@ -20,8 +20,9 @@ reference, ``split`` samples) to some time after it. Scores per class, each in
     scores = (1 - s_sens) s_torq (torque split) + s_sens (sensor) + the unexplained
              rest spread evenly
 
-with ``squash(x) = x² / (1 + x²)``. The class is the best score (ties between
-actuator and external go to :attr:`IsolatorConfig.constant_torque_class`); the
+with ``squash(x) = x² / (1 + x²)`` and the sharper ``squash4(x) = x⁴ / (1 + x⁴)`` for
+the inconsistency, a maximum over the window (about 3 sigma on a healthy one). The class
+is the best score (ties between actuator and external go to :attr:`IsolatorConfig.constant_torque_class`); the
 confidence is that score. The joint (from 1) is the one with the largest
 inconsistency for a sensor fault, the one carrying the residual for a one-joint
 torque, the outermost joint with a significant residual for a collision (the
@@ -161,8 +162,10 @@ class Isolation:
     features: dict[str, float] = field(default_factory=dict)
 
 
-def _squash(x: float) -> float:
-    return x * x / (1.0 + x * x)
+def _squash(x: float, power: int = 2) -> float:
+    """``x^p / (1 + x^p)``: 0 at 0, 0.5 at 1, towards 1 above."""
+    xp = x**power
+    return xp / (1.0 + xp)
 
 
 class Isolator:
@@ -225,7 +228,7 @@ class Isolator:
         z_inc_j = np.max(np.abs(c[w.split :] - ref) / c_std[w.split :], axis=0)
         j_inc = int(np.argmax(z_inc_j))
         z_inc = float(z_inc_j[j_inc])
-        s_sens = _squash(z_inc / cfg.z_sensor)
+        s_sens = _squash(z_inc / cfg.z_sensor, 4)  # a maximum over the window: sharper
         feats["z_inconsistency"] = z_inc
 
         # -- torque: residual on the post window against the reference ---------------------
@@ -320,9 +323,11 @@ class Isolator:
         spread = (1.0 - sum(scores.values())) / len(_CLASSES)
         scores = {k: s + spread for k, s in scores.items()}
 
-        best = max(scores.values())
-        tied = [k for k in _CLASSES if scores[k] >= best - cfg.tie_margin]
-        cls = cfg.constant_torque_class if cfg.constant_torque_class in tied else tied[0]
+        cls = max(_CLASSES, key=lambda k: scores[k])
+        pair = {FaultClass.ACTUATOR, FaultClass.EXTERNAL}
+        if cls in pair and all(scores[k] >= scores[cls] - cfg.tie_margin for k in pair):
+            cls = cfg.constant_torque_class  # the indistinguishable pair: the configured class
+        best = scores[cls]
         if found < 0.5:
             return Isolation(0, None, best, scores, "no residual feature stands out", feats)
         if cls is FaultClass.SENSOR:
