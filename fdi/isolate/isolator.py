@@ -21,12 +21,13 @@ reference, ``split`` samples) to some time after it. Scores per class, each in
              rest spread evenly
 
 with ``squash(x) = x² / (1 + x²)`` and the sharper ``squash4(x) = x⁴ / (1 + x⁴)`` for
-the inconsistency, a maximum over the window (about 3 sigma on a healthy one). The class
-is the best score (ties between actuator and external go to :attr:`IsolatorConfig.constant_torque_class`); the
-confidence is that score. The joint (from 1) is the one with the largest
-inconsistency for a sensor fault, the one carrying the residual for a one-joint
-torque, the outermost joint with a significant residual for a collision (the
-contact link's parent joint), and 0 for a payload or no finding.
+the inconsistency, a maximum over the window (about 3 sigma on a healthy one). The
+class is the best score (actuator and external within ``tie_margin`` of each other
+go to :attr:`IsolatorConfig.constant_torque_class`); the confidence is its score.
+The joint (from 1) is the one with the largest inconsistency for a sensor fault,
+the one carrying the residual for a one-joint torque, the outermost joint with a
+significant residual for a collision (the contact link's parent joint), and 0 for
+a payload or no finding.
 """
 
 from __future__ import annotations
