@@ -226,6 +226,7 @@ def _point_reader(
     rows = table.data.cast("B")
     top_x, top_y = float(top[0, 0]), float(top[1, 0])
     nan3 = (math.nan, math.nan, math.nan)
+    floor = math.floor
 
     def point(hx: float, hy: float) -> tuple[float, float, float]:
         # h = clip(h, 0, top), as np.maximum and np.minimum (NaN stays NaN)
@@ -239,14 +240,27 @@ def _point_reader(
             hy = top_y
         if hx != hx or hy != hy:
             return nan3
-        rx = round(hx)  # rint: halves to even, like numpy
-        ry = round(hy)
-        dx = hx - rx
-        dy = hy - ry
-        px = abs(dx)
-        py = abs(dy)
-        # cell = 2 r - [d < 0], row = 2 ((nc - 1) cell_x + cell_y) + [phi_x < phi_y]
-        row = 2 * (nc1 * (2 * rx - (dx < 0.0)) + 2 * ry - (dy < 0.0)) + (px < py)
+        # r = rint(h) (halves to even), d = h - r, cell = 2 r - [d < 0], phi = |d|; from
+        # f = floor(h) and a = h - f (exact): r = f + 1 iff a > 1/2 or a = 1/2 with f odd,
+        # and then phi = 1 - a (exact) and cell = 2 f + 1.
+        fx = floor(hx)
+        ax = hx - fx
+        if ax > 0.5 or (ax == 0.5 and fx & 1):
+            px = 1.0 - ax
+            cx = 2 * fx + 1
+        else:
+            px = ax
+            cx = 2 * fx
+        fy = floor(hy)
+        ay = hy - fy
+        if ay > 0.5 or (ay == 0.5 and fy & 1):
+            py = 1.0 - ay
+            cy = 2 * fy + 1
+        else:
+            py = ay
+            cy = 2 * fy
+        # row = 2 ((nc - 1) cell_x + cell_y) + [phi_x < phi_y]
+        row = 2 * (nc1 * cx + cy) + (px < py)
         a0, a1, a2, m0, m1, m2, xa0, xa1, xa2, xm0, xm1, xm2, ya0, ya1, ya2, ym0, ym1, ym2 = unpack(
             rows, 72 * row
         )
