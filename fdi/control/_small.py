@@ -4,9 +4,9 @@ A numpy call costs about 1 µs however small its arrays, and one step of the
 fuzzy PID needs some 40 of them. For a batch of a few joint values (a single
 run of a 2- or 6-joint arm) the same arithmetic on Python floats is several
 times cheaper. Each operation is the same IEEE double operation in the same
-order as the numpy path, so both paths give bit-identical results; the small
-path is taken only for plain C-contiguous float64 ``(B, nv)`` arrays, any other
-input goes through numpy (which converts, broadcasts or explains).
+order as the numpy path, so both paths give bit-identical results. The small
+path takes only float64 ndarrays of shape ``(B, nv)``; any other input goes
+through numpy (which converts, broadcasts or explains).
 """
 
 from __future__ import annotations

@@ -154,11 +154,13 @@ class PID(Controller):
         self._tau_lo = -self._tau_hi
         # eec = (e, ec) for the schedule; d = ec or -v_meas for the derivative term.
         self._eec = np.zeros((2,) + shape)
-        self._d = self._eec[1] if self._on_error_rate else np.zeros(shape)
+        self._e, self._ec = self._eec
+        self._d = self._ec if self._on_error_rate else np.zeros(shape)
         # Base gains, rows Kp0, Ki0, Kd0, and the gains in use (a schedule overwrites them).
         k0 = np.empty((3,) + shape)
         k0[:] = self.base_gains.as_array().T[:, None, :]
         self._k0 = k0
+        self._k0_rows = (k0[0], k0[1], k0[2])
         self._ki0_dt = k0[1] * self.dt
         self._dt = np.full(shape, self.dt)
         self._k = k0.copy()
@@ -252,10 +254,9 @@ class PID(Controller):
         if self._integral_list is not None:  # back from the small-batch path
             self._pack.into(self._integral, self._integral_list)
             self._integral_list = None
-        eec, d = self._eec, self._d
-        e = eec[0]
+        eec, e, d = self._eec, self._e, self._d
         _sub(q_ref, q_meas, e)  # e = q_ref - q_meas
-        _sub(v_ref, v_meas, eec[1])  # ec = v_ref - v_meas
+        _sub(v_ref, v_meas, self._ec)  # ec = v_ref - v_meas
         if not self._on_error_rate:
             _neg(v_meas, d)  # d = -v_meas
         u, inc, tmp = self._u, self._inc, self._tmp
@@ -265,7 +266,7 @@ class PID(Controller):
             _mul(ki, e, inc)
             _mul(inc, self._dt, inc)
         else:
-            kp, kd = self._k0[0], self._k0[2]
+            kp, _, kd = self._k0_rows
             _mul(self._ki0_dt, e, inc)
         _mul(kp, e, u)
         _add(u, _mul(kd, d, tmp), u)
