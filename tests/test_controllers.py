@@ -183,6 +183,15 @@ def test_computed_torque_tracks_the_nominal_plant_exactly(robot: Robot) -> None:
     assert errors[ControllerKind.PID] > 1e-5
 
 
+def test_computed_torque_of_one_state(robot: Robot) -> None:
+    # One state (nv,) in, one torque (nv,) out: the same numbers as a batch of one.
+    c = ComputedTorque(robot=robot, omega=[20.0, 30.0], dt=DT)
+    x = _inputs(1, seed=5)
+    tau = c.step(*(a[0] for a in x))
+    assert tau.shape == (2,)
+    np.testing.assert_array_equal(tau, c.step(*x)[0])
+
+
 def test_computed_torque_validation(robot: Robot) -> None:
     with pytest.raises(ValueError, match="omega must be one value or 2 values > 0"):
         ComputedTorque(robot=robot, omega=[1.0, 2.0, 3.0], dt=DT)

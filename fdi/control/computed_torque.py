@@ -95,6 +95,8 @@ class ComputedTorque(Controller):
         v_meas: NDArray[np.float64],
     ) -> NDArray[np.float64]:
         """One control period (see :meth:`Controller.step`); returns ``tau_cmd (B, nv)``."""
+        if getattr(q_meas, "shape", None) != self._shape:
+            return self._step_any(q_ref, v_ref, a_ref, q_meas, v_meas)
         # a_cmd = a_ref + Kp e + Kd ė
         a_cmd = _mul(self._kp, _sub(q_ref, q_meas, self._a), self._a)
         _add(a_cmd, _mul(self._kd, _sub(v_ref, v_meas, self._tmp), self._tmp), a_cmd)
@@ -103,6 +105,23 @@ class ComputedTorque(Controller):
         tau = np.asarray(self.robot.inverse_dynamics(q_meas, v_meas, a_cmd), dtype=float)
         out = _max(tau.reshape(self._shape), self._lo)
         return _min(out, self._hi, out=out)
+
+    def _step_any(
+        self,
+        q_ref: ArrayLike,
+        v_ref: ArrayLike,
+        a_ref: ArrayLike,
+        q_meas: ArrayLike,
+        v_meas: ArrayLike,
+    ) -> NDArray[np.float64]:
+        """:meth:`step` for inputs of other shapes (one state ``(nv,)``, lists): same law."""
+        a_cmd = self.kp * np.subtract(q_ref, q_meas)
+        a_cmd += self.kd * np.subtract(v_ref, v_meas)
+        a_cmd += a_ref
+        tau = np.array(self.robot.inverse_dynamics(q_meas, v_meas, a_cmd), dtype=float)
+        tau = tau.reshape(np.shape(q_meas))
+        out = _max(tau, -self.effort_max)
+        return _min(out, self.effort_max, out=out)
 
 
 _add, _sub, _mul, _min, _max = np.add, np.subtract, np.multiply, np.minimum, np.maximum
