@@ -235,12 +235,12 @@ class PID(Controller):
         tau_c: NDArray[np.float64] | None = None
         if self._gravity:
             # tau_c = g(q_meas)
-            tau_c = np.asarray(self.robot.gravity(q_meas), dtype=float).reshape(self._shape)
+            tau_c = np.asarray(self.robot.gravity(q_meas), dtype=float).reshape(np.shape(q_meas))
         if self._feedforward:
             # tau_c += M(q_ref) a_ref + C(q_ref, v_ref) v_ref = RNEA(q_ref, v_ref, a_ref) - g(q_ref)
             ff = np.asarray(self.robot.inverse_dynamics(q_ref, v_ref, a_ref), dtype=float)
-            ff = ff - np.asarray(self.robot.gravity(q_ref), dtype=float)
-            tau_c = ff.reshape(self._shape) if tau_c is None else tau_c + ff.reshape(self._shape)
+            ff = (ff - np.asarray(self.robot.gravity(q_ref), dtype=float)).reshape(np.shape(q_ref))
+            tau_c = ff if tau_c is None else tau_c + ff
         return tau_c
 
     def _step_batch(
