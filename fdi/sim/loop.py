@@ -87,15 +87,19 @@ def run_batch(
     resolution = np.array([s.sensors.resolution for s in scenarios])[:, None]
     quantised = bool(np.any(resolution > 0))
     all_quantised = bool(np.all(resolution > 0))
-    res_safe = np.where(resolution > 0, resolution, 1.0)
+    # Operands of the per-step arithmetic are full (batch, nv) arrays: numpy
+    # takes a much slower path when an operand broadcasts, even a scalar.
+    res_safe = np.broadcast_to(np.where(resolution > 0, resolution, 1.0), (batch, nv)).copy()
     inv_res = 1.0 / res_safe
+    dt_full = np.full((batch, nv), dt)
 
     specs = [s.disturbances for s in scenarios]
     act = StepSchedule.build(specs, Injection.ACTUATOR, nv, dt, n)
     sens = StepSchedule.build(specs, Injection.SENSOR, nv, dt, n)
 
-    tau_max = nominal.effort_max
+    tau_max = np.broadcast_to(nominal.effort_max, (batch, nv)).copy()
     neg_tau_max = -tau_max
+    v_bound_sq = DIVERGENCE_BOUND[1] ** 2
     # Rows sharing a plant model integrate in one batched Pinocchio call.
     plant_rows: dict[int, tuple[Robot, np.ndarray]] = {}
     for b, p in enumerate(plants):
@@ -124,7 +128,7 @@ def run_batch(
         # y_q = Q(q + n_q) + d_sensor ; y_v = v + n_v
         y_q = np.add(q, noise_q[k], out=oqm[k])
         if all_quantised:
-            np.multiply(np.rint(y_q * inv_res), res_safe, out=y_q)
+            np.multiply(np.rint(np.multiply(y_q, inv_res, out=y_q), out=y_q), res_safe, out=y_q)
         elif quantised:
             y_q[...] = np.where(resolution > 0, np.rint(y_q * inv_res) * res_safe, y_q)
         if sens is not None:
@@ -149,12 +153,16 @@ def run_batch(
         else:
             acc = _accelerations(groups, q, v, tau)
             # v_{k+1} = v_k + a dt ; q_{k+1} = q_k + v_{k+1} dt
-            v_next = np.add(v, acc * dt, out=ov[k + 1])
-            np.add(q, v_next * dt, out=oq[k + 1])
+            v_next = np.add(v, np.multiply(acc, dt_full, out=acc), out=ov[k + 1])
+            np.add(q, np.multiply(v_next, dt_full), out=oq[k + 1])
 
-        # |v| is checked every step (it also catches NaN, since NaN < bound is
-        # false), |q| every 32 steps; the first bad state is found exactly.
-        if not np.abs(ov[k + 1]).max() < v_bound or (k + 1) % 32 == 0 or k + 1 == n:
+        # |v| is checked every step through the sum of squares, one cheap call
+        # that is >= bound² whenever some |v| >= bound and NaN when some v is
+        # (NaN < x is false); |q| every 32 steps. The exact check below then
+        # finds the first bad state of each row (or none, when only the sum
+        # was large).
+        flat = ov[k + 1].reshape(-1)
+        if not flat @ flat < v_bound_sq or (k + 1) % 32 == 0 or k + 1 == n:
             start = checked + 1
             seg_ok = np.all(np.abs(oq[start : k + 2]) < q_bound, axis=2) & np.all(
                 np.abs(ov[start : k + 2]) < v_bound, axis=2
@@ -178,6 +186,8 @@ _Groups = list[tuple[Robot, "np.ndarray | None"]]
 def _accelerations(groups: _Groups, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
     """Forward dynamics ``a = ABA(q, v, tau)`` of every row, one batched call per plant model."""
     if len(groups) == 1 and groups[0][1] is None:
+        if q.shape[0] == 1:  # one state: the single-state call is the cheapest
+            return groups[0][0].forward_dynamics(q[0], v[0], tau[0]).reshape(1, -1)
         return groups[0][0].forward_dynamics(q, v, tau)
     acc = np.empty_like(v)
     for robot, rows in groups:
