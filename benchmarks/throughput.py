@@ -2,8 +2,9 @@
 
 Run-steps per second at batch 1 and at a large batch, with logging off and on,
 the logging cost per run-step on its own, and the cost of the bare Pinocchio
-calls one step needs (measured in the same process, so the ratios hold on a
-noisy machine). One process, one core: BLAS threads are pinned to 1.
+calls one step needs, one state per call and through the batched kernels
+(measured in the same process, so the ratios hold on a noisy machine). One
+process, one core: BLAS threads are pinned to 1.
 
     python benchmarks/throughput.py [--batch 256] [--duration 8] [--repeat 3]
 """
@@ -63,6 +64,21 @@ def _pinocchio_per_step(robot: Robot, gravity: bool, n: int = 20000) -> float:
     return (time.perf_counter() - t0) / n * 1e6
 
 
+def _pinocchio_batched_per_step(robot: Robot, gravity: bool, batch: int, n: int = 200) -> float:
+    """µs per run-step of the same calls through the batched kernels the loop uses."""
+    rng = np.random.default_rng(0)
+    q = rng.uniform(-1, 1, (batch, robot.nv))
+    v = rng.uniform(-1, 1, (batch, robot.nv))
+    tau = rng.uniform(-10, 10, (batch, robot.nv))
+    robot.forward_dynamics(q, v, tau)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        robot.forward_dynamics(q, v, tau)
+        if gravity:
+            robot.gravity(q)
+    return (time.perf_counter() - t0) / (n * batch) * 1e6
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--batch", type=int, default=256)
@@ -95,6 +111,9 @@ def main(argv: list[str] | None = None) -> int:
         f"batch_{args.batch}": {"logging_off": bn_off, "logging_on": bn_on},
         "logging_us_per_run_step": round(log_s / steps * 1e6, 3),
         "pinocchio_us_per_run_step": round(_pinocchio_per_step(robot, gravity), 3),
+        f"pinocchio_batched_us_per_run_step_at_batch_{args.batch}": round(
+            _pinocchio_batched_per_step(robot, gravity, args.batch), 3
+        ),
         "pinocchio_calls_per_run_step": "aba + computeGeneralizedGravity" if gravity else "aba",
         "targets_run_steps_per_s": {"batch_1_logging_on": 20000, "batch_256_logging_on": 150000},
         "python": sys.version.split()[0],
