@@ -12,6 +12,7 @@ Typical use, comparing a fuzzy self-tuning PID with a fixed one::
 
 from __future__ import annotations
 
+from fdi.analysis.diagnosis import aggregate, diagnosis_metrics
 from fdi.analysis.figures import (
     FIGURE_FILES,
     gains_figure,
@@ -45,9 +46,11 @@ __all__ = [
     "FIGURE_FILES",
     "DisturbanceWindow",
     "MetricSettings",
+    "aggregate",
     "build_report",
     "compare",
     "compare_metrics",
+    "diagnosis_metrics",
     "disturbance_windows",
     "format_report",
     "format_table",
