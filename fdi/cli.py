@@ -130,30 +130,28 @@ def _violation_line(v: dict[str, Any]) -> str:
     return str(v.get("message") or v)
 
 
-def _cmd_robots(args: argparse.Namespace) -> int:
-    from fdi.robot import available_robots
-
-    robots = available_robots()
-    if args.json:
-        _print_json(robots)
-    else:
-        width = max(len(n) for n in robots)
-        for name, text in robots.items():
-            print(f"{name:<{width}}  {text}")
-    return 0
-
-
-def _cmd_scenarios(args: argparse.Namespace) -> int:
-    from fdi.scenario import Scenario, available_scenarios
-
-    rows = {n: Scenario.load(n).description for n in available_scenarios()}
-    if args.json:
+def _print_listing(rows: dict[str, str], as_json: bool) -> int:
+    """Print name -> description, as JSON or as two aligned columns."""
+    if as_json:
         _print_json(rows)
     else:
         width = max(len(n) for n in rows)
         for name, text in rows.items():
             print(f"{name:<{width}}  {text}")
     return 0
+
+
+def _cmd_robots(args: argparse.Namespace) -> int:
+    from fdi.robot import available_robots
+
+    return _print_listing(available_robots(), args.json)
+
+
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    from fdi.scenario import Scenario, available_scenarios
+
+    rows = {n: Scenario.load(n).description for n in available_scenarios()}
+    return _print_listing(rows, args.json)
 
 
 def _cmd_inspect(args: argparse.Namespace) -> int:
