@@ -219,6 +219,10 @@ class DisturbanceSpec:
     axis: str = "x"
 
     def __post_init__(self) -> None:
+        for name in ("t", "size", "duration"):
+            value = getattr(self, name)
+            if value is not None and not math.isfinite(value):
+                raise ConfigError(f"must be a finite number, got {value}", key=name)
         if self.t < 0:
             raise ConfigError(f"onset must be >= 0 s, got {self.t}", key="t")
         if self.duration is not None and self.duration <= 0:

@@ -109,3 +109,35 @@ def test_logged_run_reads_back_identical(tmp_path):
         np.testing.assert_array_equal(getattr(back, name), getattr(run, name))
     np.testing.assert_array_equal(back.t, run.t)
     assert back.events == run.events and back.metrics == run.metrics
+
+
+def test_a_diverging_row_is_cut_and_marked_without_taking_the_batch_down():
+    # A plant about 3000 times lighter than the controller's model: the nominal
+    # gains make its discrete loop unstable, so its velocity blows up.
+    from fdi.sim.loop import DIVERGENCE_BOUND, run_batch
+    from fdi.sim.plan import plan_reference
+
+    nominal = Robot.load("arm2dof")
+    model = pin.Model(nominal.model)
+    for i in range(1, model.njoints):
+        body = model.inertias[i]
+        model.inertias[i] = pin.Inertia(body.mass * 3e-4, body.lever, body.inertia * 3e-4)
+    light = Robot(model, ee_frame="tool0", name="light")
+    s = _short(duration=0.3, disturbances=())
+    plan = plan_reference(s, nominal)
+    ref = [np.stack([getattr(plan, a)] * 2, axis=1) for a in ("q", "qd", "qdd")]
+    result = run_batch([s, s], nominal, [nominal, light], *ref)
+    assert result.diverged_at[0] == -1
+    k = int(result.diverged_at[1])
+    assert 1 < k < s.n_steps
+    q, v = result.series["q"][:, 1], result.series["v"][:, 1]
+    q_bound, v_bound = DIVERGENCE_BOUND
+    # Every state kept (before the reported step) is within the bounds; the
+    # velocity was blowing up towards them; the row was then parked at rest.
+    assert np.all(np.abs(q[:k]) < q_bound) and np.all(np.abs(v[:k]) < v_bound)
+    healthy_peak = np.abs(result.series["v"][:, 0]).max()
+    assert np.abs(v[:k]).max() > 100 * healthy_peak
+    np.testing.assert_array_equal(q[k], 0.0)
+    # The healthy row is the same as when it runs alone.
+    alone = run_batch([s], nominal, [nominal], *[r[:, :1] for r in ref])
+    np.testing.assert_array_equal(alone.series["q"][:, 0], result.series["q"][:, 0])
