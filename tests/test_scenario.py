@@ -78,6 +78,9 @@ def test_value_checks_name_their_path():
     d["disturbances"][0]["duration"] = -0.1
     assert _error(d) == "s.toml: disturbances[0].duration: must be > 0 s, got -0.1"
     d = _paper_dict()
+    d["disturbances"][1]["size"] = float("nan")
+    assert _error(d) == "s.toml: disturbances[1].size: must be a finite number, got nan"
+    d = _paper_dict()
     del d["trajectory"]["semi_axes"]
     assert _error(d) == "s.toml: trajectory.semi_axes: an ellipse needs semi_axes = [a, b] in m"
     d = _paper_dict()
