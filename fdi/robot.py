@@ -309,6 +309,12 @@ class Robot:
                     "away from the axis or a positive inertia"
                 )
 
+    def __getstate__(self) -> dict[str, Any]:
+        # The batched kernels' model pool cannot be pickled; it is rebuilt on first use.
+        state = self.__dict__.copy()
+        state["_pool"] = None
+        return state
+
     def __repr__(self) -> str:
         return (
             f"Robot(name={self.name!r}, nv={self.nv}, ee_frame={self.ee_frame!r}, "

@@ -511,3 +511,15 @@ def test_negative_payload_and_errors_are_fdi_errors() -> None:
     with pytest.raises(FdiError, match="payload_kg must be a finite mass >= 0, got -1.0"):
         Robot.load("arm2dof", payload_kg=-1.0)
     assert issubclass(RobotLoadError, ValueError)
+
+
+def test_pickles_after_batched_calls_and_gives_the_same_numbers():
+    import pickle
+
+    robot = Robot.load("arm2dof")
+    rng = np.random.default_rng(3)
+    q, v, tau = (rng.uniform(-1, 1, (4, 2)) for _ in range(3))
+    a = robot.forward_dynamics(q, v, tau)  # creates the batched kernels' pool
+    copy = pickle.loads(pickle.dumps(robot))
+    np.testing.assert_array_equal(copy.forward_dynamics(q, v, tau), a)
+    np.testing.assert_array_equal(copy.gravity(q), robot.gravity(q))
