@@ -9,20 +9,8 @@ explanation)::
     iso = Isolator(robot, dt=1e-3, noise=SensorNoise.from_spec(scenario.sensors))
     result = iso.isolate(ResidualWindow(r, q, v, tau, split=k_detect - k_start))
 
-The signature matrix (:data:`SIGNATURES`, and as a table in
-:mod:`fdi.isolate.signatures`)::
-
-    class / type            inconsist.  joint pattern  force fit  payload fit  tau corr.  NIS
-    sensor (position)       x (step)    - / small      -          -            -          -
-    sensor (velocity)       x (ramp)    ~ (one joint)  -          -            -          ~
-    sensor dropout          NaN         -              -          -            -          NaN
-    actuator bias           -           x one joint    (x)        -            -          ~
-    actuator LoE / stuck    -           x one joint    (x)        -            x          ~
-    external step / sine    -           x one joint    (x)        -            -          ~
-    external impulse        -           ~ one joint    (x)        -            -          ~
-    collision (tip force)   -           x several      x          -            -          ~
-    payload                 -           x several      x          x            -          ~
-    friction                -           x one joint    (x)        -            v corr.    ~
+The signature matrix is :data:`SIGNATURES`; its table, with what each column
+measures, is in the docstring of :mod:`fdi.isolate.signatures`.
 
 Indistinguishable: actuator bias and external step on one joint (equal scores,
 decided by :attr:`IsolatorConfig.constant_torque_class`); a collision pushing
