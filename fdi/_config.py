@@ -87,6 +87,8 @@ def _convert(value: Any, tp: Any, key: str, source: str) -> Any:
         pairs = enumerate(zip(value, args, strict=True))
         return tuple(_convert(v, a, f"{key}[{i}]", source) for i, (v, a) in pairs)
     if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+        if isinstance(value, tp):  # already built (e.g. by a table-specific parser)
+            return value
         if not isinstance(value, dict):
             raise ConfigError(
                 f"expected a table, got {type(value).__name__} {value!r}", key=key, source=source

@@ -20,6 +20,9 @@ from fdi._config import from_dict, read_toml, to_dict
 from fdi._data import data_dir, list_names, resolve_file
 from fdi.control import ControllerConfig
 from fdi.errors import ConfigError
+from fdi.faults.parse import fault_from_dict
+from fdi.faults.spec import FaultSpec
+from fdi.monitor.spec import DiagnosisSpec
 
 __all__ = [
     "DisturbanceSpec",
@@ -252,7 +255,10 @@ class Scenario:
         controller: The controller and its options.
         sensors: The sensor model.
         plant: The true model's changes and the integrator.
-        disturbances: Disturbances to inject.
+        disturbances: Disturbances to inject at the seed's three points.
+        faults: Faults to inject (:mod:`fdi.faults`), checked against the robot
+            and the run before any simulation starts.
+        diagnosis: Observers, detectors, isolation and fault tolerance.
         relax_limits: Run even when the reference leaves the joint position or
             velocity limits (the violations are recorded in the run's metadata
             and events); otherwise such a reference is an error.
@@ -269,6 +275,8 @@ class Scenario:
     sensors: SensorSpec = field(default_factory=SensorSpec)
     plant: PlantSpec = field(default_factory=PlantSpec)
     disturbances: tuple[DisturbanceSpec, ...] = ()
+    faults: tuple[FaultSpec, ...] = ()
+    diagnosis: DiagnosisSpec = field(default_factory=DiagnosisSpec)
     relax_limits: bool = False
     description: str = ""
 
@@ -288,6 +296,12 @@ class Scenario:
                 raise ConfigError(
                     f"onset {d.t} s is outside the run [0, {self.duration}) s",
                     key=f"disturbances[{i}].t",
+                )
+        for i, f in enumerate(self.faults):
+            if not 0 <= f.t < self.duration:
+                raise ConfigError(
+                    f"onset {f.t} s is outside the run [0, {self.duration}) s",
+                    key=f"faults[{i}].t",
                 )
 
     @property
@@ -314,17 +328,33 @@ class Scenario:
     def from_dict(cls, data: dict[str, Any], *, source: str = "<dict>") -> Scenario:
         """Build a scenario from a parsed table (see :meth:`load` for errors).
 
-        The TOML array of tables ``[[disturbance]]`` maps to ``disturbances``.
+        The TOML arrays of tables ``[[disturbance]]`` and ``[[fault]]`` map to
+        ``disturbances`` and ``faults``.
         """
         data = dict(data)
-        if "disturbance" in data:
-            if "disturbances" in data:
+        for one, many in (("disturbance", "disturbances"), ("fault", "faults")):
+            if one in data:
+                if many in data:
+                    raise ConfigError(
+                        f"give either [[{one}]] tables or {many}, not both",
+                        key=one,
+                        source=source,
+                    )
+                data[many] = data.pop(one)
+        if "faults" in data:
+            faults = data["faults"]
+            if not isinstance(faults, list | tuple):
                 raise ConfigError(
-                    "give either [[disturbance]] tables or disturbances, not both",
-                    key="disturbance",
+                    f"expected an array of tables, got {type(faults).__name__}",
+                    key="faults",
                     source=source,
                 )
-            data["disturbances"] = data.pop("disturbance")
+            data["faults"] = tuple(
+                f
+                if isinstance(f, FaultSpec)
+                else fault_from_dict(f, key=f"faults[{i}]", source=source)
+                for i, f in enumerate(faults)
+            )
         return from_dict(cls, data, source=source)
 
     def to_dict(self) -> dict[str, Any]:

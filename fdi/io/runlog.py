@@ -14,6 +14,9 @@ topic                      message                 fields (Run series)
 ``/gains``                 ``fdi.Gains``           kp, ki, kd (gains[..., 0|1|2])
 ``/tracking_error``        ``fdi.TrackingError``   joint (q_ref - q), cartesian (ee_ref - ee_pos)
 ``/end_effector``          ``fdi.EndEffector``     position (ee_pos)
+``/faults/labels``         ``fdi.FaultLabels``     code (labels), when diagnosed
+``/residual/momentum``     ``fdi.Residual``        residual (residual), when diagnosed
+``/observer/kalman``       ``fdi.KalmanObserver``  d_hat, d_std, nis, when diagnosed
 ``/events``                ``fdi.Event``           one message per :class:`~fdi.sim.run.Event`
 =========================  ======================  ==========================================
 
@@ -48,18 +51,22 @@ from fdi.io.reader import McapLog
 from fdi.io.schema import (
     END_EFFECTOR,
     EVENT,
+    FAULT_LABELS,
     GAINS,
     JOINT_STATE,
+    KALMAN,
     REFERENCE,
+    RESIDUAL,
     TORQUE,
     TRACKING_ERROR,
     MessageSpec,
 )
 from fdi.io.writer import DEFAULT_CHUNK_BYTES, DEFAULT_ZSTD_LEVEL, McapWriter
-from fdi.sim.run import SERIES, Event, Run
+from fdi.sim.run import DIAGNOSIS_SERIES, SERIES, Event, Run
 
 __all__ = [
     "CHANNELS",
+    "DIAGNOSIS_CHANNELS",
     "EVENTS_TOPIC",
     "FORMAT_VERSION",
     "ChannelMap",
@@ -149,6 +156,17 @@ CHANNELS: tuple[ChannelMap, ...] = (
     ChannelMap("/end_effector", END_EFFECTOR, (Source("position", "ee_pos"),)),
 )
 
+#: Channels of the diagnosis series, written when the run carries them (not ``None``).
+DIAGNOSIS_CHANNELS: tuple[ChannelMap, ...] = (
+    ChannelMap("/faults/labels", FAULT_LABELS, (Source("code", "labels"),)),
+    ChannelMap("/residual/momentum", RESIDUAL, (Source("residual", "residual"),)),
+    ChannelMap(
+        "/observer/kalman",
+        KALMAN,
+        (Source("d_hat", "d_hat"), Source("d_std", "d_std"), Source("nis", "nis")),
+    ),
+)
+
 
 def _check_table() -> None:
     stored = {s.series for c in CHANNELS for s in c.sources if s.series}
@@ -230,7 +248,7 @@ def write_run(
     log_time = log_times(t)
     channels = [
         ChannelData(c.topic, c.message, {s.field: s.value(arrays) for s in c.sources})
-        for c in CHANNELS
+        for c in (*CHANNELS, *_present(arrays))
     ]
     events = sorted(run.events, key=lambda e: e.time)
     event_times = log_times(np.array([e.time for e in events], dtype=np.float64))
@@ -304,6 +322,7 @@ def load_run(path: str | os.PathLike[str]) -> Run:
         )
     n = int(info["n_steps"])
     wanted = [c for c in CHANNELS if any(s.series for s in c.sources)]
+    wanted += [c for c in DIAGNOSIS_CHANNELS if c.topic in log.channels]
     data = log.read([c.topic for c in wanted])
     series: dict[str, np.ndarray] = {}
     parts: dict[str, dict[int, np.ndarray]] = {}
@@ -350,6 +369,14 @@ def _validated(run: Run, target: Path) -> tuple[np.ndarray, Run]:
         if a.shape != want:
             raise LogFormatError(f"{target}: Run.{name} has shape {a.shape}, expected {want}")
         arrays[name] = a
+    for name, dims in DIAGNOSIS_SERIES.items():
+        if getattr(run, name) is None:
+            continue
+        a = np.asarray(getattr(run, name), dtype=np.float64)
+        want = (t.shape[0], *(nv if d == "nv" else d for d in dims))
+        if a.shape != want:
+            raise LogFormatError(f"{target}: Run.{name} has shape {a.shape}, expected {want}")
+        arrays[name] = a
     try:
         log_times(t)
     except LogFormatError as e:
@@ -360,6 +387,15 @@ def _validated(run: Run, target: Path) -> tuple[np.ndarray, Run]:
                 f"{target}: event {ev.kind!r} at {ev.time} s: its time must be finite and >= 0"
             )
     return t, dataclasses.replace(run, **arrays)
+
+
+def _present(run: Run) -> list[ChannelMap]:
+    """The diagnosis channels whose every series the run carries."""
+    return [
+        c
+        for c in DIAGNOSIS_CHANNELS
+        if all(s.series is not None and getattr(run, s.series) is not None for s in c.sources)
+    ]
 
 
 def _json_default(value: Any) -> Any:

@@ -28,9 +28,12 @@ from fdi.errors import LogFormatError
 __all__ = [
     "END_EFFECTOR",
     "EVENT",
+    "FAULT_LABELS",
     "GAINS",
+    "KALMAN",
     "JOINT_STATE",
     "REFERENCE",
+    "RESIDUAL",
     "TORQUE",
     "TRACKING_ERROR",
     "FieldKind",
@@ -259,6 +262,12 @@ GAINS = _doubles("fdi.Gains", "kp", "ki", "kd")
 TRACKING_ERROR = _doubles("fdi.TrackingError", "joint", "cartesian")
 #: ``/end_effector``: true end-effector ``position`` (m, world).
 END_EFFECTOR = _doubles("fdi.EndEffector", "position")
+#: ``/faults/labels``: ground-truth fault ``code`` per joint (0 healthy, see ``fdi.faults``).
+FAULT_LABELS = _doubles("fdi.FaultLabels", "code")
+#: ``/residual/momentum``: momentum-observer ``residual`` per joint (N·m).
+RESIDUAL = _doubles("fdi.Residual", "residual")
+#: ``/observer/kalman``: disturbance estimate ``d_hat`` and its ``d_std`` (N·m), ``nis``.
+KALMAN = _doubles("fdi.KalmanObserver", "d_hat", "d_std", "nis", scalars=("nis",))
 #: ``/events``: one :class:`fdi.sim.run.Event` (``joint`` from 1, 0 for none).
 EVENT = MessageSpec(
     "fdi.Event",

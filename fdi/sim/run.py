@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Event", "Run", "SERIES"]
+__all__ = ["DIAGNOSIS_SERIES", "Event", "Run", "SERIES"]
 
 #: Names of the per-step arrays a :class:`Run` carries, with their shape after
 #: the leading time axis (``"nv"`` stands for the number of joints).
@@ -25,6 +25,20 @@ SERIES: dict[str, tuple[int | str, ...]] = {
     "gains": ("nv", 3),
     "ee_pos": (3,),
     "ee_ref": (3,),
+}
+
+#: Per-step arrays of the diagnosis, present when the run had it (else ``None``):
+#: ``labels`` ground-truth fault codes per joint (0 healthy, see
+#: :class:`fdi.faults.FaultType`); ``residual`` the momentum-observer residual
+#: (N·m); ``d_hat`` and ``d_std`` the Kalman observer's disturbance estimate and
+#: its standard deviation (N·m); ``nis`` its normalised innovation squared (``()``:
+#: one value per step).
+DIAGNOSIS_SERIES: dict[str, tuple[int | str, ...]] = {
+    "labels": ("nv",),
+    "residual": ("nv",),
+    "d_hat": ("nv",),
+    "d_std": ("nv",),
+    "nis": (),
 }
 
 
@@ -78,6 +92,11 @@ class Run:
         metrics: Scalar summaries (JSON-compatible).
         status: ``"ok"`` or ``"diverged"``.
         path: The run's log file, when it was written.
+        labels: Ground-truth fault code per step and joint (0 healthy), or ``None``.
+        residual: Momentum-observer residual, N·m, or ``None``.
+        d_hat: Kalman disturbance-torque estimate, N·m, or ``None``.
+        d_std: Its standard deviation, N·m, or ``None``.
+        nis: Kalman normalised innovation squared ``(n,)``, or ``None``.
     """
 
     name: str
@@ -99,6 +118,11 @@ class Run:
     metrics: dict[str, Any] = field(default_factory=dict)
     status: str = "ok"
     path: Path | None = None
+    labels: np.ndarray | None = None
+    residual: np.ndarray | None = None
+    d_hat: np.ndarray | None = None
+    d_std: np.ndarray | None = None
+    nis: np.ndarray | None = None
 
     @property
     def n_steps(self) -> int:
