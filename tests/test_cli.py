@@ -6,6 +6,8 @@ from pathlib import Path
 import pytest
 
 from fdi.cli import main
+from fdi.detect import _toml
+from fdi.io import load_run
 from fdi.scenario import Scenario
 
 FDI = [sys.executable, "-m", "fdi.cli"]
@@ -15,30 +17,10 @@ def _short_scenario(tmp_path: Path, **changes) -> Path:
     """A 0.6 s copy of paper-feasible written as TOML (the three disturbances included)."""
     d = Scenario.load("paper-feasible").to_dict()
     d.update(duration=0.6, name="short", **changes)
-    lines = []
-
-    def value(v):
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, str):
-            return json.dumps(v)
-        if isinstance(v, list):
-            return "[" + ", ".join(value(x) for x in v) + "]"
-        return repr(v)
-
-    tables = {k: v for k, v in d.items() if isinstance(v, dict)}
-    arrays = d.pop("disturbances")
-    for k, v in d.items():
-        if not isinstance(v, dict):
-            lines.append(f"{k} = {value(v)}")
-    for name, table in tables.items():
-        lines.append(f"[{name}]")
-        lines += [f"{k} = {value(v)}" for k, v in table.items()]
-    for item in arrays:
-        lines.append("[[disturbance]]")
-        lines += [f"{k} = {value(v)}" for k, v in item.items()]
+    d["disturbance"] = d.pop("disturbances")
+    d.pop("faults")
     path = tmp_path / "short.toml"
-    path.write_text("\n".join(lines) + "\n")
+    path.write_text(_toml.dumps(d))
     return path
 
 
@@ -77,9 +59,12 @@ def test_inspect_lists_channels_counts_and_metadata(tmp_path, capsys):
     assert main(["inspect", str(log), "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
     counts = {c["topic"]: c["count"] for c in info["channels"]}
-    for topic in ("/reference", "/joint_state/true", "/joint_state/measured", "/torque", "/gains"):
+    topics = ("/reference", "/joint_state/true", "/joint_state/measured", "/torque", "/gains")
+    for topic in (*topics, "/faults/labels", "/residual/momentum", "/observer/kalman"):
         assert counts[topic] == 600
-    assert counts["/events"] == 6
+    events = load_run(log).events
+    assert counts["/events"] == len(events)
+    assert sum(e.kind.startswith("disturbance") for e in events) == 6
     assert info["start_time_ns"] > 0 and info["duration_s"] == pytest.approx(0.599)
     assert main(["inspect", str(log)]) == 0
     text = capsys.readouterr().out

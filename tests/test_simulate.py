@@ -55,7 +55,7 @@ def test_tracking_and_events(feasible_run):
     robot = Robot.load("arm2dof")
     np.testing.assert_allclose(run.ee_pos, robot.end_effector_position(run.q), atol=1e-12)
     assert run.metrics["rmse_m"] < 0.01
-    kinds = [(e.kind, round(e.time, 3)) for e in run.events]
+    kinds = [(e.kind, round(e.time, 3)) for e in run.events if e.kind.startswith("disturbance")]
     assert kinds == [
         ("disturbance_onset", 0.15),
         ("disturbance_end", 0.18),

@@ -1,7 +1,8 @@
 """A small TOML writer for plain tables (the standard library only reads TOML).
 
 Supports tables of ``bool``, ``int``, ``float`` (including ``inf`` and ``nan``),
-``str``, arrays of those, and nested tables; ``None`` entries are left out.
+``str``, arrays of those, nested tables, and arrays of tables (``[[name]]``, for a
+non-empty list whose items are all tables); ``None`` entries are left out.
 """
 
 from __future__ import annotations
@@ -44,14 +45,25 @@ def dumps(table: dict[str, Any]) -> str:
     return "\n".join(lines).lstrip("\n") + "\n"
 
 
-def _write(table: dict[str, Any], path: list[str], lines: list[str]) -> None:
+def _is_table_array(value: Any) -> bool:
+    return (
+        isinstance(value, list | tuple) and bool(value) and all(isinstance(v, dict) for v in value)
+    )
+
+
+def _write(table: dict[str, Any], path: list[str], lines: list[str], array: bool = False) -> None:
     subtables = {k: v for k, v in table.items() if isinstance(v, dict)}
+    arrays = {k: v for k, v in table.items() if _is_table_array(v)}
     if path:
         lines.append("")
-        lines.append("[" + ".".join(_key(p) for p in path) + "]")
+        name = ".".join(_key(p) for p in path)
+        lines.append(f"[[{name}]]" if array else f"[{name}]")
     for key, value in table.items():
-        if value is None or isinstance(value, dict):
+        if value is None or isinstance(value, dict) or key in arrays:
             continue
         lines.append(f"{_key(key)} = {_scalar(value)}")
     for key, value in subtables.items():
         _write(value, [*path, key], lines)
+    for key, items in arrays.items():
+        for item in items:
+            _write(item, [*path, key], lines, array=True)

@@ -2,14 +2,19 @@
 
 For every step ``k`` with ``t = k dt`` and every scenario of the batch::
 
-    y_q = Q(q + n_q) + d_sensor          measured position (encoder quantiser Q)
+    y_q = Q(q + n_q)                     measured position (encoder quantiser Q)
     y_v = v + n_v                        measured velocity
-    tau_cmd = controller(ref_k, y_q, y_v)
-    tau = clip(tau_cmd + d_actuator, -tau_max, tau_max)
-    a = ABA(q, v, tau)                   true model (may carry a payload)
+    y_q, y_v = sensor_faults(y_q, y_v)   logged as measured (NaN for a lost sample)
+    u_q, u_v = hold(y_q, y_v)            the last finite sample where one is lost
+    tau_cmd = controller(ref_k, u_q, u_v) [- d_hat on joints diagnosed actuator/external]
+    diagnosis(u_q, u_v, clip(tau_cmd))   observers and detectors (fdi.monitor)
+    tau = clip(actuator_faults(tau_cmd), -tau_max, tau_max)
+    a = ABA(q, v, tau + tau_ext(q) + tau_friction(v))   true model (may carry a payload)
     v += a dt ; q += v dt                semi-implicit Euler
 
-The loop is vectorised over the batch, Pinocchio included: rows that share a
+The seed's actuator and sensor step disturbances arrive here as ``actuator_bias``
+and ``sensor_bias`` faults (see :func:`fdi.sim.prepare.disturbance_faults`). The
+loop is vectorised over the batch, Pinocchio included: rows that share a
 plant model go through one batched forward-dynamics call (``abaInParallel``).
 Series are written into preallocated arrays ``(steps, batch, ...)`` and handed
 out per scenario at the end.
@@ -17,15 +22,16 @@ out per scenario at the end.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from fdi.control import make_controller
+from fdi.faults.schedule import FaultSchedule
+from fdi.monitor.pipeline import BatchDiagnosis
 from fdi.robot import Robot
-from fdi.scenario import Injection, Integrator, Scenario
-from fdi.sim.disturbances import StepSchedule
+from fdi.scenario import Integrator, Scenario
 
 __all__ = ["BatchResult", "DIVERGENCE_BOUND", "run_batch"]
 
@@ -40,10 +46,20 @@ class BatchResult:
     Attributes:
         series: Array name (see :data:`fdi.sim.run.SERIES`) -> array.
         diverged_at: Per row, the step at which the state left the bounds, or -1.
+        diagnosis: The batch's observers, detectors and isolations, when it had them.
+        labels: Ground-truth fault codes ``(steps, batch, nv)``, when it had faults.
     """
 
     series: dict[str, np.ndarray]
     diverged_at: np.ndarray
+    diagnosis: BatchDiagnosis | None = None
+    labels: np.ndarray | None = None
+
+
+#: Builds a batch's diagnosis from the loop's output buffers.
+DiagnosisFactory = Callable[[dict[str, np.ndarray]], BatchDiagnosis]
+#: The true model of a row carrying an extra end-effector mass (kg).
+PlantFactory = Callable[[int, float], Robot]
 
 
 def run_batch(
@@ -53,6 +69,10 @@ def run_batch(
     q_ref: np.ndarray,
     v_ref: np.ndarray,
     a_ref: np.ndarray,
+    *,
+    faults: FaultSchedule | None = None,
+    plant_for: PlantFactory | None = None,
+    diagnosis: DiagnosisFactory | None = None,
 ) -> BatchResult:
     """Simulate scenarios that share a robot, controller and time grid, in lockstep.
 
@@ -64,6 +84,9 @@ def run_batch(
         q_ref: Reference positions ``(steps, batch, nv)``, rad.
         v_ref: Reference velocities ``(steps, batch, nv)``, rad/s.
         a_ref: Reference accelerations ``(steps, batch, nv)``, rad/s².
+        faults: The batch's fault schedule, if any row has faults.
+        plant_for: ``(row, added payload kg) -> true model`` (needed for payload faults).
+        diagnosis: Builds the batch's diagnosis from the output buffers.
 
     Returns:
         The series of every row (a diverged row's series stop being meaningful
@@ -93,19 +116,20 @@ def run_batch(
     inv_res = 1.0 / res_safe
     dt_full = np.full((batch, nv), dt)
 
-    specs = [s.disturbances for s in scenarios]
-    act = StepSchedule.build(specs, Injection.ACTUATOR, nv, dt, n)
-    sens = StepSchedule.build(specs, Injection.SENSOR, nv, dt, n)
-
     tau_max = np.broadcast_to(nominal.effort_max, (batch, nv)).copy()
     neg_tau_max = -tau_max
     v_bound_sq = DIVERGENCE_BOUND[1] ** 2
-    # Rows sharing a plant model integrate in one batched Pinocchio call.
-    plant_rows: dict[int, tuple[Robot, np.ndarray]] = {}
-    for b, p in enumerate(plants):
-        robot, rows = plant_rows.get(id(p), (p, np.zeros(0, dtype=np.intp)))
-        plant_rows[id(p)] = (robot, np.append(rows, b))
-    groups = [(robot, None if len(rows) == batch else rows) for robot, rows in plant_rows.values()]
+    groups = _group(plants)
+    payload_steps: set[int] = set()
+    if faults is not None:
+        changes = faults.plant_changes()
+        payload_steps = set(changes.payload_steps)
+        if payload_steps and plant_for is None:
+            raise ValueError("payload faults need plant_for")
+    tau_plant = np.empty((batch, nv))
+    tau_extra = np.empty((batch, nv))
+    sensor_faults = faults is not None and faults.has_sensor
+    torque_faults = faults is not None and (faults.has_external or faults.has_friction)
 
     # The state lives in the output buffers: step k reads row k and writes row k + 1.
     oq = np.empty((n + 1, batch, nv))
@@ -116,6 +140,12 @@ def run_batch(
     out["gains"] = np.empty((n, batch, nv, 3))
     oqm, ovm = out["q_meas"], out["v_meas"]
     otc, ota, og = out["tau_cmd"], out["tau_applied"], out["gains"]
+
+    diag = diagnosis(out) if diagnosis is not None else None
+    compensate = diag is not None and any(s.diagnosis.tolerance.compensate for s in scenarios)
+    held_q = np.array(q_ref[0])
+    held_v = np.array(v_ref[0])
+    tau_obs = np.empty((batch, nv))
 
     oq[0] = q_ref[0]
     ov[0] = v_ref[0]
@@ -131,22 +161,47 @@ def run_batch(
             np.multiply(np.rint(np.multiply(y_q, inv_res, out=y_q), out=y_q), res_safe, out=y_q)
         elif quantised:
             y_q[...] = np.where(resolution > 0, np.rint(y_q * inv_res) * res_safe, y_q)
-        if sens is not None:
-            sens.advance(k)
-            np.add(y_q, sens.offset, out=y_q)
         y_v = np.add(v, noise_v[k], out=ovm[k])
+        u_q, u_v = y_q, y_v
+        if sensor_faults:
+            assert faults is not None
+            faults.sensor(y_q, y_v, k, out=(y_q, y_v))
+            valid = np.isfinite(y_q) & np.isfinite(y_v)
+            if not valid.all():
+                # u = the last finite sample where this one is lost
+                u_q = np.where(valid, y_q, held_q)
+                u_v = np.where(valid, y_v, held_v)
+            np.copyto(held_q, u_q)
+            np.copyto(held_v, u_v)
+            if diag is not None:
+                diag.check_validity(k, valid)
 
-        tau_cmd = controller.step(q_ref[k], v_ref[k], a_ref[k], y_q, y_v)
+        tau_cmd = controller.step(q_ref[k], v_ref[k], a_ref[k], u_q, u_v)
+        if compensate and k > 0:
+            assert diag is not None
+            # tau_cmd <- tau_cmd - d_hat on the joints diagnosed with an actuator/external fault
+            tau_cmd = tau_cmd - np.where(diag.diagnosed, diag.d_hat[k - 1], 0.0)
         otc[k] = tau_cmd
         og[k] = controller.gains
-        # tau = clip(tau_cmd + d_actuator, -tau_max, tau_max)
+        if diag is not None:
+            np.minimum(np.maximum(tau_cmd, neg_tau_max, out=tau_obs), tau_max, out=tau_obs)
+            diag.step(k, u_q, u_v, tau_obs)
+        # tau = clip(actuator_faults(tau_cmd), -tau_max, tau_max)
         tau = ota[k]
-        if act is not None:
-            act.advance(k)
-            np.add(tau_cmd, act.offset, out=tau)
-        else:
-            tau[...] = tau_cmd
+        tau[...] = tau_cmd
+        if faults is not None and faults.has_actuator:
+            faults.actuator(tau, k, out=tau)
         np.minimum(np.maximum(tau, neg_tau_max, out=tau), tau_max, out=tau)
+        if torque_faults:
+            assert faults is not None
+            # tau_plant = tau + tau_ext(q) + tau_friction(v)
+            np.add(tau, faults.external(q, k, out=tau_extra), out=tau_plant)
+            np.add(tau_plant, faults.friction(v, k, out=tau_extra), out=tau_plant)
+            tau = tau_plant
+        if k in payload_steps:
+            assert faults is not None and plant_for is not None
+            mass = faults.payload_kg(k)
+            groups = _group([plant_for(b, float(mass[b])) for b in range(batch)])
 
         if rk4:
             oq[k + 1], ov[k + 1] = _rk4(groups, q, v, tau, dt)
@@ -177,10 +232,23 @@ def run_batch(
                 oq[k + 1, bad] = 0.0
                 ov[k + 1, bad] = 0.0
 
-    return BatchResult(series=out, diverged_at=diverged_at)
+    if diag is not None:
+        diag.finish(n)
+    labels = faults.label_series() if faults is not None else None
+    return BatchResult(series=out, diverged_at=diverged_at, diagnosis=diag, labels=labels)
 
 
 _Groups = list[tuple[Robot, "np.ndarray | None"]]
+
+
+def _group(plants: Sequence[Robot]) -> _Groups:
+    """Rows sharing a plant model, to integrate in one batched Pinocchio call each."""
+    plant_rows: dict[int, tuple[Robot, np.ndarray]] = {}
+    for b, p in enumerate(plants):
+        robot, rows = plant_rows.get(id(p), (p, np.zeros(0, dtype=np.intp)))
+        plant_rows[id(p)] = (robot, np.append(rows, b))
+    batch = len(plants)
+    return [(robot, None if len(rows) == batch else rows) for robot, rows in plant_rows.values()]
 
 
 def _accelerations(groups: _Groups, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:

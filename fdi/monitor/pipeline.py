@@ -1,0 +1,226 @@
+"""The diagnosis of one batch inside the closed loop: observers, detectors, isolation.
+
+At every control step ``k`` (``t = k dt``) the loop hands over the measured
+signals the controller used and the torque it commanded; then, per row::
+
+    r, d_hat, d_std, nis = observers(y_q, y_v, tau_cmd)       nominal model (Pinocchio)
+    alarms_d = detector_d(r) for the residual detectors ; chi2(nis)   (from the warm-up on)
+    alarm_validity = not finite(y_q, y_v)                    measurement validity check
+    events  = onsets of the alarms (per detector and joint)
+
+The first event of the primary detector (or of the validity check) opens an
+isolation: ``isolation_delay`` seconds later the isolator scores the window from
+``0.2 s`` before the event to now (momentum residual, measured ``q``, ``v``,
+commanded torque) and names the joint and the class. A later event, after
+``min_separation``, opens another.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fdi.detect.base import DetectionEvent, Detector
+from fdi.detect.events import OnsetTracker
+from fdi.faults.spec import FaultClass
+from fdi.isolate.isolator import Isolation, Isolator, IsolatorConfig, ResidualWindow
+from fdi.monitor.calibration import CalibrationSet, warmup_steps
+from fdi.monitor.spec import VALIDITY, DiagnosisSpec
+from fdi.observers.base import ObserverBank
+from fdi.observers.kalman import KalmanObserver
+from fdi.observers.momentum import MomentumObserver, MomentumObserverConfig
+from fdi.observers.sensor_model import SensorNoise
+from fdi.robot import Robot
+
+__all__ = ["BatchDiagnosis", "IsolationEvent"]
+
+#: Healthy history before a detection that the isolator compares against, s.
+ISOLATION_HISTORY = 0.2
+
+
+@dataclass(frozen=True)
+class IsolationEvent:
+    """An isolation result at a time of one run.
+
+    Attributes:
+        time: When it was decided, s.
+        detection_time: The detection that opened it, s.
+        joint: Isolated joint from 1 (0: none).
+        fault_class: Isolated class, or ``None``.
+        confidence: Score of the class, in [0, 1].
+        explanation: The features that decided, in words.
+    """
+
+    time: float
+    detection_time: float
+    joint: int
+    fault_class: FaultClass | None
+    confidence: float
+    explanation: str
+
+
+class BatchDiagnosis:
+    """Observers, detectors and isolation of a batch of rows sharing a robot and sensors.
+
+    Args:
+        spec: The diagnosis settings (shared by the batch).
+        nominal: The nominal model.
+        noise: The sensors' noise model.
+        dt: Control period, s.
+        n_steps: Steps of the run.
+        batch: Rows.
+        calibration: Calibrated detectors; ``None`` runs the observers only (for calibration).
+        series: The loop's output buffers ``(n, B, nv)`` of ``q_meas``, ``v_meas``,
+            ``tau_cmd``, which the isolator reads back.
+
+    Attributes:
+        residual, d_hat, d_std: ``(n, B, nv)`` observer series, N·m.
+        nis: ``(n, B)`` Kalman NIS.
+        events: Per row, its detection events (every detector), in time order.
+        isolations: Per row, its isolation results.
+        diagnosed: ``(B, nv)`` bool: joints isolated with an actuator or external fault.
+    """
+
+    def __init__(
+        self,
+        spec: DiagnosisSpec,
+        nominal: Robot,
+        noise: SensorNoise,
+        *,
+        dt: float,
+        n_steps: int,
+        batch: int,
+        calibration: CalibrationSet | None,
+        series: dict[str, np.ndarray],
+    ) -> None:
+        nv = nominal.nv
+        self.spec, self.dt, self.nv, self.batch = spec, dt, nv, batch
+        self._momentum = MomentumObserver(
+            nominal, dt, MomentumObserverConfig(gain=spec.momentum_gain)
+        )
+        self._kalman = KalmanObserver(nominal, dt, noise, spec.kalman)
+        self._bank = ObserverBank({"momentum": self._momentum, "kalman": self._kalman})
+        self._bank.reset(batch)
+        self.residual = np.empty((n_steps, batch, nv))
+        self.d_hat = np.empty((n_steps, batch, nv))
+        self.d_std = np.empty((n_steps, batch, nv))
+        self.nis = np.empty((n_steps, batch))
+        self._series = series
+        self._warmup = warmup_steps(spec, dt)
+        self._detectors: list[tuple[Detector, OnsetTracker, bool]] = []
+        if calibration is not None:
+            for name in spec.detectors:
+                det = calibration.detectors[name].make_detector(name=name)
+                is_chi2 = name == "chi2"
+                det.reset(batch, 1 if is_chi2 else nv)
+                joints = (0,) if is_chi2 else None
+                tracker = OnsetTracker(name, min_separation=spec.min_separation, joints=joints)
+                tracker.reset(batch, 1 if is_chi2 else nv)
+                self._detectors.append((det, tracker, is_chi2))
+        self._validity = OnsetTracker(VALIDITY, min_separation=spec.min_separation)
+        self._validity.reset(batch, nv)
+        self._detect = calibration is not None
+        self._isolator = Isolator(
+            nominal, dt, noise, IsolatorConfig(observer_gain=spec.momentum_gain)
+        )
+        self._delay = max(1, int(round(spec.isolation_delay / dt)))
+        self._history = int(round(ISOLATION_HISTORY / dt))
+        self._pending: list[tuple[int, int, int]] = []  # (due step, row, detection step)
+        self._last_open = np.full(batch, -np.inf)
+        self.isolations: list[list[IsolationEvent]] = [[] for _ in range(batch)]
+        self.diagnosed = np.zeros((batch, nv), dtype=bool)
+        self._nis_col = np.empty((batch, 1))
+
+    def step(self, k: int, y_q: np.ndarray, y_v: np.ndarray, tau_cmd: np.ndarray) -> None:
+        """Advance the observers and detectors with step ``k``'s signals, each ``(B, nv)``.
+
+        ``y_q`` and ``y_v`` are the finite values the controller used; ``raw_valid``
+        (see :meth:`check_validity`) reports lost samples separately.
+        """
+        out = self._bank.update(y_q, y_v, tau_cmd)
+        self.residual[k] = out["momentum"]
+        kal = self._kalman
+        self.d_hat[k] = kal.d_hat
+        self.d_std[k] = kal.d_std
+        self.nis[k] = kal.nis
+        if self._detect and k >= self._warmup:
+            t = k * self.dt
+            primary = self.spec.primary
+            for det, tracker, is_chi2 in self._detectors:
+                if is_chi2:
+                    self._nis_col[:, 0] = self.nis[k]
+                    alarms = det.update(self._nis_col, t)
+                else:
+                    alarms = det.update(self.residual[k], t)
+                if alarms.any():
+                    onset = tracker.update(alarms, t, det.statistic, det.threshold)
+                    if det.name == primary and onset.any():
+                        self._open(k, np.flatnonzero(onset.any(axis=1)))
+                else:
+                    tracker.update(alarms, t, det.statistic, det.threshold)
+        if self._pending:
+            self._isolate_due(k)
+
+    def check_validity(self, k: int, valid: np.ndarray) -> None:
+        """Record step ``k``'s measurement validity ``(B, nv)`` (False: a lost sample)."""
+        bad = ~valid
+        t = k * self.dt
+        onset = self._validity.update(bad, t, bad.astype(np.float64), 0.5)
+        if self._detect and onset.any():
+            self._open(k, np.flatnonzero(onset.any(axis=1)))
+
+    def _open(self, k: int, rows: np.ndarray) -> None:
+        t = k * self.dt
+        for b in rows.tolist():
+            if t - self._last_open[b] >= self.spec.min_separation:
+                self._last_open[b] = t
+                self._pending.append((k + self._delay, b, k))
+
+    def _isolate_due(self, k: int, force: bool = False) -> None:
+        keep = []
+        for due, b, k_det in self._pending:
+            if due <= k or force:
+                self._isolate(min(due, k), b, k_det)
+            else:
+                keep.append((due, b, k_det))
+        self._pending = keep
+
+    def _isolate(self, k: int, b: int, k_det: int) -> None:
+        k0 = max(0, k_det - self._history)
+        split = k_det - k0
+        if k + 1 - k0 < split + 2:
+            return
+        s = self._series
+        window = ResidualWindow(
+            residual=self.residual[k0 : k + 1, b],
+            q=s["q_meas"][k0 : k + 1, b],
+            v=s["v_meas"][k0 : k + 1, b],
+            tau=s["tau_cmd"][k0 : k + 1, b],
+            split=split,
+            nis=self.nis[k0 : k + 1, b],
+        )
+        iso: Isolation = self._isolator.isolate(window)
+        self.isolations[b].append(
+            IsolationEvent(
+                time=k * self.dt,
+                detection_time=k_det * self.dt,
+                joint=iso.joint,
+                fault_class=iso.fault_class,
+                confidence=iso.confidence,
+                explanation=iso.explanation,
+            )
+        )
+        if iso.fault_class in (FaultClass.ACTUATOR, FaultClass.EXTERNAL) and iso.joint > 0:
+            self.diagnosed[b, iso.joint - 1] = True
+
+    def finish(self, n: int) -> None:
+        """Close the run at ``n`` steps: isolate what is still pending with the data there is."""
+        if self._pending:
+            self._isolate_due(n - 1, force=True)
+
+    def detections(self, row: int) -> list[DetectionEvent]:
+        """Every detection event of ``row`` (all detectors and the validity check), by time."""
+        events = [e for _, tracker, _ in self._detectors for e in tracker.events[row]]
+        events += self._validity.events[row]
+        return sorted(events, key=lambda e: e.time)

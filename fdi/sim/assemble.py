@@ -1,0 +1,174 @@
+"""One :class:`Run` out of a batch: its slice of the series, events, metadata and metrics."""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+
+import fdi
+from fdi._config import to_dict
+from fdi.analysis.diagnosis import diagnosis_metrics
+from fdi.analysis.metrics import tracking_metrics
+from fdi.faults.parse import format_fault
+from fdi.faults.validate import ResolvedFault
+from fdi.io import git_revision
+from fdi.kinematics import Planar2R
+from fdi.monitor.pipeline import BatchDiagnosis
+from fdi.monitor.spec import VALIDITY
+from fdi.robot import Robot
+from fdi.sim.disturbances import disturbance_events
+from fdi.sim.loop import BatchResult
+from fdi.sim.prepare import Prepared
+from fdi.sim.run import Event, Run
+
+__all__ = ["make_run"]
+
+
+@functools.lru_cache(maxsize=16)
+def _planar(robot: Robot) -> Planar2R | None:
+    return Planar2R.of(robot)
+
+
+def _ee_positions(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """End-effector positions ``(n, 3)`` of joint positions ``(n, nv)``.
+
+    A planar 2R uses its closed-form kinematics over the whole series at once;
+    other arms take one Pinocchio forward-kinematics call per sample.
+    """
+    if q.shape[0] == 0:
+        return np.zeros((0, 3))
+    planar = _planar(robot)
+    if planar is not None:
+        return np.asarray(planar.fk(q))
+    return robot.end_effector_position(q)
+
+
+def _fault_events(faults: tuple[ResolvedFault, ...], duration: float) -> list[Event]:
+    events = []
+    for f in faults:
+        if f.key.startswith("disturbances"):
+            continue  # reported as disturbance events
+        joint = 0 if f.joint is None else f.joint + 1
+        size = 0.0 if f.spec.size is None else float(f.spec.size)
+        text = format_fault(f.spec)
+        events.append(Event(float(f.spec.t), "fault_onset", joint, size, text))
+        if f.spec.duration is not None and f.spec.t + f.spec.duration < duration:
+            events.append(Event(float(f.spec.t + f.spec.duration), "fault_end", joint, size, text))
+    return events
+
+
+def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
+    """Cut row ``row`` out of a batch's result and attach events, metadata and metrics."""
+    scenario, plan = p.scenario, p.plan
+    diverged_at = int(result.diverged_at[row])
+    n = scenario.n_steps if diverged_at < 0 else diverged_at
+    arrays: dict[str, Any] = {
+        name: np.ascontiguousarray(a[:n, row]) for name, a in result.series.items()
+    }
+    t = np.arange(n) * scenario.dt
+    t_end = n * scenario.dt
+    events: list[Event] = list(plan.events) + disturbance_events(
+        scenario.disturbances, scenario.duration
+    )
+    events += [e for e in _fault_events(p.faults, scenario.duration) if e.time < t_end]
+    diag = result.diagnosis
+    if diag is not None:
+        arrays["residual"] = np.ascontiguousarray(diag.residual[:n, row])
+        arrays["d_hat"] = np.ascontiguousarray(diag.d_hat[:n, row])
+        arrays["d_std"] = np.ascontiguousarray(diag.d_std[:n, row])
+        arrays["nis"] = np.ascontiguousarray(diag.nis[:n, row])
+    if result.labels is not None:
+        arrays["labels"] = np.ascontiguousarray(result.labels[:n, row])
+    elif diag is not None:
+        arrays["labels"] = np.zeros((n, nominal.nv), dtype=np.int8)
+    status = "ok"
+    if diverged_at >= 0:
+        status = "diverged"
+        events.append(
+            Event(
+                float(t[-1]) if n else 0.0,
+                "diverged",
+                0,
+                0.0,
+                "state left the divergence bounds; the run was stopped",
+            )
+        )
+    detections = []
+    if diag is not None and p.calibration is not None:
+        detections = [d for d in diag.detections(row) if d.time < t_end]
+        events += [d.to_event() for d in detections]
+        events += [_isolation_event(i) for i in diag.isolations[row] if i.time < t_end]
+    events.sort(key=lambda e: e.time)
+    run = Run(
+        name=scenario.name,
+        t=t,
+        q_ref=np.ascontiguousarray(plan.q[:n]),
+        v_ref=np.ascontiguousarray(plan.qd[:n]),
+        a_ref=np.ascontiguousarray(plan.qdd[:n]),
+        ee_pos=_ee_positions(nominal, arrays["q"]),
+        ee_ref=np.ascontiguousarray(plan.x_nominal[:n]),
+        events=events,
+        status=status,
+        metadata={
+            "scenario": scenario.to_dict(),
+            "seed": scenario.seed,
+            "package_version": fdi.__version__,
+            "git_revision": git_revision(),
+            "robot": nominal.name,
+            "joint_names": list(nominal.joint_names),
+            "dt": scenario.dt,
+            "limits_relaxed": scenario.relax_limits,
+            "limit_violations": [{**to_dict(v), "message": v.describe()} for v in plan.violations],
+            "integrator": scenario.plant.integrator.value,
+            "faults": [format_fault(f.spec) for f in p.faults if f.key.startswith("faults")],
+        },
+        **arrays,
+    )
+    if status == "diverged":
+        run.metadata["diverged_at_s"] = float(t[-1]) if n else 0.0
+    run.metrics = tracking_metrics(run) if n > 1 else {}
+    run.metrics["status"] = status
+    if diag is not None and p.calibration is not None and n > 1:
+        run.metrics.update(_diagnosis(p, diag, row, detections, run, t_end))
+        run.metadata["calibration"] = p.calibration.fingerprint
+    return run
+
+
+def _isolation_event(iso: Any) -> Event:
+    cls = iso.fault_class.value if iso.fault_class is not None else "none"
+    where = f"joint {iso.joint}" if iso.joint else "no single joint"
+    return Event(
+        iso.time,
+        "isolation",
+        iso.joint,
+        iso.confidence,
+        f"{cls} on {where} (confidence {iso.confidence:.2f}; detection at "
+        f"{iso.detection_time:.3f} s): {iso.explanation}",
+    )
+
+
+def _diagnosis(
+    p: Prepared, diag: BatchDiagnosis, row: int, detections: list[Any], run: Run, t_end: float
+) -> dict[str, Any]:
+    """``diagnosis`` (per fault), ``false_alarms`` and ``detectors`` (per detector) of a run."""
+    spec = p.scenario.diagnosis
+    kwargs: dict[str, Any] = dict(t=run.t, dt=p.scenario.dt, duration=t_end, grace=spec.grace)
+    isolations = [i for i in diag.isolations[row] if i.time < t_end]
+    decisive = [d for d in detections if d.detector in (spec.primary, VALIDITY)]
+    main = diagnosis_metrics(p.faults, decisive, isolations, ee_error=run.ee_error, **kwargs)
+    per: dict[str, Any] = {}
+    for name in (*spec.detectors, VALIDITY):
+        m = diagnosis_metrics(p.faults, detections, (), detector=name, **kwargs)
+        per[name] = {
+            "detected": [e["detected"] for e in m["diagnosis"]],
+            "delay": [e["delay"] for e in m["diagnosis"]],
+            "false_alarms": m["false_alarms"]["count"],
+        }
+    return {
+        "detector": spec.primary,
+        "diagnosis": main["diagnosis"],
+        "false_alarms": main["false_alarms"],
+        "detectors": per,
+    }
