@@ -9,9 +9,31 @@
 
 from __future__ import annotations
 
-from fdi.monitor.calibration import CalibrationSet, calibrate_series, fingerprint
-from fdi.monitor.pipeline import BatchDiagnosis, IsolationEvent
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from fdi.monitor.spec import DETECTOR_KINDS, VALIDITY, DiagnosisSpec, ToleranceSpec
+
+if TYPE_CHECKING:
+    from fdi.monitor.calibration import CalibrationSet, calibrate_series, fingerprint
+    from fdi.monitor.pipeline import BatchDiagnosis, IsolationEvent
+
+# fdi.scenario imports the spec module, and the calibration and pipeline modules import
+# fdi.scenario through the detectors: they load on first use.
+_LAZY = {
+    "CalibrationSet": "fdi.monitor.calibration",
+    "calibrate_series": "fdi.monitor.calibration",
+    "fingerprint": "fdi.monitor.calibration",
+    "BatchDiagnosis": "fdi.monitor.pipeline",
+    "IsolationEvent": "fdi.monitor.pipeline",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'fdi.monitor' has no attribute {name!r}")
+
 
 __all__ = [
     "DETECTOR_KINDS",
@@ -27,7 +49,7 @@ __all__ = [
 ]
 
 
-def calibrate_scenario(scenario: object, runs: int | None = None) -> CalibrationSet:
+def calibrate_scenario(scenario: Any, runs: int | None = None) -> CalibrationSet:
     """Fit a scenario's detectors on fault-free copies of it (see :mod:`fdi.sim.prepare`).
 
     Args:

@@ -15,9 +15,11 @@ parts it depends on; :meth:`CalibrationSet.save` writes one TOML file::
     [detectors.cusum]          # one fdi.detect.Calibration table per detector
     ...
 
-The first ``warmup`` seconds of each run (five observer time constants, while
-the observers converge from their initial state) are left out of the fit, and
-the loop's detectors watch only from then on.
+The residual detectors are fitted on ``2 nv`` channels: the momentum residual
+(N·m) and the kinematic consistency residual (rad/s) of each joint (see
+:mod:`fdi.monitor.pipeline`). The first ``warmup`` seconds of each run (five
+observer time constants, while the observers converge from their initial state)
+are left out of the fit, and the loop's detectors watch only from then on.
 """
 
 from __future__ import annotations
@@ -220,6 +222,7 @@ class CalibrationSet:
 def calibrate_series(
     spec: DiagnosisSpec,
     residual: np.ndarray,
+    consistency: np.ndarray,
     nis: np.ndarray,
     *,
     dt: float,
@@ -233,6 +236,7 @@ def calibrate_series(
     Args:
         spec: The diagnosis settings.
         residual: Momentum residual ``(n, B, nv)``, N·m, from fault-free runs.
+        consistency: Kinematic consistency residual ``(n, B, nv)``, rad/s.
         nis: Kalman NIS ``(n, B)``.
         dt: Control period, s.
         robot: Robot name.
@@ -248,18 +252,20 @@ def calibrate_series(
             key="duration",
         )
     nv = residual.shape[2]
+    stacked = np.concatenate([residual[k0:], consistency[k0:]], axis=2)
+    names = (*joint_names, *(f"{j}/consistency" for j in joint_names))
     target = CalibrationTarget(false_alarms_per_hour=spec.false_alarms_per_hour)
     detectors = {}
     for name in spec.detectors:
         config = detector_config(name, spec, nv)
-        series = nis[k0:, :, None] if name == "chi2" else residual[k0:]
+        series = nis[k0:, :, None] if name == "chi2" else stacked
         detectors[name] = calibrate(
             series,
             config,
             dt=dt,
             target=target,
             robot=robot,
-            joint_names=("all",) if name == "chi2" else joint_names,
+            joint_names=("all",) if name == "chi2" else names,
             source=source,
         )
     return CalibrationSet(robot=robot, dt=dt, nv=nv, fingerprint=fingerprint, detectors=detectors)

@@ -4,9 +4,17 @@ At every control step ``k`` (``t = k dt``) the loop hands over the measured
 signals the controller used and the torque it commanded; then, per row::
 
     r, d_hat, d_std, nis = observers(y_q, y_v, tau_cmd)       nominal model (Pinocchio)
-    alarms_d = detector_d(r) for the residual detectors ; chi2(nis)   (from the warm-up on)
+    c = (y_q[k] - y_q[k-1]) / dt - (y_v[k] + y_v[k-1]) / 2    kinematic consistency, rad/s
+    alarms_d = detector_d([r, c]) for the residual detectors ; chi2(nis)  (after the warm-up)
     alarm_validity = not finite(y_q, y_v)                    measurement validity check
     events  = onsets of the alarms (per detector and joint)
+
+The consistency residual ``c`` is the trapezoidal integral of the measured
+velocity against the measured position: it is noise on a healthy arm whatever
+the torques, and a position or velocity sensor fault shows in it at once while
+the momentum residual (which sees a sensor fault only through the controller's
+reaction and ``M(q)``, ``g(q)``) may stay quiet. The residual detectors watch
+``2 nv`` channels, the momentum residual and then ``c`` of each joint.
 
 The first event of the primary detector (or of the validity check) opens an
 isolation: ``isolation_delay`` seconds later the isolator scores the window from
@@ -76,6 +84,7 @@ class BatchDiagnosis:
 
     Attributes:
         residual, d_hat, d_std: ``(n, B, nv)`` observer series, N·m.
+        consistency: ``(n, B, nv)`` kinematic consistency residual, rad/s.
         nis: ``(n, B)`` Kalman NIS.
         events: Per row, its detection events (every detector), in time order.
         isolations: Per row, its isolation results.
@@ -106,6 +115,10 @@ class BatchDiagnosis:
         self.d_hat = np.empty((n_steps, batch, nv))
         self.d_std = np.empty((n_steps, batch, nv))
         self.nis = np.empty((n_steps, batch))
+        self.consistency = np.zeros((n_steps, batch, nv))
+        self._stacked = np.zeros((batch, 2 * nv))
+        self._prev_q = np.zeros((batch, nv))
+        self._prev_v = np.zeros((batch, nv))
         self._series = series
         self._warmup = warmup_steps(spec, dt)
         self._detectors: list[tuple[Detector, OnsetTracker, bool]] = []
@@ -113,10 +126,11 @@ class BatchDiagnosis:
             for name in spec.detectors:
                 det = calibration.detectors[name].make_detector(name=name)
                 is_chi2 = name == "chi2"
-                det.reset(batch, 1 if is_chi2 else nv)
-                joints = (0,) if is_chi2 else None
+                channels = 1 if is_chi2 else 2 * nv
+                det.reset(batch, channels)
+                joints = (0,) if is_chi2 else (*range(1, nv + 1), *range(1, nv + 1))
                 tracker = OnsetTracker(name, min_separation=spec.min_separation, joints=joints)
-                tracker.reset(batch, 1 if is_chi2 else nv)
+                tracker.reset(batch, channels)
                 self._detectors.append((det, tracker, is_chi2))
         self._validity = OnsetTracker(VALIDITY, min_separation=spec.min_separation)
         self._validity.reset(batch, nv)
@@ -144,7 +158,19 @@ class BatchDiagnosis:
         self.d_hat[k] = kal.d_hat
         self.d_std[k] = kal.d_std
         self.nis[k] = kal.nis
+        nv = self.nv
+        c = self.consistency[k]
+        if k > 0:
+            # c = (y_q[k] - y_q[k-1]) / dt - (y_v[k] + y_v[k-1]) / 2
+            np.subtract(y_q, self._prev_q, out=c)
+            c *= 1.0 / self.dt
+            c -= 0.5 * (y_v + self._prev_v)
+        self._prev_q[...] = y_q
+        self._prev_v[...] = y_v
         if self._detect and k >= self._warmup:
+            stacked = self._stacked
+            stacked[:, :nv] = self.residual[k]
+            stacked[:, nv:] = c
             t = k * self.dt
             primary = self.spec.primary
             for det, tracker, is_chi2 in self._detectors:
@@ -152,7 +178,7 @@ class BatchDiagnosis:
                     self._nis_col[:, 0] = self.nis[k]
                     alarms = det.update(self._nis_col, t)
                 else:
-                    alarms = det.update(self.residual[k], t)
+                    alarms = det.update(stacked, t)
                 if alarms.any():
                     onset = tracker.update(alarms, t, det.statistic, det.threshold)
                     if det.name == primary and onset.any():

@@ -220,6 +220,7 @@ def fit_calibration(scenario: Scenario, robots: RobotCache) -> CalibrationSet:
     return calibrate_series(
         spec,
         diag.residual[:, ok],
+        diag.consistency[:, ok],
         diag.nis[:, ok],
         dt=scenario.dt,
         robot=nominal.name,
