@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from fdi.campaign import cli as campaign_cli
 from fdi.errors import FdiError
 
 __all__ = ["main"]
@@ -49,6 +50,7 @@ def _parser() -> argparse.ArgumentParser:
     insp = sub.add_parser("inspect", help="show the channels, counts and metadata of a run log")
     insp.add_argument("file", type=Path, help="an .mcap run log")
     insp.add_argument("--json", action="store_true", help="print the summary as JSON")
+    campaign_cli.add_commands(sub)
     return p
 
 
@@ -66,6 +68,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_robots(args)
         if args.command == "scenarios":
             return _cmd_scenarios(args)
+        if args.command in campaign_cli.COMMANDS:
+            return campaign_cli.dispatch(args)
         return _cmd_inspect(args)
     except FdiError as e:
         print(f"fdi: error: {_one_line(str(e))}", file=sys.stderr)

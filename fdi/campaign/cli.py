@@ -1,0 +1,194 @@
+"""The ``fdi campaign plan|run`` and ``fdi dataset index`` commands."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+__all__ = ["COMMANDS", "add_commands", "dispatch"]
+
+#: Top-level commands this module adds.
+COMMANDS = ("campaign", "dataset")
+
+
+def add_commands(sub: Any) -> None:
+    """Add ``campaign`` and ``dataset`` to the ``fdi`` parser's subcommands."""
+    camp = sub.add_parser(
+        "campaign", help="plan or run a fault-injection campaign into a dataset folder"
+    )
+    csub = camp.add_subparsers(dest="campaign_command", required=True, metavar="ACTION")
+    plan = csub.add_parser(
+        "plan", help="count the runs and simulated seconds of a campaign, and estimate its time"
+    )
+    plan.add_argument("spec", help="shipped campaign name (datasets/campaigns) or TOML path")
+    plan.add_argument("--workers", type=int, default=None, help="processes (default: cores)")
+    plan.add_argument("--limit", type=int, default=None, help="only the first N runs")
+    plan.add_argument(
+        "--no-measure", action="store_true", help="skip the short measured batch of the estimate"
+    )
+    plan.add_argument("--json", action="store_true", help="print the plan as JSON")
+
+    run = csub.add_parser(
+        "run",
+        help="run a campaign into DIR (re-running into DIR resumes it)",
+        description=(
+            "Run a campaign's scenarios in lockstep batches on a local process pool or a Dask "
+            "cluster, writing DIR/runs/*.mcap, DIR/manifest.parquet and DIR/README.md. "
+            "Re-running into the same DIR skips the complete runs and redoes the others."
+        ),
+    )
+    run.add_argument("spec", help="shipped campaign name (datasets/campaigns) or TOML path")
+    run.add_argument("--out", type=Path, required=True, help="dataset folder")
+    run.add_argument("--workers", type=int, default=None, help="local processes (default: cores)")
+    run.add_argument(
+        "--dask", metavar="ADDRESS", default=None, help="run on the Dask scheduler at ADDRESS"
+    )
+    run.add_argument("--limit", type=int, default=None, help="run only the first N runs")
+    run.add_argument(
+        "--resume",
+        action="store_true",
+        help="resume into DIR (also what a plain re-run does): complete runs are skipped",
+    )
+    run.add_argument("--batch-size", type=int, default=64, help="runs per lockstep batch")
+    run.add_argument("--json", action="store_true", help="print the result as JSON")
+
+    ds = sub.add_parser("dataset", help="manage a campaign's dataset folder")
+    dsub = ds.add_subparsers(dest="dataset_command", required=True, metavar="ACTION")
+    idx = dsub.add_parser(
+        "index", help="rebuild DIR/manifest.parquet and DIR/README.md from the run logs"
+    )
+    idx.add_argument("dir", type=Path, help="dataset folder")
+    idx.add_argument("--json", action="store_true", help="print the counts as JSON")
+
+
+def dispatch(args: argparse.Namespace) -> int:
+    """Run a parsed ``campaign`` or ``dataset`` command; returns the exit code."""
+    if args.command == "dataset":
+        return _index(args)
+    if args.campaign_command == "plan":
+        return _plan(args)
+    return _run(args)
+
+
+def _plan(args: argparse.Namespace) -> int:
+    from fdi.campaign.estimate import estimate
+    from fdi.campaign.executors import default_workers
+    from fdi.campaign.plan import make_plan
+    from fdi.campaign.progress import format_seconds
+    from fdi.campaign.spec import load_campaign
+
+    plan = make_plan(load_campaign(args.spec)).limited(args.limit)
+    workers = args.workers or default_workers()
+    labels = Counter(r.facts["label"] for r in plan.runs)
+    splits = Counter(r.facts["split"] for r in plan.runs)
+    out: dict[str, Any] = {
+        "campaign": plan.spec.name,
+        "spec_hash": plan.spec_hash,
+        "runs": len(plan),
+        "run_steps": plan.run_steps,
+        "simulated_s": plan.simulated_seconds,
+        "per_label": dict(sorted(labels.items())),
+        "per_split": dict(sorted(splits.items())),
+    }
+    if not args.no_measure:
+        est = estimate(plan, workers)
+        out["estimate"] = {
+            "seconds": round(est.seconds, 1),
+            "workers": est.workers,
+            "run_steps_per_s_per_worker": round(est.run_steps_per_s),
+        }
+    if args.json:
+        json.dump(out, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return 0
+    print(f"campaign {out['campaign']} (spec hash {out['spec_hash']})")
+    print(
+        f"runs: {out['runs']}  simulated: {out['simulated_s']:.0f} s "
+        f"({out['run_steps']:,} run-steps)"
+    )
+    print("per label: " + ", ".join(f"{k} {v}" for k, v in out["per_label"].items()))
+    print("per split: " + ", ".join(f"{k} {v}" for k, v in out["per_split"].items()))
+    if "estimate" in out:
+        e = out["estimate"]
+        print(
+            f"estimate on this machine: {format_seconds(e['seconds'])} with {e['workers']} "
+            f"worker(s) at about {e['run_steps_per_s_per_worker']:,} run-steps/s each"
+        )
+    return 0
+
+
+def _run(args: argparse.Namespace) -> int:
+    from fdi.campaign.executors import dask_executor
+    from fdi.campaign.runner import run_campaign
+
+    client = None
+    executor = None
+    if args.dask:
+        executor, client = dask_executor(args.dask)
+    try:
+        result = run_campaign(
+            args.spec,
+            args.out,
+            executor=executor,
+            workers=args.workers,
+            limit=args.limit,
+            batch_size=args.batch_size,
+        )
+    except KeyboardInterrupt:
+        print(
+            f"fdi: interrupted; complete runs are kept in {args.out}: run the same command "
+            "again to resume",
+            file=sys.stderr,
+        )
+        return 130
+    finally:
+        if client is not None:
+            client.close()
+    if args.json:
+        json.dump(
+            {
+                "dataset": str(result.root),
+                "manifest": str(result.manifest),
+                "planned": result.planned,
+                "skipped": result.skipped,
+                "ok": result.ok,
+                "diverged": result.diverged,
+                "failed": result.failed,
+                "wall_s": round(result.wall_s, 3),
+                "counts": [
+                    {"label": k[0], "status": k[1], "runs": v} for k, v in result.counts.items()
+                ],
+            },
+            sys.stdout,
+            indent=2,
+        )
+        sys.stdout.write("\n")
+    else:
+        print(result.summary())
+        if result.failed:
+            print(f"{result.failed} run(s) failed: see the error column of {result.manifest}")
+    return result.exit_code
+
+
+def _index(args: argparse.Namespace) -> int:
+    from fdi.datasets import index_dataset
+
+    df = index_dataset(args.dir)
+    counts = df.groupby("status").size().to_dict() if len(df) else {}
+    if args.json:
+        json.dump(
+            {"dataset": str(args.dir), "runs": len(df), "status": counts}, sys.stdout, indent=2
+        )
+        sys.stdout.write("\n")
+    else:
+        print(
+            f"{args.dir}/manifest.parquet: {len(df)} runs "
+            + "("
+            + ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
+            + ")"
+        )
+    return 0

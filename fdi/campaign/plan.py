@@ -1,0 +1,341 @@
+"""Expand a campaign spec into its runs, checking every scenario before any run starts.
+
+The plan is deterministic: the same spec gives the same runs in the same order
+with the same ids, seeds and splits, whatever part of it is run (``--limit``)
+or resumed. Run ``i`` has the id ``{i:05d}-{what}`` (``what`` is ``nominal`` or
+``<type>-j<joint>-<size>pct``), its scenario is named after it, and its
+campaign facts (``facts``) are stored in its log so that the manifest can be
+rebuilt from the files.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+import fdi
+from fdi.campaign.spec import CampaignSpec, FaultGrid, SamplingMode
+from fdi.control import ControllerKind
+from fdi.errors import ConfigError
+from fdi.faults import FaultSpec, FaultType, fault_from_dict, format_fault, validate_faults
+from fdi.faults.sizing import SIZED_TYPES, fault_size
+from fdi.robot import Robot
+from fdi.scenario import Scenario
+
+__all__ = ["CampaignPlan", "PlannedRun", "make_plan"]
+
+#: Types whose fault has no joint dimension in a grid (the force or mass acts at the tool).
+_NO_JOINT = (FaultType.COLLISION, FaultType.PAYLOAD)
+#: Keys a type needs that the grid does not give, with their default.
+_DEFAULTS: dict[FaultType, dict[str, Any]] = {
+    FaultType.EXTERNAL_IMPULSE: {"duration": 0.05},
+    FaultType.EXTERNAL_SINE: {"frequency": 1.0},
+    FaultType.COLLISION: {"direction": [0.0, 0.0, -1.0], "duration": 0.1},
+}
+
+
+@dataclass(frozen=True)
+class PlannedRun:
+    """One run of a campaign.
+
+    Attributes:
+        index: Position in the plan, from 0.
+        run_id: Unique id, also the scenario's name and the log's file stem.
+        scenario: The scenario to simulate.
+        facts: Campaign facts stored in the run's log (``run.metadata["campaign"]``).
+    """
+
+    index: int
+    run_id: str
+    scenario: Scenario
+    facts: dict[str, Any]
+
+    @property
+    def group(self) -> tuple[Any, ...]:
+        """Runs of one group share a robot and time grid and can run in lockstep."""
+        s = self.scenario
+        return (s.robot, s.dt, s.n_steps, s.controller, s.plant.integrator)
+
+
+@dataclass(frozen=True)
+class CampaignPlan:
+    """The runs of a campaign, in plan order.
+
+    Attributes:
+        spec: The campaign spec.
+        base: The base scenario after the spec's overrides (fault-free).
+        runs: Every run.
+        spec_hash: :meth:`CampaignSpec.digest` of the spec.
+    """
+
+    spec: CampaignSpec
+    base: Scenario
+    runs: tuple[PlannedRun, ...]
+    spec_hash: str
+
+    def __len__(self) -> int:
+        return len(self.runs)
+
+    def __iter__(self) -> Iterator[PlannedRun]:
+        return iter(self.runs)
+
+    @property
+    def run_steps(self) -> int:
+        """Control steps over every run."""
+        return sum(r.scenario.n_steps for r in self.runs)
+
+    @property
+    def simulated_seconds(self) -> float:
+        """Simulated time over every run, s."""
+        return sum(r.scenario.duration for r in self.runs)
+
+    def limited(self, limit: int | None) -> CampaignPlan:
+        """The first ``limit`` runs of the plan (all of them for ``None``)."""
+        if limit is None:
+            return self
+        if limit < 1:
+            raise ConfigError(f"--limit must be >= 1, got {limit}", key="limit")
+        return dataclasses.replace(self, runs=self.runs[:limit])
+
+    def counts(self) -> dict[str, int]:
+        """Runs per label (``healthy`` or the fault type)."""
+        out: dict[str, int] = {}
+        for r in self.runs:
+            out[r.facts["label"]] = out.get(r.facts["label"], 0) + 1
+        return out
+
+
+def make_plan(spec: CampaignSpec) -> CampaignPlan:
+    """Expand a campaign into runs and check every scenario and fault.
+
+    Raises:
+        ConfigError: On a base scenario, override, controller, joint, size or
+            fault that is invalid, naming the spec file and key path.
+    """
+    source = spec.source or spec.name
+    base = _base_scenario(spec, source)
+    robot = Robot.load(base.robot)
+    kinds = _controllers(spec, base, source)
+    split = _Split(spec)
+    runs: list[PlannedRun] = []
+
+    def add(scenario: Scenario, facts: dict[str, Any]) -> None:
+        i = len(runs)
+        run_id = f"{i:05d}-{facts.pop('what')}"
+        facts = {"campaign": spec.name, "index": i, "run_id": run_id, **facts}
+        runs.append(PlannedRun(i, run_id, scenario.replace(name=run_id), facts))
+
+    for kind in kinds:
+        variant = base.replace(controller=dataclasses.replace(base.controller, kind=kind))
+        for r in range(spec.nominal.runs):
+            facts = _facts("nominal", kind, spec.seed + r, None, None, None)
+            add(variant.replace(seed=spec.seed + r), facts)
+        if spec.faults is not None:
+            for fault, fraction, sjoint, seed in _fault_draws(spec, spec.faults, robot, base):
+                facts = _facts("fault", kind, seed, fault, fraction, sjoint)
+                add(variant.replace(seed=seed, faults=(fault,)), facts)
+    if not runs:
+        raise ConfigError("the campaign holds no run", key="faults", source=source)
+    for run, part in zip(runs, split.draw(len(runs)), strict=True):
+        run.facts["split"] = part
+    _check_faults(runs, robot, source)
+    _check_reference(base, robot, source)
+    return CampaignPlan(spec, base, tuple(runs), spec.digest(base.to_dict()))
+
+
+def _base_scenario(spec: CampaignSpec, source: str) -> Scenario:
+    local = spec.base_dir / spec.scenario
+    try:
+        base = Scenario.load(local if local.is_file() else spec.scenario)
+    except ConfigError as e:
+        raise ConfigError(f"scenario: {e}", key="scenario", source=source) from e
+    data = base.to_dict()
+    for key in ("robot", "duration", "dt"):
+        if getattr(spec, key) is not None:
+            data[key] = getattr(spec, key)
+    for key in ("trajectory", "controller", "sensors", "diagnosis"):
+        table = getattr(spec, key)
+        if table is not None:
+            data[key] = _merged(data.get(key, {}), table)
+    data["faults"] = []
+    data["name"] = spec.name
+    return Scenario.from_dict(data, source=source)
+
+
+def _merged(base: Any, over: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base) if isinstance(base, dict) else {}
+    for k, v in over.items():
+        out[k] = _merged(out.get(k), v) if isinstance(v, dict) else v
+    return out
+
+
+def _controllers(spec: CampaignSpec, base: Scenario, source: str) -> list[ControllerKind]:
+    if not spec.controllers:
+        return [base.controller.kind]
+    kinds = []
+    for i, name in enumerate(spec.controllers):
+        try:
+            kinds.append(ControllerKind(name))
+        except ValueError as e:
+            raise ConfigError(
+                f"unknown controller {name!r}; valid: {', '.join(k.value for k in ControllerKind)}",
+                key=f"controllers[{i}]",
+                source=source,
+            ) from e
+    return kinds
+
+
+def _facts(
+    kind: str,
+    controller: ControllerKind,
+    seed: int,
+    fault: FaultSpec | None,
+    fraction: float | None,
+    sizing_joint: int | None,
+) -> dict[str, Any]:
+    if fault is None:
+        return {
+            "what": "nominal",
+            "kind": kind,
+            "controller": controller.value,
+            "seed": seed,
+            "label": "healthy",
+            "fault": None,
+        }
+    joint = fault.joint if isinstance(fault.joint, int) else sizing_joint
+    pct = "" if fraction is None else f"-{_pct(fraction)}pct"
+    where = f"-j{joint}" if joint is not None else ""
+    return {
+        "what": f"{fault.type.value}{where}{pct}",
+        "kind": kind,
+        "controller": controller.value,
+        "seed": seed,
+        "label": fault.type.value,
+        "fault": {
+            "type": fault.type.value,
+            "class": fault.fault_class.value,
+            "code": fault.code,
+            "joint": joint,
+            "size": fault.size if fault.type is not FaultType.FRICTION else fault.viscous,
+            "size_fraction": fraction,
+            "onset_s": fault.t,
+            "duration_s": fault.duration,
+            "spec": format_fault(fault),
+        },
+    }
+
+
+def _pct(fraction: float) -> str:
+    text = f"{fraction * 100:.4g}"
+    return text.replace(".", "p")
+
+
+def _fault_draws(
+    spec: CampaignSpec, grid: FaultGrid, robot: Robot, base: Scenario
+) -> Iterator[tuple[FaultSpec, float | None, int | None, int]]:
+    """(fault, relative size, sizing joint, seed) of every faulty run."""
+    types = grid.fault_types()
+    joints = grid.joints or tuple(range(1, robot.nv + 1))
+    for i, j in enumerate(joints):
+        if j > robot.nv:
+            raise ConfigError(
+                f"joint {j} does not exist on {robot.name!r}; valid: 1..{robot.nv}",
+                key=f"faults.joints[{i}]",
+                source=spec.source,
+            )
+    tool_joint = _tool_joint(robot)
+
+    def cells(ft: FaultType) -> list[tuple[int | None, float | None]]:
+        js: tuple[int | None, ...] = (None,) if ft in _NO_JOINT else joints
+        sizes: tuple[float | None, ...] = grid.sizes if _sized(ft) else (None,)
+        return list(itertools.product(js, sizes))
+
+    def make(ft: FaultType, joint: int | None, fraction: float | None, onset: float) -> tuple:
+        sjoint = tool_joint if ft is FaultType.COLLISION else (1 if joint is None else joint)
+        table: dict[str, Any] = {"type": ft.value, "t": _on_grid(onset, base.dt)}
+        if grid.duration is not None:
+            table["duration"] = grid.duration
+        table.update(_DEFAULTS.get(ft, {}))
+        table.update(grid.type_options(ft))
+        if joint is not None:
+            table["joint"] = joint
+        if fraction is not None:
+            size = fault_size(ft, fraction, robot, sjoint)
+            table["viscous" if ft is FaultType.FRICTION else "size"] = size
+        key = f"faults.options.{ft.value}" if grid.options else "faults"
+        return fault_from_dict(table, key=key, source=spec.source), fraction, sjoint
+
+    if spec.sampling.mode is SamplingMode.GRID:
+        for ft in types:
+            for (joint, fraction), onset in itertools.product(cells(ft), grid.onset_times()):
+                fault, frac, sjoint = make(ft, joint, fraction, onset)
+                for r in range(grid.repeats):
+                    yield fault, frac, sjoint, spec.seed + r
+        return
+    rng = np.random.default_rng(spec.sampling.seed)
+    per_type = {ft: cells(ft) for ft in types}
+    lo, hi = grid.onset
+    for _ in range(spec.sampling.count):
+        ft = types[int(rng.integers(len(types)))]
+        joint, fraction = per_type[ft][int(rng.integers(len(per_type[ft])))]
+        onset = float(rng.uniform(lo, hi))
+        seed = int(rng.integers(2**31 - 1))
+        fault, frac, sjoint = make(ft, joint, fraction, onset)
+        yield fault, frac, sjoint, seed
+
+
+def _sized(ft: FaultType) -> bool:
+    """Whether a fault type takes a size (see :mod:`fdi.faults.sizing`)."""
+    return ft in SIZED_TYPES
+
+
+def _tool_joint(robot: Robot) -> int:
+    """Joint (from 1) that carries the end-effector frame."""
+    parent = int(robot.model.frames[robot.ee_frame_id].parentJoint)
+    return int(robot.model.joints[parent].idx_v) + 1
+
+
+def _on_grid(t: float, dt: float) -> float:
+    """``t`` rounded to the control grid (so that ids and windows do not depend on float noise)."""
+    return round(round(t / dt) * dt, 9)
+
+
+class _Split:
+    def __init__(self, spec: CampaignSpec) -> None:
+        self.fraction = spec.split.test_fraction
+        self.seed = spec.split.seed
+
+    def draw(self, n: int) -> list[str]:
+        u = np.random.default_rng(self.seed).random(n)
+        return ["test" if x < self.fraction else "train" for x in u]
+
+
+def _check_faults(runs: list[PlannedRun], robot: Robot, source: str) -> None:
+    seen: set[tuple[Any, ...]] = set()
+    for r in runs:
+        s = r.scenario
+        if not s.faults:
+            continue
+        key = (s.faults, s.duration, s.dt)
+        if key in seen:
+            continue
+        seen.add(key)
+        try:
+            validate_faults(s.faults, robot, duration=s.duration, dt=s.dt, source=source)
+        except ConfigError as e:
+            raise ConfigError(f"run {r.run_id}: {e.detail}", key=e.key, source=source) from e
+
+
+def _check_reference(base: Scenario, robot: Robot, source: str) -> None:
+    """Plan the base reference once (every run shares it): its errors before any run."""
+    from fdi.sim.plan import plan_reference
+
+    try:
+        plan_reference(base, robot)
+    except fdi.FdiError as e:
+        raise ConfigError(f"the base scenario's reference: {e}", source=source) from e

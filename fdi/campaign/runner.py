@@ -1,0 +1,392 @@
+"""Run a campaign into a dataset folder, on any executor, resumably.
+
+:func:`run_campaign` plans every run first (all errors before any run starts),
+calibrates the detectors once on fault-free runs, groups the runs still to do
+into lockstep batches of one robot and time grid, and hands the batches to an
+executor: a local process pool by default, or any
+:class:`concurrent.futures.Executor` (e.g. a Dask cluster's). Workers write the
+logs and return only manifest rows, so the parent's memory does not grow with
+the logs. Re-running into the same folder skips the runs whose log is
+complete, redoes the partial and failed ones, and never writes a run twice; a
+killed campaign loses at most the batches in flight.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import fcntl
+import json
+import os
+import resource
+import shutil
+import time
+from collections.abc import Iterator
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
+from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import fdi
+from fdi.campaign.executors import local_executor
+from fdi.campaign.plan import CampaignPlan, PlannedRun, make_plan
+from fdi.campaign.progress import Progress
+from fdi.campaign.spec import CampaignSpec, load_campaign
+from fdi.campaign.worker import Task, TaskItem, TaskResult, _record_failure, run_task
+from fdi.datasets.card import CAMPAIGN_INFO, write_card
+from fdi.datasets.index import scan_runs
+from fdi.datasets.manifest import MANIFEST, RUNS, build_manifest, write_manifest
+from fdi.errors import ConfigError
+from fdi.io import git_revision
+
+__all__ = ["CampaignResult", "run_campaign"]
+
+#: Attempts of a batch whose worker process died before it is recorded as failed.
+_ATTEMPTS = 2
+_LOCK = ".campaign.lock"
+
+
+@dataclass
+class CampaignResult:
+    """What a campaign invocation did.
+
+    Attributes:
+        root: The dataset folder.
+        planned: Runs in the (limited) plan.
+        skipped: Runs already complete in the folder, not run again.
+        ok: Runs made now that finished.
+        diverged: Runs made now that diverged (logged, status ``diverged``).
+        failed: Runs made now that raised (recorded, status ``failed``).
+        run_steps: Control steps simulated now.
+        wall_s: Time of the invocation, s.
+        parent_peak_rss_bytes: Peak resident memory of this process.
+        worker_peak_rss_bytes: Largest peak resident memory a worker reported.
+        counts: Runs in the whole dataset per ``(label, status)``.
+        manifest: The manifest file.
+    """
+
+    root: Path
+    planned: int = 0
+    skipped: int = 0
+    ok: int = 0
+    diverged: int = 0
+    failed: int = 0
+    run_steps: int = 0
+    wall_s: float = 0.0
+    parent_peak_rss_bytes: int = 0
+    worker_peak_rss_bytes: int = 0
+    counts: dict[tuple[str, str], int] = field(default_factory=dict)
+    manifest: Path | None = None
+
+    @property
+    def exit_code(self) -> int:
+        """0 when no run failed, else 1 (diverged runs are data, not failures)."""
+        return 1 if self.failed else 0
+
+    def summary(self) -> str:
+        """A table of runs per label and status, and the totals."""
+        labels = sorted({k[0] for k in self.counts})
+        statuses = [s for s in ("ok", "diverged", "failed") if any(k[1] == s for k in self.counts)]
+        width = max([len("label"), *map(len, labels)])
+        lines = [f"{'label':<{width}}  " + "  ".join(f"{s:>8}" for s in statuses) + "     total"]
+        for label in labels:
+            cells = [self.counts.get((label, s), 0) for s in statuses]
+            lines.append(
+                f"{label:<{width}}  " + "  ".join(f"{c:>8}" for c in cells) + f"  {sum(cells):>8}"
+            )
+        rate = self.run_steps / self.wall_s if self.wall_s > 0 else 0.0
+        lines.append(
+            f"this run: {self.ok + self.diverged + self.failed} runs made ({self.ok} ok, "
+            f"{self.diverged} diverged, {self.failed} failed), {self.skipped} already complete, "
+            f"{self.wall_s:.1f} s, {rate:,.0f} run-steps/s"
+        )
+        lines.append(f"dataset: {self.root} ({sum(self.counts.values())} runs)")
+        return "\n".join(lines)
+
+
+def run_campaign(
+    spec: CampaignSpec | str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    *,
+    executor: Executor | None = None,
+    workers: int | None = None,
+    limit: int | None = None,
+    batch_size: int = 64,
+    progress: bool | Progress = True,
+    stream: TextIO | None = None,
+) -> CampaignResult:
+    """Run a campaign (or its first ``limit`` runs) into the folder ``out``.
+
+    Args:
+        spec: A :class:`CampaignSpec`, a shipped campaign name or a spec path.
+        out: The dataset folder (created; re-running into it resumes).
+        executor: Where batches run; default a local process pool of ``workers``.
+        workers: Processes of the default pool (default: the usable cores).
+        limit: Run only the first ``limit`` runs of the plan.
+        batch_size: Most runs per lockstep batch (one task).
+        progress: Report progress on ``stream`` (or give a :class:`Progress`).
+        stream: Where progress goes (default ``sys.stderr``).
+
+    Returns:
+        Counts, timings and the manifest path.
+
+    Raises:
+        ConfigError: On a bad spec, a folder holding another campaign, or bad options.
+    """
+    t0 = time.perf_counter()
+    if not isinstance(spec, CampaignSpec):
+        spec = load_campaign(Path(spec))
+    if batch_size < 1:
+        raise ConfigError(f"must be >= 1, got {batch_size}", key="batch_size")
+    plan = make_plan(spec).limited(limit)
+    root = Path(out)
+    root.mkdir(parents=True, exist_ok=True)
+    (root / RUNS).mkdir(exist_ok=True)
+    with _locked(root):
+        _claim(root, plan)
+        for stale in (root / RUNS).glob("*.partial"):
+            stale.unlink(missing_ok=True)  # runs in flight when a campaign stopped
+        found = scan_runs(root)
+        plan = _calibrated(plan, root)
+        done = {
+            k: r
+            for k, r in found.items()
+            if r["status"] in ("ok", "diverged") and r.get("spec_hash") == plan.spec_hash
+        }
+        rows: dict[str, dict[str, Any]] = dict(found)
+        todo = [r for r in plan.runs if r.run_id not in done]
+        result = CampaignResult(root=root, planned=len(plan), skipped=len(plan) - len(todo))
+        tasks = _tasks(plan, todo, root, batch_size)
+        bar = (
+            progress
+            if isinstance(progress, Progress)
+            else (Progress(len(todo), stream=stream) if progress else None)
+        )
+        try:
+            for res in _execute(tasks, executor, workers, root):
+                result.worker_peak_rss_bytes = max(result.worker_peak_rss_bytes, res.peak_rss_bytes)
+                counts = {"ok": 0, "diverged": 0, "failed": 0}
+                for row in res.rows:
+                    rows[str(row["run_id"])] = row
+                    counts[str(row["status"])] = counts.get(str(row["status"]), 0) + 1
+                    if row.get("n_steps") is not None and row["status"] != "failed":
+                        result.run_steps += int(row["n_steps"])
+                result.ok += counts["ok"]
+                result.diverged += counts["diverged"]
+                result.failed += counts["failed"]
+                if bar is not None:
+                    bar.update(counts["ok"], counts["failed"], counts["diverged"])
+        finally:
+            if bar is not None:
+                bar.close()
+            df = build_manifest(rows.values())
+            result.manifest = write_manifest(df, root / MANIFEST)
+            write_card(root, df)
+            result.counts = {
+                (str(k[0]), str(k[1])): int(v)
+                for k, v in df.groupby(["label", "status"]).size().items()
+            }
+            result.wall_s = time.perf_counter() - t0
+            result.parent_peak_rss_bytes = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    return result
+
+
+@contextmanager
+def _locked(root: Path, wait_s: float = 30.0) -> Iterator[None]:
+    """Hold an exclusive lock on the folder: one campaign writes into it at a time.
+
+    A campaign killed a moment ago may still have workers dying (they hold the
+    lock they inherited), so the lock is waited for up to ``wait_s``.
+    """
+    fd = os.open(root / _LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        deadline = time.monotonic() + wait_s
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError as e:
+                if time.monotonic() > deadline:
+                    raise ConfigError(
+                        f"{root}: another campaign is writing into this folder", key="out"
+                    ) from e
+                time.sleep(0.1)
+        yield
+    finally:
+        os.close(fd)
+
+
+def _claim(root: Path, plan: CampaignPlan) -> None:
+    """Record the campaign in the folder, or refuse a folder holding another one."""
+    info_path = root / CAMPAIGN_INFO
+    if info_path.is_file():
+        try:
+            info = json.loads(info_path.read_text())
+        except ValueError:
+            info = {}
+        if info.get("spec_hash") not in (None, plan.spec_hash):
+            raise ConfigError(
+                f"{root} holds the runs of campaign {info.get('spec', {}).get('name')!r} with "
+                f"spec hash {info.get('spec_hash')}, not this spec ({plan.spec_hash}); "
+                "give another --out",
+                key="out",
+            )
+        return
+    spec = plan.spec
+    info = {
+        "spec": spec.to_dict(),
+        "spec_hash": plan.spec_hash,
+        "base_scenario": plan.base.to_dict(),
+        "package_version": fdi.__version__,
+        "git_revision": git_revision(),
+        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+    if spec.source and Path(spec.source).is_file():
+        shutil.copyfile(spec.source, root / "campaign.toml")
+    tmp = info_path.with_name(info_path.name + ".partial")
+    tmp.write_text(json.dumps(info, indent=2, sort_keys=True, default=str))
+    os.replace(tmp, info_path)
+
+
+def _diagnosed(plan: CampaignPlan) -> bool:
+    d = getattr(plan.base, "diagnosis", None)
+    if d is None:
+        return False
+    if d.enabled is None:
+        return plan.base.sensors.velocity_noise_std > 0
+    return bool(d.enabled)
+
+
+def _calibrated(plan: CampaignPlan, root: Path) -> CampaignPlan:
+    """Calibrate the detectors once per controller on fault-free runs; point every run at it.
+
+    Without a diagnosis, with ``calibration.runs = 0``, or with a calibration the
+    base scenario names already, the plan is returned as it is. A calibration
+    saved by an earlier invocation into the folder is reused.
+    """
+    spec = plan.spec
+    if spec.calibration.runs == 0 or not _diagnosed(plan) or plan.base.diagnosis.calibration:
+        return plan
+    try:
+        from fdi.monitor import calibrate_scenario
+    except ImportError:
+        return plan
+    kinds = sorted({r.scenario.controller.kind.value for r in plan.runs})
+    files: dict[str, Path] = {}
+    for kind in kinds:
+        name = "calibration.toml" if len(kinds) == 1 else f"calibration-{kind}.toml"
+        path = root / name
+        if not path.is_file():
+            base = plan.base.replace(
+                name=f"{spec.name}-calibration",
+                controller=dataclasses.replace(
+                    plan.base.controller, kind=type(plan.base.controller.kind)(kind)
+                ),
+            )
+            calibrate_scenario(base, runs=spec.calibration.runs).save(path)
+        files[kind] = path.resolve()
+    runs = []
+    for r in plan.runs:
+        d = dataclasses.replace(
+            r.scenario.diagnosis, calibration=str(files[r.scenario.controller.kind.value])
+        )
+        runs.append(dataclasses.replace(r, scenario=r.scenario.replace(diagnosis=d)))
+    return dataclasses.replace(plan, runs=tuple(runs))
+
+
+def _tasks(plan: CampaignPlan, todo: list[PlannedRun], root: Path, batch_size: int) -> list[Task]:
+    groups: dict[tuple[Any, ...], list[PlannedRun]] = {}
+    for r in todo:
+        groups.setdefault(r.group, []).append(r)
+    rev = git_revision()
+    tasks: list[Task] = []
+    for members in groups.values():
+        for start in range(0, len(members), batch_size):
+            items = tuple(
+                TaskItem(
+                    r.run_id,
+                    r.scenario,
+                    {**r.facts, "spec_hash": plan.spec_hash, "scenario": plan.spec.scenario},
+                )
+                for r in members[start : start + batch_size]
+            )
+            tasks.append(Task(len(tasks), str(root.resolve()), items, rev, fdi.__version__))
+    return tasks
+
+
+def _execute(
+    tasks: list[Task], executor: Executor | None, workers: int | None, root: Path
+) -> Iterator[TaskResult]:
+    """Results of every task as they finish; a dead worker's batches are retried."""
+    if not tasks:
+        return
+    own = executor is None
+    pool: Executor = local_executor(workers) if executor is None else executor
+    attempts = {t.task_id: 0 for t in tasks}
+    pending: dict[Future[TaskResult], Task] = {}
+    queue = list(tasks)
+    try:
+        while queue or pending:
+            for t in queue:
+                attempts[t.task_id] += 1
+                pending[pool.submit(run_task, t)] = t
+            queue = []
+            finished, _ = wait(list(pending), return_when=FIRST_COMPLETED)
+            broken = False
+            for fut in finished:
+                task = pending.pop(fut)
+                try:
+                    yield fut.result()
+                except BrokenProcessPool:
+                    broken = True
+                    if attempts[task.task_id] < _ATTEMPTS:
+                        queue.append(task)
+                    else:
+                        yield _lost(task, root, "its worker process died")
+                except Exception as e:  # a remote error (e.g. a Dask worker lost)
+                    yield _lost(task, root, f"{type(e).__name__}: {e}")
+            if broken and own:
+                # Every pending future of a broken pool fails; make a new pool and resubmit.
+                for fut, task in list(pending.items()):
+                    fut.cancel()
+                    queue.append(task)
+                pending.clear()
+                pool.shutdown(wait=False, cancel_futures=True)
+                pool = local_executor(workers)
+    except BaseException:  # interrupted (or the consumer stopped): drop what is in flight
+        for fut in pending:
+            fut.cancel()
+        if own:
+            _terminate(pool)
+        raise
+    if own:
+        pool.shutdown(wait=True)
+
+
+def _terminate(pool: Executor) -> None:
+    """Stop a local pool now, killing its workers mid-batch.
+
+    Their partial logs are removed by the next invocation.
+    """
+    procs = getattr(pool, "_processes", None) or {}
+    for p in list(procs.values()):
+        p.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _lost(task: Task, root: Path, why: str) -> TaskResult:
+    """Record every run of a task that could not run as failed."""
+    rows = []
+    for item in task.items:
+        log = root / RUNS / f"{item.run_id}.mcap"
+        if log.is_file():
+            from fdi.datasets.manifest import row_from_log
+
+            try:
+                rows.append(row_from_log(log, root))
+                continue
+            except fdi.FdiError:
+                pass
+        rows.append(_record_failure(task, item, root, RuntimeError(why)))
+    return TaskResult(task_id=task.task_id, rows=rows)

@@ -1,0 +1,168 @@
+"""Fault sizes relative to the robot: a fraction of a joint's range turned into the natural unit.
+
+A campaign states sizes as fractions (2 %, 5 %, 20 %) so that one grid fits any
+arm; :func:`fault_size` turns a fraction ``f`` into the ``size`` a
+:class:`~fdi.faults.FaultSpec` takes, for joint ``j`` with effort limit
+``τ_j`` (N·m), velocity limit ``v_j`` (rad/s) and position range
+``R_j = q_max - q_min`` (rad; ``2π`` when a limit is infinite)::
+
+    actuator_bias, external_impulse,
+    external_step, external_sine   size = f τ_j                       N·m
+    loss_of_effectiveness          size = f                           lost fraction
+    actuator_saturation            size = (1 - f) τ_j                 N·m, the reduced limit
+    sensor_bias, sensor_noise      size = f R_j                       rad (offset, std)
+    sensor_drift                   size = f R_j                       rad/s (R_j per second)
+    sensor_gain                    size = f                           relative gain error
+    collision                      size = f τ_j / d_j                 N
+    payload                        size = f τ_1 / (g d_1)             kg
+    friction                       viscous = f τ_j / v_j              N·m·s/rad
+    actuator_stuck, sensor_freeze,
+    sensor_dropout                 no size (None)
+
+``d_j`` is the distance from joint ``j``'s origin to the tool point (the
+end-effector frame) at the neutral configuration ``q = clip(0, q_min, q_max)``
+(on ``arm2dof`` the stretched arm: ``d_1 = 0.8 m``, ``d_2 = 0.3 m``), so a
+collision force at the tool loads joint ``j`` with about ``f τ_j``, and a
+payload's weight at full reach loads the first joint with ``f τ_1``
+(``g = 9.81 m/s²``, Pinocchio's gravity).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+
+from fdi.errors import ConfigError
+from fdi.faults.spec import FaultType
+from fdi.robot import Robot
+
+__all__ = ["SIZED_TYPES", "fault_size", "tool_distance"]
+
+_T = FaultType
+_TORQUE = (_T.ACTUATOR_BIAS, _T.EXTERNAL_IMPULSE, _T.EXTERNAL_STEP, _T.EXTERNAL_SINE)
+_RANGE = (_T.SENSOR_BIAS, _T.SENSOR_NOISE, _T.SENSOR_DRIFT)
+_UNSIZED = (_T.ACTUATOR_STUCK, _T.SENSOR_FREEZE, _T.SENSOR_DROPOUT)
+
+#: Fault types that take a size (every type but stuck, freeze and dropout).
+SIZED_TYPES: tuple[FaultType, ...] = tuple(t for t in FaultType if t not in _UNSIZED)
+
+
+def tool_distance(robot: Robot, joint: int) -> float:
+    """Distance from joint ``joint``'s origin (index from 0) to the tool point, m.
+
+    Measured at the neutral configuration ``q = clip(0, q_min, q_max)``.
+    """
+    q = np.clip(np.zeros(robot.nv), robot.q_min, robot.q_max)
+    data = robot.model.createData()
+    pin.forwardKinematics(robot.model, data, q)
+    pin.updateFramePlacements(robot.model, data)
+    jid = _joint_id(robot, joint)
+    tool = data.oMf[robot.ee_frame_id].translation
+    return float(np.linalg.norm(tool - data.oMi[jid].translation))
+
+
+def fault_size(
+    fault_type: FaultType | str, fraction: float, robot: Robot, joint: int | str | None = None
+) -> float | None:
+    """The natural-unit size of a fault of relative size ``fraction`` (see the module docstring).
+
+    Args:
+        fault_type: The fault type or its name.
+        fraction: Relative size, in (0, 1].
+        robot: The robot the fault acts on.
+        joint: Joint index from 1 or joint name; not needed for a payload (it uses
+            the first joint).
+
+    Returns:
+        The ``size`` of the fault (``viscous`` for friction), or ``None`` for a type
+        without a size.
+
+    Raises:
+        ConfigError: On an unknown type, a fraction outside (0, 1], an unknown
+            joint, or a joint without a finite effort limit.
+    """
+    ft = _fault_type(fault_type)
+    if isinstance(fraction, bool) or not (math.isfinite(fraction) and 0.0 < fraction <= 1.0):
+        raise ConfigError(f"relative size must be in (0, 1], got {fraction!r}", key="size")
+    if ft in _UNSIZED:
+        return None
+    if ft in (_T.LOSS_OF_EFFECTIVENESS, _T.SENSOR_GAIN):
+        return float(fraction)
+    j = 0 if ft is _T.PAYLOAD else _joint(robot, joint)
+    if ft in _RANGE:
+        lo, hi = float(robot.q_min[j]), float(robot.q_max[j])
+        span = hi - lo if math.isfinite(lo) and math.isfinite(hi) else 2.0 * math.pi
+        return fraction * span  # f R_j (rad, rad std, or rad/s for a drift)
+    effort = float(robot.effort_max[j])
+    if not (math.isfinite(effort) and effort > 0):
+        raise ConfigError(
+            f"joint {j + 1} ({robot.joint_names[j]}) of {robot.name!r} has no finite effort "
+            f"limit ({effort}); a relative {ft.value} size needs one",
+            key="joint",
+        )
+    if ft in _TORQUE:
+        return fraction * effort  # f τ_j
+    if ft is _T.ACTUATOR_SATURATION:
+        if not fraction < 1.0:
+            raise ConfigError(
+                "actuator_saturation needs a relative size below 1 (the limit (1 - f) τ must "
+                "stay > 0)",
+                key="size",
+            )
+        return (1.0 - fraction) * effort  # (1 - f) τ_j
+    if ft is _T.FRICTION:
+        v = float(robot.v_max[j])
+        if not (math.isfinite(v) and v > 0):
+            raise ConfigError(
+                f"joint {j + 1} ({robot.joint_names[j]}) has no finite velocity limit ({v})",
+                key="joint",
+            )
+        return fraction * effort / v  # viscous = f τ_j / v_j
+    d = tool_distance(robot, j)
+    if not d > 0:
+        raise ConfigError(
+            f"the tool point lies on joint {j + 1} ({robot.joint_names[j]}); no lever arm",
+            key="joint",
+        )
+    if ft is _T.COLLISION:
+        return fraction * effort / d  # F = f τ_j / d_j
+    g = float(np.linalg.norm(robot.model.gravity.linear))
+    return fraction * effort / (g * d)  # m = f τ_1 / (g d_1)
+
+
+def _fault_type(value: FaultType | str) -> FaultType:
+    if isinstance(value, FaultType):
+        return value
+    try:
+        return FaultType(value)
+    except ValueError as e:
+        raise ConfigError(
+            f"unknown fault type {value!r}; valid: {', '.join(m.value for m in FaultType)}",
+            key="type",
+        ) from e
+
+
+def _joint(robot: Robot, joint: int | str | None) -> int:
+    """Joint-space index from 0 of a joint given from 1 or by name."""
+    valid = f"valid: 1..{robot.nv} or a joint name ({', '.join(robot.joint_names)})"
+    if isinstance(joint, bool) or joint is None:
+        raise ConfigError(f"a joint is needed; {valid}", key="joint")
+    if isinstance(joint, int):
+        if not 1 <= joint <= robot.nv:
+            raise ConfigError(
+                f"joint {joint} does not exist on {robot.name!r}; {valid}", key="joint"
+            )
+        return joint - 1
+    if joint not in robot.joint_names:
+        raise ConfigError(f"joint {joint!r} does not exist on {robot.name!r}; {valid}", key="joint")
+    return robot.joint_names.index(joint)
+
+
+def _joint_id(robot: Robot, j: int) -> int:
+    """Pinocchio joint id of the joint-space index ``j``."""
+    for jid in range(1, robot.model.njoints):
+        if int(robot.model.joints[jid].idx_v) == j:
+            return jid
+    raise ConfigError(f"no joint at index {j} on {robot.name!r}", key="joint")
