@@ -132,8 +132,38 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
     run.metrics["status"] = status
     if diag is not None and p.calibration is not None and n > 1:
         run.metrics.update(_diagnosis(p, diag, row, detections, run, t_end))
-        run.metadata["calibration"] = p.calibration.fingerprint
+        run.metadata["diagnosis"] = _settings(p)
     return run
+
+
+def _settings(p: Prepared) -> dict[str, Any]:
+    """The run's detectors as calibrated: threshold, and input offset and scale per channel.
+
+    Residual detectors have ``2 nv`` channels (momentum residual in N·m, then the
+    kinematic consistency residual in rad/s, per joint); ``chi2`` one (the NIS summed
+    over ``chi2_window`` samples). A detector alarms when its statistic on
+    ``z = (x - offset) / scale`` exceeds the threshold.
+    """
+    assert p.calibration is not None
+    spec = p.scenario.diagnosis
+    detectors = {}
+    for name in spec.detectors:
+        cal = p.calibration.detectors[name]
+        det = cal.make_detector(name=name)
+        det.reset(1, cal.nv)
+        detectors[name] = {
+            "threshold": [float(x) for x in det.threshold],
+            "offset": list(cal.noise.offset),
+            "scale": list(cal.noise.scale),
+            "false_alarms_per_hour": cal.false_alarms_per_hour,
+        }
+    return {
+        "primary": spec.primary,
+        "momentum_gain": spec.momentum_gain,
+        "chi2_window": spec.chi2_window,
+        "calibration": p.calibration.fingerprint,
+        "detectors": detectors,
+    }
 
 
 def _isolation_event(iso: Any) -> Event:
