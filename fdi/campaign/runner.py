@@ -146,7 +146,8 @@ def run_campaign(
     with _locked(root):
         _claim(root, plan)
         for stale in (root / RUNS).glob("*.partial"):
-            stale.unlink(missing_ok=True)  # runs in flight when a campaign stopped
+            if stale.is_file():
+                stale.unlink(missing_ok=True)  # runs in flight when a campaign stopped
         found = scan_runs(root)
         plan = _calibrated(plan, root)
         done = {

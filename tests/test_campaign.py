@@ -1,0 +1,316 @@
+"""Campaign specs, plans and the runner on a local process pool (real processes)."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import fdi
+import fdi.datasets
+from fdi.campaign import load_campaign, make_plan, run_campaign
+from fdi.campaign.progress import Progress
+from fdi.cli import main
+from fdi.errors import ConfigError
+from fdi.faults import FaultType
+from fdi.faults.sizing import fault_size
+
+FDI = [sys.executable, "-m", "fdi.cli"]
+
+SPEC = """
+name = "tiny"
+scenario = "arm2dof-nominal"
+duration = 0.3
+seed = 5
+
+[diagnosis]
+enabled = false
+
+[faults]
+types = ["actuator_bias", "sensor_bias", "payload"]
+joints = [1, 2]
+sizes = [0.02, 0.2]
+onset = [0.1, 0.2]
+onsets = 2
+duration = 0.1
+
+[nominal]
+runs = 2
+
+[split]
+test_fraction = 0.25
+seed = 3
+"""
+
+
+def _spec(tmp_path: Path, text: str = SPEC, name: str = "tiny.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+# -- spec and plan ---------------------------------------------------------------------------
+
+
+def test_grid_plan_counts_ids_seeds_and_sizes(tmp_path):
+    plan = make_plan(load_campaign(_spec(tmp_path)))
+    # 2 nominal + (bias: 2 types x 2 joints x 2 sizes + payload: 1 x 2 sizes) x 2 onsets
+    assert len(plan) == 2 + (2 * 2 * 2 + 2) * 2
+    assert plan.counts() == {"healthy": 2, "actuator_bias": 8, "sensor_bias": 8, "payload": 4}
+    assert plan.run_steps == len(plan) * 300 and plan.simulated_seconds == pytest.approx(0.3 * 22)
+    ids = [r.run_id for r in plan]
+    assert len(set(ids)) == len(ids) and ids[0] == "00000-nominal"
+    assert ids[2] == "00002-actuator_bias-j1-2pct"
+    assert [r.scenario.name for r in plan] == ids
+    robot = fdi.Robot.load("arm2dof")
+    first = plan.runs[2].scenario.faults[0]
+    assert first.type is FaultType.ACTUATOR_BIAS and first.joint == 1
+    assert first.size == pytest.approx(0.02 * 286.2)
+    assert first.t == pytest.approx(0.1) and plan.runs[3].scenario.faults[0].t == pytest.approx(0.2)
+    payload = [r for r in plan if r.facts["label"] == "payload"][0].scenario.faults[0]
+    assert payload.size == pytest.approx(fault_size("payload", 0.02, robot))
+    assert {r.scenario.seed for r in plan} == {5, 6}  # nominal r = 0, 1; one repeat of each fault
+    again = make_plan(load_campaign(_spec(tmp_path)))
+    assert [r.facts for r in again] == [r.facts for r in plan]
+    assert again.spec_hash == plan.spec_hash
+    splits = [r.facts["split"] for r in plan]
+    assert set(splits) == {"train", "test"}
+    assert plan.limited(5).runs == plan.runs[:5]
+
+
+def test_random_plan_is_seeded_and_counts(tmp_path):
+    text = (
+        SPEC.replace("onsets = 2\n", "") + '\n[sampling]\nmode = "random"\ncount = 12\nseed = 9\n'
+    )
+    a = make_plan(load_campaign(_spec(tmp_path, text)))
+    b = make_plan(load_campaign(_spec(tmp_path, text.replace("seed = 9", "seed = 10"))))
+    assert len(a) == 2 + 12
+    onsets = [r.scenario.faults[0].t for r in a if r.scenario.faults]
+    assert all(0.1 <= t <= 0.2 for t in onsets)
+    assert [r.run_id for r in a] != [r.run_id for r in b] or onsets != [
+        r.scenario.faults[0].t for r in b if r.scenario.faults
+    ]
+    assert [r.facts for r in make_plan(load_campaign(_spec(tmp_path, text)))] == [
+        r.facts for r in a
+    ]
+
+
+@pytest.mark.parametrize(
+    "change, key, words",
+    [
+        (("seed = 5", "seed = 5\nsed = 1"), "sed", "valid keys"),
+        (("duration = 0.1\n", "duration = 0.1\nsizez = [1]\n"), "faults.sizez", "valid keys"),
+        (("seed = 5", 'seed = "five"'), "seed", "expected an integer"),
+        (("sizes = [0.02, 0.2]", "sizes = []"), "faults.sizes", "empty"),
+        (
+            ('types = ["actuator_bias", "sensor_bias", "payload"]', "types = []"),
+            "faults.types",
+            "empty",
+        ),
+        (('"payload"]', '"payload", "shock"]'), "faults.types[3]", "unknown fault type"),
+        (("sizes = [0.02, 0.2]", "sizes = [0.02, 1.5]"), "faults.sizes[1]", "(0, 1]"),
+        (("joints = [1, 2]", "joints = [1, 3]"), "faults.joints[1]", "does not exist"),
+        (("[split]", "[split]\nby = 1"), "split.by", "valid keys"),
+        (
+            ("[nominal]", "[faults.options.sensor_bias]\nsize = 2\n[nominal]"),
+            "faults.options.sensor_bias.size",
+            "come from the grid",
+        ),
+        (
+            ("seed = 5", 'seed = 5\ncontrollers = ["pid", "mpc"]'),
+            "controllers[1]",
+            "unknown controller",
+        ),
+        (
+            ("[diagnosis]\nenabled = false", "[trajectory]\nomegaa = 1.0"),
+            "trajectory.omegaa",
+            "unknown key",
+        ),
+    ],
+)
+def test_bad_specs_name_their_key(tmp_path, change, key, words):
+    path = _spec(tmp_path, SPEC.replace(*change))
+    with pytest.raises(ConfigError) as info:
+        make_plan(load_campaign(path))
+    assert info.value.key == key
+    assert str(path) in str(info.value) and words in str(info.value)
+
+
+def test_a_campaign_without_runs_is_an_error(tmp_path):
+    text = SPEC[: SPEC.index("[faults]")] + "[nominal]\nruns = 0\n"
+    with pytest.raises(ConfigError, match="holds no run") as info:
+        load_campaign(_spec(tmp_path, text))
+    assert info.value.key == "faults"
+
+
+def test_shipped_campaigns_plan():
+    from fdi.campaign import available_campaigns
+
+    names = available_campaigns()
+    assert {"paper", "arm2dof-faults", "ur5-faults", "small"} <= set(names)
+    for name in names:
+        plan = make_plan(load_campaign(name))
+        assert len(plan) > 0
+    ur5 = make_plan(load_campaign("ur5-faults"))
+    assert {r.facts["label"] for r in ur5} == {"healthy", *(t.value for t in FaultType)}
+
+
+# -- running ----------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    """A campaign of 22 runs of 0.3 s on two worker processes, batches of 4."""
+    tmp = tmp_path_factory.mktemp("campaign")
+    spec = _spec(tmp)
+    out = tmp / "ds"
+    result = run_campaign(spec, out, workers=2, batch_size=4, progress=False)
+    return spec, out, result
+
+
+def test_campaign_writes_every_run_and_a_manifest(small):
+    spec, out, result = small
+    plan = make_plan(load_campaign(spec))
+    assert (result.ok, result.failed, result.skipped) == (len(plan), 0, 0)
+    assert result.exit_code == 0 and result.run_steps == plan.run_steps
+    files = sorted(p.name for p in (out / "runs").iterdir())
+    assert files == sorted(f"{r.run_id}.mcap" for r in plan)
+    m = fdi.datasets.open(out).manifest
+    assert list(m["run_id"]) == [r.run_id for r in plan]
+    assert list(m["split"]) == [r.facts["split"] for r in plan]
+    assert (m["status"] == "ok").all() and (m["spec_hash"] == plan.spec_hash).all()
+    for row in m.itertuples():
+        assert row.message_count == fdi.inspect_log(out / row.file)["messages"]
+    bias = m[m["fault_type"] == "sensor_bias"].iloc[0]
+    assert bias["fault_class"] == "sensor" and bias["fault_code"] == FaultType.SENSOR_BIAS.code
+    assert bias["fault_size_fraction"] == pytest.approx(0.02)
+    assert bias["fault_size"] == pytest.approx(0.02 * 2 * 2.094395)
+    assert m["size_bytes"].sum() == sum(p.stat().st_size for p in (out / "runs").iterdir())
+    assert (m["n_steps"] == 300).all() and (m["duration_s"] == 0.3).all()
+    assert (m["end_time"] >= m["start_time"]).all()
+    assert m["package_version"].eq(fdi.__version__).all()
+    assert "metric_rmse_m" in m.columns and m["metric_rmse_m"].notna().all()
+    card = (out / "README.md").read_text()
+    assert "Dataset tiny" in card and "| sensor |" in card and "fdi.datasets.open" in card
+    info = json.loads((out / "campaign.json").read_text())
+    assert info["spec_hash"] == plan.spec_hash
+    assert "label" in result.summary() and "healthy" in result.summary()
+
+
+def test_rerun_skips_complete_runs_and_redoes_partial_ones(small, tmp_path):
+    spec, out, _ = small
+    copy = tmp_path / "ds"
+    import shutil
+
+    shutil.copytree(out, copy)
+    victim = sorted((copy / "runs").glob("*.mcap"))[3]
+    before = fdi.load_run(victim)
+    victim.rename(victim.with_name(victim.name + ".partial"))  # as a killed writer leaves it
+    again = run_campaign(spec, copy, workers=1, progress=False)
+    assert (again.ok, again.skipped) == (1, again.planned - 1)
+    assert not list((copy / "runs").glob("*.partial"))
+    after = fdi.load_run(victim)
+    assert np.array_equal(after.tau_cmd, before.tau_cmd) and np.array_equal(after.q, before.q)
+    third = run_campaign(spec, copy, workers=1, progress=False)
+    assert third.ok == 0 and third.skipped == third.planned
+
+
+def test_a_run_that_raises_is_recorded_and_the_others_complete(tmp_path):
+    spec = _spec(tmp_path)
+    plan = make_plan(load_campaign(spec))
+    out = tmp_path / "ds"
+    bad = plan.runs[5].run_id
+    (out / "runs" / f"{bad}.mcap.partial").mkdir(parents=True)  # its log cannot be written
+    result = run_campaign(spec, out, workers=2, batch_size=8, progress=False)
+    assert (result.failed, result.ok) == (1, len(plan) - 1) and result.exit_code == 1
+    m = fdi.datasets.open(out).manifest.set_index("run_id")
+    assert m.loc[bad, "status"] == "failed" and pd.isna(m.loc[bad, "file"])
+    assert "cannot create" in m.loc[bad, "error"]
+    assert (m.drop(index=bad)["status"] == "ok").all()
+    record = json.loads((out / "runs" / f"{bad}.failed.json").read_text())
+    assert record["facts"]["run_id"] == bad and "LogFormatError" in record["error"]
+    rebuilt = fdi.datasets.index_dataset(out).set_index("run_id")
+    assert rebuilt.loc[bad, "error"] == m.loc[bad, "error"]
+    (out / "runs" / f"{bad}.mcap.partial").rmdir()
+    fixed = run_campaign(spec, out, workers=1, progress=False)  # failed runs are retried
+    assert (fixed.ok, fixed.failed) == (1, 0)
+    assert not (out / "runs" / f"{bad}.failed.json").exists()
+    assert fdi.datasets.open(out).manifest["status"].eq("ok").all()
+
+
+def test_a_folder_of_another_campaign_is_refused(small, tmp_path):
+    _, out, _ = small
+    other = _spec(tmp_path, SPEC.replace("seed = 5", "seed = 6"), "other.toml")
+    with pytest.raises(ConfigError, match="give another --out") as info:
+        run_campaign(other, out, workers=1, progress=False)
+    assert info.value.key == "out"
+
+
+def test_limit_runs_the_first_runs_of_the_plan(tmp_path):
+    spec = _spec(tmp_path)
+    result = run_campaign(spec, tmp_path / "ds", workers=1, limit=3, progress=False)
+    m = fdi.datasets.open(tmp_path / "ds").manifest
+    assert result.planned == 3 and list(m["index"]) == [0, 1, 2]
+
+
+def test_progress_prints_plain_lines_off_a_terminal():
+    import io
+
+    stream = io.StringIO()
+    p = Progress(4, stream=stream, min_interval=0.0)
+    p.update(ok=2)
+    p.update(failed=1, diverged=1)
+    lines = stream.getvalue().splitlines()
+    assert lines[0].startswith("campaign: 2/4 runs, 0 failed")
+    assert (
+        lines[-1].startswith("campaign: 4/4 runs, 1 failed, 1 diverged") and "ETA 0s" in lines[-1]
+    )
+    tty = io.StringIO()
+    bar = Progress(4, stream=tty, tty=True)
+    bar.update(ok=1)
+    assert tty.getvalue().startswith("\r[######" + "." * 18 + "] 1/4 runs")
+
+
+# -- command line ------------------------------------------------------------------------------
+
+
+def test_cli_plan_prints_counts_and_an_estimate(tmp_path, capsys):
+    spec = _spec(tmp_path)
+    assert main(["campaign", "plan", str(spec), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["runs"] == 22 and out["run_steps"] == 22 * 300
+    assert out["simulated_s"] == pytest.approx(6.6)
+    assert out["estimate"]["seconds"] > 0 and out["estimate"]["run_steps_per_s_per_worker"] > 0
+    assert main(["campaign", "plan", str(spec), "--no-measure"]) == 0
+    text = capsys.readouterr().out
+    assert "runs: 22" in text and "per label: actuator_bias 8, healthy 2" in text
+
+
+def test_cli_run_index_and_errors(tmp_path):
+    spec = _spec(tmp_path)
+    out = tmp_path / "ds"
+    run = subprocess.run(
+        [*FDI, "campaign", "run", str(spec), "--out", str(out), "--limit", "6", "--workers", "2"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stderr
+    assert "healthy" in run.stdout and "6 runs made (6 ok" in run.stdout
+    assert "campaign: 6/6 runs, 0 failed" in run.stderr  # plain progress lines: not a terminal
+    before = pd.read_parquet(out / "manifest.parquet")
+    (out / "manifest.parquet").unlink()
+    idx = subprocess.run([*FDI, "dataset", "index", str(out)], capture_output=True, text=True)
+    assert idx.returncode == 0 and "6 runs (6 ok)" in idx.stdout
+    pd.testing.assert_frame_equal(pd.read_parquet(out / "manifest.parquet"), before)
+    bad = _spec(tmp_path, SPEC.replace("seed = 5", "seed = 5\nsed = 1"), "bad.toml")
+    err = subprocess.run(
+        [*FDI, "campaign", "run", str(bad), "--out", str(tmp_path / "x")],
+        capture_output=True,
+        text=True,
+    )
+    assert err.returncode == 2 and f"fdi: error: {bad}: sed: unknown key 'sed'" in err.stderr
+    assert not (tmp_path / "x").exists()  # nothing started
