@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from fdi.campaign import cli as campaign_cli
-from fdi.errors import FdiError
+from fdi.errors import ConfigError, FdiError
 
 __all__ = ["main"]
 
@@ -40,6 +40,40 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--no-figures", action="store_true", help="do not write PNG figures")
     run.add_argument("--json", action="store_true", help="print the results as JSON")
+    run.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="TYPE:KEY=VALUE,...",
+        help="add a fault, e.g. actuator_bias:joint=2,t=1.0,size=5 (repeatable; types and keys: "
+        "`fdi faults`)",
+    )
+    run.add_argument(
+        "--calibration",
+        type=Path,
+        help="detector calibration set to use (from `fdi calibrate`); default: fit one on "
+        "fault-free copies of the scenario",
+    )
+
+    cal = sub.add_parser(
+        "calibrate",
+        help="fit a scenario's detector thresholds on fault-free runs and save them",
+        description=(
+            "Run fault-free copies of a scenario (its faults and disturbances removed, seeds "
+            "derived from its own), fit every detector's threshold to the scenario's target "
+            "false-alarm rate, and save the set as TOML for `fdi run --calibration` or a "
+            "scenario's diagnosis.calibration."
+        ),
+    )
+    cal.add_argument("scenario", help="shipped scenario name or TOML path")
+    cal.add_argument("--out", type=Path, required=True, help="calibration file to write (.toml)")
+    cal.add_argument(
+        "--runs", type=int, default=None, help="fault-free runs (default: the scenario's)"
+    )
+    cal.add_argument("--json", action="store_true", help="print the thresholds as JSON")
+
+    faults = sub.add_parser("faults", help="list the fault types, their keys and units")
+    faults.add_argument("--json", action="store_true", help="print the list as JSON")
 
     robots = sub.add_parser("robots", help="list the robots that load by name")
     robots.add_argument("--json", action="store_true", help="print the list as JSON")
@@ -68,6 +102,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_robots(args)
         if args.command == "scenarios":
             return _cmd_scenarios(args)
+        if args.command == "calibrate":
+            return _cmd_calibrate(args)
+        if args.command == "faults":
+            return _cmd_faults(args)
         if args.command in campaign_cli.COMMANDS:
             return campaign_cli.dispatch(args)
         return _cmd_inspect(args)
@@ -87,11 +125,23 @@ def _print_json(obj: Any) -> None:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from fdi.analysis import compare, format_table, write_figures
+    from fdi.analysis.diagnosis_report import diagnosis_rows, format_diagnosis
     from fdi.control import ControllerKind
+    from fdi.faults import parse_fault
     from fdi.scenario import Scenario
     from fdi.sim.simulate import simulate
 
     base = Scenario.load(args.scenario)
+    added = tuple(
+        parse_fault(text, key=f"--fault[{i}]", source="command line")
+        for i, text in enumerate(args.fault)
+    )
+    if added:
+        base = base.replace(faults=base.faults + added)
+    if args.calibration is not None:
+        base = base.replace(
+            diagnosis=dataclasses.replace(base.diagnosis, calibration=str(args.calibration))
+        )
     variants = [base.replace(name=f"{base.name}-{base.controller.kind.value}")]
     if base.controller.kind is ControllerKind.FUZZY_PID and not args.no_compare:
         fixed = base.replace(
@@ -112,6 +162,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
             r.name: {"status": r.status, "file": str(r.path), "metrics": r.metrics} for r in runs
         },
         "comparison": table,
+        "diagnosis": diagnosis_rows(by_name),
+        "events": {
+            r.name: [dataclasses.asdict(e) for e in r.events if e.kind in _DIAGNOSIS_EVENTS]
+            for r in runs
+        },
         "figures": [str(f) for f in figures],
     }
     if args.json:
@@ -123,11 +178,64 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 print(f"  {_violation_line(v)}")
         baseline = variants[1].name if len(variants) > 1 else None
         print(format_table(table, baseline=baseline))
+        text = format_diagnosis(by_name)
+        if text:
+            print()
+            print(text)
         for r in runs:
             print(f"log: {r.path} ({r.status})")
         for f in figures:
             print(f"figure: {f}")
     return 0 if all(r.status == "ok" for r in runs) else 1
+
+
+_DIAGNOSIS_EVENTS = ("fault_onset", "fault_end", "detection", "isolation", "diverged")
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from fdi.monitor import calibrate_scenario
+    from fdi.scenario import Scenario
+
+    if args.runs is not None and args.runs < 1:
+        raise ConfigError(f"must be >= 1, got {args.runs}", key="--runs", source="command line")
+    if args.out.suffix != ".toml":
+        raise ConfigError(
+            f"calibration file must end in .toml, got {args.out.name!r}",
+            key="--out",
+            source="command line",
+        )
+    scenario = Scenario.load(args.scenario)
+    cal = calibrate_scenario(scenario, runs=args.runs)
+    path = cal.save(args.out)
+    rows = {
+        name: {
+            "threshold": c.detector.threshold,
+            "method": c.method.value,
+            "false_alarms_per_hour": c.false_alarms_per_hour,
+        }
+        for name, c in cal.detectors.items()
+    }
+    if args.json:
+        _print_json({"file": str(path), "fingerprint": cal.fingerprint, "detectors": rows})
+    else:
+        for name, row in rows.items():
+            print(
+                f"{name:<10} threshold {row['threshold']:.4g} ({row['method']}), predicted "
+                f"{row['false_alarms_per_hour']:.3g} false alarms per hour"
+            )
+        print(f"calibration: {path}")
+    return 0
+
+
+def _cmd_faults(args: argparse.Namespace) -> int:
+    from fdi.faults import FaultType, fault_keys
+
+    rows = {}
+    for ft in FaultType:
+        required, optional = fault_keys(ft)
+        keys = ", ".join(required) + (f" (optional: {', '.join(optional)})" if optional else "")
+        rows[ft.value] = f"{ft.fault_class.value}; keys {keys}"
+    return _print_listing(rows, args.json)
 
 
 def _violation_line(v: dict[str, Any]) -> str:

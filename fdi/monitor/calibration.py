@@ -89,8 +89,8 @@ def detector_config(name: str, spec: DiagnosisSpec, nv: int) -> DetectorConfig:
 def fingerprint(scenario: Scenario) -> str:
     """Hash of what a calibration depends on.
 
-    That is the robot, trajectory, controller, sensors, plant, time grid and the
-    diagnosis settings other than the calibration file and the tolerance.
+    That is the robot, trajectory (with its reference steps), controller, sensors,
+    plant, time grid and the diagnosis settings other than the calibration file and the tolerance.
     """
     diag = replace(
         scenario.diagnosis,
@@ -107,6 +107,9 @@ def fingerprint(scenario: Scenario) -> str:
         "dt": scenario.dt,
         "n_steps": scenario.n_steps,
         "relax_limits": scenario.relax_limits,
+        "reference_steps": [
+            to_dict(d) for d in scenario.disturbances if d.point.value == "reference"
+        ],
         "diagnosis": to_dict(diag),
     }
     text = json.dumps(parts, sort_keys=True, default=str)

@@ -4,14 +4,17 @@ At every control step ``k`` (``t = k dt``) the loop hands over the measured
 signals the controller used and the torque it commanded; then, per row::
 
     r, d_hat, d_std, nis = observers(y_q, y_v, tau_cmd)       nominal model (Pinocchio)
-    c = (y_q[k] - y_q[k-1]) / dt - (y_v[k] + y_v[k-1]) / 2    kinematic consistency, rad/s
+    c = (y_q[k] - y_q[k-1]) / dt - (w y_v[k] + (1 - w) y_v[k-1])    kinematic consistency, rad/s
     alarms_d = detector_d([r, c]) for the residual detectors ; chi2(nis)  (after the warm-up)
     alarm_validity = not finite(y_q, y_v)                    measurement validity check
     events  = onsets of the alarms (per detector and joint)
 
-The consistency residual ``c`` is the trapezoidal integral of the measured
-velocity against the measured position: it is noise on a healthy arm whatever
-the torques, and a position or velocity sensor fault shows in it at once while
+The consistency residual ``c`` compares the measured position's increment with
+the measured velocity, weighted as the plant integrates (``w = 1`` for the
+semi-implicit Euler step ``q[k] = q[k-1] + v[k] dt``, exact; ``w = 1/2``, the
+trapezoid, for a continuous or Runge-Kutta plant, exact up to ``O(dt^2)``): it
+is noise on a healthy arm whatever the torques, and a position or velocity
+sensor fault shows in it at once while
 the momentum residual (which sees a sensor fault only through the controller's
 reaction and ``M(q)``, ``g(q)``) may stay quiet. The residual detectors watch
 ``2 nv`` channels, the momentum residual and then ``c`` of each joint.
@@ -81,6 +84,7 @@ class BatchDiagnosis:
         calibration: Calibrated detectors; ``None`` runs the observers only (for calibration).
         series: The loop's output buffers ``(n, B, nv)`` of ``q_meas``, ``v_meas``,
             ``tau_cmd``, which the isolator reads back.
+        velocity_weight: ``w`` of the consistency residual (see the module docstring).
 
     Attributes:
         residual, d_hat, d_std: ``(n, B, nv)`` observer series, N·m.
@@ -102,8 +106,10 @@ class BatchDiagnosis:
         batch: int,
         calibration: CalibrationSet | None,
         series: dict[str, np.ndarray],
+        velocity_weight: float = 0.5,
     ) -> None:
         nv = nominal.nv
+        self._w = float(velocity_weight)
         self.spec, self.dt, self.nv, self.batch = spec, dt, nv, batch
         self._momentum = MomentumObserver(
             nominal, dt, MomentumObserverConfig(gain=spec.momentum_gain)
@@ -161,10 +167,13 @@ class BatchDiagnosis:
         nv = self.nv
         c = self.consistency[k]
         if k > 0:
-            # c = (y_q[k] - y_q[k-1]) / dt - (y_v[k] + y_v[k-1]) / 2
+            # c = (y_q[k] - y_q[k-1]) / dt - (w y_v[k] + (1 - w) y_v[k-1])
             np.subtract(y_q, self._prev_q, out=c)
             c *= 1.0 / self.dt
-            c -= 0.5 * (y_v + self._prev_v)
+            if self._w == 1.0:
+                c -= y_v
+            else:
+                c -= self._w * y_v + (1.0 - self._w) * self._prev_v
         self._prev_q[...] = y_q
         self._prev_v[...] = y_v
         if self._detect and k >= self._warmup:

@@ -15,6 +15,8 @@ The ``[diagnosis]`` table of a scenario::
     [diagnosis.tolerance]
     adapt = true                           # fuzzy PID gains from the diagnosed state
     compensate = true                      # tau <- tau - d_hat after an actuator/external diagnosis
+    gain_boost = 2.0                       # largest factor on Kp, Ki of a diagnosed joint
+    full_boost_at = 0.1                    # |d_hat| / effort limit at which the boost is full
 """
 
 from __future__ import annotations
@@ -39,26 +41,42 @@ VALIDITY = "validity"
 class ToleranceSpec:
     """Fault-tolerant control: what the controller does with the diagnosis.
 
+    Both actions start on a joint once the isolator names an actuator or external
+    fault there (see :mod:`fdi.monitor.tolerance` for the laws).
+
     Attributes:
-        adapt: Feed the diagnosed state into the fuzzy PID's gain adaptation:
-            after a detection on a joint, the error-rate input of its rule base
-            comes from the model-based estimate of the fault's effect rather
-            than from the raw tracking error alone (see :mod:`fdi.monitor.tolerance`).
-        compensate: After an actuator or external fault is isolated on a joint,
-            subtract the Kalman disturbance estimate from its command
-            (``tau <- tau - d_hat``).
-        gain_boost: Largest factor on the proportional and integral gains of a
-            diagnosed joint under ``adapt``, >= 1.
+        adapt: Feed the diagnosed state into the fuzzy PID's gain adaptation: on
+            a diagnosed joint, ``Kp`` and ``Ki`` (as the rule base schedules them)
+            are multiplied by ``β = 1 + (gain_boost - 1) σ``, with ``σ`` in [0, 1]
+            the Kalman disturbance estimate ``|d̂|`` (less 3 standard deviations)
+            relative to ``full_boost_at`` times the joint's effort limit.
+        compensate: Subtract the Kalman disturbance estimate from the command of
+            a diagnosed joint (``tau <- tau - d_hat``).
+        gain_boost: Largest factor ``β`` on the proportional and integral gains of
+            a diagnosed joint under ``adapt``, >= 1 (1 turns the boost off).
+        full_boost_at: Estimated fault torque at which ``β`` reaches
+            ``gain_boost``, as a fraction of the joint's effort limit, in (0, 1].
     """
 
     adapt: bool = False
     compensate: bool = False
     gain_boost: float = 2.0
+    full_boost_at: float = 0.1
 
     def __post_init__(self) -> None:
+        for name in ("adapt", "compensate"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(
+                    f"must be true or false, got {getattr(self, name)!r}", key=name
+                )
         if not (math.isfinite(self.gain_boost) and self.gain_boost >= 1.0):
             raise ConfigError(
                 f"must be a finite number >= 1, got {self.gain_boost}", key="gain_boost"
+            )
+        if not (math.isfinite(self.full_boost_at) and 0.0 < self.full_boost_at <= 1.0):
+            raise ConfigError(
+                f"must be a fraction of the effort limit in (0, 1], got {self.full_boost_at}",
+                key="full_boost_at",
             )
 
     @property
@@ -98,7 +116,7 @@ class DiagnosisSpec:
     calibration: str = ""
     calibration_runs: int = 4
     chi2_window: int = 20
-    min_separation: float = 0.5
+    min_separation: float = 0.05
     isolation_delay: float = 0.05
     grace: float = 0.2
     tolerance: ToleranceSpec = field(default_factory=ToleranceSpec)

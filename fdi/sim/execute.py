@@ -10,6 +10,7 @@ from fdi.faults.schedule import FaultSchedule
 from fdi.monitor.pipeline import BatchDiagnosis
 from fdi.observers.sensor_model import SensorNoise
 from fdi.robot import Robot
+from fdi.scenario import Integrator
 from fdi.sim.loop import BatchResult, run_batch
 from fdi.sim.prepare import Prepared, RobotCache
 
@@ -57,6 +58,7 @@ def run_group(rows: Sequence[Prepared], robots: RobotCache) -> BatchResult:
     factory = None
     if rows[0].diagnosed:
         noise = SensorNoise.from_spec(first.sensors)
+        euler = first.plant.integrator is Integrator.SEMI_IMPLICIT_EULER
 
         def factory(series: dict[str, np.ndarray]) -> BatchDiagnosis:
             return BatchDiagnosis(
@@ -68,6 +70,7 @@ def run_group(rows: Sequence[Prepared], robots: RobotCache) -> BatchResult:
                 batch=len(rows),
                 calibration=rows[0].calibration,
                 series=series,
+                velocity_weight=1.0 if euler else 0.5,
             )
 
     return run_batch(

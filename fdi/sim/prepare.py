@@ -189,8 +189,10 @@ def calibration_for(scenario: Scenario, robots: RobotCache) -> CalibrationSet:
 def fit_calibration(scenario: Scenario, robots: RobotCache) -> CalibrationSet:
     """Fit ``scenario``'s detectors on ``diagnosis.calibration_runs`` fault-free copies of it.
 
-    The copies drop the faults and disturbances and take seeds derived from the
-    scenario's (so they differ from the scenario's own draws).
+    The copies drop the faults and the actuator and sensor disturbances (which are
+    faults too), keep the reference steps (a change of set-point, which a healthy
+    arm follows), and take seeds derived from the scenario's (so they differ from
+    the scenario's own draws).
     """
     from fdi.sim.execute import run_group  # late: the executor imports this module
 
@@ -198,7 +200,7 @@ def fit_calibration(scenario: Scenario, robots: RobotCache) -> CalibrationSet:
     seeds = np.random.SeedSequence([scenario.seed, 0xCA11B]).generate_state(spec.calibration_runs)
     base = scenario.replace(
         faults=(),
-        disturbances=(),
+        disturbances=tuple(d for d in scenario.disturbances if d.point is Injection.REFERENCE),
         diagnosis=dataclasses.replace(spec, enabled=True, calibration=""),
     )
     rows = [

@@ -1,0 +1,92 @@
+"""The diagnosis table ``fdi run`` prints: per run, each injected fault and what was found."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+__all__ = ["diagnosis_rows", "format_diagnosis"]
+
+_COLUMNS = (
+    ("run", "run"),
+    ("fault", "fault"),
+    ("joint", "joint"),
+    ("onset_s", "onset s"),
+    ("detected", "detected"),
+    ("delay_ms", "delay ms"),
+    ("detector", "by"),
+    ("isolated", "isolated as"),
+    ("right", "right"),
+)
+
+
+def _yes(x: Any) -> str:
+    return "-" if x is None else ("yes" if x else "no")
+
+
+def diagnosis_rows(runs: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """One row per injected fault of each run (name -> :class:`~fdi.sim.run.Run`).
+
+    Each row: ``run``, ``fault`` (type), ``joint``, ``onset_s``, ``detected``,
+    ``delay_ms``, ``detector``, ``isolated`` (``"<class> j<joint>"``), ``right``
+    (joint and class right, ``"-"`` when not isolated), and the run's
+    ``false_alarms`` count and rate.
+    """
+    rows = []
+    for name, run in runs.items():
+        entries: Sequence[dict[str, Any]] = run.metrics.get("diagnosis", [])
+        fa = run.metrics.get("false_alarms", {})
+        for e in entries:
+            iso = "-"
+            if e.get("isolated_class") is not None:
+                j = e.get("isolated_joint")
+                iso = f"{e['isolated_class']} j{j}" if j else str(e["isolated_class"])
+            right = "-"
+            if e.get("class_correct") is not None:
+                jc = e.get("joint_correct")
+                right = f"class {_yes(e['class_correct'])}, joint {_yes(jc)}"
+            delay = e.get("delay")
+            rows.append(
+                {
+                    "run": name,
+                    "fault": e["type"],
+                    "joint": e.get("joint") if e.get("joint") is not None else "-",
+                    "onset_s": f"{e['onset']:.3f}",
+                    "detected": _yes(e["detected"]),
+                    "delay_ms": "-" if delay is None else f"{1000.0 * delay:.0f}",
+                    "detector": e.get("detector") or "-",
+                    "isolated": iso,
+                    "right": right,
+                    "false_alarms": fa.get("count", 0),
+                    "false_alarms_per_hour": fa.get("rate_per_hour", 0.0),
+                }
+            )
+    return rows
+
+
+def format_diagnosis(runs: Mapping[str, Any]) -> str:
+    """The diagnosis table as aligned text, then one false-alarm line per run.
+
+    Returns ``""`` when no run was diagnosed.
+    """
+    diagnosed = {n: r for n, r in runs.items() if "false_alarms" in r.metrics}
+    if not diagnosed:
+        return ""
+    rows = diagnosis_rows(diagnosed)
+    lines = []
+    if rows:
+        cells = [[str(r[k]) for k, _ in _COLUMNS] for r in rows]
+        heads = [h for _, h in _COLUMNS]
+        widths = [max(len(h), *(len(c[i]) for c in cells)) for i, h in enumerate(heads)]
+        lines.append("  ".join(h.ljust(w) for h, w in zip(heads, widths, strict=True)))
+        lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)) for row in cells]
+    else:
+        lines.append("no faults injected")
+    for name, run in diagnosed.items():
+        fa = run.metrics["false_alarms"]
+        primary = run.metrics.get("detector", "?")
+        lines.append(
+            f"{name}: {fa['count']} false alarm(s) by {primary} or the validity check "
+            f"({fa['rate_per_hour']:.3g} per hour of operation)"
+        )
+    return "\n".join(line.rstrip() for line in lines)
