@@ -95,7 +95,6 @@ def fingerprint(scenario: Scenario) -> str:
     diag = replace(
         scenario.diagnosis,
         calibration="",
-        calibration_runs=1,
         tolerance=type(scenario.diagnosis.tolerance)(),
     )
     parts = {
