@@ -5,8 +5,10 @@ Figures are built on :class:`matplotlib.figure.Figure` with an explicit
 is never imported, so using this module leaves the caller's backend and open
 figures alone. Each ``*_figure`` builder returns the figure (for notebooks or
 further edits); each ``plot_*`` builds and writes one PNG; :func:`write_figures`
-writes all four. Long series are decimated to at most ``max_points`` samples
-per line, keeping each bucket's minimum and maximum so that peaks survive.
+writes all four, then the diagnosis figures of :mod:`fdi.analysis.diagnosis_figures`
+for the runs that carry the diagnosis series. Long series are decimated to at most
+``max_points`` samples per line, keeping each bucket's minimum and maximum so that
+peaks survive.
 
 ``runs`` is a mapping from legend label to :class:`~fdi.sim.run.Run`, or a
 sequence of runs (labelled by ``Run.name``). Disturbance windows, taken from the
@@ -241,12 +243,25 @@ def plot_gains(runs: RunsLike, path: str | Path, *, max_points: int = MAX_POINTS
 
 
 def write_figures(
-    runs: RunsLike, out_dir: str | Path, *, max_points: int = MAX_POINTS
+    runs: RunsLike,
+    out_dir: str | Path,
+    *,
+    max_points: int = MAX_POINTS,
+    diagnosis: bool = True,
 ) -> list[Path]:
     """Write the four figures of :data:`FIGURE_FILES` into ``out_dir`` (created if needed).
 
+    Args:
+        runs: Runs to compare, labelled (see the module docstring).
+        out_dir: Output directory.
+        max_points: Upper bound on plotted samples per line.
+        diagnosis: Also write, per run with the diagnosis series, its diagnosis
+            figure and the zoom on its first fault
+            (:func:`~fdi.analysis.diagnosis_figures.write_diagnosis_figures`).
+
     Returns:
-        The written files, in the order paths, tracking error, controller output, gains.
+        The written files, in the order paths, tracking error, controller output,
+        gains, then the diagnosis figures run by run.
     """
     named = _named(runs)
     out = Path(out_dir)
@@ -257,10 +272,16 @@ def write_figures(
         "controller_output": plot_torques,
         "gains": plot_gains,
     }
-    return [
+    written = [
         writer(named, out / FIGURE_FILES[key], max_points=max_points)
         for key, writer in writers.items()
     ]
+    if diagnosis:
+        # imported here: diagnosis_figures builds on this module's helpers
+        from fdi.analysis.diagnosis_figures import write_diagnosis_figures
+
+        written += write_diagnosis_figures(named, out, max_points=max_points)
+    return written
 
 
 def _named(runs: RunsLike) -> dict[str, Run]:

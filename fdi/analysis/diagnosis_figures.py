@@ -1,0 +1,565 @@
+"""PNG figures of a run's diagnosis: residuals, disturbance estimate, NIS and events.
+
+One figure per run, four panels sharing the time axis:
+
+1. the momentum-observer residual ``r`` per joint (N·m), with the band
+   ``offset ± h·scale`` outside which the threshold detector fires;
+2. the Kalman disturbance estimate ``d_hat`` per joint with its ``±3 d_std`` band (N·m);
+3. the χ² detector's statistic, the NIS summed over ``chi2_window`` samples
+   (see :func:`chi2_statistic`), on a log scale against its calibrated threshold;
+4. an event raster: one row per joint with its ground-truth fault windows (from
+   ``run.labels``), one row per detector with its detections (coloured by joint,
+   black for "all joints", a cross for a false alarm) and one row of isolations
+   annotated with class, joint and confidence.
+
+Fault windows are shaded in every panel in the colour of their joint. A second
+figure zooms on ``[onset - 0.2 s, onset + 0.5 s]`` around the first fault, drawn
+from the full-rate samples. Built like :mod:`fdi.analysis.figures`: explicit Agg
+canvas, no :mod:`matplotlib.pyplot`.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from fdi.analysis.figures import DPI, MAX_POINTS, RunsLike, _decimate, _named, _save
+from fdi.errors import ConfigError
+from fdi.faults import FaultType
+from fdi.sim.run import Event, Run
+
+__all__ = [
+    "DIAGNOSIS_FILE",
+    "DIAGNOSIS_ZOOM_FILE",
+    "ZOOM_AFTER",
+    "ZOOM_BEFORE",
+    "FaultWindow",
+    "chi2_statistic",
+    "diagnosis_figure",
+    "fault_windows",
+    "has_diagnosis",
+    "plot_diagnosis",
+    "write_diagnosis_figures",
+    "zoom_span",
+]
+
+#: File name of a run's diagnosis figure; ``{name}`` is the run label made file-safe.
+DIAGNOSIS_FILE = "diagnosis_{name}.png"
+#: File name of its zoom on the first fault.
+DIAGNOSIS_ZOOM_FILE = "diagnosis_{name}_zoom.png"
+#: Zoom window around the first fault's onset: ``[onset - ZOOM_BEFORE, onset + ZOOM_AFTER]``, s.
+ZOOM_BEFORE = 0.2
+ZOOM_AFTER = 0.5
+
+_SHADE_ALPHA = 0.13
+_CHANNEL_KEYS = ("threshold", "offset", "scale")
+_SAFE = re.compile(r"[^A-Za-z0-9._-]+")
+
+
+@dataclass(frozen=True)
+class FaultWindow:
+    """A stretch of steps during which one joint carries one ground-truth label.
+
+    Attributes:
+        joint: Joint index from 1.
+        fault_type: The label's fault type.
+        onset: Time of the first labelled step, s.
+        end: Time of the first step after it (healthy or another label), or
+            ``t[-1] + dt`` when the label lasts to the end of the run, s.
+        start_step: Index of the first labelled step.
+        stop_step: Index one past the last labelled step.
+    """
+
+    joint: int
+    fault_type: FaultType
+    onset: float
+    end: float
+    start_step: int
+    stop_step: int
+
+
+def has_diagnosis(run: Run) -> bool:
+    """Whether ``run`` carries the diagnosis series (residual, d_hat, d_std, nis, labels)."""
+    series = (run.residual, run.d_hat, run.d_std, run.nis, run.labels)
+    return run.n_steps > 0 and all(s is not None for s in series)
+
+
+def fault_windows(run: Run) -> list[FaultWindow]:
+    """Ground-truth fault windows of ``run`` from ``run.labels``, by onset then joint.
+
+    A window is a maximal run of consecutive steps with the same non-zero label
+    code on one joint. Labels read back from a log (float64) are rounded.
+
+    Raises:
+        ConfigError: When the run has no labels or a label names no fault type.
+    """
+    if run.labels is None:
+        raise ConfigError(f"run {run.name!r} carries no fault labels", key="labels")
+    codes = np.rint(np.nan_to_num(np.asarray(run.labels, dtype=float))).astype(np.int64)
+    t = np.asarray(run.t, dtype=float)
+    n = t.shape[0]
+    dt = _dt(run)
+    out: list[FaultWindow] = []
+    for j in range(codes.shape[1]):
+        col = codes[:, j]
+        # boundaries where the code changes: k with col[k] != col[k-1]
+        change = np.flatnonzero(np.diff(col)) + 1
+        starts = np.concatenate([[0], change])
+        stops = np.concatenate([change, [n]])
+        for a, b in zip(starts.tolist(), stops.tolist(), strict=True):
+            code = int(col[a])
+            if code == 0:
+                continue
+            try:
+                ftype = FaultType.from_code(code)
+            except ValueError as e:
+                raise ConfigError(str(e), key=f"labels[{a}, {j}]") from e
+            end = float(t[b]) if b < n else float(t[-1]) + dt
+            out.append(FaultWindow(j + 1, ftype, float(t[a]), end, a, b))
+    out.sort(key=lambda w: (w.onset, w.joint))
+    return out
+
+
+def chi2_statistic(run: Run) -> tuple[np.ndarray, float | None]:
+    """The χ² detector's statistic along the run and its threshold.
+
+    With ``W = chi2_window``, offset ``o`` and scale ``s`` from
+    ``run.metadata["diagnosis"]["detectors"]["chi2"]`` (0 and 1 when the run had
+    no χ² detector), and the detectors' warm-up ``k₀ = ceil(5 / (K dt))`` steps
+    (``K`` the momentum gain)::
+
+        s_k = Σ_{i=max(k₀, k-W+1)}^{k} (ε_i - o) / s     for k >= k₀, else 0
+
+    where a NaN ``ε_i`` counts 0; this is the statistic the online detector
+    compares with its threshold.
+
+    Returns:
+        ``(s, h)``: the statistic ``(n,)`` and the threshold ``h``, or ``None``
+        when the run had no calibrated χ² detector.
+
+    Raises:
+        ConfigError: When the run has no NIS series.
+    """
+    if run.nis is None:
+        raise ConfigError(f"run {run.name!r} carries no NIS series", key="nis")
+    meta = _diagnosis_meta(run)
+    window = int(meta.get("chi2_window", 1) or 1)
+    k0 = _warmup_steps(run)
+    chi2 = (meta.get("detectors") or {}).get("chi2") or {}
+    offset = float(_first(chi2.get("offset"), 0.0))
+    scale = float(_first(chi2.get("scale"), 1.0))
+    h = _first(chi2.get("threshold"), None)
+    nis = np.asarray(run.nis, dtype=float).reshape(-1)
+    z = (nis - offset) / scale
+    z[np.isnan(z)] = 0.0
+    z[:k0] = 0.0
+    # s_k = C_k - C_{k-W} with the running sum C_k = C_{k-1} + z_k
+    csum = np.cumsum(z)
+    stat = csum - np.concatenate([np.zeros(window), csum])[: csum.size]
+    return stat, None if h is None else float(h)
+
+
+def zoom_span(
+    run: Run, *, before: float = ZOOM_BEFORE, after: float = ZOOM_AFTER
+) -> tuple[float, float] | None:
+    """``[onset - before, onset + after]`` around the first fault, clipped to the run.
+
+    The first fault's onset is the earliest labelled step or ``fault_onset``
+    event; ``None`` when the run has neither.
+    """
+    onsets = [w.onset for w in fault_windows(run)] if run.labels is not None else []
+    onsets += [e.time for e in run.events if e.kind == "fault_onset"]
+    if not onsets or run.n_steps == 0:
+        return None
+    onset = min(onsets)
+    return (max(float(run.t[0]), onset - before), min(float(run.t[-1]), onset + after))
+
+
+def diagnosis_figure(
+    run: Run,
+    *,
+    span: tuple[float, float] | None = None,
+    label: str | None = None,
+    max_points: int = MAX_POINTS,
+) -> Figure:
+    """The four-panel diagnosis figure of one run (see the module docstring).
+
+    Args:
+        run: A run with the diagnosis series (see :func:`has_diagnosis`).
+        span: Time span ``(t0, t1)`` to draw, s; ``None`` draws the whole run.
+        label: Name in the title (default ``run.name``).
+        max_points: Upper bound on plotted samples per line.
+
+    Raises:
+        ConfigError: When the run has no diagnosis series or ``span`` is empty.
+    """
+    if not has_diagnosis(run):
+        raise ConfigError(
+            f"run {run.name!r} carries no diagnosis series (residual, d_hat, d_std, nis, labels)",
+            key="runs",
+        )
+    if span is not None and not span[1] > span[0]:
+        raise ConfigError(f"empty time span {span}; need t0 < t1", key="span")
+    label = run.name if label is None else label
+    t = np.asarray(run.t, dtype=float)
+    nv = run.nv
+    windows = fault_windows(run)
+    detectors = _detector_rows(run)
+    n_rows = nv + len(detectors) + 1
+    fig, (ax_r, ax_d, ax_n, ax_e) = _layout(12.5, n_rows, top=0.75 if span is None else 1.0)
+    if span is not None:  # legend entries only for what the span shows
+        windows = [w for w in windows if w.end > span[0] and w.onset < span[1]]
+    names = _joint_names(run)
+
+    def sel(y: np.ndarray) -> np.ndarray:
+        return _decimate(y, max_points, t, span)
+
+    # (1) momentum residual r per joint, with the threshold detector's band
+    res = np.asarray(run.residual, dtype=float)
+    idx = sel(res)
+    noise = np.nanstd(res, axis=0)
+    for j in range(nv):  # the quieter joints on top
+        z = 2.0 + float(np.sum(noise > noise[j])) / nv
+        ax_r.plot(t[idx], res[idx, j], color=f"C{j}", lw=0.9, label=names[j], zorder=z)
+    band = _threshold_band(run)
+    if band is not None:
+        lo, hi = band
+        for j in range(nv):
+            for y in (lo[j], hi[j]):
+                ax_r.axhline(y, color=f"C{j}", lw=0.8, ls=":", gid=f"threshold_band_{j + 1}")
+        ax_r.plot([], [], color="0.3", lw=0.8, ls=":", label="threshold test band")
+    ax_r.set_ylabel("residual r (N·m)")
+    ax_r.set_title("Momentum-observer residual")
+
+    # (2) d_hat with its ±3σ band
+    d_hat = np.asarray(run.d_hat, dtype=float)
+    d_std = np.asarray(run.d_std, dtype=float)
+    lo3, hi3 = d_hat - 3.0 * d_std, d_hat + 3.0 * d_std
+    for j in range(nv):
+        idx = sel(np.stack([lo3[:, j], hi3[:, j], d_hat[:, j]], axis=1))
+        ax_d.fill_between(
+            t[idx], lo3[idx, j], hi3[idx, j], color=f"C{j}", alpha=0.25, lw=0, gid=f"band_{j + 1}"
+        )
+        sigma3 = 3.0 * float(np.nanmedian(d_std[_warmup_steps(run) :, j]))
+        name = f"{names[j]} (3σ {sigma3:.2g})"
+        ax_d.plot(t[idx], d_hat[idx, j], color=f"C{j}", lw=0.9, label=name)
+    ax_d.fill_between([], [], [], color="0.5", alpha=0.25, lw=0, label="±3σ")
+    limits = _band_limits(t, lo3, hi3, _warmup_steps(run), span)
+    if limits is not None:
+        ax_d.set_ylim(*limits)  # the prior's σ at t = 0 would flatten the rest
+    ax_d.set_ylabel("d_hat (N·m)")
+    ax_d.set_title("Kalman disturbance estimate d_hat ± 3 d_std")
+
+    # (3) windowed NIS against the χ² threshold
+    stat, h = chi2_statistic(run)
+    positive = np.where(stat > 0, stat, np.nan)
+    idx = sel(positive[:, None])
+    window = int(_diagnosis_meta(run).get("chi2_window", 1) or 1)
+    ax_n.plot(t[idx], positive[idx], color="k", lw=0.9, label=f"Σ NIS over {window} samples")
+    if h is not None:
+        ax_n.axhline(h, color="tab:red", lw=1.2, ls="--", label=f"threshold {h:.4g}", gid="chi2")
+    k0 = _warmup_steps(run)
+    if 0 < k0 and (span is None or span[0] < t[min(k0, t.size - 1)]):
+        ax_n.axvspan(
+            float(t[0]),
+            float(t[min(k0, t.size - 1)]),
+            color="0.6",
+            alpha=0.3,
+            lw=0,
+            label="warm-up (detectors off)",
+        )
+    ax_n.set_yscale("log")
+    ax_n.set_ylabel("windowed NIS")
+    ax_n.set_title("χ² test on the Kalman NIS" + ("" if h is not None else " (no χ² detector)"))
+
+    # (4) event raster
+    _raster(ax_e, run, windows, detectors, names)
+
+    for ax in (ax_r, ax_d, ax_n, ax_e):
+        _shade(ax, windows)
+        ax.grid(True, alpha=0.3)
+    for ax in (ax_r, ax_d, ax_n):
+        ax.tick_params(labelbottom=False)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
+    ax_e.set_xlabel("time (s)")
+    if span is None:
+        ax_e.set_xlim(float(t[0]), float(t[-1]) + _dt(run))
+        fig.suptitle(f"{label}: diagnosis", fontsize="large")
+    else:
+        ax_e.set_xlim(*span)
+        fig.suptitle(f"{label}: {_zoom_title(run, span)}", fontsize="large")
+    return fig
+
+
+def plot_diagnosis(
+    run: Run,
+    path: str | Path,
+    *,
+    span: tuple[float, float] | None = None,
+    label: str | None = None,
+    max_points: int = MAX_POINTS,
+) -> Path:
+    """Write :func:`diagnosis_figure` as a PNG and return its path."""
+    return _save(diagnosis_figure(run, span=span, label=label, max_points=max_points), path)
+
+
+def write_diagnosis_figures(
+    runs: RunsLike, out_dir: str | Path, *, zoom: bool = True, max_points: int = MAX_POINTS
+) -> list[Path]:
+    """Write the diagnosis figure of every run that has one, and its zoom on the first fault.
+
+    Files are :data:`DIAGNOSIS_FILE` and :data:`DIAGNOSIS_ZOOM_FILE` with the run's
+    label made file-safe (characters other than letters, digits, ``.``, ``_``
+    and ``-`` become ``_``; a clash gets a numeric suffix). Runs without the
+    diagnosis series are skipped; the zoom is written only when the run has a fault.
+
+    Returns:
+        The written files, per run in order: the figure, then its zoom.
+    """
+    named = _named(runs)
+    out = Path(out_dir)
+    written: list[Path] = []
+    used: set[str] = set()
+    for label, run in named.items():
+        if not has_diagnosis(run):
+            continue
+        out.mkdir(parents=True, exist_ok=True)
+        name = _unique(_SAFE.sub("_", label).strip("_") or "run", used)
+        written.append(
+            plot_diagnosis(
+                run, out / DIAGNOSIS_FILE.format(name=name), label=label, max_points=max_points
+            )
+        )
+        span = zoom_span(run) if zoom else None
+        if span is not None and span[1] > span[0]:
+            path = out / DIAGNOSIS_ZOOM_FILE.format(name=name)
+            written.append(plot_diagnosis(run, path, span=span, label=label, max_points=max_points))
+    return written
+
+
+# -- layout and panels ---------------------------------------------------------------------------
+
+
+def _layout(width: float, n_rows: int, *, top: float) -> tuple[Figure, Sequence[Axes]]:
+    """Four stacked axes sharing x; the raster's height grows with its rows (inches fixed)."""
+    heights = [2.0, 2.0, 1.7, 0.6 + 0.28 * n_rows]
+    bottom, gap = 0.6, 0.45
+    height = top + bottom + sum(heights) + 3 * gap
+    fig = Figure(figsize=(width, height), dpi=DPI)
+    FigureCanvasAgg(fig)
+    left, right = 1.5, 2.2
+    axes = fig.subplots(
+        4,
+        1,
+        sharex=True,
+        gridspec_kw={
+            "left": left / width,
+            "right": 1.0 - right / width,
+            "bottom": bottom / height,
+            "top": 1.0 - top / height,
+            "hspace": gap / (sum(heights) / 4),
+            "height_ratios": heights,
+        },
+    )
+    return fig, list(axes)
+
+
+def _raster(
+    ax: Axes, run: Run, windows: list[FaultWindow], detectors: list[str], names: list[str]
+) -> None:
+    """Rows, top to bottom: fault truth per joint, detections per detector, isolations."""
+    rows = [f"fault {n}" for n in names] + detectors + ["isolation"]
+    ys = {row: float(len(rows) - 1 - i) for i, row in enumerate(rows)}
+    note = {"textcoords": "offset points", "va": "center", "fontsize": "x-small", "clip_on": True}
+    for w in windows:
+        y, color = ys[f"fault {names[w.joint - 1]}"], f"C{w.joint - 1}"
+        ax.broken_barh(
+            [(w.onset, w.end - w.onset)],
+            (y - 0.35, 0.7),
+            facecolors=color,
+            edgecolors=color,
+            lw=0.8,
+            gid=f"truth_{w.joint}",
+        )
+        ax.annotate(w.fault_type.value, (w.onset, y), xytext=(3, 0), **note)  # type: ignore[arg-type]
+    false = _false_alarms(run)
+    for e in run.events:
+        color = "k" if e.joint == 0 else f"C{e.joint - 1}"
+        if e.kind == "detection" and _detector_of(e) in ys:
+            name = _detector_of(e)
+            miss = (round(e.time, 6), name) in false
+            ax.plot(
+                [e.time],
+                [ys[name]],
+                marker="x" if miss else "|",
+                ms=8 if miss else 13,
+                mew=2.0,
+                color=color,
+                ls="none",
+                gid=f"detection_{name}",
+            )
+        elif e.kind == "isolation":
+            y = ys["isolation"]
+            ax.plot([e.time], [y], marker="D", ms=6, color=color, ls="none", gid="isolation")
+            text = f"{_isolation_class(e)} j{e.joint} ({e.value:.2f})"
+            ax.annotate(text, (e.time, y), xytext=(5, 0), **note)  # type: ignore[arg-type]
+    primary = str(_diagnosis_meta(run).get("primary", ""))
+    ax.set_yticks([ys[row] for row in rows])
+    ax.set_yticklabels([f"{row} (primary)" if row == primary else row for row in rows])
+    ax.set_ylim(-0.7, len(rows) - 0.3)
+    ax.set_title("Events: ground truth, detections (| on a fault, x false alarm), isolations")
+
+
+def _shade(ax: Axes, windows: list[FaultWindow]) -> None:
+    """Shade each fault window in its joint's colour, one legend entry per joint."""
+    seen: set[int] = set()
+    for w in windows:
+        label = None if w.joint in seen else f"fault on joint {w.joint}"
+        seen.add(w.joint)
+        ax.axvspan(
+            w.onset,
+            w.end,
+            color=f"C{w.joint - 1}",
+            alpha=_SHADE_ALPHA,
+            lw=0,
+            label=label,
+            gid=f"fault_{w.joint}",
+        )
+
+
+def _zoom_title(run: Run, span: tuple[float, float]) -> str:
+    """Describe the first fault in ``span`` and how the diagnosis handled it."""
+    text = f"zoom on t in [{span[0]:.3f}, {span[1]:.3f}] s\n"
+    entries = [
+        d
+        for d in run.metrics.get("diagnosis") or []
+        if isinstance(d, Mapping) and d.get("onset") is not None
+    ]
+    if not entries:
+        return text
+    d = min(entries, key=lambda x: float(x["onset"]))
+    joint = "" if d.get("joint") is None else f" on joint {d['joint']}"
+    text += f"{d.get('type')}{joint} at {float(d['onset']):.3f} s"
+    if d.get("detected") and d.get("delay") is not None:
+        text += f", detected by {d.get('detector')} after {1e3 * float(d['delay']):.0f} ms"
+    else:
+        text += ", not detected"
+    if d.get("isolated_class") is not None:
+        text += f", isolated {d['isolated_class']} on joint {d.get('isolated_joint')}"
+    return text
+
+
+# -- reading the run --------------------------------------------------------------------------
+
+
+def _diagnosis_meta(run: Run) -> Mapping[str, Any]:
+    meta = run.metadata.get("diagnosis")
+    return meta if isinstance(meta, Mapping) else {}
+
+
+def _dt(run: Run) -> float:
+    """Control period, s: ``metadata["dt"]``, else the first time step."""
+    dt = run.metadata.get("dt")
+    if isinstance(dt, int | float) and dt > 0:
+        return float(dt)
+    return float(run.t[1] - run.t[0]) if run.n_steps > 1 else 1e-3
+
+
+def _warmup_steps(run: Run) -> int:
+    """Steps before the detectors watch, ``ceil(5 / (K dt))`` (0 without a momentum gain)."""
+    gain = float(_diagnosis_meta(run).get("momentum_gain", 0.0) or 0.0)
+    return int(math.ceil(5.0 / gain / _dt(run))) if gain > 0 else 0
+
+
+def _band_limits(
+    t: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    k0: int,
+    span: tuple[float, float] | None,
+) -> tuple[float, float] | None:
+    """Y limits covering ``lo..hi`` after the warm-up (and inside ``span``), 5 % margin."""
+    keep = np.arange(t.size) >= k0
+    if span is not None:
+        keep &= (t >= span[0]) & (t <= span[1])
+    a, b = lo[keep], hi[keep]
+    a, b = a[np.isfinite(a)], b[np.isfinite(b)]
+    if a.size == 0 or b.size == 0:
+        return None
+    y0, y1 = float(a.min()), float(b.max())
+    pad = 0.05 * (y1 - y0) if y1 > y0 else max(abs(y0), 1e-9) * 0.05
+    return y0 - pad, y1 + pad
+
+
+def _first(x: Any, default: Any) -> Any:
+    """The first element of a per-channel list (or the value itself), else ``default``."""
+    if isinstance(x, list | tuple):
+        return x[0] if x else default
+    return default if x is None else x
+
+
+def _threshold_band(run: Run) -> tuple[np.ndarray, np.ndarray] | None:
+    """Residual band ``offset ± h·scale`` per joint of the threshold detector, N·m."""
+    det = (_diagnosis_meta(run).get("detectors") or {}).get("threshold") or {}
+    nv = run.nv
+    try:
+        h, offset, scale = (np.asarray(det[k], dtype=np.float64)[:nv] for k in _CHANNEL_KEYS)
+    except (KeyError, TypeError, ValueError):
+        return None
+    if not h.shape == offset.shape == scale.shape == (nv,):
+        return None
+    # |(r - offset) / scale| > h  <=>  r outside offset ± h·scale
+    return offset - h * scale, offset + h * scale
+
+
+def _detector_rows(run: Run) -> list[str]:
+    """Detector names: calibrated ones first, then any other with metrics or events."""
+    names: list[str] = list((_diagnosis_meta(run).get("detectors") or {}).keys())
+    for name in run.metrics.get("detectors") or {}:
+        if name not in names:
+            names.append(str(name))
+    for e in run.events:
+        name = _detector_of(e) if e.kind == "detection" else ""
+        if name and name not in names:
+            names.append(name)
+    return names
+
+
+def _detector_of(e: Event) -> str:
+    """Detector name at the start of a detection message (``"cusum: statistic ..."``)."""
+    return e.message.split(":", 1)[0].strip()
+
+
+def _isolation_class(e: Event) -> str:
+    """Class at the start of an isolation message (``"actuator on joint 2 (...)"``)."""
+    return e.message.split(" on joint", 1)[0].strip() or "?"
+
+
+def _false_alarms(run: Run) -> set[tuple[float, str]]:
+    fa = run.metrics.get("false_alarms") or {}
+    times, dets = fa.get("times") or [], fa.get("detectors") or []
+    return {(round(float(t), 6), str(d)) for t, d in zip(times, dets, strict=False)}
+
+
+def _joint_names(run: Run) -> list[str]:
+    names = run.metadata.get("joint_names")
+    if isinstance(names, list) and len(names) == run.nv:
+        return [f"j{j + 1} {n}" for j, n in enumerate(names)]
+    return [f"j{j + 1}" for j in range(run.nv)]
+
+
+def _unique(name: str, used: set[str]) -> str:
+    out, k = name, 2
+    while out in used:
+        out, k = f"{name}_{k}", k + 1
+    used.add(out)
+    return out
