@@ -7,7 +7,9 @@ Per joint and step (the seed's eqs. 17–19, corrected), from the error
     (dKp, dKi, dKd) = s ⊙ K0 ⊙ F(E, EC)          F: Mamdani inference, s: output scales
     K  = clip(K0 + dK, K_min, K_max),   K_min = min ⊙ K0,   K_max = max ⊙ K0
 
-for each of ``K = Kp, Ki, Kd``, then the PID law of :class:`fdi.control.pid.PID`
+for each of ``K = Kp, Ki, Kd``, then ``Kp <- β Kp``, ``Ki <- β Ki`` where a gain
+scale ``β`` is set (:meth:`fdi.control.pid.PID.set_gain_scale`, the hook of
+fault-tolerant control), then the PID law of :class:`fdi.control.pid.PID`
 (same anti-windup, saturation and compensation options) with these gains.
 
 The error rate is ``v_ref - v_meas``: the planner's analytic reference
@@ -148,6 +150,8 @@ class FuzzyPID(PID):
             )
             self._gains_list = k0.ravel().tolist()  # this step's gains, rows Kp, Ki, Kd
 
+    _adaptive = True
+
     def _schedule(self, eec: NDArray[np.float64]) -> bool:
         surface = self._surface
         if surface is not None:
@@ -187,6 +191,7 @@ class FuzzyPID(PID):
         rate = self._on_error_rate
         clamping = self._clamping
         dt = self.dt
+        scale = self._scale_list
         tau = []
         for i, (hs_e, hs_ec, s_p, s_i, s_d, k0_p, k0_i, k0_d, lim) in enumerate(self._fuzzy_consts):
             e = qr[i] - qm[i]  # e = q_ref - q_meas
@@ -206,6 +211,10 @@ class FuzzyPID(PID):
                 ki = hi_i if ki > hi_i else ki
                 kd = lo_d if kd < lo_d else kd
                 kd = hi_d if kd > hi_d else kd
+            if scale is not None:
+                # Kp <- β Kp ; Ki <- β Ki
+                kp = kp * scale[i]
+                ki = ki * scale[i]
             gains[i] = kp
             gains[m + i] = ki
             gains[2 * m + i] = kd

@@ -19,9 +19,14 @@ itself.
 
 The integral state holds ``∫ Ki e dt`` (not ``∫ e dt``), so a gain schedule
 changing ``Ki`` (:class:`fdi.control.fuzzy_pid.FuzzyPID`) does not make the
-integral term jump. Anti-windup is *conditional integration* (clamping): at a
-step where the unclamped command is beyond the effort limit and the error
-would push it further (``e · u > 0``), the integral is not updated.
+integral term jump. :meth:`PID.set_gain_scale` multiplies ``Kp`` and ``Ki`` by a
+factor ``β`` per scenario and joint (after any schedule and its clamp), the hook
+of fault-tolerant control (:mod:`fdi.monitor.tolerance`); ``Kd`` stays, so the
+frozen-gain loop's Routh–Hurwitz condition ``Kd Kp > m Ki`` holds whatever ``β``.
+
+Anti-windup is *conditional integration* (clamping): at a step where the
+unclamped command is beyond the effort limit and the error would push it
+further (``e · u > 0``), the integral is not updated.
 
 A batch of at most :data:`fdi.control._small.SMALL_BATCH` joint values (one run
 of an arm) runs the law on Python floats, since a numpy call costs about 1 µs
@@ -129,15 +134,18 @@ class PID(Controller):
         # keep the configuration and the state, and rebuild the buffers on loading.
         state = {name: self.__dict__[name] for name in self._config}
         state["_config"] = self._config
-        state["_pickled"] = (self.batch, self.integral, np.array(self.gains))
+        scale = None if self._scale is None else self._scale.copy()
+        state["_pickled"] = (self.batch, self.integral, np.array(self.gains), scale)
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        batch, integral, gains = state.pop("_pickled")
+        batch, integral, gains, scale = state.pop("_pickled")
         self.__dict__.update(state)
         self.reset(batch)
         self._integral[...] = integral
         self._k[...] = gains.transpose(2, 0, 1)
+        if scale is not None:
+            self.set_gain_scale(scale)
 
     def reset(self, batch: int) -> None:
         """Zero the integral terms and size the state for ``batch`` scenarios."""
@@ -188,6 +196,47 @@ class PID(Controller):
                 strict=True,
             )
         )
+        # No gain scale: the law runs on the base or scheduled gains as they are.
+        self._scale: NDArray[np.float64] | None = None
+        self._scale_list: list[float] | None = None
+
+    def set_gain_scale(self, scale: ArrayLike | None) -> None:
+        """Scale ``Kp`` and ``Ki`` per scenario and joint from the next step on.
+
+        ``Kp <- β Kp`` and ``Ki <- β Ki`` after the gain schedule and its clamp
+        (so a fuzzy PID's gains stay within ``β [K_min, K_max]``); ``Kd`` is
+        left as it is. The integral state holds ``∫ Ki e dt``, so a change of
+        ``β`` does not make the integral term jump.
+
+        Args:
+            scale: ``β``, shape ``(B, nv)`` (or broadcastable to it), finite and
+                > 0; ``None`` restores the unscaled law (and its cost).
+
+        Raises:
+            ValueError: When ``scale`` does not broadcast to ``(B, nv)`` or holds a
+                value that is not finite and > 0.
+        """
+        if scale is None:
+            if self._scale is not None and not self._adaptive:
+                self._k[...] = self._k0  # fixed gains: back to the base gains
+            self._scale = self._scale_list = None
+            return
+        try:
+            beta = np.array(np.broadcast_to(np.asarray(scale, dtype=float), self._shape))
+        except ValueError as e:
+            raise ValueError(
+                f"gain scale must broadcast to (batch, nv) = {self._shape}, "
+                f"got shape {np.shape(scale)}"
+            ) from e
+        if not (np.all(np.isfinite(beta)) and np.all(beta > 0)):
+            raise ValueError(f"gain scale must be finite and > 0, got {beta.tolist()}")
+        self._scale = beta
+        self._scale_list = beta.ravel().tolist()
+
+    @property
+    def gain_scale(self) -> NDArray[np.float64] | None:
+        """The factor ``β`` on ``Kp`` and ``Ki``, ``(B, nv)`` (a copy), or ``None``."""
+        return None if self._scale is None else self._scale.copy()
 
     @property
     def integral(self) -> NDArray[np.float64]:
@@ -208,6 +257,9 @@ class PID(Controller):
         """
         return False
 
+    #: Whether :meth:`_schedule` writes the gains at every step.
+    _adaptive = False
+
     def step(
         self,
         q_ref: NDArray[np.float64],
@@ -217,7 +269,7 @@ class PID(Controller):
         v_meas: NDArray[np.float64],
     ) -> NDArray[np.float64]:
         """One control period (see :meth:`Controller.step`); returns ``tau_cmd (B, nv)``."""
-        if self._small:
+        if self._small and (self._adaptive or self._scale is None):
             x = as_floats(self._shape, q_ref, v_ref, q_meas, v_meas)
             if x is not None and (not self._feedforward or is_plain(a_ref, self._shape)):
                 return self._step_small(q_ref, v_ref, a_ref, q_meas, *x)
@@ -261,7 +313,15 @@ class PID(Controller):
             _neg(v_meas, d)  # d = -v_meas
         u, inc, tmp = self._u, self._inc, self._tmp
         # u = Kp e + Kd d ; inc = Ki dt e
-        if self._schedule(eec):
+        scheduled = self._schedule(eec)
+        scale = self._scale
+        if scale is not None:
+            # Kp <- β Kp ; Ki <- β Ki  (Kd as scheduled)
+            k, src = self._k, (self._k if scheduled else self._k0)
+            _mul(src[0], scale, k[0])
+            _mul(src[1], scale, k[1])
+            scheduled = True
+        if scheduled:
             kp, ki, kd = self._k_rows
             _mul(ki, e, inc)
             _mul(inc, self._dt, inc)

@@ -66,9 +66,7 @@ class ToleranceSpec:
     def __post_init__(self) -> None:
         for name in ("adapt", "compensate"):
             if not isinstance(getattr(self, name), bool):
-                raise ConfigError(
-                    f"must be true or false, got {getattr(self, name)!r}", key=name
-                )
+                raise ConfigError(f"must be true or false, got {getattr(self, name)!r}", key=name)
         if not (math.isfinite(self.gain_boost) and self.gain_boost >= 1.0):
             raise ConfigError(
                 f"must be a finite number >= 1, got {self.gain_boost}", key="gain_boost"

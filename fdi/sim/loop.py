@@ -6,7 +6,8 @@ For every step ``k`` with ``t = k dt`` and every scenario of the batch::
     y_v = v + n_v                        measured velocity
     y_q, y_v = sensor_faults(y_q, y_v)   logged as measured (NaN for a lost sample)
     u_q, u_v = hold(y_q, y_v)            the last finite sample where one is lost
-    tau_cmd = controller(ref_k, u_q, u_v) [- d_hat on joints diagnosed actuator/external]
+    β, d_c = tolerance(diagnosis of k - 1)  gain scale; d_c = d_hat on diagnosed joints, else 0
+    tau_cmd = controller_β(ref_k, u_q, u_v) - d_c     Kp, Ki scaled by β (fdi.monitor.tolerance)
     diagnosis(u_q, u_v, clip(tau_cmd))   observers and detectors (fdi.monitor)
     tau = clip(actuator_faults(tau_cmd), -tau_max, tau_max)
     a = ABA(q, v, tau + tau_ext(q) + tau_friction(v))   true model (may carry a payload)
@@ -17,7 +18,9 @@ and ``sensor_bias`` faults (see :func:`fdi.sim.prepare.disturbance_faults`). The
 loop is vectorised over the batch, Pinocchio included: rows that share a
 plant model go through one batched forward-dynamics call (``abaInParallel``).
 Series are written into preallocated arrays ``(steps, batch, ...)`` and handed
-out per scenario at the end.
+out per scenario at the end. Fault-tolerant control acts only on rows whose
+``diagnosis.tolerance`` asks for it, from their first actuator or external
+isolation on; before that (and without it) the loop is the plain one, bit for bit.
 """
 
 from __future__ import annotations
@@ -28,8 +31,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from fdi.control import make_controller
+from fdi.control.pid import PID
+from fdi.errors import ConfigError
 from fdi.faults.schedule import FaultSchedule
 from fdi.monitor.pipeline import BatchDiagnosis
+from fdi.monitor.tolerance import FaultTolerance
 from fdi.robot import Robot
 from fdi.scenario import Integrator, Scenario
 
@@ -142,7 +148,17 @@ def run_batch(
     otc, ota, og = out["tau_cmd"], out["tau_applied"], out["gains"]
 
     diag = diagnosis(out) if diagnosis is not None else None
-    compensate = diag is not None and any(s.diagnosis.tolerance.compensate for s in scenarios)
+    tolerance = None
+    if diag is not None and any(s.diagnosis.tolerance.active for s in scenarios):
+        tolerance = FaultTolerance([s.diagnosis.tolerance for s in scenarios], nominal.effort_max)
+        if tolerance.adapt and not isinstance(controller, PID):
+            raise ConfigError(
+                f"adapt needs a PID or fuzzy PID controller, not {first.controller.kind.value!r}",
+                key="diagnosis.tolerance.adapt",
+                source=first.name,
+            )
+    gain_hook = controller if tolerance is not None and tolerance.adapt else None
+    adapting = False  # a gain scale is set on the controller
     held_q = np.array(q_ref[0])
     held_v = np.array(v_ref[0])
     tau_obs = np.empty((batch, nv))
@@ -176,11 +192,18 @@ def run_batch(
             if diag is not None:
                 diag.check_validity(k, valid)
 
-        tau_cmd = controller.step(q_ref[k], v_ref[k], a_ref[k], u_q, u_v)
-        if compensate and k > 0:
+        acting = False
+        if tolerance is not None and k > 0:
             assert diag is not None
-            # tau_cmd <- tau_cmd - d_hat on the joints diagnosed with an actuator/external fault
-            tau_cmd = tau_cmd - np.where(diag.diagnosed, diag.d_hat[k - 1], 0.0)
+            acting = tolerance.update(diag.diagnosed, diag.d_hat[k - 1], diag.d_std[k - 1])
+            if acting and isinstance(gain_hook, PID):
+                # Kp <- β Kp, Ki <- β Ki on the diagnosed joints
+                gain_hook.set_gain_scale(tolerance.gain_scale)
+                adapting = True
+        tau_cmd = controller.step(q_ref[k], v_ref[k], a_ref[k], u_q, u_v)
+        if acting and tolerance is not None and tolerance.compensate:
+            # tau_cmd <- tau_cmd - d_hat on the diagnosed joints
+            tau_cmd = tau_cmd - tolerance.compensation
         otc[k] = tau_cmd
         og[k] = controller.gains
         if diag is not None:
@@ -232,6 +255,8 @@ def run_batch(
                 oq[k + 1, bad] = 0.0
                 ov[k + 1, bad] = 0.0
 
+    if adapting and isinstance(gain_hook, PID):
+        gain_hook.set_gain_scale(None)
     if diag is not None:
         diag.finish(n)
     labels = faults.label_series() if faults is not None else None
