@@ -1,7 +1,8 @@
 """Closed-loop throughput of the paper scenario (fuzzy PID), printed as JSON.
 
 Run-steps per second at batch 1 and at a large batch, with logging off and on,
-the logging cost per run-step on its own, and the cost of the bare Pinocchio
+with the full diagnosis (observers, detectors, isolation; the default) and
+without it, the logging cost per run-step on its own, and the cost of the bare Pinocchio
 calls one step needs, one state per call and through the batched kernels
 (measured in the same process, so the ratios hold on a noisy machine). One
 process, one core: BLAS threads are pinned to 1.
@@ -12,6 +13,7 @@ process, one core: BLAS threads are pinned to 1.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -28,8 +30,10 @@ import fdi  # noqa: E402
 from fdi.robot import Robot  # noqa: E402
 
 
-def _scenarios(batch: int, duration: float) -> list[fdi.Scenario]:
+def _scenarios(batch: int, duration: float, diagnosis: bool = True) -> list[fdi.Scenario]:
     base = fdi.Scenario.load("paper").replace(duration=duration)
+    if not diagnosis:
+        base = base.replace(diagnosis=dataclasses.replace(base.diagnosis, enabled=False))
     return [base.replace(name=f"paper-{i:04d}", seed=base.seed + i) for i in range(batch)]
 
 
@@ -88,12 +92,21 @@ def main(argv: list[str] | None = None) -> int:
 
     one = _scenarios(1, args.duration)
     many = _scenarios(args.batch, args.duration)
-    fdi.simulate(_scenarios(1, 0.5))  # warm caches (URDF, rule base, surface)
+    bare_one = _scenarios(1, args.duration, diagnosis=False)
+    bare_many = _scenarios(args.batch, args.duration, diagnosis=False)
+    # warm caches (URDF, rule base, surface) and fit the detector calibration once
+    t0 = time.perf_counter()
+    fdi.simulate(one)
+    calibration_s = time.perf_counter() - t0
 
+    rep = max(1, args.repeat - 1)
     b1_off = _loop_rate(one, args.repeat, log=False)
     b1_on = _loop_rate(one, args.repeat, log=True)
-    bn_off = _loop_rate(many, max(1, args.repeat - 1), log=False)
-    bn_on = _loop_rate(many, max(1, args.repeat - 1), log=True)
+    bn_off = _loop_rate(many, rep, log=False)
+    bn_on = _loop_rate(many, rep, log=True)
+    bare_b1_on = _loop_rate(bare_one, args.repeat, log=True)
+    bare_bn_off = _loop_rate(bare_many, rep, log=False)
+    bare_bn_on = _loop_rate(bare_many, rep, log=True)
 
     runs = fdi.simulate(many[: min(32, args.batch)])
     steps = sum(r.n_steps for r in runs)
@@ -107,15 +120,25 @@ def main(argv: list[str] | None = None) -> int:
         "controller": one[0].controller.kind.value,
         "duration_s": args.duration,
         "steps_per_run": one[0].n_steps,
+        "diagnosis": "momentum + Kalman observers, threshold/CUSUM/GLR/chi2, isolation",
+        "first_run_with_calibration_s": round(calibration_s, 3),
         "batch_1": {"logging_off": b1_off, "logging_on": b1_on},
         f"batch_{args.batch}": {"logging_off": bn_off, "logging_on": bn_on},
+        "without_diagnosis": {
+            "batch_1": {"logging_on": bare_b1_on},
+            f"batch_{args.batch}": {"logging_off": bare_bn_off, "logging_on": bare_bn_on},
+        },
         "logging_us_per_run_step": round(log_s / steps * 1e6, 3),
         "pinocchio_us_per_run_step": round(_pinocchio_per_step(robot, gravity), 3),
         f"pinocchio_batched_us_per_run_step_at_batch_{args.batch}": round(
             _pinocchio_batched_per_step(robot, gravity, args.batch), 3
         ),
         "pinocchio_calls_per_run_step": "aba + computeGeneralizedGravity" if gravity else "aba",
-        "targets_run_steps_per_s": {"batch_1_logging_on": 20000, "batch_256_logging_on": 150000},
+        "targets_run_steps_per_s": {
+            "batch_1_logging_on_without_diagnosis": 20000,
+            "batch_256_logging_on_without_diagnosis": 150000,
+            "batch_256_logging_on_with_diagnosis": 100000,
+        },
         "python": sys.version.split()[0],
         "numpy": np.__version__,
         "pinocchio": pin.__version__,

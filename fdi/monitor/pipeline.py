@@ -138,6 +138,7 @@ class BatchDiagnosis:
                 tracker = OnsetTracker(name, min_separation=spec.min_separation, joints=joints)
                 tracker.reset(batch, channels)
                 self._detectors.append((det, tracker, is_chi2))
+        self._alarmed = [False] * len(self._detectors)
         self._validity = OnsetTracker(VALIDITY, min_separation=spec.min_separation)
         self._validity.reset(batch, nv)
         self._detect = calibration is not None
@@ -182,17 +183,19 @@ class BatchDiagnosis:
             stacked[:, nv:] = c
             t = k * self.dt
             primary = self.spec.primary
-            for det, tracker, is_chi2 in self._detectors:
+            for i, (det, tracker, is_chi2) in enumerate(self._detectors):
                 if is_chi2:
                     self._nis_col[:, 0] = self.nis[k]
                     alarms = det.update(self._nis_col, t)
                 else:
                     alarms = det.update(stacked, t)
                 if alarms.any():
+                    self._alarmed[i] = True
                     onset = tracker.update(alarms, t, det.statistic, det.threshold)
                     if det.name == primary and onset.any():
                         self._open(k, np.flatnonzero(onset.any(axis=1)))
-                else:
+                elif self._alarmed[i]:  # the tracker must see the alarms end
+                    self._alarmed[i] = False
                     tracker.update(alarms, t, det.statistic, det.threshold)
         if self._pending:
             self._isolate_due(k)
