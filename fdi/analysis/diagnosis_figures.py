@@ -122,7 +122,7 @@ def fault_windows(run: Run) -> list[FaultWindow]:
             try:
                 ftype = FaultType.from_code(code)
             except ValueError as e:
-                raise ConfigError(str(e), key=f"labels[{a}, {j}]") from e
+                raise ConfigError(f"run {run.name!r}: {e}", key=f"labels[{a}, {j}]") from e
             end = float(t[b]) if b < n else float(t[-1]) + dt
             out.append(FaultWindow(j + 1, ftype, float(t[a]), end, a, b))
     out.sort(key=lambda w: (w.onset, w.joint))
@@ -162,6 +162,8 @@ def chi2_statistic(run: Run) -> tuple[np.ndarray, float | None]:
     z = (nis - offset) / scale
     z[np.isnan(z)] = 0.0
     z[:k0] = 0.0
+    if window == 1:
+        return z, None if h is None else float(h)
     # s_k = C_k - C_{k-W} with the running sum C_k = C_{k-1} + z_k
     csum = np.cumsum(z)
     stat = csum - np.concatenate([np.zeros(window), csum])[: csum.size]
