@@ -57,11 +57,15 @@ def local_executor(workers: int | None = None) -> ProcessPoolExecutor:
     )
 
 
-def dask_executor(address: str) -> tuple[Executor, Any]:
+def dask_executor(address: str, *, timeout: str = "10s") -> tuple[Executor, Any]:
     """An executor on the Dask cluster at ``address``, and its client (close it after).
 
     Uses ``dask.distributed.Client(address).get_executor(pure=False)``, so that
     identical tasks are not merged.
+
+    Args:
+        address: The scheduler's address, e.g. ``tcp://10.0.0.5:8786``.
+        timeout: How long to try to connect (a Dask duration).
 
     Raises:
         ConfigError: If Dask is not installed (naming the extra to install) or the
@@ -74,7 +78,7 @@ def dask_executor(address: str) -> tuple[Executor, Any]:
             "--dask needs Dask's distributed scheduler: pip install 'pin-fdi[dask]'", key="dask"
         ) from e
     try:
-        client = Client(address, timeout="10s")
+        client = Client(address, timeout=timeout)
     except (OSError, TimeoutError) as e:
         raise ConfigError(f"cannot reach the Dask scheduler at {address!r}: {e}", key="dask") from e
     return client.get_executor(pure=False), client

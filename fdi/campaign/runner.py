@@ -164,6 +164,7 @@ def run_campaign(
             if isinstance(progress, Progress)
             else (Progress(len(todo), stream=stream) if progress else None)
         )
+        finished = False
         try:
             for res in _execute(tasks, executor, workers, root):
                 result.worker_peak_rss_bytes = max(result.worker_peak_rss_bytes, res.peak_rss_bytes)
@@ -178,9 +179,12 @@ def run_campaign(
                 result.failed += counts["failed"]
                 if bar is not None:
                     bar.update(counts["ok"], counts["failed"], counts["diverged"])
+            finished = True
         finally:
             if bar is not None:
                 bar.close()
+            if not finished:  # interrupted: logs may exist whose rows never came back
+                rows.update({k: v for k, v in scan_runs(root).items() if k not in rows})
             df = build_manifest(rows.values())
             result.manifest = write_manifest(df, root / MANIFEST)
             write_card(root, df)
