@@ -266,7 +266,8 @@ def _fault_draws(
             table["joint"] = joint
         if fraction is not None:
             size = fault_size(ft, fraction, robot, sjoint)
-            table["viscous" if ft is FaultType.FRICTION else "size"] = size
+            # 12 significant digits: 0.05 x 90.59 is 4.5295, not 4.5295000000000005
+            table["viscous" if ft is FaultType.FRICTION else "size"] = float(f"{size:.12g}")
         key = f"faults.options.{ft.value}" if grid.options else "faults"
         return fault_from_dict(table, key=key, source=spec.source), fraction, sjoint
 
