@@ -47,6 +47,8 @@ CASES = {
     "sensor_bias_v1": f"sensor_bias:joint=1,t={ONSET},size=0.02,channel=velocity",
     "external_impulse_1": f"external_impulse:joint=1,t={ONSET},size=20,duration=0.05",
     "friction_1": f"friction:joint=1,t={ONSET},viscous=30",
+    "stuck_2": f"actuator_stuck:joint=2,t={ONSET}",
+    "external_impulse_2": f"external_impulse:joint=2,t={ONSET},size=5,duration=0.05",
 }
 
 
@@ -146,6 +148,8 @@ def isolations(arm: Robot) -> dict[str, Isolation]:
         ("sensor_bias_v1", 1, FaultClass.SENSOR),
         ("external_impulse_1", 1, FaultClass.EXTERNAL),
         ("friction_1", 1, FaultClass.MODEL_CHANGE),
+        ("stuck_2", 2, FaultClass.ACTUATOR),
+        ("external_impulse_2", 2, FaultClass.EXTERNAL),
     ],
 )
 def test_isolated_joint_and_class(
@@ -188,6 +192,18 @@ def test_fits_on_the_simulated_residuals(isolations: dict[str, Isolation]) -> No
     assert isolations["collision"].features["payload_fit_residual"] > 0.5
     # viscous friction 30 N m s/rad: r_j = -30 v_j
     assert isolations["friction_1"].features["velocity_slope"] == pytest.approx(-30.0, rel=0.02)
+
+
+def test_command_fit_must_reach_the_noise(isolations: dict[str, Isolation]) -> None:
+    # stuck: r = tau_held - tau_cmd, a zero-lag map of the command (slope -1)
+    stuck = isolations["stuck_2"].features
+    assert stuck["command_slope"] == pytest.approx(-1.0, abs=0.05)
+    assert stuck["command_unexplained"] < 1.0
+    # the loop answers an impulse on the same joint with a lag: the command fit leaves
+    # several noise sigmas per sample, so it is not taken for an actuator map
+    impulse = isolations["external_impulse_2"].features
+    assert impulse["command_unexplained"] > 3.0
+    assert isolations["external_impulse_2"].scores[FaultClass.ACTUATOR] < 0.2
 
 
 def test_constant_torque_class_switches_the_tie(arm: Robot) -> None:

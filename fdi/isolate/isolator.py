@@ -10,15 +10,22 @@ reference, ``split`` samples) to some time after it. Scores per class, each in
     one joint (mass u):  r_j fitted by a constant torque (relative residual rho_c), plus
                          the filtered command (rho_t) or velocity (rho_v), slopes in range:
                          z_t = sqrt(rho_c² - rho_t²) rms / sigma sqrt(n K dt / 2), z_v alike
-                         actuator  p_t = squash(z_t / z_variation) ; model change  p_v
-                         external  (1 - p_t - p_v) p_e, p_e from the unexplained variation
-                         rho rms / sigma (an impulse, a sine) ; the constant rest split
+                         e_x = rho_x rms / sigma: what model x leaves, per sample
+                         actuator  p_t = squash(z_t / z_variation) (1 - squash(e_t / z_variation))
+                         model change  p_v alike ; only the larger of p_t, p_v is kept
+                         external  (1 - p_t - p_v) p_e, p_e = squash(min e / z_variation)
+                         (an impulse, a sine) ; the constant rest split
                          equally between actuator and external
     several (mass 1-u):  model change  payload-fit quality max(0, 1 - rho_m / tol), when
                          dm > 0 and the fitted tool force is within payload_angle of
                          gravity or fits worse than the payload ; external  the rest
     scores = (1 - s_sens) s_torq (torque split) + s_sens (sensor) + the unexplained
              rest spread evenly
+
+The fit penalty ``1 - squash(e_t / z_variation)`` keeps the feedback loop's
+answer to an external torque (the command follows ``-d`` with a lag, so a
+zero-lag command fit leaves several noise sigmas per sample) from passing for an
+actuator map of the command, which fits to the noise.
 
 with ``squash(x) = x² / (1 + x²)`` and the sharper ``squash4(x) = x⁴ / (1 + x⁴)`` for
 the inconsistency, a maximum over the window (about 3 sigma on a healthy one). The
@@ -80,7 +87,7 @@ class IsolatorConfig:
     """
 
     z_sensor: float = 8.0
-    z_torque: float = 8.0
+    z_torque: float = 2.0
     residual_floor: float = 1e-3
     payload_angle: float = math.radians(15.0)
     fit_tolerance: float = 0.3
@@ -263,16 +270,23 @@ class Isolator:
         ok_v = coef_v[2] < 0.0 and rho_v < cfg.fit_tolerance
         z_t = math.sqrt(max(rho_c**2 - rho_t**2, 0.0)) * rms / sig * root_n if ok_t else 0.0
         z_v = math.sqrt(max(rho_c**2 - rho_v**2, 0.0)) * rms / sig * root_n if ok_v else 0.0
-        p_t = _squash(z_t / cfg.z_variation) if z_t >= z_v else 0.0
-        p_v = _squash(z_v / cfg.z_variation) if z_v > z_t else 0.0
+        # what a model leaves unexplained, per sample, in noise standard deviations: an
+        # actuator map of the command (or a viscous term) fits to the noise; the feedback
+        # loop's lagged answer to an external torque does not
+        e_c, e_t, e_v = (rho * rms / sig for rho in (rho_c, rho_t, rho_v))
+        fit_t = 1.0 - _squash(e_t / cfg.z_variation)
+        fit_v = 1.0 - _squash(e_v / cfg.z_variation)
+        p_t = _squash(z_t / cfg.z_variation) * fit_t
+        p_v = _squash(z_v / cfg.z_variation) * fit_v
+        p_t, p_v = (p_t, 0.0) if p_t >= p_v else (0.0, p_v)  # the better-founded of the two
         # variation nothing explains, per sample (an impulse, a sine): external
-        rho_best = rho_t if p_t > 0 else (rho_v if p_v > 0 else rho_c)
-        z_e = rho_best * rms / sig
+        z_e = min(e_c, e_t if ok_t else e_c, e_v if ok_v else e_c)
         p_e = _squash(z_e / cfg.z_variation)
         s_act, s_fric = p_t, p_v
         s_ext = (1.0 - p_t - p_v) * p_e
         rest = (1.0 - p_t - p_v) * (1.0 - p_e)  # a constant torque: actuator or external
         feats.update(z_command=z_t, z_velocity=z_v, z_unexplained=z_e)
+        feats.update(command_unexplained=e_t, velocity_unexplained=e_v)
         feats.update(
             const_fit_residual=rho_c,
             command_fit_residual=rho_t,
