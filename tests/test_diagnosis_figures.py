@@ -243,8 +243,8 @@ def test_event_raster_marks_detections_false_alarms_and_isolations(run):
     ax = diagnosis_figure(run).axes[3]
     labels = [t.get_text() for t in ax.get_yticklabels()]
     assert labels == [
-        "fault j1 shoulder",
-        "fault j2 elbow",
+        "fault j1",
+        "fault j2",
         "threshold",
         "cusum (primary)",
         "glr",
@@ -337,3 +337,17 @@ def test_simulated_run_figure_shades_the_fault_and_marks_every_detection(simulat
     drawn = [ln for ln in fig.axes[3].get_lines() if str(ln.get_gid()).startswith("detection_")]
     assert len(drawn) == len(detections) > 0
     assert isinstance(drawn[0], Line2D)
+
+
+def test_a_far_threshold_band_does_not_flatten_the_residual(run):
+    meta = {**run.metadata, "diagnosis": dict(run.metadata["diagnosis"])}
+    meta["diagnosis"]["detectors"] = {
+        **meta["diagnosis"]["detectors"],
+        "threshold": {"threshold": [4.0] * 4, "offset": [0.0] * 4, "scale": [10.0, 0.02] * 2},
+    }
+    ax = diagnosis_figure(dataclasses.replace(run, metadata=meta)).axes[0]
+    y0, y1 = ax.get_ylim()
+    top = np.max(run.residual[50:])
+    assert top < y1 < 1.1 * top and y1 < 40.0  # the j1 band at ±40 N·m stays off the axis
+    labels = [h.get_label() for h in ax.get_legend().legend_handles]
+    assert "threshold test band\n(off scale: j1)" in labels

@@ -233,12 +233,21 @@ def diagnosis_figure(
         z = 2.0 + float(np.sum(noise > noise[j])) / nv
         ax_r.plot(t[idx], res[idx, j], color=f"C{j}", lw=0.9, label=names[j], zorder=z)
     band = _threshold_band(run)
-    if band is not None:
-        lo, hi = band
+    limits = _band_limits(t, res, res, _warmup_steps(run), span)
+    if band is not None and limits is not None:
+        y0, y1 = limits
+        reach = (y0 - 0.5 * (y1 - y0), y1 + 0.5 * (y1 - y0))  # a band this close widens the axis
+        far = []
         for j in range(nv):
-            for y in (lo[j], hi[j]):
+            for y in (band[0][j], band[1][j]):
                 ax_r.axhline(y, color=f"C{j}", lw=0.8, ls=":", gid=f"threshold_band_{j + 1}")
-        ax_r.plot([], [], color="0.3", lw=0.8, ls=":", label="threshold test band")
+            if reach[0] <= band[0][j] and band[1][j] <= reach[1]:
+                y0, y1 = min(y0, band[0][j]), max(y1, band[1][j])
+            else:
+                far.append(f"j{j + 1}")
+        ax_r.set_ylim(y0, y1)
+        off = f"\n(off scale: {', '.join(far)})" if far else ""
+        ax_r.plot([], [], color="0.3", lw=0.8, ls=":", label=f"threshold test band{off}")
     ax_r.set_ylabel("residual r (N·m)")
     ax_r.set_title("Momentum-observer residual")
 
@@ -252,7 +261,7 @@ def diagnosis_figure(
             t[idx], lo3[idx, j], hi3[idx, j], color=f"C{j}", alpha=0.25, lw=0, gid=f"band_{j + 1}"
         )
         sigma3 = 3.0 * float(np.nanmedian(d_std[_warmup_steps(run) :, j]))
-        name = f"{names[j]} (3σ {sigma3:.2g})"
+        name = f"j{j + 1} (3σ {sigma3:.2g})"
         ax_d.plot(t[idx], d_hat[idx, j], color=f"C{j}", lw=0.9, label=name)
     ax_d.fill_between([], [], [], color="0.5", alpha=0.25, lw=0, label="±3σ")
     limits = _band_limits(t, lo3, hi3, _warmup_steps(run), span)
@@ -284,7 +293,7 @@ def diagnosis_figure(
     ax_n.set_title("χ² test on the Kalman NIS" + ("" if h is not None else " (no χ² detector)"))
 
     # (4) event raster
-    _raster(ax_e, run, windows, detectors, names)
+    _raster(ax_e, run, windows, detectors)
 
     for ax in (ax_r, ax_d, ax_n, ax_e):
         _shade(ax, windows)
@@ -375,15 +384,13 @@ def _layout(width: float, n_rows: int, *, top: float) -> tuple[Figure, Sequence[
     return fig, list(axes)
 
 
-def _raster(
-    ax: Axes, run: Run, windows: list[FaultWindow], detectors: list[str], names: list[str]
-) -> None:
+def _raster(ax: Axes, run: Run, windows: list[FaultWindow], detectors: list[str]) -> None:
     """Rows, top to bottom: fault truth per joint, detections per detector, isolations."""
-    rows = [f"fault {n}" for n in names] + detectors + ["isolation"]
+    rows = [f"fault j{j + 1}" for j in range(run.nv)] + detectors + ["isolation"]
     ys = {row: float(len(rows) - 1 - i) for i, row in enumerate(rows)}
     note = {"textcoords": "offset points", "va": "center", "fontsize": "x-small", "clip_on": True}
     for w in windows:
-        y, color = ys[f"fault {names[w.joint - 1]}"], f"C{w.joint - 1}"
+        y, color = ys[f"fault j{w.joint}"], f"C{w.joint - 1}"
         ax.broken_barh(
             [(w.onset, w.end - w.onset)],
             (y - 0.35, 0.7),
