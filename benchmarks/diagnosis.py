@@ -28,6 +28,7 @@ at 5 % (onsets in [1, 3] s) and four fault-free runs (seconds).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import platform
@@ -142,9 +143,12 @@ def _link_length(robot: fdi.Robot, joint: int) -> float:
     return here - (tool_distance(robot, joint) if joint < robot.nv else 0.0)
 
 
-def base_scenario(quick: bool) -> fdi.Scenario:
-    """The base scenario (5 s long with ``quick``)."""
+def base_scenario(quick: bool, isolation_delay: float | None = None) -> fdi.Scenario:
+    """The base scenario (5 s long with ``quick``; optionally another isolation delay, s)."""
     base = fdi.Scenario.load(BASE)
+    if isolation_delay is not None:
+        diag = dataclasses.replace(base.diagnosis, isolation_delay=isolation_delay)
+        base = base.replace(diagnosis=diag)
     return base.replace(duration=5.0) if quick else base
 
 
@@ -278,11 +282,17 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="a small version (seconds)")
     parser.add_argument("--reps", type=int, default=6, help="runs per type, joint and size")
     parser.add_argument("--seed", type=int, default=2024, help="campaign seed")
+    parser.add_argument(
+        "--isolation-delay",
+        type=float,
+        default=None,
+        help="isolate this many s after the detection (default: the scenario's)",
+    )
     args = parser.parse_args()
     t0 = time.perf_counter()
     robot = fdi.Robot.load("arm2dof")
     sizes, reps = ((0.05,), 1) if args.quick else (SIZES, args.reps)
-    base = base_scenario(args.quick)
+    base = base_scenario(args.quick, args.isolation_delay)
     faulty = cases(base, robot, sizes, reps, args.seed)
     primary = base.diagnosis.primary
     n_free = 4 if args.quick else len(faulty)
@@ -341,7 +351,15 @@ def main() -> None:
 
     names = [d for d in detectors if d != "validity"]
     targets = {d: target(d) for d in names}
-    best = max(names, key=lambda d: (passes(targets[d]), targets[d]["actuator"]["detection_rate"]))
+
+    def overall_detection(det: str) -> tuple[float, float]:
+        found = [e for r in per_run if r["detector"] == det for e in r["diagnosis"]]
+        delays = [e["delay"] for e in found if e["detected"]]
+        rate = len(delays) / len(found) if found else 0.0
+        return rate, -float(np.median(delays)) if delays else 0.0
+
+    # the most targets met, then the most faults detected, then the shortest median delay
+    best = max(names, key=lambda d: (passes(targets[d]), *overall_detection(d)))
     iso_all = overall(primary_entries)
     iso_untied = overall(primary_entries, exclude=("actuator_bias", "external_step"))
 
@@ -410,11 +428,12 @@ def main() -> None:
         "wall_s": round(wall, 1),
         "wall_faulty_s": round(t_faulty, 1),
         "primary": primary,
+        "isolation_delay_s": base.diagnosis.isolation_delay,
         "best_detector": best,
         "targets": targets,
         "detectors": detectors,
         "detection_by_class": detection_table(by_class),
-        "detection_by_type": {best: detection_table(by_type)[best]},
+        "detection_by_type": detection_table(by_type),
         "isolation": {
             "overall": iso_all,
             "overall_without_bias_step_tie": iso_untied,
