@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import matplotlib.image as mpimg
 import numpy as np
@@ -351,3 +352,15 @@ def test_a_far_threshold_band_does_not_flatten_the_residual(run):
     assert top < y1 < 1.1 * top and y1 < 40.0  # the j1 band at ±40 N·m stays off the axis
     labels = [h.get_label() for h in ax.get_legend().legend_handles]
     assert "threshold test band\n(off scale: j1)" in labels
+
+
+def test_a_diverged_run_with_nan_series_draws_without_warnings(run, tmp_path):
+    cut = {k: getattr(run, k).copy() for k in ("residual", "d_hat", "d_std", "nis")}
+    for a in cut.values():
+        a[2000:] = np.nan
+    nan = {k: np.full_like(v, np.nan) for k, v in cut.items()}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for i, series in enumerate((cut, nan)):
+            diverged = dataclasses.replace(run, status="diverged", **series)
+            assert len(write_diagnosis_figures([diverged], tmp_path / str(i))) == 2

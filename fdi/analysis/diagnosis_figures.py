@@ -228,7 +228,7 @@ def diagnosis_figure(
     # (1) momentum residual r per joint, with the threshold detector's band
     res = np.asarray(run.residual, dtype=float)
     idx = sel(res)
-    noise = np.nanstd(res, axis=0)
+    noise = np.std(np.nan_to_num(res), axis=0)
     for j in range(nv):  # the quieter joints on top
         z = 2.0 + float(np.sum(noise > noise[j])) / nv
         ax_r.plot(t[idx], res[idx, j], color=f"C{j}", lw=0.9, label=names[j], zorder=z)
@@ -260,7 +260,9 @@ def diagnosis_figure(
         ax_d.fill_between(
             t[idx], lo3[idx, j], hi3[idx, j], color=f"C{j}", alpha=0.25, lw=0, gid=f"band_{j + 1}"
         )
-        sigma3 = 3.0 * float(np.nanmedian(d_std[_warmup_steps(run) :, j]))
+        col = d_std[_warmup_steps(run) :, j]
+        col = col[np.isfinite(col)]
+        sigma3 = 3.0 * float(np.median(col)) if col.size else math.nan
         name = f"j{j + 1} (3σ {sigma3:.2g})"
         ax_d.plot(t[idx], d_hat[idx, j], color=f"C{j}", lw=0.9, label=name)
     ax_d.fill_between([], [], [], color="0.5", alpha=0.25, lw=0, label="±3σ")
