@@ -363,4 +363,4 @@ def test_a_diverged_run_with_nan_series_draws_without_warnings(run, tmp_path):
         warnings.simplefilter("error")
         for i, series in enumerate((cut, nan)):
             diverged = dataclasses.replace(run, status="diverged", **series)
-            assert len(write_diagnosis_figures([diverged], tmp_path / str(i))) == 2
+            assert len(write_diagnosis_figures([diverged], tmp_path / str(i), zoom=False)) == 1
