@@ -191,7 +191,7 @@ class FuzzyPID(PID):
         rate = self._on_error_rate
         clamping = self._clamping
         dt = self.dt
-        scale = self._scale_list
+        scale = None if self._scale is None else self._scale.ravel().tolist()
         tau = []
         for i, (hs_e, hs_ec, s_p, s_i, s_d, k0_p, k0_i, k0_d, lim) in enumerate(self._fuzzy_consts):
             e = qr[i] - qm[i]  # e = q_ref - q_meas

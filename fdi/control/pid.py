@@ -198,7 +198,6 @@ class PID(Controller):
         )
         # No gain scale: the law runs on the base or scheduled gains as they are.
         self._scale: NDArray[np.float64] | None = None
-        self._scale_list: list[float] | None = None
 
     def set_gain_scale(self, scale: ArrayLike | None) -> None:
         """Scale ``Kp`` and ``Ki`` per scenario and joint from the next step on.
@@ -209,8 +208,11 @@ class PID(Controller):
         ``β`` does not make the integral term jump.
 
         Args:
-            scale: ``β``, shape ``(B, nv)`` (or broadcastable to it), finite and
-                > 0; ``None`` restores the unscaled law (and its cost).
+            scale: ``β``, finite and > 0. A C-contiguous float64 array of shape
+                ``(B, nv)`` is read at every step, not copied (update it in
+                place to change ``β`` without another call); anything else that
+                broadcasts to ``(B, nv)`` is copied. ``None`` restores the
+                unscaled law (and its cost).
 
         Raises:
             ValueError: When ``scale`` does not broadcast to ``(B, nv)`` or holds a
@@ -219,19 +221,21 @@ class PID(Controller):
         if scale is None:
             if self._scale is not None and not self._adaptive:
                 self._k[...] = self._k0  # fixed gains: back to the base gains
-            self._scale = self._scale_list = None
+            self._scale = None
             return
-        try:
-            beta = np.array(np.broadcast_to(np.asarray(scale, dtype=float), self._shape))
-        except ValueError as e:
-            raise ValueError(
-                f"gain scale must broadcast to (batch, nv) = {self._shape}, "
-                f"got shape {np.shape(scale)}"
-            ) from e
+        if is_plain(scale, self._shape) and scale.flags.c_contiguous:  # type: ignore[union-attr]
+            beta: NDArray[np.float64] = scale  # type: ignore[assignment]
+        else:
+            try:
+                beta = np.array(np.broadcast_to(np.asarray(scale, dtype=float), self._shape))
+            except ValueError as e:
+                raise ValueError(
+                    f"gain scale must broadcast to (batch, nv) = {self._shape}, "
+                    f"got shape {np.shape(scale)}"
+                ) from e
         if not (np.all(np.isfinite(beta)) and np.all(beta > 0)):
             raise ValueError(f"gain scale must be finite and > 0, got {beta.tolist()}")
         self._scale = beta
-        self._scale_list = beta.ravel().tolist()
 
     @property
     def gain_scale(self) -> NDArray[np.float64] | None:

@@ -56,7 +56,8 @@ class FaultTolerance:
         effort_max: Effort limit per joint ``(nv,)``, N·m.
 
     Attributes:
-        gain_scale: ``β`` ``(B, nv)`` of the last :meth:`update` (1 where nothing acts).
+        gain_scale: ``β`` ``(B, nv)`` of the last :meth:`update` (1 where nothing
+            acts), updated in place: hand it to ``PID.set_gain_scale`` once.
         compensation: ``d̂`` on the joints compensated at the last :meth:`update`,
             else 0, ``(B, nv)``, N·m.
         engaged: Whether any row has been diagnosed (before that, nothing acts).
@@ -82,6 +83,11 @@ class FaultTolerance:
         self.gain_scale = np.ones(shape)
         self.compensation = np.zeros(shape)
         self._sigma = np.empty(shape)
+        self._tmp = np.empty(shape)
+        # Full-shape operands: numpy's same-shape loops are much faster than broadcasting.
+        self._margin = np.full(shape, NOISE_MARGIN)
+        self._zeros = np.zeros(shape)
+        self._ones = np.ones(shape)
         self._mask = np.empty(shape, dtype=bool)
         self.engaged = False
 
@@ -113,17 +119,17 @@ class FaultTolerance:
             self.engaged = True
         mask = self._mask
         if self.adapt:
-            sigma = self._sigma
+            sigma, tmp = self._sigma, self._tmp
             # σ = clip((|d̂| - z σ_d) / (f τ_max), 0, 1)
             np.abs(d_hat, out=sigma)
-            sigma -= NOISE_MARGIN * d_std
-            sigma *= self._inv_full
-            np.clip(sigma, 0.0, 1.0, out=sigma)
+            np.subtract(sigma, np.multiply(d_std, self._margin, out=tmp), out=sigma)
+            np.multiply(sigma, self._inv_full, out=sigma)
+            np.minimum(np.maximum(sigma, self._zeros, out=sigma), self._ones, out=sigma)
             # β = 1 + (gain_boost - 1) σ on the diagnosed joints of adapting rows
             np.logical_and(diagnosed, self._adapt_rows, out=mask)
-            sigma *= self._boost
-            sigma += 1.0
-            np.copyto(self.gain_scale, np.where(mask, sigma, 1.0))
+            np.multiply(sigma, self._boost, out=sigma)
+            np.multiply(sigma, mask, out=sigma)
+            np.add(sigma, self._ones, out=self.gain_scale)
         if self.compensate:
             # tau_cmd <- tau_cmd - d̂ on the diagnosed joints of compensating rows
             np.logical_and(diagnosed, self._comp_rows, out=mask)

@@ -196,8 +196,8 @@ def run_batch(
         if tolerance is not None and k > 0:
             assert diag is not None
             acting = tolerance.update(diag.diagnosed, diag.d_hat[k - 1], diag.d_std[k - 1])
-            if acting and isinstance(gain_hook, PID):
-                # Kp <- β Kp, Ki <- β Ki on the diagnosed joints
+            if acting and not adapting and isinstance(gain_hook, PID):
+                # Kp <- β Kp, Ki <- β Ki on the diagnosed joints (β updated in place)
                 gain_hook.set_gain_scale(tolerance.gain_scale)
                 adapting = True
         tau_cmd = controller.step(q_ref[k], v_ref[k], a_ref[k], u_q, u_v)
