@@ -97,6 +97,11 @@ REASONS: dict[str, str] = {
     ),
     "sensor_gain": "y = (1 + f) q: invisible where q is near 0",
     "sensor_drift": "the drift starts from zero and grows as f R per second",
+    "sensor_dropout": (
+        "a whole second without joint 1's position leaves the controller blind: the arm "
+        "runs away (joint errors of 100 rad, past the joint limits) and the detectors keep "
+        "firing after the window, counted outside the fault windows"
+    ),
 }
 
 
@@ -322,6 +327,14 @@ def main() -> None:
             "false_alarms": row["false_alarms"],
             "fault_free_hours": _r(row["fault_free_hours"], 3),
             "false_alarms_outside_fault_windows": faulty_fa,
+            "outside_fault_windows_by_type": dict(
+                Counter(
+                    r["diagnosis"][0]["type"]
+                    for r in per_run
+                    if r["detector"] == name and r["diagnosis"]
+                    for _ in range(r["false_alarms"]["count"])
+                )
+            ),
         }
 
     # targets: actuator and external at 5 %; the best detector meets the most
