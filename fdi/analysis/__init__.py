@@ -13,6 +13,8 @@ Typical use, comparing a fuzzy self-tuning PID with a fixed one::
 from __future__ import annotations
 
 from fdi.analysis.diagnosis import aggregate, diagnosis_metrics
+from fdi.analysis.diagnosis_figures import diagnosis_figure, write_diagnosis_figures
+from fdi.analysis.diagnosis_series import FaultWindow, chi2_statistic, fault_windows
 from fdi.analysis.figures import (
     FIGURE_FILES,
     gains_figure,
@@ -45,13 +47,17 @@ from fdi.analysis.report import (
 __all__ = [
     "FIGURE_FILES",
     "DisturbanceWindow",
+    "FaultWindow",
     "MetricSettings",
     "aggregate",
     "build_report",
+    "chi2_statistic",
     "compare",
     "compare_metrics",
+    "diagnosis_figure",
     "diagnosis_metrics",
     "disturbance_windows",
+    "fault_windows",
     "format_report",
     "format_table",
     "gains_figure",
@@ -65,6 +71,7 @@ __all__ = [
     "torques_figure",
     "tracking_error_figure",
     "tracking_metrics",
+    "write_diagnosis_figures",
     "write_figures",
     "write_report",
 ]
