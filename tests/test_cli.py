@@ -36,10 +36,22 @@ def test_run_writes_logs_figures_and_json(tmp_path, capsys):
         assert info["metrics"]["n_steps"] == 600
     assert sorted(Path(f).name for f in result["figures"]) == [
         "controller_output.png",
+        "diagnosis_short-fuzzy_pid.png",
+        "diagnosis_short-fuzzy_pid_zoom.png",
+        "diagnosis_short-pid.png",
+        "diagnosis_short-pid_zoom.png",
         "gains.png",
         "paths.png",
         "tracking_error.png",
     ]
+    rows = result["diagnosis"]
+    assert {(r["run"], r["fault"], r["joint"]) for r in rows} == {
+        (run, fault, joint)
+        for run in ("short-fuzzy_pid", "short-pid")
+        for fault in ("actuator_bias", "sensor_bias")
+        for joint in (1, 2)
+    }
+    assert all(r["detected"] == "yes" for r in rows)
     keys = [row["key"] for row in result["comparison"]]
     assert "rmse_m" in keys and any("recovery" in k for k in keys)
     rmse = next(r for r in result["comparison"] if r["key"] == "rmse_m")["values"]
