@@ -26,6 +26,7 @@ import dataclasses
 import enum
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -233,18 +234,7 @@ class Calibration:
         Raises:
             ConfigError: On a file of another format or version, or a bad entry.
         """
-        if data.get("format") != FORMAT:
-            raise ConfigError(
-                f"not a detector calibration (format {data.get('format')!r}, expected {FORMAT!r})",
-                key="format",
-                source=source,
-            )
-        if data.get("version") != VERSION:
-            raise ConfigError(
-                f"unsupported version {data.get('version')!r}; this toolkit reads {VERSION}",
-                key="version",
-                source=source,
-            )
+        check_format(data, FORMAT, VERSION, "a detector calibration", source)
         for key in ("detector", "noise", "target", "data"):
             if not isinstance(data.get(key), dict):
                 raise ConfigError("required table is missing", key=key, source=source)
@@ -320,6 +310,26 @@ class Calibration:
         cal = cls.from_dict(data, source=str(p))
         cal.check(robot=robot, nv=nv, dt=dt, source=str(p))
         return cal
+
+
+def check_format(data: Mapping[str, Any], fmt: str, version: int, what: str, source: str) -> None:
+    """Check a saved table's ``format`` and ``version`` entries.
+
+    Raises:
+        ConfigError: Naming the key, what the file is not, and the expected value.
+    """
+    if data.get("format") != fmt:
+        raise ConfigError(
+            f"not {what} (format {data.get('format')!r}, expected {fmt!r})",
+            key="format",
+            source=source,
+        )
+    if data.get("version") != version:
+        raise ConfigError(
+            f"unsupported version {data.get('version')!r}; this toolkit reads {version}",
+            key="version",
+            source=source,
+        )
 
 
 def _method(value: Any, source: str) -> CalibrationMethod:

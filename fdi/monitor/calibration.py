@@ -37,7 +37,7 @@ import numpy as np
 from fdi._config import read_toml, to_dict
 from fdi.detect import _toml
 from fdi.detect.calibrate import calibrate
-from fdi.detect.calibration import Calibration, CalibrationTarget
+from fdi.detect.calibration import Calibration, CalibrationTarget, check_format
 from fdi.detect.chi2 import Chi2Config
 from fdi.detect.cusum import CusumConfig
 from fdi.detect.factory import DetectorConfig
@@ -152,18 +152,7 @@ class CalibrationSet:
         Raises:
             ConfigError: On another format or version, or a bad detector table.
         """
-        if data.get("format") != FORMAT:
-            raise ConfigError(
-                f"not a calibration set (format {data.get('format')!r}, expected {FORMAT!r})",
-                key="format",
-                source=source,
-            )
-        if data.get("version") != VERSION:
-            raise ConfigError(
-                f"unsupported version {data.get('version')!r}; this toolkit reads {VERSION}",
-                key="version",
-                source=source,
-            )
+        check_format(data, FORMAT, VERSION, "a calibration set", source)
         tables = data.get("detectors")
         if not isinstance(tables, Mapping) or not tables:
             raise ConfigError("required table is missing or empty", key="detectors", source=source)
