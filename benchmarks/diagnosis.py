@@ -52,6 +52,9 @@ _T = FaultType
 UNSIZED = (_T.ACTUATOR_STUCK, _T.SENSOR_FREEZE, _T.SENSOR_DROPOUT)
 DURATION: dict[FaultType, float | None] = {
     _T.EXTERNAL_IMPULSE: 0.05,
+    # a whole second without a joint's position leaves the controller blind and the arm runs
+    # away; 0.1 s is a dropout the loop survives
+    _T.SENSOR_DROPOUT: 0.1,
     _T.PAYLOAD: None,
     _T.FRICTION: None,
 }
@@ -98,9 +101,8 @@ REASONS: dict[str, str] = {
     "sensor_gain": "y = (1 + f) q: invisible where q is near 0",
     "sensor_drift": "the drift starts from zero and grows as f R per second",
     "sensor_dropout": (
-        "a whole second without joint 1's position leaves the controller blind: the arm "
-        "runs away (joint errors of 100 rad, past the joint limits) and the detectors keep "
-        "firing after the window, counted outside the fault windows"
+        "while the samples are lost the controller holds the last one; a long dropout lets "
+        "the arm run away and the detectors keep firing after the window"
     ),
 }
 
