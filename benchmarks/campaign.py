@@ -1,0 +1,137 @@
+"""Campaign throughput and dataset loading speed, printed as JSON.
+
+N runs of 10 s at 1 kHz on arm2dof (random faults of the whole taxonomy plus
+fault-free runs, full diagnosis: momentum observer, Kalman observer, four
+detectors calibrated once, isolation; every run logged) on a local process
+pool, then the time to open the dataset and load every run's momentum residual.
+Reports wall time, runs/s, run-steps/s, the peak resident memory of the parent
+and of a worker, the dataset's size on disk, and the loading rate in samples/s
+(one sample = one joint value at one step).
+
+    python benchmarks/campaign.py [--runs 1000 4000] [--workers 2] [--batch-size 64]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import fdi.datasets  # noqa: E402
+from fdi.campaign import make_plan, load_campaign, run_campaign  # noqa: E402
+
+SPEC = """
+name = "bench-{runs}"
+scenario = "arm2dof-nominal"
+duration = {duration}
+seed = 1
+
+[faults]
+types = ["all"]
+sizes = [0.02, 0.05, 0.2]
+onset = [2.0, 8.0]
+duration = 2.0
+
+[sampling]
+mode = "random"
+count = {faulty}
+seed = 1
+
+[nominal]
+runs = {nominal}
+
+[calibration]
+runs = {calibration}
+"""
+
+
+def _dir_bytes(path: Path) -> int:
+    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+
+
+def bench(
+    runs: int, workers: int, batch_size: int, duration: float, calibration: int, tmp: Path
+) -> dict:
+    nominal = max(1, runs // 50)
+    spec_path = tmp / f"bench-{runs}.toml"
+    spec_path.write_text(
+        SPEC.format(
+            runs=runs,
+            duration=duration,
+            faulty=runs - nominal,
+            nominal=nominal,
+            calibration=calibration,
+        )
+    )
+    plan = make_plan(load_campaign(spec_path))
+    out = tmp / f"bench-{runs}"
+    t0 = time.perf_counter()
+    result = run_campaign(spec_path, out, workers=workers, batch_size=batch_size, progress=False)
+    wall = time.perf_counter() - t0
+    size = _dir_bytes(out)
+    t1 = time.perf_counter()
+    ds = fdi.datasets.open(out)
+    opened = time.perf_counter() - t1
+    name = "residual" if "residual" in fdi.datasets.dataset._sources() else "tau_cmd"
+    t2 = time.perf_counter()
+    series = ds.series(name)
+    loaded = time.perf_counter() - t2
+    samples = sum(int(a.size) for a in series.values())
+    shutil.rmtree(out)
+    return {
+        "runs": len(plan),
+        "run_duration_s": duration,
+        "workers": workers,
+        "batch_size": batch_size,
+        "calibration_runs_in_parent": calibration,
+        "ok": result.ok,
+        "diverged": result.diverged,
+        "failed": result.failed,
+        "wall_s": round(wall, 2),
+        "runs_per_s": round(len(plan) / wall, 2),
+        "run_steps_per_s": round(plan.run_steps / wall),
+        "parent_peak_rss_mb": round(result.parent_peak_rss_bytes / 2**20, 1),
+        "worker_peak_rss_mb": round(result.worker_peak_rss_bytes / 2**20, 1),
+        "dataset_bytes": size,
+        "dataset_mb_per_run": round(size / len(plan) / 1e6, 3),
+        "open_s": round(opened, 4),
+        "load_series": name,
+        "load_s": round(loaded, 3),
+        "load_samples": samples,
+        "load_samples_per_s": round(samples / loaded),
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--runs", type=int, nargs="+", default=[1000])
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    p.add_argument("--batch-size", type=int, default=64)
+    p.add_argument("--duration", type=float, default=10.0)
+    p.add_argument("--tmp", type=Path, default=None, help="folder for the datasets")
+    p.add_argument(
+        "--calibration-runs",
+        type=int,
+        default=4,
+        help="fault-free runs the parent calibrates on (0: each worker fits the same set)",
+    )
+    args = p.parse_args()
+    with tempfile.TemporaryDirectory(dir=args.tmp) as tmp:
+        results = [
+            bench(n, args.workers, args.batch_size, args.duration, args.calibration_runs, Path(tmp))
+            for n in args.runs
+        ]
+    json.dump({"benchmark": "campaign", "results": results}, sys.stdout, indent=2)
+    sys.stdout.write("\n")
+
+
+if __name__ == "__main__":
+    main()
