@@ -26,7 +26,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import fdi.datasets  # noqa: E402
-from fdi.campaign import make_plan, load_campaign, run_campaign  # noqa: E402
+from fdi.campaign import load_campaign, make_plan, run_campaign  # noqa: E402
 
 SPEC = """
 name = "bench-{runs}"
