@@ -19,7 +19,7 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 	touch $@ $(VENV)/.installed
 
 run: $(VENV)/.installed
-	$(BIN)/fdi run paper --out $(OUT)/paper
+	$(BIN)/fdi campaign run small --out $(OUT)/small
 
 test: $(VENV)/.installed-test
 	$(BIN)/python -m pytest -q

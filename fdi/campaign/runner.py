@@ -77,6 +77,7 @@ class CampaignResult:
     parent_peak_rss_bytes: int = 0
     worker_peak_rss_bytes: int = 0
     counts: dict[tuple[str, str], int] = field(default_factory=dict)
+    diagnosis: dict[str, tuple[float, float, float]] = field(default_factory=dict)
     manifest: Path | None = None
 
     @property
@@ -90,11 +91,18 @@ class CampaignResult:
         statuses = [s for s in ("ok", "diverged", "failed") if any(k[1] == s for k in self.counts)]
         width = max([len("label"), *map(len, labels)])
         lines = [f"{'label':<{width}}  " + "  ".join(f"{s:>8}" for s in statuses) + "     total"]
+        diag = bool(self.diagnosis)
+        if diag:
+            lines[0] += "  detected  delay_s  class_ok"
         for label in labels:
             cells = [self.counts.get((label, s), 0) for s in statuses]
-            lines.append(
+            line = (
                 f"{label:<{width}}  " + "  ".join(f"{c:>8}" for c in cells) + f"  {sum(cells):>8}"
             )
+            if diag and label in self.diagnosis:
+                det, delay, ok = self.diagnosis[label]
+                line += f"  {_pct(det):>8}  {_num(delay):>7}  {_pct(ok):>8}"
+            lines.append(line)
         rate = self.run_steps / self.wall_s if self.wall_s > 0 else 0.0
         lines.append(
             f"this run: {self.ok + self.diverged + self.failed} runs made ({self.ok} ok, "
@@ -192,6 +200,7 @@ def run_campaign(
                 (str(k[0]), str(k[1])): int(v)
                 for k, v in df.groupby(["label", "status"]).size().items()
             }
+            result.diagnosis = _diagnosis_table(df)
             result.wall_s = time.perf_counter() - t0
             result.parent_peak_rss_bytes = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     return result
@@ -395,3 +404,26 @@ def _lost(task: Task, root: Path, why: str) -> TaskResult:
                 pass
         rows.append(_record_failure(task, item, root, RuntimeError(why)))
     return TaskResult(task_id=task.task_id, rows=rows)
+
+
+def _pct(x: float) -> str:
+    return "-" if x != x else f"{100 * x:.0f} %"
+
+
+def _num(x: float) -> str:
+    return "-" if x != x else f"{x:.3f}"
+
+
+def _diagnosis_table(df: Any) -> dict[str, tuple[float, float, float]]:
+    """Per faulty label: share detected, mean detection delay (s), share of correct classes."""
+    cols = ("metric_diagnosis_detected", "metric_diagnosis_delay", "metric_diagnosis_class_correct")
+    if not all(c in df.columns for c in cols):
+        return {}
+    out = {}
+    faulty = df[(df["kind"] == "fault") & (df["status"] != "failed")]
+    for label, g in faulty.groupby("label"):
+        det = g[cols[0]].astype("float64")
+        delay = g[cols[1]].astype("float64")
+        ok = g[cols[2]].astype("float64")
+        out[str(label)] = (float(det.mean()), float(delay.mean()), float(ok.mean()))
+    return out

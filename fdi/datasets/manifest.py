@@ -209,6 +209,8 @@ def _flat_metrics(metrics: Mapping[str, Any]) -> dict[str, Any]:
             for k, v in value.items():
                 put(f"{key}_{k}", v)
         elif isinstance(value, list):
+            if key.endswith("times") or key.endswith("joints"):
+                return  # event lists (e.g. false-alarm times): not one value per joint
             if value and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
                 for i, v in enumerate(value):
                     out[f"{key}_{i + 1}"] = float(v)
