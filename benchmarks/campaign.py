@@ -37,8 +37,8 @@ seed = 1
 [faults]
 types = ["all"]
 sizes = [0.02, 0.05, 0.2]
-onset = [2.0, 8.0]
-duration = 2.0
+onset = [{onset_lo}, {onset_hi}]
+duration = {window}
 
 [sampling]
 mode = "random"
@@ -69,6 +69,9 @@ def bench(
             faulty=runs - nominal,
             nominal=nominal,
             calibration=calibration,
+            onset_lo=round(0.2 * duration, 3),
+            onset_hi=round(0.8 * duration, 3),
+            window=round(0.2 * duration, 3),
         )
     )
     plan = make_plan(load_campaign(spec_path))
