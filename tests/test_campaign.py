@@ -314,3 +314,40 @@ def test_cli_run_index_and_errors(tmp_path):
     )
     assert err.returncode == 2 and f"fdi: error: {bad}: sed: unknown key 'sed'" in err.stderr
     assert not (tmp_path / "x").exists()  # nothing started
+
+
+def test_diagnosed_campaign_calibrates_once_and_points_every_run_at_it(tmp_path):
+    text = """
+name = "diag"
+scenario = "arm2dof-nominal"
+duration = 1.0
+seed = 4
+
+[faults]
+types = ["actuator_bias", "sensor_bias"]
+joints = [2]
+sizes = [0.2]
+onset = [0.5, 0.5]
+
+[nominal]
+runs = 1
+
+[calibration]
+runs = 1
+"""
+    out = tmp_path / "ds"
+    result = run_campaign(_spec(tmp_path, text), out, workers=2, progress=False)
+    assert result.ok == 3
+    cal = (out / "calibration.toml").resolve()
+    assert cal.is_file()
+    ds = fdi.datasets.open(out)
+    for run in ds:
+        assert run.metadata["scenario"]["diagnosis"]["calibration"] == str(cal)
+        assert run.residual is not None and run.labels is not None
+    m = ds.manifest.set_index("label")
+    assert m.loc["actuator_bias", "metric_diagnosis_detected"] == 1.0
+    assert m.loc["sensor_bias", "metric_diagnosis_detected"] == 1.0
+    assert "detected" in result.summary() and "sensor_bias" in result.diagnosis
+    residual = ds.series("residual")
+    for run_id in ds.run_ids:
+        assert np.array_equal(residual[run_id], ds.load(run_id).residual)

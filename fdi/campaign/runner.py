@@ -13,7 +13,6 @@ killed campaign loses at most the batches in flight.
 
 from __future__ import annotations
 
-import dataclasses
 import fcntl
 import json
 import os
@@ -29,6 +28,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 import fdi
+from fdi.campaign.calibrate import calibrated
 from fdi.campaign.executors import local_executor
 from fdi.campaign.plan import CampaignPlan, PlannedRun, make_plan
 from fdi.campaign.progress import Progress
@@ -157,7 +157,7 @@ def run_campaign(
             if stale.is_file():
                 stale.unlink(missing_ok=True)  # runs in flight when a campaign stopped
         found = scan_runs(root)
-        plan = _calibrated(plan, root)
+        plan = calibrated(plan, root)
         done = {
             k: r
             for k, r in found.items()
@@ -261,52 +261,6 @@ def _claim(root: Path, plan: CampaignPlan) -> None:
     tmp = info_path.with_name(info_path.name + ".partial")
     tmp.write_text(json.dumps(info, indent=2, sort_keys=True, default=str))
     os.replace(tmp, info_path)
-
-
-def _diagnosed(plan: CampaignPlan) -> bool:
-    d = getattr(plan.base, "diagnosis", None)
-    if d is None:
-        return False
-    if d.enabled is None:
-        return plan.base.sensors.velocity_noise_std > 0
-    return bool(d.enabled)
-
-
-def _calibrated(plan: CampaignPlan, root: Path) -> CampaignPlan:
-    """Calibrate the detectors once per controller on fault-free runs; point every run at it.
-
-    Without a diagnosis, with ``calibration.runs = 0``, or with a calibration the
-    base scenario names already, the plan is returned as it is. A calibration
-    saved by an earlier invocation into the folder is reused.
-    """
-    spec = plan.spec
-    if spec.calibration.runs == 0 or not _diagnosed(plan) or plan.base.diagnosis.calibration:
-        return plan
-    try:
-        from fdi.monitor import calibrate_scenario
-    except ImportError:
-        return plan
-    kinds = sorted({r.scenario.controller.kind.value for r in plan.runs})
-    files: dict[str, Path] = {}
-    for kind in kinds:
-        name = "calibration.toml" if len(kinds) == 1 else f"calibration-{kind}.toml"
-        path = root / name
-        if not path.is_file():
-            base = plan.base.replace(
-                name=f"{spec.name}-calibration",
-                controller=dataclasses.replace(
-                    plan.base.controller, kind=type(plan.base.controller.kind)(kind)
-                ),
-            )
-            calibrate_scenario(base, runs=spec.calibration.runs).save(path)
-        files[kind] = path.resolve()
-    runs = []
-    for r in plan.runs:
-        d = dataclasses.replace(
-            r.scenario.diagnosis, calibration=str(files[r.scenario.controller.kind.value])
-        )
-        runs.append(dataclasses.replace(r, scenario=r.scenario.replace(diagnosis=d)))
-    return dataclasses.replace(plan, runs=tuple(runs))
 
 
 def _tasks(plan: CampaignPlan, todo: list[PlannedRun], root: Path, batch_size: int) -> list[Task]:
