@@ -248,7 +248,13 @@ def write_run(
     log_time = log_times(t)
     channels = [
         ChannelData(c.topic, c.message, {s.field: s.value(arrays) for s in c.sources})
-        for c in (*CHANNELS, *_present(arrays))
+        for c in CHANNELS
+    ]
+    # Each diagnosis channel goes in chunks of its own, so that reading one (say, the
+    # residuals of a whole dataset) decompresses that channel only.
+    diagnosis = [
+        ChannelData(c.topic, c.message, {s.field: s.value(arrays) for s in c.sources})
+        for c in _present(arrays)
     ]
     events = sorted(run.events, key=lambda e: e.time)
     event_times = log_times(np.array([e.time for e in events], dtype=np.float64))
@@ -265,6 +271,8 @@ def write_run(
         target, chunk_bytes=chunk_bytes, zstd_level=zstd_level, library=f"pin-fdi/{fdi.__version__}"
     ) as w:
         w.write_steps(log_time, channels)
+        for channel in diagnosis:
+            w.write_steps(log_time, [channel])
         w.write_messages(EVENTS_TOPIC, EVENT, event_times.tolist(), payloads)
         w.add_metadata(
             "pin-fdi",

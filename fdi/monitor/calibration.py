@@ -72,7 +72,7 @@ def detector_config(name: str, spec: DiagnosisSpec, nv: int) -> DetectorConfig:
 
     The residual detectors work on the residual normalised to its fault-free
     standard deviation: the threshold test on ``|z|``, CUSUM tuned for a shift of
-    4 standard deviations, GLR over 50 samples; the χ² test sums ``chi2_window``
+    4 standard deviations, GLR over 30 samples; the χ² test sums ``chi2_window``
     NIS samples of ``nv`` degrees of freedom each.
     """
     if name == "threshold":
@@ -80,7 +80,7 @@ def detector_config(name: str, spec: DiagnosisSpec, nv: int) -> DetectorConfig:
     if name == "cusum":
         return CusumConfig(shift=4.0)
     if name == "glr":
-        return GlrConfig(window=50)
+        return GlrConfig(window=30)
     if name == "chi2":
         return Chi2Config(dof=nv, window=spec.chi2_window)
     raise ConfigError(f"unknown detector {name!r}", key="detectors")

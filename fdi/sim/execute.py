@@ -26,7 +26,8 @@ def group_key(p: Prepared) -> tuple[object, ...]:
     s = p.scenario
     key: tuple[object, ...] = (s.robot, s.dt, s.n_steps, s.controller, s.plant.integrator)
     if p.diagnosed:
-        key += (s.sensors, s.diagnosis, id(p.calibration))
+        cal = p.calibration
+        key += (s.sensors, s.diagnosis, None if cal is None else cal.fingerprint)
     return (*key, p.diagnosed)
 
 

@@ -36,6 +36,8 @@ __all__ = [
 
 #: Calibration sets fitted in this process, by scenario fingerprint.
 _FITTED: dict[str, CalibrationSet] = {}
+#: Calibration sets read from files in this process, by (path, mtime, size).
+_LOADED: dict[tuple[str, int, int], CalibrationSet] = {}
 
 
 class RobotCache:
@@ -173,7 +175,7 @@ def calibration_for(scenario: Scenario, robots: RobotCache) -> CalibrationSet:
     path = scenario.diagnosis.calibration
     if path:
         try:
-            cal = CalibrationSet.load(Path(path))
+            cal = _load_set(Path(path))
         except ConfigError as e:
             raise ConfigError(
                 f"{e.detail} ({e.source})", key="diagnosis.calibration", source=scenario.name
@@ -184,6 +186,18 @@ def calibration_for(scenario: Scenario, robots: RobotCache) -> CalibrationSet:
     if fp not in _FITTED:
         _FITTED[fp] = fit_calibration(scenario, robots)
     return _FITTED[fp]
+
+
+def _load_set(path: Path) -> CalibrationSet:
+    """A saved calibration set, read once per file version in this process."""
+    try:
+        stat = path.stat()
+    except OSError:
+        return CalibrationSet.load(path)  # raises the file's error
+    key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+    if key not in _LOADED:
+        _LOADED[key] = CalibrationSet.load(path)
+    return _LOADED[key]
 
 
 def fit_calibration(scenario: Scenario, robots: RobotCache) -> CalibrationSet:
