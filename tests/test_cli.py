@@ -94,7 +94,10 @@ def test_robots_and_scenarios(capsys):
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["run", "nosuch"], "fdi: error: unknown scenario 'nosuch'; shipped scenarios: arm2dof-nominal, paper"),
+        (
+            ["run", "nosuch"],
+            "fdi: error: unknown scenario 'nosuch'; shipped scenarios: arm2dof-nominal, paper",
+        ),
         (["inspect", "missing.mcap"], "fdi: error: missing.mcap: no such run log"),
     ],
 )
