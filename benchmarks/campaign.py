@@ -8,7 +8,7 @@ Reports wall time, runs/s, run-steps/s, the peak resident memory of the parent
 and of a worker, the dataset's size on disk, and the loading rate in samples/s
 (one sample = one joint value at one step).
 
-    python benchmarks/campaign.py [--runs 1000 4000] [--workers 2] [--batch-size 64]
+    python benchmarks/campaign.py [--runs 1000 4000] [--workers 2] [--batch-size N]
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ def _dir_bytes(path: Path) -> int:
 
 
 def bench(
-    runs: int, workers: int, batch_size: int, duration: float, calibration: int, tmp: Path
+    runs: int, workers: int, batch_size: int | None, duration: float, calibration: int, tmp: Path
 ) -> dict:
     nominal = max(1, runs // 50)
     spec_path = tmp / f"bench-{runs}.toml"
@@ -117,7 +117,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--runs", type=int, nargs="+", default=[1000])
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    p.add_argument("--batch-size", type=int, default=64)
+    p.add_argument("--batch-size", type=int, default=None, help="default: the runner's choice")
     p.add_argument("--duration", type=float, default=10.0)
     p.add_argument("--tmp", type=Path, default=None, help="folder for the datasets")
     p.add_argument(

@@ -53,7 +53,12 @@ def add_commands(sub: Any) -> None:
         action="store_true",
         help="resume into DIR (also what a plain re-run does): complete runs are skipped",
     )
-    run.add_argument("--batch-size", type=int, default=64, help="runs per lockstep batch")
+    run.add_argument(
+        "--batch-size",
+        type=int,
+        default=None,
+        help="runs per lockstep batch (default: the runs shared over the workers, at most 256)",
+    )
     run.add_argument("--json", action="store_true", help="print the result as JSON")
 
     ds = sub.add_parser("dataset", help="manage a campaign's dataset folder")

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import fcntl
 import json
+import math
 import os
 import resource
 import shutil
@@ -44,6 +45,11 @@ __all__ = ["CampaignResult", "run_campaign"]
 
 #: Attempts of a batch whose worker process died before it is recorded as failed.
 _ATTEMPTS = 2
+#: Largest lockstep batch the runner makes by itself, rows.
+MAX_BATCH_ROWS = 256
+#: Largest batch by itself in run-steps (rows x steps): 256 runs of 10 s at 1 kHz, about
+#: 1 GB of series in a worker.
+MAX_BATCH_STEPS = 2_560_000
 _LOCK = ".campaign.lock"
 
 
@@ -120,7 +126,7 @@ def run_campaign(
     executor: Executor | None = None,
     workers: int | None = None,
     limit: int | None = None,
-    batch_size: int = 64,
+    batch_size: int | None = None,
     progress: bool | Progress = True,
     stream: TextIO | None = None,
 ) -> CampaignResult:
@@ -132,7 +138,9 @@ def run_campaign(
         executor: Where batches run; default a local process pool of ``workers``.
         workers: Processes of the default pool (default: the usable cores).
         limit: Run only the first ``limit`` runs of the plan.
-        batch_size: Most runs per lockstep batch (one task).
+        batch_size: Most runs per lockstep batch (one task); default: the group's runs
+            shared evenly over the workers, at most 256 and at most
+            :data:`MAX_BATCH_STEPS` run-steps per batch (memory).
         progress: Report progress on ``stream`` (or give a :class:`Progress`).
         stream: Where progress goes (default ``sys.stderr``).
 
@@ -145,7 +153,7 @@ def run_campaign(
     t0 = time.perf_counter()
     if not isinstance(spec, CampaignSpec):
         spec = load_campaign(Path(spec))
-    if batch_size < 1:
+    if batch_size is not None and batch_size < 1:
         raise ConfigError(f"must be >= 1, got {batch_size}", key="batch_size")
     plan = make_plan(spec).limited(limit)
     root = Path(out)
@@ -166,7 +174,8 @@ def run_campaign(
         rows: dict[str, dict[str, Any]] = dict(found)
         todo = [r for r in plan.runs if r.run_id not in done]
         result = CampaignResult(root=root, planned=len(plan), skipped=len(plan) - len(todo))
-        tasks = _tasks(plan, todo, root, batch_size)
+        slots = workers if workers is not None else (os.cpu_count() or 1)
+        tasks = _tasks(plan, todo, root, batch_size, slots)
         bar = (
             progress
             if isinstance(progress, Progress)
@@ -263,21 +272,35 @@ def _claim(root: Path, plan: CampaignPlan) -> None:
     os.replace(tmp, info_path)
 
 
-def _tasks(plan: CampaignPlan, todo: list[PlannedRun], root: Path, batch_size: int) -> list[Task]:
+def _batch_rows(members: list[PlannedRun], slots: int) -> int:
+    """Rows per batch of a group: its runs shared over the workers, within the caps."""
+    steps = max(1, members[0].scenario.n_steps)
+    cap = max(1, min(MAX_BATCH_ROWS, MAX_BATCH_STEPS // steps))
+    return max(1, min(cap, math.ceil(len(members) / max(1, slots))))
+
+
+def _tasks(
+    plan: CampaignPlan,
+    todo: list[PlannedRun],
+    root: Path,
+    batch_size: int | None,
+    slots: int = 1,
+) -> list[Task]:
     groups: dict[tuple[Any, ...], list[PlannedRun]] = {}
     for r in todo:
         groups.setdefault(r.group, []).append(r)
     rev = git_revision()
     tasks: list[Task] = []
     for members in groups.values():
-        for start in range(0, len(members), batch_size):
+        size = batch_size if batch_size is not None else _batch_rows(members, slots)
+        for start in range(0, len(members), size):
             items = tuple(
                 TaskItem(
                     r.run_id,
                     r.scenario,
                     {**r.facts, "spec_hash": plan.spec_hash, "scenario": plan.spec.scenario},
                 )
-                for r in members[start : start + batch_size]
+                for r in members[start : start + size]
             )
             tasks.append(Task(len(tasks), str(root.resolve()), items, rev, fdi.__version__))
     return tasks
