@@ -57,7 +57,7 @@ def add_commands(sub: Any) -> None:
         "--batch-size",
         type=int,
         default=None,
-        help="runs per lockstep batch (default: the runs shared over the workers, at most 256)",
+        help="runs per lockstep batch (default: the runs shared over the workers, at most 512)",
     )
     run.add_argument("--json", action="store_true", help="print the result as JSON")
 

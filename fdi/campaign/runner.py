@@ -45,11 +45,12 @@ __all__ = ["CampaignResult", "run_campaign"]
 
 #: Attempts of a batch whose worker process died before it is recorded as failed.
 _ATTEMPTS = 2
-#: Largest lockstep batch the runner makes by itself, rows.
-MAX_BATCH_ROWS = 256
-#: Largest batch by itself in run-steps (rows x steps): 256 runs of 10 s at 1 kHz, about
-#: 1 GB of series in a worker.
-MAX_BATCH_STEPS = 2_560_000
+#: Largest lockstep batch the runner makes by itself, rows. The loop's cost per step is
+#: mostly a fixed number of numpy calls, so wider batches are cheaper per run-step.
+MAX_BATCH_ROWS = 512
+#: Largest batch by itself in run-steps (rows x steps): 512 runs of 10 s at 1 kHz, about
+#: 1.7 GB of series in a worker.
+MAX_BATCH_STEPS = 5_120_000
 _LOCK = ".campaign.lock"
 
 
@@ -139,7 +140,7 @@ def run_campaign(
         workers: Processes of the default pool (default: the usable cores).
         limit: Run only the first ``limit`` runs of the plan.
         batch_size: Most runs per lockstep batch (one task); default: the group's runs
-            shared evenly over the workers, at most 256 and at most
+            shared evenly over the workers, at most 512 and at most
             :data:`MAX_BATCH_STEPS` run-steps per batch (memory).
         progress: Report progress on ``stream`` (or give a :class:`Progress`).
         stream: Where progress goes (default ``sys.stderr``).
