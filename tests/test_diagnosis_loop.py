@@ -156,3 +156,26 @@ def test_a_saved_calibration_is_reused_and_checked(tmp_path):
     )
     with pytest.raises(ConfigError, match=r"diagnosis\.calibration.*not found"):
         fdi.simulate(missing)
+
+
+def test_cli_calibrate_writes_a_set_the_run_reuses(tmp_path, capsys):
+    from fdi.cli import main
+    from fdi.detect import _toml
+
+    data = BASE.to_dict()
+    data.pop("faults")
+    spec = tmp_path / "short.toml"
+    spec.write_text(_toml.dumps(data))
+    out = tmp_path / "cal.toml"
+    assert main(["calibrate", str(spec), "--out", str(out), "--runs", "1", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    cal = CalibrationSet.load(out)
+    assert info["fingerprint"] == cal.fingerprint and set(info["detectors"]) == set(
+        BASE.diagnosis.detectors
+    )
+    assert main(["calibrate", str(spec), "--out", str(tmp_path / "x.json")]) == 2
+    assert "--out" in capsys.readouterr().err
+    assert main(["faults", "--json"]) == 0
+    listing = json.loads(capsys.readouterr().out)
+    assert list(listing) == [t.value for t in FaultType]
+    assert listing["collision"].startswith("external;")
