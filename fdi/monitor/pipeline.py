@@ -156,8 +156,10 @@ class BatchDiagnosis:
     def step(self, k: int, y_q: np.ndarray, y_v: np.ndarray, tau_cmd: np.ndarray) -> None:
         """Advance the observers and detectors with step ``k``'s signals, each ``(B, nv)``.
 
-        ``y_q`` and ``y_v`` are the finite values the controller used; lost samples
-        are reported separately through :meth:`check_validity`.
+        ``y_q`` and ``y_v`` are the measured samples, NaN where one is lost: the
+        observers then hold their last sample (the Kalman filter skips its
+        correction) and the consistency residual is NaN, which raises no alarm;
+        the loss itself is reported through :meth:`check_validity`.
         """
         out = self._bank.update(y_q, y_v, tau_cmd)
         self.residual[k] = out["momentum"]

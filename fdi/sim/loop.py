@@ -8,7 +8,7 @@ For every step ``k`` with ``t = k dt`` and every scenario of the batch::
     u_q, u_v = hold(y_q, y_v)            the last finite sample where one is lost
     β, d_c = tolerance(diagnosis of k - 1)  gain scale; d_c = d_hat on diagnosed joints, else 0
     tau_cmd = controller_β(ref_k, u_q, u_v) - d_c     Kp, Ki scaled by β (fdi.monitor.tolerance)
-    diagnosis(u_q, u_v, clip(tau_cmd))   observers and detectors (fdi.monitor)
+    diagnosis(y_q, y_v, clip(tau_cmd))   observers and detectors (fdi.monitor), own hold
     tau = clip(actuator_faults(tau_cmd), -tau_max, tau_max)
     a = ABA(q, v, tau + tau_ext(q) + tau_friction(v))   true model (may carry a payload)
     v += a dt ; q += v dt                semi-implicit Euler
@@ -208,7 +208,9 @@ def run_batch(
         og[k] = controller.gains
         if diag is not None:
             np.minimum(np.maximum(tau_cmd, neg_tau_max, out=tau_obs), tau_max, out=tau_obs)
-            diag.step(k, u_q, u_v, tau_obs)
+            # the measured samples, lost ones included: the observers hold their last
+            # sample and the Kalman filter skips its correction where one is lost
+            diag.step(k, y_q, y_v, tau_obs)
         # tau = clip(actuator_faults(tau_cmd), -tau_max, tau_max)
         tau = ota[k]
         tau[...] = tau_cmd
