@@ -21,7 +21,6 @@ timing (``start_time``, ``end_time`` in UTC, ``wall_s``), provenance
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Iterable, Mapping
@@ -33,6 +32,7 @@ import pandas as pd
 
 from fdi.errors import LogFormatError
 from fdi.io import McapLog
+from fdi.io.runlog import read_json_record
 
 __all__ = [
     "COLUMNS",
@@ -142,8 +142,8 @@ def row_from_log(path: str | os.PathLike[str], root: str | os.PathLike[str]) -> 
     """
     path = Path(path)
     log = McapLog(path, validate_crcs=False)
-    meta = _json_record(log, "run.metadata")
-    metrics = _json_record(log, "run.metrics")
+    meta = read_json_record(log, "run.metadata")
+    metrics = read_json_record(log, "run.metrics")
     info = log.metadata("pin-fdi")
     facts = meta.get("campaign")
     if not isinstance(facts, dict):
@@ -186,13 +186,6 @@ def failure_row(record: Mapping[str, Any]) -> dict[str, Any]:
         git_revision=record.get("git_revision"),
     )
     return row
-
-
-def _json_record(log: McapLog, name: str) -> dict[str, Any]:
-    try:
-        return {k: json.loads(v) for k, v in log.metadata(name).items()}
-    except json.JSONDecodeError as e:
-        raise LogFormatError(f"{log.path}: metadata record {name!r} holds bad JSON: {e}") from e
 
 
 def _flat_metrics(metrics: Mapping[str, Any]) -> dict[str, Any]:

@@ -73,6 +73,7 @@ __all__ = [
     "Source",
     "git_revision",
     "load_run",
+    "read_json_record",
     "write_run",
 ]
 
@@ -352,8 +353,8 @@ def load_run(path: str | os.PathLike[str]) -> Run:
     kwargs.update(
         name=info.get("name", ""),
         events=_events(log),
-        metadata=_from_json_map(log, "run.metadata"),
-        metrics=_from_json_map(log, "run.metrics"),
+        metadata=read_json_record(log, "run.metadata"),
+        metrics=read_json_record(log, "run.metrics"),
         status=info.get("status", ""),
         path=log.path,
     )
@@ -433,7 +434,12 @@ def _json_map(values: Mapping[str, Any], target: Path, what: str) -> dict[str, s
     return out
 
 
-def _from_json_map(log: McapLog, name: str) -> dict[str, Any]:
+def read_json_record(log: McapLog, name: str) -> dict[str, Any]:
+    """A metadata record whose every value is JSON (``run.metadata``, ``run.metrics``), decoded.
+
+    Raises:
+        LogFormatError: Naming the file and the record when a value is not JSON.
+    """
     try:
         return {k: json.loads(v) for k, v in log.metadata(name).items()}
     except json.JSONDecodeError as e:
