@@ -1,0 +1,105 @@
+"""The fixed set of scenarios whose outputs are fingerprinted (``tests/data/fingerprints.json``).
+
+The redesign of the package must leave every array, event and metric of these runs
+bit for bit as they were. To record the fingerprints anew, after a change that is
+meant to alter outputs (and say so in its commit)::
+
+    python tests/fingerprint_cases.py --write
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import fdi
+
+DATA = Path(__file__).parent / "data" / "fingerprints.json"
+
+#: Array attributes of a run, fingerprinted when present.
+ARRAYS = (
+    "t", "q", "v", "q_meas", "v_meas", "q_ref", "v_ref", "a_ref", "tau_cmd", "tau_applied",
+    "gains", "ee_pos", "ee_ref", "labels", "residual", "d_hat", "d_std", "nis",
+)  # fmt: skip
+
+
+def cases() -> dict[str, list[fdi.Scenario]]:
+    """Case name -> the scenarios simulated together (one ``fdi.simulate`` call)."""
+    nominal = fdi.Scenario.load("arm2dof-nominal").replace(duration=2.0)
+    faults = tuple(
+        fdi.parse_fault(s)
+        for s in (
+            "actuator_bias:joint=2,t=0.8,size=5",
+            "sensor_drift:joint=1,t=1.2,duration=0.5,size=2",
+            "sensor_dropout:joint=2,t=1.5,duration=0.05",
+        )
+    )
+    payload = (fdi.parse_fault("payload:t=1.0,size=20"),)
+    external = (fdi.parse_fault("external_step:joint=1,t=1.0,size=5"),)
+    tol = dataclasses.replace(
+        nominal.diagnosis,
+        tolerance=dataclasses.replace(nominal.diagnosis.tolerance, adapt=True, compensate=True),
+    )
+    ur5 = fdi.Scenario.load("ur5-nominal").replace(duration=1.0)
+    return {
+        "paper-feasible": [fdi.Scenario.load("paper-feasible").replace(duration=1.0)],
+        "arm2dof-faults": [
+            nominal.replace(name="a-faults", faults=faults),
+            nominal.replace(name="a-payload", seed=8, faults=payload),
+            nominal.replace(name="a-free", seed=9),
+        ],
+        "arm2dof-tolerance": [nominal.replace(name="a-tol", faults=external, diagnosis=tol)],
+        "ur5": [ur5.replace(faults=(fdi.parse_fault("actuator_bias:joint=3,t=0.5,size=5"),))],
+    }
+
+
+def _digest(a: np.ndarray) -> str:
+    a = np.ascontiguousarray(a)
+    return hashlib.sha256(str(a.dtype).encode() + str(a.shape).encode() + a.tobytes()).hexdigest()
+
+
+def _canon(x: Any) -> Any:
+    """JSON-stable form: floats as their exact repr."""
+    if isinstance(x, dict):
+        return {str(k): _canon(v) for k, v in sorted(x.items(), key=lambda kv: str(kv[0]))}
+    if isinstance(x, (list, tuple)):
+        return [_canon(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return repr(float(x))
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    return x
+
+
+def fingerprint(run: fdi.Run) -> dict[str, str]:
+    """Name -> sha256 of each array, of the events and of the metrics of ``run``."""
+    out = {}
+    for name in ARRAYS:
+        value = getattr(run, name, None)
+        if value is not None:
+            out[name] = _digest(np.asarray(value))
+    events = [[repr(e.time), e.kind, e.joint, repr(e.value), e.message] for e in run.events]
+    out["events"] = hashlib.sha256(json.dumps(events).encode()).hexdigest()
+    metrics = json.dumps(_canon(run.metrics), sort_keys=True)
+    out["metrics"] = hashlib.sha256(metrics.encode()).hexdigest()
+    return out
+
+
+def compute(name: str) -> dict[str, dict[str, str]]:
+    """Run name -> fingerprint, for every run of case ``name``."""
+    runs = fdi.simulate(cases()[name])
+    return {r.name: fingerprint(r) for r in runs}
+
+
+if __name__ == "__main__":
+    if sys.argv[1:] != ["--write"]:
+        raise SystemExit("usage: python tests/fingerprint_cases.py --write")
+    DATA.parent.mkdir(exist_ok=True)
+    DATA.write_text(json.dumps({c: compute(c) for c in cases()}, indent=1, sort_keys=True) + "\n")
+    print(f"wrote {DATA}")
