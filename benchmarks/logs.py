@@ -40,7 +40,7 @@ from fdi.io import (  # noqa: E402
     write_run,
 )
 from fdi.io.schema import EVENT  # noqa: E402
-from fdi.sim.run import Event, Run  # noqa: E402
+from fdi.records import Event, Run  # noqa: E402
 
 
 def synthetic_run(n: int, nv: int, *, noise_only: bool = False, seed: int = 0) -> Run:

@@ -22,9 +22,9 @@ __version__ = "0.1.0"
 from fdi.errors import FdiError  # noqa: E402
 from fdi.faults import FaultSpec, FaultType, parse_fault  # noqa: E402
 from fdi.io import inspect_log, load_run, write_run  # noqa: E402
+from fdi.records import Event, Run  # noqa: E402
 from fdi.robot import Robot, available_robots  # noqa: E402
 from fdi.scenario import Scenario, available_scenarios  # noqa: E402
-from fdi.sim.run import Event, Run  # noqa: E402
 from fdi.sim.simulate import simulate  # noqa: E402
 
 

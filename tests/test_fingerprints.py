@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 
 import pytest
-
 from fingerprint_cases import DATA, cases, compute
 
 RECORDED = json.loads(DATA.read_text())

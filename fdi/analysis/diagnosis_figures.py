@@ -48,7 +48,7 @@ from fdi.analysis.diagnosis_series import (
 )
 from fdi.analysis.figures import DPI, MAX_POINTS, RunsLike, _decimate, _named, _save
 from fdi.errors import ConfigError
-from fdi.sim.run import Run
+from fdi.records import Run
 
 __all__ = [
     "DIAGNOSIS_FILE",

@@ -25,7 +25,7 @@ def _yes(x: Any) -> str:
 
 
 def diagnosis_rows(runs: Mapping[str, Any]) -> list[dict[str, Any]]:
-    """One row per injected fault of each run (name -> :class:`~fdi.sim.run.Run`).
+    """One row per injected fault of each run (name -> :class:`~fdi.records.Run`).
 
     Each row: ``run``, ``fault`` (type), ``joint``, ``onset_s``, ``detected``,
     ``delay_ms``, ``detector``, ``isolated`` (``"<class> j<joint>"``), ``right``

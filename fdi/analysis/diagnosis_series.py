@@ -1,6 +1,6 @@
 """Diagnosis series read out of a run: fault windows, the χ² statistic, detector rows.
 
-What :mod:`fdi.analysis.diagnosis_figures` draws, computed from a :class:`~fdi.sim.run.Run`
+What :mod:`fdi.analysis.diagnosis_figures` draws, computed from a :class:`~fdi.records.Run`
 without any plotting:
 
 - :func:`fault_windows`: the ground-truth fault windows from ``run.labels``;
@@ -23,7 +23,7 @@ import numpy as np
 
 from fdi.errors import ConfigError
 from fdi.faults import FaultType
-from fdi.sim.run import Event, Run
+from fdi.records import Event, Run
 
 __all__ = ["FaultWindow", "chi2_statistic", "fault_windows", "has_diagnosis"]
 

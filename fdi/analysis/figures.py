@@ -10,7 +10,7 @@ for the runs that carry the diagnosis series. Long series are decimated to at mo
 ``max_points`` samples per line, keeping each bucket's minimum and maximum so that
 peaks survive.
 
-``runs`` is a mapping from legend label to :class:`~fdi.sim.run.Run`, or a
+``runs`` is a mapping from legend label to :class:`~fdi.records.Run`, or a
 sequence of runs (labelled by ``Run.name``). Disturbance windows, taken from the
 first run's events, are shaded by injection point.
 """
@@ -28,7 +28,7 @@ from matplotlib.figure import Figure
 
 from fdi.analysis.metrics import DisturbanceWindow, disturbance_windows
 from fdi.errors import ConfigError
-from fdi.sim.run import Run
+from fdi.records import Run
 
 __all__ = [
     "DPI",

@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from fdi.errors import ConfigError, LogFormatError
-from fdi.sim.run import Event, Run
+from fdi.records import Event, Run
 
 __all__ = [
     "INJECTION_POINTS",

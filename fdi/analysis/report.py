@@ -23,7 +23,7 @@ from typing import Any
 from fdi.analysis.figures import RunsLike, _named, write_figures
 from fdi.analysis.metrics import MetricSettings, tracking_metrics
 from fdi.errors import ConfigError
-from fdi.sim.run import Run
+from fdi.records import Run
 
 __all__ = [
     "build_report",

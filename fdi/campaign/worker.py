@@ -22,8 +22,8 @@ from typing import Any
 from fdi.datasets.manifest import FAILED_SUFFIX, RUNS, failure_row, row_from_log
 from fdi.errors import FdiError
 from fdi.io import write_run
+from fdi.records import SERIES, Run
 from fdi.scenario import Scenario
-from fdi.sim.run import SERIES, Run
 from fdi.sim.simulate import simulate
 
 __all__ = ["Task", "TaskItem", "TaskResult", "run_task"]

@@ -28,7 +28,7 @@ from fdi.datasets.manifest import MANIFEST, read_manifest
 from fdi.errors import ConfigError, LogFormatError
 from fdi.io import McapLog, load_run
 from fdi.io import runlog as _runlog
-from fdi.sim.run import Run
+from fdi.records import Run
 
 __all__ = ["Dataset", "open_dataset"]
 
@@ -129,7 +129,7 @@ class Dataset:
         """One series of every run with a log, decoded from its channel alone.
 
         Args:
-            name: A :class:`~fdi.sim.run.Run` series (``"tau_cmd"``, ``"residual"``,
+            name: A :class:`~fdi.records.Run` series (``"tau_cmd"``, ``"residual"``,
                 ``"gains"``, ``"t"``, ...).
             run_ids: Runs to read (default: every run of this view that has a log).
 

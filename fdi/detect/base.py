@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fdi.detect.noise import NoiseModel, as_series
-from fdi.sim.run import Event
+from fdi.records import Event
 
 __all__ = ["DetectionEvent", "Detector", "DetectorKind", "DetectorTrace"]
 
@@ -58,7 +58,7 @@ class DetectionEvent:
     detector: str
 
     def to_event(self) -> Event:
-        """The detection as a run :class:`~fdi.sim.run.Event` of kind ``"detection"``."""
+        """The detection as a run :class:`~fdi.records.Event` of kind ``"detection"``."""
         where = f"joint {self.joint}" if self.joint else "all joints"
         return Event(
             time=self.time,

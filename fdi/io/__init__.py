@@ -1,6 +1,6 @@
 """MCAP run logs: protobuf channels Foxglove plots, written and read in bulk with numpy.
 
-:func:`write_run` writes one :class:`fdi.sim.run.Run` to one ``.mcap`` file and
+:func:`write_run` writes one :class:`fdi.records.Run` to one ``.mcap`` file and
 :func:`load_run` reads it back bit for bit. The layers below are generic, for
 further channels: :class:`MessageSpec` (protobuf schema), :class:`ChannelData`
 (a channel's arrays), :class:`McapWriter` and :class:`McapLog`.

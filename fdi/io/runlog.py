@@ -1,4 +1,4 @@
-"""One :class:`fdi.sim.run.Run` per MCAP file, and back.
+"""One :class:`fdi.records.Run` per MCAP file, and back.
 
 Channels (protobuf, one message per control step, log time
 ``EPOCH_NS + round(t * 1e9)`` ns with the epoch 2000-01-01T00:00:00Z):
@@ -17,7 +17,7 @@ topic                      message                 fields (Run series)
 ``/faults/labels``         ``fdi.FaultLabels``     code (labels), when diagnosed
 ``/residual/momentum``     ``fdi.Residual``        residual (residual), when diagnosed
 ``/observer/kalman``       ``fdi.KalmanObserver``  d_hat, d_std, nis, when diagnosed
-``/events``                ``fdi.Event``           one message per :class:`~fdi.sim.run.Event`
+``/events``                ``fdi.Event``           one message per :class:`~fdi.records.Event`
 =========================  ======================  ==========================================
 
 Every per-joint field is a packed ``repeated double`` (one value per joint, in
@@ -62,7 +62,7 @@ from fdi.io.schema import (
     MessageSpec,
 )
 from fdi.io.writer import DEFAULT_CHUNK_BYTES, DEFAULT_ZSTD_LEVEL, McapWriter
-from fdi.sim.run import DIAGNOSIS_SERIES, SERIES, Event, Run
+from fdi.records import DIAGNOSIS_SERIES, SERIES, Event, Run
 
 __all__ = [
     "CHANNELS",
@@ -90,7 +90,7 @@ class Source:
     Attributes:
         field: Message field name.
         series: :class:`Run` attribute written to the field and read back from it
-            (``"t"`` or a name in :data:`fdi.sim.run.SERIES`); ``None`` for a derived field.
+            (``"t"`` or a name in :data:`fdi.records.SERIES`); ``None`` for a derived field.
         component: Index into the series' last axis (e.g. ``0`` for ``Kp`` of ``gains``).
         derive: For a derived field, computes it from the run (written only).
     """

@@ -268,7 +268,7 @@ FAULT_LABELS = _doubles("fdi.FaultLabels", "code")
 RESIDUAL = _doubles("fdi.Residual", "residual")
 #: ``/observer/kalman``: disturbance estimate ``d_hat`` and its ``d_std`` (N·m), ``nis``.
 KALMAN = _doubles("fdi.KalmanObserver", "d_hat", "d_std", "nis", scalars=("nis",))
-#: ``/events``: one :class:`fdi.sim.run.Event` (``joint`` from 1, 0 for none).
+#: ``/events``: one :class:`fdi.records.Event` (``joint`` from 1, 0 for none).
 EVENT = MessageSpec(
     "fdi.Event",
     (

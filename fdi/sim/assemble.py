@@ -17,11 +17,11 @@ from fdi.io import git_revision
 from fdi.kinematics import Planar2R
 from fdi.monitor.pipeline import BatchDiagnosis
 from fdi.monitor.spec import VALIDITY
+from fdi.records import Event, Run
 from fdi.robot import Robot
 from fdi.sim.disturbances import disturbance_events
 from fdi.sim.loop import BatchResult
 from fdi.sim.prepare import Prepared
-from fdi.sim.run import Event, Run
 
 __all__ = ["make_run"]
 

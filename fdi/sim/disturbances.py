@@ -13,8 +13,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from fdi.records import Event
 from fdi.scenario import DisturbanceSpec, Injection
-from fdi.sim.run import Event
 
 __all__ = ["disturbance_events", "step_index"]
 

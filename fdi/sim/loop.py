@@ -50,7 +50,7 @@ class BatchResult:
     """Raw series of a batch, time-major: ``(steps, batch, ...)``.
 
     Attributes:
-        series: Array name (see :data:`fdi.sim.run.SERIES`) -> array.
+        series: Array name (see :data:`fdi.records.SERIES`) -> array.
         diverged_at: Per row, the step at which the state left the bounds, or -1.
         diagnosis: The batch's observers, detectors and isolations, when it had them.
         labels: Ground-truth fault codes ``(steps, batch, nv)``, when it had faults.

@@ -9,9 +9,9 @@ import numpy as np
 
 from fdi.errors import ConfigError
 from fdi.kinematics import Elbow
+from fdi.records import Event
 from fdi.robot import Robot
 from fdi.scenario import Injection, PathKind, Scenario, TimingKind, TrajectorySpec
-from fdi.sim.run import Event
 from fdi.trajectory import (
     CartesianOffset,
     Circle,

@@ -7,11 +7,11 @@ from pathlib import Path
 from typing import Any, overload
 
 from fdi.io import write_run
+from fdi.records import Run
 from fdi.scenario import Scenario
 from fdi.sim.assemble import make_run
 from fdi.sim.execute import group_key, run_group
 from fdi.sim.prepare import RobotCache, prepare
-from fdi.sim.run import Run
 
 __all__ = ["simulate"]
 
@@ -61,7 +61,7 @@ def simulate(
         on_run: Called with each finished run (after its log is written).
 
     Returns:
-        A :class:`~fdi.sim.run.Run` for a single scenario, else a list in input order.
+        A :class:`~fdi.records.Run` for a single scenario, else a list in input order.
 
     Raises:
         FdiError: On an invalid scenario, an unloadable robot, an unreachable

@@ -1,4 +1,4 @@
-"""The result of one simulated run: time series, events, metadata and metrics."""
+"""The record layer: a run's time series, events, metadata and metrics (imports nothing of fdi)."""
 
 from __future__ import annotations
 

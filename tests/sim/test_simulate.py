@@ -71,7 +71,7 @@ def test_tracking_and_events(feasible_run):
 def test_seeded_determinism_independent_of_batch(feasible_run):
     other = _short(seed=7).replace(name="other")
     again, _ = fdi.simulate([_short(), other])
-    for name in fdi.sim.run.SERIES:
+    for name in fdi.records.SERIES:
         np.testing.assert_array_equal(getattr(again, name), getattr(feasible_run, name))
     assert not np.array_equal(_.q_meas, feasible_run.q_meas)
 
@@ -105,7 +105,7 @@ def test_logged_run_reads_back_identical(tmp_path):
     run = fdi.simulate(_short(duration=0.4), log_dir=tmp_path)
     assert run.path == tmp_path / "paper-feasible.mcap" and run.path.exists()
     back = fdi.load_run(run.path)
-    for name in fdi.sim.run.SERIES:
+    for name in fdi.records.SERIES:
         np.testing.assert_array_equal(getattr(back, name), getattr(run, name))
     np.testing.assert_array_equal(back.t, run.t)
     assert back.events == run.events and back.metrics == run.metrics

@@ -17,7 +17,7 @@ from fdi.analysis import (
     tracking_metrics,
 )
 from fdi.errors import ConfigError, LogFormatError
-from fdi.sim.run import Event, Run
+from fdi.records import Event, Run
 
 DT = 1e-3
 

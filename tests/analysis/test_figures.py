@@ -16,7 +16,7 @@ from fdi.analysis import (
     write_figures,
 )
 from fdi.errors import ConfigError
-from fdi.sim.run import Event, Run
+from fdi.records import Event, Run
 
 L1, L2 = 0.5, 0.3  # arm2dof link lengths, m
 
@@ -196,7 +196,7 @@ def test_plotting_never_imports_pyplot(tmp_path):
     code = (
         "import sys, numpy as np\n"
         "from fdi.analysis import plot_tracking_error\n"
-        "from fdi.sim.run import Run\n"
+        "from fdi.records import Run\n"
         "t = np.arange(10) * 1e-3; z2 = np.zeros((10, 1)); z3 = np.zeros((10, 3))\n"
         "r = Run('r', t, z2, z2, z2, z2, z2, z2, z2, z2, z2, np.zeros((10, 1, 3)), z3, z3)\n"
         f"plot_tracking_error([r], {str(tmp_path / 'e.png')!r})\n"

@@ -37,7 +37,7 @@ from fdi.io import (
     write_run,
 )
 from fdi.io.schema import EVENT, GAINS, JOINT_STATE, REFERENCE
-from fdi.sim.run import SERIES, Event, Run
+from fdi.records import SERIES, Event, Run
 
 TOPICS = [c.topic for c in CHANNELS]
 

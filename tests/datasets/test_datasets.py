@@ -11,7 +11,7 @@ import fdi.datasets
 from fdi.campaign import run_campaign
 from fdi.errors import ConfigError, LogFormatError
 from fdi.faults.sizing import fault_size, tool_distance
-from fdi.sim.run import SERIES
+from fdi.records import SERIES
 
 SPEC = """
 name = "ds"

@@ -16,7 +16,7 @@ from fdi.analysis.diagnosis_figures import diagnosis_figure, write_diagnosis_fig
 from fdi.analysis.diagnosis_series import chi2_statistic, fault_windows, has_diagnosis
 from fdi.errors import ConfigError
 from fdi.faults import FaultType
-from fdi.sim.run import Event, Run
+from fdi.records import Event, Run
 
 DT = 1e-3
 N = 3000
