@@ -24,16 +24,6 @@ from fdi.robot import Robot
 L1, L2 = 0.5, 0.3
 
 
-@pytest.fixture(scope="module")
-def arm2dof() -> Robot:
-    return Robot.load("arm2dof")
-
-
-@pytest.fixture(scope="module")
-def ur5() -> Robot:
-    return Robot.load("ur5")
-
-
 # reachable points strictly inside the annulus, away from the two singular circles
 reachable = st.tuples(
     st.floats(abs(L1 - L2) + 1e-4, L1 + L2 - 1e-4),

@@ -18,16 +18,6 @@ ARM_URDF = data_dir("urdf") / "arm2dof.urdf"
 RNG_SEED = 20240601
 
 
-@pytest.fixture(scope="module")
-def arm() -> Robot:
-    return Robot.load("arm2dof")
-
-
-@pytest.fixture(scope="module")
-def ur5() -> Robot:
-    return Robot.load("ur5")
-
-
 # -- closed-form planar 2R ------------------------------------------------------------------
 
 
@@ -81,21 +71,21 @@ def _states(robot: Robot, n: int, seed: int = RNG_SEED) -> tuple[np.ndarray, ...
     return q, v, tau
 
 
-def test_arm2dof_geometry_and_limits(arm: Robot) -> None:
-    ref = TwoLink(arm)
+def test_arm2dof_geometry_and_limits(arm2dof: Robot) -> None:
+    ref = TwoLink(arm2dof)
     assert (ref.l1, ref.l2) == (0.5, 0.3)
-    assert arm.joint_names == ("shoulder", "elbow")
-    assert arm.ee_frame == "tool0" and arm.nq == arm.nv == 2
-    np.testing.assert_allclose(arm.q_max, np.deg2rad([120.0, 90.0]), atol=1e-6)
-    np.testing.assert_allclose(arm.q_min, -arm.q_max)
-    np.testing.assert_allclose(arm.v_max, np.deg2rad([30.0, 30.0]), atol=1e-7)
-    # joint axes (0, -1, 0): positive angles lift the arm from +x toward +z
+    assert arm2dof.joint_names == ("shoulder", "elbow")
+    assert arm2dof.ee_frame == "tool0" and arm2dof.nq == arm2dof.nv == 2
+    np.testing.assert_allclose(arm2dof.q_max, np.deg2rad([120.0, 90.0]), atol=1e-6)
+    np.testing.assert_allclose(arm2dof.q_min, -arm2dof.q_max)
+    np.testing.assert_allclose(arm2dof.v_max, np.deg2rad([30.0, 30.0]), atol=1e-7)
+    # joint axes (0, -1, 0): positive angles lift the arm2dof from +x toward +z
     np.testing.assert_allclose(
-        arm.end_effector_position(np.array([np.pi / 2, 0.0])), [0, 0, 0.8], atol=1e-12
+        arm2dof.end_effector_position(np.array([np.pi / 2, 0.0])), [0, 0, 0.8], atol=1e-12
     )
 
 
-def test_arm2dof_inertias_match_the_stated_construction(arm: Robot) -> None:
+def test_arm2dof_inertias_match_the_stated_construction(arm2dof: Robot) -> None:
     rho = 2700.0
 
     def tube(length: float, b: float, h: float, t: float, x0: float) -> tuple:
@@ -137,7 +127,7 @@ def test_arm2dof_inertias_match_the_stated_construction(arm: Robot) -> None:
     upper = combine([tube(0.5, 0.05, 0.10, 0.005, 0.0), cylinder_y(4.0, 0.06, 0.15, 0.5)])
     fore = combine([tube(0.28, 0.04, 0.08, 0.004, 0.0), disc_x(0.05, 0.02, 0.29)])
     for jid, (mass, com, inertia) in ((1, upper), (2, fore)):
-        body = arm.model.inertias[jid]
+        body = arm2dof.model.inertias[jid]
         assert body.mass == pytest.approx(mass, rel=1e-6)
         np.testing.assert_allclose(body.lever, [com, 0.0, 0.0], rtol=1e-6, atol=1e-12)
         np.testing.assert_allclose(body.inertia, np.diag(inertia), rtol=1e-5, atol=1e-12)
@@ -154,20 +144,20 @@ def test_arm2dof_effort_limits_follow_the_drives_and_hold_the_payload() -> None:
     assert np.all(loaded.effort_max > 1.45 * static)
 
 
-def test_closed_form_mass_coriolis_gravity_forward_dynamics(arm: Robot) -> None:
-    ref = TwoLink(arm)
-    qs, vs, taus = _states(arm, 20)
+def test_closed_form_mass_coriolis_gravity_forward_dynamics(arm2dof: Robot) -> None:
+    ref = TwoLink(arm2dof)
+    qs, vs, taus = _states(arm2dof, 20)
     for q, v, tau in zip(qs, vs, taus, strict=True):
-        mass = arm.mass_matrix(q)
+        mass = arm2dof.mass_matrix(q)
         np.testing.assert_allclose(mass, ref.mass(q), rtol=0, atol=1e-12)
         np.testing.assert_array_equal(mass, mass.T)
         assert np.linalg.eigvalsh(mass)[0] > 0.0
-        np.testing.assert_allclose(arm.coriolis(q, v), ref.coriolis(q, v), rtol=0, atol=1e-12)
-        np.testing.assert_allclose(arm.gravity(q), ref.gravity(q), rtol=0, atol=1e-10)
+        np.testing.assert_allclose(arm2dof.coriolis(q, v), ref.coriolis(q, v), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(arm2dof.gravity(q), ref.gravity(q), rtol=0, atol=1e-10)
         # a = M^-1 (tau - C v - g)
         a_ref = np.linalg.solve(ref.mass(q), tau - ref.coriolis(q, v) @ v - ref.gravity(q))
-        np.testing.assert_allclose(arm.forward_dynamics(q, v, tau), a_ref, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(arm.end_effector_position(q), ref.tip(q), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(arm2dof.forward_dynamics(q, v, tau), a_ref, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(arm2dof.end_effector_position(q), ref.tip(q), rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("name", ["arm2dof", "ur5", "panda"])
@@ -212,7 +202,7 @@ def test_jacobian_against_finite_differences(name: str) -> None:
             np.testing.assert_allclose(jac[3:, k], omega, rtol=0, atol=1e-5)
 
 
-def test_arm2dof_jacobian_closed_form(arm: Robot) -> None:
+def test_arm2dof_jacobian_closed_form(arm2dof: Robot) -> None:
     q = np.array([0.4, -0.7])
     s1, c1 = np.sin(q[0]), np.cos(q[0])
     s12, c12 = np.sin(q.sum()), np.cos(q.sum())
@@ -226,7 +216,7 @@ def test_arm2dof_jacobian_closed_form(arm: Robot) -> None:
             [0.0, 0.0],
         ]
     )
-    np.testing.assert_allclose(arm.jacobian(q), expected, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(arm2dof.jacobian(q), expected, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("name", ["arm2dof", "panda"])
@@ -251,7 +241,7 @@ def test_batch_equals_per_row(name: str) -> None:
         np.testing.assert_array_equal(getattr(robot, method)(*(a.tolist() for a in args)), batch)
 
 
-def test_results_are_not_views_of_pinocchio_data(arm: Robot) -> None:
+def test_results_are_not_views_of_pinocchio_data(arm2dof: Robot) -> None:
     q1, q2 = np.array([0.1, 0.2]), np.array([-0.5, 0.9])
     v = np.array([0.3, -0.4])
     for method, a1, a2 in [
@@ -263,49 +253,49 @@ def test_results_are_not_views_of_pinocchio_data(arm: Robot) -> None:
         ("end_effector_position", (q1,), (q2,)),
         ("jacobian", (q1,), (q2,)),
     ]:
-        first = getattr(arm, method)(*a1)
+        first = getattr(arm2dof, method)(*a1)
         kept = first.copy()
-        getattr(arm, method)(*a2)
+        getattr(arm2dof, method)(*a2)
         np.testing.assert_array_equal(first, kept, err_msg=method)
 
 
-def test_wrong_shapes_raise_a_clear_error(arm: Robot) -> None:
+def test_wrong_shapes_raise_a_clear_error(arm2dof: Robot) -> None:
     with pytest.raises(ValueError, match=re.escape("takes arrays of shape (2,) or (B, 2)")):
-        arm.forward_dynamics(np.zeros(3), np.zeros(2), np.zeros(2))
+        arm2dof.forward_dynamics(np.zeros(3), np.zeros(2), np.zeros(2))
     with pytest.raises(ValueError, match=re.escape("got shapes [(4, 2), (3, 2)]")):
-        arm.coriolis(np.zeros((4, 2)), np.zeros((3, 2)))
+        arm2dof.coriolis(np.zeros((4, 2)), np.zeros((3, 2)))
     with pytest.raises(ValueError, match="gravity"):
-        arm.gravity(np.zeros((2, 2, 2)))
+        arm2dof.gravity(np.zeros((2, 2, 2)))
 
 
-def test_payload_adds_a_point_mass_at_the_end_effector(arm: Robot) -> None:
+def test_payload_adds_a_point_mass_at_the_end_effector(arm2dof: Robot) -> None:
     loaded = Robot.load("arm2dof", payload_kg=20.0)
     q0 = np.zeros(2)
     np.testing.assert_allclose(
-        loaded.gravity(q0) - arm.gravity(q0), [20 * G * 0.8, 20 * G * 0.3], rtol=0, atol=1e-10
+        loaded.gravity(q0) - arm2dof.gravity(q0), [20 * G * 0.8, 20 * G * 0.3], rtol=0, atol=1e-10
     )
     # point mass m at tip p: dM = m Jv^T Jv
     q = np.array([0.3, -1.1])
-    jv = arm.jacobian(q)[:3]
+    jv = arm2dof.jacobian(q)[:3]
     np.testing.assert_allclose(
-        loaded.mass_matrix(q) - arm.mass_matrix(q), 20.0 * jv.T @ jv, atol=1e-12
+        loaded.mass_matrix(q) - arm2dof.mass_matrix(q), 20.0 * jv.T @ jv, atol=1e-12
     )
-    assert loaded.payload_kg == 20.0 and arm.payload_kg == 0.0
+    assert loaded.payload_kg == 20.0 and arm2dof.payload_kg == 0.0
 
 
-def test_payload_does_not_change_the_callers_model(arm: Robot) -> None:
-    model = pin.Model(arm.model)
+def test_payload_does_not_change_the_callers_model(arm2dof: Robot) -> None:
+    model = pin.Model(arm2dof.model)
     heavy = Robot(model, ee_frame="tool0", name="copy", payload_kg=5.0)
-    assert model.inertias[2].mass == pytest.approx(arm.model.inertias[2].mass)
-    assert heavy.model.inertias[2].mass == pytest.approx(arm.model.inertias[2].mass + 5.0)
+    assert model.inertias[2].mass == pytest.approx(arm2dof.model.inertias[2].mass)
+    assert heavy.model.inertias[2].mass == pytest.approx(arm2dof.model.inertias[2].mass + 5.0)
 
 
-def test_limits_are_read_only_copies(arm: Robot) -> None:
+def test_limits_are_read_only_copies(arm2dof: Robot) -> None:
     with pytest.raises(ValueError):
-        arm.q_max[0] = 10.0
-    assert arm.limits.joint_names == arm.joint_names
-    np.testing.assert_array_equal(arm.limits.effort_max, arm.effort_max)
-    assert "arm2dof" in repr(arm) and "tool0" in repr(arm)
+        arm2dof.q_max[0] = 10.0
+    assert arm2dof.limits.joint_names == arm2dof.joint_names
+    np.testing.assert_array_equal(arm2dof.limits.effort_max, arm2dof.effort_max)
+    assert "arm2dof" in repr(arm2dof) and "tool0" in repr(arm2dof)
 
 
 # -- other robots ---------------------------------------------------------------------------

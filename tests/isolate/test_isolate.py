@@ -52,31 +52,26 @@ CASES = {
 }
 
 
-@pytest.fixture(scope="module")
-def arm() -> Robot:
-    return Robot.load("arm2dof")
-
-
-def _simulate(arm: Robot, faults: list[list[str]]) -> dict[str, np.ndarray]:
+def _simulate(arm2dof: Robot, faults: list[list[str]]) -> dict[str, np.ndarray]:
     """Gravity-compensated PD tracking on the measurements, faults from a FaultSchedule.
 
     Returns the series ``(n, B, nv)`` (``nis`` ``(n, B)``) of the measured q, v, the
     commanded torque, the momentum residual and the Kalman NIS.
     """
-    batch, nv = len(faults), arm.nv
-    sched = FaultSchedule(arm, faults, dt=DT, n_steps=N)
-    plants = sched.plant_changes().plants(arm)
+    batch, nv = len(faults), arm2dof.nv
+    sched = FaultSchedule(arm2dof, faults, dt=DT, n_steps=N)
+    plants = sched.plant_changes().plants(arm2dof)
     bank = ObserverBank(
         {
-            "momentum": MomentumObserver(arm, DT, MomentumObserverConfig(gain=100.0)),
-            "kalman": KalmanObserver(arm, DT, SENSORS),
+            "momentum": MomentumObserver(arm2dof, DT, MomentumObserverConfig(gain=100.0)),
+            "kalman": KalmanObserver(arm2dof, DT, SENSORS),
         }
     )
     bank.reset(batch)
     rng = np.random.default_rng(3)
     q0 = np.array([0.3, 0.5])
     q, v = np.tile(q0, (batch, 1)), np.zeros((batch, nv))
-    inertia = np.diag(arm.mass_matrix(q0))
+    inertia = np.diag(arm2dof.mass_matrix(q0))
     kp, kd = inertia * 400.0, inertia * 40.0
     out = {k: np.empty((N, batch, nv)) for k in ("q", "v", "tau", "residual")}
     nis = np.empty((N, batch))
@@ -91,19 +86,19 @@ def _simulate(arm: Robot, faults: list[list[str]]) -> dict[str, np.ndarray]:
         vm = v + SENSORS.velocity_std * rng.standard_normal(v.shape)
         qm, vm = sched.sensor(qm, vm, k)
         # tau_cmd = g(q_m) + Kp (q_ref - q_m) + Kd (v_ref - v_m)
-        tau_cmd = arm.gravity(qm) + kp * (q_ref - qm) + kd * (v_ref - vm)
-        tau_cmd = np.clip(tau_cmd, -arm.effort_max, arm.effort_max)
+        tau_cmd = arm2dof.gravity(qm) + kp * (q_ref - qm) + kd * (v_ref - vm)
+        tau_cmd = np.clip(tau_cmd, -arm2dof.effort_max, arm2dof.effort_max)
         res = bank.update(qm, vm, tau_cmd)
         out["q"][k], out["v"][k], out["tau"][k] = qm, vm, tau_cmd
         out["residual"][k] = res["momentum"]
         nis[k] = bank.observers["kalman"].nis  # type: ignore[attr-defined]
         tau = sched.actuator(tau_cmd, k)
-        tau = np.clip(tau, -arm.effort_max, arm.effort_max) + sched.external(q, k)
+        tau = np.clip(tau, -arm2dof.effort_max, arm2dof.effort_max) + sched.external(q, k)
         tau += sched.friction(v, k)
         mass = sched.payload_kg(k)
         a = np.stack(
             [
-                plants.get(float(mass[b]), arm).forward_dynamics(q[b], v[b], tau[b])
+                plants.get(float(mass[b]), arm2dof).forward_dynamics(q[b], v[b], tau[b])
                 for b in range(batch)
             ]
         )
@@ -115,10 +110,10 @@ def _simulate(arm: Robot, faults: list[list[str]]) -> dict[str, np.ndarray]:
 
 
 @pytest.fixture(scope="module")
-def isolations(arm: Robot) -> dict[str, Isolation]:
+def isolations(arm2dof: Robot) -> dict[str, Isolation]:
     names = list(CASES)
-    series = _simulate(arm, [[CASES[n]] for n in names])
-    iso = Isolator(arm, DT, SENSORS)
+    series = _simulate(arm2dof, [[CASES[n]] for n in names])
+    iso = Isolator(arm2dof, DT, SENSORS)
     k_det = K_ON + DELAY
     lo = k_det - LEAD
     out = {}
@@ -206,44 +201,44 @@ def test_command_fit_must_reach_the_noise(isolations: dict[str, Isolation]) -> N
     assert isolations["external_impulse_2"].scores[FaultClass.ACTUATOR] < 0.2
 
 
-def test_constant_torque_class_switches_the_tie(arm: Robot) -> None:
-    series = _simulate(arm, [[CASES["external_step_1"]]])
+def test_constant_torque_class_switches_the_tie(arm2dof: Robot) -> None:
+    series = _simulate(arm2dof, [[CASES["external_step_1"]]])
     lo = K_ON + DELAY - LEAD
     window = ResidualWindow(*(series[k][lo:, 0] for k in ("residual", "q", "v", "tau")), split=LEAD)
     cfg = IsolatorConfig(constant_torque_class=FaultClass.EXTERNAL)
-    result = Isolator(arm, DT, SENSORS, cfg).isolate(window)
+    result = Isolator(arm2dof, DT, SENSORS, cfg).isolate(window)
     assert (result.joint, result.fault_class) == (1, FaultClass.EXTERNAL)
 
 
 # -- closed forms ---------------------------------------------------------------------------
 
 
-def test_force_fit_recovers_a_known_force(arm: Robot) -> None:
+def test_force_fit_recovers_a_known_force(arm2dof: Robot) -> None:
     rng = np.random.default_rng(0)
     q = rng.uniform(-1.0, 1.0, (50, 2))
-    jac_p = arm.jacobian(q)[:, :3, :]
-    force = np.array([12.0, 0.0, -7.5])  # planar arm: no y component is observable
+    jac_p = arm2dof.jacobian(q)[:, :3, :]
+    force = np.array([12.0, 0.0, -7.5])  # planar arm2dof: no y component is observable
     r = np.einsum("kij,i->kj", jac_p, force)  # r = J^T F
     fitted, rho = force_fit(jac_p, r)
     np.testing.assert_allclose(fitted, force, atol=1e-10)
     assert rho < 1e-12
 
 
-def test_force_fit_residual_of_a_non_force_pattern(arm: Robot) -> None:
+def test_force_fit_residual_of_a_non_force_pattern(arm2dof: Robot) -> None:
     # A torque that changes sign while J barely changes is no constant tool force.
     q = np.tile([0.3, 0.5], (40, 1))
     r = np.zeros((40, 2))
     r[:20, 1], r[20:, 1] = 3.0, -3.0
-    _, rho = force_fit(arm.jacobian(q)[:, :3, :], r)
+    _, rho = force_fit(arm2dof.jacobian(q)[:, :3, :], r)
     assert rho == pytest.approx(1.0, abs=1e-9)
 
 
-def test_payload_fit_recovers_a_known_mass(arm: Robot) -> None:
+def test_payload_fit_recovers_a_known_mass(arm2dof: Robot) -> None:
     rng = np.random.default_rng(1)
     q = rng.uniform(-1.0, 1.0, (30, 2))
     plant = Robot.load("arm2dof", payload_kg=2.5)
-    r = arm.gravity(q) - plant.gravity(q)  # r = g_nominal - g_true for a static arm
-    dm, rho = payload_fit(arm.jacobian(q)[:, :3, :], np.array([0.0, 0.0, -9.81]), r)
+    r = arm2dof.gravity(q) - plant.gravity(q)  # r = g_nominal - g_true for a static arm2dof
+    dm, rho = payload_fit(arm2dof.jacobian(q)[:, :3, :], np.array([0.0, 0.0, -9.81]), r)
     assert dm == pytest.approx(2.5, rel=1e-9)
     assert rho < 1e-9
 
@@ -262,26 +257,26 @@ def test_inconsistency_is_zero_on_the_integrator_and_steps_with_a_bias() -> None
     np.testing.assert_allclose(c[50:, 1], 0.01, atol=1e-14)
 
 
-def test_dropout_is_a_sensor_fault(arm: Robot) -> None:
+def test_dropout_is_a_sensor_fault(arm2dof: Robot) -> None:
     n = 50
     q = np.tile([0.3, 0.5], (n, 1))
     q[30:, 2 - 1] = np.nan
     z = np.zeros((n, 2))
-    result = Isolator(arm, DT, SENSORS).isolate(ResidualWindow(z, q, z, z, split=20))
+    result = Isolator(arm2dof, DT, SENSORS).isolate(ResidualWindow(z, q, z, z, split=20))
     assert (result.joint, result.fault_class, result.confidence) == (2, FaultClass.SENSOR, 1.0)
 
 
-def test_quiet_window_finds_nothing(arm: Robot) -> None:
+def test_quiet_window_finds_nothing(arm2dof: Robot) -> None:
     n = 200
     rng = np.random.default_rng(4)
     q = np.tile([0.3, 0.5], (n, 1))
     r = rng.normal(0.0, 0.01, (n, 2))
     z = np.zeros((n, 2))
-    result = Isolator(arm, DT, SENSORS).isolate(ResidualWindow(r, q, z, z, split=100))
+    result = Isolator(arm2dof, DT, SENSORS).isolate(ResidualWindow(r, q, z, z, split=100))
     assert (result.joint, result.fault_class) == (0, None)
 
 
-def test_bad_inputs(arm: Robot) -> None:
+def test_bad_inputs(arm2dof: Robot) -> None:
     with pytest.raises(ConfigError, match="z_sensor"):
         IsolatorConfig(z_sensor=0.0)
     with pytest.raises(ConfigError, match="must be actuator or external"):

@@ -26,11 +26,6 @@ from fdi.trajectory.seed import (
 
 
 @pytest.fixture(scope="module")
-def arm2dof() -> Robot:
-    return Robot.load("arm2dof")
-
-
-@pytest.fixture(scope="module")
 def seed_ref(arm2dof: Robot) -> JointReference:
     return plan_joint_reference(arm2dof, paper_ellipse(), paper_timing(), elbow=Elbow.UP)
 

@@ -27,16 +27,6 @@ from fdi.trajectory.seed import PAPER_OMEGA, PAPER_PERIOD, paper_ellipse, paper_
 DT = 1e-3
 
 
-@pytest.fixture(scope="module")
-def arm2dof() -> Robot:
-    return Robot.load("arm2dof")
-
-
-@pytest.fixture(scope="module")
-def ur5() -> Robot:
-    return Robot.load("ur5")
-
-
 @pytest.fixture(scope="module", params=list(Elbow))
 def seed_ref(request: pytest.FixtureRequest, arm2dof: Robot) -> JointReference:
     return plan_joint_reference(arm2dof, paper_ellipse(), paper_timing(), elbow=request.param)

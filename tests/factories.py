@@ -1,0 +1,32 @@
+"""Builders shared by the tests: hand-made runs and cached robots."""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+
+from fdi.records import SERIES, Run
+from fdi.robot import Robot
+
+
+@functools.cache
+def load_robot(name: str, payload_kg: float = 0.0) -> Robot:
+    """``Robot.load(name, payload_kg=...)``, loaded once per test session."""
+    return Robot.load(name, payload_kg=payload_kg)
+
+
+def make_run(t: np.ndarray, nv: int = 2, *, name: str = "run", **fields: Any) -> Run:
+    """A :class:`Run` on the time grid ``t`` with every series not given set to zeros.
+
+    ``gains`` defaults to ones (``Kp = Ki = Kd = 1``); any other :class:`Run` field
+    (``events``, ``metadata``, ``metrics``, ``labels``, ``residual``, ...) passes through.
+    """
+    n = int(np.asarray(t).shape[0])
+    arrays: dict[str, Any] = {}
+    for series, dims in SERIES.items():
+        if series not in fields:
+            shape = (n, *(nv if d == "nv" else d for d in dims))
+            arrays[series] = np.ones(shape) if series == "gains" else np.zeros(shape)
+    return Run(name=name, t=np.asarray(t), **arrays, **fields)
