@@ -115,6 +115,7 @@ def main(argv: list[str] | None = None) -> int:
 
     robot = Robot.load("arm2dof")
     gravity = bool(one[0].controller.gravity_compensation)
+    pin_batched = _pinocchio_batched_per_step(robot, gravity, args.batch)
     result = {
         "scenario": "paper",
         "controller": one[0].controller.kind.value,
@@ -130,14 +131,19 @@ def main(argv: list[str] | None = None) -> int:
         },
         "logging_us_per_run_step": round(log_s / steps * 1e6, 3),
         "pinocchio_us_per_run_step": round(_pinocchio_per_step(robot, gravity), 3),
-        f"pinocchio_batched_us_per_run_step_at_batch_{args.batch}": round(
-            _pinocchio_batched_per_step(robot, gravity, args.batch), 3
-        ),
+        f"pinocchio_batched_us_per_run_step_at_batch_{args.batch}": round(pin_batched, 3),
         "pinocchio_calls_per_run_step": "aba + computeGeneralizedGravity" if gravity else "aba",
+        # the loop's cost per run-step over that of the batched Pinocchio calls it
+        # needs, both measured here: how far the loop is from the dynamics' own floor
+        "ratio_to_pinocchio_batched": {
+            "with_diagnosis_and_logs": round(1e6 / bn_on["run_steps_per_s"] / pin_batched, 2),
+            "without_diagnosis_with_logs": round(
+                1e6 / bare_bn_on["run_steps_per_s"] / pin_batched, 2
+            ),
+        },
         "targets_run_steps_per_s": {
-            "batch_1_logging_on_without_diagnosis": 20000,
-            "batch_256_logging_on_without_diagnosis": 150000,
-            "batch_256_logging_on_with_diagnosis": 100000,
+            "batch_1_logging_on_with_diagnosis": 20000,
+            f"batch_{args.batch}_logging_on_with_diagnosis": 200000,
         },
         "python": sys.version.split()[0],
         "numpy": np.__version__,
