@@ -1,7 +1,9 @@
 """Build typed frozen dataclasses from parsed TOML, naming the key path of any error.
 
 Only the annotations the project's configuration classes use are supported:
-``bool``, ``int``, ``float``, ``str``, ``Enum`` subclasses, ``X | None``,
+``bool``, ``int``, ``float``, ``str``, ``Enum`` subclasses (and Enum-like classes
+marked by a ``from_config`` attribute, such as the fault-type registry's key),
+``X | None``,
 ``tuple[T, ...]``, fixed ``tuple[T1, T2]``, nested dataclasses, and
 ``tuple[Dataclass, ...]`` for arrays of tables.
 """
@@ -94,6 +96,11 @@ def _convert(value: Any, tp: Any, key: str, source: str) -> Any:
                 f"expected a table, got {type(value).__name__} {value!r}", key=key, source=source
             )
         return from_dict(tp, value, key=key, source=source)
+    if isinstance(tp, type) and hasattr(tp, "from_config"):
+        try:
+            return tp.from_config(value)
+        except ValueError as e:
+            raise ConfigError(str(e), key=key, source=source) from e
     if isinstance(tp, type) and issubclass(tp, enum.Enum):
         try:
             return tp(value)
@@ -173,7 +180,7 @@ def to_dict(obj: Any) -> Any:
     """Turn a configuration dataclass back into plain TOML/JSON-compatible values."""
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    if isinstance(obj, enum.Enum):
+    if isinstance(obj, enum.Enum) or hasattr(type(obj), "from_config"):
         return obj.value
     if isinstance(obj, tuple | list):
         return [to_dict(v) for v in obj]

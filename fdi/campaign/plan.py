@@ -23,20 +23,15 @@ from fdi.campaign.spec import CampaignSpec, FaultGrid, SamplingMode
 from fdi.control import ControllerKind
 from fdi.errors import ConfigError
 from fdi.faults import FaultSpec, FaultType, fault_from_dict, format_fault, validate_faults
-from fdi.faults.sizing import SIZED_TYPES, fault_size
+from fdi.faults.sizing import fault_size
 from fdi.robot import Robot
 from fdi.scenario import Scenario
 
 __all__ = ["CampaignPlan", "PlannedRun", "make_plan"]
 
-#: Types whose fault has no joint dimension in a grid (the force or mass acts at the tool).
-_NO_JOINT = (FaultType.COLLISION, FaultType.PAYLOAD)
-#: Keys a type needs that the grid does not give, with their default.
-_DEFAULTS: dict[FaultType, dict[str, Any]] = {
-    FaultType.EXTERNAL_IMPULSE: {"duration": 0.05},
-    FaultType.EXTERNAL_SINE: {"frequency": 1.0},
-    FaultType.COLLISION: {"direction": [0.0, 0.0, -1.0], "duration": 0.1},
-}
+# What a grid does per type is read from its entry (fdi.faults.table): a kind acting on a
+# link or the tool has no joint dimension (sized at the tool's joint, or the first), its
+# ``grid`` keys fill what the grid does not give, and its size rule names the key it sizes.
 
 
 @dataclass(frozen=True)
@@ -221,7 +216,7 @@ def _facts(
             "class": fault.fault_class.value,
             "code": fault.code,
             "joint": joint,
-            "size": fault.size if fault.type is not FaultType.FRICTION else fault.viscous,
+            "size": getattr(fault, _size_key(fault.type)),
             "size_fraction": fraction,
             "onset_s": fault.t,
             "duration_s": fault.duration,
@@ -251,23 +246,24 @@ def _fault_draws(
     tool_joint = _tool_joint(robot)
 
     def cells(ft: FaultType) -> list[tuple[int | None, float | None]]:
-        js: tuple[int | None, ...] = (None,) if ft in _NO_JOINT else joints
+        js: tuple[int | None, ...] = (None,) if ft.kind.target != "joint" else joints
         sizes: tuple[float | None, ...] = grid.sizes if _sized(ft) else (None,)
         return list(itertools.product(js, sizes))
 
     def make(ft: FaultType, joint: int | None, fraction: float | None, onset: float) -> tuple:
-        sjoint = tool_joint if ft is FaultType.COLLISION else (1 if joint is None else joint)
+        target = ft.kind.target
+        sjoint = tool_joint if target == "link" else (1 if joint is None else joint)
         table: dict[str, Any] = {"type": ft.value, "t": _on_grid(onset, base.dt)}
         if grid.duration is not None:
             table["duration"] = grid.duration
-        table.update(_DEFAULTS.get(ft, {}))
+        table.update(ft.kind.grid)
         table.update(grid.type_options(ft))
         if joint is not None:
             table["joint"] = joint
         if fraction is not None:
             size = fault_size(ft, fraction, robot, sjoint)
             # 12 significant digits: 0.05 x 90.59 is 4.5295, not 4.5295000000000005
-            table["viscous" if ft is FaultType.FRICTION else "size"] = float(f"{size:.12g}")
+            table[_size_key(ft)] = float(f"{size:.12g}")
         key = f"faults.options.{ft.value}" if grid.options else "faults"
         return fault_from_dict(table, key=key, source=spec.source), fraction, sjoint
 
@@ -291,8 +287,14 @@ def _fault_draws(
 
 
 def _sized(ft: FaultType) -> bool:
-    """Whether a fault type takes a size (see :mod:`fdi.faults.sizing`)."""
-    return ft in SIZED_TYPES
+    """Whether a fault type takes a size (its entry has a size rule)."""
+    return ft.kind.size is not None
+
+
+def _size_key(ft: FaultType) -> str:
+    """The key a relative size sets (``size``, or ``viscous`` for friction)."""
+    rule = ft.kind.size
+    return "size" if rule is None else rule.key
 
 
 def _tool_joint(robot: Robot) -> int:

@@ -1,48 +1,77 @@
-"""Fault library: the taxonomy, parsing, validation and a batched schedule for the loop.
+"""Fault library: the fault kinds, parsing, validation and a batched schedule for the loop.
 
-A fault is declared as a :class:`FaultSpec` (in a scenario's ``[[fault]]`` table,
-or on the command line as ``actuator_bias:joint=2,t=1.0,size=5``), validated
-against a robot and a run by :func:`validate_faults`, and applied by a
+A fault type is declared once, as a :class:`FaultKind` entry (the shipped ones in
+:mod:`fdi.faults.table`, a new one through :func:`register_fault_kind`). A fault
+is declared as a :class:`FaultSpec` (in a scenario's ``[[fault]]`` table, or on
+the command line as ``actuator_bias:joint=2,t=1.0,size=5``), validated against a
+robot and a run by :func:`validate_faults`, and applied by a
 :class:`FaultSchedule` at every control step of a batch, which also gives the
-ground-truth labels. See :mod:`fdi.faults.spec` for every type's keys, units
-and label code.
+ground-truth labels (codes pinned in the entries; :func:`decode_labels` reads a
+run's labels by the table its log carries). :func:`check_fault_kind` checks that
+a kind behaves as the schedule and the datasets expect.
 """
 
 from __future__ import annotations
 
-from fdi.faults.parse import fault_from_dict, format_fault, parse_fault, parse_faults
-from fdi.faults.plant import PlantChanges, friction_torque, payload_plant
-from fdi.faults.schedule import LABEL_DTYPE, FaultSchedule
-from fdi.faults.spec import (
-    FRICTION_EPSILON,
+from fdi.faults import table as _table  # noqa: F401  (registers the shipped kinds)
+from fdi.faults.check import check_fault_kind
+from fdi.faults.family import FamilyContext, Items, Stage
+from fdi.faults.kinds import (
     HEALTHY,
     FaultClass,
-    FaultSpec,
+    FaultKey,
+    FaultKind,
     FaultType,
-    SensorChannel,
-    fault_keys,
+    SizeRule,
+    fault_kind,
+    fault_kinds,
 )
+from fdi.faults.parse import fault_from_dict, format_fault, parse_fault, parse_faults
+from fdi.faults.plant import PlantChanges, friction_torque, payload_plant
+from fdi.faults.registry import (
+    decode_labels,
+    fault_codes,
+    register_fault_kind,
+    registered_fault_kind,
+    unregister_fault_kind,
+)
+from fdi.faults.schedule import LABEL_DTYPE, FaultSchedule
+from fdi.faults.spec import FRICTION_EPSILON, FaultSpec, SensorChannel, fault_keys
 from fdi.faults.validate import ResolvedFault, movable_links, step_index, validate_faults
 
 __all__ = [
     "FRICTION_EPSILON",
     "HEALTHY",
     "LABEL_DTYPE",
+    "FamilyContext",
     "FaultClass",
+    "FaultKey",
+    "FaultKind",
     "FaultSchedule",
     "FaultSpec",
     "FaultType",
+    "Items",
     "PlantChanges",
     "ResolvedFault",
     "SensorChannel",
+    "SizeRule",
+    "Stage",
+    "check_fault_kind",
+    "decode_labels",
+    "fault_codes",
     "fault_from_dict",
     "fault_keys",
+    "fault_kind",
+    "fault_kinds",
     "format_fault",
     "friction_torque",
     "movable_links",
     "parse_fault",
     "parse_faults",
     "payload_plant",
+    "register_fault_kind",
+    "registered_fault_kind",
     "step_index",
+    "unregister_fault_kind",
     "validate_faults",
 ]

@@ -1,159 +1,53 @@
-"""The fault families a schedule applies: actuator, sensor, external, friction.
+"""The shipped fault families: actuator, sensor, external, friction and payload.
 
 Each family holds the items of its faults (one per fault, or per fault and
 channel for sensor faults) and, for the current segment of constant active
 set, the parameters it applies at every step: :meth:`enter` computes them from
-the active mask, :meth:`apply` uses them. The equations are those of
-:mod:`fdi.faults.schedule`.
+the active mask, :meth:`apply` uses them (see :mod:`fdi.faults.family`). The
+equations are those of :mod:`fdi.faults.schedule`; the kinds each family takes
+are named in :mod:`fdi.faults.table`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from typing import ClassVar
 
 import numpy as np
 import pinocchio as pin
 
 from fdi.faults._streams import Draws
+from fdi.faults.family import Adder, FamilyContext, Items, Latch, Stage, dense
 from fdi.faults.plant import friction_torque
-from fdi.faults.spec import FaultClass, FaultType, SensorChannel
-from fdi.faults.validate import ResolvedFault
-from fdi.robot import Robot
 
-__all__ = ["ActuatorFaults", "ExternalFaults", "FrictionFaults", "Items", "SensorFaults"]
-
-_T = FaultType
-_NONE = np.zeros(0, dtype=np.intp)
-_CHANNELS = {SensorChannel.POSITION: (0,), SensorChannel.VELOCITY: (1,), SensorChannel.BOTH: (0, 1)}
-
-
-class Items:
-    """Arrays of the faults of some types over a batch.
-
-    Args:
-        entries: Every ``(row, fault)`` of the batch; an item's ``e`` is its
-            position here.
-        types: The types this family takes.
-    """
-
-    def __init__(self, entries: Sequence[tuple[int, ResolvedFault]], types: set[FaultType]):
-        sel = []
-        for e, (row, f) in enumerate(entries):
-            if f.spec.type in types:
-                sensor = f.spec.fault_class is FaultClass.SENSOR
-                for c in _CHANNELS[f.spec.sensor_channel] if sensor else (0,):
-                    sel.append((e, row, f, c))
-        self.n = len(sel)
-        self.e = np.array([s[0] for s in sel], dtype=np.intp)
-        self.row = np.array([s[1] for s in sel], dtype=np.intp)
-        self.joint = np.array([-1 if s[2].joint is None else s[2].joint for s in sel], np.intp)
-        self.channel = np.array([s[3] for s in sel], dtype=np.intp)
-        self.faults = [s[2] for s in sel]
-        self.specs = [f.spec for f in self.faults]
-        self.size = np.array([s.size if s.size is not None else 0.0 for s in self.specs])
-        self.k0 = np.array([f.k_start for f in self.faults], dtype=np.int64)
-        self._mask: dict[tuple[FaultType, int | None], np.ndarray] = {}
-        for t in types:
-            of_type = np.array([s.type is t for s in self.specs], dtype=bool)
-            for ch in (None, 0, 1):
-                mask = of_type if ch is None else of_type & (self.channel == ch)
-                if mask.any():
-                    self._mask[t, ch] = mask
-        self._on = np.zeros(self.n, dtype=bool)
-
-    def set_active(self, on: np.ndarray) -> None:
-        """Take the batch's active mask ``(E,)`` for the segment being entered."""
-        self._on = on[self.e]
-
-    def active(self, fault_type: FaultType, channel: int | None = None) -> np.ndarray:
-        """Indices of the active items of one type (and channel)."""
-        mask = self._mask.get((fault_type, channel))
-        if mask is None:
-            return _NONE
-        return np.flatnonzero(self._on & mask)
-
-
-def _dense(
-    shape: tuple[int, int],
-    fill: float,
-    items: Items,
-    sel: np.ndarray,
-    values: np.ndarray,
-    ufunc: np.ufunc,
-) -> np.ndarray | None:
-    """``fill`` combined by ``ufunc`` with ``values`` at the items' (row, joint); None if none."""
-    if not sel.size:
-        return None
-    out = np.full(shape, fill)
-    ufunc.at(out, (items.row[sel], items.joint[sel]), values)
-    return out
-
-
-class _Adder:
-    """Adds per-item values into a ``(B, nv)`` array (fancy ``+=`` when no cell repeats)."""
-
-    def __init__(self, items: Items, sel: np.ndarray, nv: int):
-        self.sel = sel
-        self.index = (items.row[sel], items.joint[sel])
-        cells = self.index[0] * nv + self.index[1]
-        self.unique = np.unique(cells).size == cells.size
-        self.unique_rows = np.unique(self.index[0]).size == sel.size
-
-    def add(self, out: np.ndarray, values: np.ndarray) -> None:
-        if self.unique:
-            out[self.index] += values
-        else:
-            np.add.at(out, self.index, values)
-
-
-class _Latch:
-    """Values held from the first step of a window a family is applied at (stuck, freeze)."""
-
-    def __init__(self, n: int):
-        self.value = np.zeros(n)
-        self.done = np.zeros(n, dtype=bool)
-
-    def hold(self, items: Items, sel: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Latch the items not latched yet at their value in ``y``; (mask, values) to hold."""
-        rows, cols = items.row[sel], items.joint[sel]
-        old = self.done[sel]
-        y[rows[old], cols[old]] = self.value[sel[old]]
-        self.value[sel[~old]] = y[rows[~old], cols[~old]]
-        self.done[sel] = True
-        mask = np.zeros(y.shape, dtype=bool)
-        values = np.zeros(y.shape)
-        mask[rows, cols] = True
-        values[rows, cols] = self.value[sel]
-        return mask, values
+__all__ = ["ActuatorFaults", "ExternalFaults", "FrictionFaults", "PayloadFaults", "SensorFaults"]
 
 
 class ActuatorFaults:
     """Loss of effectiveness, bias, saturation and stuck actuators."""
 
-    TYPES = {_T.ACTUATOR_BIAS, _T.LOSS_OF_EFFECTIVENESS, _T.ACTUATOR_SATURATION, _T.ACTUATOR_STUCK}
+    STAGE: ClassVar[Stage] = Stage.ACTUATOR
 
-    def __init__(self, items: Items, shape: tuple[int, int]):
-        self.items, self.shape = items, shape
+    def __init__(self, items: Items, ctx: FamilyContext):
+        self.items, self.shape = items, ctx.shape
         self.reset()
 
     def reset(self) -> None:
-        self.latch = _Latch(self.items.n)
+        self.latch = Latch(self.items.n)
 
     def enter(self, on: np.ndarray) -> None:
         it, shape = self.items, self.shape
         if it.n:
             it.set_active(on)
         loe, bias, sat = (
-            it.active(t)
-            for t in (_T.LOSS_OF_EFFECTIVENESS, _T.ACTUATOR_BIAS, _T.ACTUATOR_SATURATION)
+            it.active(t) for t in ("loss_of_effectiveness", "actuator_bias", "actuator_saturation")
         )
-        self.gain = _dense(shape, 1.0, it, loe, 1.0 - it.size[loe], np.multiply)
-        self.bias = _dense(shape, 0.0, it, bias, it.size[bias], np.add)
-        self.limit = _dense(shape, np.inf, it, sat, it.size[sat], np.minimum)
-        self.stuck = it.active(_T.ACTUATOR_STUCK)
+        self.gain = dense(shape, 1.0, it, loe, 1.0 - it.size[loe], np.multiply)
+        self.bias = dense(shape, 0.0, it, bias, it.size[bias], np.add)
+        self.limit = dense(shape, np.inf, it, sat, it.size[sat], np.minimum)
+        self.stuck = it.active("actuator_stuck")
         self.hold: tuple[np.ndarray, np.ndarray] | None = None
 
-    def apply(self, tau: np.ndarray) -> None:
+    def apply(self, tau: np.ndarray, k: int) -> None:
         if self.gain is not None:
             tau *= self.gain  # tau = (1 - size) tau_cmd
         if self.bias is not None:
@@ -172,7 +66,7 @@ class _Channel:
     gain: np.ndarray | None
     offset: np.ndarray | None
     rate: np.ndarray | None
-    noise: _Adder | None
+    noise: Adder | None
     freeze: np.ndarray
     hold: tuple[np.ndarray, np.ndarray] | None
     lost: np.ndarray | None
@@ -182,17 +76,14 @@ class _Channel:
 class SensorFaults:
     """Gain, bias, drift, noise, freeze and dropout of measured positions and velocities.
 
-    Args:
-        items: The sensor items.
-        shape: ``(B, nv)``.
-        seeds: Per row, the scenario's seed.
-        dt: Control period, s.
+    Random faults draw from their own seeded streams (:mod:`fdi.faults._streams`).
     """
 
-    TYPES = {t for t in FaultType if t.fault_class is FaultClass.SENSOR}
+    STAGE: ClassVar[Stage] = Stage.SENSOR
 
-    def __init__(self, items: Items, shape: tuple[int, int], seeds: Sequence[int], dt: float):
-        self.items, self.shape, self.dt = items, shape, dt
+    def __init__(self, items: Items, ctx: FamilyContext):
+        self.items, self.shape, self.dt = items, ctx.shape, ctx.dt
+        seeds = ctx.seeds
         specs = items.specs
         entropy = np.array(
             [
@@ -204,8 +95,8 @@ class SensorFaults:
         index = np.array([f.index for f in items.faults], dtype=np.int64)
         self.prob = np.array([s.dropout_probability for s in specs])
         self.t0 = np.array([s.t for s in specs])
-        noisy = np.array([s.type is _T.SENSOR_NOISE for s in specs], dtype=bool)
-        lossy = np.array([s.type is _T.SENSOR_DROPOUT for s in specs], dtype=bool)
+        noisy = np.array([s.type.value == "sensor_noise" for s in specs], dtype=bool)
+        lossy = np.array([s.type.value == "sensor_dropout" for s in specs], dtype=bool)
         lossy &= self.prob < 1.0
         # Each random item draws from its own stream; slot = its row in the draws of its kind.
         self.slot = np.full(items.n, -1, dtype=np.intp)
@@ -218,7 +109,7 @@ class SensorFaults:
         self.reset()
 
     def reset(self) -> None:
-        self.latch = _Latch(self.items.n)
+        self.latch = Latch(self.items.n)
 
     def enter(self, on: np.ndarray) -> None:
         it, shape, nv = self.items, self.shape, self.shape[1]
@@ -231,21 +122,21 @@ class SensorFaults:
                 continue
             p = _Channel()
             gain, bias, drift = (
-                it.active(t, c) for t in (_T.SENSOR_GAIN, _T.SENSOR_BIAS, _T.SENSOR_DRIFT)
+                it.active(t, c) for t in ("sensor_gain", "sensor_bias", "sensor_drift")
             )
-            p.gain = _dense(shape, 1.0, it, gain, 1.0 + it.size[gain], np.multiply)
+            p.gain = dense(shape, 1.0, it, gain, 1.0 + it.size[gain], np.multiply)
             # offset = sum bias - sum size t0 ; drift adds rate t, rate = sum size
             both = np.concatenate([bias, drift])
             values = np.concatenate([it.size[bias], -it.size[drift] * self.t0[drift]])
-            p.offset = _dense(shape, 0.0, it, both, values, np.add)
-            p.rate = _dense(shape, 0.0, it, drift, it.size[drift], np.add)
-            noise = it.active(_T.SENSOR_NOISE, c)
-            p.noise = _Adder(it, noise, nv) if noise.size else None
-            p.freeze = it.active(_T.SENSOR_FREEZE, c)
+            p.offset = dense(shape, 0.0, it, both, values, np.add)
+            p.rate = dense(shape, 0.0, it, drift, it.size[drift], np.add)
+            noise = it.active("sensor_noise", c)
+            p.noise = Adder(it, noise, nv) if noise.size else None
+            p.freeze = it.active("sensor_freeze", c)
             p.hold = None
-            drop = it.active(_T.SENSOR_DROPOUT, c)
+            drop = it.active("sensor_dropout", c)
             certain = drop[self.prob[drop] >= 1.0]
-            p.lost = _dense(shape, 0.0, it, certain, np.ones(certain.size), np.add)
+            p.lost = dense(shape, 0.0, it, certain, np.ones(certain.size), np.add)
             if p.lost is not None:
                 p.lost = p.lost > 0
             p.maybe_lost = drop[self.prob[drop] < 1.0]
@@ -283,10 +174,11 @@ class ExternalFaults:
     point's Jacobian is one Pinocchio call on its own workspace.
     """
 
-    TYPES = {_T.EXTERNAL_STEP, _T.EXTERNAL_SINE, _T.EXTERNAL_IMPULSE, _T.COLLISION}
+    STAGE: ClassVar[Stage] = Stage.EXTERNAL
 
-    def __init__(self, items: Items, shape: tuple[int, int], robot: Robot, dt: float):
-        self.items, self.shape, self.dt = items, shape, dt
+    def __init__(self, items: Items, ctx: FamilyContext):
+        self.items, self.shape, self.dt = items, ctx.shape, ctx.dt
+        robot = ctx.robot
         specs = items.specs
         self.t0 = np.array([s.t for s in specs])
         self.omega = np.array([2.0 * np.pi * (s.frequency or 0.0) for s in specs])
@@ -316,20 +208,23 @@ class ExternalFaults:
             self.force.append(force)
         self.data = self.model.createData()
 
+    def reset(self) -> None:
+        pass
+
     def enter(self, on: np.ndarray) -> None:
         it, nv = self.items, self.shape[1]
         if it.n:
             it.set_active(on)
-        step = it.active(_T.EXTERNAL_STEP)
-        self.step = _dense(self.shape, 0.0, it, step, it.size[step], np.add)
-        sine, imp = it.active(_T.EXTERNAL_SINE), it.active(_T.EXTERNAL_IMPULSE)
-        self.sine = _Adder(it, sine, nv) if sine.size else None
-        self.impulse = _Adder(it, imp, nv) if imp.size else None
-        coll = it.active(_T.COLLISION)
+        step = it.active("external_step")
+        self.step = dense(self.shape, 0.0, it, step, it.size[step], np.add)
+        sine, imp = it.active("external_sine"), it.active("external_impulse")
+        self.sine = Adder(it, sine, nv) if sine.size else None
+        self.impulse = Adder(it, imp, nv) if imp.size else None
+        coll = it.active("collision")
         self.collisions = [(int(it.row[i]), self.frame[i]) for i in coll.tolist()]
         if coll.size:
             self.coll_force = np.array([self.force[i] for i in coll.tolist()])  # (m, 3)
-            self.coll_adder = _Adder(it, coll, nv)
+            self.coll_adder = Adder(it, coll, nv)
             self.coll_rows = it.row[coll]
             self.jac = np.empty((coll.size, 6, nv))
 
@@ -360,21 +255,24 @@ class ExternalFaults:
 class FrictionFaults:
     """Added viscous and smoothed Coulomb friction on the true joint velocities."""
 
-    TYPES = {_T.FRICTION}
+    STAGE: ClassVar[Stage] = Stage.FRICTION
 
-    def __init__(self, items: Items, shape: tuple[int, int]):
-        self.items, self.shape = items, shape
+    def __init__(self, items: Items, ctx: FamilyContext):
+        self.items, self.shape = items, ctx.shape
         self.viscous = np.array([s.viscous or 0.0 for s in items.specs])
         self.coulomb = np.array([s.coulomb or 0.0 for s in items.specs])
         self.epsilon = np.array([s.friction_epsilon for s in items.specs])
 
+    def reset(self) -> None:
+        pass
+
     def enter(self, on: np.ndarray) -> None:
         if self.items.n:
             self.items.set_active(on)
-        sel = self.items.active(_T.FRICTION)
-        self.adder = _Adder(self.items, sel, self.shape[1]) if sel.size else None
+        sel = self.items.active("friction")
+        self.adder = Adder(self.items, sel, self.shape[1]) if sel.size else None
 
-    def apply(self, out: np.ndarray, v: np.ndarray) -> None:
+    def apply(self, out: np.ndarray, v: np.ndarray, k: int) -> None:
         if self.adder is None:
             return
         sel = self.adder.sel
@@ -383,3 +281,24 @@ class FrictionFaults:
             v[self.adder.index], self.viscous[sel], self.coulomb[sel], self.epsilon[sel]
         )
         self.adder.add(out, tau)
+
+
+class PayloadFaults:
+    """Point masses at the end-effector frame of the true model (see :mod:`fdi.faults.plant`)."""
+
+    STAGE: ClassVar[Stage] = Stage.PLANT
+
+    def __init__(self, items: Items, ctx: FamilyContext):
+        self.items = items
+        self.payload_kg = np.zeros(ctx.shape[0])
+
+    def reset(self) -> None:
+        pass
+
+    def enter(self, on: np.ndarray) -> None:
+        it = self.items
+        self.payload_kg = np.zeros(self.payload_kg.shape[0])
+        if it.n:
+            it.set_active(on)
+            sel = it.active("payload")
+            np.add.at(self.payload_kg, it.row[sel], it.size[sel])

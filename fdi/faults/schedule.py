@@ -28,7 +28,12 @@ The stuck torque and the frozen value are latched at the first step of the
 window the function is called for (the onset, when called every step);
 :meth:`FaultSchedule.reset` clears the latches.
 
-Label codes: see :mod:`fdi.faults.spec` (0 healthy, else ``FaultType.code``).
+Each fault is applied by the family its kind names (:mod:`fdi.faults.family`);
+the families of one stage apply in the order their kinds were registered (the
+shipped ones in the order above).
+
+Label codes: pinned in each kind's entry (:mod:`fdi.faults.table`; 0 healthy,
+else ``FaultType.code``).
 Where two faults overlap on a joint, its label is the fault started last (on a
 tie, the later one in the scenario's list).
 """
@@ -41,9 +46,10 @@ from typing import Any
 import numpy as np
 
 from fdi.errors import ConfigError
-from fdi.faults._families import ActuatorFaults, ExternalFaults, FrictionFaults, Items, SensorFaults
+from fdi.faults.family import FamilyContext, Items, Stage
+from fdi.faults.kinds import registered_kinds
 from fdi.faults.plant import PlantChanges
-from fdi.faults.spec import FaultSpec, FaultType
+from fdi.faults.spec import FaultSpec
 from fdi.faults.validate import ResolvedFault, validate_faults
 from fdi.robot import Robot
 
@@ -121,13 +127,18 @@ class FaultSchedule:
         self._k0 = np.array([f.k_start for _, f in ent], dtype=np.int64)
         self._k1 = np.array([f.k_end for _, f in ent], dtype=np.int64)
         self._changes = np.unique(np.concatenate([[0, self.n_steps], self._k0, self._k1]))
-        shape = (batch, self.nv)
-        self._act = ActuatorFaults(Items(ent, ActuatorFaults.TYPES), shape)
-        self._sen = SensorFaults(Items(ent, SensorFaults.TYPES), shape, self.seeds, self.dt)
-        self._ext = ExternalFaults(Items(ent, ExternalFaults.TYPES), shape, robot, self.dt)
-        self._fri = FrictionFaults(Items(ent, FrictionFaults.TYPES), shape)
-        self._pay = Items(ent, {FaultType.PAYLOAD})
-        self._families = [f for f in (self._act, self._sen, self._ext, self._fri) if f.items.n]
+        ctx = FamilyContext(robot, (batch, self.nv), self.dt, self.seeds)
+        self._families: list[Any] = []  # one per family with items, in registration order
+        self._stage: dict[Stage, list[Any]] = {s: [] for s in Stage}
+        present = {f.spec.type.value for _, f in ent}
+        kinds = [k for k in registered_kinds() if k.name in present]
+        for family in dict.fromkeys(k.family for k in kinds):
+            items = Items(ent, {k.name for k in kinds if k.family is family})
+            if items.n:
+                instance = family(items, ctx)
+                self._families.append(instance)
+                self._stage[family.STAGE].append(instance)
+        self._payload = np.zeros(batch)
         self._prepare_labels()
         self.reset()
 
@@ -159,8 +170,8 @@ class FaultSchedule:
 
     def reset(self) -> None:
         """Forget the latched stuck torques and frozen values (before a new run)."""
-        self._act.reset()
-        self._sen.reset()
+        for family in self._families:
+            family.reset()
         self._seg = (-1, -1)  # [k_lo, k_hi) of the cached segment
 
     def _segment(self, k: int) -> tuple[int, int]:
@@ -182,34 +193,31 @@ class FaultSchedule:
         on = self.active(k)
         for family in self._families:
             family.enter(on)
-        pay = self._pay
         self._payload = np.zeros(self.batch)
-        if pay.n:
-            pay.set_active(on)
-            sel = pay.active(FaultType.PAYLOAD)
-            np.add.at(self._payload, pay.row[sel], pay.size[sel])
+        for family in self._stage[Stage.PLANT]:
+            self._payload += family.payload_kg
 
     # -- what the loop calls each step ---------------------------------------------------------
 
     @property
     def has_actuator(self) -> bool:
         """Whether some row has an actuator fault."""
-        return self._act.items.n > 0
+        return bool(self._stage[Stage.ACTUATOR])
 
     @property
     def has_sensor(self) -> bool:
         """Whether some row has a sensor fault."""
-        return self._sen.items.n > 0
+        return bool(self._stage[Stage.SENSOR])
 
     @property
     def has_external(self) -> bool:
         """Whether some row has an external torque or collision."""
-        return self._ext.items.n > 0
+        return bool(self._stage[Stage.EXTERNAL])
 
     @property
     def has_friction(self) -> bool:
         """Whether some row has a friction fault."""
-        return self._fri.items.n > 0
+        return bool(self._stage[Stage.FRICTION])
 
     def actuator(self, tau_cmd: np.ndarray, k: int, out: np.ndarray | None = None) -> np.ndarray:
         """Torque the actuators deliver at step ``k`` for the commanded ``tau_cmd`` (B, nv).
@@ -224,8 +232,8 @@ class FaultSchedule:
             out = np.array(tau_cmd, dtype=np.float64)
         elif out is not tau_cmd:
             out[...] = tau_cmd
-        if self._act.items.n:
-            self._act.apply(out)
+        for family in self._stage[Stage.ACTUATOR]:
+            family.apply(out, k)
         return out
 
     def sensor(
@@ -250,9 +258,9 @@ class FaultSchedule:
             for src, dst in zip((q_meas, v_meas), out, strict=True):
                 if dst is not src:
                     dst[...] = src
-        if self._sen.items.n:
-            self._sen.apply(out[0], 0, k)
-            self._sen.apply(out[1], 1, k)
+        for family in self._stage[Stage.SENSOR]:
+            family.apply(out[0], 0, k)
+            family.apply(out[1], 1, k)
         return out
 
     def external(self, q: np.ndarray, k: int, out: np.ndarray | None = None) -> np.ndarray:
@@ -268,8 +276,8 @@ class FaultSchedule:
             out = np.zeros((self.batch, self.nv))
         else:
             out[...] = 0.0
-        if self._ext.items.n:
-            self._ext.apply(out, q, k)
+        for family in self._stage[Stage.EXTERNAL]:
+            family.apply(out, q, k)
         return out
 
     def friction(self, v: np.ndarray, k: int, out: np.ndarray | None = None) -> np.ndarray:
@@ -282,8 +290,8 @@ class FaultSchedule:
             out = np.zeros((self.batch, self.nv))
         else:
             out[...] = 0.0
-        if self._fri.items.n:
-            self._fri.apply(out, v)
+        for family in self._stage[Stage.FRICTION]:
+            family.apply(out, v, k)
         return out
 
     def payload_kg(self, k: int) -> np.ndarray:
@@ -293,19 +301,23 @@ class FaultSchedule:
 
     def plant_changes(self) -> PlantChanges:
         """When and how the true models of the batch change (payload masses, friction rows)."""
-        p = self._pay
-        bounds = np.concatenate([self._k0[p.e], self._k1[p.e]])
+        plant = [f.items for f in self._stage[Stage.PLANT]]
+        e = np.concatenate([p.e for p in plant]) if plant else np.zeros(0, dtype=np.intp)
+        rows = np.concatenate([p.row for p in plant]) if plant else e
+        sizes = np.concatenate([p.size for p in plant]) if plant else np.zeros(0)
+        bounds = np.concatenate([self._k0[e], self._k1[e]])
         steps = sorted({int(x) for x in bounds} - {self.n_steps})
         masses: set[float] = set()
         for k in sorted(set(steps) | {0}):
-            on = self.active(k)[p.e]
+            on = self.active(k)[e]
             m = np.zeros(self.batch)
-            np.add.at(m, p.row[on], p.size[on])
+            np.add.at(m, rows[on], sizes[on])
             masses.update(float(x) for x in m)
+        friction = [int(r) for f in self._stage[Stage.FRICTION] for r in f.items.row]
         return PlantChanges(
             payload_steps=tuple(steps),
             payload_masses=tuple(sorted(masses)) if steps else (),
-            friction_rows=tuple(sorted({int(r) for r in self._fri.items.row})),
+            friction_rows=tuple(sorted(set(friction))),
         )
 
     # -- ground truth --------------------------------------------------------------------------

@@ -2,7 +2,9 @@
 
 A campaign states sizes as fractions (2 %, 5 %, 20 %) so that one grid fits any
 arm; :func:`fault_size` turns a fraction ``f`` into the ``size`` a
-:class:`~fdi.faults.FaultSpec` takes, for joint ``j`` with effort limit
+:class:`~fdi.faults.FaultSpec` takes, by the :class:`~fdi.faults.kinds.SizeRule`
+of the type's entry (the rules below are the shipped ones, written here once and
+named by :mod:`fdi.faults.table`), for joint ``j`` with effort limit
 ``τ_j`` (N·m), velocity limit ``v_j`` (rad/s) and position range
 ``R_j = q_max - q_min`` (rad; ``2π`` when a limit is infinite)::
 
@@ -35,18 +37,26 @@ import numpy as np
 import pinocchio as pin
 
 from fdi.errors import ConfigError
-from fdi.faults.spec import FaultType
+from fdi.faults.kinds import FaultType, fault_kind, fault_kinds
 from fdi.robot import Robot
 
-__all__ = ["SIZED_TYPES", "fault_size", "tool_distance"]
+__all__ = [
+    "fault_size",
+    "sized_types",
+    "size_collision",
+    "size_fraction",
+    "size_friction",
+    "size_payload",
+    "size_range",
+    "size_saturation",
+    "size_torque",
+    "tool_distance",
+]
 
-_T = FaultType
-_TORQUE = (_T.ACTUATOR_BIAS, _T.EXTERNAL_IMPULSE, _T.EXTERNAL_STEP, _T.EXTERNAL_SINE)
-_RANGE = (_T.SENSOR_BIAS, _T.SENSOR_NOISE, _T.SENSOR_DRIFT)
-_UNSIZED = (_T.ACTUATOR_STUCK, _T.SENSOR_FREEZE, _T.SENSOR_DROPOUT)
 
-#: Fault types that take a size (every type but stuck, freeze and dropout).
-SIZED_TYPES: tuple[FaultType, ...] = tuple(t for t in FaultType if t not in _UNSIZED)
+def sized_types() -> tuple[FaultType, ...]:
+    """The registered fault types that take a size, in code order."""
+    return tuple(k.type for k in fault_kinds() if k.size is not None)
 
 
 def tool_distance(robot: Robot, joint: int) -> float:
@@ -72,76 +82,109 @@ def fault_size(
         fault_type: The fault type or its name.
         fraction: Relative size, in (0, 1].
         robot: The robot the fault acts on.
-        joint: Joint index from 1 or joint name; not needed for a payload (it uses
-            the first joint).
+        joint: Joint index from 1 or joint name; not needed for a type acting at
+            the tool (a payload uses the first joint) or sized by the fraction alone.
 
     Returns:
-        The ``size`` of the fault (``viscous`` for friction), or ``None`` for a type
-        without a size.
+        The value of the type's size key (``size``, ``viscous`` for friction), or
+        ``None`` for a type without a size.
 
     Raises:
         ConfigError: On an unknown type, a fraction outside (0, 1], an unknown
             joint, or a joint without a finite effort limit.
     """
-    ft = _fault_type(fault_type)
+    try:
+        kind = fault_kind(fault_type)
+    except ValueError as e:
+        raise ConfigError(
+            f"unknown fault type {fault_type!r}; valid: {', '.join(t.value for t in FaultType)}",
+            key="type",
+        ) from e
     if isinstance(fraction, bool) or not (math.isfinite(fraction) and 0.0 < fraction <= 1.0):
         raise ConfigError(f"relative size must be in (0, 1], got {fraction!r}", key="size")
-    if ft in _UNSIZED:
+    rule = kind.size
+    if rule is None:
         return None
-    if ft in (_T.LOSS_OF_EFFECTIVENESS, _T.SENSOR_GAIN):
-        return float(fraction)
-    j = 0 if ft is _T.PAYLOAD else _joint(robot, joint)
-    if ft in _RANGE:
-        lo, hi = float(robot.q_min[j]), float(robot.q_max[j])
-        span = hi - lo if math.isfinite(lo) and math.isfinite(hi) else 2.0 * math.pi
-        return fraction * span  # f R_j (rad, rad std, or rad/s for a drift)
+    j = 0 if kind.target == "tool" or not rule.per_joint else _joint(robot, joint)
+    return rule.relative(fraction, robot, j)
+
+
+# -- the shipped rules: (fraction f, robot, joint j from 0) -> value ----------------------------
+
+
+def size_fraction(f: float, robot: Robot, j: int) -> float:
+    """``f`` itself (a lost fraction, a relative gain error)."""
+    return float(f)
+
+
+def size_range(f: float, robot: Robot, j: int) -> float:
+    """``f R_j``: rad (an offset, a standard deviation), or rad/s for a drift."""
+    lo, hi = float(robot.q_min[j]), float(robot.q_max[j])
+    span = hi - lo if math.isfinite(lo) and math.isfinite(hi) else 2.0 * math.pi
+    return f * span
+
+
+def size_torque(f: float, robot: Robot, j: int) -> float:
+    """``f τ_j``, N·m."""
+    return f * _effort(robot, j)
+
+
+def size_saturation(f: float, robot: Robot, j: int) -> float:
+    """``(1 - f) τ_j``, N·m: the reduced limit."""
+    effort = _effort(robot, j)
+    if not f < 1.0:
+        raise ConfigError(
+            "actuator_saturation needs a relative size below 1 (the limit (1 - f) τ must stay > 0)",
+            key="size",
+        )
+    return (1.0 - f) * effort
+
+
+def size_friction(f: float, robot: Robot, j: int) -> float:
+    """``viscous = f τ_j / v_j``, N·m·s/rad."""
+    effort = _effort(robot, j)
+    v = float(robot.v_max[j])
+    if not (math.isfinite(v) and v > 0):
+        raise ConfigError(
+            f"joint {j + 1} ({robot.joint_names[j]}) has no finite velocity limit ({v})",
+            key="joint",
+        )
+    return f * effort / v
+
+
+def size_collision(f: float, robot: Robot, j: int) -> float:
+    """``F = f τ_j / d_j``, N."""
+    effort = _effort(robot, j)
+    return f * effort / _lever(robot, j)
+
+
+def size_payload(f: float, robot: Robot, j: int) -> float:
+    """``m = f τ_1 / (g d_1)``, kg (``j`` is 0)."""
+    effort = _effort(robot, j)
+    d = _lever(robot, j)
+    g = float(np.linalg.norm(robot.model.gravity.linear))
+    return f * effort / (g * d)
+
+
+def _effort(robot: Robot, j: int) -> float:
     effort = float(robot.effort_max[j])
     if not (math.isfinite(effort) and effort > 0):
         raise ConfigError(
             f"joint {j + 1} ({robot.joint_names[j]}) of {robot.name!r} has no finite effort "
-            f"limit ({effort}); a relative {ft.value} size needs one",
+            f"limit ({effort}); a relative size needs one",
             key="joint",
         )
-    if ft in _TORQUE:
-        return fraction * effort  # f τ_j
-    if ft is _T.ACTUATOR_SATURATION:
-        if not fraction < 1.0:
-            raise ConfigError(
-                "actuator_saturation needs a relative size below 1 (the limit (1 - f) τ must "
-                "stay > 0)",
-                key="size",
-            )
-        return (1.0 - fraction) * effort  # (1 - f) τ_j
-    if ft is _T.FRICTION:
-        v = float(robot.v_max[j])
-        if not (math.isfinite(v) and v > 0):
-            raise ConfigError(
-                f"joint {j + 1} ({robot.joint_names[j]}) has no finite velocity limit ({v})",
-                key="joint",
-            )
-        return fraction * effort / v  # viscous = f τ_j / v_j
+    return effort
+
+
+def _lever(robot: Robot, j: int) -> float:
     d = tool_distance(robot, j)
     if not d > 0:
         raise ConfigError(
             f"the tool point lies on joint {j + 1} ({robot.joint_names[j]}); no lever arm",
             key="joint",
         )
-    if ft is _T.COLLISION:
-        return fraction * effort / d  # F = f τ_j / d_j
-    g = float(np.linalg.norm(robot.model.gravity.linear))
-    return fraction * effort / (g * d)  # m = f τ_1 / (g d_1)
-
-
-def _fault_type(value: FaultType | str) -> FaultType:
-    if isinstance(value, FaultType):
-        return value
-    try:
-        return FaultType(value)
-    except ValueError as e:
-        raise ConfigError(
-            f"unknown fault type {value!r}; valid: {', '.join(m.value for m in FaultType)}",
-            key="type",
-        ) from e
+    return d
 
 
 def _joint(robot: Robot, joint: int | str | None) -> int:

@@ -2,8 +2,9 @@
 
 Everything a scenario's faults can get wrong is found here, before anything
 runs: an unknown type, a joint or link that does not exist, an onset outside
-the run, a window holding no control step, a saturation limit not below the
-joint's effort limit, a sine above the Nyquist frequency. Each error is a
+the run, a window holding no control step, and what the type's entry checks
+against the robot and the period (a saturation limit not below the joint's
+effort limit, a sine above the Nyquist frequency). Each error is a
 :class:`~fdi.errors.ConfigError` naming the key path (``faults[2].joint``) and
 what would be valid.
 """
@@ -19,7 +20,7 @@ import pinocchio as pin
 
 from fdi.errors import ConfigError
 from fdi.faults.parse import parse_faults
-from fdi.faults.spec import FaultSpec, FaultType
+from fdi.faults.spec import FaultSpec
 from fdi.robot import Robot
 
 __all__ = ["ResolvedFault", "movable_links", "step_index", "validate_faults"]
@@ -114,10 +115,11 @@ def _resolve_where(
     robot: Robot, spec: FaultSpec, key: str, source: str
 ) -> tuple[int | None, tuple[int, ...], int | None]:
     """(joint, label joints, frame id) of one fault."""
-    if spec.type is FaultType.PAYLOAD:
+    target = spec.type.kind.target
+    if target == "tool":
         fid = robot.ee_frame_id
         return None, _support(robot, int(robot.model.frames[fid].parentJoint)), fid
-    if spec.type is FaultType.COLLISION:
+    if target == "link":
         if spec.joint is not None:
             j = _joint_index(robot, spec.joint, f"{key}.joint", source)
             fid = _child_link(robot, j + 1)
@@ -169,24 +171,12 @@ def _check_run(
             key=f"{key}.duration",
             source=src,
         )
-    if spec.type is FaultType.ACTUATOR_SATURATION and j is not None and spec.size is not None:
-        limit = float(robot.effort_max[j])
-        if not spec.size < limit:
-            raise ConfigError(
-                f"reduced limit {spec.size} N·m is not below the effort limit of joint {j + 1} "
-                f"({robot.joint_names[j]}); valid: (0, {limit:g}) N·m",
-                key=f"{key}.size",
-                source=src,
-            )
-    if spec.type is FaultType.EXTERNAL_SINE and spec.frequency is not None:
-        nyquist = 0.5 / dt
-        if not spec.frequency < nyquist:
-            raise ConfigError(
-                f"{spec.frequency} Hz is not below the Nyquist frequency of dt = {dt} s; "
-                f"valid: (0, {nyquist:g}) Hz",
-                key=f"{key}.frequency",
-                source=src,
-            )
+    check = spec.type.kind.check_run
+    if check is not None:
+        try:
+            check(spec, robot, j, dt)
+        except ConfigError as e:
+            raise ConfigError(e.detail, key=f"{key}.{e.key}" if e.key else key, source=src) from e
     return k0, k1
 
 

@@ -12,6 +12,7 @@ from fdi._config import to_dict
 from fdi.analysis.diagnosis import diagnosis_metrics
 from fdi.analysis.metrics import tracking_metrics
 from fdi.faults.parse import format_fault
+from fdi.faults.registry import fault_codes
 from fdi.faults.validate import ResolvedFault
 from fdi.io import git_revision
 from fdi.kinematics import Planar2R
@@ -123,6 +124,7 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
             "limit_violations": [{**to_dict(v), "message": v.describe()} for v in plan.violations],
             "integrator": scenario.plant.integrator.value,
             "faults": [format_fault(f.spec) for f in p.faults if f.key.startswith("faults")],
+            "fault_codes": fault_codes(),
         },
         **arrays,
     )

@@ -1,0 +1,315 @@
+"""The fault kinds: one :class:`FaultKind` record per fault type, and the registry they live in.
+
+A fault type is declared once, as a :class:`FaultKind` entry (the shipped ones in
+:mod:`fdi.faults.table`, a user's through
+:func:`fdi.faults.registry.register_fault_kind`): its class, its pinned label
+code, its keys with their units and meaning, its size rule, the family that
+injects it, the relative size its checks use, and its documentation. Parsing,
+validation, sizing, the schedule, campaign planning and ``fdi faults`` read the
+entry; nothing else names a type.
+
+:class:`FaultType` is the registry's key: ``FaultType("actuator_bias")`` or
+``FaultType.ACTUATOR_BIAS`` gives the member of a registered kind, and iterating
+``FaultType`` gives every registered type in code order, as an ``Enum`` would.
+
+Label codes: 0 (:data:`HEALTHY`) is a healthy joint; every kind pins its own code
+in 1..127 (labels are ``int8``), which never changes once a dataset holds it, so
+inserting a kind never renumbers stored labels.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, Protocol
+
+if TYPE_CHECKING:  # pragma: no cover - annotations only
+    from fdi.faults.spec import FaultSpec
+    from fdi.robot import Robot
+
+__all__ = [
+    "HEALTHY",
+    "MAX_CODE",
+    "FaultClass",
+    "FaultFamily",
+    "FaultKey",
+    "FaultKind",
+    "FaultType",
+    "SizeRule",
+    "Stage",
+    "Target",
+    "fault_kind",
+    "fault_kinds",
+    "registered_kinds",
+]
+
+#: Label code of a healthy joint.
+HEALTHY = 0
+#: Largest label code (labels are ``int8``).
+MAX_CODE = 127
+
+#: Where a fault acts: its ``joint``; a collision's link (``link`` or the child link of
+#: ``joint``), labelling every joint that carries it; the tool (end-effector) frame,
+#: labelling every joint that carries it.
+Target = Literal["joint", "link", "tool"]
+
+
+class Stage(enum.Enum):
+    """Where in the step a fault family applies (see :mod:`fdi.faults.family`)."""
+
+    ACTUATOR = "actuator"
+    SENSOR = "sensor"
+    EXTERNAL = "external"
+    FRICTION = "friction"
+    PLANT = "plant"
+
+
+class FaultFamily(Protocol):
+    """The class that injects the faults of some kinds (see :mod:`fdi.faults.family`)."""
+
+    STAGE: ClassVar[Stage]
+
+    def __init__(self, items: Any, ctx: Any) -> None: ...
+
+    def reset(self) -> None:
+        """Forget latched values before a new run."""
+
+    def enter(self, on: Any) -> None:
+        """Take the active mask ``(E,)`` of the segment being entered."""
+
+
+class FaultClass(enum.Enum):
+    """Where a fault enters the loop (the classes isolation tells apart)."""
+
+    ACTUATOR = "actuator"
+    SENSOR = "sensor"
+    EXTERNAL = "external"
+    MODEL_CHANGE = "model_change"
+
+
+@dataclass(frozen=True)
+class FaultKey:
+    """A key a fault type takes beyond ``type`` and ``t``.
+
+    Attributes:
+        name: The key, a field of :class:`~fdi.faults.FaultSpec`.
+        unit: Its unit (``""`` for a name or a count).
+        meaning: What it sets, in a few words.
+        required: Whether the type needs it.
+    """
+
+    name: str
+    unit: str
+    meaning: str
+    required: bool = False
+
+
+@dataclass(frozen=True)
+class SizeRule:
+    """How a fault type is sized: its valid range, and a relative size turned into its unit.
+
+    Attributes:
+        valid: Test of ``size`` (``None`` when the type has no ``size`` key, e.g.
+            friction, sized through ``viscous``).
+        valid_text: The valid range with its unit, for error messages.
+        relative: ``(fraction, robot, joint) -> value`` of :attr:`key` for a
+            relative size ``fraction`` in (0, 1] at joint ``joint`` (from 0), see
+            :func:`fdi.faults.sizing.fault_size`.
+        relative_text: The formula of :attr:`relative`, e.g. ``"f τ_j"``.
+        key: The key a relative size sets (``size``, or ``viscous`` for friction).
+        per_joint: Whether :attr:`relative` reads the joint (else it is called with 0
+            and no joint is needed).
+    """
+
+    valid: Callable[[float], bool] | None
+    valid_text: str
+    relative: Callable[[float, Robot, int], float]
+    relative_text: str
+    key: str = "size"
+    per_joint: bool = True
+
+
+@dataclass(frozen=True, eq=False)
+class FaultKind:
+    """One fault type: the single place it is declared.
+
+    Attributes:
+        name: The type's name in scenario files and on the command line.
+        fault_class: Where it enters the loop.
+        code: Its ground-truth label code, pinned (1..127; 0 is healthy).
+        family: The class that injects it (see :mod:`fdi.faults.family`); one
+            instance per schedule applies every fault of the kinds naming it.
+        keys: Its keys beyond ``type`` and ``t`` (``duration`` is optional unless
+            listed as required).
+        size: Its size rule, or ``None`` for a type without a size.
+        default_size: Relative size in (0, 1] its examples and conformance check
+            use (``None`` for a type without a size).
+        target: Where it acts (``joint``, ``link`` or ``tool``, see :data:`Target`).
+        grid: Keys a campaign grid fills when it gives none (e.g. a sine's frequency).
+        check: Further test of a spec, raising :class:`~fdi.errors.ConfigError` with
+            the key relative to the fault's table.
+        check_run: Further test against the robot and the control period:
+            ``(spec, robot, joint from 0 or None, dt)``, raising like ``check``.
+        doc: Its effect in the window, as an equation.
+    """
+
+    name: str
+    fault_class: FaultClass
+    code: int
+    family: type[FaultFamily]
+    keys: tuple[FaultKey, ...] = ()
+    size: SizeRule | None = None
+    default_size: float | None = None
+    target: Target = "joint"
+    grid: Mapping[str, Any] = field(default_factory=dict)
+    check: Callable[[FaultSpec], None] | None = None
+    check_run: Callable[[FaultSpec, Robot, int | None, float], None] | None = None
+    doc: str = ""
+
+    @property
+    def type(self) -> FaultType:
+        """The registry key of this kind (it must be registered)."""
+        return FaultType(self.name)
+
+    def keys_of(self, *, required: bool) -> tuple[str, ...]:
+        """Names of the required or optional keys, ``type``, ``t`` and ``duration`` included."""
+        own = tuple(k.name for k in self.keys if k.required == required)
+        if required:
+            return ("type", "t") + own
+        req = {k.name for k in self.keys if k.required}
+        return tuple(k for k in ("duration",) + own if k not in req)
+
+
+# -- the registry ------------------------------------------------------------------------------
+
+_KINDS: dict[str, FaultKind] = {}  # name -> kind, registration order
+_MEMBERS: dict[str, FaultType] = {}  # name -> its key, kept so identity survives re-registration
+
+
+class _FaultTypeMeta(type):
+    """Makes the class :class:`FaultType` behave as an ``Enum`` of the registered kinds."""
+
+    def __iter__(cls) -> Iterator[FaultType]:
+        return iter(sorted((_MEMBERS[n] for n in _KINDS), key=lambda m: _KINDS[m.value].code))
+
+    def __len__(cls) -> int:
+        return len(_KINDS)
+
+    def __contains__(cls, item: object) -> bool:
+        return isinstance(item, FaultType) and item.value in _KINDS
+
+    def __getattr__(cls, attr: str) -> FaultType:
+        if attr.isupper() and attr.lower() in _KINDS:
+            return _MEMBERS[attr.lower()]
+        raise AttributeError(f"FaultType has no member {attr!r}")
+
+
+class FaultType(metaclass=_FaultTypeMeta):
+    """A registered fault type; ``value`` is its name in scenario files and on the CLI.
+
+    ``FaultType("sensor_bias")``, ``FaultType.SENSOR_BIAS`` and ``list(FaultType)``
+    work as for an ``Enum``; the members are the kinds of the registry (see
+    :mod:`fdi.faults.kinds`), so a registered kind is a member too.
+    """
+
+    __slots__ = ("value",)
+    value: str
+
+    def __new__(cls, value: object) -> FaultType:
+        """The registered member named ``value`` (``ValueError`` if none is)."""
+        name = value.value if isinstance(value, FaultType) else value
+        if isinstance(name, str) and name in _KINDS:
+            return _MEMBERS[name]
+        raise ValueError(f"unknown fault type {value!r}; valid: {', '.join(_KINDS)}")
+
+    @property
+    def name(self) -> str:
+        """The member's name, e.g. ``ACTUATOR_BIAS``."""
+        return self.value.upper()
+
+    @property
+    def kind(self) -> FaultKind:
+        """The registry entry of this type."""
+        try:
+            return _KINDS[self.value]
+        except KeyError:
+            raise ValueError(f"fault type {self.value!r} is no longer registered") from None
+
+    @property
+    def code(self) -> int:
+        """Ground-truth label code, pinned in the type's entry (0 is healthy)."""
+        return self.kind.code
+
+    @property
+    def fault_class(self) -> FaultClass:
+        """The class of the fault (actuator, sensor, external, model change)."""
+        return self.kind.fault_class
+
+    @classmethod
+    def from_config(cls, value: object) -> FaultType:
+        """The member named ``value`` (how :mod:`fdi._config` builds one from a table)."""
+        return cls(value)
+
+    @classmethod
+    def from_code(cls, code: int) -> FaultType:
+        """The type of a label code.
+
+        Raises:
+            ValueError: For 0 (healthy) or a code that names no type.
+        """
+        for name, kind in _KINDS.items():
+            if kind.code == code:
+                return _MEMBERS[name]
+        raise ValueError(f"label code {code} names no fault type; valid: {_code_ranges()}")
+
+    def __repr__(self) -> str:
+        return f"<FaultType.{self.name}: {self.value!r}>"
+
+    def __str__(self) -> str:
+        return f"FaultType.{self.name}"
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (FaultType, (self.value,))
+
+
+def _member(name: str) -> FaultType:
+    """The key of ``name``, made once."""
+    if name not in _MEMBERS:
+        member = object.__new__(FaultType)
+        object.__setattr__(member, "value", name)
+        _MEMBERS[name] = member
+    return _MEMBERS[name]
+
+
+def _code_ranges() -> str:
+    """The codes in use, runs written ``a..b``."""
+    codes = sorted(k.code for k in _KINDS.values())
+    parts: list[str] = []
+    i = 0
+    while i < len(codes):
+        j = i
+        while j + 1 < len(codes) and codes[j + 1] == codes[j] + 1:
+            j += 1
+        parts.append(str(codes[i]) if i == j else f"{codes[i]}..{codes[j]}")
+        i = j + 1
+    return ", ".join(parts) or "none"
+
+
+def fault_kind(fault_type: FaultType | str) -> FaultKind:
+    """The entry of a registered type (a :class:`FaultType` or its name).
+
+    Raises:
+        ValueError: For a name that no registered kind has.
+    """
+    return FaultType(fault_type).kind
+
+
+def fault_kinds() -> tuple[FaultKind, ...]:
+    """Every registered kind, in code order."""
+    return tuple(sorted(_KINDS.values(), key=lambda k: k.code))
+
+
+def registered_kinds() -> tuple[FaultKind, ...]:
+    """Every registered kind, in registration order (the order families of one stage apply)."""
+    return tuple(_KINDS.values())

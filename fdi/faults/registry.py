@@ -1,0 +1,175 @@
+"""Registering fault kinds, and decoding a run's labels with the codes its log carries.
+
+A new fault type is one module (its family, see :mod:`fdi.faults.family`) and
+one entry::
+
+    from fdi.faults import FaultClass, FaultKind, register_fault_kind
+    register_fault_kind(FaultKind("torque_doubling", FaultClass.ACTUATOR, code=100,
+                                  family=DoublingFaults, keys=(...), ...))
+
+after which it parses, validates, sizes, plans, runs, labels and lists like a
+shipped one. :func:`registered_fault_kind` registers one for a ``with`` block.
+
+Every log's metadata holds ``fault_codes`` (:func:`fault_codes`: name -> code of
+every kind registered when the run was made), so :func:`decode_labels` reads a
+stored run's labels with its own table, whatever the registry holds today.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+
+from fdi.errors import ConfigError
+from fdi.faults import kinds as _k
+from fdi.faults.family import Stage
+from fdi.faults.kinds import MAX_CODE, FaultClass, FaultKind, FaultType
+from fdi.faults.spec import FaultSpec
+
+__all__ = [
+    "HEALTHY_NAME",
+    "decode_labels",
+    "fault_codes",
+    "register_fault_kind",
+    "registered_fault_kind",
+    "unregister_fault_kind",
+]
+
+#: Name of label code 0 in decoded labels.
+HEALTHY_NAME = "healthy"
+_NAME = re.compile(r"[a-z][a-z0-9_]*")
+_SPEC_KEYS = {f.name for f in dataclasses.fields(FaultSpec)} - {"type", "t"}
+_TARGETS = ("joint", "link", "tool")
+
+
+def register_fault_kind(kind: FaultKind) -> FaultType:
+    """Add a fault kind to the registry; returns its :class:`FaultType` key.
+
+    Raises:
+        ConfigError: On a name or code already taken, a code outside 1..127 (0 is
+            healthy), a key that is not a field of :class:`~fdi.faults.FaultSpec`,
+            a family without a :class:`~fdi.faults.family.Stage`, or a bad target
+            (each naming the entry's field and what would be valid).
+    """
+    src = f"fault kind {kind.name!r}"
+    if not (isinstance(kind.name, str) and _NAME.fullmatch(kind.name)):
+        raise ConfigError(
+            f"expected a lower-case name ([a-z][a-z0-9_]*), got {kind.name!r}",
+            key="name",
+            source=src,
+        )
+    if kind.name in _k._KINDS:
+        raise ConfigError("is already registered", key="name", source=src)
+    if isinstance(kind.code, bool) or not isinstance(kind.code, int):
+        raise ConfigError(f"expected an integer, got {kind.code!r}", key="code", source=src)
+    if not 1 <= kind.code <= MAX_CODE:
+        raise ConfigError(
+            f"must be in 1..{MAX_CODE} (0 is healthy), got {kind.code}", key="code", source=src
+        )
+    taken = {k.code: k.name for k in _k._KINDS.values()}
+    if kind.code in taken:
+        raise ConfigError(
+            f"code {kind.code} is {taken[kind.code]!r}'s; free codes are any other in "
+            f"1..{MAX_CODE}",
+            key="code",
+            source=src,
+        )
+    if not isinstance(kind.fault_class, FaultClass):
+        raise ConfigError(
+            f"expected a FaultClass, got {kind.fault_class!r}; valid: "
+            + ", ".join(c.value for c in FaultClass),
+            key="fault_class",
+            source=src,
+        )
+    for key in kind.keys:
+        if key.name not in _SPEC_KEYS:
+            raise ConfigError(
+                f"key {key.name!r} is not a fault key; valid: {', '.join(sorted(_SPEC_KEYS))}",
+                key="keys",
+                source=src,
+            )
+    if not isinstance(getattr(kind.family, "STAGE", None), Stage):
+        raise ConfigError(
+            f"family {kind.family!r} has no STAGE; valid: "
+            + ", ".join(f"Stage.{s.name}" for s in Stage),
+            key="family",
+            source=src,
+        )
+    if kind.target not in _TARGETS:
+        raise ConfigError(
+            f"unknown target {kind.target!r}; valid: {', '.join(_TARGETS)}",
+            key="target",
+            source=src,
+        )
+    _k._KINDS[kind.name] = kind
+    return _k._member(kind.name)
+
+
+def unregister_fault_kind(name: FaultType | str) -> FaultKind:
+    """Remove a kind from the registry (its :class:`FaultType` no longer resolves); returns it.
+
+    Raises:
+        ConfigError: For a name no registered kind has.
+    """
+    key = name.value if isinstance(name, FaultType) else name
+    if key not in _k._KINDS:
+        raise ConfigError(
+            f"no fault kind {key!r} is registered; registered: {', '.join(_k._KINDS)}",
+            key="name",
+        )
+    return _k._KINDS.pop(key)
+
+
+@contextmanager
+def registered_fault_kind(kind: FaultKind) -> Iterator[FaultType]:
+    """Register ``kind`` for the ``with`` block, then remove it (even on an error)."""
+    member = register_fault_kind(kind)
+    try:
+        yield member
+    finally:
+        _k._KINDS.pop(kind.name, None)
+
+
+def fault_codes() -> dict[str, int]:
+    """Name -> pinned label code of every registered kind, in code order (a log's table)."""
+    return {k.name: k.code for k in _k.fault_kinds()}
+
+
+def decode_labels(labels: Any, codes: Mapping[str, int] | Any | None = None) -> np.ndarray:
+    """Fault type names of label codes (``healthy`` for 0), by a run's own code table.
+
+    Args:
+        labels: Label codes (any shape), or a run (its ``labels``; its table then
+            defaults to its ``metadata["fault_codes"]``).
+        codes: Name -> code (a log's ``metadata["fault_codes"]``), or a run whose
+            metadata holds it; default the run's own, else the registry's.
+
+    Returns:
+        An array of ``str`` of the labels' shape.
+
+    Raises:
+        ValueError: On a code the table does not hold.
+    """
+    if codes is None and hasattr(labels, "metadata"):
+        codes = labels
+    if hasattr(labels, "labels"):
+        labels = labels.labels
+    if codes is not None and not isinstance(codes, Mapping):
+        codes = codes.metadata.get("fault_codes")
+    table = fault_codes() if codes is None else dict(codes)
+    names = {int(c): str(n) for n, c in table.items()}
+    names[_k.HEALTHY] = HEALTHY_NAME
+    arr = np.asarray(labels)
+    unknown = sorted(set(np.unique(arr).tolist()) - set(names))
+    if unknown:
+        raise ValueError(
+            f"label code {unknown[0]} is not in the run's table; it holds "
+            + ", ".join(f"{c} {n}" for c, n in sorted(names.items()))
+        )
+    lookup = np.vectorize(names.__getitem__, otypes=[object])
+    return lookup(arr).astype(str) if arr.size else arr.astype(str)
