@@ -230,16 +230,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 def _cmd_faults(args: argparse.Namespace) -> int:
     from fdi.faults import fault_kinds
 
-    rows = {}
-    for kind in fault_kinds():
-        units = {"t": "s", "duration": "s"} | {k.name: k.unit for k in kind.keys}
-        required, optional = (
-            [f"{n} [{units[n]}]" if units.get(n) else n for n in kind.keys_of(required=r)]
-            for r in (True, False)
-        )
-        keys = ", ".join(required) + (f" (optional: {', '.join(optional)})" if optional else "")
-        size = f"; size: {kind.size.valid_text}" if kind.size is not None else ""
-        rows[kind.name] = f"{kind.fault_class.value}; code {kind.code}; keys {keys}{size}"
+    rows = {kind.name: kind.describe() for kind in fault_kinds()}
     return _print_listing(rows, args.json)
 
 

@@ -180,6 +180,17 @@ class FaultKind:
         req = {k.name for k in self.keys if k.required}
         return tuple(k for k in ("duration",) + own if k not in req)
 
+    def describe(self) -> str:
+        """The line ``fdi faults`` prints: class, code, keys with units, size range."""
+        units = {"t": "s", "duration": "s"} | {k.name: k.unit for k in self.keys}
+        required, optional = (
+            [f"{n} [{units[n]}]" if units.get(n) else n for n in self.keys_of(required=r)]
+            for r in (True, False)
+        )
+        keys = ", ".join(required) + (f" (optional: {', '.join(optional)})" if optional else "")
+        size = f"; size: {self.size.valid_text}" if self.size is not None else ""
+        return f"{self.fault_class.value}; code {self.code}; keys {keys}{size}"
+
 
 # -- the registry ------------------------------------------------------------------------------
 

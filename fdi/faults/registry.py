@@ -73,9 +73,10 @@ def register_fault_kind(kind: FaultKind) -> FaultType:
         )
     taken = {k.code: k.name for k in _k._KINDS.values()}
     if kind.code in taken:
+        free = min(c for c in range(1, MAX_CODE + 1) if c not in taken)
         raise ConfigError(
-            f"code {kind.code} is {taken[kind.code]!r}'s; free codes are any other in "
-            f"1..{MAX_CODE}",
+            f"code {kind.code} is taken by {taken[kind.code]}; codes are pinned, take a free "
+            f"one (the lowest is {free})",
             key="code",
             source=src,
         )
@@ -165,11 +166,14 @@ def decode_labels(labels: Any, codes: Mapping[str, int] | Any | None = None) -> 
     names = {int(c): str(n) for n, c in table.items()}
     names[_k.HEALTHY] = HEALTHY_NAME
     arr = np.asarray(labels)
-    unknown = sorted(set(np.unique(arr).tolist()) - set(names))
-    if unknown:
-        raise ValueError(
-            f"label code {unknown[0]} is not in the run's table; it holds "
-            + ", ".join(f"{c} {n}" for c, n in sorted(names.items()))
-        )
-    lookup = np.vectorize(names.__getitem__, otypes=[object])
-    return lookup(arr).astype(str) if arr.size else arr.astype(str)
+    values, inverse = np.unique(arr, return_inverse=True)
+    out = []
+    for v in values.tolist():
+        code = int(v)
+        if code != v or code not in names:
+            raise ValueError(
+                f"label code {v!r} is not in the run's table; it holds "
+                + ", ".join(f"{c} {n}" for c, n in sorted(names.items()))
+            )
+        out.append(names[code])
+    return np.array(out, dtype=str)[inverse].reshape(arr.shape)
