@@ -178,7 +178,7 @@ class FaultKind:
         if required:
             return ("type", "t") + own
         req = {k.name for k in self.keys if k.required}
-        return tuple(k for k in ("duration",) + own if k not in req)
+        return tuple(k for k in dict.fromkeys(("duration",) + own) if k not in req)
 
     def describe(self) -> str:
         """The line ``fdi faults`` prints: class, code, keys with units, size range."""
