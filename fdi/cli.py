@@ -228,13 +228,9 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def _cmd_faults(args: argparse.Namespace) -> int:
-    from fdi.faults import FaultType, fault_keys
+    from fdi.faults import fault_kinds
 
-    rows = {}
-    for ft in FaultType:
-        required, optional = fault_keys(ft)
-        keys = ", ".join(required) + (f" (optional: {', '.join(optional)})" if optional else "")
-        rows[ft.value] = f"{ft.fault_class.value}; keys {keys}"
+    rows = {kind.name: kind.describe() for kind in fault_kinds()}
     return _print_listing(rows, args.json)
 
 
