@@ -11,7 +11,7 @@ The public API::
     data = fdi.datasets.open("out/small")          # a campaign's dataset
 
 Subpackages: ``fdi.faults`` (the fault library), ``fdi.observers``, ``fdi.detect``,
-``fdi.isolate``, ``fdi.monitor`` (the diagnosis in the loop and its calibration),
+``fdi.isolate``, ``fdi.monitor`` (the diagnosis in the loop), ``fdi.sim.calibration``,
 ``fdi.campaign``, ``fdi.datasets``, ``fdi.analysis``.
 """
 
@@ -25,6 +25,7 @@ from fdi.io import inspect_log, load_run, write_run  # noqa: E402
 from fdi.records import Event, Run  # noqa: E402
 from fdi.robot import Robot, available_robots  # noqa: E402
 from fdi.scenario import Scenario, available_scenarios  # noqa: E402
+from fdi.sim.calibration import calibrate_scenario  # noqa: E402
 from fdi.sim.simulate import simulate  # noqa: E402
 
 
@@ -48,6 +49,7 @@ __all__ = [
     "__version__",
     "available_robots",
     "available_scenarios",
+    "calibrate_scenario",
     "datasets",
     "inspect_log",
     "load_run",

@@ -54,6 +54,12 @@ def _parser() -> argparse.ArgumentParser:
         help="detector calibration set to use (from `fdi calibrate`); default: fit one on "
         "fault-free copies of the scenario",
     )
+    run.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="fit the detector calibration anew instead of taking it from the calibration cache "
+        "($FDI_CACHE_DIR, default ~/.cache/pin-fdi/calibrations)",
+    )
 
     cal = sub.add_parser(
         "calibrate",
@@ -71,6 +77,12 @@ def _parser() -> argparse.ArgumentParser:
         "--runs", type=int, default=None, help="fault-free runs (default: the scenario's)"
     )
     cal.add_argument("--json", action="store_true", help="print the thresholds as JSON")
+    cal.add_argument(
+        "--no-cache", action="store_true", help="refit even if the calibration cache has the fit"
+    )
+
+    dets = sub.add_parser("detectors", help="list the detector kinds, what they watch and fit")
+    dets.add_argument("--json", action="store_true", help="print the list as JSON")
 
     faults = sub.add_parser("faults", help="list the fault types, their keys and units")
     faults.add_argument("--json", action="store_true", help="print the list as JSON")
@@ -106,6 +118,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_calibrate(args)
         if args.command == "faults":
             return _cmd_faults(args)
+        if args.command == "detectors":
+            return _cmd_detectors(args)
         if args.command in campaign_cli.COMMANDS:
             return campaign_cli.dispatch(args)
         return _cmd_inspect(args)
@@ -149,7 +163,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             controller=dataclasses.replace(base.controller, kind=ControllerKind.PID),
         )
         variants.append(fixed)
-    runs = simulate(variants, log_dir=args.out)
+    runs = simulate(variants, log_dir=args.out, cache=not args.no_cache)
     by_name = {r.name: r for r in runs}
     figures = [] if args.no_figures else write_figures(by_name, args.out)
     table = compare(by_name)
@@ -193,8 +207,8 @@ _DIAGNOSIS_EVENTS = ("fault_onset", "fault_end", "detection", "isolation", "dive
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    from fdi.monitor import calibrate_scenario
     from fdi.scenario import Scenario
+    from fdi.sim.calibration import calibrate_scenario
 
     if args.runs is not None and args.runs < 1:
         raise ConfigError(f"must be >= 1, got {args.runs}", key="--runs", source="command line")
@@ -205,11 +219,11 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
             source="command line",
         )
     scenario = Scenario.load(args.scenario)
-    cal = calibrate_scenario(scenario, runs=args.runs)
+    cal = calibrate_scenario(scenario, runs=args.runs, cache=not args.no_cache)
     path = cal.save(args.out)
     rows = {
         name: {
-            "threshold": c.detector.threshold,
+            "threshold": _threshold(c),
             "method": c.method.value,
             "false_alarms_per_hour": c.false_alarms_per_hour,
         }
@@ -236,6 +250,29 @@ def _cmd_faults(args: argparse.Namespace) -> int:
         keys = ", ".join(required) + (f" (optional: {', '.join(optional)})" if optional else "")
         rows[ft.value] = f"{ft.fault_class.value}; keys {keys}"
     return _print_listing(rows, args.json)
+
+
+def _threshold(cal: Any) -> float:
+    """The threshold a calibrated detector uses (the χ² test's may come from a probability)."""
+    det = cal.make_detector()
+    det.reset(1, cal.nv)
+    return float(det.threshold.max())
+
+
+def _cmd_detectors(args: argparse.Namespace) -> int:
+    from fdi.detect import detector_entries
+
+    rows = {
+        e.kind: f"watches {' + '.join(e.watches)}; statistic {e.statistic} ({e.unit}); "
+        f"calibrated by {'the theory-or-tail fit' if e.fit is None else _qualname(e.fit)}"
+        + (f"; {e.description}" if e.description else "")
+        for e in detector_entries()
+    }
+    return _print_listing(rows, args.json)
+
+
+def _qualname(obj: object) -> str:
+    return f"{getattr(obj, '__module__', '')}.{getattr(obj, '__qualname__', repr(obj))}"
 
 
 def _violation_line(v: dict[str, Any]) -> str:

@@ -21,7 +21,6 @@ from fdi.campaign.plan import CampaignPlan, PlannedRun, make_plan
 from fdi.campaign.progress import Progress
 from fdi.campaign.runner import CampaignResult, run_campaign
 from fdi.campaign.spec import (
-    CalibrationSpec,
     CampaignSpec,
     FaultGrid,
     NominalSpec,
@@ -33,7 +32,6 @@ from fdi.campaign.spec import (
 )
 
 __all__ = [
-    "CalibrationSpec",
     "CampaignPlan",
     "CampaignResult",
     "CampaignSpec",

@@ -1,7 +1,8 @@
-"""Calibrate a campaign's detectors once, in the parent, before any faulty run.
+"""A campaign's calibration policy: fit the detectors once per controller, in the parent.
 
-The thresholds are fitted on the campaign's fault-free calibration runs
-(:func:`fdi.monitor.calibrate_scenario`), saved as ``DIR/calibration.toml`` (one
+The thresholds are fitted on fault-free copies of the base scenario
+(:func:`fdi.sim.calibration.calibrate_scenario`, ``diagnosis.calibration_runs``
+runs, through the calibration cache), saved as ``DIR/calibration.toml`` (one
 file per controller kind when there are several), and every run's
 ``diagnosis.calibration`` points at the file, so that workers never recalibrate.
 """
@@ -12,32 +13,25 @@ import dataclasses
 from pathlib import Path
 
 from fdi.campaign.plan import CampaignPlan
+from fdi.sim.calibration import calibrate_scenario
+from fdi.sim.prepare import diagnosis_enabled
 
 __all__ = ["calibrated"]
 
 
-def _diagnosed(plan: CampaignPlan) -> bool:
-    d = getattr(plan.base, "diagnosis", None)
-    if d is None:
-        return False
-    if d.enabled is None:
-        return plan.base.sensors.velocity_noise_std > 0
-    return bool(d.enabled)
-
-
-def calibrated(plan: CampaignPlan, root: Path) -> CampaignPlan:
+def calibrated(plan: CampaignPlan, root: Path, *, cache: bool = True) -> CampaignPlan:
     """Calibrate the detectors once per controller on fault-free runs; point every run at it.
 
-    Without a diagnosis, with ``calibration.runs = 0``, or with a calibration the
-    base scenario names already, the plan is returned as it is. A calibration
-    saved by an earlier invocation into the folder is reused.
+    Without a diagnosis (:func:`fdi.sim.prepare.diagnosis_enabled`), or with a
+    calibration the base scenario names already, the plan is returned as it is.
+    A calibration saved by an earlier invocation into the folder is reused.
+
+    Args:
+        plan: The campaign's plan.
+        root: The campaign's folder.
+        cache: Use the calibration cache (see :mod:`fdi.sim.calibration`).
     """
-    spec = plan.spec
-    if spec.calibration.runs == 0 or not _diagnosed(plan) or plan.base.diagnosis.calibration:
-        return plan
-    try:
-        from fdi.monitor import calibrate_scenario
-    except ImportError:
+    if not diagnosis_enabled(plan.base) or plan.base.diagnosis.calibration:
         return plan
     kinds = sorted({r.scenario.controller.kind.value for r in plan.runs})
     files: dict[str, Path] = {}
@@ -46,12 +40,12 @@ def calibrated(plan: CampaignPlan, root: Path) -> CampaignPlan:
         path = root / name
         if not path.is_file():
             base = plan.base.replace(
-                name=f"{spec.name}-calibration",
+                name=f"{plan.spec.name}-calibration",
                 controller=dataclasses.replace(
                     plan.base.controller, kind=type(plan.base.controller.kind)(kind)
                 ),
             )
-            calibrate_scenario(base, runs=spec.calibration.runs).save(path)
+            calibrate_scenario(base, cache=cache).save(path)
         files[kind] = path.resolve()
     runs = []
     for r in plan.runs:

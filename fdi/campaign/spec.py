@@ -33,8 +33,8 @@ runs to make: fault-free runs and faulty runs drawn from a fault grid::
     [nominal]
     runs = 20                            # fault-free runs kept in the dataset, per controller
 
-    [calibration]
-    runs = 4                             # fault-free runs for the detector thresholds
+    [diagnosis]
+    calibration_runs = 4                 # fault-free runs for the detector thresholds
 
     [split]
     test_fraction = 0.2                  # share of runs in the test split
@@ -60,7 +60,6 @@ from fdi.errors import ConfigError
 from fdi.faults.spec import FaultClass, FaultType, fault_keys
 
 __all__ = [
-    "CalibrationSpec",
     "CampaignSpec",
     "FaultGrid",
     "NominalSpec",
@@ -236,22 +235,6 @@ class NominalSpec:
 
 
 @dataclass(frozen=True)
-class CalibrationSpec:
-    """Fault-free runs the detectors' thresholds are calibrated on, once, before the campaign.
-
-    Attributes:
-        runs: Number of calibration runs (0: no calibration; the base scenario's
-            ``diagnosis.calibration`` is used as it is).
-    """
-
-    runs: int = 4
-
-    def __post_init__(self) -> None:
-        if self.runs < 0:
-            raise ConfigError(f"must be >= 0, got {self.runs}", key="runs")
-
-
-@dataclass(frozen=True)
 class SplitSpec:
     """Train/test split of the runs.
 
@@ -290,7 +273,9 @@ class CampaignSpec:
         faults: The fault grid; ``None`` for a campaign of fault-free runs.
         sampling: Grid or random sampling of the faulty runs.
         nominal: Fault-free runs in the dataset.
-        calibration: Fault-free runs for threshold calibration.
+        calibration: Not a key any more: the number of fault-free calibration runs
+            is the scenario's ``diagnosis.calibration_runs`` (set it in ``[diagnosis]``);
+            given, it is an error naming that key.
         split: Train/test split.
         source: Where the spec was loaded from (set by :func:`load_campaign`).
     """
@@ -310,7 +295,7 @@ class CampaignSpec:
     faults: FaultGrid | None = None
     sampling: SamplingSpec = field(default_factory=SamplingSpec)
     nominal: NominalSpec = field(default_factory=NominalSpec)
-    calibration: CalibrationSpec = field(default_factory=CalibrationSpec)
+    calibration: Any = None
     split: SplitSpec = field(default_factory=SplitSpec)
     source: str = ""
 
@@ -325,6 +310,14 @@ class CampaignSpec:
                 raise ConfigError(
                     f"expected a table, got {type(value).__name__} {value!r}", key=name
                 )
+        if self.calibration is not None:
+            raise ConfigError(
+                "the [calibration] table is replaced by the scenario's "
+                "diagnosis.calibration_runs: write [diagnosis] calibration_runs = N "
+                "(N >= 1 fault-free runs; a base scenario that names diagnosis.calibration "
+                "uses that file)",
+                key="calibration",
+            )
         if self.seed < 0:
             raise ConfigError(f"must be >= 0, got {self.seed}", key="seed")
         if len(set(self.controllers)) != len(self.controllers):

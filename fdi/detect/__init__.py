@@ -18,13 +18,7 @@ from __future__ import annotations
 
 from fdi.detect.arl import ArlMethod, cusum_arl, cusum_arl_one_sided, cusum_threshold_for_arl
 from fdi.detect.base import DetectionEvent, Detector, DetectorKind, DetectorTrace
-from fdi.detect.calibrate import calibrate
-from fdi.detect.calibration import (
-    Calibration,
-    CalibrationData,
-    CalibrationMethod,
-    CalibrationTarget,
-)
+from fdi.detect.calibration_set import CalibrationSet
 from fdi.detect.chi2 import Chi2Config, Chi2Detector
 from fdi.detect.cusum import CusumConfig, CusumDetector
 from fdi.detect.events import OnsetTracker, alarm_events, alarm_onsets
@@ -34,14 +28,32 @@ from fdi.detect.factory import (
     detector_config_to_dict,
     make_detector,
 )
+from fdi.detect.fitting import calibrate
 from fdi.detect.glr import GlrConfig, GlrDetector
+from fdi.detect.kinds import SHIPPED
 from fdi.detect.noise import NoiseModel
+from fdi.detect.record import (
+    Calibration,
+    CalibrationData,
+    CalibrationMethod,
+    CalibrationTarget,
+)
+from fdi.detect.registry import (
+    DetectorContext,
+    DetectorEntry,
+    Registration,
+    detector_entries,
+    detector_entry,
+    detector_kinds,
+    register_detector,
+)
 from fdi.detect.threshold import ThresholdConfig, ThresholdDetector
 
 __all__ = [
     "ArlMethod",
     "Calibration",
     "CalibrationData",
+    "CalibrationSet",
     "CalibrationMethod",
     "CalibrationTarget",
     "Chi2Config",
@@ -51,12 +63,16 @@ __all__ = [
     "DetectionEvent",
     "Detector",
     "DetectorConfig",
+    "DetectorContext",
+    "DetectorEntry",
     "DetectorKind",
     "DetectorTrace",
     "GlrConfig",
     "GlrDetector",
     "NoiseModel",
     "OnsetTracker",
+    "Registration",
+    "SHIPPED",
     "ThresholdConfig",
     "ThresholdDetector",
     "alarm_events",
@@ -67,5 +83,9 @@ __all__ = [
     "cusum_threshold_for_arl",
     "detector_config_from_dict",
     "detector_config_to_dict",
+    "detector_entries",
+    "detector_entry",
+    "detector_kinds",
     "make_detector",
+    "register_detector",
 ]

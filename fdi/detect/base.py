@@ -149,14 +149,15 @@ class Detector(abc.ABC):
         time: Time of the last :meth:`update`, s.
     """
 
-    kind: ClassVar[DetectorKind]
+    #: Its kind: a :class:`DetectorKind` for the shipped detectors, or a registered name.
+    kind: ClassVar[DetectorKind | str]
 
     def __init__(
         self, *, noise: NoiseModel | None = None, dt: float = 1e-3, name: str | None = None
     ) -> None:
         if not (isinstance(dt, int | float) and dt > 0):
             raise ValueError(f"dt must be > 0 s, got {dt!r}")
-        self.name = name if name is not None else self.kind.value
+        self.name = name if name is not None else str(getattr(self.kind, "value", self.kind))
         self.dt = float(dt)
         self.noise = noise
         self.batch = 0

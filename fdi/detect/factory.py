@@ -1,4 +1,4 @@
-"""Detector configurations by kind: building detectors and reading/writing their tables.
+"""Detector configurations as tables: reading and writing them by kind.
 
 A detector table names its kind and that kind's settings, e.g. in TOML::
 
@@ -6,6 +6,8 @@ A detector table names its kind and that kind's settings, e.g. in TOML::
     kind = "cusum"
     shift = 1.0
     threshold = 14.6
+
+The kinds are those of the detector table (:mod:`fdi.detect.registry`).
 """
 
 from __future__ import annotations
@@ -13,12 +15,11 @@ from __future__ import annotations
 from typing import Any, TypeAlias
 
 from fdi._config import from_dict, to_dict
-from fdi.detect.base import Detector, DetectorKind
-from fdi.detect.chi2 import Chi2Config, Chi2Detector
-from fdi.detect.cusum import CusumConfig, CusumDetector
-from fdi.detect.glr import GlrConfig, GlrDetector
-from fdi.detect.noise import NoiseModel
-from fdi.detect.threshold import ThresholdConfig, ThresholdDetector
+from fdi.detect.chi2 import Chi2Config
+from fdi.detect.cusum import CusumConfig
+from fdi.detect.glr import GlrConfig
+from fdi.detect.registry import detector_entry, detector_kinds, entry_for_config, make_detector
+from fdi.detect.threshold import ThresholdConfig
 from fdi.errors import ConfigError
 
 __all__ = [
@@ -28,49 +29,11 @@ __all__ = [
     "make_detector",
 ]
 
-#: Any detector's configuration.
+#: A shipped detector's configuration (a registered plugin's config class is any dataclass).
 DetectorConfig: TypeAlias = ThresholdConfig | CusumConfig | GlrConfig | Chi2Config
 
-_CONFIGS: dict[DetectorKind, type] = {
-    DetectorKind.THRESHOLD: ThresholdConfig,
-    DetectorKind.CUSUM: CusumConfig,
-    DetectorKind.GLR: GlrConfig,
-    DetectorKind.CHI2: Chi2Config,
-}
 
-_DETECTORS: dict[DetectorKind, type[Detector]] = {
-    DetectorKind.THRESHOLD: ThresholdDetector,
-    DetectorKind.CUSUM: CusumDetector,
-    DetectorKind.GLR: GlrDetector,
-    DetectorKind.CHI2: Chi2Detector,
-}
-
-
-def make_detector(
-    config: DetectorConfig,
-    *,
-    noise: NoiseModel | None = None,
-    dt: float = 1e-3,
-    name: str | None = None,
-) -> Detector:
-    """The detector for ``config`` (its kind is the config's class).
-
-    Args:
-        config: A :data:`DetectorConfig`.
-        noise: Input normalisation (identity when ``None``).
-        dt: Sampling period, s.
-        name: Name reported in events (default: the kind, e.g. ``"cusum"``).
-    """
-    kind = getattr(type(config), "kind", None)
-    if kind not in _DETECTORS:
-        raise TypeError(f"not a detector configuration: {config!r}")
-    cls: Any = _DETECTORS[kind]
-    return cls(config, noise=noise, dt=dt, name=name)
-
-
-def detector_config_from_dict(
-    data: dict[str, Any], *, key: str = "", source: str = ""
-) -> DetectorConfig:
+def detector_config_from_dict(data: dict[str, Any], *, key: str = "", source: str = "") -> Any:
     """Build a detector configuration from a table with a ``kind`` entry.
 
     Raises:
@@ -78,24 +41,18 @@ def detector_config_from_dict(
             an unknown, mistyped or out-of-range setting, naming its key path.
     """
     prefix = f"{key}." if key else ""
-    valid = ", ".join(repr(k.value) for k in DetectorKind)
     if "kind" not in data:
+        valid = ", ".join(map(repr, detector_kinds()))
         raise ConfigError(
             f"required key is missing; valid: {valid}", key=prefix + "kind", source=source
         )
-    try:
-        kind = DetectorKind(data["kind"])
-    except ValueError as e:
-        raise ConfigError(
-            f"unknown detector {data['kind']!r}; valid: {valid}", key=prefix + "kind", source=source
-        ) from e
+    entry = detector_entry(data["kind"], key=prefix + "kind", source=source)
     rest = {k: v for k, v in data.items() if k != "kind"}
-    config: DetectorConfig = from_dict(_CONFIGS[kind], rest, key=key, source=source)
-    return config
+    return from_dict(entry.config, rest, key=key, source=source)
 
 
-def detector_config_to_dict(config: DetectorConfig) -> dict[str, Any]:
+def detector_config_to_dict(config: Any) -> dict[str, Any]:
     """The configuration as a plain table with its ``kind`` first (``None`` entries left out)."""
-    out: dict[str, Any] = {"kind": type(config).kind.value}
+    out: dict[str, Any] = {"kind": entry_for_config(config).kind}
     out.update({k: v for k, v in to_dict(config).items() if v is not None})
     return out

@@ -33,11 +33,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from fdi.detect.base import DetectionEvent, Detector
+from fdi.detect.calibration_set import CalibrationSet
 from fdi.detect.events import OnsetTracker
 from fdi.faults.spec import FaultClass
 from fdi.isolate.isolator import Isolation, Isolator, IsolatorConfig, ResidualWindow
-from fdi.monitor.calibration import CalibrationSet, warmup_steps
 from fdi.monitor.spec import VALIDITY, DiagnosisSpec
+from fdi.monitor.wiring import OUTPUT_SHAPES, detector_slots, warmup_steps
 from fdi.observers.base import ObserverBank
 from fdi.observers.kalman import KalmanObserver
 from fdi.observers.momentum import MomentumObserver, MomentumObserverConfig
@@ -122,22 +123,24 @@ class BatchDiagnosis:
         self.d_std = np.empty((n_steps, batch, nv))
         self.nis = np.empty((n_steps, batch))
         self.consistency = np.zeros((n_steps, batch, nv))
-        self._stacked = np.zeros((batch, 2 * nv))
         self._prev_q = np.zeros((batch, nv))
         self._prev_v = np.zeros((batch, nv))
         self._series = series
         self._warmup = warmup_steps(spec, dt)
-        self._detectors: list[tuple[Detector, OnsetTracker, bool]] = []
+        # Each detector reads one input buffer (B, channels), filled once per step for
+        # every detector that watches the same outputs (see fdi.monitor.wiring).
+        self._inputs: dict[tuple[str, ...], np.ndarray] = {}
+        self._detectors: list[tuple[Detector, OnsetTracker, np.ndarray]] = []
         if calibration is not None:
-            for name in spec.detectors:
-                det = calibration.detectors[name].make_detector(name=name)
-                is_chi2 = name == "chi2"
-                channels = 1 if is_chi2 else 2 * nv
-                det.reset(batch, channels)
-                joints = (0,) if is_chi2 else (*range(1, nv + 1), *range(1, nv + 1))
-                tracker = OnsetTracker(name, min_separation=spec.min_separation, joints=joints)
-                tracker.reset(batch, channels)
-                self._detectors.append((det, tracker, is_chi2))
+            for slot in detector_slots(spec, nv):
+                det = calibration.detectors[slot.name].make_detector(name=slot.name)
+                det.reset(batch, slot.channels)
+                tracker = OnsetTracker(
+                    slot.name, min_separation=spec.min_separation, joints=slot.joints
+                )
+                tracker.reset(batch, slot.channels)
+                buf = self._inputs.setdefault(slot.entry.watches, np.zeros((batch, slot.channels)))
+                self._detectors.append((det, tracker, buf))
         self._alarmed = [False] * len(self._detectors)
         self._validity = OnsetTracker(VALIDITY, min_separation=spec.min_separation)
         self._validity.reset(batch, nv)
@@ -151,7 +154,6 @@ class BatchDiagnosis:
         self._last_open = np.full(batch, -np.inf)
         self.isolations: list[list[IsolationEvent]] = [[] for _ in range(batch)]
         self.diagnosed = np.zeros((batch, nv), dtype=bool)
-        self._nis_col = np.empty((batch, 1))
 
     def step(self, k: int, y_q: np.ndarray, y_v: np.ndarray, tau_cmd: np.ndarray) -> None:
         """Advance the observers and detectors with step ``k``'s signals, each ``(B, nv)``.
@@ -180,17 +182,22 @@ class BatchDiagnosis:
         self._prev_q[...] = y_q
         self._prev_v[...] = y_v
         if self._detect and k >= self._warmup:
-            stacked = self._stacked
-            stacked[:, :nv] = self.residual[k]
-            stacked[:, nv:] = c
+            now = {"residual": self.residual[k], "consistency": c, "nis": self.nis[k]}
+            for watches, buf in self._inputs.items():
+                col = 0
+                for output in watches:
+                    if OUTPUT_SHAPES[output] == "scalar":
+                        buf[:, col] = now[output] if output in now else self._now(output, k)
+                        col += 1
+                    else:
+                        buf[:, col : col + nv] = (
+                            now[output] if output in now else self._now(output, k)
+                        )
+                        col += nv
             t = k * self.dt
             primary = self.spec.primary
-            for i, (det, tracker, is_chi2) in enumerate(self._detectors):
-                if is_chi2:
-                    self._nis_col[:, 0] = self.nis[k]
-                    alarms = det.update(self._nis_col, t)
-                else:
-                    alarms = det.update(stacked, t)
+            for i, (det, tracker, buf) in enumerate(self._detectors):
+                alarms = det.update(buf, t)
                 if alarms.any():
                     self._alarmed[i] = True
                     onset = tracker.update(alarms, t, det.statistic, det.threshold)
@@ -201,6 +208,10 @@ class BatchDiagnosis:
                     tracker.update(alarms, t, det.statistic, det.threshold)
         if self._pending:
             self._isolate_due(k)
+
+    def _now(self, output: str, k: int) -> np.ndarray:
+        """Step ``k``'s value of a recorded output other than the residuals and the NIS."""
+        return np.asarray(getattr(self, output)[k])
 
     def check_validity(self, k: int, valid: np.ndarray) -> None:
         """Record step ``k``'s measurement validity ``(B, nv)`` (False: a lost sample)."""

@@ -4,7 +4,7 @@ The ``[diagnosis]`` table of a scenario::
 
     [diagnosis]
     momentum_gain = 100.0                  # K of the momentum observer, 1/s
-    detectors = ["threshold", "cusum", "glr", "chi2"]
+    detectors = ["threshold", "cusum", {kind = "glr", window = 50}, "chi2"]   # kinds or tables
     primary = "cusum"                      # drives isolation and fault-tolerant control
     false_alarms_per_hour = 1.0            # calibration target
     calibration = "calibration.toml"       # saved thresholds; "" = calibrate from fault-free runs
@@ -22,19 +22,88 @@ The ``[diagnosis]`` table of a scenario::
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
+from fdi.detect.factory import detector_config_to_dict
+from fdi.detect.kinds import SHIPPED
+from fdi.detect.registry import DetectorContext, detector_entry, entry_for_config
 from fdi.errors import ConfigError
 from fdi.observers.kalman import KalmanConfig
 
-__all__ = ["DETECTOR_KINDS", "VALIDITY", "DiagnosisSpec", "ToleranceSpec"]
+__all__ = ["DETECTOR_KINDS", "VALIDITY", "DetectorTable", "DiagnosisSpec", "ToleranceSpec"]
 
-#: Detectors a diagnosis may run, by name: the residual detectors watch the
-#: momentum residual per joint, ``chi2`` the Kalman NIS.
-DETECTOR_KINDS = ("threshold", "cusum", "glr", "chi2")
+#: The detectors a diagnosis runs by default: every shipped kind of the detector
+#: table (:mod:`fdi.detect.kinds`); any registered kind may be listed.
+DETECTOR_KINDS = tuple(e.kind for e in SHIPPED)
 #: Name of the measurement validity check (a non-finite sample is an alarm on its joint);
 #: it always runs and needs no calibration.
 VALIDITY = "validity"
+
+
+class DetectorTable(dict[str, Any]):
+    """One ``diagnosis.detectors`` entry given as a table: its ``kind`` and settings.
+
+    A read-only, hashable table (it is part of a scenario, which groups and keys
+    runs), written out as a plain table. A bare kind name is the shorthand for a
+    table with the kind's default settings.
+    """
+
+    def __init__(self, table: Mapping[str, Any]) -> None:
+        super().__init__({k: _frozen(v) for k, v in table.items()})
+
+    @property
+    def kind(self) -> str:
+        """The detector kind."""
+        return str(self["kind"])
+
+    def options(self) -> dict[str, Any]:
+        """The settings other than ``kind``."""
+        return {k: v for k, v in self.items() if k != "kind"}
+
+    def __hash__(self) -> int:  # type: ignore[override]
+        return hash(tuple(sorted(self.items())))
+
+    def _read_only(self, *args: Any, **kwargs: Any) -> Any:
+        raise TypeError("a detector table is read-only; build a new one")
+
+    __setitem__ = __delitem__ = update = pop = popitem = clear = setdefault = _read_only
+
+    def __reduce__(self) -> tuple[Any, ...]:  # pickles and copies through __init__
+        return (DetectorTable, (dict(self),))
+
+    def __repr__(self) -> str:
+        return f"DetectorTable({dict(self)!r})"
+
+
+def _frozen(value: Any) -> Any:
+    return tuple(_frozen(v) for v in value) if isinstance(value, list | tuple) else value
+
+
+def _detector_item(item: Any, i: int, window: int) -> str | DetectorTable:
+    """A ``detectors`` entry checked against the detector table: a kind name or a table."""
+    key = f"detectors[{i}]"
+    if isinstance(item, str):
+        detector_entry(item, key=key)
+        return item
+    if isinstance(item, Mapping):
+        table = DetectorTable(item)
+    else:
+        try:
+            entry_for_config(item)
+        except TypeError as e:
+            raise ConfigError(
+                f"expected a detector kind, a table with a 'kind', or a detector "
+                f"configuration, got {item!r}",
+                key=key,
+            ) from e
+        table = DetectorTable(detector_config_to_dict(item))
+    if "kind" not in table:
+        raise ConfigError("required key is missing", key=f"{key}.kind")
+    entry = detector_entry(table["kind"], key=f"{key}.kind")
+    entry.make_config(DetectorContext(nv=1, window=window), table.options(), key=key)
+    return table.kind if not table.options() else table
 
 
 @dataclass(frozen=True)
@@ -92,7 +161,10 @@ class DiagnosisSpec:
             sensors have velocity noise (the Kalman filter's measurement noise).
         momentum_gain: Gain ``K`` of the momentum observer, 1/s (time constant 1/K).
         kalman: Disturbance model of the Kalman observer.
-        detectors: Detectors to run, from :data:`DETECTOR_KINDS`.
+        detectors: Detectors to run: each a registered kind's name (its default
+            settings) or a table with its ``kind`` and settings (a
+            :class:`DetectorTable`; a mapping or a detector configuration is
+            turned into one), one per kind. See :attr:`detector_names`.
         primary: The detector whose events drive isolation and tolerance; one of ``detectors``.
         false_alarms_per_hour: Calibration target per detector, 1/h, > 0.
         calibration: Saved calibration set (TOML) to reuse; ``""`` calibrates on
@@ -108,7 +180,7 @@ class DiagnosisSpec:
     enabled: bool | None = None
     momentum_gain: float = 100.0
     kalman: KalmanConfig = field(default_factory=KalmanConfig)
-    detectors: tuple[str, ...] = DETECTOR_KINDS
+    detectors: tuple[Any, ...] = DETECTOR_KINDS
     primary: str = "cusum"
     false_alarms_per_hour: float = 1.0
     calibration: str = ""
@@ -128,23 +200,34 @@ class DiagnosisSpec:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ConfigError(f"must be a finite number >= 0 s, got {value}", key=name)
-        if not self.detectors:
-            raise ConfigError(
-                f"needs at least one detector; valid: {', '.join(DETECTOR_KINDS)}", key="detectors"
-            )
-        for i, name in enumerate(self.detectors):
-            if name not in DETECTOR_KINDS:
-                raise ConfigError(
-                    f"unknown detector {name!r}; valid: {', '.join(DETECTOR_KINDS)}",
-                    key=f"detectors[{i}]",
-                )
-        if len(set(self.detectors)) != len(self.detectors):
-            raise ConfigError(f"lists a detector twice: {list(self.detectors)}", key="detectors")
-        if self.primary not in self.detectors:
-            raise ConfigError(
-                f"{self.primary!r} is not among the detectors {list(self.detectors)}",
-                key="primary",
-            )
         for name in ("calibration_runs", "chi2_window"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"must be an integer >= 1, got {getattr(self, name)}", key=name)
+        if isinstance(self.detectors, str | Mapping) or not self.detectors:
+            raise ConfigError(
+                f"needs an array of at least one detector; valid: {', '.join(DETECTOR_KINDS)}",
+                key="detectors",
+            )
+        items = tuple(_detector_item(d, i, self.chi2_window) for i, d in enumerate(self.detectors))
+        object.__setattr__(self, "detectors", items)
+        names = self.detector_names
+        if len(set(names)) != len(names):
+            raise ConfigError(f"lists a detector twice: {list(names)}", key="detectors")
+        if self.primary not in names:
+            raise ConfigError(
+                f"{self.primary!r} is not among the detectors {list(names)}", key="primary"
+            )
+
+    @property
+    def detector_names(self) -> tuple[str, ...]:
+        """The kind of each detector, in order (also its name in events and calibrations)."""
+        return tuple(d if isinstance(d, str) else d.kind for d in self.detectors)
+
+    def detector_options(self, name: str) -> dict[str, Any]:
+        """The settings a ``detectors`` table gives detector ``name`` (``{}`` for a bare name)."""
+        for d in self.detectors:
+            if d == name:
+                return {}
+            if isinstance(d, DetectorTable) and d.kind == name:
+                return d.options()
+        raise KeyError(name)

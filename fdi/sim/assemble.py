@@ -147,7 +147,7 @@ def _settings(p: Prepared) -> dict[str, Any]:
     assert p.calibration is not None
     spec = p.scenario.diagnosis
     detectors = {}
-    for name in spec.detectors:
+    for name in spec.detector_names:
         cal = p.calibration.detectors[name]
         det = cal.make_detector(name=name)
         det.reset(1, cal.nv)
@@ -190,7 +190,7 @@ def _diagnosis(
     decisive = [d for d in detections if d.detector in (spec.primary, VALIDITY)]
     main = diagnosis_metrics(p.faults, decisive, isolations, ee_error=run.ee_error, **kwargs)
     per: dict[str, Any] = {}
-    for name in (*spec.detectors, VALIDITY):
+    for name in (*spec.detector_names, VALIDITY):
         m = diagnosis_metrics(p.faults, detections, (), detector=name, **kwargs)
         per[name] = {
             "detected": [e["detected"] for e in m["diagnosis"]],

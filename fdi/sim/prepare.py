@@ -1,26 +1,22 @@
 """Everything a scenario needs before it runs, checked up front: robots, plan, faults, diagnosis.
 
 :func:`prepare` loads each robot once, plans every reference, resolves every
-fault against its robot and run, and finds each diagnosed scenario's detector
-calibration (a saved set, or one fitted here on fault-free copies of the
-scenario, kept for the rest of the process). Any bad input raises before a
-single step is simulated.
+fault against its robot and run, and gives each diagnosed scenario the detector
+calibration its caller's calibrator finds (:class:`fdi.sim.calibration.Calibrator`:
+a saved set, a cached fit, or one fitted on fault-free copies of the scenario).
+Any bad input raises before a single step is simulated.
 """
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from fdi.detect.calibration_set import CalibrationSet
 from fdi.errors import ConfigError
 from fdi.faults.spec import FaultSpec, FaultType
 from fdi.faults.validate import ResolvedFault, validate_faults
-from fdi.monitor.calibration import CalibrationSet, calibrate_series, fingerprint
 from fdi.robot import Robot
 from fdi.scenario import Injection, Scenario
 from fdi.sim.plan import PlannedReference, plan_reference
@@ -28,16 +24,10 @@ from fdi.sim.plan import PlannedReference, plan_reference
 __all__ = [
     "Prepared",
     "RobotCache",
-    "calibration_for",
     "diagnosis_enabled",
     "disturbance_faults",
     "prepare",
 ]
-
-#: Calibration sets fitted in this process, by scenario fingerprint.
-_FITTED: dict[str, CalibrationSet] = {}
-#: Calibration sets read from files in this process, by (path, mtime, size).
-_LOADED: dict[tuple[str, int, int], CalibrationSet] = {}
 
 
 class RobotCache:
@@ -115,15 +105,19 @@ def diagnosis_enabled(scenario: Scenario) -> bool:
 
 
 def prepare(
-    scenarios: Sequence[Scenario], robots: RobotCache, *, calibrate: bool = True
+    scenarios: Sequence[Scenario],
+    robots: RobotCache,
+    *,
+    calibrations: Callable[[Scenario], CalibrationSet] | None = None,
 ) -> list[Prepared]:
     """Check and plan every scenario (see the module docstring).
 
     Args:
         scenarios: The scenarios.
         robots: Robot cache to load through.
-        calibrate: Find a calibration for each diagnosed scenario; ``False``
-            leaves ``calibration`` empty (observers only).
+        calibrations: The calibration of a diagnosed scenario (e.g. a
+            :class:`fdi.sim.calibration.Calibrator`), asked once every scenario
+            is checked; ``None`` leaves ``calibration`` empty (observers only).
 
     Raises:
         FdiError: On any bad scenario, naming it and the key.
@@ -157,90 +151,8 @@ def prepare(
             cache[key] = plan_reference(s, nominal)
         robots(s.robot, s.plant.payload_kg)
         out.append(Prepared(s, cache[key], faults, diagnosed, None))
-    if calibrate:
+    if calibrations is not None:
         for p in out:
             if p.diagnosed:
-                p.calibration = calibration_for(p.scenario, robots)
+                p.calibration = calibrations(p.scenario)
     return out
-
-
-def calibration_for(scenario: Scenario, robots: RobotCache) -> CalibrationSet:
-    """The detector calibration of ``scenario``: its saved set, or one fitted on fault-free runs.
-
-    Raises:
-        ConfigError: A saved set that is missing, unreadable, or made for another
-            robot, period or set of detectors.
-    """
-    nominal = robots(scenario.robot)
-    path = scenario.diagnosis.calibration
-    if path:
-        try:
-            cal = _load_set(Path(path))
-        except ConfigError as e:
-            raise ConfigError(
-                f"{e.detail} ({e.source})", key="diagnosis.calibration", source=scenario.name
-            ) from e
-        cal.check(scenario, nominal.nv)
-        return cal
-    fp = fingerprint(scenario)
-    if fp not in _FITTED:
-        _FITTED[fp] = fit_calibration(scenario, robots)
-    return _FITTED[fp]
-
-
-def _load_set(path: Path) -> CalibrationSet:
-    """A saved calibration set, read once per file version in this process."""
-    try:
-        stat = path.stat()
-    except OSError:
-        return CalibrationSet.load(path)  # raises the file's error
-    key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
-    if key not in _LOADED:
-        _LOADED[key] = CalibrationSet.load(path)
-    return _LOADED[key]
-
-
-def fit_calibration(scenario: Scenario, robots: RobotCache) -> CalibrationSet:
-    """Fit ``scenario``'s detectors on ``diagnosis.calibration_runs`` fault-free copies of it.
-
-    The copies drop the faults and the actuator and sensor disturbances (which are
-    faults too), keep the reference steps (a change of set-point, which a healthy
-    arm follows), and take seeds derived from the scenario's (so they differ from
-    the scenario's own draws).
-    """
-    from fdi.sim.execute import run_group  # late: the executor imports this module
-
-    spec = scenario.diagnosis
-    seeds = np.random.SeedSequence([scenario.seed, 0xCA11B]).generate_state(spec.calibration_runs)
-    base = scenario.replace(
-        faults=(),
-        disturbances=tuple(d for d in scenario.disturbances if d.point is Injection.REFERENCE),
-        diagnosis=dataclasses.replace(spec, enabled=True, calibration=""),
-    )
-    rows = [
-        base.replace(name=f"{scenario.name}-calibration-{i}", seed=int(seed))
-        for i, seed in enumerate(seeds)
-    ]
-    prepared = prepare(rows, robots, calibrate=False)
-    result = run_group(prepared, robots)
-    diag = result.diagnosis
-    assert diag is not None
-    nominal = robots(scenario.robot)
-    ok = result.diverged_at < 0
-    if not ok.any():
-        raise ConfigError(
-            "every fault-free calibration run diverged; the scenario cannot be calibrated",
-            key="diagnosis",
-            source=scenario.name,
-        )
-    return calibrate_series(
-        spec,
-        diag.residual[:, ok],
-        diag.consistency[:, ok],
-        diag.nis[:, ok],
-        dt=scenario.dt,
-        robot=nominal.name,
-        joint_names=tuple(nominal.joint_names),
-        fingerprint=fingerprint(scenario),
-        source=f"{int(ok.sum())} fault-free runs of {scenario.name} ({scenario.duration} s each)",
-    )

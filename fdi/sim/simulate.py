@@ -10,6 +10,7 @@ from fdi.io import write_run
 from fdi.records import Run
 from fdi.scenario import Scenario
 from fdi.sim.assemble import make_run
+from fdi.sim.calibration import CalibrationCache, Calibrator
 from fdi.sim.execute import group_key, run_group
 from fdi.sim.prepare import RobotCache, prepare
 
@@ -23,6 +24,7 @@ def simulate(
     *,
     batch_size: int = 256,
     on_run: Callable[[Run], None] | None = None,
+    cache: bool = True,
 ) -> Run: ...
 
 
@@ -33,6 +35,7 @@ def simulate(
     *,
     batch_size: int = 256,
     on_run: Callable[[Run], None] | None = None,
+    cache: bool = True,
 ) -> list[Run]: ...
 
 
@@ -42,6 +45,7 @@ def simulate(
     *,
     batch_size: int = 256,
     on_run: Callable[[Run], None] | None = None,
+    cache: bool = True,
 ) -> Run | list[Run]:
     """Simulate one scenario or many, in lockstep batches, optionally logging each run.
 
@@ -59,6 +63,8 @@ def simulate(
             needed); ``None`` writes no logs.
         batch_size: Largest number of scenarios simulated in lockstep.
         on_run: Called with each finished run (after its log is written).
+        cache: Take fitted detector calibrations from, and save new ones to, the
+            calibration cache (:mod:`fdi.sim.calibration`); ``False`` refits.
 
     Returns:
         A :class:`~fdi.records.Run` for a single scenario, else a list in input order.
@@ -79,7 +85,8 @@ def simulate(
 
     # Check, plan and calibrate everything first: errors surface before any run starts.
     robots = RobotCache()
-    prepared = prepare(loaded, robots)
+    calibrator = Calibrator(robots, CalibrationCache() if cache else None)
+    prepared = prepare(loaded, robots, calibrations=calibrator)
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
 

@@ -332,8 +332,8 @@ onset = [0.5, 0.5]
 [nominal]
 runs = 1
 
-[calibration]
-runs = 1
+[diagnosis]
+calibration_runs = 1
 """
     out = tmp_path / "ds"
     result = run_campaign(_spec(tmp_path, text), out, workers=2, progress=False)

@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 import fdi
+from fdi.detect import CalibrationSet
 from fdi.errors import ConfigError, FdiError
 from fdi.faults import FaultType, parse_fault
-from fdi.monitor import CalibrationSet, calibrate_scenario
+from fdi.sim.calibration import calibrate_scenario
 
 BASE = fdi.Scenario.load("arm2dof-nominal").replace(duration=1.0)
 

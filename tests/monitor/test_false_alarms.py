@@ -7,7 +7,8 @@ import dataclasses
 import pytest
 
 import fdi
-from fdi.monitor import CalibrationSet, calibrate_scenario
+from fdi.detect import CalibrationSet
+from fdi.sim.calibration import calibrate_scenario
 
 
 @pytest.mark.slow  # 4 x 60 s of calibration runs and one 60 s run

@@ -1,12 +1,13 @@
 """A calibrated detector and its file: configuration, noise model, and the data it came from.
 
-A :class:`Calibration` is what :func:`fdi.detect.calibrate.calibrate` returns;
+A :class:`Calibration` is what :func:`fdi.detect.fitting.calibrate` returns;
 :meth:`Calibration.save` writes it as TOML or JSON and :meth:`Calibration.load`
 reads it back for a later run, refusing a calibration made for another robot,
 joint count or sampling period. The file holds::
 
-    format = "pin-fdi detector calibration"
-    version = 1
+    format = "pin-fdi-calibration"         # the one format of calibration files
+    version = 2
+    scope = "detector"                     # one detector ("set": fdi.detect.calibration_set)
     robot = "arm2dof"
     nv = 2
     joint_names = ["shoulder", "elbow"]
@@ -29,7 +30,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from fdi._config import from_dict, read_toml, to_dict
 from fdi.detect import _toml
@@ -39,14 +40,17 @@ from fdi.detect.factory import (
     DetectorConfig,
     detector_config_from_dict,
     detector_config_to_dict,
-    make_detector,
 )
 from fdi.detect.noise import NoiseModel
+from fdi.detect.registry import make_detector
 from fdi.errors import ConfigError
-from fdi.scenario import SensorSpec
+
+if TYPE_CHECKING:
+    from fdi.scenario import SensorSpec
 
 __all__ = [
     "FORMAT",
+    "LEGACY_FORMAT",
     "VERSION",
     "Calibration",
     "CalibrationData",
@@ -54,10 +58,13 @@ __all__ = [
     "CalibrationTarget",
 ]
 
-#: The ``format`` entry of a calibration file.
-FORMAT = "pin-fdi detector calibration"
+#: The ``format`` entry of every calibration file (one detector, or a set of them).
+FORMAT = "pin-fdi-calibration"
 #: The file version this toolkit writes and reads.
-VERSION = 1
+VERSION = 2
+#: The ``format`` and ``version`` single-detector files were written with before the
+#: calibration files shared one format name (read, never written).
+LEGACY_FORMAT = ("pin-fdi detector calibration", 1)
 
 
 class CalibrationMethod(enum.Enum):
@@ -213,6 +220,7 @@ class Calibration:
         out: dict[str, Any] = {
             "format": FORMAT,
             "version": VERSION,
+            "scope": "detector",
             "robot": self.robot,
             "nv": self.nv,
             "joint_names": list(self.joint_names),
@@ -234,12 +242,13 @@ class Calibration:
         Raises:
             ConfigError: On a file of another format or version, or a bad entry.
         """
-        check_format(data, FORMAT, VERSION, "a detector calibration", source)
+        check_format(data, "detector", "a detector calibration", source, legacy=LEGACY_FORMAT)
         for key in ("detector", "noise", "target", "data"):
             if not isinstance(data.get(key), dict):
                 raise ConfigError("required table is missing", key=key, source=source)
         unknown = sorted(
-            set(data) - {*(f.name for f in dataclasses.fields(cls)), "format", "version", "nv"}
+            set(data)
+            - {*(f.name for f in dataclasses.fields(cls)), "format", "version", "scope", "nv"}
         )
         if unknown:
             raise ConfigError(f"unknown key {unknown[0]!r}", key=unknown[0], source=source)
@@ -252,11 +261,7 @@ class Calibration:
             data=from_dict(CalibrationData, data["data"], key="data", source=source),
             robot=str(data.get("robot", "")),
             joint_names=tuple(data.get("joint_names", ())),
-            sensors=(
-                from_dict(SensorSpec, data["sensors"], key="sensors", source=source)
-                if "sensors" in data
-                else None
-            ),
+            sensors=_sensors(data, source),
         )
         if data.get("nv", cal.nv) != cal.nv:
             raise ConfigError(
@@ -312,22 +317,44 @@ class Calibration:
         return cal
 
 
-def check_format(data: Mapping[str, Any], fmt: str, version: int, what: str, source: str) -> None:
-    """Check a saved table's ``format`` and ``version`` entries.
+def check_format(
+    data: Mapping[str, Any],
+    scope: str,
+    what: str,
+    source: str,
+    *,
+    legacy: tuple[str, int] | None = None,
+) -> None:
+    """Check a saved table's ``format``, ``version`` and ``scope`` entries.
+
+    Args:
+        data: The table.
+        scope: The content expected: ``"detector"`` or ``"set"``.
+        what: What the file should be, for the message.
+        source: File name, for the message.
+        legacy: The ``(format, version)`` this content had before, also accepted.
 
     Raises:
         ConfigError: Naming the key, what the file is not, and the expected value.
     """
-    if data.get("format") != fmt:
+    if legacy is not None and (data.get("format"), data.get("version")) == legacy:
+        return
+    if data.get("format") != FORMAT:
         raise ConfigError(
-            f"not {what} (format {data.get('format')!r}, expected {fmt!r})",
+            f"not {what} (format {data.get('format')!r}, expected {FORMAT!r})",
             key="format",
             source=source,
         )
-    if data.get("version") != version:
+    if data.get("version") != VERSION:
         raise ConfigError(
-            f"unsupported version {data.get('version')!r}; this toolkit reads {version}",
+            f"unsupported version {data.get('version')!r}; this toolkit reads {VERSION}",
             key="version",
+            source=source,
+        )
+    if data.get("scope") != scope:
+        raise ConfigError(
+            f"not {what} (scope {data.get('scope')!r}, expected {scope!r})",
+            key="scope",
             source=source,
         )
 
@@ -342,6 +369,16 @@ def _method(value: Any, source: str) -> CalibrationMethod:
         key="method",
         source=source,
     )
+
+
+def _sensors(data: Mapping[str, Any], source: str) -> SensorSpec | None:
+    if "sensors" not in data:
+        return None
+    # The scenario layer sits above the detectors (fdi.scenario -> fdi.monitor.spec ->
+    # fdi.detect): its sensor table is read only when a file records one.
+    from fdi.scenario import SensorSpec
+
+    return from_dict(SensorSpec, data["sensors"], key="sensors", source=source)
 
 
 def _drop_none(table: dict[str, Any]) -> dict[str, Any]:

@@ -40,7 +40,7 @@ per hour of operation of one run (summed over its ``nv`` channels, so
    (the fit slightly underestimates the far tail of the CUSUM and the GLR,
    which the safety factor covers).
 
-The :class:`~fdi.detect.calibration.Calibration` records the detector
+The :class:`~fdi.detect.record.Calibration` records the detector
 configuration with its threshold, the noise model, the method used, the
 predicted false-alarm rate, the sensor model and a description of the data; it
 saves to and loads from TOML or JSON.
@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -57,20 +58,23 @@ from scipy import optimize, stats
 
 from fdi.detect.arl import ArlMethod, cusum_arl, cusum_threshold_for_arl
 from fdi.detect.base import DetectorKind
-from fdi.detect.calibration import (
+from fdi.detect.chi2 import Chi2Config
+from fdi.detect.cusum import CusumConfig
+from fdi.detect.events import alarm_onsets
+from fdi.detect.factory import DetectorConfig
+from fdi.detect.noise import NoiseModel, as_series
+from fdi.detect.record import (
     Calibration,
     CalibrationData,
     CalibrationMethod,
     CalibrationTarget,
 )
-from fdi.detect.chi2 import Chi2Config
-from fdi.detect.cusum import CusumConfig
-from fdi.detect.events import alarm_onsets
-from fdi.detect.factory import DetectorConfig, make_detector
-from fdi.detect.noise import NoiseModel, as_series
+from fdi.detect.registry import kind_name, make_detector
 from fdi.detect.threshold import ThresholdConfig
 from fdi.errors import ConfigError
-from fdi.scenario import SensorSpec
+
+if TYPE_CHECKING:
+    from fdi.scenario import SensorSpec
 
 __all__ = ["calibrate"]
 
@@ -225,7 +229,7 @@ def _theory(
         return _with_threshold(config, h), _SECONDS_PER_HOUR / (dt * arl0)
     if isinstance(config, Chi2Config):
         return dataclasses.replace(config, false_alarm_probability=c, threshold=None), per_channel
-    raise ConfigError(f"no theory for {type(config).kind.value}", key="method")
+    raise ConfigError(f"no theory for {kind_name(type(config).kind)}", key="method")
 
 
 def _empirical(

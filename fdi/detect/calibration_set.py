@@ -1,0 +1,158 @@
+"""The detector calibrations of one scenario family as one saved set.
+
+A :class:`CalibrationSet` holds every detector's :class:`~fdi.detect.record.Calibration`
+with the fingerprint of the scenario parts it depends on;
+:meth:`CalibrationSet.save` writes one TOML file in the calibration format
+(:data:`~fdi.detect.record.FORMAT`, ``scope = "set"``)::
+
+    format = "pin-fdi-calibration"
+    version = 2
+    scope = "set"
+    robot = "arm2dof"
+    dt = 0.001
+    fingerprint = "3f9a..."
+
+    [detectors.cusum]          # one detector calibration table (scope "detector") each
+    ...
+
+Fitting a set on a diagnosis's observer series is
+:func:`fdi.monitor.wiring.calibrate_series`; fitting it on fault-free copies of
+a scenario is :func:`fdi.sim.calibration.calibrate_scenario`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from fdi._config import read_toml
+from fdi.detect import _toml
+from fdi.detect.record import FORMAT, VERSION, Calibration, check_format
+from fdi.errors import ConfigError
+
+__all__ = ["LEGACY_FORMAT", "CalibrationSet"]
+
+#: The ``format`` entry sets were written with before the calibration files shared
+#: one format name (read, never written).
+LEGACY_FORMAT = ("pin-fdi-calibration-set", 1)
+
+
+@dataclass(frozen=True)
+class CalibrationSet:
+    """Calibrated detectors of one scenario family.
+
+    Attributes:
+        robot: Robot name.
+        dt: Control period, s.
+        nv: Joints.
+        fingerprint: Fingerprint of the scenario family it was fitted for
+            (:func:`fdi.sim.calibration.fingerprint`).
+        detectors: Detector name -> its calibration.
+    """
+
+    robot: str
+    dt: float
+    nv: int
+    fingerprint: str
+    detectors: Mapping[str, Calibration]
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain TOML/JSON values (see :meth:`from_dict`)."""
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            "scope": "set",
+            "robot": self.robot,
+            "dt": self.dt,
+            "nv": self.nv,
+            "fingerprint": self.fingerprint,
+            "detectors": {name: c.to_dict() for name, c in self.detectors.items()},
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, source: str = "<dict>") -> CalibrationSet:
+        """Rebuild a set from :meth:`to_dict` values (or a set of the legacy format).
+
+        Raises:
+            ConfigError: On another format, version or scope, or a bad detector table.
+        """
+        check_format(data, "set", "a calibration set", source, legacy=LEGACY_FORMAT)
+        tables = data.get("detectors")
+        if not isinstance(tables, Mapping) or not tables:
+            raise ConfigError("required table is missing or empty", key="detectors", source=source)
+        detectors = {}
+        for name, table in tables.items():
+            try:
+                detectors[name] = Calibration.from_dict(dict(table), source=source)
+            except ConfigError as e:
+                raise ConfigError(e.detail, key=f"detectors.{name}.{e.key}", source=source) from e
+        return cls(
+            robot=str(data.get("robot", "")),
+            dt=float(data.get("dt", math.nan)),
+            nv=int(data.get("nv", 0)),
+            fingerprint=str(data.get("fingerprint", "")),
+            detectors=detectors,
+        )
+
+    def save(self, path: str | Path) -> Path:
+        """Write the set to a TOML file, atomically (a reader never sees half a file).
+
+        Returns:
+            The path.
+        """
+        p = Path(path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as f:
+                f.write(_toml.dumps(self.to_dict()))
+            os.replace(tmp, p)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return p
+
+    @classmethod
+    def load(cls, path: str | Path) -> CalibrationSet:
+        """Read a set written by :meth:`save`.
+
+        Raises:
+            ConfigError: On a missing or unreadable file or a bad entry, naming the file.
+        """
+        return cls.from_dict(read_toml(Path(path)), source=str(path))
+
+    def check(
+        self,
+        detectors: Sequence[str],
+        *,
+        robot: str,
+        nv: int,
+        dt: float,
+        key: str = "diagnosis.calibration",
+        source: str = "",
+    ) -> None:
+        """Check that the set covers ``detectors`` on a robot of ``nv`` joints at ``dt``.
+
+        Raises:
+            ConfigError: Naming the key, the set's robot, period and detectors.
+        """
+        if self.nv != nv or not math.isclose(self.dt, dt, rel_tol=1e-9):
+            raise ConfigError(
+                f"calibration set for {self.robot!r} ({self.nv} joints, dt = {self.dt} s) does "
+                f"not fit robot {robot!r} with {nv} joints at dt = {dt} s",
+                key=key,
+                source=source,
+            )
+        missing = [d for d in detectors if d not in self.detectors]
+        if missing:
+            raise ConfigError(
+                f"calibration set has no detector {missing[0]!r}; it has "
+                f"{', '.join(sorted(self.detectors))}",
+                key=key,
+                source=source,
+            )

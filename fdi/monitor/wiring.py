@@ -1,0 +1,169 @@
+"""Which diagnosis outputs each detector watches, and fitting them all on fault-free series.
+
+A detector of the table (:mod:`fdi.detect.registry`) names the diagnosis outputs
+it watches; :func:`detector_slots` lays them out channel-wise for a robot: a
+per-joint output gives ``nv`` channels (joints ``1..nv``), a scalar one a single
+channel (joint 0). The residual detectors thus watch ``2 nv`` channels, the
+momentum residual (N·m) and then the kinematic consistency residual (rad/s) of
+each joint (see :mod:`fdi.monitor.pipeline`); the χ² test the Kalman NIS.
+
+:func:`calibrate_series` fits every detector of a :class:`DiagnosisSpec` on the
+outputs of fault-free runs to the spec's false-alarm target, each with its
+entry's fitting function. The first ``warmup`` seconds of each run (five
+observer time constants, while the observers converge from their initial
+state) are left out of the fit, and the loop's detectors watch only from then on.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from fdi.detect.calibration_set import CalibrationSet
+from fdi.detect.fitting import calibrate
+from fdi.detect.record import CalibrationTarget
+from fdi.detect.registry import DetectorContext, DetectorEntry, detector_entry
+from fdi.errors import ConfigError
+from fdi.monitor.spec import DiagnosisSpec
+
+__all__ = [
+    "OUTPUT_SHAPES",
+    "DetectorSlot",
+    "calibrate_series",
+    "detector_slots",
+    "warmup_steps",
+]
+
+#: Whether each diagnosis output a detector may watch is per joint (``"joint"``,
+#: ``(n, B, nv)``) or one value per row (``"scalar"``, ``(n, B)``).
+OUTPUT_SHAPES: dict[str, str] = {
+    "residual": "joint",
+    "consistency": "joint",
+    "d_hat": "joint",
+    "d_std": "joint",
+    "nis": "scalar",
+}
+
+
+def warmup_steps(spec: DiagnosisSpec, dt: float) -> int:
+    """Steps before the detectors watch: five momentum-observer time constants ``5 / K``."""
+    return int(math.ceil(5.0 / spec.momentum_gain / dt))
+
+
+@dataclass(frozen=True)
+class DetectorSlot:
+    """One detector of a diagnosis, laid out for a robot.
+
+    Attributes:
+        name: Its name (the kind).
+        entry: Its table entry.
+        config: Its uncalibrated configuration (the threshold is fitted).
+        joints: Joint of each input channel (0: a scalar output).
+        channel_names: Name of each input channel (recorded in its calibration).
+    """
+
+    name: str
+    entry: DetectorEntry
+    config: Any
+    joints: tuple[int, ...]
+    channel_names: tuple[str, ...]
+
+    @property
+    def channels(self) -> int:
+        """Input channels."""
+        return len(self.joints)
+
+
+def detector_slots(
+    spec: DiagnosisSpec, nv: int, joint_names: tuple[str, ...] = ()
+) -> list[DetectorSlot]:
+    """Every detector of ``spec`` with its configuration and channels on ``nv`` joints.
+
+    Raises:
+        ConfigError: If a detector watches an output the diagnosis does not have.
+    """
+    names = tuple(joint_names) or tuple(f"joint{j}" for j in range(1, nv + 1))
+    ctx = DetectorContext(nv=nv, window=spec.chi2_window)
+    out = []
+    for i, name in enumerate(spec.detector_names):
+        entry = detector_entry(name)
+        joints: list[int] = []
+        labels: list[str] = []
+        for output in entry.watches:
+            shape = OUTPUT_SHAPES.get(output)
+            if shape is None:
+                raise ConfigError(
+                    f"detector {name!r} watches {output!r}, which the diagnosis does not "
+                    f"output; it has {', '.join(OUTPUT_SHAPES)}",
+                    key=f"detectors[{i}]",
+                )
+            if shape == "scalar":
+                joints.append(0)
+                labels.append("all")
+            else:
+                joints += range(1, nv + 1)
+                labels += names if output == "residual" else [f"{j}/{output}" for j in names]
+        config = entry.make_config(ctx, spec.detector_options(name), key=f"detectors[{i}]")
+        out.append(DetectorSlot(name, entry, config, tuple(joints), tuple(labels)))
+    return out
+
+
+def stack(slot: DetectorSlot, series: Mapping[str, np.ndarray]) -> np.ndarray:
+    """The detector's input ``(n, B, channels)`` from output series ``(n, B, nv)`` / ``(n, B)``."""
+    parts = [
+        series[o][:, :, None] if OUTPUT_SHAPES[o] == "scalar" else series[o]
+        for o in slot.entry.watches
+    ]
+    return np.concatenate(parts, axis=2)
+
+
+def calibrate_series(
+    spec: DiagnosisSpec,
+    series: Mapping[str, np.ndarray],
+    *,
+    dt: float,
+    robot: str,
+    joint_names: tuple[str, ...],
+    fingerprint: str,
+    source: str = "",
+) -> CalibrationSet:
+    """Fit every detector of ``spec`` on fault-free diagnosis outputs.
+
+    Args:
+        spec: The diagnosis settings.
+        series: Output name -> its series from fault-free runs: ``"residual"``
+            (momentum residual ``(n, B, nv)``, N·m), ``"consistency"`` (rad/s),
+            ``"nis"`` ``(n, B)``, and any other output a detector watches.
+        dt: Control period, s.
+        robot: Robot name.
+        joint_names: Name of each joint.
+        fingerprint: The scenario family's fingerprint.
+        source: Description of the runs, recorded.
+    """
+    k0 = warmup_steps(spec, dt)
+    n = next(iter(series.values())).shape[0]
+    if n <= k0 + 10:
+        raise ConfigError(
+            f"runs of {n} steps are too short to calibrate after the {k0}-step observer warm-up",
+            key="duration",
+        )
+    nv = len(joint_names)
+    target = CalibrationTarget(false_alarms_per_hour=spec.false_alarms_per_hour)
+    warm = {name: s[k0:] for name, s in series.items()}
+    detectors = {}
+    for slot in detector_slots(spec, nv, joint_names):
+        fit = slot.entry.fit if slot.entry.fit is not None else calibrate
+        detectors[slot.name] = fit(
+            stack(slot, warm),
+            slot.config,
+            dt=dt,
+            target=target,
+            robot=robot,
+            joint_names=slot.channel_names,
+            source=source,
+        )
+    return CalibrationSet(robot=robot, dt=dt, nv=nv, fingerprint=fingerprint, detectors=detectors)

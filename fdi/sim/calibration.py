@@ -1,0 +1,311 @@
+"""A scenario's detector calibration: a saved set, a cached fit, or a fit on fault-free copies.
+
+:class:`Calibrator` finds the calibration of each diagnosed scenario that
+:func:`fdi.sim.prepare.prepare` hands it:
+
+1. the set the scenario names (``diagnosis.calibration``), read once per file;
+2. otherwise one fitted earlier in this call for the same :func:`fingerprint`
+   (the scenarios of a family share the fit of the first of them), or one in
+   the disk cache (:class:`CalibrationCache`) under its :func:`cache_key`;
+3. otherwise a fit (:func:`fit_calibration`) on ``diagnosis.calibration_runs``
+   fault-free copies of the scenario, simulated here in one batch and then
+   written to the cache.
+
+The disk cache is a folder of ``<cache key>.toml`` sets: ``$FDI_CACHE_DIR``, else
+``$XDG_CACHE_HOME/pin-fdi/calibrations``, else ``~/.cache/pin-fdi/calibrations``.
+Files are written atomically; one that does not read is ignored with a warning
+and refitted. ``cache=False`` (``--no-cache``) neither reads nor writes it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from fdi import __version__
+from fdi._config import to_dict
+from fdi.detect.calibration_set import CalibrationSet
+from fdi.detect.registry import detector_entry
+from fdi.errors import ConfigError, FdiError
+from fdi.monitor.wiring import calibrate_series
+from fdi.scenario import Injection, Scenario
+from fdi.sim.execute import run_group
+from fdi.sim.prepare import RobotCache, prepare
+
+__all__ = [
+    "CACHE_ENV",
+    "CalibrationCache",
+    "Calibrator",
+    "cache_key",
+    "calibrate_scenario",
+    "default_cache_dir",
+    "fingerprint",
+    "fit_calibration",
+]
+
+#: Environment variable naming the calibration cache folder.
+CACHE_ENV = "FDI_CACHE_DIR"
+
+
+def fingerprint(scenario: Scenario) -> str:
+    """Hash of everything a fitted calibration depends on.
+
+    That is the package version, the robot, trajectory (with its reference steps),
+    controller, sensors, plant, time grid, the diagnosis settings other than the
+    calibration file and the tolerance, and the classes of its detectors. Not the
+    seed: scenarios that differ only in it (and in their faults) share a calibration.
+    """
+    diag = dataclasses.replace(
+        scenario.diagnosis,
+        calibration="",
+        tolerance=type(scenario.diagnosis.tolerance)(),
+    )
+    kinds = [detector_entry(name) for name in diag.detector_names]
+    parts = {
+        "version": __version__,
+        "robot": scenario.robot,
+        "trajectory": to_dict(scenario.trajectory),
+        "controller": to_dict(scenario.controller),
+        "sensors": to_dict(scenario.sensors),
+        "plant": to_dict(scenario.plant),
+        "dt": scenario.dt,
+        "n_steps": scenario.n_steps,
+        "relax_limits": scenario.relax_limits,
+        "reference_steps": [
+            to_dict(d) for d in scenario.disturbances if d.point.value == "reference"
+        ],
+        "diagnosis": to_dict(diag),
+        "detector_classes": [f"{e.detector.__module__}.{e.detector.__qualname__}" for e in kinds],
+    }
+    text = json.dumps(parts, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def cache_key(scenario: Scenario) -> str:
+    """Name of the scenario's fit in the disk cache: its :func:`fingerprint` and seed.
+
+    The fault-free copies take seeds derived from the scenario's, so the fit
+    depends on it too: a cached fit is exactly the one this scenario would make.
+    """
+    return f"{fingerprint(scenario)}-{scenario.seed:x}"
+
+
+def default_cache_dir() -> Path:
+    """The calibration cache folder (see the module docstring)."""
+    env = os.environ.get(CACHE_ENV)
+    if env:
+        return Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    root = Path(xdg) if xdg else Path.home() / ".cache"
+    return root / "pin-fdi" / "calibrations"
+
+
+class CalibrationCache:
+    """Fitted calibration sets on disk, one ``<cache key>.toml`` each (:func:`cache_key`).
+
+    Args:
+        folder: The folder (default: :func:`default_cache_dir`, read when used).
+
+    Attributes:
+        hits: Sets read from the folder so far.
+        writes: Sets written so far.
+    """
+
+    def __init__(self, folder: str | Path | None = None) -> None:
+        self._folder = Path(folder) if folder is not None else None
+        self.hits = 0
+        self.writes = 0
+
+    @property
+    def folder(self) -> Path:
+        """The cache folder."""
+        return self._folder if self._folder is not None else default_cache_dir()
+
+    def path(self, key: str) -> Path:
+        """The file of cache key ``key``."""
+        return self.folder / f"{key}.toml"
+
+    def get(self, key: str, fp: str) -> CalibrationSet | None:
+        """The set cached under ``key`` for fingerprint ``fp``, or ``None``.
+
+        ``None`` also for a file that does not read or records another
+        fingerprint, with a warning (the caller refits and overwrites it).
+        """
+        path = self.path(key)
+        if not path.is_file():
+            return None
+        try:
+            cal = CalibrationSet.load(path)
+        except (FdiError, OSError, ValueError) as e:
+            warnings.warn(
+                f"ignoring the unreadable cached calibration {path} ({e}); fitting it anew",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+            return None
+        if cal.fingerprint != fp:
+            warnings.warn(
+                f"ignoring the cached calibration {path}: it records fingerprint "
+                f"{cal.fingerprint!r}; fitting it anew",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+            return None
+        self.hits += 1
+        return cal
+
+    def put(self, key: str, cal: CalibrationSet) -> Path | None:
+        """Write ``cal`` under ``key`` (atomically); ``None`` if the folder is not writable."""
+        try:
+            path = cal.save(self.path(key))
+        except OSError as e:
+            warnings.warn(
+                f"could not write the calibration cache {self.folder} ({e})",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+            return None
+        self.writes += 1
+        return path
+
+
+class Calibrator:
+    """The calibration of each diagnosed scenario (see the module docstring).
+
+    Args:
+        robots: Robot cache to load through.
+        cache: Disk cache of fitted sets; ``None`` neither reads nor writes one.
+
+    Attributes:
+        fits: Calibrations fitted (not found in a file or the cache) so far.
+    """
+
+    def __init__(self, robots: RobotCache, cache: CalibrationCache | None = None) -> None:
+        self.robots = robots
+        self.cache = cache
+        self.fits = 0
+        self._fitted: dict[str, CalibrationSet] = {}
+        self._loaded: dict[tuple[str, int, int], CalibrationSet] = {}
+
+    def __call__(self, scenario: Scenario) -> CalibrationSet:
+        """The calibration of ``scenario``.
+
+        Raises:
+            ConfigError: A saved set that is missing, unreadable, or made for another
+                robot, period or set of detectors.
+        """
+        nominal = self.robots(scenario.robot)
+        path = scenario.diagnosis.calibration
+        if path:
+            try:
+                cal = self._load(Path(path))
+            except ConfigError as e:
+                raise ConfigError(
+                    f"{e.detail} ({e.source})", key="diagnosis.calibration", source=scenario.name
+                ) from e
+            cal.check(
+                scenario.diagnosis.detector_names,
+                robot=scenario.robot,
+                nv=nominal.nv,
+                dt=scenario.dt,
+                source=scenario.name,
+            )
+            return cal
+        fp = fingerprint(scenario)
+        if fp not in self._fitted:
+            key = cache_key(scenario)
+            cached = self.cache.get(key, fp) if self.cache is not None else None
+            if cached is None:
+                cached = fit_calibration(scenario, self.robots)
+                self.fits += 1
+                if self.cache is not None:
+                    self.cache.put(key, cached)
+            self._fitted[fp] = cached
+        return self._fitted[fp]
+
+    def _load(self, path: Path) -> CalibrationSet:
+        """A saved calibration set, read once per file version."""
+        try:
+            stat = path.stat()
+        except OSError:
+            return CalibrationSet.load(path)  # raises the file's error
+        key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+        if key not in self._loaded:
+            self._loaded[key] = CalibrationSet.load(path)
+        return self._loaded[key]
+
+
+def fit_calibration(scenario: Scenario, robots: RobotCache) -> CalibrationSet:
+    """Fit ``scenario``'s detectors on ``diagnosis.calibration_runs`` fault-free copies of it.
+
+    The copies drop the faults and the actuator and sensor disturbances (which are
+    faults too), keep the reference steps (a change of set-point, which a healthy
+    arm follows), take seeds derived from the scenario's (so they differ from the
+    scenario's own draws), and run in one batch.
+
+    Raises:
+        ConfigError: If every copy diverged.
+    """
+    spec = scenario.diagnosis
+    seeds = np.random.SeedSequence([scenario.seed, 0xCA11B]).generate_state(spec.calibration_runs)
+    base = scenario.replace(
+        faults=(),
+        disturbances=tuple(d for d in scenario.disturbances if d.point is Injection.REFERENCE),
+        diagnosis=dataclasses.replace(spec, enabled=True, calibration=""),
+    )
+    rows = [
+        base.replace(name=f"{scenario.name}-calibration-{i}", seed=int(seed))
+        for i, seed in enumerate(seeds)
+    ]
+    result = run_group(prepare(rows, robots), robots)
+    diag = result.diagnosis
+    if diag is None:  # the copies have the diagnosis enabled
+        raise ConfigError("the calibration runs recorded no diagnosis", source=scenario.name)
+    nominal = robots(scenario.robot)
+    ok = result.diverged_at < 0
+    if not ok.any():
+        raise ConfigError(
+            "every fault-free calibration run diverged; the scenario cannot be calibrated",
+            key="diagnosis",
+            source=scenario.name,
+        )
+    series = {
+        "residual": diag.residual[:, ok],
+        "consistency": diag.consistency[:, ok],
+        "nis": diag.nis[:, ok],
+        "d_hat": diag.d_hat[:, ok],
+        "d_std": diag.d_std[:, ok],
+    }
+    return calibrate_series(
+        spec,
+        series,
+        dt=scenario.dt,
+        robot=nominal.name,
+        joint_names=tuple(nominal.joint_names),
+        fingerprint=fingerprint(scenario),
+        source=f"{int(ok.sum())} fault-free runs of {scenario.name} ({scenario.duration} s each)",
+    )
+
+
+def calibrate_scenario(
+    scenario: Scenario | str, runs: int | None = None, *, cache: bool = True
+) -> CalibrationSet:
+    """Fit a scenario's detectors on fault-free copies of it (or take the cached fit).
+
+    Args:
+        scenario: A :class:`fdi.Scenario`, or a shipped scenario name or path.
+        runs: Fault-free runs (default: the scenario's ``diagnosis.calibration_runs``).
+        cache: Read and write the disk cache (:class:`CalibrationCache`); ``False`` refits.
+    """
+    s = scenario if isinstance(scenario, Scenario) else Scenario.load(str(scenario))
+    diag = dataclasses.replace(s.diagnosis, calibration="")
+    if runs is not None:
+        diag = dataclasses.replace(diag, calibration_runs=runs)
+    s = s.replace(diagnosis=diag)
+    return Calibrator(RobotCache(), CalibrationCache() if cache else None)(s)

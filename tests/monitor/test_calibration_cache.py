@@ -1,0 +1,119 @@
+"""The calibration's disk cache: reused by a second run of a family, keyed, bypassed, repaired."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+import fdi
+from fdi.cli import main
+from fdi.detect import CalibrationSet, _toml
+from fdi.sim.calibration import (
+    CalibrationCache,
+    Calibrator,
+    cache_key,
+    default_cache_dir,
+    fingerprint,
+)
+from fdi.sim.prepare import RobotCache
+
+BASE = fdi.Scenario.load("arm2dof-nominal").replace(duration=1.0)
+BASE = BASE.replace(diagnosis=dataclasses.replace(BASE.diagnosis, calibration_runs=2))
+#: A CUSUM threshold no fit gives: it shows a run took its calibration from the cache.
+MARK = 123.25
+
+
+@pytest.fixture
+def cache_dir(tmp_path, monkeypatch):
+    folder = tmp_path / "cache"
+    monkeypatch.setenv("FDI_CACHE_DIR", str(folder))
+    return folder
+
+
+def _mark(path):
+    """Overwrite the CUSUM threshold of the cached set at ``path`` with :data:`MARK`."""
+    cal = CalibrationSet.load(path)
+    cusum = cal.detectors["cusum"]
+    marked = dataclasses.replace(
+        cusum, detector=dataclasses.replace(cusum.detector, threshold=MARK)
+    )
+    dataclasses.replace(cal, detectors={**cal.detectors, "cusum": marked}).save(path)
+
+
+def _cusum_threshold(run):
+    return run.metadata["diagnosis"]["detectors"]["cusum"]["threshold"]
+
+
+def test_the_cache_folder_follows_the_environment(tmp_path, monkeypatch):
+    monkeypatch.setenv("FDI_CACHE_DIR", str(tmp_path / "x"))
+    assert default_cache_dir() == tmp_path / "x"
+    monkeypatch.delenv("FDI_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert default_cache_dir() == tmp_path / "xdg" / "pin-fdi" / "calibrations"
+
+
+def test_a_second_simulation_of_a_family_takes_the_cached_fit(cache_dir):
+    first = fdi.simulate(BASE)
+    files = list(cache_dir.glob("*.toml"))
+    assert [f.name for f in files] == [f"{cache_key(BASE)}.toml"]
+    assert CalibrationSet.load(files[0]).fingerprint == fingerprint(BASE)
+    _mark(files[0])
+    mtime = files[0].stat().st_mtime_ns
+    faulty = BASE.replace(faults=(fdi.parse_fault("actuator_bias:joint=2,t=0.5,size=5"),))
+    again = fdi.simulate(faulty)  # same family: no refit, the (marked) cached set is used
+    assert _cusum_threshold(again) == [MARK] * 4 != _cusum_threshold(first)
+    assert files[0].stat().st_mtime_ns == mtime
+    fresh = fdi.simulate(faulty, cache=False)  # bypassed: refitted, the cache left alone
+    assert _cusum_threshold(fresh) == _cusum_threshold(first)
+    assert files[0].stat().st_mtime_ns == mtime
+    # another fingerprint is another entry
+    other = BASE.replace(diagnosis=dataclasses.replace(BASE.diagnosis, false_alarms_per_hour=2.0))
+    assert fingerprint(other) != fingerprint(BASE)
+    fdi.simulate(other)
+    assert len(list(cache_dir.glob("*.toml"))) == 2
+
+
+def test_the_calibrator_counts_its_fits_and_the_cache_its_hits(tmp_path):
+    robots = RobotCache()
+    cache = CalibrationCache(tmp_path)
+    one = Calibrator(robots, cache)
+    cal = one(BASE)
+    assert one(BASE.replace(seed=5)) is cal  # a family shares the fit of its first scenario
+    assert (one.fits, cache.writes, cache.hits) == (1, 1, 0)
+    two = Calibrator(robots, cache)
+    assert two(BASE) == cal and (two.fits, cache.hits) == (0, 1)
+    assert Calibrator(robots, None)(BASE) == cal  # the fit is deterministic
+
+
+def test_a_corrupt_cache_file_is_ignored_with_a_warning_and_refitted(cache_dir):
+    path = cache_dir / f"{cache_key(BASE)}.toml"
+    path.parent.mkdir(parents=True)
+    path.write_text("format = [broken\n")
+    with pytest.warns(RuntimeWarning, match="unreadable cached calibration"):
+        run = fdi.simulate(BASE)
+    assert CalibrationSet.load(path).fingerprint == fingerprint(BASE)  # rewritten
+    assert _cusum_threshold(run) != [MARK] * 4
+
+
+def test_cli_run_and_calibrate_use_the_cache_unless_told_not_to(cache_dir, tmp_path, capsys):
+    data = BASE.to_dict()
+    data.pop("faults", None)
+    spec = tmp_path / "short.toml"
+    spec.write_text(_toml.dumps(data))
+    scenario = fdi.Scenario.load(spec)
+    out = tmp_path / "set.toml"
+    assert main(["calibrate", str(spec), "--out", str(out)]) == 0
+    cached = cache_dir / f"{cache_key(scenario)}.toml"
+    assert CalibrationSet.load(cached) == CalibrationSet.load(out)
+    _mark(cached)
+    assert main(["calibrate", str(spec), "--out", str(out)]) == 0
+    assert CalibrationSet.load(out).detectors["cusum"].detector.threshold == MARK
+    assert main(["calibrate", str(spec), "--out", str(out), "--no-cache"]) == 0
+    assert CalibrationSet.load(out).detectors["cusum"].detector.threshold != MARK
+    capsys.readouterr()
+    args = ["run", str(spec), "--no-compare", "--no-figures", "--json", "--out"]
+    assert main([*args, str(tmp_path / "a")]) == 0
+    assert main([*args, str(tmp_path / "b"), "--no-cache"]) == 0
+    a, b = (fdi.load_run(next((tmp_path / d).glob("*.mcap"))) for d in "ab")
+    assert _cusum_threshold(a) == [MARK] * 4 != _cusum_threshold(b)
