@@ -2,13 +2,26 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["DIAGNOSIS_SERIES", "Event", "Run", "SERIES"]
+__all__ = [
+    "DIAGNOSIS_CHANNELS",
+    "DIAGNOSIS_SERIES",
+    "KALMAN_CHANNEL",
+    "LABELS_CHANNEL",
+    "MOMENTUM_CHANNEL",
+    "SERIES",
+    "ChannelDecl",
+    "Event",
+    "Run",
+    "SeriesDecl",
+    "declare_channel",
+    "withdraw_channel",
+]
 
 #: Names of the per-step arrays a :class:`Run` carries, with their shape after
 #: the leading time axis (``"nv"`` stands for the number of joints).
@@ -27,19 +40,112 @@ SERIES: dict[str, tuple[int | str, ...]] = {
     "ee_ref": (3,),
 }
 
-#: Per-step arrays of the diagnosis, present when the run had it (else ``None``):
-#: ``labels`` ground-truth fault codes per joint (0 healthy, see
-#: :class:`fdi.faults.FaultType`); ``residual`` the momentum-observer residual
-#: (N·m); ``d_hat`` and ``d_std`` the Kalman observer's disturbance estimate and
-#: its standard deviation (N·m); ``nis`` its normalised innovation squared (``()``:
-#: one value per step).
-DIAGNOSIS_SERIES: dict[str, tuple[int | str, ...]] = {
-    "labels": ("nv",),
-    "residual": ("nv",),
-    "d_hat": ("nv",),
-    "d_std": ("nv",),
-    "nis": (),
+
+@dataclass(frozen=True)
+class SeriesDecl:
+    """One per-step output of the diagnosis: a :class:`Run` series and a log field.
+
+    Attributes:
+        name: The :class:`Run` attribute (``run.residual``).
+        dims: Shape after the time axis: ``("nv",)`` per joint, ``()`` one value per step.
+        unit: Its unit (``"N·m"``, ``"1"`` for a pure number).
+        description: What it is, in a few words.
+        field: Its field in the log message (default: ``name``).
+    """
+
+    name: str
+    dims: tuple[int | str, ...]
+    unit: str
+    description: str = ""
+    field: str = ""
+
+    @property
+    def log_field(self) -> str:
+        """The message field the series is written to."""
+        return self.field or self.name
+
+
+@dataclass(frozen=True)
+class ChannelDecl:
+    """A log channel of diagnosis series (one message per step).
+
+    Attributes:
+        topic: The channel's topic, e.g. ``"/residual/momentum"``.
+        message: Full name of its message, e.g. ``"fdi.Residual"``; per-joint
+            series are repeated doubles, per-step values doubles, in this order.
+        series: The series it carries.
+    """
+
+    topic: str
+    message: str
+    series: tuple[SeriesDecl, ...]
+
+
+#: Ground-truth fault codes per joint (0 healthy, see :class:`fdi.faults.FaultType`).
+LABELS_CHANNEL = ChannelDecl(
+    "/faults/labels",
+    "fdi.FaultLabels",
+    (SeriesDecl("labels", ("nv",), "1", "ground-truth fault code per joint", "code"),),
+)
+#: The momentum observer's residual (declared by :mod:`fdi.observers.table`).
+MOMENTUM_CHANNEL = ChannelDecl(
+    "/residual/momentum",
+    "fdi.Residual",
+    (SeriesDecl("residual", ("nv",), "N·m", "momentum-observer residual"),),
+)
+#: The Kalman observer's outputs (declared by :mod:`fdi.observers.table`).
+KALMAN_CHANNEL = ChannelDecl(
+    "/observer/kalman",
+    "fdi.KalmanObserver",
+    (
+        SeriesDecl("d_hat", ("nv",), "N·m", "Kalman disturbance-torque estimate"),
+        SeriesDecl("d_std", ("nv",), "N·m", "standard deviation of d_hat"),
+        SeriesDecl("nis", (), "1", "Kalman normalised innovation squared"),
+    ),
+)
+
+#: The diagnosis channels a log may carry, by topic: the fault labels and every
+#: registered observer's outputs (:func:`declare_channel`); read by the run log.
+DIAGNOSIS_CHANNELS: dict[str, ChannelDecl] = {
+    c.topic: c for c in (LABELS_CHANNEL, MOMENTUM_CHANNEL, KALMAN_CHANNEL)
 }
+
+#: Per-step arrays of the diagnosis, present when the run had it (else ``None``),
+#: with their shape after the time axis; derived from :data:`DIAGNOSIS_CHANNELS`.
+DIAGNOSIS_SERIES: dict[str, tuple[int | str, ...]] = {}
+
+
+def _derive() -> None:
+    DIAGNOSIS_SERIES.clear()
+    for c in DIAGNOSIS_CHANNELS.values():
+        DIAGNOSIS_SERIES.update({s.name: s.dims for s in c.series})
+
+
+_derive()
+
+
+def declare_channel(channel: ChannelDecl) -> None:
+    """Add a diagnosis channel (an observer's outputs) to the log and to :class:`Run`.
+
+    Raises:
+        ValueError: If its topic, or one of its series names, is declared already.
+    """
+    if channel.topic in DIAGNOSIS_CHANNELS:
+        raise ValueError(f"diagnosis channel {channel.topic!r} is declared already")
+    taken = set(DIAGNOSIS_SERIES) | set(SERIES) | {f.name for f in fields(Run)}
+    for s in channel.series:
+        if s.name in taken:
+            raise ValueError(f"diagnosis series {s.name!r} is declared already")
+    DIAGNOSIS_CHANNELS[channel.topic] = channel
+    _derive()
+
+
+def withdraw_channel(topic: str) -> None:
+    """Remove a channel added by :func:`declare_channel` (the shipped ones stay)."""
+    if topic in (LABELS_CHANNEL.topic, MOMENTUM_CHANNEL.topic, KALMAN_CHANNEL.topic):
+        raise ValueError(f"diagnosis channel {topic!r} is shipped and stays")
+    DIAGNOSIS_CHANNELS.pop(topic, None)
+    _derive()
 
 
 @dataclass(frozen=True)
@@ -97,6 +203,9 @@ class Run:
         d_hat: Kalman disturbance-torque estimate, N·m, or ``None``.
         d_std: Its standard deviation, N·m, or ``None``.
         nis: Kalman normalised innovation squared ``(n,)``, or ``None``.
+        observed: The series of further declared diagnosis channels (a registered
+            observer's outputs) by name; each also reads as an attribute
+            (``run.lowpass``).
     """
 
     name: str
@@ -123,6 +232,13 @@ class Run:
     d_hat: np.ndarray | None = None
     d_std: np.ndarray | None = None
     nis: np.ndarray | None = None
+    observed: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __getattr__(self, name: str) -> Any:
+        # only reached when normal lookup fails: a declared series kept in `observed`
+        if name != "observed" and name in DIAGNOSIS_SERIES:
+            return self.__dict__.get("observed", {}).get(name)
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     @property
     def n_steps(self) -> int:

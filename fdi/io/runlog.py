@@ -20,6 +20,11 @@ topic                      message                 fields (Run series)
 ``/events``                ``fdi.Event``           one message per :class:`~fdi.records.Event`
 =========================  ======================  ==========================================
 
+The diagnosis channels are derived from their declarations in
+:data:`fdi.records.DIAGNOSIS_CHANNELS`: the three above, and one per further
+registered observer (:mod:`fdi.observers.table`), whose series a read run keeps
+in :attr:`Run.observed`.
+
 Every per-joint field is a packed ``repeated double`` (one value per joint, in
 joint order); ``t`` is a ``double`` (s). Foxglove plots e.g.
 ``/joint_state/measured.position[0]`` against ``/reference.position[0]``.
@@ -51,18 +56,17 @@ from fdi.io.reader import McapLog
 from fdi.io.schema import (
     END_EFFECTOR,
     EVENT,
-    FAULT_LABELS,
     GAINS,
     JOINT_STATE,
-    KALMAN,
     REFERENCE,
-    RESIDUAL,
     TORQUE,
     TRACKING_ERROR,
     MessageSpec,
+    diagnosis_message,
 )
 from fdi.io.writer import DEFAULT_CHUNK_BYTES, DEFAULT_ZSTD_LEVEL, McapWriter
-from fdi.records import DIAGNOSIS_SERIES, SERIES, Event, Run
+from fdi.records import DIAGNOSIS_CHANNELS as RECORD_CHANNELS
+from fdi.records import DIAGNOSIS_SERIES, SERIES, ChannelDecl, Event, Run
 
 __all__ = [
     "CHANNELS",
@@ -71,6 +75,7 @@ __all__ = [
     "FORMAT_VERSION",
     "ChannelMap",
     "Source",
+    "diagnosis_channels",
     "git_revision",
     "load_run",
     "read_json_record",
@@ -157,16 +162,29 @@ CHANNELS: tuple[ChannelMap, ...] = (
     ChannelMap("/end_effector", END_EFFECTOR, (Source("position", "ee_pos"),)),
 )
 
-#: Channels of the diagnosis series, written when the run carries them (not ``None``).
-DIAGNOSIS_CHANNELS: tuple[ChannelMap, ...] = (
-    ChannelMap("/faults/labels", FAULT_LABELS, (Source("code", "labels"),)),
-    ChannelMap("/residual/momentum", RESIDUAL, (Source("residual", "residual"),)),
-    ChannelMap(
-        "/observer/kalman",
-        KALMAN,
-        (Source("d_hat", "d_hat"), Source("d_std", "d_std"), Source("nis", "nis")),
-    ),
-)
+
+def _channel_map(decl: ChannelDecl) -> ChannelMap:
+    return ChannelMap(
+        decl.topic, diagnosis_message(decl), tuple(Source(x.log_field, x.name) for x in decl.series)
+    )
+
+
+def diagnosis_channels() -> tuple[ChannelMap, ...]:
+    """Channels of the diagnosis series, written when the run carries them (not ``None``).
+
+    Derived from the declarations of :data:`fdi.records.DIAGNOSIS_CHANNELS`: the fault
+    labels and every registered observer's outputs.
+    """
+    return tuple(_channel_map(d) for d in RECORD_CHANNELS.values())
+
+
+#: The shipped diagnosis channels (labels, momentum residual, Kalman observer);
+#: :func:`diagnosis_channels` adds those of registered observers.
+DIAGNOSIS_CHANNELS: tuple[ChannelMap, ...] = diagnosis_channels()
+
+
+#: The attributes of :class:`Run` proper; other series go to ``Run.observed``.
+_RUN_FIELDS = frozenset(f.name for f in dataclasses.fields(Run))
 
 
 def _check_table() -> None:
@@ -331,7 +349,7 @@ def load_run(path: str | os.PathLike[str]) -> Run:
         )
     n = int(info["n_steps"])
     wanted = [c for c in CHANNELS if any(s.series for s in c.sources)]
-    wanted += [c for c in DIAGNOSIS_CHANNELS if c.topic in log.channels]
+    wanted += [c for c in diagnosis_channels() if c.topic in log.channels]
     data = log.read([c.topic for c in wanted])
     series: dict[str, np.ndarray] = {}
     parts: dict[str, dict[int, np.ndarray]] = {}
@@ -349,7 +367,8 @@ def load_run(path: str | os.PathLike[str]) -> Run:
                 parts.setdefault(s.series, {})[s.component] = a
     for name, comps in parts.items():
         series[name] = np.stack([comps[k] for k in sorted(comps)], axis=-1)
-    kwargs: dict[str, Any] = dict(series)
+    kwargs: dict[str, Any] = {k: v for k, v in series.items() if k in _RUN_FIELDS}
+    kwargs["observed"] = {k: v for k, v in series.items() if k not in _RUN_FIELDS}
     kwargs.update(
         name=info.get("name", ""),
         events=_events(log),
@@ -395,14 +414,15 @@ def _validated(run: Run, target: Path) -> tuple[np.ndarray, Run]:
             raise LogFormatError(
                 f"{target}: event {ev.kind!r} at {ev.time} s: its time must be finite and >= 0"
             )
-    return t, dataclasses.replace(run, **arrays)
+    observed = {k: arrays.pop(k) for k in list(arrays) if k not in _RUN_FIELDS}
+    return t, dataclasses.replace(run, **arrays, observed=observed)
 
 
 def _present(run: Run) -> list[ChannelMap]:
     """The diagnosis channels whose every series the run carries."""
     return [
         c
-        for c in DIAGNOSIS_CHANNELS
+        for c in diagnosis_channels()
         if all(s.series is not None and getattr(run, s.series) is not None for s in c.sources)
     ]
 

@@ -24,6 +24,7 @@ from typing import Any
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
 from fdi.errors import LogFormatError
+from fdi.records import KALMAN_CHANNEL, LABELS_CHANNEL, MOMENTUM_CHANNEL, ChannelDecl
 
 __all__ = [
     "END_EFFECTOR",
@@ -39,6 +40,7 @@ __all__ = [
     "FieldKind",
     "FieldSpec",
     "MessageSpec",
+    "diagnosis_message",
     "spec_from_schema",
 ]
 
@@ -262,12 +264,27 @@ GAINS = _doubles("fdi.Gains", "kp", "ki", "kd")
 TRACKING_ERROR = _doubles("fdi.TrackingError", "joint", "cartesian")
 #: ``/end_effector``: true end-effector ``position`` (m, world).
 END_EFFECTOR = _doubles("fdi.EndEffector", "position")
+
+
+def diagnosis_message(channel: ChannelDecl) -> MessageSpec:
+    """The message of a declared diagnosis channel (:class:`fdi.records.ChannelDecl`).
+
+    A per-joint series is a repeated double, a per-step value a double, in the
+    order of its declaration.
+    """
+    return _doubles(
+        channel.message,
+        *(s.log_field for s in channel.series),
+        scalars=tuple(s.log_field for s in channel.series if s.dims == ()),
+    )
+
+
 #: ``/faults/labels``: ground-truth fault ``code`` per joint (0 healthy, see ``fdi.faults``).
-FAULT_LABELS = _doubles("fdi.FaultLabels", "code")
+FAULT_LABELS = diagnosis_message(LABELS_CHANNEL)
 #: ``/residual/momentum``: momentum-observer ``residual`` per joint (N·m).
-RESIDUAL = _doubles("fdi.Residual", "residual")
+RESIDUAL = diagnosis_message(MOMENTUM_CHANNEL)
 #: ``/observer/kalman``: disturbance estimate ``d_hat`` and its ``d_std`` (N·m), ``nis``.
-KALMAN = _doubles("fdi.KalmanObserver", "d_hat", "d_std", "nis", scalars=("nis",))
+KALMAN = diagnosis_message(KALMAN_CHANNEL)
 #: ``/events``: one :class:`fdi.records.Event` (``joint`` from 1, 0 for none).
 EVENT = MessageSpec(
     "fdi.Event",

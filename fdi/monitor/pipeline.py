@@ -38,11 +38,10 @@ from fdi.detect.events import OnsetTracker
 from fdi.faults.spec import FaultClass
 from fdi.isolate.isolator import Isolation, Isolator, IsolatorConfig, ResidualWindow
 from fdi.monitor.spec import VALIDITY, DiagnosisSpec
-from fdi.monitor.wiring import OUTPUT_SHAPES, detector_slots, warmup_steps
-from fdi.observers.base import ObserverBank
-from fdi.observers.kalman import KalmanObserver
-from fdi.observers.momentum import MomentumObserver, MomentumObserverConfig
+from fdi.monitor.wiring import CONSISTENCY, detector_slots, warmup_steps
+from fdi.observers.base import Observer, ObserverBank
 from fdi.observers.sensor_model import SensorNoise
+from fdi.observers.table import ObserverContext, observer_entry
 from fdi.robot import Robot
 
 __all__ = ["BatchDiagnosis", "IsolationEvent"]
@@ -88,6 +87,9 @@ class BatchDiagnosis:
         velocity_weight: ``w`` of the consistency residual (see the module docstring).
 
     Attributes:
+        outputs: Every output by name (its observers' declared outputs, and the
+            consistency residual): ``(n, B, nv)`` per joint, ``(n, B)`` per step.
+        logged: The names of the observers' outputs (logged and copied to each run).
         residual, d_hat, d_std: ``(n, B, nv)`` observer series, N·m.
         consistency: ``(n, B, nv)`` kinematic consistency residual, rad/s.
         nis: ``(n, B)`` Kalman NIS.
@@ -112,17 +114,27 @@ class BatchDiagnosis:
         nv = nominal.nv
         self._w = float(velocity_weight)
         self.spec, self.dt, self.nv, self.batch = spec, dt, nv, batch
-        self._momentum = MomentumObserver(
-            nominal, dt, MomentumObserverConfig(gain=spec.momentum_gain)
-        )
-        self._kalman = KalmanObserver(nominal, dt, noise, spec.kalman)
-        self._bank = ObserverBank({"momentum": self._momentum, "kalman": self._kalman})
+        # The observers of the table (fdi.observers.table), one model evaluation per step;
+        # each declared output is recorded at every step into its own series.
+        ctx = ObserverContext(nominal, dt, noise, spec)
+        observers = {name: observer_entry(name).build(ctx) for name in spec.observers}
+        self._bank = ObserverBank(observers)
         self._bank.reset(batch)
-        self.residual = np.empty((n_steps, batch, nv))
-        self.d_hat = np.empty((n_steps, batch, nv))
-        self.d_std = np.empty((n_steps, batch, nv))
-        self.nis = np.empty((n_steps, batch))
-        self.consistency = np.zeros((n_steps, batch, nv))
+        self.outputs: dict[str, np.ndarray] = {}
+        self._record: list[tuple[np.ndarray, Observer, str]] = []
+        for name, obs in observers.items():
+            entry = observer_entry(name)
+            for out in entry.outputs:
+                shape = (n_steps, batch, nv) if out.dims == ("nv",) else (n_steps, batch)
+                self.outputs[out.name] = np.empty(shape)
+                self._record.append((self.outputs[out.name], obs, entry.attribute(out.name)))
+        self.logged = tuple(self.outputs)
+        self.outputs[CONSISTENCY.name] = np.zeros((n_steps, batch, nv))
+        self.residual = self.outputs["residual"]
+        self.d_hat = self.outputs["d_hat"]
+        self.d_std = self.outputs["d_std"]
+        self.nis = self.outputs["nis"]
+        self.consistency = self.outputs[CONSISTENCY.name]
         self._prev_q = np.zeros((batch, nv))
         self._prev_v = np.zeros((batch, nv))
         self._series = series
@@ -130,6 +142,7 @@ class BatchDiagnosis:
         # Each detector reads one input buffer (B, channels), filled once per step for
         # every detector that watches the same outputs (see fdi.monitor.wiring).
         self._inputs: dict[tuple[str, ...], np.ndarray] = {}
+        self._fill: list[tuple[np.ndarray, np.ndarray]] = []  # (buffer columns, series)
         self._detectors: list[tuple[Detector, OnsetTracker, np.ndarray]] = []
         if calibration is not None:
             for slot in detector_slots(spec, nv):
@@ -139,7 +152,15 @@ class BatchDiagnosis:
                     slot.name, min_separation=spec.min_separation, joints=slot.joints
                 )
                 tracker.reset(batch, slot.channels)
-                buf = self._inputs.setdefault(slot.entry.watches, np.zeros((batch, slot.channels)))
+                buf = self._inputs.get(slot.entry.watches)
+                if buf is None:
+                    buf = self._inputs[slot.entry.watches] = np.zeros((batch, slot.channels))
+                    col = 0
+                    for output in slot.entry.watches:
+                        src = self.outputs[output]
+                        dest = buf[:, col] if src.ndim == 2 else buf[:, col : col + nv]
+                        self._fill.append((dest, src))
+                        col += 1 if src.ndim == 2 else nv
                 self._detectors.append((det, tracker, buf))
         self._alarmed = [False] * len(self._detectors)
         self._validity = OnsetTracker(VALIDITY, min_separation=spec.min_separation)
@@ -163,13 +184,9 @@ class BatchDiagnosis:
         correction) and the consistency residual is NaN, which raises no alarm;
         the loss itself is reported through :meth:`check_validity`.
         """
-        out = self._bank.update(y_q, y_v, tau_cmd)
-        self.residual[k] = out["momentum"]
-        kal = self._kalman
-        self.d_hat[k] = kal.d_hat
-        self.d_std[k] = kal.d_std
-        self.nis[k] = kal.nis
-        nv = self.nv
+        self._bank.update(y_q, y_v, tau_cmd)
+        for series, obs, attr in self._record:
+            series[k] = getattr(obs, attr)
         c = self.consistency[k]
         if k > 0:
             # c = (y_q[k] - y_q[k-1]) / dt - (w y_v[k] + (1 - w) y_v[k-1])
@@ -182,18 +199,8 @@ class BatchDiagnosis:
         self._prev_q[...] = y_q
         self._prev_v[...] = y_v
         if self._detect and k >= self._warmup:
-            now = {"residual": self.residual[k], "consistency": c, "nis": self.nis[k]}
-            for watches, buf in self._inputs.items():
-                col = 0
-                for output in watches:
-                    if OUTPUT_SHAPES[output] == "scalar":
-                        buf[:, col] = now[output] if output in now else self._now(output, k)
-                        col += 1
-                    else:
-                        buf[:, col : col + nv] = (
-                            now[output] if output in now else self._now(output, k)
-                        )
-                        col += nv
+            for dest, src in self._fill:
+                dest[...] = src[k]
             t = k * self.dt
             primary = self.spec.primary
             for i, (det, tracker, buf) in enumerate(self._detectors):
@@ -208,10 +215,6 @@ class BatchDiagnosis:
                     tracker.update(alarms, t, det.statistic, det.threshold)
         if self._pending:
             self._isolate_due(k)
-
-    def _now(self, output: str, k: int) -> np.ndarray:
-        """Step ``k``'s value of a recorded output other than the residuals and the NIS."""
-        return np.asarray(getattr(self, output)[k])
 
     def check_validity(self, k: int, valid: np.ndarray) -> None:
         """Record step ``k``'s measurement validity ``(B, nv)`` (False: a lost sample)."""

@@ -31,12 +31,23 @@ from fdi.detect.kinds import SHIPPED
 from fdi.detect.registry import DetectorContext, detector_entry, entry_for_config
 from fdi.errors import ConfigError
 from fdi.observers.kalman import KalmanConfig
+from fdi.observers.table import SHIPPED_OBSERVERS, observer_names
 
-__all__ = ["DETECTOR_KINDS", "VALIDITY", "DetectorTable", "DiagnosisSpec", "ToleranceSpec"]
+__all__ = [
+    "DETECTOR_KINDS",
+    "OBSERVERS",
+    "VALIDITY",
+    "DetectorTable",
+    "DiagnosisSpec",
+    "ToleranceSpec",
+]
 
 #: The detectors a diagnosis runs by default: every shipped kind of the detector
 #: table (:mod:`fdi.detect.kinds`); any registered kind may be listed.
 DETECTOR_KINDS = tuple(e.kind for e in SHIPPED)
+#: The observers every diagnosis runs (isolation and fault tolerance read their
+#: outputs); ``diagnosis.observers`` may add registered ones.
+OBSERVERS = tuple(e.name for e in SHIPPED_OBSERVERS)
 #: Name of the measurement validity check (a non-finite sample is an alarm on its joint);
 #: it always runs and needs no calibration.
 VALIDITY = "validity"
@@ -160,6 +171,8 @@ class DiagnosisSpec:
         enabled: Run observers and detectors; ``None`` (default) runs them when the
             sensors have velocity noise (the Kalman filter's measurement noise).
         momentum_gain: Gain ``K`` of the momentum observer, 1/s (time constant 1/K).
+        observers: Observers to run, by name in the observer table
+            (:mod:`fdi.observers.table`); must include :data:`OBSERVERS`.
         kalman: Disturbance model of the Kalman observer.
         detectors: Detectors to run: each a registered kind's name (its default
             settings) or a table with its ``kind`` and settings (a
@@ -179,6 +192,7 @@ class DiagnosisSpec:
 
     enabled: bool | None = None
     momentum_gain: float = 100.0
+    observers: tuple[str, ...] = OBSERVERS
     kalman: KalmanConfig = field(default_factory=KalmanConfig)
     detectors: tuple[Any, ...] = DETECTOR_KINDS
     primary: str = "cusum"
@@ -203,6 +217,19 @@ class DiagnosisSpec:
         for name in ("calibration_runs", "chi2_window"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"must be an integer >= 1, got {getattr(self, name)}", key=name)
+        for i, name in enumerate(self.observers):
+            if name not in observer_names():
+                raise ConfigError(
+                    f"unknown observer {name!r}; valid: {', '.join(observer_names())}",
+                    key=f"observers[{i}]",
+                )
+        missing = [o for o in OBSERVERS if o not in self.observers]
+        if missing or len(set(self.observers)) != len(self.observers):
+            raise ConfigError(
+                f"must list each observer once and include {', '.join(OBSERVERS)}; got "
+                f"{list(self.observers)}",
+                key="observers",
+            )
         if isinstance(self.detectors, str | Mapping) or not self.detectors:
             raise ConfigError(
                 f"needs an array of at least one detector; valid: {', '.join(DETECTOR_KINDS)}",

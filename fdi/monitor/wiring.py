@@ -29,24 +29,29 @@ from fdi.detect.record import CalibrationTarget
 from fdi.detect.registry import DetectorContext, DetectorEntry, detector_entry
 from fdi.errors import ConfigError
 from fdi.monitor.spec import DiagnosisSpec
+from fdi.observers.table import observer_entry
+from fdi.records import SeriesDecl
 
 __all__ = [
-    "OUTPUT_SHAPES",
+    "CONSISTENCY",
     "DetectorSlot",
     "calibrate_series",
     "detector_slots",
+    "diagnosis_outputs",
+    "stack",
     "warmup_steps",
 ]
 
-#: Whether each diagnosis output a detector may watch is per joint (``"joint"``,
-#: ``(n, B, nv)``) or one value per row (``"scalar"``, ``(n, B)``).
-OUTPUT_SHAPES: dict[str, str] = {
-    "residual": "joint",
-    "consistency": "joint",
-    "d_hat": "joint",
-    "d_std": "joint",
-    "nis": "scalar",
-}
+#: The diagnosis's own output besides its observers': the kinematic consistency
+#: residual per joint, rad/s (see :mod:`fdi.monitor.pipeline`; not logged).
+CONSISTENCY = SeriesDecl("consistency", ("nv",), "rad/s", "kinematic consistency residual")
+
+
+def diagnosis_outputs(spec: DiagnosisSpec) -> dict[str, SeriesDecl]:
+    """Every output of the diagnosis ``spec`` runs, by name: its observers' and the consistency."""
+    out = {s.name: s for name in spec.observers for s in observer_entry(name).outputs}
+    out[CONSISTENCY.name] = CONSISTENCY
+    return out
 
 
 def warmup_steps(spec: DiagnosisSpec, dt: float) -> int:
@@ -88,20 +93,21 @@ def detector_slots(
     """
     names = tuple(joint_names) or tuple(f"joint{j}" for j in range(1, nv + 1))
     ctx = DetectorContext(nv=nv, window=spec.chi2_window)
+    outputs = diagnosis_outputs(spec)
     out = []
     for i, name in enumerate(spec.detector_names):
         entry = detector_entry(name)
         joints: list[int] = []
         labels: list[str] = []
         for output in entry.watches:
-            shape = OUTPUT_SHAPES.get(output)
-            if shape is None:
+            decl = outputs.get(output)
+            if decl is None:
                 raise ConfigError(
                     f"detector {name!r} watches {output!r}, which the diagnosis does not "
-                    f"output; it has {', '.join(OUTPUT_SHAPES)}",
+                    f"output; it has {', '.join(outputs)}",
                     key=f"detectors[{i}]",
                 )
-            if shape == "scalar":
+            if decl.dims == ():
                 joints.append(0)
                 labels.append("all")
             else:
@@ -115,8 +121,7 @@ def detector_slots(
 def stack(slot: DetectorSlot, series: Mapping[str, np.ndarray]) -> np.ndarray:
     """The detector's input ``(n, B, channels)`` from output series ``(n, B, nv)`` / ``(n, B)``."""
     parts = [
-        series[o][:, :, None] if OUTPUT_SHAPES[o] == "scalar" else series[o]
-        for o in slot.entry.watches
+        series[o][:, :, None] if series[o].ndim == 2 else series[o] for o in slot.entry.watches
     ]
     return np.concatenate(parts, axis=2)
 
@@ -135,9 +140,9 @@ def calibrate_series(
 
     Args:
         spec: The diagnosis settings.
-        series: Output name -> its series from fault-free runs: ``"residual"``
-            (momentum residual ``(n, B, nv)``, N·m), ``"consistency"`` (rad/s),
-            ``"nis"`` ``(n, B)``, and any other output a detector watches.
+        series: Output name -> its series from fault-free runs (``(n, B, nv)`` per
+            joint, ``(n, B)`` per step; see :func:`diagnosis_outputs`), at least
+            every output a detector watches.
         dt: Control period, s.
         robot: Robot name.
         joint_names: Name of each joint.

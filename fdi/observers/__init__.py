@@ -27,6 +27,9 @@ true torque ``tau_cmd + tau_ext``)::
 - :class:`BatchKalmanFilter`: filterpy's ``KalmanFilter`` vectorised over a batch,
   for any linear model.
 
+The observer table (:mod:`fdi.observers.table`) declares each observer a
+diagnosis can run and its outputs.
+
 Noise covariances come from :class:`SensorNoise` (``SensorNoise.from_spec(scenario.sensors)``).
 """
 
@@ -38,9 +41,20 @@ from fdi.observers.inverse_dynamics import InverseDynamicsConfig, InverseDynamic
 from fdi.observers.kalman import KalmanConfig, KalmanObserver
 from fdi.observers.momentum import MomentumForm, MomentumObserver, MomentumObserverConfig
 from fdi.observers.sensor_model import SensorNoise
+from fdi.observers.table import (
+    SHIPPED_OBSERVERS,
+    ObserverContext,
+    ObserverEntry,
+    ObserverRegistration,
+    observer_entries,
+    observer_entry,
+    observer_names,
+    register_observer,
+)
 from fdi.observers.terms import DynamicsTerms
 
 __all__ = [
+    "SHIPPED_OBSERVERS",
     "BatchKalmanFilter",
     "DynamicsTerms",
     "InverseDynamicsConfig",
@@ -52,6 +66,13 @@ __all__ = [
     "MomentumObserverConfig",
     "Observer",
     "ObserverBank",
+    "ObserverContext",
+    "ObserverEntry",
+    "ObserverRegistration",
     "SensorNoise",
+    "observer_entries",
+    "observer_entry",
+    "observer_names",
+    "register_observer",
     "run_offline",
 ]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import Any
 
@@ -24,6 +25,9 @@ from fdi.sim.loop import BatchResult
 from fdi.sim.prepare import Prepared
 
 __all__ = ["make_run"]
+
+#: The attributes of :class:`Run` proper; other diagnosis series go to ``Run.observed``.
+_RUN_FIELDS = frozenset(f.name for f in dataclasses.fields(Run))
 
 
 @functools.lru_cache(maxsize=16)
@@ -74,11 +78,14 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
     )
     events += [e for e in _fault_events(p.faults, scenario.duration) if e.time < t_end]
     diag = result.diagnosis
-    if diag is not None:
-        arrays["residual"] = np.ascontiguousarray(diag.residual[:n, row])
-        arrays["d_hat"] = np.ascontiguousarray(diag.d_hat[:n, row])
-        arrays["d_std"] = np.ascontiguousarray(diag.d_std[:n, row])
-        arrays["nis"] = np.ascontiguousarray(diag.nis[:n, row])
+    observed: dict[str, np.ndarray] = {}
+    if diag is not None:  # the series its observers declare (fdi.observers.table)
+        for name in diag.logged:
+            a = np.ascontiguousarray(diag.outputs[name][:n, row])
+            if name in _RUN_FIELDS:
+                arrays[name] = a
+            else:
+                observed[name] = a
     if result.labels is not None:
         arrays["labels"] = np.ascontiguousarray(result.labels[:n, row])
     elif diag is not None:
@@ -111,6 +118,7 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
         ee_ref=np.ascontiguousarray(plan.x_nominal[:n]),
         events=events,
         status=status,
+        observed=observed,
         metadata={
             "scenario": scenario.to_dict(),
             "seed": scenario.seed,

@@ -275,13 +275,7 @@ def fit_calibration(scenario: Scenario, robots: RobotCache) -> CalibrationSet:
             key="diagnosis",
             source=scenario.name,
         )
-    series = {
-        "residual": diag.residual[:, ok],
-        "consistency": diag.consistency[:, ok],
-        "nis": diag.nis[:, ok],
-        "d_hat": diag.d_hat[:, ok],
-        "d_std": diag.d_std[:, ok],
-    }
+    series = {name: a[:, ok] for name, a in diag.outputs.items()}
     return calibrate_series(
         spec,
         series,
