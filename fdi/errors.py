@@ -10,6 +10,7 @@ from __future__ import annotations
 
 __all__ = [
     "ConfigError",
+    "ConformanceError",
     "FdiError",
     "LimitViolation",
     "LogFormatError",
@@ -65,3 +66,7 @@ class LimitViolation(FdiError, ValueError):
 
 class LogFormatError(FdiError, ValueError):
     """A run log is missing, truncated or not written by pin-fdi."""
+
+
+class ConformanceError(FdiError, AssertionError):
+    """A registered plugin breaks a rule of its family (``check_detector``, ``check_observer``)."""

@@ -19,6 +19,7 @@ from __future__ import annotations
 from fdi.detect.arl import ArlMethod, cusum_arl, cusum_arl_one_sided, cusum_threshold_for_arl
 from fdi.detect.base import DetectionEvent, Detector, DetectorKind, DetectorTrace
 from fdi.detect.calibration_set import CalibrationSet
+from fdi.detect.check import check_detector
 from fdi.detect.chi2 import Chi2Config, Chi2Detector
 from fdi.detect.cusum import CusumConfig, CusumDetector
 from fdi.detect.events import OnsetTracker, alarm_events, alarm_onsets
@@ -78,6 +79,7 @@ __all__ = [
     "alarm_events",
     "alarm_onsets",
     "calibrate",
+    "check_detector",
     "cusum_arl",
     "cusum_arl_one_sided",
     "cusum_threshold_for_arl",

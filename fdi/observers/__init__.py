@@ -37,6 +37,7 @@ from __future__ import annotations
 
 from fdi.observers.base import Observer, ObserverBank, run_offline
 from fdi.observers.batch_kf import BatchKalmanFilter
+from fdi.observers.check import check_observer
 from fdi.observers.inverse_dynamics import InverseDynamicsConfig, InverseDynamicsResidual
 from fdi.observers.kalman import KalmanConfig, KalmanObserver
 from fdi.observers.momentum import MomentumForm, MomentumObserver, MomentumObserverConfig
@@ -70,6 +71,7 @@ __all__ = [
     "ObserverEntry",
     "ObserverRegistration",
     "SensorNoise",
+    "check_observer",
     "observer_entries",
     "observer_entry",
     "observer_names",
