@@ -48,8 +48,8 @@ seed = 1
 [nominal]
 runs = {nominal}
 
-[calibration]
-runs = {calibration}
+[diagnosis]
+calibration_runs = {calibration}
 """
 
 
@@ -124,7 +124,7 @@ def main() -> None:
         "--calibration-runs",
         type=int,
         default=4,
-        help="fault-free runs the parent calibrates on (0: each worker fits the same set)",
+        help="fault-free runs the parent calibrates on (diagnosis.calibration_runs, >= 1)",
     )
     args = p.parse_args()
     with tempfile.TemporaryDirectory(dir=args.tmp) as tmp:

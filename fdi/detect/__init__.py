@@ -12,6 +12,14 @@ calibration is saved to a TOML or JSON file that later runs reuse::
     det = Calibration.load("cusum.toml", robot="arm2dof", nv=2).make_detector()
     trace = det.run(residual)            # (n, nv) -> alarms, statistic
     events = trace.events(min_separation=0.5)
+
+The detector kinds form one table (:mod:`fdi.detect.registry`; the shipped
+entries in :mod:`fdi.detect.kinds`): each entry declares its configuration and
+detector classes, the diagnosis outputs it watches, its fitting function and
+its statistic. :func:`register_detector` adds one; :func:`check_detector` runs
+the family's conformance rules on it. Calibration files share one format
+(:mod:`fdi.detect.record` for one detector, :mod:`fdi.detect.calibration_set`
+for a scenario family's set).
 """
 
 from __future__ import annotations

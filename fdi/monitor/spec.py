@@ -4,10 +4,12 @@ The ``[diagnosis]`` table of a scenario::
 
     [diagnosis]
     momentum_gain = 100.0                  # K of the momentum observer, 1/s
+    observers = ["momentum", "kalman"]     # from the observer table (fdi.observers.table)
     detectors = ["threshold", "cusum", {kind = "glr", window = 50}, "chi2"]   # kinds or tables
     primary = "cusum"                      # drives isolation and fault-tolerant control
     false_alarms_per_hour = 1.0            # calibration target
     calibration = "calibration.toml"       # saved thresholds; "" = calibrate from fault-free runs
+    calibration_runs = 4                   # fault-free runs a calibration is fitted on
 
     [diagnosis.kalman]
     disturbance_intensity = 1e-3           # (N m)^2/s

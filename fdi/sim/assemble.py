@@ -12,6 +12,7 @@ import fdi
 from fdi._config import to_dict
 from fdi.analysis.diagnosis import diagnosis_metrics
 from fdi.analysis.metrics import tracking_metrics
+from fdi.detect.registry import detector_entry
 from fdi.faults.parse import format_fault
 from fdi.faults.validate import ResolvedFault
 from fdi.io import git_revision
@@ -149,7 +150,8 @@ def _settings(p: Prepared) -> dict[str, Any]:
 
     Residual detectors have ``2 nv`` channels (momentum residual in N·m, then the
     kinematic consistency residual in rad/s, per joint); ``chi2`` one (the NIS summed
-    over ``chi2_window`` samples). A detector alarms when its statistic on
+    over ``chi2_window`` samples): what each watches, and its statistic's name and
+    unit, come from the detector table. A detector alarms when its statistic on
     ``z = (x - offset) / scale`` exceeds the threshold.
     """
     assert p.calibration is not None
@@ -159,7 +161,11 @@ def _settings(p: Prepared) -> dict[str, Any]:
         cal = p.calibration.detectors[name]
         det = cal.make_detector(name=name)
         det.reset(1, cal.nv)
+        entry = detector_entry(name)
         detectors[name] = {
+            "watches": list(entry.watches),
+            "statistic": entry.statistic,
+            "unit": entry.unit,
             "threshold": [float(x) for x in det.threshold],
             "offset": list(cal.noise.offset),
             "scale": list(cal.noise.scale),
