@@ -221,6 +221,14 @@ class Calibrator:
         if fp not in self._fitted:
             key = cache_key(scenario)
             cached = self.cache.get(key, fp) if self.cache is not None else None
+            if cached is not None and not _covers(cached, scenario, nominal.nv):
+                warnings.warn(
+                    f"ignoring the cached calibration {key}: it does not "
+                    f"cover {scenario.name!r}; fitting it anew",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
+                cached = None
             if cached is None:
                 cached = fit_calibration(scenario, self.robots)
                 self.fits += 1
@@ -239,6 +247,15 @@ class Calibrator:
         if key not in self._loaded:
             self._loaded[key] = CalibrationSet.load(path)
         return self._loaded[key]
+
+
+def _covers(cal: CalibrationSet, scenario: Scenario, nv: int) -> bool:
+    """Whether ``cal`` has every detector of ``scenario`` for its robot and period."""
+    try:
+        cal.check(scenario.diagnosis.detector_names, robot=scenario.robot, nv=nv, dt=scenario.dt)
+    except ConfigError:
+        return False
+    return True
 
 
 def fit_calibration(scenario: Scenario, robots: RobotCache) -> CalibrationSet:

@@ -84,6 +84,14 @@ def test_the_calibrator_counts_its_fits_and_the_cache_its_hits(tmp_path):
     two = Calibrator(robots, cache)
     assert two(BASE) == cal and (two.fits, cache.hits) == (0, 1)
     assert Calibrator(robots, None)(BASE) == cal  # the fit is deterministic
+    # a cached set that lacks one of the scenario's detectors is refitted
+    path = cache.path(cache_key(BASE))
+    partial = {k: v for k, v in cal.detectors.items() if k != "glr"}
+    dataclasses.replace(cal, detectors=partial).save(path)
+    three = Calibrator(robots, cache)
+    with pytest.warns(RuntimeWarning, match="does not cover"):
+        assert three(BASE) == cal
+    assert three.fits == 1 and CalibrationSet.load(path) == cal
 
 
 def test_a_corrupt_cache_file_is_ignored_with_a_warning_and_refitted(cache_dir):
