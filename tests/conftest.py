@@ -1,11 +1,27 @@
-"""Fixtures shared by the whole suite: robots loaded once, and a run builder."""
+"""Fixtures shared by the whole suite: robots loaded once, a run builder, and a calibration
+cache that lives in a temporary folder of the session (never the user's cache)."""
 
 from __future__ import annotations
+
+import os
+from collections.abc import Iterator
 
 import pytest
 from factories import load_robot, make_run
 
 from fdi.robot import Robot
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _calibration_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    """Point ``FDI_CACHE_DIR`` at a session folder."""
+    old = os.environ.get("FDI_CACHE_DIR")
+    os.environ["FDI_CACHE_DIR"] = str(tmp_path_factory.mktemp("fdi-cache"))
+    yield
+    if old is None:
+        os.environ.pop("FDI_CACHE_DIR", None)
+    else:
+        os.environ["FDI_CACHE_DIR"] = old
 
 
 @pytest.fixture(scope="session")

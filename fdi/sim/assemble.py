@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import Any
 
@@ -11,6 +12,7 @@ import fdi
 from fdi._config import to_dict
 from fdi.analysis.diagnosis import diagnosis_metrics
 from fdi.analysis.metrics import tracking_metrics
+from fdi.detect.registry import detector_entry
 from fdi.faults.parse import format_fault
 from fdi.faults.registry import fault_codes
 from fdi.faults.validate import ResolvedFault
@@ -25,6 +27,9 @@ from fdi.sim.loop import BatchResult
 from fdi.sim.prepare import Prepared
 
 __all__ = ["make_run"]
+
+#: The attributes of :class:`Run` proper; other diagnosis series go to ``Run.observed``.
+_RUN_FIELDS = frozenset(f.name for f in dataclasses.fields(Run))
 
 
 @functools.lru_cache(maxsize=16)
@@ -75,11 +80,14 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
     )
     events += [e for e in _fault_events(p.faults, scenario.duration) if e.time < t_end]
     diag = result.diagnosis
-    if diag is not None:
-        arrays["residual"] = np.ascontiguousarray(diag.residual[:n, row])
-        arrays["d_hat"] = np.ascontiguousarray(diag.d_hat[:n, row])
-        arrays["d_std"] = np.ascontiguousarray(diag.d_std[:n, row])
-        arrays["nis"] = np.ascontiguousarray(diag.nis[:n, row])
+    observed: dict[str, np.ndarray] = {}
+    if diag is not None:  # the series its observers declare (fdi.observers.table)
+        for name in diag.logged:
+            a = np.ascontiguousarray(diag.outputs[name][:n, row])
+            if name in _RUN_FIELDS:
+                arrays[name] = a
+            else:
+                observed[name] = a
     if result.labels is not None:
         arrays["labels"] = np.ascontiguousarray(result.labels[:n, row])
     elif diag is not None:
@@ -112,6 +120,7 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
         ee_ref=np.ascontiguousarray(plan.x_nominal[:n]),
         events=events,
         status=status,
+        observed=observed,
         metadata={
             "scenario": scenario.to_dict(),
             "seed": scenario.seed,
@@ -143,17 +152,22 @@ def _settings(p: Prepared) -> dict[str, Any]:
 
     Residual detectors have ``2 nv`` channels (momentum residual in N·m, then the
     kinematic consistency residual in rad/s, per joint); ``chi2`` one (the NIS summed
-    over ``chi2_window`` samples). A detector alarms when its statistic on
+    over ``chi2_window`` samples): what each watches, and its statistic's name and
+    unit, come from the detector table. A detector alarms when its statistic on
     ``z = (x - offset) / scale`` exceeds the threshold.
     """
     assert p.calibration is not None
     spec = p.scenario.diagnosis
     detectors = {}
-    for name in spec.detectors:
+    for name in spec.detector_names:
         cal = p.calibration.detectors[name]
         det = cal.make_detector(name=name)
         det.reset(1, cal.nv)
+        entry = detector_entry(name)
         detectors[name] = {
+            "watches": list(entry.watches),
+            "statistic": entry.statistic,
+            "unit": entry.unit,
             "threshold": [float(x) for x in det.threshold],
             "offset": list(cal.noise.offset),
             "scale": list(cal.noise.scale),
@@ -192,7 +206,7 @@ def _diagnosis(
     decisive = [d for d in detections if d.detector in (spec.primary, VALIDITY)]
     main = diagnosis_metrics(p.faults, decisive, isolations, ee_error=run.ee_error, **kwargs)
     per: dict[str, Any] = {}
-    for name in (*spec.detectors, VALIDITY):
+    for name in (*spec.detector_names, VALIDITY):
         m = diagnosis_metrics(p.faults, detections, (), detector=name, **kwargs)
         per[name] = {
             "detected": [e["detected"] for e in m["diagnosis"]],
