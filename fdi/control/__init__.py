@@ -8,7 +8,7 @@ from a scenario's options with :func:`make_controller`.
 
 from __future__ import annotations
 
-from fdi.control.base import Controller, NominalModel
+from fdi.control.base import Controller, GainScaled, NominalModel
 from fdi.control.computed_torque import ComputedTorque
 from fdi.control.factory import ControllerConfig, ControllerKind, make_controller
 from fdi.control.fuzzy_pid import FuzzyPID
@@ -40,6 +40,7 @@ __all__ = [
     "FuzzyPID",
     "FuzzySet",
     "FuzzyVariable",
+    "GainScaled",
     "GainRules",
     "InferenceMethod",
     "InputVariable",

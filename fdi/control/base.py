@@ -8,12 +8,12 @@ for a batch size and :meth:`Controller.step` runs one control period.
 from __future__ import annotations
 
 import abc
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["Controller", "NominalModel"]
+__all__ = ["Controller", "GainScaled", "NominalModel"]
 
 
 class NominalModel(Protocol):
@@ -102,3 +102,16 @@ class Controller(abc.ABC):
         if isinstance(batch, bool) or not isinstance(batch, int | np.integer) or batch < 1:
             raise ValueError(f"batch must be a positive integer, got {batch!r}")
         return int(batch)
+
+
+@runtime_checkable
+class GainScaled(Protocol):
+    """A controller whose proportional and integral gains a factor ``β`` can scale.
+
+    The hook of fault-tolerant control (:mod:`fdi.monitor.tolerance`);
+    :class:`fdi.control.pid.PID` and the fuzzy PID provide it.
+    """
+
+    def set_gain_scale(self, scale: ArrayLike | None) -> None:
+        """Scale ``Kp`` and ``Ki`` by ``β`` ``(B, nv)`` from the next step on; ``None`` unscales."""
+        ...

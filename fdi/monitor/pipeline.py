@@ -82,8 +82,6 @@ class BatchDiagnosis:
         n_steps: Steps of the run.
         batch: Rows.
         calibration: Calibrated detectors; ``None`` runs the observers only (for calibration).
-        series: The loop's output buffers ``(n, B, nv)`` of ``q_meas``, ``v_meas``,
-            ``tau_cmd``, which the isolator reads back.
         velocity_weight: ``w`` of the consistency residual (see the module docstring).
 
     Attributes:
@@ -105,7 +103,6 @@ class BatchDiagnosis:
         n_steps: int,
         batch: int,
         calibration: CalibrationSet | None,
-        series: dict[str, np.ndarray],
         velocity_weight: float = 0.5,
     ) -> None:
         nv = nominal.nv
@@ -125,7 +122,10 @@ class BatchDiagnosis:
         self._stacked = np.zeros((batch, 2 * nv))
         self._prev_q = np.zeros((batch, nv))
         self._prev_v = np.zeros((batch, nv))
-        self._series = series
+        # The observers see the command the actuators can deliver: clip(tau_cmd, ±tau_max).
+        self._tau_hi = np.ascontiguousarray(np.broadcast_to(nominal.effort_max, (batch, nv)))
+        self._tau_lo = -self._tau_hi
+        self._tau_obs = np.empty((batch, nv))
         self._warmup = warmup_steps(spec, dt)
         self._detectors: list[tuple[Detector, OnsetTracker, bool]] = []
         if calibration is not None:
@@ -147,6 +147,7 @@ class BatchDiagnosis:
         )
         self._delay = max(1, int(round(spec.isolation_delay / dt)))
         self._history = int(round(ISOLATION_HISTORY / dt))
+        self._recent = _History(self._history + self._delay + 1, batch, nv)
         self._pending: list[tuple[int, int, int]] = []  # (due step, row, detection step)
         self._last_open = np.full(batch, -np.inf)
         self.isolations: list[list[IsolationEvent]] = [[] for _ in range(batch)]
@@ -159,14 +160,20 @@ class BatchDiagnosis:
         ``y_q`` and ``y_v`` are the measured samples, NaN where one is lost: the
         observers then hold their last sample (the Kalman filter skips its
         correction) and the consistency residual is NaN, which raises no alarm;
-        the loss itself is reported through :meth:`check_validity`.
+        the loss itself is reported through :meth:`check_validity`. ``tau_cmd``
+        is the command as the controller gave it (after any compensation): the
+        observers see it within the effort limits, the isolator as it was.
         """
-        out = self._bank.update(y_q, y_v, tau_cmd)
+        tau_obs = self._tau_obs
+        np.minimum(np.maximum(tau_cmd, self._tau_lo, out=tau_obs), self._tau_hi, out=tau_obs)
+        out = self._bank.update(y_q, y_v, tau_obs)
         self.residual[k] = out["momentum"]
         kal = self._kalman
         self.d_hat[k] = kal.d_hat
         self.d_std[k] = kal.d_std
         self.nis[k] = kal.nis
+        if self._detect:  # what the isolator reads back
+            self._recent.write(k, y_q, y_v, tau_cmd, self.residual[k], self.nis[k])
         nv = self.nv
         c = self.consistency[k]
         if k > 0:
@@ -231,15 +238,8 @@ class BatchDiagnosis:
         split = k_det - k0
         if k + 1 - k0 < split + 2:
             return
-        s = self._series
-        window = ResidualWindow(
-            residual=self.residual[k0 : k + 1, b],
-            q=s["q_meas"][k0 : k + 1, b],
-            v=s["v_meas"][k0 : k + 1, b],
-            tau=s["tau_cmd"][k0 : k + 1, b],
-            split=split,
-            nis=self.nis[k0 : k + 1, b],
-        )
+        q, v, tau, residual, nis = self._recent.read(k0, k + 1, b)
+        window = ResidualWindow(residual=residual, q=q, v=v, tau=tau, split=split, nis=nis)
         iso: Isolation = self._isolator.isolate(window)
         self.isolations[b].append(
             IsolationEvent(
@@ -264,3 +264,28 @@ class BatchDiagnosis:
         events = [e for _, tracker, _ in self._detectors for e in tracker.events[row]]
         events += self._validity.events[row]
         return sorted(events, key=lambda e: e.time)
+
+
+class _History:
+    """The last ``size`` steps of what the isolator reads, per row: a ring buffer.
+
+    Holds the measured ``q``, ``v``, the commanded torque, the momentum residual
+    (each ``(B, nv)`` per step) and the NIS ``(B,)``; step ``k`` is in slot ``k mod size``.
+    """
+
+    def __init__(self, size: int, batch: int, nv: int) -> None:
+        self.size = size
+        self._arrays = [np.zeros((size, batch, nv)) for _ in range(4)] + [np.zeros((size, batch))]
+
+    def write(self, k: int, *values: np.ndarray) -> None:
+        """Record step ``k``'s ``q``, ``v``, ``tau``, ``residual`` and ``nis``."""
+        j = k % self.size
+        for a, x in zip(self._arrays, values, strict=True):
+            a[j] = x
+
+    def read(self, start: int, stop: int, row: int) -> list[np.ndarray]:
+        """Steps ``start <= k < stop`` of ``row``: ``q``, ``v``, ``tau``, ``residual``, ``nis``."""
+        if not 0 < stop - start <= self.size:
+            raise ValueError(f"the history holds {self.size} steps, not {start}..{stop}")
+        slots = np.arange(start, stop) % self.size
+        return [a[slots, row] for a in self._arrays]

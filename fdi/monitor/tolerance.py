@@ -13,7 +13,7 @@ relative to the effort limit, then raises the proportional and integral gains::
 
     σ = clip((|d̂| - z σ_d) / (f τ_max), 0, 1)       severity; z = 3, f = full_boost_at
     β = 1 + (gain_boost - 1) σ                       on diagnosed joints, else 1
-    Kp <- β Kp ,  Ki <- β Ki                         (PID.set_gain_scale), Kd unchanged
+    Kp <- β Kp ,  Ki <- β Ki                         (GainScaled.set_gain_scale), Kd unchanged
 
 so the gains stay within ``β [K_min, K_max]``. ``z σ_d`` keeps the estimate's
 noise from boosting anything; ``β`` follows ``d̂`` and falls back to 1 when the
@@ -40,6 +40,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fdi.control.base import GainScaled
 from fdi.monitor.spec import ToleranceSpec
 
 __all__ = ["NOISE_MARGIN", "FaultTolerance"]
@@ -54,16 +55,25 @@ class FaultTolerance:
     Args:
         specs: Per row, its tolerance settings.
         effort_max: Effort limit per joint ``(nv,)``, N·m.
+        controller: The controller whose gains ``adapt`` scales: :attr:`gain_scale`
+            is handed to it when the first joint is diagnosed, and taken back by
+            :meth:`release` (``None``: the caller reads :attr:`gain_scale`).
 
     Attributes:
         gain_scale: ``β`` ``(B, nv)`` of the last :meth:`update` (1 where nothing
-            acts), updated in place: hand it to ``PID.set_gain_scale`` once.
+            acts), updated in place (the controller reads it at every step).
         compensation: ``d̂`` on the joints compensated at the last :meth:`update`,
             else 0, ``(B, nv)``, N·m.
         engaged: Whether any row has been diagnosed (before that, nothing acts).
     """
 
-    def __init__(self, specs: Sequence[ToleranceSpec], effort_max: ArrayLike) -> None:
+    def __init__(
+        self,
+        specs: Sequence[ToleranceSpec],
+        effort_max: ArrayLike,
+        *,
+        controller: GainScaled | None = None,
+    ) -> None:
         tau_max = np.asarray(effort_max, dtype=float).reshape(-1)
         batch, nv = len(specs), tau_max.size
         if batch == 0 or np.any(~(tau_max > 0)):
@@ -74,6 +84,8 @@ class FaultTolerance:
         shape = (batch, nv)
         self.adapt = bool(any(s.adapt for s in specs))
         self.compensate = bool(any(s.compensate for s in specs))
+        self._controller = controller if self.adapt else None
+        self._scaling = False  # the controller reads gain_scale
         self._adapt_rows = np.broadcast_to(np.array([[s.adapt] for s in specs]), shape).copy()
         self._comp_rows = np.broadcast_to(np.array([[s.compensate] for s in specs]), shape).copy()
         # β = 1 + (gain_boost - 1) σ ; σ = (|d̂| - z σ_d) / (f τ_max), clipped to [0, 1]
@@ -130,8 +142,18 @@ class FaultTolerance:
             np.multiply(sigma, self._boost, out=sigma)
             np.multiply(sigma, mask, out=sigma)
             np.add(sigma, self._ones, out=self.gain_scale)
+            if not self._scaling and self._controller is not None:
+                # Kp <- β Kp, Ki <- β Ki on the diagnosed joints (β updated in place)
+                self._controller.set_gain_scale(self.gain_scale)
+                self._scaling = True
         if self.compensate:
             # tau_cmd <- tau_cmd - d̂ on the diagnosed joints of compensating rows
             np.logical_and(diagnosed, self._comp_rows, out=mask)
             np.copyto(self.compensation, np.where(mask, d_hat, 0.0))
         return True
+
+    def release(self) -> None:
+        """Give the controller its unscaled gains back (at the end of a run)."""
+        if self._scaling and self._controller is not None:
+            self._controller.set_gain_scale(None)
+        self._scaling = False

@@ -1,4 +1,4 @@
-"""Run one lockstep batch of prepared scenarios: faults, diagnosis and plants wired to the loop."""
+"""Run one lockstep batch of prepared scenarios: its parts built, then the loop."""
 
 from __future__ import annotations
 
@@ -11,10 +11,11 @@ from fdi.monitor.pipeline import BatchDiagnosis
 from fdi.observers.sensor_model import SensorNoise
 from fdi.robot import Robot
 from fdi.scenario import Integrator
-from fdi.sim.loop import BatchResult, run_batch
+from fdi.sim.loop import BatchReference, BatchResult, run_batch
+from fdi.sim.parts import loop_parts
 from fdi.sim.prepare import Prepared, RobotCache
 
-__all__ = ["group_key", "run_group"]
+__all__ = ["group_key", "make_diagnosis", "run_group"]
 
 
 def group_key(p: Prepared) -> tuple[object, ...]:
@@ -31,15 +32,30 @@ def group_key(p: Prepared) -> tuple[object, ...]:
     return (*key, p.diagnosed)
 
 
+def make_diagnosis(rows: Sequence[Prepared], nominal: Robot) -> BatchDiagnosis | None:
+    """The diagnosis of a batch of one :func:`group_key`, or ``None`` when not diagnosed."""
+    if not rows[0].diagnosed:
+        return None
+    first = rows[0].scenario
+    euler = first.plant.integrator is Integrator.SEMI_IMPLICIT_EULER
+    return BatchDiagnosis(
+        first.diagnosis,
+        nominal,
+        SensorNoise.from_spec(first.sensors),
+        dt=first.dt,
+        n_steps=first.n_steps,
+        batch=len(rows),
+        calibration=rows[0].calibration,
+        velocity_weight=1.0 if euler else 0.5,
+    )
+
+
 def run_group(rows: Sequence[Prepared], robots: RobotCache) -> BatchResult:
     """Simulate prepared scenarios of one :func:`group_key` in one batch."""
     first = rows[0].scenario
     nominal = robots(first.robot)
     scenarios = [p.scenario for p in rows]
     plants = [robots(s.robot, s.plant.payload_kg) for s in scenarios]
-    q_ref = np.stack([p.plan.q for p in rows], axis=1)
-    v_ref = np.stack([p.plan.qd for p in rows], axis=1)
-    a_ref = np.stack([p.plan.qdd for p in rows], axis=1)
 
     faults = None
     if any(p.faults for p in rows):
@@ -56,32 +72,17 @@ def run_group(rows: Sequence[Prepared], robots: RobotCache) -> BatchResult:
         s = scenarios[row]
         return robots(s.robot, s.plant.payload_kg + mass)
 
-    factory = None
-    if rows[0].diagnosed:
-        noise = SensorNoise.from_spec(first.sensors)
-        euler = first.plant.integrator is Integrator.SEMI_IMPLICIT_EULER
-
-        def factory(series: dict[str, np.ndarray]) -> BatchDiagnosis:
-            return BatchDiagnosis(
-                first.diagnosis,
-                nominal,
-                noise,
-                dt=first.dt,
-                n_steps=first.n_steps,
-                batch=len(rows),
-                calibration=rows[0].calibration,
-                series=series,
-                velocity_weight=1.0 if euler else 0.5,
-            )
-
-    return run_batch(
+    parts = loop_parts(
         scenarios,
         nominal,
         plants,
-        q_ref,
-        v_ref,
-        a_ref,
         faults=faults,
         plant_for=plant_for,
-        diagnosis=factory,
+        diagnosis=make_diagnosis(rows, nominal),
     )
+    reference = BatchReference(
+        q=np.stack([p.plan.q for p in rows], axis=1),
+        v=np.stack([p.plan.qd for p in rows], axis=1),
+        a=np.stack([p.plan.qdd for p in rows], axis=1),
+    )
+    return run_batch(parts, reference)

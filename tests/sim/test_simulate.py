@@ -114,7 +114,8 @@ def test_logged_run_reads_back_identical(tmp_path):
 def test_a_diverging_row_is_cut_and_marked_without_taking_the_batch_down():
     # A plant about 3000 times lighter than the controller's model: the nominal
     # gains make its discrete loop unstable, so its velocity blows up.
-    from fdi.sim.loop import DIVERGENCE_BOUND, run_batch
+    from fdi.sim.loop import DIVERGENCE_BOUND, BatchReference, run_batch
+    from fdi.sim.parts import loop_parts
     from fdi.sim.plan import plan_reference
 
     nominal = Robot.load("arm2dof")
@@ -126,7 +127,7 @@ def test_a_diverging_row_is_cut_and_marked_without_taking_the_batch_down():
     s = _short(duration=0.3, disturbances=())
     plan = plan_reference(s, nominal)
     ref = [np.stack([getattr(plan, a)] * 2, axis=1) for a in ("q", "qd", "qdd")]
-    result = run_batch([s, s], nominal, [nominal, light], *ref)
+    result = run_batch(loop_parts([s, s], nominal, [nominal, light]), BatchReference(*ref))
     assert result.diverged_at[0] == -1
     k = int(result.diverged_at[1])
     assert 1 < k < s.n_steps
@@ -139,5 +140,5 @@ def test_a_diverging_row_is_cut_and_marked_without_taking_the_batch_down():
     assert np.abs(v[:k]).max() > 100 * healthy_peak
     np.testing.assert_array_equal(q[k], 0.0)
     # The healthy row is the same as when it runs alone.
-    alone = run_batch([s], nominal, [nominal], *[r[:, :1] for r in ref])
+    alone = run_batch(loop_parts([s], nominal, [nominal]), BatchReference(*[r[:, :1] for r in ref]))
     np.testing.assert_array_equal(alone.series["q"][:, 0], result.series["q"][:, 0])

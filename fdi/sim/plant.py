@@ -1,0 +1,108 @@
+"""The simulated plant of a batch: the true models, their integrator, and payload changes.
+
+Rows that share a plant model go through one batched forward-dynamics call
+(``abaInParallel``); a batch of one takes the single-state call, the cheapest.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from fdi.robot import Robot
+from fdi.scenario import Integrator
+
+__all__ = ["BatchPlant", "PlantFactory"]
+
+#: The true model of a row carrying an extra end-effector mass (kg).
+PlantFactory = Callable[[int, float], Robot]
+
+_Groups = list[tuple[Robot, "np.ndarray | None"]]
+
+
+class BatchPlant:
+    """The true models of a batch, integrated one control period at a time.
+
+    Args:
+        plants: Per row, the true model (payload included).
+        dt: Integration step, s.
+        integrator: Semi-implicit Euler or RK4.
+        plant_for: ``(row, added payload kg) -> true model``, for payload faults.
+    """
+
+    def __init__(
+        self,
+        plants: Sequence[Robot],
+        *,
+        dt: float,
+        integrator: Integrator = Integrator.SEMI_IMPLICIT_EULER,
+        plant_for: PlantFactory | None = None,
+    ) -> None:
+        if not plants:
+            raise ValueError("a plant needs at least one row")
+        self.batch, self.nv = len(plants), plants[0].nv
+        self.dt, self.integrator = float(dt), integrator
+        self.plant_for = plant_for
+        self._groups = _group(plants)
+        self._dt = np.full((self.batch, self.nv), self.dt)
+
+    def carry(self, added_kg: np.ndarray) -> None:
+        """From now on, row ``b`` carries ``added_kg[b]`` kg more at its end-effector."""
+        if self.plant_for is None:
+            raise ValueError("payload changes need plant_for")
+        make = self.plant_for
+        self._groups = _group([make(b, float(added_kg[b])) for b in range(self.batch)])
+
+    def step(
+        self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, q_next: np.ndarray, v_next: np.ndarray
+    ) -> None:
+        """Integrate ``(q, v)`` over one step under ``tau`` (held) into ``(q_next, v_next)``."""
+        if self.integrator is Integrator.RK4:
+            q_next[...], v_next[...] = _rk4(self._groups, q, v, tau, self.dt)
+            return
+        acc = _accelerations(self._groups, q, v, tau)
+        # v_{k+1} = v_k + a dt ; q_{k+1} = q_k + v_{k+1} dt
+        np.add(v, np.multiply(acc, self._dt, out=acc), out=v_next)
+        np.add(q, np.multiply(v_next, self._dt, out=acc), out=q_next)
+
+
+def _group(plants: Sequence[Robot]) -> _Groups:
+    """Rows sharing a plant model, to integrate in one batched Pinocchio call each."""
+    plant_rows: dict[int, tuple[Robot, np.ndarray]] = {}
+    for b, p in enumerate(plants):
+        robot, rows = plant_rows.get(id(p), (p, np.zeros(0, dtype=np.intp)))
+        plant_rows[id(p)] = (robot, np.append(rows, b))
+    batch = len(plants)
+    return [(robot, None if len(rows) == batch else rows) for robot, rows in plant_rows.values()]
+
+
+def _accelerations(groups: _Groups, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """Forward dynamics ``a = ABA(q, v, tau)`` of every row, one batched call per plant model."""
+    if len(groups) == 1 and groups[0][1] is None:
+        if q.shape[0] == 1:  # one state: the single-state call is the cheapest
+            return groups[0][0].forward_dynamics(q[0], v[0], tau[0]).reshape(1, -1)
+        return groups[0][0].forward_dynamics(q, v, tau)
+    acc = np.empty_like(v)
+    for robot, rows in groups:
+        acc[rows] = robot.forward_dynamics(
+            np.ascontiguousarray(q[rows]), np.ascontiguousarray(v[rows]), tau[rows]
+        )
+    return acc
+
+
+def _rk4(
+    groups: _Groups, q: np.ndarray, v: np.ndarray, tau: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """One classical Runge-Kutta step of ``(q, v)' = (v, ABA(q, v, tau))``, tau held."""
+    k1q, k1v = v, _accelerations(groups, q, v, tau)
+    k2q = v + 0.5 * dt * k1v
+    k2v = _accelerations(groups, q + 0.5 * dt * k1q, k2q, tau)
+    k3q = v + 0.5 * dt * k2v
+    k3v = _accelerations(groups, q + 0.5 * dt * k2q, k3q, tau)
+    k4q = v + dt * k3v
+    k4v = _accelerations(groups, q + dt * k3q, k4q, tau)
+    # x_{k+1} = x_k + dt/6 (k1 + 2 k2 + 2 k3 + k4)
+    q_next = q + dt / 6.0 * (k1q + 2.0 * k2q + 2.0 * k3q + k4q)
+    v_next = v + dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+    return q_next, v_next

@@ -1,0 +1,143 @@
+"""The simulated joint sensors: seeded noise drawn in chunks, the encoder quantiser, the hold.
+
+Every row measures its joints as (see :mod:`fdi.observers.sensor_model` for the
+variances the observers assume)::
+
+    y_q = Q(q + n_q),   n_q ~ N(0, s_q^2),   Q rounds to multiples of the encoder step h
+    y_v = v + n_v,      n_v ~ N(0, s_v^2)
+
+Each row draws from its own generator, seeded by its scenario's seed, so a
+scenario's draws do not depend on the batch it runs in. The stream of a row
+holds the position noise of the whole run, ``(n, nv)`` row-major, then the
+velocity noise: two generators per row, the second moved past the first's
+draws at construction, hand it out :data:`NOISE_CHUNK` steps at a time, so the
+memory does not grow with the run while the draws stay those of one
+``(n, nv)`` call each.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from fdi.observers.sensor_model import SensorNoise, per_joint
+
+__all__ = ["NOISE_CHUNK", "JointSensors", "SampleHold"]
+
+#: Steps of noise drawn at a time.
+NOISE_CHUNK = 1024
+
+
+def _generator(seed: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence(seed))
+
+
+class JointSensors:
+    """Noisy, quantised joint measurements of a batch of rows.
+
+    Args:
+        noise: Per row, its sensors' noise and encoder step.
+        seeds: Per row, the seed of its noise generator.
+        nv: Joints.
+        n_steps: Steps of the run (the position stream's length).
+        chunk: Steps of noise drawn at a time.
+    """
+
+    def __init__(
+        self,
+        noise: Sequence[SensorNoise],
+        seeds: Sequence[int],
+        *,
+        nv: int,
+        n_steps: int,
+        chunk: int = NOISE_CHUNK,
+    ) -> None:
+        if len(noise) != len(seeds) or not noise:
+            raise ValueError(f"need one noise model per seed, got {len(noise)} and {len(seeds)}")
+        batch = len(noise)
+        self.batch, self.nv, self.n_steps = batch, nv, n_steps
+        self._chunk = max(1, min(int(chunk), n_steps))
+        self._std_q = np.array([per_joint(s.position_std, nv, "position_std") for s in noise])
+        self._std_v = np.array([per_joint(s.velocity_std, nv, "velocity_std") for s in noise])
+        resolution = np.array([per_joint(s.resolution, nv, "resolution") for s in noise])
+        self._quantised = resolution > 0
+        self._any_quantised = bool(self._quantised.any())
+        self._all_quantised = bool(self._quantised.all())
+        # Operands of the per-step arithmetic are full (B, nv) arrays: numpy takes a
+        # much slower path when an operand broadcasts, even a scalar.
+        self._res = np.where(self._quantised, resolution, 1.0)
+        self._inv_res = 1.0 / self._res
+        self._scratch = np.empty((self._chunk, nv))
+        self._rng_q = [_generator(s) for s in seeds]
+        self._rng_v = [_generator(s) for s in seeds]
+        for rng in self._rng_v:  # past the position stream: n_steps rows of nv draws
+            for rows in self._chunks():
+                rng.standard_normal(out=self._scratch[:rows])
+        self._noise_q = np.empty((self._chunk, batch, nv))
+        self._noise_v = np.empty((self._chunk, batch, nv))
+        self._drawn = 0  # steps drawn so far; the buffers hold steps from _drawn - chunk on
+
+    def _chunks(self) -> list[int]:
+        c, n = self._chunk, self.n_steps
+        return [min(c, n - k) for k in range(0, n, c)]
+
+    def _draw(self) -> None:
+        """Fill the buffers with the next chunk: n = (standard normal) s, per row."""
+        rows = min(self._chunk, self.n_steps - self._drawn)
+        z = self._scratch[:rows]
+        for b in range(self.batch):
+            self._rng_q[b].standard_normal(out=z)
+            np.multiply(z, self._std_q[b], out=self._noise_q[:rows, b])
+            self._rng_v[b].standard_normal(out=z)
+            np.multiply(z, self._std_v[b], out=self._noise_v[:rows, b])
+        self._drawn += rows
+
+    def measure(
+        self, k: int, q: np.ndarray, v: np.ndarray, y_q: np.ndarray, y_v: np.ndarray
+    ) -> None:
+        """Write step ``k``'s measurements of the true state ``(q, v)`` into ``(y_q, y_v)``.
+
+        Steps are measured in order, each once (the noise is drawn as they come).
+        """
+        j = k % self._chunk
+        if j == 0:
+            self._draw()
+        # y_q = Q(q + n_q)
+        np.add(q, self._noise_q[j], out=y_q)
+        if self._all_quantised:
+            np.multiply(y_q, self._inv_res, out=y_q)
+            np.multiply(np.rint(y_q, out=y_q), self._res, out=y_q)
+        elif self._any_quantised:
+            y_q[...] = np.where(self._quantised, np.rint(y_q * self._inv_res) * self._res, y_q)
+        # y_v = v + n_v
+        np.add(v, self._noise_v[j], out=y_v)
+
+
+class SampleHold:
+    """The controller's hold: the last finite sample of each joint where one is lost.
+
+    Args:
+        q0: Positions held before the first sample ``(B, nv)``, rad.
+        v0: Velocities held before the first sample ``(B, nv)``, rad/s.
+    """
+
+    def __init__(self, q0: np.ndarray, v0: np.ndarray) -> None:
+        self._q = np.array(q0, dtype=float)
+        self._v = np.array(v0, dtype=float)
+        self.valid = np.ones(self._q.shape, dtype=bool)
+
+    def __call__(self, y_q: np.ndarray, y_v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(u_q, u_v)``: the samples, or the held ones where a sample is not finite.
+
+        :attr:`valid` then holds ``(B, nv)``: whether both samples of a joint are finite.
+        """
+        valid = np.logical_and(np.isfinite(y_q), np.isfinite(y_v), out=self.valid)
+        u_q, u_v = y_q, y_v
+        if not valid.all():
+            # u = the last finite sample where this one is lost
+            u_q = np.where(valid, y_q, self._q)
+            u_v = np.where(valid, y_v, self._v)
+        np.copyto(self._q, u_q)
+        np.copyto(self._v, u_v)
+        return u_q, u_v
