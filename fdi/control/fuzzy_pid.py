@@ -10,7 +10,8 @@ Per joint and step (the seed's eqs. 17–19, corrected), from the error
 for each of ``K = Kp, Ki, Kd``, then ``Kp <- β Kp``, ``Ki <- β Ki`` where a gain
 scale ``β`` is set (:meth:`fdi.control.pid.PID.set_gain_scale`, the hook of
 fault-tolerant control), then the PID law of :class:`fdi.control.pid.PID`
-(same anti-windup, saturation and compensation options) with these gains.
+(same anti-windup, saturation and compensation options, the one law of
+:func:`fdi.control.law.pid_law`) with these gains: this class only supplies them.
 
 The error rate is ``v_ref - v_meas``: the planner's analytic reference
 velocity minus the measured velocity. It needs no numerical differentiation
@@ -135,16 +136,16 @@ class FuzzyPID(PID):
         if self._small:
             self._point = surface.point_reader()
             self._h_offset_xy = [float(x) for x in surface.half_offset]
-            # Per element: the two input scales, s K0 and K0 of Kp, Ki, Kd, tau_max.
+            # Per element: the two input scales, s K0 and K0 of Kp, Ki, Kd.
             self._fuzzy_consts = list(
                 zip(
                     *(row.ravel().tolist() for row in self._h_scale),
                     *(row.tolist() for row in self._dk),
                     *(row.tolist() for row in k0),
-                    self._tau_hi.ravel().tolist(),
                     strict=True,
                 )
             )
+            self._m = m
             self._bounds = list(
                 zip(*(row.tolist() for row in (*self._k_lo, *self._k_hi)), strict=True)
             )
@@ -170,74 +171,40 @@ class FuzzyPID(PID):
             _min(k, self._k_hi, out=k)
         return True
 
-    def _step_small(
-        self,
-        q_ref: NDArray[np.float64],
-        v_ref: NDArray[np.float64],
-        a_ref: NDArray[np.float64],
-        q_meas: NDArray[np.float64],
-        qr: list[float],
-        vr: list[float],
-        qm: list[float],
-        vm: list[float],
-    ) -> NDArray[np.float64]:
-        tau_c = self._compensation_small(q_ref, v_ref, a_ref, q_meas)
-        integral = self._integral_state()
-        point = self._point
+    def _gains_small(self, i: int, e: float, ec: float) -> tuple[float, float, float, float | None]:
+        """Element ``i``'s scheduled ``(Kp, Ki, Kd, dt)`` from ``(e, ec)``, as :meth:`_schedule`."""
+        hs_e, hs_ec, s_p, s_i, s_d, k0_p, k0_i, k0_d = self._fuzzy_consts[i]
         ho_e, ho_ec = self._h_offset_xy
-        bounds = self._bounds if self._clamp else None
-        gains = self._gains_list
-        m = self.batch * self.nv
-        rate = self._on_error_rate
-        clamping = self._clamping
-        dt = self.dt
-        scale = None if self._scale is None else self._scale.ravel().tolist()
-        tau = []
-        for i, (hs_e, hs_ec, s_p, s_i, s_d, k0_p, k0_i, k0_d, lim) in enumerate(self._fuzzy_consts):
-            e = qr[i] - qm[i]  # e = q_ref - q_meas
-            ec = vr[i] - vm[i]  # ec = v_ref - v_meas
-            # h = (E, EC) in half grid units, then the surface: out = (dKp, dKi, dKd)
-            op, oi, od = point(e * hs_e + ho_e, ec * hs_ec + ho_ec)
-            # K = K0 + s K0 out
-            kp = op * s_p + k0_p
-            ki = oi * s_i + k0_i
-            kd = od * s_d + k0_d
-            if bounds is not None:
-                # K = clip(K, K_min, K_max)
-                lo_p, lo_i, lo_d, hi_p, hi_i, hi_d = bounds[i]
-                kp = lo_p if kp < lo_p else kp
-                kp = hi_p if kp > hi_p else kp
-                ki = lo_i if ki < lo_i else ki
-                ki = hi_i if ki > hi_i else ki
-                kd = lo_d if kd < lo_d else kd
-                kd = hi_d if kd > hi_d else kd
-            if scale is not None:
-                # Kp <- β Kp ; Ki <- β Ki
-                kp = kp * scale[i]
-                ki = ki * scale[i]
-            gains[i] = kp
-            gains[m + i] = ki
-            gains[2 * m + i] = kd
-            # The law of PID._step_small with these gains.
-            inc = ki * e * dt  # inc = (Ki e) dt
-            # u = Kp e + Kd d + tau_c + I,  d = ec or -v_meas
-            u = kp * e + kd * (ec if rate else -vm[i])
-            if tau_c is not None:
-                u += tau_c[i]
-            u += integral[i]
-            # Hold the integral where sign(e) (u + inc) > tau_max.
-            if clamping and not (u + inc) * ((e > 0.0) - (e < 0.0)) <= lim:
-                inc *= 0.0
-            u += inc
-            integral[i] += inc
-            # tau = clip(u, -tau_max, tau_max)
-            if u > lim:
-                u = lim
-            elif u < -lim:
-                u = -lim
-            tau.append(u)
-        self._pack_gains.into(self._k, gains)
-        return self._pack.new(self._shape, tau)
+        # h = (E, EC) in half grid units, then the surface: out = (dKp, dKi, dKd)
+        op, oi, od = self._point(e * hs_e + ho_e, ec * hs_ec + ho_ec)
+        # K = K0 + s K0 out
+        kp = op * s_p + k0_p
+        ki = oi * s_i + k0_i
+        kd = od * s_d + k0_d
+        if self._clamp:
+            # K = clip(K, K_min, K_max)
+            lo_p, lo_i, lo_d, hi_p, hi_i, hi_d = self._bounds[i]
+            kp = lo_p if kp < lo_p else kp
+            kp = hi_p if kp > hi_p else kp
+            ki = lo_i if ki < lo_i else ki
+            ki = hi_i if ki > hi_i else ki
+            kd = lo_d if kd < lo_d else kd
+            kd = hi_d if kd > hi_d else kd
+        scale = self._scale
+        if scale is not None:
+            # Kp <- β Kp ; Ki <- β Ki
+            beta = scale.item(i)
+            kp = kp * beta
+            ki = ki * beta
+        gains, m = self._gains_list, self._m
+        gains[i] = kp
+        gains[m + i] = ki
+        gains[2 * m + i] = kd
+        return kp, ki, kd, self.dt
+
+    def _gains_small_done(self) -> None:
+        """Record the step's gains (rows ``Kp, Ki, Kd``)."""
+        self._pack_gains.into(self._k, self._gains_list)
 
 
 _add, _mul, _min, _max = np.add, np.multiply, np.minimum, np.maximum

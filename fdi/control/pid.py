@@ -28,10 +28,11 @@ Anti-windup is *conditional integration* (clamping): at a step where the
 unclamped command is beyond the effort limit and the error would push it
 further (``e · u > 0``), the integral is not updated.
 
-A batch of at most :data:`fdi.control._small.SMALL_BATCH` joint values (one run
-of an arm) runs the law on Python floats, since a numpy call costs about 1 µs
-whatever its size; larger batches run it on numpy arrays. Both paths do the same
-IEEE operations in the same order and give bit-identical results.
+The law is written once (:func:`fdi.control.law.pid_law`): a batch of at most
+:data:`fdi.control._small.SMALL_BATCH` joint values (one run of an arm) runs it
+element by element on Python floats, since a numpy call costs about 1 µs
+whatever its size; larger batches run it on numpy arrays. Both give
+bit-identical results. A gain schedule (the fuzzy PID) only supplies the gains.
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ from numpy.typing import ArrayLike, NDArray
 from fdi.control._small import SMALL_BATCH, Packer, as_floats, floats_of, is_plain
 from fdi.control.base import Controller, NominalModel
 from fdi.control.gains import PIDGains
+from fdi.control.law import ARRAYS, FLOATS, pid_law
 
 __all__ = ["PID", "AntiWindup", "DerivativeMode", "PIDOptions"]
 
@@ -176,26 +178,22 @@ class PID(Controller):
         view = self._k.transpose(1, 2, 0)
         view.flags.writeable = False
         self._gains_view = view
-        self._u = np.empty(shape)
-        self._inc = np.empty(shape)
-        self._tmp = np.empty(shape)
-        self._sign = np.empty(shape)
-        self._keep = np.empty(shape, dtype=bool)
         # Small batches run the same law on Python floats (see fdi.control._small).
         m = b * self.nv
         self._small = m <= SMALL_BATCH
         self._pack = Packer(m)
         self._pack_gains = Packer(3 * m)
-        # Per element: Kp0, Ki0 dt, Kd0, tau_max.
-        self._law_consts = list(
-            zip(
+        # Per element: (Kp0, Ki0 dt, Kd0, None), and tau_max.
+        self._law_consts: list[tuple[float, float, float, float | None]] = [
+            (kp, ki_dt, kd, None)
+            for kp, ki_dt, kd in zip(
                 k0[0].ravel().tolist(),
                 self._ki0_dt.ravel().tolist(),
                 k0[2].ravel().tolist(),
-                self._tau_hi.ravel().tolist(),
                 strict=True,
             )
-        )
+        ]
+        self._limits = self._tau_hi.ravel().tolist()
         # No gain scale: the law runs on the base or scheduled gains as they are.
         self._scale: NDArray[np.float64] | None = None
 
@@ -310,14 +308,23 @@ class PID(Controller):
         if self._integral_list is not None:  # back from the small-batch path
             self._pack.into(self._integral, self._integral_list)
             self._integral_list = None
-        eec, e, d = self._eec, self._e, self._d
-        _sub(q_ref, q_meas, e)  # e = q_ref - q_meas
-        _sub(v_ref, v_meas, self._ec)  # ec = v_ref - v_meas
-        if not self._on_error_rate:
-            _neg(v_meas, d)  # d = -v_meas
-        u, inc, tmp = self._u, self._inc, self._tmp
-        # u = Kp e + Kd d ; inc = Ki dt e
-        scheduled = self._schedule(eec)
+        e = _sub(q_ref, q_meas, self._e)  # e = q_ref - q_meas
+        ec = _sub(v_ref, v_meas, self._ec)  # ec = v_ref - v_meas
+        d = ec if self._on_error_rate else _neg(v_meas, self._d)  # d = ec or -v_meas
+        kp, ki, kd, dt = self._gains_batch()
+        tau_c = self._compensation(q_ref, v_ref, a_ref, q_meas)
+        tau, self._integral = pid_law(
+            ARRAYS, e, d, kp, ki, kd, dt, tau_c, self._integral, self._tau_hi, self._clamping
+        )
+        return tau
+
+    def _gains_batch(
+        self,
+    ) -> tuple[
+        NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None
+    ]:
+        """This step's gains ``(Kp, Ki, Kd, dt)``, each ``(B, nv)`` (no ``dt``: Ki holds Ki dt)."""
+        scheduled = self._schedule(self._eec)
         scale = self._scale
         if scale is not None:
             # Kp <- β Kp ; Ki <- β Ki  (Kd as scheduled)
@@ -327,28 +334,9 @@ class PID(Controller):
             scheduled = True
         if scheduled:
             kp, ki, kd = self._k_rows
-            _mul(ki, e, inc)
-            _mul(inc, self._dt, inc)
-        else:
-            kp, _, kd = self._k0_rows
-            _mul(self._ki0_dt, e, inc)
-        _mul(kp, e, u)
-        _add(u, _mul(kd, d, tmp), u)
-        tau_c = self._compensation(q_ref, v_ref, a_ref, q_meas)
-        if tau_c is not None:
-            _add(u, tau_c, u)
-        _add(u, self._integral, u)
-        if self._clamping:
-            # Hold the integral where e pushes an output beyond the limit further out:
-            # sign(e) (u + inc) > tau_max.
-            u_new = _add(u, inc, tmp)
-            _mul(u_new, _sign(e, self._sign), u_new)
-            _mul(inc, _le(u_new, self._tau_hi, self._keep), inc)
-        _add(u, inc, u)
-        _add(self._integral, inc, self._integral)
-        # tau = clip(u, -tau_max, tau_max), returned as a new array
-        out = _min(u, self._tau_hi)
-        return _max(out, self._tau_lo, out=out)
+            return kp, ki, kd, self._dt
+        kp, _, kd = self._k0_rows
+        return kp, self._ki0_dt, kd, None
 
     # -- small-batch path: the same operations, in the same order, on Python floats ----------
 
@@ -391,30 +379,37 @@ class PID(Controller):
     ) -> NDArray[np.float64]:
         tau_c = self._compensation_small(q_ref, v_ref, a_ref, q_meas)
         integral = self._integral_state()
-        rate = self._on_error_rate
-        clamping = self._clamping
+        rate, clamping, limits = self._on_error_rate, self._clamping, self._limits
+        gains_at = self._gains_small
         tau = []
-        # The law as in _step_batch (FuzzyPID._step_small repeats it with scheduled gains).
-        for i, (kp, ki_dt, kd, lim) in enumerate(self._law_consts):
+        # The law of _step_batch, element by element on floats.
+        for i in range(len(limits)):
             e = qr[i] - qm[i]  # e = q_ref - q_meas
-            inc = ki_dt * e  # inc = (Ki dt) e
-            # u = Kp e + Kd d + tau_c + I,  d = v_ref - v_meas or -v_meas
-            u = kp * e + kd * (vr[i] - vm[i] if rate else -vm[i])
-            if tau_c is not None:
-                u += tau_c[i]
-            u += integral[i]
-            # Hold the integral where sign(e) (u + inc) > tau_max.
-            if clamping and not (u + inc) * ((e > 0.0) - (e < 0.0)) <= lim:
-                inc *= 0.0
-            u += inc
-            integral[i] += inc
-            # tau = clip(u, -tau_max, tau_max)
-            if u > lim:
-                u = lim
-            elif u < -lim:
-                u = -lim
+            ec = vr[i] - vm[i]  # ec = v_ref - v_meas
+            kp, ki, kd, dt = gains_at(i, e, ec)
+            u, integral[i] = pid_law(
+                FLOATS,
+                e,
+                ec if rate else -vm[i],
+                kp,
+                ki,
+                kd,
+                dt,
+                None if tau_c is None else tau_c[i],
+                integral[i],
+                limits[i],
+                clamping,
+            )
             tau.append(u)
+        self._gains_small_done()
         return self._pack.new(self._shape, tau)
+
+    def _gains_small(self, i: int, e: float, ec: float) -> tuple[float, float, float, float | None]:
+        """Element ``i``'s ``(Kp, Ki dt, Kd, None)``: the fixed gains (see :meth:`_gains_batch`)."""
+        return self._law_consts[i]
+
+    def _gains_small_done(self) -> None:
+        """After a small-batch step: nothing to record for the fixed gains."""
 
     def _integral_state(self) -> list[float]:
         """The integral as the small-batch path's flat list (moved there from the array)."""
@@ -424,5 +419,4 @@ class PID(Controller):
         return integral
 
 
-_add, _sub, _mul, _neg = np.add, np.subtract, np.multiply, np.negative
-_min, _max, _sign, _le = np.minimum, np.maximum, np.sign, np.less_equal
+_sub, _mul, _neg = np.subtract, np.multiply, np.negative
