@@ -17,6 +17,7 @@ memory does not grow with the run while the draws stay those of one
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -125,19 +126,28 @@ class SampleHold:
     def __init__(self, q0: np.ndarray, v0: np.ndarray) -> None:
         self._q = np.array(q0, dtype=float)
         self._v = np.array(v0, dtype=float)
-        self.valid = np.ones(self._q.shape, dtype=bool)
+        self._all_valid = np.ones(self._q.shape, dtype=bool)
+        self._all_valid.flags.writeable = False
+        self._small = self._q.size <= 8
+        self.valid = self._all_valid
 
     def __call__(self, y_q: np.ndarray, y_v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(u_q, u_v)``: the samples, or the held ones where a sample is not finite.
 
-        :attr:`valid` then holds ``(B, nv)``: whether both samples of a joint are finite.
+        :attr:`valid` then holds ``(B, nv)``: whether both samples of a joint are
+        finite (read-only, valid until the next call). The samples must stay
+        unchanged until then: the hold keeps a reference, not a copy.
         """
-        valid = np.logical_and(np.isfinite(y_q), np.isfinite(y_v), out=self.valid)
+        # A sum of floats is finite only if every term is (or when it overflows,
+        # which the exact check below sorts out): one cheap test for a small batch.
+        if self._small and math.isfinite(sum(y_q.ravel().tolist()) + sum(y_v.ravel().tolist())):
+            valid = self.valid = self._all_valid
+        else:
+            valid = self.valid = np.isfinite(y_q) & np.isfinite(y_v)
         u_q, u_v = y_q, y_v
-        if not valid.all():
+        if valid is not self._all_valid and not valid.all():
             # u = the last finite sample where this one is lost
             u_q = np.where(valid, y_q, self._q)
             u_v = np.where(valid, y_v, self._v)
-        np.copyto(self._q, u_q)
-        np.copyto(self._v, u_v)
+        self._q, self._v = u_q, u_v
         return u_q, u_v
