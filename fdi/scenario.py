@@ -18,7 +18,7 @@ from typing import Any
 
 from fdi._config import from_dict, read_toml, to_dict
 from fdi._data import data_dir, list_names, resolve_file
-from fdi.control import ControllerConfig
+from fdi.control import ControllerSpec
 from fdi.errors import ConfigError
 from fdi.faults.parse import fault_from_dict
 from fdi.faults.spec import FaultSpec
@@ -271,7 +271,7 @@ class Scenario:
     trajectory: TrajectorySpec
     dt: float = 1e-3
     seed: int = 0
-    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    controller: ControllerSpec = field(default_factory=ControllerSpec)
     sensors: SensorSpec = field(default_factory=SensorSpec)
     plant: PlantSpec = field(default_factory=PlantSpec)
     disturbances: tuple[DisturbanceSpec, ...] = ()

@@ -10,12 +10,12 @@ from __future__ import annotations
 
 from fdi.control.base import Controller, GainScaled, NominalModel
 from fdi.control.computed_torque import ComputedTorque
-from fdi.control.factory import ControllerConfig, ControllerKind, make_controller
+from fdi.control.factory import ControllerKind, ControllerSpec, make_controller
 from fdi.control.fuzzy_pid import FuzzyPID
 from fdi.control.gains import PIDGains, gain_preset_names, load_gain_preset
 from fdi.control.inference import InferenceMethod, MamdaniInference
 from fdi.control.membership import MembershipFunction, MFKind, trapmf, trimf
-from fdi.control.pid import PID, AntiWindup, DerivativeMode, PIDOptions
+from fdi.control.pid import PID, AntiWindup, DerivativeMode, PIDConfig
 from fdi.control.rulebase import (
     FuzzySet,
     FuzzyVariable,
@@ -34,7 +34,7 @@ __all__ = [
     "ComputedTorque",
     "ControlSurface",
     "Controller",
-    "ControllerConfig",
+    "ControllerSpec",
     "ControllerKind",
     "DerivativeMode",
     "FuzzyPID",
@@ -49,7 +49,7 @@ __all__ = [
     "MembershipFunction",
     "NominalModel",
     "PIDGains",
-    "PIDOptions",
+    "PIDConfig",
     "PolePlacement",
     "RuleBase",
     "control_surface",

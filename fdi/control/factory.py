@@ -1,4 +1,8 @@
-"""Controller choice and options, as filled from a scenario's ``[controller]`` table.
+"""Controller choice and settings, as filled from a scenario's ``[controller]`` table.
+
+:class:`ControllerSpec` is that table (a ``...Spec`` is what a scenario's TOML
+loads into); :class:`fdi.control.pid.PIDConfig` the PID law's settings that the
+controllers are built with (a ``...Config`` is a component's settings, made in code).
 
 Example::
 
@@ -28,12 +32,12 @@ from fdi.control.computed_torque import ComputedTorque
 from fdi.control.fuzzy_pid import FuzzyPID
 from fdi.control.gains import PIDGains, load_gain_preset
 from fdi.control.inference import InferenceMethod
-from fdi.control.pid import PID, AntiWindup, DerivativeMode, PIDOptions
+from fdi.control.pid import PID, AntiWindup, DerivativeMode, PIDConfig
 from fdi.control.rulebase import load_rule_base, rule_base_names
 from fdi.control.tuning import PolePlacement, tune_pid
 from fdi.errors import ConfigError
 
-__all__ = ["ControllerConfig", "ControllerKind", "make_controller"]
+__all__ = ["ControllerKind", "ControllerSpec", "make_controller"]
 
 
 class ControllerKind(enum.Enum):
@@ -49,8 +53,8 @@ def _is_path(name: str) -> bool:
 
 
 @dataclass(frozen=True)
-class ControllerConfig:
-    """Controller options (the ``[controller]`` table of a scenario).
+class ControllerSpec:
+    """Controller choice and settings: the ``[controller]`` table of a scenario.
 
     Attributes:
         kind: ``pid``, ``fuzzy_pid`` or ``computed_torque``.
@@ -124,9 +128,9 @@ class ControllerConfig:
             raise ConfigError("give either gain_preset or kp/ki/kd, not both", key="gain_preset")
 
     @property
-    def options(self) -> PIDOptions:
-        """The PID law options of this configuration."""
-        return PIDOptions(
+    def pid_config(self) -> PIDConfig:
+        """The PID law settings of this table."""
+        return PIDConfig(
             gravity_compensation=self.gravity_compensation,
             feedforward=self.feedforward,
             derivative=self.derivative,
@@ -159,7 +163,7 @@ class ControllerConfig:
 
 
 def make_controller(
-    kind: ControllerConfig | ControllerKind | str,
+    kind: ControllerSpec | ControllerKind | str,
     robot: NominalModel,
     *,
     dt: float,
@@ -168,11 +172,11 @@ def make_controller(
     """Build a controller for the nominal ``robot``.
 
     Args:
-        kind: A full :class:`ControllerConfig`, or a kind (``"pid"``,
+        kind: A full :class:`ControllerSpec`, or a kind (``"pid"``,
             ``"fuzzy_pid"``, ``"computed_torque"``) completed by ``options``.
         robot: The nominal model the controller uses.
         dt: Control period, s.
-        **options: :class:`ControllerConfig` fields, overriding ``kind``'s.
+        **options: :class:`ControllerSpec` fields, overriding ``kind``'s.
 
     Raises:
         ConfigError: Unknown kind or option, invalid option values, an unknown
@@ -180,8 +184,8 @@ def make_controller(
             wrong length.
     """
     try:
-        if isinstance(kind, ControllerConfig):
-            config = dataclasses.replace(kind, **options) if options else kind
+        if isinstance(kind, ControllerSpec):
+            spec = dataclasses.replace(kind, **options) if options else kind
         else:
             try:
                 k = ControllerKind(kind)
@@ -191,24 +195,24 @@ def make_controller(
                     f"{', '.join(m.value for m in ControllerKind)}",
                     key="kind",
                 ) from e
-            config = ControllerConfig(kind=k, **options)
+            spec = ControllerSpec(kind=k, **options)
     except TypeError as e:
-        valid = ", ".join(f.name for f in dataclasses.fields(ControllerConfig))
+        valid = ", ".join(f.name for f in dataclasses.fields(ControllerSpec))
         raise ConfigError(f"{e}; valid options: {valid}") from e
-    if config.kind is ControllerKind.COMPUTED_TORQUE:
-        omega = config._tuned(robot, dt=dt).omega
+    if spec.kind is ControllerKind.COMPUTED_TORQUE:
+        omega = spec._tuned(robot, dt=dt).omega
         return ComputedTorque(robot=robot, omega=omega, dt=dt)
-    gains = config.base_gains(robot, dt=dt)
-    if config.kind is ControllerKind.PID:
-        return PID(robot=robot, gains=gains, dt=dt, options=config.options)
-    rules = load_rule_base(Path(config.rules) if _is_path(config.rules) else config.rules)
+    gains = spec.base_gains(robot, dt=dt)
+    if spec.kind is ControllerKind.PID:
+        return PID(robot=robot, gains=gains, dt=dt, config=spec.pid_config)
+    rules = load_rule_base(Path(spec.rules) if _is_path(spec.rules) else spec.rules)
     return FuzzyPID(
         robot=robot,
         gains=gains,
         dt=dt,
         rule_base=rules,
-        method=config.inference,
-        options=config.options,
-        e_range=config.e_range,
-        ec_range=config.ec_range,
+        method=spec.inference,
+        config=spec.pid_config,
+        e_range=spec.e_range,
+        ec_range=spec.ec_range,
     )

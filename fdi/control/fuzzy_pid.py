@@ -28,7 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 from fdi.control.base import NominalModel
 from fdi.control.gains import PIDGains
 from fdi.control.inference import InferenceMethod, MamdaniInference
-from fdi.control.pid import PID, PIDOptions
+from fdi.control.pid import PID, PIDConfig
 from fdi.control.rulebase import RuleBase
 from fdi.control.surface import DEFAULT_CELLS_PER_SPACING
 
@@ -53,7 +53,7 @@ class FuzzyPID(PID):
         dt: Control period, s.
         rule_base: The rule base (see :func:`fdi.control.rulebase.load_rule_base`).
         method: ``surface`` (the default, for the loop) or ``exact``.
-        options: PID law options.
+        config: PID law settings.
         effort_max: Output limit per joint, N·m; defaults to ``robot.effort_max``.
         e_range: Error at the universe edge, rad (one value or one per joint);
             defaults to the rule base's ``e.range``.
@@ -69,7 +69,7 @@ class FuzzyPID(PID):
         dt: float,
         rule_base: RuleBase,
         method: InferenceMethod = InferenceMethod.SURFACE,
-        options: PIDOptions | None = None,
+        config: PIDConfig | None = None,
         effort_max: ArrayLike | None = None,
         e_range: ArrayLike | None = None,
         ec_range: ArrayLike | None = None,
@@ -86,7 +86,7 @@ class FuzzyPID(PID):
         self._out_scale = np.array([r.scale for r in rules])
         self._rel_min = np.array([r.min for r in rules])
         self._rel_max = np.array([r.max for r in rules])
-        super().__init__(robot=robot, gains=gains, dt=dt, options=options, effort_max=effort_max)
+        super().__init__(robot=robot, gains=gains, dt=dt, config=config, effort_max=effort_max)
 
     @property
     def gain_bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

@@ -49,7 +49,7 @@ from fdi.control.base import Controller, NominalModel
 from fdi.control.gains import PIDGains
 from fdi.control.law import ARRAYS, FLOATS, pid_law
 
-__all__ = ["PID", "AntiWindup", "DerivativeMode", "PIDOptions"]
+__all__ = ["PID", "AntiWindup", "DerivativeMode", "PIDConfig"]
 
 
 class DerivativeMode(enum.Enum):
@@ -72,8 +72,11 @@ class AntiWindup(enum.Enum):
 
 
 @dataclass(frozen=True)
-class PIDOptions:
-    """Options of the PID law shared by :class:`PID` and the fuzzy PID.
+class PIDConfig:
+    """Settings of the PID law shared by :class:`PID` and the fuzzy PID.
+
+    Built in code (:attr:`fdi.control.factory.ControllerSpec.pid_config` fills it
+    from a scenario's ``[controller]`` table).
 
     Attributes:
         gravity_compensation: Add ``g(q_meas)`` of the nominal model.
@@ -96,7 +99,7 @@ class PID(Controller):
         robot: The nominal model (effort limits, gravity and inverse dynamics).
         gains: Gains per joint.
         dt: Control period, s.
-        options: Law options (compensation, derivative mode, anti-windup).
+        config: Law settings (compensation, derivative mode, anti-windup).
         effort_max: Output limit per joint, N·m; defaults to ``robot.effort_max``.
     """
 
@@ -106,7 +109,7 @@ class PID(Controller):
         robot: NominalModel,
         gains: PIDGains,
         dt: float,
-        options: PIDOptions | None = None,
+        config: PIDConfig | None = None,
         effort_max: ArrayLike | None = None,
     ) -> None:
         if not dt > 0:
@@ -120,14 +123,14 @@ class PID(Controller):
             raise ValueError(f"effort_max must be {self.nv} values > 0, got {tau_max.tolist()}")
         self.robot = robot
         self.dt = float(dt)
-        self.options = options if options is not None else PIDOptions()
+        self.config = config if config is not None else PIDConfig()
         self.base_gains = gains
         self.effort_max = tau_max
         self.effort_max.setflags(write=False)
-        self._clamping = self.options.anti_windup is AntiWindup.CLAMPING
-        self._on_error_rate = self.options.derivative is DerivativeMode.ERROR_RATE
-        self._gravity = self.options.gravity_compensation
-        self._feedforward = self.options.feedforward
+        self._clamping = self.config.anti_windup is AntiWindup.CLAMPING
+        self._on_error_rate = self.config.derivative is DerivativeMode.ERROR_RATE
+        self._gravity = self.config.gravity_compensation
+        self._feedforward = self.config.feedforward
         self._config = tuple(self.__dict__)  # what reset() does not rebuild
         self.reset(1)
 

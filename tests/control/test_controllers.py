@@ -14,8 +14,8 @@ from fdi.control import (
     AntiWindup,
     ComputedTorque,
     Controller,
-    ControllerConfig,
     ControllerKind,
+    ControllerSpec,
     DerivativeMode,
     FuzzyPID,
     InferenceMethod,
@@ -76,7 +76,7 @@ def test_factory_builds_each_kind(robot: Robot) -> None:
     assert type(make_controller("pid", robot, dt=DT)) is PID
     assert type(make_controller(ControllerKind.FUZZY_PID, robot, dt=DT)) is FuzzyPID
     assert type(make_controller("computed_torque", robot, dt=DT)) is ComputedTorque
-    fz = make_controller(ControllerConfig(rules="seed7x9", e_range=0.1), robot, dt=DT)
+    fz = make_controller(ControllerSpec(rules="seed7x9", e_range=0.1), robot, dt=DT)
     assert isinstance(fz, FuzzyPID)
     assert fz.rule_base.name == "seed7x9"
     np.testing.assert_allclose(fz.e_range, 0.1)
@@ -101,17 +101,17 @@ def test_config_errors(robot: Robot) -> None:
     with pytest.raises(
         ConfigError, match=r"rules: unknown rule base 'liu9x9'; shipped rule bases: liu7x7, seed7x9"
     ):
-        ControllerConfig(rules="liu9x9")
+        ControllerSpec(rules="liu9x9")
     with pytest.raises(ConfigError, match=r"valid options: kind, rules, inference"):
         make_controller("pid", robot, dt=DT, gain=3.0)
     with pytest.raises(ConfigError, match=r"kd: give kp, ki and kd together; missing kd, ki"):
-        ControllerConfig(kp=(1.0, 2.0))
+        ControllerSpec(kp=(1.0, 2.0))
     with pytest.raises(ConfigError, match=r"kp: needs 2 values \(one per joint\), got 3"):
         make_controller("pid", robot, dt=DT, kp=(1.0, 2.0, 3.0), ki=(1.0, 1, 1), kd=(1.0, 1, 1))
     with pytest.raises(ConfigError, match=r"bandwidth: must be a finite number > 0, got -1.0"):
-        ControllerConfig(bandwidth=-1.0)
+        ControllerSpec(bandwidth=-1.0)
     with pytest.raises(ConfigError, match=r"gain_preset: give either gain_preset or kp/ki/kd"):
-        ControllerConfig(gain_preset="arm2dof", kp=(1.0, 1), ki=(1.0, 1), kd=(1.0, 1))
+        ControllerSpec(gain_preset="arm2dof", kp=(1.0, 1), ki=(1.0, 1), kd=(1.0, 1))
 
 
 def test_config_from_toml_table() -> None:
@@ -124,18 +124,18 @@ def test_config_from_toml_table() -> None:
         "gravity_compensation": False,
         "bandwidth": 20,
     }
-    cfg = from_dict(ControllerConfig, table, key="controller", source="s.toml")
+    cfg = from_dict(ControllerSpec, table, key="controller", source="s.toml")
     assert cfg.kind is ControllerKind.PID
     assert cfg.inference is InferenceMethod.EXACT
     assert cfg.derivative is DerivativeMode.MEASUREMENT
     assert cfg.anti_windup is AntiWindup.NONE
     assert cfg.bandwidth == 20.0
-    assert from_dict(ControllerConfig, to_dict(cfg)) == cfg
+    assert from_dict(ControllerSpec, to_dict(cfg)) == cfg
     with pytest.raises(ConfigError, match=r"s\.toml: controller\.rule: unknown key 'rule'"):
-        from_dict(ControllerConfig, {"rule": "liu7x7"}, key="controller", source="s.toml")
+        from_dict(ControllerSpec, {"rule": "liu7x7"}, key="controller", source="s.toml")
     with pytest.raises(ConfigError, match=r"controller\.rules: unknown rule base 'x'"):
-        from_dict(ControllerConfig, {"rules": "x"}, key="controller", source="s.toml")
-    defaults = ControllerConfig()
+        from_dict(ControllerSpec, {"rules": "x"}, key="controller", source="s.toml")
+    defaults = ControllerSpec()
     assert defaults.kind is ControllerKind.FUZZY_PID and defaults.rules == "liu7x7"
     assert dataclasses.replace(defaults, kind=ControllerKind.PID).rules == "liu7x7"
 
@@ -222,7 +222,7 @@ def _clamped_fuzzy(robot: Robot) -> FuzzyPID:
     rb = dataclasses.replace(
         rb, kp=dataclasses.replace(rb.kp, scale=0.6), kd=dataclasses.replace(rb.kd, scale=0.6)
     )
-    gains = ControllerConfig().base_gains(robot, dt=DT)
+    gains = ControllerSpec().base_gains(robot, dt=DT)
     return FuzzyPID(robot=robot, gains=gains, dt=DT, rule_base=rb, effort_max=[500.0, 200.0])
 
 

@@ -21,8 +21,8 @@ from fdi.control import (
     MamdaniInference,
     MembershipFunction,
     MFKind,
+    PIDConfig,
     PIDGains,
-    PIDOptions,
     RuleBase,
     control_surface,
     load_rule_base,
@@ -406,11 +406,11 @@ def test_wide_overlapping_output_sets_use_the_general_kernel(
 def test_fuzzy_pid_gains_follow_the_rules(robot: Robot) -> None:
     rb = load_rule_base("liu7x7")
     base = PIDGains.from_values([1000.0, 200.0], [5000.0, 900.0], [60.0, 8.0])
-    opts = PIDOptions(gravity_compensation=False)
+    opts = PIDConfig(gravity_compensation=False)
     exact = FuzzyPID(
-        robot=robot, gains=base, dt=1e-3, rule_base=rb, method=InferenceMethod.EXACT, options=opts
+        robot=robot, gains=base, dt=1e-3, rule_base=rb, method=InferenceMethod.EXACT, config=opts
     )
-    fast = FuzzyPID(robot=robot, gains=base, dt=1e-3, rule_base=rb, options=opts, e_range=0.1)
+    fast = FuzzyPID(robot=robot, gains=base, dt=1e-3, rule_base=rb, config=opts, e_range=0.1)
     rng = np.random.default_rng(0)
     q_ref, v_ref = rng.uniform(-1, 1, (6, 2)), rng.uniform(-1, 1, (6, 2))
     q, v = q_ref - rng.uniform(-0.06, 0.06, (6, 2)), v_ref - rng.uniform(-0.6, 0.6, (6, 2))
@@ -453,7 +453,7 @@ def test_fuzzy_pid_schedules_on_the_error_rate_in_both_derivative_modes(robot: R
             gains=base,
             dt=1e-3,
             rule_base=rb,
-            options=PIDOptions(gravity_compensation=False, derivative=mode),
+            config=PIDConfig(gravity_compensation=False, derivative=mode),
         )
         taus.append(c.step(q_ref, v_ref, a, q, v))
         gains.append(np.array(c.gains))
@@ -486,7 +486,7 @@ def test_fuzzy_pid_gains_stay_within_bounds(e, ec, k0, scale, name) -> None:
         gains=base,
         dt=1e-3,
         rule_base=rb,
-        options=PIDOptions(gravity_compensation=False),
+        config=PIDConfig(gravity_compensation=False),
     )
     c.reset(2)
     q = np.zeros((2, 2))

@@ -9,8 +9,8 @@ from fdi.control import (
     PID,
     AntiWindup,
     DerivativeMode,
+    PIDConfig,
     PIDGains,
-    PIDOptions,
     load_gain_preset,
     pole_placement_gains,
     tune_pid,
@@ -22,7 +22,7 @@ from fdi.robot import Robot
 
 DT = 1e-3
 GAINS = PIDGains.from_values(kp=[1000.0, 300.0], ki=[4000.0, 1500.0], kd=[50.0, 9.0])
-NO_COMP = PIDOptions(gravity_compensation=False)
+NO_COMP = PIDConfig(gravity_compensation=False)
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +35,7 @@ def _pid(robot: Robot, **opts: object) -> PID:
         robot=robot,
         gains=GAINS,
         dt=DT,
-        options=PIDOptions(**{"gravity_compensation": False, **opts}),
+        config=PIDConfig(**{"gravity_compensation": False, **opts}),
     )
 
 
@@ -128,7 +128,7 @@ def test_gravity_compensation_and_feedforward(robot: Robot) -> None:
     c.reset(4)
     # Zero error: tau = g(q_meas)
     np.testing.assert_allclose(c.step(q, v, a, q, v), robot.gravity(q), rtol=1e-12)
-    c = PID(robot=robot, gains=GAINS, dt=DT, options=PIDOptions(feedforward=True))
+    c = PID(robot=robot, gains=GAINS, dt=DT, config=PIDConfig(feedforward=True))
     c.reset(4)
     # Zero error with feedforward: tau = M(q) a + C(q, v) v + g(q) = RNEA(q, v, a)
     np.testing.assert_allclose(c.step(q, v, a, q, v), robot.inverse_dynamics(q, v, a), rtol=1e-10)

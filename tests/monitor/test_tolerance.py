@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import fdi
-from fdi.control import PID, FuzzyPID, PIDGains, PIDOptions
+from fdi.control import PID, FuzzyPID, PIDConfig, PIDGains
 from fdi.control.rulebase import load_rule_base
 from fdi.errors import ConfigError
 from fdi.faults import FaultSpec, FaultType
@@ -51,8 +51,8 @@ def _states(rng: np.random.Generator, b: int) -> tuple[np.ndarray, ...]:
 
 def test_gain_scale_is_the_pid_law_with_scaled_kp_ki(robot: Robot) -> None:
     beta = np.array([[2.0, 1.0], [1.5, 3.0]])
-    opts = PIDOptions(gravity_compensation=False)
-    c = PID(robot=robot, gains=GAINS, dt=DT, options=opts)
+    opts = PIDConfig(gravity_compensation=False)
+    c = PID(robot=robot, gains=GAINS, dt=DT, config=opts)
     c.reset(2)
     c.set_gain_scale(beta)
     x = _states(np.random.default_rng(1), 2)
