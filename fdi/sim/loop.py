@@ -173,11 +173,12 @@ class _Actuators:
 
     def __call__(self, k: int, tau_cmd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """``tau = clip(actuator_faults(tau_cmd), -tau_max, tau_max)``, written into ``tau``."""
-        tau[...] = tau_cmd
         if self._actuator:
             assert self._faults is not None
-            self._faults.actuator(tau, k, out=tau)
-        return np.minimum(np.maximum(tau, self._lo, out=tau), self._hi, out=tau)
+            np.maximum(self._faults.actuator(tau_cmd, k, out=tau), self._lo, out=tau)
+        else:
+            np.maximum(tau_cmd, self._lo, out=tau)
+        return np.minimum(tau, self._hi, out=tau)
 
     def plant_torque(self, k: int, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """``tau + tau_ext(q) + tau_friction(v)``, the torque the plant receives."""
