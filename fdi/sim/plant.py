@@ -1,19 +1,15 @@
 """The simulated plant of a batch: the true models, their integrator, and payload changes.
 
 Rows that share a plant model go through one batched forward-dynamics call
-(``abaInParallel``); a batch of one takes the single-state call, the cheapest,
-and its integration step on Python floats (the same operations as on arrays: a
-numpy call costs about 1 µs however small its arrays).
+(``abaInParallel``); a batch of one takes the single-state call, the cheapest.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any
 
 import numpy as np
 
-from fdi.control._small import Packer
 from fdi.robot import Robot
 from fdi.scenario import Integrator
 
@@ -48,20 +44,15 @@ class BatchPlant:
         self.batch, self.nv = len(plants), plants[0].nv
         self.dt, self.integrator = float(dt), integrator
         self.plant_for = plant_for
+        self._groups = _group(plants)
         self._dt = np.full((self.batch, self.nv), self.dt)
-        self._pack = Packer(self.nv)
-        self._set_groups(_group(plants))
-
-    def _set_groups(self, groups: _Groups) -> None:
-        self._groups = groups
-        self._one_state = self.batch == 1 and len(groups) == 1
 
     def carry(self, added_kg: np.ndarray) -> None:
         """From now on, row ``b`` carries ``added_kg[b]`` kg more at its end-effector."""
         if self.plant_for is None:
             raise ValueError("payload changes need plant_for")
         make = self.plant_for
-        self._set_groups(_group([make(b, float(added_kg[b])) for b in range(self.batch)]))
+        self._groups = _group([make(b, float(added_kg[b])) for b in range(self.batch)])
 
     def step(
         self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, q_next: np.ndarray, v_next: np.ndarray
@@ -70,29 +61,10 @@ class BatchPlant:
         if self.integrator is Integrator.RK4:
             q_next[...], v_next[...] = _rk4(self._groups, q, v, tau, self.dt)
             return
-        groups = self._groups
-        if self._one_state:  # one row: the single-state call, the step on Python floats
-            acc = groups[0][0].forward_dynamics(q[0], v[0], tau[0])
-            dt, qs, vs = self.dt, [], []
-            for qi, vi, ai in zip(
-                q.ravel().tolist(), v.ravel().tolist(), acc.tolist(), strict=True
-            ):
-                qi, vi = _semi_implicit_euler(qi, vi, ai, dt)
-                qs.append(qi)
-                vs.append(vi)
-            self._pack.into(q_next, qs)
-            self._pack.into(v_next, vs)
-            return
-        q_next[...], v_next[...] = _semi_implicit_euler(
-            q, v, _accelerations(groups, q, v, tau), self._dt
-        )
-
-
-def _semi_implicit_euler(q: Any, v: Any, a: Any, dt: Any) -> tuple[Any, Any]:
-    """One semi-implicit Euler step on arrays or on floats: ``(q_{k+1}, v_{k+1})``."""
-    # v_{k+1} = v_k + a dt ; q_{k+1} = q_k + v_{k+1} dt
-    v_next = v + a * dt
-    return q + v_next * dt, v_next
+        acc = _accelerations(self._groups, q, v, tau)
+        # v_{k+1} = v_k + a dt ; q_{k+1} = q_k + v_{k+1} dt
+        np.add(v, np.multiply(acc, self._dt, out=acc), out=v_next)
+        np.add(q, np.multiply(v_next, self._dt, out=acc), out=q_next)
 
 
 def _group(plants: Sequence[Robot]) -> _Groups:
