@@ -23,7 +23,9 @@ The first event of the primary detector (or of the validity check) opens an
 isolation: ``isolation_delay`` seconds later the isolator scores the window from
 ``0.2 s`` before the event to now (momentum residual, measured ``q``, ``v``,
 commanded torque) and names the joint and the class. A later event, after
-``min_separation``, opens another.
+``min_separation``, opens another. The diagnosis keeps that window itself, a
+ring buffer of the last ``ISOLATION_HISTORY + isolation_delay`` seconds, and
+reads nothing back from the loop.
 """
 
 from __future__ import annotations
