@@ -23,7 +23,9 @@ The first event of the primary detector (or of the validity check) opens an
 isolation: ``isolation_delay`` seconds later the isolator scores the window from
 ``0.2 s`` before the event to now (momentum residual, measured ``q``, ``v``,
 commanded torque) and names the joint and the class. A later event, after
-``min_separation``, opens another.
+``min_separation``, opens another. The diagnosis keeps that window itself, a
+ring buffer of the last ``ISOLATION_HISTORY + isolation_delay`` seconds, and
+reads nothing back from the loop.
 """
 
 from __future__ import annotations
@@ -82,8 +84,6 @@ class BatchDiagnosis:
         n_steps: Steps of the run.
         batch: Rows.
         calibration: Calibrated detectors; ``None`` runs the observers only (for calibration).
-        series: The loop's output buffers ``(n, B, nv)`` of ``q_meas``, ``v_meas``,
-            ``tau_cmd``, which the isolator reads back.
         velocity_weight: ``w`` of the consistency residual (see the module docstring).
 
     Attributes:
@@ -108,7 +108,6 @@ class BatchDiagnosis:
         n_steps: int,
         batch: int,
         calibration: CalibrationSet | None,
-        series: dict[str, np.ndarray],
         velocity_weight: float = 0.5,
     ) -> None:
         nv = nominal.nv
@@ -137,7 +136,10 @@ class BatchDiagnosis:
         self.consistency = self.outputs[CONSISTENCY.name]
         self._prev_q = np.zeros((batch, nv))
         self._prev_v = np.zeros((batch, nv))
-        self._series = series
+        # The observers see the command the actuators can deliver: clip(tau_cmd, ±tau_max).
+        self._tau_hi = np.ascontiguousarray(np.broadcast_to(nominal.effort_max, (batch, nv)))
+        self._tau_lo = -self._tau_hi
+        self._tau_obs = np.empty((batch, nv))
         self._warmup = warmup_steps(spec, dt)
         # Each detector reads one input buffer (B, channels), filled once per step for
         # every detector that watches the same outputs (see fdi.monitor.wiring).
@@ -171,6 +173,7 @@ class BatchDiagnosis:
         )
         self._delay = max(1, int(round(spec.isolation_delay / dt)))
         self._history = int(round(ISOLATION_HISTORY / dt))
+        self._recent = _History(self._history + self._delay + 1, batch, nv)
         self._pending: list[tuple[int, int, int]] = []  # (due step, row, detection step)
         self._last_open = np.full(batch, -np.inf)
         self.isolations: list[list[IsolationEvent]] = [[] for _ in range(batch)]
@@ -182,11 +185,17 @@ class BatchDiagnosis:
         ``y_q`` and ``y_v`` are the measured samples, NaN where one is lost: the
         observers then hold their last sample (the Kalman filter skips its
         correction) and the consistency residual is NaN, which raises no alarm;
-        the loss itself is reported through :meth:`check_validity`.
+        the loss itself is reported through :meth:`check_validity`. ``tau_cmd``
+        is the command as the controller gave it (after any compensation): the
+        observers see it within the effort limits, the isolator as it was.
         """
-        self._bank.update(y_q, y_v, tau_cmd)
+        tau_obs = self._tau_obs
+        np.minimum(np.maximum(tau_cmd, self._tau_lo, out=tau_obs), self._tau_hi, out=tau_obs)
+        self._bank.update(y_q, y_v, tau_obs)
         for series, obs, attr in self._record:
             series[k] = getattr(obs, attr)
+        if self._detect:  # what the isolator reads back
+            self._recent.write(k, y_q, y_v, tau_cmd, self.residual[k], self.nis[k])
         c = self.consistency[k]
         if k > 0:
             # c = (y_q[k] - y_q[k-1]) / dt - (w y_v[k] + (1 - w) y_v[k-1])
@@ -245,15 +254,8 @@ class BatchDiagnosis:
         split = k_det - k0
         if k + 1 - k0 < split + 2:
             return
-        s = self._series
-        window = ResidualWindow(
-            residual=self.residual[k0 : k + 1, b],
-            q=s["q_meas"][k0 : k + 1, b],
-            v=s["v_meas"][k0 : k + 1, b],
-            tau=s["tau_cmd"][k0 : k + 1, b],
-            split=split,
-            nis=self.nis[k0 : k + 1, b],
-        )
+        q, v, tau, residual, nis = self._recent.read(k0, k + 1, b)
+        window = ResidualWindow(residual=residual, q=q, v=v, tau=tau, split=split, nis=nis)
         iso: Isolation = self._isolator.isolate(window)
         self.isolations[b].append(
             IsolationEvent(
@@ -278,3 +280,28 @@ class BatchDiagnosis:
         events = [e for _, tracker, _ in self._detectors for e in tracker.events[row]]
         events += self._validity.events[row]
         return sorted(events, key=lambda e: e.time)
+
+
+class _History:
+    """The last ``size`` steps of what the isolator reads, per row: a ring buffer.
+
+    Holds the measured ``q``, ``v``, the commanded torque, the momentum residual
+    (each ``(B, nv)`` per step) and the NIS ``(B,)``; step ``k`` is in slot ``k mod size``.
+    """
+
+    def __init__(self, size: int, batch: int, nv: int) -> None:
+        self.size = size
+        self._arrays = [np.zeros((size, batch, nv)) for _ in range(4)] + [np.zeros((size, batch))]
+
+    def write(self, k: int, *values: np.ndarray) -> None:
+        """Record step ``k``'s ``q``, ``v``, ``tau``, ``residual`` and ``nis``."""
+        j = k % self.size
+        for a, x in zip(self._arrays, values, strict=True):
+            a[j] = x
+
+    def read(self, start: int, stop: int, row: int) -> list[np.ndarray]:
+        """Steps ``start <= k < stop`` of ``row``: ``q``, ``v``, ``tau``, ``residual``, ``nis``."""
+        if not 0 < stop - start <= self.size:
+            raise ValueError(f"the history holds {self.size} steps, not {start}..{stop}")
+        slots = np.arange(start, stop) % self.size
+        return [a[slots, row] for a in self._arrays]
