@@ -11,11 +11,13 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from fdi import _toml
 from fdi._config import from_dict, read_toml, to_dict
 from fdi._data import data_dir, list_names, resolve_file
 from fdi.control import ControllerConfig
@@ -361,6 +363,23 @@ class Scenario:
         """The scenario as plain JSON/TOML-compatible values (round-trips :meth:`from_dict`)."""
         out: dict[str, Any] = to_dict(self)
         return _drop_none(out)
+
+    def to_toml(self) -> str:
+        """The scenario as TOML text; :meth:`from_toml` of it gives an equal scenario."""
+        return _toml.dumps(self.to_dict())
+
+    def to_json(self) -> str:
+        """The scenario as JSON text; ``from_dict(json.loads(text))`` gives it back."""
+        return json.dumps(self.to_dict(), ensure_ascii=False)
+
+    @classmethod
+    def from_toml(cls, text: str, *, source: str = "<toml>") -> Scenario:
+        """Build a scenario from TOML text, e.g. a run log's ``scenario`` record.
+
+        Raises:
+            ConfigError: On invalid TOML or any error of :meth:`from_dict`.
+        """
+        return cls.from_dict(_toml.loads(text, source=source), source=source)
 
     def replace(self, **changes: Any) -> Scenario:
         """A copy with some fields changed (``dataclasses.replace``)."""

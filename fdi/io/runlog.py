@@ -25,9 +25,11 @@ joint order); ``t`` is a ``double`` (s). Foxglove plots e.g.
 ``/joint_state/measured.position[0]`` against ``/reference.position[0]``.
 
 Metadata records (maps of strings): ``pin-fdi`` (format version, package
-version, git revision, run name, status, seed, step count, joints, epoch),
-``scenario`` (its text, format and JSON), ``run.metadata`` and ``run.metrics``
-(one JSON value per key of :attr:`Run.metadata` / :attr:`Run.metrics`).
+version, git revision, run name, status, seed, step count, joints, epoch, and
+the scenario's ``dt_s`` and ``duration_s`` as given, ``repr`` of the floats),
+``scenario`` (its text, format and JSON: ``Scenario.from_toml(text)`` rebuilds
+it), ``run.metadata`` and ``run.metrics`` (one JSON value per key of
+:attr:`Run.metadata` / :attr:`Run.metrics`).
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from fdi import _toml
 from fdi.errors import LogFormatError
 from fdi.io.encode import EPOCH_ISO, EPOCH_NS, ChannelData, log_times
 from fdi.io.reader import McapLog
@@ -222,8 +225,10 @@ def write_run(
     Args:
         run: The run; its arrays are stored bit for bit.
         path: The ``.mcap`` file, or an existing folder to write ``<run.name>.mcap`` into.
-        scenario_text: The scenario file's text as given (TOML or JSON).
-        scenario: The scenario as a JSON-compatible mapping.
+        scenario_text: The scenario file's text as given (TOML or JSON); default: the
+            TOML of ``scenario``.
+        scenario: The scenario as a JSON-compatible mapping; default:
+            ``run.metadata["scenario"]`` when present.
         scenario_format: ``"toml"`` or ``"json"``: the format of ``scenario_text``.
         seed: The scenario's seed; defaults to ``run.metadata["seed"]`` when present.
         git_rev: Git revision to record; defaults to :func:`git_revision`.
@@ -268,6 +273,11 @@ def write_run(
     ]
     if seed is None:
         seed = run.metadata.get("seed")
+    if scenario is None and isinstance(run.metadata.get("scenario"), Mapping):
+        scenario = run.metadata["scenario"]
+    if scenario is not None and not scenario_text:
+        scenario_text, scenario_format = _scenario_toml(scenario, target), "toml"
+    timing = _timing(scenario)
     with McapWriter(
         target, chunk_bytes=chunk_bytes, zstd_level=zstd_level, library=f"pin-fdi/{fdi.__version__}"
     ) as w:
@@ -290,6 +300,7 @@ def write_run(
                 "epoch": EPOCH_ISO,
                 "epoch_ns": str(EPOCH_NS),
                 "log_time": "epoch_ns + round(t * 1e9); t exactly in /reference.t",
+                **timing,
             },
         )
         w.add_metadata(
@@ -405,6 +416,27 @@ def _present(run: Run) -> list[ChannelMap]:
         for c in DIAGNOSIS_CHANNELS
         if all(s.series is not None and getattr(run, s.series) is not None for s in c.sources)
     ]
+
+
+def _scenario_toml(scenario: Mapping[str, Any], target: Path) -> str:
+    try:
+        return _toml.dumps(scenario)
+    except TypeError as e:
+        raise LogFormatError(f"{target}: the scenario cannot be stored as TOML: {e}") from e
+
+
+def _timing(scenario: Mapping[str, Any] | None) -> dict[str, str]:
+    """The scenario's period and duration as given (``repr``), not from the samples.
+
+    ``t[-1] - t[0]`` of ``n`` samples is one period short of the duration, and a
+    difference of sample times is not the period to the last bit.
+    """
+    out = {}
+    for key, name in (("dt", "dt_s"), ("duration", "duration_s")):
+        value = None if scenario is None else scenario.get(key)
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            out[name] = repr(float(value))
+    return out
 
 
 def _json_default(value: Any) -> Any:

@@ -129,6 +129,10 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
     if status == "diverged":
         run.metadata["diverged_at_s"] = float(t[-1]) if n else 0.0
     run.metrics = tracking_metrics(run) if n > 1 else {}
+    if n > 1:  # the scenario's period and simulated time, not differences of sample times
+        run.metrics.update(
+            dt_s=scenario.dt, duration_s=scenario.duration if n == scenario.n_steps else t_end
+        )
     run.metrics["status"] = status
     if diag is not None and p.calibration is not None and n > 1:
         run.metrics.update(_diagnosis(p, diag, row, detections, run, t_end))

@@ -13,7 +13,7 @@ from fdi.sim.assemble import make_run
 from fdi.sim.execute import group_key, run_group
 from fdi.sim.prepare import RobotCache, prepare
 
-__all__ = ["simulate"]
+__all__ = ["log_names", "simulate"]
 
 
 @overload
@@ -55,8 +55,10 @@ def simulate(
     Args:
         scenarios: A :class:`~fdi.scenario.Scenario`, a shipped scenario name or
             path, or a sequence of them.
-        log_dir: Folder for one ``<scenario name>.mcap`` per run (created if
-            needed); ``None`` writes no logs.
+        log_dir: Folder for one log per run (created if needed), named by
+            :func:`log_names`: ``<scenario name>.mcap``, or for scenarios that share a
+            name ``<name>-seed<seed>.mcap`` (``<name>-<index>.mcap`` when their seeds
+            are the same too), so that no log overwrites another; ``None`` writes no logs.
         batch_size: Largest number of scenarios simulated in lockstep.
         on_run: Called with each finished run (after its log is written).
 
@@ -76,6 +78,7 @@ def simulate(
     if batch_size < 1:
         raise ValueError(f"batch_size must be >= 1, got {batch_size}")
     out_dir = Path(log_dir) if log_dir is not None else None
+    files = log_names(loaded)
 
     # Check, plan and calibrate everything first: errors surface before any run starts.
     robots = RobotCache()
@@ -97,9 +100,40 @@ def simulate(
             for j, i in enumerate(rows):
                 run = make_run(prepared[i], nominal, result, j)
                 if out_dir is not None:
-                    run.path = write_run(run, out_dir / f"{run.name}.mcap")
+                    run.path = write_run(run, out_dir / files[i])
                 runs[i] = run
                 if on_run is not None:
                     on_run(run)
     done = [r for r in runs if r is not None]
     return done[0] if single else done
+
+
+def log_names(scenarios: Sequence[Scenario]) -> list[str]:
+    """One distinct log file name per scenario, in order.
+
+    A scenario whose name no other scenario shares logs to ``<name>.mcap``.
+    Scenarios that share a name log to ``<name>-seed<seed>.mcap`` when their seeds
+    differ, else to ``<name>-<k>.mcap`` with ``k`` their position among those
+    sharing the name, from 1. A made-up name that is another scenario's name, or
+    already made up, gets a further ``-<k>`` suffix. So three seeds of ``paper``
+    log to ``paper-seed0.mcap``, ``paper-seed1.mcap`` and ``paper-seed2.mcap``.
+    """
+    shared: dict[str, list[int]] = {}
+    for i, s in enumerate(scenarios):
+        shared.setdefault(s.name, []).append(i)
+    stems = [s.name for s in scenarios]
+    used = set(shared)  # a made-up name never takes a scenario's own name
+    for name, members in shared.items():
+        if len(members) == 1:
+            continue
+        seeds = [scenarios[i].seed for i in members]
+        by_seed = len(set(seeds)) == len(seeds)
+        for k, i in enumerate(members, start=1):
+            stem = f"{name}-seed{scenarios[i].seed}" if by_seed else f"{name}-{k}"
+            unique, extra = stem, 1
+            while unique in used:
+                extra += 1
+                unique = f"{stem}-{extra}"
+            used.add(unique)
+            stems[i] = unique
+    return [f"{stem}.mcap" for stem in stems]

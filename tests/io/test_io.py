@@ -326,6 +326,46 @@ def test_metadata_records(run: Run, tmp_path: Path) -> None:
     assert log.metadata("run.metrics")["diverged"] == "false"
 
 
+def _faulty_scenario() -> fdi.Scenario:
+    import dataclasses
+
+    sc = fdi.Scenario.load("paper-feasible").replace(duration=0.3, disturbances=())
+    diagnosis = dataclasses.replace(
+        sc.diagnosis, detectors=("cusum", "chi2"), primary="chi2", grace=0.15, chi2_window=10
+    )
+    faults = (
+        fdi.parse_fault("actuator_bias:joint=2,t=0.1,size=5"),
+        fdi.parse_fault("sensor_freeze:joint=1,t=0.2,duration=0.05"),
+    )
+    return sc.replace(faults=faults, diagnosis=diagnosis, description='a "quoted" \\ line\n')
+
+
+def test_a_simulated_log_records_its_scenario_as_toml_and_json(tmp_path: Path) -> None:
+    import json
+
+    sc = _faulty_scenario()
+    run = fdi.simulate(sc, log_dir=tmp_path)
+    record = McapLog(run.path).metadata("scenario")
+    assert record["format"] == "toml" and record["text"] and record["json"]
+    assert fdi.Scenario.from_toml(record["text"]) == sc
+    assert fdi.Scenario.from_dict(json.loads(record["json"])) == sc
+    toml_file = tmp_path / "back.toml"
+    toml_file.write_text(record["text"])
+    assert fdi.Scenario.load(toml_file) == sc  # the text is a scenario file as well
+    assert len(sc.faults) == 2 and sc.diagnosis.detectors == ("cusum", "chi2")
+
+
+def test_the_scenario_record_defaults_to_the_runs_scenario(run: Run, tmp_path: Path) -> None:
+    import dataclasses
+
+    sc = _faulty_scenario()
+    with_scenario = dataclasses.replace(run, metadata={**run.metadata, "scenario": sc.to_dict()})
+    log = McapLog(write(with_scenario, tmp_path / "d.mcap"))
+    assert fdi.Scenario.from_toml(log.metadata("scenario")["text"]) == sc
+    info = log.metadata("pin-fdi")
+    assert (info["dt_s"], info["duration_s"]) == ("0.001", "0.3")
+
+
 def test_git_revision_is_cached_and_well_formed() -> None:
     rev = git_revision()
     assert rev == "unknown" or len(rev.removesuffix("-dirty")) == 40

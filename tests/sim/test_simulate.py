@@ -141,3 +141,39 @@ def test_a_diverging_row_is_cut_and_marked_without_taking_the_batch_down():
     # The healthy row is the same as when it runs alone.
     alone = run_batch([s], nominal, [nominal], *[r[:, :1] for r in ref])
     np.testing.assert_array_equal(alone.series["q"][:, 0], result.series["q"][:, 0])
+
+
+def test_runs_that_share_a_name_log_to_files_of_their_own(tmp_path):
+    base = _short(duration=0.2, disturbances=())
+    runs = fdi.simulate([base.replace(seed=s) for s in range(3)], log_dir=tmp_path)
+    paths = [r.path for r in runs]
+    assert paths == [tmp_path / f"paper-feasible-seed{s}.mcap" for s in range(3)]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(p.name for p in paths)
+    for s, (run, path) in enumerate(zip(runs, paths, strict=True)):
+        back = fdi.load_run(path)
+        assert back.metadata["seed"] == s and back.metadata["scenario"]["seed"] == s
+        np.testing.assert_array_equal(back.q_meas, run.q_meas)
+    assert not np.array_equal(runs[0].q_meas, runs[1].q_meas)
+
+
+def test_log_names_stay_plain_when_unique_and_never_collide():
+    from fdi.sim.simulate import log_names
+
+    s = _short(duration=0.2, disturbances=())
+    assert log_names([s, s.replace(name="b")]) == ["paper-feasible.mcap", "b.mcap"]
+    # same name and seed: an index; a made-up name never takes another scenario's own
+    same = [s.replace(name="a"), s.replace(name="a"), s.replace(name="a-2")]
+    assert log_names(same) == ["a-1.mcap", "a-2-2.mcap", "a-2.mcap"]
+    mixed = [s.replace(name="a", seed=1), s.replace(name="a", seed=1), s.replace(name="a", seed=2)]
+    assert log_names(mixed) == ["a-1.mcap", "a-2.mcap", "a-3.mcap"]
+
+
+def test_duration_and_period_are_the_scenarios_exactly(tmp_path):
+    run = fdi.simulate(_short(duration=0.5, disturbances=()), log_dir=tmp_path)
+    assert run.t[-1] - run.t[0] != 0.5  # the samples span one period less
+    assert run.metrics["duration_s"] == 0.5 and run.metrics["dt_s"] == 0.001
+    log = fdi.io.McapLog(run.path)
+    info = log.metadata("pin-fdi")
+    assert info["duration_s"] == "0.5" and info["dt_s"] == "0.001"
+    back = fdi.load_run(run.path)
+    assert back.metrics["duration_s"] == 0.5 and back.metrics["dt_s"] == 0.001
