@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -91,27 +92,55 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``fdi`` console command.
 
+    Every command ends with at most one line on stderr: an error, or
+    ``fdi: interrupted`` on Ctrl-C (what was complete is kept: logs are written
+    whole or not at all). A reader that stops early (``fdi robots | head -1``)
+    ends the command quietly.
+
     Returns:
-        The process exit code: 0 on success, 1 when a run diverged, 2 on bad input.
+        The process exit code: 0 on success, 1 when a run diverged, 2 on bad input,
+        130 when interrupted (SIGINT), 141 when stdout was closed (SIGPIPE).
     """
-    args = _parser().parse_args(argv)
     try:
-        if args.command == "run":
-            return _cmd_run(args)
-        if args.command == "robots":
-            return _cmd_robots(args)
-        if args.command == "scenarios":
-            return _cmd_scenarios(args)
-        if args.command == "calibrate":
-            return _cmd_calibrate(args)
-        if args.command == "faults":
-            return _cmd_faults(args)
-        if args.command in campaign_cli.COMMANDS:
-            return campaign_cli.dispatch(args)
-        return _cmd_inspect(args)
+        args = _parser().parse_args(argv)
+        code = _dispatch(args)
+        sys.stdout.flush()  # a closed pipe shows here, not at exit
+        return code
     except FdiError as e:
         print(f"fdi: error: {_one_line(str(e))}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("fdi: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        _drop_stdout()
+        return 141
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    if args.command == "run":
+        return _cmd_run(args)
+    if args.command == "robots":
+        return _cmd_robots(args)
+    if args.command == "scenarios":
+        return _cmd_scenarios(args)
+    if args.command == "calibrate":
+        return _cmd_calibrate(args)
+    if args.command == "faults":
+        return _cmd_faults(args)
+    if args.command in campaign_cli.COMMANDS:
+        return campaign_cli.dispatch(args)
+    return _cmd_inspect(args)
+
+
+def _drop_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's last flush cannot fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):  # stdout is no file descriptor (e.g. captured)
+        pass
 
 
 def _one_line(text: str) -> str:

@@ -9,6 +9,8 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
+from fdi.campaign.options import check_count
+
 __all__ = ["COMMANDS", "add_commands", "dispatch"]
 
 #: Top-level commands this module adds.
@@ -57,7 +59,15 @@ def add_commands(sub: Any) -> None:
         "--batch-size",
         type=int,
         default=None,
-        help="runs per lockstep batch (default: the runs shared over the workers, at most 512)",
+        help="runs per lockstep batch (default: the runs shared over the workers, within "
+        "--batch-steps and 512 runs)",
+    )
+    run.add_argument(
+        "--batch-steps",
+        type=int,
+        default=None,
+        help="most run-steps (runs x steps) per batch when --batch-size is not given; an "
+        "interruption loses at most one batch per worker (default: 300,000, a few seconds)",
     )
     run.add_argument("--json", action="store_true", help="print the result as JSON")
 
@@ -71,9 +81,15 @@ def add_commands(sub: Any) -> None:
 
 
 def dispatch(args: argparse.Namespace) -> int:
-    """Run a parsed ``campaign`` or ``dataset`` command; returns the exit code."""
+    """Run a parsed ``campaign`` or ``dataset`` command; returns the exit code.
+
+    Raises:
+        ConfigError: On an invalid option, before any folder or file is made.
+    """
     if args.command == "dataset":
         return _index(args)
+    for option in ("workers", "limit", "batch_size", "batch_steps"):
+        check_count(getattr(args, option, None), "--" + option.replace("_", "-"), "command line")
     if args.campaign_command == "plan":
         return _plan(args)
     return _run(args)
@@ -142,6 +158,7 @@ def _run(args: argparse.Namespace) -> int:
             workers=args.workers,
             limit=args.limit,
             batch_size=args.batch_size,
+            batch_steps=args.batch_steps,
         )
     except KeyboardInterrupt:
         print(

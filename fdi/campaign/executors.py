@@ -31,9 +31,14 @@ def default_workers() -> int:
 
 
 def _init_worker() -> None:
-    """Pin BLAS to one thread and ask the kernel to kill this worker with its parent."""
+    """Pin BLAS to one thread, leave Ctrl-C to the parent, die with the parent.
+
+    Ctrl-C sends SIGINT to the whole process group: the parent stops the pool and
+    keeps the finished runs, so a worker ignores it rather than print a traceback.
+    """
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     if sys.platform.startswith("linux"):
         try:
             libc = ctypes.CDLL("libc.so.6", use_errno=True)

@@ -8,7 +8,8 @@ executor: a local process pool by default, or any
 logs and return only manifest rows, so the parent's memory does not grow with
 the logs. Re-running into the same folder skips the runs whose log is
 complete, redoes the partial and failed ones, and never writes a run twice; a
-killed campaign loses at most the batches in flight.
+killed campaign loses at most the batches in flight, each by default a few
+seconds of work (:data:`BATCH_STEPS`).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from typing import Any, TextIO
 import fdi
 from fdi.campaign.calibrate import calibrated
 from fdi.campaign.executors import local_executor
+from fdi.campaign.options import check_count
 from fdi.campaign.plan import CampaignPlan, PlannedRun, make_plan
 from fdi.campaign.progress import Progress
 from fdi.campaign.spec import CampaignSpec, load_campaign
@@ -51,6 +53,12 @@ MAX_BATCH_ROWS = 512
 #: Largest batch by itself in run-steps (rows x steps): 512 runs of 10 s at 1 kHz, about
 #: 1.7 GB of series in a worker.
 MAX_BATCH_STEPS = 5_120_000
+#: Run-steps per batch by default (``batch_steps``): the work a worker can lose when the
+#: campaign is interrupted. A batch costs about 0.37 ms per step plus 6.5 us per run-step
+#: (arm2dof, full diagnosis and logs, one core): 30 runs of 10 s at 1 kHz take about 5 s,
+#: 300 runs of 1 s about 2.5 s. Wider batches are cheaper per run-step; give
+#: ``batch_size`` or a larger ``batch_steps`` to trade that against what a stop loses.
+BATCH_STEPS = 300_000
 _LOCK = ".campaign.lock"
 
 
@@ -128,6 +136,7 @@ def run_campaign(
     workers: int | None = None,
     limit: int | None = None,
     batch_size: int | None = None,
+    batch_steps: int | None = None,
     progress: bool | Progress = True,
     stream: TextIO | None = None,
 ) -> CampaignResult:
@@ -140,8 +149,11 @@ def run_campaign(
         workers: Processes of the default pool (default: the usable cores).
         limit: Run only the first ``limit`` runs of the plan.
         batch_size: Most runs per lockstep batch (one task); default: the group's runs
-            shared evenly over the workers, at most 512 and at most
-            :data:`MAX_BATCH_STEPS` run-steps per batch (memory).
+            shared evenly over the workers, at most :data:`MAX_BATCH_ROWS` and at
+            most ``batch_steps`` run-steps per batch.
+        batch_steps: Most run-steps (runs x steps) per batch when ``batch_size`` is
+            not given; default :data:`BATCH_STEPS`, a few seconds of one worker's
+            work, so that an interruption loses at most that much per worker.
         progress: Report progress on ``stream`` (or give a :class:`Progress`).
         stream: Where progress goes (default ``sys.stderr``).
 
@@ -149,13 +161,20 @@ def run_campaign(
         Counts, timings and the manifest path.
 
     Raises:
-        ConfigError: On a bad spec, a folder holding another campaign, or bad options.
+        ConfigError: On a bad spec, a folder holding another campaign, or bad options
+            (``workers``, ``limit``, ``batch_size`` or ``batch_steps`` below 1: refused
+            before any folder or file is made).
     """
     t0 = time.perf_counter()
+    for key, value in (
+        ("workers", workers),
+        ("limit", limit),
+        ("batch_size", batch_size),
+        ("batch_steps", batch_steps),
+    ):
+        check_count(value, key)
     if not isinstance(spec, CampaignSpec):
         spec = load_campaign(Path(spec))
-    if batch_size is not None and batch_size < 1:
-        raise ConfigError(f"must be >= 1, got {batch_size}", key="batch_size")
     plan = make_plan(spec).limited(limit)
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
@@ -176,7 +195,7 @@ def run_campaign(
         todo = [r for r in plan.runs if r.run_id not in done]
         result = CampaignResult(root=root, planned=len(plan), skipped=len(plan) - len(todo))
         slots = workers if workers is not None else (os.cpu_count() or 1)
-        tasks = _tasks(plan, todo, root, batch_size, slots)
+        tasks = _tasks(plan, todo, root, batch_size, slots, batch_steps or BATCH_STEPS)
         bar = (
             progress
             if isinstance(progress, Progress)
@@ -273,10 +292,16 @@ def _claim(root: Path, plan: CampaignPlan) -> None:
     os.replace(tmp, info_path)
 
 
-def _batch_rows(members: list[PlannedRun], slots: int) -> int:
-    """Rows per batch of a group: its runs shared over the workers, within the caps."""
+def _batch_rows(members: list[PlannedRun], slots: int, batch_steps: int = 0) -> int:
+    """Rows per batch of a group: its runs shared over the workers, within the caps.
+
+    The caps: :data:`MAX_BATCH_ROWS` rows, :data:`MAX_BATCH_STEPS` run-steps (memory)
+    and ``batch_steps`` run-steps (default :data:`BATCH_STEPS`: the work a batch
+    holds, and so what an interruption can lose per worker).
+    """
     steps = max(1, members[0].scenario.n_steps)
-    cap = max(1, min(MAX_BATCH_ROWS, MAX_BATCH_STEPS // steps))
+    work = min(MAX_BATCH_STEPS, batch_steps or BATCH_STEPS)
+    cap = max(1, min(MAX_BATCH_ROWS, work // steps))
     return max(1, min(cap, math.ceil(len(members) / max(1, slots))))
 
 
@@ -286,6 +311,7 @@ def _tasks(
     root: Path,
     batch_size: int | None,
     slots: int = 1,
+    batch_steps: int = 0,
 ) -> list[Task]:
     groups: dict[tuple[Any, ...], list[PlannedRun]] = {}
     for r in todo:
@@ -293,7 +319,7 @@ def _tasks(
     rev = git_revision()
     tasks: list[Task] = []
     for members in groups.values():
-        size = batch_size if batch_size is not None else _batch_rows(members, slots)
+        size = batch_size if batch_size is not None else _batch_rows(members, slots, batch_steps)
         for start in range(0, len(members), size):
             items = tuple(
                 TaskItem(
@@ -351,19 +377,23 @@ def _execute(
             fut.cancel()
         if own:
             _terminate(pool)
+            for stale in (root / RUNS).glob("*.partial"):  # logs the stopped workers left
+                stale.unlink(missing_ok=True)
         raise
     if own:
         pool.shutdown(wait=True)
 
 
 def _terminate(pool: Executor) -> None:
-    """Stop a local pool now, killing its workers mid-batch.
+    """Stop a local pool now, killing its workers mid-batch, and wait for them to end.
 
-    Their partial logs are removed by the next invocation.
+    The caller removes the partial logs they leave (the next invocation would too).
     """
-    procs = getattr(pool, "_processes", None) or {}
-    for p in list(procs.values()):
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for p in procs:
         p.terminate()
+    for p in procs:
+        p.join(timeout=10)
     pool.shutdown(wait=False, cancel_futures=True)
 
 
