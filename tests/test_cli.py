@@ -1,6 +1,9 @@
 import json
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -121,3 +124,46 @@ def test_bad_scenario_key_names_it(tmp_path, capsys):
 def test_help_everywhere(command):
     proc = subprocess.run(FDI + command + ["--help"], capture_output=True, text=True, check=False)
     assert proc.returncode == 0 and "usage: fdi" in proc.stdout
+
+
+def test_a_closed_stdout_ends_the_command_quietly():
+    # `fdi robots | head -1`: the reader is gone before fdi writes
+    read, write = os.pipe()
+    os.close(read)
+    try:
+        proc = subprocess.run(
+            [*FDI, "robots"], stdout=write, stderr=subprocess.PIPE, text=True, timeout=120
+        )
+    finally:
+        os.close(write)
+    assert proc.stderr == "" and proc.returncode == 141
+
+
+def test_ctrl_c_during_run_is_one_line_and_exit_130_keeping_finished_logs(tmp_path):
+    # Two 10 s runs, one after the other (fuzzy PID, then the fixed PID); Ctrl-C (SIGINT
+    # to the process group, as a terminal sends it) once the first log is complete.
+    d = Scenario.load("arm2dof-nominal").to_dict()
+    d["name"] = "long"
+    d["diagnosis"] = {"enabled": False}
+    spec = tmp_path / "long.toml"
+    spec.write_text(_toml.dumps(d))
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [*FDI, "run", str(spec), "--out", str(out), "--no-figures"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    first = out / "long-fuzzy_pid.mcap"
+    deadline = time.monotonic() + 240
+    while not first.exists():
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the first run never finished"
+        time.sleep(0.005)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert stderr.strip().splitlines() == ["fdi: interrupted"]
+    assert sorted(p.name for p in out.iterdir()) == ["long-fuzzy_pid.mcap"]  # no .partial
+    assert load_run(first).n_steps == 10_000

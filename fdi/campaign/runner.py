@@ -21,7 +21,7 @@ import os
 import resource
 import shutil
 import time
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
@@ -202,8 +202,9 @@ def run_campaign(
             else (Progress(len(todo), stream=stream) if progress else None)
         )
         finished = False
+        results = _execute(tasks, executor, workers, root)
         try:
-            for res in _execute(tasks, executor, workers, root):
+            for res in results:
                 result.worker_peak_rss_bytes = max(result.worker_peak_rss_bytes, res.peak_rss_bytes)
                 counts = {"ok": 0, "diverged": 0, "failed": 0}
                 for row in res.rows:
@@ -221,6 +222,7 @@ def run_campaign(
             if bar is not None:
                 bar.close()
             if not finished:  # interrupted: logs may exist whose rows never came back
+                results.close()  # stop the workers first (and remove their partial logs)
                 rows.update({k: v for k, v in scan_runs(root).items() if k not in rows})
             df = build_manifest(rows.values())
             result.manifest = write_manifest(df, root / MANIFEST)
@@ -335,7 +337,7 @@ def _tasks(
 
 def _execute(
     tasks: list[Task], executor: Executor | None, workers: int | None, root: Path
-) -> Iterator[TaskResult]:
+) -> Generator[TaskResult, None, None]:
     """Results of every task as they finish; a dead worker's batches are retried."""
     if not tasks:
         return
@@ -373,12 +375,15 @@ def _execute(
                 pool.shutdown(wait=False, cancel_futures=True)
                 pool = local_executor(workers)
     except BaseException:  # interrupted (or the consumer stopped): drop what is in flight
-        for fut in pending:
-            fut.cancel()
         if own:
+            # No cancel() here: the pool's own thread fails the pending futures when its
+            # workers die, and (Python 3.11) raises if one was cancelled meanwhile.
             _terminate(pool)
             for stale in (root / RUNS).glob("*.partial"):  # logs the stopped workers left
                 stale.unlink(missing_ok=True)
+        else:
+            for fut in pending:
+                fut.cancel()
         raise
     if own:
         pool.shutdown(wait=True)
@@ -394,7 +399,7 @@ def _terminate(pool: Executor) -> None:
         p.terminate()
     for p in procs:
         p.join(timeout=10)
-    pool.shutdown(wait=False, cancel_futures=True)
+    pool.shutdown(wait=True)
 
 
 def _lost(task: Task, root: Path, why: str) -> TaskResult:

@@ -1,5 +1,6 @@
 """Campaign specs, plans and the runner on a local process pool (real processes)."""
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -351,3 +352,52 @@ runs = 1
     residual = ds.series("residual")
     for run_id in ds.run_ids:
         assert np.array_equal(residual[run_id], ds.load(run_id).residual)
+
+
+@pytest.mark.parametrize(
+    ("args", "option"),
+    [
+        (["run", "--workers", "0"], "--workers"),
+        (["run", "--limit", "0"], "--limit"),
+        (["run", "--batch-size", "0"], "--batch-size"),
+        (["run", "--batch-steps", "-5"], "--batch-steps"),
+        (["plan", "--workers", "-1"], "--workers"),
+        (["plan", "--limit", "0"], "--limit"),
+    ],
+)
+def test_an_invalid_option_is_refused_before_any_folder_is_made(tmp_path, capsys, args, option):
+    out = tmp_path / "ds"
+    command, *rest = args
+    argv = ["campaign", command, str(_spec(tmp_path)), *rest]
+    if command == "run":
+        argv += ["--out", str(out)]
+    assert main(argv) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith(f"fdi: error: command line: {option}: must be a whole number >= 1")
+    assert not out.exists()
+
+
+def test_run_campaign_refuses_bad_counts_before_making_the_folder(tmp_path):
+    out = tmp_path / "ds"
+    for key in ("workers", "limit", "batch_size", "batch_steps"):
+        with pytest.raises(ConfigError, match=rf"^{key}: must be a whole number >= 1"):
+            run_campaign(_spec(tmp_path), out, progress=False, **{key: 0})
+    assert not out.exists()
+
+
+def test_default_batches_hold_a_few_seconds_of_work():
+    from fdi.campaign.runner import BATCH_STEPS, _tasks
+
+    # 122 runs of 10 s at 1 kHz on two workers: not two batches of 61, but batches of
+    # at most BATCH_STEPS run-steps, so that an interruption keeps the finished ones.
+    spec = load_campaign("arm2dof-faults")
+    plan = make_plan(dataclasses.replace(spec, duration=10.0)).limited(122)
+    tasks = _tasks(plan, list(plan.runs), Path("unused"), None, slots=2)
+    steps = [sum(i.scenario.n_steps for i in t.items) for t in tasks]
+    assert BATCH_STEPS == 300_000 and max(steps) <= BATCH_STEPS
+    assert sum(len(t.items) for t in tasks) == 122 and len(tasks) >= 122 * 10_000 // BATCH_STEPS
+    # an explicit width or work cap still decides
+    assert {len(t.items) for t in _tasks(plan, list(plan.runs), Path("u"), 61, slots=2)} == {61}
+    wide = _tasks(plan, list(plan.runs), Path("u"), None, slots=2, batch_steps=10**9)
+    assert [len(t.items) for t in wide] == [61, 61]

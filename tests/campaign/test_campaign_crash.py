@@ -156,3 +156,48 @@ def test_sigint_stops_the_campaign_and_a_rerun_finishes_it(reference, tmp_path):
     assert again.returncode == 0, again.stderr
     assert f"{len(list(partial['run_id']))} already complete" in again.stdout
     assert_same_dataset(ref, out)
+
+
+def test_ctrl_c_keeps_every_finished_batch_and_resume_completes_the_rest(reference, tmp_path):
+    # Ctrl-C as a terminal sends it: SIGINT to the whole process group, workers included.
+    # The batches are sized by work (4 runs of 1 s per batch), not by --batch-size.
+    spec, ref = reference
+    out = tmp_path / "ctrl-c"
+    proc = subprocess.Popen(
+        [*FDI, "campaign", "run", str(spec), "--out", str(out), "--workers", "2"]
+        + ["--batch-steps", "4000"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    _wait_for_runs(out, 4, proc)  # the first batch is complete
+    os.killpg(proc.pid, signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr
+    assert stderr.strip().splitlines()[-1].startswith("fdi: interrupted; complete runs are kept")
+    on_disk = sorted(p.name for p in (out / "runs").iterdir())
+    assert all(name.endswith(".mcap") for name in on_disk), "no partial or failed file is left"
+    kept = pd.read_parquet(out / "manifest.parquet")
+    assert 4 <= len(kept) < 36 and (kept["status"] == "ok").all()
+    assert sorted(Path(f).name for f in kept["file"]) == on_disk
+    again = subprocess.run(
+        [
+            *FDI,
+            "campaign",
+            "run",
+            str(spec),
+            "--out",
+            str(out),
+            "--resume",
+            "--batch-steps",
+            "4000",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert again.returncode == 0, again.stderr
+    assert f"{len(kept)} already complete" in again.stdout
+    assert_same_dataset(ref, out)
