@@ -19,7 +19,8 @@ from fdi.campaign.estimate import Estimate, estimate
 from fdi.campaign.executors import dask_executor, default_workers, local_executor
 from fdi.campaign.plan import CampaignPlan, PlannedRun, make_plan
 from fdi.campaign.progress import Progress
-from fdi.campaign.runner import CampaignResult, run_campaign
+from fdi.campaign.result import CampaignResult
+from fdi.campaign.runner import run_campaign
 from fdi.campaign.spec import (
     CalibrationSpec,
     CampaignSpec,
