@@ -419,8 +419,17 @@ def _present(run: Run) -> list[ChannelMap]:
 
 
 def _scenario_toml(scenario: Mapping[str, Any], target: Path) -> str:
+    """The scenario's TOML; a ``None`` entry is left out (TOML has no null: absent = default)."""
+
+    def drop_none(value: Any) -> Any:
+        if isinstance(value, Mapping):
+            return {k: drop_none(v) for k, v in value.items() if v is not None}
+        if isinstance(value, list | tuple):
+            return [drop_none(v) for v in value]
+        return value
+
     try:
-        return _toml.dumps(scenario)
+        return _toml.dumps(drop_none(scenario))
     except TypeError as e:
         raise LogFormatError(f"{target}: the scenario cannot be stored as TOML: {e}") from e
 

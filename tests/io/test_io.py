@@ -364,6 +364,13 @@ def test_the_scenario_record_defaults_to_the_runs_scenario(run: Run, tmp_path: P
     assert fdi.Scenario.from_toml(log.metadata("scenario")["text"]) == sc
     info = log.metadata("pin-fdi")
     assert (info["dt_s"], info["duration_s"]) == ("0.001", "0.3")
+    # a hand-made scenario table: None is an absent key in TOML, a set is no TOML at all
+    odd = dataclasses.replace(run, metadata={"scenario": {"name": "x", "seed": None}})
+    assert McapLog(write(odd, tmp_path / "o.mcap")).metadata("scenario")["text"] == 'name = "x"\n'
+    bad = dataclasses.replace(run, metadata={"scenario": {"name": {1, 2}}})
+    with pytest.raises(LogFormatError, match="scenario cannot be stored"):
+        write(bad, tmp_path / "b.mcap")
+    assert not list(tmp_path.glob("b.mcap*"))
 
 
 def test_git_revision_is_cached_and_well_formed() -> None:
