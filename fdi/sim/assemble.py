@@ -79,7 +79,9 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
         arrays["d_hat"] = np.ascontiguousarray(diag.d_hat[:n, row])
         arrays["d_std"] = np.ascontiguousarray(diag.d_std[:n, row])
         arrays["nis"] = np.ascontiguousarray(diag.nis[:n, row])
-    if result.labels is not None:
+    if result.labels is not None and (diag is not None or p.faults):
+        # a run's own faults or diagnosis decide, not its batch-mates': a fault-free run
+        # logs the same with or without faulty runs beside it
         arrays["labels"] = np.ascontiguousarray(result.labels[:n, row])
     elif diag is not None:
         arrays["labels"] = np.zeros((n, nominal.nv), dtype=np.int8)

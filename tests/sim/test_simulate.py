@@ -177,3 +177,19 @@ def test_duration_and_period_are_the_scenarios_exactly(tmp_path):
     assert info["duration_s"] == "0.5" and info["dt_s"] == "0.001"
     back = fdi.load_run(run.path)
     assert back.metrics["duration_s"] == 0.5 and back.metrics["dt_s"] == 0.001
+
+
+def test_a_fault_free_run_is_the_same_beside_faulty_runs():
+    # without the diagnosis, labels are the run's own business: none for a fault-free run,
+    # whatever its batch-mates carry (a resumed campaign batches runs differently)
+    free = _short(duration=0.3, disturbances=()).replace(
+        diagnosis=fdi.monitor.DiagnosisSpec(enabled=False)
+    )
+    faulty = free.replace(
+        name="faulty", faults=(fdi.parse_fault("actuator_bias:joint=1,t=0.1,size=5"),)
+    )
+    alone = fdi.simulate(free)
+    beside, other = fdi.simulate([free, faulty])
+    assert alone.labels is None and beside.labels is None
+    assert other.labels is not None and other.labels[:, 0].max() > 0
+    np.testing.assert_array_equal(beside.q, alone.q)
