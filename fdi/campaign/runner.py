@@ -8,7 +8,8 @@ executor: a local process pool by default, or any
 logs and return only manifest rows, so the parent's memory does not grow with
 the logs. Re-running into the same folder skips the runs whose log is
 complete, redoes the partial and failed ones, and never writes a run twice; a
-killed campaign loses at most the batches in flight.
+killed campaign loses at most the batches in flight, each by default a few
+seconds of work (:data:`BATCH_STEPS`).
 """
 
 from __future__ import annotations
@@ -20,19 +21,20 @@ import os
 import resource
 import shutil
 import time
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
 import fdi
 from fdi.campaign.calibrate import calibrated
 from fdi.campaign.executors import local_executor
+from fdi.campaign.options import check_count
 from fdi.campaign.plan import CampaignPlan, PlannedRun, make_plan
 from fdi.campaign.progress import Progress
+from fdi.campaign.result import CampaignResult, diagnosis_table
 from fdi.campaign.spec import CampaignSpec, load_campaign
 from fdi.campaign.worker import Task, TaskItem, TaskResult, _record_failure, run_task
 from fdi.datasets.card import CAMPAIGN_INFO, write_card
@@ -51,73 +53,13 @@ MAX_BATCH_ROWS = 512
 #: Largest batch by itself in run-steps (rows x steps): 512 runs of 10 s at 1 kHz, about
 #: 1.7 GB of series in a worker.
 MAX_BATCH_STEPS = 5_120_000
+#: Run-steps per batch by default (``batch_steps``): the work a worker can lose when the
+#: campaign is interrupted. A batch costs about 0.37 ms per step plus 6.5 us per run-step
+#: (arm2dof, full diagnosis and logs, one core): 30 runs of 10 s at 1 kHz take about 5 s,
+#: 300 runs of 1 s about 2.5 s. Wider batches are cheaper per run-step; give
+#: ``batch_size`` or a larger ``batch_steps`` to trade that against what a stop loses.
+BATCH_STEPS = 300_000
 _LOCK = ".campaign.lock"
-
-
-@dataclass
-class CampaignResult:
-    """What a campaign invocation did.
-
-    Attributes:
-        root: The dataset folder.
-        planned: Runs in the (limited) plan.
-        skipped: Runs already complete in the folder, not run again.
-        ok: Runs made now that finished.
-        diverged: Runs made now that diverged (logged, status ``diverged``).
-        failed: Runs made now that raised (recorded, status ``failed``).
-        run_steps: Control steps simulated now.
-        wall_s: Time of the invocation, s.
-        parent_peak_rss_bytes: Peak resident memory of this process.
-        worker_peak_rss_bytes: Largest peak resident memory a worker reported.
-        counts: Runs in the whole dataset per ``(label, status)``.
-        manifest: The manifest file.
-    """
-
-    root: Path
-    planned: int = 0
-    skipped: int = 0
-    ok: int = 0
-    diverged: int = 0
-    failed: int = 0
-    run_steps: int = 0
-    wall_s: float = 0.0
-    parent_peak_rss_bytes: int = 0
-    worker_peak_rss_bytes: int = 0
-    counts: dict[tuple[str, str], int] = field(default_factory=dict)
-    diagnosis: dict[str, tuple[float, float, float]] = field(default_factory=dict)
-    manifest: Path | None = None
-
-    @property
-    def exit_code(self) -> int:
-        """0 when no run failed, else 1 (diverged runs are data, not failures)."""
-        return 1 if self.failed else 0
-
-    def summary(self) -> str:
-        """A table of runs per label and status, and the totals."""
-        labels = sorted({k[0] for k in self.counts})
-        statuses = [s for s in ("ok", "diverged", "failed") if any(k[1] == s for k in self.counts)]
-        width = max([len("label"), *map(len, labels)])
-        lines = [f"{'label':<{width}}  " + "  ".join(f"{s:>8}" for s in statuses) + "     total"]
-        diag = bool(self.diagnosis)
-        if diag:
-            lines[0] += "  detected  delay_s  class_ok"
-        for label in labels:
-            cells = [self.counts.get((label, s), 0) for s in statuses]
-            line = (
-                f"{label:<{width}}  " + "  ".join(f"{c:>8}" for c in cells) + f"  {sum(cells):>8}"
-            )
-            if diag and label in self.diagnosis:
-                det, delay, ok = self.diagnosis[label]
-                line += f"  {_pct(det):>8}  {_num(delay):>7}  {_pct(ok):>8}"
-            lines.append(line)
-        rate = self.run_steps / self.wall_s if self.wall_s > 0 else 0.0
-        lines.append(
-            f"this run: {self.ok + self.diverged + self.failed} runs made ({self.ok} ok, "
-            f"{self.diverged} diverged, {self.failed} failed), {self.skipped} already complete, "
-            f"{self.wall_s:.1f} s, {rate:,.0f} run-steps/s"
-        )
-        lines.append(f"dataset: {self.root} ({sum(self.counts.values())} runs)")
-        return "\n".join(lines)
 
 
 def run_campaign(
@@ -128,6 +70,7 @@ def run_campaign(
     workers: int | None = None,
     limit: int | None = None,
     batch_size: int | None = None,
+    batch_steps: int | None = None,
     progress: bool | Progress = True,
     stream: TextIO | None = None,
 ) -> CampaignResult:
@@ -140,8 +83,11 @@ def run_campaign(
         workers: Processes of the default pool (default: the usable cores).
         limit: Run only the first ``limit`` runs of the plan.
         batch_size: Most runs per lockstep batch (one task); default: the group's runs
-            shared evenly over the workers, at most 512 and at most
-            :data:`MAX_BATCH_STEPS` run-steps per batch (memory).
+            shared evenly over the workers, at most :data:`MAX_BATCH_ROWS` and at
+            most ``batch_steps`` run-steps per batch.
+        batch_steps: Most run-steps (runs x steps) per batch when ``batch_size`` is
+            not given; default :data:`BATCH_STEPS`, a few seconds of one worker's
+            work, so that an interruption loses at most that much per worker.
         progress: Report progress on ``stream`` (or give a :class:`Progress`).
         stream: Where progress goes (default ``sys.stderr``).
 
@@ -149,13 +95,20 @@ def run_campaign(
         Counts, timings and the manifest path.
 
     Raises:
-        ConfigError: On a bad spec, a folder holding another campaign, or bad options.
+        ConfigError: On a bad spec, a folder holding another campaign, or bad options
+            (``workers``, ``limit``, ``batch_size`` or ``batch_steps`` below 1: refused
+            before any folder or file is made).
     """
     t0 = time.perf_counter()
+    for key, value in (
+        ("workers", workers),
+        ("limit", limit),
+        ("batch_size", batch_size),
+        ("batch_steps", batch_steps),
+    ):
+        check_count(value, key)
     if not isinstance(spec, CampaignSpec):
         spec = load_campaign(Path(spec))
-    if batch_size is not None and batch_size < 1:
-        raise ConfigError(f"must be >= 1, got {batch_size}", key="batch_size")
     plan = make_plan(spec).limited(limit)
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
@@ -176,15 +129,16 @@ def run_campaign(
         todo = [r for r in plan.runs if r.run_id not in done]
         result = CampaignResult(root=root, planned=len(plan), skipped=len(plan) - len(todo))
         slots = workers if workers is not None else (os.cpu_count() or 1)
-        tasks = _tasks(plan, todo, root, batch_size, slots)
+        tasks = _tasks(plan, todo, root, batch_size, slots, batch_steps or BATCH_STEPS)
         bar = (
             progress
             if isinstance(progress, Progress)
             else (Progress(len(todo), stream=stream) if progress else None)
         )
         finished = False
+        results = _execute(tasks, executor, workers, root)
         try:
-            for res in _execute(tasks, executor, workers, root):
+            for res in results:
                 result.worker_peak_rss_bytes = max(result.worker_peak_rss_bytes, res.peak_rss_bytes)
                 counts = {"ok": 0, "diverged": 0, "failed": 0}
                 for row in res.rows:
@@ -202,6 +156,7 @@ def run_campaign(
             if bar is not None:
                 bar.close()
             if not finished:  # interrupted: logs may exist whose rows never came back
+                results.close()  # stop the workers first (and remove their partial logs)
                 rows.update({k: v for k, v in scan_runs(root).items() if k not in rows})
             df = build_manifest(rows.values())
             result.manifest = write_manifest(df, root / MANIFEST)
@@ -210,7 +165,7 @@ def run_campaign(
                 (str(k[0]), str(k[1])): int(v)
                 for k, v in df.groupby(["label", "status"]).size().items()
             }
-            result.diagnosis = _diagnosis_table(df)
+            result.diagnosis = diagnosis_table(df)
             result.wall_s = time.perf_counter() - t0
             result.parent_peak_rss_bytes = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     return result
@@ -273,10 +228,16 @@ def _claim(root: Path, plan: CampaignPlan) -> None:
     os.replace(tmp, info_path)
 
 
-def _batch_rows(members: list[PlannedRun], slots: int) -> int:
-    """Rows per batch of a group: its runs shared over the workers, within the caps."""
+def _batch_rows(members: list[PlannedRun], slots: int, batch_steps: int = 0) -> int:
+    """Rows per batch of a group: its runs shared over the workers, within the caps.
+
+    The caps: :data:`MAX_BATCH_ROWS` rows, :data:`MAX_BATCH_STEPS` run-steps (memory)
+    and ``batch_steps`` run-steps (default :data:`BATCH_STEPS`: the work a batch
+    holds, and so what an interruption can lose per worker).
+    """
     steps = max(1, members[0].scenario.n_steps)
-    cap = max(1, min(MAX_BATCH_ROWS, MAX_BATCH_STEPS // steps))
+    work = min(MAX_BATCH_STEPS, batch_steps or BATCH_STEPS)
+    cap = max(1, min(MAX_BATCH_ROWS, work // steps))
     return max(1, min(cap, math.ceil(len(members) / max(1, slots))))
 
 
@@ -286,6 +247,7 @@ def _tasks(
     root: Path,
     batch_size: int | None,
     slots: int = 1,
+    batch_steps: int = 0,
 ) -> list[Task]:
     groups: dict[tuple[Any, ...], list[PlannedRun]] = {}
     for r in todo:
@@ -293,7 +255,7 @@ def _tasks(
     rev = git_revision()
     tasks: list[Task] = []
     for members in groups.values():
-        size = batch_size if batch_size is not None else _batch_rows(members, slots)
+        size = batch_size if batch_size is not None else _batch_rows(members, slots, batch_steps)
         for start in range(0, len(members), size):
             items = tuple(
                 TaskItem(
@@ -309,7 +271,7 @@ def _tasks(
 
 def _execute(
     tasks: list[Task], executor: Executor | None, workers: int | None, root: Path
-) -> Iterator[TaskResult]:
+) -> Generator[TaskResult, None, None]:
     """Results of every task as they finish; a dead worker's batches are retried."""
     if not tasks:
         return
@@ -347,24 +309,31 @@ def _execute(
                 pool.shutdown(wait=False, cancel_futures=True)
                 pool = local_executor(workers)
     except BaseException:  # interrupted (or the consumer stopped): drop what is in flight
-        for fut in pending:
-            fut.cancel()
         if own:
+            # No cancel() here: the pool's own thread fails the pending futures when its
+            # workers die, and (Python 3.11) raises if one was cancelled meanwhile.
             _terminate(pool)
+            for stale in (root / RUNS).glob("*.partial"):  # logs the stopped workers left
+                stale.unlink(missing_ok=True)
+        else:
+            for fut in pending:
+                fut.cancel()
         raise
     if own:
         pool.shutdown(wait=True)
 
 
 def _terminate(pool: Executor) -> None:
-    """Stop a local pool now, killing its workers mid-batch.
+    """Stop a local pool now, killing its workers mid-batch, and wait for them to end.
 
-    Their partial logs are removed by the next invocation.
+    The caller removes the partial logs they leave (the next invocation would too).
     """
-    procs = getattr(pool, "_processes", None) or {}
-    for p in list(procs.values()):
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for p in procs:
         p.terminate()
-    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        p.join(timeout=10)
+    pool.shutdown(wait=True)
 
 
 def _lost(task: Task, root: Path, why: str) -> TaskResult:
@@ -382,26 +351,3 @@ def _lost(task: Task, root: Path, why: str) -> TaskResult:
                 pass
         rows.append(_record_failure(task, item, root, RuntimeError(why)))
     return TaskResult(task_id=task.task_id, rows=rows)
-
-
-def _pct(x: float) -> str:
-    return "-" if x != x else f"{100 * x:.0f} %"
-
-
-def _num(x: float) -> str:
-    return "-" if x != x else f"{x:.3f}"
-
-
-def _diagnosis_table(df: Any) -> dict[str, tuple[float, float, float]]:
-    """Per faulty label: share detected, mean detection delay (s), share of correct classes."""
-    cols = ("metric_diagnosis_detected", "metric_diagnosis_delay", "metric_diagnosis_class_correct")
-    if not all(c in df.columns for c in cols):
-        return {}
-    out = {}
-    faulty = df[(df["kind"] == "fault") & (df["status"] != "failed")]
-    for label, g in faulty.groupby("label"):
-        det = g[cols[0]].astype("float64")
-        delay = g[cols[1]].astype("float64")
-        ok = g[cols[2]].astype("float64")
-        out[str(label)] = (float(det.mean()), float(delay.mean()), float(ok.mean()))
-    return out
