@@ -17,8 +17,7 @@ Subpackages: ``fdi.faults`` (the fault library), ``fdi.observers``, ``fdi.detect
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
-
+from fdi._version import __version__
 from fdi.errors import FdiError  # noqa: E402
 from fdi.faults import FaultSpec, FaultType, parse_fault  # noqa: E402
 from fdi.io import inspect_log, load_run, write_run  # noqa: E402

@@ -23,6 +23,7 @@ from fdi.errors import ConfigError
 from fdi.faults.parse import fault_from_dict
 from fdi.faults.spec import FaultSpec
 from fdi.monitor.spec import DiagnosisSpec
+from fdi.sensors import SensorSpec
 
 __all__ = [
     "DisturbanceSpec",
@@ -150,34 +151,6 @@ class TrajectorySpec:
             ):
                 if getattr(self, name) is None:
                     raise ConfigError(f"{self.timing.value} timing needs {name}", key=name)
-
-
-@dataclass(frozen=True)
-class SensorSpec:
-    """Joint sensor model: encoder quantisation plus seeded Gaussian noise.
-
-    Attributes:
-        position_noise_std: Standard deviation of position noise, rad.
-        velocity_noise_std: Standard deviation of velocity noise, rad/s.
-        encoder_counts_per_rev: Encoder resolution; the position is rounded to
-            multiples of 2π / counts (0 disables quantisation).
-    """
-
-    position_noise_std: float = 0.0
-    velocity_noise_std: float = 0.0
-    encoder_counts_per_rev: int = 0
-
-    def __post_init__(self) -> None:
-        for name in ("position_noise_std", "velocity_noise_std", "encoder_counts_per_rev"):
-            if getattr(self, name) < 0:
-                raise ConfigError(f"must be >= 0, got {getattr(self, name)}", key=name)
-
-    @property
-    def resolution(self) -> float:
-        """Encoder step, rad (0 when not quantised)."""
-        if self.encoder_counts_per_rev == 0:
-            return 0.0
-        return 2.0 * math.pi / self.encoder_counts_per_rev
 
 
 @dataclass(frozen=True)

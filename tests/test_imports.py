@@ -151,7 +151,12 @@ def test_graph_sees_function_level_and_relative_imports(tmp_path: Path) -> None:
     )
     (pkg / "sub" / "b.py").write_text("class C:\n    import fdi.sub.a\n")
     graph = import_graph(pkg)
-    assert graph == {"fdi": {"fdi.sub.b"}, "fdi.sub": set(), "fdi.sub.a": {"fdi.sub.b"}, "fdi.sub.b": {"fdi.sub.a"}}
+    assert graph == {
+        "fdi": {"fdi.sub.b"},
+        "fdi.sub": set(),
+        "fdi.sub.a": {"fdi.sub.b"},
+        "fdi.sub.b": {"fdi.sub.a"},
+    }
     assert cycles(graph) == [["fdi.sub.a", "fdi.sub.b"]]
 
 

@@ -1,4 +1,4 @@
-"""The batched online detector interface, its offline twin, and detection events.
+"""The batched online detector interface and its offline twin.
 
 A detector watches ``nv`` channels (one per joint, usually) of a statistic in
 each of ``B`` runs at once::
@@ -24,8 +24,8 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fdi.detect.events import DetectionEvent, alarm_events
 from fdi.detect.noise import NoiseModel, as_series
-from fdi.records import Event
 
 __all__ = ["DetectionEvent", "Detector", "DetectorKind", "DetectorTrace"]
 
@@ -37,39 +37,6 @@ class DetectorKind(enum.Enum):
     CUSUM = "cusum"
     GLR = "glr"
     CHI2 = "chi2"
-
-
-@dataclass(frozen=True)
-class DetectionEvent:
-    """The onset of an alarm on one joint.
-
-    Attributes:
-        time: Seconds from the start of the run.
-        joint: Joint index from 1 (0 for a statistic that covers every joint).
-        statistic: The detector's decision statistic at the onset.
-        threshold: The threshold it exceeded (same unit as ``statistic``).
-        detector: Name of the detector.
-    """
-
-    time: float
-    joint: int
-    statistic: float
-    threshold: float
-    detector: str
-
-    def to_event(self) -> Event:
-        """The detection as a run :class:`~fdi.records.Event` of kind ``"detection"``."""
-        where = f"joint {self.joint}" if self.joint else "all joints"
-        return Event(
-            time=self.time,
-            kind="detection",
-            joint=self.joint,
-            value=self.statistic,
-            message=(
-                f"{self.detector}: statistic {self.statistic:.4g} > threshold "
-                f"{self.threshold:.4g} on {where}"
-            ),
-        )
 
 
 @dataclass(frozen=True)
@@ -101,8 +68,6 @@ class DetectorTrace:
                 :func:`fdi.detect.events.alarm_onsets`).
             joints: Joint index reported for each channel (default ``1..nv``).
         """
-        from fdi.detect.events import alarm_events
-
         alarms = self.alarms if self.alarms.ndim == 3 else self.alarms[:, None, :]
         stat = self.statistic if self.statistic.ndim == 3 else self.statistic[:, None, :]
         return [

@@ -7,18 +7,53 @@ least ``min_separation`` seconds earlier:
     onset_k = a_k ∧ ¬a_{k-1} ∧ (t_k - t_last ≥ min_separation)
 
 so alarms closer than ``min_separation`` merge into one episode, reported once
-at its first sample. :func:`alarm_onsets` does this over a whole series and
-:class:`OnsetTracker` step by step, with identical results.
+at its first sample as a :class:`DetectionEvent`. :func:`alarm_onsets` does this
+over a whole series and :class:`OnsetTracker` step by step, with identical results.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fdi.detect.base import DetectionEvent
+from fdi.records import Event
 
-__all__ = ["OnsetTracker", "alarm_events", "alarm_onsets"]
+__all__ = ["DetectionEvent", "OnsetTracker", "alarm_events", "alarm_onsets"]
+
+
+@dataclass(frozen=True)
+class DetectionEvent:
+    """The onset of an alarm on one joint.
+
+    Attributes:
+        time: Seconds from the start of the run.
+        joint: Joint index from 1 (0 for a statistic that covers every joint).
+        statistic: The detector's decision statistic at the onset.
+        threshold: The threshold it exceeded (same unit as ``statistic``).
+        detector: Name of the detector.
+    """
+
+    time: float
+    joint: int
+    statistic: float
+    threshold: float
+    detector: str
+
+    def to_event(self) -> Event:
+        """The detection as a run :class:`~fdi.records.Event` of kind ``"detection"``."""
+        where = f"joint {self.joint}" if self.joint else "all joints"
+        return Event(
+            time=self.time,
+            kind="detection",
+            joint=self.joint,
+            value=self.statistic,
+            message=(
+                f"{self.detector}: statistic {self.statistic:.4g} > threshold "
+                f"{self.threshold:.4g} on {where}"
+            ),
+        )
 
 
 def _check_separation(min_separation: float) -> float:

@@ -45,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from fdi._version import __version__
 from fdi.errors import LogFormatError
 from fdi.io.encode import EPOCH_ISO, EPOCH_NS, ChannelData, log_times
 from fdi.io.reader import McapLog
@@ -237,8 +238,6 @@ def write_run(
         LogFormatError: If an array has the wrong shape, the times are not finite and
             non-decreasing, or a metadata or metric value cannot be stored as JSON.
     """
-    import fdi  # late: fdi/__init__ may import this module
-
     _check_table()
     target = Path(path)
     if target.is_dir():
@@ -269,7 +268,7 @@ def write_run(
     if seed is None:
         seed = run.metadata.get("seed")
     with McapWriter(
-        target, chunk_bytes=chunk_bytes, zstd_level=zstd_level, library=f"pin-fdi/{fdi.__version__}"
+        target, chunk_bytes=chunk_bytes, zstd_level=zstd_level, library=f"pin-fdi/{__version__}"
     ) as w:
         w.write_steps(log_time, channels)
         for channel in diagnosis:
@@ -279,7 +278,7 @@ def write_run(
             "pin-fdi",
             {
                 "format_version": FORMAT_VERSION,
-                "fdi_version": fdi.__version__,
+                "fdi_version": __version__,
                 "git_revision": git_revision() if git_rev is None else git_rev,
                 "name": run.name,
                 "status": run.status,

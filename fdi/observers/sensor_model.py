@@ -17,14 +17,11 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fdi.errors import ConfigError
-
-if TYPE_CHECKING:
-    from fdi.scenario import SensorSpec
+from fdi.sensors import SensorSpec
 
 __all__ = ["SensorNoise", "per_joint"]
 
@@ -75,7 +72,7 @@ class SensorNoise:
 
     @classmethod
     def from_spec(cls, spec: SensorSpec) -> SensorNoise:
-        """The noise of a scenario's sensor model (:class:`fdi.scenario.SensorSpec`)."""
+        """The noise of a scenario's sensor model (:class:`fdi.sensors.SensorSpec`)."""
         return cls(
             position_std=float(spec.position_noise_std),
             velocity_std=float(spec.velocity_noise_std),

@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
-import fdi
 from fdi._config import to_dict
+from fdi._version import __version__
 from fdi.analysis.diagnosis import diagnosis_metrics
 from fdi.analysis.metrics import tracking_metrics
 from fdi.faults.parse import format_fault
@@ -114,7 +114,7 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
         metadata={
             "scenario": scenario.to_dict(),
             "seed": scenario.seed,
-            "package_version": fdi.__version__,
+            "package_version": __version__,
             "git_revision": git_revision(),
             "robot": nominal.name,
             "joint_names": list(nominal.joint_names),
