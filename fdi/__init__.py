@@ -17,23 +17,42 @@ Subpackages: ``fdi.faults`` (the fault library), ``fdi.observers``, ``fdi.detect
 
 from __future__ import annotations
 
+import importlib
+from typing import TYPE_CHECKING
+
 from fdi._version import __version__
-from fdi.errors import FdiError  # noqa: E402
-from fdi.faults import FaultSpec, FaultType, parse_fault  # noqa: E402
-from fdi.io import inspect_log, load_run, write_run  # noqa: E402
-from fdi.records import Event, Run  # noqa: E402
-from fdi.robot import Robot, available_robots  # noqa: E402
-from fdi.scenario import Scenario, available_scenarios  # noqa: E402
-from fdi.sim.simulate import simulate  # noqa: E402
+from fdi.errors import FdiError
+from fdi.faults import FaultSpec, FaultType, parse_fault
+from fdi.records import Event, Run
+from fdi.robot import Robot, available_robots
+from fdi.scenario import Scenario, available_scenarios
+
+if TYPE_CHECKING:
+    from fdi import datasets
+    from fdi.io import inspect_log, load_run, write_run
+    from fdi.sim.simulate import simulate
+
+# Loaded on first use, not with fdi (SPEC 1 lazy loading): the simulator brings the
+# detectors' scipy (about 1.5 s to import), the run logs mcap and protobuf, and
+# fdi.datasets pandas and pyarrow. Name -> the module that defines it.
+_LAZY = {
+    "simulate": "fdi.sim.simulate",
+    "inspect_log": "fdi.io",
+    "load_run": "fdi.io",
+    "write_run": "fdi.io",
+}
 
 
 def __getattr__(name: str) -> object:
-    # fdi.datasets needs pandas and pyarrow: it loads on first use, not with fdi
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
     if name == "datasets":
-        import importlib
-
         return importlib.import_module("fdi.datasets")
     raise AttributeError(f"module 'fdi' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
 
 
 __all__ = [

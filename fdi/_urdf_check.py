@@ -12,13 +12,15 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import yourdfpy
 from lxml import etree
 
 from fdi.errors import RobotLoadError
+
+if TYPE_CHECKING:
+    import yourdfpy
 
 __all__ = ["SUPPORTED_JOINT_TYPES", "UrdfSummary", "check_urdf"]
 
@@ -162,6 +164,8 @@ def _structure(path: Path, root: Any) -> tuple[dict[str, Any], dict[str, Any]]:
 
 
 def _read_yourdfpy(path: Path) -> yourdfpy.URDF:
+    import yourdfpy  # with trimesh about 1 s to import: only when a URDF is checked
+
     try:
         urdf = yourdfpy.URDF.load(
             str(path),

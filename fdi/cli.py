@@ -125,7 +125,7 @@ def _print_json(obj: Any) -> None:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from fdi.analysis import compare, format_table, write_figures
-    from fdi.analysis.diagnosis_report import diagnosis_rows, format_diagnosis
+    from fdi.analysis.scoring_report import diagnosis_rows, format_diagnosis
     from fdi.control import ControllerKind
     from fdi.faults import parse_fault
     from fdi.scenario import Scenario

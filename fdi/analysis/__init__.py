@@ -1,4 +1,4 @@
-"""Analysis of runs: tracking metrics, comparison tables and figures.
+"""Analysis of runs: tracking metrics, scores, comparison tables and figures.
 
 Typical use, comparing a fuzzy self-tuning PID with a fixed one::
 
@@ -8,26 +8,18 @@ Typical use, comparing a fuzzy self-tuning PID with a fixed one::
     report = build_report(runs, baseline="fixed")
     print(format_report(report))
     write_figures(runs, "out/")
+
+The metrics, scores and tables (:mod:`~fdi.analysis.metrics`,
+:mod:`~fdi.analysis.scoring`, :mod:`~fdi.analysis.report`) need numpy only; the
+figures (:mod:`~fdi.analysis.figures`, :mod:`~fdi.analysis.residual_figures`) need
+matplotlib, which loads on first use of a figure name, not with this package.
 """
 
 from __future__ import annotations
 
-from fdi.analysis.diagnosis import aggregate, diagnosis_metrics
-from fdi.analysis.diagnosis_figures import diagnosis_figure, write_diagnosis_figures
-from fdi.analysis.diagnosis_series import FaultWindow, chi2_statistic, fault_windows
-from fdi.analysis.figures import (
-    FIGURE_FILES,
-    gains_figure,
-    path_plane,
-    paths_figure,
-    plot_gains,
-    plot_paths,
-    plot_torques,
-    plot_tracking_error,
-    torques_figure,
-    tracking_error_figure,
-    write_figures,
-)
+import importlib
+from typing import TYPE_CHECKING
+
 from fdi.analysis.metrics import (
     DisturbanceWindow,
     MetricSettings,
@@ -43,6 +35,53 @@ from fdi.analysis.report import (
     format_table,
     write_report,
 )
+from fdi.analysis.residual_series import FaultWindow, chi2_statistic, fault_windows
+from fdi.analysis.scoring import aggregate, diagnosis_metrics
+
+if TYPE_CHECKING:
+    from fdi.analysis.figures import (
+        FIGURE_FILES,
+        gains_figure,
+        path_plane,
+        paths_figure,
+        plot_gains,
+        plot_paths,
+        plot_torques,
+        plot_tracking_error,
+        torques_figure,
+        tracking_error_figure,
+        write_figures,
+    )
+    from fdi.analysis.residual_figures import diagnosis_figure, write_diagnosis_figures
+
+# name -> the module (needing matplotlib) that defines it, imported on first access
+_FIGURES = {
+    **dict.fromkeys(
+        (
+            "FIGURE_FILES",
+            "gains_figure",
+            "path_plane",
+            "paths_figure",
+            "plot_gains",
+            "plot_paths",
+            "plot_torques",
+            "plot_tracking_error",
+            "torques_figure",
+            "tracking_error_figure",
+            "write_figures",
+        ),
+        "fdi.analysis.figures",
+    ),
+    "diagnosis_figure": "fdi.analysis.residual_figures",
+    "write_diagnosis_figures": "fdi.analysis.residual_figures",
+}
+
+
+def __getattr__(name: str) -> object:
+    if name in _FIGURES:
+        return getattr(importlib.import_module(_FIGURES[name]), name)
+    raise AttributeError(f"module 'fdi.analysis' has no attribute {name!r}")
+
 
 __all__ = [
     "FIGURE_FILES",

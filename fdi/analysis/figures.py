@@ -5,7 +5,7 @@ Figures are built on :class:`matplotlib.figure.Figure` with an explicit
 is never imported, so using this module leaves the caller's backend and open
 figures alone. Each ``*_figure`` builder returns the figure (for notebooks or
 further edits); each ``plot_*`` builds and writes one PNG; :func:`write_figures`
-writes all four, then the diagnosis figures of :mod:`fdi.analysis.diagnosis_figures`
+writes all four, then the diagnosis figures of :mod:`fdi.analysis.residual_figures`
 for the runs that carry the diagnosis series. Long series are decimated to at most
 ``max_points`` samples per line, keeping each bucket's minimum and maximum so that
 peaks survive.
@@ -17,16 +17,16 @@ first run's events, are shaded by injection point.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from fdi.analysis._canvas import DPI, MAX_POINTS, decimate, figure_grid, save_png
+from fdi.analysis._runs import RunsLike, named_runs
 from fdi.analysis.metrics import DisturbanceWindow, disturbance_windows
+from fdi.analysis.residual_figures import write_diagnosis_figures
 from fdi.errors import ConfigError
 from fdi.records import Run
 
@@ -46,10 +46,6 @@ __all__ = [
     "write_figures",
 ]
 
-#: Resolution of every figure, dots per inch.
-DPI = 100
-#: Default upper bound on plotted samples per line.
-MAX_POINTS = 4000
 #: File names written by :func:`write_figures`, by figure.
 FIGURE_FILES = {
     "paths": "paths.png",
@@ -61,8 +57,6 @@ FIGURE_FILES = {
 _AXES = ("x", "y", "z")
 _SHADE = {"reference": "tab:green", "actuator": "tab:red", "sensor": "tab:purple"}
 _GAINS = (("K_p", "N·m/rad"), ("K_i", "N·m/(rad·s)"), ("K_d", "N·m·s/rad"))
-
-RunsLike = Mapping[str, Run] | Iterable[Run]
 
 
 def path_plane(points: np.ndarray) -> tuple[int, int]:
@@ -97,21 +91,21 @@ def paths_figure(runs: RunsLike, *, max_points: int = MAX_POINTS) -> Figure:
     the right panel zooms on the stretch of path they affect (axes not to scale,
     so that millimetre deviations show).
     """
-    named = _named(runs)
+    named = named_runs(runs)
     first = next(iter(named.values()))
     i, j = path_plane(first.ee_ref)
     windows = _windows(first)
     span = _zoom_span(first, windows)
     spans: list[tuple[float, float] | None] = [None] if span is None else [None, span]
-    fig, grid = _figure(11.0, 5.5, 1, len(spans))
+    fig, grid = figure_grid(11.0, 5.5, 1, len(spans))
     axes = grid[0]
     for ax, sp in zip(axes, spans, strict=True):
         ref = _clip(first, first.ee_ref, sp)
-        idx = _decimate(ref, max_points)
+        idx = decimate(ref, max_points)
         ax.plot(ref[idx, i], ref[idx, j], "k--", lw=1.2, label="reference")
         for c, (label, run) in enumerate(named.items()):
             pos = _clip(run, run.ee_pos, sp)
-            idx = _decimate(pos, max_points)
+            idx = decimate(pos, max_points)
             ax.plot(pos[idx, i], pos[idx, j], color=f"C{c}", lw=1.0, label=label)
         for w in windows:
             at = min(int(np.searchsorted(first.t, w.onset)), first.n_steps - 1)
@@ -141,16 +135,16 @@ def tracking_error_figure(runs: RunsLike, *, max_points: int = MAX_POINTS) -> Fi
     The top panel covers the whole run; when the run has disturbances, the
     bottom panel zooms on them.
     """
-    named = _named(runs)
+    named = named_runs(runs)
     first = next(iter(named.values()))
     windows = _windows(first)
     span = _zoom_span(first, windows)
-    fig, grid = _figure(10.0, 7.0 if span else 4.5, 2 if span else 1, 1, hgap=0.8)
+    fig, grid = figure_grid(10.0, 7.0 if span else 4.5, 2 if span else 1, 1, hgap=0.8)
     axes = grid[:, 0]
     for k, ax in enumerate(axes):
         for c, (label, run) in enumerate(named.items()):
             e = np.linalg.norm(run.ee_error, axis=1) * 1e3  # m -> mm
-            idx = _decimate(e[:, None], max_points, run.t, None if k == 0 else span)
+            idx = decimate(e[:, None], max_points, run.t, None if k == 0 else span)
             ax.plot(run.t[idx], e[idx], color=f"C{c}", lw=1.0, label=label)
         _shade(ax, windows, float(first.t[-1]))
         ax.set_xlabel("time (s)")
@@ -170,17 +164,19 @@ def torques_figure(runs: RunsLike, *, max_points: int = MAX_POINTS) -> Figure:
 
     A second column zooms on the disturbances when the run has any.
     """
-    named = _named(runs)
+    named = named_runs(runs)
     first = next(iter(named.values()))
     windows = _windows(first)
     span = _zoom_span(first, windows)
     nv = first.nv
-    fig, grid = _figure(12.0 if span else 9.0, 1.1 + 2.4 * nv, nv, 2 if span else 1, sharex="col")
+    fig, grid = figure_grid(
+        12.0 if span else 9.0, 1.1 + 2.4 * nv, nv, 2 if span else 1, sharex="col"
+    )
     for r in range(nv):
         for k, ax in enumerate(grid[r]):
             for c, (label, run) in enumerate(named.items()):
                 y = run.tau_cmd[:, r]
-                idx = _decimate(y[:, None], max_points, run.t, None if k == 0 else span)
+                idx = decimate(y[:, None], max_points, run.t, None if k == 0 else span)
                 ax.plot(run.t[idx], y[idx], color=f"C{c}", lw=1.0, label=label)
             _shade(ax, windows, float(first.t[-1]))
             ax.set_ylabel(f"joint {r + 1} torque (N·m)")
@@ -198,17 +194,17 @@ def torques_figure(runs: RunsLike, *, max_points: int = MAX_POINTS) -> Figure:
 
 def gains_figure(runs: RunsLike, *, max_points: int = MAX_POINTS) -> Figure:
     """Controller gains ``Kp, Ki, Kd`` (columns) per joint (rows) against time."""
-    named = _named(runs)
+    named = named_runs(runs)
     first = next(iter(named.values()))
     windows = _windows(first)
     nv = first.nv
-    fig, grid = _figure(12.0, 1.4 + 2.4 * nv, nv, 3, sharex=True, top=0.85)
+    fig, grid = figure_grid(12.0, 1.4 + 2.4 * nv, nv, 3, sharex=True, top=0.85)
     for r in range(nv):
         for g, (name, unit) in enumerate(_GAINS):
             ax = grid[r, g]
             for c, (label, run) in enumerate(named.items()):
                 y = run.gains[:, r, g]
-                idx = _decimate(y[:, None], max_points)
+                idx = decimate(y[:, None], max_points)
                 ax.plot(run.t[idx], y[idx], color=f"C{c}", lw=1.0, label=label)
             _shade(ax, windows, float(first.t[-1]))
             ax.set_ylabel(f"joint {r + 1} ${name}$ ({unit})")
@@ -224,22 +220,22 @@ def gains_figure(runs: RunsLike, *, max_points: int = MAX_POINTS) -> Figure:
 
 def plot_paths(runs: RunsLike, path: str | Path, *, max_points: int = MAX_POINTS) -> Path:
     """Write :func:`paths_figure` as a PNG and return its path."""
-    return _save(paths_figure(runs, max_points=max_points), path)
+    return save_png(paths_figure(runs, max_points=max_points), path)
 
 
 def plot_tracking_error(runs: RunsLike, path: str | Path, *, max_points: int = MAX_POINTS) -> Path:
     """Write :func:`tracking_error_figure` as a PNG and return its path."""
-    return _save(tracking_error_figure(runs, max_points=max_points), path)
+    return save_png(tracking_error_figure(runs, max_points=max_points), path)
 
 
 def plot_torques(runs: RunsLike, path: str | Path, *, max_points: int = MAX_POINTS) -> Path:
     """Write :func:`torques_figure` as a PNG and return its path."""
-    return _save(torques_figure(runs, max_points=max_points), path)
+    return save_png(torques_figure(runs, max_points=max_points), path)
 
 
 def plot_gains(runs: RunsLike, path: str | Path, *, max_points: int = MAX_POINTS) -> Path:
     """Write :func:`gains_figure` as a PNG and return its path."""
-    return _save(gains_figure(runs, max_points=max_points), path)
+    return save_png(gains_figure(runs, max_points=max_points), path)
 
 
 def write_figures(
@@ -257,13 +253,13 @@ def write_figures(
         max_points: Upper bound on plotted samples per line.
         diagnosis: Also write, per run with the diagnosis series, its diagnosis
             figure and the zoom on its first fault
-            (:func:`~fdi.analysis.diagnosis_figures.write_diagnosis_figures`).
+            (:func:`~fdi.analysis.residual_figures.write_diagnosis_figures`).
 
     Returns:
         The written files, in the order paths, tracking error, controller output,
         gains, then the diagnosis figures run by run.
     """
-    named = _named(runs)
+    named = named_runs(runs)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     writers = {
@@ -277,66 +273,8 @@ def write_figures(
         for key, writer in writers.items()
     ]
     if diagnosis:
-        # imported here: diagnosis_figures builds on this module's helpers
-        from fdi.analysis.diagnosis_figures import write_diagnosis_figures
-
         written += write_diagnosis_figures(named, out, max_points=max_points)
     return written
-
-
-def _named(runs: RunsLike) -> dict[str, Run]:
-    """Normalise ``runs`` to a non-empty label -> run dict."""
-    named = dict(runs) if isinstance(runs, Mapping) else {r.name: r for r in runs}
-    if not named:
-        raise ConfigError("no runs to plot; pass at least one Run", key="runs")
-    for label, run in named.items():
-        if not isinstance(run, Run):
-            raise ConfigError(f"expected a Run, got {type(run).__name__}", key=f"runs[{label!r}]")
-    return named
-
-
-def _figure(
-    width: float,
-    height: float,
-    nrows: int,
-    ncols: int,
-    *,
-    sharex: bool | Literal["none", "all", "row", "col"] = False,
-    top: float = 0.45,
-    hgap: float = 0.35,
-) -> tuple[Figure, np.ndarray]:
-    """A ``width x height`` inch figure on its own Agg canvas with a grid of axes.
-
-    Margins and gaps are fixed in inches (a layout engine would double the
-    drawing time); ``top`` is the top margin and ``hgap`` the gap between rows.
-    """
-    fig = Figure(figsize=(width, height), dpi=DPI)
-    FigureCanvasAgg(fig)
-    left, right, bottom, wgap = 0.9, 0.25, 0.6, 0.95
-    aw = (width - left - right - (ncols - 1) * wgap) / ncols
-    ah = (height - top - bottom - (nrows - 1) * hgap) / nrows
-    grid = fig.subplots(
-        nrows,
-        ncols,
-        squeeze=False,
-        sharex=sharex,
-        gridspec_kw={
-            "left": left / width,
-            "right": 1.0 - right / width,
-            "bottom": bottom / height,
-            "top": 1.0 - top / height,
-            "wspace": wgap / aw,
-            "hspace": hgap / ah,
-        },
-    )
-    return fig, grid
-
-
-def _save(fig: Figure, path: str | Path) -> Path:
-    """Write ``fig`` as PNG at :data:`DPI` (size = figsize x DPI pixels)."""
-    out = Path(path)
-    fig.savefig(out, format="png", dpi=DPI)
-    return out
 
 
 def _windows(run: Run) -> list[DisturbanceWindow]:
@@ -378,39 +316,3 @@ def _shade(ax: Axes, windows: list[DisturbanceWindow], t_final: float) -> None:
             lw=0,
             label=label,
         )
-
-
-def _decimate(
-    y: np.ndarray,
-    max_points: int,
-    t: np.ndarray | None = None,
-    span: tuple[float, float] | None = None,
-) -> np.ndarray:
-    """Indices of at most about ``max_points`` samples of ``y`` ``(n, k)``.
-
-    Samples are split into buckets; each bucket keeps its first sample and, per
-    column, its minimum and maximum, so extremes survive. When ``span`` is
-    given, only samples with ``t`` inside it are considered (plus one on each side).
-    """
-    y2 = np.asarray(y, dtype=float).reshape(len(y), -1)
-    base = np.arange(y2.shape[0])
-    if span is not None and t is not None:
-        lo = max(int(np.searchsorted(t, span[0])) - 1, 0)
-        hi = min(int(np.searchsorted(t, span[1], side="right")) + 1, y2.shape[0])
-        base = base[lo:hi]
-    n = base.size
-    if n <= max(max_points, 2):
-        return base
-    per = 1 + 2 * y2.shape[1]
-    buckets = max(1, max_points // per)
-    size = -(-n // buckets)  # ceil
-    pad = buckets * size - n
-    block = np.pad(y2[base], ((0, pad), (0, 0)), mode="edge").reshape(buckets, size, -1)
-    offsets = (np.arange(buckets) * size)[:, None]
-    filled = np.where(np.isfinite(block), block, 0.0)
-    picks = [offsets[:, 0]]
-    picks += list((np.argmin(filled, axis=1) + offsets).T)
-    picks += list((np.argmax(filled, axis=1) + offsets).T)
-    idx = np.unique(np.clip(np.concatenate(picks), 0, n - 1))
-    idx = np.union1d(idx, [n - 1])
-    return base[idx]

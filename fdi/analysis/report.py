@@ -20,7 +20,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from fdi.analysis.figures import RunsLike, _named, write_figures
+from fdi.analysis._runs import RunsLike, named_runs
 from fdi.analysis.metrics import MetricSettings, tracking_metrics
 from fdi.errors import ConfigError
 from fdi.records import Run
@@ -55,7 +55,7 @@ def compare(runs: RunsLike, *, settings: MetricSettings | None = None) -> list[d
     Returns:
         The rows of :func:`compare_metrics`.
     """
-    named = _named(runs)
+    named = named_runs(runs)
     return compare_metrics({k: _metrics(r, settings) for k, r in named.items()})
 
 
@@ -156,7 +156,7 @@ def build_report(
     Raises:
         ConfigError: When ``runs`` is empty or ``baseline`` is not one of them.
     """
-    named = _named(runs)
+    named = named_runs(runs)
     if baseline is not None and baseline not in named:
         raise ConfigError(f"unknown run {baseline!r}; valid: {', '.join(named)}", key="baseline")
     s = settings if settings is not None else MetricSettings()
@@ -199,8 +199,10 @@ def write_report(
     Returns:
         The :func:`build_report` dict with ``"figures"``: the written PNG paths as strings.
     """
-    named = _named(runs)
+    named = named_runs(runs)
     report = build_report(named, settings=settings, baseline=baseline)
+    from fdi.analysis.figures import write_figures  # matplotlib, only when writing
+
     report["figures"] = [str(p) for p in write_figures(named, out_dir)]
     return report
 

@@ -15,22 +15,59 @@ cluster); see :mod:`fdi.campaign.runner` for resuming and crash safety and
 
 from __future__ import annotations
 
-from fdi.campaign.estimate import Estimate, estimate
-from fdi.campaign.executors import dask_executor, default_workers, local_executor
-from fdi.campaign.plan import CampaignPlan, PlannedRun, make_plan
-from fdi.campaign.progress import Progress
-from fdi.campaign.runner import CampaignResult, run_campaign
-from fdi.campaign.spec import (
-    CalibrationSpec,
-    CampaignSpec,
-    FaultGrid,
-    NominalSpec,
-    SamplingMode,
-    SamplingSpec,
-    SplitSpec,
-    available_campaigns,
-    load_campaign,
-)
+import importlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from fdi.campaign.estimate import Estimate, estimate
+    from fdi.campaign.executors import dask_executor, default_workers, local_executor
+    from fdi.campaign.plan import CampaignPlan, PlannedRun, make_plan
+    from fdi.campaign.progress import Progress
+    from fdi.campaign.runner import CampaignResult, run_campaign
+    from fdi.campaign.spec import (
+        CalibrationSpec,
+        CampaignSpec,
+        FaultGrid,
+        NominalSpec,
+        SamplingMode,
+        SamplingSpec,
+        SplitSpec,
+        available_campaigns,
+        load_campaign,
+    )
+
+# name -> its module, imported on first access: `fdi --help` builds the campaign
+# commands' parser (fdi.campaign.cli) without loading the simulator behind them
+_LAZY = {
+    **dict.fromkeys(("Estimate", "estimate"), "fdi.campaign.estimate"),
+    **dict.fromkeys(
+        ("dask_executor", "default_workers", "local_executor"), "fdi.campaign.executors"
+    ),
+    **dict.fromkeys(("CampaignPlan", "PlannedRun", "make_plan"), "fdi.campaign.plan"),
+    "Progress": "fdi.campaign.progress",
+    **dict.fromkeys(("CampaignResult", "run_campaign"), "fdi.campaign.runner"),
+    **dict.fromkeys(
+        (
+            "CalibrationSpec",
+            "CampaignSpec",
+            "FaultGrid",
+            "NominalSpec",
+            "SamplingMode",
+            "SamplingSpec",
+            "SplitSpec",
+            "available_campaigns",
+            "load_campaign",
+        ),
+        "fdi.campaign.spec",
+    ),
+}
+
+
+def __getattr__(name: str) -> object:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'fdi.campaign' has no attribute {name!r}")
+
 
 __all__ = [
     "CalibrationSpec",

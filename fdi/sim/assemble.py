@@ -9,8 +9,8 @@ import numpy as np
 
 from fdi._config import to_dict
 from fdi._version import __version__
-from fdi.analysis.diagnosis import diagnosis_metrics
 from fdi.analysis.metrics import tracking_metrics
+from fdi.analysis.scoring import diagnosis_metrics
 from fdi.faults.parse import format_fault
 from fdi.faults.validate import ResolvedFault
 from fdi.io import git_revision

@@ -1,4 +1,4 @@
-"""PNG figures of a run's diagnosis: residuals, disturbance estimate, NIS and events.
+"""PNG figures of what a run's diagnosis saw: residuals, disturbance estimate, NIS, events.
 
 One figure per run, four panels sharing the time axis:
 
@@ -6,12 +6,12 @@ One figure per run, four panels sharing the time axis:
    ``offset ± h·scale`` outside which the threshold detector fires;
 2. the Kalman disturbance estimate ``d_hat`` per joint with its ``±3 d_std`` band (N·m);
 3. the χ² detector's statistic, the NIS summed over ``chi2_window`` samples
-   (see :func:`~fdi.analysis.diagnosis_series.chi2_statistic`), on a log scale
+   (see :func:`~fdi.analysis.residual_series.chi2_statistic`), on a log scale
    against its calibrated threshold;
-4. an event raster: one row per joint with its ground-truth fault windows (from
-   ``run.labels``), one row per detector with its detections (coloured by joint,
-   black for "all joints", a cross for a false alarm) and one row of isolations
-   annotated with class, joint and confidence.
+4. an event raster (:mod:`fdi.analysis.event_raster`): one row per joint with its
+   ground-truth fault windows (from ``run.labels``), one row per detector with its
+   detections (coloured by joint, black for "all joints", a cross for a false alarm)
+   and one row of isolations annotated with class, joint and confidence.
 
 Fault windows are shaded in every panel in the colour of their joint. A second
 figure zooms on ``[onset - 0.2 s, onset + 0.5 s]`` around the first fault, drawn
@@ -31,14 +31,14 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from fdi.analysis.diagnosis_series import (
+from fdi.analysis._canvas import DPI, MAX_POINTS, decimate, save_png
+from fdi.analysis._runs import RunsLike, named_runs
+from fdi.analysis.event_raster import event_raster
+from fdi.analysis.residual_series import (
     FaultWindow,
-    _detector_of,
     _detector_rows,
     _diagnosis_meta,
     _dt,
-    _false_alarms,
-    _isolation_class,
     _joint_names,
     _threshold_band,
     _warmup_steps,
@@ -46,7 +46,6 @@ from fdi.analysis.diagnosis_series import (
     fault_windows,
     has_diagnosis,
 )
-from fdi.analysis.figures import DPI, MAX_POINTS, RunsLike, _decimate, _named, _save
 from fdi.errors import ConfigError
 from fdi.records import Run
 
@@ -126,7 +125,7 @@ def diagnosis_figure(
     names = _joint_names(run)
 
     def sel(y: np.ndarray) -> np.ndarray:
-        return _decimate(y, max_points, t, span)
+        return decimate(y, max_points, t, span)
 
     # (1) momentum residual r per joint, with the threshold detector's band
     res = np.asarray(run.residual, dtype=float)
@@ -198,7 +197,7 @@ def diagnosis_figure(
     ax_n.set_title("χ² test on the Kalman NIS" + ("" if h is not None else " (no χ² detector)"))
 
     # (4) event raster
-    _raster(ax_e, run, windows, detectors)
+    event_raster(ax_e, run, windows, detectors)
 
     for ax in (ax_r, ax_d, ax_n, ax_e):
         _shade(ax, windows)
@@ -225,7 +224,7 @@ def plot_diagnosis(
     max_points: int = MAX_POINTS,
 ) -> Path:
     """Write :func:`diagnosis_figure` as a PNG and return its path."""
-    return _save(diagnosis_figure(run, span=span, label=label, max_points=max_points), path)
+    return save_png(diagnosis_figure(run, span=span, label=label, max_points=max_points), path)
 
 
 def write_diagnosis_figures(
@@ -241,7 +240,7 @@ def write_diagnosis_figures(
     Returns:
         The written files, per run in order: the figure, then its zoom.
     """
-    named = _named(runs)
+    named = named_runs(runs)
     out = Path(out_dir)
     written: list[Path] = []
     used: set[str] = set()
@@ -287,50 +286,6 @@ def _layout(width: float, n_rows: int, *, top: float) -> tuple[Figure, Sequence[
         },
     )
     return fig, list(axes)
-
-
-def _raster(ax: Axes, run: Run, windows: list[FaultWindow], detectors: list[str]) -> None:
-    """Rows, top to bottom: fault truth per joint, detections per detector, isolations."""
-    rows = [f"fault j{j + 1}" for j in range(run.nv)] + detectors + ["isolation"]
-    ys = {row: float(len(rows) - 1 - i) for i, row in enumerate(rows)}
-    note = {"textcoords": "offset points", "va": "center", "fontsize": "x-small", "clip_on": True}
-    for w in windows:
-        y, color = ys[f"fault j{w.joint}"], f"C{w.joint - 1}"
-        ax.broken_barh(
-            [(w.onset, w.end - w.onset)],
-            (y - 0.35, 0.7),
-            facecolors=color,
-            edgecolors=color,
-            lw=0.8,
-            gid=f"truth_{w.joint}",
-        )
-        ax.annotate(w.fault_type.value, (w.onset, y), xytext=(3, 0), **note)  # type: ignore[arg-type]
-    false = _false_alarms(run)
-    for e in run.events:
-        color = "k" if e.joint == 0 else f"C{e.joint - 1}"
-        if e.kind == "detection" and _detector_of(e) in ys:
-            name = _detector_of(e)
-            miss = (round(e.time, 6), name) in false
-            ax.plot(
-                [e.time],
-                [ys[name]],
-                marker="x" if miss else "|",
-                ms=8 if miss else 13,
-                mew=2.0,
-                color=color,
-                ls="none",
-                gid=f"detection_{name}",
-            )
-        elif e.kind == "isolation":
-            y = ys["isolation"]
-            ax.plot([e.time], [y], marker="D", ms=6, color=color, ls="none", gid="isolation")
-            text = f"{_isolation_class(e)} j{e.joint} ({e.value:.2f})"
-            ax.annotate(text, (e.time, y), xytext=(5, 0), **note)  # type: ignore[arg-type]
-    primary = str(_diagnosis_meta(run).get("primary", ""))
-    ax.set_yticks([ys[row] for row in rows])
-    ax.set_yticklabels([f"{row} (primary)" if row == primary else row for row in rows])
-    ax.set_ylim(-0.7, len(rows) - 0.3)
-    ax.set_title("Events: ground truth, detections (| on a fault, x false alarm), isolations")
 
 
 def _shade(ax: Axes, windows: list[FaultWindow]) -> None:

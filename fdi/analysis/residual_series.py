@@ -1,6 +1,6 @@
-"""Diagnosis series read out of a run: fault windows, the χ² statistic, detector rows.
+"""The series a run's residual figures draw: fault windows, the χ² statistic, detector rows.
 
-What :mod:`fdi.analysis.diagnosis_figures` draws, computed from a :class:`~fdi.records.Run`
+What :mod:`fdi.analysis.residual_figures` draws, computed from a :class:`~fdi.records.Run`
 without any plotting:
 
 - :func:`fault_windows`: the ground-truth fault windows from ``run.labels``;

@@ -1,4 +1,4 @@
-"""The diagnosis table ``fdi run`` prints: per run, each injected fault and what was found."""
+"""The table of scores ``fdi run`` prints: per run, each injected fault and what was found."""
 
 from __future__ import annotations
 

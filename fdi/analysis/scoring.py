@@ -1,8 +1,9 @@
-"""Diagnosis metrics of one run, and their aggregation over a campaign.
+"""Scoring a run's detections and isolations, and pooling the scores of a campaign.
 
 :func:`diagnosis_metrics` scores a run's detections and isolations against the
-faults injected into it; :func:`aggregate` pools many runs into the figures of
-a diagnosis benchmark (per detector, fault class and size).
+faults injected into it (what a run stores as ``run.metrics["diagnosis"]``);
+:func:`aggregate` pools many runs into the figures of a detection benchmark (per
+detector, fault class and size). Pure numpy: the simulator scores every run with it.
 
 Windows. A fault with onset ``t0`` (the declared ``spec.t``, s) and end ``t1``
 (``t0 + duration``, capped at the run's ``duration``; the run's end for a
@@ -52,15 +53,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fdi.detect.base import DetectionEvent
 from fdi.errors import ConfigError, LogFormatError
 from fdi.faults.spec import FaultClass
 from fdi.faults.validate import ResolvedFault, step_index
+
+if TYPE_CHECKING:  # annotations only: scoring reads .time, .joint, .detector
+    from fdi.detect.events import DetectionEvent
 
 __all__ = ["aggregate", "diagnosis_metrics"]
 
@@ -225,13 +228,16 @@ def aggregate(
       detected fault left unisolated counts as wrong);
     * ``false_alarms_per_hour``: the false alarms of the fault-free runs (runs
       with no fault) that agree with the group on every key of ``by`` they have
-      at top level, over their total duration: ``sum count / sum duration * 3600``.
+      at top level, over their total duration: ``sum count / sum duration * 3600``
+      (a run's ``duration``, s, or for the metrics a run stores, ``run.metrics``,
+      its ``duration_s``).
 
     Fault-free runs also give rows of their own (their keys not found at top
     level are ``None``, their fault figures ``None``).
 
     Args:
-        per_run: Results of :func:`diagnosis_metrics`.
+        per_run: Results of :func:`diagnosis_metrics`, or the ``metrics`` of
+            simulated runs (:attr:`fdi.records.Run.metrics`), which hold the same keys.
         by: Keys to group by.
 
     Returns:
@@ -260,7 +266,7 @@ def aggregate(
         row.update(_fault_figures(entries))
         match = [r for top, r in free_runs if all(row[k] == v for k, v in top.items())]
         count = sum(int(r["false_alarms"]["count"]) for r in match)
-        seconds = sum(float(r["duration"]) for r in match)
+        seconds = sum(_duration(r) for r in match)
         row["n_fault_free_runs"] = len(match)
         row["fault_free_hours"] = seconds / _HOUR if match else None
         row["false_alarms"] = count if match else None
@@ -268,6 +274,18 @@ def aggregate(
         rows.append(row)
     rows.sort(key=lambda r: tuple(_order(r[k]) for k in keys))
     return rows
+
+
+def _duration(run: Mapping[str, Any]) -> float:
+    """Length of a scored run, s: ``duration`` of a score, ``duration_s`` of a run's metrics."""
+    for key in ("duration", "duration_s"):
+        if key in run:
+            return float(run[key])
+    raise ConfigError(
+        "a fault-free run needs its length in s for the false-alarm rate; its keys are "
+        f"{sorted(run)}, expected 'duration' (diagnosis_metrics) or 'duration_s' (Run.metrics)",
+        key="per_run",
+    )
 
 
 def _order(x: Any) -> tuple[int, float, str]:

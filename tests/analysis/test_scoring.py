@@ -6,7 +6,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from fdi.analysis.diagnosis import aggregate, diagnosis_metrics
+from fdi.analysis.scoring import aggregate, diagnosis_metrics
 from fdi.detect.base import DetectionEvent
 from fdi.errors import ConfigError, LogFormatError
 from fdi.faults import FaultClass, FaultSpec, validate_faults
@@ -314,3 +314,28 @@ def test_aggregate_by_size_and_caller_keys(arm):
     (row,) = aggregate([run], by=("detector", "level"))
     assert row["n_faults"] == 2 and abs(row["median_delay"] - 0.02) < 1e-12
     assert abs(row["p95_delay"] - np.percentile([0.01, 0.03], 95)) < 1e-12
+
+
+def test_aggregate_reads_the_metrics_simulated_runs_store():
+    import fdi
+
+    base = fdi.Scenario.load("arm2dof-nominal").replace(duration=1.0)
+    faulty = base.replace(faults=(fdi.parse_fault("actuator_bias:joint=2,t=0.5,size=20"),))
+    free, hit = fdi.simulate([base, faulty])
+    rows = aggregate([free.metrics, hit.metrics], by=("detector",))
+    (row,) = rows
+    primary = base.diagnosis.primary
+    assert row["detector"] == primary
+    # the fault-free run's length, as stored in its metrics, sets the false-alarm rate
+    hours = free.metrics["duration_s"] / 3600.0
+    assert row["n_fault_free_runs"] == 1 and abs(row["fault_free_hours"] - hours) < 1e-15
+    count = free.metrics["false_alarms"]["count"]
+    assert row["false_alarms"] == count
+    assert abs(row["false_alarms_per_hour"] - count / hours) < 1e-9
+    detected = hit.metrics["diagnosis"][0]["detected"]
+    assert row["n_faults"] == 1 and row["n_detected"] == int(detected)
+
+
+def test_aggregate_names_the_missing_length_of_a_fault_free_run():
+    with pytest.raises(ConfigError, match="duration_s"):
+        aggregate([{"detector": "cusum", "false_alarms": {"count": 0}}])

@@ -12,8 +12,8 @@ from matplotlib.patches import Rectangle
 
 import fdi
 from fdi.analysis import FIGURE_FILES, write_figures
-from fdi.analysis.diagnosis_figures import diagnosis_figure, write_diagnosis_figures, zoom_span
-from fdi.analysis.diagnosis_series import chi2_statistic, fault_windows, has_diagnosis
+from fdi.analysis.residual_figures import diagnosis_figure, write_diagnosis_figures, zoom_span
+from fdi.analysis.residual_series import chi2_statistic, fault_windows, has_diagnosis
 from fdi.errors import ConfigError
 from fdi.faults import FaultType
 from fdi.records import Event, Run

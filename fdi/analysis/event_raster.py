@@ -1,0 +1,66 @@
+"""The event panel of a run's residual figure: what happened, and what the diagnosis saw.
+
+Rows, top to bottom: one per joint with its ground-truth fault windows (from
+``run.labels``, annotated with the fault type), one per detector with its
+detections (coloured by joint, black for "all joints", a cross for a false alarm)
+and one of isolations annotated with class, joint and confidence.
+"""
+
+from __future__ import annotations
+
+from matplotlib.axes import Axes
+
+from fdi.analysis.residual_series import (
+    FaultWindow,
+    _detector_of,
+    _diagnosis_meta,
+    _false_alarms,
+    _isolation_class,
+)
+from fdi.records import Run
+
+__all__ = ["event_raster"]
+
+
+def event_raster(ax: Axes, run: Run, windows: list[FaultWindow], detectors: list[str]) -> None:
+    """Draw the raster on ``ax``: rows, top to bottom, as in the module docstring."""
+    rows = [f"fault j{j + 1}" for j in range(run.nv)] + detectors + ["isolation"]
+    ys = {row: float(len(rows) - 1 - i) for i, row in enumerate(rows)}
+    note = {"textcoords": "offset points", "va": "center", "fontsize": "x-small", "clip_on": True}
+    for w in windows:
+        y, color = ys[f"fault j{w.joint}"], f"C{w.joint - 1}"
+        ax.broken_barh(
+            [(w.onset, w.end - w.onset)],
+            (y - 0.35, 0.7),
+            facecolors=color,
+            edgecolors=color,
+            lw=0.8,
+            gid=f"truth_{w.joint}",
+        )
+        ax.annotate(w.fault_type.value, (w.onset, y), xytext=(3, 0), **note)  # type: ignore[arg-type]
+    false = _false_alarms(run)
+    for e in run.events:
+        color = "k" if e.joint == 0 else f"C{e.joint - 1}"
+        if e.kind == "detection" and _detector_of(e) in ys:
+            name = _detector_of(e)
+            miss = (round(e.time, 6), name) in false
+            ax.plot(
+                [e.time],
+                [ys[name]],
+                marker="x" if miss else "|",
+                ms=8 if miss else 13,
+                mew=2.0,
+                color=color,
+                ls="none",
+                gid=f"detection_{name}",
+            )
+        elif e.kind == "isolation":
+            y = ys["isolation"]
+            ax.plot([e.time], [y], marker="D", ms=6, color=color, ls="none", gid="isolation")
+            text = f"{_isolation_class(e)} j{e.joint} ({e.value:.2f})"
+            ax.annotate(text, (e.time, y), xytext=(5, 0), **note)  # type: ignore[arg-type]
+    primary = str(_diagnosis_meta(run).get("primary", ""))
+    ax.set_yticks([ys[row] for row in rows])
+    ax.set_yticklabels([f"{row} (primary)" if row == primary else row for row in rows])
+    ax.set_ylim(-0.7, len(rows) - 0.3)
+    ax.set_title("Events: ground truth, detections (| on a fault, x false alarm), isolations")
