@@ -15,7 +15,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from lxml import etree
 
 from fdi.errors import RobotLoadError
 
@@ -57,6 +56,8 @@ def _fail(path: Path, message: str, line: int | None = None) -> RobotLoadError:
 
 def _parse_xml(path: Path) -> Any:
     """Strictly parse the XML and return the root element (lxml)."""
+    from lxml import etree  # with the check, not with fdi
+
     if not path.is_file():
         raise RobotLoadError(f"{path}: no such URDF file")
     try:
@@ -69,6 +70,8 @@ def _parse_xml(path: Path) -> Any:
 
 
 def _leading_comment(root: Any) -> str:
+    from lxml import etree
+
     node = root.getprevious()
     while node is not None and not isinstance(node, etree._Comment):
         node = node.getprevious()

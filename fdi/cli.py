@@ -124,12 +124,10 @@ def _print_json(obj: Any) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from fdi.analysis import compare, format_table, write_figures
     from fdi.analysis.scoring_report import diagnosis_rows, format_diagnosis
     from fdi.control import ControllerKind
     from fdi.faults import parse_fault
     from fdi.scenario import Scenario
-    from fdi.sim.simulate import simulate
 
     base = Scenario.load(args.scenario)
     added = tuple(
@@ -149,6 +147,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
             controller=dataclasses.replace(base.controller, kind=ControllerKind.PID),
         )
         variants.append(fixed)
+    # imported once the input is valid, so that an error in it is reported at once
+    from fdi.analysis import compare, format_table, write_figures
+    from fdi.sim.simulate import simulate
+
     runs = simulate(variants, log_dir=args.out)
     by_name = {r.name: r for r in runs}
     figures = [] if args.no_figures else write_figures(by_name, args.out)
