@@ -20,14 +20,17 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "fdi"
 
-# Circles being removed elsewhere in the same redesign; each entry is one circle
-# as the sorted tuple of its modules. Delete an entry once its circle is gone.
+# Known circles, each the sorted tuple of its modules; delete an entry once its
+# circle is gone, so that it cannot come back.
 ALLOWED_CYCLES: set[tuple[str, ...]] = {
-    # the simulator's calibration moves into one module of its own
+    # prepare fits the calibration by running execute: goes when the simulator's
+    # calibration has a module of its own (issue 8, step 2)
     ("fdi.sim.execute", "fdi.sim.prepare"),
 }
 
-HEAVY = ("matplotlib", "pandas", "pyarrow", "yourdfpy", "trimesh", "dask")
+# Packages that take 0.2 to 1.5 s each to import, loaded only by what uses them:
+# figures, datasets, the URDF check, cluster campaigns, the detectors' statistics.
+HEAVY = ("matplotlib", "pandas", "pyarrow", "yourdfpy", "trimesh", "dask", "scipy")
 
 
 def _modules(root: Path) -> dict[str, Path]:
@@ -180,6 +183,39 @@ def _loaded_after(statement: str) -> list[str]:
     return list(json.loads(out.stdout))
 
 
-@pytest.mark.parametrize("statement", ["import fdi", "import fdi.cli", "import fdi.analysis"])
+_QUIET = "import contextlib, io\nfrom fdi.cli import main\nout = io.StringIO()\n"
+
+
+@pytest.mark.parametrize(
+    "statement",
+    [
+        "import fdi",
+        "import fdi.cli",
+        "import fdi.analysis",
+        # `fdi --help` and a one-line error (exit 2) build the parser and report at once
+        _QUIET
+        + "with contextlib.redirect_stdout(out), contextlib.suppress(SystemExit):\n"
+        + "    main(['--help'])\nassert 'campaign' in out.getvalue()",
+        _QUIET
+        + "with contextlib.redirect_stderr(out):\n"
+        + "    assert main(['run', 'nosuch']) == 2\nassert 'nosuch' in out.getvalue()",
+    ],
+    ids=["fdi", "fdi.cli", "fdi.analysis", "fdi --help", "fdi run nosuch"],
+)
 def test_start_leaves_heavy_packages_unloaded(statement: str) -> None:
     assert _loaded_after(statement) == []
+
+
+def test_the_lazy_names_of_fdi_and_its_analysis_resolve() -> None:
+    code = (
+        "import sys, fdi, fdi.analysis, fdi.campaign\n"
+        "for mod in (fdi, fdi.analysis, fdi.campaign):\n"
+        "    for name in mod.__all__:\n"
+        "        getattr(mod, name)\n"
+        "from fdi import simulate\n"
+        "from fdi.sim.simulate import simulate as direct\n"
+        "assert simulate is direct and 'matplotlib' in sys.modules\n"
+    )
+    env = dict(os.environ, PYTHONPATH=str(PACKAGE.parent))
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert done.returncode == 0, done.stderr
