@@ -27,6 +27,7 @@ from fdi.analysis.metrics import (
     injection_point,
     tracking_metrics,
 )
+from fdi.analysis.pooling import aggregate
 from fdi.analysis.report import (
     build_report,
     compare,
@@ -36,7 +37,7 @@ from fdi.analysis.report import (
     write_report,
 )
 from fdi.analysis.residual_series import FaultWindow, chi2_statistic, fault_windows
-from fdi.analysis.scoring import aggregate, diagnosis_metrics
+from fdi.analysis.scoring import diagnosis_metrics
 
 if TYPE_CHECKING:
     from fdi.analysis.figures import (

@@ -6,7 +6,8 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from fdi.analysis.scoring import aggregate, diagnosis_metrics
+from fdi.analysis.pooling import aggregate
+from fdi.analysis.scoring import diagnosis_metrics
 from fdi.detect.base import DetectionEvent
 from fdi.errors import ConfigError, LogFormatError
 from fdi.faults import FaultClass, FaultSpec, validate_faults
