@@ -12,13 +12,14 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import yourdfpy
-from lxml import etree
 
 from fdi.errors import RobotLoadError
+
+if TYPE_CHECKING:
+    import yourdfpy
 
 __all__ = ["SUPPORTED_JOINT_TYPES", "UrdfSummary", "check_urdf"]
 
@@ -55,6 +56,8 @@ def _fail(path: Path, message: str, line: int | None = None) -> RobotLoadError:
 
 def _parse_xml(path: Path) -> Any:
     """Strictly parse the XML and return the root element (lxml)."""
+    from lxml import etree  # with the check, not with fdi
+
     if not path.is_file():
         raise RobotLoadError(f"{path}: no such URDF file")
     try:
@@ -67,6 +70,8 @@ def _parse_xml(path: Path) -> Any:
 
 
 def _leading_comment(root: Any) -> str:
+    from lxml import etree
+
     node = root.getprevious()
     while node is not None and not isinstance(node, etree._Comment):
         node = node.getprevious()
@@ -162,6 +167,8 @@ def _structure(path: Path, root: Any) -> tuple[dict[str, Any], dict[str, Any]]:
 
 
 def _read_yourdfpy(path: Path) -> yourdfpy.URDF:
+    import yourdfpy  # with trimesh about 1 s to import: only when a URDF is checked
+
     try:
         urdf = yourdfpy.URDF.load(
             str(path),

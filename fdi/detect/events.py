@@ -9,8 +9,8 @@ least ``min_separation`` seconds earlier:
     onset_k = a_k ∧ ¬a_{k-1} ∧ (t_k - t_last ≥ min_separation)
 
 so alarms closer than ``min_separation`` merge into one episode, reported once
-at its first sample. :func:`alarm_onsets` does this over a whole series and
-:class:`OnsetTracker` step by step, with identical results.
+at its first sample as a :class:`DetectionEvent`. :func:`alarm_onsets` does this
+over a whole series and :class:`OnsetTracker` step by step, with identical results.
 """
 
 from __future__ import annotations
