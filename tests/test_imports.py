@@ -20,9 +20,6 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "fdi"
 
-# Known circles, each the sorted tuple of its modules; delete an entry once its
-# circle is gone, so that it cannot come back.
-
 # Packages that take 0.2 to 1.5 s each to import, loaded only by what uses them:
 # figures, datasets, the URDF check, cluster campaigns, the detectors' statistics.
 HEAVY = ("matplotlib", "pandas", "pyarrow", "yourdfpy", "trimesh", "dask", "scipy")
