@@ -25,20 +25,26 @@ else:  # pragma: no cover - exercised on Python 3.10 only
 
 __all__ = ["dumps", "loads"]
 
-_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 
 
-def dumps(table: Mapping[str, Any]) -> str:
+def dumps(table: Mapping[str, Any], *, skip_none: bool = False) -> str:
     """The TOML text of a table; ``tomllib.loads`` of it gives back an equal table.
 
     Sub-tables become ``[a.b]`` sections and lists of tables ``[[a]]`` sections; an
     empty list is written inline (``a = []``).
 
+    Args:
+        table: Plain values (see the module docstring).
+        skip_none: Leave out entries whose value is ``None`` (at any depth) instead
+            of refusing them.
+
     Raises:
-        TypeError: On ``None`` or a value of another type, naming its key path.
+        TypeError: On ``None`` (unless skipped) or a value of another type, naming
+            its key path.
     """
     lines: list[str] = []
-    _table(table, (), lines)
+    _table(_without_none(table) if skip_none else table, (), lines)
     return "\n".join(lines).strip("\n") + "\n"
 
 
@@ -52,6 +58,14 @@ def loads(text: str, *, source: str = "<toml>") -> dict[str, Any]:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"invalid TOML: {e}", source=source) from e
+
+
+def _without_none(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {k: _without_none(v) for k, v in value.items() if v is not None}
+    if _is_tables(value):
+        return [_without_none(v) for v in value]
+    return value
 
 
 def _is_tables(value: Any) -> bool:
@@ -84,7 +98,7 @@ def _table(table: Mapping[str, Any], path: tuple[str, ...], lines: list[str]) ->
 def _key(key: str) -> str:
     if not isinstance(key, str):
         raise TypeError(f"TOML keys are strings, got {key!r}")
-    return key if _BARE_KEY.match(key) else _string(key)
+    return key if _BARE_KEY.fullmatch(key) else _string(key)
 
 
 _ESCAPES = {

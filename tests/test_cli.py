@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from fdi import _toml
 from fdi.cli import main
-from fdi.detect import _toml
 from fdi.io import load_run
 from fdi.scenario import Scenario
 

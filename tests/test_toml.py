@@ -78,3 +78,20 @@ def test_a_scenario_with_faults_and_a_changed_diagnosis_round_trips():
 def test_bad_toml_text_is_a_config_error_naming_its_source():
     with pytest.raises(ConfigError, match=r"log\.mcap.*invalid TOML"):
         fdi.Scenario.from_toml("name = ", source="log.mcap")
+
+
+def test_none_entries_are_left_out_when_asked_and_specials_read_back() -> None:
+    table = {
+        "a": math.inf,
+        "b": -math.inf,
+        "c": 1e-300,
+        "d": 3.0,
+        "s": 'quote " back\\slash é',
+        "flags": [True, False],
+        "t": {"n": 3, "x": [1.5, 2.0], "u": {"deep": "yes"}},
+        "skip": None,
+    }
+    back = tomllib.loads(_toml.dumps(table, skip_none=True))
+    assert math.isnan(tomllib.loads(_toml.dumps({"x": math.nan}))["x"])
+    del table["skip"]
+    assert back == table

@@ -33,7 +33,6 @@ import functools
 import math
 
 import numpy as np
-from scipy import optimize, special, stats
 
 __all__ = [
     "ArlMethod",
@@ -74,11 +73,15 @@ def _siegmund(drift: float, threshold: float, mean: float) -> float:
 
 @functools.lru_cache(maxsize=64)
 def _legendre(nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    from scipy import special
+
     y, w = special.roots_legendre(nodes)
     return y, w
 
 
 def _integral(drift: float, threshold: float, mean: float, nodes: int) -> float:
+    from scipy import stats
+
     y, w = _legendre(nodes)
     y = 0.5 * threshold * (y + 1.0)
     w = 0.5 * threshold * w
@@ -93,6 +96,8 @@ def _integral(drift: float, threshold: float, mean: float, nodes: int) -> float:
 
 
 def _markov(drift: float, threshold: float, mean: float, states: int) -> float:
+    from scipy import stats
+
     m = states
     width = 2.0 * threshold / (2 * m - 1)
     c = drift - mean
@@ -175,6 +180,8 @@ def cusum_threshold_for_arl(
         return math.log(arl(drift, h, 0.0, method=m)) - math.log(arl0)
 
     def solve(m: ArlMethod, lo: float, hi: float) -> float:
+        from scipy import optimize
+
         while gap(hi, m) < 0:
             lo, hi = hi, hi + 2.0 * (hi - lo) + 1.0
             if hi > 200:

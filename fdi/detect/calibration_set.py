@@ -30,8 +30,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from fdi import _toml
 from fdi._config import read_toml
-from fdi.detect import _toml
 from fdi.detect.record import FORMAT, VERSION, Calibration, check_format
 from fdi.errors import ConfigError
 
@@ -110,7 +110,7 @@ class CalibrationSet:
         fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
         try:
             with os.fdopen(fd, "w", encoding="utf-8") as f:
-                f.write(_toml.dumps(self.to_dict()))
+                f.write(_toml.dumps(skip_none=True, table=self.to_dict()))
             os.replace(tmp, p)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)

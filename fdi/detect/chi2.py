@@ -25,7 +25,6 @@ from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import stats
 
 from fdi.detect.base import Detector, DetectorKind
 from fdi.detect.noise import NoiseModel
@@ -70,6 +69,8 @@ class Chi2Config:
         """Threshold in use: ``threshold`` or ``chi2.isf(p, dof · window)``."""
         if self.threshold is not None:
             return self.threshold
+        from scipy import stats
+
         return float(stats.chi2.isf(self.false_alarm_probability, self.dof * self.window))
 
 

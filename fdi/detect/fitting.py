@@ -54,7 +54,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import optimize, stats
 
 from fdi.detect.arl import ArlMethod, cusum_arl, cusum_threshold_for_arl
 from fdi.detect.base import DetectorKind
@@ -112,6 +111,8 @@ def calibrate(
         ConfigError: If ``method = theory`` for a detector without theory (GLR).
         ValueError: If the series is too short or flat to fit the noise or the tail.
     """
+    from scipy import stats
+
     target = target if target is not None else CalibrationTarget()
     if not dt > 0:
         raise ValueError(f"dt must be > 0 s, got {dt}")
@@ -210,6 +211,8 @@ def _theory(
     config: DetectorConfig, dt: float, per_channel: float, arl_method: ArlMethod
 ) -> tuple[DetectorConfig, float]:
     """Threshold for ``per_channel`` false alarms per hour on white input; the rate it gives."""
+    from scipy import optimize, stats
+
     c = per_channel * dt / _SECONDS_PER_HOUR  # alarms per sample
     if isinstance(config, ThresholdConfig):
         n = config.debounce

@@ -17,7 +17,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import stats
 
 from fdi.errors import ConfigError
 
@@ -118,6 +117,8 @@ class NoiseModel:
         Raises:
             ValueError: If a channel has fewer than two valid samples or is all zero.
         """
+        from scipy import stats
+
         xs = as_series(series)
         x = xs.reshape(-1, xs.shape[2])
         _check_valid(x)

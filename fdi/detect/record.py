@@ -32,8 +32,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from fdi import _toml
 from fdi._config import from_dict, read_toml, to_dict
-from fdi.detect import _toml
 from fdi.detect.arl import ArlMethod
 from fdi.detect.base import Detector
 from fdi.detect.factory import (
@@ -279,7 +279,7 @@ class Calibration:
         """
         p = Path(path)
         if p.suffix == ".toml":
-            text = _toml.dumps(self.to_dict())
+            text = _toml.dumps(skip_none=True, table=self.to_dict())
         elif p.suffix == ".json":
             text = json.dumps(self.to_dict(), indent=2) + "\n"
         else:

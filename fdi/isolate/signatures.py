@@ -70,7 +70,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import lfilter
 
 from fdi.faults.spec import FaultClass
 
@@ -223,6 +222,8 @@ def observer_filter(x: np.ndarray, kdt: float) -> np.ndarray:
         x: Series ``(n,)`` or ``(n, m)``.
         kdt: The observer's ``K dt`` in (0, 1].
     """
+    from scipy.signal import lfilter
+
     # y_k = (1 - K dt) y_{k-1} + K dt x_{k-1}
     return np.asarray(lfilter([0.0, kdt], [1.0, kdt - 1.0], x, axis=0), dtype=np.float64)
 

@@ -23,7 +23,6 @@ from fdi.detect import (
     GlrConfig,
     NoiseModel,
     ThresholdConfig,
-    _toml,
     alarm_onsets,
     calibrate,
     cusum_arl,
@@ -285,20 +284,3 @@ def test_robust_noise_fit_ignores_outliers_and_dropouts() -> None:
     np.testing.assert_allclose(robust.scale, STD, rtol=0.05)
     plain = NoiseModel.fit(x, robust=False)
     assert (np.array(plain.scale) > 2 * STD).all()
-
-
-def test_toml_writer_special_values() -> None:
-    table = {
-        "a": math.inf,
-        "b": -math.inf,
-        "c": 1e-300,
-        "d": 3.0,
-        "s": 'quote " back\\slash é',
-        "flags": [True, False],
-        "t": {"n": 3, "x": [1.5, 2.0], "u": {"deep": "yes"}},
-        "skip": None,
-    }
-    back = tomllib.loads(_toml.dumps(table))
-    assert math.isnan(tomllib.loads(_toml.dumps({"x": math.nan}))["x"])
-    del table["skip"]
-    assert back == table

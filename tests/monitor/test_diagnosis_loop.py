@@ -160,8 +160,8 @@ def test_a_saved_calibration_is_reused_and_checked(tmp_path):
 
 
 def test_cli_calibrate_writes_a_set_the_run_reuses(tmp_path, capsys):
+    from fdi import _toml
     from fdi.cli import main
-    from fdi.detect import _toml
 
     data = BASE.to_dict()
     data.pop("faults")
