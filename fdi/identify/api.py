@@ -1,0 +1,157 @@
+"""Identify an arm's inertias and friction from fault-free runs: the library entry point."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import pinocchio as pin
+
+from fdi.identify.errors import IdentificationError
+from fdi.identify.fit import DEFAULT_RIDGE, fit
+from fdi.identify.model import FitReport, IdentifiedModel
+from fdi.identify.regressor import DEFAULT_V_S
+from fdi.identify.samples import DEFAULT_CUTOFF_HZ, prepare_samples
+from fdi.records import Run
+from fdi.robot import Robot
+
+__all__ = ["identify"]
+
+
+def _load(run: Run | str | os.PathLike[str]) -> Run:
+    if isinstance(run, Run):
+        return run
+    from fdi.io import load_run
+
+    return load_run(Path(run))
+
+
+def _robot_of(run: Run) -> tuple[str, str]:
+    """(name the run's metadata gives, name or path to load it by), ``("", "")`` if none."""
+    name = run.metadata.get("robot")
+    scenario = run.metadata.get("scenario")
+    source = scenario.get("robot") if isinstance(scenario, dict) else None
+    name = str(name) if name else ""
+    return name, str(source or name)
+
+
+def _check_runs(runs: Sequence[Run], robot: Robot | str | None) -> Robot:
+    for run in runs:
+        if run.status != "ok":
+            raise IdentificationError(
+                f"run {run.name!r} has status {run.status!r}; identification needs runs that "
+                "completed (status 'ok')"
+            )
+    if robot is None:
+        named = {_robot_of(r) for r in runs}
+        if ("", "") in named:
+            bad = next(r.name for r in runs if _robot_of(r) == ("", ""))
+            raise IdentificationError(
+                f"run {bad!r}: its metadata names no robot; give the robot explicitly"
+            )
+        if len({n for n, _ in named}) > 1:
+            raise IdentificationError(
+                "the runs are of different robots: "
+                + ", ".join(f"{r.name!r} ({_robot_of(r)[0]})" for r in runs)
+                + "; identification fits one arm, give runs of one robot"
+            )
+        robot = Robot.load(sorted(named)[0][1])
+    elif isinstance(robot, str):
+        robot = Robot.load(robot)
+    for run in runs:
+        name = _robot_of(run)[0]
+        if name and name != robot.name:
+            raise IdentificationError(
+                f"run {run.name!r} is of robot {name!r}, not {robot.name!r}; give runs of "
+                f"{robot.name!r} only"
+            )
+        joints = run.metadata.get("joint_names")
+        if isinstance(joints, list) and tuple(joints) != robot.joint_names:
+            raise IdentificationError(
+                f"run {run.name!r} has joints {joints}, robot {robot.name!r} has "
+                f"{list(robot.joint_names)}"
+            )
+    return robot
+
+
+def _link_names(robot: Robot) -> tuple[str, ...]:
+    """The first link (BODY) frame on each moving joint, else the joint's name."""
+    out = []
+    for i in range(1, robot.model.njoints):
+        body = next(
+            (
+                f.name
+                for f in robot.model.frames
+                if f.parentJoint == i and f.type == pin.FrameType.BODY
+            ),
+            robot.model.names[i],
+        )
+        out.append(str(body))
+    return tuple(out)
+
+
+def identify(
+    runs: Sequence[Run | str | os.PathLike[str]],
+    robot: Robot | str | None = None,
+    *,
+    cutoff_hz: float = DEFAULT_CUTOFF_HZ,
+    v_s: float = DEFAULT_V_S,
+    ridge: float = DEFAULT_RIDGE,
+) -> IdentifiedModel:
+    """Fit an arm's link inertias and joint friction to fault-free runs.
+
+    See :mod:`fdi.identify.samples` (filtering, lost samples),
+    :mod:`fdi.identify.regressor` (the model, base parameters) and
+    :mod:`fdi.identify.fit` (the regularised, physically consistent fit).
+
+    Args:
+        runs: :class:`~fdi.records.Run` objects (``fdi.simulate`` results) or
+            run-log paths (read with ``fdi.load_run``), all of one arm, fault-free.
+        robot: The arm whose URDF inertias are the prior: a :class:`~fdi.robot.Robot`,
+            a name or URDF path; default the robot the runs' metadata names.
+        cutoff_hz: Cut-off of the zero-phase low-pass on q, v and torque, Hz.
+        v_s: Velocity scale of the smooth Coulomb term ``tanh(v / v_s)``, rad/s.
+        ridge: Weight of the pull toward the nominal parameters (see :mod:`fdi.identify.fit`).
+
+    Returns:
+        The identified model with its fit report.
+
+    Raises:
+        IdentificationError: Runs of different or other robots, a run that did
+            not complete, a run with too few usable samples or none, no excitation.
+        LogFormatError: A run-log path that cannot be read.
+    """
+    loaded = [_load(r) for r in runs]
+    if not loaded:
+        raise IdentificationError("no runs given; identification needs at least one run")
+    if not (v_s > 0):
+        raise IdentificationError(f"v_s must be > 0 rad/s, got {v_s}")
+    if not (ridge > 0):
+        raise IdentificationError(f"ridge must be > 0, got {ridge}")
+    arm = _check_runs(loaded, robot)
+    samples = prepare_samples(loaded, arm.nv, cutoff_hz)
+    result = fit(arm, samples, v_s, ridge)
+    report = FitReport(
+        rms_before=tuple(float(x) for x in result.rms_before),
+        rms_after=tuple(float(x) for x in result.rms_after),
+        rank=result.base.rank,
+        n_params=result.base.n_params,
+        condition_number=result.base.condition_number,
+        samples=samples.n,
+        runs=samples.run_names,
+        torque_sources=samples.torque_sources,
+        cutoff_hz=float(cutoff_hz),
+        ridge=float(ridge),
+        friction_at_bound=result.at_bound,
+    )
+    return IdentifiedModel(
+        robot=arm.name,
+        joint_names=arm.joint_names,
+        links=_link_names(arm),
+        inertial=tuple(tuple(float(x) for x in row) for row in result.inertial),
+        viscous=tuple(float(x) for x in result.viscous),
+        coulomb=tuple(float(x) for x in result.coulomb),
+        v_s=float(v_s),
+        report=report,
+    )

@@ -1,0 +1,176 @@
+"""The regularised, physically consistent least-squares fit of link inertias and friction.
+
+With ``A = [Y | diag(v) | diag(tanh(v / v_s))]`` stacked over the samples (see
+:mod:`fdi.identify.regressor`), rows of joint ``j`` divided by ``s_j``, the RMS of
+its measured torque (so each joint counts alike, whatever its torque range),
+and ``N`` rows, the fit minimises::
+
+    |A x(z) - tau|^2 / N  +  lambda |xi - xi_0|^2  +  lambda sum_k (|A_k| f_k)^2 / N
+
+over ``z = (xi, f)``: ``xi`` the links' log-Cholesky coordinates (see
+:mod:`fdi.identify.consistency`), so every link stays physically consistent;
+``xi_0`` those of the URDF's nominal inertias (the prior); ``f`` the viscous and
+Coulomb coefficients, bounded to ``f >= 0`` (a coefficient the data would make
+negative stays at 0 and is listed in the report); ``A_k`` a friction column.
+The first term is the weighted mean square residual relative to the torques'
+own size (1 for a zero model); ``lambda`` (:data:`DEFAULT_RIDGE` = 1e-6) is so
+small that it changes nothing the data determine (a 0.1 % torque residual costs
+1e-6, a unit change of ``xi`` as much) and only decides the combinations the
+data cannot see (the regressor's null space), which stay at the prior.
+The problem is solved by ``scipy.optimize.least_squares`` (trust-region
+reflective) on the QR-reduced system ``R x = Q^T tau``, which has the same
+minimiser as the full one and one row per parameter.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import optimize
+
+from fdi.identify.consistency import check_link, from_log_cholesky, to_log_cholesky
+from fdi.identify.errors import IdentificationError
+from fdi.identify.regressor import BaseAnalysis, base_analysis, regressor
+from fdi.identify.samples import Samples
+from fdi.robot import Robot
+
+__all__ = ["DEFAULT_RIDGE", "FitResult", "fit", "nominal_parameters"]
+
+#: Weight of the pull toward the prior (see the module docstring).
+DEFAULT_RIDGE = 1e-6
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """The fitted parameters and how well they explain the data.
+
+    Attributes:
+        inertial: Per body ``[m, m c (3), I (6)]``, ``(L, 10)``.
+        viscous: Per joint, N·m·s/rad.
+        coulomb: Per joint, N·m.
+        rms_before: Residual RMS per joint of the nominal model without friction, N·m.
+        rms_after: Residual RMS per joint of the fitted model, N·m.
+        base: Rank and conditioning of the weighted regressor.
+        at_bound: Friction coefficients held at 0, e.g. ``"coulomb[2]"`` (joints from 1).
+    """
+
+    inertial: np.ndarray
+    viscous: np.ndarray
+    coulomb: np.ndarray
+    rms_before: np.ndarray
+    rms_after: np.ndarray
+    base: BaseAnalysis
+    at_bound: tuple[str, ...]
+
+
+def nominal_parameters(robot: Robot) -> np.ndarray:
+    """Per body ``[m, m c, I]`` of the robot's model, ``(L, 10)``."""
+    model = robot.model
+    return np.array(
+        [model.inertias[i].toDynamicParameters() for i in range(1, model.njoints)],
+        dtype=np.float64,
+    )
+
+
+def _rms(x: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.mean(x * x, axis=0))
+
+
+def fit(robot: Robot, samples: Samples, v_s: float, ridge: float = DEFAULT_RIDGE) -> FitResult:
+    """Fit the links' inertial parameters and per-joint friction to the samples.
+
+    Args:
+        robot: The arm; its inertias are the prior.
+        samples: Filtered samples (:func:`fdi.identify.samples.prepare_samples`).
+        v_s: Velocity scale of the smooth Coulomb term, rad/s.
+        ridge: Weight ``lambda`` of the pull toward the prior.
+
+    Returns:
+        The fit.
+
+    Raises:
+        IdentificationError: When the samples excite nothing, or the solver fails.
+    """
+    nv = robot.nv
+    theta0 = nominal_parameters(robot)
+    n_body = theta0.shape[0]
+    n_rigid = 10 * n_body
+    a3 = regressor(robot, samples.q, samples.v, samples.a, v_s)  # (n, nv, p)
+    tau = samples.tau
+    # s_j: the RMS of joint j's torque, floored so a joint that carries nothing still counts
+    scale = _rms(tau)
+    scale = np.maximum(scale, 1e-3 * max(float(scale.max()), 1e-12))
+    w = (a3 / scale[None, :, None]).reshape(-1, a3.shape[2])
+    b = (tau / scale).reshape(-1)
+    n_rows = w.shape[0]
+    base = base_analysis(w)
+    if base.rank == 0:
+        raise IdentificationError(
+            "the samples excite no parameter (the regressor is zero); identification needs "
+            "runs in which the arm moves"
+        )
+    q_mat, r_mat = np.linalg.qr(w)
+    c = q_mat.T @ b
+    sqrt_n = np.sqrt(n_rows)
+    xi0 = np.concatenate([to_log_cholesky(t) for t in theta0])
+    fric_norm = np.linalg.norm(w[:, n_rigid:], axis=0) / sqrt_n
+    root = np.sqrt(ridge)
+
+    def params(z: np.ndarray) -> np.ndarray:
+        rigid = [from_log_cholesky(z[10 * i : 10 * i + 10]) for i in range(n_body)]
+        return np.concatenate([*rigid, z[n_rigid:]])
+
+    def residual(z: np.ndarray) -> np.ndarray:
+        return np.concatenate(
+            [
+                (r_mat @ params(z) - c) / sqrt_n,
+                root * (z[:n_rigid] - xi0),
+                root * fric_norm * z[n_rigid:],
+            ]
+        )
+
+    # friction start: its least-squares value with the nominal inertias, kept inside f > 0
+    rest = b - w[:, :n_rigid] @ theta0.reshape(-1)
+    f0, *_ = np.linalg.lstsq(w[:, n_rigid:], rest, rcond=None)
+    f0 = np.maximum(f0, 1e-6)
+    lower = np.concatenate([np.full(n_rigid, -np.inf), np.zeros(2 * nv)])
+    sol = optimize.least_squares(
+        residual,
+        np.concatenate([xi0, f0]),
+        bounds=(lower, np.full(n_rigid + 2 * nv, np.inf)),
+        method="trf",
+        jac="3-point",
+        x_scale="jac",
+        ftol=1e-12,
+        xtol=1e-12,
+        gtol=1e-12,
+        max_nfev=200 * (n_rigid + 2 * nv),
+    )
+    if not np.all(np.isfinite(sol.x)) or sol.status < 0:
+        raise IdentificationError(f"the least-squares solver failed: {sol.message}")
+    x = params(sol.x)
+    inertial = x[:n_rigid].reshape(n_body, 10)
+    for i, t in enumerate(inertial):
+        why = check_link(t)
+        if why:  # cannot happen through the parametrisation, unless round-off ate a margin
+            raise IdentificationError(f"fitted body {i + 1} is not physically consistent: {why}")
+    viscous, coulomb = x[n_rigid : n_rigid + nv], x[n_rigid + nv :]
+    # a bound is active when the fit ended on it (within round-off of the solver's steps)
+    at_bound = tuple(
+        f"{kind}[{j + 1}]"
+        for kind, values in (("viscous", viscous), ("coulomb", coulomb))
+        for j in range(nv)
+        if values[j] <= 1e-9
+    )
+    before = tau - np.einsum("njp,p->nj", a3[:, :, :n_rigid], theta0.reshape(-1))
+    after = tau - np.einsum("njp,p->nj", a3, x)
+    return FitResult(
+        inertial=inertial,
+        viscous=viscous,
+        coulomb=coulomb,
+        rms_before=_rms(before),
+        rms_after=_rms(after),
+        base=base,
+        at_bound=at_bound,
+    )

@@ -1,0 +1,284 @@
+"""An identified arm: link inertias, joint friction and the fit's report, saved as TOML.
+
+The model's torque::
+
+    tau = M(q) a + C(q, v) v + g(q) + friction(v)
+    friction(v)_j = viscous_j v_j + coulomb_j tanh(v_j / v_s)
+
+``M, C, g`` from the identified inertias (:meth:`IdentifiedModel.to_robot`);
+``friction(v)`` is the torque the drive spends on friction (the plant's
+``friction`` fault adds its negative to the applied torque).
+
+File layout (``format = "fdi.identified_model"``, ``version = 1``): top-level
+``format, version, robot, joint_names, v_s``; ``[friction]`` with ``viscous``
+and ``coulomb`` lists; one ``[[link]]`` per moving body with ``name``,
+``joint``, ``mass`` (kg), ``first_moment`` (``m c``, kg m, joint frame) and
+``inertia`` (``I_xx, I_xy, I_yy, I_xz, I_yz, I_zz`` about the joint-frame
+origin, kg m^2); ``[fit]`` with the report's fields. Any other key is an error.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from fdi._config import read_toml
+from fdi.detect._toml import dumps
+from fdi.errors import ConfigError
+from fdi.identify.consistency import check_link
+from fdi.robot import Robot
+
+__all__ = ["FORMAT", "VERSION", "FitReport", "IdentifiedModel"]
+
+#: Value of the file's ``format`` key.
+FORMAT = "fdi.identified_model"
+#: Version of the file layout this code writes and reads.
+VERSION = 1
+
+
+def _floats(x: Any) -> tuple[float, ...]:
+    return tuple(float(v) for v in np.asarray(x, dtype=np.float64).reshape(-1))
+
+
+@dataclass(frozen=True)
+class FitReport:
+    """How the identified model was fitted and how well it explains its data.
+
+    Attributes:
+        rms_before: Torque residual RMS per joint of the nominal model without
+            friction, N·m (or N).
+        rms_after: The same for the identified model.
+        rank: Number of identifiable parameter combinations (base parameters).
+        n_params: Number of parameters fitted (10 per body + 2 per joint).
+        condition_number: Of the base regressor, columns normalised.
+        samples: Samples used (after the dropped margins), over every run.
+        runs: Names of the source runs.
+        torque_sources: Per run, ``"tau_applied"`` or ``"tau_cmd"``.
+        cutoff_hz: Cut-off of the zero-phase filter, Hz.
+        ridge: Weight of the pull toward the nominal parameters.
+        friction_at_bound: Friction coefficients held at 0, e.g. ``"coulomb[2]"``.
+    """
+
+    rms_before: tuple[float, ...]
+    rms_after: tuple[float, ...]
+    rank: int
+    n_params: int
+    condition_number: float
+    samples: int
+    runs: tuple[str, ...]
+    torque_sources: tuple[str, ...]
+    cutoff_hz: float
+    ridge: float
+    friction_at_bound: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class IdentifiedModel:
+    """An arm's identified dynamics (see the module docstring).
+
+    Attributes:
+        robot: Robot name (:meth:`fdi.Robot.load` accepts it).
+        joint_names: Moving joints, in joint-space order.
+        links: Per moving body, its link name (the first link frame on its joint).
+        inertial: Per body ``(m, m c_x, m c_y, m c_z, I_xx, I_xy, I_yy, I_xz, I_yz,
+            I_zz)``, kg, kg m, kg m^2, in its joint frame, ``I`` about the frame origin.
+        viscous: Per joint, N·m·s/rad (>= 0).
+        coulomb: Per joint, N·m (>= 0).
+        v_s: Velocity scale of the smooth Coulomb term, rad/s.
+        report: The fit.
+
+    Raises:
+        ConfigError: On sizes that do not match, a negative friction coefficient,
+            or a link that is not physically consistent (the message names it).
+    """
+
+    robot: str
+    joint_names: tuple[str, ...]
+    links: tuple[str, ...]
+    inertial: tuple[tuple[float, ...], ...]
+    viscous: tuple[float, ...]
+    coulomb: tuple[float, ...]
+    v_s: float
+    report: FitReport
+
+    def __post_init__(self) -> None:
+        nv = len(self.joint_names)
+        if len(self.viscous) != nv or len(self.coulomb) != nv:
+            raise ConfigError(
+                f"friction has {len(self.viscous)} viscous and {len(self.coulomb)} Coulomb "
+                f"values; the robot has {nv} joints",
+                key="friction",
+            )
+        if len(self.links) != len(self.inertial):
+            raise ConfigError(f"{len(self.links)} link names for {len(self.inertial)} bodies")
+        for kind in ("viscous", "coulomb"):
+            for j, value in enumerate(getattr(self, kind)):
+                if not (np.isfinite(value) and value >= 0):
+                    raise ConfigError(f"must be >= 0, got {value}", key=f"friction.{kind}[{j}]")
+        if not (np.isfinite(self.v_s) and self.v_s > 0):
+            raise ConfigError(f"must be > 0 rad/s, got {self.v_s}", key="v_s")
+        for name, theta in zip(self.links, self.inertial, strict=True):
+            if len(theta) != 10:
+                raise ConfigError(f"link {name!r}: expected 10 parameters, got {len(theta)}")
+            why = check_link(np.asarray(theta))
+            if why:
+                raise ConfigError(f"link {name!r} is not physically consistent: {why}")
+
+    @property
+    def inertial_array(self) -> np.ndarray:
+        """Per body ``[m, m c, I]``, ``(L, 10)``."""
+        return np.array(self.inertial, dtype=np.float64)
+
+    def friction(self, v: Any) -> np.ndarray:
+        """Friction torque ``viscous v + coulomb tanh(v / v_s)``, N·m, for ``v`` ``(..., nv)``."""
+        v = np.asarray(v, dtype=np.float64)
+        if v.shape[-1:] != (len(self.joint_names),):
+            raise ValueError(
+                f"friction takes velocities of shape (..., {len(self.joint_names)}), got {v.shape}"
+            )
+        return np.asarray(self.viscous) * v + np.asarray(self.coulomb) * np.tanh(v / self.v_s)
+
+    def to_robot(self, base: Robot | None = None) -> Robot:
+        """A new robot whose Pinocchio model carries the identified inertias.
+
+        Args:
+            base: The arm to copy kinematics, limits and the end-effector frame from;
+                default ``Robot.load(self.robot)``. Its own inertias (and payload) are
+                replaced.
+
+        Returns:
+            The robot (same name, ``payload_kg = 0``: any payload is in the inertias).
+
+        Raises:
+            ConfigError: When ``base`` has other joints or bodies than the model.
+        """
+        base = Robot.load(self.robot) if base is None else base
+        if base.joint_names != self.joint_names or base.model.njoints - 1 != len(self.inertial):
+            raise ConfigError(
+                f"the identified model of {self.robot!r} has joints {list(self.joint_names)}; "
+                f"robot {base.name!r} has {list(base.joint_names)}"
+            )
+        model = pin.Model(base.model)
+        for i, theta in enumerate(self.inertial_array):
+            model.inertias[i + 1] = pin.Inertia.FromDynamicParameters(theta)
+        return Robot(model, ee_frame=base.ee_frame, name=base.name, urdf_path=base.urdf_path)
+
+    # -- TOML ----------------------------------------------------------------------------------
+
+    def to_dict(self) -> dict[str, Any]:
+        """The model as plain TOML values (the file layout of the module docstring)."""
+        rep = {f.name: getattr(self.report, f.name) for f in fields(FitReport)}
+        rep = {k: list(v) if isinstance(v, tuple) else v for k, v in rep.items()}
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            "robot": self.robot,
+            "joint_names": list(self.joint_names),
+            "v_s": self.v_s,
+            "friction": {"viscous": list(self.viscous), "coulomb": list(self.coulomb)},
+            "link": [
+                {
+                    "name": name,
+                    "joint": self.joint_names[i] if i < len(self.joint_names) else "",
+                    "mass": t[0],
+                    "first_moment": list(t[1:4]),
+                    "inertia": list(t[4:10]),
+                }
+                for i, (name, t) in enumerate(zip(self.links, self.inertial, strict=True))
+            ],
+            "fit": rep,
+        }
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the model as TOML; returns the path."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(dumps(self.to_dict()), encoding="utf-8")
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> IdentifiedModel:
+        """Read a model written by :meth:`save`.
+
+        Raises:
+            ConfigError: On a missing file, another format or a newer version, a
+                missing or unknown key (named), or invalid values.
+        """
+        source = os.fspath(path)
+        data = read_toml(Path(path))
+        try:
+            return cls.from_dict(data)
+        except ConfigError as e:
+            raise ConfigError(e.detail, key=e.key, source=source) from e
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> IdentifiedModel:
+        """The model of :meth:`to_dict`'s table (see :meth:`load`)."""
+        if data.get("format") != FORMAT:
+            raise ConfigError(f"expected {FORMAT!r}, got {data.get('format')!r}", key="format")
+        if data.get("version") != VERSION:
+            raise ConfigError(
+                f"version {data.get('version')!r} is not supported; this reads {VERSION}",
+                key="version",
+            )
+        _keys(data, {"format", "version", "robot", "joint_names", "v_s", "friction", "link", "fit"})
+        friction = _table(data, "friction")
+        _keys(friction, {"viscous", "coulomb"}, "friction.")
+        links = data["link"] if isinstance(data.get("link"), list) else None
+        if not links:
+            raise ConfigError("expected one [[link]] table per moving body", key="link")
+        for i, link in enumerate(links):
+            _keys(link, {"name", "joint", "mass", "first_moment", "inertia"}, f"link[{i}].")
+        fit = _table(data, "fit")
+        names = {f.name for f in fields(FitReport)}
+        _keys(fit, names, "fit.", optional={"friction_at_bound"})
+        try:
+            values: dict[str, Any] = {
+                k: tuple(v) if isinstance(v, list) else v for k, v in fit.items()
+            }
+            report = FitReport(**values)
+            return cls(
+                robot=str(data["robot"]),
+                joint_names=tuple(str(n) for n in data["joint_names"]),
+                links=tuple(str(link["name"]) for link in links),
+                inertial=tuple(
+                    (
+                        float(link["mass"]),
+                        *_floats(link["first_moment"]),
+                        *_floats(link["inertia"]),
+                    )
+                    for link in links
+                ),
+                viscous=_floats(friction["viscous"]),
+                coulomb=_floats(friction["coulomb"]),
+                v_s=float(data["v_s"]),
+                report=report,
+            )
+        except (TypeError, ValueError) as e:
+            if isinstance(e, ConfigError):
+                raise
+            raise ConfigError(f"invalid value: {e}") from e
+
+
+def _table(data: dict[str, Any], key: str) -> dict[str, Any]:
+    value = data.get(key)
+    if not isinstance(value, dict):
+        raise ConfigError("expected a table", key=key)
+    return value
+
+
+def _keys(
+    table: dict[str, Any], known: set[str], prefix: str = "", optional: set[str] | None = None
+) -> None:
+    for key in table:
+        if key not in known:
+            raise ConfigError(
+                f"unknown key; valid keys: {', '.join(sorted(known))}", key=prefix + key
+            )
+    for key in sorted(known - set(table) - (optional or set())):
+        raise ConfigError("missing", key=prefix + key)

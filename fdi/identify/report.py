@@ -1,0 +1,64 @@
+"""The fit report of an identified model as text and as JSON-compatible values."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fdi.identify.model import IdentifiedModel
+
+__all__ = ["format_report", "report_dict"]
+
+
+def report_dict(model: IdentifiedModel) -> dict[str, Any]:
+    """Per joint residual RMS before and after, friction, and the fit's figures."""
+    rep = model.report
+    return {
+        "robot": model.robot,
+        "joints": [
+            {
+                "joint": name,
+                "rms_before": rep.rms_before[j],
+                "rms_after": rep.rms_after[j],
+                "viscous": model.viscous[j],
+                "coulomb": model.coulomb[j],
+            }
+            for j, name in enumerate(model.joint_names)
+        ],
+        "rank": rep.rank,
+        "n_params": rep.n_params,
+        "condition_number": rep.condition_number,
+        "samples": rep.samples,
+        "runs": list(rep.runs),
+        "torque_sources": list(rep.torque_sources),
+        "cutoff_hz": rep.cutoff_hz,
+        "v_s": model.v_s,
+        "friction_at_bound": list(rep.friction_at_bound),
+    }
+
+
+def format_report(model: IdentifiedModel) -> str:
+    """A table of residual RMS and friction per joint, then rank and condition number."""
+    rep = model.report
+    width = max(len("joint"), *(len(n) for n in model.joint_names))
+    lines = [
+        f"{'joint':<{width}}  {'RMS nominal':>12}  {'RMS fitted':>11}  "
+        f"{'viscous':>10}  {'Coulomb':>9}",
+        f"{'':<{width}}  {'N·m':>12}  {'N·m':>11}  {'N·m·s/rad':>10}  {'N·m':>9}",
+    ]
+    for j, name in enumerate(model.joint_names):
+        lines.append(
+            f"{name:<{width}}  {rep.rms_before[j]:>12.4g}  {rep.rms_after[j]:>11.4g}  "
+            f"{model.viscous[j]:>10.4g}  {model.coulomb[j]:>9.4g}"
+        )
+    sources = ", ".join(sorted(set(rep.torque_sources)))
+    lines += [
+        f"base parameters: rank {rep.rank} of {rep.n_params}, condition number "
+        f"{rep.condition_number:.4g}",
+        f"samples: {rep.samples} from {len(rep.runs)} run(s), torque {sources}, "
+        f"filter {rep.cutoff_hz:g} Hz, v_s {model.v_s:g} rad/s",
+    ]
+    if rep.friction_at_bound:
+        lines.append(
+            "held at 0 (the data would make them negative): " + ", ".join(rep.friction_at_bound)
+        )
+    return "\n".join(lines)
