@@ -84,6 +84,13 @@ def _parser() -> argparse.ArgumentParser:
     insp = sub.add_parser("inspect", help="show the channels, counts and metadata of a run log")
     insp.add_argument("file", type=Path, help="an .mcap run log")
     insp.add_argument("--json", action="store_true", help="print the summary as JSON")
+    ident = sub.add_parser(
+        "identify", help="fit link inertias and joint friction to fault-free run logs"
+    )
+    ident.add_argument("runs", nargs="+", type=Path, metavar="RUN", help="fault-free .mcap logs")
+    ident.add_argument("--out", type=Path, required=True, help="model file to write (.toml)")
+    ident.add_argument("--robot", help="robot name or URDF path (default: the runs' metadata)")
+    ident.add_argument("--json", action="store_true", help="print the fit report as JSON")
     campaign_cli.add_commands(sub)
     return p
 
@@ -106,6 +113,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_calibrate(args)
         if args.command == "faults":
             return _cmd_faults(args)
+        if args.command == "identify":
+            return _cmd_identify(args)
         if args.command in campaign_cli.COMMANDS:
             return campaign_cli.dispatch(args)
         return _cmd_inspect(args)
@@ -224,6 +233,19 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
                 f"{row['false_alarms_per_hour']:.3g} false alarms per hour"
             )
         print(f"calibration: {path}")
+    return 0
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    from fdi.identify import format_report, identify, report_dict
+
+    model = identify(args.runs, args.robot)
+    model.save(args.out)
+    if args.json:
+        _print_json({**report_dict(model), "path": str(args.out)})
+    else:
+        print(format_report(model))
+        print(f"wrote {args.out}")
     return 0
 
 

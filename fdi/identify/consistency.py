@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["check_link", "from_log_cholesky", "to_log_cholesky"]
+__all__ = ["check_link", "from_log_cholesky", "log_cholesky_jacobian", "to_log_cholesky"]
 
 # Pinocchio's order of the rotational inertia: I_xx, I_xy, I_yy, I_xz, I_yz, I_zz
 _SYM = ((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2))
@@ -95,10 +95,9 @@ def to_log_cholesky(theta: np.ndarray) -> np.ndarray:
     )
 
 
-def from_log_cholesky(xi: np.ndarray) -> np.ndarray:
-    """The ``theta`` of a link's ``xi`` (always physically consistent)."""
+def _factor(xi: np.ndarray) -> np.ndarray:
     alpha, d1, d2, d3, s12, s23, s13, t1, t2, t3 = (float(x) for x in xi)
-    u = np.exp(alpha) * np.array(
+    return np.exp(alpha) * np.array(
         [
             [np.exp(d1), s12, s13, t1],
             [0.0, np.exp(d2), s23, t2],
@@ -106,8 +105,47 @@ def from_log_cholesky(xi: np.ndarray) -> np.ndarray:
             [0.0, 0.0, 0.0, 1.0],
         ]
     )
-    j = u @ u.T
-    sigma = j[:3, :3]
-    # I = tr(Sigma) 1 - Sigma
-    inertia = np.trace(sigma) * np.eye(3) - sigma
-    return np.array([j[3, 3], *j[:3, 3], *(inertia[i, k] for i, k in _SYM)])
+
+
+def _theta_of(j: np.ndarray) -> np.ndarray:
+    """``theta`` of a pseudo-inertia (a linear map)."""
+    # I = tr(Sigma) 1 - Sigma, Sigma = J[:3, :3]
+    tr = j[0, 0] + j[1, 1] + j[2, 2]
+    return np.array(
+        [
+            j[3, 3],
+            j[0, 3],
+            j[1, 3],
+            j[2, 3],
+            tr - j[0, 0],
+            -j[0, 1],
+            tr - j[1, 1],
+            -j[0, 2],
+            -j[1, 2],
+            tr - j[2, 2],
+        ]
+    )
+
+
+# Entry of U each of d1..d3, s12, s23, s13, t1..t3 sits at (xi[1:] in order)
+_ENTRIES = ((0, 0), (1, 1), (2, 2), (0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3))
+
+
+def from_log_cholesky(xi: np.ndarray) -> np.ndarray:
+    """The ``theta`` of a link's ``xi`` (always physically consistent)."""
+    u = _factor(xi)
+    return _theta_of(u @ u.T)
+
+
+def log_cholesky_jacobian(xi: np.ndarray) -> np.ndarray:
+    """``d theta / d xi`` at ``xi``, ``(10, 10)``: ``dJ = dU U^T + U dU^T``."""
+    u = _factor(xi)
+    out = np.empty((10, 10))
+    out[:, 0] = 2.0 * _theta_of(u @ u.T)  # U = e^alpha U_1: J scales as e^(2 alpha)
+    for k, (i, c) in enumerate(_ENTRIES):
+        du = np.zeros((4, 4))
+        # the diagonal entries are e^alpha e^d, so their derivative is the entry itself
+        du[i, c] = u[i, c] if k < 3 else float(np.exp(xi[0]))
+        dj = du @ u.T
+        out[:, k + 1] = _theta_of(dj + dj.T)
+    return out

@@ -13,13 +13,18 @@ over ``z = (xi, f)``: ``xi`` the links' log-Cholesky coordinates (see
 Coulomb coefficients, bounded to ``f >= 0`` (a coefficient the data would make
 negative stays at 0 and is listed in the report); ``A_k`` a friction column.
 The first term is the weighted mean square residual relative to the torques'
-own size (1 for a zero model); ``lambda`` (:data:`DEFAULT_RIDGE` = 1e-6) is so
-small that it changes nothing the data determine (a 0.1 % torque residual costs
-1e-6, a unit change of ``xi`` as much) and only decides the combinations the
-data cannot see (the regressor's null space), which stay at the prior.
-The problem is solved by ``scipy.optimize.least_squares`` (trust-region
-reflective) on the QR-reduced system ``R x = Q^T tau``, which has the same
-minimiser as the full one and one row per parameter.
+own size (1 for a zero model). ``lambda`` (:data:`DEFAULT_RIDGE` = 1e-5) is
+small against what the data determine (a 0.3 % torque residual costs 1e-5, a
+unit change of ``xi`` as much) and decides the combinations the data cannot
+see (the regressor's null space), which stay near the prior. It is also what
+makes the solve converge: with 1e-6, weakly excited combinations of the UR5
+drift toward the boundary of the physical set, where log-Cholesky coordinates
+run off to infinity, and the solver needs ten times the iterations (measured on
+4 s of ur5-nominal: 1440 against 175 evaluations, the same residual within
+10 %). The problem is solved by ``scipy.optimize.least_squares`` (dogleg with
+box bounds, the analytic Jacobian of the parametrisation) on the QR-reduced
+system ``R x = Q^T tau``, which has the same minimiser as the full one and one
+row per parameter.
 """
 
 from __future__ import annotations
@@ -29,7 +34,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import optimize
 
-from fdi.identify.consistency import check_link, from_log_cholesky, to_log_cholesky
+from fdi.identify.consistency import (
+    check_link,
+    from_log_cholesky,
+    log_cholesky_jacobian,
+    to_log_cholesky,
+)
 from fdi.identify.errors import IdentificationError
 from fdi.identify.regressor import BaseAnalysis, base_analysis, regressor
 from fdi.identify.samples import Samples
@@ -38,7 +48,7 @@ from fdi.robot import Robot
 __all__ = ["DEFAULT_RIDGE", "FitResult", "fit", "nominal_parameters"]
 
 #: Weight of the pull toward the prior (see the module docstring).
-DEFAULT_RIDGE = 1e-6
+DEFAULT_RIDGE = 1e-5
 
 
 @dataclass(frozen=True)
@@ -130,22 +140,33 @@ def fit(robot: Robot, samples: Samples, v_s: float, ridge: float = DEFAULT_RIDGE
             ]
         )
 
+    n_z = n_rigid + 2 * nv
+    reg_jac = np.zeros((n_z, n_z))
+    reg_jac[np.arange(n_rigid), np.arange(n_rigid)] = root
+    reg_jac[np.arange(n_rigid, n_z), np.arange(n_rigid, n_z)] = root * fric_norm
+
+    def jacobian(z: np.ndarray) -> np.ndarray:
+        dx = np.eye(n_z)  # d x / d z: block diagonal, identity on the friction
+        for i in range(n_body):
+            sl = slice(10 * i, 10 * i + 10)
+            dx[sl, sl] = log_cholesky_jacobian(z[sl])
+        return np.vstack([(r_mat @ dx) / sqrt_n, reg_jac])
+
     # friction start: its least-squares value with the nominal inertias, kept inside f > 0
     rest = b - w[:, :n_rigid] @ theta0.reshape(-1)
     f0, *_ = np.linalg.lstsq(w[:, n_rigid:], rest, rcond=None)
-    f0 = np.maximum(f0, 1e-6)
     lower = np.concatenate([np.full(n_rigid, -np.inf), np.zeros(2 * nv)])
+    f0 = np.maximum(f0, 1e-6)
     sol = optimize.least_squares(
         residual,
         np.concatenate([xi0, f0]),
-        bounds=(lower, np.full(n_rigid + 2 * nv, np.inf)),
-        method="trf",
-        jac="3-point",
-        x_scale="jac",
+        bounds=(lower, np.full(n_z, np.inf)),
+        method="dogbox",
+        jac=jacobian,
         ftol=1e-12,
         xtol=1e-12,
         gtol=1e-12,
-        max_nfev=200 * (n_rigid + 2 * nv),
+        max_nfev=20 * n_z,
     )
     if not np.all(np.isfinite(sol.x)) or sol.status < 0:
         raise IdentificationError(f"the least-squares solver failed: {sol.message}")
