@@ -107,6 +107,11 @@ class IdentifiedModel:
     report: FitReport
 
     def __post_init__(self) -> None:
+        # plain floats (not numpy scalars), so that the TOML writer and == see numbers
+        object.__setattr__(self, "inertial", tuple(_floats(t) for t in self.inertial))
+        object.__setattr__(self, "viscous", _floats(self.viscous))
+        object.__setattr__(self, "coulomb", _floats(self.coulomb))
+        object.__setattr__(self, "v_s", float(self.v_s))
         nv = len(self.joint_names)
         if len(self.viscous) != nv or len(self.coulomb) != nv:
             raise ConfigError(
