@@ -1,0 +1,189 @@
+"""Bulk scan of the raw CDR payloads of chosen topics in an MCAP file.
+
+rosbag2's MCAP storage writes Chunk records (zstd or lz4 compressed) holding
+Channel and Message records. The general readers yield one message at a time
+through a time-ordered merge of the chunks, which costs about 10 µs per message
+on a small machine; the recording is re-ordered by its header stamps anyway, so
+this scan walks the records in file order and keeps only the payload bytes of
+the wanted channels (about 1 µs per message). Record layout (MCAP spec):
+``opcode u8, length u64, body``; Chunk body ``start u64, end u64,
+uncompressed_size u64, crc u32, compression str, records bytes``; Message body
+``channel_id u16, sequence u32, log_time u64, publish_time u64, data``;
+Channel body ``id u16, schema_id u16, topic str, encoding str, metadata``.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Collection
+from pathlib import Path
+
+import numpy as np
+
+from fdi.ros2._errors import RecordingError
+
+__all__ = ["Payloads", "scan_payloads"]
+
+_MAGIC = b"\x89MCAP0\r\n"
+_OP_CHANNEL = 0x04
+_OP_MESSAGE = 0x05
+_OP_CHUNK = 0x06
+_OP_DATA_END = 0x0F
+_U32 = struct.Struct("<I")
+_U64 = struct.Struct("<Q")
+_CHUNK_HEAD = struct.Struct("<QQQI")
+_MSG_HEAD = struct.Struct("<BQH")  # opcode, record length, channel id of a Message
+
+
+class Payloads:
+    """The raw messages of one topic, concatenated in file order.
+
+    Attributes:
+        data: Every payload (CDR with its 4-byte encapsulation header), back to back.
+        lengths: Length of each payload in bytes, shape ``(n,)``.
+    """
+
+    def __init__(self) -> None:
+        self._parts: list[np.ndarray] = []
+        self._lengths: list[np.ndarray] = []
+
+    def add_block(self, buf: bytes, starts: list[int], ends: list[int]) -> None:
+        """Append the payloads ``buf[starts[i]:ends[i]]``."""
+        if not starts:
+            return
+        a = np.asarray(starts, dtype=np.int64)
+        n = np.asarray(ends, dtype=np.int64) - a
+        # byte index of every payload byte: start of its payload + position inside it
+        first = np.cumsum(n) - n
+        idx = np.repeat(a - first, n) + np.arange(int(n.sum()), dtype=np.int64)
+        self._parts.append(np.frombuffer(buf, dtype=np.uint8)[idx])
+        self._lengths.append(n)
+
+    def add(self, payload: bytes) -> None:
+        """Append one payload."""
+        self.add_block(payload, [0], [len(payload)])
+
+    def extend(self, other: Payloads) -> None:
+        """Append every payload of ``other``."""
+        self._parts.extend(other._parts)
+        self._lengths.extend(other._lengths)
+
+    @property
+    def data(self) -> np.ndarray:
+        """All payload bytes, shape ``(sum(lengths),)``, uint8."""
+        if len(self._parts) != 1:
+            self._parts = [np.concatenate(self._parts) if self._parts else np.zeros(0, np.uint8)]
+        return self._parts[0]
+
+    @property
+    def lengths(self) -> np.ndarray:
+        """Length of each payload in bytes, shape ``(n,)``."""
+        if len(self._lengths) != 1:
+            self._lengths = [
+                np.concatenate(self._lengths) if self._lengths else np.zeros(0, np.int64)
+            ]
+        return self._lengths[0]
+
+    def __len__(self) -> int:
+        return int(sum(len(x) for x in self._lengths))
+
+
+def _decompress(data: bytes, compression: str, size: int, source: Path) -> bytes:
+    if compression == "":
+        return data
+    if compression == "zstd":
+        import zstandard
+
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+    if compression == "lz4":
+        import lz4.frame
+
+        return bytes(lz4.frame.decompress(data))
+    raise RecordingError(
+        f"{source}: chunk compression {compression!r} is not supported (valid: '', 'zstd', 'lz4')"
+    )
+
+
+def _scan_records(
+    buf: bytes,
+    start: int,
+    end: int,
+    topics: Collection[str],
+    channel_topic: dict[int, str],
+    out: dict[int, Payloads],
+    source: Path,
+) -> None:
+    """Walk the records of ``buf[start:end]``, collecting wanted message payloads."""
+    unpack_u64 = _U64.unpack_from
+    unpack_head = _MSG_HEAD.unpack_from
+    spans: dict[int, tuple[list[int], list[int]]] = {}
+    off = start
+    while off + 9 <= end:
+        if off + 11 <= end:
+            op, length, cid = unpack_head(buf, off)
+        else:
+            op, (length,), cid = buf[off], unpack_u64(buf, off + 1), -1
+        body = off + 9
+        if op == _OP_MESSAGE:
+            span = spans.get(cid)
+            if span is None and (cid in out or cid not in channel_topic):
+                # wanted, or before its channel record (kept until the channel is known)
+                span = spans[cid] = ([], [])
+            if span is not None:
+                span[0].append(body + 22)
+                span[1].append(body + length)
+        elif op == _OP_CHUNK:
+            start_t, end_t, usize, _crc = _CHUNK_HEAD.unpack_from(buf, body)
+            (clen,) = _U32.unpack_from(buf, body + 28)
+            comp = buf[body + 32 : body + 32 + clen].decode()
+            (rlen,) = unpack_u64(buf, body + 32 + clen)
+            rstart = body + 40 + clen
+            records = _decompress(buf[rstart : rstart + rlen], comp, usize, source)
+            _scan_records(records, 0, len(records), topics, channel_topic, out, source)
+        elif op == _OP_CHANNEL:
+            (tlen,) = _U32.unpack_from(buf, body + 4)
+            topic = buf[body + 8 : body + 8 + tlen].decode()
+            channel_topic[cid] = topic
+            if topic in topics:
+                out.setdefault(cid, Payloads())
+            else:
+                out.pop(cid, None)
+        elif op == _OP_DATA_END:
+            break
+        off = body + length
+    for cid, (starts, ends) in spans.items():
+        if cid in out or cid not in channel_topic:
+            out.setdefault(cid, Payloads()).add_block(buf, starts, ends)
+
+
+def scan_payloads(path: Path, topics: Collection[str]) -> dict[str, Payloads]:
+    """Return the raw CDR payloads of each wanted topic, in file order.
+
+    Args:
+        path: An uncompressed (chunk-compressed is fine) MCAP file.
+        topics: Topic names to collect.
+
+    Returns:
+        Topic name -> its message payloads.
+
+    Raises:
+        RecordingError: The file is not MCAP or uses an unknown chunk compression.
+    """
+    buf = path.read_bytes()
+    if not buf.startswith(_MAGIC):
+        raise RecordingError(f"{path}: not an MCAP file (magic bytes missing)")
+    channel_topic: dict[int, str] = {}
+    out: dict[int, Payloads] = {}
+    _scan_records(buf, len(_MAGIC), len(buf), topics, channel_topic, out, path)
+    result: dict[str, Payloads] = {}
+    for cid, payloads in sorted(out.items()):
+        topic = channel_topic.get(cid)
+        if topic is None or topic not in topics:
+            continue
+        if topic in result:  # several channels of one topic (a re-advertised publisher)
+            result[topic].extend(payloads)
+        else:
+            result[topic] = payloads
+    for t in topics:
+        result.setdefault(t, Payloads())
+    return result

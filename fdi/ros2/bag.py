@@ -1,0 +1,133 @@
+"""Opening a rosbag2 recording and fetching the raw messages of its topics.
+
+The ``rosbags`` library reads the bag: a folder with ``metadata.yaml`` (MCAP
+or SQLite 3 storage, file compression included) or a single ``.mcap`` /
+``.db3`` file, and gives each topic's type and embedded definition. Chosen over
+``mcap-ros2-support`` because it reads both storages rosbag2 writes (SQLite 3
+was the default before Iron) and the bag folder's metadata, has type stores
+with the standard definitions for bags without embedded ones, and its own
+decoding was measured 5x faster per message (36 µs against 167 µs for a
+7-joint ``JointState`` on this machine under load). Neither per-message path
+meets the 10 s budget of a 300,000-message recording, so payloads of MCAP
+storage are fetched by :mod:`fdi.ros2._mcap_scan` and decoded in bulk by
+:mod:`fdi.ros2._cdr`, with ``rosbags`` as the reference each layout is checked
+against and the fallback.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Collection
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from fdi.ros2._errors import RecordingError
+from fdi.ros2._mcap_scan import Payloads, scan_payloads
+
+if TYPE_CHECKING:
+    from collections.abc import Iterator
+
+    from rosbags.interfaces import Connection
+
+__all__ = ["BagTopic", "open_bag", "read_payloads", "resolve_bag"]
+
+
+@dataclass(frozen=True)
+class BagTopic:
+    """A topic of an open bag.
+
+    Attributes:
+        name: Topic name.
+        msgtype: Its message type, e.g. ``sensor_msgs/msg/JointState``.
+        connection: The rosbags connection (type and embedded definition).
+        count: Messages of the topic in the bag.
+    """
+
+    name: str
+    msgtype: str
+    connection: Connection
+    count: int
+
+
+def resolve_bag(path: str | Path) -> Path:
+    """The file or folder rosbags opens for ``path``.
+
+    A folder without ``metadata.yaml`` but with exactly one ``.mcap`` file (a
+    copied-out recording) resolves to that file.
+
+    Raises:
+        RecordingError: The path does not exist or is no bag.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise RecordingError(f"{p}: no such bag file or folder")
+    if p.is_dir() and not (p / "metadata.yaml").exists():
+        mcaps = sorted(p.glob("*.mcap"))
+        if len(mcaps) != 1:
+            raise RecordingError(
+                f"{p}: a bag folder needs metadata.yaml or exactly one .mcap file "
+                f"(found {len(mcaps)} .mcap files)"
+            )
+        return mcaps[0]
+    if p.is_file() and p.suffix not in (".mcap", ".db3"):
+        raise RecordingError(f"{p}: not a rosbag2 file (valid: a .mcap or .db3 file, or a folder)")
+    return p
+
+
+@contextmanager
+def open_bag(path: str | Path) -> Iterator[tuple[Any, dict[str, BagTopic]]]:
+    """Open a bag with rosbags; yield the reader and its topics by name.
+
+    Raises:
+        RecordingError: rosbags cannot read it (the cause chained).
+    """
+    from rosbags.rosbag2 import Reader
+    from rosbags.rosbag2.errors import ReaderError
+
+    p = resolve_bag(path)
+    try:
+        reader = Reader(p)
+        reader.open()
+    except (ReaderError, OSError, KeyError, ValueError) as e:
+        raise RecordingError(f"{p}: cannot read the bag: {e}") from e
+    try:
+        topics = {}
+        for name, info in reader.topics.items():
+            conns = info.connections
+            types = sorted({c.msgtype for c in conns})
+            topics[name] = BagTopic(name, " | ".join(types), conns[0], int(info.msgcount))
+        yield reader, topics
+    finally:
+        reader.close()
+
+
+def _mcap_files(reader: Any) -> list[Path] | None:
+    """The MCAP storage files of an open reader, or None for another storage."""
+    from rosbags.rosbag2.storage_mcap import McapReader
+
+    storage = reader.storage
+    storages = [storage] if isinstance(storage, McapReader) else getattr(storage, "storages", [])
+    if storages and all(isinstance(s, McapReader) for s in storages):
+        return [Path(str(s.path)) for s in storages]
+    return None
+
+
+def read_payloads(reader: Any, topics: Collection[BagTopic]) -> dict[str, Payloads]:
+    """The raw CDR payloads of ``topics``, in file order.
+
+    MCAP storage is scanned in bulk; any other storage goes through rosbags'
+    message iterator.
+    """
+    names = {t.name for t in topics}
+    files = _mcap_files(reader)
+    out = {n: Payloads() for n in names}
+    if files is not None:
+        for f in files:
+            for name, payloads in scan_payloads(f, names).items():
+                out[name].extend(payloads)
+        return out
+    conns = [c for c in reader.connections if c.topic in names]
+    for conn, _, raw in reader.messages(connections=conns):
+        out[conn.topic].add(bytes(raw))
+    return out
