@@ -2,7 +2,7 @@
 
 Stamps are sorted (stable, so among equal stamps the message first in the
 file comes first) and exact duplicates dropped, keeping that first one. The
-grid is ``t_k = k / rate`` for ``k = 0 … floor((t_last - t_0) rate)``, from
+grid is ``t_k = k / rate`` for ``k = 0 … round((t_last - t_0) rate)``, from
 the first stamp ``t_0``. Each grid point takes the nearest sample if it lies
 strictly within half a period, ``|t_i - t_k| < 1 / (2 rate)``; otherwise the
 point is lost (NaN). Values are copied, never interpolated, so a dropped
@@ -49,15 +49,29 @@ def dedupe(stamps_ns: np.ndarray) -> tuple[np.ndarray, int]:
 
 
 def default_rate(stamps_ns: np.ndarray) -> float:
-    """The median sample rate rounded to the nearest Hz (stamps sorted, unique)."""
+    """The recording's sample rate rounded to the nearest Hz.
+
+    The median step ``m`` tells regular steps from gaps; the rate is the
+    inverse of the mean of the regular steps (``0.5 m < dt < 1.5 m``), which
+    telescopes to (span of the regular runs) / (their steps), so stamp jitter
+    averages out where a median of jittered steps would miss by a few Hz.
+
+    Args:
+        stamps_ns: Sorted unique stamps (ns).
+
+    Returns:
+        The rate (Hz).
+    """
     if len(stamps_ns) < 2:
         raise RecordingError(
             f"a rate cannot be inferred from {len(stamps_ns)} sample(s); give rate_hz"
         )
-    median_dt = float(np.median(np.diff(stamps_ns))) * 1e-9
-    rate = float(round(1.0 / median_dt))
+    dt = np.diff(stamps_ns).astype(float)
+    m = float(np.median(dt))
+    regular = dt[(dt > 0.5 * m) & (dt < 1.5 * m)]
+    rate = float(round(1e9 / float(regular.mean()))) if len(regular) else 0.0
     if rate <= 0:
-        raise RecordingError(f"median sample period {median_dt} s gives no rate; give rate_hz")
+        raise RecordingError(f"median sample period {m * 1e-9} s gives no rate; give rate_hz")
     return rate
 
 
@@ -80,7 +94,8 @@ def grid_for(stamp0_ns: int, last_ns: int, rate_hz: float) -> Grid:
     """The grid from ``stamp0_ns`` to ``last_ns`` at ``rate_hz``."""
     if not np.isfinite(rate_hz) or rate_hz <= 0:
         raise RecordingError(f"rate_hz must be a positive number of Hz, got {rate_hz!r}")
-    n = int(np.floor((last_ns - stamp0_ns) * 1e-9 * rate_hz + 1e-9)) + 1
+    # up to the grid point nearest the last stamp, so a last sample stamped early is kept
+    n = int(np.floor((last_ns - stamp0_ns) * 1e-9 * rate_hz + 0.5)) + 1
     return Grid(stamp0_ns, float(rate_hz), np.arange(n) / rate_hz)
 
 
