@@ -46,12 +46,15 @@ class Decoded:
         fields: Field name -> values, shape ``(m, len(names))``; a field the
             messages carry empty is absent; a joint without it is NaN.
         order: Position of each message in the file, shape ``(m,)``.
+        bulk: Decoded by numpy gathers on a checked layout (False: message by
+            message through rosbags).
     """
 
     names: tuple[str, ...]
     stamps_ns: np.ndarray
     fields: dict[str, np.ndarray]
     order: np.ndarray
+    bulk: bool = True
 
 
 @dataclass(frozen=True)
@@ -300,5 +303,6 @@ def decode_payloads(payloads: Payloads, store: Typestore, msgtype: str) -> list[
     for (names, present), items in slow.items():
         stamps = np.array([s for s, _, _ in items], dtype=np.int64)
         fields = {f: np.array([fl[f] for _, fl, _ in items]) for f in present}
-        groups.append(Decoded(names, stamps, fields, np.array([p for _, _, p in items])))
+        order = np.array([p for _, _, p in items], dtype=np.int64)
+        groups.append(Decoded(names, stamps, fields, order, bulk=False))
     return groups
