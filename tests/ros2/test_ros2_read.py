@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import ros2_bag_writer
 from ros2_bag_writer import (
     STAMP0,
     Topic,
@@ -359,3 +360,80 @@ def test_not_a_bag(tmp_path):
         read_recording(tmp_path / "x.txt", joints=JOINTS)
     with pytest.raises(RecordingError, match="no such bag"):
         read_recording(tmp_path / "absent.mcap", joints=JOINTS)
+
+
+def test_jtc_state_without_output_field_is_refused(tmp_path):
+    from ros2_bag_writer import HEADER, JTP, SEP, TIME
+
+    old = (
+        "std_msgs/Header header\nstring[] joint_names\n"
+        "trajectory_msgs/JointTrajectoryPoint desired\n"
+        "trajectory_msgs/JointTrajectoryPoint actual\n"
+        "trajectory_msgs/JointTrajectoryPoint error\n"
+        f"{SEP}MSG: std_msgs/Header\n{HEADER}{SEP}MSG: builtin_interfaces/Time\n{TIME}"
+        f"{SEP}MSG: trajectory_msgs/JointTrajectoryPoint\n{JTP}"
+        f"{SEP}MSG: builtin_interfaces/Duration\n{TIME}"
+    )
+    from mcap_ros2.writer import Writer
+
+    msgs, _, _, _ = _states(5)
+    path = tmp_path / "old.mcap"
+    point = {
+        "positions": [],
+        "velocities": [],
+        "accelerations": [],
+        "effort": [1.0] * 6,
+        "time_from_start": {"sec": 0, "nanosec": 0},
+    }
+    with path.open("wb") as f:
+        w = Writer(f)
+        js = w.register_msgdef("sensor_msgs/msg/JointState", ros2_bag_writer.JOINT_STATE)
+        jtc = w.register_msgdef("control_msgs/msg/JointTrajectoryControllerState", old)
+        for lt, m in msgs:
+            w.write_message("/joint_states", js, m, log_time=lt)
+            w.write_message(
+                "/state",
+                jtc,
+                {
+                    "header": m["header"],
+                    "joint_names": JOINTS,
+                    "desired": point,
+                    "actual": point,
+                    "error": point,
+                },
+                log_time=lt,
+            )
+        w.finish()
+    with pytest.raises(RecordingError, match=r"'/state'.*no 'output' field.*desired, actual"):
+        read_recording(path, joints=JOINTS, effort_source="/state")
+
+
+def test_sqlite3_storage_and_missing_velocity(tmp_path):
+    """A .db3 bag (rosbag2's default storage before Iron) goes through rosbags' iterator."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    T = store.types
+    n = 40
+    q, _, tau = arm_trajectory(n, 6)
+    folder = tmp_path / "sqlite_bag"
+    with Writer(folder, version=8, storage_plugin=StoragePlugin.SQLITE3) as w:
+        conn = w.add_connection("/joint_states", "sensor_msgs/msg/JointState", typestore=store)
+        for k in range(n):
+            s = STAMP0 + k * PERIOD_NS
+            msg = T["sensor_msgs/msg/JointState"](
+                header=T["std_msgs/msg/Header"](
+                    stamp=T["builtin_interfaces/msg/Time"](sec=s // 10**9, nanosec=s % 10**9),
+                    frame_id="",
+                ),
+                name=JOINTS[::-1],
+                position=q[k, ::-1].copy(),
+                velocity=np.zeros(0),
+                effort=tau[k, ::-1].copy(),
+            )
+            w.write(conn, s, bytes(store.serialize_cdr(msg, "sensor_msgs/msg/JointState")))
+    rec = read_recording(folder, joints=JOINTS)
+    np.testing.assert_array_equal(rec.q, q)
+    np.testing.assert_array_equal(rec.effort, tau)
+    assert rec.velocity_missing and np.isnan(rec.v).all()
