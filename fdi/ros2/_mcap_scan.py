@@ -14,6 +14,7 @@ Channel body ``id u16, schema_id u16, topic str, encoding str, metadata``.
 
 from __future__ import annotations
 
+import mmap
 import struct
 from collections.abc import Collection
 from pathlib import Path
@@ -47,17 +48,19 @@ class Payloads:
         self._parts: list[np.ndarray] = []
         self._lengths: list[np.ndarray] = []
 
-    def add_block(self, buf: bytes, starts: list[int], ends: list[int]) -> None:
-        """Append the payloads ``buf[starts[i]:ends[i]]``."""
+    def add_block(self, buf: bytes | np.ndarray, starts: list[int], ends: list[int]) -> None:
+        """Append the payloads ``buf[starts[i]:ends[i]]`` (copied)."""
         if not starts:
             return
-        a = np.asarray(starts, dtype=np.int64)
-        n = np.asarray(ends, dtype=np.int64) - a
-        # byte index of every payload byte: start of its payload + position inside it
-        first = np.cumsum(n) - n
-        idx = np.repeat(a - first, n) + np.arange(int(n.sum()), dtype=np.int64)
-        self._parts.append(np.frombuffer(buf, dtype=np.uint8)[idx])
-        self._lengths.append(n)
+        view = memoryview(buf.data if isinstance(buf, np.ndarray) else buf)
+        joined = b"".join([view[a:b] for a, b in zip(starts, ends, strict=True)])
+        self._parts.append(np.frombuffer(joined, dtype=np.uint8))
+        self._lengths.append(np.asarray(ends, dtype=np.int64) - np.asarray(starts, dtype=np.int64))
+
+    def add_rows(self, rows: np.ndarray) -> None:
+        """Append equal-length payloads, one per row of ``rows`` (copied), shape ``(k, L)``."""
+        self._parts.append(np.ascontiguousarray(rows).reshape(-1).copy())
+        self._lengths.append(np.full(rows.shape[0], rows.shape[1], dtype=np.int64))
 
     def add(self, payload: bytes) -> None:
         """Append one payload."""
@@ -104,16 +107,48 @@ def _decompress(data: bytes, compression: str, size: int, source: Path) -> bytes
     )
 
 
+def _uniform_run(arr: np.ndarray, off: int, end: int, length: int, cid: int) -> int:
+    """How many Message records of ``length`` on channel ``cid`` follow back to back at ``off``."""
+    stride = 9 + length
+    k = (end - off) // stride
+    if k < 2:
+        return 1
+    idx = off + stride * np.arange(k, dtype=np.int64)
+    heads = arr[idx[:, None] + np.arange(11)]  # opcode u8, length u64, channel u16
+    same = (heads == heads[0]).all(axis=1)
+    return int(k if same.all() else np.argmin(same))
+
+
+def _flush(
+    spans: dict[int, tuple[list[int], list[int]]],
+    cid: int,
+    arr: np.ndarray,
+    out: dict[int, Payloads],
+    channel_topic: dict[int, str],
+) -> None:
+    """Move the pending single payloads of channel ``cid`` into its sink."""
+    starts, ends = spans.pop(cid, ([], []))
+    if starts and (cid in out or cid not in channel_topic):
+        out.setdefault(cid, Payloads()).add_block(arr, starts, ends)
+
+
 def _scan_records(
-    buf: bytes,
+    buf: bytes | mmap.mmap,
     start: int,
     end: int,
     topics: Collection[str],
     channel_topic: dict[int, str],
     out: dict[int, Payloads],
     source: Path,
+    chunks: Collection[int] | None = None,
 ) -> None:
-    """Walk the records of ``buf[start:end]``, collecting wanted message payloads."""
+    """Walk the records of ``buf[start:end]``, collecting wanted message payloads.
+
+    A run of Message records of one channel and one length (a single-topic
+    chunk) is taken in one numpy gather; ``chunks``, when given, are the file
+    offsets of the only Chunk records worth decompressing.
+    """
+    arr = np.frombuffer(buf, dtype=np.uint8)
     unpack_u64 = _U64.unpack_from
     unpack_head = _MSG_HEAD.unpack_from
     spans: dict[int, tuple[list[int], list[int]]] = {}
@@ -130,19 +165,31 @@ def _scan_records(
                 # wanted, or before its channel record (kept until the channel is known)
                 span = spans[cid] = ([], [])
             if span is not None:
+                k = _uniform_run(arr, off, end, length, cid) if length > 22 else 1
+                if k > 1:
+                    stride = 9 + length
+                    rows = arr[off : off + k * stride].reshape(k, stride)[:, 9 + 22 :]
+                    _flush(spans, cid, arr, out, channel_topic)  # keep file order
+                    sink = out.get(cid)
+                    if sink is None:
+                        sink = out[cid] = Payloads()
+                    sink.add_rows(rows)
+                    off += k * stride
+                    continue
                 span[0].append(body + 22)
                 span[1].append(body + length)
         elif op == _OP_CHUNK:
-            start_t, end_t, usize, _crc = _CHUNK_HEAD.unpack_from(buf, body)
-            (clen,) = _U32.unpack_from(buf, body + 28)
-            comp = buf[body + 32 : body + 32 + clen].decode()
-            (rlen,) = unpack_u64(buf, body + 32 + clen)
-            rstart = body + 40 + clen
-            records = _decompress(buf[rstart : rstart + rlen], comp, usize, source)
-            _scan_records(records, 0, len(records), topics, channel_topic, out, source)
+            if chunks is None or off in chunks:
+                start_t, end_t, usize, _crc = _CHUNK_HEAD.unpack_from(buf, body)
+                (clen,) = _U32.unpack_from(buf, body + 28)
+                comp = bytes(buf[body + 32 : body + 32 + clen]).decode()
+                (rlen,) = unpack_u64(buf, body + 32 + clen)
+                rstart = body + 40 + clen
+                records = _decompress(bytes(buf[rstart : rstart + rlen]), comp, usize, source)
+                _scan_records(records, 0, len(records), topics, channel_topic, out, source)
         elif op == _OP_CHANNEL:
             (tlen,) = _U32.unpack_from(buf, body + 4)
-            topic = buf[body + 8 : body + 8 + tlen].decode()
+            topic = bytes(buf[body + 8 : body + 8 + tlen]).decode()
             channel_topic[cid] = topic
             if topic in topics:
                 out.setdefault(cid, Payloads())
@@ -151,17 +198,20 @@ def _scan_records(
         elif op == _OP_DATA_END:
             break
         off = body + length
-    for cid, (starts, ends) in spans.items():
-        if cid in out or cid not in channel_topic:
-            out.setdefault(cid, Payloads()).add_block(buf, starts, ends)
+    for cid in list(spans):
+        _flush(spans, cid, arr, out, channel_topic)
 
 
-def scan_payloads(path: Path, topics: Collection[str]) -> dict[str, Payloads]:
+def scan_payloads(
+    path: Path, topics: Collection[str], chunks: Collection[int] | None = None
+) -> dict[str, Payloads]:
     """Return the raw CDR payloads of each wanted topic, in file order.
 
     Args:
-        path: An uncompressed (chunk-compressed is fine) MCAP file.
+        path: An MCAP file (chunks uncompressed, zstd or lz4).
         topics: Topic names to collect.
+        chunks: File offsets of the Chunk records holding the wanted topics
+            (from the file's chunk index), or None to decompress every chunk.
 
     Returns:
         Topic name -> its message payloads.
@@ -169,12 +219,19 @@ def scan_payloads(path: Path, topics: Collection[str]) -> dict[str, Payloads]:
     Raises:
         RecordingError: The file is not MCAP or uses an unknown chunk compression.
     """
-    buf = path.read_bytes()
-    if not buf.startswith(_MAGIC):
-        raise RecordingError(f"{path}: not an MCAP file (magic bytes missing)")
+    with path.open("rb") as f:
+        if path.stat().st_size < len(_MAGIC) or f.read(len(_MAGIC)) != _MAGIC:
+            raise RecordingError(f"{path}: not an MCAP file (magic bytes missing)")
+        buf = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
     channel_topic: dict[int, str] = {}
     out: dict[int, Payloads] = {}
-    _scan_records(buf, len(_MAGIC), len(buf), topics, channel_topic, out, path)
+    try:
+        _scan_records(buf, len(_MAGIC), len(buf), topics, channel_topic, out, path, chunks)
+    finally:
+        try:
+            buf.close()  # payloads are copies; nothing views the mapping any more
+        except BufferError:  # pragma: no cover - a view still alive; the GC closes it
+            pass
     result: dict[str, Payloads] = {}
     for cid, payloads in sorted(out.items()):
         topic = channel_topic.get(cid)

@@ -102,29 +102,39 @@ def open_bag(path: str | Path) -> Iterator[tuple[Any, dict[str, BagTopic]]]:
         reader.close()
 
 
-def _mcap_files(reader: Any) -> list[Path] | None:
-    """The MCAP storage files of an open reader, or None for another storage."""
+def _mcap_storages(reader: Any) -> list[Any] | None:
+    """The MCAP storages of an open reader, or None for another storage."""
     from rosbags.rosbag2.storage_mcap import McapReader
 
     storage = reader.storage
     storages = [storage] if isinstance(storage, McapReader) else getattr(storage, "storages", [])
     if storages and all(isinstance(s, McapReader) for s in storages):
-        return [Path(str(s.path)) for s in storages]
+        return list(storages)
     return None
+
+
+def _wanted_chunks(storage: Any, names: Collection[str]) -> set[int] | None:
+    """File offsets of the chunks holding ``names`` (from the chunk index), None if unindexed."""
+    chunks = getattr(storage, "chunks", None)
+    if not chunks:
+        return None
+    ids = {c.id for c in storage.connections if c.topic in names}
+    return {c.chunk_start_offset for c in chunks if any(c.channel_count.get(i) for i in ids)}
 
 
 def read_payloads(reader: Any, topics: Collection[BagTopic]) -> dict[str, Payloads]:
     """The raw CDR payloads of ``topics``, in file order.
 
-    MCAP storage is scanned in bulk; any other storage goes through rosbags'
-    message iterator.
+    MCAP storage is scanned in bulk, decompressing only the chunks its index
+    lists for these topics; any other storage goes through rosbags' iterator.
     """
     names = {t.name for t in topics}
-    files = _mcap_files(reader)
+    storages = _mcap_storages(reader)
     out = {n: Payloads() for n in names}
-    if files is not None:
-        for f in files:
-            for name, payloads in scan_payloads(f, names).items():
+    if storages is not None:
+        for st in storages:
+            found = scan_payloads(Path(str(st.path)), names, _wanted_chunks(st, names))
+            for name, payloads in found.items():
                 out[name].extend(payloads)
         return out
     conns = [c for c in reader.connections if c.topic in names]

@@ -137,14 +137,14 @@ class Topic:
     embed_schema: bool = True
 
 
-def write_mcap(path: Path, topics: list[Topic]) -> Path:
+def write_mcap(path: Path, topics: list[Topic], chunk_size: int = 1024 * 1024) -> Path:
     """Write ``topics`` to one MCAP file (ros2 profile, CDR), in log-time order."""
     path.parent.mkdir(parents=True, exist_ok=True)
     items = sorted(
         ((lt, i, k) for i, t in enumerate(topics) for k, (lt, _) in enumerate(t.messages)),
     )
     with path.open("wb") as f:
-        w = Writer(f)
+        w = Writer(f, chunk_size=chunk_size)
         raw: McapWriter = w._writer  # the plain MCAP writer, for a topic without a schema
         schemas = {}
         channels = {}

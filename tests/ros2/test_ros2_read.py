@@ -437,3 +437,37 @@ def test_sqlite3_storage_and_missing_velocity(tmp_path):
     np.testing.assert_array_equal(rec.q, q)
     np.testing.assert_array_equal(rec.effort, tau)
     assert rec.velocity_missing and np.isnan(rec.v).all()
+
+
+def test_many_chunks_with_other_topics_between(tmp_path):
+    """Small chunks, some holding only a bulky other topic: every joint state is still read."""
+    n = 600
+    msgs, q, _, _ = _states(n)
+    blobs = [(msgs[200][0] + 1000 + i, {"data": "x" * 3000}) for i in range(60)]  # a burst
+    bag = write_mcap(
+        tmp_path / "chunks.mcap",
+        [
+            Topic("/joint_states", "sensor_msgs/msg/JointState", msgs),
+            Topic("/camera/info", "std_msgs/msg/String", blobs),
+        ],
+        chunk_size=4096,
+    )
+    from mcap.reader import make_reader
+
+    with bag.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    only_other = [c for c in summary.chunk_indexes if set(c.message_index_offsets) == {2}]
+    assert len(summary.chunk_indexes) > 20 and only_other  # the skip is exercised
+    rec = read_recording(bag, joints=JOINTS)
+    np.testing.assert_array_equal(rec.q, q)
+    assert rec.counts.samples_read == n
+    from rosbags.rosbag2 import Reader
+
+    from fdi.ros2.bag import _wanted_chunks
+
+    with Reader(bag) as r:
+        wanted = _wanted_chunks(r.storage, {"/joint_states"})
+    assert wanted is not None
+    all_offsets = {c.chunk_start_offset for c in summary.chunk_indexes}
+    assert wanted == all_offsets - {c.chunk_start_offset for c in only_other}
