@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -139,7 +140,9 @@ def main() -> None:
             mcap_ros2 = {
                 "messages_timed": m,
                 "us_per_message_wall": round(mr_wall / m * 1e6, 2),
+                "us_per_message_cpu": round(mr_cpu / m * 1e6, 2),
                 "extrapolated_s_wall": round(mr_wall / m * n, 2),
+                "extrapolated_s_cpu": round(mr_cpu / m * n, 2),
             }
         except ImportError:
             pass
@@ -172,12 +175,14 @@ def main() -> None:
             "rosbags_deserialize_cdr": {
                 "messages_timed": len(sample),
                 "us_per_message_wall": round(des_wall / len(sample) * 1e6, 2),
+                "us_per_message_cpu": round(des_cpu / len(sample) * 1e6, 2),
                 "extrapolated_s_wall": round(des_wall / len(sample) * n, 2),
                 "extrapolated_s_cpu": round(des_cpu / len(sample) * n, 2),
             },
             "mcap_ros2_decoder": mcap_ros2,
         },
     }
+    out["load_average_1min"] = round(os.getloadavg()[0], 2)  # wall times inflate with it
     print(json.dumps(out, indent=2))
 
 
