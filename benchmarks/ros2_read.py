@@ -20,7 +20,9 @@ import json
 import os
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
@@ -31,18 +33,19 @@ from fdi.ros2._cdr import _layout_joint_state, decode_payloads
 from fdi.ros2._mcap_scan import scan_payloads
 
 JS = "sensor_msgs/msg/JointState"
+T = TypeVar("T")
 STAMP0 = 1_760_000_000_000_000_000
 
 
 def write_bag(folder: Path, n: int, nv: int, rate: float, seed: int = 0) -> list[str]:
     """A bag of ``n`` JointState messages; CDR rows built with numpy from one template."""
     store = get_typestore(Stores.ROS2_HUMBLE)
-    T = store.types
+    types = store.types
     names = [f"arm_joint_{i}" for i in range(1, nv + 1)] + ["gripper_joint"]
     k = len(names)
-    tmpl = T[JS](
-        header=T["std_msgs/msg/Header"](
-            stamp=T["builtin_interfaces/msg/Time"](sec=0, nanosec=0), frame_id=""
+    tmpl = types[JS](
+        header=types["std_msgs/msg/Header"](
+            stamp=types["builtin_interfaces/msg/Time"](sec=0, nanosec=0), frame_id=""
         ),
         name=names,
         position=np.zeros(k),
@@ -83,7 +86,8 @@ def write_bag(folder: Path, n: int, nv: int, rate: float, seed: int = 0) -> list
     return names[:nv]
 
 
-def timed(fn):  # noqa: ANN001, ANN201
+def timed(fn: Callable[[], T]) -> tuple[T, float, float]:
+    """``fn()``, its wall and its CPU seconds."""
     w0, c0 = time.perf_counter(), time.process_time()
     out = fn()
     return out, time.perf_counter() - w0, time.process_time() - c0

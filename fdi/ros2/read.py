@@ -185,6 +185,11 @@ def read_recording(
         raise RecordingError(f"topic {topic!r}: the messages carry no position")
     keep, n_dup = dedupe(stamps)
     uniq = stamps[keep]
+    if len(uniq) == 1 and len(stamps) > 1:
+        raise RecordingError(
+            f"topic {topic!r}: all {len(stamps)} header stamps equal {int(uniq[0])} ns; "
+            "the publisher does not stamp its messages, so they cannot be placed in time"
+        )
     rate = float(rate_hz) if rate_hz is not None else default_rate(uniq)
     grid: Grid = grid_for(int(uniq[0]), int(uniq[-1]), rate)
     pick = nearest_on_grid(uniq, grid)

@@ -217,3 +217,23 @@ def arm_trajectory(n: int, nv: int, seed: int = 0) -> tuple[np.ndarray, np.ndarr
     """Distinct, non-round q, v, effort of shape ``(n, nv)``."""
     rng = np.random.default_rng(seed)
     return rng.normal(size=(n, nv)), rng.normal(size=(n, nv)), rng.normal(size=(n, nv)) * 10
+
+
+JOINTS = [f"arm_joint_{i}" for i in range(1, 7)]
+GRIPPER = "gripper_finger_joint"
+PERIOD_NS = 2_000_000  # 500 Hz
+
+
+def arm_states(n: int, *, stamps=None, order=None, seed: int = 0, log_offset_ns: int = 0):
+    """JointState messages of the 6 joints plus a gripper, names in ``order``."""
+    q, v, tau = arm_trajectory(n, len(JOINTS), seed)
+    stamps = STAMP0 + PERIOD_NS * np.arange(n) if stamps is None else stamps
+    order = order if order is not None else [GRIPPER, *JOINTS[::-1]]
+    msgs = []
+    for k in range(n):
+        vals = {j: (q[k, i], v[k, i], tau[k, i]) for i, j in enumerate(JOINTS)}
+        vals[GRIPPER] = (0.04, 0.0, 1.0)
+        rows = [vals[j] for j in order]
+        msg = joint_state(int(stamps[k]), order, *zip(*rows, strict=True))
+        msgs.append((int(stamps[k]) + log_offset_ns, msg))
+    return msgs, q, v, tau

@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import ros2_bag_writer
 from ros2_bag_writer import (
+    GRIPPER,
+    JOINTS,
+    PERIOD_NS,
     STAMP0,
     Topic,
+    arm_states,
     arm_trajectory,
-    dynamic_joint_state,
     joint_state,
-    jtc_state,
     write_bag_folder,
     write_mcap,
 )
@@ -19,33 +20,14 @@ from ros2_bag_writer import (
 from fdi.errors import FdiError
 from fdi.ros2 import RecordingError, read_recording
 
-JOINTS = [f"arm_joint_{i}" for i in range(1, 7)]
-GRIPPER = "gripper_finger_joint"
-PERIOD_NS = 2_000_000  # 500 Hz
-
-
-def _states(n: int, *, stamps=None, order=None, seed: int = 0, log_offset_ns: int = 0):
-    """JointState messages of the 6 joints plus a gripper, names in ``order``."""
-    q, v, tau = arm_trajectory(n, len(JOINTS), seed)
-    stamps = STAMP0 + PERIOD_NS * np.arange(n) if stamps is None else stamps
-    order = order if order is not None else [GRIPPER, *JOINTS[::-1]]
-    msgs = []
-    for k in range(n):
-        vals = {j: (q[k, i], v[k, i], tau[k, i]) for i, j in enumerate(JOINTS)}
-        vals[GRIPPER] = (0.04, 0.0, 1.0)
-        rows = [vals[j] for j in order]
-        msg = joint_state(int(stamps[k]), order, *zip(*rows, strict=True))
-        msgs.append((int(stamps[k]) + log_offset_ns, msg))
-    return msgs, q, v, tau
-
 
 def test_shuffled_names_and_gripper_read_by_name(tmp_path):
     n = 400
-    msgs, q, v, tau = _states(n)
+    msgs, q, v, tau = arm_states(n)
     # the second half publishes the joints in yet another order
     rng = np.random.default_rng(3)
     order2 = list(rng.permutation([GRIPPER, *JOINTS]))
-    msgs2, _, _, _ = _states(n, order=order2)
+    msgs2, _, _, _ = arm_states(n, order=order2)
     msgs[n // 2 :] = msgs2[n // 2 :]
     bag = write_mcap(
         tmp_path / "arm.mcap", [Topic("/joint_states", "sensor_msgs/msg/JointState", msgs)]
@@ -76,7 +58,7 @@ def test_jitter_and_dropped_samples_are_lost_not_interpolated(tmp_path):
     rng = np.random.default_rng(7)
     jitter = rng.uniform(-150e3, 150e3, size=n).astype(np.int64)  # ±150 µs
     stamps = STAMP0 + PERIOD_NS * np.arange(n) + jitter
-    msgs, q, _, _ = _states(n, stamps=stamps)
+    msgs, q, _, _ = arm_states(n, stamps=stamps)
     dropped = np.sort(rng.choice(np.arange(1, n // 2 - 1), size=n // 100, replace=False) * 2)
     kept = np.setdiff1d(np.arange(n), dropped)  # 1 % dropped, never two in a row
     msgs = [msgs[k] for k in kept]
@@ -100,7 +82,7 @@ def test_jitter_and_dropped_samples_are_lost_not_interpolated(tmp_path):
 
 def test_one_percent_dropped(tmp_path):
     n = 2000
-    msgs, q, _, _ = _states(n)
+    msgs, q, _, _ = arm_states(n)
     dropped = np.arange(5, n - 5, 100)  # 20 of 2000: 1 %
     kept = np.setdiff1d(np.arange(n), dropped)
     bag = write_mcap(
@@ -115,7 +97,7 @@ def test_one_percent_dropped(tmp_path):
 
 def test_duplicate_stamp_keeps_the_first_in_the_file(tmp_path):
     n = 100
-    msgs, q, _, _ = _states(n)
+    msgs, q, _, _ = arm_states(n)
     dup_stamp = STAMP0 + 40 * PERIOD_NS
     dup = joint_state(dup_stamp, JOINTS, np.full(6, 99.0), np.zeros(6), np.zeros(6))
     msgs.insert(41, (msgs[40][0] + 500, dup))  # recorded after the original
@@ -131,7 +113,7 @@ def test_duplicate_stamp_keeps_the_first_in_the_file(tmp_path):
 def test_header_stamps_not_log_times(tmp_path):
     n = 300
     stamps = STAMP0 + PERIOD_NS * np.arange(n)
-    msgs, q, _, _ = _states(n, stamps=stamps)
+    msgs, q, _, _ = arm_states(n, stamps=stamps)
     rng = np.random.default_rng(1)
     # the recorder logs 30 ms late with 0..8 ms of scheduling noise, out of stamp order
     msgs = [(lt + 30_000_000 + int(rng.integers(0, 8_000_000)), m) for lt, m in msgs]
@@ -174,7 +156,7 @@ def test_unknown_type_on_topic_names_topic_and_type(tmp_path):
 
 
 def test_missing_joint_names_topic_joint_and_names_present(tmp_path):
-    msgs, _, _, _ = _states(10)
+    msgs, _, _, _ = arm_states(10)
     bag = write_mcap(
         tmp_path / "arm.mcap", [Topic("/joint_states", "sensor_msgs/msg/JointState", msgs)]
     )
@@ -185,7 +167,7 @@ def test_missing_joint_names_topic_joint_and_names_present(tmp_path):
 
 
 def test_missing_topic_lists_the_topics(tmp_path):
-    msgs, _, _, _ = _states(10)
+    msgs, _, _, _ = arm_states(10)
     bag = write_mcap(
         tmp_path / "arm.mcap", [Topic("/joint_states", "sensor_msgs/msg/JointState", msgs)]
     )
@@ -216,7 +198,7 @@ def test_joint_map_renames_recorded_names(tmp_path):
 
 def test_bag_folder_with_metadata_yaml(tmp_path):
     n = 120
-    msgs, q, _, _ = _states(n)
+    msgs, q, _, _ = arm_states(n)
     folder = write_bag_folder(
         tmp_path / "rosbag2_2026_12_17-10_00_00",
         [Topic("/joint_states", "sensor_msgs/msg/JointState", msgs)],
@@ -229,7 +211,7 @@ def test_bag_folder_with_metadata_yaml(tmp_path):
 
 def test_current_to_torque(tmp_path):
     n = 30
-    msgs, _, _, amps = _states(n)
+    msgs, _, _, amps = arm_states(n)
     bag = write_mcap(
         tmp_path / "ur.mcap", [Topic("/joint_states", "sensor_msgs/msg/JointState", msgs)]
     )
@@ -243,7 +225,7 @@ def test_current_to_torque(tmp_path):
 
 def test_rate_given_takes_every_other_sample(tmp_path):
     n = 101
-    msgs, q, _, _ = _states(n)
+    msgs, q, _, _ = arm_states(n)
     bag = write_mcap(
         tmp_path / "arm.mcap", [Topic("/joint_states", "sensor_msgs/msg/JointState", msgs)]
     )
@@ -252,160 +234,12 @@ def test_rate_given_takes_every_other_sample(tmp_path):
     np.testing.assert_array_equal(rec.q, q[::2])
 
 
-def _cmd_grid_stamps(n: int) -> np.ndarray:
-    # the controller publishes 0.3 ms after the broadcaster
-    return STAMP0 + PERIOD_NS * np.arange(n) + 300_000
-
-
-@pytest.mark.parametrize("embed", [True, False], ids=["embedded-schema", "shipped-definition"])
-def test_jtc_state_output_effort(tmp_path, embed):
-    n = 200
-    msgs, q, _, _ = _states(n)
-    cmd = np.random.default_rng(5).normal(size=(n, 6))
-    cstamps = _cmd_grid_stamps(n)
-    names = [JOINTS[i] for i in (2, 0, 1, 5, 4, 3)]
-    jtc = [
-        (
-            int(s),
-            jtc_state(int(s), names, cmd[k, [2, 0, 1, 5, 4, 3]], reference_effort=np.full(6, 7.0)),
-        )
-        for k, s in enumerate(cstamps)
-        if k != 50  # one command lost
-    ]
-    topic = "/joint_trajectory_controller/controller_state"
-    bag = write_mcap(
-        tmp_path / "jtc.mcap",
-        [
-            Topic("/joint_states", "sensor_msgs/msg/JointState", msgs),
-            Topic(
-                topic, "control_msgs/msg/JointTrajectoryControllerState", jtc, embed_schema=embed
-            ),
-        ],
-    )
-    rec = read_recording(bag, joints=JOINTS, effort_source=topic)
-    assert rec.effort_topic == topic and rec.effort_cmd is not None
-    ok = np.arange(n) != 50
-    np.testing.assert_array_equal(rec.effort_cmd[ok], cmd[ok])
-    assert np.isnan(rec.effort_cmd[50]).all()
-    assert rec.counts.cmd_samples_read == n - 1 and rec.counts.cmd_lost_points == 1
-    np.testing.assert_array_equal(rec.q, q)  # the measured state is unaffected
-
-
-def test_dynamic_joint_states_effort_interface(tmp_path):
-    n = 150
-    msgs, _, _, _ = _states(n)
-    tau = np.random.default_rng(9).normal(size=(n, 6))
-    dyn = []
-    for k in range(n):
-        s = int(STAMP0 + PERIOD_NS * k)
-        ifaces = []
-        for i, _ in enumerate(JOINTS):
-            # interface order differs per joint, as hardware interfaces declare them
-            pairs = [("position", 1.0 * i), ("effort", tau[k, i]), ("velocity", -1.0)]
-            ifaces.append(dict(pairs[i % 3 :] + pairs[: i % 3]))
-        ifaces.append({"position": 0.04})  # the gripper has no effort interface
-        dyn.append((s, dynamic_joint_state(s, [*JOINTS, GRIPPER], ifaces)))
-    bag = write_mcap(
-        tmp_path / "dyn.mcap",
-        [
-            Topic("/joint_states", "sensor_msgs/msg/JointState", msgs),
-            Topic("/dynamic_joint_states", "control_msgs/msg/DynamicJointState", dyn),
-        ],
-    )
-    rec = read_recording(bag, joints=JOINTS, effort_source="/dynamic_joint_states")
-    np.testing.assert_array_equal(rec.effort_cmd, tau)
-    assert rec.counts.cmd_lost_points == 0
-
-
-def test_second_joint_state_topic_as_command(tmp_path):
-    n = 80
-    msgs, _, _, _ = _states(n)
-    desired, _, tau_d = (x[:, ::-1] for x in arm_trajectory(n, 6, seed=4))
-    dmsgs = [
-        (
-            STAMP0 + k * PERIOD_NS,
-            joint_state(STAMP0 + k * PERIOD_NS, JOINTS[::-1], desired[k], (), tau_d[k]),
-        )
-        for k in range(n)
-    ]
-    bag = write_mcap(
-        tmp_path / "franka.mcap",
-        [
-            Topic("/joint_states", "sensor_msgs/msg/JointState", msgs),
-            Topic("/franka/desired_joint_states", "sensor_msgs/msg/JointState", dmsgs),
-        ],
-    )
-    rec = read_recording(bag, joints=JOINTS, effort_source="/franka/desired_joint_states")
-    np.testing.assert_array_equal(rec.effort_cmd, tau_d[:, ::-1])
-
-
-def test_unsupported_effort_source_type(tmp_path):
-    msgs, _, _, _ = _states(10)
-    bag = write_mcap(
-        tmp_path / "arm.mcap",
-        [
-            Topic("/joint_states", "sensor_msgs/msg/JointState", msgs),
-            Topic("/chatter", "std_msgs/msg/String", [(STAMP0, {"data": "x"})]),
-        ],
-    )
-    with pytest.raises(
-        RecordingError, match=r"'/chatter' has type 'std_msgs/msg/String'.*DynamicJointState"
-    ):
-        read_recording(bag, joints=JOINTS, effort_source="/chatter")
-
-
 def test_not_a_bag(tmp_path):
     (tmp_path / "x.txt").write_text("no")
     with pytest.raises(RecordingError, match="not a rosbag2 file"):
         read_recording(tmp_path / "x.txt", joints=JOINTS)
     with pytest.raises(RecordingError, match="no such bag"):
         read_recording(tmp_path / "absent.mcap", joints=JOINTS)
-
-
-def test_jtc_state_without_output_field_is_refused(tmp_path):
-    from ros2_bag_writer import HEADER, JTP, SEP, TIME
-
-    old = (
-        "std_msgs/Header header\nstring[] joint_names\n"
-        "trajectory_msgs/JointTrajectoryPoint desired\n"
-        "trajectory_msgs/JointTrajectoryPoint actual\n"
-        "trajectory_msgs/JointTrajectoryPoint error\n"
-        f"{SEP}MSG: std_msgs/Header\n{HEADER}{SEP}MSG: builtin_interfaces/Time\n{TIME}"
-        f"{SEP}MSG: trajectory_msgs/JointTrajectoryPoint\n{JTP}"
-        f"{SEP}MSG: builtin_interfaces/Duration\n{TIME}"
-    )
-    from mcap_ros2.writer import Writer
-
-    msgs, _, _, _ = _states(5)
-    path = tmp_path / "old.mcap"
-    point = {
-        "positions": [],
-        "velocities": [],
-        "accelerations": [],
-        "effort": [1.0] * 6,
-        "time_from_start": {"sec": 0, "nanosec": 0},
-    }
-    with path.open("wb") as f:
-        w = Writer(f)
-        js = w.register_msgdef("sensor_msgs/msg/JointState", ros2_bag_writer.JOINT_STATE)
-        jtc = w.register_msgdef("control_msgs/msg/JointTrajectoryControllerState", old)
-        for lt, m in msgs:
-            w.write_message("/joint_states", js, m, log_time=lt)
-            w.write_message(
-                "/state",
-                jtc,
-                {
-                    "header": m["header"],
-                    "joint_names": JOINTS,
-                    "desired": point,
-                    "actual": point,
-                    "error": point,
-                },
-                log_time=lt,
-            )
-        w.finish()
-    with pytest.raises(RecordingError, match=r"'/state'.*no 'output' field.*desired, actual"):
-        read_recording(path, joints=JOINTS, effort_source="/state")
 
 
 def test_sqlite3_storage_and_missing_velocity(tmp_path):
@@ -442,7 +276,7 @@ def test_sqlite3_storage_and_missing_velocity(tmp_path):
 def test_many_chunks_with_other_topics_between(tmp_path):
     """Small chunks, some holding only a bulky other topic: every joint state is still read."""
     n = 600
-    msgs, q, _, _ = _states(n)
+    msgs, q, _, _ = arm_states(n)
     blobs = [(msgs[200][0] + 1000 + i, {"data": "x" * 3000}) for i in range(60)]  # a burst
     bag = write_mcap(
         tmp_path / "chunks.mcap",
@@ -471,3 +305,12 @@ def test_many_chunks_with_other_topics_between(tmp_path):
     assert wanted is not None
     all_offsets = {c.chunk_start_offset for c in summary.chunk_indexes}
     assert wanted == all_offsets - {c.chunk_start_offset for c in only_other}
+
+
+def test_unstamped_messages_are_refused(tmp_path):
+    msgs, _, _, _ = arm_states(10, stamps=np.zeros(10, dtype=np.int64), log_offset_ns=STAMP0)
+    bag = write_mcap(
+        tmp_path / "zero.mcap", [Topic("/joint_states", "sensor_msgs/msg/JointState", msgs)]
+    )
+    with pytest.raises(RecordingError, match="all 10 header stamps equal 0 ns"):
+        read_recording(bag, joints=JOINTS)
