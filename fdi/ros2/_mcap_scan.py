@@ -2,12 +2,12 @@
 
 rosbag2's MCAP storage writes Chunk records (zstd or lz4 compressed) holding
 Channel and Message records. The general readers yield one message at a time
-through a time-ordered merge of the chunks (rosbags: 1.4 s of CPU for 300,000
+through a time-ordered merge of the chunks (rosbags: 1.2 s of CPU for 300,000
 joint states; the mcap library's ``iter_messages`` several times that); the
 recording is re-ordered by its header stamps anyway, so this scan maps the
 file, decompresses only the chunks whose index lists a wanted channel, walks
 their records in file order and takes each run of equal-length Message records
-of one channel in one numpy gather (0.09 s of CPU for the same file, see
+of one channel in one numpy gather (0.06 s of CPU for the same file, see
 ``benchmarks/ros2_read.py``). Record layout (MCAP spec):
 ``opcode u8, length u64, body``; Chunk body ``start u64, end u64,
 uncompressed_size u64, crc u32, compression str, records bytes``; Message body

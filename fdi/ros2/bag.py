@@ -6,12 +6,12 @@ or SQLite 3 storage, file compression included) or a single ``.mcap`` /
 ``mcap-ros2-support`` because it reads both storages rosbag2 writes (SQLite 3
 was the default before Iron) and the bag folder's metadata, has type stores
 with the standard definitions for bags without embedded ones, and its own
-decoding is several times faster per message (``benchmarks/ros2_read.py``:
-about 30 µs of CPU per 8-joint ``JointState`` against well over 100 µs for
-mcap-ros2-support's decoder). Neither per-message path fits the 10 s budget of
-``fdi diagnose`` on a 300,000-message recording (9 s of CPU for rosbags alone),
-so payloads of MCAP storage are fetched by :mod:`fdi.ros2._mcap_scan` and
-decoded in bulk by :mod:`fdi.ros2._cdr` (0.5 s of CPU for the whole read), with
+decoding takes about half the CPU per message (``benchmarks/ros2_read.py``:
+26 µs per 8-joint ``JointState`` against 50 µs for mcap-ros2-support's
+decoder). Neither per-message path fits the 10 s budget of ``fdi diagnose`` on
+a 300,000-message recording (8 s of CPU for rosbags' decoding alone), so
+payloads of MCAP storage are fetched by :mod:`fdi.ros2._mcap_scan` and decoded
+in bulk by :mod:`fdi.ros2._cdr` (0.4 s of CPU for the whole read), with
 ``rosbags`` as the reference each layout is checked against and the fallback.
 """
 
