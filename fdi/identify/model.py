@@ -28,7 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 from fdi._config import read_toml
-from fdi.detect._toml import dumps
+from fdi._toml import dumps
 from fdi.errors import ConfigError
 from fdi.identify.consistency import check_link
 from fdi.robot import Robot

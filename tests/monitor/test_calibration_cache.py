@@ -7,8 +7,9 @@ import dataclasses
 import pytest
 
 import fdi
+from fdi import _toml
 from fdi.cli import main
-from fdi.detect import CalibrationSet, _toml
+from fdi.detect import CalibrationSet
 from fdi.sim.calibration import (
     CalibrationCache,
     Calibrator,
