@@ -32,7 +32,7 @@ import pandas as pd
 
 from fdi.errors import LogFormatError
 from fdi.io import McapLog
-from fdi.io.runlog import read_json_record
+from fdi.io.run_metadata import read_json_record
 
 __all__ = [
     "COLUMNS",

@@ -29,22 +29,15 @@ Every per-joint field is a packed ``repeated double`` (one value per joint, in
 joint order); ``t`` is a ``double`` (s). Foxglove plots e.g.
 ``/joint_state/measured.position[0]`` against ``/reference.position[0]``.
 
-Metadata records (maps of strings): ``pin-fdi`` (format version, package
-version, git revision, run name, status, seed, step count, joints, epoch, and
-the scenario's ``dt_s`` and ``duration_s`` as given, ``repr`` of the floats),
-``scenario`` (its text, format and JSON: ``Scenario.from_toml(text)`` rebuilds
-it), ``run.metadata`` and ``run.metrics`` (one JSON value per key of
-:attr:`Run.metadata` / :attr:`Run.metrics`).
+The Metadata records (``pin-fdi``, ``scenario``, ``run.metadata``,
+``run.metrics``) are built and read by :mod:`fdi.io.run_metadata`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
-import json
 import math
 import os
-import subprocess
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -52,11 +45,18 @@ from typing import Any
 
 import numpy as np
 
-from fdi import _toml
 from fdi._version import __version__
 from fdi.errors import LogFormatError
-from fdi.io.encode import EPOCH_ISO, EPOCH_NS, ChannelData, log_times
+from fdi.io.encode import ChannelData, log_times
 from fdi.io.reader import McapLog
+from fdi.io.run_metadata import (
+    FORMAT_VERSION,
+    ScenarioRecord,
+    git_revision,
+    metadata_records,
+    read_info,
+    read_json_record,
+)
 from fdi.io.schema import (
     END_EFFECTOR,
     EVENT,
@@ -86,8 +86,6 @@ __all__ = [
     "write_run",
 ]
 
-#: Version of the file layout below; :func:`load_run` reads this version only.
-FORMAT_VERSION = "1"
 #: Topic of the events channel.
 EVENTS_TOPIC = "/events"
 
@@ -198,32 +196,6 @@ def _check_table() -> None:
         raise LogFormatError(f"the run-log channel table stores no field for Run.{missing}")
 
 
-@functools.lru_cache(maxsize=1)
-def git_revision() -> str:
-    """The git revision of the pin-fdi checkout this module runs from (cached).
-
-    Returns:
-        The commit hash, with ``"-dirty"`` when tracked files have changes, or
-        ``"unknown"`` when pin-fdi is not run from a git checkout (e.g. installed
-        from a wheel) or git is unavailable.
-    """
-    root = Path(__file__).resolve().parents[2]
-
-    def git(*args: str) -> str:
-        return subprocess.run(
-            ["git", "-C", str(root), *args], capture_output=True, text=True, timeout=10, check=True
-        ).stdout.strip()
-
-    try:
-        top, rev = git("rev-parse", "--show-toplevel", "HEAD").split("\n")
-        if Path(top).resolve() != root:
-            return "unknown"
-        dirty = git("status", "--porcelain", "--untracked-files=no")
-    except (OSError, ValueError, subprocess.SubprocessError):
-        return "unknown"
-    return rev + ("-dirty" if dirty else "")
-
-
 def write_run(
     run: Run,
     path: str | os.PathLike[str],
@@ -288,13 +260,9 @@ def write_run(
         ).SerializeToString(deterministic=True)
         for e in events
     ]
-    if seed is None:
-        seed = run.metadata.get("seed")
-    if scenario is None and isinstance(run.metadata.get("scenario"), Mapping):
-        scenario = run.metadata["scenario"]
-    if scenario is not None and not scenario_text:
-        scenario_text, scenario_format = _scenario_toml(scenario, target), "toml"
-    timing = _timing(scenario)
+    record = ScenarioRecord.of(
+        run, target, text=scenario_text, scenario=scenario, format=scenario_format, seed=seed
+    )
     with McapWriter(
         target, chunk_bytes=chunk_bytes, zstd_level=zstd_level, library=f"pin-fdi/{__version__}"
     ) as w:
@@ -302,34 +270,17 @@ def write_run(
         for channel in diagnosis:
             w.write_steps(log_time, [channel])
         w.write_messages(EVENTS_TOPIC, EVENT, event_times.tolist(), payloads)
-        w.add_metadata(
-            "pin-fdi",
-            {
-                "format_version": FORMAT_VERSION,
-                "fdi_version": __version__,
-                "git_revision": git_revision() if git_rev is None else git_rev,
-                "name": run.name,
-                "status": run.status,
-                "seed": "" if seed is None else str(seed),
-                "n_steps": str(t.shape[0]),
-                "nv": str(arrays.q.shape[1]),
-                "events": str(len(events)),
-                "epoch": EPOCH_ISO,
-                "epoch_ns": str(EPOCH_NS),
-                "log_time": "epoch_ns + round(t * 1e9); t exactly in /reference.t",
-                **timing,
-            },
+        records = metadata_records(
+            run,
+            target,
+            record,
+            n_steps=t.shape[0],
+            nv=arrays.q.shape[1],
+            n_events=len(events),
+            git_rev=git_rev,
         )
-        w.add_metadata(
-            "scenario",
-            {
-                "format": scenario_format,
-                "text": scenario_text,
-                "json": "" if scenario is None else _json(scenario, target, "scenario"),
-            },
-        )
-        w.add_metadata("run.metadata", _json_map(run.metadata, target, "metadata"))
-        w.add_metadata("run.metrics", _json_map(run.metrics, target, "metrics"))
+        for name, fields in records.items():
+            w.add_metadata(name, fields)
     return target
 
 
@@ -346,17 +297,7 @@ def load_run(path: str | os.PathLike[str]) -> Run:
     """
     _check_table()
     log = McapLog(path)
-    if "pin-fdi" not in log.metadata_names:
-        raise LogFormatError(
-            f"{log.path}: not a pin-fdi run log (no 'pin-fdi' metadata record; it has "
-            f"{list(log.metadata_names)})"
-        )
-    info = log.metadata("pin-fdi")
-    if info.get("format_version") != FORMAT_VERSION:
-        raise LogFormatError(
-            f"{log.path}: run-log format version {info.get('format_version')!r}; this pin-fdi "
-            f"reads version {FORMAT_VERSION!r}"
-        )
+    info = read_info(log)
     n = int(info["n_steps"])
     wanted = [c for c in CHANNELS if any(s.series for s in c.sources)]
     wanted += [c for c in diagnosis_channels() if c.topic in log.channels]
@@ -435,75 +376,6 @@ def _present(run: Run) -> list[ChannelMap]:
         for c in diagnosis_channels()
         if all(s.series is not None and getattr(run, s.series) is not None for s in c.sources)
     ]
-
-
-def _scenario_toml(scenario: Mapping[str, Any], target: Path) -> str:
-    """The scenario's TOML; a ``None`` entry is left out (TOML has no null: absent = default)."""
-
-    def drop_none(value: Any) -> Any:
-        if isinstance(value, Mapping):
-            return {k: drop_none(v) for k, v in value.items() if v is not None}
-        if isinstance(value, list | tuple):
-            return [drop_none(v) for v in value]
-        return value
-
-    try:
-        return _toml.dumps(drop_none(scenario))
-    except TypeError as e:
-        raise LogFormatError(f"{target}: the scenario cannot be stored as TOML: {e}") from e
-
-
-def _timing(scenario: Mapping[str, Any] | None) -> dict[str, str]:
-    """The scenario's period and duration as given (``repr``), not from the samples.
-
-    ``t[-1] - t[0]`` of ``n`` samples is one period short of the duration, and a
-    difference of sample times is not the period to the last bit.
-    """
-    out = {}
-    for key, name in (("dt", "dt_s"), ("duration", "duration_s")):
-        value = None if scenario is None else scenario.get(key)
-        if isinstance(value, int | float) and not isinstance(value, bool):
-            out[name] = repr(float(value))
-    return out
-
-
-def _json_default(value: Any) -> Any:
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"{type(value).__name__} is not JSON-serialisable")
-
-
-def _json(value: Any, target: Path, what: str) -> str:
-    try:
-        return json.dumps(value, default=_json_default, ensure_ascii=False)
-    except (TypeError, ValueError) as e:
-        raise LogFormatError(
-            f"{target}: {what} cannot be stored as JSON ({e}); use str, int, float, bool, None, "
-            "lists and dicts"
-        ) from e
-
-
-def _json_map(values: Mapping[str, Any], target: Path, what: str) -> dict[str, str]:
-    out = {}
-    for key, value in values.items():
-        if not isinstance(key, str):
-            raise LogFormatError(f"{target}: Run.{what} key {key!r} is not a string")
-        out[key] = _json(value, target, f"Run.{what}[{key!r}]")
-    return out
-
-
-def read_json_record(log: McapLog, name: str) -> dict[str, Any]:
-    """A metadata record whose every value is JSON (``run.metadata``, ``run.metrics``), decoded.
-
-    Raises:
-        LogFormatError: Naming the file and the record when a value is not JSON.
-    """
-    try:
-        return {k: json.loads(v) for k, v in log.metadata(name).items()}
-    except json.JSONDecodeError as e:
-        raise LogFormatError(f"{log.path}: metadata record {name!r} holds bad JSON: {e}") from e
 
 
 def _events(log: McapLog) -> list[Event]:
