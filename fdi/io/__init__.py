@@ -10,10 +10,11 @@ from __future__ import annotations
 
 from fdi.io.encode import EPOCH_ISO, EPOCH_NS, ChannelData, StepLayout, encode_payloads, log_times
 from fdi.io.inspect import inspect_log
-from fdi.io.reader import ChannelArrays, ChannelInfo, McapLog
+from fdi.io.reader import ChannelArrays, McapLog
 from fdi.io.run_metadata import git_revision
 from fdi.io.runlog import CHANNELS, EVENTS_TOPIC, ChannelMap, Source, load_run, write_run
 from fdi.io.schema import FieldKind, FieldSpec, MessageSpec, spec_from_schema
+from fdi.io.summary import ChannelInfo
 from fdi.io.writer import DEFAULT_CHUNK_BYTES, DEFAULT_ZSTD_LEVEL, McapWriter
 
 __all__ = [

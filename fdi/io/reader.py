@@ -1,13 +1,14 @@
 """Reading MCAP logs back into numpy arrays, a whole channel at a time.
 
-:class:`McapLog` checks a file's structure (magic at both ends, footer, summary
-and its CRC), reads the summary, and decodes fixed-size channels with
-``np.frombuffer`` over each decompressed chunk: a chunk written by
-:class:`fdi.io.writer.McapWriter` is an array of steps (one Message record per
-channel), recognised from its first step and checked byte for byte against the
-constant bytes of the layout. Chunks in any other arrangement (e.g. rewritten by
-other MCAP tools) still decode with numpy, by gathering each channel's records
-at their offsets, provided every message of a channel has the same size.
+:class:`McapLog` opens a file by its summary (:func:`fdi.io.summary.read_summary`
+checks the file's structure and parses the summary), reads its Metadata records,
+and decodes fixed-size channels with ``np.frombuffer`` over each decompressed
+chunk: a chunk written by :class:`fdi.io.writer.McapWriter` is an array of steps
+(one Message record per channel), recognised from its first step and checked
+byte for byte against the constant bytes of the layout. Chunks in any other
+arrangement (e.g. rewritten by other MCAP tools) still decode with numpy, by
+gathering each channel's records at their offsets, provided every message of a
+channel has the same size.
 """
 
 from __future__ import annotations
@@ -19,56 +20,22 @@ import zlib
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import IO
 
 import numpy as np
 import zstandard
 from mcap.data_stream import ReadDataStream
-from mcap.records import Channel, ChunkIndex, Metadata, MetadataIndex, Schema, Statistics
+from mcap.records import ChunkIndex, Metadata, MetadataIndex, Statistics
 
 from fdi.errors import LogFormatError
 from fdi.io.encode import StepLayout, step_layout
-from fdi.io.schema import MessageSpec, spec_from_schema
-from fdi.io.writer import MAGIC
+from fdi.io.schema import MessageSpec
+from fdi.io.summary import ChannelInfo, read_summary
 
 __all__ = ["ChannelArrays", "ChannelInfo", "McapLog"]
 
-_FOOTER = struct.Struct("<BQQQI")  # opcode, length, summary_start, summary_offset_start, crc
-_RECORD = struct.Struct("<BQ")
+_RECORD = struct.Struct("<BQ")  # opcode, length
 _CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression length
-_SUMMARY_READERS = {
-    0x03: Schema.read,
-    0x04: Channel.read,
-    0x08: ChunkIndex.read,
-    0x0B: Statistics.read,
-    0x0D: MetadataIndex.read,
-}
-
-
-@dataclass(frozen=True)
-class ChannelInfo:
-    """One channel of a log, from the summary.
-
-    Attributes:
-        id: Channel id.
-        topic: Topic, e.g. ``"/torque"``.
-        schema_name: Protobuf message full name.
-        message: The message's description (``None`` when the schema is not one pin-fdi reads).
-        widths: Field widths of a fixed-size channel (0 for a ``double``); ``None`` otherwise.
-        message_count: Messages on the channel (from the Statistics record).
-    """
-
-    id: int
-    topic: str
-    schema_name: str
-    message: MessageSpec | None
-    widths: tuple[int, ...] | None
-    message_count: int
-
-    @property
-    def fixed(self) -> bool:
-        """Whether the channel decodes in bulk."""
-        return self.widths is not None and self.message is not None
 
 
 @dataclass(frozen=True)
@@ -102,90 +69,12 @@ class McapLog:
         self.path = Path(path)
         self.validate_crcs = validate_crcs
         self._dctx = zstandard.ZstdDecompressor()
-        if not self.path.exists():
-            raise LogFormatError(f"{self.path}: no such run log")
-        if not self.path.is_file():
-            raise LogFormatError(f"{self.path}: not a file")
-        with open(self.path, "rb") as f:
-            size = f.seek(0, io.SEEK_END)
-            f.seek(0)
-            if f.read(8) != MAGIC:
-                raise LogFormatError(f"{self.path}: not an MCAP file (no MCAP magic at its start)")
-            tail_len = _FOOTER.size + len(MAGIC)
-            if size < len(MAGIC) + tail_len:
-                raise LogFormatError(self._truncated("too short for a footer"))
-            f.seek(size - tail_len)
-            tail = f.read(tail_len)
-            op, length, summary_start, _, summary_crc = _FOOTER.unpack_from(tail)
-            if tail[-8:] != MAGIC or op != 0x02 or length != 20:
-                raise LogFormatError(self._truncated("no footer at its end"))
-            footer_pos = size - tail_len
-            if summary_start == 0:
-                raise LogFormatError(self._truncated("no summary section"))
-            if not len(MAGIC) < summary_start <= footer_pos:
-                raise LogFormatError(f"{self.path}: corrupt footer (summary at {summary_start})")
-            f.seek(summary_start)
-            summary = f.read(footer_pos - summary_start)
-        if summary_crc and zlib.crc32(tail[:-12], zlib.crc32(summary)) != summary_crc:
-            raise LogFormatError(f"{self.path}: summary CRC mismatch (the file is corrupt)")
-        self._parse_summary(summary)
-
-    def _truncated(self, what: str) -> str:
-        return (
-            f"{self.path}: truncated MCAP file ({what}); it was not closed, "
-            "e.g. the writer was interrupted"
-        )
-
-    def _parse_summary(self, summary: bytes) -> None:
-        records: dict[int, list[Any]] = {op: [] for op in _SUMMARY_READERS}
-        pos = 0
-        try:
-            while pos < len(summary):
-                op, length = _RECORD.unpack_from(summary, pos)
-                body = summary[pos + 9 : pos + 9 + length]
-                if len(body) != length:
-                    raise ValueError(f"record at {pos} runs past the summary")
-                if op in _SUMMARY_READERS:
-                    records[op].append(_SUMMARY_READERS[op](ReadDataStream(io.BytesIO(body))))
-                pos += 9 + length
-        except Exception as e:  # struct.error, mcap's EndOfFile, UnicodeDecodeError
-            raise LogFormatError(f"{self.path}: corrupt summary section: {e}") from e
-        stats: list[Statistics] = records[0x0B]
-        self.statistics: Statistics | None = stats[0] if stats else None
-        counts = self.statistics.channel_message_counts if self.statistics else {}
-        self.chunk_indexes: list[ChunkIndex] = sorted(
-            records[0x08], key=lambda c: (c.message_start_time, c.chunk_start_offset)
-        )
-        self._metadata_index: dict[str, MetadataIndex] = {m.name: m for m in records[0x0D]}
-        schemas: dict[int, Schema] = {s.id: s for s in records[0x03]}
-        self.channels: dict[str, ChannelInfo] = {}
-        self._by_id: dict[int, ChannelInfo] = {}
-        for ch in records[0x04]:
-            schema = schemas.get(ch.schema_id)
-            spec = None
-            if schema is not None and schema.encoding == "protobuf":
-                try:
-                    spec = spec_from_schema(schema.name, schema.data)
-                except LogFormatError:
-                    spec = None
-            widths = None
-            if ch.metadata.get("fdi.layout") == "fixed" and spec is not None:
-                try:
-                    widths = tuple(int(w) for w in ch.metadata["fdi.widths"].split(","))
-                except (KeyError, ValueError) as e:
-                    raise LogFormatError(
-                        f"{self.path}: channel {ch.topic} has bad 'fdi.widths' metadata"
-                    ) from e
-            info = ChannelInfo(
-                id=ch.id,
-                topic=ch.topic,
-                schema_name=schema.name if schema else "",
-                message=spec,
-                widths=widths,
-                message_count=int(counts.get(ch.id, -1)),
-            )
-            self.channels[ch.topic] = info
-            self._by_id[ch.id] = info
+        summary = read_summary(self.path)
+        self.statistics: Statistics | None = summary.statistics
+        self.chunk_indexes: list[ChunkIndex] = summary.chunk_indexes
+        self._metadata_index: dict[str, MetadataIndex] = summary.metadata_index
+        self.channels: dict[str, ChannelInfo] = summary.channels
+        self._by_id: dict[int, ChannelInfo] = summary.by_id
 
     # -- metadata --------------------------------------------------------------------------
     @property
