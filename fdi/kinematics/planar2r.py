@@ -1,4 +1,4 @@
-"""Inverse and forward kinematics: the analytic planar 2R and a numeric solver for any arm.
+"""The analytic planar 2R: forward kinematics, inverse kinematics, Jacobian and joint rates.
 
 The planar 2R (the seed's arm) works in its own plane coordinates ``(x, y)``:
 the origin on the shoulder axis, ``x`` along the upper arm at ``q = 0`` and ``y``
@@ -19,8 +19,8 @@ Inverse kinematics (the seed's Sec. 3.2, corrected), with ``r^2 = x^2 + y^2``::
 each angle as atan2(sin, cos), the sines from the triangle's area (Heron), which
 stays exact at the annulus bounds (straight or folded arm).
 
-Any arm: :func:`ik_dls` solves the position-only problem by damped least squares
-through the Pinocchio model of a :class:`fdi.robot.Robot`.
+:class:`Planar2R` places these plane formulas in the world, reading the geometry
+from a :class:`fdi.robot.Robot` whose model is a planar 2R.
 """
 
 from __future__ import annotations
@@ -32,9 +32,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from fdi.errors import RobotLoadError, UnreachableTarget
+from fdi.kinematics._common import FloatArray, fmt3, where
 
 if TYPE_CHECKING:
     from fdi.robot import Robot
@@ -42,15 +43,11 @@ if TYPE_CHECKING:
 __all__ = [
     "Elbow",
     "Planar2R",
-    "arm_reach",
     "fk_2r",
     "ik_2r",
-    "ik_dls",
     "jacobian_2r",
     "joint_rates_2r",
 ]
-
-FloatArray = NDArray[np.float64]
 
 #: Slack on the annulus bounds, m, so targets exactly on the boundary are accepted.
 _REACH_TOL = 1e-9
@@ -100,16 +97,6 @@ def jacobian_2r(q: ArrayLike, l1: float, l2: float) -> FloatArray:
     return np.stack([row0, row1], -2)
 
 
-def _where(index: tuple[int, ...], times: FloatArray | None) -> str:
-    """Describe the position of one sample in a batch: its index and time."""
-    if not index:
-        return ""
-    text = f" at index {index[0] if len(index) == 1 else index}"
-    if times is not None:
-        text += f" (t = {float(times[index]):.6g} s)"
-    return text
-
-
 def ik_2r(
     xy: ArrayLike,
     l1: float,
@@ -151,7 +138,7 @@ def ik_2r(
         t = None if times is None else np.broadcast_to(np.asarray(times, float), r.shape)
         p = xy[index]
         raise UnreachableTarget(
-            f"target (x, y) = ({p[0]:.6g}, {p[1]:.6g}) m{_where(index, t)} is at r = "
+            f"target (x, y) = ({p[0]:.6g}, {p[1]:.6g}) m{where(index, t)} is at r = "
             f"{float(r[index]):.6g} m from the shoulder, outside the reachable annulus "
             f"[|l1 - l2|, l1 + l2] = [{r_lo:.6g}, {r_hi:.6g}] m of the planar 2R "
             f"(l1 = {l1:.6g} m, l2 = {l2:.6g} m); {int(bad.sum())} of {bad.size} targets "
@@ -208,7 +195,7 @@ def joint_rates_2r(
         flat = int(np.flatnonzero(singular)[0])
         index = tuple(int(i) for i in np.unravel_index(flat, det.shape))
         raise UnreachableTarget(
-            f"joint rates undefined{_where(index, None)}: q2 = {float(q[index][1]):.6g} rad is an "
+            f"joint rates undefined{where(index, None)}: q2 = {float(q[index][1]):.6g} rad is an "
             "elbow singularity (arm straight or folded, sin q2 = 0); keep the path strictly "
             f"inside the annulus [{abs(l1 - l2):.6g}, {l1 + l2:.6g}] m"
         )
@@ -378,9 +365,9 @@ class Planar2R:
             t = None if times is None else np.broadcast_to(np.asarray(times, float), off.shape)
             pt = np.asarray(p, dtype=float)[index]
             raise UnreachableTarget(
-                f"target {_fmt3(pt)} m{_where(index, t)} is {float(off[index]):.6g} m off the "
-                f"plane of the planar 2R (through {_fmt3(self.origin)} with normal "
-                f"{_fmt3(self.normal)}); the arm reaches only points in that plane "
+                f"target {fmt3(pt)} m{where(index, t)} is {float(off[index]):.6g} m off the "
+                f"plane of the planar 2R (through {fmt3(self.origin)} with normal "
+                f"{fmt3(self.normal)}); the arm reaches only points in that plane "
                 f"(tolerance {plane_tol:g} m)"
             )
         return self.from_geometric(ik_2r(xy, self.l1, self.l2, elbow, times=times))
@@ -405,105 +392,3 @@ class Planar2R:
 
 def _tuple3(v: Any) -> tuple[float, float, float]:
     return (float(v[0]), float(v[1]), float(v[2]))
-
-
-def _fmt3(v: Any) -> str:
-    return f"({float(v[0]):.6g}, {float(v[1]):.6g}, {float(v[2]):.6g})"
-
-
-def arm_reach(robot: Robot) -> tuple[FloatArray, float]:
-    """An upper bound of the arm's reach: the first joint's world origin and the chain length.
-
-    The length is the sum of the distances between successive joint origins at
-    ``q = 0`` along the chain carrying the end-effector frame, plus the last
-    joint's distance to that frame, m.
-    """
-    model = robot.model
-    data = model.createData()
-    pin.framesForwardKinematics(model, data, pin.neutral(model))
-    chain = [j for j in model.supports[model.frames[robot.ee_frame_id].parentJoint] if j > 0]
-    points = [np.array(data.oMi[j].translation) for j in chain]
-    points.append(np.array(data.oMf[robot.ee_frame_id].translation))
-    length = float(sum(np.linalg.norm(b - a) for a, b in zip(points[:-1], points[1:], strict=True)))
-    return points[0], length
-
-
-def ik_dls(
-    robot: Robot,
-    target_xyz: ArrayLike,
-    q0: ArrayLike,
-    *,
-    damping: float = 1e-2,
-    tol: float = 1e-10,
-    max_iter: int = 200,
-    max_step: float = 0.5,
-) -> FloatArray:
-    """Position-only inverse kinematics by damped least squares, within joint limits.
-
-    Iterates ``e = x* - f(q)``, ``dq = J^T (J J^T + lambda^2 I)^-1 e`` on the three
-    linear rows ``J`` of the end-effector Jacobian (LOCAL_WORLD_ALIGNED), scaling
-    ``dq`` to at most ``max_step`` and clamping ``q`` to ``[q_min, q_max]``.
-
-    Args:
-        robot: The arm (needs ``nq == nv``).
-        target_xyz: World target of the end-effector frame, m, shape ``(3,)``.
-        q0: Initial joint positions ``(nv,)``, rad (warm start).
-        damping: ``lambda``, m; larger is more robust near singularities, slower.
-        tol: Residual ``|e|`` at which to stop, m.
-        max_iter: Iteration budget.
-        max_step: Largest joint step per iteration (Euclidean norm), rad.
-
-    Returns:
-        Joint positions ``(nv,)`` with ``|x* - f(q)| <= tol``.
-
-    Raises:
-        UnreachableTarget: No convergence: names the target, the residual reached,
-            the joints left at a limit and the arm's reach.
-    """
-    model = robot.model
-    if model.nq != model.nv:
-        raise RobotLoadError(
-            f"ik_dls: robot {robot.name!r} has nq = {model.nq} != nv = {model.nv} "
-            "(continuous or spherical joints); only arms with 1-DOF joints are supported"
-        )
-    target = np.asarray(target_xyz, dtype=float).reshape(3)
-    q_min, q_max = np.asarray(robot.q_min, float), np.asarray(robot.q_max, float)
-    q = np.clip(np.asarray(q0, dtype=float).reshape(robot.nv).copy(), q_min, q_max)
-    lam2 = damping * damping
-    err = target - robot.end_effector_position(q)
-    norm = float(np.linalg.norm(err))
-    for _ in range(max_iter):
-        if norm <= tol:
-            return q
-        jac = robot.jacobian(q)[:3]
-        # dq = J^T (J J^T + lambda^2 I)^-1 e
-        dq = jac.T @ np.linalg.solve(jac @ jac.T + lam2 * np.eye(3), err)
-        step = float(np.linalg.norm(dq))
-        if step > max_step:
-            dq *= max_step / step
-        # backtrack on the step length until the residual decreases
-        for _ in range(12):
-            q_new = np.clip(q + dq, q_min, q_max)
-            err_new = target - robot.end_effector_position(q_new)
-            norm_new = float(np.linalg.norm(err_new))
-            if norm_new < norm:
-                break
-            dq *= 0.5
-        else:
-            break  # stalled: against a limit, or at a local minimum of the residual
-        q, err, norm = q_new, err_new, norm_new
-    if norm <= tol:
-        return q
-    base, reach = arm_reach(robot)
-    at_limit = [
-        robot.joint_names[i]
-        for i in range(robot.nv)
-        if q[i] <= q_min[i] + 1e-12 or q[i] >= q_max[i] - 1e-12
-    ]
-    limits = f"; joints at a limit: {', '.join(at_limit)}" if at_limit else ""
-    raise UnreachableTarget(
-        f"ik_dls: target {_fmt3(target)} m not reached by {robot.name!r} (frame "
-        f"{robot.ee_frame!r}): residual {norm:.3g} m after at most {max_iter} iterations "
-        f"(tol {tol:g} m){limits}; the target is {float(np.linalg.norm(target - base)):.4g} m "
-        f"from the first joint at {_fmt3(base)}, the arm reaches at most {reach:.4g} m"
-    )
