@@ -9,6 +9,9 @@ themselves, e.g. ``pin.aba(robot.model, robot.data, q, v, tau)``.
 Dynamics (all in joint space, SI units)::
 
     tau = M(q) a + C(q, v) v + g(q)
+
+The names :meth:`Robot.load` accepts and the lookup of frames by name are in
+:mod:`fdi._robot_names`.
 """
 
 from __future__ import annotations
@@ -23,72 +26,15 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from fdi._data import data_dir, list_names
+from fdi._robot_names import EXAMPLE_ARMS, available_robots, default_ee_frame, frame_id, resolve
 from fdi._urdf_check import check_urdf
 from fdi.errors import RobotLoadError
 
 __all__ = ["JointLimits", "Robot", "available_robots"]
 
-
-@dataclass(frozen=True)
-class _ExampleArm:
-    loader: str  # class name in example_robot_data.robots_loader
-    ee_frame: str
-    locked: tuple[str, ...]  # joints held at their neutral position (grippers)
-    description: str
-
-
-# Arms of example-robot-data that load as fixed-base revolute chains (verified by the tests).
-# Left out: kinova and bravo7 (continuous joints are not supported) and so100 (its jaw joint and
-# a link are both named "gripper", which pin.buildReducedModel cannot lock).
 # Forward dynamics in the world convention everywhere, so that one state and a
 # batch (Pinocchio's abaInParallel uses it) give bit-identical accelerations.
 _WORLD = pin.Convention.WORLD
-
-_EXAMPLE_ARMS = {
-    "panda": _ExampleArm(
-        "PandaLoader",
-        "panda_hand",
-        ("panda_finger_joint1", "panda_finger_joint2"),
-        "Franka Emika Panda, 7 DOF (fingers locked), example-robot-data",
-    ),
-    "so101": _ExampleArm(
-        "SO101Loader",
-        "gripper_frame_link",
-        ("gripper",),
-        "SO-101 desktop arm, 5 DOF (jaw locked), example-robot-data",
-    ),
-    "ur10": _ExampleArm(
-        "UR10Loader", "tool0", (), "Universal Robots UR10, 6 DOF, example-robot-data"
-    ),
-    "ur3": _ExampleArm("UR3Loader", "tool0", (), "Universal Robots UR3, 6 DOF, example-robot-data"),
-    "ur5": _ExampleArm("UR5Loader", "tool0", (), "Universal Robots UR5, 6 DOF, example-robot-data"),
-    "xarm7": _ExampleArm(
-        "xArm7Loader", "link_eef", (), "UFACTORY xArm 7, 7 DOF, example-robot-data"
-    ),
-    "z1": _ExampleArm(
-        "Z1Loader",
-        "gripperStator",
-        ("jointGripper",),
-        "Unitree Z1, 6 DOF (gripper locked), example-robot-data",
-    ),
-}
-
-
-def available_robots() -> dict[str, str]:
-    """Robots :meth:`Robot.load` accepts by name, with a short description.
-
-    Returns:
-        Name -> description: the URDFs shipped in ``urdf/`` first, then the
-        example-robot-data arms, each group sorted by name.
-    """
-    out: dict[str, str] = {}
-    for name in list_names("urdf", ".urdf"):
-        text = check_urdf(data_dir("urdf") / f"{name}.urdf").description
-        out[name] = text.removeprefix(f"{name}:").strip() or f"shipped URDF {name}.urdf"
-    for name in sorted(_EXAMPLE_ARMS):
-        out.setdefault(name, _EXAMPLE_ARMS[name].description)
-    return out
 
 
 @dataclass(frozen=True)
@@ -114,56 +60,6 @@ def _frozen(x: Any) -> np.ndarray:
     arr = np.array(x, dtype=np.float64)  # a copy the caller cannot change
     arr.flags.writeable = False
     return arr
-
-
-def _frame_id(model: pin.Model, name: str, source: str) -> int:
-    """Frame id of ``name``, preferring a link (BODY) frame when names repeat."""
-    if model.existFrame(name, pin.FrameType.BODY):
-        return int(model.getFrameId(name, pin.FrameType.BODY))
-    if model.existFrame(name):
-        return int(model.getFrameId(name))
-    names = list(dict.fromkeys(f.name for f in model.frames if f.name != "universe"))
-    raise RobotLoadError(
-        f"{source}: end-effector frame {name!r} does not exist; available frames: "
-        + ", ".join(names)
-    )
-
-
-def _default_ee_frame(model: pin.Model) -> str:
-    """``tool0`` if present, else the last link frame on the deepest joint."""
-    if model.existFrame("tool0"):
-        return "tool0"
-    bodies = [f for f in model.frames if f.type == pin.FrameType.BODY]
-    return str(max(reversed(bodies), key=lambda f: f.parentJoint).name)
-
-
-def _example_robot_path(name: str) -> Path:
-    try:
-        from example_robot_data import robots_loader
-
-        loader = getattr(robots_loader, _EXAMPLE_ARMS[name].loader)
-        sub = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
-        return (Path(robots_loader.getModelPath(sub)) / sub).resolve()
-    except (ImportError, AttributeError, OSError) as e:
-        raise RobotLoadError(
-            f"robot {name!r}: the example-robot-data URDF cannot be found ({e}); "
-            "install example-robot-data-loaders >= 5.0"
-        ) from e
-
-
-def _resolve(name_or_path: str | os.PathLike[str]) -> tuple[str | None, Path]:
-    """Return (known name or None, URDF path) for a shipped name, example name or path."""
-    text = os.fspath(name_or_path)
-    if isinstance(name_or_path, os.PathLike) or text.endswith(".urdf") or os.sep in text:
-        return None, Path(text)
-    if text in list_names("urdf", ".urdf"):
-        return text, data_dir("urdf") / f"{text}.urdf"
-    if text in _EXAMPLE_ARMS:
-        return text, _example_robot_path(text)
-    raise RobotLoadError(
-        f"unknown robot {text!r}; valid names: {', '.join(available_robots())}, "
-        "or a path to a .urdf file"
-    )
 
 
 class Robot:
@@ -210,7 +106,7 @@ class Robot:
                 f"{source}: payload_kg must be a finite mass >= 0, got {payload_kg}"
             )
         model = pin.Model(model)  # copy: the payload edit must not reach the caller's model
-        fid = _frame_id(model, ee_frame, source)
+        fid = frame_id(model, ee_frame, source)
         if payload_kg > 0.0:
             # Point mass at the frame origin, expressed in the parent joint's frame:
             # I_joint += X_frame * Inertia(m, c = 0, I_c = 0)
@@ -264,18 +160,18 @@ class Robot:
             RobotLoadError: Unknown name, missing or invalid file, unknown frame,
                 or a model whose mass matrix is not positive definite.
         """
-        known, path = _resolve(name_or_path)
+        known, path = resolve(name_or_path)
         summary = check_urdf(path)
         try:
             model = pin.buildModelFromUrdf(str(path))
         except (RuntimeError, ValueError) as e:
             raise RobotLoadError(f"{path}: Pinocchio cannot build the model: {e}") from e
-        arm = _EXAMPLE_ARMS.get(known or "")
+        arm = EXAMPLE_ARMS.get(known or "")
         if arm is not None and arm.locked:
             ids = [int(model.getJointId(j)) for j in arm.locked]
             model = pin.buildReducedModel(model, ids, pin.neutral(model))
         if ee_frame is None:
-            ee_frame = arm.ee_frame if arm is not None else _default_ee_frame(model)
+            ee_frame = arm.ee_frame if arm is not None else default_ee_frame(model)
         return cls(
             model,
             ee_frame=ee_frame,
