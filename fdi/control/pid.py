@@ -33,12 +33,13 @@ The law is written once (:func:`fdi.control.law.pid_law`): a batch of at most
 element by element on Python floats, since a numpy call costs about 1 µs
 whatever its size; larger batches run it on numpy arrays. Both give
 bit-identical results. A gain schedule (the fuzzy PID) only supplies the gains.
+
+The law's settings (:class:`PIDConfig` and its enums) are in :mod:`fdi.control.pid_config`
+and re-exported here.
 """
 
 from __future__ import annotations
 
-import enum
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -48,48 +49,9 @@ from fdi.control._small import SMALL_BATCH, Packer, as_floats, floats_of, is_pla
 from fdi.control.base import Controller, NominalModel
 from fdi.control.gains import PIDGains
 from fdi.control.law import ARRAYS, FLOATS, pid_law
+from fdi.control.pid_config import AntiWindup, DerivativeMode, PIDConfig
 
 __all__ = ["PID", "AntiWindup", "DerivativeMode", "PIDConfig"]
-
-
-class DerivativeMode(enum.Enum):
-    """What the derivative gain multiplies."""
-
-    #: ``Kd (v_ref - v_meas)``: the error rate from the measured velocity and the
-    #: planner's reference velocity.
-    ERROR_RATE = "error_rate"
-    #: ``-Kd v_meas``: derivative on the measurement only.
-    MEASUREMENT = "measurement"
-
-
-class AntiWindup(enum.Enum):
-    """How the integral behaves while the output saturates."""
-
-    #: Conditional integration: hold the integral while saturated in the error's direction.
-    CLAMPING = "clamping"
-    #: Integrate always (for comparison; the integral winds up).
-    NONE = "none"
-
-
-@dataclass(frozen=True)
-class PIDConfig:
-    """Settings of the PID law shared by :class:`PID` and the fuzzy PID.
-
-    Built in code (:attr:`fdi.control.factory.ControllerSpec.pid_config` fills it
-    from a scenario's ``[controller]`` table).
-
-    Attributes:
-        gravity_compensation: Add ``g(q_meas)`` of the nominal model.
-        feedforward: Add ``M(q_ref) a_ref + C(q_ref, v_ref) v_ref`` of the
-            nominal model (computed as ``RNEA(q_ref, v_ref, a_ref) - g(q_ref)``).
-        derivative: What ``Kd`` multiplies.
-        anti_windup: Integral behaviour under saturation.
-    """
-
-    gravity_compensation: bool = True
-    feedforward: bool = False
-    derivative: DerivativeMode = DerivativeMode.ERROR_RATE
-    anti_windup: AntiWindup = AntiWindup.CLAMPING
 
 
 class PID(Controller):
