@@ -32,7 +32,7 @@ from fdi.detect.factory import detector_config_to_dict
 from fdi.detect.kinds import SHIPPED
 from fdi.detect.registry import DetectorContext, detector_entry, entry_for_config
 from fdi.errors import ConfigError
-from fdi.observers.kalman import KalmanConfig
+from fdi.observers.kalman import KalmanSpec
 from fdi.observers.table import SHIPPED_OBSERVERS, observer_names
 
 __all__ = [
@@ -195,7 +195,7 @@ class DiagnosisSpec:
     enabled: bool | None = None
     momentum_gain: float = 100.0
     observers: tuple[str, ...] = OBSERVERS
-    kalman: KalmanConfig = field(default_factory=KalmanConfig)
+    kalman: KalmanSpec = field(default_factory=KalmanSpec)
     detectors: tuple[Any, ...] = DETECTOR_KINDS
     primary: str = "cusum"
     false_alarms_per_hour: float = 1.0

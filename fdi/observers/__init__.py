@@ -39,7 +39,7 @@ from fdi.observers.base import Observer, ObserverBank, run_offline
 from fdi.observers.batch_kf import BatchKalmanFilter
 from fdi.observers.check import check_observer
 from fdi.observers.inverse_dynamics import InverseDynamicsConfig, InverseDynamicsResidual
-from fdi.observers.kalman import KalmanConfig, KalmanObserver
+from fdi.observers.kalman import KalmanObserver, KalmanSpec
 from fdi.observers.momentum import MomentumForm, MomentumObserver, MomentumObserverConfig
 from fdi.observers.sensor_model import SensorNoise
 from fdi.observers.table import (
@@ -60,8 +60,8 @@ __all__ = [
     "DynamicsTerms",
     "InverseDynamicsConfig",
     "InverseDynamicsResidual",
-    "KalmanConfig",
     "KalmanObserver",
+    "KalmanSpec",
     "MomentumForm",
     "MomentumObserver",
     "MomentumObserverConfig",

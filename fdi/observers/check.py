@@ -26,7 +26,7 @@ import numpy as np
 
 from fdi.errors import ConformanceError
 from fdi.observers.base import Observer, ObserverBank, run_offline
-from fdi.observers.kalman import KalmanConfig
+from fdi.observers.kalman import KalmanSpec
 from fdi.observers.sensor_model import SensorNoise
 from fdi.observers.table import ObserverContext, ObserverEntry, observer_entry
 from fdi.robot import Robot
@@ -39,7 +39,7 @@ class _Diagnosis:
     """The diagnosis settings the shipped observers read (their defaults)."""
 
     momentum_gain: float = 100.0
-    kalman: KalmanConfig = field(default_factory=KalmanConfig)
+    kalman: KalmanSpec = field(default_factory=KalmanSpec)
 
 
 def sample_signals(

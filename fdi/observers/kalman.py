@@ -68,7 +68,7 @@ from fdi.observers.sensor_model import SensorNoise, per_joint
 from fdi.observers.terms import DynamicsTerms
 from fdi.robot import Robot
 
-__all__ = ["KalmanConfig", "KalmanObserver"]
+__all__ = ["KalmanObserver", "KalmanSpec"]
 
 
 def _check_positive(value: float | tuple[float, ...] | None, key: str) -> None:
@@ -82,7 +82,7 @@ def _check_positive(value: float | tuple[float, ...] | None, key: str) -> None:
 
 
 @dataclass(frozen=True)
-class KalmanConfig:
+class KalmanSpec:
     """Disturbance model of the Kalman observer.
 
     Attributes:
@@ -132,12 +132,12 @@ class KalmanObserver(Observer):
         robot: Robot,
         dt: float,
         noise: SensorNoise,
-        config: KalmanConfig | None = None,
+        config: KalmanSpec | None = None,
     ) -> None:
         super().__init__(robot, dt)
         nv = robot.nv
         self.noise = noise
-        self.config = config if config is not None else KalmanConfig()
+        self.config = config if config is not None else KalmanSpec()
         self.mass_every = self.config.mass_every
         self._var_v = noise.velocity_variance(nv)
         self._var_q = noise.position_variance(nv)

@@ -11,7 +11,7 @@ from scipy import stats
 
 from fdi._config import from_dict
 from fdi.errors import ConfigError
-from fdi.observers import BatchKalmanFilter, KalmanConfig, KalmanObserver, SensorNoise
+from fdi.observers import BatchKalmanFilter, KalmanObserver, KalmanSpec, SensorNoise
 from fdi.robot import Robot
 
 DT = 0.001
@@ -163,7 +163,7 @@ def test_kalman_observer_equals_filterpy_on_every_step(
     nv = arm.nv
     ext = np.linspace(4.0, -1.0, nv)
     q, v, tau, _ = simulate(arm, n, batch=batch, ext=ext, seed=batch)
-    config = KalmanConfig(
+    config = KalmanSpec(
         disturbance_intensity=tuple(np.linspace(0.5, 0.05, nv)),
         disturbance_prior_std=5.0,
         mass_every=mass_every,
@@ -197,7 +197,7 @@ def test_kalman_observer_equals_filterpy_on_every_step(
 
 def test_kalman_matrices_follow_the_sensor_and_disturbance_models(arm: Robot) -> None:
     q_d = (0.5, 0.05)
-    obs = KalmanObserver(arm, DT, SENSORS, KalmanConfig(disturbance_intensity=q_d))
+    obs = KalmanObserver(arm, DT, SENSORS, KalmanSpec(disturbance_intensity=q_d))
     q, v, tau, _ = simulate(arm, 12, seed=3)
     obs.reset(1)
     obs.update(q[0], v[0], tau[0])
@@ -280,7 +280,7 @@ def test_kalman_nis_is_chi_squared_when_the_model_holds(arm: Robot) -> None:
     # True disturbance = the filter's random walk (q_d = 10 (N m)²/s): NIS ~ chi2(2).
     q_d = 10.0
     q, v, tau, _ = simulate(arm, 4000, batch=8, walk=q_d, seed=6)
-    obs = KalmanObserver(arm, DT, SENSORS, KalmanConfig(disturbance_intensity=q_d))
+    obs = KalmanObserver(arm, DT, SENSORS, KalmanSpec(disturbance_intensity=q_d))
     obs.reset(8)
     nis = []
     for k in range(4000):
@@ -311,14 +311,14 @@ def test_kalman_dropout_skips_the_update(arm: Robot) -> None:
 
 def test_kalman_config_errors(arm: Robot) -> None:
     with pytest.raises(ConfigError, match="disturbance_intensity: must be a finite number > 0"):
-        KalmanConfig(disturbance_intensity=0.0)
+        KalmanSpec(disturbance_intensity=0.0)
     with pytest.raises(ConfigError, match=r"disturbance_prior_std\[1\]: must be a finite number"):
-        KalmanConfig(disturbance_prior_std=(1.0, -1.0))
+        KalmanSpec(disturbance_prior_std=(1.0, -1.0))
     with pytest.raises(ConfigError, match="velocity_std: the Kalman observer needs velocity noise"):
         KalmanObserver(arm, DT, SensorNoise(position_std=1e-5))
     with pytest.raises(ConfigError, match="disturbance_intensity: expected one value or 2 values"):
-        KalmanObserver(arm, DT, SENSORS, KalmanConfig(disturbance_intensity=(1.0, 2.0, 3.0)))
+        KalmanObserver(arm, DT, SENSORS, KalmanSpec(disturbance_intensity=(1.0, 2.0, 3.0)))
     with pytest.raises(ConfigError, match=r"observers\.kf\.disturbance_intensity: must be"):
-        from_dict(KalmanConfig, {"disturbance_intensity": -1.0}, key="observers.kf")
-    cfg = from_dict(KalmanConfig, {"disturbance_intensity": [1, 2], "disturbance_prior_std": 50})
-    assert cfg == KalmanConfig(disturbance_intensity=(1.0, 2.0), disturbance_prior_std=50.0)
+        from_dict(KalmanSpec, {"disturbance_intensity": -1.0}, key="observers.kf")
+    cfg = from_dict(KalmanSpec, {"disturbance_intensity": [1, 2], "disturbance_prior_std": 50})
+    assert cfg == KalmanSpec(disturbance_intensity=(1.0, 2.0), disturbance_prior_std=50.0)
