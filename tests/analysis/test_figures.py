@@ -6,6 +6,7 @@ import sys
 import matplotlib.image as mpimg
 import numpy as np
 import pytest
+from factories import make_run
 
 from fdi.analysis import (
     FIGURE_FILES,
@@ -66,17 +67,12 @@ def seed_like_runs() -> dict[str, Run]:
         gains = np.broadcast_to(np.array([[300.0, 50.0, 20.0], [200.0, 30.0, 10.0]]), (8000, 2, 3))
         if name == "fuzzy":
             gains = gains + np.abs(err)[:, :, None] * np.array([2e4, 5e3, 1e3])
-        z = np.zeros_like(q)
-        runs[name] = Run(
+        runs[name] = make_run(
+            t,
             name=f"paper-{name}",
-            t=t,
             q=q,
-            v=z,
             q_meas=q,
-            v_meas=z,
             q_ref=q_ref,
-            v_ref=z,
-            a_ref=z,
             tau_cmd=tau,
             tau_applied=tau,
             gains=np.array(gains),

@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from factories import make_run
 
 from fdi.analysis import (
     MetricSettings,
@@ -22,7 +23,7 @@ from fdi.records import Event, Run
 DT = 1e-3
 
 
-def make_run(
+def tracking_run(
     t: np.ndarray,
     ee_err: np.ndarray,
     *,
@@ -40,21 +41,15 @@ def make_run(
     ee_ref = np.stack([0.3 * np.cos(t), np.zeros(n), 0.7 * np.sin(t)], axis=1)
     q_ref = np.stack([np.sin(t), np.cos(t)], axis=1)
     q = q_ref - (np.zeros((n, 2)) if q_err is None else q_err)
-    z = np.zeros((n, 2))
     tau = np.stack([np.full(n, 3.0), np.full(n, -4.0)], axis=1)
-    return Run(
+    return make_run(
+        t,
         name=name,
-        t=t,
         q=q,
-        v=z,
         q_meas=q,
-        v_meas=z,
         q_ref=q_ref,
-        v_ref=z,
-        a_ref=z,
         tau_cmd=tau,
         tau_applied=tau,
-        gains=np.ones((n, 2, 3)),
         ee_pos=ee_ref - err,
         ee_ref=ee_ref,
         events=list(events or []),
@@ -75,7 +70,7 @@ def grid(duration: float) -> np.ndarray:
 def test_rmse_of_sinusoid_is_amplitude_over_root_two():
     t = grid(4.0)  # four whole periods of 1 Hz
     a, b = 3e-3, 0.02
-    run = make_run(
+    run = tracking_run(
         t,
         a * np.sin(2 * np.pi * t),
         q_err=np.stack([b * np.sin(2 * np.pi * t), 2 * b * np.cos(2 * np.pi * t)], 1),
@@ -105,7 +100,7 @@ def test_recovery_after_step_and_exponential_decay_matches_closed_form():
     e[(t >= on - 1e-9) & (t < end - 1e-9)] += a
     after = t >= end - 1e-9
     e[after] += a * np.exp(-(t[after] - end) / tau)
-    m = tracking_metrics(make_run(t, e, events=step(on, end)))
+    m = tracking_metrics(tracking_run(t, e, events=step(on, end)))
     (d,) = m["disturbances"]
     assert d["baseline_rms_m"] == pytest.approx(c, rel=1e-12)
     assert d["band_m"] == pytest.approx(2 * c, rel=1e-12)
@@ -122,11 +117,11 @@ def test_recovery_band_has_an_absolute_floor():
     e[(t >= 0.3 - 1e-9) & (t < end - 1e-9)] = a
     after = t >= end - 1e-9
     e[after] = a * np.exp(-(t[after] - end) / tau)
-    (d,) = tracking_metrics(make_run(t, e, events=step(0.3, end)))["disturbances"]
+    (d,) = tracking_metrics(tracking_run(t, e, events=step(0.3, end)))["disturbances"]
     assert d["baseline_rms_m"] == 0.0 and d["band_m"] == 1e-3
     assert d["recovery_s"] == pytest.approx(tau * math.log(a / 1e-3), abs=1e-5)
     s = MetricSettings(band_floor_m=5e-3)
-    (d,) = tracking_metrics(make_run(t, e, events=step(0.3, end)), settings=s)["disturbances"]
+    (d,) = tracking_metrics(tracking_run(t, e, events=step(0.3, end)), settings=s)["disturbances"]
     assert d["recovery_s"] == pytest.approx(tau * math.log(a / 5e-3), abs=1e-5)
 
 
@@ -138,11 +133,11 @@ def test_short_dip_into_the_band_does_not_count_as_recovery():
     e[k - 50 : k + 10] = 0.01  # disturbed, then 10 ms still out of band
     e[k + 10 : k + 15] = 0.5e-3  # a 4 ms dip into the 1 mm band (hold is 20 ms)
     e[k + 15 : k + 35] = 0.01
-    (d,) = tracking_metrics(make_run(t, e, events=step(0.95, end)))["disturbances"]
+    (d,) = tracking_metrics(tracking_run(t, e, events=step(0.95, end)))["disturbances"]
     # last sample out at end + 34 ms (10 mm), next at 0: the 1 mm crossing is 0.9 ms later
     assert d["recovery_s"] == pytest.approx(0.0349, abs=1e-9)
     (d,) = tracking_metrics(
-        make_run(t, e, events=step(0.95, end)), settings=MetricSettings(hold_s=0.003)
+        tracking_run(t, e, events=step(0.95, end)), settings=MetricSettings(hold_s=0.003)
     )["disturbances"]
     # the dip counts now: 10 mm -> 0.5 mm crosses 1 mm at 9 / 9.5 of the step
     assert d["recovery_s"] == pytest.approx(0.009 + 9 / 9.5 * DT, abs=1e-9)
@@ -154,7 +149,7 @@ def test_no_recovery_before_next_onset_or_for_a_permanent_disturbance():
     e[(t >= 0.2 - 1e-9) & (t < 0.33 - 1e-9)] = 0.01  # stays out 30 ms after the end
     events = step(0.2, 0.3) + step(0.34, 0.4, "actuator", 1)
     events.append(Event(0.6, "disturbance_onset", 2, -0.01, "sensor"))
-    m = tracking_metrics(make_run(t, e, events=events))
+    m = tracking_metrics(tracking_run(t, e, events=events))
     d1, d2, d3 = m["disturbances"]
     # back in band at 0.33 s, but only 10 ms remain before the next onset (hold 20 ms)
     assert d1["window_end_s"] == pytest.approx(0.34) and d1["recovery_s"] is None
@@ -171,7 +166,7 @@ def test_undisturbed_rmse_excludes_disturbance_and_transient():
     e = np.full(t.size, c)
     e[t < 0.1 - 1e-9] = 0.05  # initial transient
     e[(t >= 0.5 - 1e-9) & (t < 0.55 - 1e-9)] += 0.02
-    m = tracking_metrics(make_run(t, e, events=step(0.5, 0.55)))
+    m = tracking_metrics(tracking_run(t, e, events=step(0.5, 0.55)))
     assert m["disturbances"][0]["recovery_s"] == 0.0
     assert m["rmse_undisturbed_m"] == pytest.approx(c, rel=1e-12)
     n_after = np.count_nonzero(t >= 0.1 - 1e-9)
@@ -185,7 +180,7 @@ def test_baseline_skips_an_earlier_disturbance():
     t = grid(1.0)
     e = np.full(t.size, 1e-3)
     e[(t >= 0.2 - 1e-9) & (t < 0.25 - 1e-9)] = 0.03
-    m = tracking_metrics(make_run(t, e, events=step(0.2, 0.25) + step(0.3, 0.32, "sensor", 1)))
+    m = tracking_metrics(tracking_run(t, e, events=step(0.2, 0.25) + step(0.3, 0.32, "sensor", 1)))
     assert m["disturbances"][1]["baseline_rms_m"] == pytest.approx(1e-3, rel=1e-12)
     assert m["disturbances"][1]["band_m"] == pytest.approx(2e-3, rel=1e-12)
 
@@ -193,7 +188,7 @@ def test_baseline_skips_an_earlier_disturbance():
 def test_cartesian_error_is_the_norm_of_the_vector():
     t = grid(0.5)
     err = np.tile([3e-3, 0.0, 4e-3], (t.size, 1))
-    m = tracking_metrics(make_run(t, err))
+    m = tracking_metrics(tracking_run(t, err))
     assert m["rmse_m"] == pytest.approx(5e-3, rel=1e-12)
 
 
@@ -226,7 +221,7 @@ def test_non_finite_samples_give_none_and_strict_json():
     t = grid(1.0)
     e = np.full(t.size, 1e-3)
     e[800:] = np.nan  # diverged
-    run = make_run(t, e, events=step(0.85, 0.9))
+    run = tracking_run(t, e, events=step(0.85, 0.9))
     run.status = "diverged"
     m = tracking_metrics(run)
     assert m["rmse_m"] is None and m["peak_error_m"] is None and m["peak_time_s"] is None
@@ -239,11 +234,11 @@ def test_non_finite_samples_give_none_and_strict_json():
 
 def test_invalid_runs_and_settings_raise_with_the_key():
     t = grid(0.1)
-    run = make_run(t, np.zeros(t.size))
+    run = tracking_run(t, np.zeros(t.size))
     run.ee_pos = run.ee_pos[:, :2]
     with pytest.raises(LogFormatError, match=r"run 'run': ee_pos has shape \(100, 2\), expected"):
         tracking_metrics(run)
-    run = make_run(t, np.zeros(t.size))
+    run = tracking_run(t, np.zeros(t.size))
     run.t = t[::-1].copy()
     with pytest.raises(LogFormatError, match="strictly increasing"):
         tracking_metrics(run)
@@ -260,7 +255,7 @@ def _pair() -> dict[str, Run]:
         e = a * np.abs(np.sin(2 * np.pi * t))
         if name == "fixed":
             e[(t >= 0.5 - 1e-9) & (t < 1.2)] = 0.03  # never settles before the next onset
-        runs[name] = make_run(t, e, events=step(0.5, 0.6) + step(1.2, 1.3, "actuator", 1))
+        runs[name] = tracking_run(t, e, events=step(0.5, 0.6) + step(1.2, 1.3, "actuator", 1))
     return runs
 
 
@@ -320,7 +315,7 @@ def test_report_is_strict_json_and_formats():
 
 def test_compare_tolerates_a_run_without_samples():
     runs = _pair()
-    empty = make_run(grid(0.0), np.zeros(0), name="empty")
+    empty = tracking_run(grid(0.0), np.zeros(0), name="empty")
     runs["empty"] = empty
     rows = compare(runs)
     assert all(r["values"]["empty"] is None for r in rows)
@@ -335,5 +330,5 @@ def test_back_to_back_disturbances_close_each_other_s_window():
     w1, w2, w3 = disturbance_windows(events, t_final=float(t[-1]))
     assert w1.limit == pytest.approx(0.3)  # the next one starts as it ends
     assert w2.limit == pytest.approx(float(t[-1]))  # D3 starts before D2 ends: ignored
-    d1 = tracking_metrics(make_run(t, e, events=events))["disturbances"][0]
+    d1 = tracking_metrics(tracking_run(t, e, events=events))["disturbances"][0]
     assert d1["recovery_s"] is None  # no time left to hold the band

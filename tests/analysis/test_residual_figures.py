@@ -6,6 +6,7 @@ import warnings
 import matplotlib.image as mpimg
 import numpy as np
 import pytest
+from factories import make_run
 from matplotlib.collections import FillBetweenPolyCollection, PolyCollection
 from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
@@ -31,7 +32,6 @@ def synthetic_run(name: str = "synthetic") -> Run:
     """3 s, 2 joints; a 0.5 s actuator bias on joint 2, its detections and isolation."""
     rng = np.random.default_rng(3)
     t = np.arange(N) * DT
-    z = np.zeros((N, 2))
     labels = np.zeros((N, 2), dtype=np.int8)
     labels[ON:OFF, 1] = FaultType.ACTUATOR_BIAS.code
     residual = rng.normal(0.0, [0.1, 0.02], (N, 2))
@@ -83,21 +83,12 @@ def synthetic_run(name: str = "synthetic") -> Run:
         "false_alarms": {"count": 1, "times": [2.5], "joints": [1], "detectors": ["glr"]},
         "detectors": {"validity": {"detected": [False], "delay": [None], "false_alarms": 0}},
     }
-    return Run(
+    ee = np.stack([0.3 * np.cos(t), np.zeros(N), 0.7 * np.sin(t)], axis=1)
+    return make_run(
+        t,
         name=name,
-        t=t,
-        q=z,
-        v=z,
-        q_meas=z,
-        v_meas=z,
-        q_ref=z,
-        v_ref=z,
-        a_ref=z,
-        tau_cmd=z,
-        tau_applied=z,
-        gains=np.ones((N, 2, 3)),
-        ee_pos=np.stack([0.3 * np.cos(t), np.zeros(N), 0.7 * np.sin(t)], axis=1),
-        ee_ref=np.stack([0.3 * np.cos(t), np.zeros(N), 0.7 * np.sin(t)], axis=1),
+        ee_pos=ee,
+        ee_ref=ee.copy(),
         events=events,
         metadata=metadata,
         metrics=metrics,

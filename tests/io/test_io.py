@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zstandard
+from factories import make_run
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -51,9 +52,10 @@ def synthetic_run(n: int = 300, nv: int = 2, seed: int = 0) -> Run:
         arrays[name] = rng.standard_normal(shape) * 10.0 ** rng.integers(-12, 12, shape)
     if n >= 4:
         arrays["q"].reshape(-1)[:4] = [np.nan, -0.0, np.inf, 5e-324]
-    return Run(
+    return make_run(
+        np.arange(n) * 1e-3,
+        nv,
         name=f"synthetic-{nv}dof",
-        t=np.arange(n) * 1e-3,
         **arrays,
         events=[
             Event(0.0, "limit_violation", 2, 1.5, "q2 above its limit"),
