@@ -18,11 +18,6 @@ DURATION = 10.0
 T = np.arange(int(round(DURATION / DT))) * DT
 
 
-@pytest.fixture(scope="module")
-def arm() -> Robot:
-    return Robot.load("arm2dof")
-
-
 def faults(arm: Robot, *specs: str, duration: float = DURATION):
     return validate_faults(list(specs), arm, duration=duration, dt=DT)
 
@@ -48,9 +43,9 @@ class Iso:
     confidence: float = 0.9
 
 
-def test_delays_false_alarms_and_rate(arm):
+def test_delays_false_alarms_and_rate(arm2dof):
     fs = faults(
-        arm,
+        arm2dof,
         "actuator_bias:joint=2,t=1.0,duration=0.5,size=5",
         "sensor_bias:joint=1,t=4.0,duration=1.0,size=0.01",
     )
@@ -78,8 +73,8 @@ def test_delays_false_alarms_and_rate(arm):
     assert a["class_correct"] is None and "rmse_before_m" not in a
 
 
-def test_window_bounds_are_half_open(arm):
-    fs = faults(arm, "external_step:joint=1,t=2.0,duration=1.0,size=3")
+def test_window_bounds_are_half_open(arm2dof):
+    fs = faults(arm2dof, "external_step:joint=1,t=2.0,duration=1.0,size=3")
     # just before onset: false; at onset: delay 0; at end + grace: outside
     out = metrics(fs, [det(1.999), det(2.0), det(3.1)], grace=0.1)
     (e,) = out["diagnosis"]
@@ -89,9 +84,9 @@ def test_window_bounds_are_half_open(arm):
     assert not missed["detected"] and missed["delay"] is None and missed["detector"] is None
 
 
-def test_overlapping_faults_one_detection_confirms_one(arm):
+def test_overlapping_faults_one_detection_confirms_one(arm2dof):
     fs = faults(
-        arm,
+        arm2dof,
         "external_step:joint=1,t=2.0,size=3",  # permanent
         "actuator_bias:joint=2,t=5.0,duration=1.0,size=5",
     )
@@ -108,9 +103,9 @@ def test_overlapping_faults_one_detection_confirms_one(arm):
     assert out["false_alarms"]["count"] == 0
 
 
-def test_late_alarm_of_an_earlier_undetected_fault(arm):
+def test_late_alarm_of_an_earlier_undetected_fault(arm2dof):
     fs = faults(
-        arm,
+        arm2dof,
         "external_step:joint=1,t=2.0,size=3",
         "actuator_bias:joint=2,t=5.0,duration=1.0,size=5",
     )
@@ -121,9 +116,9 @@ def test_late_alarm_of_an_earlier_undetected_fault(arm):
     assert out["false_alarms"]["count"] == 0
 
 
-def test_simultaneous_onsets_tie_by_index(arm):
+def test_simultaneous_onsets_tie_by_index(arm2dof):
     fs = faults(
-        arm,
+        arm2dof,
         "actuator_bias:joint=1,t=3.0,duration=0.5,size=5",
         "sensor_bias:joint=2,t=3.0,duration=0.5,size=0.01",
     )
@@ -133,16 +128,16 @@ def test_simultaneous_onsets_tie_by_index(arm):
     assert abs(two[0]["delay"] - 0.1) < 1e-12 and abs(two[1]["delay"] - 0.2) < 1e-12
 
 
-def test_permanent_fault(arm):
-    fs = faults(arm, "sensor_drift:joint=1,t=6.0,size=0.001")
+def test_permanent_fault(arm2dof):
+    fs = faults(arm2dof, "sensor_drift:joint=1,t=6.0,size=0.001")
     out = metrics(fs, [det(5.0), det(9.999)], grace=0.0)
     (e,) = out["diagnosis"]
     assert e["end"] is None and e["detected"] and abs(e["delay"] - 3.999) < 1e-12
     assert out["false_alarms"]["times"] == [5.0]
 
 
-def test_detector_filter(arm):
-    fs = faults(arm, "actuator_bias:joint=1,t=1.0,duration=1.0,size=5")
+def test_detector_filter(arm2dof):
+    fs = faults(arm2dof, "actuator_bias:joint=1,t=1.0,duration=1.0,size=5")
     dets = [det(0.5, 1, "chi2"), det(1.01, 1, "cusum"), det(1.04, 1, "chi2"), det(7, 1, "cusum")]
     chi2 = metrics(fs, dets, detector="chi2")
     assert chi2["detector"] == "chi2"
@@ -154,9 +149,9 @@ def test_detector_filter(arm):
     assert pooled["false_alarms"]["times"] == [0.5, 7.0]
 
 
-def test_isolation_matching_and_correctness(arm):
+def test_isolation_matching_and_correctness(arm2dof):
     fs = faults(
-        arm,
+        arm2dof,
         "actuator_bias:joint=2,t=1.0,duration=1.0,size=5",
         "payload:t=4.0,size=1",
         "sensor_bias:joint=1,t=2.5,duration=0.5,size=0.01",
@@ -182,8 +177,8 @@ def test_isolation_matching_and_correctness(arm):
     assert ok["diagnosis"][0]["joint_correct"] is True
 
 
-def test_rmse_before_and_after(arm):
-    fs = faults(arm, "actuator_bias:joint=1,t=4.0,duration=3.0,size=5")
+def test_rmse_before_and_after(arm2dof):
+    fs = faults(arm2dof, "actuator_bias:joint=1,t=4.0,duration=3.0,size=5")
     err = np.zeros((T.size, 3))
     err[:, 0] = 7.0  # long before onset: outside the baseline
     err[(T >= 3.0 - 1e-9) & (T < 4.0 - 1e-9), 0] = 0.01
@@ -196,8 +191,8 @@ def test_rmse_before_and_after(arm):
     assert abs(e["rmse_after_m"] - 0.05) < 1e-12
 
 
-def test_rmse_after_permanent_fault_is_a_sine_rms(arm):
-    fs = faults(arm, "payload:t=5.0,size=1")
+def test_rmse_after_permanent_fault_is_a_sine_rms(arm2dof):
+    fs = faults(arm2dof, "payload:t=5.0,size=1")
     err = np.zeros((T.size, 3))
     err[:, 1] = 0.02 * np.sin(2 * np.pi * 2.0 * T)  # 2 Hz: whole periods in [5.5, 10)
     err[T < 4.0, 1] = np.nan  # outside the 1 s baseline: ignored
@@ -211,18 +206,18 @@ def test_rmse_after_permanent_fault_is_a_sine_rms(arm):
     assert e["rmse_after_m"] is not None and e["rmse_before_m"] is not None
     err[6000, 1] = np.nan
     assert metrics(fs, [], ee_error=err)["diagnosis"][0]["rmse_after_m"] is None
-    short = faults(arm, "external_impulse:joint=1,t=5.0,duration=0.03,size=2")
+    short = faults(arm2dof, "external_impulse:joint=1,t=5.0,duration=0.03,size=2")
     assert metrics(short, [], ee_error=err, settle=0.5)["diagnosis"][0]["rmse_after_m"] is None
 
 
-def test_fault_free_run(arm):
+def test_fault_free_run(arm2dof):
     out = metrics((), [det(1.0), det(2.0, 2)], duration=60.0, t=np.arange(60000) * DT)
     assert out["diagnosis"] == [] and out["false_alarms"]["count"] == 2
     assert abs(out["false_alarms"]["rate_per_hour"] - 120.0) < 1e-9
 
 
-def test_bad_inputs(arm):
-    (f,) = faults(arm, "actuator_bias:joint=1,t=1.0,size=5")
+def test_bad_inputs(arm2dof):
+    (f,) = faults(arm2dof, "actuator_bias:joint=1,t=1.0,size=5")
     with pytest.raises(ConfigError, match="grace") as ex:
         metrics([f], [], grace=-0.1)
     assert ex.value.key == "grace"
@@ -241,9 +236,9 @@ def test_bad_inputs(arm):
     assert ex.value.key == "duration"
 
 
-def test_aggregate_figures(arm):
+def test_aggregate_figures(arm2dof):
     fs = faults(
-        arm,
+        arm2dof,
         "actuator_bias:joint=1,t=1.0,duration=1.0,size=5",
         "sensor_bias:joint=2,t=4.0,duration=1.0,size=0.01",
     )
@@ -297,9 +292,9 @@ def test_aggregate_figures(arm):
     assert abs(glr["false_alarms_per_hour"] - 300.0) < 1e-9
 
 
-def test_aggregate_by_size_and_caller_keys(arm):
+def test_aggregate_by_size_and_caller_keys(arm2dof):
     fs = faults(
-        arm,
+        arm2dof,
         "actuator_bias:joint=1,t=1.0,duration=1.0,size=5",
         "actuator_bias:joint=2,t=4.0,duration=1.0,size=20",
     )

@@ -29,11 +29,6 @@ DT = 1e-3
 KINDS = list(ControllerKind)
 
 
-@pytest.fixture(scope="module")
-def robot() -> Robot:
-    return Robot.load("arm2dof")
-
-
 def _inputs(batch: int, seed: int = 0) -> tuple[np.ndarray, ...]:
     rng = np.random.default_rng(seed)
     q_ref = rng.uniform(-1, 1, (batch, 2))
@@ -45,8 +40,10 @@ def _inputs(batch: int, seed: int = 0) -> tuple[np.ndarray, ...]:
 
 
 @pytest.mark.parametrize("kind", KINDS)
-def test_contract_shapes_limits_and_batch_independence(robot: Robot, kind: ControllerKind) -> None:
-    c = make_controller(kind, robot, dt=DT)
+def test_contract_shapes_limits_and_batch_independence(
+    arm2dof: Robot, kind: ControllerKind
+) -> None:
+    c = make_controller(kind, arm2dof, dt=DT)
     assert c.nv == 2 and c.dt == DT
     batch = 5
     c.reset(batch)
@@ -55,12 +52,12 @@ def test_contract_shapes_limits_and_batch_independence(robot: Robot, kind: Contr
     for x in steps:
         tau = c.step(*x)
         assert tau.shape == (batch, 2)
-        assert np.all(np.abs(tau) <= robot.effort_max)
+        assert np.all(np.abs(tau) <= arm2dof.effort_max)
         assert c.gains.shape == (batch, 2, 3)
         outs.append(tau.copy())
         gains.append(np.array(c.gains))
     # Row b of the batch is the run of scenario b alone.
-    single = make_controller(kind, robot, dt=DT)
+    single = make_controller(kind, arm2dof, dt=DT)
     for b in (0, 3):
         single.reset(1)
         for k, x in enumerate(steps):
@@ -72,42 +69,42 @@ def test_contract_shapes_limits_and_batch_independence(robot: Robot, kind: Contr
     np.testing.assert_allclose(c.step(*steps[0]), outs[0], rtol=1e-12)
 
 
-def test_factory_builds_each_kind(robot: Robot) -> None:
-    assert type(make_controller("pid", robot, dt=DT)) is PID
-    assert type(make_controller(ControllerKind.FUZZY_PID, robot, dt=DT)) is FuzzyPID
-    assert type(make_controller("computed_torque", robot, dt=DT)) is ComputedTorque
-    fz = make_controller(ControllerSpec(rules="seed7x9", e_range=0.1), robot, dt=DT)
+def test_factory_builds_each_kind(arm2dof: Robot) -> None:
+    assert type(make_controller("pid", arm2dof, dt=DT)) is PID
+    assert type(make_controller(ControllerKind.FUZZY_PID, arm2dof, dt=DT)) is FuzzyPID
+    assert type(make_controller("computed_torque", arm2dof, dt=DT)) is ComputedTorque
+    fz = make_controller(ControllerSpec(rules="seed7x9", e_range=0.1), arm2dof, dt=DT)
     assert isinstance(fz, FuzzyPID)
     assert fz.rule_base.name == "seed7x9"
     np.testing.assert_allclose(fz.e_range, 0.1)
     # Base gains: explicit > preset > pole placement.
-    pid = make_controller("pid", robot, dt=DT, kp=(1.0, 2.0), ki=(3.0, 4.0), kd=(5.0, 6.0))
+    pid = make_controller("pid", arm2dof, dt=DT, kp=(1.0, 2.0), ki=(3.0, 4.0), kd=(5.0, 6.0))
     np.testing.assert_array_equal(pid.base_gains.as_array(), [[1, 3, 5], [2, 4, 6]])
-    pid = make_controller("pid", robot, dt=DT, gain_preset="arm2dof_payload20")
+    pid = make_controller("pid", arm2dof, dt=DT, gain_preset="arm2dof_payload20")
     assert pid.base_gains.kp[1] == pytest.approx(905.9)
-    pid = make_controller("pid", robot, dt=DT, bandwidth=10.0)
-    m = np.diag(robot.mass_matrix(np.zeros(2)))
+    pid = make_controller("pid", arm2dof, dt=DT, bandwidth=10.0)
+    m = np.diag(arm2dof.mass_matrix(np.zeros(2)))
     np.testing.assert_allclose(pid.base_gains.kp, 3 * m * 100.0)
-    ct = make_controller("computed_torque", robot, dt=DT, bandwidth=10.0)
+    ct = make_controller("computed_torque", arm2dof, dt=DT, bandwidth=10.0)
     np.testing.assert_allclose(ct.gains[0], [[100.0, 0.0, 20.0]] * 2)
 
 
-def test_config_errors(robot: Robot) -> None:
+def test_config_errors(arm2dof: Robot) -> None:
     with pytest.raises(
         ConfigError,
         match=r"kind: unknown controller kind 'lqr'; valid: pid, fuzzy_pid, computed_torque",
     ):
-        make_controller("lqr", robot, dt=DT)
+        make_controller("lqr", arm2dof, dt=DT)
     with pytest.raises(
         ConfigError, match=r"rules: unknown rule base 'liu9x9'; shipped rule bases: liu7x7, seed7x9"
     ):
         ControllerSpec(rules="liu9x9")
     with pytest.raises(ConfigError, match=r"valid options: kind, rules, inference"):
-        make_controller("pid", robot, dt=DT, gain=3.0)
+        make_controller("pid", arm2dof, dt=DT, gain=3.0)
     with pytest.raises(ConfigError, match=r"kd: give kp, ki and kd together; missing kd, ki"):
         ControllerSpec(kp=(1.0, 2.0))
     with pytest.raises(ConfigError, match=r"kp: needs 2 values \(one per joint\), got 3"):
-        make_controller("pid", robot, dt=DT, kp=(1.0, 2.0, 3.0), ki=(1.0, 1, 1), kd=(1.0, 1, 1))
+        make_controller("pid", arm2dof, dt=DT, kp=(1.0, 2.0, 3.0), ki=(1.0, 1, 1), kd=(1.0, 1, 1))
     with pytest.raises(ConfigError, match=r"bandwidth: must be a finite number > 0, got -1.0"):
         ControllerSpec(bandwidth=-1.0)
     with pytest.raises(ConfigError, match=r"gain_preset: give either gain_preset or kp/ki/kd"):
@@ -143,18 +140,18 @@ def test_config_from_toml_table() -> None:
 # --- computed torque --------------------------------------------------------------------
 
 
-def test_computed_torque_is_rnea(robot: Robot) -> None:
-    c = ComputedTorque(robot=robot, omega=[20.0, 30.0], dt=DT)
+def test_computed_torque_is_rnea(arm2dof: Robot) -> None:
+    c = ComputedTorque(robot=arm2dof, omega=[20.0, 30.0], dt=DT)
     c.reset(6)
     q_ref, v_ref, a_ref, q, v = _inputs(6, seed=4)
     kp, kd = np.array([400.0, 900.0]), np.array([40.0, 60.0])
     a_cmd = a_ref + kp * (q_ref - q) + kd * (v_ref - v)
-    expect = np.clip(robot.inverse_dynamics(q, v, a_cmd), -robot.effort_max, robot.effort_max)
+    expect = np.clip(arm2dof.inverse_dynamics(q, v, a_cmd), -arm2dof.effort_max, arm2dof.effort_max)
     np.testing.assert_allclose(c.step(q_ref, v_ref, a_ref, q, v), expect, rtol=1e-12)
     np.testing.assert_array_equal(c.gains[2], [[400.0, 0.0, 40.0], [900.0, 0.0, 60.0]])
 
 
-def test_computed_torque_tracks_the_nominal_plant_exactly(robot: Robot) -> None:
+def test_computed_torque_tracks_the_nominal_plant_exactly(arm2dof: Robot) -> None:
     # Reference: a smooth acceleration, integrated by the plant's own scheme (semi-implicit
     # Euler) from the plant's initial state. On the nominal plant a = a_cmd = a_ref, so the
     # error stays zero up to rounding; a PID on the same run does not.
@@ -168,13 +165,13 @@ def test_computed_torque_tracks_the_nominal_plant_exactly(robot: Robot) -> None:
         q_ref[k + 1] = q_ref[k] + DT * v_ref[k + 1]
     errors = {}
     for kind in (ControllerKind.COMPUTED_TORQUE, ControllerKind.PID):
-        c = make_controller(kind, robot, dt=DT)
+        c = make_controller(kind, arm2dof, dt=DT)
         c.reset(1)
         q, v = q_ref[:1].copy(), v_ref[:1].copy()
         err = 0.0
         for k in range(n - 1):
             tau = c.step(q_ref[k : k + 1], v_ref[k : k + 1], a_ref[k : k + 1], q, v)
-            a = robot.forward_dynamics(q[0], v[0], tau[0])
+            a = arm2dof.forward_dynamics(q[0], v[0], tau[0])
             v = v + DT * a
             q = q + DT * v
             err = max(err, float(np.abs(q[0] - q_ref[k + 1]).max()))
@@ -183,20 +180,20 @@ def test_computed_torque_tracks_the_nominal_plant_exactly(robot: Robot) -> None:
     assert errors[ControllerKind.PID] > 1e-5
 
 
-def test_computed_torque_of_one_state(robot: Robot) -> None:
+def test_computed_torque_of_one_state(arm2dof: Robot) -> None:
     # One state (nv,) in, one torque (nv,) out: the same numbers as a batch of one.
-    c = ComputedTorque(robot=robot, omega=[20.0, 30.0], dt=DT)
+    c = ComputedTorque(robot=arm2dof, omega=[20.0, 30.0], dt=DT)
     x = _inputs(1, seed=5)
     tau = c.step(*(a[0] for a in x))
     assert tau.shape == (2,)
     np.testing.assert_array_equal(tau, c.step(*x)[0])
 
 
-def test_computed_torque_validation(robot: Robot) -> None:
+def test_computed_torque_validation(arm2dof: Robot) -> None:
     with pytest.raises(ValueError, match="omega must be one value or 2 values > 0"):
-        ComputedTorque(robot=robot, omega=[1.0, 2.0, 3.0], dt=DT)
+        ComputedTorque(robot=arm2dof, omega=[1.0, 2.0, 3.0], dt=DT)
     with pytest.raises(ValueError, match="dt must be > 0"):
-        ComputedTorque(robot=robot, omega=10.0, dt=-1.0)
+        ComputedTorque(robot=arm2dof, omega=10.0, dt=-1.0)
 
 
 # --- small-batch and numpy paths ---------------------------------------------------------
@@ -246,16 +243,16 @@ def _run(c: Controller, batch: int, steps: int = 40) -> tuple[np.ndarray, ...]:
 @pytest.mark.parametrize("batch", [1, 4])
 @pytest.mark.parametrize(("kind", "opts"), [*_law_cases(), ("clamped", {})])
 def test_small_batch_path_is_the_numpy_path_bit_for_bit(
-    robot: Robot, kind: str, opts: dict[str, object], batch: int
+    arm2dof: Robot, kind: str, opts: dict[str, object], batch: int
 ) -> None:
     # A batch of at most SMALL_BATCH joint values runs on Python floats; the same
     # controller forced onto its numpy path must give the very same bits.
     runs = []
     for small in (True, False):
         c = (
-            _clamped_fuzzy(robot)
+            _clamped_fuzzy(arm2dof)
             if kind == "clamped"
-            else make_controller(kind, robot, dt=DT, **opts)
+            else make_controller(kind, arm2dof, dt=DT, **opts)
         )
         c.reset(batch)
         assert c._small
@@ -273,8 +270,8 @@ def test_small_batch_path_is_the_numpy_path_bit_for_bit(
 
 @pytest.mark.parametrize("batch", [1, 16])  # the small-batch and the numpy path
 @pytest.mark.parametrize("kind", ["pid", "fuzzy_pid"])
-def test_nan_error_stays_in_its_joint(robot: Robot, kind: str, batch: int) -> None:
-    c = make_controller(kind, robot, dt=DT, gravity_compensation=False)
+def test_nan_error_stays_in_its_joint(arm2dof: Robot, kind: str, batch: int) -> None:
+    c = make_controller(kind, arm2dof, dt=DT, gravity_compensation=False)
     c.reset(batch)
     q_ref, v_ref, a_ref, q, v = _inputs(batch, seed=3)
     q[0, 1] = np.nan
@@ -289,7 +286,7 @@ def test_nan_error_stays_in_its_joint(robot: Robot, kind: str, batch: int) -> No
 
 @pytest.mark.parametrize("batch", [3, 16])
 @pytest.mark.parametrize("kind", KINDS)
-def test_pickled_controller_carries_on(robot: Robot, kind: ControllerKind, batch: int) -> None:
+def test_pickled_controller_carries_on(arm2dof: Robot, kind: ControllerKind, batch: int) -> None:
     # No gravity compensation: the batched model calls set up a worker pool that does not pickle.
     opts = {} if kind is ControllerKind.COMPUTED_TORQUE else {"gravity_compensation": False}
     model = Robot.load("arm2dof")
@@ -314,9 +311,9 @@ def test_pickled_controller_carries_on(robot: Robot, kind: ControllerKind, batch
 @pytest.mark.parametrize("batch", [1, 16])
 @pytest.mark.parametrize("kind", KINDS)
 def test_outputs_are_fresh_and_inputs_may_be_any_array_like(
-    robot: Robot, kind: ControllerKind, batch: int
+    arm2dof: Robot, kind: ControllerKind, batch: int
 ) -> None:
-    c, ref = make_controller(kind, robot, dt=DT), make_controller(kind, robot, dt=DT)
+    c, ref = make_controller(kind, arm2dof, dt=DT), make_controller(kind, arm2dof, dt=DT)
     c.reset(batch)
     ref.reset(batch)
     x0, x1 = _inputs(batch, 0), _inputs(batch, 1)

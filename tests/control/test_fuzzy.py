@@ -50,11 +50,6 @@ LIU = {
 _ROBOT = Robot.load("arm2dof")  # for the hypothesis test, which cannot take fixtures
 
 
-@pytest.fixture(scope="module")
-def robot() -> Robot:
-    return Robot.load("arm2dof")
-
-
 # --- membership functions -------------------------------------------------------------
 
 
@@ -403,14 +398,14 @@ def test_wide_overlapping_output_sets_use_the_general_kernel(
 # --- fuzzy self-tuning PID ------------------------------------------------------------
 
 
-def test_fuzzy_pid_gains_follow_the_rules(robot: Robot) -> None:
+def test_fuzzy_pid_gains_follow_the_rules(arm2dof: Robot) -> None:
     rb = load_rule_base("liu7x7")
     base = PIDGains.from_values([1000.0, 200.0], [5000.0, 900.0], [60.0, 8.0])
     opts = PIDConfig(gravity_compensation=False)
     exact = FuzzyPID(
-        robot=robot, gains=base, dt=1e-3, rule_base=rb, method=InferenceMethod.EXACT, config=opts
+        robot=arm2dof, gains=base, dt=1e-3, rule_base=rb, method=InferenceMethod.EXACT, config=opts
     )
-    fast = FuzzyPID(robot=robot, gains=base, dt=1e-3, rule_base=rb, config=opts, e_range=0.1)
+    fast = FuzzyPID(robot=arm2dof, gains=base, dt=1e-3, rule_base=rb, config=opts, e_range=0.1)
     rng = np.random.default_rng(0)
     q_ref, v_ref = rng.uniform(-1, 1, (6, 2)), rng.uniform(-1, 1, (6, 2))
     q, v = q_ref - rng.uniform(-0.06, 0.06, (6, 2)), v_ref - rng.uniform(-0.6, 0.6, (6, 2))
@@ -426,9 +421,9 @@ def test_fuzzy_pid_gains_follow_the_rules(robot: Robot) -> None:
         np.testing.assert_allclose(c.gains, expect, atol=tol)
 
 
-def test_fuzzy_pid_at_zero_error(robot: Robot) -> None:
+def test_fuzzy_pid_at_zero_error(arm2dof: Robot) -> None:
     base = PIDGains.from_values([1000.0, 200.0], [5000.0, 900.0], [60.0, 8.0])
-    c = FuzzyPID(robot=robot, gains=base, dt=1e-3, rule_base=load_rule_base("liu7x7"))
+    c = FuzzyPID(robot=arm2dof, gains=base, dt=1e-3, rule_base=load_rule_base("liu7x7"))
     q = np.zeros((1, 2))
     c.step(q, q, q, q, q)
     # Only rule (ZO, ZO) fires, fully: ZO for Kp and Ki (centroid 0), NS for Kd (centroid -1
@@ -436,7 +431,7 @@ def test_fuzzy_pid_at_zero_error(robot: Robot) -> None:
     np.testing.assert_allclose(c.gains[0], base.as_array() * [1.0, 1.0, 0.85], rtol=1e-6)
 
 
-def test_fuzzy_pid_schedules_on_the_error_rate_in_both_derivative_modes(robot: Robot) -> None:
+def test_fuzzy_pid_schedules_on_the_error_rate_in_both_derivative_modes(arm2dof: Robot) -> None:
     base = PIDGains.from_values([1000.0, 200.0], [5000.0, 900.0], [60.0, 8.0])
     rb = load_rule_base("liu7x7")
     q_ref, v_ref, a, q, v = (
@@ -449,7 +444,7 @@ def test_fuzzy_pid_schedules_on_the_error_rate_in_both_derivative_modes(robot: R
     taus, gains = [], []
     for mode in (DerivativeMode.ERROR_RATE, DerivativeMode.MEASUREMENT):
         c = FuzzyPID(
-            robot=robot,
+            robot=arm2dof,
             gains=base,
             dt=1e-3,
             rule_base=rb,

@@ -25,11 +25,6 @@ GAINS = PIDGains.from_values(kp=[1000.0, 300.0], ki=[4000.0, 1500.0], kd=[50.0, 
 NO_COMP = PIDConfig(gravity_compensation=False)
 
 
-@pytest.fixture(scope="module")
-def robot() -> Robot:
-    return Robot.load("arm2dof")
-
-
 def _pid(robot: Robot, **opts: object) -> PID:
     return PID(
         robot=robot,
@@ -39,7 +34,7 @@ def _pid(robot: Robot, **opts: object) -> PID:
     )
 
 
-def test_single_step_closed_form(robot: Robot) -> None:
+def test_single_step_closed_form(arm2dof: Robot) -> None:
     e = np.array([[0.01, -0.02], [0.003, 0.0]])
     ec = np.array([[0.1, 0.05], [-0.2, 0.3]])
     q_meas = np.array([[0.2, -0.1], [1.0, 0.5]])
@@ -47,7 +42,7 @@ def test_single_step_closed_form(robot: Robot) -> None:
     q_ref, v_ref, a_ref = q_meas + e, v_meas + ec, np.zeros((2, 2))
     kp, ki, kd = GAINS.kp, GAINS.ki, GAINS.kd
     # tau = Kp e + Ki e dt + Kd (v_ref - v_meas)
-    c = _pid(robot)
+    c = _pid(arm2dof)
     c.reset(2)
     np.testing.assert_allclose(
         c.step(q_ref, v_ref, a_ref, q_meas, v_meas), kp * e + ki * e * DT + kd * ec, rtol=1e-12
@@ -58,7 +53,7 @@ def test_single_step_closed_form(robot: Robot) -> None:
     )
     np.testing.assert_allclose(c.integral, 2 * ki * e * DT, rtol=1e-12)
     # Derivative on the measurement only: tau = Kp e + Ki e dt - Kd v_meas
-    c = _pid(robot, derivative=DerivativeMode.MEASUREMENT)
+    c = _pid(arm2dof, derivative=DerivativeMode.MEASUREMENT)
     c.reset(2)
     np.testing.assert_allclose(
         c.step(q_ref, v_ref, a_ref, q_meas, v_meas), kp * e + ki * e * DT - kd * v_meas, rtol=1e-12
@@ -67,8 +62,8 @@ def test_single_step_closed_form(robot: Robot) -> None:
 
 
 @pytest.mark.parametrize("mode", list(DerivativeMode))
-def test_no_derivative_kick_on_a_reference_step(robot: Robot, mode: DerivativeMode) -> None:
-    c = _pid(robot, derivative=mode)
+def test_no_derivative_kick_on_a_reference_step(arm2dof: Robot, mode: DerivativeMode) -> None:
+    c = _pid(arm2dof, derivative=mode)
     z = np.zeros((1, 2))
     q, v = np.array([[0.1, -0.2]]), np.array([[0.05, 0.02]])
     before = c.step(q, z, z, q, v)
@@ -78,21 +73,21 @@ def test_no_derivative_kick_on_a_reference_step(robot: Robot, mode: DerivativeMo
     np.testing.assert_allclose(after - before, GAINS.kp * step + GAINS.ki * step * DT, rtol=1e-12)
 
 
-def test_saturation_at_effort_limits(robot: Robot) -> None:
-    c = _pid(robot)
+def test_saturation_at_effort_limits(arm2dof: Robot) -> None:
+    c = _pid(arm2dof)
     c.reset(3)
     z = np.zeros((3, 2))
     e = np.array([[10.0, -10.0], [-5.0, 5.0], [1e-4, 0.0]])
     tau = c.step(e, z, z, z, z)
-    lim = robot.effort_max
+    lim = arm2dof.effort_max
     np.testing.assert_array_equal(tau[:2], np.sign(e[:2]) * lim)
     np.testing.assert_allclose(tau[2], GAINS.kp * e[2] + GAINS.ki * e[2] * DT)
 
 
-def test_anti_windup_stops_integral_growth_when_saturated(robot: Robot) -> None:
+def test_anti_windup_stops_integral_growth_when_saturated(arm2dof: Robot) -> None:
     z = np.zeros((1, 2))
     e_big = np.array([[1.0, -1.0]])  # Kp e alone exceeds the limits
-    clamped, wound = _pid(robot), _pid(robot, anti_windup=AntiWindup.NONE)
+    clamped, wound = _pid(arm2dof), _pid(arm2dof, anti_windup=AntiWindup.NONE)
     for _ in range(200):
         t1 = clamped.step(e_big, z, z, z, z)
         t2 = wound.step(e_big, z, z, z, z)
@@ -105,13 +100,13 @@ def test_anti_windup_stops_integral_growth_when_saturated(robot: Robot) -> None:
         clamped.step(e_small, z, z, z, z), GAINS.kp * e_small + GAINS.ki * e_small * DT
     )
     np.testing.assert_array_equal(
-        wound.step(e_small, z, z, z, z), np.sign(e_big) * robot.effort_max
+        wound.step(e_small, z, z, z, z), np.sign(e_big) * arm2dof.effort_max
     )
 
 
-def test_anti_windup_integrates_when_error_pulls_back(robot: Robot) -> None:
+def test_anti_windup_integrates_when_error_pulls_back(arm2dof: Robot) -> None:
     # Saturated by the compensation, but the error opposes it: the integral keeps integrating.
-    c = _pid(robot)
+    c = _pid(arm2dof)
     z = np.zeros((1, 2))
     e = np.array([[-0.001, 0.001]])
     big = np.array([[5.0, -5.0]])  # reference velocity error that saturates through Kd
@@ -119,40 +114,40 @@ def test_anti_windup_integrates_when_error_pulls_back(robot: Robot) -> None:
     np.testing.assert_allclose(c.integral, GAINS.ki * e * DT)
 
 
-def test_gravity_compensation_and_feedforward(robot: Robot) -> None:
+def test_gravity_compensation_and_feedforward(arm2dof: Robot) -> None:
     rng = np.random.default_rng(2)
     q = rng.uniform(-1, 1, (4, 2))
     v = rng.uniform(-0.5, 0.5, (4, 2))
     a = rng.uniform(-1, 1, (4, 2))
-    c = PID(robot=robot, gains=GAINS, dt=DT)  # gravity compensation by default
+    c = PID(robot=arm2dof, gains=GAINS, dt=DT)  # gravity compensation by default
     c.reset(4)
     # Zero error: tau = g(q_meas)
-    np.testing.assert_allclose(c.step(q, v, a, q, v), robot.gravity(q), rtol=1e-12)
-    c = PID(robot=robot, gains=GAINS, dt=DT, config=PIDConfig(feedforward=True))
+    np.testing.assert_allclose(c.step(q, v, a, q, v), arm2dof.gravity(q), rtol=1e-12)
+    c = PID(robot=arm2dof, gains=GAINS, dt=DT, config=PIDConfig(feedforward=True))
     c.reset(4)
     # Zero error with feedforward: tau = M(q) a + C(q, v) v + g(q) = RNEA(q, v, a)
-    np.testing.assert_allclose(c.step(q, v, a, q, v), robot.inverse_dynamics(q, v, a), rtol=1e-10)
+    np.testing.assert_allclose(c.step(q, v, a, q, v), arm2dof.inverse_dynamics(q, v, a), rtol=1e-10)
 
 
-def test_pid_rejects_bad_construction(robot: Robot) -> None:
+def test_pid_rejects_bad_construction(arm2dof: Robot) -> None:
     with pytest.raises(ValueError, match="gains have 3 joints, the robot has 2"):
-        PID(robot=robot, gains=PIDGains.from_values([1, 2, 3], [1, 2, 3], [1, 2, 3]), dt=DT)
+        PID(robot=arm2dof, gains=PIDGains.from_values([1, 2, 3], [1, 2, 3], [1, 2, 3]), dt=DT)
     with pytest.raises(ValueError, match="dt must be > 0 s"):
-        PID(robot=robot, gains=GAINS, dt=0.0)
+        PID(robot=arm2dof, gains=GAINS, dt=0.0)
     with pytest.raises(ValueError, match="kp must be finite and >= 0"):
         PIDGains.from_values([-1.0, 1.0], [1.0, 1.0], [1.0, 1.0])
     with pytest.raises(ValueError, match="batch must be a positive integer"):
-        _pid(robot).reset(0)
+        _pid(arm2dof).reset(0)
 
 
-def test_gains_are_copied_and_read_only(robot: Robot) -> None:
+def test_gains_are_copied_and_read_only(arm2dof: Robot) -> None:
     kp = np.array([1.0, 2.0])
     g = PIDGains(kp=kp, ki=np.ones(2), kd=np.ones(2))
     kp[0] = 99.0
     assert g.kp[0] == 1.0
     with pytest.raises(ValueError):
         g.kp[0] = 5.0
-    c = _pid(robot)
+    c = _pid(arm2dof)
     with pytest.raises(ValueError):
         c.gains[0, 0, 0] = 1.0
 
@@ -193,27 +188,27 @@ def test_pole_placement_in_the_sampled_loop() -> None:
     np.testing.assert_allclose(got, r * y, atol=0.02 * r)  # within 2 % at w dt = 0.024
 
 
-def test_tuning_arm2dof(robot: Robot) -> None:
-    t = tune_pid(robot, dt=DT)
+def test_tuning_arm2dof(arm2dof: Robot) -> None:
+    t = tune_pid(arm2dof, dt=DT)
     # Largest diagonal inertia: the shoulder with the arm stretched (q2 = 0), the elbow constant.
-    m_straight = robot.mass_matrix(np.zeros(2))
+    m_straight = arm2dof.mass_matrix(np.zeros(2))
     np.testing.assert_allclose(t.inertia, np.diag(m_straight), rtol=1e-12)
     assert t.omega_sampling == pytest.approx(50.0)
     # Shoulder limited by effort: Kp e_exp = f tau_max; elbow by sampling: w = 50 rad/s.
-    assert t.gains.kp[0] * 0.05 == pytest.approx(0.5 * robot.effort_max[0])
+    assert t.gains.kp[0] * 0.05 == pytest.approx(0.5 * arm2dof.effort_max[0])
     assert t.omega[1] == pytest.approx(50.0)
     np.testing.assert_allclose(t.omega, np.minimum(50.0, t.omega_effort))
     heavy = tune_pid(Robot.load("arm2dof", payload_kg=20.0), dt=DT)
     assert np.all(heavy.inertia > t.inertia)
     # With 20 kg at 0.8 m the shoulder inertia grows by 20 * 0.8^2 = 12.8 kg m^2.
     assert heavy.inertia[0] - t.inertia[0] == pytest.approx(12.8, rel=1e-9)
-    assert np.all(heavy.gains.kp * 0.05 <= 0.5 * robot.effort_max * (1 + 1e-12))
+    assert np.all(heavy.gains.kp * 0.05 <= 0.5 * arm2dof.effort_max * (1 + 1e-12))
 
 
-def test_joint_inertia_and_bandwidth_rules(robot: Robot) -> None:
+def test_joint_inertia_and_bandwidth_rules(arm2dof: Robot) -> None:
     qs = np.array([[0.0, 1.0], [0.5, 0.2]])
-    m = joint_inertia(robot, qs)
-    ms = robot.mass_matrix(qs)
+    m = joint_inertia(arm2dof, qs)
+    ms = arm2dof.mass_matrix(qs)
     np.testing.assert_allclose(m, np.diagonal(ms, axis1=1, axis2=2).max(axis=0))
     w, w_s, w_e = bandwidth([2.0], [300.0], dt=1e-3, expected_error=0.1, effort_fraction=0.6)
     assert w_s == pytest.approx(50.0)
@@ -226,7 +221,7 @@ def test_joint_inertia_and_bandwidth_rules(robot: Robot) -> None:
 # --- gain presets ---------------------------------------------------------------------------
 
 
-def test_gain_presets(tmp_path, robot: Robot) -> None:
+def test_gain_presets(tmp_path, arm2dof: Robot) -> None:
     assert "arm2dof" in gain_preset_names()
     g = load_gain_preset("arm2dof", nv=2)
     assert g.nv == 2 and np.all(g.kp > 0)

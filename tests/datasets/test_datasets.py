@@ -122,41 +122,36 @@ V = 0.5235988  # velocity limits (30 deg/s), rad/s
 G = 9.81
 
 
-@pytest.fixture(scope="module")
-def arm():
-    return fdi.Robot.load("arm2dof")
-
-
-def test_tool_distances_on_the_stretched_arm(arm):
-    assert tool_distance(arm, 0) == pytest.approx(0.8)  # l1 + l2
-    assert tool_distance(arm, 1) == pytest.approx(0.3)  # l2
+def test_tool_distances_on_the_stretched_arm(arm2dof):
+    assert tool_distance(arm2dof, 0) == pytest.approx(0.8)  # l1 + l2
+    assert tool_distance(arm2dof, 1) == pytest.approx(0.3)  # l2
 
 
 @pytest.mark.parametrize("joint", [1, 2])
 @pytest.mark.parametrize("f", [0.02, 0.05, 0.2])
-def test_sizes_follow_their_rules(arm, joint, f):
-    tau = float(arm.effort_max[joint - 1])
-    span = float(arm.q_max[joint - 1] - arm.q_min[joint - 1])
+def test_sizes_follow_their_rules(arm2dof, joint, f):
+    tau = float(arm2dof.effort_max[joint - 1])
+    span = float(arm2dof.q_max[joint - 1] - arm2dof.q_min[joint - 1])
     assert tau == pytest.approx(TAU[joint - 1])
     for t in ("actuator_bias", "external_impulse", "external_step", "external_sine"):
-        assert fault_size(t, f, arm, joint) == pytest.approx(f * tau)
-    assert fault_size("loss_of_effectiveness", f, arm, joint) == f
-    assert fault_size("sensor_gain", f, arm, joint) == f
-    assert fault_size("actuator_saturation", f, arm, joint) == pytest.approx((1 - f) * tau)
+        assert fault_size(t, f, arm2dof, joint) == pytest.approx(f * tau)
+    assert fault_size("loss_of_effectiveness", f, arm2dof, joint) == f
+    assert fault_size("sensor_gain", f, arm2dof, joint) == f
+    assert fault_size("actuator_saturation", f, arm2dof, joint) == pytest.approx((1 - f) * tau)
     for t in ("sensor_bias", "sensor_noise", "sensor_drift"):
-        assert fault_size(t, f, arm, joint) == pytest.approx(f * span)
-    assert fault_size("friction", f, arm, joint) == pytest.approx(f * tau / V)
+        assert fault_size(t, f, arm2dof, joint) == pytest.approx(f * span)
+    assert fault_size("friction", f, arm2dof, joint) == pytest.approx(f * tau / V)
     d = (0.8, 0.3)[joint - 1]
-    assert fault_size("collision", f, arm, joint) == pytest.approx(f * tau / d)
+    assert fault_size("collision", f, arm2dof, joint) == pytest.approx(f * tau / d)
     # payload: weight at full reach (0.8 m) gives f x the shoulder's effort limit
-    m = fault_size("payload", f, arm)
+    m = fault_size("payload", f, arm2dof)
     assert m * G * 0.8 == pytest.approx(f * 286.2, rel=1e-6)
     for t in ("actuator_stuck", "sensor_freeze", "sensor_dropout"):
-        assert fault_size(t, f, arm, joint) is None
+        assert fault_size(t, f, arm2dof, joint) is None
 
 
-def test_elbow_range_and_unlimited_joints(arm):
-    assert fault_size("sensor_bias", 0.1, arm, 2) == pytest.approx(0.1 * math.radians(180))
+def test_elbow_range_and_unlimited_joints(arm2dof):
+    assert fault_size("sensor_bias", 0.1, arm2dof, 2) == pytest.approx(0.1 * math.radians(180))
     ur5 = fdi.Robot.load("ur5")
     span = float(ur5.q_max[0] - ur5.q_min[0])
     assert fault_size("sensor_bias", 0.1, ur5, 1) == pytest.approx(0.1 * span)
@@ -173,7 +168,7 @@ def test_elbow_range_and_unlimited_joints(arm):
         (("actuator_saturation", 1.0, 1), "below 1"),
     ],
 )
-def test_sizing_errors(arm, args, match):
+def test_sizing_errors(arm2dof, args, match):
     t, f, j = args
     with pytest.raises(ConfigError, match=match):
-        fault_size(t, f, arm, j)
+        fault_size(t, f, arm2dof, j)

@@ -53,11 +53,6 @@ PINNED = {
 }
 
 
-@pytest.fixture(scope="module")
-def arm() -> fdi.Robot:
-    return fdi.Robot.load("arm2dof")
-
-
 def test_the_label_codes_are_pinned_unique_and_leave_0_to_healthy():
     assert fault_codes() == PINNED
     assert {k.name: k.code for k in SHIPPED} == PINNED
@@ -83,8 +78,8 @@ def test_the_class_of_each_kind_is_the_one_fdi_faults_prints(capsys):
 
 
 @pytest.mark.parametrize("kind", SHIPPED, ids=lambda k: k.name)
-def test_every_shipped_kind_passes_the_conformance_check(kind, arm):
-    check_fault_kind(kind, arm)
+def test_every_shipped_kind_passes_the_conformance_check(kind, arm2dof):
+    check_fault_kind(kind, arm2dof)
 
 
 # -- the checker finds broken kinds ------------------------------------------------------------
@@ -137,10 +132,10 @@ def _broken(family: type, name: str) -> FaultKind:
     "family, check",
     [(_Late, "window"), (_Unseeded, "determinism"), (_BatchLeak, "batch_invariance")],
 )
-def test_the_check_names_what_a_broken_kind_gets_wrong(family, check, arm):
+def test_the_check_names_what_a_broken_kind_gets_wrong(family, check, arm2dof):
     with registered_fault_kind(_broken(family, "broken")):
         with pytest.raises(ConfigError) as err:
-            check_fault_kind("broken", arm)
+            check_fault_kind("broken", arm2dof)
     assert err.value.key == check
     assert "fault kind 'broken'" in str(err.value)
 

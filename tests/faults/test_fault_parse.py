@@ -35,11 +35,6 @@ VALID_TYPES = (
 OK = {"type": "actuator_bias", "joint": 1, "t": 0.5, "size": 2.0}
 
 
-@pytest.fixture(scope="module")
-def arm() -> Robot:
-    return Robot.load("arm2dof")
-
-
 def test_parse_the_documented_example():
     spec = parse_fault("actuator_bias:joint=2,t=1.0,size=5")
     assert spec == FaultSpec(FaultType.ACTUATOR_BIAS, t=1.0, joint=2, size=5.0)
@@ -60,7 +55,7 @@ def test_parse_names_vectors_enums_and_quotes():
     assert parse_fault('sensor_bias:joint="a,b",t=0,size=1').joint == "a,b"
 
 
-def test_scenario_tables_from_toml(arm):
+def test_scenario_tables_from_toml(arm2dof):
     text = """
     [[fault]]
     type = "sensor_drift"
@@ -76,7 +71,7 @@ def test_scenario_tables_from_toml(arm):
     size = 30.0
     direction = [1, 0, 0]
     """
-    faults = validate_faults(tomllib.loads(text)["fault"], arm, duration=4.0)
+    faults = validate_faults(tomllib.loads(text)["fault"], arm2dof, duration=4.0)
     assert [f.spec.type for f in faults] == [FaultType.SENSOR_DRIFT, FaultType.COLLISION]
     assert faults[0].joint == 0 and (faults[0].k_start, faults[0].k_end) == (1000, 1500)
     assert faults[1].joint == 1 and faults[1].label_joints == (0, 1)  # tool0 rides on the elbow
@@ -364,9 +359,9 @@ def _error(arm, fault, duration: float = 4.0) -> ConfigError:
     ],
     ids=lambda x: x if isinstance(x, str) and len(x) < 12 else None,
 )
-def test_bad_fault_names_its_key_and_the_valid_range(arm, change, key, message):
+def test_bad_fault_names_its_key_and_the_valid_range(arm2dof, change, key, message):
     fault = {k: v for k, v in {**OK, **change}.items() if v is not None}
-    e = _error(arm, fault)
+    e = _error(arm2dof, fault)
     assert e.key == f"faults[2].{key}"
     assert e.detail == message
     assert str(e) == f"s.toml: faults[2].{key}: {message}"
@@ -407,10 +402,10 @@ def test_bad_command_line_items():
     assert info.value.key == "faults[1].type"
 
 
-def test_schedule_names_the_row_of_a_bad_fault(arm):
+def test_schedule_names_the_row_of_a_bad_fault(arm2dof):
     with pytest.raises(ConfigError) as info:
         FaultSchedule(
-            arm,
+            arm2dof,
             [[OK], [OK, {**OK, "joint": 5}]],
             dt=1e-3,
             n_steps=4000,
@@ -418,7 +413,7 @@ def test_schedule_names_the_row_of_a_bad_fault(arm):
         )
     assert str(info.value).startswith("b.toml: faults[1].joint: joint 5 does not exist")
     with pytest.raises(ConfigError, match="expected 2 seeds, got 1"):
-        FaultSchedule(arm, [[OK], []], dt=1e-3, n_steps=4000, seeds=[1])
+        FaultSchedule(arm2dof, [[OK], []], dt=1e-3, n_steps=4000, seeds=[1])
 
 
 def test_unknown_type_in_python_lists_the_valid_ones():

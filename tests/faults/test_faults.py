@@ -49,11 +49,6 @@ CASES = {
 }
 
 
-@pytest.fixture(scope="module")
-def arm() -> Robot:
-    return Robot.load("arm2dof")
-
-
 def signals(batch: int = 3, nv: int = 2, n: int = N) -> tuple[np.ndarray, ...]:
     k = np.arange(n)[:, None, None]
     b = np.arange(batch)[None, :, None]
@@ -114,9 +109,9 @@ def point_jacobian_fd(robot: Robot, q: np.ndarray, frame: str, point, h: float =
 
 
 @pytest.mark.parametrize("fault_type", list(FaultType), ids=lambda t: t.value)
-def test_every_fault_type_has_its_closed_form_in_its_window_only(arm, fault_type):
+def test_every_fault_type_has_its_closed_form_in_its_window_only(arm2dof, fault_type):
     spec = FaultSpec(fault_type, t=T0, duration=DUR, **CASES[fault_type])
-    schedule = FaultSchedule(arm, [[spec], [], [OTHER]], dt=DT, n_steps=N, seeds=SEEDS)
+    schedule = FaultSchedule(arm2dof, [[spec], [], [OTHER]], dt=DT, n_steps=N, seeds=SEEDS)
     tau, q, v = signals()
     out = apply(schedule, tau, q, v)
 
@@ -166,7 +161,7 @@ def test_every_fault_type_has_its_closed_form_in_its_window_only(arm, fault_type
     elif fault_type is T.COLLISION:
         force = s * np.array(DIRECTION) / np.linalg.norm(DIRECTION)
         for k in range(K0, K1):
-            jac = point_jacobian_fd(arm, q[k, 0], "forearm", POINT)
+            jac = point_jacobian_fd(arm2dof, q[k, 0], "forearm", POINT)
             exp["ext"][k, 0] = jac.T @ force  # tau_ext = J_p^T F
     elif fault_type is T.PAYLOAD:
         exp["payload"][W, 0] = s
@@ -186,9 +181,9 @@ def test_every_fault_type_has_its_closed_form_in_its_window_only(arm, fault_type
     np.testing.assert_array_equal(schedule.label_series(), out["labels"])
 
 
-def test_impulse_integral_closed_form(arm):
+def test_impulse_integral_closed_form(arm2dof):
     spec = FaultSpec(FaultType.EXTERNAL_IMPULSE, t=0.1, duration=0.04, joint=1, size=25.0)
-    schedule = FaultSchedule(arm, [[spec]], dt=DT, n_steps=300)
+    schedule = FaultSchedule(arm2dof, [[spec]], dt=DT, n_steps=300)
     q = np.zeros((1, 2))
     ext = np.array([schedule.external(q, k)[0, 0] for k in range(300)])
     n = 40
@@ -219,10 +214,10 @@ def test_collision_matches_finite_differences_on_ur5():
     assert schedule.faults[0][0].joint == 3  # the link's parent joint, wrist_1_joint
 
 
-def test_noise_burst_std_and_channels(arm):
+def test_noise_burst_std_and_channels(arm2dof):
     n = 20000
     spec = FaultSpec(FaultType.SENSOR_NOISE, t=0.0, joint=1, size=0.02, channel="both")
-    schedule = FaultSchedule(arm, [[spec]], dt=DT, n_steps=n, seeds=[4])
+    schedule = FaultSchedule(arm2dof, [[spec]], dt=DT, n_steps=n, seeds=[4])
     zeros = np.zeros((1, 2))
     qm = np.empty(n)
     vm = np.empty(n)
@@ -239,10 +234,10 @@ def test_noise_burst_std_and_channels(arm):
     np.testing.assert_array_equal(vm, 0.02 * reference_draws(4, 0, 1, n, normal=True))
 
 
-def test_intermittent_dropout_fraction(arm):
+def test_intermittent_dropout_fraction(arm2dof):
     n = 20000
     spec = FaultSpec(FaultType.SENSOR_DROPOUT, t=0.0, joint=2, probability=0.25, seed=8)
-    schedule = FaultSchedule(arm, [[spec]], dt=DT, n_steps=n)
+    schedule = FaultSchedule(arm2dof, [[spec]], dt=DT, n_steps=n)
     ones = np.ones((1, 2))
     lost = np.array([np.isnan(schedule.sensor(ones, ones, k)[0][0, 1]) for k in range(n)])
     sigma = np.sqrt(0.25 * 0.75 / n)
@@ -250,14 +245,14 @@ def test_intermittent_dropout_fraction(arm):
     np.testing.assert_array_equal(lost, reference_draws(8, 0, 0, n, normal=False) < 0.25)
 
 
-def test_seeded_draws_depend_on_the_scenario_only(arm):
+def test_seeded_draws_depend_on_the_scenario_only(arm2dof):
     noise = FaultSpec(FaultType.SENSOR_NOISE, t=0.01, duration=0.05, joint=1, size=0.1)
     drop = FaultSpec(FaultType.SENSOR_DROPOUT, t=0.0, joint=2, probability=0.5)
     n = 150
     tau, q, v = signals(batch=4, n=n)
 
     def run(rows, seeds):
-        sched = FaultSchedule(arm, rows, dt=DT, n_steps=n, seeds=seeds)
+        sched = FaultSchedule(arm2dof, rows, dt=DT, n_steps=n, seeds=seeds)
         return apply(sched, tau[:, : len(rows)], q[:, : len(rows)], v[:, : len(rows)])
 
     alone = run([[noise, drop]], [7])
@@ -281,13 +276,13 @@ def test_seeded_draws_depend_on_the_scenario_only(arm):
     assert np.abs(d0[:, 0]).min() > 0
 
 
-def test_faults_compose_on_one_joint_and_the_last_started_labels_it(arm):
+def test_faults_compose_on_one_joint_and_the_last_started_labels_it(arm2dof):
     faults = [
         FaultSpec(FaultType.LOSS_OF_EFFECTIVENESS, t=0.01, joint=1, size=0.5),
         FaultSpec(FaultType.ACTUATOR_BIAS, t=0.02, duration=0.02, joint=1, size=4.0),
         FaultSpec(FaultType.ACTUATOR_BIAS, t=0.03, duration=0.02, joint=1, size=1.0),
     ]
-    schedule = FaultSchedule(arm, [faults], dt=DT, n_steps=60)
+    schedule = FaultSchedule(arm2dof, [faults], dt=DT, n_steps=60)
     cmd = np.full((1, 2), 10.0)
     tau = np.array([schedule.actuator(cmd, k)[0, 0] for k in range(60)])
     labels = schedule.label_series()[:, 0, 0]
@@ -303,13 +298,13 @@ def test_faults_compose_on_one_joint_and_the_last_started_labels_it(arm):
     assert labels.tolist() == expected
 
 
-def test_stuck_torque_is_latched_at_onset_across_segments_until_reset(arm):
+def test_stuck_torque_is_latched_at_onset_across_segments_until_reset(arm2dof):
     faults = [
         FaultSpec(FaultType.ACTUATOR_STUCK, t=0.005, duration=0.02, joint=2),
         FaultSpec(FaultType.EXTERNAL_STEP, t=0.01, joint=1, size=1.0),  # a new segment mid-window
         FaultSpec(FaultType.SENSOR_FREEZE, t=0.005, duration=0.02, joint=1, channel="velocity"),
     ]
-    schedule = FaultSchedule(arm, [faults], dt=DT, n_steps=40)
+    schedule = FaultSchedule(arm2dof, [faults], dt=DT, n_steps=40)
     held = []
     for k in range(40):
         cmd = np.array([[0.0, float(k)]])
@@ -322,13 +317,13 @@ def test_stuck_torque_is_latched_at_onset_across_segments_until_reset(arm):
     assert schedule.actuator(np.array([[0.0, 17.0]]), 17)[0, 1] == 17.0  # re-latched after reset
 
 
-def test_out_arguments_write_in_place(arm):
+def test_out_arguments_write_in_place(arm2dof):
     faults = [
         FaultSpec(FaultType.ACTUATOR_BIAS, t=0.0, joint=1, size=2.0),
         FaultSpec(FaultType.SENSOR_BIAS, t=0.0, joint=2, size=0.5, channel="both"),
         FaultSpec(FaultType.EXTERNAL_STEP, t=0.0, joint=2, size=3.0),
     ]
-    schedule = FaultSchedule(arm, [faults, []], dt=DT, n_steps=5)
+    schedule = FaultSchedule(arm2dof, [faults, []], dt=DT, n_steps=5)
     tau = np.ones((2, 2))
     assert schedule.actuator(tau, 0, out=tau) is tau
     assert tau.tolist() == [[3.0, 1.0], [1.0, 1.0]]
@@ -345,33 +340,33 @@ def test_out_arguments_write_in_place(arm):
         schedule.labels(5)
 
 
-def test_payload_plant_is_the_stated_model_change(arm):
+def test_payload_plant_is_the_stated_model_change(arm2dof):
     spec = FaultSpec(FaultType.PAYLOAD, t=0.02, duration=0.01, size=5.0)
-    schedule = FaultSchedule(arm, [[spec], []], dt=DT, n_steps=50)
+    schedule = FaultSchedule(arm2dof, [[spec], []], dt=DT, n_steps=50)
     changes = schedule.plant_changes()
     assert changes.payload_steps == (20, 30)
     assert changes.payload_masses == (0.0, 5.0)
-    plants = changes.plants(arm)
-    assert plants[0.0] is arm
+    plants = changes.plants(arm2dof)
+    assert plants[0.0] is arm2dof
     true = plants[5.0]
     rng = np.random.default_rng(0)
     for q in rng.uniform(-1.5, 1.5, (5, 2)):
         c1, c12 = np.cos(q[0]), np.cos(q[0] + q[1])
         # g_true - g = m g0 J_p,z^T with the tip at l1 (cos q1, sin q1) + l2 (cos q12, sin q12)
         dg = 5.0 * 9.81 * np.array([0.5 * c1 + 0.3 * c12, 0.3 * c12])
-        np.testing.assert_allclose(true.gravity(q) - arm.gravity(q), dg, rtol=1e-9, atol=1e-9)
-        jp = arm.jacobian(q)[:3]
+        np.testing.assert_allclose(true.gravity(q) - arm2dof.gravity(q), dg, rtol=1e-9, atol=1e-9)
+        jp = arm2dof.jacobian(q)[:3]
         np.testing.assert_allclose(
-            true.mass_matrix(q) - arm.mass_matrix(q), 5.0 * jp.T @ jp, rtol=0, atol=1e-10
+            true.mass_matrix(q) - arm2dof.mass_matrix(q), 5.0 * jp.T @ jp, rtol=0, atol=1e-10
         )
-    assert payload_plant(arm, 2.0).payload_kg == 2.0
+    assert payload_plant(arm2dof, 2.0).payload_kg == 2.0
     assert schedule.payload_kg(25).tolist() == [5.0, 0.0]
     assert schedule.payload_kg(30).tolist() == [0.0, 0.0]
 
 
-def test_friction_closed_form_and_rows(arm):
+def test_friction_closed_form_and_rows(arm2dof):
     spec = FaultSpec(FaultType.FRICTION, t=0.0, joint=1, coulomb=3.0, epsilon=0.05)
-    schedule = FaultSchedule(arm, [[], [spec]], dt=DT, n_steps=5)
+    schedule = FaultSchedule(arm2dof, [[], [spec]], dt=DT, n_steps=5)
     v = np.array([[0.2, 0.2], [0.2, -0.01]])
     tau = schedule.friction(v, 0)
     assert tau[0].tolist() == [0.0, 0.0] and tau[1, 1] == 0.0
@@ -413,9 +408,9 @@ def test_label_codes_and_classes():
     ]
 
 
-def test_off_grid_onset_takes_the_next_step_and_the_exact_t0(arm):
+def test_off_grid_onset_takes_the_next_step_and_the_exact_t0(arm2dof):
     spec = FaultSpec(FaultType.SENSOR_DRIFT, t=0.0105, duration=0.002, joint=1, size=2.0)
-    schedule = FaultSchedule(arm, [[spec]], dt=DT, n_steps=20)
+    schedule = FaultSchedule(arm2dof, [[spec]], dt=DT, n_steps=20)
     assert (schedule.faults[0][0].k_start, schedule.faults[0][0].k_end) == (11, 13)
     zeros = np.zeros((1, 2))
     drift = np.array([schedule.sensor(zeros, zeros, k)[0][0, 0] for k in range(20)])
@@ -425,14 +420,14 @@ def test_off_grid_onset_takes_the_next_step_and_the_exact_t0(arm):
     assert np.flatnonzero(schedule.label_series()[:, 0, 0]).tolist() == [11, 12]
 
 
-def test_faults_sharing_a_cell_or_a_row_add_up(arm):
+def test_faults_sharing_a_cell_or_a_row_add_up(arm2dof):
     sine = {"type": "external_sine", "t": 0.0, "joint": 1, "size": 2.0, "frequency": 5.0}
     coll = {"type": "collision", "t": 0.0, "size": 10.0, "direction": [0, 0, -1]}
     noise = {"type": "sensor_noise", "t": 0.0, "joint": 2, "size": 0.1}
     pair = [sine, {**sine, "phase": 1.0}, coll, {**coll, "link": "upper_arm"}, noise, noise]
     singles = [[f] for f in pair]
-    together = FaultSchedule(arm, [pair], dt=DT, n_steps=50, seeds=[5])
-    apart = FaultSchedule(arm, singles, dt=DT, n_steps=50, seeds=[5] * 6)
+    together = FaultSchedule(arm2dof, [pair], dt=DT, n_steps=50, seeds=[5])
+    apart = FaultSchedule(arm2dof, singles, dt=DT, n_steps=50, seeds=[5] * 6)
     rng = np.random.default_rng(1)
     for k in (0, 17, 49):
         q = rng.uniform(-1, 1, (1, 2))

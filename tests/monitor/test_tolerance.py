@@ -28,11 +28,6 @@ REF_TAU = ("0x1.b61371e40ff8dp+4", "0x1.016af13a131bap+1")
 REF_Q_FREE = ("0x1.ff2127e75eb38p-2", "-0x1.85b835bcdd541p-1")
 
 
-@pytest.fixture(scope="module")
-def robot() -> Robot:
-    return Robot.load("arm2dof")
-
-
 def _with(s: fdi.Scenario, name: str, tol: ToleranceSpec, *faults: FaultSpec) -> fdi.Scenario:
     return s.replace(
         name=name, faults=faults, diagnosis=dataclasses.replace(s.diagnosis, tolerance=tol)
@@ -49,10 +44,10 @@ def _states(rng: np.random.Generator, b: int) -> tuple[np.ndarray, ...]:
 # -- the controller hook -----------------------------------------------------------------------
 
 
-def test_gain_scale_is_the_pid_law_with_scaled_kp_ki(robot: Robot) -> None:
+def test_gain_scale_is_the_pid_law_with_scaled_kp_ki(arm2dof: Robot) -> None:
     beta = np.array([[2.0, 1.0], [1.5, 3.0]])
     opts = PIDConfig(gravity_compensation=False)
-    c = PID(robot=robot, gains=GAINS, dt=DT, config=opts)
+    c = PID(robot=arm2dof, gains=GAINS, dt=DT, config=opts)
     c.reset(2)
     c.set_gain_scale(beta)
     x = _states(np.random.default_rng(1), 2)
@@ -68,14 +63,14 @@ def test_gain_scale_is_the_pid_law_with_scaled_kp_ki(robot: Robot) -> None:
     np.testing.assert_array_equal(c.gains, np.broadcast_to(GAINS.as_array(), (2, 2, 3)))
 
 
-def test_fuzzy_gain_scale_small_and_numpy_paths_agree_bitwise(robot: Robot) -> None:
+def test_fuzzy_gain_scale_small_and_numpy_paths_agree_bitwise(arm2dof: Robot) -> None:
     rb = load_rule_base("liu7x7")
     x = _states(np.random.default_rng(2), 5)  # 10 joint values: the numpy path
     beta = np.linspace(1.0, 2.0, 10).reshape(5, 2)
-    big = FuzzyPID(robot=robot, gains=GAINS, dt=DT, rule_base=rb)
+    big = FuzzyPID(robot=arm2dof, gains=GAINS, dt=DT, rule_base=rb)
     big.reset(5)
     big.set_gain_scale(beta)
-    plain = FuzzyPID(robot=robot, gains=GAINS, dt=DT, rule_base=rb)
+    plain = FuzzyPID(robot=arm2dof, gains=GAINS, dt=DT, rule_base=rb)
     plain.reset(5)
     for _ in range(3):
         tau_big = big.step(*x)
@@ -84,7 +79,7 @@ def test_fuzzy_gain_scale_small_and_numpy_paths_agree_bitwise(robot: Robot) -> N
     np.testing.assert_allclose(big.gains[..., :2], plain.gains[..., :2] * beta[..., None])
     np.testing.assert_array_equal(big.gains[..., 2], plain.gains[..., 2])
     for b in range(5):
-        one = FuzzyPID(robot=robot, gains=GAINS, dt=DT, rule_base=rb)
+        one = FuzzyPID(robot=arm2dof, gains=GAINS, dt=DT, rule_base=rb)
         one.reset(1)  # 2 joint values: the small-batch path
         one.set_gain_scale(beta[b : b + 1])
         row = tuple(a[b : b + 1] for a in x)
@@ -94,18 +89,18 @@ def test_fuzzy_gain_scale_small_and_numpy_paths_agree_bitwise(robot: Robot) -> N
         np.testing.assert_array_equal(one.gains, big.gains[b : b + 1])
 
 
-def test_unit_gain_scale_changes_no_bit(robot: Robot) -> None:
+def test_unit_gain_scale_changes_no_bit(arm2dof: Robot) -> None:
     rb = load_rule_base("liu7x7")
     x = _states(np.random.default_rng(3), 1)
-    a = FuzzyPID(robot=robot, gains=GAINS, dt=DT, rule_base=rb)
-    b = FuzzyPID(robot=robot, gains=GAINS, dt=DT, rule_base=rb)
+    a = FuzzyPID(robot=arm2dof, gains=GAINS, dt=DT, rule_base=rb)
+    b = FuzzyPID(robot=arm2dof, gains=GAINS, dt=DT, rule_base=rb)
     b.set_gain_scale(np.ones((1, 2)))
     for _ in range(5):
         np.testing.assert_array_equal(a.step(*x), b.step(*x))
 
 
-def test_gain_scale_rejects_bad_values(robot: Robot) -> None:
-    c = PID(robot=robot, gains=GAINS, dt=DT)
+def test_gain_scale_rejects_bad_values(arm2dof: Robot) -> None:
+    c = PID(robot=arm2dof, gains=GAINS, dt=DT)
     c.reset(2)
     with pytest.raises(ValueError, match=r"broadcast to \(batch, nv\) = \(2, 2\)"):
         c.set_gain_scale(np.ones(3))

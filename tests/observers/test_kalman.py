@@ -19,11 +19,6 @@ SENSORS = SensorNoise(position_std=2e-5, velocity_std=1e-3, resolution=2 * math.
 RTOL = 1e-10
 
 
-@pytest.fixture(scope="module")
-def arm() -> Robot:
-    return Robot.load("arm2dof")
-
-
 def simulate(
     robot: Robot,
     n: int,
@@ -195,10 +190,10 @@ def test_kalman_observer_equals_filterpy_on_every_step(
             _close(obs.nis[b], (f.y.T @ f.SI @ f.y).item(), f"nis at step {k}")
 
 
-def test_kalman_matrices_follow_the_sensor_and_disturbance_models(arm: Robot) -> None:
+def test_kalman_matrices_follow_the_sensor_and_disturbance_models(arm2dof: Robot) -> None:
     q_d = (0.5, 0.05)
-    obs = KalmanObserver(arm, DT, SENSORS, KalmanSpec(disturbance_intensity=q_d))
-    q, v, tau, _ = simulate(arm, 12, seed=3)
+    obs = KalmanObserver(arm2dof, DT, SENSORS, KalmanSpec(disturbance_intensity=q_d))
+    q, v, tau, _ = simulate(arm2dof, 12, seed=3)
     obs.reset(1)
     obs.update(q[0], v[0], tau[0])
     eye = np.eye(2)
@@ -210,7 +205,10 @@ def test_kalman_matrices_follow_the_sensor_and_disturbance_models(arm: Robot) ->
     np.testing.assert_allclose(Q[2:, 2:], np.diag(q_d) * DT, rtol=1e-15)
     np.testing.assert_array_equal(Q[:2, 2:], 0.0)
     grad = np.array(
-        [(arm.gravity(q[0, 0] + 1e-6 * e) - arm.gravity(q[0, 0] - 1e-6 * e)) / 2e-6 for e in eye]
+        [
+            (arm2dof.gravity(q[0, 0] + 1e-6 * e) - arm2dof.gravity(q[0, 0] - 1e-6 * e)) / 2e-6
+            for e in eye
+        ]
     ).T
     var_q = 2e-5**2 + (2 * math.pi / 131072) ** 2 / 12
     np.testing.assert_allclose(Q[:2, :2], DT**2 * var_q * grad @ grad.T, rtol=1e-6)
@@ -218,25 +216,25 @@ def test_kalman_matrices_follow_the_sensor_and_disturbance_models(arm: Robot) ->
     for k in range(1, 12):
         obs.update(q[k], v[k], tau[k])
         j = 10 if k >= 10 else 0
-        mass = arm.mass_matrix(q[j, 0])
+        mass = arm2dof.mass_matrix(q[j, 0])
         np.testing.assert_allclose(obs.R[0], 1e-6 * mass @ mass, rtol=1e-12)
 
 
-def test_kalman_d_hat_tracks_a_constant_disturbance(arm: Robot) -> None:
+def test_kalman_d_hat_tracks_a_constant_disturbance(arm2dof: Robot) -> None:
     # From the wide prior: a disturbance present from the start is found within 1 % in 0.1 s.
     tau_ext = np.array([5.0, -2.0])
-    d_hat, d_std, _ = _run_kf(arm, 600, ext=tau_ext)
-    np.testing.assert_array_equal(d_std[0, 0], arm.effort_max)  # the prior band
+    d_hat, d_std, _ = _run_kf(arm2dof, 600, ext=tau_ext)
+    np.testing.assert_array_equal(d_std[0, 0], arm2dof.effort_max)  # the prior band
     assert np.all(np.abs(d_hat[100:] - tau_ext) < 0.01 * np.abs(tau_ext))
 
 
-def test_kalman_d_hat_tracks_a_step_in_steady_state(arm: Robot) -> None:
+def test_kalman_d_hat_tracks_a_step_in_steady_state(arm2dof: Robot) -> None:
     # A step at 0.5 s, the filter in steady state (q_d = 1e-3 (N m)²/s): within 1 % and
     # inside the 3-sigma band from 0.5 s after the step on; the band is narrow (< 0.02 N m).
     # The innovations see the step at once: NIS far beyond chi2(2)'s 1e-6 quantile.
     tau_ext = np.array([5.0, -2.0])
     onset = 500
-    d_hat, d_std, nis = _run_kf(arm, 1500, ext=tau_ext, onset=onset)
+    d_hat, d_std, nis = _run_kf(arm2dof, 1500, ext=tau_ext, onset=onset)
     err = np.abs(d_hat[onset + 500 :] - tau_ext)
     assert np.all(err < 0.01 * np.abs(tau_ext))
     assert np.all(err < 3.0 * d_std[onset + 500 :])
@@ -261,12 +259,12 @@ def _run_kf(
     return np.array(d_hat), np.array(d_std), np.array(nis)
 
 
-def test_kalman_nis_fault_free_mean_is_the_measurement_dimension(arm: Robot) -> None:
+def test_kalman_nis_fault_free_mean_is_the_measurement_dimension(arm2dof: Robot) -> None:
     # Sensor noise only, no disturbance, default q_d = 1e-3 (N m)²/s: the model's unrealised
     # walk puts the mean NIS about 3 % below nv = 2 on this arm (module docstring); tolerance
     # 5 % below, 1 % above (the statistical error of the mean is 0.3 % here).
-    q, v, tau, _ = simulate(arm, 5000, batch=8, seed=5)
-    obs = KalmanObserver(arm, DT, SENSORS)
+    q, v, tau, _ = simulate(arm2dof, 5000, batch=8, seed=5)
+    obs = KalmanObserver(arm2dof, DT, SENSORS)
     obs.reset(8)
     nis = []
     for k in range(5000):
@@ -276,11 +274,11 @@ def test_kalman_nis_fault_free_mean_is_the_measurement_dimension(arm: Robot) -> 
     assert 0.95 * 2 < mean < 1.01 * 2, mean
 
 
-def test_kalman_nis_is_chi_squared_when_the_model_holds(arm: Robot) -> None:
+def test_kalman_nis_is_chi_squared_when_the_model_holds(arm2dof: Robot) -> None:
     # True disturbance = the filter's random walk (q_d = 10 (N m)²/s): NIS ~ chi2(2).
     q_d = 10.0
-    q, v, tau, _ = simulate(arm, 4000, batch=8, walk=q_d, seed=6)
-    obs = KalmanObserver(arm, DT, SENSORS, KalmanSpec(disturbance_intensity=q_d))
+    q, v, tau, _ = simulate(arm2dof, 4000, batch=8, walk=q_d, seed=6)
+    obs = KalmanObserver(arm2dof, DT, SENSORS, KalmanSpec(disturbance_intensity=q_d))
     obs.reset(8)
     nis = []
     for k in range(4000):
@@ -292,10 +290,10 @@ def test_kalman_nis_is_chi_squared_when_the_model_holds(arm: Robot) -> None:
     assert np.mean(sample > stats.chi2.ppf(0.99, df=2)) == pytest.approx(0.01, abs=0.002)
 
 
-def test_kalman_dropout_skips_the_update(arm: Robot) -> None:
-    q, v, tau, _ = simulate(arm, 60, batch=2, seed=7)
+def test_kalman_dropout_skips_the_update(arm2dof: Robot) -> None:
+    q, v, tau, _ = simulate(arm2dof, 60, batch=2, seed=7)
     v[30:35, 1] = np.nan
-    obs = KalmanObserver(arm, DT, SENSORS)
+    obs = KalmanObserver(arm2dof, DT, SENSORS)
     obs.reset(2)
     nis = []
     for k in range(60):
@@ -309,15 +307,15 @@ def test_kalman_dropout_skips_the_update(arm: Robot) -> None:
     assert nis[0, 0] == 0.0  # step 0: the filter starts at the measurement
 
 
-def test_kalman_config_errors(arm: Robot) -> None:
+def test_kalman_config_errors(arm2dof: Robot) -> None:
     with pytest.raises(ConfigError, match="disturbance_intensity: must be a finite number > 0"):
         KalmanSpec(disturbance_intensity=0.0)
     with pytest.raises(ConfigError, match=r"disturbance_prior_std\[1\]: must be a finite number"):
         KalmanSpec(disturbance_prior_std=(1.0, -1.0))
     with pytest.raises(ConfigError, match="velocity_std: the Kalman observer needs velocity noise"):
-        KalmanObserver(arm, DT, SensorNoise(position_std=1e-5))
+        KalmanObserver(arm2dof, DT, SensorNoise(position_std=1e-5))
     with pytest.raises(ConfigError, match="disturbance_intensity: expected one value or 2 values"):
-        KalmanObserver(arm, DT, SENSORS, KalmanSpec(disturbance_intensity=(1.0, 2.0, 3.0)))
+        KalmanObserver(arm2dof, DT, SENSORS, KalmanSpec(disturbance_intensity=(1.0, 2.0, 3.0)))
     with pytest.raises(ConfigError, match=r"observers\.kf\.disturbance_intensity: must be"):
         from_dict(KalmanSpec, {"disturbance_intensity": -1.0}, key="observers.kf")
     cfg = from_dict(KalmanSpec, {"disturbance_intensity": [1, 2], "disturbance_prior_std": 50})

@@ -28,16 +28,6 @@ DT = 0.001
 SENSORS = SensorNoise(position_std=2e-5, velocity_std=1e-3, resolution=2 * math.pi / 131072)
 
 
-@pytest.fixture(scope="module")
-def arm() -> Robot:
-    return Robot.load("arm2dof")
-
-
-@pytest.fixture(scope="module")
-def ur5() -> Robot:
-    return Robot.load("ur5")
-
-
 def simulate(
     robot: Robot,
     n: int,
@@ -91,12 +81,12 @@ def simulate(
 
 @pytest.mark.parametrize("form", list(MomentumForm))
 def test_momentum_converges_to_external_torque_within_1pc_after_5_over_k(
-    arm: Robot, form: MomentumForm
+    arm2dof: Robot, form: MomentumForm
 ) -> None:
     gain = (100.0, 60.0)
     tau_ext = np.array([5.0, -2.0])
-    q, v, tau = simulate(arm, 400, batch=2, ext=tau_ext, substeps=10, seed=1, feedback=True)
-    obs = MomentumObserver(arm, DT, MomentumObserverConfig(gain=gain, form=form))
+    q, v, tau = simulate(arm2dof, 400, batch=2, ext=tau_ext, substeps=10, seed=1, feedback=True)
+    obs = MomentumObserver(arm2dof, DT, MomentumObserverConfig(gain=gain, form=form))
     r = run_offline(obs, q, v, tau)["residual"]
     for j, kj in enumerate(gain):
         settled = int(round(5.0 / kj / DT))
@@ -107,25 +97,25 @@ def test_momentum_converges_to_external_torque_within_1pc_after_5_over_k(
         assert early.min() > 0.1
 
 
-def test_momentum_step_form_is_the_closed_form_on_the_loop_plant(arm: Robot) -> None:
+def test_momentum_step_form_is_the_closed_form_on_the_loop_plant(arm2dof: Robot) -> None:
     # One semi-implicit Euler step per control step (the loop's plant): exact discrete response
     # r_k = (1 - (1 - K dt)^k) tau_ext.
     tau_ext = np.array([7.0, 1.5])
-    q, v, tau = simulate(arm, 120, batch=3, ext=tau_ext, seed=2)
-    obs = MomentumObserver(arm, DT, MomentumObserverConfig(gain=80.0))
+    q, v, tau = simulate(arm2dof, 120, batch=3, ext=tau_ext, seed=2)
+    obs = MomentumObserver(arm2dof, DT, MomentumObserverConfig(gain=80.0))
     r = run_offline(obs, q, v, tau)["residual"]
     k = np.arange(120)[:, None, None]
     expected = (1.0 - (1.0 - 80.0 * DT) ** k) * tau_ext
     np.testing.assert_allclose(r, np.broadcast_to(expected, r.shape), rtol=0, atol=1e-9 * 7.0)
 
 
-def test_momentum_forms_agree(arm: Robot) -> None:
+def test_momentum_forms_agree(arm2dof: Robot) -> None:
     # The Coriolis form's left-rectangle integral differs from the exact step form by O(dt).
     tau_ext = lambda t: np.array([4.0, -1.0]) * (t > 0.05)  # noqa: E731
-    q, v, tau = simulate(arm, 300, batch=2, ext=tau_ext, substeps=10, seed=3, feedback=True)
+    q, v, tau = simulate(arm2dof, 300, batch=2, ext=tau_ext, substeps=10, seed=3, feedback=True)
     rs = [
         run_offline(
-            MomentumObserver(arm, DT, MomentumObserverConfig(gain=50.0, form=f)), q, v, tau
+            MomentumObserver(arm2dof, DT, MomentumObserverConfig(gain=50.0, form=f)), q, v, tau
         )["residual"]
         for f in MomentumForm
     ]
@@ -133,14 +123,14 @@ def test_momentum_forms_agree(arm: Robot) -> None:
     assert np.abs(rs[0]).max() > 3.0  # both saw the step
 
 
-def test_momentum_literal_integral_equals_step_recursion(arm: Robot) -> None:
+def test_momentum_literal_integral_equals_step_recursion(arm2dof: Robot) -> None:
     # r_k = K (p_k - p_hat_k), p_hat_k = p_hat_{k-1} + du_k + dt r_{k-1}, with
     # du_k = (M_k - M_{k-1}) v_k + dt (tau_{k-1} - C v - g) from the Robot API.
     gain = 70.0
-    q, v, tau = simulate(arm, 150, ext=np.array([3.0, 1.0]), substeps=4, seed=4)
+    q, v, tau = simulate(arm2dof, 150, ext=np.array([3.0, 1.0]), substeps=4, seed=4)
     q, v, tau = q[:, 0], v[:, 0], tau[:, 0]
-    mass = arm.mass_matrix(q)
-    nle = arm.inverse_dynamics(q, v, np.zeros_like(v))
+    mass = arm2dof.mass_matrix(q)
+    nle = arm2dof.inverse_dynamics(q, v, np.zeros_like(v))
     p = np.einsum("kij,kj->ki", mass, v)
     p_hat, r = p[0].copy(), np.zeros(2)
     literal = [r.copy()]
@@ -149,7 +139,7 @@ def test_momentum_literal_integral_equals_step_recursion(arm: Robot) -> None:
         p_hat = p_hat + du + DT * r
         r = gain * (p[k] - p_hat)
         literal.append(r.copy())
-    obs = MomentumObserver(arm, DT, MomentumObserverConfig(gain=gain))
+    obs = MomentumObserver(arm2dof, DT, MomentumObserverConfig(gain=gain))
     np.testing.assert_allclose(
         run_offline(obs, q, v, tau)["residual"], np.array(literal), rtol=0, atol=1e-9
     )
@@ -164,13 +154,13 @@ def test_momentum_converges_on_ur5(ur5: Robot) -> None:
         assert np.all(np.abs(r[50:] - tau_ext) < 0.01 * np.abs(tau_ext)), form
 
 
-def test_momentum_noise_matches_closed_form(arm: Robot) -> None:
+def test_momentum_noise_matches_closed_form(arm2dof: Robot) -> None:
     # At rest, white velocity noise s_v gives r_i noise std K sqrt(2 / (2 - K dt)) |M_i| s_v.
     gain, s_v = 100.0, 1e-3
     noise = SensorNoise(velocity_std=s_v)
-    q, v, tau = simulate(arm, 20000, noise=noise, seed=6, feedback=True)
-    r = run_offline(MomentumObserver(arm, DT, MomentumObserverConfig(gain=gain)), q, v, tau)
-    mass = arm.mass_matrix(q[0, 0])
+    q, v, tau = simulate(arm2dof, 20000, noise=noise, seed=6, feedback=True)
+    r = run_offline(MomentumObserver(arm2dof, DT, MomentumObserverConfig(gain=gain)), q, v, tau)
+    mass = arm2dof.mass_matrix(q[0, 0])
     kdt = gain * DT
     expected = gain * math.sqrt(2.0 / (2.0 - kdt)) * np.linalg.norm(mass, axis=1) * s_v
     measured = r["residual"][500:, 0].std(axis=0)
@@ -189,11 +179,11 @@ def _cascade_step(alpha: float, order: int, k: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("order", [1, 2])
-def test_inverse_dynamics_residual_is_the_filter_step_response(arm: Robot, order: int) -> None:
+def test_inverse_dynamics_residual_is_the_filter_step_response(arm2dof: Robot, order: int) -> None:
     tau_ext = np.array([-6.0, 2.5])
     config = InverseDynamicsConfig(time_constant=0.004, order=order)
-    q, v, tau = simulate(arm, 100, batch=2, ext=tau_ext, seed=7)
-    obs = InverseDynamicsResidual(arm, DT, config)
+    q, v, tau = simulate(arm2dof, 100, batch=2, ext=tau_ext, seed=7)
+    obs = InverseDynamicsResidual(arm2dof, DT, config)
     r = run_offline(obs, q, v, tau)["residual"]
     # raw_k = tau_ext from step 1 on: r_k = S_{k-1} tau_ext
     k = np.arange(1, 100)[:, None, None]
@@ -202,13 +192,13 @@ def test_inverse_dynamics_residual_is_the_filter_step_response(arm: Robot, order
     assert np.all(r[0] == 0.0)
 
 
-def test_inverse_dynamics_converges_within_1pc_on_a_continuous_plant(arm: Robot) -> None:
+def test_inverse_dynamics_converges_within_1pc_on_a_continuous_plant(arm2dof: Robot) -> None:
     # Plant at 10 substeps per control step: within 1 % once the filter's own response is
     # within 0.5 % (the other 0.5 % bounds the one-step acceleration's model error).
     tau_ext = np.array([5.0, -2.0])
     config = InverseDynamicsConfig(time_constant=0.005, order=2)
-    q, v, tau = simulate(arm, 300, batch=2, ext=tau_ext, substeps=10, seed=8, feedback=True)
-    obs = InverseDynamicsResidual(arm, DT, config)
+    q, v, tau = simulate(arm2dof, 300, batch=2, ext=tau_ext, substeps=10, seed=8, feedback=True)
+    obs = InverseDynamicsResidual(arm2dof, DT, config)
     r = run_offline(obs, q, v, tau)["residual"]
     k = np.arange(300)
     settled = int(np.argmax(_cascade_step(obs.alpha, 2, k - 1) >= 0.995))
@@ -217,19 +207,19 @@ def test_inverse_dynamics_converges_within_1pc_on_a_continuous_plant(arm: Robot)
     assert err.max() < 0.01
 
 
-def test_inverse_dynamics_delay(arm: Robot) -> None:
-    obs = InverseDynamicsResidual(arm, DT, InverseDynamicsConfig(time_constant=0.005, order=2))
+def test_inverse_dynamics_delay(arm2dof: Robot) -> None:
+    obs = InverseDynamicsResidual(arm2dof, DT, InverseDynamicsConfig(time_constant=0.005, order=2))
     beta = math.exp(-DT / 0.005)
     assert obs.delay == pytest.approx(DT / 2 + 2 * DT * beta / (1 - beta), rel=1e-12)
     assert obs.delay == pytest.approx(0.010, abs=0.001)
 
 
-def test_first_order_inverse_dynamics_equals_the_step_momentum_observer(arm: Robot) -> None:
+def test_first_order_inverse_dynamics_equals_the_step_momentum_observer(arm2dof: Robot) -> None:
     gain = 120.0
     time_constant = -DT / math.log(1.0 - gain * DT)  # alpha = K dt
-    q, v, tau = simulate(arm, 300, batch=2, noise=SENSORS, seed=9, ext=np.array([2.0, 0.5]))
-    mo = MomentumObserver(arm, DT, MomentumObserverConfig(gain=gain))
-    idr = InverseDynamicsResidual(arm, DT, InverseDynamicsConfig(time_constant, order=1))
+    q, v, tau = simulate(arm2dof, 300, batch=2, noise=SENSORS, seed=9, ext=np.array([2.0, 0.5]))
+    mo = MomentumObserver(arm2dof, DT, MomentumObserverConfig(gain=gain))
+    idr = InverseDynamicsResidual(arm2dof, DT, InverseDynamicsConfig(time_constant, order=1))
     np.testing.assert_allclose(
         run_offline(idr, q, v, tau)["residual"],
         run_offline(mo, q, v, tau)["residual"],
@@ -254,9 +244,9 @@ def _observers(
     }
 
 
-def test_batch_equals_per_row(arm: Robot) -> None:
-    q, v, tau = simulate(arm, 120, batch=3, noise=SENSORS, seed=10, ext=np.array([1.0, -1.0]))
-    for name, obs in _observers(arm).items():
+def test_batch_equals_per_row(arm2dof: Robot) -> None:
+    q, v, tau = simulate(arm2dof, 120, batch=3, noise=SENSORS, seed=10, ext=np.array([1.0, -1.0]))
+    for name, obs in _observers(arm2dof).items():
         batch = run_offline(obs, q, v, tau)["residual"]
         assert batch.shape == (120, 3, 2)
         for b in range(3):
@@ -264,10 +254,10 @@ def test_batch_equals_per_row(arm: Robot) -> None:
             np.testing.assert_allclose(batch[:, b], row, rtol=1e-12, atol=1e-12, err_msg=name)
 
 
-def test_bank_equals_separate_observers(arm: Robot) -> None:
-    q, v, tau = simulate(arm, 100, batch=2, noise=SENSORS, seed=11, ext=np.array([3.0, 0.0]))
-    separate = {n: run_offline(o, q, v, tau)["residual"] for n, o in _observers(arm).items()}
-    observers = _observers(arm)
+def test_bank_equals_separate_observers(arm2dof: Robot) -> None:
+    q, v, tau = simulate(arm2dof, 100, batch=2, noise=SENSORS, seed=11, ext=np.array([3.0, 0.0]))
+    separate = {n: run_offline(o, q, v, tau)["residual"] for n, o in _observers(arm2dof).items()}
+    observers = _observers(arm2dof)
     bank = ObserverBank(observers)
     assert bank.terms.mass_every == 10  # the Kalman observer's refresh of M(q)
     bank.reset(2)
@@ -277,25 +267,25 @@ def test_bank_equals_separate_observers(arm: Robot) -> None:
             np.testing.assert_allclose(r, separate[name][k], rtol=1e-12, atol=1e-12)
 
 
-def test_bank_rejects_mixed_robots(arm: Robot, ur5: Robot) -> None:
+def test_bank_rejects_mixed_robots(arm2dof: Robot, ur5: Robot) -> None:
     with pytest.raises(ValueError, match="every observer of a bank must share"):
-        ObserverBank({"a": MomentumObserver(arm, DT), "b": MomentumObserver(ur5, DT)})
+        ObserverBank({"a": MomentumObserver(arm2dof, DT), "b": MomentumObserver(ur5, DT)})
     with pytest.raises(ValueError, match="dt = 0.002 s"):
-        ObserverBank({"a": MomentumObserver(arm, DT), "b": MomentumObserver(arm, 0.002)})
+        ObserverBank({"a": MomentumObserver(arm2dof, DT), "b": MomentumObserver(arm2dof, 0.002)})
 
 
-def test_dropout_rows_hold_the_last_sample_and_spare_the_others(arm: Robot) -> None:
-    q, v, tau = simulate(arm, 200, batch=2, noise=SENSORS, seed=12)
+def test_dropout_rows_hold_the_last_sample_and_spare_the_others(arm2dof: Robot) -> None:
+    q, v, tau = simulate(arm2dof, 200, batch=2, noise=SENSORS, seed=12)
     qd, vd = q.copy(), v.copy()
     qd[80:90, 1] = np.nan  # row 1 loses its position samples for 10 steps
     vd[80:85, 1, 0] = np.nan
-    for name, obs in _observers(arm).items():
+    for name, obs in _observers(arm2dof).items():
         clean = run_offline(obs, q, v, tau)["residual"]
         out = run_offline(obs, qd, vd, tau)["residual"]
         assert np.all(np.isfinite(out)), name
         np.testing.assert_array_equal(out[:, 0], clean[:, 0])  # row 0 untouched
         np.testing.assert_array_equal(out[:80, 1], clean[:80, 1])
-    held = _observers(arm)["mo"]
+    held = _observers(arm2dof)["mo"]
     held.reset(1)
     held.update(q[0, :1], v[0, :1], tau[0, :1])
     held.update(np.full((1, 2), np.nan), v[1, :1], tau[1, :1])
@@ -305,8 +295,8 @@ def test_dropout_rows_hold_the_last_sample_and_spare_the_others(arm: Robot) -> N
     assert not terms.measured[0]
 
 
-def test_update_rejects_wrong_shapes(arm: Robot) -> None:
-    obs = MomentumObserver(arm, DT)
+def test_update_rejects_wrong_shapes(arm2dof: Robot) -> None:
+    obs = MomentumObserver(arm2dof, DT)
     with pytest.raises(RuntimeError, match="call reset"):
         obs.update(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros((1, 2)))
     obs.reset(3)
@@ -319,18 +309,18 @@ def test_update_rejects_wrong_shapes(arm: Robot) -> None:
 # -- configuration ---------------------------------------------------------------------------------
 
 
-def test_config_errors(arm: Robot) -> None:
+def test_config_errors(arm2dof: Robot) -> None:
     with pytest.raises(ConfigError, match="gain: must be a finite gain > 0 1/s, got 0.0"):
         MomentumObserverConfig(gain=0.0)
     with pytest.raises(ConfigError, match=r"gain\[1\]: must be a finite gain > 0"):
         MomentumObserverConfig(gain=(10.0, -1.0))
     with pytest.raises(ConfigError, match=r"gain: expected one value or 2 values"):
-        MomentumObserver(arm, DT, MomentumObserverConfig(gain=(10.0, 20.0, 30.0)))
+        MomentumObserver(arm2dof, DT, MomentumObserverConfig(gain=(10.0, 20.0, 30.0)))
     with pytest.raises(
         ConfigError,
         match=r"joint .elbow. has K = 2000.0 1/s at dt = 0.001 s \(valid: 0 < K <= 1000 1/s\)",
     ):
-        MomentumObserver(arm, DT, MomentumObserverConfig(gain=(100.0, 2000.0)))
+        MomentumObserver(arm2dof, DT, MomentumObserverConfig(gain=(100.0, 2000.0)))
     with pytest.raises(ConfigError, match="time_constant: must be a finite time > 0 s"):
         InverseDynamicsConfig(time_constant=-1.0)
     with pytest.raises(ConfigError, match="order: must be an integer from 1 to 4, got 5"):
@@ -338,7 +328,7 @@ def test_config_errors(arm: Robot) -> None:
     with pytest.raises(ConfigError, match="velocity_std: must be a finite number >= 0"):
         SensorNoise(velocity_std=-1e-3)
     with pytest.raises(ValueError, match="dt must be a finite period > 0 s"):
-        MomentumObserver(arm, 0.0)
+        MomentumObserver(arm2dof, 0.0)
 
 
 def test_config_from_toml_tables_names_the_key_path() -> None:

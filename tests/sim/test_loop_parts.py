@@ -24,11 +24,6 @@ from fdi.sim.prepare import RobotCache, prepare
 from fdi.sim.sensors import JointSensors, SampleHold
 
 
-@pytest.fixture(scope="module")
-def robot() -> Robot:
-    return Robot.load("arm2dof")
-
-
 def _measure_all(sensors: JointSensors, n: int, nv: int) -> tuple[np.ndarray, np.ndarray]:
     """Every step's measurement of the state at rest (q = v = 0)."""
     y_q, y_v = np.empty((n, sensors.batch, nv)), np.empty((n, sensors.batch, nv))
@@ -101,39 +96,41 @@ def test_the_hold_keeps_the_last_finite_sample_of_a_lost_joint(batch: int) -> No
     assert (u_q.item(), u_v.item()) == (7.0, 8.0)
 
 
-def test_the_plant_steps_semi_implicit_euler_and_rk4(robot: Robot) -> None:
+def test_the_plant_steps_semi_implicit_euler_and_rk4(arm2dof: Robot) -> None:
     dt = 1e-3
     q = np.array([[0.3, -0.5], [1.0, 0.2]])
     v = np.array([[0.1, 0.4], [-0.2, 0.0]])
     tau = np.array([[5.0, -1.0], [0.0, 2.0]])
     q1, v1 = np.empty_like(q), np.empty_like(v)
-    BatchPlant([robot, robot], dt=dt).step(q, v, tau, q1, v1)
-    a = robot.forward_dynamics(q, v, tau)
+    BatchPlant([arm2dof, arm2dof], dt=dt).step(q, v, tau, q1, v1)
+    a = arm2dof.forward_dynamics(q, v, tau)
     np.testing.assert_array_equal(v1, v + a * dt)
     np.testing.assert_array_equal(q1, q + v1 * dt)
-    rk4 = BatchPlant([robot, robot], dt=dt, integrator=Integrator.RK4)
+    rk4 = BatchPlant([arm2dof, arm2dof], dt=dt, integrator=Integrator.RK4)
     rk4.step(q, v, tau, q1, v1)
     # against 1000 semi-implicit Euler substeps (error ~ dt^2 / 1000 per unit of jerk)
     qf, vf, h = q.copy(), v.copy(), dt / 1000
     for _ in range(1000):
-        vf = vf + robot.forward_dynamics(qf, vf, tau) * h
+        vf = vf + arm2dof.forward_dynamics(qf, vf, tau) * h
         qf = qf + vf * h
     np.testing.assert_allclose(v1, vf, rtol=0, atol=1e-8)
     np.testing.assert_allclose(q1, qf, rtol=0, atol=1e-7)  # the substeps lag by a dt h / 2
     assert not np.allclose(v1, v + a * dt, rtol=0, atol=1e-7)  # not the single Euler step
     with pytest.raises(ValueError, match="plant_for"):
-        BatchPlant([robot], dt=dt).carry(np.array([1.0]))
+        BatchPlant([arm2dof], dt=dt).carry(np.array([1.0]))
 
 
-def test_the_pid_kinds_scale_their_gains_and_computed_torque_does_not(robot: Robot) -> None:
-    kinds = {k: make_controller(k, robot, dt=1e-3) for k in ("pid", "fuzzy_pid", "computed_torque")}
+def test_the_pid_kinds_scale_their_gains_and_computed_torque_does_not(arm2dof: Robot) -> None:
+    kinds = {
+        k: make_controller(k, arm2dof, dt=1e-3) for k in ("pid", "fuzzy_pid", "computed_torque")
+    }
     assert isinstance(kinds["pid"], GainScaled) and isinstance(kinds["fuzzy_pid"], FuzzyPID)
     assert isinstance(kinds["fuzzy_pid"], GainScaled)
     assert isinstance(kinds["computed_torque"], ComputedTorque)
     assert not isinstance(kinds["computed_torque"], GainScaled)
 
 
-def test_parts_refuse_adapting_a_controller_whose_gains_do_not_scale(robot: Robot) -> None:
+def test_parts_refuse_adapting_a_controller_whose_gains_do_not_scale(arm2dof: Robot) -> None:
     s = fdi.Scenario.load("arm2dof-nominal").replace(duration=0.2)
     s = s.replace(
         controller=fdi.control.ControllerSpec(kind=fdi.control.ControllerKind.COMPUTED_TORQUE),
@@ -141,29 +138,29 @@ def test_parts_refuse_adapting_a_controller_whose_gains_do_not_scale(robot: Robo
     )
     rows = prepare([s], RobotCache())
     with pytest.raises(ConfigError, match="GainScaled") as info:
-        loop_parts([s], robot, [robot], diagnosis=make_diagnosis(rows, robot))
+        loop_parts([s], arm2dof, [arm2dof], diagnosis=make_diagnosis(rows, arm2dof))
     assert info.value.key == "diagnosis.tolerance.adapt"
 
 
-def test_hand_built_parts_run_without_a_scenario(robot: Robot) -> None:
+def test_hand_built_parts_run_without_a_scenario(arm2dof: Robot) -> None:
     s = fdi.Scenario.load("paper-feasible").replace(duration=0.2, disturbances=())
-    plan = plan_reference(s, robot)
+    plan = plan_reference(s, arm2dof)
     ref = BatchReference(*(a[:, None] for a in (plan.q, plan.qd, plan.qdd)))
-    via_builder = run_batch(loop_parts([s], robot, [robot]), ref)
-    controller = make_controller(s.controller, robot, dt=s.dt)
+    via_builder = run_batch(loop_parts([s], arm2dof, [arm2dof]), ref)
+    controller = make_controller(s.controller, arm2dof, dt=s.dt)
     controller.reset(1)
     parts = LoopParts(
         dt=s.dt,
         n_steps=s.n_steps,
         controller=controller,
         sensors=JointSensors(
-            [SensorNoise.from_spec(s.sensors)], [s.seed], nv=robot.nv, n_steps=s.n_steps, chunk=50
+            [SensorNoise.from_spec(s.sensors)], [s.seed], nv=arm2dof.nv, n_steps=s.n_steps, chunk=50
         ),
-        plant=BatchPlant([robot], dt=s.dt),
-        effort_max=robot.effort_max,
+        plant=BatchPlant([arm2dof], dt=s.dt),
+        effort_max=arm2dof.effort_max,
     )
     by_hand = run_batch(parts, ref)
     for name, a in via_builder.series.items():
         np.testing.assert_array_equal(by_hand.series[name], a, err_msg=name)
     with pytest.raises(ValueError, match="steps, batch, nv"):
-        run_batch(loop_parts([s], robot, [robot]), BatchReference(ref.q[:-1], ref.v, ref.a))
+        run_batch(loop_parts([s], arm2dof, [arm2dof]), BatchReference(ref.q[:-1], ref.v, ref.a))
