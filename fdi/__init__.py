@@ -12,7 +12,8 @@ The public API::
 
 Subpackages: ``fdi.faults`` (the fault library), ``fdi.observers``, ``fdi.detect``,
 ``fdi.isolate``, ``fdi.monitor`` (the diagnosis in the loop), ``fdi.sim.calibration``,
-``fdi.campaign``, ``fdi.datasets``, ``fdi.analysis``.
+``fdi.campaign``, ``fdi.datasets``, ``fdi.analysis``, ``fdi.identify`` (link inertias and joint
+friction from fault-free runs), ``fdi.ros2`` (joint states from ROS 2 recordings).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from fdi.robot import Robot, available_robots
 from fdi.scenario import Scenario, available_scenarios
 
 if TYPE_CHECKING:
-    from fdi import datasets
+    from fdi import datasets, identify, ros2
     from fdi.io import inspect_log, load_run, write_run
     from fdi.sim.calibration import calibrate_scenario
     from fdi.sim.simulate import simulate
@@ -44,12 +45,16 @@ _LAZY = {
     "write_run": "fdi.io",
 }
 
+#: Subpackages loaded on first use: datasets (pandas, pyarrow), identification
+#: (scipy's solvers), ROS 2 recordings (rosbags).
+_SUBPACKAGES = ("datasets", "identify", "ros2")
+
 
 def __getattr__(name: str) -> object:
     if name in _LAZY:
         return getattr(importlib.import_module(_LAZY[name]), name)
-    if name == "datasets":
-        return importlib.import_module("fdi.datasets")
+    if name in _SUBPACKAGES:
+        return importlib.import_module(f"fdi.{name}")
     raise AttributeError(f"module 'fdi' has no attribute {name!r}")
 
 
@@ -70,9 +75,11 @@ __all__ = [
     "available_scenarios",
     "calibrate_scenario",
     "datasets",
+    "identify",
     "inspect_log",
     "load_run",
     "parse_fault",
+    "ros2",
     "simulate",
     "write_run",
 ]

@@ -12,8 +12,10 @@ __all__ = [
     "ConfigError",
     "ConformanceError",
     "FdiError",
+    "IdentificationError",
     "LimitViolation",
     "LogFormatError",
+    "RecordingError",
     "RobotLoadError",
     "UnreachableTarget",
 ]
@@ -70,3 +72,11 @@ class LogFormatError(FdiError, ValueError):
 
 class ConformanceError(FdiError, AssertionError):
     """A registered plugin breaks a rule of its family (``check_detector``, ``check_observer``)."""
+
+
+class IdentificationError(FdiError, ValueError):
+    """Runs that cannot identify a model: another robot, too few usable samples, no excitation."""
+
+
+class RecordingError(FdiError, ValueError):
+    """A ROS 2 recording is unreadable, lacks a topic or joint, or has an unsupported type."""

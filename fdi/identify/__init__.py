@@ -16,8 +16,8 @@ Modules: :mod:`~fdi.identify.samples` (filtering and lost samples),
 
 from __future__ import annotations
 
+from fdi.errors import IdentificationError
 from fdi.identify.api import identify
-from fdi.identify.errors import IdentificationError
 from fdi.identify.fit import DEFAULT_RIDGE
 from fdi.identify.model import FitReport, IdentifiedModel
 from fdi.identify.regressor import DEFAULT_V_S

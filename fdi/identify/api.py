@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pinocchio as pin
 
-from fdi.identify.errors import IdentificationError
+from fdi.errors import IdentificationError
 from fdi.identify.fit import DEFAULT_RIDGE, fit
 from fdi.identify.model import FitReport, IdentifiedModel
 from fdi.identify.regressor import DEFAULT_V_S

@@ -34,13 +34,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import optimize
 
+from fdi.errors import IdentificationError
 from fdi.identify.consistency import (
     check_link,
     from_log_cholesky,
     log_cholesky_jacobian,
     to_log_cholesky,
 )
-from fdi.identify.errors import IdentificationError
 from fdi.identify.regressor import BaseAnalysis, base_analysis, regressor
 from fdi.identify.samples import Samples
 from fdi.robot import Robot

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from fdi.identify.errors import IdentificationError
+from fdi.errors import IdentificationError
 from fdi.records import Run
 
 __all__ = ["DEFAULT_CUTOFF_HZ", "FILTER_ORDER", "Samples", "margin_steps", "prepare_samples"]

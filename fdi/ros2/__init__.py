@@ -7,7 +7,7 @@ uniform grid of its header stamps, joints matched to the URDF by name.
 
 from __future__ import annotations
 
-from fdi.ros2._errors import RecordingError
+from fdi.errors import RecordingError
 from fdi.ros2.read import EFFORT_SOURCE_TYPES, read_recording
 from fdi.ros2.recording import Recording, RecordingCounts
 

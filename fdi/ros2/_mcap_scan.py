@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fdi.ros2._errors import RecordingError
+from fdi.errors import RecordingError
 
 __all__ = ["Payloads", "scan_payloads"]
 

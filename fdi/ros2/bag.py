@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from fdi.ros2._errors import RecordingError
+from fdi.errors import RecordingError
 from fdi.ros2._mcap_scan import Payloads, scan_payloads
 
 if TYPE_CHECKING:

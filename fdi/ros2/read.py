@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fdi.errors import RecordingError
 from fdi.ros2._cdr import Decoded, decode_payloads
-from fdi.ros2._errors import RecordingError
 from fdi.ros2._mcap_scan import Payloads
 from fdi.ros2.bag import BagTopic, open_bag, read_payloads
 from fdi.ros2.msgdefs import DYNAMIC_JOINT_STATE, JOINT_STATE, JTC_STATE, typestore_for

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fdi.ros2._errors import RecordingError
+from fdi.errors import RecordingError
 
 __all__ = [
     "GAP_FACTOR",
