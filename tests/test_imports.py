@@ -198,10 +198,12 @@ def test_start_leaves_heavy_packages_unloaded(statement: str) -> None:
     assert _loaded_after(statement) == []
 
 
-def test_the_lazy_names_of_fdi_and_its_analysis_resolve() -> None:
+def test_the_lazy_names_of_fdi_and_its_subpackages_resolve() -> None:
     code = (
-        "import sys, fdi, fdi.analysis, fdi.campaign\n"
-        "for mod in (fdi, fdi.analysis, fdi.campaign):\n"
+        "import sys, fdi, fdi.analysis, fdi.campaign, fdi.control, fdi.detect, fdi.monitor\n"
+        "import fdi.observers\n"
+        "for mod in (fdi, fdi.analysis, fdi.campaign, fdi.control, fdi.detect, fdi.monitor,\n"
+        "            fdi.observers):\n"
         "    for name in mod.__all__:\n"
         "        getattr(mod, name)\n"
         "from fdi import simulate\n"

@@ -28,11 +28,9 @@ from pathlib import Path
 from typing import Any
 
 from fdi.control.base import Controller, NominalModel
-from fdi.control.computed_torque import ComputedTorque
-from fdi.control.fuzzy_pid import FuzzyPID
 from fdi.control.gains import PIDGains, load_gain_preset
 from fdi.control.inference import InferenceMethod
-from fdi.control.pid import PID, AntiWindup, DerivativeMode, PIDConfig
+from fdi.control.pid_config import AntiWindup, DerivativeMode, PIDConfig
 from fdi.control.rulebase import load_rule_base, rule_base_names
 from fdi.control.tuning import PolePlacement, tune_pid
 from fdi.errors import ConfigError
@@ -199,6 +197,11 @@ def make_controller(
     except TypeError as e:
         valid = ", ".join(f.name for f in dataclasses.fields(ControllerSpec))
         raise ConfigError(f"{e}; valid options: {valid}") from e
+    # the controllers load with the first one built, not with the scenario's table
+    from fdi.control.computed_torque import ComputedTorque
+    from fdi.control.fuzzy_pid import FuzzyPID
+    from fdi.control.pid import PID
+
     if spec.kind is ControllerKind.COMPUTED_TORQUE:
         omega = spec._tuned(robot, dt=dt).omega
         return ComputedTorque(robot=robot, omega=omega, dt=dt)

@@ -24,39 +24,98 @@ for a scenario family's set).
 
 from __future__ import annotations
 
-from fdi.detect.arl import ArlMethod, cusum_arl, cusum_arl_one_sided, cusum_threshold_for_arl
-from fdi.detect.base import DetectionEvent, Detector, DetectorKind, DetectorTrace
-from fdi.detect.calibration_set import CalibrationSet
-from fdi.detect.check import check_detector
-from fdi.detect.chi2 import Chi2Config, Chi2Detector
-from fdi.detect.cusum import CusumConfig, CusumDetector
-from fdi.detect.events import OnsetTracker, alarm_events, alarm_onsets
-from fdi.detect.factory import (
-    DetectorConfig,
-    detector_config_from_dict,
-    detector_config_to_dict,
-    make_detector,
-)
-from fdi.detect.fitting import calibrate
-from fdi.detect.glr import GlrConfig, GlrDetector
-from fdi.detect.kinds import SHIPPED
-from fdi.detect.noise import NoiseModel
-from fdi.detect.record import (
-    Calibration,
-    CalibrationData,
-    CalibrationMethod,
-    CalibrationTarget,
-)
-from fdi.detect.registry import (
-    DetectorContext,
-    DetectorEntry,
-    Registration,
-    detector_entries,
-    detector_entry,
-    detector_kinds,
-    register_detector,
-)
-from fdi.detect.threshold import ThresholdConfig, ThresholdDetector
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from fdi.detect.arl import ArlMethod, cusum_arl, cusum_arl_one_sided, cusum_threshold_for_arl
+    from fdi.detect.base import DetectionEvent, Detector, DetectorKind, DetectorTrace
+    from fdi.detect.calibration_set import CalibrationSet
+    from fdi.detect.check import check_detector
+    from fdi.detect.chi2 import Chi2Config, Chi2Detector
+    from fdi.detect.cusum import CusumConfig, CusumDetector
+    from fdi.detect.events import OnsetTracker, alarm_events, alarm_onsets
+    from fdi.detect.factory import (
+        DetectorConfig,
+        detector_config_from_dict,
+        detector_config_to_dict,
+        make_detector,
+    )
+    from fdi.detect.fitting import calibrate
+    from fdi.detect.glr import GlrConfig, GlrDetector
+    from fdi.detect.kinds import SHIPPED
+    from fdi.detect.noise import NoiseModel
+    from fdi.detect.record import (
+        Calibration,
+        CalibrationData,
+        CalibrationMethod,
+        CalibrationTarget,
+    )
+    from fdi.detect.registry import (
+        DetectorContext,
+        DetectorEntry,
+        Registration,
+        detector_entries,
+        detector_entry,
+        detector_kinds,
+        register_detector,
+    )
+    from fdi.detect.threshold import ThresholdConfig, ThresholdDetector
+
+#: Name -> its module, imported on first access: importing one piece of fdi.detect
+#: (a scenario's table, say) does not load the whole package.
+_LAZY = {
+    "ArlMethod": "fdi.detect.arl",
+    "Calibration": "fdi.detect.record",
+    "CalibrationData": "fdi.detect.record",
+    "CalibrationMethod": "fdi.detect.record",
+    "CalibrationSet": "fdi.detect.calibration_set",
+    "CalibrationTarget": "fdi.detect.record",
+    "Chi2Config": "fdi.detect.chi2",
+    "Chi2Detector": "fdi.detect.chi2",
+    "CusumConfig": "fdi.detect.cusum",
+    "CusumDetector": "fdi.detect.cusum",
+    "DetectionEvent": "fdi.detect.base",
+    "Detector": "fdi.detect.base",
+    "DetectorConfig": "fdi.detect.factory",
+    "DetectorContext": "fdi.detect.registry",
+    "DetectorEntry": "fdi.detect.registry",
+    "DetectorKind": "fdi.detect.base",
+    "DetectorTrace": "fdi.detect.base",
+    "GlrConfig": "fdi.detect.glr",
+    "GlrDetector": "fdi.detect.glr",
+    "NoiseModel": "fdi.detect.noise",
+    "OnsetTracker": "fdi.detect.events",
+    "Registration": "fdi.detect.registry",
+    "SHIPPED": "fdi.detect.kinds",
+    "ThresholdConfig": "fdi.detect.threshold",
+    "ThresholdDetector": "fdi.detect.threshold",
+    "alarm_events": "fdi.detect.events",
+    "alarm_onsets": "fdi.detect.events",
+    "calibrate": "fdi.detect.fitting",
+    "check_detector": "fdi.detect.check",
+    "cusum_arl": "fdi.detect.arl",
+    "cusum_arl_one_sided": "fdi.detect.arl",
+    "cusum_threshold_for_arl": "fdi.detect.arl",
+    "detector_config_from_dict": "fdi.detect.factory",
+    "detector_config_to_dict": "fdi.detect.factory",
+    "detector_entries": "fdi.detect.registry",
+    "detector_entry": "fdi.detect.registry",
+    "detector_kinds": "fdi.detect.registry",
+    "make_detector": "fdi.detect.factory",
+    "register_detector": "fdi.detect.registry",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'fdi.detect' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
 
 __all__ = [
     "ArlMethod",

@@ -10,9 +10,46 @@
 
 from __future__ import annotations
 
-from fdi.monitor.pipeline import BatchDiagnosis, IsolationEvent
-from fdi.monitor.spec import DETECTOR_KINDS, VALIDITY, DetectorTable, DiagnosisSpec, ToleranceSpec
-from fdi.monitor.wiring import DetectorSlot, calibrate_series, detector_slots, warmup_steps
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from fdi.monitor.pipeline import BatchDiagnosis, IsolationEvent
+    from fdi.monitor.spec import (
+        DETECTOR_KINDS,
+        VALIDITY,
+        DetectorTable,
+        DiagnosisSpec,
+        ToleranceSpec,
+    )
+    from fdi.monitor.wiring import DetectorSlot, calibrate_series, detector_slots, warmup_steps
+
+#: Name -> its module, imported on first access: importing one piece of fdi.monitor
+#: (a scenario's table, say) does not load the whole package.
+_LAZY = {
+    "BatchDiagnosis": "fdi.monitor.pipeline",
+    "DETECTOR_KINDS": "fdi.monitor.spec",
+    "DetectorSlot": "fdi.monitor.wiring",
+    "DetectorTable": "fdi.monitor.spec",
+    "DiagnosisSpec": "fdi.monitor.spec",
+    "IsolationEvent": "fdi.monitor.pipeline",
+    "ToleranceSpec": "fdi.monitor.spec",
+    "VALIDITY": "fdi.monitor.spec",
+    "calibrate_series": "fdi.monitor.wiring",
+    "detector_slots": "fdi.monitor.wiring",
+    "warmup_steps": "fdi.monitor.wiring",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'fdi.monitor' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
 
 __all__ = [
     "DETECTOR_KINDS",

@@ -35,24 +35,66 @@ Noise covariances come from :class:`SensorNoise` (``SensorNoise.from_spec(scenar
 
 from __future__ import annotations
 
-from fdi.observers.base import Observer, ObserverBank, run_offline
-from fdi.observers.batch_kf import BatchKalmanFilter
-from fdi.observers.check import check_observer
-from fdi.observers.inverse_dynamics import InverseDynamicsConfig, InverseDynamicsResidual
-from fdi.observers.kalman import KalmanObserver, KalmanSpec
-from fdi.observers.momentum import MomentumForm, MomentumObserver, MomentumObserverConfig
-from fdi.observers.sensor_model import SensorNoise
-from fdi.observers.table import (
-    SHIPPED_OBSERVERS,
-    ObserverContext,
-    ObserverEntry,
-    ObserverRegistration,
-    observer_entries,
-    observer_entry,
-    observer_names,
-    register_observer,
-)
-from fdi.observers.terms import DynamicsTerms
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from fdi.observers.base import Observer, ObserverBank, run_offline
+    from fdi.observers.batch_kf import BatchKalmanFilter
+    from fdi.observers.check import check_observer
+    from fdi.observers.inverse_dynamics import InverseDynamicsConfig, InverseDynamicsResidual
+    from fdi.observers.kalman import KalmanObserver, KalmanSpec
+    from fdi.observers.momentum import MomentumForm, MomentumObserver, MomentumObserverConfig
+    from fdi.observers.sensor_model import SensorNoise
+    from fdi.observers.table import (
+        SHIPPED_OBSERVERS,
+        ObserverContext,
+        ObserverEntry,
+        ObserverRegistration,
+        observer_entries,
+        observer_entry,
+        observer_names,
+        register_observer,
+    )
+    from fdi.observers.terms import DynamicsTerms
+
+#: Name -> its module, imported on first access: importing one piece of fdi.observers
+#: (a scenario's table, say) does not load the whole package.
+_LAZY = {
+    "BatchKalmanFilter": "fdi.observers.batch_kf",
+    "DynamicsTerms": "fdi.observers.terms",
+    "InverseDynamicsConfig": "fdi.observers.inverse_dynamics",
+    "InverseDynamicsResidual": "fdi.observers.inverse_dynamics",
+    "KalmanObserver": "fdi.observers.kalman",
+    "KalmanSpec": "fdi.observers.kalman",
+    "MomentumForm": "fdi.observers.momentum",
+    "MomentumObserver": "fdi.observers.momentum",
+    "MomentumObserverConfig": "fdi.observers.momentum",
+    "Observer": "fdi.observers.base",
+    "ObserverBank": "fdi.observers.base",
+    "ObserverContext": "fdi.observers.table",
+    "ObserverEntry": "fdi.observers.table",
+    "ObserverRegistration": "fdi.observers.table",
+    "SHIPPED_OBSERVERS": "fdi.observers.table",
+    "SensorNoise": "fdi.observers.sensor_model",
+    "check_observer": "fdi.observers.check",
+    "observer_entries": "fdi.observers.table",
+    "observer_entry": "fdi.observers.table",
+    "observer_names": "fdi.observers.table",
+    "register_observer": "fdi.observers.table",
+    "run_offline": "fdi.observers.base",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'fdi.observers' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
 
 __all__ = [
     "SHIPPED_OBSERVERS",
