@@ -18,9 +18,9 @@ friction from fault-free runs), ``fdi.ros2`` (joint states from ROS 2 recordings
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
 
+from fdi._lazy import lazy_names
 from fdi._version import __version__
 from fdi.errors import FdiError
 from fdi.faults import FaultSpec, FaultType, parse_fault
@@ -50,18 +50,6 @@ _LAZY = {
 _SUBPACKAGES = ("datasets", "identify", "ros2")
 
 
-def __getattr__(name: str) -> object:
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    if name in _SUBPACKAGES:
-        return importlib.import_module(f"fdi.{name}")
-    raise AttributeError(f"module 'fdi' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
-
-
 __all__ = [
     "Event",
     "FaultSpec",
@@ -83,3 +71,5 @@ __all__ = [
     "simulate",
     "write_run",
 ]
+
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, __all__, subpackages=_SUBPACKAGES)

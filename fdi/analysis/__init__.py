@@ -17,9 +17,9 @@ matplotlib, which loads on first use of a figure name, not with this package.
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
 
+from fdi._lazy import lazy_names
 from fdi.analysis.metrics import (
     DisturbanceWindow,
     MetricSettings,
@@ -78,12 +78,6 @@ _FIGURES = {
 }
 
 
-def __getattr__(name: str) -> object:
-    if name in _FIGURES:
-        return getattr(importlib.import_module(_FIGURES[name]), name)
-    raise AttributeError(f"module 'fdi.analysis' has no attribute {name!r}")
-
-
 __all__ = [
     "FIGURE_FILES",
     "DisturbanceWindow",
@@ -115,3 +109,5 @@ __all__ = [
     "write_figures",
     "write_report",
 ]
+
+__getattr__, __dir__ = lazy_names(__name__, _FIGURES, __all__)

@@ -15,8 +15,9 @@ cluster); see :mod:`fdi.campaign.runner` for resuming and crash safety and
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
+
+from fdi._lazy import lazy_names
 
 if TYPE_CHECKING:
     from fdi.campaign.estimate import Estimate, estimate
@@ -63,12 +64,6 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str) -> object:
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'fdi.campaign' has no attribute {name!r}")
-
-
 __all__ = [
     "CampaignPlan",
     "CampaignResult",
@@ -90,3 +85,5 @@ __all__ = [
     "make_plan",
     "run_campaign",
 ]
+
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, __all__)

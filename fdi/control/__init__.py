@@ -8,8 +8,9 @@ from a scenario's options with :func:`make_controller`.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from fdi._lazy import lazy_names
 
 if TYPE_CHECKING:
     from fdi.control.base import Controller, GainScaled, NominalModel
@@ -71,16 +72,6 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'fdi.control' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
-
-
 __all__ = [
     "PID",
     "AntiWindup",
@@ -116,3 +107,5 @@ __all__ = [
     "trimf",
     "tune_pid",
 ]
+
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, __all__)

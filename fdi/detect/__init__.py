@@ -24,8 +24,9 @@ for a scenario family's set).
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from fdi._lazy import lazy_names
 
 if TYPE_CHECKING:
     from fdi.detect.arl import ArlMethod, cusum_arl, cusum_arl_one_sided, cusum_threshold_for_arl
@@ -107,16 +108,6 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'fdi.detect' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
-
-
 __all__ = [
     "ArlMethod",
     "Calibration",
@@ -158,3 +149,5 @@ __all__ = [
     "make_detector",
     "register_detector",
 ]
+
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, __all__)

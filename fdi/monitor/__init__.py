@@ -10,8 +10,9 @@
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from fdi._lazy import lazy_names
 
 if TYPE_CHECKING:
     from fdi.monitor.pipeline import BatchDiagnosis, IsolationEvent
@@ -41,16 +42,6 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'fdi.monitor' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
-
-
 __all__ = [
     "DETECTOR_KINDS",
     "VALIDITY",
@@ -64,3 +55,5 @@ __all__ = [
     "detector_slots",
     "warmup_steps",
 ]
+
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, __all__)

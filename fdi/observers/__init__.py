@@ -35,8 +35,9 @@ Noise covariances come from :class:`SensorNoise` (``SensorNoise.from_spec(scenar
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from fdi._lazy import lazy_names
 
 if TYPE_CHECKING:
     from fdi.observers.base import Observer, ObserverBank, run_offline
@@ -86,16 +87,6 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'fdi.observers' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
-
-
 __all__ = [
     "SHIPPED_OBSERVERS",
     "BatchKalmanFilter",
@@ -120,3 +111,5 @@ __all__ = [
     "register_observer",
     "run_offline",
 ]
+
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, __all__)
