@@ -56,8 +56,9 @@ MAX_BATCH_STEPS = 5_120_000
 #: Run-steps per batch by default (``batch_steps``): the work a worker can lose when the
 #: campaign is interrupted. A batch costs about 0.37 ms per step plus 6.5 us per run-step
 #: (arm2dof, full diagnosis and logs, one core): 30 runs of 10 s at 1 kHz take about 5 s,
-#: 300 runs of 1 s about 2.5 s. Wider batches are cheaper per run-step; give
-#: ``batch_size`` or a larger ``batch_steps`` to trade that against what a stop loses.
+#: 300 runs of 1 s about 2.5 s. Wider batches are cheaper per run-step (one batch of 200
+#: runs of 10 s: about twice the run-steps/s of these); give ``batch_size`` or a larger
+#: ``batch_steps`` to trade that against what a stop loses.
 BATCH_STEPS = 300_000
 _LOCK = ".campaign.lock"
 
