@@ -127,6 +127,7 @@ def _structure(path: Path, root: Any) -> tuple[dict[str, Any], dict[str, Any]]:
                     f"missing: {', '.join(missing)}",
                     el.sourceline,
                 )
+            _check_limit(path, name, jtype, limit)
         for role in ("parent", "child"):
             sub = el.find(role)
             link = None if sub is None else sub.get("link")
@@ -164,6 +165,47 @@ def _structure(path: Path, root: Any) -> tuple[dict[str, Any], dict[str, Any]]:
         loose = [n for n in links if n not in reached]
         raise _fail(path, f"links {loose} are not connected to root link {roots[0]!r} (a loop?)")
     return links, joints
+
+
+def _check_limit(path: Path, joint: str, jtype: str, limit: Any) -> None:
+    """A moving joint's ``<limit>``: numbers, ``lower < upper``, ``effort > 0``, ``velocity > 0``.
+
+    A joint whose range is empty (``lower = upper``, e.g. both 0, as some
+    descriptions leave a joint they do not limit) would make every reference leave
+    its limits, a zero effort limit clip every command to nothing, and a zero
+    velocity limit stop the planner: each is refused here, naming the joint, rather
+    than failing later in inverse kinematics or in the loop.
+    """
+    values: dict[str, float] = {}
+    for attr in _LIMIT_ATTRS:
+        text = limit.get(attr)
+        try:
+            values[attr] = float(text)
+        except ValueError:
+            raise _fail(
+                path, f"joint {joint!r}: <limit {attr}={text!r}> is not a number", limit.sourceline
+            ) from None
+        if not np.isfinite(values[attr]):
+            raise _fail(
+                path, f"joint {joint!r}: <limit {attr}={text!r}> is not finite", limit.sourceline
+            )
+    lower, upper = values["lower"], values["upper"]
+    if not lower < upper:
+        raise _fail(
+            path,
+            f"{jtype} joint {joint!r} has an empty range: <limit lower={lower:g} "
+            f"upper={upper:g}>; a moving joint needs lower < upper (lock the joint with "
+            'type="fixed" if it does not move)',
+            limit.sourceline,
+        )
+    for attr, unit in (("effort", "N·m or N"), ("velocity", "rad/s or m/s")):
+        if not values[attr] > 0.0:
+            raise _fail(
+                path,
+                f"{jtype} joint {joint!r} has <limit {attr}={values[attr]:g}>; a moving "
+                f"joint needs {attr} > 0 ({unit})",
+                limit.sourceline,
+            )
 
 
 def _read_yourdfpy(path: Path) -> yourdfpy.URDF:
@@ -237,8 +279,9 @@ def check_urdf(path: str | Path) -> UrdfSummary:
     Checks, in order: the file exists; the XML is well formed; the root is
     ``<robot name=...>``; links and joints are named, joints name existing parent
     and child links and have a supported type (:data:`SUPPORTED_JOINT_TYPES`);
-    the links form one tree; yourdfpy reads and validates the file (limits
-    present on moving joints); at least one joint moves; masses are >= 0 and
+    the links form one tree; every moving joint has numeric limits with
+    ``lower < upper``, ``effort > 0`` and ``velocity > 0``; yourdfpy reads and
+    validates the file; at least one joint moves; masses are >= 0 and
     inertia tensors positive semi-definite; every moving joint moves some mass
     (else column ``i`` of M(q) is zero). A revolute joint whose mass sits on its
     axis with no inertia passes here; the mass-matrix check after the build

@@ -513,3 +513,49 @@ def test_pickles_after_batched_calls_and_gives_the_same_numbers():
     copy = pickle.loads(pickle.dumps(robot))
     np.testing.assert_array_equal(copy.forward_dynamics(q, v, tau), a)
     np.testing.assert_array_equal(copy.gravity(q), robot.gravity(q))
+
+
+ELBOW_LIMIT = '<limit lower="-1.570796" upper="1.570796" velocity="0.5235988" effort="90.59"/>'
+
+
+@pytest.mark.parametrize(
+    ("limit", "message"),
+    [
+        (
+            '<limit lower="0" upper="0" velocity="0.5235988" effort="90.59"/>',
+            "revolute joint 'elbow' has an empty range: <limit lower=0 upper=0>; a moving "
+            "joint needs lower < upper",
+        ),
+        (
+            '<limit lower="1.0" upper="-1.0" velocity="0.5235988" effort="90.59"/>',
+            "revolute joint 'elbow' has an empty range: <limit lower=1 upper=-1>",
+        ),
+        (
+            '<limit lower="-1.570796" upper="1.570796" velocity="0.5235988" effort="0"/>',
+            "revolute joint 'elbow' has <limit effort=0>; a moving joint needs effort > 0",
+        ),
+        (
+            '<limit lower="-1.570796" upper="1.570796" velocity="0" effort="90.59"/>',
+            "revolute joint 'elbow' has <limit velocity=0>; a moving joint needs velocity > 0",
+        ),
+        (
+            '<limit lower="-1.570796" upper="1.570796" velocity="fast" effort="90.59"/>',
+            "joint 'elbow': <limit velocity='fast'> is not a number",
+        ),
+        (
+            '<limit lower="-inf" upper="1.570796" velocity="0.5235988" effort="90.59"/>',
+            "joint 'elbow': <limit lower='-inf'> is not finite",
+        ),
+    ],
+    ids=["zero-range", "reversed", "zero-effort", "zero-velocity", "not-a-number", "infinite"],
+)
+def test_unusable_joint_limits_are_refused_at_load_naming_the_joint(
+    tmp_path: Path, limit: str, message: str
+) -> None:
+    text = ARM_URDF.read_text()
+    assert text.count(ELBOW_LIMIT) == 1
+    lineno = text[: text.index(ELBOW_LIMIT)].count("\n") + 1
+    path = tmp_path / "limits.urdf"
+    path.write_text(text.replace(ELBOW_LIMIT, limit))
+    with pytest.raises(RobotLoadError, match=re.escape(f"{path}:{lineno}: {message}")):
+        Robot.load(path)
