@@ -26,7 +26,7 @@ import math
 import os
 import tempfile
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -53,6 +53,9 @@ class CalibrationSet:
         fingerprint: Fingerprint of the scenario family it was fitted for
             (:func:`fdi.sim.calibration.fingerprint`).
         detectors: Detector name -> its calibration.
+        sensors: The sensor model of the fault-free runs it was fitted on (the
+            ``[sensors]`` table: noise standard deviations, encoder counts); empty
+            in sets saved before it was recorded.
     """
 
     robot: str
@@ -60,6 +63,7 @@ class CalibrationSet:
     nv: int
     fingerprint: str
     detectors: Mapping[str, Calibration]
+    sensors: Mapping[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain TOML/JSON values (see :meth:`from_dict`)."""
@@ -71,6 +75,7 @@ class CalibrationSet:
             "dt": self.dt,
             "nv": self.nv,
             "fingerprint": self.fingerprint,
+            "sensors": dict(self.sensors),
             "detectors": {name: c.to_dict() for name, c in self.detectors.items()},
         }
 
@@ -97,6 +102,7 @@ class CalibrationSet:
             nv=int(data.get("nv", 0)),
             fingerprint=str(data.get("fingerprint", "")),
             detectors=detectors,
+            sensors=_sensors(data.get("sensors", {}), source),
         )
 
     def save(self, path: str | Path) -> Path:
@@ -133,13 +139,20 @@ class CalibrationSet:
         robot: str,
         nv: int,
         dt: float,
+        sensors: Mapping[str, float] | None = None,
         key: str = "diagnosis.calibration",
         source: str = "",
     ) -> None:
         """Check that the set covers ``detectors`` on a robot of ``nv`` joints at ``dt``.
 
+        With ``sensors`` (the scenario's ``[sensors]`` table as plain values), also that
+        the set was fitted under that sensor model: thresholds fitted on other noise
+        levels or another encoder do not hold their false-alarm rate. A set saved
+        without its sensor model passes this part.
+
         Raises:
-            ConfigError: Naming the key, the set's robot, period and detectors.
+            ConfigError: Naming the key, the set's robot, period and detectors, or the
+                sensor entry that differs with both values.
         """
         if self.nv != nv or not math.isclose(self.dt, dt, rel_tol=1e-9):
             raise ConfigError(
@@ -148,6 +161,16 @@ class CalibrationSet:
                 key=key,
                 source=source,
             )
+        for name, want in (sensors or {}).items():
+            have = self.sensors.get(name)
+            if have is not None and not math.isclose(have, float(want), rel_tol=1e-9):
+                raise ConfigError(
+                    f"calibration set was fitted with sensors.{name} = {have:g}, the scenario "
+                    f"has {float(want):g}; its thresholds do not hold on another sensor model "
+                    "(fit a set for this one: fdi calibrate SCENARIO --out FILE)",
+                    key=key,
+                    source=source,
+                )
         missing = [d for d in detectors if d not in self.detectors]
         if missing:
             raise ConfigError(
@@ -156,3 +179,17 @@ class CalibrationSet:
                 key=key,
                 source=source,
             )
+
+
+def _sensors(table: Any, source: str) -> dict[str, float]:
+    """The ``sensors`` table of a saved set: names -> numbers."""
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"must be a table, got {table!r}", key="sensors", source=source)
+    out = {}
+    for name, value in table.items():
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(
+                f"must be a number, got {value!r}", key=f"sensors.{name}", source=source
+            )
+        out[str(name)] = float(value)
+    return out

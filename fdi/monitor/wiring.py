@@ -135,6 +135,7 @@ def calibrate_series(
     joint_names: tuple[str, ...],
     fingerprint: str,
     source: str = "",
+    sensors: Mapping[str, float] | None = None,
 ) -> CalibrationSet:
     """Fit every detector of ``spec`` on fault-free diagnosis outputs.
 
@@ -148,6 +149,8 @@ def calibrate_series(
         joint_names: Name of each joint.
         fingerprint: The scenario family's fingerprint.
         source: Description of the runs, recorded.
+        sensors: The runs' sensor model (the ``[sensors]`` table as numbers), recorded
+            so that the set is refused on another one.
     """
     k0 = warmup_steps(spec, dt)
     n = next(iter(series.values())).shape[0]
@@ -171,4 +174,11 @@ def calibrate_series(
             joint_names=slot.channel_names,
             source=source,
         )
-    return CalibrationSet(robot=robot, dt=dt, nv=nv, fingerprint=fingerprint, detectors=detectors)
+    return CalibrationSet(
+        robot=robot,
+        dt=dt,
+        nv=nv,
+        fingerprint=fingerprint,
+        detectors=detectors,
+        sensors=dict(sensors or {}),
+    )

@@ -28,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fdi import __version__
 from fdi._config import to_dict
+from fdi._version import __version__
 from fdi.detect.calibration_set import CalibrationSet
 from fdi.detect.registry import detector_entry
 from fdi.errors import ConfigError, FdiError
@@ -47,6 +47,7 @@ __all__ = [
     "default_cache_dir",
     "fingerprint",
     "fit_calibration",
+    "sensor_model",
 ]
 
 #: Environment variable naming the calibration cache folder.
@@ -214,6 +215,7 @@ class Calibrator:
                 robot=scenario.robot,
                 nv=nominal.nv,
                 dt=scenario.dt,
+                sensors=sensor_model(scenario),
                 source=scenario.name,
             )
             return cal
@@ -252,10 +254,21 @@ class Calibrator:
 def _covers(cal: CalibrationSet, scenario: Scenario, nv: int) -> bool:
     """Whether ``cal`` has every detector of ``scenario`` for its robot and period."""
     try:
-        cal.check(scenario.diagnosis.detector_names, robot=scenario.robot, nv=nv, dt=scenario.dt)
+        cal.check(
+            scenario.diagnosis.detector_names,
+            robot=scenario.robot,
+            nv=nv,
+            dt=scenario.dt,
+            sensors=sensor_model(scenario),
+        )
     except ConfigError:
         return False
     return True
+
+
+def sensor_model(scenario: Scenario) -> dict[str, float]:
+    """The scenario's ``[sensors]`` table as numbers, as a calibration set records it."""
+    return {k: float(v) for k, v in to_dict(scenario.sensors).items()}
 
 
 def fit_calibration(scenario: Scenario, robots: RobotCache) -> CalibrationSet:
@@ -301,6 +314,7 @@ def fit_calibration(scenario: Scenario, robots: RobotCache) -> CalibrationSet:
         joint_names=tuple(nominal.joint_names),
         fingerprint=fingerprint(scenario),
         source=f"{int(ok.sum())} fault-free runs of {scenario.name} ({scenario.duration} s each)",
+        sensors=sensor_model(scenario),
     )
 
 

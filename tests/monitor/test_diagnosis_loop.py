@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import re
 import subprocess
 import sys
 
@@ -157,6 +158,38 @@ def test_a_saved_calibration_is_reused_and_checked(tmp_path):
     )
     with pytest.raises(ConfigError, match=r"diagnosis\.calibration.*not found"):
         fdi.simulate(missing)
+
+
+def test_a_saved_calibration_is_refused_on_another_sensor_model(tmp_path):
+    cal = calibrate_scenario(BASE, runs=2)
+    assert cal.sensors == {
+        "position_noise_std": BASE.sensors.position_noise_std,
+        "velocity_noise_std": BASE.sensors.velocity_noise_std,
+        "encoder_counts_per_rev": float(BASE.sensors.encoder_counts_per_rev),
+    }
+    path = cal.save(tmp_path / "cal.toml")
+    assert CalibrationSet.load(path).sensors == cal.sensors
+    noisier = dataclasses.replace(
+        BASE.sensors, velocity_noise_std=1.5 * BASE.sensors.velocity_noise_std
+    )
+    bad = BASE.replace(
+        sensors=noisier,
+        diagnosis=dataclasses.replace(BASE.diagnosis, calibration=str(path)),
+    )
+    want = (
+        f"sensors.velocity_noise_std = {BASE.sensors.velocity_noise_std:g}, the scenario has "
+        f"{noisier.velocity_noise_std:g}"
+    )
+    with pytest.raises(ConfigError, match=re.escape(want)) as info:
+        fdi.simulate(bad)
+    assert info.value.key == "diagnosis.calibration"
+    # a set saved before the sensor model was recorded cannot be checked, and is used
+    old = dataclasses.replace(cal, sensors={})
+    old.save(tmp_path / "old.toml")
+    unchecked = bad.replace(
+        diagnosis=dataclasses.replace(BASE.diagnosis, calibration=str(tmp_path / "old.toml"))
+    )
+    assert fdi.simulate(unchecked).status == "ok"
 
 
 def test_cli_calibrate_writes_a_set_the_run_reuses(tmp_path, capsys):
