@@ -20,6 +20,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from fdi.errors import ConfigError
 from fdi.observers.base import Observer
 from fdi.observers.kalman import KalmanObserver
 from fdi.observers.momentum import MomentumObserver, MomentumObserverConfig
@@ -121,10 +122,11 @@ def register_observer(entry: ObserverEntry) -> ObserverRegistration:
     """Add ``entry`` to the table and its outputs to the log and to :class:`~fdi.records.Run`.
 
     Raises:
-        ValueError: If the name, the channel's topic or an output name is taken.
+        ConfigError: If the name is taken (a :class:`ValueError` too, as is the one
+            raised when the channel's topic or an output name is taken).
     """
     if entry.name in _TABLE:
-        raise ValueError(f"observer {entry.name!r} is registered already")
+        raise ConfigError(f"observer {entry.name!r} is registered already", key="name")
     declared = DIAGNOSIS_CHANNELS.get(entry.channel.topic) is not entry.channel
     if declared:
         declare_channel(entry.channel)
@@ -146,10 +148,12 @@ def observer_entry(name: str) -> ObserverEntry:
     """The entry of ``name``.
 
     Raises:
-        KeyError: On an unknown name, listing the registered ones.
+        ConfigError: On an unknown name, listing the registered ones.
     """
     if name not in _TABLE:
-        raise KeyError(f"unknown observer {name!r}; valid: {', '.join(map(repr, _TABLE))}")
+        raise ConfigError(
+            f"unknown observer {name!r}; valid: {', '.join(map(repr, _TABLE))}", key="observers"
+        )
     return _TABLE[name]
 
 

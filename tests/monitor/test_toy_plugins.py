@@ -58,3 +58,15 @@ def test_a_toy_detector_and_observer_are_calibrated_run_logged_and_read_back(tmp
     assert "lowpass" not in DIAGNOSIS_SERIES
     with pytest.raises(ConfigError, match="unknown observer 'lowpass'"):
         _scenario()
+
+
+def test_the_observer_table_refuses_a_taken_name_and_names_the_valid_ones() -> None:
+    from toy_plugins import LOWPASS
+
+    from fdi.observers import observer_entry, register_observer
+
+    with registered():
+        with pytest.raises(ConfigError, match="observer 'lowpass' is registered already"):
+            register_observer(LOWPASS)
+    with pytest.raises(ConfigError, match="unknown observer 'lowpass'; valid: 'momentum'"):
+        observer_entry("lowpass")
