@@ -13,6 +13,7 @@ from typing import Any
 
 from fdi.campaign import cli as campaign_cli
 from fdi.errors import ConfigError, FdiError
+from fdi.ros2 import cli as ros2_cli
 
 __all__ = ["main"]
 
@@ -105,6 +106,7 @@ def _parser() -> argparse.ArgumentParser:
     ident.add_argument("--robot", help="robot name or URDF path (default: the runs' metadata)")
     ident.add_argument("--json", action="store_true", help="print the fit report as JSON")
     campaign_cli.add_commands(sub)
+    ros2_cli.add_commands(sub)
     return p
 
 
@@ -153,6 +155,8 @@ def _dispatch(args: argparse.Namespace) -> int:
         return _cmd_identify(args)
     if args.command in campaign_cli.COMMANDS:
         return campaign_cli.dispatch(args)
+    if args.command in ros2_cli.COMMANDS:
+        return ros2_cli.dispatch(args)
     return _cmd_inspect(args)
 
 

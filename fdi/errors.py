@@ -11,6 +11,7 @@ from __future__ import annotations
 __all__ = [
     "ConfigError",
     "ConformanceError",
+    "ExportError",
     "FdiError",
     "IdentificationError",
     "LimitViolation",
@@ -80,3 +81,7 @@ class IdentificationError(FdiError, ValueError):
 
 class RecordingError(FdiError, ValueError):
     """A ROS 2 recording is unreadable, lacks a topic or joint, or has an unsupported type."""
+
+
+class ExportError(FdiError, ValueError):
+    """A run cannot be exported: the target exists, or the run lacks what the format needs."""

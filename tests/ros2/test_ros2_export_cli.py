@@ -1,0 +1,52 @@
+"""``fdi export``: a run log or a dataset folder to ROS 2 bags, and its refusals."""
+
+from __future__ import annotations
+
+import numpy as np
+
+import fdi
+from fdi.cli import main
+from fdi.io import write_run
+from fdi.ros2 import read_recording
+
+
+def _log(tmp_path, make_run, name: str, seed: int):
+    robot = fdi.Robot.load("arm2dof")
+    rng = np.random.default_rng(seed)
+    t = np.arange(50) * 1e-3
+    run = make_run(
+        t,
+        2,
+        name=name,
+        q_meas=rng.normal(size=(50, 2)),
+        metadata={"robot": "arm2dof", "joint_names": list(robot.joint_names)},
+    )
+    (tmp_path / "data" / "runs").mkdir(parents=True, exist_ok=True)
+    return run, write_run(run, tmp_path / "data" / "runs" / f"{name}.mcap")
+
+
+def test_export_one_log_and_a_dataset(tmp_path, make_run, capsys):
+    run_a, log_a = _log(tmp_path, make_run, "a", 1)
+    run_b, _ = _log(tmp_path, make_run, "b", 2)
+    assert main(["export", str(log_a), "--ros2", str(tmp_path / "a.mcap")]) == 0
+    assert capsys.readouterr().out.strip() == f"wrote {tmp_path / 'a.mcap'}"
+    rec = read_recording(tmp_path / "a.mcap", joints=("shoulder", "elbow"))
+    np.testing.assert_array_equal(rec.q, run_a.q_meas)
+
+    assert main(["export", str(tmp_path / "data"), "--ros2", str(tmp_path / "bags")]) == 0
+    assert "wrote 2 bags under" in capsys.readouterr().out
+    rec = read_recording(tmp_path / "bags" / "runs" / "b", joints=("shoulder", "elbow"))
+    np.testing.assert_array_equal(rec.q, run_b.q_meas)
+    assert (tmp_path / "bags" / "runs" / "b" / "metadata.yaml").is_file()
+
+
+def test_export_refusals_are_one_line_errors(tmp_path, make_run, capsys):
+    _, log = _log(tmp_path, make_run, "a", 1)
+    (tmp_path / "taken").mkdir()
+    assert main(["export", str(log), "--ros2", str(tmp_path / "taken")]) == 2
+    assert "taken: exists already" in capsys.readouterr().err
+    assert main(["export", str(tmp_path / "nope.mcap"), "--ros2", str(tmp_path / "o")]) == 2
+    assert "no such run log or dataset folder" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    assert main(["export", str(tmp_path / "empty"), "--ros2", str(tmp_path / "o")]) == 2
+    assert "no .mcap run logs" in capsys.readouterr().err
