@@ -50,8 +50,27 @@
 -->
 <robot name="arm2dof">
 
-  <!-- Fixed base (pedestal top). It does not move, so it carries no inertia. -->
-  <link name="base_link"/>
+  <!-- Colours of the visual geometry (the 3D view only: visuals do not enter the dynamics). -->
+  <material name="pedestal"><color rgba="0.35 0.35 0.38 1"/></material>
+  <material name="tube"><color rgba="0.80 0.82 0.85 1"/></material>
+  <material name="drive"><color rgba="0.15 0.35 0.70 1"/></material>
+  <material name="flange"><color rgba="0.90 0.55 0.10 1"/></material>
+
+  <!-- Fixed base (pedestal top). It does not move, so it carries no inertia.
+       Visuals: a pedestal column r = 0.07 m below the shoulder (0.5 m tall) and the shoulder
+       drive, a cylinder r = 0.07 m, w = 0.16 m on the shoulder axis (y). -->
+  <link name="base_link">
+    <visual>
+      <origin xyz="0 0 -0.25" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.07" length="0.5"/></geometry>
+      <material name="pedestal"/>
+    </visual>
+    <visual>
+      <origin xyz="0 0 0" rpy="1.5707963 0 0"/>
+      <geometry><cylinder radius="0.07" length="0.16"/></geometry>
+      <material name="drive"/>
+    </visual>
+  </link>
 
   <!-- Joint 1, shoulder: at the world origin, axis (0, -1, 0).
        Limits: +-120 deg = +-2.094395 rad; 30 deg/s = 0.5235988 rad/s; effort 286.2 N m (see Drives). -->
@@ -76,6 +95,17 @@
        Iyy = 0.0417195 + 1.89 x (0.25 - c)^2 + 0.0072 + 4.0 x (0.5 - c)^2 = 0.1291402;
        Izz = 0.04013325 + 1.89 x (0.25 - c)^2 + 0.0111 + 4.0 x (0.5 - c)^2 = 0.131454 kg m^2. -->
   <link name="upper_arm">
+    <!-- Visuals: the tube (a) as a 0.5 x 0.05 x 0.1 m box and the elbow drive (b) as its cylinder. -->
+    <visual>
+      <origin xyz="0.25 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.5 0.05 0.1"/></geometry>
+      <material name="tube"/>
+    </visual>
+    <visual>
+      <origin xyz="0.5 0 0" rpy="1.5707963 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.15"/></geometry>
+      <material name="drive"/>
+    </visual>
     <inertial>
       <origin xyz="0.4197793 0 0" rpy="0 0 0"/>
       <mass value="5.89"/>
@@ -107,6 +137,17 @@
        Izz = 0.00459945 + 0.677376 x (0.14 - c)^2 + 0.00027921 + 0.424115 x (0.29 - c)^2
            = 0.01074699 kg m^2. -->
   <link name="forearm">
+    <!-- Visuals: the tube (a) as a 0.28 x 0.04 x 0.08 m box and the flange disc (b) on the x axis. -->
+    <visual>
+      <origin xyz="0.14 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.28 0.04 0.08"/></geometry>
+      <material name="tube"/>
+    </visual>
+    <visual>
+      <origin xyz="0.29 0 0" rpy="0 1.5707963 0"/>
+      <geometry><cylinder radius="0.05" length="0.02"/></geometry>
+      <material name="flange"/>
+    </visual>
     <inertial>
       <origin xyz="0.1977556 0 0" rpy="0 0 0"/>
       <mass value="1.101491"/>

@@ -24,6 +24,7 @@ from fdi.errors import FdiError
 from fdi.io import write_run
 from fdi.records import SERIES, Run
 from fdi.scenario import Scenario
+from fdi.sim.scene import scene_batches
 from fdi.sim.simulate import simulate
 
 __all__ = ["Task", "TaskItem", "TaskResult", "run_task"]
@@ -143,7 +144,12 @@ def _write(task: Task, item: TaskItem, run: Run, root: Path, start_ns: int) -> d
     run.metadata["campaign"] = facts
     run.metadata["git_revision"] = task.git_revision
     run.metadata["package_version"] = task.package_version
-    path = write_run(run, root / RUNS / f"{item.run_id}.mcap", git_rev=task.git_revision)
+    path = write_run(
+        run,
+        root / RUNS / f"{item.run_id}.mcap",
+        git_rev=task.git_revision,
+        extra=scene_batches(run),
+    )
     (root / RUNS / f"{item.run_id}{FAILED_SUFFIX}").unlink(missing_ok=True)
     return row_from_log(path, root)
 

@@ -38,7 +38,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -48,6 +48,7 @@ import numpy as np
 from fdi._version import __version__
 from fdi.errors import LogFormatError
 from fdi.io.encode import ChannelData, log_times
+from fdi.io.foreign import MessageBatch
 from fdi.io.reader import McapLog
 from fdi.io.run_metadata import (
     FORMAT_VERSION,
@@ -207,6 +208,7 @@ def write_run(
     git_rev: str | None = None,
     zstd_level: int = DEFAULT_ZSTD_LEVEL,
     chunk_bytes: int = DEFAULT_CHUNK_BYTES,
+    extra: Sequence[MessageBatch] = (),
 ) -> Path:
     """Write a run's log: one ``.mcap`` file, complete or absent.
 
@@ -225,6 +227,9 @@ def write_run(
         git_rev: Git revision to record; defaults to :func:`git_revision`.
         zstd_level: zstd level of the chunks.
         chunk_bytes: Target uncompressed bytes per chunk.
+        extra: Further channels with foreign schemas (e.g. the 3D scene's
+            ``/tf`` and ``/robot_description``), each in chunks of its own;
+            :func:`load_run` does not read them back.
 
     Returns:
         The written file.
@@ -270,6 +275,8 @@ def write_run(
         for channel in diagnosis:
             w.write_steps(log_time, [channel])
         w.write_messages(EVENTS_TOPIC, EVENT, event_times.tolist(), payloads)
+        for batch in extra:
+            w.write_messages(batch.topic, batch.schema, batch.log_time, batch.payloads)
         records = metadata_records(
             run,
             target,

@@ -27,6 +27,7 @@ import zstandard
 from fdi.errors import LogFormatError
 from fdi.io import _records
 from fdi.io.encode import ChannelData, StepLayout, step_layout
+from fdi.io.foreign import ForeignSchema
 from fdi.io.schema import MessageSpec
 
 __all__ = ["DEFAULT_CHUNK_BYTES", "DEFAULT_ZSTD_LEVEL", "MAGIC", "McapWriter"]
@@ -53,18 +54,23 @@ class _Channel:
 
 
 @functools.lru_cache(maxsize=256)
-def _schema_record(schema_id: int, message: MessageSpec) -> bytes:
-    return _records.schema(schema_id, message.full_name, "protobuf", message.descriptor_set())
+def _schema_record(schema_id: int, message: MessageSpec | ForeignSchema) -> bytes:
+    encoding = message.encoding if isinstance(message, ForeignSchema) else "protobuf"
+    return _records.schema(schema_id, message.full_name, encoding, message.descriptor_set())
 
 
 @functools.lru_cache(maxsize=1024)
 def _channel_record(
-    channel_id: int, schema_id: int, topic: str, widths: tuple[int, ...] | None
+    channel_id: int,
+    schema_id: int,
+    topic: str,
+    widths: tuple[int, ...] | None,
+    message_encoding: str = "protobuf",
 ) -> bytes:
     meta = {"fdi.layout": "variable" if widths is None else "fixed"}
     if widths is not None:
         meta["fdi.widths"] = ",".join(map(str, widths))
-    return _records.channel(channel_id, schema_id, topic, "protobuf", meta)
+    return _records.channel(channel_id, schema_id, topic, message_encoding, meta)
 
 
 class McapWriter:
@@ -163,7 +169,10 @@ class McapWriter:
 
     # -- schemas and channels --------------------------------------------------------------
     def channel_id(
-        self, topic: str, message: MessageSpec, widths: Sequence[int] | None = None
+        self,
+        topic: str,
+        message: MessageSpec | ForeignSchema,
+        widths: Sequence[int] | None = None,
     ) -> int:
         """Register (once) the channel ``topic`` carrying ``message`` and return its id.
 
@@ -187,7 +196,8 @@ class McapWriter:
             self._write(record)
         schema_id = self._schemas[message.full_name][0]
         cid = len(self._channels) + 1
-        record = _channel_record(cid, schema_id, topic, widths_t)
+        encoding = message.message_encoding if isinstance(message, ForeignSchema) else "protobuf"
+        record = _channel_record(cid, schema_id, topic, widths_t, encoding)
         self._channels[topic] = _Channel(cid, schema_id, widths_t)
         self._channel_records.append(record)
         self._counts[cid] = 0
@@ -242,7 +252,11 @@ class McapWriter:
                 self._counts[cid] += m
 
     def write_messages(
-        self, topic: str, message: MessageSpec, log_time: Sequence[int], payloads: Sequence[bytes]
+        self,
+        topic: str,
+        message: MessageSpec | ForeignSchema,
+        log_time: Sequence[int],
+        payloads: Sequence[bytes],
     ) -> None:
         """Write a few variable-size messages (e.g. events) in chunks of their own.
 

@@ -13,6 +13,7 @@ from fdi.sim.assemble import make_run
 from fdi.sim.calibration import CalibrationCache, Calibrator
 from fdi.sim.execute import group_key, run_group
 from fdi.sim.prepare import RobotCache, prepare
+from fdi.sim.scene import scene_batches
 
 __all__ = ["log_names", "simulate"]
 
@@ -107,7 +108,7 @@ def simulate(
             for j, i in enumerate(rows):
                 run = make_run(prepared[i], nominal, result, j)
                 if out_dir is not None:
-                    run.path = write_run(run, out_dir / files[i])
+                    run.path = write_run(run, out_dir / files[i], extra=scene_batches(run, nominal))
                 runs[i] = run
                 if on_run is not None:
                     on_run(run)

@@ -1,0 +1,177 @@
+"""The 3D scene of a run log: link transforms and the URDF, for Foxglove's 3D panel.
+
+Two channels with Foxglove's and ROS 2's own schemas go into every run log:
+
+- ``/tf`` (``foxglove.FrameTransforms``): every joint of the link tree
+  (:func:`fdi.kinematics.frames.frame_edges`), fixed joints included, from the
+  *true* joint positions ``q`` (the simulated arm, not the sensors'
+  reading), at :data:`TF_RATE_HZ` (every k-th control step, ``k = round(1 /
+  (dt · rate))``, the first step included);
+- ``/robot_description`` (``std_msgs/msg/String``, CDR): the URDF text, once
+  at the start.
+
+The FrameTransforms payloads are encoded in bulk with numpy: every message
+of a run has the same fields in the same order, so it is a fixed template of
+bytes with the numbers written in at known offsets; only the varint lengths
+of the timestamp change, so rows are grouped by them.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from fdi.io.encode import EPOCH_NS
+from fdi.io.foreign import (
+    ROS2_STRING,
+    ForeignSchema,
+    MessageBatch,
+    cdr_string,
+    protobuf_schema,
+    varint,
+    varint_columns,
+)
+from fdi.kinematics.frames import FrameEdge, edge_transforms, frame_edges
+from fdi.records import Run
+from fdi.robot import Robot
+
+__all__ = ["DESCRIPTION_TOPIC", "TF_RATE_HZ", "TF_TOPIC", "frame_transforms", "scene_batches"]
+
+#: Topic of the link transforms.
+TF_TOPIC = "/tf"
+#: Topic of the URDF.
+DESCRIPTION_TOPIC = "/robot_description"
+#: Rate of ``/tf`` in a run log, Hz (every 10th step at 1 kHz).
+TF_RATE_HZ = 100.0
+
+
+@functools.lru_cache(maxsize=1)
+def _frame_transforms_schema() -> ForeignSchema:
+    from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+
+    return protobuf_schema(FrameTransforms)
+
+
+@functools.lru_cache(maxsize=8)
+def _robot(name: str) -> Robot:
+    return Robot.load(name)
+
+
+def scene_batches(run: Run, robot: Robot | None = None) -> tuple[MessageBatch, ...]:
+    """The ``/tf`` and ``/robot_description`` channels of a run's log.
+
+    Args:
+        run: The run (its ``t`` and true ``q``).
+        robot: Its robot; default loaded from ``run.metadata["robot"]``. A run
+            that names none, or a robot without a URDF file, gets no scene.
+    """
+    if robot is None:
+        name = run.metadata.get("robot")
+        if not name:
+            return ()
+        robot = _robot(str(name))
+    if robot.urdf_path is None or len(run.t) == 0:
+        return ()
+    t = np.asarray(run.t, dtype=np.float64)
+    dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
+    rows = np.arange(0, len(t), max(1, round(1.0 / (dt * TF_RATE_HZ))))
+    stamps = EPOCH_NS + np.round(t[rows] * 1e9).astype(np.int64)
+    edges = frame_edges(robot)
+    trans, quat = edge_transforms(robot, np.asarray(run.q)[rows], edges)
+    tf = MessageBatch(
+        TF_TOPIC,
+        _frame_transforms_schema(),
+        stamps.tolist(),
+        frame_transforms(stamps, edges, trans, quat),
+    )
+    urdf = MessageBatch(
+        DESCRIPTION_TOPIC,
+        ROS2_STRING,
+        [int(stamps[0])],
+        [cdr_string(robot.urdf_path.read_text(encoding="utf-8"))],
+    )
+    return (tf, urdf)
+
+
+def frame_transforms(
+    stamps_ns: np.ndarray, edges: tuple[FrameEdge, ...], trans: np.ndarray, quat: np.ndarray
+) -> list[bytes]:
+    """``foxglove.FrameTransforms`` payloads, one per stamp, every edge in each.
+
+    Args:
+        stamps_ns: Unix time of each message, ns ``(n,)`` (the transforms' timestamp).
+        edges: The edges (parent and child frame names).
+        trans: Translations ``(n, E, 3)``, m.
+        quat: Quaternions ``(n, E, 4)``, ``x, y, z, w``.
+    """
+    stamps = np.asarray(stamps_ns, dtype=np.int64)
+    sec, nsec = np.divmod(stamps, 1_000_000_000)
+    lens = np.stack(
+        [_varint_lengths(sec), _varint_lengths(nsec)], axis=1
+    )  # the only per-row layout choice
+    out: list[bytes] = [b""] * len(stamps)
+    for key in np.unique(lens, axis=0):
+        (rows,) = np.nonzero(np.all(lens == key, axis=1))
+        template, slots = _template(edges, int(key[0]), int(key[1]))
+        buf = np.tile(np.frombuffer(template, np.uint8), (len(rows), 1))
+        for k, (o_sec, o_nsec, o_num) in enumerate(slots):
+            buf[:, o_sec : o_sec + key[0]] = varint_columns(sec[rows], int(key[0]))
+            buf[:, o_nsec : o_nsec + key[1]] = varint_columns(nsec[rows], int(key[1]))
+            nums = np.concatenate([trans[rows, k], quat[rows, k]], axis=1).astype("<f8")
+            for j, off in enumerate(o_num):
+                buf[:, off : off + 8] = nums[:, j : j + 1].view(np.uint8)
+        for i, r in enumerate(rows.tolist()):
+            out[r] = buf[i].tobytes()
+    return out
+
+
+def _varint_lengths(values: np.ndarray) -> np.ndarray:
+    bits = np.zeros(values.shape, dtype=np.int64)
+    v = values.astype(np.uint64)
+    while np.any(v):
+        bits += v > 0
+        v = v >> np.uint64(1)
+    return np.maximum(1, (bits + 6) // 7)
+
+
+@functools.lru_cache(maxsize=64)
+def _template(
+    edges: tuple[FrameEdge, ...], sec_len: int, nsec_len: int
+) -> tuple[bytes, tuple[tuple[int, int, tuple[int, ...]], ...]]:
+    """The bytes of one message with zeros for the numbers, and where each number goes.
+
+    FrameTransforms: field 1 (repeated FrameTransform). FrameTransform: 1
+    timestamp {1 seconds, 2 nanos}, 2 parent_frame_id, 3 child_frame_id, 4
+    translation {1 x, 2 y, 3 z}, 5 rotation {1 x, 2 y, 3 z, 4 w}; doubles are
+    wire type 1 (8 bytes little-endian), the rest length-delimited.
+    """
+    out = bytearray()
+    slots = []
+    for e in edges:
+        stamp = b"\x08" + bytes(sec_len) + b"\x10" + bytes(nsec_len)
+        parent, child = e.parent.encode(), e.child.encode()
+        vector = b"".join(bytes([tag]) + bytes(8) for tag in (0x09, 0x11, 0x19))
+        rotation = b"".join(bytes([tag]) + bytes(8) for tag in (0x09, 0x11, 0x19, 0x21))
+        parts = [
+            (0x0A, stamp),
+            (0x12, parent),
+            (0x1A, child),
+            (0x22, vector),
+            (0x2A, rotation),
+        ]
+        body = bytearray()
+        offsets: dict[int, int] = {}
+        for tag, data in parts:
+            body += bytes([tag]) + varint(len(data))
+            offsets[tag] = len(body)
+            body += data
+        head = b"\x0a" + varint(len(body))
+        base = len(out) + len(head)
+        o_stamp = base + offsets[0x0A]
+        nums = tuple(base + offsets[0x22] + 1 + 9 * j for j in range(3)) + tuple(
+            base + offsets[0x2A] + 1 + 9 * j for j in range(4)
+        )
+        slots.append((o_stamp + 1, o_stamp + 2 + sec_len, nums))
+        out += head + body
+    return bytes(out), tuple(slots)
