@@ -17,7 +17,7 @@ LAYOUT = Path(__file__).resolve().parents[2] / "foxglove" / "arm2dof-diagnosis.j
 
 def _paths(layout: dict) -> list[str]:
     out = []
-    for panel, cfg in layout["configById"].items():
+    for cfg in layout["configById"].values():
         for p in cfg.get("paths", []):
             out.append(p["value"])
         if "topicPath" in cfg:
