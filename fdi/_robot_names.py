@@ -46,9 +46,15 @@ class ExampleArm:
 
 
 # Arms of example-robot-data that load as fixed-base revolute chains (verified by the tests).
-# Left out: kinova and bravo7 (continuous joints are not supported) and so100 (its jaw joint and
-# a link are both named "gripper", which pin.buildReducedModel cannot lock).
+# Left out: bravo7 (its loaders describe an arm on a vehicle) and so100 (its jaw joint and a
+# link are both named "gripper", which pin.buildReducedModel cannot lock).
 EXAMPLE_ARMS = {
+    "kinova": ExampleArm(
+        "KinovaLoader",
+        "j2s6s200_end_effector",
+        (),
+        "Kinova Jaco2 j2s6s200, 6 DOF (joints 1, 4, 6 continuous), example-robot-data",
+    ),
     "panda": ExampleArm(
         "PandaLoader",
         "panda_hand",

@@ -23,10 +23,11 @@ if TYPE_CHECKING:
 
 __all__ = ["SUPPORTED_JOINT_TYPES", "UrdfSummary", "check_urdf"]
 
-#: Joint types the dynamics layer accepts. ``continuous`` would make nq != nv
-#: (Pinocchio stores cos/sin), ``floating`` and ``planar`` are not arm joints.
-SUPPORTED_JOINT_TYPES = ("revolute", "prismatic", "fixed")
-_MOVING = ("revolute", "prismatic")
+#: Joint types the dynamics layer accepts. A ``continuous`` joint is modelled as a
+#: revolute joint without position limits (its angle is the coordinate, so nq == nv;
+#: see :meth:`fdi.robot.Robot.load`); ``floating`` and ``planar`` are not arm joints.
+SUPPORTED_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
+_MOVING = ("revolute", "continuous", "prismatic")
 _LIMIT_ATTRS = ("lower", "upper", "effort", "velocity")
 
 
@@ -38,7 +39,8 @@ class UrdfSummary:
         path: The file.
         robot_name: The ``name`` attribute of ``<robot>``.
         link_names: Every link, in file order.
-        moving_joints: Revolute and prismatic joints, in file order.
+        moving_joints: Revolute, continuous and prismatic joints, in file order.
+        continuous_joints: The continuous ones among them.
         description: First line of the file's leading XML comment (``""`` if none).
     """
 
@@ -47,6 +49,7 @@ class UrdfSummary:
     link_names: tuple[str, ...]
     moving_joints: tuple[str, ...]
     description: str
+    continuous_joints: tuple[str, ...] = ()
 
 
 def _fail(path: Path, message: str, line: int | None = None) -> RobotLoadError:
@@ -119,11 +122,12 @@ def _structure(path: Path, root: Any) -> tuple[dict[str, Any], dict[str, Any]]:
             )
         limit = el.find("limit")
         if jtype in _MOVING:
-            missing = [a for a in _LIMIT_ATTRS if limit is None or limit.get(a) is None]
+            attrs = _LIMIT_ATTRS[2:] if jtype == "continuous" else _LIMIT_ATTRS
+            missing = [a for a in attrs if limit is None or limit.get(a) is None]
             if missing:
                 raise _fail(
                     path,
-                    f"{jtype} joint {name!r} needs <limit {' '.join(_LIMIT_ATTRS)}>; "
+                    f"{jtype} joint {name!r} needs <limit {' '.join(attrs)}>; "
                     f"missing: {', '.join(missing)}",
                     el.sourceline,
                 )
@@ -177,7 +181,8 @@ def _check_limit(path: Path, joint: str, jtype: str, limit: Any) -> None:
     than failing later in inverse kinematics or in the loop.
     """
     values: dict[str, float] = {}
-    for attr in _LIMIT_ATTRS:
+    attrs = _LIMIT_ATTRS[2:] if jtype == "continuous" else _LIMIT_ATTRS  # no range to check
+    for attr in attrs:
         text = limit.get(attr)
         try:
             values[attr] = float(text)
@@ -189,7 +194,7 @@ def _check_limit(path: Path, joint: str, jtype: str, limit: Any) -> None:
             raise _fail(
                 path, f"joint {joint!r}: <limit {attr}={text!r}> is not finite", limit.sourceline
             )
-    lower, upper = values["lower"], values["upper"]
+    lower, upper = values.get("lower", -np.inf), values.get("upper", np.inf)
     if not lower < upper:
         raise _fail(
             path,
@@ -305,7 +310,7 @@ def check_urdf(path: str | Path) -> UrdfSummary:
         raise _fail(
             path,
             f"robot {root.get('name')!r} has no movable joint (found "
-            f"{len(joints)} fixed joint(s)); an arm needs revolute or prismatic joints",
+            f"{len(joints)} fixed joint(s)); an arm needs revolute, continuous or prismatic joints",
         )
     for j in urdf.robot.joints:
         if j.type in _MOVING and not np.linalg.norm(j.axis) > 0.0:
@@ -317,4 +322,5 @@ def check_urdf(path: str | Path) -> UrdfSummary:
         link_names=tuple(links),
         moving_joints=moving,
         description=_leading_comment(root),
+        continuous_joints=tuple(j.name for j in urdf.robot.joints if j.type == "continuous"),
     )

@@ -62,8 +62,36 @@ def _frozen(x: Any) -> np.ndarray:
     return arr
 
 
+def _build_with_angles(path: Path, continuous: tuple[str, ...]) -> pin.Model:
+    """The model of a URDF whose continuous joints take their angle as coordinate.
+
+    Pinocchio models a continuous joint by ``(cos θ, sin θ)`` (nq = 2, nv = 1);
+    its dynamics in θ are those of a revolute joint about the same axis without
+    position limits, which is what the joint becomes here: the URDF is read with
+    each continuous joint as ``revolute`` (placeholder range) and its position
+    limits set to ±inf afterwards. Scenarios, logs and every array then hold θ
+    (rad), and nq == nv.
+    """
+    from lxml import etree
+
+    root = etree.parse(str(path)).getroot()
+    for el in root.findall("joint"):  # not the <joint> of a <transmission>
+        if el.get("name") in continuous:
+            el.set("type", "revolute")
+            limit = el.find("limit")
+            limit.set("lower", "-1e9")
+            limit.set("upper", "1e9")
+    model = pin.buildModelFromXML(etree.tostring(root, encoding="unicode"))
+    for name in continuous:
+        j = model.getJointId(name)
+        iq = model.joints[j].idx_q
+        model.lowerPositionLimit[iq] = -np.inf
+        model.upperPositionLimit[iq] = np.inf
+    return model
+
+
 class Robot:
-    """A fixed-base arm with revolute and prismatic joints (so nq == nv).
+    """A fixed-base arm with revolute, continuous and prismatic joints (so nq == nv).
 
     Build with :meth:`load`, or from an existing ``pin.Model`` (which is copied).
 
@@ -98,8 +126,8 @@ class Robot:
             raise RobotLoadError(f"{source}: the model has no movable joint")
         if model.nq != model.nv:
             raise RobotLoadError(
-                f"{source}: nq = {model.nq} != nv = {model.nv}; only revolute, prismatic and "
-                "fixed joints are supported"
+                f"{source}: nq = {model.nq} != nv = {model.nv}; only revolute, continuous "
+                "(as an angle: Robot.load), prismatic and fixed joints are supported"
             )
         if not (math.isfinite(payload_kg) and payload_kg >= 0.0):
             raise RobotLoadError(
@@ -163,7 +191,10 @@ class Robot:
         known, path = resolve(name_or_path)
         summary = check_urdf(path)
         try:
-            model = pin.buildModelFromUrdf(str(path))
+            if summary.continuous_joints:
+                model = _build_with_angles(path, summary.continuous_joints)
+            else:
+                model = pin.buildModelFromUrdf(str(path))
         except (RuntimeError, ValueError) as e:
             raise RobotLoadError(f"{path}: Pinocchio cannot build the model: {e}") from e
         arm = EXAMPLE_ARMS.get(known or "")

@@ -356,9 +356,7 @@ def _bad(tmp_path: Path, old: str, new: str, name: str = "bad.urdf") -> Path:
     return path
 
 
-FOREARM_INERTIAL = re.search(
-    r'(<link name="forearm">\s*<inertial>.*?</inertial>)', ARM_URDF.read_text(), re.S
-)
+FOREARM_INERTIAL = re.search(r'(<link name="forearm">.*?</inertial>)', ARM_URDF.read_text(), re.S)
 
 
 def test_missing_file(tmp_path: Path) -> None:
@@ -420,7 +418,7 @@ def test_point_mass_on_the_axis_fails_the_mass_matrix_check(tmp_path: Path) -> N
         Robot.load(path)
 
 
-@pytest.mark.parametrize("jtype", ["continuous", "floating", "planar", "hinge"])
+@pytest.mark.parametrize("jtype", ["floating", "planar", "hinge"])
 def test_unsupported_joint_type(tmp_path: Path, jtype: str) -> None:
     path = _bad(
         tmp_path, '<joint name="elbow" type="revolute">', f'<joint name="elbow" type="{jtype}">'
@@ -429,7 +427,7 @@ def test_unsupported_joint_type(tmp_path: Path, jtype: str) -> None:
         RobotLoadError,
         match=re.escape(
             f"joint 'elbow' has type '{jtype}', which is not supported; "
-            "supported joint types: revolute, prismatic, fixed"
+            "supported joint types: revolute, continuous, prismatic, fixed"
         ),
     ) as info:
         Robot.load(path)
