@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -88,6 +88,28 @@ def _build_with_angles(path: Path, continuous: tuple[str, ...]) -> pin.Model:
         model.lowerPositionLimit[iq] = -np.inf
         model.upperPositionLimit[iq] = np.inf
     return model
+
+
+def _checked_locks(
+    model: pin.Model, locked: dict[str, float], path: Path
+) -> dict[str, float | None]:
+    """The joints to lock, each a moving joint of ``model`` held within its limits."""
+    moving = [str(n) for n in list(model.names)[1:]]
+    for joint, value in locked.items():
+        if joint not in moving:
+            raise RobotLoadError(
+                f"{path}: cannot lock joint {joint!r}: it is not a moving joint; "
+                f"moving joints: {', '.join(moving)}"
+            )
+        j = model.joints[model.getJointId(joint)]
+        if j.nq != 1:
+            raise RobotLoadError(f"{path}: cannot lock joint {joint!r}: it is not one-dimensional")
+        lo, hi = model.lowerPositionLimit[j.idx_q], model.upperPositionLimit[j.idx_q]
+        if not lo <= value <= hi:
+            raise RobotLoadError(
+                f"{path}: joint {joint!r} locked at {value:g}, outside its limits [{lo:g}, {hi:g}]"
+            )
+    return {j: float(v) for j, v in locked.items()}
 
 
 class Robot:
@@ -168,6 +190,7 @@ class Robot:
         *,
         payload_kg: float = 0.0,
         ee_frame: str | None = None,
+        locked: Mapping[str, float] | None = None,
     ) -> Robot:
         """Load a robot by name (see :func:`available_robots`) or from a ``.urdf`` path.
 
@@ -180,13 +203,18 @@ class Robot:
             ee_frame: End-effector frame; default ``tool0`` for the shipped and UR
                 arms, the arm's flange for the other named arms, else ``tool0``
                 if present or the last link of the deepest joint.
+            locked: Joints to hold fixed, name -> position (rad or m): they leave
+                the model (``pin.buildReducedModel``), their links' masses move
+                with the joints before them. A named arm's gripper joints are
+                always locked, at their neutral position unless given here.
 
         Returns:
             The robot.
 
         Raises:
             RobotLoadError: Unknown name, missing or invalid file, unknown frame,
-                or a model whose mass matrix is not positive definite.
+                a locked joint that is not a moving joint or is held outside its
+                limits, or a model whose mass matrix is not positive definite.
         """
         known, path = resolve(name_or_path)
         summary = check_urdf(path)
@@ -198,9 +226,15 @@ class Robot:
         except (RuntimeError, ValueError) as e:
             raise RobotLoadError(f"{path}: Pinocchio cannot build the model: {e}") from e
         arm = EXAMPLE_ARMS.get(known or "")
-        if arm is not None and arm.locked:
-            ids = [int(model.getJointId(j)) for j in arm.locked]
-            model = pin.buildReducedModel(model, ids, pin.neutral(model))
+        held = {j: None for j in (arm.locked if arm is not None else ())}
+        held.update(_checked_locks(model, dict(locked or {}), path))
+        if held:
+            q0 = pin.neutral(model)
+            for joint, value in held.items():
+                if value is not None:
+                    q0[model.joints[model.getJointId(joint)].idx_q] = value
+            ids = [int(model.getJointId(j)) for j in held]
+            model = pin.buildReducedModel(model, ids, q0)
         if ee_frame is None:
             ee_frame = arm.ee_frame if arm is not None else default_ee_frame(model)
         return cls(

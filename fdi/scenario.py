@@ -33,6 +33,7 @@ __all__ = [
     "Integrator",
     "PathKind",
     "PlantSpec",
+    "RobotOptions",
     "Scenario",
     "SensorSpec",
     "TimingKind",
@@ -156,6 +157,36 @@ class TrajectorySpec:
 
 
 @dataclass(frozen=True)
+class RobotOptions:
+    """How a scenario's robot is built beyond its name (the ``[robot]`` table).
+
+    Attributes:
+        tool_frame: The end-effector (tool) frame the Cartesian reference, the
+            tracking error and tip faults refer to; default the robot's own
+            (:meth:`fdi.robot.Robot.load`).
+        locked: Joints held fixed at a position (rad or m), by name, sorted:
+            they leave the model (a gripper's fingers, a humanoid's other limbs).
+    """
+
+    tool_frame: str | None = None
+    locked: tuple[tuple[str, float], ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.tool_frame is not None and not self.tool_frame:
+            raise ConfigError("must name a frame, got ''", key="robot.tool_frame")
+        for joint, value in self.locked:
+            if not math.isfinite(value):
+                raise ConfigError(
+                    f"must be a finite position, got {value}", key=f"robot.locked.{joint}"
+                )
+
+    @property
+    def locked_map(self) -> dict[str, float]:
+        """The locked joints as a mapping."""
+        return dict(self.locked)
+
+
+@dataclass(frozen=True)
 class PlantSpec:
     """The simulated plant: the true model and its integrator.
 
@@ -223,6 +254,8 @@ class Scenario:
     Attributes:
         name: Short name, used for log file names.
         robot: Shipped robot name or URDF path.
+        robot_options: Its tool frame and locked joints; in TOML the robot is then
+            a table, ``[robot] name = ..., tool_frame = ..., locked = {joint = 0.0}``.
         duration: Length of the run, s.
         dt: Control and integration period, s.
         seed: Seed of every random draw of the run.
@@ -244,6 +277,7 @@ class Scenario:
     robot: str
     duration: float
     trajectory: TrajectorySpec
+    robot_options: RobotOptions = field(default_factory=RobotOptions)
     dt: float = 1e-3
     seed: int = 0
     controller: ControllerSpec = field(default_factory=ControllerSpec)
@@ -307,6 +341,14 @@ class Scenario:
         ``disturbances`` and ``faults``.
         """
         data = dict(data)
+        if isinstance(data.get("robot"), dict):
+            if "robot_options" in data:
+                raise ConfigError(
+                    "give the robot's options in its table or as robot_options, not both",
+                    key="robot",
+                    source=source,
+                )
+            data["robot"], data["robot_options"] = _robot_table(data["robot"], source)
         for one, many in (("disturbance", "disturbances"), ("fault", "faults")):
             if one in data:
                 if many in data:
@@ -335,6 +377,12 @@ class Scenario:
     def to_dict(self) -> dict[str, Any]:
         """The scenario as plain JSON/TOML-compatible values (round-trips :meth:`from_dict`)."""
         out: dict[str, Any] = to_dict(self)
+        options = out.pop("robot_options")
+        if self.robot_options != RobotOptions():
+            table = {"name": self.robot, "tool_frame": options["tool_frame"]}
+            if self.robot_options.locked:
+                table["locked"] = self.robot_options.locked_map
+            out["robot"] = table
         return _drop_none(out)
 
     def to_toml(self) -> str:
@@ -362,6 +410,45 @@ class Scenario:
 def available_scenarios() -> list[str]:
     """Names of the scenarios shipped in ``datasets/``."""
     return list_names("datasets", ".toml")
+
+
+def _robot_table(table: dict[str, Any], source: str) -> tuple[Any, RobotOptions]:
+    """``(name, options)`` of a ``[robot]`` table: ``name``, ``tool_frame``, ``locked``."""
+    unknown = sorted(set(table) - {"name", "tool_frame", "locked"})
+    if unknown:
+        raise ConfigError(
+            f"unknown key {unknown[0]!r}; valid: name, tool_frame, locked",
+            key=f"robot.{unknown[0]}",
+            source=source,
+        )
+    if "name" not in table:
+        raise ConfigError("the [robot] table needs a name", key="robot.name", source=source)
+    tool = table.get("tool_frame")
+    if tool is not None and not isinstance(tool, str):
+        raise ConfigError(
+            f"expected a frame name, got {tool!r}", key="robot.tool_frame", source=source
+        )
+    locked = table.get("locked", {})
+    if not isinstance(locked, dict):
+        raise ConfigError(
+            f"expected a table of joint = position, got {locked!r}",
+            key="robot.locked",
+            source=source,
+        )
+    pairs = []
+    for joint, value in sorted(locked.items()):
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(
+                f"expected a position in rad or m, got {value!r}",
+                key=f"robot.locked.{joint}",
+                source=source,
+            )
+        pairs.append((str(joint), float(value)))
+    try:
+        options = RobotOptions(tool_frame=tool, locked=tuple(pairs))
+    except ConfigError as e:
+        raise ConfigError(e.detail, key=e.key, source=source) from e
+    return table["name"], options
 
 
 def _positive(obj: object, names: tuple[str, ...]) -> None:

@@ -54,7 +54,7 @@ class PlannedRun:
     def group(self) -> tuple[Any, ...]:
         """Runs of one group share a robot and time grid and can run in lockstep."""
         s = self.scenario
-        return (s.robot, s.dt, s.n_steps, s.controller, s.plant.integrator)
+        return (s.robot, s.robot_options, s.dt, s.n_steps, s.controller, s.plant.integrator)
 
 
 @dataclass(frozen=True)

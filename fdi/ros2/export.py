@@ -67,7 +67,8 @@ def export_run(
         run: The run, or the path of its log (``.mcap``).
         out: A bag folder to create (``metadata.yaml`` + ``<name>.mcap``), or a
             ``.mcap`` file to create (the bag's single storage file, no metadata).
-        robot: The run's robot; default loaded from ``run.metadata["robot"]``.
+        robot: The run's robot; default as its scenario built it
+            (:func:`fdi.sim.scene.run_robot`).
         tf_rate_hz: Rate of ``/tf``, Hz; every k-th control step with
             ``k = round(1 / (dt · rate))``, at least 1.
 
@@ -120,10 +121,11 @@ def export_run(
 
 
 def _robot_of(run: Run) -> Robot:
-    name = run.metadata.get("robot")
-    if not name:
+    from fdi.sim.scene import run_robot
+
+    if not (run.metadata.get("robot") or run.metadata.get("scenario")):
         raise ExportError(f"run {run.name!r} names no robot in its metadata; pass robot=")
-    return Robot.load(str(name))
+    return run_robot(run)
 
 
 def _joint_names(run: Run, robot: Robot) -> tuple[str, ...]:

@@ -84,6 +84,8 @@ def fingerprint(scenario: Scenario) -> str:
         "diagnosis": to_dict(diag),
         "detector_classes": [f"{e.detector.__module__}.{e.detector.__qualname__}" for e in kinds],
     }
+    if scenario.robot_options != type(scenario.robot_options)():  # tool frame, locked joints
+        parts["robot_options"] = to_dict(scenario.robot_options)
     text = json.dumps(parts, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -201,7 +203,7 @@ class Calibrator:
             ConfigError: A saved set that is missing, unreadable, or made for another
                 robot, period or set of detectors.
         """
-        nominal = self.robots(scenario.robot)
+        nominal = self.robots(scenario.robot, options=scenario.robot_options)
         path = scenario.diagnosis.calibration
         if path:
             try:
@@ -297,7 +299,7 @@ def fit_calibration(scenario: Scenario, robots: RobotCache) -> CalibrationSet:
     diag = result.diagnosis
     if diag is None:  # the copies have the diagnosis enabled
         raise ConfigError("the calibration runs recorded no diagnosis", source=scenario.name)
-    nominal = robots(scenario.robot)
+    nominal = robots(scenario.robot, options=scenario.robot_options)
     ok = result.diverged_at < 0
     if not ok.any():
         raise ConfigError(

@@ -25,7 +25,14 @@ def group_key(p: Prepared) -> tuple[object, ...]:
     diagnosed) the sensor model and the diagnosis settings of the batched observers.
     """
     s = p.scenario
-    key: tuple[object, ...] = (s.robot, s.dt, s.n_steps, s.controller, s.plant.integrator)
+    key: tuple[object, ...] = (
+        s.robot,
+        s.robot_options,
+        s.dt,
+        s.n_steps,
+        s.controller,
+        s.plant.integrator,
+    )
     if p.diagnosed:
         cal = p.calibration
         key += (s.sensors, s.diagnosis, None if cal is None else cal.fingerprint)
@@ -53,9 +60,9 @@ def make_diagnosis(rows: Sequence[Prepared], nominal: Robot) -> BatchDiagnosis |
 def run_group(rows: Sequence[Prepared], robots: RobotCache) -> BatchResult:
     """Simulate prepared scenarios of one :func:`group_key` in one batch."""
     first = rows[0].scenario
-    nominal = robots(first.robot)
+    nominal = robots(first.robot, options=first.robot_options)
     scenarios = [p.scenario for p in rows]
-    plants = [robots(s.robot, s.plant.payload_kg) for s in scenarios]
+    plants = [robots(s.robot, s.plant.payload_kg, s.robot_options) for s in scenarios]
 
     faults = None
     if any(p.faults for p in rows):
@@ -70,7 +77,7 @@ def run_group(rows: Sequence[Prepared], robots: RobotCache) -> BatchResult:
 
     def plant_for(row: int, mass: float) -> Robot:
         s = scenarios[row]
-        return robots(s.robot, s.plant.payload_kg + mass)
+        return robots(s.robot, s.plant.payload_kg + mass, s.robot_options)
 
     parts = loop_parts(
         scenarios,

@@ -18,7 +18,7 @@ from fdi.errors import ConfigError
 from fdi.faults.spec import FaultSpec, FaultType
 from fdi.faults.validate import ResolvedFault, validate_faults
 from fdi.robot import Robot
-from fdi.scenario import Injection, Scenario
+from fdi.scenario import Injection, RobotOptions, Scenario
 from fdi.sim.plan import PlannedReference, plan_reference
 
 __all__ = [
@@ -31,16 +31,27 @@ __all__ = [
 
 
 class RobotCache:
-    """Robots by (name, payload kg), each loaded once."""
+    """Robots by (name, payload kg, options), each loaded once."""
 
     def __init__(self) -> None:
-        self._robots: dict[tuple[str, float], Robot] = {}
+        self._robots: dict[tuple[str, float, RobotOptions], Robot] = {}
 
-    def __call__(self, name: str, payload: float = 0.0) -> Robot:
-        """The robot ``name`` carrying ``payload`` kg at its end-effector."""
-        key = (name, float(payload))
+    def __call__(
+        self, name: str, payload: float = 0.0, options: RobotOptions | None = None
+    ) -> Robot:
+        """The robot ``name`` carrying ``payload`` kg at its end-effector.
+
+        Args:
+            name: Robot name or URDF path.
+            payload: Point mass at the tool frame, kg.
+            options: Tool frame and locked joints (a scenario's ``robot_options``).
+        """
+        opts = RobotOptions() if options is None else options
+        key = (name, float(payload), opts)
         if key not in self._robots:
-            self._robots[key] = Robot.load(name, payload_kg=payload)
+            self._robots[key] = Robot.load(
+                name, payload_kg=payload, ee_frame=opts.tool_frame, locked=opts.locked_map
+            )
         return self._robots[key]
 
 
@@ -127,7 +138,7 @@ def prepare(
     cache: dict[tuple[Any, ...], PlannedReference] = {}
     out = []
     for s in scenarios:
-        nominal = robots(s.robot)
+        nominal = robots(s.robot, options=s.robot_options)
         faults = validate_faults(
             s.faults, nominal, duration=s.duration, dt=s.dt, key="faults", source=s.name
         ) + validate_faults(
@@ -149,7 +160,7 @@ def prepare(
         )
         if key not in cache:
             cache[key] = plan_reference(s, nominal)
-        robots(s.robot, s.plant.payload_kg)
+        robots(s.robot, s.plant.payload_kg, s.robot_options)
         out.append(Prepared(s, cache[key], faults, diagnosed, None))
     if calibrations is not None:
         for p in out:

@@ -104,7 +104,8 @@ def simulate(
             rows = members[start : start + batch_size]
             batch = [prepared[i] for i in rows]
             result = run_group(batch, robots)
-            nominal = robots(batch[0].scenario.robot)
+            first = batch[0].scenario
+            nominal = robots(first.robot, options=first.robot_options)
             for j, i in enumerate(rows):
                 run = make_run(prepared[i], nominal, result, j)
                 if out_dir is not None:

@@ -10,6 +10,7 @@ from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoder
 from mcap_ros2.decoder import DecoderFactory as Ros2Decoder
 
 import fdi
+from fdi.errors import RobotLoadError
 from fdi.io import load_run
 from fdi.io.encode import EPOCH_NS
 from fdi.kinematics.frames import edge_transforms, frame_edges
@@ -106,5 +107,8 @@ def test_bulk_encoding_equals_the_protobuf_runtime(ur5):
         assert FrameTransforms.FromString(data) == msg
 
 
-def test_a_run_without_a_robot_gets_no_scene(make_run):
-    assert scene_batches(make_run(np.arange(3) * 1e-3)) == ()
+def test_a_robot_built_in_code_gets_no_scene_and_a_run_without_one_is_refused(make_run, ur5):
+    run = make_run(np.arange(3) * 1e-3, 6)
+    assert scene_batches(run, fdi.Robot(ur5.model, ee_frame="tool0")) == ()
+    with pytest.raises(RobotLoadError, match="names no robot"):
+        scene_batches(run)
