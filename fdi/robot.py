@@ -226,7 +226,7 @@ class Robot:
         except (RuntimeError, ValueError) as e:
             raise RobotLoadError(f"{path}: Pinocchio cannot build the model: {e}") from e
         arm = EXAMPLE_ARMS.get(known or "")
-        held = {j: None for j in (arm.locked if arm is not None else ())}
+        held: dict[str, float | None] = dict.fromkeys(arm.locked if arm is not None else ())
         held.update(_checked_locks(model, dict(locked or {}), path))
         if held:
             q0 = pin.neutral(model)
