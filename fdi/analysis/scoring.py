@@ -3,45 +3,60 @@
 :func:`diagnosis_metrics` gives what a run stores in ``run.metrics`` (its
 ``diagnosis`` entries and ``false_alarms``); :func:`fdi.analysis.pooling.aggregate`
 pools the scores of many runs. Pure numpy: the simulator scores every run with it.
+These are the toolkit's one definition of a detection, a late alarm and a false
+alarm (the README's diagnosis section states the same).
 
 Windows. A fault with onset ``t0`` (the declared ``spec.t``, s) and end ``t1``
-(``t0 + duration``, capped at the run's ``duration``; the run's end for a
-permanent fault, whose ``end`` is reported as ``None``) has the detection
-window ``[t0, t1 + grace)``. Times are compared with a tolerance of 1e-9 s.
+(``t0 + duration``, capped at the run's length ``T``; ``T`` for a permanent fault,
+whose ``end`` is reported as ``None``) has
 
-Matching rules (detections to faults):
+* the **active window** ``A = [t0, ta)`` with ``ta = max(t1, t0 + short_window)``
+  capped at ``T``: the fault while it acts, and for a fault shorter than
+  ``short_window`` (the isolation window, ``diagnosis.isolation_delay``) the
+  stated ``short_window`` after its onset;
+* the **settling margin** ``S = [ta, ta + settle_margin)`` (``grace``, s): the
+  plant and the observers return to their fault-free state after the fault ends
+  (the reading snapping back, the momentum observer's ``1/K`` lag);
+* the **excluded window** ``A ∪ S = [t0, ta + settle_margin)``, which is not
+  fault-free operation.
 
-* Detections are taken in time order (ties in their given order). Each one
-  confirms at most one fault: among the faults not yet detected whose window
-  contains it, the one with the **latest onset** (ties: the lowest index). The
-  newest fault is the likeliest cause of a new alarm, so an earlier fault that
-  went unnoticed is not credited with the alarm of a fault started after it.
-* A detection of any joint counts (``joint`` from 1, 0 for all joints).
-* A fault's ``delay`` is its confirming detection's time minus ``t0`` (s), its
-  ``detector`` that detection's detector. Later detections in its window are
-  counted in ``n_detections`` but confirm nothing.
-* A detection outside every fault's window is a **false alarm**; one inside a
-  window that confirms nothing (a repeat, or one of overlapping faults already
-  detected) is not.
-* A permanent fault's window lasts to the end of the run, so no detection after
-  its onset is a false alarm.
+Times are compared with a tolerance of 1e-9 s; every window is half-open.
+
+Classification of each alarm (a detection event of the scored detector on any
+joint; ``joint`` from 1, 0 for all joints), in time order:
+
+* inside an active window: it is a **detection**. It confirms at most one fault:
+  among the faults not yet detected whose active window holds it, the one with
+  the **latest onset** (ties: the lowest index), the likeliest cause of a new
+  alarm. A repeat, or an alarm of overlapping faults already detected, confirms
+  nothing and is counted in those faults' ``n_detections``.
+* else inside a settling margin: a **late alarm** of the faults whose margin
+  holds it (``n_late``, ``late_time`` of the first), never a detection: an
+  alarm raised when a fault ends does not detect it.
+* else: a **false alarm**. Alarms before every onset, and after every excluded
+  window, are false alarms.
+
+A fault's ``delay`` is its confirming detection's time minus ``t0`` (s) and its
+``detector`` that detection's detector. A permanent fault's windows last to the
+end of the run, so no alarm after its onset is a false alarm.
+
+False-alarm rate, per hour of fault-free operation: ``fault_free_s = T - |∪
+excluded windows ∩ [0, T)|`` and ``rate_per_hour = count / fault_free_s * 3600``
+(``None`` when no time is fault-free).
 
 Isolations (any object or mapping with ``time`` s, ``joint`` from 1 or 0/None
 and ``fault_class``, a :class:`~fdi.faults.FaultClass` or its value, and
 optionally ``confidence``) are matched to detected faults in the order of their
 confirming detections: each fault takes the first isolation not yet taken with
-``t_det <= time < t1 + grace``. ``joint_correct`` compares the isolated joint
-with the fault's joint (``None`` when the fault has no single joint, as for a
-payload, or when the fault was not isolated); ``class_correct`` compares classes
-(``None`` when not isolated).
+``t_det <= time < ta + settle_margin``. ``joint_correct`` compares the isolated
+joint with the fault's joint (``None`` when the fault has no single joint, as
+for a payload, or when the fault was not isolated); ``class_correct`` compares
+classes (``None`` when not isolated).
 
 Tracking. With ``e = ||ee_error||`` per sample (m), ``rmse_before_m`` is the RMS
 of ``e`` over ``[t0 - baseline, t0)`` and ``rmse_after_m`` over
 ``[t0 + settle, t1)``; ``None`` when the interval holds no sample or a
 non-finite one.
-
-False alarms: their count, times, joints and detectors, and
-``rate_per_hour = count / duration * 3600``.
 
 Every value is a Python ``float``, ``int``, ``str``, ``bool``, ``None`` or a
 list/dict of them (no NaN), so the result serialises with :func:`json.dumps`
@@ -81,6 +96,7 @@ def diagnosis_metrics(
     duration: float,
     ee_error: ArrayLike | None = None,
     grace: float = 0.2,
+    short_window: float = 0.05,
     baseline: float = 1.0,
     settle: float = 0.5,
     detector: str | None = None,
@@ -93,10 +109,13 @@ def diagnosis_metrics(
         isolations: Isolation results of the run (see the module docstring).
         t: Sample times ``(n,)``, s, increasing.
         dt: Control period the faults were resolved with, s.
-        duration: Length of the run, s (operation time for the false-alarm rate).
+        duration: Length ``T`` of the run, s.
         ee_error: End-effector error ``(n, 3)``, m; adds ``rmse_before_m`` and
             ``rmse_after_m`` per fault.
-        grace: Time after a fault's end during which a detection still counts, s.
+        grace: Settling margin after a fault's active window, s: an alarm there
+            is a late alarm, neither a detection nor a false alarm.
+        short_window: Shortest active window after onset, s (a fault shorter than
+            it is detected within it).
         baseline: Length ``W`` of the window before onset for ``rmse_before_m``, s.
         settle: Time after onset excluded from ``rmse_after_m``, s.
         detector: When given, only that detector's events are scored and the
@@ -105,23 +124,25 @@ def diagnosis_metrics(
 
     Returns:
         ``{"detector", "duration", "diagnosis": [...], "false_alarms": {...},
-        "settings": {...}}``. Each ``diagnosis`` entry: ``index``, ``type``,
-        ``fault_class``, ``size``, ``joint`` (from 1 or ``None``), ``onset``,
-        ``end`` (``None`` when permanent), ``detected``, ``delay``,
-        ``detection_time``, ``detection_joint``, ``detector``, ``n_detections``,
+        "late_alarms": {...}, "settings": {...}}``. Each ``diagnosis`` entry:
+        ``index``, ``type``, ``fault_class``, ``size``, ``joint`` (from 1 or
+        ``None``), ``onset``, ``end`` (``None`` when permanent), ``active_end``,
+        ``detected``, ``delay``, ``detection_time``, ``detection_joint``,
+        ``detector``, ``n_detections``, ``n_late``, ``late_time``,
         ``isolated_joint``, ``isolated_class``, ``confidence``, ``joint_correct``,
         ``class_correct``, ``rmse_before_m``, ``rmse_after_m``. ``false_alarms``:
-        ``count``, ``times``, ``joints``, ``detectors``, ``rate_per_hour``.
+        ``count``, ``times``, ``joints``, ``detectors``, ``fault_free_s``,
+        ``rate_per_hour``. ``late_alarms``: ``count``, ``times``.
 
     Raises:
         ConfigError: On a negative ``grace``, ``baseline`` or ``settle``, a
-            non-positive ``dt`` or ``duration``, a fault that is not a
-            :class:`~fdi.faults.ResolvedFault` of this time grid, or an isolation
-            of an unknown class.
+            non-positive ``dt``, ``duration`` or ``short_window``, a fault that is
+            not a :class:`~fdi.faults.ResolvedFault` of this time grid, or an
+            isolation of an unknown class.
         LogFormatError: When ``t`` is not an increasing 1-D array or
             ``ee_error`` is not shaped ``(len(t), 3)``.
     """
-    _check_settings(dt, duration, grace, baseline, settle)
+    _check_settings(dt, duration, grace, baseline, settle, short_window)
     times = np.asarray(t, dtype=np.float64)
     if times.ndim != 1 or (times.size > 1 and not np.all(np.diff(times) > 0)):
         raise LogFormatError(f"t must be an increasing 1-D array, got shape {times.shape}")
@@ -136,27 +157,41 @@ def diagnosis_metrics(
 
     dets = [d for d in detections if detector is None or d.detector == detector]
     dets = sorted(dets, key=lambda d: float(d.time))  # stable: ties keep their order
+    T = float(duration)
     onset = [float(f.spec.t) for f in faults]
-    stop = [_end(f, duration) for f in faults]  # t1: end, or the run's end when permanent
-    upper = [s + grace for s in stop]  # windows [t0, t1 + grace)
+    stop = [_end(f, T) for f in faults]  # t1: end, or the run's end when permanent
+    # ta = max(t1, t0 + short_window), capped at T: the active window [t0, ta)
+    active = [min(max(s, t0 + short_window), T) for t0, s in zip(onset, stop, strict=True)]
+    upper = [a + grace for a in active]  # settling margin [ta, ta + grace)
 
-    def inside(x: float, i: int) -> bool:
-        return onset[i] - _EPS <= x < upper[i] - _EPS
+    def within(x: float, lo: float, hi: float) -> bool:
+        return lo - _EPS <= x < hi - _EPS
 
     confirm: list[DetectionEvent | None] = [None] * len(faults)
     counts = [0] * len(faults)
+    late_counts = [0] * len(faults)
+    late_first: list[float | None] = [None] * len(faults)
     false: list[DetectionEvent] = []
+    late: list[DetectionEvent] = []
     for d in dets:
         x = float(d.time)
-        hits = [i for i in range(len(faults)) if inside(x, i)]
-        for i in hits:
-            counts[i] += 1
-        if not hits:
-            false.append(d)
+        hits = [i for i in range(len(faults)) if within(x, onset[i], active[i])]
+        if hits:
+            for i in hits:
+                counts[i] += 1
+            free = [i for i in hits if confirm[i] is None]
+            if free:  # the latest onset, ties by the lowest index
+                confirm[max(free, key=lambda i: (onset[i], -i))] = d
             continue
-        free = [i for i in hits if confirm[i] is None]
-        if free:  # the latest onset, ties by the lowest index
-            confirm[max(free, key=lambda i: (onset[i], -i))] = d
+        settling = [i for i in range(len(faults)) if within(x, active[i], upper[i])]
+        if settling:
+            late.append(d)
+            for i in settling:
+                late_counts[i] += 1
+                if late_first[i] is None:
+                    late_first[i] = x
+            continue
+        false.append(d)
 
     isolated = _match_isolations(isolations, confirm, upper)
     entries = []
@@ -172,12 +207,15 @@ def diagnosis_metrics(
             "joint": joint,
             "onset": onset[i],
             "end": None if spec.duration is None else stop[i],
+            "active_end": active[i],
             "detected": c is not None,
             "delay": None if c is None else float(c.time) - onset[i],
             "detection_time": None if c is None else float(c.time),
             "detection_joint": None if c is None else int(c.joint),
             "detector": None if c is None else str(c.detector),
             "n_detections": counts[i],
+            "n_late": late_counts[i],
+            "late_time": late_first[i],
             "isolated_joint": None if iso is None else iso[0],
             "isolated_class": None if iso is None else iso[1],
             "confidence": None if iso is None else iso[2],
@@ -191,19 +229,40 @@ def diagnosis_metrics(
             entry["rmse_after_m"] = _rms(err[after])
         entries.append(entry)
 
+    free_s = T - _covered(list(zip(onset, upper, strict=True)), T)
     return {
         "detector": "any" if detector is None else detector,
-        "duration": float(duration),
+        "duration": T,
         "diagnosis": entries,
         "false_alarms": {
             "count": len(false),
             "times": [float(d.time) for d in false],
             "joints": [int(d.joint) for d in false],
             "detectors": [str(d.detector) for d in false],
-            "rate_per_hour": len(false) / duration * _HOUR,  # count / duration * 3600
+            "fault_free_s": free_s,
+            # count / fault-free time * 3600
+            "rate_per_hour": len(false) / free_s * _HOUR if free_s > _EPS else None,
         },
-        "settings": {"grace": grace, "baseline": baseline, "settle": settle, "dt": dt},
+        "late_alarms": {"count": len(late), "times": [float(d.time) for d in late]},
+        "settings": {
+            "grace": grace,
+            "short_window": short_window,
+            "baseline": baseline,
+            "settle": settle,
+            "dt": dt,
+        },
     }
+
+
+def _covered(windows: Sequence[tuple[float, float]], T: float) -> float:
+    """Length of the union of the windows ``[lo, hi)`` within ``[0, T)``, s."""
+    total, reach = 0.0, 0.0
+    for lo, hi in sorted((max(lo, 0.0), min(hi, T)) for lo, hi in windows):
+        lo = max(lo, reach)
+        if hi > lo:
+            total += hi - lo
+            reach = hi
+    return total
 
 
 def _match_isolations(
@@ -243,8 +302,10 @@ def _isolation(x: Any, i: int) -> tuple[float, int | None, str, float | None]:
     return float(time), j, value, _num(conf)
 
 
-def _check_settings(dt: float, duration: float, grace: float, baseline: float, settle: float):
-    for name, value in (("dt", dt), ("duration", duration)):
+def _check_settings(
+    dt: float, duration: float, grace: float, baseline: float, settle: float, short: float
+) -> None:
+    for name, value in (("dt", dt), ("duration", duration), ("short_window", short)):
         if not (math.isfinite(value) and value > 0):
             raise ConfigError(f"must be finite and > 0 s, got {value}", key=name)
     for name, value in (("grace", grace), ("baseline", baseline), ("settle", settle)):

@@ -206,7 +206,13 @@ def _diagnosis(
 ) -> dict[str, Any]:
     """``diagnosis`` (per fault), ``false_alarms`` and ``detectors`` (per detector) of a run."""
     spec = p.scenario.diagnosis
-    kwargs: dict[str, Any] = dict(t=run.t, dt=p.scenario.dt, duration=t_end, grace=spec.grace)
+    kwargs: dict[str, Any] = dict(
+        t=run.t,
+        dt=p.scenario.dt,
+        duration=t_end,
+        grace=spec.grace,
+        short_window=spec.isolation_delay,
+    )
     # an isolation in which nothing stood out names no class: it isolates nothing
     isolations = [i for i in diag.isolations[row] if i.time < t_end and i.fault_class is not None]
     decisive = [d for d in detections if d.detector in (spec.primary, VALIDITY)]

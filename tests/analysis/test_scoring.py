@@ -60,14 +60,18 @@ def test_delays_false_alarms_and_rate(arm2dof):
         1.5,
     )
     assert a["detected"] and abs(a["delay"] - 0.0123) < 1e-12
-    assert (a["detector"], a["detection_joint"], a["n_detections"]) == ("cusum", 2, 3)
+    assert (a["detector"], a["detection_joint"], a["n_detections"]) == ("cusum", 2, 2)
+    assert (a["n_late"], a["late_time"], a["active_end"]) == (1, 1.65, 1.5)
     assert b["detected"] and abs(b["delay"] - 0.5) < 1e-12 and b["detector"] == "glr"
     assert (b["joint"], b["fault_class"], b["end"]) == (1, "sensor", 5.0)
     fa = out["false_alarms"]
-    # 1.65 lies in A's grace [1.5, 1.7); 1.75 is past it
+    # 1.65 lies in A's settling margin [1.5, 1.7): a late alarm; 1.75 is past it
     assert fa["count"] == 3 and fa["times"] == [0.3, 1.75, 9.0]
+    assert out["late_alarms"] == {"count": 1, "times": [1.65]}
     assert fa["joints"] == [1, 1, 1] and fa["detectors"] == ["cusum"] * 3
-    assert abs(fa["rate_per_hour"] - 3 / 10 * 3600) < 1e-9  # 1080 per hour
+    # fault-free: 10 s less [1, 1.7) and [4, 5.2), 8.1 s; 3 / 8.1 s = 1333 per hour
+    assert abs(fa["fault_free_s"] - 8.1) < 1e-12
+    assert abs(fa["rate_per_hour"] - 3 / 8.1 * 3600) < 1e-9
     assert out["detector"] == "any" and out["duration"] == DURATION
     assert a["isolated_joint"] is None and a["joint_correct"] is None
     assert a["class_correct"] is None and "rmse_before_m" not in a
@@ -82,6 +86,69 @@ def test_window_bounds_are_half_open(arm2dof):
     assert out["false_alarms"]["times"] == [1.999, 3.1]
     missed = metrics(fs, [det(3.1)], grace=0.1)["diagnosis"][0]
     assert not missed["detected"] and missed["delay"] is None and missed["detector"] is None
+
+
+def test_each_alarm_is_a_detection_a_late_alarm_or_a_false_alarm(arm2dof):
+    fs = faults(arm2dof, "actuator_bias:joint=2,t=2.0,duration=1.0,size=5")  # active [2, 3)
+    # before onset; during; at the end (the reading snapping back); in the settling
+    # margin [3, 3.2); at the margin's end
+    out = metrics(fs, [det(1.999), det(2.5), det(3.0), det(3.15), det(3.2)], grace=0.2)
+    (e,) = out["diagnosis"]
+    assert e["detected"] and abs(e["delay"] - 0.5) < 1e-12 and e["n_detections"] == 1
+    assert (e["n_late"], e["late_time"]) == (2, 3.0)
+    assert out["late_alarms"]["times"] == [3.0, 3.15]
+    assert out["false_alarms"]["times"] == [1.999, 3.2]
+    # an alarm only when the fault ends does not detect it, and is no false alarm
+    out = metrics(fs, [det(3.0)], grace=0.2)
+    (e,) = out["diagnosis"]
+    assert not e["detected"] and e["delay"] is None and e["n_late"] == 1
+    assert out["false_alarms"]["count"] == 0 and out["late_alarms"]["count"] == 1
+    # with no settling margin, the alarm at the end is a false alarm
+    out = metrics(fs, [det(3.0)], grace=0.0)
+    assert out["false_alarms"]["times"] == [3.0] and out["late_alarms"]["count"] == 0
+
+
+def test_a_drift_alarm_at_its_end_is_not_a_detection(arm2dof):
+    fs = faults(arm2dof, "sensor_drift:joint=1,t=4.0,duration=1.0,size=0.001")
+    (e,) = metrics(fs, [det(5.0)])["diagnosis"]
+    assert not e["detected"] and e["late_time"] == 5.0
+    (e,) = metrics(fs, [det(4.999)])["diagnosis"]
+    assert e["detected"] and abs(e["delay"] - 0.999) < 1e-12
+
+
+def test_a_short_fault_is_detected_within_the_short_window(arm2dof):
+    fs = faults(arm2dof, "external_impulse:joint=1,t=2.0,duration=0.02,size=2")
+    out = metrics(fs, [det(2.04), det(2.05), det(2.2), det(2.25)], grace=0.2, short_window=0.05)
+    (e,) = out["diagnosis"]
+    # active [2, 2.05) although the impulse ends at 2.02; margin [2.05, 2.25)
+    assert e["detected"] and abs(e["delay"] - 0.04) < 1e-12 and e["active_end"] == 2.05
+    assert e["end"] == 2.02 and e["n_late"] == 2
+    assert out["false_alarms"]["times"] == [2.25]
+    assert abs(out["false_alarms"]["fault_free_s"] - (10.0 - 0.25)) < 1e-12
+    # a longer short window holds the later alarms too; a fault longer than it keeps its own
+    (e,) = metrics(fs, [det(2.2)], short_window=0.3)["diagnosis"]
+    assert e["detected"] and e["active_end"] == 2.3
+    long = faults(arm2dof, "external_step:joint=1,t=2.0,duration=0.5,size=2")
+    (e,) = metrics(long, [det(2.5)], short_window=0.05)["diagnosis"]
+    assert not e["detected"] and e["active_end"] == 2.5
+
+
+def test_false_alarm_rate_counts_fault_free_time_only(arm2dof):
+    fs = faults(arm2dof, "payload:t=6.0,size=1")  # permanent: nothing fault-free after 6 s
+    out = metrics(fs, [det(1.0), det(3.0), det(7.0)])
+    fa = out["false_alarms"]
+    assert fa["count"] == 2 and abs(fa["fault_free_s"] - 6.0) < 1e-12
+    assert abs(fa["rate_per_hour"] - 2 / 6.0 * 3600) < 1e-9
+    # overlapping windows are counted once: [1, 3.2) and [2, 2.7)
+    two = faults(
+        arm2dof,
+        "external_step:joint=1,t=1.0,duration=2.0,size=2",
+        "sensor_bias:joint=2,t=2.0,duration=0.5,size=0.01",
+    )
+    assert abs(metrics(two, [])["false_alarms"]["fault_free_s"] - 7.8) < 1e-12
+    always = faults(arm2dof, "payload:t=0.0,size=1")
+    fa = metrics(always, [det(1.0)])["false_alarms"]
+    assert fa["fault_free_s"] == 0.0 and fa["rate_per_hour"] is None and fa["count"] == 0
 
 
 def test_overlapping_faults_one_detection_confirms_one(arm2dof):
