@@ -7,8 +7,10 @@ norm in m and the samples uniform in time (one per control step):
 
 * ``rmse_m = sqrt(mean(e^2))`` over the whole run; ``rmse_after_transient_m``
   over ``t >= transient_s``; ``rmse_undisturbed_m`` over ``t >= transient_s``
-  outside every disturbance's interval (onset to recovery, or to the end of its
-  window when it never recovers).
+  outside every disturbance's and every injected fault's interval (onset to
+  recovery, or to the end of its window when it never recovers; a fault's onset
+  and end are its ``fault_onset`` and ``fault_end`` events, paired and windowed as
+  a disturbance's, and a permanent fault's interval lasts to the end of the run).
 * ``joint_rmse_rad[j] = sqrt(mean((q_ref_j - q_j)^2))`` per joint.
 * Per disturbance (an onset event paired with the next end event of the same
   injection point and joint): the window runs from the onset to the earliest of
@@ -57,6 +59,8 @@ INJECTION_POINTS = ("reference", "actuator", "sensor")
 
 _ONSET = "disturbance_onset"
 _END = "disturbance_end"
+#: Event kinds of an injected fault's onset and end (see fdi.sim.assemble).
+_FAULT = ("fault_onset", "fault_end")
 #: Tolerance when comparing event times with sample times, s (event times are
 #: computed as ``k * dt`` and may differ from ``t[k]`` in the last bits).
 _EPS = 1e-9
@@ -137,7 +141,11 @@ def injection_point(message: str) -> str:
 
 
 def disturbance_windows(
-    events: list[Event], t_final: float, post_window_s: float = 2.0
+    events: list[Event],
+    t_final: float,
+    post_window_s: float = 2.0,
+    *,
+    kinds: tuple[str, str] = (_ONSET, _END),
 ) -> list[DisturbanceWindow]:
     """Pair disturbance onsets with their ends and bound their analysis windows.
 
@@ -148,13 +156,15 @@ def disturbance_windows(
         events: The run's events.
         t_final: Time of the run's last sample, s.
         post_window_s: Longest window after a disturbance's end, s.
+        kinds: Event kinds of an onset and of an end (``("fault_onset",
+            "fault_end")`` pairs the injected faults the same way).
 
     Returns:
         The disturbances in onset order.
     """
     ordered = sorted(events, key=lambda ev: ev.time)
-    onsets = [ev for ev in ordered if ev.kind == _ONSET]
-    ends = [ev for ev in ordered if ev.kind == _END]
+    onsets = [ev for ev in ordered if ev.kind == kinds[0]]
+    ends = [ev for ev in ordered if ev.kind == kinds[1]]
     used = [False] * len(ends)
     paired: list[tuple[Event, float | None]] = []
     for on in onsets:
@@ -224,6 +234,7 @@ def tracking_metrics(run: Run, *, settings: MetricSettings | None = None) -> dic
     ej = np.asarray(run.q_ref, float) - np.asarray(run.q, float)
     tau = np.asarray(run.tau_cmd, float)
     windows = disturbance_windows(run.events, float(t[-1]), s.post_window_s)
+    faults = disturbance_windows(run.events, float(t[-1]), s.post_window_s, kinds=_FAULT)
 
     after = t >= s.transient_s - _EPS
     excluded = np.zeros(n, dtype=bool)  # from each onset to its recovery or window end
@@ -236,6 +247,14 @@ def tracking_metrics(run: Run, *, settings: MetricSettings | None = None) -> dic
         excluded |= (t >= w.onset - _EPS) & (t < max(stop, w.onset) - _EPS)
         if recovery is None and w.limit >= t[-1] - _EPS:
             excluded[t >= w.onset - _EPS] = True
+    undisturbed = after & ~excluded
+    for w in faults:  # the same interval for an injected fault, kept out of the rows
+        row = _disturbance_row(t, e, w, ~undisturbed, s)
+        recovery = row["recovery_s"]
+        stop = w.limit if recovery is None or w.end is None else w.end + recovery
+        undisturbed &= ~((t >= w.onset - _EPS) & (t < max(stop, w.onset) - _EPS))
+        if recovery is None and w.limit >= t[-1] - _EPS:
+            undisturbed[t >= w.onset - _EPS] = False
 
     peak_i = _argmax(e)
     return {
@@ -248,7 +267,7 @@ def tracking_metrics(run: Run, *, settings: MetricSettings | None = None) -> dic
         "peak_time_s": None if peak_i is None else float(t[peak_i]),
         "rmse_after_transient_m": _rms(e[after]),
         "peak_error_after_transient_m": _max(e[after]),
-        "rmse_undisturbed_m": _rms(e[after & ~excluded]),
+        "rmse_undisturbed_m": _rms(e[undisturbed]),
         "joint_rmse_rad": [_rms(ej[:, j]) for j in range(ej.shape[1])],
         "joint_peak_error_rad": [_max(np.abs(ej[:, j])) for j in range(ej.shape[1])],
         "tau_cmd_rms_nm": [_rms(tau[:, j]) for j in range(tau.shape[1])],

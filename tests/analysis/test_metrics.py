@@ -332,3 +332,26 @@ def test_back_to_back_disturbances_close_each_other_s_window():
     assert w2.limit == pytest.approx(float(t[-1]))  # D3 starts before D2 ends: ignored
     d1 = tracking_metrics(tracking_run(t, e, events=events))["disturbances"][0]
     assert d1["recovery_s"] is None  # no time left to hold the band
+
+
+def test_undisturbed_rmse_leaves_out_injected_faults_too():
+    # e = c, except 0.05 m while a fault acts on [1, 1.5) and decaying back within 10 ms;
+    # a permanent fault from 3 s on holds 0.2 m to the end
+    t = grid(4.0)
+    c = 2e-3
+    e = np.full(t.size, c)
+    e[(t >= 1.0 - 1e-9) & (t < 1.5 - 1e-9)] = 0.05
+    e[(t >= 1.5 - 1e-9) & (t < 1.51 - 1e-9)] = 0.01
+    e[t >= 3.0 - 1e-9] = 0.2
+    text = "actuator_bias:joint=2,t=1,duration=0.5,size=5"
+    events = [
+        Event(1.0, "fault_onset", 2, 5.0, text),
+        Event(1.5, "fault_end", 2, 5.0, text),
+        Event(3.0, "fault_onset", 0, 1.0, "payload:t=3,size=1"),
+    ]
+    m = tracking_metrics(tracking_run(t, e, events=events))
+    assert m["rmse_undisturbed_m"] == pytest.approx(c, rel=1e-12)
+    assert m["disturbances"] == []  # faults are not listed as disturbances
+    # without the fault events the fault's error counts
+    plain = tracking_metrics(tracking_run(t, e))
+    assert plain["rmse_undisturbed_m"] > 0.05
