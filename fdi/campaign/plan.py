@@ -3,7 +3,8 @@
 The plan is deterministic: the same spec gives the same runs in the same order
 with the same ids, seeds and splits, whatever part of it is run (``--limit``)
 or resumed. Run ``i`` has the id ``{i:05d}-{what}`` (``what`` is ``nominal`` or
-``<type>-j<joint>-<size>pct``), its scenario is named after it, and its
+``<type>-j<joint>-<size>``, the size ``5pct`` for a fraction, ``2p5sigma`` in σ,
+``0p01`` in the type's unit), its scenario is named after it, and its
 campaign facts (``facts``) are stored in its log so that the manifest can be
 rebuilt from the files.
 """
@@ -19,11 +20,12 @@ from typing import Any
 import numpy as np
 
 import fdi
+from fdi.campaign.size_axis import SizeUnit
+from fdi.campaign.sizes import Sizer
 from fdi.campaign.spec import CampaignSpec, FaultGrid, SamplingMode
 from fdi.control import ControllerKind
 from fdi.errors import ConfigError
 from fdi.faults import FaultSpec, FaultType, fault_from_dict, format_fault, validate_faults
-from fdi.faults.sizing import fault_size
 from fdi.robot import Robot
 from fdi.scenario import Scenario
 
@@ -131,8 +133,9 @@ def make_plan(spec: CampaignSpec) -> CampaignPlan:
             facts = _facts("nominal", kind, spec.seed + r, None, None, None)
             add(variant.replace(seed=spec.seed + r), facts)
         if spec.faults is not None:
-            for fault, fraction, sjoint, seed in _fault_draws(spec, spec.faults, robot, base):
-                facts = _facts("fault", kind, seed, fault, fraction, sjoint)
+            sizer = Sizer(variant, robot)
+            for fault, level, sjoint, seed in _fault_draws(spec, spec.faults, robot, sizer):
+                facts = _facts("fault", kind, seed, fault, level, sjoint)
                 add(variant.replace(seed=seed, faults=(fault,)), facts)
     if not runs:
         raise ConfigError("the campaign holds no run", key="faults", source=source)
@@ -190,7 +193,7 @@ def _facts(
     controller: ControllerKind,
     seed: int,
     fault: FaultSpec | None,
-    fraction: float | None,
+    level: tuple[SizeUnit, float] | None,
     sizing_joint: int | None,
 ) -> dict[str, Any]:
     if fault is None:
@@ -203,10 +206,11 @@ def _facts(
             "fault": None,
         }
     joint = fault.joint if isinstance(fault.joint, int) else sizing_joint
-    pct = "" if fraction is None else f"-{_pct(fraction)}pct"
+    tag = "" if level is None else f"-{_tag(*level)}"
     where = f"-j{joint}" if joint is not None else ""
+    unit = None if level is None else level[0]
     return {
-        "what": f"{fault.type.value}{where}{pct}",
+        "what": f"{fault.type.value}{where}{tag}",
         "kind": kind,
         "controller": controller.value,
         "seed": seed,
@@ -217,7 +221,9 @@ def _facts(
             "code": fault.code,
             "joint": joint,
             "size": getattr(fault, _size_key(fault.type)),
-            "size_fraction": fraction,
+            "size_fraction": level[1] if unit is SizeUnit.FRACTION and level else None,
+            "size_unit": None if unit is None else unit.value,
+            "size_level": None if level is None else level[1],
             "onset_s": fault.t,
             "duration_s": fault.duration,
             "spec": format_fault(fault),
@@ -225,15 +231,22 @@ def _facts(
     }
 
 
-def _pct(fraction: float) -> str:
-    text = f"{fraction * 100:.4g}"
-    return text.replace(".", "p")
+def _tag(unit: SizeUnit, value: float) -> str:
+    """The size part of a run id: ``5pct``, ``2p5sigma`` or ``0p01`` (``m`` for a minus)."""
+    if unit is SizeUnit.FRACTION:
+        text = f"{value * 100:.4g}pct"
+    elif unit is SizeUnit.SIGMA:
+        text = f"{value:.3g}sigma"
+    else:
+        text = f"{value:.4g}"
+    return text.replace(".", "p").replace("-", "m").replace("+", "")
 
 
 def _fault_draws(
-    spec: CampaignSpec, grid: FaultGrid, robot: Robot, base: Scenario
-) -> Iterator[tuple[FaultSpec, float | None, int | None, int]]:
-    """(fault, relative size, sizing joint, seed) of every faulty run."""
+    spec: CampaignSpec, grid: FaultGrid, robot: Robot, sizer: Sizer
+) -> Iterator[tuple[FaultSpec, tuple[SizeUnit, float] | None, int | None, int]]:
+    """(fault, (unit, size in it), sizing joint, seed) of every faulty run."""
+    base = sizer.base
     types = grid.fault_types()
     joints = grid.joints or tuple(range(1, robot.nv + 1))
     for i, j in enumerate(joints):
@@ -245,12 +258,15 @@ def _fault_draws(
             )
     tool_joint = _tool_joint(robot)
 
-    def cells(ft: FaultType) -> list[tuple[int | None, float | None]]:
+    def cells(ft: FaultType) -> list[tuple[int | None, tuple[SizeUnit, float] | None]]:
         js: tuple[int | None, ...] = (None,) if ft.kind.target != "joint" else joints
-        sizes: tuple[float | None, ...] = grid.sizes if _sized(ft) else (None,)
+        unit, values = grid.size_axis(ft)
+        sizes: list[Any] = [(unit, v) for v in values] if _sized(ft) else [None]
         return list(itertools.product(js, sizes))
 
-    def make(ft: FaultType, joint: int | None, fraction: float | None, onset: float) -> tuple:
+    def make(
+        ft: FaultType, joint: int | None, level: tuple[SizeUnit, float] | None, onset: float
+    ) -> tuple:
         target = ft.kind.target
         sjoint = tool_joint if target == "link" else (1 if joint is None else joint)
         table: dict[str, Any] = {"type": ft.value, "t": _on_grid(onset, base.dt)}
@@ -260,30 +276,34 @@ def _fault_draws(
         table.update(grid.type_options(ft))
         if joint is not None:
             table["joint"] = joint
-        if fraction is not None:
-            size = fault_size(ft, fraction, robot, sjoint)
-            # 12 significant digits: 0.05 x 90.59 is 4.5295, not 4.5295000000000005
-            table[_size_key(ft)] = float(f"{size:.12g}")
+        if level is not None:
+            try:
+                size = sizer.natural(ft, level[0], level[1], sjoint)
+            except ConfigError as e:
+                raise ConfigError(e.detail, key=e.key, source=spec.source) from e
+            if size is not None:
+                # 12 significant digits: 0.05 x 90.59 is 4.5295, not 4.5295000000000005
+                table[_size_key(ft)] = float(f"{size:.12g}")
         key = f"faults.options.{ft.value}" if grid.options else "faults"
-        return fault_from_dict(table, key=key, source=spec.source), fraction, sjoint
+        return fault_from_dict(table, key=key, source=spec.source), level, sjoint
 
     if spec.sampling.mode is SamplingMode.GRID:
         for ft in types:
-            for (joint, fraction), onset in itertools.product(cells(ft), grid.onset_times()):
-                fault, frac, sjoint = make(ft, joint, fraction, onset)
+            for (joint, level), onset in itertools.product(cells(ft), grid.onset_times()):
+                fault, lvl, sjoint = make(ft, joint, level, onset)
                 for r in range(grid.repeats):
-                    yield fault, frac, sjoint, spec.seed + r
+                    yield fault, lvl, sjoint, spec.seed + r
         return
     rng = np.random.default_rng(spec.sampling.seed)
     per_type = {ft: cells(ft) for ft in types}
     lo, hi = grid.onset
     for _ in range(spec.sampling.count):
         ft = types[int(rng.integers(len(types)))]
-        joint, fraction = per_type[ft][int(rng.integers(len(per_type[ft])))]
+        joint, level = per_type[ft][int(rng.integers(len(per_type[ft])))]
         onset = float(rng.uniform(lo, hi))
         seed = int(rng.integers(2**31 - 1))
-        fault, frac, sjoint = make(ft, joint, fraction, onset)
-        yield fault, frac, sjoint, seed
+        fault, lvl, sjoint = make(ft, joint, level, onset)
+        yield fault, lvl, sjoint, seed
 
 
 def _sized(ft: FaultType) -> bool:

@@ -17,13 +17,17 @@ runs to make: fault-free runs and faulty runs drawn from a fault grid::
     [faults]
     types = ["all"]                      # fault types, or "all" / "actuator" / "sensor" / ...
     joints = []                          # joint indices from 1; [] = every joint
-    sizes = [0.02, 0.05, 0.2]            # relative sizes, see fdi.faults.sizing
+    sizes = [0.02, 0.05, 0.2]            # sizes in `unit`; or log-spaced: {log = [lo, hi], n = 8}
+    unit = "fraction"                    # "fraction", "natural" or "sigma" (fdi.campaign.size_axis)
     onset = [2.0, 6.0]                   # onset range, s
     onsets = 2                           # grid points over the onset range (ends included)
     duration = 2.0                       # fault window, s; absent = until the end of the run
     repeats = 1                          # seeds per grid point
     [faults.options.external_sine]       # extra keys of one type's faults
     frequency = 2.0
+    [faults.by_type.loss_of_effectiveness]   # another size axis for one type
+    unit = "natural"
+    sizes = {log = [0.005, 0.5], n = 8}
 
     [sampling]
     mode = "random"                      # "grid" (every combination) or "random"
@@ -56,6 +60,7 @@ from typing import Any
 
 from fdi._config import from_dict, read_toml, to_dict
 from fdi._data import data_dir, resolve_file
+from fdi.campaign.size_axis import SizeUnit, size_axes, size_values
 from fdi.errors import ConfigError
 from fdi.faults.spec import FaultClass, FaultType, fault_keys
 
@@ -65,6 +70,7 @@ __all__ = [
     "NominalSpec",
     "SamplingMode",
     "SamplingSpec",
+    "SizeUnit",
     "SplitSpec",
     "available_campaigns",
     "load_campaign",
@@ -89,7 +95,11 @@ class FaultGrid:
         types: Fault type names; ``"all"`` or a class name (``"actuator"``,
             ``"sensor"``, ``"external"``, ``"model_change"``) stands for its types.
         joints: Joint indices from 1; empty means every joint of the robot.
-        sizes: Relative sizes in (0, 1] (see :mod:`fdi.faults.sizing`).
+        sizes: Sizes in ``unit``: a list, or ``{log = [lo, hi], n = N}`` for ``N``
+            log-spaced sizes (held as the tuple of values).
+        unit: The unit of ``sizes``.
+        by_type: Per fault type name, its own size axis: a table of ``unit`` and
+            ``sizes`` (held as ``{name: (unit, values)}``).
         onset: Onset range ``[first, last]``, s.
         onsets: Grid points over the onset range, ends included (1: its midpoint).
         duration: Fault window, s; ``None`` keeps the fault until the end of the run.
@@ -100,7 +110,9 @@ class FaultGrid:
 
     types: tuple[str, ...] = ("all",)
     joints: tuple[int, ...] = ()
-    sizes: tuple[float, ...] = (0.05,)
+    sizes: Any = (0.05,)
+    unit: SizeUnit = SizeUnit.FRACTION
+    by_type: Any = None
     onset: tuple[float, float] = (1.0, 1.0)
     onsets: int = 1
     duration: float | None = None
@@ -108,16 +120,14 @@ class FaultGrid:
     options: Any = None
 
     def __post_init__(self) -> None:
-        for name in ("types", "sizes"):
-            if not getattr(self, name):
-                raise ConfigError("is empty: the fault grid would hold no run", key=name)
+        if not self.types:
+            raise ConfigError("is empty: the fault grid would hold no run", key="types")
         self.fault_types()  # checks the names
         for i, j in enumerate(self.joints):
             if j < 1:
                 raise ConfigError(f"joint indices start at 1, got {j}", key=f"joints[{i}]")
-        for i, s in enumerate(self.sizes):
-            if not (math.isfinite(s) and 0.0 < s <= 1.0):
-                raise ConfigError(f"relative size must be in (0, 1], got {s}", key=f"sizes[{i}]")
+        object.__setattr__(self, "sizes", size_values(self.sizes, self.unit, "sizes"))
+        object.__setattr__(self, "by_type", self._axes())
         lo, hi = self.onset
         if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo <= hi):
             raise ConfigError(
@@ -159,6 +169,16 @@ class FaultGrid:
             return ((lo + hi) / 2.0,)
         step = (hi - lo) / (self.onsets - 1)
         return tuple(lo + i * step for i in range(self.onsets))
+
+    def size_axis(self, fault_type: FaultType) -> tuple[SizeUnit, tuple[float, ...]]:
+        """The unit and sizes of one type's faults (its ``by_type`` axis, or the grid's)."""
+        table = (self.by_type or {}).get(fault_type.value)
+        if table is None:
+            return self.unit, self.sizes
+        return SizeUnit(table["unit"]), tuple(table["sizes"])
+
+    def _axes(self) -> dict[str, dict[str, Any]] | None:
+        return size_axes(self.by_type, self.unit)
 
     def type_options(self, fault_type: FaultType) -> dict[str, Any]:
         """Extra keys of the faults of one type."""

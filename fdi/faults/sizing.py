@@ -12,6 +12,7 @@ named by :mod:`fdi.faults.table`), for joint ``j`` with effort limit
     external_step, external_sine   size = f τ_j                       N·m
     loss_of_effectiveness          size = f                           lost fraction
     actuator_saturation            size = (1 - f) τ_j                 N·m, the reduced limit
+                                   (1 - f) τ_peak,j with peak_command given
     sensor_bias, sensor_noise      size = f R_j                       rad (offset, std)
     sensor_drift                   size = f R_j                       rad/s (R_j per second)
     sensor_gain                    size = f                           relative gain error
@@ -27,11 +28,35 @@ end-effector frame) at the neutral configuration ``q = clip(0, q_min, q_max)``
 collision force at the tool loads joint ``j`` with about ``f τ_j``, and a
 payload's weight at full reach loads the first joint with ``f τ_1``
 (``g = 9.81 m/s²``, Pinocchio's gravity).
+
+A saturation below the effort limit but above every torque the trajectory needs
+changes nothing; given ``peak_command`` (``τ_peak,j``, the peak ``|τ|`` the
+trajectory commands on joint ``j``, e.g.
+:func:`fdi.campaign.sizes.peak_command`), the reduced limit is
+``(1 - f) τ_peak,j``, so a stated size clips the peak command by ``f``.
+
+Sizes in σ. :func:`sigma_unit` is the natural-unit size of one standard deviation
+of the fault-free residual that the fault moves on joint ``j``: ``σ_r,j``, the
+momentum residual's (N·m), or ``σ_c,j``, the kinematic consistency residual's
+(rad/s, ``c = Δy_q / dt - y_v``), at control period ``dt``; a size of ``k σ`` is
+``k`` times it::
+
+    actuator_bias, external_impulse,
+    external_step, external_sine   σ_r,j                       N·m (r follows the torque)
+    collision                      σ_r,j / d_j                 N
+    payload                        σ_r,1 / (g d_1)             kg
+    loss_of_effectiveness          σ_r,j / τ_peak,j            lost fraction (r = -f τ at the peak)
+    sensor_bias                    σ_c,j dt                    rad (a one-sample jump of 1 σ in c)
+    sensor_noise                   σ_c,j dt / √2               rad (adds 1 σ of white noise to c)
+    sensor_drift                   σ_c,j                       rad/s (shifts c by 1 σ)
+
+Other types have no size in σ (``None``).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -42,6 +67,7 @@ from fdi.robot import Robot
 
 __all__ = [
     "fault_size",
+    "sigma_unit",
     "sized_types",
     "size_collision",
     "size_fraction",
@@ -74,7 +100,12 @@ def tool_distance(robot: Robot, joint: int) -> float:
 
 
 def fault_size(
-    fault_type: FaultType | str, fraction: float, robot: Robot, joint: int | str | None = None
+    fault_type: FaultType | str,
+    fraction: float,
+    robot: Robot,
+    joint: int | str | None = None,
+    *,
+    peak_command: Sequence[float] | None = None,
 ) -> float | None:
     """The natural-unit size of a fault of relative size ``fraction`` (see the module docstring).
 
@@ -84,6 +115,8 @@ def fault_size(
         robot: The robot the fault acts on.
         joint: Joint index from 1 or joint name; not needed for a type acting at
             the tool (a payload uses the first joint) or sized by the fraction alone.
+        peak_command: Peak ``|τ|`` per joint the trajectory commands, N·m; sizes an
+            ``actuator_saturation`` relative to it rather than to the effort limit.
 
     Returns:
         The value of the type's size key (``size``, ``viscous`` for friction), or
@@ -106,7 +139,83 @@ def fault_size(
     if rule is None:
         return None
     j = 0 if kind.target == "tool" or not rule.per_joint else _joint(robot, joint)
+    if peak_command is not None and rule.relative is size_saturation:
+        return (1.0 - fraction) * _peak(peak_command, robot, j)  # (1 - f) τ_peak,j
     return rule.relative(fraction, robot, j)
+
+
+def sigma_unit(
+    fault_type: FaultType | str,
+    robot: Robot,
+    joint: int | str | None,
+    *,
+    sigma_residual: Sequence[float],
+    sigma_consistency: Sequence[float],
+    dt: float,
+    peak_command: Sequence[float] | None = None,
+) -> float | None:
+    """The natural-unit size of one σ of a fault type on a joint (see the module docstring).
+
+    Args:
+        fault_type: The fault type or its name.
+        robot: The robot.
+        joint: Joint index from 1 or name (a payload uses the first joint).
+        sigma_residual: ``σ_r`` per joint, N·m.
+        sigma_consistency: ``σ_c`` per joint, rad/s.
+        dt: Control period, s.
+        peak_command: Peak ``|τ|`` per joint, N·m (needed by loss_of_effectiveness).
+
+    Returns:
+        The size of ``1 σ`` in the type's unit, or ``None`` for a type without one.
+
+    Raises:
+        ConfigError: On an unknown type or joint, or a loss of effectiveness without
+            ``peak_command``.
+    """
+    try:
+        kind = fault_kind(fault_type)
+    except ValueError as e:
+        raise ConfigError(
+            f"unknown fault type {fault_type!r}; valid: {', '.join(t.value for t in FaultType)}",
+            key="type",
+        ) from e
+    name = kind.type.value
+    j = 0 if kind.target == "tool" else _joint(robot, joint)
+    sr, sc = float(sigma_residual[j]), float(sigma_consistency[j])
+    if name in _TORQUE_TYPES:
+        return sr  # σ_r,j
+    if name == "collision":
+        return sr / _lever(robot, j)  # σ_r,j / d_j
+    if name == "payload":
+        g = float(np.linalg.norm(robot.model.gravity.linear))
+        return sr / (g * _lever(robot, j))  # σ_r,1 / (g d_1)
+    if name == "loss_of_effectiveness":
+        if peak_command is None:
+            raise ConfigError(
+                "a loss of effectiveness in σ needs the peak command", key="peak_command"
+            )
+        return sr / _peak(peak_command, robot, j)  # σ_r,j / τ_peak,j
+    if name == "sensor_bias":
+        return sc * dt  # σ_c,j dt
+    if name == "sensor_noise":
+        return sc * dt / math.sqrt(2.0)  # σ_c,j dt / √2
+    if name == "sensor_drift":
+        return sc  # σ_c,j
+    return None
+
+
+#: Types whose σ is the momentum residual's own: a joint torque, which r follows.
+_TORQUE_TYPES = ("actuator_bias", "external_impulse", "external_step", "external_sine")
+
+
+def _peak(peak_command: Sequence[float], robot: Robot, j: int) -> float:
+    peak = float(peak_command[j])
+    if not (math.isfinite(peak) and peak > 0):
+        raise ConfigError(
+            f"joint {j + 1} ({robot.joint_names[j]}): the peak command must be > 0 N·m, got {peak}",
+            key="peak_command",
+        )
+    return peak
 
 
 # -- the shipped rules: (fraction f, robot, joint j from 0) -> value ----------------------------
