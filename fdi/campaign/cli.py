@@ -28,7 +28,13 @@ def add_commands(sub: Any) -> None:
     )
     plan.add_argument("spec", help="shipped campaign name (datasets/campaigns) or TOML path")
     plan.add_argument("--workers", type=int, default=None, help="processes (default: cores)")
-    plan.add_argument("--limit", type=int, default=None, help="only the first N runs")
+    plan.add_argument(
+        "--limit",
+        type=int,
+        default=None,
+        help="only a sample of N runs that keeps every fault type and the fault-free runs in "
+        "proportion (deterministic)",
+    )
     plan.add_argument(
         "--no-measure", action="store_true", help="skip the short measured batch of the estimate"
     )
@@ -49,7 +55,13 @@ def add_commands(sub: Any) -> None:
     run.add_argument(
         "--dask", metavar="ADDRESS", default=None, help="run on the Dask scheduler at ADDRESS"
     )
-    run.add_argument("--limit", type=int, default=None, help="run only the first N runs")
+    run.add_argument(
+        "--limit",
+        type=int,
+        default=None,
+        help="run only a sample of N runs that keeps every fault type and the fault-free runs "
+        "in proportion (deterministic; the same N resumes the same runs)",
+    )
     run.add_argument(
         "--resume",
         action="store_true",

@@ -1,8 +1,9 @@
 """Expand a campaign spec into its runs, checking every scenario before any run starts.
 
 The plan is deterministic: the same spec gives the same runs in the same order
-with the same ids, seeds and splits, whatever part of it is run (``--limit``)
-or resumed. Run ``i`` has the id ``{i:05d}-{what}`` (``what`` is ``nominal`` or
+with the same ids, seeds and splits, whatever part of it is run (``--limit``, a
+sample that keeps every label in proportion: :meth:`CampaignPlan.limited`) or
+resumed. Run ``i`` has the id ``{i:05d}-{what}`` (``what`` is ``nominal`` or
 ``<type>-j<joint>-<size>``, the size ``5pct`` for a fraction, ``2p5sigma`` in σ,
 ``0p01`` in the type's unit), its scenario is named after it, and its
 campaign facts (``facts``) are stored in its log so that the manifest can be
@@ -92,12 +93,49 @@ class CampaignPlan:
         return sum(r.scenario.duration for r in self.runs)
 
     def limited(self, limit: int | None) -> CampaignPlan:
-        """The first ``limit`` runs of the plan (all of them for ``None``)."""
+        """A deterministic sample of ``limit`` runs that keeps every label in proportion.
+
+        The runs are grouped by label (``healthy`` or the fault type). Label ``ℓ``
+        with ``n_ℓ`` of the plan's ``N`` runs gets a quota ``q_ℓ`` of the ``limit``
+        (largest remainders of ``limit n_ℓ / N``, then at least one run per label,
+        taken from the largest quota, while ``limit`` holds one per label; with
+        fewer, one run of each of the first labels in plan order),
+        taken evenly spaced through the label's runs in plan order (run
+        ``floor((i + 1/2) n_ℓ / q_ℓ)`` of the label, ``i < q_ℓ``), so that sizes,
+        joints and onsets stay spread. The sample keeps plan order and ids, so a
+        limited campaign resumes into the same runs. ``None`` (or a limit of the
+        plan's size or more) keeps every run.
+        """
         if limit is None:
             return self
         if limit < 1:
             raise ConfigError(f"--limit must be >= 1, got {limit}", key="limit")
-        return dataclasses.replace(self, runs=self.runs[:limit])
+        if limit >= len(self.runs):
+            return self
+        groups: dict[str, list[int]] = {}
+        for i, r in enumerate(self.runs):
+            groups.setdefault(r.facts["label"], []).append(i)
+        labels = list(groups)  # first appearance in plan order
+        n = len(self.runs)
+        if limit < len(labels):
+            quota = dict.fromkeys(labels[:limit], 1)
+        else:
+            # largest remainders of limit n_l / N, then at least one per label (taken from
+            # the label with the largest quota)
+            share = {lb: limit * len(groups[lb]) / n for lb in labels}
+            quota = {lb: int(share[lb]) for lb in labels}
+            order = sorted(labels, key=lambda lb: (int(share[lb]) - share[lb], labels.index(lb)))
+            for lb in order[: limit - sum(quota.values())]:
+                quota[lb] += 1
+            for lb in labels:
+                if quota[lb] == 0:
+                    quota[lb] = 1
+                    quota[max(labels, key=lambda x: (quota[x], -labels.index(x)))] -= 1
+        keep: list[int] = []
+        for lb, q in quota.items():
+            idx = groups[lb]
+            keep += [idx[int((k + 0.5) * len(idx) / q)] for k in range(q)]
+        return dataclasses.replace(self, runs=tuple(self.runs[i] for i in sorted(keep)))
 
     def counts(self) -> dict[str, int]:
         """Runs per label (``healthy`` or the fault type)."""

@@ -75,14 +75,15 @@ def run_campaign(
     progress: bool | Progress = True,
     stream: TextIO | None = None,
 ) -> CampaignResult:
-    """Run a campaign (or its first ``limit`` runs) into the folder ``out``.
+    """Run a campaign (or a sample of ``limit`` of its runs) into the folder ``out``.
 
     Args:
         spec: A :class:`CampaignSpec`, a shipped campaign name or a spec path.
         out: The dataset folder (created; re-running into it resumes).
         executor: Where batches run; default a local process pool of ``workers``.
         workers: Processes of the default pool (default: the usable cores).
-        limit: Run only the first ``limit`` runs of the plan.
+        limit: Run only a sample of ``limit`` runs that keeps every label in proportion
+            (:meth:`~fdi.campaign.plan.CampaignPlan.limited`).
         batch_size: Most runs per lockstep batch (one task); default: the group's runs
             shared evenly over the workers, at most :data:`MAX_BATCH_ROWS` and at
             most ``batch_steps`` run-steps per batch.

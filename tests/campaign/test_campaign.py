@@ -250,11 +250,45 @@ def test_a_folder_of_another_campaign_is_refused(small, tmp_path):
     assert info.value.key == "out"
 
 
-def test_limit_runs_the_first_runs_of_the_plan(tmp_path):
+def test_limit_samples_every_label_in_proportion(tmp_path):
+    plan = make_plan(load_campaign(_spec(tmp_path)))
+    labels = [r.facts["label"] for r in plan.runs]
+    assert len(plan) == 22  # 2 healthy, 8 actuator_bias, 8 sensor_bias, 4 payload
+    few = plan.limited(4)  # one per label
+    assert sorted(r.facts["label"] for r in few.runs) == sorted(set(labels))
+    # 11 of 22 runs: half of each label
+    half = plan.limited(11)
+    count = {lb: sum(r.facts["label"] == lb for r in half.runs) for lb in set(labels)}
+    assert count == {"healthy": 1, "actuator_bias": 4, "sensor_bias": 4, "payload": 2}
+    # 6: 6 n / 22 = 0.55, 2.18, 2.18, 1.09: 0 + 2 + 2 + 1, one left for the largest
+    # remainder (healthy's 0.55)
+    six = plan.limited(6)
+    count = {lb: sum(r.facts["label"] == lb for r in six.runs) for lb in set(labels)}
+    assert count == {"healthy": 1, "actuator_bias": 2, "sensor_bias": 2, "payload": 1}
+    # deterministic, in plan order, ids kept, spread over the label's runs
+    assert half == plan.limited(11)
+    idx = [r.index for r in half.runs]
+    assert idx == sorted(idx) and all(
+        plan.runs[i].run_id == r.run_id for i, r in zip(idx, half.runs, strict=True)
+    )
+    bias = [r for r in half.runs if r.facts["label"] == "actuator_bias"]
+    assert {r.facts["fault"]["joint"] for r in bias} == {1, 2}
+    assert plan.limited(22) is plan and plan.limited(None) is plan
+    with pytest.raises(ConfigError, match="--limit"):
+        plan.limited(0)
+    # the shipped campaign: every fault type and the fault-free runs in a sample of 20
+    full = make_plan(load_campaign("arm2dof-faults"))
+    kept = {r.facts["label"] for r in full.limited(20).runs}
+    assert kept == {r.facts["label"] for r in full.runs} and "healthy" in kept
+    assert kept >= {t.value for t in FaultType}
+
+
+def test_limit_runs_a_sample_of_the_plan(tmp_path):
     spec = _spec(tmp_path)
-    result = run_campaign(spec, tmp_path / "ds", workers=1, limit=3, progress=False)
+    result = run_campaign(spec, tmp_path / "ds", workers=1, limit=4, progress=False)
     m = fdi.datasets.open(tmp_path / "ds").manifest
-    assert result.planned == 3 and list(m["index"]) == [0, 1, 2]
+    assert result.planned == 4
+    assert sorted(m["label"]) == ["actuator_bias", "healthy", "payload", "sensor_bias"]
 
 
 def test_progress_prints_plain_lines_off_a_terminal():
