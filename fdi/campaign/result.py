@@ -2,11 +2,57 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["CampaignResult", "diagnosis_table"]
+__all__ = ["CampaignResult", "LabelDiagnosis", "diagnosis_table"]
+
+_HOUR = 3600.0
+
+
+@dataclass(frozen=True)
+class LabelDiagnosis:
+    """The diagnosis figures of one label's runs (not failed) in the summary.
+
+    Attributes:
+        runs: Runs scored.
+        detected: Share of the faults detected (NaN for fault-free runs).
+        delay_s: Mean detection delay of the detected faults, s (NaN: none detected).
+        n_detected: Faults detected.
+        n_isolated: Detected faults the isolator named a class for.
+        class_ok: Share of the detected faults isolated to the right class (a
+            detected fault left unisolated counts as wrong; NaN when none was detected).
+        false_alarms: False alarms of the primary detector in the runs (outside
+            every fault window and its settling margin).
+        fault_free_s: Fault-free operation of the runs, s.
+    """
+
+    runs: int
+    detected: float
+    delay_s: float
+    n_detected: int
+    n_isolated: int
+    class_ok: float
+    false_alarms: int
+    fault_free_s: float
+
+    @property
+    def class_text(self) -> str:
+        """``n/a`` (nothing detected to isolate), ``not isolated``, or the share right."""
+        if self.n_detected == 0:
+            return "n/a"
+        if self.n_isolated == 0:
+            return "not isolated"
+        return _pct(self.class_ok)
+
+    @property
+    def false_alarm_text(self) -> str:
+        """Count and rate per hour of fault-free operation, e.g. ``1 (2.5/h)``."""
+        if self.fault_free_s <= 0:
+            return f"{self.false_alarms}"
+        return f"{self.false_alarms} ({self.false_alarms / self.fault_free_s * _HOUR:.3g}/h)"
 
 
 @dataclass
@@ -39,7 +85,7 @@ class CampaignResult:
     parent_peak_rss_bytes: int = 0
     worker_peak_rss_bytes: int = 0
     counts: dict[tuple[str, str], int] = field(default_factory=dict)
-    diagnosis: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    diagnosis: dict[str, LabelDiagnosis] = field(default_factory=dict)
     manifest: Path | None = None
 
     @property
@@ -55,15 +101,21 @@ class CampaignResult:
         lines = [f"{'label':<{width}}  " + "  ".join(f"{s:>8}" for s in statuses) + "     total"]
         diag = bool(self.diagnosis)
         if diag:
-            lines[0] += "  detected  delay_s  class_ok"
+            rows = self.diagnosis.values()
+            cls_w = max(len("class_ok"), *(len(d.class_text) for d in rows))
+            fa_w = max(len("false_alarms"), *(len(d.false_alarm_text) for d in rows))
+            lines[0] += f"  detected  delay_s  {'class_ok':>{cls_w}}  {'false_alarms':>{fa_w}}"
         for label in labels:
             cells = [self.counts.get((label, s), 0) for s in statuses]
             line = (
                 f"{label:<{width}}  " + "  ".join(f"{c:>8}" for c in cells) + f"  {sum(cells):>8}"
             )
             if diag and label in self.diagnosis:
-                det, delay, ok = self.diagnosis[label]
-                line += f"  {_pct(det):>8}  {_num(delay):>7}  {_pct(ok):>8}"
+                d = self.diagnosis[label]
+                line += (
+                    f"  {_pct(d.detected):>8}  {_num(d.delay_s):>7}  {d.class_text:>{cls_w}}"
+                    f"  {d.false_alarm_text:>{fa_w}}"
+                )
             lines.append(line)
         rate = self.run_steps / self.wall_s if self.wall_s > 0 else 0.0
         lines.append(
@@ -76,23 +128,58 @@ class CampaignResult:
 
 
 def _pct(x: float) -> str:
-    return "-" if x != x else f"{100 * x:.0f} %"
+    return "n/a" if x != x else f"{100 * x:.0f} %"
 
 
 def _num(x: float) -> str:
-    return "-" if x != x else f"{x:.3f}"
+    return "n/a" if x != x else f"{x:.3f}"
 
 
-def diagnosis_table(df: Any) -> dict[str, tuple[float, float, float]]:
-    """Per faulty label: share detected, mean detection delay (s), share of correct classes."""
-    cols = ("metric_diagnosis_detected", "metric_diagnosis_delay", "metric_diagnosis_class_correct")
-    if not all(c in df.columns for c in cols):
+def diagnosis_table(df: Any) -> dict[str, LabelDiagnosis]:
+    """Per label, the diagnosis figures of its runs that did not fail (from the manifest).
+
+    The faults' figures come from the first fault of each run (the manifest's
+    ``metric_diagnosis_*`` columns); the false alarms from
+    ``metric_false_alarms_count`` over ``metric_false_alarms_fault_free_s`` (the
+    run's length when a manifest has no fault-free time).
+    """
+    det_c, delay_c, cls_c = (
+        "metric_diagnosis_detected",
+        "metric_diagnosis_delay",
+        "metric_diagnosis_class_correct",
+    )
+    fa_c, free_c = "metric_false_alarms_count", "metric_false_alarms_fault_free_s"
+    if fa_c not in df.columns:
         return {}
     out = {}
-    faulty = df[(df["kind"] == "fault") & (df["status"] != "failed")]
-    for label, g in faulty.groupby("label"):
-        det = g[cols[0]].astype("float64")
-        delay = g[cols[1]].astype("float64")
-        ok = g[cols[2]].astype("float64")
-        out[str(label)] = (float(det.mean()), float(delay.mean()), float(ok.mean()))
+    for label, g in df[df["status"] != "failed"].groupby("label"):
+        faulty = det_c in g.columns and bool(g[det_c].notna().any())
+        det = g[det_c].astype("float64") if faulty else None
+        found = det == 1.0 if det is not None else None
+        if free_c in g.columns:
+            free = g[free_c].astype("float64").fillna(0.0)
+        else:
+            free = g["duration_s"].astype("float64")
+        out[str(label)] = LabelDiagnosis(
+            runs=len(g),
+            detected=float(det.mean()) if det is not None else math.nan,
+            delay_s=(
+                float(g.loc[found, delay_c].astype("float64").mean())
+                if found is not None and found.any()
+                else math.nan
+            ),
+            n_detected=int(found.sum()) if found is not None else 0,
+            n_isolated=(
+                int(g.loc[found, cls_c].notna().sum())
+                if found is not None and cls_c in g.columns
+                else 0
+            ),
+            class_ok=(
+                float((g.loc[found, cls_c] == 1.0).sum() / found.sum())
+                if found is not None and found.any() and cls_c in g.columns
+                else math.nan
+            ),
+            false_alarms=int(g[fa_c].fillna(0).astype("int64").sum()),
+            fault_free_s=float(free.sum()),
+        )
     return out

@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 
 import fdi
+import fdi.analysis
 import fdi.datasets
 from fdi.campaign import load_campaign, make_plan, run_campaign
 from fdi.campaign.progress import Progress
@@ -383,6 +384,15 @@ calibration_runs = 1
     assert m.loc["actuator_bias", "metric_diagnosis_detected"] == 1.0
     assert m.loc["sensor_bias", "metric_diagnosis_detected"] == 1.0
     assert "detected" in result.summary() and "sensor_bias" in result.diagnosis
+    # what the runs store pools as it is: per-run metrics read back from the logs
+    rows = fdi.analysis.aggregate([r.metrics for r in ds], by=("detector", "fault_class"))
+    by = {r["fault_class"]: r for r in rows}
+    assert by["actuator"]["n_faults"] == 1 and by["actuator"]["n_detected"] == 1
+    assert by["sensor"]["detection_rate"] == 1.0
+    free = m.loc["healthy"]
+    assert by[None]["n_fault_free_runs"] == 1
+    assert abs(by[None]["fault_free_hours"] - free["duration_s"] / 3600.0) < 1e-12
+    assert by[None]["false_alarms"] == free["metric_false_alarms_count"]
     residual = ds.series("residual")
     for run_id in ds.run_ids:
         assert np.array_equal(residual[run_id], ds.load(run_id).residual)
