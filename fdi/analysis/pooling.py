@@ -4,10 +4,14 @@
 :func:`fdi.analysis.scoring.diagnosis_metrics` (per detector, fault class and
 size, say) and gives per group the detection rate, the delays, the isolation
 accuracies and the false-alarm rate of the matching fault-free runs.
+:func:`size_at` reads the size at a detection probability off a size grid (the
+minimum detectable fault), :func:`poisson_interval` the exact interval of a
+false-alarm rate.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -15,7 +19,7 @@ import numpy as np
 
 from fdi.errors import ConfigError
 
-__all__ = ["aggregate"]
+__all__ = ["aggregate", "poisson_interval", "size_at"]
 
 _HOUR = 3600.0
 
@@ -132,3 +136,76 @@ def _fault_figures(entries: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
             sum(e["class_correct"] is True for e in found) / len(found) if found else None
         ),
     }
+
+
+def size_at(
+    sizes: Sequence[float], probability: Sequence[float], level: float
+) -> tuple[float | None, str]:
+    """The size at which the detection probability reaches ``level``, on a size grid.
+
+    With the grid sorted by size, ``i`` is the first point from which the
+    probability stays ``>= level`` at every larger size. The size is interpolated
+    linearly in ``log(size)`` between points ``i - 1`` and ``i``:
+    ``log s = log s_(i-1) + (level - p_(i-1)) / (p_i - p_(i-1)) (log s_i - log s_(i-1))``.
+
+    Args:
+        sizes: Grid sizes, > 0 (any order; one unit).
+        probability: Detection probability at each size, in [0, 1].
+        level: The probability to reach, in (0, 1].
+
+    Returns:
+        ``(size, where)``: ``where`` is ``"interpolated"``; ``"below_grid"`` when
+        the smallest size already reaches it (``size`` is that size, an upper
+        bound); ``"above_grid"`` when the largest does not (``size`` is ``None``).
+
+    Raises:
+        ConfigError: On sizes that are not > 0, lengths that differ, or a level
+            outside (0, 1].
+    """
+    s = np.asarray(sizes, dtype=np.float64)
+    p = np.asarray(probability, dtype=np.float64)
+    if s.shape != p.shape or s.ndim != 1 or s.size == 0:
+        raise ConfigError(
+            f"sizes and probability must be 1-D of one length, got {s.shape} and {p.shape}",
+            key="sizes",
+        )
+    if not np.all(np.isfinite(s) & (s > 0)):
+        raise ConfigError("sizes must be finite and > 0 (log-interpolated)", key="sizes")
+    if not (math.isfinite(level) and 0 < level <= 1):
+        raise ConfigError(f"must be in (0, 1], got {level}", key="level")
+    order = np.argsort(s, kind="stable")
+    s, p = s[order], p[order]
+    below = np.flatnonzero(p < level)
+    if below.size == 0:
+        return float(s[0]), "below_grid"
+    i = int(below[-1]) + 1  # first point from which p stays >= level
+    if i == s.size:
+        return None, "above_grid"
+    lo, hi = math.log(s[i - 1]), math.log(s[i])
+    frac = (level - p[i - 1]) / (p[i] - p[i - 1])
+    return float(math.exp(lo + frac * (hi - lo))), "interpolated"
+
+
+def poisson_interval(count: int, exposure: float, confidence: float = 0.95) -> tuple[float, float]:
+    """Exact (Garwood) interval of a Poisson rate: ``count`` events in ``exposure``.
+
+    ``lo = χ²_(α/2)(2k) / 2 / exposure`` (0 for ``k = 0``) and
+    ``hi = χ²_(1-α/2)(2k + 2) / 2 / exposure``, ``α = 1 - confidence``; per hour
+    when ``exposure`` is in hours.
+
+    Raises:
+        ConfigError: On a negative count, an exposure not > 0 or a confidence
+            outside (0, 1).
+    """
+    from scipy.stats import chi2
+
+    if count < 0:
+        raise ConfigError(f"must be >= 0, got {count}", key="count")
+    if not (math.isfinite(exposure) and exposure > 0):
+        raise ConfigError(f"must be > 0, got {exposure}", key="exposure")
+    if not 0 < confidence < 1:
+        raise ConfigError(f"must be in (0, 1), got {confidence}", key="confidence")
+    alpha = 1.0 - confidence
+    lo = 0.0 if count == 0 else float(chi2.ppf(alpha / 2, 2 * count)) / 2.0
+    hi = float(chi2.ppf(1 - alpha / 2, 2 * count + 2)) / 2.0
+    return lo / exposure, hi / exposure

@@ -402,3 +402,37 @@ def test_aggregate_reads_the_metrics_simulated_runs_store():
 def test_aggregate_names_the_missing_length_of_a_fault_free_run():
     with pytest.raises(ConfigError, match="duration_s"):
         aggregate([{"detector": "cusum", "false_alarms": {"count": 0}}])
+
+
+def test_size_at_interpolates_in_log_size():
+    from fdi.analysis.pooling import size_at
+
+    sizes = [1.0, 2.0, 4.0, 8.0, 16.0]
+    p = [0.0, 0.2, 0.6, 1.0, 1.0]
+    # 50 %: between 2 (0.2) and 4 (0.6), 3/4 of the way in log: 2 * 2**0.75
+    s50, where = size_at(sizes, p, 0.5)
+    assert where == "interpolated" and abs(s50 - 2 * 2**0.75) < 1e-12
+    s95, _ = size_at(sizes[::-1], p[::-1], 0.95)  # any order
+    assert abs(s95 - 4 * 2 ** (0.35 / 0.4)) < 1e-12
+    # a dip below the level after a first crossing: the level holds only from 16 on
+    s, where = size_at(sizes, [0.0, 0.6, 0.4, 0.5, 1.0], 0.55)
+    assert where == "interpolated" and abs(s - 8 * 2 ** (0.05 / 0.5)) < 1e-12
+    assert size_at(sizes, [0.96] * 5, 0.95) == (1.0, "below_grid")
+    assert size_at(sizes, [0.0, 0.1, 0.2, 0.5, 0.9], 0.95) == (None, "above_grid")
+    with pytest.raises(ConfigError, match="> 0"):
+        size_at([0.0, 1.0], [0.0, 1.0], 0.5)
+
+
+def test_poisson_interval_is_garwoods():
+    from scipy.stats import poisson
+
+    from fdi.analysis.pooling import poisson_interval
+
+    lo, hi = poisson_interval(0, 1.0)
+    assert lo == 0.0 and abs(hi - 3.6888794541139363) < 1e-9  # -ln(0.025)
+    lo, hi = poisson_interval(5, 10.0)
+    # at the bounds, P(X >= 5 | 10 lo) = 2.5 % and P(X <= 5 | 10 hi) = 2.5 %
+    assert abs(poisson.sf(4, 10 * lo) - 0.025) < 1e-9
+    assert abs(poisson.cdf(5, 10 * hi) - 0.025) < 1e-9
+    with pytest.raises(ConfigError, match="exposure"):
+        poisson_interval(1, 0.0)
