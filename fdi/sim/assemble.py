@@ -204,7 +204,7 @@ def _isolation_event(iso: Any) -> Event:
 def _diagnosis(
     p: Prepared, diag: BatchDiagnosis, row: int, detections: list[Any], run: Run, t_end: float
 ) -> dict[str, Any]:
-    """``diagnosis`` (per fault), ``false_alarms`` and ``detectors`` (per detector) of a run."""
+    """``diagnosis`` (per fault), ``false_alarms``, ``late_alarms``, ``detectors`` of a run."""
     spec = p.scenario.diagnosis
     kwargs: dict[str, Any] = dict(
         t=run.t,
@@ -229,5 +229,6 @@ def _diagnosis(
         "detector": spec.primary,
         "diagnosis": main["diagnosis"],
         "false_alarms": main["false_alarms"],
+        "late_alarms": main["late_alarms"],
         "detectors": per,
     }
