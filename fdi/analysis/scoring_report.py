@@ -17,6 +17,7 @@ _COLUMNS = (
     ("detector", "by"),
     ("isolated", "isolated as"),
     ("right", "right"),
+    ("late", "late alarms"),
 )
 
 
@@ -28,20 +29,22 @@ def diagnosis_rows(runs: Mapping[str, Any]) -> list[dict[str, Any]]:
     """One row per injected fault of each run (name -> :class:`~fdi.records.Run`).
 
     Each row: ``run``, ``fault`` (type), ``joint``, ``onset_s``, ``detected``,
-    ``delay_ms``, ``detector``, ``isolated`` (``"<class> j<joint>"``), ``right``
-    (joint and class right, ``"-"`` when not isolated), and the run's
-    ``false_alarms`` count and rate.
+    ``delay_ms``, ``detector``, ``isolated`` (``"<class> j<joint>"``; ``"not
+    isolated"`` for a detected fault the isolator named nothing for, ``"n/a"`` for
+    an undetected one), ``right`` (joint and class right, ``"n/a"`` when not
+    isolated), ``late`` (alarms after the fault's end, not detections), and the
+    run's ``false_alarms`` count and rate.
     """
     rows = []
     for name, run in runs.items():
         entries: Sequence[dict[str, Any]] = run.metrics.get("diagnosis", [])
         fa = run.metrics.get("false_alarms", {})
         for e in entries:
-            iso = "-"
+            iso = "not isolated" if e.get("detected") else "n/a"
             if e.get("isolated_class") is not None:
                 j = e.get("isolated_joint")
                 iso = f"{e['isolated_class']} j{j}" if j else str(e["isolated_class"])
-            right = "-"
+            right = "n/a"
             if e.get("class_correct") is not None:
                 jc = e.get("joint_correct")
                 right = f"class {_yes(e['class_correct'])}, joint {_yes(jc)}"
@@ -57,6 +60,7 @@ def diagnosis_rows(runs: Mapping[str, Any]) -> list[dict[str, Any]]:
                     "detector": e.get("detector") or "-",
                     "isolated": iso,
                     "right": right,
+                    "late": e.get("n_late", 0),
                     "false_alarms": fa.get("count", 0),
                     "false_alarms_per_hour": fa.get("rate_per_hour", 0.0),
                 }
@@ -85,8 +89,10 @@ def format_diagnosis(runs: Mapping[str, Any]) -> str:
     for name, run in diagnosed.items():
         fa = run.metrics["false_alarms"]
         primary = run.metrics.get("detector", "?")
+        rate = fa.get("rate_per_hour")
+        per_hour = "no fault-free time" if rate is None else f"{rate:.3g} per hour"
         lines.append(
             f"{name}: {fa['count']} false alarm(s) by {primary} or the validity check "
-            f"({fa['rate_per_hour']:.3g} per hour of operation)"
+            f"({per_hour} of fault-free operation)"
         )
     return "\n".join(line.rstrip() for line in lines)

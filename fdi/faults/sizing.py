@@ -65,6 +65,9 @@ from fdi.errors import ConfigError
 from fdi.faults.kinds import FaultType, fault_kind, fault_kinds
 from fdi.robot import Robot
 
+#: One number per joint (a sequence or a 1-D array).
+PerJoint = Sequence[float] | np.ndarray
+
 __all__ = [
     "fault_size",
     "sigma_unit",
@@ -105,7 +108,7 @@ def fault_size(
     robot: Robot,
     joint: int | str | None = None,
     *,
-    peak_command: Sequence[float] | None = None,
+    peak_command: PerJoint | None = None,
 ) -> float | None:
     """The natural-unit size of a fault of relative size ``fraction`` (see the module docstring).
 
@@ -149,10 +152,10 @@ def sigma_unit(
     robot: Robot,
     joint: int | str | None,
     *,
-    sigma_residual: Sequence[float],
-    sigma_consistency: Sequence[float],
+    sigma_residual: PerJoint,
+    sigma_consistency: PerJoint,
     dt: float,
-    peak_command: Sequence[float] | None = None,
+    peak_command: PerJoint | None = None,
 ) -> float | None:
     """The natural-unit size of one σ of a fault type on a joint (see the module docstring).
 
@@ -208,7 +211,7 @@ def sigma_unit(
 _TORQUE_TYPES = ("actuator_bias", "external_impulse", "external_step", "external_sine")
 
 
-def _peak(peak_command: Sequence[float], robot: Robot, j: int) -> float:
+def _peak(peak_command: PerJoint, robot: Robot, j: int) -> float:
     peak = float(peak_command[j])
     if not (math.isfinite(peak) and peak > 0):
         raise ConfigError(

@@ -188,7 +188,8 @@ class DiagnosisSpec:
         chi2_window: Samples summed by the χ² test on the NIS, >= 1.
         min_separation: Shortest gap between two events of a detector on a joint, s.
         isolation_delay: Time after a detection the isolator waits for, s (its window).
-        grace: Time after a fault's end during which a detection still counts, s.
+        grace: Settling margin after a fault's active window, s: an alarm there is a late
+            alarm, neither a detection nor a false alarm (fdi.analysis.scoring).
         tolerance: Fault-tolerant control options.
     """
 

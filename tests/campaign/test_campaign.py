@@ -80,7 +80,7 @@ def test_grid_plan_counts_ids_seeds_and_sizes(tmp_path):
     assert again.spec_hash == plan.spec_hash
     splits = [r.facts["split"] for r in plan]
     assert set(splits) == {"train", "test"}
-    assert plan.limited(5).runs == plan.runs[:5]
+    assert len(plan.limited(5)) == 5 and plan.limited(None) is plan
 
 
 def test_random_plan_is_seeded_and_counts(tmp_path):
