@@ -31,6 +31,7 @@ from typing import Any, TextIO
 import fdi
 from fdi.campaign.calibrate import calibrated
 from fdi.campaign.executors import local_executor
+from fdi.campaign.identify import identified
 from fdi.campaign.options import check_count
 from fdi.campaign.plan import CampaignPlan, PlannedRun, make_plan
 from fdi.campaign.progress import Progress
@@ -120,7 +121,7 @@ def run_campaign(
             if stale.is_file():
                 stale.unlink(missing_ok=True)  # runs in flight when a campaign stopped
         found = scan_runs(root)
-        plan = calibrated(plan, root)
+        plan = calibrated(identified(plan, root), root)
         done = {
             k: r
             for k, r in found.items()

@@ -3,11 +3,20 @@
 At every control step ``k`` (``t = k dt``) the loop hands over the measured
 signals the controller used and the torque it commanded; then, per row::
 
-    r, d_hat, d_std, nis = observers(y_q, y_v, tau_cmd)       nominal model (Pinocchio)
+    tau_o = clip(tau_cmd) - tau_f(v_h)                       torque the observers see
+    r, d_hat, d_std, nis = observers(y_q, y_v, tau_o)         the diagnosis model (Pinocchio)
     c = (y_q[k] - y_q[k-1]) / dt - (w y_v[k] + (1 - w) y_v[k-1])    kinematic consistency, rad/s
     alarms_d = detector_d([r, c]) for the residual detectors ; chi2(nis)  (after the warm-up)
     alarm_validity = not finite(y_q, y_v)                    measurement validity check
     events  = onsets of the alarms (per detector and joint)
+
+The diagnosis model is the robot's nominal URDF model, or an identified one
+(``diagnosis.model``, :class:`fdi.identify.IdentifiedModel`): its inertias in
+the observers and the isolator, and its friction ``tau_f(v) = viscous v +
+coulomb tanh(v / v_s)`` taken off the command, evaluated at ``v_h``, the last
+finite measured velocity (the sample the observers' own ``C(q, v) v`` uses;
+the nominal model has no friction, ``tau_f = 0``). The isolator reads the
+command as given.
 
 The consistency residual ``c`` compares the measured position's increment with
 the measured velocity, weighted as the plant integrates (``w = 1`` for the
@@ -30,6 +39,7 @@ reads nothing back from the loop.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,13 +88,16 @@ class BatchDiagnosis:
 
     Args:
         spec: The diagnosis settings (shared by the batch).
-        nominal: The nominal model.
+        nominal: The model the observers and the isolator run on: the nominal one,
+            or an identified one (:meth:`fdi.identify.IdentifiedModel.to_robot`).
         noise: The sensors' noise model.
         dt: Control period, s.
         n_steps: Steps of the run.
         batch: Rows.
         calibration: Calibrated detectors; ``None`` runs the observers only (for calibration).
         velocity_weight: ``w`` of the consistency residual (see the module docstring).
+        friction: The model's joint friction ``tau_f(v)`` ``(B, nv) -> (B, nv)``, N·m,
+            taken off the torque the observers see; ``None`` (the nominal model): none.
 
     Attributes:
         outputs: Every output by name (its observers' declared outputs, and the
@@ -109,6 +122,7 @@ class BatchDiagnosis:
         batch: int,
         calibration: CalibrationSet | None,
         velocity_weight: float = 0.5,
+        friction: Callable[[np.ndarray], np.ndarray] | None = None,
     ) -> None:
         nv = nominal.nv
         self._w = float(velocity_weight)
@@ -140,6 +154,8 @@ class BatchDiagnosis:
         self._tau_hi = np.ascontiguousarray(np.broadcast_to(nominal.effort_max, (batch, nv)))
         self._tau_lo = -self._tau_hi
         self._tau_obs = np.empty((batch, nv))
+        self._friction = friction
+        self._v_held = np.zeros((batch, nv))  # v_h: the last finite measured velocity
         self._warmup = warmup_steps(spec, dt)
         # Each detector reads one input buffer (B, channels), filled once per step for
         # every detector that watches the same outputs (see fdi.monitor.wiring).
@@ -187,10 +203,15 @@ class BatchDiagnosis:
         correction) and the consistency residual is NaN, which raises no alarm;
         the loss itself is reported through :meth:`check_validity`. ``tau_cmd``
         is the command as the controller gave it (after any compensation): the
-        observers see it within the effort limits, the isolator as it was.
+        observers see it within the effort limits and less the model's friction,
+        the isolator as it was.
         """
         tau_obs = self._tau_obs
         np.minimum(np.maximum(tau_cmd, self._tau_lo, out=tau_obs), self._tau_hi, out=tau_obs)
+        if self._friction is not None:
+            # tau_o = clip(tau_cmd) - tau_f(v_h)
+            np.copyto(self._v_held, y_v, where=np.isfinite(y_v))
+            tau_obs -= self._friction(self._v_held)
         self._bank.update(y_q, y_v, tau_obs)
         for series, obs, attr in self._record:
             series[k] = getattr(obs, attr)

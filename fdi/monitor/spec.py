@@ -10,6 +10,8 @@ The ``[diagnosis]`` table of a scenario::
     false_alarms_per_hour = 1.0            # calibration target
     calibration = "calibration.toml"       # saved thresholds; "" = calibrate from fault-free runs
     calibration_runs = 4                   # fault-free runs a calibration is fitted on
+    model = "nominal"                      # observers' model: "nominal", "identified" or a file
+    identification_runs = 2                # fault-free runs "identified" is fitted on
 
     [diagnosis.kalman]
     disturbance_intensity = 1e-3           # (N m)^2/s
@@ -37,6 +39,8 @@ from fdi.observers.table import SHIPPED_OBSERVERS, observer_names
 
 __all__ = [
     "DETECTOR_KINDS",
+    "MODEL_IDENTIFIED",
+    "MODEL_NOMINAL",
     "OBSERVERS",
     "VALIDITY",
     "DetectorTable",
@@ -50,6 +54,10 @@ DETECTOR_KINDS = tuple(e.kind for e in SHIPPED)
 #: The observers every diagnosis runs (isolation and fault tolerance read their
 #: outputs); ``diagnosis.observers`` may add registered ones.
 OBSERVERS = tuple(e.name for e in SHIPPED_OBSERVERS)
+#: ``diagnosis.model`` for the robot's own URDF model (the default).
+MODEL_NOMINAL = "nominal"
+#: ``diagnosis.model`` for a model identified on fault-free copies of the scenario.
+MODEL_IDENTIFIED = "identified"
 #: Name of the measurement validity check (a non-finite sample is an alarm on its joint);
 #: it always runs and needs no calibration.
 VALIDITY = "validity"
@@ -185,6 +193,15 @@ class DiagnosisSpec:
         calibration: Saved calibration set (TOML) to reuse; ``""`` calibrates on
             fault-free copies of the scenario before the runs.
         calibration_runs: Fault-free runs of the scenario's length for calibration, >= 1.
+        model: The model the observers and the isolator run on: ``"nominal"`` (the
+            robot's URDF), a model file written by ``fdi identify``
+            (:class:`fdi.identify.IdentifiedModel`: its inertias, and its friction
+            subtracted from the torque the observers see), or ``"identified"``: one
+            fitted on ``identification_runs`` fault-free copies of the scenario before
+            calibration (see :mod:`fdi.sim.identification`). The controller always
+            keeps the nominal model.
+        identification_runs: Fault-free runs of the scenario's length for
+            ``model = "identified"``, >= 1.
         chi2_window: Samples summed by the χ² test on the NIS, >= 1.
         min_separation: Shortest gap between two events of a detector on a joint, s.
         isolation_delay: Time after a detection the isolator waits for, s (its window).
@@ -201,6 +218,8 @@ class DiagnosisSpec:
     false_alarms_per_hour: float = 1.0
     calibration: str = ""
     calibration_runs: int = 4
+    model: str = MODEL_NOMINAL
+    identification_runs: int = 2
     chi2_window: int = 20
     min_separation: float = 0.05
     isolation_delay: float = 0.05
@@ -216,7 +235,13 @@ class DiagnosisSpec:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ConfigError(f"must be a finite number >= 0 s, got {value}", key=name)
-        for name in ("calibration_runs", "chi2_window"):
+        if not isinstance(self.model, str) or not self.model.strip():
+            raise ConfigError(
+                f"must be {MODEL_NOMINAL!r}, {MODEL_IDENTIFIED!r} or the path of a model file "
+                f"(.toml, from `fdi identify`), got {self.model!r}",
+                key="model",
+            )
+        for name in ("calibration_runs", "identification_runs", "chi2_window"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"must be an integer >= 1, got {getattr(self, name)}", key=name)
         for i, name in enumerate(self.observers):

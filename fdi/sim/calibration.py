@@ -33,9 +33,11 @@ from fdi._version import __version__
 from fdi.detect.calibration_set import CalibrationSet
 from fdi.detect.registry import detector_entry
 from fdi.errors import ConfigError, FdiError
+from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL
 from fdi.monitor.wiring import calibrate_series
 from fdi.scenario import Injection, Scenario
 from fdi.sim.execute import run_group
+from fdi.sim.identification import Identifier, ModelCache, model_digest
 from fdi.sim.prepare import RobotCache, prepare
 
 __all__ = [
@@ -59,12 +61,17 @@ def fingerprint(scenario: Scenario) -> str:
 
     That is the package version, the robot, trajectory (with its reference steps),
     controller, sensors, plant, time grid, the diagnosis settings other than the
-    calibration file and the tolerance, and the classes of its detectors. Not the
+    calibration file and the tolerance (with a model file's content hash for its
+    path), and the classes of its detectors. Not the
     seed: scenarios that differ only in it (and in their faults) share a calibration.
     """
+    model = scenario.diagnosis.model
+    if model not in (MODEL_NOMINAL, MODEL_IDENTIFIED):  # a model file: its content, not its path
+        model = f"sha256:{model_digest(model)}"
     diag = dataclasses.replace(
         scenario.diagnosis,
         calibration="",
+        model=model,
         tolerance=type(scenario.diagnosis.tolerance)(),
     )
     kinds = [detector_entry(name) for name in diag.detector_names]
@@ -332,5 +339,6 @@ def calibrate_scenario(
     diag = dataclasses.replace(s.diagnosis, calibration="")
     if runs is not None:
         diag = dataclasses.replace(diag, calibration_runs=runs)
-    s = s.replace(diagnosis=diag)
-    return Calibrator(RobotCache(), CalibrationCache() if cache else None)(s)
+    robots = RobotCache()
+    s = Identifier(robots, ModelCache() if cache else None)(s.replace(diagnosis=diag))
+    return Calibrator(robots, CalibrationCache() if cache else None)(s)

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from fdi.faults.schedule import FaultSchedule
+from fdi.identify.model import IdentifiedModel
 from fdi.monitor.pipeline import BatchDiagnosis
 from fdi.observers.sensor_model import SensorNoise
 from fdi.robot import Robot
@@ -22,32 +23,51 @@ def group_key(p: Prepared) -> tuple[object, ...]:
     """Scenarios with equal keys can run in one lockstep batch.
 
     They share the robot, time grid, controller, integrator, and (when
-    diagnosed) the sensor model and the diagnosis settings of the batched observers.
+    diagnosed) the sensor model, the diagnosis settings of the batched observers
+    and the model they run on.
     """
     s = p.scenario
     key: tuple[object, ...] = (s.robot, s.dt, s.n_steps, s.controller, s.plant.integrator)
     if p.diagnosed:
         cal = p.calibration
         key += (s.sensors, s.diagnosis, None if cal is None else cal.fingerprint)
+        if p.model is not None:
+            key += (p.model,)
     return (*key, p.diagnosed)
 
 
 def make_diagnosis(rows: Sequence[Prepared], nominal: Robot) -> BatchDiagnosis | None:
-    """The diagnosis of a batch of one :func:`group_key`, or ``None`` when not diagnosed."""
+    """The diagnosis of a batch of one :func:`group_key`, or ``None`` when not diagnosed.
+
+    Its observers run on the batch's identified model (:attr:`Prepared.model`: its
+    inertias, its friction off the torque they see) when it has one, else on ``nominal``.
+    """
     if not rows[0].diagnosed:
         return None
     first = rows[0].scenario
     euler = first.plant.integrator is Integrator.SEMI_IMPLICIT_EULER
+    model = rows[0].model
     return BatchDiagnosis(
         first.diagnosis,
-        nominal,
+        nominal if model is None else model.to_robot(nominal),
         SensorNoise.from_spec(first.sensors),
         dt=first.dt,
         n_steps=first.n_steps,
         batch=len(rows),
         calibration=rows[0].calibration,
         velocity_weight=1.0 if euler else 0.5,
+        friction=None if model is None else _friction(model),
     )
+
+
+def _friction(model: IdentifiedModel) -> Callable[[np.ndarray], np.ndarray]:
+    """``tau_f(v) = viscous v + coulomb tanh(v / v_s)`` (:meth:`IdentifiedModel.friction`)."""
+    viscous, coulomb, v_s = np.array(model.viscous), np.array(model.coulomb), model.v_s
+
+    def tau_f(v: np.ndarray) -> np.ndarray:
+        return viscous * v + coulomb * np.tanh(v / v_s)
+
+    return tau_f
 
 
 def run_group(rows: Sequence[Prepared], robots: RobotCache) -> BatchResult:

@@ -1,22 +1,35 @@
 """Everything a scenario needs before it runs, checked up front: robots, plan, faults, diagnosis.
 
 :func:`prepare` loads each robot once, plans every reference, resolves every
-fault against its robot and run, and gives each diagnosed scenario the detector
-calibration its caller's calibrator finds (:class:`fdi.sim.calibration.Calibrator`:
-a saved set, a cached fit, or one fitted on fault-free copies of the scenario).
+fault against its robot and run, and then, for each diagnosed scenario, in order:
+
+1. identify: ``diagnosis.model = "identified"`` becomes the model file its
+   caller's identifier finds or fits (:class:`fdi.sim.identification.Identifier`,
+   on fault-free copies of the scenario);
+2. the model file (``diagnosis.model``, a path) is read once and checked against
+   the scenario's robot: :attr:`Prepared.model`, which the observers run on;
+3. calibrate: the detector calibration its caller's calibrator finds
+   (:class:`fdi.sim.calibration.Calibrator`: a saved set, a cached fit, or one
+   fitted on fault-free copies of the scenario, whose observers then run on the
+   same model).
+
 Any bad input raises before a single step is simulated.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from fdi.detect.calibration_set import CalibrationSet
 from fdi.errors import ConfigError
 from fdi.faults.spec import FaultSpec, FaultType
 from fdi.faults.validate import ResolvedFault, validate_faults
+from fdi.identify.model import IdentifiedModel
+from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL
 from fdi.robot import Robot
 from fdi.scenario import Injection, Scenario
 from fdi.sim.plan import PlannedReference, plan_reference
@@ -26,6 +39,7 @@ __all__ = [
     "RobotCache",
     "diagnosis_enabled",
     "disturbance_faults",
+    "load_model",
     "prepare",
 ]
 
@@ -56,6 +70,8 @@ class Prepared:
         diagnosed: Whether the observers and detectors run.
         calibration: The detector calibration (``None`` when not diagnosed, or
             when the run only records the observers).
+        model: The identified model the observers run on (``diagnosis.model``, a
+            file); ``None`` for the nominal model or when not diagnosed.
     """
 
     scenario: Scenario
@@ -63,6 +79,7 @@ class Prepared:
     faults: tuple[ResolvedFault, ...]
     diagnosed: bool
     calibration: CalibrationSet | None
+    model: IdentifiedModel | None = None
 
 
 def disturbance_faults(scenario: Scenario, nv: int) -> tuple[FaultSpec, ...]:
@@ -104,10 +121,43 @@ def diagnosis_enabled(scenario: Scenario) -> bool:
     return noisy if enabled is None else enabled
 
 
+def load_model(path: str, robot: Robot, *, source: str = "") -> IdentifiedModel:
+    """Read the model file ``path`` (``diagnosis.model``) and check it is of ``robot``.
+
+    Raises:
+        ConfigError: A file that does not read, or a model of another robot or of
+            other joints or bodies (naming the file and what differs).
+    """
+    try:
+        model = IdentifiedModel.load(path)
+    except ConfigError as e:
+        where = f"{e.key}: " if e.key else ""
+        raise ConfigError(
+            f"model file {path}: {where}{e.detail}", key="diagnosis.model", source=source
+        ) from e
+    differs = []
+    if model.robot != robot.name:
+        differs.append(f"it is of robot {model.robot!r}, the scenario's is {robot.name!r}")
+    if model.joint_names != robot.joint_names:
+        differs.append(
+            f"its joints are {list(model.joint_names)}, the robot's {list(robot.joint_names)}"
+        )
+    elif len(model.inertial) != robot.model.njoints - 1:
+        differs.append(f"it has {len(model.inertial)} bodies, the robot {robot.model.njoints - 1}")
+    if differs:
+        raise ConfigError(
+            f"model file {path} does not fit the scenario's robot: {'; '.join(differs)}",
+            key="diagnosis.model",
+            source=source,
+        )
+    return model
+
+
 def prepare(
     scenarios: Sequence[Scenario],
     robots: RobotCache,
     *,
+    models: Callable[[Scenario], Scenario] | None = None,
     calibrations: Callable[[Scenario], CalibrationSet] | None = None,
 ) -> list[Prepared]:
     """Check and plan every scenario (see the module docstring).
@@ -115,16 +165,22 @@ def prepare(
     Args:
         scenarios: The scenarios.
         robots: Robot cache to load through.
+        models: The scenario with ``diagnosis.model = "identified"`` replaced by a
+            model file (e.g. a :class:`fdi.sim.identification.Identifier`), asked
+            once every scenario is checked and before ``calibrations``; the
+            scenario is then prepared as that copy.
         calibrations: The calibration of a diagnosed scenario (e.g. a
             :class:`fdi.sim.calibration.Calibrator`), asked once every scenario
             is checked; ``None`` leaves ``calibration`` empty (observers only).
 
     Raises:
-        FdiError: On any bad scenario, naming it and the key.
+        FdiError: On any bad scenario, naming it and the key; ``"identified"``
+            without ``models``.
     """
     # Scenarios that differ only in what the plan does not depend on (seed, sensors,
     # controller, faults, actuator and sensor disturbances) share one plan.
     cache: dict[tuple[Any, ...], PlannedReference] = {}
+    files: dict[tuple[str, int, int], IdentifiedModel] = {}
     out = []
     for s in scenarios:
         nominal = robots(s.robot)
@@ -139,6 +195,14 @@ def prepare(
             source=s.name,
         )
         diagnosed = diagnosis_enabled(s)
+        if diagnosed and s.diagnosis.model == MODEL_IDENTIFIED and models is None:
+            raise ConfigError(
+                "'identified' needs the model fitted on fault-free runs first; fdi.simulate "
+                "and the campaigns do it (fdi.sim.identification.Identifier), or give the "
+                "file `fdi identify` wrote",
+                key="diagnosis.model",
+                source=s.name,
+            )
         key = (
             s.robot,
             s.trajectory,
@@ -150,9 +214,33 @@ def prepare(
         if key not in cache:
             cache[key] = plan_reference(s, nominal)
         robots(s.robot, s.plant.payload_kg)
-        out.append(Prepared(s, cache[key], faults, diagnosed, None))
+        model = None
+        if diagnosed and s.diagnosis.model not in (MODEL_NOMINAL, MODEL_IDENTIFIED):
+            model = _read_model(files, s.diagnosis.model, nominal, s.name)
+        out.append(Prepared(s, cache[key], faults, diagnosed, None, model))
+    # identify -> the model file -> calibrate (the calibration's observers on that model)
+    for p in out:
+        if p.diagnosed and p.scenario.diagnosis.model == MODEL_IDENTIFIED and models is not None:
+            p.scenario = models(p.scenario)
+            p.model = _read_model(
+                files, p.scenario.diagnosis.model, robots(p.scenario.robot), p.scenario.name
+            )
     if calibrations is not None:
         for p in out:
             if p.diagnosed:
                 p.calibration = calibrations(p.scenario)
     return out
+
+
+def _read_model(
+    files: dict[tuple[str, int, int], IdentifiedModel], path: str, robot: Robot, source: str
+) -> IdentifiedModel:
+    """:func:`load_model`, once per file version and robot of one :func:`prepare` call."""
+    try:
+        stat = os.stat(path)
+    except OSError:
+        return load_model(path, robot, source=source)  # raises the file's error
+    key = (f"{Path(path).resolve()}|{robot.name}", stat.st_mtime_ns, stat.st_size)
+    if key not in files:
+        files[key] = load_model(path, robot, source=source)
+    return files[key]

@@ -12,6 +12,7 @@ from fdi.scenario import Scenario
 from fdi.sim.assemble import make_run
 from fdi.sim.calibration import CalibrationCache, Calibrator
 from fdi.sim.execute import group_key, run_group
+from fdi.sim.identification import Identifier, ModelCache
 from fdi.sim.prepare import RobotCache, prepare
 
 __all__ = ["log_names", "simulate"]
@@ -65,8 +66,10 @@ def simulate(
             are the same too), so that no log overwrites another; ``None`` writes no logs.
         batch_size: Largest number of scenarios simulated in lockstep.
         on_run: Called with each finished run (after its log is written).
-        cache: Take fitted detector calibrations from, and save new ones to, the
-            calibration cache (:mod:`fdi.sim.calibration`); ``False`` refits.
+        cache: Take fitted detector calibrations and identified models
+            (``diagnosis.model = "identified"``) from, and save new ones to, the
+            caches (:mod:`fdi.sim.calibration`, :mod:`fdi.sim.identification`);
+            ``False`` refits.
 
     Returns:
         A :class:`~fdi.records.Run` for a single scenario, else a list in input order.
@@ -88,8 +91,9 @@ def simulate(
 
     # Check, plan and calibrate everything first: errors surface before any run starts.
     robots = RobotCache()
+    identifier = Identifier(robots, ModelCache() if cache else None)
     calibrator = Calibrator(robots, CalibrationCache() if cache else None)
-    prepared = prepare(loaded, robots, calibrations=calibrator)
+    prepared = prepare(loaded, robots, models=identifier, calibrations=calibrator)
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
 

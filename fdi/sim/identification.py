@@ -1,0 +1,289 @@
+"""A scenario's identified model: fitted on fault-free copies of the scenario, cached on disk.
+
+``diagnosis.model = "identified"`` runs the observers on a model fitted
+(:func:`fdi.identify.identify`) to ``diagnosis.identification_runs``
+fault-free copies of the scenario: the same physical arm (robot and plant) on
+the same trajectory under the same controller and sensors. :class:`Identifier`,
+which :func:`fdi.sim.prepare.prepare` asks before it calibrates, turns such a
+scenario into one whose ``diagnosis.model`` is the model's file:
+
+1. the file of a model identified earlier in this call for the same
+   :func:`fingerprint` (the scenarios of a family share the model of the first);
+2. otherwise the one in the disk cache (:class:`ModelCache`) under its :func:`cache_key`;
+3. otherwise a fit on the copies, simulated here in one batch and then written
+   to the cache.
+
+The copies drop the faults and the actuator and sensor disturbances (faults
+too), keep the reference steps, run without the diagnosis, and take seeds
+derived from the scenario's, other than its own and its calibration copies'.
+Since the scenario then names a file, its calibration copies run their
+observers on that model, and the calibration's fingerprint holds the file's
+content (:func:`model_digest`).
+
+The disk cache is the ``models`` folder of the calibration cache:
+``$FDI_CACHE_DIR/models``, else ``$XDG_CACHE_HOME/pin-fdi/calibrations/models``,
+else ``~/.cache/pin-fdi/calibrations/models``, one ``<cache key>.toml`` model file
+each, written atomically; one that does not read is ignored with a warning and
+refitted. Without a cache (``cache=None``, ``--no-cache``) the files go to a
+temporary folder that lives as long as the identifier.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from fdi._config import to_dict
+from fdi._version import __version__
+from fdi.errors import ConfigError, FdiError, IdentificationError
+from fdi.identify import IdentifiedModel, identify
+from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL
+from fdi.scenario import Injection, Scenario
+from fdi.sim.assemble import make_run
+from fdi.sim.execute import run_group
+from fdi.sim.prepare import RobotCache, prepare
+
+__all__ = [
+    "Identifier",
+    "ModelCache",
+    "cache_key",
+    "default_model_dir",
+    "fingerprint",
+    "fit_model",
+    "identify_scenario",
+    "model_digest",
+]
+
+#: Seed salt of the identification copies (the calibration copies use another).
+_SALT = 0x1DE47
+
+
+def fingerprint(scenario: Scenario) -> str:
+    """Hash of everything an identified model depends on.
+
+    That is the package version, the robot, trajectory (with its reference steps),
+    controller, sensors, plant, time grid and ``diagnosis.identification_runs``. Not
+    the seed, the faults, nor the rest of the diagnosis (detectors, calibration).
+    """
+    parts = {
+        "version": __version__,
+        "robot": scenario.robot,
+        "trajectory": to_dict(scenario.trajectory),
+        "controller": to_dict(scenario.controller),
+        "sensors": to_dict(scenario.sensors),
+        "plant": to_dict(scenario.plant),
+        "dt": scenario.dt,
+        "n_steps": scenario.n_steps,
+        "relax_limits": scenario.relax_limits,
+        "reference_steps": [
+            to_dict(d) for d in scenario.disturbances if d.point is Injection.REFERENCE
+        ],
+        "identification_runs": scenario.diagnosis.identification_runs,
+    }
+    text = json.dumps(parts, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def cache_key(scenario: Scenario) -> str:
+    """Name of the scenario's model in the disk cache: its :func:`fingerprint` and seed."""
+    return f"{fingerprint(scenario)}-{scenario.seed:x}"
+
+
+def model_digest(path: str | os.PathLike[str]) -> str:
+    """SHA-256 of a model file's bytes (hex, 16 digits); ``"missing"`` for no such file."""
+    try:
+        data = Path(path).read_bytes()
+    except OSError:
+        return "missing"
+    return hashlib.sha256(data).hexdigest()[:16]
+
+
+def default_model_dir() -> Path:
+    """The model cache folder (see the module docstring)."""
+    env = os.environ.get("FDI_CACHE_DIR")  # the calibration cache (fdi.sim.calibration)
+    if env:
+        return Path(env) / "models"
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    root = Path(xdg) if xdg else Path.home() / ".cache"
+    return root / "pin-fdi" / "calibrations" / "models"
+
+
+class ModelCache:
+    """Identified models on disk, one ``<cache key>.toml`` each (:func:`cache_key`).
+
+    Args:
+        folder: The folder (default: :func:`default_model_dir`, read when used).
+
+    Attributes:
+        hits: Models read from the folder so far.
+        writes: Models written so far.
+    """
+
+    def __init__(self, folder: str | Path | None = None) -> None:
+        self._folder = Path(folder) if folder is not None else None
+        self.hits = 0
+        self.writes = 0
+
+    @property
+    def folder(self) -> Path:
+        """The cache folder."""
+        return self._folder if self._folder is not None else default_model_dir()
+
+    def path(self, key: str) -> Path:
+        """The file of cache key ``key``."""
+        return self.folder / f"{key}.toml"
+
+    def get(self, key: str) -> Path | None:
+        """The file cached under ``key``, or ``None`` (also for an unreadable one, warned)."""
+        path = self.path(key)
+        if not path.is_file():
+            return None
+        try:
+            IdentifiedModel.load(path)
+        except (FdiError, OSError, ValueError) as e:
+            warnings.warn(
+                f"ignoring the unreadable cached model {path} ({e}); identifying it anew",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+            return None
+        self.hits += 1
+        return path
+
+    def put(self, key: str, model: IdentifiedModel) -> Path | None:
+        """Write ``model`` under ``key`` (atomically); ``None`` if the folder is not writable."""
+        path = self.path(key)
+        try:
+            _save(model, path)
+        except OSError as e:
+            warnings.warn(
+                f"could not write the model cache {self.folder} ({e})",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+            return None
+        self.writes += 1
+        return path
+
+
+def _save(model: IdentifiedModel, path: Path) -> Path:
+    """Write ``model`` to ``path`` through a temporary file and a rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        model.save(tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+class Identifier:
+    """The model file of each scenario that asks for ``"identified"`` (see the module docstring).
+
+    Args:
+        robots: Robot cache to load through.
+        cache: Disk cache of identified models; ``None`` neither reads nor writes one.
+
+    Attributes:
+        fits: Models identified (not found in this call or the cache) so far.
+    """
+
+    def __init__(self, robots: RobotCache, cache: ModelCache | None = None) -> None:
+        self.robots = robots
+        self.cache = cache
+        self.fits = 0
+        self._files: dict[str, Path] = {}
+        self._tmp: tempfile.TemporaryDirectory[str] | None = None
+
+    def __call__(self, scenario: Scenario) -> Scenario:
+        """``scenario`` with ``diagnosis.model`` a model file (unchanged unless ``"identified"``).
+
+        Raises:
+            ConfigError: If the copies cannot identify a model (every one diverged,
+                or the fit fails), naming the reason.
+        """
+        if scenario.diagnosis.model != MODEL_IDENTIFIED:
+            return scenario
+        fp = fingerprint(scenario)
+        if fp not in self._files:
+            key = cache_key(scenario)
+            path = self.cache.get(key) if self.cache is not None else None
+            if path is None:
+                model = fit_model(scenario, self.robots)
+                self.fits += 1
+                if self.cache is not None:
+                    path = self.cache.put(key, model)
+                if path is None:
+                    path = _save(model, self._scratch() / f"{key}.toml")
+            self._files[fp] = path
+        diag = dataclasses.replace(scenario.diagnosis, model=str(self._files[fp]))
+        return scenario.replace(diagnosis=diag)
+
+    def _scratch(self) -> Path:
+        if self._tmp is None:
+            self._tmp = tempfile.TemporaryDirectory(prefix="fdi-models-")
+        return Path(self._tmp.name)
+
+
+def fit_model(scenario: Scenario, robots: RobotCache) -> IdentifiedModel:
+    """Identify ``scenario``'s arm on ``diagnosis.identification_runs`` fault-free copies of it.
+
+    The prior is the robot's nominal model (:func:`fdi.identify.identify`'s defaults).
+
+    Raises:
+        ConfigError: If every copy diverged, or the fit fails (an
+            :class:`~fdi.errors.IdentificationError`, e.g. too little excitation).
+    """
+    spec = scenario.diagnosis
+    n = spec.identification_runs
+    seeds = np.random.SeedSequence([scenario.seed, _SALT]).generate_state(n)
+    base = scenario.replace(
+        faults=(),
+        disturbances=tuple(d for d in scenario.disturbances if d.point is Injection.REFERENCE),
+        diagnosis=dataclasses.replace(spec, enabled=False, model=MODEL_NOMINAL, calibration=""),
+    )
+    rows = [
+        base.replace(name=f"{scenario.name}-identification-{i}", seed=int(seed))
+        for i, seed in enumerate(seeds)
+    ]
+    prepared = prepare(rows, robots)
+    result = run_group(prepared, robots)
+    nominal = robots(scenario.robot)
+    runs = [make_run(p, nominal, result, i) for i, p in enumerate(prepared)]
+    ok = [r for r in runs if r.status == "ok"]
+    if not ok:
+        raise ConfigError(
+            "every fault-free identification run diverged; the arm cannot be identified",
+            key="diagnosis.model",
+            source=scenario.name,
+        )
+    try:
+        return identify(ok, nominal)
+    except IdentificationError as e:
+        raise ConfigError(
+            f"identification on {len(ok)} fault-free runs failed: {e}",
+            key="diagnosis.model",
+            source=scenario.name,
+        ) from e
+
+
+def identify_scenario(scenario: Scenario | str, *, cache: bool = True) -> IdentifiedModel:
+    """The model ``"identified"`` gives a scenario (the cached one, or a new fit).
+
+    Args:
+        scenario: A :class:`fdi.Scenario`, or a shipped scenario name or path;
+            its ``diagnosis.model`` is taken as ``"identified"``.
+        cache: Read and write the disk cache (:class:`ModelCache`); ``False`` refits.
+    """
+    s = scenario if isinstance(scenario, Scenario) else Scenario.load(str(scenario))
+    s = s.replace(diagnosis=dataclasses.replace(s.diagnosis, model=MODEL_IDENTIFIED))
+    identifier = Identifier(RobotCache(), ModelCache() if cache else None)
+    return IdentifiedModel.load(identifier(s).diagnosis.model)
