@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fdi.faults.schedule import FaultSchedule
-from fdi.identify.model import IdentifiedModel
 from fdi.monitor.pipeline import BatchDiagnosis
 from fdi.observers.sensor_model import SensorNoise
 from fdi.robot import Robot
@@ -15,6 +15,9 @@ from fdi.scenario import Integrator
 from fdi.sim.loop import BatchReference, BatchResult, run_batch
 from fdi.sim.parts import loop_parts
 from fdi.sim.prepare import Prepared, RobotCache
+
+if TYPE_CHECKING:
+    from fdi.identify.model import IdentifiedModel
 
 __all__ = ["group_key", "make_diagnosis", "run_group"]
 

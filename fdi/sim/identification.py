@@ -37,18 +37,21 @@ import os
 import tempfile
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fdi._config import to_dict
 from fdi._version import __version__
 from fdi.errors import ConfigError, FdiError, IdentificationError
-from fdi.identify import IdentifiedModel, identify
 from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL
 from fdi.scenario import Injection, Scenario
 from fdi.sim.assemble import make_run
 from fdi.sim.execute import run_group
 from fdi.sim.prepare import RobotCache, prepare
+
+if TYPE_CHECKING:  # fdi.identify loads scipy: only when a model is fitted or read
+    from fdi.identify.model import IdentifiedModel
 
 __all__ = [
     "Identifier",
@@ -142,6 +145,8 @@ class ModelCache:
 
     def get(self, key: str) -> Path | None:
         """The file cached under ``key``, or ``None`` (also for an unreadable one, warned)."""
+        from fdi.identify.model import IdentifiedModel
+
         path = self.path(key)
         if not path.is_file():
             return None
@@ -242,6 +247,8 @@ def fit_model(scenario: Scenario, robots: RobotCache) -> IdentifiedModel:
         ConfigError: If every copy diverged, or the fit fails (an
             :class:`~fdi.errors.IdentificationError`, e.g. too little excitation).
     """
+    from fdi.identify import identify
+
     spec = scenario.diagnosis
     n = spec.identification_runs
     seeds = np.random.SeedSequence([scenario.seed, _SALT]).generate_state(n)
@@ -283,6 +290,8 @@ def identify_scenario(scenario: Scenario | str, *, cache: bool = True) -> Identi
             its ``diagnosis.model`` is taken as ``"identified"``.
         cache: Read and write the disk cache (:class:`ModelCache`); ``False`` refits.
     """
+    from fdi.identify.model import IdentifiedModel
+
     s = scenario if isinstance(scenario, Scenario) else Scenario.load(str(scenario))
     s = s.replace(diagnosis=dataclasses.replace(s.diagnosis, model=MODEL_IDENTIFIED))
     identifier = Identifier(RobotCache(), ModelCache() if cache else None)

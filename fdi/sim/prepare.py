@@ -22,17 +22,19 @@ import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from fdi.detect.calibration_set import CalibrationSet
 from fdi.errors import ConfigError
 from fdi.faults.spec import FaultSpec, FaultType
 from fdi.faults.validate import ResolvedFault, validate_faults
-from fdi.identify.model import IdentifiedModel
 from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL
 from fdi.robot import Robot
 from fdi.scenario import Injection, Scenario
 from fdi.sim.plan import PlannedReference, plan_reference
+
+if TYPE_CHECKING:  # fdi.identify loads scipy: only where a model is read
+    from fdi.identify.model import IdentifiedModel
 
 __all__ = [
     "Prepared",
@@ -128,6 +130,8 @@ def load_model(path: str, robot: Robot, *, source: str = "") -> IdentifiedModel:
         ConfigError: A file that does not read, or a model of another robot or of
             other joints or bodies (naming the file and what differs).
     """
+    from fdi.identify.model import IdentifiedModel
+
     try:
         model = IdentifiedModel.load(path)
     except ConfigError as e:
