@@ -56,10 +56,15 @@ def _parser() -> argparse.ArgumentParser:
         "fault-free copies of the scenario",
     )
     run.add_argument(
+        "--model",
+        help="the observers' model (diagnosis.model): 'nominal', 'identified' (fitted on "
+        "fault-free copies of the scenario) or a model file from `fdi identify`",
+    )
+    run.add_argument(
         "--no-cache",
         action="store_true",
-        help="fit the detector calibration anew instead of taking it from the calibration cache "
-        "($FDI_CACHE_DIR, default ~/.cache/pin-fdi/calibrations)",
+        help="fit the detector calibration (and an identified model) anew instead of taking it "
+        "from the cache ($FDI_CACHE_DIR, default ~/.cache/pin-fdi/calibrations)",
     )
 
     cal = sub.add_parser(
@@ -98,7 +103,15 @@ def _parser() -> argparse.ArgumentParser:
     insp.add_argument("file", type=Path, help="an .mcap run log")
     insp.add_argument("--json", action="store_true", help="print the summary as JSON")
     ident = sub.add_parser(
-        "identify", help="fit link inertias and joint friction to fault-free run logs"
+        "identify",
+        help="fit link inertias and joint friction to fault-free run logs",
+        description=(
+            "Fit the arm's link inertias and per-joint viscous and Coulomb friction to "
+            "fault-free run logs, and save the model as TOML. A scenario's "
+            "diagnosis.model = 'FILE' (or `fdi run --model FILE`) runs its observers on "
+            "the model, with the friction taken off the torque they see; "
+            "diagnosis.model = 'identified' fits one on fault-free copies of the scenario."
+        ),
     )
     ident.add_argument("runs", nargs="+", type=Path, metavar="RUN", help="fault-free .mcap logs")
     ident.add_argument("--out", type=Path, required=True, help="model file to write (.toml)")
@@ -192,6 +205,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         base = base.replace(
             diagnosis=dataclasses.replace(base.diagnosis, calibration=str(args.calibration))
         )
+    if args.model is not None:
+        base = base.replace(diagnosis=dataclasses.replace(base.diagnosis, model=args.model))
     variants = [base.replace(name=f"{base.name}-{base.controller.kind.value}")]
     if base.controller.kind is ControllerKind.FUZZY_PID and not args.no_compare:
         fixed = base.replace(

@@ -207,6 +207,9 @@ def prepare(
                 key="diagnosis.model",
                 source=s.name,
             )
+        model = None
+        if diagnosed and s.diagnosis.model not in (MODEL_NOMINAL, MODEL_IDENTIFIED):
+            model = _read_model(files, s.diagnosis.model, nominal, s.name)
         key = (
             s.robot,
             s.trajectory,
@@ -218,9 +221,6 @@ def prepare(
         if key not in cache:
             cache[key] = plan_reference(s, nominal)
         robots(s.robot, s.plant.payload_kg)
-        model = None
-        if diagnosed and s.diagnosis.model not in (MODEL_NOMINAL, MODEL_IDENTIFIED):
-            model = _read_model(files, s.diagnosis.model, nominal, s.name)
         out.append(Prepared(s, cache[key], faults, diagnosed, None, model))
     # identify -> the model file -> calibrate (the calibration's observers on that model)
     for p in out:

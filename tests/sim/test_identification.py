@@ -1,0 +1,192 @@
+"""diagnosis.model: observers on an identified model, from a file or fitted and cached."""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import fdi
+from fdi.errors import ConfigError
+from fdi.identify import IdentifiedModel, identify
+from fdi.monitor.spec import DiagnosisSpec
+from fdi.monitor.wiring import warmup_steps
+from fdi.sim import calibration
+from fdi.sim.execute import group_key, run_group
+from fdi.sim.identification import Identifier, ModelCache, default_model_dir, fingerprint
+from fdi.sim.prepare import RobotCache, prepare
+
+# The true arm carries 0.5 kg the URDF lacks: a gravity torque of up to 3.4 N·m on the
+# shoulder and 1.3 N·m on the elbow that the nominal model leaves in the residual.
+PAYLOAD = 0.5
+
+
+def _scenario(model: str = "nominal", **diagnosis: Any) -> fdi.Scenario:
+    s = fdi.Scenario.load("arm2dof-nominal").replace(duration=4.0)
+    return s.replace(
+        plant=dataclasses.replace(s.plant, payload_kg=PAYLOAD),
+        diagnosis=dataclasses.replace(s.diagnosis, model=model, **diagnosis),
+    )
+
+
+def _residual(scenario: fdi.Scenario, identifier: Identifier | None = None) -> np.ndarray:
+    """The momentum residual (steps after the warm-up, nv) of one fault-free run, N·m."""
+    robots = RobotCache() if identifier is None else identifier.robots
+    rows = prepare([scenario], robots, models=identifier)
+    out = run_group(rows, robots).diagnosis
+    assert out is not None
+    return out.outputs["residual"][warmup_steps(scenario.diagnosis, scenario.dt) :, 0]
+
+
+def _rms(r: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.mean(r**2, axis=0))
+
+
+@pytest.fixture(scope="module")
+def cache_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("models")
+
+
+@pytest.fixture(scope="module")
+def identified(cache_dir: Path) -> tuple[Identifier, np.ndarray]:
+    identifier = Identifier(RobotCache(), ModelCache(cache_dir))
+    return identifier, _residual(_scenario("identified"), identifier)
+
+
+def test_identified_model_removes_the_payload_bias(identified) -> None:
+    identifier, r_ident = identified
+    r_nominal = _residual(_scenario("nominal"))
+    rms_nominal, rms_ident = _rms(r_nominal), _rms(r_ident)
+    # measured: nominal 3.42 and 1.30 N·m, identified 0.196 and 0.025 N·m (17x and 52x)
+    assert np.all(rms_nominal > [3.0, 1.1])
+    assert np.all(rms_nominal >= 10.0 * rms_ident), (rms_nominal, rms_ident)
+    # what is left is the velocity noise through M(q), not a bias
+    assert np.all(np.abs(r_ident.mean(axis=0)) < 0.01)
+    assert identifier.fits == 1 and identifier.cache is not None
+    assert identifier.cache.writes == 1
+
+
+def test_second_prepare_hits_the_cache(identified, cache_dir: Path) -> None:
+    first, _ = identified
+    again = Identifier(RobotCache(), ModelCache(cache_dir))
+    s = _scenario("identified")
+    rows = prepare([s, s.replace(name="other-seed", seed=8)], again.robots, models=again)
+    assert again.fits == 0 and again.cache is not None and again.cache.hits == 1
+    # both seeds of the family share the model, read from the cache's file
+    path = Path(rows[0].scenario.diagnosis.model)
+    assert path.parent == cache_dir and rows[1].scenario.diagnosis.model == str(path)
+    assert rows[0].model == rows[1].model == IdentifiedModel.load(path)
+    assert group_key(rows[0]) == group_key(rows[1])
+    assert first.fits == 1
+
+
+def test_nominal_is_the_default_and_prepares_no_model() -> None:
+    assert DiagnosisSpec().model == "nominal"
+    (p,) = prepare([fdi.Scenario.load("arm2dof-nominal")], RobotCache())
+    assert p.model is None
+    with pytest.raises(ConfigError, match="model") as info:
+        DiagnosisSpec(model=" ")
+    assert info.value.key == "model"
+    with pytest.raises(ConfigError) as info:
+        DiagnosisSpec(identification_runs=0)
+    assert info.value.key == "identification_runs"
+
+
+def test_identified_needs_an_identifier() -> None:
+    with pytest.raises(ConfigError, match="fault-free runs") as info:
+        prepare([_scenario("identified")], RobotCache())
+    assert info.value.key == "diagnosis.model"
+
+
+# -- a model file: friction and inertias round trip into the observers ------------------------
+
+VISCOUS = (2.0, 0.5)  # N·m·s/rad
+COULOMB = (3.0, 1.0)  # N·m
+
+
+def _true_arm(s: fdi.Scenario) -> fdi.Scenario:
+    """``s`` on an arm with friction (the plant's friction fault from t = 0) and the payload."""
+    faults = tuple(
+        fdi.parse_fault(f"friction:joint={j + 1},t=0,viscous={v},coulomb={c}")
+        for j, (v, c) in enumerate(zip(VISCOUS, COULOMB, strict=True))
+    )
+    return s.replace(faults=faults)
+
+
+@pytest.fixture(scope="module")
+def model_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    data = _true_arm(_scenario()).replace(diagnosis=DiagnosisSpec(enabled=False))
+    model = identify([fdi.simulate(data, cache=False)])
+    return model.save(tmp_path_factory.mktemp("file") / "arm.toml")
+
+
+def test_model_file_runs_the_observers_on_its_inertias_and_friction(
+    model_file: Path, tmp_path: Path
+) -> None:
+    model = IdentifiedModel.load(model_file)
+    np.testing.assert_allclose(model.viscous, VISCOUS, rtol=0.05)
+    np.testing.assert_allclose(model.coulomb, COULOMB, rtol=0.05)
+    (p,) = prepare([_true_arm(_scenario(str(model_file)))], RobotCache())
+    assert p.model == model
+    rms_file = _rms(_residual(_true_arm(_scenario(str(model_file)))))
+    rms_nominal = _rms(_residual(_true_arm(_scenario())))
+    # without friction in the model the residual keeps it: the file's friction is used
+    frictionless = dataclasses.replace(model, viscous=(0.0, 0.0), coulomb=(0.0, 0.0))
+    path = frictionless.save(tmp_path / "no-friction.toml")
+    rms_no_friction = _rms(_residual(_true_arm(_scenario(str(path)))))
+    # measured: file 0.196 and 0.024 N·m; nominal 29x and 10x that (on the elbow the
+    # payload's and the friction's torques partly cancel), frictionless 17x and 45x
+    assert np.all(rms_nominal >= 5.0 * rms_file), (rms_nominal, rms_file)
+    assert np.all(rms_no_friction >= 8.0 * rms_file), (rms_no_friction, rms_file)
+
+
+def test_a_model_of_another_robot_is_refused(model_file: Path, tmp_path: Path) -> None:
+    ur5 = fdi.Scenario.load("ur5-nominal")
+    ur5 = ur5.replace(diagnosis=dataclasses.replace(ur5.diagnosis, model=str(model_file)))
+    with pytest.raises(ConfigError, match="robot 'arm2dof', the scenario's is 'ur5'") as info:
+        prepare([ur5], RobotCache())
+    assert str(model_file) in str(info.value) and info.value.key == "diagnosis.model"
+    renamed = dataclasses.replace(IdentifiedModel.load(model_file), joint_names=("a", "b"))
+    path = renamed.save(tmp_path / "renamed.toml")
+    with pytest.raises(ConfigError, match=r"joints are \['a', 'b'\]") as info:
+        prepare([_scenario(str(path))], RobotCache())
+    assert str(path) in str(info.value)
+    with pytest.raises(ConfigError, match="missing.toml") as info:
+        prepare([_scenario(str(tmp_path / "missing.toml"))], RobotCache())
+    assert info.value.key == "diagnosis.model"
+
+
+def test_the_calibration_fingerprint_follows_the_file_content(
+    model_file: Path, tmp_path: Path
+) -> None:
+    copy = Path(shutil.copyfile(model_file, tmp_path / "copy.toml"))
+    fp = calibration.fingerprint(_scenario(str(model_file)))
+    assert calibration.fingerprint(_scenario(str(copy))) == fp  # the content, not the path
+    assert fp != calibration.fingerprint(_scenario())
+    model = IdentifiedModel.load(copy)
+    dataclasses.replace(model, viscous=(model.viscous[0] * 1.01, model.viscous[1])).save(copy)
+    assert calibration.fingerprint(_scenario(str(copy))) != fp
+    # the identification itself does not depend on the detectors or the seed
+    s = _scenario("identified")
+    assert fingerprint(s) == fingerprint(
+        s.replace(seed=99, diagnosis=dataclasses.replace(s.diagnosis, detectors=("cusum",)))
+    )
+    assert fingerprint(s) != fingerprint(
+        s.replace(plant=dataclasses.replace(s.plant, payload_kg=0.25))
+    )
+
+
+def test_simulate_identifies_then_calibrates_on_the_model() -> None:
+    s = _scenario("identified", identification_runs=1, calibration_runs=2).replace(duration=6.0)
+    run = fdi.simulate(s)
+    path = Path(run.metadata["scenario"]["diagnosis"]["model"])
+    assert path.parent == default_model_dir() and IdentifiedModel.load(path).robot == "arm2dof"
+    # the calibration's fingerprint is that of the scenario on the model file
+    assert run.metadata["diagnosis"]["calibration"] == calibration.fingerprint(
+        s.replace(diagnosis=dataclasses.replace(s.diagnosis, model=str(path)))
+    )
+    assert run.status == "ok" and run.metrics["false_alarms"]["count"] == 0
