@@ -53,7 +53,9 @@ class ObserverContext:
     """What an observer is built from.
 
     Attributes:
-        robot: The nominal model.
+        robot: The model the observers run on: the nominal one, or the identified
+            one of ``diagnosis.model`` (whose friction the diagnosis takes off the
+            torque every observer sees; see :mod:`fdi.monitor.pipeline`).
         dt: Control period, s.
         noise: The sensors' noise model.
         diagnosis: The diagnosis settings (:class:`fdi.monitor.DiagnosisSpec`).
