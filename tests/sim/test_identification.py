@@ -33,13 +33,21 @@ def _scenario(model: str = "nominal", **diagnosis: Any) -> fdi.Scenario:
     )
 
 
-def _residual(scenario: fdi.Scenario, identifier: Identifier | None = None) -> np.ndarray:
-    """The momentum residual (steps after the warm-up, nv) of one fault-free run, N·m."""
+def _outputs(scenario: fdi.Scenario, identifier: Identifier | None = None) -> dict[str, np.ndarray]:
+    """The observer outputs (steps after the warm-up, nv) of one fault-free run, N·m.
+
+    ``residual`` is the momentum observer's, ``d_hat`` the Kalman filter's estimate.
+    """
     robots = RobotCache() if identifier is None else identifier.robots
     rows = prepare([scenario], robots, models=identifier)
     out = run_group(rows, robots).diagnosis
     assert out is not None
-    return out.outputs["residual"][warmup_steps(scenario.diagnosis, scenario.dt) :, 0]
+    k0 = warmup_steps(scenario.diagnosis, scenario.dt)
+    return {name: out.outputs[name][k0:, 0] for name in ("residual", "d_hat")}
+
+
+def _residual(scenario: fdi.Scenario) -> np.ndarray:
+    return _outputs(scenario)["residual"]
 
 
 def _rms(r: np.ndarray) -> np.ndarray:
@@ -52,14 +60,21 @@ def cache_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def identified(cache_dir: Path) -> tuple[Identifier, np.ndarray]:
+def identified(cache_dir: Path) -> tuple[Identifier, dict[str, np.ndarray]]:
     identifier = Identifier(RobotCache(), ModelCache(cache_dir))
-    return identifier, _residual(_scenario("identified"), identifier)
+    return identifier, _outputs(_scenario("identified"), identifier)
 
 
 def test_identified_model_removes_the_payload_bias(identified) -> None:
-    identifier, r_ident = identified
-    r_nominal = _residual(_scenario("nominal"))
+    identifier, ident = identified
+    nominal = _outputs(_scenario("nominal"))
+    r_ident, r_nominal = ident["residual"], nominal["residual"]
+    # the Kalman filter runs on the same model: its disturbance estimate loses the bias too
+    d_nominal, d_ident = nominal["d_hat"].mean(axis=0), ident["d_hat"].mean(axis=0)
+    assert np.all(np.abs(d_nominal) > [3.0, 1.1]) and np.all(np.abs(d_ident) < 0.02), (
+        d_nominal,
+        d_ident,
+    )
     rms_nominal, rms_ident = _rms(r_nominal), _rms(r_ident)
     # measured: nominal 3.42 and 1.30 N·m, identified 0.196 and 0.025 N·m (17x and 52x)
     assert np.all(rms_nominal > [3.0, 1.1])
