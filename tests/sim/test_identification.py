@@ -205,3 +205,12 @@ def test_simulate_identifies_then_calibrates_on_the_model() -> None:
         s.replace(diagnosis=dataclasses.replace(s.diagnosis, model=str(path)))
     )
     assert run.status == "ok" and run.metrics["false_alarms"]["count"] == 0
+
+
+def test_cli_run_model_names_a_missing_file(tmp_path: Path, capsys) -> None:
+    from fdi.cli import main
+
+    missing = tmp_path / "missing.toml"
+    code = main(["run", "arm2dof-nominal", "--model", str(missing), "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code == 2 and f"diagnosis.model: model file {missing}: file not found" in err
