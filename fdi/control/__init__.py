@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     from fdi.control.gains import PIDGains, gain_preset_names, load_gain_preset
     from fdi.control.inference import InferenceMethod, MamdaniInference
     from fdi.control.membership import MembershipFunction, MFKind, trapmf, trimf
-    from fdi.control.pid import PID, AntiWindup, DerivativeMode, PIDConfig
+    from fdi.control.pid import PID, AntiWindup, DerivativeMode, PIDConfig, SignalSource
     from fdi.control.rulebase import (
         FuzzySet,
         FuzzyVariable,
@@ -59,6 +59,7 @@ _LAZY = {
     "PIDGains": "fdi.control.gains",
     "PolePlacement": "fdi.control.tuning",
     "RuleBase": "fdi.control.rulebase",
+    "SignalSource": "fdi.control.pid",
     "control_surface": "fdi.control.surface",
     "gain_preset_names": "fdi.control.gains",
     "load_gain_preset": "fdi.control.gains",
@@ -96,6 +97,7 @@ __all__ = [
     "PIDConfig",
     "PolePlacement",
     "RuleBase",
+    "SignalSource",
     "control_surface",
     "gain_preset_names",
     "load_gain_preset",

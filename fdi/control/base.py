@@ -94,6 +94,39 @@ class Controller(abc.ABC):
         """
 
     @property
+    def uses_estimate(self) -> bool:
+        """Whether :meth:`step_estimated` reads the state estimate (else it is :meth:`step`)."""
+        return False
+
+    def step_estimated(
+        self,
+        q_ref: NDArray[np.float64],
+        v_ref: NDArray[np.float64],
+        a_ref: NDArray[np.float64],
+        q_meas: NDArray[np.float64],
+        v_meas: NDArray[np.float64],
+        q_hat: NDArray[np.float64],
+        v_hat: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """Run one control period with a state estimate beside the measurements.
+
+        Args:
+            q_ref: Reference positions ``(B, nv)``, rad.
+            v_ref: Reference velocities ``(B, nv)``, rad/s.
+            a_ref: Reference accelerations ``(B, nv)``, rad/s².
+            q_meas: Measured positions ``(B, nv)``, rad.
+            v_meas: Measured velocities ``(B, nv)``, rad/s.
+            q_hat: Estimated positions ``(B, nv)``, rad (the measured ones where
+                the estimate is not valid).
+            v_hat: Estimated velocities ``(B, nv)``, rad/s (likewise).
+
+        Returns:
+            Commanded joint torques ``(B, nv)``, N·m. A controller that uses no
+            estimate (the default) returns :meth:`step` of the measurements.
+        """
+        return self.step(q_ref, v_ref, a_ref, q_meas, v_meas)
+
+    @property
     @abc.abstractmethod
     def gains(self) -> NDArray[np.float64]:
         """Gains in use at the last step, ``(B, nv, 3)`` holding ``Kp, Ki, Kd``."""

@@ -10,6 +10,14 @@ Example::
     kind = "fuzzy_pid"          # "pid", "fuzzy_pid" or "computed_torque"
     rules = "liu7x7"
     gravity_compensation = true
+    error_rate = "observer"     # ec = v_ref - v_hat for the rule base (default "measured")
+    error = "measured"          # e = q_ref - q_hat for the rule base with "observer"
+
+``error_rate`` and ``error`` choose what the fuzzy inference reads, and
+``observer_derivative`` what the derivative term's velocity is: the measured
+sample or the loop's state estimate from the diagnosis's Kalman observer
+(:mod:`fdi.sim.estimate`, which states which estimate at which step and the
+fallback where it is not valid). The P and I terms always act on the measured error.
 
 Base gains come from, in order of precedence: ``kp``/``ki``/``kd`` given
 explicitly, a ``gain_preset`` from ``control/gains/``, or pole placement
@@ -30,7 +38,7 @@ from typing import Any
 from fdi.control.base import Controller, NominalModel
 from fdi.control.gains import PIDGains, load_gain_preset
 from fdi.control.inference import InferenceMethod
-from fdi.control.pid_config import AntiWindup, DerivativeMode, PIDConfig
+from fdi.control.pid_config import AntiWindup, DerivativeMode, PIDConfig, SignalSource
 from fdi.control.rulebase import load_rule_base, rule_base_names
 from fdi.control.tuning import PolePlacement, tune_pid
 from fdi.errors import ConfigError
@@ -75,6 +83,13 @@ class ControllerSpec:
         anti_windup: ``clamping`` (conditional integration) or ``none``.
         e_range: Error at the rule base's universe edge, rad (default: the rule base's).
         ec_range: Error rate at the universe edge, rad/s (default: the rule base's).
+        error_rate: Source of the fuzzy inference's error rate ``ec``:
+            ``measured`` (``v_ref - v_meas``) or ``observer`` (``v_ref - v_hat``).
+            A fixed PID has no inference and ignores it.
+        error: Source of the fuzzy inference's error ``e``: ``measured``
+            (``q_ref - q_meas``) or ``observer`` (``q_ref - q_hat``).
+        observer_derivative: The derivative term acts on ``v_hat`` instead of
+            ``v_meas`` (PID kinds).
     """
 
     kind: ControllerKind = ControllerKind.FUZZY_PID
@@ -93,6 +108,9 @@ class ControllerSpec:
     anti_windup: AntiWindup = AntiWindup.CLAMPING
     e_range: float | None = None
     ec_range: float | None = None
+    error_rate: SignalSource = SignalSource.MEASURED
+    error: SignalSource = SignalSource.MEASURED
+    observer_derivative: bool = False
 
     def __post_init__(self) -> None:
         if not _is_path(self.rules) and self.rules not in rule_base_names():
@@ -122,18 +140,45 @@ class ControllerSpec:
                 raise ConfigError(
                     f"must be finite values >= 0, one per joint, got {list(values)}", key=name
                 )
+        if self.kind is ControllerKind.COMPUTED_TORQUE:
+            for name in ("error_rate", "error"):
+                if getattr(self, name) is SignalSource.OBSERVER:
+                    raise ConfigError(
+                        "computed torque reads the measured state only; use 'measured' or a "
+                        "PID kind",
+                        key=name,
+                    )
+            if self.observer_derivative:
+                raise ConfigError(
+                    "computed torque has no derivative term of its own; use a PID kind",
+                    key="observer_derivative",
+                )
         if given and self.gain_preset is not None:
             raise ConfigError("give either gain_preset or kp/ki/kd, not both", key="gain_preset")
 
     @property
     def pid_config(self) -> PIDConfig:
         """The PID law settings of this table."""
+        fuzzy = self.kind is ControllerKind.FUZZY_PID
         return PIDConfig(
             gravity_compensation=self.gravity_compensation,
             feedforward=self.feedforward,
             derivative=self.derivative,
             anti_windup=self.anti_windup,
+            # the fixed PID has no schedule: its settings read the measurements
+            schedule_error=self.error if fuzzy else SignalSource.MEASURED,
+            schedule_rate=self.error_rate if fuzzy else SignalSource.MEASURED,
+            derivative_source=(
+                SignalSource.OBSERVER if self.observer_derivative else SignalSource.MEASURED
+            ),
         )
+
+    @property
+    def uses_estimate(self) -> bool:
+        """Whether the controller built from this table reads the loop's state estimate."""
+        if self.kind is ControllerKind.COMPUTED_TORQUE:
+            return False
+        return self.pid_config.uses_estimate
 
     def base_gains(self, robot: NominalModel, *, dt: float) -> PIDGains:
         """The PID base gains for ``robot`` (see the module docstring for the precedence)."""

@@ -34,6 +34,17 @@ element by element on Python floats, since a numpy call costs about 1 µs
 whatever its size; larger batches run it on numpy arrays. Both give
 bit-identical results. A gain schedule (the fuzzy PID) only supplies the gains.
 
+With a state estimate ``(q_hat, v_hat)`` (:meth:`PID.step_estimated`, the
+loop's :mod:`fdi.sim.estimate`), the settings choose per signal what the gain
+schedule and the derivative read::
+
+    e_s  = q_ref - q_hat      [schedule_error = "observer"]     else e
+    ec_s = v_ref - v_hat      [schedule_rate = "observer"]      else v_ref - v_meas
+    D_k  = Kd (v_ref - v_hat) or -Kd v_hat  [derivative_source = "observer"]
+
+while ``Kp e`` and the integral act on the measured error. That path runs on
+numpy arrays at every batch size.
+
 The law's settings (:class:`PIDConfig` and its enums) are in :mod:`fdi.control.pid_config`
 and re-exported here.
 """
@@ -49,9 +60,9 @@ from fdi.control._small import SMALL_BATCH, Packer, as_floats, floats_of, is_pla
 from fdi.control.base import Controller, NominalModel
 from fdi.control.gains import PIDGains
 from fdi.control.law import ARRAYS, FLOATS, pid_law
-from fdi.control.pid_config import AntiWindup, DerivativeMode, PIDConfig
+from fdi.control.pid_config import AntiWindup, DerivativeMode, PIDConfig, SignalSource
 
-__all__ = ["PID", "AntiWindup", "DerivativeMode", "PIDConfig"]
+__all__ = ["PID", "AntiWindup", "DerivativeMode", "PIDConfig", "SignalSource"]
 
 
 class PID(Controller):
@@ -93,6 +104,10 @@ class PID(Controller):
         self._on_error_rate = self.config.derivative is DerivativeMode.ERROR_RATE
         self._gravity = self.config.gravity_compensation
         self._feedforward = self.config.feedforward
+        obs = SignalSource.OBSERVER
+        self._est_e = self.config.schedule_error is obs
+        self._est_ec = self.config.schedule_rate is obs
+        self._est_d = self.config.derivative_source is obs
         self._config = tuple(self.__dict__)  # what reset() does not rebuild
         self.reset(1)
 
@@ -131,6 +146,8 @@ class PID(Controller):
         self._eec = np.zeros((2,) + shape)
         self._e, self._ec = self._eec
         self._d = self._ec if self._on_error_rate else np.zeros(shape)
+        # The law's own e and ec when the schedule reads the estimate (step_estimated).
+        self._e_law, self._ec_law, self._d_est = np.zeros(shape), np.zeros(shape), np.zeros(shape)
         # Base gains, rows Kp0, Ki0, Kd0, and the gains in use (a schedule overwrites them).
         k0 = np.empty((3,) + shape)
         k0[:] = self.base_gains.as_array().T[:, None, :]
@@ -241,6 +258,43 @@ class PID(Controller):
             if x is not None and (not self._feedforward or is_plain(a_ref, self._shape)):
                 return self._step_small(q_ref, v_ref, a_ref, q_meas, *x)
         return self._step_batch(q_ref, v_ref, a_ref, q_meas, v_meas)
+
+    @property
+    def uses_estimate(self) -> bool:
+        """Whether :meth:`step_estimated` reads the estimate (see :class:`PIDConfig`)."""
+        return self.config.uses_estimate
+
+    def step_estimated(
+        self,
+        q_ref: NDArray[np.float64],
+        v_ref: NDArray[np.float64],
+        a_ref: NDArray[np.float64],
+        q_meas: NDArray[np.float64],
+        v_meas: NDArray[np.float64],
+        q_hat: NDArray[np.float64],
+        v_hat: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """One period with the state estimate (see the module docstring and :class:`PIDConfig`)."""
+        if not self.config.uses_estimate:
+            return self.step(q_ref, v_ref, a_ref, q_meas, v_meas)
+        if self._integral_list is not None:  # back from the small-batch path
+            self._pack.into(self._integral, self._integral_list)
+            self._integral_list = None
+        e = _sub(q_ref, q_meas, self._e_law)  # e = q_ref - q_meas (P and I terms)
+        ec = _sub(v_ref, v_meas, self._ec_law)  # ec = v_ref - v_meas
+        # e_s = q_ref - q_hat ; ec_s = v_ref - v_hat  (what the schedule reads)
+        _sub(q_ref, q_hat, self._e) if self._est_e else np.copyto(self._e, e)
+        _sub(v_ref, v_hat, self._ec) if self._est_ec else np.copyto(self._ec, ec)
+        if self._est_d:  # d = v_ref - v_hat or -v_hat
+            d = _sub(v_ref, v_hat, self._d_est) if self._on_error_rate else _neg(v_hat, self._d_est)
+        else:  # d = v_ref - v_meas or -v_meas
+            d = ec if self._on_error_rate else _neg(v_meas, self._d_est)
+        kp, ki, kd, dt = self._gains_batch()
+        tau_c = self._compensation(q_ref, v_ref, a_ref, q_meas)
+        tau, self._integral = pid_law(
+            ARRAYS, e, d, kp, ki, kd, dt, tau_c, self._integral, self._tau_hi, self._clamping
+        )
+        return tau
 
     # -- numpy path ---------------------------------------------------------------------------
 

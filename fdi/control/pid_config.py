@@ -10,7 +10,7 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
-__all__ = ["AntiWindup", "DerivativeMode", "PIDConfig"]
+__all__ = ["AntiWindup", "DerivativeMode", "PIDConfig", "SignalSource"]
 
 
 class DerivativeMode(enum.Enum):
@@ -32,6 +32,17 @@ class AntiWindup(enum.Enum):
     NONE = "none"
 
 
+class SignalSource(enum.Enum):
+    """Where a controller input comes from: the sensors, or the state observer."""
+
+    #: The measured sample (held over a lost one).
+    MEASURED = "measured"
+    #: The loop's state estimate from the Kalman observer (:mod:`fdi.sim.estimate`),
+    #: handed to :meth:`fdi.control.pid.PID.step` as ``estimate``; the measured
+    #: sample where the estimate is not valid.
+    OBSERVER = "observer"
+
+
 @dataclass(frozen=True)
 class PIDConfig:
     """Settings of the PID law shared by :class:`~fdi.control.pid.PID` and the fuzzy PID.
@@ -45,9 +56,24 @@ class PIDConfig:
             nominal model (computed as ``RNEA(q_ref, v_ref, a_ref) - g(q_ref)``).
         derivative: What ``Kd`` multiplies.
         anti_windup: Integral behaviour under saturation.
+        schedule_error: Source of the error ``e`` a gain schedule reads
+            (``q_ref - q_meas`` or ``q_ref - q_hat``); the P and I terms always
+            act on the measured error.
+        schedule_rate: Source of the error rate ``ec`` a gain schedule reads
+            (``v_ref - v_meas`` or ``v_ref - v_hat``).
+        derivative_source: Velocity the derivative term acts on.
     """
 
     gravity_compensation: bool = True
     feedforward: bool = False
     derivative: DerivativeMode = DerivativeMode.ERROR_RATE
     anti_windup: AntiWindup = AntiWindup.CLAMPING
+    schedule_error: SignalSource = SignalSource.MEASURED
+    schedule_rate: SignalSource = SignalSource.MEASURED
+    derivative_source: SignalSource = SignalSource.MEASURED
+
+    @property
+    def uses_estimate(self) -> bool:
+        """Whether any input comes from the state observer."""
+        obs = SignalSource.OBSERVER
+        return obs in (self.schedule_error, self.schedule_rate, self.derivative_source)

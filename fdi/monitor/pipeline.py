@@ -179,6 +179,11 @@ class BatchDiagnosis:
         self.isolations: list[list[IsolationEvent]] = [[] for _ in range(batch)]
         self.diagnosed = np.zeros((batch, nv), dtype=bool)
 
+    @property
+    def bank(self) -> ObserverBank:
+        """The observers and their shared terms, as after the last :meth:`step` (read only)."""
+        return self._bank
+
     def step(self, k: int, y_q: np.ndarray, y_v: np.ndarray, tau_cmd: np.ndarray) -> None:
         """Advance the observers and detectors with step ``k``'s signals, each ``(B, nv)``.
 

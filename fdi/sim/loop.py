@@ -7,7 +7,8 @@ For every step ``k`` with ``t = k dt`` and every scenario of the batch::
     y_q, y_v = sensor_faults(y_q, y_v)   logged as measured (NaN for a lost sample)
     u_q, u_v = hold(y_q, y_v)            the last finite sample where one is lost
     β, d_c = tolerance(diagnosis of k - 1)  gain scale; d_c = d_hat on diagnosed joints, else 0
-    tau_cmd = controller_β(ref_k, u_q, u_v) - d_c     Kp, Ki scaled by β (fdi.monitor.tolerance)
+    q̂, v̂ = estimate(observer after k - 1, u_q)     when the controller reads it (fdi.sim.estimate)
+    tau_cmd = controller_β(ref_k, u_q, u_v[, q̂, v̂]) - d_c   Kp, Ki scaled by β (monitor.tolerance)
     diagnosis(y_q, y_v, clip(tau_cmd))   observers and detectors (fdi.monitor), own hold
     tau = clip(actuator_faults(tau_cmd), -tau_max, tau_max)
     a = ABA(q, v, tau + tau_ext(q) + tau_friction(v))   true model (may carry a payload)
@@ -66,12 +67,15 @@ class BatchResult:
         diverged_at: Per row, the step at which the state left the bounds, or -1.
         diagnosis: The batch's observers, detectors and isolations, when it had them.
         labels: Ground-truth fault codes ``(steps, batch, nv)``, when it had faults.
+        v_hat: The velocity estimate the controller read ``(steps, batch, nv)``, rad/s,
+            when it read one (the measured sample where it was not valid).
     """
 
     series: dict[str, np.ndarray]
     diverged_at: np.ndarray
     diagnosis: BatchDiagnosis | None = None
     labels: np.ndarray | None = None
+    v_hat: np.ndarray | None = None
 
 
 def run_batch(parts: LoopParts, reference: BatchReference) -> BatchResult:
@@ -108,6 +112,8 @@ def run_batch(parts: LoopParts, reference: BatchReference) -> BatchResult:
     hold = SampleHold(q_ref[0], v_ref[0]) if sensor_faults else None
     actuators = _Actuators(parts.effort_max, batch, faults)
     payload_steps = set(faults.plant_changes().payload_steps) if faults is not None else set()
+    estimate = parts.estimate
+    v_hat = np.empty((n, batch, nv)) if estimate is not None else None
     divergence = _Divergence(oq, ov)
 
     for k in range(n):
@@ -128,8 +134,17 @@ def run_batch(parts: LoopParts, reference: BatchReference) -> BatchResult:
             assert diag is not None
             # β, d_c = tolerance(diagnosis of k - 1); β is set on the controller
             acting = tolerance.update(diag.diagnosed, diag.d_hat[k - 1], diag.d_std[k - 1])
-        # tau_cmd = controller_β(ref_k, u_q, u_v) - d_c
-        tau_cmd = controller.step(q_ref[k], v_ref[k], a_ref[k], u_q, u_v)
+        if estimate is None:
+            # tau_cmd = controller_β(ref_k, u_q, u_v) - d_c
+            tau_cmd = controller.step(q_ref[k], v_ref[k], a_ref[k], u_q, u_v)
+        else:
+            # q̂, v̂ = estimate(observer after k - 1, u_q) ; tau_cmd = controller_β(..., q̂, v̂) - d_c
+            estimate.update(k, u_q, u_v, hold.valid if hold is not None else None)
+            assert v_hat is not None
+            v_hat[k] = estimate.v_hat
+            tau_cmd = controller.step_estimated(
+                q_ref[k], v_ref[k], a_ref[k], u_q, u_v, estimate.q_hat, estimate.v_hat
+            )
         if acting and tolerance is not None and tolerance.compensate:
             tau_cmd = tau_cmd - tolerance.compensation
         otc[k] = tau_cmd
@@ -154,7 +169,7 @@ def run_batch(parts: LoopParts, reference: BatchReference) -> BatchResult:
         diag.finish(n)
     labels = faults.label_series() if faults is not None else None
     return BatchResult(
-        series=out, diverged_at=divergence.diverged_at, diagnosis=diag, labels=labels
+        series=out, diverged_at=divergence.diverged_at, diagnosis=diag, labels=labels, v_hat=v_hat
     )
 
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fdi.control import Controller, GainScaled, make_controller
+from fdi.control import Controller, GainScaled, SignalSource, make_controller
 from fdi.errors import ConfigError
 from fdi.faults.schedule import FaultSchedule
 from fdi.monitor.pipeline import BatchDiagnosis
@@ -22,6 +22,7 @@ from fdi.monitor.tolerance import FaultTolerance
 from fdi.observers.sensor_model import SensorNoise
 from fdi.robot import Robot
 from fdi.scenario import Scenario
+from fdi.sim.estimate import LoopEstimate
 from fdi.sim.plant import BatchPlant, PlantFactory
 from fdi.sim.sensors import JointSensors
 
@@ -42,6 +43,7 @@ class LoopParts:
         faults: The batch's fault schedule, when some row has faults.
         diagnosis: The batch's observers, detectors and isolation, when diagnosed.
         tolerance: Fault-tolerant control, when some diagnosed row asks for it.
+        estimate: The state estimate the controller reads, when it reads one.
     """
 
     dt: float
@@ -53,6 +55,7 @@ class LoopParts:
     faults: FaultSchedule | None = None
     diagnosis: BatchDiagnosis | None = None
     tolerance: FaultTolerance | None = None
+    estimate: LoopEstimate | None = None
 
     @property
     def batch(self) -> int:
@@ -87,7 +90,9 @@ def loop_parts(
 
     Raises:
         ConfigError: ``diagnosis.tolerance.adapt`` with a controller whose gains
-            cannot be scaled (:class:`fdi.control.GainScaled`).
+            cannot be scaled (:class:`fdi.control.GainScaled`); a controller that
+            reads the observer's estimate (``controller.error_rate``, ``error`` or
+            ``observer_derivative``) without a diagnosis to take it from.
         ValueError: Payload faults without ``plant_for``, or rows that do not match.
     """
     first = scenarios[0]
@@ -105,6 +110,21 @@ def loop_parts(
         n_steps=n,
     )
     plant = BatchPlant(plants, dt=dt, integrator=first.plant.integrator, plant_for=plant_for)
+    estimate = None
+    if first.controller.uses_estimate:
+        if diagnosis is None:
+            key = next(
+                f"controller.{name}"
+                for name in ("error_rate", "error", "observer_derivative")
+                if getattr(first.controller, name) not in (SignalSource.MEASURED, False)
+            )
+            raise ConfigError(
+                "the observer's estimate needs the diagnosis (its Kalman observer); enable it "
+                "(diagnosis.enabled, with sensors.velocity_noise_std > 0) or use 'measured'",
+                key=key,
+                source=first.name,
+            )
+        estimate = LoopEstimate.of(diagnosis, nominal, SensorNoise.from_spec(first.sensors), dt=dt)
     tolerance = None
     if diagnosis is not None and any(s.diagnosis.tolerance.active for s in scenarios):
         specs = [s.diagnosis.tolerance for s in scenarios]
@@ -129,4 +149,5 @@ def loop_parts(
         faults=faults,
         diagnosis=diagnosis,
         tolerance=tolerance,
+        estimate=estimate,
     )

@@ -1,0 +1,210 @@
+"""The controller's state estimate, from the diagnosis's Kalman observer, causal at every step.
+
+The Kalman observer (:mod:`fdi.observers.kalman`) estimates the momentum
+``p = M(q) v`` and the disturbance torque ``d``; after its step ``k - 1`` (fed
+with the measurement of step ``k - 1`` and the command of step ``k - 2``) it
+holds the posterior ``p_hat = z - e`` with ``z = M(q) y_v`` and
+``e = momentum_error``. Before the controller's step ``k`` this module predicts
+the velocity one step on with the nominal model, the command of step ``k - 1``
+(as the observer saw it, within the effort limits) and ``d_hat``::
+
+    v_hat_{k-1} = y_v,{k-1} - M(q_{k-1})^-1 e_{k-1}                posterior velocity
+    v_hat_k     = v_hat_{k-1} + dt M^-1 (tau_{k-1} + d_hat_{k-1} - C v - g)
+                = y_v,{k-1} + dt ABA(q_{k-1}, y_v,{k-1}, tau_{k-1} + d_hat_{k-1} - e_{k-1} / dt)
+
+(one nominal ABA per row and step; ``C v`` is taken at the measured ``y_v``,
+which changes ``v_hat`` by ``dt M^-1 C (y_v - v_hat)``, far below the noise).
+So the controller of step ``k`` uses the observer's estimate updated with the
+measurement of step ``k - 1``, propagated to step ``k``; it reads nothing of
+step ``k`` but the position sample below, and the loop stays causal. The
+diagnosis keeps running after the control step as before.
+
+The position estimate integrates that velocity and corrects with the measured
+position, a steady-state scalar Kalman filter per joint::
+
+    q_pred = q_hat_{k-1} + dt v_hat_k ;  q_hat_k = q_pred + L (y_q,k - q_pred)
+    L = P / (P + R_q),  P = (Q_w + sqrt(Q_w² + 4 Q_w R_q)) / 2     (steady-state prior)
+    R_q = s_q² + h² / 12 ,  Q_w = (dt s_v)²
+
+``Q_w`` trusts ``v_hat`` no more than a measured velocity sample (a bound:
+``v_hat`` is several times better, see the tests). With the shipped sensors
+(``s_q`` = 2e-5 rad, a 17-bit encoder, ``s_v`` = 1e-3 rad/s) ``L`` = 0.040 per
+step, a 25 ms time constant. Without position noise ``L`` = 1 (``q_hat = y_q``).
+
+Fallback: where the estimate is not valid the controller gets the held measured
+sample (what the measured-rate loop uses), and the position filter restarts
+there: at step 0 (no posterior yet), on rows whose observer skipped its
+correction at step ``k - 1`` (a lost sample: the posterior is an uncorrected
+prediction), and where the position sample of step ``k`` is lost or a value is
+not finite. :attr:`LoopEstimate.valid` records which rows used the estimate.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fdi.monitor.pipeline import BatchDiagnosis
+from fdi.observers.kalman import KalmanObserver, KalmanSpec
+from fdi.observers.sensor_model import SensorNoise
+from fdi.observers.terms import DynamicsTerms
+from fdi.robot import Robot
+from fdi.sim.sensors import SampleHold
+
+__all__ = ["LoopEstimate", "position_gain", "replay_estimate"]
+
+
+def position_gain(noise: SensorNoise, nv: int, dt: float) -> np.ndarray:
+    """``L`` per joint of the position filter (see the module docstring), ``(nv,)``."""
+    r_q = noise.position_variance(nv)
+    q_w = (dt * dt) * noise.velocity_variance(nv)
+    gain = np.ones(nv)
+    for j in range(nv):
+        r, w = float(r_q[j]), float(q_w[j])
+        if r > 0.0 and w > 0.0:
+            p = 0.5 * (w + math.sqrt(w * w + 4.0 * w * r))
+            gain[j] = p / (p + r)
+        elif r > 0.0:
+            gain[j] = 0.0
+    return gain
+
+
+class LoopEstimate:
+    """The state estimate the controller reads before each step (see the module docstring).
+
+    Args:
+        kalman: The diagnosis's Kalman observer (read after each of its steps).
+        terms: The terms that observer steps on (held samples and command of its last step).
+        nominal: The nominal model.
+        noise: The sensor model the diagnosis assumes.
+        dt: Control period, s.
+
+    Attributes:
+        q_hat: ``(B, nv)`` position estimate of the current step, rad.
+        v_hat: ``(B, nv)`` velocity estimate of the current step, rad/s.
+        valid: ``(B,)`` rows that used the estimate at the current step (else the measurement).
+    """
+
+    def __init__(
+        self,
+        kalman: KalmanObserver,
+        terms: DynamicsTerms,
+        nominal: Robot,
+        noise: SensorNoise,
+        *,
+        dt: float,
+    ) -> None:
+        self._kf = kalman
+        self._terms = terms
+        self._robot = nominal
+        self.dt = float(dt)
+        b, nv = terms.batch, nominal.nv
+        self._gain = position_gain(noise, nv, dt)
+        self._exact = bool(np.all(self._gain == 1.0))
+        self.q_hat, self.v_hat = np.zeros((b, nv)), np.zeros((b, nv))
+        self.valid = np.zeros(b, dtype=bool)
+        self._force = np.empty((b, nv))
+
+    @classmethod
+    def of(
+        cls, diagnosis: BatchDiagnosis, nominal: Robot, noise: SensorNoise, *, dt: float
+    ) -> LoopEstimate:
+        """The estimate from a batch's diagnosis (its Kalman observer and terms)."""
+        bank = diagnosis.bank
+        kalman = [o for o in bank.observers.values() if isinstance(o, KalmanObserver)]
+        if not kalman:
+            raise ValueError("the loop's state estimate needs the diagnosis's Kalman observer")
+        return cls(kalman[0], bank.terms, nominal, noise, dt=dt)
+
+    def update(
+        self, k: int, u_q: np.ndarray, u_v: np.ndarray, sample_ok: np.ndarray | None
+    ) -> None:
+        """The estimate for step ``k`` from the observer after step ``k - 1``.
+
+        Args:
+            k: Step.
+            u_q: Held measured positions of step ``k`` ``(B, nv)``, rad.
+            u_v: Held measured velocities ``(B, nv)``, rad/s.
+            sample_ok: ``(B, nv)`` False where step ``k``'s sample is lost (``None``: all fine).
+        """
+        terms = self._terms
+        if k == 0 or terms.step != k - 1:
+            np.copyto(self.q_hat, u_q)
+            np.copyto(self.v_hat, u_v)
+            self.valid.fill(False)
+            return
+        kf, dt = self._kf, self.dt
+        # force = tau_{k-1} + d_hat_{k-1} - e_{k-1} / dt
+        force = np.multiply(kf.momentum_error, -1.0 / dt, out=self._force)
+        force += terms.tau
+        force += kf.d_hat
+        # v_hat_k = y_v,{k-1} + dt ABA(q_{k-1}, y_v,{k-1}, force)
+        acc = self._robot.forward_dynamics(terms.q, terms.v, force)
+        v_hat = np.multiply(acc, dt)
+        v_hat += terms.v
+        # q_hat_k = q_pred + L (y_q,k - q_pred), q_pred = q_hat_{k-1} + dt v_hat_k
+        if self._exact:
+            q_hat = np.array(u_q, dtype=float)
+        else:
+            q_pred = self.q_hat + dt * v_hat
+            q_hat = q_pred + self._gain * (u_q - q_pred)
+        valid = terms.measured & np.isfinite(v_hat).all(axis=1) & np.isfinite(q_hat).all(axis=1)
+        if sample_ok is not None:
+            valid &= sample_ok.all(axis=1)
+        if not valid.all():
+            bad = ~valid
+            v_hat[bad] = u_v[bad]
+            q_hat[bad] = u_q[bad]
+        self.q_hat, self.v_hat, self.valid = q_hat, v_hat, valid
+
+
+def replay_estimate(
+    nominal: Robot,
+    noise: SensorNoise,
+    *,
+    dt: float,
+    q_meas: np.ndarray,
+    v_meas: np.ndarray,
+    tau_cmd: np.ndarray,
+    q0: np.ndarray,
+    v0: np.ndarray,
+    kalman: KalmanSpec | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The estimate a loop's controller read, replayed from its logged series.
+
+    The observer sees what it saw in the loop (the measured samples, NaN where
+    lost, and the command within the effort limits), and the estimate the held
+    samples (from ``q0``, ``v0``, the reference's start, as :class:`SampleHold`),
+    so the result equals the loop's ``v_hat`` step by step.
+
+    Args:
+        nominal: The nominal model.
+        noise: The sensor model the diagnosis assumed.
+        dt: Control period, s.
+        q_meas: Measured positions ``(n, nv)``, rad (NaN: a lost sample).
+        v_meas: Measured velocities ``(n, nv)``, rad/s.
+        tau_cmd: Commands ``(n, nv)``, N·m.
+        q0: Position the hold starts from ``(nv,)``, rad.
+        v0: Velocity the hold starts from ``(nv,)``, rad/s.
+        kalman: The Kalman observer's settings (default :class:`KalmanSpec`).
+
+    Returns:
+        ``(q_hat, v_hat)``, each ``(n, nv)``.
+    """
+    n, nv = q_meas.shape
+    kf = KalmanObserver(nominal, dt, noise, kalman)
+    kf.reset(1)
+    terms = DynamicsTerms(nominal, dt, mass_every=kf.mass_every)
+    est = LoopEstimate(kf, terms, nominal, noise, dt=dt)
+    hold = SampleHold(np.reshape(q0, (1, nv)), np.reshape(v0, (1, nv)))
+    hi = np.asarray(nominal.effort_max, dtype=float)
+    q_hat, v_hat = np.empty((n, nv)), np.empty((n, nv))
+    for k in range(n):
+        y_q, y_v = q_meas[k : k + 1], v_meas[k : k + 1]
+        u_q, u_v = hold(y_q, y_v)
+        est.update(k, u_q, u_v, hold.valid)
+        q_hat[k], v_hat[k] = est.q_hat[0], est.v_hat[0]
+        terms.update(y_q, y_v, np.clip(tau_cmd[k : k + 1], -hi, hi))
+        kf.step(terms)
+    return q_hat, v_hat

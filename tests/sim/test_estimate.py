@@ -1,0 +1,132 @@
+"""The controller's state estimate from the Kalman observer: exactness, noise, fallback, replay."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import fdi
+from fdi.control import ControllerKind, ControllerSpec, SignalSource
+from fdi.errors import ConfigError
+from fdi.monitor.pipeline import BatchDiagnosis
+from fdi.observers.sensor_model import SensorNoise
+from fdi.robot import Robot
+from fdi.sensors import SensorSpec
+from fdi.sim.estimate import position_gain, replay_estimate
+from fdi.sim.loop import BatchReference, BatchResult, run_batch
+from fdi.sim.parts import loop_parts
+from fdi.sim.plan import plan_reference
+
+OBS = SignalSource.OBSERVER
+
+
+def _scenario(duration: float, **controller: object) -> fdi.Scenario:
+    s = fdi.Scenario.load("paper-feasible").replace(duration=duration)
+    controller = {"error_rate": SignalSource.MEASURED, **controller}
+    return s.replace(controller=dataclasses.replace(s.controller, **controller))
+
+
+def _run(
+    s: fdi.Scenario,
+    arm: Robot,
+    *,
+    model_noise: SensorNoise | None = None,
+    faults: tuple[fdi.FaultSpec, ...] = (),
+) -> BatchResult:
+    """One row of ``s`` with the observers only (no calibration), its disturbances left out."""
+    from fdi.faults.schedule import FaultSchedule
+    from fdi.faults.validate import validate_faults
+
+    plan = plan_reference(s, arm)
+    noise = model_noise if model_noise is not None else SensorNoise.from_spec(s.sensors)
+    diag = BatchDiagnosis(
+        s.diagnosis, arm, noise, dt=s.dt, n_steps=s.n_steps, batch=1, calibration=None,
+        velocity_weight=1.0,
+    )  # fmt: skip
+    schedule = None
+    if faults:
+        resolved = validate_faults(faults, arm, duration=s.duration, dt=s.dt, key="faults")
+        schedule = FaultSchedule(arm, [resolved], dt=s.dt, n_steps=s.n_steps, seeds=[s.seed])
+    parts = loop_parts([s], arm, [arm], faults=schedule, diagnosis=diag)
+    ref = BatchReference(q=plan.q[:, None], v=plan.qd[:, None], a=plan.qdd[:, None])
+    return run_batch(parts, ref)
+
+
+def test_noise_free_the_observer_loop_equals_the_measured_loop_to_rounding(arm2dof: Robot) -> None:
+    quiet = SensorSpec()  # no noise, no encoder: the estimate has nothing to remove
+    base = _scenario(0.5).replace(sensors=quiet, disturbances=())
+    model = SensorNoise(velocity_std=1e-3)  # the Kalman observer needs a measurement noise
+    measured = _run(base, arm2dof, model_noise=model)
+    observed = _run(
+        _scenario(0.5, error_rate=OBS, error=OBS, observer_derivative=True).replace(
+            sensors=quiet, disturbances=()
+        ),
+        arm2dof,
+        model_noise=model,
+    )
+    assert measured.v_hat is None and observed.v_hat is not None
+    np.testing.assert_allclose(observed.v_hat, measured.series["v"], rtol=0, atol=1e-12)
+    for name in ("gains", "tau_cmd", "q", "v"):
+        np.testing.assert_allclose(
+            observed.series[name], measured.series[name], rtol=1e-9, atol=1e-12, err_msg=name
+        )
+
+
+def test_with_noise_the_velocity_estimate_is_closer_than_the_measurement(arm2dof: Robot) -> None:
+    res = _run(_scenario(1.0, error_rate=OBS), arm2dof)
+    assert res.v_hat is not None
+    v = res.series["v"][100:, 0]
+    est = np.std(res.v_hat[100:, 0] - v, axis=0)
+    meas = np.std(res.series["v_meas"][100:, 0] - v, axis=0)
+    # measured 1.0e-3 rad/s (the sensor), estimated about 0.4e-3 on each joint
+    np.testing.assert_allclose(meas, 1e-3, rtol=0.1)
+    assert np.all(est < 0.5 * meas), (est, meas)
+
+
+def test_the_position_filter_gain_follows_the_noise_model() -> None:
+    shipped = SensorNoise(position_std=2e-5, velocity_std=1e-3, resolution=2 * np.pi / 131072)
+    np.testing.assert_allclose(position_gain(shipped, 2, 1e-3), 0.040, atol=0.001)
+    np.testing.assert_array_equal(position_gain(SensorNoise(velocity_std=1e-3), 2, 1e-3), 1.0)
+
+
+def test_lost_samples_fall_back_to_the_held_measurement(arm2dof: Robot) -> None:
+    lost = fdi.parse_fault("sensor_dropout:joint=2,t=0.3,duration=0.05")
+    res = _run(_scenario(0.6, error_rate=OBS, error=OBS), arm2dof, faults=(lost,))
+    assert res.v_hat is not None
+    v_meas = res.series["v_meas"][:, 0]
+    gone = ~np.isfinite(res.series["q_meas"][:, 0]).all(axis=1)  # joint 2's position is lost
+    k0, k1 = np.flatnonzero(gone)[[0, -1]]
+    assert (k0, k1) == (300, 349)
+    # during the loss the controller reads the held samples (the hold keeps joint 2's position
+    # and velocity from before the loss), and one step after it the measured sample (the
+    # observer skipped its correction at the last lost step); else the estimate
+    for k in range(k0, k1 + 1):
+        np.testing.assert_array_equal(res.v_hat[k, 0], [v_meas[k, 0], v_meas[k0 - 1, 1]])
+    np.testing.assert_array_equal(res.v_hat[k1 + 1, 0], v_meas[k1 + 1])
+    assert not np.array_equal(res.v_hat[k1 + 2, 0], v_meas[k1 + 2])
+    assert not np.array_equal(res.v_hat[k0 - 1, 0], v_meas[k0 - 1])
+    assert np.all(np.isfinite(res.series["tau_cmd"]))
+    # the estimate replayed from the logged series is the one the controller read
+    q_hat, v_hat = replay_estimate(
+        arm2dof,
+        SensorNoise.from_spec(_scenario(0.6).sensors),
+        dt=1e-3,
+        q_meas=res.series["q_meas"][:, 0],
+        v_meas=v_meas,
+        tau_cmd=res.series["tau_cmd"][:, 0],
+        q0=res.series["q"][0, 0],
+        v0=res.series["v"][0, 0],
+    )
+    np.testing.assert_allclose(v_hat, res.v_hat[:, 0], rtol=0, atol=1e-12)
+
+
+def test_the_observer_estimate_needs_the_diagnosis(arm2dof: Robot) -> None:
+    s = _scenario(0.4, error_rate=OBS)
+    with pytest.raises(ConfigError, match="controller.error_rate"):
+        loop_parts([s], arm2dof, [arm2dof])
+    with pytest.raises(ConfigError, match="computed torque"):
+        fdi.Scenario.load("paper-feasible").replace(
+            controller=ControllerSpec(kind=ControllerKind.COMPUTED_TORQUE, error=OBS)
+        )
