@@ -144,6 +144,8 @@ def test_parts_refuse_adapting_a_controller_whose_gains_do_not_scale(arm2dof: Ro
 
 def test_hand_built_parts_run_without_a_scenario(arm2dof: Robot) -> None:
     s = fdi.Scenario.load("paper-feasible").replace(duration=0.2, disturbances=())
+    measured = dataclasses.replace(s.controller, error_rate=fdi.control.SignalSource.MEASURED)
+    s = s.replace(controller=measured)  # no diagnosis here to take an estimate from
     plan = plan_reference(s, arm2dof)
     ref = BatchReference(*(a[:, None] for a in (plan.q, plan.qd, plan.qdd)))
     via_builder = run_batch(loop_parts([s], arm2dof, [arm2dof]), ref)

@@ -1,9 +1,11 @@
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
 
 import fdi
-from fdi.control import ControllerKind
+from fdi.control import ControllerKind, SignalSource
 from fdi.errors import LimitViolation
 from fdi.robot import Robot
 from fdi.scenario import Scenario
@@ -125,6 +127,7 @@ def test_a_diverging_row_is_cut_and_marked_without_taking_the_batch_down():
         model.inertias[i] = pin.Inertia(body.mass * 3e-4, body.lever, body.inertia * 3e-4)
     light = Robot(model, ee_frame="tool0", name="light")
     s = _short(duration=0.3, disturbances=())
+    s = s.replace(controller=dataclasses.replace(s.controller, error_rate=SignalSource.MEASURED))
     plan = plan_reference(s, nominal)
     ref = [np.stack([getattr(plan, a)] * 2, axis=1) for a in ("q", "qd", "qdd")]
     result = run_batch(loop_parts([s, s], nominal, [nominal, light]), BatchReference(*ref))
@@ -185,6 +188,10 @@ def test_a_fault_free_run_is_the_same_beside_faulty_runs():
     # whatever its batch-mates carry (a resumed campaign batches runs differently)
     free = _short(duration=0.3, disturbances=()).replace(
         diagnosis=fdi.monitor.DiagnosisSpec(enabled=False)
+    )
+    # the observer's error rate needs the diagnosis: this run reads the measurements
+    free = free.replace(
+        controller=dataclasses.replace(free.controller, error_rate=SignalSource.MEASURED)
     )
     faulty = free.replace(
         name="faulty", faults=(fdi.parse_fault("actuator_bias:joint=1,t=0.1,size=5"),)
