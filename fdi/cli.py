@@ -176,6 +176,7 @@ def _print_json(obj: Any) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from fdi._paper import controller_variants
     from fdi.analysis.scoring_report import diagnosis_rows, format_diagnosis
     from fdi.control import ControllerKind
     from fdi.faults import parse_fault
@@ -194,19 +195,20 @@ def _cmd_run(args: argparse.Namespace) -> int:
         )
     variants = [base.replace(name=f"{base.name}-{base.controller.kind.value}")]
     if base.controller.kind is ControllerKind.FUZZY_PID and not args.no_compare:
-        fixed = base.replace(
-            name=f"{base.name}-{ControllerKind.PID.value}",
-            controller=dataclasses.replace(base.controller, kind=ControllerKind.PID),
-        )
-        variants.append(fixed)
+        variants += controller_variants(base)
     # imported once the input is valid, so that an error in it is reported at once
     from fdi.analysis import compare, format_table, write_figures
+    from fdi.analysis.gain_jitter import jitter_rows
     from fdi.sim.simulate import simulate
 
     runs = simulate(variants, log_dir=args.out, cache=not args.no_cache)
     by_name = {r.name: r for r in runs}
     figures = [] if args.no_figures else write_figures(by_name, args.out)
-    table = compare(by_name)
+    if not args.no_figures and len(variants) > 2:
+        from fdi._paper import write_adaptation_figures
+
+        figures += write_adaptation_figures(variants, by_name, args.out)
+    table = compare(by_name) + jitter_rows(by_name)
     violations = runs[0].metadata.get("limit_violations", [])
     result = {
         "scenario": base.name,
@@ -230,8 +232,21 @@ def _cmd_run(args: argparse.Namespace) -> int:
             print(f"{base.name}: the reference leaves the joint limits; run with limits relaxed:")
             for v in violations:
                 print(f"  {_violation_line(v)}")
-        baseline = variants[1].name if len(variants) > 1 else None
-        print(format_table(table, baseline=baseline))
+        baseline = next((v.name for v in variants if v.name.endswith("-pid")), None)
+        if len(variants) > 2:
+            from fdi.analysis.gain_jitter import format_variants
+
+            c = base.controller
+            own = (
+                f"{variants[0].name}: the scenario's controller (fuzzy PID; error rate "
+                f"{c.error_rate.value}, error {c.error.value}; gains adapted from the diagnosis: "
+                f"{'yes' if base.diagnosis.tolerance.adapt else 'no'}); jitter: std of the "
+                "step-to-step gain change away from the disturbances"
+            )
+            print(own)
+            print(format_variants(table, baseline=baseline))
+        else:
+            print(format_table(table, baseline=baseline))
         text = format_diagnosis(by_name)
         if text:
             print()

@@ -27,30 +27,45 @@ def _short_scenario(tmp_path: Path, **changes) -> Path:
     return path
 
 
+_VARIANTS = (
+    "fuzzy_pid",  # the scenario's own: observer error rate, gains adapted
+    "pid",
+    "fuzzy-measured",
+    "fuzzy-observer",
+    "fuzzy-observer-e",
+    "pid-adapt",
+    "fuzzy-measured-adapt",
+    "fuzzy-observer-e-adapt",
+)
+
+
 def test_run_writes_logs_figures_and_json(tmp_path, capsys):
     spec = _short_scenario(tmp_path)
     out = tmp_path / "out"
     assert main(["run", str(spec), "--out", str(out), "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert set(result["runs"]) == {"short-fuzzy_pid", "short-pid"}
+    names = [f"short-{v}" for v in _VARIANTS]
+    assert list(result["runs"]) == names
     for name, info in result["runs"].items():
         assert info["status"] == "ok"
         assert Path(info["file"]) == out / f"{name}.mcap" and Path(info["file"]).is_file()
         assert info["metrics"]["n_steps"] == 600
-    assert sorted(Path(f).name for f in result["figures"]) == [
-        "controller_output.png",
-        "diagnosis_short-fuzzy_pid.png",
-        "diagnosis_short-fuzzy_pid_zoom.png",
-        "diagnosis_short-pid.png",
-        "diagnosis_short-pid_zoom.png",
-        "gains.png",
-        "paths.png",
-        "tracking_error.png",
-    ]
+    figures = sorted(Path(f).name for f in result["figures"])
+    assert figures == sorted(
+        [
+            "adaptation_joint1.png",
+            "adaptation_joint2.png",
+            "controller_output.png",
+            "gains.png",
+            "paths.png",
+            "tracking_error.png",
+            *(f"diagnosis_{n}{z}.png" for n in names for z in ("", "_zoom")),
+        ]
+    )
     rows = result["diagnosis"]
     assert {(r["run"], r["fault"], r["joint"]) for r in rows} == {
         (run, fault, joint)
-        for run in ("short-fuzzy_pid", "short-pid")
+        for run in names
         for fault in ("actuator_bias", "sensor_bias")
         for joint in (1, 2)
     }
@@ -59,11 +74,26 @@ def test_run_writes_logs_figures_and_json(tmp_path, capsys):
     assert "rmse_m" in keys and any("recovery" in k for k in keys)
     rmse = next(r for r in result["comparison"] if r["key"] == "rmse_m")["values"]
     assert rmse["short-fuzzy_pid"] == result["runs"]["short-fuzzy_pid"]["metrics"]["rmse_m"]
+    # the fixed PID's gains do not move; the observer's error rate moves the fuzzy gains less
+    kp = next(r for r in result["comparison"] if r["key"] == "gain_jitter[0][Kp]")["values"]
+    assert kp["short-pid"] == 0.0
+    assert kp["short-fuzzy-observer"] < kp["short-fuzzy-measured"] / 2
+    assert kp["short-fuzzy-observer-e"] < kp["short-fuzzy-observer"]
 
-    # The same content as text.
+    # The same content as text: one line per variant.
     assert main(["run", str(spec), "--out", str(out), "--no-figures"]) == 0
     text = capsys.readouterr().out
-    assert "short-fuzzy_pid" in text and "short-pid" in text and "log: " in text
+    assert "RMSE away mm" in text and "j2 Kd jit" in text and "log: " in text
+    lines = text.splitlines()
+    for name in names:
+        assert any(line.startswith(f"{name} ") for line in lines), name
+
+
+def test_run_of_a_measured_rate_fuzzy_pid_compares_with_the_fixed_pid_only(tmp_path, capsys):
+    spec = _short_scenario(tmp_path, controller={"kind": "fuzzy_pid"}, diagnosis={})
+    assert main(["run", str(spec), "--out", str(tmp_path), "--no-figures", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert set(result["runs"]) == {"short-fuzzy_pid", "short-pid"}
 
 
 def test_inspect_lists_channels_counts_and_metadata(tmp_path, capsys):
