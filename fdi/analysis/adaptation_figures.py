@@ -4,7 +4,8 @@
 ``Ki``, ``Kd``, then the error rate) and a column per window: the whole run
 first, then each disturbance from ``before_s`` before its onset to ``after_s``
 after its end. Every run is one colour in every panel; fixed-gain runs are
-dashed, so the fuzzy and the fixed PID stay apart where their gains coincide.
+dashed (a PID whose gains the diagnosis boosts too), so the fuzzy and the fixed
+PID stay apart where their gains coincide.
 The error-rate row shows ``v_ref - v_meas`` of the first run thin and grey and
 each run's ``v_ref - v_hat`` (its estimated rate, when given) in its colour.
 """
@@ -27,6 +28,10 @@ __all__ = ["adaptation_figure", "plot_adaptation"]
 
 
 def _is_fixed(run: Run) -> bool:
+    """A fixed PID (its scenario says so), or a run whose gains never move."""
+    scenario = run.metadata.get("scenario")
+    if isinstance(scenario, dict) and isinstance(scenario.get("controller"), dict):
+        return bool(scenario["controller"].get("kind") == "pid")
     g = np.asarray(run.gains)
     return bool(g.size) and bool(np.all(g == g[:1]))
 
