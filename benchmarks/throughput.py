@@ -7,6 +7,11 @@ calls one step needs, one state per call and through the batched kernels
 (measured in the same process, so the ratios hold on a noisy machine). One
 process, one core: BLAS threads are pinned to 1.
 
+The paper scenario runs the described loop (the fuzzy PID on the Kalman
+observer's error rate, gains adapted from the diagnosis); ``batch_N_measured_rate``
+is the same batch on the measured error rate without the adaptation, and the
+runs without the diagnosis read the measured error rate too.
+
     python benchmarks/throughput.py [--batch 256] [--duration 8] [--repeat 3]
 """
 
@@ -27,11 +32,21 @@ import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
 import fdi  # noqa: E402
+from fdi.control import SignalSource  # noqa: E402
 from fdi.robot import Robot  # noqa: E402
 
 
-def _scenarios(batch: int, duration: float, diagnosis: bool = True) -> list[fdi.Scenario]:
+def _scenarios(
+    batch: int, duration: float, diagnosis: bool = True, measured: bool = False
+) -> list[fdi.Scenario]:
     base = fdi.Scenario.load("paper").replace(duration=duration)
+    if measured or not diagnosis:
+        # the loop of before: the fuzzy PID reads the measured error rate, no adaptation
+        # (the observer's estimate needs the diagnosis)
+        controller = dataclasses.replace(base.controller, error_rate=SignalSource.MEASURED)
+        tolerance = dataclasses.replace(base.diagnosis.tolerance, adapt=False)
+        diag = dataclasses.replace(base.diagnosis, tolerance=tolerance)
+        base = base.replace(controller=controller, diagnosis=diag)
     if not diagnosis:
         base = base.replace(diagnosis=dataclasses.replace(base.diagnosis, enabled=False))
     return [base.replace(name=f"paper-{i:04d}", seed=base.seed + i) for i in range(batch)]
@@ -107,6 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     bare_b1_on = _loop_rate(bare_one, args.repeat, log=True)
     bare_bn_off = _loop_rate(bare_many, rep, log=False)
     bare_bn_on = _loop_rate(bare_many, rep, log=True)
+    measured_bn_off = _loop_rate(_scenarios(args.batch, args.duration, measured=True), rep, False)
 
     runs = fdi.simulate(many[: min(32, args.batch)])
     steps = sum(r.n_steps for r in runs)
@@ -125,6 +141,8 @@ def main(argv: list[str] | None = None) -> int:
         "first_run_with_calibration_s": round(calibration_s, 3),
         "batch_1": {"logging_off": b1_off, "logging_on": b1_on},
         f"batch_{args.batch}": {"logging_off": bn_off, "logging_on": bn_on},
+        # the fuzzy PID on the measured error rate, without the adaptation: the loop of before
+        f"batch_{args.batch}_measured_rate": {"logging_off": measured_bn_off},
         "without_diagnosis": {
             "batch_1": {"logging_on": bare_b1_on},
             f"batch_{args.batch}": {"logging_off": bare_bn_off, "logging_on": bare_bn_on},

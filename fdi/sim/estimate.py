@@ -35,8 +35,15 @@ Fallback: where the estimate is not valid the controller gets the held measured
 sample (what the measured-rate loop uses), and the position filter restarts
 there: at step 0 (no posterior yet), on rows whose observer skipped its
 correction at step ``k - 1`` (a lost sample: the posterior is an uncorrected
-prediction), and where the position sample of step ``k`` is lost or a value is
-not finite. :attr:`LoopEstimate.valid` records which rows used the estimate.
+prediction), where the position sample of step ``k`` is lost or a value is not
+finite, and where the observer's model does not hold: its NIS of step
+``k - 1`` above the ``1 - 1e-3`` quantile of ``χ²(nv)`` (13.8 for two joints;
+:data:`GATE_RATE`), as at an abrupt torque step, while ``d_hat`` has not caught
+up (without the gate ``v_hat`` trails the measured rate by up to 0.4 rad/s for
+about 20 ms after the end of the paper's -10 N·m actuator step). Healthy, the
+gate takes the measurement on about 0.1 % of the steps. The velocity posterior
+starts at the measurement (``P_0 = R``), so there is no other convergence
+phase to wait for. :attr:`LoopEstimate.valid` records which rows used the estimate.
 """
 
 from __future__ import annotations
@@ -52,7 +59,10 @@ from fdi.observers.terms import DynamicsTerms
 from fdi.robot import Robot
 from fdi.sim.sensors import SampleHold
 
-__all__ = ["LoopEstimate", "position_gain", "replay_estimate"]
+__all__ = ["GATE_RATE", "LoopEstimate", "position_gain", "replay_estimate"]
+
+#: Share of fault-free steps on which the NIS gate falls back to the measurement.
+GATE_RATE = 1e-3
 
 
 def position_gain(noise: SensorNoise, nv: int, dt: float) -> np.ndarray:
@@ -79,11 +89,13 @@ class LoopEstimate:
         nominal: The nominal model.
         noise: The sensor model the diagnosis assumes.
         dt: Control period, s.
+        gate_rate: Share of fault-free steps whose NIS the gate refuses (``None``: no gate).
 
     Attributes:
         q_hat: ``(B, nv)`` position estimate of the current step, rad.
         v_hat: ``(B, nv)`` velocity estimate of the current step, rad/s.
         valid: ``(B,)`` rows that used the estimate at the current step (else the measurement).
+        nis_gate: The NIS above which the estimate is not used (``None``: no gate).
     """
 
     def __init__(
@@ -94,6 +106,7 @@ class LoopEstimate:
         noise: SensorNoise,
         *,
         dt: float,
+        gate_rate: float | None = GATE_RATE,
     ) -> None:
         self._kf = kalman
         self._terms = terms
@@ -105,6 +118,12 @@ class LoopEstimate:
         self.q_hat, self.v_hat = np.zeros((b, nv)), np.zeros((b, nv))
         self.valid = np.zeros(b, dtype=bool)
         self._force = np.empty((b, nv))
+        self.nis_gate: float | None = None
+        if gate_rate is not None:
+            from scipy import stats
+
+            # nis ~ chi2(nv) while the model holds: the (1 - gate_rate) quantile
+            self.nis_gate = float(stats.chi2.ppf(1.0 - gate_rate, nv))
 
     @classmethod
     def of(
@@ -150,6 +169,9 @@ class LoopEstimate:
             q_pred = self.q_hat + dt * v_hat
             q_hat = q_pred + self._gain * (u_q - q_pred)
         valid = terms.measured & np.isfinite(v_hat).all(axis=1) & np.isfinite(q_hat).all(axis=1)
+        if self.nis_gate is not None:
+            # the observer's innovation is consistent: nis_{k-1} <= chi2 quantile
+            valid &= kf.nis <= self.nis_gate
         if sample_ok is not None:
             valid &= sample_ok.all(axis=1)
         if not valid.all():

@@ -35,7 +35,7 @@ def _run(
     model_noise: SensorNoise | None = None,
     faults: tuple[fdi.FaultSpec, ...] = (),
 ) -> BatchResult:
-    """One row of ``s`` with the observers only (no calibration), its disturbances left out."""
+    """One row of ``s`` with the observers only (no calibration); only its reference step acts."""
     from fdi.faults.schedule import FaultSchedule
     from fdi.faults.validate import validate_faults
 
@@ -130,3 +130,24 @@ def test_the_observer_estimate_needs_the_diagnosis(arm2dof: Robot) -> None:
         fdi.Scenario.load("paper-feasible").replace(
             controller=ControllerSpec(kind=ControllerKind.COMPUTED_TORQUE, error=OBS)
         )
+
+
+def test_the_nis_gate_takes_the_measurement_while_the_model_does_not_hold(arm2dof: Robot) -> None:
+    s = fdi.Scenario.load("paper-feasible").replace(duration=1.0)  # its actuator step at 0.25 s
+    run = fdi.simulate(s)
+    _, v_hat = replay_estimate(
+        arm2dof,
+        SensorNoise.from_spec(s.sensors),
+        dt=s.dt,
+        q_meas=run.q_meas,
+        v_meas=run.v_meas,
+        tau_cmd=run.tau_cmd,
+        q0=run.q_ref[0],
+        v0=run.v_ref[0],
+        kalman=s.diagnosis.kalman,
+    )
+    fallback = np.all(v_hat == run.v_meas, axis=1)
+    # from the step after the one the -10 N m step first shows in, through the step
+    assert fallback[252:281].all()
+    away = (run.t > 0.1) & (run.t < 0.14) | (run.t > 0.6)
+    assert fallback[away].mean() < 0.01  # healthy: about 0.1 % of the steps
