@@ -39,9 +39,12 @@ prediction), where the position sample of step ``k`` is lost or a value is not
 finite, and where the observer's model does not hold: its NIS of step
 ``k - 1`` above the ``1 - 1e-3`` quantile of ``χ²(nv)`` (13.8 for two joints;
 :data:`GATE_RATE`), as at an abrupt torque step, while ``d_hat`` has not caught
-up (without the gate ``v_hat`` trails the measured rate by up to 0.4 rad/s for
-about 20 ms after the end of the paper's -10 N·m actuator step). Healthy, the
-gate takes the measurement on about 0.1 % of the steps. The velocity posterior
+up (without the gate ``v_hat`` misses the measured rate by up to 0.4 rad/s for
+about 30 ms after the end of the paper's -10 N·m actuator step). Healthy, the
+gate takes the measurement on about 0.1 % of the steps. The gate acts from the
+second step of such a step on: the first, whose measurement the estimate does
+not read yet, carries the whole one-step error (0.22 rad/s on the paper's
+elbow at 251 ms). The velocity posterior
 starts at the measurement (``P_0 = R``), so there is no other convergence
 phase to wait for. :attr:`LoopEstimate.valid` records which rows used the estimate.
 """
