@@ -171,10 +171,13 @@ class LoopEstimate:
         else:
             q_pred = self.q_hat + dt * v_hat
             q_hat = q_pred + self._gain * (u_q - q_pred)
-        valid = terms.measured & np.isfinite(v_hat).all(axis=1) & np.isfinite(q_hat).all(axis=1)
         if self.nis_gate is not None:
-            # the observer's innovation is consistent: nis_{k-1} <= chi2 quantile
-            valid &= kf.nis <= self.nis_gate
+            # the observer's innovation is consistent: nis_{k-1} <= chi2 quantile (False for a
+            # NaN, as after a skipped correction, and for a filter gone non-finite)
+            valid = np.less_equal(kf.nis, self.nis_gate)
+        else:
+            valid = terms.measured & np.isfinite(v_hat).all(axis=1)
+            valid &= np.isfinite(q_hat).all(axis=1)
         if sample_ok is not None:
             valid &= sample_ok.all(axis=1)
         if not valid.all():
