@@ -22,6 +22,7 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from fdi.detect._levels import Levels, check_levels, levels
 from fdi.detect.base import Detector, DetectorKind
 from fdi.detect.noise import NoiseModel
 from fdi.errors import ConfigError
@@ -41,7 +42,8 @@ class CusumConfig:
     Attributes:
         shift: Size ``δ`` of the mean shift the test is tuned for, > 0.
         drift: Reference value ``k``, >= 0; ``None`` means ``δ / 2`` (optimal for ``δ``).
-        threshold: Decision threshold ``h``, > 0.
+        threshold: Decision threshold ``h``, > 0; one value for every channel or one per channel
+            (a calibration fits one per channel).
         reset: Restart both sums from 0 after an alarm.
     """
 
@@ -49,7 +51,7 @@ class CusumConfig:
 
     shift: float = 1.0
     drift: float | None = None
-    threshold: float = 5.0
+    threshold: Levels = 5.0
     reset: bool = True
 
     def __post_init__(self) -> None:
@@ -57,8 +59,7 @@ class CusumConfig:
             raise ConfigError(f"must be > 0 standard deviations, got {self.shift}", key="shift")
         if self.drift is not None and not self.drift >= 0:
             raise ConfigError(f"must be >= 0 standard deviations, got {self.drift}", key="drift")
-        if math.isnan(self.threshold) or self.threshold <= 0:
-            raise ConfigError(f"must be > 0, got {self.threshold}", key="threshold")
+        check_levels(self.threshold)
 
     @property
     def k(self) -> float:
@@ -91,16 +92,19 @@ class CusumDetector(Detector):
         name: str | None = None,
     ) -> None:
         super().__init__(noise=noise, dt=dt, name=name)
+        self._h = np.zeros(0)
         self.config = config if config is not None else CusumConfig()
         self.upper = np.zeros((0, 0))
         self.lower = np.zeros((0, 0))
 
     @property
     def threshold(self) -> NDArray[np.float64]:
-        """``h`` on every channel, ``(nv,)``."""
-        return np.full(self.nv, self.config.threshold)
+        """``h`` per channel, ``(nv,)``."""
+        return self._h.copy()
 
     def _reset_state(self) -> None:
+        self._h = levels(self.config.threshold, self.nv, self.name)
+        self._h_full = np.tile(self._h, (self.batch, 1))  # full operand: no broadcast per step
         self.upper = np.zeros((self.batch, self.nv))
         self.lower = np.zeros((self.batch, self.nv))
         self._tmp = np.zeros((self.batch, self.nv))
@@ -124,7 +128,7 @@ class CusumDetector(Detector):
             np.copyto(self.lower, old_lower, where=missing)
         # s = max(S+, S-)
         np.maximum(self.upper, self.lower, out=self._stat)
-        alarms = self._stat > self.config.threshold
+        alarms = self._stat > self._h_full
         if self.config.reset and alarms.any():
             self.upper[alarms] = 0.0
             self.lower[alarms] = 0.0
@@ -139,10 +143,11 @@ class CusumDetector(Detector):
         # Few channels: a scalar loop per channel is faster than numpy calls per step and
         # performs the same floating-point operations as _step, in the same order.
         z = (x - self._offset) * self._inv_scale
-        k, h, reset = self.config.k, self.config.threshold, self.config.reset
+        k, reset = self.config.k, self.config.reset
         stat = np.empty(x.shape)
         for b in range(batch):
             for j in range(nv):
+                h = float(self._h[j])
                 sp, sm = float(self.upper[b, j]), float(self.lower[b, j])
                 out = []
                 for zk in z[:, b, j].tolist():
@@ -159,4 +164,4 @@ class CusumDetector(Detector):
                 self.upper[b, j], self.lower[b, j] = sp, sm
         self._stat[...] = stat[-1]
         self.time = float(t[-1])
-        return stat > h, stat
+        return stat > self._h, stat

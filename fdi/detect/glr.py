@@ -29,6 +29,7 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from fdi.detect._levels import Levels, check_levels, levels
 from fdi.detect.base import Detector, DetectorKind
 from fdi.detect.noise import NoiseModel
 from fdi.errors import ConfigError
@@ -44,21 +45,21 @@ class GlrConfig:
 
     Attributes:
         window: Longest change age ``L`` considered, samples, >= 1.
-        threshold: Decision threshold ``h`` on the log-likelihood ratio, > 0.
+        threshold: Decision threshold ``h`` on the log-likelihood ratio, > 0; one value
+            for every channel or one per channel (a calibration fits one per channel).
         reset: Clear the window after an alarm.
     """
 
     kind: ClassVar[DetectorKind] = DetectorKind.GLR
 
     window: int = 50
-    threshold: float = 12.0
+    threshold: Levels = 12.0
     reset: bool = True
 
     def __post_init__(self) -> None:
         if self.window < 1:
             raise ConfigError(f"must be >= 1 sample, got {self.window}", key="window")
-        if math.isnan(self.threshold) or self.threshold <= 0:
-            raise ConfigError(f"must be > 0, got {self.threshold}", key="threshold")
+        check_levels(self.threshold)
 
 
 class GlrDetector(Detector):
@@ -82,6 +83,7 @@ class GlrDetector(Detector):
         name: str | None = None,
     ) -> None:
         super().__init__(noise=noise, dt=dt, name=name)
+        self._h = np.zeros(0)
         self.config = config if config is not None else GlrConfig()
         window = self.config.window
         # 1 / (2 n) for n = 1..L
@@ -89,8 +91,8 @@ class GlrDetector(Detector):
 
     @property
     def threshold(self) -> NDArray[np.float64]:
-        """``h`` on every channel, ``(nv,)``."""
-        return np.full(self.nv, self.config.threshold)
+        """``h`` per channel, ``(nv,)``."""
+        return self._h.copy()
 
     @property
     def change_size(self) -> NDArray[np.float64]:
@@ -110,6 +112,8 @@ class GlrDetector(Detector):
         return np.asarray(self.time - (self.change_age - 1) * self.dt, dtype=np.float64)
 
     def _reset_state(self) -> None:
+        self._h = levels(self.config.threshold, self.nv, self.name)
+        self._h_full = np.tile(self._h, (self.batch, 1))  # full operand: no broadcast per step
         window = self.config.window
         self._csum = np.zeros((self.batch, self.nv))  # C_k
         # C_{k-1}, ..., C_{k-L} newest first, stored twice so ring[p:p + L] is the window.
@@ -134,7 +138,7 @@ class GlrDetector(Detector):
         self._p = p = (p - 1) % window
         self._ring[p] = self._csum
         self._ring[p + window] = self._csum
-        alarms = self._stat > self.config.threshold
+        alarms = self._stat > self._h_full
         if self.config.reset and alarms.any():
             self._csum[alarms] = 0.0
             self._ring[:, alarms] = 0.0
@@ -143,7 +147,7 @@ class GlrDetector(Detector):
     def _run(
         self, x: NDArray[np.float64], t: NDArray[np.float64]
     ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
-        window, h, reset = self.config.window, self.config.threshold, self.config.reset
+        window, reset = self.config.window, self.config.reset
         n, batch, nv = x.shape
         z = (x - self._offset) * self._inv_scale
         np.copyto(z, 0.0, where=~np.isfinite(z))
@@ -157,7 +161,7 @@ class GlrDetector(Detector):
         while pos < n:
             end = min(n, pos + size)
             cpad, g = self._pass(z[pos:end], csum, hist)
-            hit = g > h
+            hit = g > self._h
             keep = end - pos
             if reset and hit.any():
                 # Valid up to the first alarm anywhere; the reset changes what follows.

@@ -16,7 +16,6 @@ rate ``(1 - p) p^n`` per sample.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -24,6 +23,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import NDArray
 
+from fdi.detect._levels import Levels, check_levels, levels
 from fdi.detect.base import Detector, DetectorKind
 from fdi.detect.noise import NoiseModel
 from fdi.errors import ConfigError
@@ -38,20 +38,20 @@ class ThresholdConfig:
     Attributes:
         threshold: ``h`` on ``|z|``: in units of ``scale`` (standard deviations when
             the detector has a fitted noise model, the residual's own unit
-            otherwise), > 0.
+            otherwise), > 0; one value for every channel or one per channel
+            (a calibration fits one per channel).
         debounce: Consecutive samples above ``h`` needed to raise the alarm, >= 1.
         hold: Samples the alarm stays on after the last exceeding run, >= 0.
     """
 
     kind: ClassVar[DetectorKind] = DetectorKind.THRESHOLD
 
-    threshold: float = 5.0
+    threshold: Levels = 5.0
     debounce: int = 1
     hold: int = 0
 
     def __post_init__(self) -> None:
-        if math.isnan(self.threshold) or self.threshold <= 0:
-            raise ConfigError(f"must be > 0, got {self.threshold}", key="threshold")
+        check_levels(self.threshold)
         if self.debounce < 1:
             raise ConfigError(f"must be >= 1 sample, got {self.debounce}", key="debounce")
         if self.hold < 0:
@@ -79,14 +79,17 @@ class ThresholdDetector(Detector):
         name: str | None = None,
     ) -> None:
         super().__init__(noise=noise, dt=dt, name=name)
+        self._h = np.zeros(0)
         self.config = config if config is not None else ThresholdConfig()
 
     @property
     def threshold(self) -> NDArray[np.float64]:
-        """``h`` on every channel, ``(nv,)``."""
-        return np.full(self.nv, self.config.threshold)
+        """``h`` per channel, ``(nv,)``."""
+        return self._h.copy()
 
     def _reset_state(self) -> None:
+        self._h = levels(self.config.threshold, self.nv, self.name)
+        self._h_full = np.tile(self._h, (self.batch, 1))  # full operand: no broadcast per step
         n = self.config.debounce
         self._abs = np.zeros((n, self.batch, self.nv))  # ring of the last n |z|
         self._pos = 0
@@ -102,7 +105,7 @@ class ThresholdDetector(Detector):
             self._pos = (self._pos + 1) % cfg.debounce
             # s = min over the last n samples of |z| (NaN propagates)
             np.minimum.reduce(self._abs, axis=0, out=self._stat)
-        raw = self._stat > cfg.threshold
+        raw = self._stat > self._h_full
         if cfg.hold == 0:
             return raw
         self._since += 1
@@ -122,7 +125,7 @@ class ThresholdDetector(Detector):
             pad = np.zeros((cfg.debounce - 1,) + a.shape[1:])
             windows = sliding_window_view(np.concatenate([pad, a]), cfg.debounce, axis=0)
             stat = np.minimum.reduce(windows, axis=-1)
-        raw = stat > cfg.threshold
+        raw = stat > self._h
         if cfg.hold == 0:
             alarms = raw
         else:
