@@ -10,6 +10,8 @@ The ``[diagnosis]`` table of a scenario::
     false_alarms_per_hour = 1.0            # calibration target
     calibration = "calibration.toml"       # saved thresholds; "" = calibrate from fault-free runs
     calibration_runs = 4                   # fault-free runs a calibration is fitted on
+    holdout_runs = 8                       # further fault-free runs `fdi calibrate` checks it on
+    calibration_check = true               # refuse a saved set fitted for another scenario
 
     [diagnosis.kalman]
     disturbance_intensity = 1e-3           # (N m)^2/s
@@ -185,6 +187,10 @@ class DiagnosisSpec:
         calibration: Saved calibration set (TOML) to reuse; ``""`` calibrates on
             fault-free copies of the scenario before the runs.
         calibration_runs: Fault-free runs of the scenario's length for calibration, >= 1.
+        holdout_runs: Further fault-free runs (new noise seeds, the same arm) on which
+            ``fdi calibrate`` counts each calibrated detector's false alarms, >= 0.
+        calibration_check: Refuse a saved ``calibration`` fitted for another scenario
+            (robot, period, sensors, plant, model, detectors); ``false`` uses it as it is.
         chi2_window: Samples summed by the χ² test on the NIS, >= 1.
         min_separation: Shortest gap between two events of a detector on a joint, s.
         isolation_delay: Time after a detection the isolator waits for, s (its window).
@@ -201,6 +207,8 @@ class DiagnosisSpec:
     false_alarms_per_hour: float = 1.0
     calibration: str = ""
     calibration_runs: int = 4
+    holdout_runs: int = 8
+    calibration_check: bool = True
     chi2_window: int = 20
     min_separation: float = 0.05
     isolation_delay: float = 0.05
@@ -219,6 +227,10 @@ class DiagnosisSpec:
         for name in ("calibration_runs", "chi2_window"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"must be an integer >= 1, got {getattr(self, name)}", key=name)
+        if self.holdout_runs < 0:
+            raise ConfigError(
+                f"must be an integer >= 0, got {self.holdout_runs}", key="holdout_runs"
+            )
         for i, name in enumerate(self.observers):
             if name not in observer_names():
                 raise ConfigError(

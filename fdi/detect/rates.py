@@ -1,0 +1,88 @@
+"""False-alarm rates from counts: the exact Poisson interval and the time a rate needs.
+
+An alarm count ``k`` in ``T`` hours of fault-free operation estimates the rate
+``λ̂ = k / T``; its exact (Garwood) two-sided ``1 - α`` interval is
+
+    λ_lo = χ²(α/2; 2k) / (2T),   λ_hi = χ²(1 - α/2; 2k + 2) / (2T)
+
+with ``χ²(p; ν)`` the ``p`` quantile of the χ² distribution with ``ν`` degrees of
+freedom (``λ_lo = 0`` for ``k = 0``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+__all__ = ["RateEstimate", "hours_to_bound", "poisson_interval"]
+
+
+def poisson_interval(count: int, hours: float, *, level: float = 0.95) -> tuple[float, float]:
+    """Exact two-sided interval of a Poisson rate, per hour (see the module docstring).
+
+    Args:
+        count: Events seen, >= 0.
+        hours: Observation time, h, > 0.
+        level: Confidence level ``1 - α``, in (0, 1).
+
+    Raises:
+        ValueError: On a negative count, a non-positive time or a level outside (0, 1).
+    """
+    from scipy import stats
+
+    if count < 0:
+        raise ValueError(f"count must be >= 0, got {count}")
+    if not (math.isfinite(hours) and hours > 0):
+        raise ValueError(f"hours must be finite and > 0, got {hours}")
+    if not 0 < level < 1:
+        raise ValueError(f"level must be in (0, 1), got {level}")
+    alpha = 1.0 - level
+    lo = 0.0 if count == 0 else float(stats.chi2.ppf(alpha / 2, 2 * count)) / (2 * hours)
+    hi = float(stats.chi2.ppf(1 - alpha / 2, 2 * count + 2)) / (2 * hours)
+    return lo, hi
+
+
+def hours_to_bound(rate: float, *, factor: float = 2.0, level: float = 0.95) -> float:
+    """Fault-free hours whose expected count at ``rate`` bounds it within ``factor``.
+
+    The smallest ``T`` such that a count equal to its mean ``rate · T`` has its
+    ``level`` interval inside ``[rate / factor, rate · factor]``.
+
+    Raises:
+        ValueError: On a non-positive rate or a factor <= 1.
+    """
+    if not (math.isfinite(rate) and rate > 0):
+        raise ValueError(f"rate must be finite and > 0 per hour, got {rate}")
+    if not factor > 1:
+        raise ValueError(f"factor must be > 1, got {factor}")
+    k = 1
+    while True:
+        lo, hi = poisson_interval(k, 1.0, level=level)
+        if lo >= k / factor and hi <= k * factor:
+            return k / rate
+        k += 1
+
+
+@dataclass(frozen=True)
+class RateEstimate:
+    """An alarm count on fault-free data and the rate it gives.
+
+    Attributes:
+        alarms: Alarm onsets counted.
+        hours: Fault-free operation they were counted on, h.
+        level: Confidence level of :attr:`interval`.
+    """
+
+    alarms: int
+    hours: float
+    level: float = 0.95
+
+    @property
+    def rate(self) -> float:
+        """``alarms / hours``, per hour."""
+        return self.alarms / self.hours
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        """Exact Poisson interval of the rate, per hour (:func:`poisson_interval`)."""
+        return poisson_interval(self.alarms, self.hours, level=self.level)
