@@ -56,6 +56,13 @@ def _parser() -> argparse.ArgumentParser:
         "fault-free copies of the scenario",
     )
     run.add_argument(
+        "--calibration-any",
+        action="store_true",
+        help="use --calibration (or diagnosis.calibration) even if it was fitted for another "
+        "sensor model, arm, observer model or detector settings (diagnosis.calibration_check = "
+        "false)",
+    )
+    run.add_argument(
         "--no-cache",
         action="store_true",
         help="fit the detector calibration anew instead of taking it from the calibration cache "
@@ -77,7 +84,14 @@ def _parser() -> argparse.ArgumentParser:
     cal.add_argument(
         "--runs", type=int, default=None, help="fault-free runs (default: the scenario's)"
     )
-    cal.add_argument("--json", action="store_true", help="print the thresholds as JSON")
+    cal.add_argument(
+        "--holdout-runs",
+        type=int,
+        default=None,
+        help="further fault-free runs (new noise seeds) to count each calibrated detector's "
+        "false alarms on (default: the scenario's diagnosis.holdout_runs; 0: none)",
+    )
+    cal.add_argument("--json", action="store_true", help="print the report as JSON")
     cal.add_argument(
         "--no-cache", action="store_true", help="refit even if the calibration cache has the fit"
     )
@@ -192,6 +206,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         base = base.replace(
             diagnosis=dataclasses.replace(base.diagnosis, calibration=str(args.calibration))
         )
+    if args.calibration_any:
+        base = base.replace(diagnosis=dataclasses.replace(base.diagnosis, calibration_check=False))
     variants = [base.replace(name=f"{base.name}-{base.controller.kind.value}")]
     if base.controller.kind is ControllerKind.FUZZY_PID and not args.no_compare:
         fixed = base.replace(
@@ -247,11 +263,14 @@ _DIAGNOSIS_EVENTS = ("fault_onset", "fault_end", "detection", "isolation", "dive
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from fdi.monitor.wiring import warmup_steps
     from fdi.scenario import Scenario
-    from fdi.sim.calibration import calibrate_scenario
+    from fdi.sim.calibration import calibrate_scenario, holdout_rates
+    from fdi.sim.calibration_report import format_report, report, with_holdout
 
-    if args.runs is not None and args.runs < 1:
-        raise ConfigError(f"must be >= 1, got {args.runs}", key="--runs", source="command line")
+    for flag, value, least in (("--runs", args.runs, 1), ("--holdout-runs", args.holdout_runs, 0)):
+        if value is not None and value < least:
+            raise ConfigError(f"must be >= {least}, got {value}", key=flag, source="command line")
     if args.out.suffix != ".toml":
         raise ConfigError(
             f"calibration file must end in .toml, got {args.out.name!r}",
@@ -260,23 +279,15 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         )
     scenario = Scenario.load(args.scenario)
     cal = calibrate_scenario(scenario, runs=args.runs, cache=not args.no_cache)
-    path = cal.save(args.out)
-    rows = {
-        name: {
-            "threshold": _threshold(c),
-            "method": c.method.value,
-            "false_alarms_per_hour": c.false_alarms_per_hour,
-        }
-        for name, c in cal.detectors.items()
-    }
+    n_holdout = scenario.diagnosis.holdout_runs if args.holdout_runs is None else args.holdout_runs
+    rates = holdout_rates(scenario, cal, n_holdout) if n_holdout > 0 else {}
+    path = with_holdout(cal, rates).save(args.out)
+    warm = scenario.duration - warmup_steps(scenario.diagnosis, scenario.dt) * scenario.dt
+    table = report(cal, rates, run_seconds=warm)
     if args.json:
-        _print_json({"file": str(path), "fingerprint": cal.fingerprint, "detectors": rows})
+        _print_json({"file": str(path), "fingerprint": cal.fingerprint, **table})
     else:
-        for name, row in rows.items():
-            print(
-                f"{name:<10} threshold {row['threshold']:.4g} ({row['method']}), predicted "
-                f"{row['false_alarms_per_hour']:.3g} false alarms per hour"
-            )
+        print(format_report(table))
         print(f"calibration: {path}")
     return 0
 
@@ -299,13 +310,6 @@ def _cmd_faults(args: argparse.Namespace) -> int:
 
     rows = {kind.name: kind.describe() for kind in fault_kinds()}
     return _print_listing(rows, args.json)
-
-
-def _threshold(cal: Any) -> float:
-    """The threshold a calibrated detector uses (the χ² test's may come from a probability)."""
-    det = cal.make_detector()
-    det.reset(1, cal.nv)
-    return float(det.threshold.max())
 
 
 def _cmd_detectors(args: argparse.Namespace) -> int:

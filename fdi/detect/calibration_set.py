@@ -35,7 +35,7 @@ from fdi._config import read_toml
 from fdi.detect.record import FORMAT, VERSION, Calibration, check_format
 from fdi.errors import ConfigError
 
-__all__ = ["LEGACY_FORMAT", "CalibrationSet"]
+__all__ = ["LEGACY_FORMAT", "CalibrationSet", "first_difference"]
 
 #: The ``format`` entry sets were written with before the calibration files shared
 #: one format name (read, never written).
@@ -56,6 +56,11 @@ class CalibrationSet:
         sensors: The sensor model of the fault-free runs it was fitted on (the
             ``[sensors]`` table: noise standard deviations, encoder counts); empty
             in sets saved before it was recorded.
+        context: The rest of the scenario its thresholds hold for, as plain
+            values by name (``plant``: the simulated arm's table; ``diagnosis``:
+            the observers' model and settings and each detector's settings; see
+            :func:`fdi.sim.calibration.calibration_context`); empty in sets saved
+            before it was recorded.
     """
 
     robot: str
@@ -64,6 +69,7 @@ class CalibrationSet:
     fingerprint: str
     detectors: Mapping[str, Calibration]
     sensors: Mapping[str, float] = field(default_factory=dict)
+    context: Mapping[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain TOML/JSON values (see :meth:`from_dict`)."""
@@ -76,6 +82,7 @@ class CalibrationSet:
             "nv": self.nv,
             "fingerprint": self.fingerprint,
             "sensors": dict(self.sensors),
+            "context": dict(self.context),
             "detectors": {name: c.to_dict() for name, c in self.detectors.items()},
         }
 
@@ -103,6 +110,7 @@ class CalibrationSet:
             fingerprint=str(data.get("fingerprint", "")),
             detectors=detectors,
             sensors=_sensors(data.get("sensors", {}), source),
+            context=_context(data.get("context", {}), source),
         )
 
     def save(self, path: str | Path) -> Path:
@@ -140,6 +148,7 @@ class CalibrationSet:
         nv: int,
         dt: float,
         sensors: Mapping[str, float] | None = None,
+        context: Mapping[str, Any] | None = None,
         key: str = "diagnosis.calibration",
         source: str = "",
     ) -> None:
@@ -147,13 +156,22 @@ class CalibrationSet:
 
         With ``sensors`` (the scenario's ``[sensors]`` table as plain values), also that
         the set was fitted under that sensor model: thresholds fitted on other noise
-        levels or another encoder do not hold their false-alarm rate. A set saved
-        without its sensor model passes this part.
+        levels or another encoder do not hold their false-alarm rate. With ``context``
+        (the scenario's :attr:`context`), also that every entry the set recorded has
+        the scenario's value (another arm, model or detector setting changes the
+        fault-free residuals). A set saved without them passes those parts.
 
         Raises:
             ConfigError: Naming the key, the set's robot, period and detectors, or the
-                sensor entry that differs with both values.
+                entry that differs with both values.
         """
+        if self.robot and robot and self.robot != robot:
+            raise ConfigError(
+                f"calibration set was fitted for robot {self.robot!r}, the scenario has "
+                f"{robot!r} (fit a set for it: fdi calibrate SCENARIO --out FILE)",
+                key=key,
+                source=source,
+            )
         if self.nv != nv or not math.isclose(self.dt, dt, rel_tol=1e-9):
             raise ConfigError(
                 f"calibration set for {self.robot!r} ({self.nv} joints, dt = {self.dt} s) does "
@@ -168,6 +186,18 @@ class CalibrationSet:
                     f"calibration set was fitted with sensors.{name} = {have:g}, the scenario "
                     f"has {float(want):g}; its thresholds do not hold on another sensor model "
                     "(fit a set for this one: fdi calibrate SCENARIO --out FILE)",
+                    key=key,
+                    source=source,
+                )
+        if context and self.context:
+            diff = first_difference(self.context, context)
+            if diff is not None:
+                where, have, want = diff
+                raise ConfigError(
+                    f"calibration set was fitted with {where} = {have!r}, the scenario has "
+                    f"{want!r}; its thresholds do not hold there (fit a set for this "
+                    "scenario: fdi calibrate SCENARIO --out FILE, or use it anyway: "
+                    "fdi run --calibration-any, diagnosis.calibration_check = false)",
                     key=key,
                     source=source,
                 )
@@ -193,3 +223,44 @@ def _sensors(table: Any, source: str) -> dict[str, float]:
             )
         out[str(name)] = float(value)
     return out
+
+
+def _context(table: Any, source: str) -> dict[str, Any]:
+    """The ``context`` table of a saved set."""
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"must be a table, got {table!r}", key="context", source=source)
+    return dict(table)
+
+
+def first_difference(
+    have: Mapping[str, Any], want: Mapping[str, Any], prefix: str = ""
+) -> tuple[str, Any, Any] | None:
+    """The first entry of ``have`` whose value in ``want`` differs: its dotted path and both.
+
+    Tables compare entry by entry (an entry one side lacks counts as ``None``, which a
+    saved file leaves out), numbers to a relative 1e-9, arrays element-wise.
+    """
+    for name in sorted(set(have) | set(want)):
+        a, b = have.get(name), want.get(name)
+        path = f"{prefix}{name}"
+        if isinstance(a, Mapping) and isinstance(b, Mapping):
+            inner = first_difference(a, b, f"{path}.")
+            if inner is not None:
+                return inner
+        elif not _same(a, b):
+            return path, a, b
+    return None
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, bool) or isinstance(b, bool):
+        return a is b or a == b
+    if isinstance(a, int | float) and isinstance(b, int | float):
+        return math.isclose(float(a), float(b), rel_tol=1e-9, abs_tol=0.0) or (
+            math.isnan(float(a)) and math.isnan(float(b))
+        )
+    if isinstance(a, list | tuple) and isinstance(b, list | tuple):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, Mapping) or isinstance(b, Mapping):
+        return first_difference(dict(a or {}), dict(b or {})) is None
+    return bool(a == b)

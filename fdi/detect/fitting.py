@@ -22,23 +22,28 @@ per hour of operation of one run (summed over its ``nv`` channels, so
    * χ² test: each onset is an exceedance, so ``p = c`` bounds the rate and
      ``h = chi2.isf(c, m W)``.
 
-   With ``method = auto`` the theory threshold is then checked on the data:
+   With ``method = auto`` the theory is used only where the data cannot
+   support the target themselves (fewer than ``min_count`` alarms per channel at
+   the target in the data), and its threshold is then checked on the data:
    if it raises more alarms there than a Poisson count of mean ``λ T`` makes
    plausible (tail probability < 0.001), the empirical method is used instead.
-3. **Empirical** otherwise (the GLR, coloured or heavy-tailed residuals): run
-   the detector with an infinite threshold to get its statistic ``s``, map it
-   to the log-likelihood scale (``y = s² / 2`` for the fixed threshold, ``y = s``
-   otherwise), and fit a peaks-over-threshold model: take the excursions of
-   ``y`` above its ``tail_quantile`` ``u`` (one peak per run of consecutive
-   samples above ``u``, which is also one alarm of a detector that resets),
-   and above ``u₂``, the smallest of the largest 30 % of their peaks (at least
-   10), fit an exponential excess of mean ``β`` (its maximum-likelihood
-   estimate). Excursions above ``y`` then occur at the rate
-   ``r(y) = r(u₂) exp(-(y - u₂) / β)`` per run-hour; solve ``r(y*) = λ``, map
-   back to ``h*`` and take ``h = safety_factor · h*``. On white Gaussian noise
-   this predicts the alarm rate of all four detectors to within about 20 %
-   (the fit slightly underestimates the far tail of the CUSUM and the GLR,
-   which the safety factor covers).
+3. **Empirical** otherwise (the GLR, coloured, quantised or heavy-tailed
+   residuals), channel by channel: run the detector with an infinite threshold
+   to get its statistic ``s``, map it to the log-likelihood scale (``y = s² / 2``
+   for the fixed threshold, ``y = s`` otherwise), and set each channel's
+   threshold for ``λ / nv`` alarms per hour (:func:`fdi.detect.tail.fit_channel`):
+   from the data alone when they hold at least ``min_count`` alarms at that
+   rate, otherwise by an exponential tail fitted to the largest excursions and
+   extrapolated, the decades of extrapolation recorded with the time the data
+   would need not to extrapolate. A threshold is the one fitted for the target:
+   no margin is added unless ``safety_factor`` asks for one, and the predicted
+   rate is that of the threshold used.
+
+The noise scale of a channel whose input is quantised (a residual computed from
+encoder counts) is ``sqrt(σ̂² + Δ² / 12)``, ``Δ`` the residual's quantisation
+step (:meth:`NoiseModel.fit`): a nearly still joint whose residual takes a few
+levels then keeps a scale of at least the rounding error's, instead of a
+median-based spread far below one count.
 
 The :class:`~fdi.detect.record.Calibration` records the detector
 configuration with its threshold, the noise model, the method used, the
@@ -69,6 +74,7 @@ from fdi.detect.record import (
     CalibrationTarget,
 )
 from fdi.detect.registry import kind_name, make_detector
+from fdi.detect.tail import ChannelFit, fit_channel
 from fdi.detect.threshold import ThresholdConfig
 from fdi.errors import ConfigError
 
@@ -78,9 +84,7 @@ if TYPE_CHECKING:
 __all__ = ["calibrate"]
 
 _SECONDS_PER_HOUR = 3600.0
-_MIN_EXCURSIONS = 10
 _POISSON_CHECK = 1e-3
-_TAIL_FRACTION = 0.3
 
 
 def calibrate(
@@ -93,6 +97,7 @@ def calibrate(
     joint_names: tuple[str, ...] = (),
     sensors: SensorSpec | None = None,
     source: str = "",
+    quantum: ArrayLike | None = None,
 ) -> Calibration:
     """Calibrate ``detector``'s threshold on a fault-free series (see the module docstring).
 
@@ -106,6 +111,8 @@ def calibrate(
         joint_names: Joint name of each channel, recorded.
         sensors: Sensor model of the runs, recorded.
         source: Description of the data, recorded.
+        quantum: Quantisation step of each channel of the input, in its unit (0:
+            not quantised); floors the noise scale (see :meth:`NoiseModel.fit`).
 
     Raises:
         ConfigError: If ``method = theory`` for a detector without theory (GLR).
@@ -124,7 +131,7 @@ def calibrate(
     if isinstance(detector, Chi2Config):
         noise = NoiseModel.fit_nis(x, detector.dof, robust=target.robust)
     else:
-        noise = NoiseModel.fit(x, robust=target.robust)
+        noise = NoiseModel.fit(x, robust=target.robust, quantum=quantum)
     z = noise.normalise(x)
     rho = _lag1(z if kind is not DetectorKind.CHI2 else z - np.nanmean(z, axis=(0, 1)))
     hours = n * batch * dt / _SECONDS_PER_HOUR
@@ -138,20 +145,23 @@ def calibrate(
         raise ConfigError(
             "the GLR has no closed-form false-alarm rate; use 'empirical' or 'auto'", key="method"
         )
-    tail: tuple[float, float, int] | None = None
+    fits: list[ChannelFit] | None = None
     config: DetectorConfig
     seen: int | None
+    supported = lam / nv * hours >= target.min_count  # the data hold the target's alarms
     if method is CalibrationMethod.EMPIRICAL or (
         method is CalibrationMethod.AUTO
-        and (not has_theory or float(np.nanmax(np.abs(rho))) > target.max_autocorrelation)
+        and (
+            supported
+            or not has_theory
+            or float(np.nanmax(np.abs(rho))) > target.max_autocorrelation
+        )
     ):
-        config, rate, tail = _empirical(detector, stat, hours, lam, target)
-        used = CalibrationMethod.EMPIRICAL
+        config, rate, fits = _empirical(detector, stat, hours, lam, target)
         seen = None
     else:
         config, rate = _theory(detector, dt, lam / nv, target.arl_method)
         rate *= nv
-        used = CalibrationMethod.THEORY
         seen = _alarms(config, noise, dt, x)
         if (
             method is CalibrationMethod.AUTO
@@ -159,9 +169,15 @@ def calibrate(
             and stats.poisson.sf(seen - 1, lam * hours) < _POISSON_CHECK
         ):
             # More alarms on the data than the theory allows: its tails are heavier.
-            config, rate, tail = _empirical(detector, stat, hours, lam, target)
-            used = CalibrationMethod.EMPIRICAL
+            config, rate, fits = _empirical(detector, stat, hours, lam, target)
             seen = None
+    if fits is None:
+        used = CalibrationMethod.THEORY
+    elif any(f.extrapolation > 0 for f in fits):
+        used = CalibrationMethod.TAIL
+    else:
+        used = CalibrationMethod.EMPIRICAL
+    tails = [f for f in fits or () if f.tail_level is not None]
     record = CalibrationData(
         dt=float(dt),
         n_samples=n,
@@ -171,9 +187,12 @@ def calibrate(
         max_statistic=float(np.nanmax(stat)),
         alarms=_alarms(config, noise, dt, x) if seen is None else seen,
         source=source,
-        tail_level=None if tail is None else tail[0],
-        tail_scale=None if tail is None else tail[1],
-        excursions=None if tail is None else tail[2],
+        tail_level=None if not tails else max(float(f.tail_level or 0.0) for f in tails),
+        tail_scale=None if not tails else max(float(f.tail_scale or 0.0) for f in tails),
+        excursions=None if fits is None else sum(f.excursions for f in fits),
+        channel_rates=None if fits is None else tuple(f.rate for f in fits),
+        extrapolation=None if fits is None else tuple(f.extrapolation for f in fits),
+        hours_needed=None if fits is None else target.min_count * nv / lam,
     )
     return Calibration(
         detector=config,
@@ -188,7 +207,7 @@ def calibrate(
     )
 
 
-def _with_threshold(config: DetectorConfig, h: float) -> DetectorConfig:
+def _with_threshold(config: DetectorConfig, h: float | tuple[float, ...]) -> DetectorConfig:
     return dataclasses.replace(config, threshold=h)
 
 
@@ -241,39 +260,52 @@ def _empirical(
     hours: float,
     lam: float,
     target: CalibrationTarget,
-) -> tuple[DetectorConfig, float, tuple[float, float, int]]:
-    """Peaks-over-threshold fit of the statistic ``(n, B, nv)``; threshold and predicted rate."""
+) -> tuple[DetectorConfig, float, list[ChannelFit]]:
+    """Per-channel thresholds for ``lam / nv`` alarms per hour each; the predicted total rate."""
     squared = isinstance(config, ThresholdConfig)
     # y on the log-likelihood scale: s²/2 for |z|, s itself for CUSUM, GLR and χ².
     y = 0.5 * stat * stat if squared else stat
-    rows = np.moveaxis(y, 0, -1).reshape(-1, y.shape[0])  # one row per run and channel
-    u = float(np.nanquantile(rows, target.tail_quantile))
-    above = rows > u
-    prev = np.zeros_like(above)
-    prev[:, 1:] = above[:, :-1]
-    start = (above & ~prev)[above]  # in the compressed array of samples above u
-    peaks = np.maximum.reduceat(rows[above], np.flatnonzero(start)) if start.any() else np.zeros(0)
-    count = int(peaks.size)
-    if count < _MIN_EXCURSIONS:
-        raise ValueError(
-            f"only {count} excursions of the statistic above its {target.tail_quantile} "
-            f"quantile in {hours * 3600:.4g} s of data; the tail fit needs {_MIN_EXCURSIONS}: "
-            "give a longer fault-free series or a lower tail_quantile"
+    nv = y.shape[2]
+    fits = [
+        fit_channel(
+            y[:, :, j].T,
+            hours,
+            lam / nv,
+            tail_quantile=target.tail_quantile,
+            min_count=target.min_count,
         )
-    # The exponential regime: the largest 30 % of the excursion peaks, above u₂.
-    peaks = np.sort(peaks)[::-1]
-    m = min(count, max(_MIN_EXCURSIONS, math.ceil(_TAIL_FRACTION * count)))
-    u2 = float(peaks[m]) if m < count else u
-    beta = float(np.mean(peaks[:m] - u2))
-    rate_u2 = m / hours
-    # r(y) = r(u₂) exp(-(y - u₂) / β) = λ
-    y_star = u2 + beta * math.log(rate_u2 / lam) if rate_u2 > lam else u2
-    h_star = math.sqrt(2.0 * y_star) if squared else y_star
-    h = target.safety_factor * h_star
-    y_h = 0.5 * h * h if squared else h
-    rate = rate_u2 * math.exp(-(y_h - u2) / beta)
-    if isinstance(config, Chi2Config):
-        out: DetectorConfig = dataclasses.replace(config, threshold=h)
-    else:
-        out = _with_threshold(config, h)
-    return out, rate, (u2, beta, count)
+        for j in range(nv)
+    ]
+    h = []
+    for f in fits:
+        level = math.sqrt(2.0 * max(f.level, 0.0)) if squared else f.level
+        h.append(target.safety_factor * level)
+    rate = 0.0
+    for f, hj in zip(fits, h, strict=True):
+        if target.safety_factor == 1.0:
+            rate += f.rate
+        else:  # the rate at the raised threshold, on the tail fit or the data's peaks
+            y_h = 0.5 * hj * hj if squared else hj
+            rate += _rate_at(f, y_h)
+    return _with_levels(config, tuple(h)), rate, fits
+
+
+def _rate_at(fit: ChannelFit, y: float) -> float:
+    """Predicted rate at level ``y`` above the fitted one (tail fit or, without one, the data)."""
+    if fit.tail_level is None or fit.tail_scale is None:
+        return fit.rate  # the data's rate at the fitted level: an upper bound
+    return fit.rate * math.exp(-(y - fit.level) / fit.tail_scale)
+
+
+def _with_levels(config: DetectorConfig, h: tuple[float, ...]) -> DetectorConfig:
+    """``config`` with one threshold per channel (one value when they are equal or one channel).
+
+    A registered detector whose configuration takes a single threshold gets the
+    largest, which keeps every channel at or below its target.
+    """
+    if len(set(h)) == 1:
+        return _with_threshold(config, h[0])
+    try:
+        return _with_threshold(config, h)
+    except (ConfigError, TypeError):
+        return _with_threshold(config, max(h))

@@ -51,10 +51,13 @@ class NoiseModel:
         offset: Fault-free mean per channel, in the input's unit (N·m for a torque residual).
         scale: Fault-free spread per channel (standard deviation of a residual,
             inflation factor of a NIS), in the input's unit, > 0.
+        quantum: Quantisation step per channel the scale was floored with, in the
+            input's unit (0: none; empty: not recorded).
     """
 
     offset: tuple[float, ...]
     scale: tuple[float, ...]
+    quantum: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         if len(self.scale) == 0:
@@ -69,6 +72,10 @@ class NoiseModel:
         for i, o in enumerate(self.offset):
             if not math.isfinite(o):
                 raise ConfigError(f"must be finite, got {o}", key=f"offset[{i}]")
+        if self.quantum and len(self.quantum) != len(self.scale):
+            raise ConfigError(
+                f"has {len(self.quantum)} values but scale has {len(self.scale)}", key="quantum"
+            )
 
     @property
     def nv(self) -> int:
@@ -81,19 +88,29 @@ class NoiseModel:
         return cls(offset=(0.0,) * nv, scale=(1.0,) * nv)
 
     @classmethod
-    def fit(cls, series: ArrayLike, *, robust: bool = True) -> NoiseModel:
+    def fit(
+        cls, series: ArrayLike, *, robust: bool = True, quantum: ArrayLike | None = None
+    ) -> NoiseModel:
         """Fit a residual's mean and standard deviation per channel.
 
-        NaN samples (sensor dropouts) are ignored.
+        NaN samples (sensor dropouts) are ignored. A channel with a quantisation
+        step ``Δ`` (a residual computed from encoder counts) gets the scale
+        ``sqrt(σ̂² + Δ² / 12)``, the spread of its samples plus the variance of a
+        uniform rounding error: a residual that takes only a few levels (a nearly
+        still joint) has a median-based spread far below one step, which would put
+        every step many standard deviations out.
 
         Args:
             series: Fault-free residuals ``(n, nv)`` or ``(n, B, nv)``.
             robust: Use the median and ``1.4826 · median |r - median|`` (a few
                 outliers or a short transient do not inflate them); otherwise the
                 mean and the sample standard deviation.
+            quantum: Quantisation step ``Δ`` of each channel ``(nv,)`` or one for all,
+                in the residual's unit; 0 or ``None``: not quantised.
 
         Raises:
-            ValueError: If a channel has fewer than two valid samples or no spread.
+            ValueError: If a channel has fewer than two valid samples or no spread,
+                or ``quantum`` has another number of channels or a negative value.
         """
         xs = as_series(series)
         x = xs.reshape(-1, xs.shape[2])
@@ -104,8 +121,20 @@ class NoiseModel:
         else:
             offset = np.nanmean(x, axis=0)
             scale = np.nanstd(x, axis=0, ddof=1)
+        if quantum is None:
+            _check_spread(scale)
+            return cls(offset=tuple(offset.tolist()), scale=tuple(scale.tolist()))
+        step = np.broadcast_to(np.asarray(quantum, dtype=np.float64), scale.shape)
+        if not np.all(np.isfinite(step) & (step >= 0)):
+            raise ValueError(f"quantum must be finite and >= 0 per channel, got {quantum}")
+        # scale² = σ̂² + Δ²/12
+        scale = np.sqrt(scale * scale + step * step / 12.0)
         _check_spread(scale)
-        return cls(offset=tuple(offset.tolist()), scale=tuple(scale.tolist()))
+        return cls(
+            offset=tuple(offset.tolist()),
+            scale=tuple(scale.tolist()),
+            quantum=tuple(step.tolist()),
+        )
 
     @classmethod
     def fit_nis(cls, series: ArrayLike, dof: int, *, robust: bool = True) -> NoiseModel:

@@ -74,8 +74,12 @@ class CalibrationMethod(enum.Enum):
     AUTO = "auto"
     #: The closed form or numerical false-alarm rate of i.i.d. Gaussian (or χ²) input.
     THEORY = "theory"
-    #: The peaks-over-threshold fit of the fault-free statistic, times the safety factor.
+    #: From the fault-free data: each channel's threshold where the data hold the
+    #: target's alarms (a target method; as a result, no channel was extrapolated).
     EMPIRICAL = "empirical"
+    #: A result only: the data held too few alarms at the target on some channel, whose
+    #: threshold comes from an exponential tail fit extrapolated beyond the data.
+    TAIL = "tail"
 
 
 @dataclass(frozen=True)
@@ -86,23 +90,28 @@ class CalibrationTarget:
         false_alarms_per_hour: Target ``λ``: expected false alarms per hour of
             operation of one run, summed over its channels, > 0.
         method: Theory, empirical, or automatic choice.
-        safety_factor: Multiplies an empirical threshold, >= 1.
+        safety_factor: An explicit margin on an empirical threshold, >= 1: the
+            threshold is this times the fitted one (its predicted rate is the raised
+            threshold's). 1, the default, sets the threshold for the target itself.
         robust: Fit the noise with the median and MAD rather than mean and std.
         max_autocorrelation: Largest ``|ρ₁|`` of the normalised series for which
             ``auto`` trusts the theory (which assumes white input), in [0, 1).
-        tail_quantile: Quantile of the statistic where the empirical tail fit
-            starts, in (0, 1).
+        tail_quantile: Quantile of the statistic above which excursions are
+            counted for the empirical fit, in (0, 1).
+        min_count: Alarms per channel the data must hold at the target for a
+            threshold set from the data alone, without a tail fit, >= 1.
         arl_method: How the CUSUM's in-control ARL is computed for the theory
             threshold (Siegmund's approximation or the integral equation).
     """
 
     false_alarms_per_hour: float = 1.0
     method: CalibrationMethod = CalibrationMethod.AUTO
-    safety_factor: float = 1.2
+    safety_factor: float = 1.0
     robust: bool = True
     max_autocorrelation: float = 0.1
     tail_quantile: float = 0.99
     arl_method: ArlMethod = ArlMethod.INTEGRAL
+    min_count: int = 10
 
     def __post_init__(self) -> None:
         lam = self.false_alarms_per_hour
@@ -118,6 +127,8 @@ class CalibrationTarget:
             )
         if not 0 < self.tail_quantile < 1:
             raise ConfigError(f"must be in (0, 1), got {self.tail_quantile}", key="tail_quantile")
+        if self.min_count < 1:
+            raise ConfigError(f"must be >= 1, got {self.min_count}", key="min_count")
 
 
 @dataclass(frozen=True)
@@ -133,11 +144,19 @@ class CalibrationData:
         autocorrelation: Lag-1 autocorrelation ``ρ₁`` of each normalised channel.
         max_statistic: Largest decision statistic over the data (infinite threshold).
         alarms: Alarm onsets of the calibrated detector on the data itself.
-        tail_level: Empirical fit: the level ``u₂`` of the exponential tail
-            (log-likelihood scale), or ``None``.
-        tail_scale: Empirical fit: the mean excess ``β`` of excursion peaks above
-            ``u₂``, or ``None``.
-        excursions: Empirical fit: excursions above the ``tail_quantile`` level, or ``None``.
+        tail_level: Tail fit: the largest level ``u₂`` of an exponential tail over
+            the channels (log-likelihood scale), or ``None``.
+        tail_scale: Tail fit: the largest mean excess ``β`` over the channels, or ``None``.
+        excursions: Empirical fit: excursions above the ``tail_quantile`` level,
+            summed over the channels, or ``None``.
+        channel_rates: Empirical fit: predicted alarms per hour of each channel.
+        extrapolation: Empirical fit: decades of rate each channel's tail fit
+            extrapolates beyond the data (0: its threshold comes from the data).
+        hours_needed: Empirical fit: fault-free hours that would hold ``min_count``
+            alarms per channel at the target, so that no channel extrapolates.
+        holdout_alarms: Alarm onsets on held-out fault-free runs (other noise
+            seeds than the data), or ``None`` if not checked.
+        holdout_hours: Fault-free operation of the held-out runs, h, or ``None``.
     """
 
     dt: float
@@ -151,6 +170,11 @@ class CalibrationData:
     tail_level: float | None = None
     tail_scale: float | None = None
     excursions: int | None = None
+    channel_rates: tuple[float, ...] | None = None
+    extrapolation: tuple[float, ...] | None = None
+    hours_needed: float | None = None
+    holdout_alarms: int | None = None
+    holdout_hours: float | None = None
 
 
 @dataclass(frozen=True)
@@ -360,7 +384,7 @@ def check_format(
 
 
 def _method(value: Any, source: str) -> CalibrationMethod:
-    valid = (CalibrationMethod.THEORY, CalibrationMethod.EMPIRICAL)
+    valid = (CalibrationMethod.THEORY, CalibrationMethod.EMPIRICAL, CalibrationMethod.TAIL)
     for m in valid:
         if value == m.value:
             return m

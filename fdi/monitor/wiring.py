@@ -36,6 +36,7 @@ __all__ = [
     "CONSISTENCY",
     "DetectorSlot",
     "calibrate_series",
+    "channel_quanta",
     "detector_slots",
     "diagnosis_outputs",
     "stack",
@@ -126,6 +127,26 @@ def stack(slot: DetectorSlot, series: Mapping[str, np.ndarray]) -> np.ndarray:
     return np.concatenate(parts, axis=2)
 
 
+def channel_quanta(
+    spec: DiagnosisSpec, slot: DetectorSlot, nv: int, dt: float, sensors: Mapping[str, float]
+) -> tuple[float, ...]:
+    """Quantisation step of each input channel of ``slot``, in its unit (0: not quantised).
+
+    The consistency residual's position increment over one period is a whole
+    number of encoder steps ``h = 2π / encoder_counts_per_rev``, so the residual
+    moves on steps of ``h / dt`` rad/s; the observers' outputs filter the counts
+    and are not quantised.
+    """
+    counts = float(sensors.get("encoder_counts_per_rev", 0.0))
+    step = 2.0 * math.pi / counts / dt if counts > 0 else 0.0
+    outputs = diagnosis_outputs(spec)
+    out: list[float] = []
+    for output in slot.entry.watches:
+        width = 1 if outputs[output].dims == () else nv
+        out += [step if output == CONSISTENCY.name else 0.0] * width
+    return tuple(out)
+
+
 def calibrate_series(
     spec: DiagnosisSpec,
     series: Mapping[str, np.ndarray],
@@ -164,8 +185,19 @@ def calibrate_series(
     warm = {name: s[k0:] for name, s in series.items()}
     detectors = {}
     for slot in detector_slots(spec, nv, joint_names):
-        fit = slot.entry.fit if slot.entry.fit is not None else calibrate
-        detectors[slot.name] = fit(
+        if slot.entry.fit is None:
+            detectors[slot.name] = calibrate(
+                stack(slot, warm),
+                slot.config,
+                dt=dt,
+                target=target,
+                robot=robot,
+                joint_names=slot.channel_names,
+                source=source,
+                quantum=channel_quanta(spec, slot, nv, dt, sensors or {}),
+            )
+            continue
+        detectors[slot.name] = slot.entry.fit(
             stack(slot, warm),
             slot.config,
             dt=dt,

@@ -25,6 +25,7 @@ import json
 import os
 import warnings
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -32,6 +33,7 @@ from fdi._config import to_dict
 from fdi._version import __version__
 from fdi.detect.calibration_set import CalibrationSet
 from fdi.detect.events import alarm_onsets
+from fdi.detect.factory import detector_config_to_dict
 from fdi.detect.rates import RateEstimate
 from fdi.detect.registry import detector_entry
 from fdi.errors import ConfigError, FdiError
@@ -46,6 +48,7 @@ __all__ = [
     "Calibrator",
     "cache_key",
     "calibrate_scenario",
+    "calibration_context",
     "default_cache_dir",
     "fault_free_outputs",
     "fingerprint",
@@ -216,12 +219,14 @@ class Calibrator:
                 raise ConfigError(
                     f"{e.detail} ({e.source})", key="diagnosis.calibration", source=scenario.name
                 ) from e
+            checked = scenario.diagnosis.calibration_check
             cal.check(
                 scenario.diagnosis.detector_names,
-                robot=scenario.robot,
+                robot=nominal.name if checked else None,
                 nv=nominal.nv,
                 dt=scenario.dt,
-                sensors=sensor_model(scenario),
+                sensors=sensor_model(scenario) if checked else None,
+                context=calibration_context(scenario, nominal.nv) if checked else None,
                 source=scenario.name,
             )
             return cal
@@ -262,14 +267,68 @@ def _covers(cal: CalibrationSet, scenario: Scenario, nv: int) -> bool:
     try:
         cal.check(
             scenario.diagnosis.detector_names,
-            robot=scenario.robot,
             nv=nv,
             dt=scenario.dt,
             sensors=sensor_model(scenario),
+            context=calibration_context(scenario, nv),
         )
     except ConfigError:
         return False
     return True
+
+
+def calibration_context(scenario: Scenario, nv: int) -> dict[str, Any]:
+    """What else a calibration's thresholds depend on, as a set records and checks it.
+
+    ``plant``: the simulated arm's table as the scenario gives it (a mismatch drawn
+    from the scenario's seed resolved to the arm it draws, where the scenario can
+    pin it); ``diagnosis``: the model the observers run on (a model file by its
+    content hash), the observers and their settings, the false-alarm target, and
+    each detector's settings other than those a calibration fits. Whatever fields
+    these tables have are compared, so that a new one is covered as it is added.
+    """
+    pin = getattr(scenario, "pin_arm", None)
+    arm = pin() if callable(pin) else scenario
+    spec = scenario.diagnosis
+    detectors = {}
+    for slot in detector_slots(spec, nv):
+        table = detector_config_to_dict(slot.config)
+        detectors[slot.name] = {k: v for k, v in table.items() if k not in _FITTED}
+    diagnosis: dict[str, Any] = {
+        "observers": list(spec.observers),
+        "momentum_gain": spec.momentum_gain,
+        "kalman": to_dict(spec.kalman),
+        "false_alarms_per_hour": spec.false_alarms_per_hour,
+        "detectors": detectors,
+    }
+    model = getattr(spec, "model", None)
+    if model is not None:
+        diagnosis["model"] = _model_value(model)
+    return {"plant": _plain(to_dict(arm.plant)), "diagnosis": _plain(diagnosis)}
+
+
+#: Detector settings a calibration sets (not compared).
+_FITTED = frozenset({"threshold", "false_alarm_probability"})
+
+
+def _model_value(model: Any) -> Any:
+    """``diagnosis.model`` as compared: a model file by its content, anything else as it is."""
+    if isinstance(model, str | os.PathLike) and Path(model).is_file():
+        return "sha256:" + hashlib.sha256(Path(model).read_bytes()).hexdigest()
+    return to_dict(model)
+
+
+def _plain(value: Any) -> Any:
+    """Plain TOML values: tables without ``None`` entries (a saved file leaves them out)."""
+
+    def drop(x: Any) -> Any:
+        if isinstance(x, dict):
+            return {k: drop(v) for k, v in x.items() if v is not None}
+        if isinstance(x, list):
+            return [drop(v) for v in x]
+        return x
+
+    return drop(json.loads(json.dumps(value, default=str)))
 
 
 def sensor_model(scenario: Scenario) -> dict[str, float]:
@@ -340,7 +399,7 @@ def fit_calibration(scenario: Scenario, robots: RobotCache) -> CalibrationSet:
     spec = scenario.diagnosis
     series, _, source = fault_free_outputs(scenario, robots, spec.calibration_runs)
     nominal = robots(scenario.robot)
-    return calibrate_series(
+    cal = calibrate_series(
         spec,
         series,
         dt=scenario.dt,
@@ -350,6 +409,7 @@ def fit_calibration(scenario: Scenario, robots: RobotCache) -> CalibrationSet:
         source=source,
         sensors=sensor_model(scenario),
     )
+    return dataclasses.replace(cal, context=calibration_context(scenario, nominal.nv))
 
 
 def holdout_rates(

@@ -74,7 +74,8 @@ def test_no_false_alarm_on_a_fresh_fault_free_60s_series(
     cal = calibrate(
         data_for(config, 0), config, dt=DT, target=CalibrationTarget(1.0, method=method)
     )
-    expected = CalibrationMethod.EMPIRICAL if isinstance(config, GlrConfig) else method
+    # 60 s hold 0.017 alarms at 1/h: the data alone cannot set it, a tail fit extrapolates
+    expected = CalibrationMethod.TAIL
     if method is CalibrationMethod.AUTO and not isinstance(config, GlrConfig):
         expected = CalibrationMethod.THEORY  # white Gaussian data: the theory holds
     assert cal.method is expected
@@ -130,16 +131,21 @@ def test_empirical_calibration_rate(config: DetectorConfig) -> None:
     expected = 720.0 * 600 / 3600
     x = data_for(config, 10, (N60, 10, 2))  # a batch of ten fault-free runs
     fresh = data_for(config, 2, (N60, 10, 2))
-    target = CalibrationTarget(720.0, CalibrationMethod.EMPIRICAL, safety_factor=1.0)
+    target = CalibrationTarget(720.0, CalibrationMethod.EMPIRICAL)
     plain = calibrate(x, config, target=target)
+    # 600 s hold 60 alarms per channel at 360/h: the thresholds come from the data alone
     assert plain.method is CalibrationMethod.EMPIRICAL and plain.data.n_runs == 10
+    assert plain.data.extrapolation == (0.0, 0.0)
     assert plain.data.excursions is not None and plain.data.excursions > 1000
     assert plain.false_alarms_per_hour == pytest.approx(720.0)
-    # The tail fit predicts the rate to about 20 % (seeds 10-15 give 0.84-1.14 of it).
+    assert plain.data.alarms == pytest.approx(120, abs=6)  # K peaks above each threshold
     count = onsets(plain, fresh)
     assert 0.6 * expected <= count <= 1.4 * expected
+    # An explicit margin, and only when asked for
     safe = calibrate(x, config, target=dataclasses.replace(target, safety_factor=1.5))
-    assert safe.detector.threshold == pytest.approx(1.5 * plain.detector.threshold)  # type: ignore[union-attr]
+    np.testing.assert_allclose(
+        np.array(safe.detector.threshold), 1.5 * np.array(plain.detector.threshold)
+    )
     assert onsets(safe, fresh) < 0.1 * count
 
 
@@ -153,7 +159,9 @@ def coloured(seed: int, n: int = N60, rho: float = 0.95) -> np.ndarray:
 
 def test_auto_uses_the_empirical_tail_on_coloured_residuals() -> None:
     auto = calibrate(coloured(0), CusumConfig(), target=CalibrationTarget(1.0))
-    assert auto.method is CalibrationMethod.EMPIRICAL
+    assert auto.method is CalibrationMethod.TAIL
+    assert auto.data.extrapolation is not None and min(auto.data.extrapolation) > 2
+    assert auto.data.hours_needed == pytest.approx(10 * 2 / 1.0)
     assert min(auto.data.autocorrelation) > 0.9
     assert onsets(auto, coloured(1)) == 0
     # The white-noise theory would alarm all the time on the same residual.
@@ -171,7 +179,7 @@ def test_auto_falls_back_when_the_data_contradict_the_theory() -> None:
     )
     assert theory.data.alarms > 5
     auto = calibrate(heavy, ThresholdConfig(), target=CalibrationTarget(1.0))
-    assert auto.method is CalibrationMethod.EMPIRICAL
+    assert auto.method is CalibrationMethod.TAIL
     fresh = np.random.default_rng(5).standard_t(3, size=(N60, 2))
     assert onsets(auto, fresh) < onsets(theory, fresh) / 5
 
