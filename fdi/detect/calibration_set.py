@@ -144,7 +144,7 @@ class CalibrationSet:
         self,
         detectors: Sequence[str],
         *,
-        robot: str,
+        robot: str | None = None,
         nv: int,
         dt: float,
         sensors: Mapping[str, float] | None = None,
@@ -165,14 +165,8 @@ class CalibrationSet:
             ConfigError: Naming the key, the set's robot, period and detectors, or the
                 entry that differs with both values.
         """
-        if self.robot and robot and self.robot != robot:
-            raise ConfigError(
-                f"calibration set was fitted for robot {self.robot!r}, the scenario has "
-                f"{robot!r} (fit a set for it: fdi calibrate SCENARIO --out FILE)",
-                key=key,
-                source=source,
-            )
-        if self.nv != nv or not math.isclose(self.dt, dt, rel_tol=1e-9):
+        other_robot = bool(self.robot and robot and self.robot != robot)
+        if other_robot or self.nv != nv or not math.isclose(self.dt, dt, rel_tol=1e-9):
             raise ConfigError(
                 f"calibration set for {self.robot!r} ({self.nv} joints, dt = {self.dt} s) does "
                 f"not fit robot {robot!r} with {nv} joints at dt = {dt} s",

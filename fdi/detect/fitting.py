@@ -35,7 +35,9 @@ per hour of operation of one run (summed over its ``nv`` channels, so
    from the data alone when they hold at least ``min_count`` alarms at that
    rate, otherwise by an exponential tail fitted to the largest excursions and
    extrapolated, the decades of extrapolation recorded with the time the data
-   would need not to extrapolate. A threshold is the one fitted for the target:
+   would need not to extrapolate (a channel with too few excursions for a fit
+   of its own shares one fitted over every channel). A threshold is the one
+   fitted for the target:
    no margin is added unless ``safety_factor`` asks for one, and the predicted
    rate is that of the threshold used.
 
@@ -266,16 +268,19 @@ def _empirical(
     # y on the log-likelihood scale: s²/2 for |z|, s itself for CUSUM, GLR and χ².
     y = 0.5 * stat * stat if squared else stat
     nv = y.shape[2]
-    fits = [
-        fit_channel(
-            y[:, :, j].T,
-            hours,
-            lam / nv,
-            tail_quantile=target.tail_quantile,
-            min_count=target.min_count,
-        )
-        for j in range(nv)
-    ]
+    options = {"tail_quantile": target.tail_quantile, "min_count": target.min_count}
+    fits: list[ChannelFit] = []
+    pooled: ChannelFit | None = None
+    for j in range(nv):
+        try:
+            fits.append(fit_channel(y[:, :, j].T, hours, lam / nv, **options))
+        except ValueError:
+            # Too few excursions on the channel: one fit over every channel, as a run
+            # of nv times the hours, at the channel's share.
+            if pooled is None:
+                rows = np.moveaxis(y, 0, -1).reshape(-1, y.shape[0])
+                pooled = fit_channel(rows, hours * nv, lam / nv, **options)
+            fits.append(pooled)
     h = []
     for f in fits:
         level = math.sqrt(2.0 * max(f.level, 0.0)) if squared else f.level

@@ -2,7 +2,8 @@
 
 The statistic ``y`` of one channel (on the log-likelihood scale, see
 :mod:`fdi.detect.fitting`) over ``B`` runs of ``T / B`` hours each is cut into
-excursions above its ``tail_quantile`` level ``u``: one per run of consecutive
+excursions above its ``tail_quantile`` level ``u`` (a lower quantile for a series
+of fewer than 20 samples per needed excursion): one per run of consecutive
 samples above ``u``, with its peak. A detector that resets raises one alarm per
 excursion whose peak exceeds its threshold, so the peaks give the alarm rate
 ``r(y) = #{peaks > y} / T`` per hour. For a target ``λ_c`` per hour:
@@ -101,7 +102,10 @@ def fit_channel(
     from scipy import stats
 
     y = np.where(np.isnan(rows), -np.inf, rows)
-    u = float(np.nanquantile(rows, tail_quantile))
+    # A short series counts from a lower quantile: 20 samples per excursion needed.
+    valid = max(1, int(np.count_nonzero(~np.isnan(rows))))
+    share = max(1.0 - tail_quantile, min(0.5, 20.0 * MIN_EXCURSIONS / valid))
+    u = float(np.nanquantile(rows, 1.0 - share))
     peaks = np.sort(excursion_peaks(y, u))[::-1]
     count = int(peaks.size)
     expected = rate * hours

@@ -114,7 +114,16 @@ def test_cli_run_and_calibrate_use_the_cache_unless_told_not_to(cache_dir, tmp_p
     out = tmp_path / "set.toml"
     assert main(["calibrate", str(spec), "--out", str(out)]) == 0
     cached = cache_dir / f"{cache_key(scenario)}.toml"
-    assert CalibrationSet.load(cached) == CalibrationSet.load(out)
+    saved = CalibrationSet.load(out)
+    # the saved set is the cached fit plus the held-out check `fdi calibrate` ran on it
+    assert all(c.data.holdout_hours for c in saved.detectors.values())
+    fit = {
+        name: dataclasses.replace(
+            c, data=dataclasses.replace(c.data, holdout_alarms=None, holdout_hours=None)
+        )
+        for name, c in saved.detectors.items()
+    }
+    assert CalibrationSet.load(cached) == dataclasses.replace(saved, detectors=fit)
     _mark(cached)
     assert main(["calibrate", str(spec), "--out", str(out)]) == 0
     assert CalibrationSet.load(out).detectors["cusum"].detector.threshold == MARK
