@@ -210,7 +210,8 @@ def calibrate(
 
 
 def _with_threshold(config: DetectorConfig, h: float | tuple[float, ...]) -> DetectorConfig:
-    return dataclasses.replace(config, threshold=h)
+    # the χ² test watches one channel: it only ever gets one value
+    return dataclasses.replace(config, threshold=h)  # type: ignore[arg-type]
 
 
 def _alarms(config: DetectorConfig, noise: NoiseModel, dt: float, x: NDArray) -> int:
@@ -268,18 +269,20 @@ def _empirical(
     # y on the log-likelihood scale: s²/2 for |z|, s itself for CUSUM, GLR and χ².
     y = 0.5 * stat * stat if squared else stat
     nv = y.shape[2]
-    options = {"tail_quantile": target.tail_quantile, "min_count": target.min_count}
+    q, least = target.tail_quantile, target.min_count
     fits: list[ChannelFit] = []
     pooled: ChannelFit | None = None
     for j in range(nv):
         try:
-            fits.append(fit_channel(y[:, :, j].T, hours, lam / nv, **options))
+            fits.append(
+                fit_channel(y[:, :, j].T, hours, lam / nv, tail_quantile=q, min_count=least)
+            )
         except ValueError:
             # Too few excursions on the channel: one fit over every channel, as a run
             # of nv times the hours, at the channel's share.
             if pooled is None:
                 rows = np.moveaxis(y, 0, -1).reshape(-1, y.shape[0])
-                pooled = fit_channel(rows, hours * nv, lam / nv, **options)
+                pooled = fit_channel(rows, hours * nv, lam / nv, tail_quantile=q, min_count=least)
             fits.append(pooled)
     h = []
     for f in fits:
