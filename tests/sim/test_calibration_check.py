@@ -144,3 +144,17 @@ def test_cli_calibrate_prints_the_table_it_saves(tmp_path, capsys) -> None:
             assert hi == pytest.approx(3.6889 / hours, rel=1e-4)
     assert main(["calibrate", str(spec), "--out", str(out), "--holdout-runs", "-1"]) == 2
     assert "--holdout-runs" in capsys.readouterr().err
+
+
+def test_fdi_run_refuses_a_set_of_another_sensor_model_unless_told(tmp_path, capsys) -> None:
+    path = calibrate_scenario(BASE, runs=1).save(tmp_path / "cal.toml")
+    data = BASE.to_dict()
+    data.pop("faults", None)
+    data["sensors"]["velocity_noise_std"] = 1.5 * BASE.sensors.velocity_noise_std
+    spec = tmp_path / "noisier.toml"
+    spec.write_text(_toml.dumps(data))
+    args = ["run", str(spec), "--calibration", str(path), "--no-compare", "--no-figures"]
+    assert main([*args, "--json", "--out", str(tmp_path / "a")]) == 2
+    err = capsys.readouterr().err
+    assert "sensors.velocity_noise_std = 0.001, the scenario has 0.0015" in err
+    assert main([*args, "--calibration-any", "--json", "--out", str(tmp_path / "b")]) == 0
