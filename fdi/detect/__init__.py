@@ -46,6 +46,7 @@ if TYPE_CHECKING:
     from fdi.detect.glr import GlrConfig, GlrDetector
     from fdi.detect.kinds import SHIPPED
     from fdi.detect.noise import NoiseModel
+    from fdi.detect.rates import RateEstimate, poisson_interval
     from fdi.detect.record import (
         Calibration,
         CalibrationData,
@@ -87,6 +88,7 @@ _LAZY = {
     "GlrDetector": "fdi.detect.glr",
     "NoiseModel": "fdi.detect.noise",
     "OnsetTracker": "fdi.detect.events",
+    "RateEstimate": "fdi.detect.rates",
     "Registration": "fdi.detect.registry",
     "SHIPPED": "fdi.detect.kinds",
     "ThresholdConfig": "fdi.detect.threshold",
@@ -104,6 +106,7 @@ _LAZY = {
     "detector_entry": "fdi.detect.registry",
     "detector_kinds": "fdi.detect.registry",
     "make_detector": "fdi.detect.factory",
+    "poisson_interval": "fdi.detect.rates",
     "register_detector": "fdi.detect.registry",
 }
 
@@ -130,6 +133,7 @@ __all__ = [
     "GlrDetector",
     "NoiseModel",
     "OnsetTracker",
+    "RateEstimate",
     "Registration",
     "SHIPPED",
     "ThresholdConfig",
@@ -147,6 +151,7 @@ __all__ = [
     "detector_entry",
     "detector_kinds",
     "make_detector",
+    "poisson_interval",
     "register_detector",
 ]
 
