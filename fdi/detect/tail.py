@@ -38,6 +38,8 @@ __all__ = ["ChannelFit", "MIN_EXCURSIONS", "fit_channel"]
 
 #: Fewest excursions above ``u`` a tail fit needs.
 MIN_EXCURSIONS = 10
+#: Fewest samples a tail fit is made on.
+_MIN_SAMPLES = 2000
 #: Share of the largest excursion peaks the exponential tail is fitted to.
 _TAIL_FRACTION = 0.3
 #: Fewest of the largest excursion peaks the exponential tail is fitted to, when there are.
@@ -104,7 +106,7 @@ def fit_channel(
     y = np.where(np.isnan(rows), -np.inf, rows)
     # A short series counts from a lower quantile: 20 samples per excursion needed.
     valid = max(1, int(np.count_nonzero(~np.isnan(rows))))
-    share = max(1.0 - tail_quantile, min(0.5, 20.0 * MIN_EXCURSIONS / valid))
+    share = max(1.0 - tail_quantile, min(0.1, 20.0 * MIN_EXCURSIONS / valid))
     u = float(np.nanquantile(rows, 1.0 - share))
     peaks = np.sort(excursion_peaks(y, u))[::-1]
     count = int(peaks.size)
@@ -116,10 +118,11 @@ def fit_channel(
         level = 0.5 * (hi + lo) if hi > lo else lo
         seen = int(np.count_nonzero(peaks > level))
         return ChannelFit(level, seen / hours, 0.0, count)
-    if count < MIN_EXCURSIONS:
+    if count < MIN_EXCURSIONS or valid < _MIN_SAMPLES:
         raise ValueError(
             f"only {count} excursions of the statistic above its {tail_quantile} "
-            f"quantile in {hours * 3600:.4g} s of data; the tail fit needs {MIN_EXCURSIONS}: "
+            f"quantile in {hours * 3600:.4g} s of data; the tail fit needs {MIN_EXCURSIONS} "
+            f"in {_MIN_SAMPLES} samples or more: "
             "give a longer fault-free series or a lower tail_quantile"
         )
     # The exponential regime: the largest peaks, above u₂: ten times the target's count
