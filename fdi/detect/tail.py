@@ -120,10 +120,10 @@ def fit_channel(
         return ChannelFit(level, seen / hours, 0.0, count)
     if count < MIN_EXCURSIONS or valid < _MIN_SAMPLES:
         raise ValueError(
-            f"only {count} excursions of the statistic above its {tail_quantile} "
-            f"quantile in {hours * 3600:.4g} s of data; the tail fit needs {MIN_EXCURSIONS} "
-            f"in {_MIN_SAMPLES} samples or more: "
-            "give a longer fault-free series or a lower tail_quantile"
+            f"{count} excursions of the statistic above its {1 - share:.4g} quantile in "
+            f"{valid} samples ({hours * 3600:.4g} s of data); the tail fit needs "
+            f"{MIN_EXCURSIONS} in at least {_MIN_SAMPLES}: give a longer fault-free series "
+            "or a lower tail_quantile"
         )
     # The exponential regime: the largest peaks, above u₂: ten times the target's count
     # (so that the fit starts about a decade above the target), at least 20, at most

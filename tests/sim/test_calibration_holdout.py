@@ -13,12 +13,12 @@ from fdi.sim.calibration import calibrate_scenario, holdout_rates
 
 
 def test_holdout_runs_are_new_seeds_and_count_every_detector() -> None:
-    s = fdi.Scenario.load("arm2dof-nominal").replace(duration=0.5)
+    s = fdi.Scenario.load("arm2dof-nominal").replace(duration=1.0)
     cal = calibrate_scenario(s, runs=1, cache=False)
     rates = holdout_rates(s, cal, 2)
     assert set(rates) == set(cal.detectors)
     for r in rates.values():
-        assert r.hours == pytest.approx(2 * (0.5 - 0.05) / 3600)  # after the 50 ms warm-up
+        assert r.hours == pytest.approx(2 * (1.0 - 0.05) / 3600)  # after the 50 ms warm-up
         assert r.alarms >= 0 and r.interval[0] <= r.rate <= r.interval[1]
     with pytest.raises(ConfigError, match="holdout_runs"):
         holdout_rates(s, cal, 0)
