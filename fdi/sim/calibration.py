@@ -25,22 +25,17 @@ import json
 import os
 import warnings
 from pathlib import Path
-from typing import Any
-
-import numpy as np
 
 from fdi._config import to_dict
 from fdi._version import __version__
 from fdi.detect.calibration_set import CalibrationSet
-from fdi.detect.events import alarm_onsets
-from fdi.detect.factory import detector_config_to_dict
-from fdi.detect.rates import RateEstimate
 from fdi.detect.registry import detector_entry
 from fdi.errors import ConfigError, FdiError
-from fdi.monitor.wiring import calibrate_series, detector_slots, stack, warmup_steps
-from fdi.scenario import Injection, Scenario
-from fdi.sim.execute import run_group
-from fdi.sim.prepare import RobotCache, prepare
+from fdi.monitor.wiring import calibrate_series
+from fdi.scenario import Scenario
+from fdi.sim.calibration_context import calibration_context
+from fdi.sim.holdout import fault_free_outputs, holdout_rates
+from fdi.sim.prepare import RobotCache
 
 __all__ = [
     "CACHE_ENV",
@@ -277,115 +272,9 @@ def _covers(cal: CalibrationSet, scenario: Scenario, nv: int) -> bool:
     return True
 
 
-def calibration_context(scenario: Scenario, nv: int) -> dict[str, Any]:
-    """What else a calibration's thresholds depend on, as a set records and checks it.
-
-    ``plant``: the simulated arm's table as the scenario gives it (a mismatch drawn
-    from the scenario's seed resolved to the arm it draws, where the scenario can
-    pin it); ``diagnosis``: the model the observers run on (a model file by its
-    content hash), the observers and their settings, the false-alarm target, and
-    each detector's settings other than those a calibration fits. Whatever fields
-    these tables have are compared, so that a new one is covered as it is added.
-    """
-    pin = getattr(scenario, "pin_arm", None)
-    arm = pin() if callable(pin) else scenario
-    spec = scenario.diagnosis
-    detectors = {}
-    for slot in detector_slots(spec, nv):
-        table = detector_config_to_dict(slot.config)
-        detectors[slot.name] = {k: v for k, v in table.items() if k not in _FITTED}
-    diagnosis: dict[str, Any] = {
-        "observers": list(spec.observers),
-        "momentum_gain": spec.momentum_gain,
-        "kalman": to_dict(spec.kalman),
-        "false_alarms_per_hour": spec.false_alarms_per_hour,
-        "detectors": detectors,
-    }
-    model = getattr(spec, "model", None)
-    if model is not None:
-        diagnosis["model"] = _model_value(model)
-    return {"plant": _plain(to_dict(arm.plant)), "diagnosis": _plain(diagnosis)}
-
-
-#: Detector settings a calibration sets (not compared).
-_FITTED = frozenset({"threshold", "false_alarm_probability"})
-
-
-def _model_value(model: Any) -> Any:
-    """``diagnosis.model`` as compared: a model file by its content, anything else as it is."""
-    if isinstance(model, str | os.PathLike) and Path(model).is_file():
-        return "sha256:" + hashlib.sha256(Path(model).read_bytes()).hexdigest()
-    return to_dict(model)
-
-
-def _plain(value: Any) -> Any:
-    """Plain TOML values: tables without ``None`` entries (a saved file leaves them out)."""
-
-    def drop(x: Any) -> Any:
-        if isinstance(x, dict):
-            return {k: drop(v) for k, v in x.items() if v is not None}
-        if isinstance(x, list):
-            return [drop(v) for v in x]
-        return x
-
-    return drop(json.loads(json.dumps(value, default=str)))
-
-
 def sensor_model(scenario: Scenario) -> dict[str, float]:
     """The scenario's ``[sensors]`` table as numbers, as a calibration set records it."""
     return {k: float(v) for k, v in to_dict(scenario.sensors).items()}
-
-
-#: Tags of the seed sequences of the fault-free copies: the fit's and the held-out check's.
-_FIT_TAG = 0xCA11B
-_HOLDOUT_TAG = 0x401D0
-
-
-def fault_free_outputs(
-    scenario: Scenario, robots: RobotCache, runs: int, *, holdout: bool = False
-) -> tuple[dict[str, np.ndarray], int, str]:
-    """The diagnosis outputs of ``runs`` fault-free copies of ``scenario``, run in one batch.
-
-    The copies drop the faults and the actuator and sensor disturbances (which are
-    faults too), keep the reference steps (a change of set-point, which a healthy
-    arm follows) and the plant (the same physical arm), and take seeds derived from
-    the scenario's: the fit's copies and the held-out copies (``holdout``) draw from
-    two different seed sequences, so the held-out check never sees the fit's noise.
-
-    Returns:
-        Output name -> its series over the copies that did not diverge, how many
-        those are, and a description of them.
-
-    Raises:
-        ConfigError: If every copy diverged.
-    """
-    spec = scenario.diagnosis
-    tag = _HOLDOUT_TAG if holdout else _FIT_TAG
-    seeds = np.random.SeedSequence([scenario.seed, tag]).generate_state(runs)
-    base = scenario.replace(
-        faults=(),
-        disturbances=tuple(d for d in scenario.disturbances if d.point is Injection.REFERENCE),
-        diagnosis=dataclasses.replace(spec, enabled=True, calibration=""),
-    )
-    what = "holdout" if holdout else "calibration"
-    rows = [
-        base.replace(name=f"{scenario.name}-{what}-{i}", seed=int(seed))
-        for i, seed in enumerate(seeds)
-    ]
-    result = run_group(prepare(rows, robots), robots)
-    diag = result.diagnosis
-    if diag is None:  # the copies have the diagnosis enabled
-        raise ConfigError(f"the {what} runs recorded no diagnosis", source=scenario.name)
-    ok = result.diverged_at < 0
-    if not ok.any():
-        raise ConfigError(
-            f"every fault-free {what} run diverged; the scenario cannot be calibrated",
-            key="diagnosis",
-            source=scenario.name,
-        )
-    series = {name: a[:, ok] for name, a in diag.outputs.items()}
-    n_ok = int(ok.sum())
-    return series, n_ok, f"{n_ok} fault-free runs of {scenario.name} ({scenario.duration} s each)"
 
 
 def fit_calibration(scenario: Scenario, robots: RobotCache) -> CalibrationSet:
@@ -410,49 +299,6 @@ def fit_calibration(scenario: Scenario, robots: RobotCache) -> CalibrationSet:
         sensors=sensor_model(scenario),
     )
     return dataclasses.replace(cal, context=calibration_context(scenario, nominal.nv))
-
-
-def holdout_rates(
-    scenario: Scenario | str,
-    cal: CalibrationSet,
-    runs: int | None = None,
-    *,
-    robots: RobotCache | None = None,
-) -> dict[str, RateEstimate]:
-    """Count each calibrated detector's false alarms on fault-free runs it was not fitted on.
-
-    The held-out copies are those of :func:`fault_free_outputs` with ``holdout``:
-    the same arm, trajectory and sensors, new noise seeds. Each detector runs
-    (offline, which gives the loop's alarms) on its input after the observer
-    warm-up, and its alarm onsets are counted over every channel.
-
-    Args:
-        scenario: The scenario (or a shipped name or path) the set was fitted for.
-        cal: The calibration set.
-        runs: Held-out runs (default: the scenario's ``diagnosis.holdout_runs``), >= 1.
-        robots: Robot cache to load through.
-
-    Returns:
-        Detector name -> its alarm count and the fault-free hours it was counted on.
-    """
-    s = scenario if isinstance(scenario, Scenario) else Scenario.load(str(scenario))
-    spec = s.diagnosis
-    n_runs = spec.holdout_runs if runs is None else runs
-    if n_runs < 1:
-        raise ConfigError(f"must be >= 1, got {n_runs}", key="diagnosis.holdout_runs")
-    robots = robots if robots is not None else RobotCache()
-    series, n_ok, _ = fault_free_outputs(s, robots, n_runs, holdout=True)
-    nominal = robots(s.robot)
-    k0 = warmup_steps(spec, s.dt)
-    warm = {name: a[k0:] for name, a in series.items()}
-    n = next(iter(warm.values())).shape[0]
-    hours = n * n_ok * s.dt / 3600.0
-    out = {}
-    for slot in detector_slots(spec, nominal.nv, tuple(nominal.joint_names)):
-        trace = cal.detectors[slot.name].make_detector().run(stack(slot, warm))
-        alarms = int(np.count_nonzero(alarm_onsets(trace.alarms, trace.t)))
-        out[slot.name] = RateEstimate(alarms=alarms, hours=hours)
-    return out
 
 
 def calibrate_scenario(

@@ -1,0 +1,76 @@
+"""What a saved calibration set is checked against besides robot, period and sensors.
+
+:func:`calibration_context` gives the parts of a scenario a calibration's
+thresholds depend on, as plain values a :class:`~fdi.detect.calibration_set.CalibrationSet`
+records (its ``context`` table) and compares entry by entry when it is used
+(:meth:`~fdi.detect.calibration_set.CalibrationSet.check`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from fdi._config import to_dict
+from fdi.detect.factory import detector_config_to_dict
+from fdi.monitor.wiring import detector_slots
+from fdi.scenario import Scenario
+
+__all__ = ["calibration_context"]
+
+
+def calibration_context(scenario: Scenario, nv: int) -> dict[str, Any]:
+    """What else a calibration's thresholds depend on, as a set records and checks it.
+
+    ``plant``: the simulated arm's table as the scenario gives it (a mismatch drawn
+    from the scenario's seed resolved to the arm it draws, where the scenario can
+    pin it); ``diagnosis``: the model the observers run on (a model file by its
+    content hash), the observers and their settings, the false-alarm target, and
+    each detector's settings other than those a calibration fits. Whatever fields
+    these tables have are compared, so that a new one is covered as it is added.
+    """
+    pin = getattr(scenario, "pin_arm", None)
+    arm = pin() if callable(pin) else scenario
+    spec = scenario.diagnosis
+    detectors = {}
+    for slot in detector_slots(spec, nv):
+        table = detector_config_to_dict(slot.config)
+        detectors[slot.name] = {k: v for k, v in table.items() if k not in _FITTED}
+    diagnosis: dict[str, Any] = {
+        "observers": list(spec.observers),
+        "momentum_gain": spec.momentum_gain,
+        "kalman": to_dict(spec.kalman),
+        "false_alarms_per_hour": spec.false_alarms_per_hour,
+        "detectors": detectors,
+    }
+    model = getattr(spec, "model", None)
+    if model is not None:
+        diagnosis["model"] = _model_value(model)
+    return {"plant": _plain(to_dict(arm.plant)), "diagnosis": _plain(diagnosis)}
+
+
+#: Detector settings a calibration sets (not compared).
+_FITTED = frozenset({"threshold", "false_alarm_probability"})
+
+
+def _model_value(model: Any) -> Any:
+    """``diagnosis.model`` as compared: a model file by its content, anything else as it is."""
+    if isinstance(model, str | os.PathLike) and Path(model).is_file():
+        return "sha256:" + hashlib.sha256(Path(model).read_bytes()).hexdigest()
+    return to_dict(model)
+
+
+def _plain(value: Any) -> Any:
+    """Plain TOML values: tables without ``None`` entries (a saved file leaves them out)."""
+
+    def drop(x: Any) -> Any:
+        if isinstance(x, dict):
+            return {k: drop(v) for k, v in x.items() if v is not None}
+        if isinstance(x, list):
+            return [drop(v) for v in x]
+        return x
+
+    return drop(json.loads(json.dumps(value, default=str)))
