@@ -12,6 +12,8 @@ The ``[diagnosis]`` table of a scenario::
     calibration_runs = 4                   # fault-free runs a calibration is fitted on
     model = "nominal"                      # observers' model: "nominal", "identified" or a file
     identification_runs = 2                # fault-free runs "identified" is fitted on
+    holdout_runs = 8                       # further fault-free runs `fdi calibrate` checks it on
+    calibration_check = true               # refuse a saved set fitted for another scenario
 
     [diagnosis.kalman]
     disturbance_intensity = 1e-3           # (N m)^2/s
@@ -202,6 +204,10 @@ class DiagnosisSpec:
             keeps the nominal model.
         identification_runs: Fault-free runs of the scenario's length for
             ``model = "identified"``, >= 1.
+        holdout_runs: Further fault-free runs (new noise seeds, the same arm) on which
+            ``fdi calibrate`` counts each calibrated detector's false alarms, >= 0.
+        calibration_check: Refuse a saved ``calibration`` fitted for another scenario
+            (robot, period, sensors, plant, model, detectors); ``false`` uses it as it is.
         chi2_window: Samples summed by the χ² test on the NIS, >= 1.
         min_separation: Shortest gap between two events of a detector on a joint, s.
         isolation_delay: Time after a detection the isolator waits for, s (its window).
@@ -221,6 +227,8 @@ class DiagnosisSpec:
     calibration_runs: int = 4
     model: str = MODEL_NOMINAL
     identification_runs: int = 2
+    holdout_runs: int = 8
+    calibration_check: bool = True
     chi2_window: int = 20
     min_separation: float = 0.05
     isolation_delay: float = 0.05
@@ -245,6 +253,10 @@ class DiagnosisSpec:
         for name in ("calibration_runs", "identification_runs", "chi2_window"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"must be an integer >= 1, got {getattr(self, name)}", key=name)
+        if self.holdout_runs < 0:
+            raise ConfigError(
+                f"must be an integer >= 0, got {self.holdout_runs}", key="holdout_runs"
+            )
         for i, name in enumerate(self.observers):
             if name not in observer_names():
                 raise ConfigError(
