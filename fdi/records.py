@@ -9,6 +9,8 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "CONSISTENCY_CHANNEL",
+    "DETECTOR_TOPIC",
     "DIAGNOSIS_CHANNELS",
     "DIAGNOSIS_SERIES",
     "KALMAN_CHANNEL",
@@ -20,6 +22,7 @@ __all__ = [
     "Run",
     "SeriesDecl",
     "declare_channel",
+    "detector_channel",
     "withdraw_channel",
 ]
 
@@ -104,11 +107,23 @@ KALMAN_CHANNEL = ChannelDecl(
     ),
 )
 
-#: The diagnosis channels a log may carry, by topic: the fault labels and every
-#: registered observer's outputs (:func:`declare_channel`); read by the run log.
-DIAGNOSIS_CHANNELS: dict[str, ChannelDecl] = {
-    c.topic: c for c in (LABELS_CHANNEL, MOMENTUM_CHANNEL, KALMAN_CHANNEL)
-}
+#: The diagnosis's kinematic consistency residual (see :mod:`fdi.monitor.pipeline`).
+CONSISTENCY_CHANNEL = ChannelDecl(
+    "/residual/consistency",
+    "fdi.Consistency",
+    (SeriesDecl("consistency", ("nv",), "rad/s", "kinematic consistency residual"),),
+)
+_SHIPPED = (LABELS_CHANNEL, MOMENTUM_CHANNEL, KALMAN_CHANNEL, CONSISTENCY_CHANNEL)
+
+#: Topic of a detector's channel: ``DETECTOR_TOPIC.format(name="cusum")``.
+DETECTOR_TOPIC = "/detector/{name}"
+#: Suffix of the field (and series) holding a detector's threshold beside its statistic.
+THRESHOLD_SUFFIX = "_threshold"
+
+#: The diagnosis channels a log may carry, by topic: the fault labels, the consistency
+#: residual, every registered observer's outputs and every detector run so far
+#: (:func:`declare_channel`); read by the run log.
+DIAGNOSIS_CHANNELS: dict[str, ChannelDecl] = {c.topic: c for c in _SHIPPED}
 
 #: Per-step arrays of the diagnosis, present when the run had it (else ``None``),
 #: with their shape after the time axis; derived from :data:`DIAGNOSIS_CHANNELS`.
@@ -124,14 +139,65 @@ def _derive() -> None:
 _derive()
 
 
-def declare_channel(channel: ChannelDecl) -> None:
+def detector_channel(
+    name: str, watches: tuple[SeriesDecl, ...], statistic: str, unit: str
+) -> ChannelDecl:
+    """The log channel of a detector: its statistic and threshold on each watched output.
+
+    A detector on the outputs ``watches`` (e.g. the momentum and consistency residuals)
+    has one statistic per input channel; the channel splits them by output, so that
+    with ``name = "cusum"`` the message ``fdi.detector.cusum`` carries the fields
+    ``residual``, ``consistency`` (the statistic on each joint's momentum and
+    consistency channel), then ``residual_threshold``, ``consistency_threshold``:
+    Foxglove plots ``/detector/cusum.consistency[0]`` against
+    ``/detector/cusum.consistency_threshold[0]``. The series of a run are
+    ``{name}_{output}`` and ``{name}_{output}_threshold`` (``run.cusum_residual``),
+    each shaped like the output; :meth:`Run.statistic` stacks them back channel-wise.
+
+    Args:
+        name: The detector's name (its kind), an identifier.
+        watches: The declarations of the outputs it watches, in its channel order.
+        statistic: Name of its decision statistic.
+        unit: Unit of the statistic and threshold.
+    """
+    stats = tuple(
+        SeriesDecl(f"{name}_{w.name}", w.dims, unit, f"{name} {statistic} on {w.name}", w.name)
+        for w in watches
+    )
+    limits = tuple(
+        SeriesDecl(
+            f"{name}_{w.name}{THRESHOLD_SUFFIX}",
+            w.dims,
+            unit,
+            f"{name} threshold on {w.name}",
+            f"{w.name}{THRESHOLD_SUFFIX}",
+        )
+        for w in watches
+    )
+    return ChannelDecl(DETECTOR_TOPIC.format(name=name), f"fdi.detector.{name}", stats + limits)
+
+
+def declare_channel(channel: ChannelDecl, *, replace: bool = False) -> None:
     """Add a diagnosis channel (an observer's outputs) to the log and to :class:`Run`.
+
+    Args:
+        channel: The channel.
+        replace: Replace a channel of the same topic (a detector's, see
+            :func:`detector_channel`, re-declared for the run at hand).
 
     Raises:
         ValueError: If its topic, or one of its series names, is declared already.
     """
-    if channel.topic in DIAGNOSIS_CHANNELS:
+    old = DIAGNOSIS_CHANNELS.get(channel.topic)
+    if old is not None and not replace:
         raise ValueError(f"diagnosis channel {channel.topic!r} is declared already")
+    if old == channel:
+        return
+    if old is not None:
+        if old.topic in {c.topic for c in _SHIPPED}:
+            raise ValueError(f"diagnosis channel {old.topic!r} is shipped and stays")
+        del DIAGNOSIS_CHANNELS[old.topic]
+        _derive()
     taken = set(DIAGNOSIS_SERIES) | set(SERIES) | {f.name for f in fields(Run)}
     for s in channel.series:
         if s.name in taken:
@@ -142,7 +208,7 @@ def declare_channel(channel: ChannelDecl) -> None:
 
 def withdraw_channel(topic: str) -> None:
     """Remove a channel added by :func:`declare_channel` (the shipped ones stay)."""
-    if topic in (LABELS_CHANNEL.topic, MOMENTUM_CHANNEL.topic, KALMAN_CHANNEL.topic):
+    if topic in {c.topic for c in _SHIPPED}:
         raise ValueError(f"diagnosis channel {topic!r} is shipped and stays")
     DIAGNOSIS_CHANNELS.pop(topic, None)
     _derive()
@@ -203,9 +269,11 @@ class Run:
         d_hat: Kalman disturbance-torque estimate, N·m, or ``None``.
         d_std: Its standard deviation, N·m, or ``None``.
         nis: Kalman normalised innovation squared ``(n,)``, or ``None``.
+        consistency: Kinematic consistency residual, rad/s, or ``None``.
         observed: The series of further declared diagnosis channels (a registered
-            observer's outputs) by name; each also reads as an attribute
-            (``run.lowpass``).
+            observer's outputs, each detector's statistic and threshold, see
+            :func:`detector_channel`) by name; each also reads as an attribute
+            (``run.lowpass``, ``run.cusum_residual``).
     """
 
     name: str
@@ -232,13 +300,56 @@ class Run:
     d_hat: np.ndarray | None = None
     d_std: np.ndarray | None = None
     nis: np.ndarray | None = None
+    consistency: np.ndarray | None = None
     observed: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __getattr__(self, name: str) -> Any:
         # only reached when normal lookup fails: a declared series kept in `observed`
-        if name != "observed" and name in DIAGNOSIS_SERIES:
-            return self.__dict__.get("observed", {}).get(name)
+        if name != "observed":
+            observed = self.__dict__.get("observed", {})
+            if name in observed or name in DIAGNOSIS_SERIES:
+                return observed.get(name)
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    @property
+    def detectors(self) -> tuple[str, ...]:
+        """Names of the detectors whose statistic the run carries (see :meth:`statistic`)."""
+        prefix = DETECTOR_TOPIC.format(name="")
+        return tuple(
+            c.topic[len(prefix) :]
+            for c in DIAGNOSIS_CHANNELS.values()
+            if c.topic.startswith(prefix) and c.series and c.series[0].name in self.observed
+        )
+
+    def statistic(self, detector: str) -> np.ndarray:
+        """A detector's decision statistic ``(n, channels)``, its input's channels in order.
+
+        NaN before the detector watches (the observers' warm-up).
+
+        Raises:
+            KeyError: If the run carries no statistic of ``detector``.
+        """
+        return self._detector_series(detector, threshold=False)
+
+    def threshold(self, detector: str) -> np.ndarray:
+        """A detector's threshold ``(n, channels)`` at each step, in the statistic's unit.
+
+        Raises:
+            KeyError: If the run carries no statistic of ``detector``.
+        """
+        return self._detector_series(detector, threshold=True)
+
+    def _detector_series(self, detector: str, *, threshold: bool) -> np.ndarray:
+        decl = DIAGNOSIS_CHANNELS.get(DETECTOR_TOPIC.format(name=detector))
+        if decl is None or detector not in self.detectors:
+            raise KeyError(
+                f"run {self.name!r} has no statistic of detector {detector!r}; "
+                f"it has {', '.join(self.detectors) or 'none'}"
+            )
+        half = len(decl.series) // 2  # the statistics, then the thresholds
+        series = decl.series[half:] if threshold else decl.series[:half]
+        parts = [self.observed[s.name] for s in series]
+        return np.concatenate([p[:, None] if p.ndim == 1 else p for p in parts], axis=1)
 
     @property
     def n_steps(self) -> int:

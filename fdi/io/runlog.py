@@ -17,13 +17,25 @@ topic                      message                 fields (Run series)
 ``/faults/labels``         ``fdi.FaultLabels``     code (labels), when diagnosed
 ``/residual/momentum``     ``fdi.Residual``        residual (residual), when diagnosed
 ``/observer/kalman``       ``fdi.KalmanObserver``  d_hat, d_std, nis, when diagnosed
+``/residual/consistency``  ``fdi.Consistency``     consistency (consistency), when diagnosed
+``/detector/<name>``       ``fdi.detector.<name>`` per watched output ``o``: ``o`` (the
+                                                   statistic), then ``o_threshold``, when
+                                                   detected (see below)
 ``/events``                ``fdi.Event``           one message per :class:`~fdi.records.Event`
 =========================  ======================  ==========================================
 
 The diagnosis channels are derived from their declarations in
-:data:`fdi.records.DIAGNOSIS_CHANNELS`: the three above, and one per further
-registered observer (:mod:`fdi.observers.table`), whose series a read run keeps
-in :attr:`Run.observed`.
+:data:`fdi.records.DIAGNOSIS_CHANNELS`: the four above, one per further
+registered observer (:mod:`fdi.observers.table`), and one per detector of the
+run (:func:`fdi.records.detector_channel`, from the detector table's
+``watches``, ``statistic`` and ``unit``): e.g. ``/detector/cusum.residual[0]``
+is the CUSUM statistic on joint 1's momentum residual,
+``/detector/cusum.consistency_threshold[0]`` its threshold on joint 1's
+consistency residual, ``/detector/chi2.nis`` the windowed NIS. A read run keeps
+these series in :attr:`Run.observed` (``run.cusum_residual``;
+:meth:`Run.statistic` stacks them channel-wise); a log read in a process that
+has not run the detector rebuilds the channel's declaration from its schema.
+Each diagnosis channel is in chunks of its own, so that it reads alone.
 
 Every per-joint field is a packed ``repeated double`` (one value per joint, in
 joint order); ``t`` is a ``double`` (s). Foxglove plots e.g.
@@ -70,7 +82,17 @@ from fdi.io.schema import (
 )
 from fdi.io.writer import DEFAULT_CHUNK_BYTES, DEFAULT_ZSTD_LEVEL, McapWriter
 from fdi.records import DIAGNOSIS_CHANNELS as RECORD_CHANNELS
-from fdi.records import DIAGNOSIS_SERIES, SERIES, ChannelDecl, Event, Run
+from fdi.records import (
+    DETECTOR_TOPIC,
+    DIAGNOSIS_SERIES,
+    SERIES,
+    ChannelDecl,
+    Event,
+    Run,
+    SeriesDecl,
+    declare_channel,
+    detector_channel,
+)
 
 __all__ = [
     "CHANNELS",
@@ -299,6 +321,8 @@ def load_run(path: str | os.PathLike[str]) -> Run:
     log = McapLog(path)
     info = read_info(log)
     n = int(info["n_steps"])
+    metadata = read_json_record(log, "run.metadata")
+    _declare_detectors(log, metadata)
     wanted = [c for c in CHANNELS if any(s.series for s in c.sources)]
     wanted += [c for c in diagnosis_channels() if c.topic in log.channels]
     data = log.read([c.topic for c in wanted])
@@ -323,7 +347,7 @@ def load_run(path: str | os.PathLike[str]) -> Run:
     kwargs.update(
         name=info.get("name", ""),
         events=_events(log),
-        metadata=read_json_record(log, "run.metadata"),
+        metadata=metadata,
         metrics=read_json_record(log, "run.metrics"),
         status=info.get("status", ""),
         path=log.path,
@@ -376,6 +400,44 @@ def _present(run: Run) -> list[ChannelMap]:
         for c in diagnosis_channels()
         if all(s.series is not None and getattr(run, s.series) is not None for s in c.sources)
     ]
+
+
+def _declare_detectors(log: McapLog, metadata: Mapping[str, Any]) -> None:
+    """Declare the detector channels of ``log`` as its schemas describe them.
+
+    A detector channel's message has one field per watched output (the statistic),
+    then as many thresholds (:func:`fdi.records.detector_channel`); a ``double``
+    field is a per-step output, a ``repeated double`` one per joint. The
+    statistic's name and unit come from the run's diagnosis settings when recorded.
+    """
+    prefix = DETECTOR_TOPIC.format(name="")
+    settings = metadata.get("diagnosis", {}).get("detectors", {})
+    for topic, info in log.channels.items():
+        if not topic.startswith(prefix) or info.message is None or info.widths is None:
+            continue
+        name = topic[len(prefix) :]
+        fields = info.message.field_names
+        half = len(fields) // 2
+        watched = tuple(
+            SeriesDecl(f, () if w == 0 else ("nv",), "")
+            for f, w in zip(fields[:half], info.widths[:half], strict=True)
+        )
+        entry = settings.get(name, {})
+        decl = detector_channel(
+            name, watched, str(entry.get("statistic", "")), str(entry.get("unit", ""))
+        )
+        if decl.message != info.schema_name or diagnosis_message(decl).field_names != fields:
+            raise LogFormatError(
+                f"{log.path}: channel {topic} carries {info.schema_name} with fields "
+                f"{list(fields)}, not a detector's statistic and thresholds"
+            )
+        known = RECORD_CHANNELS.get(topic)
+        if known is None or _layout(known) != _layout(decl):
+            declare_channel(decl, replace=True)
+
+
+def _layout(decl: ChannelDecl) -> tuple[tuple[str, str, tuple[int | str, ...]], ...]:
+    return tuple((s.name, s.log_field, s.dims) for s in decl.series)
 
 
 def _events(log: McapLog) -> list[Event]:

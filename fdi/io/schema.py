@@ -24,9 +24,16 @@ from typing import Any
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
 from fdi.errors import LogFormatError
-from fdi.records import KALMAN_CHANNEL, LABELS_CHANNEL, MOMENTUM_CHANNEL, ChannelDecl
+from fdi.records import (
+    CONSISTENCY_CHANNEL,
+    KALMAN_CHANNEL,
+    LABELS_CHANNEL,
+    MOMENTUM_CHANNEL,
+    ChannelDecl,
+)
 
 __all__ = [
+    "CONSISTENCY",
     "END_EFFECTOR",
     "EVENT",
     "FAULT_LABELS",
@@ -285,6 +292,8 @@ FAULT_LABELS = diagnosis_message(LABELS_CHANNEL)
 RESIDUAL = diagnosis_message(MOMENTUM_CHANNEL)
 #: ``/observer/kalman``: disturbance estimate ``d_hat`` and its ``d_std`` (N·m), ``nis``.
 KALMAN = diagnosis_message(KALMAN_CHANNEL)
+#: ``/residual/consistency``: kinematic ``consistency`` residual per joint (rad/s).
+CONSISTENCY = diagnosis_message(CONSISTENCY_CHANNEL)
 #: ``/events``: one :class:`fdi.records.Event` (``joint`` from 1, 0 for none).
 EVENT = MessageSpec(
     "fdi.Event",

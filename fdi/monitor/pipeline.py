@@ -40,10 +40,17 @@ from fdi.detect.events import OnsetTracker
 from fdi.faults.spec import FaultClass
 from fdi.isolate.isolator import Isolation, Isolator, IsolatorConfig, ResidualWindow
 from fdi.monitor.spec import VALIDITY, DiagnosisSpec
-from fdi.monitor.wiring import CONSISTENCY, detector_slots, warmup_steps
+from fdi.monitor.wiring import (
+    CONSISTENCY,
+    DetectorSlot,
+    detector_slots,
+    diagnosis_outputs,
+    warmup_steps,
+)
 from fdi.observers.base import Observer, ObserverBank
 from fdi.observers.sensor_model import SensorNoise
 from fdi.observers.table import ObserverContext, observer_entry
+from fdi.records import ChannelDecl, declare_channel, detector_channel
 from fdi.robot import Robot
 
 __all__ = ["BatchDiagnosis", "IsolationEvent"]
@@ -87,9 +94,13 @@ class BatchDiagnosis:
         velocity_weight: ``w`` of the consistency residual (see the module docstring).
 
     Attributes:
-        outputs: Every output by name (its observers' declared outputs, and the
-            consistency residual): ``(n, B, nv)`` per joint, ``(n, B)`` per step.
-        logged: The names of the observers' outputs (logged and copied to each run).
+        outputs: Every output by name (its observers' declared outputs, the
+            consistency residual, and each detector's statistic and threshold on each
+            output it watches, see :func:`fdi.records.detector_channel`): ``(n, B, nv)``
+            per joint, ``(n, B)`` per step. A statistic is NaN before the warm-up
+            ends and the detector watches.
+        logged: The names of the outputs logged and copied to each run (all of them).
+        channels: The log channels of the detectors' statistics, in detector order.
         residual, d_hat, d_std: ``(n, B, nv)`` observer series, N·m.
         consistency: ``(n, B, nv)`` kinematic consistency residual, rad/s.
         nis: ``(n, B)`` Kalman NIS.
@@ -127,7 +138,6 @@ class BatchDiagnosis:
                 shape = (n_steps, batch, nv) if out.dims == ("nv",) else (n_steps, batch)
                 self.outputs[out.name] = np.empty(shape)
                 self._record.append((self.outputs[out.name], obs, entry.attribute(out.name)))
-        self.logged = tuple(self.outputs)
         self.outputs[CONSISTENCY.name] = np.zeros((n_steps, batch, nv))
         self.residual = self.outputs["residual"]
         self.d_hat = self.outputs["d_hat"]
@@ -146,10 +156,13 @@ class BatchDiagnosis:
         self._inputs: dict[tuple[str, ...], np.ndarray] = {}
         self._fill: list[tuple[np.ndarray, np.ndarray]] = []  # (buffer columns, series)
         self._detectors: list[tuple[Detector, OnsetTracker, np.ndarray]] = []
+        self._statistics: list[np.ndarray] = []  # per detector, its statistic (n, B, channels)
+        self.channels: list[ChannelDecl] = []
         if calibration is not None:
             for slot in detector_slots(spec, nv):
                 det = calibration.detectors[slot.name].make_detector(name=slot.name)
                 det.reset(batch, slot.channels)
+                self._log_statistic(spec, slot, det, n_steps)
                 tracker = OnsetTracker(
                     slot.name, min_separation=spec.min_separation, joints=slot.joints
                 )
@@ -164,6 +177,7 @@ class BatchDiagnosis:
                         self._fill.append((dest, src))
                         col += 1 if src.ndim == 2 else nv
                 self._detectors.append((det, tracker, buf))
+        self.logged = tuple(self.outputs)
         self._alarmed = [False] * len(self._detectors)
         self._validity = OnsetTracker(VALIDITY, min_separation=spec.min_separation)
         self._validity.reset(batch, nv)
@@ -214,6 +228,7 @@ class BatchDiagnosis:
             primary = self.spec.primary
             for i, (det, tracker, buf) in enumerate(self._detectors):
                 alarms = det.update(buf, t)
+                self._statistics[i][k] = det.statistic
                 if alarms.any():
                     self._alarmed[i] = True
                     onset = tracker.update(alarms, t, det.statistic, det.threshold)
@@ -224,6 +239,40 @@ class BatchDiagnosis:
                     tracker.update(alarms, t, det.statistic, det.threshold)
         if self._pending:
             self._isolate_due(k)
+
+    def _log_statistic(
+        self, spec: DiagnosisSpec, slot: DetectorSlot, det: Detector, n_steps: int
+    ) -> None:
+        """Record ``det``'s statistic at every step, and declare its log channel.
+
+        The statistic ``(n, B, channels)`` is split by watched output into views
+        ``{name}_{output}``; the threshold is constant over the run, a broadcast view.
+        """
+        decls = diagnosis_outputs(spec)
+        watched = tuple(decls[o] for o in slot.entry.watches)
+        channel = detector_channel(slot.name, watched, slot.entry.statistic, slot.entry.unit)
+        declare_channel(channel, replace=True)
+        self.channels.append(channel)
+        stat = np.empty((n_steps, self.batch, slot.channels))
+        stat[: min(self._warmup, n_steps)] = np.nan  # the detector does not watch yet
+        self._statistics.append(stat)
+        h = np.asarray(det.threshold, dtype=np.float64)
+        half = len(channel.series) // 2
+        col = 0
+        for w, s_decl, h_decl in zip(
+            watched, channel.series[:half], channel.series[half:], strict=True
+        ):
+            if w.dims == ():
+                self.outputs[s_decl.name] = stat[:, :, col]
+                self.outputs[h_decl.name] = np.broadcast_to(h[col], (n_steps, self.batch))
+                col += 1
+            else:
+                cols = slice(col, col + self.nv)
+                self.outputs[s_decl.name] = stat[:, :, cols]
+                self.outputs[h_decl.name] = np.broadcast_to(
+                    h[cols], (n_steps, self.batch, self.nv)
+                )
+                col += self.nv
 
     def check_validity(self, k: int, valid: np.ndarray) -> None:
         """Record step ``k``'s measurement validity ``(B, nv)`` (False: a lost sample)."""

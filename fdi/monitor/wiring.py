@@ -30,7 +30,7 @@ from fdi.detect.registry import DetectorContext, DetectorEntry, detector_entry
 from fdi.errors import ConfigError
 from fdi.monitor.spec import DiagnosisSpec
 from fdi.observers.table import observer_entry
-from fdi.records import SeriesDecl
+from fdi.records import CONSISTENCY_CHANNEL, SeriesDecl
 
 __all__ = [
     "CONSISTENCY",
@@ -43,8 +43,9 @@ __all__ = [
 ]
 
 #: The diagnosis's own output besides its observers': the kinematic consistency
-#: residual per joint, rad/s (see :mod:`fdi.monitor.pipeline`; not logged).
-CONSISTENCY = SeriesDecl("consistency", ("nv",), "rad/s", "kinematic consistency residual")
+#: residual per joint, rad/s (see :mod:`fdi.monitor.pipeline`; logged on
+#: ``/residual/consistency``, :data:`fdi.records.CONSISTENCY_CHANNEL`).
+CONSISTENCY = CONSISTENCY_CHANNEL.series[0]
 
 
 def diagnosis_outputs(spec: DiagnosisSpec) -> dict[str, SeriesDecl]:

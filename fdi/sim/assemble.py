@@ -20,6 +20,7 @@ from fdi.io import git_revision
 from fdi.kinematics import Planar2R
 from fdi.monitor.pipeline import BatchDiagnosis
 from fdi.monitor.spec import VALIDITY
+from fdi.monitor.wiring import warmup_steps
 from fdi.records import Event, Run
 from fdi.robot import Robot
 from fdi.sim.disturbances import disturbance_events
@@ -178,11 +179,14 @@ def _settings(p: Prepared) -> dict[str, Any]:
             "offset": list(cal.noise.offset),
             "scale": list(cal.noise.scale),
             "false_alarms_per_hour": cal.false_alarms_per_hour,
+            "calibration": cal.to_dict(),  # what replays it (fdi.analysis.replay)
         }
     return {
         "primary": spec.primary,
         "momentum_gain": spec.momentum_gain,
         "chi2_window": spec.chi2_window,
+        "min_separation": spec.min_separation,
+        "warmup_steps": warmup_steps(spec, p.scenario.dt),
         "calibration": p.calibration.fingerprint,
         "detectors": detectors,
     }

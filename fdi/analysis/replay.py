@@ -1,0 +1,282 @@
+"""Detectors replayed offline on logged residuals, at any threshold or a sweep of them.
+
+A run log carries every series a detector watches (momentum and consistency
+residuals, NIS; :mod:`fdi.io.runlog`) and, in ``run.metadata["diagnosis"]``, each
+detector's calibration (configuration, noise model) with the observer warm-up and
+the minimum separation of events. :func:`replay_input` rebuilds from these the
+input one detector saw online; :func:`replay` runs the detector over many runs
+at once with the detector's own offline pass (:meth:`fdi.detect.Detector.run` on
+the stacked series ``(n, B, channels)``), one pass per threshold, and turns the
+alarms into onset events exactly as the loop does
+(:meth:`fdi.detect.DetectorTrace.events_by_run`)::
+
+    r = replay(runs, "cusum", factors=[0.5, 1.0, 2.0])
+    r.events[1][0]            # run 0's cusum events at the calibrated threshold
+
+At the calibrated threshold (factor 1) the events equal the run's online
+``detection`` events bit for bit. A threshold is given as a factor of the
+calibrated one (``factors``, which keeps per-channel thresholds in proportion) or
+as a value of the statistic (``thresholds``, one per channel alike). Runs of
+different lengths are padded with NaN at the end (a missing sample raises no
+alarm); runs whose calibrations differ are replayed in groups.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fdi.detect.base import Detector
+from fdi.detect.events import DetectionEvent
+from fdi.detect.record import Calibration
+from fdi.errors import ConfigError, LogFormatError
+from fdi.records import Event, Run
+
+__all__ = ["Replay", "ReplayInput", "online_detections", "replay", "replay_input", "stack_inputs"]
+
+#: Runs replayed in one pass at most (bounds the memory of a large dataset).
+BATCH_RUNS = 256
+
+
+@dataclass(frozen=True)
+class ReplayInput:
+    """What one detector watched in one run, rebuilt from its log.
+
+    Attributes:
+        run: The run's name.
+        detector: The detector's name.
+        calibration: Its calibration as the run used it.
+        x: Its input ``(n, channels)``: the watched outputs side by side.
+        joints: Joint of each channel (0: a per-step output such as the NIS).
+        dt: Control period, s.
+        warmup: Steps before the detector watched.
+        min_separation: Shortest gap between two events on a channel, s.
+    """
+
+    run: str
+    detector: str
+    calibration: Calibration
+    x: NDArray[np.float64]
+    joints: tuple[int, ...]
+    dt: float
+    warmup: int
+    min_separation: float
+
+    @property
+    def n_steps(self) -> int:
+        """Steps of the run."""
+        return int(self.x.shape[0])
+
+    def group_key(self) -> str:
+        """Runs with equal keys replay in one pass (same calibration and timing)."""
+        cal = json.dumps(self.calibration.to_dict(), sort_keys=True, default=str)
+        return f"{cal}|{self.joints}|{self.dt!r}|{self.warmup}|{self.min_separation!r}"
+
+
+@dataclass(frozen=True)
+class Replay:
+    """Events of one detector replayed over runs and thresholds.
+
+    Attributes:
+        detector: The detector's name.
+        runs: The runs' names, in the order given.
+        factors: Each replayed threshold as a factor of the calibrated one ``(T,)``
+            (NaN where a value was given instead).
+        thresholds: Each replayed threshold per run and channel ``(T, B, channels)``.
+        events: ``events[i][b]``: the onsets of run ``b`` at threshold ``i``, in time order.
+        hours: Hours each run was watched (after the warm-up) ``(B,)``.
+    """
+
+    detector: str
+    runs: tuple[str, ...]
+    factors: NDArray[np.float64]
+    thresholds: NDArray[np.float64]
+    events: tuple[tuple[tuple[DetectionEvent, ...], ...], ...]
+    hours: NDArray[np.float64]
+
+    def first_alarm(self) -> NDArray[np.float64]:
+        """Time of each run's first event at each threshold ``(T, B)``, s (NaN: none)."""
+        out = np.full((len(self.events), len(self.runs)), np.nan)
+        for i, per_run in enumerate(self.events):
+            for b, ev in enumerate(per_run):
+                if ev:
+                    out[i, b] = ev[0].time
+        return out
+
+    def counts(self) -> NDArray[np.int64]:
+        """Events of each run at each threshold ``(T, B)``."""
+        return np.array([[len(ev) for ev in per_run] for per_run in self.events], dtype=np.int64)
+
+    def run_events(self, i: int, b: int) -> list[Event]:
+        """Run ``b``'s events at threshold ``i`` as run events (kind ``"detection"``)."""
+        return [e.to_event() for e in self.events[i][b]]
+
+
+def replay_input(run: Run, detector: str) -> ReplayInput:
+    """The input ``detector`` watched in ``run``, from the run's log alone.
+
+    Raises:
+        LogFormatError: If the run records no calibration of ``detector`` (a log
+            written before detectors were replayable, or a run without it), or lacks
+            a series it watches.
+    """
+    diag = run.metadata.get("diagnosis") or {}
+    settings = (diag.get("detectors") or {}).get(detector)
+    if not settings or "calibration" not in settings:
+        have = ", ".join(diag.get("detectors") or {}) or "none"
+        raise LogFormatError(
+            f"run {run.name!r} records no calibration of detector {detector!r} "
+            f"(detectors with one: {have}); it cannot be replayed"
+        )
+    calibration = Calibration.from_dict(settings["calibration"], source=f"run {run.name!r}")
+    dt = float(run.metadata.get("dt", settings["calibration"].get("data", {}).get("dt", 1e-3)))
+    parts, joints = [], []
+    for output in settings["watches"]:
+        a = getattr(run, output, None)
+        if a is None:
+            raise LogFormatError(
+                f"run {run.name!r} has no series {output!r}, which {detector!r} watches"
+            )
+        a = np.asarray(a, dtype=np.float64)
+        if a.ndim == 1:
+            parts.append(a[:, None])
+            joints.append(0)
+        else:
+            parts.append(a)
+            joints += range(1, a.shape[1] + 1)
+    return ReplayInput(
+        run=run.name,
+        detector=detector,
+        calibration=calibration,
+        x=np.concatenate(parts, axis=1),
+        joints=tuple(joints),
+        dt=dt,
+        warmup=_warmup(run, diag, dt),
+        min_separation=_min_separation(run, diag),
+    )
+
+
+def stack_inputs(inputs: Sequence[ReplayInput]) -> NDArray[np.float64]:
+    """The inputs of runs as one series ``(n_max, B, channels)``, NaN after a run's end."""
+    n = max(i.n_steps for i in inputs)
+    c = inputs[0].x.shape[1]
+    x = np.full((n, len(inputs), c), np.nan)
+    for b, i in enumerate(inputs):
+        x[: i.n_steps, b] = i.x
+    return x
+
+
+def replay(
+    runs: Iterable[Run | ReplayInput],
+    detector: str,
+    *,
+    factors: ArrayLike | None = None,
+    thresholds: ArrayLike | None = None,
+) -> Replay:
+    """Replay ``detector`` over ``runs`` at each threshold.
+
+    Args:
+        runs: Runs (read logs), or their :func:`replay_input` for ``detector``.
+        detector: The detector's name (as in the run's diagnosis).
+        factors: Thresholds as factors of each run's calibrated threshold, > 0;
+            default ``[1.0]``, the calibrated one.
+        thresholds: Thresholds as values of the statistic, > 0 (instead of ``factors``).
+
+    Raises:
+        ConfigError: If both ``factors`` and ``thresholds`` are given, or a value is
+            not finite and > 0.
+    """
+    if factors is not None and thresholds is not None:
+        raise ConfigError("give factors or thresholds, not both", key="thresholds")
+    given = np.atleast_1d(np.asarray(
+        thresholds if thresholds is not None else (factors if factors is not None else [1.0])
+    ))
+    values = given.astype(np.float64).ravel()
+    key = "thresholds" if thresholds is not None else "factors"
+    if values.size == 0 or not np.all(np.isfinite(values) & (values > 0)):
+        raise ConfigError(f"must be finite and > 0, got {given.tolist()}", key=key)
+    inputs = [r if isinstance(r, ReplayInput) else replay_input(r, detector) for r in runs]
+    n_t, n_b = values.size, len(inputs)
+    events: list[list[tuple[DetectionEvent, ...]]] = [[()] * n_b for _ in range(n_t)]
+    channels = max((i.x.shape[1] for i in inputs), default=0)
+    limits = np.full((n_t, n_b, channels), np.nan)
+    groups: dict[str, list[int]] = {}
+    for b, i in enumerate(inputs):
+        groups.setdefault(i.group_key(), []).append(b)
+    for rows in groups.values():
+        for start in range(0, len(rows), BATCH_RUNS):
+            part = rows[start : start + BATCH_RUNS]
+            first = inputs[part[0]]
+            x = stack_inputs([inputs[b] for b in part])[first.warmup :]
+            t = np.arange(first.warmup, first.warmup + x.shape[0]) * first.dt
+            for i, v in enumerate(values):
+                det = _detector(first, v if thresholds is not None else None, v)
+                trace = det.run(x, t)
+                limits[i, part, : trace.threshold.shape[0]] = trace.threshold
+                found = trace.events_by_run(
+                    min_separation=first.min_separation, joints=first.joints
+                )
+                for b, ev in zip(part, found, strict=True):
+                    end = inputs[b].n_steps * first.dt
+                    events[i][b] = tuple(e for e in ev if e.time < end)
+    hours = np.array([max(0, i.n_steps - i.warmup) * i.dt / 3600.0 for i in inputs])
+    return Replay(
+        detector=detector,
+        runs=tuple(i.run for i in inputs),
+        factors=np.full(n_t, np.nan) if thresholds is not None else values,
+        thresholds=limits,
+        events=tuple(tuple(per_run) for per_run in events),
+        hours=hours,
+    )
+
+
+def online_detections(run: Run, detector: str) -> list[Event]:
+    """The run's online ``detection`` events of ``detector``, as logged (for comparison)."""
+    prefix = f"{detector}: "
+    return [e for e in run.events if e.kind == "detection" and e.message.startswith(prefix)]
+
+
+# -- helpers -------------------------------------------------------------------------------
+def _detector(inp: ReplayInput, value: float | None, factor: float) -> Detector:
+    """The calibrated detector, its threshold set to ``value`` or scaled by ``factor``."""
+    cal = inp.calibration
+    if value is None and factor == 1.0:
+        return cal.make_detector(name=inp.detector)  # as online, bit for bit
+    base = cal.make_detector(name=inp.detector)
+    base.reset(1, inp.x.shape[1])
+    h = np.asarray(base.threshold, dtype=np.float64)
+    target = h * factor if value is None else np.full_like(h, value)
+    if not hasattr(cal.detector, "threshold"):
+        raise ConfigError(
+            f"detector {inp.detector!r}: its configuration has no threshold to replay at",
+            key="threshold",
+        )
+    if np.all(target == target[0]):
+        setting: Any = float(target[0])
+    else:  # a per-channel threshold, where the configuration takes one
+        setting = tuple(float(v) for v in target)
+    config = dataclasses.replace(cal.detector, threshold=setting)
+    return dataclasses.replace(cal, detector=config).make_detector(name=inp.detector)
+
+
+def _warmup(run: Run, diag: dict[str, Any], dt: float) -> int:
+    if "warmup_steps" in diag:
+        return int(diag["warmup_steps"])
+    gain = diag.get("momentum_gain")  # five observer time constants, as the loop waits
+    if gain is None:
+        raise LogFormatError(f"run {run.name!r} records neither warm-up nor observer gain")
+    return int(math.ceil(5.0 / float(gain) / dt))
+
+
+def _min_separation(run: Run, diag: dict[str, Any]) -> float:
+    if "min_separation" in diag:
+        return float(diag["min_separation"])
+    scenario = run.metadata.get("scenario") or {}
+    return float((scenario.get("diagnosis") or {}).get("min_separation", 0.05))
