@@ -1,0 +1,112 @@
+"""Offline replay of the detectors on logged residuals equals the online alarms bit for bit."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from toy_plugins import registered
+
+import fdi
+from fdi.analysis.replay import online_detections, replay, replay_input
+from fdi.detect import detector_kinds
+from fdi.errors import ConfigError, LogFormatError
+from fdi.records import Run
+
+SHIPPED = ("threshold", "cusum", "glr", "chi2")
+
+
+def _scenarios() -> list[fdi.Scenario]:
+    base = fdi.Scenario.load("arm2dof-nominal").replace(duration=1.5)
+    faults = (
+        fdi.parse_fault("actuator_bias:joint=2,t=0.6,size=5"),
+        fdi.parse_fault("sensor_drift:joint=1,t=1.0,duration=0.3,size=2"),
+    )
+    return [
+        base.replace(name="faulty", faults=faults),
+        base.replace(name="free", seed=11),
+        base.replace(name="bias", seed=12, faults=faults[:1]),
+    ]
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory: pytest.TempPathFactory) -> list[Run]:
+    folder = tmp_path_factory.mktemp("replay")
+    runs = fdi.simulate(_scenarios(), log_dir=folder)
+    return [fdi.load_run(r.path) for r in runs]
+
+
+def test_every_shipped_detector_is_in_the_runs(logs) -> None:
+    assert set(SHIPPED) <= set(detector_kinds())
+    assert logs[0].detectors == SHIPPED
+
+
+@pytest.mark.parametrize("detector", SHIPPED)
+def test_replay_at_the_calibrated_threshold_gives_the_online_events(logs, detector) -> None:
+    r = replay(logs, detector)
+    for b, run in enumerate(logs):
+        online = online_detections(run, detector)
+        # same times, joints, statistics and messages: bit for bit
+        assert r.run_events(0, b) == online
+    assert any(online_detections(run, detector) for run in logs)
+    np.testing.assert_array_equal(r.factors, [1.0])
+    np.testing.assert_array_equal(
+        r.thresholds[0, 0], logs[0].metadata["diagnosis"]["detectors"][detector]["threshold"]
+    )
+
+
+@pytest.mark.parametrize("detector", SHIPPED)
+def test_a_sweep_scales_the_threshold_and_fewer_alarms_come_at_higher_ones(logs, detector) -> None:
+    factors = [0.5, 1.0, 2.0, 4.0]
+    r = replay(logs, detector, factors=factors)
+    h = np.asarray(logs[0].metadata["diagnosis"]["detectors"][detector]["threshold"])
+    np.testing.assert_allclose(r.thresholds[:, 0], np.outer(factors, h), rtol=1e-12)
+    first = r.first_alarm()
+    assert first.shape == (4, 3)
+    # a higher threshold alarms no earlier (NaN: never)
+    for b in range(3):
+        times = [x if np.isfinite(x) else np.inf for x in first[:, b]]
+        assert times == sorted(times)
+    # factor 1 of the sweep is the single replay at the calibrated threshold
+    assert r.events[1] == replay(logs, detector).events[0]
+    # and an absolute value equal to the calibrated one gives the same events
+    if np.all(h == h[0]):
+        assert replay(logs, detector, thresholds=[h[0]]).events[0] == r.events[1]
+
+
+def test_runs_of_different_lengths_replay_together(logs) -> None:
+    short = dataclasses.replace(logs[0], name="short")
+    n = 1100
+    for name in ("t", "residual", "consistency", "nis"):
+        setattr(short, name, getattr(logs[0], name)[:n])
+    r = replay([logs[0], short], "cusum")
+    assert r.events[0][1] == tuple(e for e in r.events[0][0] if e.time < n * 1e-3)
+    np.testing.assert_allclose(r.hours, [(1500 - 50) / 3.6e6, (1100 - 50) / 3.6e6])
+
+
+def test_replay_refuses_what_it_cannot_do(logs) -> None:
+    with pytest.raises(ConfigError, match="not both"):
+        replay(logs, "cusum", factors=[1.0], thresholds=[3.0])
+    with pytest.raises(ConfigError, match="finite and > 0"):
+        replay(logs, "cusum", factors=[0.0])
+    old = dataclasses.replace(logs[0], metadata={})
+    with pytest.raises(LogFormatError, match="records no calibration of detector 'cusum'"):
+        replay_input(old, "cusum")
+
+
+def test_the_toy_detector_replays_as_it_ran(tmp_path) -> None:
+    with registered():
+        base = fdi.Scenario.load("arm2dof-nominal").replace(duration=1.0)
+        diag = dataclasses.replace(
+            base.diagnosis,
+            observers=(*base.diagnosis.observers, "lowpass"),
+            detectors=("cusum", {"kind": "peak", "quantile": 0.999}),
+            calibration_runs=2,
+        )
+        fault = fdi.parse_fault("actuator_bias:joint=2,t=0.5,size=10")
+        run = fdi.simulate(base.replace(diagnosis=diag, faults=(fault,)), log_dir=tmp_path)
+        back = fdi.load_run(run.path)
+        online = online_detections(back, "peak")
+        assert online and replay([back], "peak").run_events(0, 0) == online
+        assert back.statistic("peak").shape == (1000, 2)
