@@ -1,0 +1,380 @@
+"""Evaluation of detectors over a dataset as tidy pandas tables, one function each.
+
+:func:`score_runs` replays every detector of the runs (:mod:`fdi.analysis.replay`)
+at the calibrated threshold or a sweep of factors of it and scores each run with
+:func:`fdi.analysis.scoring.diagnosis_metrics`, the one definition of a
+detection (an alarm in the fault's window) and of a false alarm (an alarm
+outside every window); it streams the runs (memory flat in their number) and
+returns a :class:`Scores`: one row per detector × factor × run × fault
+(``faults``) and per detector × factor × run (``runs``). From it:
+
+- :func:`detection_probability`: per detector × type × joint × size, with a
+  Wilson 95 % interval; :func:`delays` (median, p90) and :func:`delay_cdf`;
+- :func:`false_alarm_rate`: false alarms per hour of the fault-free runs with
+  the exact Poisson 95 % interval, and the mean time between false alarms;
+- :func:`roc`: detection probability against false alarms per hour over the
+  threshold sweep, per detector and fault class; :func:`auroc`: per-run score
+  AUROC in the voraus-AD style (one per fault category against the fault-free
+  runs, then their mean), the score being the run's largest statistic over
+  threshold ``max_k,c s_k,c / h_c`` after the warm-up;
+- :func:`minimum_detectable_fault`: the size at 50 % and 95 % detection per
+  type and joint, interpolated on the size grid (and in σ when given);
+- :func:`confusion`: isolation confusion counts class × class or joint × joint
+  (the online isolation of the primary detector), with the structurally
+  non-isolable pairs marked.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from fdi.analysis import intervals
+from fdi.analysis.replay import BATCH_RUNS, replay, replay_input
+from fdi.analysis.scoring import diagnosis_metrics
+from fdi.records import Run
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+__all__ = [
+    "NON_ISOLABLE_CLASSES",
+    "Scores",
+    "auroc",
+    "confusion",
+    "delay_cdf",
+    "delays",
+    "detection_probability",
+    "false_alarm_rate",
+    "minimum_detectable_fault",
+    "roc",
+    "score_runs",
+]
+
+#: Fault classes the residuals cannot tell apart (:mod:`fdi.isolate.signatures`): an
+#: actuator bias and an external step on one joint are the same torque; a collision
+#: pushing along gravity at the tool (external) and a payload (model change) too.
+NON_ISOLABLE_CLASSES: tuple[frozenset[str], ...] = (
+    frozenset({"actuator", "external"}),
+    frozenset({"external", "model_change"}),
+)
+_HOUR = 3600.0
+
+
+@dataclass(frozen=True)
+class Scores:
+    """Scored runs.
+
+    Attributes:
+        faults: One row per detector × factor × run × fault: ``detector``,
+            ``factor``, ``run``, ``type``, ``fault_class``, ``joint`` (0: none),
+            ``size``, ``detected``, ``delay`` (s, NaN when not detected),
+            ``n_detections``.
+        runs: One row per detector × factor × run: ``detector``, ``factor``,
+            ``run``, ``faulty``, ``category`` (its first fault's type, or
+            ``"fault-free"``), ``hours``, ``false_alarms``, ``score`` (the run's
+            largest statistic over threshold; NaN when not logged).
+    """
+
+    faults: pd.DataFrame
+    runs: pd.DataFrame
+
+
+def score_runs(
+    runs: Iterable[Run],
+    *,
+    detectors: Sequence[str] | None = None,
+    factors: ArrayLike | None = None,
+) -> Scores:
+    """Replay and score each run's detectors at each threshold factor.
+
+    Args:
+        runs: Diagnosed runs (read logs; any iterable, consumed once).
+        detectors: Detectors to score (default: each run's own).
+        factors: Threshold factors of the calibrated thresholds (default ``[1.0]``).
+    """
+    import pandas as pd
+
+    values = np.atleast_1d(np.asarray([1.0] if factors is None else factors, dtype=float))
+    fault_rows: list[dict[str, Any]] = []
+    run_rows: list[dict[str, Any]] = []
+    batch: list[Run] = []
+    for run in runs:
+        batch.append(run)
+        if len(batch) == BATCH_RUNS:
+            _score_batch(batch, detectors, values, fault_rows, run_rows)
+            batch = []
+    if batch:
+        _score_batch(batch, detectors, values, fault_rows, run_rows)
+    fault_cols = ["detector", "factor", "run", "type", "fault_class", "joint", "size"]
+    fault_cols += ["detected", "delay", "n_detections"]
+    run_cols = ["detector", "factor", "run", "faulty", "category", "hours", "false_alarms"]
+    return Scores(
+        faults=pd.DataFrame(fault_rows, columns=fault_cols),
+        runs=pd.DataFrame(run_rows, columns=[*run_cols, "score"]),
+    )
+
+
+def detection_probability(
+    faults: pd.DataFrame,
+    by: Sequence[str] = ("detector", "type", "joint", "size"),
+    confidence: float = 0.95,
+) -> pd.DataFrame:
+    """Detection probability per group with its Wilson interval (``lower``, ``upper``)."""
+    g = faults.groupby(list(by), dropna=False)["detected"]
+    out = g.agg(n="size", detected="sum").reset_index()
+    out["detected"] = out["detected"].astype(int)
+    out["probability"] = out["detected"] / out["n"]
+    out["lower"], out["upper"] = intervals.wilson_interval(out["detected"], out["n"], confidence)
+    return out
+
+
+def delays(faults: pd.DataFrame, by: Sequence[str] = ("detector", "type")) -> pd.DataFrame:
+    """Detection delay per group over the detected faults: count, median, p90, mean, max (s)."""
+    hit = faults[faults["detected"]]
+    g = hit.groupby(list(by), dropna=False)["delay"]
+    out = g.agg(
+        n="size",
+        median="median",
+        p90=lambda d: float(np.quantile(d, 0.9)),
+        mean="mean",
+        max="max",
+    )
+    return out.reset_index()
+
+
+def delay_cdf(faults: pd.DataFrame, by: Sequence[str] = ("detector", "type")) -> pd.DataFrame:
+    """Empirical CDF of the delay per group: ``delay`` (s) and ``cdf``, the share of the
+    group's faults (detected or not) detected within it; it ends below 1 when some are missed.
+    """
+    import pandas as pd
+
+    parts = []
+    for key, grp in faults.groupby(list(by), dropna=False):
+        d = np.sort(grp.loc[grp["detected"], "delay"].to_numpy(dtype=float))
+        row = dict(zip(by, key if isinstance(key, tuple) else (key,), strict=True))
+        frame = pd.DataFrame({"delay": d, "cdf": np.arange(1, d.size + 1) / len(grp)})
+        parts.append(frame.assign(**row)[[*by, "delay", "cdf"]])
+    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=[*by, "delay"])
+
+
+def false_alarm_rate(
+    runs: pd.DataFrame, by: Sequence[str] = ("detector", "factor"), confidence: float = 0.95
+) -> pd.DataFrame:
+    """False alarms per hour of the fault-free runs, exact Poisson interval, and MTBFA (h)."""
+    free = runs[~runs["faulty"]]
+    out = free.groupby(list(by), dropna=False).agg(
+        n_runs=("run", "size"), hours=("hours", "sum"), false_alarms=("false_alarms", "sum")
+    )
+    out = out.reset_index()
+    out["rate_per_hour"] = out["false_alarms"] / out["hours"]
+    out["lower"], out["upper"] = intervals.poisson_interval(
+        out["false_alarms"], out["hours"], confidence
+    )
+    # mean time between false alarms: hours / count (inf without any)
+    with np.errstate(divide="ignore"):
+        out["mtbfa_hours"] = out["hours"] / out["false_alarms"].astype(float)
+    return out
+
+
+def roc(scores: Scores, by: Sequence[str] = ("detector", "fault_class")) -> pd.DataFrame:
+    """ROC over the factor sweep: detection probability against false alarms per hour.
+
+    One row per group × factor: ``probability`` (faults detected in their window) and
+    ``false_alarms_per_hour`` (of the fault-free runs, shared by the classes).
+    """
+    p = detection_probability(scores.faults, by=[*by, "factor"])
+    fa = false_alarm_rate(scores.runs, by=["detector", "factor"])
+    fa = fa[["detector", "factor", "rate_per_hour"]]
+    out = p.merge(fa.rename(columns={"rate_per_hour": "false_alarms_per_hour"}), how="left")
+    return out.sort_values([*by, "factor"], ignore_index=True)
+
+
+def auroc(runs: pd.DataFrame, factor: float = 1.0) -> pd.DataFrame:
+    """Per-run score AUROC per detector: one per fault category against the fault-free runs.
+
+    Rows ``detector``, ``category``, ``n_faulty``, ``n_free``, ``auroc``, and per
+    detector a row ``category = "mean"``, the mean over its categories (voraus-AD).
+    """
+    import pandas as pd
+
+    rows = []
+    at = runs[np.isclose(runs["factor"], factor)]
+    for det, grp in at.groupby("detector"):
+        free = grp.loc[~grp["faulty"], "score"].to_numpy(dtype=float)
+        values = []
+        for cat, sub in grp[grp["faulty"]].groupby("category"):
+            a = intervals.auroc(sub["score"].to_numpy(dtype=float), free)
+            values.append(a)
+            rows.append(dict(detector=det, category=cat, n_faulty=len(sub), n_free=free.size, auroc=a))
+        mean = float(np.mean(values)) if values else math.nan
+        n_faulty = int(grp["faulty"].sum())
+        rows.append(dict(detector=det, category="mean", n_faulty=n_faulty, n_free=free.size, auroc=mean))
+    return pd.DataFrame(rows, columns=["detector", "category", "n_faulty", "n_free", "auroc"])
+
+
+def minimum_detectable_fault(
+    detection: pd.DataFrame,
+    levels: Sequence[float] = (0.5, 0.95),
+    sigma: Mapping[tuple[str, int], float] | None = None,
+) -> pd.DataFrame:
+    """The size at each detection level per detector × type × joint, on the size grid.
+
+    Args:
+        detection: :func:`detection_probability` by detector, type, joint and size.
+        levels: Detection probabilities to reach.
+        sigma: The fault-free residual's σ per (type, joint), in the size's unit; adds
+            ``size_50_sigma`` ... (the size over σ).
+
+    Returns:
+        Rows ``detector``, ``type``, ``joint``, ``size_50``, ``size_95``, ...: linear
+        between the two sizes around the crossing, NaN when never reached.
+    """
+    import pandas as pd
+
+    rows = []
+    for (det, kind, joint), grp in detection.groupby(["detector", "type", "joint"]):
+        grp = grp.sort_values("size")
+        row: dict[str, Any] = dict(detector=det, type=kind, joint=joint)
+        for level in levels:
+            col = f"size_{round(level * 100)}"
+            row[col] = intervals.crossing(grp["size"], grp["probability"], level)
+            if sigma is not None and (kind, joint) in sigma:
+                row[f"{col}_sigma"] = row[col] / float(sigma[(kind, joint)])
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def confusion(runs: Iterable[Run], axis: str = "class") -> pd.DataFrame:
+    """Isolation confusion counts, ``true`` × ``isolated``, from the runs' online diagnosis.
+
+    Args:
+        runs: Diagnosed runs.
+        axis: ``"class"`` (fault class, ``"none"`` when not isolated) or ``"joint"``
+            (joint from 1, ``0`` for a fault of no single joint or no isolation).
+
+    Returns:
+        Rows ``true``, ``isolated``, ``count``, ``non_isolable`` (a pair of distinct
+        classes the residuals cannot tell apart, :data:`NON_ISOLABLE_CLASSES`; for
+        joints, a fault of no single joint). Pivot with
+        ``df.pivot(index="true", columns="isolated", values="count")``.
+    """
+    import pandas as pd
+
+    if axis not in ("class", "joint"):
+        raise ValueError(f"axis must be 'class' or 'joint', got {axis!r}")
+    counts: dict[tuple[Any, Any], int] = {}
+    for run in runs:
+        for e in run.metrics.get("diagnosis") or []:
+            if axis == "class":
+                key = (e["fault_class"], e.get("isolated_class") or "none")
+            else:
+                key = (e.get("joint") or 0, e.get("isolated_joint") or 0)
+            counts[key] = counts.get(key, 0) + 1
+    rows = []
+    for (true, iso), n in sorted(counts.items(), key=lambda kv: (str(kv[0][0]), str(kv[0][1]))):
+        if axis == "class":
+            marked = true != iso and frozenset({true, iso}) in NON_ISOLABLE_CLASSES
+        else:
+            marked = true == 0
+        rows.append(dict(true=true, isolated=iso, count=n, non_isolable=marked))
+    return pd.DataFrame(rows, columns=["true", "isolated", "count", "non_isolable"])
+
+
+# -- helpers -------------------------------------------------------------------------------
+def _score_batch(
+    batch: list[Run],
+    detectors: Sequence[str] | None,
+    factors: np.ndarray,
+    fault_rows: list[dict[str, Any]],
+    run_rows: list[dict[str, Any]],
+) -> None:
+    faults = [_faults(r) for r in batch]
+    names = detectors if detectors is not None else _detectors(batch)
+    for det in names:
+        have = [b for b, r in enumerate(batch) if det in r.detectors or _replayable(r, det)]
+        if not have:
+            continue
+        rep = replay([replay_input(batch[b], det) for b in have], det, factors=factors)
+        for j, b in enumerate(have):
+            run, (resolved, grace, duration) = batch[b], faults[b]
+            score = _score(run, det)
+            for i, factor in enumerate(factors):
+                m = diagnosis_metrics(
+                    resolved, list(rep.events[i][j]), t=run.t, dt=_dt(run),
+                    duration=duration, grace=grace, detector=det,
+                )  # fmt: skip
+                for e in m["diagnosis"]:
+                    fault_rows.append(
+                        dict(
+                            detector=det, factor=float(factor), run=run.name, type=e["type"],
+                            fault_class=e["fault_class"], joint=e["joint"] or 0,
+                            size=e["size"], detected=bool(e["detected"]),
+                            delay=math.nan if e["delay"] is None else e["delay"],
+                            n_detections=e["n_detections"],
+                        )
+                    )  # fmt: skip
+                category = m["diagnosis"][0]["type"] if m["diagnosis"] else "fault-free"
+                run_rows.append(
+                    dict(
+                        detector=det, factor=float(factor), run=run.name,
+                        faulty=bool(m["diagnosis"]), category=category,
+                        hours=duration / _HOUR, false_alarms=m["false_alarms"]["count"],
+                        score=score,
+                    )
+                )  # fmt: skip
+
+
+def _detectors(batch: list[Run]) -> list[str]:
+    names: dict[str, None] = {}
+    for r in batch:
+        names.update(dict.fromkeys((r.metadata.get("diagnosis") or {}).get("detectors") or {}))
+    return list(names)
+
+
+def _replayable(run: Run, det: str) -> bool:
+    settings = ((run.metadata.get("diagnosis") or {}).get("detectors") or {}).get(det) or {}
+    return "calibration" in settings
+
+
+def _dt(run: Run) -> float:
+    return float(run.metadata.get("dt", run.t[1] - run.t[0] if run.n_steps > 1 else 1e-3))
+
+
+def _score(run: Run, det: str) -> float:
+    """The run's largest statistic over threshold after the warm-up (NaN if not logged)."""
+    if det not in run.detectors:
+        return math.nan
+    s, h = run.statistic(det), run.threshold(det)
+    with np.errstate(invalid="ignore"):
+        ratio = s / h
+    return float(np.nanmax(ratio)) if np.isfinite(ratio).any() else math.nan
+
+
+@functools.lru_cache(maxsize=8)
+def _robot(name: str) -> Any:
+    from fdi.robot import Robot
+
+    return Robot.load(name)
+
+
+def _faults(run: Run) -> tuple[tuple[Any, ...], float, float]:
+    """The run's resolved faults (and disturbances), its grace and its duration, s."""
+    from fdi.faults.validate import validate_faults
+    from fdi.scenario import Scenario
+    from fdi.sim.prepare import disturbance_faults
+
+    scenario = Scenario.from_dict(run.metadata["scenario"], source=f"run {run.name!r}")
+    robot = _robot(scenario.robot)
+    kw = dict(duration=scenario.duration, dt=scenario.dt, source=run.name)
+    resolved = validate_faults(scenario.faults, robot, key="faults", **kw) + validate_faults(
+        disturbance_faults(scenario, robot.nv), robot, key="disturbances", **kw
+    )
+    duration = float(run.metrics.get("duration_s", run.n_steps * scenario.dt))
+    return resolved, float(scenario.diagnosis.grace), duration
