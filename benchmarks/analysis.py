@@ -6,9 +6,10 @@ fault-free-like series drawn from each detector's noise model
 ``--runs`` runs of ``--steps`` steps. A sample is one channel of one run at one
 step and one threshold: samples/s = steps × runs × channels × thresholds / s.
 Measured at the calibrated threshold alone and over a sweep of thresholds,
-best of ``--repeat``, in one process with BLAS pinned to one thread.
+best of ``--repeat``, in one process with BLAS pinned to one thread, as wall
+time and as the process's CPU time (which a busy machine inflates less).
 
-    python benchmarks/analysis.py [--runs 256] [--steps 10000] [--sweep 8] [--repeat 3]
+    python benchmarks/analysis.py [--runs 512] [--steps 8000] [--sweep 4] [--repeat 3]
 """
 
 from __future__ import annotations
@@ -45,20 +46,32 @@ def _inputs(template: ReplayInput, runs: int, steps: int, seed: int) -> list[Rep
     return out
 
 
-def _best(fn, repeat: int) -> float:
-    best = float("inf")
+def _best(fn, repeat: int) -> tuple[float, float]:
+    """Best wall and best CPU seconds of ``repeat`` calls."""
+    wall = cpu = float("inf")
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+        wall = min(wall, time.perf_counter() - t0)
+        cpu = min(cpu, time.process_time() - c0)
+    return wall, cpu
+
+
+def _rate(samples: int, seconds: tuple[float, float]) -> dict:
+    wall, cpu = seconds
+    return {
+        "seconds": round(wall, 4),
+        "samples_per_s": round(samples / wall),
+        "cpu_seconds": round(cpu, 4),
+        "samples_per_cpu_s": round(samples / cpu),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--runs", type=int, default=256)
-    p.add_argument("--steps", type=int, default=10000)
-    p.add_argument("--sweep", type=int, default=8, help="thresholds in the sweep")
+    p.add_argument("--runs", type=int, default=512)
+    p.add_argument("--steps", type=int, default=8000)
+    p.add_argument("--sweep", type=int, default=4, help="thresholds in the sweep")
     p.add_argument("--repeat", type=int, default=3, help="best of this many timings")
     args = p.parse_args(argv)
 
@@ -82,14 +95,8 @@ def main(argv: list[str] | None = None) -> int:
         result["detectors"][name] = {
             "channels": channels,
             "config": fdi.detect.detector_config_to_dict(inputs[0].calibration.detector),
-            "calibrated_threshold": {
-                "seconds": round(one, 4),
-                "samples_per_s": round(samples / one),
-            },
-            "sweep": {
-                "seconds": round(sweep, 4),
-                "samples_per_s": round(samples * args.sweep / sweep),
-            },
+            "calibrated_threshold": _rate(samples, one),
+            "sweep": _rate(samples * args.sweep, sweep),
         }
     result["python"] = sys.version.split()[0]
     result["numpy"] = np.__version__

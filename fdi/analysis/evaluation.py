@@ -150,8 +150,10 @@ def delays(faults: pd.DataFrame, by: Sequence[str] = ("detector", "type")) -> pd
 
 
 def delay_cdf(faults: pd.DataFrame, by: Sequence[str] = ("detector", "type")) -> pd.DataFrame:
-    """Empirical CDF of the delay per group: ``delay`` (s) and ``cdf``, the share of the
-    group's faults (detected or not) detected within it; it ends below 1 when some are missed.
+    """Empirical CDF of the detection delay per group: ``delay`` (s) and ``cdf``.
+
+    ``cdf`` is the share of the group's faults (detected or not) detected within
+    ``delay``; it ends below 1 when some are missed.
     """
     import pandas as pd
 
@@ -212,10 +214,14 @@ def auroc(runs: pd.DataFrame, factor: float = 1.0) -> pd.DataFrame:
         for cat, sub in grp[grp["faulty"]].groupby("category"):
             a = intervals.auroc(sub["score"].to_numpy(dtype=float), free)
             values.append(a)
-            rows.append(dict(detector=det, category=cat, n_faulty=len(sub), n_free=free.size, auroc=a))
+            rows.append(
+                dict(detector=det, category=cat, n_faulty=len(sub), n_free=free.size, auroc=a)
+            )
         mean = float(np.mean(values)) if values else math.nan
         n_faulty = int(grp["faulty"].sum())
-        rows.append(dict(detector=det, category="mean", n_faulty=n_faulty, n_free=free.size, auroc=mean))
+        rows.append(
+            dict(detector=det, category="mean", n_faulty=n_faulty, n_free=free.size, auroc=mean)
+        )
     return pd.DataFrame(rows, columns=["detector", "category", "n_faulty", "n_free", "auroc"])
 
 
@@ -372,9 +378,11 @@ def _faults(run: Run) -> tuple[tuple[Any, ...], float, float]:
 
     scenario = Scenario.from_dict(run.metadata["scenario"], source=f"run {run.name!r}")
     robot = _robot(scenario.robot)
-    kw = dict(duration=scenario.duration, dt=scenario.dt, source=run.name)
-    resolved = validate_faults(scenario.faults, robot, key="faults", **kw) + validate_faults(
-        disturbance_faults(scenario, robot.nv), robot, key="disturbances", **kw
+    d, dt = scenario.duration, scenario.dt
+    resolved = validate_faults(
+        scenario.faults, robot, duration=d, dt=dt, key="faults", source=run.name
+    ) + validate_faults(
+        disturbance_faults(scenario, robot.nv), robot, duration=d, dt=dt, key="disturbances"
     )
     duration = float(run.metrics.get("duration_s", run.n_steps * scenario.dt))
     return resolved, float(scenario.diagnosis.grace), duration

@@ -8,7 +8,7 @@ input one detector saw online; :func:`replay` runs the detector over many runs
 at once with the detector's own offline pass (:meth:`fdi.detect.Detector.run` on
 the stacked series ``(n, B, channels)``), one pass per threshold, and turns the
 alarms into onset events exactly as the loop does
-(:meth:`fdi.detect.DetectorTrace.events_by_run`)::
+(:func:`fdi.detect.events.alarm_events`, as :meth:`fdi.detect.DetectorTrace.events_by_run`)::
 
     r = replay(runs, "cusum", factors=[0.5, 1.0, 2.0])
     r.events[1][0]            # run 0's cusum events at the calibrated threshold
@@ -34,15 +34,21 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fdi.detect.base import Detector
-from fdi.detect.events import DetectionEvent
+from fdi.detect.events import DetectionEvent, alarm_events
 from fdi.detect.record import Calibration
 from fdi.errors import ConfigError, LogFormatError
 from fdi.records import Event, Run
 
 __all__ = ["Replay", "ReplayInput", "online_detections", "replay", "replay_input", "stack_inputs"]
 
-#: Runs replayed in one pass at most (bounds the memory of a large dataset).
+#: Runs scored together by :mod:`fdi.analysis.evaluation` (bounds its memory).
 BATCH_RUNS = 256
+#: Samples (steps × channels) of one offline pass at most, about 130 MB per float64
+#: array: the memory of a replay is flat in the number of runs.
+PASS_ELEMENTS = 1 << 24
+#: Channels of one pass at most: the detectors that step through time (CUSUM, GLR)
+#: gain up to here from a wider batch per step, in samples/s.
+PASS_CHANNELS = 4096
 
 
 @dataclass(frozen=True)
@@ -195,9 +201,11 @@ def replay(
     """
     if factors is not None and thresholds is not None:
         raise ConfigError("give factors or thresholds, not both", key="thresholds")
-    given = np.atleast_1d(np.asarray(
-        thresholds if thresholds is not None else (factors if factors is not None else [1.0])
-    ))
+    given = np.atleast_1d(
+        np.asarray(
+            thresholds if thresholds is not None else (factors if factors is not None else [1.0])
+        )
+    )
     values = given.astype(np.float64).ravel()
     key = "thresholds" if thresholds is not None else "factors"
     if values.size == 0 or not np.all(np.isfinite(values) & (values > 0)):
@@ -205,31 +213,43 @@ def replay(
     inputs = [r if isinstance(r, ReplayInput) else replay_input(r, detector) for r in runs]
     n_t, n_b = values.size, len(inputs)
     events: list[list[tuple[DetectionEvent, ...]]] = [[()] * n_b for _ in range(n_t)]
-    channels = max((i.x.shape[1] for i in inputs), default=0)
+    channels = max((r.x.shape[1] for r in inputs), default=0)
     limits = np.full((n_t, n_b, channels), np.nan)
     groups: dict[str, list[int]] = {}
-    for b, i in enumerate(inputs):
-        groups.setdefault(i.group_key(), []).append(b)
+    for b, inp in enumerate(inputs):
+        groups.setdefault(inp.group_key(), []).append(b)
     for rows in groups.values():
-        for start in range(0, len(rows), BATCH_RUNS):
-            part = rows[start : start + BATCH_RUNS]
-            first = inputs[part[0]]
+        first = inputs[rows[0]]
+        n = max(inputs[b].n_steps for b in rows)
+        c = first.x.shape[1]
+        per_pass = max(1, min(PASS_CHANNELS, PASS_ELEMENTS // max(n, 1)) // c)
+        for start in range(0, len(rows), per_pass):
+            part = rows[start : start + per_pass]
             x = stack_inputs([inputs[b] for b in part])[first.warmup :]
             t = np.arange(first.warmup, first.warmup + x.shape[0]) * first.dt
             for i, v in enumerate(values):
                 det = _detector(first, v if thresholds is not None else None, v)
                 trace = det.run(x, t)
                 limits[i, part, : trace.threshold.shape[0]] = trace.threshold
-                found = trace.events_by_run(
-                    min_separation=first.min_separation, joints=first.joints
-                )
-                for b, ev in zip(part, found, strict=True):
+                # onsets as DetectorTrace.events_by_run finds them, for the runs that alarm
+                hit = np.flatnonzero(trace.alarms.any(axis=(0, 2)))
+                for j in hit.tolist():
+                    b = part[j]
+                    found = alarm_events(
+                        trace.alarms[:, j],
+                        t,
+                        trace.statistic[:, j],
+                        trace.threshold,
+                        det.name,
+                        min_separation=first.min_separation,
+                        joints=first.joints,
+                    )
                     end = inputs[b].n_steps * first.dt
-                    events[i][b] = tuple(e for e in ev if e.time < end)
-    hours = np.array([max(0, i.n_steps - i.warmup) * i.dt / 3600.0 for i in inputs])
+                    events[i][b] = tuple(e for e in found if e.time < end)
+    hours = np.array([max(0, r.n_steps - r.warmup) * r.dt / 3600.0 for r in inputs])
     return Replay(
         detector=detector,
-        runs=tuple(i.run for i in inputs),
+        runs=tuple(r.run for r in inputs),
         factors=np.full(n_t, np.nan) if thresholds is not None else values,
         thresholds=limits,
         events=tuple(tuple(per_run) for per_run in events),

@@ -81,7 +81,6 @@ from fdi.io.schema import (
     diagnosis_message,
 )
 from fdi.io.writer import DEFAULT_CHUNK_BYTES, DEFAULT_ZSTD_LEVEL, McapWriter
-from fdi.records import DIAGNOSIS_CHANNELS as RECORD_CHANNELS
 from fdi.records import (
     DETECTOR_TOPIC,
     DIAGNOSIS_SERIES,
@@ -93,6 +92,7 @@ from fdi.records import (
     declare_channel,
     detector_channel,
 )
+from fdi.records import DIAGNOSIS_CHANNELS as RECORD_CHANNELS
 
 __all__ = [
     "CHANNELS",

@@ -269,9 +269,7 @@ class BatchDiagnosis:
             else:
                 cols = slice(col, col + self.nv)
                 self.outputs[s_decl.name] = stat[:, :, cols]
-                self.outputs[h_decl.name] = np.broadcast_to(
-                    h[cols], (n_steps, self.batch, self.nv)
-                )
+                self.outputs[h_decl.name] = np.broadcast_to(h[cols], (n_steps, self.batch, self.nv))
                 col += self.nv
 
     def check_validity(self, k: int, valid: np.ndarray) -> None:
