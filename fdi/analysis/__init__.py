@@ -13,6 +13,8 @@ The metrics, scores and tables (:mod:`~fdi.analysis.metrics`,
 :mod:`~fdi.analysis.scoring`, :mod:`~fdi.analysis.report`) need numpy only; the
 figures (:mod:`~fdi.analysis.figures`, :mod:`~fdi.analysis.residual_figures`) need
 matplotlib, which loads on first use of a figure name, not with this package.
+Detectors replayed offline on logged residuals (:mod:`~fdi.analysis.replay`) and
+the evaluation tables (:mod:`~fdi.analysis.evaluation`, pandas) load on first use too.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from fdi.analysis.residual_series import FaultWindow, chi2_statistic, fault_wind
 from fdi.analysis.scoring import diagnosis_metrics
 
 if TYPE_CHECKING:
+    from fdi.analysis.evaluation import Scores, score_runs
     from fdi.analysis.figures import (
         FIGURE_FILES,
         gains_figure,
@@ -53,6 +56,7 @@ if TYPE_CHECKING:
         tracking_error_figure,
         write_figures,
     )
+    from fdi.analysis.replay import Replay, replay, replay_input
     from fdi.analysis.residual_figures import diagnosis_figure, write_diagnosis_figures
 
 # name -> the module (needing matplotlib) that defines it, imported on first access
@@ -75,6 +79,9 @@ _FIGURES = {
     ),
     "diagnosis_figure": "fdi.analysis.residual_figures",
     "write_diagnosis_figures": "fdi.analysis.residual_figures",
+    # offline replay and evaluation (they import fdi.detect; evaluation needs pandas)
+    **dict.fromkeys(("Replay", "replay", "replay_input"), "fdi.analysis.replay"),
+    **dict.fromkeys(("Scores", "score_runs"), "fdi.analysis.evaluation"),
 }
 
 
@@ -83,6 +90,8 @@ __all__ = [
     "DisturbanceWindow",
     "FaultWindow",
     "MetricSettings",
+    "Replay",
+    "Scores",
     "aggregate",
     "build_report",
     "chi2_statistic",
@@ -102,6 +111,9 @@ __all__ = [
     "plot_paths",
     "plot_torques",
     "plot_tracking_error",
+    "replay",
+    "replay_input",
+    "score_runs",
     "torques_figure",
     "tracking_error_figure",
     "tracking_metrics",

@@ -53,6 +53,7 @@ __all__ = [
     "detection_probability",
     "false_alarm_rate",
     "minimum_detectable_fault",
+    "residual_sigma",
     "roc",
     "score_runs",
 ]
@@ -236,7 +237,8 @@ def minimum_detectable_fault(
         detection: :func:`detection_probability` by detector, type, joint and size.
         levels: Detection probabilities to reach.
         sigma: The fault-free residual's σ per (type, joint), in the size's unit; adds
-            ``size_50_sigma`` ... (the size over σ).
+            ``size_50_sigma`` ... (the size over σ). For a torque fault, the
+            momentum residual's σ of :func:`residual_sigma` is in N·m.
 
     Returns:
         Rows ``detector``, ``type``, ``joint``, ``size_50``, ``size_95``, ...: linear
@@ -255,6 +257,43 @@ def minimum_detectable_fault(
                 row[f"{col}_sigma"] = row[col] / float(sigma[(kind, joint)])
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def residual_sigma(
+    runs: Iterable[Run], output: str = "residual", *, warmup: int | None = None
+) -> dict[int, float]:
+    """σ per joint (from 1) of a logged output over the fault-free runs, after the warm-up.
+
+    The unit is the output's (N·m for the momentum residual, rad/s for the
+    consistency one); a run is fault-free when its metrics score no fault.
+
+    Args:
+        runs: Runs (the faulty ones are skipped).
+        output: The series, ``(n, nv)`` per run.
+        warmup: Steps left out at the start (default: each run's recorded warm-up).
+    """
+    total: np.ndarray | None = None
+    sq: np.ndarray | None = None
+    count = 0
+    for run in runs:
+        if run.metrics.get("diagnosis"):
+            continue
+        a = getattr(run, output, None)
+        if a is None:
+            continue
+        k0 = warmup if warmup is not None else _warmup(run)
+        x = np.asarray(a, dtype=np.float64)[k0:]
+        x = x[np.isfinite(x).all(axis=1)]
+        # σ² = E[x²] - E[x]², accumulated over the runs
+        s1, s2 = x.sum(axis=0), (x * x).sum(axis=0)
+        total = s1 if total is None else total + s1
+        sq = s2 if sq is None else sq + s2
+        count += x.shape[0]
+    if total is None or sq is None or count < 2:
+        return {}
+    mean = total / count
+    var = np.maximum(sq / count - mean * mean, 0.0) * count / (count - 1)
+    return {j + 1: float(math.sqrt(v)) for j, v in enumerate(var)}
 
 
 def confusion(runs: Iterable[Run], axis: str = "class") -> pd.DataFrame:
@@ -347,6 +386,10 @@ def _detectors(batch: list[Run]) -> list[str]:
 def _replayable(run: Run, det: str) -> bool:
     settings = ((run.metadata.get("diagnosis") or {}).get("detectors") or {}).get(det) or {}
     return "calibration" in settings
+
+
+def _warmup(run: Run) -> int:
+    return int((run.metadata.get("diagnosis") or {}).get("warmup_steps", 0))
 
 
 def _dt(run: Run) -> float:

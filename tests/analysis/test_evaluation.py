@@ -128,3 +128,11 @@ def test_confusion_counts_every_fault_and_marks_the_indistinguishable(dataset) -
     with pytest.raises(ValueError, match="axis"):
         ev.confusion(dataset, "size")
     assert dataclasses.is_dataclass(ev.score_runs(dataset[:1]))
+
+
+def test_residual_sigma_is_the_fault_free_spread_after_the_warm_up(dataset) -> None:
+    sigma = ev.residual_sigma(dataset)
+    free = [r for r in dataset if not r.metrics["diagnosis"]]
+    k0 = free[0].metadata["diagnosis"]["warmup_steps"]
+    x = np.concatenate([r.residual[k0:] for r in free])
+    np.testing.assert_allclose([sigma[1], sigma[2]], x.std(axis=0, ddof=1), rtol=1e-9)
