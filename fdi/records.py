@@ -22,7 +22,7 @@ __all__ = [
     "Run",
     "SeriesDecl",
     "declare_channel",
-    "detector_channel",
+    "detector_channels",
     "withdraw_channel",
 ]
 
@@ -77,11 +77,14 @@ class ChannelDecl:
         message: Full name of its message, e.g. ``"fdi.Residual"``; per-joint
             series are repeated doubles, per-step values doubles, in this order.
         series: The series it carries.
+        constant: Its series hold one value over the run: written at the first and
+            the last step only, read back repeated at every step.
     """
 
     topic: str
     message: str
     series: tuple[SeriesDecl, ...]
+    constant: bool = False
 
 
 #: Ground-truth fault codes per joint (0 healthy, see :class:`fdi.faults.FaultType`).
@@ -117,8 +120,10 @@ _SHIPPED = (LABELS_CHANNEL, MOMENTUM_CHANNEL, KALMAN_CHANNEL, CONSISTENCY_CHANNE
 
 #: Topic of a detector's channel: ``DETECTOR_TOPIC.format(name="cusum")``.
 DETECTOR_TOPIC = "/detector/{name}"
-#: Suffix of the field (and series) holding a detector's threshold beside its statistic.
+#: Suffix of a detector's threshold series (and message) beside its statistic's.
 THRESHOLD_SUFFIX = "_threshold"
+#: Suffix of the topic of a detector's threshold beside its statistic's.
+THRESHOLD_TOPIC = "/threshold"
 
 #: The diagnosis channels a log may carry, by topic: the fault labels, the consistency
 #: residual, every registered observer's outputs and every detector run so far
@@ -139,20 +144,23 @@ def _derive() -> None:
 _derive()
 
 
-def detector_channel(
+def detector_channels(
     name: str, watches: tuple[SeriesDecl, ...], statistic: str, unit: str
-) -> ChannelDecl:
-    """The log channel of a detector: its statistic and threshold on each watched output.
+) -> tuple[ChannelDecl, ChannelDecl]:
+    """The log channels of a detector: its statistic, and its threshold, per watched output.
 
     A detector on the outputs ``watches`` (e.g. the momentum and consistency residuals)
-    has one statistic per input channel; the channel splits them by output, so that
-    with ``name = "cusum"`` the message ``fdi.detector.cusum`` carries the fields
-    ``residual``, ``consistency`` (the statistic on each joint's momentum and
-    consistency channel), then ``residual_threshold``, ``consistency_threshold``:
-    Foxglove plots ``/detector/cusum.consistency[0]`` against
-    ``/detector/cusum.consistency_threshold[0]``. The series of a run are
-    ``{name}_{output}`` and ``{name}_{output}_threshold`` (``run.cusum_residual``),
-    each shaped like the output; :meth:`Run.statistic` stacks them back channel-wise.
+    has one statistic and one threshold per input channel; both channels split them
+    by output. With ``name = "cusum"``, ``/detector/cusum`` (message
+    ``fdi.detector.cusum``) carries the statistic at every step in the fields
+    ``residual`` and ``consistency`` (one value per joint), and
+    ``/detector/cusum/threshold`` (``fdi.detector.cusum_threshold``) the threshold
+    in fields of the same names, constant over the run and so written at the first
+    and the last step only: Foxglove plots ``/detector/cusum.consistency[0]`` against
+    ``/detector/cusum/threshold.consistency[0]``, a line across the run. The series
+    of a run are ``{name}_{output}`` and ``{name}_{output}_threshold``
+    (``run.cusum_residual``), each shaped like the output at every step;
+    :meth:`Run.statistic` and :meth:`Run.threshold` stack them channel-wise.
 
     Args:
         name: The detector's name (its kind), an identifier.
@@ -160,6 +168,7 @@ def detector_channel(
         statistic: Name of its decision statistic.
         unit: Unit of the statistic and threshold.
     """
+    topic = DETECTOR_TOPIC.format(name=name)
     stats = tuple(
         SeriesDecl(f"{name}_{w.name}", w.dims, unit, f"{name} {statistic} on {w.name}", w.name)
         for w in watches
@@ -170,11 +179,16 @@ def detector_channel(
             w.dims,
             unit,
             f"{name} threshold on {w.name}",
-            f"{w.name}{THRESHOLD_SUFFIX}",
+            w.name,
         )
         for w in watches
     )
-    return ChannelDecl(DETECTOR_TOPIC.format(name=name), f"fdi.detector.{name}", stats + limits)
+    return (
+        ChannelDecl(topic, f"fdi.detector.{name}", stats),
+        ChannelDecl(
+            topic + THRESHOLD_TOPIC, f"fdi.detector.{name}{THRESHOLD_SUFFIX}", limits, True
+        ),
+    )
 
 
 def declare_channel(channel: ChannelDecl, *, replace: bool = False) -> None:
@@ -183,7 +197,7 @@ def declare_channel(channel: ChannelDecl, *, replace: bool = False) -> None:
     Args:
         channel: The channel.
         replace: Replace a channel of the same topic (a detector's, see
-            :func:`detector_channel`, re-declared for the run at hand).
+            :func:`detector_channels`, re-declared for the run at hand).
 
     Raises:
         ValueError: If its topic, or one of its series names, is declared already.
@@ -272,7 +286,7 @@ class Run:
         consistency: Kinematic consistency residual, rad/s, or ``None``.
         observed: The series of further declared diagnosis channels (a registered
             observer's outputs, each detector's statistic and threshold, see
-            :func:`detector_channel`) by name; each also reads as an attribute
+            :func:`detector_channels`) by name; each also reads as an attribute
             (``run.lowpass``, ``run.cusum_residual``).
     """
 
@@ -318,7 +332,10 @@ class Run:
         return tuple(
             c.topic[len(prefix) :]
             for c in DIAGNOSIS_CHANNELS.values()
-            if c.topic.startswith(prefix) and c.series and c.series[0].name in self.observed
+            if c.topic.startswith(prefix)
+            and not c.constant
+            and c.series
+            and c.series[0].name in self.observed
         )
 
     def statistic(self, detector: str) -> np.ndarray:
@@ -340,15 +357,18 @@ class Run:
         return self._detector_series(detector, threshold=True)
 
     def _detector_series(self, detector: str, *, threshold: bool) -> np.ndarray:
-        decl = DIAGNOSIS_CHANNELS.get(DETECTOR_TOPIC.format(name=detector))
-        if decl is None or detector not in self.detectors:
+        topic = DETECTOR_TOPIC.format(name=detector) + (THRESHOLD_TOPIC if threshold else "")
+        decl = DIAGNOSIS_CHANNELS.get(topic)
+        if (
+            decl is None
+            or detector not in self.detectors
+            or any(s.name not in self.observed for s in decl.series)
+        ):
             raise KeyError(
-                f"run {self.name!r} has no statistic of detector {detector!r}; "
-                f"it has {', '.join(self.detectors) or 'none'}"
+                f"run {self.name!r} has no {'threshold' if threshold else 'statistic'} of "
+                f"detector {detector!r}; it has {', '.join(self.detectors) or 'none'}"
             )
-        half = len(decl.series) // 2  # the statistics, then the thresholds
-        series = decl.series[half:] if threshold else decl.series[:half]
-        parts = [self.observed[s.name] for s in series]
+        parts = [self.observed[s.name] for s in decl.series]
         return np.concatenate([p[:, None] if p.ndim == 1 else p for p in parts], axis=1)
 
     @property

@@ -18,20 +18,22 @@ topic                      message                 fields (Run series)
 ``/residual/momentum``     ``fdi.Residual``        residual (residual), when diagnosed
 ``/observer/kalman``       ``fdi.KalmanObserver``  d_hat, d_std, nis, when diagnosed
 ``/residual/consistency``  ``fdi.Consistency``     consistency (consistency), when diagnosed
-``/detector/<name>``       ``fdi.detector.<name>`` per watched output ``o``: ``o`` (the
-                                                   statistic), then ``o_threshold``, when
-                                                   detected (see below)
+``/detector/<name>``       ``fdi.detector.<name>`` per watched output ``o``: ``o``, the
+                                                   statistic, when detected (see below)
+``/detector/<name>/        ``fdi.detector.         per watched output ``o``: ``o``, the
+threshold``                <name>_threshold``      threshold, at the first and last step
 ``/events``                ``fdi.Event``           one message per :class:`~fdi.records.Event`
 =========================  ======================  ==========================================
 
 The diagnosis channels are derived from their declarations in
 :data:`fdi.records.DIAGNOSIS_CHANNELS`: the four above, one per further
 registered observer (:mod:`fdi.observers.table`), and one per detector of the
-run (:func:`fdi.records.detector_channel`, from the detector table's
-``watches``, ``statistic`` and ``unit``): e.g. ``/detector/cusum.residual[0]``
-is the CUSUM statistic on joint 1's momentum residual,
-``/detector/cusum.consistency_threshold[0]`` its threshold on joint 1's
-consistency residual, ``/detector/chi2.nis`` the windowed NIS. A read run keeps
+run and its threshold (:func:`fdi.records.detector_channels`, from the detector
+table's ``watches``, ``statistic`` and ``unit``): e.g.
+``/detector/cusum.residual[0]`` is the CUSUM statistic on joint 1's momentum
+residual, ``/detector/cusum/threshold.consistency[0]`` its threshold on joint
+1's consistency residual (constant over the run, so two messages that Foxglove
+joins with a line), ``/detector/chi2.nis`` the windowed NIS. A read run keeps
 these series in :attr:`Run.observed` (``run.cusum_residual``;
 :meth:`Run.statistic` stacks them channel-wise); a log read in a process that
 has not run the detector rebuilds the channel's declaration from its schema.
@@ -85,12 +87,13 @@ from fdi.records import (
     DETECTOR_TOPIC,
     DIAGNOSIS_SERIES,
     SERIES,
+    THRESHOLD_TOPIC,
     ChannelDecl,
     Event,
     Run,
     SeriesDecl,
     declare_channel,
-    detector_channel,
+    detector_channels,
 )
 from fdi.records import DIAGNOSIS_CHANNELS as RECORD_CHANNELS
 
@@ -139,11 +142,16 @@ class Source:
 
 @dataclass(frozen=True)
 class ChannelMap:
-    """A channel of the run log and the Run arrays behind its fields."""
+    """A channel of the run log and the Run arrays behind its fields.
+
+    A ``constant`` channel's values hold over the run: it is written at the first and
+    the last step only and read back repeated at every step.
+    """
 
     topic: str
     message: MessageSpec
     sources: tuple[Source, ...]
+    constant: bool = False
 
 
 #: The per-step channels of a run log, in the order of the records of each step.
@@ -189,7 +197,10 @@ CHANNELS: tuple[ChannelMap, ...] = (
 
 def _channel_map(decl: ChannelDecl) -> ChannelMap:
     return ChannelMap(
-        decl.topic, diagnosis_message(decl), tuple(Source(x.log_field, x.name) for x in decl.series)
+        decl.topic,
+        diagnosis_message(decl),
+        tuple(Source(x.log_field, x.name) for x in decl.series),
+        decl.constant,
     )
 
 
@@ -272,6 +283,14 @@ def write_run(
     diagnosis = [
         ChannelData(c.topic, c.message, {s.field: s.value(arrays) for s in c.sources})
         for c in _present(arrays)
+        if not c.constant
+    ]
+    # A constant channel (a detector's threshold) at the first and the last step only.
+    ends = np.unique(np.array([0, t.shape[0] - 1])) if t.shape[0] else np.zeros(0, int)
+    constant = [
+        ChannelData(c.topic, c.message, {s.field: s.value(arrays)[ends] for s in c.sources})
+        for c in _present(arrays)
+        if c.constant
     ]
     events = sorted(run.events, key=lambda e: e.time)
     event_times = log_times(np.array([e.time for e in events], dtype=np.float64))
@@ -291,6 +310,8 @@ def write_run(
         w.write_steps(log_time, channels)
         for channel in diagnosis:
             w.write_steps(log_time, [channel])
+        for channel in constant:
+            w.write_steps(log_time[ends], [channel])
         w.write_messages(EVENTS_TOPIC, EVENT, event_times.tolist(), payloads)
         records = metadata_records(
             run,
@@ -334,6 +355,8 @@ def load_run(path: str | os.PathLike[str]) -> Run:
             if s.series is None:
                 continue
             a = fields[s.field]
+            if c.constant and n > 0 and a.shape[0] in (1, 2):
+                a = np.repeat(a[:1], n, axis=0)  # the value over the run, at every step
             if a.shape[0] != n:
                 raise LogFormatError(f"{log.path}: {c.topic} has {a.shape[0]} of {n} steps")
             if s.component is None:
@@ -405,39 +428,50 @@ def _present(run: Run) -> list[ChannelMap]:
 def _declare_detectors(log: McapLog, metadata: Mapping[str, Any]) -> None:
     """Declare the detector channels of ``log`` as its schemas describe them.
 
-    A detector channel's message has one field per watched output (the statistic),
-    then as many thresholds (:func:`fdi.records.detector_channel`); a ``double``
-    field is a per-step output, a ``repeated double`` one per joint. The
-    statistic's name and unit come from the run's diagnosis settings when recorded.
+    A detector's statistic channel has one field per watched output
+    (:func:`fdi.records.detector_channels`); a ``double`` field is a per-step
+    output, a ``repeated double`` one per joint. The statistic's name and unit come
+    from the run's diagnosis settings when recorded.
     """
     prefix = DETECTOR_TOPIC.format(name="")
     settings = metadata.get("diagnosis", {}).get("detectors", {})
     for topic, info in log.channels.items():
-        if not topic.startswith(prefix) or info.message is None or info.widths is None:
+        if (
+            not topic.startswith(prefix)
+            or topic.endswith(THRESHOLD_TOPIC)
+            or info.message is None
+            or info.widths is None
+        ):
             continue
         name = topic[len(prefix) :]
         fields = info.message.field_names
-        half = len(fields) // 2
         watched = tuple(
             SeriesDecl(f, () if w == 0 else ("nv",), "")
-            for f, w in zip(fields[:half], info.widths[:half], strict=True)
+            for f, w in zip(fields, info.widths, strict=True)
         )
         entry = settings.get(name, {})
-        decl = detector_channel(
+        decls = detector_channels(
             name, watched, str(entry.get("statistic", "")), str(entry.get("unit", ""))
         )
-        if decl.message != info.schema_name or diagnosis_message(decl).field_names != fields:
-            raise LogFormatError(
-                f"{log.path}: channel {topic} carries {info.schema_name} with fields "
-                f"{list(fields)}, not a detector's statistic and thresholds"
-            )
-        known = RECORD_CHANNELS.get(topic)
-        if known is None or _layout(known) != _layout(decl):
-            declare_channel(decl, replace=True)
+        for decl in decls:
+            got = log.channels.get(decl.topic)
+            if got is None:
+                continue
+            if got.message is None or (
+                decl.message != got.schema_name
+                or diagnosis_message(decl).field_names != got.message.field_names
+            ):
+                raise LogFormatError(
+                    f"{log.path}: channel {decl.topic} carries {got.schema_name}, not "
+                    f"{decl.message} with the fields {[s.log_field for s in decl.series]}"
+                )
+            known = RECORD_CHANNELS.get(decl.topic)
+            if known is None or _layout(known) != _layout(decl):
+                declare_channel(decl, replace=True)
 
 
-def _layout(decl: ChannelDecl) -> tuple[tuple[str, str, tuple[int | str, ...]], ...]:
-    return tuple((s.name, s.log_field, s.dims) for s in decl.series)
+def _layout(decl: ChannelDecl) -> tuple[Any, ...]:
+    return (decl.constant, *((s.name, s.log_field, s.dims) for s in decl.series))
 
 
 def _events(log: McapLog) -> list[Event]:

@@ -50,7 +50,7 @@ from fdi.monitor.wiring import (
 from fdi.observers.base import Observer, ObserverBank
 from fdi.observers.sensor_model import SensorNoise
 from fdi.observers.table import ObserverContext, observer_entry
-from fdi.records import ChannelDecl, declare_channel, detector_channel
+from fdi.records import ChannelDecl, declare_channel, detector_channels
 from fdi.robot import Robot
 
 __all__ = ["BatchDiagnosis", "IsolationEvent"]
@@ -96,11 +96,11 @@ class BatchDiagnosis:
     Attributes:
         outputs: Every output by name (its observers' declared outputs, the
             consistency residual, and each detector's statistic and threshold on each
-            output it watches, see :func:`fdi.records.detector_channel`): ``(n, B, nv)``
+            output it watches, see :func:`fdi.records.detector_channels`): ``(n, B, nv)``
             per joint, ``(n, B)`` per step. A statistic is NaN before the warm-up
             ends and the detector watches.
         logged: The names of the outputs logged and copied to each run (all of them).
-        channels: The log channels of the detectors' statistics, in detector order.
+        channels: The log channels of the detectors' statistics and thresholds.
         residual, d_hat, d_std: ``(n, B, nv)`` observer series, N·m.
         consistency: ``(n, B, nv)`` kinematic consistency residual, rad/s.
         nis: ``(n, B)`` Kalman NIS.
@@ -250,18 +250,18 @@ class BatchDiagnosis:
         """
         decls = diagnosis_outputs(spec)
         watched = tuple(decls[o] for o in slot.entry.watches)
-        channel = detector_channel(slot.name, watched, slot.entry.statistic, slot.entry.unit)
-        declare_channel(channel, replace=True)
-        self.channels.append(channel)
+        channel, limit = detector_channels(
+            slot.name, watched, slot.entry.statistic, slot.entry.unit
+        )
+        for c in (channel, limit):
+            declare_channel(c, replace=True)
+            self.channels.append(c)
         stat = np.empty((n_steps, self.batch, slot.channels))
         stat[: min(self._warmup, n_steps)] = np.nan  # the detector does not watch yet
         self._statistics.append(stat)
         h = np.asarray(det.threshold, dtype=np.float64)
-        half = len(channel.series) // 2
         col = 0
-        for w, s_decl, h_decl in zip(
-            watched, channel.series[:half], channel.series[half:], strict=True
-        ):
+        for w, s_decl, h_decl in zip(watched, channel.series, limit.series, strict=True):
             if w.dims == ():
                 self.outputs[s_decl.name] = stat[:, :, col]
                 self.outputs[h_decl.name] = np.broadcast_to(h[col], (n_steps, self.batch))

@@ -40,9 +40,11 @@ def test_every_detector_logs_its_statistic_and_threshold_per_watched_output(logg
     assert back.detectors == run.detectors == tuple(settings)
     log = McapLog(back.path)
     for name, s in settings.items():
+        # /detector/cusum.consistency[0] against /detector/cusum/threshold.consistency[0]
         channel = log.channels[f"/detector/{name}"]
-        fields = tuple(s["watches"]) + tuple(f"{w}_threshold" for w in s["watches"])
-        assert channel.message.field_names == fields  # /detector/cusum.consistency[0] ...
+        limit = log.channels[f"/detector/{name}/threshold"]
+        assert channel.message.field_names == limit.message.field_names == tuple(s["watches"])
+        assert (channel.message_count, limit.message_count) == (2000, 2)
         stat, thr = back.statistic(name), back.threshold(name)
         np.testing.assert_array_equal(stat, run.statistic(name))
         assert stat.shape == thr.shape == (2000, len(s["threshold"]))
