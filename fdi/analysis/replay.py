@@ -64,6 +64,8 @@ class ReplayInput:
         dt: Control period, s.
         warmup: Steps before the detector watched.
         min_separation: Shortest gap between two events on a channel, s.
+        key: Runs with equal keys replay in one pass: the calibration as recorded
+            (JSON), the channels' joints and the timing.
     """
 
     run: str
@@ -74,16 +76,12 @@ class ReplayInput:
     dt: float
     warmup: int
     min_separation: float
+    key: str = ""
 
     @property
     def n_steps(self) -> int:
         """Steps of the run."""
         return int(self.x.shape[0])
-
-    def group_key(self) -> str:
-        """Runs with equal keys replay in one pass (same calibration and timing)."""
-        cal = json.dumps(self.calibration.to_dict(), sort_keys=True, default=str)
-        return f"{cal}|{self.joints}|{self.dt!r}|{self.warmup}|{self.min_separation!r}"
 
 
 @dataclass(frozen=True)
@@ -141,7 +139,8 @@ def replay_input(run: Run, detector: str) -> ReplayInput:
             f"run {run.name!r} records no calibration of detector {detector!r} "
             f"(detectors with one: {have}); it cannot be replayed"
         )
-    calibration = Calibration.from_dict(settings["calibration"], source=f"run {run.name!r}")
+    recorded = settings["calibration"]
+    calibration = Calibration.from_dict(recorded, source=f"run {run.name!r}")
     dt = float(run.metadata.get("dt", settings["calibration"].get("data", {}).get("dt", 1e-3)))
     parts, joints = [], []
     for output in settings["watches"]:
@@ -157,6 +156,8 @@ def replay_input(run: Run, detector: str) -> ReplayInput:
         else:
             parts.append(a)
             joints += range(1, a.shape[1] + 1)
+    warmup, sep = _warmup(run, diag, dt), _min_separation(run, diag)
+    cal = json.dumps(recorded, sort_keys=True, default=str)
     return ReplayInput(
         run=run.name,
         detector=detector,
@@ -164,14 +165,17 @@ def replay_input(run: Run, detector: str) -> ReplayInput:
         x=np.concatenate(parts, axis=1),
         joints=tuple(joints),
         dt=dt,
-        warmup=_warmup(run, diag, dt),
-        min_separation=_min_separation(run, diag),
+        warmup=warmup,
+        min_separation=sep,
+        key=f"{cal}|{tuple(joints)}|{dt!r}|{warmup}|{sep!r}",
     )
 
 
 def stack_inputs(inputs: Sequence[ReplayInput]) -> NDArray[np.float64]:
     """The inputs of runs as one series ``(n_max, B, channels)``, NaN after a run's end."""
     n = max(i.n_steps for i in inputs)
+    if all(i.n_steps == n for i in inputs):
+        return np.stack([i.x for i in inputs], axis=1)
     c = inputs[0].x.shape[1]
     x = np.full((n, len(inputs), c), np.nan)
     for b, i in enumerate(inputs):
@@ -217,7 +221,8 @@ def replay(
     limits = np.full((n_t, n_b, channels), np.nan)
     groups: dict[str, list[int]] = {}
     for b, inp in enumerate(inputs):
-        groups.setdefault(inp.group_key(), []).append(b)
+        key = inp.key or f"{id(inp.calibration)}|{inp.joints}|{inp.dt!r}|{inp.warmup}"
+        groups.setdefault(f"{key}|{inp.min_separation!r}", []).append(b)
     for rows in groups.values():
         first = inputs[rows[0]]
         n = max(inputs[b].n_steps for b in rows)
@@ -232,7 +237,8 @@ def replay(
                 trace = det.run(x, t)
                 limits[i, part, : trace.threshold.shape[0]] = trace.threshold
                 # onsets as DetectorTrace.events_by_run finds them, for the runs that alarm
-                hit = np.flatnonzero(trace.alarms.any(axis=(0, 2)))
+                fired = np.logical_or.reduce(trace.alarms.reshape(x.shape[0], -1), axis=0)
+                hit = np.flatnonzero(fired.reshape(len(part), -1).any(axis=1))
                 for j in hit.tolist():
                     b = part[j]
                     found = alarm_events(
