@@ -19,8 +19,8 @@ returns a :class:`Scores`: one row per detector × factor × run × fault
   threshold ``max_k,c s_k,c / h_c`` after the warm-up;
 - :func:`minimum_detectable_fault`: the size at 50 % and 95 % detection per
   type and joint, interpolated on the size grid (and in σ when given);
-- :func:`confusion`: isolation confusion counts class × class or joint × joint
-  (the online isolation of the primary detector), with the structurally
+- :func:`~fdi.analysis.confusion.confusion` (re-exported here): isolation
+  confusion counts class × class or joint × joint, with the structurally
   non-isolable pairs marked.
 """
 
@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from fdi.analysis import intervals
+from fdi.analysis.confusion import NON_ISOLABLE_CLASSES, confusion
 from fdi.analysis.replay import BATCH_RUNS, replay, replay_input
 from fdi.analysis.scoring import diagnosis_metrics
 from fdi.records import Run
@@ -58,13 +59,6 @@ __all__ = [
     "score_runs",
 ]
 
-#: Fault classes the residuals cannot tell apart (:mod:`fdi.isolate.signatures`): an
-#: actuator bias and an external step on one joint are the same torque; a collision
-#: pushing along gravity at the tool (external) and a payload (model change) too.
-NON_ISOLABLE_CLASSES: tuple[frozenset[str], ...] = (
-    frozenset({"actuator", "external"}),
-    frozenset({"external", "model_change"}),
-)
 _HOUR = 3600.0
 
 
@@ -294,42 +288,6 @@ def residual_sigma(
     mean = total / count
     var = np.maximum(sq / count - mean * mean, 0.0) * count / (count - 1)
     return {j + 1: float(math.sqrt(v)) for j, v in enumerate(var)}
-
-
-def confusion(runs: Iterable[Run], axis: str = "class") -> pd.DataFrame:
-    """Isolation confusion counts, ``true`` × ``isolated``, from the runs' online diagnosis.
-
-    Args:
-        runs: Diagnosed runs.
-        axis: ``"class"`` (fault class, ``"none"`` when not isolated) or ``"joint"``
-            (joint from 1, ``0`` for a fault of no single joint or no isolation).
-
-    Returns:
-        Rows ``true``, ``isolated``, ``count``, ``non_isolable`` (a pair of distinct
-        classes the residuals cannot tell apart, :data:`NON_ISOLABLE_CLASSES`; for
-        joints, a fault of no single joint). Pivot with
-        ``df.pivot(index="true", columns="isolated", values="count")``.
-    """
-    import pandas as pd
-
-    if axis not in ("class", "joint"):
-        raise ValueError(f"axis must be 'class' or 'joint', got {axis!r}")
-    counts: dict[tuple[Any, Any], int] = {}
-    for run in runs:
-        for e in run.metrics.get("diagnosis") or []:
-            if axis == "class":
-                key = (e["fault_class"], e.get("isolated_class") or "none")
-            else:
-                key = (e.get("joint") or 0, e.get("isolated_joint") or 0)
-            counts[key] = counts.get(key, 0) + 1
-    rows = []
-    for (true, iso), n in sorted(counts.items(), key=lambda kv: (str(kv[0][0]), str(kv[0][1]))):
-        if axis == "class":
-            marked = true != iso and frozenset({true, iso}) in NON_ISOLABLE_CLASSES
-        else:
-            marked = true == 0
-        rows.append(dict(true=true, isolated=iso, count=n, non_isolable=marked))
-    return pd.DataFrame(rows, columns=["true", "isolated", "count", "non_isolable"])
 
 
 # -- helpers -------------------------------------------------------------------------------

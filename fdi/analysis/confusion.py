@@ -1,0 +1,64 @@
+"""Isolation confusion tables: true × isolated fault class, or joint, over runs.
+
+Counts come from the runs' online diagnosis (``run.metrics["diagnosis"]``: each
+injected fault with the class and joint its isolation named, those of the
+primary detector's detections). The residuals cannot tell some classes apart
+(:mod:`fdi.isolate.signatures`); such pairs are marked, so that a reader sees
+which errors are structural rather than the isolator's.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import TYPE_CHECKING, Any
+
+from fdi.records import Run
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+__all__ = ["NON_ISOLABLE_CLASSES", "confusion"]
+
+#: Fault classes the residuals cannot tell apart (:mod:`fdi.isolate.signatures`): an
+#: actuator bias and an external step on one joint are the same torque; a collision
+#: pushing along gravity at the tool (external) and a payload (model change) too.
+NON_ISOLABLE_CLASSES: tuple[frozenset[str], ...] = (
+    frozenset({"actuator", "external"}),
+    frozenset({"external", "model_change"}),
+)
+
+
+def confusion(runs: Iterable[Run], axis: str = "class") -> pd.DataFrame:
+    """Isolation confusion counts, ``true`` × ``isolated``, from the runs' online diagnosis.
+
+    Args:
+        runs: Diagnosed runs.
+        axis: ``"class"`` (fault class, ``"none"`` when not isolated) or ``"joint"``
+            (joint from 1, ``0`` for a fault of no single joint or no isolation).
+
+    Returns:
+        Rows ``true``, ``isolated``, ``count``, ``non_isolable`` (a pair of distinct
+        classes the residuals cannot tell apart, :data:`NON_ISOLABLE_CLASSES`; for
+        joints, a fault of no single joint). Pivot with
+        ``df.pivot(index="true", columns="isolated", values="count")``.
+    """
+    import pandas as pd
+
+    if axis not in ("class", "joint"):
+        raise ValueError(f"axis must be 'class' or 'joint', got {axis!r}")
+    counts: dict[tuple[Any, Any], int] = {}
+    for run in runs:
+        for e in run.metrics.get("diagnosis") or []:
+            if axis == "class":
+                key = (e["fault_class"], e.get("isolated_class") or "none")
+            else:
+                key = (e.get("joint") or 0, e.get("isolated_joint") or 0)
+            counts[key] = counts.get(key, 0) + 1
+    rows = []
+    for (true, iso), n in sorted(counts.items(), key=lambda kv: (str(kv[0][0]), str(kv[0][1]))):
+        if axis == "class":
+            marked = true != iso and frozenset({true, iso}) in NON_ISOLABLE_CLASSES
+        else:
+            marked = true == 0
+        rows.append(dict(true=true, isolated=iso, count=n, non_isolable=marked))
+    return pd.DataFrame(rows, columns=["true", "isolated", "count", "non_isolable"])
