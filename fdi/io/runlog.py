@@ -61,6 +61,7 @@ import numpy as np
 
 from fdi._version import __version__
 from fdi.errors import LogFormatError
+from fdi.io.detector_channels import declare_detectors
 from fdi.io.encode import ChannelData, log_times
 from fdi.io.reader import McapLog
 from fdi.io.run_metadata import (
@@ -83,19 +84,14 @@ from fdi.io.schema import (
     diagnosis_message,
 )
 from fdi.io.writer import DEFAULT_CHUNK_BYTES, DEFAULT_ZSTD_LEVEL, McapWriter
+from fdi.records import DIAGNOSIS_CHANNELS as RECORD_CHANNELS
 from fdi.records import (
-    DETECTOR_TOPIC,
     DIAGNOSIS_SERIES,
     SERIES,
-    THRESHOLD_TOPIC,
     ChannelDecl,
     Event,
     Run,
-    SeriesDecl,
-    declare_channel,
-    detector_channels,
 )
-from fdi.records import DIAGNOSIS_CHANNELS as RECORD_CHANNELS
 
 __all__ = [
     "CHANNELS",
@@ -343,7 +339,7 @@ def load_run(path: str | os.PathLike[str]) -> Run:
     info = read_info(log)
     n = int(info["n_steps"])
     metadata = read_json_record(log, "run.metadata")
-    _declare_detectors(log, metadata)
+    declare_detectors(log, metadata)
     wanted = [c for c in CHANNELS if any(s.series for s in c.sources)]
     wanted += [c for c in diagnosis_channels() if c.topic in log.channels]
     data = log.read([c.topic for c in wanted])
@@ -423,55 +419,6 @@ def _present(run: Run) -> list[ChannelMap]:
         for c in diagnosis_channels()
         if all(s.series is not None and getattr(run, s.series) is not None for s in c.sources)
     ]
-
-
-def _declare_detectors(log: McapLog, metadata: Mapping[str, Any]) -> None:
-    """Declare the detector channels of ``log`` as its schemas describe them.
-
-    A detector's statistic channel has one field per watched output
-    (:func:`fdi.records.detector_channels`); a ``double`` field is a per-step
-    output, a ``repeated double`` one per joint. The statistic's name and unit come
-    from the run's diagnosis settings when recorded.
-    """
-    prefix = DETECTOR_TOPIC.format(name="")
-    settings = metadata.get("diagnosis", {}).get("detectors", {})
-    for topic, info in log.channels.items():
-        if (
-            not topic.startswith(prefix)
-            or topic.endswith(THRESHOLD_TOPIC)
-            or info.message is None
-            or info.widths is None
-        ):
-            continue
-        name = topic[len(prefix) :]
-        fields = info.message.field_names
-        watched = tuple(
-            SeriesDecl(f, () if w == 0 else ("nv",), "")
-            for f, w in zip(fields, info.widths, strict=True)
-        )
-        entry = settings.get(name, {})
-        decls = detector_channels(
-            name, watched, str(entry.get("statistic", "")), str(entry.get("unit", ""))
-        )
-        for decl in decls:
-            got = log.channels.get(decl.topic)
-            if got is None:
-                continue
-            if got.message is None or (
-                decl.message != got.schema_name
-                or diagnosis_message(decl).field_names != got.message.field_names
-            ):
-                raise LogFormatError(
-                    f"{log.path}: channel {decl.topic} carries {got.schema_name}, not "
-                    f"{decl.message} with the fields {[s.log_field for s in decl.series]}"
-                )
-            known = RECORD_CHANNELS.get(decl.topic)
-            if known is None or _layout(known) != _layout(decl):
-                declare_channel(decl, replace=True)
-
-
-def _layout(decl: ChannelDecl) -> tuple[Any, ...]:
-    return (decl.constant, *((s.name, s.log_field, s.dims) for s in decl.series))
 
 
 def _events(log: McapLog) -> list[Event]:
