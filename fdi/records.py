@@ -17,6 +17,8 @@ __all__ = [
     "LABELS_CHANNEL",
     "MOMENTUM_CHANNEL",
     "SERIES",
+    "THRESHOLD_SUFFIX",
+    "THRESHOLD_TOPIC",
     "ChannelDecl",
     "Event",
     "Run",
