@@ -9,17 +9,22 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "CONSISTENCY_CHANNEL",
+    "DETECTOR_TOPIC",
     "DIAGNOSIS_CHANNELS",
     "DIAGNOSIS_SERIES",
     "KALMAN_CHANNEL",
     "LABELS_CHANNEL",
     "MOMENTUM_CHANNEL",
     "SERIES",
+    "THRESHOLD_SUFFIX",
+    "THRESHOLD_TOPIC",
     "ChannelDecl",
     "Event",
     "Run",
     "SeriesDecl",
     "declare_channel",
+    "detector_channels",
     "withdraw_channel",
 ]
 
@@ -74,11 +79,14 @@ class ChannelDecl:
         message: Full name of its message, e.g. ``"fdi.Residual"``; per-joint
             series are repeated doubles, per-step values doubles, in this order.
         series: The series it carries.
+        constant: Its series hold one value over the run: written at the first and
+            the last step only, read back repeated at every step.
     """
 
     topic: str
     message: str
     series: tuple[SeriesDecl, ...]
+    constant: bool = False
 
 
 #: Ground-truth fault codes per joint (0 healthy, see :class:`fdi.faults.FaultType`).
@@ -104,11 +112,25 @@ KALMAN_CHANNEL = ChannelDecl(
     ),
 )
 
-#: The diagnosis channels a log may carry, by topic: the fault labels and every
-#: registered observer's outputs (:func:`declare_channel`); read by the run log.
-DIAGNOSIS_CHANNELS: dict[str, ChannelDecl] = {
-    c.topic: c for c in (LABELS_CHANNEL, MOMENTUM_CHANNEL, KALMAN_CHANNEL)
-}
+#: The diagnosis's kinematic consistency residual (see :mod:`fdi.monitor.pipeline`).
+CONSISTENCY_CHANNEL = ChannelDecl(
+    "/residual/consistency",
+    "fdi.Consistency",
+    (SeriesDecl("consistency", ("nv",), "rad/s", "kinematic consistency residual"),),
+)
+_SHIPPED = (LABELS_CHANNEL, MOMENTUM_CHANNEL, KALMAN_CHANNEL, CONSISTENCY_CHANNEL)
+
+#: Topic of a detector's channel: ``DETECTOR_TOPIC.format(name="cusum")``.
+DETECTOR_TOPIC = "/detector/{name}"
+#: Suffix of a detector's threshold series (and message) beside its statistic's.
+THRESHOLD_SUFFIX = "_threshold"
+#: Suffix of the topic of a detector's threshold beside its statistic's.
+THRESHOLD_TOPIC = "/threshold"
+
+#: The diagnosis channels a log may carry, by topic: the fault labels, the consistency
+#: residual, every registered observer's outputs and every detector run so far
+#: (:func:`declare_channel`); read by the run log.
+DIAGNOSIS_CHANNELS: dict[str, ChannelDecl] = {c.topic: c for c in _SHIPPED}
 
 #: Per-step arrays of the diagnosis, present when the run had it (else ``None``),
 #: with their shape after the time axis; derived from :data:`DIAGNOSIS_CHANNELS`.
@@ -124,14 +146,74 @@ def _derive() -> None:
 _derive()
 
 
-def declare_channel(channel: ChannelDecl) -> None:
+def detector_channels(
+    name: str, watches: tuple[SeriesDecl, ...], statistic: str, unit: str
+) -> tuple[ChannelDecl, ChannelDecl]:
+    """The log channels of a detector: its statistic, and its threshold, per watched output.
+
+    A detector on the outputs ``watches`` (e.g. the momentum and consistency residuals)
+    has one statistic and one threshold per input channel; both channels split them
+    by output. With ``name = "cusum"``, ``/detector/cusum`` (message
+    ``fdi.detector.cusum``) carries the statistic at every step in the fields
+    ``residual`` and ``consistency`` (one value per joint), and
+    ``/detector/cusum/threshold`` (``fdi.detector.cusum_threshold``) the threshold
+    in fields of the same names, constant over the run and so written at the first
+    and the last step only: Foxglove plots ``/detector/cusum.consistency[0]`` against
+    ``/detector/cusum/threshold.consistency[0]``, a line across the run. The series
+    of a run are ``{name}_{output}`` and ``{name}_{output}_threshold``
+    (``run.cusum_residual``), each shaped like the output at every step;
+    :meth:`Run.statistic` and :meth:`Run.threshold` stack them channel-wise.
+
+    Args:
+        name: The detector's name (its kind), an identifier.
+        watches: The declarations of the outputs it watches, in its channel order.
+        statistic: Name of its decision statistic.
+        unit: Unit of the statistic and threshold.
+    """
+    topic = DETECTOR_TOPIC.format(name=name)
+    stats = tuple(
+        SeriesDecl(f"{name}_{w.name}", w.dims, unit, f"{name} {statistic} on {w.name}", w.name)
+        for w in watches
+    )
+    limits = tuple(
+        SeriesDecl(
+            f"{name}_{w.name}{THRESHOLD_SUFFIX}",
+            w.dims,
+            unit,
+            f"{name} threshold on {w.name}",
+            w.name,
+        )
+        for w in watches
+    )
+    return (
+        ChannelDecl(topic, f"fdi.detector.{name}", stats),
+        ChannelDecl(
+            topic + THRESHOLD_TOPIC, f"fdi.detector.{name}{THRESHOLD_SUFFIX}", limits, True
+        ),
+    )
+
+
+def declare_channel(channel: ChannelDecl, *, replace: bool = False) -> None:
     """Add a diagnosis channel (an observer's outputs) to the log and to :class:`Run`.
+
+    Args:
+        channel: The channel.
+        replace: Replace a channel of the same topic (a detector's, see
+            :func:`detector_channels`, re-declared for the run at hand).
 
     Raises:
         ValueError: If its topic, or one of its series names, is declared already.
     """
-    if channel.topic in DIAGNOSIS_CHANNELS:
+    old = DIAGNOSIS_CHANNELS.get(channel.topic)
+    if old is not None and not replace:
         raise ValueError(f"diagnosis channel {channel.topic!r} is declared already")
+    if old == channel:
+        return
+    if old is not None:
+        if old.topic in {c.topic for c in _SHIPPED}:
+            raise ValueError(f"diagnosis channel {old.topic!r} is shipped and stays")
+        del DIAGNOSIS_CHANNELS[old.topic]
+        _derive()
     taken = set(DIAGNOSIS_SERIES) | set(SERIES) | {f.name for f in fields(Run)}
     for s in channel.series:
         if s.name in taken:
@@ -142,7 +224,7 @@ def declare_channel(channel: ChannelDecl) -> None:
 
 def withdraw_channel(topic: str) -> None:
     """Remove a channel added by :func:`declare_channel` (the shipped ones stay)."""
-    if topic in (LABELS_CHANNEL.topic, MOMENTUM_CHANNEL.topic, KALMAN_CHANNEL.topic):
+    if topic in {c.topic for c in _SHIPPED}:
         raise ValueError(f"diagnosis channel {topic!r} is shipped and stays")
     DIAGNOSIS_CHANNELS.pop(topic, None)
     _derive()
@@ -203,9 +285,11 @@ class Run:
         d_hat: Kalman disturbance-torque estimate, N·m, or ``None``.
         d_std: Its standard deviation, N·m, or ``None``.
         nis: Kalman normalised innovation squared ``(n,)``, or ``None``.
+        consistency: Kinematic consistency residual, rad/s, or ``None``.
         observed: The series of further declared diagnosis channels (a registered
-            observer's outputs) by name; each also reads as an attribute
-            (``run.lowpass``).
+            observer's outputs, each detector's statistic and threshold, see
+            :func:`detector_channels`) by name; each also reads as an attribute
+            (``run.lowpass``, ``run.cusum_residual``).
     """
 
     name: str
@@ -232,13 +316,62 @@ class Run:
     d_hat: np.ndarray | None = None
     d_std: np.ndarray | None = None
     nis: np.ndarray | None = None
+    consistency: np.ndarray | None = None
     observed: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __getattr__(self, name: str) -> Any:
         # only reached when normal lookup fails: a declared series kept in `observed`
-        if name != "observed" and name in DIAGNOSIS_SERIES:
-            return self.__dict__.get("observed", {}).get(name)
+        if name != "observed":
+            observed = self.__dict__.get("observed", {})
+            if name in observed or name in DIAGNOSIS_SERIES:
+                return observed.get(name)
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    @property
+    def detectors(self) -> tuple[str, ...]:
+        """Names of the detectors whose statistic the run carries (see :meth:`statistic`)."""
+        prefix = DETECTOR_TOPIC.format(name="")
+        return tuple(
+            c.topic[len(prefix) :]
+            for c in DIAGNOSIS_CHANNELS.values()
+            if c.topic.startswith(prefix)
+            and not c.constant
+            and c.series
+            and c.series[0].name in self.observed
+        )
+
+    def statistic(self, detector: str) -> np.ndarray:
+        """A detector's decision statistic ``(n, channels)``, its input's channels in order.
+
+        NaN before the detector watches (the observers' warm-up).
+
+        Raises:
+            KeyError: If the run carries no statistic of ``detector``.
+        """
+        return self._detector_series(detector, threshold=False)
+
+    def threshold(self, detector: str) -> np.ndarray:
+        """A detector's threshold ``(n, channels)`` at each step, in the statistic's unit.
+
+        Raises:
+            KeyError: If the run carries no statistic of ``detector``.
+        """
+        return self._detector_series(detector, threshold=True)
+
+    def _detector_series(self, detector: str, *, threshold: bool) -> np.ndarray:
+        topic = DETECTOR_TOPIC.format(name=detector) + (THRESHOLD_TOPIC if threshold else "")
+        decl = DIAGNOSIS_CHANNELS.get(topic)
+        if (
+            decl is None
+            or detector not in self.detectors
+            or any(s.name not in self.observed for s in decl.series)
+        ):
+            raise KeyError(
+                f"run {self.name!r} has no {'threshold' if threshold else 'statistic'} of "
+                f"detector {detector!r}; it has {', '.join(self.detectors) or 'none'}"
+            )
+        parts = [self.observed[s.name] for s in decl.series]
+        return np.concatenate([p[:, None] if p.ndim == 1 else p for p in parts], axis=1)
 
     @property
     def n_steps(self) -> int:
