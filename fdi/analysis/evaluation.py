@@ -306,12 +306,12 @@ def _score_batch(
             continue
         rep = replay([replay_input(batch[b], det) for b in have], det, factors=factors)
         for j, b in enumerate(have):
-            run, (resolved, grace, duration) = batch[b], faults[b]
+            run, (resolved, grace, duration, short) = batch[b], faults[b]
             score = _score(run, det)
             for i, factor in enumerate(factors):
                 m = diagnosis_metrics(
                     resolved, list(rep.events[i][j]), t=run.t, dt=_dt(run),
-                    duration=duration, grace=grace, detector=det,
+                    duration=duration, grace=grace, short_window=short, detector=det,
                 )  # fmt: skip
                 for e in m["diagnosis"]:
                     fault_rows.append(
@@ -371,8 +371,8 @@ def _robot(name: str) -> Any:
     return Robot.load(name)
 
 
-def _faults(run: Run) -> tuple[tuple[Any, ...], float, float]:
-    """The run's resolved faults (and disturbances), its grace and its duration, s."""
+def _faults(run: Run) -> tuple[tuple[Any, ...], float, float, float]:
+    """The run's resolved faults (and disturbances), its grace, duration and short window, s."""
     from fdi.faults.validate import validate_faults
     from fdi.scenario import Scenario
     from fdi.sim.prepare import disturbance_faults
@@ -386,4 +386,5 @@ def _faults(run: Run) -> tuple[tuple[Any, ...], float, float]:
         disturbance_faults(scenario, robot.nv), robot, duration=d, dt=dt, key="disturbances"
     )
     duration = float(run.metrics.get("duration_s", run.n_steps * scenario.dt))
-    return resolved, float(scenario.diagnosis.grace), duration
+    diag = scenario.diagnosis
+    return resolved, float(diag.grace), duration, float(diag.isolation_delay)
