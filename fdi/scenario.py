@@ -24,6 +24,7 @@ from fdi.control import ControllerSpec
 from fdi.errors import ConfigError
 from fdi.faults.parse import fault_from_dict
 from fdi.faults.spec import FaultSpec
+from fdi.mismatch import IDEAL, MismatchSpec
 from fdi.monitor.spec import DiagnosisSpec
 from fdi.sensors import SensorSpec
 
@@ -31,6 +32,7 @@ __all__ = [
     "DisturbanceSpec",
     "Injection",
     "Integrator",
+    "MismatchSpec",
     "PathKind",
     "PlantSpec",
     "Scenario",
@@ -163,10 +165,13 @@ class PlantSpec:
         payload_kg: Mass carried at the end-effector by the true model only, kg.
             The controller's nominal model does not know it.
         integrator: Numerical integrator of the forward dynamics.
+        mismatch: How the true arm differs from the model (default: the ideal
+            arm; ``mismatch = "ideal"`` in TOML says so explicitly).
     """
 
     payload_kg: float = 0.0
     integrator: Integrator = Integrator.SEMI_IMPLICIT_EULER
+    mismatch: MismatchSpec = IDEAL
 
     def __post_init__(self) -> None:
         if self.payload_kg < 0:
@@ -304,9 +309,18 @@ class Scenario:
         """Build a scenario from a parsed table (see :meth:`load` for errors).
 
         The TOML arrays of tables ``[[disturbance]]`` and ``[[fault]]`` map to
-        ``disturbances`` and ``faults``.
+        ``disturbances`` and ``faults``; ``plant.mismatch = "ideal"`` is the ideal arm.
         """
         data = dict(data)
+        plant = data.get("plant")
+        if isinstance(plant, dict) and isinstance(plant.get("mismatch"), str):
+            if plant["mismatch"] != "ideal":
+                raise ConfigError(
+                    f"expected a table or 'ideal', got {plant['mismatch']!r}",
+                    key="plant.mismatch",
+                    source=source,
+                )
+            data["plant"] = {**plant, "mismatch": IDEAL}
         for one, many in (("disturbance", "disturbances"), ("fault", "faults")):
             if one in data:
                 if many in data:
@@ -357,6 +371,21 @@ class Scenario:
     def replace(self, **changes: Any) -> Scenario:
         """A copy with some fields changed (``dataclasses.replace``)."""
         return dataclasses.replace(self, **changes)
+
+    def ideal(self) -> Scenario:
+        """A copy whose simulated arm is exactly the model (``plant.mismatch`` ideal)."""
+        return self.replace(plant=dataclasses.replace(self.plant, mismatch=IDEAL))
+
+    def pin_arm(self) -> Scenario:
+        """A copy whose arm seed is resolved, so that copies with other seeds keep this arm.
+
+        The ideal arm, or one with an explicit ``plant.mismatch.seed``, is returned as is.
+        """
+        spec = self.plant.mismatch
+        if spec.ideal or spec.seed is not None:
+            return self
+        mismatch = spec.pinned(self.seed)
+        return self.replace(plant=dataclasses.replace(self.plant, mismatch=mismatch))
 
 
 def available_scenarios() -> list[str]:

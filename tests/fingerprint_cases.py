@@ -30,8 +30,11 @@ ARRAYS = (
 
 
 def cases() -> dict[str, list[fdi.Scenario]]:
-    """Case name -> the scenarios simulated together (one ``fdi.simulate`` call)."""
-    nominal = fdi.Scenario.load("arm2dof-nominal").replace(duration=2.0)
+    """Case name -> the scenarios simulated together (one ``fdi.simulate`` call).
+
+    Every case runs on the ideal arm (the plant is the model), as when they were recorded.
+    """
+    nominal = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=2.0)
     faults = tuple(
         fdi.parse_fault(s)
         for s in (
@@ -46,9 +49,9 @@ def cases() -> dict[str, list[fdi.Scenario]]:
         nominal.diagnosis,
         tolerance=dataclasses.replace(nominal.diagnosis.tolerance, adapt=True, compensate=True),
     )
-    ur5 = fdi.Scenario.load("ur5-nominal").replace(duration=1.0)
+    ur5 = fdi.Scenario.load("ur5-nominal").ideal().replace(duration=1.0)
     return {
-        "paper-feasible": [fdi.Scenario.load("paper-feasible").replace(duration=1.0)],
+        "paper-feasible": [fdi.Scenario.load("paper-feasible").ideal().replace(duration=1.0)],
         "arm2dof-faults": [
             nominal.replace(name="a-faults", faults=faults),
             nominal.replace(name="a-payload", seed=8, faults=payload),

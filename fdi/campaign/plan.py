@@ -113,7 +113,7 @@ def make_plan(spec: CampaignSpec) -> CampaignPlan:
             fault that is invalid, naming the spec file and key path.
     """
     source = spec.source or spec.name
-    base = _base_scenario(spec, source)
+    base = _base_scenario(spec, source).pin_arm()  # every run is the base's physical arm
     robot = Robot.load(base.robot)
     kinds = _controllers(spec, base, source)
     split = _Split(spec)

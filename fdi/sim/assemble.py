@@ -134,6 +134,8 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
             "limits_relaxed": scenario.relax_limits,
             "limit_violations": [{**to_dict(v), "message": v.describe()} for v in plan.violations],
             "integrator": scenario.plant.integrator.value,
+            # the true arm's drawn parameters (plain numbers per body and joint)
+            "mismatch": {"ideal": True} if p.arm is None else p.arm.to_dict(),
             "faults": [format_fault(f.spec) for f in p.faults if f.key.startswith("faults")],
             "fault_codes": fault_codes(),
         },

@@ -74,7 +74,7 @@ def fingerprint(scenario: Scenario) -> str:
         "trajectory": to_dict(scenario.trajectory),
         "controller": to_dict(scenario.controller),
         "sensors": to_dict(scenario.sensors),
-        "plant": to_dict(scenario.plant),
+        "plant": _plant(scenario),
         "dt": scenario.dt,
         "n_steps": scenario.n_steps,
         "relax_limits": scenario.relax_limits,
@@ -86,6 +86,17 @@ def fingerprint(scenario: Scenario) -> str:
     }
     text = json.dumps(parts, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _plant(scenario: Scenario) -> dict[str, object]:
+    """The plant as the fingerprint sees it: which physical arm, its seed resolved.
+
+    The ideal arm hashes as before the mismatch existed.
+    """
+    plant = to_dict(scenario.pin_arm().plant)
+    if scenario.plant.mismatch.ideal:
+        del plant["mismatch"]
+    return plant
 
 
 def cache_key(scenario: Scenario) -> str:
@@ -284,7 +295,7 @@ def fit_calibration(scenario: Scenario, robots: RobotCache) -> CalibrationSet:
     """
     spec = scenario.diagnosis
     seeds = np.random.SeedSequence([scenario.seed, 0xCA11B]).generate_state(spec.calibration_runs)
-    base = scenario.replace(
+    base = scenario.pin_arm().replace(  # the copies are the same physical arm
         faults=(),
         disturbances=tuple(d for d in scenario.disturbances if d.point is Injection.REFERENCE),
         diagnosis=dataclasses.replace(spec, enabled=True, calibration=""),

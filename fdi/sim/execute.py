@@ -55,7 +55,7 @@ def run_group(rows: Sequence[Prepared], robots: RobotCache) -> BatchResult:
     first = rows[0].scenario
     nominal = robots(first.robot)
     scenarios = [p.scenario for p in rows]
-    plants = [robots(s.robot, s.plant.payload_kg) for s in scenarios]
+    plants = [robots.plant(s) for s in scenarios]
 
     faults = None
     if any(p.faults for p in rows):
@@ -69,8 +69,7 @@ def run_group(rows: Sequence[Prepared], robots: RobotCache) -> BatchResult:
         )
 
     def plant_for(row: int, mass: float) -> Robot:
-        s = scenarios[row]
-        return robots(s.robot, s.plant.payload_kg + mass)
+        return robots.plant(scenarios[row], mass)
 
     parts = loop_parts(
         scenarios,
@@ -79,6 +78,7 @@ def run_group(rows: Sequence[Prepared], robots: RobotCache) -> BatchResult:
         faults=faults,
         plant_for=plant_for,
         diagnosis=make_diagnosis(rows, nominal),
+        arms=[p.arm for p in rows],
     )
     reference = BatchReference(
         q=np.stack([p.plan.q for p in rows], axis=1),

@@ -24,6 +24,7 @@ from fdi.robot import Robot
 from fdi.scenario import Scenario
 from fdi.sim.plant import BatchPlant, PlantFactory
 from fdi.sim.sensors import JointSensors
+from fdi.sim.true_arm import ArmDraw, Friction
 
 __all__ = ["LoopParts", "loop_parts"]
 
@@ -73,6 +74,7 @@ def loop_parts(
     faults: FaultSchedule | None = None,
     plant_for: PlantFactory | None = None,
     diagnosis: BatchDiagnosis | None = None,
+    arms: Sequence[ArmDraw | None] | None = None,
 ) -> LoopParts:
     """Build the parts of a batch of scenarios sharing a robot, controller and time grid.
 
@@ -84,6 +86,8 @@ def loop_parts(
         faults: The batch's fault schedule, if any row has faults.
         plant_for: ``(row, added payload kg) -> true model`` (needed for payload faults).
         diagnosis: The batch's diagnosis (see :class:`BatchDiagnosis`), if diagnosed.
+        arms: Per row, the drawn true arm (``None``: the ideal arm), for its joint
+            friction and actuator delay; ``None`` for a batch of ideal arms.
 
     Raises:
         ConfigError: ``diagnosis.tolerance.adapt`` with a controller whose gains
@@ -104,7 +108,15 @@ def loop_parts(
         nv=nominal.nv,
         n_steps=n,
     )
-    plant = BatchPlant(plants, dt=dt, integrator=first.plant.integrator, plant_for=plant_for)
+    friction, delay = _arm_effects(arms, len(scenarios), nominal.nv)
+    plant = BatchPlant(
+        plants,
+        dt=dt,
+        integrator=first.plant.integrator,
+        plant_for=plant_for,
+        friction=friction,
+        delay=delay,
+    )
     tolerance = None
     if diagnosis is not None and any(s.diagnosis.tolerance.active for s in scenarios):
         specs = [s.diagnosis.tolerance for s in scenarios]
@@ -130,3 +142,22 @@ def loop_parts(
         diagnosis=diagnosis,
         tolerance=tolerance,
     )
+
+
+def _arm_effects(
+    arms: Sequence[ArmDraw | None] | None, batch: int, nv: int
+) -> tuple[Friction | None, np.ndarray | None]:
+    """The batch's joint friction and per-row actuator delays (``None`` where no row has any)."""
+    if arms is None or all(a is None for a in arms):
+        return None, None
+    if len(arms) != batch:
+        raise ValueError(f"need one arm per scenario, got {len(arms)} for {batch}")
+    friction = None
+    if any(a is not None and a.has_friction for a in arms):
+        viscous, coulomb, width = np.zeros((batch, nv)), np.zeros((batch, nv)), np.ones((batch, nv))
+        for b, a in enumerate(arms):
+            if a is not None:
+                viscous[b], coulomb[b], width[b] = a.viscous, a.coulomb, a.coulomb_velocity
+        friction = Friction(viscous, coulomb, width)
+    delay = np.array([0 if a is None else a.actuator_delay for a in arms], dtype=np.intp)
+    return friction, delay if delay.any() else None

@@ -2,6 +2,12 @@
 
 Rows that share a plant model go through one batched forward-dynamics call
 (``abaInParallel``); a batch of one takes the single-state call, the cheapest.
+A true arm that differs from the model (:mod:`fdi.sim.true_arm`) adds joint
+friction and an actuator delay here; the ideal arm has neither and runs the
+plain step::
+
+    tau_k' = tau_{k - d}                   delay of d periods (tau_0 before the first arrives)
+    a = ABA(q, v, tau_k' - tau_f(v))       tau_f(v) = F_v v + F_c tanh(v / v_s)
 """
 
 from __future__ import annotations
@@ -12,6 +18,7 @@ import numpy as np
 
 from fdi.robot import Robot
 from fdi.scenario import Integrator
+from fdi.sim.true_arm import Friction
 
 __all__ = ["BatchPlant", "PlantFactory"]
 
@@ -29,6 +36,8 @@ class BatchPlant:
         dt: Integration step, s.
         integrator: Semi-implicit Euler or RK4.
         plant_for: ``(row, added payload kg) -> true model``, for payload faults.
+        friction: Joint friction of the true arms, ``(batch, nv)`` each, if any.
+        delay: Per row, control periods between a command and its torque, if any.
     """
 
     def __init__(
@@ -38,6 +47,8 @@ class BatchPlant:
         dt: float,
         integrator: Integrator = Integrator.SEMI_IMPLICIT_EULER,
         plant_for: PlantFactory | None = None,
+        friction: Friction | None = None,
+        delay: np.ndarray | None = None,
     ) -> None:
         if not plants:
             raise ValueError("a plant needs at least one row")
@@ -46,6 +57,10 @@ class BatchPlant:
         self.plant_for = plant_for
         self._groups = _group(plants)
         self._dt = np.full((self.batch, self.nv), self.dt)
+        self.friction = friction
+        if friction is not None and friction.viscous.shape != (self.batch, self.nv):
+            raise ValueError(f"friction must be (batch, nv) = {(self.batch, self.nv)}")
+        self._delay = None if delay is None or not np.any(delay) else _Delay(delay, self.nv)
 
     def carry(self, added_kg: np.ndarray) -> None:
         """From now on, row ``b`` carries ``added_kg[b]`` kg more at its end-effector."""
@@ -58,6 +73,11 @@ class BatchPlant:
         self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, q_next: np.ndarray, v_next: np.ndarray
     ) -> None:
         """Integrate ``(q, v)`` over one step under ``tau`` (held) into ``(q_next, v_next)``."""
+        if self._delay is not None:
+            tau = self._delay(tau)
+        if self.friction is not None:
+            self._step_friction(q, v, tau, q_next, v_next, self.friction)
+            return
         if self.integrator is Integrator.RK4:
             q_next[...], v_next[...] = _rk4(self._groups, q, v, tau, self.dt)
             return
@@ -65,6 +85,55 @@ class BatchPlant:
         # v_{k+1} = v_k + a dt ; q_{k+1} = q_k + v_{k+1} dt
         np.add(v, np.multiply(acc, self._dt, out=acc), out=v_next)
         np.add(q, np.multiply(v_next, self._dt, out=acc), out=q_next)
+
+    def _step_friction(
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        tau: np.ndarray,
+        q_next: np.ndarray,
+        v_next: np.ndarray,
+        friction: Friction,
+    ) -> None:
+        """:meth:`step` with ``tau - tau_f(v)`` at each stage's velocity."""
+        if self.integrator is Integrator.RK4:
+            q_next[...], v_next[...] = _rk4(self._groups, q, v, tau, self.dt, friction)
+            return
+        # a = ABA(q, v, tau - tau_f(v))
+        acc = _accelerations(self._groups, q, v, tau - friction.torque(v))
+        # v_{k+1} = v_k + a dt ; q_{k+1} = q_k + v_{k+1} dt
+        np.add(v, acc * self.dt, out=v_next)
+        np.add(q, v_next * self.dt, out=q_next)
+
+
+class _Delay:
+    """Per-row command ring buffer: the torque of step ``k`` is the command of ``k - d_b``.
+
+    Before row ``b``'s first command has waited ``d_b`` periods, the plant receives
+    the first command (the drive holds it; zero torque would drop the arm).
+    """
+
+    def __init__(self, delay: np.ndarray, nv: int) -> None:
+        d = np.asarray(delay, dtype=np.intp)
+        if d.ndim != 1 or (d < 0).any():
+            raise ValueError(f"delay must be one whole number >= 0 per row, got {delay}")
+        self._d = d
+        self._size = int(d.max()) + 1
+        self._buffer = np.empty((self._size, d.size, nv))
+        self._rows = np.arange(d.size)
+        self._uniform = bool((d == d[0]).all())
+        self._k = 0
+
+    def __call__(self, tau: np.ndarray) -> np.ndarray:
+        """Store the command of this step and return the torque that reaches the plant."""
+        k, size = self._k, self._size
+        if k == 0:
+            self._buffer[...] = tau  # tau_{-j} = tau_0
+        self._buffer[k % size] = tau
+        self._k = k + 1
+        if self._uniform:
+            return self._buffer[(k - int(self._d[0])) % size]  # a view, used within the step
+        return self._buffer[(k - self._d) % size, self._rows]
 
 
 def _group(plants: Sequence[Robot]) -> _Groups:
@@ -92,16 +161,25 @@ def _accelerations(groups: _Groups, q: np.ndarray, v: np.ndarray, tau: np.ndarra
 
 
 def _rk4(
-    groups: _Groups, q: np.ndarray, v: np.ndarray, tau: np.ndarray, dt: float
+    groups: _Groups,
+    q: np.ndarray,
+    v: np.ndarray,
+    tau: np.ndarray,
+    dt: float,
+    friction: Friction | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One classical Runge-Kutta step of ``(q, v)' = (v, ABA(q, v, tau))``, tau held."""
-    k1q, k1v = v, _accelerations(groups, q, v, tau)
+    """One classical Runge-Kutta step of ``(q, v)' = (v, ABA(q, v, tau - tau_f(v)))``, tau held."""
+
+    def acc(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return _accelerations(groups, q, v, tau if friction is None else tau - friction.torque(v))
+
+    k1q, k1v = v, acc(q, v)
     k2q = v + 0.5 * dt * k1v
-    k2v = _accelerations(groups, q + 0.5 * dt * k1q, k2q, tau)
+    k2v = acc(q + 0.5 * dt * k1q, k2q)
     k3q = v + 0.5 * dt * k2v
-    k3v = _accelerations(groups, q + 0.5 * dt * k2q, k3q, tau)
+    k3v = acc(q + 0.5 * dt * k2q, k3q)
     k4q = v + dt * k3v
-    k4v = _accelerations(groups, q + dt * k3q, k4q, tau)
+    k4v = acc(q + dt * k3q, k4q)
     # x_{k+1} = x_k + dt/6 (k1 + 2 k2 + 2 k3 + k4)
     q_next = q + dt / 6.0 * (k1q + 2.0 * k2q + 2.0 * k3q + k4q)
     v_next = v + dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)

@@ -20,6 +20,7 @@ from fdi.faults.validate import ResolvedFault, validate_faults
 from fdi.robot import Robot
 from fdi.scenario import Injection, Scenario
 from fdi.sim.plan import PlannedReference, plan_reference
+from fdi.sim.true_arm import ArmDraw, draw_arm
 
 __all__ = [
     "Prepared",
@@ -31,10 +32,12 @@ __all__ = [
 
 
 class RobotCache:
-    """Robots by (name, payload kg), each loaded once."""
+    """Robots by (name, payload kg), each loaded once, and the true arms of scenarios."""
 
     def __init__(self) -> None:
         self._robots: dict[tuple[str, float], Robot] = {}
+        self._draws: dict[tuple[str, Any], ArmDraw] = {}
+        self._arms: dict[tuple[str, Any, float], Robot] = {}
 
     def __call__(self, name: str, payload: float = 0.0) -> Robot:
         """The robot ``name`` carrying ``payload`` kg at its end-effector."""
@@ -42,6 +45,35 @@ class RobotCache:
         if key not in self._robots:
             self._robots[key] = Robot.load(name, payload_kg=payload)
         return self._robots[key]
+
+    def arm(self, scenario: Scenario) -> ArmDraw | None:
+        """The drawn true arm of ``scenario`` (``None`` for the ideal arm), drawn once per arm.
+
+        Raises:
+            ConfigError: A per-joint ``plant.mismatch`` key of the wrong length.
+        """
+        spec = scenario.plant.mismatch
+        if spec.ideal:
+            return None
+        key = (scenario.robot, spec.pinned(scenario.seed))
+        if key not in self._draws:
+            nominal = self(scenario.robot)
+            try:
+                self._draws[key] = draw_arm(nominal, key[1], int(key[1].seed or 0))
+            except ConfigError as e:
+                raise ConfigError(e.detail, key=e.key, source=scenario.name) from e
+        return self._draws[key]
+
+    def plant(self, scenario: Scenario, added: float = 0.0) -> Robot:
+        """The true model of ``scenario``, carrying ``added`` kg more than its ``payload_kg``."""
+        payload = scenario.plant.payload_kg + added
+        draw = self.arm(scenario)
+        if draw is None:
+            return self(scenario.robot, payload)
+        key = (scenario.robot, scenario.plant.mismatch.pinned(scenario.seed), float(payload))
+        if key not in self._arms:
+            self._arms[key] = draw.robot(self(scenario.robot), payload)
+        return self._arms[key]
 
 
 @dataclass
@@ -56,6 +88,7 @@ class Prepared:
         diagnosed: Whether the observers and detectors run.
         calibration: The detector calibration (``None`` when not diagnosed, or
             when the run only records the observers).
+        arm: The drawn true arm (``None`` for the ideal arm, the model itself).
     """
 
     scenario: Scenario
@@ -63,6 +96,7 @@ class Prepared:
     faults: tuple[ResolvedFault, ...]
     diagnosed: bool
     calibration: CalibrationSet | None
+    arm: ArmDraw | None = None
 
 
 def disturbance_faults(scenario: Scenario, nv: int) -> tuple[FaultSpec, ...]:
@@ -149,8 +183,8 @@ def prepare(
         )
         if key not in cache:
             cache[key] = plan_reference(s, nominal)
-        robots(s.robot, s.plant.payload_kg)
-        out.append(Prepared(s, cache[key], faults, diagnosed, None))
+        robots.plant(s)
+        out.append(Prepared(s, cache[key], faults, diagnosed, None, robots.arm(s)))
     if calibrations is not None:
         for p in out:
             if p.diagnosed:
