@@ -7,7 +7,10 @@ calls one step needs, one state per call and through the batched kernels
 (measured in the same process, so the ratios hold on a noisy machine). One
 process, one core: BLAS threads are pinned to 1.
 
-    python benchmarks/throughput.py [--batch 256] [--duration 8] [--repeat 3]
+    python benchmarks/throughput.py [--batch 256] [--duration 8] [--repeat 3] [--ideal]
+
+The runs of a batch are one physical arm (the scenario's, its seed pinned) with other
+noise seeds, as in a campaign; ``--ideal`` runs the exact model instead.
 """
 
 from __future__ import annotations
@@ -30,8 +33,12 @@ import fdi  # noqa: E402
 from fdi.robot import Robot  # noqa: E402
 
 
-def _scenarios(batch: int, duration: float, diagnosis: bool = True) -> list[fdi.Scenario]:
-    base = fdi.Scenario.load("paper").replace(duration=duration)
+def _scenarios(
+    batch: int, duration: float, diagnosis: bool = True, ideal: bool = False
+) -> list[fdi.Scenario]:
+    base = fdi.Scenario.load("paper").pin_arm().replace(duration=duration)
+    if ideal:
+        base = base.ideal()
     if not diagnosis:
         base = base.replace(diagnosis=dataclasses.replace(base.diagnosis, enabled=False))
     return [base.replace(name=f"paper-{i:04d}", seed=base.seed + i) for i in range(batch)]
@@ -88,12 +95,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--batch", type=int, default=256)
     p.add_argument("--duration", type=float, default=8.0, help="simulated seconds per run")
     p.add_argument("--repeat", type=int, default=3, help="best of this many timings")
+    p.add_argument("--ideal", action="store_true", help="the exact model as the plant")
     args = p.parse_args(argv)
 
-    one = _scenarios(1, args.duration)
-    many = _scenarios(args.batch, args.duration)
-    bare_one = _scenarios(1, args.duration, diagnosis=False)
-    bare_many = _scenarios(args.batch, args.duration, diagnosis=False)
+    one = _scenarios(1, args.duration, ideal=args.ideal)
+    many = _scenarios(args.batch, args.duration, ideal=args.ideal)
+    bare_one = _scenarios(1, args.duration, diagnosis=False, ideal=args.ideal)
+    bare_many = _scenarios(args.batch, args.duration, diagnosis=False, ideal=args.ideal)
     # warm caches (URDF, rule base, surface) and fit the detector calibration once
     t0 = time.perf_counter()
     fdi.simulate(one)
@@ -118,6 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     pin_batched = _pinocchio_batched_per_step(robot, gravity, args.batch)
     result = {
         "scenario": "paper",
+        "arm": "ideal" if args.ideal else "true (plant.mismatch)",
         "controller": one[0].controller.kind.value,
         "duration_s": args.duration,
         "steps_per_run": one[0].n_steps,

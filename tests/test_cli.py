@@ -18,7 +18,7 @@ FDI = [sys.executable, "-m", "fdi.cli"]
 
 def _short_scenario(tmp_path: Path, **changes) -> Path:
     """A 0.6 s copy of paper-feasible written as TOML (the three disturbances included)."""
-    d = Scenario.load("paper-feasible").to_dict()
+    d = Scenario.load("paper-feasible").ideal().to_dict()
     d.update(duration=0.6, name="short", **changes)
     d["disturbance"] = d.pop("disturbances")
     d.pop("faults")
@@ -99,7 +99,7 @@ def test_robots_and_scenarios(capsys):
     [
         (
             ["run", "nosuch"],
-            "fdi: error: unknown scenario 'nosuch'; shipped scenarios: arm2dof-nominal, paper",
+            "fdi: error: unknown scenario 'nosuch'; shipped scenarios: arm2dof-ideal, arm2dof",
         ),
         (["inspect", "missing.mcap"], "fdi: error: missing.mcap: no such run log"),
     ],
@@ -142,7 +142,7 @@ def test_a_closed_stdout_ends_the_command_quietly():
 def test_ctrl_c_during_run_is_one_line_and_exit_130_keeping_finished_logs(tmp_path):
     # Two 10 s runs, one after the other (fuzzy PID, then the fixed PID); Ctrl-C (SIGINT
     # to the process group, as a terminal sends it) once the first log is complete.
-    d = Scenario.load("arm2dof-nominal").to_dict()
+    d = Scenario.load("arm2dof-nominal").ideal().to_dict()
     d["name"] = "long"
     d["diagnosis"] = {"enabled": False}
     spec = tmp_path / "long.toml"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import pytest
 
@@ -11,7 +12,7 @@ from fdi.errors import ConfigError
 from fdi.mismatch import IDEAL, MismatchSpec, derived_seed
 from fdi.sim.calibration import fingerprint
 
-ARM = {
+ARM: dict[str, Any] = {
     "seed": 11,
     "mass": 0.05,
     "com": 0.005,
@@ -132,3 +133,9 @@ def test_a_campaign_runs_the_base_scenario_s_arm(tmp_path) -> None:  # noqa: ANN
     arms = {r.scenario.plant.mismatch for r in plan}
     assert arms == {base.pin_arm().plant.mismatch}
     assert len({r.scenario.seed for r in plan}) == 3
+
+
+def test_the_shipped_ideal_scenario_is_the_nominal_one_on_the_ideal_arm() -> None:
+    ideal, nominal = Scenario.load("arm2dof-ideal"), Scenario.load("arm2dof-nominal")
+    assert ideal.plant.mismatch is IDEAL
+    assert ideal == nominal.ideal().replace(name=ideal.name, description=ideal.description)

@@ -298,7 +298,7 @@ def test_figure_of_a_run_without_diagnosis_is_an_error(run):
 @pytest.fixture(scope="module")
 def simulated() -> Run:
     fault = fdi.faults.parse_fault("actuator_bias:joint=2,t=1.5,size=5")
-    scenario = fdi.Scenario.load("arm2dof-nominal").replace(duration=2.5, faults=(fault,))
+    scenario = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=2.5, faults=(fault,))
     (out,) = fdi.simulate([scenario])
     return out
 

@@ -315,7 +315,7 @@ def test_aggregate_by_size_and_caller_keys(arm2dof):
 def test_aggregate_reads_the_metrics_simulated_runs_store():
     import fdi
 
-    base = fdi.Scenario.load("arm2dof-nominal").replace(duration=1.0)
+    base = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=1.0)
     faulty = base.replace(faults=(fdi.parse_fault("actuator_bias:joint=2,t=0.5,size=20"),))
     free, hit = fdi.simulate([base, faulty])
     rows = aggregate([free.metrics, hit.metrics], by=("detector",))

@@ -23,7 +23,7 @@ FDI = [sys.executable, "-m", "fdi.cli"]
 
 SPEC = """
 name = "tiny"
-scenario = "arm2dof-nominal"
+scenario = "arm2dof-ideal"
 duration = 0.3
 seed = 5
 
@@ -320,7 +320,7 @@ def test_cli_run_index_and_errors(tmp_path):
 def test_diagnosed_campaign_calibrates_once_and_points_every_run_at_it(tmp_path):
     text = """
 name = "diag"
-scenario = "arm2dof-nominal"
+scenario = "arm2dof-ideal"
 duration = 1.0
 seed = 4
 

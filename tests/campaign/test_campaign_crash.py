@@ -25,7 +25,7 @@ FDI = [sys.executable, "-m", "fdi.cli"]
 
 SPEC = """
 name = "crash"
-scenario = "arm2dof-nominal"
+scenario = "arm2dof-ideal"
 duration = 1.0
 seed = 11
 

@@ -85,7 +85,7 @@ def test_bad_detector_lists_name_the_key(detectors, key, words):
 
 
 def test_a_scenario_file_takes_detector_tables_and_runs_them():
-    base = fdi.Scenario.load("arm2dof-nominal").replace(duration=1.0)
+    base = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=1.0)
     data = base.to_dict()
     data["diagnosis"]["detectors"] = ["cusum", {"kind": "glr", "window": 40}]
     data["diagnosis"]["calibration_runs"] = 2

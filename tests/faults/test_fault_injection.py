@@ -61,7 +61,7 @@ def _name(ft: FaultType, joint: int | None) -> str:
 @pytest.fixture(scope="module")
 def runs() -> dict[str, tuple[FaultSpec, fdi.Run]]:
     robot = fdi.Robot.load("arm2dof")
-    base = fdi.Scenario.load("arm2dof-nominal").replace(duration=RUN)
+    base = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=RUN)
     specs = {_name(ft, j): _spec(ft, j, robot) for ft, j in CASES}
     scenarios = [base.replace(name=n, faults=(s,)) for n, s in specs.items()]
     return {r.name: (specs[r.name], r) for r in fdi.simulate(scenarios)}

@@ -33,7 +33,9 @@ def _true_arm(scenario: fdi.Scenario, viscous, coulomb, payload: float) -> fdi.S
 @pytest.fixture(scope="module")
 def arm_run() -> fdi.Run:
     """10 s of the shipped ellipse (arm2dof-nominal) on the true arm."""
-    return fdi.simulate(_true_arm(fdi.Scenario.load("arm2dof-nominal"), VISCOUS, COULOMB, PAYLOAD))
+    return fdi.simulate(
+        _true_arm(fdi.Scenario.load("arm2dof-nominal").ideal(), VISCOUS, COULOMB, PAYLOAD)
+    )
 
 
 @pytest.fixture(scope="module")

@@ -91,10 +91,14 @@ def test_ur5_fit_runs_and_the_residual_falls() -> None:
             [(3.0, 2.0), (3.0, 2.0), (2.0, 1.5), (0.5, 0.4)] + [(0.5, 0.4)] * 2
         )
     )
-    scenario = fdi.Scenario.load("ur5-nominal").replace(
-        duration=4.0,
-        diagnosis=DiagnosisSpec(enabled=False),
-        faults=(*faults, fdi.parse_fault("payload:t=0,size=0.5")),
+    scenario = (
+        fdi.Scenario.load("ur5-nominal")
+        .ideal()
+        .replace(
+            duration=4.0,
+            diagnosis=DiagnosisSpec(enabled=False),
+            faults=(*faults, fdi.parse_fault("payload:t=0,size=0.5")),
+        )
     )
     model = identify([fdi.simulate(scenario)])
     rep = model.report
@@ -107,7 +111,7 @@ def test_ur5_fit_runs_and_the_residual_falls() -> None:
 
 
 def test_cli_identify(tmp_path, capsys) -> None:
-    scenario = fdi.Scenario.load("arm2dof-nominal").replace(
+    scenario = fdi.Scenario.load("arm2dof-ideal").replace(
         duration=4.0,
         diagnosis=DiagnosisSpec(enabled=False),
         faults=(fdi.parse_fault("friction:joint=1,t=0,viscous=1.0,coulomb=2.0"),),

@@ -331,7 +331,7 @@ def test_metadata_records(run: Run, tmp_path: Path) -> None:
 def _faulty_scenario() -> fdi.Scenario:
     import dataclasses
 
-    sc = fdi.Scenario.load("paper-feasible").replace(duration=0.3, disturbances=())
+    sc = fdi.Scenario.load("paper-feasible").ideal().replace(duration=0.3, disturbances=())
     diagnosis = dataclasses.replace(
         sc.diagnosis, detectors=("cusum", "chi2"), primary="chi2", grace=0.15, chi2_window=10
     )

@@ -19,7 +19,7 @@ from fdi.sim.calibration import (
 )
 from fdi.sim.prepare import RobotCache
 
-BASE = fdi.Scenario.load("arm2dof-nominal").replace(duration=1.0)
+BASE = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=1.0)
 BASE = BASE.replace(diagnosis=dataclasses.replace(BASE.diagnosis, calibration_runs=2))
 #: A CUSUM threshold no fit gives: it shows a run took its calibration from the cache.
 MARK = 123.25

@@ -15,7 +15,7 @@ from fdi.errors import ConfigError, FdiError
 from fdi.faults import FaultType, parse_fault
 from fdi.sim.calibration import calibrate_scenario
 
-BASE = fdi.Scenario.load("arm2dof-nominal").replace(duration=1.0)
+BASE = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=1.0)
 
 
 def _with(*faults: str, **changes):

@@ -153,7 +153,7 @@ def test_tolerance_spec_rejects_bad_values(kwargs: dict[str, object], key: str) 
 
 
 def test_adapt_needs_a_pid_controller() -> None:
-    base = fdi.Scenario.load("arm2dof-nominal").replace(duration=0.3)
+    base = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=0.3)
     ct = dataclasses.replace(base.controller, kind=fdi.control.ControllerKind.COMPUTED_TORQUE)
     s = _with(base.replace(controller=ct), "ct-adapt", ToleranceSpec(adapt=True))
     with pytest.raises(ConfigError, match="adapt needs a PID or fuzzy PID") as info:
@@ -165,7 +165,7 @@ def test_adapt_needs_a_pid_controller() -> None:
 
 
 def test_no_tolerance_is_the_loop_as_it_was() -> None:
-    base = fdi.Scenario.load("arm2dof-nominal").replace(duration=1.5)
+    base = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=1.5)
     runs = fdi.simulate(
         [
             _with(base, "off", ToleranceSpec(), REF_FAULT),
@@ -184,7 +184,7 @@ def test_no_tolerance_is_the_loop_as_it_was() -> None:
 
 def test_tolerance_lowers_the_post_fault_error_of_a_diagnosed_actuator_bias() -> None:
     # 20 % of joint 1's effort limit from 0.8 s for 0.7 s in a 1.6 s run.
-    base = fdi.Scenario.load("arm2dof-nominal").replace(duration=1.6)
+    base = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=1.6)
     fault = FaultSpec(type=FaultType.ACTUATOR_BIAS, joint=1, t=0.8, duration=0.7, size=57.24)
     modes = {
         "none": ToleranceSpec(),

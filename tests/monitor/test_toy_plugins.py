@@ -17,7 +17,7 @@ from fdi.records import DIAGNOSIS_SERIES
 
 
 def _scenario() -> fdi.Scenario:
-    base = fdi.Scenario.load("arm2dof-nominal").replace(duration=1.0)
+    base = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=1.0)
     diag = dataclasses.replace(
         base.diagnosis,
         observers=(*base.diagnosis.observers, "lowpass"),

@@ -10,7 +10,7 @@ from fdi.scenario import Scenario
 
 
 def _short(name="paper-feasible", duration=0.6, **changes):
-    return Scenario.load(name).replace(duration=duration, **changes)
+    return Scenario.load(name).ideal().replace(duration=duration, **changes)
 
 
 @pytest.fixture(scope="module")
