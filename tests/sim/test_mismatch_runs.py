@@ -70,3 +70,19 @@ def test_rows_of_a_batch_keep_their_own_arms() -> None:
     for s, run in zip(rows, together, strict=True):
         alone = fdi.simulate(s)
         np.testing.assert_array_equal(run.q, alone.q)
+
+
+def test_the_calibration_copies_are_the_scenario_s_arm() -> None:
+    from fdi.sim.calibration import Calibrator
+
+    # an arm seed derived from the scenario seed: the copies take other seeds, not other arms
+    s = fdi.Scenario.load("arm2dof-nominal").replace(duration=1.0)
+    mismatch = MismatchSpec(mass=0.01)
+    s = s.replace(
+        plant=dataclasses.replace(s.plant, mismatch=mismatch),
+        diagnosis=dataclasses.replace(s.diagnosis, calibration_runs=2),
+    )
+    robots = RobotCache()
+    Calibrator(robots)(s)
+    drawn = {spec.seed for _, spec in robots._draws}
+    assert drawn == {s.pin_arm().plant.mismatch.seed}
