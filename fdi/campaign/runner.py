@@ -31,6 +31,7 @@ from typing import Any, TextIO
 import fdi
 from fdi.campaign.calibrate import calibrated
 from fdi.campaign.executors import local_executor
+from fdi.campaign.identify import identified
 from fdi.campaign.options import check_count
 from fdi.campaign.plan import CampaignPlan, PlannedRun, make_plan
 from fdi.campaign.progress import Progress
@@ -75,14 +76,15 @@ def run_campaign(
     progress: bool | Progress = True,
     stream: TextIO | None = None,
 ) -> CampaignResult:
-    """Run a campaign (or its first ``limit`` runs) into the folder ``out``.
+    """Run a campaign (or a sample of ``limit`` of its runs) into the folder ``out``.
 
     Args:
         spec: A :class:`CampaignSpec`, a shipped campaign name or a spec path.
         out: The dataset folder (created; re-running into it resumes).
         executor: Where batches run; default a local process pool of ``workers``.
         workers: Processes of the default pool (default: the usable cores).
-        limit: Run only the first ``limit`` runs of the plan.
+        limit: Run only a sample of ``limit`` runs that keeps every label in proportion
+            (:meth:`~fdi.campaign.plan.CampaignPlan.limited`).
         batch_size: Most runs per lockstep batch (one task); default: the group's runs
             shared evenly over the workers, at most :data:`MAX_BATCH_ROWS` and at
             most ``batch_steps`` run-steps per batch.
@@ -120,7 +122,7 @@ def run_campaign(
             if stale.is_file():
                 stale.unlink(missing_ok=True)  # runs in flight when a campaign stopped
         found = scan_runs(root)
-        plan = calibrated(plan, root)
+        plan = calibrated(identified(plan, root), root)
         done = {
             k: r
             for k, r in found.items()

@@ -28,10 +28,12 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from fdi._config import to_dict
 from fdi.mismatch import MismatchSpec
 from fdi.robot import Robot
+from fdi.scenario import Scenario
 
-__all__ = ["ArmDraw", "BodyDraw", "Friction", "draw_arm", "true_arm"]
+__all__ = ["ArmDraw", "BodyDraw", "Friction", "draw_arm", "plant_record", "true_arm"]
 
 
 @dataclass(frozen=True)
@@ -202,6 +204,17 @@ def true_arm(nominal: Robot, spec: MismatchSpec, seed: int) -> tuple[Robot, ArmD
     """The true arm drawn around ``nominal`` and its parameters (:func:`draw_arm`)."""
     draw = draw_arm(nominal, spec, seed)
     return draw.robot(nominal), draw
+
+
+def plant_record(scenario: Scenario) -> dict[str, Any]:
+    """The scenario's ``[plant]`` as fingerprints see it: which physical arm, its seed resolved.
+
+    The ideal arm's record is the table without ``mismatch``, as before a true arm existed.
+    """
+    plant: dict[str, Any] = to_dict(scenario.pin_arm().plant)
+    if scenario.plant.mismatch.ideal:
+        del plant["mismatch"]
+    return plant
 
 
 def _perturbed_inertia(inertia: np.ndarray, log_factors: np.ndarray) -> np.ndarray:

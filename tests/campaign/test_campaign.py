@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 
 import fdi
+import fdi.analysis
 import fdi.datasets
 from fdi.campaign import load_campaign, make_plan, run_campaign
 from fdi.campaign.progress import Progress
@@ -79,7 +80,7 @@ def test_grid_plan_counts_ids_seeds_and_sizes(tmp_path):
     assert again.spec_hash == plan.spec_hash
     splits = [r.facts["split"] for r in plan]
     assert set(splits) == {"train", "test"}
-    assert plan.limited(5).runs == plan.runs[:5]
+    assert len(plan.limited(5)) == 5 and plan.limited(None) is plan
 
 
 def test_random_plan_is_seeded_and_counts(tmp_path):
@@ -250,11 +251,45 @@ def test_a_folder_of_another_campaign_is_refused(small, tmp_path):
     assert info.value.key == "out"
 
 
-def test_limit_runs_the_first_runs_of_the_plan(tmp_path):
+def test_limit_samples_every_label_in_proportion(tmp_path):
+    plan = make_plan(load_campaign(_spec(tmp_path)))
+    labels = [r.facts["label"] for r in plan.runs]
+    assert len(plan) == 22  # 2 healthy, 8 actuator_bias, 8 sensor_bias, 4 payload
+    few = plan.limited(4)  # one per label
+    assert sorted(r.facts["label"] for r in few.runs) == sorted(set(labels))
+    # 11 of 22 runs: half of each label
+    half = plan.limited(11)
+    count = {lb: sum(r.facts["label"] == lb for r in half.runs) for lb in set(labels)}
+    assert count == {"healthy": 1, "actuator_bias": 4, "sensor_bias": 4, "payload": 2}
+    # 6: 6 n / 22 = 0.55, 2.18, 2.18, 1.09: 0 + 2 + 2 + 1, one left for the largest
+    # remainder (healthy's 0.55)
+    six = plan.limited(6)
+    count = {lb: sum(r.facts["label"] == lb for r in six.runs) for lb in set(labels)}
+    assert count == {"healthy": 1, "actuator_bias": 2, "sensor_bias": 2, "payload": 1}
+    # deterministic, in plan order, ids kept, spread over the label's runs
+    assert half == plan.limited(11)
+    idx = [r.index for r in half.runs]
+    assert idx == sorted(idx) and all(
+        plan.runs[i].run_id == r.run_id for i, r in zip(idx, half.runs, strict=True)
+    )
+    bias = [r for r in half.runs if r.facts["label"] == "actuator_bias"]
+    assert {r.facts["fault"]["joint"] for r in bias} == {1, 2}
+    assert plan.limited(22) is plan and plan.limited(None) is plan
+    with pytest.raises(ConfigError, match="--limit"):
+        plan.limited(0)
+    # the shipped campaign: every fault type and the fault-free runs in a sample of 20
+    full = make_plan(load_campaign("arm2dof-faults"))
+    kept = {r.facts["label"] for r in full.limited(20).runs}
+    assert kept == {r.facts["label"] for r in full.runs} and "healthy" in kept
+    assert kept >= {t.value for t in FaultType}
+
+
+def test_limit_runs_a_sample_of_the_plan(tmp_path):
     spec = _spec(tmp_path)
-    result = run_campaign(spec, tmp_path / "ds", workers=1, limit=3, progress=False)
+    result = run_campaign(spec, tmp_path / "ds", workers=1, limit=4, progress=False)
     m = fdi.datasets.open(tmp_path / "ds").manifest
-    assert result.planned == 3 and list(m["index"]) == [0, 1, 2]
+    assert result.planned == 4
+    assert sorted(m["label"]) == ["actuator_bias", "healthy", "payload", "sensor_bias"]
 
 
 def test_progress_prints_plain_lines_off_a_terminal():
@@ -349,6 +384,15 @@ calibration_runs = 1
     assert m.loc["actuator_bias", "metric_diagnosis_detected"] == 1.0
     assert m.loc["sensor_bias", "metric_diagnosis_detected"] == 1.0
     assert "detected" in result.summary() and "sensor_bias" in result.diagnosis
+    # what the runs store pools as it is: per-run metrics read back from the logs
+    rows = fdi.analysis.aggregate([r.metrics for r in ds], by=("detector", "fault_class"))
+    by = {r["fault_class"]: r for r in rows}
+    assert by["actuator"]["n_faults"] == 1 and by["actuator"]["n_detected"] == 1
+    assert by["sensor"]["detection_rate"] == 1.0
+    free = m.loc["healthy"]
+    assert by[None]["n_fault_free_runs"] == 1
+    assert abs(by[None]["fault_free_hours"] - free["duration_s"] / 3600.0) < 1e-12
+    assert by[None]["false_alarms"] == free["metric_false_alarms_count"]
     residual = ds.series("residual")
     for run_id in ds.run_ids:
         assert np.array_equal(residual[run_id], ds.load(run_id).residual)
