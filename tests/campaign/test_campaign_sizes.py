@@ -17,7 +17,7 @@ from fdi.sim.calibration import calibrate_scenario
 
 SPEC = """
 name = "sized"
-scenario = "arm2dof-nominal"
+scenario = "arm2dof-ideal"
 duration = 1.0
 seed = 3
 
@@ -150,7 +150,7 @@ def test_saturation_relative_to_the_peak_command():
 
 
 def test_a_saturation_sized_on_the_peak_command_bites():
-    base = fdi.Scenario.load("arm2dof-nominal").replace(duration=2.0)
+    base = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=2.0)
     robot = fdi.Robot.load("arm2dof")
     sizer = Sizer(base, robot)
     limit = sizer.natural(FaultType.ACTUATOR_SATURATION, SizeUnit.FRACTION, 0.3, 1)

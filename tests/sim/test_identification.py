@@ -26,7 +26,7 @@ PAYLOAD = 0.5
 
 
 def _scenario(model: str = "nominal", **diagnosis: Any) -> fdi.Scenario:
-    s = fdi.Scenario.load("arm2dof-nominal").replace(duration=4.0)
+    s = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=4.0)
     return s.replace(
         plant=dataclasses.replace(s.plant, payload_kg=PAYLOAD),
         diagnosis=dataclasses.replace(s.diagnosis, model=model, **diagnosis),
