@@ -7,10 +7,14 @@ calls one step needs, one state per call and through the batched kernels
 (measured in the same process, so the ratios hold on a noisy machine). One
 process, one core: BLAS threads are pinned to 1.
 
-    python benchmarks/throughput.py [--batch 256] [--duration 8] [--repeat 3] [--ideal]
+The paper scenario runs the described loop (the fuzzy PID on the Kalman
+observer's error rate, gains adapted from the diagnosis); ``batch_N_measured_rate``
+is the same batch on the measured error rate without the adaptation, and the
+runs without the diagnosis read the measured error rate too. The runs of a batch
+are one physical arm (the scenario's, its seed pinned) with other noise seeds, as
+in a campaign; ``--ideal`` runs the exact model instead.
 
-The runs of a batch are one physical arm (the scenario's, its seed pinned) with other
-noise seeds, as in a campaign; ``--ideal`` runs the exact model instead.
+    python benchmarks/throughput.py [--batch 256] [--duration 8] [--repeat 3] [--ideal]
 """
 
 from __future__ import annotations
@@ -30,15 +34,27 @@ import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
 import fdi  # noqa: E402
+from fdi.control import SignalSource  # noqa: E402
 from fdi.robot import Robot  # noqa: E402
 
 
 def _scenarios(
-    batch: int, duration: float, diagnosis: bool = True, ideal: bool = False
+    batch: int,
+    duration: float,
+    diagnosis: bool = True,
+    measured: bool = False,
+    ideal: bool = False,
 ) -> list[fdi.Scenario]:
     base = fdi.Scenario.load("paper").pin_arm().replace(duration=duration)
     if ideal:
         base = base.ideal()
+    if measured or not diagnosis:
+        # the loop of before: the fuzzy PID reads the measured error rate, no adaptation
+        # (the observer's estimate needs the diagnosis)
+        controller = dataclasses.replace(base.controller, error_rate=SignalSource.MEASURED)
+        tolerance = dataclasses.replace(base.diagnosis.tolerance, adapt=False)
+        diag = dataclasses.replace(base.diagnosis, tolerance=tolerance)
+        base = base.replace(controller=controller, diagnosis=diag)
     if not diagnosis:
         base = base.replace(diagnosis=dataclasses.replace(base.diagnosis, enabled=False))
     return [base.replace(name=f"paper-{i:04d}", seed=base.seed + i) for i in range(batch)]
@@ -115,6 +131,8 @@ def main(argv: list[str] | None = None) -> int:
     bare_b1_on = _loop_rate(bare_one, args.repeat, log=True)
     bare_bn_off = _loop_rate(bare_many, rep, log=False)
     bare_bn_on = _loop_rate(bare_many, rep, log=True)
+    measured = _scenarios(args.batch, args.duration, measured=True, ideal=args.ideal)
+    measured_bn_off = _loop_rate(measured, rep, False)
 
     runs = fdi.simulate(many[: min(32, args.batch)])
     steps = sum(r.n_steps for r in runs)
@@ -134,6 +152,8 @@ def main(argv: list[str] | None = None) -> int:
         "first_run_with_calibration_s": round(calibration_s, 3),
         "batch_1": {"logging_off": b1_off, "logging_on": b1_on},
         f"batch_{args.batch}": {"logging_off": bn_off, "logging_on": bn_on},
+        # the fuzzy PID on the measured error rate, without the adaptation: the loop of before
+        f"batch_{args.batch}_measured_rate": {"logging_off": measured_bn_off},
         "without_diagnosis": {
             "batch_1": {"logging_on": bare_b1_on},
             f"batch_{args.batch}": {"logging_off": bare_bn_off, "logging_on": bare_bn_on},

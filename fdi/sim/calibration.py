@@ -26,8 +26,6 @@ import os
 import warnings
 from pathlib import Path
 
-import numpy as np
-
 from fdi._config import to_dict
 from fdi._version import __version__
 from fdi.detect.calibration_set import CalibrationSet
@@ -35,10 +33,11 @@ from fdi.detect.registry import detector_entry
 from fdi.errors import ConfigError, FdiError
 from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL
 from fdi.monitor.wiring import calibrate_series
-from fdi.scenario import Injection, Scenario
-from fdi.sim.execute import run_group
+from fdi.scenario import Scenario
+from fdi.sim.calibration_context import calibration_context
+from fdi.sim.holdout import fault_free_outputs, holdout_rates
 from fdi.sim.identification import Identifier, ModelCache, model_digest
-from fdi.sim.prepare import RobotCache, prepare
+from fdi.sim.prepare import RobotCache
 from fdi.sim.true_arm import plant_record
 
 __all__ = [
@@ -47,9 +46,12 @@ __all__ = [
     "Calibrator",
     "cache_key",
     "calibrate_scenario",
+    "calibration_context",
     "default_cache_dir",
+    "fault_free_outputs",
     "fingerprint",
     "fit_calibration",
+    "holdout_rates",
     "sensor_model",
 ]
 
@@ -73,6 +75,8 @@ def fingerprint(scenario: Scenario) -> str:
         scenario.diagnosis,
         calibration="",
         model=model,
+        calibration_check=True,
+        holdout_runs=0,
         tolerance=type(scenario.diagnosis.tolerance)(),
     )
     kinds = [detector_entry(name) for name in diag.detector_names]
@@ -218,12 +222,14 @@ class Calibrator:
                 raise ConfigError(
                     f"{e.detail} ({e.source})", key="diagnosis.calibration", source=scenario.name
                 ) from e
+            checked = scenario.diagnosis.calibration_check
             cal.check(
                 scenario.diagnosis.detector_names,
-                robot=scenario.robot,
+                robot=nominal.name if checked else None,
                 nv=nominal.nv,
                 dt=scenario.dt,
-                sensors=sensor_model(scenario),
+                sensors=sensor_model(scenario) if checked else None,
+                context=calibration_context(scenario, nominal.nv) if checked else None,
                 source=scenario.name,
             )
             return cal
@@ -264,10 +270,10 @@ def _covers(cal: CalibrationSet, scenario: Scenario, nv: int) -> bool:
     try:
         cal.check(
             scenario.diagnosis.detector_names,
-            robot=scenario.robot,
             nv=nv,
             dt=scenario.dt,
             sensors=sensor_model(scenario),
+            context=calibration_context(scenario, nv),
         )
     except ConfigError:
         return False
@@ -282,48 +288,25 @@ def sensor_model(scenario: Scenario) -> dict[str, float]:
 def fit_calibration(scenario: Scenario, robots: RobotCache) -> CalibrationSet:
     """Fit ``scenario``'s detectors on ``diagnosis.calibration_runs`` fault-free copies of it.
 
-    The copies drop the faults and the actuator and sensor disturbances (which are
-    faults too), keep the reference steps (a change of set-point, which a healthy
-    arm follows), take seeds derived from the scenario's (so they differ from the
-    scenario's own draws), and run in one batch.
+    See :func:`fault_free_outputs` for the copies.
 
     Raises:
         ConfigError: If every copy diverged.
     """
     spec = scenario.diagnosis
-    seeds = np.random.SeedSequence([scenario.seed, 0xCA11B]).generate_state(spec.calibration_runs)
-    base = scenario.pin_arm().replace(  # the copies are the same physical arm
-        faults=(),
-        disturbances=tuple(d for d in scenario.disturbances if d.point is Injection.REFERENCE),
-        diagnosis=dataclasses.replace(spec, enabled=True, calibration=""),
-    )
-    rows = [
-        base.replace(name=f"{scenario.name}-calibration-{i}", seed=int(seed))
-        for i, seed in enumerate(seeds)
-    ]
-    result = run_group(prepare(rows, robots), robots)
-    diag = result.diagnosis
-    if diag is None:  # the copies have the diagnosis enabled
-        raise ConfigError("the calibration runs recorded no diagnosis", source=scenario.name)
+    series, _, source = fault_free_outputs(scenario, robots, spec.calibration_runs)
     nominal = robots(scenario.robot)
-    ok = result.diverged_at < 0
-    if not ok.any():
-        raise ConfigError(
-            "every fault-free calibration run diverged; the scenario cannot be calibrated",
-            key="diagnosis",
-            source=scenario.name,
-        )
-    series = {name: a[:, ok] for name, a in diag.outputs.items()}
-    return calibrate_series(
+    cal = calibrate_series(
         spec,
         series,
         dt=scenario.dt,
         robot=nominal.name,
         joint_names=tuple(nominal.joint_names),
         fingerprint=fingerprint(scenario),
-        source=f"{int(ok.sum())} fault-free runs of {scenario.name} ({scenario.duration} s each)",
+        source=source,
         sensors=sensor_model(scenario),
     )
+    return dataclasses.replace(cal, context=calibration_context(scenario, nominal.nv))
 
 
 def calibrate_scenario(
