@@ -17,7 +17,7 @@ from fdi.detect.calibration_set import first_difference
 from fdi.errors import ConfigError
 from fdi.sim.calibration import calibrate_scenario, calibration_context
 
-BASE = fdi.Scenario.load("arm2dof-nominal").replace(duration=1.0)
+BASE = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=1.0)
 
 
 @pytest.fixture(autouse=True)

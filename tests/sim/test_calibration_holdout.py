@@ -13,7 +13,7 @@ from fdi.sim.calibration import calibrate_scenario, holdout_rates
 
 
 def test_holdout_runs_are_new_seeds_and_count_every_detector() -> None:
-    s = fdi.Scenario.load("arm2dof-nominal").replace(duration=1.0)
+    s = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=1.0)
     cal = calibrate_scenario(s, runs=1, cache=False)
     rates = holdout_rates(s, cal, 2)
     assert set(rates) == set(cal.detectors)
@@ -28,7 +28,7 @@ def test_holdout_runs_are_new_seeds_and_count_every_detector() -> None:
 def test_arm_calibrated_to_100_per_hour_holds_on_held_out_runs() -> None:
     # 0.44 h of fit data hold 11 alarms per channel at 25/h (100/h over 4 channels): every
     # threshold comes from the data. 120 held-out runs (0.33 h) expect 33 alarms each.
-    base = fdi.Scenario.load("arm2dof-nominal")
+    base = fdi.Scenario.load("arm2dof-nominal").ideal()
     spec = dataclasses.replace(
         base.diagnosis, false_alarms_per_hour=100.0, calibration_runs=160, holdout_runs=120
     )

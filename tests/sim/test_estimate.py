@@ -133,7 +133,7 @@ def test_the_observer_estimate_needs_the_diagnosis(arm2dof: Robot) -> None:
 
 
 def test_the_nis_gate_takes_the_measurement_while_the_model_does_not_hold(arm2dof: Robot) -> None:
-    s = fdi.Scenario.load("paper-feasible").replace(duration=1.0)  # its actuator step at 0.25 s
+    s = fdi.Scenario.load("paper-feasible").ideal().replace(duration=1.0)  # step at 0.25 s
     run = fdi.simulate(s)
     _, v_hat = replay_estimate(
         arm2dof,
