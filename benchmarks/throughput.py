@@ -10,9 +10,11 @@ process, one core: BLAS threads are pinned to 1.
 The paper scenario runs the described loop (the fuzzy PID on the Kalman
 observer's error rate, gains adapted from the diagnosis); ``batch_N_measured_rate``
 is the same batch on the measured error rate without the adaptation, and the
-runs without the diagnosis read the measured error rate too.
+runs without the diagnosis read the measured error rate too. The runs of a batch
+are one physical arm (the scenario's, its seed pinned) with other noise seeds, as
+in a campaign; ``--ideal`` runs the exact model instead.
 
-    python benchmarks/throughput.py [--batch 256] [--duration 8] [--repeat 3]
+    python benchmarks/throughput.py [--batch 256] [--duration 8] [--repeat 3] [--ideal]
 """
 
 from __future__ import annotations
@@ -37,9 +39,15 @@ from fdi.robot import Robot  # noqa: E402
 
 
 def _scenarios(
-    batch: int, duration: float, diagnosis: bool = True, measured: bool = False
+    batch: int,
+    duration: float,
+    diagnosis: bool = True,
+    measured: bool = False,
+    ideal: bool = False,
 ) -> list[fdi.Scenario]:
-    base = fdi.Scenario.load("paper").replace(duration=duration)
+    base = fdi.Scenario.load("paper").pin_arm().replace(duration=duration)
+    if ideal:
+        base = base.ideal()
     if measured or not diagnosis:
         # the loop of before: the fuzzy PID reads the measured error rate, no adaptation
         # (the observer's estimate needs the diagnosis)
@@ -103,12 +111,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--batch", type=int, default=256)
     p.add_argument("--duration", type=float, default=8.0, help="simulated seconds per run")
     p.add_argument("--repeat", type=int, default=3, help="best of this many timings")
+    p.add_argument("--ideal", action="store_true", help="the exact model as the plant")
     args = p.parse_args(argv)
 
-    one = _scenarios(1, args.duration)
-    many = _scenarios(args.batch, args.duration)
-    bare_one = _scenarios(1, args.duration, diagnosis=False)
-    bare_many = _scenarios(args.batch, args.duration, diagnosis=False)
+    one = _scenarios(1, args.duration, ideal=args.ideal)
+    many = _scenarios(args.batch, args.duration, ideal=args.ideal)
+    bare_one = _scenarios(1, args.duration, diagnosis=False, ideal=args.ideal)
+    bare_many = _scenarios(args.batch, args.duration, diagnosis=False, ideal=args.ideal)
     # warm caches (URDF, rule base, surface) and fit the detector calibration once
     t0 = time.perf_counter()
     fdi.simulate(one)
@@ -122,7 +131,8 @@ def main(argv: list[str] | None = None) -> int:
     bare_b1_on = _loop_rate(bare_one, args.repeat, log=True)
     bare_bn_off = _loop_rate(bare_many, rep, log=False)
     bare_bn_on = _loop_rate(bare_many, rep, log=True)
-    measured_bn_off = _loop_rate(_scenarios(args.batch, args.duration, measured=True), rep, False)
+    measured = _scenarios(args.batch, args.duration, measured=True, ideal=args.ideal)
+    measured_bn_off = _loop_rate(measured, rep, False)
 
     runs = fdi.simulate(many[: min(32, args.batch)])
     steps = sum(r.n_steps for r in runs)
@@ -134,6 +144,7 @@ def main(argv: list[str] | None = None) -> int:
     pin_batched = _pinocchio_batched_per_step(robot, gravity, args.batch)
     result = {
         "scenario": "paper",
+        "arm": "ideal" if args.ideal else "true (plant.mismatch)",
         "controller": one[0].controller.kind.value,
         "duration_s": args.duration,
         "steps_per_run": one[0].n_steps,

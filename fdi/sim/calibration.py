@@ -38,6 +38,7 @@ from fdi.sim.calibration_context import calibration_context
 from fdi.sim.holdout import fault_free_outputs, holdout_rates
 from fdi.sim.identification import Identifier, ModelCache, model_digest
 from fdi.sim.prepare import RobotCache
+from fdi.sim.true_arm import plant_record
 
 __all__ = [
     "CACHE_ENV",
@@ -85,7 +86,7 @@ def fingerprint(scenario: Scenario) -> str:
         "trajectory": to_dict(scenario.trajectory),
         "controller": to_dict(scenario.controller),
         "sensors": to_dict(scenario.sensors),
-        "plant": to_dict(scenario.plant),
+        "plant": plant_record(scenario),
         "dt": scenario.dt,
         "n_steps": scenario.n_steps,
         "relax_limits": scenario.relax_limits,

@@ -49,7 +49,7 @@ def fault_free_outputs(
     spec = scenario.diagnosis
     tag = _HOLDOUT_TAG if holdout else _FIT_TAG
     seeds = np.random.SeedSequence([scenario.seed, tag]).generate_state(runs)
-    base = scenario.replace(
+    base = scenario.pin_arm().replace(  # the copies are the same physical arm
         faults=(),
         disturbances=tuple(d for d in scenario.disturbances if d.point is Injection.REFERENCE),
         diagnosis=dataclasses.replace(spec, enabled=True, calibration=""),

@@ -49,6 +49,7 @@ from fdi.scenario import Injection, Scenario
 from fdi.sim.assemble import make_run
 from fdi.sim.execute import run_group
 from fdi.sim.prepare import RobotCache, prepare
+from fdi.sim.true_arm import plant_record
 
 if TYPE_CHECKING:  # fdi.identify loads scipy: only when a model is fitted or read
     from fdi.identify.model import IdentifiedModel
@@ -81,7 +82,7 @@ def fingerprint(scenario: Scenario) -> str:
         "trajectory": to_dict(scenario.trajectory),
         "controller": to_dict(scenario.controller),
         "sensors": to_dict(scenario.sensors),
-        "plant": to_dict(scenario.plant),
+        "plant": plant_record(scenario),
         "dt": scenario.dt,
         "n_steps": scenario.n_steps,
         "relax_limits": scenario.relax_limits,
@@ -252,7 +253,7 @@ def fit_model(scenario: Scenario, robots: RobotCache) -> IdentifiedModel:
     spec = scenario.diagnosis
     n = spec.identification_runs
     seeds = np.random.SeedSequence([scenario.seed, _SALT]).generate_state(n)
-    base = scenario.replace(
+    base = scenario.pin_arm().replace(  # the copies are the same physical arm
         faults=(),
         disturbances=tuple(d for d in scenario.disturbances if d.point is Injection.REFERENCE),
         diagnosis=dataclasses.replace(spec, enabled=False, model=MODEL_NOMINAL, calibration=""),
