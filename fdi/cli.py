@@ -62,6 +62,13 @@ def _parser() -> argparse.ArgumentParser:
         "fault-free copies of the scenario) or a model file from `fdi identify`",
     )
     run.add_argument(
+        "--calibration-any",
+        action="store_true",
+        help="use --calibration (or diagnosis.calibration) even if it was fitted for another "
+        "sensor model, arm, observer model or detector settings (diagnosis.calibration_check = "
+        "false)",
+    )
+    run.add_argument(
         "--no-cache",
         action="store_true",
         help="fit the detector calibration (and an identified model) anew instead of taking it "
@@ -83,7 +90,14 @@ def _parser() -> argparse.ArgumentParser:
     cal.add_argument(
         "--runs", type=int, default=None, help="fault-free runs (default: the scenario's)"
     )
-    cal.add_argument("--json", action="store_true", help="print the thresholds as JSON")
+    cal.add_argument(
+        "--holdout-runs",
+        type=int,
+        default=None,
+        help="further fault-free runs (new noise seeds) to count each calibrated detector's "
+        "false alarms on (default: the scenario's diagnosis.holdout_runs; 0: none)",
+    )
+    cal.add_argument("--json", action="store_true", help="print the report as JSON")
     cal.add_argument(
         "--no-cache", action="store_true", help="refit even if the calibration cache has the fit"
     )
@@ -193,6 +207,7 @@ def _print_json(obj: Any) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from fdi._paper import controller_variants
     from fdi.analysis.scoring_report import diagnosis_rows, format_diagnosis
     from fdi.control import ControllerKind
     from fdi.faults import parse_fault
@@ -211,21 +226,24 @@ def _cmd_run(args: argparse.Namespace) -> int:
         )
     if args.model is not None:
         base = base.replace(diagnosis=dataclasses.replace(base.diagnosis, model=args.model))
+    if args.calibration_any:
+        base = base.replace(diagnosis=dataclasses.replace(base.diagnosis, calibration_check=False))
     variants = [base.replace(name=f"{base.name}-{base.controller.kind.value}")]
     if base.controller.kind is ControllerKind.FUZZY_PID and not args.no_compare:
-        fixed = base.replace(
-            name=f"{base.name}-{ControllerKind.PID.value}",
-            controller=dataclasses.replace(base.controller, kind=ControllerKind.PID),
-        )
-        variants.append(fixed)
+        variants += controller_variants(base)
     # imported once the input is valid, so that an error in it is reported at once
     from fdi.analysis import compare, format_table, write_figures
+    from fdi.analysis.gain_jitter import jitter_rows
     from fdi.sim.simulate import simulate
 
     runs = simulate(variants, log_dir=args.out, cache=not args.no_cache)
     by_name = {r.name: r for r in runs}
     figures = [] if args.no_figures else write_figures(by_name, args.out)
-    table = compare(by_name)
+    if not args.no_figures and len(variants) > 2:
+        from fdi._paper import write_adaptation_figures
+
+        figures += write_adaptation_figures(variants, by_name, args.out)
+    table = compare(by_name) + jitter_rows(by_name)
     violations = runs[0].metadata.get("limit_violations", [])
     result = {
         "scenario": base.name,
@@ -249,8 +267,21 @@ def _cmd_run(args: argparse.Namespace) -> int:
             print(f"{base.name}: the reference leaves the joint limits; run with limits relaxed:")
             for v in violations:
                 print(f"  {_violation_line(v)}")
-        baseline = variants[1].name if len(variants) > 1 else None
-        print(format_table(table, baseline=baseline))
+        baseline = next((v.name for v in variants if v.name.endswith("-pid")), None)
+        if len(variants) > 2:
+            from fdi.analysis.gain_jitter import format_variants
+
+            c = base.controller
+            own = (
+                f"{variants[0].name}: the scenario's controller (fuzzy PID; error rate "
+                f"{c.error_rate.value}, error {c.error.value}; gains adapted from the diagnosis: "
+                f"{'yes' if base.diagnosis.tolerance.adapt else 'no'}); jitter: std of the "
+                "step-to-step gain change away from the disturbances"
+            )
+            print(own)
+            print(format_variants(table, baseline=baseline))
+        else:
+            print(format_table(table, baseline=baseline))
         text = format_diagnosis(by_name)
         if text:
             print()
@@ -266,11 +297,14 @@ _DIAGNOSIS_EVENTS = ("fault_onset", "fault_end", "detection", "isolation", "dive
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from fdi.monitor.wiring import warmup_steps
     from fdi.scenario import Scenario
-    from fdi.sim.calibration import calibrate_scenario
+    from fdi.sim.calibration import calibrate_scenario, holdout_rates
+    from fdi.sim.calibration_report import format_report, report, with_holdout
 
-    if args.runs is not None and args.runs < 1:
-        raise ConfigError(f"must be >= 1, got {args.runs}", key="--runs", source="command line")
+    for flag, value, least in (("--runs", args.runs, 1), ("--holdout-runs", args.holdout_runs, 0)):
+        if value is not None and value < least:
+            raise ConfigError(f"must be >= {least}, got {value}", key=flag, source="command line")
     if args.out.suffix != ".toml":
         raise ConfigError(
             f"calibration file must end in .toml, got {args.out.name!r}",
@@ -279,23 +313,15 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         )
     scenario = Scenario.load(args.scenario)
     cal = calibrate_scenario(scenario, runs=args.runs, cache=not args.no_cache)
-    path = cal.save(args.out)
-    rows = {
-        name: {
-            "threshold": _threshold(c),
-            "method": c.method.value,
-            "false_alarms_per_hour": c.false_alarms_per_hour,
-        }
-        for name, c in cal.detectors.items()
-    }
+    n_holdout = scenario.diagnosis.holdout_runs if args.holdout_runs is None else args.holdout_runs
+    rates = holdout_rates(scenario, cal, n_holdout) if n_holdout > 0 else {}
+    path = with_holdout(cal, rates).save(args.out)
+    warm = scenario.duration - warmup_steps(scenario.diagnosis, scenario.dt) * scenario.dt
+    table = report(cal, rates, run_seconds=warm)
     if args.json:
-        _print_json({"file": str(path), "fingerprint": cal.fingerprint, "detectors": rows})
+        _print_json({"file": str(path), "fingerprint": cal.fingerprint, **table})
     else:
-        for name, row in rows.items():
-            print(
-                f"{name:<10} threshold {row['threshold']:.4g} ({row['method']}), predicted "
-                f"{row['false_alarms_per_hour']:.3g} false alarms per hour"
-            )
+        print(format_report(table))
         print(f"calibration: {path}")
     return 0
 
@@ -318,13 +344,6 @@ def _cmd_faults(args: argparse.Namespace) -> int:
 
     rows = {kind.name: kind.describe() for kind in fault_kinds()}
     return _print_listing(rows, args.json)
-
-
-def _threshold(cal: Any) -> float:
-    """The threshold a calibrated detector uses (the χ² test's may come from a probability)."""
-    det = cal.make_detector()
-    det.reset(1, cal.nv)
-    return float(det.threshold.max())
 
 
 def _cmd_detectors(args: argparse.Namespace) -> int:

@@ -153,8 +153,9 @@ def make_plan(spec: CampaignSpec) -> CampaignPlan:
             fault that is invalid, naming the spec file and key path.
     """
     source = spec.source or spec.name
-    base = _base_scenario(spec, source)
-    robot = Robot.load(base.robot)
+    base = _base_scenario(spec, source).pin_arm()  # every run is the base's physical arm
+    opts = base.robot_options
+    robot = Robot.load(base.robot, ee_frame=opts.tool_frame, locked=opts.locked_map)
     kinds = _controllers(spec, base, source)
     split = _Split(spec)
     runs: list[PlannedRun] = []

@@ -17,13 +17,27 @@ topic                      message                 fields (Run series)
 ``/faults/labels``         ``fdi.FaultLabels``     code (labels), when diagnosed
 ``/residual/momentum``     ``fdi.Residual``        residual (residual), when diagnosed
 ``/observer/kalman``       ``fdi.KalmanObserver``  d_hat, d_std, nis, when diagnosed
+``/residual/consistency``  ``fdi.Consistency``     consistency (consistency), when diagnosed
+``/detector/<name>``       ``fdi.detector.<name>`` per watched output ``o``: ``o``, the
+                                                   statistic, when detected (see below)
+``/detector/<name>/        ``fdi.detector.         per watched output ``o``: ``o``, the
+threshold``                <name>_threshold``      threshold, at the first and last step
 ``/events``                ``fdi.Event``           one message per :class:`~fdi.records.Event`
 =========================  ======================  ==========================================
 
 The diagnosis channels are derived from their declarations in
-:data:`fdi.records.DIAGNOSIS_CHANNELS`: the three above, and one per further
-registered observer (:mod:`fdi.observers.table`), whose series a read run keeps
-in :attr:`Run.observed`.
+:data:`fdi.records.DIAGNOSIS_CHANNELS`: the four above, one per further
+registered observer (:mod:`fdi.observers.table`), and one per detector of the
+run and its threshold (:func:`fdi.records.detector_channels`, from the detector
+table's ``watches``, ``statistic`` and ``unit``): e.g.
+``/detector/cusum.residual[0]`` is the CUSUM statistic on joint 1's momentum
+residual, ``/detector/cusum/threshold.consistency[0]`` its threshold on joint
+1's consistency residual (constant over the run, so two messages that Foxglove
+joins with a line), ``/detector/chi2.nis`` the windowed NIS. A read run keeps
+these series in :attr:`Run.observed` (``run.cusum_residual``;
+:meth:`Run.statistic` stacks them channel-wise); a log read in a process that
+has not run the detector rebuilds the channel's declaration from its schema.
+Each diagnosis channel is in chunks of its own, so that it reads alone.
 
 Every per-joint field is a packed ``repeated double`` (one value per joint, in
 joint order); ``t`` is a ``double`` (s). Foxglove plots e.g.
@@ -47,6 +61,7 @@ import numpy as np
 
 from fdi._version import __version__
 from fdi.errors import LogFormatError
+from fdi.io.detector_channels import declare_detectors
 from fdi.io.encode import ChannelData, log_times
 from fdi.io.foreign import MessageBatch
 from fdi.io.reader import McapLog
@@ -71,7 +86,13 @@ from fdi.io.schema import (
 )
 from fdi.io.writer import DEFAULT_CHUNK_BYTES, DEFAULT_ZSTD_LEVEL, McapWriter
 from fdi.records import DIAGNOSIS_CHANNELS as RECORD_CHANNELS
-from fdi.records import DIAGNOSIS_SERIES, SERIES, ChannelDecl, Event, Run
+from fdi.records import (
+    DIAGNOSIS_SERIES,
+    SERIES,
+    ChannelDecl,
+    Event,
+    Run,
+)
 
 __all__ = [
     "CHANNELS",
@@ -118,11 +139,16 @@ class Source:
 
 @dataclass(frozen=True)
 class ChannelMap:
-    """A channel of the run log and the Run arrays behind its fields."""
+    """A channel of the run log and the Run arrays behind its fields.
+
+    A ``constant`` channel's values hold over the run: it is written at the first and
+    the last step only and read back repeated at every step.
+    """
 
     topic: str
     message: MessageSpec
     sources: tuple[Source, ...]
+    constant: bool = False
 
 
 #: The per-step channels of a run log, in the order of the records of each step.
@@ -168,7 +194,10 @@ CHANNELS: tuple[ChannelMap, ...] = (
 
 def _channel_map(decl: ChannelDecl) -> ChannelMap:
     return ChannelMap(
-        decl.topic, diagnosis_message(decl), tuple(Source(x.log_field, x.name) for x in decl.series)
+        decl.topic,
+        diagnosis_message(decl),
+        tuple(Source(x.log_field, x.name) for x in decl.series),
+        decl.constant,
     )
 
 
@@ -255,6 +284,14 @@ def write_run(
     diagnosis = [
         ChannelData(c.topic, c.message, {s.field: s.value(arrays) for s in c.sources})
         for c in _present(arrays)
+        if not c.constant
+    ]
+    # A constant channel (a detector's threshold) at the first and the last step only.
+    ends = np.unique(np.array([0, t.shape[0] - 1])) if t.shape[0] else np.zeros(0, int)
+    constant = [
+        ChannelData(c.topic, c.message, {s.field: s.value(arrays)[ends] for s in c.sources})
+        for c in _present(arrays)
+        if c.constant
     ]
     events = sorted(run.events, key=lambda e: e.time)
     event_times = log_times(np.array([e.time for e in events], dtype=np.float64))
@@ -274,6 +311,8 @@ def write_run(
         w.write_steps(log_time, channels)
         for channel in diagnosis:
             w.write_steps(log_time, [channel])
+        for channel in constant:
+            w.write_steps(log_time[ends], [channel])
         w.write_messages(EVENTS_TOPIC, EVENT, event_times.tolist(), payloads)
         for batch in extra:
             w.write_messages(batch.topic, batch.schema, batch.log_time, batch.payloads)
@@ -306,6 +345,8 @@ def load_run(path: str | os.PathLike[str]) -> Run:
     log = McapLog(path)
     info = read_info(log)
     n = int(info["n_steps"])
+    metadata = read_json_record(log, "run.metadata")
+    declare_detectors(log, metadata)
     wanted = [c for c in CHANNELS if any(s.series for s in c.sources)]
     wanted += [c for c in diagnosis_channels() if c.topic in log.channels]
     data = log.read([c.topic for c in wanted])
@@ -317,6 +358,8 @@ def load_run(path: str | os.PathLike[str]) -> Run:
             if s.series is None:
                 continue
             a = fields[s.field]
+            if c.constant and n > 0 and a.shape[0] in (1, 2):
+                a = np.repeat(a[:1], n, axis=0)  # the value over the run, at every step
             if a.shape[0] != n:
                 raise LogFormatError(f"{log.path}: {c.topic} has {a.shape[0]} of {n} steps")
             if s.component is None:
@@ -330,7 +373,7 @@ def load_run(path: str | os.PathLike[str]) -> Run:
     kwargs.update(
         name=info.get("name", ""),
         events=_events(log),
-        metadata=read_json_record(log, "run.metadata"),
+        metadata=metadata,
         metrics=read_json_record(log, "run.metrics"),
         status=info.get("status", ""),
         path=log.path,

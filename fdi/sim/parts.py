@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fdi.control import Controller, GainScaled, make_controller
+from fdi.control import Controller, GainScaled, SignalSource, make_controller
 from fdi.errors import ConfigError
 from fdi.faults.schedule import FaultSchedule
 from fdi.monitor.pipeline import BatchDiagnosis
@@ -22,8 +22,10 @@ from fdi.monitor.tolerance import FaultTolerance
 from fdi.observers.sensor_model import SensorNoise
 from fdi.robot import Robot
 from fdi.scenario import Scenario
+from fdi.sim.estimate import LoopEstimate
 from fdi.sim.plant import BatchPlant, PlantFactory
 from fdi.sim.sensors import JointSensors
+from fdi.sim.true_arm import ArmDraw, Friction
 
 __all__ = ["LoopParts", "loop_parts"]
 
@@ -42,6 +44,7 @@ class LoopParts:
         faults: The batch's fault schedule, when some row has faults.
         diagnosis: The batch's observers, detectors and isolation, when diagnosed.
         tolerance: Fault-tolerant control, when some diagnosed row asks for it.
+        estimate: The state estimate the controller reads, when it reads one.
     """
 
     dt: float
@@ -53,6 +56,7 @@ class LoopParts:
     faults: FaultSchedule | None = None
     diagnosis: BatchDiagnosis | None = None
     tolerance: FaultTolerance | None = None
+    estimate: LoopEstimate | None = None
 
     @property
     def batch(self) -> int:
@@ -73,6 +77,7 @@ def loop_parts(
     faults: FaultSchedule | None = None,
     plant_for: PlantFactory | None = None,
     diagnosis: BatchDiagnosis | None = None,
+    arms: Sequence[ArmDraw | None] | None = None,
 ) -> LoopParts:
     """Build the parts of a batch of scenarios sharing a robot, controller and time grid.
 
@@ -84,10 +89,14 @@ def loop_parts(
         faults: The batch's fault schedule, if any row has faults.
         plant_for: ``(row, added payload kg) -> true model`` (needed for payload faults).
         diagnosis: The batch's diagnosis (see :class:`BatchDiagnosis`), if diagnosed.
+        arms: Per row, the drawn true arm (``None``: the ideal arm), for its joint
+            friction and actuator delay; ``None`` for a batch of ideal arms.
 
     Raises:
         ConfigError: ``diagnosis.tolerance.adapt`` with a controller whose gains
-            cannot be scaled (:class:`fdi.control.GainScaled`).
+            cannot be scaled (:class:`fdi.control.GainScaled`); a controller that
+            reads the observer's estimate (``controller.error_rate``, ``error`` or
+            ``observer_derivative``) without a diagnosis to take it from.
         ValueError: Payload faults without ``plant_for``, or rows that do not match.
     """
     first = scenarios[0]
@@ -104,7 +113,30 @@ def loop_parts(
         nv=nominal.nv,
         n_steps=n,
     )
-    plant = BatchPlant(plants, dt=dt, integrator=first.plant.integrator, plant_for=plant_for)
+    friction, delay = _arm_effects(arms, len(scenarios), nominal.nv)
+    plant = BatchPlant(
+        plants,
+        dt=dt,
+        integrator=first.plant.integrator,
+        plant_for=plant_for,
+        friction=friction,
+        delay=delay,
+    )
+    estimate = None
+    if first.controller.uses_estimate:
+        if diagnosis is None:
+            key = next(
+                f"controller.{name}"
+                for name in ("error_rate", "error", "observer_derivative")
+                if getattr(first.controller, name) not in (SignalSource.MEASURED, False)
+            )
+            raise ConfigError(
+                "the observer's estimate needs the diagnosis (its Kalman observer); enable it "
+                "(diagnosis.enabled, with sensors.velocity_noise_std > 0) or use 'measured'",
+                key=key,
+                source=first.name,
+            )
+        estimate = LoopEstimate.of(diagnosis, nominal, SensorNoise.from_spec(first.sensors), dt=dt)
     tolerance = None
     if diagnosis is not None and any(s.diagnosis.tolerance.active for s in scenarios):
         specs = [s.diagnosis.tolerance for s in scenarios]
@@ -129,4 +161,24 @@ def loop_parts(
         faults=faults,
         diagnosis=diagnosis,
         tolerance=tolerance,
+        estimate=estimate,
     )
+
+
+def _arm_effects(
+    arms: Sequence[ArmDraw | None] | None, batch: int, nv: int
+) -> tuple[Friction | None, np.ndarray | None]:
+    """The batch's joint friction and per-row actuator delays (``None`` where no row has any)."""
+    if arms is None or all(a is None for a in arms):
+        return None, None
+    if len(arms) != batch:
+        raise ValueError(f"need one arm per scenario, got {len(arms)} for {batch}")
+    friction = None
+    if any(a is not None and a.has_friction for a in arms):
+        viscous, coulomb, width = np.zeros((batch, nv)), np.zeros((batch, nv)), np.ones((batch, nv))
+        for b, a in enumerate(arms):
+            if a is not None:
+                viscous[b], coulomb[b], width[b] = a.viscous, a.coulomb, a.coulomb_velocity
+        friction = Friction(viscous, coulomb, width)
+    delay = np.array([0 if a is None else a.actuator_delay for a in arms], dtype=np.intp)
+    return friction, delay if delay.any() else None

@@ -32,6 +32,7 @@ from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL
 from fdi.robot import Robot
 from fdi.scenario import Injection, RobotOptions, Scenario
 from fdi.sim.plan import PlannedReference, plan_reference
+from fdi.sim.true_arm import ArmDraw, draw_arm
 
 if TYPE_CHECKING:  # fdi.identify loads scipy: only where a model is read
     from fdi.identify.model import IdentifiedModel
@@ -47,10 +48,12 @@ __all__ = [
 
 
 class RobotCache:
-    """Robots by (name, payload kg, options), each loaded once."""
+    """Robots by (name, payload kg, options), each loaded once, and the true arms of scenarios."""
 
     def __init__(self) -> None:
         self._robots: dict[tuple[str, float, RobotOptions], Robot] = {}
+        self._draws: dict[tuple[str, RobotOptions, Any], ArmDraw] = {}
+        self._arms: dict[tuple[str, RobotOptions, Any, float], Robot] = {}
 
     def __call__(
         self, name: str, payload: float = 0.0, options: RobotOptions | None = None
@@ -70,6 +73,38 @@ class RobotCache:
             )
         return self._robots[key]
 
+    def arm(self, scenario: Scenario) -> ArmDraw | None:
+        """The drawn true arm of ``scenario`` (``None`` for the ideal arm), drawn once per arm.
+
+        Raises:
+            ConfigError: A per-joint ``plant.mismatch`` key of the wrong length.
+        """
+        spec = scenario.plant.mismatch
+        if spec.ideal:
+            return None
+        opts = scenario.robot_options
+        key = (scenario.robot, opts, spec.pinned(scenario.seed))
+        if key not in self._draws:
+            nominal = self(scenario.robot, options=opts)
+            try:
+                self._draws[key] = draw_arm(nominal, key[2], int(key[2].seed or 0))
+            except ConfigError as e:
+                raise ConfigError(e.detail, key=e.key, source=scenario.name) from e
+        return self._draws[key]
+
+    def plant(self, scenario: Scenario, added: float = 0.0) -> Robot:
+        """The true model of ``scenario``, carrying ``added`` kg more than its ``payload_kg``."""
+        payload = scenario.plant.payload_kg + added
+        opts = scenario.robot_options
+        draw = self.arm(scenario)
+        if draw is None:
+            return self(scenario.robot, payload, opts)
+        pinned = scenario.plant.mismatch.pinned(scenario.seed)
+        key = (scenario.robot, opts, pinned, float(payload))
+        if key not in self._arms:
+            self._arms[key] = draw.robot(self(scenario.robot, options=opts), payload)
+        return self._arms[key]
+
 
 @dataclass
 class Prepared:
@@ -85,6 +120,7 @@ class Prepared:
             when the run only records the observers).
         model: The identified model the observers run on (``diagnosis.model``, a
             file); ``None`` for the nominal model or when not diagnosed.
+        arm: The drawn true arm (``None`` for the ideal arm, the model itself).
     """
 
     scenario: Scenario
@@ -93,6 +129,7 @@ class Prepared:
     diagnosed: bool
     calibration: CalibrationSet | None
     model: IdentifiedModel | None = None
+    arm: ArmDraw | None = None
 
 
 def disturbance_faults(scenario: Scenario, nv: int) -> tuple[FaultSpec, ...]:
@@ -231,8 +268,8 @@ def prepare(
         )
         if key not in cache:
             cache[key] = plan_reference(s, nominal)
-        robots(s.robot, s.plant.payload_kg, s.robot_options)
-        out.append(Prepared(s, cache[key], faults, diagnosed, None, model))
+        robots.plant(s)
+        out.append(Prepared(s, cache[key], faults, diagnosed, None, model, robots.arm(s)))
     # identify -> the model file -> calibrate (the calibration's observers on that model)
     for p in out:
         if p.diagnosed and p.scenario.diagnosis.model == MODEL_IDENTIFIED and models is not None:
