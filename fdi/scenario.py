@@ -421,8 +421,15 @@ class Scenario:
         return dataclasses.replace(self, **changes)
 
     def ideal(self) -> Scenario:
-        """A copy whose simulated arm is exactly the model (``plant.mismatch`` ideal)."""
-        return self.replace(plant=dataclasses.replace(self.plant, mismatch=IDEAL))
+        """A copy whose simulated arm is exactly the model, for validation.
+
+        ``plant.mismatch`` is ideal and the observers run on the nominal model
+        (``diagnosis.model = "nominal"``): there is nothing to identify.
+        """
+        return self.replace(
+            plant=dataclasses.replace(self.plant, mismatch=IDEAL),
+            diagnosis=dataclasses.replace(self.diagnosis, model="nominal"),
+        )
 
     def pin_arm(self) -> Scenario:
         """A copy whose arm seed is resolved, so that copies with other seeds keep this arm.

@@ -43,6 +43,7 @@ import numpy as np
 
 from fdi._config import to_dict
 from fdi._version import __version__
+from fdi.control.pid_config import SignalSource
 from fdi.errors import ConfigError, FdiError, IdentificationError
 from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL
 from fdi.scenario import Injection, Scenario
@@ -255,10 +256,16 @@ def fit_model(scenario: Scenario, robots: RobotCache) -> IdentifiedModel:
     spec = scenario.diagnosis
     n = spec.identification_runs
     seeds = np.random.SeedSequence([scenario.seed, _SALT]).generate_state(n)
-    base = scenario.pin_arm().replace(  # the copies are the same physical arm
+    # The copies are the same physical arm, without the diagnosis (it needs the model being
+    # fitted), so a controller that reads the observer's estimate reads the measurement here.
+    measured = SignalSource.MEASURED
+    base = scenario.pin_arm().replace(
         faults=(),
         disturbances=tuple(d for d in scenario.disturbances if d.point is Injection.REFERENCE),
         diagnosis=dataclasses.replace(spec, enabled=False, model=MODEL_NOMINAL, calibration=""),
+        controller=dataclasses.replace(
+            scenario.controller, error_rate=measured, error=measured, observer_derivative=False
+        ),
     )
     rows = [
         base.replace(name=f"{scenario.name}-identification-{i}", seed=int(seed))

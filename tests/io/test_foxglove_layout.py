@@ -35,8 +35,10 @@ def _panels(node) -> list[str]:
 
 @pytest.fixture(scope="module")
 def log(tmp_path_factory) -> Path:
-    scenario = fdi.Scenario.load("arm2dof-nominal").replace(
-        duration=0.2, faults=(fdi.parse_fault("actuator_bias:t=0.1,size=0.05,joint=1"),)
+    scenario = (
+        fdi.Scenario.load("arm2dof-nominal")
+        .ideal()
+        .replace(duration=0.2, faults=(fdi.parse_fault("actuator_bias:t=0.1,size=0.05,joint=1"),))
     )
     return fdi.simulate(scenario, log_dir=tmp_path_factory.mktemp("layout")).path
 

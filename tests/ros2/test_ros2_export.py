@@ -21,9 +21,13 @@ from fdi.ros2.export import TOPICS, export_run
 
 @pytest.fixture(scope="module")
 def faulty_run() -> fdi.Run:
-    scenario = fdi.Scenario.load("arm2dof-nominal").replace(
-        duration=1.0,
-        faults=(fdi.parse_fault("actuator_bias:t=0.4,size=0.05,joint=2,duration=0.3"),),
+    scenario = (
+        fdi.Scenario.load("arm2dof-nominal")
+        .ideal()
+        .replace(
+            duration=1.0,
+            faults=(fdi.parse_fault("actuator_bias:t=0.4,size=0.05,joint=2,duration=0.3"),),
+        )
     )
     return fdi.simulate(scenario)
 

@@ -16,7 +16,7 @@ TABLE = {"name": "ur5", "tool_frame": "wrist_3_link", "locked": {"wrist_3_joint"
 
 
 def _scenario(robot) -> fdi.Scenario:
-    d = fdi.Scenario.load("ur5-nominal").to_dict()
+    d = fdi.Scenario.load("ur5-nominal").ideal().to_dict()
     d.update(robot=robot, duration=0.2)
     d.setdefault("diagnosis", {})["enabled"] = False
     return fdi.Scenario.from_dict(d)

@@ -20,7 +20,7 @@ from fdi.sim.scene import TF_RATE_HZ, frame_transforms, scene_batches
 @pytest.fixture(scope="module")
 def logged(tmp_path_factory):
     folder = tmp_path_factory.mktemp("scene")
-    scenario = fdi.Scenario.load("ur5-nominal").replace(duration=0.2)
+    scenario = fdi.Scenario.load("ur5-nominal").ideal().replace(duration=0.2)
     run = fdi.simulate(scenario, log_dir=folder)
     return run, run.path
 
