@@ -292,3 +292,10 @@ def test_robust_noise_fit_ignores_outliers_and_dropouts() -> None:
     np.testing.assert_allclose(robust.scale, STD, rtol=0.05)
     plain = NoiseModel.fit(x, robust=False)
     assert (np.array(plain.scale) > 2 * STD).all()
+
+
+def test_too_little_data_for_the_empirical_fit_is_a_config_error_naming_the_detector():
+    # 0.5 s of a GLR's input: no tail to fit, no theory to fall back on
+    x = np.random.default_rng(3).normal(size=(500, 1, 2))
+    with pytest.raises(ConfigError, match=r"glr: cannot be calibrated on 0.5 s of fault-free data"):
+        calibrate(x, GlrConfig(), target=CalibrationTarget(1.0))
