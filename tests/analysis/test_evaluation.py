@@ -71,7 +71,7 @@ def test_the_mdf_interpolates_on_the_size_grid() -> None:
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory: pytest.TempPathFactory) -> list[Run]:
-    base = fdi.Scenario.load("arm2dof-nominal").replace(duration=1.5)
+    base = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=1.5)
     scenarios = [base.replace(name=f"free-{i}", seed=20 + i) for i in range(3)]
     for i, (kind, size) in enumerate([("actuator_bias", 3), ("actuator_bias", 8)] * 2):
         fault = fdi.parse_fault(f"{kind}:joint={1 + i % 2},t=0.7,size={size}")

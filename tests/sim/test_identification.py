@@ -101,7 +101,7 @@ def test_second_prepare_hits_the_cache(identified, cache_dir: Path) -> None:
 
 def test_nominal_is_the_default_and_prepares_no_model() -> None:
     assert DiagnosisSpec().model == "nominal"
-    (p,) = prepare([fdi.Scenario.load("arm2dof-nominal")], RobotCache())
+    (p,) = prepare([fdi.Scenario.load("arm2dof-ideal")], RobotCache())
     assert p.model is None
     with pytest.raises(ConfigError, match="model") as info:
         DiagnosisSpec(model=" ")

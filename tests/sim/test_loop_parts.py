@@ -131,7 +131,7 @@ def test_the_pid_kinds_scale_their_gains_and_computed_torque_does_not(arm2dof: R
 
 
 def test_parts_refuse_adapting_a_controller_whose_gains_do_not_scale(arm2dof: Robot) -> None:
-    s = fdi.Scenario.load("arm2dof-nominal").replace(duration=0.2)
+    s = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=0.2)
     s = s.replace(
         controller=fdi.control.ControllerSpec(kind=fdi.control.ControllerKind.COMPUTED_TORQUE),
         diagnosis=dataclasses.replace(s.diagnosis, tolerance=ToleranceSpec(adapt=True)),

@@ -80,9 +80,9 @@ def test_the_calibration_copies_are_the_scenario_s_arm() -> None:
     mismatch = MismatchSpec(mass=0.01)
     s = s.replace(
         plant=dataclasses.replace(s.plant, mismatch=mismatch),
-        diagnosis=dataclasses.replace(s.diagnosis, calibration_runs=2),
+        diagnosis=dataclasses.replace(s.diagnosis, calibration_runs=2, model="nominal"),
     )
     robots = RobotCache()
     Calibrator(robots)(s)
-    drawn = {spec.seed for _, spec in robots._draws}
+    drawn = {key[-1].seed for key in robots._draws}
     assert drawn == {s.pin_arm().plant.mismatch.seed}
