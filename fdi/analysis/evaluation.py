@@ -365,10 +365,10 @@ def _score(run: Run, det: str) -> float:
 
 
 @functools.lru_cache(maxsize=8)
-def _robot(name: str) -> Any:
+def _robot(name: str, tool_frame: str | None, locked: tuple[tuple[str, float], ...]) -> Any:
     from fdi.robot import Robot
 
-    return Robot.load(name)
+    return Robot.load(name, ee_frame=tool_frame, locked=dict(locked))
 
 
 def _faults(run: Run) -> tuple[tuple[Any, ...], float, float, float]:
@@ -378,7 +378,8 @@ def _faults(run: Run) -> tuple[tuple[Any, ...], float, float, float]:
     from fdi.sim.prepare import disturbance_faults
 
     scenario = Scenario.from_dict(run.metadata["scenario"], source=f"run {run.name!r}")
-    robot = _robot(scenario.robot)
+    opts = scenario.robot_options
+    robot = _robot(scenario.robot, opts.tool_frame, opts.locked)
     d, dt = scenario.duration, scenario.dt
     resolved = validate_faults(
         scenario.faults, robot, duration=d, dt=dt, key="faults", source=run.name

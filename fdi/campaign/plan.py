@@ -57,7 +57,7 @@ class PlannedRun:
     def group(self) -> tuple[Any, ...]:
         """Runs of one group share a robot and time grid and can run in lockstep."""
         s = self.scenario
-        return (s.robot, s.dt, s.n_steps, s.controller, s.plant.integrator)
+        return (s.robot, s.robot_options, s.dt, s.n_steps, s.controller, s.plant.integrator)
 
 
 @dataclass(frozen=True)
@@ -154,7 +154,8 @@ def make_plan(spec: CampaignSpec) -> CampaignPlan:
     """
     source = spec.source or spec.name
     base = _base_scenario(spec, source).pin_arm()  # every run is the base's physical arm
-    robot = Robot.load(base.robot)
+    opts = base.robot_options
+    robot = Robot.load(base.robot, ee_frame=opts.tool_frame, locked=opts.locked_map)
     kinds = _controllers(spec, base, source)
     split = _Split(spec)
     runs: list[PlannedRun] = []

@@ -96,6 +96,8 @@ def fingerprint(scenario: Scenario) -> str:
         "diagnosis": to_dict(diag),
         "detector_classes": [f"{e.detector.__module__}.{e.detector.__qualname__}" for e in kinds],
     }
+    if scenario.robot_options != type(scenario.robot_options)():  # tool frame, locked joints
+        parts["robot_options"] = to_dict(scenario.robot_options)
     text = json.dumps(parts, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -213,7 +215,7 @@ class Calibrator:
             ConfigError: A saved set that is missing, unreadable, or made for another
                 robot, period or set of detectors.
         """
-        nominal = self.robots(scenario.robot)
+        nominal = self.robots(scenario.robot, options=scenario.robot_options)
         path = scenario.diagnosis.calibration
         if path:
             try:
@@ -295,7 +297,7 @@ def fit_calibration(scenario: Scenario, robots: RobotCache) -> CalibrationSet:
     """
     spec = scenario.diagnosis
     series, _, source = fault_free_outputs(scenario, robots, spec.calibration_runs)
-    nominal = robots(scenario.robot)
+    nominal = robots(scenario.robot, options=scenario.robot_options)
     cal = calibrate_series(
         spec,
         series,

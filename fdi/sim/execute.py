@@ -30,7 +30,14 @@ def group_key(p: Prepared) -> tuple[object, ...]:
     and the model they run on.
     """
     s = p.scenario
-    key: tuple[object, ...] = (s.robot, s.dt, s.n_steps, s.controller, s.plant.integrator)
+    key: tuple[object, ...] = (
+        s.robot,
+        s.robot_options,
+        s.dt,
+        s.n_steps,
+        s.controller,
+        s.plant.integrator,
+    )
     if p.diagnosed:
         cal = p.calibration
         key += (s.sensors, s.diagnosis, None if cal is None else cal.fingerprint)
@@ -76,7 +83,7 @@ def _friction(model: IdentifiedModel) -> Callable[[np.ndarray], np.ndarray]:
 def run_group(rows: Sequence[Prepared], robots: RobotCache) -> BatchResult:
     """Simulate prepared scenarios of one :func:`group_key` in one batch."""
     first = rows[0].scenario
-    nominal = robots(first.robot)
+    nominal = robots(first.robot, options=first.robot_options)
     scenarios = [p.scenario for p in rows]
     plants = [robots.plant(s) for s in scenarios]
 

@@ -105,7 +105,7 @@ def holdout_rates(
         raise ConfigError(f"must be >= 1, got {n_runs}", key="diagnosis.holdout_runs")
     robots = robots if robots is not None else RobotCache()
     series, n_ok, _ = fault_free_outputs(s, robots, n_runs, holdout=True)
-    nominal = robots(s.robot)
+    nominal = robots(s.robot, options=s.robot_options)
     k0 = warmup_steps(spec, s.dt)
     warm = {name: a[k0:] for name, a in series.items()}
     n = next(iter(warm.values())).shape[0]

@@ -30,7 +30,7 @@ from fdi.faults.spec import FaultSpec, FaultType
 from fdi.faults.validate import ResolvedFault, validate_faults
 from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL
 from fdi.robot import Robot
-from fdi.scenario import Injection, Scenario
+from fdi.scenario import Injection, RobotOptions, Scenario
 from fdi.sim.plan import PlannedReference, plan_reference
 from fdi.sim.true_arm import ArmDraw, draw_arm
 
@@ -48,18 +48,29 @@ __all__ = [
 
 
 class RobotCache:
-    """Robots by (name, payload kg), each loaded once, and the true arms of scenarios."""
+    """Robots by (name, payload kg, options), each loaded once, and the true arms of scenarios."""
 
     def __init__(self) -> None:
-        self._robots: dict[tuple[str, float], Robot] = {}
-        self._draws: dict[tuple[str, Any], ArmDraw] = {}
-        self._arms: dict[tuple[str, Any, float], Robot] = {}
+        self._robots: dict[tuple[str, float, RobotOptions], Robot] = {}
+        self._draws: dict[tuple[str, RobotOptions, Any], ArmDraw] = {}
+        self._arms: dict[tuple[str, RobotOptions, Any, float], Robot] = {}
 
-    def __call__(self, name: str, payload: float = 0.0) -> Robot:
-        """The robot ``name`` carrying ``payload`` kg at its end-effector."""
-        key = (name, float(payload))
+    def __call__(
+        self, name: str, payload: float = 0.0, options: RobotOptions | None = None
+    ) -> Robot:
+        """The robot ``name`` carrying ``payload`` kg at its end-effector.
+
+        Args:
+            name: Robot name or URDF path.
+            payload: Point mass at the tool frame, kg.
+            options: Tool frame and locked joints (a scenario's ``robot_options``).
+        """
+        opts = RobotOptions() if options is None else options
+        key = (name, float(payload), opts)
         if key not in self._robots:
-            self._robots[key] = Robot.load(name, payload_kg=payload)
+            self._robots[key] = Robot.load(
+                name, payload_kg=payload, ee_frame=opts.tool_frame, locked=opts.locked_map
+            )
         return self._robots[key]
 
     def arm(self, scenario: Scenario) -> ArmDraw | None:
@@ -71,11 +82,12 @@ class RobotCache:
         spec = scenario.plant.mismatch
         if spec.ideal:
             return None
-        key = (scenario.robot, spec.pinned(scenario.seed))
+        opts = scenario.robot_options
+        key = (scenario.robot, opts, spec.pinned(scenario.seed))
         if key not in self._draws:
-            nominal = self(scenario.robot)
+            nominal = self(scenario.robot, options=opts)
             try:
-                self._draws[key] = draw_arm(nominal, key[1], int(key[1].seed or 0))
+                self._draws[key] = draw_arm(nominal, key[2], int(key[2].seed or 0))
             except ConfigError as e:
                 raise ConfigError(e.detail, key=e.key, source=scenario.name) from e
         return self._draws[key]
@@ -83,12 +95,14 @@ class RobotCache:
     def plant(self, scenario: Scenario, added: float = 0.0) -> Robot:
         """The true model of ``scenario``, carrying ``added`` kg more than its ``payload_kg``."""
         payload = scenario.plant.payload_kg + added
+        opts = scenario.robot_options
         draw = self.arm(scenario)
         if draw is None:
-            return self(scenario.robot, payload)
-        key = (scenario.robot, scenario.plant.mismatch.pinned(scenario.seed), float(payload))
+            return self(scenario.robot, payload, opts)
+        pinned = scenario.plant.mismatch.pinned(scenario.seed)
+        key = (scenario.robot, opts, pinned, float(payload))
         if key not in self._arms:
-            self._arms[key] = draw.robot(self(scenario.robot), payload)
+            self._arms[key] = draw.robot(self(scenario.robot, options=opts), payload)
         return self._arms[key]
 
 
@@ -221,7 +235,7 @@ def prepare(
     files: dict[tuple[str, int, int], IdentifiedModel] = {}
     out = []
     for s in scenarios:
-        nominal = robots(s.robot)
+        nominal = robots(s.robot, options=s.robot_options)
         faults = validate_faults(
             s.faults, nominal, duration=s.duration, dt=s.dt, key="faults", source=s.name
         ) + validate_faults(
@@ -261,7 +275,10 @@ def prepare(
         if p.diagnosed and p.scenario.diagnosis.model == MODEL_IDENTIFIED and models is not None:
             p.scenario = models(p.scenario)
             p.model = _read_model(
-                files, p.scenario.diagnosis.model, robots(p.scenario.robot), p.scenario.name
+                files,
+                p.scenario.diagnosis.model,
+                robots(p.scenario.robot, options=p.scenario.robot_options),
+                p.scenario.name,
             )
     if calibrations is not None:
         for p in out:

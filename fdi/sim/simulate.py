@@ -14,6 +14,7 @@ from fdi.sim.calibration import CalibrationCache, Calibrator
 from fdi.sim.execute import group_key, run_group
 from fdi.sim.identification import Identifier, ModelCache
 from fdi.sim.prepare import RobotCache, prepare
+from fdi.sim.scene import scene_batches
 
 __all__ = ["log_names", "simulate"]
 
@@ -107,11 +108,12 @@ def simulate(
             rows = members[start : start + batch_size]
             batch = [prepared[i] for i in rows]
             result = run_group(batch, robots)
-            nominal = robots(batch[0].scenario.robot)
+            first = batch[0].scenario
+            nominal = robots(first.robot, options=first.robot_options)
             for j, i in enumerate(rows):
                 run = make_run(prepared[i], nominal, result, j)
                 if out_dir is not None:
-                    run.path = write_run(run, out_dir / files[i])
+                    run.path = write_run(run, out_dir / files[i], extra=scene_batches(run, nominal))
                 runs[i] = run
                 if on_run is not None:
                     on_run(run)
