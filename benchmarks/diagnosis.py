@@ -50,6 +50,7 @@ import fdi
 from fdi.analysis.pooling import poisson_interval, size_at
 from fdi.campaign import load_campaign, make_plan
 from fdi.campaign.calibrate import calibrated
+from fdi.campaign.identify import identified
 from fdi.campaign.size_axis import SizeUnit
 from fdi.campaign.sizes import Sizer
 from fdi.faults import FaultType
@@ -239,7 +240,8 @@ def main() -> None:
 
     spec = campaign_spec(args.campaign, args.scenario, args.quick)
     with tempfile.TemporaryDirectory() as tmp:
-        plan = calibrated(make_plan(spec), Path(tmp))
+        # as a campaign does: the arm identified once, then calibrated on that model
+        plan = calibrated(identified(make_plan(spec), Path(tmp)), Path(tmp))
         base = plan.runs[0].scenario.replace(faults=())
         robot = fdi.Robot.load(base.robot)
         sizer = Sizer(plan.base, robot)
