@@ -1,7 +1,7 @@
 """Minimum detectable faults and false alarms per hour of the diagnosis (prints JSON).
 
 Runs the ``arm2dof-mdf`` campaign (``datasets/campaigns/arm2dof-mdf.toml``: every
-fault type and joint at 8 log-spaced sizes, 10 runs per size, 3 s runs) through
+fault type and joint at 10 log-spaced sizes, 10 runs per size, 10 s runs) through
 :func:`fdi.simulate` in chunks, with thresholds calibrated once on fault-free runs
 of the base scenario as ``fdi campaign run`` does, then fault-free runs the
 calibration never saw: new noise seeds on the same trajectory, and a second
@@ -272,10 +272,10 @@ def main() -> None:
         free = list(
             zip([t for t, _ in free_specs], chunks([s for _, s in free_specs]), strict=True)
         )
-
-    order = {t.value: i for i, t in enumerate(FaultType)}
-    keys = sorted(groups, key=lambda k: (order[k[0]], k[1] or 0))
-    rows = [mdf_row(k, groups[k], sizer) for k in keys]
+        # σ units read the calibration, whose model file lives in the folder
+        order = {t.value: i for i, t in enumerate(FaultType)}
+        keys = sorted(groups, key=lambda k: (order[k[0]], k[1] or 0))
+        rows = [mdf_row(k, groups[k], sizer) for k in keys]
     report = {
         "benchmark": "diagnosis",
         "command": " ".join([sys.executable.rsplit("/", 1)[-1], *sys.argv]),
