@@ -15,7 +15,9 @@ scenario into one whose ``diagnosis.model`` is the model's file:
 
 The copies drop the faults and the actuator and sensor disturbances (faults
 too), keep the reference steps, run without the diagnosis, and take seeds
-derived from the scenario's, other than its own and its calibration copies'.
+derived from the :func:`fingerprint`, not from the scenario's seed: every
+scenario of one physical arm and trajectory (any noise seed, any faults) gets
+the same model, so a calibration saved for one of them holds for the others.
 Since the scenario then names a file, its calibration copies run their
 observers on that model, and the calibration's fingerprint holds the file's
 content (:func:`model_digest`).
@@ -99,8 +101,12 @@ def fingerprint(scenario: Scenario) -> str:
 
 
 def cache_key(scenario: Scenario) -> str:
-    """Name of the scenario's model in the disk cache: its :func:`fingerprint` and seed."""
-    return f"{fingerprint(scenario)}-{scenario.seed:x}"
+    """Name of the scenario's model in the disk cache: its :func:`fingerprint`.
+
+    The copies' seeds derive from the fingerprint too, so the model does not
+    depend on the scenario's own seed.
+    """
+    return fingerprint(scenario)
 
 
 def model_digest(path: str | os.PathLike[str]) -> str:
@@ -255,7 +261,8 @@ def fit_model(scenario: Scenario, robots: RobotCache) -> IdentifiedModel:
 
     spec = scenario.diagnosis
     n = spec.identification_runs
-    seeds = np.random.SeedSequence([scenario.seed, _SALT]).generate_state(n)
+    arm = int(fingerprint(scenario), 16) % 2**32  # the arm and trajectory, not the noise seed
+    seeds = np.random.SeedSequence([arm, _SALT]).generate_state(n)
     # The copies are the same physical arm, without the diagnosis (it needs the model being
     # fitted), so a controller that reads the observer's estimate reads the measurement here.
     measured = SignalSource.MEASURED
