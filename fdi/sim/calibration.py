@@ -22,7 +22,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
 import warnings
 from pathlib import Path
 
@@ -35,6 +34,7 @@ from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL
 from fdi.monitor.wiring import calibrate_series
 from fdi.scenario import Scenario
 from fdi.sim.calibration_context import calibration_context
+from fdi.sim.disk_cache import CACHE_ENV, FileCache, default_cache_dir
 from fdi.sim.holdout import fault_free_outputs, holdout_rates
 from fdi.sim.identification import Identifier, ModelCache, model_digest
 from fdi.sim.prepare import RobotCache
@@ -54,9 +54,6 @@ __all__ = [
     "holdout_rates",
     "sensor_model",
 ]
-
-#: Environment variable naming the calibration cache folder.
-CACHE_ENV = "FDI_CACHE_DIR"
 
 
 def fingerprint(scenario: Scenario) -> str:
@@ -111,17 +108,7 @@ def cache_key(scenario: Scenario) -> str:
     return f"{fingerprint(scenario)}-{scenario.seed:x}"
 
 
-def default_cache_dir() -> Path:
-    """The calibration cache folder (see the module docstring)."""
-    env = os.environ.get(CACHE_ENV)
-    if env:
-        return Path(env)
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    root = Path(xdg) if xdg else Path.home() / ".cache"
-    return root / "pin-fdi" / "calibrations"
-
-
-class CalibrationCache:
+class CalibrationCache(FileCache):
     """Fitted calibration sets on disk, one ``<cache key>.toml`` each (:func:`cache_key`).
 
     Args:
@@ -133,18 +120,7 @@ class CalibrationCache:
     """
 
     def __init__(self, folder: str | Path | None = None) -> None:
-        self._folder = Path(folder) if folder is not None else None
-        self.hits = 0
-        self.writes = 0
-
-    @property
-    def folder(self) -> Path:
-        """The cache folder."""
-        return self._folder if self._folder is not None else default_cache_dir()
-
-    def path(self, key: str) -> Path:
-        """The file of cache key ``key``."""
-        return self.folder / f"{key}.toml"
+        super().__init__(folder, default_cache_dir)
 
     def get(self, key: str, fp: str) -> CalibrationSet | None:
         """The set cached under ``key`` for fingerprint ``fp``, or ``None``.

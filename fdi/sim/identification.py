@@ -50,6 +50,7 @@ from fdi.errors import ConfigError, FdiError, IdentificationError
 from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL
 from fdi.scenario import Injection, Scenario
 from fdi.sim.assemble import make_run
+from fdi.sim.disk_cache import FileCache, default_cache_dir
 from fdi.sim.execute import run_group
 from fdi.sim.prepare import RobotCache, prepare
 from fdi.sim.true_arm import plant_record
@@ -119,16 +120,11 @@ def model_digest(path: str | os.PathLike[str]) -> str:
 
 
 def default_model_dir() -> Path:
-    """The model cache folder (see the module docstring)."""
-    env = os.environ.get("FDI_CACHE_DIR")  # the calibration cache (fdi.sim.calibration)
-    if env:
-        return Path(env) / "models"
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    root = Path(xdg) if xdg else Path.home() / ".cache"
-    return root / "pin-fdi" / "calibrations" / "models"
+    """The model cache folder: ``models`` in the calibration cache's."""
+    return default_cache_dir() / "models"
 
 
-class ModelCache:
+class ModelCache(FileCache):
     """Identified models on disk, one ``<cache key>.toml`` each (:func:`cache_key`).
 
     Args:
@@ -140,18 +136,7 @@ class ModelCache:
     """
 
     def __init__(self, folder: str | Path | None = None) -> None:
-        self._folder = Path(folder) if folder is not None else None
-        self.hits = 0
-        self.writes = 0
-
-    @property
-    def folder(self) -> Path:
-        """The cache folder."""
-        return self._folder if self._folder is not None else default_model_dir()
-
-    def path(self, key: str) -> Path:
-        """The file of cache key ``key``."""
-        return self.folder / f"{key}.toml"
+        super().__init__(folder, default_model_dir)
 
     def get(self, key: str) -> Path | None:
         """The file cached under ``key``, or ``None`` (also for an unreadable one, warned)."""
