@@ -159,7 +159,7 @@ def calibrate(
             or float(np.nanmax(np.abs(rho))) > target.max_autocorrelation
         )
     ):
-        config, rate, fits = _checked_empirical(detector, stat, hours, lam, target)
+        config, rate, fits = _empirical(detector, stat, hours, lam, target)
         seen = None
     else:
         config, rate = _theory(detector, dt, lam / nv, target.arl_method)
@@ -171,7 +171,7 @@ def calibrate(
             and stats.poisson.sf(seen - 1, lam * hours) < _POISSON_CHECK
         ):
             # More alarms on the data than the theory allows: its tails are heavier.
-            config, rate, fits = _checked_empirical(detector, stat, hours, lam, target)
+            config, rate, fits = _empirical(detector, stat, hours, lam, target)
             seen = None
     if fits is None:
         used = CalibrationMethod.THEORY
@@ -257,35 +257,21 @@ def _theory(
     raise ConfigError(f"no theory for {kind_name(type(config).kind)}", key="method")
 
 
-def _checked_empirical(
-    config: DetectorConfig,
-    stat: NDArray[np.float64],
-    hours: float,
-    lam: float,
-    target: CalibrationTarget,
-) -> tuple[DetectorConfig, float, list[ChannelFit]]:
-    """:func:`_empirical`, its too-little-data error a ConfigError naming the detector."""
-    try:
-        return _empirical(config, stat, hours, lam, target)
-    except ValueError as e:
-        raise ConfigError(
-            f"{kind_name(type(config).kind)}: cannot be calibrated on {hours * 3600:.4g} s of "
-            f"fault-free data: {e}; raise diagnosis.calibration_runs",
-            key="diagnosis.detectors",
-        ) from e
-
-
 def _pooled_fit(
     rows: NDArray[np.float64], hours: float, rate: float, q: float, least: int
 ) -> ChannelFit:
-    """:func:`fit_channel` from the quantile ``q``, else the first of 0.95, 0.9, 0.8 that fits."""
-    lower = [x for x in (0.95, 0.9, 0.8) if x < q]
-    for quantile in lower:
+    """:func:`fit_channel` from the quantile ``q``, else the first of 0.95, 0.9, 0.8 that fits.
+
+    Raises:
+        ValueError: The last quantile's, when none fits.
+    """
+    quantiles = [q, *(x for x in (0.95, 0.9, 0.8) if x < q)]
+    for quantile in quantiles[:-1]:
         try:
-            return fit_channel(rows, hours, rate, tail_quantile=q, min_count=least)
+            return fit_channel(rows, hours, rate, tail_quantile=quantile, min_count=least)
         except ValueError:
-            q = quantile
-    return fit_channel(rows, hours, rate, tail_quantile=q, min_count=least)
+            pass
+    return fit_channel(rows, hours, rate, tail_quantile=quantiles[-1], min_count=least)
 
 
 def _empirical(
@@ -315,7 +301,15 @@ def _empirical(
             # 0.99 quantile too rarely for the fit.
             if pooled is None:
                 rows = np.moveaxis(y, 0, -1).reshape(-1, y.shape[0])
-                pooled = _pooled_fit(rows, hours * nv, lam / nv, q, least)
+                try:
+                    pooled = _pooled_fit(rows, hours * nv, lam / nv, q, least)
+                except ValueError as e:
+                    raise ConfigError(
+                        f"{kind_name(type(config).kind)}: cannot be calibrated on "
+                        f"{hours * 3600:.4g} s of fault-free data: {e}; raise "
+                        "diagnosis.calibration_runs",
+                        key="diagnosis.detectors",
+                    ) from e
             fits.append(pooled)
     h = []
     for f in fits:
