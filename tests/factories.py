@@ -30,3 +30,15 @@ def make_run(t: np.ndarray, nv: int = 2, *, name: str = "run", **fields: Any) ->
             shape = (n, *(nv if d == "nv" else d for d in dims))
             arrays[series] = np.ones(shape) if series == "gains" else np.zeros(shape)
     return Run(name=name, t=np.asarray(t), **arrays, **fields)
+
+
+def chain_pose(edges: dict[str, tuple[str, Any]], frame: str) -> Any:
+    """World pose of ``frame`` composed from ``child -> (parent, pin.SE3 in the parent)`` edges."""
+    import pinocchio as pin
+
+    pose = pin.SE3.Identity()
+    while frame in edges:
+        parent, rel = edges[frame]
+        pose = rel * pose
+        frame = parent
+    return pose

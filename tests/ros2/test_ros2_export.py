@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from factories import chain_pose
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
@@ -114,15 +115,6 @@ def test_diagnostics_mark_the_fault_window_and_the_events(faulty_run, tmp_path):
     assert {kv.key: kv.value for kv in onset.values}["joint"] == "elbow"
 
 
-def _world_pose(tf: dict[str, tuple[str, pin.SE3]], frame: str) -> pin.SE3:
-    pose = pin.SE3.Identity()
-    while frame in tf:
-        parent, rel = tf[frame]
-        pose = rel * pose
-        frame = parent
-    return pose
-
-
 def _transforms(msg) -> dict[str, tuple[str, pin.SE3]]:
     out = {}
     for ts in msg.transforms:
@@ -151,7 +143,7 @@ def test_tf_chain_reproduces_pinocchio_forward_kinematics(robot_name, tmp_path, 
     for i, (_, msg) in enumerate(msgs["/tf"]):
         dynamic = _transforms(msg)
         assert set(dynamic) == moving
-        pose = _world_pose({**static, **dynamic}, robot.ee_frame)
+        pose = chain_pose({**static, **dynamic}, robot.ee_frame)
         pin.framesForwardKinematics(robot.model, data, q[i])
         ref = data.oMf[robot.ee_frame_id]
         worst = max(worst, float(np.max(np.abs(pose.translation - ref.translation))))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from factories import chain_pose
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoder
 from mcap_ros2.decoder import DecoderFactory as Ros2Decoder
@@ -45,12 +46,7 @@ def _compose(msg, frame: str) -> pin.SE3:
         rot = pin.Quaternion(r.w, r.x, r.y, r.z).toRotationMatrix()
         p = np.array([f.translation.x, f.translation.y, f.translation.z])
         tf[f.child_frame_id] = (f.parent_frame_id, pin.SE3(rot, p))
-    pose = pin.SE3.Identity()
-    while frame in tf:
-        parent, rel = tf[frame]
-        pose = rel * pose
-        frame = parent
-    return pose
+    return chain_pose(tf, frame)
 
 
 def test_tf_reproduces_the_tool_frame_of_the_true_arm(logged, ur5):
