@@ -40,6 +40,7 @@ __all__ = [
     "payload_dtype",
     "record_dtype",
     "step_layout",
+    "varint",
 ]
 
 #: Epoch of every log time: 2000-01-01T00:00:00Z as nanoseconds since the Unix epoch.
@@ -77,7 +78,8 @@ def log_times(t: np.ndarray, epoch_ns: int = EPOCH_NS) -> np.ndarray:
     return ns.astype(np.uint64)
 
 
-def _varint(value: int) -> bytes:
+def varint(value: int) -> bytes:
+    """The protobuf varint of a non-negative ``value``: 7 bits a byte, low first."""
     out = bytearray()
     while True:
         byte = value & 0x7F
@@ -91,8 +93,8 @@ def _varint(value: int) -> bytes:
 
 def _prefix(number: int, kind: FieldKind, width: int) -> bytes:
     if kind is FieldKind.DOUBLE:
-        return _varint((number << 3) | 1)  # wire type 1: fixed64
-    return _varint((number << 3) | 2) + _varint(8 * width)  # wire type 2: packed, 8·w bytes
+        return varint((number << 3) | 1)  # wire type 1: fixed64
+    return varint((number << 3) | 2) + varint(8 * width)  # wire type 2: packed, 8·w bytes
 
 
 def _check_widths(spec: MessageSpec, widths: Sequence[int]) -> tuple[int, ...]:

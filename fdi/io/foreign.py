@@ -25,9 +25,8 @@ __all__ = [
     "MessageBatch",
     "cdr_string",
     "protobuf_schema",
-    "varint",
     "varint_columns",
-    "varint_length",
+    "varint_lengths",
 ]
 
 
@@ -125,11 +124,11 @@ def varint_columns(values: np.ndarray, length: int) -> np.ndarray:
     return out
 
 
-def varint_length(value: int) -> int:
-    """Bytes of the protobuf varint of a non-negative ``value``."""
-    return max(1, (int(value).bit_length() + 6) // 7)
-
-
-def varint(value: int) -> bytes:
-    """The protobuf varint of a non-negative ``value``."""
-    return varint_columns(np.array([value]), varint_length(value))[0].tobytes()
+def varint_lengths(values: np.ndarray) -> np.ndarray:
+    """Bytes of the protobuf varint of each non-negative value: ceil(bits / 7), at least 1."""
+    bits = np.zeros(np.shape(values), dtype=np.int64)
+    v = np.asarray(values).astype(np.uint64)
+    while np.any(v):
+        bits += v > 0
+        v = v >> np.uint64(1)
+    return np.maximum(1, (bits + 6) // 7)

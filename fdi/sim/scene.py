@@ -23,15 +23,15 @@ import functools
 import numpy as np
 
 from fdi.errors import RobotLoadError
-from fdi.io.encode import EPOCH_NS
+from fdi.io.encode import EPOCH_NS, varint
 from fdi.io.foreign import (
     ROS2_STRING,
     ForeignSchema,
     MessageBatch,
     cdr_string,
     protobuf_schema,
-    varint,
     varint_columns,
+    varint_lengths,
 )
 from fdi.kinematics.frames import FrameEdge, edge_transforms, frame_edges
 from fdi.records import Run
@@ -137,7 +137,7 @@ def frame_transforms(
     stamps = np.asarray(stamps_ns, dtype=np.int64)
     sec, nsec = np.divmod(stamps, 1_000_000_000)
     lens = np.stack(
-        [_varint_lengths(sec), _varint_lengths(nsec)], axis=1
+        [varint_lengths(sec), varint_lengths(nsec)], axis=1
     )  # the only per-row layout choice
     out: list[bytes] = [b""] * len(stamps)
     for key in np.unique(lens, axis=0):
@@ -153,15 +153,6 @@ def frame_transforms(
         for i, r in enumerate(rows.tolist()):
             out[r] = buf[i].tobytes()
     return out
-
-
-def _varint_lengths(values: np.ndarray) -> np.ndarray:
-    bits = np.zeros(values.shape, dtype=np.int64)
-    v = values.astype(np.uint64)
-    while np.any(v):
-        bits += v > 0
-        v = v >> np.uint64(1)
-    return np.maximum(1, (bits + 6) // 7)
 
 
 @functools.lru_cache(maxsize=64)
