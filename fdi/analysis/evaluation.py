@@ -26,7 +26,6 @@ returns a :class:`Scores`: one row per detector × factor × run × fault
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -40,6 +39,7 @@ from fdi.analysis.confusion import NON_ISOLABLE_CLASSES, confusion
 from fdi.analysis.replay import BATCH_RUNS, replay, replay_input
 from fdi.analysis.scoring import diagnosis_metrics
 from fdi.records import Run
+from fdi.robot_of_run import load_robot
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -364,13 +364,6 @@ def _score(run: Run, det: str) -> float:
     return float(np.nanmax(ratio)) if np.isfinite(ratio).any() else math.nan
 
 
-@functools.lru_cache(maxsize=8)
-def _robot(name: str, tool_frame: str | None, locked: tuple[tuple[str, float], ...]) -> Any:
-    from fdi.robot import Robot
-
-    return Robot.load(name, ee_frame=tool_frame, locked=dict(locked))
-
-
 def _faults(run: Run) -> tuple[tuple[Any, ...], float, float, float]:
     """The run's resolved faults (and disturbances), its grace, duration and short window, s."""
     from fdi.faults.validate import validate_faults
@@ -379,7 +372,7 @@ def _faults(run: Run) -> tuple[tuple[Any, ...], float, float, float]:
 
     scenario = Scenario.from_dict(run.metadata["scenario"], source=f"run {run.name!r}")
     opts = scenario.robot_options
-    robot = _robot(scenario.robot, opts.tool_frame, opts.locked)
+    robot = load_robot(scenario.robot, opts.tool_frame, opts.locked)
     d, dt = scenario.duration, scenario.dt
     resolved = validate_faults(
         scenario.faults, robot, duration=d, dt=dt, key="faults", source=run.name

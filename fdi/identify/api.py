@@ -15,6 +15,7 @@ from fdi.identify.regressor import DEFAULT_V_S
 from fdi.identify.samples import DEFAULT_CUTOFF_HZ, prepare_samples
 from fdi.records import Run
 from fdi.robot import Robot
+from fdi.robot_of_run import run_robot
 
 __all__ = ["identify"]
 
@@ -56,7 +57,8 @@ def _check_runs(runs: Sequence[Run], robot: Robot | str | None) -> Robot:
                 + ", ".join(f"{r.name!r} ({_robot_of(r)[0]})" for r in runs)
                 + "; identification fits one arm, give runs of one robot"
             )
-        robot = Robot.load(sorted(named)[0][1])
+        # as the scenario built it: name or path, tool frame and locked joints
+        robot = run_robot(runs[0])
     elif isinstance(robot, str):
         robot = Robot.load(robot)
     for run in runs:

@@ -166,7 +166,8 @@ class IdentifiedModel:
         if base.joint_names != self.joint_names or base.model.njoints - 1 != len(self.inertial):
             raise ConfigError(
                 f"the identified model of {self.robot!r} has joints {list(self.joint_names)}; "
-                f"robot {base.name!r} has {list(base.joint_names)}"
+                f"robot {base.name!r} has {list(base.joint_names)}; pass base=, the robot "
+                "the model was fitted on (with its locked joints)"
             )
         model = pin.Model(base.model)
         for i, theta in enumerate(self.inertial_array):

@@ -37,6 +37,7 @@ from fdi.io.encode import EPOCH_NS
 from fdi.kinematics.frames import edge_transforms, frame_edges
 from fdi.records import Event, Run
 from fdi.robot import Robot
+from fdi.robot_of_run import run_robot
 
 __all__ = ["TOPICS", "export_run"]
 
@@ -68,7 +69,7 @@ def export_run(
         out: A bag folder to create (``metadata.yaml`` + ``<name>.mcap``), or a
             ``.mcap`` file to create (the bag's single storage file, no metadata).
         robot: The run's robot; default as its scenario built it
-            (:func:`fdi.sim.scene.run_robot`).
+            (:func:`fdi.robot_of_run.run_robot`).
         tf_rate_hz: Rate of ``/tf``, Hz; every k-th control step with
             ``k = round(1 / (dt · rate))``, at least 1.
 
@@ -121,8 +122,6 @@ def export_run(
 
 
 def _robot_of(run: Run) -> Robot:
-    from fdi.sim.scene import run_robot
-
     if not (run.metadata.get("robot") or run.metadata.get("scenario")):
         raise ExportError(f"run {run.name!r} names no robot in its metadata; pass robot=")
     return run_robot(run)

@@ -22,7 +22,6 @@ import functools
 
 import numpy as np
 
-from fdi.errors import RobotLoadError
 from fdi.io.encode import EPOCH_NS, varint
 from fdi.io.foreign import (
     ROS2_STRING,
@@ -36,13 +35,13 @@ from fdi.io.foreign import (
 from fdi.kinematics.frames import FrameEdge, edge_transforms, frame_edges
 from fdi.records import Run
 from fdi.robot import Robot
+from fdi.robot_of_run import run_robot
 
 __all__ = [
     "DESCRIPTION_TOPIC",
     "TF_RATE_HZ",
     "TF_TOPIC",
     "frame_transforms",
-    "run_robot",
     "scene_batches",
 ]
 
@@ -61,38 +60,12 @@ def _frame_transforms_schema() -> ForeignSchema:
     return protobuf_schema(FrameTransforms)
 
 
-@functools.lru_cache(maxsize=8)
-def _robot(name: str, tool_frame: str | None, locked: tuple[tuple[str, float], ...]) -> Robot:
-    return Robot.load(name, ee_frame=tool_frame, locked=dict(locked))
-
-
-def run_robot(run: Run) -> Robot:
-    """The nominal robot of a run, as its scenario built it (name or path, tool frame, locks).
-
-    Read from ``run.metadata["scenario"]["robot"]`` (a name, a path, or a
-    ``[robot]`` table), else ``run.metadata["robot"]``; loaded once per process.
-
-    Raises:
-        RobotLoadError: The run names no robot, or it does not load.
-    """
-    scenario = run.metadata.get("scenario")
-    spec = scenario.get("robot") if isinstance(scenario, dict) else None
-    if spec is None:
-        spec = run.metadata.get("robot")
-    if isinstance(spec, dict):
-        locked = tuple(sorted((str(k), float(v)) for k, v in spec.get("locked", {}).items()))
-        return _robot(str(spec["name"]), spec.get("tool_frame"), locked)
-    if not spec:
-        raise RobotLoadError(f"run {run.name!r} names no robot in its metadata")
-    return _robot(str(spec), None, ())
-
-
 def scene_batches(run: Run, robot: Robot | None = None) -> tuple[MessageBatch, ...]:
     """The ``/tf`` and ``/robot_description`` channels of a run's log.
 
     Args:
         run: The run (its ``t`` and true ``q``).
-        robot: Its robot; default :func:`run_robot`. A robot built without a
+        robot: Its robot; default :func:`fdi.robot_of_run.run_robot`. A robot built without a
             URDF file, or an empty run, gets no scene.
 
     Raises:

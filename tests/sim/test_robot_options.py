@@ -10,14 +10,15 @@ import pytest
 
 import fdi
 from fdi.errors import ConfigError, RobotLoadError
+from fdi.identify import identify
 from fdi.scenario import RobotOptions
 
 TABLE = {"name": "ur5", "tool_frame": "wrist_3_link", "locked": {"wrist_3_joint": 0.5}}
 
 
-def _scenario(robot) -> fdi.Scenario:
+def _scenario(robot, duration: float = 0.2) -> fdi.Scenario:
     d = fdi.Scenario.load("ur5-nominal").ideal().to_dict()
-    d.update(robot=robot, duration=0.2)
+    d.update(robot=robot, duration=duration)
     d.setdefault("diagnosis", {})["enabled"] = False
     return fdi.Scenario.from_dict(d)
 
@@ -89,6 +90,18 @@ def test_a_run_uses_the_tool_frame_and_the_reduced_arm(tmp_path):
     np.testing.assert_array_equal(robot.end_effector_position(run.q), run.ee_pos)
     assert run.metrics["rmse_m"] < 1e-3
     # the log's scene is the reduced arm too: its /tf has no wrist-3 joint
-    from fdi.sim.scene import run_robot
+    from fdi.robot_of_run import run_robot
 
     assert run_robot(fdi.load_run(run.path)).joint_names == robot.joint_names
+
+
+def test_identify_fits_the_locked_arm_of_its_runs(tmp_path):
+    run = fdi.simulate(_scenario(TABLE, duration=0.6), log_dir=tmp_path)  # 0.2 s margins
+    model = identify([fdi.load_run(run.path)])
+    from fdi.robot_of_run import run_robot
+
+    arm = run_robot(fdi.load_run(run.path))
+    assert model.joint_names == arm.joint_names and len(model.inertial) == 5
+    assert model.to_robot(arm).nv == 5
+    with pytest.raises(ConfigError, match="pass base=, the robot the model was fitted on"):
+        model.to_robot()
