@@ -116,10 +116,20 @@ def _uniform_run(arr: np.ndarray, off: int, end: int, length: int, cid: int) -> 
     k = (end - off) // stride
     if k < 2:
         return 1
-    idx = off + stride * np.arange(k, dtype=np.int64)
-    heads = arr[idx[:, None] + np.arange(11)]  # opcode u8, length u64, channel u16
-    same = (heads == heads[0]).all(axis=1)
-    return int(k if same.all() else np.argmin(same))
+    head = arr[off : off + 11]  # opcode u8, length u64, channel u16
+    if arr[off + stride : off + stride + 11].tobytes() != head.tobytes():
+        return 1
+    # probe in growing blocks: a chunk of interleaved topics stops at the first block
+    # (was one gather over the rest of the chunk per message, quadratic in its length)
+    n, block = 1, 8
+    while n < k:
+        m = min(k, n + block)
+        idx = off + stride * np.arange(n, m, dtype=np.int64)
+        same = (arr[idx[:, None] + np.arange(11)] == head).all(axis=1)
+        if not same.all():
+            return n + int(np.argmin(same))
+        n, block = m, 2 * block
+    return k
 
 
 def _flush(
