@@ -1,0 +1,408 @@
+"""Diagnose a recorded arm: the loop's observers, detectors and isolator on a rosbag2 recording.
+
+::
+
+    result = diagnose("run.bag", "ur5", nominal="healthy.bag")   # or nominal_until=60.0
+    write_outputs(result, "out/")                                # diagnosis.mcap, events.csv
+
+In order, on the recording's uniform grid (period ``dt = 1 / rate``):
+
+1. the torque input: the measured effort (``effort`` of the joint states, a
+   motor current times its torque constant), or the commanded effort when an
+   effort source is given (``DiagnoseSettings.effort_topic``);
+2. from the nominal data (a fault-free recording of the same arm, or the part
+   of this one before ``nominal_until``): the sensor noise
+   (:func:`estimate_noise`, unless given), the arm's inertias and friction
+   (:func:`fdi.identify.identify` on the nominal data as a run), and the
+   detectors' thresholds (:func:`fdi.monitor.calibrate_series` on the
+   observers' outputs over the nominal data, to ``false_alarms_per_hour``);
+3. the observers over the recording on the identified model, as one batch of
+   overlapping segments (:mod:`fdi.ros2.observe`: the one approximation, an
+   observer state error below ``exp(-10)`` of its initial one at each cut);
+4. every detector in one pass over the stitched series, and the isolator on
+   the primary detector's events (:mod:`fdi.ros2.offline`), as in the loop.
+
+With ``nominal_until = T`` the observers run once over the whole recording;
+the thresholds are fitted on the outputs before ``T`` and the detectors watch
+from ``T`` on. Lost grid points are not alarms here (a recorder drops
+messages; :attr:`Recording.counts` says how many): the observers hold across
+them and the consistency residual is NaN there.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fdi.detect.calibration_set import CalibrationSet
+from fdi.errors import ConfigError, RecordingError
+from fdi.identify import IdentifiedModel, identify
+from fdi.monitor.pipeline import IsolationEvent
+from fdi.monitor.spec import DiagnosisSpec
+from fdi.monitor.wiring import calibrate_series, warmup_steps
+from fdi.observers.sensor_model import SensorNoise
+from fdi.robot import Robot
+from fdi.ros2.observe import hold_finite, observe
+from fdi.ros2.offline import Detections, detect, isolate
+from fdi.ros2.read import read_recording
+from fdi.ros2.recording import Recording
+from fdi.ros2.run_of import recording_run
+
+__all__ = ["DiagnoseSettings", "RecordingDiagnosis", "diagnose", "estimate_noise", "torque_input"]
+
+#: Floors of the estimated noise (the Kalman observer needs a velocity noise > 0).
+NOISE_FLOOR = (1e-8, 1e-6)  # rad, rad/s
+
+
+@dataclass(frozen=True)
+class DiagnoseSettings:
+    """How a recording is read and diagnosed.
+
+    Attributes:
+        topic: The ``sensor_msgs/msg/JointState`` topic of the measured state.
+        effort_topic: Commanded-effort topic, or None to use the measured effort
+            (see :func:`fdi.ros2.read_recording` for the types).
+        joint_map: Recorded joint name -> URDF joint name.
+        torque_constants: URDF joint -> N·m/A, when the effort is a motor current.
+        rate_hz: Grid rate, Hz (default the recording's median rate).
+        diagnosis: Observers, detectors and their settings (a scenario's
+            ``[diagnosis]`` table; its calibration and model keys are not used).
+        noise: Sensor noise the observers assume; None estimates it from the
+            nominal data (:func:`estimate_noise`).
+        velocity_weight: ``w`` of the consistency residual (0.5, the trapezoid, for
+            a physical arm; 1.0 for a simulated semi-implicit Euler plant).
+        segments: Segments the observers run as (None: :func:`fdi.ros2.observe.segments_for`).
+    """
+
+    topic: str = "/joint_states"
+    effort_topic: str | None = None
+    joint_map: Mapping[str, str] = field(default_factory=dict)
+    torque_constants: Mapping[str, float] | None = None
+    rate_hz: float | None = None
+    diagnosis: DiagnosisSpec = field(default_factory=DiagnosisSpec)
+    noise: SensorNoise | None = None
+    velocity_weight: float = 0.5
+    segments: int | None = None
+
+    def read(self, path: str | os.PathLike[str], robot: Robot) -> Recording:
+        """Read ``path`` with these settings, the columns in ``robot``'s joint order."""
+        return read_recording(
+            Path(path),
+            joints=robot.joint_names,
+            topic=self.topic,
+            effort_source=self.effort_topic,
+            rate_hz=self.rate_hz,
+            torque_constants=self.torque_constants,
+            joint_map=self.joint_map,
+        )
+
+
+@dataclass
+class RecordingDiagnosis:
+    """The diagnosis of one recording.
+
+    Attributes:
+        recording: The recording diagnosed (on its grid).
+        robot: The arm's nominal model.
+        model: The model identified on the nominal data.
+        calibration: The detectors as calibrated on the nominal data.
+        noise: The sensor noise the observers assumed.
+        series: Observer outputs on the grid (residual, d_hat, d_std, nis, consistency).
+        tau: The torque input ``(n, nv)``, N·m (held over lost points).
+        detections: Detector events, statistics and thresholds.
+        isolations: Isolation results, in time order.
+        watch_from: First grid point the detectors watch (the warm-up, or ``nominal_until``).
+        nominal_source: What the thresholds were fitted on, in words.
+        seconds: Wall time of each stage, s.
+    """
+
+    recording: Recording
+    robot: Robot
+    model: IdentifiedModel
+    calibration: CalibrationSet
+    noise: SensorNoise
+    series: dict[str, np.ndarray]
+    tau: np.ndarray
+    detections: Detections
+    isolations: list[IsolationEvent]
+    watch_from: int
+    nominal_source: str
+    settings: DiagnoseSettings
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    def summary_lines(self) -> list[str]:
+        """One line per event: time, detector, joint and the isolated class."""
+        names = self.robot.joint_names
+        lines = []
+        for e in self.detections.events:
+            joint = names[e.joint - 1] if e.joint else "all"
+            iso = next(
+                (i for i in self.isolations if abs(i.detection_time - e.time) < 0.5 * self.dt),
+                None,
+            )
+            what = ""
+            if iso is not None:
+                cls = iso.fault_class.value if iso.fault_class is not None else "none"
+                where = names[iso.joint - 1] if iso.joint else "no single joint"
+                what = f"  -> {cls} on {where} ({iso.confidence:.2f})"
+            lines.append(
+                f"{e.time:10.3f} s  {e.detector:<9} {joint:<24} "
+                f"{e.statistic:.4g} > {e.threshold:.4g}{what}"
+            )
+        return lines
+
+    @property
+    def dt(self) -> float:
+        """Grid period, s."""
+        return self.recording.dt
+
+
+def torque_input(rec: Recording) -> np.ndarray:
+    """The torque the observers see: the commanded effort if read, else the measured one.
+
+    Raises:
+        RecordingError: The chosen effort was never recorded.
+    """
+    if rec.effort_cmd is not None:
+        if not np.isfinite(rec.effort_cmd).any():
+            raise RecordingError(f"commanded-effort topic {rec.effort_topic!r}: no finite effort")
+        return rec.effort_cmd
+    if rec.effort_missing or not np.isfinite(rec.effort).any():
+        raise RecordingError(
+            f"topic {rec.topic!r} carries no effort; give a commanded-effort topic "
+            "(--effort-topic) to diagnose on the command"
+        )
+    return rec.effort
+
+
+def _check_velocity(rec: Recording) -> None:
+    if rec.velocity_missing:
+        raise RecordingError(
+            f"topic {rec.topic!r} carries no velocity; the observers need measured velocities"
+        )
+
+
+def estimate_noise(rec: Recording) -> SensorNoise:
+    """Per-joint position and velocity noise from the third differences of a recording.
+
+    For white noise of standard deviation ``s``, ``Δ³x`` has variance ``20 s²``,
+    while a smooth motion adds only ``x''' dt³``; the robust scale
+    ``1.4826 MAD(Δ³x)`` is used so that a few steps do not count. Quantisation
+    counts as noise (its ``h² / 12`` is in the estimate).
+    """
+
+    def sigma(x: np.ndarray, floor: float) -> tuple[float, ...]:
+        d3 = np.diff(x, n=3, axis=0)
+        out = []
+        for j in range(x.shape[1]):
+            col = d3[:, j][np.isfinite(d3[:, j])]
+            s = 1.4826 * float(np.median(np.abs(col - np.median(col)))) if len(col) else 0.0
+            out.append(max(s / np.sqrt(20.0), floor))
+        return tuple(out)
+
+    return SensorNoise(
+        position_std=sigma(rec.q, NOISE_FLOOR[0]), velocity_std=sigma(rec.v, NOISE_FLOOR[1])
+    )
+
+
+def _friction(model: IdentifiedModel) -> Any:
+    viscous, coulomb, v_s = np.array(model.viscous), np.array(model.coulomb), model.v_s
+
+    def tau_f(v: np.ndarray) -> np.ndarray:
+        # tau_f(v) = viscous v + coulomb tanh(v / v_s)
+        return viscous * v + coulomb * np.tanh(v / v_s)
+
+    return tau_f
+
+
+def _load_robot(robot: Robot | str | os.PathLike[str]) -> Robot:
+    return robot if isinstance(robot, Robot) else Robot.load(robot)
+
+
+def _split(rec: Recording, until: float) -> int:
+    """Grid points before ``until`` s (the nominal segment)."""
+    t_end = float(rec.t[-1]) if rec.n else 0.0
+    if not (np.isfinite(until) and 0.0 < until < t_end):
+        raise ConfigError(
+            f"must be a time inside the recording, 0 < T < {t_end:g} s (its length), got {until}",
+            key="nominal_until",
+        )
+    return int(np.searchsorted(rec.t, until))
+
+
+def _slice(rec: Recording, stop: int) -> Recording:
+    """The first ``stop`` grid points of a recording (for identification and noise)."""
+    import dataclasses
+
+    cmd = None if rec.effort_cmd is None else rec.effort_cmd[:stop]
+    return dataclasses.replace(
+        rec,
+        t=rec.t[:stop],
+        q=rec.q[:stop],
+        v=rec.v[:stop],
+        effort=rec.effort[:stop],
+        effort_cmd=cmd,
+        lost=rec.lost[:stop],
+    )
+
+
+def _calibrate(
+    series: Mapping[str, np.ndarray],
+    stop: int,
+    spec: DiagnosisSpec,
+    *,
+    robot: Robot,
+    dt: float,
+    source: str,
+) -> CalibrationSet:
+    batched = {k: np.asarray(v)[:stop, None] for k, v in series.items()}
+    digest = hashlib.sha256(source.encode()).hexdigest()[:16]
+    try:
+        return calibrate_series(
+            spec,
+            batched,
+            dt=dt,
+            robot=robot.name,
+            joint_names=robot.joint_names,
+            fingerprint=digest,
+            source=source,
+        )
+    except ConfigError as e:
+        raise ConfigError(
+            f"the nominal data ({source}, {stop * dt:g} s) does not calibrate the detectors: "
+            f"{e}; give a longer fault-free recording",
+            key="nominal",
+        ) from e
+
+
+def diagnose(
+    recording: Recording | str | os.PathLike[str],
+    robot: Robot | str | os.PathLike[str],
+    *,
+    nominal: Recording | str | os.PathLike[str] | None = None,
+    nominal_until: float | None = None,
+    settings: DiagnoseSettings | None = None,
+) -> RecordingDiagnosis:
+    """Diagnose a recording of ``robot`` (see the module docstring for the stages).
+
+    Args:
+        recording: The recording, or the path of its bag folder or ``.mcap`` file.
+        robot: The arm: a :class:`~fdi.robot.Robot`, a robot name or a URDF path.
+        nominal: A fault-free recording of the same arm (or its path).
+        nominal_until: Or: the recording is fault-free before this time, s from its start.
+        settings: Topics, joint map, torque constants, rate and the diagnosis settings.
+
+    Raises:
+        ConfigError: Neither or both of ``nominal`` and ``nominal_until``, a time
+            outside the recording, or nominal data too short to calibrate on.
+        RecordingError: A bag that does not read, a missing topic or joint, no
+            velocity, or no effort to use as the torque input.
+        RobotLoadError: An unknown robot or a bad URDF.
+        IdentificationError: Nominal data that does not identify the arm.
+    """
+    cfg = settings or DiagnoseSettings()
+    spec = cfg.diagnosis
+    if (nominal is None) == (nominal_until is None):
+        raise ConfigError(
+            "give fault-free data to calibrate on: a nominal recording (--nominal BAG) "
+            "or the fault-free part of this one (--nominal-until T), one of them",
+            key="nominal",
+        )
+    seconds: dict[str, float] = {}
+    t0 = time.perf_counter()
+    arm = _load_robot(robot)
+    rec = recording if isinstance(recording, Recording) else cfg.read(recording, arm)
+    nom: Recording | None = None
+    if nominal is not None:
+        nom = nominal if isinstance(nominal, Recording) else cfg.read(nominal, arm)
+    seconds["read"] = time.perf_counter() - t0
+    for r in (rec, nom):
+        if r is not None:
+            if r.joints != arm.joint_names:
+                raise RecordingError(
+                    f"recording {r.source}: joints {list(r.joints)}, robot {arm.name!r} "
+                    f"has {list(arm.joint_names)}"
+                )
+            _check_velocity(r)
+    if nom is not None and abs(nom.rate_hz - rec.rate_hz) > 1e-9 * rec.rate_hz:
+        raise RecordingError(
+            f"the nominal recording's grid is {nom.rate_hz:g} Hz, this one's {rec.rate_hz:g} Hz; "
+            "give both the same rate (--rate)"
+        )
+    dt = rec.dt
+    split = 0 if nominal_until is None else _split(rec, nominal_until)
+    healthy = nom if nom is not None else _slice(rec, split)
+    source = healthy.source if nom is not None else f"{rec.source} before {nominal_until:g} s"
+    tau = hold_finite(torque_input(rec))
+    tau_h = torque_input(healthy)
+
+    t0 = time.perf_counter()
+    noise = cfg.noise or estimate_noise(healthy)
+    model = identify([recording_run(healthy, arm, tau_h, name="nominal")], arm)
+    diag_model = model.to_robot(arm)
+    friction = _friction(model)
+    seconds["identify"] = time.perf_counter() - t0
+
+    def run_observers(r: Recording, u: np.ndarray) -> dict[str, np.ndarray]:
+        return observe(
+            r.q,
+            r.v,
+            u,
+            spec=spec,
+            model=diag_model,
+            noise=noise,
+            dt=dt,
+            friction=friction,
+            batch=cfg.segments,
+            velocity_weight=cfg.velocity_weight,
+        )
+
+    t0 = time.perf_counter()
+    series = run_observers(rec, tau)
+    nominal_series = series if nom is None else run_observers(nom, tau_h)
+    seconds["observe"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    stop = split if nom is None else nom.n
+    calibration = _calibrate(nominal_series, stop, spec, robot=arm, dt=dt, source=source)
+    seconds["calibrate"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    watch_from = max(warmup_steps(spec, dt), split)
+    detections = detect(series, calibration, spec, nv=arm.nv, dt=dt, start=watch_from)
+    seconds["detect"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    isolations = isolate(
+        detections.events,
+        series,
+        q=rec.q,
+        v=rec.v,
+        tau=tau,
+        spec=spec,
+        model=diag_model,
+        noise=noise,
+        dt=dt,
+    )
+    seconds["isolate"] = time.perf_counter() - t0
+    return RecordingDiagnosis(
+        recording=rec,
+        robot=arm,
+        model=model,
+        calibration=calibration,
+        noise=noise,
+        series=series,
+        tau=tau,
+        detections=detections,
+        isolations=isolations,
+        watch_from=watch_from,
+        nominal_source=source,
+        settings=cfg,
+        seconds=seconds,
+    )

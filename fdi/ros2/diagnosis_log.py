@@ -1,0 +1,177 @@
+"""The outputs of a recording's diagnosis: a run log like a simulated run's, and events.csv.
+
+``diagnosis.mcap`` is a run log (:func:`fdi.io.write_run`) that
+:func:`fdi.io.load_run`, :mod:`fdi.analysis` and Foxglove read like a simulated
+run's: the recorded joint states (``q_meas``, ``v_meas``; see
+:mod:`fdi.ros2.run_of`), the torque input, every observer output, each
+detector's statistic and threshold (``/detector/<name>`` and
+``.../threshold``), the detection and isolation events, the detectors'
+calibration in ``metadata["diagnosis"]`` (so :mod:`fdi.analysis.replay`
+replays them), and the 3D scene (``/tf``, ``/robot_description``). Its times
+are seconds from the recording's first header stamp. ``events.csv`` has one
+row per event: time, kind, detector, joint, value, message.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fdi.detect.registry import detector_entry
+from fdi.io import write_run
+from fdi.monitor.pipeline import IsolationEvent
+from fdi.monitor.wiring import diagnosis_outputs, warmup_steps
+from fdi.records import Event, Run, declare_channel, detector_channels
+from fdi.ros2.diagnose import RecordingDiagnosis
+from fdi.ros2.run_of import recording_run
+from fdi.sim.scene import scene_batches
+
+__all__ = ["LOG_NAME", "EVENTS_NAME", "diagnosis_run", "write_outputs"]
+
+#: File names in the output folder.
+LOG_NAME, EVENTS_NAME = "diagnosis.mcap", "events.csv"
+
+
+def _isolation_event(iso: IsolationEvent) -> Event:
+    cls = iso.fault_class.value if iso.fault_class is not None else "none"
+    where = f"joint {iso.joint}" if iso.joint else "no single joint"
+    return Event(
+        iso.time,
+        "isolation",
+        iso.joint,
+        iso.confidence,
+        f"{cls} on {where} (confidence {iso.confidence:.2f}; detection at "
+        f"{iso.detection_time:.3f} s): {iso.explanation}",
+    )
+
+
+def _settings(res: RecordingDiagnosis) -> dict[str, Any]:
+    """The detectors as calibrated, as :func:`fdi.sim.assemble.make_run` records them."""
+    spec, cal = res.settings.diagnosis, res.calibration
+    detectors = {}
+    for name in spec.detector_names:
+        c = cal.detectors[name]
+        det = c.make_detector(name=name)
+        det.reset(1, c.nv)
+        entry = detector_entry(name)
+        detectors[name] = {
+            "watches": list(entry.watches),
+            "statistic": entry.statistic,
+            "unit": entry.unit,
+            "threshold": [float(x) for x in det.threshold],
+            "offset": list(c.noise.offset),
+            "scale": list(c.noise.scale),
+            "false_alarms_per_hour": c.false_alarms_per_hour,
+            "calibration": c.to_dict(),
+        }
+    return {
+        "primary": spec.primary,
+        "momentum_gain": spec.momentum_gain,
+        "chi2_window": spec.chi2_window,
+        "min_separation": spec.min_separation,
+        "warmup_steps": res.watch_from,
+        "observer_warmup_steps": warmup_steps(spec, res.dt),
+        "calibration": cal.fingerprint,
+        "nominal": res.nominal_source,
+        "noise": {
+            "position_std": list(np.atleast_1d(res.noise.position_std).astype(float)),
+            "velocity_std": list(np.atleast_1d(res.noise.velocity_std).astype(float)),
+        },
+        "identified": {
+            "viscous": list(res.model.viscous),
+            "coulomb": list(res.model.coulomb),
+            "rms_before": list(res.model.report.rms_before),
+            "rms_after": list(res.model.report.rms_after),
+        },
+        "detectors": detectors,
+    }
+
+
+def _detector_series(res: RecordingDiagnosis) -> dict[str, np.ndarray]:
+    """Each detector's statistic and threshold split by watched output, declared for the log."""
+    spec, nv, n = res.settings.diagnosis, res.robot.nv, res.recording.n
+    decls = diagnosis_outputs(spec)
+    out: dict[str, np.ndarray] = {}
+    for name in spec.detector_names:
+        entry = detector_entry(name)
+        watched = tuple(decls[o] for o in entry.watches)
+        channel, limit = detector_channels(name, watched, entry.statistic, entry.unit)
+        declare_channel(channel, replace=True)
+        declare_channel(limit, replace=True)
+        stat, h = res.detections.statistics[name], res.detections.thresholds[name]
+        col = 0
+        for w, s_decl, h_decl in zip(watched, channel.series, limit.series, strict=True):
+            width = 1 if w.dims == () else nv
+            cols = slice(col, col + width)
+            s, lim = stat[:, cols], np.broadcast_to(h[cols], (n, width))
+            out[s_decl.name] = s[:, 0] if w.dims == () else s
+            out[h_decl.name] = np.array(lim[:, 0] if w.dims == () else lim)
+            col += width
+    return out
+
+
+def diagnosis_run(res: RecordingDiagnosis, name: str = "diagnosis") -> Run:
+    """The diagnosis as a :class:`~fdi.records.Run` (see the module docstring)."""
+    rec, robot = res.recording, res.robot
+    run = recording_run(rec, robot, res.tau, name=name)
+    for key, s in res.series.items():
+        if key in ("residual", "d_hat", "d_std", "nis", "consistency"):
+            setattr(run, key, s)
+        else:
+            run.observed[key] = s
+    run.observed.update(_detector_series(res))
+    run.labels = None
+    events = [d.to_event() for d in res.detections.events]
+    events += [_isolation_event(i) for i in res.isolations]
+    run.events = sorted(events, key=lambda e: e.time)
+    run.metadata["diagnosis"] = _settings(res)
+    run.metrics = {
+        "status": "ok",
+        "dt_s": rec.dt,
+        "duration_s": rec.n * rec.dt,
+        "detections": len(res.detections.events),
+        "isolations": len(res.isolations),
+        "lost_points": rec.counts.lost_points,
+        "seconds": dict(res.seconds),
+    }
+    return run
+
+
+def write_events_csv(res: RecordingDiagnosis, path: str | os.PathLike[str]) -> Path:
+    """``events.csv``: every detection and isolation, in time order."""
+    names = res.robot.joint_names
+    rows: list[tuple[float, str, str, str, float, str]] = []
+    for e in res.detections.events:
+        joint = names[e.joint - 1] if e.joint else ""
+        rows.append((e.time, "detection", e.detector, joint, e.statistic, e.to_event().message))
+    for i in res.isolations:
+        ev = _isolation_event(i)
+        joint = names[i.joint - 1] if i.joint else ""
+        rows.append(
+            (i.time, "isolation", res.settings.diagnosis.primary, joint, ev.value, ev.message)
+        )
+    rows.sort(key=lambda r: r[0])
+    target = Path(path)
+    with target.open("w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(("time_s", "kind", "detector", "joint", "value", "message"))
+        for r in rows:
+            w.writerow((f"{r[0]:.6f}", r[1], r[2], r[3], f"{r[4]:.6g}", r[5]))
+    return target
+
+
+def write_outputs(res: RecordingDiagnosis, out: str | os.PathLike[str]) -> dict[str, Path]:
+    """Write ``diagnosis.mcap`` and ``events.csv`` into the folder ``out`` (created).
+
+    Returns:
+        ``{"log": ..., "events": ...}``, the files written.
+    """
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    run = diagnosis_run(res)
+    log = write_run(run, folder / LOG_NAME, extra=scene_batches(run, res.robot))
+    return {"log": log, "events": write_events_csv(res, folder / EVENTS_NAME)}
