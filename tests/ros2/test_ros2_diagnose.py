@@ -1,0 +1,179 @@
+"""A simulated run exported as a bag and diagnosed finds what the loop's diagnosis found."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import fdi
+from fdi.analysis.replay import online_detections, replay
+from fdi.errors import ConfigError, RecordingError, RobotLoadError
+from fdi.io import load_run
+from fdi.ros2.diagnose import DiagnoseSettings, diagnose, estimate_noise
+from fdi.ros2.diagnosis_log import write_outputs
+from fdi.ros2.export import export_run
+from fdi.ros2.observe import Segments, hold_finite, observe
+
+FAULTS = (
+    "actuator_bias:t=1.0,size=2.0,joint=2,duration=0.5",
+    "external_step:t=2.2,size=6.0,joint=1,duration=0.5",
+)
+#: The simulated plant integrates with semi-implicit Euler: w = 1 in the consistency residual.
+SIM = DiagnoseSettings(effort_topic="/joint_commands", velocity_weight=1.0)
+
+
+@pytest.fixture(scope="module")
+def bags(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, fdi.Run]:
+    base = fdi.Scenario.load("arm2dof-nominal").ideal()
+    healthy = fdi.simulate(base.replace(name="healthy", duration=8.0, seed=3))
+    faulty = fdi.simulate(
+        base.replace(name="faulty", duration=3.2, faults=tuple(map(fdi.parse_fault, FAULTS)))
+    )
+    folder = tmp_path_factory.mktemp("diagnose")
+    return export_run(healthy, folder / "healthy"), export_run(faulty, folder / "faulty"), faulty
+
+
+@pytest.fixture(scope="module")
+def result(bags):
+    healthy, faulty, _ = bags
+    return diagnose(faulty, "arm2dof", nominal=healthy, settings=SIM)
+
+
+def _isolated(isolations) -> set[tuple[int, str]]:
+    return {(i.joint, i.fault_class.value) for i in isolations if i.fault_class is not None}
+
+
+def _primary_joints(events, t0: float, t1: float, primary: str = "cusum") -> set[int]:
+    return {e.joint for e in events if e.detector == primary and t0 <= e.time < t1}
+
+
+def test_exported_bag_finds_the_loops_faults_on_the_same_joints(bags, result):
+    _, _, run = bags
+    loop_iso = {(e.joint, e.message.split(" on ")[0]) for e in run.events if e.kind == "isolation"}
+    # a constant one-joint torque is the configured class (actuator) in both: an actuator
+    # bias and an external step are indistinguishable (fdi.isolate.IsolatorConfig)
+    assert _isolated(result.isolations) == loop_iso == {(2, "actuator"), (1, "actuator")}
+    loop_events = [e for e in run.events if e.kind == "detection"]
+    for fault in run.metadata["faults"]:
+        spec = fdi.parse_fault(fault)
+        window = (spec.t, spec.t + spec.duration)
+        ours = _primary_joints(result.detections.events, *window)
+        theirs = {e.joint for e in loop_events if e.message.startswith("cusum: ")}
+        theirs &= {e.joint for e in loop_events if window[0] <= e.time < window[1]}
+        assert ours == theirs == {spec.joint}
+        first = min(e.time for e in result.detections.events if e.time >= spec.t)
+        assert first - spec.t < 0.01
+    # nothing outside the fault windows (after a 0.2 s settling margin)
+    quiet = [
+        e
+        for e in result.detections.events
+        if not any(fdi.parse_fault(f).t <= e.time < fdi.parse_fault(f).t + 0.7 for f in FAULTS)
+    ]
+    assert quiet == []
+
+
+def test_noise_estimate_recovers_the_simulated_sensors(result):
+    # sensors: s_q = 2e-5 rad and a 17-bit encoder (h^2/12), s_v = 1e-3 rad/s
+    h = 2 * np.pi / 131072
+    s_q = np.sqrt(2e-5**2 + h**2 / 12)
+    noise = result.noise
+    assert np.allclose(noise.velocity_std, 1e-3, rtol=0.15)
+    assert np.allclose(noise.position_std, s_q, rtol=0.35)
+    assert estimate_noise(result.recording).velocity_std == pytest.approx(noise.velocity_std, 0.2)
+
+
+def test_outputs_are_a_run_log_the_analysis_replays(result, tmp_path):
+    files = write_outputs(result, tmp_path / "out")
+    run = load_run(files["log"])
+    assert set(run.detectors) == {"threshold", "cusum", "glr", "chi2"}
+    assert np.array_equal(run.residual, result.series["residual"])
+    assert np.isnan(run.statistic("cusum")[: result.watch_from]).all()
+    # the logged calibration replays the logged residuals to the same events
+    replayed = replay([run], "cusum").run_events(0, 0)
+    assert [(e.time, e.joint) for e in replayed] == [
+        (e.time, e.joint) for e in online_detections(run, "cusum")
+    ]
+    with files["events"].open(encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == len(result.detections.events) + len(result.isolations)
+    assert {r["joint"] for r in rows if r["kind"] == "isolation"} == {"shoulder", "elbow"}
+    lines = result.summary_lines()
+    assert len(lines) == len(result.detections.events)
+    assert any("actuator on elbow" in line for line in lines)
+
+
+def test_segments_stitch_to_the_uncut_pass(bags):
+    healthy, _, _ = bags
+    rec = SIM.read(healthy, fdi.Robot.load("arm2dof"))
+    arm = fdi.Robot.load("arm2dof")
+    kwargs = dict(
+        spec=SIM.diagnosis,
+        model=arm,
+        noise=estimate_noise(rec),
+        dt=rec.dt,
+        velocity_weight=1.0,
+    )
+    u = rec.effort_cmd
+    assert u is not None
+    one = observe(rec.q, rec.v, u, batch=1, **kwargs)
+    cut = observe(rec.q, rec.v, u, batch=16, **kwargs)
+    scale = np.abs(one["residual"]).max()
+    # exp(-K W dt) of the initial error at each cut, W = 10 time constants
+    assert np.abs(cut["residual"] - one["residual"]).max() < 1e-3 * scale
+    assert np.array_equal(cut["residual"][:100], one["residual"][:100])
+    seg = Segments(1000, 7, 30)
+    grid = np.arange(1000.0)[:, None]
+    assert np.array_equal(seg.stitch(seg.gather(grid)), grid)
+
+
+def test_hold_finite_holds_the_last_value():
+    x = np.array([[np.nan, 1.0], [2.0, np.nan], [np.nan, np.nan], [3.0, 4.0]])
+    assert np.array_equal(hold_finite(x), [[0.0, 1.0], [2.0, 1.0], [2.0, 1.0], [3.0, 4.0]])
+
+
+def test_nominal_until_calibrates_on_the_first_part(bags):
+    healthy, _, _ = bags
+    res = diagnose(healthy, "arm2dof", nominal_until=5.0, settings=SIM)
+    assert res.watch_from == 5000
+    assert res.detections.events == ()
+    assert np.isnan(res.detections.statistics["cusum"][:5000]).all()
+
+
+def test_errors_name_what_is_missing(bags, tmp_path):
+    healthy, faulty, _ = bags
+    with pytest.raises(ConfigError, match="--nominal BAG"):
+        diagnose(faulty, "arm2dof", settings=SIM)
+    with pytest.raises(ConfigError, match="one of them"):
+        diagnose(faulty, "arm2dof", nominal=healthy, nominal_until=1.0, settings=SIM)
+    with pytest.raises(ConfigError, match=r"nominal_until.*0 < T < 3\.199"):
+        diagnose(faulty, "arm2dof", nominal_until=10.0, settings=SIM)
+    with pytest.raises(RobotLoadError, match="no_such_arm"):
+        diagnose(faulty, "no_such_arm", nominal=healthy, settings=SIM)
+    with pytest.raises(RecordingError, match="joint 'shoulder_pan_joint' is missing"):
+        diagnose(faulty, "ur5", nominal=healthy, settings=SIM)
+    with pytest.raises(RecordingError, match="'/nope' is not in the bag"):
+        diagnose(faulty, "arm2dof", nominal=healthy, settings=DiagnoseSettings(topic="/nope"))
+
+
+def test_cli_writes_the_outputs_and_one_line_per_event(bags, result, tmp_path, capsys):
+    from fdi.cli import main
+
+    healthy, faulty, _ = bags
+    out = tmp_path / "cli"
+    argv = ["diagnose", str(faulty), "--robot", "arm2dof", "--out", str(out)]
+    argv += ["--nominal", str(healthy), "--effort-topic", "/joint_commands"]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out.splitlines()
+    assert (out / "diagnosis.mcap").is_file() and (out / "events.csv").is_file()
+    events = [line for line in printed if " s  " in line]
+    # w = 0.5 here (the CLI's physical-arm default): the same faults, maybe other side events
+    assert any("cusum     elbow" in line and "actuator on elbow" in line for line in events)
+    assert any("cusum     shoulder" in line and "actuator on shoulder" in line for line in events)
+    assert main(["diagnose", str(faulty), "--robot", "arm2dof", "--out", str(out)]) == 2
+    assert "--nominal-until T" in capsys.readouterr().err
+    bad = ["diagnose", str(faulty), "--robot", "arm2dof", "--out", str(out), "--nominal-until"]
+    assert main([*bad, "1.0", "--joint-map", "shoulder"]) == 2
+    assert "NAME=VALUE" in capsys.readouterr().err
