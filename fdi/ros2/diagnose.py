@@ -13,7 +13,8 @@ In order, on the recording's uniform grid (period ``dt = 1 / rate``):
 2. from the nominal data (a fault-free recording of the same arm, or the part
    of this one before ``nominal_until``): the sensor noise
    (:func:`estimate_noise`, unless given), the arm's inertias and friction
-   (:func:`fdi.identify.identify` on the nominal data as a run), and the
+   (:func:`fdi.identify.identify` on up to ten seconds of the nominal data as
+   runs, :func:`identification_runs`), and the
    detectors' thresholds (:func:`fdi.monitor.calibrate_series` on the
    observers' outputs over the nominal data, to ``false_alarms_per_hour``);
 3. the observers over the recording on the identified model, as one batch of
@@ -31,7 +32,7 @@ them and the consistency residual is NaN there.
 
 from __future__ import annotations
 
-import hashlib
+import contextlib
 import os
 import time
 from collections.abc import Mapping
@@ -46,19 +47,22 @@ from fdi.errors import ConfigError, RecordingError
 from fdi.identify import IdentifiedModel, identify
 from fdi.monitor.pipeline import IsolationEvent
 from fdi.monitor.spec import DiagnosisSpec
-from fdi.monitor.wiring import calibrate_series, warmup_steps
+from fdi.monitor.wiring import warmup_steps
 from fdi.observers.sensor_model import SensorNoise
 from fdi.robot import Robot
+from fdi.ros2.nominal import (
+    calibrate_nominal,
+    estimate_noise,
+    identification_runs,
+    recording_rows,
+    torque_input,
+)
 from fdi.ros2.observe import hold_finite, observe
 from fdi.ros2.offline import Detections, detect, isolate
 from fdi.ros2.read import read_recording
 from fdi.ros2.recording import Recording
-from fdi.ros2.run_of import recording_run
 
-__all__ = ["DiagnoseSettings", "RecordingDiagnosis", "diagnose", "estimate_noise", "torque_input"]
-
-#: Floors of the estimated noise (the Kalman observer needs a velocity noise > 0).
-NOISE_FLOOR = (1e-8, 1e-6)  # rad, rad/s
+__all__ = ["DiagnoseSettings", "RecordingDiagnosis", "diagnose"]
 
 
 @dataclass(frozen=True)
@@ -164,52 +168,11 @@ class RecordingDiagnosis:
         return self.recording.dt
 
 
-def torque_input(rec: Recording) -> np.ndarray:
-    """The torque the observers see: the commanded effort if read, else the measured one.
-
-    Raises:
-        RecordingError: The chosen effort was never recorded.
-    """
-    if rec.effort_cmd is not None:
-        if not np.isfinite(rec.effort_cmd).any():
-            raise RecordingError(f"commanded-effort topic {rec.effort_topic!r}: no finite effort")
-        return rec.effort_cmd
-    if rec.effort_missing or not np.isfinite(rec.effort).any():
-        raise RecordingError(
-            f"topic {rec.topic!r} carries no effort; give a commanded-effort topic "
-            "(--effort-topic) to diagnose on the command"
-        )
-    return rec.effort
-
-
 def _check_velocity(rec: Recording) -> None:
     if rec.velocity_missing:
         raise RecordingError(
             f"topic {rec.topic!r} carries no velocity; the observers need measured velocities"
         )
-
-
-def estimate_noise(rec: Recording) -> SensorNoise:
-    """Per-joint position and velocity noise from the third differences of a recording.
-
-    For white noise of standard deviation ``s``, ``Δ³x`` has variance ``20 s²``,
-    while a smooth motion adds only ``x''' dt³``; the robust scale
-    ``1.4826 MAD(Δ³x)`` is used so that a few steps do not count. Quantisation
-    counts as noise (its ``h² / 12`` is in the estimate).
-    """
-
-    def sigma(x: np.ndarray, floor: float) -> tuple[float, ...]:
-        d3 = np.diff(x, n=3, axis=0)
-        out = []
-        for j in range(x.shape[1]):
-            col = d3[:, j][np.isfinite(d3[:, j])]
-            s = 1.4826 * float(np.median(np.abs(col - np.median(col)))) if len(col) else 0.0
-            out.append(max(s / np.sqrt(20.0), floor))
-        return tuple(out)
-
-    return SensorNoise(
-        position_std=sigma(rec.q, NOISE_FLOOR[0]), velocity_std=sigma(rec.v, NOISE_FLOOR[1])
-    )
 
 
 def _friction(model: IdentifiedModel) -> Any:
@@ -220,6 +183,20 @@ def _friction(model: IdentifiedModel) -> Any:
         return viscous * v + coulomb * np.tanh(v / v_s)
 
     return tau_f
+
+
+def _blas_threads() -> contextlib.AbstractContextManager[Any]:
+    """One BLAS thread while diagnosing, where ``threadpoolctl`` is installed.
+
+    The observers and the identification multiply many small matrices; a
+    multi-threaded BLAS spends more on waking its threads than on them (the
+    identification's fit took 4.5 times the CPU time with two threads).
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - an optional speed-up
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 def _load_robot(robot: Robot | str | os.PathLike[str]) -> Robot:
@@ -235,51 +212,6 @@ def _split(rec: Recording, until: float) -> int:
             key="nominal_until",
         )
     return int(np.searchsorted(rec.t, until))
-
-
-def _slice(rec: Recording, stop: int) -> Recording:
-    """The first ``stop`` grid points of a recording (for identification and noise)."""
-    import dataclasses
-
-    cmd = None if rec.effort_cmd is None else rec.effort_cmd[:stop]
-    return dataclasses.replace(
-        rec,
-        t=rec.t[:stop],
-        q=rec.q[:stop],
-        v=rec.v[:stop],
-        effort=rec.effort[:stop],
-        effort_cmd=cmd,
-        lost=rec.lost[:stop],
-    )
-
-
-def _calibrate(
-    series: Mapping[str, np.ndarray],
-    stop: int,
-    spec: DiagnosisSpec,
-    *,
-    robot: Robot,
-    dt: float,
-    source: str,
-) -> CalibrationSet:
-    batched = {k: np.asarray(v)[:stop, None] for k, v in series.items()}
-    digest = hashlib.sha256(source.encode()).hexdigest()[:16]
-    try:
-        return calibrate_series(
-            spec,
-            batched,
-            dt=dt,
-            robot=robot.name,
-            joint_names=robot.joint_names,
-            fingerprint=digest,
-            source=source,
-        )
-    except ConfigError as e:
-        raise ConfigError(
-            f"the nominal data ({source}, {stop * dt:g} s) does not calibrate the detectors: "
-            f"{e}; give a longer fault-free recording",
-            key="nominal",
-        ) from e
 
 
 def diagnose(
@@ -307,6 +239,20 @@ def diagnose(
         RobotLoadError: An unknown robot or a bad URDF.
         IdentificationError: Nominal data that does not identify the arm.
     """
+    with _blas_threads():
+        return _diagnose(
+            recording, robot, nominal=nominal, nominal_until=nominal_until, settings=settings
+        )
+
+
+def _diagnose(
+    recording: Recording | str | os.PathLike[str],
+    robot: Robot | str | os.PathLike[str],
+    *,
+    nominal: Recording | str | os.PathLike[str] | None = None,
+    nominal_until: float | None = None,
+    settings: DiagnoseSettings | None = None,
+) -> RecordingDiagnosis:
     cfg = settings or DiagnoseSettings()
     spec = cfg.diagnosis
     if (nominal is None) == (nominal_until is None):
@@ -338,14 +284,14 @@ def diagnose(
         )
     dt = rec.dt
     split = 0 if nominal_until is None else _split(rec, nominal_until)
-    healthy = nom if nom is not None else _slice(rec, split)
+    healthy = nom if nom is not None else recording_rows(rec, slice(0, split))
     source = healthy.source if nom is not None else f"{rec.source} before {nominal_until:g} s"
     tau = hold_finite(torque_input(rec))
     tau_h = torque_input(healthy)
 
     t0 = time.perf_counter()
     noise = cfg.noise or estimate_noise(healthy)
-    model = identify([recording_run(healthy, arm, tau_h, name="nominal")], arm)
+    model = identify(identification_runs(healthy, arm, tau_h), arm)
     diag_model = model.to_robot(arm)
     friction = _friction(model)
     seconds["identify"] = time.perf_counter() - t0
@@ -371,7 +317,7 @@ def diagnose(
 
     t0 = time.perf_counter()
     stop = split if nom is None else nom.n
-    calibration = _calibrate(nominal_series, stop, spec, robot=arm, dt=dt, source=source)
+    calibration = calibrate_nominal(nominal_series, stop, spec, robot=arm, dt=dt, source=source)
     seconds["calibrate"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

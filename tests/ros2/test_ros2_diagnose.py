@@ -12,9 +12,10 @@ import fdi
 from fdi.analysis.replay import online_detections, replay
 from fdi.errors import ConfigError, RecordingError, RobotLoadError
 from fdi.io import load_run
-from fdi.ros2.diagnose import DiagnoseSettings, diagnose, estimate_noise
+from fdi.ros2.diagnose import DiagnoseSettings, diagnose
 from fdi.ros2.diagnosis_log import write_outputs
 from fdi.ros2.export import export_run
+from fdi.ros2.nominal import estimate_noise
 from fdi.ros2.observe import Segments, hold_finite, observe
 
 FAULTS = (
