@@ -10,7 +10,9 @@ per channel, ``min_separation`` apart). Isolation follows the loop
 ``k_d``, at least ``min_separation`` after the last that opened one, is
 isolated on the window from ``0.2 s`` before it to ``isolation_delay`` after
 it (momentum residual, measured ``q``, ``v``, the torque input, NIS), cut
-short at the recording's end.
+short at the recording's end. A lost grid point is a dropped message here, not
+a sensor fault: the isolator reads ``q`` and ``v`` linearly interpolated over
+lost points (:func:`bridge_lost`; the observers never see those values).
 """
 
 from __future__ import annotations
@@ -29,7 +31,21 @@ from fdi.monitor.wiring import detector_slots, stack, warmup_steps
 from fdi.observers.sensor_model import SensorNoise
 from fdi.robot import Robot
 
-__all__ = ["Detections", "detect", "isolate"]
+__all__ = ["Detections", "bridge_lost", "detect", "isolate"]
+
+
+def bridge_lost(x: np.ndarray) -> np.ndarray:
+    """``x (n, nv)``, each non-finite value interpolated linearly from the finite ones.
+
+    Held at the ends; a column without any finite value is left as it is.
+    """
+    out = np.array(x, dtype=float)
+    k = np.arange(len(out))
+    for j in range(out.shape[1]):
+        ok = np.isfinite(out[:, j])
+        if ok.any() and not ok.all():
+            out[~ok, j] = np.interp(k[~ok], k[ok], out[ok, j])
+    return out
 
 
 @dataclass(frozen=True)
@@ -128,6 +144,7 @@ def isolate(
     delay = max(1, int(round(spec.isolation_delay / dt)))
     history = int(round(ISOLATION_HISTORY / dt))
     residual, nis = np.asarray(series["residual"]), np.asarray(series["nis"])
+    q, v = bridge_lost(q), bridge_lost(v)
     out: list[IsolationEvent] = []
     last = -np.inf
     opened: set[int] = set()
