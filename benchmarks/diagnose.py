@@ -7,8 +7,9 @@ Panda (7 joints, plus its two finger joints, which the diagnosis ignores) at
 500 Hz, header stamps with ±150 µs jitter and 1 % of the messages dropped, for
 10 minutes (300,000 time steps, 2.1 M joint samples). The motion is a sum of
 sines per joint; the effort is the arm's inverse dynamics plus viscous and
-Coulomb friction, less an external step of 2 N·m on joint 4 from 400 s to
-401 s; positions and velocities carry white noise (2e-5 rad, 1e-3 rad/s).
+Coulomb friction (of the identification's model class, ``tanh(v / v_s)``), less
+an external step of 2 N·m on joint 4 from 400 s to 401 s; positions and
+velocities carry white noise (2e-5 rad, 1e-3 rad/s).
 Then times :func:`fdi.ros2.diagnose.diagnose` end to end from the bag's path
 (``--nominal-until`` 60 s: identification, calibration on the first minute,
 observers, detectors and isolation over all of it) and the writing of its
@@ -28,6 +29,7 @@ import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
+from fdi.identify import DEFAULT_V_S
 from fdi.robot import Robot
 from fdi.ros2._cdr import _layout_joint_state
 from fdi.ros2.diagnose import diagnose
@@ -58,7 +60,7 @@ def motion(robot: Robot, t: np.ndarray, seed: int) -> tuple[np.ndarray, ...]:
             q[s : s + step], v[s : s + step], a[s : s + step]
         )
     effort_max = np.asarray(robot.effort_max, float)
-    tau += 0.02 * effort_max * v + 0.03 * effort_max * np.tanh(v / 0.2)
+    tau += 0.02 * effort_max * v + 0.03 * effort_max * np.tanh(v / DEFAULT_V_S)
     t0, t1, j, size = FAULT
     on = (t >= t0) & (t < t1)
     tau[on, j] -= size  # tau_motor = ID(q, v, a) + friction - tau_ext
@@ -149,6 +151,9 @@ def main() -> None:
                 "stages_s": {k: round(v, 2) for k, v in res.seconds.items()},
                 "write_outputs_s": round(out_s, 2),
                 "events": len(res.detections.events),
+                "events_outside_fault": sum(
+                    not (t0 <= e.time < t1 + 0.5) for e in res.detections.events
+                ),
                 "fault_detected_on": sorted({robot.joint_names[e.joint - 1] for e in found}),
                 "fault_delay_s": round(min(e.time for e in found) - t0, 4) if found else None,
                 "fault_joint": robot.joint_names[j],
