@@ -140,7 +140,8 @@ def _diagnose(args: argparse.Namespace) -> int:
         settings=settings,
     )
     files = write_outputs(result, args.out)
-    # the dataset report of this recording goes here, into args.out, from files["log"]
+    # REPORT: the dataset report (HTML and tables) of this recording is written here, into
+    # args.out, from the run log files["log"] (fdi.analysis.dataset_report.write_report).
     rec = result.recording
     print(
         f"{rec.source}: {rec.n} points at {rec.rate_hz:g} Hz ({rec.n * rec.dt:.1f} s), "

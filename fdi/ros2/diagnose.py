@@ -124,6 +124,7 @@ class RecordingDiagnosis:
         isolations: Isolation results, in time order.
         watch_from: First grid point the detectors watch (the warm-up, or ``nominal_until``).
         nominal_source: What the thresholds were fitted on, in words.
+        settings: The settings it ran with.
         seconds: Wall time of each stage, s.
     """
 
@@ -142,13 +143,20 @@ class RecordingDiagnosis:
     seconds: dict[str, float] = field(default_factory=dict)
 
     def summary_lines(self) -> list[str]:
-        """One line per event: time, detector, joint and the isolated class."""
-        names = self.robot.joint_names
+        """One line per event: time, detector, joint, and the class isolated from it.
+
+        Isolations open on the primary detector's events; its lines name the result.
+        """
+        names, primary = self.robot.joint_names, self.settings.diagnosis.primary
         lines = []
         for e in self.detections.events:
             joint = names[e.joint - 1] if e.joint else "all"
             iso = next(
-                (i for i in self.isolations if abs(i.detection_time - e.time) < 0.5 * self.dt),
+                (
+                    i
+                    for i in self.isolations
+                    if e.detector == primary and abs(i.detection_time - e.time) < 0.5 * self.dt
+                ),
                 None,
             )
             what = ""
