@@ -11,7 +11,7 @@ Coulomb friction (of the identification's model class, ``tanh(v / v_s)``), less
 an external step of 2 N·m on joint 4 from 400 s to 401 s; positions and
 velocities carry white noise (2e-5 rad, 1e-3 rad/s).
 Then times :func:`fdi.ros2.diagnose.diagnose` end to end from the bag's path
-(``--nominal-until`` 60 s: identification, calibration on the first minute,
+(``--nominal-until`` 120 s: identification, calibration on the first two minutes,
 observers, detectors and isolation over all of it) and the writing of its
 outputs, and reports the stages.
 """
@@ -117,7 +117,7 @@ def main() -> None:
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--rate", type=float, default=500.0)
     ap.add_argument("--robot", default="panda")
-    ap.add_argument("--nominal-until", type=float, default=60.0)
+    ap.add_argument("--nominal-until", type=float, default=120.0)
     a = ap.parse_args()
     robot = Robot.load(a.robot)
     with tempfile.TemporaryDirectory() as tmp:
@@ -151,8 +151,10 @@ def main() -> None:
                 "stages_s": {k: round(v, 2) for k, v in res.seconds.items()},
                 "write_outputs_s": round(out_s, 2),
                 "events": len(res.detections.events),
-                "events_outside_fault": sum(
-                    not (t0 <= e.time < t1 + 0.5) for e in res.detections.events
+                "events_outside_fault": sorted(
+                    f"{e.time:.2f} s {e.detector} joint {e.joint}"
+                    for e in res.detections.events
+                    if not (t0 <= e.time < t1 + 0.5)
                 ),
                 "fault_detected_on": sorted({robot.joint_names[e.joint - 1] for e in found}),
                 "fault_delay_s": round(min(e.time for e in found) - t0, 4) if found else None,
