@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -60,6 +61,7 @@ def test_exported_bag_finds_the_loops_faults_on_the_same_joints(bags, result):
     loop_events = [e for e in run.events if e.kind == "detection"]
     for fault in run.metadata["faults"]:
         spec = fdi.parse_fault(fault)
+        assert spec.duration is not None
         window = (spec.t, spec.t + spec.duration)
         ours = _primary_joints(result.detections.events, *window)
         theirs = {e.joint for e in loop_events if e.message.startswith("cusum: ")}
@@ -90,6 +92,7 @@ def test_outputs_are_a_run_log_the_analysis_replays(result, tmp_path):
     files = write_outputs(result, tmp_path / "out")
     run = load_run(files["log"])
     assert set(run.detectors) == {"threshold", "cusum", "glr", "chi2"}
+    assert run.residual is not None
     assert np.array_equal(run.residual, result.series["residual"])
     assert np.isnan(run.statistic("cusum")[: result.watch_from]).all()
     # the logged calibration replays the logged residuals to the same events
@@ -110,7 +113,7 @@ def test_segments_stitch_to_the_uncut_pass(bags):
     healthy, _, _ = bags
     rec = SIM.read(healthy, fdi.Robot.load("arm2dof"))
     arm = fdi.Robot.load("arm2dof")
-    kwargs = dict(
+    kwargs: dict[str, Any] = dict(
         spec=SIM.diagnosis,
         model=arm,
         noise=estimate_noise(rec),
