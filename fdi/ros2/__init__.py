@@ -5,6 +5,9 @@
 uniform grid of its header stamps, joints matched to the URDF by name.
 ``export_run`` writes a run as the bag the arm's ROS 2 drivers would have
 recorded (joint states, commands, ``/tf``, the URDF, diagnostics).
+:func:`fdi.ros2.diagnose.diagnose` runs the loop's observers, detectors and
+isolator on a recording (``fdi diagnose``), and
+:func:`fdi.ros2.diagnosis_log.write_outputs` writes its run log and events.
 """
 
 from __future__ import annotations
