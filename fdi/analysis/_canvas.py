@@ -5,23 +5,93 @@ A figure is a :class:`matplotlib.figure.Figure` on its own
 is never imported, so plotting leaves the caller's backend and open figures alone.
 Long series are decimated to at most ``max_points`` samples per line, keeping each
 bucket's minimum and maximum so that peaks survive.
+
+Every time plot shades the same windows (:func:`shade_windows`): each ground-truth
+fault in its joint's colour (gid ``fault_<joint>``) and each disturbance in the
+colour of its injection point (gid ``disturbance_<point>``); runs keep one line
+style each (:func:`run_style`), fixed-gain PIDs dashed, so that a fixed and a
+fuzzy PID stay apart where their lines coincide; legends sit outside the axes
+(:func:`outside_legend`), where they cover no data.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-__all__ = ["DPI", "MAX_POINTS", "decimate", "figure_grid", "save_png"]
+from fdi.analysis.metrics import disturbance_windows
+from fdi.analysis.residual_series import fault_windows
+from fdi.records import Run
+
+__all__ = [
+    "DPI",
+    "LEGEND_MARGIN",
+    "MAX_POINTS",
+    "ShadedWindow",
+    "decimate",
+    "figure_grid",
+    "is_fixed",
+    "outside_legend",
+    "run_style",
+    "save_png",
+    "shade_windows",
+    "shaded_windows",
+]
 
 #: Resolution of every figure, dots per inch.
 DPI = 100
 #: Default upper bound on plotted samples per line.
 MAX_POINTS = 4000
+#: Right margin that leaves room for a legend outside the axes, inches.
+LEGEND_MARGIN = 2.3
+
+_POINT_COLOURS = {"reference": "tab:green", "actuator": "tab:red", "sensor": "tab:purple"}
+_FAULT_ALPHA = 0.13
+_DISTURBANCE_ALPHA = 0.15
+_STYLES = ("-", "-.", ":")
+
+
+@dataclass(frozen=True)
+class ShadedWindow:
+    """A stretch of time shaded on every time plot.
+
+    Attributes:
+        kind: ``"fault"`` or ``"disturbance"``.
+        onset: Start, s.
+        end: End, s (the run's end when it lasts).
+        key: The fault's joint from 1 (0: every joint) or the disturbance's
+            injection point.
+    """
+
+    kind: str
+    onset: float
+    end: float
+    key: int | str
+
+    @property
+    def gid(self) -> str:
+        """The shaded patch's gid: ``fault_<joint>`` or ``disturbance_<point>``."""
+        return f"{self.kind}_{self.key}"
+
+    @property
+    def colour(self) -> str:
+        """A fault in its joint's colour (grey for all joints), a disturbance in its point's."""
+        if self.kind == "fault":
+            return f"C{int(self.key) - 1}" if int(self.key) > 0 else "0.5"
+        return _POINT_COLOURS.get(str(self.key), "tab:gray")
+
+    @property
+    def label(self) -> str:
+        """Legend entry."""
+        if self.kind == "fault":
+            return "fault, all joints" if self.key == 0 else f"fault on joint {self.key}"
+        return f"{self.key} disturbance"
 
 
 def figure_grid(
@@ -33,15 +103,18 @@ def figure_grid(
     sharex: bool | Literal["none", "all", "row", "col"] = False,
     top: float = 0.45,
     hgap: float = 0.35,
+    right: float = 0.25,
 ) -> tuple[Figure, np.ndarray]:
     """A ``width x height`` inch figure on its own Agg canvas with a grid of axes.
 
     Margins and gaps are fixed in inches (a layout engine would double the
-    drawing time); ``top`` is the top margin and ``hgap`` the gap between rows.
+    drawing time); ``top`` is the top margin, ``right`` the right one (room for an
+    :func:`outside_legend` with :data:`LEGEND_MARGIN`) and ``hgap`` the gap
+    between rows.
     """
     fig = Figure(figsize=(width, height), dpi=DPI)
     FigureCanvasAgg(fig)
-    left, right, bottom, wgap = 0.9, 0.25, 0.6, 0.95
+    left, bottom, wgap = 0.9, 0.6, 0.95
     aw = (width - left - right - (ncols - 1) * wgap) / ncols
     ah = (height - top - bottom - (nrows - 1) * hgap) / nrows
     grid = fig.subplots(
@@ -59,6 +132,76 @@ def figure_grid(
         },
     )
     return fig, grid
+
+
+def shaded_windows(run: Run) -> list[ShadedWindow]:
+    """The fault and disturbance windows of ``run``, faults first, each by onset.
+
+    Faults come from ``run.labels`` when the run has them (the steps labelled),
+    else from its ``fault_onset`` / ``fault_end`` events; disturbances from its
+    ``disturbance_onset`` / ``disturbance_end`` events. A window without an end
+    lasts to ``t[-1]``.
+    """
+    if run.n_steps == 0:
+        return []
+    t_end = float(run.t[-1])
+    out: list[ShadedWindow] = []
+    if run.labels is not None:
+        out += [ShadedWindow("fault", w.onset, w.end, w.joint) for w in fault_windows(run)]
+    else:
+        kinds = ("fault_onset", "fault_end")
+        for w in disturbance_windows(run.events, t_end, kinds=kinds):
+            end = t_end if w.end is None else w.end
+            out.append(ShadedWindow("fault", w.onset, end, w.joint))
+    for w in disturbance_windows(run.events, t_end):
+        end = t_end if w.end is None else w.end
+        out.append(ShadedWindow("disturbance", w.onset, end, w.point))
+    return out
+
+
+def shade_windows(ax: Axes, windows: list[ShadedWindow]) -> None:
+    """Shade each window on the time axis ``ax``, one legend entry per joint or point."""
+    seen: set[str] = set()
+    for w in windows:
+        label = None if w.gid in seen else w.label
+        seen.add(w.gid)
+        ax.axvspan(
+            w.onset,
+            max(w.end, w.onset + 1e-4),
+            color=w.colour,
+            alpha=_FAULT_ALPHA if w.kind == "fault" else _DISTURBANCE_ALPHA,
+            lw=0,
+            label=label,
+            gid=w.gid,
+            zorder=0.5,
+        )
+
+
+def is_fixed(run: Run) -> bool:
+    """A fixed PID (its scenario says so), or a run whose gains never move."""
+    scenario = run.metadata.get("scenario")
+    if isinstance(scenario, dict) and isinstance(scenario.get("controller"), dict):
+        return bool(scenario["controller"].get("kind") == "pid")
+    g = np.asarray(run.gains)
+    return bool(g.size) and bool(np.all(g == g[:1]))
+
+
+def run_style(index: int, run: Run) -> dict[str, Any]:
+    """Line keywords of the ``index``-th run: its colour, a style, and the first on top.
+
+    A fixed-gain PID is dashed; other runs take solid, dash-dot and dotted lines
+    in turn. Earlier runs draw above later ones, so a run compared against its
+    fixed-gain twin stays visible where the two coincide.
+    """
+    ls = "--" if is_fixed(run) else _STYLES[index % len(_STYLES)]
+    return {"color": f"C{index}", "ls": ls, "lw": 1.0, "zorder": 3.0 - index / 100.0}
+
+
+def outside_legend(ax: Axes, **kwargs: Any) -> None:
+    """A legend right of ``ax``, outside it (the figure needs a :data:`LEGEND_MARGIN`)."""
+    opts: dict[str, Any] = {"fontsize": "small", "frameon": False}
+    opts.update(kwargs)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, **opts)
 
 
 def save_png(fig: Figure, path: str | Path) -> Path:

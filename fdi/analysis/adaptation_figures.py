@@ -5,7 +5,8 @@
 first, then each disturbance from ``before_s`` before its onset to ``after_s``
 after its end. Every run is one colour in every panel; fixed-gain runs are
 dashed (a PID whose gains the diagnosis boosts too), so the fuzzy and the fixed
-PID stay apart where their gains coincide.
+PID stay apart where their gains coincide. Fault and disturbance windows are
+shaded in every panel (:func:`~fdi.analysis._canvas.shade_windows`).
 The error-rate row shows ``v_ref - v_meas`` of the first run thin and grey and
 each run's ``v_ref - v_hat`` (its estimated rate, when given) in its colour.
 """
@@ -18,22 +19,22 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from fdi.analysis._canvas import MAX_POINTS, decimate, figure_grid, save_png
+from fdi.analysis._canvas import (
+    LEGEND_MARGIN,
+    MAX_POINTS,
+    decimate,
+    figure_grid,
+    outside_legend,
+    run_style,
+    save_png,
+    shade_windows,
+    shaded_windows,
+)
 from fdi.analysis._runs import RunsLike, named_runs
 from fdi.analysis.gain_jitter import GAIN_NAMES
 from fdi.analysis.metrics import disturbance_windows
-from fdi.records import Run
 
 __all__ = ["adaptation_figure", "plot_adaptation"]
-
-
-def _is_fixed(run: Run) -> bool:
-    """A fixed PID (its scenario says so), or a run whose gains never move."""
-    scenario = run.metadata.get("scenario")
-    if isinstance(scenario, dict) and isinstance(scenario.get("controller"), dict):
-        return bool(scenario["controller"].get("kind") == "pid")
-    g = np.asarray(run.gains)
-    return bool(g.size) and bool(np.all(g == g[:1]))
 
 
 def adaptation_figure(
@@ -68,15 +69,22 @@ def adaptation_figure(
         titles.append(f"D{w.index} {w.point} @ {1e3 * w.onset:.0f} ms")
     rows = len(GAIN_NAMES) + 1
     fig, grid = figure_grid(
-        3.4 * len(spans) + 1.0, 1.2 + 2.0 * rows, rows, len(spans), sharex="col", top=0.8
+        3.4 * len(spans) + 1.0 + LEGEND_MARGIN,
+        1.2 + 2.0 * rows,
+        rows,
+        len(spans),
+        sharex="col",
+        top=0.8,
+        right=LEGEND_MARGIN,
     )
+    shaded = shaded_windows(first)
     estimates = dict(v_hat or {})
     for c, (lo, hi) in enumerate(spans):
         for i, (label, run) in enumerate(named.items()):
             sel = (run.t >= lo) & (run.t <= hi)
             t = run.t[sel]
             idx = decimate(t[:, None], max_points) if c == 0 else np.arange(t.size)
-            style = {"color": f"C{i}", "lw": 1.0, "ls": "--" if _is_fixed(run) else "-"}
+            style = run_style(i, run)
             for g in range(len(GAIN_NAMES)):
                 y = np.asarray(run.gains)[sel, j, g]
                 grid[g, c].plot(t[idx], y[idx], label=label, **style)
@@ -89,10 +97,8 @@ def adaptation_figure(
                 grid[-1, c].plot(
                     t[idx], measured[idx], color="0.6", lw=0.6, label="v_ref - v_meas", zorder=0
                 )
-        for w in windows:
-            end = t_end if w.end is None else w.end
-            for r in range(rows):
-                grid[r, c].axvspan(w.onset, max(end, w.onset + 1e-4), color="0.85", lw=0)
+        for r in range(rows):
+            shade_windows(grid[r, c], shaded)
         grid[0, c].set_title(titles[c])
         grid[-1, c].set_xlabel("time (s)")
         if c > 0:
@@ -102,8 +108,8 @@ def adaptation_figure(
     grid[-1, 0].set_ylabel("error rate (rad/s)")
     for ax in grid.ravel():
         ax.grid(True, alpha=0.3)
-    grid[0, 0].legend(loc="best", fontsize="x-small")
-    grid[-1, 0].legend(loc="best", fontsize="x-small")
+    outside_legend(grid[0, -1], fontsize="x-small")
+    outside_legend(grid[-1, -1], fontsize="x-small")
     fig.suptitle(f"Gain adaptation and error rate, joint {joint} (dashed: fixed gains)")
     return fig
 

@@ -3,12 +3,16 @@
 Rows, top to bottom: one per joint with its ground-truth fault windows (from
 ``run.labels``, annotated with the fault type), one per detector with its
 detections (coloured by joint, black for "all joints", a cross for a false alarm)
-and one of isolations annotated with class, joint and confidence.
+and one of isolations annotated with class, joint and confidence. Consecutive
+isolations of the same class and joint share one label (``×N``); once the axis
+limits are final, :func:`declutter` hides the labels outside them and any label
+that would overlap one drawn before it (the markers stay).
 """
 
 from __future__ import annotations
 
 from matplotlib.axes import Axes
+from matplotlib.text import Annotation
 
 from fdi.analysis.residual_series import (
     FaultWindow,
@@ -19,14 +23,23 @@ from fdi.analysis.residual_series import (
 )
 from fdi.records import Run
 
-__all__ = ["event_raster"]
+__all__ = ["RASTER_LABEL_GID", "declutter", "event_raster"]
+
+#: gid of the raster's text labels (fault types and isolations).
+RASTER_LABEL_GID = "raster_label"
 
 
 def event_raster(ax: Axes, run: Run, windows: list[FaultWindow], detectors: list[str]) -> None:
     """Draw the raster on ``ax``: rows, top to bottom, as in the module docstring."""
     rows = [f"fault j{j + 1}" for j in range(run.nv)] + detectors + ["isolation"]
     ys = {row: float(len(rows) - 1 - i) for i, row in enumerate(rows)}
-    note = {"textcoords": "offset points", "va": "center", "fontsize": "x-small", "clip_on": True}
+    note = {
+        "textcoords": "offset points",
+        "va": "center",
+        "fontsize": "x-small",
+        "clip_on": True,
+        "gid": RASTER_LABEL_GID,
+    }
     for w in windows:
         y, color = ys[f"fault j{w.joint}"], f"C{w.joint - 1}"
         ax.broken_barh(
@@ -39,6 +52,7 @@ def event_raster(ax: Axes, run: Run, windows: list[FaultWindow], detectors: list
         )
         ax.annotate(w.fault_type.value, (w.onset, y), xytext=(3, 0), **note)  # type: ignore[arg-type]
     false = _false_alarms(run)
+    isolations: list[tuple[float, str, int]] = []  # (time, label, count)
     for e in run.events:
         color = "k" if e.joint == 0 else f"C{e.joint - 1}"
         if e.kind == "detection" and _detector_of(e) in ys:
@@ -57,10 +71,49 @@ def event_raster(ax: Axes, run: Run, windows: list[FaultWindow], detectors: list
         elif e.kind == "isolation":
             y = ys["isolation"]
             ax.plot([e.time], [y], marker="D", ms=6, color=color, ls="none", gid="isolation")
-            text = f"{_isolation_class(e)} j{e.joint} ({e.value:.2f})"
-            ax.annotate(text, (e.time, y), xytext=(5, 0), **note)  # type: ignore[arg-type]
+            key = f"{_isolation_class(e)} j{e.joint}"
+            if isolations and isolations[-1][1].startswith(f"{key} ("):
+                isolations[-1] = (*isolations[-1][:2], isolations[-1][2] + 1)
+            else:
+                isolations.append((e.time, f"{key} ({e.value:.2f})", 1))
+    for time, text, count in isolations:
+        label = text if count == 1 else f"{text} ×{count}"
+        ax.annotate(label, (time, ys["isolation"]), xytext=(5, 0), **note)  # type: ignore[arg-type]
     primary = str(_diagnosis_meta(run).get("primary", ""))
     ax.set_yticks([ys[row] for row in rows])
     ax.set_yticklabels([f"{row} (primary)" if row == primary else row for row in rows])
     ax.set_ylim(-0.7, len(rows) - 0.3)
     ax.set_title("Events: ground truth, detections (| on a fault, x false alarm), isolations")
+
+
+def declutter(ax: Axes) -> int:
+    """Hide the raster labels of ``ax`` outside its x limits or overlapping an earlier one.
+
+    Labels are taken in time order; one is kept when its box, as drawn, overlaps
+    no label kept before it. Call it once the figure's layout and limits are final.
+
+    Returns:
+        The number of labels hidden.
+    """
+    fig = ax.get_figure()
+    if fig is None:
+        return 0
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+    lo, hi = sorted(ax.get_xlim())
+    labels = [
+        c
+        for c in ax.get_children()
+        if isinstance(c, Annotation) and c.get_gid() == RASTER_LABEL_GID
+    ]
+    labels.sort(key=lambda a: float(a.xy[0]))
+    kept: list = []
+    hidden = 0
+    for a in labels:
+        box = a.get_window_extent(renderer)
+        inside = lo <= float(a.xy[0]) <= hi
+        if not inside or any(box.overlaps(k) for k in kept):
+            a.set_visible(False)
+            hidden += 1
+        else:
+            kept.append(box)
+    return hidden

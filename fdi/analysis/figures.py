@@ -11,8 +11,10 @@ for the runs that carry the diagnosis series. Long series are decimated to at mo
 peaks survive.
 
 ``runs`` is a mapping from legend label to :class:`~fdi.records.Run`, or a
-sequence of runs (labelled by ``Run.name``). Disturbance windows, taken from the
-first run's events, are shaded by injection point.
+sequence of runs (labelled by ``Run.name``). Every time plot shades the first
+run's fault windows (by joint) and disturbance windows (by injection point);
+each run keeps its colour and line style in every panel, a fixed-gain PID
+dashed (:func:`~fdi.analysis._canvas.run_style`); legends sit right of the axes.
 """
 
 from __future__ import annotations
@@ -20,10 +22,20 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from fdi.analysis._canvas import DPI, MAX_POINTS, decimate, figure_grid, save_png
+from fdi.analysis._canvas import (
+    DPI,
+    LEGEND_MARGIN,
+    MAX_POINTS,
+    decimate,
+    figure_grid,
+    outside_legend,
+    run_style,
+    save_png,
+    shade_windows,
+    shaded_windows,
+)
 from fdi.analysis._runs import RunsLike, named_runs
 from fdi.analysis.metrics import DisturbanceWindow, disturbance_windows
 from fdi.analysis.residual_figures import write_diagnosis_figures
@@ -56,6 +68,7 @@ FIGURE_FILES = {
 
 _AXES = ("x", "y", "z")
 _SHADE = {"reference": "tab:green", "actuator": "tab:red", "sensor": "tab:purple"}
+_TIME_LABEL = "time (s)"
 _GAINS = (("K_p", "N·m/rad"), ("K_i", "N·m/(rad·s)"), ("K_d", "N·m·s/rad"))
 
 
@@ -97,16 +110,16 @@ def paths_figure(runs: RunsLike, *, max_points: int = MAX_POINTS) -> Figure:
     windows = _windows(first)
     span = _zoom_span(first, windows)
     spans: list[tuple[float, float] | None] = [None] if span is None else [None, span]
-    fig, grid = figure_grid(11.0, 5.5, 1, len(spans))
+    fig, grid = figure_grid(11.0 + LEGEND_MARGIN, 5.5, 1, len(spans), right=LEGEND_MARGIN)
     axes = grid[0]
     for ax, sp in zip(axes, spans, strict=True):
         ref = _clip(first, first.ee_ref, sp)
         idx = decimate(ref, max_points)
-        ax.plot(ref[idx, i], ref[idx, j], "k--", lw=1.2, label="reference")
+        ax.plot(ref[idx, i], ref[idx, j], color="k", ls=(0, (1, 1)), lw=1.2, label="reference")
         for c, (label, run) in enumerate(named.items()):
             pos = _clip(run, run.ee_pos, sp)
             idx = decimate(pos, max_points)
-            ax.plot(pos[idx, i], pos[idx, j], color=f"C{c}", lw=1.0, label=label)
+            ax.plot(pos[idx, i], pos[idx, j], label=label, **run_style(c, run))
         for w in windows:
             at = min(int(np.searchsorted(first.t, w.onset)), first.n_steps - 1)
             ax.plot(
@@ -123,9 +136,9 @@ def paths_figure(runs: RunsLike, *, max_points: int = MAX_POINTS) -> Figure:
         if sp is None:
             ax.set_aspect("equal", adjustable="datalim")
             ax.set_title("End-effector path")
-            ax.legend(loc="best", fontsize="small")
         else:
             ax.set_title(f"Zoom, t in [{sp[0]:.2f}, {sp[1]:.2f}] s (not to scale)")
+    outside_legend(axes[-1])
     return fig
 
 
@@ -139,15 +152,23 @@ def tracking_error_figure(runs: RunsLike, *, max_points: int = MAX_POINTS) -> Fi
     first = next(iter(named.values()))
     windows = _windows(first)
     span = _zoom_span(first, windows)
-    fig, grid = figure_grid(10.0, 7.0 if span else 4.5, 2 if span else 1, 1, hgap=0.8)
+    shaded = shaded_windows(first)
+    fig, grid = figure_grid(
+        10.0 + LEGEND_MARGIN,
+        7.0 if span else 4.5,
+        2 if span else 1,
+        1,
+        hgap=0.8,
+        right=LEGEND_MARGIN,
+    )
     axes = grid[:, 0]
     for k, ax in enumerate(axes):
         for c, (label, run) in enumerate(named.items()):
             e = np.linalg.norm(run.ee_error, axis=1) * 1e3  # m -> mm
             idx = decimate(e[:, None], max_points, run.t, None if k == 0 else span)
-            ax.plot(run.t[idx], e[idx], color=f"C{c}", lw=1.0, label=label)
-        _shade(ax, windows, float(first.t[-1]))
-        ax.set_xlabel("time (s)")
+            ax.plot(run.t[idx], e[idx], label=label, **run_style(c, run))
+        shade_windows(ax, shaded)
+        ax.set_xlabel(_TIME_LABEL)
         ax.set_ylabel("error (mm)")
         ax.grid(True, alpha=0.3)
         if k == 1:
@@ -155,7 +176,7 @@ def tracking_error_figure(runs: RunsLike, *, max_points: int = MAX_POINTS) -> Fi
             ax.set_title("Zoom on the disturbances")
         else:
             ax.set_title("Cartesian tracking error ||ee_ref - ee_pos||")
-            ax.legend(loc="upper right", fontsize="small")
+            outside_legend(ax)
     return fig
 
 
@@ -168,27 +189,33 @@ def torques_figure(runs: RunsLike, *, max_points: int = MAX_POINTS) -> Figure:
     first = next(iter(named.values()))
     windows = _windows(first)
     span = _zoom_span(first, windows)
+    shaded = shaded_windows(first)
     nv = first.nv
     fig, grid = figure_grid(
-        12.0 if span else 9.0, 1.1 + 2.4 * nv, nv, 2 if span else 1, sharex="col"
+        (12.0 if span else 9.0) + LEGEND_MARGIN,
+        1.1 + 2.4 * nv,
+        nv,
+        2 if span else 1,
+        sharex="col",
+        right=LEGEND_MARGIN,
     )
     for r in range(nv):
         for k, ax in enumerate(grid[r]):
             for c, (label, run) in enumerate(named.items()):
                 y = run.tau_cmd[:, r]
                 idx = decimate(y[:, None], max_points, run.t, None if k == 0 else span)
-                ax.plot(run.t[idx], y[idx], color=f"C{c}", lw=1.0, label=label)
-            _shade(ax, windows, float(first.t[-1]))
+                ax.plot(run.t[idx], y[idx], label=label, **run_style(c, run))
+            shade_windows(ax, shaded)
             ax.set_ylabel(f"joint {r + 1} torque (N·m)")
             ax.grid(True, alpha=0.3)
             if k == 1:
                 ax.set_xlim(*span)  # type: ignore[misc]
             if r == nv - 1:
-                ax.set_xlabel("time (s)")
+                ax.set_xlabel(_TIME_LABEL)
     grid[0, 0].set_title("Controller output tau_cmd")
     if span:
         grid[0, 1].set_title("Zoom on the disturbances")
-    grid[0, 0].legend(loc="upper right", fontsize="small")
+    outside_legend(grid[0, -1])
     return fig
 
 
@@ -196,25 +223,27 @@ def gains_figure(runs: RunsLike, *, max_points: int = MAX_POINTS) -> Figure:
     """Controller gains ``Kp, Ki, Kd`` (columns) per joint (rows) against time."""
     named = named_runs(runs)
     first = next(iter(named.values()))
-    windows = _windows(first)
+    shaded = shaded_windows(first)
     nv = first.nv
-    fig, grid = figure_grid(12.0, 1.4 + 2.4 * nv, nv, 3, sharex=True, top=0.85)
+    fig, grid = figure_grid(
+        12.0 + LEGEND_MARGIN, 1.4 + 2.4 * nv, nv, 3, sharex=True, top=0.85, right=LEGEND_MARGIN
+    )
     for r in range(nv):
         for g, (name, unit) in enumerate(_GAINS):
             ax = grid[r, g]
             for c, (label, run) in enumerate(named.items()):
                 y = run.gains[:, r, g]
                 idx = decimate(y[:, None], max_points)
-                ax.plot(run.t[idx], y[idx], color=f"C{c}", lw=1.0, label=label)
-            _shade(ax, windows, float(first.t[-1]))
+                ax.plot(run.t[idx], y[idx], label=label, **run_style(c, run))
+            shade_windows(ax, shaded)
             ax.set_ylabel(f"joint {r + 1} ${name}$ ({unit})")
             ax.grid(True, alpha=0.3)
             if r == 0:
                 ax.set_title(f"${name}$")
             if r == nv - 1:
-                ax.set_xlabel("time (s)")
-    grid[0, 0].legend(loc="best", fontsize="small")
-    fig.suptitle("Controller gains")
+                ax.set_xlabel(_TIME_LABEL)
+    outside_legend(grid[0, -1])
+    fig.suptitle("Controller gains (dashed: fixed gains)")
     return fig
 
 
@@ -299,20 +328,3 @@ def _clip(run: Run, series: np.ndarray, span: tuple[float, float] | None) -> np.
     if span is None:
         return np.asarray(series)
     return np.asarray(series)[(run.t >= span[0]) & (run.t <= span[1])]
-
-
-def _shade(ax: Axes, windows: list[DisturbanceWindow], t_final: float) -> None:
-    """Shade each disturbance from onset to end, one legend entry per point."""
-    seen: set[str] = set()
-    for w in windows:
-        label = None if w.point in seen else f"{w.point} disturbance"
-        seen.add(w.point)
-        end = t_final if w.end is None else w.end
-        ax.axvspan(
-            w.onset,
-            max(end, w.onset + 1e-4),
-            color=_SHADE.get(w.point, "tab:gray"),
-            alpha=0.15,
-            lw=0,
-            label=label,
-        )

@@ -13,7 +13,8 @@ One figure per run, four panels sharing the time axis:
    detections (coloured by joint, black for "all joints", a cross for a false alarm)
    and one row of isolations annotated with class, joint and confidence.
 
-Fault windows are shaded in every panel in the colour of their joint. A second
+Fault windows are shaded in every panel in the colour of their joint, and
+disturbance windows in the colour of their injection point. A second
 figure zooms on ``[onset - 0.2 s, onset + 0.5 s]`` around the first fault, drawn
 from the full-rate samples. Built like :mod:`fdi.analysis.figures`: explicit Agg
 canvas, no :mod:`matplotlib.pyplot`.
@@ -31,11 +32,18 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from fdi.analysis._canvas import DPI, MAX_POINTS, decimate, save_png
+from fdi.analysis._canvas import (
+    DPI,
+    MAX_POINTS,
+    decimate,
+    outside_legend,
+    save_png,
+    shade_windows,
+    shaded_windows,
+)
 from fdi.analysis._runs import RunsLike, named_runs
-from fdi.analysis.event_raster import event_raster
+from fdi.analysis.event_raster import declutter, event_raster
 from fdi.analysis.residual_series import (
-    FaultWindow,
     _detector_rows,
     _diagnosis_meta,
     _dt,
@@ -68,7 +76,6 @@ DIAGNOSIS_ZOOM_FILE = "diagnosis_{name}_zoom.png"
 ZOOM_BEFORE = 0.2
 ZOOM_AFTER = 0.5
 
-_SHADE_ALPHA = 0.13
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
 
 
@@ -120,8 +127,10 @@ def diagnosis_figure(
     detectors = _detector_rows(run)
     n_rows = nv + len(detectors) + 1
     fig, (ax_r, ax_d, ax_n, ax_e) = _layout(12.5, n_rows, top=0.75 if span is None else 1.0)
+    shaded = shaded_windows(run)
     if span is not None:  # legend entries only for what the span shows
         windows = [w for w in windows if w.end > span[0] and w.onset < span[1]]
+        shaded = [w for w in shaded if w.end > span[0] and w.onset < span[1]]
     names = _joint_names(run)
 
     def sel(y: np.ndarray) -> np.ndarray:
@@ -193,18 +202,18 @@ def diagnosis_figure(
             label="warm-up (detectors off)",
         )
     ax_n.set_yscale("log")
-    ax_n.set_ylabel("windowed NIS")
+    ax_n.set_ylabel("windowed NIS (dimensionless)")
     ax_n.set_title("χ² test on the Kalman NIS" + ("" if h is not None else " (no χ² detector)"))
 
     # (4) event raster
     event_raster(ax_e, run, windows, detectors)
 
     for ax in (ax_r, ax_d, ax_n, ax_e):
-        _shade(ax, windows)
+        shade_windows(ax, shaded)
         ax.grid(True, alpha=0.3)
     for ax in (ax_r, ax_d, ax_n):
         ax.tick_params(labelbottom=False)
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
+        outside_legend(ax)
     ax_e.set_xlabel("time (s)")
     if span is None:
         ax_e.set_xlim(float(t[0]), float(t[-1]) + _dt(run))
@@ -212,6 +221,7 @@ def diagnosis_figure(
     else:
         ax_e.set_xlim(*span)
         fig.suptitle(f"{label}: {_zoom_title(run, span)}", fontsize="large")
+    declutter(ax_e)  # after the limits are final: labels that would overlap are hidden
     return fig
 
 
@@ -286,23 +296,6 @@ def _layout(width: float, n_rows: int, *, top: float) -> tuple[Figure, Sequence[
         },
     )
     return fig, list(axes)
-
-
-def _shade(ax: Axes, windows: list[FaultWindow]) -> None:
-    """Shade each fault window in its joint's colour, one legend entry per joint."""
-    seen: set[int] = set()
-    for w in windows:
-        label = None if w.joint in seen else f"fault on joint {w.joint}"
-        seen.add(w.joint)
-        ax.axvspan(
-            w.onset,
-            w.end,
-            color=f"C{w.joint - 1}",
-            alpha=_SHADE_ALPHA,
-            lw=0,
-            label=label,
-            gid=f"fault_{w.joint}",
-        )
 
 
 def _zoom_title(run: Run, span: tuple[float, float]) -> str:

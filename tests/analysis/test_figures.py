@@ -158,12 +158,13 @@ def test_error_figure_decimates_but_keeps_the_peak(runs):
 def test_write_figures_writes_png_files_of_the_expected_size(runs, tmp_path):
     paths = write_figures(runs, tmp_path / "figs")
     assert [p.name for p in paths] == list(FIGURE_FILES.values())
-    # width x height in pixels at 100 dpi for a 2-joint run with disturbances
+    # width x height in pixels at 100 dpi for a 2-joint run with disturbances (the
+    # widths include the 2.3 in margin of the legend right of the axes)
     expected = {
-        "paths.png": (1100, 550),
-        "tracking_error.png": (1000, 700),
-        "controller_output.png": (1200, 590),
-        "gains.png": (1200, 620),
+        "paths.png": (1330, 550),
+        "tracking_error.png": (1230, 700),
+        "controller_output.png": (1430, 590),
+        "gains.png": (1430, 620),
     }
     for p in paths:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -180,7 +181,7 @@ def test_figures_without_disturbances_drop_the_zoom(tmp_path):
     assert len(fig.axes) == 1
     assert fig.axes[0].get_lines()[1].get_label() == "paper-fixed"
     out = plot_paths([run], tmp_path / "p.png")
-    assert mpimg.imread(out).shape[:2] == (550, 1100)
+    assert mpimg.imread(out).shape[:2] == (550, 1330)
 
 
 def test_empty_runs_are_rejected(tmp_path):
