@@ -140,30 +140,43 @@ def shaded_windows(run: Run) -> list[ShadedWindow]:
     Faults come from ``run.labels`` when the run has them (the steps labelled),
     else from its ``fault_onset`` / ``fault_end`` events; disturbances from its
     ``disturbance_onset`` / ``disturbance_end`` events. A window without an end
-    lasts to ``t[-1]``.
+    lasts to ``t[-1]``; a labelled window inside a disturbance (the label a
+    disturbance leaves on the joints it acts on) is shaded as that disturbance alone.
     """
     if run.n_steps == 0:
         return []
     t_end = float(run.t[-1])
-    out: list[ShadedWindow] = []
+    dist = [
+        ShadedWindow("disturbance", w.onset, t_end if w.end is None else w.end, w.point)
+        for w in disturbance_windows(run.events, t_end)
+    ]
+    faults: list[ShadedWindow] = []
     if run.labels is not None:
-        out += [ShadedWindow("fault", w.onset, w.end, w.joint) for w in fault_windows(run)]
+        faults += [ShadedWindow("fault", w.onset, w.end, w.joint) for w in fault_windows(run)]
     else:
         kinds = ("fault_onset", "fault_end")
         for w in disturbance_windows(run.events, t_end, kinds=kinds):
             end = t_end if w.end is None else w.end
-            out.append(ShadedWindow("fault", w.onset, end, w.joint))
-    for w in disturbance_windows(run.events, t_end):
-        end = t_end if w.end is None else w.end
-        out.append(ShadedWindow("disturbance", w.onset, end, w.point))
-    return out
+            faults.append(ShadedWindow("fault", w.onset, end, w.joint))
+    # a labelled window that a disturbance covers is that disturbance's label: shade it once
+    tol = float(run.t[1] - run.t[0]) if run.n_steps > 1 else 0.0
+    faults = [
+        f
+        for f in faults
+        if not any(d.onset - tol <= f.onset and f.end <= d.end + tol for d in dist)
+    ]
+    return faults + dist
 
 
-def shade_windows(ax: Axes, windows: list[ShadedWindow]) -> None:
-    """Shade each window on the time axis ``ax``, one legend entry per joint or point."""
+def shade_windows(ax: Axes, windows: list[ShadedWindow], *, legend: bool = True) -> None:
+    """Shade each window on the time axis ``ax``, one legend entry per joint or point.
+
+    With ``legend=False`` the patches carry no legend entry (a figure whose panels
+    share one time axis names the windows once).
+    """
     seen: set[str] = set()
     for w in windows:
-        label = None if w.gid in seen else w.label
+        label = None if w.gid in seen or not legend else w.label
         seen.add(w.gid)
         ax.axvspan(
             w.onset,

@@ -91,14 +91,14 @@ def adaptation_figure(
             est = estimates.get(label)
             if est is not None:
                 rate = (run.v_ref - est)[sel, j]
-                grid[-1, c].plot(t[idx], rate[idx], label=f"{label}: v_ref - v_hat", **style)
+                grid[-1, c].plot(t[idx], rate[idx], label=label, **style)
             if i == 0:
                 measured = (run.v_ref - run.v_meas)[sel, j]
                 grid[-1, c].plot(
                     t[idx], measured[idx], color="0.6", lw=0.6, label="v_ref - v_meas", zorder=0
                 )
         for r in range(rows):
-            shade_windows(grid[r, c], shaded)
+            shade_windows(grid[r, c], shaded, legend=r == 0)
         grid[0, c].set_title(titles[c])
         grid[-1, c].set_xlabel("time (s)")
         if c > 0:
@@ -109,7 +109,9 @@ def adaptation_figure(
     for ax in grid.ravel():
         ax.grid(True, alpha=0.3)
     outside_legend(grid[0, -1], fontsize="x-small")
-    outside_legend(grid[-1, -1], fontsize="x-small")
+    outside_legend(
+        grid[-1, -1], fontsize="x-small", title="v_ref - v_hat", title_fontsize="x-small"
+    )
     fig.suptitle(f"Gain adaptation and error rate, joint {joint} (dashed: fixed gains)")
     return fig
 

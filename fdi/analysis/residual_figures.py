@@ -209,7 +209,7 @@ def diagnosis_figure(
     event_raster(ax_e, run, windows, detectors)
 
     for ax in (ax_r, ax_d, ax_n, ax_e):
-        shade_windows(ax, shaded)
+        shade_windows(ax, shaded, legend=ax is ax_r)  # named once, in the top legend
         ax.grid(True, alpha=0.3)
     for ax in (ax_r, ax_d, ax_n):
         ax.tick_params(labelbottom=False)
