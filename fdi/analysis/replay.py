@@ -8,7 +8,8 @@ input one detector saw online; :func:`replay` runs the detector over many runs
 at once with the detector's own offline pass (:meth:`fdi.detect.Detector.run` on
 the stacked series ``(n, B, channels)``), one pass per threshold, and turns the
 alarms into onset events exactly as the loop does
-(:func:`fdi.detect.events.alarm_events`, as :meth:`fdi.detect.DetectorTrace.events_by_run`)::
+(the onsets of :func:`fdi.detect.events.alarm_onsets` found on every run at once,
+the events as :func:`fdi.detect.events.alarm_events` makes them)::
 
     r = replay(runs, "cusum", factors=[0.5, 1.0, 2.0])
     r.events[1][0]            # run 0's cusum events at the calibrated threshold
@@ -33,8 +34,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fdi.detect.base import Detector
-from fdi.detect.events import DetectionEvent, alarm_events
+from fdi.detect.base import Detector, DetectorTrace
+from fdi.detect.events import DetectionEvent
 from fdi.detect.record import Calibration
 from fdi.errors import ConfigError, LogFormatError
 from fdi.records import Event, Run
@@ -236,22 +237,12 @@ def replay(
                 det = _detector(first, v if thresholds is not None else None, v)
                 trace = det.run(x, t)
                 limits[i, part, : trace.threshold.shape[0]] = trace.threshold
-                # onsets as DetectorTrace.events_by_run finds them, for the runs that alarm
-                fired = np.logical_or.reduce(trace.alarms.reshape(x.shape[0], -1), axis=0)
-                hit = np.flatnonzero(fired.reshape(len(part), -1).any(axis=1))
-                for j in hit.tolist():
-                    b = part[j]
-                    found = alarm_events(
-                        trace.alarms[:, j],
-                        t,
-                        trace.statistic[:, j],
-                        trace.threshold,
-                        det.name,
-                        min_separation=first.min_separation,
-                        joints=first.joints,
-                    )
-                    end = inputs[b].n_steps * first.dt
-                    events[i][b] = tuple(e for e in found if e.time < end)
+                found = _events_by_run(
+                    trace, t, det.name, min_separation=first.min_separation, joints=first.joints
+                )
+                for j, run_events in found.items():
+                    end = inputs[part[j]].n_steps * first.dt
+                    events[i][part[j]] = tuple(e for e in run_events if e.time < end)
     hours = np.array([max(0, r.n_steps - r.warmup) * r.dt / 3600.0 for r in inputs])
     return Replay(
         detector=detector,
@@ -270,6 +261,50 @@ def online_detections(run: Run, detector: str) -> list[Event]:
 
 
 # -- helpers -------------------------------------------------------------------------------
+def _events_by_run(
+    trace: DetectorTrace,
+    t: NDArray[np.float64],
+    name: str,
+    *,
+    min_separation: float,
+    joints: tuple[int, ...],
+) -> dict[int, list[DetectionEvent]]:
+    """The onset events of each run of ``trace (n, B, c)`` that alarms, by run index.
+
+    An onset as :func:`~fdi.detect.events.alarm_onsets` finds it, from the alarm
+    samples alone: an alarm at ``k`` whose channel's previous alarm ``k'`` (if any)
+    is not ``k - 1`` and lies ``t_k - t_k' >= min_separation`` before it. The events
+    are those :func:`~fdi.detect.events.alarm_events` makes for one run: in time
+    order, ties by channel.
+    """
+    n, _, c = trace.alarms.shape
+    cols, ks = np.nonzero(trace.alarms.reshape(n, -1).T)  # by channel, then time
+    if ks.size == 0:
+        return {}
+    new = np.ones(ks.size, dtype=bool)
+    new[1:] = cols[1:] != cols[:-1]
+    prev = np.roll(ks, 1)
+    onset = new | ((ks - prev != 1) & (t[ks] - t[prev] >= min_separation))
+    ks, cols = ks[onset], cols[onset]
+    bs, js = np.divmod(cols, c)
+    order = np.lexsort((js, ks, bs))  # by run, then time, then channel
+    ks, bs, js = ks[order], bs[order], js[order]
+    stat = trace.statistic[ks, bs, js].tolist()
+    times = t[ks].tolist()
+    thr = np.broadcast_to(np.asarray(trace.threshold, dtype=np.float64), (c,)).tolist()
+    out: dict[int, list[DetectionEvent]] = {}
+    for k, b, j in zip(range(ks.size), bs.tolist(), js.tolist(), strict=True):
+        event = DetectionEvent(
+            time=float(times[k]),
+            joint=int(joints[j]),
+            statistic=float(stat[k]),
+            threshold=float(thr[j]),
+            detector=name,
+        )
+        out.setdefault(b, []).append(event)
+    return out
+
+
 def _detector(inp: ReplayInput, value: float | None, factor: float) -> Detector:
     """The calibrated detector, its threshold set to ``value`` or scaled by ``factor``."""
     cal = inp.calibration

@@ -149,67 +149,133 @@ class GlrDetector(Detector):
     ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
         window, reset = self.config.window, self.config.reset
         n, batch, nv = x.shape
-        z = (x - self._offset) * self._inv_scale
+        k = batch * nv  # the channels are independent: one column each
+        z = ((x - self._offset) * self._inv_scale).reshape(n, k)
         np.copyto(z, 0.0, where=~np.isfinite(z))
-        stat = np.empty(x.shape)
-        alarms = np.zeros(x.shape, dtype=bool)
-        # State after sample k: C_k and the last L running sums C_{k-L+1..k}, oldest first.
-        csum = np.zeros((batch, nv))
-        hist = np.zeros((window, batch, nv))
-        most = max(1, _CHUNK_ELEMENTS // (batch * nv))
-        size, pos = most, 0
-        while pos < n:
-            end = min(n, pos + size)
-            cpad, g = self._pass(z[pos:end], csum, hist)
-            hit = g > self._h
-            keep = end - pos
-            if reset and hit.any():
-                # Valid up to the first alarm anywhere; the reset changes what follows.
-                keep = int(np.argmax(hit.reshape(keep, -1).any(axis=1))) + 1
-                size = max(64, 2 * keep)
-            else:
-                size = min(most, 2 * size)
-            stat[pos : pos + keep] = g[:keep]
-            alarms[pos : pos + keep] = hit[:keep]
-            last = cpad[keep - 1 : keep + window]  # C_{k-L}, ..., C_k at the last kept k
-            csum = last[-1].copy()
-            hist = last[1:].copy()
-            if reset:
-                fired = hit[keep - 1]
-                csum[fired] = 0.0
-                hist[:, fired] = 0.0
-            pos += keep
+        h = np.tile(self._h, batch)
+        stat = np.empty((n, k))
+        alarms = np.empty((n, k), dtype=bool)
+        # State after sample j: C_j and the last L running sums C_{j-L+1..j}, oldest first.
+        csum = np.zeros(k)
+        hist = np.zeros((window, k))
+        rows = max(1, _CHUNK_ELEMENTS // k)
+        last = np.zeros((window + 1, k))  # C_{j-L}, ..., C_j at the last sample, before a reset
+        for pos in range(0, n, rows):
+            end = min(n, pos + rows)
+            g = stat[pos:end]
+            cpad = self._pass(z[pos:end], csum, hist, g)
+            hit = np.greater(g, h, out=alarms[pos:end])
+            last = cpad[end - pos - 1 :]
+            csum, hist = last[-1].copy(), last[1:].copy()
+            if not (reset and hit.any()):
+                continue
+            # Valid up to each channel's first alarm; from there on the channels that
+            # alarmed step through the rest of the chunk as online, resets included.
+            cols = np.flatnonzero(hit.any(axis=0))
+            r0 = int(np.argmax(hit[:, cols].any(axis=1)))
+            c0 = cpad[window + r0, cols]
+            h0 = cpad[r0 + 1 : window + r0 + 1, cols]
+            fired = hit[r0, cols]
+            c0[fired] = 0.0
+            h0[:, fired] = 0.0
+            if r0 + 1 < end - pos:
+                g_s, hit_s, c0, h0, last_s = self._steps(
+                    z[pos + r0 + 1 : end, cols], c0, h0, h[cols]
+                )
+                stat[pos + r0 + 1 : end, cols] = g_s
+                alarms[pos + r0 + 1 : end, cols] = hit_s
+                last = last.copy()
+                last[:, cols] = last_s
+            csum[cols] = c0
+            hist[:, cols] = h0
         # Leave the online state as after the last sample (sums before any reset there).
-        np.subtract(last[-1], last[-2::-1], out=self._sums)
+        shape = (batch, nv)
+        sums = last[-1] - last[-2::-1]
+        self._sums[...] = sums.reshape(window, *shape)
         np.multiply(self._sums, self._sums, out=self._llr)
         np.multiply(self._llr, self._c, out=self._llr)
-        self._csum[...] = csum
+        self._csum[...] = csum.reshape(shape)
         self._p = (-n) % window
         idx = (self._p + np.arange(window)) % window
-        self._ring[idx] = hist[::-1]
-        self._ring[idx + window] = hist[::-1]
-        self._stat[...] = stat[-1]
+        ring = hist[::-1].reshape(window, *shape)
+        self._ring[idx] = ring
+        self._ring[idx + window] = ring
+        self._stat[...] = stat[-1].reshape(shape)
         self.time = float(t[-1])
-        return alarms, stat
+        return alarms.reshape(x.shape), stat.reshape(x.shape)
+
+    def _steps(
+        self,
+        z: NDArray[np.float64],
+        csum: NDArray[np.float64],
+        hist: NDArray[np.float64],
+        h: NDArray[np.float64],
+    ) -> tuple[
+        NDArray[np.float64],
+        NDArray[np.bool_],
+        NDArray[np.float64],
+        NDArray[np.float64],
+        NDArray[np.float64],
+    ]:
+        """The online update, sample by sample, over ``z (m, K)`` from ``csum``, ``hist``.
+
+        Performs the operations of :meth:`_step` in its order, on the channels
+        given. Returns the statistic and alarms ``(m, K)``, the state after the
+        last sample (``C`` and the last ``L`` sums, resets applied) and
+        ``C_{b-L}, ..., C_b`` at the last sample ``b`` before its reset.
+        """
+        window = self.config.window
+        m, k = z.shape
+        c = csum.copy()
+        buf = np.empty((window + m, k))  # C_{a-L}, ..., C_{b}: buf[j:j + L] is the window
+        buf[:window] = hist
+        inv2n = self._inv2n[::-1, None]  # buf[j:j + L] is oldest first: n = L, ..., 1
+        g = np.empty((m, k))
+        hit = np.empty((m, k), dtype=bool)
+        s = np.empty((window, k))
+        last = np.empty((window + 1, k))
+        for j in range(m):
+            # C_k = C_{k-1} + z_k;  S_n = C_k - C_{k-n};  g = max_n S_n² / (2 n)
+            np.add(c, z[j], out=c)
+            np.subtract(c, buf[j : j + window], out=s)
+            np.multiply(s, s, out=s)
+            np.multiply(s, inv2n, out=s)
+            np.maximum.reduce(s, axis=0, out=g[j])
+            buf[window + j] = c
+            np.greater(g[j], h, out=hit[j])
+            if j == m - 1:
+                last[:] = buf[j : j + window + 1]
+            if hit[j].any():
+                c[hit[j]] = 0.0
+                buf[j + 1 : j + window + 1, hit[j]] = 0.0
+        return g, hit, c, buf[m:].copy(), last
 
     def _pass(
-        self, z: NDArray[np.float64], csum: NDArray[np.float64], hist: NDArray[np.float64]
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Statistic over ``z (m, B, nv)`` without resets, from the state ``csum``, ``hist``.
+        self,
+        z: NDArray[np.float64],
+        csum: NDArray[np.float64],
+        hist: NDArray[np.float64],
+        g: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """Statistic ``g`` over ``z (m, K)`` without resets, from the state ``csum``, ``hist``.
 
-        Performs the online operations in the same order: ``C`` by a sequential
-        cumulative sum from ``C_{a-1}``, then ``S_n = C_k - C_{k-n}`` and
-        ``g = max_n S_n² / (2 n)``. Returns ``C_{a-L}, ..., C_{b-1}`` and ``g``.
+        Performs the online operations in the same order: ``C_k = C_{k-1} + z_k``
+        sample after sample from ``C_{a-1}``, then ``S_n = C_k - C_{k-n}`` and
+        ``g = max_n S_n² / (2 n)``. Fills ``g (m, K)``; returns ``C_{a-L}, ..., C_{b-1}``.
         """
         window = self.config.window
         m = z.shape[0]
-        run = np.cumsum(np.concatenate([csum[None], z]), axis=0)[1:]  # C_a, ..., C_{b-1}
-        cpad = np.concatenate([hist, run])
-        g = np.zeros(z.shape)
+        cpad = np.empty((window + m, *z.shape[1:]))
+        cpad[:window] = hist
+        prev = csum
+        for j in range(m):  # C_a, ..., C_{b-1}, in the online order
+            prev = np.add(prev, z[j], out=cpad[window + j])
+        run = cpad[window:]
+        g.fill(0.0)
         sums = np.empty_like(g)
         for i in range(1, window + 1):
             np.subtract(run, cpad[window - i : window - i + m], out=sums)
             np.multiply(sums, sums, out=sums)
             np.multiply(sums, self._inv2n[i - 1], out=sums)
             np.maximum(g, sums, out=g)
-        return cpad, g
+        return cpad
