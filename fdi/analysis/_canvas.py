@@ -200,14 +200,16 @@ def is_fixed(run: Run) -> bool:
 
 
 def run_style(index: int, run: Run) -> dict[str, Any]:
-    """Line keywords of the ``index``-th run: its colour, a style, and the first on top.
+    """Line keywords of the ``index``-th run: its colour, a style and a drawing order.
 
     A fixed-gain PID is dashed; other runs take solid, dash-dot and dotted lines
-    in turn. Earlier runs draw above later ones, so a run compared against its
-    fixed-gain twin stays visible where the two coincide.
+    in turn. Broken lines draw above solid ones, so where a fixed-gain twin
+    coincides with the run it is compared with, both show (the solid line through
+    the gaps of the dashed one); among lines of one kind, earlier runs are on top.
     """
     ls = "--" if is_fixed(run) else _STYLES[index % len(_STYLES)]
-    return {"color": f"C{index}", "ls": ls, "lw": 1.0, "zorder": 3.0 - index / 100.0}
+    zorder = 3.0 + (ls != "-") - index / 100.0
+    return {"color": f"C{index}", "ls": ls, "lw": 1.0, "zorder": zorder}
 
 
 def outside_legend(ax: Axes, **kwargs: Any) -> None:

@@ -147,7 +147,7 @@ class GlrDetector(Detector):
     def _run(
         self, x: NDArray[np.float64], t: NDArray[np.float64]
     ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
-        window, reset = self.config.window, self.config.reset
+        window = self.config.window
         n, batch, nv = x.shape
         k = batch * nv  # the channels are independent: one column each
         z = ((x - self._offset) * self._inv_scale).reshape(n, k)
@@ -162,32 +162,10 @@ class GlrDetector(Detector):
         last = np.zeros((window + 1, k))  # C_{j-L}, ..., C_j at the last sample, before a reset
         for pos in range(0, n, rows):
             end = min(n, pos + rows)
-            g = stat[pos:end]
+            g, hit = stat[pos:end], alarms[pos:end]
             cpad = self._pass(z[pos:end], csum, hist, g)
-            hit = np.greater(g, h, out=alarms[pos:end])
-            last = cpad[end - pos - 1 :]
-            csum, hist = last[-1].copy(), last[1:].copy()
-            if not (reset and hit.any()):
-                continue
-            # Valid up to each channel's first alarm; from there on the channels that
-            # alarmed step through the rest of the chunk as online, resets included.
-            cols = np.flatnonzero(hit.any(axis=0))
-            r0 = int(np.argmax(hit[:, cols].any(axis=1)))
-            c0 = cpad[window + r0, cols]
-            h0 = cpad[r0 + 1 : window + r0 + 1, cols]
-            fired = hit[r0, cols]
-            c0[fired] = 0.0
-            h0[:, fired] = 0.0
-            if r0 + 1 < end - pos:
-                g_s, hit_s, c0, h0, last_s = self._steps(
-                    z[pos + r0 + 1 : end, cols], c0, h0, h[cols]
-                )
-                stat[pos + r0 + 1 : end, cols] = g_s
-                alarms[pos + r0 + 1 : end, cols] = hit_s
-                last = last.copy()
-                last[:, cols] = last_s
-            csum[cols] = c0
-            hist[:, cols] = h0
+            np.greater(g, h, out=hit)
+            csum, hist, last = self._repair(z[pos:end], cpad, g, hit, h)
         # Leave the online state as after the last sample (sums before any reset there).
         shape = (batch, nv)
         sums = last[-1] - last[-2::-1]
@@ -203,6 +181,47 @@ class GlrDetector(Detector):
         self._stat[...] = stat[-1].reshape(shape)
         self.time = float(t[-1])
         return alarms.reshape(x.shape), stat.reshape(x.shape)
+
+    def _repair(
+        self,
+        z: NDArray[np.float64],
+        cpad: NDArray[np.float64],
+        g: NDArray[np.float64],
+        hit: NDArray[np.bool_],
+        h: NDArray[np.float64],
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """Apply the resets to a chunk's pass without them, in place on ``g`` and ``hit``.
+
+        The pass (:meth:`_pass`, its ``cpad``) is valid up to each channel's first
+        alarm; from the first alarm of the chunk on, the channels that alarmed step
+        through the rest of it as online (:meth:`_steps`), resets included. The
+        others are untouched.
+
+        Returns:
+            The state after the chunk, ``C`` and the last ``L`` sums (oldest first),
+            and ``C_{b-L}, ..., C_b`` at its last sample ``b`` before a reset there.
+        """
+        window = self.config.window
+        last = cpad[-(window + 1) :]
+        csum, hist = last[-1].copy(), last[1:].copy()
+        if not (self.config.reset and hit.any()):
+            return csum, hist, last
+        cols = np.flatnonzero(hit.any(axis=0))
+        r0 = int(np.argmax(hit[:, cols].any(axis=1)))
+        c0 = cpad[window + r0, cols]
+        h0 = cpad[r0 + 1 : window + r0 + 1, cols]
+        fired = hit[r0, cols]
+        c0[fired] = 0.0
+        h0[:, fired] = 0.0
+        if r0 + 1 < z.shape[0]:
+            g_s, hit_s, c0, h0, last_s = self._steps(z[r0 + 1 :, cols], c0, h0, h[cols])
+            g[r0 + 1 :, cols] = g_s
+            hit[r0 + 1 :, cols] = hit_s
+            last = last.copy()
+            last[:, cols] = last_s
+        csum[cols] = c0
+        hist[:, cols] = h0
+        return csum, hist, last
 
     def _steps(
         self,

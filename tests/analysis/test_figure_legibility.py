@@ -165,14 +165,15 @@ def test_every_axis_has_a_unit(runs, figures, name) -> None:
 
 
 @pytest.mark.parametrize("build", [tracking_error_figure, torques_figure, gains_figure])
-def test_the_fixed_pid_is_dashed_and_the_fuzzy_one_drawn_above_it(runs, build) -> None:
+def test_the_fixed_pid_is_dashed_over_the_solid_fuzzy_one(runs, build) -> None:
     fig = build(runs)
     ax = fig.axes[0]
     lines = {ln.get_label(): ln for ln in ax.get_lines()}
     fuzzy, fixed = lines["fuzzy"], lines["fixed"]
     assert fixed.get_linestyle() == "--"
     assert fuzzy.get_linestyle() == "-"
-    assert fuzzy.get_zorder() > fixed.get_zorder()
+    # dashes on top: where the two coincide the solid line shows through the gaps
+    assert fixed.get_zorder() > fuzzy.get_zorder()
     assert fuzzy.get_color() != fixed.get_color()
 
 
