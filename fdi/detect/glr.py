@@ -150,8 +150,11 @@ class GlrDetector(Detector):
         window = self.config.window
         n, batch, nv = x.shape
         k = batch * nv  # the channels are independent: one column each
-        z = ((x - self._offset) * self._inv_scale).reshape(n, k)
-        np.copyto(z, 0.0, where=~np.isfinite(z))
+        z = np.subtract(x, self._offset)
+        np.multiply(z, self._inv_scale, out=z)
+        z = z.reshape(n, k)
+        if not math.isfinite(np.add.reduce(z, axis=None)):  # a missing sample counts as 0
+            np.copyto(z, 0.0, where=~np.isfinite(z))
         h = np.tile(self._h, batch)
         stat = np.empty((n, k))
         alarms = np.empty((n, k), dtype=bool)
