@@ -1,0 +1,200 @@
+"""A dataset's report: tables as CSV, figures as PNG and SVG, ``summary.json`` and one HTML file.
+
+::
+
+    from fdi.analysis.dataset_report import write_report
+
+    result = write_report("out/small")            # writes out/small/report/
+    result.index                                  # .../report/index.html
+    result.summary["false_alarms_per_hour"]       # per detector, with its interval
+
+The source is a dataset folder (its run logs ``DIR/runs/*.mcap``, as ``fdi campaign
+run`` lays them out) or a sequence of run logs. The runs are read a batch of
+:data:`BATCH` at a time (their diagnosis channels only,
+:func:`~fdi.analysis.diagnosis_log.read_diagnosis`) and reduced to score rows
+(:func:`~fdi.analysis.evaluation.score_runs` over the threshold factors
+``factors``), isolation counts and the fault-free residuals' moments, so memory is
+flat in the number of runs. The tables are the evaluation functions' own
+(:mod:`fdi.analysis.report_tables`); what the runs cannot give (a false-alarm rate
+without fault-free runs, detection tables without faults) is said in the HTML
+and in ``summary["not_computed"]``.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from fdi.analysis.diagnosis_log import read_diagnosis
+from fdi.errors import ConfigError, LogFormatError
+from fdi.records import Run
+
+__all__ = ["BATCH", "DEFAULT_FACTORS", "ReportResult", "report_sources", "write_report"]
+
+#: Runs read and scored together (bounds the memory: about 2 MB per 10 s run at 1 kHz).
+BATCH = 64
+#: Threshold factors of the calibrated thresholds the ROC sweeps (1: the calibrated one).
+DEFAULT_FACTORS = (0.5, 0.71, 1.0, 1.41, 2.0)
+#: Where a dataset folder keeps its run logs (:mod:`fdi.datasets`).
+_RUNS = "runs"
+
+
+class ProgressLike(Protocol):
+    """What the report reports to: :class:`fdi.campaign.progress.Progress` fits."""
+
+    def update(self, ok: int = 0, failed: int = 0, diverged: int = 0) -> None: ...  # noqa: D102
+
+    def close(self) -> None: ...  # noqa: D102
+
+
+@dataclass(frozen=True)
+class ReportResult:
+    """What :func:`write_report` wrote.
+
+    Attributes:
+        out: The report folder.
+        index: Its ``index.html``.
+        files: Every file written, ``index.html`` first.
+        summary: The headline figures, as in ``summary.json``.
+        timings: Seconds per stage: ``read``, ``score``, ``tables``, ``figures``, ``html``.
+    """
+
+    out: Path
+    index: Path
+    files: tuple[Path, ...]
+    summary: dict[str, Any]
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def report_sources(source: str | os.PathLike[str] | Sequence[str | os.PathLike[str]]) -> list[Path]:
+    """The run logs of a dataset folder, or the given logs, checked before any work.
+
+    Raises:
+        LogFormatError: If the folder is missing or holds no run logs in ``runs/``, or a
+            log is missing or not an ``.mcap`` file.
+        ConfigError: If an empty sequence is given.
+    """
+    if isinstance(source, str | os.PathLike):
+        root = Path(source)
+        if root.suffix == ".mcap":
+            return report_sources([root])
+        if not root.is_dir():
+            raise LogFormatError(
+                f"{root}: no such dataset folder; give a folder `fdi campaign run` wrote "
+                "(with runs/*.mcap inside) or run logs (.mcap)"
+            )
+        runs = root / _RUNS
+        if not runs.is_dir():
+            raise LogFormatError(
+                f"{root}: not a dataset folder (no {_RUNS}/ inside); give a folder "
+                "`fdi campaign run` wrote, or run logs (.mcap)"
+            )
+        logs = sorted(runs.glob("*.mcap"))
+        if not logs:
+            raise LogFormatError(
+                f"{root}: the dataset has no run logs ({_RUNS}/*.mcap); run "
+                f"`fdi campaign run SPEC --out {root}` to make them"
+            )
+        return logs
+    paths = [Path(p) for p in source]
+    if not paths:
+        raise ConfigError("no run logs given; give a dataset folder or .mcap files", key="source")
+    for p in paths:
+        if p.suffix != ".mcap" or not p.is_file():
+            what = "no such file" if not p.exists() else "not a run log (.mcap)"
+            raise LogFormatError(f"{p}: {what}; give run logs (.mcap) or a dataset folder")
+    return paths
+
+
+def write_report(
+    source: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
+    out: str | os.PathLike[str] | None = None,
+    *,
+    factors: Sequence[float] = DEFAULT_FACTORS,
+    progress: Callable[[int], ProgressLike] | None = None,
+) -> ReportResult:
+    """Write the report of a dataset or of run logs into ``out``.
+
+    Args:
+        source: A dataset folder, or run logs (``.mcap``).
+        out: The report folder (default: ``<dataset>/report``, or ``report`` beside
+            the first log).
+        factors: Threshold factors the ROC sweeps (1.0 is added when missing).
+        progress: Called with the number of runs, returns what to report each
+            batch to (e.g. :class:`fdi.campaign.progress.Progress`); ``None``: quiet.
+
+    Returns:
+        The folder, the files written and the headline figures.
+
+    Raises:
+        LogFormatError: On a missing folder or log, a folder without run logs, or a
+            log that is no diagnosed pin-fdi run (checked on the first log before
+            any work).
+        ConfigError: On no logs, or a factor that is not finite and > 0.
+    """
+    from fdi.analysis import report_figures, report_html, report_tables
+
+    logs = report_sources(source)
+    values = sorted({1.0, *(float(f) for f in factors)})
+    if not all(np.isfinite(values)) or min(values) <= 0:
+        raise ConfigError(f"must be finite and > 0, got {list(factors)}", key="factors")
+    first = read_diagnosis(logs[0])  # fails now on a log that is not a diagnosed run
+    if not (first.metadata.get("diagnosis") or {}).get("detectors"):
+        raise LogFormatError(
+            f"{logs[0]}: the run was not diagnosed (no detectors in its metadata); a report "
+            "needs runs with diagnosis.enabled = true"
+        )
+    if out is None:
+        base = Path(source) if isinstance(source, str | os.PathLike) else logs[0].parent
+        out_dir = (base if base.is_dir() and base.suffix != ".mcap" else logs[0].parent) / "report"
+    else:
+        out_dir = Path(out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    timings = {"read": 0.0, "score": 0.0}
+    acc = report_tables.Accumulator(factors=values)
+    bar = progress(len(logs)) if progress is not None else None
+    try:
+        for start in range(0, len(logs), BATCH):
+            t0 = time.perf_counter()
+            batch = _read(logs[start : start + BATCH], first if start == 0 else None)
+            t1 = time.perf_counter()
+            acc.add(batch)
+            timings["read"] += t1 - t0
+            timings["score"] += time.perf_counter() - t1
+            if bar is not None:
+                bar.update(ok=len(batch))
+    finally:
+        if bar is not None:
+            bar.close()
+    t0 = time.perf_counter()
+    tables = acc.tables()
+    summary = report_tables.summary(acc, tables, source=_describe(source, logs))
+    written = report_tables.write_csv(tables, out_dir)
+    written.append(report_tables.write_summary(summary, out_dir))
+    t1 = time.perf_counter()
+    figures = report_figures.write_figures(tables, out_dir)
+    t2 = time.perf_counter()
+    index = report_html.write_html(summary, tables, figures, out_dir)
+    timings.update(tables=t1 - t0, figures=t2 - t1, html=time.perf_counter() - t2)
+    files = [index, *written, *(p for pair in figures.values() for p in pair)]
+    return ReportResult(
+        out=out_dir, index=index, files=tuple(files), summary=summary, timings=timings
+    )
+
+
+def _read(paths: Sequence[Path], first: Run | None) -> list[Run]:
+    runs = [first] if first is not None else []
+    return runs + [read_diagnosis(p) for p in paths[len(runs) :]]
+
+
+def _describe(source: Any, logs: list[Path]) -> str:
+    if isinstance(source, str | os.PathLike):
+        return os.fspath(source)
+    return os.fspath(logs[0]) if len(logs) == 1 else f"{len(logs)} run logs"

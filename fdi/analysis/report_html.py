@@ -1,0 +1,183 @@
+"""The dataset report as one self-contained HTML file.
+
+The figures are embedded as base64 PNG (``<img src="data:image/png;base64,...">``)
+and the style is inline: the file needs no network, no script and no other file
+to read in a browser (the CSV and SVG files beside it are linked by relative
+name).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+__all__ = ["render", "write_html"]
+
+_CSS = """
+body { font-family: system-ui, sans-serif; max-width: 1200px; margin: 1.5em auto;
+       padding: 0 1em; color: #222; line-height: 1.4; }
+h1 { font-size: 1.5em; } h2 { font-size: 1.2em; margin-top: 1.8em;
+     border-bottom: 1px solid #ccc; }
+table { border-collapse: collapse; font-size: 0.85em; margin: 0.6em 0; }
+th, td { border: 1px solid #ccc; padding: 2px 7px; text-align: right; }
+th { background: #f2f2f2; } td.l, th.l { text-align: left; }
+img { max-width: 100%; height: auto; border: 1px solid #eee; }
+.note { background: #fff6d6; border-left: 4px solid #e0b000; padding: 0.4em 0.8em; }
+.small { font-size: 0.85em; color: #555; }
+"""
+
+#: Section per figure: its title, what it shows, and the table listed under it.
+_SECTIONS = {
+    "false_alarms": ("False alarms", "false alarms per hour of the fault-free runs at the "
+                     "calibrated thresholds, exact Poisson 95 % interval", "false_alarms"),
+    "detection": ("Detection probability", "faults detected while active against their size, "
+                  "Wilson 95 % interval", "detection"),
+    "delay_cdf": ("Detection delay", "share of the faults detected within a delay (a curve "
+                  "ending below 1: some faults were missed)", "delays"),
+    "roc": ("ROC", "detection probability against false alarms per hour over the threshold "
+            "factors", "auroc"),
+    "mdf": ("Minimum detectable fault", "size at 50 % and 95 % detection, interpolated on the "
+            "size grid", "mdf"),
+    "confusion": ("Isolation", "true against isolated class and joint", "confusion_class"),
+}  # fmt: skip
+
+
+def write_html(
+    summary: dict[str, Any],
+    tables: dict[str, pd.DataFrame],
+    figures: dict[str, tuple[Path, Path]],
+    out: Path,
+) -> Path:
+    """Write ``out/index.html``."""
+    path = out / "index.html"
+    path.write_text(render(summary, tables, figures), encoding="utf-8")
+    return path
+
+
+def render(
+    summary: dict[str, Any], tables: dict[str, pd.DataFrame], figures: dict[str, tuple[Path, Path]]
+) -> str:
+    """The report's HTML text."""
+    parts = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        f"<title>Report: {_e(summary['source'])}</title>",
+        f"<style>{_CSS}</style></head><body>",
+        f"<h1>Diagnosis report: {_e(summary['source'])}</h1>",
+        f"<p>{_counts(summary)}</p>",
+    ]
+    for text in summary["not_computed"]:
+        parts.append(f'<p class="note">Not computed: {_e(text)}.</p>')
+    parts += ["<h2>Headline, per detector (calibrated thresholds)</h2>", _headline(summary)]
+    parts.append(
+        f'<p class="small">AUROC: {_e(summary["auroc_definition"])}. Detections and false '
+        "alarms are scored as in <code>fdi.analysis.scoring</code>: an alarm while a fault "
+        "is active detects it, one in its settling margin is late, any other is false.</p>"
+    )
+    for name, (title, what, table) in _SECTIONS.items():
+        if name not in figures and not len(tables.get(table, [])):
+            continue
+        parts.append(f"<h2>{_e(title)}</h2><p>{_e(what)}.</p>")
+        if name in figures:
+            png, svg = figures[name]
+            data = base64.b64encode(png.read_bytes()).decode("ascii")
+            parts.append(f'<img alt="{_e(title)}" src="data:image/png;base64,{data}">')
+            parts.append(
+                f'<p class="small">Also as <a href="{_e(svg.name)}">{_e(svg.name)}</a>; '
+                f'table <a href="{table}.csv">{table}.csv</a>.</p>'
+            )
+        if len(tables.get(table, [])):
+            parts.append(_table(tables[table]))
+        if name == "confusion" and len(tables["confusion_joint"]):
+            parts.append(_table(tables["confusion_joint"]))
+    parts.append("</body></html>")
+    return "\n".join(parts) + "\n"
+
+
+def _counts(s: dict[str, Any]) -> str:
+    return _e(
+        f"{s['runs']} runs: {s['faulty_runs']} with faults ({s['faults']} faults), "
+        f"{s['fault_free_runs']} fault-free ({s['fault_free_hours']:.3g} h); detectors "
+        f"{', '.join(s['detectors'])}"
+        + (f" (primary {s['primary_detector']})" if s["primary_detector"] else "")
+        + f"; threshold factors {', '.join(f'{f:g}' for f in s['factors'])}."
+    )
+
+
+def _headline(s: dict[str, Any]) -> str:
+    head = ["detector", "faults", "P(detect) [95 %]", "median delay (ms)", "p90 delay (ms)",
+            "false alarms", "false alarms/h [95 %]", "mean AUROC"]  # fmt: skip
+    rows = []
+    for det, d in s["per_detector"].items():
+        rows.append(
+            [
+                det,
+                _n(d.get("faults")),
+                _ci(d.get("detection_probability"), d.get("detection_lower"),
+                    d.get("detection_upper"), "{:.2f}"),
+                _ms(d.get("median_delay_s")),
+                _ms(d.get("p90_delay_s")),
+                _n(d.get("false_alarms")),
+                _ci(d.get("false_alarms_per_hour"), d.get("false_alarms_lower"),
+                    d.get("false_alarms_upper"), "{:.3g}"),
+                _f(d.get("auroc_mean"), "{:.3f}"),
+            ]
+        )  # fmt: skip
+    return _rows(head, rows)
+
+
+def _table(df: pd.DataFrame, limit: int = 200) -> str:
+    shown = df.head(limit)
+    rows = [[_cell(v) for v in r] for r in shown.itertuples(index=False)]
+    more = f'<p class="small">First {limit} of {len(df)} rows.</p>' if len(df) > limit else ""
+    return _rows([str(c) for c in df.columns], rows) + more
+
+
+def _rows(head: list[str], rows: list[list[str]]) -> str:
+    th = "".join(f'<th{" class=l" if i == 0 else ""}>{_e(h)}</th>' for i, h in enumerate(head))
+    body = "".join(
+        "<tr>" + "".join(f'<td{" class=l" if i == 0 else ""}>{c}</td>' for i, c in enumerate(r))
+        + "</tr>"
+        for r in rows
+    )  # fmt: skip
+    return f"<table><tr>{th}</tr>{body}</table>"
+
+
+def _cell(v: Any) -> str:
+    if isinstance(v, bool | np.bool_):
+        return "yes" if v else ""
+    if isinstance(v, float | np.floating):
+        return _f(float(v), "{:.4g}")
+    return _e(str(v))
+
+
+def _f(v: Any, fmt: str) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "n/a" if v is None or math.isnan(v) else _e(str(v))
+    return fmt.format(v)
+
+
+def _n(v: Any) -> str:
+    return "n/a" if v is None else str(v)
+
+
+def _ms(v: Any) -> str:
+    return "n/a" if v is None else f"{1e3 * v:.1f}"
+
+
+def _ci(v: Any, lo: Any, hi: Any, fmt: str) -> str:
+    if v is None:
+        return "n/a"
+    return f"{fmt.format(v)} [{_f(lo, fmt)}, {_f(hi, fmt)}]"
+
+
+def _e(text: Any) -> str:
+    return html.escape(str(text), quote=True)

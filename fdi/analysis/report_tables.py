@@ -1,0 +1,330 @@
+"""The dataset report's tables, reduced from runs a batch at a time, and its summary.
+
+:class:`Accumulator` keeps, per batch of runs, only their score rows
+(:func:`~fdi.analysis.evaluation.score_runs`), their isolation counts
+(:func:`~fdi.analysis.confusion.confusion`) and the sums of the fault-free
+residuals (``Σx``, ``Σx²``, ``n`` per joint after the warm-up, as
+:func:`~fdi.analysis.evaluation.residual_sigma` pools them). :meth:`Accumulator.tables`
+gives the evaluation functions' DataFrames over every run, the detection tables at
+the calibrated threshold (factor 1):
+
+=================  ===========================================================
+``detection``      :func:`~fdi.analysis.evaluation.detection_probability`
+``delays``         :func:`~fdi.analysis.evaluation.delays`
+``delay_cdf``      :func:`~fdi.analysis.evaluation.delay_cdf` by detector and class
+``false_alarms``   :func:`~fdi.analysis.evaluation.false_alarm_rate` (every factor)
+``roc``            :func:`~fdi.analysis.evaluation.roc`
+``auroc``          :func:`~fdi.analysis.evaluation.auroc`
+``mdf``            :func:`~fdi.analysis.evaluation.minimum_detectable_fault` of the
+                   sized faults, in σ of the fault-free residual
+                   (:func:`fdi.faults.sizing.sigma_unit`), plus the size's ``unit``
+``confusion_*``    :func:`~fdi.analysis.confusion.confusion` by class and by joint
+=================  ===========================================================
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from fdi.analysis import evaluation as ev
+from fdi.records import Run
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+__all__ = ["CSV_TABLES", "Accumulator", "size_unit", "summary", "write_csv", "write_summary"]
+
+#: Tables written as ``<name>.csv``, in this order.
+CSV_TABLES = (
+    "detection",
+    "delays",
+    "false_alarms",
+    "roc",
+    "auroc",
+    "mdf",
+    "confusion_class",
+    "confusion_joint",
+)
+#: Outputs whose fault-free σ sizes faults: σ_r (N·m) and σ_c (rad/s).
+_SIGMA_OUTPUTS = ("residual", "consistency")
+_CONFUSION = ["true", "isolated", "count", "non_isolable"]
+
+
+class Accumulator:
+    """Score rows, isolation counts and fault-free residual sums of the runs added so far.
+
+    Args:
+        factors: Threshold factors to score at (1.0 among them).
+    """
+
+    def __init__(self, factors: Sequence[float]) -> None:
+        self.factors = [float(f) for f in factors]
+        self.n_runs = 0
+        self.first: Run | None = None
+        self._faults: list[pd.DataFrame] = []
+        self._runs: list[pd.DataFrame] = []
+        self._confusion: dict[str, list[pd.DataFrame]] = {"class": [], "joint": []}
+        self._sums: dict[str, list[np.ndarray]] = {}
+        self._count: dict[str, int] = dict.fromkeys(_SIGMA_OUTPUTS, 0)
+
+    def add(self, runs: list[Run]) -> None:
+        """Reduce a batch of runs to rows and sums (the runs may then be dropped)."""
+        if not runs:
+            return
+        self.first = self.first or runs[0]
+        self.n_runs += len(runs)
+        scores = ev.score_runs(runs, factors=self.factors)
+        self._faults.append(scores.faults)
+        self._runs.append(scores.runs)
+        for axis, parts in self._confusion.items():
+            parts.append(ev.confusion(runs, axis))
+        for run in runs:
+            if run.metrics.get("diagnosis"):
+                continue
+            k0 = int((run.metadata.get("diagnosis") or {}).get("warmup_steps", 0))
+            for output in _SIGMA_OUTPUTS:
+                a = getattr(run, output, None)
+                if a is None:
+                    continue
+                x = np.asarray(a, dtype=np.float64)[k0:]
+                x = x[np.isfinite(x).all(axis=1)]
+                # Σx, Σx² per joint, for σ² = (Σx² - (Σx)²/n) / (n - 1)
+                s = self._sums.setdefault(output, [np.zeros(x.shape[1]), np.zeros(x.shape[1])])
+                s[0] += x.sum(axis=0)
+                s[1] += (x * x).sum(axis=0)
+                self._count[output] += x.shape[0]
+
+    def scores(self) -> ev.Scores:
+        """The score rows of every run added."""
+        import pandas as pd
+
+        return ev.Scores(
+            faults=pd.concat(self._faults, ignore_index=True),
+            runs=pd.concat(self._runs, ignore_index=True),
+        )
+
+    def sigma(self, output: str) -> dict[int, float]:
+        """σ per joint (from 1) of ``output`` over the fault-free runs, as ``residual_sigma``."""
+        n = self._count.get(output, 0)
+        if output not in self._sums or n < 2:
+            return {}
+        total, sq = self._sums[output]
+        mean = total / n
+        var = np.maximum(sq / n - mean * mean, 0.0) * n / (n - 1)
+        return {j + 1: float(math.sqrt(v)) for j, v in enumerate(var)}
+
+    def confusion(self, axis: str) -> pd.DataFrame:
+        """Isolation counts over every run added, as :func:`~fdi.analysis.confusion.confusion`."""
+        import pandas as pd
+
+        parts = [p for p in self._confusion[axis] if len(p)]
+        if not parts:
+            return pd.DataFrame(columns=_CONFUSION)
+        df = pd.concat(parts, ignore_index=True)
+        df = df.groupby(["true", "isolated", "non_isolable"], sort=False, as_index=False)["count"]
+        out = df.sum()
+        key = out["true"].astype(str) + "\0" + out["isolated"].astype(str)
+        return out.iloc[np.argsort(key.to_numpy(), kind="stable")][_CONFUSION].reset_index(
+            drop=True
+        )
+
+    def tables(self) -> dict[str, pd.DataFrame]:
+        """The report's tables over every run added (see the module docstring)."""
+        import pandas as pd
+
+        scores = self.scores()
+        at1 = scores.faults[np.isclose(scores.faults["factor"], 1.0)]
+        runs1 = scores.runs[np.isclose(scores.runs["factor"], 1.0)]
+        has_faults = len(at1) > 0
+        has_free = bool((~runs1["faulty"]).any())
+        out: dict[str, pd.DataFrame] = {}
+        if has_faults:
+            out["detection"] = ev.detection_probability(at1)
+            out["delays"] = ev.delays(at1)
+            out["delay_cdf"] = ev.delay_cdf(at1, by=("detector", "fault_class"))
+            out["roc"] = ev.roc(scores)
+            sized = out["detection"][np.isfinite(out["detection"]["size"].astype(float))]
+            mdf = ev.minimum_detectable_fault(sized, sigma=self._sigma_units(sized))
+            if len(mdf):
+                mdf["unit"] = [size_unit(t) for t in mdf["type"]]
+            out["mdf"] = mdf
+        else:
+            out["detection"] = _empty(["detector", "type", "joint", "size", "n", "detected"])
+            out["delays"] = _empty(["detector", "type", "n", "median", "p90", "mean", "max"])
+            out["delay_cdf"] = _empty(["detector", "fault_class", "delay", "cdf"])
+            out["roc"] = _empty(["detector", "fault_class", "factor", "probability"])
+            out["mdf"] = _empty(["detector", "type", "joint", "size_50", "size_95", "unit"])
+        out["false_alarms"] = ev.false_alarm_rate(scores.runs) if has_free else _empty(
+            ["detector", "factor", "n_runs", "hours", "false_alarms", "rate_per_hour"]
+        )  # fmt: skip
+        if has_faults and has_free:
+            out["auroc"] = ev.auroc(scores.runs)
+        else:
+            out["auroc"] = _empty(["detector", "category", "n_faulty", "n_free", "auroc"])
+        out["confusion_class"] = self.confusion("class")
+        out["confusion_joint"] = self.confusion("joint")
+        return out
+
+    def _sigma_units(self, detection: pd.DataFrame) -> dict[tuple[str, int], float]:
+        """One σ in each (type, joint)'s size unit (:func:`fdi.faults.sizing.sigma_unit`)."""
+        from fdi.errors import ConfigError
+        from fdi.faults.sizing import sigma_unit
+
+        sr, sc = self.sigma("residual"), self.sigma("consistency")
+        if not sr or not sc or self.first is None:
+            return {}
+        robot, dt = _robot(self.first)
+        out = {}
+        for kind, joint in detection[["type", "joint"]].drop_duplicates().itertuples(index=False):
+            try:
+                one = sigma_unit(
+                    kind,
+                    robot,
+                    int(joint) or 1,
+                    sigma_residual=[sr[j] for j in sorted(sr)],
+                    sigma_consistency=[sc[j] for j in sorted(sc)],
+                    dt=dt,
+                )
+            except ConfigError:  # e.g. a loss of effectiveness needs the peak command
+                one = None
+            if one:
+                out[(str(kind), int(joint))] = float(one)
+        return out
+
+
+def size_unit(fault_type: str) -> str:
+    """The unit of a fault type's ``size`` (``"1"`` when dimensionless, ``""`` if none)."""
+    from fdi.faults import fault_kind
+
+    try:
+        kind = fault_kind(fault_type)
+    except ValueError:
+        return ""
+    units = [k.unit for k in kind.keys if k.name == "size"]
+    if not units:
+        return ""
+    return units[0] or "1"
+
+
+def summary(acc: Accumulator, tables: dict[str, pd.DataFrame], *, source: str) -> dict[str, Any]:
+    """The headline figures (``summary.json``): counts, and per detector at factor 1."""
+    scores = acc.scores()
+    runs1 = scores.runs[np.isclose(scores.runs["factor"], 1.0)]
+    one = runs1.drop_duplicates("run")
+    free = one[~one["faulty"]]
+    detectors = list(dict.fromkeys(runs1["detector"]))
+    diag = (acc.first.metadata.get("diagnosis") or {}) if acc.first is not None else {}
+    primary = diag.get("primary") if diag.get("primary") in detectors else None
+    at1 = scores.faults[np.isclose(scores.faults["factor"], 1.0)]
+    not_computed = []
+    if not len(at1):
+        not_computed.append(
+            "detection probability, delays, ROC, AUROC, minimum detectable faults and "
+            "confusion matrices: the runs inject no fault"
+        )
+    if not len(free):
+        not_computed.append(
+            "false alarms per hour, the ROC's false-alarm axis, AUROC and sizes in σ: the "
+            "runs include no fault-free run"
+        )
+    per: dict[str, dict[str, Any]] = {d: {} for d in detectors}
+    if len(at1):
+        p = ev.detection_probability(at1, by=("detector",)).set_index("detector")
+        for det in detectors:
+            if det in p.index:
+                r = p.loc[det]
+                per[det].update(
+                    faults=int(r["n"]), detected=int(r["detected"]),
+                    detection_probability=r["probability"], detection_lower=r["lower"],
+                    detection_upper=r["upper"],
+                )  # fmt: skip
+            hit = at1[(at1["detector"] == det) & at1["detected"]]["delay"]
+            per[det]["median_delay_s"] = float(hit.median()) if len(hit) else None
+            per[det]["p90_delay_s"] = float(np.quantile(hit, 0.9)) if len(hit) else None
+    fa = tables["false_alarms"]
+    if len(fa):
+        for r in fa[np.isclose(fa["factor"], 1.0)].itertuples(index=False):
+            per[str(r.detector)].update(
+                false_alarms=int(r.false_alarms), false_alarms_per_hour=r.rate_per_hour,
+                false_alarms_lower=r.lower, false_alarms_upper=r.upper,
+                mtbfa_hours=r.mtbfa_hours,
+            )  # fmt: skip
+    au = tables["auroc"]
+    for r in au[au["category"] == "mean"].itertuples(index=False):
+        per[str(r.detector)]["auroc_mean"] = r.auroc
+    mdf = tables["mdf"]
+    head = mdf[mdf["detector"] == primary] if primary is not None and len(mdf) else mdf.iloc[:0]
+    out = {
+        "source": source,
+        "runs": acc.n_runs,
+        "faulty_runs": int(one["faulty"].sum()),
+        "fault_free_runs": len(free),
+        "fault_free_hours": float(free["hours"].sum()),
+        "faults": int(len(at1) // max(1, len(detectors))),
+        "detectors": detectors,
+        "primary_detector": primary,
+        "factors": acc.factors,
+        "per_detector": per,
+        "mdf": head.to_dict(orient="records"),
+        "sigma": {
+            "residual_nm": acc.sigma("residual"),
+            "consistency_rad_s": acc.sigma("consistency"),
+        },
+        "auroc_definition": "per-run score max_k,c s/h after the warm-up; one AUROC per "
+        "fault category against the fault-free runs, then their mean (voraus-AD)",
+        "not_computed": not_computed,
+    }
+    return _clean(out)
+
+
+def write_csv(tables: dict[str, pd.DataFrame], out: Path) -> list[Path]:
+    """Write :data:`CSV_TABLES` as ``out/<name>.csv``."""
+    paths = []
+    for name in CSV_TABLES:
+        path = out / f"{name}.csv"
+        tables[name].to_csv(path, index=False)
+        paths.append(path)
+    return paths
+
+
+def write_summary(summary_: dict[str, Any], out: Path) -> Path:
+    """Write ``out/summary.json`` (strict JSON: NaN and infinities as ``null``)."""
+    path = out / "summary.json"
+    path.write_text(json.dumps(summary_, indent=2, allow_nan=False) + "\n")
+    return path
+
+
+# -- helpers -------------------------------------------------------------------------------
+def _empty(columns: list[str]) -> pd.DataFrame:
+    import pandas as pd
+
+    return pd.DataFrame(columns=columns)
+
+
+def _robot(run: Run) -> tuple[Any, float]:
+    from fdi.robot import Robot
+    from fdi.scenario import Scenario
+
+    scenario = Scenario.from_dict(run.metadata["scenario"], source=f"run {run.name!r}")
+    opts = scenario.robot_options
+    robot = Robot.load(scenario.robot, ee_frame=opts.tool_frame, locked=dict(opts.locked))
+    return robot, float(scenario.dt)
+
+
+def _clean(value: Any) -> Any:
+    """JSON-compatible: numpy scalars as Python numbers, NaN and infinities as ``None``."""
+    if isinstance(value, dict):
+        return {str(k): _clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_clean(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
