@@ -43,6 +43,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--no-figures", action="store_true", help="do not write PNG figures")
     run.add_argument("--json", action="store_true", help="print the results as JSON")
     run.add_argument(
+        "--report",
+        action="store_true",
+        help="then write the runs' diagnosis report into OUT/report (see `fdi dataset report`)",
+    )
+    run.add_argument(
         "--fault",
         action="append",
         default=[],
@@ -243,6 +248,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
         from fdi._paper import write_adaptation_figures
 
         figures += write_adaptation_figures(variants, by_name, args.out)
+    report = None
+    if args.report:
+        from fdi.analysis.dataset_report import write_report
+
+        logs = [r.path for r in runs if r.path is not None]
+        report = write_report(
+            logs, args.out / "report", progress=campaign_cli.report_progress()
+        ).index
     table = compare(by_name) + jitter_rows(by_name)
     violations = runs[0].metadata.get("limit_violations", [])
     result = {
@@ -259,6 +272,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             for r in runs
         },
         "figures": [str(f) for f in figures],
+        **({"report": str(report)} if report is not None else {}),
     }
     if args.json:
         _print_json(result)
@@ -290,6 +304,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             print(f"log: {r.path} ({r.status})")
         for f in figures:
             print(f"figure: {f}")
+        if report is not None:
+            print(f"report: {report}")
     return 0 if all(r.status == "ok" for r in runs) else 1
 
 

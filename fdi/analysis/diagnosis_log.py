@@ -80,19 +80,18 @@ def read_diagnosis(path: str | os.PathLike[str]) -> Run:
             series[str(s.series)] = a
     if t is None:
         raise LogFormatError(f"{log.path}: the run carries no diagnosis channel to score")
-    state = {k: _absent(n, nv, dims) for k, dims in SERIES.items()}
-    kwargs: dict[str, Any] = {k: v for k, v in series.items() if k in _RUN_FIELDS}
-    return Run(
+    kwargs: dict[str, Any] = {k: _absent(n, nv, dims) for k, dims in SERIES.items()}
+    kwargs.update({k: v for k, v in series.items() if k in _RUN_FIELDS})
+    kwargs["observed"] = {k: v for k, v in series.items() if k not in _RUN_FIELDS}
+    kwargs.update(
         name=info.get("name", ""),
         t=t,
-        **state,
-        **kwargs,
-        observed={k: v for k, v in series.items() if k not in _RUN_FIELDS},
         metadata=metadata,
         metrics=read_json_record(log, "run.metrics"),
         status=info.get("status", ""),
         path=Path(log.path),
     )
+    return Run(**kwargs)
 
 
 def _absent(n: int, nv: int, dims: tuple[int | str, ...]) -> np.ndarray:

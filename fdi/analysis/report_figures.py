@@ -238,8 +238,11 @@ def _confusion(tables: dict[str, pd.DataFrame]) -> Figure | None:
     parts = [(a, t) for a, t in parts if len(t)]
     if not parts:
         return None
-    fig, axes = figure_grid(5.2 * len(parts) + 0.6, 4.6, 1, len(parts), top=0.5)
-    fig.subplots_adjust(bottom=0.27, left=0.16, wspace=0.45)
+    width, height = 5.6 * len(parts), 5.0
+    fig, axes = figure_grid(width, height, 1, len(parts), top=0.5)
+    # inches: room for the class names left of each panel and under it, and the note
+    fig.subplots_adjust(left=1.5 / width, right=1 - 0.2 / width, bottom=1.5 / height,
+                        wspace=1.7 / (width / len(parts) - 1.7))  # fmt: skip
     for ax, (axis, t) in zip(axes.ravel(), parts, strict=True):
         rows = sorted(set(t["true"]), key=str)
         cols = sorted(set(t["isolated"]) | set(rows), key=str)
@@ -262,7 +265,7 @@ def _confusion(tables: dict[str, pd.DataFrame]) -> Figure | None:
         ax.set_xlabel(f"isolated {axis}")
         ax.set_ylabel(f"true {axis}")
         ax.set_title(f"isolation, {axis} × {axis} (runs)", fontsize=9)
-    fig.text(0.5, 0.01, "hatched: pairs the residuals cannot tell apart (structurally "
+    fig.text(0.5, 0.1 / height, "hatched: pairs the residuals cannot tell apart (structurally "
              "non-isolable); shade: share of the true row", ha="center", fontsize=8)  # fmt: skip
     return fig
 
@@ -288,7 +291,9 @@ def _false_alarms(tables: dict[str, pd.DataFrame]) -> Figure | None:
     err = np.vstack([rate - fa["lower"].to_numpy(float), fa["upper"].to_numpy(float) - rate])
     ax.barh(y, rate, color="tab:red", alpha=0.6)
     ax.errorbar(rate, y, xerr=err, fmt="none", ecolor="k", capsize=3, lw=1)
-    ax.set_yticks(y, [f"{d} ({n})" for d, n in zip(fa["detector"], fa["false_alarms"], strict=True)])
+    ax.set_yticks(
+        y, [f"{d} ({n})" for d, n in zip(fa["detector"], fa["false_alarms"], strict=True)]
+    )
     ax.set_xlabel("false alarms per hour (1/h), exact Poisson 95 % interval")
     ax.set_title(f"{fa['hours'].iloc[0]:.3g} h of fault-free runs, calibrated thresholds "
                  "(count in brackets)", fontsize=9)  # fmt: skip

@@ -142,7 +142,7 @@ def _table(df: pd.DataFrame, limit: int = 200) -> str:
 
 
 def _rows(head: list[str], rows: list[list[str]]) -> str:
-    th = "".join(f'<th{" class=l" if i == 0 else ""}>{_e(h)}</th>' for i, h in enumerate(head))
+    th = "".join(f"<th{' class=l' if i == 0 else ''}>{_e(h)}</th>" for i, h in enumerate(head))
     body = "".join(
         "<tr>" + "".join(f'<td{" class=l" if i == 0 else ""}>{c}</td>' for i, c in enumerate(r))
         + "</tr>"

@@ -136,8 +136,6 @@ class Accumulator:
 
     def tables(self) -> dict[str, pd.DataFrame]:
         """The report's tables over every run added (see the module docstring)."""
-        import pandas as pd
-
         scores = self.scores()
         at1 = scores.faults[np.isclose(scores.faults["factor"], 1.0)]
         runs1 = scores.runs[np.isclose(scores.runs["factor"], 1.0)]

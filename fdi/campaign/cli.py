@@ -1,4 +1,4 @@
-"""The ``fdi campaign plan|run`` and ``fdi dataset index`` commands."""
+"""The ``fdi campaign plan|run`` and ``fdi dataset index|report`` commands."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from typing import Any
 
 from fdi.campaign.options import check_count
 
-__all__ = ["COMMANDS", "add_commands", "dispatch"]
+__all__ = ["COMMANDS", "add_commands", "dispatch", "report_progress"]
 
 #: Top-level commands this module adds.
 COMMANDS = ("campaign", "dataset")
@@ -81,6 +81,11 @@ def add_commands(sub: Any) -> None:
         help="most run-steps (runs x steps) per batch when --batch-size is not given; an "
         "interruption loses at most one batch per worker (default: 300,000, a few seconds)",
     )
+    run.add_argument(
+        "--report",
+        action="store_true",
+        help="then write the dataset's report into DIR/report (as `fdi dataset report DIR`)",
+    )
     run.add_argument("--json", action="store_true", help="print the result as JSON")
 
     ds = sub.add_parser("dataset", help="manage a campaign's dataset folder")
@@ -90,6 +95,23 @@ def add_commands(sub: Any) -> None:
     )
     idx.add_argument("dir", type=Path, help="dataset folder")
     idx.add_argument("--json", action="store_true", help="print the counts as JSON")
+    rep = dsub.add_parser(
+        "report",
+        help="write the dataset's report: index.html, figures (PNG, SVG), tables (CSV) and "
+        "summary.json",
+        description=(
+            "Replay and score every run's detectors at the calibrated thresholds and a sweep "
+            "of factors of them, and write DIR/report/index.html (one self-contained file), "
+            "the figures as PNG and SVG, the tables as CSV (detection, delays, false_alarms, "
+            "roc, auroc, mdf, confusion_class, confusion_joint) and summary.json. The runs are "
+            "read one batch at a time: memory stays flat in their number."
+        ),
+    )
+    rep.add_argument("dir", type=Path, help="dataset folder (from `fdi campaign run`)")
+    rep.add_argument("--out", type=Path, default=None, help="report folder (default: DIR/report)")
+    rep.add_argument(
+        "--quiet", action="store_true", help="no progress bar (none is drawn off a terminal)"
+    )
 
 
 def dispatch(args: argparse.Namespace) -> int:
@@ -99,7 +121,7 @@ def dispatch(args: argparse.Namespace) -> int:
         ConfigError: On an invalid option, before any folder or file is made.
     """
     if args.command == "dataset":
-        return _index(args)
+        return _index(args) if args.dataset_command == "index" else _report(args)
     for option in ("workers", "limit", "batch_size", "batch_steps"):
         check_count(getattr(args, option, None), "--" + option.replace("_", "-"), "command line")
     if args.campaign_command == "plan":
@@ -182,6 +204,11 @@ def _run(args: argparse.Namespace) -> int:
     finally:
         if client is not None:
             client.close()
+    report = None
+    if args.report:
+        from fdi.analysis.dataset_report import write_report
+
+        report = write_report(result.root, progress=report_progress())
     if args.json:
         json.dump(
             {
@@ -196,6 +223,7 @@ def _run(args: argparse.Namespace) -> int:
                 "counts": [
                     {"label": k[0], "status": k[1], "runs": v} for k, v in result.counts.items()
                 ],
+                **({"report": str(report.index)} if report is not None else {}),
             },
             sys.stdout,
             indent=2,
@@ -205,7 +233,29 @@ def _run(args: argparse.Namespace) -> int:
         print(result.summary())
         if result.failed:
             print(f"{result.failed} run(s) failed: see the error column of {result.manifest}")
+        if report is not None:
+            print(f"report: {report.index}")
     return result.exit_code
+
+
+def report_progress(quiet: bool = False) -> Any:
+    """A progress bar factory for :func:`~fdi.analysis.dataset_report.write_report`.
+
+    ``None`` (no bar) when ``quiet`` or when stderr is not a terminal.
+    """
+    if quiet or not sys.stderr.isatty():
+        return None
+    from fdi.campaign.progress import Progress
+
+    return lambda total: Progress(total, tty=True)
+
+
+def _report(args: argparse.Namespace) -> int:
+    from fdi.analysis.dataset_report import write_report
+
+    result = write_report(args.dir, args.out, progress=report_progress(args.quiet))
+    print(f"report: {result.index}")
+    return 0
 
 
 def _index(args: argparse.Namespace) -> int:
