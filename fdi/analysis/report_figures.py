@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from fdi.analysis._canvas import figure_grid
+from fdi.analysis._canvas import DPI
 from fdi.analysis.report_tables import size_unit
 
 if TYPE_CHECKING:
@@ -73,10 +73,46 @@ def _colours(names: list[str]) -> dict[str, Any]:
     return {n: cmap(i % 10) for i, n in enumerate(names)}
 
 
-def _grid(n: int, ncols: int, w: float = 3.3, h: float = 2.5) -> tuple[Figure, np.ndarray]:
+def _figure(
+    ncols: int,
+    nrows: int,
+    aw: float,
+    ah: float,
+    *,
+    left: float = 0.75,
+    bottom: float = 0.55,
+    top: float = 0.85,
+    right: float = 0.2,
+    wgap: float = 0.75,
+    hgap: float = 0.75,
+) -> tuple[Figure, np.ndarray]:
+    """A figure of ``nrows x ncols`` axes of ``aw x ah`` inches, every margin in inches."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    width = left + right + ncols * aw + (ncols - 1) * wgap
+    height = bottom + top + nrows * ah + (nrows - 1) * hgap
+    fig = Figure(figsize=(width, height), dpi=DPI)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(
+        nrows,
+        ncols,
+        squeeze=False,
+        gridspec_kw={
+            "left": left / width,
+            "right": 1 - right / width,
+            "bottom": bottom / height,
+            "top": 1 - top / height,
+            "wspace": wgap / aw,
+            "hspace": hgap / ah,
+        },
+    )
+    return fig, axes
+
+
+def _grid(n: int, ncols: int, w: float = 2.6, h: float = 1.8) -> tuple[Figure, np.ndarray]:
     ncols = max(1, min(ncols, n))
-    nrows = math.ceil(n / ncols)
-    fig, axes = figure_grid(w * ncols + 0.7, h * nrows + 0.9, nrows, ncols, top=0.9, hgap=0.75)
+    fig, axes = _figure(ncols, math.ceil(n / ncols), w, h)
     flat = axes.ravel()
     for ax in flat[n:]:
         ax.set_visible(False)
@@ -238,11 +274,8 @@ def _confusion(tables: dict[str, pd.DataFrame]) -> Figure | None:
     parts = [(a, t) for a, t in parts if len(t)]
     if not parts:
         return None
-    width, height = 5.6 * len(parts), 5.0
-    fig, axes = figure_grid(width, height, 1, len(parts), top=0.5)
-    # inches: room for the class names left of each panel and under it, and the note
-    fig.subplots_adjust(left=1.5 / width, right=1 - 0.2 / width, bottom=1.5 / height,
-                        wspace=1.7 / (width / len(parts) - 1.7))  # fmt: skip
+    # room for the class names left of each panel and under it, and for the note
+    fig, axes = _figure(len(parts), 1, 3.8, 3.0, left=1.3, bottom=1.4, top=0.4, wgap=1.5)
     for ax, (axis, t) in zip(axes.ravel(), parts, strict=True):
         rows = sorted(set(t["true"]), key=str)
         cols = sorted(set(t["isolated"]) | set(rows), key=str)
@@ -265,8 +298,9 @@ def _confusion(tables: dict[str, pd.DataFrame]) -> Figure | None:
         ax.set_xlabel(f"isolated {axis}")
         ax.set_ylabel(f"true {axis}")
         ax.set_title(f"isolation, {axis} × {axis} (runs)", fontsize=9)
-    fig.text(0.5, 0.1 / height, "hatched: pairs the residuals cannot tell apart (structurally "
-             "non-isolable); shade: share of the true row", ha="center", fontsize=8)  # fmt: skip
+    note = "hatched: pairs the residuals cannot tell apart (structurally non-isolable); "
+    note += "shade: share of the true row"
+    fig.text(0.5, 0.1 / fig.get_figheight(), note, ha="center", fontsize=8)
     return fig
 
 
@@ -283,8 +317,7 @@ def _false_alarms(tables: dict[str, pd.DataFrame]) -> Figure | None:
     fa = fa[np.isclose(fa["factor"].astype(float), 1.0)]
     if not len(fa):
         return None
-    fig, axes = figure_grid(6.0, 0.5 * len(fa) + 1.4, 1, 1, top=0.4)
-    fig.subplots_adjust(left=0.18)
+    fig, axes = _figure(1, 1, 5.2, 0.45 * len(fa) + 0.3, left=1.3, bottom=0.55, top=0.4)
     ax = axes[0, 0]
     y = np.arange(len(fa))
     rate = fa["rate_per_hour"].to_numpy(float)

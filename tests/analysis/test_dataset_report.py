@@ -1,0 +1,220 @@
+"""The dataset report: its tables equal the evaluation functions', its summary, its HTML."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import fdi
+from fdi.analysis import evaluation as ev
+from fdi.analysis.dataset_report import write_report
+from fdi.analysis.diagnosis_log import read_diagnosis
+from fdi.analysis.report_tables import CSV_TABLES, Accumulator
+from fdi.campaign import run_campaign
+from fdi.errors import ConfigError, LogFormatError
+
+SPEC = """
+name = "report-tiny"
+scenario = "arm2dof-ideal"
+duration = 1.0
+seed = 3
+
+[faults]
+types = ["actuator_bias", "sensor_bias", "actuator_stuck"]
+joints = [1, 2]
+sizes = [0.02, 0.2]
+onset = [0.5, 0.5]
+duration = 0.3
+
+[nominal]
+runs = 2
+
+[diagnosis]
+calibration_runs = 1
+"""
+FACTORS = (0.5, 1.0, 2.0)
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("report")
+    spec = root / "tiny.toml"
+    spec.write_text(SPEC)
+    result = run_campaign(spec, root / "ds", workers=1, progress=False)
+    assert result.ok == 12
+    return root / "ds"
+
+
+@pytest.fixture(scope="module")
+def runs(dataset: Path) -> list[fdi.Run]:
+    return [fdi.load_run(p) for p in sorted((dataset / "runs").glob("*.mcap"))]
+
+
+@pytest.fixture(scope="module")
+def report(dataset: Path, tmp_path_factory: pytest.TempPathFactory):  # noqa: ANN201
+    return write_report(dataset, tmp_path_factory.mktemp("out") / "report", factors=FACTORS)
+
+
+def _csv(report, name: str) -> pd.DataFrame:  # noqa: ANN001
+    return pd.read_csv(report.out / f"{name}.csv")
+
+
+def _same(got: pd.DataFrame, want: pd.DataFrame) -> None:
+    """Equal columns and values, as the CSV round trip keeps them (floats to 1e-12)."""
+    assert list(got.columns) == list(want.columns)
+    assert len(got) == len(want)
+    for col in want.columns:
+        a, b = got[col].to_numpy(), want[col].to_numpy()
+        if pd.api.types.is_numeric_dtype(want[col]) and not pd.api.types.is_bool_dtype(want[col]):
+            np.testing.assert_allclose(a.astype(float), b.astype(float), rtol=1e-12, err_msg=col)
+        else:
+            assert [str(x) for x in a] == [str(x) for x in b], col
+
+
+def test_the_report_writes_every_file(report) -> None:
+    names = {p.name for p in report.files}
+    assert {f"{t}.csv" for t in CSV_TABLES} | {"index.html", "summary.json"} <= names
+    for fig in ("detection", "delay_cdf", "roc", "mdf", "confusion", "false_alarms"):
+        assert {f"{fig}.png", f"{fig}.svg"} <= names
+    assert report.files[0] == report.index == report.out / "index.html"
+    assert all(p.is_file() and p.stat().st_size > 0 for p in report.files)
+    assert set(report.timings) == {"read", "score", "tables", "figures", "html"}
+
+
+def test_the_csv_tables_are_the_evaluation_functions(report, runs) -> None:
+    scores = ev.score_runs(runs, factors=FACTORS)
+    at1 = scores.faults[scores.faults["factor"] == 1.0]
+    _same(_csv(report, "detection"), ev.detection_probability(at1))
+    _same(_csv(report, "delays"), ev.delays(at1))
+    _same(_csv(report, "false_alarms"), ev.false_alarm_rate(scores.runs))
+    _same(_csv(report, "roc"), ev.roc(scores))
+    _same(_csv(report, "auroc"), ev.auroc(scores.runs))
+    _same(_csv(report, "confusion_class"), ev.confusion(runs, "class"))
+    _same(_csv(report, "confusion_joint"), ev.confusion(runs, "joint"))
+    det = ev.detection_probability(at1)
+    mdf = _csv(report, "mdf")
+    want = ev.minimum_detectable_fault(det[det["size"].notna()])
+    _same(mdf[list(want.columns)], want)  # plus sizes in σ and the unit
+    assert set(mdf["type"]) == {"actuator_bias", "sensor_bias"}  # a stuck joint has no size
+    assert set(mdf["unit"]) == {"N·m", "rad"}
+
+
+def test_sizes_in_sigma_use_the_fault_free_residuals_spread(report, runs) -> None:
+    sr, sc = ev.residual_sigma(runs), ev.residual_sigma(runs, "consistency")
+    got = report.summary["sigma"]
+    assert got["residual_nm"] == pytest.approx({str(k): v for k, v in sr.items()}, rel=1e-12)
+    assert got["consistency_rad_s"] == pytest.approx({str(k): v for k, v in sc.items()})
+    mdf = _csv(report, "mdf")
+    bias = mdf[mdf["type"] == "actuator_bias"]
+    # one σ of an actuator bias is σ_r of its joint (fdi.faults.sizing.sigma_unit)
+    for r in bias.itertuples():
+        if np.isfinite(r.size_50):
+            assert r.size_50_sigma == pytest.approx(r.size_50 / sr[r.joint])
+
+
+def test_the_summary_holds_the_headline_figures(report, runs) -> None:
+    s = json.loads((report.out / "summary.json").read_text())
+    assert s == report.summary
+    free = [r for r in runs if not r.metrics["diagnosis"]]
+    assert (s["runs"], s["fault_free_runs"], s["faulty_runs"]) == (12, 2, 10)
+    assert s["fault_free_hours"] == pytest.approx(sum(r.metrics["duration_s"] for r in free) / 3600)
+    assert s["faults"] == 10 and s["factors"] == list(FACTORS) and s["not_computed"] == []
+    assert s["primary_detector"] == runs[0].metadata["diagnosis"]["primary"]
+    fa = _csv(report, "false_alarms").query("factor == 1.0").set_index("detector")
+    au = _csv(report, "auroc").query("category == 'mean'").set_index("detector")
+    for det, d in s["per_detector"].items():
+        online = [x for r in runs for x in r.metrics["detectors"][det]["detected"]]
+        assert d["detected"] == sum(online) and d["faults"] == len(online) == 10
+        assert d["false_alarms"] == fa.loc[det, "false_alarms"]
+        assert d["false_alarms_upper"] == pytest.approx(fa.loc[det, "upper"])
+        assert d["detection_lower"] <= d["detection_probability"] <= d["detection_upper"] + 1e-12
+        want = au.loc[det, "auroc"]
+        assert d["auroc_mean"] == (None if np.isnan(want) else pytest.approx(want))
+    assert {m["detector"] for m in s["mdf"]} == {s["primary_detector"]}
+
+
+def test_the_html_is_one_self_contained_file(report) -> None:
+    text = report.index.read_text()
+    assert not re.search(r"""(src|href)\s*=\s*["']?\s*(https?:)?//""", text)
+    assert "<script" not in text and "@import" not in text
+    imgs = re.findall(r"<img [^>]*src=\"([^\"]*)\"", text)
+    assert len(imgs) == 6 and all(s.startswith("data:image/png;base64,") for s in imgs)
+    assert "Not computed" not in text
+
+
+def test_streamed_batches_add_up_to_one(runs) -> None:
+    whole, parts = Accumulator(FACTORS), Accumulator(FACTORS)
+    whole.add(runs)
+    for i in range(0, len(runs), 5):
+        parts.add(runs[i : i + 5])
+    a, b = whole.tables(), parts.tables()
+    for name in CSV_TABLES:
+        pd.testing.assert_frame_equal(a[name], b[name], check_dtype=False)
+    assert parts.sigma("residual") == pytest.approx(whole.sigma("residual"), rel=1e-12)
+
+
+def test_the_diagnosis_channels_read_alone_score_as_the_whole_log(runs) -> None:
+    light = [read_diagnosis(r.path) for r in runs]
+    for full, part in zip(runs, light, strict=True):
+        assert part.name == full.name and part.metrics == full.metrics
+        assert np.array_equal(part.residual, full.residual)
+        assert np.array_equal(part.consistency, full.consistency)
+        for det in full.detectors:
+            assert np.array_equal(part.statistic(det), full.statistic(det), equal_nan=True)
+            assert np.array_equal(part.threshold(det), full.threshold(det))
+        np.testing.assert_allclose(part.t, full.t, atol=1e-9, rtol=0)
+        assert part.q.shape == full.q.shape and part.q.strides == (0, 0)  # not read
+    a, b = ev.score_runs(runs, factors=FACTORS), ev.score_runs(light, factors=FACTORS)
+    pd.testing.assert_frame_equal(a.faults, b.faults)
+    pd.testing.assert_frame_equal(a.runs, b.runs)
+
+
+def test_one_run_log_without_a_fault_free_sibling_says_what_it_cannot_compute(
+    dataset: Path, tmp_path: Path
+) -> None:
+    log = sorted((dataset / "runs").glob("*actuator_bias*.mcap"))[0]
+    r = write_report([log], tmp_path / "one")
+    s = r.summary
+    assert (s["runs"], s["faulty_runs"], s["fault_free_runs"]) == (1, 1, 0)
+    assert len(s["not_computed"]) == 1 and "false alarms per hour" in s["not_computed"][0]
+    assert all("false_alarms_per_hour" not in d for d in s["per_detector"].values())
+    assert len(_csv(r, "false_alarms")) == 0 and len(_csv(r, "auroc")) == 0
+    assert len(_csv(r, "detection")) > 0
+    assert not (r.out / "false_alarms.png").exists() and (r.out / "detection.png").is_file()
+    assert "Not computed: false alarms per hour" in r.index.read_text()
+    assert write_report(log, tmp_path / "same").summary["runs"] == 1  # one path, not a list
+
+
+def test_fault_free_runs_only_report_false_alarms(dataset: Path, tmp_path: Path) -> None:
+    logs = sorted((dataset / "runs").glob("*nominal*.mcap"))
+    r = write_report(logs, tmp_path / "free")
+    s = r.summary
+    assert (s["faulty_runs"], s["fault_free_runs"], s["faults"]) == (0, 2, 0)
+    assert len(s["not_computed"]) == 1 and "inject no fault" in s["not_computed"][0]
+    assert len(_csv(r, "false_alarms")) > 0 and len(_csv(r, "detection")) == 0
+    assert {p.name for p in r.files if p.suffix == ".png"} == {"false_alarms.png"}
+    assert "Not computed: detection probability" in r.index.read_text()
+
+
+def test_bad_sources_are_refused_naming_the_path(tmp_path: Path) -> None:
+    with pytest.raises(LogFormatError, match=r"nosuch: no such dataset folder"):
+        write_report(tmp_path / "nosuch")
+    with pytest.raises(LogFormatError, match=r"not a dataset folder \(no runs/ inside\)"):
+        write_report(tmp_path)
+    (tmp_path / "runs").mkdir()
+    with pytest.raises(LogFormatError, match=r"has no run logs \(runs/\*\.mcap\)"):
+        write_report(tmp_path)
+    with pytest.raises(ConfigError, match="no run logs given"):
+        write_report([])
+    (tmp_path / "a.txt").write_text("x")
+    with pytest.raises(LogFormatError, match=r"a\.txt: not a run log"):
+        write_report([tmp_path / "a.txt"])
+    (tmp_path / "runs" / "bad.mcap").write_text("not mcap")
+    with pytest.raises(LogFormatError, match="bad.mcap"):
+        write_report(tmp_path)
+    assert not (tmp_path / "report").exists()  # refused before any file is made
