@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import functools
 import sys
 import types
 import typing
@@ -150,7 +151,7 @@ def from_dict(cls: type[T], data: dict[str, Any], *, key: str = "", source: str 
     """
     if not (dataclasses.is_dataclass(cls) and isinstance(cls, type)):
         raise TypeError(f"{cls!r} is not a dataclass")
-    hints = typing.get_type_hints(cls)
+    hints = _hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     prefix = f"{key}." if key else ""
     unknown = sorted(set(data) - set(fields))
@@ -174,6 +175,12 @@ def from_dict(cls: type[T], data: dict[str, Any], *, key: str = "", source: str 
         raise ConfigError(e.detail, key=full, source=e.source or source) from e
     except (ValueError, TypeError) as e:
         raise ConfigError(str(e), key=key, source=source) from e
+
+
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    """The resolved annotations of a configuration class (resolved once per class)."""
+    return typing.get_type_hints(cls)
 
 
 def to_dict(obj: Any) -> Any:

@@ -25,6 +25,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -38,7 +39,9 @@ from fdi.records import Run
 __all__ = ["BATCH", "DEFAULT_FACTORS", "ReportResult", "report_sources", "write_report"]
 
 #: Runs read and scored together (bounds the memory: about 2 MB per 10 s run at 1 kHz).
-BATCH = 64
+#: Small batches replay a resetting detector (GLR) faster: each alarm anywhere in a
+#: batch restarts its vectorised pass.
+BATCH = 16
 #: Threshold factors of the calibrated thresholds the ROC sweeps (1: the calibrated one).
 DEFAULT_FACTORS = (0.5, 0.71, 1.0, 1.41, 2.0)
 #: Where a dataset folder keeps its run logs (:mod:`fdi.datasets`).
@@ -62,7 +65,9 @@ class ReportResult:
         index: Its ``index.html``.
         files: Every file written, ``index.html`` first.
         summary: The headline figures, as in ``summary.json``.
-        timings: Seconds per stage: ``read``, ``score``, ``tables``, ``figures``, ``html``.
+        timings: Seconds per stage: ``read`` (waiting for the logs, which are read on a
+            thread while the batch before is scored), ``score`` (replay and scoring),
+            ``tables``, ``figures``, ``html``.
     """
 
     out: Path
@@ -159,20 +164,28 @@ def write_report(
 
     timings = {"read": 0.0, "score": 0.0}
     acc = report_tables.Accumulator(factors=values)
+    batches = [logs[i : i + BATCH] for i in range(0, len(logs), BATCH)]
     bar = progress(len(logs)) if progress is not None else None
-    try:
-        for start in range(0, len(logs), BATCH):
-            t0 = time.perf_counter()
-            batch = _read(logs[start : start + BATCH], first if start == 0 else None)
-            t1 = time.perf_counter()
-            acc.add(batch)
-            timings["read"] += t1 - t0
-            timings["score"] += time.perf_counter() - t1
+    # the next batch is read on a thread while this one is scored (zstd and numpy
+    # release the GIL): two batches in memory at most
+    with ThreadPoolExecutor(1) as pool:
+        pending = pool.submit(_read, batches[0], first)
+        try:
+            for k in range(len(batches)):
+                t0 = time.perf_counter()
+                batch = pending.result()
+                if k + 1 < len(batches):
+                    pending = pool.submit(_read, batches[k + 1], None)
+                t1 = time.perf_counter()
+                acc.add(batch)
+                del batch
+                timings["read"] += t1 - t0
+                timings["score"] += time.perf_counter() - t1
+                if bar is not None:
+                    bar.update(ok=len(batches[k]))
+        finally:
             if bar is not None:
-                bar.update(ok=len(batch))
-    finally:
-        if bar is not None:
-            bar.close()
+                bar.close()
     t0 = time.perf_counter()
     tables = acc.tables()
     summary = report_tables.summary(acc, tables, source=_describe(source, logs))

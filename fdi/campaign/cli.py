@@ -110,6 +110,13 @@ def add_commands(sub: Any) -> None:
     rep.add_argument("dir", type=Path, help="dataset folder (from `fdi campaign run`)")
     rep.add_argument("--out", type=Path, default=None, help="report folder (default: DIR/report)")
     rep.add_argument(
+        "--factors",
+        default=None,
+        metavar="F,F,...",
+        help="threshold factors of the calibrated thresholds the ROC sweeps, e.g. 0.5,1,2 "
+        "(default 0.5,0.71,1,1.41,2; each factor replays every detector once more)",
+    )
+    rep.add_argument(
         "--quiet", action="store_true", help="no progress bar (none is drawn off a terminal)"
     )
 
@@ -251,9 +258,20 @@ def report_progress(quiet: bool = False) -> Any:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from fdi.analysis.dataset_report import write_report
+    from fdi.analysis.dataset_report import DEFAULT_FACTORS, write_report
+    from fdi.errors import ConfigError
 
-    result = write_report(args.dir, args.out, progress=report_progress(args.quiet))
+    factors = DEFAULT_FACTORS
+    if args.factors is not None:
+        try:
+            factors = tuple(float(x) for x in args.factors.split(","))
+        except ValueError as e:
+            raise ConfigError(
+                f"expected numbers separated by commas, e.g. 0.5,1,2, got {args.factors!r}",
+                key="--factors",
+                source="command line",
+            ) from e
+    result = write_report(args.dir, args.out, factors=factors, progress=report_progress(args.quiet))
     print(f"report: {result.index}")
     return 0
 
