@@ -261,7 +261,7 @@ def _report(args: argparse.Namespace) -> int:
     from fdi.analysis.dataset_report import DEFAULT_FACTORS, write_report
     from fdi.errors import ConfigError
 
-    factors = DEFAULT_FACTORS
+    factors: tuple[float, ...] = DEFAULT_FACTORS
     if args.factors is not None:
         try:
             factors = tuple(float(x) for x in args.factors.split(","))
