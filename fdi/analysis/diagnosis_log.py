@@ -79,7 +79,10 @@ def read_diagnosis(path: str | os.PathLike[str]) -> Run:
                 raise LogFormatError(f"{log.path}: {c.topic} has {a.shape[0]} of {n} steps")
             series[str(s.series)] = a
     if t is None:
-        raise LogFormatError(f"{log.path}: the run carries no diagnosis channel to score")
+        raise LogFormatError(
+            f"{log.path}: the run carries no diagnosis channel to score (it ran without the "
+            "diagnosis; a report needs runs with diagnosis.enabled = true)"
+        )
     kwargs: dict[str, Any] = {k: _absent(n, nv, dims) for k, dims in SERIES.items()}
     kwargs.update({k: v for k, v in series.items() if k in _RUN_FIELDS})
     kwargs["observed"] = {k: v for k, v in series.items() if k not in _RUN_FIELDS}
