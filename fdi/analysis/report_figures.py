@@ -37,6 +37,8 @@ __all__ = ["FIGURES", "draw", "write_figures"]
 #: The figures, in the order the report shows them.
 FIGURES = ("detection", "delay_cdf", "roc", "mdf", "confusion", "false_alarms")
 _STYLES = ("-", "--", ":", "-.")
+#: Text as text in the SVG, and one font size the margins (in inches) are laid out for.
+_RC = {"svg.fonttype": "none", "font.size": 9}
 _MARKERS = ("o", "s", "^", "D", "v", "P")
 
 
@@ -49,21 +51,24 @@ def write_figures(tables: dict[str, pd.DataFrame], out: Path) -> dict[str, tuple
     import matplotlib
 
     written = {}
-    with matplotlib.rc_context({"svg.fonttype": "none", "font.size": 9}):
-        for name in FIGURES:
-            fig = draw(name, tables)
-            if fig is None:
-                continue
-            png, svg = out / f"{name}.png", out / f"{name}.svg"
+    for name in FIGURES:
+        fig = draw(name, tables)
+        if fig is None:
+            continue
+        png, svg = out / f"{name}.png", out / f"{name}.svg"
+        with matplotlib.rc_context(_RC):
             fig.savefig(png, format="png", dpi=fig.dpi)
             fig.savefig(svg, format="svg")
-            written[name] = (png, svg)
+        written[name] = (png, svg)
     return written
 
 
 def draw(name: str, tables: dict[str, pd.DataFrame]) -> Figure | None:
     """One figure of :data:`FIGURES` (``None`` when its table is empty)."""
-    return _DRAW[name](tables)
+    import matplotlib
+
+    with matplotlib.rc_context(_RC):
+        return _DRAW[name](tables)
 
 
 def _colours(names: list[str]) -> dict[str, Any]:
@@ -275,7 +280,7 @@ def _confusion(tables: dict[str, pd.DataFrame]) -> Figure | None:
     if not parts:
         return None
     # room for the class names left of each panel and under it, and for the note
-    fig, axes = _figure(len(parts), 1, 3.8, 3.0, left=1.3, bottom=1.4, top=0.4, wgap=1.5)
+    fig, axes = _figure(len(parts), 1, 3.8, 3.0, left=1.5, bottom=1.4, top=0.4, wgap=1.7)
     for ax, (axis, t) in zip(axes.ravel(), parts, strict=True):
         rows = sorted(set(t["true"]), key=str)
         cols = sorted(set(t["isolated"]) | set(rows), key=str)
@@ -291,10 +296,15 @@ def _confusion(tables: dict[str, pd.DataFrame]) -> Figure | None:
             ax.text(j, i, f"{int(counts[i, j])}", ha="center", va="center", fontsize=8,
                     color="white" if share[i, j] > 0.6 else "black")  # fmt: skip
         for i, j in zip(*np.nonzero(hatch), strict=True):
-            ax.add_patch(_hatched(j, i))
-        name = (lambda v: "none" if v in (0, "none") else f"joint {v}") if axis == "joint" else str
-        ax.set_xticks(range(len(cols)), [name(c) for c in cols], rotation=30, ha="right")
-        ax.set_yticks(range(len(rows)), [name(r) for r in rows])
+            ax.add_patch(_hatched(j, i, "white" if share[i, j] > 0.6 else "0.3"))
+        if axis == "joint":
+            xs = ["not isolated" if c == 0 else f"joint {c}" for c in cols]
+            ys = ["no single joint" if r == 0 else f"joint {r}" for r in rows]
+        else:
+            xs = ["not isolated" if c == "none" else str(c) for c in cols]
+            ys = [str(r) for r in rows]
+        ax.set_xticks(range(len(cols)), xs, rotation=30, ha="right")
+        ax.set_yticks(range(len(rows)), ys)
         ax.set_xlabel(f"isolated {axis}")
         ax.set_ylabel(f"true {axis}")
         ax.set_title(f"isolation, {axis} × {axis} (runs)", fontsize=9)
@@ -304,10 +314,10 @@ def _confusion(tables: dict[str, pd.DataFrame]) -> Figure | None:
     return fig
 
 
-def _hatched(x: float, y: float) -> Any:
+def _hatched(x: float, y: float, colour: str) -> Any:
     from matplotlib.patches import Rectangle
 
-    return Rectangle((x - 0.5, y - 0.5), 1, 1, fill=False, hatch="///", ec="0.35", lw=0)
+    return Rectangle((x - 0.5, y - 0.5), 1, 1, fill=False, hatch="///", ec=colour, lw=0)
 
 
 def _false_alarms(tables: dict[str, pd.DataFrame]) -> Figure | None:
