@@ -18,8 +18,10 @@ resident memory (``resource.getrusage``), which stays flat in the number of runs
 from __future__ import annotations
 
 import argparse
+import cProfile
 import json
 import os
+import pstats
 import resource
 import sys
 import time
@@ -99,6 +101,16 @@ def build(cache: Path, runs: int, workers: int) -> Path:
     return out
 
 
+def _top(profiler: cProfile.Profile, n: int) -> dict[str, float]:
+    """The ``n`` functions of ``fdi`` with the most cumulative time (s, under the profiler)."""
+    stats = pstats.Stats(profiler).stats  # type: ignore[attr-defined]
+    rows = []
+    for (file, line, name), (_, _, _, cum, _) in stats.items():
+        if "/fdi/" in file:
+            rows.append((cum, f"{file[file.rindex('/fdi/') + 1 :]}:{line}({name})"))
+    return {k: round(v, 2) for v, k in sorted(rows, reverse=True)[:n]}
+
+
 def main() -> None:
     """Build or reuse the dataset, time its report, print JSON."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -115,6 +127,13 @@ def main() -> None:
         default=",".join(f"{f:g}" for f in DEFAULT_FACTORS),
         help="threshold factors the ROC sweeps (default: the report's)",
     )
+    p.add_argument(
+        "--profile",
+        type=int,
+        default=0,
+        metavar="N",
+        help="run under cProfile and add the N fdi functions of most cumulative time",
+    )
     p.add_argument("--build-only", action="store_true", help="make the dataset, time nothing")
     args = p.parse_args()
     dataset = build(args.cache, args.runs, args.workers)
@@ -123,7 +142,12 @@ def main() -> None:
         return
     t0, c0 = time.perf_counter(), time.process_time()
     factors = [float(x) for x in args.factors.split(",")]
+    profiler = cProfile.Profile() if args.profile else None
+    if profiler is not None:
+        profiler.enable()
     result = write_report(dataset, dataset / "report", factors=factors)
+    if profiler is not None:
+        profiler.disable()
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # KiB on Linux
     s = result.summary
@@ -140,6 +164,8 @@ def main() -> None:
         "peak_rss_mb": round(peak_mb, 1),
         "report": str(result.index),
     }
+    if profiler is not None:
+        out["profile_cumulative_s"] = _top(profiler, args.profile)
     print(json.dumps(out, indent=2))
 
 

@@ -16,7 +16,6 @@ from fdi.io.reader import McapLog
 from fdi.io.schema import diagnosis_message
 from fdi.records import (
     DETECTOR_TOPIC,
-    THRESHOLD_TOPIC,
     ChannelDecl,
     SeriesDecl,
     declare_channel,
@@ -38,14 +37,16 @@ def declare_detectors(log: McapLog, metadata: Mapping[str, Any]) -> None:
     prefix = DETECTOR_TOPIC.format(name="")
     settings = metadata.get("diagnosis", {}).get("detectors", {})
     for topic, info in log.channels.items():
+        name = topic[len(prefix) :]
+        # a threshold channel is /detector/<name>/threshold; /detector/threshold is the
+        # statistic of the detector named "threshold"
         if (
             not topic.startswith(prefix)
-            or topic.endswith(THRESHOLD_TOPIC)
+            or "/" in name
             or info.message is None
             or info.widths is None
         ):
             continue
-        name = topic[len(prefix) :]
         fields = info.message.field_names
         watched = tuple(
             SeriesDecl(f, () if w == 0 else ("nv",), "")
