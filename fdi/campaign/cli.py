@@ -211,12 +211,8 @@ def _run(args: argparse.Namespace) -> int:
     finally:
         if client is not None:
             client.close()
-    report = None
-    if args.report:
-        from fdi.analysis.dataset_report import write_report
-
-        report = write_report(result.root, progress=report_progress())
     if args.json:
+        report = _dataset_report(result.root) if args.report else None
         json.dump(
             {
                 "dataset": str(result.root),
@@ -240,9 +236,15 @@ def _run(args: argparse.Namespace) -> int:
         print(result.summary())
         if result.failed:
             print(f"{result.failed} run(s) failed: see the error column of {result.manifest}")
-        if report is not None:
-            print(f"report: {report.index}")
+        if args.report:  # after the summary, which an unreportable dataset keeps
+            print(f"report: {_dataset_report(result.root).index}")
     return result.exit_code
+
+
+def _dataset_report(root: Path) -> Any:
+    from fdi.analysis.dataset_report import write_report
+
+    return write_report(root, progress=report_progress())
 
 
 def report_progress(quiet: bool = False) -> Any:
