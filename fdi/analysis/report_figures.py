@@ -146,7 +146,9 @@ def _detection(tables: dict[str, pd.DataFrame]) -> Figure | None:
         for (d, j), g in grp.groupby(["detector", "joint"], sort=False):
             g = g.sort_values("size")
             x, p = g["size"].to_numpy(float), g["probability"].to_numpy(float)
+            # bars from the interval (>= 0: the Wilson bound of p = 1 may round below 1)
             err = np.vstack([p - g["lower"].to_numpy(float), g["upper"].to_numpy(float) - p])
+            err = np.clip(err, 0.0, None)
             ax.errorbar(
                 x, p, yerr=err, color=colour[d], ls=_STYLES[joints.index(j) % len(_STYLES)],
                 marker="o", ms=3, lw=1.2, capsize=2, elinewidth=0.7,
@@ -332,6 +334,7 @@ def _false_alarms(tables: dict[str, pd.DataFrame]) -> Figure | None:
     y = np.arange(len(fa))
     rate = fa["rate_per_hour"].to_numpy(float)
     err = np.vstack([rate - fa["lower"].to_numpy(float), fa["upper"].to_numpy(float) - rate])
+    err = np.clip(err, 0.0, None)
     ax.barh(y, rate, color="tab:red", alpha=0.6)
     ax.errorbar(rate, y, xerr=err, fmt="none", ecolor="k", capsize=3, lw=1)
     ax.set_yticks(
