@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import re
 from pathlib import Path
@@ -218,3 +219,17 @@ def test_bad_sources_are_refused_naming_the_path(tmp_path: Path) -> None:
     with pytest.raises(LogFormatError, match="bad.mcap"):
         write_report(tmp_path)
     assert not (tmp_path / "report").exists()  # refused before any file is made
+
+
+def test_interval_bars_stay_drawable_when_a_bound_rounds_past_the_estimate() -> None:
+    from fdi.analysis.report_figures import draw
+
+    det = pd.DataFrame(
+        dict(
+            detector="cusum", type="actuator_bias", joint=1, size=[1.0, 2.0], n=10,
+            detected=[5, 10], probability=[0.5, 1.0], lower=[0.2, 0.7], upper=[0.8, 1 - 1e-16],
+        )
+    )  # fmt: skip
+    fig = draw("detection", {"detection": det})
+    assert fig is not None
+    fig.savefig(io.BytesIO(), format="png")
