@@ -38,7 +38,7 @@ __all__ = ["FIGURES", "draw", "write_figures"]
 FIGURES = ("detection", "delay_cdf", "roc", "mdf", "confusion", "false_alarms")
 _STYLES = ("-", "--", ":", "-.")
 #: Text as text in the SVG, and one font size the margins (in inches) are laid out for.
-_RC = {"svg.fonttype": "none", "font.size": 9}
+_RC: dict[Any, Any] = {"svg.fonttype": "none", "font.size": 9}
 _MARKERS = ("o", "s", "^", "D", "v", "P")
 
 
