@@ -68,7 +68,14 @@ from fdi.observers.sensor_model import SensorNoise, per_joint
 from fdi.observers.terms import DynamicsTerms
 from fdi.robot import Robot
 
-__all__ = ["KalmanObserver", "KalmanSpec"]
+__all__ = ["CALIBRATED", "DEFAULT_INTENSITY", "KalmanObserver", "KalmanSpec"]
+
+#: The default ``q_d``, (N m)²/s: the response chosen for an exact model (module docstring).
+DEFAULT_INTENSITY = 1.0e-3
+
+#: ``disturbance_intensity`` fitted on fault-free runs of the scenario's arm
+#: (:mod:`fdi.sim.calibration_kalman`) before its detectors are calibrated.
+CALIBRATED = "calibrated"
 
 
 def _check_positive(value: float | tuple[float, ...] | None, key: str) -> None:
@@ -89,18 +96,29 @@ class KalmanSpec:
         disturbance_intensity: ``q_d``, spectral density of the white noise driving the
             disturbance random walk, (N m)²/s, one value or one per joint: after 1 s the
             disturbance has drifted by ``sqrt(q_d)`` N m (1 sigma). See the module
-            docstring for the trade-off.
+            docstring for the trade-off. ``"calibrated"`` (:data:`CALIBRATED`): fitted on
+            fault-free runs of the scenario's arm so that the filter is consistent there
+            (:mod:`fdi.sim.calibration_kalman`); a simulation replaces it by the number
+            before any observer is built.
         disturbance_prior_std: ``s_d0``, prior standard deviation of the disturbance at
             step 0, N m, one value or one per joint; ``None`` takes each joint's effort limit.
         mass_every: Steps between evaluations of ``M(q)`` for the measurement covariance.
     """
 
-    disturbance_intensity: float | tuple[float, ...] = 1.0e-3
+    disturbance_intensity: float | tuple[float, ...] | str = DEFAULT_INTENSITY
     disturbance_prior_std: float | tuple[float, ...] | None = None
     mass_every: int = 10
 
     def __post_init__(self) -> None:
-        _check_positive(self.disturbance_intensity, "disturbance_intensity")
+        if isinstance(self.disturbance_intensity, str):
+            if self.disturbance_intensity != CALIBRATED:
+                raise ConfigError(
+                    f"must be a number > 0 (N m)^2/s, one per joint, or {CALIBRATED!r}; "
+                    f"got {self.disturbance_intensity!r}",
+                    key="disturbance_intensity",
+                )
+        else:
+            _check_positive(self.disturbance_intensity, "disturbance_intensity")
         _check_positive(self.disturbance_prior_std, "disturbance_prior_std")
         if isinstance(self.mass_every, bool) or self.mass_every < 1:
             raise ConfigError(
@@ -146,6 +164,14 @@ class KalmanObserver(Observer):
                 "the Kalman observer needs velocity noise > 0 on every joint (its measurement "
                 f"covariance M diag(s_v^2) M must be positive definite), got {noise.velocity_std}",
                 key="velocity_std",
+            )
+        if isinstance(self.config.disturbance_intensity, str):
+            raise ConfigError(
+                f"{CALIBRATED!r} is fitted on fault-free runs before the observer runs "
+                "(fdi.simulate, fdi calibrate and the campaigns do it: "
+                "fdi.sim.calibration_kalman); "
+                "give a number in (N m)^2/s to build the observer directly",
+                key="disturbance_intensity",
             )
         q_d = per_joint(self.config.disturbance_intensity, nv, "disturbance_intensity")
         if self.config.disturbance_prior_std is None:

@@ -34,6 +34,7 @@ from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL
 from fdi.monitor.wiring import calibrate_series
 from fdi.scenario import Scenario
 from fdi.sim.calibration_context import calibration_context
+from fdi.sim.calibration_kalman import IntensityFitter
 from fdi.sim.disk_cache import CACHE_ENV, FileCache, default_cache_dir
 from fdi.sim.holdout import fault_free_outputs, holdout_rates
 from fdi.sim.identification import Identifier, ModelCache, model_digest
@@ -303,4 +304,5 @@ def calibrate_scenario(
         diag = dataclasses.replace(diag, calibration_runs=runs)
     robots = RobotCache()
     s = Identifier(robots, ModelCache() if cache else None)(s.replace(diagnosis=diag))
+    s = IntensityFitter(robots, use_cache=cache)(s)
     return Calibrator(robots, CalibrationCache() if cache else None)(s)

@@ -18,7 +18,9 @@ from fdi.detect.rates import RateEstimate
 from fdi.errors import ConfigError
 from fdi.monitor.wiring import detector_slots, stack, warmup_steps
 from fdi.scenario import Injection, Scenario
+from fdi.sim.calibration_kalman import IntensityFitter
 from fdi.sim.execute import run_group
+from fdi.sim.identification import Identifier, ModelCache
 from fdi.sim.prepare import RobotCache, prepare
 
 __all__ = ["fault_free_outputs", "holdout_rates"]
@@ -104,6 +106,9 @@ def holdout_rates(
     if n_runs < 1:
         raise ConfigError(f"must be >= 1, got {n_runs}", key="diagnosis.holdout_runs")
     robots = robots if robots is not None else RobotCache()
+    # the model and the Kalman intensity the set was fitted with (cached, or fitted again)
+    s = Identifier(robots, ModelCache())(s)
+    s = IntensityFitter(robots)(s)
     series, n_ok, _ = fault_free_outputs(s, robots, n_runs, holdout=True)
     nominal = robots(s.robot, options=s.robot_options)
     k0 = warmup_steps(spec, s.dt)

@@ -210,6 +210,7 @@ def prepare(
     robots: RobotCache,
     *,
     models: Callable[[Scenario], Scenario] | None = None,
+    kalman: Callable[[Scenario], Scenario] | None = None,
     calibrations: Callable[[Scenario], CalibrationSet] | None = None,
 ) -> list[Prepared]:
     """Check and plan every scenario (see the module docstring).
@@ -221,6 +222,10 @@ def prepare(
             model file (e.g. a :class:`fdi.sim.identification.Identifier`), asked
             once every scenario is checked and before ``calibrations``; the
             scenario is then prepared as that copy.
+        kalman: The scenario with ``diagnosis.kalman.disturbance_intensity =
+            "calibrated"`` given its fitted number (e.g. a
+            :class:`fdi.sim.calibration_kalman.IntensityFitter`), asked after
+            ``models`` and before ``calibrations``; ``None`` leaves it as it is.
         calibrations: The calibration of a diagnosed scenario (e.g. a
             :class:`fdi.sim.calibration.Calibrator`), asked once every scenario
             is checked; ``None`` leaves ``calibration`` empty (observers only).
@@ -280,6 +285,10 @@ def prepare(
                 robots(p.scenario.robot, options=p.scenario.robot_options),
                 p.scenario.name,
             )
+    if kalman is not None:
+        for p in out:
+            if p.diagnosed:
+                p.scenario = kalman(p.scenario)
     if calibrations is not None:
         for p in out:
             if p.diagnosed:

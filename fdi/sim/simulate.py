@@ -11,6 +11,7 @@ from fdi.records import Run
 from fdi.scenario import Scenario
 from fdi.sim.assemble import make_run
 from fdi.sim.calibration import CalibrationCache, Calibrator
+from fdi.sim.calibration_kalman import IntensityFitter
 from fdi.sim.execute import group_key, run_group
 from fdi.sim.identification import Identifier, ModelCache
 from fdi.sim.prepare import RobotCache, prepare
@@ -94,7 +95,8 @@ def simulate(
     robots = RobotCache()
     identifier = Identifier(robots, ModelCache() if cache else None)
     calibrator = Calibrator(robots, CalibrationCache() if cache else None)
-    prepared = prepare(loaded, robots, models=identifier, calibrations=calibrator)
+    kalman = IntensityFitter(robots, use_cache=cache)
+    prepared = prepare(loaded, robots, models=identifier, kalman=kalman, calibrations=calibrator)
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
 

@@ -1,0 +1,379 @@
+"""The Kalman observer's disturbance intensity, fitted so the filter is consistent on its arm.
+
+``diagnosis.kalman.disturbance_intensity = "calibrated"`` chooses ``q_d`` (one
+value for every joint, (N m)²/s) on fault-free runs of the scenario's arm, by
+covariance matching on the innovations: with the model right, the NIS
+``y^T S^-1 y`` of each step is ``χ²(nv)``, and ``q_d`` is the intensity at which
+the fault-free NIS has that mean. The mean is taken over the steps the loop's
+NIS gate passes (:data:`fdi.sim.estimate.GATE_RATE`, NIS ≤ ``c``, the
+``1 - 1e-3`` quantile), against the mean of ``χ²(nv)`` below ``c``::
+
+    m(q_d) = mean(nis_k | nis_k <= c)                 over the runs, after the warm-up
+    m*     = E[χ²(nv) | χ²(nv) <= c] = nv F_{nv+2}(c) / F_nv(c)     (1.986 for nv = 2)
+    q_d    : m(q_d) = m*        (bisection on log q_d in [1e-6, 1e4]; 3 significant digits)
+
+The steps above the gate are left out because no intensity of a random walk
+makes them consistent: where the command steps (a reference step), the arm's
+unmodelled actuator delay puts a one-step torque error of the whole step into
+the innovation, tens to thousands of times ``S``. ``m`` falls as ``q_d`` grows
+(the walk follows the model error faster); a filter already consistent at the
+smallest intensity gets it, one inconsistent at the largest is an error.
+
+The runs are ``diagnosis.calibration_runs`` fault-free copies of the scenario
+(no faults, no actuator or sensor disturbances, the reference steps kept), the
+same physical arm, with the controller on the measured signals and no diagnosis
+(as the identification's copies), on seeds derived from the identification
+fingerprint and a salt of their own: the fit does not depend on the scenario's
+noise seed, and it sees noise neither the identification nor the detector
+calibration saw. Each candidate ``q_d`` replays the scenario's diagnosis
+(:func:`fdi.sim.execute.make_diagnosis`: its model, friction and sensor model)
+on the copies' measured samples and commands, which gives the NIS the loop's
+observer would compute on them. The fit runs before the calibration, whose
+detectors (the χ² test of the NIS among them) are then fitted with the number.
+
+:class:`IntensityFitter` caches the fit per :func:`fingerprint`, in memory and
+in the ``kalman`` folder of the calibration cache.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from fdi import _toml
+from fdi._config import to_dict
+from fdi.control.pid_config import SignalSource
+from fdi.errors import ConfigError
+from fdi.monitor.spec import MODEL_IDENTIFIED
+from fdi.monitor.wiring import warmup_steps
+from fdi.observers.kalman import CALIBRATED, DEFAULT_INTENSITY
+from fdi.robot import Robot
+from fdi.scenario import Injection, Scenario
+from fdi.sim.assemble import make_run
+from fdi.sim.disk_cache import FileCache, default_cache_dir
+from fdi.sim.estimate import GATE_RATE
+from fdi.sim.execute import make_diagnosis, run_group
+from fdi.sim.identification import fingerprint as arm_fingerprint
+from fdi.sim.identification import model_digest
+from fdi.sim.prepare import Prepared, RobotCache, diagnosis_enabled, prepare
+
+__all__ = [
+    "BOUNDS",
+    "IntensityFit",
+    "IntensityFitter",
+    "consistent_mean",
+    "fingerprint",
+    "fit_intensity",
+    "gated_mean",
+    "replay_nis",
+]
+
+#: Intensities the fit searches, (N m)²/s: from the default, the response chosen for an
+#: exact model (on which every smaller intensity is consistent too), up.
+BOUNDS = (DEFAULT_INTENSITY, 1e4)
+#: Seed salt of the fit's copies (the identification and the calibration use others).
+_SALT = 0xC0F1D
+#: Value of a cached file's ``format`` key.
+_FORMAT = "fdi.kalman_intensity"
+
+
+def _gate(nv: int) -> float:
+    from scipy import stats
+
+    return float(stats.chi2.ppf(1.0 - GATE_RATE, nv))
+
+
+def consistent_mean(nv: int, gate: float) -> float:
+    """``E[χ²(nv) | χ²(nv) <= gate]``: the gated NIS mean of a consistent filter."""
+    from scipy import stats
+
+    # E[X 1(X <= c)] = nv F_{nv+2}(c) for X ~ chi2(nv)
+    return float(nv * stats.chi2.cdf(gate, nv + 2) / stats.chi2.cdf(gate, nv))
+
+
+def gated_mean(nis: np.ndarray, gate: float) -> float:
+    """Mean of the finite NIS values at or below ``gate`` (NaN when there are none)."""
+    kept = nis[np.isfinite(nis) & (nis <= gate)]
+    return float(kept.mean()) if kept.size else math.nan
+
+
+@dataclass(frozen=True)
+class IntensityFit:
+    """A fitted intensity and the consistency it gives on the fit's runs.
+
+    Attributes:
+        intensity: ``q_d``, (N m)²/s, every joint.
+        gated_mean: NIS mean over the steps at or below the gate, at ``intensity``.
+        target: That mean for a consistent filter (:func:`consistent_mean`).
+        mean: NIS mean over every step after the warm-up, at ``intensity``.
+        median: Its median (``χ²(nv)``: 1.386 for nv = 2).
+        above_gate: Share of the steps above the gate (consistent: ``GATE_RATE``).
+        runs: Fault-free runs it was fitted on.
+    """
+
+    intensity: float
+    gated_mean: float
+    target: float
+    mean: float
+    median: float
+    above_gate: float
+    runs: int
+
+
+def fingerprint(scenario: Scenario) -> str:
+    """Hash of what the fit depends on.
+
+    That is the arm, trajectory, controller and sensors
+    (:func:`fdi.sim.identification.fingerprint`), the observers' model (a file by its
+    content), the Kalman settings, the momentum gain (the warm-up) and
+    ``diagnosis.calibration_runs``.
+    """
+    spec = scenario.diagnosis
+    model = spec.model
+    if model != "nominal":
+        model = f"sha256:{model_digest(model)}"
+    parts = {
+        "arm": arm_fingerprint(scenario),
+        "model": model,
+        "kalman": to_dict(spec.kalman),
+        "momentum_gain": spec.momentum_gain,
+        "runs": spec.calibration_runs,
+    }
+    text = json.dumps(parts, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _with_intensity(scenario: Scenario, q_d: float | tuple[float, ...] | str) -> Scenario:
+    spec = scenario.diagnosis
+    kalman = dataclasses.replace(spec.kalman, disturbance_intensity=q_d)
+    return scenario.replace(diagnosis=dataclasses.replace(spec, kalman=kalman))
+
+
+def _fault_free_samples(
+    scenario: Scenario, robots: RobotCache
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Measured ``q``, ``v`` and commands ``(n, B, nv)`` of the fit's fault-free copies."""
+    spec = scenario.diagnosis
+    arm = int(arm_fingerprint(scenario), 16) % 2**32
+    seeds = np.random.SeedSequence([arm, _SALT]).generate_state(spec.calibration_runs)
+    measured = SignalSource.MEASURED
+    base = scenario.pin_arm().replace(
+        faults=(),
+        disturbances=tuple(d for d in scenario.disturbances if d.point is Injection.REFERENCE),
+        diagnosis=dataclasses.replace(spec, enabled=False, calibration=""),
+        controller=dataclasses.replace(
+            scenario.controller, error_rate=measured, error=measured, observer_derivative=False
+        ),
+    )
+    rows = [
+        base.replace(name=f"{scenario.name}-kalman-{i}", seed=int(seed))
+        for i, seed in enumerate(seeds)
+    ]
+    prepared = prepare(rows, robots)
+    result = run_group(prepared, robots)
+    nominal = robots(scenario.robot, options=scenario.robot_options)
+    runs = [make_run(p, nominal, result, i) for i, p in enumerate(prepared)]
+    ok = [r for r in runs if r.status == "ok"]
+    if not ok:
+        raise ConfigError(
+            "every fault-free run of the Kalman intensity fit diverged",
+            key="diagnosis.kalman.disturbance_intensity",
+            source=scenario.name,
+        )
+    q, v, tau = (
+        np.stack([getattr(r, a) for r in ok], axis=1) for a in ("q_meas", "v_meas", "tau_cmd")
+    )
+    return q, v, tau
+
+
+def replay_nis(
+    prepared: Prepared,
+    nominal: Robot,
+    q_meas: np.ndarray,
+    v_meas: np.ndarray,
+    tau_cmd: np.ndarray,
+) -> np.ndarray:
+    """The NIS ``(n, B)`` a prepared scenario's diagnosis computes on logged samples and commands.
+
+    Args:
+        prepared: A diagnosed scenario with a numeric intensity and its model resolved
+            (a file or ``"nominal"``), of ``n`` steps.
+        nominal: The nominal model.
+        q_meas: Measured positions ``(n, B, nv)``, rad (NaN: a lost sample).
+        v_meas: Measured velocities ``(n, B, nv)``, rad/s.
+        tau_cmd: Commands ``(n, B, nv)``, N·m.
+    """
+    diag = make_diagnosis([prepared] * q_meas.shape[1], nominal)
+    if diag is None:
+        raise ConfigError(
+            "the scenario runs no diagnosis", key="diagnosis", source=prepared.scenario.name
+        )
+    for k in range(q_meas.shape[0]):
+        diag.step(k, q_meas[k], v_meas[k], tau_cmd[k])
+    return diag.nis
+
+
+def fit_intensity(scenario: Scenario, robots: RobotCache) -> IntensityFit:
+    """Fit ``q_d`` on fault-free copies of ``scenario`` (see the module docstring).
+
+    Raises:
+        ConfigError: If every copy diverged, or the filter is not consistent even at
+            the largest intensity of :data:`BOUNDS`.
+    """
+    q, v, tau = _fault_free_samples(scenario, robots)
+    nominal = robots(scenario.robot, options=scenario.robot_options)
+    # the scenario's diagnosis alone (no detectors), replayed on the copies' samples
+    one = scenario.replace(
+        faults=(),
+        disturbances=(),
+        diagnosis=dataclasses.replace(scenario.diagnosis, calibration=""),
+    )
+    (prepared,) = prepare([_with_intensity(one, 1.0)], robots)
+    nv = q.shape[2]
+    gate = _gate(nv)
+    target = consistent_mean(nv, gate)
+    k0 = warmup_steps(scenario.diagnosis, scenario.dt)
+    memo: dict[float, np.ndarray] = {}
+
+    def nis_at(q_d: float) -> np.ndarray:
+        if q_d not in memo:
+            row = dataclasses.replace(prepared, scenario=_with_intensity(prepared.scenario, q_d))
+            memo[q_d] = replay_nis(row, nominal, q, v, tau)[k0:]
+        return memo[q_d]
+
+    def excess(log_q: float) -> float:
+        return gated_mean(nis_at(_round(10.0**log_q)), gate) - target
+
+    lo, hi = (math.log10(b) for b in BOUNDS)
+    if excess(lo) <= 0.0:
+        log_q = lo
+    elif excess(hi) > 0.0:
+        raise ConfigError(
+            f"the Kalman observer is not consistent on the fault-free runs even at "
+            f"q_d = {BOUNDS[1]:g} (N m)^2/s (gated NIS mean {excess(hi) + target:.3g}, "
+            f"consistent {target:.3g}); give a number, or check the model",
+            key="diagnosis.kalman.disturbance_intensity",
+            source=scenario.name,
+        )
+    else:
+        from scipy import optimize
+
+        # m(q_d) - m* changes sign in [lo, hi]: its root in log q_d, to 3 significant digits
+        log_q = float(optimize.brentq(excess, lo, hi, xtol=1e-3))
+    q_d = _round(10.0**log_q)
+    nis = nis_at(q_d)
+    finite = nis[np.isfinite(nis)]
+    return IntensityFit(
+        intensity=q_d,
+        gated_mean=gated_mean(nis, gate),
+        target=target,
+        mean=float(finite.mean()),
+        median=float(np.median(finite)),
+        above_gate=float(np.mean(finite > gate)),
+        runs=q.shape[1],
+    )
+
+
+def _round(x: float) -> float:
+    """``x`` to 3 significant digits."""
+    return float(f"{x:.3g}")
+
+
+class IntensityFitter:
+    """Each scenario with ``"calibrated"`` given its fitted intensity (see the module docstring).
+
+    Args:
+        robots: Robot cache to load through.
+        cache: Cache folder (default: the calibration cache's ``kalman`` folder);
+            ``None`` with ``use_cache=False`` neither reads nor writes one.
+        use_cache: Read and write the disk cache.
+
+    Attributes:
+        fits: Intensities fitted (not found in this call or the cache) so far.
+    """
+
+    def __init__(
+        self, robots: RobotCache, cache: str | Path | None = None, *, use_cache: bool = True
+    ) -> None:
+        self.robots = robots
+        self.cache = FileCache(cache, lambda: default_cache_dir() / "kalman") if use_cache else None
+        self.fits = 0
+        self._done: dict[str, IntensityFit] = {}
+
+    def __call__(self, scenario: Scenario) -> Scenario:
+        """``scenario`` with a number for ``"calibrated"`` (unchanged otherwise).
+
+        Raises:
+            ConfigError: An unresolved ``"identified"`` model, or a failed fit.
+        """
+        if scenario.diagnosis.kalman.disturbance_intensity != CALIBRATED or not diagnosis_enabled(
+            scenario
+        ):
+            return scenario
+        if scenario.diagnosis.model == MODEL_IDENTIFIED:
+            raise ConfigError(
+                "the Kalman intensity is fitted on the identified model: identify first "
+                "(fdi.sim.identification.Identifier)",
+                key="diagnosis.kalman.disturbance_intensity",
+                source=scenario.name,
+            )
+        return _with_intensity(scenario, self.fit(scenario).intensity)
+
+    def fit(self, scenario: Scenario) -> IntensityFit:
+        """The fit of ``scenario`` (from this call, the disk cache, or new)."""
+        fp = fingerprint(scenario)
+        if fp not in self._done:
+            fit = self._read(fp)
+            if fit is None:
+                fit = fit_intensity(scenario, self.robots)
+                self.fits += 1
+                self._write(fp, fit)
+            self._done[fp] = fit
+        return self._done[fp]
+
+    def _read(self, fp: str) -> IntensityFit | None:
+        if self.cache is None or not self.cache.path(fp).is_file():
+            return None
+        path = self.cache.path(fp)
+        try:
+            table = _toml.loads(path.read_text(), source=str(path))
+            if table.pop("format", None) != _FORMAT:
+                raise ValueError(f"not a {_FORMAT} file")
+            fit = IntensityFit(**table)
+        except (ConfigError, OSError, TypeError, ValueError) as e:
+            warnings.warn(
+                f"ignoring the unreadable cached Kalman intensity {path} ({e}); fitting it anew",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            return None
+        self.cache.hits += 1
+        return fit
+
+    def _write(self, fp: str, fit: IntensityFit) -> None:
+        if self.cache is None:
+            return
+        path = self.cache.path(fp)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp.write_text(_toml.dumps({"format": _FORMAT, **dataclasses.asdict(fit)}))
+            os.replace(tmp, path)
+        except OSError as e:
+            warnings.warn(
+                f"could not write the Kalman intensity cache {path.parent} ({e})",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            return
+        finally:
+            tmp.unlink(missing_ok=True)
+        self.cache.writes += 1
