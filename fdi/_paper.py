@@ -78,7 +78,8 @@ def write_adaptation_figures(
     """Per joint, ``adaptation_joint<j>.png``: the variants with the scenario's own adaptation.
 
     The velocity estimate each observer-rate run's controller read is replayed
-    from its log (:func:`fdi.sim.estimate.replay_estimate`).
+    from its log (:func:`fdi.sim.estimate.replay_estimate`), with the Kalman
+    settings the run recorded (a ``"calibrated"`` intensity as it was fitted).
     """
     from fdi.analysis.adaptation_figures import plot_adaptation
     from fdi.observers.sensor_model import SensorNoise
@@ -102,7 +103,7 @@ def write_adaptation_figures(
                 tau_cmd=run.tau_cmd,
                 q0=run.q_ref[0],
                 v0=run.v_ref[0],
-                kalman=s.diagnosis.kalman,
+                kalman=Scenario.from_dict(run.metadata["scenario"]).diagnosis.kalman,
             )
     named = {s.name: runs[s.name] for s in chosen}
     out = Path(out_dir)

@@ -11,6 +11,7 @@ import fdi
 from fdi.control import ControllerKind, ControllerSpec, SignalSource
 from fdi.errors import ConfigError
 from fdi.monitor.pipeline import BatchDiagnosis
+from fdi.observers.kalman import DEFAULT_INTENSITY
 from fdi.observers.sensor_model import SensorNoise
 from fdi.robot import Robot
 from fdi.sensors import SensorSpec
@@ -23,9 +24,14 @@ OBS = SignalSource.OBSERVER
 
 
 def _scenario(duration: float, **controller: object) -> fdi.Scenario:
+    """``paper-feasible`` for the observers alone: the intensity it gets on the ideal arm."""
     s = fdi.Scenario.load("paper-feasible").replace(duration=duration)
     controller = {"error_rate": SignalSource.MEASURED, **controller}
-    return s.replace(controller=dataclasses.replace(s.controller, **controller))
+    kalman = dataclasses.replace(s.diagnosis.kalman, disturbance_intensity=DEFAULT_INTENSITY)
+    return s.replace(
+        controller=dataclasses.replace(s.controller, **controller),
+        diagnosis=dataclasses.replace(s.diagnosis, kalman=kalman),
+    )
 
 
 def _run(
@@ -144,7 +150,7 @@ def test_the_nis_gate_takes_the_measurement_while_the_model_does_not_hold(arm2do
         tau_cmd=run.tau_cmd,
         q0=run.q_ref[0],
         v0=run.v_ref[0],
-        kalman=s.diagnosis.kalman,
+        kalman=fdi.Scenario.from_dict(run.metadata["scenario"]).diagnosis.kalman,  # as fitted
     )
     fallback = np.all(v_hat == run.v_meas, axis=1)
     # from the step after the one the -10 N m step first shows in, through the step
