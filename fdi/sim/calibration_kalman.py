@@ -70,6 +70,7 @@ __all__ = [
     "IntensityFit",
     "IntensityFitter",
     "consistent_mean",
+    "fault_free_samples",
     "fingerprint",
     "fit_intensity",
     "gated_mean",
@@ -79,8 +80,10 @@ __all__ = [
 #: Intensities the fit searches, (N m)²/s: from the default, the response chosen for an
 #: exact model (on which every smaller intensity is consistent too), up.
 BOUNDS = (DEFAULT_INTENSITY, 1e4)
-#: Seed salt of the fit's copies (the identification and the calibration use others).
+#: Seed salts of the fit's copies and of held-out ones (the identification and the
+#: calibration use others).
 _SALT = 0xC0F1D
+_HOLDOUT_SALT = 0xC0F1E
 #: Value of a cached file's ``format`` key.
 _FORMAT = "fdi.kalman_intensity"
 
@@ -157,13 +160,17 @@ def _with_intensity(scenario: Scenario, q_d: float | tuple[float, ...] | str) ->
     return scenario.replace(diagnosis=dataclasses.replace(spec, kalman=kalman))
 
 
-def _fault_free_samples(
-    scenario: Scenario, robots: RobotCache
+def fault_free_samples(
+    scenario: Scenario, robots: RobotCache, *, holdout: bool = False
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Measured ``q``, ``v`` and commands ``(n, B, nv)`` of the fit's fault-free copies."""
+    """Measured ``q``, ``v`` and commands ``(n, B, nv)`` of the fit's fault-free copies.
+
+    ``holdout``: as many copies on another seed sequence, which the fit never sees.
+    """
     spec = scenario.diagnosis
     arm = int(arm_fingerprint(scenario), 16) % 2**32
-    seeds = np.random.SeedSequence([arm, _SALT]).generate_state(spec.calibration_runs)
+    salt = _HOLDOUT_SALT if holdout else _SALT
+    seeds = np.random.SeedSequence([arm, salt]).generate_state(spec.calibration_runs)
     measured = SignalSource.MEASURED
     base = scenario.pin_arm().replace(
         faults=(),
@@ -228,7 +235,7 @@ def fit_intensity(scenario: Scenario, robots: RobotCache) -> IntensityFit:
         ConfigError: If every copy diverged, or the filter is not consistent even at
             the largest intensity of :data:`BOUNDS`.
     """
-    q, v, tau = _fault_free_samples(scenario, robots)
+    q, v, tau = fault_free_samples(scenario, robots)
     nominal = robots(scenario.robot, options=scenario.robot_options)
     # the scenario's diagnosis alone (no detectors), replayed on the copies' samples
     one = scenario.replace(
