@@ -25,8 +25,11 @@ does not settle within its window counts as the window's length after the end) a
 jitter of :mod:`fdi.analysis.gain_jitter`.
 
 The runs are lockstep batches of ``fdi.simulate`` (one per setting and set),
-one process; the detectors are calibrated once, on fault-free copies of the
-base scenario, and that set is used by every setting.
+one process, on the base scenario's true arm. Its diagnosis is set up once, on
+fault-free copies of the base scenario (the shipped loop): the observers' model
+identified (``diagnosis.model = "identified"``), the Kalman intensity fitted
+(``"calibrated"``) and the detectors calibrated; every setting then runs on that
+model, intensity and calibration set.
 
 Usage: ``python benchmarks/fuzzy_tuning.py [--duration 3.0] [--quick] [--out FILE]``
 (``--quick``: a four-setting grid and two seeds per set, for a smoke test).
@@ -248,7 +251,17 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         from fdi.sim.calibration import calibrate_scenario
+        from fdi.sim.calibration_kalman import IntensityFitter
+        from fdi.sim.identification import Identifier, ModelCache
+        from fdi.sim.prepare import RobotCache
 
+        robots = RobotCache()
+        base = IntensityFitter(robots)(Identifier(robots, ModelCache())(base))
+        print(
+            f"model {base.diagnosis.model}, Kalman intensity "
+            f"{base.diagnosis.kalman.disturbance_intensity} (N m)^2/s",
+            file=sys.stderr,
+        )
         cal = calibrate_scenario(base).save(folder / "calibration.toml")
         base = base.replace(diagnosis=dataclasses.replace(base.diagnosis, calibration=str(cal)))
         sweep: dict[str, dict[str, float]] = {}
@@ -275,6 +288,9 @@ def main(argv: list[str] | None = None) -> int:
     report = {
         "benchmark": "fuzzy_tuning",
         "scenario": "paper-feasible",
+        "arm": "ideal" if base.plant.mismatch.ideal else "true",
+        "model": Path(str(base.diagnosis.model)).name,
+        "kalman_intensity": base.diagnosis.kalman.disturbance_intensity,
         "duration_s": args.duration,
         "pick_set": dataclasses.asdict(pick_set),
         "held_out_set": dataclasses.asdict(held_set),

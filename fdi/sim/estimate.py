@@ -5,14 +5,16 @@ The Kalman observer (:mod:`fdi.observers.kalman`) estimates the momentum
 with the measurement of step ``k - 1`` and the command of step ``k - 2``) it
 holds the posterior ``p_hat = z - e`` with ``z = M(q) y_v`` and
 ``e = momentum_error``. Before the controller's step ``k`` this module predicts
-the velocity one step on with the nominal model, the command of step ``k - 1``
-(as the observer saw it, within the effort limits) and ``d_hat``::
+the velocity one step on with the observer's own model (the nominal one, or the
+identified one of ``diagnosis.model``, in which ``p`` and ``d`` are estimated), the
+command of step ``k - 1`` (as the observer saw it, within the effort limits and
+less the model's friction) and ``d_hat``::
 
     v_hat_{k-1} = y_v,{k-1} - M(q_{k-1})^-1 e_{k-1}                posterior velocity
     v_hat_k     = v_hat_{k-1} + dt M^-1 (tau_{k-1} + d_hat_{k-1} - C v - g)
                 = y_v,{k-1} + dt ABA(q_{k-1}, y_v,{k-1}, tau_{k-1} + d_hat_{k-1} - e_{k-1} / dt)
 
-(one nominal ABA per row and step; ``C v`` is taken at the measured ``y_v``,
+(one ABA of that model per row and step; ``C v`` is taken at the measured ``y_v``,
 which changes ``v_hat`` by ``dt M^-1 C (y_v - v_hat)``, far below the noise).
 So the controller of step ``k`` uses the observer's estimate updated with the
 measurement of step ``k - 1``, propagated to step ``k``; it reads nothing of
@@ -89,7 +91,7 @@ class LoopEstimate:
     Args:
         kalman: The diagnosis's Kalman observer (read after each of its steps).
         terms: The terms that observer steps on (held samples and command of its last step).
-        nominal: The nominal model.
+        nominal: The model the observer runs on (its ``robot``).
         noise: The sensor model the diagnosis assumes.
         dt: Control period, s.
         gate_rate: Share of fault-free steps whose NIS the gate refuses (``None``: no gate).
@@ -132,12 +134,17 @@ class LoopEstimate:
     def of(
         cls, diagnosis: BatchDiagnosis, nominal: Robot, noise: SensorNoise, *, dt: float
     ) -> LoopEstimate:
-        """The estimate from a batch's diagnosis (its Kalman observer and terms)."""
+        """The estimate from a batch's diagnosis (its Kalman observer, its model and terms).
+
+        ``nominal`` is the controller's model; the prediction uses the observer's
+        (the same on the nominal model; on an identified one, the inertias and
+        gravity ``p_hat`` and ``d_hat`` were estimated with).
+        """
         bank = diagnosis.bank
         kalman = [o for o in bank.observers.values() if isinstance(o, KalmanObserver)]
         if not kalman:
             raise ValueError("the loop's state estimate needs the diagnosis's Kalman observer")
-        return cls(kalman[0], bank.terms, nominal, noise, dt=dt)
+        return cls(kalman[0], bank.terms, kalman[0].robot, noise, dt=dt)
 
     def update(
         self, k: int, u_q: np.ndarray, u_v: np.ndarray, sample_ok: np.ndarray | None
