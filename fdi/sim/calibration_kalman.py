@@ -10,14 +10,23 @@ NIS gate passes (:data:`fdi.sim.estimate.GATE_RATE`, NIS ≤ ``c``, the
 
     m(q_d) = mean(nis_k | nis_k <= c)                 over the runs, after the warm-up
     m*     = E[χ²(nv) | χ²(nv) <= c] = nv F_{nv+2}(c) / F_nv(c)     (1.986 for nv = 2)
-    q_d    : m(q_d) = m*        (bisection on log q_d in [1e-6, 1e4]; 3 significant digits)
+    q_d    : m(q_d) = m*        (Brent on log q_d in [1e-3, 1e4]; 3 significant digits)
 
 The steps above the gate are left out because no intensity of a random walk
-makes them consistent: where the command steps (a reference step), the arm's
-unmodelled actuator delay puts a one-step torque error of the whole step into
-the innovation, tens to thousands of times ``S``. ``m`` falls as ``q_d`` grows
-(the walk follows the model error faster); a filter already consistent at the
-smallest intensity gets it, one inconsistent at the largest is an error.
+makes them consistent: while the command slews (the response to a reference
+step), the arm's unmodelled actuator delay puts a torque error of the whole
+one-step change into the innovation, up to thousands of times ``S``. ``m``
+falls as ``q_d`` grows (the walk follows the model error faster). The search
+starts at the default 1e-3, the response chosen for an exact model: there
+every smaller intensity is consistent too (on the ideal arm the fit keeps
+1e-3); a filter inconsistent at the largest is an error.
+
+Measured on the shipped true arms (4 runs of 8 s): ``paper`` 0.31, ``paper-feasible``
+0.09 (N m)²/s; away from the disturbances the loop's NIS then has median 1.32-1.36
+(``χ²(2)``: 1.386) and exceeds the gate on 0.8 % of the steps, against median 9.5
+and 43 % (``paper``), 5.3 and 22 % (``paper-feasible``) at 1e-3. What still exceeds
+it comes in bursts of tens of steps, on ``paper`` some at the elbow's velocity
+reversals (2, 4, 6 s), where the identified Coulomb term is least right.
 
 The runs are ``diagnosis.calibration_runs`` fault-free copies of the scenario
 (no faults, no actuator or sensor disturbances, the reference steps kept), the
