@@ -16,7 +16,7 @@ The ``[diagnosis]`` table of a scenario::
     calibration_check = true               # refuse a saved set fitted for another scenario
 
     [diagnosis.kalman]
-    disturbance_intensity = 1e-3           # (N m)^2/s
+    disturbance_intensity = 1e-3           # (N m)^2/s; "calibrated": fitted on fault-free runs
 
     [diagnosis.tolerance]
     adapt = true                           # fuzzy PID gains from the diagnosed state

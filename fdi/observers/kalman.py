@@ -51,6 +51,10 @@ sensors, ``q_d`` = 1e-3 (the default) gives a fault-free mean NIS about 3.5 %
 below nv and brings ``d_hat`` within 1 % of a step in about 0.3 s (15 % off after
 0.1 s); 1e-2 gives 6 % below nv and a 90 % rise in 60 ms. An abrupt fault shows
 at once in the innovations (NIS), before ``d_hat`` follows.
+On an arm its model does not fit exactly the model error is a disturbance too,
+and 1e-3 can be far too small for it (NIS many times nv);
+``disturbance_intensity = "calibrated"`` fits ``q_d`` on fault-free runs of the
+arm so that the NIS is consistent (:mod:`fdi.sim.calibration_kalman`).
 """
 
 from __future__ import annotations
