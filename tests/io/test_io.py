@@ -332,8 +332,15 @@ def _faulty_scenario() -> fdi.Scenario:
     import dataclasses
 
     sc = fdi.Scenario.load("paper-feasible").ideal().replace(duration=0.3, disturbances=())
+    # a number: a "calibrated" intensity is recorded as fitted (the scenario that ran)
+    kalman = dataclasses.replace(sc.diagnosis.kalman, disturbance_intensity=2e-3)
     diagnosis = dataclasses.replace(
-        sc.diagnosis, detectors=("cusum", "chi2"), primary="chi2", grace=0.15, chi2_window=10
+        sc.diagnosis,
+        detectors=("cusum", "chi2"),
+        primary="chi2",
+        grace=0.15,
+        chi2_window=10,
+        kalman=kalman,
     )
     faults = (
         fdi.parse_fault("actuator_bias:joint=2,t=0.1,size=5"),
