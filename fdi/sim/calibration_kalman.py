@@ -59,19 +59,18 @@ import numpy as np
 
 from fdi import _toml
 from fdi._config import to_dict
-from fdi.control.pid_config import SignalSource
 from fdi.errors import ConfigError
 from fdi.monitor.spec import MODEL_IDENTIFIED
 from fdi.monitor.wiring import warmup_steps
 from fdi.observers.kalman import CALIBRATED, DEFAULT_INTENSITY
 from fdi.robot import Robot
-from fdi.scenario import Injection, Scenario
+from fdi.scenario import Scenario
 from fdi.sim.assemble import make_run
 from fdi.sim.disk_cache import FileCache, default_cache_dir
 from fdi.sim.estimate import GATE_RATE
 from fdi.sim.execute import make_diagnosis, run_group
+from fdi.sim.identification import fault_free_copy, model_digest
 from fdi.sim.identification import fingerprint as arm_fingerprint
-from fdi.sim.identification import model_digest
 from fdi.sim.prepare import Prepared, RobotCache, diagnosis_enabled, prepare
 
 __all__ = [
@@ -180,15 +179,7 @@ def fault_free_samples(
     arm = int(arm_fingerprint(scenario), 16) % 2**32
     salt = _HOLDOUT_SALT if holdout else _SALT
     seeds = np.random.SeedSequence([arm, salt]).generate_state(spec.calibration_runs)
-    measured = SignalSource.MEASURED
-    base = scenario.pin_arm().replace(
-        faults=(),
-        disturbances=tuple(d for d in scenario.disturbances if d.point is Injection.REFERENCE),
-        diagnosis=dataclasses.replace(spec, enabled=False, calibration=""),
-        controller=dataclasses.replace(
-            scenario.controller, error_rate=measured, error=measured, observer_derivative=False
-        ),
-    )
+    base = fault_free_copy(scenario, dataclasses.replace(spec, enabled=False, calibration=""))
     rows = [
         base.replace(name=f"{scenario.name}-kalman-{i}", seed=int(seed))
         for i, seed in enumerate(seeds)

@@ -45,9 +45,10 @@ import numpy as np
 
 from fdi._config import to_dict
 from fdi._version import __version__
+from fdi.control.factory import ControllerSpec
 from fdi.control.pid_config import SignalSource
 from fdi.errors import ConfigError, FdiError, IdentificationError
-from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL
+from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL, DiagnosisSpec
 from fdi.scenario import Injection, Scenario
 from fdi.sim.assemble import make_run
 from fdi.sim.disk_cache import FileCache, default_cache_dir
@@ -73,6 +74,34 @@ __all__ = [
 _SALT = 0x1DE47
 
 
+def measured_controller(scenario: Scenario) -> ControllerSpec:
+    """The scenario's controller reading the measured signals (no observer estimate)."""
+    measured = SignalSource.MEASURED
+    return dataclasses.replace(
+        scenario.controller, error_rate=measured, error=measured, observer_derivative=False
+    )
+
+
+def fault_free_copy(scenario: Scenario, diagnosis: DiagnosisSpec) -> Scenario:
+    """The fault-free copy of ``scenario`` that fits run on: the same physical arm.
+
+    It keeps the reference steps (part of the trajectory) and drops the faults and
+    other disturbances. A copy runs without the diagnosis it is fitting for, so its
+    controller reads the measured signals (:func:`measured_controller`), whatever
+    ``scenario`` reads; the fit is then the same for every error-rate source.
+
+    Args:
+        scenario: The scenario whose arm is fitted.
+        diagnosis: The copy's diagnosis table (usually disabled).
+    """
+    return scenario.pin_arm().replace(
+        faults=(),
+        disturbances=tuple(d for d in scenario.disturbances if d.point is Injection.REFERENCE),
+        diagnosis=diagnosis,
+        controller=measured_controller(scenario),
+    )
+
+
 def fingerprint(scenario: Scenario) -> str:
     """Hash of everything an identified model depends on.
 
@@ -84,7 +113,7 @@ def fingerprint(scenario: Scenario) -> str:
         "version": __version__,
         "robot": scenario.robot,
         "trajectory": to_dict(scenario.trajectory),
-        "controller": to_dict(scenario.controller),
+        "controller": to_dict(measured_controller(scenario)),
         "sensors": to_dict(scenario.sensors),
         "plant": plant_record(scenario),
         "dt": scenario.dt,
@@ -248,16 +277,8 @@ def fit_model(scenario: Scenario, robots: RobotCache) -> IdentifiedModel:
     n = spec.identification_runs
     arm = int(fingerprint(scenario), 16) % 2**32  # the arm and trajectory, not the noise seed
     seeds = np.random.SeedSequence([arm, _SALT]).generate_state(n)
-    # The copies are the same physical arm, without the diagnosis (it needs the model being
-    # fitted), so a controller that reads the observer's estimate reads the measurement here.
-    measured = SignalSource.MEASURED
-    base = scenario.pin_arm().replace(
-        faults=(),
-        disturbances=tuple(d for d in scenario.disturbances if d.point is Injection.REFERENCE),
-        diagnosis=dataclasses.replace(spec, enabled=False, model=MODEL_NOMINAL, calibration=""),
-        controller=dataclasses.replace(
-            scenario.controller, error_rate=measured, error=measured, observer_derivative=False
-        ),
+    base = fault_free_copy(
+        scenario, dataclasses.replace(spec, enabled=False, model=MODEL_NOMINAL, calibration="")
     )
     rows = [
         base.replace(name=f"{scenario.name}-identification-{i}", seed=int(seed))

@@ -214,3 +214,26 @@ def test_cli_run_model_names_a_missing_file(tmp_path: Path, capsys) -> None:
     code = main(["run", "arm2dof-nominal", "--model", str(missing), "--out", str(tmp_path)])
     err = capsys.readouterr().err
     assert code == 2 and f"diagnosis.model: model file {missing}: file not found" in err
+
+
+def test_every_error_rate_source_shares_one_fit() -> None:
+    """The fit's copies read the measurement, so the loop's signal source is not in its key."""
+    from fdi.control.pid_config import SignalSource
+    from fdi.sim.calibration_kalman import fingerprint as kalman_fingerprint
+
+    paper = fdi.Scenario.load("paper")
+    o = SignalSource.OBSERVER
+    observer = paper.replace(
+        controller=dataclasses.replace(paper.controller, error_rate=o, error=o)
+    )
+    measured = paper.replace(
+        controller=dataclasses.replace(
+            paper.controller, error_rate=SignalSource.MEASURED, error=SignalSource.MEASURED
+        )
+    )
+    assert fingerprint(observer) == fingerprint(measured)
+    assert kalman_fingerprint(observer) == kalman_fingerprint(measured)
+    # the gains are part of the arm's motion, hence of the key
+    gains = {"kp": (300.0, 200.0), "ki": (10.0, 10.0), "kd": (20.0, 10.0)}
+    stiffer = dataclasses.replace(paper.controller, **gains)
+    assert fingerprint(paper.replace(controller=stiffer)) != fingerprint(paper)
