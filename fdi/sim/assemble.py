@@ -72,7 +72,7 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
     diverged_at = int(result.diverged_at[row])
     n = scenario.n_steps if diverged_at < 0 else diverged_at
     arrays: dict[str, Any] = {
-        name: np.ascontiguousarray(a[:n, row]) for name, a in result.series.items()
+        name: result.row_series(a, row, n) for name, a in result.series.items()
     }
     t = np.arange(n) * scenario.dt
     t_end = n * scenario.dt
@@ -84,7 +84,7 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
     observed: dict[str, np.ndarray] = {}
     if diag is not None:  # the series its observers declare (fdi.observers.table)
         for name in diag.logged:
-            a = np.ascontiguousarray(diag.outputs[name][:n, row])
+            a = result.row_series(diag.outputs[name], row, n)
             if name in _RUN_FIELDS:
                 arrays[name] = a
             else:
@@ -92,7 +92,7 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
     if result.labels is not None and (diag is not None or p.faults):
         # a run's own faults or diagnosis decide, not its batch-mates': a fault-free run
         # logs the same with or without faulty runs beside it
-        arrays["labels"] = np.ascontiguousarray(result.labels[:n, row])
+        arrays["labels"] = result.row_series(result.labels, row, n)
     elif diag is not None:
         arrays["labels"] = np.zeros((n, nominal.nv), dtype=np.int8)
     status = "ok"

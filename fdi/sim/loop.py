@@ -28,7 +28,7 @@ isolation on; before that (and without it) the loop is the plain one, bit for bi
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -76,6 +76,26 @@ class BatchResult:
     diagnosis: BatchDiagnosis | None = None
     labels: np.ndarray | None = None
     v_hat: np.ndarray | None = None
+    _by_row: dict[int, tuple[np.ndarray, np.ndarray]] = field(
+        default_factory=dict, init=False, repr=False
+    )
+
+    def row_series(self, a: np.ndarray, row: int, n: int) -> np.ndarray:
+        """The first ``n`` steps of ``row`` of a time-major batch series ``a (steps, batch, ...)``.
+
+        A C-contiguous array of its own values. The batch's series is laid out
+        row-major ``(batch, steps, ...)`` once, at the first call (a blocked
+        transpose: one strided copy per row costs a cache line and a page per
+        step), and each row is a view of that block; a series broadcast over the
+        batch is copied row by row.
+        """
+        if a.ndim < 2 or a.strides[1] == 0:
+            return np.ascontiguousarray(a[:n, row])
+        hit = self._by_row.get(id(a))
+        if hit is None or hit[0] is not a:
+            hit = (a, _row_major(a))
+            self._by_row[id(a)] = hit
+        return hit[1][row, :n]
 
 
 def run_batch(parts: LoopParts, reference: BatchReference) -> BatchResult:
@@ -171,6 +191,20 @@ def run_batch(parts: LoopParts, reference: BatchReference) -> BatchResult:
     return BatchResult(
         series=out, diverged_at=divergence.diverged_at, diagnosis=diag, labels=labels, v_hat=v_hat
     )
+
+
+#: Steps per block of the row-major transpose (a block of a 256-row batch stays in cache).
+_TRANSPOSE_BLOCK = 16
+
+
+def _row_major(a: np.ndarray) -> np.ndarray:
+    """``a (steps, batch, ...)`` copied to a C-contiguous ``(batch, steps, ...)``, in blocks."""
+    out = np.empty((a.shape[1], a.shape[0], *a.shape[2:]), dtype=a.dtype)
+    swapped = np.swapaxes(a, 0, 1)
+    for start in range(0, a.shape[0], _TRANSPOSE_BLOCK):
+        block = slice(start, start + _TRANSPOSE_BLOCK)
+        out[:, block] = swapped[:, block]
+    return out
 
 
 class _Actuators:
