@@ -28,6 +28,8 @@ __all__ = ["NOISE_CHUNK", "JointSensors", "SampleHold"]
 
 #: Steps of noise drawn at a time.
 NOISE_CHUNK = 1024
+#: Steps per block when the drawn noise is laid out time-major.
+_BLOCK = 16
 
 
 def _generator(seed: int) -> np.random.Generator:
@@ -75,6 +77,8 @@ class JointSensors:
         for rng in self._rng_v:  # past the position stream: n_steps rows of nv draws
             for rows in self._chunks():
                 rng.standard_normal(out=self._scratch[:rows])
+        # Draws land row-major (batch, chunk, nv), then go time-major in cache-sized blocks.
+        self._rows = np.empty((batch, self._chunk, nv))
         self._noise_q = np.empty((self._chunk, batch, nv))
         self._noise_v = np.empty((self._chunk, batch, nv))
         self._drawn = 0  # steps drawn so far; the buffers hold steps from _drawn - chunk on
@@ -86,12 +90,18 @@ class JointSensors:
     def _draw(self) -> None:
         """Fill the buffers with the next chunk: n = (standard normal) s, per row."""
         rows = min(self._chunk, self.n_steps - self._drawn)
-        z = self._scratch[:rows]
-        for b in range(self.batch):
-            self._rng_q[b].standard_normal(out=z)
-            np.multiply(z, self._std_q[b], out=self._noise_q[:rows, b])
-            self._rng_v[b].standard_normal(out=z)
-            np.multiply(z, self._std_v[b], out=self._noise_v[:rows, b])
+        z = self._rows[:, :rows]
+        for out, rngs, std in (
+            (self._noise_q, self._rng_q, self._std_q),
+            (self._noise_v, self._rng_v, self._std_v),
+        ):
+            for b in range(self.batch):
+                rngs[b].standard_normal(out=z[b])
+            np.multiply(z, std[:, None, :], out=z)
+            # one strided copy per row would touch a page per step: blocks of steps instead
+            for start in range(0, rows, _BLOCK):
+                stop = min(rows, start + _BLOCK)
+                out[start:stop] = z[:, start:stop].transpose(1, 0, 2)
         self._drawn += rows
 
     def measure(
