@@ -60,6 +60,7 @@ class BatchPlant:
         self.friction = friction
         if friction is not None and friction.viscous.shape != (self.batch, self.nv):
             raise ValueError(f"friction must be (batch, nv) = {(self.batch, self.nv)}")
+        self._f, self._w = np.empty((self.batch, self.nv)), np.empty((self.batch, self.nv))
         self._delay = None if delay is None or not np.any(delay) else _Delay(delay, self.nv)
 
     def carry(self, added_kg: np.ndarray) -> None:
@@ -100,10 +101,11 @@ class BatchPlant:
             q_next[...], v_next[...] = _rk4(self._groups, q, v, tau, self.dt, friction)
             return
         # a = ABA(q, v, tau - tau_f(v))
-        acc = _accelerations(self._groups, q, v, tau - friction.torque(v))
+        net = np.subtract(tau, friction.torque(v, out=self._f, work=self._w), out=self._f)
+        acc = _accelerations(self._groups, q, v, net)
         # v_{k+1} = v_k + a dt ; q_{k+1} = q_k + v_{k+1} dt
-        np.add(v, acc * self.dt, out=v_next)
-        np.add(q, v_next * self.dt, out=q_next)
+        np.add(v, np.multiply(acc, self.dt, out=acc), out=v_next)
+        np.add(q, np.multiply(v_next, self.dt, out=acc), out=q_next)
 
 
 class _Delay:

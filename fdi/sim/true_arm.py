@@ -150,10 +150,21 @@ class Friction:
     coulomb: np.ndarray
     velocity: np.ndarray
 
-    def torque(self, v: np.ndarray) -> np.ndarray:
-        """``tau_f(v)`` of velocities ``(batch, nv)``, N·m."""
+    def torque(
+        self, v: np.ndarray, *, out: np.ndarray | None = None, work: np.ndarray | None = None
+    ) -> np.ndarray:
+        """``tau_f(v)`` of velocities ``(batch, nv)``, N·m.
+
+        Args:
+            v: Velocities, rad/s.
+            out: Where to write the torque, ``(batch, nv)`` (default: a new array).
+            work: Scratch of the same shape (default: a new array); not ``out``.
+        """
         # tau_f = F_v v + F_c tanh(v / v_s)
-        return self.viscous * v + self.coulomb * np.tanh(v / self.velocity)
+        c = np.multiply(
+            self.coulomb, np.tanh(np.divide(v, self.velocity, out=work), out=work), out=work
+        )
+        return np.add(np.multiply(self.viscous, v, out=out), c, out=out)
 
 
 def draw_arm(nominal: Robot, spec: MismatchSpec, seed: int) -> ArmDraw:
