@@ -39,6 +39,7 @@ reads nothing back from the loop.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -197,6 +198,7 @@ class BatchDiagnosis:
         self._alarmed = [False] * len(self._detectors)
         self._validity = OnsetTracker(VALIDITY, min_separation=spec.min_separation)
         self._validity.reset(batch, nv)
+        self._valid_before = True  # every sample of the last check_validity step was valid
         self._detect = calibration is not None
         self._isolator = Isolator(
             nominal, dt, noise, IsolatorConfig(observer_gain=spec.momentum_gain)
@@ -229,7 +231,10 @@ class BatchDiagnosis:
         np.minimum(np.maximum(tau_cmd, self._tau_lo, out=tau_obs), self._tau_hi, out=tau_obs)
         if self._friction is not None:
             # tau_o = clip(tau_cmd) - tau_f(v_h)
-            np.copyto(self._v_held, y_v, where=np.isfinite(y_v))
+            if math.isfinite(np.add.reduce(y_v, axis=None)):  # every sample finite
+                np.copyto(self._v_held, y_v)
+            else:
+                np.copyto(self._v_held, y_v, where=np.isfinite(y_v))
             tau_obs -= self._friction(self._v_held)
         self._bank.update(y_q, y_v, tau_obs)
         for series, obs, attr in self._record:
@@ -300,7 +305,10 @@ class BatchDiagnosis:
 
     def check_validity(self, k: int, valid: np.ndarray) -> None:
         """Record step ``k``'s measurement validity ``(B, nv)`` (False: a lost sample)."""
+        if self._valid_before and valid.all():
+            return  # no sample lost now or at the last step: no onset, no change of state
         bad = ~valid
+        self._valid_before = not bad.any()
         t = k * self.dt
         onset = self._validity.update(bad, t, bad.astype(np.float64), 0.5)
         if self._detect and onset.any():
