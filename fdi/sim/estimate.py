@@ -163,7 +163,7 @@ class LoopEstimate:
         force += kf.d_hat
         # v_hat_k = y_v,{k-1} + dt ABA(q_{k-1}, y_v,{k-1}, force)
         acc = self._robot.forward_dynamics(terms.q, terms.v, force)
-        v_hat = np.multiply(acc, dt)
+        v_hat = np.multiply(acc, dt, out=acc)
         v_hat += terms.v
         # q_hat_k = q_pred + L (y_q,k - q_pred), q_pred = q_hat_{k-1} + dt v_hat_k
         if self._exact:
