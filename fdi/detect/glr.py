@@ -121,7 +121,10 @@ class GlrDetector(Detector):
         self._p = 0
         self._sums = np.zeros((window, self.batch, self.nv))
         self._llr = np.zeros((window, self.batch, self.nv))
-        self._c = self._inv2n[:, None, None]
+        # 1 / (2 n) as a full operand: numpy is slower when an operand broadcasts
+        self._c = np.ascontiguousarray(
+            np.broadcast_to(self._inv2n[:, None, None], (window, self.batch, self.nv))
+        )
 
     def _step(self, z: NDArray[np.float64]) -> NDArray[np.bool_]:
         window = self.config.window
