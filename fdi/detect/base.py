@@ -132,6 +132,8 @@ class Detector(abc.ABC):
         self._inv_scale = np.ones(0)
         self._z = np.zeros((0, 0))
         self._stat = np.zeros((0, 0))
+        self._offset_full = np.zeros((0, 0))
+        self._inv_scale_full = np.zeros((0, 0))
 
     # -- the online interface -------------------------------------------------
 
@@ -160,6 +162,9 @@ class Detector(abc.ABC):
             self._inv_scale = 1.0 / scale
         self._z = np.zeros((self.batch, self.nv))
         self._stat = np.zeros((self.batch, self.nv))
+        # full (B, nv) operands of the per-step normalisation: numpy is slower when one broadcasts
+        self._offset_full = np.tile(self._offset, (self.batch, 1))
+        self._inv_scale_full = np.tile(self._inv_scale, (self.batch, 1))
         self.time = float("nan")
         self._reset_state()
 
@@ -180,8 +185,8 @@ class Detector(abc.ABC):
                 f"detector {self.name!r} was reset for shape {self._z.shape}, got {x.shape}"
             )
         # z = (r - offset) / scale
-        np.subtract(x, self._offset, out=self._z)
-        np.multiply(self._z, self._inv_scale, out=self._z)
+        np.subtract(x, self._offset_full, out=self._z)
+        np.multiply(self._z, self._inv_scale_full, out=self._z)
         self.time = float(t)
         return self._step(self._z)
 
