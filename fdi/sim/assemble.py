@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 from typing import Any
@@ -12,6 +13,7 @@ from fdi._config import to_dict
 from fdi._version import __version__
 from fdi.analysis.metrics import tracking_metrics
 from fdi.analysis.scoring import diagnosis_metrics
+from fdi.detect.calibration_set import CalibrationSet
 from fdi.detect.registry import detector_entry
 from fdi.faults.parse import format_fault
 from fdi.faults.registry import fault_codes
@@ -19,7 +21,7 @@ from fdi.faults.validate import ResolvedFault
 from fdi.io import git_revision
 from fdi.kinematics import Planar2R
 from fdi.monitor.pipeline import BatchDiagnosis
-from fdi.monitor.spec import VALIDITY
+from fdi.monitor.spec import VALIDITY, DiagnosisSpec
 from fdi.monitor.wiring import warmup_steps
 from fdi.records import Event, Run
 from fdi.robot import Robot
@@ -152,11 +154,30 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
     run.metrics["status"] = status
     if diag is not None and p.calibration is not None and n > 1:
         run.metrics.update(_diagnosis(p, diag, row, detections, run, t_end))
-        run.metadata["diagnosis"] = _settings(p)
+        assert p.calibration is not None
+        # the same for every run of a calibration: built once, copied per run
+        settings = _settings(_Same(p.calibration), p.scenario.diagnosis, p.scenario.dt)
+        run.metadata["diagnosis"] = copy.deepcopy(settings)
     return run
 
 
-def _settings(p: Prepared) -> dict[str, Any]:
+class _Same:
+    """An object as a cache key by identity (the key keeps it alive)."""
+
+    __slots__ = ("obj",)
+
+    def __init__(self, obj: Any) -> None:
+        self.obj = obj
+
+    def __hash__(self) -> int:
+        return id(self.obj)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, _Same) and other.obj is self.obj
+
+
+@functools.lru_cache(maxsize=4)
+def _settings(calibration: _Same, spec: DiagnosisSpec, dt: float) -> dict[str, Any]:
     """The run's detectors as calibrated: threshold, and input offset and scale per channel.
 
     Residual detectors have ``2 nv`` channels (momentum residual in N·m, then the
@@ -165,11 +186,10 @@ def _settings(p: Prepared) -> dict[str, Any]:
     unit, come from the detector table. A detector alarms when its statistic on
     ``z = (x - offset) / scale`` exceeds the threshold.
     """
-    assert p.calibration is not None
-    spec = p.scenario.diagnosis
+    cal_set: CalibrationSet = calibration.obj
     detectors = {}
     for name in spec.detector_names:
-        cal = p.calibration.detectors[name]
+        cal = cal_set.detectors[name]
         det = cal.make_detector(name=name)
         det.reset(1, cal.nv)
         entry = detector_entry(name)
@@ -188,8 +208,8 @@ def _settings(p: Prepared) -> dict[str, Any]:
         "momentum_gain": spec.momentum_gain,
         "chi2_window": spec.chi2_window,
         "min_separation": spec.min_separation,
-        "warmup_steps": warmup_steps(spec, p.scenario.dt),
-        "calibration": p.calibration.fingerprint,
+        "warmup_steps": warmup_steps(spec, dt),
+        "calibration": cal_set.fingerprint,
         "detectors": detectors,
     }
 
