@@ -32,7 +32,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from fdi.analysis.diagnosis_log import read_diagnosis
+from fdi.analysis import report_unlabelled as unlabelled
+from fdi.analysis.diagnosis_log import read_diagnosis, read_events
 from fdi.errors import ConfigError, LogFormatError
 from fdi.records import Run
 
@@ -164,6 +165,10 @@ def write_report(
 
     timings = {"read": 0.0, "score": 0.0}
     acc = report_tables.Accumulator(factors=values)
+    # runs without fault labels: counted and drawn, not scored (report_unlabelled)
+    alarms: list[dict[str, Any]] = []
+    infos: list[dict[str, Any]] = []
+    drawn: dict[str, tuple[Path, Path]] = {}
     batches = [logs[i : i + BATCH] for i in range(0, len(logs), BATCH)]
     bar = progress(len(logs)) if progress is not None else None
     # the next batch is read on a thread while this one is scored (zstd and numpy
@@ -177,7 +182,14 @@ def write_report(
                 if k + 1 < len(batches):
                     pending = pool.submit(_read, batches[k + 1], None)
                 t1 = time.perf_counter()
-                acc.add(batch)
+                acc.add([r for r in batch if unlabelled.is_labelled(r)])
+                for run in (r for r in batch if not unlabelled.is_labelled(r)):
+                    run.events = read_events(run.path or "")
+                    alarms += unlabelled.alarm_rows(run)
+                    infos.append(unlabelled.run_info(run))
+                    if len(drawn) < unlabelled.MAX_FIGURES:
+                        stem = f"diagnosis_{len(drawn) + 1}"
+                        drawn[stem] = unlabelled.write_figure(run, out_dir / stem)
                 del batch
                 timings["read"] += t1 - t0
                 timings["score"] += time.perf_counter() - t1
@@ -190,9 +202,14 @@ def write_report(
     tables = acc.tables()
     summary = report_tables.summary(acc, tables, source=_describe(source, logs))
     written = report_tables.write_csv(tables, out_dir)
+    if infos:
+        summary = _with_unlabelled(summary, infos, first)
+        tables["alarms"] = unlabelled.alarms_table(alarms)
+        written.append(out_dir / "alarms.csv")
+        tables["alarms"].to_csv(written[-1], index=False, float_format="%.9g")
     written.append(report_tables.write_summary(summary, out_dir))
     t1 = time.perf_counter()
-    figures = report_figures.write_figures(tables, out_dir)
+    figures = report_figures.write_figures(tables, out_dir) | drawn
     t2 = time.perf_counter()
     index = report_html.write_html(summary, tables, figures, out_dir)
     timings.update(tables=t1 - t0, figures=t2 - t1, html=time.perf_counter() - t2)
@@ -200,6 +217,25 @@ def write_report(
     return ReportResult(
         out=out_dir, index=index, files=tuple(files), summary=summary, timings=timings
     )
+
+
+def _with_unlabelled(
+    summary: dict[str, Any], infos: list[dict[str, Any]], first: Run
+) -> dict[str, Any]:
+    """The summary with the runs without fault labels: counted apart, listed, not scored."""
+    from fdi.analysis import report_tables
+
+    out = dict(summary)
+    out["runs"] = summary["runs"] + len(infos)
+    out["unlabelled_runs"] = len(infos)
+    out["unlabelled"] = infos
+    out["not_scored_without_labels"] = list(unlabelled.NOT_SCORED)
+    out["not_computed"] = [*summary["not_computed"], unlabelled.not_computed(len(infos))]
+    if not out["detectors"]:  # no labelled run: the detectors the first log ran
+        diag = first.metadata.get("diagnosis") or {}
+        out["detectors"] = list(diag.get("detectors") or {})
+        out["primary_detector"] = diag.get("primary")
+    return report_tables._clean(out)
 
 
 def _read(paths: Sequence[Path], first: Run | None) -> list[Run]:

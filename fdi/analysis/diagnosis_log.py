@@ -33,9 +33,9 @@ from fdi.io import EPOCH_NS, McapLog
 from fdi.io.detector_channels import declare_detectors
 from fdi.io.run_metadata import read_info, read_json_record
 from fdi.io.runlog import diagnosis_channels
-from fdi.records import SERIES, Run
+from fdi.records import SERIES, Event, Run
 
-__all__ = ["read_diagnosis"]
+__all__ = ["read_diagnosis", "read_events"]
 
 #: Diagnosis series scoring never reads (the ground-truth labels: the faults are in
 #: the metadata).
@@ -95,6 +95,17 @@ def read_diagnosis(path: str | os.PathLike[str]) -> Run:
         path=Path(log.path),
     )
     return Run(**kwargs)
+
+
+def read_events(path: str | os.PathLike[str]) -> list[Event]:
+    """A run log's ``/events`` (detections, isolations, fault onsets), in log order.
+
+    Raises:
+        LogFormatError: If the file is missing, or ``/events`` does not carry events.
+    """
+    from fdi.io.runlog import _events
+
+    return _events(McapLog(path, validate_crcs=False))
 
 
 def _absent(n: int, nv: int, dims: tuple[int | str, ...]) -> np.ndarray:

@@ -54,6 +54,9 @@ CSV_TABLES = (
 #: Outputs whose fault-free σ sizes faults: σ_r (N·m) and σ_c (rad/s).
 _SIGMA_OUTPUTS = ("residual", "consistency")
 _CONFUSION = ["true", "isolated", "count", "non_isolable"]
+#: Columns of the score rows (:func:`~fdi.analysis.evaluation.score_runs`), for no runs.
+_FAULT_ROWS = ["detector", "factor", "run", "type", "fault_class", "joint", "size", "detected",
+               "delay", "n_detections"]  # fmt: skip
 
 
 class Accumulator:
@@ -104,6 +107,8 @@ class Accumulator:
         """The score rows of every run added."""
         import pandas as pd
 
+        if not self._runs:  # no labelled run was added
+            return ev.Scores(faults=pd.DataFrame(columns=_FAULT_ROWS), runs=_run_rows())
         return ev.Scores(
             faults=pd.concat(self._faults, ignore_index=True),
             runs=pd.concat(self._runs, ignore_index=True),
@@ -221,12 +226,12 @@ def summary(acc: Accumulator, tables: dict[str, pd.DataFrame], *, source: str) -
     primary = diag.get("primary") if diag.get("primary") in detectors else None
     at1 = scores.faults[np.isclose(scores.faults["factor"], 1.0)]
     not_computed = []
-    if not len(at1):
+    if acc.n_runs and not len(at1):
         not_computed.append(
             "detection probability, delays, ROC, AUROC, minimum detectable faults and "
             "confusion matrices: the runs inject no fault"
         )
-    if not len(free):
+    if acc.n_runs and not len(free):
         not_computed.append(
             "false alarms per hour, the ROC's false-alarm axis, AUROC and sizes in σ: the "
             "runs include no fault-free run"
@@ -299,6 +304,14 @@ def write_summary(summary_: dict[str, Any], out: Path) -> Path:
 
 
 # -- helpers -------------------------------------------------------------------------------
+def _run_rows() -> pd.DataFrame:
+    import pandas as pd
+
+    columns = ["detector", "factor", "run", "faulty", "category", "hours", "false_alarms"]
+    df = pd.DataFrame(columns=[*columns, "score"])
+    return df.astype({"faulty": bool, "factor": float, "hours": float})
+
+
 def _empty(columns: list[str]) -> pd.DataFrame:
     import pandas as pd
 

@@ -113,7 +113,9 @@ def diagnosis_figure(
     Raises:
         ConfigError: When the run has no diagnosis series or ``span`` is empty.
     """
-    if not has_diagnosis(run):
+    # a run without fault labels (a diagnosed recording) is drawn without fault windows
+    series = (run.residual, run.d_hat, run.d_std, run.nis)
+    if run.n_steps == 0 or any(s is None for s in series):
         raise ConfigError(
             f"run {run.name!r} carries no diagnosis series (residual, d_hat, d_std, nis, labels)",
             key="runs",
@@ -123,7 +125,7 @@ def diagnosis_figure(
     label = run.name if label is None else label
     t = np.asarray(run.t, dtype=float)
     nv = run.nv
-    windows = fault_windows(run)
+    windows = [] if run.labels is None else fault_windows(run)  # no ground truth: none drawn
     detectors = _detector_rows(run)
     n_rows = nv + len(detectors) + 1
     fig, (ax_r, ax_d, ax_n, ax_e) = _layout(12.5, n_rows, top=0.75 if span is None else 1.0)

@@ -126,6 +126,8 @@ class RecordingDiagnosis:
         nominal_source: What the thresholds were fitted on, in words.
         settings: The settings it ran with.
         seconds: Wall time of each stage, s.
+        nominal_steps: Grid points ``[0, nominal_steps)`` of this recording declared
+            fault-free and calibrated on (``nominal_until``); 0 with a nominal recording.
     """
 
     recording: Recording
@@ -141,6 +143,7 @@ class RecordingDiagnosis:
     nominal_source: str
     settings: DiagnoseSettings
     seconds: dict[str, float] = field(default_factory=dict)
+    nominal_steps: int = 0
 
     def summary_lines(self) -> list[str]:
         """One line per event: time, detector, joint, and the class isolated from it.
@@ -359,4 +362,5 @@ def _diagnose(
         nominal_source=source,
         settings=cfg,
         seconds=seconds,
+        nominal_steps=split,
     )

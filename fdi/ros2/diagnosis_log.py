@@ -77,6 +77,8 @@ def _settings(res: RecordingDiagnosis) -> dict[str, Any]:
         "observer_warmup_steps": warmup_steps(spec, res.dt),
         "calibration": cal.fingerprint,
         "nominal": res.nominal_source,
+        # [0, nominal_until_s) of this recording was declared fault-free and calibrated on
+        "nominal_until_s": res.nominal_steps * res.dt if res.nominal_steps else None,
         "noise": {
             "position_std": list(np.atleast_1d(res.noise.position_std).astype(float)),
             "velocity_std": list(np.atleast_1d(res.noise.velocity_std).astype(float)),
