@@ -76,12 +76,15 @@ def render(
     ]
     for text in summary["not_computed"]:
         parts.append(f'<p class="note">Not computed: {_e(text)}.</p>')
-    parts += ["<h2>Headline, per detector (calibrated thresholds)</h2>", _headline(summary)]
-    parts.append(
-        f'<p class="small">AUROC: {_e(summary["auroc_definition"])}. Detections and false '
-        "alarms are scored as in <code>fdi.analysis.scoring</code>: an alarm while a fault "
-        "is active detects it, one in its settling margin is late, any other is false.</p>"
-    )
+    if summary["per_detector"]:  # some run has fault labels
+        parts += ["<h2>Headline, per detector (calibrated thresholds)</h2>", _headline(summary)]
+        parts.append(
+            f'<p class="small">AUROC: {_e(summary["auroc_definition"])}. Detections and false '
+            "alarms are scored as in <code>fdi.analysis.scoring</code>: an alarm while a fault "
+            "is active detects it, one in its settling margin is late, any other is false.</p>"
+        )
+    if summary.get("unlabelled"):
+        parts.append(_unlabelled(summary, tables, figures))
     for name, (title, what, table) in _SECTIONS.items():
         if name not in figures and not len(tables.get(table, [])):
             continue
@@ -102,10 +105,57 @@ def render(
     return "\n".join(parts) + "\n"
 
 
+def _unlabelled(
+    s: dict[str, Any], tables: dict[str, pd.DataFrame], figures: dict[str, tuple[Path, Path]]
+) -> str:
+    """The section of the runs without fault labels: listed, their alarms, their figures."""
+    parts = [
+        "<h2>Runs without fault labels</h2>",
+        "<p>These runs (e.g. a diagnosed recording) carry no ground truth: which of their "
+        "alarms are faults and which are false is unknown, so they are not scored ("
+        + _e(", ".join(s["not_scored_without_labels"]))
+        + " need the labels). Their alarms are counted below (<a href=\"alarms.csv\">"
+        "alarms.csv</a>; joint 0: all joints or no single joint).</p>",
+    ]
+    rows = []
+    for r in s["unlabelled"]:
+        until = r.get("nominal_until_s")
+        if until is not None:
+            nominal = (
+                f"[0, {until:g} s) declared fault-free and calibrated on: alarms there are "
+                "in-sample (calibration data), so no held-out false-alarm rate is claimed"
+            )
+        else:
+            nominal = f"thresholds from {r.get('nominal') or 'n/a'}"
+        rows.append(
+            [_e(r["run"]), _e(r["log"]), f"{r['duration_s']:.4g}", str(r["detections"]),
+             str(r["isolations"]), f"{r['watched_from_s']:.4g}", _e(nominal)]
+        )  # fmt: skip
+    head = ["run", "log", "duration (s)", "detections", "isolations", "watched from (s)",
+            "fault-free part"]  # fmt: skip
+    parts += [_rows(head, rows), _table(tables["alarms"].drop(columns=["log"]))]
+    for name, (png, svg) in figures.items():
+        if not name.startswith("diagnosis_"):
+            continue
+        data = base64.b64encode(png.read_bytes()).decode("ascii")
+        parts.append(f'<img alt="diagnosis figure" src="data:image/png;base64,{data}">')
+        parts.append(
+            '<p class="small">Residuals against the thresholds, the Kalman estimate, the NIS '
+            f'and the events (no fault windows: none are known). Also as <a href="{_e(svg.name)}">'
+            f"{_e(svg.name)}</a>.</p>"
+        )
+    if len(s["unlabelled"]) > sum(n.startswith("diagnosis_") for n in figures):
+        parts.append('<p class="small">Figures of the first runs only.</p>')
+    return "\n".join(parts)
+
+
 def _counts(s: dict[str, Any]) -> str:
+    unl = s.get("unlabelled_runs", 0)
     return _e(
         f"{s['runs']} runs: {s['faulty_runs']} with faults ({s['faults']} faults), "
-        f"{s['fault_free_runs']} fault-free ({s['fault_free_hours']:.3g} h); detectors "
+        f"{s['fault_free_runs']} fault-free ({s['fault_free_hours']:.3g} h)"
+        + (f", {unl} without fault labels (not scored)" if unl else "")
+        + "; detectors "
         f"{', '.join(s['detectors'])}"
         + (f" (primary {s['primary_detector']})" if s["primary_detector"] else "")
         + f"; threshold factors {', '.join(f'{f:g}' for f in s['factors'])}."

@@ -44,7 +44,9 @@ def _add_diagnose(sub: Any) -> None:
             "Run the momentum and Kalman observers, the detectors and the isolator on a "
             "recorded arm: thresholds, friction and inertias from fault-free data (a nominal "
             "recording, or the part of this one before --nominal-until). Writes "
-            "DIR/diagnosis.mcap (a run log) and DIR/events.csv, and prints one line per event."
+            "DIR/diagnosis.mcap (a run log), DIR/events.csv and the report DIR/report/ (its alarms "
+            "counted and drawn; not scored, the recording has no fault labels), and prints "
+            "one line per event."
         ),
     )
     dg.add_argument("bag", type=Path, metavar="BAG", help="a bag folder or .mcap file")
@@ -88,6 +90,11 @@ def _add_diagnose(sub: Any) -> None:
         default=1.0,
         metavar="RATE",
         help="calibration target of every detector (default 1 per hour)",
+    )
+    dg.add_argument(
+        "--no-report",
+        action="store_true",
+        help="do not write DIR/report/ (the report's HTML, alarms.csv and figures)",
     )
 
 
@@ -140,8 +147,11 @@ def _diagnose(args: argparse.Namespace) -> int:
         settings=settings,
     )
     files = write_outputs(result, args.out)
-    # REPORT: the dataset report (HTML and tables) of this recording is written here, into
-    # args.out, from the run log files["log"] (fdi.analysis.dataset_report.write_report).
+    report = None
+    if not args.no_report:  # the recording is unlabelled: its alarms counted, not scored
+        from fdi.analysis.dataset_report import write_report
+
+        report = write_report([files["log"]], Path(args.out) / "report")
     rec = result.recording
     print(
         f"{rec.source}: {rec.n} points at {rec.rate_hz:g} Hz ({rec.n * rec.dt:.1f} s), "
@@ -150,6 +160,8 @@ def _diagnose(args: argparse.Namespace) -> int:
     lines = result.summary_lines()
     print("\n".join(lines) if lines else "no detections")
     print(f"wrote {files['log']} and {files['events']}")
+    if report is not None:
+        print(f"report: {report.index}")
     return 0
 
 

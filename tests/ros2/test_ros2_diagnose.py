@@ -176,8 +176,63 @@ def test_cli_writes_the_outputs_and_one_line_per_event(bags, result, tmp_path, c
     # w = 0.5 here (the CLI's physical-arm default): the same faults, maybe other side events
     assert any("cusum     elbow" in line and "actuator on elbow" in line for line in events)
     assert any("cusum     shoulder" in line and "actuator on shoulder" in line for line in events)
+    assert printed[-1] == f"report: {out / 'report' / 'index.html'}"
+    _check_recording_report(out)
+    quiet = tmp_path / "quiet"
+    argv = ["diagnose", str(faulty), "--robot", "arm2dof", "--out", str(quiet), "--no-report"]
+    assert main([*argv, "--nominal-until", "0.9", "--effort-topic", "/joint_commands"]) == 0
+    assert not (quiet / "report").exists() and "report:" not in capsys.readouterr().out
     assert main(["diagnose", str(faulty), "--robot", "arm2dof", "--out", str(out)]) == 2
     assert "--nominal-until T" in capsys.readouterr().err
     bad = ["diagnose", str(faulty), "--robot", "arm2dof", "--out", str(out), "--nominal-until"]
     assert main([*bad, "1.0", "--joint-map", "shoulder"]) == 2
     assert "NAME=VALUE" in capsys.readouterr().err
+
+
+def _check_recording_report(out: Path) -> None:
+    """The report of a diagnosed recording: its alarms counted as in events.csv, not scored."""
+    import json
+
+    page = (out / "report" / "index.html").read_text(encoding="utf-8")
+    assert "Runs without fault labels" in page and 'src="data:image/png;base64,' in page
+    assert "http://" not in page and "https://" not in page and "<script" not in page
+    with (out / "events.csv").open(newline="") as f:
+        events = list(csv.DictReader(f))
+    with (out / "report" / "alarms.csv").open(newline="") as f:
+        alarms = list(csv.DictReader(f))
+    counted: dict[tuple[str, str, str], int] = {}
+    for e in events:
+        key = (e["kind"], e["detector"], e["joint"])
+        counted[key] = counted.get(key, 0) + 1
+    table = {(a["kind"], a["detector"], a["joint_name"]): int(a["count"]) for a in alarms}
+    assert table == counted and sum(table.values()) == len(events) > 0
+    first = min(float(e["time_s"]) for e in events if e["kind"] == "detection")
+    assert min(float(a["first_s"]) for a in alarms) == pytest.approx(first, abs=1e-6)
+    summary = json.loads((out / "report" / "summary.json").read_text())
+    assert (summary["runs"], summary["unlabelled_runs"], summary["faulty_runs"]) == (1, 1, 0)
+    assert summary["per_detector"] == {} and summary["fault_free_runs"] == 0
+    (why,) = summary["not_computed"]
+    for metric in ("detection probability", "false alarms per hour", "AUROC", "ROC", "confusion"):
+        assert metric in why
+    assert summary["unlabelled"][0]["duration_s"] == pytest.approx(3.2)
+
+
+def test_report_of_a_calibrated_part_and_of_mixed_sources(bags, result, tmp_path):
+    from fdi.analysis.dataset_report import write_report
+    from fdi.io import write_run
+
+    healthy, _, faulty_run = bags
+    res = diagnose(healthy, "arm2dof", nominal_until=5.0, settings=SIM)
+    rep = write_report([write_outputs(res, tmp_path / "until")["log"]], tmp_path / "r1")
+    (info,) = rep.summary["unlabelled"]
+    assert info["nominal_until_s"] == pytest.approx(5.0) and info["detections"] == 0
+    assert info["watched_from_s"] == pytest.approx(5.0)
+    assert "in-sample (calibration data)" in rep.index.read_text(encoding="utf-8")
+    # a simulated (labelled) run and a recording: the first scored, the second listed apart
+    sim = write_run(faulty_run, tmp_path / "sim.mcap")
+    rec = write_outputs(result, tmp_path / "rec")["log"]
+    s = write_report([sim, rec], tmp_path / "r2").summary
+    assert (s["runs"], s["faulty_runs"], s["faults"], s["unlabelled_runs"]) == (2, 1, 2, 1)
+    assert s["per_detector"]["cusum"]["detected"] == 2
+    alarms = {row.split(",")[0] for row in (tmp_path / "r2" / "alarms.csv").read_text().split()}
+    assert alarms == {"run", "diagnosis"}  # the header and the recording only
