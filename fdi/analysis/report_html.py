@@ -114,7 +114,7 @@ def _unlabelled(
         "<p>These runs (e.g. a diagnosed recording) carry no ground truth: which of their "
         "alarms are faults and which are false is unknown, so they are not scored ("
         + _e(", ".join(s["not_scored_without_labels"]))
-        + " need the labels). Their alarms are counted below (<a href=\"alarms.csv\">"
+        + ' need the labels). Their alarms are counted below (<a href="alarms.csv">'
         "alarms.csv</a>; joint 0: all joints or no single joint).</p>",
     ]
     rows = []

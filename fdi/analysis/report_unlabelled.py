@@ -100,7 +100,8 @@ def alarm_rows(run: Run) -> list[dict[str, Any]]:
     for (kind, det, cls, joint), times in sorted(groups.items()):
         rows.append(
             dict(
-                run=run.name, log=str(run.path or ""), kind=kind, detector=det, fault_class=cls, joint=joint,
+                run=run.name, log=str(run.path or ""), kind=kind, detector=det,
+                fault_class=cls, joint=joint,
                 joint_name=names[joint - 1] if 0 < joint <= len(names) else "",
                 count=len(times), first_s=min(times), last_s=max(times),
                 in_sample=sum(t < until for t in times) if until is not None else 0,

@@ -138,12 +138,20 @@ def test_hold_finite_holds_the_last_value():
     assert np.array_equal(hold_finite(x), [[0.0, 1.0], [2.0, 1.0], [2.0, 1.0], [3.0, 4.0]])
 
 
-def test_nominal_until_calibrates_on_the_first_part(bags):
+def test_nominal_until_calibrates_on_the_first_part(bags, tmp_path):
+    from fdi.analysis.dataset_report import write_report
+
     healthy, _, _ = bags
     res = diagnose(healthy, "arm2dof", nominal_until=5.0, settings=SIM)
     assert res.watch_from == 5000
     assert res.detections.events == ()
     assert np.isnan(res.detections.statistics["cusum"][:5000]).all()
+    # the report says the part is calibration data: no held-out false-alarm rate from it
+    rep = write_report([write_outputs(res, tmp_path / "until")["log"]], tmp_path / "report")
+    (info,) = rep.summary["unlabelled"]
+    assert info["nominal_until_s"] == pytest.approx(5.0) and info["detections"] == 0
+    assert info["watched_from_s"] == pytest.approx(5.0)
+    assert "in-sample (calibration data)" in rep.index.read_text(encoding="utf-8")
 
 
 def test_errors_name_what_is_missing(bags, tmp_path):
@@ -217,17 +225,11 @@ def _check_recording_report(out: Path) -> None:
     assert summary["unlabelled"][0]["duration_s"] == pytest.approx(3.2)
 
 
-def test_report_of_a_calibrated_part_and_of_mixed_sources(bags, result, tmp_path):
+def test_report_of_mixed_sources_scores_the_labelled_run_only(bags, result, tmp_path):
     from fdi.analysis.dataset_report import write_report
     from fdi.io import write_run
 
-    healthy, _, faulty_run = bags
-    res = diagnose(healthy, "arm2dof", nominal_until=5.0, settings=SIM)
-    rep = write_report([write_outputs(res, tmp_path / "until")["log"]], tmp_path / "r1")
-    (info,) = rep.summary["unlabelled"]
-    assert info["nominal_until_s"] == pytest.approx(5.0) and info["detections"] == 0
-    assert info["watched_from_s"] == pytest.approx(5.0)
-    assert "in-sample (calibration data)" in rep.index.read_text(encoding="utf-8")
+    _, _, faulty_run = bags
     # a simulated (labelled) run and a recording: the first scored, the second listed apart
     sim = write_run(faulty_run, tmp_path / "sim.mcap")
     rec = write_outputs(result, tmp_path / "rec")["log"]
