@@ -18,6 +18,11 @@ flat in the number of runs. The tables are the evaluation functions' own
 (:mod:`fdi.analysis.report_tables`); what the runs cannot give (a false-alarm rate
 without fault-free runs, detection tables without faults) is said in the HTML
 and in ``summary["not_computed"]``.
+
+A run without fault labels (no ``scenario`` in its metadata: a recording diagnosed by
+``fdi diagnose``) is not scored: its alarms go to ``alarms.csv``, its diagnosis figure
+to ``diagnosis_<k>.png`` and ``.svg``, and it is listed in ``summary["unlabelled"]``
+(:mod:`fdi.analysis.report_unlabelled`); the labelled runs beside it are scored as above.
 """
 
 from __future__ import annotations

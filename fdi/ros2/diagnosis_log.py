@@ -7,9 +7,13 @@ run's: the recorded joint states (``q_meas``, ``v_meas``; see
 detector's statistic and threshold (``/detector/<name>`` and
 ``.../threshold``), the detection and isolation events, the detectors'
 calibration in ``metadata["diagnosis"]`` (so :mod:`fdi.analysis.replay`
-replays them), and the 3D scene (``/tf``, ``/robot_description``). Its times
+replays them; ``nominal_until_s``: the end of the part of this recording declared
+fault-free and calibrated on, ``None`` with a nominal recording), and the 3D
+scene (``/tf``, ``/robot_description``). Its times
 are seconds from the recording's first header stamp. ``events.csv`` has one
-row per event: time, kind, detector, joint, value, message.
+row per event: time, kind, detector, joint, value, message. The log has no
+``scenario`` and no fault labels (a recording's ground truth is unknown), so
+:func:`fdi.analysis.dataset_report.write_report` counts its alarms and does not score them.
 """
 
 from __future__ import annotations
