@@ -233,3 +233,33 @@ def test_interval_bars_stay_drawable_when_a_bound_rounds_past_the_estimate() -> 
     fig = draw("detection", {"detection": det})
     assert fig is not None
     fig.savefig(io.BytesIO(), format="png")
+
+
+def test_unlabelled_alarms_are_counted_per_detector_and_joint(runs):
+    import dataclasses
+
+    from fdi.analysis import report_unlabelled as unl
+    from fdi.records import Event
+
+    diag = {**runs[0].metadata["diagnosis"], "nominal_until_s": 0.4, "primary": "cusum"}
+    meta = {k: v for k, v in runs[0].metadata.items() if k != "scenario"}
+    events = [
+        Event(0.30, "detection", 2, 9.0, "cusum: statistic 9 > threshold 4 on joint 2"),
+        Event(0.55, "detection", 2, 9.0, "cusum: statistic 9 > threshold 4 on joint 2"),
+        Event(0.70, "detection", 0, 99.0, "chi2: statistic 99 > threshold 50 on all joints"),
+        Event(0.60, "isolation", 2, 0.5, "actuator on joint 2 (confidence 0.50): ..."),
+        Event(0.50, "fault_onset", 1, 0.0, "not an alarm"),
+    ]
+    run = dataclasses.replace(
+        runs[0], metadata={**meta, "diagnosis": diag}, labels=None, events=events
+    )
+    assert unl.is_labelled(runs[0]) and not unl.is_labelled(run)
+    rows = {(r["kind"], r["detector"], r["joint"]): r for r in unl.alarm_rows(run)}
+    assert set(rows) == {("detection", "cusum", 2), ("detection", "chi2", 0),
+                         ("isolation", "cusum", 2)}  # fmt: skip
+    cusum = rows[("detection", "cusum", 2)]
+    assert (cusum["count"], cusum["first_s"], cusum["last_s"], cusum["in_sample"]) == (
+        2, 0.30, 0.55, 1,
+    )  # fmt: skip
+    assert rows[("isolation", "cusum", 2)]["fault_class"] == "actuator"
+    assert rows[("detection", "chi2", 0)]["in_sample"] == 0
