@@ -7,9 +7,13 @@ run's: the recorded joint states (``q_meas``, ``v_meas``; see
 detector's statistic and threshold (``/detector/<name>`` and
 ``.../threshold``), the detection and isolation events, the detectors'
 calibration in ``metadata["diagnosis"]`` (so :mod:`fdi.analysis.replay`
-replays them), and the 3D scene (``/tf``, ``/robot_description``). Its times
+replays them; ``nominal_until_s``: the end of the part of this recording declared
+fault-free and calibrated on, ``None`` with a nominal recording), and the 3D
+scene (``/tf``, ``/robot_description``). Its times
 are seconds from the recording's first header stamp. ``events.csv`` has one
-row per event: time, kind, detector, joint, value, message.
+row per event: time, kind, detector, joint, value, message. The log has no
+``scenario`` and no fault labels (a recording's ground truth is unknown), so
+:func:`fdi.analysis.dataset_report.write_report` counts its alarms and does not score them.
 """
 
 from __future__ import annotations
@@ -77,6 +81,8 @@ def _settings(res: RecordingDiagnosis) -> dict[str, Any]:
         "observer_warmup_steps": warmup_steps(spec, res.dt),
         "calibration": cal.fingerprint,
         "nominal": res.nominal_source,
+        # [0, nominal_until_s) of this recording was declared fault-free and calibrated on
+        "nominal_until_s": res.nominal_steps * res.dt if res.nominal_steps else None,
         "noise": {
             "position_std": list(np.atleast_1d(res.noise.position_std).astype(float)),
             "velocity_std": list(np.atleast_1d(res.noise.velocity_std).astype(float)),
