@@ -31,7 +31,9 @@ RASTER_LABEL_GID = "raster_label"
 
 def event_raster(ax: Axes, run: Run, windows: list[FaultWindow], detectors: list[str]) -> None:
     """Draw the raster on ``ax``: rows, top to bottom, as in the module docstring."""
-    rows = [f"fault j{j + 1}" for j in range(run.nv)] + detectors + ["isolation"]
+    truth = run.labels is not None or bool(windows)  # a recording has none: no fault lanes
+    faults = [f"fault j{j + 1}" for j in range(run.nv)] if truth else []
+    rows = faults + detectors + ["isolation"]
     ys = {row: float(len(rows) - 1 - i) for i, row in enumerate(rows)}
     note = {
         "textcoords": "offset points",
@@ -83,7 +85,10 @@ def event_raster(ax: Axes, run: Run, windows: list[FaultWindow], detectors: list
     ax.set_yticks([ys[row] for row in rows])
     ax.set_yticklabels([f"{row} (primary)" if row == primary else row for row in rows])
     ax.set_ylim(-0.7, len(rows) - 0.3)
-    ax.set_title("Events: ground truth, detections (| on a fault, x false alarm), isolations")
+    if truth:
+        ax.set_title("Events: ground truth, detections (| on a fault, x false alarm), isolations")
+    else:
+        ax.set_title("Events: detections and isolations (no fault labels: none is graded)")
 
 
 def declutter(ax: Axes) -> int:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import re
 
 import numpy as np
@@ -189,6 +190,17 @@ def test_the_raster_has_one_lane_per_joint_detector_and_isolation(figures, runs)
     for k, det in enumerate(DETECTORS):  # each detection in its detector's lane
         (line,) = [ln for ln in raster.get_lines() if ln.get_gid() == f"detection_{det}"]
         assert float(line.get_ydata()[0]) == len(lanes) - 3 - k
+
+
+def test_a_run_without_labels_has_no_fault_lanes(runs) -> None:
+    """A recording knows no ground truth: the raster grades nothing and draws no fault lane."""
+    fuzzy = runs["fuzzy"]
+    unlabelled = dataclasses.replace(fuzzy, labels=None)
+    raster = diagnosis_figure(unlabelled).axes[-1]
+    lanes = [t.get_text() for t in raster.get_yticklabels()]
+    assert lanes == [*[f"{d} (primary)" if d == "cusum" else d for d in DETECTORS], "isolation"]
+    assert "no fault labels" in raster.get_title()
+    assert not [p for p in raster.patches if str(p.get_gid()).startswith("truth_")]
 
 
 @pytest.mark.parametrize("name", ["diagnosis", "diagnosis_zoom"])
