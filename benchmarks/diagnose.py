@@ -29,6 +29,7 @@ import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
+from fdi.analysis.dataset_report import write_report
 from fdi.identify import DEFAULT_V_S
 from fdi.robot import Robot
 from fdi.ros2._cdr import _layout_joint_state
@@ -129,8 +130,11 @@ def main() -> None:
         res = diagnose(folder, robot, nominal_until=a.nominal_until)
         diag_s, diag_cpu = time.perf_counter() - w0, time.process_time() - c0
         w0 = time.perf_counter()
-        write_outputs(res, Path(tmp) / "out")
+        files = write_outputs(res, Path(tmp) / "out")
         out_s = time.perf_counter() - w0
+        w0 = time.perf_counter()
+        write_report([files["log"]], Path(tmp) / "out" / "report")  # what the CLI writes too
+        report_s = time.perf_counter() - w0
     rec = res.recording
     t0, t1, j, _ = FAULT
     found = [e for e in res.detections.events if e.detector == "cusum" and t0 <= e.time < t1 + 0.2]
@@ -150,6 +154,7 @@ def main() -> None:
                 "diagnose_cpu_s": round(diag_cpu, 2),
                 "stages_s": {k: round(v, 2) for k, v in res.seconds.items()},
                 "write_outputs_s": round(out_s, 2),
+                "report_s": round(report_s, 2),
                 "events": len(res.detections.events),
                 "events_outside_fault": sorted(
                     f"{e.time:.2f} s {e.detector} joint {e.joint}"

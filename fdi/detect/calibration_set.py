@@ -71,6 +71,35 @@ class CalibrationSet:
     sensors: Mapping[str, float] = field(default_factory=dict)
     context: Mapping[str, Any] = field(default_factory=dict)
 
+    def run_settings(self, names: Sequence[str]) -> dict[str, dict[str, Any]]:
+        """What a run log records of each named detector, as calibrated.
+
+        Per detector: what it watches, its statistic's name and unit (the detector
+        table), the threshold, input offset and scale per channel (it alarms when its
+        statistic on ``z = (x - offset) / scale`` exceeds the threshold), the target
+        false alarms per hour, and the calibration that replays it
+        (:mod:`fdi.analysis.replay`).
+        """
+        from fdi.detect.registry import detector_entry
+
+        out = {}
+        for name in names:
+            cal = self.detectors[name]
+            det = cal.make_detector(name=name)
+            det.reset(1, cal.nv)
+            entry = detector_entry(name)
+            out[name] = {
+                "watches": list(entry.watches),
+                "statistic": entry.statistic,
+                "unit": entry.unit,
+                "threshold": [float(x) for x in det.threshold],
+                "offset": list(cal.noise.offset),
+                "scale": list(cal.noise.scale),
+                "false_alarms_per_hour": cal.false_alarms_per_hour,
+                "calibration": cal.to_dict(),
+            }
+        return out
+
     def to_dict(self) -> dict[str, Any]:
         """Plain TOML/JSON values (see :meth:`from_dict`)."""
         return {

@@ -61,7 +61,7 @@ from fdi.monitor.wiring import (
 from fdi.observers.base import Observer, ObserverBank
 from fdi.observers.sensor_model import SensorNoise
 from fdi.observers.table import ObserverContext, observer_entry
-from fdi.records import ChannelDecl, declare_channel, detector_channels
+from fdi.records import ChannelDecl, Event, declare_channel, detector_channels
 from fdi.robot import Robot
 
 __all__ = ["BatchDiagnosis", "IsolationEvent"]
@@ -89,6 +89,19 @@ class IsolationEvent:
     fault_class: FaultClass | None
     confidence: float
     explanation: str
+
+    def to_event(self) -> Event:
+        """The run log's ``isolation`` event: class, joint and confidence in words."""
+        cls = self.fault_class.value if self.fault_class is not None else "none"
+        where = f"joint {self.joint}" if self.joint else "no single joint"
+        return Event(
+            self.time,
+            "isolation",
+            self.joint,
+            self.confidence,
+            f"{cls} on {where} (confidence {self.confidence:.2f}; detection at "
+            f"{self.detection_time:.3f} s): {self.explanation}",
+        )
 
 
 class BatchDiagnosis:

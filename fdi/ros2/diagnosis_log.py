@@ -27,9 +27,8 @@ import numpy as np
 
 from fdi.detect.registry import detector_entry
 from fdi.io import write_run
-from fdi.monitor.pipeline import IsolationEvent
 from fdi.monitor.wiring import diagnosis_outputs, warmup_steps
-from fdi.records import Event, Run, declare_channel, detector_channels
+from fdi.records import Run, declare_channel, detector_channels
 from fdi.ros2.diagnose import RecordingDiagnosis
 from fdi.ros2.run_of import recording_run
 from fdi.sim.scene import scene_batches
@@ -40,38 +39,10 @@ __all__ = ["LOG_NAME", "EVENTS_NAME", "diagnosis_run", "write_outputs"]
 LOG_NAME, EVENTS_NAME = "diagnosis.mcap", "events.csv"
 
 
-def _isolation_event(iso: IsolationEvent) -> Event:
-    cls = iso.fault_class.value if iso.fault_class is not None else "none"
-    where = f"joint {iso.joint}" if iso.joint else "no single joint"
-    return Event(
-        iso.time,
-        "isolation",
-        iso.joint,
-        iso.confidence,
-        f"{cls} on {where} (confidence {iso.confidence:.2f}; detection at "
-        f"{iso.detection_time:.3f} s): {iso.explanation}",
-    )
-
-
 def _settings(res: RecordingDiagnosis) -> dict[str, Any]:
     """The detectors as calibrated, as :func:`fdi.sim.assemble.make_run` records them."""
     spec, cal = res.settings.diagnosis, res.calibration
-    detectors = {}
-    for name in spec.detector_names:
-        c = cal.detectors[name]
-        det = c.make_detector(name=name)
-        det.reset(1, c.nv)
-        entry = detector_entry(name)
-        detectors[name] = {
-            "watches": list(entry.watches),
-            "statistic": entry.statistic,
-            "unit": entry.unit,
-            "threshold": [float(x) for x in det.threshold],
-            "offset": list(c.noise.offset),
-            "scale": list(c.noise.scale),
-            "false_alarms_per_hour": c.false_alarms_per_hour,
-            "calibration": c.to_dict(),
-        }
+    detectors = cal.run_settings(spec.detector_names)
     return {
         "primary": spec.primary,
         "momentum_gain": spec.momentum_gain,
@@ -132,7 +103,7 @@ def diagnosis_run(res: RecordingDiagnosis, name: str = "diagnosis") -> Run:
     run.observed.update(_detector_series(res))
     run.labels = None
     events = [d.to_event() for d in res.detections.events]
-    events += [_isolation_event(i) for i in res.isolations]
+    events += [i.to_event() for i in res.isolations]
     run.events = sorted(events, key=lambda e: e.time)
     run.metadata["diagnosis"] = _settings(res)
     run.metrics = {
@@ -155,7 +126,7 @@ def write_events_csv(res: RecordingDiagnosis, path: str | os.PathLike[str]) -> P
         joint = names[e.joint - 1] if e.joint else ""
         rows.append((e.time, "detection", e.detector, joint, e.statistic, e.to_event().message))
     for i in res.isolations:
-        ev = _isolation_event(i)
+        ev = i.to_event()
         joint = names[i.joint - 1] if i.joint else ""
         rows.append(
             (i.time, "isolation", res.settings.diagnosis.primary, joint, ev.value, ev.message)

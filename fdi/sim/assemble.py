@@ -14,7 +14,6 @@ from fdi._version import __version__
 from fdi.analysis.metrics import tracking_metrics
 from fdi.analysis.scoring import diagnosis_metrics
 from fdi.detect.calibration_set import CalibrationSet
-from fdi.detect.registry import detector_entry
 from fdi.faults.parse import format_fault
 from fdi.faults.registry import fault_codes
 from fdi.faults.validate import ResolvedFault
@@ -113,7 +112,7 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
     if diag is not None and p.calibration is not None:
         detections = [d for d in diag.detections(row) if d.time < t_end]
         events += [d.to_event() for d in detections]
-        events += [_isolation_event(i) for i in diag.isolations[row] if i.time < t_end]
+        events += [i.to_event() for i in diag.isolations[row] if i.time < t_end]
     events.sort(key=lambda e: e.time)
     run = Run(
         name=scenario.name,
@@ -187,22 +186,7 @@ def _settings(calibration: _Same, spec: DiagnosisSpec, dt: float) -> dict[str, A
     ``z = (x - offset) / scale`` exceeds the threshold.
     """
     cal_set: CalibrationSet = calibration.obj
-    detectors = {}
-    for name in spec.detector_names:
-        cal = cal_set.detectors[name]
-        det = cal.make_detector(name=name)
-        det.reset(1, cal.nv)
-        entry = detector_entry(name)
-        detectors[name] = {
-            "watches": list(entry.watches),
-            "statistic": entry.statistic,
-            "unit": entry.unit,
-            "threshold": [float(x) for x in det.threshold],
-            "offset": list(cal.noise.offset),
-            "scale": list(cal.noise.scale),
-            "false_alarms_per_hour": cal.false_alarms_per_hour,
-            "calibration": cal.to_dict(),  # what replays it (fdi.analysis.replay)
-        }
+    detectors = cal_set.run_settings(spec.detector_names)
     return {
         "primary": spec.primary,
         "momentum_gain": spec.momentum_gain,
@@ -212,19 +196,6 @@ def _settings(calibration: _Same, spec: DiagnosisSpec, dt: float) -> dict[str, A
         "calibration": cal_set.fingerprint,
         "detectors": detectors,
     }
-
-
-def _isolation_event(iso: Any) -> Event:
-    cls = iso.fault_class.value if iso.fault_class is not None else "none"
-    where = f"joint {iso.joint}" if iso.joint else "no single joint"
-    return Event(
-        iso.time,
-        "isolation",
-        iso.joint,
-        iso.confidence,
-        f"{cls} on {where} (confidence {iso.confidence:.2f}; detection at "
-        f"{iso.detection_time:.3f} s): {iso.explanation}",
-    )
 
 
 def _diagnosis(

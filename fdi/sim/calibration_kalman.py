@@ -65,11 +65,10 @@ from fdi.monitor.wiring import warmup_steps
 from fdi.observers.kalman import CALIBRATED, DEFAULT_INTENSITY
 from fdi.robot import Robot
 from fdi.scenario import Scenario
-from fdi.sim.assemble import make_run
 from fdi.sim.disk_cache import FileCache, default_cache_dir
 from fdi.sim.estimate import GATE_RATE
-from fdi.sim.execute import make_diagnosis, run_group
-from fdi.sim.identification import fault_free_copy, model_digest
+from fdi.sim.execute import make_diagnosis
+from fdi.sim.identification import fault_free_runs, model_digest
 from fdi.sim.identification import fingerprint as arm_fingerprint
 from fdi.sim.prepare import Prepared, RobotCache, diagnosis_enabled, prepare
 
@@ -179,16 +178,8 @@ def fault_free_samples(
     arm = int(arm_fingerprint(scenario), 16) % 2**32
     salt = _HOLDOUT_SALT if holdout else _SALT
     seeds = np.random.SeedSequence([arm, salt]).generate_state(spec.calibration_runs)
-    base = fault_free_copy(scenario, dataclasses.replace(spec, enabled=False, calibration=""))
-    rows = [
-        base.replace(name=f"{scenario.name}-kalman-{i}", seed=int(seed))
-        for i, seed in enumerate(seeds)
-    ]
-    prepared = prepare(rows, robots)
-    result = run_group(prepared, robots)
-    nominal = robots(scenario.robot, options=scenario.robot_options)
-    runs = [make_run(p, nominal, result, i) for i, p in enumerate(prepared)]
-    ok = [r for r in runs if r.status == "ok"]
+    copies = dataclasses.replace(spec, enabled=False, calibration="")
+    ok = fault_free_runs(scenario, copies, seeds, robots, "kalman")
     if not ok:
         raise ConfigError(
             "every fault-free run of the Kalman intensity fit diverged",

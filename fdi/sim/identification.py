@@ -38,6 +38,7 @@ import json
 import os
 import tempfile
 import warnings
+from collections.abc import Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -49,6 +50,7 @@ from fdi.control.factory import ControllerSpec
 from fdi.control.pid_config import SignalSource
 from fdi.errors import ConfigError, FdiError, IdentificationError
 from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL, DiagnosisSpec
+from fdi.records import Run
 from fdi.scenario import Injection, Scenario
 from fdi.sim.assemble import make_run
 from fdi.sim.disk_cache import FileCache, default_cache_dir
@@ -64,9 +66,11 @@ __all__ = [
     "ModelCache",
     "cache_key",
     "default_model_dir",
+    "fault_free_runs",
     "fingerprint",
     "fit_model",
     "identify_scenario",
+    "measured_controller",
     "model_digest",
 ]
 
@@ -82,24 +86,45 @@ def measured_controller(scenario: Scenario) -> ControllerSpec:
     )
 
 
-def fault_free_copy(scenario: Scenario, diagnosis: DiagnosisSpec) -> Scenario:
-    """The fault-free copy of ``scenario`` that fits run on: the same physical arm.
+def fault_free_runs(
+    scenario: Scenario,
+    diagnosis: DiagnosisSpec,
+    seeds: Iterable[int],
+    robots: RobotCache,
+    what: str,
+) -> list[Run]:
+    """The completed runs of fault-free copies of ``scenario``: the same physical arm.
 
-    It keeps the reference steps (part of the trajectory) and drops the faults and
-    other disturbances. A copy runs without the diagnosis it is fitting for, so its
+    A copy keeps the reference steps (part of the trajectory) and drops the faults
+    and other disturbances. It runs without the diagnosis it is fitting for, so its
     controller reads the measured signals (:func:`measured_controller`), whatever
-    ``scenario`` reads; the fit is then the same for every error-rate source.
+    ``scenario`` reads; a fit is then the same for every error-rate source.
 
     Args:
         scenario: The scenario whose arm is fitted.
-        diagnosis: The copy's diagnosis table (usually disabled).
+        diagnosis: The copies' diagnosis table (usually disabled).
+        seeds: One noise seed per copy.
+        robots: Robot cache.
+        what: Names the copies ``<scenario>-<what>-<i>``.
+
+    Returns:
+        The copies that did not diverge (status ``"ok"``), in seed order.
     """
-    return scenario.pin_arm().replace(
+    base = scenario.pin_arm().replace(
         faults=(),
         disturbances=tuple(d for d in scenario.disturbances if d.point is Injection.REFERENCE),
         diagnosis=diagnosis,
         controller=measured_controller(scenario),
     )
+    rows = [
+        base.replace(name=f"{scenario.name}-{what}-{i}", seed=int(seed))
+        for i, seed in enumerate(seeds)
+    ]
+    prepared = prepare(rows, robots)
+    result = run_group(prepared, robots)
+    nominal = robots(scenario.robot, options=scenario.robot_options)
+    runs = [make_run(p, nominal, result, i) for i, p in enumerate(prepared)]
+    return [r for r in runs if r.status == "ok"]
 
 
 def fingerprint(scenario: Scenario) -> str:
@@ -277,18 +302,9 @@ def fit_model(scenario: Scenario, robots: RobotCache) -> IdentifiedModel:
     n = spec.identification_runs
     arm = int(fingerprint(scenario), 16) % 2**32  # the arm and trajectory, not the noise seed
     seeds = np.random.SeedSequence([arm, _SALT]).generate_state(n)
-    base = fault_free_copy(
-        scenario, dataclasses.replace(spec, enabled=False, model=MODEL_NOMINAL, calibration="")
-    )
-    rows = [
-        base.replace(name=f"{scenario.name}-identification-{i}", seed=int(seed))
-        for i, seed in enumerate(seeds)
-    ]
-    prepared = prepare(rows, robots)
-    result = run_group(prepared, robots)
+    copies = dataclasses.replace(spec, enabled=False, model=MODEL_NOMINAL, calibration="")
+    ok = fault_free_runs(scenario, copies, seeds, robots, "identification")
     nominal = robots(scenario.robot, options=scenario.robot_options)
-    runs = [make_run(p, nominal, result, i) for i, p in enumerate(prepared)]
-    ok = [r for r in runs if r.status == "ok"]
     if not ok:
         raise ConfigError(
             "every fault-free identification run diverged; the arm cannot be identified",
