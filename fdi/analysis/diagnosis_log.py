@@ -103,9 +103,9 @@ def read_events(path: str | os.PathLike[str]) -> list[Event]:
     Raises:
         LogFormatError: If the file is missing, or ``/events`` does not carry events.
     """
-    from fdi.io.runlog import _events
+    from fdi.io.runlog import log_events
 
-    return _events(McapLog(path, validate_crcs=False))
+    return log_events(McapLog(path, validate_crcs=False))
 
 
 def _absent(n: int, nv: int, dims: tuple[int | str, ...]) -> np.ndarray:

@@ -104,6 +104,7 @@ __all__ = [
     "diagnosis_channels",
     "git_revision",
     "load_run",
+    "log_events",
     "read_json_record",
     "write_run",
 ]
@@ -372,7 +373,7 @@ def load_run(path: str | os.PathLike[str]) -> Run:
     kwargs["observed"] = {k: v for k, v in series.items() if k not in _RUN_FIELDS}
     kwargs.update(
         name=info.get("name", ""),
-        events=_events(log),
+        events=log_events(log),
         metadata=metadata,
         metrics=read_json_record(log, "run.metrics"),
         status=info.get("status", ""),
@@ -428,7 +429,12 @@ def _present(run: Run) -> list[ChannelMap]:
     ]
 
 
-def _events(log: McapLog) -> list[Event]:
+def log_events(log: McapLog) -> list[Event]:
+    """The events of an open run log (``/events``), in log order; none without the channel.
+
+    Raises:
+        LogFormatError: If ``/events`` carries another schema.
+    """
     if EVENTS_TOPIC not in log.channels:
         return []
     if log.channels[EVENTS_TOPIC].schema_name != EVENT.full_name:
