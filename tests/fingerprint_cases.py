@@ -5,6 +5,10 @@ bit for bit as they were. To record the fingerprints anew, after a change that i
 meant to alter outputs (and say so in its commit)::
 
     python tests/fingerprint_cases.py --write
+
+and to record a new case, keeping the recorded ones::
+
+    python tests/fingerprint_cases.py --add
 """
 
 from __future__ import annotations
@@ -32,7 +36,9 @@ ARRAYS = (
 def cases() -> dict[str, list[fdi.Scenario]]:
     """Case name -> the scenarios simulated together (one ``fdi.simulate`` call).
 
-    Every case runs on the ideal arm (the plant is the model), as when they were recorded.
+    Every case runs on the ideal arm (the plant is the model), as when they were recorded,
+    except ``arm2dof-true-arm``: the shipped base's true arm (drawn inertias, friction,
+    actuator delay) without the diagnosis, recorded later to pin the plant's arithmetic.
     """
     nominal = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=2.0)
     faults = tuple(
@@ -50,6 +56,8 @@ def cases() -> dict[str, list[fdi.Scenario]]:
         tolerance=dataclasses.replace(nominal.diagnosis.tolerance, adapt=True, compensate=True),
     )
     ur5 = fdi.Scenario.load("ur5-nominal").ideal().replace(duration=1.0)
+    shipped = fdi.Scenario.load("arm2dof-nominal").replace(duration=2.0)
+    true_arm = shipped.replace(diagnosis=dataclasses.replace(shipped.diagnosis, enabled=False))
     return {
         "paper-feasible": [fdi.Scenario.load("paper-feasible").ideal().replace(duration=1.0)],
         "arm2dof-faults": [
@@ -59,6 +67,10 @@ def cases() -> dict[str, list[fdi.Scenario]]:
         ],
         "arm2dof-tolerance": [nominal.replace(name="a-tol", faults=external, diagnosis=tol)],
         "ur5": [ur5.replace(faults=(fdi.parse_fault("actuator_bias:joint=3,t=0.5,size=5"),))],
+        "arm2dof-true-arm": [
+            true_arm.replace(name="t-free", seed=4),
+            true_arm.replace(name="t-faults", faults=faults),
+        ],
     }
 
 
@@ -101,8 +113,11 @@ def compute(name: str) -> dict[str, dict[str, str]]:
 
 
 if __name__ == "__main__":
-    if sys.argv[1:] != ["--write"]:
-        raise SystemExit("usage: python tests/fingerprint_cases.py --write")
+    if sys.argv[1:] not in (["--write"], ["--add"]):
+        raise SystemExit("usage: python tests/fingerprint_cases.py --write | --add")
     DATA.parent.mkdir(exist_ok=True)
-    DATA.write_text(json.dumps({c: compute(c) for c in cases()}, indent=1, sort_keys=True) + "\n")
+    known = json.loads(DATA.read_text()) if sys.argv[1] == "--add" and DATA.exists() else {}
+    # --add records the cases not recorded yet and keeps every recorded one as it is
+    record = {c: known[c] if c in known else compute(c) for c in cases()}
+    DATA.write_text(json.dumps(record, indent=1, sort_keys=True) + "\n")
     print(f"wrote {DATA}")
