@@ -33,6 +33,7 @@ temporary folder that lives as long as the identifier.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import os
@@ -80,9 +81,16 @@ _SALT = 0x1DE47
 
 def measured_controller(scenario: Scenario) -> ControllerSpec:
     """The scenario's controller reading the measured signals (no observer estimate)."""
+    return _measured(scenario.controller)
+
+
+@functools.lru_cache(maxsize=64)
+def _measured(controller: ControllerSpec) -> ControllerSpec:
+    # built once per controller: a spec's validation reads the rule-base folder, and the
+    # fingerprint of every row of a batch asks for it
     measured = SignalSource.MEASURED
     return dataclasses.replace(
-        scenario.controller, error_rate=measured, error=measured, observer_derivative=False
+        controller, error_rate=measured, error=measured, observer_derivative=False
     )
 
 
