@@ -26,18 +26,14 @@ import time
 from pathlib import Path
 
 import numpy as np
-from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore
+from ros2_read import STAMP0, write_joint_states
 
 from fdi.analysis.dataset_report import write_report
 from fdi.identify import DEFAULT_V_S
 from fdi.robot import Robot
-from fdi.ros2._cdr import _layout_joint_state
 from fdi.ros2.diagnose import diagnose
 from fdi.ros2.diagnosis_log import write_outputs
 
-JS = "sensor_msgs/msg/JointState"
-STAMP0 = 1_760_000_000_000_000_000
 FAULT = (400.0, 401.0, 3, 2.0)  # t0 s, t1 s, joint index, N·m
 
 
@@ -71,21 +67,9 @@ def motion(robot: Robot, t: np.ndarray, seed: int) -> tuple[np.ndarray, ...]:
 
 
 def write_bag(folder: Path, robot: Robot, minutes: float, rate: float, seed: int = 0) -> int:
-    """The bag; CDR rows built with numpy from one template. Returns messages written."""
-    store = get_typestore(Stores.ROS2_HUMBLE)
-    types = store.types
+    """The bag (:func:`ros2_read.write_joint_states`). Returns messages written."""
     names = [*robot.joint_names, "panda_finger_joint1", "panda_finger_joint2"]
     k, nv = len(names), robot.nv
-    tmpl = types[JS](
-        header=types["std_msgs/msg/Header"](
-            stamp=types["builtin_interfaces/msg/Time"](sec=0, nanosec=0), frame_id=""
-        ),
-        name=names,
-        position=np.zeros(k),
-        velocity=np.zeros(k),
-        effort=np.zeros(k),
-    )
-    raw = np.frombuffer(bytes(store.serialize_cdr(tmpl, JS)), dtype=np.uint8)
     rng = np.random.default_rng(seed)
     n_all = int(minutes * 60 * rate)
     keep = rng.random(n_all) >= 0.01  # 1 % dropped
@@ -95,20 +79,10 @@ def write_bag(folder: Path, robot: Robot, minutes: float, rate: float, seed: int
     q, v, tau = motion(robot, t, seed)
     n = len(t)
     pad = np.zeros((n, k - nv))
-    floats = [np.concatenate([x, pad], axis=1) for x in (q, v, tau)]
     stamps = STAMP0 + np.round(t * 1e9).astype(np.int64)
-    rows = np.tile(raw, (n, 1))
-    rows[:, 4:8] = (stamps // 10**9).astype("<i4").view(np.uint8).reshape(n, 4)
-    rows[:, 8:12] = (stamps % 10**9).astype("<u4").view(np.uint8).reshape(n, 4)
-    lay = _layout_joint_state(raw.tobytes(), [])
-    for f, x in zip(("position", "velocity", "effort"), floats, strict=True):
-        off = int(lay.offsets[f][0])
-        rows[:, off : off + 8 * k] = np.ascontiguousarray(x).view(np.uint8).reshape(n, 8 * k)
-    log = stamps + 250_000 + rng.integers(0, 400_000, n)
-    with Writer(folder, version=8, storage_plugin=StoragePlugin.MCAP) as w:
-        conn = w.add_connection("/joint_states", JS, typestore=store)
-        for i in range(n):
-            w.write(conn, int(log[i]), rows[i].tobytes())
+    write_joint_states(
+        folder, names, stamps, *(np.concatenate([x, pad], axis=1) for x in (q, v, tau)), rng
+    )
     return n
 
 

@@ -37,12 +37,23 @@ T = TypeVar("T")
 STAMP0 = 1_760_000_000_000_000_000
 
 
-def write_bag(folder: Path, n: int, nv: int, rate: float, seed: int = 0) -> list[str]:
-    """A bag of ``n`` JointState messages; CDR rows built with numpy from one template."""
+def write_joint_states(
+    folder: Path,
+    names: list[str],
+    stamps: np.ndarray,
+    q: np.ndarray,
+    v: np.ndarray,
+    tau: np.ndarray,
+    rng: np.random.Generator,
+) -> None:
+    """A bag of ``/joint_states``: one JointState per header stamp (ns), ``(n, len(names))``.
+
+    The CDR rows are built with numpy from one template message; the recorder's
+    receive times lag the stamps by 0.25 to 0.65 ms (drawn from ``rng``).
+    """
     store = get_typestore(Stores.ROS2_HUMBLE)
     types = store.types
-    names = [f"arm_joint_{i}" for i in range(1, nv + 1)] + ["gripper_joint"]
-    k = len(names)
+    k, n = len(names), len(stamps)
     tmpl = types[JS](
         header=types["std_msgs/msg/Header"](
             stamp=types["builtin_interfaces/msg/Time"](sec=0, nanosec=0), frame_id=""
@@ -53,6 +64,29 @@ def write_bag(folder: Path, n: int, nv: int, rate: float, seed: int = 0) -> list
         effort=np.zeros(k),
     )
     raw = np.frombuffer(bytes(store.serialize_cdr(tmpl, JS)), dtype=np.uint8)
+    rows = np.tile(raw, (n, 1))
+    rows[:, 4:8] = (stamps // 10**9).astype("<i4").view(np.uint8).reshape(n, 4)
+    rows[:, 8:12] = (stamps % 10**9).astype("<u4").view(np.uint8).reshape(n, 4)
+    lay = _layout_joint_state(raw.tobytes(), [])  # byte offset of every float
+    for f, x in zip(("position", "velocity", "effort"), (q, v, tau), strict=True):
+        off = int(lay.offsets[f][0])
+        rows[:, off : off + 8 * k] = np.ascontiguousarray(x).view(np.uint8).reshape(n, 8 * k)
+    log = stamps + 250_000 + rng.integers(0, 400_000, n)  # recorder's receive time
+    with Writer(folder, version=8, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection("/joint_states", JS, typestore=store)
+        for i in range(n):
+            w.write(conn, int(log[i]), rows[i].tobytes())
+    check = store.deserialize_cdr(rows[n // 2].tobytes(), JS)
+    if not np.array_equal(check.position, q[n // 2]) or not np.array_equal(
+        check.effort, tau[n // 2]
+    ):
+        raise RuntimeError("benchmark bag layout is wrong")
+
+
+def write_bag(folder: Path, n: int, nv: int, rate: float, seed: int = 0) -> list[str]:
+    """A bag of ``n`` JointState messages of smooth motion with jittered stamps."""
+    names = [f"arm_joint_{i}" for i in range(1, nv + 1)] + ["gripper_joint"]
+    k = len(names)
     rng = np.random.default_rng(seed)
     period = 1e9 / rate
     stamps = (STAMP0 + np.round(np.arange(n) * period + rng.uniform(-150e3, 150e3, n))).astype(
@@ -63,26 +97,7 @@ def write_bag(folder: Path, n: int, nv: int, rate: float, seed: int = 0) -> list
     q = np.sin(w * t[:, None])  # smooth joint motion
     v = w * np.cos(w * t[:, None])
     tau = 10 * np.sin(2 * w * t[:, None])
-    floats = np.concatenate([q, v, tau], axis=1)  # position, velocity, effort back to back
-    rows = np.tile(raw, (n, 1))
-    rows[:, 4:8] = (stamps // 10**9).astype("<i4").view(np.uint8).reshape(n, 4)
-    rows[:, 8:12] = (stamps % 10**9).astype("<u4").view(np.uint8).reshape(n, 4)
-    lay = _layout_joint_state(raw.tobytes(), [])  # byte offset of every float
-    for j, f in enumerate(("position", "velocity", "effort")):
-        off = int(lay.offsets[f][0])
-        rows[:, off : off + 8 * k] = (
-            np.ascontiguousarray(floats[:, j * k : (j + 1) * k]).view(np.uint8).reshape(n, 8 * k)
-        )
-    log = stamps + 250_000 + rng.integers(0, 400_000, n)  # recorder's receive time
-    with Writer(folder, version=8, storage_plugin=StoragePlugin.MCAP) as w_:
-        conn = w_.add_connection("/joint_states", JS, typestore=store)
-        for i in range(n):
-            w_.write(conn, int(log[i]), rows[i].tobytes())
-    check = store.deserialize_cdr(rows[n // 2].tobytes(), JS)
-    if not np.array_equal(check.position, q[n // 2]) or not np.array_equal(
-        check.effort, tau[n // 2]
-    ):
-        raise RuntimeError("benchmark bag layout is wrong")
+    write_joint_states(folder, names, stamps, q, v, tau, rng)
     return names[:nv]
 
 
