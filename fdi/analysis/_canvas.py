@@ -112,11 +112,49 @@ def figure_grid(
     :func:`outside_legend` with :data:`LEGEND_MARGIN`) and ``hgap`` the gap
     between rows.
     """
-    fig = Figure(figsize=(width, height), dpi=DPI)
-    FigureCanvasAgg(fig)
     left, bottom, wgap = 0.9, 0.6, 0.95
     aw = (width - left - right - (ncols - 1) * wgap) / ncols
     ah = (height - top - bottom - (nrows - 1) * hgap) / nrows
+    return inch_grid(
+        width,
+        height,
+        nrows,
+        ncols,
+        aw,
+        ah,
+        left=left,
+        bottom=bottom,
+        top=top,
+        right=right,
+        wgap=wgap,
+        hgap=hgap,
+        sharex=sharex,
+    )
+
+
+def inch_grid(
+    width: float,
+    height: float,
+    nrows: int,
+    ncols: int,
+    aw: float,
+    ah: float,
+    *,
+    left: float,
+    bottom: float,
+    top: float,
+    right: float,
+    wgap: float,
+    hgap: float,
+    sharex: bool | Literal["none", "all", "row", "col"] = False,
+) -> tuple[Figure, np.ndarray]:
+    """A ``width x height`` inch figure on its own Agg canvas, axes of ``aw x ah`` inches.
+
+    Every margin and gap is in inches: ``width = left + right + ncols aw + (ncols - 1)
+    wgap``, and the same for the height.
+    """
+    fig = Figure(figsize=(width, height), dpi=DPI)
+    FigureCanvasAgg(fig)
     grid = fig.subplots(
         nrows,
         ncols,

@@ -25,7 +25,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from fdi.analysis._canvas import DPI
 from fdi.analysis.report_tables import size_unit
 
 if TYPE_CHECKING:
@@ -92,27 +91,24 @@ def _figure(
     hgap: float = 0.75,
 ) -> tuple[Figure, np.ndarray]:
     """A figure of ``nrows x ncols`` axes of ``aw x ah`` inches, every margin in inches."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+    from fdi.analysis._canvas import inch_grid
 
     width = left + right + ncols * aw + (ncols - 1) * wgap
     height = bottom + top + nrows * ah + (nrows - 1) * hgap
-    fig = Figure(figsize=(width, height), dpi=DPI)
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(
+    return inch_grid(
+        width,
+        height,
         nrows,
         ncols,
-        squeeze=False,
-        gridspec_kw={
-            "left": left / width,
-            "right": 1 - right / width,
-            "bottom": bottom / height,
-            "top": 1 - top / height,
-            "wspace": wgap / aw,
-            "hspace": hgap / ah,
-        },
+        aw,
+        ah,
+        left=left,
+        bottom=bottom,
+        top=top,
+        right=right,
+        wgap=wgap,
+        hgap=hgap,
     )
-    return fig, axes
 
 
 def _grid(n: int, ncols: int, w: float = 2.6, h: float = 1.8) -> tuple[Figure, np.ndarray]:
