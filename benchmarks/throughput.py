@@ -9,12 +9,14 @@ process, one core: BLAS threads are pinned to 1.
 
 The paper scenario runs the described loop (the fuzzy PID on the Kalman
 observer's error rate, gains adapted from the diagnosis); ``batch_N_measured_rate``
-is the same batch on the measured error rate without the adaptation, and the
+is the same batch on the measured error rate without the adaptation (and
+``batch_N_described_over_measured_rate`` the CPU ratio of the two, run in turn), and the
 runs without the diagnosis read the measured error rate too. The runs of a batch
 are one physical arm (the scenario's, its seed pinned) with other noise seeds, as
 in a campaign; ``--ideal`` runs the exact model instead.
 
-    python benchmarks/throughput.py [--batch 256] [--duration 8] [--repeat 3] [--ideal]
+    python benchmarks/throughput.py [--batch 256] [--duration 8] [--repeat 3] [--pairs 5]
+                                    [--ideal]
 """
 
 from __future__ import annotations
@@ -76,6 +78,28 @@ def _loop_rate(scenarios, repeat: int, log: bool) -> dict:
     return {"seconds": round(seconds, 4), "run_steps_per_s": round(steps / seconds)}
 
 
+def _paired_cost(a, b, pairs: int) -> dict:
+    """CPU time of simulating ``a`` over that of ``b``, the two in turn (A B A B ...).
+
+    Each pair's ratio is taken on the process's CPU clock, so a change of the machine's
+    speed between pairs cancels; the median pair is the figure.
+    """
+    ratios = []
+    for _ in range(pairs):
+        t0 = time.process_time()
+        fdi.simulate(a)
+        t1 = time.process_time()
+        fdi.simulate(b)
+        ratios.append((t1 - t0) / (time.process_time() - t1))
+    ratios.sort()
+    return {
+        "pairs": pairs,
+        "cpu_ratio_median": round(ratios[len(ratios) // 2], 4),
+        "cpu_ratio_min": round(ratios[0], 4),
+        "cpu_ratio_max": round(ratios[-1], 4),
+    }
+
+
 def _pinocchio_per_step(robot: Robot, gravity: bool, n: int = 20000) -> float:
     """µs per run-step of the Pinocchio calls alone: ABA for the plant (+ g for the controller)."""
     rng = np.random.default_rng(0)
@@ -112,6 +136,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--duration", type=float, default=8.0, help="simulated seconds per run")
     p.add_argument("--repeat", type=int, default=3, help="best of this many timings")
     p.add_argument("--ideal", action="store_true", help="the exact model as the plant")
+    p.add_argument(
+        "--pairs", type=int, default=5, help="alternated pairs for the described loop's cost"
+    )
     args = p.parse_args(argv)
 
     one = _scenarios(1, args.duration, ideal=args.ideal)
@@ -133,6 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     bare_bn_on = _loop_rate(bare_many, rep, log=True)
     measured = _scenarios(args.batch, args.duration, measured=True, ideal=args.ideal)
     measured_bn_off = _loop_rate(measured, rep, False)
+    described_cost = _paired_cost(many, measured, args.pairs)
 
     runs = fdi.simulate(many[: min(32, args.batch)])
     steps = sum(r.n_steps for r in runs)
@@ -154,6 +182,8 @@ def main(argv: list[str] | None = None) -> int:
         f"batch_{args.batch}": {"logging_off": bn_off, "logging_on": bn_on},
         # the fuzzy PID on the measured error rate, without the adaptation: the loop of before
         f"batch_{args.batch}_measured_rate": {"logging_off": measured_bn_off},
+        # the described loop's CPU over the loop of before, in turn (target: <= 1.05)
+        f"batch_{args.batch}_described_over_measured_rate": described_cost,
         "without_diagnosis": {
             "batch_1": {"logging_on": bare_b1_on},
             f"batch_{args.batch}": {"logging_off": bare_bn_off, "logging_on": bare_bn_on},

@@ -223,6 +223,7 @@ class BatchDiagnosis:
         self._last_open = np.full(batch, -np.inf)
         self.isolations: list[list[IsolationEvent]] = [[] for _ in range(batch)]
         self.diagnosed = np.zeros((batch, nv), dtype=bool)
+        self._y_q = self._y_v = np.zeros((batch, nv))  # step k's samples, for command()
 
     @property
     def bank(self) -> ObserverBank:
@@ -232,28 +233,34 @@ class BatchDiagnosis:
     def step(self, k: int, y_q: np.ndarray, y_v: np.ndarray, tau_cmd: np.ndarray) -> None:
         """Advance the observers and detectors with step ``k``'s signals, each ``(B, nv)``.
 
-        ``y_q`` and ``y_v`` are the measured samples, NaN where one is lost: the
-        observers then hold their last sample (the Kalman filter skips its
-        correction) and the consistency residual is NaN, which raises no alarm;
-        the loss itself is reported through :meth:`check_validity`. ``tau_cmd``
-        is the command as the controller gave it (after any compensation): the
-        observers see it within the effort limits and less the model's friction,
-        the isolator as it was.
+        The same as :meth:`measure` then :meth:`command`. ``y_q`` and ``y_v`` are the
+        measured samples, NaN where one is lost: the observers then hold their last
+        sample (the Kalman filter skips its correction) and the consistency residual is
+        NaN, which raises no alarm; the loss itself is reported through
+        :meth:`check_validity`. ``tau_cmd`` is the command as the controller gave it
+        (after any compensation): the observers see it within the effort limits and
+        less the model's friction, the isolator as it was.
         """
-        tau_obs = self._tau_obs
-        np.minimum(np.maximum(tau_cmd, self._tau_lo, out=tau_obs), self._tau_hi, out=tau_obs)
+        self.measure(k, y_q, y_v)
+        self.command(k, tau_cmd)
+
+    def measure(self, k: int, y_q: np.ndarray, y_v: np.ndarray) -> None:
+        """Step the observers and detectors on step ``k``'s measured samples ``(B, nv)``.
+
+        Every residual of step ``k`` needs the command of step ``k - 1`` only, so the
+        diagnosis of step ``k`` is known before the controller acts; :meth:`command`
+        then takes ``tau_k`` (and runs the isolations due at ``k``).
+        """
         if self._friction is not None:
-            # tau_o = clip(tau_cmd) - tau_f(v_h)
+            # v_h: the last finite measured velocity, for tau_f(v_h) in command()
             if math.isfinite(np.add.reduce(y_v, axis=None)):  # every sample finite
                 np.copyto(self._v_held, y_v)
             else:
                 np.copyto(self._v_held, y_v, where=np.isfinite(y_v))
-            tau_obs -= self._friction(self._v_held)
-        self._bank.update(y_q, y_v, tau_obs)
+        self._bank.measure(y_q, y_v)
         for series, obs, attr in self._record:
             series[k] = getattr(obs, attr)
-        if self._detect:  # what the isolator reads back
-            self._recent.write(k, y_q, y_v, tau_cmd, self.residual[k], self.nis[k])
+        self._y_q, self._y_v = y_q, y_v
         c = self.consistency[k]
         if k > 0:
             # c = (y_q[k] - y_q[k-1]) / dt - (w y_v[k] + (1 - w) y_v[k-1])
@@ -281,6 +288,17 @@ class BatchDiagnosis:
                 elif self._alarmed[i]:  # the tracker must see the alarms end
                     self._alarmed[i] = False
                     tracker.update(alarms, t, det.statistic, det.threshold)
+
+    def command(self, k: int, tau_cmd: np.ndarray) -> None:
+        """Take step ``k``'s command ``(B, nv)``, after :meth:`measure` of that step."""
+        tau_obs = self._tau_obs
+        np.minimum(np.maximum(tau_cmd, self._tau_lo, out=tau_obs), self._tau_hi, out=tau_obs)
+        if self._friction is not None:
+            # tau_o = clip(tau_cmd) - tau_f(v_h)
+            tau_obs -= self._friction(self._v_held)
+        self._bank.command(tau_obs)
+        if self._detect:  # what the isolator reads back
+            self._recent.write(k, self._y_q, self._y_v, tau_cmd, self.residual[k], self.nis[k])
         if self._pending:
             self._isolate_due(k)
 

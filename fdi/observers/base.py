@@ -75,8 +75,11 @@ class Observer(abc.ABC):
         """
         if self._terms is None:
             raise RuntimeError(f"{type(self).__name__}: call reset(batch) before update")
-        self._terms.update(q_meas, v_meas, tau_cmd)
-        return self.step(self._terms)
+        self._terms.measure(q_meas, v_meas)
+        residual = self.step(self._terms)
+        self._terms.command(tau_cmd)
+        self.command(self._terms)
+        return residual
 
     @abc.abstractmethod
     def _reset(self, batch: int) -> None:
@@ -84,7 +87,14 @@ class Observer(abc.ABC):
 
     @abc.abstractmethod
     def step(self, terms: DynamicsTerms) -> np.ndarray:
-        """Advance one step from terms already updated for it; return the residual."""
+        """Advance one step from terms measured for it; return the residual.
+
+        ``terms.tau`` still holds the command of the previous step here: the command of
+        this step reaches :meth:`command` once the controller has given it.
+        """
+
+    def command(self, terms: DynamicsTerms) -> None:  # noqa: B027 (a hook, empty by default)
+        """Take this step's command (``terms.tau``), after :meth:`step`; nothing by default."""
 
 
 class ObserverBank:
@@ -122,9 +132,24 @@ class ObserverBank:
     def update(
         self, q_meas: np.ndarray, v_meas: np.ndarray, tau_cmd: np.ndarray
     ) -> dict[str, np.ndarray]:
-        """Advance every observer one step; return name -> residual (B, nv)."""
-        self.terms.update(q_meas, v_meas, tau_cmd)
+        """Advance every observer one step; return name -> residual (B, nv).
+
+        The same as :meth:`measure` then :meth:`command`.
+        """
+        residuals = self.measure(q_meas, v_meas)
+        self.command(tau_cmd)
+        return residuals
+
+    def measure(self, q_meas: np.ndarray, v_meas: np.ndarray) -> dict[str, np.ndarray]:
+        """Step every observer on step ``k``'s measurements; return name -> residual (B, nv)."""
+        self.terms.measure(q_meas, v_meas)
         return {name: obs.step(self.terms) for name, obs in self.observers.items()}
+
+    def command(self, tau_cmd: np.ndarray) -> None:
+        """Take step ``k``'s command (B, nv), after :meth:`measure`."""
+        self.terms.command(tau_cmd)
+        for obs in self.observers.values():
+            obs.command(self.terms)
 
 
 def run_offline(

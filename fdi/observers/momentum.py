@@ -123,6 +123,8 @@ class MomentumObserver(Observer):
     def _reset(self, batch: int) -> None:
         self._p_hat = np.zeros((batch, self.robot.nv))
         self._drift = np.zeros((batch, self.robot.nv))
+        self._coriolis_t_v = np.zeros((batch, self.robot.nv))
+        self._g = np.zeros((batch, self.robot.nv))
 
     def step(self, terms: DynamicsTerms) -> np.ndarray:
         """Advance the observer with the terms of this step; return the residual (B, nv)."""
@@ -146,7 +148,12 @@ class MomentumObserver(Observer):
             self._p_hat += self.dt * (self._drift + self._residual)
         # r_k = K (p_k - p_hat_k)
         np.multiply(self.gain, p - self._p_hat, out=self._residual)
-        # tau_k + C^T(q_k, v_k) v_k - g(q_k), for the next step
-        coriolis_t_v = np.einsum("bji,bj->bi", robot.coriolis(q, v), v)
-        np.subtract(terms.tau + coriolis_t_v, g, out=self._drift)
+        # C^T(q_k, v_k) v_k and g(q_k); the command of step k joins them in command()
+        self._coriolis_t_v = np.einsum("bji,bj->bi", robot.coriolis(q, v), v)
+        self._g = g
         return self._residual
+
+    def command(self, terms: DynamicsTerms) -> None:
+        """The drift of the next step, ``tau_k + C^T(q_k, v_k) v_k - g(q_k)`` (Coriolis form)."""
+        if self.config.form is MomentumForm.CORIOLIS:
+            np.subtract(terms.tau + self._coriolis_t_v, self._g, out=self._drift)

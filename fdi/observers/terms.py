@@ -24,6 +24,11 @@ mass matrix ``M(q_k)`` (``nv + 1`` more RNEA columns per row:
 ``M e_j = RNEA(q, 0, e_j) - RNEA(q, 0, 0)``) is evaluated every ``mass_every``
 steps for the Kalman filter's measurement covariance.
 
+In a closed loop the terms of step ``k`` are taken in two calls:
+:meth:`DynamicsTerms.measure` with ``q_k``, ``v_k`` (``raw_k`` needs ``tau_{k-1}``
+only, so the observers can step before the controller acts) and
+:meth:`DynamicsTerms.command` with ``tau_k``; :meth:`DynamicsTerms.update` is both.
+
 Measurements that are not finite (a sensor dropout) are replaced, row by row,
 by the last finite sample (zeros before the first); :attr:`DynamicsTerms.measured`
 flags the rows whose current sample was finite.
@@ -93,19 +98,35 @@ class DynamicsTerms:
                 self._as[j + 1, :, j] = 1.0
 
     def update(self, q_meas: np.ndarray, v_meas: np.ndarray, tau_cmd: np.ndarray) -> None:
-        """Take step ``k``'s measurements and command, arrays (B, nv); compute the terms."""
-        shape = (self.batch, self.robot.nv)
-        for name, x in (("q_meas", q_meas), ("v_meas", v_meas), ("tau_cmd", tau_cmd)):
-            if getattr(x, "shape", None) != shape:
-                raise ValueError(
-                    f"{name} must have shape {shape} (batch, nv), got {np.shape(x)}; "
-                    "call reset(batch) first"
-                )
+        """Take step ``k``'s measurements and command, arrays (B, nv); compute the terms.
+
+        The same as :meth:`measure` then :meth:`command`.
+        """
+        self.measure(q_meas, v_meas)
+        self.command(tau_cmd)
+
+    def measure(self, q_meas: np.ndarray, v_meas: np.ndarray) -> None:
+        """Take step ``k``'s measurements (B, nv) and compute the terms of step ``k``.
+
+        ``raw_k`` needs the command of step ``k - 1`` only, so the terms (and the
+        observers stepped on them) are known before the controller gives ``tau_k``,
+        which :meth:`command` then takes.
+        """
+        self._check("q_meas", q_meas)
+        self._check("v_meas", v_meas)
         # Swap buffers: what was step k is now step k - 1.
         self._q0, self.q = self.q, self._q0
         self._v0, self.v = self.v, self._v0
-        self._tau0, self.tau = self.tau, self._tau0
-        self._hold(q_meas, v_meas, tau_cmd)
+        np.copyto(self.q, q_meas)
+        np.copyto(self.v, v_meas)
+        if math.isfinite(float(self.q.sum() + self.v.sum())):
+            self.measured.fill(True)
+        else:
+            # rows that are not finite keep the previous step's values (zeros after a reset)
+            for cur, old in ((self.q, self._q0), (self.v, self._v0)):
+                bad = ~np.isfinite(cur)
+                cur[bad] = old[bad]
+            self.measured = np.isfinite(q_meas).all(axis=1) & np.isfinite(v_meas).all(axis=1)
         self.step += 1
         self.mass_updated = bool(self.mass_every) and self.step % self.mass_every == 0
         if self.mass_updated:
@@ -115,22 +136,25 @@ class DynamicsTerms:
         # a_{k-1} = (v_k - v_{k-1}) / dt
         acc = np.subtract(self.v, self._v0, out=self._acc)
         acc *= 1.0 / self.dt
-        # raw_k = RNEA(q_{k-1}, v_{k-1}, a_{k-1}) - tau_{k-1}
-        np.subtract(self.robot.inverse_dynamics(self._q0, self._v0, acc), self._tau0, out=self.raw)
+        # raw_k = RNEA(q_{k-1}, v_{k-1}, a_{k-1}) - tau_{k-1}   (tau still holds step k - 1's)
+        np.subtract(self.robot.inverse_dynamics(self._q0, self._v0, acc), self.tau, out=self.raw)
 
-    def _hold(self, q_meas: np.ndarray, v_meas: np.ndarray, tau_cmd: np.ndarray) -> None:
-        """Copy the inputs; rows that are not finite keep the previous step's values."""
-        np.copyto(self.q, q_meas)
-        np.copyto(self.v, v_meas)
+    def command(self, tau_cmd: np.ndarray) -> None:
+        """Take step ``k``'s command (B, nv), held over ``[t_k, t_{k+1}]``; a non-finite one holds."""
+        self._check("tau_cmd", tau_cmd)
+        self._tau0, self.tau = self.tau, self._tau0
         np.copyto(self.tau, tau_cmd)
-        if math.isfinite(float(self.q.sum() + self.v.sum() + self.tau.sum())):
-            self.measured.fill(True)
-            return
-        # The previous buffers hold step k - 1 (zeros after a reset).
-        for cur, old in ((self.q, self._q0), (self.v, self._v0), (self.tau, self._tau0)):
-            bad = ~np.isfinite(cur)
-            cur[bad] = old[bad]
-        self.measured = np.isfinite(q_meas).all(axis=1) & np.isfinite(v_meas).all(axis=1)
+        if not math.isfinite(float(self.tau.sum())):
+            bad = ~np.isfinite(self.tau)
+            self.tau[bad] = self._tau0[bad]
+
+    def _check(self, name: str, x: np.ndarray) -> None:
+        shape = (self.batch, self.robot.nv)
+        if getattr(x, "shape", None) != shape:
+            raise ValueError(
+                f"{name} must have shape {shape} (batch, nv), got {np.shape(x)}; "
+                "call reset(batch) first"
+            )
 
     def _mass(self) -> None:
         """``M(q_k)`` from one batched RNEA call of ``nv + 1`` columns per row at ``(q_k, 0)``."""

@@ -1,25 +1,24 @@
 """The controller's state estimate, from the diagnosis's Kalman observer, causal at every step.
 
 The Kalman observer (:mod:`fdi.observers.kalman`) estimates the momentum
-``p = M(q) v`` and the disturbance torque ``d``; after its step ``k - 1`` (fed
-with the measurement of step ``k - 1`` and the command of step ``k - 2``) it
-holds the posterior ``p_hat = z - e`` with ``z = M(q) y_v`` and
-``e = momentum_error``. Before the controller's step ``k`` this module predicts
-the velocity one step on with the observer's own model (the nominal one, or the
-identified one of ``diagnosis.model``, in which ``p`` and ``d`` are estimated), the
-command of step ``k - 1`` (as the observer saw it, within the effort limits and
-less the model's friction) and ``d_hat``::
+``p = M(q) v`` and the disturbance torque ``d``. Its correction at step ``k``
+needs the measurement of step ``k`` and the command of step ``k - 1`` only
+(:meth:`fdi.observers.DynamicsTerms.measure`), so the loop steps the diagnosis on
+step ``k``'s samples *before* the controller acts, and hands the command to it
+afterwards. The observer then holds the posterior ``p_hat_k = z_k - e_k`` with
+``z_k = M(q_k) y_v,k`` and ``e_k = momentum_error``, and the controller of step
+``k`` reads its velocity::
 
-    v_hat_{k-1} = y_v,{k-1} - M(q_{k-1})^-1 e_{k-1}                posterior velocity
-    v_hat_k     = v_hat_{k-1} + dt M^-1 (tau_{k-1} + d_hat_{k-1} - C v - g)
-                = y_v,{k-1} + dt ABA(q_{k-1}, y_v,{k-1}, tau_{k-1} + d_hat_{k-1} - e_{k-1} / dt)
+    v_hat_k = M^-1 p_hat_k = y_v,k - M(q_j)^-1 e_k                  posterior velocity
 
-(one ABA of that model per row and step; ``C v`` is taken at the measured ``y_v``,
-which changes ``v_hat`` by ``dt M^-1 C (y_v - v_hat)``, far below the noise).
-So the controller of step ``k`` uses the observer's estimate updated with the
-measurement of step ``k - 1``, propagated to step ``k``; it reads nothing of
-step ``k`` but the position sample below, and the loop stays causal. The
-diagnosis keeps running after the control step as before.
+with ``M`` of the observer's own model (the nominal one, or the identified one of
+``diagnosis.model``, in which ``p`` and ``d`` are estimated) at the last step
+``j <= k`` the diagnosis evaluated it (every ``mass_every`` = 10 steps; in 10 ms
+at its speed limit the mass matrix of ``arm2dof`` changes by under 0.1 %, and
+``e_k`` is a correction of the order of the noise). This costs one batched
+``nv x nv`` product per step and an inverse every ``mass_every`` steps: no
+dynamics call of its own. The estimate uses everything measured up to step ``k``
+and nothing later, so the loop stays causal.
 
 The position estimate integrates that velocity and corrects with the measured
 position, a steady-state scalar Kalman filter per joint::
@@ -35,20 +34,19 @@ step, a 25 ms time constant. Without position noise ``L`` = 1 (``q_hat = y_q``).
 
 Fallback: where the estimate is not valid the controller gets the held measured
 sample (what the measured-rate loop uses), and the position filter restarts
-there: at step 0 (no posterior yet), on rows whose observer skipped its
-correction at step ``k - 1`` (a lost sample: the posterior is an uncorrected
-prediction), where the position sample of step ``k`` is lost or a value is not
-finite, and where the observer's model does not hold: its NIS of step
-``k - 1`` above the ``1 - 1e-3`` quantile of ``χ²(nv)`` (13.8 for two joints;
-:data:`GATE_RATE`), as at an abrupt torque step, while ``d_hat`` has not caught
-up (without the gate ``v_hat`` misses the measured rate by up to 0.4 rad/s for
-about 30 ms after the end of the paper's -10 N·m actuator step). Healthy, the
-gate takes the measurement on about 0.1 % of the steps. The gate acts from the
-second step of such a step on: the first, whose measurement the estimate does
-not read yet, carries the whole one-step error (0.22 rad/s on the paper's
-elbow at 251 ms). The velocity posterior
-starts at the measurement (``P_0 = R``), so there is no other convergence
-phase to wait for. :attr:`LoopEstimate.valid` records which rows used the estimate.
+there: at step 0 (no innovation yet), on rows whose observer skipped its
+correction at step ``k`` or whose sample of step ``k`` is lost (the held
+sample), where a value is not finite, and where the observer's model does not
+hold: its NIS of step ``k`` above the ``1 - 1e-3`` quantile of ``χ²(nv)`` (13.8
+for two joints; :data:`GATE_RATE`), as at an abrupt torque step, while ``d_hat``
+has not caught up (without the gate ``v_hat`` misses the measured rate by up to
+0.4 rad/s for about 30 ms after the end of the paper's -10 N·m actuator step).
+Since the estimate reads the innovation of its own step, the gate acts from the
+first step such a change shows in the measurement. Healthy, the gate takes the
+measurement on about 0.1 % of the steps (on a true arm with the fitted
+disturbance intensity, about 1 %). The velocity posterior starts at the
+measurement (``P_0 = R``), so there is no other convergence phase to wait for.
+:attr:`LoopEstimate.valid` records which rows used the estimate.
 """
 
 from __future__ import annotations
@@ -90,7 +88,7 @@ class LoopEstimate:
 
     Args:
         kalman: The diagnosis's Kalman observer (read after each of its steps).
-        terms: The terms that observer steps on (held samples and command of its last step).
+        terms: The terms that observer steps on (the held samples of its last step).
         nominal: The model the observer runs on (its ``robot``).
         noise: The sensor model the diagnosis assumes.
         dt: Control period, s.
@@ -122,7 +120,7 @@ class LoopEstimate:
         self._exact = bool(np.all(self._gain == 1.0))
         self.q_hat, self.v_hat = np.zeros((b, nv)), np.zeros((b, nv))
         self.valid = np.zeros(b, dtype=bool)
-        self._force = np.empty((b, nv))
+        self._mass_inv: np.ndarray | None = None
         self.nis_gate: float | None = None
         if gate_rate is not None:
             from scipy import stats
@@ -149,7 +147,7 @@ class LoopEstimate:
     def update(
         self, k: int, u_q: np.ndarray, u_v: np.ndarray, sample_ok: np.ndarray | None
     ) -> None:
-        """The estimate for step ``k`` from the observer after step ``k - 1``.
+        """The estimate for step ``k`` from the observer after its correction at step ``k``.
 
         Args:
             k: Step.
@@ -158,20 +156,20 @@ class LoopEstimate:
             sample_ok: ``(B, nv)`` False where step ``k``'s sample is lost (``None``: all fine).
         """
         terms = self._terms
-        if k == 0 or terms.step != k - 1:
+        current = terms.step == k
+        if current and (terms.mass_updated or self._mass_inv is None):
+            # M(q_j)^-1 at each evaluation of M (every mass_every steps)
+            self._mass_inv = np.linalg.inv(terms.mass)
+        if k == 0 or not current:
             np.copyto(self.q_hat, u_q)
             np.copyto(self.v_hat, u_v)
             self.valid.fill(False)
             return
         kf, dt = self._kf, self.dt
-        # force = tau_{k-1} + d_hat_{k-1} - e_{k-1} / dt
-        force = np.multiply(kf.momentum_error, -1.0 / dt, out=self._force)
-        force += terms.tau
-        force += kf.d_hat
-        # v_hat_k = y_v,{k-1} + dt ABA(q_{k-1}, y_v,{k-1}, force)
-        acc = self._robot.forward_dynamics(terms.q, terms.v, force)
-        v_hat = np.multiply(acc, dt, out=acc)
-        v_hat += terms.v
+        assert self._mass_inv is not None
+        # v_hat_k = y_v,k - M(q_j)^-1 e_k
+        v_hat = np.einsum("bij,bj->bi", self._mass_inv, kf.momentum_error)
+        np.subtract(terms.v, v_hat, out=v_hat)
         # q_hat_k = q_pred + L (y_q,k - q_pred), q_pred = q_hat_{k-1} + dt v_hat_k
         if self._exact:
             q_hat = np.array(u_q, dtype=float)
@@ -179,7 +177,7 @@ class LoopEstimate:
             q_pred = self.q_hat + dt * v_hat
             q_hat = q_pred + self._gain * (u_q - q_pred)
         if self.nis_gate is not None:
-            # the observer's innovation is consistent: nis_{k-1} <= chi2 quantile (False for a
+            # the observer's innovation is consistent: nis_k <= chi2 quantile (False for a
             # NaN, as after a skipped correction, and for a filter gone non-finite)
             valid = np.less_equal(kf.nis, self.nis_gate)
         else:
@@ -238,8 +236,9 @@ def replay_estimate(
     for k in range(n):
         y_q, y_v = q_meas[k : k + 1], v_meas[k : k + 1]
         u_q, u_v = hold(y_q, y_v)
+        terms.measure(y_q, y_v)
+        kf.step(terms)
         est.update(k, u_q, u_v, hold.valid)
         q_hat[k], v_hat[k] = est.q_hat[0], est.v_hat[0]
-        terms.update(y_q, y_v, np.clip(tau_cmd[k : k + 1], -hi, hi))
-        kf.step(terms)
+        terms.command(np.clip(tau_cmd[k : k + 1], -hi, hi))
     return q_hat, v_hat

@@ -7,9 +7,10 @@ For every step ``k`` with ``t = k dt`` and every scenario of the batch::
     y_q, y_v = sensor_faults(y_q, y_v)   logged as measured (NaN for a lost sample)
     u_q, u_v = hold(y_q, y_v)            the last finite sample where one is lost
     β, d_c = tolerance(diagnosis of k - 1)  gain scale; d_c = d_hat on diagnosed joints, else 0
-    q̂, v̂ = estimate(observer after k - 1, u_q)     when the controller reads it (fdi.sim.estimate)
+    diagnosis.measure(y_q, y_v)          observers and detectors (fdi.monitor), own hold
+    q̂, v̂ = estimate(observer after k, u_q)     when the controller reads it (fdi.sim.estimate)
     tau_cmd = controller_β(ref_k, u_q, u_v[, q̂, v̂]) - d_c   Kp, Ki scaled by β (monitor.tolerance)
-    diagnosis(y_q, y_v, clip(tau_cmd))   observers and detectors (fdi.monitor), own hold
+    diagnosis.command(clip(tau_cmd))     the observers' input of the next step; isolations
     tau = clip(actuator_faults(tau_cmd), -tau_max, tau_max)
     a = ABA(q, v, tau + tau_ext(q) + tau_friction(v))   true model (may carry a payload)
     v += a dt ; q += v dt                semi-implicit Euler
@@ -154,11 +155,14 @@ def run_batch(parts: LoopParts, reference: BatchReference) -> BatchResult:
             assert diag is not None
             # β, d_c = tolerance(diagnosis of k - 1); β is set on the controller
             acting = tolerance.update(diag.diagnosed, diag.d_hat[k - 1], diag.d_std[k - 1])
+        if diag is not None:
+            # diagnosis.measure(y_q, y_v): the measured samples, lost ones included
+            diag.measure(k, y_q, y_v)
         if estimate is None:
             # tau_cmd = controller_β(ref_k, u_q, u_v) - d_c
             tau_cmd = controller.step(q_ref[k], v_ref[k], a_ref[k], u_q, u_v)
         else:
-            # q̂, v̂ = estimate(observer after k - 1, u_q) ; tau_cmd = controller_β(..., q̂, v̂) - d_c
+            # q̂, v̂ = estimate(observer after k, u_q) ; tau_cmd = controller_β(..., q̂, v̂) - d_c
             estimate.update(k, u_q, u_v, hold.valid if hold is not None else None)
             assert v_hat is not None
             v_hat[k] = estimate.v_hat
@@ -170,8 +174,8 @@ def run_batch(parts: LoopParts, reference: BatchReference) -> BatchResult:
         otc[k] = tau_cmd
         og[k] = controller.gains
         if diag is not None:
-            # diagnosis(y_q, y_v, clip(tau_cmd)): the measured samples, lost ones included
-            diag.step(k, y_q, y_v, tau_cmd)
+            # diagnosis.command(clip(tau_cmd)), as the controller gave it
+            diag.command(k, tau_cmd)
         # tau = clip(actuator_faults(tau_cmd), -tau_max, tau_max)
         tau = actuators(k, tau_cmd, ota[k])
         # tau + tau_ext(q) + tau_friction(v)

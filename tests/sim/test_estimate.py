@@ -106,13 +106,15 @@ def test_lost_samples_fall_back_to_the_held_measurement(arm2dof: Robot) -> None:
     k0, k1 = np.flatnonzero(gone)[[0, -1]]
     assert (k0, k1) == (300, 349)
     # during the loss the controller reads the held samples (the hold keeps joint 2's position
-    # and velocity from before the loss), and one step after it the measured sample (the
-    # observer skipped its correction at the last lost step); else the estimate
+    # and velocity from before the loss); from the first sample after it, which the observer
+    # corrects with before the controller reads it, the estimate again
     for k in range(k0, k1 + 1):
         np.testing.assert_array_equal(res.v_hat[k, 0], [v_meas[k, 0], v_meas[k0 - 1, 1]])
-    np.testing.assert_array_equal(res.v_hat[k1 + 1, 0], v_meas[k1 + 1])
-    assert not np.array_equal(res.v_hat[k1 + 2, 0], v_meas[k1 + 2])
+    assert not np.array_equal(res.v_hat[k1 + 1, 0], v_meas[k1 + 1])
     assert not np.array_equal(res.v_hat[k0 - 1, 0], v_meas[k0 - 1])
+    v = res.series["v"][:, 0]
+    after = slice(k1 + 1, k1 + 51)
+    assert np.abs(res.v_hat[after, 0] - v[after]).max() < np.abs(v_meas[after] - v[after]).max()
     assert np.all(np.isfinite(res.series["tau_cmd"]))
     # the estimate replayed from the logged series is the one the controller read
     q_hat, v_hat = replay_estimate(
@@ -153,7 +155,8 @@ def test_the_nis_gate_takes_the_measurement_while_the_model_does_not_hold(arm2do
         kalman=fdi.Scenario.from_dict(run.metadata["scenario"]).diagnosis.kalman,  # as fitted
     )
     fallback = np.all(v_hat == run.v_meas, axis=1)
-    # from the step after the one the -10 N m step first shows in, through the step
-    assert fallback[252:281].all()
+    # from the first step the -10 N m step shows in (the estimate reads that step's
+    # innovation), through the step
+    assert fallback[251:281].all() and not fallback[250]
     away = (run.t > 0.1) & (run.t < 0.14) | (run.t > 0.6)
     assert fallback[away].mean() < 0.01  # healthy: about 0.1 % of the steps
