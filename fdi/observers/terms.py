@@ -140,7 +140,7 @@ class DynamicsTerms:
         np.subtract(self.robot.inverse_dynamics(self._q0, self._v0, acc), self.tau, out=self.raw)
 
     def command(self, tau_cmd: np.ndarray) -> None:
-        """Take step ``k``'s command (B, nv), held over ``[t_k, t_{k+1}]``; a non-finite one holds."""
+        """Take step ``k``'s command (B, nv), held over the step; a non-finite one holds."""
         self._check("tau_cmd", tau_cmd)
         self._tau0, self.tau = self.tau, self._tau0
         np.copyto(self.tau, tau_cmd)
