@@ -1,24 +1,36 @@
 """The controller's state estimate, from the diagnosis's Kalman observer, causal at every step.
 
 The Kalman observer (:mod:`fdi.observers.kalman`) estimates the momentum
-``p = M(q) v`` and the disturbance torque ``d``. Its correction at step ``k``
+``p = M(q) v`` and the disturbance torque ``d``. Its innovation at step ``k``
 needs the measurement of step ``k`` and the command of step ``k - 1`` only
 (:meth:`fdi.observers.DynamicsTerms.measure`), so the loop steps the diagnosis on
-step ``k``'s samples *before* the controller acts, and hands the command to it
-afterwards. The observer then holds the posterior ``p_hat_k = z_k - e_k`` with
-``z_k = M(q_k) y_v,k`` and ``e_k = momentum_error``, and the controller of step
-``k`` reads its velocity::
+step ``k``'s samples *before* the controller acts, and hands it the command
+afterwards. The controller of step ``k`` reads the observer's *prior* velocity of
+step ``k``: its posterior after step ``k - 1`` (fed with the measurement of step
+``k - 1`` and the command of step ``k - 2``) propagated one step with the
+observer's own model (the nominal one, or the identified one of
+``diagnosis.model``, in which ``p`` and ``d`` are estimated), the command of step
+``k - 1`` (as the observer saw it, within the effort limits and less the model's
+friction) and ``d_hat``. With the innovation ``y_k = z_k - p_prior,k`` and
+``z_k = M(q_k) y_v,k`` that is::
 
-    v_hat_k = M^-1 p_hat_k = y_v,k - M(q_j)^-1 e_k                  posterior velocity
+    v_hat_k = M^-1 p_prior,k = y_v,k - M(q_j)^-1 y_k              prior velocity
 
-with ``M`` of the observer's own model (the nominal one, or the identified one of
-``diagnosis.model``, in which ``p`` and ``d`` are estimated) at the last step
-``j <= k`` the diagnosis evaluated it (every ``mass_every`` = 10 steps; in 10 ms
-at its speed limit the mass matrix of ``arm2dof`` changes by under 0.1 %, and
-``e_k`` is a correction of the order of the noise). This costs one batched
-``nv x nv`` product per step and an inverse every ``mass_every`` steps: no
-dynamics call of its own. The estimate uses everything measured up to step ``k``
-and nothing later, so the loop stays causal.
+in which ``y_v,k`` cancels: ``v_hat_k`` is a function of the samples up to step
+``k - 1`` (and of ``q_k`` through ``M``), so the loop stays causal. ``M`` is the
+observer's model's at the last step ``j <= k`` the diagnosis evaluated it (every
+``mass_every`` = 10 steps; in 10 ms at its speed limit the mass matrix of
+``arm2dof`` changes by under 0.1 %, and ``y_k`` is of the order of the noise).
+This costs one batched ``nv x nv`` product per step and an inverse every
+``mass_every`` steps, no dynamics call of its own; it equals the one-step
+forward-dynamics prediction ``v_hat_{k-1} + dt ABA(q, y_v, tau + d_hat - e / dt)``
+the loop used before to about 1 % of the estimate's error (RMS; see the tests).
+
+The prior, not the posterior ``y_v,k - M^-1 e_k``, because the gains' jitter is a
+step-to-step quantity: on ``paper``'s true arm the posterior's error is smaller
+(0.45 / 0.74 against 0.48 / 1.07 mrad/s RMS, joints 1 / 2) but its step-to-step
+change is not (0.29 against 0.19 mrad/s on joint 1), and joint 1's Kp jitter rose
+from 1.39 to 1.61.
 
 The position estimate integrates that velocity and corrects with the measured
 position, a steady-state scalar Kalman filter per joint::
@@ -34,19 +46,23 @@ step, a 25 ms time constant. Without position noise ``L`` = 1 (``q_hat = y_q``).
 
 Fallback: where the estimate is not valid the controller gets the held measured
 sample (what the measured-rate loop uses), and the position filter restarts
-there: at step 0 (no innovation yet), on rows whose observer skipped its
-correction at step ``k`` or whose sample of step ``k`` is lost (the held
-sample), where a value is not finite, and where the observer's model does not
-hold: its NIS of step ``k`` above the ``1 - 1e-3`` quantile of ``χ²(nv)`` (13.8
-for two joints; :data:`GATE_RATE`), as at an abrupt torque step, while ``d_hat``
-has not caught up (without the gate ``v_hat`` misses the measured rate by up to
-0.4 rad/s for about 30 ms after the end of the paper's -10 N·m actuator step).
-Since the estimate reads the innovation of its own step, the gate acts from the
-first step such a change shows in the measurement. Healthy, the gate takes the
-measurement on about 0.1 % of the steps (on a true arm with the fitted
-disturbance intensity, about 1 %). The velocity posterior starts at the
-measurement (``P_0 = R``), so there is no other convergence phase to wait for.
-:attr:`LoopEstimate.valid` records which rows used the estimate.
+there: at step 0 (no posterior yet), on rows whose observer skipped its
+correction at step ``k - 1`` (a lost sample: the posterior is an uncorrected
+prediction), where the sample of step ``k`` is lost, and where the observer's
+model does not hold: its NIS of step ``k - 1`` above the ``1 - 1e-3`` quantile
+of ``χ²(nv)`` (13.8 for two joints; :data:`GATE_RATE`), as at an abrupt torque
+step, while ``d_hat`` has not caught up (without the gate ``v_hat`` misses the
+measured rate by up to 0.4 rad/s for about 30 ms after the end of the paper's
+-10 N·m actuator step). Healthy, the gate takes the measurement on about 0.1 %
+of the steps (on a true arm with the fitted disturbance intensity, about 1 %).
+The gate acts from the second step of such a step on: the first, whose
+innovation the prior does not contain, carries the whole one-step error
+(0.22 rad/s on the paper's elbow at 251 ms). Gating on the NIS of step ``k``
+instead would take that step too, but it hands the controller just the samples
+the model explains worst: on ``paper``'s true arm joint 1's Kp jitter rose from
+1.39 to 1.57. The velocity posterior starts at the measurement (``P_0 = R``),
+so there is no other convergence phase to wait for. :attr:`LoopEstimate.valid`
+records which rows used the estimate.
 """
 
 from __future__ import annotations
@@ -121,6 +137,7 @@ class LoopEstimate:
         self.q_hat, self.v_hat = np.zeros((b, nv)), np.zeros((b, nv))
         self.valid = np.zeros(b, dtype=bool)
         self._mass_inv: np.ndarray | None = None
+        self._nis = np.zeros(b)  # the observer's NIS of the last step
         self.nis_gate: float | None = None
         if gate_rate is not None:
             from scipy import stats
@@ -147,7 +164,7 @@ class LoopEstimate:
     def update(
         self, k: int, u_q: np.ndarray, u_v: np.ndarray, sample_ok: np.ndarray | None
     ) -> None:
-        """The estimate for step ``k`` from the observer after its correction at step ``k``.
+        """The estimate for step ``k``, after the observer's step ``k`` (see the module docstring).
 
         Args:
             k: Step.
@@ -155,20 +172,20 @@ class LoopEstimate:
             u_v: Held measured velocities ``(B, nv)``, rad/s.
             sample_ok: ``(B, nv)`` False where step ``k``'s sample is lost (``None``: all fine).
         """
-        terms = self._terms
+        terms, kf = self._terms, self._kf
         current = terms.step == k
         if current and (terms.mass_updated or self._mass_inv is None):
             # M(q_j)^-1 at each evaluation of M (every mass_every steps)
             self._mass_inv = np.linalg.inv(terms.mass)
-        if k == 0 or not current:
+        nis_before, self._nis = self._nis, kf.nis.copy()  # nis_{k-1}; nis_k for the next step
+        if k == 0 or not current or self._mass_inv is None:
             np.copyto(self.q_hat, u_q)
             np.copyto(self.v_hat, u_v)
             self.valid.fill(False)
             return
-        kf, dt = self._kf, self.dt
-        assert self._mass_inv is not None
-        # v_hat_k = y_v,k - M(q_j)^-1 e_k
-        v_hat = np.einsum("bij,bj->bi", self._mass_inv, kf.momentum_error)
+        dt = self.dt
+        # v_hat_k = M^-1 p_prior,k = y_v,k - M(q_j)^-1 y_k
+        v_hat = np.einsum("bij,bj->bi", self._mass_inv, kf.innovation)
         np.subtract(terms.v, v_hat, out=v_hat)
         # q_hat_k = q_pred + L (y_q,k - q_pred), q_pred = q_hat_{k-1} + dt v_hat_k
         if self._exact:
@@ -176,12 +193,14 @@ class LoopEstimate:
         else:
             q_pred = self.q_hat + dt * v_hat
             q_hat = q_pred + self._gain * (u_q - q_pred)
+        # the sample of step k is there (else y_k is NaN: the observer skips its correction)
+        valid = terms.measured.copy()
         if self.nis_gate is not None:
-            # the observer's innovation is consistent: nis_k <= chi2 quantile (False for a
-            # NaN, as after a skipped correction, and for a filter gone non-finite)
-            valid = np.less_equal(kf.nis, self.nis_gate)
+            # the observer's model held at step k - 1: nis_{k-1} <= chi2 quantile (False for
+            # a NaN, as after a skipped correction, and for a filter gone non-finite)
+            valid &= np.less_equal(nis_before, self.nis_gate)
         else:
-            valid = terms.measured & np.isfinite(v_hat).all(axis=1)
+            valid &= np.isfinite(v_hat).all(axis=1)
             valid &= np.isfinite(q_hat).all(axis=1)
         if sample_ok is not None:
             valid &= sample_ok.all(axis=1)
