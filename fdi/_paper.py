@@ -77,14 +77,12 @@ def write_adaptation_figures(
 ) -> list[Path]:
     """Per joint, ``adaptation_joint<j>.png``: the variants with the scenario's own adaptation.
 
-    The velocity estimate each observer-rate run's controller read is replayed
-    from its log (:func:`fdi.sim.estimate.replay_estimate`), with the Kalman
-    settings the run recorded (a ``"calibrated"`` intensity as it was fitted).
+    Each observer-rate run's error rate is drawn from the velocity estimate its
+    controller read, as the run carries it (:attr:`fdi.records.Run.v_hat`, logged on
+    ``/controller/estimate``).
     """
     from fdi.analysis.adaptation_figures import plot_adaptation
-    from fdi.observers.sensor_model import SensorNoise
     from fdi.robot import Robot
-    from fdi.sim.estimate import replay_estimate
 
     own = scenarios[0]
     adapt = own.diagnosis.tolerance.adapt
@@ -92,19 +90,9 @@ def write_adaptation_figures(
     nominal = Robot.load(own.robot)
     v_hat: dict[str, np.ndarray] = {}
     for s in chosen:
-        if s.controller.uses_estimate:
-            run = runs[s.name]
-            _, v_hat[s.name] = replay_estimate(
-                nominal,
-                SensorNoise.from_spec(s.sensors),
-                dt=s.dt,
-                q_meas=run.q_meas,
-                v_meas=run.v_meas,
-                tau_cmd=run.tau_cmd,
-                q0=run.q_ref[0],
-                v0=run.v_ref[0],
-                kalman=Scenario.from_dict(run.metadata["scenario"]).diagnosis.kalman,
-            )
+        estimate = runs[s.name].v_hat
+        if estimate is not None:
+            v_hat[s.name] = estimate
     named = {s.name: runs[s.name] for s in chosen}
     out = Path(out_dir)
     return [

@@ -10,6 +10,7 @@ import numpy as np
 
 __all__ = [
     "CONSISTENCY_CHANNEL",
+    "CONTROLLER_SERIES",
     "DETECTOR_TOPIC",
     "DIAGNOSIS_CHANNELS",
     "DIAGNOSIS_SERIES",
@@ -44,6 +45,12 @@ SERIES: dict[str, tuple[int | str, ...]] = {
     "ee_pos": (3,),
     "ee_ref": (3,),
 }
+
+#: Per-step arrays of the controller that a run carries only when its controller
+#: had them (else ``None``), with their shape after the time axis: ``v_hat``, the
+#: velocity estimate a controller reading the observer's estimate read
+#: (``[controller] error_rate = "observer"`` or ``error = "observer"``).
+CONTROLLER_SERIES: dict[str, tuple[int | str, ...]] = {"v_hat": ("nv",)}
 
 
 @dataclass(frozen=True)
@@ -280,6 +287,8 @@ class Run:
         metrics: Scalar summaries (JSON-compatible).
         status: ``"ok"`` or ``"diverged"``.
         path: The run's log file, when it was written.
+        v_hat: The velocity estimate the controller read, rad/s (the held measured
+            sample where the estimate was not valid), or ``None`` when it read none.
         labels: Ground-truth fault code per step and joint (0 healthy), or ``None``.
         residual: Momentum-observer residual, N·m, or ``None``.
         d_hat: Kalman disturbance-torque estimate, N·m, or ``None``.
@@ -311,6 +320,7 @@ class Run:
     metrics: dict[str, Any] = field(default_factory=dict)
     status: str = "ok"
     path: Path | None = None
+    v_hat: np.ndarray | None = None
     labels: np.ndarray | None = None
     residual: np.ndarray | None = None
     d_hat: np.ndarray | None = None

@@ -22,7 +22,7 @@ from typing import Any
 from fdi.datasets.manifest import FAILED_SUFFIX, RUNS, failure_row, row_from_log
 from fdi.errors import FdiError
 from fdi.io import write_run
-from fdi.records import SERIES, Run
+from fdi.records import CONTROLLER_SERIES, SERIES, Run
 from fdi.scenario import Scenario
 from fdi.sim.scene import scene_batches
 from fdi.sim.simulate import simulate
@@ -156,7 +156,7 @@ def _write(task: Task, item: TaskItem, run: Run, root: Path, start_ns: int) -> d
 
 def _release(run: Run) -> None:
     """Drop a logged run's arrays: the batch keeps its Run objects until it ends."""
-    for name in ("t", *SERIES):
+    for name in ("t", *SERIES, *CONTROLLER_SERIES):
         if getattr(run, name, None) is not None:
             setattr(run, name, None)
 

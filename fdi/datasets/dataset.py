@@ -35,7 +35,7 @@ __all__ = ["Dataset", "open_dataset"]
 
 def _sources() -> dict[str, list[tuple[str, str, int | None]]]:
     """Run series name -> [(topic, field, component)] from the run-log channel tables."""
-    tables = tuple(_runlog.CHANNELS) + tuple(getattr(_runlog, "DIAGNOSIS_CHANNELS", ()))
+    tables = (*_runlog.CHANNELS, *_runlog.CONTROLLER_CHANNELS, *_runlog.DIAGNOSIS_CHANNELS)
     out: dict[str, list[tuple[str, str, int | None]]] = {}
     for c in tables:
         for s in c.sources:

@@ -12,6 +12,8 @@ topic                      message                 fields (Run series)
 ``/joint_state/true``      ``fdi.JointState``      position (q), velocity (v)
 ``/torque``                ``fdi.Torque``          commanded (tau_cmd), applied (tau_applied)
 ``/gains``                 ``fdi.Gains``           kp, ki, kd (gains[..., 0|1|2])
+``/controller/estimate``   ``fdi.                  velocity (v_hat), when the controller read
+                           ControllerEstimate``    the observer's estimate
 ``/tracking_error``        ``fdi.TrackingError``   joint (q_ref - q), cartesian (ee_ref - ee_pos)
 ``/end_effector``          ``fdi.EndEffector``     position (ee_pos)
 ``/faults/labels``         ``fdi.FaultLabels``     code (labels), when diagnosed
@@ -74,6 +76,7 @@ from fdi.io.run_metadata import (
     read_json_record,
 )
 from fdi.io.schema import (
+    CONTROLLER_ESTIMATE,
     END_EFFECTOR,
     EVENT,
     GAINS,
@@ -85,17 +88,19 @@ from fdi.io.schema import (
     diagnosis_message,
 )
 from fdi.io.writer import DEFAULT_CHUNK_BYTES, DEFAULT_ZSTD_LEVEL, McapWriter
-from fdi.records import DIAGNOSIS_CHANNELS as RECORD_CHANNELS
 from fdi.records import (
+    CONTROLLER_SERIES,
     DIAGNOSIS_SERIES,
     SERIES,
     ChannelDecl,
     Event,
     Run,
 )
+from fdi.records import DIAGNOSIS_CHANNELS as RECORD_CHANNELS
 
 __all__ = [
     "CHANNELS",
+    "CONTROLLER_CHANNELS",
     "DIAGNOSIS_CHANNELS",
     "EVENTS_TOPIC",
     "FORMAT_VERSION",
@@ -120,7 +125,8 @@ class Source:
     Attributes:
         field: Message field name.
         series: :class:`Run` attribute written to the field and read back from it
-            (``"t"`` or a name in :data:`fdi.records.SERIES`); ``None`` for a derived field.
+            (``"t"`` or a name in :data:`fdi.records.SERIES` or
+            :data:`fdi.records.CONTROLLER_SERIES`); ``None`` for a derived field.
         component: Index into the series' last axis (e.g. ``0`` for ``Kp`` of ``gains``).
         derive: For a derived field, computes it from the run (written only).
     """
@@ -192,6 +198,13 @@ CHANNELS: tuple[ChannelMap, ...] = (
     ChannelMap("/end_effector", END_EFFECTOR, (Source("position", "ee_pos"),)),
 )
 
+#: The per-step channels of the controller's series that only some runs carry
+#: (:data:`fdi.records.CONTROLLER_SERIES`), written with :data:`CHANNELS` when the run
+#: carries them (not ``None``) and read back when the log has them.
+CONTROLLER_CHANNELS: tuple[ChannelMap, ...] = (
+    ChannelMap("/controller/estimate", CONTROLLER_ESTIMATE, (Source("velocity", "v_hat"),)),
+)
+
 
 def _channel_map(decl: ChannelDecl) -> ChannelMap:
     return ChannelMap(
@@ -221,8 +234,8 @@ _RUN_FIELDS = frozenset(f.name for f in dataclasses.fields(Run))
 
 
 def _check_table() -> None:
-    stored = {s.series for c in CHANNELS for s in c.sources if s.series}
-    missing = sorted({"t", *SERIES} - stored)
+    stored = {s.series for c in (*CHANNELS, *CONTROLLER_CHANNELS) for s in c.sources if s.series}
+    missing = sorted({"t", *SERIES, *CONTROLLER_SERIES} - stored)
     if missing:
         raise LogFormatError(f"the run-log channel table stores no field for Run.{missing}")
 
@@ -278,20 +291,20 @@ def write_run(
     log_time = log_times(t)
     channels = [
         ChannelData(c.topic, c.message, {s.field: s.value(arrays) for s in c.sources})
-        for c in CHANNELS
+        for c in (*CHANNELS, *_carried(arrays, CONTROLLER_CHANNELS))
     ]
     # Each diagnosis channel goes in chunks of its own, so that reading one (say, the
     # residuals of a whole dataset) decompresses that channel only.
     diagnosis = [
         ChannelData(c.topic, c.message, {s.field: s.value(arrays) for s in c.sources})
-        for c in _present(arrays)
+        for c in _carried(arrays, diagnosis_channels())
         if not c.constant
     ]
     # A constant channel (a detector's threshold) at the first and the last step only.
     ends = np.unique(np.array([0, t.shape[0] - 1])) if t.shape[0] else np.zeros(0, int)
     constant = [
         ChannelData(c.topic, c.message, {s.field: s.value(arrays)[ends] for s in c.sources})
-        for c in _present(arrays)
+        for c in _carried(arrays, diagnosis_channels())
         if c.constant
     ]
     events = sorted(run.events, key=lambda e: e.time)
@@ -349,6 +362,7 @@ def load_run(path: str | os.PathLike[str]) -> Run:
     metadata = read_json_record(log, "run.metadata")
     declare_detectors(log, metadata)
     wanted = [c for c in CHANNELS if any(s.series for s in c.sources)]
+    wanted += [c for c in CONTROLLER_CHANNELS if c.topic in log.channels]
     wanted += [c for c in diagnosis_channels() if c.topic in log.channels]
     data = log.read([c.topic for c in wanted])
     series: dict[str, np.ndarray] = {}
@@ -399,7 +413,7 @@ def _validated(run: Run, target: Path) -> tuple[np.ndarray, Run]:
         if a.shape != want:
             raise LogFormatError(f"{target}: Run.{name} has shape {a.shape}, expected {want}")
         arrays[name] = a
-    for name, dims in DIAGNOSIS_SERIES.items():
+    for name, dims in (*CONTROLLER_SERIES.items(), *DIAGNOSIS_SERIES.items()):
         if getattr(run, name) is None:
             continue
         a = np.asarray(getattr(run, name), dtype=np.float64)
@@ -420,11 +434,11 @@ def _validated(run: Run, target: Path) -> tuple[np.ndarray, Run]:
     return t, dataclasses.replace(run, **arrays, observed=observed)
 
 
-def _present(run: Run) -> list[ChannelMap]:
-    """The diagnosis channels whose every series the run carries."""
+def _carried(run: Run, channels: Sequence[ChannelMap]) -> list[ChannelMap]:
+    """The channels of ``channels`` whose every series the run carries."""
     return [
         c
-        for c in diagnosis_channels()
+        for c in channels
         if all(s.series is not None and getattr(run, s.series) is not None for s in c.sources)
     ]
 

@@ -34,6 +34,7 @@ from fdi.records import (
 
 __all__ = [
     "CONSISTENCY",
+    "CONTROLLER_ESTIMATE",
     "END_EFFECTOR",
     "EVENT",
     "FAULT_LABELS",
@@ -267,6 +268,8 @@ JOINT_STATE = _doubles("fdi.JointState", "position", "velocity")
 TORQUE = _doubles("fdi.Torque", "commanded", "applied")
 #: ``/gains``: PID gains per joint.
 GAINS = _doubles("fdi.Gains", "kp", "ki", "kd")
+#: ``/controller/estimate``: the joint ``velocity`` estimate the controller read (rad/s).
+CONTROLLER_ESTIMATE = _doubles("fdi.ControllerEstimate", "velocity")
 #: ``/tracking_error``: ``joint`` = q_ref - q (rad), ``cartesian`` = ee_ref - ee_pos (m).
 TRACKING_ERROR = _doubles("fdi.TrackingError", "joint", "cartesian")
 #: ``/end_effector``: true end-effector ``position`` (m, world).

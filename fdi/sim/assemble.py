@@ -81,6 +81,8 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
         scenario.disturbances, scenario.duration
     )
     events += [e for e in _fault_events(p.faults, scenario.duration) if e.time < t_end]
+    if result.v_hat is not None:  # the velocity estimate the controller read
+        arrays["v_hat"] = result.row_series(result.v_hat, row, n)
     diag = result.diagnosis
     observed: dict[str, np.ndarray] = {}
     if diag is not None:  # the series its observers declare (fdi.observers.table)

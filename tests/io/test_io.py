@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import struct
 import tempfile
@@ -37,10 +38,12 @@ from fdi.io import (
     spec_from_schema,
     write_run,
 )
+from fdi.io.runlog import CONTROLLER_CHANNELS
 from fdi.io.schema import EVENT, GAINS, JOINT_STATE, REFERENCE
 from fdi.records import SERIES, Event, Run
 
 TOPICS = [c.topic for c in CHANNELS]
+(ESTIMATE_TOPIC,) = (c.topic for c in CONTROLLER_CHANNELS)
 
 
 def synthetic_run(n: int = 300, nv: int = 2, seed: int = 0) -> Run:
@@ -136,6 +139,31 @@ def test_round_trip_property(n: int, nv: int, chunk: int, seed: int) -> None:
         with open(path, "rb") as f:
             stats = make_reader(f, validate_crcs=True).get_summary().statistics
         assert stats.message_count == 7 * n + len(run.events)
+
+
+def test_the_controllers_velocity_estimate_round_trips_when_the_run_carries_it(
+    run: Run, tmp_path: Path
+) -> None:
+    rng = np.random.default_rng(11)
+    v_hat = rng.standard_normal((run.n_steps, run.nv)) * 10.0 ** rng.integers(-12, 12)
+    v_hat[:3, 0] = [np.nan, -0.0, 5e-324]
+    estimated = dataclasses.replace(run, v_hat=v_hat)
+    path = write(estimated, tmp_path / "estimated.mcap", chunk_bytes=40_000)
+    back = load_run(path)
+    assert_same_run(estimated, back)
+    assert back.v_hat is not None and back.v_hat.tobytes() == v_hat.tobytes()
+    log = McapLog(path)
+    channel = log.channels[ESTIMATE_TOPIC]
+    assert channel.schema_name == "fdi.ControllerEstimate"
+    assert channel.message_count == run.n_steps
+    # without it, no such channel, and nothing read back; the other channels as before
+    plain = write(run, tmp_path / "plain.mcap", chunk_bytes=40_000)
+    assert ESTIMATE_TOPIC not in McapLog(plain).channels
+    assert load_run(plain).v_hat is None
+    assert sorted(McapLog(path).channels) == sorted([*McapLog(plain).channels, ESTIMATE_TOPIC])
+    bad = dataclasses.replace(run, v_hat=v_hat[:, :1])
+    with pytest.raises(LogFormatError, match=r"Run.v_hat has shape \(300, 1\), expected"):
+        write(bad, tmp_path / "bad.mcap")
 
 
 def test_same_run_gives_same_bytes(run: Run, tmp_path: Path) -> None:

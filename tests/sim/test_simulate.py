@@ -111,6 +111,46 @@ def test_logged_run_reads_back_identical(tmp_path):
         np.testing.assert_array_equal(getattr(back, name), getattr(run, name))
     np.testing.assert_array_equal(back.t, run.t)
     assert back.events == run.events and back.metrics == run.metrics
+    # the velocity estimate the controller read (paper-feasible's error rate is the observer's)
+    assert run.v_hat is not None and back.v_hat is not None
+    assert back.v_hat.tobytes() == run.v_hat.tobytes()
+
+
+def test_a_run_carries_the_velocity_estimate_its_controller_read():
+    from fdi.observers.kalman import DEFAULT_INTENSITY
+    from fdi.sim.assemble import make_run
+    from fdi.sim.execute import run_group
+    from fdi.sim.prepare import RobotCache, prepare
+
+    s = _short(duration=0.3, disturbances=())
+    assert s.controller.error_rate is SignalSource.OBSERVER
+    kalman = dataclasses.replace(s.diagnosis.kalman, disturbance_intensity=DEFAULT_INTENSITY)
+    s = s.replace(diagnosis=dataclasses.replace(s.diagnosis, model="nominal", kalman=kalman))
+    robots = RobotCache()
+    prepared = prepare([s, s.replace(name="other", seed=7)], robots)  # the observers only
+    result = run_group(prepared, robots)
+    assert result.v_hat is not None and result.v_hat.shape == (300, 2, 2)
+    nominal = robots(s.robot, options=s.robot_options)
+    runs = [make_run(p, nominal, result, row) for row, p in enumerate(prepared)]
+    for row, run in enumerate(runs):
+        assert run.v_hat is not None and run.v_hat.flags.c_contiguous
+        np.testing.assert_array_equal(run.v_hat, result.v_hat[:, row])
+        # the estimate, not the measurement: nearer the true velocity after the warm-up
+        # (seed 0: 0.1 and 0.5 of the measurement's error on joints 1 and 2)
+        est = np.std(run.v_hat[100:] - run.v[100:], axis=0)
+        meas = np.std(run.v_meas[100:] - run.v[100:], axis=0)
+        assert np.all(est < 0.7 * meas), (est, meas)
+    assert not np.array_equal(runs[0].v_hat, runs[1].v_hat)
+
+
+def test_a_measured_rate_run_carries_no_velocity_estimate(tmp_path):
+    s = _short(duration=0.2, disturbances=(), diagnosis=fdi.monitor.DiagnosisSpec(enabled=False))
+    s = s.replace(controller=dataclasses.replace(s.controller, error_rate=SignalSource.MEASURED))
+    run = fdi.simulate(s, log_dir=tmp_path)
+    assert run.v_hat is None
+    log = fdi.io.McapLog(run.path)
+    assert "/controller/estimate" not in log.channels and "/gains" in log.channels
+    assert fdi.load_run(run.path).v_hat is None
 
 
 def test_a_diverging_row_is_cut_and_marked_without_taking_the_batch_down():
