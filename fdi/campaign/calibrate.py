@@ -1,10 +1,12 @@
 """A campaign's calibration policy: fit the detectors once per controller, in the parent.
 
-The thresholds are fitted on fault-free copies of the base scenario
-(:func:`fdi.sim.calibration.calibrate_scenario`, ``diagnosis.calibration_runs``
-runs, through the calibration cache), saved as ``DIR/calibration.toml`` (one
-file per controller kind when there are several), and every run's
-``diagnosis.calibration`` points at the file, so that workers never recalibrate.
+The thresholds are fitted on fault-free copies of the base scenario with the
+controller and the Kalman settings of the runs they serve (the intensity
+:mod:`fdi.campaign.intensity` fitted; :func:`fdi.sim.calibration.calibrate_scenario`,
+``diagnosis.calibration_runs`` runs, through the calibration cache), saved as
+``DIR/calibration.toml`` (one file per controller kind when there are several),
+and every run's ``diagnosis.calibration`` points at the file, so that workers
+never recalibrate.
 """
 
 from __future__ import annotations
@@ -34,6 +36,8 @@ def calibrated(plan: CampaignPlan, root: Path, *, cache: bool = True) -> Campaig
     if not diagnosis_enabled(plan.base) or plan.base.diagnosis.calibration:
         return plan
     kinds = sorted({r.scenario.controller.kind.value for r in plan.runs})
+    # the Kalman settings of a controller's runs: their fitted intensity (fdi.campaign.intensity)
+    kalman = {r.scenario.controller.kind.value: r.scenario.diagnosis.kalman for r in plan.runs}
     files: dict[str, Path] = {}
     for kind in kinds:
         name = "calibration.toml" if len(kinds) == 1 else f"calibration-{kind}.toml"
@@ -44,6 +48,7 @@ def calibrated(plan: CampaignPlan, root: Path, *, cache: bool = True) -> Campaig
                 controller=dataclasses.replace(
                     plan.base.controller, kind=type(plan.base.controller.kind)(kind)
                 ),
+                diagnosis=dataclasses.replace(plan.base.diagnosis, kalman=kalman[kind]),
             )
             calibrate_scenario(base, cache=cache).save(path)
         files[kind] = path.resolve()

@@ -5,8 +5,9 @@ on fault-free copies of the base scenario (:class:`fdi.sim.identification.Identi
 ``diagnosis.identification_runs`` runs, through the model cache) once per
 physical arm (robot and plant) among the runs, saved as ``DIR/model.toml``
 (``DIR/model-<i>.toml`` when there are several arms), and every run's
-``diagnosis.model`` (and the base's) points at its file, so that the calibration
-(:mod:`fdi.campaign.calibrate`, next) and the workers use it and never identify.
+``diagnosis.model`` (and the base's) points at its file, so that the Kalman
+intensity fit and the calibration (:mod:`fdi.campaign.intensity` and
+:mod:`fdi.campaign.calibrate`, next) and the workers use it and never identify.
 """
 
 from __future__ import annotations

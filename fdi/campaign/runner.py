@@ -1,9 +1,10 @@
 """Run a campaign into a dataset folder, on any executor, resumably.
 
 :func:`run_campaign` plans every run first (all errors before any run starts),
-calibrates the detectors once on fault-free runs, groups the runs still to do
-into lockstep batches of one robot and time grid, and hands the batches to an
-executor: a local process pool by default, or any
+identifies the model, fits the Kalman intensity and calibrates the detectors
+once on fault-free runs (each when the scenario asks for it), groups the runs
+still to do into lockstep batches of one robot and time grid, and hands the
+batches to an executor: a local process pool by default, or any
 :class:`concurrent.futures.Executor` (e.g. a Dask cluster's). Workers write the
 logs and return only manifest rows, so the parent's memory does not grow with
 the logs. Re-running into the same folder skips the runs whose log is
@@ -32,6 +33,7 @@ import fdi
 from fdi.campaign.calibrate import calibrated
 from fdi.campaign.executors import local_executor
 from fdi.campaign.identify import identified
+from fdi.campaign.intensity import intensity_fitted
 from fdi.campaign.options import check_count
 from fdi.campaign.plan import CampaignPlan, PlannedRun, make_plan
 from fdi.campaign.progress import Progress
@@ -122,7 +124,7 @@ def run_campaign(
             if stale.is_file():
                 stale.unlink(missing_ok=True)  # runs in flight when a campaign stopped
         found = scan_runs(root)
-        plan = calibrated(identified(plan, root), root)
+        plan = calibrated(intensity_fitted(identified(plan, root)), root)
         done = {
             k: r
             for k, r in found.items()
