@@ -8,7 +8,7 @@ For every step ``k`` with ``t = k dt`` and every scenario of the batch::
     u_q, u_v = hold(y_q, y_v)            the last finite sample where one is lost
     β, d_c = tolerance(diagnosis of k - 1)  gain scale; d_c = d_hat on diagnosed joints, else 0
     diagnosis.measure(y_q, y_v)          observers and detectors (fdi.monitor), own hold
-    q̂, v̂ = estimate(observer after k, u_q)     when the controller reads it (fdi.sim.estimate)
+    q̂, v̂ = estimate(observer's prior of k, u_q)   read by the controller (fdi.sim.estimate)
     tau_cmd = controller_β(ref_k, u_q, u_v[, q̂, v̂]) - d_c   Kp, Ki scaled by β (monitor.tolerance)
     diagnosis.command(clip(tau_cmd))     the observers' input of the next step; isolations
     tau = clip(actuator_faults(tau_cmd), -tau_max, tau_max)
@@ -162,7 +162,7 @@ def run_batch(parts: LoopParts, reference: BatchReference) -> BatchResult:
             # tau_cmd = controller_β(ref_k, u_q, u_v) - d_c
             tau_cmd = controller.step(q_ref[k], v_ref[k], a_ref[k], u_q, u_v)
         else:
-            # q̂, v̂ = estimate(observer after k, u_q) ; tau_cmd = controller_β(..., q̂, v̂) - d_c
+            # q̂, v̂ = estimate(observer's prior of k, u_q) ; tau_cmd = controller_β(..., q̂, v̂) - d_c
             estimate.update(k, u_q, u_v, hold.valid if hold is not None else None)
             assert v_hat is not None
             v_hat[k] = estimate.v_hat
