@@ -9,7 +9,7 @@ from pathlib import Path
 import pinocchio as pin
 
 from fdi.errors import IdentificationError
-from fdi.identify.fit import DEFAULT_RIDGE, fit
+from fdi.identify.fit import DEFAULT_RIDGE, coulomb_velocity, fit
 from fdi.identify.model import FitReport, IdentifiedModel
 from fdi.identify.regressor import DEFAULT_V_S
 from fdi.identify.samples import DEFAULT_CUTOFF_HZ, prepare_samples
@@ -98,7 +98,7 @@ def identify(
     robot: Robot | str | None = None,
     *,
     cutoff_hz: float = DEFAULT_CUTOFF_HZ,
-    v_s: float = DEFAULT_V_S,
+    v_s: float | None = DEFAULT_V_S,
     ridge: float = DEFAULT_RIDGE,
 ) -> IdentifiedModel:
     """Fit an arm's link inertias and joint friction to fault-free runs.
@@ -113,7 +113,8 @@ def identify(
         robot: The arm whose URDF inertias are the prior: a :class:`~fdi.robot.Robot`,
             a name or URDF path; default the robot the runs' metadata names.
         cutoff_hz: Cut-off of the zero-phase low-pass on q, v and torque, Hz.
-        v_s: Velocity scale of the smooth Coulomb term ``tanh(v / v_s)``, rad/s.
+        v_s: Velocity scale of the smooth Coulomb term ``tanh(v / v_s)``, rad/s; ``None``
+            fits it to the runs (:func:`fdi.identify.fit.coulomb_velocity`).
         ridge: Weight of the pull toward the nominal parameters (see :mod:`fdi.identify.fit`).
 
     Returns:
@@ -127,12 +128,14 @@ def identify(
     loaded = [_load(r) for r in runs]
     if not loaded:
         raise IdentificationError("no runs given; identification needs at least one run")
-    if not (v_s > 0):
+    if v_s is not None and not (v_s > 0):
         raise IdentificationError(f"v_s must be > 0 rad/s, got {v_s}")
     if not (ridge > 0):
         raise IdentificationError(f"ridge must be > 0, got {ridge}")
     arm = _check_runs(loaded, robot)
     samples = prepare_samples(loaded, arm.nv, cutoff_hz)
+    if v_s is None:
+        v_s = coulomb_velocity(arm, samples)
     result = fit(arm, samples, v_s, ridge)
     report = FitReport(
         rms_before=tuple(float(x) for x in result.rms_before),

@@ -25,6 +25,17 @@ run off to infinity, and the solver needs ten times the iterations (measured on
 box bounds, the analytic Jacobian of the parametrisation) on the QR-reduced
 system ``R x = Q^T tau``, which has the same minimiser as the full one and one
 row per parameter.
+
+The Coulomb term's velocity scale ``v_s`` enters the regressor non-linearly;
+:func:`coulomb_velocity` picks it from the data, as the ``v_s`` whose plain
+least-squares fit (the same weighted rows, no prior, no bounds) leaves the
+smallest residual::
+
+    v_s = argmin_{v_s in [1e-3, 1] rad/s} min_x |A(v_s) x - tau|^2      (3 significant digits)
+
+On two fault-free 8 s runs of ``paper``'s true arm (``F_c tanh(v / 0.2)``) it finds
+0.199 rad/s, and the fit's torque residual falls from 1.11 / 0.39 N·m (joints 1 / 2)
+at the fixed 0.01 to 0.063 / 0.050.
 """
 
 from __future__ import annotations
@@ -45,10 +56,21 @@ from fdi.identify.regressor import BaseAnalysis, base_analysis, regressor
 from fdi.identify.samples import Samples
 from fdi.robot import Robot
 
-__all__ = ["DEFAULT_RIDGE", "FitResult", "fit", "nominal_parameters"]
+__all__ = [
+    "DEFAULT_RIDGE",
+    "V_S_BOUNDS",
+    "FitResult",
+    "coulomb_velocity",
+    "fit",
+    "nominal_parameters",
+]
 
 #: Weight of the pull toward the prior (see the module docstring).
 DEFAULT_RIDGE = 1e-5
+#: Range :func:`coulomb_velocity` searches, rad/s.
+V_S_BOUNDS = (1e-3, 1.0)
+#: Points of its log-spaced grid, before the refinement around the best one.
+_V_S_GRID = 31
 
 
 @dataclass(frozen=True)
@@ -87,6 +109,49 @@ def _rms(x: np.ndarray) -> np.ndarray:
     return np.sqrt(np.mean(x * x, axis=0))
 
 
+def _weighted(a3: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of joint ``j`` divided by ``s_j``, the RMS of its torque (floored): ``(w, b)``."""
+    scale = _rms(tau)
+    scale = np.maximum(scale, 1e-3 * max(float(scale.max()), 1e-12))
+    w = (a3 / scale[None, :, None]).reshape(-1, a3.shape[2])
+    return w, (tau / scale).reshape(-1)
+
+
+def coulomb_velocity(
+    robot: Robot, samples: Samples, bounds: tuple[float, float] = V_S_BOUNDS
+) -> float:
+    """The Coulomb velocity scale ``v_s`` the samples fit best (see the module docstring), rad/s.
+
+    Args:
+        robot: The arm (its kinematics).
+        samples: Filtered samples (:func:`fdi.identify.samples.prepare_samples`).
+        bounds: The range searched, rad/s.
+    """
+    nv = robot.nv
+    a3 = regressor(robot, samples.q, samples.v, samples.a, 1.0)
+    n_rigid = a3.shape[2] - 2 * nv
+    joints = np.arange(nv)
+
+    def cost(log_v_s: float) -> float:
+        # |A(v_s) x - tau|^2 at the least-squares x, Coulomb columns tanh(v / v_s)
+        a3[:, joints, n_rigid + nv + joints] = np.tanh(samples.v / 10.0**log_v_s)
+        w, b = _weighted(a3, samples.tau)
+        x, *_ = np.linalg.lstsq(w, b, rcond=None)
+        r = w @ x - b
+        return float(r @ r)
+
+    lo, hi = np.log10(bounds[0]), np.log10(bounds[1])
+    grid = np.linspace(lo, hi, _V_S_GRID)
+    i = int(np.argmin([cost(g) for g in grid]))
+    best = optimize.minimize_scalar(
+        cost,
+        bounds=(grid[max(i - 1, 0)], grid[min(i + 1, _V_S_GRID - 1)]),
+        method="bounded",
+        options={"xatol": 1e-4},
+    )
+    return float(f"{10.0 ** float(best.x):.3g}")
+
+
 def fit(robot: Robot, samples: Samples, v_s: float, ridge: float = DEFAULT_RIDGE) -> FitResult:
     """Fit the links' inertial parameters and per-joint friction to the samples.
 
@@ -109,10 +174,7 @@ def fit(robot: Robot, samples: Samples, v_s: float, ridge: float = DEFAULT_RIDGE
     a3 = regressor(robot, samples.q, samples.v, samples.a, v_s)  # (n, nv, p)
     tau = samples.tau
     # s_j: the RMS of joint j's torque, floored so a joint that carries nothing still counts
-    scale = _rms(tau)
-    scale = np.maximum(scale, 1e-3 * max(float(scale.max()), 1e-12))
-    w = (a3 / scale[None, :, None]).reshape(-1, a3.shape[2])
-    b = (tau / scale).reshape(-1)
+    w, b = _weighted(a3, tau)
     n_rows = w.shape[0]
     base = base_analysis(w)
     if base.rank == 0:

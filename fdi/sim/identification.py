@@ -298,7 +298,11 @@ class Identifier:
 def fit_model(scenario: Scenario, robots: RobotCache) -> IdentifiedModel:
     """Identify ``scenario``'s arm on ``diagnosis.identification_runs`` fault-free copies of it.
 
-    The prior is the robot's nominal model (:func:`fdi.identify.identify`'s defaults).
+    The prior is the robot's nominal model (:func:`fdi.identify.identify`'s defaults), and
+    the Coulomb term's velocity scale is fitted to the copies
+    (:func:`fdi.identify.fit.coulomb_velocity`): with the fixed 0.01 rad/s the elbow of
+    ``paper``'s true arm (``tanh(v / 0.2)``) kept a 0.39 N·m torque error, most of it at its
+    velocity reversals, which the Kalman observer took for a disturbance.
 
     Raises:
         ConfigError: If every copy diverged, or the fit fails (an
@@ -320,7 +324,7 @@ def fit_model(scenario: Scenario, robots: RobotCache) -> IdentifiedModel:
             source=scenario.name,
         )
     try:
-        return identify(ok, nominal)
+        return identify(ok, nominal, v_s=None)
     except IdentificationError as e:
         raise ConfigError(
             f"identification on {len(ok)} fault-free runs failed: {e}",

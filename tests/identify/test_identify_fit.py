@@ -10,6 +10,7 @@ import pytest
 import fdi
 from fdi.identify import IdentificationError, IdentifiedModel, format_report, identify
 from fdi.identify.samples import margin_steps
+from fdi.mismatch import MismatchSpec
 from fdi.monitor.spec import DiagnosisSpec
 
 # The true arm: arm2dof carrying 2 kg more at tool0, with viscous and smooth Coulomb
@@ -121,3 +122,37 @@ def test_short_and_nan_only_runs_are_refused(arm_run: fdi.Run) -> None:
     lost = dataclasses.replace(arm_run, name="lost", v_meas=np.full_like(arm_run.v_meas, np.nan))
     with pytest.raises(IdentificationError, match="run 'lost': no sample has finite"):
         identify([arm_run, lost])
+
+
+def test_fitted_coulomb_velocity_is_the_friction_fault_s(arm_model, arm_run: fdi.Run) -> None:
+    # the friction fault's Coulomb term is tanh(v / 0.01): the search finds its width
+    fitted = identify([arm_run], v_s=None)
+    # (found: 0.0103 rad/s; viscous within 2.4 %, Coulomb within 0.3 %)
+    assert fitted.v_s == pytest.approx(0.01, rel=0.05)
+    np.testing.assert_allclose(fitted.viscous, VISCOUS, rtol=0.03)
+    np.testing.assert_allclose(fitted.coulomb, COULOMB, rtol=0.02)
+    assert max(fitted.report.rms_after) <= 1.05 * max(arm_model.report.rms_after)
+
+
+def test_fitted_coulomb_velocity_on_a_true_arm() -> None:
+    # a drawn arm whose drive friction is tanh(v / 0.1), not the fault's 0.01: with v_s fixed
+    # at 0.01 the fit misses the Coulomb term near every velocity reversal
+    base = fdi.Scenario.load("arm2dof-nominal").ideal()
+    arm = MismatchSpec(
+        seed=1, mass=0.05, inertia=0.1, viscous=(8.0, 3.0), coulomb=(6.0, 2.0), coulomb_velocity=0.1
+    )
+    scenario = base.replace(
+        duration=6.0,
+        diagnosis=DiagnosisSpec(enabled=False),
+        plant=dataclasses.replace(base.plant, mismatch=arm),
+    )
+    run = fdi.simulate(scenario)
+    fixed, fitted = identify([run]), identify([run], v_s=None)
+    assert fitted.v_s == pytest.approx(0.1, rel=0.05)
+    np.testing.assert_allclose(fitted.coulomb, (6.0, 2.0), rtol=0.05)
+    np.testing.assert_allclose(fitted.viscous, (8.0, 3.0), rtol=0.05)
+    # the residual falls at least fivefold on each joint (found: v_s 0.0999, friction within
+    # 0.5 %, 0.022 / 0.0025 N·m; fixed at 0.01: viscous 25.4 / 6.05, 0.45 / 0.21 N·m)
+    assert all(
+        5.0 * a < b for a, b in zip(fitted.report.rms_after, fixed.report.rms_after, strict=True)
+    )
