@@ -21,12 +21,15 @@ starts at the default 1e-3, the response chosen for an exact model: there
 every smaller intensity is consistent too (on the ideal arm the fit keeps
 1e-3); a filter inconsistent at the largest is an error.
 
-Measured on the shipped true arms (4 runs of 8 s): ``paper`` 0.31, ``paper-feasible``
-0.09 (N m)²/s; away from the disturbances the loop's NIS then has median 1.32-1.36
-(``χ²(2)``: 1.386) and exceeds the gate on 0.8 % of the steps, against median 9.5
-and 43 % (``paper``), 5.3 and 22 % (``paper-feasible``) at 1e-3. What still exceeds
-it comes in bursts of tens of steps, on ``paper`` some at the elbow's velocity
-reversals (2, 4, 6 s), where the identified Coulomb term is least right.
+Measured on the shipped true arms (4 runs of 8 s; the fuzzy and the fixed PID's
+copies): ``paper`` 1e-3 (the search's start: the gated NIS mean is already 1.96 there)
+and 0.00154, ``paper-feasible`` 0.0033-0.0034 (N m)²/s; the NIS then has median
+1.39-1.41 (``χ²(2)``: 1.386) and exceeds the gate on 1.7-2.0 % of the steps after the
+warm-up, nearly all in the reference step's response (on ``paper`` 0.07 % from 0.5 s
+on). That is with the identified Coulomb term's width fitted
+(:func:`fdi.identify.fit.coulomb_velocity`); with it fixed at 0.01 rad/s (the arm's is
+0.2) the model kept a 0.39 N·m torque error on the elbow, mostly at its velocity
+reversals, and the fit gave 0.268 and 0.0915 (N m)²/s.
 
 The runs are ``diagnosis.calibration_runs`` fault-free copies of the scenario
 (no faults, no actuator or sensor disturbances, the reference steps kept), the
