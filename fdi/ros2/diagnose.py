@@ -302,7 +302,7 @@ def _diagnose(
 
     t0 = time.perf_counter()
     noise = cfg.noise or estimate_noise(healthy)
-    model = identify(identification_runs(healthy, arm, tau_h), arm)
+    model = identify(identification_runs(healthy, arm, tau_h), arm, v_s=None)
     diag_model = model.to_robot(arm)
     friction = _friction(model)
     seconds["identify"] = time.perf_counter() - t0
