@@ -15,7 +15,7 @@ runs without the diagnosis read the measured error rate too. The runs of a batch
 are one physical arm (the scenario's, its seed pinned) with other noise seeds, as
 in a campaign; ``--ideal`` runs the exact model instead.
 
-    python benchmarks/throughput.py [--batch 256] [--duration 8] [--repeat 3] [--pairs 5]
+    python benchmarks/throughput.py [--batch 256] [--duration 8] [--repeat 3] [--pairs 6]
                                     [--ideal]
 """
 
@@ -79,22 +79,24 @@ def _loop_rate(scenarios, repeat: int, log: bool) -> dict:
 
 
 def _paired_cost(a, b, pairs: int) -> dict:
-    """CPU time of simulating ``a`` over that of ``b``, the two in turn (A B A B ...).
+    """CPU time of simulating ``a`` over that of ``b``, the two in turn.
 
     Each pair's ratio is taken on the process's CPU clock, so a change of the machine's
-    speed between pairs cancels; the median pair is the figure.
+    speed between pairs cancels; the pairs alternate which runs first (A B, B A, ...),
+    since the first of a pair pays for memory the second reuses. The median is the figure.
     """
     ratios = []
-    for _ in range(pairs):
-        t0 = time.process_time()
-        fdi.simulate(a)
-        t1 = time.process_time()
-        fdi.simulate(b)
-        ratios.append((t1 - t0) / (time.process_time() - t1))
+    for i in range(pairs):
+        cpu = {}
+        for name in "ab" if i % 2 == 0 else "ba":
+            t0 = time.process_time()
+            fdi.simulate(a if name == "a" else b)
+            cpu[name] = time.process_time() - t0
+        ratios.append(cpu["a"] / cpu["b"])
     ratios.sort()
     return {
         "pairs": pairs,
-        "cpu_ratio_median": round(ratios[len(ratios) // 2], 4),
+        "cpu_ratio_median": round(float(np.median(ratios)), 4),
         "cpu_ratio_min": round(ratios[0], 4),
         "cpu_ratio_max": round(ratios[-1], 4),
     }
@@ -137,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeat", type=int, default=3, help="best of this many timings")
     p.add_argument("--ideal", action="store_true", help="the exact model as the plant")
     p.add_argument(
-        "--pairs", type=int, default=5, help="alternated pairs for the described loop's cost"
+        "--pairs", type=int, default=6, help="alternated pairs for the described loop's cost"
     )
     args = p.parse_args(argv)
 

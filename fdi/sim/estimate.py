@@ -72,6 +72,7 @@ import math
 import numpy as np
 
 from fdi.monitor.pipeline import BatchDiagnosis
+from fdi.observers._batched import inv_last, mv_last
 from fdi.observers.kalman import KalmanObserver, KalmanSpec
 from fdi.observers.sensor_model import SensorNoise
 from fdi.observers.terms import DynamicsTerms
@@ -109,6 +110,8 @@ class LoopEstimate:
         noise: The sensor model the diagnosis assumes.
         dt: Control period, s.
         gate_rate: Share of fault-free steps whose NIS the gate refuses (``None``: no gate).
+        position: Run the position filter; without it ``q_hat`` is the measured sample (for
+            a controller that reads the estimated velocity only).
 
     Attributes:
         q_hat: ``(B, nv)`` position estimate of the current step, rad.
@@ -126,6 +129,7 @@ class LoopEstimate:
         *,
         dt: float,
         gate_rate: float | None = GATE_RATE,
+        position: bool = True,
     ) -> None:
         self._kf = kalman
         self._terms = terms
@@ -133,11 +137,12 @@ class LoopEstimate:
         self.dt = float(dt)
         b, nv = terms.batch, nominal.nv
         self._gain = position_gain(noise, nv, dt)
-        self._exact = bool(np.all(self._gain == 1.0))
+        self._exact = bool(np.all(self._gain == 1.0)) or not position
         self.q_hat, self.v_hat = np.zeros((b, nv)), np.zeros((b, nv))
         self.valid = np.zeros(b, dtype=bool)
         self._mass_inv: np.ndarray | None = None
         self._nis = np.zeros(b)  # the observer's NIS of the last step
+        self._nis_spare = np.zeros(b)
         self.nis_gate: float | None = None
         if gate_rate is not None:
             from scipy import stats
@@ -147,7 +152,13 @@ class LoopEstimate:
 
     @classmethod
     def of(
-        cls, diagnosis: BatchDiagnosis, nominal: Robot, noise: SensorNoise, *, dt: float
+        cls,
+        diagnosis: BatchDiagnosis,
+        nominal: Robot,
+        noise: SensorNoise,
+        *,
+        dt: float,
+        position: bool = True,
     ) -> LoopEstimate:
         """The estimate from a batch's diagnosis (its Kalman observer, its model and terms).
 
@@ -159,7 +170,7 @@ class LoopEstimate:
         kalman = [o for o in bank.observers.values() if isinstance(o, KalmanObserver)]
         if not kalman:
             raise ValueError("the loop's state estimate needs the diagnosis's Kalman observer")
-        return cls(kalman[0], bank.terms, kalman[0].robot, noise, dt=dt)
+        return cls(kalman[0], bank.terms, kalman[0].robot, noise, dt=dt, position=position)
 
     def update(
         self, k: int, u_q: np.ndarray, u_v: np.ndarray, sample_ok: np.ndarray | None
@@ -175,18 +186,20 @@ class LoopEstimate:
         terms, kf = self._terms, self._kf
         current = terms.step == k
         if current and (terms.mass_updated or self._mass_inv is None):
-            # M(q_j)^-1 at each evaluation of M (every mass_every steps)
-            self._mass_inv = np.linalg.inv(terms.mass)
-        nis_before, self._nis = self._nis, kf.nis.copy()  # nis_{k-1}; nis_k for the next step
+            # M(q_j)^-1 at each evaluation of M (every mass_every steps), batch-last (nv, nv, B)
+            self._mass_inv = inv_last(np.ascontiguousarray(terms.mass.transpose(1, 2, 0)))
+        # nis_{k-1} for the gate, nis_k kept for the next step (two buffers, swapped)
+        nis_before = self._nis
+        self._nis, self._nis_spare = self._nis_spare, nis_before
+        np.copyto(self._nis, kf.nis)
         if k == 0 or not current or self._mass_inv is None:
             np.copyto(self.q_hat, u_q)
             np.copyto(self.v_hat, u_v)
             self.valid.fill(False)
             return
         dt = self.dt
-        # v_hat_k = M^-1 p_prior,k = y_v,k - M(q_j)^-1 y_k
-        v_hat = np.einsum("bij,bj->bi", self._mass_inv, kf.innovation)
-        np.subtract(terms.v, v_hat, out=v_hat)
+        # v_hat_k = M^-1 p_prior,k = y_v,k - M(q_j)^-1 y_k   (y batch-last: innovation.T)
+        v_hat = np.subtract(terms.v, mv_last(self._mass_inv, kf.innovation.T).T)
         # q_hat_k = q_pred + L (y_q,k - q_pred), q_pred = q_hat_{k-1} + dt v_hat_k
         if self._exact:
             q_hat = np.array(u_q, dtype=float)

@@ -136,7 +136,13 @@ def loop_parts(
                 key=key,
                 source=first.name,
             )
-        estimate = LoopEstimate.of(diagnosis, nominal, SensorNoise.from_spec(first.sensors), dt=dt)
+        estimate = LoopEstimate.of(
+            diagnosis,
+            nominal,
+            SensorNoise.from_spec(first.sensors),
+            dt=dt,
+            position=first.controller.error is SignalSource.OBSERVER,  # q_hat read
+        )
     tolerance = None
     if diagnosis is not None and any(s.diagnosis.tolerance.active for s in scenarios):
         specs = [s.diagnosis.tolerance for s in scenarios]
