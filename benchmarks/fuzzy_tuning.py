@@ -248,6 +248,13 @@ def main(argv: list[str] | None = None) -> int:
     pick_set, held_set = split(args.quick)
     grid = QUICK_GRID if args.quick else GRID
     base = fdi.Scenario.load("paper-feasible").replace(duration=args.duration)
+    # 3 s runs: the calibration's tail fits need about 48 s of fault-free data (16 runs);
+    # the shipped 4 give 12 s, too few excursions of the CUSUM on the identified model
+    base = base.replace(
+        diagnosis=dataclasses.replace(
+            base.diagnosis, calibration_runs=max(4, math.ceil(48.0 / args.duration))
+        )
+    )
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         from fdi.sim.calibration import calibrate_scenario
