@@ -139,7 +139,8 @@ def fingerprint(scenario: Scenario) -> str:
     """Hash of everything an identified model depends on.
 
     That is the package version, the robot, trajectory (with its reference steps),
-    controller, sensors, plant, time grid and ``diagnosis.identification_runs``. Not
+    controller, sensors, plant, time grid, ``diagnosis.identification_runs`` and the fit's
+    method (the Coulomb velocity scale fitted). Not
     the seed, the faults, nor the rest of the diagnosis (detectors, calibration).
     """
     parts = {
@@ -156,6 +157,8 @@ def fingerprint(scenario: Scenario) -> str:
             to_dict(d) for d in scenario.disturbances if d.point is Injection.REFERENCE
         ],
         "identification_runs": scenario.diagnosis.identification_runs,
+        # the fit's method: the Coulomb scale fitted (a model cached before it had 0.01)
+        "coulomb_velocity": "fitted",
     }
     if scenario.robot_options != type(scenario.robot_options)():  # tool frame, locked joints
         parts["robot_options"] = to_dict(scenario.robot_options)
