@@ -27,10 +27,11 @@ forward-dynamics prediction ``v_hat_{k-1} + dt ABA(q, y_v, tau + d_hat - e / dt)
 the loop used before to about 1 % of the estimate's error (RMS; see the tests).
 
 The prior, not the posterior ``y_v,k - M^-1 e_k``, because the gains' jitter is a
-step-to-step quantity: on ``paper``'s true arm the posterior's error is smaller
-(0.45 / 0.74 against 0.48 / 1.07 mrad/s RMS, joints 1 / 2) but its step-to-step
-change is not (0.29 against 0.19 mrad/s on joint 1), and joint 1's Kp jitter rose
-from 1.39 to 1.61.
+step-to-step quantity: on ``paper``'s true arm (away from the disturbances) the
+posterior's error is a little smaller (0.23 / 0.40 against 0.23 / 0.43 mrad/s RMS,
+joints 1 / 2) but its step-to-step change is not (0.19 / 0.43 against 0.18 / 0.39
+mrad/s), and the Kp jitter rose from 1.34 / 0.274 to 1.36 / 0.301 (Ki 10.2 / 3.64 to
+10.3 / 3.88).
 
 The position estimate integrates that velocity and corrects with the measured
 position, a steady-state scalar Kalman filter per joint::
@@ -59,8 +60,8 @@ The gate acts from the second step of such a step on: the first, whose
 innovation the prior does not contain, carries the whole one-step error
 (0.22 rad/s on the paper's elbow at 251 ms). Gating on the NIS of step ``k``
 instead would take that step too, but it hands the controller just the samples
-the model explains worst: on ``paper``'s true arm joint 1's Kp jitter rose from
-1.39 to 1.57. The velocity posterior starts at the measurement (``P_0 = R``),
+the model explains worst: on ``paper``'s true arm the Kp jitter rose from 1.34 /
+0.274 to 1.44 / 0.283. The velocity posterior starts at the measurement (``P_0 = R``),
 so there is no other convergence phase to wait for. :attr:`LoopEstimate.valid`
 records which rows used the estimate.
 """
