@@ -55,7 +55,7 @@ of ``χ²(nv)`` (13.8 for two joints; :data:`GATE_RATE`), as at an abrupt torque
 step, while ``d_hat`` has not caught up (without the gate ``v_hat`` misses the
 measured rate by up to 0.4 rad/s for about 30 ms after the end of the paper's
 -10 N·m actuator step). Healthy, the gate takes the measurement on about 0.1 %
-of the steps (on a true arm with the fitted disturbance intensity, about 1 %).
+of the steps (on ``paper``'s true arm with the identified model, 0.6 %).
 The gate acts from the second step of such a step on: the first, whose
 innovation the prior does not contain, carries the whole one-step error
 (0.22 rad/s on the paper's elbow at 251 ms). Gating on the NIS of step ``k``
