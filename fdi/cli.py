@@ -137,6 +137,14 @@ def _parser() -> argparse.ArgumentParser:
     ident.add_argument("--out", type=Path, required=True, help="model file to write (.toml)")
     ident.add_argument("--robot", help="robot name or URDF path (default: the runs' metadata)")
     ident.add_argument("--json", action="store_true", help="print the fit report as JSON")
+    ident.add_argument(
+        "--coulomb-velocity",
+        type=_coulomb_velocity,
+        default=DEFAULT_COULOMB_VELOCITY,
+        metavar="V|fit",
+        help="velocity scale v_s of the Coulomb term tanh(v / v_s), rad/s, or 'fit' to fit "
+        f"it to the runs (default {DEFAULT_COULOMB_VELOCITY:g})",
+    )
     campaign_cli.add_commands(sub)
     ros2_cli.add_commands(sub)
     return p
@@ -342,10 +350,28 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+#: ``fdi identify``'s default Coulomb velocity scale, rad/s: ``fdi.identify.DEFAULT_V_S``,
+#: repeated so that the parser does not import Pinocchio (a test checks they agree).
+DEFAULT_COULOMB_VELOCITY = 0.01
+
+
+def _coulomb_velocity(text: str) -> float | None:
+    """``--coulomb-velocity``: a scale > 0 in rad/s, or ``fit`` (``None``)."""
+    if text.strip().lower() == "fit":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (value > 0.0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a number > 0 (rad/s) or 'fit', got {text!r}")
+    return value
+
+
 def _cmd_identify(args: argparse.Namespace) -> int:
     from fdi.identify import format_report, identify, report_dict
 
-    model = identify(args.runs, args.robot)
+    model = identify(args.runs, args.robot, v_s=args.coulomb_velocity)
     model.save(args.out)
     if args.json:
         _print_json({**report_dict(model), "path": str(args.out)})

@@ -128,3 +128,16 @@ def test_cli_identify(tmp_path, capsys) -> None:
     assert "RMS nominal" in text and "condition number" in text
     assert main(["identify", str(run.path), "--out", str(out), "--robot", "ur5"]) == 2
     assert "is of robot 'arm2dof', not 'ur5'" in capsys.readouterr().err
+    # the Coulomb scale: fixed (0.01, the friction fault's own) or fitted to the run
+    from fdi.cli import DEFAULT_COULOMB_VELOCITY
+    from fdi.identify import DEFAULT_V_S
+
+    assert report["v_s"] == DEFAULT_COULOMB_VELOCITY == DEFAULT_V_S == 0.01
+    argv = ["identify", str(run.path), "--out", str(out), "--json", "--coulomb-velocity"]
+    assert main([*argv, "fit"]) == 0
+    assert json.loads(capsys.readouterr().out)["v_s"] == pytest.approx(0.01, rel=0.1)
+    assert main([*argv, "0.2"]) == 0
+    assert json.loads(capsys.readouterr().out)["v_s"] == 0.2
+    with pytest.raises(SystemExit):
+        main([*argv, "-1"])
+    assert "must be a number > 0 (rad/s) or 'fit', got '-1'" in capsys.readouterr().err
