@@ -109,18 +109,35 @@ def _rms(x: np.ndarray) -> np.ndarray:
     return np.sqrt(np.mean(x * x, axis=0))
 
 
-def _weighted(a3: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rows of joint ``j`` divided by ``s_j``, the RMS of its torque (floored): ``(w, b)``."""
+def _torque_scale(tau: np.ndarray) -> np.ndarray:
+    """``s_j``, the RMS of joint ``j``'s torque, floored so a joint that carries nothing counts."""
     scale = _rms(tau)
-    scale = np.maximum(scale, 1e-3 * max(float(scale.max()), 1e-12))
+    return np.maximum(scale, 1e-3 * max(float(scale.max()), 1e-12))
+
+
+def _weighted(a3: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of joint ``j`` divided by ``s_j`` (:func:`_torque_scale`): ``(w, b)``."""
+    scale = _torque_scale(tau)
     w = (a3 / scale[None, :, None]).reshape(-1, a3.shape[2])
     return w, (tau / scale).reshape(-1)
+
+
+def _column_basis(w: np.ndarray) -> np.ndarray:
+    """An orthonormal basis of the span of ``w``'s columns (rank as ``lstsq``'s default)."""
+    u, sv, _ = np.linalg.svd(w, full_matrices=False)
+    if sv.size == 0:
+        return u
+    return u[:, sv > sv[0] * np.finfo(float).eps * max(w.shape)]
 
 
 def coulomb_velocity(
     robot: Robot, samples: Samples, bounds: tuple[float, float] = V_S_BOUNDS
 ) -> float:
     """The Coulomb velocity scale ``v_s`` the samples fit best (see the module docstring), rad/s.
+
+    Only the ``nv`` Coulomb columns depend on ``v_s``, so the other columns are
+    projected out once: with ``P`` the projector off their span, the least-squares
+    residual is ``min_c |P (C(v_s) c - b)|^2``, a fit of ``nv`` columns per ``v_s``.
 
     Args:
         robot: The arm (its kinematics).
@@ -130,14 +147,19 @@ def coulomb_velocity(
     nv = robot.nv
     a3 = regressor(robot, samples.q, samples.v, samples.a, 1.0)
     n_rigid = a3.shape[2] - 2 * nv
-    joints = np.arange(nv)
+    w, b = _weighted(a3, samples.tau)
+    basis = _column_basis(np.delete(w, n_rigid + nv + np.arange(nv), axis=1))
+    b_off = b - basis @ (basis.T @ b)  # P b
+    scale = _torque_scale(samples.tau)
+    coulomb = np.zeros((w.shape[0], nv))
 
     def cost(log_v_s: float) -> float:
-        # |A(v_s) x - tau|^2 at the least-squares x, Coulomb columns tanh(v / v_s)
-        a3[:, joints, n_rigid + nv + joints] = np.tanh(samples.v / 10.0**log_v_s)
-        w, b = _weighted(a3, samples.tau)
-        x, *_ = np.linalg.lstsq(w, b, rcond=None)
-        r = w @ x - b
+        # |A(v_s) x - tau|^2 at the least-squares x, Coulomb columns tanh(v / v_s) / s_j
+        for j in range(nv):  # joint j's rows are j, j + nv, ... (see _weighted)
+            coulomb[j::nv, j] = np.tanh(samples.v[:, j] / 10.0**log_v_s) / scale[j]
+        c_off = coulomb - basis @ (basis.T @ coulomb)  # P C(v_s)
+        x, *_ = np.linalg.lstsq(c_off, b_off, rcond=None)
+        r = c_off @ x - b_off
         return float(r @ r)
 
     lo, hi = np.log10(bounds[0]), np.log10(bounds[1])
