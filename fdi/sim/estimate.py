@@ -134,7 +134,6 @@ class LoopEstimate:
     ) -> None:
         self._kf = kalman
         self._terms = terms
-        self._robot = nominal
         self.dt = float(dt)
         b, nv = terms.batch, nominal.nv
         self._gain = position_gain(noise, nv, dt)
