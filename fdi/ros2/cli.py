@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from fdi.errors import ConfigError, ExportError
+from fdi.ros2.distros import DEFAULT_DISTRO, DISTROS
 
 __all__ = ["COMMANDS", "add_commands", "dispatch"]
 
@@ -21,7 +22,8 @@ def add_commands(sub: Any) -> None:
         help="write a run log (or every run of a dataset) as a ROS 2 bag",
         description=(
             "Write a run log as a rosbag2 bag (MCAP storage, CDR): /joint_states, "
-            "/joint_commands, /tf, /tf_static, /robot_description and /diagnostics. "
+            "/joint_commands, /tf, /tf_static, /robot_description, /diagnostics (the diagnosis, "
+            "1 Hz) and /fdi/ground_truth (the injected faults). "
             "OUT ending in .mcap is one file; otherwise a bag folder with metadata.yaml. "
             "Given a dataset folder, OUT is a folder with one bag per run; run it again to "
             "resume an export that stopped (complete bags are kept)."
@@ -33,6 +35,15 @@ def add_commands(sub: Any) -> None:
     exp.add_argument("--ros2", type=Path, required=True, metavar="OUT", help="bag to write")
     exp.add_argument(
         "--tf-rate", type=float, default=100.0, metavar="HZ", help="rate of /tf (default 100 Hz)"
+    )
+    exp.add_argument(
+        "--distro",
+        choices=sorted(DISTROS),
+        default=DEFAULT_DISTRO,
+        help=(
+            f"ROS 2 distribution that reads the bag: its bag format and message definitions "
+            f"(default {DEFAULT_DISTRO}, whose bags Jazzy reads too)"
+        ),
     )
     _add_diagnose(sub)
 
@@ -199,12 +210,12 @@ def dispatch(args: argparse.Namespace) -> int:
                     "give another --ros2 folder"
                 )
             check_folder(out.parent)
-            export_run(log, out, tf_rate_hz=args.tf_rate)
+            export_run(log, out, tf_rate_hz=args.tf_rate, distro=args.distro)
         again = f" ({kept} already there)" if kept else ""
         print(f"wrote {len(logs) - kept} bags under {args.ros2}{again}")
         return 0
     if not src.is_file():
         raise ExportError(f"{src}: no such run log or dataset folder")
-    export_run(src, args.ros2, tf_rate_hz=args.tf_rate)
+    export_run(src, args.ros2, tf_rate_hz=args.tf_rate, distro=args.distro)
     print(f"wrote {args.ros2}")
     return 0

@@ -15,18 +15,31 @@ run log (header stamps equal to the log times):
   the measured position, at ``tf_rate_hz``; ``/tf_static``: the fixed joints',
   once, latched (transient-local), as ``robot_state_publisher`` does;
 - ``/robot_description`` (``std_msgs/msg/String``): the URDF text, once, latched;
-- ``/diagnostics`` (``diagnostic_msgs/msg/DiagnosticArray``): one status per
-  joint at the start and at every change of the ground-truth fault label
-  (level ERROR while a fault is active, its type as the message), and one
-  status per run event (detections WARN, the rest OK) with its joint, value
-  and text as key-values.
+- ``/diagnostics`` (``diagnostic_msgs/msg/DiagnosticArray``): the diagnosis'
+  state as ``diagnostic_updater`` publishes it, at ``diagnostics_rate_hz`` for
+  the whole run, each message at the worst level of its period: a status
+  ``fdi/diagnosis`` (OK when the primary detector was quiet, WARN when it
+  alarmed and nothing is isolated, ERROR when it alarmed with an isolation,
+  whose class, joint and confidence are its message) and one ``fdi/joint/<name>``
+  per joint (ERROR on the isolated joint then, OK otherwise); plus one status
+  per diagnosis event at its time (detections WARN, isolations ERROR, the rest
+  OK) with its joint, value and text as key-values
+  (:mod:`fdi.ros2.export_diagnostics`);
+- ``/fdi/ground_truth`` (``diagnostic_msgs/msg/DiagnosticArray``): the injected
+  faults, which a real arm's bag does not have: one status per joint at the start
+  and at every change of the ground-truth fault label (level ERROR while a fault
+  is active, its type as the message), and the fault onset and end events.
+
+The bag's format and message definitions follow the ROS 2 distribution that is
+to read it (:mod:`fdi.ros2.distros`: version 8 for Humble, 9 for Jazzy), and the
+metadata's ``ros_distro`` names it.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -34,11 +47,13 @@ from fdi._output import check_free, move_into_place, output_error, scratch_besid
 from fdi.errors import ExportError
 from fdi.io.encode import EPOCH_NS
 from fdi.kinematics.frames import edge_transforms, frame_edges
-from fdi.records import Event, Run
+from fdi.records import Run
 from fdi.robot import Robot
 from fdi.robot_of_run import run_robot
+from fdi.ros2.distros import DEFAULT_DISTRO, DISTROS
+from fdi.ros2.export_diagnostics import diagnosis_messages, ros_header
 
-__all__ = ["TOPICS", "export_run"]
+__all__ = ["DEFAULT_DISTRO", "DISTROS", "TOPICS", "export_run"]
 
 #: Topic -> message type of an exported bag.
 TOPICS: dict[str, str] = {
@@ -48,10 +63,10 @@ TOPICS: dict[str, str] = {
     "/tf_static": "tf2_msgs/msg/TFMessage",
     "/robot_description": "std_msgs/msg/String",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "/fdi/ground_truth": "diagnostic_msgs/msg/DiagnosticArray",
 }
 
 _LATCHED = ("/tf_static", "/robot_description")
-_OK, _WARN, _ERROR = 0, 1, 2
 
 
 def export_run(
@@ -60,6 +75,8 @@ def export_run(
     *,
     robot: Robot | None = None,
     tf_rate_hz: float = 100.0,
+    distro: str = DEFAULT_DISTRO,
+    diagnostics_rate_hz: float = 1.0,
 ) -> Path:
     """Write a run as a ROS 2 bag (see the module docstring for the topics).
 
@@ -71,18 +88,21 @@ def export_run(
             (:func:`fdi.robot_of_run.run_robot`).
         tf_rate_hz: Rate of ``/tf``, Hz; every k-th control step with
             ``k = round(1 / (dt · rate))``, at least 1.
+        distro: ROS 2 distribution to read the bag, a key of :data:`DISTROS`.
+        diagnostics_rate_hz: Rate of the ``/diagnostics`` state, Hz (every k-th
+            step as for ``/tf``; published at once when the state changes too).
 
     Returns:
         The path written (``out``).
 
     Raises:
-        ExportError: ``out`` exists, the rate is not positive, or the robot's
-            joints differ from the run's.
+        ExportError: ``out`` exists, a rate is not positive, the distribution is
+            unknown, or the robot's joints differ from the run's.
         OutputError: ``out``'s folder takes no files (checked first), or the bag
             cannot be written (nothing is left at ``out``).
         LogFormatError: ``run`` is a path that is no run log.
     """
-    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode
     from rosbags.typesys import Stores, get_typestore
 
     target = Path(out)
@@ -91,20 +111,25 @@ def export_run(
     check_free(target)  # its folder takes files
     if not tf_rate_hz > 0:
         raise ExportError(f"tf_rate_hz must be > 0 Hz, got {tf_rate_hz}")
+    if not diagnostics_rate_hz > 0:
+        raise ExportError(f"diagnostics_rate_hz must be > 0 Hz, got {diagnostics_rate_hz}")
+    if distro not in DISTROS:
+        raise ExportError(f"distro {distro!r} is not one of {sorted(DISTROS)}")
+    version, store_name = DISTROS[distro]
     if not isinstance(run, Run):
         from fdi.io.runlog import load_run
 
         run = load_run(run)
     robot = _robot_of(run) if robot is None else robot
     names = _joint_names(run, robot)
-    store = get_typestore(Stores.ROS2_JAZZY)
+    store = get_typestore(Stores[store_name])
     single = target.suffix == ".mcap"
     # the bag is written beside the target (its file system) and renamed into place whole:
     # a bag folder with its metadata.yaml, or the single storage file
     with scratch_beside(target) as work:
         folder = work / (target.stem if single else target.name)
         try:
-            writer = Writer(folder, version=9, storage_plugin=StoragePlugin.MCAP)
+            writer = _writer(folder, version, distro)
             writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
             with writer:
                 conns = {
@@ -116,12 +141,44 @@ def export_run(
                     )
                     for topic, msgtype in TOPICS.items()
                 }
-                for topic, stamp, msg in _messages(run, robot, names, store, tf_rate_hz):
+                messages = _messages(run, robot, names, store, tf_rate_hz, diagnostics_rate_hz)
+                for topic, stamp, msg in messages:
                     writer.write(conns[topic], stamp, store.serialize_cdr(msg, TOPICS[topic]))
         except OSError as e:
             raise output_error(e, target) from e
         move_into_place(folder / f"{folder.name}.mcap" if single else folder, target)
     return target
+
+
+def _writer(folder: Path, version: Literal[8, 9], distro: str) -> Any:
+    """A rosbag2 MCAP writer whose metadata (``metadata.yaml`` and the MCAP's own) name ``distro``.
+
+    The ``rosbags`` writer names itself as ``ros_distro``; the bag says which
+    distribution it was written for instead, as ``ros2 bag record`` does.
+    """
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    mine = f"ros_distro: {distro}"
+
+    class DistroWriter(Writer):
+        def close(self) -> None:
+            storage = self.storage
+            if storage is not None:
+                close = storage.close
+
+                def named(version: int, metadata: str) -> None:
+                    close(version, metadata.replace(_WRITER_DISTRO, mine))
+
+                storage.close = named  # type: ignore[method-assign]
+            super().close()
+            text = self.metapath.read_text("utf8")
+            self.metapath.write_text(text.replace(_WRITER_DISTRO, mine), "utf8")
+
+    return DistroWriter(folder, version=version, storage_plugin=StoragePlugin.MCAP)
+
+
+#: The ``ros_distro`` line the ``rosbags`` writer puts in the metadata it writes.
+_WRITER_DISTRO = "ros_distro: rosbags"
 
 
 def _robot_of(run: Run) -> Robot:
@@ -170,7 +227,12 @@ def _latched_qos() -> Any:
 
 
 def _messages(
-    run: Run, robot: Robot, names: tuple[str, ...], store: Any, tf_rate_hz: float
+    run: Run,
+    robot: Robot,
+    names: tuple[str, ...],
+    store: Any,
+    tf_rate_hz: float,
+    diagnostics_rate_hz: float,
 ) -> Iterator[tuple[str, int, Any]]:
     """``(topic, log time ns, message)`` in time order (ties: the order of :data:`TOPICS`)."""
     t = np.asarray(run.t, dtype=np.float64)
@@ -183,7 +245,7 @@ def _messages(
     tf_rows = np.arange(0, len(t), every)
     trans, quat = edge_transforms(robot, np.asarray(run.q_meas)[tf_rows], moving)
     fixed_trans, fixed_quat = edge_transforms(robot, np.asarray(run.q_meas)[:1], fixed)
-    diag = dict(_diagnostics(run, names, stamps))
+    diag = diagnosis_messages(run, names, stamps, max(1, round(1.0 / (dt * diagnostics_rate_hz))))
     T = store.types
     string = T["std_msgs/msg/String"]
     urdf = robot.urdf_path.read_text() if robot.urdf_path is not None else ""
@@ -201,7 +263,7 @@ def _messages(
     empty = np.empty(0, dtype=np.float64)
     tf_at = {int(r): k for k, r in enumerate(tf_rows)}
     for i, stamp in enumerate(stamps.tolist()):
-        header = _header(T, stamp)
+        header = ros_header(T, stamp)
         yield (
             "/joint_states",
             stamp,
@@ -215,15 +277,8 @@ def _messages(
         k = tf_at.get(i)
         if k is not None:
             yield "/tf", stamp, _tf(T, stamp, moving, trans[k], quat[k])
-        for msg in diag.get(i, ()):
-            yield "/diagnostics", stamp, msg(T)
-
-
-def _header(T: Any, stamp_ns: int, frame: str = "") -> Any:
-    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
-    return T["std_msgs/msg/Header"](
-        stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=frame
-    )
+        for topic, build in diag.get(i, ()):
+            yield topic, stamp, build(T)
 
 
 def _tf(T: Any, stamp: int, edges: tuple[Any, ...], trans: np.ndarray, quat: np.ndarray) -> Any:
@@ -231,7 +286,7 @@ def _tf(T: Any, stamp: int, edges: tuple[Any, ...], trans: np.ndarray, quat: np.
     tr, ts = T["geometry_msgs/msg/Transform"], T["geometry_msgs/msg/TransformStamped"]
     out = [
         ts(
-            header=_header(T, stamp, e.parent),
+            header=ros_header(T, stamp, e.parent),
             child_frame_id=e.child,
             transform=tr(
                 translation=vec(x=float(p[0]), y=float(p[1]), z=float(p[2])),
@@ -241,72 +296,3 @@ def _tf(T: Any, stamp: int, edges: tuple[Any, ...], trans: np.ndarray, quat: np.
         for e, p, r in zip(edges, trans, quat, strict=True)
     ]
     return T["tf2_msgs/msg/TFMessage"](transforms=out)
-
-
-def _diagnostics(
-    run: Run, names: tuple[str, ...], stamps: np.ndarray
-) -> Iterator[tuple[int, list]]:
-    """Per step index, builders of the ``/diagnostics`` messages published there."""
-    out: dict[int, list] = {}
-    hw = str(run.metadata.get("robot", ""))
-    if run.labels is not None:
-        from fdi.faults.registry import decode_labels
-
-        labels = np.asarray(run.labels)
-        kinds = decode_labels(labels, run.metadata.get("fault_codes"))
-        change = np.ones(len(labels), dtype=bool)
-        change[1:] = np.any(labels[1:] != labels[:-1], axis=1)
-        for i in np.flatnonzero(change).tolist():
-            row = [(names[j], int(labels[i, j]), str(kinds[i, j])) for j in range(len(names))]
-            out.setdefault(i, []).append(_label_array(int(stamps[i]), row, hw))
-    t = np.asarray(run.t)
-    for event in run.events:
-        i = min(int(np.searchsorted(t, event.time - 1e-12)), len(t) - 1)
-        out.setdefault(i, []).append(_event_array(int(stamps[i]), event, names, hw))
-    yield from sorted(out.items())
-
-
-def _label_array(stamp: int, row: list[tuple[str, int, str]], hw: str) -> Any:
-    def build(T: Any) -> Any:
-        status, kv = T["diagnostic_msgs/msg/DiagnosticStatus"], T["diagnostic_msgs/msg/KeyValue"]
-        return T["diagnostic_msgs/msg/DiagnosticArray"](
-            header=_header(T, stamp),
-            status=[
-                status(
-                    level=_ERROR if code else _OK,
-                    name=f"fdi/fault/{joint}",
-                    message=kind,
-                    hardware_id=hw,
-                    values=[kv(key="code", value=str(code))],
-                )
-                for joint, code, kind in row
-            ],
-        )
-
-    return build
-
-
-def _event_array(stamp: int, event: Event, names: tuple[str, ...], hw: str) -> Any:
-    joint = names[event.joint - 1] if 0 < event.joint <= len(names) else ""
-
-    def build(T: Any) -> Any:
-        status, kv = T["diagnostic_msgs/msg/DiagnosticStatus"], T["diagnostic_msgs/msg/KeyValue"]
-        level = _WARN if event.kind == "detection" else _OK
-        return T["diagnostic_msgs/msg/DiagnosticArray"](
-            header=_header(T, stamp),
-            status=[
-                status(
-                    level=level,
-                    name=f"fdi/event/{event.kind}",
-                    message=event.message,
-                    hardware_id=hw,
-                    values=[
-                        kv(key="time", value=repr(float(event.time))),
-                        kv(key="joint", value=joint),
-                        kv(key="value", value=repr(float(event.value))),
-                    ],
-                )
-            ],
-        )
-
-    return build

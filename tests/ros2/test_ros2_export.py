@@ -94,11 +94,12 @@ def test_single_mcap_file_reads_through_mcap_ros2_support(faulty_run, tmp_path):
     assert not list(tmp_path.glob("fdi-export-*"))
 
 
-def test_diagnostics_mark_the_fault_window_and_the_events(faulty_run, tmp_path):
+def test_ground_truth_marks_the_fault_window_on_its_own_topic(faulty_run, tmp_path):
     msgs = _rosbags_messages(export_run(faulty_run, tmp_path / "bag"))
+    truth = msgs["/fdi/ground_truth"]
     labels = [
         (stamp, [(s.name, s.level, s.message) for s in m.status])
-        for stamp, m in msgs["/diagnostics"]
+        for stamp, m in truth
         if m.status[0].name.startswith("fdi/fault/")
     ]
     # healthy at the start, the elbow faulty from 0.4 s, healthy again from 0.7 s
@@ -107,12 +108,120 @@ def test_diagnostics_mark_the_fault_window_and_the_events(faulty_run, tmp_path):
     assert labels[0][1] == [("fdi/fault/shoulder", 0, "healthy"), ("fdi/fault/elbow", 0, "healthy")]
     assert labels[1][1][1] == ("fdi/fault/elbow", 2, "actuator_bias")
     assert labels[1][1][0][1] == 0
-    events = [
+    truth_events = [m.status[0] for _, m in truth if m.status[0].name.startswith("fdi/event/")]
+    assert [s.name for s in truth_events] == ["fdi/event/fault_onset", "fdi/event/fault_end"]
+    assert {kv.key: kv.value for kv in truth_events[0].values}["joint"] == "elbow"
+    # the diagnosis topic carries no ground truth: its events are the diagnosis'
+    diag_events = [
         m.status[0] for _, m in msgs["/diagnostics"] if m.status[0].name.startswith("fdi/event/")
     ]
-    assert [s.name for s in events] == [f"fdi/event/{e.kind}" for e in faulty_run.events]
-    onset = next(s for s in events if s.name == "fdi/event/fault_onset")
-    assert {kv.key: kv.value for kv in onset.values}["joint"] == "elbow"
+    expected = [e for e in faulty_run.events if e.kind not in ("fault_onset", "fault_end")]
+    assert [s.name for s in diag_events] == [f"fdi/event/{e.kind}" for e in expected]
+    assert not any(m.status[0].name.startswith("fdi/fault/") for _, m in msgs["/diagnostics"])
+
+
+def test_diagnostics_state_at_1_hz_with_the_worst_level_of_each_period(make_run, tmp_path):
+    # 3 s at 1 kHz; a detection at 0.5 s and its isolation on the elbow at 0.6 s, then quiet
+    t = np.arange(3000) * 1e-3
+    events = [
+        Event(0.5, "detection", 2, 9.0, "cusum: statistic above threshold"),
+        Event(0.6, "isolation", 2, 0.9, "actuator_bias on joint 2 (confidence 0.90)"),
+    ]
+    run = make_run(
+        t, 2, events=events, metadata={"robot": "arm2dof", "joint_names": ["shoulder", "elbow"]}
+    )
+    msgs = _rosbags_messages(export_run(run, tmp_path / "bag"))
+    states = [
+        (round((stamp - EPOCH_NS) * 1e-9, 6), m.status)
+        for stamp, m in msgs["/diagnostics"]
+        if m.status[0].name == "fdi/diagnosis"
+    ]
+    # every second and at the last step, never more than a second apart
+    assert [time for time, _ in states] == [0.0, 1.0, 2.0, 2.999]
+    levels = [[(s.name, s.level) for s in status] for _, status in states]
+    ok = [("fdi/diagnosis", 0), ("fdi/joint/shoulder", 0), ("fdi/joint/elbow", 0)]
+    assert levels[0] == ok
+    # the period (0, 1] held the alarm and its isolation: ERROR on the elbow, with its text
+    assert levels[1] == [("fdi/diagnosis", 2), ("fdi/joint/shoulder", 0), ("fdi/joint/elbow", 2)]
+    assert states[1][1][0].message == events[1].message
+    assert levels[2] == levels[3] == ok
+    diag_events = [
+        (s.name, s.level)
+        for _, m in msgs["/diagnostics"]
+        for s in m.status
+        if s.name.startswith("fdi/event/")
+    ]
+    assert diag_events == [("fdi/event/detection", 1), ("fdi/event/isolation", 2)]
+
+
+def test_an_isolation_to_no_joint_stays_a_warning(make_run, tmp_path):
+    t = np.arange(1000) * 1e-3
+    events = [
+        Event(0.5, "detection", 2, 9.0, "cusum: statistic above threshold"),
+        Event(0.6, "isolation", 0, 0.3, "none on no single joint (confidence 0.30)"),
+    ]
+    run = make_run(
+        t, 2, events=events, metadata={"robot": "arm2dof", "joint_names": ["shoulder", "elbow"]}
+    )
+    msgs = _rosbags_messages(export_run(run, tmp_path / "bag"))
+    last = [m.status for _, m in msgs["/diagnostics"] if m.status[0].name == "fdi/diagnosis"][-1]
+    assert [(s.name, s.level) for s in last] == [
+        ("fdi/diagnosis", 1),
+        ("fdi/joint/shoulder", 0),
+        ("fdi/joint/elbow", 0),
+    ]
+    iso = [s for _, m in msgs["/diagnostics"] for s in m.status if s.name == "fdi/event/isolation"]
+    assert [s.level for s in iso] == [1]
+
+
+def test_an_alarm_without_isolation_is_a_warning(make_run, tmp_path):
+    t = np.arange(1500) * 1e-3
+    run = make_run(
+        t,
+        2,
+        events=[Event(1.2, "detection", 1, 9.0, "cusum: statistic above threshold")],
+        metadata={"robot": "arm2dof", "joint_names": ["shoulder", "elbow"]},
+    )
+    msgs = _rosbags_messages(export_run(run, tmp_path / "bag", diagnostics_rate_hz=2.0))
+    states = [
+        (round((stamp - EPOCH_NS) * 1e-9, 6), m.status[0].level, m.status[0].message)
+        for stamp, m in msgs["/diagnostics"]
+        if m.status[0].name == "fdi/diagnosis"
+    ]
+    assert states == [
+        (0.0, 0, "no alarm"),
+        (0.5, 0, "no alarm"),
+        (1.0, 0, "no alarm"),
+        (1.499, 1, "alarm, not isolated"),
+    ]
+
+
+@pytest.mark.parametrize(("distro", "version"), [("humble", 8), ("jazzy", 9)])
+def test_bag_format_follows_the_distribution(faulty_run, tmp_path, distro, version):
+    import yaml
+    from rosbags.rosbag2 import Reader
+
+    bag = export_run(faulty_run, tmp_path / "bag", distro=distro)
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["version"] == version
+    assert info["ros_distro"] == distro
+    qos = info["topics_with_message_count"][0]["topic_metadata"]["offered_qos_profiles"]
+    # version 8 holds the QoS profiles as one YAML string, version 9 as a list
+    assert isinstance(qos, str) if version == 8 else isinstance(qos, list)
+    with Reader(bag) as reader:
+        assert reader.ros_distro == distro
+        assert reader.message_count == info["message_count"] > 0
+    # the storage file's own copy of the metadata names the distribution too
+    with (bag / "bag.mcap").open("rb") as f:
+        records = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    own = yaml.safe_load(records["rosbag2"]["serialized_metadata"])
+    assert (own["version"], own["ros_distro"]) == (version, distro)
+
+
+def test_unknown_distribution_is_refused_with_the_known_ones(faulty_run, tmp_path):
+    with pytest.raises(ExportError, match=r"distro 'iron' is not one of \['humble', 'jazzy'\]"):
+        export_run(faulty_run, tmp_path / "bag", distro="iron")
+    assert not (tmp_path / "bag").exists()
 
 
 def _transforms(msg) -> dict[str, tuple[str, pin.SE3]]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 import fdi
 from fdi.cli import main
@@ -38,6 +39,30 @@ def test_export_one_log_and_a_dataset(tmp_path, make_run, capsys):
     rec = read_recording(tmp_path / "bags" / "runs" / "b", joints=("shoulder", "elbow"))
     np.testing.assert_array_equal(rec.q, run_b.q_meas)
     assert (tmp_path / "bags" / "runs" / "b" / "metadata.yaml").is_file()
+
+
+def test_export_distro_sets_the_bag_format_for_every_bag_of_a_dataset(tmp_path, make_run, capsys):
+    from rosbags.rosbag2 import Reader
+
+    _log(tmp_path, make_run, "a", 1)
+    _log(tmp_path, make_run, "b", 2)
+    args = ["export", str(tmp_path / "data"), "--ros2", str(tmp_path / "bags")]
+    assert main([*args, "--distro", "jazzy"]) == 0
+    for name in ("a", "b"):
+        bag = tmp_path / "bags" / "runs" / name
+        assert "version: 9\n" in (bag / "metadata.yaml").read_text()
+        with Reader(bag) as reader:
+            assert reader.ros_distro == "jazzy"
+    assert (
+        main(["export", str(tmp_path / "data" / "runs" / "a.mcap"), "--ros2", str(tmp_path / "h")])
+        == 0
+    )
+    assert "version: 8\n" in (tmp_path / "h" / "metadata.yaml").read_text()
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as stop:
+        main([*args[:3], str(tmp_path / "x"), "--distro", "iron"])
+    assert stop.value.code == 2
+    assert "invalid choice: 'iron'" in capsys.readouterr().err
 
 
 def test_export_refusals_are_one_line_errors(tmp_path, make_run, capsys):
