@@ -66,6 +66,28 @@ def _parser() -> argparse.ArgumentParser:
         help="then write the runs' diagnosis report into OUT/report (see `fdi dataset report`)",
     )
     run.add_argument(
+        "--live",
+        nargs="?",
+        const="127.0.0.1:8765",
+        metavar="[HOST:]PORT",
+        help="then stream the run's log to the Foxglove app over WebSocket (default "
+        "127.0.0.1:8765; needs the extra 'live')",
+    )
+    run.add_argument(
+        "--live-speed",
+        type=float,
+        default=1.0,
+        metavar="X",
+        help="playback rate of --live, times real time (default 1)",
+    )
+    run.add_argument(
+        "--live-wait",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="longest wait of --live for a client to subscribe, s (default 60)",
+    )
+    run.add_argument(
         "--fault",
         action="append",
         default=[],
@@ -296,6 +318,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     if (args.scenario is None) == (args.robot is None):
         raise ConfigError("give a scenario or --robot NAME|URDF, not both or neither", key="run")
+    live = None if args.live is None else _live_address(args.live)
+    if live is not None and not (args.live_speed > 0 and args.live_wait >= 0):
+        raise ConfigError(
+            f"--live-speed must be > 0 and --live-wait >= 0 s, got {args.live_speed} and "
+            f"{args.live_wait}",
+            key="live",
+        )
     if args.robot is not None:
         duration = {} if args.duration is None else {"duration": args.duration}
         base = Scenario.for_robot(args.robot, **duration)
@@ -390,7 +419,42 @@ def _cmd_run(args: argparse.Namespace) -> int:
             print(f"figure: {f}")
         if report is not None:
             print(f"report: {report}")
+    if live is not None and runs[0].path is not None:
+        _stream(runs[0].path, live, args.live_speed, args.live_wait)
     return 0 if all(r.status == "ok" for r in runs) else 1
+
+
+def _live_address(text: str) -> tuple[str, int]:
+    """``[HOST:]PORT`` of ``--live`` as ``(host, port)``; the host defaults to 127.0.0.1."""
+    host, _, port = text.rpartition(":")
+    try:
+        number = int(port)
+    except ValueError:
+        number = -1
+    if not 0 <= number <= 65535:
+        raise ConfigError(
+            f"--live {text!r}: give [HOST:]PORT with a port in 0..65535, e.g. 127.0.0.1:8765",
+            key="live",
+        )
+    return host or "127.0.0.1", number
+
+
+def _stream(log: Path, address: tuple[str, int], speed: float, wait_s: float) -> None:
+    from fdi.io.live import stream_log
+
+    def listening(url: str) -> None:
+        print(
+            f"live: {log.name} on {url} (Foxglove: Open connection, Foxglove WebSocket); "
+            f"waiting up to {wait_s:g} s for a client",
+            flush=True,
+        )
+
+    sent = stream_log(
+        log, host=address[0], port=address[1], speed=speed, wait_s=wait_s, on_listen=listening
+    )
+    print(
+        f"live: sent {sent.messages} messages on {sent.channels} channels in {sent.seconds:.1f} s"
+    )
 
 
 _DIAGNOSIS_EVENTS = ("fault_onset", "fault_end", "detection", "isolation", "diverged")
