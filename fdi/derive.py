@@ -27,8 +27,9 @@ Everything comes from the model's numbers and is stated in :class:`Derivation`:
   on the reference (``m_eff = 1 / (M⁻¹)_jj``).
 - **True arm**: :func:`fdi.derive_mismatch.derived_mismatch`.
 
-Sensors, drive and diagnosis keep the spec's defaults, except
-``diagnosis.model = "identified"`` (the true arm has friction the URDF lacks).
+Sensors are the shipped bases', scaled to the arm's effort limits
+(:mod:`fdi.derive_sensing`); drive and diagnosis keep the spec's defaults,
+except ``diagnosis.model = "identified"`` (the true arm has friction the URDF lacks).
 The derivation is a scenario table (:attr:`Derivation.table`), which
 :meth:`fdi.Scenario.for_robot` builds: this module sits below the scenario.
 """
@@ -48,6 +49,7 @@ from fdi.control.rulebase import load_rule_base
 from fdi.control.tuning import effective_inertia, joint_inertia, pole_placement_gains
 from fdi.derive_collision import CollisionCheck, collision_check
 from fdi.derive_mismatch import derived_mismatch
+from fdi.derive_sensing import derived_sensors
 from fdi.errors import ConfigError, FdiError
 from fdi.mismatch import MismatchSpec
 from fdi.robot import Robot
@@ -319,6 +321,7 @@ def derive_scenario(
         "dt": dt,
         "seed": seed,
         "plant": {"mismatch": to_dict(mismatch)},
+        "sensors": derived_sensors(model.effort_max),
         "diagnosis": {"model": "identified"},
     }
     found = None

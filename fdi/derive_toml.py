@@ -16,6 +16,14 @@ from fdi.derive import (
     Derivation,
 )
 from fdi.derive_mismatch import COULOMB_SHARE, FRICTION_STEP, VISCOUS_PER_EFFORT
+from fdi.derive_sensing import (
+    ENCODER_COUNTS,
+    GAIN_ERROR,
+    POSITION_NOISE,
+    RIPPLE_SHARE,
+    TORQUE_NOISE_SHARE,
+    VELOCITY_NOISE,
+)
 from fdi.scenario import Scenario
 
 __all__ = ["derived_toml"]
@@ -76,9 +84,13 @@ def derived_toml(derivation: Derivation) -> str:
         "# masses 5 % (URDF ±10 % as 2σ, Mamedov & Mikhel), centres of mass 5 mm and inertias "
         "10 % (Gaz et al.);",
         "# actuator delay 4 ms on UR arms (UR client library issue #86), else 1 ms (Franka docs).",
-        "# Sensors and diagnosis: the spec's defaults (the observers use an identified model); "
-        "the diagnosis",
-        "# runs when [sensors] has velocity noise (diagnosis.enabled).",
+        f"# Sensors ([sensors]): the shipped bases' {ENCODER_COUNTS}-count encoder, position "
+        f"noise {POSITION_NOISE:g} rad, velocity noise {VELOCITY_NOISE:g} rad/s;",
+        f"# torque read as motor current x torque constant: noise {TORQUE_NOISE_SHARE:.1%} and "
+        f"ripple {RIPPLE_SHARE:.1%} of effort, torque-constant error {GAIN_ERROR:.0%}",
+        "# (UR CB3 ±5 N·m, Panda 0.16-1.0 N·m RMS after identification, Gaz et al.; ripple and "
+        "constant error assumed: docs/sensing.md).",
+        "# Diagnosis: the spec's defaults, on an identified model.",
     ]
     return "\n".join([*(_wrapped(line) for line in lines), "", s.to_toml()])
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import re
 import sys
 from pathlib import Path
@@ -103,8 +105,12 @@ def _check_limits(scenario: Scenario) -> None:
 
 
 def _check_unsaturated(scenario: Scenario) -> np.ndarray:
-    """A 1 s fault-free run on the true arm; returns peak |τ_cmd| / effort per joint."""
-    run = simulate(scenario.replace(duration=1.0), cache=False)
+    """A 1 s fault-free run on the true arm; returns peak |τ_cmd| / effort per joint.
+
+    The loop alone: the diagnosis (and its fitting chain) does not act on the command.
+    """
+    quiet = dataclasses.replace(scenario.diagnosis, enabled=False)
+    run = simulate(scenario.replace(duration=1.0, diagnosis=quiet), cache=False)
     assert run.status == "ok"
     robot = Robot.load(scenario.robot)
     ratio = np.abs(run.tau_cmd).max(axis=0) / robot.effort_max
@@ -219,11 +225,32 @@ def test_fdi_scenario_new_writes_a_file_that_loads(tmp_path: Path, capsys) -> No
     assert str(out) in capsys.readouterr().out
 
 
+def test_derived_sensing_scales_with_effort_and_turns_the_diagnosis_on() -> None:
+    from fdi.sensors import TorqueKind
+    from fdi.sim.prepare import diagnosis_enabled
+
+    robot = Robot.load("ur5")
+    s = Scenario.for_robot(robot, duration=1.0)
+    assert (s.sensors.position_noise_std, s.sensors.velocity_noise_std) == (2e-5, 1e-3)
+    assert s.sensors.torque.kind is TorqueKind.MOTOR_CURRENT
+    # 0.3 % and 0.1 % of the effort limits (150 N·m shoulder and elbow, 28 N·m wrists)
+    np.testing.assert_allclose(s.sensors.torque.noise_std, 0.003 * robot.effort_max, rtol=1e-3)
+    np.testing.assert_allclose(s.sensors.torque.ripple, 0.001 * robot.effort_max, rtol=1e-3)
+    assert s.sensors.torque.noise_std[0] == 0.45 and s.sensors.torque.noise_std[5] == 0.084
+    assert diagnosis_enabled(s)
+
+
+@pytest.mark.slow
 def test_fdi_run_robot_runs_without_a_scenario_file(tmp_path: Path, capsys) -> None:
     args = ["run", "--robot", "arm2dof", "--duration", "1", "--no-figures", "--no-compare"]
-    assert main([*args, "--out", str(tmp_path)]) == 0
-    text = capsys.readouterr().out
-    assert re.search(r"log: .*arm2dof-derived-fuzzy_pid\.mcap \(ok\)", text)
+    fault = ["--fault", "actuator_bias:joint=2,t=0.5,size=3"]
+    assert main([*args, *fault, "--out", str(tmp_path), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    ((name, run),) = result["runs"].items()
+    assert name == "arm2dof-derived-fuzzy_pid" and run["status"] == "ok"
+    # the derived scenario is diagnosed: its detectors find the 3 N·m bias
+    detections = [e for e in result["events"][name] if e["kind"] == "detection"]
+    assert detections and 0.5 <= detections[0]["time"] <= 0.7
     assert main(["run", "arm2dof-nominal", "--robot", "arm2dof"]) == 2
     assert "not both or neither" in capsys.readouterr().err
 

@@ -139,13 +139,19 @@ def calibrate(
     hours = n * batch * dt / _SECONDS_PER_HOUR
     lam = target.false_alarms_per_hour
     stat = make_detector(_with_threshold(detector, math.inf), noise=noise, dt=dt).run(x).statistic
-    has_theory = kind is not DetectorKind.GLR and not (
-        isinstance(detector, CusumConfig) and not detector.reset
+    # a closed-form rate: the fixed threshold, the resetting CUSUM and the χ² test (not the
+    # GLR, nor a plugin's detector, whose threshold is fitted to its statistic's tail)
+    has_theory = isinstance(detector, (ThresholdConfig, Chi2Config)) or (
+        isinstance(detector, CusumConfig) and detector.reset
     )
     method = target.method
-    if method is CalibrationMethod.THEORY and kind is DetectorKind.GLR:
+    if method is CalibrationMethod.THEORY and not isinstance(
+        detector, (ThresholdConfig, Chi2Config, CusumConfig)
+    ):
+        label = "the GLR" if kind is DetectorKind.GLR else f"detector {kind_name(kind)!r}"
         raise ConfigError(
-            "the GLR has no closed-form false-alarm rate; use 'empirical' or 'auto'", key="method"
+            f"{label} has no closed-form false-alarm rate; use 'empirical' or 'auto'",
+            key="method",
         )
     fits: list[ChannelFit] | None = None
     config: DetectorConfig
