@@ -16,6 +16,7 @@ nav:
   - Getting started:
       - Install: install.md
       - Quickstart: quickstart.md
+      - Examples: examples.md
   # one page per topic: a new guide goes under Guides
   - Guides:
       - The seed experiment and the controller: seed.md
