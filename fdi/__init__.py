@@ -33,6 +33,7 @@ from fdi.scenario import Scenario, available_scenarios
 if TYPE_CHECKING:
     from fdi import datasets, identify, ros2
     from fdi.io import inspect_log, load_run, write_run
+    from fdi.plugins import load_plugins
     from fdi.sim.calibration import calibrate_scenario
     from fdi.sim.simulate import simulate
 
@@ -44,6 +45,7 @@ _LAZY = {
     "simulate": "fdi.sim.simulate",
     "inspect_log": "fdi.io",
     "load_run": "fdi.io",
+    "load_plugins": "fdi.plugins",
     "write_run": "fdi.io",
 }
 
@@ -67,6 +69,7 @@ __all__ = [
     "datasets",
     "identify",
     "inspect_log",
+    "load_plugins",
     "load_run",
     "parse_fault",
     "ros2",

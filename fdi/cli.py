@@ -234,6 +234,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         _interrupt.restore_default()  # from here on Ctrl-C is the KeyboardInterrupt below
         args = _parser().parse_args(argv)
+        from fdi.plugins import load_plugins
+
+        load_plugins()  # other packages' detectors, observers and fault kinds
         with warnings.catch_warnings():
             warnings.showwarning = _show_warning
             code = _dispatch(args)

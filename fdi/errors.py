@@ -17,6 +17,7 @@ __all__ = [
     "LimitViolation",
     "LogFormatError",
     "OutputError",
+    "PluginError",
     "RecordingError",
     "RobotLoadError",
     "ShortDataError",
@@ -111,3 +112,7 @@ class OutputError(FdiError, OSError):
         self.errno = errno
         self.path = path
         self.cause = cause
+
+
+class PluginError(FdiError, ImportError):
+    """An installed plugin (an ``fdi.*`` entry point) that does not load or register."""

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
 
 from fdi._config import from_dict
+from fdi._entry_points import load_group
 from fdi.detect.base import Detector
 from fdi.detect.noise import NoiseModel
 from fdi.errors import ConfigError
@@ -195,6 +196,8 @@ def detector_entry(kind: str, *, key: str = "kind", source: str = "") -> Detecto
         ConfigError: On an unknown kind, listing the registered ones.
     """
     entry = _TABLE.get(kind) if isinstance(kind, str) else None
+    if entry is None and isinstance(kind, str) and load_detector_plugins():
+        entry = _TABLE.get(kind)
     if entry is None:
         raise ConfigError(
             f"unknown detector {kind!r}; valid: {', '.join(map(repr, _TABLE))}",
@@ -202,6 +205,18 @@ def detector_entry(kind: str, *, key: str = "kind", source: str = "") -> Detecto
             source=source,
         )
     return entry
+
+
+def load_detector_plugins() -> tuple[str, ...]:
+    """Register the detectors of the ``fdi.detectors`` entry points (the first call only).
+
+    Returns:
+        The names of the entry points registered by this call.
+
+    Raises:
+        PluginError: An entry point that does not import or register.
+    """
+    return load_group("fdi.detectors", register_detector, DetectorEntry)
 
 
 def entry_for_config(config: object) -> DetectorEntry:

@@ -196,6 +196,9 @@ class FaultKind:
 
 _KINDS: dict[str, FaultKind] = {}  # name -> kind, registration order
 _MEMBERS: dict[str, FaultType] = {}  # name -> its key, kept so identity survives re-registration
+#: Called when a name is not registered, before it is refused: the loading of the
+#: ``fdi.faults`` entry points (:func:`fdi.faults.registry.load_fault_plugins` adds it).
+ON_UNKNOWN: list[Callable[[], object]] = []
 
 
 class _FaultTypeMeta(type):
@@ -230,6 +233,9 @@ class FaultType(metaclass=_FaultTypeMeta):
     def __new__(cls, value: object) -> FaultType:
         """The registered member named ``value`` (``ValueError`` if none is)."""
         name = value.value if isinstance(value, FaultType) else value
+        if isinstance(name, str) and name not in _KINDS:
+            for hook in ON_UNKNOWN:  # another package's kinds, loaded on the first miss
+                hook()
         if isinstance(name, str) and name in _KINDS:
             return _MEMBERS[name]
         raise ValueError(f"unknown fault type {value!r}; valid: {', '.join(_KINDS)}")

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from fdi._entry_points import load_group
 from fdi.errors import ConfigError
 from fdi.faults import kinds as _k
 from fdi.faults.family import Stage
@@ -177,3 +178,18 @@ def decode_labels(labels: Any, codes: Mapping[str, int] | Any | None = None) -> 
             )
         out.append(names[code])
     return np.array(out, dtype=str)[inverse].reshape(arr.shape)
+
+
+def load_fault_plugins() -> tuple[str, ...]:
+    """Register the fault kinds of the ``fdi.faults`` entry points (the first call only).
+
+    Returns:
+        The names of the entry points registered by this call.
+
+    Raises:
+        PluginError: An entry point that does not import or register.
+    """
+    return load_group("fdi.faults", register_fault_kind, FaultKind)
+
+
+_k.ON_UNKNOWN.append(load_fault_plugins)

@@ -20,6 +20,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from fdi._entry_points import load_group
 from fdi.errors import ConfigError
 from fdi.observers.base import Observer
 from fdi.observers.kalman import KalmanObserver
@@ -153,10 +154,24 @@ def observer_entry(name: str) -> ObserverEntry:
         ConfigError: On an unknown name, listing the registered ones.
     """
     if name not in _TABLE:
+        load_observer_plugins()
+    if name not in _TABLE:
         raise ConfigError(
             f"unknown observer {name!r}; valid: {', '.join(map(repr, _TABLE))}", key="observers"
         )
     return _TABLE[name]
+
+
+def load_observer_plugins() -> tuple[str, ...]:
+    """Register the observers of the ``fdi.observers`` entry points (the first call only).
+
+    Returns:
+        The names of the entry points registered by this call.
+
+    Raises:
+        PluginError: An entry point that does not import or register.
+    """
+    return load_group("fdi.observers", register_observer, ObserverEntry)
 
 
 def _momentum(ctx: ObserverContext) -> Observer:
