@@ -1,0 +1,495 @@
+"""Every listed arm on its derived scenario: guard rails, identification, a fault campaign (JSON).
+
+For each arm ``fdi robots`` lists (or those ``--robot`` names), a campaign on the
+scenario :meth:`fdi.Scenario.for_robot` derives from its URDF (``robot = NAME`` alone,
+:mod:`fdi.campaign.spec`), made the way ``fdi campaign run`` makes one: the model is
+identified on excitation runs and checked on held-out ones (:mod:`fdi.campaign.identify`),
+the Kalman intensity fitted where the scenario asks, the thresholds calibrated
+(:mod:`fdi.campaign.calibrate`), then the fault-free and the faulty runs simulated.
+The derived scenario is noise-free; the campaign gives it the shipped scenarios'
+sensors (``datasets/ur5-nominal.toml``: 2e-5 rad position noise, 1e-3 rad/s velocity
+noise, a 17-bit encoder) so that the diagnosis runs. Printed per arm:
+
+- the fault-free check, over the campaign's fault-free runs: Cartesian tracking RMSE
+  after the transient (mm; mean and worst run), per joint the share of steps at the
+  effort limit and the sign changes per second there (the worst run's,
+  :mod:`fdi.analysis.effort`), and the runs' statuses;
+- identification, as ``model.toml`` stores it: the condition number of the fit's
+  regressor and the held-out torque-prediction RMS per joint of the URDF and of the
+  identified model; a refused identification is reported with its message and the
+  campaign runs on the URDF (``diagnosis.model = "nominal"``);
+- false alarms per hour of the fault-free runs with the exact (Garwood) Poisson 95 %
+  interval (:func:`fdi.analysis.evaluation.false_alarm_rate`);
+- per joint, the minimum detectable actuator bias (% of the joint's effort limit) and
+  sensor bias (mrad): the size from which the share detected within 200 ms stays at
+  or above 95 % (:func:`fdi.analysis.intervals.size_at`, ``≤`` below the grid, ``—``
+  above it);
+- the checks against the targets: no joint at the effort limit on more than 1 % of
+  steps, no chatter, identification better than the URDF on every joint, condition
+  number <= 1,000, actuator bias MDF <= 3 % of effort on every joint.
+
+``--quick`` makes the small version whose counts the JSON states (``settings``);
+``--markdown PAGE`` writes the table of this run, or of ``--from`` JSON files, between
+the markers of a page (``docs/robots.md``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib.util
+import json
+import platform
+import sys
+import tempfile
+import time
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+import fdi
+from fdi._robot_names import available_robots
+from fdi.campaign import make_plan
+from fdi.campaign.calibrate import calibrated
+from fdi.campaign.grid import FaultGrid, NominalSpec
+from fdi.campaign.identify import identified
+from fdi.campaign.intensity import intensity_fitted
+from fdi.campaign.size_axis import SizeUnit
+from fdi.campaign.spec import CampaignSpec
+from fdi.errors import IdentificationError
+from fdi.identify.model import IdentifiedModel
+
+#: Detection deadline after onset, s (the issue's target: 95 % within 200 ms).
+DEADLINE = 0.2
+#: Targets every arm is checked against.
+SATURATION_MAX = 0.01  # share of steps at the effort limit, per joint
+CHATTER_MAX_HZ = 5.0  # sign changes/s at the limit (fdi.analysis.effort's level)
+CONDITION_MAX = 1000.0
+ACTUATOR_MDF_MAX = 3.0  # % of the joint's effort limit
+#: The shipped scenarios' sensors (datasets/ur5-nominal.toml, panda-nominal.toml).
+SENSORS = {
+    "position_noise_std": 2e-5,
+    "velocity_noise_std": 1e-3,
+    "encoder_counts_per_rev": 131072,
+}
+BEGIN, END = "<!-- robots:begin -->", "<!-- robots:end -->"
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Run counts and lengths of one benchmark mode (stated in the JSON).
+
+    Attributes:
+        run_s: Length of every campaign run, s.
+        nominal_runs: Fault-free runs (false alarms, the fault-free check).
+        calibration_runs: Fault-free runs the thresholds are fitted on.
+        actuator_sizes: Actuator bias sizes, fractions of the joint's effort limit.
+        sensor_sizes: Sensor bias sizes, multiples of the position noise σ.
+        onset_s: Fault onset, s.
+        fault_s: Fault window, s.
+        repeats: Runs per fault size and joint.
+    """
+
+    run_s: float
+    nominal_runs: int
+    calibration_runs: int
+    actuator_sizes: tuple[float, ...]
+    sensor_sizes: tuple[float, ...]
+    onset_s: float
+    fault_s: float
+    repeats: int
+
+
+QUICK = Settings(
+    run_s=3.0,
+    nominal_runs=6,
+    calibration_runs=4,
+    actuator_sizes=(0.001, 0.003, 0.01, 0.03, 0.1),
+    sensor_sizes=(3.16, 10.0, 31.6, 100.0),
+    onset_s=1.5,
+    fault_s=1.0,
+    repeats=1,
+)
+FULL = Settings(
+    run_s=10.0,
+    nominal_runs=400,
+    calibration_runs=20,
+    actuator_sizes=(0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1),
+    sensor_sizes=(3.16, 10.0, 31.6, 100.0, 316.0),
+    onset_s=4.0,
+    fault_s=2.0,
+    repeats=5,
+)
+
+
+def _operation() -> ModuleType:
+    """``benchmarks/operation.py``: its false-alarm, detection and MDF tables."""
+    path = Path(__file__).resolve().parent / "operation.py"
+    spec = importlib.util.spec_from_file_location("operation_benchmark", path)
+    if spec is None or spec.loader is None:  # pragma: no cover - the file ships beside this one
+        raise SystemExit(f"{path}: cannot be imported")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+op = _operation()
+_r = op._r
+
+
+# -- the campaign ---------------------------------------------------------------------------
+def campaign_spec(robot: str, st: Settings, seed: int, model: str = "identified") -> CampaignSpec:
+    """The robot-only campaign: fault-free runs and an actuator and sensor bias grid."""
+    sizes = {
+        "actuator_bias": {"unit": "fraction", "sizes": list(st.actuator_sizes)},
+        "sensor_bias": {"unit": "noise", "sizes": list(st.sensor_sizes)},
+    }
+    grid = FaultGrid(
+        types=("actuator_bias", "sensor_bias"),
+        sizes=st.actuator_sizes,
+        unit=SizeUnit.FRACTION,
+        by_type=sizes,
+        onset=(st.onset_s, st.onset_s),
+        onsets=1,
+        duration=st.fault_s,
+        repeats=st.repeats,
+    )
+    return CampaignSpec(
+        name=f"{robot}-robots",
+        robot=robot,
+        description=f"benchmarks/robots.py on {robot}'s derived scenario",
+        duration=st.run_s,
+        seed=seed,
+        deadline=DEADLINE,
+        sensors=dict(SENSORS),
+        diagnosis={"model": model, "calibration_runs": st.calibration_runs},
+        faults=grid,
+        nominal=NominalSpec(runs=st.nominal_runs),
+    )
+
+
+def fit_plan(robot: str, st: Settings, seed: int, root: Path) -> tuple[Any, dict[str, Any]]:
+    """The fitted plan and the identification's figures (or why it was refused)."""
+    plan = make_plan(campaign_spec(robot, st, seed))
+    t0 = time.perf_counter()
+    try:
+        plan = identified(plan, root)
+    except IdentificationError as err:
+        ident: dict[str, Any] = {"refused": str(err), "wall_s": round(time.perf_counter() - t0, 1)}
+        plan = make_plan(campaign_spec(robot, st, seed, model="nominal"))
+    else:
+        ident = identification_report(Path(plan.base.diagnosis.model))
+        ident["wall_s"] = round(time.perf_counter() - t0, 1)
+    return calibrated(intensity_fitted(plan), root), ident
+
+
+def identification_report(path: Path) -> dict[str, Any]:
+    """Condition number and held-out errors per joint from a ``model.toml``."""
+    model = IdentifiedModel.load(path)
+    rep = model.report
+    urdf, fit = list(rep.holdout_rms_nominal), list(rep.holdout_rms_identified)
+    return {
+        "condition_number": _r(rep.condition_number),
+        "trajectory": rep.trajectory,
+        "holdout_runs": list(rep.holdout_runs),
+        "joints": list(model.joint_names),
+        "holdout_rms_urdf": [_r(x) for x in urdf],
+        "holdout_rms_identified": [_r(x) for x in fit],
+        "better_than_urdf": [bool(b < a) for a, b in zip(urdf, fit, strict=True)],
+    }
+
+
+def simulate(plan: Any) -> list[tuple[dict[str, Any], dict[str, Any]]]:
+    """One ``(row, fault-free check)`` per run; the check only for fault-free runs."""
+    out = []
+    runs = list(plan.runs)
+    for k in range(0, len(runs), op.CHUNK):
+        part = runs[k : k + op.CHUNK]
+        batch = fdi.simulate([r.scenario for r in part], batch_size=op.CHUNK)
+        for planned, run in zip(part, batch, strict=True):
+            row = op.row_of(planned.facts, run.status, run.metrics)
+            if planned.facts["fault"] is not None:
+                # sensor bias shown in mrad of its natural size, actuator bias in % effort
+                f = row["fault"] = dict(planned.facts["fault"])
+                if f["type"] == "sensor_bias":
+                    f["size_level"] = float(f["size"])
+            check = None if planned.facts["fault"] is not None else _check(run.metrics)
+            out.append((row, check))
+    return out
+
+
+def _check(m: dict[str, Any]) -> dict[str, Any]:
+    e = m["effort"]
+    return {
+        "status": m["status"],
+        "rmse_mm": 1e3 * float(m["rmse_after_transient_m"]),
+        "saturation_share": [float(x) for x in e["saturation_share"]],
+        "chatter_hz": [float(x) for x in e["chatter_hz"]],
+        "tau_peak": [float(x) for x in m["tau_cmd_peak_nm"]],
+    }
+
+
+def fault_free_report(checks: Sequence[dict[str, Any]], effort: Sequence[float]) -> dict[str, Any]:
+    """Worst run per joint of the guard rails, tracking RMSE, statuses."""
+    statuses: dict[str, int] = {}
+    for c in checks:
+        statuses[c["status"]] = statuses.get(c["status"], 0) + 1
+    sat = np.max([c["saturation_share"] for c in checks], axis=0)
+    chat = np.max([c["chatter_hz"] for c in checks], axis=0)
+    peak = np.max([c["tau_peak"] for c in checks], axis=0) / np.asarray(effort)
+    rmse = [c["rmse_mm"] for c in checks]
+    return {
+        "runs": len(checks),
+        "statuses": statuses,
+        "rmse_mm_mean": _r(float(np.mean(rmse))),
+        "rmse_mm_max": _r(float(np.max(rmse))),
+        "saturation_share_max": [_r(x) for x in sat],
+        "chatter_hz_max": [_r(x) for x in chat],
+        "peak_tau_over_effort": [_r(x, 3) for x in peak],
+    }
+
+
+def mdf(faults: Any, kind: str, njoints: int) -> list[dict[str, Any]]:
+    """Per joint, the 95 % MDF of ``kind`` (display units) and its curve."""
+    sub = faults[faults["type"] == kind]
+    by = {m["joint"]: m for m in op.mdf_table(sub)}
+    return [
+        {k: by[j][k] for k in ("sizes", "p_within_deadline", "mdf_95", "mdf_95_where")}
+        if j in by
+        else None
+        for j in range(1, njoints + 1)
+    ]
+
+
+def targets(rep: dict[str, Any]) -> dict[str, Any]:
+    """Which of the issue's targets the arm meets (``None``: not measured)."""
+    ff, ident = rep["fault_free"], rep["identification"]
+    sat = [j + 1 for j, x in enumerate(ff["saturation_share_max"]) if x > SATURATION_MAX]
+    chat = [j + 1 for j, x in enumerate(ff["chatter_hz_max"]) if x > CHATTER_MAX_HZ]
+    out: dict[str, Any] = {
+        "saturation_joints": sat,
+        "chatter_joints": chat,
+        "identification_worse_joints": None,
+        "condition_ok": None,
+    }
+    if "refused" not in ident:
+        out["identification_worse_joints"] = [
+            j + 1 for j, ok in enumerate(ident["better_than_urdf"]) if not ok
+        ]
+        out["condition_ok"] = ident["condition_number"] <= CONDITION_MAX
+    else:
+        out["identification_worse_joints"] = "refused"
+    over = []
+    for j, m in enumerate(rep["mdf_actuator_bias"], start=1):
+        if m is None or m["mdf_95"] is None or m["mdf_95"] > ACTUATOR_MDF_MAX:
+            over.append(j)
+    out["actuator_mdf_over_3pct_joints"] = over
+    return out
+
+
+# -- one arm --------------------------------------------------------------------------------
+def run_robot(robot: str, st: Settings, seed: int) -> dict[str, Any]:
+    """The campaign of one arm, fitted and simulated, and its scores."""
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        plan, ident = fit_plan(robot, st, seed, Path(tmp))
+        t_fit = time.perf_counter() - t0
+        results = simulate(plan)
+    base = plan.base
+    opts = base.robot_options
+    bot = fdi.Robot.load(base.robot, ee_frame=opts.tool_frame, locked=opts.locked_map)
+    effort = [float(x) for x in bot.effort_max]
+    rows = [r for r, _ in results]
+    checks = [c for _, c in results if c is not None]
+    faults = op.fault_frame(rows, DEADLINE)
+    detectors = list(base.diagnosis.detector_names)
+    rep: dict[str, Any] = {
+        "robot": robot,
+        "joints": list(bot.joint_names),
+        "effort_limit": effort,
+        "primary": base.diagnosis.primary,
+        "diagnosis_model": "identified" if "refused" not in ident else "nominal",
+        "fault_free": fault_free_report(checks, effort),
+        "identification": ident,
+        "false_alarms": op.false_alarm_table(rows, detectors),
+        "detection": op.detection_table(faults),
+        "mdf_actuator_bias": mdf(faults, "actuator_bias", len(effort)),
+        "mdf_sensor_bias": mdf(faults, "sensor_bias", len(effort)),
+        "runs_not_ok": sum(r["status"] != "ok" for r in rows),
+        "warnings": sorted({str(w.message).splitlines()[0][:300] for w in caught}),
+        "wall_fit_s": round(t_fit, 1),
+        "wall_s": round(time.perf_counter() - t0, 1),
+    }
+    rep["targets"] = targets(rep)
+    return rep
+
+
+def run(robots: Sequence[str], quick: bool, seed: int) -> dict[str, Any]:
+    """Every arm's report, and what was run."""
+    t0 = time.perf_counter()
+    commit = op._commit()
+    st = QUICK if quick else FULL
+    arms = []
+    for name in robots:
+        print(f"[robots] {name} ...", file=sys.stderr, flush=True)
+        arms.append(run_robot(name, st, seed))
+        print(f"[robots] {name}: {arms[-1]['wall_s']} s", file=sys.stderr, flush=True)
+    return {
+        "benchmark": "robots",
+        "commit": commit,
+        "command": " ".join(["python", *sys.argv]),
+        "python": platform.python_version(),
+        "quick": quick,
+        "seed": seed,
+        "deadline_s": DEADLINE,
+        "settings": dataclasses.asdict(st),
+        "sensors": SENSORS,
+        "targets": {
+            "saturation_share_max": SATURATION_MAX,
+            "chatter_max_hz": CHATTER_MAX_HZ,
+            "condition_number_max": CONDITION_MAX,
+            "actuator_bias_mdf_95_max_pct": ACTUATOR_MDF_MAX,
+        },
+        "robots": arms,
+        "wall_s": round(time.perf_counter() - t0, 1),
+    }
+
+
+# -- the page -------------------------------------------------------------------------------
+def _list(values: Sequence[Any], fmt: str = ".3g") -> str:
+    return ", ".join("—" if v is None else format(v, fmt) for v in values)
+
+
+def _mdf(entries: Sequence[dict[str, Any] | None]) -> str:
+    return ", ".join(
+        "—" if m is None else op._size(m["mdf_95"], m["mdf_95_where"]) for m in entries
+    )
+
+
+def markdown(report: dict[str, Any]) -> str:
+    """The report's tables: one row per arm, per-joint values in joint order."""
+    st = report["settings"]
+    out = [
+        f"Commit {report['commit']}, `{report['command']}`"
+        + (" (quick)" if report["quick"] else "")
+        + f": per arm {st['nominal_runs']} fault-free runs of {st['run_s']:g} s, "
+        f"{st['calibration_runs']} calibration runs, one fault run per size and joint"
+        + (f" × {st['repeats']}" if st["repeats"] > 1 else "")
+        + f" (onset {st['onset_s']:g} s, held {st['fault_s']:g} s).",
+        "",
+        "| arm | status (runs) | RMSE (mm) | at the limit, worst joint (%) | chatter (/s) "
+        "| cond. | held-out RMS URDF → identified, per joint | false alarms / h [95 %] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for a in report["robots"]:
+        ff, ident = a["fault_free"], a["identification"]
+        status = ", ".join(f"{k} {v}" for k, v in ff["statuses"].items())
+        sat = max(ff["saturation_share_max"])
+        chat = max(ff["chatter_hz_max"])
+        if "refused" in ident:
+            cond, held = "—", "refused"
+        else:
+            cond = f"{ident['condition_number']:,.0f}"
+            held = "; ".join(
+                f"{u:.3g} → {i:.3g}" + ("" if ok else " ✗")
+                for u, i, ok in zip(
+                    ident["holdout_rms_urdf"],
+                    ident["holdout_rms_identified"],
+                    ident["better_than_urdf"],
+                    strict=True,
+                )
+            )
+        out.append(
+            f"| {a['robot']} | {status} | {ff['rmse_mm_mean']:.3g} | {100 * sat:.3g} "
+            f"| {chat:.3g} | {cond} | {held} | {op._rate(a['false_alarms'].get('primary'))} |"
+        )
+    out += [
+        "",
+        "Minimum detectable fault per joint, 95 % within "
+        f"{1e3 * report['deadline_s']:.0f} ms (≤: the smallest size tested already; —: no "
+        "size tested), actuator bias in % of the joint's effort limit, sensor bias in mrad:",
+        "",
+        "| arm | actuator bias (% effort) | sensor bias (mrad) | targets missed |",
+        "|---|---|---|---|",
+    ]
+    for a in report["robots"]:
+        t = a["targets"]
+        missed = []
+        if t["saturation_joints"]:
+            missed.append(f"saturated j{_list(t['saturation_joints'], 'd')}")
+        if t["chatter_joints"]:
+            missed.append(f"chatter j{_list(t['chatter_joints'], 'd')}")
+        if t["identification_worse_joints"] == "refused":
+            missed.append("identification refused")
+        elif t["identification_worse_joints"]:
+            missed.append(f"identification worse j{_list(t['identification_worse_joints'], 'd')}")
+        if t["condition_ok"] is False:
+            missed.append("condition number > 1,000")
+        if t["actuator_mdf_over_3pct_joints"]:
+            missed.append(f"actuator MDF > 3 % j{_list(t['actuator_mdf_over_3pct_joints'], 'd')}")
+        out.append(
+            f"| {a['robot']} | {_mdf(a['mdf_actuator_bias'])} | {_mdf(a['mdf_sensor_bias'])} "
+            f"| {'; '.join(missed) or 'none'} |"
+        )
+    out.append("")
+    return "\n".join(out)
+
+
+def write_page(page: Path, report: dict[str, Any]) -> None:
+    """Replace what lies between the page's markers with the report's tables."""
+    text = page.read_text(encoding="utf-8")
+    if BEGIN not in text or END not in text:
+        raise SystemExit(f"{page}: needs the markers {BEGIN} and {END}")
+    head, rest = text.split(BEGIN, 1)
+    _, tail = rest.split(END, 1)
+    page.write_text(f"{head}{BEGIN}\n{markdown(report)}{END}{tail}", encoding="utf-8")
+
+
+def merge(reports: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """One report of several (one arm each, say), in the order given; settings must agree."""
+    first = dict(reports[0])
+    for other in reports[1:]:
+        if other["settings"] != first["settings"] or other["quick"] != first["quick"]:
+            raise SystemExit("--from: the reports were made with different settings")
+    first["robots"] = [a for rep in reports for a in rep["robots"]]
+    commits = sorted({rep["commit"] for rep in reports})
+    first["commit"] = ", ".join(commits)
+    return first
+
+
+# -- main -----------------------------------------------------------------------------------
+def main(argv: Sequence[str] | None = None) -> None:
+    """Run the benchmark (or only render reports) and print the JSON."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    names = list(available_robots())
+    parser.add_argument("--robot", nargs="+", default=None, choices=names, help="only these arms")
+    parser.add_argument("--quick", action="store_true", help="the small version (minutes)")
+    parser.add_argument("--seed", type=int, default=1, help="the campaigns' seed")
+    parser.add_argument("--out", type=Path, default=None, help="also write the JSON here")
+    parser.add_argument("--markdown", type=Path, default=None, help="page to write the tables in")
+    parser.add_argument(
+        "--from", dest="inputs", type=Path, nargs="+", default=None,
+        help="render these JSON reports (merged, in order) instead of running",
+    )  # fmt: skip
+    args = parser.parse_args(argv)
+    if args.inputs:
+        report = merge([json.loads(p.read_text(encoding="utf-8")) for p in args.inputs])
+    else:
+        report = run(args.robot or names, args.quick, args.seed)
+        text = json.dumps(report, indent=1)
+        print(text)
+        if args.out is not None:
+            args.out.write_text(text + "\n", encoding="utf-8")
+    if args.markdown is not None:
+        write_page(args.markdown, report)
+
+
+if __name__ == "__main__":
+    main()
