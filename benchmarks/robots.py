@@ -61,7 +61,7 @@ from fdi.campaign.identify import identified
 from fdi.campaign.intensity import intensity_fitted
 from fdi.campaign.size_axis import SizeUnit
 from fdi.campaign.spec import CampaignSpec
-from fdi.errors import IdentificationError
+from fdi.errors import ConfigError, IdentificationError
 from fdi.identify.model import IdentifiedModel
 
 #: Detection deadline after onset, s (the issue's target: 95 % within 200 ms).
@@ -180,7 +180,9 @@ def fit_plan(robot: str, st: Settings, seed: int, root: Path) -> tuple[Any, dict
     t0 = time.perf_counter()
     try:
         plan = identified(plan, root)
-    except IdentificationError as err:
+    except ConfigError as err:  # a refused fit: an IdentificationError behind it
+        if not isinstance(err.__cause__, IdentificationError):
+            raise
         ident: dict[str, Any] = {"refused": str(err), "wall_s": round(time.perf_counter() - t0, 1)}
         plan = make_plan(campaign_spec(robot, st, seed, model="nominal"))
     else:

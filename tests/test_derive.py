@@ -281,3 +281,71 @@ def test_a_campaign_names_a_scenario_or_a_robot(tmp_path: Path) -> None:
 
 if __name__ == "__main__":
     sys.exit(pytest.main([__file__]))
+
+
+def _excitation_phase(name: str) -> tuple[np.ndarray, Scenario, Robot]:
+    """Per joint, the largest derivative-crossover phase ``k Kd (d + 1) dt / m_eff``, rad,
+    over the identification's own fitting and held-out excitations of the derived scenario."""
+    from fdi.sim.identification import excitation_for, excitation_spec, holdout_spec
+
+    derivation = derive_scenario(name, duration=1.0)
+    scenario = Scenario.from_dict(derivation.table)
+    robot = Robot.load(name)
+    ident = scenario.diagnosis.identification
+    times = np.arange(0.0, ident.duration, 0.01)
+    q = np.vstack(
+        [
+            excitation_for(scenario, robot, spec, ident).sample(times).q
+            for spec in (excitation_spec(ident), holdout_spec(ident))
+        ]
+    )
+    m_eff = 1.0 / np.diagonal(np.linalg.inv(robot.mass_matrix(q)), axis1=1, axis2=2).max(axis=0)
+    kd = np.asarray(scenario.controller.kd)
+    lag = (scenario.plant.mismatch.actuator_delay + 1) * scenario.dt
+    phase = derivation.gain_factor * kd * lag / m_eff
+    return phase, scenario, robot
+
+
+def test_panda_gains_respect_the_derivative_step_on_the_identification_runs() -> None:
+    """The excitations move the Panda's joint 3 to a third of its task m_eff: gains hold there."""
+    from fdi.derive import LAG_PHASE
+
+    phase, _, _ = _excitation_phase("panda")
+    assert np.all(phase <= LAG_PHASE * 1.02), phase
+
+
+@pytest.mark.slow
+def test_kinova_held_out_identification_run_does_not_chatter() -> None:
+    """Kinova joint 4 sees 0.28 x its task m_eff on the held-out excitation: no chatter there."""
+    import dataclasses
+
+    from fdi.analysis.effort import EffortSettings
+    from fdi.derive import LAG_PHASE
+    from fdi.monitor.spec import MODEL_NOMINAL
+    from fdi.sim.identification import (
+        excitation_for,
+        excitation_plan,
+        fault_free_runs,
+        holdout_spec,
+    )
+    from fdi.sim.prepare import RobotCache
+
+    phase, scenario, robot = _excitation_phase("kinova")
+    assert np.all(phase <= LAG_PHASE * 1.02), phase
+    ident = scenario.diagnosis.identification
+    held = excitation_for(scenario, robot, holdout_spec(ident), ident)
+    copies = dataclasses.replace(scenario.diagnosis, enabled=False, model=MODEL_NOMINAL)
+    (run,) = fault_free_runs(
+        scenario,
+        copies,
+        [7],
+        RobotCache(),
+        "holdout",
+        duration=ident.duration,
+        plan=excitation_plan(held, robot, scenario.dt, ident.duration),
+    )
+    effort = run.metrics["effort"]
+    levels = EffortSettings()
+    assert run.status == "ok", effort
+    assert max(effort["saturation_share"]) <= levels.saturation_share_max, effort
+    assert max(effort["chatter_hz"]) <= levels.chatter_max_hz, effort
