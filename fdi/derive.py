@@ -24,9 +24,7 @@ Everything comes from the model's numbers and is stated in :class:`Derivation`:
   divided by the rule base's largest gain factor (the fuzzy PID raises ``Kp``
   up to it), and slowed until the derivative crossover ``k Kd / m_eff`` times
   the loop's lag (actuator delay plus one sample) is at most :data:`LAG_PHASE`
-  on the reference and on the identification's default fitting and held-out
-  excitations around the task's start (``m_eff = 1 / (M⁻¹)_jj`` at its smallest
-  over them, :func:`_excitation_inertia`).
+  on the reference (``m_eff = 1 / (M⁻¹)_jj``).
 - **True arm**: :func:`fdi.derive_mismatch.derived_mismatch`.
 
 Sensors, drive and diagnosis keep the spec's defaults, except
@@ -37,7 +35,6 @@ The derivation is a scenario table (:attr:`Derivation.table`), which
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 from dataclasses import dataclass
@@ -55,7 +52,6 @@ from fdi.errors import ConfigError, FdiError
 from fdi.mismatch import MismatchSpec
 from fdi.robot import Robot
 from fdi.trajectory import Ellipse, NativeTiming, plan_joint_reference
-from fdi.trajectory.excitation import centre_inside, design_excitation
 
 __all__ = [
     "EFFORT_FRACTION",
@@ -258,28 +254,6 @@ def _check(
     return _Check(q=ref.q, qd=ref.qd, tau_need=need, m_eff=m_eff)
 
 
-def _excitation_inertia(robot: Robot, start: np.ndarray) -> np.ndarray:
-    """``m_eff,j = 1 / max (M⁻¹)_jj`` along the identification's default excitations.
-
-    The fitting and the held-out excitation ``diagnosis.model = "identified"`` runs
-    (:func:`fdi.sim.identification.excitation_spec` and ``holdout_spec`` of the default
-    :class:`~fdi.monitor.identification_spec.IdentificationSpec`, centred on the task's
-    start ``start`` as ``centre = "task"`` does), sampled every 20 ms.
-    """
-    # the identification's runs sit above the scenario: imported when a derivation asks
-    from fdi.monitor.identification_spec import IdentificationSpec
-    from fdi.sim.identification import excitation_spec, holdout_spec
-
-    ident = IdentificationSpec()
-    centre = centre_inside(robot, start)
-    times = np.arange(0.0, ident.duration, 0.02)
-    m_eff = np.full(robot.nv, np.inf)
-    for design in (excitation_spec(ident), holdout_spec(ident)):
-        q = design_excitation(robot, design, q0=centre).sample(times).q
-        m_eff = np.minimum(m_eff, effective_inertia(robot, np.asarray(q)))
-    return m_eff
-
-
 def _within(robot: Robot, check: _Check) -> tuple[bool, float, float]:
     """``(positions clear, velocity ratio, effort ratio)`` of a planned reference."""
     finite = np.isfinite(robot.q_min) & np.isfinite(robot.q_max)
@@ -385,10 +359,6 @@ def derive_scenario(
             key="robot",
         )
     spec, period = found
-    # the gains also hold on the identification's runs: m_eff at its smallest on the task
-    # and on the default fitting and held-out excitations around the task's start
-    m_eff = np.minimum(check.m_eff, _excitation_inertia(model, check.q[0]))
-    check = dataclasses.replace(check, m_eff=m_eff)
     controller, m, omega, factor = _gains(model, check, dt, mismatch.actuator_delay)
     table.update(trajectory=spec, controller=controller)
     return Derivation(

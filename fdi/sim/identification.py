@@ -64,12 +64,7 @@ from fdi.sim.execute import run_group
 from fdi.sim.plan import PlannedReference, plan_reference
 from fdi.sim.prepare import Prepared, RobotCache, prepare
 from fdi.sim.true_arm import plant_record
-from fdi.trajectory.excitation import (
-    ExcitationSpec,
-    ExcitationTrajectory,
-    centre_inside,
-    design_excitation,
-)
+from fdi.trajectory.excitation import ExcitationSpec, ExcitationTrajectory, design_excitation
 from fdi.trajectory.limits import require_within_limits
 
 if TYPE_CHECKING:  # fdi.identify loads scipy: only when a model is fitted or read
@@ -367,7 +362,12 @@ def excitation_centre(scenario: Scenario, robot: Robot) -> np.ndarray:
     start = plan_reference(
         scenario.replace(duration=scenario.dt, disturbances=(), faults=()), robot
     ).q[0]
-    return centre_inside(robot, start)
+    lo, hi = np.asarray(robot.q_min), np.asarray(robot.q_max)
+    finite = np.isfinite(lo) & np.isfinite(hi)
+    span = np.where(finite, hi - lo, 0.0)
+    inside = (0.5 * ExcitationSpec().margin + 0.05) * span
+    low, high = np.where(finite, lo + inside, -np.inf), np.where(finite, hi - inside, np.inf)
+    return np.clip(start, low, high)
 
 
 def excitation_for(

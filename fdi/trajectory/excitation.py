@@ -48,13 +48,7 @@ from fdi.errors import ConfigError
 from fdi.robot import Robot
 from fdi.trajectory.reference import JointReference, finite_difference
 
-__all__ = [
-    "ExcitationSpec",
-    "ExcitationTrajectory",
-    "centre_inside",
-    "design_excitation",
-    "fourier_basis",
-]
+__all__ = ["ExcitationSpec", "ExcitationTrajectory", "design_excitation", "fourier_basis"]
 
 #: Samples per period of the grid the design is evaluated on: 20 per cycle of the fifth
 #: harmonic (a sampled peak within 1 - cos(pi / 20) = 1.2 % of the true one; the final
@@ -292,26 +286,6 @@ class _Design:
         return value
 
 
-def centre_inside(robot: Robot, q: np.ndarray, spec: ExcitationSpec | None = None) -> np.ndarray:
-    """A rest pose ``q`` moved inside the design's position margin, with room on both sides.
-
-    Each joint with a finite range is clipped to ``(margin / 2 + 0.05) x`` its range
-    from either limit; a continuous joint is left as it is.
-
-    Args:
-        robot: The arm.
-        q: The pose, rad or m.
-        spec: The design whose ``margin`` is kept (default :class:`ExcitationSpec`).
-    """
-    spec = ExcitationSpec() if spec is None else spec
-    lo, hi = np.asarray(robot.q_min), np.asarray(robot.q_max)
-    finite = np.isfinite(lo) & np.isfinite(hi)
-    span = np.where(finite, hi - lo, 0.0)
-    inside = (0.5 * spec.margin + 0.05) * span
-    low, high = np.where(finite, lo + inside, -np.inf), np.where(finite, hi - inside, np.inf)
-    return np.clip(np.asarray(q, dtype=np.float64), low, high)
-
-
 def design_excitation(
     robot: Robot, spec: ExcitationSpec | None = None, q0: np.ndarray | None = None
 ) -> ExcitationTrajectory:
@@ -339,32 +313,8 @@ def design_excitation(
         centre = np.asarray(q0, dtype=np.float64).reshape(-1)
         if centre.shape != (robot.nv,):
             raise ConfigError(f"expected {robot.nv} values, got {centre.size}", key="q0")
-    key = (_model_key(robot), spec, centre.tobytes())
-    if key not in _DESIGNS:
-        if len(_DESIGNS) >= _DESIGNS_MAX:
-            _DESIGNS.pop(next(iter(_DESIGNS)))
-        with one_blas_thread():
-            _DESIGNS[key] = _design(_Design(robot, spec, centre))
-    return _DESIGNS[key]
-
-
-#: Designs made in this process, by (arm, spec, centre): a derivation and the
-#: identification of its scenario design the same excitation once.
-_DESIGNS: dict[tuple[object, ...], ExcitationTrajectory] = {}
-_DESIGNS_MAX = 64
-
-
-def _model_key(robot: Robot) -> bytes:
-    """What a design depends on of the arm: joints, limits, gravity, every body and joint."""
-    lim = robot.limits
-    parts = [repr(robot.joint_names).encode(), np.asarray(robot.model.gravity.linear).tobytes()]
-    parts += [np.asarray(a, dtype=np.float64).tobytes() for a in (lim.q_min, lim.q_max)]
-    parts += [np.asarray(a, dtype=np.float64).tobytes() for a in (lim.v_max, lim.effort_max)]
-    for inertia in robot.model.inertias:
-        parts.append(np.asarray(inertia.toDynamicParameters(), dtype=np.float64).tobytes())
-    for placement in robot.model.jointPlacements:
-        parts.append(np.asarray(placement.homogeneous, dtype=np.float64).tobytes())
-    return b"".join(parts)
+    with one_blas_thread():
+        return _design(_Design(robot, spec, centre))
 
 
 def _design(design: _Design) -> ExcitationTrajectory:
