@@ -20,6 +20,7 @@ nav:
   - Guides:
       - The seed experiment and the controller: seed.md
       - A scenario for any arm: any-arm.md
+      - "Every listed arm: the per-robot table": robots.md
       - Sensing, drives and friction of the simulated arm: sensing.md
       - Faults and diagnosis: diagnosis.md
       - "Identification: excitation and held-out check": identification.md
