@@ -40,6 +40,7 @@ import dataclasses
 import importlib.util
 import json
 import platform
+import re
 import sys
 import tempfile
 import time
@@ -292,7 +293,14 @@ def targets(rep: dict[str, Any]) -> dict[str, Any]:
         if m is None or m["mdf_95"] is None or m["mdf_95"] > ACTUATOR_MDF_MAX:
             over.append(j)
     out["actuator_mdf_over_3pct_joints"] = over
+    # fitting and held-out runs the effort guard flagged (their warnings name them)
+    out["identification_runs_flagged"] = sorted(
+        {f"{m.group(1)} {m.group(2)}" for w in rep["warnings"] if (m := _FLAGGED.search(w))}
+    )
     return out
+
+
+_FLAGGED = re.compile(r"run '[^']*-identification-([^']*)' is (saturated|chattering)")
 
 
 # -- one arm --------------------------------------------------------------------------------
@@ -379,7 +387,8 @@ def markdown(report: dict[str, Any]) -> str:
     """The report's tables: one row per arm, per-joint values in joint order."""
     st = report["settings"]
     out = [
-        f"Commit {report['commit']}, `{report['command']}`"
+        f"Commit {report['commit']}, "
+        + ", ".join(f"`{c}`" for c in report["command"].split(" + "))
         + (" (quick)" if report["quick"] else "")
         + f": per arm {st['nominal_runs']} fault-free runs of {st['run_s']:g} s, "
         f"{st['calibration_runs']} calibration runs, one fault run per size and joint"
@@ -398,7 +407,8 @@ def markdown(report: dict[str, Any]) -> str:
         if "refused" in ident:
             cond, held = "—", "refused"
         else:
-            cond = f"{ident['condition_number']:,.0f}"
+            x = ident["condition_number"]
+            cond = f"{x:,.0f}" if x >= 100 else f"{x:.3g}"
             held = "; ".join(
                 f"{u:.3g} → {i:.3g}" + ("" if ok else " ✗")
                 for u, i, ok in zip(
@@ -418,12 +428,13 @@ def markdown(report: dict[str, Any]) -> str:
         f"{1e3 * report['deadline_s']:.0f} ms (≤: the smallest size tested already; —: no "
         "size tested), actuator bias in % of the joint's effort limit, sensor bias in mrad:",
         "",
-        "| arm | actuator bias (% effort) | sensor bias (mrad) | targets missed |",
-        "|---|---|---|---|",
+        "| arm | actuator bias (% effort) | sensor bias (mrad) | targets missed | notes |",
+        "|---|---|---|---|---|",
     ]
     for a in report["robots"]:
-        t = a["targets"]
-        missed = []
+        t = targets(a)
+        missed: list[str] = []
+        notes: list[str] = []
         if t["saturation_joints"]:
             missed.append(f"saturated j{_list(t['saturation_joints'], 'd')}")
         if t["chatter_joints"]:
@@ -436,9 +447,11 @@ def markdown(report: dict[str, Any]) -> str:
             missed.append("condition number > 1,000")
         if t["actuator_mdf_over_3pct_joints"]:
             missed.append(f"actuator MDF > 3 % j{_list(t['actuator_mdf_over_3pct_joints'], 'd')}")
+        for run in t["identification_runs_flagged"]:
+            notes.append(f"identification run {run}")
         out.append(
             f"| {a['robot']} | {_mdf(a['mdf_actuator_bias'])} | {_mdf(a['mdf_sensor_bias'])} "
-            f"| {'; '.join(missed) or 'none'} |"
+            f"| {'; '.join(missed) or 'none'} | {'; '.join(notes)} |"
         )
     out.append("")
     return "\n".join(out)
@@ -461,8 +474,9 @@ def merge(reports: Sequence[dict[str, Any]]) -> dict[str, Any]:
         if other["settings"] != first["settings"] or other["quick"] != first["quick"]:
             raise SystemExit("--from: the reports were made with different settings")
     first["robots"] = [a for rep in reports for a in rep["robots"]]
-    commits = sorted({rep["commit"] for rep in reports})
-    first["commit"] = ", ".join(commits)
+    first["commit"] = ", ".join(dict.fromkeys(rep["commit"] for rep in reports))
+    first["command"] = " + ".join(dict.fromkeys(rep["command"] for rep in reports))
+    first["wall_s"] = round(sum(rep["wall_s"] for rep in reports), 1)
     return first
 
 
@@ -474,7 +488,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--robot", nargs="+", default=None, choices=names, help="only these arms")
     parser.add_argument("--quick", action="store_true", help="the small version (minutes)")
     parser.add_argument("--seed", type=int, default=1, help="the campaigns' seed")
-    parser.add_argument("--out", type=Path, default=None, help="also write the JSON here")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="also write the JSON (with --from: merged) here"
+    )
     parser.add_argument("--markdown", type=Path, default=None, help="page to write the tables in")
     parser.add_argument(
         "--from", dest="inputs", type=Path, nargs="+", default=None,
@@ -485,10 +501,9 @@ def main(argv: Sequence[str] | None = None) -> None:
         report = merge([json.loads(p.read_text(encoding="utf-8")) for p in args.inputs])
     else:
         report = run(args.robot or names, args.quick, args.seed)
-        text = json.dumps(report, indent=1)
-        print(text)
-        if args.out is not None:
-            args.out.write_text(text + "\n", encoding="utf-8")
+        print(json.dumps(report, indent=1))
+    if args.out is not None:
+        args.out.write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
     if args.markdown is not None:
         write_page(args.markdown, report)
 
