@@ -6,9 +6,10 @@ scenario :meth:`fdi.Scenario.for_robot` derives from its URDF (``robot = NAME`` 
 identified on excitation runs and checked on held-out ones (:mod:`fdi.campaign.identify`),
 the Kalman intensity fitted where the scenario asks, the thresholds calibrated
 (:mod:`fdi.campaign.calibrate`), then the fault-free and the faulty runs simulated.
-The derived scenario is noise-free; the campaign gives it the shipped scenarios'
-sensors (``datasets/ur5-nominal.toml``: 2e-5 rad position noise, 1e-3 rad/s velocity
-noise, a 17-bit encoder) so that the diagnosis runs. Printed per arm:
+A derived scenario without velocity noise (which the diagnosis needs) gets the
+shipped scenarios' sensors (``datasets/ur5-nominal.toml``: 2e-5 rad position noise,
+1e-3 rad/s velocity noise, a 17-bit encoder); one with sensing of its own keeps it.
+The JSON states the sensors each arm ran with. Printed per arm:
 
 - the fault-free check, over the campaign's fault-free runs: Cartesian tracking RMSE
   after the transient (mm; mean and worst run), per joint the share of steps at the
@@ -54,6 +55,7 @@ from typing import Any
 import numpy as np
 
 import fdi
+from fdi._config import to_dict
 from fdi._robot_names import available_robots
 from fdi.campaign import make_plan
 from fdi.campaign.calibrate import calibrated
@@ -64,6 +66,7 @@ from fdi.campaign.size_axis import SizeUnit
 from fdi.campaign.spec import CampaignSpec
 from fdi.errors import ConfigError, IdentificationError
 from fdi.identify.model import IdentifiedModel
+from fdi.sim.prepare import diagnosis_enabled
 
 #: Detection deadline after onset, s (the issue's target: 95 % within 200 ms).
 DEADLINE = 0.2
@@ -145,8 +148,17 @@ _r = op._r
 
 
 # -- the campaign ---------------------------------------------------------------------------
-def campaign_spec(robot: str, st: Settings, seed: int, model: str = "identified") -> CampaignSpec:
-    """The robot-only campaign: fault-free runs and an actuator and sensor bias grid."""
+def campaign_spec(
+    robot: str,
+    st: Settings,
+    seed: int,
+    model: str = "identified",
+    sensors: dict[str, Any] | None = None,
+) -> CampaignSpec:
+    """The robot-only campaign: fault-free runs and an actuator and sensor bias grid.
+
+    ``sensors`` is merged over the derived scenario's ``[sensors]`` (``None``: kept).
+    """
     sizes = {
         "actuator_bias": {"unit": "fraction", "sizes": list(st.actuator_sizes)},
         "sensor_bias": {"unit": "noise", "sizes": list(st.sensor_sizes)},
@@ -168,7 +180,7 @@ def campaign_spec(robot: str, st: Settings, seed: int, model: str = "identified"
         duration=st.run_s,
         seed=seed,
         deadline=DEADLINE,
-        sensors=dict(SENSORS),
+        sensors=sensors,
         diagnosis={"model": model, "calibration_runs": st.calibration_runs},
         faults=grid,
         nominal=NominalSpec(runs=st.nominal_runs),
@@ -177,7 +189,10 @@ def campaign_spec(robot: str, st: Settings, seed: int, model: str = "identified"
 
 def fit_plan(robot: str, st: Settings, seed: int, root: Path) -> tuple[Any, dict[str, Any]]:
     """The fitted plan and the identification's figures (or why it was refused)."""
-    plan = make_plan(campaign_spec(robot, st, seed))
+    # a noise-free derived scenario runs no diagnosis: give it the shipped sensors
+    derived = fdi.Scenario.for_robot(robot, duration=st.run_s)
+    sensors = None if diagnosis_enabled(derived) else dict(SENSORS)
+    plan = make_plan(campaign_spec(robot, st, seed, sensors=sensors))
     t0 = time.perf_counter()
     try:
         plan = identified(plan, root)
@@ -185,7 +200,7 @@ def fit_plan(robot: str, st: Settings, seed: int, root: Path) -> tuple[Any, dict
         if not isinstance(err.__cause__, IdentificationError):
             raise
         ident: dict[str, Any] = {"refused": str(err), "wall_s": round(time.perf_counter() - t0, 1)}
-        plan = make_plan(campaign_spec(robot, st, seed, model="nominal"))
+        plan = make_plan(campaign_spec(robot, st, seed, model="nominal", sensors=sensors))
     else:
         ident = identification_report(Path(plan.base.diagnosis.model))
         ident["wall_s"] = round(time.perf_counter() - t0, 1)
@@ -326,6 +341,7 @@ def run_robot(robot: str, st: Settings, seed: int) -> dict[str, Any]:
         "effort_limit": effort,
         "primary": base.diagnosis.primary,
         "diagnosis_model": "identified" if "refused" not in ident else "nominal",
+        "sensors": to_dict(base.sensors),
         "fault_free": fault_free_report(checks, effort),
         "identification": ident,
         "false_alarms": op.false_alarm_table(rows, detectors),
@@ -360,7 +376,7 @@ def run(robots: Sequence[str], quick: bool, seed: int) -> dict[str, Any]:
         "seed": seed,
         "deadline_s": DEADLINE,
         "settings": dataclasses.asdict(st),
-        "sensors": SENSORS,
+        "sensors_if_noise_free": SENSORS,
         "targets": {
             "saturation_share_max": SATURATION_MAX,
             "chatter_max_hz": CHATTER_MAX_HZ,
