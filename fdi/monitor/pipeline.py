@@ -65,9 +65,11 @@ import numpy as np
 from fdi.detect.base import DetectionEvent, Detector
 from fdi.detect.calibration_set import CalibrationSet
 from fdi.detect.events import OnsetTracker
+from fdi.errors import ConfigError
 from fdi.faults.spec import FaultClass
 from fdi.isolate.isolator import Isolation, Isolator, IsolatorConfig, ResidualWindow
 from fdi.monitor.adaptation import ModelAdaptation
+from fdi.monitor.history import ISOLATION_HISTORY, History, bridge_lost
 from fdi.monitor.normalise import MotionScale
 from fdi.monitor.rebase import RebaseEvent, Rebaser
 from fdi.monitor.spec import VALIDITY, DiagnosisSpec
@@ -84,10 +86,7 @@ from fdi.observers.table import ObserverContext, observer_entry
 from fdi.records import ChannelDecl, Event, declare_channel, detector_channels
 from fdi.robot import Robot
 
-__all__ = ["BatchDiagnosis", "IsolationEvent"]
-
-#: Healthy history before a detection that the isolator compares against, s.
-ISOLATION_HISTORY = 0.2
+__all__ = ["ISOLATION_HISTORY", "BatchDiagnosis", "IsolationEvent"]
 
 
 @dataclass(frozen=True)
@@ -133,12 +132,18 @@ class BatchDiagnosis:
             or an identified one (:meth:`fdi.identify.IdentifiedModel.to_robot`).
         noise: The sensors' noise model.
         dt: Control period, s.
-        n_steps: Steps of the run.
+        n_steps: Steps of the run; ``None`` streams: every output holds the last step
+            only (``(1, B, nv)``, ``(1, B)``), for an unbounded run (:class:`fdi.Monitor`).
         batch: Rows.
         calibration: Calibrated detectors; ``None`` runs the observers only (for calibration).
         velocity_weight: ``w`` of the consistency residual (see the module docstring).
         friction: The model's joint friction ``tau_f(v)`` ``(B, nv) -> (B, nv)``, N·m,
             taken off the torque the observers see; ``None`` (the nominal model): none.
+        watch_from: First step the detectors watch (default the observers' warm-up,
+            :func:`fdi.monitor.wiring.warmup_steps`).
+        bridge: The isolator reads ``q`` and ``v`` interpolated linearly over lost
+            (non-finite) samples of its window (a recording's dropped messages, a
+            monitor's missed samples); ``False`` reads them as measured.
 
     Attributes:
         outputs: Every output by name (its observers' declared outputs, the
@@ -165,13 +170,18 @@ class BatchDiagnosis:
         noise: SensorNoise,
         *,
         dt: float,
-        n_steps: int,
+        n_steps: int | None,
         batch: int,
         calibration: CalibrationSet | None,
         velocity_weight: float = 0.5,
         friction: Callable[[np.ndarray], np.ndarray] | None = None,
+        watch_from: int | None = None,
+        bridge: bool = False,
     ) -> None:
         nv = nominal.nv
+        self._keep = n_steps is not None  # every step recorded, else the last one only
+        n_steps = n_steps if n_steps is not None else 1
+        self._bridge = bool(bridge)
         self._w = float(velocity_weight)
         self.spec, self.dt, self.nv, self.batch = spec, dt, nv, batch
         # The observers of the table (fdi.observers.table), one model evaluation per step;
@@ -194,6 +204,7 @@ class BatchDiagnosis:
         self.d_std = self.outputs["d_std"]
         self.nis = self.outputs["nis"]
         self.consistency = self.outputs[CONSISTENCY.name]
+        self._given = frozenset(self.outputs)  # what watch() may be given
         self._prev_q = np.zeros((batch, nv))
         self._prev_v = np.zeros((batch, nv))
         # The observers see the command the actuators can deliver: clip(tau_cmd, ±tau_max).
@@ -228,7 +239,7 @@ class BatchDiagnosis:
         self._isolated = np.zeros(batch, dtype=bool)  # isolated and not yet re-based
         self.rebases: list[list[RebaseEvent]] = [[] for _ in range(batch)]
         self._rebase_due: list[tuple[int, int, int, Isolation]] = []
-        self._warmup = warmup_steps(spec, dt)
+        self._warmup = warmup_steps(spec, dt) if watch_from is None else int(watch_from)
         # Each detector reads one input buffer (B, channels), filled once per step for
         # every detector that watches the same outputs (see fdi.monitor.wiring).
         self._inputs: dict[tuple[str, ...], np.ndarray] = {}
@@ -270,7 +281,7 @@ class BatchDiagnosis:
         size = self._history + self._delay + 1
         if self._rebaser is not None:
             size = max(size, self._rebase_steps + 2)
-        self._recent = _History(size, batch, nv)
+        self._recent = History(size, batch, nv)
         self._pending: list[tuple[int, int, int]] = []  # (due step, row, detection step)
         self._last_open = np.full(batch, -np.inf)
         self.isolations: list[list[IsolationEvent]] = [[] for _ in range(batch)]
@@ -310,10 +321,11 @@ class BatchDiagnosis:
             else:
                 np.copyto(self._v_held, y_v, where=np.isfinite(y_v))
         self._bank.measure(y_q, y_v)
+        i = k if self._keep else 0
         for series, obs, attr in self._record:
-            series[k] = getattr(obs, attr)
+            series[i] = getattr(obs, attr)
         self._y_q, self._y_v = y_q, y_v
-        r = self.residual[k]
+        r = self.residual[i]
         if self._rebaser is not None and self._rebaser.any:
             self._rebaser.correct(r, self._prev_q, self._prev_v, y_q, y_v)  # r <- r - c_f
         if self.adaptation is not None:
@@ -321,7 +333,7 @@ class BatchDiagnosis:
         if self._scale is not None:
             np.copyto(self._r_iso, r)
             r /= self._scale.update(self._v_held)  # r <- r / s(t)
-        c = self.consistency[k]
+        c = self.consistency[i]
         if k > 0:
             # c = (y_q[k] - y_q[k-1]) / dt - (w y_v[k] + (1 - w) y_v[k-1])
             np.subtract(y_q, self._prev_q, out=c)
@@ -332,25 +344,70 @@ class BatchDiagnosis:
                 c -= self._w * y_v + (1.0 - self._w) * self._prev_v
         self._prev_q[...] = y_q
         self._prev_v[...] = y_v
+        self._watch(k, i)
+
+    def watch(
+        self,
+        k: int,
+        outputs: dict[str, np.ndarray],
+        y_q: np.ndarray,
+        y_v: np.ndarray,
+        tau_cmd: np.ndarray,
+    ) -> None:
+        """Step the detectors and isolations on step ``k``'s given observer outputs.
+
+        The second half of :meth:`step`, for observer series computed beforehand
+        (a recording's, :mod:`fdi.ros2.offline`): ``outputs`` holds each observer
+        output and the consistency residual at step ``k`` (``(B, nv)`` or ``(B,)``,
+        as :attr:`outputs` declares them), ``y_q``, ``y_v`` and ``tau_cmd`` what the
+        isolator reads. The observers do not step; re-basing is not available here
+        (it corrects the observers' residual as they run) and the isolator reads the
+        residual as given.
+
+        Raises:
+            ConfigError: If the diagnosis re-bases, or ``outputs`` names an output
+                it does not have.
+        """
+        if self._rebaser is not None:
+            raise ConfigError(
+                "re-basing corrects the observers as they run; it cannot watch given series",
+                key="diagnosis.rebase.enabled",
+            )
+        i = k if self._keep else 0
+        for name, x in outputs.items():
+            if name not in self._given:
+                raise ConfigError(
+                    f"no observer output {name!r}; the diagnosis has {sorted(self._given)}",
+                    key="outputs",
+                )
+            self.outputs[name][i] = x
+        if self._scale is not None:
+            np.copyto(self._r_iso, self.residual[i])
+        self._y_q, self._y_v = y_q, y_v
+        self._watch(k, i)
+        self._schedule(k, i, tau_cmd)
+
+    def _watch(self, k: int, i: int) -> None:
+        """The detectors on step ``k``'s outputs (slot ``i``), their onsets, isolations opened."""
         if self._detect and k >= self._warmup:
             for dest, src in self._fill:
-                dest[...] = src[k]
+                dest[...] = src[i]
             t = k * self.dt
             primary = self.spec.primary
-            for i, (det, tracker, buf) in enumerate(self._detectors):
+            for j, (det, tracker, buf) in enumerate(self._detectors):
                 alarms = det.update(buf, t)
-                self._statistics[i][k] = det.statistic
+                self._statistics[j][i] = det.statistic
                 if det.name == primary and self.adaptation is not None:
                     now = np.asarray(alarms.any(axis=1), dtype=bool)
                     self._alarm_start[now & ~self._primary_alarm] = t
                     np.copyto(self._primary_alarm, now)
                 if alarms.any():
-                    self._alarmed[i] = True
+                    self._alarmed[j] = True
                     onset = tracker.update(alarms, t, det.statistic, det.threshold)
                     if det.name == primary and onset.any():
                         self._open(k, np.flatnonzero(onset.any(axis=1)))
-                elif self._alarmed[i]:  # the tracker must see the alarms end
-                    self._alarmed[i] = False
+                elif self._alarmed[j]:  # the tracker must see the alarms end
+                    self._alarmed[j] = False
                     tracker.update(alarms, t, det.statistic, det.threshold)
 
     def command(self, k: int, tau_cmd: np.ndarray) -> None:
@@ -364,9 +421,13 @@ class BatchDiagnosis:
             # tau_o -= theta_hat . phi(v_h)
             tau_obs -= self.adaptation.torque(self._v_held)
         self._bank.command(tau_obs)
+        self._schedule(k, k if self._keep else 0, tau_cmd)
+
+    def _schedule(self, k: int, i: int, tau_cmd: np.ndarray) -> None:
+        """Keep step ``k``'s window samples (slot ``i``); run the isolations and re-basings due."""
         if self._detect:  # what the isolator reads back
-            r = self._r_iso if self._scale is not None else self.residual[k]
-            self._recent.write(k, self._y_q, self._y_v, tau_cmd, r, self.nis[k])
+            r = self._r_iso if self._scale is not None else self.residual[i]
+            self._recent.write(k, self._y_q, self._y_v, tau_cmd, r, self.nis[i])
         if self._pending:
             self._isolate_due(k)
         if self._rebase_due:
@@ -411,7 +472,8 @@ class BatchDiagnosis:
 
     def _r_iso_row(self, k: int, b: int) -> np.ndarray:
         """Row ``b``'s residual at step ``k`` before normalisation ``(nv,)``."""
-        return (self._r_iso if self._scale is not None else self.residual[k])[b].copy()
+        r = self._r_iso if self._scale is not None else self.residual[k if self._keep else 0]
+        return r[b].copy()
 
     def _log_statistic(
         self, spec: DiagnosisSpec, slot: DetectorSlot, det: Detector, n_steps: int
@@ -430,7 +492,7 @@ class BatchDiagnosis:
             declare_channel(c, replace=True)
             self.channels.append(c)
         stat = np.empty((n_steps, self.batch, slot.channels))
-        stat[: min(self._warmup, n_steps)] = np.nan  # the detector does not watch yet
+        stat[: min(self._warmup, n_steps) if self._keep else n_steps] = np.nan  # not watching yet
         self._statistics.append(stat)
         h = np.asarray(det.threshold, dtype=np.float64)
         col = 0
@@ -478,6 +540,8 @@ class BatchDiagnosis:
         if k + 1 - k0 < split + 2:
             return
         q, v, tau, residual, nis = self._recent.read(k0, k + 1, b)
+        if self._bridge:
+            q, v = bridge_lost(q), bridge_lost(v)
         window = ResidualWindow(residual=residual, q=q, v=v, tau=tau, split=split, nis=nis)
         iso: Isolation = self._isolator.isolate(window)
         self.isolations[b].append(
@@ -501,6 +565,21 @@ class BatchDiagnosis:
         if self._pending:
             self._isolate_due(n - 1, force=True)
 
+    @property
+    def statistics(self) -> dict[str, np.ndarray]:
+        """Detector name -> its statistic ``(n, B, channels)`` (NaN before it watches)."""
+        return {
+            det.name: s for (det, _, _), s in zip(self._detectors, self._statistics, strict=True)
+        }
+
+    @property
+    def thresholds(self) -> dict[str, np.ndarray]:
+        """Detector name -> its threshold per channel ``(channels,)``."""
+        return {
+            det.name: np.broadcast_to(np.asarray(det.threshold, dtype=np.float64), (buf.shape[1],))
+            for det, _, buf in self._detectors
+        }
+
     def detections(self, row: int) -> list[DetectionEvent]:
         """Every detection event of ``row`` (all detectors and the validity check), by time."""
         events = [e for _, tracker, _ in self._detectors for e in tracker.events[row]]
@@ -513,28 +592,3 @@ def _rebases_on(iso: Isolation) -> bool:
     one_joint = iso.fault_class in (FaultClass.ACTUATOR, FaultClass.EXTERNAL) and iso.joint > 0
     payload = iso.fault_class is FaultClass.MODEL_CHANGE and iso.joint == 0
     return one_joint or payload
-
-
-class _History:
-    """The last ``size`` steps of what the isolator reads, per row: a ring buffer.
-
-    Holds the measured ``q``, ``v``, the commanded torque, the momentum residual
-    (each ``(B, nv)`` per step) and the NIS ``(B,)``; step ``k`` is in slot ``k mod size``.
-    """
-
-    def __init__(self, size: int, batch: int, nv: int) -> None:
-        self.size = size
-        self._arrays = [np.zeros((size, batch, nv)) for _ in range(4)] + [np.zeros((size, batch))]
-
-    def write(self, k: int, *values: np.ndarray) -> None:
-        """Record step ``k``'s ``q``, ``v``, ``tau``, ``residual`` and ``nis``."""
-        j = k % self.size
-        for a, x in zip(self._arrays, values, strict=True):
-            a[j] = x
-
-    def read(self, start: int, stop: int, row: int) -> list[np.ndarray]:
-        """Steps ``start <= k < stop`` of ``row``: ``q``, ``v``, ``tau``, ``residual``, ``nis``."""
-        if not 0 < stop - start <= self.size:
-            raise ValueError(f"the history holds {self.size} steps, not {start}..{stop}")
-        slots = np.arange(start, stop) % self.size
-        return [a[slots, row] for a in self._arrays]

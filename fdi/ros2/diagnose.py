@@ -20,8 +20,8 @@ In order, on the recording's uniform grid (period ``dt = 1 / rate``):
 3. the observers over the recording on the identified model, as one batch of
    overlapping segments (:mod:`fdi.ros2.observe`: the one approximation, an
    observer state error below ``exp(-10)`` of its initial one at each cut);
-4. every detector in one pass over the stitched series, and the isolator on
-   the primary detector's events (:mod:`fdi.ros2.offline`), as in the loop.
+4. every detector and the isolator over the stitched series, sample by sample
+   on the loop's own diagnosis step (:mod:`fdi.ros2.offline`).
 
 With ``nominal_until = T`` the observers run once over the whole recording;
 the thresholds are fitted on the outputs before ``T`` and the detectors watch
@@ -59,7 +59,7 @@ from fdi.ros2.nominal import (
     torque_input,
 )
 from fdi.ros2.observe import hold_finite, observe
-from fdi.ros2.offline import Detections, detect, isolate
+from fdi.ros2.offline import Detections, watch
 from fdi.ros2.read import read_recording
 from fdi.ros2.recording import Recording
 
@@ -337,21 +337,19 @@ def _diagnose(
 
     t0 = time.perf_counter()
     watch_from = max(warmup_steps(spec, dt), split)
-    detections = detect(series, calibration, spec, nv=arm.nv, dt=dt, start=watch_from)
-    seconds["detect"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    isolations = isolate(
-        detections.events,
+    detections, isolations = watch(
         series,
         q=rec.q,
         v=rec.v,
         tau=tau,
+        calibration=calibration,
         spec=spec,
         model=diag_model,
         noise=noise,
         dt=dt,
+        start=watch_from,
     )
-    seconds["isolate"] = time.perf_counter() - t0
+    seconds["detect"] = time.perf_counter() - t0
     return RecordingDiagnosis(
         recording=rec,
         robot=arm,

@@ -1,18 +1,16 @@
-"""The detectors and the isolator over a recording's observer series, in one pass each.
+"""The detectors and the isolator over a recording's observer series, on the loop's own step.
 
-Each calibrated detector of the diagnosis watches its outputs side by side (the
-momentum and consistency residuals, the NIS; :func:`fdi.monitor.wiring.stack`)
-from the observers' warm-up on, with its own offline pass
-(:meth:`fdi.detect.Detector.run`, equal to stepping it online), and its alarms
-become onset events as the loop's (:func:`fdi.detect.events.alarm_events`,
-per channel, ``min_separation`` apart). Isolation follows the loop
-(:mod:`fdi.monitor.pipeline`): an event of the primary detector at step
-``k_d``, at least ``min_separation`` after the last that opened one, is
-isolated on the window from ``0.2 s`` before it to ``isolation_delay`` after
-it (momentum residual, measured ``q``, ``v``, the torque input, NIS), cut
-short at the recording's end. A lost grid point is a dropped message here, not
-a sensor fault: the isolator reads ``q`` and ``v`` linearly interpolated over
-lost points (:func:`bridge_lost`; the observers never see those values).
+The observer series of a recording (:mod:`fdi.ros2.observe`) are watched
+sample by sample by :meth:`fdi.monitor.BatchDiagnosis.watch`, the second half
+of the loop's diagnosis step: every calibrated detector from ``start`` on, its
+onsets (``min_separation`` apart per channel), and the isolation of each event
+of the primary detector at least ``min_separation`` after the last that opened
+one, on the window from ``0.2 s`` before it to ``isolation_delay`` after it
+(momentum residual, measured ``q``, ``v``, the torque input, NIS), cut short at
+the recording's end. Nothing of the scheduling is repeated here. A lost grid
+point is a dropped message here, not a sensor fault: the isolator reads ``q``
+and ``v`` linearly interpolated over lost points of its window
+(:func:`fdi.monitor.history.bridge_lost`; the observers never see those values).
 """
 
 from __future__ import annotations
@@ -23,29 +21,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from fdi.detect.calibration_set import CalibrationSet
-from fdi.detect.events import DetectionEvent, alarm_events
-from fdi.isolate.isolator import Isolator, IsolatorConfig, ResidualWindow
-from fdi.monitor.pipeline import ISOLATION_HISTORY, IsolationEvent
+from fdi.detect.events import DetectionEvent
+from fdi.monitor.history import bridge_lost
+from fdi.monitor.pipeline import BatchDiagnosis, IsolationEvent
 from fdi.monitor.spec import DiagnosisSpec
-from fdi.monitor.wiring import detector_slots, stack, warmup_steps
+from fdi.monitor.wiring import warmup_steps
 from fdi.observers.sensor_model import SensorNoise
 from fdi.robot import Robot
 
-__all__ = ["Detections", "bridge_lost", "detect", "isolate"]
-
-
-def bridge_lost(x: np.ndarray) -> np.ndarray:
-    """``x (n, nv)``, each non-finite value interpolated linearly from the finite ones.
-
-    Held at the ends; a column without any finite value is left as it is.
-    """
-    out = np.array(x, dtype=float)
-    k = np.arange(len(out))
-    for j in range(out.shape[1]):
-        ok = np.isfinite(out[:, j])
-        if ok.any() and not ok.all():
-            out[~ok, j] = np.interp(k[~ok], k[ok], out[ok, j])
-    return out
+__all__ = ["Detections", "bridge_lost", "watch"]
 
 
 @dataclass(frozen=True)
@@ -54,7 +38,7 @@ class Detections:
 
     Attributes:
         events: Every detector's onset events, in time order.
-        statistics: Detector name -> its statistic ``(n, channels)`` (NaN in the warm-up).
+        statistics: Detector name -> its statistic ``(n, channels)`` (NaN before it watches).
         thresholds: Detector name -> its threshold per channel ``(channels,)``.
     """
 
@@ -63,121 +47,51 @@ class Detections:
     thresholds: dict[str, np.ndarray]
 
 
-def detect(
-    series: Mapping[str, np.ndarray],
-    calibration: CalibrationSet,
-    spec: DiagnosisSpec,
-    *,
-    nv: int,
-    dt: float,
-    start: int | None = None,
-) -> Detections:
-    """Run every calibrated detector of ``spec`` over the observer ``series`` (one pass each).
-
-    Args:
-        series: Output name -> its series on the grid, ``(n, nv)`` or ``(n,)``.
-        calibration: The detectors' calibration.
-        spec: The diagnosis settings (detectors, warm-up, minimum separation).
-        nv: Joints.
-        dt: Grid period, s.
-        start: First grid point watched (default the observers' warm-up).
-    """
-    n = len(next(iter(series.values())))
-    k0 = min(warmup_steps(spec, dt) if start is None else start, n)
-    t = np.arange(n) * dt
-    batched = {name: np.asarray(s)[:, None] for name, s in series.items()}  # (n, 1, ...)
-    events: list[DetectionEvent] = []
-    stats: dict[str, np.ndarray] = {}
-    limits: dict[str, np.ndarray] = {}
-    for slot in detector_slots(spec, nv):
-        det = calibration.detectors[slot.name].make_detector(name=slot.name)
-        x = stack(slot, batched)[k0:, 0]  # (n - k0, channels)
-        stat = np.full((n, slot.channels), np.nan)
-        if len(x):
-            trace = det.run(x, t[k0:])
-            stat[k0:] = trace.statistic
-            limits[slot.name] = np.asarray(trace.threshold, dtype=float)
-            events += alarm_events(
-                trace.alarms,
-                t[k0:],
-                trace.statistic,
-                trace.threshold,
-                slot.name,
-                min_separation=spec.min_separation,
-                joints=slot.joints,
-            )
-        else:
-            det.reset(1, slot.channels)
-            limits[slot.name] = np.asarray(det.threshold, dtype=float)
-        stats[slot.name] = stat
-    events.sort(key=lambda e: (e.time, e.detector, e.joint))
-    return Detections(tuple(events), stats, limits)
-
-
-def isolate(
-    events: tuple[DetectionEvent, ...],
+def watch(
     series: Mapping[str, np.ndarray],
     *,
     q: np.ndarray,
     v: np.ndarray,
     tau: np.ndarray,
+    calibration: CalibrationSet,
     spec: DiagnosisSpec,
     model: Robot,
     noise: SensorNoise,
     dt: float,
-) -> list[IsolationEvent]:
-    """Isolate the primary detector's events as the loop does (see the module docstring).
+    start: int | None = None,
+) -> tuple[Detections, list[IsolationEvent]]:
+    """The detections and isolations of the observer ``series`` (see the module docstring).
 
     Args:
-        events: The detection events, in time order.
-        series: The observer series (``residual`` and ``nis`` are read).
+        series: Observer output name -> its series on the grid, ``(n, nv)`` or ``(n,)``
+            (:func:`fdi.ros2.observe.observe`'s).
         q: Measured positions ``(n, nv)``, rad (NaN where lost).
         v: Measured velocities ``(n, nv)``, rad/s.
         tau: The torque input ``(n, nv)``, N·m.
-        spec: The diagnosis settings (primary, delay, separation, gain).
+        calibration: The detectors' calibration.
+        spec: The diagnosis settings (detectors, primary, delay, separation, gain).
         model: The model the isolator runs on.
         noise: The sensor noise it assumes.
         dt: Grid period, s.
+        start: First grid point watched (default the observers' warm-up).
     """
     n = len(q)
-    isolator = Isolator(model, dt, noise, IsolatorConfig(observer_gain=spec.momentum_gain))
-    delay = max(1, int(round(spec.isolation_delay / dt)))
-    history = int(round(ISOLATION_HISTORY / dt))
-    residual, nis = np.asarray(series["residual"]), np.asarray(series["nis"])
-    q, v = bridge_lost(q), bridge_lost(v)
-    out: list[IsolationEvent] = []
-    last = -np.inf
-    opened: set[int] = set()
-    for e in events:
-        if e.detector != spec.primary:
-            continue
-        k_det = int(round(e.time / dt))
-        if k_det in opened or e.time - last < spec.min_separation:
-            continue
-        last = e.time
-        opened.add(k_det)
-        k = min(k_det + delay, n - 1)
-        k0 = max(0, k_det - history)
-        split = k_det - k0
-        if k + 1 - k0 < split + 2:
-            continue  # too little after the detection, as the loop skips it
-        window = ResidualWindow(
-            residual=residual[k0 : k + 1],
-            q=q[k0 : k + 1],
-            v=v[k0 : k + 1],
-            tau=tau[k0 : k + 1],
-            split=split,
-            nis=nis[k0 : k + 1],
-        )
-        iso = isolator.isolate(window)
-        out.append(
-            IsolationEvent(
-                time=k * dt,
-                detection_time=k_det * dt,
-                joint=iso.joint,
-                fault_class=iso.fault_class,
-                confidence=iso.confidence,
-                explanation=iso.explanation,
-            )
-        )
-    return out
+    diag = BatchDiagnosis(
+        spec,
+        model,
+        noise,
+        dt=dt,
+        n_steps=n,
+        batch=1,
+        calibration=calibration,
+        watch_from=min(warmup_steps(spec, dt) if start is None else start, n),
+        bridge=True,
+    )
+    given = {name: np.asarray(s, dtype=np.float64)[:, None] for name, s in series.items()}
+    y_q, y_v, u = q[:, None], v[:, None], tau[:, None]
+    for k in range(n):
+        diag.watch(k, {name: s[k] for name, s in given.items()}, y_q[k], y_v[k], u[k])
+    diag.finish(n)
+    events = sorted(diag.detections(0), key=lambda e: (e.time, e.detector, e.joint))
+    stats = {name: s[:, 0] for name, s in diag.statistics.items()}
+    return Detections(tuple(events), stats, diag.thresholds), diag.isolations[0]

@@ -1,0 +1,49 @@
+"""What the isolator reads back: a ring buffer of the last steps, and lost samples bridged."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["ISOLATION_HISTORY", "History", "bridge_lost"]
+
+#: Healthy history before a detection that the isolator compares against, s.
+ISOLATION_HISTORY = 0.2
+
+
+class History:
+    """The last ``size`` steps of what the isolator reads, per row: a ring buffer.
+
+    Holds the measured ``q``, ``v``, the commanded torque, the momentum residual
+    (each ``(B, nv)`` per step) and the NIS ``(B,)``; step ``k`` is in slot ``k mod size``.
+    """
+
+    def __init__(self, size: int, batch: int, nv: int) -> None:
+        self.size = size
+        self._arrays = [np.zeros((size, batch, nv)) for _ in range(4)] + [np.zeros((size, batch))]
+
+    def write(self, k: int, *values: np.ndarray) -> None:
+        """Record step ``k``'s ``q``, ``v``, ``tau``, ``residual`` and ``nis``."""
+        j = k % self.size
+        for a, x in zip(self._arrays, values, strict=True):
+            a[j] = x
+
+    def read(self, start: int, stop: int, row: int) -> list[np.ndarray]:
+        """Steps ``start <= k < stop`` of ``row``: ``q``, ``v``, ``tau``, ``residual``, ``nis``."""
+        if not 0 < stop - start <= self.size:
+            raise ValueError(f"the history holds {self.size} steps, not {start}..{stop}")
+        slots = np.arange(start, stop) % self.size
+        return [a[slots, row] for a in self._arrays]
+
+
+def bridge_lost(x: np.ndarray) -> np.ndarray:
+    """``x (n, nv)``, each non-finite value interpolated linearly from the finite ones.
+
+    Held at the ends; a column without any finite value is left as it is.
+    """
+    out = np.array(x, dtype=float)
+    k = np.arange(len(out))
+    for j in range(out.shape[1]):
+        ok = np.isfinite(out[:, j])
+        if ok.any() and not ok.all():
+            out[~ok, j] = np.interp(k[~ok], k[ok], out[ok, j])
+    return out
