@@ -33,6 +33,7 @@ from fdi.scenario import Scenario, available_scenarios
 if TYPE_CHECKING:
     from fdi import datasets, identify, ros2
     from fdi.io import inspect_log, load_run, write_run
+    from fdi.monitor.online import Monitor
     from fdi.sim.calibration import calibrate_scenario
     from fdi.sim.simulate import simulate
 
@@ -40,6 +41,7 @@ if TYPE_CHECKING:
 # detectors' scipy (about 1.5 s to import), the run logs mcap and protobuf, and
 # fdi.datasets pandas and pyarrow. Name -> the module that defines it.
 _LAZY = {
+    "Monitor": "fdi.monitor.online",
     "calibrate_scenario": "fdi.sim.calibration",
     "simulate": "fdi.sim.simulate",
     "inspect_log": "fdi.io",
@@ -57,6 +59,7 @@ __all__ = [
     "FaultSpec",
     "FaultType",
     "FdiError",
+    "Monitor",
     "Robot",
     "Run",
     "Scenario",

@@ -23,6 +23,7 @@ other key is an error.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -167,6 +168,16 @@ class IdentifiedModel:
     def inertial_array(self) -> np.ndarray:
         """Per body ``[m, m c, I]``, ``(L, 10)``."""
         return np.array(self.inertial, dtype=np.float64)
+
+    def friction_function(self) -> Callable[[np.ndarray], np.ndarray]:
+        """:meth:`friction` without its checks, its coefficients as arrays (a loop's own)."""
+        viscous, coulomb, v_s = np.array(self.viscous), np.array(self.coulomb), self.v_s
+
+        def tau_f(v: np.ndarray) -> np.ndarray:
+            # tau_f(v) = viscous v + coulomb tanh(v / v_s)
+            return viscous * v + coulomb * np.tanh(v / v_s)
+
+        return tau_f
 
     def friction(self, v: Any) -> np.ndarray:
         """Friction torque ``viscous v + coulomb tanh(v / v_s)``, N·m, for ``v`` ``(..., nv)``."""

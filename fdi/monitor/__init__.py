@@ -2,7 +2,9 @@
 
 - :class:`DiagnosisSpec` (a scenario's ``[diagnosis]`` table) and :class:`ToleranceSpec`.
 - :class:`BatchDiagnosis`: observers (momentum, Kalman), detectors, the measurement
-  validity check and online isolation of one lockstep batch.
+  validity check and online isolation of one lockstep batch: the one diagnosis step
+  of the loop, the diagnosis of recordings and the online monitor.
+- :class:`Monitor`: that step fed one live sample at a time (:mod:`fdi.monitor.online`).
 - :func:`calibrate_series`: every detector of a diagnosis fitted on fault-free
   observer series into a :class:`fdi.detect.CalibrationSet` (fitting it on
   fault-free copies of a scenario is :func:`fdi.sim.calibration.calibrate_scenario`).
@@ -15,6 +17,7 @@ from typing import TYPE_CHECKING
 from fdi._lazy import lazy_names
 
 if TYPE_CHECKING:
+    from fdi.monitor.online import Monitor
     from fdi.monitor.pipeline import BatchDiagnosis, IsolationEvent
     from fdi.monitor.spec import (
         DETECTOR_KINDS,
@@ -34,6 +37,7 @@ _LAZY = {
     "DetectorTable": "fdi.monitor.spec",
     "DiagnosisSpec": "fdi.monitor.spec",
     "IsolationEvent": "fdi.monitor.pipeline",
+    "Monitor": "fdi.monitor.online",
     "ToleranceSpec": "fdi.monitor.spec",
     "VALIDITY": "fdi.monitor.spec",
     "calibrate_series": "fdi.monitor.wiring",
@@ -50,6 +54,7 @@ __all__ = [
     "DetectorTable",
     "DiagnosisSpec",
     "IsolationEvent",
+    "Monitor",
     "ToleranceSpec",
     "calibrate_series",
     "detector_slots",

@@ -580,6 +580,12 @@ class BatchDiagnosis:
             for det, _, buf in self._detectors
         }
 
+    def detection_count(self, row: int) -> int:
+        """How many detection events ``row`` has (all detectors and the validity check)."""
+        return sum(len(tracker.events[row]) for _, tracker, _ in self._detectors) + len(
+            self._validity.events[row]
+        )
+
     def detections(self, row: int) -> list[DetectionEvent]:
         """Every detection event of ``row`` (all detectors and the validity check), by time."""
         events = [e for _, tracker, _ in self._detectors for e in tracker.events[row]]

@@ -63,7 +63,7 @@ from fdi.ros2.offline import Detections, watch
 from fdi.ros2.read import read_recording
 from fdi.ros2.recording import Recording
 
-__all__ = ["DiagnoseSettings", "RecordingDiagnosis", "diagnose"]
+__all__ = ["DiagnoseSettings", "NominalFit", "RecordingDiagnosis", "diagnose", "fit_nominal"]
 
 
 @dataclass(frozen=True)
@@ -187,14 +187,93 @@ def _check_velocity(rec: Recording) -> None:
         )
 
 
-def _friction(model: IdentifiedModel) -> Any:
-    viscous, coulomb, v_s = np.array(model.viscous), np.array(model.coulomb), model.v_s
+def _check(r: Recording, arm: Robot) -> None:
+    """A recording of ``arm``'s joints, with velocities."""
+    if r.joints != arm.joint_names:
+        raise RecordingError(
+            f"recording {r.source}: joints {list(r.joints)}, robot {arm.name!r} "
+            f"has {list(arm.joint_names)}"
+        )
+    _check_velocity(r)
 
-    def tau_f(v: np.ndarray) -> np.ndarray:
-        # tau_f(v) = viscous v + coulomb tanh(v / v_s)
-        return viscous * v + coulomb * np.tanh(v / v_s)
 
-    return tau_f
+def _identify(
+    healthy: Recording, arm: Robot, tau_h: np.ndarray, cfg: DiagnoseSettings
+) -> tuple[SensorNoise, IdentifiedModel]:
+    """The sensor noise (unless given) and the model identified on the nominal data."""
+    noise = cfg.noise or estimate_noise(healthy)
+    return noise, identify(identification_runs(healthy, arm, tau_h), arm, v_s=None)
+
+
+@dataclass(frozen=True)
+class NominalFit:
+    """The diagnosis fitted on a fault-free recording (for :class:`fdi.Monitor`).
+
+    Attributes:
+        robot: The arm's nominal model.
+        model: The model identified on the nominal data.
+        noise: The sensor noise the observers assume.
+        calibration: The detectors as calibrated on the nominal data.
+        settings: The settings it was fitted with.
+        dt: The recording's grid period, s.
+        source: What it was fitted on, in words.
+    """
+
+    robot: Robot
+    model: IdentifiedModel
+    noise: SensorNoise
+    calibration: CalibrationSet
+    settings: DiagnoseSettings
+    dt: float
+    source: str
+
+    @property
+    def diagnosis_model(self) -> Robot:
+        """The model the observers and the isolator run on (the identified one)."""
+        return self.model.to_robot(self.robot)
+
+    @property
+    def friction(self) -> Any:
+        """The identified friction ``tau_f(v)`` taken off the torque the observers see."""
+        return self.model.friction_function()
+
+
+def fit_nominal(
+    nominal: Recording | str | os.PathLike[str],
+    robot: Robot | str | os.PathLike[str],
+    *,
+    settings: DiagnoseSettings | None = None,
+) -> NominalFit:
+    """Stage 2 of :func:`diagnose` alone: the diagnosis fitted on a nominal recording.
+
+    Raises:
+        ConfigError: Nominal data too short to calibrate on.
+        RecordingError: A bag that does not read, a missing joint, no velocity or effort.
+        IdentificationError: Nominal data that does not identify the arm.
+    """
+    cfg = settings or DiagnoseSettings()
+    with one_blas_thread():
+        arm = _load_robot(robot)
+        nom = nominal if isinstance(nominal, Recording) else cfg.read(nominal, arm)
+        _check(nom, arm)
+        tau_h = torque_input(nom)
+        noise, model = _identify(nom, arm, tau_h, cfg)
+        series = observe(
+            nom.q,
+            nom.v,
+            tau_h,
+            spec=cfg.diagnosis,
+            model=model.to_robot(arm),
+            noise=noise,
+            dt=nom.dt,
+            friction=model.friction_function(),
+            batch=cfg.segments,
+            velocity_weight=cfg.velocity_weight,
+        )
+        calibration = calibrate_nominal(
+            series, nom.n, cfg.diagnosis, robot=arm, dt=nom.dt, source=nom.source
+        )
+    return NominalFit(arm, model, noise, calibration, cfg, nom.dt, nom.source)
 
 
 def _load_robot(robot: Robot | str | os.PathLike[str]) -> Robot:
@@ -278,12 +357,7 @@ def _diagnose(
     seconds["read"] = time.perf_counter() - t0
     for r in (rec, nom):
         if r is not None:
-            if r.joints != arm.joint_names:
-                raise RecordingError(
-                    f"recording {r.source}: joints {list(r.joints)}, robot {arm.name!r} "
-                    f"has {list(arm.joint_names)}"
-                )
-            _check_velocity(r)
+            _check(r, arm)
     if nom is not None and _same_data(nom, rec):
         warnings.warn(
             f"the nominal recording {nom.source} holds the same samples as the diagnosed one "
@@ -305,10 +379,9 @@ def _diagnose(
     tau_h = torque_input(healthy)
 
     t0 = time.perf_counter()
-    noise = cfg.noise or estimate_noise(healthy)
-    model = identify(identification_runs(healthy, arm, tau_h), arm, v_s=None)
+    noise, model = _identify(healthy, arm, tau_h, cfg)
     diag_model = model.to_robot(arm)
-    friction = _friction(model)
+    friction = model.friction_function()
     seconds["identify"] = time.perf_counter() - t0
 
     def run_observers(r: Recording, u: np.ndarray) -> dict[str, np.ndarray]:

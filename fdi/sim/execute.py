@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -15,9 +14,6 @@ from fdi.scenario import Integrator
 from fdi.sim.loop import BatchReference, BatchResult, run_batch
 from fdi.sim.parts import loop_parts
 from fdi.sim.prepare import Prepared, RobotCache
-
-if TYPE_CHECKING:
-    from fdi.identify.model import IdentifiedModel
 
 __all__ = ["group_key", "make_diagnosis", "run_group"]
 
@@ -66,18 +62,8 @@ def make_diagnosis(rows: Sequence[Prepared], nominal: Robot) -> BatchDiagnosis |
         batch=len(rows),
         calibration=rows[0].calibration,
         velocity_weight=1.0 if euler else 0.5,
-        friction=None if model is None else _friction(model),
+        friction=None if model is None else model.friction_function(),
     )
-
-
-def _friction(model: IdentifiedModel) -> Callable[[np.ndarray], np.ndarray]:
-    """``tau_f(v) = viscous v + coulomb tanh(v / v_s)`` (:meth:`IdentifiedModel.friction`)."""
-    viscous, coulomb, v_s = np.array(model.viscous), np.array(model.coulomb), model.v_s
-
-    def tau_f(v: np.ndarray) -> np.ndarray:
-        return viscous * v + coulomb * np.tanh(v / v_s)
-
-    return tau_f
 
 
 def run_group(rows: Sequence[Prepared], robots: RobotCache) -> BatchResult:

@@ -1,0 +1,305 @@
+"""The diagnosis of a live arm, one sample at a time: :class:`Monitor`.
+
+A monitor is the loop's diagnosis step (:class:`fdi.monitor.BatchDiagnosis`, one
+row, streaming: it keeps the last step and the isolator's window only) fed from
+outside. Each sample ``(t, q, v, tau)`` lands on the grid ``k = round((t - t_0) /
+dt)`` of the period the diagnosis was fitted at, ``t_0`` the first sample's time::
+
+    monitor = Monitor.from_scenario("arm2dof-nominal")     # as fdi.simulate fits it
+    for t, q, v, tau in samples:                           # s, rad, rad/s, N·m
+        for event in monitor.step(t, q, v, tau):           # detections, isolations
+            print(event.to_event())
+
+``tau`` is the torque the diagnosis model should see: the commanded one (as the
+loop's ``tau_cmd``) or a measured one, as the diagnosis was fitted on.
+
+Missed samples (``k`` more than one step after the last): each missed grid
+point is stepped as a lost sample, as the loop steps one (the observers hold
+their last measurement and the Kalman filter predicts without a correction,
+the consistency residual is NaN and raises no alarm) with the last torque
+held, and counted in :attr:`Monitor.missed`; it is a transport loss, not a
+sensor fault, so the validity check does not fire on it, and the isolator reads
+``q`` and ``v`` interpolated over it (as the diagnosis of a recording does,
+:mod:`fdi.ros2.offline`). A gap longer than ``max_gap`` seconds restarts the
+monitor instead: fresh observers and detectors from that sample on (a new
+``t_0`` and warm-up), counted in :attr:`Monitor.restarts`.
+
+Late samples (``k`` not after the last step: a time that does not increase, or
+one within half a period of the last) are dropped and counted in
+:attr:`Monitor.late`. A delivered sample with a non-finite value is a lost
+measurement, reported by the validity check as in the loop.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from fdi.detect.calibration_set import CalibrationSet
+from fdi.detect.events import DetectionEvent
+from fdi.errors import ConfigError
+from fdi.monitor.pipeline import BatchDiagnosis, IsolationEvent
+from fdi.monitor.rebase import RebaseEvent
+from fdi.monitor.spec import DiagnosisSpec
+from fdi.observers.sensor_model import SensorNoise
+from fdi.robot import Robot
+
+if TYPE_CHECKING:
+    from fdi.ros2.diagnose import DiagnoseSettings
+    from fdi.ros2.recording import Recording
+    from fdi.scenario import Scenario
+
+__all__ = ["MAX_GAP", "Monitor", "MonitorEvent"]
+
+#: Longest gap between two samples stepped over as missed samples, s; a longer one restarts.
+MAX_GAP = 1.0
+
+MonitorEvent = DetectionEvent | IsolationEvent | RebaseEvent
+
+
+@dataclass(frozen=True)
+class _Parts:
+    """What a monitor's diagnosis is built from (kept to restart it)."""
+
+    spec: DiagnosisSpec
+    model: Robot
+    noise: SensorNoise
+    calibration: CalibrationSet
+    dt: float
+    velocity_weight: float
+    friction: Callable[[np.ndarray], np.ndarray] | None
+
+    def build(self) -> BatchDiagnosis:
+        return BatchDiagnosis(
+            self.spec,
+            self.model,
+            self.noise,
+            dt=self.dt,
+            n_steps=None,
+            batch=1,
+            calibration=self.calibration,
+            velocity_weight=self.velocity_weight,
+            friction=self.friction,
+            bridge=True,
+        )
+
+
+class Monitor:
+    """The diagnosis of one arm, stepped one sample at a time (see the module docstring).
+
+    Args:
+        spec: The diagnosis settings.
+        model: The model the observers and the isolator run on (nominal or identified).
+        noise: The sensor noise the observers assume.
+        calibration: The calibrated detectors.
+        dt: The grid period the diagnosis was fitted at, s.
+        velocity_weight: ``w`` of the consistency residual (:mod:`fdi.monitor.pipeline`).
+        friction: The model's friction ``tau_f(v)``, N·m, taken off the torque (None: none).
+        max_gap: Longest gap stepped over as missed samples, s; a longer one restarts.
+
+    Attributes:
+        missed: Grid points stepped over as missed samples.
+        late: Samples dropped as late.
+        restarts: Restarts after a gap longer than ``max_gap``.
+        events: Every event so far, in the order :meth:`step` returned them.
+    """
+
+    def __init__(
+        self,
+        spec: DiagnosisSpec,
+        model: Robot,
+        noise: SensorNoise,
+        calibration: CalibrationSet,
+        *,
+        dt: float,
+        velocity_weight: float = 0.5,
+        friction: Callable[[np.ndarray], np.ndarray] | None = None,
+        max_gap: float = MAX_GAP,
+    ) -> None:
+        if not (math.isfinite(dt) and dt > 0):
+            raise ConfigError(f"must be a period > 0 s, got {dt}", key="dt")
+        if not (math.isfinite(max_gap) and max_gap >= dt):
+            raise ConfigError(f"must be a time >= dt = {dt:g} s, got {max_gap}", key="max_gap")
+        self._parts = _Parts(spec, model, noise, calibration, dt, velocity_weight, friction)
+        self.dt, self.nv, self.max_gap = float(dt), model.nv, float(max_gap)
+        self.missed = self.late = self.restarts = 0
+        self.events: list[MonitorEvent] = []
+        self._start()
+
+    def _start(self) -> None:
+        self._diag = self._parts.build()
+        self._t0 = math.nan
+        self._k = -1
+        self._tau = np.zeros((1, self.nv))
+        self._nan = np.full((1, self.nv), np.nan)
+        self._seen = [0, 0, 0]  # detection, isolation and rebase events returned
+
+    @property
+    def diagnosis(self) -> BatchDiagnosis:
+        """The diagnosis step it runs (its outputs hold the last step, read only)."""
+        return self._diag
+
+    @property
+    def k(self) -> int:
+        """Grid step of the last sample since the (re)start (-1 before the first)."""
+        return self._k
+
+    def step(self, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> list[MonitorEvent]:
+        """Diagnose one sample; return the events it raised, in time order.
+
+        Args:
+            t: Sample time, s (any origin; the grid starts at the first sample).
+            q: Measured positions ``(nv,)``, rad.
+            v: Measured velocities ``(nv,)``, rad/s.
+            tau: Torque ``(nv,)``, N·m (commanded, or measured as fitted).
+
+        Returns:
+            The detections (:class:`~fdi.detect.DetectionEvent`), isolations
+            (:class:`~fdi.monitor.IsolationEvent`) and re-basings this sample raised;
+            ``.to_event()`` of each is the run log's event. Empty for a late sample.
+
+        Raises:
+            ConfigError: If ``t`` is not finite, or a sample is not ``(nv,)``.
+        """
+        t = float(t)
+        if not math.isfinite(t):
+            raise ConfigError(f"must be a finite time, s, got {t}", key="t")
+        y_q, y_v, u = (self._row(x, name) for x, name in ((q, "q"), (v, "v"), (tau, "tau")))
+        if self._k < 0:
+            self._t0 = t
+        k = int(round((t - self._t0) / self.dt))
+        if k <= self._k:
+            self.late += 1
+            return []
+        if self._k >= 0 and (k - self._k) * self.dt > self.max_gap:
+            self.restarts += 1
+            self._start()
+            self._t0, k = t, 0
+        diag = self._diag
+        for j in range(self._k + 1, k):  # missed grid points: lost samples, the torque held
+            diag.measure(j, self._nan, self._nan)
+            diag.command(j, self._tau)
+            self.missed += 1
+        diag.check_validity(k, np.isfinite(y_q) & np.isfinite(y_v))
+        diag.measure(k, y_q, y_v)
+        if np.isfinite(u).all():
+            np.copyto(self._tau, u)
+        diag.command(k, self._tau)
+        self._k = k
+        return self._new()
+
+    def finish(self) -> list[MonitorEvent]:
+        """Isolate what is still pending with the samples there are; return those events."""
+        self._diag.finish(self._k + 1)
+        return self._new()
+
+    def _new(self) -> list[MonitorEvent]:
+        diag, seen = self._diag, self._seen
+        lists: tuple[list[DetectionEvent], list[IsolationEvent], list[RebaseEvent]] = (
+            diag.detections(0) if self._any_detection() else [],
+            diag.isolations[0],
+            diag.rebases[0],
+        )
+        out: list[MonitorEvent] = []
+        for i, events in enumerate(lists):
+            if len(events) > seen[i]:
+                out += events[seen[i] :]
+                seen[i] = len(events)
+        if out:
+            out.sort(key=lambda e: e.time)
+            self.events += out
+        return out
+
+    def _any_detection(self) -> bool:
+        return self._diag.detection_count(0) > self._seen[0]
+
+    def _row(self, x: np.ndarray, name: str) -> np.ndarray:
+        a = np.asarray(x, dtype=np.float64)
+        if a.shape != (self.nv,):
+            raise ConfigError(
+                f"must be one sample of the {self.nv} joints, shape ({self.nv},), "
+                f"got shape {a.shape}",
+                key=name,
+            )
+        return a.reshape(1, self.nv)
+
+    # -- built from a fitted diagnosis -----------------------------------------------------
+    @classmethod
+    def from_scenario(
+        cls, scenario: Scenario | str, *, cache: bool = True, max_gap: float = MAX_GAP
+    ) -> Monitor:
+        """The diagnosis of ``scenario`` fitted as :func:`fdi.simulate` fits it.
+
+        Its model (nominal, a file, or identified on fault-free copies), the Kalman
+        intensity and the detectors' calibration are resolved as a run of the scenario
+        resolves them (taken from the caches when ``cache``), so the monitor fed a
+        run's measured samples and commands repeats the run's diagnosis.
+
+        Raises:
+            ConfigError: If the scenario runs no diagnosis.
+        """
+        from fdi.scenario import Integrator, Scenario
+        from fdi.sim.calibration import CalibrationCache, Calibrator
+        from fdi.sim.calibration_kalman import IntensityFitter
+        from fdi.sim.identification import Identifier, ModelCache
+        from fdi.sim.prepare import RobotCache, prepare
+
+        s = scenario if isinstance(scenario, Scenario) else Scenario.load(str(scenario))
+        robots = RobotCache()
+        identifier = Identifier(robots, ModelCache() if cache else None)
+        calibrator = Calibrator(robots, CalibrationCache() if cache else None)
+        kalman = IntensityFitter(robots, use_cache=cache)
+        (p,) = prepare([s], robots, models=identifier, kalman=kalman, calibrations=calibrator)
+        if not p.diagnosed or p.calibration is None:
+            raise ConfigError(
+                f"scenario {s.name!r} runs no diagnosis; a monitor needs its detectors",
+                key="diagnosis",
+                source=s.name,
+            )
+        first = p.scenario
+        nominal = robots(first.robot, options=first.robot_options)
+        euler = first.plant.integrator is Integrator.SEMI_IMPLICIT_EULER
+        return cls(
+            first.diagnosis,
+            nominal if p.model is None else p.model.to_robot(nominal),
+            SensorNoise.from_spec(first.sensors),
+            p.calibration,
+            dt=first.dt,
+            velocity_weight=1.0 if euler else 0.5,
+            friction=None if p.model is None else p.model.friction_function(),
+            max_gap=max_gap,
+        )
+
+    @classmethod
+    def from_recording(
+        cls,
+        nominal: Recording | str | os.PathLike[str],
+        robot: Robot | str | os.PathLike[str],
+        *,
+        settings: DiagnoseSettings | None = None,
+        max_gap: float = MAX_GAP,
+    ) -> Monitor:
+        """The diagnosis fitted on a fault-free recording, as ``fdi diagnose`` fits it.
+
+        The sensor noise, the identified model and the detectors' calibration come
+        from :func:`fdi.ros2.diagnose.fit_nominal`; the monitor then diagnoses
+        later samples of the same arm at the recording's grid period.
+        """
+        from fdi.ros2.diagnose import fit_nominal
+
+        fit = fit_nominal(nominal, robot, settings=settings)
+        return cls(
+            fit.settings.diagnosis,
+            fit.diagnosis_model,
+            fit.noise,
+            fit.calibration,
+            dt=fit.dt,
+            velocity_weight=fit.settings.velocity_weight,
+            friction=fit.friction,
+            max_gap=max_gap,
+        )
