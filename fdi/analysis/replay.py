@@ -22,6 +22,17 @@ per-channel thresholds in proportion) or as a value of the statistic
 (``thresholds``, one per channel alike). Runs of different lengths are padded
 with NaN at the end (a missing sample raises no alarm); runs whose calibrations
 differ are replayed in groups.
+
+:func:`replay_diagnosis` replays a run's whole diagnosis instead (every
+detector, the validity check and the isolations) on the loop's own diagnosis
+step (:func:`fdi.monitor.watch.watch_series`), sample by sample from the logged
+observer series, measured samples and torque input: its events equal the run's
+``detection`` and ``isolation`` events and its statistics the logged ones, bit
+for bit (a run without re-basing; the re-basing corrects the observers as they run)::
+
+    detections, isolations = replay_diagnosis(run)
+    diagnosis_events(detections.events, isolations) == [
+        e for e in run.events if e.kind in ("detection", "isolation")]
 """
 
 from __future__ import annotations
@@ -31,7 +42,7 @@ import json
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -42,7 +53,20 @@ from fdi.detect.record import Calibration
 from fdi.errors import ConfigError, LogFormatError
 from fdi.records import Event, Run
 
-__all__ = ["Replay", "ReplayInput", "online_detections", "replay", "replay_input", "stack_inputs"]
+if TYPE_CHECKING:
+    from fdi.monitor.pipeline import IsolationEvent
+    from fdi.monitor.watch import Detections
+
+__all__ = [
+    "Replay",
+    "ReplayInput",
+    "diagnosis_events",
+    "online_detections",
+    "replay",
+    "replay_diagnosis",
+    "replay_input",
+    "stack_inputs",
+]
 
 #: Runs scored together by :mod:`fdi.analysis.evaluation` (bounds its memory).
 BATCH_RUNS = 256
@@ -254,6 +278,82 @@ def replay(
         events=tuple(tuple(per_run) for per_run in events),
         hours=hours,
     )
+
+
+def replay_diagnosis(run: Run) -> tuple[Detections, list[IsolationEvent]]:
+    """The run's diagnosis replayed from its log on the loop's step (module docstring).
+
+    The diagnosis settings, sensor noise and model come from the scenario the run
+    recorded (``run.metadata["scenario"]``: the nominal robot, or the model file it
+    ran on), each detector's calibration from ``run.metadata["diagnosis"]``.
+
+    Raises:
+        LogFormatError: If the run records no diagnosis or scenario, lacks a series
+            the diagnosis reads, or re-based (its observers were corrected online).
+    """
+    from fdi.detect.calibration_set import CalibrationSet
+    from fdi.monitor.watch import watch_series
+    from fdi.monitor.wiring import CONSISTENCY
+    from fdi.observers.sensor_model import SensorNoise
+    from fdi.observers.table import observer_entry
+    from fdi.robot_of_run import run_robot
+    from fdi.scenario import Integrator, Scenario
+    from fdi.sim.prepare import load_model
+
+    diag = run.metadata.get("diagnosis") or {}
+    if not diag.get("detectors") or "scenario" not in run.metadata:
+        raise LogFormatError(f"run {run.name!r} records no diagnosis to replay")
+    scenario = Scenario.from_dict(run.metadata["scenario"], source=f"run {run.name!r}")
+    spec = scenario.diagnosis
+    if spec.rebase.enabled:
+        raise LogFormatError(
+            f"run {run.name!r} re-based its observers online (diagnosis.rebase); "
+            "its diagnosis does not replay from the log"
+        )
+    nominal = run_robot(run)
+    model = nominal
+    if spec.model not in ("nominal", "identified"):
+        model = load_model(spec.model, nominal, source=f"run {run.name!r}").to_robot(nominal)
+    dt = float(run.metadata.get("dt", scenario.dt))
+    detectors = {}
+    for name, settings in diag["detectors"].items():
+        detectors[name] = Calibration.from_dict(settings["calibration"], source=f"run {run.name!r}")
+    calibration = CalibrationSet(
+        robot=nominal.name, dt=dt, nv=nominal.nv, fingerprint="", detectors=detectors
+    )
+    names = [out.name for o in spec.observers for out in observer_entry(o).outputs]
+    series = {}
+    for name in (*names, CONSISTENCY.name):
+        a = getattr(run, name, None) if hasattr(run, name) else run.observed.get(name)
+        if a is None:
+            raise LogFormatError(f"run {run.name!r} has no series {name!r} to replay")
+        series[name] = np.asarray(a, dtype=np.float64)
+    tau = run.tau_meas if run.tau_meas is not None else run.tau_cmd
+    euler = scenario.plant.integrator is Integrator.SEMI_IMPLICIT_EULER
+    return watch_series(
+        series,
+        q=np.asarray(run.q_meas, dtype=np.float64),
+        v=np.asarray(run.v_meas, dtype=np.float64),
+        tau=np.asarray(tau, dtype=np.float64),
+        calibration=calibration,
+        spec=spec,
+        model=model,
+        noise=SensorNoise.from_spec(scenario.sensors),
+        dt=dt,
+        start=_warmup(run, diag, dt),
+        velocity_weight=1.0 if euler else 0.5,
+        bridge=False,
+        validity=True,  # only a sensor fault loses a sample, and the loop checks those
+    )
+
+
+def diagnosis_events(
+    detections: Iterable[DetectionEvent], isolations: Iterable[IsolationEvent]
+) -> list[Event]:
+    """The run log's ``detection`` and ``isolation`` events of a diagnosis, in time order."""
+    events = [d.to_event() for d in detections] + [i.to_event() for i in isolations]
+    events.sort(key=lambda e: e.time)
+    return events
 
 
 def online_detections(run: Run, detector: str) -> list[Event]:

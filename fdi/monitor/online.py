@@ -20,7 +20,7 @@ the consistency residual is NaN and raises no alarm) with the last torque
 held, and counted in :attr:`Monitor.missed`; it is a transport loss, not a
 sensor fault, so the validity check does not fire on it, and the isolator reads
 ``q`` and ``v`` interpolated over it (as the diagnosis of a recording does,
-:mod:`fdi.ros2.offline`). A gap longer than ``max_gap`` seconds restarts the
+:mod:`fdi.monitor.watch`). A gap longer than ``max_gap`` seconds restarts the
 monitor instead: fresh observers and detectors from that sample on (a new
 ``t_0`` and warm-up), counted in :attr:`Monitor.restarts`.
 

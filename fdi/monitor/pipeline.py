@@ -357,7 +357,7 @@ class BatchDiagnosis:
         """Step the detectors and isolations on step ``k``'s given observer outputs.
 
         The second half of :meth:`step`, for observer series computed beforehand
-        (a recording's, :mod:`fdi.ros2.offline`): ``outputs`` holds each observer
+        (a recording's or a run log's, :mod:`fdi.monitor.watch`): ``outputs`` holds each observer
         output and the consistency residual at step ``k`` (``(B, nv)`` or ``(B,)``,
         as :attr:`outputs` declares them), ``y_q``, ``y_v`` and ``tau_cmd`` what the
         isolator reads. The observers do not step; re-basing is not available here

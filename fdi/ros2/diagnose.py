@@ -21,7 +21,7 @@ In order, on the recording's uniform grid (period ``dt = 1 / rate``):
    overlapping segments (:mod:`fdi.ros2.observe`: the one approximation, an
    observer state error below ``exp(-10)`` of its initial one at each cut);
 4. every detector and the isolator over the stitched series, sample by sample
-   on the loop's own diagnosis step (:mod:`fdi.ros2.offline`).
+   on the loop's own diagnosis step (:mod:`fdi.monitor.watch`).
 
 With ``nominal_until = T`` the observers run once over the whole recording;
 the thresholds are fitted on the outputs before ``T`` and the detectors watch
@@ -48,6 +48,7 @@ from fdi.errors import ConfigError, RecordingError
 from fdi.identify import IdentifiedModel, identify
 from fdi.monitor.pipeline import IsolationEvent
 from fdi.monitor.spec import DiagnosisSpec
+from fdi.monitor.watch import Detections, watch_series
 from fdi.monitor.wiring import warmup_steps
 from fdi.observers.sensor_model import SensorNoise
 from fdi.robot import Robot
@@ -59,7 +60,6 @@ from fdi.ros2.nominal import (
     torque_input,
 )
 from fdi.ros2.observe import hold_finite, observe
-from fdi.ros2.offline import Detections, watch
 from fdi.ros2.read import read_recording
 from fdi.ros2.recording import Recording
 
@@ -410,7 +410,7 @@ def _diagnose(
 
     t0 = time.perf_counter()
     watch_from = max(warmup_steps(spec, dt), split)
-    detections, isolations = watch(
+    detections, isolations = watch_series(
         series,
         q=rec.q,
         v=rec.v,

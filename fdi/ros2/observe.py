@@ -17,7 +17,7 @@ after ``W`` steps its output differs from an uncut pass by at most
 observer time constants: 4.5e-5), and the Kalman observer's covariance and
 estimates converge alike. Segment 0 is the uncut pass itself. That is the
 only approximation; the detectors then watch the stitched series in one
-pass (:mod:`fdi.ros2.offline`), so nothing about them depends on the cuts.
+sample by sample (:mod:`fdi.monitor.watch`), so nothing about them depends on the cuts.
 Grid points past the recording's end are fed as lost samples and dropped.
 
 Lost grid points (no sample within half a period) reach the observers as
