@@ -34,19 +34,15 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from fdi.detect.calibration_set import CalibrationSet
 from fdi.detect.events import DetectionEvent
 from fdi.errors import ConfigError
+from fdi.monitor.fitted import FittedDiagnosis, fit_scenario
 from fdi.monitor.pipeline import BatchDiagnosis, IsolationEvent
 from fdi.monitor.rebase import RebaseEvent
-from fdi.monitor.spec import DiagnosisSpec
-from fdi.observers.sensor_model import SensorNoise
 from fdi.robot import Robot
 
 if TYPE_CHECKING:
@@ -62,44 +58,12 @@ MAX_GAP = 1.0
 MonitorEvent = DetectionEvent | IsolationEvent | RebaseEvent
 
 
-@dataclass(frozen=True)
-class _Parts:
-    """What a monitor's diagnosis is built from (kept to restart it)."""
-
-    spec: DiagnosisSpec
-    model: Robot
-    noise: SensorNoise
-    calibration: CalibrationSet
-    dt: float
-    velocity_weight: float
-    friction: Callable[[np.ndarray], np.ndarray] | None
-
-    def build(self) -> BatchDiagnosis:
-        return BatchDiagnosis(
-            self.spec,
-            self.model,
-            self.noise,
-            dt=self.dt,
-            n_steps=None,
-            batch=1,
-            calibration=self.calibration,
-            velocity_weight=self.velocity_weight,
-            friction=self.friction,
-            bridge=True,
-        )
-
-
 class Monitor:
     """The diagnosis of one arm, stepped one sample at a time (see the module docstring).
 
     Args:
-        spec: The diagnosis settings.
-        model: The model the observers and the isolator run on (nominal or identified).
-        noise: The sensor noise the observers assume.
-        calibration: The calibrated detectors.
-        dt: The grid period the diagnosis was fitted at, s.
-        velocity_weight: ``w`` of the consistency residual (:mod:`fdi.monitor.pipeline`).
-        friction: The model's friction ``tau_f(v)``, N·m, taken off the torque (None: none).
+        fit: The fitted diagnosis (:func:`fdi.monitor.fitted.fit_scenario`,
+            :func:`fdi.ros2.diagnose.fit_nominal`); its grid period ``dt`` is the monitor's.
         max_gap: Longest gap stepped over as missed samples, s; a longer one restarts.
 
     Attributes:
@@ -109,30 +73,33 @@ class Monitor:
         events: Every event so far, in the order :meth:`step` returned them.
     """
 
-    def __init__(
-        self,
-        spec: DiagnosisSpec,
-        model: Robot,
-        noise: SensorNoise,
-        calibration: CalibrationSet,
-        *,
-        dt: float,
-        velocity_weight: float = 0.5,
-        friction: Callable[[np.ndarray], np.ndarray] | None = None,
-        max_gap: float = MAX_GAP,
-    ) -> None:
+    def __init__(self, fit: FittedDiagnosis, *, max_gap: float = MAX_GAP) -> None:
+        dt = fit.dt
         if not (math.isfinite(dt) and dt > 0):
             raise ConfigError(f"must be a period > 0 s, got {dt}", key="dt")
         if not (math.isfinite(max_gap) and max_gap >= dt):
             raise ConfigError(f"must be a time >= dt = {dt:g} s, got {max_gap}", key="max_gap")
-        self._parts = _Parts(spec, model, noise, calibration, dt, velocity_weight, friction)
-        self.dt, self.nv, self.max_gap = float(dt), model.nv, float(max_gap)
+        self.fit = fit
+        self._model, self._friction = fit.diagnosis_model, fit.friction
+        self.dt, self.nv, self.max_gap = float(dt), fit.robot.nv, float(max_gap)
         self.missed = self.late = self.restarts = 0
         self.events: list[MonitorEvent] = []
         self._start()
 
     def _start(self) -> None:
-        self._diag = self._parts.build()
+        fit = self.fit
+        self._diag = BatchDiagnosis(
+            fit.spec,
+            self._model,
+            fit.noise,
+            dt=self.dt,
+            n_steps=None,
+            batch=1,
+            calibration=fit.calibration,
+            velocity_weight=fit.velocity_weight,
+            friction=self._friction,
+            bridge=True,
+        )
         self._t0 = math.nan
         self._k = -1
         self._tau = np.zeros((1, self.nv))
@@ -235,45 +202,10 @@ class Monitor:
     ) -> Monitor:
         """The diagnosis of ``scenario`` fitted as :func:`fdi.simulate` fits it.
 
-        Its model (nominal, a file, or identified on fault-free copies), the Kalman
-        intensity and the detectors' calibration are resolved as a run of the scenario
-        resolves them (taken from the caches when ``cache``), so the monitor fed a
-        run's measured samples and commands repeats the run's diagnosis.
-
-        Raises:
-            ConfigError: If the scenario runs no diagnosis.
+        See :func:`fdi.monitor.fitted.fit_scenario`: fed a run's measured samples and
+        commands, the monitor repeats the run's diagnosis.
         """
-        from fdi.scenario import Integrator, Scenario
-        from fdi.sim.calibration import CalibrationCache, Calibrator
-        from fdi.sim.calibration_kalman import IntensityFitter
-        from fdi.sim.identification import Identifier, ModelCache
-        from fdi.sim.prepare import RobotCache, prepare
-
-        s = scenario if isinstance(scenario, Scenario) else Scenario.load(str(scenario))
-        robots = RobotCache()
-        identifier = Identifier(robots, ModelCache() if cache else None)
-        calibrator = Calibrator(robots, CalibrationCache() if cache else None)
-        kalman = IntensityFitter(robots, use_cache=cache)
-        (p,) = prepare([s], robots, models=identifier, kalman=kalman, calibrations=calibrator)
-        if not p.diagnosed or p.calibration is None:
-            raise ConfigError(
-                f"scenario {s.name!r} runs no diagnosis; a monitor needs its detectors",
-                key="diagnosis",
-                source=s.name,
-            )
-        first = p.scenario
-        nominal = robots(first.robot, options=first.robot_options)
-        euler = first.plant.integrator is Integrator.SEMI_IMPLICIT_EULER
-        return cls(
-            first.diagnosis,
-            nominal if p.model is None else p.model.to_robot(nominal),
-            SensorNoise.from_spec(first.sensors),
-            p.calibration,
-            dt=first.dt,
-            velocity_weight=1.0 if euler else 0.5,
-            friction=None if p.model is None else p.model.friction_function(),
-            max_gap=max_gap,
-        )
+        return cls(fit_scenario(scenario, cache=cache), max_gap=max_gap)
 
     @classmethod
     def from_recording(
@@ -286,20 +218,9 @@ class Monitor:
     ) -> Monitor:
         """The diagnosis fitted on a fault-free recording, as ``fdi diagnose`` fits it.
 
-        The sensor noise, the identified model and the detectors' calibration come
-        from :func:`fdi.ros2.diagnose.fit_nominal`; the monitor then diagnoses
-        later samples of the same arm at the recording's grid period.
+        See :func:`fdi.ros2.diagnose.fit_nominal`; the monitor then diagnoses later
+        samples of the same arm at the recording's grid period.
         """
         from fdi.ros2.diagnose import fit_nominal
 
-        fit = fit_nominal(nominal, robot, settings=settings)
-        return cls(
-            fit.settings.diagnosis,
-            fit.diagnosis_model,
-            fit.noise,
-            fit.calibration,
-            dt=fit.dt,
-            velocity_weight=fit.settings.velocity_weight,
-            friction=fit.friction,
-            max_gap=max_gap,
-        )
+        return cls(fit_nominal(nominal, robot, settings=settings), max_gap=max_gap)

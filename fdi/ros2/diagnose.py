@@ -32,13 +32,13 @@ them and the consistency residual is NaN there.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -46,6 +46,7 @@ from fdi._blas import one_blas_thread
 from fdi.detect.calibration_set import CalibrationSet
 from fdi.errors import ConfigError, RecordingError
 from fdi.identify import IdentifiedModel, identify
+from fdi.monitor.fitted import FittedDiagnosis
 from fdi.monitor.pipeline import IsolationEvent
 from fdi.monitor.spec import DiagnosisSpec
 from fdi.monitor.watch import Detections, watch_series
@@ -63,7 +64,7 @@ from fdi.ros2.observe import hold_finite, observe
 from fdi.ros2.read import read_recording
 from fdi.ros2.recording import Recording
 
-__all__ = ["DiagnoseSettings", "NominalFit", "RecordingDiagnosis", "diagnose", "fit_nominal"]
+__all__ = ["DiagnoseSettings", "RecordingDiagnosis", "diagnose", "fit_nominal"]
 
 
 @dataclass(frozen=True)
@@ -116,7 +117,8 @@ class RecordingDiagnosis:
     Attributes:
         recording: The recording diagnosed (on its grid).
         robot: The arm's nominal model.
-        model: The model identified on the nominal data.
+        model: The model identified on the nominal data (``None``: a given fit on
+            the nominal model).
         calibration: The detectors as calibrated on the nominal data.
         noise: The sensor noise the observers assumed.
         series: Observer outputs on the grid (residual, d_hat, d_std, nis, consistency).
@@ -133,7 +135,7 @@ class RecordingDiagnosis:
 
     recording: Recording
     robot: Robot
-    model: IdentifiedModel
+    model: IdentifiedModel | None
     calibration: CalibrationSet
     noise: SensorNoise
     series: dict[str, np.ndarray]
@@ -205,45 +207,12 @@ def _identify(
     return noise, identify(identification_runs(healthy, arm, tau_h), arm, v_s=None)
 
 
-@dataclass(frozen=True)
-class NominalFit:
-    """The diagnosis fitted on a fault-free recording (for :class:`fdi.Monitor`).
-
-    Attributes:
-        robot: The arm's nominal model.
-        model: The model identified on the nominal data.
-        noise: The sensor noise the observers assume.
-        calibration: The detectors as calibrated on the nominal data.
-        settings: The settings it was fitted with.
-        dt: The recording's grid period, s.
-        source: What it was fitted on, in words.
-    """
-
-    robot: Robot
-    model: IdentifiedModel
-    noise: SensorNoise
-    calibration: CalibrationSet
-    settings: DiagnoseSettings
-    dt: float
-    source: str
-
-    @property
-    def diagnosis_model(self) -> Robot:
-        """The model the observers and the isolator run on (the identified one)."""
-        return self.model.to_robot(self.robot)
-
-    @property
-    def friction(self) -> Any:
-        """The identified friction ``tau_f(v)`` taken off the torque the observers see."""
-        return self.model.friction_function()
-
-
 def fit_nominal(
     nominal: Recording | str | os.PathLike[str],
     robot: Robot | str | os.PathLike[str],
     *,
     settings: DiagnoseSettings | None = None,
-) -> NominalFit:
+) -> FittedDiagnosis:
     """Stage 2 of :func:`diagnose` alone: the diagnosis fitted on a nominal recording.
 
     Raises:
@@ -273,7 +242,16 @@ def fit_nominal(
         calibration = calibrate_nominal(
             series, nom.n, cfg.diagnosis, robot=arm, dt=nom.dt, source=nom.source
         )
-    return NominalFit(arm, model, noise, calibration, cfg, nom.dt, nom.source)
+    return FittedDiagnosis(
+        spec=cfg.diagnosis,
+        robot=arm,
+        model=model,
+        noise=noise,
+        calibration=calibration,
+        dt=nom.dt,
+        velocity_weight=cfg.velocity_weight,
+        source=nom.source,
+    )
 
 
 def _load_robot(robot: Robot | str | os.PathLike[str]) -> Robot:
@@ -298,6 +276,7 @@ def diagnose(
     nominal: Recording | str | os.PathLike[str] | None = None,
     nominal_until: float | None = None,
     settings: DiagnoseSettings | None = None,
+    fit: FittedDiagnosis | None = None,
 ) -> RecordingDiagnosis:
     """Diagnose a recording of ``robot`` (see the module docstring for the stages).
 
@@ -307,6 +286,10 @@ def diagnose(
         nominal: A fault-free recording of the same arm (or its path).
         nominal_until: Or: the recording is fault-free before this time, s from its start.
         settings: Topics, joint map, torque constants, rate and the diagnosis settings.
+        fit: Or: the diagnosis already fitted (:func:`fit_nominal`,
+            :func:`fdi.monitor.fitted.fit_scenario`): stage 2 is skipped and its
+            settings, model, noise and calibration are used, the detectors watching
+            from the observers' warm-up.
 
     Raises:
         ConfigError: Neither or both of ``nominal`` and ``nominal_until``, a time
@@ -318,7 +301,12 @@ def diagnose(
     """
     with one_blas_thread():
         return _diagnose(
-            recording, robot, nominal=nominal, nominal_until=nominal_until, settings=settings
+            recording,
+            robot,
+            nominal=nominal,
+            nominal_until=nominal_until,
+            settings=settings,
+            fit=fit,
         )
 
 
@@ -338,8 +326,11 @@ def _diagnose(
     nominal: Recording | str | os.PathLike[str] | None = None,
     nominal_until: float | None = None,
     settings: DiagnoseSettings | None = None,
+    fit: FittedDiagnosis | None = None,
 ) -> RecordingDiagnosis:
     cfg = settings or DiagnoseSettings()
+    if fit is not None:
+        return _diagnose_fitted(recording, robot, fit, cfg)
     spec = cfg.diagnosis
     if (nominal is None) == (nominal_until is None):
         raise ConfigError(
@@ -438,4 +429,71 @@ def _diagnose(
         settings=cfg,
         seconds=seconds,
         nominal_steps=split,
+    )
+
+
+def _diagnose_fitted(
+    recording: Recording | str | os.PathLike[str],
+    robot: Robot | str | os.PathLike[str],
+    fit: FittedDiagnosis,
+    cfg: DiagnoseSettings,
+) -> RecordingDiagnosis:
+    """Stages 1, 3 and 4 of :func:`diagnose` on a diagnosis fitted beforehand."""
+    seconds: dict[str, float] = {}
+    t0 = time.perf_counter()
+    arm = _load_robot(robot)
+    rec = recording if isinstance(recording, Recording) else cfg.read(recording, arm)
+    _check(rec, arm)
+    if abs(rec.dt - fit.dt) > 1e-9 * fit.dt:
+        raise RecordingError(
+            f"recording {rec.source}: its grid is {rec.rate_hz:g} Hz, the fit's "
+            f"{1.0 / fit.dt:g} Hz ({fit.source}); give the fit's rate (--rate)"
+        )
+    seconds["read"] = time.perf_counter() - t0
+    spec, model = fit.spec, fit.diagnosis_model
+    tau = hold_finite(torque_input(rec))
+    t0 = time.perf_counter()
+    series = observe(
+        rec.q,
+        rec.v,
+        tau,
+        spec=spec,
+        model=model,
+        noise=fit.noise,
+        dt=fit.dt,
+        friction=fit.friction,
+        batch=cfg.segments,
+        velocity_weight=fit.velocity_weight,
+    )
+    seconds["observe"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    watch_from = warmup_steps(spec, fit.dt)
+    detections, isolations = watch_series(
+        series,
+        q=rec.q,
+        v=rec.v,
+        tau=tau,
+        calibration=fit.calibration,
+        spec=spec,
+        model=model,
+        noise=fit.noise,
+        dt=fit.dt,
+        start=watch_from,
+        velocity_weight=fit.velocity_weight,
+    )
+    seconds["detect"] = time.perf_counter() - t0
+    return RecordingDiagnosis(
+        recording=rec,
+        robot=arm,
+        model=fit.model,
+        calibration=fit.calibration,
+        noise=fit.noise,
+        series=series,
+        tau=tau,
+        detections=detections,
+        isolations=isolations,
+        watch_from=watch_from,
+        nominal_source=fit.source,
+        settings=dataclasses.replace(cfg, diagnosis=spec, velocity_weight=fit.velocity_weight),
+        seconds=seconds,
     )

@@ -59,7 +59,9 @@ def _settings(res: RecordingDiagnosis) -> dict[str, Any]:
             "position_std": list(np.atleast_1d(res.noise.position_std).astype(float)),
             "velocity_std": list(np.atleast_1d(res.noise.velocity_std).astype(float)),
         },
-        "identified": {
+        "identified": None
+        if res.model is None  # a given fit on the nominal model
+        else {
             "viscous": list(res.model.viscous),
             "coulomb": list(res.model.coulomb),
             "rms_before": list(res.model.report.rms_before),
