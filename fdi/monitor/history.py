@@ -27,6 +27,21 @@ class History:
         for a, x in zip(self._arrays, values, strict=True):
             a[j] = x
 
+    def bridge(
+        self, k0: int, k1: int, q0: np.ndarray, v0: np.ndarray, q1: np.ndarray, v1: np.ndarray
+    ) -> None:
+        """Steps ``k0 < k < k1`` (those still held): ``q``, ``v`` linear between ``k0`` and ``k1``.
+
+        ``q0``, ``v0`` and ``q1``, ``v1`` are the samples ``(B, nv)`` of steps ``k0`` and
+        ``k1``; the interpolation is :func:`bridge_lost`'s (and ``numpy.interp``'s),
+        ``x = slope (k - k0) + x0`` with ``slope = (x1 - x0) / (k1 - k0)``.
+        """
+        span = float(k1 - k0)
+        for a, x0, x1 in ((self._arrays[0], q0, q1), (self._arrays[1], v0, v1)):
+            slope = (x1 - x0) / span
+            for k in range(max(k0 + 1, k1 - self.size + 1), k1):
+                a[k % self.size] = slope * float(k - k0) + x0
+
     def read(self, start: int, stop: int, row: int) -> list[np.ndarray]:
         """Steps ``start <= k < stop`` of ``row``: ``q``, ``v``, ``tau``, ``residual``, ``nis``."""
         if not 0 < stop - start <= self.size:

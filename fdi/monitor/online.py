@@ -19,10 +19,11 @@ their last measurement and the Kalman filter predicts without a correction,
 the consistency residual is NaN and raises no alarm) with the last torque
 held, and counted in :attr:`Monitor.missed`; it is a transport loss, not a
 sensor fault, so the validity check does not fire on it, and the isolator reads
-``q`` and ``v`` interpolated over it (as the diagnosis of a recording does,
-:mod:`fdi.monitor.watch`). A gap longer than ``max_gap`` seconds restarts the
-monitor instead: fresh observers and detectors from that sample on (a new
-``t_0`` and warm-up), counted in :attr:`Monitor.restarts`.
+``q`` and ``v`` interpolated linearly between the samples either side (as the
+diagnosis of a recording reads a lost point, :mod:`fdi.monitor.watch`). A gap
+longer than ``max_gap`` seconds restarts the monitor instead: fresh observers
+and detectors from that sample on (a new ``t_0`` and warm-up), counted in
+:attr:`Monitor.restarts`.
 
 Late samples (``k`` not after the last step: a time that does not increase, or
 one within half a period of the last) are dropped and counted in
@@ -34,6 +35,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -98,11 +100,12 @@ class Monitor:
             calibration=fit.calibration,
             velocity_weight=fit.velocity_weight,
             friction=self._friction,
-            bridge=True,
         )
         self._t0 = math.nan
         self._k = -1
         self._tau = np.zeros((1, self.nv))
+        self._q = np.zeros((1, self.nv))  # the last sample, to bridge missed ones
+        self._v = np.zeros((1, self.nv))
         self._nan = np.full((1, self.nv), np.nan)
         self._seen = [0, 0, 0]  # detection, isolation and rebase events returned
 
@@ -154,6 +157,10 @@ class Monitor:
             self.missed += 1
         diag.check_validity(k, np.isfinite(y_q) & np.isfinite(y_v))
         diag.measure(k, y_q, y_v)
+        if k > self._k + 1 and self._k >= 0:
+            diag.bridge_missed(self._k, self._q, self._v, k, y_q, y_v)
+        np.copyto(self._q, y_q)
+        np.copyto(self._v, y_v)
         if np.isfinite(u).all():
             np.copyto(self._tau, u)
         diag.command(k, self._tau)
@@ -167,7 +174,7 @@ class Monitor:
 
     def _new(self) -> list[MonitorEvent]:
         diag, seen = self._diag, self._seen
-        lists: tuple[list[DetectionEvent], list[IsolationEvent], list[RebaseEvent]] = (
+        lists: tuple[Sequence[MonitorEvent], ...] = (
             diag.detections(0) if self._any_detection() else [],
             diag.isolations[0],
             diag.rebases[0],

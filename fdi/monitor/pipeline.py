@@ -410,6 +410,18 @@ class BatchDiagnosis:
                     self._alarmed[j] = False
                     tracker.update(alarms, t, det.statistic, det.threshold)
 
+    def bridge_missed(
+        self, k0: int, q0: np.ndarray, v0: np.ndarray, k: int, q: np.ndarray, v: np.ndarray
+    ) -> None:
+        """The isolator reads ``q``, ``v`` of the steps ``k0 < j < k`` interpolated.
+
+        For samples that never arrived (stepped as lost, a monitor's missed samples):
+        ``q0``, ``v0`` and ``q``, ``v`` ``(B, nv)`` are the samples of steps ``k0`` and
+        ``k``. Call it after :meth:`measure` of step ``k``, before :meth:`command`.
+        """
+        if self._detect:
+            self._recent.bridge(k0, k, q0, v0, q, v)
+
     def command(self, k: int, tau_cmd: np.ndarray) -> None:
         """Take step ``k``'s command ``(B, nv)``, after :meth:`measure` of that step."""
         tau_obs = self._tau_obs
