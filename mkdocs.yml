@@ -29,6 +29,7 @@ nav:
       - "The diagnosis in operation: unseen motions": operation.md
       - Campaigns and datasets: campaigns.md
       - ROS 2 and Foxglove: ros2.md
+      - "The diagnosis of a live arm: fdi.Monitor": monitor.md
       - Output files and their failures: outputs.md
   - Reference:
       - Command line: cli.md

@@ -1,0 +1,111 @@
+"""Per-step latency of :meth:`fdi.Monitor.step` on the Panda (7 joints), printed as JSON.
+
+The monitor is fitted as :func:`fdi.simulate` fits ``panda-nominal`` (its
+calibration from the cache, or fitted once); its samples are the measured
+positions, velocities and commands of one simulated run of the same arm of
+``--steps`` steps (the simulation's own diagnosis off), with an actuator bias
+on joint 2 from 60 % of the run on, so that the steps that detect and isolate
+it are among those timed. Each call is timed alone (``time.perf_counter_ns``),
+one process, BLAS pinned to one thread, the garbage collector as a user's
+process has it::
+
+    python benchmarks/monitor.py [--quick] [--steps 100000] [--scenario panda-nominal]
+
+``--quick`` times 10,000 steps. Targets (a 1 kHz control loop with margin):
+p99 <= 100 us, max <= 1 ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+import time
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
+
+import fdi  # noqa: E402
+from fdi.faults import parse_fault  # noqa: E402
+from fdi.monitor.fitted import fit_scenario  # noqa: E402
+
+#: Latency targets, µs.
+TARGET_P99_US, TARGET_MAX_US = 100.0, 1000.0
+
+
+def _samples(scenario: fdi.Scenario, steps: int) -> fdi.Run:
+    """One run of ``steps`` steps of the scenario's arm, an actuator bias from 60 % on."""
+    duration = round(steps * scenario.dt, 9)
+    fault = parse_fault(f"actuator_bias:joint=2,t={0.6 * duration:g},size=5")
+    run_of = scenario.replace(
+        duration=duration,
+        faults=(fault,),
+        diagnosis=dataclasses.replace(scenario.diagnosis, enabled=False),
+    )
+    return fdi.simulate(run_of)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Time the monitor; print the JSON."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="panda-nominal")
+    ap.add_argument("--steps", type=int, default=100_000)
+    ap.add_argument("--quick", action="store_true", help="10,000 steps")
+    args = ap.parse_args(argv)
+    steps = 10_000 if args.quick else args.steps
+
+    scenario = fdi.Scenario.load(args.scenario)
+    t0 = time.perf_counter()
+    fit = fit_scenario(scenario)
+    fit_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    run = _samples(scenario, steps)
+    sim_s = time.perf_counter() - t0
+
+    monitor = fdi.Monitor(fit)
+    t, q, v, tau = run.t.tolist(), run.q_meas, run.v_meas, run.tau_cmd
+    lat = np.empty(steps, dtype=np.int64)
+    n_events = 0
+    clock = time.perf_counter_ns
+    cpu0 = time.process_time()
+    for k in range(steps):
+        start = clock()
+        found = monitor.step(t[k], q[k], v[k], tau[k])
+        lat[k] = clock() - start
+        n_events += len(found)
+    cpu_s = time.process_time() - cpu0
+    us = lat / 1e3
+    worst = int(np.argmax(lat))
+    p = {f"p{q:g}": float(np.percentile(us, q)) for q in (50, 90, 99, 99.9)}
+    kinds = [type(e).__name__ for e in monitor.events]
+    out = {
+        "benchmark": "monitor",
+        "scenario": scenario.name,
+        "robot": fit.robot.name,
+        "nv": fit.robot.nv,
+        "steps": steps,
+        "latency_us": {**p, "max": float(us.max()), "mean": float(us.mean())},
+        "worst_step": {"k": worst, "t": t[worst], "us": float(us[worst])},
+        "steps_over_100us": int((us > 100.0).sum()),
+        "steps_over_1ms": int((us > 1000.0).sum()),
+        "cpu_s_per_step_us": cpu_s / steps * 1e6,
+        "events": n_events,
+        "event_kinds": {k: kinds.count(k) for k in sorted(set(kinds))},
+        "targets_us": {"p99": TARGET_P99_US, "max": TARGET_MAX_US},
+        "meets": {"p99": p["p99"] <= TARGET_P99_US, "max": float(us.max()) <= TARGET_MAX_US},
+        "fit_s": fit_s,
+        "simulate_s": sim_s,
+        "loadavg_1min": os.getloadavg()[0],
+        "cpus": os.cpu_count(),
+    }
+    json.dump(out, sys.stdout, indent=2)
+    print()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
