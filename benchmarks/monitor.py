@@ -5,9 +5,10 @@ calibration from the cache, or fitted once); its samples are the measured
 positions, velocities and commands of one simulated run of the same arm of
 ``--steps`` steps (the simulation's own diagnosis off), with an actuator bias
 on joint 2 from 60 % of the run on, so that the steps that detect and isolate
-it are among those timed. Each call is timed alone (``time.perf_counter_ns``),
-one process, BLAS pinned to one thread, the garbage collector as a user's
-process has it::
+it are among those timed. Each call is timed alone, as wall time
+(``time.perf_counter_ns``) and as the thread's CPU time (``time.thread_time_ns``,
+which a busy machine's preemption does not inflate), one process, BLAS pinned to
+one thread, the garbage collector as a user's process has it::
 
     python benchmarks/monitor.py [--quick] [--steps 100000] [--scenario panda-nominal]
 
@@ -69,18 +70,19 @@ def main(argv: list[str] | None = None) -> int:
     monitor = fdi.Monitor(fit)
     t, q, v, tau = run.t.tolist(), run.q_meas, run.v_meas, run.tau_cmd
     lat = np.empty(steps, dtype=np.int64)
+    cpu = np.empty(steps, dtype=np.int64)
     n_events = 0
-    clock = time.perf_counter_ns
-    cpu0 = time.process_time()
+    clock, thread = time.perf_counter_ns, time.thread_time_ns
     for k in range(steps):
-        start = clock()
+        start, start_cpu = clock(), thread()
         found = monitor.step(t[k], q[k], v[k], tau[k])
+        cpu[k] = thread() - start_cpu
         lat[k] = clock() - start
         n_events += len(found)
-    cpu_s = time.process_time() - cpu0
-    us = lat / 1e3
+    us, cpu_us = lat / 1e3, cpu / 1e3
     worst = int(np.argmax(lat))
     p = {f"p{q:g}": float(np.percentile(us, q)) for q in (50, 90, 99, 99.9)}
+    p_cpu = {f"p{q:g}": float(np.percentile(cpu_us, q)) for q in (50, 90, 99, 99.9)}
     kinds = [type(e).__name__ for e in monitor.events]
     out = {
         "benchmark": "monitor",
@@ -89,10 +91,17 @@ def main(argv: list[str] | None = None) -> int:
         "nv": fit.robot.nv,
         "steps": steps,
         "latency_us": {**p, "max": float(us.max()), "mean": float(us.mean())},
-        "worst_step": {"k": worst, "t": t[worst], "us": float(us[worst])},
+        # the thread's CPU time per step: the latency less the time the process was
+        # not running (a busy machine's preemption)
+        "cpu_us": {**p_cpu, "max": float(cpu_us.max()), "mean": float(cpu_us.mean())},
+        "worst_step": {
+            "k": worst,
+            "t": t[worst],
+            "us": float(us[worst]),
+            "cpu_us": float(cpu_us[worst]),
+        },
         "steps_over_100us": int((us > 100.0).sum()),
         "steps_over_1ms": int((us > 1000.0).sum()),
-        "cpu_s_per_step_us": cpu_s / steps * 1e6,
         "events": n_events,
         "event_kinds": {k: kinds.count(k) for k in sorted(set(kinds))},
         "targets_us": {"p99": TARGET_P99_US, "max": TARGET_MAX_US},

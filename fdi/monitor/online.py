@@ -33,6 +33,7 @@ measurement, reported by the validity check as in the loop.
 
 from __future__ import annotations
 
+import importlib
 import math
 import os
 from collections.abc import Sequence
@@ -81,6 +82,9 @@ class Monitor:
             raise ConfigError(f"must be a period > 0 s, got {dt}", key="dt")
         if not (math.isfinite(max_gap) and max_gap >= dt):
             raise ConfigError(f"must be a time >= dt = {dt:g} s, got {max_gap}", key="max_gap")
+        # the isolator's filter imports scipy.signal on its first use (about 2 s here):
+        # paid now, not at the monitor's first isolation
+        importlib.import_module("scipy.signal")
         self.fit = fit
         self._model, self._friction = fit.diagnosis_model, fit.friction
         self.dt, self.nv, self.max_gap = float(dt), fit.robot.nv, float(max_gap)
