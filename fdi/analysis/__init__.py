@@ -56,7 +56,13 @@ if TYPE_CHECKING:
         tracking_error_figure,
         write_figures,
     )
-    from fdi.analysis.replay import Replay, replay, replay_input
+    from fdi.analysis.replay import (
+        Replay,
+        diagnosis_events,
+        replay,
+        replay_diagnosis,
+        replay_input,
+    )
     from fdi.analysis.residual_figures import diagnosis_figure, write_diagnosis_figures
 
 # name -> the module (needing matplotlib) that defines it, imported on first access
@@ -80,7 +86,10 @@ _FIGURES = {
     "diagnosis_figure": "fdi.analysis.residual_figures",
     "write_diagnosis_figures": "fdi.analysis.residual_figures",
     # offline replay and evaluation (they import fdi.detect; evaluation needs pandas)
-    **dict.fromkeys(("Replay", "replay", "replay_input"), "fdi.analysis.replay"),
+    **dict.fromkeys(
+        ("Replay", "diagnosis_events", "replay", "replay_diagnosis", "replay_input"),
+        "fdi.analysis.replay",
+    ),
     **dict.fromkeys(("Scores", "score_runs"), "fdi.analysis.evaluation"),
 }
 
@@ -97,6 +106,7 @@ __all__ = [
     "chi2_statistic",
     "compare",
     "compare_metrics",
+    "diagnosis_events",
     "diagnosis_figure",
     "diagnosis_metrics",
     "disturbance_windows",
@@ -112,6 +122,7 @@ __all__ = [
     "plot_torques",
     "plot_tracking_error",
     "replay",
+    "replay_diagnosis",
     "replay_input",
     "score_runs",
     "torques_figure",
