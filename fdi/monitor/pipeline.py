@@ -57,7 +57,7 @@ then it is normalised.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,6 +78,7 @@ from fdi.monitor.wiring import (
     DetectorSlot,
     detector_slots,
     diagnosis_outputs,
+    stack,
     warmup_steps,
 )
 from fdi.observers.base import Observer, ObserverBank
@@ -204,7 +205,7 @@ class BatchDiagnosis:
         self.d_std = self.outputs["d_std"]
         self.nis = self.outputs["nis"]
         self.consistency = self.outputs[CONSISTENCY.name]
-        self._given = frozenset(self.outputs)  # what watch() may be given
+        self._given = frozenset(self.outputs)  # what feed() may be given
         self._prev_q = np.zeros((batch, nv))
         self._prev_v = np.zeros((batch, nv))
         # The observers see the command the actuators can deliver: clip(tau_cmd, ±tau_max).
@@ -245,6 +246,7 @@ class BatchDiagnosis:
         self._inputs: dict[tuple[str, ...], np.ndarray] = {}
         self._fill: list[tuple[np.ndarray, np.ndarray]] = []  # (buffer columns, series)
         self._detectors: list[tuple[Detector, OnsetTracker, np.ndarray]] = []
+        self._slots: list[DetectorSlot] = []
         self._statistics: list[np.ndarray] = []  # per detector, its statistic (n, B, channels)
         self.channels: list[ChannelDecl] = []
         if calibration is not None:
@@ -266,6 +268,7 @@ class BatchDiagnosis:
                         self._fill.append((dest, src))
                         col += 1 if src.ndim == 2 else nv
                 self._detectors.append((det, tracker, buf))
+                self._slots.append(slot)
         self.logged = tuple(self.outputs)
         self._alarmed = [False] * len(self._detectors)
         self._validity = OnsetTracker(VALIDITY, min_separation=spec.min_separation)
@@ -346,46 +349,71 @@ class BatchDiagnosis:
         self._prev_v[...] = y_v
         self._watch(k, i)
 
-    def watch(
+    def feed(
         self,
-        k: int,
-        outputs: dict[str, np.ndarray],
+        outputs: Mapping[str, np.ndarray],
         y_q: np.ndarray,
         y_v: np.ndarray,
         tau_cmd: np.ndarray,
+        valid: np.ndarray | None = None,
     ) -> None:
-        """Step the detectors and isolations on step ``k``'s given observer outputs.
+        """The second half of :meth:`step` over observer series computed beforehand.
 
-        The second half of :meth:`step`, for observer series computed beforehand
-        (a recording's or a run log's, :mod:`fdi.monitor.watch`): ``outputs`` holds each observer
-        output and the consistency residual at step ``k`` (``(B, nv)`` or ``(B,)``,
-        as :attr:`outputs` declares them), ``y_q``, ``y_v`` and ``tau_cmd`` what the
-        isolator reads. The observers do not step; re-basing is not available here
-        (it corrects the observers' residual as they run) and the isolator reads the
-        residual as given.
+        For a recording's or a run log's series (:mod:`fdi.monitor.watch`):
+        ``outputs`` holds each observer output and the consistency residual over
+        steps ``0..n-1`` (``(n, B, nv)`` or ``(n, B)``, as :attr:`outputs` declares
+        them), ``y_q``, ``y_v`` and ``tau_cmd`` ``(n, B, nv)`` what the isolator
+        reads. Each detector runs its offline pass over its input from the warm-up
+        on (:meth:`fdi.detect.Detector.run`, equal to stepping it), then the onsets,
+        the validity check (``valid (n, B, nv)``, False for a lost measurement;
+        ``None``: none) and the isolations are stepped as :meth:`step` steps them.
+        The observers do not step; re-basing is not available here (it corrects the
+        observers' residual as they run) and the isolator reads the residual as given.
 
         Raises:
-            ConfigError: If the diagnosis re-bases, or ``outputs`` names an output
-                it does not have.
+            ConfigError: If the diagnosis re-bases or streams, or ``outputs`` names an
+                output it does not have.
         """
         if self._rebaser is not None:
             raise ConfigError(
                 "re-basing corrects the observers as they run; it cannot watch given series",
                 key="diagnosis.rebase.enabled",
             )
-        i = k if self._keep else 0
+        if not self._keep:
+            raise ConfigError("a streaming diagnosis (n_steps=None) steps samples", key="n_steps")
+        n = len(y_q)
         for name, x in outputs.items():
             if name not in self._given:
                 raise ConfigError(
                     f"no observer output {name!r}; the diagnosis has {sorted(self._given)}",
                     key="outputs",
                 )
-            self.outputs[name][i] = x
-        if self._scale is not None:
-            np.copyto(self._r_iso, self.residual[i])
-        self._y_q, self._y_v = y_q, y_v
-        self._watch(k, i)
-        self._schedule(k, i, tau_cmd)
+            self.outputs[name][:n] = x
+        k0 = min(self._warmup, n)
+        t = np.arange(n) * self.dt
+        traces = []
+        if self._detect and n > k0:
+            for (det, _, _), slot, stat in zip(
+                self._detectors, self._slots, self._statistics, strict=True
+            ):
+                trace = det.run(stack(slot, self.outputs)[k0:n], t[k0:])
+                stat[k0:n] = trace.statistic
+                traces.append(trace)
+        for k in range(n):
+            if valid is not None:
+                self.check_validity(k, valid[k])
+            self._y_q, self._y_v = y_q[k], y_v[k]
+            if self._scale is not None:
+                np.copyto(self._r_iso, self.residual[k])
+            if traces and k >= k0:
+                j = k - k0
+                for i, ((det, tracker, _), trace) in enumerate(
+                    zip(self._detectors, traces, strict=True)
+                ):
+                    self._onsets(
+                        i, det, tracker, trace.alarms[j], k, trace.statistic[j], trace.threshold
+                    )
+            self._schedule(k, k, tau_cmd[k])
 
     def _watch(self, k: int, i: int) -> None:
         """The detectors on step ``k``'s outputs (slot ``i``), their onsets, isolations opened."""
@@ -393,22 +421,36 @@ class BatchDiagnosis:
             for dest, src in self._fill:
                 dest[...] = src[i]
             t = k * self.dt
-            primary = self.spec.primary
             for j, (det, tracker, buf) in enumerate(self._detectors):
                 alarms = det.update(buf, t)
                 self._statistics[j][i] = det.statistic
-                if det.name == primary and self.adaptation is not None:
-                    now = np.asarray(alarms.any(axis=1), dtype=bool)
-                    self._alarm_start[now & ~self._primary_alarm] = t
-                    np.copyto(self._primary_alarm, now)
-                if alarms.any():
-                    self._alarmed[j] = True
-                    onset = tracker.update(alarms, t, det.statistic, det.threshold)
-                    if det.name == primary and onset.any():
-                        self._open(k, np.flatnonzero(onset.any(axis=1)))
-                elif self._alarmed[j]:  # the tracker must see the alarms end
-                    self._alarmed[j] = False
-                    tracker.update(alarms, t, det.statistic, det.threshold)
+                self._onsets(j, det, tracker, alarms, k, det.statistic, det.threshold)
+
+    def _onsets(
+        self,
+        j: int,
+        det: Detector,
+        tracker: OnsetTracker,
+        alarms: np.ndarray,
+        k: int,
+        statistic: np.ndarray,
+        threshold: np.ndarray,
+    ) -> None:
+        """Detector ``j``'s alarms ``(B, channels)`` at step ``k``: onsets, isolations opened."""
+        t = k * self.dt
+        primary = det.name == self.spec.primary
+        if primary and self.adaptation is not None:
+            now = np.asarray(alarms.any(axis=1), dtype=bool)
+            self._alarm_start[now & ~self._primary_alarm] = t
+            np.copyto(self._primary_alarm, now)
+        if alarms.any():
+            self._alarmed[j] = True
+            onset = tracker.update(alarms, t, statistic, threshold)
+            if primary and onset.any():
+                self._open(k, np.flatnonzero(onset.any(axis=1)))
+        elif self._alarmed[j]:  # the tracker must see the alarms end
+            self._alarmed[j] = False
+            tracker.update(alarms, t, statistic, threshold)
 
     def bridge_missed(
         self, k0: int, q0: np.ndarray, v0: np.ndarray, k: int, q: np.ndarray, v: np.ndarray

@@ -1,9 +1,10 @@
 """The detectors and the isolator over observer series computed beforehand, on the loop's step.
 
 Observer series (a recording's, :mod:`fdi.ros2.observe`; a run log's,
-:func:`fdi.analysis.replay.replay_diagnosis`) are watched sample by sample by
-:meth:`fdi.monitor.BatchDiagnosis.watch`, the second half of the loop's
-diagnosis step: every calibrated detector from ``start`` on, its onsets
+:func:`fdi.analysis.replay.replay_diagnosis`) are watched by
+:meth:`fdi.monitor.BatchDiagnosis.feed`, the second half of the loop's
+diagnosis step: every calibrated detector from ``start`` on (its offline pass,
+equal to stepping it), its onsets
 (``min_separation`` apart per channel), and the isolation of each event of the
 primary detector at least ``min_separation`` after the last that opened one, on
 the window from ``0.2 s`` before it to ``isolation_delay`` after it (momentum
@@ -101,12 +102,9 @@ def watch_series(
         bridge=bridge,
     )
     given = {name: np.asarray(s, dtype=np.float64)[:, None] for name, s in series.items()}
-    y_q, y_v, u = q[:, None], v[:, None], tau[:, None]
+    y_q, y_v = q[:, None], v[:, None]
     valid = np.isfinite(y_q) & np.isfinite(y_v) if validity else None
-    for k in range(n):
-        if valid is not None:
-            diag.check_validity(k, valid[k])
-        diag.watch(k, {name: s[k] for name, s in given.items()}, y_q[k], y_v[k], u[k])
+    diag.feed(given, y_q, y_v, tau[:, None], valid)
     diag.finish(n)
     events = diag.detections(0)  # by time, as the loop orders them
     stats = {name: s[:, 0] for name, s in diag.statistics.items()}

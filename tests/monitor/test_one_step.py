@@ -178,14 +178,14 @@ def test_a_sample_of_the_wrong_shape_or_time_is_refused(fit):
         fdi.Monitor(fit, max_gap=0.0)
 
 
-def test_watch_refuses_an_output_the_diagnosis_does_not_have(fit):
+def test_feed_refuses_an_output_the_diagnosis_does_not_have(fit):
     diag = BatchDiagnosis(
-        fit.spec, fit.robot, fit.noise, dt=fit.dt, n_steps=None, batch=1,
+        fit.spec, fit.robot, fit.noise, dt=fit.dt, n_steps=10, batch=1,
         calibration=fit.calibration,
     )  # fmt: skip
-    zeros = np.zeros((1, fit.robot.nv))
+    zeros = np.zeros((10, 1, fit.robot.nv))
     with pytest.raises(ConfigError, match=r"no observer output 'resid'.*'residual'"):
-        diag.watch(0, {"resid": zeros}, zeros, zeros, zeros)
+        diag.feed({"resid": zeros}, zeros, zeros, zeros)
 
 
 def test_the_ros2_node_example_compiles():
