@@ -285,6 +285,8 @@ class BatchDiagnosis:
         if self._rebaser is not None:
             size = max(size, self._rebase_steps + 2)
         self._recent = History(size, batch, nv)
+        # the whole series the isolator reads instead (feed): q, v, tau, residual, nis
+        self._source: tuple[np.ndarray, ...] | None = None
         self._pending: list[tuple[int, int, int]] = []  # (due step, row, detection step)
         self._last_open = np.full(batch, -np.inf)
         self.isolations: list[list[IsolationEvent]] = [[] for _ in range(batch)]
@@ -399,12 +401,24 @@ class BatchDiagnosis:
                 trace = det.run(stack(slot, self.outputs)[k0:n], t[k0:])
                 stat[k0:n] = trace.statistic
                 traces.append(trace)
-        for k in range(n):
+        # Only the steps where something can happen are stepped: an alarm or the step
+        # after one (its tracker sees it end), a lost sample or the step after one; the
+        # isolations due in between run at their due steps, on the whole series.
+        active = np.zeros(n, dtype=bool)
+        for trace in traces:
+            alarmed: np.ndarray = np.any(trace.alarms.reshape(n - k0, -1), axis=1)
+            active[k0:] |= alarmed
+            active[k0 + 1 :] |= alarmed[:-1]
+        if valid is not None:
+            bad: np.ndarray = ~np.all(valid.reshape(n, -1), axis=1)
+            active |= bad
+            active[1:] |= bad[:-1]
+        self._source = (y_q, y_v, tau_cmd, self.residual, self.nis)
+        for k in np.flatnonzero(active).tolist():
+            if self._pending:
+                self._isolate_due(k - 1)
             if valid is not None:
                 self.check_validity(k, valid[k])
-            self._y_q, self._y_v = y_q[k], y_v[k]
-            if self._scale is not None:
-                np.copyto(self._r_iso, self.residual[k])
             if traces and k >= k0:
                 j = k - k0
                 for i, ((det, tracker, _), trace) in enumerate(
@@ -413,7 +427,10 @@ class BatchDiagnosis:
                     self._onsets(
                         i, det, tracker, trace.alarms[j], k, trace.statistic[j], trace.threshold
                     )
-            self._schedule(k, k, tau_cmd[k])
+            if self._pending:
+                self._isolate_due(k)
+        if self._pending:
+            self._isolate_due(n - 1)
 
     def _watch(self, k: int, i: int) -> None:
         """The detectors on step ``k``'s outputs (slot ``i``), their onsets, isolations opened."""
@@ -593,7 +610,10 @@ class BatchDiagnosis:
         split = k_det - k0
         if k + 1 - k0 < split + 2:
             return
-        q, v, tau, residual, nis = self._recent.read(k0, k + 1, b)
+        if self._source is not None:  # fed series: the window from them
+            q, v, tau, residual, nis = (a[k0 : k + 1, b] for a in self._source)
+        else:
+            q, v, tau, residual, nis = self._recent.read(k0, k + 1, b)
         if self._bridge:
             q, v = bridge_lost(q), bridge_lost(v)
         window = ResidualWindow(residual=residual, q=q, v=v, tau=tau, split=split, nis=nis)
