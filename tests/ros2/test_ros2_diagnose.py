@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import shutil
 from pathlib import Path
 from typing import Any
@@ -247,3 +248,20 @@ def test_the_same_bag_as_its_own_nominal_is_warned_about(bags, tmp_path):
     shutil.copytree(healthy, copy)
     with pytest.warns(RuntimeWarning, match=r"holds the same samples as the diagnosed one"):
         diagnose(copy, "arm2dof", nominal=healthy, settings=SIM)
+
+
+def test_a_monitor_fitted_on_the_nominal_bag_equals_the_diagnosis_with_its_fit(bags):
+    from fdi.analysis.replay import diagnosis_events
+
+    healthy, faulty, _ = bags
+    settings = dataclasses.replace(SIM, segments=1)  # the observers uncut, as the monitor's
+    monitor = fdi.Monitor.from_recording(healthy, "arm2dof", settings=settings)
+    res = diagnose(faulty, "arm2dof", fit=monitor.fit, settings=settings)
+    rec = res.recording
+    assert np.isfinite(rec.q).all()  # no lost point: the monitor misses no sample
+    events = []
+    for k in range(rec.n):
+        events += monitor.step(rec.t[k], rec.q[k], rec.v[k], res.tau[k])
+    events += monitor.finish()
+    assert _isolated(res.isolations) == {(2, "actuator"), (1, "actuator")}
+    assert [e.to_event() for e in events] == diagnosis_events(res.detections.events, res.isolations)
