@@ -52,6 +52,13 @@ in, each in its own module and off by default (then the steps above are all):
 
 In that order, per step: the residual is re-based, the adaptation learns from it,
 then it is normalised.
+
+This is the one diagnosis step of the project. The loop steps it
+(:meth:`BatchDiagnosis.measure`, :meth:`BatchDiagnosis.command`), as does the
+online monitor, one row and one live sample at a time with ``n_steps=None``
+(:class:`fdi.Monitor`); the diagnosis of recordings and the replay of run logs,
+whose observer series exist already, run its second half on them
+(:meth:`BatchDiagnosis.feed`, :mod:`fdi.monitor.watch`).
 """
 
 from __future__ import annotations
