@@ -34,6 +34,8 @@ if TYPE_CHECKING:
     from fdi import datasets, identify, ros2
     from fdi.io import inspect_log, load_run, write_run
     from fdi.sim.calibration import calibrate_scenario
+    from fdi.sim.fit import fit
+    from fdi.sim.fitted import Fitted, load_fitted
     from fdi.sim.simulate import simulate
 
 # Loaded on first use, not with fdi (SPEC 1 lazy loading): the simulator brings the
@@ -41,6 +43,9 @@ if TYPE_CHECKING:
 # fdi.datasets pandas and pyarrow. Name -> the module that defines it.
 _LAZY = {
     "calibrate_scenario": "fdi.sim.calibration",
+    "fit": "fdi.sim.fit",
+    "Fitted": "fdi.sim.fitted",
+    "load_fitted": "fdi.sim.fitted",
     "simulate": "fdi.sim.simulate",
     "inspect_log": "fdi.io",
     "load_run": "fdi.io",
@@ -57,6 +62,7 @@ __all__ = [
     "FaultSpec",
     "FaultType",
     "FdiError",
+    "Fitted",
     "Robot",
     "Run",
     "Scenario",
@@ -65,8 +71,10 @@ __all__ = [
     "available_scenarios",
     "calibrate_scenario",
     "datasets",
+    "fit",
     "identify",
     "inspect_log",
+    "load_fitted",
     "load_run",
     "parse_fault",
     "ros2",

@@ -6,7 +6,7 @@ import copy
 import dataclasses
 import functools
 import warnings
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -33,6 +33,9 @@ from fdi.sim.disturbances import disturbance_events
 from fdi.sim.loop import BatchResult
 from fdi.sim.prepare import Prepared
 from fdi.sim.torque_sensing import scenario_sensing
+
+if TYPE_CHECKING:
+    from fdi.sim.fitted import Fitted
 
 __all__ = ["make_run"]
 
@@ -154,6 +157,8 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
         },
         **arrays,
     )
+    if p.fitted is not None and p.fitted.diagnosed:  # what the observers and detectors ran on
+        run.metadata["fit"] = _fit_record(p.fitted)
     if status == "diverged":
         run.metadata["diverged_at_s"] = float(t[-1]) if n else 0.0
     run.metrics = tracking_metrics(run) if n > 1 else {}
@@ -176,9 +181,19 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
         run.metrics.update(_diagnosis(p, diag, row, detections, run, t_end))
         assert p.calibration is not None
         # the same for every run of a calibration: built once, copied per run
-        settings = _settings(_Same(p.calibration), p.scenario.diagnosis, p.scenario.dt)
+        settings = _settings(_Same(p.calibration), p.diagnosis, p.scenario.dt)
         run.metadata["diagnosis"] = copy.deepcopy(settings)
     return run
+
+
+def _fit_record(fitted: Fitted) -> dict[str, Any]:
+    """The run's fit: fingerprint, Kalman intensity and provenance, as plain values."""
+    q_d = fitted.intensity
+    return {
+        "fingerprint": fitted.fingerprint,
+        "intensity": list(q_d) if isinstance(q_d, tuple) else q_d,
+        "provenance": copy.deepcopy(dict(fitted.provenance)),
+    }
 
 
 def _sensing_record(scenario: Scenario, nv: int) -> dict[str, Any]:
@@ -229,7 +244,7 @@ def _diagnosis(
     p: Prepared, diag: BatchDiagnosis, row: int, detections: list[Any], run: Run, t_end: float
 ) -> dict[str, Any]:
     """``diagnosis`` (per fault), ``false_alarms``, ``late_alarms``, ``detectors`` of a run."""
-    spec = p.scenario.diagnosis
+    spec = p.diagnosis
     settings = _settings(_Same(p.calibration), spec, p.scenario.dt)  # as the log records it
     kwargs: dict[str, Any] = dict(
         t=run.t,

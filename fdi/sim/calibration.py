@@ -27,6 +27,7 @@ import json
 import math
 import warnings
 from pathlib import Path
+from typing import Any
 
 from fdi._config import to_dict
 from fdi._version import __version__
@@ -54,6 +55,7 @@ __all__ = [
     "default_cache_dir",
     "fault_free_outputs",
     "fingerprint",
+    "fingerprint_parts",
     "fit_calibration",
     "fitting_durations",
     "holdout_rates",
@@ -71,13 +73,23 @@ _OPTIONAL_SECTIONS = ("adaptation", "normalisation", "rebase")
 
 
 def fingerprint(scenario: Scenario) -> str:
-    """Hash of everything a fitted calibration depends on.
+    """Hash of everything a fitted calibration depends on (:func:`fingerprint_parts`).
+
+    Not the seed: scenarios that differ only in it (and in their faults) share a
+    calibration.
+    """
+    text = json.dumps(fingerprint_parts(scenario), sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def fingerprint_parts(scenario: Scenario) -> dict[str, Any]:
+    """Everything a fitted calibration depends on, as plain values :func:`fingerprint` hashes.
 
     That is the package version, the robot, trajectory (with its reference steps),
     controller, sensors, plant, time grid, the diagnosis settings other than the
-    calibration file, the tolerance and the re-basing (with a model file's content hash for its
-    path), and the classes of its detectors. Not the
-    seed: scenarios that differ only in it (and in their faults) share a calibration.
+    calibration file, the tolerance and the re-basing (with a model file's content hash
+    for its path), and the classes of its detectors. The identification and the Kalman
+    intensity fit read a subset of these (their settings are in ``diagnosis``).
     """
     model = scenario.diagnosis.model
     if model not in (MODEL_NOMINAL, MODEL_IDENTIFIED):  # a model file: its content, not its path
@@ -114,8 +126,7 @@ def fingerprint(scenario: Scenario) -> str:
     }
     if scenario.robot_options != type(scenario.robot_options)():  # tool frame, locked joints
         parts["robot_options"] = to_dict(scenario.robot_options)
-    text = json.dumps(parts, sort_keys=True, default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+    return parts
 
 
 def cache_key(scenario: Scenario) -> str:

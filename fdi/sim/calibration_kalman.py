@@ -84,6 +84,7 @@ __all__ = [
     "fingerprint",
     "fit_intensity",
     "gated_mean",
+    "intensity_seeds",
     "replay_nis",
 ]
 
@@ -170,6 +171,13 @@ def _with_intensity(scenario: Scenario, q_d: float | tuple[float, ...] | str) ->
     return scenario.replace(diagnosis=dataclasses.replace(spec, kalman=kalman))
 
 
+def intensity_seeds(scenario: Scenario, *, holdout: bool = False) -> np.ndarray:
+    """Noise seeds of the fit's ``diagnosis.calibration_runs`` copies (or the held-out ones)."""
+    arm = int(arm_fingerprint(scenario), 16) % 2**32
+    salt = _HOLDOUT_SALT if holdout else _SALT
+    return np.random.SeedSequence([arm, salt]).generate_state(scenario.diagnosis.calibration_runs)
+
+
 def fault_free_samples(
     scenario: Scenario, robots: RobotCache, *, holdout: bool = False
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -180,9 +188,7 @@ def fault_free_samples(
     ``holdout``: as many copies on another seed sequence, which the fit never sees.
     """
     spec = scenario.diagnosis
-    arm = int(arm_fingerprint(scenario), 16) % 2**32
-    salt = _HOLDOUT_SALT if holdout else _SALT
-    seeds = np.random.SeedSequence([arm, salt]).generate_state(spec.calibration_runs)
+    seeds = intensity_seeds(scenario, holdout=holdout)
     copies = dataclasses.replace(spec, enabled=False, calibration="")
     ok = fault_free_runs(scenario, copies, seeds, robots, "kalman")
     if not ok:

@@ -40,7 +40,7 @@ def group_key(p: Prepared) -> tuple[object, ...]:
     )
     if p.diagnosed:
         cal = p.calibration
-        key += (s.sensors, s.diagnosis, None if cal is None else cal.fingerprint)
+        key += (s.sensors, p.diagnosis, None if cal is None else cal.fingerprint)
         if p.model is not None:
             key += (p.model,)
     return (*key, p.diagnosed)
@@ -50,7 +50,8 @@ def make_diagnosis(rows: Sequence[Prepared], nominal: Robot) -> BatchDiagnosis |
     """The diagnosis of a batch of one :func:`group_key`, or ``None`` when not diagnosed.
 
     Its observers run on the batch's identified model (:attr:`Prepared.model`: its
-    inertias, its friction off the torque they see) when it has one, else on ``nominal``.
+    inertias, its friction off the torque they see) when it has one, else on ``nominal``,
+    with the fitted Kalman intensity (:attr:`Prepared.diagnosis`).
     """
     if not rows[0].diagnosed:
         return None
@@ -58,7 +59,7 @@ def make_diagnosis(rows: Sequence[Prepared], nominal: Robot) -> BatchDiagnosis |
     euler = first.plant.integrator is Integrator.SEMI_IMPLICIT_EULER
     model = rows[0].model
     return BatchDiagnosis(
-        first.diagnosis,
+        rows[0].diagnosis,
         nominal if model is None else model.to_robot(nominal),
         SensorNoise.from_spec(first.sensors),
         dt=first.dt,

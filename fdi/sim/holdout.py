@@ -23,11 +23,17 @@ from fdi.sim.execute import run_group
 from fdi.sim.identification import Identifier, ModelCache
 from fdi.sim.prepare import RobotCache, prepare
 
-__all__ = ["fault_free_outputs", "holdout_rates"]
+__all__ = ["copy_seeds", "fault_free_outputs", "holdout_rates"]
 
 #: Tags of the seed sequences of the fault-free copies: the fit's and the held-out check's.
 _FIT_TAG = 0xCA11B
 _HOLDOUT_TAG = 0x401D0
+
+
+def copy_seeds(scenario: Scenario, runs: int, *, holdout: bool = False) -> np.ndarray:
+    """Noise seeds of ``runs`` fault-free copies: the calibration's, or the held-out ones."""
+    tag = _HOLDOUT_TAG if holdout else _FIT_TAG
+    return np.random.SeedSequence([scenario.seed, tag]).generate_state(runs)
 
 
 def fault_free_outputs(
@@ -56,8 +62,7 @@ def fault_free_outputs(
         ConfigError: If every copy diverged.
     """
     spec = scenario.diagnosis
-    tag = _HOLDOUT_TAG if holdout else _FIT_TAG
-    seeds = np.random.SeedSequence([scenario.seed, tag]).generate_state(runs)
+    seeds = copy_seeds(scenario, runs, holdout=holdout)
     length = scenario.duration if duration is None else duration
     base = scenario.pin_arm().replace(  # the copies are the same physical arm
         duration=length,

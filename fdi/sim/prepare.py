@@ -1,23 +1,22 @@
 """Everything a scenario needs before it runs, checked up front: robots, plan, faults, diagnosis.
 
 :func:`prepare` loads each robot once, plans every reference, resolves every
-fault against its robot and run, and then, for each diagnosed scenario, in order:
-
-1. identify: ``diagnosis.model = "identified"`` becomes the model file its
-   caller's identifier finds or fits (:class:`fdi.sim.identification.Identifier`,
-   on fault-free copies of the scenario);
-2. the model file (``diagnosis.model``, a path) is read once and checked against
-   the scenario's robot: :attr:`Prepared.model`, which the observers run on;
-3. calibrate: the detector calibration its caller's calibrator finds
-   (:class:`fdi.sim.calibration.Calibrator`: a saved set, a cached fit, or one
-   fitted on fault-free copies of the scenario, whose observers then run on the
-   same model).
+fault against its robot and run, and then, for each diagnosed scenario, asks its
+caller for the scenario's fit (:class:`fdi.sim.fit.Fitter`, or a given
+:class:`~fdi.sim.fitted.Fitted`): the observers' model (:attr:`Prepared.model`),
+the Kalman intensity and the detector calibration it holds. The scenario itself
+is kept as it was given (``"identified"`` and ``"calibrated"`` stay); what was
+fitted is read from :attr:`Prepared.fitted`. Without a fit, a diagnosed scenario
+must name its model (``"nominal"`` or a file) and give a number for the intensity;
+it then runs its observers only (as a calibration's copies do).
 
 Any bad input raises before a single step is simulated.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -28,7 +27,7 @@ from fdi.detect.calibration_set import CalibrationSet
 from fdi.errors import ConfigError
 from fdi.faults.spec import FaultSpec, FaultType
 from fdi.faults.validate import ResolvedFault, validate_faults
-from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL
+from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL, DiagnosisSpec
 from fdi.robot import Robot
 from fdi.scenario import Injection, RobotOptions, Scenario
 from fdi.sim.plan import PlannedReference, plan_reference
@@ -37,6 +36,7 @@ from fdi.sim.true_arm import ArmDraw, draw_arm
 
 if TYPE_CHECKING:  # fdi.identify loads scipy: only where a model is read
     from fdi.identify.model import IdentifiedModel
+    from fdi.sim.fitted import Fitted
 
 __all__ = [
     "Prepared",
@@ -122,6 +122,8 @@ class Prepared:
         model: The identified model the observers run on (``diagnosis.model``, a
             file); ``None`` for the nominal model or when not diagnosed.
         arm: The drawn true arm (``None`` for the ideal arm, the model itself).
+        fitted: The scenario's fit (its model, Kalman intensity and calibration);
+            ``None`` when not diagnosed, or when the run only records the observers.
     """
 
     scenario: Scenario
@@ -131,6 +133,25 @@ class Prepared:
     calibration: CalibrationSet | None
     model: IdentifiedModel | None = None
     arm: ArmDraw | None = None
+    fitted: Fitted | None = None
+
+    @property
+    def diagnosis(self) -> DiagnosisSpec:
+        """The diagnosis the observers run: the scenario's, with the fitted Kalman intensity."""
+        spec = self.scenario.diagnosis
+        fitted = self.fitted
+        if fitted is None or fitted.intensity is None:
+            return spec
+        if spec.kalman.disturbance_intensity == fitted.intensity:
+            return spec
+        return _with_intensity(spec, fitted.intensity)
+
+
+@functools.lru_cache(maxsize=64)
+def _with_intensity(spec: DiagnosisSpec, q_d: float | tuple[float, ...]) -> DiagnosisSpec:
+    # one spec per (diagnosis, intensity): a batch's rows then share it (their group key)
+    kalman = dataclasses.replace(spec.kalman, disturbance_intensity=q_d)
+    return dataclasses.replace(spec, kalman=kalman)
 
 
 def disturbance_faults(scenario: Scenario, nv: int) -> tuple[FaultSpec, ...]:
@@ -210,30 +231,20 @@ def prepare(
     scenarios: Sequence[Scenario],
     robots: RobotCache,
     *,
-    models: Callable[[Scenario], Scenario] | None = None,
-    kalman: Callable[[Scenario], Scenario] | None = None,
-    calibrations: Callable[[Scenario], CalibrationSet] | None = None,
+    fits: Callable[[Scenario], Fitted] | None = None,
 ) -> list[Prepared]:
     """Check and plan every scenario (see the module docstring).
 
     Args:
         scenarios: The scenarios.
         robots: Robot cache to load through.
-        models: The scenario with ``diagnosis.model = "identified"`` replaced by a
-            model file (e.g. a :class:`fdi.sim.identification.Identifier`), asked
-            once every scenario is checked and before ``calibrations``; the
-            scenario is then prepared as that copy.
-        kalman: The scenario with ``diagnosis.kalman.disturbance_intensity =
-            "calibrated"`` given its fitted number (e.g. a
-            :class:`fdi.sim.calibration_kalman.IntensityFitter`), asked after
-            ``models`` and before ``calibrations``; ``None`` leaves it as it is.
-        calibrations: The calibration of a diagnosed scenario (e.g. a
-            :class:`fdi.sim.calibration.Calibrator`), asked once every scenario
-            is checked; ``None`` leaves ``calibration`` empty (observers only).
+        fits: The fit of a diagnosed scenario (e.g. a :class:`fdi.sim.fit.Fitter`),
+            asked once every scenario is checked; ``None`` runs the observers only,
+            on the model and intensity the scenario names.
 
     Raises:
         FdiError: On any bad scenario, naming it and the key; ``"identified"``
-            without ``models``.
+            without ``fits``.
     """
     # Scenarios that differ only in what the plan does not depend on (seed, sensors,
     # controller, faults, actuator and sensor disturbances) share one plan.
@@ -254,16 +265,15 @@ def prepare(
         )
         _check_plant_lengths(s, nominal.nv)
         diagnosed = diagnosis_enabled(s)
-        if diagnosed and s.diagnosis.model == MODEL_IDENTIFIED and models is None:
+        if diagnosed and s.diagnosis.model == MODEL_IDENTIFIED and fits is None:
             raise ConfigError(
                 "'identified' needs the model fitted on fault-free runs first; fdi.simulate "
-                "and the campaigns do it (fdi.sim.identification.Identifier), or give the "
-                "file `fdi identify` wrote",
+                "and the campaigns do it (fdi.fit), or give the file `fdi identify` wrote",
                 key="diagnosis.model",
                 source=s.name,
             )
         model = None
-        if diagnosed and s.diagnosis.model not in (MODEL_NOMINAL, MODEL_IDENTIFIED):
+        if diagnosed and fits is None and s.diagnosis.model != MODEL_NOMINAL:
             model = _read_model(files, s.diagnosis.model, nominal, s.name)
         key = (
             s.robot,
@@ -277,24 +287,11 @@ def prepare(
             cache[key] = plan_reference(s, nominal)
         robots.plant(s)
         out.append(Prepared(s, cache[key], faults, diagnosed, None, model, robots.arm(s)))
-    # identify -> the model file -> calibrate (the calibration's observers on that model)
-    for p in out:
-        if p.diagnosed and p.scenario.diagnosis.model == MODEL_IDENTIFIED and models is not None:
-            p.scenario = models(p.scenario)
-            p.model = _read_model(
-                files,
-                p.scenario.diagnosis.model,
-                robots(p.scenario.robot, options=p.scenario.robot_options),
-                p.scenario.name,
-            )
-    if kalman is not None:
+    if fits is not None:  # model -> Kalman intensity -> calibration, all in the fit
         for p in out:
             if p.diagnosed:
-                p.scenario = kalman(p.scenario)
-    if calibrations is not None:
-        for p in out:
-            if p.diagnosed:
-                p.calibration = calibrations(p.scenario)
+                fitted = fits(p.scenario)
+                p.fitted, p.model, p.calibration = fitted, fitted.model, fitted.calibration
     return out
 
 

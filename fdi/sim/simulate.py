@@ -7,14 +7,14 @@ from pathlib import Path
 from typing import Any, overload
 
 from fdi._output import check_folder, check_name
+from fdi.errors import ConfigError
 from fdi.io import write_run
 from fdi.records import Run
 from fdi.scenario import Scenario
 from fdi.sim.assemble import make_run
-from fdi.sim.calibration import CalibrationCache, Calibrator
-from fdi.sim.calibration_kalman import IntensityFitter
 from fdi.sim.execute import group_key, run_group
-from fdi.sim.identification import Identifier, ModelCache
+from fdi.sim.fit import Fitter
+from fdi.sim.fitted import Fitted
 from fdi.sim.prepare import RobotCache, prepare
 from fdi.sim.scene import scene_batches
 
@@ -29,6 +29,7 @@ def simulate(
     batch_size: int = 256,
     on_run: Callable[[Run], None] | None = None,
     cache: bool = True,
+    fitted: Fitted | Sequence[Fitted] | None = None,
 ) -> Run: ...
 
 
@@ -40,6 +41,7 @@ def simulate(
     batch_size: int = 256,
     on_run: Callable[[Run], None] | None = None,
     cache: bool = True,
+    fitted: Fitted | Sequence[Fitted] | None = None,
 ) -> list[Run]: ...
 
 
@@ -50,6 +52,7 @@ def simulate(
     batch_size: int = 256,
     on_run: Callable[[Run], None] | None = None,
     cache: bool = True,
+    fitted: Fitted | Sequence[Fitted] | None = None,
 ) -> Run | list[Run]:
     """Simulate one scenario or many, in lockstep batches, optionally logging each run.
 
@@ -60,6 +63,12 @@ def simulate(
     calibration found (or fitted on fault-free copies of the scenario) before any
     simulation starts, so bad input fails early.
 
+    What a diagnosis needs before it runs (the observers' model, the Kalman intensity
+    and the detector calibration) is the scenario's fit (:func:`fdi.fit`): given as
+    ``fitted``, or else fitted here (or taken from the fit cache), once per fit
+    fingerprint of the call. The scenarios passed in are never changed; each run
+    records its fit's fingerprint and provenance (``run.metadata["fit"]``).
+
     Args:
         scenarios: A :class:`~fdi.scenario.Scenario`, a shipped scenario name or
             path, or a sequence of them.
@@ -69,17 +78,19 @@ def simulate(
             are the same too), so that no log overwrites another; ``None`` writes no logs.
         batch_size: Largest number of scenarios simulated in lockstep.
         on_run: Called with each finished run (after its log is written).
-        cache: Take fitted detector calibrations and identified models
-            (``diagnosis.model = "identified"``) from, and save new ones to, the
-            caches (:mod:`fdi.sim.calibration`, :mod:`fdi.sim.identification`);
-            ``False`` refits.
+        cache: Take fits from, and save new ones to, the fit cache
+            (:class:`fdi.sim.fit.FitCache`); ``False`` refits. Unused with ``fitted``.
+        fitted: The scenarios' fit (:func:`fdi.fit`, :func:`fdi.load_fitted`): one
+            for every scenario, or one per scenario in order; each must be the fit of
+            its scenario (same fingerprint: any seed, name and faults).
 
     Returns:
         A :class:`~fdi.records.Run` for a single scenario, else a list in input order.
 
     Raises:
         FdiError: On an invalid scenario, an unloadable robot, an unreachable
-            path, or (unless ``relax_limits``) a reference outside the joint limits.
+            path, (unless ``relax_limits``) a reference outside the joint limits, or
+            a ``fitted`` of another scenario (naming the first setting that differs).
     """
     items: list[Scenario | str]
     if isinstance(scenarios, Scenario | str):
@@ -98,10 +109,8 @@ def simulate(
             check_name(s.name, what="scenario name")  # it names the log file
         check_folder(out_dir, create=False)  # a read-only or full disk, before the work
     robots = RobotCache()
-    identifier = Identifier(robots, ModelCache() if cache else None)
-    calibrator = Calibrator(robots, CalibrationCache() if cache else None)
-    kalman = IntensityFitter(robots, use_cache=cache)
-    prepared = prepare(loaded, robots, models=identifier, kalman=kalman, calibrations=calibrator)
+    fits = _given(loaded, fitted) if fitted is not None else Fitter(robots, cache=cache)
+    prepared = prepare(loaded, robots, fits=fits)
     if out_dir is not None:
         check_folder(out_dir)
 
@@ -126,6 +135,30 @@ def simulate(
                     on_run(run)
     done = [r for r in runs if r is not None]
     return done[0] if single else done
+
+
+def _given(
+    scenarios: Sequence[Scenario], fitted: Fitted | Sequence[Fitted]
+) -> Callable[[Scenario], Fitted]:
+    """The given fit of each scenario, each checked against its scenario up front."""
+    if isinstance(fitted, Fitted):
+        given = [fitted] * len(scenarios)
+    else:
+        given = list(fitted)
+        if len(given) != len(scenarios) or not all(isinstance(f, Fitted) for f in given):
+            raise ConfigError(
+                f"must be one Fitted (fdi.fit) or one per scenario ({len(scenarios)}), "
+                f"got {len(given)} item(s)",
+                key="fitted",
+            )
+    for s, f in zip(scenarios, given, strict=True):
+        f.check(s)
+    by_id = {id(s): f for s, f in zip(scenarios, given, strict=True)}
+
+    def fit_of(scenario: Scenario) -> Fitted:
+        return by_id[id(scenario)]
+
+    return fit_of
 
 
 def log_names(scenarios: Sequence[Scenario]) -> list[str]:

@@ -1,0 +1,252 @@
+"""``fdi.fit``: a scenario's diagnosis fitted on fault-free copies of it, cached by one fingerprint.
+
+:func:`fit` returns a :class:`~fdi.sim.fitted.Fitted` for a scenario, made in
+this order (each part on fault-free copies of the scenario's physical arm):
+
+1. the observers' model: ``diagnosis.model = "identified"`` fits one
+   (:func:`fdi.sim.identification.fit_model`), a path reads that file, and
+   ``"nominal"`` keeps the robot's URDF model (``None``);
+2. the Kalman intensity: ``disturbance_intensity = "calibrated"`` fits it on that
+   model (:func:`fdi.sim.calibration_kalman.fit_intensity`), a number is kept;
+3. the detector calibration: the set ``diagnosis.calibration`` names (checked
+   against the scenario), else a fit on ``diagnosis.calibration_runs`` copies
+   whose observers run on that model and intensity
+   (:func:`fdi.sim.calibration.fit_calibration`).
+
+:class:`Fitter` makes each fit once per :attr:`~fdi.sim.fitted.Fitted.fingerprint`
+in one call (the scenarios of a family share the fit of the first of them) and
+keeps it in the disk cache (:class:`FitCache`): one ``<fingerprint>-<seed>.json``
+file per fit in the ``fits`` folder of the cache folder
+(:func:`fdi.sim.disk_cache.default_cache_dir`). The seed is in the file's name
+because the calibration's copies draw their noise from it: a cached fit is
+exactly the one the scenario would make.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import warnings
+from pathlib import Path
+from typing import Any
+
+from fdi._version import __version__
+from fdi.errors import FdiError
+from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL
+from fdi.observers.kalman import CALIBRATED
+from fdi.scenario import Scenario
+from fdi.sim.calibration import Calibrator
+from fdi.sim.calibration_kalman import IntensityFit, IntensityFitter, intensity_seeds
+from fdi.sim.disk_cache import FileCache, default_cache_dir
+from fdi.sim.fitted import Fitted, fit_fingerprint, fit_record, load_fitted
+from fdi.sim.holdout import copy_seeds
+from fdi.sim.identification import Identifier
+from fdi.sim.identification import copy_seeds as identification_seeds
+from fdi.sim.prepare import RobotCache, load_model
+
+__all__ = ["FitCache", "Fitter", "default_fit_dir", "fit"]
+
+log = logging.getLogger("fdi.fit")
+
+
+def default_fit_dir() -> Path:
+    """The fit cache folder: ``fits`` in the cache folder."""
+    return default_cache_dir() / "fits"
+
+
+class FitCache(FileCache):
+    """Fits on disk, one ``<fingerprint>-<seed>.json`` each.
+
+    Args:
+        folder: The folder (default: :func:`default_fit_dir`, read when used).
+
+    Attributes:
+        hits: Fits read from the folder so far.
+        writes: Fits written so far.
+    """
+
+    def __init__(self, folder: str | Path | None = None) -> None:
+        super().__init__(folder, default_fit_dir)
+
+    def path(self, key: str) -> Path:
+        """The file of cache key ``key``."""
+        return self.folder / f"{key}.json"
+
+    def get(self, key: str, fp: str) -> Fitted | None:
+        """The fit cached under ``key`` for fingerprint ``fp``, or ``None``.
+
+        ``None`` also for a file that does not read or records another
+        fingerprint, with a warning (the caller refits and overwrites it).
+        """
+        path = self.path(key)
+        if not path.is_file():
+            return None
+        try:
+            got = load_fitted(path)
+        except (FdiError, OSError, ValueError) as e:
+            warnings.warn(
+                f"ignoring the unreadable cached fit {path} ({e}); fitting it anew",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            return None
+        if got.fingerprint != fp:
+            warnings.warn(
+                f"ignoring the cached fit {path}: it records fingerprint {got.fingerprint!r}; "
+                "fitting it anew",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            return None
+        self.hits += 1
+        return got
+
+    def put(self, key: str, fitted: Fitted) -> Path | None:
+        """Write ``fitted`` under ``key`` (atomically); ``None`` if the folder is not writable."""
+        try:
+            path = fitted.save(self.path(key))
+        except OSError as e:
+            warnings.warn(
+                f"could not write the fit cache {self.folder} ({e})", RuntimeWarning, stacklevel=3
+            )
+            return None
+        self.writes += 1
+        return path
+
+
+class Fitter:
+    """The fit of each scenario (see the module docstring).
+
+    Args:
+        robots: Robot cache to load through.
+        cache: Read and write the disk cache (:class:`FitCache`); ``False`` refits.
+
+    Attributes:
+        fits: Fits made (not found in this call or the cache) so far.
+        cache: The disk cache, or ``None``.
+    """
+
+    def __init__(self, robots: RobotCache | None = None, *, cache: bool = True) -> None:
+        self.robots = robots if robots is not None else RobotCache()
+        self.cache = FitCache() if cache else None
+        self.fits = 0
+        self._done: dict[str, Fitted] = {}
+
+    def __call__(self, scenario: Scenario) -> Fitted:
+        """The fit of ``scenario``: from this call, the disk cache, or new.
+
+        Raises:
+            FdiError: A fit that fails (every copy diverged, an identification
+                refused, a saved calibration of another scenario), naming the key.
+        """
+        record = fit_record(scenario)
+        fp = fit_fingerprint(record)
+        if fp not in self._done:
+            key = f"{fp}-{scenario.seed:x}"
+            got = self.cache.get(key, fp) if self.cache is not None else None
+            if got is None:
+                got = _fit(scenario, self.robots, record, fp)
+                self.fits += 1
+                if self.cache is not None:
+                    self.cache.put(key, got)
+            self._done[fp] = got
+        return self._done[fp]
+
+
+def fit(scenario: Scenario | str, *, cache: bool = True) -> Fitted:
+    """Fit a scenario's diagnosis: observers' model, Kalman intensity, detector calibration.
+
+    Args:
+        scenario: A :class:`fdi.Scenario`, or a shipped scenario name or path.
+        cache: Take the fit from, and save a new one to, the disk cache
+            (:class:`FitCache`); ``False`` refits and writes nothing.
+
+    Returns:
+        The fit, for :func:`fdi.simulate` (``fitted=``) and :meth:`Fitted.save`.
+
+    Raises:
+        FdiError: On an invalid scenario or a fit that fails, naming the key.
+    """
+    s = scenario if isinstance(scenario, Scenario) else Scenario.load(str(scenario))
+    return Fitter(cache=cache)(s)
+
+
+def _fit(scenario: Scenario, robots: RobotCache, record: dict[str, Any], fp: str) -> Fitted:
+    """Fit ``scenario`` (see the module docstring); nothing is read from or written to a cache."""
+    provenance: dict[str, Any] = {
+        "scenario": scenario.name,
+        "seed": scenario.seed,
+        "package_version": __version__,
+    }
+    if not record["diagnosed"]:
+        return Fitted(fp, record, False, provenance=provenance)
+    log.info("fitting the diagnosis of %r on fault-free copies of it", scenario.name)
+    spec = scenario.diagnosis
+    nominal = robots(scenario.robot, options=scenario.robot_options)
+    # the stages hand on a private copy whose model is a file and intensity a number
+    identifier = Identifier(robots)  # its model file lives in a folder it removes
+    resolved = identifier(scenario)
+    model = None
+    if resolved.diagnosis.model != MODEL_NOMINAL:
+        model = load_model(resolved.diagnosis.model, nominal, source=scenario.name)
+    provenance["model"] = _model_provenance(scenario, model)
+    kalman = IntensityFitter(robots, use_cache=False)
+    intensity_fit = None
+    if spec.kalman.disturbance_intensity == CALIBRATED:
+        intensity_fit = kalman.fit(resolved)
+    resolved = kalman(resolved)
+    provenance["intensity"] = _intensity_provenance(resolved, intensity_fit)
+    calibration = Calibrator(robots)(resolved)
+    del identifier
+    if spec.calibration:
+        provenance["calibration"] = {"source": "file", "path": spec.calibration}
+    else:
+        data = [c.data for c in calibration.detectors.values()]
+        provenance["calibration"] = {
+            "source": "fitted",
+            "runs": spec.calibration_runs,
+            "seeds": [int(x) for x in copy_seeds(scenario, spec.calibration_runs)],
+            "copy_s": max((d.n_samples * d.dt for d in data), default=0.0),
+            "description": data[0].source if data else "",
+        }
+    intensity = resolved.diagnosis.kalman.disturbance_intensity
+    if isinstance(intensity, str):  # the fitter leaves no sentinel behind
+        raise RuntimeError(f"unresolved Kalman intensity {intensity!r}")
+    return dataclasses.replace(
+        Fitted(fp, record, True, provenance=provenance),
+        model=model,
+        intensity=intensity,
+        calibration=calibration,
+    )
+
+
+def _model_provenance(scenario: Scenario, model: Any) -> dict[str, Any]:
+    """Where the observers' model came from and how it did on held-out runs."""
+    spec = scenario.diagnosis
+    if spec.model == MODEL_NOMINAL:
+        return {"source": "nominal"}
+    if spec.model != MODEL_IDENTIFIED:
+        return {"source": "file", "path": spec.model}
+    n = spec.identification_runs
+    report = model.report
+    return {
+        "source": "identified",
+        "runs": n,
+        "copy_s": spec.identification.duration,
+        "seeds": [int(x) for x in identification_seeds(scenario, n + 2)],
+        "holdout_runs": list(report.holdout_runs),
+        "holdout_rms_nominal": list(report.holdout_rms_nominal),
+        "holdout_rms_identified": list(report.holdout_rms_identified),
+    }
+
+
+def _intensity_provenance(scenario: Scenario, fitted: IntensityFit | None) -> dict[str, Any]:
+    """Where the Kalman intensity came from, and its consistency on the fit's copies."""
+    if fitted is None:
+        return {"source": "given"}
+    return {
+        "source": "calibrated",
+        "seeds": [int(x) for x in intensity_seeds(scenario)],
+        "copy_s": scenario.duration,
+        **dataclasses.asdict(fitted),
+    }

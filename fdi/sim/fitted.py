@@ -1,0 +1,256 @@
+"""What a scenario's diagnosis needs before it runs, as one object and one file.
+
+A :class:`Fitted` holds the observers' model (an identified model, or ``None``
+for the robot's URDF), the Kalman disturbance intensity the observers run with,
+and the detector calibration, with the :func:`fit_record` of the scenario they
+were fitted for (every setting the fit depends on, as plain values), its hash
+(:attr:`Fitted.fingerprint`) and the fit's provenance. :func:`fdi.sim.fit.fit`
+makes one; :meth:`Fitted.save` writes it as one JSON file, :func:`load_fitted`
+reads it back, and :meth:`Fitted.check` refuses it for a scenario it was not
+fitted for, naming the first setting that differs.
+
+File layout (JSON, written atomically)::
+
+    {"format": "fdi.fitted", "version": 1, "fingerprint": "<16 hex digits>",
+     "record": {...}, "provenance": {...}, "diagnosed": true,
+     "intensity": 0.00154 | [q_1, ..., q_nv] | null,
+     "model": {<IdentifiedModel.to_dict()>} | null,
+     "calibration": {<CalibrationSet.to_dict()>} | null}
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from fdi._output import write_text
+from fdi.detect.calibration_set import CalibrationSet, first_difference
+from fdi.errors import ConfigError
+from fdi.scenario import Scenario
+from fdi.sim.calibration import fingerprint_parts
+from fdi.sim.identification import model_digest
+from fdi.sim.prepare import diagnosis_enabled
+
+if TYPE_CHECKING:  # fdi.identify loads scipy: only where a model is read
+    from fdi.identify.model import IdentifiedModel
+
+__all__ = ["FORMAT", "VERSION", "Fitted", "fit_fingerprint", "fit_record", "load_fitted"]
+
+#: Value of a fitted file's ``format`` key.
+FORMAT = "fdi.fitted"
+#: Version of the file layout (and of the record's keys) this package writes and reads.
+VERSION = 1
+
+
+def fit_record(scenario: Scenario) -> dict[str, Any]:
+    """Everything a scenario's fit depends on, as plain JSON values.
+
+    The detector calibration's :func:`~fdi.sim.calibration.fingerprint_parts` (the
+    package version, robot, trajectory, controller, sensors, plant, time grid and the
+    diagnosis table, which holds the identification's and the Kalman intensity's
+    settings; a model file by its content), whether the diagnosis runs, and a named
+    calibration file by its content. Not the seed, the name or the faults: scenarios
+    that differ only in those share a fit.
+    """
+    parts = fingerprint_parts(scenario)
+    parts["fit_format"] = VERSION
+    parts["diagnosed"] = diagnosis_enabled(scenario)
+    path = scenario.diagnosis.calibration
+    if path:  # a saved set by its content, not its path
+        parts["calibration_file"] = f"sha256:{model_digest(path)}"
+    return _plain(parts)
+
+
+def fit_fingerprint(record: Mapping[str, Any]) -> str:
+    """The hash of a :func:`fit_record` (16 hex digits)."""
+    text = json.dumps(record, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+@dataclass(frozen=True, eq=False)
+class Fitted:
+    """A scenario's fitted diagnosis: model, Kalman intensity and calibration.
+
+    Attributes:
+        fingerprint: Hash of :attr:`record` (:func:`fit_fingerprint`).
+        record: What the fit depends on (:func:`fit_record` of its scenario).
+        diagnosed: Whether the scenario runs a diagnosis; when not, the three
+            fitted values are ``None``.
+        model: The observers' identified model; ``None``: the robot's URDF model.
+        intensity: The Kalman observer's disturbance intensity ``q_d``, (N m)²/s,
+            one value or one per joint (the fitted one for ``"calibrated"``, else the
+            scenario's number); ``None`` when not diagnosed.
+        calibration: The detector calibration; ``None`` when not diagnosed.
+        provenance: How it was fitted: the scenario's name and seed, the package
+            version, and per part its source, the fault-free copies' seeds and
+            lengths, and the held-out figures.
+    """
+
+    fingerprint: str
+    record: Mapping[str, Any]
+    diagnosed: bool
+    model: IdentifiedModel | None = None
+    intensity: float | tuple[float, ...] | None = None
+    calibration: CalibrationSet | None = None
+    provenance: Mapping[str, Any] = field(default_factory=dict)
+
+    def check(self, scenario: Scenario, *, source: str = "") -> None:
+        """Refuse this fit for ``scenario`` unless it was fitted for the same settings.
+
+        Args:
+            scenario: The scenario it is to serve.
+            source: Where the fit came from (a file), for the message.
+
+        Raises:
+            ConfigError: The fingerprints differ; names the first setting that
+                differs, its value in the scenario and in the fit.
+        """
+        record = fit_record(scenario)
+        if fit_fingerprint(record) == self.fingerprint:
+            return
+        where = source or "the fit"
+        of = self.provenance.get("scenario", "?")
+        diff = first_difference(record, dict(self.record))
+        if diff is None:  # same settings, another hash: a record of another layout
+            what = "its record is of another layout"
+        else:
+            key, here, there = diff
+            what = f"{key} is {here!r} in the scenario, {there!r} in the fit"
+        raise ConfigError(
+            f"{where} (fingerprint {self.fingerprint}, fitted for scenario {of!r}) is not "
+            f"this scenario's fit: {what}; fit it with fdi.fit(scenario)",
+            key="fitted",
+            source=scenario.name,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """The file's table (see the module docstring)."""
+        intensity, cal = self.intensity, self.calibration
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            "fingerprint": self.fingerprint,
+            "diagnosed": self.diagnosed,
+            "record": dict(self.record),
+            "provenance": dict(self.provenance),
+            "intensity": list(intensity) if isinstance(intensity, tuple) else intensity,
+            "model": None if self.model is None else self.model.to_dict(),
+            "calibration": None if cal is None else _drop_none(cal.to_dict()),
+        }
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the fit as one JSON file, whole or not at all.
+
+        Returns:
+            The path.
+
+        Raises:
+            OutputError: The file cannot be written.
+        """
+        return write_text(path, json.dumps(self.to_dict(), indent=1, sort_keys=True) + "\n")
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, source: str = "<dict>") -> Fitted:
+        """The fit of :meth:`to_dict`'s table.
+
+        Raises:
+            ConfigError: Another format or version, or a missing or bad entry (named).
+        """
+        if not isinstance(data, Mapping) or data.get("format") != FORMAT:
+            got = data.get("format") if isinstance(data, Mapping) else type(data).__name__
+            raise ConfigError(
+                f"not a fitted diagnosis (format {got!r}; a file fdi.fit wrote has {FORMAT!r})",
+                key="format",
+                source=source,
+            )
+        if data.get("version") != VERSION:
+            raise ConfigError(
+                f"version {data.get('version')!r} is not the {VERSION} this package reads; "
+                "fit the scenario again with fdi.fit",
+                key="version",
+                source=source,
+            )
+        for key, kind in (("fingerprint", str), ("record", Mapping), ("diagnosed", bool)):
+            if not isinstance(data.get(key), kind):
+                raise ConfigError(
+                    f"must be a {kind.__name__}, got {data.get(key)!r}", key=key, source=source
+                )
+        model = None
+        if data.get("model") is not None:
+            from fdi.identify.model import IdentifiedModel
+
+            try:
+                model = IdentifiedModel.from_dict(dict(data["model"]))
+            except ConfigError as e:
+                raise ConfigError(e.detail, key=f"model.{e.key}", source=source) from e
+        calibration = None
+        if data.get("calibration") is not None:
+            try:
+                calibration = CalibrationSet.from_dict(data["calibration"], source=source)
+            except ConfigError as e:
+                raise ConfigError(e.detail, key=f"calibration.{e.key}", source=source) from e
+        return cls(
+            fingerprint=data["fingerprint"],
+            record=dict(data["record"]),
+            diagnosed=data["diagnosed"],
+            model=model,
+            intensity=_intensity(data.get("intensity"), source),
+            calibration=calibration,
+            provenance=dict(data.get("provenance") or {}),
+        )
+
+
+def load_fitted(path: str | os.PathLike[str]) -> Fitted:
+    """Read a fit written by :meth:`Fitted.save`.
+
+    Raises:
+        ConfigError: A missing or unreadable file, not JSON, another format or version,
+            or a bad entry, naming the file.
+    """
+    source = os.fspath(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError(f"cannot read it ({e})", source=source) from e
+    try:
+        data = json.loads(text)
+    except ValueError as e:
+        raise ConfigError(
+            f"not a fitted diagnosis: not JSON ({e}); a file fdi.fit wrote is",
+            source=source,
+        ) from e
+    return Fitted.from_dict(data, source=source)
+
+
+def _intensity(value: Any, source: str) -> float | tuple[float, ...] | None:
+    """A file's ``intensity``: ``None``, a number, or a list of numbers."""
+    if value is None:
+        return None
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return float(value)
+    if isinstance(value, list) and all(
+        isinstance(x, int | float) and not isinstance(x, bool) for x in value
+    ):
+        return tuple(float(x) for x in value)
+    raise ConfigError(
+        f"must be a number or a list of numbers, got {value!r}", key="intensity", source=source
+    )
+
+
+def _drop_none(value: Any) -> Any:
+    """Tables without ``None`` entries, as a calibration's TOML file leaves them out."""
+    if isinstance(value, dict):
+        return {k: _drop_none(v) for k, v in value.items() if v is not None}
+    if isinstance(value, list | tuple):
+        return [_drop_none(v) for v in value]
+    return value
+
+
+def _plain(value: Any) -> Any:
+    """Plain JSON values (what a file's record reads back as)."""
+    return json.loads(json.dumps(value, sort_keys=True, default=str))
