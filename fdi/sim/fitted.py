@@ -89,6 +89,8 @@ class Fitted:
         provenance: How it was fitted: the scenario's name and seed, the package
             version, and per part its source, the fault-free copies' seeds and
             lengths, and the held-out figures.
+        source: The file it was read from (:func:`load_fitted`), ``""`` if none;
+            not saved.
     """
 
     fingerprint: str
@@ -98,13 +100,13 @@ class Fitted:
     intensity: float | tuple[float, ...] | None = None
     calibration: CalibrationSet | None = None
     provenance: Mapping[str, Any] = field(default_factory=dict)
+    source: str = ""
 
-    def check(self, scenario: Scenario, *, source: str = "") -> None:
+    def check(self, scenario: Scenario) -> None:
         """Refuse this fit for ``scenario`` unless it was fitted for the same settings.
 
         Args:
             scenario: The scenario it is to serve.
-            source: Where the fit came from (a file), for the message.
 
         Raises:
             ConfigError: The fingerprints differ; names the first setting that
@@ -113,7 +115,7 @@ class Fitted:
         record = fit_record(scenario)
         if fit_fingerprint(record) == self.fingerprint:
             return
-        where = source or "the fit"
+        where = f"fitted file {self.source}" if self.source else "the fit"
         of = self.provenance.get("scenario", "?")
         diff = first_difference(record, dict(self.record))
         if diff is None:  # same settings, another hash: a record of another layout
@@ -155,30 +157,35 @@ class Fitted:
         return write_text(path, json.dumps(self.to_dict(), indent=1, sort_keys=True) + "\n")
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], *, source: str = "<dict>") -> Fitted:
+    def from_dict(cls, data: Mapping[str, Any], *, source: str = "") -> Fitted:
         """The fit of :meth:`to_dict`'s table.
+
+        Args:
+            data: The table.
+            source: The file it was read from (named in errors, kept as :attr:`source`).
 
         Raises:
             ConfigError: Another format or version, or a missing or bad entry (named).
         """
+        where = source or "<dict>"
         if not isinstance(data, Mapping) or data.get("format") != FORMAT:
             got = data.get("format") if isinstance(data, Mapping) else type(data).__name__
             raise ConfigError(
                 f"not a fitted diagnosis (format {got!r}; a file fdi.fit wrote has {FORMAT!r})",
                 key="format",
-                source=source,
+                source=where,
             )
         if data.get("version") != VERSION:
             raise ConfigError(
                 f"version {data.get('version')!r} is not the {VERSION} this package reads; "
                 "fit the scenario again with fdi.fit",
                 key="version",
-                source=source,
+                source=where,
             )
         for key, kind in (("fingerprint", str), ("record", Mapping), ("diagnosed", bool)):
             if not isinstance(data.get(key), kind):
                 raise ConfigError(
-                    f"must be a {kind.__name__}, got {data.get(key)!r}", key=key, source=source
+                    f"must be a {kind.__name__}, got {data.get(key)!r}", key=key, source=where
                 )
         model = None
         if data.get("model") is not None:
@@ -187,21 +194,22 @@ class Fitted:
             try:
                 model = IdentifiedModel.from_dict(dict(data["model"]))
             except ConfigError as e:
-                raise ConfigError(e.detail, key=f"model.{e.key}", source=source) from e
+                raise ConfigError(e.detail, key=f"model.{e.key}", source=where) from e
         calibration = None
         if data.get("calibration") is not None:
             try:
-                calibration = CalibrationSet.from_dict(data["calibration"], source=source)
+                calibration = CalibrationSet.from_dict(data["calibration"], source=where)
             except ConfigError as e:
-                raise ConfigError(e.detail, key=f"calibration.{e.key}", source=source) from e
+                raise ConfigError(e.detail, key=f"calibration.{e.key}", source=where) from e
         return cls(
             fingerprint=data["fingerprint"],
             record=dict(data["record"]),
             diagnosed=data["diagnosed"],
             model=model,
-            intensity=_intensity(data.get("intensity"), source),
+            intensity=_intensity(data.get("intensity"), where),
             calibration=calibration,
             provenance=dict(data.get("provenance") or {}),
+            source=source,
         )
 
 

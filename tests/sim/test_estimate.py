@@ -153,7 +153,9 @@ def test_the_nis_gate_takes_the_measurement_while_the_model_does_not_hold(arm2do
         tau_cmd=run.tau_cmd,
         q0=run.q_ref[0],
         v0=run.v_ref[0],
-        kalman=fdi.Scenario.from_dict(run.metadata["scenario"]).diagnosis.kalman,  # as fitted
+        kalman=dataclasses.replace(  # as fitted
+            s.diagnosis.kalman, disturbance_intensity=run.metadata["fit"]["intensity"]
+        ),
     )
     fallback = np.all(v_hat == run.v_meas, axis=1)
     # from the step after the one the -10 N m step first shows in, through the step

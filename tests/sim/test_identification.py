@@ -39,7 +39,9 @@ def _outputs(scenario: fdi.Scenario, identifier: Identifier | None = None) -> di
     ``residual`` is the momentum observer's, ``d_hat`` the Kalman filter's estimate.
     """
     robots = RobotCache() if identifier is None else identifier.robots
-    rows = prepare([scenario], robots, models=identifier)
+    if identifier is not None:  # "identified" -> the model's file
+        scenario = identifier(scenario)
+    rows = prepare([scenario], robots)
     out = run_group(rows, robots).diagnosis
     assert out is not None
     k0 = warmup_steps(scenario.diagnosis, scenario.dt)
@@ -89,7 +91,7 @@ def test_second_prepare_hits_the_cache(identified, cache_dir: Path) -> None:
     first, _ = identified
     again = Identifier(RobotCache(), ModelCache(cache_dir))
     s = _scenario("identified")
-    rows = prepare([s, s.replace(name="other-seed", seed=8)], again.robots, models=again)
+    rows = prepare([again(s), again(s.replace(name="other-seed", seed=8))], again.robots)
     assert again.fits == 0 and again.cache is not None and again.cache.hits == 1
     # both seeds of the family share the model, read from the cache's file
     path = Path(rows[0].scenario.diagnosis.model)
