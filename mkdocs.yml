@@ -22,6 +22,7 @@ nav:
       - A scenario for any arm: any-arm.md
       - Sensing, drives and friction of the simulated arm: sensing.md
       - Faults and diagnosis: diagnosis.md
+      - "One explicit fit: model, Kalman intensity, calibration": fit.md
       - "Identification: excitation and held-out check": identification.md
       - Residuals robust to motion-dependent model error: robustness.md
       - Guard rails against saturation and chatter: guard-rails.md

@@ -47,9 +47,8 @@ from fdi.analysis.pooling import poisson_interval
 from fdi.faults import FaultSpec, FaultType
 from fdi.monitor.spec import DiagnosisSpec
 from fdi.scenario import PathKind, Scenario, TimingKind
-from fdi.sim.calibration import calibrate_scenario
-from fdi.sim.identification import Identifier, ModelCache
-from fdi.sim.prepare import RobotCache
+from fdi.sim.fit import calibrate_scenario
+from fdi.sim.identification import identify_scenario
 
 BASE = "arm2dof-nominal"
 DEADLINE = 0.2
@@ -289,7 +288,9 @@ def main() -> None:
         diagnosis=dataclasses.replace(base.diagnosis, calibration_runs=args.calibration_runs),
     )
     # the model identified once on the calibration ellipse, reused by every variant
-    base = Identifier(RobotCache(), ModelCache())(base)
+    folder = Path(tempfile.mkdtemp(prefix="fdi-robustness-"))
+    model = identify_scenario(base).save(folder / "model.toml")
+    base = base.replace(diagnosis=dataclasses.replace(base.diagnosis, model=str(model)))
     report: dict[str, Any] = {
         "benchmark": "robustness",
         "scenario": BASE,

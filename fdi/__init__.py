@@ -33,8 +33,7 @@ from fdi.scenario import Scenario, available_scenarios
 if TYPE_CHECKING:
     from fdi import datasets, identify, ros2
     from fdi.io import inspect_log, load_run, write_run
-    from fdi.sim.calibration import calibrate_scenario
-    from fdi.sim.fit import fit
+    from fdi.sim.fit import calibrate_scenario, fit
     from fdi.sim.fitted import Fitted, load_fitted
     from fdi.sim.simulate import simulate
 
@@ -42,7 +41,7 @@ if TYPE_CHECKING:
 # detectors' scipy (about 1.5 s to import), the run logs mcap and protobuf, and
 # fdi.datasets pandas and pyarrow. Name -> the module that defines it.
 _LAZY = {
-    "calibrate_scenario": "fdi.sim.calibration",
+    "calibrate_scenario": "fdi.sim.fit",
     "fit": "fdi.sim.fit",
     "Fitted": "fdi.sim.fitted",
     "load_fitted": "fdi.sim.fitted",

@@ -126,6 +126,22 @@ def _parser() -> argparse.ArgumentParser:
         "--no-cache", action="store_true", help="refit even if the calibration cache has the fit"
     )
 
+    fit = sub.add_parser(
+        "fit",
+        help="fit a scenario's diagnosis (model, Kalman intensity, calibration) and save it",
+        description=(
+            "Fit what a scenario's diagnosis needs on fault-free copies of it: the observers' "
+            "model (identified or the URDF), the Kalman intensity and the detector calibration, "
+            "and save them as one JSON file for fdi.load_fitted and fdi.simulate(s, fitted=...)."
+        ),
+    )
+    fit.add_argument("scenario", help="shipped scenario name or TOML path")
+    fit.add_argument("--out", type=Path, required=True, help="fit file to write (.json)")
+    fit.add_argument("--json", action="store_true", help="print the fit's summary as JSON")
+    fit.add_argument(
+        "--no-cache", action="store_true", help="refit even if the fit cache has the fit"
+    )
+
     scenario = sub.add_parser("scenario", help="make scenarios: `fdi scenario new --robot NAME`")
     scenario_sub = scenario.add_subparsers(dest="scenario_command", required=True, metavar="ACTION")
     new = scenario_sub.add_parser(
@@ -253,6 +269,8 @@ def _dispatch(args: argparse.Namespace) -> int:
         return _cmd_scenarios(args)
     if args.command == "calibrate":
         return _cmd_calibrate(args)
+    if args.command == "fit":
+        return _cmd_fit(args)
     if args.command == "scenario":
         return _cmd_scenario_new(args)
     if args.command == "faults":
@@ -417,11 +435,40 @@ def _cmd_scenario_new(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_fit(args: argparse.Namespace) -> int:
+    from fdi.scenario import Scenario
+    from fdi.sim.fit import fit
+
+    if args.out.suffix != ".json":
+        raise ConfigError(
+            f"fit file must end in .json, got {args.out.name!r}", key="--out", source="command line"
+        )
+    scenario = Scenario.load(args.scenario)
+    check_file(args.out)  # before the work: a read-only folder, a folder in the way
+    fitted = fit(scenario, cache=not args.no_cache)
+    path = fitted.save(args.out)
+    prov = fitted.provenance
+    summary = {
+        "file": str(path),
+        "fingerprint": fitted.fingerprint,
+        "diagnosed": fitted.diagnosed,
+        "model": (prov.get("model") or {}).get("source"),
+        "intensity": fitted.intensity,
+        "calibration": None if fitted.calibration is None else fitted.calibration.fingerprint,
+    }
+    if args.json:
+        _print_json(summary)
+    else:
+        for key, value in summary.items():
+            print(f"{key}: {value}")
+    return 0
+
+
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from fdi.monitor.wiring import warmup_steps
     from fdi.scenario import Scenario
-    from fdi.sim.calibration import calibrate_scenario, holdout_rates
     from fdi.sim.calibration_report import format_report, report, with_holdout
+    from fdi.sim.fit import calibration_scenario, fit, holdout_rates
 
     for flag, value, least in (("--runs", args.runs, 1), ("--holdout-runs", args.holdout_runs, 0)):
         if value is not None and value < least:
@@ -450,9 +497,16 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     if budget is not None:
         print(f"fdi: warning: {_one_line(budget)}", file=sys.stderr)
     check_file(args.out)  # before the work: a read-only folder, a folder in the way
-    cache = not args.no_cache
-    cal = calibrate_scenario(scenario, runs=args.runs, cache=cache)
-    rates = holdout_rates(scenario, cal, n_holdout, cache=cache) if n_holdout > 0 else {}
+    fitting = calibration_scenario(scenario, args.runs)
+    fitted = fit(fitting, cache=not args.no_cache)
+    if fitted.calibration is None:
+        raise ConfigError(
+            "the scenario runs no diagnosis: nothing to calibrate",
+            key="diagnosis.enabled",
+            source=scenario.name,
+        )
+    cal = fitted.calibration
+    rates = holdout_rates(fitting, cal, n_holdout, fitted=fitted) if n_holdout > 0 else {}
     path = with_holdout(cal, rates).save(args.out)
     warm = scenario.duration - warmup_steps(scenario.diagnosis, scenario.dt) * scenario.dt
     table = report(cal, rates, run_seconds=warm)

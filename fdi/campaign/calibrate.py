@@ -2,7 +2,7 @@
 
 The thresholds are fitted on fault-free copies of the base scenario with the
 controller and the Kalman settings of the runs they serve (the intensity
-:mod:`fdi.campaign.intensity` fitted; :func:`fdi.sim.calibration.calibrate_scenario`,
+:mod:`fdi.campaign.intensity` fitted; :func:`fdi.sim.fit.calibrate_scenario`,
 ``diagnosis.calibration_runs`` runs, through the calibration cache), saved as
 ``DIR/calibration.toml`` (one file per controller kind when there are several),
 and every run's ``diagnosis.calibration`` points at the file, so that workers
@@ -19,7 +19,7 @@ import dataclasses
 from pathlib import Path
 
 from fdi.campaign.plan import CampaignPlan
-from fdi.sim.calibration import calibrate_scenario
+from fdi.sim.fit import calibrate_scenario
 from fdi.sim.prepare import diagnosis_enabled
 
 __all__ = ["calibrated"]
@@ -35,7 +35,7 @@ def calibrated(plan: CampaignPlan, root: Path, *, cache: bool = True) -> Campaig
     Args:
         plan: The campaign's plan.
         root: The campaign's folder.
-        cache: Use the calibration cache (see :mod:`fdi.sim.calibration`).
+        cache: Use the fit cache (see :mod:`fdi.sim.fit`).
     """
     if not diagnosis_enabled(plan.base) or plan.base.diagnosis.calibration:
         return plan

@@ -2,8 +2,7 @@
 
 With ``diagnosis.model = "identified"`` in the base scenario, the model is fitted
 on fault-free runs of the base scenario's arm (:class:`fdi.sim.identification.Identifier`,
-``diagnosis.identification_runs`` excitation runs, checked on held-out motions,
-through the model cache) once per
+``diagnosis.identification_runs`` excitation runs, checked on held-out motions) once per
 physical arm (robot and plant) among the runs, saved as ``DIR/model.toml``
 (``DIR/model-<i>.toml`` when there are several arms), and every run's
 ``diagnosis.model`` (and the base's) points at its file, so that the Kalman
@@ -25,7 +24,7 @@ from fdi._output import write_bytes
 from fdi.campaign.plan import CampaignPlan
 from fdi.monitor.spec import MODEL_IDENTIFIED
 from fdi.scenario import Scenario
-from fdi.sim.identification import Identifier, ModelCache
+from fdi.sim.identification import Identifier
 from fdi.sim.prepare import RobotCache, diagnosis_enabled
 
 __all__ = ["identified"]
@@ -40,7 +39,7 @@ def _with_model(scenario: Scenario, path: Path) -> Scenario:
     return scenario.replace(diagnosis=dataclasses.replace(scenario.diagnosis, model=str(path)))
 
 
-def identified(plan: CampaignPlan, root: Path, *, cache: bool = True) -> CampaignPlan:
+def identified(plan: CampaignPlan, root: Path) -> CampaignPlan:
     """Identify each physical arm once on fault-free runs; point every run at its model file.
 
     Without a diagnosis, or unless the base scenario asks for ``"identified"``, the
@@ -49,12 +48,11 @@ def identified(plan: CampaignPlan, root: Path, *, cache: bool = True) -> Campaig
 
     Args:
         plan: The campaign's plan.
-        root: The campaign's folder.
-        cache: Use the model cache (see :mod:`fdi.sim.identification`).
+        root: The campaign's folder (its model files persist the fit).
     """
     if not diagnosis_enabled(plan.base) or plan.base.diagnosis.model != MODEL_IDENTIFIED:
         return plan
-    identifier = Identifier(RobotCache(), ModelCache() if cache else None)
+    identifier = Identifier(RobotCache())
     if plan.fit is not None:
         path = root / "model.toml"
         if not path.is_file():

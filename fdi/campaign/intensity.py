@@ -3,14 +3,14 @@
 With ``diagnosis.kalman.disturbance_intensity = "calibrated"`` in the base
 scenario, the intensity is fitted on fault-free copies
 (:class:`fdi.sim.calibration_kalman.IntensityFitter`, ``diagnosis.calibration_runs``
-runs, through its disk cache) once per distinct fit (:func:`fingerprint
+runs) once per distinct fit (:func:`fingerprint
 <fdi.sim.calibration_kalman.fingerprint>`: the arm, controller, sensors, model and
 Kalman settings; one per controller kind of a campaign), after the model
 (:mod:`fdi.campaign.identify`) and before the detectors (:mod:`fdi.campaign.calibrate`),
 as :func:`fdi.simulate` does. Every run's ``disturbance_intensity`` becomes the
-fitted number, so that the calibration and the workers use it and never fit it,
-whether or not their disk cache holds it (a cluster's workers have caches of their
-own). The base scenario keeps ``"calibrated"``: the calibration of a controller
+fitted number, so that the calibration and the workers use it and never fit it
+(a cluster's workers have caches of their own). The base scenario keeps
+``"calibrated"``: the calibration of a controller
 takes the number of that controller's runs. A plan with a fitting scenario
 (:attr:`~fdi.campaign.plan.CampaignPlan.fit`) fits on it, with each run's
 controller, and hands the number to every run whatever its motion.
@@ -34,7 +34,7 @@ def _shared(scenario: Scenario) -> Scenario:
     return scenario.replace(name="", seed=0, faults=())
 
 
-def intensity_fitted(plan: CampaignPlan, *, cache: bool = True) -> CampaignPlan:
+def intensity_fitted(plan: CampaignPlan) -> CampaignPlan:
     """Fit the Kalman intensity once per distinct fit; give every run the number.
 
     Without a diagnosis, or unless the base scenario asks for ``"calibrated"``, the
@@ -43,7 +43,6 @@ def intensity_fitted(plan: CampaignPlan, *, cache: bool = True) -> CampaignPlan:
 
     Args:
         plan: The campaign's plan.
-        cache: Use the intensity cache (see :mod:`fdi.sim.calibration_kalman`).
 
     Raises:
         ConfigError: If a fit fails (every copy diverged, or the filter is not
@@ -52,7 +51,7 @@ def intensity_fitted(plan: CampaignPlan, *, cache: bool = True) -> CampaignPlan:
     spec = plan.base.diagnosis
     if not diagnosis_enabled(plan.base) or spec.kalman.disturbance_intensity != CALIBRATED:
         return plan
-    fitter = IntensityFitter(RobotCache(), use_cache=cache)
+    fitter = IntensityFitter(RobotCache())
     # the runs differ in name, seed and faults, none of which the fit reads: one lookup
     # (a hash of the scenario and the model file) per distinct rest
     fitted: dict[Scenario, KalmanSpec] = {}

@@ -102,7 +102,7 @@ class Sizer:
     def sigma(self) -> tuple[np.ndarray, ...]:
         """:func:`residual_sigma` of the base's calibration (primary detector first)."""
         if self._sigma is None:
-            from fdi.sim.calibration import calibrate_scenario
+            from fdi.sim.fit import calibrate_scenario
 
             cal = calibrate_scenario(self.base.replace(name=f"{self.base.name}-calibration"))
             primary = self.base.diagnosis.primary

@@ -17,7 +17,7 @@ with the fingerprint of the scenario parts it depends on;
 
 Fitting a set on a diagnosis's observer series is
 :func:`fdi.monitor.wiring.calibrate_series`; fitting it on fault-free copies of
-a scenario is :func:`fdi.sim.calibration.calibrate_scenario`.
+a scenario is :func:`fdi.sim.fit.calibrate_scenario`.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@
   validity check and online isolation of one lockstep batch.
 - :func:`calibrate_series`: every detector of a diagnosis fitted on fault-free
   observer series into a :class:`fdi.detect.CalibrationSet` (fitting it on
-  fault-free copies of a scenario is :func:`fdi.sim.calibration.calibrate_scenario`).
+  fault-free copies of a scenario is :func:`fdi.sim.fit.calibrate_scenario`).
 """
 
 from __future__ import annotations

@@ -1,22 +1,19 @@
-"""A scenario's detector calibration: a saved set, a cached fit, or a fit on fault-free copies.
+"""A scenario's detector calibration: a saved set, or a fit on fault-free copies.
 
 :class:`Calibrator` finds the calibration of each diagnosed scenario that
-:func:`fdi.sim.prepare.prepare` hands it:
+:func:`fdi.sim.fit.fit` hands it (with its model a file and its Kalman intensity
+a number):
 
-1. the set the scenario names (``diagnosis.calibration``), read once per file;
+1. the set the scenario names (``diagnosis.calibration``), read once per file
+   and checked against the scenario;
 2. otherwise one fitted earlier in this call for the same :func:`fingerprint`
-   (the scenarios of a family share the fit of the first of them), or one in
-   the disk cache (:class:`CalibrationCache`) under its :func:`cache_key`;
+   (the scenarios of a family share the fit of the first of them);
 3. otherwise a fit (:func:`fit_calibration`) on ``diagnosis.calibration_runs``
-   fault-free copies of the scenario, simulated here in one batch and then
-   written to the cache. The copies take the length the fit needs
-   (:func:`fitting_durations`): the scenario's, or longer when a detector finds
-   too little fault-free data in them.
+   fault-free copies of the scenario, simulated here in one batch. The copies take
+   the length the fit needs (:func:`fitting_durations`): the scenario's, or longer
+   when a detector finds too little fault-free data in them.
 
-The disk cache is a folder of ``<cache key>.toml`` sets: ``$FDI_CACHE_DIR``, else
-``$XDG_CACHE_HOME/pin-fdi/calibrations``, else ``~/.cache/pin-fdi/calibrations``.
-Files are written atomically; one that does not read is ignored with a warning
-and refitted. ``cache=False`` (``--no-cache``) neither reads nor writes it.
+Fits are cached on disk as part of the scenario's whole fit (:class:`fdi.sim.fit.FitCache`).
 """
 
 from __future__ import annotations
@@ -25,7 +22,6 @@ import dataclasses
 import hashlib
 import json
 import math
-import warnings
 from pathlib import Path
 from typing import Any
 
@@ -33,32 +29,24 @@ from fdi._config import to_dict
 from fdi._version import __version__
 from fdi.detect.calibration_set import CalibrationSet
 from fdi.detect.registry import detector_entry
-from fdi.errors import ConfigError, FdiError, ShortDataError
+from fdi.errors import ConfigError, ShortDataError
 from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL
 from fdi.monitor.wiring import calibrate_series
 from fdi.scenario import Scenario
 from fdi.sim.calibration_context import calibration_context
-from fdi.sim.calibration_kalman import IntensityFitter
-from fdi.sim.disk_cache import CACHE_ENV, FileCache, default_cache_dir
-from fdi.sim.holdout import fault_free_outputs, holdout_rates
-from fdi.sim.identification import Identifier, ModelCache, model_digest
+from fdi.sim.holdout import fault_free_outputs
+from fdi.sim.identification import model_digest
 from fdi.sim.prepare import RobotCache
 from fdi.sim.true_arm import plant_record
 
 __all__ = [
-    "CACHE_ENV",
-    "CalibrationCache",
     "Calibrator",
-    "cache_key",
-    "calibrate_scenario",
     "calibration_context",
-    "default_cache_dir",
     "fault_free_outputs",
     "fingerprint",
     "fingerprint_parts",
     "fit_calibration",
     "fitting_durations",
-    "holdout_rates",
     "sensor_model",
 ]
 
@@ -129,87 +117,18 @@ def fingerprint_parts(scenario: Scenario) -> dict[str, Any]:
     return parts
 
 
-def cache_key(scenario: Scenario) -> str:
-    """Name of the scenario's fit in the disk cache: its :func:`fingerprint` and seed.
-
-    The fault-free copies take seeds derived from the scenario's, so the fit
-    depends on it too: a cached fit is exactly the one this scenario would make.
-    """
-    return f"{fingerprint(scenario)}-{scenario.seed:x}"
-
-
-class CalibrationCache(FileCache):
-    """Fitted calibration sets on disk, one ``<cache key>.toml`` each (:func:`cache_key`).
-
-    Args:
-        folder: The folder (default: :func:`default_cache_dir`, read when used).
-
-    Attributes:
-        hits: Sets read from the folder so far.
-        writes: Sets written so far.
-    """
-
-    def __init__(self, folder: str | Path | None = None) -> None:
-        super().__init__(folder, default_cache_dir)
-
-    def get(self, key: str, fp: str) -> CalibrationSet | None:
-        """The set cached under ``key`` for fingerprint ``fp``, or ``None``.
-
-        ``None`` also for a file that does not read or records another
-        fingerprint, with a warning (the caller refits and overwrites it).
-        """
-        path = self.path(key)
-        if not path.is_file():
-            return None
-        try:
-            cal = CalibrationSet.load(path)
-        except (FdiError, OSError, ValueError) as e:
-            warnings.warn(
-                f"ignoring the unreadable cached calibration {path} ({e}); fitting it anew",
-                RuntimeWarning,
-                stacklevel=2,
-            )
-            return None
-        if cal.fingerprint != fp:
-            warnings.warn(
-                f"ignoring the cached calibration {path}: it records fingerprint "
-                f"{cal.fingerprint!r}; fitting it anew",
-                RuntimeWarning,
-                stacklevel=2,
-            )
-            return None
-        self.hits += 1
-        return cal
-
-    def put(self, key: str, cal: CalibrationSet) -> Path | None:
-        """Write ``cal`` under ``key`` (atomically); ``None`` if the folder is not writable."""
-        try:
-            path = cal.save(self.path(key))
-        except OSError as e:
-            warnings.warn(
-                f"could not write the calibration cache {self.folder} ({e})",
-                RuntimeWarning,
-                stacklevel=2,
-            )
-            return None
-        self.writes += 1
-        return path
-
-
 class Calibrator:
     """The calibration of each diagnosed scenario (see the module docstring).
 
     Args:
         robots: Robot cache to load through.
-        cache: Disk cache of fitted sets; ``None`` neither reads nor writes one.
 
     Attributes:
-        fits: Calibrations fitted (not found in a file or the cache) so far.
+        fits: Calibrations fitted (not read from a file) so far.
     """
 
-    def __init__(self, robots: RobotCache, cache: CalibrationCache | None = None) -> None:
+    def __init__(self, robots: RobotCache) -> None:
         self.robots = robots
-        self.cache = cache
         self.fits = 0
         self._fitted: dict[str, CalibrationSet] = {}
         self._loaded: dict[tuple[str, int, int], CalibrationSet] = {}
@@ -243,22 +162,8 @@ class Calibrator:
             return cal
         fp = fingerprint(scenario)
         if fp not in self._fitted:
-            key = cache_key(scenario)
-            cached = self.cache.get(key, fp) if self.cache is not None else None
-            if cached is not None and not _covers(cached, scenario, nominal.nv):
-                warnings.warn(
-                    f"ignoring the cached calibration {key}: it does not "
-                    f"cover {scenario.name!r}; fitting it anew",
-                    RuntimeWarning,
-                    stacklevel=2,
-                )
-                cached = None
-            if cached is None:
-                cached = fit_calibration(scenario, self.robots)
-                self.fits += 1
-                if self.cache is not None:
-                    self.cache.put(key, cached)
-            self._fitted[fp] = cached
+            self._fitted[fp] = fit_calibration(scenario, self.robots)
+            self.fits += 1
         return self._fitted[fp]
 
     def _load(self, path: Path) -> CalibrationSet:
@@ -271,21 +176,6 @@ class Calibrator:
         if key not in self._loaded:
             self._loaded[key] = CalibrationSet.load(path)
         return self._loaded[key]
-
-
-def _covers(cal: CalibrationSet, scenario: Scenario, nv: int) -> bool:
-    """Whether ``cal`` has every detector of ``scenario`` for its robot and period."""
-    try:
-        cal.check(
-            scenario.diagnosis.detector_names,
-            nv=nv,
-            dt=scenario.dt,
-            sensors=sensor_model(scenario),
-            context=calibration_context(scenario, nv),
-        )
-    except ConfigError:
-        return False
-    return True
 
 
 def sensor_model(scenario: Scenario) -> dict[str, float]:
@@ -350,28 +240,3 @@ def fitting_durations(scenario: Scenario) -> list[float]:
         nxt = min(max(2.0 * lengths[-1], FIT_COPY_S), FIT_COPY_MAX_S)
         lengths.append(round(math.ceil(nxt / dt - 1e-9) * dt, 9))
     return lengths
-
-
-def calibrate_scenario(
-    scenario: Scenario | str, runs: int | None = None, *, cache: bool = True
-) -> CalibrationSet:
-    """Fit a scenario's detectors on fault-free copies of it (or take the cached fit).
-
-    Args:
-        scenario: A :class:`fdi.Scenario`, or a shipped scenario name or path.
-        runs: Fault-free runs (default: the scenario's ``diagnosis.calibration_runs``).
-        cache: Read and write the disk cache (:class:`CalibrationCache`); ``False`` refits.
-    """
-    s = scenario if isinstance(scenario, Scenario) else Scenario.load(str(scenario))
-    diag = dataclasses.replace(s.diagnosis, calibration="")
-    if runs is not None:
-        diag = dataclasses.replace(diag, calibration_runs=runs)
-    robots = RobotCache()
-    # the identifier owns the model's file while the set is fitted (a temporary
-    # folder without a cache, removed when the identifier goes)
-    identifier = Identifier(robots, ModelCache() if cache else None)
-    s = identifier(s.replace(diagnosis=diag))
-    s = IntensityFitter(robots, use_cache=cache)(s)
-    cal = Calibrator(robots, CalibrationCache() if cache else None)(s)
-    del identifier
-    return cal

@@ -43,8 +43,8 @@ on the copies' measured samples and commands, which gives the NIS the loop's
 observer would compute on them. The fit runs before the calibration, whose
 detectors (the χ² test of the NIS among them) are then fitted with the number.
 
-:class:`IntensityFitter` caches the fit per :func:`fingerprint`, in memory and
-in the ``kalman`` folder of the calibration cache.
+:class:`IntensityFitter` keeps the fit per :func:`fingerprint` for one call; on disk
+it is cached as part of the scenario's whole fit (:class:`fdi.sim.fit.FitCache`).
 """
 
 from __future__ import annotations
@@ -53,22 +53,17 @@ import dataclasses
 import hashlib
 import json
 import math
-import warnings
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from fdi import _toml
 from fdi._config import to_dict
-from fdi._output import write_text
 from fdi.errors import ConfigError
 from fdi.monitor.spec import MODEL_IDENTIFIED
 from fdi.monitor.wiring import warmup_steps
 from fdi.observers.kalman import CALIBRATED, DEFAULT_INTENSITY
 from fdi.robot import Robot
 from fdi.scenario import Scenario
-from fdi.sim.disk_cache import FileCache, default_cache_dir
 from fdi.sim.estimate import GATE_RATE
 from fdi.sim.execute import make_diagnosis
 from fdi.sim.identification import fault_free_runs, model_digest
@@ -95,8 +90,6 @@ BOUNDS = (DEFAULT_INTENSITY, 1e4)
 #: calibration use others).
 _SALT = 0xC0F1D
 _HOLDOUT_SALT = 0xC0F1E
-#: Value of a cached file's ``format`` key.
-_FORMAT = "fdi.kalman_intensity"
 
 
 def _gate(nv: int) -> float:
@@ -300,19 +293,13 @@ class IntensityFitter:
 
     Args:
         robots: Robot cache to load through.
-        cache: Cache folder (default: the calibration cache's ``kalman`` folder);
-            ``None`` with ``use_cache=False`` neither reads nor writes one.
-        use_cache: Read and write the disk cache.
 
     Attributes:
-        fits: Intensities fitted (not found in this call or the cache) so far.
+        fits: Intensities fitted (not found in this call) so far.
     """
 
-    def __init__(
-        self, robots: RobotCache, cache: str | Path | None = None, *, use_cache: bool = True
-    ) -> None:
+    def __init__(self, robots: RobotCache) -> None:
         self.robots = robots
-        self.cache = FileCache(cache, lambda: default_cache_dir() / "kalman") if use_cache else None
         self.fits = 0
         self._done: dict[str, IntensityFit] = {}
 
@@ -336,47 +323,9 @@ class IntensityFitter:
         return _with_intensity(scenario, self.fit(scenario).intensity)
 
     def fit(self, scenario: Scenario) -> IntensityFit:
-        """The fit of ``scenario`` (from this call, the disk cache, or new)."""
+        """The fit of ``scenario`` (from this call, or new)."""
         fp = fingerprint(scenario)
         if fp not in self._done:
-            fit = self._read(fp)
-            if fit is None:
-                fit = fit_intensity(scenario, self.robots)
-                self.fits += 1
-                self._write(fp, fit)
-            self._done[fp] = fit
+            self._done[fp] = fit_intensity(scenario, self.robots)
+            self.fits += 1
         return self._done[fp]
-
-    def _read(self, fp: str) -> IntensityFit | None:
-        if self.cache is None or not self.cache.path(fp).is_file():
-            return None
-        path = self.cache.path(fp)
-        try:
-            table = _toml.loads(path.read_text(), source=str(path))
-            if table.pop("format", None) != _FORMAT:
-                raise ValueError(f"not a {_FORMAT} file")
-            fit = IntensityFit(**table)
-        except (ConfigError, OSError, TypeError, ValueError) as e:
-            warnings.warn(
-                f"ignoring the unreadable cached Kalman intensity {path} ({e}); fitting it anew",
-                RuntimeWarning,
-                stacklevel=3,
-            )
-            return None
-        self.cache.hits += 1
-        return fit
-
-    def _write(self, fp: str, fit: IntensityFit) -> None:
-        if self.cache is None:
-            return
-        path = self.cache.path(fp)
-        try:
-            write_text(path, _toml.dumps({"format": _FORMAT, **dataclasses.asdict(fit)}))
-        except OSError as e:
-            warnings.warn(
-                f"could not write the Kalman intensity cache {path.parent} ({e})",
-                RuntimeWarning,
-                stacklevel=3,
-            )
-            return
-        self.cache.writes += 1

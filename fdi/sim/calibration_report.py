@@ -3,7 +3,7 @@
 For every detector of a fitted :class:`~fdi.detect.calibration_set.CalibrationSet`:
 the method that set its threshold, the threshold (the range over the channels
 when they differ), the false-alarm rate the fit predicts per run-hour, and the
-alarms counted on held-out fault-free runs (:func:`fdi.sim.calibration.holdout_rates`)
+alarms counted on held-out fault-free runs (:func:`fdi.sim.fit.holdout_rates`)
 with their exact 95 % Poisson interval (:func:`fdi.detect.rates.poisson_interval`).
 Warnings say where the data cannot support the target: a tail fit that
 extrapolates (and the fault-free time that would set the threshold from the

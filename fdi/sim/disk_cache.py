@@ -1,9 +1,9 @@
-"""The on-disk cache folder of fitted calibrations and identified models.
+"""The on-disk cache folder of fits (:class:`fdi.sim.fit.FitCache`).
 
 ``$FDI_CACHE_DIR``, else ``$XDG_CACHE_HOME/pin-fdi/calibrations``, else
-``~/.cache/pin-fdi/calibrations``; identified models go to its ``models``
-subfolder. :class:`FileCache` is what the two caches share: a folder (read
-from the environment when used) and one ``<key>.toml`` file per entry.
+``~/.cache/pin-fdi/calibrations``; fits go to its ``fits`` subfolder.
+:class:`FileCache` is a folder (read from the environment when used) of one
+file per key, counting reads and writes.
 """
 
 from __future__ import annotations
@@ -14,12 +14,12 @@ from pathlib import Path
 
 __all__ = ["CACHE_ENV", "FileCache", "default_cache_dir"]
 
-#: Environment variable naming the calibration cache folder.
+#: Environment variable naming the cache folder.
 CACHE_ENV = "FDI_CACHE_DIR"
 
 
 def default_cache_dir() -> Path:
-    """The calibration cache folder (see the module docstring)."""
+    """The cache folder (see the module docstring)."""
     env = os.environ.get(CACHE_ENV)
     if env:
         return Path(env)
@@ -29,7 +29,7 @@ def default_cache_dir() -> Path:
 
 
 class FileCache:
-    """A folder of ``<key>.toml`` entries, counting reads and writes.
+    """A folder of one file per key (``<key>.toml`` unless :meth:`path` says else).
 
     Args:
         folder: The folder; ``None``: ``default()``, read when used.

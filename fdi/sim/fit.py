@@ -15,7 +15,9 @@ this order (each part on fault-free copies of the scenario's physical arm):
 
 :class:`Fitter` makes each fit once per :attr:`~fdi.sim.fitted.Fitted.fingerprint`
 in one call (the scenarios of a family share the fit of the first of them) and
-keeps it in the disk cache (:class:`FitCache`): one ``<fingerprint>-<seed>.json``
+keeps it in the disk cache (:class:`FitCache`) when it fits anything
+(:func:`fits_anything`; a fit that only reads the files a scenario names is not
+cached): one ``<fingerprint>-<seed>.json``
 file per fit in the ``fits`` folder of the cache folder
 (:func:`fdi.sim.disk_cache.default_cache_dir`). The seed is in the file's name
 because the calibration's copies draw their noise from it: a cached fit is
@@ -30,21 +32,36 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from fdi._version import __version__
-from fdi.errors import FdiError
+from fdi.detect.calibration_set import CalibrationSet
+from fdi.detect.events import alarm_onsets
+from fdi.detect.rates import RateEstimate
+from fdi.errors import ConfigError, FdiError
 from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL
+from fdi.monitor.wiring import detector_slots, stack, warmup_steps
 from fdi.observers.kalman import CALIBRATED
 from fdi.scenario import Scenario
 from fdi.sim.calibration import Calibrator
 from fdi.sim.calibration_kalman import IntensityFit, IntensityFitter, intensity_seeds
 from fdi.sim.disk_cache import FileCache, default_cache_dir
 from fdi.sim.fitted import Fitted, fit_fingerprint, fit_record, load_fitted
-from fdi.sim.holdout import copy_seeds
+from fdi.sim.holdout import copy_seeds, fault_free_outputs
 from fdi.sim.identification import Identifier
 from fdi.sim.identification import copy_seeds as identification_seeds
 from fdi.sim.prepare import RobotCache, load_model
 
-__all__ = ["FitCache", "Fitter", "default_fit_dir", "fit"]
+__all__ = [
+    "FitCache",
+    "Fitter",
+    "calibrate_scenario",
+    "calibration_scenario",
+    "default_fit_dir",
+    "fit",
+    "fits_anything",
+    "holdout_rates",
+]
 
 log = logging.getLogger("fdi.fit")
 
@@ -142,15 +159,33 @@ class Fitter:
         record = fit_record(scenario)
         fp = fit_fingerprint(record)
         if fp not in self._done:
+            # a scenario that names every part (a model file or the URDF, a number, a
+            # saved set) is read, not fitted: nothing to cache
+            cache = self.cache if fits_anything(scenario, record) else None
             key = f"{fp}-{scenario.seed:x}"
-            got = self.cache.get(key, fp) if self.cache is not None else None
+            got = cache.get(key, fp) if cache is not None else None
             if got is None:
                 got = _fit(scenario, self.robots, record, fp)
                 self.fits += 1
-                if self.cache is not None:
-                    self.cache.put(key, got)
+                if cache is not None:
+                    cache.put(key, got)
             self._done[fp] = got
         return self._done[fp]
+
+
+def fits_anything(scenario: Scenario, record: dict[str, Any] | None = None) -> bool:
+    """Whether ``scenario``'s fit fits a part on fault-free copies (else it only reads files).
+
+    That is a diagnosed scenario with ``"identified"``, ``"calibrated"`` or no
+    ``diagnosis.calibration``.
+    """
+    diagnosed = fit_record(scenario)["diagnosed"] if record is None else record["diagnosed"]
+    spec = scenario.diagnosis
+    return bool(diagnosed) and (
+        spec.model == MODEL_IDENTIFIED
+        or spec.kalman.disturbance_intensity == CALIBRATED
+        or not spec.calibration
+    )
 
 
 def fit(scenario: Scenario | str, *, cache: bool = True) -> Fitted:
@@ -171,6 +206,95 @@ def fit(scenario: Scenario | str, *, cache: bool = True) -> Fitted:
     return Fitter(cache=cache)(s)
 
 
+def calibration_scenario(scenario: Scenario | str, runs: int | None = None) -> Scenario:
+    """The scenario whose fit calibrates ``scenario``'s detectors anew.
+
+    Its ``diagnosis.calibration`` emptied (a fit, not a saved set) and, given
+    ``runs``, ``diagnosis.calibration_runs`` set to it.
+    """
+    s = scenario if isinstance(scenario, Scenario) else Scenario.load(str(scenario))
+    diag = dataclasses.replace(s.diagnosis, calibration="")
+    if runs is not None:
+        diag = dataclasses.replace(diag, calibration_runs=runs)
+    return s.replace(diagnosis=diag)
+
+
+def calibrate_scenario(
+    scenario: Scenario | str, runs: int | None = None, *, cache: bool = True
+) -> CalibrationSet:
+    """Fit a scenario's detectors on fault-free copies of it: its fit's calibration.
+
+    Args:
+        scenario: A :class:`fdi.Scenario`, or a shipped scenario name or path.
+        runs: Fault-free runs (default: the scenario's ``diagnosis.calibration_runs``).
+        cache: Read and write the fit cache (:class:`FitCache`); ``False`` refits.
+
+    Raises:
+        ConfigError: The scenario runs no diagnosis, or its fit fails.
+    """
+    s = calibration_scenario(scenario, runs)
+    fitted = fit(s, cache=cache)
+    if fitted.calibration is None:
+        raise ConfigError(
+            "the scenario runs no diagnosis: nothing to calibrate",
+            key="diagnosis.enabled",
+            source=s.name,
+        )
+    return fitted.calibration
+
+
+def holdout_rates(
+    scenario: Scenario | str,
+    cal: CalibrationSet,
+    runs: int | None = None,
+    *,
+    robots: RobotCache | None = None,
+    cache: bool = True,
+    fitted: Fitted | None = None,
+) -> dict[str, RateEstimate]:
+    """Count each calibrated detector's false alarms on fault-free runs it was not fitted on.
+
+    The held-out copies are those of :func:`~fdi.sim.holdout.fault_free_outputs` with
+    ``holdout``: the same arm, trajectory and sensors, new noise seeds, the observers
+    on the fit's model and Kalman intensity. Each detector runs (offline, which gives
+    the loop's alarms) on its input after the observer warm-up, and its alarm onsets
+    are counted over every channel.
+
+    Args:
+        scenario: The scenario (or a shipped name or path) the set was fitted for.
+        cal: The calibration set.
+        runs: Held-out runs (default: the scenario's ``diagnosis.holdout_runs``), >= 1.
+        robots: Robot cache to load through.
+        cache: Read and write the fit cache when ``fitted`` is not given.
+        fitted: The scenario's fit (default: :func:`fit`).
+
+    Returns:
+        Detector name -> its alarm count and the fault-free hours it was counted on.
+    """
+    s = scenario if isinstance(scenario, Scenario) else Scenario.load(str(scenario))
+    spec = s.diagnosis
+    n_runs = spec.holdout_runs if runs is None else runs
+    if n_runs < 1:
+        raise ConfigError(f"must be >= 1, got {n_runs}", key="diagnosis.holdout_runs")
+    robots = robots if robots is not None else RobotCache()
+    if fitted is None:
+        fitted = Fitter(robots, cache=cache)(s)
+    else:
+        fitted.check(s)
+    series, n_ok, _ = fault_free_outputs(s, robots, n_runs, holdout=True, fitted=fitted)
+    nominal = robots(s.robot, options=s.robot_options)
+    k0 = warmup_steps(spec, s.dt)
+    warm = {name: a[k0:] for name, a in series.items()}
+    n = next(iter(warm.values())).shape[0]
+    hours = n * n_ok * s.dt / 3600.0
+    out = {}
+    for slot in detector_slots(spec, nominal.nv, tuple(nominal.joint_names)):
+        trace = cal.detectors[slot.name].make_detector().run(stack(slot, warm))
+        alarms = int(np.count_nonzero(alarm_onsets(trace.alarms, trace.t)))
+        out[slot.name] = RateEstimate(alarms=alarms, hours=hours)
+    return out
+
+
 def _fit(scenario: Scenario, robots: RobotCache, record: dict[str, Any], fp: str) -> Fitted:
     """Fit ``scenario`` (see the module docstring); nothing is read from or written to a cache."""
     provenance: dict[str, Any] = {
@@ -180,7 +304,8 @@ def _fit(scenario: Scenario, robots: RobotCache, record: dict[str, Any], fp: str
     }
     if not record["diagnosed"]:
         return Fitted(fp, record, False, provenance=provenance)
-    log.info("fitting the diagnosis of %r on fault-free copies of it", scenario.name)
+    if fits_anything(scenario, record):
+        log.info("fitting the diagnosis of %r on fault-free copies of it", scenario.name)
     spec = scenario.diagnosis
     nominal = robots(scenario.robot, options=scenario.robot_options)
     # the stages hand on a private copy whose model is a file and intensity a number
@@ -190,7 +315,7 @@ def _fit(scenario: Scenario, robots: RobotCache, record: dict[str, Any], fp: str
     if resolved.diagnosis.model != MODEL_NOMINAL:
         model = load_model(resolved.diagnosis.model, nominal, source=scenario.name)
     provenance["model"] = _model_provenance(scenario, model)
-    kalman = IntensityFitter(robots, use_cache=False)
+    kalman = IntensityFitter(robots)
     intensity_fit = None
     if spec.kalman.disturbance_intensity == CALIBRATED:
         intensity_fit = kalman.fit(resolved)

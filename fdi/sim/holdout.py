@@ -1,29 +1,27 @@
-"""Fault-free copies of a scenario, and the held-out check of a calibration on them.
+"""Fault-free copies of a scenario: those a calibration is fitted on, and held-out ones.
 
 :func:`fault_free_outputs` runs fault-free copies of a scenario in one batch:
 the copies a calibration is fitted on, or (``holdout``) copies on another seed
-sequence that the fit never sees. :func:`holdout_rates` counts each calibrated
-detector's false alarms on held-out copies.
+sequence that the fit never sees (:func:`fdi.sim.fit.holdout_rates` counts each
+calibrated detector's false alarms on them).
 """
 
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from fdi.detect.calibration_set import CalibrationSet
-from fdi.detect.events import alarm_onsets
-from fdi.detect.rates import RateEstimate
 from fdi.errors import ConfigError
-from fdi.monitor.wiring import detector_slots, stack, warmup_steps
 from fdi.scenario import Injection, Scenario
-from fdi.sim.calibration_kalman import IntensityFitter
 from fdi.sim.execute import run_group
-from fdi.sim.identification import Identifier, ModelCache
 from fdi.sim.prepare import RobotCache, prepare
 
-__all__ = ["copy_seeds", "fault_free_outputs", "holdout_rates"]
+if TYPE_CHECKING:
+    from fdi.sim.fitted import Fitted
+
+__all__ = ["copy_seeds", "fault_free_outputs"]
 
 #: Tags of the seed sequences of the fault-free copies: the fit's and the held-out check's.
 _FIT_TAG = 0xCA11B
@@ -43,6 +41,7 @@ def fault_free_outputs(
     *,
     holdout: bool = False,
     duration: float | None = None,
+    fitted: Fitted | None = None,
 ) -> tuple[dict[str, np.ndarray], int, str]:
     """The diagnosis outputs of ``runs`` fault-free copies of ``scenario``, run in one batch.
 
@@ -52,7 +51,9 @@ def fault_free_outputs(
     the scenario's: the fit's copies and the held-out copies (``holdout``) draw from
     two different seed sequences, so the held-out check never sees the fit's noise.
     ``duration`` (s, default the scenario's) lengthens them: the trajectory goes on
-    past the scenario's end as it would in a longer run.
+    past the scenario's end as it would in a longer run. ``fitted`` gives the model
+    and Kalman intensity the copies' observers run on (its calibration is not used);
+    without it the scenario names them (a model file or ``"nominal"``, a number).
 
     Returns:
         Output name -> its series over the copies that did not diverge, how many
@@ -75,7 +76,12 @@ def fault_free_outputs(
         base.replace(name=f"{scenario.name}-{what}-{i}", seed=int(seed))
         for i, seed in enumerate(seeds)
     ]
-    result = run_group(prepare(rows, robots), robots)
+    if fitted is None:
+        prepared = prepare(rows, robots)
+    else:  # the observers alone, on the fit's model and intensity
+        observers = dataclasses.replace(fitted, calibration=None)
+        prepared = prepare(rows, robots, fits=lambda _: observers)
+    result = run_group(prepared, robots)
     diag = result.diagnosis
     if diag is None:  # the copies have the diagnosis enabled
         raise ConfigError(f"the {what} runs recorded no diagnosis", source=scenario.name)
@@ -89,53 +95,3 @@ def fault_free_outputs(
     series = {name: a[:, ok] for name, a in diag.outputs.items()}
     n_ok = int(ok.sum())
     return series, n_ok, f"{n_ok} fault-free runs of {scenario.name} ({length:g} s each)"
-
-
-def holdout_rates(
-    scenario: Scenario | str,
-    cal: CalibrationSet,
-    runs: int | None = None,
-    *,
-    robots: RobotCache | None = None,
-    cache: bool = True,
-) -> dict[str, RateEstimate]:
-    """Count each calibrated detector's false alarms on fault-free runs it was not fitted on.
-
-    The held-out copies are those of :func:`fault_free_outputs` with ``holdout``:
-    the same arm, trajectory and sensors, new noise seeds. Each detector runs
-    (offline, which gives the loop's alarms) on its input after the observer
-    warm-up, and its alarm onsets are counted over every channel.
-
-    Args:
-        scenario: The scenario (or a shipped name or path) the set was fitted for.
-        cal: The calibration set.
-        runs: Held-out runs (default: the scenario's ``diagnosis.holdout_runs``), >= 1.
-        robots: Robot cache to load through.
-        cache: Read and write the model and Kalman-intensity disk caches; ``False`` refits.
-
-    Returns:
-        Detector name -> its alarm count and the fault-free hours it was counted on.
-    """
-    s = scenario if isinstance(scenario, Scenario) else Scenario.load(str(scenario))
-    spec = s.diagnosis
-    n_runs = spec.holdout_runs if runs is None else runs
-    if n_runs < 1:
-        raise ConfigError(f"must be >= 1, got {n_runs}", key="diagnosis.holdout_runs")
-    robots = robots if robots is not None else RobotCache()
-    # the model and the Kalman intensity the set was fitted with (cached, or fitted again)
-    identifier = Identifier(robots, ModelCache() if cache else None)
-    s = identifier(s)
-    s = IntensityFitter(robots, use_cache=cache)(s)
-    series, n_ok, _ = fault_free_outputs(s, robots, n_runs, holdout=True)
-    del identifier  # its temporary model file (without a cache) is no longer read
-    nominal = robots(s.robot, options=s.robot_options)
-    k0 = warmup_steps(spec, s.dt)
-    warm = {name: a[k0:] for name, a in series.items()}
-    n = next(iter(warm.values())).shape[0]
-    hours = n * n_ok * s.dt / 3600.0
-    out = {}
-    for slot in detector_slots(spec, nominal.nv, tuple(nominal.joint_names)):
-        trace = cal.detectors[slot.name].make_detector().run(stack(slot, warm))
-        alarms = int(np.count_nonzero(alarm_onsets(trace.alarms, trace.t)))
-        out[slot.name] = RateEstimate(alarms=alarms, hours=hours)
-    return out

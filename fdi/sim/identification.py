@@ -6,30 +6,21 @@ fault-free runs of the scenario's physical arm (robot and plant) under the same
 controller and sensors, following an excitation trajectory designed for the
 fit (or the task: ``[diagnosis.identification]``, see :func:`fit_model`), and
 checked on held-out motions. :class:`Identifier`,
-which :func:`fdi.sim.prepare.prepare` asks before it calibrates, turns such a
-scenario into one whose ``diagnosis.model`` is the model's file:
-
-1. the file of a model identified earlier in this call for the same
-   :func:`fingerprint` (the scenarios of a family share the model of the first);
-2. otherwise the one in the disk cache (:class:`ModelCache`) under its :func:`cache_key`;
-3. otherwise a fit on the copies, simulated here in one batch and then written
-   to the cache.
+which :func:`fdi.sim.fit.fit` asks before the Kalman intensity and the
+calibration, turns such a scenario into a private copy whose
+``diagnosis.model`` is the model's file (in a temporary folder that lives as
+long as the identifier), once per :func:`fingerprint` in a call (the scenarios of
+a family share the model of the first).
 
 The copies drop the faults and the actuator and sensor disturbances (faults
 too), keep the reference steps of a task copy, run without the diagnosis, and take seeds
 derived from the :func:`fingerprint`, not from the scenario's seed: every
 scenario of one physical arm and trajectory (any noise seed, any faults) gets
 the same model, so a calibration saved for one of them holds for the others.
-Since the scenario then names a file, its calibration copies run their
+Since the copy then names a file, its calibration copies run their
 observers on that model, and the calibration's fingerprint holds the file's
-content (:func:`model_digest`).
-
-The disk cache is the ``models`` folder of the calibration cache:
-``$FDI_CACHE_DIR/models``, else ``$XDG_CACHE_HOME/pin-fdi/calibrations/models``,
-else ``~/.cache/pin-fdi/calibrations/models``, one ``<cache key>.toml`` model file
-each, written atomically; one that does not read is ignored with a warning and
-refitted. Without a cache (``cache=None``, ``--no-cache``) the files go to a
-temporary folder that lives as long as the identifier.
+content (:func:`model_digest`). The model is cached on disk as part of the
+scenario's whole fit (:class:`fdi.sim.fit.FitCache`).
 """
 
 from __future__ import annotations
@@ -40,7 +31,6 @@ import hashlib
 import json
 import os
 import tempfile
-import warnings
 from collections.abc import Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -52,14 +42,13 @@ from fdi._config import to_dict
 from fdi._version import __version__
 from fdi.control.factory import ControllerSpec
 from fdi.control.pid_config import SignalSource
-from fdi.errors import ConfigError, FdiError, IdentificationError
+from fdi.errors import ConfigError, IdentificationError
 from fdi.monitor.identification_spec import IdentificationSpec
 from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL, DiagnosisSpec
 from fdi.records import COMPLETED_STATUSES, Run
 from fdi.robot import Robot
 from fdi.scenario import Injection, Scenario
 from fdi.sim.assemble import make_run
-from fdi.sim.disk_cache import FileCache, default_cache_dir
 from fdi.sim.execute import run_group
 from fdi.sim.plan import PlannedReference, plan_reference
 from fdi.sim.prepare import Prepared, RobotCache, prepare
@@ -72,10 +61,7 @@ if TYPE_CHECKING:  # fdi.identify loads scipy: only when a model is fitted or re
 
 __all__ = [
     "Identifier",
-    "ModelCache",
-    "cache_key",
     "copy_seeds",
-    "default_model_dir",
     "excitation_spec",
     "excitation_centre",
     "excitation_for",
@@ -202,15 +188,6 @@ def fingerprint(scenario: Scenario) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def cache_key(scenario: Scenario) -> str:
-    """Name of the scenario's model in the disk cache: its :func:`fingerprint`.
-
-    The copies' seeds derive from the fingerprint too, so the model does not
-    depend on the scenario's own seed.
-    """
-    return fingerprint(scenario)
-
-
 def model_digest(path: str | os.PathLike[str]) -> str:
     """SHA-256 of a model file's bytes (hex, 16 digits); ``"missing"`` for no such file."""
     try:
@@ -220,79 +197,18 @@ def model_digest(path: str | os.PathLike[str]) -> str:
     return hashlib.sha256(data).hexdigest()[:16]
 
 
-def default_model_dir() -> Path:
-    """The model cache folder: ``models`` in the calibration cache's."""
-    return default_cache_dir() / "models"
-
-
-class ModelCache(FileCache):
-    """Identified models on disk, one ``<cache key>.toml`` each (:func:`cache_key`).
-
-    Args:
-        folder: The folder (default: :func:`default_model_dir`, read when used).
-
-    Attributes:
-        hits: Models read from the folder so far.
-        writes: Models written so far.
-    """
-
-    def __init__(self, folder: str | Path | None = None) -> None:
-        super().__init__(folder, default_model_dir)
-
-    def get(self, key: str) -> Path | None:
-        """The file cached under ``key``, or ``None`` (also for an unreadable one, warned)."""
-        from fdi.identify.model import IdentifiedModel
-
-        path = self.path(key)
-        if not path.is_file():
-            return None
-        try:
-            IdentifiedModel.load(path)
-        except (FdiError, OSError, ValueError) as e:
-            warnings.warn(
-                f"ignoring the unreadable cached model {path} ({e}); identifying it anew",
-                RuntimeWarning,
-                stacklevel=2,
-            )
-            return None
-        self.hits += 1
-        return path
-
-    def put(self, key: str, model: IdentifiedModel) -> Path | None:
-        """Write ``model`` under ``key`` (atomically); ``None`` if the folder is not writable."""
-        path = self.path(key)
-        try:
-            _save(model, path)
-        except OSError as e:
-            warnings.warn(
-                f"could not write the model cache {self.folder} ({e})",
-                RuntimeWarning,
-                stacklevel=2,
-            )
-            return None
-        self.writes += 1
-        return path
-
-
-def _save(model: IdentifiedModel, path: Path) -> Path:
-    """Write ``model`` to ``path``, whole or not at all (:meth:`IdentifiedModel.save`)."""
-    return model.save(path)
-
-
 class Identifier:
     """The model file of each scenario that asks for ``"identified"`` (see the module docstring).
 
     Args:
         robots: Robot cache to load through.
-        cache: Disk cache of identified models; ``None`` neither reads nor writes one.
 
     Attributes:
-        fits: Models identified (not found in this call or the cache) so far.
+        fits: Models identified (not found in this call) so far.
     """
 
-    def __init__(self, robots: RobotCache, cache: ModelCache | None = None) -> None:
+    def __init__(self, robots: RobotCache) -> None:
         self.robots = robots
-        self.cache = cache
         self.fits = 0
         self._files: dict[str, Path] = {}
         self._tmp: tempfile.TemporaryDirectory[str] | None = None
@@ -308,16 +224,9 @@ class Identifier:
             return scenario
         fp = fingerprint(scenario)
         if fp not in self._files:
-            key = cache_key(scenario)
-            path = self.cache.get(key) if self.cache is not None else None
-            if path is None:
-                model = fit_model(scenario, self.robots)
-                self.fits += 1
-                if self.cache is not None:
-                    path = self.cache.put(key, model)
-                if path is None:
-                    path = _save(model, self._scratch() / f"{key}.toml")
-            self._files[fp] = path
+            model = fit_model(scenario, self.robots)
+            self.fits += 1
+            self._files[fp] = model.save(self._scratch() / f"{fp}.toml")
         diag = dataclasses.replace(scenario.diagnosis, model=str(self._files[fp]))
         return scenario.replace(diagnosis=diag)
 
@@ -489,17 +398,13 @@ def fit_model(scenario: Scenario, robots: RobotCache) -> IdentifiedModel:
         ) from e
 
 
-def identify_scenario(scenario: Scenario | str, *, cache: bool = True) -> IdentifiedModel:
-    """The model ``"identified"`` gives a scenario (the cached one, or a new fit).
+def identify_scenario(scenario: Scenario | str) -> IdentifiedModel:
+    """The model ``"identified"`` gives a scenario, fitted (:func:`fit_model`).
 
     Args:
         scenario: A :class:`fdi.Scenario`, or a shipped scenario name or path;
             its ``diagnosis.model`` is taken as ``"identified"``.
-        cache: Read and write the disk cache (:class:`ModelCache`); ``False`` refits.
     """
-    from fdi.identify.model import IdentifiedModel
-
     s = scenario if isinstance(scenario, Scenario) else Scenario.load(str(scenario))
     s = s.replace(diagnosis=dataclasses.replace(s.diagnosis, model=MODEL_IDENTIFIED))
-    identifier = Identifier(RobotCache(), ModelCache() if cache else None)
-    return IdentifiedModel.load(identifier(s).diagnosis.model)
+    return fit_model(s, RobotCache())

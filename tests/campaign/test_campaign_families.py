@@ -169,7 +169,7 @@ def test_the_fit_is_made_once_on_the_fit_scenario_and_handed_to_every_run(
     root = tmp_path / "out"
     root.mkdir()
     plan = make_plan(load_campaign(_spec(tmp_path, text=text)))
-    plan = calibrated(identified(plan, root, cache=False), root, cache=False)
+    plan = calibrated(identified(plan, root), root, cache=False)
     assert sorted(p.name for p in root.iterdir()) == ["calibration.toml", "model.toml"]
     model = str((root / "model.toml").resolve())
     assert {r.scenario.diagnosis.model for r in plan.runs} == {model}

@@ -12,10 +12,10 @@ from typing import Any
 import pytest
 
 import fdi.datasets
-from fdi import _toml
 from fdi.campaign import load_campaign, local_executor, make_plan, run_campaign
 from fdi.campaign.intensity import intensity_fitted
 from fdi.sim.calibration_kalman import fingerprint
+from fdi.sim.fitted import load_fitted
 
 SPEC = """
 name = "intensity"
@@ -67,7 +67,7 @@ class _OwnCacheWorkers(Executor):
 
 
 def _entries(cache: Path) -> list[str]:
-    folder = cache / "kalman"
+    folder = cache / "fits"
     return sorted(p.name for p in folder.iterdir()) if folder.is_dir() else []
 
 
@@ -85,8 +85,8 @@ def test_the_parent_fits_the_intensity_once_per_controller_and_the_workers_never
     finally:
         pool.shutdown()
     assert result.ok == 6 and result.failed == 0  # 3 runs per controller, one run per task
-    # one fit per controller kind, in the parent; none in the workers, whose cache stays cold
-    # (they would each fit, and cache, on a miss)
+    # one fit per controller kind, in the parent (its calibration's, on the fitted number);
+    # none in the workers, whose cache stays cold (they would each fit, and cache, on a miss)
     assert len(_entries(parent)) == 2
     assert _entries(workers) == []
     intensity: dict[str, set[float]] = {}
@@ -102,8 +102,8 @@ def test_the_parent_fits_the_intensity_once_per_controller_and_the_workers_never
         (q_d,) = values
         assert isinstance(q_d, float) and q_d > 0.01
     # ... and the parent's fits are those numbers
-    fits = [_toml.loads((parent / "kalman" / e).read_text()) for e in _entries(parent)]
-    assert sorted(f["intensity"] for f in fits) == sorted(v for s in intensity.values() for v in s)
+    fits = [load_fitted(parent / "fits" / e) for e in _entries(parent)]
+    assert sorted(f.intensity for f in fits) == sorted(v for s in intensity.values() for v in s)
 
 
 def test_the_plan_hands_each_controllers_runs_its_fitted_number(tmp_path: Path) -> None:

@@ -13,7 +13,7 @@ from fdi.campaign.sizes import Sizer, peak_command, residual_sigma
 from fdi.errors import ConfigError
 from fdi.faults import FaultType
 from fdi.faults.sizing import fault_size, sigma_unit
-from fdi.sim.calibration import calibrate_scenario
+from fdi.sim.fit import calibrate_scenario
 
 SPEC = """
 name = "sized"

@@ -68,7 +68,7 @@ def test_scenario_identification_on_the_ideal_arm_is_refused() -> None:
     ident = IdentificationSpec(period=2.0, periods=1)
     s = s.replace(diagnosis=dataclasses.replace(s.diagnosis, identification=ident))
     with pytest.raises(ConfigError, match="worse than the URDF") as info:
-        identify_scenario(s, cache=False)
+        identify_scenario(s)
     assert info.value.key == "diagnosis.model"
 
 
@@ -79,7 +79,7 @@ def true_arm_model() -> IdentifiedModel:
     and Coulomb friction, the observers reading the command), so that the friction
     recovered is checked against the drawn numbers."""
     short = fdi.Scenario.load("arm2dof-nominal").within_model_family().replace(duration=0.2)
-    return identify_scenario(short, cache=False)
+    return identify_scenario(short)
 
 
 @pytest.mark.slow

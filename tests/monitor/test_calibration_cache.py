@@ -1,4 +1,4 @@
-"""The calibration's disk cache: reused by a second run of a family, keyed, bypassed, repaired."""
+"""The fit's disk cache: reused by a second run of a family, keyed, bypassed, repaired."""
 
 from __future__ import annotations
 
@@ -10,13 +10,9 @@ import fdi
 from fdi import _toml
 from fdi.cli import main
 from fdi.detect import CalibrationSet
-from fdi.sim.calibration import (
-    CalibrationCache,
-    Calibrator,
-    cache_key,
-    default_cache_dir,
-    fingerprint,
-)
+from fdi.sim.disk_cache import default_cache_dir
+from fdi.sim.fit import Fitter
+from fdi.sim.fitted import fit_fingerprint, fit_record, load_fitted
 from fdi.sim.prepare import RobotCache
 
 BASE = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=1.0)
@@ -32,14 +28,21 @@ def cache_dir(tmp_path, monkeypatch):
     return folder
 
 
+def _key(scenario):
+    """The file name of ``scenario``'s fit in the cache's ``fits`` folder."""
+    return f"{fit_fingerprint(fit_record(scenario))}-{scenario.seed:x}.json"
+
+
 def _mark(path):
-    """Overwrite the CUSUM threshold of the cached set at ``path`` with :data:`MARK`."""
-    cal = CalibrationSet.load(path)
+    """Overwrite the CUSUM threshold of the cached fit at ``path`` with :data:`MARK`."""
+    fitted = load_fitted(path)
+    cal = fitted.calibration
     cusum = cal.detectors["cusum"]
     marked = dataclasses.replace(
         cusum, detector=dataclasses.replace(cusum.detector, threshold=MARK)
     )
-    dataclasses.replace(cal, detectors={**cal.detectors, "cusum": marked}).save(path)
+    cal = dataclasses.replace(cal, detectors={**cal.detectors, "cusum": marked})
+    dataclasses.replace(fitted, calibration=cal).save(path)
 
 
 def _cusum_threshold(run):
@@ -56,13 +59,14 @@ def test_the_cache_folder_follows_the_environment(tmp_path, monkeypatch):
 
 def test_a_second_simulation_of_a_family_takes_the_cached_fit(cache_dir):
     first = fdi.simulate(BASE)
-    files = list(cache_dir.glob("*.toml"))
-    assert [f.name for f in files] == [f"{cache_key(BASE)}.toml"]
-    assert CalibrationSet.load(files[0]).fingerprint == fingerprint(BASE)
+    files = list((cache_dir / "fits").glob("*.json"))
+    assert [f.name for f in files] == [_key(BASE)]
+    assert load_fitted(files[0]).fingerprint == first.metadata["fit"]["fingerprint"]
+    assert list(cache_dir.glob("*.toml")) == []  # one cache: nothing beside the fits
     _mark(files[0])
     mtime = files[0].stat().st_mtime_ns
     faulty = BASE.replace(faults=(fdi.parse_fault("actuator_bias:joint=2,t=0.5,size=5"),))
-    again = fdi.simulate(faulty)  # same family: no refit, the (marked) cached set is used
+    again = fdi.simulate(faulty)  # same family: no refit, the (marked) cached fit is used
     assert _cusum_threshold(again) == [MARK] * 4 != _cusum_threshold(first)
     assert files[0].stat().st_mtime_ns == mtime
     fresh = fdi.simulate(faulty, cache=False)  # bypassed: refitted, the cache left alone
@@ -70,38 +74,40 @@ def test_a_second_simulation_of_a_family_takes_the_cached_fit(cache_dir):
     assert files[0].stat().st_mtime_ns == mtime
     # another fingerprint is another entry
     other = BASE.replace(diagnosis=dataclasses.replace(BASE.diagnosis, false_alarms_per_hour=2.0))
-    assert fingerprint(other) != fingerprint(BASE)
+    assert _key(other) != _key(BASE)
     fdi.simulate(other)
-    assert len(list(cache_dir.glob("*.toml"))) == 2
+    assert len(list((cache_dir / "fits").glob("*.json"))) == 2
 
 
-def test_the_calibrator_counts_its_fits_and_the_cache_its_hits(tmp_path):
+def test_the_fitter_counts_its_fits_and_the_cache_its_hits(cache_dir):
     robots = RobotCache()
-    cache = CalibrationCache(tmp_path)
-    one = Calibrator(robots, cache)
-    cal = one(BASE)
-    assert one(BASE.replace(seed=5)) is cal  # a family shares the fit of its first scenario
-    assert (one.fits, cache.writes, cache.hits) == (1, 1, 0)
-    two = Calibrator(robots, cache)
-    assert two(BASE) == cal and (two.fits, cache.hits) == (0, 1)
-    assert Calibrator(robots, None)(BASE) == cal  # the fit is deterministic
-    # a cached set that lacks one of the scenario's detectors is refitted
-    path = cache.path(cache_key(BASE))
-    partial = {k: v for k, v in cal.detectors.items() if k != "glr"}
-    dataclasses.replace(cal, detectors=partial).save(path)
-    three = Calibrator(robots, cache)
-    with pytest.warns(RuntimeWarning, match="does not cover"):
-        assert three(BASE) == cal
-    assert three.fits == 1 and CalibrationSet.load(path) == cal
+    one = Fitter(robots)
+    fitted = one(BASE)
+    assert one(BASE.replace(seed=5)) is fitted  # a family shares the fit of its first scenario
+    assert one.cache is not None and (one.fits, one.cache.writes, one.cache.hits) == (1, 1, 0)
+    two = Fitter(robots)
+    assert two(BASE).to_dict() == fitted.to_dict()
+    assert two.cache is not None and (two.fits, two.cache.hits) == (0, 1)
+    fresh = Fitter(robots, cache=False)
+    assert fresh(BASE).to_dict() == fitted.to_dict()  # the fit is deterministic
+    assert fresh.cache is None
+    # a file under the key that records another fingerprint is refitted and overwritten
+    other = BASE.replace(diagnosis=dataclasses.replace(BASE.diagnosis, false_alarms_per_hour=2.0))
+    path = cache_dir / "fits" / _key(BASE)
+    Fitter(robots, cache=False)(other).save(path)
+    three = Fitter(robots)
+    with pytest.warns(RuntimeWarning, match="records fingerprint"):
+        assert three(BASE).to_dict() == fitted.to_dict()
+    assert three.fits == 1 and load_fitted(path).fingerprint == fitted.fingerprint
 
 
 def test_a_corrupt_cache_file_is_ignored_with_a_warning_and_refitted(cache_dir):
-    path = cache_dir / f"{cache_key(BASE)}.toml"
+    path = cache_dir / "fits" / _key(BASE)
     path.parent.mkdir(parents=True)
-    path.write_text("format = [broken\n")
-    with pytest.warns(RuntimeWarning, match="unreadable cached calibration"):
+    path.write_text("{broken\n")
+    with pytest.warns(RuntimeWarning, match="unreadable cached fit"):
         run = fdi.simulate(BASE)
-    assert CalibrationSet.load(path).fingerprint == fingerprint(BASE)  # rewritten
+    assert load_fitted(path).fingerprint == run.metadata["fit"]["fingerprint"]  # rewritten
     assert _cusum_threshold(run) != [MARK] * 4
 
 
@@ -113,7 +119,7 @@ def test_cli_run_and_calibrate_use_the_cache_unless_told_not_to(cache_dir, tmp_p
     scenario = fdi.Scenario.load(spec)
     out = tmp_path / "set.toml"
     assert main(["calibrate", str(spec), "--out", str(out)]) == 0
-    cached = cache_dir / f"{cache_key(scenario)}.toml"
+    cached = cache_dir / "fits" / _key(scenario)
     saved = CalibrationSet.load(out)
     # the saved set is the cached fit plus the held-out check `fdi calibrate` ran on it
     assert all(c.data.holdout_hours for c in saved.detectors.values())
@@ -123,7 +129,7 @@ def test_cli_run_and_calibrate_use_the_cache_unless_told_not_to(cache_dir, tmp_p
         )
         for name, c in saved.detectors.items()
     }
-    assert CalibrationSet.load(cached) == dataclasses.replace(saved, detectors=fit)
+    assert load_fitted(cached).calibration == dataclasses.replace(saved, detectors=fit)
     _mark(cached)
     assert main(["calibrate", str(spec), "--out", str(out)]) == 0
     assert CalibrationSet.load(out).detectors["cusum"].detector.threshold == MARK

@@ -8,7 +8,7 @@ import pytest
 
 import fdi
 from fdi.detect import CalibrationSet
-from fdi.sim.calibration import calibrate_scenario
+from fdi.sim.fit import calibrate_scenario
 
 
 @pytest.mark.slow  # 4 x 60 s of calibration runs and one 60 s run

@@ -19,9 +19,8 @@ from fdi.faults import FaultSpec, FaultType
 from fdi.monitor.adaptation import AdaptationSpec
 from fdi.monitor.rebase import RebaseSpec
 from fdi.scenario import Scenario
-from fdi.sim.calibration import calibrate_scenario
-from fdi.sim.identification import Identifier, ModelCache
-from fdi.sim.prepare import RobotCache
+from fdi.sim.fit import calibrate_scenario
+from fdi.sim.identification import identify_scenario
 
 pytestmark = pytest.mark.slow
 
@@ -31,10 +30,11 @@ STEP = 0.03 * ELBOW_EFFORT
 
 
 @pytest.fixture(scope="module")
-def identified() -> Scenario:
-    """``arm2dof-nominal`` with its model identified (once per session, cached)."""
+def identified(tmp_path_factory: pytest.TempPathFactory) -> Scenario:
+    """``arm2dof-nominal`` with its model identified (once per module) in a file."""
     base = Scenario.load("arm2dof-nominal").within_model_family()
-    return Identifier(RobotCache(), ModelCache())(base)
+    path = identify_scenario(base).save(tmp_path_factory.mktemp("model") / "model.toml")
+    return base.replace(diagnosis=dataclasses.replace(base.diagnosis, model=str(path)))
 
 
 def _calibrated(base: Scenario, tmp_path, **options) -> Scenario:

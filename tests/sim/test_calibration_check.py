@@ -15,7 +15,8 @@ from fdi.cli import main
 from fdi.detect import CalibrationSet
 from fdi.detect.calibration_set import first_difference
 from fdi.errors import ConfigError
-from fdi.sim.calibration import calibrate_scenario, calibration_context
+from fdi.sim.calibration import calibration_context
+from fdi.sim.fit import calibrate_scenario
 
 BASE = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=1.0)
 

@@ -9,7 +9,7 @@ import pytest
 import fdi
 from fdi.detect import CalibrationMethod
 from fdi.errors import ConfigError
-from fdi.sim.calibration import calibrate_scenario, holdout_rates
+from fdi.sim.fit import calibrate_scenario, holdout_rates
 
 
 def test_holdout_runs_are_new_seeds_and_count_every_detector() -> None:

@@ -1,4 +1,4 @@
-"""The Kalman intensity fitted on fault-free runs: the true arm, the ideal arm, the cache."""
+"""The Kalman intensity fitted on fault-free runs: the true arm, the ideal arm, the fitter."""
 
 from __future__ import annotations
 
@@ -24,13 +24,13 @@ from fdi.sim.calibration_kalman import (
     gated_mean,
     replay_nis,
 )
-from fdi.sim.identification import Identifier, ModelCache
+from fdi.sim.identification import identify_scenario
 from fdi.sim.prepare import RobotCache, prepare
 
 GATE = 13.815510557964274  # chi2(2) quantile 1 - 1e-3 = -2 ln(1e-3)
 
 
-def _true_arm(duration: float = 2.0, runs: int = 2) -> fdi.Scenario:
+def _true_arm(folder: Path, duration: float = 2.0, runs: int = 2) -> fdi.Scenario:
     """``paper-feasible`` on its true arm, shortened, its model identified.
 
     Within the model's family (the observers read the command, no drive filter):
@@ -38,7 +38,8 @@ def _true_arm(duration: float = 2.0, runs: int = 2) -> fdi.Scenario:
     """
     s = fdi.Scenario.load("paper-feasible").within_model_family().replace(duration=duration)
     s = s.replace(diagnosis=dataclasses.replace(s.diagnosis, calibration_runs=runs))
-    return Identifier(RobotCache(), ModelCache())(s)
+    path = identify_scenario(s).save(folder / "model.toml")
+    return s.replace(diagnosis=dataclasses.replace(s.diagnosis, model=str(path)))
 
 
 def _with(s: fdi.Scenario, q_d: float) -> fdi.Scenario:
@@ -56,9 +57,9 @@ def test_the_consistent_gated_mean_is_that_of_chi2_below_the_gate() -> None:
     assert gated_mean(nis, c) == pytest.approx(17.0 / 3.0)
 
 
-def test_on_the_true_arm_the_fit_makes_the_held_out_nis_consistent() -> None:
+def test_on_the_true_arm_the_fit_makes_the_held_out_nis_consistent(tmp_path: Path) -> None:
     robots = RobotCache()
-    s = _true_arm()
+    s = _true_arm(tmp_path)
     fitted = fit_intensity(s, robots)
     # 0.0125 (N m)^2/s on paper-feasible with its model identified on excitation runs
     # (about 0.1 with one fitted on the task): an order above the exact-model 1e-3
@@ -92,20 +93,19 @@ def test_on_the_ideal_arm_the_fit_keeps_the_default() -> None:
     assert fit.gated_mean < fit.target  # consistent there already: every smaller q_d is too
 
 
-def test_the_fitter_caches_its_fit_and_leaves_numbers_alone(tmp_path: Path) -> None:
+def test_the_fitter_fits_once_per_call_and_leaves_numbers_alone() -> None:
     s = fdi.Scenario.load("paper-feasible").ideal().replace(duration=0.5)
     s = s.replace(diagnosis=dataclasses.replace(s.diagnosis, calibration_runs=1))
-    first = IntensityFitter(RobotCache(), tmp_path)
+    first = IntensityFitter(RobotCache())
     resolved = first(s)
-    assert first.fits == 1 and first.cache is not None and first.cache.writes == 1
+    assert first.fits == 1
     assert resolved.diagnosis.kalman.disturbance_intensity == DEFAULT_INTENSITY
-    second = IntensityFitter(RobotCache(), tmp_path)
-    assert second(s) == resolved
-    assert second.fits == 0 and second.cache is not None and second.cache.hits == 1
+    assert first(s.replace(seed=7, name="other")).diagnosis.kalman == resolved.diagnosis.kalman
+    assert first.fits == 1  # the seed and name are not in the fit's fingerprint
     explicit = _with(s, 0.25)
-    assert second(explicit) is explicit
+    assert first(explicit) is explicit
     with pytest.raises(ConfigError, match="identify first"):
-        second(fdi.Scenario.load("paper-feasible"))
+        first(fdi.Scenario.load("paper-feasible"))
 
 
 def test_calibrated_is_the_only_word_and_the_observer_needs_a_number(arm2dof: Robot) -> None:

@@ -17,7 +17,7 @@ from fdi.monitor.spec import DiagnosisSpec
 from fdi.monitor.wiring import warmup_steps
 from fdi.sim import calibration
 from fdi.sim.execute import group_key, run_group
-from fdi.sim.identification import Identifier, ModelCache, default_model_dir, fingerprint
+from fdi.sim.identification import Identifier, fingerprint
 from fdi.sim.prepare import RobotCache, prepare
 
 # The true arm carries 0.5 kg the URDF lacks: a gravity torque of up to 3.4 N·m on the
@@ -57,13 +57,8 @@ def _rms(r: np.ndarray) -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def cache_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tmp_path_factory.mktemp("models")
-
-
-@pytest.fixture(scope="module")
-def identified(cache_dir: Path) -> tuple[Identifier, dict[str, np.ndarray]]:
-    identifier = Identifier(RobotCache(), ModelCache(cache_dir))
+def identified() -> tuple[Identifier, dict[str, np.ndarray]]:
+    identifier = Identifier(RobotCache())
     return identifier, _outputs(_scenario("identified"), identifier)
 
 
@@ -83,19 +78,16 @@ def test_identified_model_removes_the_payload_bias(identified) -> None:
     assert np.all(rms_nominal >= 10.0 * rms_ident), (rms_nominal, rms_ident)
     # what is left is the velocity noise through M(q), not a bias
     assert np.all(np.abs(r_ident.mean(axis=0)) < 0.01)
-    assert identifier.fits == 1 and identifier.cache is not None
-    assert identifier.cache.writes == 1
+    assert identifier.fits == 1
 
 
-def test_second_prepare_hits_the_cache(identified, cache_dir: Path) -> None:
+def test_a_family_shares_the_model_of_its_first_scenario(identified) -> None:
     first, _ = identified
-    again = Identifier(RobotCache(), ModelCache(cache_dir))
     s = _scenario("identified")
-    rows = prepare([again(s), again(s.replace(name="other-seed", seed=8))], again.robots)
-    assert again.fits == 0 and again.cache is not None and again.cache.hits == 1
-    # both seeds of the family share the model, read from the cache's file
+    rows = prepare([first(s), first(s.replace(name="other-seed", seed=8))], first.robots)
+    # both seeds of the family share the model and its file: no second fit
     path = Path(rows[0].scenario.diagnosis.model)
-    assert path.parent == cache_dir and rows[1].scenario.diagnosis.model == str(path)
+    assert path.is_file() and rows[1].scenario.diagnosis.model == str(path)
     assert rows[0].model == rows[1].model == IdentifiedModel.load(path)
     assert group_key(rows[0]) == group_key(rows[1])
     assert first.fits == 1
@@ -197,11 +189,13 @@ def test_the_calibration_fingerprint_follows_the_file_content(
     )
 
 
-def test_simulate_identifies_then_calibrates_on_the_model() -> None:
+def test_simulate_identifies_then_calibrates_on_the_model(tmp_path: Path) -> None:
     s = _scenario("identified", identification_runs=1, calibration_runs=2).replace(duration=6.0)
     run = fdi.simulate(s)
-    path = Path(run.metadata["scenario"]["diagnosis"]["model"])
-    assert path.parent == default_model_dir() and IdentifiedModel.load(path).robot == "arm2dof"
+    assert run.metadata["fit"]["provenance"]["model"]["source"] == "identified"
+    fitted = fdi.fit(s)  # the simulation's fit, from the fit cache
+    assert fitted.model is not None and fitted.model.robot == "arm2dof"
+    path = fitted.model.save(tmp_path / "model.toml")
     # the calibration's fingerprint is that of the scenario on the model file
     assert run.metadata["diagnosis"]["calibration"] == calibration.fingerprint(
         s.replace(diagnosis=dataclasses.replace(s.diagnosis, model=str(path)))
