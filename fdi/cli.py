@@ -95,8 +95,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--no-cache",
         action="store_true",
-        help="fit the detector calibration (and an identified model) anew instead of taking it "
-        "from the cache ($FDI_CACHE_DIR, default ~/.cache/pin-fdi/calibrations)",
+        help="fit the scenario's diagnosis (identified model, Kalman intensity, calibration) "
+        "anew instead of taking it from the fit cache ($FDI_CACHE_DIR/fits, default "
+        "~/.cache/pin-fdi/calibrations/fits)",
     )
 
     cal = sub.add_parser(
@@ -123,7 +124,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     cal.add_argument("--json", action="store_true", help="print the report as JSON")
     cal.add_argument(
-        "--no-cache", action="store_true", help="refit even if the calibration cache has the fit"
+        "--no-cache", action="store_true", help="refit even if the fit cache has the fit"
     )
 
     fit = sub.add_parser(
