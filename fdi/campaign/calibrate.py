@@ -3,7 +3,7 @@
 The thresholds are fitted on fault-free copies of the base scenario with the
 controller and the Kalman settings of the runs they serve (the intensity
 :mod:`fdi.campaign.intensity` fitted; :func:`fdi.sim.fit.calibrate_scenario`,
-``diagnosis.calibration_runs`` runs, through the calibration cache), saved as
+``diagnosis.calibration_runs`` runs, through the fit cache), saved as
 ``DIR/calibration.toml`` (one file per controller kind when there are several),
 and every run's ``diagnosis.calibration`` points at the file, so that workers
 never recalibrate. A plan with a fitting scenario

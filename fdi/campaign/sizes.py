@@ -81,7 +81,7 @@ class Sizer:
     """Natural sizes of a base scenario's faults from a size in any unit.
 
     The peak command and the σ are computed on first use (σ calibrates the base
-    scenario through the calibration cache, as the campaign does before its runs).
+    scenario through the fit cache, as the campaign does before its runs).
     """
 
     def __init__(self, base: Scenario, robot: Robot) -> None:

@@ -182,7 +182,7 @@ def sensor_model(scenario: Scenario) -> dict[str, float]:
     """The noise and encoder numbers of the scenario's ``[sensors]``, as a calibration set records.
 
     Those the observers' noise model reads; the velocity source and the torque
-    measurement are in the calibration cache's key (the whole table).
+    measurement are in the fit's fingerprint (the whole table).
     """
     spec = scenario.sensors
     return {
