@@ -127,22 +127,6 @@ def _parser() -> argparse.ArgumentParser:
         "--no-cache", action="store_true", help="refit even if the fit cache has the fit"
     )
 
-    fit = sub.add_parser(
-        "fit",
-        help="fit a scenario's diagnosis (model, Kalman intensity, calibration) and save it",
-        description=(
-            "Fit what a scenario's diagnosis needs on fault-free copies of it: the observers' "
-            "model (identified or the URDF), the Kalman intensity and the detector calibration, "
-            "and save them as one JSON file for fdi.load_fitted and fdi.simulate(s, fitted=...)."
-        ),
-    )
-    fit.add_argument("scenario", help="shipped scenario name or TOML path")
-    fit.add_argument("--out", type=Path, required=True, help="fit file to write (.json)")
-    fit.add_argument("--json", action="store_true", help="print the fit's summary as JSON")
-    fit.add_argument(
-        "--no-cache", action="store_true", help="refit even if the fit cache has the fit"
-    )
-
     scenario = sub.add_parser("scenario", help="make scenarios: `fdi scenario new --robot NAME`")
     scenario_sub = scenario.add_subparsers(dest="scenario_command", required=True, metavar="ACTION")
     new = scenario_sub.add_parser(
@@ -270,8 +254,6 @@ def _dispatch(args: argparse.Namespace) -> int:
         return _cmd_scenarios(args)
     if args.command == "calibrate":
         return _cmd_calibrate(args)
-    if args.command == "fit":
-        return _cmd_fit(args)
     if args.command == "scenario":
         return _cmd_scenario_new(args)
     if args.command == "faults":
@@ -433,35 +415,6 @@ def _cmd_scenario_new(args: argparse.Namespace) -> int:
         f"ellipse {t.semi_axes} m in ({', '.join(t.axes)}) around {t.center} m, "
         f"period {derivation.period:.4g} s, {scenario.duration:g} s"
     )
-    return 0
-
-
-def _cmd_fit(args: argparse.Namespace) -> int:
-    from fdi.scenario import Scenario
-    from fdi.sim.fit import fit
-
-    if args.out.suffix != ".json":
-        raise ConfigError(
-            f"fit file must end in .json, got {args.out.name!r}", key="--out", source="command line"
-        )
-    scenario = Scenario.load(args.scenario)
-    check_file(args.out)  # before the work: a read-only folder, a folder in the way
-    fitted = fit(scenario, cache=not args.no_cache)
-    path = fitted.save(args.out)
-    prov = fitted.provenance
-    summary = {
-        "file": str(path),
-        "fingerprint": fitted.fingerprint,
-        "diagnosed": fitted.diagnosed,
-        "model": (prov.get("model") or {}).get("source"),
-        "intensity": fitted.intensity,
-        "calibration": None if fitted.calibration is None else fitted.calibration.fingerprint,
-    }
-    if args.json:
-        _print_json(summary)
-    else:
-        for key, value in summary.items():
-            print(f"{key}: {value}")
     return 0
 
 
