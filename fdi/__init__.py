@@ -35,7 +35,8 @@ if TYPE_CHECKING:
     from fdi.io import inspect_log, load_run, write_run
     from fdi.monitor.online import Monitor
     from fdi.plugins import load_plugins
-    from fdi.sim.calibration import calibrate_scenario
+    from fdi.sim.fit import calibrate_scenario, fit
+    from fdi.sim.fitted import Fitted, load_fitted
     from fdi.sim.simulate import simulate
 
 # Loaded on first use, not with fdi (SPEC 1 lazy loading): the simulator brings the
@@ -43,7 +44,10 @@ if TYPE_CHECKING:
 # fdi.datasets pandas and pyarrow. Name -> the module that defines it.
 _LAZY = {
     "Monitor": "fdi.monitor.online",
-    "calibrate_scenario": "fdi.sim.calibration",
+    "calibrate_scenario": "fdi.sim.fit",
+    "fit": "fdi.sim.fit",
+    "Fitted": "fdi.sim.fitted",
+    "load_fitted": "fdi.sim.fitted",
     "simulate": "fdi.sim.simulate",
     "inspect_log": "fdi.io",
     "load_run": "fdi.io",
@@ -61,6 +65,7 @@ __all__ = [
     "FaultSpec",
     "FaultType",
     "FdiError",
+    "Fitted",
     "Monitor",
     "Robot",
     "Run",
@@ -70,8 +75,10 @@ __all__ = [
     "available_scenarios",
     "calibrate_scenario",
     "datasets",
+    "fit",
     "identify",
     "inspect_log",
+    "load_fitted",
     "load_plugins",
     "load_run",
     "parse_fault",

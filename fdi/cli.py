@@ -117,8 +117,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--no-cache",
         action="store_true",
-        help="fit the detector calibration (and an identified model) anew instead of taking it "
-        "from the cache ($FDI_CACHE_DIR, default ~/.cache/pin-fdi/calibrations)",
+        help="fit the scenario's diagnosis (identified model, Kalman intensity, calibration) "
+        "anew instead of taking it from the fit cache ($FDI_CACHE_DIR/fits, default "
+        "~/.cache/pin-fdi/calibrations/fits)",
     )
 
     cal = sub.add_parser(
@@ -145,7 +146,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     cal.add_argument("--json", action="store_true", help="print the report as JSON")
     cal.add_argument(
-        "--no-cache", action="store_true", help="refit even if the calibration cache has the fit"
+        "--no-cache", action="store_true", help="refit even if the fit cache has the fit"
     )
 
     scenario = sub.add_parser("scenario", help="make scenarios: `fdi scenario new --robot NAME`")
@@ -487,8 +488,8 @@ def _cmd_scenario_new(args: argparse.Namespace) -> int:
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from fdi.monitor.wiring import warmup_steps
     from fdi.scenario import Scenario
-    from fdi.sim.calibration import calibrate_scenario, holdout_rates
     from fdi.sim.calibration_report import format_report, report, with_holdout
+    from fdi.sim.fit import calibration_scenario, fit, holdout_rates
 
     for flag, value, least in (("--runs", args.runs, 1), ("--holdout-runs", args.holdout_runs, 0)):
         if value is not None and value < least:
@@ -517,9 +518,16 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     if budget is not None:
         print(f"fdi: warning: {_one_line(budget)}", file=sys.stderr)
     check_file(args.out)  # before the work: a read-only folder, a folder in the way
-    cache = not args.no_cache
-    cal = calibrate_scenario(scenario, runs=args.runs, cache=cache)
-    rates = holdout_rates(scenario, cal, n_holdout, cache=cache) if n_holdout > 0 else {}
+    fitting = calibration_scenario(scenario, args.runs)
+    fitted = fit(fitting, cache=not args.no_cache)
+    if fitted.calibration is None:
+        raise ConfigError(
+            "the scenario runs no diagnosis: nothing to calibrate",
+            key="diagnosis.enabled",
+            source=scenario.name,
+        )
+    cal = fitted.calibration
+    rates = holdout_rates(fitting, cal, n_holdout, fitted=fitted) if n_holdout > 0 else {}
     path = with_holdout(cal, rates).save(args.out)
     warm = scenario.duration - warmup_steps(scenario.diagnosis, scenario.dt) * scenario.dt
     table = report(cal, rates, run_seconds=warm)

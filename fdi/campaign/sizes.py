@@ -81,7 +81,7 @@ class Sizer:
     """Natural sizes of a base scenario's faults from a size in any unit.
 
     The peak command and the σ are computed on first use (σ calibrates the base
-    scenario through the calibration cache, as the campaign does before its runs).
+    scenario through the fit cache, as the campaign does before its runs).
     """
 
     def __init__(self, base: Scenario, robot: Robot) -> None:
@@ -102,7 +102,7 @@ class Sizer:
     def sigma(self) -> tuple[np.ndarray, ...]:
         """:func:`residual_sigma` of the base's calibration (primary detector first)."""
         if self._sigma is None:
-            from fdi.sim.calibration import calibrate_scenario
+            from fdi.sim.fit import calibrate_scenario
 
             cal = calibrate_scenario(self.base.replace(name=f"{self.base.name}-calibration"))
             primary = self.base.diagnosis.primary

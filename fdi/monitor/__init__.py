@@ -7,7 +7,7 @@
 - :class:`Monitor`: that step fed one live sample at a time (:mod:`fdi.monitor.online`).
 - :func:`calibrate_series`: every detector of a diagnosis fitted on fault-free
   observer series into a :class:`fdi.detect.CalibrationSet` (fitting it on
-  fault-free copies of a scenario is :func:`fdi.sim.calibration.calibrate_scenario`).
+  fault-free copies of a scenario is :func:`fdi.sim.fit.calibrate_scenario`).
 """
 
 from __future__ import annotations

@@ -70,24 +70,19 @@ def fit_scenario(scenario: Scenario | str, *, cache: bool = True) -> FittedDiagn
 
     Its model (nominal, a file, or identified on fault-free copies), the Kalman
     intensity and the detectors' calibration are resolved as a run of the scenario
-    resolves them (taken from, and saved to, the caches when ``cache``).
+    resolves them (:func:`fdi.fit`; taken from, and saved to, its cache when ``cache``).
 
     Raises:
         ConfigError: If the scenario runs no diagnosis.
         FdiError: On a bad scenario, as :func:`fdi.simulate` raises it.
     """
     from fdi.scenario import Integrator, Scenario
-    from fdi.sim.calibration import CalibrationCache, Calibrator
-    from fdi.sim.calibration_kalman import IntensityFitter
-    from fdi.sim.identification import Identifier, ModelCache
+    from fdi.sim.fit import Fitter
     from fdi.sim.prepare import RobotCache, prepare
 
     s = scenario if isinstance(scenario, Scenario) else Scenario.load(str(scenario))
     robots = RobotCache()
-    identifier = Identifier(robots, ModelCache() if cache else None)
-    calibrator = Calibrator(robots, CalibrationCache() if cache else None)
-    kalman = IntensityFitter(robots, use_cache=cache)
-    (p,) = prepare([s], robots, models=identifier, kalman=kalman, calibrations=calibrator)
+    (p,) = prepare([s], robots, fits=Fitter(robots, cache=cache))
     if not p.diagnosed or p.calibration is None:
         raise ConfigError(
             f"scenario {s.name!r} runs no diagnosis; a fitted diagnosis needs its detectors",
@@ -97,7 +92,7 @@ def fit_scenario(scenario: Scenario | str, *, cache: bool = True) -> FittedDiagn
     first = p.scenario
     euler = first.plant.integrator is Integrator.SEMI_IMPLICIT_EULER
     return FittedDiagnosis(
-        spec=first.diagnosis,
+        spec=p.diagnosis,  # with the fitted Kalman intensity
         robot=robots(first.robot, options=first.robot_options),
         model=p.model,
         noise=SensorNoise.from_spec(first.sensors),
