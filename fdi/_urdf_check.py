@@ -4,13 +4,19 @@ Pinocchio's URDF parser reports a bad file as a C++ exception, or not at all
 (a massless moving link gives a singular mass matrix that only shows up as
 NaN accelerations). :func:`check_urdf` reads the file with a strict XML parser
 (for line numbers) and with yourdfpy, and raises :class:`~fdi.errors.RobotLoadError`
-naming the file, the element and what would be valid.
+naming the file, the element and what would be valid. A file that passed is
+remembered by the SHA-256 of its bytes (and the yourdfpy version) under
+``<cache>/urdf`` (:func:`fdi.sim.disk_cache.default_cache_dir`), so that a
+process checking it again reads the summary instead of importing yourdfpy
+and trimesh (about 1.5 s).
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -30,6 +36,8 @@ __all__ = ["SUPPORTED_JOINT_TYPES", "UrdfSummary", "check_urdf"]
 SUPPORTED_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
 _MOVING = ("revolute", "continuous", "prismatic")
 _LIMIT_ATTRS = ("lower", "upper", "effort", "velocity")
+#: Version of the remembered checks (part of their key).
+_CHECK_FORMAT = 1
 
 
 @dataclass(frozen=True)
@@ -305,6 +313,9 @@ def check_urdf(path: str | Path) -> UrdfSummary:
         RobotLoadError: Naming the file (and line), the element and what is expected.
     """
     path = Path(path)
+    known = _checked_before(path)
+    if known is not None:
+        return known
     root = _parse_xml(path)
     links, joints = _structure(path, root)
     urdf = _read_yourdfpy(path)
@@ -319,7 +330,7 @@ def check_urdf(path: str | Path) -> UrdfSummary:
         if j.type in _MOVING and not np.linalg.norm(j.axis) > 0.0:
             raise _fail(path, f"joint {j.name!r} has a zero <axis>", joints[j.name].sourceline)
     _check_inertia(path, urdf, links)
-    return UrdfSummary(
+    summary = UrdfSummary(
         path=path,
         robot_name=str(root.get("name")),
         link_names=tuple(links),
@@ -327,3 +338,57 @@ def check_urdf(path: str | Path) -> UrdfSummary:
         description=_leading_comment(root),
         continuous_joints=tuple(j.name for j in urdf.robot.joints if j.type == "continuous"),
     )
+    _remember(summary)
+    return summary
+
+
+def _entry(path: Path) -> Path | None:
+    """The cache file of a URDF's check, ``None`` when the file cannot be read."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    from fdi.sim.disk_cache import default_cache_dir
+
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return None
+    try:
+        reader = version("yourdfpy")
+    except PackageNotFoundError:  # pragma: no cover - a dependency
+        reader = "?"
+    key = hashlib.sha256(f"urdf-check-v{_CHECK_FORMAT} yourdfpy {reader}\n".encode() + data)
+    return default_cache_dir() / "urdf" / f"{key.hexdigest()}.json"
+
+
+def _checked_before(path: Path) -> UrdfSummary | None:
+    """The summary of a file with these bytes that passed the check, or ``None``."""
+    entry = _entry(path)
+    if entry is None or not entry.is_file():
+        return None
+    try:
+        fields = json.loads(entry.read_text())
+        return UrdfSummary(
+            path=path,
+            robot_name=str(fields["robot_name"]),
+            link_names=tuple(fields["link_names"]),
+            moving_joints=tuple(fields["moving_joints"]),
+            description=str(fields["description"]),
+            continuous_joints=tuple(fields["continuous_joints"]),
+        )
+    except (OSError, ValueError, KeyError, TypeError):  # unreadable: check the file again
+        return None
+
+
+def _remember(summary: UrdfSummary) -> None:
+    """Store a passed check (a read-only cache is left alone)."""
+    from fdi._output import write_text
+
+    entry = _entry(summary.path)
+    if entry is None:
+        return
+    fields = {k: v for k, v in asdict(summary).items() if k != "path"}
+    try:
+        entry.parent.mkdir(parents=True, exist_ok=True)
+        write_text(entry, json.dumps(fields, indent=1))
+    except OSError:
+        pass

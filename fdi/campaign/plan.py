@@ -182,11 +182,11 @@ def make_plan(spec: CampaignSpec) -> CampaignPlan:
     split = _Split(spec)
     runs: list[PlannedRun] = []
 
-    def add(scenario: Scenario, facts: dict[str, Any]) -> None:
+    def add(scenario: Scenario, facts: dict[str, Any], **changes: Any) -> None:
         i = len(runs)
         run_id = f"{i:05d}-{facts.pop('what')}"
         facts = {"campaign": spec.name, "index": i, "run_id": run_id, **facts}
-        runs.append(PlannedRun(i, run_id, scenario.replace(name=run_id), facts))
+        runs.append(PlannedRun(i, run_id, scenario.replace(name=run_id, **changes), facts))
 
     book = SeedBook(spec.seed)  # every run its own noise draw (fdi.campaign.seeds)
     families: dict[str | None, MotionFamily | None] = dict(spec.families or {None: None})
@@ -198,15 +198,14 @@ def make_plan(spec: CampaignSpec) -> CampaignPlan:
             variant = moved.replace(controller=dataclasses.replace(moved.controller, kind=kind))
             for r in range(nominal.runs):
                 seed = book.seed(kind.value, "nominal", "", r, family=family or "")
-                add(variant.replace(seed=seed), _facts("nominal", kind, seed, *_NONE, family))
+                add(variant, _facts("nominal", kind, seed, *_NONE, family), seed=seed)
             if grid is not None:
                 sizer = Sizer(variant, robot)
                 for fault, level, sjoint, r in _fault_draws(spec, grid, robot, sizer):
-                    seed = book.seed(
-                        kind.value, "fault", format_fault(fault), r, family=family or ""
-                    )
-                    facts = _facts("fault", kind, seed, fault, level, sjoint, family)
-                    add(variant.replace(seed=seed, faults=(fault,)), facts)
+                    text = format_fault(fault)
+                    seed = book.seed(kind.value, "fault", text, r, family=family or "")
+                    facts = _facts("fault", kind, seed, fault, level, sjoint, family, text)
+                    add(variant, facts, seed=seed, faults=(fault,))
         if motion is not None:
             _check_reference(moved, robot, source, f"family {family}'s")
     if not runs:
@@ -315,6 +314,7 @@ def _facts(
     level: tuple[SizeUnit, float] | None,
     sizing_joint: int | None,
     family: str | None = None,
+    text: str | None = None,
 ) -> dict[str, Any]:
     prefix = "" if family is None else f"{family}-"
     where_from = {} if family is None else {"family": family}
@@ -349,7 +349,7 @@ def _facts(
             "size_level": None if level is None else level[1],
             "onset_s": fault.t,
             "duration_s": fault.duration,
-            "spec": format_fault(fault),
+            "spec": format_fault(fault) if text is None else text,
         },
         **where_from,
     }
@@ -390,7 +390,21 @@ def _fault_draws(
         sizes: list[Any] = [(unit, v) for v in values] if _sized(ft) else [None]
         return list(itertools.product(js, sizes))
 
+    made: dict[tuple[Any, ...], tuple[FaultSpec, Any, int]] = {}
+
     def make(
+        ft: FaultType, joint: int | None, level: tuple[SizeUnit, float] | None, onset: float
+    ) -> tuple:
+        # a cell's fault is parsed and sized once; its other onsets are copies
+        t = _on_grid(onset, base.dt)
+        cell = made.get((ft, joint, level))
+        if cell is not None:
+            fault = cell[0] if cell[0].t == t else dataclasses.replace(cell[0], t=t)
+            return fault, cell[1], cell[2]
+        made[(ft, joint, level)] = cell = build(ft, joint, level, onset)
+        return cell
+
+    def build(
         ft: FaultType, joint: int | None, level: tuple[SizeUnit, float] | None, onset: float
     ) -> tuple:
         target = ft.kind.target

@@ -21,6 +21,7 @@ from fdi.scenario import (
     TimingKind,
     TrajectorySpec,
 )
+from fdi.sim.reference_cache import cached_reference
 from fdi.trajectory import (
     CartesianOffset,
     Circle,
@@ -105,8 +106,10 @@ def plan_reference(scenario: Scenario, robot: Robot) -> PlannedReference:
 
     The last few plans of the process are kept and returned again for the same
     robot object, trajectory, reference disturbance, time grid and limit policy
-    (share, do not modify, their arrays). The reference disturbance (a step on the
-    Cartesian reference) is planned into ``q``; ``x_nominal`` keeps the undisturbed path.
+    (share, do not modify, their arrays), and slow plans are kept on disk for
+    the same kinematic model (:mod:`fdi.sim.reference_cache`). The reference
+    disturbance (a step on the Cartesian reference) is planned into ``q``;
+    ``x_nominal`` keeps the undisturbed path.
 
     Raises:
         UnreachableTarget: A point of the path (or of the disturbed path) is out of reach.
@@ -133,7 +136,9 @@ def plan_reference(scenario: Scenario, robot: Robot) -> PlannedReference:
     if key in _PLANNED:
         _PLANNED.move_to_end(key)
         return _PLANNED[key]
-    planned = _plan(scenario, robot, ref_steps)
+    planned = cached_reference(
+        robot, key[1:], lambda: _plan(scenario, robot, ref_steps)
+    )  # on disk too: fdi.sim.reference_cache
     _PLANNED[key] = planned
     while len(_PLANNED) > _PLANNED_MAX:
         _PLANNED.popitem(last=False)
