@@ -36,8 +36,12 @@ def add_commands(sub: Any) -> None:
         "proportion (deterministic)",
     )
     plan.add_argument(
-        "--no-measure", action="store_true", help="skip the short measured batch of the estimate"
+        "--measure",
+        action="store_true",
+        help="first time a few short fault-free batches here (a few seconds, nothing fitted) "
+        "and keep the figures for this robot's later estimates",
     )
+    plan.add_argument("--no-measure", action="store_true", help=argparse.SUPPRESS)  # the default
     plan.add_argument("--json", action="store_true", help="print the plan as JSON")
 
     run = csub.add_parser(
@@ -78,8 +82,9 @@ def add_commands(sub: Any) -> None:
         "--batch-steps",
         type=int,
         default=None,
-        help="most run-steps (runs x steps) per batch when --batch-size is not given; an "
-        "interruption loses at most one batch per worker (default: 300,000, a few seconds)",
+        help="most run-steps (runs x steps) per batch when --batch-size is not given "
+        "(default: 5,120,000, the memory cap); Ctrl-C keeps every finished run, and narrower "
+        "batches bound the loop time it loses",
     )
     run.add_argument(
         "--report",
@@ -145,11 +150,11 @@ def dispatch(args: argparse.Namespace) -> int:
 
 
 def _plan(args: argparse.Namespace) -> int:
-    from fdi.campaign.estimate import estimate
+    from fdi.campaign.budget import budget_text
+    from fdi.campaign.estimate import estimate, measure
     from fdi.campaign.executors import default_workers
     from fdi.campaign.plan import make_plan
     from fdi.campaign.progress import format_seconds
-    from fdi.campaign.runner import budget_text
     from fdi.campaign.spec import load_campaign
 
     plan = make_plan(load_campaign(args.spec)).limited(args.limit)
@@ -168,14 +173,22 @@ def _plan(args: argparse.Namespace) -> int:
     budget = budget_text(plan)
     if budget is not None:
         out["warning"] = budget
-    if not args.no_measure:
-        est = estimate(plan, workers)
-        out["estimate"] = {
-            "seconds": round(est.seconds, 1),
-            "workers": est.workers,
-            "run_steps_per_s_per_worker": round(est.run_steps_per_s),
-            "fitting_steps": est.fitting_steps,
-        }
+    if args.measure:
+        measure(plan)
+    est = estimate(plan, workers)
+    out["estimate"] = {
+        "seconds": round(est.seconds, 1),
+        "low_s": round(est.low_s, 1),
+        "high_s": round(est.high_s, 1),
+        "source": est.cost.source,
+        "figures": est.cost.detail,
+        "uncertainty": est.cost.uncertainty,
+        "workers": est.workers,
+        "batches": est.batches,
+        "run_steps_per_s_per_worker": round(est.run_steps_per_s),
+        "fitting_steps": est.fitting_steps,
+        "fitting_s": round(est.fitting_s, 1),
+    }
     if args.json:
         json.dump(out, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -189,16 +202,18 @@ def _plan(args: argparse.Namespace) -> int:
     print("per split: " + ", ".join(f"{k} {v}" for k, v in out["per_split"].items()))
     if "warning" in out:
         print(f"warning: {out['warning']}")
-    if "estimate" in out:
-        e = out["estimate"]
+    e = out["estimate"]
+    within = f"{e['uncertainty']:.0%}" if e["uncertainty"] < 1 else "a factor 2"
+    print(
+        f"estimate: {format_seconds(e['seconds'])} ({format_seconds(e['low_s'])} to "
+        f"{format_seconds(e['high_s'])}) with {e['workers']} worker(s) in {e['batches']} "
+        f"batch(es), about {e['run_steps_per_s_per_worker']:,} run-steps/s each"
+    )
+    print(f"  from the {e['figures']}, stated within {within}")
+    if e["fitting_steps"]:
         print(
-            f"estimate on this machine: {format_seconds(e['seconds'])} with {e['workers']} "
-            f"worker(s) at about {e['run_steps_per_s_per_worker']:,} run-steps/s each"
-            + (
-                f", with {e['fitting_steps']:,} steps of fault-free copies fitted on first"
-                if e["fitting_steps"]
-                else ""
-            )
+            f"  of which {format_seconds(e['fitting_s'])} for {e['fitting_steps']:,} steps of "
+            "fault-free copies fitted on first (none when the fits are cached)"
         )
     return 0
 

@@ -35,10 +35,15 @@ def _init_worker() -> None:
 
     Ctrl-C sends SIGINT to the whole process group: the parent stops the pool and
     keeps the finished runs, so a worker ignores it rather than print a traceback.
+    The parent stops a worker with SIGTERM, on which it first writes the logs of
+    a batch whose loop has ended (:func:`fdi.campaign.worker.stop_on_term`).
     """
+    from fdi.campaign.worker import stop_on_term
+
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    stop_on_term()
     if sys.platform.startswith("linux"):
         try:
             libc = ctypes.CDLL("libc.so.6", use_errno=True)

@@ -8,19 +8,21 @@ batches to an executor: a local process pool by default, or any
 :class:`concurrent.futures.Executor` (e.g. a Dask cluster's). Workers write the
 logs and return only manifest rows, so the parent's memory does not grow with
 the logs. Re-running into the same folder skips the runs whose log is
-complete, redoes the partial and failed ones, and never writes a run twice; a
-killed campaign loses at most the batches in flight, each by default a few
-seconds of work (:data:`BATCH_STEPS`).
+complete, redoes the partial and failed ones, and never writes a run twice.
+Batches are as wide as the caps allow (:mod:`fdi.campaign.batches`); an
+interrupted campaign (Ctrl-C) keeps every run whose batch has finished its loop,
+its workers writing the remaining logs before they exit; a killed one (SIGKILL)
+loses the batches in flight.
 """
 
 from __future__ import annotations
 
 import fcntl
 import json
-import math
 import os
 import resource
 import shutil
+import sys
 import time
 import warnings
 from collections.abc import Generator, Iterator
@@ -32,6 +34,8 @@ from typing import Any, TextIO
 
 import fdi
 from fdi._output import check_folder, write_bytes, write_text
+from fdi.campaign.batches import batch_rows
+from fdi.campaign.budget import budget_text
 from fdi.campaign.calibrate import calibrated
 from fdi.campaign.executors import local_executor
 from fdi.campaign.identify import identified
@@ -45,29 +49,14 @@ from fdi.campaign.worker import Task, TaskItem, TaskResult, _record_failure, run
 from fdi.datasets.card import CAMPAIGN_INFO, write_card
 from fdi.datasets.index import scan_runs
 from fdi.datasets.manifest import MANIFEST, RUNS, build_manifest, write_manifest
-from fdi.detect.rates import budget_warning
 from fdi.errors import ConfigError
 from fdi.io import git_revision
 from fdi.records import COMPLETED_STATUSES, RUN_STATUSES
-from fdi.sim.prepare import diagnosis_enabled
 
 __all__ = ["CampaignResult", "run_campaign"]
 
 #: Attempts of a batch whose worker process died before it is recorded as failed.
 _ATTEMPTS = 2
-#: Largest lockstep batch the runner makes by itself, rows. The loop's cost per step is
-#: mostly a fixed number of numpy calls, so wider batches are cheaper per run-step.
-MAX_BATCH_ROWS = 512
-#: Largest batch by itself in run-steps (rows x steps): 512 runs of 10 s at 1 kHz, about
-#: 1.7 GB of series in a worker.
-MAX_BATCH_STEPS = 5_120_000
-#: Run-steps per batch by default (``batch_steps``): the work a worker can lose when the
-#: campaign is interrupted. A batch costs about 0.37 ms per step plus 6.5 us per run-step
-#: (arm2dof, full diagnosis and logs, one core): 30 runs of 10 s at 1 kHz take about 5 s,
-#: 300 runs of 1 s about 2.5 s. Wider batches are cheaper per run-step (one batch of 200
-#: runs of 10 s: about twice the run-steps/s of these); give ``batch_size`` or a larger
-#: ``batch_steps`` to trade that against what a stop loses.
-BATCH_STEPS = 300_000
 _LOCK = ".campaign.lock"
 #: What a campaign writes into its folder before its runs (the claim, the spec, its
 #: fits, the card and manifest of no run).
@@ -79,24 +68,6 @@ _FITTED = (
     MANIFEST,
     "README.md",
 )
-
-
-def budget_text(plan: CampaignPlan) -> str | None:
-    """Why the plan's healthy runs cannot show its false-alarm target, or ``None``.
-
-    The target is the base scenario's ``diagnosis.false_alarms_per_hour``; the
-    time is that of the runs labelled ``healthy`` (see
-    :func:`fdi.detect.rates.budget_warning`). ``None`` without a diagnosis.
-    """
-    if not diagnosis_enabled(plan.base):
-        return None
-    healthy = sum(1 for r in plan.runs if r.facts.get("label") == "healthy")
-    return budget_warning(
-        plan.base.diagnosis.false_alarms_per_hour,
-        healthy,
-        plan.base.duration,
-        what=f"campaign {plan.spec.name}: its healthy runs",
-    )
 
 
 def _holds_runs(root: Path) -> bool:
@@ -129,11 +100,12 @@ def run_campaign(
         limit: Run only a sample of ``limit`` runs that keeps every label in proportion
             (:meth:`~fdi.campaign.plan.CampaignPlan.limited`).
         batch_size: Most runs per lockstep batch (one task); default: the group's runs
-            shared evenly over the workers, at most :data:`MAX_BATCH_ROWS` and at
-            most ``batch_steps`` run-steps per batch.
+            shared evenly over the workers (:func:`fdi.campaign.batches.batch_rows`),
+            at most :data:`~fdi.campaign.batches.MAX_BATCH_ROWS` rows and
+            :data:`~fdi.campaign.batches.MAX_BATCH_STEPS` run-steps per batch.
         batch_steps: Most run-steps (runs x steps) per batch when ``batch_size`` is
-            not given; default :data:`BATCH_STEPS`, a few seconds of one worker's
-            work, so that an interruption loses at most that much per worker.
+            not given (default: the memory cap only); narrower batches bound the
+            loop time an interruption loses, at a cost in throughput.
         progress: Report progress on ``stream`` (or give a :class:`Progress`).
         stream: Where progress goes (default ``sys.stderr``).
 
@@ -203,7 +175,7 @@ def _run_into(
         todo = [r for r in plan.runs if r.run_id not in done]
         result = CampaignResult(root=root, planned=len(plan), skipped=len(plan) - len(todo))
         slots = workers if workers is not None else (os.cpu_count() or 1)
-        tasks = _tasks(plan, todo, root, batch_size, slots, batch_steps or BATCH_STEPS)
+        tasks = _tasks(plan, todo, root, batch_size, slots, batch_steps)
         bar = (
             progress
             if isinstance(progress, Progress)
@@ -211,9 +183,12 @@ def _run_into(
         )
         finished = False
         results = _execute(tasks, executor, workers, root)
+        timings: list[tuple[int, int, float]] = []  # (rows simulated, steps, s) per batch
         try:
             for res in results:
                 result.worker_peak_rss_bytes = max(result.worker_peak_rss_bytes, res.peak_rss_bytes)
+                if res.simulated and res.steps:
+                    timings.append((res.simulated, res.steps, res.wall_s))
                 counts = {"ok": 0, "diverged": 0, "failed": 0}
                 for row in res.rows:
                     rows[str(row["run_id"])] = row
@@ -228,6 +203,8 @@ def _run_into(
                 if bar is not None:
                     bar.update(finished_now, counts["failed"], counts["diverged"])
             finished = True
+            if timings and executor is None:
+                _record_timings(plan, timings, slots)
         finally:
             if bar is not None:
                 bar.close()
@@ -245,6 +222,25 @@ def _run_into(
             result.wall_s = time.perf_counter() - t0
             result.parent_peak_rss_bytes = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     return result
+
+
+def _record_timings(plan: CampaignPlan, timings: list[tuple[int, int, float]], slots: int) -> None:
+    """Store the cost figures of this machine's batches for the next plans' estimates.
+
+    The figures :func:`fdi.campaign.estimate.step_cost` had for the robot are
+    fitted to (or scaled by) the batches' wall times
+    (:func:`~fdi.campaign.estimate.fit_cost`); only local pools are measured.
+    """
+    from fdi.campaign.estimate import fit_cost, record_cost, step_cost
+    from fdi.robot import Robot
+
+    base = plan.base
+    opts = base.robot_options
+    nv = Robot.load(base.robot, ee_frame=opts.tool_frame, locked=opts.locked_map).nv
+    cost = fit_cost(timings, step_cost(base.robot, nv))
+    runs = sum(t[0] for t in timings)
+    what = f"campaign {plan.spec.name} ({runs} runs in {len(timings)} batches, {slots} workers)"
+    record_cost(base.robot, cost, "campaign", what)
 
 
 @contextmanager
@@ -322,26 +318,13 @@ def _claim(root: Path, plan: CampaignPlan) -> None:
     write_text(info_path, json.dumps(info, indent=2, sort_keys=True, default=str))
 
 
-def _batch_rows(members: list[PlannedRun], slots: int, batch_steps: int = 0) -> int:
-    """Rows per batch of a group: its runs shared over the workers, within the caps.
-
-    The caps: :data:`MAX_BATCH_ROWS` rows, :data:`MAX_BATCH_STEPS` run-steps (memory)
-    and ``batch_steps`` run-steps (default :data:`BATCH_STEPS`: the work a batch
-    holds, and so what an interruption can lose per worker).
-    """
-    steps = max(1, members[0].scenario.n_steps)
-    work = min(MAX_BATCH_STEPS, batch_steps or BATCH_STEPS)
-    cap = max(1, min(MAX_BATCH_ROWS, work // steps))
-    return max(1, min(cap, math.ceil(len(members) / max(1, slots))))
-
-
 def _tasks(
     plan: CampaignPlan,
     todo: list[PlannedRun],
     root: Path,
     batch_size: int | None,
     slots: int = 1,
-    batch_steps: int = 0,
+    batch_steps: int | None = None,
 ) -> list[Task]:
     groups: dict[tuple[Any, ...], list[PlannedRun]] = {}
     for r in todo:
@@ -349,7 +332,11 @@ def _tasks(
     rev = git_revision()
     tasks: list[Task] = []
     for members in groups.values():
-        size = batch_size if batch_size is not None else _batch_rows(members, slots, batch_steps)
+        size = (
+            batch_size
+            if batch_size is not None
+            else batch_rows(len(members), members[0].scenario.n_steps, slots, batch_steps)
+        )
         for start in range(0, len(members), size):
             items = tuple(
                 TaskItem(
@@ -421,17 +408,39 @@ def _execute(
         pool.shutdown(wait=True)
 
 
-def _terminate(pool: Executor) -> None:
-    """Stop a local pool now, killing its workers mid-batch, and wait for them to end.
+def _terminate(pool: Executor, wait_s: float = 120.0) -> None:
+    """Stop a local pool and wait for its workers to end.
 
-    The caller removes the partial logs they leave (the next invocation would too).
+    Each worker gets SIGTERM: one in a batch's loop ends at once, one logging a
+    batch whose loop has ended first writes its remaining logs
+    (:mod:`fdi.campaign.worker`), so every finished run is kept. A worker still
+    alive after ``wait_s``, or any when Ctrl-C comes again, is killed; the caller
+    removes the partial logs left (the next invocation would too).
     """
     procs = list((getattr(pool, "_processes", None) or {}).values())
     for p in procs:
         p.terminate()
-    for p in procs:
-        p.join(timeout=10)
-    pool.shutdown(wait=True)
+    try:
+        deadline = time.monotonic() + wait_s
+        told = False
+        for p in procs:
+            while p.is_alive() and time.monotonic() < deadline:
+                p.join(timeout=0.25)
+                if p.is_alive() and not told:
+                    print(
+                        "fdi: writing the logs of the runs that finished (Ctrl-C again to "
+                        "drop them)",
+                        file=sys.stderr,
+                        flush=True,
+                    )
+                    told = True
+    finally:  # timed out, or Ctrl-C again: no more waiting
+        for p in procs:
+            if p.is_alive():
+                p.kill()
+        for p in procs:
+            p.join(timeout=10)
+        pool.shutdown(wait=True)
 
 
 def _lost(task: Task, root: Path, why: str) -> TaskResult:

@@ -6,6 +6,13 @@ Logs stream to ``<root>/runs/<run id>.mcap`` as each batch finishes (written as
 ``.partial`` and renamed by :func:`fdi.write_run`); a run whose log already
 exists complete is not written again, so a task may be retried safely. A run
 that raises leaves ``<run id>.failed.json`` with its error instead of a log.
+
+A worker asked to stop (SIGTERM, :func:`stop_on_term`, which the campaign's
+pool sends when the campaign is interrupted) exits at once while its batch is
+in the loop, where no run is complete yet; once the loop has ended every run
+of the batch is complete, so it first writes the remaining logs of the batch
+and then exits. An interrupted campaign so keeps every run that finished,
+however wide its batches.
 """
 
 from __future__ import annotations
@@ -13,6 +20,7 @@ from __future__ import annotations
 import json
 import os
 import resource
+import signal
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -28,7 +36,26 @@ from fdi.scenario import Scenario
 from fdi.sim.scene import scene_batches
 from fdi.sim.simulate import simulate
 
-__all__ = ["Task", "TaskItem", "TaskResult", "run_task"]
+__all__ = ["Task", "TaskItem", "TaskResult", "run_task", "stop_on_term"]
+
+
+class _Phase:
+    """What this worker process is doing, read by its SIGTERM handler."""
+
+    writing = False  # the batch's loop has ended: its runs are being logged
+    stop = False  # asked to stop once the logs are written
+
+
+def stop_on_term() -> None:
+    """Install the worker's SIGTERM handler (see the module docstring)."""
+    signal.signal(signal.SIGTERM, _on_term)
+
+
+def _on_term(signum: int, frame: Any) -> None:
+    if _Phase.writing:
+        _Phase.stop = True  # the batch's runs are complete: log them, then exit
+        return
+    os._exit(128 + signum)  # in the loop (or idle): nothing complete to keep
 
 
 @dataclass(frozen=True)
@@ -70,6 +97,8 @@ class TaskResult:
         peak_rss_bytes: Peak resident memory of the worker process so far.
         wall_s: Time the task took, s.
         pid: The worker's process id.
+        simulated: Runs the task simulated (not read from complete logs).
+        steps: Control steps of each run.
     """
 
     task_id: int
@@ -77,6 +106,8 @@ class TaskResult:
     peak_rss_bytes: int = 0
     wall_s: float = 0.0
     pid: int = 0
+    simulated: int = 0
+    steps: int = 0
 
 
 def run_task(task: Task) -> TaskResult:
@@ -109,6 +140,8 @@ def run_task(task: Task) -> TaskResult:
         peak_rss_bytes=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
         wall_s=time.perf_counter() - t0,
         pid=os.getpid(),
+        simulated=len(todo),
+        steps=task.items[0].scenario.n_steps if task.items else 0,
     )
 
 
@@ -121,6 +154,7 @@ def _simulate(
     start_ns = time.time_ns()
 
     def on_run(run: Run) -> None:
+        _Phase.writing = True  # the first finished run: the batch's loop has ended
         item = by_name[run.name]
         try:
             rows[item.run_id] = _write(task, item, run, root, start_ns)
@@ -130,7 +164,12 @@ def _simulate(
             _release(run)
 
     try:
-        simulate([i.scenario for i in items], on_run=on_run, batch_size=len(items))
+        try:
+            simulate([i.scenario for i in items], on_run=on_run, batch_size=len(items))
+        finally:
+            _Phase.writing = False
+            if _Phase.stop:  # asked to stop while logging: every finished run is written
+                os._exit(128 + signal.SIGTERM)
     except Exception as e:
         rest = [i for i in items if i.run_id not in rows]
         if len(items) == 1:

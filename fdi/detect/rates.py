@@ -28,7 +28,9 @@ def poisson_interval(count: int, hours: float, *, level: float = 0.95) -> tuple[
     Raises:
         ValueError: On a negative count, a non-positive time or a level outside (0, 1).
     """
-    from scipy import stats
+    # chi2(p; 2k) = 2 P^-1(k, p), P the regularised lower incomplete gamma function:
+    # what scipy.stats.chi2.ppf computes, without importing scipy.stats (about 1 s)
+    from scipy.special import gammaincinv
 
     if count < 0:
         raise ValueError(f"count must be >= 0, got {count}")
@@ -37,8 +39,8 @@ def poisson_interval(count: int, hours: float, *, level: float = 0.95) -> tuple[
     if not 0 < level < 1:
         raise ValueError(f"level must be in (0, 1), got {level}")
     alpha = 1.0 - level
-    lo = 0.0 if count == 0 else float(stats.chi2.ppf(alpha / 2, 2 * count)) / (2 * hours)
-    hi = float(stats.chi2.ppf(1 - alpha / 2, 2 * count + 2)) / (2 * hours)
+    lo = 0.0 if count == 0 else float(2 * gammaincinv(count, alpha / 2)) / (2 * hours)
+    hi = float(2 * gammaincinv(count + 1, 1 - alpha / 2)) / (2 * hours)
     return lo, hi
 
 

@@ -446,18 +446,24 @@ def test_run_campaign_refuses_bad_counts_before_making_the_folder(tmp_path):
     assert not out.exists()
 
 
-def test_default_batches_hold_a_few_seconds_of_work():
-    from fdi.campaign.runner import BATCH_STEPS, _tasks
+def test_default_batches_share_the_runs_evenly_within_the_caps():
+    from fdi.campaign.batches import MAX_BATCH_ROWS, MAX_BATCH_STEPS, batch_rows
+    from fdi.campaign.runner import _tasks
 
-    # 122 runs of 10 s at 1 kHz on two workers: not two batches of 61, but batches of
-    # at most BATCH_STEPS run-steps, so that an interruption keeps the finished ones.
+    # 122 runs of 10 s at 1 kHz on two workers: two batches of 61 (1.22 M run-steps in
+    # all, within the memory cap), none idle at the end
     spec = load_campaign("arm2dof-faults")
     plan = make_plan(dataclasses.replace(spec, duration=10.0)).limited(122)
     tasks = _tasks(plan, list(plan.runs), Path("unused"), None, slots=2)
-    steps = [sum(i.scenario.n_steps for i in t.items) for t in tasks]
-    assert BATCH_STEPS == 300_000 and max(steps) <= BATCH_STEPS
-    assert sum(len(t.items) for t in tasks) == 122 and len(tasks) >= 122 * 10_000 // BATCH_STEPS
-    # an explicit width or work cap still decides
+    assert [len(t.items) for t in tasks] == [61, 61]
+    # an explicit width or work cap still decides: 300,000 run-steps are 30 rows of
+    # 10,000 steps, so 5 batches, rounded up to 6 for two workers, of ceil(122 / 6) = 21
     assert {len(t.items) for t in _tasks(plan, list(plan.runs), Path("u"), 61, slots=2)} == {61}
-    wide = _tasks(plan, list(plan.runs), Path("u"), None, slots=2, batch_steps=10**9)
-    assert [len(t.items) for t in wide] == [61, 61]
+    narrow = _tasks(plan, list(plan.runs), Path("u"), None, slots=2, batch_steps=300_000)
+    assert [len(t.items) for t in narrow] == [21] * 5 + [17]
+    # the caps: 512 rows, 5.12 M run-steps (1,100 runs of 10 s: 4 batches of 275)
+    assert (MAX_BATCH_ROWS, MAX_BATCH_STEPS) == (512, 5_120_000)
+    assert batch_rows(1100, 10_000, 2) == 275
+    assert batch_rows(5000, 100, 1) == 500  # 10 batches of 500 rows (cap 512)
+    assert batch_rows(200, 5_000, 2) == 100
+    assert batch_rows(3, 10_000, 8) == 1  # fewer runs than workers: one each
