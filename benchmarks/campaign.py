@@ -6,9 +6,17 @@ detectors calibrated once, isolation; every run logged) on a local process
 pool, then the time to open the dataset and load every run's momentum residual.
 Reports wall time, runs/s, run-steps/s, the peak resident memory of the parent
 and of a worker, the dataset's size on disk, and the loading rate in samples/s
-(one sample = one joint value at one step).
+(one sample = one joint value at one step). With the campaign package's cost
+model (:mod:`fdi.campaign.estimate`), the estimate made before the run and its
+source are printed too, and a finished run stores this machine's figures there.
 
     python benchmarks/campaign.py [--runs 1000 4000] [--workers 2] [--batch-size N]
+        [--batch-steps N] [--duration 10]
+
+Throughput of the default batches against the 300,000-run-step cap, in one sitting:
+
+    python benchmarks/campaign.py --runs 200 --duration 5 --workers 2 --batch-steps 300000
+    python benchmarks/campaign.py --runs 200 --duration 5 --workers 2
 """
 
 from __future__ import annotations
@@ -57,8 +65,32 @@ def _dir_bytes(path: Path) -> int:
     return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
 
 
+def _estimate(plan, workers: int, batch_size: int | None) -> dict:  # noqa: ANN001
+    """The plan's estimate before the run, where the package has the cost model."""
+    try:
+        from fdi.campaign.estimate import estimate, step_cost
+    except ImportError:
+        return {}
+    try:
+        step_cost("?", 2)
+    except Exception:  # noqa: BLE001 - an older package: no cost model to print
+        return {}
+    est = estimate(plan, workers, batch_size=batch_size)
+    return {
+        "estimate_s": round(est.seconds, 1),
+        "estimate_source": est.cost.source,
+        "estimate_batches": est.batches,
+    }
+
+
 def bench(
-    runs: int, workers: int, batch_size: int | None, duration: float, calibration: int, tmp: Path
+    runs: int,
+    workers: int,
+    batch_size: int | None,
+    duration: float,
+    calibration: int,
+    tmp: Path,
+    batch_steps: int | None = None,
 ) -> dict:
     nominal = max(1, runs // 50)
     spec_path = tmp / f"bench-{runs}.toml"
@@ -75,9 +107,17 @@ def bench(
         )
     )
     plan = make_plan(load_campaign(spec_path))
+    before = _estimate(plan, workers, batch_size)
     out = tmp / f"bench-{runs}"
     t0 = time.perf_counter()
-    result = run_campaign(spec_path, out, workers=workers, batch_size=batch_size, progress=False)
+    result = run_campaign(
+        spec_path,
+        out,
+        workers=workers,
+        batch_size=batch_size,
+        batch_steps=batch_steps,
+        progress=False,
+    )
     wall = time.perf_counter() - t0
     size = _dir_bytes(out)
     t1 = time.perf_counter()
@@ -94,11 +134,13 @@ def bench(
         "run_duration_s": duration,
         "workers": workers,
         "batch_size": batch_size,
+        "batch_steps": batch_steps,
         "calibration_runs_in_parent": calibration,
         "ok": result.ok,
         "diverged": result.diverged,
         "failed": result.failed,
         "wall_s": round(wall, 2),
+        **before,
         "runs_per_s": round(len(plan) / wall, 2),
         "run_steps_per_s": round(plan.run_steps / wall),
         "parent_peak_rss_mb": round(result.parent_peak_rss_bytes / 2**20, 1),
@@ -118,6 +160,7 @@ def main() -> None:
     p.add_argument("--runs", type=int, nargs="+", default=[1000])
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--batch-size", type=int, default=None, help="default: the runner's choice")
+    p.add_argument("--batch-steps", type=int, default=None, help="default: the runner's choice")
     p.add_argument("--duration", type=float, default=10.0)
     p.add_argument("--tmp", type=Path, default=None, help="folder for the datasets")
     p.add_argument(
@@ -129,10 +172,19 @@ def main() -> None:
     args = p.parse_args()
     with tempfile.TemporaryDirectory(dir=args.tmp) as tmp:
         results = [
-            bench(n, args.workers, args.batch_size, args.duration, args.calibration_runs, Path(tmp))
+            bench(
+                n,
+                args.workers,
+                args.batch_size,
+                args.duration,
+                args.calibration_runs,
+                Path(tmp),
+                args.batch_steps,
+            )
             for n in args.runs
         ]
-    json.dump({"benchmark": "campaign", "results": results}, sys.stdout, indent=2)
+    out = {"benchmark": "campaign", "load_average": os.getloadavg(), "results": results}
+    json.dump(out, sys.stdout, indent=2)
     sys.stdout.write("\n")
 
 

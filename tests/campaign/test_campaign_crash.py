@@ -202,3 +202,37 @@ def test_ctrl_c_keeps_every_finished_batch_and_resume_completes_the_rest(referen
     assert again.returncode == 0, again.stderr
     assert f"{len(kept)} already complete" in again.stdout
     assert_same_dataset(ref, out)
+
+
+@pytest.mark.slow
+def test_ctrl_c_while_a_wide_batch_is_logged_keeps_all_its_runs(reference, tmp_path):
+    # Default batches: the 36 runs shared by 2 workers, 2 batches of 18 in plan order.
+    # Ctrl-C (SIGINT to the process group) once the first log of a batch is written: its
+    # loop has ended, so all 18 of its runs are complete and all are kept; a batch still
+    # in its loop is dropped whole. So the kept runs are whole batches, never part of one.
+    spec, ref = reference
+    out = tmp_path / "wide"
+    proc = subprocess.Popen(
+        [*FDI, "campaign", "run", str(spec), "--out", str(out), "--workers", "2"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    _wait_for_runs(out, 1, proc)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr
+    assert stderr.strip().splitlines()[-1].startswith("fdi: interrupted; complete runs are kept")
+    on_disk = sorted(p.name for p in (out / "runs").iterdir())
+    assert all(name.endswith(".mcap") for name in on_disk), "no partial or failed file is left"
+    kept = {int(name[:5]) for name in on_disk}
+    batches = [set(range(0, 18)), set(range(18, 36))]
+    assert kept in (batches[0], batches[1], batches[0] | batches[1]), sorted(kept)
+    manifest = pd.read_parquet(out / "manifest.parquet")
+    assert sorted(Path(f).name for f in manifest["file"]) == on_disk
+    assert (manifest["status"] == "ok").all()
+    result = run_campaign(spec, out, workers=2, progress=False)
+    assert result.skipped == len(kept) and result.ok == 36 - len(kept) and result.failed == 0
+    assert_same_dataset(ref, out)
