@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import errno
 import os
+import re
 import shutil
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -60,6 +61,8 @@ __all__ = [
 #: Longest name :func:`check_name` accepts, in UTF-8 bytes: the 255 of most file
 #: systems, less room for a suffix (``.mcap``, ``-seed12``) and the temporary name.
 MAX_NAME_BYTES = 200
+#: A control character (code point below 32, or DEL).
+_CONTROL = re.compile("[\x00-\x1f\x7f]")
 #: The suffix of temporary files and folders (readers of ``*.mcap`` never see them).
 PARTIAL = ".partial"
 
@@ -155,7 +158,7 @@ def _name_fault(name: object) -> str:
         if ".." in name.replace("\\", "/").split("/"):
             return "it holds '..' (it would write above the output folder)"
         return "it holds a path separator (it would write outside the output folder)"
-    if any(ord(c) < 32 or ord(c) == 127 for c in name):
+    if _CONTROL.search(name):
         return "it holds a control character"
     if len(name.encode("utf-8", "surrogateescape")) > MAX_NAME_BYTES:
         return f"it is longer than {MAX_NAME_BYTES} bytes"

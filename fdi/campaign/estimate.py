@@ -304,16 +304,16 @@ def estimate(plan: CampaignPlan, workers: int, *, batch_size: int | None = None)
     for r in plan.runs:
         groups.setdefault(r.group, []).append(r.scenario.n_steps)
     batches: list[tuple[int, int]] = []  # (rows, steps)
-    for steps in groups.values():
-        size = batch_size or batch_rows(len(steps), steps[0], workers)
-        batches += [(len(steps[i : i + size]), steps[0]) for i in range(0, len(steps), size)]
+    for lengths in groups.values():
+        size = batch_size or batch_rows(len(lengths), lengths[0], workers)
+        batches += [(len(lengths[i : i + size]), lengths[0]) for i in range(0, len(lengths), size)]
     loads = [0.0] * max(1, min(workers, len(batches)))
     for rows, steps in sorted(batches, key=lambda b: -cost.batch_s(*b)):
         loads[loads.index(min(loads))] += cost.batch_s(rows, steps)  # longest first
     fits = fitting_copies(plan)
     fit_s = sum(f.fits * cost.batch_s(f.copies, f.steps) for f in fits)
     seconds = max(loads) + fit_s
-    mean_rows = plan.run_steps / max(1, sum(steps for _, steps in batches))
+    mean_rows = plan.run_steps / max(1, sum(n for _, n in batches))  # runs per batch step
     u = cost.uncertainty
     return Estimate(
         runs=len(plan),
