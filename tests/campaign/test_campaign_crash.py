@@ -18,6 +18,7 @@ import psutil
 import pytest
 
 from fdi.campaign import load_campaign, make_plan, run_campaign
+from fdi.campaign.estimate import step_cost
 from fdi.datasets import TIMING_COLUMNS
 from fdi.io import EVENTS_TOPIC, McapLog
 
@@ -236,3 +237,7 @@ def test_ctrl_c_while_a_wide_batch_is_logged_keeps_all_its_runs(reference, tmp_p
     result = run_campaign(spec, out, workers=2, progress=False)
     assert result.skipped == len(kept) and result.ok == 36 - len(kept) and result.failed == 0
     assert_same_dataset(ref, out)
+    # a campaign that finished left this machine's figures for the next estimates
+    cost = step_cost("arm2dof", 2)
+    assert cost.source == "campaign" and cost.detail.startswith("measured on this machine by")
+    assert "campaign crash (" in cost.detail
