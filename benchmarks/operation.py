@@ -481,6 +481,8 @@ def run(
         if fit is None:  # the operation campaigns name one
             raise SystemExit(f"{spec.source}: names no fit scenario")
         detectors = list(fit.diagnosis.detector_names)
+        # the Kalman settings the runs use, with the intensity fitted on the fit scenario
+        kalman = to_dict(next(iter(plan.runs)).scenario.diagnosis.kalman)
         by_family: dict[str, list[dict[str, Any]]] = defaultdict(list)
         for row in simulate(plan):
             by_family[row["family"]].append(row)
@@ -511,6 +513,7 @@ def run(
             "trajectory": to_dict(fit.trajectory),
             "calibration_runs": fit.diagnosis.calibration_runs,
             "identification_runs": fit.diagnosis.identification_runs,
+            "kalman": kalman,
         },
         "families": families,
         "fault_free_pooled": false_alarm_table(unseen, detectors),

@@ -7,7 +7,7 @@ walks between steps with intensity ``q_d`` per joint ((N m)²/s):
 ``d_k = d_{k-1} + w_k``, ``var(w_k) = q_d dt``. Over one step, exactly::
 
     x_k = F x_{k-1} + B u_{k-1} + w,   F = [[I, dt I], [0, I]],   B = [[dt I], [0]]
-    Q   = [[Q_q, 0], [0, diag(q_d) dt]]
+    Q   = [[Q_q, 0], [0, diag(q_d) dt]] + B diag(s_tau²) B^T
     z_k = H x_k + e,                   H = [I, 0],   z_k = M(q_k) v_meas,k
     R   = M(q) diag(s_v²) M(q)
 
@@ -19,19 +19,26 @@ evaluated every ``mass_every`` steps (in 10 ms at its speed limit of 0.52 rad/s,
 the mass matrix of ``arm2dof`` changes by under 0.1 % in norm); and
 ``Q_q = dt² G diag(s_q² + h²/12) G^T``, with ``G = dg/dq`` at each row's first
 measured configuration, from the position noise and the encoder step, which
-enter the input through ``g(q)``. On
-``arm2dof`` with the shipped sensors ``Q_q`` is about 1e-12 (N m s)² against
-``R`` at 2.5e-6 and 1.1e-8 (N m s)²; the position noise's share in ``M(q)`` is
-smaller still and left out.
+enter the input through ``g(q)``. The measured torque is an input with noise
+too: ``tau_{k-1}`` in ``u_{k-1}`` carries the torque measurement's white noise
+(``[sensors.torque] noise_std``, the σ ``s_tau`` the plant draws it with:
+:class:`fdi.observers.SensorNoise`), which enters the momentum through the input
+matrix as ``B diag(s_tau²) B^T = blockdiag(dt² diag(s_tau²), 0)``
+(``KalmanSpec.input_noise``; ``s_tau = 0`` when the observers read the command).
+On ``arm2dof`` with the shipped sensors ``Q_q`` is about 1e-12 (N m s)² and the
+torque term ``dt² s_tau²`` 7.4e-7 and 7.3e-8 (N m s)² (motor current, s_tau =
+0.86 and 0.27 N m), against ``R`` at 2.5e-6 and 1.1e-8 (N m s)²; the position
+noise's share in ``M(q)`` is smaller still and left out.
 
 Computation. The filter starts at ``x_0 = [z_0; 0]``, ``P_0 = blockdiag(R_0,
 diag(s_d0²))``, with no innovation at step 0 (``y = 0``, ``nis = 0``). Since
 ``z_k - z_{k-1} - dt u_{k-1} = dt raw_k`` (the momentum balance of
 :mod:`fdi.observers.terms`), the filter runs on the measured-minus-estimated
 momentum ``e = z - p_hat`` and needs neither ``z`` nor ``M`` at every step; with
-``P = [[A, C], [C^T, D]]`` and vectors and blocks stored batch-last::
+``P = [[A, C], [C^T, D]]``, ``Q_pp = Q_q + dt² diag(s_tau²)`` (the momentum
+block of ``Q``) and vectors and blocks stored batch-last::
 
-    predict:  A = A + dt (C + C^T) + dt² D + Q_q ;  C = C + dt D ;  D = D + diag(q_d) dt
+    predict:  A = A + dt (C + C^T) + dt² D + Q_pp ;  C = C + dt D ;  D = D + diag(q_d) dt
     update:   y = e + dt (raw_k - d_hat)                   (= z_k - H x_prior)
               S = A + R ;  K_p = A S^-1 ;  K_d = C^T S^-1
               e = (I - K_p) y ;  d_hat = d_hat + K_d y ;  nis = y^T S^-1 y
@@ -54,7 +61,9 @@ at once in the innovations (NIS), before ``d_hat`` follows.
 On an arm its model does not fit exactly the model error is a disturbance too,
 and 1e-3 can be far too small for it (NIS many times nv);
 ``disturbance_intensity = "calibrated"`` fits ``q_d`` on fault-free runs of the
-arm so that the NIS is consistent (:mod:`fdi.sim.calibration_kalman`).
+arm so that the NIS is consistent (:mod:`fdi.sim.calibration_kalman`). With the
+input-noise term the torque measurement's noise is accounted for in ``Q``, and
+the fitted ``q_d`` covers only the disturbance and the model error.
 """
 
 from __future__ import annotations
@@ -107,11 +116,15 @@ class KalmanSpec:
         disturbance_prior_std: ``s_d0``, prior standard deviation of the disturbance at
             step 0, N m, one value or one per joint; ``None`` takes each joint's effort limit.
         mass_every: Steps between evaluations of ``M(q)`` for the measurement covariance.
+        input_noise: Whether the measured torque's noise (``SensorNoise.torque_std``)
+            enters the process covariance through the input matrix, ``B diag(s_tau²)
+            B^T``; ``False`` leaves it to the disturbance intensity.
     """
 
     disturbance_intensity: float | tuple[float, ...] | str = DEFAULT_INTENSITY
     disturbance_prior_std: float | tuple[float, ...] | None = None
     mass_every: int = 10
+    input_noise: bool = True
 
     def __post_init__(self) -> None:
         if isinstance(self.disturbance_intensity, str):
@@ -128,6 +141,8 @@ class KalmanSpec:
             raise ConfigError(
                 f"must be an integer >= 1 (steps), got {self.mass_every!r}", key="mass_every"
             )
+        if not isinstance(self.input_noise, bool):
+            raise ConfigError(f"must be true or false, got {self.input_noise!r}", key="input_noise")
 
 
 class KalmanObserver(Observer):
@@ -163,6 +178,7 @@ class KalmanObserver(Observer):
         self.mass_every = self.config.mass_every
         self._var_v = noise.velocity_variance(nv)
         self._var_q = noise.position_variance(nv)
+        self._var_tau = noise.torque_variance(nv) if self.config.input_noise else np.zeros(nv)
         if not np.all(self._var_v > 0.0):
             raise ConfigError(
                 "the Kalman observer needs velocity noise > 0 on every joint (its measurement "
@@ -195,6 +211,8 @@ class KalmanObserver(Observer):
         self.F = np.block([[eye, self.dt * eye], [zero, eye]])
         self.B = np.vstack([self.dt * eye, zero])
         self.H = np.hstack([eye, zero])
+        # B diag(s_tau^2) B^T = blockdiag(dt^2 diag(s_tau^2), 0): the measured torque's noise
+        self._q_tau = (self.B @ np.diag(self._var_tau) @ self.B.T)[:nv, :nv]
         self._reset(1)
 
     def _reset(self, batch: int) -> None:
@@ -258,7 +276,10 @@ class KalmanObserver(Observer):
 
     @property
     def Q(self) -> np.ndarray:
-        """Process noise per row ``[[Q_q, 0], [0, diag(q_d) dt]]``, (B, 2 nv, 2 nv)."""
+        """Process noise per row, (B, 2 nv, 2 nv).
+
+        ``[[Q_q, 0], [0, diag(q_d) dt]] + B diag(s_tau²) B^T`` (module docstring).
+        """
         nv, b = self._q_pp.shape[1:]
         q = np.zeros((b, 2 * nv, 2 * nv))
         q[:, :nv, :nv] = self._q_pp.transpose(2, 0, 1)
@@ -282,7 +303,7 @@ class KalmanObserver(Observer):
             self._start(terms)
             return self._residual
         dt, d_hat = self.dt, self._dh
-        # A = A + dt (C + C^T) + dt^2 D + Q_q ; C = C + dt D ; D = D + Q_dd
+        # A = A + dt (C + C^T) + dt^2 D + Q_pp ; C = C + dt D ; D = D + Q_dd
         a = self._c + self._c.transpose(1, 0, 2)
         a *= dt
         a += self._a
@@ -325,7 +346,7 @@ class KalmanObserver(Observer):
         return self._residual
 
     def _start(self, terms: DynamicsTerms) -> None:
-        """x_0 = [z_0; 0], P_0 = blockdiag(R_0, diag(s_d0^2)); Q_q from dg/dq at q_0."""
+        """x_0 = [z_0; 0], P_0 = blockdiag(R_0, diag(s_d0^2)); Q_pp from dg/dq at q_0."""
         self._e.fill(0.0)
         self._dh.fill(0.0)
         self._residual.fill(0.0)
@@ -336,8 +357,8 @@ class KalmanObserver(Observer):
         self._y.fill(0.0)
         self._nis.fill(0.0)
         for i in range(terms.batch):
-            # Q_q = dt^2 G diag(s_q^2 + h^2/12) G^T, G = dg/dq
+            # Q_pp = Q_q + dt^2 diag(s_tau^2), Q_q = dt^2 G diag(s_q^2 + h^2/12) G^T, G = dg/dq
             grad = pin.computeGeneralizedGravityDerivatives(
                 self.robot.model, self.robot.data, terms.q[i]
             )
-            self._q_pp[:, :, i] = self.dt**2 * (grad * self._var_q) @ grad.T
+            self._q_pp[:, :, i] = self.dt**2 * (grad * self._var_q) @ grad.T + self._q_tau

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -30,12 +31,14 @@ def simulate(
     noise: SensorNoise = SENSORS,
     seed: int = 0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Noisy measured q, v, commanded tau and the true disturbance, each (n, batch, nv).
+    """Noisy measured q, v, measured tau and the true disturbance, each (n, batch, nv).
 
     The arm holds a pose with a PD law on the measurements plus gravity compensation and
     a small sinusoid; the plant (ABA, semi-implicit Euler, one step per control step)
     also receives a constant ``ext`` from step ``onset`` on plus, with ``walk`` > 0, a
-    random walk of that intensity ((N m)²/s) held over each step.
+    random walk of that intensity ((N m)²/s) held over each step. The torque returned is
+    the command plus, with ``noise.torque_std`` > 0, a white measurement noise of that σ
+    (the plant receives the command).
     """
     nv = robot.nv
     rng = np.random.default_rng(seed)
@@ -45,6 +48,7 @@ def simulate(
     inertia = np.diag(robot.mass_matrix(q0[0]))
     amp = 0.01 * robot.effort_max
     res = float(np.max(noise.resolution))
+    s_tau = noise.torque_std
     d = np.zeros((batch, nv))
     out = np.empty((4, n, batch, nv))
     for k in range(n):
@@ -59,7 +63,10 @@ def simulate(
             d += rng.standard_normal(d.shape) * math.sqrt(walk * DT)
         if ext is not None and k == onset:
             d += ext
-        out[:, k] = qm, vm, tau, d
+        tau_meas = tau
+        if np.any(np.asarray(s_tau) > 0):
+            tau_meas = tau + rng.standard_normal(tau.shape) * np.asarray(s_tau)
+        out[:, k] = qm, vm, tau_meas, d
         v = v + robot.forward_dynamics(q, v, tau + d) * DT
         q = q + v * DT
     return out[0], out[1], out[2], out[3]
@@ -320,3 +327,104 @@ def test_kalman_config_errors(arm2dof: Robot) -> None:
         from_dict(KalmanSpec, {"disturbance_intensity": -1.0}, key="observers.kf")
     cfg = from_dict(KalmanSpec, {"disturbance_intensity": [1, 2], "disturbance_prior_std": 50})
     assert cfg == KalmanSpec(disturbance_intensity=(1.0, 2.0), disturbance_prior_std=50.0)
+
+
+# -- the measured torque's noise as an input noise ---------------------------------------------
+
+#: arm2dof's shipped motor-current noise, N m (datasets/arm2dof-nominal.toml).
+S_TAU = (0.86, 0.27)
+NOISY = SensorNoise(
+    position_std=2e-5, velocity_std=1e-3, resolution=2 * math.pi / 131072, torque_std=S_TAU
+)
+
+
+def test_the_input_noise_term_is_the_torque_sensing_variance_through_b(arm2dof: Robot) -> None:
+    # Q(with the term) - Q(without) = B diag(s_tau^2) B^T = blockdiag(dt^2 diag(s_tau^2), 0):
+    # 7.396e-7 and 7.29e-8 (N m s)^2 on the momentum, nothing on the disturbance.
+    q, v, tau, _ = simulate(arm2dof, 2, seed=3)
+    obs = {}
+    for name, noise, spec in [
+        ("with", NOISY, KalmanSpec()),
+        ("off", NOISY, KalmanSpec(input_noise=False)),
+        ("none", SENSORS, KalmanSpec()),
+    ]:
+        obs[name] = KalmanObserver(arm2dof, DT, noise, spec)
+        obs[name].reset(1)
+        obs[name].update(q[0], v[0], tau[0])
+    extra = obs["with"].Q[0] - obs["none"].Q[0]
+    np.testing.assert_allclose(extra[:2, :2], np.diag([7.396e-7, 7.29e-8]), rtol=1e-12, atol=1e-22)
+    np.testing.assert_array_equal(extra[:, 2:], 0.0)
+    sigma = np.diag(np.square(S_TAU))
+    np.testing.assert_allclose(extra, obs["with"].B @ sigma @ obs["with"].B.T, atol=1e-22)
+    np.testing.assert_array_equal(obs["off"].Q, obs["none"].Q)
+
+
+def test_the_torque_noise_is_the_one_the_scenario_plant_draws() -> None:
+    # SensorNoise.from_spec takes [sensors.torque] noise_std, the σ of fdi.sim.torque_sensing.
+    from fdi.scenario import Scenario
+    from fdi.sim.torque_sensing import scenario_sensing
+
+    s = Scenario.load("arm2dof-nominal")
+    noise = SensorNoise.from_spec(s.sensors)
+    draw = scenario_sensing(s, 2)
+    assert draw is not None
+    np.testing.assert_array_equal(noise.torque_variance(2), np.square(draw.noise_std))
+    np.testing.assert_array_equal(noise.torque_variance(2), np.square(S_TAU))
+    ideal = s.within_model_family()  # reads the command: no torque noise
+    assert SensorNoise.from_spec(ideal.sensors).torque_variance(2).tolist() == [0.0, 0.0]
+    with pytest.raises(ConfigError, match=r"torque_std\[1\]: must be a finite number >= 0"):
+        SensorNoise(torque_std=(0.1, -0.1))
+    with pytest.raises(ConfigError, match="input_noise: must be true or false"):
+        KalmanSpec(input_noise=1)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(("name", "batch", "n"), [("arm2dof", 2, 300), ("ur5", 2, 60)])
+def test_kalman_with_torque_noise_equals_filterpy_on_every_step(
+    name: str, batch: int, n: int
+) -> None:
+    # filterpy's KalmanFilter with Q = Q_0 + B diag(s_tau^2) B^T built here (Q_0: the
+    # observer without the term, checked against dg/dq above), fed with a noisy torque.
+    arm = Robot.load(name)
+    nv = arm.nv
+    noise = dataclasses.replace(NOISY, torque_std=tuple(np.linspace(0.9, 0.1, nv)))
+    q, v, tau, _ = simulate(arm, n, batch=batch, ext=np.linspace(3.0, -1.0, nv), noise=noise)
+    config = KalmanSpec(disturbance_intensity=0.2, disturbance_prior_std=5.0, mass_every=10)
+    obs = KalmanObserver(arm, DT, noise, config)
+    bare = KalmanObserver(arm, DT, noise, dataclasses.replace(config, input_noise=False))
+    for o in (obs, bare):
+        o.reset(batch)
+        o.update(q[0], v[0], tau[0])
+    sigma = np.diag(np.square(noise.torque_std))
+    refs = []
+    for b in range(batch):
+        z, _ = _momentum_model(arm, q[:, b], v[:, b], tau[:, b])
+        Q = bare.Q[b] + obs.B @ sigma @ obs.B.T
+        refs.append(_filterpy(obs.F, obs.B, obs.H, Q, np.r_[z[0], np.zeros(nv)], obs.P[b]))
+    models = [_momentum_model(arm, q[:, b], v[:, b], tau[:, b]) for b in range(batch)]
+    for k in range(1, n):
+        obs.update(q[k], v[k], tau[k])
+        for b, (f, (z, u)) in enumerate(zip(refs, models, strict=True)):
+            f.predict(u=u[k - 1].reshape(-1, 1))
+            f.update(z[k].reshape(-1, 1), R=obs.R[b])
+            _close(obs.d_hat[b], f.x[nv:, 0], f"d at step {k}")
+            _close(obs.P[b, :nv, :nv], f.P[:nv, :nv], f"P_pp at step {k}")
+            _close(obs.nis[b], (f.y.T @ f.SI @ f.y).item(), f"nis at step {k}")
+
+
+def test_the_input_noise_term_makes_the_nis_consistent_under_torque_noise(arm2dof: Robot) -> None:
+    # The observer reads the command plus arm2dof's motor-current noise, q_d = 1e-3: with the
+    # term the fault-free mean NIS is nv = 2 within the tolerance of the noise-free test
+    # above (2.003 on these seeds); without it the noise inflates the innovations (mean
+    # NIS about 117).
+    q, v, tau, _ = simulate(arm2dof, 3000, batch=8, noise=NOISY, seed=5)
+    means = {}
+    for on in (True, False):
+        obs = KalmanObserver(arm2dof, DT, NOISY, KalmanSpec(input_noise=on))
+        obs.reset(8)
+        nis = []
+        for k in range(3000):
+            obs.update(q[k], v[k], tau[k])
+            nis.append(obs.nis.copy())
+        means[on] = float(np.mean(nis[500:]))
+    assert 0.95 * 2 < means[True] < 1.01 * 2, means
+    assert means[False] > 50.0, means
