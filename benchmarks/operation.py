@@ -387,6 +387,7 @@ def markdown(reports: Sequence[dict[str, Any]]) -> str:
             f"deadline {1e3 * rep['deadline_s']:.0f} ms; "
             f"{rep['hours_per_family']:g} h of fault-free runs per family"
             + (" (quick)" if rep["quick"] else "")
+            + _kalman_note(rep["fit"].get("kalman"))
             + ".",
             "",
             "| family | false alarms / h, primary [95 %] | "
@@ -449,6 +450,16 @@ def markdown(reports: Sequence[dict[str, Any]]) -> str:
             out.append(f"| {name} | " + " | ".join(cells) + " |")
         out.append("")
     return "\n".join(out)
+
+
+def _kalman_note(kalman: dict[str, Any] | None) -> str:
+    """The Kalman intensity the runs used and whether the torque noise was an input noise."""
+    if not kalman:
+        return ""
+    q_d = kalman["disturbance_intensity"]
+    text = ", ".join(f"{x:.3g}" for x in q_d) if isinstance(q_d, list) else f"{q_d:.3g}"
+    term = "with" if kalman.get("input_noise", False) else "without"
+    return f"; Kalman intensity {text} (N·m)²/s, {term} the torque noise as an input noise"
 
 
 def write_page(page: Path, reports: Sequence[dict[str, Any]]) -> None:

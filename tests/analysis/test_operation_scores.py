@@ -181,6 +181,18 @@ def test_the_page_gets_the_tables_between_its_markers(op, tmp_path: Path) -> Non
         op.write_page(tmp_path / "bare.md", [report])
 
 
+def test_the_page_names_the_kalman_intensity_the_runs_used(op) -> None:  # noqa: ANN001
+    with_term = {"disturbance_intensity": 0.001, "input_noise": True}
+    assert op._kalman_note(with_term) == (
+        "; Kalman intensity 0.001 (N·m)²/s, with the torque noise as an input noise"
+    )
+    without = {"disturbance_intensity": [142.0, 3.5], "input_noise": False}
+    assert op._kalman_note(without) == (
+        "; Kalman intensity 142, 3.5 (N·m)²/s, without the torque noise as an input noise"
+    )
+    assert op._kalman_note(None) == ""  # a report without the Kalman settings
+
+
 def test_the_operation_spec_sets_hours_quick_and_families(op) -> None:  # noqa: ANN001
     spec = op.operation_spec("arm2dof", 0.01, 3, True, ["slow", "payload"])
     assert list(spec.families) == ["slow", "payload"] and spec.seed == 3
