@@ -387,6 +387,7 @@ def markdown(reports: Sequence[dict[str, Any]]) -> str:
             f"deadline {1e3 * rep['deadline_s']:.0f} ms; "
             f"{rep['hours_per_family']:g} h of fault-free runs per family"
             + (" (quick)" if rep["quick"] else "")
+            + _kalman_note(rep["fit"].get("kalman"))
             + ".",
             "",
             "| family | false alarms / h, primary [95 %] | "
@@ -451,6 +452,16 @@ def markdown(reports: Sequence[dict[str, Any]]) -> str:
     return "\n".join(out)
 
 
+def _kalman_note(kalman: dict[str, Any] | None) -> str:
+    """The Kalman intensity the runs used and whether the torque noise was an input noise."""
+    if not kalman:
+        return ""
+    q_d = kalman["disturbance_intensity"]
+    text = ", ".join(f"{x:.3g}" for x in q_d) if isinstance(q_d, list) else f"{q_d:.3g}"
+    term = "with" if kalman.get("input_noise", False) else "without"
+    return f"; Kalman intensity {text} (N·m)²/s, {term} the torque noise as an input noise"
+
+
 def write_page(page: Path, reports: Sequence[dict[str, Any]]) -> None:
     """Replace what lies between the page's markers with the reports' tables."""
     text = page.read_text(encoding="utf-8")
@@ -481,6 +492,8 @@ def run(
         if fit is None:  # the operation campaigns name one
             raise SystemExit(f"{spec.source}: names no fit scenario")
         detectors = list(fit.diagnosis.detector_names)
+        # the Kalman settings the runs use, with the intensity fitted on the fit scenario
+        kalman = to_dict(next(iter(plan.runs)).scenario.diagnosis.kalman)
         by_family: dict[str, list[dict[str, Any]]] = defaultdict(list)
         for row in simulate(plan):
             by_family[row["family"]].append(row)
@@ -511,6 +524,7 @@ def run(
             "trajectory": to_dict(fit.trajectory),
             "calibration_runs": fit.diagnosis.calibration_runs,
             "identification_runs": fit.diagnosis.identification_runs,
+            "kalman": kalman,
         },
         "families": families,
         "fault_free_pooled": false_alarm_table(unseen, detectors),
