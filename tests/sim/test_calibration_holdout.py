@@ -47,7 +47,8 @@ def test_an_identified_model_without_a_cache_lives_until_the_set_is_fitted(
     tmp_path, monkeypatch
 ) -> None:
     # Without a cache the identified model's file is a temporary one: it must outlive the
-    # Kalman fit and the calibration that read it, and nothing goes to the disk cache.
+    # Kalman fit and the calibration that read it, and no fit goes to the disk cache (the
+    # URDF's passed check and planned references are kept there whatever the flag).
     monkeypatch.setenv("FDI_CACHE_DIR", str(tmp_path / "cache"))
     base = fdi.Scenario.load("arm2dof-nominal").replace(duration=1.0)
     s = base.replace(diagnosis=dataclasses.replace(base.diagnosis, identification_runs=1))
@@ -55,4 +56,4 @@ def test_an_identified_model_without_a_cache_lives_until_the_set_is_fitted(
     cal = calibrate_scenario(s, runs=3, cache=False)  # 2.85 s after the warm-ups
     rates = holdout_rates(s, cal, 1, cache=False)
     assert set(rates) == set(cal.detectors)
-    assert not (tmp_path / "cache").exists()
+    assert not (tmp_path / "cache" / "fits").exists()
