@@ -1,11 +1,9 @@
 """Build typed frozen dataclasses from parsed TOML, naming the key path of any error.
 
-Only the annotations the project's configuration classes use are supported:
-``bool``, ``int``, ``float``, ``str``, ``Enum`` subclasses (and Enum-like classes
-marked by a ``from_config`` attribute, such as the fault-type registry's key),
-``X | None``,
-``tuple[T, ...]``, fixed ``tuple[T1, T2]``, nested dataclasses, and
-``tuple[Dataclass, ...]`` for arrays of tables.
+Each value is checked against its field's annotation by the same checks a spec
+runs when it is built in Python (:mod:`fdi._fields`), with the file and key path
+around them; nested tables become nested dataclasses, arrays of tables
+``tuple[Dataclass, ...]``.
 """
 
 from __future__ import annotations
@@ -14,11 +12,11 @@ import dataclasses
 import enum
 import functools
 import sys
-import types
 import typing
 from pathlib import Path
 from typing import Any, TypeVar
 
+from fdi._fields import checker
 from fdi.errors import ConfigError
 
 if sys.version_info >= (3, 11):
@@ -57,93 +55,17 @@ def read_toml(path: Path) -> dict[str, Any]:
         raise ConfigError(f"invalid TOML: {e}", source=str(path)) from e
 
 
-def _type_name(tp: Any) -> str:
-    if isinstance(tp, type):
-        if issubclass(tp, enum.Enum):
-            return "one of " + ", ".join(repr(m.value) for m in tp)
-        return tp.__name__
-    return str(tp).replace("typing.", "")
+def _table(cls: type, data: dict[str, Any], key: str, source: str) -> Any:
+    return from_dict(cls, data, key=key, source=source)
 
 
 def _convert(value: Any, tp: Any, key: str, source: str) -> Any:
-    origin = typing.get_origin(tp)
-    args = typing.get_args(tp)
-    if origin in (typing.Union, types.UnionType):
-        if value is None and type(None) in args:
-            return None
-        rest = [a for a in args if a is not type(None)]
-        if len(rest) == 1:
-            return _convert(value, rest[0], key, source)
-        for a in rest:
-            try:
-                return _convert(value, a, key, source)
-            except ConfigError:
-                continue
-        raise ConfigError(
-            f"{value!r} matches none of {', '.join(_type_name(a) for a in rest)}",
-            key=key,
-            source=source,
-        )
-    if origin is tuple:
-        if not isinstance(value, list | tuple):
-            raise ConfigError(
-                f"expected an array, got {type(value).__name__} {value!r}", key=key, source=source
-            )
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_convert(v, args[0], f"{key}[{i}]", source) for i, v in enumerate(value))
-        if len(value) != len(args):
-            raise ConfigError(
-                f"expected an array of {len(args)} values, got {len(value)}",
-                key=key,
-                source=source,
-            )
-        pairs = enumerate(zip(value, args, strict=True))
-        return tuple(_convert(v, a, f"{key}[{i}]", source) for i, (v, a) in pairs)
-    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
-        if isinstance(value, tp):  # already built (e.g. by a table-specific parser)
-            return value
-        if not isinstance(value, dict):
-            raise ConfigError(
-                f"expected a table, got {type(value).__name__} {value!r}", key=key, source=source
-            )
-        return from_dict(tp, value, key=key, source=source)
-    if isinstance(tp, type) and hasattr(tp, "from_config"):
-        try:
-            return tp.from_config(value)
-        except ValueError as e:
-            raise ConfigError(str(e), key=key, source=source) from e
-    if isinstance(tp, type) and issubclass(tp, enum.Enum):
-        try:
-            return tp(value)
-        except ValueError as e:
-            raise ConfigError(
-                f"unknown value {value!r}; valid: {', '.join(repr(m.value) for m in tp)}",
-                key=key,
-                source=source,
-            ) from e
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(
-                f"expected a number, got {type(value).__name__} {value!r}", key=key, source=source
-            )
-        return float(value)
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(
-                f"expected an integer, got {type(value).__name__} {value!r}", key=key, source=source
-            )
-        return value
-    if tp is bool or tp is str:
-        if not isinstance(value, tp):
-            raise ConfigError(
-                f"expected {tp.__name__}, got {type(value).__name__} {value!r}",
-                key=key,
-                source=source,
-            )
-        return value
-    if tp is Any:
-        return value
-    raise TypeError(f"unsupported configuration annotation {tp!r} at {key}")
+    """``value`` checked against annotation ``tp`` (:mod:`fdi._fields`), tables built."""
+    try:
+        check = checker(tp)
+    except TypeError as e:
+        raise TypeError(f"unsupported configuration annotation {tp!r} at {key}") from e
+    return check.fn(value, key, source, _table)
 
 
 def from_dict(cls: type[T], data: dict[str, Any], *, key: str = "", source: str = "") -> T:

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fdi._fields import validated
 from fdi._joints import as_joint_tuple as _as_joint_tuple
 from fdi._joints import joint_values
 from fdi.errors import ConfigError
@@ -29,6 +30,7 @@ from fdi.errors import ConfigError
 __all__ = ["DriveSpec"]
 
 
+@validated
 @dataclass(frozen=True)
 class DriveSpec:
     """Torque-rate limit and command low-pass of every joint's drive.

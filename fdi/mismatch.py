@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fdi._fields import validated
 from fdi._joints import as_joint_tuple as _as_joint_tuple
 from fdi._joints import joint_values
 from fdi.errors import ConfigError
@@ -57,6 +58,7 @@ DEFAULT_COULOMB_VELOCITY = 0.2
 DEFAULT_STRIBECK_VELOCITY = 0.05
 
 
+@validated
 @dataclass(frozen=True)
 class MismatchSpec:
     """How the simulated arm differs from the nominal model (all zero: the ideal arm).
@@ -184,6 +186,7 @@ class MismatchSpec:
         return np.array(values, dtype=float)
 
 
+@validated
 @dataclass(frozen=True)
 class FrictionDriftSpec:
     """Friction that changes with the joints' temperature over a run (``[plant.friction_drift]``).

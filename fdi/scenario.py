@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 from fdi import _toml
 from fdi._config import from_dict, read_toml, to_dict
 from fdi._data import data_dir, list_names, resolve_file
+from fdi._fields import validated
 from fdi._output import check_name
 from fdi.control import ControllerSpec
 from fdi.drive import DriveSpec
@@ -105,6 +106,7 @@ class Integrator(enum.Enum):
     RK4 = "rk4"
 
 
+@validated
 @dataclass(frozen=True)
 class TrajectorySpec:
     """The planned end-effector path and its timing.
@@ -174,6 +176,7 @@ class TrajectorySpec:
                     raise ConfigError(f"{self.timing.value} timing needs {name}", key=name)
 
 
+@validated
 @dataclass(frozen=True)
 class RobotOptions:
     """How a scenario's robot is built beyond its name (the ``[robot]`` table).
@@ -204,6 +207,7 @@ class RobotOptions:
         return dict(self.locked)
 
 
+@validated
 @dataclass(frozen=True)
 class PlantSpec:
     """The simulated plant: the true model and its integrator.
@@ -229,6 +233,7 @@ class PlantSpec:
             raise ConfigError(f"must be >= 0 kg, got {self.payload_kg}", key="payload_kg")
 
 
+@validated
 @dataclass(frozen=True)
 class DisturbanceSpec:
     """A step disturbance at one of the seed's injection points.
@@ -272,6 +277,7 @@ class DisturbanceSpec:
         return math.inf if self.duration is None else self.t + self.duration
 
 
+@validated
 @dataclass(frozen=True)
 class Scenario:
     """One closed-loop experiment.

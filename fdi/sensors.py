@@ -16,6 +16,7 @@ import enum
 import math
 from dataclasses import dataclass, field
 
+from fdi._fields import validated
 from fdi._joints import as_joint_tuple as _as_joint_tuple
 from fdi._joints import joint_values
 from fdi.errors import ConfigError
@@ -44,6 +45,7 @@ class TorqueKind(enum.Enum):
     TORQUE_SENSOR = "torque_sensor"
 
 
+@validated
 @dataclass(frozen=True)
 class TorqueSensingSpec:
     """The joint-torque measurement the observers read (``[sensors.torque]``).
@@ -113,6 +115,7 @@ class TorqueSensingSpec:
             raise ConfigError("the command is read exactly: no noise_std", key="noise_std")
 
 
+@validated
 @dataclass(frozen=True)
 class SensorSpec:
     """Joint sensor model: encoder quantisation plus seeded Gaussian noise.

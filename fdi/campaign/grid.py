@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from fdi._fields import validated
 from fdi.campaign.size_axis import SizeUnit, size_axes, size_values
 from fdi.errors import ConfigError
 from fdi.faults.sizing import NOISE_SIZED
@@ -40,6 +41,7 @@ class SamplingMode(enum.Enum):
     RANDOM = "random"
 
 
+@validated
 @dataclass(frozen=True)
 class FaultGrid:
     """The fault dimensions of a campaign.
@@ -193,6 +195,7 @@ class FaultGrid:
                     )
 
 
+@validated
 @dataclass(frozen=True)
 class SamplingSpec:
     """Grid or random sampling of the faulty runs.
@@ -218,6 +221,7 @@ class SamplingSpec:
             raise ConfigError(f"must be >= 0, got {self.seed}", key="seed")
 
 
+@validated
 @dataclass(frozen=True)
 class NominalSpec:
     """Fault-free runs kept in the dataset.
@@ -233,6 +237,7 @@ class NominalSpec:
             raise ConfigError(f"must be >= 0, got {self.runs}", key="runs")
 
 
+@validated
 @dataclass(frozen=True)
 class SplitSpec:
     """Train/test split of the runs.

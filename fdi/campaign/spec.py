@@ -69,6 +69,7 @@ from typing import Any
 
 from fdi._config import from_dict, read_toml, to_dict
 from fdi._data import data_dir, resolve_file
+from fdi._fields import validated
 from fdi._output import check_name
 from fdi.analysis.scoring import DEADLINE_S
 from fdi.campaign.grid import (
@@ -96,6 +97,7 @@ __all__ = [
 ]
 
 
+@validated
 @dataclass(frozen=True)
 class CampaignSpec:
     """A fault-injection campaign (see the module docstring for the TOML form).

@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from fdi._fields import validated
 from fdi.control.base import Controller, NominalModel
 from fdi.control.gains import PIDGains, load_gain_preset
 from fdi.control.inference import InferenceMethod
@@ -61,6 +62,7 @@ def _is_path(name: str) -> bool:
     return name.endswith(".toml") or "/" in name or "\\" in name
 
 
+@validated
 @dataclass(frozen=True)
 class ControllerSpec:
     """Controller choice and settings: the ``[controller]`` table of a scenario.

@@ -10,6 +10,8 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
+from fdi._fields import validated
+
 __all__ = ["AntiWindup", "DerivativeMode", "PIDConfig", "SignalSource"]
 
 
@@ -43,6 +45,7 @@ class SignalSource(enum.Enum):
     OBSERVER = "observer"
 
 
+@validated
 @dataclass(frozen=True)
 class PIDConfig:
     """Settings of the PID law shared by :class:`~fdi.control.pid.PID` and the fuzzy PID.

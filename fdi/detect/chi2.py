@@ -20,12 +20,13 @@ channel for the whole innovation vector (report it as joint 0).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
+from fdi._fields import ALLOW_INF, validated
 from fdi.detect.base import Detector, DetectorKind
 from fdi.detect.noise import NoiseModel
 from fdi.errors import ConfigError
@@ -33,6 +34,7 @@ from fdi.errors import ConfigError
 __all__ = ["Chi2Config", "Chi2Detector"]
 
 
+@validated
 @dataclass(frozen=True)
 class Chi2Config:
     """χ²-test settings.
@@ -51,7 +53,7 @@ class Chi2Config:
     false_alarm_probability: float = 1e-6
     dof: int = 1
     window: int = 1
-    threshold: float | None = None
+    threshold: float | None = field(default=None, metadata=ALLOW_INF)
 
     def __post_init__(self) -> None:
         p = self.false_alarm_probability

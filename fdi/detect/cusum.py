@@ -16,12 +16,13 @@ A missing (NaN) sample leaves the sums unchanged.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
+from fdi._fields import ALLOW_INF, validated
 from fdi.detect._levels import Levels, check_levels, levels
 from fdi.detect.base import Detector, DetectorKind
 from fdi.detect.noise import NoiseModel
@@ -35,6 +36,7 @@ _SCALAR_LOOP_CHANNELS = 64
 _SCALAR_LOOP_FACTOR = 64
 
 
+@validated
 @dataclass(frozen=True)
 class CusumConfig:
     """CUSUM settings, in standard deviations of the normalised residual.
@@ -51,7 +53,7 @@ class CusumConfig:
 
     shift: float = 1.0
     drift: float | None = None
-    threshold: Levels = 5.0
+    threshold: Levels = field(default=5.0, metadata=ALLOW_INF)
     reset: bool = True
 
     def __post_init__(self) -> None:

@@ -23,12 +23,13 @@ channel in a few vectorised operations, with a rounding error of about
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
+from fdi._fields import ALLOW_INF, validated
 from fdi.detect._levels import Levels, check_levels, levels
 from fdi.detect.base import Detector, DetectorKind
 from fdi.detect.noise import NoiseModel
@@ -39,6 +40,7 @@ __all__ = ["GlrConfig", "GlrDetector"]
 _CHUNK_ELEMENTS = 1 << 16  # samples times channels per chunk of the offline pass (fits in cache)
 
 
+@validated
 @dataclass(frozen=True)
 class GlrConfig:
     """GLR settings.
@@ -53,7 +55,7 @@ class GlrConfig:
     kind: ClassVar[DetectorKind] = DetectorKind.GLR
 
     window: int = 50
-    threshold: Levels = 12.0
+    threshold: Levels = field(default=12.0, metadata=ALLOW_INF)
     reset: bool = True
 
     def __post_init__(self) -> None:

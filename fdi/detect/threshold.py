@@ -16,13 +16,14 @@ rate ``(1 - p) p^n`` per sample.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import ClassVar
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import NDArray
 
+from fdi._fields import ALLOW_INF, validated
 from fdi.detect._levels import Levels, check_levels, levels
 from fdi.detect.base import Detector, DetectorKind
 from fdi.detect.noise import NoiseModel
@@ -31,6 +32,7 @@ from fdi.errors import ConfigError
 __all__ = ["ThresholdConfig", "ThresholdDetector"]
 
 
+@validated
 @dataclass(frozen=True)
 class ThresholdConfig:
     """Fixed-threshold detector settings.
@@ -46,7 +48,7 @@ class ThresholdConfig:
 
     kind: ClassVar[DetectorKind] = DetectorKind.THRESHOLD
 
-    threshold: Levels = 5.0
+    threshold: Levels = field(default=5.0, metadata=ALLOW_INF)
     debounce: int = 1
     hold: int = 0
 

@@ -20,6 +20,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from fdi._fields import validated
 from fdi.errors import ConfigError
 from fdi.faults.kinds import HEALTHY, FaultClass, FaultType, fault_kind
 
@@ -55,6 +56,7 @@ def fault_keys(fault_type: FaultType) -> tuple[tuple[str, ...], tuple[str, ...]]
     return kind.keys_of(required=True), kind.keys_of(required=False)
 
 
+@validated
 @dataclass(frozen=True)
 class FaultSpec:
     """One fault of a scenario (see the module docstring for every type's keys and units).

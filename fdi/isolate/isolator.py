@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fdi._fields import validated
 from fdi.errors import ConfigError
 from fdi.faults.spec import FaultClass
 from fdi.isolate.signatures import (
@@ -62,6 +63,7 @@ __all__ = ["Isolation", "Isolator", "IsolatorConfig", "ResidualWindow"]
 _CLASSES = tuple(FaultClass)
 
 
+@validated
 @dataclass(frozen=True)
 class IsolatorConfig:
     """Isolation thresholds.

@@ -42,6 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fdi._fields import validated
 from fdi.errors import ConfigError
 
 __all__ = ["ADAPTATION_TERMS", "AdaptationSpec", "ModelAdaptation"]
@@ -50,6 +51,7 @@ __all__ = ["ADAPTATION_TERMS", "AdaptationSpec", "ModelAdaptation"]
 ADAPTATION_TERMS = ("offset", "viscous", "coulomb")
 
 
+@validated
 @dataclass(frozen=True)
 class AdaptationSpec:
     """``[diagnosis.adaptation]``: online adaptation of the model (off by default).

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from fdi._fields import validated
 from fdi.errors import ConfigError
 
 __all__ = ["CENTRES", "TRAJECTORIES", "IdentificationSpec"]
@@ -33,6 +34,7 @@ TRAJECTORIES = ("excitation", "task")
 CENTRES = ("task", "middle")
 
 
+@validated
 @dataclass(frozen=True)
 class IdentificationSpec:
     """The fitting runs of an identified model and its held-out check.

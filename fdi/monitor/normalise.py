@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fdi._fields import validated
 from fdi.errors import ConfigError
 
 __all__ = ["MotionScale", "NormalisationKind", "NormalisationSpec", "fit_normalisation"]
@@ -43,6 +44,7 @@ class NormalisationKind(enum.Enum):
     MOTION = "motion"
 
 
+@validated
 @dataclass(frozen=True)
 class NormalisationSpec:
     """``[diagnosis.normalisation]``: how the residual is normalised before the detectors.

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fdi._fields import validated
 from fdi.errors import ConfigError
 from fdi.faults.spec import FaultClass
 from fdi.isolate.signatures import payload_fit
@@ -50,6 +51,7 @@ __all__ = ["ACCELERATION_FILTER", "RebaseEvent", "RebaseSpec", "Rebaser"]
 ACCELERATION_FILTER = 0.02
 
 
+@validated
 @dataclass(frozen=True)
 class RebaseSpec:
     """``[diagnosis.rebase]``: re-base on an isolated persistent fault (off by default).

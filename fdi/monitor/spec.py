@@ -43,6 +43,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from fdi._fields import validated
 from fdi.detect.factory import detector_config_to_dict
 from fdi.detect.kinds import SHIPPED
 from fdi.detect.registry import DetectorContext, detector_entry, entry_for_config
@@ -144,6 +145,7 @@ def _detector_item(item: Any, i: int, window: int) -> str | DetectorTable:
     return table.kind if not table.options() else table
 
 
+@validated
 @dataclass(frozen=True)
 class ToleranceSpec:
     """Fault-tolerant control: what the controller does with the diagnosis.
@@ -190,6 +192,7 @@ class ToleranceSpec:
         return self.adapt or self.compensate
 
 
+@validated
 @dataclass(frozen=True)
 class DiagnosisSpec:
     """The diagnosis of a scenario (see the module docstring).

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fdi._fields import validated
 from fdi.errors import ConfigError
 from fdi.observers.base import Observer
 from fdi.observers.terms import DynamicsTerms
@@ -44,6 +45,7 @@ __all__ = ["InverseDynamicsConfig", "InverseDynamicsResidual"]
 _MAX_ORDER = 4
 
 
+@validated
 @dataclass(frozen=True)
 class InverseDynamicsConfig:
     """Filter of the inverse-dynamics residual.

@@ -65,6 +65,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from fdi._fields import validated
 from fdi.errors import ConfigError
 from fdi.observers._batched import inv_last, mm_last, mv_last, symmetrise_last
 from fdi.observers.base import Observer
@@ -92,6 +93,7 @@ def _check_positive(value: float | tuple[float, ...] | None, key: str) -> None:
             raise ConfigError(f"must be a finite number > 0, got {x}", key=where)
 
 
+@validated
 @dataclass(frozen=True)
 class KalmanSpec:
     """Disturbance model of the Kalman observer.

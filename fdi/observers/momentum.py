@@ -45,6 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fdi._fields import validated
 from fdi.errors import ConfigError
 from fdi.observers.base import Observer
 from fdi.observers.sensor_model import per_joint
@@ -61,6 +62,7 @@ class MomentumForm(enum.Enum):
     CORIOLIS = "coriolis"
 
 
+@validated
 @dataclass(frozen=True)
 class MomentumObserverConfig:
     """Momentum observer settings.

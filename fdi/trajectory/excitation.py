@@ -44,6 +44,7 @@ import numpy as np
 import pinocchio as pin
 
 from fdi._blas import one_blas_thread
+from fdi._fields import validated
 from fdi.errors import ConfigError
 from fdi.robot import Robot
 from fdi.trajectory.reference import JointReference, finite_difference
@@ -60,6 +61,7 @@ class _Spent(Exception):
     """The search's evaluation budget is spent."""
 
 
+@validated
 @dataclass(frozen=True)
 class ExcitationSpec:
     """How an excitation trajectory is designed.
