@@ -27,8 +27,10 @@ The rules, by annotation:
 - a dataclass: an instance of it (the TOML reader also builds one from a table);
 - ``Any``: anything.
 
-A value of the wrong type is a :class:`~fdi.errors.ConfigError` whose key is the
-field's name (and item index), with what would be valid. Range checks that need
+A value of the wrong type is a :class:`~fdi.errors.ConfigTypeError` (a
+``ConfigError`` and a ``TypeError``), an unknown member, a wrong length or a
+non-finite number a :class:`~fdi.errors.ConfigError`; the key is the field's name
+(and item index), and the message says what would be valid. Range checks that need
 more than the type stay in each class's ``__post_init__``, which runs after these.
 """
 
@@ -47,7 +49,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from fdi.errors import ConfigError
+from fdi.errors import ConfigError, ConfigTypeError
 
 __all__ = ["ALLOW_INF", "SPECS", "Table", "check_fields", "check_finite", "checker", "validated"]
 
@@ -89,7 +91,7 @@ class _Check:
 
 
 def _fail(message: str, key: str, source: str) -> ConfigError:
-    return ConfigError(message, key=key, source=source)
+    return ConfigTypeError(message, key=key, source=source)
 
 
 def _got(value: Any) -> str:
@@ -172,7 +174,8 @@ def _tuple(args: tuple[Any, ...]) -> _Check:
             out = tuple(c(v, f"{key}[{i}]", source, table) for i, v in enumerate(value))
         else:
             if len(value) != n:
-                raise _fail(f"expected an array of {n} values, got {len(value)}", key, source)
+                message = f"expected an array of {n} values, got {len(value)}"
+                raise ConfigError(message, key=key, source=source)
             out = tuple(
                 c.fn(v, f"{key}[{i}]", source, table)
                 for i, (v, c) in enumerate(zip(value, items, strict=True))
@@ -212,8 +215,9 @@ def _member(tp: type) -> _Check:
             return convert(value)
         except (ValueError, TypeError) as e:
             if valid:
-                raise _fail(f"unknown value {value!r}; valid: {valid}", key, source) from e
-            raise _fail(str(e), key, source) from e
+                message = f"unknown value {value!r}; valid: {valid}"
+                raise ConfigError(message, key=key, source=source) from e
+            raise ConfigError(str(e), key=key, source=source) from e
 
     return _Check(check, (tp, str), name)
 
@@ -353,6 +357,6 @@ def validated(cls: type[T]) -> type[T]:
             check_fields(self)
             check_finite(self)
 
-        cls.__init__ = __init__  # type: ignore[assignment]
+        cls.__init__ = __init__  # type: ignore[method-assign]
     SPECS.append(cls)
     return cls

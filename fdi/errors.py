@@ -10,6 +10,7 @@ from __future__ import annotations
 
 __all__ = [
     "ConfigError",
+    "ConfigTypeError",
     "ConformanceError",
     "ExportError",
     "FdiError",
@@ -47,6 +48,14 @@ class ConfigError(FdiError, ValueError):
         self.detail = message
         self.key = key
         self.source = source
+
+
+class ConfigTypeError(ConfigError, TypeError):
+    """A configuration value of the wrong type (a string for a number, a number for a table).
+
+    Also a :class:`ConfigError` (and ``ValueError``), so callers of the TOML reader
+    catch it as before, and a ``TypeError``, as Python callers expect of a wrong type.
+    """
 
 
 class ShortDataError(ConfigError):

@@ -145,6 +145,13 @@ class ControllerSpec:
                 raise ConfigError(
                     f"must be finite values >= 0, one per joint, got {list(values)}", key=name
                 )
+        counts = [len(getattr(self, g)) for g in given]
+        if len(set(counts)) > 1:
+            raise ConfigError(
+                "kp, ki and kd need one value per joint each, got "
+                + ", ".join(f"{n} {g}" for g, n in zip(given, counts, strict=True)),
+                key=given[counts.index(min(counts, key=counts.count))],
+            )
         if self.kind is ControllerKind.COMPUTED_TORQUE:
             for name in ("error_rate", "error"):
                 if getattr(self, name) is SignalSource.OBSERVER:

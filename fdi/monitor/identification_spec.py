@@ -74,30 +74,24 @@ class IdentificationSpec:
         if self.trajectory not in TRAJECTORIES:
             raise ConfigError(
                 f"unknown trajectory {self.trajectory!r}; valid: {', '.join(TRAJECTORIES)}",
-                key="identification.trajectory",
+                key="trajectory",
             )
         if not (math.isfinite(self.period) and self.period > 0):
-            raise ConfigError(
-                f"must be a finite number > 0 s, got {self.period}", key="identification.period"
-            )
+            raise ConfigError(f"must be a finite number > 0 s, got {self.period}", key="period")
         if self.centre not in CENTRES:
             raise ConfigError(
                 f"unknown centre {self.centre!r}; valid: {', '.join(CENTRES)}",
-                key="identification.centre",
+                key="centre",
             )
         if not (math.isfinite(self.amplitude) and self.amplitude > 0):
             raise ConfigError(
                 f"must be a finite number > 0 rad, got {self.amplitude}",
-                key="identification.amplitude",
+                key="amplitude",
             )
         if self.periods < 1:
-            raise ConfigError(
-                f"must be an integer >= 1, got {self.periods}", key="identification.periods"
-            )
+            raise ConfigError(f"must be an integer >= 1, got {self.periods}", key="periods")
         if self.harmonics < 2:
-            raise ConfigError(
-                f"must be an integer >= 2, got {self.harmonics}", key="identification.harmonics"
-            )
+            raise ConfigError(f"must be an integer >= 2, got {self.harmonics}", key="harmonics")
 
     @property
     def duration(self) -> float:
