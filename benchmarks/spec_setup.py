@@ -2,7 +2,8 @@
 
 Every spec dataclass checks and coerces its fields on construction
 (:mod:`fdi._fields`), so loading a scenario, replacing a field and planning a run
-pay for those checks. Best of ``--repeat`` timings, in µs per call:
+pay for those checks. Best of ``--repeat`` timings, in µs of the process's CPU time
+per call (a busy machine inflates it less than wall time):
 
 - ``load``: ``Scenario.load(name)`` (TOML parse, every spec built and checked);
 - ``replace_seed``: ``scenario.replace(seed=i)`` (a campaign makes one per run);
@@ -11,7 +12,7 @@ pay for those checks. Best of ``--repeat`` timings, in µs per call:
   loaded, on its ideal copy (planning and fault checks; no identification or
   calibration).
 
-    python benchmarks/spec_setup.py [--scenario paper] [--repeat 5]
+    python benchmarks/spec_setup.py [--scenario paper] [--repeat 7]
 """
 
 from __future__ import annotations
@@ -29,10 +30,10 @@ from fdi.sim.prepare import RobotCache, prepare
 def _best_us(call: Callable[[], object], number: int, repeat: int) -> float:
     best = float("inf")
     for _ in range(repeat):
-        start = time.perf_counter()
+        start = time.process_time()
         for _ in range(number):
             call()
-        best = min(best, (time.perf_counter() - start) / number)
+        best = min(best, (time.process_time() - start) / number)
     return best * 1e6
 
 
@@ -40,7 +41,7 @@ def main() -> None:
     """Print the timings as one JSON object."""
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--scenario", default="paper")
-    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--repeat", type=int, default=7)
     args = parser.parse_args()
 
     scenario = Scenario.load(args.scenario).ideal()

@@ -75,19 +75,33 @@ class _Check:
         kinds: Python types the check takes as they are (a union tries the member
             whose kinds hold the value first).
         name: What the annotation accepts, for a union's message.
+        exact: Types whose values pass unchanged without a look inside (a scalar's
+            own type, ``NoneType`` for an optional one): the fast path of every
+            construction, which skips ``fn`` for them.
     """
 
-    __slots__ = ("fn", "kinds", "name")
+    __slots__ = ("exact", "fn", "kinds", "name")
 
     def __init__(
         self,
         fn: Callable[[Any, str, str, Table | None], Any],
         kinds: tuple[type, ...],
         name: str,
+        exact: frozenset[type] = frozenset(),
     ) -> None:
         self.fn = fn
         self.kinds = kinds
         self.name = name
+        self.exact = exact
+
+
+#: ``exact`` of ``Any``: every type (a set that holds any type).
+class _AnyType(frozenset[type]):
+    def __contains__(self, item: object) -> bool:
+        return True
+
+
+_ANY = _AnyType()
 
 
 def _fail(message: str, key: str, source: str) -> ConfigError:
@@ -112,7 +126,7 @@ def checker(tp: Any) -> _Check:
     if origin is tuple:
         return _tuple(args)
     if tp is Any:
-        return _Check(lambda v, key, source, table: v, (object,), "any value")
+        return _Check(lambda v, key, source, table: v, (object,), "any value", _ANY)
     if not isinstance(tp, type):
         raise TypeError(f"unsupported configuration annotation {tp!r}")
     if dataclasses.is_dataclass(tp):
@@ -120,13 +134,13 @@ def checker(tp: Any) -> _Check:
     if hasattr(tp, "from_config") or issubclass(tp, enum.Enum):
         return _member(tp)
     if tp is float:
-        return _Check(_float, (float, int, np.floating, np.integer), "float")
+        return _Check(_float, (float, int, np.floating, np.integer), "float", frozenset({float}))
     if tp is int:
-        return _Check(_int, (int,), "int")
+        return _Check(_int, (int,), "int", frozenset({int}))
     if tp is bool:
-        return _Check(_bool, (bool,), "bool")
+        return _Check(_bool, (bool,), "bool", frozenset({bool}))
     if tp is str:
-        return _Check(_str, (str,), "str")
+        return _Check(_str, (str,), "str", frozenset({str}))
     raise TypeError(f"unsupported configuration annotation {tp!r}")
 
 
@@ -135,12 +149,22 @@ def _union(args: tuple[Any, ...]) -> _Check:
     members = tuple(checker(a) for a in args if a is not type(None))
     names = ", ".join(m.name for m in members)
     names_none = names + (", None" if none_ok else "")
+    direct: dict[type, _Check] = {}  # the member for a value of this type, as it is
+    for m in members:
+        for t in (*m.exact, *((tuple,) if tuple in m.kinds else ())):
+            direct.setdefault(t, m)
 
     def check(value: Any, key: str, source: str, table: Table | None) -> Any:
         if value is None and none_ok:
             return None
         if len(members) == 1:
             return members[0].fn(value, key, source, table)
+        first = direct.get(type(value))
+        if first is not None:
+            try:
+                return first.fn(value, key, source, table)
+            except ConfigError:
+                pass
         for m in members:  # the member that takes the value as it is, first
             if isinstance(value, m.kinds) and not (isinstance(value, bool) and bool not in m.kinds):
                 try:
@@ -155,7 +179,8 @@ def _union(args: tuple[Any, ...]) -> _Check:
         raise _fail(f"{value!r} matches none of {names}", key, source)
 
     kinds = tuple(k for m in members for k in m.kinds) + ((type(None),) if none_ok else ())
-    return _Check(check, kinds, names_none)
+    exact = frozenset().union(*(m.exact for m in members)) | ({type(None)} if none_ok else set())
+    return _Check(check, kinds, names_none, exact)
 
 
 def _tuple(args: tuple[Any, ...]) -> _Check:
@@ -164,7 +189,16 @@ def _tuple(args: tuple[Any, ...]) -> _Check:
     items = tuple(checker(a) for a in parts)
     n = len(items)
 
+    exact = items[0].exact if variadic else frozenset()
+    exacts = tuple(c.exact for c in items)
+
     def check(value: Any, key: str, source: str, table: Table | None) -> Any:
+        if type(value) is tuple:  # every item as it is (the common case): no copy
+            if variadic:
+                if exact is _ANY or (exact and all(type(v) in exact for v in value)):
+                    return value
+            elif len(value) == n and all(type(v) in e for v, e in zip(value, exacts, strict=True)):
+                return value
         if isinstance(value, np.ndarray) and value.ndim == 1:
             value = tuple(value.tolist())
         elif not isinstance(value, tuple | list):
@@ -197,7 +231,7 @@ def _dataclass(tp: type) -> _Check:
             return table(tp, value, key, source)
         raise _fail(f"expected a {tp.__name__}, got {_got(value)}", key, source)
 
-    return _Check(check, (tp, dict), f"a {tp.__name__} table")
+    return _Check(check, (tp, dict), f"a {tp.__name__} table", frozenset({tp}))
 
 
 def _member(tp: type) -> _Check:
@@ -219,7 +253,7 @@ def _member(tp: type) -> _Check:
                 raise ConfigError(message, key=key, source=source) from e
             raise ConfigError(str(e), key=key, source=source) from e
 
-    return _Check(check, (tp, str), name)
+    return _Check(check, (tp, str), name, frozenset({tp}))
 
 
 def _float(value: Any, key: str, source: str, table: Table | None) -> Any:
@@ -241,6 +275,8 @@ def _check_finite(value: Any, key: str, allow_inf: bool) -> None:
             finite = "a number (inf allowed)" if allow_inf else "a finite number"
             raise ConfigError(f"must be {finite}, got {value}", key=key)
     elif type(value) is tuple:
+        if all(type(v) is float and v - v == 0.0 for v in value):
+            return  # every item a finite float: the common case
         for i, v in enumerate(value):
             _check_finite(v, f"{key}[{i}]", allow_inf)
 
@@ -311,6 +347,8 @@ def check_fields(obj: Any) -> None:
     """
     for name, check in _plan(type(obj)).checks:
         value = getattr(obj, name)
+        if type(value) in check.exact:
+            continue
         new = check.fn(value, name, "", None)
         if new is not value:
             object.__setattr__(obj, name, new)
@@ -323,7 +361,10 @@ def check_finite(obj: Any) -> None:
         ConfigError: Naming the field (and item index).
     """
     for name, allow_inf in _plan(type(obj)).floats:
-        _check_finite(getattr(obj, name), name, allow_inf)
+        value = getattr(obj, name)
+        if type(value) is float and value - value == 0.0:  # finite: inf - inf and NaN are NaN
+            continue
+        _check_finite(value, name, allow_inf)
 
 
 def validated(cls: type[T]) -> type[T]:
