@@ -33,6 +33,7 @@ nav:
   - Reference:
       - Command line: cli.md
       - Scenario and campaign files: scenarios.md
+      - "Specs in Python: building, replacing, checks": specs.md
       - Library: library.md
       - API: api.md
   - Results: results.md

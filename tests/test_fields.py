@@ -237,11 +237,7 @@ def test_arrays_and_paths_are_coerced():
 
 
 def test_gains_need_one_value_per_joint_each():
-    with pytest.raises(
-        ConfigError,
-        match=r"^kd: kp, ki and kd need one value per joint each, "
-        r"got 2 kp, 2 ki, 1 kd$",
-    ):
+    with pytest.raises(ConfigError, match=r"^kd: kp, ki, kd need the same length, got 2, 2, 1$"):
         ControllerSpec(kp=(1.0, 2.0), ki=(1.0, 2.0), kd=(1.0,))
 
 

@@ -146,10 +146,9 @@ class ControllerSpec:
                     f"must be finite values >= 0, one per joint, got {list(values)}", key=name
                 )
         counts = [len(getattr(self, g)) for g in given]
-        if len(set(counts)) > 1:
+        if len(set(counts)) > 1:  # one value per joint each (the joint count: base_gains)
             raise ConfigError(
-                "kp, ki and kd need one value per joint each, got "
-                + ", ".join(f"{n} {g}" for g, n in zip(given, counts, strict=True)),
+                f"kp, ki, kd need the same length, got {', '.join(map(str, counts))}",
                 key=given[counts.index(min(counts, key=counts.count))],
             )
         if self.kind is ControllerKind.COMPUTED_TORQUE:
