@@ -8,9 +8,9 @@ which runs the same checks with the file and key path around them)::
     @validated
     @dataclass(frozen=True)
     class ControllerSpec:
-        error_rate: SignalSource = SignalSource.DESIRED
+        error_rate: SignalSource = SignalSource.MEASURED
 
-    ControllerSpec(error_rate="measured").error_rate  # SignalSource.MEASURED
+    ControllerSpec(error_rate="observer").error_rate  # SignalSource.OBSERVER
 
 The rules, by annotation:
 
