@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from fdi._fields import validated
 from fdi.control.base import Controller, NominalModel
 from fdi.control.gains import PIDGains, load_gain_preset
 from fdi.control.inference import InferenceMethod
@@ -61,6 +62,7 @@ def _is_path(name: str) -> bool:
     return name.endswith(".toml") or "/" in name or "\\" in name
 
 
+@validated
 @dataclass(frozen=True)
 class ControllerSpec:
     """Controller choice and settings: the ``[controller]`` table of a scenario.
@@ -143,6 +145,12 @@ class ControllerSpec:
                 raise ConfigError(
                     f"must be finite values >= 0, one per joint, got {list(values)}", key=name
                 )
+        counts = [len(getattr(self, g)) for g in given]
+        if len(set(counts)) > 1:  # one value per joint each (the joint count: base_gains)
+            raise ConfigError(
+                f"kp, ki, kd need the same length, got {', '.join(map(str, counts))}",
+                key=given[counts.index(min(counts, key=counts.count))],
+            )
         if self.kind is ControllerKind.COMPUTED_TORQUE:
             for name in ("error_rate", "error"):
                 if getattr(self, name) is SignalSource.OBSERVER:
