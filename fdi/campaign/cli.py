@@ -41,7 +41,6 @@ def add_commands(sub: Any) -> None:
         help="first time a few short fault-free batches here (a few seconds, nothing fitted) "
         "and keep the figures for this robot's later estimates",
     )
-    plan.add_argument("--no-measure", action="store_true", help=argparse.SUPPRESS)  # the default
     plan.add_argument("--json", action="store_true", help="print the plan as JSON")
 
     run = csub.add_parser(

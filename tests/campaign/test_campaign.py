@@ -331,7 +331,7 @@ def test_cli_plan_prints_counts_and_an_estimate(tmp_path, capsys):
     assert out["runs"] == 22 and out["run_steps"] == 22 * 300
     assert out["simulated_s"] == pytest.approx(6.6)
     assert out["estimate"]["seconds"] > 0 and out["estimate"]["run_steps_per_s_per_worker"] > 0
-    assert main(["campaign", "plan", str(spec), "--no-measure"]) == 0
+    assert main(["campaign", "plan", str(spec)]) == 0
     text = capsys.readouterr().out
     assert "runs: 22" in text and "per label: actuator_bias 8, healthy 2" in text
 
