@@ -184,14 +184,14 @@ def rebase_case(base: Scenario, runs: int, seed: int, batch: int, tmp: Path) -> 
         batch_size=batch,
     )
     primary = spec.primary
-    hits, delays, blind, between, masses = 0, [], [], 0, []
+    hits, delays, blind, between, masses, watched = 0, [], [], 0, [], 0.0
     for r in done:
         rebases = r.metrics.get("rebases", [])
         first = [x for x in rebases if 3.0 <= x["detection_time"] < 6.0]
         masses += [x["estimate"] for x in first if x["unit"] == "kg"]
-        b = r.metrics["blind_time_s"][0]
-        blind.append(b)
+        blind.append(r.metrics["diagnosis"][0]["blind_s"])  # the payload's time in alarm
         watch = first[0]["time"] if first else math.inf
+        watched += max(0.0, 6.0 - watch)
         # primary detections of the new state before the second fault: false alarms
         dets = [
             e.time
@@ -203,13 +203,12 @@ def rebase_case(base: Scenario, runs: int, seed: int, batch: int, tmp: Path) -> 
         if after:
             delays.append(after[0])
             hits += after[0] <= DEADLINE + 1e-9
-    watched = sum(max(0.0, 6.0 - (3.0 + (b if b is not None else 7.0))) for b in blind)
     lo, hi = poisson_interval(between, watched / 3600.0) if watched > 0 else (math.nan, math.nan)
     return {
         "runs": runs,
         "payload_kg": 0.5,
         "payload_estimate_kg": [round(min(masses), 4), round(max(masses), 4)] if masses else None,
-        "blind_time_s": [round(min(blind), 3), round(max(blind), 3)] if blind else None,
+        "blind_s": [round(min(blind), 3), round(max(blind), 3)] if blind else None,
         "second_fault_within_200ms": round(hits / runs, 3),
         "second_fault_median_delay_ms": (
             round(1e3 * float(np.median(delays)), 1) if delays else None

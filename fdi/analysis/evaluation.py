@@ -92,8 +92,8 @@ class Scores:
             detector, or :data:`DECISION`), ``factor``, ``run``, ``type``,
             ``fault_class``, ``joint`` (0: none), ``size``, ``detected`` (at all,
             while active), ``in_time`` (within the deadline), ``delay`` (s, NaN when
-            not detected), ``n_detections``, ``blind_s`` (time in alarm after its
-            isolation or, permanent, its onset; NaN when it has none or the
+            not detected), ``n_detections``, ``blind_s`` (time in alarm from its
+            onset to the re-base after it, or its margin's end; NaN when the
             statistic was not logged; :mod:`fdi.analysis.scoring`).
         runs: One row per detector × factor × run: ``detector``, ``factor``,
             ``run``, ``faulty``, ``category`` (its first fault's type, or

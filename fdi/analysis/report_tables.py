@@ -261,7 +261,7 @@ def summary(acc: Accumulator, tables: dict[str, pd.DataFrame], *, source: str) -
                 false_alarms_lower=r.lower, false_alarms_upper=r.upper,
                 mtbfa_hours=r.mtbfa_hours,
             )  # fmt: skip
-    for det in detectors:  # blind time: in alarm after a fault's isolation (permanent: onset)
+    for det in detectors:  # blind time: in alarm from a fault's onset to its re-base
         blind = runs1.loc[runs1["detector"] == det, "blind_s"].astype(float)
         if blind.notna().any():
             per[det]["blind_s"] = float(blind.sum())

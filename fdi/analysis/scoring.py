@@ -50,15 +50,21 @@ Re-basing. When the diagnosis re-bases on an estimated fault (a run event of kin
 first ``r > t0``: after the re-basing and its settling margin, alarms are false
 alarms of the new state. Without a re-basing, a permanent fault's windows last to
 the end of the run, so no alarm after its onset is a false alarm; the blind time
-says how long the diagnosis was deaf to anything else meanwhile.
+says how long the diagnosis was deaf to anything else meanwhile. A fault whose
+window a re-basing ended, and that itself ends later at ``t1' < T`` (a payload put
+down again), changes the re-based model once more: its **release window** ``[t1',
+tr)`` runs to the first re-basing ``tr > t1'`` (``tr = t1'`` without one), and
+with the settling margin after it is excluded from fault-free operation; an alarm
+there is a late alarm of the fault (``n_late``), and later ones are false alarms.
 
 Blind time. Given ``in_alarm`` (the diagnosis in alarm at each sample), a fault's
-blind span is ``[tb, te)``: ``tb`` the time of its isolation, or for a permanent
-fault not isolated its onset; ``te`` the first re-basing after ``tb``, else ``T``
-for a permanent fault and the end of its settling margin otherwise. Its
-``blind_s = Σ dt`` over the samples in alarm within the span and ``blind_share =
-blind_s / (te - tb)``; the run's ``blind_s`` is the same sum over the union of
-the spans. A fault not isolated and not permanent has no span (``None``).
+blind span is ``[t0, te)``: ``te`` the first re-basing after ``t0``, else the end of
+its settling margin (``T`` for a permanent fault); a fault with a release window
+adds ``[t1', tr)`` (``tr`` the end of the margin after ``t1'`` without a re-basing).
+Its ``blind_s = Σ dt`` over the samples in alarm within its spans and
+``blind_share = blind_s / |spans|``; the run's ``blind_s`` is the same sum over the
+union of every fault's spans (0 without faults). An alarm held from 1.0 s to 1.4 s
+after an onset at 1.0 s, re-based at 1.4 s, is a blind time of 0.4 s.
 
 False-alarm rate, per hour of fault-free operation: ``fault_free_s = T - |∪
 excluded windows ∩ [0, T)|`` and ``rate_per_hour = count / fault_free_s * 3600``
@@ -169,7 +175,8 @@ def diagnosis_metrics(
         "late_alarms": {...}, "settings": {...}}``. Each ``diagnosis`` entry:
         ``index``, ``type``, ``fault_class``, ``size``, ``joint`` (from 1 or
         ``None``), ``onset``, ``end`` (``None`` when permanent), ``active_end``,
-        ``settle_end`` (the end of its settling margin),
+        ``settle_end`` (the end of its settling margin), ``release_end`` (the end
+        of its release window's margin, ``None`` without one),
         ``detected``, ``in_time``, ``delay``, ``detection_time``, ``detection_joint``,
         ``detector``, ``n_detections``, ``n_late``, ``late_time``,
         ``isolated_joint``, ``isolated_class``, ``confidence``, ``joint_correct``,
@@ -215,19 +222,32 @@ def diagnosis_metrics(
     dets = sorted(dets, key=lambda d: float(d.time))  # stable: ties keep their order
     T = float(duration)
     onset = [float(f.spec.t) for f in faults]
-    stop = [_end(f, T) for f in faults]  # t1: end, or the run's end when permanent
+    declared = [_end(f, T) for f in faults]  # t1: end, or the run's end when permanent
     # a re-basing after the onset ends the fault's window: t1 = min(t1, first rebase > t0)
     stop = [
         min([x, *(r for r in rebase_times if r > t0 + _EPS)])
-        for t0, x in zip(onset, stop, strict=True)
+        for t0, x in zip(onset, declared, strict=True)
+    ]
+    # release window [t1', tr) of a re-based fault that ends later: tr the first rebase > t1'
+    release: list[tuple[float, float] | None] = [
+        (x, _first_after(rebase_times, x, default=x))
+        if f.spec.duration is not None and s < x - _EPS and x < T - _EPS
+        else None
+        for f, s, x in zip(faults, stop, declared, strict=True)
     ]
     # ta = max(t1, t0 + short_window), capped at T: the active window [t0, ta)
     active = [min(max(s, t0 + short_window), T) for t0, s in zip(onset, stop, strict=True)]
     # settling margin [ta, ta + m): m = grace, or until the residuals are back in band
-    margins = [grace] * len(active)
+    released = [(i, w) for i, w in enumerate(release) if w is not None]
+    ends = [*active, *(min(w[1], T) for _, w in released)]
+    margins = [grace] * len(ends)
     if settle_z is not None:
-        margins = settle_margins(times, settle_z, active, floor=grace)
-    upper = [a + m for a, m in zip(active, margins, strict=True)]
+        margins = settle_margins(times, settle_z, ends, floor=grace)
+    upper = [a + m for a, m in zip(active, margins[: len(active)], strict=True)]
+    # per fault, its release window and the margin after it: [t1', tr + m), or None
+    rel: list[tuple[float, float] | None] = [None] * len(faults)
+    for n, (i, (lo, hi)) in enumerate(released):
+        rel[i] = (lo, min(hi, T) + margins[len(active) + n])
 
     def within(x: float, lo: float, hi: float) -> bool:
         return lo - _EPS <= x < hi - _EPS
@@ -248,7 +268,11 @@ def diagnosis_metrics(
             if free:  # the latest onset, ties by the lowest index
                 confirm[max(free, key=lambda i: (onset[i], -i))] = d
             continue
-        settling = [i for i in range(len(faults)) if within(x, active[i], upper[i])]
+        settling = [
+            i
+            for i, w in enumerate(rel)
+            if within(x, active[i], upper[i]) or (w is not None and within(x, *w))
+        ]
         if settling:
             late.append(d)
             for i in settling:
@@ -275,6 +299,7 @@ def diagnosis_metrics(
             "end": None if spec.duration is None else stop[i],
             "active_end": active[i],
             "settle_end": upper[i],
+            "release_end": None if rel[i] is None else rel[i][1],  # type: ignore[index]
             "detected": c is not None,
             # delay = t_det - t0 <= deadline
             "in_time": c is not None and float(c.time) - onset[i] <= deadline + _EPS,
@@ -291,15 +316,17 @@ def diagnosis_metrics(
             "joint_correct": None if iso is None or joint is None else iso[0] == joint,
             "class_correct": None if iso is None else iso[1] == fclass,
         }
-        t_iso = None if iso is None else iso[3]
-        span = _blind_span(onset[i], spec.duration is None, t_iso, upper[i], rebase_times, T)
         entry["blind_s"] = entry["blind_share"] = None
-        if alarm is not None and span is not None:
-            # blind time: Σ dt over the samples in alarm in [tb, te)
-            mask = (times >= span[0] - _EPS) & (times < span[1] - _EPS)
+        if alarm is not None:
+            spans = _blind_spans(onset[i], upper[i], rel[i], rebase_times, T)
+            # blind time: Σ dt over the samples in alarm in [t0, te) (and [t1', tr))
+            mask = np.zeros(times.shape, dtype=bool)
+            for lo, hi in spans:
+                mask |= (times >= lo - _EPS) & (times < hi - _EPS)
             blind_mask |= mask
             entry["blind_s"] = float(np.count_nonzero(alarm & mask)) * dt
-            entry["blind_share"] = entry["blind_s"] / (span[1] - span[0])
+            length = sum(hi - lo for lo, hi in spans)
+            entry["blind_share"] = entry["blind_s"] / length if length > _EPS else None
         if err is not None:
             before = (times >= onset[i] - baseline - _EPS) & (times < onset[i] - _EPS)
             after = (times >= onset[i] + settle - _EPS) & (times < stop[i] - _EPS)
@@ -307,7 +334,8 @@ def diagnosis_metrics(
             entry["rmse_after_m"] = _rms(err[after])
         entries.append(entry)
 
-    free_s = T - _covered(list(zip(onset, upper, strict=True)), T)
+    excluded = [*zip(onset, upper, strict=True), *(w for w in rel if w is not None)]
+    free_s = T - _covered(excluded, T)
     return {
         "detector": "any" if detector is None else detector,
         "duration": T,
@@ -334,28 +362,30 @@ def diagnosis_metrics(
     }
 
 
-def _blind_span(
+def _blind_spans(
     t0: float,
-    permanent: bool,
-    t_iso: float | None,
     upper: float,
+    after: tuple[float, float] | None,
     rebases: Sequence[float],
     T: float,
-) -> tuple[float, float] | None:
-    """``[tb, te)`` over which a fault's alarms blind the diagnosis, or ``None``.
+) -> list[tuple[float, float]]:
+    """The spans ``[lo, hi)`` over which a fault's alarms blind the diagnosis.
 
-    ``tb`` is the time of the isolation matched to the fault or, for a permanent
-    fault not isolated, its onset; ``te`` the first re-basing after ``tb``, else the
-    run's end for a permanent fault and the end of its settling margin otherwise.
+    ``[t0, te)``, ``te`` the first re-basing after ``t0`` else the end of the fault's
+    settling margin (``T`` at most); with a release window ``[t1', tr)`` (``after``
+    its span with the margin), ``[t1', tr)`` up to the first re-basing after ``t1'``,
+    else to the margin's end.
     """
-    if t_iso is None and not permanent:
-        return None
-    tb = t0 if t_iso is None else max(t0, t_iso)
-    te = T if permanent else min(upper, T)
-    later = [r for r in rebases if r > tb + _EPS]
-    if later:
-        te = min(te, later[0])
-    return (tb, te) if te > tb + _EPS else None
+    spans = [(t0, min(_first_after(rebases, t0, default=upper), T))]
+    if after is not None:
+        lo, hi = after
+        spans.append((lo, min(_first_after(rebases, lo, default=hi), T)))
+    return [(lo, hi) for lo, hi in spans if hi > lo + _EPS]
+
+
+def _first_after(times: Sequence[float], x: float, *, default: float) -> float:
+    """The first of the sorted ``times`` after ``x`` (by more than the tolerance), else ``default``."""
+    return next((r for r in times if r > x + _EPS), default)
 
 
 def _covered(windows: Sequence[tuple[float, float]], T: float) -> float:

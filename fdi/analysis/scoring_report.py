@@ -36,7 +36,7 @@ def diagnosis_rows(runs: Mapping[str, Any]) -> list[dict[str, Any]]:
     an undetected one), ``right`` (joint and class right, ``"n/a"`` when not
     isolated), ``late`` (alarms after the fault's end, not detections), ``in_time``
     (detected within the deadline, :data:`~fdi.analysis.scoring.DEADLINE_S`),
-    ``blind_s`` (time in alarm after its isolation or, permanent, its onset, s), and
+    ``blind_s`` (time in alarm from its onset to the re-base after it, s), and
     the run's ``false_alarms`` count and rate.
     """
     rows = []

@@ -261,7 +261,7 @@ def _diagnosis(
         }
     out: dict[str, Any] = {}
     if spec.rebase.enabled:
-        out.update(_rebase_metrics(p, diag.rebases[row], t_end))
+        out.update(_rebase_metrics(diag.rebases[row], t_end))
     return {
         **out,
         "detector": spec.primary,
@@ -273,22 +273,12 @@ def _diagnosis(
     }
 
 
-def _rebase_metrics(p: Prepared, rebases: list[Any], t_end: float) -> dict[str, Any]:
-    """``rebases`` (each re-base's time, detection, joint, class, estimate) and ``blind_time_s``.
+def _rebase_metrics(rebases: list[Any], t_end: float) -> dict[str, Any]:
+    """``rebases``: each re-base's time, detection, joint, class, estimate and unit.
 
-    The blind time of a fault lasting to the end of the run is from its onset to
-    the first re-base after it (the detectors watch the new residual from then), or
-    to the end of the run without one; ``None`` for a fault that ends.
+    The blind time is the scoring's ``blind_s`` (:mod:`fdi.analysis.scoring`).
     """
     done = [r for r in rebases if r.time < t_end]
-    blind: list[float | None] = []
-    for f in p.faults:
-        if f.spec.duration is not None:
-            blind.append(None)
-            continue
-        onset = float(f.spec.t)
-        after = [r.time for r in done if r.detection_time >= onset]
-        blind.append(round((after[0] if after else t_end) - onset, 6))
     return {
         "rebases": [
             {
@@ -300,6 +290,5 @@ def _rebase_metrics(p: Prepared, rebases: list[Any], t_end: float) -> dict[str, 
                 "unit": r.unit,
             }
             for r in done
-        ],
-        "blind_time_s": blind,
+        ]
     }

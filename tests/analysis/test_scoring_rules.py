@@ -126,26 +126,57 @@ def test_a_rebase_ends_a_permanent_faults_window(arm2dof) -> None:
     assert out["false_alarms"]["fault_free_s"] == pytest.approx(9.3)
 
 
-def test_blind_time_is_the_time_in_alarm_after_isolation_or_onset(arm2dof) -> None:
+def test_blind_time_is_the_time_in_alarm_from_onset_to_the_rebase(arm2dof) -> None:
     t = np.arange(10_000) * DT
-    alarm = (t >= 2.03) & (t < 7.0)  # in alarm from 2.03 s to 7 s
+    specs = ["actuator_bias:joint=1,t=1.0,size=5"]
+    # in alarm from 1.0 s to 1.4 s, re-based at 1.4 s: 0.4 s
+    held = (t >= 1.0 - 1e-9) & (t < 1.4 - 1e-9)
+    out = _score(arm2dof, specs, [_det(1.0)], in_alarm=held, rebases=[1.4])
+    e = out["diagnosis"][0]
+    assert e["blind_s"] == pytest.approx(0.4, abs=1e-9) and out["blind_s"] == e["blind_s"]
+    assert e["blind_share"] == pytest.approx(1.0)  # the whole span [1.0, 1.4) in alarm
+    # in alarm from 2.03 s to 7 s after an onset at 2 s, isolated at 2.08 s: the span starts at
+    # the onset whatever the isolation, 7.0 - 2.03 = 4.97 s of [2, 10) (share 4.97 / 8)
+    alarm = (t >= 2.03 - 1e-9) & (t < 7.0 - 1e-9)
     specs = ["actuator_bias:joint=1,t=2.0,size=5"]
     iso = [dict(time=2.08, joint=1, fault_class=FaultClass.ACTUATOR, confidence=0.9)]
     out = _score(arm2dof, specs, [_det(2.03)], in_alarm=alarm, isolations=iso)
-    e = out["diagnosis"][0]
-    # isolated at 2.08 s: blind over [2.08, 10) while in alarm, 7.0 - 2.08 = 4.92 s
-    assert e["blind_s"] == pytest.approx(4.92, abs=1.5 * DT)
-    assert e["blind_share"] == pytest.approx(4.92 / 7.92, abs=1e-3)
-    assert out["blind_s"] == pytest.approx(4.92, abs=1.5 * DT)
-    # not isolated: from the permanent fault's onset, 7.0 - 2.03 = 4.97 s; re-based at 3 s:
-    # the span ends there, 3.0 - 2.03 = 0.97 s
-    free = _score(arm2dof, specs, [_det(2.03)], in_alarm=alarm)
-    assert free["diagnosis"][0]["blind_s"] == pytest.approx(4.97, abs=1.5 * DT)
+    assert out["diagnosis"][0]["blind_s"] == pytest.approx(4.97, abs=1e-9)
+    assert out["diagnosis"][0]["blind_share"] == pytest.approx(4.97 / 8.0)
+    # re-based at 3 s: the span ends there, 3.0 - 2.03 = 0.97 s
     rebased = _score(arm2dof, specs, [_det(2.03)], in_alarm=alarm, rebases=[3.0])
-    assert rebased["diagnosis"][0]["blind_s"] == pytest.approx(0.97, abs=1.5 * DT)
-    # a transient fault not isolated has no blind span
+    assert rebased["diagnosis"][0]["blind_s"] == pytest.approx(0.97, abs=1e-9)
+    # a 1 s fault, not re-based: [2, 3.2) with the 0.2 s margin, 3.2 - 2.03 = 1.17 s
     short = _score(arm2dof, ["actuator_bias:joint=1,t=2.0,duration=1,size=5"], [], in_alarm=alarm)
-    assert short["diagnosis"][0]["blind_s"] is None and short["blind_s"] == 0.0
+    assert short["diagnosis"][0]["blind_s"] == pytest.approx(1.17, abs=1e-9)
+    assert short["blind_s"] == pytest.approx(1.17, abs=1e-9)
+
+
+def test_a_rebased_fault_that_ends_later_has_a_release_window(arm2dof) -> None:
+    # a payload-like bias from 3 s to 7 s, re-based at 3.2 s and again at 7.25 s; grace 0.2 s
+    specs = ["actuator_bias:joint=1,t=3.0,duration=4.0,size=5"]
+    dets = [_det(3.02), _det(5.0), _det(7.03), _det(7.3), _det(7.5), _det(9.0)]
+    t = np.arange(10_000) * DT
+    alarm = ((t >= 3.02) & (t < 3.2)) | ((t >= 7.03) & (t < 7.25))
+    out = _score(arm2dof, specs, dets, grace=0.2, rebases=[3.2, 7.25], in_alarm=alarm)
+    e = out["diagnosis"][0]
+    # release window [7.0, 7.25) and its margin [7.25, 7.45): 7.03 and 7.3 are late alarms
+    assert e["active_end"] == pytest.approx(3.2) and e["release_end"] == pytest.approx(7.45)
+    assert out["late_alarms"]["times"] == [7.03, 7.3] and e["n_late"] == 2
+    # 5.0 (the re-based state), 7.5 and 9.0 are false alarms
+    assert out["false_alarms"]["times"] == [5.0, 7.5, 9.0]
+    # fault-free: 10 s less [3.0, 3.4) and [7.0, 7.45): 9.15 s
+    assert out["false_alarms"]["fault_free_s"] == pytest.approx(9.15)
+    # blind: [3.0, 3.2) and [7.0, 7.25) in alarm from 3.02 and 7.03: 0.18 + 0.22 = 0.4 s
+    assert e["blind_s"] == pytest.approx(0.4, abs=1.5 * DT)
+    assert e["blind_share"] == pytest.approx(0.4 / 0.45, abs=2e-3)
+    # not re-based after the end: the release window is the margin [7.0, 7.2) alone
+    once = _score(arm2dof, specs, dets, grace=0.2, rebases=[3.2], in_alarm=alarm)
+    assert once["diagnosis"][0]["release_end"] == pytest.approx(7.2)
+    assert once["false_alarms"]["times"] == [5.0, 7.3, 7.5, 9.0]
+    # a fault that ends before its re-base, or never re-based, has none
+    plain = _score(arm2dof, specs, dets, grace=0.2)
+    assert plain["diagnosis"][0]["release_end"] is None
 
 
 # -- the tail fit's Poisson guard -----------------------------------------------------------

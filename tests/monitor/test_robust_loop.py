@@ -65,7 +65,9 @@ def test_rebasing_after_a_payload_restores_a_quiet_residual_and_finds_a_later_st
         assert first["unit"] == "kg" and first["class"] == "model_change"
         assert first["estimate"] == pytest.approx(0.5, rel=0.05)
         assert first["time"] == pytest.approx(first["detection_time"] + 0.2, abs=1.5e-3)
-        assert run.metrics["blind_time_s"][0] == pytest.approx(first["time"] - 3.0, abs=1e-9)
+        # blind: in alarm from the detection to the re-base
+        blind = first["time"] - first["detection_time"]
+        assert run.metrics["diagnosis"][0]["blind_s"] == pytest.approx(blind, abs=5e-3)
         # quiet again: the elbow's residual after the re-base as before the payload
         r = run.residual[:, 1]
         k0, k1 = int(round(first["time"] / s.dt)) + 1, 6000
