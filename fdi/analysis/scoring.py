@@ -384,7 +384,7 @@ def _blind_spans(
 
 
 def _first_after(times: Sequence[float], x: float, *, default: float) -> float:
-    """The first of the sorted ``times`` after ``x`` (by more than the tolerance), else ``default``."""
+    """The first of the sorted ``times`` after ``x`` (beyond the tolerance), else ``default``."""
     return next((r for r in times if r > x + _EPS), default)
 
 
