@@ -228,6 +228,7 @@ class BatchDiagnosis:
         self._isolated = np.zeros(batch, dtype=bool)  # isolated and not yet re-based
         self.rebases: list[list[RebaseEvent]] = [[] for _ in range(batch)]
         self._rebase_due: list[tuple[int, int, int, Isolation]] = []
+        self._rebased_at = [0] * batch  # per row, the step of its last re-base
         self._warmup = warmup_steps(spec, dt)
         # Each detector reads one input buffer (B, channels), filled once per step for
         # every detector that watches the same outputs (see fdi.monitor.wiring).
@@ -269,7 +270,7 @@ class BatchDiagnosis:
         self._rebase_steps = max(1, int(round(spec.rebase.delay / dt)))
         size = self._history + self._delay + 1
         if self._rebaser is not None:
-            size = max(size, self._rebase_steps + 2)
+            size = max(size, self._history + self._rebase_steps + 2)
         self._recent = _History(size, batch, nv)
         self._pending: list[tuple[int, int, int]] = []  # (due step, row, detection step)
         self._last_open = np.full(batch, -np.inf)
@@ -386,9 +387,17 @@ class BatchDiagnosis:
             if due > k:
                 keep.append((due, b, k_det, iso))
                 continue
-            q, v, _, residual, _ = self._recent.read(k_det, k + 1, b)
-            cls = iso.fault_class
-            size = None if cls is None else self._rebaser.estimate(cls, iso.joint, q, v, residual)
+            # the healthy reference: before the detection, after the row's last re-base
+            k0 = max(0, k_det - self._history, self._rebased_at[b])
+            q, v, _, residual, _ = self._recent.read(k0, k + 1, b)
+            cls, m = iso.fault_class, k_det - k0
+            size = (
+                None
+                if cls is None
+                else self._rebaser.estimate(
+                    cls, iso.joint, q[m:], v[m:], residual[m:], before=residual[:m]
+                )
+            )
             self._isolated[b] = False
             if size is None or cls is None:
                 continue
@@ -397,6 +406,7 @@ class BatchDiagnosis:
                 det.restart([b])
                 tracker.restart([b])
             self._primary_alarm[b] = False
+            self._rebased_at[b] = k
             self.rebases[b].append(
                 RebaseEvent(
                     time=k * self.dt,
@@ -480,6 +490,8 @@ class BatchDiagnosis:
         q, v, tau, residual, nis = self._recent.read(k0, k + 1, b)
         window = ResidualWindow(residual=residual, q=q, v=v, tau=tau, split=split, nis=nis)
         iso: Isolation = self._isolator.isolate(window)
+        if self._rebaser is not None:  # a payload carried and released
+            iso = self._rebaser.payload_change(b, iso, self._isolator.config)
         self.isolations[b].append(
             IsolationEvent(
                 time=k * self.dt,

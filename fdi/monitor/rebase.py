@@ -13,7 +13,11 @@ new residual (:class:`RebaseEvent`, the run log's ``rebase`` event):
   :func:`fdi.isolate.signatures.payload_fit` on the window, ``r_k ≈ dm phi_k`` with
   ``phi_k = J_p(q_{k-1})^T (g0 - a_k)`` and the tool's acceleration over the step
   ``a_k = (J_p(q_k) v_k - J_p(q_{k-1}) v_{k-1}) / dt`` (``J_p qdd + Jdot_p v``: the
-  point mass's gravity and inertia torque at the observer's one-step acceleration).
+  point mass's gravity and inertia torque at the observer's one-step acceleration);
+
+each on the residual less its median over the ``0.2 s`` before the detection (the
+healthy reference the isolator takes: the model's own error at that pose is not
+taken for the fault).
 
 The model's missing torque ``c_k = b + dm J_p(q_{k-1})^T (g0 - a_f,k)``
 (accumulated over successive re-bases) takes the tool's acceleration low-passed,
@@ -26,8 +30,23 @@ filtered as the momentum observer filters its input and taken off the residual::
 
 which is what the observer gives on a model that includes the fault (the
 observer is linear in its input); starting ``c_f`` at the residual itself leaves
-no transient, so the detectors restart at once. The blind time of a fault is
-from its onset to the re-base (:attr:`RebaseEvent.time`).
+no transient, so the detectors restart at once.
+
+A payload changes again: put down (released) or swapped for another. On a row
+carrying an estimated payload ``m`` > 0, the isolator (which names a payload only
+for a mass added, ``dm > 0``) sees a release as an upward tool force. Its payload
+fit on the window, ``dm`` (:func:`~fdi.isolate.signatures.payload_fit`, relative fit
+residual ``rho_m``), decides (:meth:`Rebaser.payload_change`): with ``-(1 +``
+:data:`RELEASE_MARGIN` ``) m <= dm < 0`` and ``rho_m <= fit_tolerance`` (the
+isolator's), and the payload fitting about as well as a constant tool force
+(``rho_m <= rho_f +`` :data:`FIT_SLACK`) or that force within ``payload_angle`` of
+``-g0``, the
+isolation is a payload change at the tool (class ``model_change``, joint 0,
+confidence ``1 - rho_m / fit_tolerance``), and the re-base estimates ``dm`` on the
+residual since its detection, as for the first payload: the model then carries
+``m + dm``, the payload fitted again on the new residual. The blind time is the
+scoring's ``blind_s`` (:mod:`fdi.analysis.scoring`): the time in alarm from a
+fault's onset to its re-base.
 """
 
 from __future__ import annotations
@@ -39,15 +58,30 @@ import numpy as np
 
 from fdi.errors import ConfigError
 from fdi.faults.spec import FaultClass
+from fdi.isolate.isolator import Isolation, IsolatorConfig
 from fdi.isolate.signatures import payload_fit
 from fdi.records import Event
 from fdi.robot import Robot
 
-__all__ = ["ACCELERATION_FILTER", "RebaseEvent", "RebaseSpec", "Rebaser"]
+__all__ = [
+    "ACCELERATION_FILTER",
+    "FIT_SLACK",
+    "RELEASE_MARGIN",
+    "RebaseEvent",
+    "RebaseSpec",
+    "Rebaser",
+]
 
 #: ``β`` of the tool acceleration's low-pass in the payload's torque (time constant
 #: ``dt / β`` = 50 ms at 1 kHz: the lag costs ``dm |J_p| 0.05 s`` times the jerk).
 ACCELERATION_FILTER = 0.02
+#: A payload change of a row carrying ``m`` kg releases at most ``(1 + margin) m``: the
+#: fit's error on a 0.2 s window at one pose (the estimate of ``m`` has one too).
+RELEASE_MARGIN = 0.5
+#: How much worse than a constant tool force (relative fit residual) a payload change may
+#: fit: on a planar arm a force at the tool fits any residual of two joints, the tool's
+#: inertia included.
+FIT_SLACK = 0.1
 
 
 @dataclass(frozen=True)
@@ -136,6 +170,43 @@ class Rebaser:
         """Whether any row has been re-based."""
         return bool(self._active.any())
 
+    def payload_change(
+        self, row: int, iso: Isolation, config: IsolatorConfig | None = None
+    ) -> Isolation:
+        """``iso``, or a payload change at the tool when row ``row``'s payload was released.
+
+        See the module docstring: on a row carrying ``m`` > 0 kg, an isolation whose
+        payload fit gives ``-(1 + RELEASE_MARGIN) m <= dm < 0`` within the isolator's
+        ``fit_tolerance`` (and better than, or along ``-g0`` with, a tool force).
+        """
+        carried = float(self.payload[row])
+        feats = iso.features
+        needed = ("payload_kg", "payload_fit_residual", "force_fit_residual")
+        if (
+            carried <= 0.0
+            or iso.fault_class is FaultClass.SENSOR
+            or not all(k in feats for k in needed)
+        ):
+            return iso
+        cfg = config if config is not None else IsolatorConfig()
+        dm, rho_m, rho_f = (float(feats[k]) for k in needed)
+        angle = float(feats.get("force_angle_to_gravity", 0.0))
+        released = -(1.0 + RELEASE_MARGIN) * carried <= dm < 0.0
+        # as good as a tool force (within FIT_SLACK), or that force upwards: along -g0
+        along = rho_m <= rho_f + FIT_SLACK or angle >= math.pi - cfg.payload_angle
+        if not (released and rho_m <= cfg.fit_tolerance and along):
+            return iso
+        confidence = 1.0 - rho_m / cfg.fit_tolerance
+        scores = {c: 0.0 for c in FaultClass}
+        scores[FaultClass.MODEL_CHANGE] = confidence
+        rest = (1.0 - confidence) / (len(scores) - 1)
+        scores.update({c: rest for c in FaultClass if c is not FaultClass.MODEL_CHANGE})
+        why = (
+            f"residual fits a payload change of {dm:.2f} kg on the {carried:.3g} kg carried "
+            f"(fit residual {rho_m:.2f}): the payload released"
+        )
+        return Isolation(0, FaultClass.MODEL_CHANGE, confidence, scores, why, dict(feats))
+
     def estimate(
         self,
         fault_class: FaultClass,
@@ -143,14 +214,20 @@ class Rebaser:
         q: np.ndarray,
         v: np.ndarray,
         residual: np.ndarray,
+        before: np.ndarray | None = None,
     ) -> float | None:
         """The fault's size from the window since its detection (``(n, nv)`` each), or ``None``.
 
-        ``None`` when the class is not one this re-bases on or the window is too short.
+        ``before`` ``(m, nv)``: the residual before the detection, whose median (the
+        healthy reference, as the isolator's) is taken off the window first, so the
+        model's own error at that pose is not taken for the fault. ``None`` when the
+        class is not one this re-bases on or the window is too short.
         """
         n = residual.shape[0]
         if n < 4:
             return None
+        if before is not None and before.shape[0] > 0:
+            residual = residual - np.median(before, axis=0)  # r - r_ref
         if fault_class in (FaultClass.ACTUATOR, FaultClass.EXTERNAL) and joint > 0:
             return float(np.mean(residual[n // 2 :, joint - 1]))
         if fault_class is FaultClass.MODEL_CHANGE and joint == 0:
