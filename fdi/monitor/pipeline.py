@@ -504,6 +504,12 @@ class BatchDiagnosis:
         )
         if iso.fault_class in (FaultClass.ACTUATOR, FaultClass.EXTERNAL) and iso.joint > 0:
             self.diagnosed[b, iso.joint - 1] = True
+        payload = iso.fault_class is FaultClass.MODEL_CHANGE and iso.joint == 0
+        if self._rebaser is not None and payload and self._isolated[b]:
+            # a payload (change) supersedes the row's pending re-base: the change at the
+            # tool explains what an earlier window, which began before it, saw of it
+            self._rebase_due = [d for d in self._rebase_due if d[1] != b]
+            self._isolated[b] = False
         if self._rebaser is not None and _rebases_on(iso) and not self._isolated[b]:
             self._isolated[b] = True
             self._rebase_due.append((max(k, k_det + self._rebase_steps), b, k_det, iso))
