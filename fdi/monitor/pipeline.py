@@ -390,18 +390,19 @@ class BatchDiagnosis:
             # the healthy reference: before the detection, after the row's last re-base
             k0 = max(0, k_det - self._history, self._rebased_at[b])
             q, v, _, residual, _ = self._recent.read(k0, k + 1, b)
-            cls, m = iso.fault_class, k_det - k0
-            size = (
+            m = k_det - k0
+            found = (
                 None
-                if cls is None
-                else self._rebaser.estimate(
-                    cls, iso.joint, q[m:], v[m:], residual[m:], before=residual[:m]
+                if iso.fault_class is None
+                else self._rebaser.decide(
+                    b, iso.fault_class, iso.joint, q[m:], v[m:], residual[m:], residual[:m]
                 )
             )
             self._isolated[b] = False
-            if size is None or cls is None:
+            if found is None:
                 continue
-            self._rebaser.add(b, iso.joint, size, self._r_iso_row(k, b))
+            cls, joint, size = found
+            self._rebaser.add(b, joint, size, self._r_iso_row(k, b))
             for det, tracker, _ in self._detectors:
                 det.restart([b])
                 tracker.restart([b])
@@ -411,10 +412,10 @@ class BatchDiagnosis:
                 RebaseEvent(
                     time=k * self.dt,
                     detection_time=k_det * self.dt,
-                    joint=iso.joint,
+                    joint=joint,
                     fault_class=cls,
                     estimate=size,
-                    unit="N·m" if iso.joint > 0 else "kg",
+                    unit="N·m" if joint > 0 else "kg",
                 )
             )
         self._rebase_due = keep

@@ -59,7 +59,7 @@ import numpy as np
 from fdi.errors import ConfigError
 from fdi.faults.spec import FaultClass
 from fdi.isolate.isolator import Isolation, IsolatorConfig
-from fdi.isolate.signatures import payload_fit
+from fdi.isolate.signatures import observer_filter, payload_fit, regress
 from fdi.records import Event
 from fdi.robot import Robot
 
@@ -206,6 +206,51 @@ class Rebaser:
             f"(fit residual {rho_m:.2f}): the payload released"
         )
         return Isolation(0, FaultClass.MODEL_CHANGE, confidence, scores, why, dict(feats))
+
+    def decide(
+        self,
+        row: int,
+        fault_class: FaultClass,
+        joint: int,
+        q: np.ndarray,
+        v: np.ndarray,
+        residual: np.ndarray,
+        before: np.ndarray | None = None,
+    ) -> tuple[FaultClass, int, float] | None:
+        """What row ``row`` re-bases on: ``(class, joint, size)``, or ``None``.
+
+        The isolated fault's :meth:`estimate`; but on a row carrying a payload ``m`` > 0
+        kg, a one-joint torque whose window (``(n, nv)`` each, less the median of
+        ``before``) a payload release fits better is that release: ``payload_fit``'s
+        ``dm`` in ``[-(1 +`` :data:`RELEASE_MARGIN` ``) m, 0)`` with a relative fit
+        residual ``rho_m`` within ``fit_tolerance`` and below the one-joint torque's,
+        ``rho_c = sqrt(rho_j² |r_j|² + sum_{i != j} |r_i|²) / |r|`` (``rho_j``: a
+        constant on joint ``j`` from the window's start, filtered as the observer
+        filters it; the other joints left unexplained). An isolation decided on a
+        window that began before the release sees too little of it to tell.
+        """
+        ref = residual
+        if before is not None and before.shape[0] > 0:
+            ref = residual - np.median(before, axis=0)  # r - r_ref
+        carried = float(self.payload[row])
+        one_joint = fault_class in (FaultClass.ACTUATOR, FaultClass.EXTERNAL) and joint > 0
+        if carried > 0.0 and one_joint and residual.shape[0] >= 4:
+            jac = self._robot.jacobian(q)[:, :3, :]
+            xdot = np.einsum("kij,kj->ki", jac, v)
+            tool_acc = np.diff(xdot, axis=0) / self.dt
+            dm, rho_m = payload_fit(jac[:-1], self._g0, ref[1:], self._kdt, tool_acc)
+            ones = np.ones(ref.shape[0])
+            rj = ref[:, joint - 1]
+            _, rho_j = regress([ones, observer_filter(ones, self._kdt)], rj)
+            total = float(np.sum(ref * ref))
+            others = total - float(rj @ rj)
+            rho_c = math.sqrt((rho_j**2 * float(rj @ rj) + others) / total) if total > 0 else 1.0
+            tol = IsolatorConfig().fit_tolerance
+            released = -(1.0 + RELEASE_MARGIN) * carried <= dm < 0.0
+            if released and rho_m <= tol and rho_m < rho_c:
+                return FaultClass.MODEL_CHANGE, 0, float(dm)
+        size = self.estimate(fault_class, joint, q, v, residual, before=before)
+        return None if size is None else (fault_class, joint, size)
 
     def estimate(
         self,
