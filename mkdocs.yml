@@ -24,6 +24,7 @@ nav:
       - Faults and diagnosis: diagnosis.md
       - "Identification: excitation and held-out check": identification.md
       - Residuals robust to motion-dependent model error: robustness.md
+      - "Re-basing: payload put down, a second fault, blind time": rebase.md
       - Guard rails against saturation and chatter: guard-rails.md
       - "Scoring: seeds, deadline, MDF, blind time": scoring.md
       - "The diagnosis in operation: unseen motions": operation.md
