@@ -44,7 +44,9 @@ isolator's), and the payload fitting about as well as a constant tool force
 isolation is a payload change at the tool (class ``model_change``, joint 0,
 confidence ``1 - rho_m / fit_tolerance``), and the re-base estimates ``dm`` on the
 residual since its detection, as for the first payload: the model then carries
-``m + dm``, the payload fitted again on the new residual. The blind time is the
+``m + dm``, the payload fitted again on the new residual, or none when ``|m + dm|
+<=`` :data:`RELEASE_WHOLE` ``m`` (the whole payload put down: the two estimates'
+errors would otherwise add up to a remainder the model carries on). The blind time is the
 scoring's ``blind_s`` (:mod:`fdi.analysis.scoring`): the time in alarm from a
 fault's onset to its re-base.
 """
@@ -67,6 +69,7 @@ __all__ = [
     "ACCELERATION_FILTER",
     "FIT_SLACK",
     "RELEASE_MARGIN",
+    "RELEASE_WHOLE",
     "RebaseEvent",
     "RebaseSpec",
     "Rebaser",
@@ -78,6 +81,9 @@ ACCELERATION_FILTER = 0.02
 #: A payload change of a row carrying ``m`` kg releases at most ``(1 + margin) m``: the
 #: fit's error on a 0.2 s window at one pose (the estimate of ``m`` has one too).
 RELEASE_MARGIN = 0.5
+#: A release of ``m`` within this fraction of ``m`` is the whole payload put down: the
+#: model then carries none (its own estimates' errors, a few %, do not add up).
+RELEASE_WHOLE = 0.25
 #: How much worse than a constant tool force (relative fit residual) a payload change may
 #: fit: on a planar arm a force at the tool fits any residual of two joints, the tool's
 #: inertia included.
@@ -248,9 +254,18 @@ class Rebaser:
             tol = IsolatorConfig().fit_tolerance
             released = -(1.0 + RELEASE_MARGIN) * carried <= dm < 0.0
             if released and rho_m <= tol and rho_m < rho_c:
-                return FaultClass.MODEL_CHANGE, 0, float(dm)
+                return FaultClass.MODEL_CHANGE, 0, self._whole(carried, float(dm))
         size = self.estimate(fault_class, joint, q, v, residual, before=before)
+        if size is not None and fault_class is FaultClass.MODEL_CHANGE and joint == 0:
+            size = self._whole(carried, size)
         return None if size is None else (fault_class, joint, size)
+
+    @staticmethod
+    def _whole(carried: float, dm: float) -> float:
+        """``-m`` for a release within :data:`RELEASE_WHOLE` ``m`` of all of ``m``, else ``dm``."""
+        if carried > 0.0 and dm < 0.0 and abs(carried + dm) <= RELEASE_WHOLE * carried:
+            return -carried  # |m + dm| <= w m: the whole payload released
+        return dm
 
     def estimate(
         self,

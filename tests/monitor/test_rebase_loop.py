@@ -61,12 +61,13 @@ def test_a_payload_put_down_is_re_based_on_again_and_the_residual_is_quiet(rebas
     for run in runs:
         m = run.metrics
         first, second = m["rebases"]  # exactly two: the pick-up and the put-down
-        # both payload changes at the tool: +0.5 kg, then back to about none
+        # both payload changes at the tool: +0.5 kg, then back to none
         assert (first["class"], first["joint"], first["unit"]) == ("model_change", 0, "kg")
         assert (second["class"], second["joint"], second["unit"]) == ("model_change", 0, "kg")
         assert first["estimate"] == pytest.approx(0.5, rel=0.05)
         assert 3.0 < first["time"] < 3.4 and 7.0 < second["time"] < 7.4
-        assert first["estimate"] + second["estimate"] == pytest.approx(0.0, abs=0.03)
+        # all of it put down: the model carries none (RELEASE_WHOLE)
+        assert second["estimate"] == -first["estimate"]
         # quiet after each re-base: the residual's RMS within QUIET x its RMS before
         r, dt = np.asarray(run.residual), s.dt
         ref = _rms(r[int(0.5 / dt) : int(3.0 / dt)])
