@@ -1,0 +1,84 @@
+"""The re-basing's payload-change rules, on hand-made isolations and windows."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fdi.faults import FaultClass
+from fdi.isolate.isolator import Isolation
+from fdi.monitor.rebase import Rebaser
+from fdi.robot import Robot
+
+DT = 1e-3
+
+
+@pytest.fixture(scope="module")
+def arm() -> Robot:
+    return Robot.load("arm2dof")
+
+
+def _carrying(arm: Robot, kg: float) -> Rebaser:
+    rb = Rebaser(arm, dt=DT, kdt=0.1, batch=2)
+    rb.add(0, 0, kg, np.zeros(arm.nv))  # row 0 carries kg, row 1 nothing
+    return rb
+
+
+def _external(dm: float, rho_m: float, rho_f: float, angle: float = 2.8) -> Isolation:
+    feats = dict(
+        payload_kg=dm, payload_fit_residual=rho_m, force_fit_residual=rho_f,
+        force_angle_to_gravity=angle,
+    )  # fmt: skip
+    scores = {c: 0.25 for c in FaultClass}
+    return Isolation(2, FaultClass.EXTERNAL, 0.9, scores, "tool force", feats)
+
+
+def test_a_release_of_the_carried_payload_is_a_payload_change(arm) -> None:
+    rb = _carrying(arm, 0.5)
+    # dm = -0.54 kg, fit residual 0.068 against the tool force's 0.064 (within 0.1)
+    got = rb.payload_change(0, _external(-0.54, 0.068, 0.064))
+    assert (got.fault_class, got.joint) == (FaultClass.MODEL_CHANGE, 0)
+    assert got.confidence == pytest.approx(1.0 - 0.068 / 0.3)  # 1 - rho_m / fit_tolerance
+    assert sum(got.scores.values()) == pytest.approx(1.0)
+    # not carrying anything, more than 1.5 x what is carried, a mass added, a poor fit,
+    # or a tool force that fits better by more than 0.1 and is not upwards: unchanged
+    for row, iso in [
+        (1, _external(-0.54, 0.068, 0.064)),
+        (0, _external(-0.76, 0.068, 0.064)),
+        (0, _external(+0.2, 0.068, 0.064)),
+        (0, _external(-0.5, 0.31, 0.3)),
+        (0, _external(-0.5, 0.2, 0.05, angle=2.0)),
+    ]:
+        assert rb.payload_change(row, iso) is iso
+    # the same fit, the force upwards within 15 deg of -g0: a release
+    upwards = rb.payload_change(0, _external(-0.5, 0.2, 0.05, angle=np.pi - 0.2))
+    assert upwards.fault_class is FaultClass.MODEL_CHANGE
+
+
+def test_a_window_a_release_fits_re_bases_on_the_whole_payload(arm) -> None:
+    rb = _carrying(arm, 0.5)
+    # a static arm whose residual is -0.48 kg's gravity torque from the window's start,
+    # filtered as the observer filters it: r_k = dm J^T g0 (1 - (1 - K dt)^k)
+    n, q = 200, np.array([0.3, -0.6])
+    jac = arm.jacobian(q)[:3]
+    g0 = np.array(arm.model.gravity.linear)
+    rise = 1.0 - (1.0 - 0.1) ** np.arange(n)
+    residual = -0.48 * rise[:, None] * (jac.T @ g0)[None, :]
+    qs, vs = np.tile(q, (n, 1)), np.zeros((n, 2))
+    # isolated as an external torque on joint 2: the window says a release, within
+    # 25 % of the 0.5 kg carried, so all of it
+    got = rb.decide(0, FaultClass.EXTERNAL, 2, qs, vs, residual, np.zeros((50, 2)))
+    assert got == (FaultClass.MODEL_CHANGE, 0, -0.5)
+    # on a row carrying nothing it stays the one-joint torque: the mean of the window's
+    # second half on joint 2
+    b = float(np.mean(residual[n // 2 :, 1]))
+    got = rb.decide(1, FaultClass.EXTERNAL, 2, qs, vs, residual, np.zeros((50, 2)))
+    assert got is not None and got[:2] == (FaultClass.EXTERNAL, 2)
+    assert got[2] == pytest.approx(b)
+    # a payload isolated on the carrying row: dm -0.48 is the whole 0.5 kg released;
+    # -0.3 kg is not (|0.5 - 0.3| > 0.25 x 0.5) and is kept as fitted
+    got = rb.decide(0, FaultClass.MODEL_CHANGE, 0, qs, vs, residual, None)
+    assert got == (FaultClass.MODEL_CHANGE, 0, -0.5)
+    part = residual * (0.3 / 0.48)
+    got = rb.decide(0, FaultClass.MODEL_CHANGE, 0, qs, vs, part, None)
+    assert got is not None and got[2] == pytest.approx(-0.3, abs=1e-6)
