@@ -45,7 +45,9 @@ in, each in its own module and off by default (then the steps above are all):
 - ``rebase`` (:mod:`fdi.monitor.rebase`): ``rebase.delay`` after the detection of
   a fault isolated as an actuator, external (one joint) or payload fault, it is
   estimated and its filtered torque taken off the residual, and the detectors of
-  the row restart (a ``rebase`` event, :attr:`BatchDiagnosis.rebases`);
+  the row restart (a ``rebase`` event, :attr:`BatchDiagnosis.rebases`); on a row
+  carrying a payload, its release is a payload change
+  (:meth:`fdi.monitor.rebase.Rebaser.payload_change`, :meth:`~fdi.monitor.rebase.Rebaser.decide`);
 - ``normalisation`` (:mod:`fdi.monitor.normalise`): the residual the detectors
   watch (and the one recorded) is divided by its spread along the motion, ``r /
   s(t)``; the isolator and the re-basing read it undivided.
