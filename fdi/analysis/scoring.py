@@ -286,7 +286,7 @@ def diagnosis_metrics(
     blind_mask = np.zeros(times.shape, dtype=bool)
     entries = []
     for i, f in enumerate(faults):
-        spec, c, iso = f.spec, confirm[i], isolated[i]
+        spec, c, iso, window = f.spec, confirm[i], isolated[i], rel[i]
         joint = None if f.joint is None else f.joint + 1
         fclass = spec.type.fault_class.value
         entry: dict[str, Any] = {
@@ -299,7 +299,7 @@ def diagnosis_metrics(
             "end": None if spec.duration is None else stop[i],
             "active_end": active[i],
             "settle_end": upper[i],
-            "release_end": None if rel[i] is None else rel[i][1],  # type: ignore[index]
+            "release_end": None if window is None else window[1],
             "detected": c is not None,
             # delay = t_det - t0 <= deadline
             "in_time": c is not None and float(c.time) - onset[i] <= deadline + _EPS,
@@ -318,7 +318,7 @@ def diagnosis_metrics(
         }
         entry["blind_s"] = entry["blind_share"] = None
         if alarm is not None:
-            spans = _blind_spans(onset[i], upper[i], rel[i], rebase_times, T)
+            spans = _blind_spans(onset[i], upper[i], window, rebase_times, T)
             # blind time: Σ dt over the samples in alarm in [t0, te) (and [t1', tr))
             mask = np.zeros(times.shape, dtype=bool)
             for lo, hi in spans:
