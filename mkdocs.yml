@@ -16,10 +16,12 @@ nav:
   - Getting started:
       - Install: install.md
       - Quickstart: quickstart.md
+      - Examples: examples.md
   # one page per topic: a new guide goes under Guides
   - Guides:
       - The seed experiment and the controller: seed.md
       - A scenario for any arm: any-arm.md
+      - "Every listed arm: the per-robot table": robots.md
       - Sensing, drives and friction of the simulated arm: sensing.md
       - Faults and diagnosis: diagnosis.md
       - "Identification: excitation and held-out check": identification.md
@@ -30,6 +32,7 @@ nav:
       - "The diagnosis in operation: unseen motions": operation.md
       - Campaigns and datasets: campaigns.md
       - ROS 2 and Foxglove: ros2.md
+      - "The diagnosis of a live arm: fdi.Monitor": monitor.md
       - Output files and their failures: outputs.md
   - Reference:
       - Command line: cli.md

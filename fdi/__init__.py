@@ -33,6 +33,8 @@ from fdi.scenario import Scenario, available_scenarios
 if TYPE_CHECKING:
     from fdi import datasets, identify, ros2
     from fdi.io import inspect_log, load_run, write_run
+    from fdi.monitor.online import Monitor
+    from fdi.plugins import load_plugins
     from fdi.sim.calibration import calibrate_scenario
     from fdi.sim.simulate import simulate
 
@@ -40,10 +42,12 @@ if TYPE_CHECKING:
 # detectors' scipy (about 1.5 s to import), the run logs mcap and protobuf, and
 # fdi.datasets pandas and pyarrow. Name -> the module that defines it.
 _LAZY = {
+    "Monitor": "fdi.monitor.online",
     "calibrate_scenario": "fdi.sim.calibration",
     "simulate": "fdi.sim.simulate",
     "inspect_log": "fdi.io",
     "load_run": "fdi.io",
+    "load_plugins": "fdi.plugins",
     "write_run": "fdi.io",
 }
 
@@ -57,6 +61,7 @@ __all__ = [
     "FaultSpec",
     "FaultType",
     "FdiError",
+    "Monitor",
     "Robot",
     "Run",
     "Scenario",
@@ -67,6 +72,7 @@ __all__ = [
     "datasets",
     "identify",
     "inspect_log",
+    "load_plugins",
     "load_run",
     "parse_fault",
     "ros2",

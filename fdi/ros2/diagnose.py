@@ -20,8 +20,8 @@ In order, on the recording's uniform grid (period ``dt = 1 / rate``):
 3. the observers over the recording on the identified model, as one batch of
    overlapping segments (:mod:`fdi.ros2.observe`: the one approximation, an
    observer state error below ``exp(-10)`` of its initial one at each cut);
-4. every detector in one pass over the stitched series, and the isolator on
-   the primary detector's events (:mod:`fdi.ros2.offline`), as in the loop.
+4. every detector and the isolator over the stitched series, sample by sample
+   on the loop's own diagnosis step (:mod:`fdi.monitor.watch`).
 
 With ``nominal_until = T`` the observers run once over the whole recording;
 the thresholds are fitted on the outputs before ``T`` and the detectors watch
@@ -32,13 +32,13 @@ them and the consistency residual is NaN there.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -46,8 +46,10 @@ from fdi._blas import one_blas_thread
 from fdi.detect.calibration_set import CalibrationSet
 from fdi.errors import ConfigError, RecordingError
 from fdi.identify import IdentifiedModel, identify
+from fdi.monitor.fitted import FittedDiagnosis
 from fdi.monitor.pipeline import IsolationEvent
 from fdi.monitor.spec import DiagnosisSpec
+from fdi.monitor.watch import Detections, watch_series
 from fdi.monitor.wiring import warmup_steps
 from fdi.observers.sensor_model import SensorNoise
 from fdi.robot import Robot
@@ -59,11 +61,10 @@ from fdi.ros2.nominal import (
     torque_input,
 )
 from fdi.ros2.observe import hold_finite, observe
-from fdi.ros2.offline import Detections, detect, isolate
 from fdi.ros2.read import read_recording
 from fdi.ros2.recording import Recording
 
-__all__ = ["DiagnoseSettings", "RecordingDiagnosis", "diagnose"]
+__all__ = ["DiagnoseSettings", "RecordingDiagnosis", "diagnose", "fit_nominal"]
 
 
 @dataclass(frozen=True)
@@ -116,7 +117,8 @@ class RecordingDiagnosis:
     Attributes:
         recording: The recording diagnosed (on its grid).
         robot: The arm's nominal model.
-        model: The model identified on the nominal data.
+        model: The model identified on the nominal data (``None``: a given fit on
+            the nominal model).
         calibration: The detectors as calibrated on the nominal data.
         noise: The sensor noise the observers assumed.
         series: Observer outputs on the grid (residual, d_hat, d_std, nis, consistency).
@@ -133,7 +135,7 @@ class RecordingDiagnosis:
 
     recording: Recording
     robot: Robot
-    model: IdentifiedModel
+    model: IdentifiedModel | None
     calibration: CalibrationSet
     noise: SensorNoise
     series: dict[str, np.ndarray]
@@ -187,14 +189,69 @@ def _check_velocity(rec: Recording) -> None:
         )
 
 
-def _friction(model: IdentifiedModel) -> Any:
-    viscous, coulomb, v_s = np.array(model.viscous), np.array(model.coulomb), model.v_s
+def _check(r: Recording, arm: Robot) -> None:
+    """A recording of ``arm``'s joints, with velocities."""
+    if r.joints != arm.joint_names:
+        raise RecordingError(
+            f"recording {r.source}: joints {list(r.joints)}, robot {arm.name!r} "
+            f"has {list(arm.joint_names)}"
+        )
+    _check_velocity(r)
 
-    def tau_f(v: np.ndarray) -> np.ndarray:
-        # tau_f(v) = viscous v + coulomb tanh(v / v_s)
-        return viscous * v + coulomb * np.tanh(v / v_s)
 
-    return tau_f
+def _identify(
+    healthy: Recording, arm: Robot, tau_h: np.ndarray, cfg: DiagnoseSettings
+) -> tuple[SensorNoise, IdentifiedModel]:
+    """The sensor noise (unless given) and the model identified on the nominal data."""
+    noise = cfg.noise or estimate_noise(healthy)
+    return noise, identify(identification_runs(healthy, arm, tau_h), arm, v_s=None)
+
+
+def fit_nominal(
+    nominal: Recording | str | os.PathLike[str],
+    robot: Robot | str | os.PathLike[str],
+    *,
+    settings: DiagnoseSettings | None = None,
+) -> FittedDiagnosis:
+    """Stage 2 of :func:`diagnose` alone: the diagnosis fitted on a nominal recording.
+
+    Raises:
+        ConfigError: Nominal data too short to calibrate on.
+        RecordingError: A bag that does not read, a missing joint, no velocity or effort.
+        IdentificationError: Nominal data that does not identify the arm.
+    """
+    cfg = settings or DiagnoseSettings()
+    with one_blas_thread():
+        arm = _load_robot(robot)
+        nom = nominal if isinstance(nominal, Recording) else cfg.read(nominal, arm)
+        _check(nom, arm)
+        tau_h = torque_input(nom)
+        noise, model = _identify(nom, arm, tau_h, cfg)
+        series = observe(
+            nom.q,
+            nom.v,
+            tau_h,
+            spec=cfg.diagnosis,
+            model=model.to_robot(arm),
+            noise=noise,
+            dt=nom.dt,
+            friction=model.friction_function(),
+            batch=cfg.segments,
+            velocity_weight=cfg.velocity_weight,
+        )
+        calibration = calibrate_nominal(
+            series, nom.n, cfg.diagnosis, robot=arm, dt=nom.dt, source=nom.source
+        )
+    return FittedDiagnosis(
+        spec=cfg.diagnosis,
+        robot=arm,
+        model=model,
+        noise=noise,
+        calibration=calibration,
+        dt=nom.dt,
+        velocity_weight=cfg.velocity_weight,
+        source=nom.source,
+    )
 
 
 def _load_robot(robot: Robot | str | os.PathLike[str]) -> Robot:
@@ -219,6 +276,7 @@ def diagnose(
     nominal: Recording | str | os.PathLike[str] | None = None,
     nominal_until: float | None = None,
     settings: DiagnoseSettings | None = None,
+    fit: FittedDiagnosis | None = None,
 ) -> RecordingDiagnosis:
     """Diagnose a recording of ``robot`` (see the module docstring for the stages).
 
@@ -228,6 +286,10 @@ def diagnose(
         nominal: A fault-free recording of the same arm (or its path).
         nominal_until: Or: the recording is fault-free before this time, s from its start.
         settings: Topics, joint map, torque constants, rate and the diagnosis settings.
+        fit: Or: the diagnosis already fitted (:func:`fit_nominal`,
+            :func:`fdi.monitor.fitted.fit_scenario`): stage 2 is skipped and its
+            settings, model, noise and calibration are used, the detectors watching
+            from the observers' warm-up.
 
     Raises:
         ConfigError: Neither or both of ``nominal`` and ``nominal_until``, a time
@@ -239,7 +301,12 @@ def diagnose(
     """
     with one_blas_thread():
         return _diagnose(
-            recording, robot, nominal=nominal, nominal_until=nominal_until, settings=settings
+            recording,
+            robot,
+            nominal=nominal,
+            nominal_until=nominal_until,
+            settings=settings,
+            fit=fit,
         )
 
 
@@ -259,8 +326,11 @@ def _diagnose(
     nominal: Recording | str | os.PathLike[str] | None = None,
     nominal_until: float | None = None,
     settings: DiagnoseSettings | None = None,
+    fit: FittedDiagnosis | None = None,
 ) -> RecordingDiagnosis:
     cfg = settings or DiagnoseSettings()
+    if fit is not None:
+        return _diagnose_fitted(recording, robot, fit, cfg)
     spec = cfg.diagnosis
     if (nominal is None) == (nominal_until is None):
         raise ConfigError(
@@ -278,12 +348,7 @@ def _diagnose(
     seconds["read"] = time.perf_counter() - t0
     for r in (rec, nom):
         if r is not None:
-            if r.joints != arm.joint_names:
-                raise RecordingError(
-                    f"recording {r.source}: joints {list(r.joints)}, robot {arm.name!r} "
-                    f"has {list(arm.joint_names)}"
-                )
-            _check_velocity(r)
+            _check(r, arm)
     if nom is not None and _same_data(nom, rec):
         warnings.warn(
             f"the nominal recording {nom.source} holds the same samples as the diagnosed one "
@@ -305,10 +370,9 @@ def _diagnose(
     tau_h = torque_input(healthy)
 
     t0 = time.perf_counter()
-    noise = cfg.noise or estimate_noise(healthy)
-    model = identify(identification_runs(healthy, arm, tau_h), arm, v_s=None)
+    noise, model = _identify(healthy, arm, tau_h, cfg)
     diag_model = model.to_robot(arm)
-    friction = _friction(model)
+    friction = model.friction_function()
     seconds["identify"] = time.perf_counter() - t0
 
     def run_observers(r: Recording, u: np.ndarray) -> dict[str, np.ndarray]:
@@ -337,21 +401,19 @@ def _diagnose(
 
     t0 = time.perf_counter()
     watch_from = max(warmup_steps(spec, dt), split)
-    detections = detect(series, calibration, spec, nv=arm.nv, dt=dt, start=watch_from)
-    seconds["detect"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    isolations = isolate(
-        detections.events,
+    detections, isolations = watch_series(
         series,
         q=rec.q,
         v=rec.v,
         tau=tau,
+        calibration=calibration,
         spec=spec,
         model=diag_model,
         noise=noise,
         dt=dt,
+        start=watch_from,
     )
-    seconds["isolate"] = time.perf_counter() - t0
+    seconds["detect"] = time.perf_counter() - t0
     return RecordingDiagnosis(
         recording=rec,
         robot=arm,
@@ -367,4 +429,71 @@ def _diagnose(
         settings=cfg,
         seconds=seconds,
         nominal_steps=split,
+    )
+
+
+def _diagnose_fitted(
+    recording: Recording | str | os.PathLike[str],
+    robot: Robot | str | os.PathLike[str],
+    fit: FittedDiagnosis,
+    cfg: DiagnoseSettings,
+) -> RecordingDiagnosis:
+    """Stages 1, 3 and 4 of :func:`diagnose` on a diagnosis fitted beforehand."""
+    seconds: dict[str, float] = {}
+    t0 = time.perf_counter()
+    arm = _load_robot(robot)
+    rec = recording if isinstance(recording, Recording) else cfg.read(recording, arm)
+    _check(rec, arm)
+    if abs(rec.dt - fit.dt) > 1e-9 * fit.dt:
+        raise RecordingError(
+            f"recording {rec.source}: its grid is {rec.rate_hz:g} Hz, the fit's "
+            f"{1.0 / fit.dt:g} Hz ({fit.source}); give the fit's rate (--rate)"
+        )
+    seconds["read"] = time.perf_counter() - t0
+    spec, model = fit.spec, fit.diagnosis_model
+    tau = hold_finite(torque_input(rec))
+    t0 = time.perf_counter()
+    series = observe(
+        rec.q,
+        rec.v,
+        tau,
+        spec=spec,
+        model=model,
+        noise=fit.noise,
+        dt=fit.dt,
+        friction=fit.friction,
+        batch=cfg.segments,
+        velocity_weight=fit.velocity_weight,
+    )
+    seconds["observe"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    watch_from = warmup_steps(spec, fit.dt)
+    detections, isolations = watch_series(
+        series,
+        q=rec.q,
+        v=rec.v,
+        tau=tau,
+        calibration=fit.calibration,
+        spec=spec,
+        model=model,
+        noise=fit.noise,
+        dt=fit.dt,
+        start=watch_from,
+        velocity_weight=fit.velocity_weight,
+    )
+    seconds["detect"] = time.perf_counter() - t0
+    return RecordingDiagnosis(
+        recording=rec,
+        robot=arm,
+        model=fit.model,
+        calibration=fit.calibration,
+        noise=fit.noise,
+        series=series,
+        tau=tau,
+        detections=detections,
+        isolations=isolations,
+        watch_from=watch_from,
+        nominal_source=fit.source,
+        settings=dataclasses.replace(cfg, diagnosis=spec, velocity_weight=fit.velocity_weight),
+        seconds=seconds,
     )
