@@ -45,7 +45,9 @@ in, each in its own module and off by default (then the steps above are all):
 - ``rebase`` (:mod:`fdi.monitor.rebase`): ``rebase.delay`` after the detection of
   a fault isolated as an actuator, external (one joint) or payload fault, it is
   estimated and its filtered torque taken off the residual, and the detectors of
-  the row restart (a ``rebase`` event, :attr:`BatchDiagnosis.rebases`);
+  the row restart (a ``rebase`` event, :attr:`BatchDiagnosis.rebases`); on a row
+  carrying a payload, its release is a payload change
+  (:meth:`fdi.monitor.rebase.Rebaser.payload_change`, :meth:`~fdi.monitor.rebase.Rebaser.decide`);
 - ``normalisation`` (:mod:`fdi.monitor.normalise`): the residual the detectors
   watch (and the one recorded) is divided by its spread along the motion, ``r /
   s(t)``; the isolator and the re-basing read it undivided.
@@ -247,6 +249,7 @@ class BatchDiagnosis:
         self._isolated = np.zeros(batch, dtype=bool)  # isolated and not yet re-based
         self.rebases: list[list[RebaseEvent]] = [[] for _ in range(batch)]
         self._rebase_due: list[tuple[int, int, int, Isolation]] = []
+        self._rebased_at = [0] * batch  # per row, the step of its last re-base
         self._warmup = warmup_steps(spec, dt) if watch_from is None else int(watch_from)
         # Each detector reads one input buffer (B, channels), filled once per step for
         # every detector that watches the same outputs (see fdi.monitor.wiring).
@@ -290,7 +293,7 @@ class BatchDiagnosis:
         self._rebase_steps = max(1, int(round(spec.rebase.delay / dt)))
         size = self._history + self._delay + 1
         if self._rebaser is not None:
-            size = max(size, self._rebase_steps + 2)
+            size = max(size, self._history + self._rebase_steps + 2)
         self._recent = History(size, batch, nv)
         # the whole series the isolator reads instead (feed): q, v, tau, residual, nis
         self._source: tuple[np.ndarray, ...] | None = None
@@ -525,25 +528,35 @@ class BatchDiagnosis:
             if due > k:
                 keep.append((due, b, k_det, iso))
                 continue
-            q, v, _, residual, _ = self._recent.read(k_det, k + 1, b)
-            cls = iso.fault_class
-            size = None if cls is None else self._rebaser.estimate(cls, iso.joint, q, v, residual)
+            # the healthy reference: before the detection, after the row's last re-base
+            k0 = max(0, k_det - self._history, self._rebased_at[b])
+            q, v, _, residual, _ = self._recent.read(k0, k + 1, b)
+            m = k_det - k0
+            found = (
+                None
+                if iso.fault_class is None
+                else self._rebaser.decide(
+                    b, iso.fault_class, iso.joint, q[m:], v[m:], residual[m:], residual[:m]
+                )
+            )
             self._isolated[b] = False
-            if size is None or cls is None:
+            if found is None:
                 continue
-            self._rebaser.add(b, iso.joint, size, self._r_iso_row(k, b))
+            cls, joint, size = found
+            self._rebaser.add(b, joint, size, self._r_iso_row(k, b))
             for det, tracker, _ in self._detectors:
                 det.restart([b])
                 tracker.restart([b])
             self._primary_alarm[b] = False
+            self._rebased_at[b] = k
             self.rebases[b].append(
                 RebaseEvent(
                     time=k * self.dt,
                     detection_time=k_det * self.dt,
-                    joint=iso.joint,
+                    joint=joint,
                     fault_class=cls,
                     estimate=size,
-                    unit="N·m" if iso.joint > 0 else "kg",
+                    unit="N·m" if joint > 0 else "kg",
                 )
             )
         self._rebase_due = keep
@@ -625,6 +638,8 @@ class BatchDiagnosis:
             q, v = bridge_lost(q), bridge_lost(v)
         window = ResidualWindow(residual=residual, q=q, v=v, tau=tau, split=split, nis=nis)
         iso: Isolation = self._isolator.isolate(window)
+        if self._rebaser is not None:  # a payload carried and released
+            iso = self._rebaser.payload_change(b, iso, self._isolator.config)
         self.isolations[b].append(
             IsolationEvent(
                 time=k * self.dt,
@@ -637,6 +652,12 @@ class BatchDiagnosis:
         )
         if iso.fault_class in (FaultClass.ACTUATOR, FaultClass.EXTERNAL) and iso.joint > 0:
             self.diagnosed[b, iso.joint - 1] = True
+        payload = iso.fault_class is FaultClass.MODEL_CHANGE and iso.joint == 0
+        if self._rebaser is not None and payload and self._isolated[b]:
+            # a payload (change) supersedes the row's pending re-base: the change at the
+            # tool explains what an earlier window, which began before it, saw of it
+            self._rebase_due = [d for d in self._rebase_due if d[1] != b]
+            self._isolated[b] = False
         if self._rebaser is not None and _rebases_on(iso) and not self._isolated[b]:
             self._isolated[b] = True
             self._rebase_due.append((max(k, k_det + self._rebase_steps), b, k_det, iso))
