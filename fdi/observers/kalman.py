@@ -143,8 +143,6 @@ class KalmanSpec:
             raise ConfigError(
                 f"must be an integer >= 1 (steps), got {self.mass_every!r}", key="mass_every"
             )
-        if not isinstance(self.input_noise, bool):
-            raise ConfigError(f"must be true or false, got {self.input_noise!r}", key="input_noise")
 
 
 class KalmanObserver(Observer):

@@ -374,7 +374,7 @@ def test_the_torque_noise_is_the_one_the_scenario_plant_draws() -> None:
     assert SensorNoise.from_spec(ideal.sensors).torque_variance(2).tolist() == [0.0, 0.0]
     with pytest.raises(ConfigError, match=r"torque_std\[1\]: must be a finite number >= 0"):
         SensorNoise(torque_std=(0.1, -0.1))
-    with pytest.raises(ConfigError, match="input_noise: must be true or false"):
+    with pytest.raises(ConfigError, match="input_noise: expected bool, got int 1"):
         KalmanSpec(input_noise=1)  # type: ignore[arg-type]
 
 
