@@ -32,6 +32,7 @@ from fdi.scenario import Scenario, available_scenarios
 
 if TYPE_CHECKING:
     from fdi import datasets, identify, ros2
+    from fdi.frames import events_frame
     from fdi.io import inspect_log, load_run, write_run
     from fdi.sim.calibration import calibrate_scenario
     from fdi.sim.simulate import simulate
@@ -42,6 +43,7 @@ if TYPE_CHECKING:
 _LAZY = {
     "calibrate_scenario": "fdi.sim.calibration",
     "simulate": "fdi.sim.simulate",
+    "events_frame": "fdi.frames",
     "inspect_log": "fdi.io",
     "load_run": "fdi.io",
     "write_run": "fdi.io",
@@ -65,6 +67,7 @@ __all__ = [
     "available_scenarios",
     "calibrate_scenario",
     "datasets",
+    "events_frame",
     "identify",
     "inspect_log",
     "load_run",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -18,16 +19,21 @@ __all__ = [
     "KALMAN_CHANNEL",
     "LABELS_CHANNEL",
     "MOMENTUM_CHANNEL",
+    "NO_JOINT",
     "RUN_STATUSES",
     "SERIES",
     "THRESHOLD_SUFFIX",
     "THRESHOLD_TOPIC",
+    "Alarms",
     "ChannelDecl",
     "Event",
     "Run",
     "SeriesDecl",
+    "channel_label",
     "declare_channel",
     "detector_channels",
+    "joint_name",
+    "statistic_channels",
     "withdraw_channel",
 ]
 
@@ -210,6 +216,22 @@ def detector_channels(
     )
 
 
+def statistic_channels(channel: ChannelDecl, joint_names: Sequence[str]) -> tuple[str, ...]:
+    """The labels of a detector channel's statistic columns (:func:`channel_label`), in order.
+
+    Args:
+        channel: A detector's statistic channel (:func:`detector_channels`).
+        joint_names: The robot's joint names, in joint-space order.
+    """
+    out: list[str] = []
+    for s in channel.series:
+        if s.dims:
+            out += [channel_label(s.log_field, str(j)) for j in joint_names]
+        else:
+            out.append(channel_label(s.log_field, None))
+    return tuple(out)
+
+
 def declare_channel(channel: ChannelDecl, *, replace: bool = False) -> None:
     """Add a diagnosis channel (an observer's outputs) to the log and to :class:`Run`.
 
@@ -251,20 +273,59 @@ def withdraw_channel(topic: str) -> None:
 class Event:
     """Something that happened at one instant of a run.
 
+    Every field a program reads is typed; ``message`` is for people only.
+
     Attributes:
         time: Seconds from the start of the run.
-        kind: Short machine-readable kind, e.g. ``"disturbance_onset"``,
-            ``"disturbance_end"``, ``"limit_violation"``.
-        joint: Joint index from 1, or 0 when the event concerns no single joint.
-        value: The event's magnitude in its natural unit (0 when none).
+        kind: Short machine-readable kind, e.g. ``"detection"``, ``"isolation"``,
+            ``"fault_onset"``, ``"disturbance_onset"``, ``"limit_violation"``.
+        joint: URDF name of the joint it concerns, or ``None`` when it concerns no
+            single joint (a statistic over every joint, a payload, a reference step).
+        value: The event's magnitude in its natural unit (0 when none): the decision
+            statistic of a detection, the confidence of an isolation, a fault's size.
         message: Human-readable description.
+        detector: The detector that raised a ``detection``; ``None`` for other kinds.
+        channel: What the event acts on: for a detection the statistic column that
+            alarmed (:func:`channel_label`, e.g. ``"residual:shoulder_pan_joint"``,
+            a column of ``run.alarms[detector]``); for a disturbance its injection
+            point (``"actuator"``, ``"sensor"``, ``"reference"``); for a fault its
+            type (``"actuator_bias"``); for an isolation the isolated class
+            (``"none"`` when not isolated); ``None`` otherwise.
     """
 
     time: float
     kind: str
-    joint: int = 0
+    joint: str | None = None
     value: float = 0.0
     message: str = ""
+    detector: str | None = None
+    channel: str | None = None
+
+
+#: The label of a channel of no single joint, and of "not isolated", in tables and CSVs.
+NO_JOINT = "none"
+
+
+def joint_name(names: Sequence[str], joint: int) -> str | None:
+    """The URDF name of joint ``joint`` (from 1), or ``None`` for 0 (no single joint).
+
+    Raises:
+        ValueError: If ``joint`` is outside ``0..len(names)``.
+    """
+    if joint == 0:
+        return None
+    if not 1 <= joint <= len(names):
+        raise ValueError(f"joint {joint} is not one of 1..{len(names)} ({', '.join(names)})")
+    return str(names[joint - 1])
+
+
+def channel_label(output: str, joint: str | None) -> str:
+    """The label of a statistic column: ``"{output}:{joint}"``, or ``output`` for a scalar.
+
+    ``channel_label("residual", "elbow_joint")`` is ``"residual:elbow_joint"``, the
+    column of a cusum's ``run.alarms["cusum"]`` and the ``channel`` of its events.
+    """
+    return output if joint is None else f"{output}:{joint}"
 
 
 @dataclass
@@ -313,6 +374,9 @@ class Run:
             observer's outputs, each detector's statistic and threshold, see
             :func:`detector_channels`) by name; each also reads as an attribute
             (``run.lowpass``, ``run.cusum_residual``).
+        alarm_flags: Each detector's alarms ``(n, channels)`` as it raised them (after
+            its debounce and resets), by detector; labelled as :attr:`alarms`. Held
+            in memory only (the run log does not carry them).
     """
 
     name: str
@@ -343,6 +407,7 @@ class Run:
     nis: np.ndarray | None = None
     consistency: np.ndarray | None = None
     observed: dict[str, np.ndarray] = field(default_factory=dict)
+    alarm_flags: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __getattr__(self, name: str) -> Any:
         # only reached when normal lookup fails: a declared series kept in `observed`
@@ -365,8 +430,56 @@ class Run:
             and c.series[0].name in self.observed
         )
 
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The URDF names of the joints, in joint-space order (``metadata["joint_names"]``).
+
+        ``joint1 .. jointN`` for a run whose metadata names none.
+        """
+        names = self.metadata.get("joint_names")
+        if isinstance(names, list | tuple) and len(names) == self.nv:
+            return tuple(str(n) for n in names)
+        return tuple(f"joint{j}" for j in range(1, self.nv + 1))
+
+    def joint_number(self, joint: str | None) -> int:
+        """The index from 1 of the joint named ``joint`` (0 for ``None``: no single joint).
+
+        Raises:
+            ValueError: If the run has no joint of that name.
+        """
+        if joint is None:
+            return 0
+        names = self.joint_names
+        if joint not in names:
+            raise ValueError(f"run {self.name!r} has no joint {joint!r}; it has {', '.join(names)}")
+        return names.index(joint) + 1
+
+    def channels(self, detector: str) -> tuple[str, ...]:
+        """The labels of a detector's statistic columns (:func:`channel_label`), in order.
+
+        ``("residual:j1", ..., "consistency:j1", ...)`` for a detector on the momentum
+        and consistency residuals, ``("nis",)`` for one on the Kalman NIS.
+
+        Raises:
+            KeyError: If the run carries no statistic of ``detector``.
+        """
+        return statistic_channels(self._detector_decl(detector, threshold=False), self.joint_names)
+
+    @property
+    def alarms(self) -> Alarms:
+        """Each detector's alarms as it raised them, labelled: ``run.alarms["cusum"]``.
+
+        A read-only mapping from detector name to a boolean :class:`pandas.DataFrame`,
+        index ``t`` (s), one column per statistic channel (:meth:`channels`); its
+        onsets (:func:`fdi.detect.events.alarm_onsets` with the diagnosis's
+        ``min_separation``) are the run's ``detection`` events of that detector.
+        """
+        return Alarms(self)
+
     def statistic(self, detector: str) -> np.ndarray:
         """A detector's decision statistic ``(n, channels)``, its input's channels in order.
+
+        Columns are labelled by :meth:`channels`.
 
         NaN before the detector watches (the observers' warm-up).
 
@@ -383,7 +496,25 @@ class Run:
         """
         return self._detector_series(detector, threshold=True)
 
+    def to_dataframe(self) -> Any:
+        """The run's per-step series as one wide :class:`pandas.DataFrame` (:mod:`fdi.frames`)."""
+        from fdi.frames import run_frame
+
+        return run_frame(self)
+
+    @classmethod
+    def from_dataframe(cls, frame: Any) -> Run:
+        """The run a :meth:`to_dataframe` frame holds (see :func:`fdi.frames.frame_run`)."""
+        from fdi.frames import frame_run
+
+        return frame_run(frame)
+
     def _detector_series(self, detector: str, *, threshold: bool) -> np.ndarray:
+        decl = self._detector_decl(detector, threshold=threshold)
+        parts = [self.observed[s.name] for s in decl.series]
+        return np.concatenate([p[:, None] if p.ndim == 1 else p for p in parts], axis=1)
+
+    def _detector_decl(self, detector: str, *, threshold: bool) -> ChannelDecl:
         topic = DETECTOR_TOPIC.format(name=detector) + (THRESHOLD_TOPIC if threshold else "")
         decl = DIAGNOSIS_CHANNELS.get(topic)
         if (
@@ -395,8 +526,7 @@ class Run:
                 f"run {self.name!r} has no {'threshold' if threshold else 'statistic'} of "
                 f"detector {detector!r}; it has {', '.join(self.detectors) or 'none'}"
             )
-        parts = [self.observed[s.name] for s in decl.series]
-        return np.concatenate([p[:, None] if p.ndim == 1 else p for p in parts], axis=1)
+        return decl
 
     @property
     def n_steps(self) -> int:
@@ -417,3 +547,30 @@ class Run:
     def ee_error(self) -> np.ndarray:
         """End-effector tracking error ``ee_ref - ee_pos``, m, ``(n, 3)``."""
         return self.ee_ref - self.ee_pos
+
+
+class Alarms(Mapping[str, Any]):
+    """A run's alarms by detector, each a labelled boolean frame (see :attr:`Run.alarms`)."""
+
+    def __init__(self, run: Run) -> None:
+        self._run = run
+
+    def __getitem__(self, detector: str) -> Any:
+        import pandas as pd
+
+        flags = self._run.alarm_flags.get(detector)
+        if flags is None:
+            have = ", ".join(self._run.alarm_flags) or "none"
+            raise KeyError(
+                f"run {self._run.name!r} holds no alarms of detector {detector!r}; it has "
+                f"{have} (alarms are kept in memory, a run read from its log has none)"
+            )
+        columns = pd.Index(self._run.channels(detector), name="channel")
+        index = pd.Index(self._run.t, name="t")
+        return pd.DataFrame(flags, index=index, columns=columns, copy=False)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._run.alarm_flags)
+
+    def __len__(self) -> int:
+        return len(self._run.alarm_flags)

@@ -99,7 +99,11 @@ def fingerprint(run: fdi.Run) -> dict[str, str]:
         value = getattr(run, name, None)
         if value is not None:
             out[name] = _digest(np.asarray(value))
-    events = [[repr(e.time), e.kind, e.joint, repr(e.value), e.message] for e in run.events]
+    # the joint by its index from 1 (0: none), as the events were recorded
+    events = [
+        [repr(e.time), e.kind, run.joint_number(e.joint), repr(e.value), e.message]
+        for e in run.events
+    ]
     out["events"] = hashlib.sha256(json.dumps(events).encode()).hexdigest()
     metrics = json.dumps(_canon(run.metrics), sort_keys=True)
     out["metrics"] = hashlib.sha256(metrics.encode()).hexdigest()

@@ -196,7 +196,7 @@ def shaded_windows(run: Run) -> list[ShadedWindow]:
         kinds = ("fault_onset", "fault_end")
         for w in disturbance_windows(run.events, t_end, kinds=kinds):
             end = t_end if w.end is None else w.end
-            faults.append(ShadedWindow("fault", w.onset, end, w.joint))
+            faults.append(ShadedWindow("fault", w.onset, end, run.joint_number(w.joint)))
     # a labelled window that a disturbance covers is that disturbance's label: shade it once
     tol = float(run.t[1] - run.t[0]) if run.n_steps > 1 else 0.0
     faults = [

@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from typing import TYPE_CHECKING, Any
 
-from fdi.records import Run
+from fdi.records import NO_JOINT, Run
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -34,7 +34,8 @@ def confusion(runs: Iterable[Run], axis: str = "class") -> pd.DataFrame:
     Args:
         runs: Diagnosed runs.
         axis: ``"class"`` (fault class, ``"none"`` when not isolated) or ``"joint"``
-            (joint from 1, ``0`` for a fault of no single joint or no isolation).
+            (the URDF joint name, ``"none"`` for a fault of no single joint or no
+            isolation).
 
     Returns:
         Rows ``true``, ``isolated``, ``count``, ``non_isolable`` (a pair of distinct
@@ -52,13 +53,18 @@ def confusion(runs: Iterable[Run], axis: str = "class") -> pd.DataFrame:
             if axis == "class":
                 key = (e["fault_class"], e.get("isolated_class") or "none")
             else:
-                key = (e.get("joint") or 0, e.get("isolated_joint") or 0)
+                key = (_name(run, e.get("joint")), _name(run, e.get("isolated_joint")))
             counts[key] = counts.get(key, 0) + 1
     rows = []
     for (true, iso), n in sorted(counts.items(), key=lambda kv: (str(kv[0][0]), str(kv[0][1]))):
         if axis == "class":
             marked = true != iso and frozenset({true, iso}) in NON_ISOLABLE_CLASSES
         else:
-            marked = true == 0
+            marked = true == NO_JOINT
         rows.append(dict(true=true, isolated=iso, count=n, non_isolable=marked))
     return pd.DataFrame(rows, columns=["true", "isolated", "count", "non_isolable"])
+
+
+def _name(run: Run, joint: int | None) -> str:
+    """A diagnosis entry's joint (from 1, ``None`` or 0: none) as its URDF name."""
+    return run.joint_names[int(joint) - 1] if joint else NO_JOINT

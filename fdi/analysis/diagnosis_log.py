@@ -103,9 +103,10 @@ def read_events(path: str | os.PathLike[str]) -> list[Event]:
     Raises:
         LogFormatError: If the file is missing, or ``/events`` does not carry events.
     """
-    from fdi.io.runlog import log_events
+    from fdi.io.runlog import log_events, metadata_joint_names
 
-    return log_events(McapLog(path, validate_crcs=False))
+    log = McapLog(path, validate_crcs=False)
+    return log_events(log, metadata_joint_names(read_json_record(log, "run.metadata")))
 
 
 def _absent(n: int, nv: int, dims: tuple[int | str, ...]) -> np.ndarray:

@@ -438,7 +438,9 @@ def _logged(run: Run, det: str) -> list[DetectionEvent]:
     from fdi.detect.events import DetectionEvent
 
     return [
-        DetectionEvent(float(e.time), int(e.joint), float(e.value), math.nan, det)
+        DetectionEvent(
+            float(e.time), run.joint_number(e.joint), float(e.value), math.nan, det, e.channel or ""
+        )
         for e in online_detections(run, det)
     ]
 

@@ -16,12 +16,10 @@ from matplotlib.text import Annotation
 
 from fdi.analysis.residual_series import (
     FaultWindow,
-    _detector_of,
     _diagnosis_meta,
     _false_alarms,
-    _isolation_class,
 )
-from fdi.records import Run
+from fdi.records import NO_JOINT, Run
 
 __all__ = ["RASTER_LABEL_GID", "declutter", "event_raster"]
 
@@ -55,10 +53,11 @@ def event_raster(ax: Axes, run: Run, windows: list[FaultWindow], detectors: list
         ax.annotate(w.fault_type.value, (w.onset, y), xytext=(3, 0), **note)  # type: ignore[arg-type]
     false = _false_alarms(run)
     isolations: list[tuple[float, str, int]] = []  # (time, label, count)
+    index = {name: j for j, name in enumerate(run.joint_names)}
     for e in run.events:
-        color = "k" if e.joint == 0 else f"C{e.joint - 1}"
-        if e.kind == "detection" and _detector_of(e) in ys:
-            name = _detector_of(e)
+        color = "k" if e.joint is None else f"C{index.get(e.joint, 0)}"
+        if e.kind == "detection" and e.detector is not None and e.detector in ys:
+            name = e.detector
             miss = (round(e.time, 6), name) in false
             ax.plot(
                 [e.time],
@@ -73,7 +72,7 @@ def event_raster(ax: Axes, run: Run, windows: list[FaultWindow], detectors: list
         elif e.kind == "isolation":
             y = ys["isolation"]
             ax.plot([e.time], [y], marker="D", ms=6, color=color, ls="none", gid="isolation")
-            key = f"{_isolation_class(e)} j{e.joint}"
+            key = f"{e.channel or NO_JOINT} {e.joint or NO_JOINT}"
             if isolations and isolations[-1][1].startswith(f"{key} ("):
                 isolations[-1] = (*isolations[-1][:2], isolations[-1][2] + 1)
             else:

@@ -107,9 +107,9 @@ class DisturbanceWindow:
 
     Attributes:
         index: Position among the run's disturbances, from 1, in onset order.
-        point: Injection point (``"reference"``, ``"actuator"``, ``"sensor"``, or
-            the event's message when it names none).
-        joint: Joint index from 1, 0 when it concerns no single joint.
+        point: Injection point (``"reference"``, ``"actuator"``, ``"sensor"``; a
+            fault's type for a fault window), the onset event's ``channel``.
+        joint: URDF name of the joint, ``None`` when it concerns no single joint.
         value: Size from the onset event (m, N·m or rad by injection point).
         onset: Onset time, s.
         end: End time, s; ``None`` when the run has no end event for it.
@@ -118,26 +118,24 @@ class DisturbanceWindow:
 
     index: int
     point: str
-    joint: int
+    joint: str | None
     value: float
     onset: float
     end: float | None
     limit: float
 
 
-def injection_point(message: str) -> str:
-    """Return the injection point a disturbance event's message names.
+def injection_point(event: Event) -> str:
+    """Return the injection point of a disturbance or fault event: its ``channel``.
 
     Args:
-        message: Event message, e.g. ``"reference step +0.02 m on x"``.
+        event: A ``disturbance_*`` event (channel one of :data:`INJECTION_POINTS`) or
+            a ``fault_*`` event (channel its fault type).
 
     Returns:
-        The first of :data:`INJECTION_POINTS` to appear in the message (case
-        insensitive), or the stripped message itself when it names none.
+        ``event.channel``, or ``""`` when the event names none.
     """
-    text = message.lower()
-    found = [(text.find(p), p) for p in INJECTION_POINTS if p in text]
-    return min(found)[1] if found else message.strip()
+    return event.channel or ""
 
 
 def disturbance_windows(
@@ -168,14 +166,10 @@ def disturbance_windows(
     used = [False] * len(ends)
     paired: list[tuple[Event, float | None]] = []
     for on in onsets:
-        key = (injection_point(on.message), on.joint)
+        key = (injection_point(on), on.joint)
         end: float | None = None
         for k, ev in enumerate(ends):
-            if (
-                not used[k]
-                and ev.time >= on.time
-                and (injection_point(ev.message), ev.joint) == key
-            ):
+            if not used[k] and ev.time >= on.time and (injection_point(ev), ev.joint) == key:
                 used[k] = True
                 end = float(ev.time)
                 break
@@ -193,8 +187,8 @@ def disturbance_windows(
         windows.append(
             DisturbanceWindow(
                 index=i + 1,
-                point=injection_point(on.message),
-                joint=int(on.joint),
+                point=injection_point(on),
+                joint=on.joint,
                 value=float(on.value),
                 onset=float(on.time),
                 end=end,

@@ -40,7 +40,7 @@ from fdi.detect.base import Detector, DetectorTrace
 from fdi.detect.events import DetectionEvent
 from fdi.detect.record import Calibration
 from fdi.errors import ConfigError, LogFormatError
-from fdi.records import Event, Run
+from fdi.records import Event, Run, channel_label
 
 __all__ = ["Replay", "ReplayInput", "online_detections", "replay", "replay_input", "stack_inputs"]
 
@@ -69,6 +69,8 @@ class ReplayInput:
         min_separation: Shortest gap between two events on a channel, s.
         key: Runs with equal keys replay in one pass: the calibration as recorded
             (JSON), the channels' joints and the timing.
+        channels: Label of each channel (:func:`fdi.records.channel_label`).
+        joint_names: The run's joint names, in joint-space order.
     """
 
     run: str
@@ -80,6 +82,8 @@ class ReplayInput:
     warmup: int
     min_separation: float
     key: str = ""
+    channels: tuple[str, ...] = ()
+    joint_names: tuple[str, ...] = ()
 
     @property
     def n_steps(self) -> int:
@@ -99,6 +103,7 @@ class Replay:
         thresholds: Each replayed threshold per run and channel ``(T, B, channels)``.
         events: ``events[i][b]``: the onsets of run ``b`` at threshold ``i``, in time order.
         hours: Hours each run was watched (after the warm-up) ``(B,)``.
+        joint_names: Each run's joint names, in joint-space order.
     """
 
     detector: str
@@ -107,6 +112,7 @@ class Replay:
     thresholds: NDArray[np.float64]
     events: tuple[tuple[tuple[DetectionEvent, ...], ...], ...]
     hours: NDArray[np.float64]
+    joint_names: tuple[tuple[str, ...], ...] = ()
 
     def first_alarm(self) -> NDArray[np.float64]:
         """Time of each run's first event at each threshold ``(T, B)``, s (NaN: none)."""
@@ -123,7 +129,7 @@ class Replay:
 
     def run_events(self, i: int, b: int) -> list[Event]:
         """Run ``b``'s events at threshold ``i`` as run events (kind ``"detection"``)."""
-        return [e.to_event() for e in self.events[i][b]]
+        return [e.to_event(self.joint_names[b]) for e in self.events[i][b]]
 
 
 def replay_input(run: Run, detector: str) -> ReplayInput:
@@ -145,7 +151,8 @@ def replay_input(run: Run, detector: str) -> ReplayInput:
     recorded = settings["calibration"]
     calibration = Calibration.from_dict(recorded, source=f"run {run.name!r}")
     dt = float(run.metadata.get("dt", settings["calibration"].get("data", {}).get("dt", 1e-3)))
-    parts, joints = [], []
+    parts, joints, channels = [], [], []
+    names = run.joint_names
     for output in settings["watches"]:
         a = getattr(run, output, None)
         if a is None:
@@ -156,9 +163,11 @@ def replay_input(run: Run, detector: str) -> ReplayInput:
         if a.ndim == 1:
             parts.append(a[:, None])
             joints.append(0)
+            channels.append(channel_label(output, None))
         else:
             parts.append(a)
             joints += range(1, a.shape[1] + 1)
+            channels += [channel_label(output, j) for j in names]
     warmup, sep = _warmup(run, diag, dt), _min_separation(run, diag)
     cal = json.dumps(recorded, sort_keys=True, default=str)
     return ReplayInput(
@@ -170,7 +179,9 @@ def replay_input(run: Run, detector: str) -> ReplayInput:
         dt=dt,
         warmup=warmup,
         min_separation=sep,
-        key=f"{cal}|{tuple(joints)}|{dt!r}|{warmup}|{sep!r}",
+        key=f"{cal}|{tuple(channels)}|{dt!r}|{warmup}|{sep!r}",
+        channels=tuple(channels),
+        joint_names=names,
     )
 
 
@@ -240,7 +251,12 @@ def replay(
                 trace = det.run(x, t)
                 limits[i, part, : trace.threshold.shape[0]] = trace.threshold
                 found = _events_by_run(
-                    trace, t, det.name, min_separation=first.min_separation, joints=first.joints
+                    trace,
+                    t,
+                    det.name,
+                    min_separation=first.min_separation,
+                    joints=first.joints,
+                    channels=first.channels,
                 )
                 for j, run_events in found.items():
                     end = inputs[part[j]].n_steps * first.dt
@@ -253,13 +269,13 @@ def replay(
         thresholds=limits,
         events=tuple(tuple(per_run) for per_run in events),
         hours=hours,
+        joint_names=tuple(r.joint_names for r in inputs),
     )
 
 
 def online_detections(run: Run, detector: str) -> list[Event]:
     """The run's online ``detection`` events of ``detector``, as logged (for comparison)."""
-    prefix = f"{detector}: "
-    return [e for e in run.events if e.kind == "detection" and e.message.startswith(prefix)]
+    return [e for e in run.events if e.kind == "detection" and e.detector == detector]
 
 
 # -- helpers -------------------------------------------------------------------------------
@@ -270,6 +286,7 @@ def _events_by_run(
     *,
     min_separation: float,
     joints: tuple[int, ...],
+    channels: tuple[str, ...] = (),
 ) -> dict[int, list[DetectionEvent]]:
     """The onset events of each run of ``trace (n, B, c)`` that alarms, by run index.
 
@@ -302,6 +319,7 @@ def _events_by_run(
             statistic=float(stat[k]),
             threshold=float(thr[j]),
             detector=name,
+            channel=channels[j] if channels else "",
         )
         out.setdefault(b, []).append(event)
     return out

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from fdi._output import replacing
-from fdi.records import Event, Run
+from fdi.records import NO_JOINT, Run
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -35,8 +35,8 @@ __all__ = ["ALARM_COLUMNS", "MAX_FIGURES", "NOT_SCORED", "alarm_rows", "is_label
 
 #: Columns of ``alarms.csv``.
 ALARM_COLUMNS = [
-    "run", "log", "kind", "detector", "fault_class", "joint", "joint_name", "count", "first_s",
-    "last_s", "in_sample", "duration_s",
+    "run", "log", "kind", "detector", "fault_class", "joint", "count", "first_s", "last_s",
+    "in_sample", "duration_s",
 ]  # fmt: skip
 #: Unlabelled runs drawn (one diagnosis figure each); the others are listed only.
 MAX_FIGURES = 12
@@ -85,15 +85,15 @@ def run_info(run: Run) -> dict[str, Any]:
 
 def alarm_rows(run: Run) -> list[dict[str, Any]]:
     """The rows of ``alarms.csv`` for one run (its events, see the module docstring)."""
-    names = list(run.metadata.get("joint_names") or [])
     diag = run.metadata.get("diagnosis") or {}
     until = diag.get("nominal_until_s")
-    groups: dict[tuple[str, str, str, int], list[float]] = {}
+    groups: dict[tuple[str, str, str, str], list[float]] = {}
     for e in run.events:
+        joint = e.joint or NO_JOINT
         if e.kind == "detection":
-            key = ("detection", _detector(e), "", int(e.joint))
+            key = ("detection", e.detector or "", "", joint)
         elif e.kind == "isolation":
-            key = ("isolation", str(diag.get("primary", "")), _isolation_class(e), int(e.joint))
+            key = ("isolation", str(diag.get("primary", "")), e.channel or NO_JOINT, joint)
         else:
             continue
         groups.setdefault(key, []).append(float(e.time))
@@ -102,9 +102,8 @@ def alarm_rows(run: Run) -> list[dict[str, Any]]:
         rows.append(
             dict(
                 run=run.name, log=str(run.path or ""), kind=kind, detector=det,
-                fault_class=cls, joint=joint,
-                joint_name=names[joint - 1] if 0 < joint <= len(names) else "",
-                count=len(times), first_s=min(times), last_s=max(times),
+                fault_class=cls, joint=joint, count=len(times), first_s=min(times),
+                last_s=max(times),
                 in_sample=sum(t < until for t in times) if until is not None else 0,
                 duration_s=_duration(run),
             )
@@ -113,7 +112,7 @@ def alarm_rows(run: Run) -> list[dict[str, Any]]:
 
 
 def alarms_table(rows: list[dict[str, Any]]) -> pd.DataFrame:
-    """``alarms.csv`` of every unlabelled run (joint 0: all joints, or no single joint)."""
+    """``alarms.csv`` of every unlabelled run (joint ``"none"``: no single joint)."""
     import pandas as pd
 
     return pd.DataFrame(rows, columns=ALARM_COLUMNS)
@@ -140,13 +139,3 @@ def _duration(run: Run) -> float:
     if d is not None:
         return float(d)
     return float(run.t[-1] - run.t[0]) if run.n_steps > 1 else 0.0
-
-
-def _detector(e: Event) -> str:
-    """Detector name at the start of a detection message (``"cusum: statistic ..."``)."""
-    return e.message.split(":", 1)[0].strip()
-
-
-def _isolation_class(e: Event) -> str:
-    """Class at the start of an isolation message (``"actuator on joint 2 (...)"``)."""
-    return e.message.split(" on ", 1)[0].strip() or "?"

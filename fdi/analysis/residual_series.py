@@ -23,7 +23,7 @@ import numpy as np
 
 from fdi.errors import ConfigError
 from fdi.faults import FaultType
-from fdi.records import Event, Run
+from fdi.records import Run
 
 __all__ = ["FaultWindow", "chi2_statistic", "fault_windows", "has_diagnosis"]
 
@@ -185,20 +185,10 @@ def _detector_rows(run: Run) -> list[str]:
         if name not in names:
             names.append(str(name))
     for e in run.events:
-        name = _detector_of(e) if e.kind == "detection" else ""
+        name = (e.detector or "") if e.kind == "detection" else ""
         if name and name not in names:
             names.append(name)
     return names
-
-
-def _detector_of(e: Event) -> str:
-    """Detector name at the start of a detection message (``"cusum: statistic ..."``)."""
-    return e.message.split(":", 1)[0].strip()
-
-
-def _isolation_class(e: Event) -> str:
-    """Class at the start of an isolation message (``"actuator on joint 2 (...)"``)."""
-    return e.message.split(" on joint", 1)[0].strip() or "?"
 
 
 def _false_alarms(run: Run) -> set[tuple[float, str]]:

@@ -15,12 +15,13 @@ over a whole series and :class:`OnsetTracker` step by step, with identical resul
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fdi.records import Event
+from fdi.records import Event, joint_name
 
 __all__ = ["DetectionEvent", "OnsetTracker", "alarm_events", "alarm_onsets"]
 
@@ -35,6 +36,8 @@ class DetectionEvent:
         statistic: The detector's decision statistic at the onset.
         threshold: The threshold it exceeded (same unit as ``statistic``).
         detector: Name of the detector.
+        channel: Label of the statistic column that alarmed
+            (:func:`fdi.records.channel_label`), ``""`` when unnamed.
     """
 
     time: float
@@ -42,19 +45,26 @@ class DetectionEvent:
     statistic: float
     threshold: float
     detector: str
+    channel: str = ""
 
-    def to_event(self) -> Event:
-        """The detection as a run :class:`~fdi.records.Event` of kind ``"detection"``."""
+    def to_event(self, joint_names: Sequence[str]) -> Event:
+        """The detection as a run :class:`~fdi.records.Event` of kind ``"detection"``.
+
+        Args:
+            joint_names: The robot's joint names, in joint-space order.
+        """
         where = f"joint {self.joint}" if self.joint else "all joints"
         return Event(
             time=self.time,
             kind="detection",
-            joint=self.joint,
+            joint=joint_name(joint_names, self.joint),
             value=self.statistic,
             message=(
                 f"{self.detector}: statistic {self.statistic:.4g} > threshold "
                 f"{self.threshold:.4g} on {where}"
             ),
+            detector=self.detector,
+            channel=self.channel or None,
         )
 
 
@@ -99,6 +109,7 @@ def alarm_events(
     *,
     min_separation: float = 0.0,
     joints: tuple[int, ...] | None = None,
+    channels: tuple[str, ...] | None = None,
 ) -> list[DetectionEvent]:
     """Detection events of one run, in time order (ties by channel).
 
@@ -110,6 +121,7 @@ def alarm_events(
         detector: Detector name for the events.
         min_separation: Shortest gap between episodes, s.
         joints: Joint index reported for each channel; default ``1..nv``.
+        channels: Label reported for each channel; default none (``""``).
     """
     a = np.asarray(alarms, dtype=bool)
     if a.ndim != 2:
@@ -120,6 +132,7 @@ def alarm_events(
     nv = a.shape[1]
     thr = np.broadcast_to(np.asarray(threshold, dtype=np.float64), (nv,))
     names = _joint_numbers(joints, nv)
+    labels = _channel_labels(channels, nv)
     times = np.asarray(t, dtype=np.float64)
     ks, js = np.nonzero(alarm_onsets(a, times, min_separation=min_separation))
     return [
@@ -129,6 +142,7 @@ def alarm_events(
             statistic=float(stat[k, j]),
             threshold=float(thr[j]),
             detector=detector,
+            channel=labels[j],
         )
         for k, j in zip(ks.tolist(), js.tolist(), strict=True)
     ]
@@ -142,6 +156,14 @@ def _joint_numbers(joints: tuple[int, ...] | None, nv: int) -> tuple[int, ...]:
     return tuple(int(j) for j in joints)
 
 
+def _channel_labels(channels: tuple[str, ...] | None, nv: int) -> tuple[str, ...]:
+    if channels is None:
+        return ("",) * nv
+    if len(channels) != nv:
+        raise ValueError(f"channels must name {nv} channels, got {len(channels)}: {channels}")
+    return tuple(str(c) for c in channels)
+
+
 class OnsetTracker:
     """Online onset detection over a batch, collecting :class:`DetectionEvent` per run.
 
@@ -149,22 +171,30 @@ class OnsetTracker:
         detector: Detector name for the events.
         min_separation: Shortest gap between episodes, s, >= 0.
         joints: Joint index reported for each channel; default ``1..nv``.
+        channels: Label reported for each channel; default none (``""``).
 
     Attributes:
         events: After :meth:`reset`, one list of events per run, in time order.
     """
 
     def __init__(
-        self, detector: str, *, min_separation: float = 0.0, joints: tuple[int, ...] | None = None
+        self,
+        detector: str,
+        *,
+        min_separation: float = 0.0,
+        joints: tuple[int, ...] | None = None,
+        channels: tuple[str, ...] | None = None,
     ) -> None:
         self.detector = detector
         self.min_separation = _check_separation(min_separation)
         self.joints = joints
+        self.channels = channels
         self.events: list[list[DetectionEvent]] = []
 
     def reset(self, batch: int, nv: int) -> None:
         """Clear the state and the collected events for ``batch`` runs of ``nv`` channels."""
         self._names = _joint_numbers(self.joints, nv)
+        self._labels = _channel_labels(self.channels, nv)
         self._prev = np.zeros((batch, nv), dtype=bool)
         self._last = np.full((batch, nv), -np.inf)
         self.events = [[] for _ in range(batch)]
@@ -194,6 +224,7 @@ class OnsetTracker:
                         statistic=float(stat[b, j]),
                         threshold=float(thr[j]),
                         detector=self.detector,
+                        channel=self._labels[int(j)],
                     )
                 )
         return onset

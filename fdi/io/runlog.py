@@ -110,7 +110,9 @@ __all__ = [
     "diagnosis_channels",
     "git_revision",
     "load_run",
+    "event_payloads",
     "log_events",
+    "metadata_joint_names",
     "read_json_record",
     "write_run",
 ]
@@ -308,13 +310,7 @@ def write_run(
     ]
     events = sorted(run.events, key=lambda e: e.time)
     event_times = log_times(np.array([e.time for e in events], dtype=np.float64))
-    event_class = EVENT.message_class()
-    payloads = [
-        event_class(
-            time=e.time, kind=e.kind, joint=e.joint, value=e.value, message=e.message
-        ).SerializeToString(deterministic=True)
-        for e in events
-    ]
+    payloads = event_payloads(events, run.joint_names)
     record = ScenarioRecord.of(
         run, target, text=scenario_text, scenario=scenario, format=scenario_format, seed=seed
     )
@@ -386,7 +382,7 @@ def load_run(path: str | os.PathLike[str]) -> Run:
     kwargs["observed"] = {k: v for k, v in series.items() if k not in _RUN_FIELDS}
     kwargs.update(
         name=info.get("name", ""),
-        events=log_events(log),
+        events=log_events(log, metadata_joint_names(metadata)),
         metadata=metadata,
         metrics=read_json_record(log, "run.metrics"),
         status=info.get("status", ""),
@@ -442,11 +438,52 @@ def _carried(run: Run, channels: Sequence[ChannelMap]) -> list[ChannelMap]:
     ]
 
 
-def log_events(log: McapLog) -> list[Event]:
-    """The events of an open run log (``/events``), in log order; none without the channel.
+def event_payloads(events: list[Event], joint_names: tuple[str, ...]) -> list[bytes]:
+    """The ``/events`` messages of ``events``: every typed field, and the joint from 1.
+
+    ``joint`` (index from 1, 0 for none) is written beside ``joint_name`` for readers
+    that number the joints.
 
     Raises:
-        LogFormatError: If ``/events`` carries another schema.
+        LogFormatError: If an event names a joint the robot does not have.
+    """
+    cls = EVENT.message_class()
+    index = {n: j for j, n in enumerate(joint_names, start=1)}
+    out = []
+    for e in events:
+        if e.joint is not None and e.joint not in index:
+            raise LogFormatError(
+                f"event {e.kind!r} at {e.time} s names joint {e.joint!r}; the robot has "
+                f"{', '.join(joint_names)}"
+            )
+        m = cls(
+            time=e.time,
+            kind=e.kind,
+            joint=0 if e.joint is None else index[e.joint],
+            value=e.value,
+            message=e.message,
+            joint_name=e.joint or "",
+            detector=e.detector or "",
+            channel=e.channel or "",
+        )
+        out.append(m.SerializeToString(deterministic=True))
+    return out
+
+
+def log_events(log: McapLog, joint_names: tuple[str, ...] = ()) -> list[Event]:
+    """The events of an open run log (``/events``), in log order; none without the channel.
+
+    A log written before the events carried ``joint_name``, ``detector`` and ``channel``
+    reads with ``detector`` and ``channel`` ``None`` and the joint named from its index
+    (from 1) in ``joint_names``.
+
+    Args:
+        log: The open log.
+        joint_names: The run's joint names (``run.metadata["joint_names"]``).
+
+    Raises:
+        LogFormatError: If ``/events`` carries another schema, or an event's joint
+            index is not one of ``joint_names``.
     """
     if EVENTS_TOPIC not in log.channels:
         return []
@@ -459,7 +496,29 @@ def log_events(log: McapLog) -> list[Event]:
             m = cls.FromString(payload)
         except Exception as e:  # protobuf DecodeError
             raise LogFormatError(f"{log.path}: bad {EVENTS_TOPIC} message: {e}") from e
+        joint: str | None = m.joint_name or None
+        if joint is None and m.joint:
+            if not 1 <= m.joint <= len(joint_names):
+                raise LogFormatError(
+                    f"{log.path}: {EVENTS_TOPIC} event {m.kind!r} at {m.time} s names joint "
+                    f"{m.joint}; the run has {len(joint_names)} named joints"
+                )
+            joint = joint_names[m.joint - 1]
         events.append(
-            Event(time=m.time, kind=m.kind, joint=m.joint, value=m.value, message=m.message)
+            Event(
+                time=m.time,
+                kind=m.kind,
+                joint=joint,
+                value=m.value,
+                message=m.message,
+                detector=m.detector or None,
+                channel=m.channel or None,
+            )
         )
     return events
+
+
+def metadata_joint_names(metadata: dict[str, Any]) -> tuple[str, ...]:
+    """The joint names a run's metadata records (``joint_names``), or none."""
+    names = metadata.get("joint_names")
+    return tuple(str(n) for n in names) if isinstance(names, list) else ()

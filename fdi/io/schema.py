@@ -306,5 +306,8 @@ EVENT = MessageSpec(
         FieldSpec("joint", FieldKind.INT32),
         FieldSpec("value", FieldKind.DOUBLE),
         FieldSpec("message", FieldKind.STRING),
+        FieldSpec("joint_name", FieldKind.STRING),
+        FieldSpec("detector", FieldKind.STRING),
+        FieldSpec("channel", FieldKind.STRING),
     ),
 )

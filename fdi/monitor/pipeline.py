@@ -57,7 +57,7 @@ then it is normalised.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -81,7 +81,16 @@ from fdi.monitor.wiring import (
 from fdi.observers.base import Observer, ObserverBank
 from fdi.observers.sensor_model import SensorNoise
 from fdi.observers.table import ObserverContext, observer_entry
-from fdi.records import ChannelDecl, Event, declare_channel, detector_channels
+from fdi.records import (
+    NO_JOINT,
+    ChannelDecl,
+    Event,
+    channel_label,
+    declare_channel,
+    detector_channels,
+    joint_name,
+    statistic_channels,
+)
 from fdi.robot import Robot
 
 __all__ = ["BatchDiagnosis", "IsolationEvent"]
@@ -110,17 +119,22 @@ class IsolationEvent:
     confidence: float
     explanation: str
 
-    def to_event(self) -> Event:
-        """The run log's ``isolation`` event: class, joint and confidence in words."""
-        cls = self.fault_class.value if self.fault_class is not None else "none"
+    def to_event(self, joint_names: Sequence[str]) -> Event:
+        """The run log's ``isolation`` event: class, joint and confidence in words.
+
+        Args:
+            joint_names: The robot's joint names, in joint-space order.
+        """
+        cls = self.fault_class.value if self.fault_class is not None else NO_JOINT
         where = f"joint {self.joint}" if self.joint else "no single joint"
         return Event(
             self.time,
             "isolation",
-            self.joint,
+            joint_name(joint_names, self.joint),
             self.confidence,
             f"{cls} on {where} (confidence {self.confidence:.2f}; detection at "
             f"{self.detection_time:.3f} s): {self.explanation}",
+            channel=cls,
         )
 
 
@@ -235,6 +249,10 @@ class BatchDiagnosis:
         self._fill: list[tuple[np.ndarray, np.ndarray]] = []  # (buffer columns, series)
         self._detectors: list[tuple[Detector, OnsetTracker, np.ndarray]] = []
         self._statistics: list[np.ndarray] = []  # per detector, its statistic (n, B, channels)
+        #: Each detector's alarms ``(n, B, channels)`` as it raised them, by name.
+        self.alarms: dict[str, np.ndarray] = {}
+        self._alarm_log: list[np.ndarray] = []
+        self.joint_names = nominal.joint_names
         self.channels: list[ChannelDecl] = []
         if calibration is not None:
             for slot in detector_slots(spec, nv):
@@ -242,7 +260,10 @@ class BatchDiagnosis:
                 det.reset(batch, slot.channels)
                 self._log_statistic(spec, slot, det, n_steps)
                 tracker = OnsetTracker(
-                    slot.name, min_separation=spec.min_separation, joints=slot.joints
+                    slot.name,
+                    min_separation=spec.min_separation,
+                    joints=slot.joints,
+                    channels=statistic_channels(self.channels[-2], nominal.joint_names),
                 )
                 tracker.reset(batch, slot.channels)
                 buf = self._inputs.get(slot.entry.watches)
@@ -257,7 +278,11 @@ class BatchDiagnosis:
                 self._detectors.append((det, tracker, buf))
         self.logged = tuple(self.outputs)
         self._alarmed = [False] * len(self._detectors)
-        self._validity = OnsetTracker(VALIDITY, min_separation=spec.min_separation)
+        self._validity = OnsetTracker(
+            VALIDITY,
+            min_separation=spec.min_separation,
+            channels=tuple(channel_label(VALIDITY, j) for j in nominal.joint_names),
+        )
         self._validity.reset(batch, nv)
         self._valid_before = True  # every sample of the last check_validity step was valid
         self._detect = calibration is not None
@@ -340,6 +365,7 @@ class BatchDiagnosis:
             for i, (det, tracker, buf) in enumerate(self._detectors):
                 alarms = det.update(buf, t)
                 self._statistics[i][k] = det.statistic
+                self._alarm_log[i][k] = alarms
                 if det.name == primary and self.adaptation is not None:
                     now = np.asarray(alarms.any(axis=1), dtype=bool)
                     self._alarm_start[now & ~self._primary_alarm] = t
@@ -432,6 +458,8 @@ class BatchDiagnosis:
         stat = np.empty((n_steps, self.batch, slot.channels))
         stat[: min(self._warmup, n_steps)] = np.nan  # the detector does not watch yet
         self._statistics.append(stat)
+        self._alarm_log.append(np.zeros((n_steps, self.batch, slot.channels), dtype=bool))
+        self.alarms[slot.name] = self._alarm_log[-1]
         h = np.asarray(det.threshold, dtype=np.float64)
         col = 0
         for w, s_decl, h_decl in zip(watched, channel.series, limit.series, strict=True):

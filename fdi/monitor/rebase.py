@@ -33,6 +33,7 @@ from its onset to the re-base (:attr:`RebaseEvent.time`).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,7 +41,7 @@ import numpy as np
 from fdi.errors import ConfigError
 from fdi.faults.spec import FaultClass
 from fdi.isolate.signatures import payload_fit
-from fdi.records import Event
+from fdi.records import Event, joint_name
 from fdi.robot import Robot
 
 __all__ = ["ACCELERATION_FILTER", "RebaseEvent", "RebaseSpec", "Rebaser"]
@@ -94,14 +95,14 @@ class RebaseEvent:
     estimate: float
     unit: str
 
-    def to_event(self) -> Event:
-        """The run log's ``rebase`` event."""
+    def to_event(self, joint_names: Sequence[str]) -> Event:
+        """The run log's ``rebase`` event (``joint_names``: the robot's, in order)."""
         what = "payload" if self.unit == "kg" else f"{self.fault_class.value} torque"
         where = f"joint {self.joint}" if self.joint else "the tool"
         return Event(
             self.time,
             "rebase",
-            self.joint,
+            joint_name(joint_names, self.joint),
             self.estimate,
             f"re-based on a {what} of {self.estimate:.4g} {self.unit} at {where} (detection "
             f"at {self.detection_time:.3f} s); the detectors watch the new residual",

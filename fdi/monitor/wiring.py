@@ -30,7 +30,7 @@ from fdi.detect.registry import DetectorContext, DetectorEntry, detector_entry
 from fdi.errors import ConfigError, ShortDataError
 from fdi.monitor.spec import DiagnosisSpec
 from fdi.observers.table import observer_entry
-from fdi.records import CONSISTENCY_CHANNEL, SeriesDecl
+from fdi.records import CONSISTENCY_CHANNEL, SeriesDecl, channel_label
 
 __all__ = [
     "CONSISTENCY",
@@ -90,6 +90,20 @@ class DetectorSlot:
     def channels(self) -> int:
         """Input channels."""
         return len(self.joints)
+
+    def channel_labels(self, joint_names: tuple[str, ...]) -> tuple[str, ...]:
+        """The label of each input channel (:func:`fdi.records.channel_label`).
+
+        ``"residual:<joint>"`` per joint of a per-joint output, the output's name for a
+        per-step one (``"nis"``); the columns of ``run.alarms[name]``.
+        """
+        out: list[str] = []
+        for output in self.entry.watches:
+            if self.joints[len(out)] == 0:
+                out.append(channel_label(output, None))
+            else:
+                out += [channel_label(output, j) for j in joint_names]
+        return tuple(out)
 
 
 def detector_slots(

@@ -50,6 +50,7 @@ from fdi.monitor.pipeline import IsolationEvent
 from fdi.monitor.spec import DiagnosisSpec
 from fdi.monitor.wiring import warmup_steps
 from fdi.observers.sensor_model import SensorNoise
+from fdi.records import NO_JOINT
 from fdi.robot import Robot
 from fdi.ros2.nominal import (
     calibrate_nominal,
@@ -154,7 +155,7 @@ class RecordingDiagnosis:
         names, primary = self.robot.joint_names, self.settings.diagnosis.primary
         lines = []
         for e in self.detections.events:
-            joint = names[e.joint - 1] if e.joint else "all"
+            joint = names[e.joint - 1] if e.joint else NO_JOINT
             iso = next(
                 (
                     i
@@ -166,7 +167,7 @@ class RecordingDiagnosis:
             what = ""
             if iso is not None:
                 cls = iso.fault_class.value if iso.fault_class is not None else "none"
-                where = names[iso.joint - 1] if iso.joint else "no single joint"
+                where = names[iso.joint - 1] if iso.joint else NO_JOINT
                 what = f"  -> {cls} on {where} ({iso.confidence:.2f})"
             lines.append(
                 f"{e.time:10.3f} s  {e.detector:<9} {joint:<24} "
@@ -337,7 +338,9 @@ def _diagnose(
 
     t0 = time.perf_counter()
     watch_from = max(warmup_steps(spec, dt), split)
-    detections = detect(series, calibration, spec, nv=arm.nv, dt=dt, start=watch_from)
+    detections = detect(
+        series, calibration, spec, nv=arm.nv, dt=dt, start=watch_from, joint_names=arm.joint_names
+    )
     seconds["detect"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     isolations = isolate(

@@ -29,7 +29,7 @@ from fdi._output import check_folder, replacing
 from fdi.detect.registry import detector_entry
 from fdi.io import write_run
 from fdi.monitor.wiring import diagnosis_outputs, warmup_steps
-from fdi.records import Run, declare_channel, detector_channels
+from fdi.records import NO_JOINT, Run, declare_channel, detector_channels
 from fdi.ros2.diagnose import RecordingDiagnosis
 from fdi.ros2.run_of import recording_run
 from fdi.sim.scene import scene_batches
@@ -103,8 +103,9 @@ def diagnosis_run(res: RecordingDiagnosis, name: str = "diagnosis") -> Run:
             run.observed[key] = s
     run.observed.update(_detector_series(res))
     run.labels = None
-    events = [d.to_event() for d in res.detections.events]
-    events += [i.to_event() for i in res.isolations]
+    names = res.robot.joint_names
+    events = [d.to_event(names) for d in res.detections.events]
+    events += [i.to_event(names) for i in res.isolations]
     run.events = sorted(events, key=lambda e: e.time)
     run.metadata["diagnosis"] = _settings(res)
     run.metrics = {
@@ -124,14 +125,14 @@ def write_events_csv(res: RecordingDiagnosis, path: str | os.PathLike[str]) -> P
     names = res.robot.joint_names
     rows: list[tuple[float, str, str, str, float, str]] = []
     for e in res.detections.events:
-        joint = names[e.joint - 1] if e.joint else ""
-        rows.append((e.time, "detection", e.detector, joint, e.statistic, e.to_event().message))
-    for i in res.isolations:
-        ev = i.to_event()
-        joint = names[i.joint - 1] if i.joint else ""
+        ev = e.to_event(names)
         rows.append(
-            (i.time, "isolation", res.settings.diagnosis.primary, joint, ev.value, ev.message)
+            (e.time, "detection", e.detector, ev.joint or NO_JOINT, e.statistic, ev.message)
         )
+    for i in res.isolations:
+        ev = i.to_event(names)
+        primary = res.settings.diagnosis.primary
+        rows.append((i.time, "isolation", primary, ev.joint or NO_JOINT, ev.value, ev.message))
     rows.sort(key=lambda r: r[0])
     target = Path(path)
     with replacing(target) as tmp, tmp.open("w", newline="", encoding="utf-8") as f:

@@ -34,7 +34,7 @@ from fdi._output import check_free, move_into_place, output_error, scratch_besid
 from fdi.errors import ExportError
 from fdi.io.encode import EPOCH_NS
 from fdi.kinematics.frames import edge_transforms, frame_edges
-from fdi.records import Event, Run
+from fdi.records import NO_JOINT, Event, Run
 from fdi.robot import Robot
 from fdi.robot_of_run import run_robot
 
@@ -287,7 +287,7 @@ def _label_array(stamp: int, row: list[tuple[str, int, str]], hw: str) -> Any:
 
 
 def _event_array(stamp: int, event: Event, names: tuple[str, ...], hw: str) -> Any:
-    joint = names[event.joint - 1] if 0 < event.joint <= len(names) else ""
+    joint = event.joint or NO_JOINT
 
     def build(T: Any) -> Any:
         status, kv = T["diagnostic_msgs/msg/DiagnosticStatus"], T["diagnostic_msgs/msg/KeyValue"]

@@ -71,6 +71,7 @@ def detect(
     nv: int,
     dt: float,
     start: int | None = None,
+    joint_names: tuple[str, ...] = (),
 ) -> Detections:
     """Run every calibrated detector of ``spec`` over the observer ``series`` (one pass each).
 
@@ -81,6 +82,8 @@ def detect(
         nv: Joints.
         dt: Grid period, s.
         start: First grid point watched (default the observers' warm-up).
+        joint_names: The robot's joint names, to label the events' channels
+            (default ``joint1 .. jointN``).
     """
     n = len(next(iter(series.values())))
     k0 = min(warmup_steps(spec, dt) if start is None else start, n)
@@ -89,6 +92,7 @@ def detect(
     events: list[DetectionEvent] = []
     stats: dict[str, np.ndarray] = {}
     limits: dict[str, np.ndarray] = {}
+    names = joint_names or tuple(f"joint{j}" for j in range(1, nv + 1))
     for slot in detector_slots(spec, nv):
         det = calibration.detectors[slot.name].make_detector(name=slot.name)
         x = stack(slot, batched)[k0:, 0]  # (n - k0, channels)
@@ -105,6 +109,7 @@ def detect(
                 slot.name,
                 min_separation=spec.min_separation,
                 joints=slot.joints,
+                channels=slot.channel_labels(names),
             )
         else:
             det.reset(1, slot.channels)

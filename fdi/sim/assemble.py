@@ -59,17 +59,20 @@ def _ee_positions(robot: Robot, q: np.ndarray) -> np.ndarray:
     return robot.end_effector_position(q)
 
 
-def _fault_events(faults: tuple[ResolvedFault, ...], duration: float) -> list[Event]:
+def _fault_events(
+    faults: tuple[ResolvedFault, ...], duration: float, names: tuple[str, ...]
+) -> list[Event]:
     events = []
     for f in faults:
         if f.key.startswith("disturbances"):
             continue  # reported as disturbance events
-        joint = 0 if f.joint is None else f.joint + 1
+        joint = None if f.joint is None else names[f.joint]
         size = 0.0 if f.spec.size is None else float(f.spec.size)
-        text = format_fault(f.spec)
-        events.append(Event(float(f.spec.t), "fault_onset", joint, size, text))
+        text, kind = format_fault(f.spec), f.spec.type.value
+        events.append(Event(float(f.spec.t), "fault_onset", joint, size, text, channel=kind))
         if f.spec.duration is not None and f.spec.t + f.spec.duration < duration:
-            events.append(Event(float(f.spec.t + f.spec.duration), "fault_end", joint, size, text))
+            end = float(f.spec.t + f.spec.duration)
+            events.append(Event(end, "fault_end", joint, size, text, channel=kind))
     return events
 
 
@@ -83,10 +86,11 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
     }
     t = np.arange(n) * scenario.dt
     t_end = n * scenario.dt
+    names = nominal.joint_names
     events: list[Event] = list(plan.events) + disturbance_events(
-        scenario.disturbances, scenario.duration
+        scenario.disturbances, scenario.duration, names
     )
-    events += [e for e in _fault_events(p.faults, scenario.duration) if e.time < t_end]
+    events += [e for e in _fault_events(p.faults, scenario.duration, names) if e.time < t_end]
     if result.v_hat is not None:  # the velocity estimate the controller read
         arrays["v_hat"] = result.row_series(result.v_hat, row, n)
     diag = result.diagnosis
@@ -98,6 +102,9 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
                 arrays[name] = a
             else:
                 observed[name] = a
+    alarm_flags: dict[str, np.ndarray] = {}
+    if diag is not None and p.calibration is not None:  # as the detectors raised them
+        alarm_flags = {k: result.row_series(a, row, n) for k, a in diag.alarms.items()}
     if result.labels is not None and (diag is not None or p.faults):
         # a run's own faults or diagnosis decide, not its batch-mates': a fault-free run
         # logs the same with or without faulty runs beside it
@@ -111,7 +118,7 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
             Event(
                 float(t[-1]) if n else 0.0,
                 "diverged",
-                0,
+                None,
                 0.0,
                 "state left the divergence bounds; the run was stopped",
             )
@@ -119,9 +126,9 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
     detections = []
     if diag is not None and p.calibration is not None:
         detections = [d for d in diag.detections(row) if d.time < t_end]
-        events += [d.to_event() for d in detections]
-        events += [i.to_event() for i in diag.isolations[row] if i.time < t_end]
-        events += [r.to_event() for r in diag.rebases[row] if r.time < t_end]
+        events += [d.to_event(names) for d in detections]
+        events += [i.to_event(names) for i in diag.isolations[row] if i.time < t_end]
+        events += [r.to_event(names) for r in diag.rebases[row] if r.time < t_end]
     events.sort(key=lambda e: e.time)
     run = Run(
         name=scenario.name,
@@ -134,6 +141,7 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
         events=events,
         status=status,
         observed=observed,
+        alarm_flags=alarm_flags,
         metadata={
             "scenario": scenario.to_dict(),
             "seed": scenario.seed,

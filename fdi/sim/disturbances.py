@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from fdi.records import Event
+from fdi.records import Event, joint_name
 from fdi.scenario import DisturbanceSpec, Injection
 
 __all__ = ["disturbance_events", "step_index"]
@@ -24,8 +24,16 @@ def step_index(t: float, dt: float) -> int:
     return int(np.ceil(t / dt - 1e-9))
 
 
-def disturbance_events(specs: Sequence[DisturbanceSpec], duration: float) -> list[Event]:
-    """Onset and end events of a scenario's disturbances, in time order."""
+def disturbance_events(
+    specs: Sequence[DisturbanceSpec], duration: float, joint_names: Sequence[str]
+) -> list[Event]:
+    """Onset and end events of a scenario's disturbances, in time order.
+
+    Args:
+        specs: The disturbances.
+        duration: The run's duration, s (an end at or after it is not reported).
+        joint_names: The robot's joint names, in joint-space order.
+    """
     events = []
     for d in specs:
         where = (
@@ -33,7 +41,7 @@ def disturbance_events(specs: Sequence[DisturbanceSpec], duration: float) -> lis
             if d.point is Injection.REFERENCE
             else (f"{d.point.value} joint {d.joint}" if d.joint else f"{d.point.value} all joints")
         )
-        joint = d.joint or 0
+        joint = joint_name(joint_names, d.joint or 0)
         events.append(
             Event(
                 d.t,
@@ -41,6 +49,7 @@ def disturbance_events(specs: Sequence[DisturbanceSpec], duration: float) -> lis
                 joint,
                 d.size,
                 f"{d.point.value}: step {d.size:+g} on {where}",
+                channel=d.point.value,
             )
         )
         if d.end < duration:
@@ -51,6 +60,7 @@ def disturbance_events(specs: Sequence[DisturbanceSpec], duration: float) -> lis
                     joint,
                     d.size,
                     f"{d.point.value}: end of step on {where}",
+                    channel=d.point.value,
                 )
             )
     return sorted(events, key=lambda e: e.time)

@@ -11,7 +11,7 @@ import numpy as np
 
 from fdi.errors import ConfigError
 from fdi.kinematics import Elbow
-from fdi.records import Event
+from fdi.records import Event, joint_name
 from fdi.robot import Robot
 from fdi.scenario import (
     DisturbanceSpec,
@@ -171,7 +171,15 @@ def _plan(scenario: Scenario, robot: Robot, ref_steps: list[DisturbanceSpec]) ->
     else:
         violations = check_limits(robot, nominal)
     events = tuple(
-        Event(v.t_start, "limit_violation", v.joint, v.excess, v.describe()) for v in violations
+        Event(
+            v.t_start,
+            "limit_violation",
+            joint_name(robot.joint_names, v.joint),
+            v.excess,
+            v.describe(),
+            channel=v.kind.value,
+        )
+        for v in violations
     )
     return PlannedReference(
         q=np.asarray(ref.q),
