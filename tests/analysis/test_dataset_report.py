@@ -252,26 +252,27 @@ def test_unlabelled_alarms_are_counted_per_detector_and_joint(runs):
 
     diag = {**runs[0].metadata["diagnosis"], "nominal_until_s": 0.4, "primary": "cusum"}
     meta = {k: v for k, v in runs[0].metadata.items() if k != "scenario"}
+    j2 = run_joint = runs[0].joint_names[1]
     events = [
-        Event(0.30, "detection", 2, 9.0, "cusum: statistic 9 > threshold 4 on joint 2"),
-        Event(0.55, "detection", 2, 9.0, "cusum: statistic 9 > threshold 4 on joint 2"),
-        Event(0.70, "detection", 0, 99.0, "chi2: statistic 99 > threshold 50 on all joints"),
-        Event(0.60, "isolation", 2, 0.5, "actuator on joint 2 (confidence 0.50): ..."),
-        Event(0.50, "fault_onset", 1, 0.0, "not an alarm"),
+        Event(0.30, "detection", j2, 9.0, "cusum: 9 > 4", detector="cusum", channel="residual"),
+        Event(0.55, "detection", j2, 9.0, "cusum: 9 > 4", detector="cusum", channel="residual"),
+        Event(0.70, "detection", None, 99.0, "chi2: 99 > 50", detector="chi2", channel="nis"),
+        Event(0.60, "isolation", j2, 0.5, "actuator on joint 2", channel="actuator"),
+        Event(0.50, "fault_onset", runs[0].joint_names[0], 0.0, "not an alarm"),
     ]
     run = dataclasses.replace(
         runs[0], metadata={**meta, "diagnosis": diag}, labels=None, events=events
     )
     assert unl.is_labelled(runs[0]) and not unl.is_labelled(run)
     rows = {(r["kind"], r["detector"], r["joint"]): r for r in unl.alarm_rows(run)}
-    assert set(rows) == {("detection", "cusum", 2), ("detection", "chi2", 0),
-                         ("isolation", "cusum", 2)}  # fmt: skip
-    cusum = rows[("detection", "cusum", 2)]
+    assert set(rows) == {("detection", "cusum", run_joint), ("detection", "chi2", "none"),
+                         ("isolation", "cusum", run_joint)}  # fmt: skip
+    cusum = rows[("detection", "cusum", run_joint)]
     assert (cusum["count"], cusum["first_s"], cusum["last_s"], cusum["in_sample"]) == (
         2, 0.30, 0.55, 1,
     )  # fmt: skip
-    assert rows[("isolation", "cusum", 2)]["fault_class"] == "actuator"
-    assert rows[("detection", "chi2", 0)]["in_sample"] == 0
+    assert rows[("isolation", "cusum", run_joint)]["fault_class"] == "actuator"
+    assert rows[("detection", "chi2", "none")]["in_sample"] == 0
 
 
 def test_the_deadline_is_a_report_option_and_the_campaigns_by_default(dataset, tmp_path) -> None:

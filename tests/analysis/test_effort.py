@@ -131,14 +131,14 @@ def test_fault_windows_are_not_judged() -> None:
 
     t = np.arange(1000) * 1e-3
     windowed = [
-        Event(0.2, "fault_onset", 1, 5.0, "actuator_bias:joint=1"),
-        Event(0.3, "fault_end", 1, 5.0, "actuator_bias:joint=1"),
+        Event(0.2, "fault_onset", "joint1", 5.0, "actuator_bias:joint=1", channel="actuator_bias"),
+        Event(0.3, "fault_end", "joint1", 5.0, "actuator_bias:joint=1", channel="actuator_bias"),
     ]
     keep = fault_free_steps(t, windowed, post_window_s=0.1)
     # out: [0.2, 0.4) s, 200 steps
     assert np.count_nonzero(~keep) == 200
     assert keep[199] and not keep[200] and not keep[399] and keep[400]
-    permanent = [Event(0.75, "fault_onset", 2, 0.1, "sensor_bias:joint=2")]
+    permanent = [Event(0.75, "fault_onset", "joint2", 0.1, "sensor_bias:joint=2")]
     assert np.count_nonzero(fault_free_steps(t, permanent)) == 750
     # a command at its limit only inside the fault's window is not the loop's doing
     tau = np.zeros((1000, 1))

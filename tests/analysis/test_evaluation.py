@@ -155,7 +155,9 @@ def test_confusion_counts_every_fault_and_marks_the_indistinguishable(dataset) -
     assert tied["non_isolable"].all()
     assert not by_class[by_class["true"] == by_class["isolated"]]["non_isolable"].any()
     by_joint = ev.confusion(dataset, "joint")
-    assert by_joint["count"].sum() == 5 and set(by_joint["true"]) == {1, 2}
+    names = dataset[0].joint_names
+    assert by_joint["count"].sum() == 5 and set(by_joint["true"]) == set(names)
+    assert set(by_joint["isolated"]) <= {*names, "none"}
     with pytest.raises(ValueError, match="axis"):
         ev.confusion(dataset, "size")
     assert dataclasses.is_dataclass(ev.score_runs(dataset[:1]))

@@ -41,21 +41,30 @@ def _run(name: str, controller: str, scale: float) -> Run:
         labels[a:b, joint - 1] = kind.code
         spec = f"{kind.value}:joint={joint},t={a * DT},size=1"
         events += [
-            Event(a * DT, "fault_onset", joint, 1.0, spec),
-            Event(b * DT, "fault_end", joint, 0.0, spec),
+            Event(a * DT, "fault_onset", f"joint{joint}", 1.0, spec, channel=kind.value),
+            Event(b * DT, "fault_end", f"joint{joint}", 0.0, spec, channel=kind.value),
         ]
     for point, on, off in DISTURBANCES:
         events += [
-            Event(on, "disturbance_onset", 1, 0.01, point),
-            Event(off, "disturbance_end", 1, 0.0, point),
+            Event(on, "disturbance_onset", "joint1", 0.01, point, channel=point),
+            Event(off, "disturbance_end", "joint1", 0.0, point, channel=point),
         ]
     for k, det in enumerate(DETECTORS):
-        events.append(Event(1.002 + 0.001 * k, "detection", 1, 9.0, f"{det}: statistic 9 > 1"))
+        events.append(
+            Event(1.002 + 0.001 * k, "detection", "joint1", 9.0, f"{det}: 9 > 1", detector=det)
+        )
     # a burst of isolations 5 ms apart: their labels would sit on top of each other
     for k in range(12):
         cls, joint = ("actuator", 1) if k % 3 else ("sensor", 2)
         events.append(
-            Event(1.03 + 0.005 * k, "isolation", joint, 0.5 + 0.01 * k, f"{cls} on joint {joint}")
+            Event(
+                1.03 + 0.005 * k,
+                "isolation",
+                f"joint{joint}",
+                0.5 + 0.01 * k,
+                f"{cls} on joint {joint}",
+                channel=cls,
+            )
         )
     events.sort(key=lambda e: e.time)
     err = scale * 1e-3 * np.stack([np.sin(t), np.cos(t)], axis=1)

@@ -57,10 +57,10 @@ def seed_like_runs() -> dict[str, Run]:
             err[after] += (
                 amp * (1 - np.exp(-0.05 / tau_d)) * np.exp(-(t[after] - off) / tau_d)[:, None]
             )
-            joint = 0 if point == "reference" else 1
+            joint = None if point == "reference" else "joint1"
             events += [
-                Event(on, "disturbance_onset", joint, 0.01, point),
-                Event(off, "disturbance_end", joint, 0.0, point),
+                Event(on, "disturbance_onset", joint, 0.01, point, channel=point),
+                Event(off, "disturbance_end", joint, 0.0, point, channel=point),
             ]
         q = q_ref - err
         tau = 20 * np.stack([np.cos(q[:, 0]), np.cos(q.sum(axis=1))], axis=1) + 300 * err

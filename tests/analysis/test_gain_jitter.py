@@ -15,8 +15,8 @@ DT = 1e-3
 def _run(name: str, gains: np.ndarray) -> object:
     t = np.arange(gains.shape[0]) * DT
     events = [
-        Event(0.3, "disturbance_onset", 0, -10.0, "actuator"),
-        Event(0.33, "disturbance_end", 0, 0.0, "actuator"),
+        Event(0.3, "disturbance_onset", None, -10.0, "actuator", channel="actuator"),
+        Event(0.33, "disturbance_end", None, 0.0, "actuator", channel="actuator"),
     ]
     return make_run(t, name=name, gains=gains, events=events)
 

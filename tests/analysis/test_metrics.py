@@ -57,9 +57,10 @@ def tracking_run(
 
 
 def step(on: float, off: float, point: str = "reference", joint: int = 0) -> list[Event]:
+    name = f"joint{joint}" if joint else None
     return [
-        Event(on, "disturbance_onset", joint, 0.02, point),
-        Event(off, "disturbance_end", joint, 0.0, point),
+        Event(on, "disturbance_onset", name, 0.02, point, channel=point),
+        Event(off, "disturbance_end", name, 0.0, point, channel=point),
     ]
 
 
@@ -148,7 +149,7 @@ def test_no_recovery_before_next_onset_or_for_a_permanent_disturbance():
     e = np.zeros(t.size)
     e[(t >= 0.2 - 1e-9) & (t < 0.33 - 1e-9)] = 0.01  # stays out 30 ms after the end
     events = step(0.2, 0.3) + step(0.34, 0.4, "actuator", 1)
-    events.append(Event(0.6, "disturbance_onset", 2, -0.01, "sensor"))
+    events.append(Event(0.6, "disturbance_onset", "joint2", -0.01, "sensor", channel="sensor"))
     m = tracking_metrics(tracking_run(t, e, events=events))
     d1, d2, d3 = m["disturbances"]
     # back in band at 0.33 s, but only 10 ms remain before the next onset (hold 20 ms)
@@ -194,27 +195,27 @@ def test_cartesian_error_is_the_norm_of_the_vector():
 
 def test_disturbance_pairing_by_injection_point_and_joint():
     events = [
-        Event(0.10, "disturbance_onset", 1, -5.0, "Actuator step -5 N·m on joint 1"),
-        Event(0.12, "disturbance_onset", 2, 0.01, "sensor offset on joint 2"),
-        Event(0.15, "limit_violation", 1, 2.0, "joint 1 speed"),
-        Event(0.18, "disturbance_end", 2, 0.0, "sensor offset removed"),
-        Event(0.20, "disturbance_end", 1, 0.0, "actuator step removed"),
-        Event(0.50, "disturbance_end", 0, 0.0, "reference step removed"),  # no onset
+        Event(0.10, "disturbance_onset", "joint1", -5.0, "Actuator step", channel="actuator"),
+        Event(0.12, "disturbance_onset", "joint2", 0.01, "sensor offset", channel="sensor"),
+        Event(0.15, "limit_violation", "joint1", 2.0, "joint 1 speed", channel="velocity"),
+        Event(0.18, "disturbance_end", "joint2", 0.0, "sensor offset removed", channel="sensor"),
+        Event(0.20, "disturbance_end", "joint1", 0.0, "actuator removed", channel="actuator"),
+        Event(0.50, "disturbance_end", None, 0.0, "reference removed", channel="reference"),
     ]
     w1, w2 = disturbance_windows(events, t_final=1.0)
     assert (w1.index, w1.point, w1.joint, w1.value, w1.onset, w1.end) == (
         1,
         "actuator",
-        1,
+        "joint1",
         -5.0,
         0.10,
         0.20,
     )
-    assert (w2.point, w2.joint, w2.onset, w2.end) == ("sensor", 2, 0.12, 0.18)
+    assert (w2.point, w2.joint, w2.onset, w2.end) == ("sensor", "joint2", 0.12, 0.18)
     assert w1.limit == pytest.approx(1.0) and w2.limit == pytest.approx(1.0)
-    assert injection_point("Reference step +0.02 m on x") == "reference"
-    assert injection_point("sensor bias, not actuator") == "sensor"
-    assert injection_point(" gust ") == "gust"
+    # the point is the event's channel, whatever its message says
+    assert injection_point(Event(0.0, "disturbance_onset", None, 1.0, "actuator step")) == ""
+    assert injection_point(Event(0.0, "disturbance_onset", channel="sensor")) == "sensor"
 
 
 def test_non_finite_samples_give_none_and_strict_json():
@@ -345,9 +346,9 @@ def test_undisturbed_rmse_leaves_out_injected_faults_too():
     e[t >= 3.0 - 1e-9] = 0.2
     text = "actuator_bias:joint=2,t=1,duration=0.5,size=5"
     events = [
-        Event(1.0, "fault_onset", 2, 5.0, text),
-        Event(1.5, "fault_end", 2, 5.0, text),
-        Event(3.0, "fault_onset", 0, 1.0, "payload:t=3,size=1"),
+        Event(1.0, "fault_onset", "joint2", 5.0, text, channel="actuator_bias"),
+        Event(1.5, "fault_end", "joint2", 5.0, text, channel="actuator_bias"),
+        Event(3.0, "fault_onset", None, 1.0, "payload:t=3,size=1", channel="payload"),
     ]
     m = tracking_metrics(tracking_run(t, e, events=events))
     assert m["rmse_undisturbed_m"] == pytest.approx(c, rel=1e-12)

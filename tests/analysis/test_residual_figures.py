@@ -44,12 +44,12 @@ def synthetic_run(name: str = "synthetic") -> Run:
     nis[7] = np.nan
     fault = "actuator_bias:joint=2,t=1.0,duration=0.5,size=5.0"
     events = [
-        Event(1.0, "fault_onset", 2, 5.0, fault),
-        Event(1.002, "detection", 2, 40.0, "cusum: statistic 40 > threshold 6.3 on joint 2"),
-        Event(1.003, "detection", 0, 900.0, "chi2: statistic 900 > threshold 101.7 on all joints"),
-        Event(1.052, "isolation", 2, 0.47, "actuator on joint 2 (confidence 0.47; ...)"),
-        Event(1.5, "fault_end", 2, 0.0, fault),
-        Event(2.5, "detection", 1, 30.0, "glr: statistic 30 > threshold 24 on joint 1"),
+        Event(1.0, "fault_onset", "joint2", 5.0, fault, channel="actuator_bias"),
+        Event(1.002, "detection", "joint2", 40.0, "cusum: 40 > 6.3", detector="cusum"),
+        Event(1.003, "detection", None, 900.0, "chi2: 900 > 101.7", detector="chi2"),
+        Event(1.052, "isolation", "joint2", 0.47, "actuator on joint 2", channel="actuator"),
+        Event(1.5, "fault_end", "joint2", 0.0, fault, channel="actuator_bias"),
+        Event(2.5, "detection", "joint1", 30.0, "glr: 30 > 24", detector="glr"),
     ]
     h, off, sc = BAND
     metadata = {
@@ -243,7 +243,7 @@ def test_event_raster_marks_detections_false_alarms_and_isolations(run):
     assert _markers(ax, "detection_glr") == [(2.5, "x")]  # the listed false alarm
     assert _markers(ax, "isolation") == [(1.052, "D")]
     notes = [t.get_text() for t in ax.texts]
-    assert "actuator j2 (0.47)" in notes and "actuator_bias" in notes
+    assert "actuator joint2 (0.47)" in notes and "actuator_bias" in notes
 
 
 def test_zoom_spans_the_first_fault(run):

@@ -329,9 +329,10 @@ def test_events_offline_and_online_agree() -> None:
     ev = by_run[0][0]
     assert isinstance(ev, DetectionEvent) and ev.detector == "cusum-tau"
     assert ev.statistic > ev.threshold == 4.0 and ev.joint in (1, 2)
-    run_event = ev.to_event()
+    run_event = ev.to_event(("shoulder", "elbow"))
     assert run_event.kind == "detection" and run_event.time == ev.time
-    assert run_event.joint == ev.joint and run_event.value == ev.statistic
+    assert run_event.joint == ("shoulder", "elbow")[ev.joint - 1]
+    assert run_event.value == ev.statistic and run_event.detector == "cusum-tau"
     single = det.run(x[:, 0]).events(min_separation=0.05)
     assert single == by_run[0]
 
@@ -340,11 +341,22 @@ def test_alarm_events_report_statistic_threshold_and_joint() -> None:
     t = np.arange(4) * DT
     alarms = np.array([[0, 0], [0, 1], [1, 1], [0, 0]], dtype=bool)
     stat = np.array([[0, 0], [0, 7], [5, 8], [0, 0]], dtype=float)
-    events = alarm_events(alarms, t, stat, [4.0, 6.0], "glr", joints=(0, 3))
+    events = alarm_events(
+        alarms, t, stat, [4.0, 6.0], "glr", joints=(0, 3), channels=("nis", "r:c")
+    )
     assert events == [
-        DetectionEvent(time=t[1], joint=3, statistic=7.0, threshold=6.0, detector="glr"),
-        DetectionEvent(time=t[2], joint=0, statistic=5.0, threshold=4.0, detector="glr"),
+        DetectionEvent(t[1], joint=3, statistic=7.0, threshold=6.0, detector="glr", channel="r:c"),
+        DetectionEvent(t[2], joint=0, statistic=5.0, threshold=4.0, detector="glr", channel="nis"),
     ]
+    run_events = [e.to_event(("a", "b", "c")) for e in events]
+    assert [(e.joint, e.channel, e.detector) for e in run_events] == [
+        ("c", "r:c", "glr"),
+        (None, "nis", "glr"),
+    ]
+    with pytest.raises(ValueError, match="channels must name 2 channels"):
+        alarm_events(alarms, t, stat, 4.0, "glr", channels=("one",))
+    with pytest.raises(ValueError, match=r"joint 3 is not one of 1..2 \(a, b\)"):
+        events[0].to_event(("a", "b"))
 
 
 # -- configuration --------------------------------------------------------------------------

@@ -56,9 +56,9 @@ def test_every_detector_logs_its_statistic_and_threshold_per_watched_output(logg
     stat, thr = back.statistic("cusum"), back.threshold("cusum")
     t = back.t
     onsets = alarm_onsets(np.nan_to_num(stat) > thr, t, min_separation=0.05)
-    joints = [1, 2, 1, 2]
-    got = sorted((t[k], joints[j]) for k, j in zip(*np.nonzero(onsets), strict=True))
-    want = [(e.time, e.joint) for e in back.events if e.message.startswith("cusum:")]
+    labels = back.channels("cusum")
+    got = sorted((t[k], labels[j]) for k, j in zip(*np.nonzero(onsets), strict=True))
+    want = sorted((e.time, e.channel) for e in back.events if e.detector == "cusum")
     assert got == want and want
 
 

@@ -61,8 +61,18 @@ def synthetic_run(n: int = 300, nv: int = 2, seed: int = 0) -> Run:
         name=f"synthetic-{nv}dof",
         **arrays,
         events=[
-            Event(0.0, "limit_violation", 2, 1.5, "q2 above its limit"),
-            Event(0.1, "disturbance_onset", 1, -3.25, "torque step on joint 1 — ±"),
+            Event(
+                0.0, "limit_violation", f"joint{nv}", 1.5, "q above its limit", channel="position"
+            ),
+            Event(
+                0.1,
+                "detection",
+                "joint1",
+                -3.25,
+                "— ±",
+                detector="cusum",
+                channel="residual:joint1",
+            ),
             Event(0.2, "disturbance_end"),
         ],
         metadata={"seed": 7, "controller": {"kind": "fuzzy_pid", "gains": [1.0, 0.1]}, "x": None},
@@ -279,8 +289,14 @@ def test_mcap_protobuf_decoder_equals_arrays(run: Run, log_file: Path) -> None:
             seen[channel.topic] += 1
             if channel.topic == EVENTS_TOPIC:
                 e = run.events[message.sequence]
-                assert (decoded.time, decoded.kind, decoded.joint) == (e.time, e.kind, e.joint)
+                assert (decoded.time, decoded.kind, decoded.joint_name) == (
+                    e.time,
+                    e.kind,
+                    e.joint or "",
+                )
+                assert decoded.joint == run.joint_number(e.joint)
                 assert (decoded.value, decoded.message) == (e.value, e.message)
+                assert (decoded.detector, decoded.channel) == (e.detector or "", e.channel or "")
             else:
                 check_decoded(run, channel.topic, message.sequence, decoded)
     assert seen[EVENTS_TOPIC] == 3 and seen["/gains"] == run.n_steps
