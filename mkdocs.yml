@@ -30,6 +30,7 @@ nav:
       - Campaigns and datasets: campaigns.md
       - ROS 2 and Foxglove: ros2.md
       - Output files and their failures: outputs.md
+      - "Events, alarms and frames": events.md
   - Reference:
       - Command line: cli.md
       - Scenario and campaign files: scenarios.md

@@ -27,6 +27,7 @@ import numpy as np
 
 from fdi._output import replacing
 from fdi.analysis.report_tables import size_unit
+from fdi.records import NO_JOINT
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -314,8 +315,8 @@ def _confusion(tables: dict[str, pd.DataFrame]) -> Figure | None:
         for i, j in zip(*np.nonzero(hatch), strict=True):
             ax.add_patch(_hatched(j, i, "white" if share[i, j] > 0.6 else "0.3"))
         if axis == "joint":
-            xs = ["not isolated" if c == 0 else f"joint {c}" for c in cols]
-            ys = ["no single joint" if r == 0 else f"joint {r}" for r in rows]
+            xs = ["not isolated" if c == NO_JOINT else str(c) for c in cols]
+            ys = ["no single joint" if r == NO_JOINT else str(r) for r in rows]
         else:
             xs = ["not isolated" if c == "none" else str(c) for c in cols]
             ys = [str(r) for r in rows]

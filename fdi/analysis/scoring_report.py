@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from fdi.records import NO_JOINT
+
 __all__ = ["diagnosis_rows", "format_diagnosis"]
 
 _COLUMNS = (
@@ -27,11 +29,17 @@ def _yes(x: Any) -> str:
     return "-" if x is None else ("yes" if x else "no")
 
 
+def _joint(run: Any, j: int | None) -> str:
+    """A diagnosis entry's joint (from 1; ``None`` or 0: none) by its URDF name."""
+    return str(run.joint_names[int(j) - 1]) if j else NO_JOINT
+
+
 def diagnosis_rows(runs: Mapping[str, Any]) -> list[dict[str, Any]]:
     """One row per injected fault of each run (name -> :class:`~fdi.records.Run`).
 
-    Each row: ``run``, ``fault`` (type), ``joint``, ``onset_s``, ``detected``,
-    ``delay_ms``, ``detector``, ``isolated`` (``"<class> j<joint>"``; ``"not
+    Each row: ``run``, ``fault`` (type), ``joint`` (URDF name, ``"none"`` for a fault
+    of no single joint), ``onset_s``, ``detected``, ``delay_ms``, ``detector``,
+    ``isolated`` (``"<class> <joint>"``, ``"<class>"`` for no single joint; ``"not
     isolated"`` for a detected fault the isolator named nothing for, ``"n/a"`` for
     an undetected one), ``right`` (joint and class right, ``"n/a"`` when not
     isolated), ``late`` (alarms after the fault's end, not detections), ``in_time``
@@ -47,7 +55,7 @@ def diagnosis_rows(runs: Mapping[str, Any]) -> list[dict[str, Any]]:
             iso = "not isolated" if e.get("detected") else "n/a"
             if e.get("isolated_class") is not None:
                 j = e.get("isolated_joint")
-                iso = f"{e['isolated_class']} j{j}" if j else str(e["isolated_class"])
+                iso = f"{e['isolated_class']} {_joint(run, j)}" if j else str(e["isolated_class"])
             right = "n/a"
             if e.get("class_correct") is not None:
                 jc = e.get("joint_correct")
@@ -57,7 +65,7 @@ def diagnosis_rows(runs: Mapping[str, Any]) -> list[dict[str, Any]]:
                 {
                     "run": name,
                     "fault": e["type"],
-                    "joint": e.get("joint") if e.get("joint") is not None else "-",
+                    "joint": _joint(run, e.get("joint")),
                     "onset_s": f"{e['onset']:.3f}",
                     "detected": _yes(e["detected"]),
                     "in_time": _yes(e.get("in_time")) if e.get("detected") else "-",
