@@ -306,7 +306,7 @@ def simulated() -> Run:
 def test_simulated_run_statistic_matches_the_online_chi2_detector(simulated):
     stat, h = chi2_statistic(simulated)
     assert h == simulated.metadata["diagnosis"]["detectors"]["chi2"]["threshold"][0]
-    events = [e for e in simulated.events if e.message.startswith("chi2:")]
+    events = [e for e in simulated.events if e.detector == "chi2"]
     assert events
     for e in events:
         k = int(round(e.time / DT))

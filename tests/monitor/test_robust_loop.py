@@ -45,9 +45,7 @@ def _calibrated(base: Scenario, tmp_path, **options) -> Scenario:
 
 
 def _primary_detections(run: fdi.Run, primary: str) -> list[float]:
-    return [
-        e.time for e in run.events if e.kind == "detection" and e.message.startswith(primary + ":")
-    ]
+    return [e.time for e in run.events if e.kind == "detection" and e.detector == primary]
 
 
 def test_rebasing_after_a_payload_restores_a_quiet_residual_and_finds_a_later_step(

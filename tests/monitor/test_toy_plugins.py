@@ -44,7 +44,7 @@ def test_a_toy_detector_and_observer_are_calibrated_run_logged_and_read_back(tmp
         peak = run.metadata["diagnosis"]["detectors"]["peak"]
         assert len(peak["threshold"]) == 2 and 2.0 < peak["threshold"][0] < 10.0
         assert (peak["watches"], peak["statistic"], peak["unit"]) == (["lowpass"], "|z|", "σ")
-        onsets = [e for e in run.events if e.kind == "detection" and "peak:" in e.message]
+        onsets = [e for e in run.events if e.kind == "detection" and e.detector == "peak"]
         assert onsets and onsets[0].joint == 2 and 0.5 < onsets[0].time < 0.7
         assert run.metrics["detectors"]["peak"]["detected"] == [True]
         # logged on its declared channel and read back bit for bit

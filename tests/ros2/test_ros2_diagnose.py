@@ -55,7 +55,7 @@ def _primary_joints(events, t0: float, t1: float, primary: str = "cusum") -> set
 
 def test_exported_bag_finds_the_loops_faults_on_the_same_joints(bags, result):
     _, _, run = bags
-    loop_iso = {(e.joint, e.message.split(" on ")[0]) for e in run.events if e.kind == "isolation"}
+    loop_iso = {(run.joint_number(e.joint), e.channel) for e in run.events if e.kind == "isolation"}
     # a constant one-joint torque is the configured class (actuator) in both: an actuator
     # bias and an external step are indistinguishable (fdi.isolate.IsolatorConfig)
     assert _isolated(result.isolations) == loop_iso == {(2, "actuator"), (1, "actuator")}
@@ -65,8 +65,10 @@ def test_exported_bag_finds_the_loops_faults_on_the_same_joints(bags, result):
         assert spec.duration is not None
         window = (spec.t, spec.t + spec.duration)
         ours = _primary_joints(result.detections.events, *window)
-        theirs = {e.joint for e in loop_events if e.message.startswith("cusum: ")}
-        theirs &= {e.joint for e in loop_events if window[0] <= e.time < window[1]}
+        theirs = {run.joint_number(e.joint) for e in loop_events if e.detector == "cusum"}
+        theirs &= {
+            run.joint_number(e.joint) for e in loop_events if window[0] <= e.time < window[1]
+        }
         assert ours == theirs == {spec.joint}
         first = min(e.time for e in result.detections.events if e.time >= spec.t)
         assert first - spec.t < 0.01
@@ -98,8 +100,8 @@ def test_outputs_are_a_run_log_the_analysis_replays(result, tmp_path):
     assert np.isnan(run.statistic("cusum")[: result.watch_from]).all()
     # the logged calibration replays the logged residuals to the same events
     replayed = replay([run], "cusum").run_events(0, 0)
-    assert [(e.time, e.joint) for e in replayed] == [
-        (e.time, e.joint) for e in online_detections(run, "cusum")
+    assert [(e.time, e.joint, e.channel) for e in replayed] == [
+        (e.time, e.joint, e.channel) for e in online_detections(run, "cusum")
     ]
     with files["events"].open(encoding="utf-8") as f:
         rows = list(csv.DictReader(f))
@@ -213,7 +215,8 @@ def _check_recording_report(out: Path) -> None:
     for e in events:
         key = (e["kind"], e["detector"], e["joint"])
         counted[key] = counted.get(key, 0) + 1
-    table = {(a["kind"], a["detector"], a["joint_name"]): int(a["count"]) for a in alarms}
+    # the same joint names (and "none") in both files
+    table = {(a["kind"], a["detector"], a["joint"]): int(a["count"]) for a in alarms}
     assert table == counted and sum(table.values()) == len(events) > 0
     first = min(float(e["time_s"]) for e in events if e["kind"] == "detection")
     assert min(float(a["first_s"]) for a in alarms) == pytest.approx(first, abs=1e-6)

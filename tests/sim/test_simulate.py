@@ -95,7 +95,11 @@ def test_paper_runs_with_limits_relaxed_and_records_them():
     assert run.metadata["limits_relaxed"] is True
     found = {(v["joint"], v["kind"]) for v in run.metadata["limit_violations"]}
     assert (2, "position") in found
-    assert any(e.kind == "limit_violation" and e.joint == 2 for e in run.events)
+    second = run.joint_names[1]
+    assert any(
+        e.kind == "limit_violation" and e.joint == second and e.channel == "position"
+        for e in run.events
+    )
 
 
 def test_paper_with_limits_enforced_fails_before_running():
