@@ -45,7 +45,10 @@ def test_a_toy_detector_and_observer_are_calibrated_run_logged_and_read_back(tmp
         assert len(peak["threshold"]) == 2 and 2.0 < peak["threshold"][0] < 10.0
         assert (peak["watches"], peak["statistic"], peak["unit"]) == (["lowpass"], "|z|", "σ")
         onsets = [e for e in run.events if e.kind == "detection" and e.detector == "peak"]
-        assert onsets and onsets[0].joint == 2 and 0.5 < onsets[0].time < 0.7
+        assert onsets and onsets[0].joint == run.joint_names[1] and 0.5 < onsets[0].time < 0.7
+        # a plugin observer's output labels the plugin detector's channels and alarms
+        assert onsets[0].channel == f"lowpass:{run.joint_names[1]}"
+        assert tuple(run.alarms["peak"].columns) == run.channels("peak")
         assert run.metrics["detectors"]["peak"]["detected"] == [True]
         # logged on its declared channel and read back bit for bit
         assert "/observer/lowpass" in [c.topic for c in diagnosis_channels()]
