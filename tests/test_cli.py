@@ -67,7 +67,7 @@ def test_run_writes_logs_figures_and_json(tmp_path, capsys):
         (run, fault, joint)
         for run in names
         for fault in ("actuator_bias", "sensor_bias")
-        for joint in (1, 2)
+        for joint in ("shoulder", "elbow")
     }
     assert all(r["detected"] == "yes" for r in rows)
     keys = [row["key"] for row in result["comparison"]]
