@@ -179,3 +179,30 @@ def test_not_isolated_and_no_single_joint_read_none_in_both_confusion_tables() -
     assert by_joint.loc[by_joint["true"] == "none", "non_isolable"].all()
     by_class = confusion([run], "class")
     assert ("actuator", "none") in set(zip(by_class["true"], by_class["isolated"], strict=True))
+
+
+def test_a_log_written_before_the_typed_fields_reads_with_the_joint_named(tmp_path) -> None:
+    from fdi.errors import LogFormatError
+    from fdi.io.reader import McapLog
+    from fdi.io.runlog import EVENTS_TOPIC, log_events
+    from fdi.io.schema import EVENT
+    from fdi.io.writer import McapWriter
+
+    # an older log's events: time, kind, joint (from 1), value and message only
+    cls = EVENT.message_class()
+    old = [
+        cls(time=0.5, kind="detection", joint=2, value=9.0, message="cusum: 9 > 4 on joint 2"),
+        cls(time=0.6, kind="fault_onset", joint=0, value=1.0, message="payload:t=0.6,size=1"),
+    ]
+    path = tmp_path / "old.mcap"
+    with McapWriter(path) as w:
+        w.write_messages(
+            EVENTS_TOPIC, EVENT, [500_000_000, 600_000_000], [m.SerializeToString() for m in old]
+        )
+    log = McapLog(path)
+    assert log_events(log, JOINTS) == [
+        Event(0.5, "detection", "elbow", 9.0, "cusum: 9 > 4 on joint 2"),
+        Event(0.6, "fault_onset", None, 1.0, "payload:t=0.6,size=1"),
+    ]
+    with pytest.raises(LogFormatError, match="names joint 2; the run has 1 named joints"):
+        log_events(log, ("shoulder",))
