@@ -93,8 +93,25 @@ def run_frame(run: Run) -> pd.DataFrame:
         keys += [(ALARM_PREFIX + det, c) for c in run.channels(det)]
     columns = pd.MultiIndex.from_tuples(keys, names=["series", "channel"])
     index = pd.Index(np.asarray(run.t, dtype=np.float64), name="t")
-    parts = [pd.DataFrame(b, index=index) for b in blocks]
+    # one block per dtype (float, the labels' integers, the alarms' booleans), in column order
+    by_dtype: dict[np.dtype[Any], list[int]] = {}
+    col = 0
+    spans = []
+    for b in blocks:
+        spans.append((b, list(range(col, col + b.shape[1]))))
+        col += b.shape[1]
+    for b, cols in spans:
+        by_dtype.setdefault(b.dtype, []).extend(cols)
+    parts = [
+        pd.DataFrame(
+            np.concatenate([b for b, _ in spans if b.dtype == dtype], axis=1),
+            index=index,
+            columns=cols,
+        )
+        for dtype, cols in by_dtype.items()
+    ]
     frame = pd.concat(parts, axis=1) if parts else pd.DataFrame(index=index)
+    frame = frame[list(range(col))] if parts else frame
     frame.columns = columns
     frame.attrs.update(
         name=run.name,
