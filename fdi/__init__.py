@@ -26,13 +26,12 @@ from fdi._lazy import lazy_names
 from fdi._version import __version__
 from fdi.errors import FdiError
 from fdi.faults import FaultSpec, FaultType, parse_fault
-from fdi.records import Event, Run
+from fdi.records import Event, Run, events_frame
 from fdi.robot import Robot, available_robots
 from fdi.scenario import Scenario, available_scenarios
 
 if TYPE_CHECKING:
     from fdi import datasets, identify, ros2
-    from fdi.frames import events_frame
     from fdi.io import inspect_log, load_run, write_run
     from fdi.sim.calibration import calibrate_scenario
     from fdi.sim.simulate import simulate
@@ -43,7 +42,6 @@ if TYPE_CHECKING:
 _LAZY = {
     "calibrate_scenario": "fdi.sim.calibration",
     "simulate": "fdi.sim.simulate",
-    "events_frame": "fdi.frames",
     "inspect_log": "fdi.io",
     "load_run": "fdi.io",
     "write_run": "fdi.io",

@@ -17,42 +17,36 @@ run's name, status, metadata, metrics and events ride in ``frame.attrs``, so
 :func:`frame_run` (``Run.from_dataframe``) gives the run back: every array equal,
 the events equal.
 
-:func:`events_frame` is the events of many runs, one row each, *long*: ``run``,
-``time``, ``kind``, ``detector``, ``joint`` (URDF name, ``"none"`` for no single
-joint), ``channel``, ``value``, ``message``.
+:func:`fdi.records.events_frame` (``fdi.events_frame``) is the events of many runs,
+one row each, *long*.
+
+The module imports nothing of :mod:`fdi.records` (whose :class:`~fdi.records.Run`
+calls it): it reads a run's dataclass fields and is handed the classes to build.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
 from dataclasses import asdict, fields
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from fdi.errors import FdiError
-from fdi.records import (
-    CONTROLLER_SERIES,
-    DIAGNOSIS_SERIES,
-    NO_JOINT,
-    SERIES,
-    Event,
-    Run,
-)
 
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["ALARM_PREFIX", "EVENT_COLUMNS", "events_frame", "frame_run", "run_frame"]
+    from fdi.records import Run
+
+__all__ = ["ALARM_PREFIX", "frame_run", "run_frame"]
 
 #: Prefix of a detector's alarm series in a run frame: ``alarm:cusum``.
 ALARM_PREFIX = "alarm:"
-#: Columns of :func:`events_frame`, in order.
-EVENT_COLUMNS = ("run", "time", "kind", "detector", "joint", "channel", "value", "message")
 #: Channels of the end-effector series and of the gains' last axis.
 _AXES = ("x", "y", "z")
 _GAINS = ("Kp", "Ki", "Kd")
-_RUN_FIELDS = frozenset(f.name for f in fields(Run))
+#: Run fields that are arrays but not per-step series of the frame.
+_NOT_SERIES = ("t",)
 
 
 def _channels(name: str, a: np.ndarray, joints: tuple[str, ...]) -> list[str]:
@@ -80,10 +74,10 @@ def run_frame(run: Run) -> pd.DataFrame:
     blocks: list[np.ndarray] = []
     keys: list[tuple[str, str]] = []
     series: dict[str, np.ndarray] = {}
-    for name in (*SERIES, *CONTROLLER_SERIES, "tau_meas", *DIAGNOSIS_SERIES):
-        a = getattr(run, name, None)
-        if a is not None:
-            series[name] = np.asarray(a)
+    for f in fields(run):  # the run's own series that it carries, in field order
+        a = getattr(run, f.name)
+        if isinstance(a, np.ndarray) and f.name not in _NOT_SERIES:
+            series[f.name] = a
     series.update({k: np.asarray(v) for k, v in run.observed.items() if k not in series})
     for name, a in series.items():
         blocks.append(a.reshape(n, -1))
@@ -124,54 +118,57 @@ def run_frame(run: Run) -> pd.DataFrame:
     return frame
 
 
-def frame_run(frame: pd.DataFrame) -> Run:
-    """The run of a :func:`run_frame` frame: its series, name, status, metadata and events.
+def frame_run(frame: pd.DataFrame, run_type: type[Run], event_type: type[Any]) -> Run:
+    """The run of a :func:`run_frame` frame (``Run.from_dataframe``).
+
+    Its series, alarms, name, status, metadata, metrics and events; each series takes
+    its shape from its channels: one per joint ``(n, nv)``, ``gains`` ``(n, nv, 3)``,
+    one channel ``""`` ``(n,)``, other channels ``(n, channels)``.
+
+    Args:
+        frame: The frame.
+        run_type: The run class to build (:class:`fdi.records.Run`).
+        event_type: Its event class (:class:`fdi.records.Event`).
 
     Raises:
-        FdiError: If the frame lacks a series every run has, or its columns are not
-            ``(series, channel)``.
+        FdiError: If the frame's columns are not ``(series, channel)``, its index is
+            not ``t``, or it lacks the joint positions ``q``.
     """
     cols = frame.columns
-    if getattr(cols, "names", None) != ["series", "channel"]:
+    if list(getattr(cols, "names", [])) != ["series", "channel"]:
         raise FdiError(
             f"a run frame has the column levels ['series', 'channel'], got {list(cols.names)}"
         )
-    missing = [s for s in SERIES if s not in cols.get_level_values("series")]
-    if "t" != frame.index.name or missing:
+    level = cols.get_level_values("series")
+    if frame.index.name != "t" or "q" not in set(level):
         raise FdiError(
-            f"a run frame is indexed by 't' and has every series of a run; "
-            f"index {frame.index.name!r}, missing {', '.join(missing) or 'none'}"
+            f"a run frame is indexed by 't' and has the joint positions 'q'; index "
+            f"{frame.index.name!r}, series {', '.join(dict.fromkeys(level))}"
         )
     attrs = frame.attrs
     n = len(frame.index)
-    nv = int(np.count_nonzero(cols.get_level_values("series") == "q"))
+    joints = frame["q"].columns.tolist()
+    nv = len(joints)
+    own = {f.name for f in fields(run_type)}
     kwargs: dict[str, Any] = {}
     observed: dict[str, np.ndarray] = {}
     alarms: dict[str, np.ndarray] = {}
-    level = cols.get_level_values("series")
     for name in dict.fromkeys(level):
         part = frame.iloc[:, np.flatnonzero(level == name)]
-        block = part.to_numpy()
+        channels = part.columns.get_level_values("channel").tolist()
+        a = part.to_numpy()
         if name.startswith(ALARM_PREFIX):
-            alarms[name[len(ALARM_PREFIX) :]] = block.astype(bool)
+            alarms[name[len(ALARM_PREFIX) :]] = np.ascontiguousarray(a, dtype=bool)
             continue
-        a = block.astype(np.float64) if block.dtype == object else block
-        dims = {**SERIES, **CONTROLLER_SERIES, **DIAGNOSIS_SERIES}.get(name)
-        if name == "tau_meas":
-            dims = ("nv",)
-        if dims is not None:
-            shape = tuple(nv if d == "nv" else int(d) for d in dims)
-            a = a.reshape((n, *shape))
-        elif part.columns.get_level_values("channel").tolist() == [""]:
+        if channels == [""]:
             a = a.reshape(n)
-        if name in _RUN_FIELDS:
-            kwargs[name] = np.ascontiguousarray(a)
-        else:
-            observed[name] = np.ascontiguousarray(a)
-    return Run(
+        elif channels == [f"{j}/{g}" for j in joints for g in _GAINS]:
+            a = a.reshape(n, nv, len(_GAINS))
+        (kwargs if name in own else observed)[name] = np.ascontiguousarray(a)
+    return run_type(
         name=str(attrs.get("name", "")),
         t=frame.index.to_numpy(dtype=np.float64),
-        events=[Event(**e) for e in attrs.get("events", [])],
+        events=[event_type(**e) for e in attrs.get("events", [])],
         metadata=dict(attrs.get("metadata", {})),
         metrics=dict(attrs.get("metrics", {})),
         status=str(attrs.get("status", "ok")),
@@ -179,22 +176,3 @@ def frame_run(frame: pd.DataFrame) -> Run:
         alarm_flags=alarms,
         **kwargs,
     )
-
-
-def events_frame(runs: Run | Iterable[Run]) -> pd.DataFrame:
-    """The events of ``runs``, one row each, in run then time order (long).
-
-    Columns :data:`EVENT_COLUMNS`; ``joint`` is the URDF name, ``"none"`` for an event
-    of no single joint; ``detector`` and ``channel`` are ``None`` where the event has
-    none (see :class:`fdi.records.Event`).
-    """
-    import pandas as pd
-
-    many: Iterable[Run] = [runs] if isinstance(runs, Run) else runs
-    rows = [
-        (run.name, e.time, e.kind, e.detector, e.joint or NO_JOINT, e.channel, e.value, e.message)
-        for run in many
-        for e in sorted(run.events, key=lambda e: e.time)
-    ]
-    frame = pd.DataFrame(rows, columns=list(EVENT_COLUMNS))
-    return frame.astype({"time": np.float64, "value": np.float64})

@@ -1,8 +1,11 @@
-"""The record layer: a run's time series, events, metadata and metrics (imports nothing of fdi)."""
+"""The record layer: a run's time series, events, metadata and metrics.
+
+It imports nothing of fdi but :mod:`fdi.frames` (which imports nothing of it), lazily.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -16,6 +19,7 @@ __all__ = [
     "DETECTOR_TOPIC",
     "DIAGNOSIS_CHANNELS",
     "DIAGNOSIS_SERIES",
+    "EVENT_COLUMNS",
     "KALMAN_CHANNEL",
     "LABELS_CHANNEL",
     "MOMENTUM_CHANNEL",
@@ -32,6 +36,7 @@ __all__ = [
     "channel_label",
     "declare_channel",
     "detector_channels",
+    "events_frame",
     "joint_name",
     "statistic_channels",
     "withdraw_channel",
@@ -507,7 +512,7 @@ class Run:
         """The run a :meth:`to_dataframe` frame holds (see :func:`fdi.frames.frame_run`)."""
         from fdi.frames import frame_run
 
-        return frame_run(frame)
+        return frame_run(frame, cls, Event)
 
     def _detector_series(self, detector: str, *, threshold: bool) -> np.ndarray:
         decl = self._detector_decl(detector, threshold=threshold)
@@ -574,3 +579,29 @@ class Alarms(Mapping[str, Any]):
 
     def __len__(self) -> int:
         return len(self._run.alarm_flags)
+
+
+#: Columns of :func:`events_frame`, in order.
+EVENT_COLUMNS = ("run", "time", "kind", "detector", "joint", "channel", "value", "message")
+
+
+def events_frame(runs: Run | Iterable[Run]) -> Any:
+    """The events of ``runs``, one row each, in run then time order (long).
+
+    Columns :data:`EVENT_COLUMNS`; ``joint`` is the URDF name, ``"none"`` for an event
+    of no single joint; ``detector`` and ``channel`` are ``None`` where the event has
+    none (see :class:`Event`).
+
+    Returns:
+        A :class:`pandas.DataFrame`.
+    """
+    import pandas as pd
+
+    many: Iterable[Run] = [runs] if isinstance(runs, Run) else runs
+    rows = [
+        (run.name, e.time, e.kind, e.detector, e.joint or NO_JOINT, e.channel, e.value, e.message)
+        for run in many
+        for e in sorted(run.events, key=lambda e: e.time)
+    ]
+    frame = pd.DataFrame(rows, columns=list(EVENT_COLUMNS))
+    return frame.astype({"time": np.float64, "value": np.float64})
