@@ -52,12 +52,19 @@ in, each in its own module and off by default (then the steps above are all):
 
 In that order, per step: the residual is re-based, the adaptation learns from it,
 then it is normalised.
+
+This is the one diagnosis step of the project. The loop steps it
+(:meth:`BatchDiagnosis.measure`, :meth:`BatchDiagnosis.command`), as does the
+online monitor, one row and one live sample at a time with ``n_steps=None``
+(:class:`fdi.Monitor`); the diagnosis of recordings and the replay of run logs,
+whose observer series exist already, run its second half on them
+(:meth:`BatchDiagnosis.feed`, :mod:`fdi.monitor.watch`).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,9 +72,11 @@ import numpy as np
 from fdi.detect.base import DetectionEvent, Detector
 from fdi.detect.calibration_set import CalibrationSet
 from fdi.detect.events import OnsetTracker
+from fdi.errors import ConfigError
 from fdi.faults.spec import FaultClass
 from fdi.isolate.isolator import Isolation, Isolator, IsolatorConfig, ResidualWindow
 from fdi.monitor.adaptation import ModelAdaptation
+from fdi.monitor.history import ISOLATION_HISTORY, History, bridge_lost
 from fdi.monitor.normalise import MotionScale
 from fdi.monitor.rebase import RebaseEvent, Rebaser
 from fdi.monitor.spec import VALIDITY, DiagnosisSpec
@@ -76,6 +85,7 @@ from fdi.monitor.wiring import (
     DetectorSlot,
     detector_slots,
     diagnosis_outputs,
+    stack,
     warmup_steps,
 )
 from fdi.observers.base import Observer, ObserverBank
@@ -93,10 +103,7 @@ from fdi.records import (
 )
 from fdi.robot import Robot
 
-__all__ = ["BatchDiagnosis", "IsolationEvent"]
-
-#: Healthy history before a detection that the isolator compares against, s.
-ISOLATION_HISTORY = 0.2
+__all__ = ["ISOLATION_HISTORY", "BatchDiagnosis", "IsolationEvent"]
 
 
 @dataclass(frozen=True)
@@ -147,12 +154,18 @@ class BatchDiagnosis:
             or an identified one (:meth:`fdi.identify.IdentifiedModel.to_robot`).
         noise: The sensors' noise model.
         dt: Control period, s.
-        n_steps: Steps of the run.
+        n_steps: Steps of the run; ``None`` streams: every output holds the last step
+            only (``(1, B, nv)``, ``(1, B)``), for an unbounded run (:class:`fdi.Monitor`).
         batch: Rows.
         calibration: Calibrated detectors; ``None`` runs the observers only (for calibration).
         velocity_weight: ``w`` of the consistency residual (see the module docstring).
         friction: The model's joint friction ``tau_f(v)`` ``(B, nv) -> (B, nv)``, N·m,
             taken off the torque the observers see; ``None`` (the nominal model): none.
+        watch_from: First step the detectors watch (default the observers' warm-up,
+            :func:`fdi.monitor.wiring.warmup_steps`).
+        bridge: The isolator reads ``q`` and ``v`` interpolated linearly over lost
+            (non-finite) samples of its window (a recording's dropped messages, a
+            monitor's missed samples); ``False`` reads them as measured.
 
     Attributes:
         outputs: Every output by name (its observers' declared outputs, the
@@ -179,13 +192,18 @@ class BatchDiagnosis:
         noise: SensorNoise,
         *,
         dt: float,
-        n_steps: int,
+        n_steps: int | None,
         batch: int,
         calibration: CalibrationSet | None,
         velocity_weight: float = 0.5,
         friction: Callable[[np.ndarray], np.ndarray] | None = None,
+        watch_from: int | None = None,
+        bridge: bool = False,
     ) -> None:
         nv = nominal.nv
+        self._keep = n_steps is not None  # every step recorded, else the last one only
+        n_steps = n_steps if n_steps is not None else 1
+        self._bridge = bool(bridge)
         self._w = float(velocity_weight)
         self.spec, self.dt, self.nv, self.batch = spec, dt, nv, batch
         # The observers of the table (fdi.observers.table), one model evaluation per step;
@@ -208,6 +226,7 @@ class BatchDiagnosis:
         self.d_std = self.outputs["d_std"]
         self.nis = self.outputs["nis"]
         self.consistency = self.outputs[CONSISTENCY.name]
+        self._given = frozenset(self.outputs)  # what feed() may be given
         self._prev_q = np.zeros((batch, nv))
         self._prev_v = np.zeros((batch, nv))
         # The observers see the command the actuators can deliver: clip(tau_cmd, ±tau_max).
@@ -242,12 +261,13 @@ class BatchDiagnosis:
         self._isolated = np.zeros(batch, dtype=bool)  # isolated and not yet re-based
         self.rebases: list[list[RebaseEvent]] = [[] for _ in range(batch)]
         self._rebase_due: list[tuple[int, int, int, Isolation]] = []
-        self._warmup = warmup_steps(spec, dt)
+        self._warmup = warmup_steps(spec, dt) if watch_from is None else int(watch_from)
         # Each detector reads one input buffer (B, channels), filled once per step for
         # every detector that watches the same outputs (see fdi.monitor.wiring).
         self._inputs: dict[tuple[str, ...], np.ndarray] = {}
         self._fill: list[tuple[np.ndarray, np.ndarray]] = []  # (buffer columns, series)
         self._detectors: list[tuple[Detector, OnsetTracker, np.ndarray]] = []
+        self._slots: list[DetectorSlot] = []
         self._statistics: list[np.ndarray] = []  # per detector, its statistic (n, B, channels)
         #: Each detector's alarms ``(n, B, channels)`` as it raised them, by name.
         self.alarms: dict[str, np.ndarray] = {}
@@ -276,6 +296,7 @@ class BatchDiagnosis:
                         self._fill.append((dest, src))
                         col += 1 if src.ndim == 2 else nv
                 self._detectors.append((det, tracker, buf))
+                self._slots.append(slot)
         self.logged = tuple(self.outputs)
         self._alarmed = [False] * len(self._detectors)
         self._validity = OnsetTracker(
@@ -295,7 +316,9 @@ class BatchDiagnosis:
         size = self._history + self._delay + 1
         if self._rebaser is not None:
             size = max(size, self._rebase_steps + 2)
-        self._recent = _History(size, batch, nv)
+        self._recent = History(size, batch, nv)
+        # the whole series the isolator reads instead (feed): q, v, tau, residual, nis
+        self._source: tuple[np.ndarray, ...] | None = None
         self._pending: list[tuple[int, int, int]] = []  # (due step, row, detection step)
         self._last_open = np.full(batch, -np.inf)
         self.isolations: list[list[IsolationEvent]] = [[] for _ in range(batch)]
@@ -335,10 +358,11 @@ class BatchDiagnosis:
             else:
                 np.copyto(self._v_held, y_v, where=np.isfinite(y_v))
         self._bank.measure(y_q, y_v)
+        i = k if self._keep else 0
         for series, obs, attr in self._record:
-            series[k] = getattr(obs, attr)
+            series[i] = getattr(obs, attr)
         self._y_q, self._y_v = y_q, y_v
-        r = self.residual[k]
+        r = self.residual[i]
         if self._rebaser is not None and self._rebaser.any:
             self._rebaser.correct(r, self._prev_q, self._prev_v, y_q, y_v)  # r <- r - c_f
         if self.adaptation is not None:
@@ -346,7 +370,7 @@ class BatchDiagnosis:
         if self._scale is not None:
             np.copyto(self._r_iso, r)
             r /= self._scale.update(self._v_held)  # r <- r / s(t)
-        c = self.consistency[k]
+        c = self.consistency[i]
         if k > 0:
             # c = (y_q[k] - y_q[k-1]) / dt - (w y_v[k] + (1 - w) y_v[k-1])
             np.subtract(y_q, self._prev_q, out=c)
@@ -357,27 +381,139 @@ class BatchDiagnosis:
                 c -= self._w * y_v + (1.0 - self._w) * self._prev_v
         self._prev_q[...] = y_q
         self._prev_v[...] = y_v
+        self._watch(k, i)
+
+    def feed(
+        self,
+        outputs: Mapping[str, np.ndarray],
+        y_q: np.ndarray,
+        y_v: np.ndarray,
+        tau_cmd: np.ndarray,
+        valid: np.ndarray | None = None,
+    ) -> None:
+        """The second half of :meth:`step` over observer series computed beforehand.
+
+        For a recording's or a run log's series (:mod:`fdi.monitor.watch`):
+        ``outputs`` holds each observer output and the consistency residual over
+        steps ``0..n-1`` (``(n, B, nv)`` or ``(n, B)``, as :attr:`outputs` declares
+        them), ``y_q``, ``y_v`` and ``tau_cmd`` ``(n, B, nv)`` what the isolator
+        reads. Each detector runs its offline pass over its input from the warm-up
+        on (:meth:`fdi.detect.Detector.run`, equal to stepping it), then the onsets,
+        the validity check (``valid (n, B, nv)``, False for a lost measurement;
+        ``None``: none) and the isolations are stepped as :meth:`step` steps them.
+        The observers do not step; re-basing is not available here (it corrects the
+        observers' residual as they run) and the isolator reads the residual as given.
+
+        Raises:
+            ConfigError: If the diagnosis re-bases or streams, or ``outputs`` names an
+                output it does not have.
+        """
+        if self._rebaser is not None:
+            raise ConfigError(
+                "re-basing corrects the observers as they run; it cannot watch given series",
+                key="diagnosis.rebase.enabled",
+            )
+        if not self._keep:
+            raise ConfigError("a streaming diagnosis (n_steps=None) steps samples", key="n_steps")
+        n = len(y_q)
+        for name, x in outputs.items():
+            if name not in self._given:
+                raise ConfigError(
+                    f"no observer output {name!r}; the diagnosis has {sorted(self._given)}",
+                    key="outputs",
+                )
+            self.outputs[name][:n] = x
+        k0 = min(self._warmup, n)
+        t = np.arange(n) * self.dt
+        traces = []
+        if self._detect and n > k0:
+            for (det, _, _), slot, stat, log in zip(
+                self._detectors, self._slots, self._statistics, self._alarm_log, strict=True
+            ):
+                trace = det.run(stack(slot, self.outputs)[k0:n], t[k0:])
+                stat[k0:n] = trace.statistic
+                log[k0:n] = trace.alarms
+                traces.append(trace)
+        # Only the steps where something can happen are stepped: an alarm or the step
+        # after one (its tracker sees it end), a lost sample or the step after one; the
+        # isolations due in between run at their due steps, on the whole series.
+        active = np.zeros(n, dtype=bool)
+        for trace in traces:
+            alarmed: np.ndarray = np.any(trace.alarms.reshape(n - k0, -1), axis=1)
+            active[k0:] |= alarmed
+            active[k0 + 1 :] |= alarmed[:-1]
+        if valid is not None:
+            bad: np.ndarray = ~np.all(valid.reshape(n, -1), axis=1)
+            active |= bad
+            active[1:] |= bad[:-1]
+        self._source = (y_q, y_v, tau_cmd, self.residual, self.nis)
+        for k in np.flatnonzero(active).tolist():
+            if self._pending:
+                self._isolate_due(k - 1)
+            if valid is not None:
+                self.check_validity(k, valid[k])
+            if traces and k >= k0:
+                j = k - k0
+                for i, ((det, tracker, _), trace) in enumerate(
+                    zip(self._detectors, traces, strict=True)
+                ):
+                    self._onsets(
+                        i, det, tracker, trace.alarms[j], k, trace.statistic[j], trace.threshold
+                    )
+            if self._pending:
+                self._isolate_due(k)
+        if self._pending:
+            self._isolate_due(n - 1)
+
+    def _watch(self, k: int, i: int) -> None:
+        """The detectors on step ``k``'s outputs (slot ``i``), their onsets, isolations opened."""
         if self._detect and k >= self._warmup:
             for dest, src in self._fill:
-                dest[...] = src[k]
+                dest[...] = src[i]
             t = k * self.dt
-            primary = self.spec.primary
-            for i, (det, tracker, buf) in enumerate(self._detectors):
+            for j, (det, tracker, buf) in enumerate(self._detectors):
                 alarms = det.update(buf, t)
-                self._statistics[i][k] = det.statistic
-                self._alarm_log[i][k] = alarms
-                if det.name == primary and self.adaptation is not None:
-                    now = np.asarray(alarms.any(axis=1), dtype=bool)
-                    self._alarm_start[now & ~self._primary_alarm] = t
-                    np.copyto(self._primary_alarm, now)
-                if alarms.any():
-                    self._alarmed[i] = True
-                    onset = tracker.update(alarms, t, det.statistic, det.threshold)
-                    if det.name == primary and onset.any():
-                        self._open(k, np.flatnonzero(onset.any(axis=1)))
-                elif self._alarmed[i]:  # the tracker must see the alarms end
-                    self._alarmed[i] = False
-                    tracker.update(alarms, t, det.statistic, det.threshold)
+                self._statistics[j][i] = det.statistic
+                self._alarm_log[j][i] = alarms
+                self._onsets(j, det, tracker, alarms, k, det.statistic, det.threshold)
+
+    def _onsets(
+        self,
+        j: int,
+        det: Detector,
+        tracker: OnsetTracker,
+        alarms: np.ndarray,
+        k: int,
+        statistic: np.ndarray,
+        threshold: np.ndarray,
+    ) -> None:
+        """Detector ``j``'s alarms ``(B, channels)`` at step ``k``: onsets, isolations opened."""
+        t = k * self.dt
+        primary = det.name == self.spec.primary
+        if primary and self.adaptation is not None:
+            now = np.asarray(alarms.any(axis=1), dtype=bool)
+            self._alarm_start[now & ~self._primary_alarm] = t
+            np.copyto(self._primary_alarm, now)
+        if alarms.any():
+            self._alarmed[j] = True
+            onset = tracker.update(alarms, t, statistic, threshold)
+            if primary and onset.any():
+                self._open(k, np.flatnonzero(onset.any(axis=1)))
+        elif self._alarmed[j]:  # the tracker must see the alarms end
+            self._alarmed[j] = False
+            tracker.update(alarms, t, statistic, threshold)
+
+    def bridge_missed(
+        self, k0: int, q0: np.ndarray, v0: np.ndarray, k: int, q: np.ndarray, v: np.ndarray
+    ) -> None:
+        """The isolator reads ``q``, ``v`` of the steps ``k0 < j < k`` interpolated.
+
+        For samples that never arrived (stepped as lost, a monitor's missed samples):
+        ``q0``, ``v0`` and ``q``, ``v`` ``(B, nv)`` are the samples of steps ``k0`` and
+        ``k``. Call it after :meth:`measure` of step ``k``, before :meth:`command`.
+        """
+        if self._detect:
+            self._recent.bridge(k0, k, q0, v0, q, v)
 
     def command(self, k: int, tau_cmd: np.ndarray) -> None:
         """Take step ``k``'s command ``(B, nv)``, after :meth:`measure` of that step."""
@@ -390,9 +526,13 @@ class BatchDiagnosis:
             # tau_o -= theta_hat . phi(v_h)
             tau_obs -= self.adaptation.torque(self._v_held)
         self._bank.command(tau_obs)
+        self._schedule(k, k if self._keep else 0, tau_cmd)
+
+    def _schedule(self, k: int, i: int, tau_cmd: np.ndarray) -> None:
+        """Keep step ``k``'s window samples (slot ``i``); run the isolations and re-basings due."""
         if self._detect:  # what the isolator reads back
-            r = self._r_iso if self._scale is not None else self.residual[k]
-            self._recent.write(k, self._y_q, self._y_v, tau_cmd, r, self.nis[k])
+            r = self._r_iso if self._scale is not None else self.residual[i]
+            self._recent.write(k, self._y_q, self._y_v, tau_cmd, r, self.nis[i])
         if self._pending:
             self._isolate_due(k)
         if self._rebase_due:
@@ -437,7 +577,8 @@ class BatchDiagnosis:
 
     def _r_iso_row(self, k: int, b: int) -> np.ndarray:
         """Row ``b``'s residual at step ``k`` before normalisation ``(nv,)``."""
-        return (self._r_iso if self._scale is not None else self.residual[k])[b].copy()
+        r = self._r_iso if self._scale is not None else self.residual[k if self._keep else 0]
+        return r[b].copy()
 
     def _log_statistic(
         self, spec: DiagnosisSpec, slot: DetectorSlot, det: Detector, n_steps: int
@@ -456,7 +597,7 @@ class BatchDiagnosis:
             declare_channel(c, replace=True)
             self.channels.append(c)
         stat = np.empty((n_steps, self.batch, slot.channels))
-        stat[: min(self._warmup, n_steps)] = np.nan  # the detector does not watch yet
+        stat[: min(self._warmup, n_steps) if self._keep else n_steps] = np.nan  # not watching yet
         self._statistics.append(stat)
         self._alarm_log.append(np.zeros((n_steps, self.batch, slot.channels), dtype=bool))
         self.alarms[slot.name] = self._alarm_log[-1]
@@ -505,7 +646,12 @@ class BatchDiagnosis:
         split = k_det - k0
         if k + 1 - k0 < split + 2:
             return
-        q, v, tau, residual, nis = self._recent.read(k0, k + 1, b)
+        if self._source is not None:  # fed series: the window from them
+            q, v, tau, residual, nis = (a[k0 : k + 1, b] for a in self._source)
+        else:
+            q, v, tau, residual, nis = self._recent.read(k0, k + 1, b)
+        if self._bridge:
+            q, v = bridge_lost(q), bridge_lost(v)
         window = ResidualWindow(residual=residual, q=q, v=v, tau=tau, split=split, nis=nis)
         iso: Isolation = self._isolator.isolate(window)
         self.isolations[b].append(
@@ -529,6 +675,27 @@ class BatchDiagnosis:
         if self._pending:
             self._isolate_due(n - 1, force=True)
 
+    @property
+    def statistics(self) -> dict[str, np.ndarray]:
+        """Detector name -> its statistic ``(n, B, channels)`` (NaN before it watches)."""
+        return {
+            det.name: s for (det, _, _), s in zip(self._detectors, self._statistics, strict=True)
+        }
+
+    @property
+    def thresholds(self) -> dict[str, np.ndarray]:
+        """Detector name -> its threshold per channel ``(channels,)``."""
+        return {
+            det.name: np.broadcast_to(np.asarray(det.threshold, dtype=np.float64), (buf.shape[1],))
+            for det, _, buf in self._detectors
+        }
+
+    def detection_count(self, row: int) -> int:
+        """How many detection events ``row`` has (all detectors and the validity check)."""
+        return sum(len(tracker.events[row]) for _, tracker, _ in self._detectors) + len(
+            self._validity.events[row]
+        )
+
     def detections(self, row: int) -> list[DetectionEvent]:
         """Every detection event of ``row`` (all detectors and the validity check), by time."""
         events = [e for _, tracker, _ in self._detectors for e in tracker.events[row]]
@@ -541,28 +708,3 @@ def _rebases_on(iso: Isolation) -> bool:
     one_joint = iso.fault_class in (FaultClass.ACTUATOR, FaultClass.EXTERNAL) and iso.joint > 0
     payload = iso.fault_class is FaultClass.MODEL_CHANGE and iso.joint == 0
     return one_joint or payload
-
-
-class _History:
-    """The last ``size`` steps of what the isolator reads, per row: a ring buffer.
-
-    Holds the measured ``q``, ``v``, the commanded torque, the momentum residual
-    (each ``(B, nv)`` per step) and the NIS ``(B,)``; step ``k`` is in slot ``k mod size``.
-    """
-
-    def __init__(self, size: int, batch: int, nv: int) -> None:
-        self.size = size
-        self._arrays = [np.zeros((size, batch, nv)) for _ in range(4)] + [np.zeros((size, batch))]
-
-    def write(self, k: int, *values: np.ndarray) -> None:
-        """Record step ``k``'s ``q``, ``v``, ``tau``, ``residual`` and ``nis``."""
-        j = k % self.size
-        for a, x in zip(self._arrays, values, strict=True):
-            a[j] = x
-
-    def read(self, start: int, stop: int, row: int) -> list[np.ndarray]:
-        """Steps ``start <= k < stop`` of ``row``: ``q``, ``v``, ``tau``, ``residual``, ``nis``."""
-        if not 0 < stop - start <= self.size:
-            raise ValueError(f"the history holds {self.size} steps, not {start}..{stop}")
-        slots = np.arange(start, stop) % self.size
-        return [a[slots, row] for a in self._arrays]
