@@ -85,7 +85,7 @@ def synthetic_run(n: int, nv: int, *, noise_only: bool = False, seed: int = 0) -
         gains=gains,
         ee_pos=ee_pos,
         ee_ref=ee_ref,
-        events=[Event(t[n // 3], "disturbance_onset", 1, 2.0, "torque step")],
+        events=[Event(t[n // 3], "disturbance_onset", "joint1", 2.0, "torque step")],
         metadata={"seed": seed, "nv": nv},
         metrics={"rmse_q": 1e-3},
     )

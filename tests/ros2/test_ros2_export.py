@@ -15,7 +15,7 @@ import fdi
 from fdi.errors import ExportError
 from fdi.io.encode import EPOCH_NS
 from fdi.kinematics.frames import frame_edges
-from fdi.records import Event
+from fdi.records import NO_JOINT, Event
 from fdi.ros2 import read_recording
 from fdi.ros2.export import TOPICS, export_run
 
@@ -124,8 +124,8 @@ def test_diagnostics_state_at_1_hz_with_the_worst_level_of_each_period(make_run,
     # 3 s at 1 kHz; a detection at 0.5 s and its isolation on the elbow at 0.6 s, then quiet
     t = np.arange(3000) * 1e-3
     events = [
-        Event(0.5, "detection", 2, 9.0, "cusum: statistic above threshold"),
-        Event(0.6, "isolation", 2, 0.9, "actuator_bias on joint 2 (confidence 0.90)"),
+        Event(0.5, "detection", "elbow", 9.0, "cusum: statistic above threshold"),
+        Event(0.6, "isolation", "elbow", 0.9, "actuator_bias on joint 2 (confidence 0.90)"),
     ]
     run = make_run(
         t, 2, events=events, metadata={"robot": "arm2dof", "joint_names": ["shoulder", "elbow"]}
@@ -144,6 +144,8 @@ def test_diagnostics_state_at_1_hz_with_the_worst_level_of_each_period(make_run,
     # the period (0, 1] held the alarm and its isolation: ERROR on the elbow, with its text
     assert levels[1] == [("fdi/diagnosis", 2), ("fdi/joint/shoulder", 0), ("fdi/joint/elbow", 2)]
     assert states[1][1][0].message == events[1].message
+    assert [(kv.key, kv.value) for kv in states[1][1][0].values] == [("joint", "elbow")]
+    assert [(kv.key, kv.value) for kv in states[0][1][0].values] == [("joint", "none")]
     assert levels[2] == levels[3] == ok
     diag_events = [
         (s.name, s.level)
@@ -157,8 +159,8 @@ def test_diagnostics_state_at_1_hz_with_the_worst_level_of_each_period(make_run,
 def test_an_isolation_to_no_joint_stays_a_warning(make_run, tmp_path):
     t = np.arange(1000) * 1e-3
     events = [
-        Event(0.5, "detection", 2, 9.0, "cusum: statistic above threshold"),
-        Event(0.6, "isolation", 0, 0.3, "none on no single joint (confidence 0.30)"),
+        Event(0.5, "detection", "elbow", 9.0, "cusum: statistic above threshold"),
+        Event(0.6, "isolation", None, 0.3, "none on no single joint (confidence 0.30)"),
     ]
     run = make_run(
         t, 2, events=events, metadata={"robot": "arm2dof", "joint_names": ["shoulder", "elbow"]}
@@ -172,6 +174,9 @@ def test_an_isolation_to_no_joint_stays_a_warning(make_run, tmp_path):
     ]
     iso = [s for _, m in msgs["/diagnostics"] for s in m.status if s.name == "fdi/event/isolation"]
     assert [s.level for s in iso] == [1]
+    # no single joint: the key "joint" says so, in the events' convention (NO_JOINT)
+    assert [{kv.key: kv.value for kv in s.values}["joint"] for s in iso] == [NO_JOINT]
+    assert {kv.key: kv.value for kv in last[0].values}["joint"] == NO_JOINT
 
 
 def test_an_alarm_without_isolation_is_a_warning(make_run, tmp_path):
@@ -179,7 +184,7 @@ def test_an_alarm_without_isolation_is_a_warning(make_run, tmp_path):
     run = make_run(
         t,
         2,
-        events=[Event(1.2, "detection", 1, 9.0, "cusum: statistic above threshold")],
+        events=[Event(1.2, "detection", "shoulder", 9.0, "cusum: statistic above threshold")],
         metadata={"robot": "arm2dof", "joint_names": ["shoulder", "elbow"]},
     )
     msgs = _rosbags_messages(export_run(run, tmp_path / "bag", diagnostics_rate_hz=2.0))
