@@ -72,6 +72,27 @@ def test_replay_of_the_log_equals_the_loop(loop):
         np.testing.assert_array_equal(stat, loop.statistic(name))
 
 
+def test_alarms_fed_from_the_log_equal_the_loops_as_raised(loop, fit):
+    # feed() logs each detector's alarms as step() does: the loop's run.alarms, and
+    # the detection events name the joints of their columns
+    diag = BatchDiagnosis(
+        fit.spec, fit.diagnosis_model, fit.noise, dt=fit.dt, n_steps=len(loop.t), batch=1,
+        calibration=fit.calibration, velocity_weight=fit.velocity_weight, bridge=False,
+    )  # fmt: skip
+    names = ("residual", "nis", "consistency")
+    given = {name: np.asarray(getattr(loop, name))[:, None] for name in names}
+    y_q, y_v = loop.q_meas[:, None], loop.v_meas[:, None]
+    diag.feed(given, y_q, y_v, loop.tau_cmd[:, None], np.isfinite(y_q) & np.isfinite(y_v))
+    diag.finish(len(loop.t))
+    assert set(diag.alarms) == set(loop.alarms) == set(fit.spec.detector_names)
+    for name, flags in diag.alarms.items():
+        assert flags[:, 0].any()  # the bias raises every detector
+        np.testing.assert_array_equal(flags[:, 0], loop.alarm_flags[name])
+    events = [d.to_event(loop.joint_names) for d in diag.detections(0)]
+    assert events == [e for e in loop.events if e.kind == "detection"]
+    assert {e.joint for e in events} <= {"shoulder", "elbow", None}
+
+
 def test_a_bag_of_the_run_diagnosed_with_its_fit_equals_the_loop(loop, fit, tmp_path):
     from fdi.ros2.diagnose import DiagnoseSettings, diagnose
     from fdi.ros2.export import export_run
