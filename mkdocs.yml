@@ -24,6 +24,7 @@ nav:
       - "Every listed arm: the per-robot table": robots.md
       - Sensing, drives and friction of the simulated arm: sensing.md
       - Faults and diagnosis: diagnosis.md
+      - "One explicit fit: model, Kalman intensity, calibration": fit.md
       - "Identification: excitation and held-out check": identification.md
       - Residuals robust to motion-dependent model error: robustness.md
       - Guard rails against saturation and chatter: guard-rails.md
@@ -37,6 +38,7 @@ nav:
   - Reference:
       - Command line: cli.md
       - Scenario and campaign files: scenarios.md
+      - "Specs in Python: building, replacing, checks": specs.md
       - Library: library.md
       - API: api.md
   - Results: results.md
