@@ -35,6 +35,7 @@ nav:
       - ROS 2 and Foxglove: ros2.md
       - "The diagnosis of a live arm: fdi.Monitor": monitor.md
       - Output files and their failures: outputs.md
+      - "Events, alarms and frames": events.md
   - Reference:
       - Command line: cli.md
       - Scenario and campaign files: scenarios.md

@@ -10,8 +10,8 @@ the rate the arm publishes ``/joint_states``. The node subscribes to
 ``/joint_states`` (position, velocity and the measured effort, the torque the
 diagnosis was fitted on), steps the monitor on each message and publishes what
 it raises on ``/diagnostics`` (``diagnostic_msgs/msg/DiagnosticArray``: a
-detection WARN, an isolation ERROR, the joint and the monitor's missed and late
-counts as key-values).
+detection WARN, an isolation ERROR, the joint's URDF name (``none`` for none)
+and the monitor's missed and late counts as key-values).
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 import fdi
+from fdi.records import NO_JOINT
 
 
 def node(monitor: fdi.Monitor) -> Any:
@@ -30,7 +31,7 @@ def node(monitor: fdi.Monitor) -> Any:
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
-    joints = monitor.fit.robot.joint_names
+    joints = monitor.joint_names
 
     class MonitorNode(Node):  # type: ignore[misc]
         def __init__(self) -> None:
@@ -44,14 +45,14 @@ def node(monitor: fdi.Monitor) -> Any:
             q, v, tau = (
                 np.asarray(a, dtype=float)[order] for a in (msg.position, msg.velocity, msg.effort)
             )
-            events = [e.to_event() for e in monitor.step(t, q, v, tau)]
+            events = [e.to_event(joints) for e in monitor.step(t, q, v, tau)]
             if not events:
                 return
             out = DiagnosticArray(header=msg.header)
             for e in events:  # the run log's form: kind, joint, value, message
                 level = DiagnosticStatus.ERROR if e.kind == "isolation" else DiagnosticStatus.WARN
                 values = [
-                    KeyValue(key="joint", value=joints[e.joint - 1] if e.joint else "all"),
+                    KeyValue(key="joint", value=e.joint or NO_JOINT),
                     KeyValue(key="missed", value=str(monitor.missed)),
                     KeyValue(key="late", value=str(monitor.late)),
                 ]

@@ -26,7 +26,7 @@ from fdi._lazy import lazy_names
 from fdi._version import __version__
 from fdi.errors import FdiError
 from fdi.faults import FaultSpec, FaultType, parse_fault
-from fdi.records import Event, Run
+from fdi.records import Event, Run, events_frame
 from fdi.robot import Robot, available_robots
 from fdi.scenario import Scenario, available_scenarios
 
@@ -75,6 +75,7 @@ __all__ = [
     "available_scenarios",
     "calibrate_scenario",
     "datasets",
+    "events_frame",
     "fit",
     "identify",
     "inspect_log",

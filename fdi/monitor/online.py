@@ -8,7 +8,7 @@ dt)`` of the period the diagnosis was fitted at, ``t_0`` the first sample's time
     monitor = Monitor.from_scenario("arm2dof-nominal")     # as fdi.simulate fits it
     for t, q, v, tau in samples:                           # s, rad, rad/s, N·m
         for event in monitor.step(t, q, v, tau):           # detections, isolations
-            print(event.to_event())
+            print(event.to_event(monitor.joint_names))
 
 ``tau`` is the torque the diagnosis model should see: the commanded one (as the
 loop's ``tau_cmd``) or a measured one, as the diagnosis was fitted on.
@@ -74,6 +74,8 @@ class Monitor:
         late: Samples dropped as late.
         restarts: Restarts after a gap longer than ``max_gap``.
         events: Every event so far, in the order :meth:`step` returned them.
+        joint_names: The robot's joint names, in joint-space order (what an
+            event's ``to_event`` names its joint by).
     """
 
     def __init__(self, fit: FittedDiagnosis, *, max_gap: float = MAX_GAP) -> None:
@@ -88,6 +90,7 @@ class Monitor:
         self.fit = fit
         self._model, self._friction = fit.diagnosis_model, fit.friction
         self.dt, self.nv, self.max_gap = float(dt), fit.robot.nv, float(max_gap)
+        self.joint_names: tuple[str, ...] = fit.robot.joint_names
         self.missed = self.late = self.restarts = 0
         self.events: list[MonitorEvent] = []
         self._start()
@@ -135,7 +138,8 @@ class Monitor:
         Returns:
             The detections (:class:`~fdi.detect.DetectionEvent`), isolations
             (:class:`~fdi.monitor.IsolationEvent`) and re-basings this sample raised;
-            ``.to_event()`` of each is the run log's event. Empty for a late sample.
+            ``.to_event(monitor.joint_names)`` of each is the run log's event.
+            Empty for a late sample.
 
         Raises:
             ConfigError: If ``t`` is not finite, or a sample is not ``(nv,)``.

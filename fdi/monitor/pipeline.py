@@ -66,7 +66,7 @@ whose observer series exist already, run its second half on them
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -93,7 +93,16 @@ from fdi.monitor.wiring import (
 from fdi.observers.base import Observer, ObserverBank
 from fdi.observers.sensor_model import SensorNoise
 from fdi.observers.table import ObserverContext, observer_entry
-from fdi.records import ChannelDecl, Event, declare_channel, detector_channels
+from fdi.records import (
+    NO_JOINT,
+    ChannelDecl,
+    Event,
+    channel_label,
+    declare_channel,
+    detector_channels,
+    joint_name,
+    statistic_channels,
+)
 from fdi.robot import Robot
 
 __all__ = ["ISOLATION_HISTORY", "BatchDiagnosis", "IsolationEvent"]
@@ -119,17 +128,22 @@ class IsolationEvent:
     confidence: float
     explanation: str
 
-    def to_event(self) -> Event:
-        """The run log's ``isolation`` event: class, joint and confidence in words."""
-        cls = self.fault_class.value if self.fault_class is not None else "none"
+    def to_event(self, joint_names: Sequence[str]) -> Event:
+        """The run log's ``isolation`` event: class, joint and confidence in words.
+
+        Args:
+            joint_names: The robot's joint names, in joint-space order.
+        """
+        cls = self.fault_class.value if self.fault_class is not None else NO_JOINT
         where = f"joint {self.joint}" if self.joint else "no single joint"
         return Event(
             self.time,
             "isolation",
-            self.joint,
+            joint_name(joint_names, self.joint),
             self.confidence,
             f"{cls} on {where} (confidence {self.confidence:.2f}; detection at "
             f"{self.detection_time:.3f} s): {self.explanation}",
+            channel=cls,
         )
 
 
@@ -258,6 +272,10 @@ class BatchDiagnosis:
         self._detectors: list[tuple[Detector, OnsetTracker, np.ndarray]] = []
         self._slots: list[DetectorSlot] = []
         self._statistics: list[np.ndarray] = []  # per detector, its statistic (n, B, channels)
+        #: Each detector's alarms ``(n, B, channels)`` as it raised them, by name.
+        self.alarms: dict[str, np.ndarray] = {}
+        self._alarm_log: list[np.ndarray] = []
+        self.joint_names = nominal.joint_names
         self.channels: list[ChannelDecl] = []
         if calibration is not None:
             for slot in detector_slots(spec, nv):
@@ -265,7 +283,10 @@ class BatchDiagnosis:
                 det.reset(batch, slot.channels)
                 self._log_statistic(spec, slot, det, n_steps)
                 tracker = OnsetTracker(
-                    slot.name, min_separation=spec.min_separation, joints=slot.joints
+                    slot.name,
+                    min_separation=spec.min_separation,
+                    joints=slot.joints,
+                    channels=statistic_channels(self.channels[-2], nominal.joint_names),
                 )
                 tracker.reset(batch, slot.channels)
                 buf = self._inputs.get(slot.entry.watches)
@@ -281,7 +302,11 @@ class BatchDiagnosis:
                 self._slots.append(slot)
         self.logged = tuple(self.outputs)
         self._alarmed = [False] * len(self._detectors)
-        self._validity = OnsetTracker(VALIDITY, min_separation=spec.min_separation)
+        self._validity = OnsetTracker(
+            VALIDITY,
+            min_separation=spec.min_separation,
+            channels=tuple(channel_label(VALIDITY, j) for j in nominal.joint_names),
+        )
         self._validity.reset(batch, nv)
         self._valid_before = True  # every sample of the last check_validity step was valid
         self._detect = calibration is not None
@@ -405,11 +430,12 @@ class BatchDiagnosis:
         t = np.arange(n) * self.dt
         traces = []
         if self._detect and n > k0:
-            for (det, _, _), slot, stat in zip(
-                self._detectors, self._slots, self._statistics, strict=True
+            for (det, _, _), slot, stat, log in zip(
+                self._detectors, self._slots, self._statistics, self._alarm_log, strict=True
             ):
                 trace = det.run(stack(slot, self.outputs)[k0:n], t[k0:])
                 stat[k0:n] = trace.statistic
+                log[k0:n] = trace.alarms
                 traces.append(trace)
         # Only the steps where something can happen are stepped: an alarm or the step
         # after one (its tracker sees it end), a lost sample or the step after one; the
@@ -451,6 +477,7 @@ class BatchDiagnosis:
             for j, (det, tracker, buf) in enumerate(self._detectors):
                 alarms = det.update(buf, t)
                 self._statistics[j][i] = det.statistic
+                self._alarm_log[j][i] = alarms
                 self._onsets(j, det, tracker, alarms, k, det.statistic, det.threshold)
 
     def _onsets(
@@ -585,6 +612,8 @@ class BatchDiagnosis:
         stat = np.empty((n_steps, self.batch, slot.channels))
         stat[: min(self._warmup, n_steps) if self._keep else n_steps] = np.nan  # not watching yet
         self._statistics.append(stat)
+        self._alarm_log.append(np.zeros((n_steps, self.batch, slot.channels), dtype=bool))
+        self.alarms[slot.name] = self._alarm_log[-1]
         h = np.asarray(det.threshold, dtype=np.float64)
         col = 0
         for w, s_decl, h_decl in zip(watched, channel.series, limit.series, strict=True):

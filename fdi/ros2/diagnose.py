@@ -52,6 +52,7 @@ from fdi.monitor.spec import DiagnosisSpec
 from fdi.monitor.watch import Detections, watch_series
 from fdi.monitor.wiring import warmup_steps
 from fdi.observers.sensor_model import SensorNoise
+from fdi.records import NO_JOINT
 from fdi.robot import Robot
 from fdi.ros2.nominal import (
     calibrate_nominal,
@@ -156,7 +157,7 @@ class RecordingDiagnosis:
         names, primary = self.robot.joint_names, self.settings.diagnosis.primary
         lines = []
         for e in self.detections.events:
-            joint = names[e.joint - 1] if e.joint else "all"
+            joint = names[e.joint - 1] if e.joint else NO_JOINT
             iso = next(
                 (
                     i
@@ -168,7 +169,7 @@ class RecordingDiagnosis:
             what = ""
             if iso is not None:
                 cls = iso.fault_class.value if iso.fault_class is not None else "none"
-                where = names[iso.joint - 1] if iso.joint else "no single joint"
+                where = names[iso.joint - 1] if iso.joint else NO_JOINT
                 what = f"  -> {cls} on {where} ({iso.confidence:.2f})"
             lines.append(
                 f"{e.time:10.3f} s  {e.detector:<9} {joint:<24} "

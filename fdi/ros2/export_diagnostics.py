@@ -8,11 +8,13 @@ messages is lost and monitoring tools never mark the diagnosis stale:
 - ``fdi/diagnosis``: OK while the primary detector is quiet, WARN when it alarmed
   in the period and nothing is isolated to a joint, ERROR when it alarmed with an
   isolation to a joint in the current episode (an episode ends with a quiet
-  period); the isolation's text is the message;
+  period); the isolation's text is the message, its key ``joint`` the isolated
+  joint's URDF name (``"none"``, :data:`fdi.records.NO_JOINT`, for none);
 - ``fdi/joint/<name>``: ERROR on the isolated joint in such a period, OK otherwise;
 
 and one status per diagnosis event at its own time (detections and isolations
-to no joint WARN, isolations to a joint ERROR, the rest OK). The injected
+to no joint WARN, isolations to a joint ERROR, the rest OK; key ``joint`` as
+above). The injected
 faults are ground truth, which a real arm's bag does not carry: they go to
 ``/fdi/ground_truth`` (per joint the fault label at the start and at every
 change, ERROR while a fault is active; the fault onset and end events).
@@ -26,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from fdi.analysis.alarm_state import in_alarm
-from fdi.records import Event, Run
+from fdi.records import NO_JOINT, Event, Run
 
 __all__ = ["ERROR", "OK", "TRUTH_EVENTS", "WARN", "diagnosis_messages", "ros_header"]
 
@@ -130,12 +132,9 @@ def _states(
     return out
 
 
-def _joint_name(joint: object, names: tuple[str, ...]) -> str:
-    """An event's joint as its URDF name ("" for none): a name, or a number from 1."""
-    if isinstance(joint, str):
-        return joint if joint in names else ""
-    j = int(joint)  # type: ignore[call-overload]
-    return names[j - 1] if 0 < j <= len(names) else ""
+def _joint_name(joint: str | None, names: tuple[str, ...]) -> str:
+    """An event's joint as one of the run's URDF names, ``""`` for none or a name it lacks."""
+    return joint if joint is not None and joint in names else ""
 
 
 def _state_array(
@@ -156,7 +155,7 @@ def _state_array(
             name="fdi/diagnosis",
             message=text,
             hardware_id=hw,
-            values=[kv(key="joint", value=where)],
+            values=[kv(key="joint", value=where or NO_JOINT)],
         )
         joints = [
             status(
@@ -230,7 +229,7 @@ def _event_array(stamp: int, event: Event, names: tuple[str, ...], hw: str) -> B
                     hardware_id=hw,
                     values=[
                         kv(key="time", value=repr(float(event.time))),
-                        kv(key="joint", value=joint),
+                        kv(key="joint", value=joint or NO_JOINT),
                         kv(key="value", value=repr(float(event.value))),
                     ],
                 )

@@ -67,9 +67,30 @@ def _feed(monitor: fdi.Monitor, run: fdi.Run, skip: frozenset[int] = frozenset()
 def test_replay_of_the_log_equals_the_loop(loop):
     read = fdi.load_run(loop.path)
     detections, isolations = replay_diagnosis(read)
-    assert diagnosis_events(detections.events, isolations) == _loop_events(loop)
+    assert diagnosis_events(detections.events, isolations, read.joint_names) == _loop_events(loop)
     for name, stat in detections.statistics.items():
         np.testing.assert_array_equal(stat, loop.statistic(name))
+
+
+def test_alarms_fed_from_the_log_equal_the_loops_as_raised(loop, fit):
+    # feed() logs each detector's alarms as step() does: the loop's run.alarms, and
+    # the detection events name the joints of their columns
+    diag = BatchDiagnosis(
+        fit.spec, fit.diagnosis_model, fit.noise, dt=fit.dt, n_steps=len(loop.t), batch=1,
+        calibration=fit.calibration, velocity_weight=fit.velocity_weight, bridge=False,
+    )  # fmt: skip
+    names = ("residual", "nis", "consistency")
+    given = {name: np.asarray(getattr(loop, name))[:, None] for name in names}
+    y_q, y_v = loop.q_meas[:, None], loop.v_meas[:, None]
+    diag.feed(given, y_q, y_v, loop.tau_cmd[:, None], np.isfinite(y_q) & np.isfinite(y_v))
+    diag.finish(len(loop.t))
+    assert set(diag.alarms) == set(loop.alarms) == set(fit.spec.detector_names)
+    for name, flags in diag.alarms.items():
+        assert flags[:, 0].any()  # the bias raises every detector
+        np.testing.assert_array_equal(flags[:, 0], loop.alarm_flags[name])
+    events = [d.to_event(loop.joint_names) for d in diag.detections(0)]
+    assert events == [e for e in loop.events if e.kind == "detection"]
+    assert {e.joint for e in events} <= {"shoulder", "elbow", None}
 
 
 def test_a_bag_of_the_run_diagnosed_with_its_fit_equals_the_loop(loop, fit, tmp_path):
@@ -89,7 +110,7 @@ def test_a_bag_of_the_run_diagnosed_with_its_fit_equals_the_loop(loop, fit, tmp_
         if e.time not in validity and f"detection at {validity[0]:.3f} s" not in e.message
     ]
     assert len(expected) == len(_loop_events(loop)) - 2
-    assert diagnosis_events(res.detections.events, res.isolations) == expected
+    assert diagnosis_events(res.detections.events, res.isolations, loop.joint_names) == expected
     for name in ("residual", "nis", "consistency"):
         np.testing.assert_array_equal(res.series[name], getattr(loop, name))
     for name, stat in res.detections.statistics.items():
@@ -106,7 +127,7 @@ def test_monitor_equals_the_loop_sample_for_sample(loop, fit):
         for name, s in monitor.diagnosis.statistics.items():
             np.testing.assert_array_equal(s[0, 0], stats[name][k])
     events += monitor.finish()
-    assert [e.to_event() for e in events] == _loop_events(loop)
+    assert [e.to_event(monitor.joint_names) for e in events] == _loop_events(loop)
     assert (monitor.missed, monitor.late, monitor.restarts) == (0, 0, 0)
 
 
@@ -116,7 +137,7 @@ def test_missed_samples_are_stepped_as_the_recording_diagnosis_steps_lost_points
     # points are not)
     skip, n = frozenset({600, 820}), 1000
     monitor = fdi.Monitor(fit)
-    events = [e.to_event() for e in _feed(monitor, loop, skip, n)]
+    events = [e.to_event(monitor.joint_names) for e in _feed(monitor, loop, skip, n)]
     assert monitor.missed == 2 and monitor.late == 0
 
     lost = np.array(sorted(skip))
@@ -134,7 +155,7 @@ def test_missed_samples_are_stepped_as_the_recording_diagnosis_steps_lost_points
         series, q=q, v=v, tau=tau, calibration=fit.calibration, spec=fit.spec, model=model,
         noise=fit.noise, dt=fit.dt, velocity_weight=fit.velocity_weight,
     )  # fmt: skip
-    assert events == diagnosis_events(detections.events, isolations)
+    assert events == diagnosis_events(detections.events, isolations, loop.joint_names)
     # the gap changes the residual but not what is found: the same faults, same joints
     found = [(e.kind, e.joint) for e in _loop_events(loop) if e.time < n * fit.dt]
     assert [(e.kind, e.joint) for e in events] == found
@@ -153,7 +174,7 @@ def test_late_samples_are_dropped_and_counted(loop, fit):
             assert monitor.step(loop.t[k] + 0.4 * fit.dt, *step[1:]) == []
     events += monitor.finish()
     assert monitor.late == 6 and monitor.missed == 0
-    assert [e.to_event() for e in events] == _loop_events(loop)
+    assert [e.to_event(monitor.joint_names) for e in events] == _loop_events(loop)
 
 
 def test_a_gap_longer_than_max_gap_restarts_with_a_warm_up(loop, fit):
