@@ -19,8 +19,8 @@ import fdi
 from fdi.faults import FaultSpec, FaultType
 from fdi.monitor.rebase import RebaseSpec
 from fdi.scenario import Scenario
-from fdi.sim.calibration import calibrate_scenario
-from fdi.sim.identification import Identifier, ModelCache
+from fdi.sim.fit import calibrate_scenario
+from fdi.sim.identification import Identifier
 from fdi.sim.prepare import RobotCache
 
 pytestmark = pytest.mark.slow
@@ -37,7 +37,7 @@ SETTLE = 0.05
 def rebased(tmp_path_factory) -> Scenario:
     """``arm2dof-nominal`` identified, calibrated on 4 runs with re-basing on."""
     base = Scenario.load("arm2dof-nominal").within_model_family()
-    base = Identifier(RobotCache(), ModelCache())(base)
+    base = Identifier(RobotCache())(base)
     diag = dataclasses.replace(base.diagnosis, calibration_runs=4, rebase=RebaseSpec(enabled=True))
     s = base.replace(diagnosis=diag)
     path = calibrate_scenario(s).save(tmp_path_factory.mktemp("rebase") / "calibration.toml")
@@ -46,7 +46,7 @@ def rebased(tmp_path_factory) -> Scenario:
 
 def _primary(run: fdi.Run, primary: str) -> list[float]:
     return [
-        e.time for e in run.events if e.kind == "detection" and e.message.startswith(primary + ":")
+        e.time for e in run.events if e.kind == "detection" and e.detector == primary
     ]
 
 
