@@ -18,48 +18,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
-PLUGIN = '''
-"""A detector of another package: alarm on |z| above its threshold."""
-
-import dataclasses
-import math
-from typing import ClassVar
-
-import numpy as np
-
-from fdi.detect import Detector, DetectorEntry
-
-
-@dataclasses.dataclass(frozen=True)
-class PeakConfig:
-    kind: ClassVar[str] = "peak"
-    threshold: float | tuple[float, ...] = math.inf
-
-
-class PeakDetector(Detector):
-    kind = "peak"
-
-    def __init__(self, config, **kwargs):
-        super().__init__(**kwargs)
-        self.config = config
-
-    @property
-    def threshold(self):
-        return np.broadcast_to(np.asarray(self.config.threshold, float), (self.nv,)).copy()
-
-    def _reset_state(self):
-        pass
-
-    def _step(self, z):
-        np.abs(z, out=self._stat)
-        return self._stat > self.threshold
-
-
-PEAK = DetectorEntry(
-    "peak", PeakConfig, PeakDetector, ("residual",), "|z|", "σ", description="toy peak"
-)
-NOT_AN_ENTRY = 3
-'''
+#: The plugin module: the detector of ``examples/custom_detector.py`` (its ``main`` runs only
+#: as a script).
+PLUGIN = (ROOT / "examples" / "custom_detector.py").read_text()
 
 
 def _install(tmp: Path, name: str, entry_points: str) -> Path:
@@ -141,13 +102,13 @@ def test_a_plugin_that_is_no_entry_is_one_line_naming_it(tmp_path):
     site = _install(
         tmp_path,
         "toy_fdi_bad",
-        '[project.entry-points."fdi.detectors"]\nbad = "toy_fdi_bad:NOT_AN_ENTRY"\n',
+        '[project.entry-points."fdi.detectors"]\nbad = "toy_fdi_bad:PeakConfig"\n',
     )
     done = _fdi(site, "detectors", cwd=tmp_path)
     assert done.returncode == 2
     assert done.stderr.strip() == (
-        "fdi: error: entry point bad = 'toy_fdi_bad:NOT_AN_ENTRY' in group fdi.detectors of "
-        "package toy-fdi-bad 0.1: names a int, not a DetectorEntry"
+        "fdi: error: entry point bad = 'toy_fdi_bad:PeakConfig' in group fdi.detectors of "
+        "package toy-fdi-bad 0.1: names a type, not a DetectorEntry"
     )
 
 
