@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from fdi._config import to_dict
+from fdi._toml import tomllib
 from fdi.detect.factory import detector_config_to_dict
 from fdi.monitor.wiring import detector_slots
 from fdi.scenario import Scenario
@@ -56,15 +57,39 @@ def calibration_context(scenario: Scenario, nv: int) -> dict[str, Any]:
     return {"plant": _plain(to_dict(arm.plant)), "diagnosis": _plain(diagnosis)}
 
 
+#: Keys of a model file that name runs (not compared).
+_RUN_NAMES = frozenset({"runs", "holdout_runs"})
+
 #: Detector settings a calibration sets (not compared).
 _FITTED = frozenset({"threshold", "false_alarm_probability"})
 
 
 def _model_value(model: Any) -> Any:
-    """``diagnosis.model`` as compared: a model file by its content, anything else as it is."""
+    """``diagnosis.model`` as compared: a model file by its content, anything else as it is.
+
+    The content is the model's TOML tables without the names of the runs it was
+    fitted and checked on (``runs`` and ``holdout_runs``: they follow the scenario's
+    name, which the thresholds do not depend on); a file that is no TOML counts by
+    its bytes.
+    """
     if isinstance(model, str | os.PathLike) and Path(model).is_file():
-        return "sha256:" + hashlib.sha256(Path(model).read_bytes()).hexdigest()
+        data = Path(model).read_bytes()
+        try:
+            table = tomllib.loads(data.decode("utf-8"))
+        except (UnicodeDecodeError, tomllib.TOMLDecodeError):
+            return "sha256:" + hashlib.sha256(data).hexdigest()
+        text = json.dumps(_without_run_names(table), sort_keys=True, default=str)
+        return "sha256:" + hashlib.sha256(text.encode()).hexdigest()
     return to_dict(model)
+
+
+def _without_run_names(value: Any) -> Any:
+    """A TOML table without its names of runs, at any depth."""
+    if isinstance(value, dict):
+        return {k: _without_run_names(v) for k, v in value.items() if k not in _RUN_NAMES}
+    if isinstance(value, list):
+        return [_without_run_names(v) for v in value]
+    return value
 
 
 def _plain(value: Any) -> Any:
