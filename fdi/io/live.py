@@ -29,11 +29,15 @@ LIVE_HOST = "127.0.0.1"
 LIVE_PORT = 8765
 
 
-#: Pause between a client's first subscription and the first message, s: a client
-#: subscribes to its channels in a burst, and a message sent before its channel's
-#: subscription arrives is not delivered.
+#: Quiet time after a client's last subscription before the first message, s: a
+#: client subscribes to its channels in a burst, and a message sent before its
+#: channel's subscription arrives is not delivered.
 _SETTLE_S = 0.2
 
+
+#: Time the server stays up after the last message, s: a client reading behind the
+#: stream still receives what is queued for it.
+_DRAIN_S = 1.0
 
 #: Messages queued per client at least, and at most (a whole log up to this).
 _BACKLOG, _MAX_BACKLOG = 1024, 2_000_000
@@ -71,9 +75,9 @@ def stream_log(
 ) -> Streamed:
     """Serve a run log's channels and send its messages at ``speed`` × real time.
 
-    Streaming starts 0.2 s after the first client subscribes to a channel (or
-    after ``wait_s`` seconds without one, when the messages go to no one); the
-    server stops after the last message.
+    Streaming starts once a client has subscribed and then made no new
+    subscription for 0.2 s (or after ``wait_s`` seconds without one, when the
+    messages go to no one); the server stops 1 s after the last message.
 
     Args:
         path: A run log (``.mcap``).
@@ -109,9 +113,11 @@ def stream_log(
     from mcap.reader import make_reader
 
     subscribed = threading.Event()
+    last: list[float] = [0.0]  # monotonic time of the latest subscription
 
     class _Listener(ServerListener):
         def on_subscribe(self, client: Any, channel: Any) -> None:
+            last[0] = time.monotonic()
             subscribed.set()
 
     with source.open("rb") as f:
@@ -148,7 +154,9 @@ def stream_log(
                 for cid, ch in summary.channels.items()
             }
             if subscribed.wait(wait_s):
-                time.sleep(_SETTLE_S)  # the rest of the client's subscriptions take effect
+                # the rest of the client's burst of subscriptions takes effect
+                while (quiet := time.monotonic() - last[0]) < _SETTLE_S:
+                    time.sleep(_SETTLE_S - quiet)
             start = time.monotonic()
             first: int | None = None
             sent = 0
@@ -161,7 +169,10 @@ def stream_log(
                     time.sleep(ahead)
                 channels[channel.id].log(message.data, log_time=message.log_time)
                 sent += 1
-            return Streamed(url, sent, len(channels), time.monotonic() - start)
+            seconds = time.monotonic() - start
+            if subscribed.is_set():
+                time.sleep(_DRAIN_S)
+            return Streamed(url, sent, len(channels), seconds)
         finally:
             server.stop()
 
