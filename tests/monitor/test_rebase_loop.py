@@ -11,6 +11,7 @@ sensing and friction are measured by ``benchmarks/rebase.py``.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
@@ -34,20 +35,19 @@ SETTLE = 0.05
 
 
 @pytest.fixture(scope="module")
-def rebased(tmp_path_factory) -> Scenario:
+def rebased(tmp_path_factory) -> Iterator[Scenario]:
     """``arm2dof-nominal`` identified, calibrated on 4 runs with re-basing on."""
-    base = Scenario.load("arm2dof-nominal").within_model_family()
-    base = Identifier(RobotCache())(base)
+    identifier = Identifier(RobotCache())  # its model file lives as long as it does
+    base = identifier(Scenario.load("arm2dof-nominal").within_model_family())
     diag = dataclasses.replace(base.diagnosis, calibration_runs=4, rebase=RebaseSpec(enabled=True))
     s = base.replace(diagnosis=diag)
     path = calibrate_scenario(s).save(tmp_path_factory.mktemp("rebase") / "calibration.toml")
-    return s.replace(diagnosis=dataclasses.replace(diag, calibration=str(path)))
+    yield s.replace(diagnosis=dataclasses.replace(diag, calibration=str(path)))
+    del identifier
 
 
 def _primary(run: fdi.Run, primary: str) -> list[float]:
-    return [
-        e.time for e in run.events if e.kind == "detection" and e.detector == primary
-    ]
+    return [e.time for e in run.events if e.kind == "detection" and e.detector == primary]
 
 
 def _rms(x: np.ndarray) -> np.ndarray:
