@@ -1,6 +1,6 @@
 """Detector step cost: microseconds per online update and per run-step at batch 256 (prints JSON).
 
-Also times the offline pass (:meth:`Detector.run`) over 60 s at 1 kHz of one run
+Also times the offline pass (:meth:`BatchDetector.run`) over 60 s at 1 kHz of one run
 and of a batch of 16, and a calibration on 60 s of fault-free noise.
 """
 

@@ -7,6 +7,7 @@ The public API::
     faulty = scenario.replace(faults=(fdi.parse_fault("actuator_bias:joint=2,t=4,size=5"),))
     run = fdi.simulate(faulty, log_dir="out")
     run.metrics["diagnosis"], run.metrics["false_alarms"]
+    run = fdi.simulate(faulty, detectors=[MyDetector(margin=1.5)])   # a class of fdi.Detector
     same = fdi.load_run(run.path)
     data = fdi.datasets.open("out/small")          # a campaign's dataset
 
@@ -14,6 +15,8 @@ Subpackages: ``fdi.faults`` (the fault library), ``fdi.observers``, ``fdi.detect
 ``fdi.isolate``, ``fdi.monitor`` (the diagnosis in the loop), ``fdi.sim.calibration``,
 ``fdi.campaign``, ``fdi.datasets``, ``fdi.analysis``, ``fdi.identify`` (link inertias and joint
 friction from fault-free runs), ``fdi.ros2`` (joint states from ROS 2 recordings).
+The plugin registries, one API for the three families (:mod:`fdi.plugins`):
+``fdi.DETECTORS``, ``fdi.OBSERVERS``, ``fdi.FAULTS``.
 """
 
 from __future__ import annotations
@@ -25,15 +28,18 @@ from fdi import _interrupt  # noqa: F401
 from fdi._lazy import lazy_names
 from fdi._version import __version__
 from fdi.errors import FdiError
-from fdi.faults import FaultSpec, FaultType, parse_fault
+from fdi.faults import FAULTS, FaultSpec, FaultType, parse_fault
 from fdi.records import Event, Run, events_frame
 from fdi.robot import Robot, available_robots
 from fdi.scenario import Scenario, available_scenarios
 
 if TYPE_CHECKING:
     from fdi import datasets, identify, ros2
+    from fdi.detect.protocol import Detector
+    from fdi.detect.registry import DETECTORS
     from fdi.io import inspect_log, load_run, write_run
     from fdi.monitor.online import Monitor
+    from fdi.observers.registry import OBSERVERS
     from fdi.plugins import load_plugins
     from fdi.sim.fit import calibrate_scenario, fit
     from fdi.sim.fitted import Fitted, load_fitted
@@ -43,6 +49,9 @@ if TYPE_CHECKING:
 # detectors' scipy (about 1.5 s to import), the run logs mcap and protobuf, and
 # fdi.datasets pandas and pyarrow. Name -> the module that defines it.
 _LAZY = {
+    "DETECTORS": "fdi.detect.registry",
+    "Detector": "fdi.detect.protocol",
+    "OBSERVERS": "fdi.observers.registry",
     "Monitor": "fdi.monitor.online",
     "calibrate_scenario": "fdi.sim.fit",
     "fit": "fdi.sim.fit",
@@ -61,6 +70,10 @@ _SUBPACKAGES = ("datasets", "identify", "ros2")
 
 
 __all__ = [
+    "DETECTORS",
+    "FAULTS",
+    "OBSERVERS",
+    "Detector",
     "Event",
     "FaultSpec",
     "FaultType",

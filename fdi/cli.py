@@ -579,13 +579,13 @@ def _cmd_faults(args: argparse.Namespace) -> int:
 
 
 def _cmd_detectors(args: argparse.Namespace) -> int:
-    from fdi.detect import detector_entries
+    from fdi.detect import DETECTORS
 
     rows = {
         e.kind: f"watches {' + '.join(e.watches)}; statistic {e.statistic} ({e.unit}); "
         f"calibrated by {'the theory-or-tail fit' if e.fit is None else _qualname(e.fit)}"
         + (f"; {e.description}" if e.description else "")
-        for e in detector_entries()
+        for e in DETECTORS.entries()
     }
     return _print_listing(rows, args.json)
 

@@ -123,5 +123,10 @@ class OutputError(FdiError, OSError):
         self.cause = cause
 
 
-class PluginError(FdiError, ImportError):
-    """An installed plugin (an ``fdi.*`` entry point) that does not load or register."""
+class PluginError(ConfigError, ImportError):
+    """A plugin that does not load or register: an ``fdi.*`` entry point, or an entry refused.
+
+    A :class:`ConfigError` (a ``ValueError``) for a refused entry (a name taken, a
+    missing method, a wrong signature), and an ``ImportError`` for an entry point
+    that does not import.
+    """

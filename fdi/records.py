@@ -123,13 +123,13 @@ LABELS_CHANNEL = ChannelDecl(
     "fdi.FaultLabels",
     (SeriesDecl("labels", ("nv",), "1", "ground-truth fault code per joint", "code"),),
 )
-#: The momentum observer's residual (declared by :mod:`fdi.observers.table`).
+#: The momentum observer's residual (declared by :mod:`fdi.observers.registry`).
 MOMENTUM_CHANNEL = ChannelDecl(
     "/residual/momentum",
     "fdi.Residual",
     (SeriesDecl("residual", ("nv",), "N·m", "momentum-observer residual"),),
 )
-#: The Kalman observer's outputs (declared by :mod:`fdi.observers.table`).
+#: The Kalman observer's outputs (declared by :mod:`fdi.observers.registry`).
 KALMAN_CHANNEL = ChannelDecl(
     "/observer/kalman",
     "fdi.KalmanObserver",

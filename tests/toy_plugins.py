@@ -23,7 +23,7 @@ from fdi.detect import (
     CalibrationData,
     CalibrationMethod,
     CalibrationTarget,
-    Detector,
+    BatchDetector,
     DetectorEntry,
     NoiseModel,
     register_detector,
@@ -47,7 +47,7 @@ class PeakConfig:
     quantile: float = 0.9999
 
 
-class PeakDetector(Detector):
+class PeakDetector(BatchDetector):
     """Alarm while ``|z| > threshold``."""
 
     kind = "peak"

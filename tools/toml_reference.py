@@ -286,12 +286,12 @@ def scenario_sections() -> Iterator[str]:
 
 def detector_sections() -> Iterator[str]:
     """One table per registered detector kind, with the defaults a diagnosis gives it."""
-    from fdi.detect import detector_entries
+    from fdi.detect import DETECTORS
 
     symbolic = types.SimpleNamespace(
         nv=Symbol("the robot's joints, `nv`"), window=Symbol("`diagnosis.chi2_window`")
     )
-    for entry in detector_entries():
+    for entry in DETECTORS.entries():
         defaults = dict(entry.defaults(symbolic))
         intro = (
             f'`{{kind = "{entry.kind}", ...}}` in `diagnosis.detectors`: '

@@ -5,7 +5,7 @@ residuals, NIS; :mod:`fdi.io.runlog`) and, in ``run.metadata["diagnosis"]``, eac
 detector's calibration (configuration, noise model) with the observer warm-up and
 the minimum separation of events. :func:`replay_input` rebuilds from these the
 input one detector saw online; :func:`replay` runs the detector over many runs
-at once with the detector's own offline pass (:meth:`fdi.detect.Detector.run` on
+at once with the detector's own offline pass (:meth:`fdi.detect.BatchDetector.run` on
 the stacked series ``(n, B, channels)``), one pass per threshold, and turns the
 alarms into onset events exactly as the loop does
 (the onsets of :func:`fdi.detect.events.alarm_onsets` found on every run at once,
@@ -47,7 +47,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fdi.detect.base import Detector, DetectorTrace
+from fdi.detect.base import BatchDetector, DetectorTrace
 from fdi.detect.events import DetectionEvent
 from fdi.detect.record import Calibration
 from fdi.errors import ConfigError, LogFormatError
@@ -311,8 +311,8 @@ def replay_diagnosis(run: Run) -> tuple[Detections, list[IsolationEvent]]:
     from fdi.detect.calibration_set import CalibrationSet
     from fdi.monitor.watch import watch_series
     from fdi.monitor.wiring import CONSISTENCY
+    from fdi.observers.registry import OBSERVERS
     from fdi.observers.sensor_model import SensorNoise
-    from fdi.observers.table import observer_entry
     from fdi.robot_of_run import run_robot
     from fdi.scenario import Integrator, Scenario
     from fdi.sim.prepare import load_model
@@ -338,7 +338,7 @@ def replay_diagnosis(run: Run) -> tuple[Detections, list[IsolationEvent]]:
     calibration = CalibrationSet(
         robot=nominal.name, dt=dt, nv=nominal.nv, fingerprint="", detectors=detectors
     )
-    names = [out.name for o in spec.observers for out in observer_entry(o).outputs]
+    names = [out.name for o in spec.observers for out in OBSERVERS.get(o).outputs]
     series = {}
     for name in (*names, CONSISTENCY.name):
         a = getattr(run, name, None) if hasattr(run, name) else run.observed.get(name)
@@ -434,7 +434,7 @@ def _events_by_run(
     return out
 
 
-def _detector(inp: ReplayInput, value: float | None, factor: float) -> Detector:
+def _detector(inp: ReplayInput, value: float | None, factor: float) -> BatchDetector:
     """The calibrated detector, its threshold set to ``value`` or scaled by ``factor``."""
     cal = inp.calibration
     if value is None and factor == 1.0:

@@ -60,11 +60,11 @@ def residual_sigma(cal: CalibrationSet, detector: str | None = None) -> tuple[np
     Raises:
         ConfigError: When no detector of the set watches them.
     """
-    from fdi.detect.registry import detector_entry
+    from fdi.detect.registry import DETECTORS
 
     names = [detector] if detector is not None else list(cal.detectors)
     for name in names:
-        entry = detector_entry(name)
+        entry = DETECTORS.get(name)
         if tuple(entry.watches) != _WATCHED or name not in cal.detectors:
             continue
         scale = np.asarray(cal.detectors[name].noise.scale, dtype=np.float64)

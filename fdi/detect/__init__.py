@@ -13,11 +13,13 @@ calibration is saved to a TOML or JSON file that later runs reuse::
     trace = det.run(residual)            # (n, nv) -> alarms, statistic
     events = trace.events(min_separation=0.5)
 
-The detector kinds form one table (:mod:`fdi.detect.registry`; the shipped
-entries in :mod:`fdi.detect.kinds`): each entry declares its configuration and
-detector classes, the diagnosis outputs it watches, its fitting function and
-its statistic. :func:`register_detector` adds one; :func:`check_detector` runs
-the family's conformance rules on it. Calibration files share one format
+The detector kinds form one registry (:data:`DETECTORS`, :mod:`fdi.detect.registry`;
+the shipped entries in :mod:`fdi.detect.kinds`): each entry declares its
+configuration and detector classes, the diagnosis outputs it watches, its
+fitting function and its statistic. A detector of your own is one class of the
+detector protocol (:class:`Detector`, :mod:`fdi.detect.protocol`), passed as an
+object or registered with ``DETECTORS.register``; :func:`check_detector` runs
+the family's conformance rules on a registered kind. Calibration files share one format
 (:mod:`fdi.detect.record` for one detector, :mod:`fdi.detect.calibration_set`
 for a scenario family's set).
 """
@@ -30,7 +32,7 @@ from fdi._lazy import lazy_names
 
 if TYPE_CHECKING:
     from fdi.detect.arl import ArlMethod, cusum_arl, cusum_arl_one_sided, cusum_threshold_for_arl
-    from fdi.detect.base import DetectionEvent, Detector, DetectorKind, DetectorTrace
+    from fdi.detect.base import BatchDetector, DetectionEvent, DetectorTrace
     from fdi.detect.calibration_set import CalibrationSet
     from fdi.detect.check import check_detector
     from fdi.detect.chi2 import Chi2Config, Chi2Detector
@@ -46,6 +48,7 @@ if TYPE_CHECKING:
     from fdi.detect.glr import GlrConfig, GlrDetector
     from fdi.detect.kinds import SHIPPED
     from fdi.detect.noise import NoiseModel
+    from fdi.detect.protocol import Detector
     from fdi.detect.rates import RateEstimate, poisson_interval
     from fdi.detect.record import (
         Calibration,
@@ -53,15 +56,7 @@ if TYPE_CHECKING:
         CalibrationMethod,
         CalibrationTarget,
     )
-    from fdi.detect.registry import (
-        DetectorContext,
-        DetectorEntry,
-        Registration,
-        detector_entries,
-        detector_entry,
-        detector_kinds,
-        register_detector,
-    )
+    from fdi.detect.registry import DETECTORS, DetectorContext, DetectorEntry
     from fdi.detect.threshold import ThresholdConfig, ThresholdDetector
 
 #: Name -> its module, imported on first access: importing one piece of fdi.detect
@@ -78,18 +73,18 @@ _LAZY = {
     "CusumConfig": "fdi.detect.cusum",
     "CusumDetector": "fdi.detect.cusum",
     "DetectionEvent": "fdi.detect.base",
-    "Detector": "fdi.detect.base",
+    "BatchDetector": "fdi.detect.base",
+    "DETECTORS": "fdi.detect.registry",
+    "Detector": "fdi.detect.protocol",
     "DetectorConfig": "fdi.detect.factory",
     "DetectorContext": "fdi.detect.registry",
     "DetectorEntry": "fdi.detect.registry",
-    "DetectorKind": "fdi.detect.base",
     "DetectorTrace": "fdi.detect.base",
     "GlrConfig": "fdi.detect.glr",
     "GlrDetector": "fdi.detect.glr",
     "NoiseModel": "fdi.detect.noise",
     "OnsetTracker": "fdi.detect.events",
     "RateEstimate": "fdi.detect.rates",
-    "Registration": "fdi.detect.registry",
     "SHIPPED": "fdi.detect.kinds",
     "ThresholdConfig": "fdi.detect.threshold",
     "ThresholdDetector": "fdi.detect.threshold",
@@ -102,21 +97,20 @@ _LAZY = {
     "cusum_threshold_for_arl": "fdi.detect.arl",
     "detector_config_from_dict": "fdi.detect.factory",
     "detector_config_to_dict": "fdi.detect.factory",
-    "detector_entries": "fdi.detect.registry",
-    "detector_entry": "fdi.detect.registry",
-    "detector_kinds": "fdi.detect.registry",
     "make_detector": "fdi.detect.factory",
     "poisson_interval": "fdi.detect.rates",
-    "register_detector": "fdi.detect.registry",
 }
 
 
 __all__ = [
+    "DETECTORS",
+    "SHIPPED",
     "ArlMethod",
+    "BatchDetector",
     "Calibration",
     "CalibrationData",
-    "CalibrationSet",
     "CalibrationMethod",
+    "CalibrationSet",
     "CalibrationTarget",
     "Chi2Config",
     "Chi2Detector",
@@ -127,15 +121,12 @@ __all__ = [
     "DetectorConfig",
     "DetectorContext",
     "DetectorEntry",
-    "DetectorKind",
     "DetectorTrace",
     "GlrConfig",
     "GlrDetector",
     "NoiseModel",
     "OnsetTracker",
     "RateEstimate",
-    "Registration",
-    "SHIPPED",
     "ThresholdConfig",
     "ThresholdDetector",
     "alarm_events",
@@ -147,12 +138,8 @@ __all__ = [
     "cusum_threshold_for_arl",
     "detector_config_from_dict",
     "detector_config_to_dict",
-    "detector_entries",
-    "detector_entry",
-    "detector_kinds",
     "make_detector",
     "poisson_interval",
-    "register_detector",
 ]
 
 __getattr__, __dir__ = lazy_names(__name__, _LAZY, __all__)

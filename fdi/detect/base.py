@@ -10,14 +10,13 @@ each of ``B`` runs at once::
 Each channel is first normalised, ``z = (r - offset) / scale``
 (:class:`~fdi.detect.noise.NoiseModel`; the identity when none is given), then
 the detector updates its decision statistic ``s`` and raises an alarm where
-``s > h``. :meth:`Detector.run` does the same over a whole series ``(n, nv)`` or
+``s > h``. :meth:`BatchDetector.run` does the same over a whole series ``(n, nv)`` or
 ``(n, B, nv)`` and returns exactly the alarms of the online loop.
 """
 
 from __future__ import annotations
 
 import abc
-import enum
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -27,21 +26,12 @@ from numpy.typing import ArrayLike, NDArray
 from fdi.detect.events import DetectionEvent, alarm_events
 from fdi.detect.noise import NoiseModel, as_series
 
-__all__ = ["DetectionEvent", "Detector", "DetectorKind", "DetectorTrace"]
-
-
-class DetectorKind(enum.Enum):
-    """The detectors of :mod:`fdi.detect`."""
-
-    THRESHOLD = "threshold"
-    CUSUM = "cusum"
-    GLR = "glr"
-    CHI2 = "chi2"
+__all__ = ["BatchDetector", "DetectionEvent", "DetectorTrace"]
 
 
 @dataclass(frozen=True)
 class DetectorTrace:
-    """A detector's output over a whole series (see :meth:`Detector.run`).
+    """A detector's output over a whole series (see :meth:`BatchDetector.run`).
 
     Attributes:
         detector: Name of the detector.
@@ -98,7 +88,7 @@ class DetectorTrace:
         return self.events_by_run(min_separation=min_separation, joints=joints)[0]
 
 
-class Detector(abc.ABC):
+class BatchDetector(abc.ABC):
     """A batched, stateful change detector on ``nv`` channels.
 
     Subclasses implement :meth:`_reset_state` and :meth:`_step` on the
@@ -114,15 +104,15 @@ class Detector(abc.ABC):
         time: Time of the last :meth:`update`, s.
     """
 
-    #: Its kind: a :class:`DetectorKind` for the shipped detectors, or a registered name.
-    kind: ClassVar[DetectorKind | str]
+    #: Its kind: its name in the detector registry (:data:`fdi.DETECTORS`).
+    kind: ClassVar[str]
 
     def __init__(
         self, *, noise: NoiseModel | None = None, dt: float = 1e-3, name: str | None = None
     ) -> None:
         if not (isinstance(dt, int | float) and dt > 0):
             raise ValueError(f"dt must be > 0 s, got {dt!r}")
-        self.name = name if name is not None else str(getattr(self.kind, "value", self.kind))
+        self.name = name if name is not None else self.kind
         self.dt = float(dt)
         self.noise = noise
         self.batch = 0

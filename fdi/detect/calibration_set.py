@@ -79,14 +79,14 @@ class CalibrationSet:
         false alarms per hour, and the calibration that replays it
         (:mod:`fdi.analysis.replay`).
         """
-        from fdi.detect.registry import detector_entry
+        from fdi.detect.registry import DETECTORS
 
         out = {}
         for name in names:
             cal = self.detectors[name]
             det = cal.make_detector(name=name)
             det.reset(1, cal.nv)
-            entry = detector_entry(name)
+            entry = DETECTORS.get(name)
             out[name] = {
                 "watches": list(entry.watches),
                 "statistic": entry.statistic,

@@ -5,7 +5,7 @@ runs it on a seeded series (white noise with a mean shift half way, a missing
 sample, on ``channels`` channels of a batch of runs), and checks that
 
 - the online loop (``reset`` then one ``update`` per sample) and the offline
-  twin (:meth:`~fdi.detect.base.Detector.run`) give the same alarms and
+  twin (:meth:`~fdi.detect.base.BatchDetector.run`) give the same alarms and
   statistic, bit for bit;
 - each run gives the same result alone as inside the batch (batch-invariant);
 - the same seed gives the same result (deterministic), and a missing (NaN)
@@ -22,10 +22,10 @@ from typing import Any
 
 import numpy as np
 
-from fdi.detect.base import Detector
+from fdi.detect.base import BatchDetector
 from fdi.detect.fitting import calibrate
 from fdi.detect.record import Calibration, CalibrationTarget
-from fdi.detect.registry import DetectorContext, DetectorEntry, detector_entry
+from fdi.detect.registry import DETECTORS, DetectorContext, DetectorEntry
 from fdi.errors import ConformanceError
 
 __all__ = ["check_detector", "sample_input"]
@@ -68,15 +68,15 @@ def check_detector(
     Raises:
         ConformanceError: Naming the kind and the rule it breaks.
     """
-    entry = detector_entry(kind) if isinstance(kind, str) else kind
+    entry = DETECTORS.get(kind) if isinstance(kind, str) else kind
     name = entry.kind
     config = entry.make_config(DetectorContext(nv=nv))
     x = sample_input(entry, seed=seed)
     n, batch, channels = x.shape
 
-    def make() -> Detector:
+    def make() -> BatchDetector:
         cls: Any = entry.detector
-        det: Detector = cls(config, dt=1e-3)
+        det: BatchDetector = cls(config, dt=1e-3)
         return det
 
     det = make()

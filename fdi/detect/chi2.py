@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fdi._fields import ALLOW_INF, validated
-from fdi.detect.base import Detector, DetectorKind
+from fdi.detect.base import BatchDetector
 from fdi.detect.noise import NoiseModel
 from fdi.errors import ConfigError
 
@@ -48,7 +48,7 @@ class Chi2Config:
             from ``false_alarm_probability`` (set by an empirical calibration).
     """
 
-    kind: ClassVar[DetectorKind] = DetectorKind.CHI2
+    kind: ClassVar[str] = "chi2"
 
     false_alarm_probability: float = 1e-6
     dof: int = 1
@@ -76,7 +76,7 @@ class Chi2Config:
         return float(stats.chi2.isf(self.false_alarm_probability, self.dof * self.window))
 
 
-class Chi2Detector(Detector):
+class Chi2Detector(BatchDetector):
     """Windowed χ² test on NIS channels.
 
     Args:
@@ -86,7 +86,7 @@ class Chi2Detector(Detector):
         name: Name reported in events (default ``"chi2"``).
     """
 
-    kind = DetectorKind.CHI2
+    kind = "chi2"
 
     def __init__(
         self,

@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from fdi._fields import ALLOW_INF, validated
 from fdi.detect._levels import Levels, check_levels, levels
-from fdi.detect.base import Detector, DetectorKind
+from fdi.detect.base import BatchDetector
 from fdi.detect.noise import NoiseModel
 from fdi.errors import ConfigError
 
@@ -49,7 +49,7 @@ class CusumConfig:
         reset: Restart both sums from 0 after an alarm.
     """
 
-    kind: ClassVar[DetectorKind] = DetectorKind.CUSUM
+    kind: ClassVar[str] = "cusum"
 
     shift: float = 1.0
     drift: float | None = None
@@ -69,7 +69,7 @@ class CusumConfig:
         return self.shift / 2.0 if self.drift is None else self.drift
 
 
-class CusumDetector(Detector):
+class CusumDetector(BatchDetector):
     """Two-sided CUSUM per channel.
 
     Args:
@@ -83,7 +83,7 @@ class CusumDetector(Detector):
         lower: ``S⁻`` after the last update, ``(B, nv)``.
     """
 
-    kind = DetectorKind.CUSUM
+    kind = "cusum"
 
     def __init__(
         self,

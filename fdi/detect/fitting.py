@@ -63,7 +63,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fdi.detect.arl import ArlMethod, cusum_arl, cusum_threshold_for_arl
-from fdi.detect.base import DetectorKind
 from fdi.detect.chi2 import Chi2Config
 from fdi.detect.cusum import CusumConfig
 from fdi.detect.events import alarm_onsets
@@ -75,7 +74,7 @@ from fdi.detect.record import (
     CalibrationMethod,
     CalibrationTarget,
 )
-from fdi.detect.registry import kind_name, make_detector
+from fdi.detect.registry import entry_for_config, make_detector
 from fdi.detect.tail import ChannelFit, fit_channel
 from fdi.detect.threshold import ThresholdConfig
 from fdi.errors import ConfigError, ShortDataError
@@ -129,13 +128,13 @@ def calibrate(
     n, batch, nv = x.shape
     if joint_names and len(joint_names) != nv:
         raise ValueError(f"joint_names must name {nv} channels, got {len(joint_names)}")
-    kind = type(detector).kind
+    kind = entry_for_config(detector).kind
     if isinstance(detector, Chi2Config):
         noise = NoiseModel.fit_nis(x, detector.dof, robust=target.robust)
     else:
         noise = NoiseModel.fit(x, robust=target.robust, quantum=quantum)
     z = noise.normalise(x)
-    rho = _lag1(z if kind is not DetectorKind.CHI2 else z - np.nanmean(z, axis=(0, 1)))
+    rho = _lag1(z if kind != "chi2" else z - np.nanmean(z, axis=(0, 1)))
     hours = n * batch * dt / _SECONDS_PER_HOUR
     lam = target.false_alarms_per_hour
     stat = make_detector(_with_threshold(detector, math.inf), noise=noise, dt=dt).run(x).statistic
@@ -148,7 +147,7 @@ def calibrate(
     if method is CalibrationMethod.THEORY and not isinstance(
         detector, (ThresholdConfig, Chi2Config, CusumConfig)
     ):
-        label = "the GLR" if kind is DetectorKind.GLR else f"detector {kind_name(kind)!r}"
+        label = "the GLR" if kind == "glr" else f"detector {kind!r}"
         raise ConfigError(
             f"{label} has no closed-form false-alarm rate; use 'empirical' or 'auto'",
             key="method",
@@ -260,7 +259,7 @@ def _theory(
         return _with_threshold(config, h), _SECONDS_PER_HOUR / (dt * arl0)
     if isinstance(config, Chi2Config):
         return dataclasses.replace(config, false_alarm_probability=c, threshold=None), per_channel
-    raise ConfigError(f"no theory for {kind_name(type(config).kind)}", key="method")
+    raise ConfigError(f"no theory for {entry_for_config(config).kind}", key="method")
 
 
 def _pooled_fit(
@@ -311,7 +310,7 @@ def _empirical(
                     pooled = _pooled_fit(rows, hours * nv, lam / nv, q, least)
                 except ValueError as e:
                     raise ShortDataError(
-                        f"{kind_name(type(config).kind)}: cannot be calibrated on "
+                        f"{entry_for_config(config).kind}: cannot be calibrated on "
                         f"{hours * 3600:.4g} s of fault-free data: {e}; raise "
                         "diagnosis.calibration_runs",
                         key="diagnosis.detectors",

@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from fdi._fields import ALLOW_INF, validated
 from fdi.detect._levels import Levels, check_levels, levels
-from fdi.detect.base import Detector, DetectorKind
+from fdi.detect.base import BatchDetector
 from fdi.detect.noise import NoiseModel
 from fdi.errors import ConfigError
 
@@ -52,7 +52,7 @@ class GlrConfig:
         reset: Clear the window after an alarm.
     """
 
-    kind: ClassVar[DetectorKind] = DetectorKind.GLR
+    kind: ClassVar[str] = "glr"
 
     window: int = 50
     threshold: Levels = field(default=12.0, metadata=ALLOW_INF)
@@ -64,7 +64,7 @@ class GlrConfig:
         check_levels(self.threshold)
 
 
-class GlrDetector(Detector):
+class GlrDetector(BatchDetector):
     """Sliding-window GLR for a mean change of unknown size, per channel.
 
     Args:
@@ -74,7 +74,7 @@ class GlrDetector(Detector):
         name: Name reported in events (default ``"glr"``).
     """
 
-    kind = DetectorKind.GLR
+    kind = "glr"
 
     def __init__(
         self,

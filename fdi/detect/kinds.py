@@ -1,4 +1,4 @@
-"""The shipped detector kinds, one table line each (see :mod:`fdi.detect.registry`).
+"""The shipped detector kinds, one registry entry each (see :mod:`fdi.detect.registry`).
 
 In a diagnosis the residual detectors watch the momentum residual (N·m) and the
 kinematic consistency residual (rad/s) of each joint, normalised to their
@@ -13,7 +13,7 @@ from __future__ import annotations
 from fdi.detect.chi2 import Chi2Config, Chi2Detector
 from fdi.detect.cusum import CusumConfig, CusumDetector
 from fdi.detect.glr import GlrConfig, GlrDetector
-from fdi.detect.registry import DetectorEntry, register_detector
+from fdi.detect.registry import DETECTORS, DetectorEntry
 from fdi.detect.threshold import ThresholdConfig, ThresholdDetector
 
 __all__ = ["SHIPPED"]
@@ -21,7 +21,7 @@ __all__ = ["SHIPPED"]
 _RESIDUALS = ("residual", "consistency")
 
 #: The detectors of the toolkit, in the order a diagnosis runs them by default.
-SHIPPED = (
+SHIPPED = DETECTORS.ship((
     DetectorEntry(
         "threshold", ThresholdConfig, ThresholdDetector, _RESIDUALS, "|z|", "σ",
         defaults=lambda ctx: {"debounce": 3},
@@ -42,7 +42,4 @@ SHIPPED = (
         defaults=lambda ctx: {"dof": ctx.nv, "window": ctx.window},
         description="windowed chi-squared test on the Kalman filter's NIS",
     ),
-)  # fmt: skip
-
-for _entry in SHIPPED:
-    register_detector(_entry)
+))  # fmt: skip

@@ -36,7 +36,7 @@ from fdi import _toml
 from fdi._config import from_dict, read_toml, to_dict
 from fdi._output import write_text
 from fdi.detect.arl import ArlMethod
-from fdi.detect.base import Detector
+from fdi.detect.base import BatchDetector
 from fdi.detect.factory import (
     DetectorConfig,
     detector_config_from_dict,
@@ -209,8 +209,8 @@ class Calibration:
         """Number of channels."""
         return self.noise.nv
 
-    def make_detector(self, *, name: str | None = None) -> Detector:
-        """The calibrated detector, ready for :meth:`~fdi.detect.base.Detector.reset`."""
+    def make_detector(self, *, name: str | None = None) -> BatchDetector:
+        """The calibrated detector, ready for :meth:`~fdi.detect.base.BatchDetector.reset`."""
         return make_detector(self.detector, noise=self.noise, dt=self.data.dt, name=name)
 
     def check(

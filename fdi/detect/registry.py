@@ -1,49 +1,48 @@
-"""The detector table: one entry per detector kind, the only place a kind is declared.
+"""The detector registry: one entry per detector kind, the only place a kind is declared.
 
 An entry says what the rest of the toolkit needs to know about a detector: its
-configuration class and detector class, the diagnosis outputs it watches, how it
-is calibrated, and the name and unit of its decision statistic. Validation of a
-scenario's ``diagnosis.detectors``, the calibration, the diagnosis's channel
-wiring, the CLI listings and the log all read the table::
+configuration (a frozen dataclass, or a class of the detector protocol, see
+:mod:`fdi.detect.protocol`) and batched detector class, the diagnosis outputs it
+watches, how it is calibrated, and the name and unit of its decision statistic.
+Validation of a scenario's ``diagnosis.detectors``, the calibration, the
+diagnosis's channel wiring, the CLI listings and the log all read the registry
+(:data:`DETECTORS`, also ``fdi.DETECTORS``, with the API of every plugin
+family, :class:`fdi.plugins.Registry`)::
 
-    entry = detector_entry("cusum")
+    entry = DETECTORS.get("cusum")
     entry.watches                      # ("residual", "consistency"): 2 nv channels
     config = entry.make_config(DetectorContext(nv=2), {"shift": 2.0})
 
-A new detector is one module (a config dataclass and a :class:`Detector`
-subclass) and one :func:`register_detector` call (the shipped ones are in
-:mod:`fdi.detect.kinds`). :func:`register_detector` returns a handle that
-undoes the registration, for plugins that live only as long as a test.
+A detector of your own is one class (:class:`fdi.Detector`), registered as it is
+(``DETECTORS.register(MyDetector)``); the shipped kinds are the entries of
+:mod:`fdi.detect.kinds`.
 """
 
 from __future__ import annotations
 
-import enum
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
 from fdi._config import from_dict
-from fdi._entry_points import load_group
-from fdi.detect.base import Detector
+from fdi.detect.base import BatchDetector
 from fdi.detect.noise import NoiseModel
-from fdi.errors import ConfigError
+from fdi.detect.protocol import Detector, entry_of, make_instance
+from fdi.errors import ConfigError, PluginError
+from fdi.plugins import Registry
 
 if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
     from fdi.detect.record import Calibration, CalibrationTarget
 
 __all__ = [
+    "DETECTORS",
     "DetectorContext",
     "DetectorEntry",
     "FitFunction",
-    "Registration",
-    "detector_entries",
-    "detector_entry",
-    "detector_kinds",
     "entry_for_config",
-    "kind_name",
     "make_detector",
-    "register_detector",
 ]
 
 
@@ -60,6 +59,7 @@ class FitFunction(Protocol):
         robot: str,
         joint_names: tuple[str, ...],
         source: str,
+        quantum: ArrayLike | None = None,
     ) -> Calibration:
         """Fit ``detector``'s threshold on the fault-free series ``residuals (n, B, c)``."""
         ...
@@ -88,9 +88,11 @@ class DetectorEntry:
 
     Attributes:
         kind: Its name in scenario files, calibration files and events (e.g. ``"cusum"``).
-        config: The frozen configuration dataclass (its ``threshold`` is calibrated).
-        detector: The :class:`Detector` subclass, built as ``detector(config, noise=,
-            dt=, name=)``.
+        config: The frozen configuration dataclass (its ``threshold`` is calibrated),
+            or a class of the detector protocol (:class:`fdi.Detector`), whose
+            instances are the configuration.
+        detector: The :class:`BatchDetector` subclass, built as ``detector(config, noise=,
+            dt=, name=)`` (:class:`~fdi.detect.protocol.ProtocolDetector` for the protocol).
         watches: Diagnosis outputs it watches, concatenated channel-wise: per-joint
             outputs give ``nv`` channels each (``("residual", "consistency")``: the
             momentum and consistency residuals, ``2 nv`` channels), a scalar output
@@ -105,7 +107,7 @@ class DetectorEntry:
 
     kind: str
     config: type
-    detector: type[Detector]
+    detector: type[BatchDetector]
     watches: tuple[str, ...]
     statistic: str
     unit: str
@@ -128,95 +130,27 @@ class DetectorEntry:
             ConfigError: On an unknown or bad option, naming its key path.
         """
         table = {**self.defaults(ctx), **dict(options or {})}
+        if isinstance(self.config, type) and issubclass(self.config, Detector):
+            return make_instance(self.config, table, key=key)
         return from_dict(self.config, table, key=key)
 
 
-#: The table, by kind, in registration order.
-_TABLE: dict[str, DetectorEntry] = {}
-
-
-@dataclass
-class Registration:
-    """A registered entry; :meth:`undo` (or leaving its ``with`` block) removes it again."""
-
-    entry: DetectorEntry
-    _previous: DetectorEntry | None = field(default=None, repr=False)
-
-    def undo(self) -> None:
-        """Remove the entry (restoring the one it replaced, if any)."""
-        if _TABLE.get(self.entry.kind) is self.entry:
-            del _TABLE[self.entry.kind]
-            if self._previous is not None:
-                _TABLE[self.entry.kind] = self._previous
-
-    def __enter__(self) -> DetectorEntry:
-        return self.entry
-
-    def __exit__(self, *exc: object) -> None:
-        self.undo()
-
-
-def register_detector(entry: DetectorEntry, *, replace: bool = False) -> Registration:
-    """Add ``entry`` to the table.
-
-    Args:
-        entry: The detector kind.
-        replace: Allow replacing an entry of the same kind.
-
-    Raises:
-        ConfigError: If the kind, or its configuration class, is registered already.
-    """
-    previous = _TABLE.get(entry.kind)
-    if previous is not None and not replace:
-        raise ConfigError(f"detector {entry.kind!r} is registered already", key="kind")
-    for other in _TABLE.values():
+def _admit(item: Any, registry: Registry[DetectorEntry]) -> DetectorEntry:
+    """A :class:`DetectorEntry`, or the entry of a class of the detector protocol, checked."""
+    entry = item if isinstance(item, DetectorEntry) else entry_of(item)
+    for other in registry.entries():
         if other.config is entry.config and other.kind != entry.kind:
-            raise ConfigError(
-                f"{entry.config.__name__} is the configuration of {other.kind!r} already",
-                key="config",
+            raise PluginError(
+                f"detector {entry.kind!r}: {entry.config.__name__} is the configuration of "
+                f"{other.kind!r} already"
             )
-    _TABLE[entry.kind] = entry
-    return Registration(entry, previous)
-
-
-def detector_kinds() -> tuple[str, ...]:
-    """The registered kinds, in registration order."""
-    return tuple(_TABLE)
-
-
-def detector_entries() -> tuple[DetectorEntry, ...]:
-    """The registered entries, in registration order."""
-    return tuple(_TABLE.values())
-
-
-def detector_entry(kind: str, *, key: str = "kind", source: str = "") -> DetectorEntry:
-    """The entry of ``kind``.
-
-    Raises:
-        ConfigError: On an unknown kind, listing the registered ones.
-    """
-    entry = _TABLE.get(kind) if isinstance(kind, str) else None
-    if entry is None and isinstance(kind, str) and load_detector_plugins():
-        entry = _TABLE.get(kind)
-    if entry is None:
-        raise ConfigError(
-            f"unknown detector {kind!r}; valid: {', '.join(map(repr, _TABLE))}",
-            key=key,
-            source=source,
-        )
     return entry
 
 
-def load_detector_plugins() -> tuple[str, ...]:
-    """Register the detectors of the ``fdi.detectors`` entry points (the first call only).
-
-    Returns:
-        The names of the entry points registered by this call.
-
-    Raises:
-        PluginError: An entry point that does not import or register.
-    """
-    return load_group("fdi.detectors", register_detector, DetectorEntry)
+#: The detector kinds, by name, in registration order (the shipped ones first).
+DETECTORS: Registry[DetectorEntry] = Registry(
+    "detector", "fdi.detectors", name_of=lambda e: e.kind, admit=_admit
+)
 
 
 def entry_for_config(config: object) -> DetectorEntry:
@@ -225,15 +159,10 @@ def entry_for_config(config: object) -> DetectorEntry:
     Raises:
         TypeError: If no registered kind has this configuration class.
     """
-    for entry in _TABLE.values():
+    for entry in DETECTORS.entries():
         if type(config) is entry.config:
             return entry
     raise TypeError(f"not a detector configuration: {config!r}")
-
-
-def kind_name(kind: object) -> str:
-    """The name of a kind given as an enum member (``DetectorKind.CUSUM``) or a string."""
-    return str(kind.value) if isinstance(kind, enum.Enum) else str(kind)
 
 
 def make_detector(
@@ -242,7 +171,7 @@ def make_detector(
     noise: NoiseModel | None = None,
     dt: float = 1e-3,
     name: str | None = None,
-) -> Detector:
+) -> BatchDetector:
     """The detector for ``config`` (its kind is the one whose config class it is).
 
     Args:
@@ -254,3 +183,7 @@ def make_detector(
     entry = entry_for_config(config)
     cls: Any = entry.detector
     return cls(config, noise=noise, dt=dt, name=name if name is not None else entry.kind)
+
+
+# the shipped kinds, registered with the registry (they import it: last)
+from fdi.detect import kinds as _kinds  # noqa: E402, F401

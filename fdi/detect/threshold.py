@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from fdi._fields import ALLOW_INF, validated
 from fdi.detect._levels import Levels, check_levels, levels
-from fdi.detect.base import Detector, DetectorKind
+from fdi.detect.base import BatchDetector
 from fdi.detect.noise import NoiseModel
 from fdi.errors import ConfigError
 
@@ -46,7 +46,7 @@ class ThresholdConfig:
         hold: Samples the alarm stays on after the last exceeding run, >= 0.
     """
 
-    kind: ClassVar[DetectorKind] = DetectorKind.THRESHOLD
+    kind: ClassVar[str] = "threshold"
 
     threshold: Levels = field(default=5.0, metadata=ALLOW_INF)
     debounce: int = 1
@@ -60,7 +60,7 @@ class ThresholdConfig:
             raise ConfigError(f"must be >= 0 samples, got {self.hold}", key="hold")
 
 
-class ThresholdDetector(Detector):
+class ThresholdDetector(BatchDetector):
     """Alarm when ``debounce`` consecutive ``|z|`` exceed ``threshold``; hold it ``hold`` samples.
 
     Args:
@@ -70,7 +70,7 @@ class ThresholdDetector(Detector):
         name: Name reported in events (default ``"threshold"``).
     """
 
-    kind = DetectorKind.THRESHOLD
+    kind = "threshold"
 
     def __init__(
         self,

@@ -1,7 +1,7 @@
 """Fault library: the fault kinds, parsing, validation and a batched schedule for the loop.
 
 A fault type is declared once, as a :class:`FaultKind` entry (the shipped ones in
-:mod:`fdi.faults.table`, a new one through :func:`register_fault_kind`). A fault
+:mod:`fdi.faults.table`, a new one registered with :data:`FAULTS`). A fault
 is declared as a :class:`FaultSpec` (in a scenario's ``[[fault]]`` table, or on
 the command line as ``actuator_bias:joint=2,t=1.0,size=5``), validated against a
 robot and a run by :func:`validate_faults`, and applied by a
@@ -28,18 +28,13 @@ from fdi.faults.kinds import (
 )
 from fdi.faults.parse import fault_from_dict, format_fault, parse_fault, parse_faults
 from fdi.faults.plant import PlantChanges, friction_torque, payload_plant
-from fdi.faults.registry import (
-    decode_labels,
-    fault_codes,
-    register_fault_kind,
-    registered_fault_kind,
-    unregister_fault_kind,
-)
+from fdi.faults.registry import FAULTS, decode_labels, fault_codes
 from fdi.faults.schedule import LABEL_DTYPE, FaultSchedule
 from fdi.faults.spec import FRICTION_EPSILON, FaultSpec, SensorChannel, fault_keys
 from fdi.faults.validate import ResolvedFault, movable_links, step_index, validate_faults
 
 __all__ = [
+    "FAULTS",
     "FRICTION_EPSILON",
     "HEALTHY",
     "LABEL_DTYPE",
@@ -69,9 +64,6 @@ __all__ = [
     "parse_fault",
     "parse_faults",
     "payload_plant",
-    "register_fault_kind",
-    "registered_fault_kind",
     "step_index",
-    "unregister_fault_kind",
     "validate_faults",
 ]

@@ -1,16 +1,17 @@
-"""The fault kinds: one :class:`FaultKind` record per fault type, and the registry they live in.
+"""The fault kinds: one :class:`FaultKind` record per fault type, and the key of a registered one.
 
 A fault type is declared once, as a :class:`FaultKind` entry (the shipped ones in
-:mod:`fdi.faults.table`, a user's through
-:func:`fdi.faults.registry.register_fault_kind`): its class, its pinned label
+:mod:`fdi.faults.table`, a user's registered with
+:data:`fdi.faults.registry.FAULTS`, also ``fdi.FAULTS``): its class, its pinned label
 code, its keys with their units and meaning, its size rule, the family that
 injects it, the relative size its checks use, and its documentation. Parsing,
 validation, sizing, the schedule, campaign planning and ``fdi faults`` read the
 entry; nothing else names a type.
 
-:class:`FaultType` is the registry's key: ``FaultType("actuator_bias")`` or
-``FaultType.ACTUATOR_BIAS`` gives the member of a registered kind, and iterating
-``FaultType`` gives every registered type in code order, as an ``Enum`` would.
+:class:`FaultType` is the value of a fault's ``type``: ``FaultType("actuator_bias")``
+or ``FaultType.ACTUATOR_BIAS`` gives the key of a registered kind (its ``value`` is
+the kind's name), and iterating ``FaultType`` gives every registered type in code
+order.
 
 Label codes: 0 (:data:`HEALTHY`) is a healthy joint; every kind pins its own code
 in 1..127 (labels are ``int8``), which never changes once a dataset holds it, so
@@ -22,6 +23,7 @@ from __future__ import annotations
 import enum
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
+from importlib import import_module
 from typing import TYPE_CHECKING, Any, ClassVar, Literal, Protocol
 
 if TYPE_CHECKING:  # pragma: no cover - annotations only
@@ -41,7 +43,6 @@ __all__ = [
     "Target",
     "fault_kind",
     "fault_kinds",
-    "registered_kinds",
 ]
 
 #: Label code of a healthy joint.
@@ -192,30 +193,41 @@ class FaultKind:
         return f"{self.fault_class.value}; code {self.code}; keys {keys}{size}"
 
 
-# -- the registry ------------------------------------------------------------------------------
+# -- the key of a registered kind --------------------------------------------------------------
 
-_KINDS: dict[str, FaultKind] = {}  # name -> kind, registration order
 _MEMBERS: dict[str, FaultType] = {}  # name -> its key, kept so identity survives re-registration
-#: Called when a name is not registered, before it is refused: the loading of the
-#: ``fdi.faults`` entry points (:func:`fdi.faults.registry.load_fault_plugins` adds it).
-ON_UNKNOWN: list[Callable[[], object]] = []
+
+
+def _kinds() -> Mapping[str, FaultKind]:
+    """The registered kinds by name, in registration order (:data:`fdi.faults.registry.FAULTS`)."""
+    table: Mapping[str, FaultKind] = import_module("fdi.faults.registry").FAULTS.by_name
+    return table
+
+
+def _lookup(name: str) -> FaultKind | None:
+    """The registered kind ``name``, loading the ``fdi.faults`` entry points on the first miss."""
+    table = _kinds()
+    if name not in table:
+        import_module("fdi.faults.registry").FAULTS.load_plugins()
+    return table.get(name)
 
 
 class _FaultTypeMeta(type):
     """Makes the class :class:`FaultType` behave as an ``Enum`` of the registered kinds."""
 
     def __iter__(cls) -> Iterator[FaultType]:
-        return iter(sorted((_MEMBERS[n] for n in _KINDS), key=lambda m: _KINDS[m.value].code))
+        kinds = _kinds()
+        return iter(_member(k.name) for k in sorted(kinds.values(), key=lambda k: k.code))
 
     def __len__(cls) -> int:
-        return len(_KINDS)
+        return len(_kinds())
 
     def __contains__(cls, item: object) -> bool:
-        return isinstance(item, FaultType) and item.value in _KINDS
+        return isinstance(item, FaultType) and item.value in _kinds()
 
     def __getattr__(cls, attr: str) -> FaultType:
-        if attr.isupper() and attr.lower() in _KINDS:
-            return _MEMBERS[attr.lower()]
+        if attr.isupper() and attr.lower() in _kinds():
+            return _member(attr.lower())
         raise AttributeError(f"FaultType has no member {attr!r}")
 
 
@@ -223,8 +235,8 @@ class FaultType(metaclass=_FaultTypeMeta):
     """A registered fault type; ``value`` is its name in scenario files and on the CLI.
 
     ``FaultType("sensor_bias")``, ``FaultType.SENSOR_BIAS`` and ``list(FaultType)``
-    work as for an ``Enum``; the members are the kinds of the registry (see
-    :mod:`fdi.faults.kinds`), so a registered kind is a member too.
+    give the keys of the kinds of the registry (:data:`fdi.FAULTS`), shipped or
+    registered later alike.
     """
 
     __slots__ = ("value",)
@@ -233,12 +245,9 @@ class FaultType(metaclass=_FaultTypeMeta):
     def __new__(cls, value: object) -> FaultType:
         """The registered member named ``value`` (``ValueError`` if none is)."""
         name = value.value if isinstance(value, FaultType) else value
-        if isinstance(name, str) and name not in _KINDS:
-            for hook in ON_UNKNOWN:  # another package's kinds, loaded on the first miss
-                hook()
-        if isinstance(name, str) and name in _KINDS:
-            return _MEMBERS[name]
-        raise ValueError(f"unknown fault type {value!r}; valid: {', '.join(_KINDS)}")
+        if isinstance(name, str) and _lookup(name) is not None:
+            return _member(name)
+        raise ValueError(f"unknown fault type {value!r}; valid: {', '.join(_kinds())}")
 
     @property
     def name(self) -> str:
@@ -248,10 +257,10 @@ class FaultType(metaclass=_FaultTypeMeta):
     @property
     def kind(self) -> FaultKind:
         """The registry entry of this type."""
-        try:
-            return _KINDS[self.value]
-        except KeyError:
-            raise ValueError(f"fault type {self.value!r} is no longer registered") from None
+        kind = _kinds().get(self.value)
+        if kind is None:
+            raise ValueError(f"fault type {self.value!r} is no longer registered")
+        return kind
 
     @property
     def code(self) -> int:
@@ -275,9 +284,9 @@ class FaultType(metaclass=_FaultTypeMeta):
         Raises:
             ValueError: For 0 (healthy) or a code that names no type.
         """
-        for name, kind in _KINDS.items():
+        for name, kind in _kinds().items():
             if kind.code == code:
-                return _MEMBERS[name]
+                return _member(name)
         raise ValueError(f"label code {code} names no fault type; valid: {_code_ranges()}")
 
     def __repr__(self) -> str:
@@ -301,7 +310,7 @@ def _member(name: str) -> FaultType:
 
 def _code_ranges() -> str:
     """The codes in use, runs written ``a..b``."""
-    codes = sorted(k.code for k in _KINDS.values())
+    codes = sorted(k.code for k in _kinds().values())
     parts: list[str] = []
     i = 0
     while i < len(codes):
@@ -324,9 +333,4 @@ def fault_kind(fault_type: FaultType | str) -> FaultKind:
 
 def fault_kinds() -> tuple[FaultKind, ...]:
     """Every registered kind, in code order."""
-    return tuple(sorted(_KINDS.values(), key=lambda k: k.code))
-
-
-def registered_kinds() -> tuple[FaultKind, ...]:
-    """Every registered kind, in registration order (the order families of one stage apply)."""
-    return tuple(_KINDS.values())
+    return tuple(sorted(_kinds().values(), key=lambda k: k.code))

@@ -1,14 +1,15 @@
-"""Registering fault kinds, and decoding a run's labels with the codes its log carries.
+"""The fault kind registry, and decoding a run's labels with the codes its log carries.
 
 A new fault type is one module (its family, see :mod:`fdi.faults.family`) and
-one entry::
+one entry, registered with :data:`FAULTS` (also ``fdi.FAULTS``; the API of every
+plugin family, :class:`fdi.plugins.Registry`)::
 
-    from fdi.faults import FaultClass, FaultKind, register_fault_kind
-    register_fault_kind(FaultKind("torque_doubling", FaultClass.ACTUATOR, code=100,
-                                  family=DoublingFaults, keys=(...), ...))
+    from fdi.faults import FAULTS, FaultClass, FaultKind
+    FAULTS.register(FaultKind("torque_doubling", FaultClass.ACTUATOR, code=100,
+                              family=DoublingFaults, keys=(...), ...))
 
 after which it parses, validates, sizes, plans, runs, labels and lists like a
-shipped one. :func:`registered_fault_kind` registers one for a ``with`` block.
+shipped one (``with FAULTS.registered(kind):`` for a block).
 
 Every log's metadata holds ``fault_codes`` (:func:`fault_codes`: name -> code of
 every kind registered when the run was made), so :func:`decode_labels` reads a
@@ -19,27 +20,19 @@ from __future__ import annotations
 
 import dataclasses
 import re
-from collections.abc import Iterator, Mapping
-from contextlib import contextmanager
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-from fdi._entry_points import load_group
-from fdi.errors import ConfigError
+from fdi.errors import PluginError
 from fdi.faults import kinds as _k
 from fdi.faults.family import Stage
-from fdi.faults.kinds import MAX_CODE, FaultClass, FaultKind, FaultType
+from fdi.faults.kinds import MAX_CODE, FaultClass, FaultKind
 from fdi.faults.spec import FaultSpec
+from fdi.plugins import Registry
 
-__all__ = [
-    "HEALTHY_NAME",
-    "decode_labels",
-    "fault_codes",
-    "register_fault_kind",
-    "registered_fault_kind",
-    "unregister_fault_kind",
-]
+__all__ = ["FAULTS", "HEALTHY_NAME", "decode_labels", "fault_codes"]
 
 #: Name of label code 0 in decoded labels.
 HEALTHY_NAME = "healthy"
@@ -48,41 +41,41 @@ _SPEC_KEYS = {f.name for f in dataclasses.fields(FaultSpec)} - {"type", "t"}
 _TARGETS = ("joint", "link", "tool")
 
 
-def register_fault_kind(kind: FaultKind) -> FaultType:
-    """Add a fault kind to the registry; returns its :class:`FaultType` key.
+def _admit(kind: Any, registry: Registry[FaultKind]) -> FaultKind:
+    """``kind`` checked against the registry.
 
     Raises:
-        ConfigError: On a name or code already taken, a code outside 1..127 (0 is
+        PluginError: On a code already taken, a code outside 1..127 (0 is
             healthy), a key that is not a field of :class:`~fdi.faults.FaultSpec`,
             a family without a :class:`~fdi.faults.family.Stage`, or a bad target
             (each naming the entry's field and what would be valid).
     """
+    if not isinstance(kind, FaultKind):
+        raise PluginError(f"fault kind {kind!r}: names a {type(kind).__name__}, not a FaultKind")
     src = f"fault kind {kind.name!r}"
     if not (isinstance(kind.name, str) and _NAME.fullmatch(kind.name)):
-        raise ConfigError(
+        raise PluginError(
             f"expected a lower-case name ([a-z][a-z0-9_]*), got {kind.name!r}",
             key="name",
             source=src,
         )
-    if kind.name in _k._KINDS:
-        raise ConfigError("is already registered", key="name", source=src)
     if isinstance(kind.code, bool) or not isinstance(kind.code, int):
-        raise ConfigError(f"expected an integer, got {kind.code!r}", key="code", source=src)
+        raise PluginError(f"expected an integer, got {kind.code!r}", key="code", source=src)
     if not 1 <= kind.code <= MAX_CODE:
-        raise ConfigError(
+        raise PluginError(
             f"must be in 1..{MAX_CODE} (0 is healthy), got {kind.code}", key="code", source=src
         )
-    taken = {k.code: k.name for k in _k._KINDS.values()}
+    taken = {k.code: k.name for k in registry.entries() if k.name != kind.name}
     if kind.code in taken:
         free = min(c for c in range(1, MAX_CODE + 1) if c not in taken)
-        raise ConfigError(
+        raise PluginError(
             f"code {kind.code} is taken by {taken[kind.code]}; codes are pinned, take a free "
             f"one (the lowest is {free})",
             key="code",
             source=src,
         )
     if not isinstance(kind.fault_class, FaultClass):
-        raise ConfigError(
+        raise PluginError(
             f"expected a FaultClass, got {kind.fault_class!r}; valid: "
             + ", ".join(c.value for c in FaultClass),
             key="fault_class",
@@ -90,51 +83,32 @@ def register_fault_kind(kind: FaultKind) -> FaultType:
         )
     for key in kind.keys:
         if key.name not in _SPEC_KEYS:
-            raise ConfigError(
+            raise PluginError(
                 f"key {key.name!r} is not a fault key; valid: {', '.join(sorted(_SPEC_KEYS))}",
                 key="keys",
                 source=src,
             )
     if not isinstance(getattr(kind.family, "STAGE", None), Stage):
-        raise ConfigError(
+        raise PluginError(
             f"family {kind.family!r} has no STAGE; valid: "
             + ", ".join(f"Stage.{s.name}" for s in Stage),
             key="family",
             source=src,
         )
     if kind.target not in _TARGETS:
-        raise ConfigError(
+        raise PluginError(
             f"unknown target {kind.target!r}; valid: {', '.join(_TARGETS)}",
             key="target",
             source=src,
         )
-    _k._KINDS[kind.name] = kind
-    return _k._member(kind.name)
+    return kind
 
 
-def unregister_fault_kind(name: FaultType | str) -> FaultKind:
-    """Remove a kind from the registry (its :class:`FaultType` no longer resolves); returns it.
-
-    Raises:
-        ConfigError: For a name no registered kind has.
-    """
-    key = name.value if isinstance(name, FaultType) else name
-    if key not in _k._KINDS:
-        raise ConfigError(
-            f"no fault kind {key!r} is registered; registered: {', '.join(_k._KINDS)}",
-            key="name",
-        )
-    return _k._KINDS.pop(key)
-
-
-@contextmanager
-def registered_fault_kind(kind: FaultKind) -> Iterator[FaultType]:
-    """Register ``kind`` for the ``with`` block, then remove it (even on an error)."""
-    member = register_fault_kind(kind)
-    try:
-        yield member
-    finally:
-        _k._KINDS.pop(kind.name, None)
+#: The fault kinds, by name, in registration order (the order families of one stage
+#: apply; the shipped ones, :mod:`fdi.faults.table`, first).
+FAULTS: Registry[FaultKind] = Registry(
+    "fault kind", "fdi.faults", name_of=lambda k: k.name, admit=_admit
+)
 
 
 def fault_codes() -> dict[str, int]:
@@ -178,18 +152,3 @@ def decode_labels(labels: Any, codes: Mapping[str, int] | Any | None = None) -> 
             )
         out.append(names[code])
     return np.array(out, dtype=str)[inverse].reshape(arr.shape)
-
-
-def load_fault_plugins() -> tuple[str, ...]:
-    """Register the fault kinds of the ``fdi.faults`` entry points (the first call only).
-
-    Returns:
-        The names of the entry points registered by this call.
-
-    Raises:
-        PluginError: An entry point that does not import or register.
-    """
-    return load_group("fdi.faults", register_fault_kind, FaultKind)
-
-
-_k.ON_UNKNOWN.append(load_fault_plugins)

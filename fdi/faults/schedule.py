@@ -47,8 +47,8 @@ import numpy as np
 
 from fdi.errors import ConfigError
 from fdi.faults.family import FamilyContext, Items, Stage
-from fdi.faults.kinds import registered_kinds
 from fdi.faults.plant import PlantChanges
+from fdi.faults.registry import FAULTS
 from fdi.faults.spec import FaultSpec
 from fdi.faults.validate import ResolvedFault, validate_faults
 from fdi.robot import Robot
@@ -131,7 +131,7 @@ class FaultSchedule:
         self._families: list[Any] = []  # one per family with items, in registration order
         self._stage: dict[Stage, list[Any]] = {s: [] for s in Stage}
         present = {f.spec.type.value for _, f in ent}
-        kinds = [k for k in registered_kinds() if k.name in present]
+        kinds = [k for k in FAULTS.entries() if k.name in present]
         for family in dict.fromkeys(k.family for k in kinds):
             items = Items(ent, {k.name for k in kinds if k.family is family})
             if items.n:

@@ -73,7 +73,7 @@ from fdi.faults._families import (
     SensorFaults,
 )
 from fdi.faults.kinds import FaultClass, FaultKey, FaultKind, SizeRule
-from fdi.faults.registry import register_fault_kind
+from fdi.faults.registry import FAULTS
 from fdi.faults.spec import FaultSpec
 from fdi.robot import Robot
 
@@ -237,6 +237,4 @@ SHIPPED: tuple[FaultKind, ...] = (
                        "viscous = f τ_j / v_j", key="viscous"), _F,
               check=_some_friction, doc="tau_f = -(viscous v + coulomb tanh(v / epsilon))"),
 )  # fmt: skip
-
-for _kind in SHIPPED:
-    register_fault_kind(_kind)
+FAULTS.ship(SHIPPED)

@@ -29,7 +29,7 @@ threshold``                <name>_threshold``      threshold, at the first and l
 
 The diagnosis channels are derived from their declarations in
 :data:`fdi.records.DIAGNOSIS_CHANNELS`: the four above, one per further
-registered observer (:mod:`fdi.observers.table`), and one per detector of the
+registered observer (:mod:`fdi.observers.registry`), and one per detector of the
 run and its threshold (:func:`fdi.records.detector_channels`, from the detector
 table's ``watches``, ``statistic`` and ``unit``): e.g.
 ``/detector/cusum.residual[0]`` is the CUSUM statistic on joint 1's momentum

@@ -71,7 +71,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fdi.detect.base import DetectionEvent, Detector
+from fdi.detect.base import BatchDetector, DetectionEvent
 from fdi.detect.calibration_set import CalibrationSet
 from fdi.detect.events import OnsetTracker
 from fdi.errors import ConfigError
@@ -91,8 +91,8 @@ from fdi.monitor.wiring import (
     warmup_steps,
 )
 from fdi.observers.base import Observer, ObserverBank
+from fdi.observers.registry import OBSERVERS, ObserverContext
 from fdi.observers.sensor_model import SensorNoise
-from fdi.observers.table import ObserverContext, observer_entry
 from fdi.records import (
     NO_JOINT,
     ChannelDecl,
@@ -208,16 +208,16 @@ class BatchDiagnosis:
         self._bridge = bool(bridge)
         self._w = float(velocity_weight)
         self.spec, self.dt, self.nv, self.batch = spec, dt, nv, batch
-        # The observers of the table (fdi.observers.table), one model evaluation per step;
+        # The observers of the table (fdi.observers.registry), one model evaluation per step;
         # each declared output is recorded at every step into its own series.
         ctx = ObserverContext(nominal, dt, noise, spec)
-        observers = {name: observer_entry(name).build(ctx) for name in spec.observers}
+        observers = {name: OBSERVERS.get(name).build(ctx) for name in spec.observers}
         self._bank = ObserverBank(observers)
         self._bank.reset(batch)
         self.outputs: dict[str, np.ndarray] = {}
         self._record: list[tuple[np.ndarray, Observer, str]] = []
         for name, obs in observers.items():
-            entry = observer_entry(name)
+            entry = OBSERVERS.get(name)
             for out in entry.outputs:
                 shape = (n_steps, batch, nv) if out.dims == ("nv",) else (n_steps, batch)
                 self.outputs[out.name] = np.empty(shape)
@@ -269,7 +269,7 @@ class BatchDiagnosis:
         # every detector that watches the same outputs (see fdi.monitor.wiring).
         self._inputs: dict[tuple[str, ...], np.ndarray] = {}
         self._fill: list[tuple[np.ndarray, np.ndarray]] = []  # (buffer columns, series)
-        self._detectors: list[tuple[Detector, OnsetTracker, np.ndarray]] = []
+        self._detectors: list[tuple[BatchDetector, OnsetTracker, np.ndarray]] = []
         self._slots: list[DetectorSlot] = []
         self._statistics: list[np.ndarray] = []  # per detector, its statistic (n, B, channels)
         #: Each detector's alarms ``(n, B, channels)`` as it raised them, by name.
@@ -401,7 +401,7 @@ class BatchDiagnosis:
         steps ``0..n-1`` (``(n, B, nv)`` or ``(n, B)``, as :attr:`outputs` declares
         them), ``y_q``, ``y_v`` and ``tau_cmd`` ``(n, B, nv)`` what the isolator
         reads. Each detector runs its offline pass over its input from the warm-up
-        on (:meth:`fdi.detect.Detector.run`, equal to stepping it), then the onsets,
+        on (:meth:`fdi.detect.BatchDetector.run`, equal to stepping it), then the onsets,
         the validity check (``valid (n, B, nv)``, False for a lost measurement;
         ``None``: none) and the isolations are stepped as :meth:`step` steps them.
         The observers do not step; re-basing is not available here (it corrects the
@@ -483,7 +483,7 @@ class BatchDiagnosis:
     def _onsets(
         self,
         j: int,
-        det: Detector,
+        det: BatchDetector,
         tracker: OnsetTracker,
         alarms: np.ndarray,
         k: int,
@@ -594,7 +594,7 @@ class BatchDiagnosis:
         return r[b].copy()
 
     def _log_statistic(
-        self, spec: DiagnosisSpec, slot: DetectorSlot, det: Detector, n_steps: int
+        self, spec: DiagnosisSpec, slot: DetectorSlot, det: BatchDetector, n_steps: int
     ) -> None:
         """Record ``det``'s statistic at every step, and declare its log channel.
 

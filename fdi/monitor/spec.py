@@ -4,7 +4,7 @@ The ``[diagnosis]`` table of a scenario::
 
     [diagnosis]
     momentum_gain = 100.0                  # K of the momentum observer, 1/s
-    observers = ["momentum", "kalman"]     # from the observer table (fdi.observers.table)
+    observers = ["momentum", "kalman"]     # from the observer table (fdi.observers.registry)
     detectors = ["threshold", "cusum", {kind = "glr", window = 50}, "chi2"]   # kinds or tables
     primary = "cusum"                      # drives isolation and fault-tolerant control
     false_alarms_per_hour = 1.0            # calibration target
@@ -46,20 +46,20 @@ from typing import Any
 from fdi._fields import validated
 from fdi.detect.factory import detector_config_to_dict
 from fdi.detect.kinds import SHIPPED
-from fdi.detect.registry import DetectorContext, detector_entry, entry_for_config
+from fdi.detect.registry import DETECTORS, DetectorContext, entry_for_config
 from fdi.errors import ConfigError
 from fdi.monitor.adaptation import AdaptationSpec
 from fdi.monitor.identification_spec import IdentificationSpec
 from fdi.monitor.normalise import NormalisationSpec
 from fdi.monitor.rebase import RebaseSpec
 from fdi.observers.kalman import KalmanSpec
-from fdi.observers.table import SHIPPED_OBSERVERS, observer_names
+from fdi.observers.registry import OBSERVERS, SHIPPED_OBSERVERS
 
 __all__ = [
     "DETECTOR_KINDS",
     "MODEL_IDENTIFIED",
     "MODEL_NOMINAL",
-    "OBSERVERS",
+    "REQUIRED_OBSERVERS",
     "VALIDITY",
     "DetectorTable",
     "DiagnosisSpec",
@@ -71,7 +71,7 @@ __all__ = [
 DETECTOR_KINDS = tuple(e.kind for e in SHIPPED)
 #: The observers every diagnosis runs (isolation and fault tolerance read their
 #: outputs); ``diagnosis.observers`` may add registered ones.
-OBSERVERS = tuple(e.name for e in SHIPPED_OBSERVERS)
+REQUIRED_OBSERVERS = tuple(e.name for e in SHIPPED_OBSERVERS)
 #: ``diagnosis.model`` for the robot's own URDF model (the default).
 MODEL_NOMINAL = "nominal"
 #: ``diagnosis.model`` for a model identified on fault-free runs of the scenario's arm.
@@ -124,7 +124,7 @@ def _detector_item(item: Any, i: int, window: int) -> str | DetectorTable:
     """A ``detectors`` entry checked against the detector table: a kind name or a table."""
     key = f"detectors[{i}]"
     if isinstance(item, str):
-        detector_entry(item, key=key)
+        DETECTORS.get(item, key=key)
         return item
     if isinstance(item, Mapping):
         table = DetectorTable(item)
@@ -140,7 +140,7 @@ def _detector_item(item: Any, i: int, window: int) -> str | DetectorTable:
         table = DetectorTable(detector_config_to_dict(item))
     if "kind" not in table:
         raise ConfigError("required key is missing", key=f"{key}.kind")
-    entry = detector_entry(table["kind"], key=f"{key}.kind")
+    entry = DETECTORS.get(table["kind"], key=f"{key}.kind")
     entry.make_config(DetectorContext(nv=1, window=window), table.options(), key=key)
     return table.kind if not table.options() else table
 
@@ -202,7 +202,7 @@ class DiagnosisSpec:
             sensors have velocity noise (the Kalman filter's measurement noise).
         momentum_gain: Gain ``K`` of the momentum observer, 1/s (time constant 1/K).
         observers: Observers to run, by name in the observer table
-            (:mod:`fdi.observers.table`); must include :data:`OBSERVERS`.
+            (:mod:`fdi.observers.registry`); must include :data:`REQUIRED_OBSERVERS`.
         kalman: Disturbance model of the Kalman observer.
         detectors: Detectors to run: each a registered kind's name (its default
             settings) or a table with its ``kind`` and settings (a
@@ -243,7 +243,7 @@ class DiagnosisSpec:
 
     enabled: bool | None = None
     momentum_gain: float = 100.0
-    observers: tuple[str, ...] = OBSERVERS
+    observers: tuple[str, ...] = REQUIRED_OBSERVERS
     kalman: KalmanSpec = field(default_factory=KalmanSpec)
     detectors: tuple[Any, ...] = DETECTOR_KINDS
     primary: str = "cusum"
@@ -287,15 +287,11 @@ class DiagnosisSpec:
                 f"must be an integer >= 0, got {self.holdout_runs}", key="holdout_runs"
             )
         for i, name in enumerate(self.observers):
-            if name not in observer_names():
-                raise ConfigError(
-                    f"unknown observer {name!r}; valid: {', '.join(observer_names())}",
-                    key=f"observers[{i}]",
-                )
-        missing = [o for o in OBSERVERS if o not in self.observers]
+            OBSERVERS.get(name, key=f"observers[{i}]")
+        missing = [o for o in REQUIRED_OBSERVERS if o not in self.observers]
         if missing or len(set(self.observers)) != len(self.observers):
             raise ConfigError(
-                f"must list each observer once and include {', '.join(OBSERVERS)}; got "
+                f"must list each observer once and include {', '.join(REQUIRED_OBSERVERS)}; got "
                 f"{list(self.observers)}",
                 key="observers",
             )

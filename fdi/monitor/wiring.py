@@ -1,6 +1,6 @@
 """Which diagnosis outputs each detector watches, and fitting them all on fault-free series.
 
-A detector of the table (:mod:`fdi.detect.registry`) names the diagnosis outputs
+A detector of the registry (:mod:`fdi.detect.registry`) names the diagnosis outputs
 it watches; :func:`detector_slots` lays them out channel-wise for a robot: a
 per-joint output gives ``nv`` channels (joints ``1..nv``), a scalar one a single
 channel (joint 0). The residual detectors thus watch ``2 nv`` channels, the
@@ -26,10 +26,10 @@ import numpy as np
 from fdi.detect.calibration_set import CalibrationSet
 from fdi.detect.fitting import calibrate
 from fdi.detect.record import CalibrationTarget
-from fdi.detect.registry import DetectorContext, DetectorEntry, detector_entry
+from fdi.detect.registry import DETECTORS, DetectorContext, DetectorEntry
 from fdi.errors import ConfigError, ShortDataError
 from fdi.monitor.spec import DiagnosisSpec
-from fdi.observers.table import observer_entry
+from fdi.observers.registry import OBSERVERS
 from fdi.records import CONSISTENCY_CHANNEL, SeriesDecl, channel_label
 
 __all__ = [
@@ -51,7 +51,7 @@ CONSISTENCY = CONSISTENCY_CHANNEL.series[0]
 
 def diagnosis_outputs(spec: DiagnosisSpec) -> dict[str, SeriesDecl]:
     """Every output of the diagnosis ``spec`` runs, by name: its observers' and the consistency."""
-    out = {s.name: s for name in spec.observers for s in observer_entry(name).outputs}
+    out = {s.name: s for name in spec.observers for s in OBSERVERS.get(name).outputs}
     out[CONSISTENCY.name] = CONSISTENCY
     return out
 
@@ -119,7 +119,7 @@ def detector_slots(
     outputs = diagnosis_outputs(spec)
     out = []
     for i, name in enumerate(spec.detector_names):
-        entry = detector_entry(name)
+        entry = DETECTORS.get(name)
         joints: list[int] = []
         labels: list[str] = []
         for output in entry.watches:
@@ -227,6 +227,7 @@ def calibrate_series(
             robot=robot,
             joint_names=slot.channel_names,
             source=source,
+            quantum=channel_quanta(spec, slot, nv, dt, sensors or {}),
         )
     return CalibrationSet(
         robot=robot,

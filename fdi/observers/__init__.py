@@ -27,8 +27,8 @@ true torque ``tau_cmd + tau_ext``)::
 - :class:`BatchKalmanFilter`: filterpy's ``KalmanFilter`` vectorised over a batch,
   for any linear model.
 
-The observer table (:mod:`fdi.observers.table`) declares each observer a
-diagnosis can run and its outputs.
+The observer registry (:data:`OBSERVERS`, :mod:`fdi.observers.registry`) declares
+each observer a diagnosis can run and its outputs.
 
 Noise covariances come from :class:`SensorNoise` (``SensorNoise.from_spec(scenario.sensors)``).
 """
@@ -46,22 +46,19 @@ if TYPE_CHECKING:
     from fdi.observers.inverse_dynamics import InverseDynamicsConfig, InverseDynamicsResidual
     from fdi.observers.kalman import KalmanObserver, KalmanSpec
     from fdi.observers.momentum import MomentumForm, MomentumObserver, MomentumObserverConfig
-    from fdi.observers.sensor_model import SensorNoise
-    from fdi.observers.table import (
+    from fdi.observers.registry import (
+        OBSERVERS,
         SHIPPED_OBSERVERS,
         ObserverContext,
         ObserverEntry,
-        ObserverRegistration,
-        observer_entries,
-        observer_entry,
-        observer_names,
-        register_observer,
     )
+    from fdi.observers.sensor_model import SensorNoise
     from fdi.observers.terms import DynamicsTerms
 
 #: Name -> its module, imported on first access: importing one piece of fdi.observers
 #: (a scenario's table, say) does not load the whole package.
 _LAZY = {
+    "OBSERVERS": "fdi.observers.registry",
     "BatchKalmanFilter": "fdi.observers.batch_kf",
     "DynamicsTerms": "fdi.observers.terms",
     "InverseDynamicsConfig": "fdi.observers.inverse_dynamics",
@@ -73,21 +70,17 @@ _LAZY = {
     "MomentumObserverConfig": "fdi.observers.momentum",
     "Observer": "fdi.observers.base",
     "ObserverBank": "fdi.observers.base",
-    "ObserverContext": "fdi.observers.table",
-    "ObserverEntry": "fdi.observers.table",
-    "ObserverRegistration": "fdi.observers.table",
-    "SHIPPED_OBSERVERS": "fdi.observers.table",
+    "ObserverContext": "fdi.observers.registry",
+    "ObserverEntry": "fdi.observers.registry",
+    "SHIPPED_OBSERVERS": "fdi.observers.registry",
     "SensorNoise": "fdi.observers.sensor_model",
     "check_observer": "fdi.observers.check",
-    "observer_entries": "fdi.observers.table",
-    "observer_entry": "fdi.observers.table",
-    "observer_names": "fdi.observers.table",
-    "register_observer": "fdi.observers.table",
     "run_offline": "fdi.observers.base",
 }
 
 
 __all__ = [
+    "OBSERVERS",
     "SHIPPED_OBSERVERS",
     "BatchKalmanFilter",
     "DynamicsTerms",
@@ -102,13 +95,8 @@ __all__ = [
     "ObserverBank",
     "ObserverContext",
     "ObserverEntry",
-    "ObserverRegistration",
     "SensorNoise",
     "check_observer",
-    "observer_entries",
-    "observer_entry",
-    "observer_names",
-    "register_observer",
     "run_offline",
 ]
 

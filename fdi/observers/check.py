@@ -27,8 +27,8 @@ import numpy as np
 from fdi.errors import ConformanceError
 from fdi.observers.base import Observer, ObserverBank, run_offline
 from fdi.observers.kalman import KalmanSpec
+from fdi.observers.registry import OBSERVERS, ObserverContext, ObserverEntry
 from fdi.observers.sensor_model import SensorNoise
-from fdi.observers.table import ObserverContext, ObserverEntry, observer_entry
 from fdi.robot import Robot
 
 __all__ = ["check_observer", "sample_signals"]
@@ -91,7 +91,7 @@ def check_observer(
     Raises:
         ConformanceError: Naming the observer and the rule it breaks.
     """
-    entry = observer_entry(name) if isinstance(name, str) else name
+    entry = OBSERVERS.get(name) if isinstance(name, str) else name
     ctx = ObserverContext(
         robot,
         dt,

@@ -124,7 +124,7 @@ class RecordingDiagnosis:
         noise: The sensor noise the observers assumed.
         series: Observer outputs on the grid (residual, d_hat, d_std, nis, consistency).
         tau: The torque input ``(n, nv)``, N·m (held over lost points).
-        detections: Detector events, statistics and thresholds.
+        detections: BatchDetector events, statistics and thresholds.
         isolations: Isolation results, in time order.
         watch_from: First grid point the detectors watch (the warm-up, or ``nominal_until``).
         nominal_source: What the thresholds were fitted on, in words.

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from fdi._output import check_folder, replacing
-from fdi.detect.registry import detector_entry
+from fdi.detect.registry import DETECTORS
 from fdi.io import write_run
 from fdi.monitor.wiring import diagnosis_outputs, warmup_steps
 from fdi.records import NO_JOINT, Run, declare_channel, detector_channels
@@ -77,7 +77,7 @@ def _detector_series(res: RecordingDiagnosis) -> dict[str, np.ndarray]:
     decls = diagnosis_outputs(spec)
     out: dict[str, np.ndarray] = {}
     for name in spec.detector_names:
-        entry = detector_entry(name)
+        entry = DETECTORS.get(name)
         watched = tuple(decls[o] for o in entry.watches)
         channel, limit = detector_channels(name, watched, entry.statistic, entry.unit)
         declare_channel(channel, replace=True)

@@ -98,7 +98,7 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
         arrays["v_hat"] = result.row_series(result.v_hat, row, n)
     diag = result.diagnosis
     observed: dict[str, np.ndarray] = {}
-    if diag is not None:  # the series its observers declare (fdi.observers.table)
+    if diag is not None:  # the series its observers declare (fdi.observers.registry)
         for name in diag.logged:
             a = result.row_series(diag.outputs[name], row, n)
             if name in _RUN_FIELDS:

@@ -28,7 +28,7 @@ from typing import Any
 from fdi._config import to_dict
 from fdi._version import __version__
 from fdi.detect.calibration_set import CalibrationSet
-from fdi.detect.registry import detector_entry
+from fdi.detect.registry import DETECTORS
 from fdi.errors import ConfigError, ShortDataError
 from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL
 from fdi.monitor.wiring import calibrate_series
@@ -95,7 +95,7 @@ def fingerprint_parts(scenario: Scenario) -> dict[str, Any]:
     for name in _OPTIONAL_SECTIONS:  # left out at their defaults: older keys still hold
         if getattr(diag, name) == type(getattr(diag, name))():
             diag_table.pop(name, None)
-    kinds = [detector_entry(name) for name in diag.detector_names]
+    kinds = [DETECTORS.get(name) for name in diag.detector_names]
     parts = {
         "version": __version__,
         "robot": scenario.robot,

@@ -60,7 +60,7 @@ def calibration_context(scenario: Scenario, nv: int) -> dict[str, Any]:
 #: Keys of a model file that name runs (not compared).
 _RUN_NAMES = frozenset({"runs", "holdout_runs"})
 
-#: Detector settings a calibration sets (not compared).
+#: BatchDetector settings a calibration sets (not compared).
 _FITTED = frozenset({"threshold", "false_alarm_probability"})
 
 

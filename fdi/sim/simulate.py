@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, overload
 
 from fdi._output import check_folder, check_name
-from fdi.errors import ConfigError
+from fdi.detect.protocol import Detector
+from fdi.detect.registry import DETECTORS
+from fdi.errors import ConfigError, ConfigTypeError
 from fdi.io import write_run
 from fdi.records import Run
 from fdi.scenario import Scenario
@@ -30,6 +34,7 @@ def simulate(
     on_run: Callable[[Run], None] | None = None,
     cache: bool = True,
     fitted: Fitted | Sequence[Fitted] | None = None,
+    detectors: Sequence[Detector] = (),
 ) -> Run: ...
 
 
@@ -42,6 +47,7 @@ def simulate(
     on_run: Callable[[Run], None] | None = None,
     cache: bool = True,
     fitted: Fitted | Sequence[Fitted] | None = None,
+    detectors: Sequence[Detector] = (),
 ) -> list[Run]: ...
 
 
@@ -53,6 +59,7 @@ def simulate(
     on_run: Callable[[Run], None] | None = None,
     cache: bool = True,
     fitted: Fitted | Sequence[Fitted] | None = None,
+    detectors: Sequence[Detector] = (),
 ) -> Run | list[Run]:
     """Simulate one scenario or many, in lockstep batches, optionally logging each run.
 
@@ -83,6 +90,10 @@ def simulate(
         fitted: The scenarios' fit (:func:`fdi.fit`, :func:`fdi.load_fitted`): one
             for every scenario, or one per scenario in order; each must be the fit of
             its scenario (same fingerprint: any seed, name and faults).
+        detectors: Detectors of your own (instances of :class:`fdi.Detector`) run
+            after each scenario's ``diagnosis.detectors``, as if listed there with
+            their parameters; fitted in the calibration by their ``fit``. A class
+            not registered is registered for the call only.
 
     Returns:
         A :class:`~fdi.records.Run` for a single scenario, else a list in input order.
@@ -98,6 +109,58 @@ def simulate(
     else:
         single, items = False, list(scenarios)
     loaded = [s if isinstance(s, Scenario) else Scenario.load(s) for s in items]
+    with contextlib.ExitStack() as registered:
+        for cls in _classes(detectors):
+            registered.enter_context(DETECTORS.registered(cls))
+        if detectors:
+            loaded = [_with_detectors(s, detectors) for s in loaded]
+        runs = _simulate(loaded, log_dir, batch_size, on_run, cache, fitted)
+    return runs[0] if single else runs
+
+
+def _classes(detectors: Sequence[Detector]) -> list[type[Detector]]:
+    """The classes of ``detectors`` to register for a call (the others are registered already).
+
+    Raises:
+        ConfigError: For an item that is not a :class:`fdi.Detector` (a ``TypeError`` too).
+        PluginError: For a class whose name another registered detector has.
+    """
+    if isinstance(detectors, Detector) or not isinstance(detectors, Sequence):
+        raise ConfigTypeError(
+            f"must be a sequence of fdi.Detector instances, got {detectors!r}", key="detectors"
+        )
+    out: list[type[Detector]] = []
+    for i, d in enumerate(detectors):
+        if not isinstance(d, Detector):
+            raise ConfigTypeError(
+                f"expected an instance of an fdi.Detector subclass, got {d!r}",
+                key=f"detectors[{i}]",
+            )
+        cls = type(d)
+        if cls in out:
+            continue
+        if cls.kind() in DETECTORS and DETECTORS.get(cls.kind()).config is cls:
+            continue
+        out.append(cls)
+    return out
+
+
+def _with_detectors(scenario: Scenario, detectors: Sequence[Detector]) -> Scenario:
+    """``scenario`` with ``detectors`` after its own."""
+    diag = scenario.diagnosis
+    listed = (*diag.detectors, *detectors)
+    return scenario.replace(diagnosis=dataclasses.replace(diag, detectors=listed))
+
+
+def _simulate(
+    loaded: list[Scenario],
+    log_dir: str | Path | None,
+    batch_size: int,
+    on_run: Callable[[Run], None] | None,
+    cache: bool,
+    fitted: Fitted | Sequence[Fitted] | None,
+) -> list[Run]:
+    """:func:`simulate` of loaded scenarios, every run in input order."""
     if batch_size < 1:
         raise ValueError(f"batch_size must be >= 1, got {batch_size}")
     out_dir = Path(log_dir) if log_dir is not None else None
@@ -133,8 +196,7 @@ def simulate(
                 runs[i] = run
                 if on_run is not None:
                     on_run(run)
-    done = [r for r in runs if r is not None]
-    return done[0] if single else done
+    return [r for r in runs if r is not None]
 
 
 def _given(

@@ -17,7 +17,7 @@ from fdi.detect import (
     CusumConfig,
     CusumDetector,
     DetectionEvent,
-    Detector,
+    BatchDetector,
     GlrConfig,
     GlrDetector,
     NoiseModel,
@@ -38,7 +38,7 @@ from fdi.errors import ConfigError
 DT = 1e-3
 
 
-def run_lengths(det: Detector, batch: int, mean: float, cap: int, seed: int) -> np.ndarray:
+def run_lengths(det: BatchDetector, batch: int, mean: float, cap: int, seed: int) -> np.ndarray:
     """Samples to the first alarm of each of ``batch`` runs on N(mean, 1) input."""
     rng = np.random.default_rng(seed)
     det.reset(batch, 1)

@@ -1,4 +1,4 @@
-"""The observer table: one entry per observer a diagnosis can run, the only place it is declared.
+"""The observer registry: one entry per observer a diagnosis can run, the only place it is declared.
 
 An entry builds the observer for a diagnosis and declares its outputs: each a
 per-step series with its shape (per joint or one value), unit and description,
@@ -6,12 +6,14 @@ carried by one log channel (:class:`fdi.records.ChannelDecl`). The diagnosis
 records what its observers declare, and the run log's channels and
 :class:`~fdi.records.Run`'s series are derived from the declarations::
 
-    entry = observer_entry("kalman")
+    entry = OBSERVERS.get("kalman")
     [s.name for s in entry.outputs]        # ["d_hat", "d_std", "nis"]
 
 A new observer is one module (an :class:`~fdi.observers.base.Observer` whose
-attributes hold its outputs after each step) and one :func:`register_observer`
-call; the handle it returns undoes the registration.
+attributes hold its outputs after each step) and one entry, registered with
+:data:`OBSERVERS` (also ``fdi.OBSERVERS``; the API of every plugin family,
+:class:`fdi.plugins.Registry`); registering declares its log channel and
+unregistering withdraws it.
 """
 
 from __future__ import annotations
@@ -20,12 +22,12 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from fdi._entry_points import load_group
-from fdi.errors import ConfigError
+from fdi.errors import PluginError
 from fdi.observers.base import Observer
 from fdi.observers.kalman import KalmanObserver
 from fdi.observers.momentum import MomentumObserver, MomentumObserverConfig
 from fdi.observers.sensor_model import SensorNoise
+from fdi.plugins import Registry
 from fdi.records import (
     DIAGNOSIS_CHANNELS,
     KALMAN_CHANNEL,
@@ -37,16 +39,7 @@ from fdi.records import (
 )
 from fdi.robot import Robot
 
-__all__ = [
-    "SHIPPED_OBSERVERS",
-    "ObserverContext",
-    "ObserverEntry",
-    "ObserverRegistration",
-    "observer_entries",
-    "observer_entry",
-    "observer_names",
-    "register_observer",
-]
+__all__ = ["OBSERVERS", "SHIPPED_OBSERVERS", "ObserverContext", "ObserverEntry"]
 
 
 @dataclass(frozen=True)
@@ -97,81 +90,41 @@ class ObserverEntry:
         return self.attributes.get(output, output)
 
 
-_TABLE: dict[str, ObserverEntry] = {}
+#: Topics of the log channels the registry declared (a shipped channel is declared already).
+_DECLARED: set[str] = set()
 
 
-@dataclass
-class ObserverRegistration:
-    """A registered observer; :meth:`undo` (or leaving its ``with`` block) removes it."""
-
-    entry: ObserverEntry
-    declared: bool
-
-    def undo(self) -> None:
-        """Remove the entry and the log channel it declared."""
-        if _TABLE.get(self.entry.name) is self.entry:
-            del _TABLE[self.entry.name]
-            if self.declared:
-                withdraw_channel(self.entry.channel.topic)
-
-    def __enter__(self) -> ObserverEntry:
-        return self.entry
-
-    def __exit__(self, *exc: object) -> None:
-        self.undo()
+def _admit(item: object, registry: Registry[ObserverEntry]) -> ObserverEntry:
+    if not isinstance(item, ObserverEntry):
+        raise PluginError(f"observer {item!r}: names a {type(item).__name__}, not an ObserverEntry")
+    return item
 
 
-def register_observer(entry: ObserverEntry) -> ObserverRegistration:
-    """Add ``entry`` to the table and its outputs to the log and to :class:`~fdi.records.Run`.
-
-    Raises:
-        ConfigError: If the name is taken (a :class:`ValueError` too, as is the one
-            raised when the channel's topic or an output name is taken).
-    """
-    if entry.name in _TABLE:
-        raise ConfigError(f"observer {entry.name!r} is registered already", key="name")
-    declared = DIAGNOSIS_CHANNELS.get(entry.channel.topic) is not entry.channel
-    if declared:
-        declare_channel(entry.channel)
-    _TABLE[entry.name] = entry
-    return ObserverRegistration(entry, declared)
+def _declare(entry: ObserverEntry) -> None:
+    """Declare the entry's outputs: its log channel and series of a run (a topic taken: refused)."""
+    if DIAGNOSIS_CHANNELS.get(entry.channel.topic) is not entry.channel:
+        try:
+            declare_channel(entry.channel)
+        except ValueError as e:
+            raise PluginError(f"observer {entry.name!r}: {e}") from e
+        _DECLARED.add(entry.channel.topic)
 
 
-def observer_names() -> tuple[str, ...]:
-    """The registered observers, in registration order."""
-    return tuple(_TABLE)
+def _withdraw(entry: ObserverEntry) -> None:
+    if entry.channel.topic in _DECLARED:
+        _DECLARED.discard(entry.channel.topic)
+        withdraw_channel(entry.channel.topic)
 
 
-def observer_entries() -> tuple[ObserverEntry, ...]:
-    """The registered entries, in registration order."""
-    return tuple(_TABLE.values())
-
-
-def observer_entry(name: str) -> ObserverEntry:
-    """The entry of ``name``.
-
-    Raises:
-        ConfigError: On an unknown name, listing the registered ones.
-    """
-    if name not in _TABLE:
-        load_observer_plugins()
-    if name not in _TABLE:
-        raise ConfigError(
-            f"unknown observer {name!r}; valid: {', '.join(map(repr, _TABLE))}", key="observers"
-        )
-    return _TABLE[name]
-
-
-def load_observer_plugins() -> tuple[str, ...]:
-    """Register the observers of the ``fdi.observers`` entry points (the first call only).
-
-    Returns:
-        The names of the entry points registered by this call.
-
-    Raises:
-        PluginError: An entry point that does not import or register.
-    """
-    return load_group("fdi.observers", register_observer, ObserverEntry)
+#: The observers, by name, in registration order (the shipped ones first).
+OBSERVERS: Registry[ObserverEntry] = Registry(
+    "observer",
+    "fdi.observers",
+    name_of=lambda e: e.name,
+    admit=_admit,
+    added=_declare,
+    removed=_withdraw,
+)
 
 
 def _momentum(ctx: ObserverContext) -> Observer:
@@ -186,14 +139,11 @@ def _kalman(ctx: ObserverContext) -> Observer:
 
 #: The observers of the toolkit; a diagnosis runs both (the isolator reads the
 #: momentum residual and the NIS, fault-tolerant control the disturbance estimate).
-SHIPPED_OBSERVERS = (
+SHIPPED_OBSERVERS = OBSERVERS.ship((
     ObserverEntry(
         "momentum", _momentum, MOMENTUM_CHANNEL, description="generalised-momentum observer"
     ),
     ObserverEntry(
         "kalman", _kalman, KALMAN_CHANNEL, description="Kalman filter on momentum and disturbance"
     ),
-)
-
-for _entry in SHIPPED_OBSERVERS:
-    register_observer(_entry)
+))
