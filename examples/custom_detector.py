@@ -33,10 +33,12 @@ class Peak(fdi.Detector):
         self.margin = margin
 
     def fit(self, z: np.ndarray, dt: float, false_alarms_per_hour: float) -> Peak:
+        """H from the normalised fault-free residual z (n, runs, joints)."""
         self.threshold = self.margin * float(np.nanmax(np.abs(z)))
         return self
 
     def update(self, z: np.ndarray) -> np.ndarray:
+        """The statistic |z| of one sample (runs, joints)."""
         return np.abs(z)
 
 

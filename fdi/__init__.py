@@ -49,7 +49,7 @@ if TYPE_CHECKING:
 # detectors' scipy (about 1.5 s to import), the run logs mcap and protobuf, and
 # fdi.datasets pandas and pyarrow. Name -> the module that defines it.
 _LAZY = {
-    "DETECTORS": "fdi.detect.registry",
+    "DETECTORS": "fdi.detect.kinds",
     "Detector": "fdi.detect.protocol",
     "OBSERVERS": "fdi.observers.registry",
     "Monitor": "fdi.monitor.online",

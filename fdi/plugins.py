@@ -44,7 +44,7 @@ E = TypeVar("E")
 #: Entry point group -> the module and name of the family's registry.
 GROUPS = {
     "fdi.observers": ("fdi.observers.registry", "OBSERVERS"),
-    "fdi.detectors": ("fdi.detect.registry", "DETECTORS"),
+    "fdi.detectors": ("fdi.detect.kinds", "DETECTORS"),
     "fdi.faults": ("fdi.faults.registry", "FAULTS"),
 }
 
@@ -115,16 +115,22 @@ class Registry(Generic[E]):
         name = self._name_of(item)
         if not isinstance(name, str) or not name:
             raise PluginError(f"{self.family} {entry!r}: its name must be a non-empty string")
+        where = f"{self.family} {name!r}" + (
+            f" ({entry.__module__}.{entry.__qualname__})" if isinstance(entry, type) else ""
+        )
         if name in self._shipped:
             raise PluginError(
-                f"{self.family} {name!r} ({_label(entry)}): the name is taken by a shipped "
-                f"{self.family}; choose another than {', '.join(self.shipped)}"
+                f"is taken by a shipped {self.family}; choose another than "
+                + ", ".join(self.shipped),
+                key="name",
+                source=where,
             )
         previous = self._entries.get(name)
         if previous is not None and not replace:
             raise PluginError(
-                f"{self.family} {name!r} ({_label(entry)}): the name is registered already; "
-                "unregister it first or pass replace=True"
+                "is registered already; unregister it first or pass replace=True",
+                key="name",
+                source=where,
             )
         if previous is not None:
             self.unregister(name)
@@ -233,12 +239,6 @@ class Registry(Generic[E]):
                 raise PluginError(f"{_where(ep)}: {e}") from e
             done.append(ep.name)
         return tuple(done)
-
-
-def _label(entry: Any) -> str:
-    """``module.Class`` of a class, else the object's type."""
-    cls = entry if isinstance(entry, type) else type(entry)
-    return f"{cls.__module__}.{cls.__qualname__}"
 
 
 def registry(group: str) -> Registry[Any]:

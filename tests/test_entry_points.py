@@ -23,11 +23,11 @@ ROOT = Path(__file__).resolve().parents[1]
 PLUGIN = (ROOT / "examples" / "custom_detector.py").read_text()
 
 
-def _install(tmp: Path, name: str, entry_points: str) -> Path:
+def _install(tmp: Path, name: str, entry_points: str, module: str = PLUGIN) -> Path:
     """Build and pip-install a one-module package declaring ``entry_points``; its site folder."""
     src = tmp / f"{name}-src"
     src.mkdir()
-    (src / f"{name}.py").write_text(PLUGIN)
+    (src / f"{name}.py").write_text(module)
     (src / "pyproject.toml").write_text(
         textwrap.dedent(
             f"""\
@@ -72,7 +72,7 @@ def _fdi(site: Path, *args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
 def site(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp("plugin")
     return _install(
-        tmp, "toy_fdi_peak", '[project.entry-points."fdi.detectors"]\npeak = "toy_fdi_peak:PEAK"\n'
+        tmp, "toy_fdi_peak", '[project.entry-points."fdi.detectors"]\npeak = "toy_fdi_peak:Peak"\n'
     )
 
 
@@ -98,17 +98,30 @@ def test_an_installed_detector_is_listed_and_named_in_a_scenario(site, tmp_path)
     assert "'peak'" in done.stdout
 
 
-def test_a_plugin_that_is_no_entry_is_one_line_naming_it(tmp_path):
+#: A detector class without ``update``.
+BROKEN = PLUGIN + textwrap.dedent(
+    """
+
+    class NoUpdate(fdi.Detector):
+        def fit(self, z, dt, false_alarms_per_hour):
+            return self
+    """
+)
+
+
+def test_a_plugin_missing_a_method_is_one_line_naming_it(tmp_path):
     site = _install(
         tmp_path,
         "toy_fdi_bad",
-        '[project.entry-points."fdi.detectors"]\nbad = "toy_fdi_bad:PeakConfig"\n',
+        '[project.entry-points."fdi.detectors"]\nbad = "toy_fdi_bad:NoUpdate"\n',
+        BROKEN,
     )
     done = _fdi(site, "detectors", cwd=tmp_path)
     assert done.returncode == 2
     assert done.stderr.strip() == (
-        "fdi: error: entry point bad = 'toy_fdi_bad:PeakConfig' in group fdi.detectors of "
-        "package toy-fdi-bad 0.1: names a type, not a DetectorEntry"
+        "fdi: error: entry point bad = 'toy_fdi_bad:NoUpdate' in group fdi.detectors of "
+        "package toy-fdi-bad 0.1: detector toy_fdi_bad.NoUpdate: does not define update "
+        "(see fdi.Detector)"
     )
 
 

@@ -20,7 +20,7 @@ from fdi.campaign.spec import CampaignSpec, available_campaigns, load_campaign
 from fdi.control import ControllerSpec
 from fdi.control.pid_config import PIDConfig, SignalSource
 from fdi.detect.cusum import CusumConfig
-from fdi.detect.registry import DetectorContext, detector_entries
+from fdi.detect.registry import DETECTORS, DetectorContext
 from fdi.errors import ConfigError, ConfigTypeError, FdiError
 from fdi.faults.spec import FaultSpec
 from fdi.isolate.isolator import IsolatorConfig
@@ -49,7 +49,7 @@ def _samples() -> dict[type, Any]:
         _collect(Scenario.load(name), out)
     for name in available_campaigns():
         _collect(load_campaign(name), out)
-    for entry in detector_entries():
+    for entry in DETECTORS.entries():
         _collect(entry.make_config(DetectorContext(nv=2), {}), out)
     extra = (
         DisturbanceSpec(point=Injection.ACTUATOR, t=1.0, size=0.5, duration=0.5, joint=1),
@@ -139,7 +139,7 @@ def test_every_dataclass_a_scenario_or_campaign_holds_is_validated():
 
     walk(Scenario)
     walk(CampaignSpec)
-    for entry in detector_entries():
+    for entry in DETECTORS.entries():
         walk(entry.config)
     assert len(seen) >= 25
     assert sorted(c.__qualname__ for c in seen - set(SPECS)) == []

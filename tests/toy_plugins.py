@@ -19,22 +19,22 @@ from typing import Any
 import numpy as np
 
 from fdi.detect import (
+    DETECTORS,
+    BatchDetector,
     Calibration,
     CalibrationData,
     CalibrationMethod,
     CalibrationTarget,
-    BatchDetector,
     DetectorEntry,
     NoiseModel,
-    register_detector,
 )
 from fdi.detect.noise import as_series
 from fdi.observers import (
+    OBSERVERS,
     MomentumObserver,
     MomentumObserverConfig,
     Observer,
     ObserverEntry,
-    register_observer,
 )
 from fdi.records import ChannelDecl, SeriesDecl
 
@@ -143,5 +143,5 @@ LOWPASS = ObserverEntry(
 @contextlib.contextmanager
 def registered() -> Iterator[None]:
     """Register ``peak`` and ``lowpass``; undo on leaving."""
-    with register_observer(LOWPASS), register_detector(PEAK):
+    with OBSERVERS.registered(LOWPASS), DETECTORS.registered(PEAK):
         yield

@@ -74,7 +74,7 @@ _LAZY = {
     "CusumDetector": "fdi.detect.cusum",
     "DetectionEvent": "fdi.detect.base",
     "BatchDetector": "fdi.detect.base",
-    "DETECTORS": "fdi.detect.registry",
+    "DETECTORS": "fdi.detect.kinds",
     "Detector": "fdi.detect.protocol",
     "DetectorConfig": "fdi.detect.factory",
     "DetectorContext": "fdi.detect.registry",

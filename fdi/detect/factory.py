@@ -32,7 +32,8 @@ __all__ = [
     "make_detector",
 ]
 
-#: A shipped detector's configuration (a registered plugin's config class is any dataclass).
+#: A shipped detector's configuration (a registered entry's is any dataclass, or a
+#: protocol detector, :class:`fdi.Detector`).
 DetectorConfig: TypeAlias = ThresholdConfig | CusumConfig | GlrConfig | Chi2Config
 
 

@@ -68,6 +68,8 @@ from fdi.detect.cusum import CusumConfig
 from fdi.detect.events import alarm_onsets
 from fdi.detect.factory import DetectorConfig
 from fdi.detect.noise import NoiseModel, as_series
+from fdi.detect.protocol import Detector
+from fdi.detect.protocol_fit import fit_protocol
 from fdi.detect.record import (
     Calibration,
     CalibrationData,
@@ -105,7 +107,9 @@ def calibrate(
     Args:
         residuals: The detector's fault-free input ``(n, nv)`` or ``(n, B, nv)``
             (a residual, or a NIS for the χ² test); NaN samples are ignored.
-        detector: The detector configuration; its threshold is replaced.
+        detector: The detector configuration; its threshold is replaced. A
+            detector of the protocol (:class:`fdi.Detector`) is fitted by its own
+            ``fit`` instead (:func:`fdi.detect.protocol_fit.fit_protocol`).
         dt: Sampling period, s.
         target: False-alarm target and method (default: 1 per hour, automatic).
         robot: Robot name, recorded and checked on load.
@@ -119,6 +123,18 @@ def calibrate(
         ConfigError: If ``method = theory`` for a detector without theory (GLR).
         ValueError: If the series is too short or flat to fit the noise or the tail.
     """
+    if isinstance(detector, Detector):  # the protocol: its own fit
+        return fit_protocol(
+            residuals,
+            detector,
+            dt=dt,
+            target=target,
+            robot=robot,
+            joint_names=joint_names,
+            source=source,
+            quantum=quantum,
+            sensors=sensors,
+        )
     from scipy import stats
 
     target = target if target is not None else CalibrationTarget()

@@ -43,20 +43,16 @@ import abc
 import inspect
 import math
 import re
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fdi.detect.base import BatchDetector
-from fdi.detect.noise import NoiseModel, as_series
-from fdi.errors import ConfigError, PluginError
+from fdi.detect.noise import NoiseModel
+from fdi.errors import ConfigError
 
-if TYPE_CHECKING:
-    from fdi.detect.record import Calibration, CalibrationTarget
-    from fdi.detect.registry import DetectorEntry
-
-__all__ = ["Detector", "ProtocolDetector", "entry_of", "fit_protocol"]
+__all__ = ["Detector", "ProtocolDetector", "init_parameters", "make_instance"]
 
 
 class Detector(abc.ABC):
@@ -109,7 +105,7 @@ class Detector(abc.ABC):
     def get_params(self) -> dict[str, Any]:
         """The ``__init__`` parameters and their values (arrays as tuples of floats)."""
         out: dict[str, Any] = {}
-        for p in _init_parameters(type(self)):
+        for p in init_parameters(type(self)):
             value = getattr(self, p)
             if isinstance(value, np.ndarray):
                 value = tuple(float(v) for v in value.reshape(-1))
@@ -127,85 +123,29 @@ class Detector(abc.ABC):
         return f"{type(self).__name__}({params})"
 
     def __eq__(self, other: object) -> bool:
-        return type(other) is type(self) and other.get_params() == self.get_params()  # type: ignore[attr-defined]
+        return (
+            isinstance(other, Detector)
+            and type(other) is type(self)
+            and (other.get_params() == self.get_params())
+        )
 
     def __hash__(self) -> int:
         return hash((type(self), tuple(sorted(self.get_params().items()))))
 
 
-def _init_parameters(cls: type) -> tuple[str, ...]:
+def init_parameters(cls: type) -> tuple[str, ...]:
     """The keyword parameters of ``cls.__init__`` (``self`` and ``*args``/``**kwargs`` left out)."""
     kinds = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
-    params = list(inspect.signature(cls.__init__).parameters.values())[1:]
+    init = vars(cls).get("__init__") or next(
+        vars(c)["__init__"] for c in cls.__mro__ if "__init__" in vars(c)
+    )
+    params = list(inspect.signature(init).parameters.values())[1:]
     return tuple(p.name for p in params if p.kind in kinds)
-
-
-def _check_signature(cls: type, method: str, expected: tuple[str, ...], where: str) -> None:
-    """Refuse a method that cannot be called with the positional arguments ``expected``."""
-    fn = getattr(cls, method)
-    try:
-        inspect.signature(fn).bind(None, *expected)
-    except TypeError:
-        raise PluginError(
-            f"{where}: {method}{inspect.signature(fn)} cannot be called as "
-            f"{method}(self, {', '.join(expected)})"
-        ) from None
-
-
-def entry_of(cls: Any) -> DetectorEntry:
-    """The registry entry of a class of the protocol, checked.
-
-    Raises:
-        PluginError: For a class that is not a :class:`Detector` subclass, lacks
-            ``fit`` or ``update``, has them with another signature, or has ``__init__``
-            parameters without defaults or that it does not keep as attributes.
-    """
-    from fdi.detect.registry import DetectorEntry
-
-    where = (
-        f"detector {cls.__module__}.{cls.__qualname__}"
-        if isinstance(cls, type)
-        else f"detector {cls!r}"
-    )
-    if not (isinstance(cls, type) and issubclass(cls, Detector)):
-        what = f"a {type(cls).__name__}" if not isinstance(cls, type) else "a class"
-        raise PluginError(
-            f"{where}: names {what} that is neither a subclass of fdi.Detector nor a "
-            "DetectorEntry"
-        )
-    missing = sorted(getattr(cls, "__abstractmethods__", ()))
-    if missing:
-        raise PluginError(f"{where}: does not define {', '.join(missing)} (see fdi.Detector)")
-    _check_signature(cls, "fit", ("z", "dt", "false_alarms_per_hour"), where)
-    _check_signature(cls, "update", ("z",), where)
-    _check_signature(cls, "reset", ("rows",), where)
-    try:
-        instance = cls()
-    except Exception as e:
-        raise PluginError(
-            f"{where}: cannot be made without arguments ({type(e).__name__}: {e}); every "
-            "__init__ parameter needs a default"
-        ) from e
-    for p in _init_parameters(cls):
-        if not hasattr(instance, p):
-            raise PluginError(f"{where}: keeps no attribute {p!r} for its parameter {p!r}")
-    if not cls.watches or not all(isinstance(w, str) for w in cls.watches):
-        raise PluginError(f"{where}: watches must name diagnosis outputs, got {cls.watches!r}")
-    return DetectorEntry(
-        cls.kind(),
-        cls,
-        ProtocolDetector,
-        tuple(cls.watches),
-        cls.statistic_name,
-        cls.unit,
-        fit=fit_protocol,
-        description=(inspect.getdoc(cls) or "").split("\n")[0],
-    )
 
 
 def make_instance(cls: type[Detector], options: dict[str, Any], *, key: str = "") -> Detector:
     """``cls(**options)``; an unknown or bad option is a :class:`ConfigError` naming it."""
-    known = _init_parameters(cls)
+    known = init_parameters(cls)
     prefix = f"{key}." if key else ""
     for name in options:
         if name not in known:
@@ -271,64 +211,3 @@ class ProtocolDetector(BatchDetector):
             )
         self._stat[...] = s
         return self._stat > self._h
-
-
-def fit_protocol(
-    residuals: Any,
-    detector: Any,
-    *,
-    dt: float,
-    target: CalibrationTarget | None,
-    robot: str = "",
-    joint_names: tuple[str, ...] = (),
-    source: str = "",
-    quantum: ArrayLike | None = None,
-) -> Calibration:
-    """The calibration of a protocol detector: the noise, then its own :meth:`~Detector.fit`.
-
-    The noise model is the median and ``1.4826 · MAD`` of each channel (the mean
-    and standard deviation when ``target.robust`` is false); a copy of
-    ``detector`` is fitted on the normalised series, then run on it, and the
-    alarms it raises there give the recorded rate.
-
-    Raises:
-        PluginError: If its ``fit`` does not return the detector (or ``None``).
-    """
-    from fdi.detect.events import alarm_onsets
-    from fdi.detect.record import Calibration, CalibrationData, CalibrationMethod
-    from fdi.detect.record import CalibrationTarget as Target
-
-    target = target if target is not None else Target()
-    x = as_series(residuals, name="residuals")
-    n, runs, nv = x.shape
-    noise = NoiseModel.fit(x, robust=target.robust, quantum=quantum)
-    z = noise.normalise(x)
-    fitted = detector.clone()
-    out = fitted.fit(z, dt, target.false_alarms_per_hour)
-    if out is not None and out is not fitted:
-        raise PluginError(f"detector {fitted.kind()!r}: fit must return self, got {out!r}")
-    trace = ProtocolDetector(fitted, dt=dt).run(z)
-    alarms = int(alarm_onsets(trace.alarms, trace.t).sum())
-    hours = n * runs * dt / 3600.0
-    zc = z - np.nanmean(z, axis=0)
-    rho = np.nansum(zc[1:] * zc[:-1], axis=(0, 1)) / np.nansum(zc * zc, axis=(0, 1))
-    data = CalibrationData(
-        dt=dt,
-        n_samples=n,
-        n_runs=runs,
-        hours=hours,
-        autocorrelation=tuple(float(r) for r in rho),
-        max_statistic=float(np.nanmax(trace.statistic)),
-        alarms=alarms,
-        source=source,
-    )
-    return Calibration(
-        detector=fitted.clone(),
-        noise=noise,
-        method=CalibrationMethod.EMPIRICAL,
-        false_alarms_per_hour=alarms / hours,
-        target=target,
-        data=data,
-        robot=robot,
-        joint_names=tuple(joint_names),
-    )

@@ -20,6 +20,7 @@ A detector of your own is one class (:class:`fdi.Detector`), registered as it is
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
@@ -27,7 +28,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 from fdi._config import from_dict
 from fdi.detect.base import BatchDetector
 from fdi.detect.noise import NoiseModel
-from fdi.detect.protocol import Detector, entry_of, make_instance
+from fdi.detect.protocol import Detector, ProtocolDetector, init_parameters, make_instance
 from fdi.errors import ConfigError, PluginError
 from fdi.plugins import Registry
 
@@ -42,6 +43,7 @@ __all__ = [
     "DetectorEntry",
     "FitFunction",
     "entry_for_config",
+    "entry_of",
     "make_detector",
 ]
 
@@ -100,8 +102,9 @@ class DetectorEntry:
         statistic: Name of its decision statistic.
         unit: Unit of the statistic.
         defaults: The default settings in a diagnosis (as a table), from the context.
-        fit: Its calibration; ``None`` is :func:`fdi.detect.calibrate`, the
-            theory-or-tail fit of the shipped detectors.
+        fit: Its calibration; ``None`` is :func:`fdi.detect.calibrate`: the
+            theory-or-tail fit of the shipped detectors, and the detector's own
+            ``fit`` for the protocol (:func:`fdi.detect.protocol_fit.fit_protocol`).
         description: One line for listings.
     """
 
@@ -133,6 +136,65 @@ class DetectorEntry:
         if isinstance(self.config, type) and issubclass(self.config, Detector):
             return make_instance(self.config, table, key=key)
         return from_dict(self.config, table, key=key)
+
+
+def _check_signature(cls: type, method: str, expected: tuple[str, ...], where: str) -> None:
+    """Refuse a method that cannot be called with the positional arguments ``expected``."""
+    fn = getattr(cls, method)
+    try:
+        inspect.signature(fn).bind(None, *expected)
+    except TypeError:
+        raise PluginError(
+            f"{where}: {method}{inspect.signature(fn)} cannot be called as "
+            f"{method}(self, {', '.join(expected)})"
+        ) from None
+
+
+def entry_of(cls: Any) -> DetectorEntry:
+    """The registry entry of a class of the protocol, checked.
+
+    Raises:
+        PluginError: For a class that is not a :class:`Detector` subclass, lacks
+            ``fit`` or ``update``, has them with another signature, or has ``__init__``
+            parameters without defaults or that it does not keep as attributes.
+    """
+    where = (
+        f"detector {cls.__module__}.{cls.__qualname__}"
+        if isinstance(cls, type)
+        else f"detector {cls!r}"
+    )
+    if not (isinstance(cls, type) and issubclass(cls, Detector)):
+        what = f"a {type(cls).__name__}" if not isinstance(cls, type) else "a class"
+        raise PluginError(
+            f"{where}: names {what} that is neither a subclass of fdi.Detector nor a DetectorEntry"
+        )
+    missing = sorted(getattr(cls, "__abstractmethods__", ()))
+    if missing:
+        raise PluginError(f"{where}: does not define {', '.join(missing)} (see fdi.Detector)")
+    _check_signature(cls, "fit", ("z", "dt", "false_alarms_per_hour"), where)
+    _check_signature(cls, "update", ("z",), where)
+    _check_signature(cls, "reset", ("rows",), where)
+    try:
+        instance = cls()
+    except Exception as e:
+        raise PluginError(
+            f"{where}: cannot be made without arguments ({type(e).__name__}: {e}); every "
+            "__init__ parameter needs a default"
+        ) from e
+    for p in init_parameters(cls):
+        if not hasattr(instance, p):
+            raise PluginError(f"{where}: keeps no attribute {p!r} for its parameter {p!r}")
+    if not cls.watches or not all(isinstance(w, str) for w in cls.watches):
+        raise PluginError(f"{where}: watches must name diagnosis outputs, got {cls.watches!r}")
+    return DetectorEntry(
+        cls.kind(),
+        cls,
+        ProtocolDetector,
+        tuple(cls.watches),
+        cls.statistic_name,
+        cls.unit,
+        description=(inspect.getdoc(cls) or "").split("\n")[0],
+    )
 
 
 def _admit(item: Any, registry: Registry[DetectorEntry]) -> DetectorEntry:
@@ -183,7 +245,3 @@ def make_detector(
     entry = entry_for_config(config)
     cls: Any = entry.detector
     return cls(config, noise=noise, dt=dt, name=name if name is not None else entry.kind)
-
-
-# the shipped kinds, registered with the registry (they import it: last)
-from fdi.detect import kinds as _kinds  # noqa: E402, F401

@@ -139,11 +139,16 @@ def _kalman(ctx: ObserverContext) -> Observer:
 
 #: The observers of the toolkit; a diagnosis runs both (the isolator reads the
 #: momentum residual and the NIS, fault-tolerant control the disturbance estimate).
-SHIPPED_OBSERVERS = OBSERVERS.ship((
-    ObserverEntry(
-        "momentum", _momentum, MOMENTUM_CHANNEL, description="generalised-momentum observer"
-    ),
-    ObserverEntry(
-        "kalman", _kalman, KALMAN_CHANNEL, description="Kalman filter on momentum and disturbance"
-    ),
-))
+SHIPPED_OBSERVERS = OBSERVERS.ship(
+    (
+        ObserverEntry(
+            "momentum", _momentum, MOMENTUM_CHANNEL, description="generalised-momentum observer"
+        ),
+        ObserverEntry(
+            "kalman",
+            _kalman,
+            KALMAN_CHANNEL,
+            description="Kalman filter on momentum and disturbance",
+        ),
+    )
+)

@@ -10,7 +10,7 @@ from toy_plugins import registered
 
 import fdi
 from fdi.analysis.replay import online_detections, replay, replay_input
-from fdi.detect import detector_kinds
+from fdi.detect import DETECTORS
 from fdi.errors import ConfigError, LogFormatError
 from fdi.records import Run
 
@@ -38,7 +38,7 @@ def logs(tmp_path_factory: pytest.TempPathFactory) -> list[Run]:
 
 
 def test_every_shipped_detector_is_in_the_runs(logs) -> None:
-    assert set(SHIPPED) <= set(detector_kinds())
+    assert set(SHIPPED) <= set(DETECTORS.names())
     assert logs[0].detectors == SHIPPED
 
 

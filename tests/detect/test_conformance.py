@@ -7,12 +7,12 @@ import pytest
 from toy_plugins import PEAK
 
 from fdi.detect import (
+    DETECTORS,
     SHIPPED,
     DetectorEntry,
     ThresholdConfig,
     ThresholdDetector,
     check_detector,
-    register_detector,
 )
 from fdi.errors import ConformanceError
 
@@ -20,7 +20,7 @@ from fdi.errors import ConformanceError
 @pytest.mark.parametrize("entry", [*SHIPPED, PEAK], ids=lambda e: e.kind)
 def test_every_detector_passes_the_conformance_check(entry):
     if entry is PEAK:
-        with register_detector(PEAK):
+        with DETECTORS.registered(PEAK):
             check_detector("peak")
     else:
         check_detector(entry.kind)

@@ -12,12 +12,12 @@ from scipy import stats
 from fdi._config import from_dict
 from fdi.detect import (
     ArlMethod,
+    BatchDetector,
     Chi2Config,
     Chi2Detector,
     CusumConfig,
     CusumDetector,
     DetectionEvent,
-    BatchDetector,
     GlrConfig,
     GlrDetector,
     NoiseModel,

@@ -9,6 +9,7 @@ import pytest
 
 import fdi
 from fdi.detect import (
+    DETECTORS,
     SHIPPED,
     Calibration,
     CalibrationSet,
@@ -20,10 +21,7 @@ from fdi.detect import (
     calibrate,
     detector_config_from_dict,
     detector_config_to_dict,
-    detector_entry,
-    detector_kinds,
     make_detector,
-    register_detector,
 )
 from fdi.detect.registry import DetectorEntry
 from fdi.errors import ConfigError
@@ -31,15 +29,15 @@ from fdi.monitor import DETECTOR_KINDS, DetectorTable, DiagnosisSpec, detector_s
 
 
 def test_the_shipped_kinds_are_the_table_and_the_default_diagnosis():
-    assert detector_kinds()[: len(SHIPPED)] == ("threshold", "cusum", "glr", "chi2")
+    assert DETECTORS.names()[: len(SHIPPED)] == ("threshold", "cusum", "glr", "chi2")
     assert DETECTOR_KINDS == ("threshold", "cusum", "glr", "chi2")
     assert DiagnosisSpec().detector_names == DETECTOR_KINDS
-    assert detector_entry("chi2").watches == ("nis",)
-    assert detector_entry("glr").watches == ("residual", "consistency")
+    assert DETECTORS.get("chi2").watches == ("nis",)
+    assert DETECTORS.get("glr").watches == ("residual", "consistency")
     ctx = DetectorContext(nv=6, window=25)
-    chi2 = detector_entry("chi2").make_config(ctx)
+    chi2 = DETECTORS.get("chi2").make_config(ctx)
     assert (chi2.dof, chi2.window) == (6, 25)
-    assert detector_entry("cusum").make_config(ctx, {"shift": 2.0}) == CusumConfig(shift=2.0)
+    assert DETECTORS.get("cusum").make_config(ctx, {"shift": 2.0}) == CusumConfig(shift=2.0)
 
 
 def test_an_unknown_kind_lists_the_table():
@@ -132,8 +130,8 @@ class _HalvedDetector(ThresholdDetector):
 
 def test_registration_is_undone_and_kinds_are_unique():
     entry = DetectorEntry("halved", _Halved, _HalvedDetector, ("residual",), "|z|", "σ")
-    with register_detector(entry):
-        assert "halved" in detector_kinds()
+    with DETECTORS.registered(entry):
+        assert "halved" in DETECTORS.names()
         config = detector_config_from_dict({"kind": "halved", "threshold": 4.0})
         assert detector_config_to_dict(config) == {"kind": "halved", "threshold": 4.0}
         det = make_detector(config)
@@ -141,9 +139,9 @@ def test_registration_is_undone_and_kinds_are_unique():
         det.reset(1, 1)
         assert det.threshold.tolist() == [2.0]
         with pytest.raises(ConfigError, match="registered already"):
-            register_detector(entry)
+            DETECTORS.register(entry)
         with pytest.raises(ConfigError, match="configuration of 'cusum'"):
-            register_detector(dataclasses.replace(entry, kind="other", config=CusumConfig))
-    assert "halved" not in detector_kinds()
+            DETECTORS.register(dataclasses.replace(entry, kind="other", config=CusumConfig))
+    assert "halved" not in DETECTORS.names()
     with pytest.raises(ConfigError, match="unknown detector 'halved'"):
         DiagnosisSpec(detectors=("halved",), primary="halved")

@@ -13,6 +13,7 @@ import fdi
 from fdi.cli import main
 from fdi.errors import ConfigError
 from fdi.faults import (
+    FAULTS,
     HEALTHY,
     LABEL_DTYPE,
     FaultClass,
@@ -25,9 +26,6 @@ from fdi.faults import (
     fault_codes,
     fault_kind,
     fault_kinds,
-    register_fault_kind,
-    registered_fault_kind,
-    unregister_fault_kind,
 )
 from fdi.faults.table import SHIPPED
 from fdi.io import load_run, write_run
@@ -133,7 +131,7 @@ def _broken(family: type, name: str) -> FaultKind:
     [(_Late, "window"), (_Unseeded, "determinism"), (_BatchLeak, "batch_invariance")],
 )
 def test_the_check_names_what_a_broken_kind_gets_wrong(family, check, arm2dof):
-    with registered_fault_kind(_broken(family, "broken")):
+    with FAULTS.registered(_broken(family, "broken")):
         with pytest.raises(ConfigError) as err:
             check_fault_kind("broken", arm2dof)
     assert err.value.key == check
@@ -146,7 +144,7 @@ def test_the_check_names_what_a_broken_kind_gets_wrong(family, check, arm2dof):
 @pytest.mark.parametrize(
     "change, key, match",
     [
-        ({"name": "actuator_bias"}, "name", "already registered"),
+        ({"name": "actuator_bias"}, "name", "taken by a shipped fault kind"),
         ({"name": "Bad Name"}, "name", "lower-case name"),
         ({"code": 5}, "code", r"code 5 is taken by sensor_bias; .* \(the lowest is 17\)"),
         ({"code": 0}, "code", r"must be in 1\.\.127 \(0 is healthy\)"),
@@ -160,23 +158,24 @@ def test_registration_refuses_a_bad_entry_naming_its_field(change, key, match):
     entry = dataclasses.replace(fault_kind("actuator_bias"), name="new_kind", code=121)
     entry = dataclasses.replace(entry, **change)
     with pytest.raises(ConfigError, match=match) as err:
-        register_fault_kind(entry)
+        FAULTS.register(entry)
     assert err.value.key == key
     assert fault_codes() == PINNED
 
 
 def test_unregistering_removes_a_kind_and_its_member():
     entry = dataclasses.replace(fault_kind("actuator_bias"), name="temporary", code=122)
-    member = register_fault_kind(entry)
+    assert FAULTS.register(entry) is entry
+    member = FaultType("temporary")
     assert FaultType.TEMPORARY is member and member in FaultType and len(FaultType) == 17
-    assert unregister_fault_kind("temporary") is entry
+    assert FAULTS.unregister("temporary") is entry
     assert member not in FaultType and len(FaultType) == 16
     with pytest.raises(AttributeError):
         _ = FaultType.TEMPORARY
     with pytest.raises(ConfigError, match="no fault kind 'temporary' is registered"):
-        unregister_fault_kind("temporary")
+        FAULTS.unregister("temporary")
     with pytest.raises(ConfigError):  # the context manager unregisters on an error too
-        with registered_fault_kind(entry):
+        with FAULTS.registered(entry):
             raise ConfigError("inside")
     assert "temporary" not in fault_codes()
 

@@ -19,12 +19,12 @@ from fdi.campaign import load_campaign, make_plan
 from fdi.cli import main
 from fdi.errors import ConfigError
 from fdi.faults import (
+    FAULTS,
     FaultType,
     check_fault_kind,
     decode_labels,
     fault_codes,
     parse_fault,
-    registered_fault_kind,
 )
 from fdi.faults.sizing import fault_size
 from fdi.io import load_run, write_run
@@ -53,8 +53,10 @@ runs = 0
 
 def test_a_registered_toy_kind_is_parsed_sized_planned_run_logged_and_listed(tmp_path, capsys):
     arm = fdi.Robot.load("arm2dof")
-    with registered_fault_kind(toy_fault.KIND) as ft:
-        assert ft is FaultType("torque_doubling") is FaultType.TORQUE_DOUBLING
+    with FAULTS.registered(toy_fault.KIND) as kind:
+        assert kind is toy_fault.KIND and FAULTS.get("torque_doubling") is kind
+        ft = FaultType("torque_doubling")
+        assert ft is FaultType.TORQUE_DOUBLING
         assert ft.code == toy_fault.CODE and list(FaultType)[-1] is ft
         spec = parse_fault("torque_doubling:joint=2,t=0.2,duration=0.2,size=3")
         assert (spec.type, spec.joint, spec.size, spec.code) == (ft, 2, 3.0, 100)

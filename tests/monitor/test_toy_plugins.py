@@ -9,10 +9,10 @@ import pytest
 from toy_plugins import registered
 
 import fdi
-from fdi.detect import detector_kinds
+from fdi.detect import DETECTORS
 from fdi.errors import ConfigError
 from fdi.io.runlog import diagnosis_channels
-from fdi.observers import observer_names
+from fdi.observers import OBSERVERS
 from fdi.records import DIAGNOSIS_SERIES
 
 
@@ -30,7 +30,7 @@ def _scenario() -> fdi.Scenario:
 
 def test_a_toy_detector_and_observer_are_calibrated_run_logged_and_read_back(tmp_path):
     with registered():
-        assert "peak" in detector_kinds() and "lowpass" in observer_names()
+        assert "peak" in DETECTORS.names() and "lowpass" in OBSERVERS.names()
         assert DIAGNOSIS_SERIES["lowpass"] == ("nv",)
         run = fdi.simulate(_scenario(), log_dir=tmp_path)
         # the observer's declared output is a Run series ...
@@ -57,19 +57,19 @@ def test_a_toy_detector_and_observer_are_calibrated_run_logged_and_read_back(tmp
         assert back.events == run.events
         assert "/observer/lowpass" in [c["topic"] for c in fdi.inspect_log(run.path)["channels"]]
     # unregistered again: nothing of them is left for other tests
-    assert "peak" not in detector_kinds() and "lowpass" not in observer_names()
+    assert "peak" not in DETECTORS.names() and "lowpass" not in OBSERVERS.names()
     assert "lowpass" not in DIAGNOSIS_SERIES
     with pytest.raises(ConfigError, match="unknown observer 'lowpass'"):
         _scenario()
 
 
-def test_the_observer_table_refuses_a_taken_name_and_names_the_valid_ones() -> None:
+def test_the_observer_registry_refuses_a_taken_name_and_names_the_valid_ones() -> None:
     from toy_plugins import LOWPASS
 
-    from fdi.observers import observer_entry, register_observer
+    from fdi.observers import OBSERVERS
 
     with registered():
-        with pytest.raises(ConfigError, match="observer 'lowpass' is registered already"):
-            register_observer(LOWPASS)
+        with pytest.raises(ConfigError, match="observer 'lowpass': name: is registered already"):
+            OBSERVERS.register(LOWPASS)
     with pytest.raises(ConfigError, match="unknown observer 'lowpass'; valid: 'momentum'"):
-        observer_entry("lowpass")
+        OBSERVERS.get("lowpass")

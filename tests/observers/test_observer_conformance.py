@@ -6,7 +6,7 @@ import pytest
 from toy_plugins import LOWPASS, LowPassResidual
 
 from fdi.errors import ConformanceError
-from fdi.observers import SHIPPED_OBSERVERS, ObserverEntry, check_observer, register_observer
+from fdi.observers import OBSERVERS, SHIPPED_OBSERVERS, ObserverEntry, check_observer
 from fdi.robot import Robot
 
 ROBOTS = {name: Robot.load(name) for name in ("arm2dof", "ur5")}
@@ -16,7 +16,7 @@ ROBOTS = {name: Robot.load(name) for name in ("arm2dof", "ur5")}
 @pytest.mark.parametrize("entry", [*SHIPPED_OBSERVERS, LOWPASS], ids=lambda e: e.name)
 def test_every_observer_passes_the_conformance_check(entry, robot):
     if entry is LOWPASS:
-        with register_observer(LOWPASS):
+        with OBSERVERS.registered(LOWPASS):
             check_observer("lowpass", ROBOTS[robot])
     else:
         check_observer(entry.name, ROBOTS[robot])

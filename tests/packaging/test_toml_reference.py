@@ -15,7 +15,7 @@ import pytest
 from fdi._config import to_dict
 from fdi.campaign import load_campaign
 from fdi.campaign.spec import CampaignSpec
-from fdi.detect import detector_entries
+from fdi.detect import DETECTORS
 from fdi.scenario import Scenario
 
 if sys.version_info >= (3, 11):
@@ -48,7 +48,7 @@ def _documented() -> dict[str, dict[str, str]]:
 def _spec_classes() -> set[type]:
     """Every dataclass reachable from Scenario and CampaignSpec, and the detector configs."""
     seen: set[type] = set()
-    todo: list[Any] = [Scenario, CampaignSpec, *(e.config for e in detector_entries())]
+    todo: list[Any] = [Scenario, CampaignSpec, *(e.config for e in DETECTORS.entries())]
     while todo:
         tp = todo.pop()
         origin = typing.get_origin(tp)
