@@ -95,7 +95,12 @@ class Detector(abc.ABC):
         """
 
     def reset(self, rows: NDArray[np.intp]) -> None:  # noqa: B027 (stateless by default)
-        """Return rows ``rows`` of the batch to the state before any sample (default: none)."""
+        """Return rows ``rows`` of the batch to their state before any sample (default: none).
+
+        Called when the diagnosis restarts some rows (a re-based model); a new
+        batch starts from a fresh copy instead (:meth:`clone`), so state may be
+        allocated on the first :meth:`update`.
+        """
 
     @classmethod
     def kind(cls) -> str:
@@ -161,8 +166,11 @@ def make_instance(cls: type[Detector], options: dict[str, Any], *, key: str = ""
 class ProtocolDetector(BatchDetector):
     """A :class:`Detector` run as a batched detector of the diagnosis.
 
+    Each :meth:`reset` runs a fresh copy of ``config`` (:meth:`Detector.clone`);
+    :meth:`restart` calls its :meth:`Detector.reset` on the rows.
+
     Args:
-        config: The (fitted) detector; a copy of it runs (:meth:`Detector.clone`).
+        config: The (fitted) detector; copies of it run.
         noise: Input normalisation (identity when ``None``).
         dt: Sampling period, s.
         name: Name reported in events (default: its kind).
@@ -179,7 +187,8 @@ class ProtocolDetector(BatchDetector):
         name: str | None = None,
     ) -> None:
         super().__init__(noise=noise, dt=dt, name=name if name is not None else config.kind())
-        self.detector = config.clone()
+        self._template = config.clone()
+        self.detector = self._template
         self._h = np.zeros(0)
 
     @property
@@ -194,7 +203,7 @@ class ProtocolDetector(BatchDetector):
                 f"detector {self.name!r}: threshold has {h.size} values for {self.nv} channels"
             )
         self._h = np.broadcast_to(h, (self.nv,)).copy()
-        self.detector.reset(np.arange(self.batch))
+        self.detector = self._template.clone()  # a new batch starts from a fresh copy
 
     def restart(self, rows: ArrayLike) -> None:
         """Return rows ``rows`` to a fresh state (:meth:`Detector.reset`)."""
