@@ -41,6 +41,7 @@ nav:
       - Scenario and campaign files: scenarios.md
       - "Specs in Python: building, replacing, checks": specs.md
       - Library: library.md
+      - "Plugins: detectors, observers, fault kinds": plugins.md
       - API: api.md
   - Results: results.md
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from toy_plugins import PEAK
@@ -9,6 +11,7 @@ from toy_plugins import PEAK
 from fdi.detect import (
     DETECTORS,
     SHIPPED,
+    Detector,
     DetectorEntry,
     ThresholdConfig,
     ThresholdDetector,
@@ -17,11 +20,35 @@ from fdi.detect import (
 from fdi.errors import ConformanceError
 
 
-@pytest.mark.parametrize("entry", [*SHIPPED, PEAK], ids=lambda e: e.kind)
+class RunningMax(Detector):
+    """A protocol detector with state: s_k = max(s_{k-1}, |z_k|) per row and channel."""
+
+    name = "running_max"
+
+    def __init__(self, threshold: float = math.inf, margin: float = 1.1) -> None:
+        self.threshold, self.margin = threshold, margin
+        self.s = np.zeros((0, 0))
+
+    def fit(self, z, dt, false_alarms_per_hour):
+        self.threshold = self.margin * float(np.nanmax(np.abs(z)))
+        return self
+
+    def reset(self, rows):
+        if self.s.size:
+            self.s[rows] = 0.0
+
+    def update(self, z):
+        if self.s.shape != z.shape:
+            self.s = np.zeros_like(z)
+        np.fmax(self.s, np.abs(z), out=self.s)  # a NaN sample keeps the maximum
+        return self.s
+
+
+@pytest.mark.parametrize("entry", [*SHIPPED, PEAK, RunningMax], ids=lambda e: e.kind if isinstance(e.kind, str) else e.kind())
 def test_every_detector_passes_the_conformance_check(entry):
-    if entry is PEAK:
-        with DETECTORS.registered(PEAK):
-            check_detector("peak")
+    if entry is PEAK or entry is RunningMax:
+        with DETECTORS.registered(entry) as registered:
+            check_detector(registered.kind)
     else:
         check_detector(entry.kind)
 
