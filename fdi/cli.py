@@ -579,12 +579,16 @@ def _cmd_faults(args: argparse.Namespace) -> int:
 
 
 def _cmd_detectors(args: argparse.Namespace) -> int:
-    from fdi.detect import DETECTORS
+    from fdi.detect import DETECTORS, Detector
+
+    def fitter(e: Any) -> str:
+        if issubclass(e.config, Detector):
+            return f"its fit ({_qualname(e.config)}.fit)"
+        return "the theory-or-tail fit" if e.fit is None else _qualname(e.fit)
 
     rows = {
         e.kind: f"watches {' + '.join(e.watches)}; statistic {e.statistic} ({e.unit}); "
-        f"calibrated by {'the theory-or-tail fit' if e.fit is None else _qualname(e.fit)}"
-        + (f"; {e.description}" if e.description else "")
+        f"calibrated by {fitter(e)}" + (f"; {e.description}" if e.description else "")
         for e in DETECTORS.entries()
     }
     return _print_listing(rows, args.json)
