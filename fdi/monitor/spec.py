@@ -46,6 +46,7 @@ from typing import Any
 from fdi._fields import validated
 from fdi.detect.factory import detector_config_to_dict
 from fdi.detect.kinds import SHIPPED
+from fdi.detect.protocol import Detector
 from fdi.detect.registry import DETECTORS, DetectorContext, entry_for_config
 from fdi.errors import ConfigError
 from fdi.monitor.adaptation import AdaptationSpec
@@ -132,6 +133,13 @@ def _detector_item(item: Any, i: int, window: int) -> str | DetectorTable:
         try:
             entry_for_config(item)
         except TypeError as e:
+            if isinstance(item, Detector):
+                raise ConfigError(
+                    f"detector {item!r}: its class is not registered; register it "
+                    f"(fdi.DETECTORS.register({type(item).__name__})) or pass the object to "
+                    "fdi.simulate(scenario, detectors=[...])",
+                    key=key,
+                ) from e
             raise ConfigError(
                 f"expected a detector kind, a table with a 'kind', or a detector "
                 f"configuration, got {item!r}",

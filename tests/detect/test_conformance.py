@@ -44,7 +44,11 @@ class RunningMax(Detector):
         return self.s
 
 
-@pytest.mark.parametrize("entry", [*SHIPPED, PEAK, RunningMax], ids=lambda e: e.kind if isinstance(e.kind, str) else e.kind())
+@pytest.mark.parametrize(
+    "entry",
+    [*SHIPPED, PEAK, RunningMax],
+    ids=lambda e: e.kind if isinstance(e.kind, str) else e.kind(),
+)
 def test_every_detector_passes_the_conformance_check(entry):
     if entry is PEAK or entry is RunningMax:
         with DETECTORS.registered(entry) as registered:

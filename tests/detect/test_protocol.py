@@ -142,6 +142,12 @@ def test_a_registered_class_is_named_in_a_diagnosis_with_its_parameters():
         with pytest.raises(ConfigError) as err:
             DiagnosisSpec(detectors=("cusum", {"kind": "abs_above", "h": 1.0}))
     assert str(err.value) == "detectors[1].h: unknown key 'h'; valid: threshold, margin"
+    with pytest.raises(
+        ConfigError,
+        match=r"detectors\[0\]: detector AbsAbove\(threshold=inf, "
+        r"margin=1.2\): its class is not registered; register it",
+    ):
+        DiagnosisSpec(detectors=(AbsAbove(),))
 
 
 def test_simulate_refuses_a_detector_that_is_not_an_object_of_the_protocol():
