@@ -120,7 +120,7 @@ class Detector(abc.ABC):
         return out
 
     def clone(self) -> Detector:
-        """A new, unfitted-state detector with the same parameters."""
+        """A new detector with the same parameters and no state (sklearn's ``clone``)."""
         return type(self)(**self.get_params())
 
     def __repr__(self) -> str:
