@@ -1,49 +1,50 @@
-"""The detector table: one entry per detector kind, the only place a kind is declared.
+"""The detector registry: one entry per detector kind, the only place a kind is declared.
 
 An entry says what the rest of the toolkit needs to know about a detector: its
-configuration class and detector class, the diagnosis outputs it watches, how it
-is calibrated, and the name and unit of its decision statistic. Validation of a
-scenario's ``diagnosis.detectors``, the calibration, the diagnosis's channel
-wiring, the CLI listings and the log all read the table::
+configuration (a frozen dataclass, or a class of the detector protocol, see
+:mod:`fdi.detect.protocol`) and batched detector class, the diagnosis outputs it
+watches, how it is calibrated, and the name and unit of its decision statistic.
+Validation of a scenario's ``diagnosis.detectors``, the calibration, the
+diagnosis's channel wiring, the CLI listings and the log all read the registry
+(:data:`DETECTORS`, also ``fdi.DETECTORS``, with the API of every plugin
+family, :class:`fdi.plugins.Registry`)::
 
-    entry = detector_entry("cusum")
+    entry = DETECTORS.get("cusum")
     entry.watches                      # ("residual", "consistency"): 2 nv channels
     config = entry.make_config(DetectorContext(nv=2), {"shift": 2.0})
 
-A new detector is one module (a config dataclass and a :class:`Detector`
-subclass) and one :func:`register_detector` call (the shipped ones are in
-:mod:`fdi.detect.kinds`). :func:`register_detector` returns a handle that
-undoes the registration, for plugins that live only as long as a test.
+A detector of your own is one class (:class:`fdi.Detector`), registered as it is
+(``DETECTORS.register(MyDetector)``); the shipped kinds are the entries of
+:mod:`fdi.detect.kinds`.
 """
 
 from __future__ import annotations
 
-import enum
+import inspect
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
 from fdi._config import from_dict
-from fdi._entry_points import load_group
-from fdi.detect.base import Detector
+from fdi.detect.base import BatchDetector
 from fdi.detect.noise import NoiseModel
-from fdi.errors import ConfigError
+from fdi.detect.protocol import Detector, ProtocolDetector, init_parameters, make_instance
+from fdi.errors import ConfigError, PluginError
+from fdi.plugins import Registry
 
 if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
     from fdi.detect.record import Calibration, CalibrationTarget
 
 __all__ = [
+    "DETECTORS",
     "DetectorContext",
     "DetectorEntry",
     "FitFunction",
-    "Registration",
-    "detector_entries",
-    "detector_entry",
-    "detector_kinds",
     "entry_for_config",
-    "kind_name",
+    "entry_of",
     "make_detector",
-    "register_detector",
 ]
 
 
@@ -60,6 +61,7 @@ class FitFunction(Protocol):
         robot: str,
         joint_names: tuple[str, ...],
         source: str,
+        quantum: ArrayLike | None = None,
     ) -> Calibration:
         """Fit ``detector``'s threshold on the fault-free series ``residuals (n, B, c)``."""
         ...
@@ -88,9 +90,11 @@ class DetectorEntry:
 
     Attributes:
         kind: Its name in scenario files, calibration files and events (e.g. ``"cusum"``).
-        config: The frozen configuration dataclass (its ``threshold`` is calibrated).
-        detector: The :class:`Detector` subclass, built as ``detector(config, noise=,
-            dt=, name=)``.
+        config: The frozen configuration dataclass (its ``threshold`` is calibrated),
+            or a class of the detector protocol (:class:`fdi.Detector`), whose
+            instances are the configuration.
+        detector: The :class:`BatchDetector` subclass, built as ``detector(config, noise=,
+            dt=, name=)`` (:class:`~fdi.detect.protocol.ProtocolDetector` for the protocol).
         watches: Diagnosis outputs it watches, concatenated channel-wise: per-joint
             outputs give ``nv`` channels each (``("residual", "consistency")``: the
             momentum and consistency residuals, ``2 nv`` channels), a scalar output
@@ -98,14 +102,15 @@ class DetectorEntry:
         statistic: Name of its decision statistic.
         unit: Unit of the statistic.
         defaults: The default settings in a diagnosis (as a table), from the context.
-        fit: Its calibration; ``None`` is :func:`fdi.detect.calibrate`, the
-            theory-or-tail fit of the shipped detectors.
+        fit: Its calibration; ``None`` is :func:`fdi.detect.calibrate`: the
+            theory-or-tail fit of the shipped detectors, and the detector's own
+            ``fit`` for the protocol (:func:`fdi.detect.protocol_fit.fit_protocol`).
         description: One line for listings.
     """
 
     kind: str
     config: type
-    detector: type[Detector]
+    detector: type[BatchDetector]
     watches: tuple[str, ...]
     statistic: str
     unit: str
@@ -128,95 +133,86 @@ class DetectorEntry:
             ConfigError: On an unknown or bad option, naming its key path.
         """
         table = {**self.defaults(ctx), **dict(options or {})}
+        if isinstance(self.config, type) and issubclass(self.config, Detector):
+            return make_instance(self.config, table, key=key)
         return from_dict(self.config, table, key=key)
 
 
-#: The table, by kind, in registration order.
-_TABLE: dict[str, DetectorEntry] = {}
+def _check_signature(cls: type, method: str, expected: tuple[str, ...], where: str) -> None:
+    """Refuse a method that cannot be called with the positional arguments ``expected``."""
+    fn = getattr(cls, method)
+    try:
+        inspect.signature(fn).bind(None, *expected)
+    except TypeError:
+        raise PluginError(
+            f"{where}: {method}{inspect.signature(fn)} cannot be called as "
+            f"{method}(self, {', '.join(expected)})"
+        ) from None
 
 
-@dataclass
-class Registration:
-    """A registered entry; :meth:`undo` (or leaving its ``with`` block) removes it again."""
-
-    entry: DetectorEntry
-    _previous: DetectorEntry | None = field(default=None, repr=False)
-
-    def undo(self) -> None:
-        """Remove the entry (restoring the one it replaced, if any)."""
-        if _TABLE.get(self.entry.kind) is self.entry:
-            del _TABLE[self.entry.kind]
-            if self._previous is not None:
-                _TABLE[self.entry.kind] = self._previous
-
-    def __enter__(self) -> DetectorEntry:
-        return self.entry
-
-    def __exit__(self, *exc: object) -> None:
-        self.undo()
-
-
-def register_detector(entry: DetectorEntry, *, replace: bool = False) -> Registration:
-    """Add ``entry`` to the table.
-
-    Args:
-        entry: The detector kind.
-        replace: Allow replacing an entry of the same kind.
+def entry_of(cls: Any) -> DetectorEntry:
+    """The registry entry of a class of the protocol, checked.
 
     Raises:
-        ConfigError: If the kind, or its configuration class, is registered already.
+        PluginError: For a class that is not a :class:`Detector` subclass, lacks
+            ``fit`` or ``update``, has them with another signature, or has ``__init__``
+            parameters without defaults or that it does not keep as attributes.
     """
-    previous = _TABLE.get(entry.kind)
-    if previous is not None and not replace:
-        raise ConfigError(f"detector {entry.kind!r} is registered already", key="kind")
-    for other in _TABLE.values():
-        if other.config is entry.config and other.kind != entry.kind:
-            raise ConfigError(
-                f"{entry.config.__name__} is the configuration of {other.kind!r} already",
-                key="config",
-            )
-    _TABLE[entry.kind] = entry
-    return Registration(entry, previous)
-
-
-def detector_kinds() -> tuple[str, ...]:
-    """The registered kinds, in registration order."""
-    return tuple(_TABLE)
-
-
-def detector_entries() -> tuple[DetectorEntry, ...]:
-    """The registered entries, in registration order."""
-    return tuple(_TABLE.values())
-
-
-def detector_entry(kind: str, *, key: str = "kind", source: str = "") -> DetectorEntry:
-    """The entry of ``kind``.
-
-    Raises:
-        ConfigError: On an unknown kind, listing the registered ones.
-    """
-    entry = _TABLE.get(kind) if isinstance(kind, str) else None
-    if entry is None and isinstance(kind, str) and load_detector_plugins():
-        entry = _TABLE.get(kind)
-    if entry is None:
-        raise ConfigError(
-            f"unknown detector {kind!r}; valid: {', '.join(map(repr, _TABLE))}",
-            key=key,
-            source=source,
+    where = (
+        f"detector {cls.__module__}.{cls.__qualname__}"
+        if isinstance(cls, type)
+        else f"detector {cls!r}"
+    )
+    if not (isinstance(cls, type) and issubclass(cls, Detector)):
+        what = f"a {type(cls).__name__}" if not isinstance(cls, type) else "a class"
+        raise PluginError(
+            f"{where}: names {what} that is neither a subclass of fdi.Detector nor a DetectorEntry"
         )
+    missing = sorted(getattr(cls, "__abstractmethods__", ()))
+    if missing:
+        raise PluginError(f"{where}: does not define {', '.join(missing)} (see fdi.Detector)")
+    _check_signature(cls, "fit", ("z", "dt", "false_alarms_per_hour"), where)
+    _check_signature(cls, "update", ("z",), where)
+    _check_signature(cls, "reset", ("rows",), where)
+    try:
+        instance = cls()
+    except Exception as e:
+        raise PluginError(
+            f"{where}: cannot be made without arguments ({type(e).__name__}: {e}); every "
+            "__init__ parameter needs a default"
+        ) from e
+    for p in init_parameters(cls):
+        if not hasattr(instance, p):
+            raise PluginError(f"{where}: keeps no attribute {p!r} for its parameter {p!r}")
+    if not cls.watches or not all(isinstance(w, str) for w in cls.watches):
+        raise PluginError(f"{where}: watches must name diagnosis outputs, got {cls.watches!r}")
+    return DetectorEntry(
+        cls.kind(),
+        cls,
+        ProtocolDetector,
+        tuple(cls.watches),
+        cls.statistic_name,
+        cls.unit,
+        description=(inspect.getdoc(cls) or "").split("\n")[0],
+    )
+
+
+def _admit(item: Any, registry: Registry[DetectorEntry]) -> DetectorEntry:
+    """A :class:`DetectorEntry`, or the entry of a class of the detector protocol, checked."""
+    entry = item if isinstance(item, DetectorEntry) else entry_of(item)
+    for other in registry.entries():
+        if other.config is entry.config and other.kind != entry.kind:
+            raise PluginError(
+                f"detector {entry.kind!r}: {entry.config.__name__} is the configuration of "
+                f"{other.kind!r} already"
+            )
     return entry
 
 
-def load_detector_plugins() -> tuple[str, ...]:
-    """Register the detectors of the ``fdi.detectors`` entry points (the first call only).
-
-    Returns:
-        The names of the entry points registered by this call.
-
-    Raises:
-        PluginError: An entry point that does not import or register.
-    """
-    return load_group("fdi.detectors", register_detector, DetectorEntry)
+#: The detector kinds, by name, in registration order (the shipped ones first).
+DETECTORS: Registry[DetectorEntry] = Registry(
+    "detector", "fdi.detectors", name_of=lambda e: e.kind, admit=_admit
+)
 
 
 def entry_for_config(config: object) -> DetectorEntry:
@@ -225,15 +221,10 @@ def entry_for_config(config: object) -> DetectorEntry:
     Raises:
         TypeError: If no registered kind has this configuration class.
     """
-    for entry in _TABLE.values():
+    for entry in DETECTORS.entries():
         if type(config) is entry.config:
             return entry
     raise TypeError(f"not a detector configuration: {config!r}")
-
-
-def kind_name(kind: object) -> str:
-    """The name of a kind given as an enum member (``DetectorKind.CUSUM``) or a string."""
-    return str(kind.value) if isinstance(kind, enum.Enum) else str(kind)
 
 
 def make_detector(
@@ -242,7 +233,7 @@ def make_detector(
     noise: NoiseModel | None = None,
     dt: float = 1e-3,
     name: str | None = None,
-) -> Detector:
+) -> BatchDetector:
     """The detector for ``config`` (its kind is the one whose config class it is).
 
     Args:
