@@ -27,10 +27,17 @@ An abrupt fault moves the residual within ``5 / K`` seconds, far faster than the
 estimate follows (its memory is ``T``, tens of seconds), so it is detected before
 it is absorbed, while a change slower than ``T`` is tracked and not alarmed on:
 that is the trade-off, and an actuator fault that grows more slowly than ``T`` is
-tracked too. The update is frozen on a row while its primary detector is in alarm
-(for at most ``hold`` seconds per alarm, so that a model error present from the
-start is still learnt) and for good once a fault is isolated there, until the
-diagnosis re-bases (:mod:`fdi.monitor.rebase`). The detectors start watching
+tracked too. The update is frozen on a row while a residual excursion is under
+test (:class:`ExcursionHold`): from the first step the primary detector alarms, or
+the row's normalised momentum residual ``|z_j| = |r_j - offset_j| / scale_j`` (the
+primary detector's fault-free offset and spread) exceeds ``hold_level`` on a joint,
+until no trigger has come for ``5 / K`` s (the observer's settling time), for at
+most ``hold`` seconds per excursion, so that a model error present from the start
+is still learnt; and for good once a fault is isolated there, until the diagnosis
+re-bases (:mod:`fdi.monitor.rebase`). Without the hold the estimate moves during
+the detection delay: after 5 s of convergence the gain is still about
+``1 / (5000 φ²)`` per step, so a 3 % step on a moving joint is 10-20 % absorbed
+within 200 ms (docs/detection-limits.md). The detectors start watching
 ``settle`` seconds into the run, while the estimate converges from 0
 (:func:`fdi.monitor.wiring.warmup_steps`).
 """
@@ -38,14 +45,14 @@ diagnosis re-bases (:mod:`fdi.monitor.rebase`). The detectors start watching
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from fdi._fields import validated
+from fdi._fields import ALLOW_INF, validated
 from fdi.errors import ConfigError
 
-__all__ = ["ADAPTATION_TERMS", "AdaptationSpec", "ModelAdaptation"]
+__all__ = ["ADAPTATION_TERMS", "AdaptationSpec", "ExcursionHold", "ModelAdaptation"]
 
 #: The regressor terms :class:`ModelAdaptation` can adapt, in order.
 ADAPTATION_TERMS = ("offset", "viscous", "coulomb")
@@ -67,7 +74,11 @@ class AdaptationSpec:
             (Panda's median ``2 / φ2 = 0.22`` rad/s, Gaz et al., RA-L 2019).
         settle: Seconds into a run before the detectors watch (the estimate converges
             from 0 meanwhile), >= 0.
-        hold: Longest time one alarm of the primary detector freezes the update, s, >= 0.
+        hold: Longest time one excursion freezes the update, s, >= 0.
+        hold_level: ``|z|`` at which a residual excursion freezes the update, in the primary
+            detector's fault-free σ, > 0; ``inf``: only the primary detector's alarms do.
+            The default is the shipped CUSUM's reference value ``k = δ / 2 = 2`` σ: a residual
+            the CUSUM accumulates on.
     """
 
     enabled: bool = False
@@ -77,6 +88,7 @@ class AdaptationSpec:
     coulomb_velocity: float = 0.2
     settle: float = 1.0
     hold: float = 0.5
+    hold_level: float = field(default=2.0, metadata=ALLOW_INF)
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
@@ -98,6 +110,12 @@ class AdaptationSpec:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"must be a finite number >= 0 s, got {value!r}", key=name)
+        level = self.hold_level
+        if not (isinstance(level, int | float) and not isinstance(level, bool) and level > 0):
+            raise ConfigError(
+                f"must be a number > 0 σ (inf: the primary detector's alarms only), got {level!r}",
+                key="hold_level",
+            )
 
 
 class ModelAdaptation:
@@ -170,3 +188,39 @@ class ModelAdaptation:
         live = ~frozen
         self.theta[live] = theta[live]
         self._p[live] = p[live]
+
+
+class ExcursionHold:
+    """Which rows of a batch hold their adaptation: an excursion under test, capped.
+
+    An excursion of a row begins at its first trigger (an alarm of the primary
+    detector, or ``|z| > hold_level``) and lasts until no trigger has come for
+    ``gap`` seconds; the row is frozen from its beginning for at most ``hold``
+    seconds. A trigger while the hold has run out keeps the excursion open, so a
+    persistent error is learnt after ``hold`` seconds and not held again until it
+    has gone.
+
+    Args:
+        batch: Rows.
+        hold: Longest hold per excursion, s.
+        gap: Time without a trigger that ends an excursion, s.
+    """
+
+    def __init__(self, batch: int, *, hold: float, gap: float) -> None:
+        self._hold, self._gap = float(hold), float(gap)
+        self._open = np.zeros(batch, dtype=bool)
+        self._start = np.zeros(batch)
+        self._last = np.zeros(batch)
+
+    def update(self, trigger: np.ndarray, t: float) -> np.ndarray:
+        """The rows frozen at time ``t`` s given this step's triggers ``(B,)``."""
+        self._open &= t - self._last <= self._gap + 1e-12  # ended: no trigger for gap s
+        new = trigger & ~self._open
+        self._start[new] = t
+        self._open |= trigger
+        self._last[trigger] = t
+        return self._open & (t - self._start < self._hold)
+
+    def restart(self, rows: np.ndarray | list[int]) -> None:
+        """Rows that start afresh (re-based): no excursion open."""
+        self._open[rows] = False

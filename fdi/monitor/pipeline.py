@@ -77,7 +77,7 @@ from fdi.detect.events import OnsetTracker
 from fdi.errors import ConfigError
 from fdi.faults.spec import FaultClass
 from fdi.isolate.isolator import Isolation, Isolator, IsolatorConfig, ResidualWindow
-from fdi.monitor.adaptation import ModelAdaptation
+from fdi.monitor.adaptation import ExcursionHold, ModelAdaptation
 from fdi.monitor.history import ISOLATION_HISTORY, History, bridge_lost
 from fdi.monitor.normalise import MotionScale
 from fdi.monitor.rebase import RebaseEvent, Rebaser
@@ -257,9 +257,14 @@ class BatchDiagnosis:
             friction is not None or self.adaptation is not None or self._scale is not None
         )
         self._r_iso = np.zeros((batch, nv))  # the residual before normalisation
-        # the primary detector's alarm per row, and when it began (for the adaptation's hold)
+        # the primary detector's alarm per row, and the excursions that hold the adaptation
         self._primary_alarm = np.zeros(batch, dtype=bool)
-        self._alarm_start = np.zeros(batch)
+        self._excursion = np.zeros(batch, dtype=bool)  # |z| > hold_level on a joint
+        self._hold = (
+            ExcursionHold(batch, hold=spec.adaptation.hold, gap=5.0 * dt / kdt)
+            if self.adaptation is not None
+            else None
+        )
         self._isolated = np.zeros(batch, dtype=bool)  # isolated and not yet re-based
         self.rebases: list[list[RebaseEvent]] = [[] for _ in range(batch)]
         self._rebase_due: list[tuple[int, int, int, Isolation]] = []
@@ -301,6 +306,7 @@ class BatchDiagnosis:
                 self._detectors.append((det, tracker, buf))
                 self._slots.append(slot)
         self.logged = tuple(self.outputs)
+        self._z_noise = self._primary_residual_noise() if self.adaptation is not None else None
         self._alarmed = [False] * len(self._detectors)
         self._validity = OnsetTracker(
             VALIDITY,
@@ -373,6 +379,11 @@ class BatchDiagnosis:
         if self._scale is not None:
             np.copyto(self._r_iso, r)
             r /= self._scale.update(self._v_held)  # r <- r / s(t)
+        if self._z_noise is not None:
+            # the next step's hold: |z_j| = |r_j - offset_j| / scale_j > hold_level on a joint
+            off, inv = self._z_noise
+            z = np.abs(r - off) * inv
+            np.any(z > self.spec.adaptation.hold_level, axis=1, out=self._excursion)
         c = self.consistency[i]
         if k > 0:
             # c = (y_q[k] - y_q[k-1]) / dt - (w y_v[k] + (1 - w) y_v[k-1])
@@ -494,9 +505,7 @@ class BatchDiagnosis:
         t = k * self.dt
         primary = det.name == self.spec.primary
         if primary and self.adaptation is not None:
-            now = np.asarray(alarms.any(axis=1), dtype=bool)
-            self._alarm_start[now & ~self._primary_alarm] = t
-            np.copyto(self._primary_alarm, now)
+            np.any(alarms, axis=1, out=self._primary_alarm)
         if alarms.any():
             self._alarmed[j] = True
             onset = tracker.update(alarms, t, statistic, threshold)
@@ -542,9 +551,35 @@ class BatchDiagnosis:
             self._rebase(k)
 
     def _frozen(self, t: float) -> np.ndarray:
-        """Rows whose adaptation holds: primary alarm for at most ``hold`` s, or isolated."""
-        hold = self.spec.adaptation.hold
-        return (self._primary_alarm & (t - self._alarm_start < hold)) | self._isolated
+        """Rows whose adaptation holds: an excursion under test (for ``hold`` s), or isolated."""
+        if self._hold is None:
+            return self._isolated
+        return self._hold.update(self._primary_alarm | self._excursion, t) | self._isolated
+
+    def _primary_residual_noise(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The primary detector's fault-free offset and ``1 / scale`` on the momentum residual.
+
+        ``None`` when the level never triggers (``hold_level = inf``) or the primary
+        detector does not watch the momentum residual (the χ² test): its alarms alone
+        then hold the adaptation.
+        """
+        if not math.isfinite(self.spec.adaptation.hold_level):
+            return None
+        nv = self.nv
+        for (det, _, _), slot in zip(self._detectors, self._slots, strict=True):
+            if det.name != self.spec.primary or "residual" not in slot.entry.watches:
+                continue
+            col = 0
+            for output in slot.entry.watches:
+                if output == "residual":
+                    break
+                col += 1 if self.outputs[output].ndim == 2 else nv
+            if det.noise is None:
+                return np.zeros(nv), np.ones(nv)
+            off = np.asarray(det.noise.offset, dtype=float)[col : col + nv]
+            scale = np.asarray(det.noise.scale, dtype=float)[col : col + nv]
+            return off, 1.0 / scale
+        return None
 
     def _rebase(self, k: int) -> None:
         """Re-base the rows due at step ``k``: estimate, correct, restart their detectors."""
@@ -575,6 +610,9 @@ class BatchDiagnosis:
                 det.restart([b])
                 tracker.restart([b])
             self._primary_alarm[b] = False
+            self._excursion[b] = False
+            if self._hold is not None:
+                self._hold.restart([b])
             self._rebased_at[b] = k
             self.rebases[b].append(
                 RebaseEvent(

@@ -18,7 +18,7 @@ from fdi.detect import (
     ThresholdDetector,
 )
 from fdi.errors import ConfigError
-from fdi.monitor.adaptation import AdaptationSpec, ModelAdaptation
+from fdi.monitor.adaptation import AdaptationSpec, ExcursionHold, ModelAdaptation
 from fdi.monitor.normalise import (
     MotionScale,
     NormalisationKind,
@@ -106,6 +106,68 @@ def test_adaptation_absorbs_an_abrupt_step_slowly_after_it_has_converged():
     # after 5 s the gain is about dt / T-ish: 50 ms moves the estimate by a few % of the step
     moved = float(adapt.theta[0, 0, 0]) - before
     assert 0.0 < moved < 0.05
+
+
+def test_excursion_hold_freezes_from_the_first_trigger_for_hold_seconds_once():
+    # triggers every 4 ms from 10 to 298 ms (a resetting CUSUM re-alarming), then one at 400 ms
+    hold = ExcursionHold(1, hold=0.1, gap=0.05)
+    steps = np.arange(500)
+    trigger = ((steps >= 10) & (steps <= 298) & ((steps - 10) % 4 == 0)) | (steps == 400)
+    frozen = np.array([hold.update(np.array([trig]), k * DT)[0] for k, trig in enumerate(trigger)])
+    # held for 0.1 s of the first excursion; the lone trigger holds until 50 ms without one
+    expected = ((steps >= 10) & (steps < 110)) | ((steps >= 400) & (steps <= 450))
+    np.testing.assert_array_equal(frozen, expected)
+    hold.restart([0])  # a re-based row: no excursion open, the next trigger holds again
+    assert hold.update(np.array([True]), 0.501)[0]
+
+
+def _moving_joint(adapt, bias, start, steps, rng, hold=None, scale=1.0, level=2.0):
+    """The toy joint of :func:`_observed_offset` moving (``v = 0.5 sin(0.8 t)`` rad/s) with
+    torque noise; with ``hold``, frozen while ``|r| / scale > level``. Returns the residual."""
+    r = np.zeros((1, 1))
+    above = np.zeros(1, dtype=bool)
+    for k in range(start, start + steps):
+        v = np.array([[0.5 * math.sin(0.8 * k * DT)]])
+        correction = adapt.torque(v)
+        r += KDT * (-(bias - correction) + 0.3 * rng.standard_normal((1, 1)) - r)
+        frozen = None if hold is None else hold.update(above, k * DT)
+        adapt.update(r, frozen)
+        above = np.abs(r[:, 0]) / scale > level  # the next step's trigger
+    return r
+
+
+def test_a_held_excursion_keeps_the_estimate_that_the_step_would_otherwise_move():
+    spec = AdaptationSpec(enabled=True, forgetting_time=20.0)
+    tau_max = np.array([100.0])
+    step = 0.03 * tau_max  # 3 % of the effort limit, N·m
+    moved = {}
+    for label in ("held", "free"):
+        rng = np.random.default_rng(3)
+        adapt = ModelAdaptation(spec, tau_max, dt=DT, kdt=KDT, batch=1)
+        hold = ExcursionHold(1, hold=0.5, gap=5 * DT / KDT) if label == "held" else None
+        # 5 s of convergence on a 0.1 N·m model error; the residual's σ is about 0.07 N·m
+        _moving_joint(adapt, np.array([[0.1]]), 0, 5000, rng, hold, scale=0.07)
+        before = adapt.theta.copy()
+        v = np.array([[0.5 * math.sin(0.8 * 5.2)]])
+        c0 = float(adapt.torque(v)[0, 0])
+        _moving_joint(adapt, np.array([[0.1]]) + step, 5000, 200, rng, hold, scale=0.07)
+        moved[label] = (float(adapt.torque(v)[0, 0]) - c0) / float(step[0])
+        if label == "held":
+            # 200 ms into the step: the excursion has frozen the estimate since its first steps
+            np.testing.assert_allclose(adapt.theta, before, rtol=0, atol=1e-3 * float(step[0]))
+            # after the 0.5 s hold the persistent error is learnt again
+            _moving_joint(adapt, np.array([[0.1]]) + step, 5200, 1300, rng, hold, scale=0.07)
+            assert not np.allclose(adapt.theta, before, atol=0.05 * float(step[0]))
+    assert abs(moved["held"]) < 1e-3
+    # without the hold the estimate takes a share of the step within the detection deadline
+    assert moved["free"] > 0.05, moved
+
+
+def test_hold_level_must_be_a_positive_number():
+    assert math.isinf(AdaptationSpec(hold_level=math.inf).hold_level)
+    with pytest.raises(ConfigError, match="hold_level") as e:
+        AdaptationSpec(hold_level=0.0)
+    assert "got 0.0" in str(e.value)
 
 
 @pytest.mark.parametrize(
