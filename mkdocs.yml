@@ -31,6 +31,7 @@ nav:
       - Guard rails against saturation and chatter: guard-rails.md
       - "Scoring: seeds, deadline, MDF, blind time": scoring.md
       - "The diagnosis in operation: unseen motions": operation.md
+      - "What limits detection within 200 ms": detection-limits.md
       - Campaigns and datasets: campaigns.md
       - ROS 2 and Foxglove: ros2.md
       - "The diagnosis of a live arm: fdi.Monitor": monitor.md
