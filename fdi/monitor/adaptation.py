@@ -28,18 +28,18 @@ estimate follows (its memory is ``T``, tens of seconds), so it is detected befor
 it is absorbed, while a change slower than ``T`` is tracked and not alarmed on:
 that is the trade-off, and an actuator fault that grows more slowly than ``T`` is
 tracked too. The update is frozen on a row while a residual excursion is under
-test (:class:`ExcursionHold`): from the first step the primary detector alarms, or
-the row's normalised momentum residual ``|z_j| = |r_j - offset_j| / scale_j`` (the
-primary detector's fault-free offset and spread) exceeds ``hold_level`` on a joint,
-until no trigger has come for ``5 / K`` s (the observer's settling time), for at
-most ``hold`` seconds per excursion, so that a model error present from the start
-is still learnt; and for good once a fault is isolated there, until the diagnosis
-re-bases (:mod:`fdi.monitor.rebase`). Without the hold the estimate moves during
-the detection delay: after 5 s of convergence the gain is still about
-``1 / (5000 φ²)`` per step, so a 3 % step on a moving joint is 10-20 % absorbed
-within 200 ms (docs/detection-limits.md). The detectors start watching
-``settle`` seconds into the run, while the estimate converges from 0
-(:func:`fdi.monitor.wiring.warmup_steps`).
+test (:class:`ExcursionHold`): from the first step the primary detector alarms (or,
+with a finite ``hold_level``, the row's normalised momentum residual
+``|z_j| = |r_j - offset_j| / scale_j``, with the primary detector's fault-free offset
+and spread, exceeds it on a joint) until no trigger has come for ``5 / K`` s (the
+observer's settling time), for at most ``hold`` seconds per excursion, so that a
+model error present from the start is still learnt; and for good once a fault is
+isolated there, until the diagnosis re-bases (:mod:`fdi.monitor.rebase`).
+Without the hold the estimate moves during the detection delay: 5 s into a run
+the gain is still about ``1 / (5000 φ²)`` per step, so a 3 % step on a moving
+joint is 10-20 % absorbed within 200 ms (docs/detection-limits.md). The
+detectors start watching ``settle`` seconds into the run, while the estimate
+converges from 0 (:func:`fdi.monitor.wiring.warmup_steps`).
 """
 
 from __future__ import annotations
@@ -76,9 +76,10 @@ class AdaptationSpec:
             from 0 meanwhile), >= 0.
         hold: Longest time one excursion freezes the update, s, >= 0.
         hold_level: ``|z|`` at which a residual excursion freezes the update, in the primary
-            detector's fault-free σ, > 0; ``inf``: only the primary detector's alarms do.
-            The default is the shipped CUSUM's reference value ``k = δ / 2 = 2`` σ: a residual
-            the CUSUM accumulates on.
+            detector's fault-free σ, > 0; ``inf`` (the default): only the primary detector's
+            alarms do. A level at the CUSUM's reference ``k = 2`` σ holds the update so often
+            on unseen motions that the model error is no longer tracked (quick operation runs
+            of region, slow and lap: 883 false alarms/h against 60/h, docs/detection-limits.md).
     """
 
     enabled: bool = False
@@ -88,7 +89,7 @@ class AdaptationSpec:
     coulomb_velocity: float = 0.2
     settle: float = 1.0
     hold: float = 0.5
-    hold_level: float = field(default=2.0, metadata=ALLOW_INF)
+    hold_level: float = field(default=math.inf, metadata=ALLOW_INF)
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
