@@ -37,6 +37,7 @@ __all__ = [
     "declare_channel",
     "detector_channels",
     "events_frame",
+    "joint_label",
     "joint_name",
     "statistic_channels",
     "withdraw_channel",
@@ -322,6 +323,20 @@ def joint_name(names: Sequence[str], joint: int) -> str | None:
     if not 1 <= joint <= len(names):
         raise ValueError(f"joint {joint} is not one of 1..{len(names)} ({', '.join(names)})")
     return str(names[joint - 1])
+
+
+def joint_label(names: Sequence[str], joint: str | int | None) -> str:
+    """A joint of ``run.metrics`` as its table label: the URDF name, or ``"none"``.
+
+    ``joint`` is a name (or ``"none"``), as the metrics give it; a number from 1 (0 or
+    ``None``: none), as logs of earlier versions give it, is named from ``names``.
+
+    Raises:
+        ValueError: If a number is outside ``0..len(names)``.
+    """
+    if isinstance(joint, str):
+        return joint
+    return joint_name(names, int(joint or 0)) or NO_JOINT
 
 
 def channel_label(output: str, joint: str | None) -> str:

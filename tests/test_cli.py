@@ -83,7 +83,7 @@ def test_run_writes_logs_figures_and_json(tmp_path, capsys):
     # The same content as text: one line per variant.
     assert main(["run", str(spec), "--out", str(out), "--no-figures"]) == 0
     text = capsys.readouterr().out
-    assert "RMSE away mm" in text and "j2 Kd jit" in text and "log: " in text
+    assert "RMSE away mm" in text and "elbow Kd jit" in text and "log: " in text
     lines = text.splitlines()
     for name in names:
         assert any(line.startswith(f"{name} ") for line in lines), name

@@ -112,7 +112,8 @@ def adaptation_figure(
     outside_legend(
         grid[-1, -1], fontsize="x-small", title="v_ref - v_hat", title_fontsize="x-small"
     )
-    fig.suptitle(f"Gain adaptation and error rate, joint {joint} (dashed: fixed gains)")
+    name = first.joint_names[joint - 1]
+    fig.suptitle(f"Gain adaptation and error rate, joint {name} (dashed: fixed gains)")
     return fig
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from typing import TYPE_CHECKING, Any
 
-from fdi.records import NO_JOINT, Run
+from fdi.records import NO_JOINT, Run, joint_label
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -53,7 +53,11 @@ def confusion(runs: Iterable[Run], axis: str = "class") -> pd.DataFrame:
             if axis == "class":
                 key = (e["fault_class"], e.get("isolated_class") or "none")
             else:
-                key = (_name(run, e.get("joint")), _name(run, e.get("isolated_joint")))
+                names = run.joint_names
+                key = (
+                    joint_label(names, e.get("joint")),
+                    joint_label(names, e.get("isolated_joint")),
+                )
             counts[key] = counts.get(key, 0) + 1
     rows = []
     for (true, iso), n in sorted(counts.items(), key=lambda kv: (str(kv[0][0]), str(kv[0][1]))):
@@ -63,8 +67,3 @@ def confusion(runs: Iterable[Run], axis: str = "class") -> pd.DataFrame:
             marked = true == NO_JOINT
         rows.append(dict(true=true, isolated=iso, count=n, non_isolable=marked))
     return pd.DataFrame(rows, columns=["true", "isolated", "count", "non_isolable"])
-
-
-def _name(run: Run, joint: int | None) -> str:
-    """A diagnosis entry's joint (from 1, ``None`` or 0: none) as its URDF name."""
-    return run.joint_names[int(joint) - 1] if joint else NO_JOINT

@@ -207,7 +207,8 @@ def effort_warning(
     Args:
         guard: A result of :func:`effort_guard`.
         run: The run's name.
-        joint_names: URDF joint names, in joint order (joints are also numbered from 1).
+        joint_names: URDF joint names, in joint order (without them, joints are numbered
+            from 1).
     """
     states = guard["joint_status"]
     bad = [j for j, st in enumerate(states) if st != "ok"]
@@ -216,9 +217,10 @@ def effort_warning(
     s = guard["settings"]
     parts = []
     for j in bad:
-        name = f" ({joint_names[j]})" if joint_names is not None and j < len(joint_names) else ""
+        named = joint_names is not None and j < len(joint_names)
+        name = joint_names[j] if named and joint_names is not None else f"{j + 1}"
         parts.append(
-            f"joint {j + 1}{name} {states[j]}: {100.0 * guard['saturation_share'][j]:.1f} % of "
+            f"joint {name} {states[j]}: {100.0 * guard['saturation_share'][j]:.1f} % of "
             f"steps at the effort limit, {guard['chatter_hz'][j]:.0f} sign changes/s there"
         )
     return (

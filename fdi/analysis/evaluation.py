@@ -90,7 +90,8 @@ class Scores:
     Attributes:
         faults: One row per detector × factor × run × fault: ``detector`` (a
             detector, or :data:`DECISION`), ``factor``, ``run``, ``type``,
-            ``fault_class``, ``joint`` (0: none), ``size``, ``detected`` (at all,
+            ``fault_class``, ``joint`` (URDF name, ``"none"`` for no single joint),
+            ``size``, ``detected`` (at all,
             while active), ``in_time`` (within the deadline), ``delay`` (s, NaN when
             not detected), ``n_detections``, ``blind_s`` (time in alarm from its
             onset to the re-base after it, or its margin's end; NaN when the
@@ -260,7 +261,7 @@ def auroc(runs: pd.DataFrame, factor: float = 1.0) -> pd.DataFrame:
 def minimum_detectable_fault(
     detection: pd.DataFrame,
     levels: Sequence[float] = (0.5, 0.95),
-    sigma: Mapping[tuple[str, int], float] | None = None,
+    sigma: Mapping[tuple[str, str], float] | None = None,
 ) -> pd.DataFrame:
     """The MDF at each detection level per detector × type × joint, on the size grid.
 
@@ -272,7 +273,7 @@ def minimum_detectable_fault(
     Args:
         detection: :func:`detection_probability` by detector, type, joint and size.
         levels: Detection probabilities to reach.
-        sigma: The fault-free residual's σ per (type, joint), in the size's unit; adds
+        sigma: The fault-free residual's σ per (type, joint name), in the size's unit; adds
             ``size_50_sigma`` ... (the size over σ). For a torque fault, the
             momentum residual's σ of :func:`residual_sigma` is in N·m.
 
@@ -303,8 +304,10 @@ def minimum_detectable_fault(
 
 def residual_sigma(
     runs: Iterable[Run], output: str = "residual", *, warmup: int | None = None
-) -> dict[int, float]:
-    """σ per joint (from 1) of a logged output over the fault-free runs, after the warm-up.
+) -> dict[str, float]:
+    """σ per joint (by URDF name, in joint order) of a logged output over the fault-free runs.
+
+    After the warm-up.
 
     The unit is the output's (N·m for the momentum residual, rad/s for the
     consistency one); a run is fault-free when its metrics score no fault.
@@ -317,6 +320,7 @@ def residual_sigma(
     total: np.ndarray | None = None
     sq: np.ndarray | None = None
     count = 0
+    names: tuple[str, ...] = ()
     for run in runs:
         if run.metrics.get("diagnosis"):
             continue
@@ -326,6 +330,7 @@ def residual_sigma(
         k0 = warmup if warmup is not None else _warmup(run)
         x = np.asarray(a, dtype=np.float64)[k0:]
         x = x[np.isfinite(x).all(axis=1)]
+        names = names or run.joint_names
         # σ² = E[x²] - E[x]², accumulated over the runs
         s1, s2 = x.sum(axis=0), (x * x).sum(axis=0)
         total = s1 if total is None else total + s1
@@ -335,7 +340,7 @@ def residual_sigma(
         return {}
     mean = total / count
     var = np.maximum(sq / count - mean * mean, 0.0) * count / (count - 1)
-    return {j + 1: float(math.sqrt(v)) for j, v in enumerate(var)}
+    return {names[j]: float(math.sqrt(v)) for j, v in enumerate(var)}
 
 
 # -- helpers -------------------------------------------------------------------------------
@@ -382,13 +387,13 @@ def _score_batch(
                     resolved, per_factor[i], t=run.t, dt=_dt(run), duration=duration,
                     grace=grace, short_window=short, detector=None, deadline=deadline,
                     rebases=rebases, in_alarm=_in_alarm(run, det, float(factor)),
-                    settle_z=settle_z,
+                    settle_z=settle_z, joint_names=run.joint_names,
                 )  # fmt: skip
                 for e in m["diagnosis"]:
                     fault_rows.append(
                         dict(
                             detector=det, factor=float(factor), run=run.name, type=e["type"],
-                            fault_class=e["fault_class"], joint=e["joint"] or 0,
+                            fault_class=e["fault_class"], joint=e["joint"],
                             size=e["size"], detected=bool(e["detected"]),
                             in_time=bool(e["in_time"]),
                             delay=math.nan if e["delay"] is None else e["delay"],

@@ -30,7 +30,7 @@ RASTER_LABEL_GID = "raster_label"
 def event_raster(ax: Axes, run: Run, windows: list[FaultWindow], detectors: list[str]) -> None:
     """Draw the raster on ``ax``: rows, top to bottom, as in the module docstring."""
     truth = run.labels is not None or bool(windows)  # a recording has none: no fault lanes
-    faults = [f"fault j{j + 1}" for j in range(run.nv)] if truth else []
+    faults = [f"fault {name}" for name in run.joint_names] if truth else []
     rows = faults + detectors + ["isolation"]
     ys = {row: float(len(rows) - 1 - i) for i, row in enumerate(rows)}
     note = {
@@ -41,7 +41,7 @@ def event_raster(ax: Axes, run: Run, windows: list[FaultWindow], detectors: list
         "gid": RASTER_LABEL_GID,
     }
     for w in windows:
-        y, color = ys[f"fault j{w.joint}"], f"C{w.joint - 1}"
+        y, color = ys[f"fault {run.joint_names[w.joint - 1]}"], f"C{w.joint - 1}"
         ax.broken_barh(
             [(w.onset, w.end - w.onset)],
             (y - 0.35, 0.7),

@@ -206,7 +206,7 @@ def torques_figure(runs: RunsLike, *, max_points: int = MAX_POINTS) -> Figure:
                 idx = decimate(y[:, None], max_points, run.t, None if k == 0 else span)
                 ax.plot(run.t[idx], y[idx], label=label, **run_style(c, run))
             shade_windows(ax, shaded)
-            ax.set_ylabel(f"joint {r + 1} torque (N·m)")
+            ax.set_ylabel(f"{first.joint_names[r]} torque (N·m)")
             ax.grid(True, alpha=0.3)
             if k == 1:
                 ax.set_xlim(*span)  # type: ignore[misc]
@@ -236,7 +236,7 @@ def gains_figure(runs: RunsLike, *, max_points: int = MAX_POINTS) -> Figure:
                 idx = decimate(y[:, None], max_points)
                 ax.plot(run.t[idx], y[idx], label=label, **run_style(c, run))
             shade_windows(ax, shaded)
-            ax.set_ylabel(f"joint {r + 1} ${name}$ ({unit})")
+            ax.set_ylabel(f"{first.joint_names[r]} ${name}$ ({unit})")
             ax.grid(True, alpha=0.3)
             if r == 0:
                 ax.set_title(f"${name}$")

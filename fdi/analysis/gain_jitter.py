@@ -61,6 +61,7 @@ def jitter_rows(
     named: Mapping[str, Run] = named_runs(runs)
     jit = {k: gain_jitter(r, transient_s=transient_s, settle_s=settle_s) for k, r in named.items()}
     nv = max(j.shape[0] for j in jit.values())
+    labels = max((r.joint_names for r in named.values()), key=len)
     rows = []
     for joint in range(nv):
         for g, (name, unit) in enumerate(GAIN_NAMES):
@@ -71,7 +72,7 @@ def jitter_rows(
             rows.append(
                 {
                     "key": f"gain_jitter[{joint}][{name}]",
-                    "label": f"Joint {joint + 1} {name} jitter, undisturbed",
+                    "label": f"{labels[joint]} {name} jitter, undisturbed",
                     "unit": unit,
                     "display": [unit, 1.0, 4],
                     "values": values,
@@ -114,8 +115,7 @@ def format_variants(rows: list[dict[str, Any]], *, baseline: str | None = None) 
         d += 1
     for r in rows:
         if r["key"].startswith("gain_jitter"):
-            joint, gain = r["key"][len("gain_jitter[") :].rstrip("]").split("][")
-            cols.append((f"j{int(joint) + 1} {gain} jit", r, 1.0, 4))
+            cols.append((r["label"].split(" jitter")[0] + " jit", r, 1.0, 4))
     header = ["run", *(c[0] for c in cols)]
     if baseline is not None and "rmse_m" in by_key:
         header.append(f"RMSE vs {baseline}")

@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from fdi.errors import ConfigError, LogFormatError
-from fdi.records import Event, Run
+from fdi.records import NO_JOINT, Event, Run
 
 __all__ = [
     "INJECTION_POINTS",
@@ -212,7 +212,8 @@ def tracking_metrics(run: Run, *, settings: MetricSettings | None = None) -> dic
         ``rmse_after_transient_m``, ``peak_error_after_transient_m``,
         ``rmse_undisturbed_m``, ``joint_rmse_rad``, ``joint_peak_error_rad``,
         ``tau_cmd_rms_nm``, ``tau_cmd_peak_nm`` (lists over joints),
-        ``disturbances`` (list of dicts with ``index``, ``point``, ``joint``,
+        ``disturbances`` (list of dicts with ``index``, ``point``, ``joint`` (URDF
+        name, ``"none"`` for no single joint),
         ``value``, ``onset_s``, ``end_s``, ``window_end_s``, ``baseline_rms_m``,
         ``band_m``, ``peak_error_m``, ``peak_time_s``, ``recovery_s``) and
         ``settings``. A value is ``None`` where its samples are empty or not finite.
@@ -293,7 +294,7 @@ def _disturbance_row(
     return {
         "index": w.index,
         "point": w.point,
-        "joint": w.joint,
+        "joint": NO_JOINT if w.joint is None else w.joint,
         "value": w.value,
         "onset_s": w.onset,
         "end_s": w.end,

@@ -19,6 +19,7 @@ import numpy as np
 
 from fdi.analysis.intervals import size_at
 from fdi.errors import ConfigError
+from fdi.records import NO_JOINT
 
 __all__ = ["aggregate", "poisson_interval", "size_at"]
 
@@ -122,7 +123,7 @@ def _fault_figures(entries: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     n = len(entries)
     found = [e for e in entries if e["detected"]]
     delays = np.array([e["delay"] for e in found], dtype=np.float64)
-    single = [e for e in found if e["joint"] is not None]
+    single = [e for e in found if e["joint"] not in (None, NO_JOINT)]
     return {
         "n_faults": n,
         "n_detected": len(found),

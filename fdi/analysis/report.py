@@ -15,7 +15,7 @@ or the row's optional ``"display": [unit, scale, decimals]``.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -56,10 +56,13 @@ def compare(runs: RunsLike, *, settings: MetricSettings | None = None) -> list[d
         The rows of :func:`compare_metrics`.
     """
     named = named_runs(runs)
-    return compare_metrics({k: _metrics(r, settings) for k, r in named.items()})
+    metrics = {k: _metrics(r, settings) for k, r in named.items()}
+    return compare_metrics(metrics, joint_names=_joint_names(named))
 
 
-def compare_metrics(metrics: Mapping[str, Mapping[str, Any]]) -> list[dict[str, Any]]:
+def compare_metrics(
+    metrics: Mapping[str, Mapping[str, Any]], *, joint_names: Sequence[str] | None = None
+) -> list[dict[str, Any]]:
     """Rows comparing precomputed :func:`~fdi.analysis.metrics.tracking_metrics` dicts.
 
     Rows, in order: simulated time (shorter for a diverged run); Cartesian RMSE
@@ -70,6 +73,11 @@ def compare_metrics(metrics: Mapping[str, Mapping[str, Any]]) -> list[dict[str, 
     share of steps at the effort limit and the sign changes per second there,
     per joint. A run lacking a metric shows ``None``.
 
+    Args:
+        metrics: Label -> the run's metrics.
+        joint_names: The URDF joint names, in joint-space order: the per-joint rows'
+            labels (``"elbow RMSE"``); without them, ``"Joint 2 RMSE"``.
+
     Raises:
         ConfigError: When ``metrics`` is empty.
     """
@@ -77,6 +85,7 @@ def compare_metrics(metrics: Mapping[str, Mapping[str, Any]]) -> list[dict[str, 
         raise ConfigError("no runs to compare; pass at least one", key="runs")
     names = list(metrics)
     first = metrics[names[0]]
+    joint = _joint_labeller(joint_names)
     transient = first.get("settings", {}).get("transient_s", MetricSettings().transient_s)
     duration = _row(metrics, "duration_s", "Simulated time", "s")
     duration["display"] = ["s", 1.0, 3]  # a run cut short (diverged) shows here
@@ -88,7 +97,7 @@ def compare_metrics(metrics: Mapping[str, Mapping[str, Any]]) -> list[dict[str, 
         _row(metrics, "peak_error_m", "Peak Cartesian error", "m"),
     ]
     nv = max(len(m.get("joint_rmse_rad", [])) for m in metrics.values())
-    rows += [_row(metrics, f"joint_rmse_rad[{j}]", f"Joint {j + 1} RMSE", "rad") for j in range(nv)]
+    rows += [_row(metrics, f"joint_rmse_rad[{j}]", f"{joint(j)} RMSE", "rad") for j in range(nv)]
     n_dist = max(len(m.get("disturbances", [])) for m in metrics.values())
     for d in range(n_dist):
         info = next(
@@ -99,18 +108,16 @@ def compare_metrics(metrics: Mapping[str, Mapping[str, Any]]) -> list[dict[str, 
         rows.append(_row(metrics, f"disturbances[{d}].recovery_s", f"{name}: recovery", "s"))
     nt = max(len(m.get("tau_cmd_rms_nm", [])) for m in metrics.values())
     rows += [
-        _row(metrics, f"tau_cmd_rms_nm[{j}]", f"Joint {j + 1} torque RMS", "N·m") for j in range(nt)
+        _row(metrics, f"tau_cmd_rms_nm[{j}]", f"{joint(j)} torque RMS", "N·m") for j in range(nt)
     ]
     # the effort guard rails (fdi.analysis.effort), for runs that carry them
     ne = max(len(m.get("effort", {}).get("saturation_share", [])) for m in metrics.values())
     for j in range(ne):
-        at = _row(metrics, f"effort.saturation_share[{j}]", f"Joint {j + 1} at effort limit", "%")
+        at = _row(metrics, f"effort.saturation_share[{j}]", f"{joint(j)} at effort limit", "%")
         at["display"] = ["%", 100.0, 1]
         rows.append(at)
     for j in range(ne):
-        flips = _row(
-            metrics, f"effort.chatter_hz[{j}]", f"Joint {j + 1} sign changes at limit", "1/s"
-        )
+        flips = _row(metrics, f"effort.chatter_hz[{j}]", f"{joint(j)} sign changes at limit", "1/s")
         flips["display"] = ["1/s", 1.0, 0]
         rows.append(flips)
     return rows
@@ -187,7 +194,7 @@ def build_report(
         "baseline": baseline,
         "settings": asdict(s),
         "metrics": metrics,
-        "table": compare_metrics(metrics),
+        "table": compare_metrics(metrics, joint_names=_joint_names(named)),
         "notes": notes,
     }
 
@@ -219,6 +226,21 @@ def write_report(
 
     report["figures"] = [str(p) for p in write_figures(named, out_dir)]
     return report
+
+
+def _joint_names(runs: Mapping[str, Run]) -> tuple[str, ...] | None:
+    """The runs' joint names, when they all name the same joints (else ``None``)."""
+    names = {run.joint_names for run in runs.values()}
+    return names.pop() if len(names) == 1 else None
+
+
+def _joint_labeller(names: Sequence[str] | None) -> Callable[[int], str]:
+    """``j`` (from 0) -> the joint's label in a row: its URDF name, else ``"Joint j+1"``."""
+
+    def label(j: int) -> str:
+        return str(names[j]) if names is not None and j < len(names) else f"Joint {j + 1}"
+
+    return label
 
 
 def _metrics(run: Run, settings: MetricSettings | None) -> dict[str, Any]:

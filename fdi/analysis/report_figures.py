@@ -183,7 +183,7 @@ def _detection(tables: dict[str, pd.DataFrame]) -> Figure | None:
     labels = list(detectors)
     if len(joints) > 1:
         handles += [Line2D([], [], color="k", ls=_STYLES[i % 4]) for i in range(len(joints))]
-        labels += [f"joint {j}" if j else "no joint" for j in joints]
+        labels += [f"joint {j}" if j != NO_JOINT else "no joint" for j in joints]
     handles.append(Line2D([], [], color="k", lw=0.6, alpha=0.5, marker="x", ms=3))
     labels.append("detected at all")
     _legend(fig, handles, labels)
@@ -272,7 +272,7 @@ def _mdf(tables: dict[str, pd.DataFrame]) -> Figure | None:
                 x = g[col].to_numpy(float)
                 ax.plot(x[~below], y[~below], marker, color=colour[d], ms=ms, ls="")
                 ax.plot(x[below], y[below], "<", color=colour[d], ms=ms, ls="")
-        ax.set_yticks(range(len(joints)), [f"joint {j}" if j else "tool" for j in joints])
+        ax.set_yticks(range(len(joints)), [str(j) if j != NO_JOINT else "tool" for j in joints])
         ax.set_ylim(-0.6, len(joints) - 0.4)
         vals = grp[["size_50", "size_95"]].to_numpy(float)
         vals = vals[np.isfinite(vals)]

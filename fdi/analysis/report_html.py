@@ -136,7 +136,7 @@ def _unlabelled(
         "alarms are faults and which are false is unknown, so they are not scored ("
         + _e(", ".join(s["not_scored_without_labels"]))
         + ' need the labels). Their alarms are counted below (<a href="alarms.csv">'
-        "alarms.csv</a>; joint 0: all joints or no single joint).</p>",
+        "alarms.csv</a>; joint <code>none</code>: all joints or no single joint).</p>",
     ]
     rows = []
     for r in s["unlabelled"]:

@@ -117,15 +117,18 @@ class Accumulator:
             runs=pd.concat(self._runs, ignore_index=True),
         )
 
-    def sigma(self, output: str) -> dict[int, float]:
-        """σ per joint (from 1) of ``output`` over the fault-free runs, as ``residual_sigma``."""
+    def sigma(self, output: str) -> dict[str, float]:
+        """σ per joint (URDF name) of ``output`` over the fault-free runs, as ``residual_sigma``."""
         n = self._count.get(output, 0)
         if output not in self._sums or n < 2:
             return {}
         total, sq = self._sums[output]
         mean = total / n
         var = np.maximum(sq / n - mean * mean, 0.0) * n / (n - 1)
-        return {j + 1: float(math.sqrt(v)) for j, v in enumerate(var)}
+        names = self.first.joint_names if self.first is not None else ()
+        if len(names) != var.size:
+            names = tuple(f"joint{j}" for j in range(1, var.size + 1))
+        return {names[j]: float(math.sqrt(v)) for j, v in enumerate(var)}
 
     def confusion(self, axis: str) -> pd.DataFrame:
         """Isolation counts over every run added, as :func:`~fdi.analysis.confusion.confusion`."""
@@ -177,7 +180,7 @@ class Accumulator:
         out["confusion_joint"] = self.confusion("joint")
         return out
 
-    def _sigma_units(self, detection: pd.DataFrame) -> dict[tuple[str, int], float]:
+    def _sigma_units(self, detection: pd.DataFrame) -> dict[tuple[str, str], float]:
         """One σ in each (type, joint)'s size unit (:func:`fdi.faults.sizing.sigma_unit`)."""
         from fdi.errors import ConfigError
         from fdi.faults.sizing import sigma_unit
@@ -192,16 +195,21 @@ class Accumulator:
                 one = sigma_unit(
                     kind,
                     robot,
-                    int(joint) or 1,
-                    sigma_residual=[sr[j] for j in sorted(sr)],
-                    sigma_consistency=[sc[j] for j in sorted(sc)],
+                    _number(robot.joint_names, str(joint)),
+                    sigma_residual=list(sr.values()),
+                    sigma_consistency=list(sc.values()),
                     dt=dt,
                 )
             except ConfigError:  # e.g. a loss of effectiveness needs the peak command
                 one = None
             if one:
-                out[(str(kind), int(joint))] = float(one)
+                out[(str(kind), str(joint))] = float(one)
         return out
+
+
+def _number(names: Sequence[str], joint: str) -> int:
+    """The joint (from 1) a score row names; 1 for a fault of no single joint."""
+    return list(names).index(joint) + 1 if joint in names else 1
 
 
 def size_unit(fault_type: str) -> str:

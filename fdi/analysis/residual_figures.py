@@ -47,7 +47,6 @@ from fdi.analysis.residual_series import (
     _detector_rows,
     _diagnosis_meta,
     _dt,
-    _joint_names,
     _threshold_band,
     _warmup_steps,
     chi2_statistic,
@@ -55,7 +54,7 @@ from fdi.analysis.residual_series import (
     has_diagnosis,
 )
 from fdi.errors import ConfigError
-from fdi.records import Run
+from fdi.records import NO_JOINT, Run, joint_label
 
 __all__ = [
     "DIAGNOSIS_FILE",
@@ -133,7 +132,7 @@ def diagnosis_figure(
     if span is not None:  # legend entries only for what the span shows
         windows = [w for w in windows if w.end > span[0] and w.onset < span[1]]
         shaded = [w for w in shaded if w.end > span[0] and w.onset < span[1]]
-    names = _joint_names(run)
+    names = run.joint_names
 
     def sel(y: np.ndarray) -> np.ndarray:
         return decimate(y, max_points, t, span)
@@ -157,7 +156,7 @@ def diagnosis_figure(
             if reach[0] <= band[0][j] and band[1][j] <= reach[1]:
                 y0, y1 = min(y0, band[0][j]), max(y1, band[1][j])
             else:
-                far.append(f"j{j + 1}")
+                far.append(names[j])
         ax_r.set_ylim(y0, y1)
         off = f"\n(off scale: {', '.join(far)})" if far else ""
         ax_r.plot([], [], color="0.3", lw=0.8, ls=":", label=f"threshold test band{off}")
@@ -176,7 +175,7 @@ def diagnosis_figure(
         col = d_std[_warmup_steps(run) :, j]
         col = col[np.isfinite(col)]
         sigma3 = 3.0 * float(np.median(col)) if col.size else math.nan
-        name = f"j{j + 1} (3σ {sigma3:.2g})"
+        name = f"{names[j]} (3σ {sigma3:.2g})"
         ax_d.plot(t[idx], d_hat[idx, j], color=f"C{j}", lw=0.9, label=name)
     ax_d.fill_between([], [], [], color="0.5", alpha=0.25, lw=0, label="±3σ")
     limits = _band_limits(t, lo3, hi3, _warmup_steps(run), span)
@@ -311,14 +310,18 @@ def _zoom_title(run: Run, span: tuple[float, float]) -> str:
     if not entries:
         return text
     d = min(entries, key=lambda x: float(x["onset"]))
-    joint = "" if d.get("joint") is None else f" on joint {d['joint']}"
+    names = run.joint_names
+    joint = joint_label(names, d.get("joint"))
+    joint = "" if joint == NO_JOINT else f" on joint {joint}"
     text += f"{d.get('type')}{joint} at {float(d['onset']):.3f} s"
     if d.get("detected") and d.get("delay") is not None:
         text += f", detected by {d.get('detector')} after {1e3 * float(d['delay']):.0f} ms"
     else:
         text += ", not detected"
     if d.get("isolated_class") is not None:
-        text += f", isolated {d['isolated_class']} on joint {d.get('isolated_joint')}"
+        iso = joint_label(names, d.get("isolated_joint"))
+        where = "" if iso == NO_JOINT else f" on joint {iso}"
+        text += f", isolated {d['isolated_class']}{where}"
     return text
 
 

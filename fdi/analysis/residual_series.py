@@ -195,10 +195,3 @@ def _false_alarms(run: Run) -> set[tuple[float, str]]:
     fa = run.metrics.get("false_alarms") or {}
     times, dets = fa.get("times") or [], fa.get("detectors") or []
     return {(round(float(t), 6), str(d)) for t, d in zip(times, dets, strict=False)}
-
-
-def _joint_names(run: Run) -> list[str]:
-    names = run.metadata.get("joint_names")
-    if isinstance(names, list) and len(names) == run.nv:
-        return [f"j{j + 1} {n}" for j, n in enumerate(names)]
-    return [f"j{j + 1}" for j in range(run.nv)]

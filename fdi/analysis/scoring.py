@@ -70,14 +70,20 @@ False-alarm rate, per hour of fault-free operation: ``fault_free_s = T - |∪
 excluded windows ∩ [0, T)|`` and ``rate_per_hour = count / fault_free_s * 3600``
 (``None`` when no time is fault-free).
 
-Isolations (any object or mapping with ``time`` s, ``joint`` from 1 or 0/None
-and ``fault_class``, a :class:`~fdi.faults.FaultClass` or its value, and
-optionally ``confidence``) are matched to detected faults in the order of their
+Isolations (any object or mapping with ``time`` s, ``joint`` from 1 or 0/None,
+or a URDF name or ``"none"``, and ``fault_class``, a :class:`~fdi.faults.FaultClass`
+or its value, and optionally ``confidence``) are matched to detected faults in the order of their
 confirming detections: each fault takes the first isolation not yet taken with
 ``t_det <= time < ta + settle_margin``. ``joint_correct`` compares the isolated
 joint with the fault's joint (``None`` when the fault has no single joint, as
 for a payload, or when the fault was not isolated); ``class_correct`` compares
 classes (``None`` when not isolated).
+
+Joints. Every joint the result names (a fault's ``joint``, its ``detection_joint``
+and ``isolated_joint``, the false alarms' ``joints``) is the joint's URDF name from
+``joint_names``, or ``"none"`` (:data:`fdi.records.NO_JOINT`) for no single joint:
+a payload, an alarm of a statistic over every joint, a fault not detected or not
+isolated, an isolation that named a class only.
 
 Tracking. With ``e = ||ee_error||`` per sample (m), ``rmse_before_m`` is the RMS
 of ``e`` over ``[t0 - baseline, t0)`` and ``rmse_after_m`` over
@@ -102,6 +108,7 @@ from fdi.analysis.settling import settle_margins
 from fdi.errors import ConfigError, LogFormatError
 from fdi.faults.spec import FaultClass
 from fdi.faults.validate import ResolvedFault, step_index
+from fdi.records import NO_JOINT
 
 if TYPE_CHECKING:  # annotations only: scoring reads .time, .joint, .detector
     from fdi.detect.events import DetectionEvent
@@ -137,6 +144,7 @@ def diagnosis_metrics(
     rebases: Sequence[float] = (),
     in_alarm: ArrayLike | None = None,
     settle_z: ArrayLike | None = None,
+    joint_names: Sequence[str],
 ) -> dict[str, Any]:
     """Score one run's diagnosis against its injected faults (rules in the module docstring).
 
@@ -169,12 +177,14 @@ def diagnosis_metrics(
             ``(n, channels)``: each settling margin then lasts until they are back in
             their band (:func:`fdi.analysis.settling.settle_margins`), at least
             ``grace``; without them every margin is ``grace``.
+        joint_names: The robot's URDF joint names in joint-space order: the names the
+            result gives the joints (``"none"`` for no single joint).
 
     Returns:
         ``{"detector", "duration", "diagnosis": [...], "false_alarms": {...},
         "late_alarms": {...}, "settings": {...}}``. Each ``diagnosis`` entry:
-        ``index``, ``type``, ``fault_class``, ``size``, ``joint`` (from 1 or
-        ``None``), ``onset``, ``end`` (``None`` when permanent), ``active_end``,
+        ``index``, ``type``, ``fault_class``, ``size``, ``joint`` (URDF name or
+        ``"none"``), ``onset``, ``end`` (``None`` when permanent), ``active_end``,
         ``settle_end`` (the end of its settling margin), ``release_end`` (the end
         of its release window's margin, ``None`` without one),
         ``detected``, ``in_time``, ``delay``, ``detection_time``, ``detection_joint``,
@@ -190,8 +200,8 @@ def diagnosis_metrics(
         ConfigError: On a negative ``grace``, ``baseline`` or ``settle``, a
             non-positive ``dt``, ``duration``, ``short_window`` or ``deadline``, a
             non-finite rebase time, a fault that is
-            not a :class:`~fdi.faults.ResolvedFault` of this time grid, or an
-            isolation of an unknown class.
+            not a :class:`~fdi.faults.ResolvedFault` of this time grid, an
+            isolation of an unknown class, or a joint outside ``joint_names``.
         LogFormatError: When ``t`` is not an increasing 1-D array, or
             ``ee_error`` is not shaped ``(len(t), 3)`` or ``in_alarm`` ``(len(t),)``.
     """
@@ -215,8 +225,12 @@ def diagnosis_metrics(
         alarm = np.asarray(in_alarm, dtype=bool)
         if alarm.shape != times.shape:
             raise LogFormatError(f"in_alarm has shape {alarm.shape}, expected ({times.size},)")
+    names = tuple(str(n) for n in joint_names)
     for i, f in enumerate(faults):
-        _check_fault(f, i, dt)
+        _check_fault(f, i, dt, len(names))
+
+    def name(j: int | None) -> str:  # a joint from 1 (0 or None: none) by its URDF name
+        return names[j - 1] if j else NO_JOINT
 
     dets = [d for d in detections if detector is None or d.detector == detector]
     dets = sorted(dets, key=lambda d: float(d.time))  # stable: ties keep their order
@@ -282,7 +296,7 @@ def diagnosis_metrics(
             continue
         false.append(d)
 
-    isolated = _match_isolations(isolations, confirm, upper)
+    isolated = _match_isolations(isolations, confirm, upper, names)
     blind_mask = np.zeros(times.shape, dtype=bool)
     entries = []
     for i, f in enumerate(faults):
@@ -294,7 +308,7 @@ def diagnosis_metrics(
             "type": spec.type.value,
             "fault_class": fclass,
             "size": _num(spec.size),
-            "joint": joint,
+            "joint": name(joint),
             "onset": onset[i],
             "end": None if spec.duration is None else stop[i],
             "active_end": active[i],
@@ -305,12 +319,12 @@ def diagnosis_metrics(
             "in_time": c is not None and float(c.time) - onset[i] <= deadline + _EPS,
             "delay": None if c is None else float(c.time) - onset[i],
             "detection_time": None if c is None else float(c.time),
-            "detection_joint": None if c is None else int(c.joint),
+            "detection_joint": NO_JOINT if c is None else name(_joint_of(c, names)),
             "detector": None if c is None else str(c.detector),
             "n_detections": counts[i],
             "n_late": late_counts[i],
             "late_time": late_first[i],
-            "isolated_joint": None if iso is None else iso[0],
+            "isolated_joint": NO_JOINT if iso is None else name(iso[0]),
             "isolated_class": None if iso is None else iso[1],
             "confidence": None if iso is None else iso[2],
             "joint_correct": None if iso is None or joint is None else iso[0] == joint,
@@ -343,7 +357,7 @@ def diagnosis_metrics(
         "false_alarms": {
             "count": len(false),
             "times": [float(d.time) for d in false],
-            "joints": [int(d.joint) for d in false],
+            "joints": [name(_joint_of(d, names)) for d in false],
             "detectors": [str(d.detector) for d in false],
             "fault_free_s": free_s,
             # count / fault-free time * 3600
@@ -400,10 +414,15 @@ def _covered(windows: Sequence[tuple[float, float]], T: float) -> float:
 
 
 def _match_isolations(
-    isolations: Sequence[Any], confirm: Sequence[DetectionEvent | None], upper: Sequence[float]
+    isolations: Sequence[Any],
+    confirm: Sequence[DetectionEvent | None],
+    upper: Sequence[float],
+    names: Sequence[str],
 ) -> list[tuple[int | None, str, float | None, float] | None]:
-    """Per fault, (joint, class, confidence, time) of its isolation, or ``None``."""
-    items = sorted((_isolation(x, i) for i, x in enumerate(isolations)), key=lambda item: item[0])
+    """Per fault, (joint from 1, class, confidence, time) of its isolation, or ``None``."""
+    items = sorted(
+        (_isolation(x, i, names) for i, x in enumerate(isolations)), key=lambda item: item[0]
+    )
     taken = [False] * len(items)
     out: list[tuple[int | None, str, float | None, float] | None] = [None] * len(confirm)
     order = sorted((float(d.time), i) for i, d in enumerate(confirm) if d is not None)
@@ -416,8 +435,8 @@ def _match_isolations(
     return out
 
 
-def _isolation(x: Any, i: int) -> tuple[float, int | None, str, float | None]:
-    """(time, joint, class value, confidence) of one isolation result."""
+def _isolation(x: Any, i: int, names: Sequence[str]) -> tuple[float, int | None, str, float | None]:
+    """(time, joint from 1 or ``None``, class value, confidence) of one isolation result."""
 
     def get(name: str) -> Any:
         return x.get(name) if isinstance(x, Mapping) else getattr(x, name, None)
@@ -432,8 +451,27 @@ def _isolation(x: Any, i: int) -> tuple[float, int | None, str, float | None]:
             f"unknown fault class {fclass!r}; valid: " + ", ".join(c.value for c in FaultClass),
             key=f"isolations[{i}].fault_class",
         ) from e
-    j = None if joint is None or int(joint) == 0 else int(joint)
-    return float(time), j, value, _num(conf)
+    j = _joint_number(joint, names, f"isolations[{i}].joint")
+    return float(time), j or None, value, _num(conf)
+
+
+def _joint_number(joint: Any, names: Sequence[str], key: str) -> int:
+    """A joint given from 1 (0 or ``None``: none) or by its URDF name, from 1 (0: none)."""
+    if joint is None or joint == NO_JOINT:
+        return 0
+    if isinstance(joint, str):
+        if joint not in names:
+            raise ConfigError(f"no joint {joint!r}; valid: {', '.join(names)}", key=key)
+        return list(names).index(joint) + 1
+    j = int(joint)
+    if not 0 <= j <= len(names):
+        raise ConfigError(f"joint {j} is not one of 0..{len(names)} ({', '.join(names)})", key=key)
+    return j
+
+
+def _joint_of(d: Any, names: Sequence[str]) -> int:
+    """The joint from 1 (0: none) of a detection event."""
+    return _joint_number(d.joint, names, f"detection at {float(d.time):g} s")
 
 
 def _check_settings(
@@ -447,7 +485,7 @@ def _check_settings(
             raise ConfigError(f"must be finite and >= 0 s, got {value}", key=name)
 
 
-def _check_fault(f: Any, i: int, dt: float) -> None:
+def _check_fault(f: Any, i: int, dt: float, nv: int) -> None:
     key = f"faults[{i}]"
     if not isinstance(f, ResolvedFault):
         raise ConfigError(
@@ -459,6 +497,11 @@ def _check_fault(f: Any, i: int, dt: float) -> None:
             f"resolved on another time grid: first step {f.k_start}, but onset "
             f"{f.spec.t} s at dt = {dt} s gives {step_index(f.spec.t, dt)}",
             key=f"{key}.t",
+        )
+    if f.joint is not None and not 0 <= f.joint < nv:
+        raise ConfigError(
+            f"joint index {f.joint} (from 0) is outside the {nv} joint names given",
+            key=f"{key}.joint",
         )
 
 

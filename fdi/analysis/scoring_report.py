@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from fdi.records import NO_JOINT
+from fdi.records import NO_JOINT, joint_label
 
 __all__ = ["diagnosis_rows", "format_diagnosis"]
 
@@ -29,9 +29,9 @@ def _yes(x: Any) -> str:
     return "-" if x is None else ("yes" if x else "no")
 
 
-def _joint(run: Any, j: int | None) -> str:
-    """A diagnosis entry's joint (from 1; ``None`` or 0: none) by its URDF name."""
-    return str(run.joint_names[int(j) - 1]) if j else NO_JOINT
+def _joint(run: Any, j: str | int | None) -> str:
+    """A diagnosis entry's joint by its URDF name (``"none"`` for no single joint)."""
+    return joint_label(run.joint_names, j)
 
 
 def diagnosis_rows(runs: Mapping[str, Any]) -> list[dict[str, Any]]:
@@ -54,8 +54,8 @@ def diagnosis_rows(runs: Mapping[str, Any]) -> list[dict[str, Any]]:
         for e in entries:
             iso = "not isolated" if e.get("detected") else "n/a"
             if e.get("isolated_class") is not None:
-                j = e.get("isolated_joint")
-                iso = f"{e['isolated_class']} {_joint(run, j)}" if j else str(e["isolated_class"])
+                j = _joint(run, e.get("isolated_joint"))
+                iso = f"{e['isolated_class']} {j}" if j != NO_JOINT else str(e["isolated_class"])
             right = "n/a"
             if e.get("class_correct") is not None:
                 jc = e.get("joint_correct")

@@ -204,7 +204,9 @@ def make_plan(spec: CampaignSpec) -> CampaignPlan:
                 for fault, level, sjoint, r in _fault_draws(spec, grid, robot, sizer):
                     text = format_fault(fault)
                     seed = book.seed(kind.value, "fault", text, r, family=family or "")
-                    facts = _facts("fault", kind, seed, fault, level, sjoint, family, text)
+                    facts = _facts(
+                        "fault", kind, seed, fault, level, sjoint, family, text, robot=robot
+                    )
                     add(variant, facts, seed=seed, faults=(fault,))
         if motion is not None:
             _check_reference(moved, robot, source, f"family {family}'s")
@@ -315,6 +317,8 @@ def _facts(
     sizing_joint: int | None,
     family: str | None = None,
     text: str | None = None,
+    *,
+    robot: Robot | None = None,
 ) -> dict[str, Any]:
     prefix = "" if family is None else f"{family}-"
     where_from = {} if family is None else {"family": family}
@@ -342,7 +346,7 @@ def _facts(
             "type": fault.type.value,
             "class": fault.fault_class.value,
             "code": fault.code,
-            "joint": joint,
+            "joint": _joint_name(robot, joint),
             "size": getattr(fault, _size_key(fault.type)),
             "size_fraction": level[1] if unit is SizeUnit.FRACTION and level else None,
             "size_unit": None if unit is None else unit.value,
@@ -454,6 +458,13 @@ def _size_key(ft: FaultType) -> str:
     """The key a relative size sets (``size``, or ``viscous`` for friction)."""
     rule = ft.kind.size
     return "size" if rule is None else rule.key
+
+
+def _joint_name(robot: Robot | None, joint: int | str | None) -> int | str | None:
+    """A fault's joint in the run's facts: its URDF name (``joint`` from 1, or a name)."""
+    if joint is None or isinstance(joint, str) or robot is None:
+        return joint
+    return robot.joint_names[int(joint) - 1]
 
 
 def _tool_joint(robot: Robot) -> int:

@@ -10,9 +10,10 @@ one the campaign wrote.
 Columns (see :data:`COLUMNS`): identity (``run_id``, ``index``, ``campaign``,
 ``spec_hash``), scenario (``robot``, ``scenario``, ``controller``, ``seed``,
 ``n_steps``, ``duration_s``), labels (``label``: ``healthy`` or the fault type;
-``fault_type``, ``fault_class``, ``fault_code``, ``fault_joint``, ``fault_size``
-in the fault's unit, ``fault_size_fraction``, ``fault_onset_s``,
-``fault_duration_s``, ``fault_spec`` in the command-line form), ``split``,
+``fault_type``, ``fault_class``, ``fault_code``, ``fault_joint`` (the URDF name of
+the joint the fault acts on or is sized on), ``fault_size`` in the fault's unit,
+``fault_size_fraction``, ``fault_onset_s``, ``fault_duration_s``, ``fault_spec``
+in the command-line form), ``split``,
 ``status`` (``ok``, ``saturated``, ``chattering``, ``diverged``, ``failed``:
 :data:`fdi.records.RUN_STATUSES` and a run that raised) and ``error``, the file
 (``file`` relative to the dataset folder, ``size_bytes``, ``message_count``),
@@ -24,7 +25,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -168,7 +169,8 @@ def row_from_log(path: str | os.PathLike[str], root: str | os.PathLike[str]) -> 
         package_version=meta.get("package_version"),
         git_revision=meta.get("git_revision"),
     )
-    row.update(_flat_metrics(metrics))
+    names = meta.get("joint_names")
+    row.update(_flat_metrics(metrics, names if isinstance(names, list) else ()))
     return row
 
 
@@ -190,12 +192,13 @@ def failure_row(record: Mapping[str, Any]) -> dict[str, Any]:
     return row
 
 
-def _flat_metrics(metrics: Mapping[str, Any]) -> dict[str, Any]:
+def _flat_metrics(metrics: Mapping[str, Any], joint_names: Sequence[str] = ()) -> dict[str, Any]:
     """Scalar metrics as ``metric_<key>`` columns.
 
-    Nested tables join their keys with ``_``; a per-joint list of numbers gives
-    ``_1``, ``_2``, ... columns; ``diagnosis`` (one table per injected fault)
-    gives the first fault's entries.
+    Nested tables join their keys with ``_``; a per-joint list of numbers gives one
+    column per joint, suffixed with its URDF name (``metric_joint_rmse_rad_elbow``;
+    ``_1``, ``_2``, ... for a list of another length); ``diagnosis`` (one table per
+    injected fault) gives the first fault's entries, its joints by name.
     """
     out: dict[str, Any] = {}
 
@@ -207,8 +210,9 @@ def _flat_metrics(metrics: Mapping[str, Any]) -> dict[str, Any]:
             if key.endswith("times") or key.endswith("joints"):
                 return  # event lists (e.g. false-alarm times): not one value per joint
             if value and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
+                named = len(value) == len(joint_names)
                 for i, v in enumerate(value):
-                    out[f"{key}_{i + 1}"] = float(v)
+                    out[f"{key}_{joint_names[i] if named else i + 1}"] = float(v)
         elif isinstance(value, bool) or value is None or isinstance(value, str):
             out[key] = value
         elif isinstance(value, int | float):
@@ -235,7 +239,6 @@ def build_manifest(rows: Iterable[Mapping[str, Any]]) -> pd.DataFrame:
         "index",
         "seed",
         "fault_code",
-        "fault_joint",
         "size_bytes",
         "message_count",
         "n_steps",
@@ -270,6 +273,7 @@ def build_manifest(rows: Iterable[Mapping[str, Any]]) -> pd.DataFrame:
         "label",
         "fault_type",
         "fault_class",
+        "fault_joint",
         "fault_spec",
         "split",
         "status",

@@ -53,11 +53,12 @@ class DetectionEvent:
         Args:
             joint_names: The robot's joint names, in joint-space order.
         """
-        where = f"joint {self.joint}" if self.joint else "all joints"
+        joint = joint_name(joint_names, self.joint)
+        where = f"joint {joint}" if joint is not None else "all joints"
         return Event(
             time=self.time,
             kind="detection",
-            joint=joint_name(joint_names, self.joint),
+            joint=joint,
             value=self.statistic,
             message=(
                 f"{self.detector}: statistic {self.statistic:.4g} > threshold "

@@ -352,7 +352,7 @@ class Isolator:
         elif u >= 0.5 and not (cls is FaultClass.MODEL_CHANGE and q_pay > s_fric):
             joint = j_r + 1
             why = (
-                f"residual on joint {joint} only (u = {u:.2f}); "
+                f"residual on joint {self.robot.joint_names[j_r]} only (u = {u:.2f}); "
                 f"fit residual constant {rho_c:.2f}, with the command {rho_t:.2f} "
                 f"(slope {coef_t[2]:.2f}), with the velocity {rho_v:.2f}"
             )

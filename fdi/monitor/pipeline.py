@@ -135,11 +135,12 @@ class IsolationEvent:
             joint_names: The robot's joint names, in joint-space order.
         """
         cls = self.fault_class.value if self.fault_class is not None else NO_JOINT
-        where = f"joint {self.joint}" if self.joint else "no single joint"
+        joint = joint_name(joint_names, self.joint)
+        where = f"joint {joint}" if joint is not None else "no single joint"
         return Event(
             self.time,
             "isolation",
-            joint_name(joint_names, self.joint),
+            joint,
             self.confidence,
             f"{cls} on {where} (confidence {self.confidence:.2f}; detection at "
             f"{self.detection_time:.3f} s): {self.explanation}",

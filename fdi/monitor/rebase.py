@@ -140,11 +140,12 @@ class RebaseEvent:
     def to_event(self, joint_names: Sequence[str]) -> Event:
         """The run log's ``rebase`` event (``joint_names``: the robot's, in order)."""
         what = "payload" if self.unit == "kg" else f"{self.fault_class.value} torque"
-        where = f"joint {self.joint}" if self.joint else "the tool"
+        joint = joint_name(joint_names, self.joint)
+        where = f"joint {joint}" if joint is not None else "the tool"
         return Event(
             self.time,
             "rebase",
-            joint_name(joint_names, self.joint),
+            joint,
             self.estimate,
             f"re-based on a {what} of {self.estimate:.4g} {self.unit} at {where} (detection "
             f"at {self.detection_time:.3f} s); the detectors watch the new residual",

@@ -26,7 +26,7 @@ from fdi.kinematics import Planar2R
 from fdi.monitor.pipeline import BatchDiagnosis
 from fdi.monitor.spec import VALIDITY, DiagnosisSpec
 from fdi.monitor.wiring import warmup_steps
-from fdi.records import Event, Run
+from fdi.records import NO_JOINT, Event, Run, joint_name
 from fdi.robot import Robot
 from fdi.scenario import Scenario
 from fdi.sim.disturbances import disturbance_events
@@ -262,6 +262,7 @@ def _diagnosis(
         short_window=spec.isolation_delay,
         rebases=[float(e.time) for e in run.events if e.kind == REBASE_EVENT],
         settle_z=normalised_residuals(run.residual, run.consistency, settings),
+        joint_names=run.joint_names,
     )
     # an isolation in which nothing stood out names no class: it isolates nothing
     isolations = [i for i in diag.isolations[row] if i.time < t_end and i.fault_class is not None]
@@ -284,7 +285,7 @@ def _diagnosis(
         }
     out: dict[str, Any] = {}
     if spec.rebase.enabled:
-        out.update(_rebase_metrics(diag.rebases[row], t_end))
+        out.update(_rebase_metrics(diag.rebases[row], t_end, run.joint_names))
     return {
         **out,
         "detector": spec.primary,
@@ -296,8 +297,10 @@ def _diagnosis(
     }
 
 
-def _rebase_metrics(rebases: list[Any], t_end: float) -> dict[str, Any]:
+def _rebase_metrics(rebases: list[Any], t_end: float, names: tuple[str, ...]) -> dict[str, Any]:
     """``rebases``: each re-base's time, detection, joint, class, estimate and unit.
+
+    ``joint`` is the URDF name, ``"none"`` for a payload (no single joint).
 
     The blind time is the scoring's ``blind_s`` (:mod:`fdi.analysis.scoring`).
     """
@@ -307,7 +310,7 @@ def _rebase_metrics(rebases: list[Any], t_end: float) -> dict[str, Any]:
             {
                 "time": r.time,
                 "detection_time": r.detection_time,
-                "joint": r.joint,
+                "joint": joint_name(names, r.joint) or NO_JOINT,
                 "class": r.fault_class.value,
                 "estimate": r.estimate,
                 "unit": r.unit,

@@ -65,7 +65,7 @@ class LimitViolationRecord:
         if self.intervals > 1:
             span += f" in {self.intervals} stretches, {self.time_outside:.4g} s in all"
         return (
-            f"joint {self.joint} {self.name!r} leaves its {self.kind.value} limit "
+            f"joint {self.name} leaves its {self.kind.value} limit "
             f"{span}: peak {math.degrees(self.peak):.2f} {unit} against the limit "
             f"{math.degrees(self.limit):.2f} {unit}, exceeding it by "
             f"{math.degrees(self.excess):.2f} {unit} ({self.excess:.4g} {si})"

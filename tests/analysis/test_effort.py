@@ -108,14 +108,14 @@ def test_unstable_gains_are_flagged_and_good_ones_ok() -> None:
     assert effort["chatter_hz"][1] > 500.0
     assert bad.metrics["status"] == "chattering"
     texts = [str(w.message) for w in caught if issubclass(w.category, RuntimeWarning)]
-    assert any("joint 2 (elbow) chattering" in t for t in texts), texts
+    assert any("joint elbow chattering" in t for t in texts), texts
     # fdi run's table shows the same figures
     from fdi.analysis import compare, format_table
 
     lines = format_table(compare({"bad": bad})).splitlines()
-    share = next(x for x in lines if x.startswith("Joint 2 at effort limit (%)"))
+    share = next(x for x in lines if x.startswith("elbow at effort limit (%)"))
     assert float(share.split()[-1]) == pytest.approx(100 * effort["saturation_share"][1], abs=0.05)
-    flips = next(x for x in lines if x.startswith("Joint 2 sign changes at limit (1/s)"))
+    flips = next(x for x in lines if x.startswith("elbow sign changes at limit (1/s)"))
     assert float(flips.split()[-1]) == pytest.approx(effort["chatter_hz"][1], abs=0.5)
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)

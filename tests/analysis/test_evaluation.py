@@ -54,21 +54,27 @@ def test_auroc_equals_sklearns() -> None:
 
 
 def test_the_mdf_interpolates_in_log_size_on_the_grid() -> None:
-    # joint 1: p = size / 10 on sizes 2, 4, ..., 10
+    # shoulder: p = size / 10 on sizes 2, 4, ..., 10
     sizes = np.arange(2, 11, 2.0)
     det = pd.DataFrame(
-        dict(detector="cusum", type="actuator_bias", joint=1, size=sizes, probability=sizes / 10)
+        dict(
+            detector="cusum",
+            type="actuator_bias",
+            joint="shoulder",
+            size=sizes,
+            probability=sizes / 10,
+        )
     )
-    # joint 2: p = min(1, size / 4): 0.5 already at the smallest size
-    det = pd.concat([det, det.assign(joint=2, probability=np.minimum(1, sizes / 4))])
-    mdf = ev.minimum_detectable_fault(det, sigma={("actuator_bias", 1): 0.5})
-    one = mdf[mdf["joint"] == 1].iloc[0]
+    # elbow: p = min(1, size / 4): 0.5 already at the smallest size
+    det = pd.concat([det, det.assign(joint="elbow", probability=np.minimum(1, sizes / 4))])
+    mdf = ev.minimum_detectable_fault(det, sigma={("actuator_bias", "shoulder"): 0.5})
+    one = mdf[mdf["joint"] == "shoulder"].iloc[0]
     # 50 %: halfway between 4 (0.4) and 6 (0.6) in log size, sqrt(4 * 6)
     assert one["size_50"] == pytest.approx(24**0.5) and one["size_50_where"] == "interpolated"
     # 95 %: 3/4 of the way from 8 (0.8) to 10 (1.0), 8 * 1.25^0.75
     assert one["size_95"] == pytest.approx(9.45742, rel=1e-5) and one["size_95_text"] == "9.46"
     assert one["size_50_sigma"] == pytest.approx(24**0.5 / 0.5)
-    two = mdf[mdf["joint"] == 2].iloc[0]
+    two = mdf[mdf["joint"] == "elbow"].iloc[0]
     assert two["size_50"] == 2.0 and two["size_50_where"] == "below_grid"
     assert two["size_50_text"] == "≤ 2"
     assert two["size_95"] == pytest.approx(2 * 2**0.9)  # 0.9 of the way from 2 (0.5) to 4 (1)
@@ -168,4 +174,5 @@ def test_residual_sigma_is_the_fault_free_spread_after_the_warm_up(dataset) -> N
     free = [r for r in dataset if not r.metrics["diagnosis"]]
     k0 = free[0].metadata["diagnosis"]["warmup_steps"]
     x = np.concatenate([r.residual[k0:] for r in free])
-    np.testing.assert_allclose([sigma[1], sigma[2]], x.std(axis=0, ddof=1), rtol=1e-9)
+    assert list(sigma) == ["shoulder", "elbow"]  # by URDF name, in joint order
+    np.testing.assert_allclose(list(sigma.values()), x.std(axis=0, ddof=1), rtol=1e-9)

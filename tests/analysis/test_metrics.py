@@ -293,7 +293,7 @@ def test_compare_rows_and_table_numbers():
     assert line.split()[-2:] == ["-", "-"]  # fixed never recovers, so no change either
     line = next(x for x in lines if x.startswith("Simulated time (s)"))
     assert line.split()[-3:] == ["1.999", "1.999", "+0.0%"]
-    line = next(x for x in lines if x.startswith("Joint 2 torque RMS (N·m)"))
+    line = next(x for x in lines if x.startswith("joint2 torque RMS (N·m)"))
     assert line.split()[-3:] == ["4.00", "4.00", "+0.0%"]
     with pytest.raises(ConfigError, match=r"unknown run 'pid'; valid: fuzzy, fixed"):
         format_table(rows, baseline="pid")

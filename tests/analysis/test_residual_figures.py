@@ -71,16 +71,16 @@ def synthetic_run(name: str = "synthetic") -> Run:
         "diagnosis": [
             {
                 "type": "actuator_bias",
-                "joint": 2,
+                "joint": "elbow",
                 "onset": 1.0,
                 "detected": True,
                 "delay": 0.002,
                 "detector": "cusum",
                 "isolated_class": "actuator",
-                "isolated_joint": 2,
+                "isolated_joint": "elbow",
             }
         ],
-        "false_alarms": {"count": 1, "times": [2.5], "joints": [1], "detectors": ["glr"]},
+        "false_alarms": {"count": 1, "times": [2.5], "joints": ["shoulder"], "detectors": ["glr"]},
         "detectors": {"validity": {"detected": [False], "delay": [None], "false_alarms": 0}},
     }
     ee = np.stack([0.3 * np.cos(t), np.zeros(N), 0.7 * np.sin(t)], axis=1)
@@ -186,8 +186,8 @@ def test_figure_has_four_panels_with_the_series(run):
     assert all(ax.get_shared_x_axes().joined(ax_r, ax) for ax in fig.axes)
     assert ax_r.get_ylabel() == "residual r (N·m)" and ax_d.get_ylabel() == "d_hat (N·m)"
     # (1) one line per joint holding the residual (no decimation below MAX_POINTS samples)
-    lines = [ln for ln in ax_r.get_lines() if ln.get_label().startswith("j")]
-    assert [ln.get_label() for ln in lines] == ["j1 shoulder", "j2 elbow"]
+    lines = [ln for ln in ax_r.get_lines() if ln.get_label() in ("shoulder", "elbow")]
+    assert [ln.get_label() for ln in lines] == ["shoulder", "elbow"]
     for j, ln in enumerate(lines):
         np.testing.assert_array_equal(ln.get_ydata(), run.residual[:, j])
     # the threshold detector's band offset ± h·scale per joint
@@ -229,8 +229,8 @@ def test_event_raster_marks_detections_false_alarms_and_isolations(run):
     ax = diagnosis_figure(run).axes[3]
     labels = [t.get_text() for t in ax.get_yticklabels()]
     assert labels == [
-        "fault j1",
-        "fault j2",
+        "fault shoulder",
+        "fault elbow",
         "threshold",
         "cusum (primary)",
         "glr",
@@ -252,8 +252,8 @@ def test_zoom_spans_the_first_fault(run):
     fig = diagnosis_figure(run, span=span)
     assert fig.axes[0].get_xlim() == pytest.approx(span)
     title = fig.get_suptitle()
-    assert "actuator_bias on joint 2 at 1.000 s" in title
-    assert "detected by cusum after 2 ms" in title and "isolated actuator on joint 2" in title
+    assert "actuator_bias on joint elbow at 1.000 s" in title
+    assert "detected by cusum after 2 ms" in title and "isolated actuator on joint elbow" in title
     # drawn at full rate inside the span (one sample either side)
     line = fig.axes[0].get_lines()[0]
     assert line.get_xdata()[[0, -1]] == pytest.approx([0.799, 1.501])
@@ -334,9 +334,9 @@ def test_a_far_threshold_band_does_not_flatten_the_residual(run):
     ax = diagnosis_figure(dataclasses.replace(run, metadata=meta)).axes[0]
     y0, y1 = ax.get_ylim()
     top = np.max(run.residual[50:])
-    assert top < y1 < 1.1 * top and y1 < 40.0  # the j1 band at ±40 N·m stays off the axis
+    assert top < y1 < 1.1 * top and y1 < 40.0  # the shoulder band at ±40 N·m stays off the axis
     labels = [h.get_label() for h in ax.get_legend().legend_handles]
-    assert "threshold test band\n(off scale: j1)" in labels
+    assert "threshold test band\n(off scale: shoulder)" in labels
 
 
 def test_a_diverged_run_with_nan_series_draws_without_warnings(run, tmp_path):

@@ -30,6 +30,7 @@ def metrics(fs, dets, isos=(), **kw):
     kw.setdefault("t", T)
     kw.setdefault("dt", DT)
     kw.setdefault("duration", DURATION)
+    kw.setdefault("joint_names", ("shoulder", "elbow"))  # arm2dof's URDF
     out = diagnosis_metrics(fs, dets, isos, **kw)
     json.dumps(out, allow_nan=False)  # strict JSON: no NaN or inf anywhere
     return out
@@ -55,25 +56,25 @@ def test_delays_false_alarms_and_rate(arm2dof):
     assert (a["type"], a["fault_class"], a["joint"], a["onset"], a["end"]) == (
         "actuator_bias",
         "actuator",
-        2,
+        "elbow",
         1.0,
         1.5,
     )
     assert a["detected"] and abs(a["delay"] - 0.0123) < 1e-12
-    assert (a["detector"], a["detection_joint"], a["n_detections"]) == ("cusum", 2, 2)
+    assert (a["detector"], a["detection_joint"], a["n_detections"]) == ("cusum", "elbow", 2)
     assert (a["n_late"], a["late_time"], a["active_end"]) == (1, 1.65, 1.5)
     assert b["detected"] and abs(b["delay"] - 0.5) < 1e-12 and b["detector"] == "glr"
-    assert (b["joint"], b["fault_class"], b["end"]) == (1, "sensor", 5.0)
+    assert (b["joint"], b["fault_class"], b["end"]) == ("shoulder", "sensor", 5.0)
     fa = out["false_alarms"]
     # 1.65 lies in A's settling margin [1.5, 1.7): a late alarm; 1.75 is past it
     assert fa["count"] == 3 and fa["times"] == [0.3, 1.75, 9.0]
     assert out["late_alarms"] == {"count": 1, "times": [1.65]}
-    assert fa["joints"] == [1, 1, 1] and fa["detectors"] == ["cusum"] * 3
+    assert fa["joints"] == ["shoulder"] * 3 and fa["detectors"] == ["cusum"] * 3
     # fault-free: 10 s less [1, 1.7) and [4, 5.2), 8.1 s; 3 / 8.1 s = 1333 per hour
     assert abs(fa["fault_free_s"] - 8.1) < 1e-12
     assert abs(fa["rate_per_hour"] - 3 / 8.1 * 3600) < 1e-9
     assert out["detector"] == "any" and out["duration"] == DURATION
-    assert a["isolated_joint"] is None and a["joint_correct"] is None
+    assert a["isolated_joint"] == "none" and a["joint_correct"] is None
     assert a["class_correct"] is None and "rmse_before_m" not in a
 
 
@@ -230,10 +231,16 @@ def test_isolation_matching_and_correctness(arm2dof):
     ]
     out = metrics(fs, [det(1.02, 2), det(4.2)], isos)
     a, p, s = out["diagnosis"]
-    assert (a["isolated_joint"], a["isolated_class"], a["confidence"]) == (1, "actuator", 0.9)
+    assert (a["isolated_joint"], a["isolated_class"], a["confidence"]) == (
+        "shoulder",
+        "actuator",
+        0.9,
+    )
     assert a["joint_correct"] is False and a["class_correct"] is True
     assert (
-        p["joint"] is None and p["isolated_joint"] is None and p["isolated_class"] == "model_change"
+        p["joint"] == "none"
+        and p["isolated_joint"] == "none"
+        and p["isolated_class"] == "model_change"
     )
     assert p["joint_correct"] is None and p["class_correct"] is True and p["confidence"] == 0.7
     assert not s["detected"] and s["isolated_class"] is None and s["class_correct"] is None

@@ -36,7 +36,9 @@ def _score(arm, specs, dets, duration=10.0, **kw):
     fs = validate_faults(list(specs), arm, duration=duration, dt=DT)
     t = np.arange(int(round(duration / DT))) * DT
     isolations = kw.pop("isolations", ())
-    return diagnosis_metrics(fs, dets, isolations, t=t, dt=DT, duration=duration, **kw)
+    return diagnosis_metrics(
+        fs, dets, isolations, t=t, dt=DT, duration=duration, joint_names=arm.joint_names, **kw
+    )
 
 
 # -- evaluation tables ----------------------------------------------------------------------

@@ -284,7 +284,7 @@ def test_limit_samples_every_label_in_proportion(tmp_path):
         plan.runs[i].run_id == r.run_id for i, r in zip(idx, half.runs, strict=True)
     )
     bias = [r for r in half.runs if r.facts["label"] == "actuator_bias"]
-    assert {r.facts["fault"]["joint"] for r in bias} == {1, 2}
+    assert {r.facts["fault"]["joint"] for r in bias} == {"shoulder", "elbow"}
     assert plan.limited(22) is plan and plan.limited(None) is plan
     with pytest.raises(ConfigError, match="--limit"):
         plan.limited(0)

@@ -120,9 +120,9 @@ def test_diagnosis_series_and_metrics_round_trip_through_the_log(batch):
     assert not run.labels[:, 0].any()
     assert back.metrics == json.loads(json.dumps(run.metrics))
     entry = run.metrics["diagnosis"][0]
-    assert entry["type"] == "actuator_bias" and entry["joint"] == 2 and entry["detected"]
+    assert entry["type"] == "actuator_bias" and entry["joint"] == "elbow" and entry["detected"]
     assert 0.0 <= entry["delay"] <= 0.02
-    assert entry["isolated_joint"] == 2 and entry["joint_correct"]
+    assert entry["isolated_joint"] == "elbow" and entry["joint_correct"]
     # the momentum residual settles on the 5 N m bias (r -> tau_ext, K = 100 1/s)
     assert run.residual[900:, 1].mean() == pytest.approx(5.0, abs=0.1)
     kinds = [e.kind for e in run.events]

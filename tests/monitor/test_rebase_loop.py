@@ -62,8 +62,8 @@ def test_a_payload_put_down_is_re_based_on_again_and_the_residual_is_quiet(rebas
         m = run.metrics
         first, second = m["rebases"]  # exactly two: the pick-up and the put-down
         # both payload changes at the tool: +0.5 kg, then back to none
-        assert (first["class"], first["joint"], first["unit"]) == ("model_change", 0, "kg")
-        assert (second["class"], second["joint"], second["unit"]) == ("model_change", 0, "kg")
+        assert (first["class"], first["joint"], first["unit"]) == ("model_change", "none", "kg")
+        assert (second["class"], second["joint"], second["unit"]) == ("model_change", "none", "kg")
         assert first["estimate"] == pytest.approx(0.5, rel=0.05)
         assert 3.0 < first["time"] < 3.4 and 7.0 < second["time"] < 7.4
         # all of it put down: the model carries none (RELEASE_WHOLE)
@@ -111,4 +111,5 @@ def test_a_3_percent_bias_3_s_after_a_payload_is_found_within_200_ms(rebased, jo
         later = [r for r in run.metrics["rebases"] if r["detection_time"] >= 6.0]
         assert later, "no re-base on the bias"
         after = later[0]
-        assert after["joint"] == joint and after["estimate"] == pytest.approx(size, rel=0.1)
+        assert after["joint"] == ("shoulder", "elbow")[joint - 1]
+        assert after["estimate"] == pytest.approx(size, rel=0.1)

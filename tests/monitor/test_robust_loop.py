@@ -77,7 +77,7 @@ def test_rebasing_after_a_payload_restores_a_quiet_residual_and_finds_a_later_st
         # the step 3 s later is found within 200 ms, and re-based on as a torque of ~STEP
         after = [t - 6.0 for t in dets if t >= 6.0]
         assert after and after[0] <= 0.2
-        assert second["joint"] == 2 and second["estimate"] == pytest.approx(STEP, rel=0.05)
+        assert second["joint"] == "elbow" and second["estimate"] == pytest.approx(STEP, rel=0.05)
 
 
 def _drift(joints: tuple[int, ...], steps: int, until: float, viscous: tuple[float, ...]):

@@ -197,7 +197,7 @@ def test_tolerance_lowers_the_post_fault_error_of_a_diagnosed_actuator_bias() ->
     for name, run in runs.items():
         d = run.metrics["diagnosis"][0]
         # Either class triggers the tolerance (a constant joint torque ties them).
-        assert d["isolated_joint"] == 1 and d["isolated_class"] in ("actuator", "external")
+        assert d["isolated_joint"] == "shoulder" and d["isolated_class"] in ("actuator", "external")
         isolated = next(e.time for e in run.events if e.kind == "isolation")
         after = (run.t >= isolated) & (run.t < 1.5)
         err = np.linalg.norm(run.ee_error[after], axis=1)

@@ -103,7 +103,7 @@ def test_paper_runs_with_limits_relaxed_and_records_them():
 
 
 def test_paper_with_limits_enforced_fails_before_running():
-    with pytest.raises(LimitViolation, match=r"joint 2 'elbow' leaves its position limit"):
+    with pytest.raises(LimitViolation, match=r"joint elbow leaves its position limit"):
         fdi.simulate(_short("paper", duration=0.5, relax_limits=False))
 
 

@@ -96,11 +96,9 @@ def test_require_within_limits_message(arm2dof: Robot, seed_ref: JointReference)
     assert len(err.violations) == 4
     msg = str(err)
     assert msg.startswith("the reference for 'arm2dof' leaves 4 joint limit(s):")
-    assert (
-        "joint 2 'elbow' leaves its position limit from t = 0 s to t = 8 s in 3 stretches"
-    ) in msg
+    assert ("joint elbow leaves its position limit from t = 0 s to t = 8 s in 3 stretches") in msg
     assert "peak -146.44 deg against the limit -90.00 deg, exceeding it by 56.44 deg" in msg
-    assert "joint 1 'shoulder' leaves its velocity limit" in msg
+    assert "joint shoulder leaves its velocity limit" in msg
     assert "exceeding it by 78.28 deg/s (1.366 rad/s)" in msg
 
 
