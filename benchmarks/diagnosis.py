@@ -129,7 +129,7 @@ def _interp_log(x: float | None, sizes: np.ndarray, values: np.ndarray) -> float
     return float(np.interp(math.log(x), np.log(s), v))
 
 
-def mdf_row(key: tuple[str, int | None], runs: list[dict[str, Any]], sizer: Sizer) -> dict:
+def mdf_row(key: tuple[str, str | None], runs: list[dict[str, Any]], sizer: Sizer) -> dict:
     """The detection curve of one type and joint and its sizes at 50 % and 95 %.
 
     The curve is over the campaign's size axis (``level`` in ``unit``: a σ multiple,
@@ -138,7 +138,8 @@ def mdf_row(key: tuple[str, int | None], runs: list[dict[str, Any]], sizer: Size
     grows); each size found is given in the axis unit, in natural units and in σ.
     """
     ft = FaultType(key[0])
-    joint = key[1] or 1
+    names = sizer.robot.joint_names  # the facts name the joint; the sizer counts from 1
+    joint = names.index(key[1]) + 1 if key[1] in names else 1
     axis = runs[0]["unit"]
     row: dict[str, Any] = {"type": ft.value, "joint": key[1], "axis": axis}
     row["deadline_ms"] = round(1e3 * deadline(ft))
@@ -249,7 +250,7 @@ def main() -> None:
         sizer = Sizer(plan.base, robot)
         primary = base.diagnosis.primary
 
-        groups: dict[tuple[str, int | None], list[dict[str, Any]]] = defaultdict(list)
+        groups: dict[tuple[str, str | None], list[dict[str, Any]]] = defaultdict(list)
         faulty = [r for r in plan.runs if r.facts["fault"] is not None]
         diverged = 0
         for planned, run in zip(faulty, chunks([r.scenario for r in faulty]), strict=True):
@@ -276,7 +277,10 @@ def main() -> None:
         )
         # σ units read the calibration, whose model file lives in the folder
         order = {t.value: i for i, t in enumerate(FaultType)}
-        keys = sorted(groups, key=lambda k: (order[k[0]], k[1] or 0))
+        names = robot.joint_names
+        keys = sorted(
+            groups, key=lambda k: (order[k[0]], names.index(k[1]) if k[1] in names else -1)
+        )
         rows = [mdf_row(k, groups[k], sizer) for k in keys]
     report = {
         "benchmark": "diagnosis",

@@ -292,7 +292,7 @@ def mdf_table(faults: pd.DataFrame) -> list[dict[str, Any]]:
         p = curve["mean"].to_numpy(dtype=float)
         row: dict[str, Any] = dict(
             type=kind,
-            joint=int(joint) or None,
+            joint=None if joint in (0, None, "none") else joint,
             unit=unit,
             sizes=[_r(factor * s) for s in sizes],
             p_within_deadline=[round(float(x), 3) for x in p],
@@ -426,7 +426,7 @@ def markdown(reports: Sequence[dict[str, Any]]) -> str:
                     f"{d['rate']:.2f} [{lo:.2f}, {hi:.2f}]; {d['detected_at_all']:.2f}; {delay}"
                 )
             out.append(f"| {name} | " + " | ".join(cells) + " |")
-        keys: dict[tuple[str, int | None], str] = {}
+        keys: dict[tuple[str, str | None], str] = {}
         for fam in rep["families"].values():
             for m in fam["mdf"]:
                 keys[m["type"], None if m["type"] in _NO_JOINT else m["joint"]] = m["unit"]
@@ -438,7 +438,7 @@ def markdown(reports: Sequence[dict[str, Any]]) -> str:
             f"already; —: no size tested; {min(per_size, default=0)} or more runs per size):",
             "",
             "| family | "
-            + " | ".join(f"{t} j{j} ({u})" if j else f"{t} ({u})" for (t, j), u in keys.items())
+            + " | ".join(f"{t} {j} ({u})" if j else f"{t} ({u})" for (t, j), u in keys.items())
             + " |",
             "|---|" + "---|" * len(cols),
         ]

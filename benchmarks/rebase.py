@@ -64,7 +64,8 @@ def _seeds(seed: int, n: int) -> list[int]:
 
 def second_fault(base: fdi.Scenario, runs: int, seed: int) -> dict[str, Any]:
     """The payload then a 3 % actuator bias 3 s later, per joint."""
-    effort = np.asarray(fdi.Robot.load(base.robot).effort_max, dtype=float)
+    robot = fdi.Robot.load(base.robot)
+    effort, names = np.asarray(robot.effort_max, dtype=float), robot.joint_names
     seeds = iter(_seeds(seed, runs * effort.size))
     scenarios, joints = [], []
     for j in range(1, effort.size + 1):
@@ -80,7 +81,7 @@ def second_fault(base: fdi.Scenario, runs: int, seed: int) -> dict[str, Any]:
             joints.append(j)
     out: dict[str, Any] = {}
     for j in range(1, effort.size + 1):
-        out[f"joint{j}"] = {"bias_nm": round(BIAS_FRACTION * float(effort[j - 1]), 4)}
+        out[names[j - 1]] = {"bias_nm": round(BIAS_FRACTION * float(effort[j - 1]), 4)}
     rows = []
     for j, run in zip(joints, fdi.simulate(scenarios), strict=True):
         pay, bias = run.metrics["diagnosis"]
@@ -92,7 +93,7 @@ def second_fault(base: fdi.Scenario, runs: int, seed: int) -> dict[str, Any]:
         lo, hi = wilson_interval(within, len(mine))
         found = [b["delay"] for _, b, *_ in mine if b["detected"]]
         masses = [m for *_, m, _ in mine if m is not None]
-        out[f"joint{j}"].update(
+        out[names[j - 1]].update(
             runs=len(mine),
             within_200ms=within,
             rate=round(within / len(mine), 3),

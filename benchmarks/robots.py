@@ -273,7 +273,7 @@ def fault_free_report(checks: Sequence[dict[str, Any]], effort: Sequence[float])
     }
 
 
-def mdf(faults: Any, kind: str, njoints: int) -> list[dict[str, Any]]:
+def mdf(faults: Any, kind: str, joints: Sequence[str]) -> list[dict[str, Any]]:
     """Per joint, the 95 % MDF of ``kind`` (display units) and its curve."""
     sub = faults[faults["type"] == kind]
     by = {m["joint"]: m for m in op.mdf_table(sub)}
@@ -281,7 +281,7 @@ def mdf(faults: Any, kind: str, njoints: int) -> list[dict[str, Any]]:
         {k: by[j][k] for k in ("sizes", "p_within_deadline", "mdf_95", "mdf_95_where")}
         if j in by
         else None
-        for j in range(1, njoints + 1)
+        for j in joints
     ]
 
 
@@ -346,8 +346,8 @@ def run_robot(robot: str, st: Settings, seed: int) -> dict[str, Any]:
         "identification": ident,
         "false_alarms": op.false_alarm_table(rows, detectors),
         "detection": op.detection_table(faults),
-        "mdf_actuator_bias": mdf(faults, "actuator_bias", len(effort)),
-        "mdf_sensor_bias": mdf(faults, "sensor_bias", len(effort)),
+        "mdf_actuator_bias": mdf(faults, "actuator_bias", bot.joint_names),
+        "mdf_sensor_bias": mdf(faults, "sensor_bias", bot.joint_names),
         "runs_not_ok": sum(r["status"] != "ok" for r in rows),
         "warnings": sorted({str(w.message).splitlines()[0][:300] for w in caught}),
         "wall_fit_s": round(t_fit, 1),

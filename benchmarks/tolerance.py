@@ -91,7 +91,8 @@ def _tolerance_case(run: fdi.Run, joint: int) -> dict[str, Any]:
         "peak_m": float(err[_window(run, T0, t1)].max()),
         "delay_s": d["delay"],
         "diagnosed": bool(
-            d["isolated_joint"] == joint and d["isolated_class"] in ("actuator", "external")
+            d["isolated_joint"] == run.joint_names[joint - 1]
+            and d["isolated_class"] in ("actuator", "external")
         ),
         "residual_z": float(z.mean()),
         "threshold_z": float(np.asarray(cal["threshold"], dtype=float).reshape(-1)[0]),
@@ -155,7 +156,9 @@ def second_fault(base: fdi.Scenario, robot: fdi.Robot, seeds: list[int]) -> list
                 found = [bool(r.metrics["detectors"][det]["detected"][1]) for r in rs]
                 delays = [r.metrics["detectors"][det]["delay"][1] for r in rs]
                 per[det] = {"detected_rate": _mean(found), "delay_s": _mean(delays)}
-            first_iso = [r.metrics["diagnosis"][0]["isolated_joint"] == j1 for r in rs]
+            first_iso = [
+                r.metrics["diagnosis"][0]["isolated_joint"] == r.joint_names[j1 - 1] for r in rs
+            ]
             per["first_diagnosed_rate"] = _mean(first_iso)
             per["rmse_after_second_m"] = _mean(
                 [r.metrics["diagnosis"][1]["rmse_after_m"] for r in rs]
