@@ -68,7 +68,7 @@ def test_warning_names_joint_and_levels() -> None:
     text = effort_warning(g, run="r", joint_names=("shoulder", "elbow"))
     assert text is not None
     assert "run 'r' is saturated" in text
-    assert "joint 2 (elbow) saturated: 100.0 % of steps" in text
+    assert "joint elbow saturated: 100.0 % of steps" in text
     assert "more than 1 % of steps within 2 % of the limit" in text
     assert effort_warning(effort_guard(np.zeros((5, 2)), [1.0, 1.0], 1e-3), run="r") is None
 

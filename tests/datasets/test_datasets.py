@@ -115,6 +115,14 @@ def test_manifest_columns_and_types(dataset):
     assert bias["fault_spec"].iloc[0] == "actuator_bias:joint=2,t=0.1,duration=0.1,size=4.5295"
     healthy = m[m["label"] == "healthy"]
     assert healthy["fault_type"].isna().all() and (healthy["kind"] == "nominal").all()
+    # joints by URDF name: joint 2 is the elbow, which also carries the tool (the payload's)
+    assert str(m["fault_joint"].dtype) == "string" and healthy["fault_joint"].isna().all()
+    assert set(m.loc[m["kind"] == "fault", "fault_joint"]) == {"elbow"}
+    run = fdi.datasets.open(dataset).load(m["run_id"].iloc[0])
+    for j, name in enumerate(("shoulder", "elbow")):
+        col = m[f"metric_joint_rmse_rad_{name}"]
+        assert col.iloc[0] == run.metrics["joint_rmse_rad"][j]
+    assert not [c for c in m.columns if c.endswith("_1") or c.endswith("_2")]
 
 
 # -- fault sizing: closed forms on arm2dof --------------------------------------------------------
