@@ -191,8 +191,8 @@ def test_the_raster_has_one_lane_per_joint_detector_and_isolation(figures, runs)
     raster = figures["diagnosis"].axes[-1]
     lanes = [t.get_text() for t in raster.get_yticklabels()]
     assert lanes == [
-        "fault shoulder",
-        "fault elbow",
+        "fault joint1",  # the runs name no joints: Run.joint_names numbers them
+        "fault joint2",
         *[f"{d} (primary)" if d == "cusum" else d for d in DETECTORS],
         "isolation",
     ]

@@ -48,6 +48,6 @@ def test_the_variants_table_has_a_line_per_run_and_the_jitter_columns() -> None:
     rows = compare(runs) + jitter_rows(runs)
     text = format_variants(rows, baseline="pid")
     lines = text.splitlines()
-    assert lines[0].split()[:4] == ["run", "RMSE", "mm", "RMSE"] and "elbow Kd jit" in lines[0]
+    assert lines[0].split()[:4] == ["run", "RMSE", "mm", "RMSE"] and "joint2 Kd jit" in lines[0]
     assert lines[2].startswith("fuzzy ") and lines[3].startswith("pid ")
     assert lines[3].split()[-7:-1] == ["0.0000"] * 6  # the fixed gains do not move

@@ -115,9 +115,12 @@ def test_manifest_columns_and_types(dataset):
     assert bias["fault_spec"].iloc[0] == "actuator_bias:joint=2,t=0.1,duration=0.1,size=4.5295"
     healthy = m[m["label"] == "healthy"]
     assert healthy["fault_type"].isna().all() and (healthy["kind"] == "nominal").all()
-    # joints by URDF name: joint 2 is the elbow, which also carries the tool (the payload's)
+    # joints by URDF name: joint 2 is the elbow; a payload's facts name its sizing joint, 1
     assert str(m["fault_joint"].dtype) == "string" and healthy["fault_joint"].isna().all()
-    assert set(m.loc[m["kind"] == "fault", "fault_joint"]) == {"elbow"}
+    faulty = m[m["kind"] == "fault"].drop_duplicates("label").set_index("label")["fault_joint"]
+    assert faulty.to_dict() == {
+        "actuator_bias": "elbow", "sensor_gain": "elbow", "payload": "shoulder",
+    }  # fmt: skip
     run = fdi.datasets.open(dataset).load(m["run_id"].iloc[0])
     for j, name in enumerate(("shoulder", "elbow")):
         col = m[f"metric_joint_rmse_rad_{name}"]
