@@ -13,9 +13,11 @@ scenarios' ``diagnosis.model`` and ``diagnosis.calibration`` point at them,
 - ``friction_-5%`` / ``friction_+5%``: the calibration ellipse on an arm whose
   viscous and Coulomb friction (``[plant.mismatch]``) are scaled by 0.95 / 1.05.
 
-Printed per residual evaluation (``--variants``: ``baseline``, the shipped
-settings; ``motion``: the motion-scaled normalisation, fitted on fault-free runs
-of three training motions none of the above is, :func:`training_motions`;
+Printed per residual evaluation (``--variants``: ``baseline``, the plain residual,
+the base's adaptation, normalisation and re-basing off (the shipped base has all
+three on, its normalisation coefficients fitted as ``motion`` fits them);
+``motion``: the motion-scaled normalisation, fitted on fault-free runs of three
+training motions none of the above is, :func:`training_motions`;
 ``adapt``: online adaptation of offset and friction; ``motion+adapt``: both; see
 ``docs/robustness.md``) and motion: the primary detector's false alarms per hour
 with the exact 95 % Poisson interval (:func:`fdi.analysis.pooling.poisson_interval`),
@@ -281,11 +283,21 @@ def main() -> None:
     parser.add_argument("--batch", type=int, default=64)
     args = parser.parse_args()
     t0 = time.perf_counter()
+    from fdi.monitor.adaptation import AdaptationSpec
+    from fdi.monitor.normalise import NormalisationSpec
+    from fdi.monitor.rebase import RebaseSpec
+
     base = Scenario.load(BASE)
-    base = base.replace(
-        duration=args.duration,
-        diagnosis=dataclasses.replace(base.diagnosis, calibration_runs=args.calibration_runs),
+    # every variant from the plain residual: the shipped adaptation, normalisation and
+    # re-basing off, so that the normalisation is fitted on the residual as it is
+    plain = dataclasses.replace(
+        base.diagnosis,
+        calibration_runs=args.calibration_runs,
+        adaptation=AdaptationSpec(),
+        normalisation=NormalisationSpec(),
+        rebase=RebaseSpec(),
     )
+    base = base.replace(duration=args.duration, diagnosis=plain)
     # the model identified once on the calibration ellipse, reused by every variant
     folder = Path(tempfile.mkdtemp(prefix="fdi-robustness-"))
     model = identify_scenario(base).save(folder / "model.toml")

@@ -29,7 +29,10 @@ Everything comes from the model's numbers and is stated in :class:`Derivation`:
 
 Sensors are the shipped bases', scaled to the arm's effort limits
 (:mod:`fdi.derive_sensing`); drive and diagnosis keep the spec's defaults,
-except ``diagnosis.model = "identified"`` (the true arm has friction the URDF lacks).
+except ``diagnosis.model = "identified"`` (the true arm has friction the URDF lacks)
+and :data:`ROBUST_DIAGNOSIS`: the friction adaptation and the re-basing of
+``docs/robustness.md`` on, as on the shipped bases; the motion normalisation stays
+off, its coefficients being fitted per arm and model.
 The derivation is a scenario table (:attr:`Derivation.table`), which
 :meth:`fdi.Scenario.for_robot` builds: this module sits below the scenario.
 """
@@ -60,6 +63,7 @@ __all__ = [
     "INERTIA_MARGIN",
     "LAG_PHASE",
     "POSITION_CLEARANCE",
+    "ROBUST_DIAGNOSIS",
     "VELOCITY_FRACTION",
     "Derivation",
     "derive_scenario",
@@ -91,6 +95,13 @@ OMEGA_DT = 0.05
 BASE_PERIOD = 8.0
 #: Default run length, s: one period plus 2 s.
 DEFAULT_DURATION = 10.0
+#: The ``[diagnosis]`` subtables of a derived scenario: the online friction adaptation
+#: (:mod:`fdi.monitor.adaptation`) and the re-basing after an isolated fault
+#: (:mod:`fdi.monitor.rebase`) on, with their defaults; neither needs per-arm coefficients.
+ROBUST_DIAGNOSIS: dict[str, dict[str, bool]] = {
+    "adaptation": {"enabled": True},
+    "rebase": {"enabled": True},
+}
 #: Sample period of the checked plans, s (the run plans on its own dt; the margins cover it).
 _SEARCH_DT = 0.01
 _AXES = ("x", "y", "z")
@@ -322,7 +333,7 @@ def derive_scenario(
         "seed": seed,
         "plant": {"mismatch": to_dict(mismatch)},
         "sensors": derived_sensors(model.effort_max),
-        "diagnosis": {"model": "identified"},
+        "diagnosis": {"model": "identified", **{k: dict(v) for k, v in ROBUST_DIAGNOSIS.items()}},
     }
     found = None
     reasons: list[str] = []

@@ -90,7 +90,9 @@ def derived_toml(derivation: Derivation) -> str:
         f"ripple {RIPPLE_SHARE:.1%} of effort, torque-constant error {GAIN_ERROR:.0%}",
         "# (UR CB3 ±5 N·m, Panda 0.16-1.0 N·m RMS after identification, Gaz et al.; ripple and "
         "constant error assumed: docs/sensing.md).",
-        "# Diagnosis: the spec's defaults, on an identified model.",
+        "# Diagnosis: the spec's defaults, on an identified model, with the friction adaptation "
+        "and the re-basing on ([diagnosis.adaptation], [diagnosis.rebase]; docs/robustness.md); "
+        "the motion normalisation is off: its coefficients are fitted per arm and model.",
     ]
     return "\n".join([*(_wrapped(line) for line in lines), "", s.to_toml()])
 

@@ -70,6 +70,7 @@ from fdi.robot import Robot
 __all__ = [
     "ACCELERATION_FILTER",
     "FIT_SLACK",
+    "PERSISTENCE",
     "RELEASE_MARGIN",
     "RELEASE_WHOLE",
     "RebaseEvent",
@@ -86,6 +87,11 @@ RELEASE_MARGIN = 0.5
 #: A release of ``m`` within this fraction of ``m`` is the whole payload put down: the
 #: model then carries none (its own estimates' errors, a few %, do not add up).
 RELEASE_WHOLE = 0.25
+#: A fault is re-based on only while it lasts: over the last quarter of the window, the
+#: residual's projection on the estimated fault's torque is at least this share of it (a
+#: 0.1 s collision has ended before a 0.2 s re-base; taken into the model, it would leave
+#: its torque as a false residual of the opposite sign).
+PERSISTENCE = 0.5
 #: How much worse than a constant tool force (relative fit residual) a payload change may
 #: fit: on a planar arm a force at the tool fits any residual of two joints, the tool's
 #: inertia included.
@@ -257,11 +263,40 @@ class Rebaser:
             tol = IsolatorConfig().fit_tolerance
             released = -(1.0 + RELEASE_MARGIN) * carried <= dm < 0.0
             if released and rho_m <= tol and rho_m < rho_c:
-                return FaultClass.MODEL_CHANGE, 0, self._whole(carried, float(dm))
+                size = self._whole(carried, float(dm))
+                return (
+                    (FaultClass.MODEL_CHANGE, 0, size) if self.persists(0, size, q, ref) else None
+                )
         size = self.estimate(fault_class, joint, q, v, residual, before=before)
         if size is not None and fault_class is FaultClass.MODEL_CHANGE and joint == 0:
             size = self._whole(carried, size)
-        return None if size is None else (fault_class, joint, size)
+        if size is None or not self.persists(joint, size, q, ref):
+            return None
+        return fault_class, joint, size
+
+    def persists(self, joint: int, size: float, q: np.ndarray, ref: np.ndarray) -> bool:
+        """Whether an estimated fault is still in the last quarter of its window.
+
+        The fault's torque ``c_k`` (``size`` N·m on ``joint``, or ``size`` kg at the tool,
+        ``joint = 0``: ``size J_p(q_k)^T g0``, the static part) against the window's
+        residual ``ref`` ``(n, nv)`` (less the healthy reference), over its last quarter:
+        ``sum_k ref_k . c_k / sum_k |c_k|² >=`` :data:`PERSISTENCE`. A fault that ended
+        within the window (a collision, an impulse) fails it; re-based on, its torque
+        would stay in the model after it is gone.
+        """
+        n = ref.shape[0]
+        tail = max(2, n // 4)
+        if joint > 0:
+            c = np.zeros((tail, ref.shape[1]))
+            c[:, joint - 1] = size
+        else:
+            jac = self._robot.jacobian(np.ascontiguousarray(q[n - tail :]))[:, :3, :]
+            c = size * np.einsum("kij,i->kj", jac, self._g0)  # dm J_p^T g0
+        norm = float(np.sum(c * c))
+        if not (norm > 0.0 and np.isfinite(norm)):
+            return False
+        share = float(np.sum(ref[n - tail :] * c)) / norm
+        return bool(np.isfinite(share) and share >= PERSISTENCE)
 
     @staticmethod
     def _whole(carried: float, dm: float) -> float:

@@ -82,3 +82,39 @@ def test_a_window_a_release_fits_re_bases_on_the_whole_payload(arm) -> None:
     part = residual * (0.3 / 0.48)
     got = rb.decide(0, FaultClass.MODEL_CHANGE, 0, qs, vs, part, None)
     assert got is not None and got[2] == pytest.approx(-0.3, abs=1e-6)
+
+
+def test_a_fault_that_ended_within_the_window_is_not_re_based_on(arm) -> None:
+    rb = Rebaser(arm, dt=DT, kdt=0.1, batch=1)
+    n, q = 200, np.array([0.3, -0.6])
+    qs, vs = np.tile(q, (n, 1)), np.zeros((n, 2))
+    k = np.arange(n)
+    rise = 1.0 - (1.0 - 0.1) ** k  # r_k of a step from the window's start, filtered
+    # a 4 N·m external torque on joint 2 that lasts: re-based on, the second half's mean
+    lasting = np.zeros((n, 2))
+    lasting[:, 1] = 4.0 * rise
+    got = rb.decide(0, FaultClass.EXTERNAL, 2, qs, vs, lasting, None)
+    assert got is not None and got[:2] == (FaultClass.EXTERNAL, 2)
+    assert got[2] == pytest.approx(float(np.mean(lasting[n // 2 :, 1])))
+    # the same torque gone at k = 120 (a collision): the second half's mean is 1.16 N·m,
+    # the last quarter's (k >= 150: 4 x 0.9^(k - 119)) 0.030 N·m, a share of 0.026 < 0.5:
+    # no re-base
+    ended = lasting.copy()
+    ended[120:, 1] = 4.0 * rise[119] * 0.9 ** (k[120:] - 119)
+    assert rb.decide(0, FaultClass.EXTERNAL, 2, qs, vs, ended, None) is None
+    # one that halves at k = 120: the last quarter's 2.015 N·m is 0.78 of the estimate's
+    # 2.58, kept
+    halved = lasting.copy()
+    halved[120:, 1] = 2.0 + (4.0 * rise[119] - 2.0) * 0.9 ** (k[120:] - 119)
+    got = rb.decide(0, FaultClass.EXTERNAL, 2, qs, vs, halved, None)
+    assert got is not None and got[2] == pytest.approx(float(np.mean(halved[n // 2 :, 1])))
+    # a 0.5 kg payload's gravity torque that lasts, and one that ended at k = 100
+    jac = arm.jacobian(q)[:3]
+    g0 = np.array(arm.model.gravity.linear)
+    pay = 0.5 * rise[:, None] * (jac.T @ g0)[None, :]
+    got = rb.decide(0, FaultClass.MODEL_CHANGE, 0, qs, vs, pay, None)
+    assert got is not None and got[2] == pytest.approx(0.5, rel=0.05)
+    gone = pay.copy()
+    gone[100:] = pay[99] * 0.9 ** (k[100:, None] - 99)
+    assert rb.decide(0, FaultClass.MODEL_CHANGE, 0, qs, vs, gone, None) is None
+    assert not rb.any  # decide estimates; only add changes the model
