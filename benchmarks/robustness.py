@@ -283,20 +283,10 @@ def main() -> None:
     parser.add_argument("--batch", type=int, default=64)
     args = parser.parse_args()
     t0 = time.perf_counter()
-    from fdi.monitor.adaptation import AdaptationSpec
-    from fdi.monitor.normalise import NormalisationSpec
-    from fdi.monitor.rebase import RebaseSpec
-
     base = Scenario.load(BASE)
     # every variant from the plain residual: the shipped adaptation, normalisation and
     # re-basing off, so that the normalisation is fitted on the residual as it is
-    plain = dataclasses.replace(
-        base.diagnosis,
-        calibration_runs=args.calibration_runs,
-        adaptation=AdaptationSpec(),
-        normalisation=NormalisationSpec(),
-        rebase=RebaseSpec(),
-    )
+    plain = dataclasses.replace(base.diagnosis.plain(), calibration_runs=args.calibration_runs)
     base = base.replace(duration=args.duration, diagnosis=plain)
     # the model identified once on the calibration ellipse, reused by every variant
     folder = Path(tempfile.mkdtemp(prefix="fdi-robustness-"))

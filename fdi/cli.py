@@ -489,7 +489,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     from fdi.monitor.wiring import warmup_steps
     from fdi.scenario import Scenario
     from fdi.sim.calibration_report import format_report, report, with_holdout
-    from fdi.sim.fit import calibration_scenario, fit, holdout_rates
+    from fdi.sim.fit import calibration_scenario, check_holdout_length, fit, holdout_rates
 
     for flag, value, least in (("--runs", args.runs, 1), ("--holdout-runs", args.holdout_runs, 0)):
         if value is not None and value < least:
@@ -518,6 +518,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     if budget is not None:
         print(f"fdi: warning: {_one_line(budget)}", file=sys.stderr)
     check_file(args.out)  # before the work: a read-only folder, a folder in the way
+    if n_holdout > 0:
+        check_holdout_length(scenario)
     fitting = calibration_scenario(scenario, args.runs)
     fitted = fit(fitting, cache=not args.no_cache)
     if fitted.calibration is None:

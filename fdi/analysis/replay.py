@@ -306,7 +306,8 @@ def replay_diagnosis(run: Run) -> tuple[Detections, list[IsolationEvent]]:
 
     Raises:
         LogFormatError: If the run records no diagnosis or scenario, lacks a series
-            the diagnosis reads, or re-based (its observers were corrected online).
+            the diagnosis reads, or re-based (its observers were corrected online; a
+            run with ``diagnosis.rebase`` on that never re-based replays).
     """
     from fdi.detect.calibration_set import CalibrationSet
     from fdi.monitor.watch import watch_series
@@ -322,10 +323,11 @@ def replay_diagnosis(run: Run) -> tuple[Detections, list[IsolationEvent]]:
         raise LogFormatError(f"run {run.name!r} records no diagnosis to replay")
     scenario = Scenario.from_dict(run.metadata["scenario"], source=f"run {run.name!r}")
     spec = scenario.diagnosis
-    if spec.rebase.enabled:
+    rebased = [e for e in run.events if e.kind == "rebase"]
+    if rebased:
         raise LogFormatError(
-            f"run {run.name!r} re-based its observers online (diagnosis.rebase); "
-            "its diagnosis does not replay from the log"
+            f"run {run.name!r} re-based its observers online at {rebased[0].time:.3f} s "
+            "(diagnosis.rebase); its diagnosis does not replay from the log"
         )
     nominal = run_robot(run)
     model = nominal

@@ -38,6 +38,7 @@ The ``[diagnosis]`` table of a scenario::
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -319,6 +320,20 @@ class DiagnosisSpec:
                 f"estimated after it is isolated), got {self.rebase.delay}",
                 key="rebase.delay",
             )
+
+    def plain(self) -> DiagnosisSpec:
+        """A copy with the plain residual evaluation: the robust options off.
+
+        ``adaptation``, ``normalisation`` and ``rebase`` at their defaults, the rest as
+        it is: the detectors watch the fixed model's momentum residual as it is. The
+        shipped bases turn the three on (``docs/robustness.md``).
+        """
+        return dataclasses.replace(
+            self,
+            adaptation=AdaptationSpec(),
+            normalisation=NormalisationSpec(),
+            rebase=RebaseSpec(),
+        )
 
     @property
     def detector_names(self) -> tuple[str, ...]:

@@ -9,7 +9,11 @@ equal to stepping it), its onsets
 primary detector at least ``min_separation`` after the last that opened one, on
 the window from ``0.2 s`` before it to ``isolation_delay`` after it (momentum
 residual, measured ``q``, ``v``, the torque input, NIS), cut short at the end
-of the series. Nothing of the scheduling is repeated here.
+of the series. Nothing of the scheduling is repeated here. The re-basing
+(:mod:`fdi.monitor.rebase`) corrects the observers' residual as they run, so
+series computed beforehand are watched without it (``diagnosis.rebase`` is
+ignored here): their detections and isolations are those of a loop up to its
+first re-base.
 
 Lost samples: for a recording a lost grid point is a dropped message, not a
 sensor fault (``validity=False``, ``bridge=True``): the isolator reads ``q`` and
@@ -21,6 +25,7 @@ run with sensor faults, whose loop checks them; ``bridge=False``).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -29,6 +34,7 @@ import numpy as np
 from fdi.detect.calibration_set import CalibrationSet
 from fdi.detect.events import DetectionEvent
 from fdi.monitor.pipeline import BatchDiagnosis, IsolationEvent
+from fdi.monitor.rebase import RebaseSpec
 from fdi.monitor.spec import DiagnosisSpec
 from fdi.monitor.wiring import warmup_steps
 from fdi.observers.sensor_model import SensorNoise
@@ -78,7 +84,8 @@ def watch_series(
         v: Measured velocities ``(n, nv)``, rad/s.
         tau: The torque input ``(n, nv)``, N·m.
         calibration: The detectors' calibration.
-        spec: The diagnosis settings (detectors, primary, delay, separation, gain).
+        spec: The diagnosis settings (detectors, primary, delay, separation, gain);
+            its ``rebase`` is not applied.
         model: The model the isolator runs on.
         noise: The sensor noise it assumes.
         dt: Grid period, s.
@@ -89,6 +96,8 @@ def watch_series(
             events and open isolations, as in a loop with sensor faults.
     """
     n = len(q)
+    if spec.rebase.enabled:  # the re-basing needs the observers running (module docstring)
+        spec = dataclasses.replace(spec, rebase=RebaseSpec())
     diag = BatchDiagnosis(
         spec,
         model,

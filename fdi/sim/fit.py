@@ -38,7 +38,7 @@ from fdi._version import __version__
 from fdi.detect.calibration_set import CalibrationSet
 from fdi.detect.events import alarm_onsets
 from fdi.detect.rates import RateEstimate
-from fdi.errors import ConfigError, FdiError
+from fdi.errors import ConfigError, FdiError, ShortDataError
 from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL
 from fdi.monitor.wiring import detector_slots, stack, warmup_steps
 from fdi.observers.kalman import CALIBRATED
@@ -57,6 +57,7 @@ __all__ = [
     "Fitter",
     "calibrate_scenario",
     "calibration_scenario",
+    "check_holdout_length",
     "default_fit_dir",
     "fit",
     "fits_anything",
@@ -276,6 +277,8 @@ def holdout_rates(
     n_runs = spec.holdout_runs if runs is None else runs
     if n_runs < 1:
         raise ConfigError(f"must be >= 1, got {n_runs}", key="diagnosis.holdout_runs")
+    check_holdout_length(s)
+    k0 = warmup_steps(spec, s.dt)
     robots = robots if robots is not None else RobotCache()
     if fitted is None:
         fitted = Fitter(robots, cache=cache)(s)
@@ -283,7 +286,6 @@ def holdout_rates(
         fitted.check(s)
     series, n_ok, _ = fault_free_outputs(s, robots, n_runs, holdout=True, fitted=fitted)
     nominal = robots(s.robot, options=s.robot_options)
-    k0 = warmup_steps(spec, s.dt)
     warm = {name: a[k0:] for name, a in series.items()}
     n = next(iter(warm.values())).shape[0]
     hours = n * n_ok * s.dt / 3600.0
@@ -293,6 +295,25 @@ def holdout_rates(
         alarms = int(np.count_nonzero(alarm_onsets(trace.alarms, trace.t)))
         out[slot.name] = RateEstimate(alarms=alarms, hours=hours)
     return out
+
+
+def check_holdout_length(scenario: Scenario) -> None:
+    """Refuse held-out runs of ``scenario`` that end before its detectors watch.
+
+    Raises:
+        ShortDataError: The run ends within the warm-up (:func:`warmup_steps`: five
+            observer time constants, or ``diagnosis.adaptation.settle`` with the
+            adaptation on), naming both lengths.
+    """
+    k0 = warmup_steps(scenario.diagnosis, scenario.dt)
+    if scenario.n_steps <= k0:
+        raise ShortDataError(
+            f"held-out runs of {scenario.duration:g} s end within the {k0 * scenario.dt:g} s "
+            "before the detectors watch (5 / momentum_gain, or diagnosis.adaptation.settle "
+            "with the adaptation on): no time to count false alarms on; make the runs longer",
+            key="duration",
+            source=scenario.name,
+        )
 
 
 def _fit(scenario: Scenario, robots: RobotCache, record: dict[str, Any], fp: str) -> Fitted:

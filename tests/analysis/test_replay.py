@@ -1,4 +1,9 @@
-"""Offline replay of the detectors on logged residuals equals the online alarms bit for bit."""
+"""Offline replay of the detectors on logged residuals equals the online alarms bit for bit.
+
+On ``arm2dof-nominal`` as shipped (friction adaptation, motion normalisation, re-basing):
+the replay equals the online events up to a run's first re-base, where the online
+detectors restart and the replay does not (:mod:`fdi.analysis.replay`).
+"""
 
 from __future__ import annotations
 
@@ -15,6 +20,12 @@ from fdi.errors import ConfigError, LogFormatError
 from fdi.records import Run
 
 SHIPPED = ("threshold", "cusum", "glr", "chi2")
+
+
+def _before_rebase(run: Run, events) -> list:
+    """``events`` before the run's first ``rebase`` event."""
+    first = min((e.time for e in run.events if e.kind == "rebase"), default=np.inf)
+    return [e for e in events if e.time < first]
 
 
 def _scenarios() -> list[fdi.Scenario]:
@@ -46,9 +57,9 @@ def test_every_shipped_detector_is_in_the_runs(logs) -> None:
 def test_replay_at_the_calibrated_threshold_gives_the_online_events(logs, detector) -> None:
     r = replay(logs, detector)
     for b, run in enumerate(logs):
-        online = online_detections(run, detector)
-        # same times, joints, statistics and messages: bit for bit
-        assert r.run_events(0, b) == online
+        online = _before_rebase(run, online_detections(run, detector))
+        # same times, joints, statistics and messages: bit for bit, up to the re-base
+        assert _before_rebase(run, r.run_events(0, b)) == online
     assert any(online_detections(run, detector) for run in logs)
     np.testing.assert_array_equal(r.factors, [1.0])
     np.testing.assert_array_equal(
@@ -82,7 +93,10 @@ def test_runs_of_different_lengths_replay_together(logs) -> None:
         setattr(short, name, getattr(logs[0], name)[:n])
     r = replay([logs[0], short], "cusum")
     assert r.events[0][1] == tuple(e for e in r.events[0][0] if e.time < n * 1e-3)
-    np.testing.assert_allclose(r.hours, [(1500 - 50) / 3.6e6, (1100 - 50) / 3.6e6])
+    # watched after the warm-up: the adaptation's settle of 1 s (1000 steps), not 5 / K
+    warm = logs[0].metadata["diagnosis"]["warmup_steps"]
+    assert warm == 1000
+    np.testing.assert_allclose(r.hours, [(1500 - warm) / 3.6e6, (1100 - warm) / 3.6e6])
 
 
 def test_replay_refuses_what_it_cannot_do(logs) -> None:
@@ -98,8 +112,10 @@ def test_replay_refuses_what_it_cannot_do(logs) -> None:
 def test_the_toy_detector_replays_as_it_ran(tmp_path) -> None:
     with registered():
         base = fdi.Scenario.load("arm2dof-nominal").replace(duration=1.0)
+        # a fault at 0.5 s of a 1 s run: the plain residual (the shipped adaptation's
+        # detectors watch from 1 s on)
         diag = dataclasses.replace(
-            base.diagnosis,
+            base.diagnosis.plain(),
             observers=(*base.diagnosis.observers, "lowpass"),
             detectors=("cusum", {"kind": "peak", "quantile": 0.999}),
             calibration_runs=2,

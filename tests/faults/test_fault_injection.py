@@ -1,7 +1,7 @@
 """Every fault type on arm2dof: its effect in the series, its labels, and a detection.
 
-One batch (one ``simulate`` call) of short ``arm2dof-nominal`` runs, one fault
-each at 1.5 s for 0.5 s (the impulse 50 ms), sizes from
+One batch (one ``simulate`` call) of short ``arm2dof-nominal`` runs (the plain
+residual evaluation), one fault each at 1.5 s for 0.5 s (the impulse 50 ms), sizes from
 :func:`fdi.faults.sizing.fault_size` at 5 % (the saturation limit at about half
 the peak command instead: 5 % off the effort limit is never reached here).
 Effects are checked against what the fault's definition says: the actuator
@@ -62,6 +62,9 @@ def _name(ft: FaultType, joint: int | None) -> str:
 def runs() -> dict[str, tuple[FaultSpec, fdi.Run]]:
     robot = fdi.Robot.load("arm2dof")
     base = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=RUN)
+    # the momentum residual as the observer gives it: the plain evaluation (the shipped
+    # normalisation divides it by its motion spread, the re-basing corrects it)
+    base = base.replace(diagnosis=base.diagnosis.plain())
     specs = {_name(ft, j): _spec(ft, j, robot) for ft, j in CASES}
     scenarios = [base.replace(name=n, faults=(s,)) for n, s in specs.items()]
     return {r.name: (specs[r.name], r) for r in fdi.simulate(scenarios)}

@@ -16,7 +16,8 @@ from fdi.sim.fitted import fit_fingerprint, fit_record, load_fitted
 from fdi.sim.prepare import RobotCache
 
 BASE = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=1.0)
-BASE = BASE.replace(diagnosis=dataclasses.replace(BASE.diagnosis, calibration_runs=2))
+# 1 s runs: the plain residual (the shipped adaptation's detectors watch from 1 s on)
+BASE = BASE.replace(diagnosis=dataclasses.replace(BASE.diagnosis.plain(), calibration_runs=2))
 #: A CUSUM threshold no fit gives: it shows a run took its calibration from the cache.
 MARK = 123.25
 

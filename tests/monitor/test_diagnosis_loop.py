@@ -16,6 +16,9 @@ from fdi.faults import FaultType, parse_fault
 from fdi.sim.fit import calibrate_scenario
 
 BASE = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=1.0)
+# 1 s runs, faults from 0.5 s: the plain residual (the shipped adaptation's detectors
+# watch from 1 s on)
+BASE = BASE.replace(diagnosis=BASE.diagnosis.plain())
 
 
 def _with(*faults: str, **changes):

@@ -3,11 +3,15 @@
 One faulty run (an actuator bias on joint 1 at 0.8 s, a dropout of joint 2's
 sensors at 1.1 s) is diagnosed in the loop; its log replayed, a bag exported from
 it diagnosed with the scenario's fit, and a :class:`fdi.Monitor` fed its samples
-give the same events and statistics bit for bit.
+give the same events and statistics bit for bit. The plain residual evaluation: the
+faults fall in the shipped adaptation's 1 s settle, and the re-basing corrects the
+observers as they run, so series computed beforehand are watched without it.
 """
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import math
 from pathlib import Path
 
@@ -16,23 +20,21 @@ import pytest
 
 import fdi
 from fdi.analysis.replay import diagnosis_events, replay_diagnosis
-from fdi.errors import ConfigError
+from fdi.errors import ConfigError, LogFormatError
 from fdi.faults import parse_fault
 from fdi.monitor.fitted import FittedDiagnosis, fit_scenario
 from fdi.monitor.pipeline import BatchDiagnosis
+from fdi.monitor.rebase import RebaseSpec
 from fdi.monitor.watch import watch_series
 from fdi.ros2.observe import hold_finite, observe
 
-SCENARIO = (
-    fdi.Scenario.load("arm2dof-nominal")
-    .ideal()
-    .replace(
-        duration=1.5,
-        faults=(
-            parse_fault("actuator_bias:joint=1,t=0.8,size=5"),
-            parse_fault("sensor_dropout:joint=2,t=1.1,duration=0.02"),
-        ),
-    )
+_BASE = fdi.Scenario.load("arm2dof-nominal").ideal()
+SCENARIO = _BASE.replace(diagnosis=_BASE.diagnosis.plain()).replace(
+    duration=1.5,
+    faults=(
+        parse_fault("actuator_bias:joint=1,t=0.8,size=5"),
+        parse_fault("sensor_dropout:joint=2,t=1.1,duration=0.02"),
+    ),
 )
 DIAGNOSIS_KINDS = ("detection", "isolation")
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "ros2_monitor_node.py"
@@ -115,6 +117,31 @@ def test_a_bag_of_the_run_diagnosed_with_its_fit_equals_the_loop(loop, fit, tmp_
         np.testing.assert_array_equal(res.series[name], getattr(loop, name))
     for name, stat in res.detections.statistics.items():
         np.testing.assert_array_equal(stat, loop.statistic(name))
+
+
+def test_series_of_a_re_basing_diagnosis_are_watched_and_replayed_without_it(loop, fit):
+    # a fit or a log whose diagnosis re-bases: the series are watched as without it
+    rebasing = dataclasses.replace(fit.spec, rebase=RebaseSpec(enabled=True))
+    series = {name: getattr(loop, name) for name in ("residual", "nis", "consistency")}
+    common = dict(
+        q=loop.q_meas, v=loop.v_meas, tau=loop.tau_cmd, calibration=fit.calibration,
+        model=fit.diagnosis_model, noise=fit.noise, dt=fit.dt,
+        velocity_weight=fit.velocity_weight, bridge=False, validity=True,
+    )  # fmt: skip
+    plain = watch_series(series, spec=fit.spec, **common)
+    got = watch_series(series, spec=rebasing, **common)
+    assert got[0].events == plain[0].events and got[1] == plain[1]
+    assert diagnosis_events(got[0].events, got[1], loop.joint_names) == _loop_events(loop)
+    # the log of a run with re-basing on that never re-based replays; one that did is refused
+    read = fdi.load_run(loop.path)
+    meta = copy.deepcopy(read.metadata)
+    meta["scenario"]["diagnosis"]["rebase"] = {"enabled": True, "delay": 0.2}
+    on = dataclasses.replace(read, metadata=meta)
+    detections, isolations = replay_diagnosis(on)
+    assert diagnosis_events(detections.events, isolations, read.joint_names) == _loop_events(loop)
+    events = [*on.events, fdi.Event(1.25, "rebase", "shoulder", 5.0, "re-based")]
+    with pytest.raises(LogFormatError, match=r"re-based its observers online at 1\.250 s"):
+        replay_diagnosis(dataclasses.replace(on, events=events))
 
 
 def test_monitor_equals_the_loop_sample_for_sample(loop, fit):

@@ -36,10 +36,12 @@ SETTLE = 0.05
 
 @pytest.fixture(scope="module")
 def rebased(tmp_path_factory) -> Iterator[Scenario]:
-    """``arm2dof-nominal`` identified, calibrated on 4 runs with re-basing on."""
+    """``arm2dof-nominal`` identified, calibrated on 4 runs with re-basing on (alone)."""
     identifier = Identifier(RobotCache())  # its model file lives as long as it does
     base = identifier(Scenario.load("arm2dof-nominal").within_model_family())
-    diag = dataclasses.replace(base.diagnosis, calibration_runs=4, rebase=RebaseSpec(enabled=True))
+    diag = dataclasses.replace(
+        base.diagnosis.plain(), calibration_runs=4, rebase=RebaseSpec(enabled=True)
+    )
     s = base.replace(diagnosis=diag)
     path = calibrate_scenario(s).save(tmp_path_factory.mktemp("rebase") / "calibration.toml")
     yield s.replace(diagnosis=dataclasses.replace(diag, calibration=str(path)))

@@ -31,10 +31,13 @@ STEP = 0.03 * ELBOW_EFFORT
 
 @pytest.fixture(scope="module")
 def identified(tmp_path_factory: pytest.TempPathFactory) -> Scenario:
-    """``arm2dof-nominal`` with its model identified (once per module) in a file."""
+    """``arm2dof-nominal`` with its model identified (once per module) in a file.
+
+    The plain residual (the base's robust options off): each test turns on the one it tests.
+    """
     base = Scenario.load("arm2dof-nominal").within_model_family()
     path = identify_scenario(base).save(tmp_path_factory.mktemp("model") / "model.toml")
-    return base.replace(diagnosis=dataclasses.replace(base.diagnosis, model=str(path)))
+    return base.replace(diagnosis=dataclasses.replace(base.diagnosis.plain(), model=str(path)))
 
 
 def _calibrated(base: Scenario, tmp_path, **options) -> Scenario:

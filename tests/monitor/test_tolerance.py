@@ -185,6 +185,9 @@ def test_no_tolerance_is_the_loop_as_it_was() -> None:
 def test_tolerance_lowers_the_post_fault_error_of_a_diagnosed_actuator_bias() -> None:
     # 20 % of joint 1's effort limit from 0.8 s for 0.7 s in a 1.6 s run.
     base = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=1.6)
+    # a bias from 0.8 s: the plain residual (the shipped adaptation's detectors watch
+    # from 1 s on)
+    base = base.replace(diagnosis=base.diagnosis.plain())
     fault = FaultSpec(type=FaultType.ACTUATOR_BIAS, joint=1, t=0.8, duration=0.7, size=57.24)
     modes = {
         "none": ToleranceSpec(),

@@ -18,8 +18,10 @@ from fdi.records import DIAGNOSIS_SERIES
 
 def _scenario() -> fdi.Scenario:
     base = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=1.0)
+    # a fault at 0.5 s of a 1 s run: the plain residual (the shipped adaptation's
+    # detectors watch from 1 s on)
     diag = dataclasses.replace(
-        base.diagnosis,
+        base.diagnosis.plain(),
         observers=(*base.diagnosis.observers, "lowpass"),
         detectors=("cusum", {"kind": "peak", "quantile": 0.999}),
         calibration_runs=2,
