@@ -491,7 +491,9 @@ class Scenario:
         ``plant.mismatch`` is ideal, the drive passes the command through, the
         friction does not drift, the observers read the command exactly
         (``sensors.torque.kind = "command"``) and run on the nominal model
-        (``diagnosis.model = "nominal"``): there is nothing to identify.
+        (``diagnosis.model = "nominal"``): there is nothing to identify. The rest of
+        the diagnosis stays, its robust residual evaluation included
+        (``diagnosis.plain()`` turns that off).
         """
         return self.replace(
             plant=dataclasses.replace(

@@ -139,4 +139,9 @@ def test_a_campaign_runs_the_base_scenario_s_arm(tmp_path) -> None:  # noqa: ANN
 def test_the_shipped_ideal_scenario_is_the_nominal_one_on_the_ideal_arm() -> None:
     ideal, nominal = Scenario.load("arm2dof-ideal"), Scenario.load("arm2dof-nominal")
     assert ideal.plant.mismatch is IDEAL
-    assert ideal == nominal.ideal().replace(name=ideal.name, description=ideal.description)
+    # with the plain residual evaluation: the exact model has no model error to adapt to
+    # or normalise, and validation checks the residual as the observer gives it
+    exact = nominal.ideal()
+    assert exact.diagnosis.adaptation.enabled  # Scenario.ideal() keeps the diagnosis
+    exact = exact.replace(diagnosis=exact.diagnosis.plain())
+    assert ideal == exact.replace(name=ideal.name, description=ideal.description)

@@ -22,6 +22,9 @@ JOINTS = ("shoulder", "elbow")
 def faulty(tmp_path_factory: pytest.TempPathFactory) -> tuple[Run, Run]:
     """A diagnosed arm2dof run with an actuator bias on joint 2, and its log read back."""
     base = fdi.Scenario.load("arm2dof-nominal").replace(duration=2.0)
+    # a bias from 0.8 s: the plain residual (the shipped adaptation's detectors watch
+    # from 1 s on)
+    base = base.replace(diagnosis=base.diagnosis.plain())
     fault = fdi.parse_fault("actuator_bias:joint=2,t=0.8,size=5")
     run = fdi.simulate(base.replace(name="typed", faults=(fault,)))
     path = fdi.write_run(run, tmp_path_factory.mktemp("logs"))

@@ -19,6 +19,8 @@ from fdi.sim.calibration import calibration_context
 from fdi.sim.fit import calibrate_scenario
 
 BASE = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=1.0)
+# 1 s runs: the plain residual (the shipped adaptation's detectors watch from 1 s on)
+BASE = BASE.replace(diagnosis=BASE.diagnosis.plain())
 
 
 @pytest.fixture(autouse=True)

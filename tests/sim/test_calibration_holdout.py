@@ -14,6 +14,7 @@ from fdi.sim.fit import calibrate_scenario, holdout_rates
 
 def test_holdout_runs_are_new_seeds_and_count_every_detector() -> None:
     s = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=1.0)
+    s = s.replace(diagnosis=s.diagnosis.plain())  # 1 s runs: the 50 ms warm-up, no settle
     cal = calibrate_scenario(s, runs=1, cache=False)
     rates = holdout_rates(s, cal, 2)
     assert set(rates) == set(cal.detectors)
@@ -51,7 +52,9 @@ def test_an_identified_model_without_a_cache_lives_until_the_set_is_fitted(
     # URDF's passed check and planned references are kept there whatever the flag).
     monkeypatch.setenv("FDI_CACHE_DIR", str(tmp_path / "cache"))
     base = fdi.Scenario.load("arm2dof-nominal").replace(duration=1.0)
-    s = base.replace(diagnosis=dataclasses.replace(base.diagnosis, identification_runs=1))
+    # 1 s runs: the plain residual (the shipped adaptation's detectors watch from 1 s on)
+    plain = base.diagnosis.plain()
+    s = base.replace(diagnosis=dataclasses.replace(plain, identification_runs=1))
     assert s.diagnosis.model == "identified"
     cal = calibrate_scenario(s, runs=3, cache=False)  # 2.85 s after the warm-ups
     rates = holdout_rates(s, cal, 1, cache=False)

@@ -27,9 +27,11 @@ PAYLOAD = 0.5
 
 def _scenario(model: str = "nominal", **diagnosis: Any) -> fdi.Scenario:
     s = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=4.0)
+    # the fixed model's residual: the plain evaluation (the shipped adaptation would learn
+    # the payload's and the friction's torque whatever the model)
     return s.replace(
         plant=dataclasses.replace(s.plant, payload_kg=PAYLOAD),
-        diagnosis=dataclasses.replace(s.diagnosis, model=model, **diagnosis),
+        diagnosis=dataclasses.replace(s.diagnosis.plain(), model=model, **diagnosis),
     )
 
 
