@@ -81,3 +81,13 @@ def test_held_out_runs_that_end_before_the_detectors_watch_are_refused_first() -
     check_holdout_length(short.replace(duration=1.5))  # 0.5 s watched
     # the plain residual watches after 5 / K = 50 ms
     check_holdout_length(short.replace(diagnosis=short.diagnosis.plain()))
+
+
+def test_a_kalman_intensity_fit_on_runs_within_the_warm_up_is_refused_first() -> None:
+    from fdi.errors import ShortDataError
+    from fdi.sim.calibration_kalman import fit_intensity
+    from fdi.sim.prepare import RobotCache
+
+    short = Scenario.load("arm2dof-nominal").replace(duration=0.8)
+    with pytest.raises(ShortDataError, match=r"runs of 0\.8 s end within the 1 s warm-up"):
+        fit_intensity(short, RobotCache())

@@ -263,10 +263,9 @@ class Rebaser:
             tol = IsolatorConfig().fit_tolerance
             released = -(1.0 + RELEASE_MARGIN) * carried <= dm < 0.0
             if released and rho_m <= tol and rho_m < rho_c:
-                size = self._whole(carried, float(dm))
-                return (
-                    (FaultClass.MODEL_CHANGE, 0, size) if self.persists(0, size, q, ref) else None
-                )
+                whole = self._whole(carried, float(dm))
+                lasts = self.persists(0, whole, q, ref)
+                return (FaultClass.MODEL_CHANGE, 0, whole) if lasts else None
         size = self.estimate(fault_class, joint, q, v, residual, before=before)
         if size is not None and fault_class is FaultClass.MODEL_CHANGE and joint == 0:
             size = self._whole(carried, size)

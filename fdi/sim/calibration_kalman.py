@@ -58,7 +58,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fdi._config import to_dict
-from fdi.errors import ConfigError
+from fdi.errors import ConfigError, ShortDataError
 from fdi.monitor.spec import MODEL_IDENTIFIED
 from fdi.monitor.wiring import warmup_steps
 from fdi.observers.kalman import CALIBRATED, DEFAULT_INTENSITY
@@ -228,7 +228,17 @@ def fit_intensity(scenario: Scenario, robots: RobotCache) -> IntensityFit:
     Raises:
         ConfigError: If every copy diverged, or the filter is not consistent even at
             the largest intensity of :data:`BOUNDS`.
+        ShortDataError: If the runs end within the warm-up (before any copy is run).
     """
+    k0 = warmup_steps(scenario.diagnosis, scenario.dt)
+    if scenario.n_steps <= k0:
+        raise ShortDataError(
+            f"fault-free runs of {scenario.duration:g} s end within the {k0 * scenario.dt:g} s "
+            "warm-up (5 / momentum_gain, or diagnosis.adaptation.settle with the adaptation "
+            "on): no NIS to fit the Kalman intensity on; make the runs longer",
+            key="duration",
+            source=scenario.name,
+        )
     q, v, tau = fault_free_samples(scenario, robots)
     nominal = robots(scenario.robot, options=scenario.robot_options)
     # the scenario's diagnosis alone (no detectors), replayed on the copies' samples
@@ -241,7 +251,6 @@ def fit_intensity(scenario: Scenario, robots: RobotCache) -> IntensityFit:
     nv = q.shape[2]
     gate = _gate(nv)
     target = consistent_mean(nv, gate)
-    k0 = warmup_steps(scenario.diagnosis, scenario.dt)
     memo: dict[float, np.ndarray] = {}
 
     def nis_at(q_d: float) -> np.ndarray:

@@ -41,6 +41,17 @@ detectors = ["threshold", "cusum"]
 
 [diagnosis.kalman]
 disturbance_intensity = "calibrated"
+
+# 1 s runs, a fault at 0.5 s: the plain residual (the shipped adaptation's detectors
+# watch from 1 s on)
+[diagnosis.adaptation]
+enabled = false
+
+[diagnosis.normalisation]
+kind = "none"
+
+[diagnosis.rebase]
+enabled = false
 """
 
 
