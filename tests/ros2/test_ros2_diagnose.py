@@ -32,6 +32,9 @@ SIM = DiagnoseSettings(effort_topic="/joint_commands", velocity_weight=1.0)
 @pytest.fixture(scope="module")
 def bags(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, fdi.Run]:
     base = fdi.Scenario.load("arm2dof-nominal").ideal()
+    # a bag diagnosed from a nominal recording runs the diagnosis's defaults, the plain
+    # residual evaluation: the loop it is compared with runs it too
+    base = base.replace(diagnosis=base.diagnosis.plain())
     healthy = fdi.simulate(base.replace(name="healthy", duration=8.0, seed=3))
     faulty = fdi.simulate(
         base.replace(name="faulty", duration=3.2, faults=tuple(map(fdi.parse_fault, FAULTS)))
