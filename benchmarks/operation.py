@@ -30,7 +30,10 @@ Printed per motion family:
 
 ``--hours`` sets the fault-free hours per family (default 10); ``--quick`` makes a
 small version (0.25 h per family, one onset per fault size, 10 payload runs);
-``--families`` runs only the named ones; ``--markdown PAGE`` writes the tables of
+``--families`` runs only the named ones; ``--fault-free-only`` runs only the fault-free
+runs (no fault grid, no family of faulty runs only, e.g. ``payload``), for long
+false-alarm measurements, and its page section is one table of false alarms per family
+and pooled, with the hours; ``--markdown PAGE`` writes the tables of
 one or more reports (``--from`` JSON files, or this run's) between the markers of a
 page (``docs/operation.md``).
 """
@@ -94,12 +97,14 @@ def operation_spec(
     quick: bool,
     only: Sequence[str] | None = None,
     diagnosis: dict[str, Any] | None = None,
+    fault_free: bool = False,
 ) -> CampaignSpec:
     """The robot's operation campaign with ``hours`` of fault-free runs per family.
 
     ``quick`` keeps one onset per fault size and 10 payload runs; ``only`` keeps the
     named families; ``diagnosis`` is a table merged over the campaign's ``[diagnosis]``
-    (e.g. the motion-robust options of ``docs/robustness.md``).
+    (e.g. the motion-robust options of ``docs/robustness.md``); ``fault_free`` drops
+    every fault grid and the families that hold no fault-free runs.
 
     Raises:
         SystemExit: On a family ``only`` names that the campaign does not have.
@@ -116,15 +121,17 @@ def operation_spec(
         if only and name not in only:
             continue
         nominal = fam.nominal
+        if fault_free and nominal is not None and nominal.runs == 0:
+            continue  # a family of faulty runs only (the payload's)
         if nominal is None or nominal.runs > 0:
             nominal = NominalSpec(runs=runs)
-        faults = fam.faults
+        faults = None if fault_free else fam.faults
         if quick and faults is not None:
             faults = dataclasses.replace(
                 faults, repeats=min(faults.repeats, QUICK_PAYLOAD_RUNS), onsets=1
             )
         families[name] = dataclasses.replace(fam, nominal=nominal, faults=faults)
-    grid = spec.faults
+    grid = None if fault_free else spec.faults
     if quick and grid is not None:
         grid = dataclasses.replace(grid, onsets=1)
     return dataclasses.replace(
@@ -380,6 +387,9 @@ def markdown(reports: Sequence[dict[str, Any]]) -> str:
     """The tables of the reports, one section per robot."""
     out: list[str] = []
     for rep in reports:
+        if rep.get("fault_free_only"):
+            out += fault_free_markdown(rep)
+            continue
         out += [
             f"### {rep['robot']} (commit {rep['commit']}, {rep['command']})",
             "",
@@ -452,6 +462,38 @@ def markdown(reports: Sequence[dict[str, Any]]) -> str:
     return "\n".join(out)
 
 
+def fault_free_markdown(rep: dict[str, Any]) -> list[str]:
+    """The section of a fault-free-only report: false alarms per family and pooled."""
+    pooled = rep["fault_free_pooled"].get("primary") or {}
+    out = [
+        f"### {rep['robot']}: {pooled.get('hours', 0):g} h of fault-free operation "
+        f"(commit {rep['commit']}, {rep['command']})",
+        "",
+        f"Fitted on `{rep['fit']['scenario']}`; primary detector `{rep['primary']}`; "
+        f"{rep['hours_per_family']:g} h of fault-free {rep['run_s']:g} s runs per family, "
+        f"{len(rep['families'])} families; diagnosis overrides: "
+        + (", ".join(f"`[diagnosis.{k}]`" for k in rep["diagnosis_overrides"]) or "none")
+        + _kalman_note(rep["fit"].get("kalman"))
+        + f"; {rep['wall_s']:.0f} s wall.",
+        "",
+        "| family | runs | hours | false alarms / h, primary [95 %] | "
+        + " | ".join(f"{d} / h" for d in rep["detectors"])
+        + " |",
+        "|---|---|---|---|" + "---|" * len(rep["detectors"]),
+    ]
+    rows = [(n, f["false_alarms"]) for n, f in rep["families"].items()]
+    rows.append(("**pooled**", rep["fault_free_pooled"]))
+    for name, fa in rows:
+        p = fa.get("primary") or {}
+        out.append(
+            f"| {name} | {p.get('runs', 0)} | {p.get('hours', 0):.4g} | {_rate(p)} | "
+            + " | ".join("—" if d not in fa else _rate(fa[d]) for d in rep["detectors"])
+            + " |"
+        )
+    out.append("")
+    return out
+
+
 def _kalman_note(kalman: dict[str, Any] | None) -> str:
     """The Kalman intensity the runs used and whether the torque noise was an input noise."""
     if not kalman:
@@ -480,11 +522,15 @@ def run(
     quick: bool,
     only: Sequence[str] | None = None,
     diagnosis: dict[str, Any] | None = None,
+    fault_free: bool = False,
 ) -> dict[str, Any]:
-    """Fit, simulate every family (or those ``only`` names) and score it; the JSON report."""
+    """Fit, simulate every family (or those ``only`` names) and score it; the JSON report.
+
+    ``fault_free`` runs the fault-free runs only (:func:`operation_spec`).
+    """
     t0 = time.perf_counter()
     commit = _commit()  # the code that runs, not the checkout's state at the end
-    spec = operation_spec(robot, hours, seed, quick, only, diagnosis)
+    spec = operation_spec(robot, hours, seed, quick, only, diagnosis, fault_free)
     with tempfile.TemporaryDirectory() as tmp:
         plan = fitted(make_plan(spec), Path(tmp))
         t_fit = time.perf_counter() - t0
@@ -512,6 +558,7 @@ def run(
         "robot": robot,
         "campaign": spec.name,
         "quick": quick,
+        "fault_free_only": fault_free,
         "diagnosis_overrides": diagnosis or {},
         "seed": spec.seed,
         "hours_per_family": hours,
@@ -541,6 +588,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--quick", action="store_true", help="a small version (minutes)")
     parser.add_argument("--seed", type=int, default=None, help="the campaign's first noise seed")
     parser.add_argument("--families", nargs="+", default=None, help="only these families")
+    parser.add_argument(
+        "--fault-free-only", action="store_true",
+        help="only the fault-free runs (false alarms; no fault grid, no payload family)",
+    )  # fmt: skip
     parser.add_argument("--markdown", type=Path, default=None, help="page to write the tables in")
     parser.add_argument(
         "--diagnosis", type=Path, default=None,
@@ -560,7 +611,12 @@ def main(argv: Sequence[str] | None = None) -> None:
         extra = None
         if args.diagnosis is not None:
             extra = read_toml(args.diagnosis).get("diagnosis") or {}
-        reports = [run(args.robot, hours, args.seed, args.quick, args.families, extra)]
+        reports = [
+            run(
+                args.robot, hours, args.seed, args.quick, args.families, extra,
+                args.fault_free_only,
+            )
+        ]  # fmt: skip
         print(json.dumps(reports[0], indent=1))
     if args.markdown is not None:
         write_page(args.markdown, reports)
