@@ -25,6 +25,12 @@ the re-basing case: a 0.5 kg payload at 3 s and the same step at 6 s, with
 ``[diagnosis.rebase]`` on: the payload estimates, blind times, primary alarms
 between the re-base and the step (false alarms of the new state), and the step
 found within 200 ms.
+
+``--robot ur5`` fits the motion normalisation of the UR5 on its own training motions
+(:data:`TRAINING_LINES`; none is a family of ``datasets/campaigns/ur5-operation.toml``)
+and needs ``--normalisation-only``: the evaluation motions above are arm2dof's.
+``--normalisation-only`` prints the fitted coefficients (the ``[diagnosis.normalisation]``
+table of ``benchmarks/configs/robust-<robot>.toml``) and evaluates nothing.
 """
 
 from __future__ import annotations
@@ -50,7 +56,13 @@ from fdi.scenario import PathKind, Scenario, TimingKind
 from fdi.sim.fit import calibrate_scenario
 from fdi.sim.identification import identify_scenario
 
-BASE = "arm2dof-nominal"
+BASES = {"arm2dof": "arm2dof-nominal", "ur5": "ur5-nominal"}
+#: Per robot, the training line move (m, base frame): inside the task ellipse's box,
+#: disjoint from every family of the robot's operation campaign.
+TRAINING_LINES = {
+    "arm2dof": ((0.74, 0.0, 0.10), (0.62, 0.0, -0.06)),
+    "ur5": ((0.53, 0.15, 0.33), (0.38, 0.15, 0.38)),
+}
 DEADLINE = 0.2
 STEP_FRACTION = 0.03
 STEP_JOINT = 2
@@ -95,13 +107,17 @@ def motions(base: Scenario) -> dict[str, Scenario]:
     }
 
 
-def training_motions(base: Scenario) -> dict[str, Scenario]:
-    """Fault-free motions the motion normalisation is fitted on (none is evaluated)."""
+def training_motions(base: Scenario, robot: str = "arm2dof") -> dict[str, Scenario]:
+    """Fault-free motions the motion normalisation is fitted on (none is evaluated).
+
+    The base (the calibration ellipse), the same ellipse at 1.2x its rate, and one
+    slow rest-to-rest S-curve line move (:data:`TRAINING_LINES`).
+    """
     traj = base.trajectory
     line = dataclasses.replace(
         traj,
         path=PathKind.LINE,
-        points=((0.74, 0.0, 0.10), (0.62, 0.0, -0.06)),
+        points=TRAINING_LINES[robot],
         timing=TimingKind.SCURVE,
         omega=None,
         v_max=0.06,
@@ -117,7 +133,7 @@ def training_motions(base: Scenario) -> dict[str, Scenario]:
     }
 
 
-def fit_motion(base: Scenario, runs: int, seed: int, tmp: Path) -> Any:
+def fit_motion(base: Scenario, runs: int, seed: int, tmp: Path, robot: str = "arm2dof") -> Any:
     """The motion normalisation fitted on fault-free runs of :func:`training_motions`."""
     from fdi.monitor.normalise import fit_normalisation
     from fdi.monitor.wiring import warmup_steps
@@ -128,7 +144,7 @@ def fit_motion(base: Scenario, runs: int, seed: int, tmp: Path) -> Any:
     diag = dataclasses.replace(base.diagnosis, calibration=str(path), calibration_check=False)
     scen = [
         s.replace(name=f"train-{name}-{i}", seed=seed + 1000 + i, diagnosis=diag)
-        for name, s in training_motions(base).items()
+        for name, s in training_motions(base, robot).items()
         for i in range(runs)
     ]
     done = fdi.simulate(scen, batch_size=len(scen))
@@ -279,9 +295,16 @@ def main() -> None:
         "--rebase-runs", type=int, default=20, help="runs of the payload-then-step case (0: none)"
     )
     parser.add_argument("--batch", type=int, default=64)
+    parser.add_argument("--robot", default="arm2dof", choices=sorted(BASES))
+    parser.add_argument(
+        "--normalisation-only", action="store_true",
+        help="fit and print the motion normalisation only (no evaluation)",
+    )  # fmt: skip
     args = parser.parse_args()
+    if args.robot != "arm2dof" and not args.normalisation_only:
+        parser.error(f"--robot {args.robot} needs --normalisation-only (the motions are arm2dof's)")
     t0 = time.perf_counter()
-    base = Scenario.load(BASE)
+    base = Scenario.load(BASES[args.robot])
     base = base.replace(
         duration=args.duration,
         diagnosis=dataclasses.replace(base.diagnosis, calibration_runs=args.calibration_runs),
@@ -292,7 +315,8 @@ def main() -> None:
     base = base.replace(diagnosis=dataclasses.replace(base.diagnosis, model=str(model)))
     report: dict[str, Any] = {
         "benchmark": "robustness",
-        "scenario": BASE,
+        "robot": args.robot,
+        "scenario": BASES[args.robot],
         "model": "identified on the calibration ellipse",
         "calibration_runs": args.calibration_runs,
         "runs_per_motion": args.runs,
@@ -303,19 +327,22 @@ def main() -> None:
         "variants": {},
     }
     with tempfile.TemporaryDirectory() as tmp:
-        names = [n for n in args.variants.split(",") if n]
+        names = [] if args.normalisation_only else [n for n in args.variants.split(",") if n]
         motion = None
-        if any("motion" in n for n in names):
-            motion = fit_motion(base, max(2, args.runs // 3), args.seed, Path(tmp))
+        if args.normalisation_only or any("motion" in n for n in names):
+            runs = max(2, args.runs // 3)
+            motion = fit_motion(base, runs, args.seed, Path(tmp), args.robot)
             report["motion_normalisation"] = {
-                "fitted_on": list(training_motions(base)),
+                "fitted_on": list(training_motions(base, args.robot)),
+                "runs_per_motion": runs,
+                "training_line": [list(p) for p in TRAINING_LINES[args.robot]],
                 "velocity": [round(c, 4) for c in motion.velocity],
                 "acceleration": [round(c, 4) for c in motion.acceleration],
             }
         for name in names:
             v = base.replace(diagnosis=variant(base.diagnosis, name, motion))
             report["variants"][name] = evaluate(v, args.runs, args.seed, args.batch, Path(tmp))
-        if args.rebase_runs:
+        if args.rebase_runs and not args.normalisation_only:
             report["rebase"] = rebase_case(base, args.rebase_runs, args.seed, args.batch, Path(tmp))
     report["seconds"] = round(time.perf_counter() - t0, 1)
     report["python"] = platform.python_version()
