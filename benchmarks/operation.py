@@ -33,7 +33,8 @@ small version (0.25 h per family, one onset per fault size, 10 payload runs);
 ``--families`` runs only the named ones; ``--fault-free-only`` runs only the fault-free
 runs (no fault grid, no family of faulty runs only, e.g. ``payload``), for long
 false-alarm measurements, and its page section is one table of false alarms per family
-and pooled, with the hours; ``--markdown PAGE`` writes the tables of
+and pooled, with the hours (fault-free-only reports of one run set split by
+``--families`` are joined: :func:`combined`); ``--markdown PAGE`` writes the tables of
 one or more reports (``--from`` JSON files, or this run's) between the markers of a
 page (``docs/operation.md``).
 """
@@ -346,6 +347,67 @@ def family_report(rows: Sequence[dict[str, Any]], detectors: Sequence[str]) -> d
     }
 
 
+def combined(reports: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The reports with the fault-free-only ones of one run set joined into one.
+
+    Fault-free-only reports of the same robot, commit, diagnosis overrides, seed and
+    hours per family (one family set each, run by separate commands; every run's
+    seed comes from its family and index, so the split does not change a run) become
+    one report: their families in order, the pooled false alarms summed over them with
+    the exact (Garwood) 95 % interval (:func:`fdi.analysis.pooling.poisson_interval`),
+    the commands joined by ``;``, the wall times summed. Any other report is kept.
+
+    Raises:
+        SystemExit: If two joined reports hold the same family.
+    """
+    from fdi.analysis.pooling import poisson_interval
+
+    out: list[dict[str, Any]] = []
+    groups: dict[tuple[Any, ...], dict[str, Any]] = {}
+    for rep in reports:
+        if not rep.get("fault_free_only"):
+            out.append(rep)
+            continue
+        key = (
+            rep["robot"],
+            rep["commit"],
+            json.dumps(rep["diagnosis_overrides"], sort_keys=True),
+            rep["seed"],
+            rep["hours_per_family"],
+        )
+        into = groups.get(key)
+        if into is None:
+            groups[key] = into = {**rep, "families": {}, "commands": [], "wall_s": 0.0}
+            out.append(into)
+        for name, fam in rep["families"].items():
+            if name in into["families"]:
+                raise SystemExit(f"family {name!r} is in two reports of {rep['robot']}")
+            into["families"][name] = fam
+        into["commands"].append(rep["command"])
+        into["command"] = "; ".join(into["commands"])
+        into["wall_s"] += rep["wall_s"]
+    for into in groups.values():
+        pooled: dict[str, Any] = {}
+        for name in ("primary", *into["detectors"]):
+            fams = into["families"].values()
+            entries = [f["false_alarms"][name] for f in fams if name in f["false_alarms"]]
+            runs = sum(e["runs"] for e in entries)
+            hours = sum(e["hours"] for e in entries)
+            count = sum(e["false_alarms"] for e in entries)
+            if not hours > 0:
+                continue
+            lo, hi = poisson_interval(count, hours)
+            pooled[name] = {
+                "runs": runs,
+                "hours": _r(hours),
+                "false_alarms": count,
+                "per_hour": _r(count / hours),
+                "per_hour_95": [_r(lo), _r(hi)],
+            }
+        into["fault_free_pooled"] = pooled
+    return out
+
+
 def _r(x: Any, nd: int = 4) -> float | None:
     if x is None:
         return None
@@ -603,7 +665,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     )  # fmt: skip
     args = parser.parse_args(argv)
     if args.inputs:
-        reports = [json.loads(p.read_text(encoding="utf-8")) for p in args.inputs]
+        reports = combined([json.loads(p.read_text(encoding="utf-8")) for p in args.inputs])
     else:
         hours = args.hours if args.hours is not None else (QUICK_HOURS if args.quick else 10.0)
         if not (math.isfinite(hours) and hours > 0):

@@ -202,3 +202,68 @@ def test_the_operation_spec_sets_hours_quick_and_families(op) -> None:  # noqa: 
     assert spec.faults.onsets == 1  # quick: one onset per size
     with pytest.raises(SystemExit, match="no family 'warm'"):
         op.operation_spec("arm2dof", 0.01, None, False, ["warm"])
+
+
+def test_fault_free_only_drops_every_fault_and_the_payload_family(op) -> None:  # noqa: ANN001
+    from fdi.campaign import make_plan
+
+    spec = op.operation_spec("arm2dof", 0.01, None, False, None, None, True)
+    assert "payload" not in spec.families and len(spec.families) == 7
+    assert spec.faults is None and all(f.faults is None for f in spec.families.values())
+    runs = list(make_plan(spec).runs)
+    # 7 families x ceil(0.01 h / 10 s) = 7 x 4 fault-free runs, no faulty one
+    assert len(runs) == 28 and all(r.facts["fault"] is None for r in runs)
+    # the fault-free runs of the campaign with its faults, seed for seed
+    with_faults = make_plan(op.operation_spec("arm2dof", 0.01, None, True, ["slow"])).runs
+    seeds = [r.scenario.seed for r in with_faults if r.facts["fault"] is None]
+    slow = [r.scenario.seed for r in runs if r.facts["family"] == "slow"]
+    assert len(set(slow)) == 4 and slow == seeds
+
+
+def _fault_free_report(op, families: dict[str, list[dict[str, Any]]], command: str):  # noqa: ANN001, ANN202
+    rows = [r for fam in families.values() for r in fam]
+    return {
+        "robot": "arm2dof",
+        "commit": "abc1234",
+        "command": command,
+        "fit": {"scenario": "arm2dof-nominal"},
+        "primary": "cusum",
+        "seed": 1800,
+        "run_s": 10.0,
+        "hours_per_family": 1.0,
+        "quick": False,
+        "fault_free_only": True,
+        "diagnosis_overrides": {"rebase": {"enabled": True}},
+        "detectors": ["cusum"],
+        "wall_s": 60.0,
+        "families": {n: op.family_report(f, ["cusum"]) for n, f in families.items()},
+        "fault_free_pooled": op.false_alarm_table(rows, ["cusum"]),
+    }
+
+
+def test_fault_free_reports_split_by_family_join_into_one(op) -> None:  # noqa: ANN001
+    from scipy import stats
+
+    a = _fault_free_report(op, {"slow": [_free("a", 3600.0, 2, cusum=2)]}, "cmd --families slow")
+    b = _fault_free_report(
+        op, {"fast": [_free("b", 1800.0, 1, cusum=0), _free("c", 1800.0, 0, cusum=0)]}, "cmd fast"
+    )
+    other = {**a, "fault_free_only": False}
+    out = op.combined([a, other, b])
+    assert len(out) == 2 and out[1] is other
+    joined = out[0]
+    assert list(joined["families"]) == ["slow", "fast"] and joined["wall_s"] == 120.0
+    assert joined["command"] == "cmd --families slow; cmd fast"
+    p = joined["fault_free_pooled"]["primary"]
+    # 3 alarms in 3 runs, 2 h: [chi2_0.025(6) / 2, chi2_0.975(8) / 2] / 2 h
+    assert (p["runs"], p["hours"], p["false_alarms"], p["per_hour"]) == (3, 2.0, 3, 1.5)
+    lo, hi = stats.chi2.ppf(0.025, 6) / 4.0, stats.chi2.ppf(0.975, 8) / 4.0
+    assert p["per_hour_95"] == [pytest.approx(lo, rel=1e-3), pytest.approx(hi, rel=1e-3)]
+    assert joined["fault_free_pooled"]["cusum"]["false_alarms"] == 2
+    text = op.markdown(out[:1])
+    assert "### arm2dof: 2 h of fault-free operation (commit abc1234, cmd --families" in text
+    pooled = "| **pooled** | 3 | 2 | 1.5 [0.309, 4.38] (3 in 2 h) | 1 [0.121, 3.61] (2 in 2 h) |"
+    assert pooled in text
+    assert "`[diagnosis.rebase]`" in text
+    with pytest.raises(SystemExit, match="family 'slow' is in two reports"):
+        op.combined([a, a])
