@@ -55,6 +55,7 @@ from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 import fdi
@@ -350,12 +351,13 @@ def family_report(rows: Sequence[dict[str, Any]], detectors: Sequence[str]) -> d
 def combined(reports: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """The reports with the fault-free-only ones of one run set joined into one.
 
-    Fault-free-only reports of the same robot, commit, diagnosis overrides, seed and
-    hours per family (one family set each, run by separate commands; every run's
-    seed comes from its family and index, so the split does not change a run) become
-    one report: their families in order, the pooled false alarms summed over them with
-    the exact (Garwood) 95 % interval (:func:`fdi.analysis.pooling.poisson_interval`),
-    the commands joined by ``;``, the wall times summed. Any other report is kept.
+    Fault-free-only reports of the same robot, commit, diagnosis overrides and seed
+    (one family set each, run by separate commands; every run's seed comes from its
+    family and index, so the split does not change a run) become one report: their
+    families in order, the pooled false alarms summed over them with the exact
+    (Garwood) 95 % interval (:func:`fdi.analysis.pooling.poisson_interval`), the
+    commands joined by ``;``, the wall times summed, ``hours_per_family`` the list of
+    the reports' hours when they differ. Any other report is kept.
 
     Raises:
         SystemExit: If two joined reports hold the same family.
@@ -373,7 +375,6 @@ def combined(reports: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
             rep["commit"],
             json.dumps(rep["diagnosis_overrides"], sort_keys=True),
             rep["seed"],
-            rep["hours_per_family"],
         )
         into = groups.get(key)
         if into is None:
@@ -386,6 +387,9 @@ def combined(reports: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         into["commands"].append(rep["command"])
         into["command"] = "; ".join(into["commands"])
         into["wall_s"] += rep["wall_s"]
+        hours = [*np.atleast_1d(into["hours_per_family"]), rep["hours_per_family"]]
+        hours = sorted(set(hours), reverse=True)
+        into["hours_per_family"] = hours[0] if len(hours) == 1 else hours
     for into in groups.values():
         pooled: dict[str, Any] = {}
         for name in ("primary", *into["detectors"]):
@@ -532,7 +536,7 @@ def fault_free_markdown(rep: dict[str, Any]) -> list[str]:
         f"(commit {rep['commit']}, {rep['command']})",
         "",
         f"Fitted on `{rep['fit']['scenario']}`; primary detector `{rep['primary']}`; "
-        f"{rep['hours_per_family']:g} h of fault-free {rep['run_s']:g} s runs per family, "
+        f"{_hours(rep['hours_per_family'])} h of fault-free {rep['run_s']:g} s runs per family, "
         f"{len(rep['families'])} families; diagnosis overrides: "
         + (", ".join(f"`[diagnosis.{k}]`" for k in rep["diagnosis_overrides"]) or "none")
         + _kalman_note(rep["fit"].get("kalman"))
@@ -554,6 +558,11 @@ def fault_free_markdown(rep: dict[str, Any]) -> list[str]:
         )
     out.append("")
     return out
+
+
+def _hours(hours: float | list[float]) -> str:
+    """Hours per family: one value, or those of joined reports (``1.5 or 0.5``)."""
+    return " or ".join(f"{h:g}" for h in np.atleast_1d(hours))
 
 
 def _kalman_note(kalman: dict[str, Any] | None) -> str:

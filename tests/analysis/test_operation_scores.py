@@ -248,6 +248,7 @@ def test_fault_free_reports_split_by_family_join_into_one(op) -> None:  # noqa: 
     b = _fault_free_report(
         op, {"fast": [_free("b", 1800.0, 1, cusum=0), _free("c", 1800.0, 0, cusum=0)]}, "cmd fast"
     )
+    b["hours_per_family"] = 0.5  # a report of the set run for fewer hours
     other = {**a, "fault_free_only": False}
     out = op.combined([a, other, b])
     assert len(out) == 2 and out[1] is other
@@ -264,6 +265,7 @@ def test_fault_free_reports_split_by_family_join_into_one(op) -> None:  # noqa: 
     assert "### arm2dof: 2 h of fault-free operation (commit abc1234, cmd --families" in text
     pooled = "| **pooled** | 3 | 2 | 1.5 [0.309, 4.38] (3 in 2 h) | 1 [0.121, 3.61] (2 in 2 h) |"
     assert pooled in text
-    assert "`[diagnosis.rebase]`" in text
+    assert "`[diagnosis.rebase]`" in text and joined["hours_per_family"] == [1.0, 0.5]
+    assert "; 1 or 0.5 h of fault-free 10 s runs per family, 2 families;" in text
     with pytest.raises(SystemExit, match="family 'slow' is in two reports"):
         op.combined([a, a])
