@@ -537,7 +537,8 @@ def fault_free_markdown(rep: dict[str, Any]) -> list[str]:
         "",
         f"Fitted on `{rep['fit']['scenario']}`; primary detector `{rep['primary']}`; "
         f"{_hours(rep['hours_per_family'])} h of fault-free {rep['run_s']:g} s runs per family, "
-        f"{len(rep['families'])} families; diagnosis overrides: "
+        f"{len(rep['families'])} famil{'y' if len(rep['families']) == 1 else 'ies'}; "
+        "diagnosis overrides: "
         + (", ".join(f"`[diagnosis.{k}]`" for k in rep["diagnosis_overrides"]) or "none")
         + _kalman_note(rep["fit"].get("kalman"))
         + f"; {rep['wall_s']:.0f} s wall.",
