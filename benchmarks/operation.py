@@ -351,13 +351,15 @@ def family_report(rows: Sequence[dict[str, Any]], detectors: Sequence[str]) -> d
 def combined(reports: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """The reports with the fault-free-only ones of one run set joined into one.
 
-    Fault-free-only reports of the same robot, commit, diagnosis overrides and seed
-    (one family set each, run by separate commands; every run's seed comes from its
-    family and index, so the split does not change a run) become one report: their
-    families in order, the pooled false alarms summed over them with the exact
-    (Garwood) 95 % interval (:func:`fdi.analysis.pooling.poisson_interval`), the
-    commands joined by ``;``, the wall times summed, ``hours_per_family`` the list of
-    the reports' hours when they differ. Any other report is kept.
+    Fault-free-only reports of the same robot, diagnosis overrides and seed, run on
+    one commit or on commits whose ``fdi/`` and ``datasets/`` trees are equal
+    (:func:`_same_code`), become one report (one family set each, run by separate
+    commands; every run's seed comes from its family and index, so the split does not
+    change a run): their families in order, the pooled false alarms summed over them
+    with the exact (Garwood) 95 % interval (:func:`fdi.analysis.pooling.poisson_interval`),
+    the commands joined by ``;``, the commits by ``, ``, the wall times summed,
+    ``hours_per_family`` the list of the reports' hours when they differ. Any other
+    report is kept.
 
     Raises:
         SystemExit: If two joined reports hold the same family.
@@ -365,21 +367,23 @@ def combined(reports: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     from fdi.analysis.pooling import poisson_interval
 
     out: list[dict[str, Any]] = []
-    groups: dict[tuple[Any, ...], dict[str, Any]] = {}
+    groups: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
     for rep in reports:
         if not rep.get("fault_free_only"):
             out.append(rep)
             continue
-        key = (
-            rep["robot"],
-            rep["commit"],
-            json.dumps(rep["diagnosis_overrides"], sort_keys=True),
-            rep["seed"],
+        key = (rep["robot"], json.dumps(rep["diagnosis_overrides"], sort_keys=True), rep["seed"])
+        same = groups.setdefault(key, [])
+        into = next(
+            (g for g in same if all(_same_code(c, rep["commit"]) for c in g["commits"])), None
         )
-        into = groups.get(key)
         if into is None:
-            groups[key] = into = {**rep, "families": {}, "commands": [], "wall_s": 0.0}
+            into = {**rep, "families": {}, "commands": [], "commits": [], "wall_s": 0.0}
+            same.append(into)
             out.append(into)
+        if rep["commit"] not in into["commits"]:
+            into["commits"].append(rep["commit"])
+        into["commit"] = ", ".join(into["commits"])
         for name, fam in rep["families"].items():
             if name in into["families"]:
                 raise SystemExit(f"family {name!r} is in two reports of {rep['robot']}")
@@ -390,7 +394,7 @@ def combined(reports: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         hours = [*np.atleast_1d(into["hours_per_family"]), rep["hours_per_family"]]
         hours = sorted(set(hours), reverse=True)
         into["hours_per_family"] = hours[0] if len(hours) == 1 else hours
-    for into in groups.values():
+    for into in (g for same in groups.values() for g in same):
         pooled: dict[str, Any] = {}
         for name in ("primary", *into["detectors"]):
             fams = into["families"].values()
@@ -410,6 +414,25 @@ def combined(reports: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
             }
         into["fault_free_pooled"] = pooled
     return out
+
+
+def _same_code(a: str, b: str) -> bool:
+    """Whether two reports' commits run the same toolkit and campaigns.
+
+    Equal names are; else both must be clean commits of this checkout whose ``fdi/``
+    and ``datasets/`` trees are equal (``git diff --quiet a b -- fdi datasets``).
+    """
+    if a == b:
+        return True
+    if "dirty" in a or "dirty" in b or "unknown" in (a, b):
+        return False
+    where = Path(__file__).resolve().parent
+    cmd = ["git", "diff", "--quiet", a, b, "--", "fdi", "datasets"]
+    try:
+        done = subprocess.run(cmd, capture_output=True, cwd=where.parent, check=False)
+    except OSError:
+        return False
+    return done.returncode == 0
 
 
 def _r(x: Any, nd: int = 4) -> float | None:

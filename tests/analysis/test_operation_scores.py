@@ -269,3 +269,7 @@ def test_fault_free_reports_split_by_family_join_into_one(op) -> None:  # noqa: 
     assert "; 1 or 0.5 h of fault-free 10 s runs per family, 2 families;" in text
     with pytest.raises(SystemExit, match="family 'slow' is in two reports"):
         op.combined([a, a])
+    # another commit that git cannot show to hold the same fdi/ and datasets/: kept apart
+    apart = op.combined([a, {**b, "commit": "0000000"}])
+    assert [list(r["families"]) for r in apart] == [["slow"], ["fast"]]
+    assert apart[1]["fault_free_pooled"]["primary"]["false_alarms"] == 1
