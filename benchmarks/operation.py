@@ -484,7 +484,13 @@ def markdown(reports: Sequence[dict[str, Any]]) -> str:
             "",
             f"Fitted on `{rep['fit']['scenario']}`; primary detector `{rep['primary']}`; "
             f"deadline {1e3 * rep['deadline_s']:.0f} ms; "
-            f"{rep['hours_per_family']:g} h of fault-free runs per family"
+            + (
+                f"{rep['hours_per_family']:g} h of fault-free runs per family"
+                if any(f["runs_fault_free"] for f in rep["families"].values())
+                else "no fault-free runs (the alarms count over the faulty runs' fault-free "
+                "time: outside each fault's active window up to a re-basing, its release "
+                "window and their settling margins)"
+            )
             + (" (quick)" if rep["quick"] else "")
             + _kalman_note(rep["fit"].get("kalman"))
             + ".",
@@ -530,6 +536,9 @@ def markdown(reports: Sequence[dict[str, Any]]) -> str:
             for m in fam["mdf"]:
                 keys[m["type"], None if m["type"] in _NO_JOINT else m["joint"]] = m["unit"]
         cols = list(keys)
+        if not cols:  # no sized fault (a payload family only)
+            out.append("")
+            continue
         per_size = [m["runs_per_size"] for fam in rep["families"].values() for m in fam["mdf"]]
         out += [
             "",
