@@ -30,7 +30,11 @@ Printed per motion family:
 
 ``--hours`` sets the fault-free hours per family (default 10); ``--quick`` makes a
 small version (0.25 h per family, one onset per fault size, 10 payload runs);
-``--families`` runs only the named ones; ``--markdown PAGE`` writes the tables of
+``--families`` runs only the named ones; ``--fault-free-only`` runs only the fault-free
+runs (no fault grid, no family of faulty runs only, e.g. ``payload``), for long
+false-alarm measurements, and its page section is one table of false alarms per family
+and pooled, with the hours (fault-free-only reports of one run set split by
+``--families`` are joined: :func:`combined`); ``--markdown PAGE`` writes the tables of
 one or more reports (``--from`` JSON files, or this run's) between the markers of a
 page (``docs/operation.md``).
 """
@@ -51,6 +55,7 @@ from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 import fdi
@@ -94,12 +99,14 @@ def operation_spec(
     quick: bool,
     only: Sequence[str] | None = None,
     diagnosis: dict[str, Any] | None = None,
+    fault_free: bool = False,
 ) -> CampaignSpec:
     """The robot's operation campaign with ``hours`` of fault-free runs per family.
 
     ``quick`` keeps one onset per fault size and 10 payload runs; ``only`` keeps the
     named families; ``diagnosis`` is a table merged over the campaign's ``[diagnosis]``
-    (e.g. the motion-robust options of ``docs/robustness.md``).
+    (e.g. the motion-robust options of ``docs/robustness.md``); ``fault_free`` drops
+    every fault grid and the families that hold no fault-free runs.
 
     Raises:
         SystemExit: On a family ``only`` names that the campaign does not have.
@@ -116,15 +123,17 @@ def operation_spec(
         if only and name not in only:
             continue
         nominal = fam.nominal
+        if fault_free and nominal is not None and nominal.runs == 0:
+            continue  # a family of faulty runs only (the payload's)
         if nominal is None or nominal.runs > 0:
             nominal = NominalSpec(runs=runs)
-        faults = fam.faults
+        faults = None if fault_free else fam.faults
         if quick and faults is not None:
             faults = dataclasses.replace(
                 faults, repeats=min(faults.repeats, QUICK_PAYLOAD_RUNS), onsets=1
             )
         families[name] = dataclasses.replace(fam, nominal=nominal, faults=faults)
-    grid = spec.faults
+    grid = None if fault_free else spec.faults
     if quick and grid is not None:
         grid = dataclasses.replace(grid, onsets=1)
     return dataclasses.replace(
@@ -339,6 +348,93 @@ def family_report(rows: Sequence[dict[str, Any]], detectors: Sequence[str]) -> d
     }
 
 
+def combined(reports: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The reports with the fault-free-only ones of one run set joined into one.
+
+    Fault-free-only reports of the same robot, diagnosis overrides and seed, run on
+    one commit or on commits whose ``fdi/`` and ``datasets/`` trees are equal
+    (:func:`_same_code`), become one report (one family set each, run by separate
+    commands; every run's seed comes from its family and index, so the split does not
+    change a run): their families in order, the pooled false alarms summed over them
+    with the exact (Garwood) 95 % interval (:func:`fdi.analysis.pooling.poisson_interval`),
+    the commands joined by ``;``, the commits by ``, ``, the wall times summed,
+    ``hours_per_family`` the list of the reports' hours when they differ. Any other
+    report is kept.
+
+    Raises:
+        SystemExit: If two joined reports hold the same family.
+    """
+    from fdi.analysis.pooling import poisson_interval
+
+    out: list[dict[str, Any]] = []
+    groups: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
+    for rep in reports:
+        if not rep.get("fault_free_only"):
+            out.append(rep)
+            continue
+        key = (rep["robot"], json.dumps(rep["diagnosis_overrides"], sort_keys=True), rep["seed"])
+        same = groups.setdefault(key, [])
+        into = next(
+            (g for g in same if all(_same_code(c, rep["commit"]) for c in g["commits"])), None
+        )
+        if into is None:
+            into = {**rep, "families": {}, "commands": [], "commits": [], "wall_s": 0.0}
+            same.append(into)
+            out.append(into)
+        if rep["commit"] not in into["commits"]:
+            into["commits"].append(rep["commit"])
+        into["commit"] = ", ".join(into["commits"])
+        for name, fam in rep["families"].items():
+            if name in into["families"]:
+                raise SystemExit(f"family {name!r} is in two reports of {rep['robot']}")
+            into["families"][name] = fam
+        into["commands"].append(rep["command"])
+        into["command"] = "; ".join(into["commands"])
+        into["wall_s"] += rep["wall_s"]
+        hours = [*np.atleast_1d(into["hours_per_family"]), rep["hours_per_family"]]
+        hours = sorted(set(hours), reverse=True)
+        into["hours_per_family"] = hours[0] if len(hours) == 1 else hours
+    for into in (g for same in groups.values() for g in same):
+        pooled: dict[str, Any] = {}
+        for name in ("primary", *into["detectors"]):
+            fams = into["families"].values()
+            entries = [f["false_alarms"][name] for f in fams if name in f["false_alarms"]]
+            runs = sum(e["runs"] for e in entries)
+            hours = sum(e["hours"] for e in entries)
+            count = sum(e["false_alarms"] for e in entries)
+            if not hours > 0:
+                continue
+            lo, hi = poisson_interval(count, hours)
+            pooled[name] = {
+                "runs": runs,
+                "hours": _r(hours),
+                "false_alarms": count,
+                "per_hour": _r(count / hours),
+                "per_hour_95": [_r(lo), _r(hi)],
+            }
+        into["fault_free_pooled"] = pooled
+    return out
+
+
+def _same_code(a: str, b: str) -> bool:
+    """Whether two reports' commits run the same toolkit and campaigns.
+
+    Equal names are; else both must be clean commits of this checkout whose ``fdi/``
+    and ``datasets/`` trees are equal (``git diff --quiet a b -- fdi datasets``).
+    """
+    if a == b:
+        return True
+    if "dirty" in a or "dirty" in b or "unknown" in (a, b):
+        return False
+    where = Path(__file__).resolve().parent
+    cmd = ["git", "diff", "--quiet", a, b, "--", "fdi", "datasets"]
+    try:
+        done = subprocess.run(cmd, capture_output=True, cwd=where.parent, check=False)
+    except OSError:
+        return False
+    return done.returncode == 0
+
+
 def _r(x: Any, nd: int = 4) -> float | None:
     if x is None:
         return None
@@ -380,12 +476,21 @@ def markdown(reports: Sequence[dict[str, Any]]) -> str:
     """The tables of the reports, one section per robot."""
     out: list[str] = []
     for rep in reports:
+        if rep.get("fault_free_only"):
+            out += fault_free_markdown(rep)
+            continue
         out += [
             f"### {rep['robot']} (commit {rep['commit']}, {rep['command']})",
             "",
             f"Fitted on `{rep['fit']['scenario']}`; primary detector `{rep['primary']}`; "
             f"deadline {1e3 * rep['deadline_s']:.0f} ms; "
-            f"{rep['hours_per_family']:g} h of fault-free runs per family"
+            + (
+                f"{rep['hours_per_family']:g} h of fault-free runs per family"
+                if any(f["runs_fault_free"] for f in rep["families"].values())
+                else "no fault-free runs (the alarms count over the faulty runs' fault-free "
+                "time: outside each fault's active window up to a re-basing, its release "
+                "window and their settling margins)"
+            )
             + (" (quick)" if rep["quick"] else "")
             + _kalman_note(rep["fit"].get("kalman"))
             + ".",
@@ -431,6 +536,9 @@ def markdown(reports: Sequence[dict[str, Any]]) -> str:
             for m in fam["mdf"]:
                 keys[m["type"], None if m["type"] in _NO_JOINT else m["joint"]] = m["unit"]
         cols = list(keys)
+        if not cols:  # no sized fault (a payload family only)
+            out.append("")
+            continue
         per_size = [m["runs_per_size"] for fam in rep["families"].values() for m in fam["mdf"]]
         out += [
             "",
@@ -450,6 +558,44 @@ def markdown(reports: Sequence[dict[str, Any]]) -> str:
             out.append(f"| {name} | " + " | ".join(cells) + " |")
         out.append("")
     return "\n".join(out)
+
+
+def fault_free_markdown(rep: dict[str, Any]) -> list[str]:
+    """The section of a fault-free-only report: false alarms per family and pooled."""
+    pooled = rep["fault_free_pooled"].get("primary") or {}
+    out = [
+        f"### {rep['robot']}: {pooled.get('hours', 0):g} h of fault-free operation "
+        f"(commit {rep['commit']}, {rep['command']})",
+        "",
+        f"Fitted on `{rep['fit']['scenario']}`; primary detector `{rep['primary']}`; "
+        f"{_hours(rep['hours_per_family'])} h of fault-free {rep['run_s']:g} s runs per family, "
+        f"{len(rep['families'])} famil{'y' if len(rep['families']) == 1 else 'ies'}; "
+        "diagnosis overrides: "
+        + (", ".join(f"`[diagnosis.{k}]`" for k in rep["diagnosis_overrides"]) or "none")
+        + _kalman_note(rep["fit"].get("kalman"))
+        + f"; {rep['wall_s']:.0f} s wall.",
+        "",
+        "| family | runs | hours | false alarms / h, primary [95 %] | "
+        + " | ".join(f"{d} / h" for d in rep["detectors"])
+        + " |",
+        "|---|---|---|---|" + "---|" * len(rep["detectors"]),
+    ]
+    rows = [(n, f["false_alarms"]) for n, f in rep["families"].items()]
+    rows.append(("**pooled**", rep["fault_free_pooled"]))
+    for name, fa in rows:
+        p = fa.get("primary") or {}
+        out.append(
+            f"| {name} | {p.get('runs', 0)} | {p.get('hours', 0):.4g} | {_rate(p)} | "
+            + " | ".join("—" if d not in fa else _rate(fa[d]) for d in rep["detectors"])
+            + " |"
+        )
+    out.append("")
+    return out
+
+
+def _hours(hours: float | list[float]) -> str:
+    """Hours per family: one value, or those of joined reports (``1.5 or 0.5``)."""
+    return " or ".join(f"{h:g}" for h in np.atleast_1d(hours))
 
 
 def _kalman_note(kalman: dict[str, Any] | None) -> str:
@@ -480,11 +626,15 @@ def run(
     quick: bool,
     only: Sequence[str] | None = None,
     diagnosis: dict[str, Any] | None = None,
+    fault_free: bool = False,
 ) -> dict[str, Any]:
-    """Fit, simulate every family (or those ``only`` names) and score it; the JSON report."""
+    """Fit, simulate every family (or those ``only`` names) and score it; the JSON report.
+
+    ``fault_free`` runs the fault-free runs only (:func:`operation_spec`).
+    """
     t0 = time.perf_counter()
     commit = _commit()  # the code that runs, not the checkout's state at the end
-    spec = operation_spec(robot, hours, seed, quick, only, diagnosis)
+    spec = operation_spec(robot, hours, seed, quick, only, diagnosis, fault_free)
     with tempfile.TemporaryDirectory() as tmp:
         plan = fitted(make_plan(spec), Path(tmp))
         t_fit = time.perf_counter() - t0
@@ -512,6 +662,7 @@ def run(
         "robot": robot,
         "campaign": spec.name,
         "quick": quick,
+        "fault_free_only": fault_free,
         "diagnosis_overrides": diagnosis or {},
         "seed": spec.seed,
         "hours_per_family": hours,
@@ -541,6 +692,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--quick", action="store_true", help="a small version (minutes)")
     parser.add_argument("--seed", type=int, default=None, help="the campaign's first noise seed")
     parser.add_argument("--families", nargs="+", default=None, help="only these families")
+    parser.add_argument(
+        "--fault-free-only", action="store_true",
+        help="only the fault-free runs (false alarms; no fault grid, no payload family)",
+    )  # fmt: skip
     parser.add_argument("--markdown", type=Path, default=None, help="page to write the tables in")
     parser.add_argument(
         "--diagnosis", type=Path, default=None,
@@ -552,7 +707,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     )  # fmt: skip
     args = parser.parse_args(argv)
     if args.inputs:
-        reports = [json.loads(p.read_text(encoding="utf-8")) for p in args.inputs]
+        reports = combined([json.loads(p.read_text(encoding="utf-8")) for p in args.inputs])
     else:
         hours = args.hours if args.hours is not None else (QUICK_HOURS if args.quick else 10.0)
         if not (math.isfinite(hours) and hours > 0):
@@ -560,7 +715,12 @@ def main(argv: Sequence[str] | None = None) -> None:
         extra = None
         if args.diagnosis is not None:
             extra = read_toml(args.diagnosis).get("diagnosis") or {}
-        reports = [run(args.robot, hours, args.seed, args.quick, args.families, extra)]
+        reports = [
+            run(
+                args.robot, hours, args.seed, args.quick, args.families, extra,
+                args.fault_free_only,
+            )
+        ]  # fmt: skip
         print(json.dumps(reports[0], indent=1))
     if args.markdown is not None:
         write_page(args.markdown, reports)
