@@ -9,15 +9,16 @@ which errors are structural rather than the isolator's.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING, Any
 
+from fdi.analysis.joint_order import sort_by_joint
 from fdi.records import NO_JOINT, Run, joint_label
 
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["NON_ISOLABLE_CLASSES", "confusion"]
+__all__ = ["NON_ISOLABLE_CLASSES", "confusion", "sort_confusion"]
 
 #: Fault classes the residuals cannot tell apart (:mod:`fdi.isolate.signatures`): an
 #: actuator bias and an external step on one joint are the same torque; a collision
@@ -40,7 +41,9 @@ def confusion(runs: Iterable[Run], axis: str = "class") -> pd.DataFrame:
     Returns:
         Rows ``true``, ``isolated``, ``count``, ``non_isolable`` (a pair of distinct
         classes the residuals cannot tell apart, :data:`NON_ISOLABLE_CLASSES`; for
-        joints, a fault of no single joint). Pivot with
+        joints, a fault of no single joint), sorted by ``true`` then ``isolated``:
+        classes alphabetically, joints in the runs' joint order with ``"none"`` last
+        (:mod:`fdi.analysis.joint_order`). Pivot with
         ``df.pivot(index="true", columns="isolated", values="count")``.
     """
     import pandas as pd
@@ -48,7 +51,9 @@ def confusion(runs: Iterable[Run], axis: str = "class") -> pd.DataFrame:
     if axis not in ("class", "joint"):
         raise ValueError(f"axis must be 'class' or 'joint', got {axis!r}")
     counts: dict[tuple[Any, Any], int] = {}
+    names: dict[str, None] = {}
     for run in runs:
+        names.update(dict.fromkeys(run.joint_names))
         for e in run.metrics.get("diagnosis") or []:
             if axis == "class":
                 key = (e["fault_class"], e.get("isolated_class") or "none")
@@ -60,10 +65,19 @@ def confusion(runs: Iterable[Run], axis: str = "class") -> pd.DataFrame:
                 )
             counts[key] = counts.get(key, 0) + 1
     rows = []
-    for (true, iso), n in sorted(counts.items(), key=lambda kv: (str(kv[0][0]), str(kv[0][1]))):
+    for (true, iso), n in counts.items():
         if axis == "class":
             marked = true != iso and frozenset({true, iso}) in NON_ISOLABLE_CLASSES
         else:
             marked = true == NO_JOINT
         rows.append(dict(true=true, isolated=iso, count=n, non_isolable=marked))
-    return pd.DataFrame(rows, columns=["true", "isolated", "count", "non_isolable"])
+    df = pd.DataFrame(rows, columns=["true", "isolated", "count", "non_isolable"])
+    return sort_confusion(df, axis, tuple(names))
+
+
+def sort_confusion(df: pd.DataFrame, axis: str, joint_names: Sequence[str]) -> pd.DataFrame:
+    """Confusion rows sorted by ``true``, ``isolated``: classes as strings, joints in order."""
+    if axis == "joint":
+        return sort_by_joint(df, ("true", "isolated"), joint_names)
+    key = df["true"].astype(str) + "\0" + df["isolated"].astype(str)
+    return df.iloc[key.argsort(kind="stable")].reset_index(drop=True)

@@ -42,6 +42,7 @@ from numpy.typing import ArrayLike
 from fdi.analysis import intervals
 from fdi.analysis.alarm_state import in_alarm
 from fdi.analysis.confusion import NON_ISOLABLE_CLASSES, confusion
+from fdi.analysis.joint_order import sort_by_joint
 from fdi.analysis.replay import BATCH_RUNS, replay, replay_input
 from fdi.analysis.scoring import DEADLINE_S, REBASE_EVENT, diagnosis_metrics
 from fdi.analysis.settling import normalised_residuals
@@ -101,10 +102,13 @@ class Scores:
             ``"fault-free"``), ``hours``, ``false_alarms``, ``blind_s`` (the run's
             blind time, s), ``score`` (the run's largest statistic over threshold;
             NaN when not logged).
+        joint_names: The runs' joint names, each once, in joint-space order: the order
+            of the tables' joints (:mod:`fdi.analysis.joint_order`).
     """
 
     faults: pd.DataFrame
     runs: pd.DataFrame
+    joint_names: tuple[str, ...] = ()
 
 
 def score_runs(
@@ -132,8 +136,10 @@ def score_runs(
     fault_rows: list[dict[str, Any]] = []
     run_rows: list[dict[str, Any]] = []
     batch: list[Run] = []
+    names: dict[str, None] = {}
     for run in runs:
         batch.append(run)
+        names.update(dict.fromkeys(run.joint_names))
         if len(batch) == BATCH_RUNS:
             _score_batch(batch, detectors, values, deadline, fault_rows, run_rows)
             batch = []
@@ -142,6 +148,7 @@ def score_runs(
     return Scores(
         faults=pd.DataFrame(fault_rows, columns=list(FAULT_COLUMNS)),
         runs=pd.DataFrame(run_rows, columns=list(RUN_COLUMNS)),
+        joint_names=tuple(names),
     )
 
 
@@ -149,13 +156,17 @@ def detection_probability(
     faults: pd.DataFrame,
     by: Sequence[str] = ("detector", "type", "joint", "size"),
     confidence: float = 0.95,
+    *,
+    joint_names: Sequence[str] = (),
 ) -> pd.DataFrame:
     """Detection probability within the deadline per group, with its Wilson interval.
 
     Rows: the ``by`` keys, ``n`` (faults), ``in_time`` (detected within the deadline),
     ``probability = in_time / n`` with its Wilson interval (``lower``, ``upper``),
     and beside it ``detected`` (detected at all while active) and
-    ``probability_any = detected / n``.
+    ``probability_any = detected / n``; sorted by ``by``, joints in the order of
+    ``joint_names`` (:attr:`Scores.joint_names`) and ``"none"`` last
+    (:func:`~fdi.analysis.joint_order.sort_by_joint`).
     """
     g = faults.groupby(list(by), dropna=False)
     out = g.agg(n=("detected", "size"), in_time=("in_time", "sum"), detected=("detected", "sum"))
@@ -165,11 +176,19 @@ def detection_probability(
     out["probability"] = out["in_time"] / out["n"]
     out["lower"], out["upper"] = intervals.wilson_interval(out["in_time"], out["n"], confidence)
     out["probability_any"] = out["detected"] / out["n"]
-    return out
+    return sort_by_joint(out, by, joint_names)
 
 
-def delays(faults: pd.DataFrame, by: Sequence[str] = ("detector", "type")) -> pd.DataFrame:
-    """Detection delay per group over the detected faults: count, median, p90, mean, max (s)."""
+def delays(
+    faults: pd.DataFrame,
+    by: Sequence[str] = ("detector", "type"),
+    *,
+    joint_names: Sequence[str] = (),
+) -> pd.DataFrame:
+    """Detection delay per group over the detected faults: count, median, p90, mean, max (s).
+
+    Sorted by ``by``, joints in the order of ``joint_names``, ``"none"`` last.
+    """
     hit = faults[faults["detected"]]
     g = hit.groupby(list(by), dropna=False)["delay"]
     out = g.agg(
@@ -179,14 +198,20 @@ def delays(faults: pd.DataFrame, by: Sequence[str] = ("detector", "type")) -> pd
         mean="mean",
         max="max",
     )
-    return out.reset_index()
+    return sort_by_joint(out.reset_index(), by, joint_names)
 
 
-def delay_cdf(faults: pd.DataFrame, by: Sequence[str] = ("detector", "type")) -> pd.DataFrame:
+def delay_cdf(
+    faults: pd.DataFrame,
+    by: Sequence[str] = ("detector", "type"),
+    *,
+    joint_names: Sequence[str] = (),
+) -> pd.DataFrame:
     """Empirical CDF of the detection delay per group: ``delay`` (s) and ``cdf``.
 
     ``cdf`` is the share of the group's faults (detected or not) detected within
-    ``delay``; it ends below 1 when some are missed.
+    ``delay``; it ends below 1 when some are missed. Groups follow ``by``, joints in
+    the order of ``joint_names``, ``"none"`` last.
     """
     import pandas as pd
 
@@ -196,7 +221,9 @@ def delay_cdf(faults: pd.DataFrame, by: Sequence[str] = ("detector", "type")) ->
         row = dict(zip(by, key if isinstance(key, tuple) else (key,), strict=True))
         frame = pd.DataFrame({"delay": d, "cdf": np.arange(1, d.size + 1) / len(grp)})
         parts.append(frame.assign(**row)[[*by, "delay", "cdf"]])
-    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=[*by, "delay"])
+    if not parts:
+        return pd.DataFrame(columns=[*by, "delay"])
+    return sort_by_joint(pd.concat(parts, ignore_index=True), by, joint_names)
 
 
 def false_alarm_rate(
@@ -262,6 +289,8 @@ def minimum_detectable_fault(
     detection: pd.DataFrame,
     levels: Sequence[float] = (0.5, 0.95),
     sigma: Mapping[tuple[str, str], float] | None = None,
+    *,
+    joint_names: Sequence[str] = (),
 ) -> pd.DataFrame:
     """The MDF at each detection level per detector × type × joint, on the size grid.
 
@@ -276,6 +305,7 @@ def minimum_detectable_fault(
         sigma: The fault-free residual's σ per (type, joint name), in the size's unit; adds
             ``size_50_sigma`` ... (the size over σ). For a torque fault, the
             momentum residual's σ of :func:`residual_sigma` is in N·m.
+        joint_names: The joints' order (:attr:`Scores.joint_names`), ``"none"`` last.
 
     Returns:
         Rows ``detector``, ``type``, ``joint``, and per level ``size_50`` (NaN when
@@ -299,7 +329,7 @@ def minimum_detectable_fault(
             if sigma is not None and (kind, joint) in sigma:
                 row[f"{col}_sigma"] = row[col] / float(sigma[(kind, joint)])
         rows.append(row)
-    return pd.DataFrame(rows)
+    return sort_by_joint(pd.DataFrame(rows), ("detector", "type", "joint"), joint_names)
 
 
 def residual_sigma(

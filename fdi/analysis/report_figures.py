@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from fdi._output import replacing
+from fdi.analysis.joint_order import joints_in_order
 from fdi.analysis.report_tables import size_unit
 from fdi.records import NO_JOINT
 
@@ -138,7 +139,7 @@ def _detection(tables: dict[str, pd.DataFrame]) -> Figure | None:
     sized, unsized = det[np.isfinite(sizes)], det[~np.isfinite(sizes)]
     types = list(dict.fromkeys(sized["type"]))
     detectors = list(dict.fromkeys(det["detector"]))
-    joints = sorted(set(det["joint"]))
+    joints = joints_in_order(det["joint"])
     colour = _colours(detectors)
     fig, axes = _grid(len(types) + (1 if len(unsized) else 0), 4)
     for ax, kind in zip(axes, types, strict=False):
@@ -257,7 +258,7 @@ def _mdf(tables: dict[str, pd.DataFrame]) -> Figure | None:
     fig, axes = _grid(len(types), 4, h=2.2)
     for ax, kind in zip(axes, types, strict=False):
         grp = mdf[mdf["type"] == kind]
-        joints = sorted(set(grp["joint"]))
+        joints = joints_in_order(grp["joint"])
         off = np.linspace(-0.25, 0.25, len(detectors)) if len(detectors) > 1 else np.zeros(1)
         for i, d in enumerate(detectors):
             g = grp[grp["detector"] == d]
@@ -299,8 +300,12 @@ def _confusion(tables: dict[str, pd.DataFrame]) -> Figure | None:
     # room for the class names left of each panel and under it, and for the note
     fig, axes = _figure(len(parts), 1, 3.8, 3.0, left=1.5, bottom=1.4, top=0.4, wgap=1.7)
     for ax, (axis, t) in zip(axes.ravel(), parts, strict=True):
-        rows = sorted(set(t["true"]), key=str)
-        cols = sorted(set(t["isolated"]) | set(rows), key=str)
+        if axis == "joint":  # the table's joint order, "none" last
+            rows = joints_in_order(t["true"])
+            cols = joints_in_order([*rows, *t["isolated"]])
+        else:
+            rows = sorted(set(t["true"]), key=str)
+            cols = sorted(set(t["isolated"]) | set(rows), key=str)
         counts = np.zeros((len(rows), len(cols)))
         hatch = np.zeros_like(counts, dtype=bool)
         for r in t.itertuples(index=False):

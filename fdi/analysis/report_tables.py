@@ -6,7 +6,8 @@
 residuals (``Σx``, ``Σx²``, ``n`` per joint after the warm-up, as
 :func:`~fdi.analysis.evaluation.residual_sigma` pools them). :meth:`Accumulator.tables`
 gives the evaluation functions' DataFrames over every run, the detection tables at
-the calibrated threshold (factor 1):
+the calibrated threshold (factor 1), their joints in the runs' joint order with
+``"none"`` last (:mod:`fdi.analysis.joint_order`):
 
 =================  ===========================================================
 ``detection``      :func:`~fdi.analysis.evaluation.detection_probability`
@@ -34,6 +35,8 @@ import numpy as np
 
 from fdi._output import replacing, write_text
 from fdi.analysis import evaluation as ev
+from fdi.analysis.confusion import sort_confusion
+from fdi.analysis.joint_order import joint_names_of
 from fdi.analysis.scoring import DEADLINE_S
 from fdi.records import Run
 
@@ -73,6 +76,7 @@ class Accumulator:
         self.deadline = float(deadline)
         self.n_runs = 0
         self.first: Run | None = None
+        self.joint_names: tuple[str, ...] = ()
         self._faults: list[pd.DataFrame] = []
         self._runs: list[pd.DataFrame] = []
         self._confusion: dict[str, list[pd.DataFrame]] = {"class": [], "joint": []}
@@ -84,6 +88,7 @@ class Accumulator:
         if not runs:
             return
         self.first = self.first or runs[0]
+        self.joint_names = tuple(dict.fromkeys((*self.joint_names, *joint_names_of(runs))))
         self.n_runs += len(runs)
         scores = ev.score_runs(runs, factors=self.factors, deadline=self.deadline)
         self._faults.append(scores.faults)
@@ -115,6 +120,7 @@ class Accumulator:
         return ev.Scores(
             faults=pd.concat(self._faults, ignore_index=True),
             runs=pd.concat(self._runs, ignore_index=True),
+            joint_names=self.joint_names,
         )
 
     def sigma(self, output: str) -> dict[str, float]:
@@ -139,11 +145,7 @@ class Accumulator:
             return pd.DataFrame(columns=_CONFUSION)
         df = pd.concat(parts, ignore_index=True)
         df = df.groupby(["true", "isolated", "non_isolable"], sort=False, as_index=False)["count"]
-        out = df.sum()
-        key = out["true"].astype(str) + "\0" + out["isolated"].astype(str)
-        return out.iloc[np.argsort(key.to_numpy(), kind="stable")][_CONFUSION].reset_index(
-            drop=True
-        )
+        return sort_confusion(df.sum()[_CONFUSION], axis, self.joint_names)
 
     def tables(self) -> dict[str, pd.DataFrame]:
         """The report's tables over every run added (see the module docstring)."""
@@ -154,12 +156,15 @@ class Accumulator:
         has_free = bool((~runs1["faulty"]).any())
         out: dict[str, pd.DataFrame] = {}
         if has_faults:
-            out["detection"] = ev.detection_probability(at1)
+            names = self.joint_names
+            out["detection"] = ev.detection_probability(at1, joint_names=names)
             out["delays"] = ev.delays(at1)
             out["delay_cdf"] = ev.delay_cdf(at1, by=("detector", "fault_class"))
             out["roc"] = ev.roc(scores)
             sized = out["detection"][np.isfinite(out["detection"]["size"].astype(float))]
-            mdf = ev.minimum_detectable_fault(sized, sigma=self._sigma_units(sized))
+            mdf = ev.minimum_detectable_fault(
+                sized, sigma=self._sigma_units(sized), joint_names=names
+            )
             if len(mdf):
                 mdf["unit"] = [size_unit(t) for t in mdf["type"]]
             out["mdf"] = mdf

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from fdi._output import replacing
+from fdi.analysis.joint_order import joint_order
 from fdi.records import NO_JOINT, Run
 
 if TYPE_CHECKING:
@@ -98,7 +99,11 @@ def alarm_rows(run: Run) -> list[dict[str, Any]]:
             continue
         groups.setdefault(key, []).append(float(e.time))
     rows = []
-    for (kind, det, cls, joint), times in sorted(groups.items()):
+    rank = {j: i for i, j in enumerate(joint_order(run.joint_names, (k[3] for k in groups)))}
+    # by kind, detector, class, then the joint in the robot's order ("none" last)
+    for (kind, det, cls, joint), times in sorted(
+        groups.items(), key=lambda kv: (*kv[0][:3], rank[kv[0][3]])
+    ):
         rows.append(
             dict(
                 run=run.name, log=str(run.path or ""), kind=kind, detector=det,

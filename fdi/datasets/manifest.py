@@ -230,9 +230,15 @@ def _flat_metrics(metrics: Mapping[str, Any], joint_names: Sequence[str] = ()) -
 
 
 def build_manifest(rows: Iterable[Mapping[str, Any]]) -> pd.DataFrame:
-    """The manifest DataFrame of some rows, sorted by plan index, with stable dtypes."""
-    rows = list(rows)
-    extra = sorted({k for r in rows for k in r} - set(COLUMNS))
+    """The manifest DataFrame of some rows, sorted by plan index, with stable dtypes.
+
+    After :data:`COLUMNS`, the metric columns in the order the rows give them, the
+    rows taken by plan index: a run's metrics in their order, per-joint columns in
+    joint-space order (``metric_joint_rmse_rad_shoulder`` before ``..._elbow``).
+    """
+    rows = sorted(rows, key=lambda r: (_missing(r.get("index")), _index(r.get("index"))))
+    known = set(COLUMNS)
+    extra = list(dict.fromkeys(k for r in rows for k in r if k not in known))
     columns = list(COLUMNS) + extra
     df = pd.DataFrame.from_records([{c: r.get(c) for c in columns} for r in rows], columns=columns)
     for c in (
@@ -285,6 +291,11 @@ def build_manifest(rows: Iterable[Mapping[str, Any]]) -> pd.DataFrame:
         df[c] = df[c].astype("string")
     df = df.sort_values("index", kind="stable").reset_index(drop=True)
     return df
+
+
+def _index(v: Any) -> int:
+    """A row's plan index as a sort key (0 when missing)."""
+    return 0 if _missing(v) else int(v)
 
 
 def _missing(v: Any) -> bool:
