@@ -51,9 +51,9 @@ def confusion(runs: Iterable[Run], axis: str = "class") -> pd.DataFrame:
     if axis not in ("class", "joint"):
         raise ValueError(f"axis must be 'class' or 'joint', got {axis!r}")
     counts: dict[tuple[Any, Any], int] = {}
-    names: dict[str, None] = {}
+    order: dict[str, None] = {}  # the runs' joint names, each once
     for run in runs:
-        names.update(dict.fromkeys(run.joint_names))
+        order.update(dict.fromkeys(run.joint_names))
         for e in run.metrics.get("diagnosis") or []:
             if axis == "class":
                 key = (e["fault_class"], e.get("isolated_class") or "none")
@@ -72,7 +72,7 @@ def confusion(runs: Iterable[Run], axis: str = "class") -> pd.DataFrame:
             marked = true == NO_JOINT
         rows.append(dict(true=true, isolated=iso, count=n, non_isolable=marked))
     df = pd.DataFrame(rows, columns=["true", "isolated", "count", "non_isolable"])
-    return sort_confusion(df, axis, tuple(names))
+    return sort_confusion(df, axis, tuple(order))
 
 
 def sort_confusion(df: pd.DataFrame, axis: str, joint_names: Sequence[str]) -> pd.DataFrame:

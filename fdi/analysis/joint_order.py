@@ -39,15 +39,17 @@ def joint_order(names: Iterable[str], labels: Iterable[Any] = ()) -> tuple[str, 
     return (*known, *other, NO_JOINT)
 
 
-def joints_in_order(values: Iterable[Any], names: Iterable[str] = ()) -> list[str]:
+def joints_in_order(values: Iterable[Any], names: Iterable[str] = ()) -> list[Any]:
     """The distinct joint labels of ``values``, in :func:`joint_order` of ``names``.
 
     Without ``names``, the labels keep the order they first appear in (a table already
-    sorted by :func:`sort_by_joint`), ``"none"`` last.
+    sorted by :func:`sort_by_joint`), ``"none"`` last. The labels are returned as given
+    (compared as strings).
     """
-    present = list(dict.fromkeys(str(v) for v in values))
-    order = joint_order([*names, *present] if names else present)
-    return [j for j in order if j in set(present)]
+    present = list(dict.fromkeys(values))
+    labels = [str(v) for v in present]
+    rank = {j: i for i, j in enumerate(joint_order([*names, *labels]))}
+    return sorted(present, key=lambda v: rank[str(v)])
 
 
 def joint_names_of(runs: Iterable[Run]) -> tuple[str, ...]:

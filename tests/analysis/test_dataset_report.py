@@ -90,20 +90,39 @@ def test_the_report_writes_every_file(report) -> None:
 
 def test_the_csv_tables_are_the_evaluation_functions(report, runs) -> None:
     scores = ev.score_runs(runs, factors=FACTORS)
+    assert scores.joint_names == ("shoulder", "elbow")
     at1 = scores.faults[scores.faults["factor"] == 1.0]
-    _same(_csv(report, "detection"), ev.detection_probability(at1))
+    names = scores.joint_names
+    _same(_csv(report, "detection"), ev.detection_probability(at1, joint_names=names))
     _same(_csv(report, "delays"), ev.delays(at1))
     _same(_csv(report, "false_alarms"), ev.false_alarm_rate(scores.runs))
     _same(_csv(report, "roc"), ev.roc(scores))
     _same(_csv(report, "auroc"), ev.auroc(scores.runs))
     _same(_csv(report, "confusion_class"), ev.confusion(runs, "class"))
     _same(_csv(report, "confusion_joint"), ev.confusion(runs, "joint"))
-    det = ev.detection_probability(at1)
+    det = ev.detection_probability(at1, joint_names=names)
     mdf = _csv(report, "mdf")
-    want = ev.minimum_detectable_fault(det[det["size"].notna()])
+    want = ev.minimum_detectable_fault(det[det["size"].notna()], joint_names=names)
     _same(mdf[list(want.columns)], want)  # plus sizes in σ and the unit
     assert set(mdf["type"]) == {"actuator_bias", "sensor_bias"}  # a stuck joint has no size
     assert set(mdf["unit"]) == {"N·m", "rad"}
+
+
+def test_the_csv_tables_list_joints_in_the_robots_order(report) -> None:
+    # arm2dof: shoulder, elbow (alphabetically the other way round); "none" last
+    order = ["shoulder", "elbow", "none"]
+    for name in ("detection", "mdf"):
+        table = _csv(report, name)
+        for _, g in table.groupby(["detector", "type"], sort=False):
+            assert list(dict.fromkeys(g["joint"])) == ["shoulder", "elbow"], name
+    conf = _csv(report, "confusion_joint")
+    assert list(dict.fromkeys(conf["true"])) == ["shoulder", "elbow"]
+    for _, g in conf.groupby("true", sort=False):
+        iso = g["isolated"].tolist()
+        assert iso == sorted(iso, key=order.index)
+    assert "none" in set(conf["isolated"])  # a stuck joint's faults go unisolated
+    for table in report.summary["sigma"].values():
+        assert list(table) == ["shoulder", "elbow"]
 
 
 def test_sizes_in_sigma_use_the_fault_free_residuals_spread(report, runs) -> None:

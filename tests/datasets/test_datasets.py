@@ -126,6 +126,10 @@ def test_manifest_columns_and_types(dataset):
         col = m[f"metric_joint_rmse_rad_{name}"]
         assert col.iloc[0] == run.metrics["joint_rmse_rad"][j]
     assert not [c for c in m.columns if c.endswith("_1") or c.endswith("_2")]
+    # per-joint columns in joint order (shoulder first), not alphabetical
+    cols = list(m.columns)
+    for key in ("metric_joint_rmse_rad", "metric_tau_cmd_rms_nm"):
+        assert cols.index(f"{key}_shoulder") + 1 == cols.index(f"{key}_elbow"), key
 
 
 # -- fault sizing: closed forms on arm2dof --------------------------------------------------------
