@@ -52,6 +52,9 @@ def test_detection_table_follows_the_joint_order_and_keeps_it_through_csv() -> N
     assert det["probability"].tolist() == [0.0, 1.0] * 6
     back = pd.read_csv(io.StringIO(det.to_csv(index=False)))
     assert list(zip(back["detector"], back["joint"], back["size"], strict=True)) == want
+    # without the robot's order: names as strings, "none" still last
+    alone = ev.detection_probability(_faults(), by=("joint",))
+    assert alone["joint"].tolist() == ["elbow", "shoulder", "none"]
     # the default grouping (detector, type, joint, size): joints ordered inside each type
     full = ev.detection_probability(_faults(), joint_names=NAMES)
     cusum = full[full["detector"] == "cusum"]
