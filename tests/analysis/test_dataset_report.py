@@ -292,6 +292,14 @@ def test_unlabelled_alarms_are_counted_per_detector_and_joint(runs):
     )  # fmt: skip
     assert rows[("isolation", "cusum", run_joint)]["fault_class"] == "actuator"
     assert rows[("detection", "chi2", "none")]["in_sample"] == 0
+    # one detector's joints in the robot's order (shoulder, elbow), "none" last
+    j1 = runs[0].joint_names[0]
+    glr = [
+        Event(t, "detection", j, 9.0, "glr", detector="glr", channel="residual")
+        for t, j in ((0.3, None), (0.4, j2), (0.5, j1))
+    ]
+    per_joint = dataclasses.replace(run, events=glr)
+    assert [r["joint"] for r in unl.alarm_rows(per_joint)] == ["shoulder", "elbow", "none"]
 
 
 def test_the_deadline_is_a_report_option_and_the_campaigns_by_default(dataset, tmp_path) -> None:
