@@ -22,7 +22,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "fdi"
 
 # Packages that take 0.2 to 1.5 s each to import, loaded only by what uses them:
 # figures, datasets, the URDF check, cluster campaigns, the detectors' statistics.
-HEAVY = ("matplotlib", "pandas", "pyarrow", "yourdfpy", "trimesh", "dask", "scipy")
+HEAVY = ("matplotlib", "pandas", "pyarrow", "yourdfpy", "trimesh", "dask", "scipy", "numba")
 
 
 def _modules(root: Path) -> dict[str, Path]:

@@ -19,7 +19,7 @@ from __future__ import annotations
 import abc
 import enum
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -134,6 +134,7 @@ class Detector(abc.ABC):
         self._stat = np.zeros((0, 0))
         self._offset_full = np.zeros((0, 0))
         self._inv_scale_full = np.zeros((0, 0))
+        self._kernels: Any = None  # fdi.detect._kernels once use_compiled() loads it
 
     # -- the online interface -------------------------------------------------
 
@@ -184,11 +185,35 @@ class Detector(abc.ABC):
             raise ValueError(
                 f"detector {self.name!r} was reset for shape {self._z.shape}, got {x.shape}"
             )
+        self.time = float(t)
+        if self._kernels is not None:
+            return self._step_compiled(np.ascontiguousarray(x))
         # z = (r - offset) / scale
         np.subtract(x, self._offset_full, out=self._z)
         np.multiply(self._z, self._inv_scale_full, out=self._z)
-        self.time = float(t)
         return self._step(self._z)
+
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`update` runs the compiled kernel (:mod:`fdi.detect._kernels`)."""
+        return self._kernels is not None
+
+    def use_compiled(self, on: bool = True) -> bool:
+        """Update with the compiled kernel (``on``) or the numpy reference; the state is kept.
+
+        The kernel module (and numba) is imported on the first call with ``on``. A
+        detector without a kernel (:attr:`has_kernel` false) stays on its numpy step.
+
+        Returns:
+            Whether the detector now runs compiled.
+        """
+        if on and self.has_kernel and self._kernels is None:
+            from fdi.detect import _kernels
+
+            self._kernels = _kernels
+        elif not on:
+            self._kernels = None
+        return self._kernels is not None
 
     def restart(self, rows: ArrayLike) -> None:
         """Return rows ``rows`` to the state of a fresh :meth:`reset`; the other rows keep theirs.
@@ -263,6 +288,13 @@ class Detector(abc.ABC):
         return alarms, stat
 
     # -- for subclasses -----------------------------------------------------------
+
+    #: Whether the class implements :meth:`_step_compiled`.
+    has_kernel: ClassVar[bool] = False
+
+    def _step_compiled(self, x: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """:meth:`_step` on the raw sample ``x (B, nv)`` with the class's compiled kernel."""
+        raise NotImplementedError(f"{type(self).__name__} has no compiled kernel")
 
     @abc.abstractmethod
     def _reset_state(self) -> None:

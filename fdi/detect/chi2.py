@@ -123,6 +123,25 @@ class Chi2Detector(Detector):
             self._pos = (self._pos + 1) % self.config.window
         return self._stat > self._h
 
+    has_kernel = True
+
+    def _step_compiled(self, x: NDArray[np.float64]) -> NDArray[np.bool_]:
+        kernels = self._kernels
+        alarms: NDArray[np.bool_] = kernels.chi2_step(
+            x,
+            self._offset,
+            self._inv_scale,
+            self._z,
+            float(self._h),
+            self._csum,
+            self._ring,
+            self._pos,
+            self._stat,
+        )
+        if self.config.window > 1:
+            self._pos = (self._pos + 1) % self.config.window
+        return alarms
+
     def _run(
         self, x: NDArray[np.float64], t: NDArray[np.float64]
     ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:

@@ -136,6 +136,23 @@ class CusumDetector(Detector):
             self.lower[alarms] = 0.0
         return alarms
 
+    has_kernel = True
+
+    def _step_compiled(self, x: NDArray[np.float64]) -> NDArray[np.bool_]:
+        kernels = self._kernels
+        return kernels.cusum_step(
+            x,
+            self._offset,
+            self._inv_scale,
+            self._z,
+            self.config.k,
+            self._h,
+            self.config.reset,
+            self.upper,
+            self.lower,
+            self._stat,
+        )
+
     def _run(
         self, x: NDArray[np.float64], t: NDArray[np.float64]
     ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:

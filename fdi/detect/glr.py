@@ -149,6 +149,29 @@ class GlrDetector(Detector):
             self._ring[:, alarms] = 0.0
         return alarms
 
+    has_kernel = True
+
+    def _step_compiled(self, x: NDArray[np.float64]) -> NDArray[np.bool_]:
+        kernels = self._kernels
+        alarms = np.empty(x.shape, dtype=bool)
+        self._p = kernels.glr_step(
+            x,
+            self._offset,
+            self._inv_scale,
+            self._z,
+            self._h,
+            self.config.reset,
+            self._csum,
+            self._ring,
+            self._p,
+            self._sums,
+            self._llr,
+            self._inv2n,
+            self._stat,
+            alarms,
+        )
+        return alarms
+
     def _run(
         self, x: NDArray[np.float64], t: NDArray[np.float64]
     ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:

@@ -114,6 +114,27 @@ class ThresholdDetector(Detector):
         self._since[raw] = 0
         return self._since <= cfg.hold
 
+    has_kernel = True
+
+    def _step_compiled(self, x: NDArray[np.float64]) -> NDArray[np.bool_]:
+        kernels = self._kernels
+        cfg = self.config
+        alarms: NDArray[np.bool_] = kernels.threshold_step(
+            x,
+            self._offset,
+            self._inv_scale,
+            self._z,
+            self._h,
+            cfg.hold,
+            self._abs,
+            self._pos,
+            self._since,
+            self._stat,
+        )
+        if cfg.debounce > 1:
+            self._pos = (self._pos + 1) % cfg.debounce
+        return alarms
+
     def _run(
         self, x: NDArray[np.float64], t: NDArray[np.float64]
     ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:

@@ -78,6 +78,7 @@ from fdi.errors import ConfigError
 from fdi.faults.spec import FaultClass
 from fdi.isolate.isolator import Isolation, Isolator, IsolatorConfig, ResidualWindow
 from fdi.monitor.adaptation import ModelAdaptation
+from fdi.monitor.compiled import use_compiled
 from fdi.monitor.history import ISOLATION_HISTORY, History, bridge_lost
 from fdi.monitor.normalise import MotionScale
 from fdi.monitor.rebase import RebaseEvent, Rebaser
@@ -301,6 +302,8 @@ class BatchDiagnosis:
                 self._detectors.append((det, tracker, buf))
                 self._slots.append(slot)
         self.logged = tuple(self.outputs)
+        if spec.compiled:  # the kernels of fdi.monitor.compiled; numpy is the reference
+            use_compiled(observers.values(), (det for det, _, _ in self._detectors))
         self._alarmed = [False] * len(self._detectors)
         self._validity = OnsetTracker(
             VALIDITY,

@@ -239,6 +239,11 @@ class DiagnosisSpec:
         normalisation: Normalisation of the residual by its spread along the motion
             (:mod:`fdi.monitor.normalise`).
         rebase: Re-basing on an isolated persistent fault (:mod:`fdi.monitor.rebase`).
+        compiled: Step the Kalman observer and the detectors with their compiled
+            kernels (numba; compiled once and cached on disk, loaded when the first
+            diagnosis is built: :mod:`fdi.monitor.compiled`); ``false`` runs the numpy
+            reference. The detectors agree bit for bit, the Kalman observer too on arms
+            of up to 2 joints, and up to rounding in ``S^-1`` on larger ones.
     """
 
     enabled: bool | None = None
@@ -263,6 +268,7 @@ class DiagnosisSpec:
     adaptation: AdaptationSpec = field(default_factory=AdaptationSpec)
     normalisation: NormalisationSpec = field(default_factory=NormalisationSpec)
     rebase: RebaseSpec = field(default_factory=RebaseSpec)
+    compiled: bool = True
 
     def __post_init__(self) -> None:
         for name in ("momentum_gain", "false_alarms_per_hour", "isolation_delay"):

@@ -70,6 +70,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 import pinocchio as pin
@@ -213,7 +214,30 @@ class KalmanObserver(Observer):
         self.H = np.hstack([eye, zero])
         # B diag(s_tau^2) B^T = blockdiag(dt^2 diag(s_tau^2), 0): the measured torque's noise
         self._q_tau = (self.B @ np.diag(self._var_tau) @ self.B.T)[:nv, :nv]
+        self._q_dd_diag = np.ascontiguousarray(np.diag(self._q_dd))
+        self._kernels: ModuleType | None = None
         self._reset(1)
+
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`step` runs the compiled kernel (:mod:`fdi.observers._kalman_kernel`)."""
+        return self._kernels is not None
+
+    def use_compiled(self, on: bool = True) -> None:
+        """Step with the compiled kernel (``on``) or the numpy reference; the state is kept.
+
+        The kernel module (and numba) is imported on the first call with ``on``; it
+        updates the state in place, so arrays read from the observer (``nis``,
+        ``innovation``, ...) are overwritten by the next step, as the residual is.
+        """
+        if on and self._kernels is None:
+            from fdi.observers import _kalman_kernel
+
+            self._kernels = _kalman_kernel
+            for name in ("_e", "_dh", "_y", "_a", "_c", "_d", "_s", "_nis"):
+                setattr(self, name, np.ascontiguousarray(getattr(self, name)))
+        elif not on:
+            self._kernels = None
 
     def _reset(self, batch: int) -> None:
         # Batch-last storage (see fdi.observers._batched): vectors (nv, B), blocks (nv, nv, B).
@@ -295,12 +319,35 @@ class KalmanObserver(Observer):
                 f"the Kalman observer needs M(q) every {self.mass_every} steps; these terms "
                 f"evaluate it every {terms.mass_every} (0: never); use an ObserverBank"
             )
+        kernels = self._kernels
         if terms.step % self.mass_every == 0:
             # R = M diag(s_v^2) M^T
-            mass = terms.mass.transpose(1, 2, 0)
-            self._r[...] = mm_last(mass * self._var_v[None, :, None], mass.transpose(1, 0, 2))
+            if kernels is not None:
+                kernels.measurement_cov(np.ascontiguousarray(terms.mass), self._var_v, self._r)
+            else:
+                mass = terms.mass.transpose(1, 2, 0)
+                self._r[...] = mm_last(mass * self._var_v[None, :, None], mass.transpose(1, 0, 2))
         if terms.step == 0:
             self._start(terms)
+            return self._residual
+        if kernels is not None:
+            kernels.kalman_step(
+                self._a,
+                self._c,
+                self._d,
+                self._e,
+                self._dh,
+                self._y,
+                self._s,
+                self._nis,
+                np.ascontiguousarray(terms.raw),
+                self._q_pp,
+                self._q_dd_diag,
+                self._r,
+                np.ascontiguousarray(terms.measured),
+                self.dt,
+                self._residual,
+            )
             return self._residual
         dt, d_hat = self.dt, self._dh
         # A = A + dt (C + C^T) + dt^2 D + Q_pp ; C = C + dt D ; D = D + Q_dd

@@ -92,6 +92,7 @@ def fingerprint_parts(scenario: Scenario) -> dict[str, Any]:
         rebase=type(scenario.diagnosis.rebase)(),
     )
     diag_table = to_dict(diag)
+    diag_table.pop("compiled", None)  # the same numbers up to rounding: one calibration
     for name in _OPTIONAL_SECTIONS:  # left out at their defaults: older keys still hold
         if getattr(diag, name) == type(getattr(diag, name))():
             diag_table.pop(name, None)

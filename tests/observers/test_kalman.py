@@ -149,12 +149,13 @@ def _momentum_model(robot: Robot, q: np.ndarray, v: np.ndarray, tau: np.ndarray)
     return z, u
 
 
+@pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "compiled"])
 @pytest.mark.parametrize(
     ("name", "batch", "mass_every", "n"),
     [("arm2dof", 1, 1, 300), ("arm2dof", 3, 10, 300), ("ur5", 2, 10, 60)],
 )
 def test_kalman_observer_equals_filterpy_on_every_step(
-    name: str, batch: int, mass_every: int, n: int
+    name: str, batch: int, mass_every: int, n: int, compiled: bool
 ) -> None:
     # filterpy's KalmanFilter with the observer's F, B, H, Q, x0 = [z0; 0], P0 and R, fed
     # with z and u computed here from the Robot API; rows with different data.
@@ -171,6 +172,7 @@ def test_kalman_observer_equals_filterpy_on_every_step(
         mass_every=mass_every,
     )
     obs = KalmanObserver(arm, DT, SENSORS, config)
+    obs.use_compiled(compiled)
     obs.reset(batch)
     obs.update(q[0], v[0], tau[0])
     models = [_momentum_model(arm, q[:, b], v[:, b], tau[:, b]) for b in range(batch)]
@@ -378,9 +380,10 @@ def test_the_torque_noise_is_the_one_the_scenario_plant_draws() -> None:
         KalmanSpec(input_noise=1)  # type: ignore[arg-type]
 
 
+@pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "compiled"])
 @pytest.mark.parametrize(("name", "batch", "n"), [("arm2dof", 2, 300), ("ur5", 2, 60)])
 def test_kalman_with_torque_noise_equals_filterpy_on_every_step(
-    name: str, batch: int, n: int
+    name: str, batch: int, n: int, compiled: bool
 ) -> None:
     # filterpy's KalmanFilter with Q = Q_0 + B diag(s_tau^2) B^T built here (Q_0: the
     # observer without the term, checked against dg/dq above), fed with a noisy torque.
@@ -391,6 +394,7 @@ def test_kalman_with_torque_noise_equals_filterpy_on_every_step(
     config = KalmanSpec(disturbance_intensity=0.2, disturbance_prior_std=5.0, mass_every=10)
     obs = KalmanObserver(arm, DT, noise, config)
     bare = KalmanObserver(arm, DT, noise, dataclasses.replace(config, input_noise=False))
+    obs.use_compiled(compiled)
     for o in (obs, bare):
         o.reset(batch)
         o.update(q[0], v[0], tau[0])

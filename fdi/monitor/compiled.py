@@ -1,0 +1,54 @@
+"""The compiled diagnosis step: numba kernels for the Kalman observer and the detectors.
+
+With ``[diagnosis] compiled = true`` (the default) a :class:`~fdi.monitor.pipeline.BatchDiagnosis`
+steps its Kalman observer (:mod:`fdi.observers._kalman_kernel`) and its CUSUM, GLR,
+χ² and threshold detectors (:mod:`fdi.detect._kernels`) with compiled per-row
+loops instead of numpy calls on small arrays; the momentum observer (one numpy
+expression a step), the isolation and any detector without a kernel stay in
+numpy. The numpy path is the reference: the detectors' kernels perform its
+floating-point operations in its order (bit for bit), the Kalman kernel too on
+arms of up to two joints and up to rounding in ``S^-1`` above (an LU factorisation
+where numpy calls LAPACK).
+
+numba is imported with the kernel modules when the first compiled diagnosis is
+built, not by ``import fdi``. The kernels carry their signatures, so importing a
+kernel module compiles them, or loads them from numba's on-disk cache: in the
+package's ``__pycache__`` folders, or, when those are not writable, in the user's
+cache directory (``~/.cache/numba``), or wherever ``NUMBA_CACHE_DIR`` points. The
+first step of a diagnosis then costs no compilation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+from fdi.detect.base import Detector
+from fdi.observers.base import Observer
+from fdi.observers.kalman import KalmanObserver
+
+__all__ = ["use_compiled"]
+
+
+def use_compiled(
+    observers: Iterable[Observer], detectors: Iterable[Detector], on: bool = True
+) -> list[str]:
+    """Switch the observers and detectors that have a kernel to it (``on``) or to numpy.
+
+    Args:
+        observers: The diagnosis's observers.
+        detectors: Its detectors.
+        on: Compiled (``True``) or the numpy reference.
+
+    Returns:
+        The names of the detectors and observer classes now running compiled.
+    """
+    done = []
+    for obs in observers:
+        if isinstance(obs, KalmanObserver):
+            obs.use_compiled(on)
+            if obs.compiled:
+                done.append(type(obs).__name__)
+    for det in detectors:
+        if det.use_compiled(on):
+            done.append(det.name)
+    return done
