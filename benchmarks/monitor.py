@@ -11,9 +11,16 @@ which a busy machine's preemption does not inflate), one process, BLAS pinned to
 one thread, the garbage collector as a user's process has it::
 
     python benchmarks/monitor.py [--quick] [--steps 100000] [--scenario panda-nominal]
+        [--no-compiled] [--simulate SECONDS]
 
-``--quick`` times 10,000 steps. Targets (a 1 kHz control loop with margin):
-p99 <= 100 us, max <= 1 ms.
+``--quick`` times 10,000 steps. ``--no-compiled`` runs the diagnosis's numpy
+reference instead of its compiled kernels (``[diagnosis] compiled = false``,
+:mod:`fdi.monitor.compiled`). ``build_s`` is the construction of the monitor (it
+loads the kernels from numba's cache, or compiles them when there is none).
+``--simulate`` also times one warm :func:`fdi.simulate` of the scenario with its
+faults replaced by the bias, its diagnosis on and its run log written, batch 1,
+``SECONDS`` long: ``simulate.run_steps_per_s``. Targets (a 1 kHz control loop with
+margin): p99 <= 100 us, max <= 1 ms.
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ import dataclasses
 import json
 import os
 import sys
+import tempfile
 import time
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -50,16 +58,49 @@ def _samples(scenario: fdi.Scenario, steps: int) -> fdi.Run:
     return fdi.simulate(run_of)
 
 
+def _simulate_rate(scenario: fdi.Scenario, seconds: float) -> dict[str, float]:
+    """Run-steps/s of one warm ``fdi.simulate`` (batch 1, diagnosis on, log written)."""
+    fault = parse_fault(f"actuator_bias:joint=2,t={0.6 * seconds:g},size=5")
+    one = scenario.replace(duration=seconds, faults=(fault,))
+    with tempfile.TemporaryDirectory() as logs:
+        fdi.simulate(one, log_dir=logs)  # warm: its fits cached, the kernels loaded
+        start, start_cpu = time.perf_counter(), time.process_time()
+        run = fdi.simulate(one, log_dir=logs)
+        wall, cpu = time.perf_counter() - start, time.process_time() - start_cpu
+    n = len(run.t)
+    return {
+        "seconds": seconds,
+        "steps": n,
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "run_steps_per_s": n / wall,
+        "run_steps_per_cpu_s": n / cpu,
+        "detections": sum(e.kind == "detection" for e in run.events),
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     """Time the monitor; print the JSON."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="panda-nominal")
     ap.add_argument("--steps", type=int, default=100_000)
     ap.add_argument("--quick", action="store_true", help="10,000 steps")
+    ap.add_argument(
+        "--compiled",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="the compiled kernels (default) or the numpy reference",
+    )
+    ap.add_argument(
+        "--simulate", type=float, default=0.0, metavar="SECONDS", help="also time fdi.simulate"
+    )
     args = ap.parse_args(argv)
     steps = 10_000 if args.quick else args.steps
 
     scenario = fdi.Scenario.load(args.scenario)
+    scenario = scenario.replace(
+        diagnosis=dataclasses.replace(scenario.diagnosis, compiled=args.compiled)
+    )
     t0 = time.perf_counter()
     fit = fit_scenario(scenario)
     fit_s = time.perf_counter() - t0
@@ -67,7 +108,9 @@ def main(argv: list[str] | None = None) -> int:
     run = _samples(scenario, steps)
     sim_s = time.perf_counter() - t0
 
+    t0 = time.perf_counter()
     monitor = fdi.Monitor(fit)
+    build_s = time.perf_counter() - t0
     t, q, v, tau = run.t.tolist(), run.q_meas, run.v_meas, run.tau_cmd
     lat = np.empty(steps, dtype=np.int64)
     cpu = np.empty(steps, dtype=np.int64)
@@ -90,6 +133,7 @@ def main(argv: list[str] | None = None) -> int:
         "robot": fit.robot.name,
         "nv": fit.robot.nv,
         "steps": steps,
+        "compiled": args.compiled,
         "latency_us": {**p, "max": float(us.max()), "mean": float(us.mean())},
         # the thread's CPU time per step: the latency less the time the process was
         # not running (a busy machine's preemption)
@@ -106,11 +150,15 @@ def main(argv: list[str] | None = None) -> int:
         "event_kinds": {k: kinds.count(k) for k in sorted(set(kinds))},
         "targets_us": {"p99": TARGET_P99_US, "max": TARGET_MAX_US},
         "meets": {"p99": p["p99"] <= TARGET_P99_US, "max": float(us.max()) <= TARGET_MAX_US},
+        "first_step_us": float(us[0]),
         "fit_s": fit_s,
+        "build_s": build_s,
         "simulate_s": sim_s,
         "loadavg_1min": os.getloadavg()[0],
         "cpus": os.cpu_count(),
     }
+    if args.simulate > 0.0:
+        out["simulate"] = _simulate_rate(scenario, args.simulate)
     json.dump(out, sys.stdout, indent=2)
     print()
     return 0

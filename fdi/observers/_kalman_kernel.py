@@ -90,7 +90,7 @@ def measurement_cov(mass: np.ndarray, var_v: np.ndarray, r: np.ndarray) -> None:
 
 @numba.njit(
     f"void({_F3}, {_F3}, {_F3}, {_F2}, {_F2}, {_F2}, {_F3}, {_F1}, {_F2}, {_F3}, {_F1}, {_F3}, "
-    f"boolean[::1], float64, {_F2})",
+    f"boolean[::1], float64, {_F2}, {_F2})",
     cache=True,
 )
 def kalman_step(
@@ -109,6 +109,7 @@ def kalman_step(
     measured: np.ndarray,
     dt: float,
     residual: np.ndarray,
+    d_std: np.ndarray,
 ) -> None:
     """One predict and correct of every row, in place (see the module docstring).
 
@@ -128,6 +129,7 @@ def kalman_step(
         measured: Rows with a finite measurement, ``(B,)``; the others skip the update.
         dt: Control period, s.
         residual: Out: ``d_hat`` batch-first, ``(B, nv)``, N m.
+        d_std: Out: ``sqrt(diag D)`` batch-first, ``(B, nv)``, N m.
     """
     nv, batch = e.shape
     dt2 = dt * dt
@@ -166,6 +168,7 @@ def kalman_step(
                     a[i, j, b] = ap[i, j]
                     c[i, j, b] = cp[i, j]
                     d[i, j, b] = dp[i, j]
+                d_std[b, i] = np.sqrt(dp[i, i])
             nis[b] = np.nan
             continue
         _inverse(s, b, si, lu)
@@ -217,3 +220,4 @@ def kalman_step(
                 a[k, i, b] = sym_a
                 d[i, k, b] = sym_d
                 d[k, i, b] = sym_d
+            d_std[b, i] = np.sqrt(d[i, i, b])

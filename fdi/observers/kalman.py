@@ -236,6 +236,7 @@ class KalmanObserver(Observer):
             self._kernels = _kalman_kernel
             for name in ("_e", "_dh", "_y", "_a", "_c", "_d", "_s", "_nis"):
                 setattr(self, name, np.ascontiguousarray(getattr(self, name)))
+            self._d_std[...] = np.sqrt(np.diagonal(self._d, axis1=0, axis2=1))
         elif not on:
             self._kernels = None
 
@@ -247,6 +248,7 @@ class KalmanObserver(Observer):
         self._a, self._c, self._d = np.zeros(square), np.zeros(square), np.zeros(square)
         self._q_pp, self._r, self._s = np.zeros(square), np.zeros(square), np.zeros(square)
         self._nis = np.zeros(batch)
+        self._d_std = np.zeros((batch, nv))  # sqrt(diag D), batch-first (the compiled step's)
         self._q_dd_last = np.ascontiguousarray(np.broadcast_to(self._q_dd[:, :, None], square))
 
     # -- results ------------------------------------------------------------------------------
@@ -264,6 +266,8 @@ class KalmanObserver(Observer):
     @property
     def d_std(self) -> np.ndarray:
         """Standard deviation of the disturbance estimate per joint, (B, nv), N m."""
+        if self._kernels is not None:
+            return self._d_std  # sqrt(diag D), filled by the kernel at each step
         return np.sqrt(np.diagonal(self._d, axis1=0, axis2=1))
 
     @property
@@ -347,6 +351,7 @@ class KalmanObserver(Observer):
                 np.ascontiguousarray(terms.measured),
                 self.dt,
                 self._residual,
+                self._d_std,
             )
             return self._residual
         dt, d_hat = self.dt, self._dh
@@ -403,6 +408,7 @@ class KalmanObserver(Observer):
         self._s[...] = self._r
         self._y.fill(0.0)
         self._nis.fill(0.0)
+        self._d_std[...] = np.sqrt(np.diagonal(self._d, axis1=0, axis2=1))
         for i in range(terms.batch):
             # Q_pp = Q_q + dt^2 diag(s_tau^2), Q_q = dt^2 G diag(s_q^2 + h^2/12) G^T, G = dg/dq
             grad = pin.computeGeneralizedGravityDerivatives(
