@@ -34,6 +34,7 @@ nav:
       - Campaigns and datasets: campaigns.md
       - ROS 2 and Foxglove: ros2.md
       - "The diagnosis of a live arm: fdi.Monitor": monitor.md
+      - "The compiled diagnosis step: numba kernels": compiled.md
       - Output files and their failures: outputs.md
       - "Events, alarms and frames": events.md
   - Reference:

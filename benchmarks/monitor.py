@@ -11,7 +11,7 @@ which a busy machine's preemption does not inflate), one process, BLAS pinned to
 one thread, the garbage collector as a user's process has it::
 
     python benchmarks/monitor.py [--quick] [--steps 100000] [--scenario panda-nominal]
-        [--no-compiled] [--simulate SECONDS]
+        [--no-compiled] [--simulate SECONDS] [--compile-cost]
 
 ``--quick`` times 10,000 steps. ``--no-compiled`` runs the diagnosis's numpy
 reference instead of its compiled kernels (``[diagnosis] compiled = false``,
@@ -19,7 +19,10 @@ reference instead of its compiled kernels (``[diagnosis] compiled = false``,
 loads the kernels from numba's cache, or compiles them when there is none).
 ``--simulate`` also times one warm :func:`fdi.simulate` of the scenario with its
 faults replaced by the bias, its diagnosis on and its run log written, batch 1,
-``SECONDS`` long: ``simulate.run_steps_per_s``. Targets (a 1 kHz control loop with
+``SECONDS`` long: ``simulate.run_steps_per_s``. ``--compile-cost`` also times, in
+fresh processes, ``import numba`` and the import of the kernel modules (which
+compiles them or loads them from the cache) with an empty ``NUMBA_CACHE_DIR``
+(cold) and again on the cache that run wrote (cached). Targets (a 1 kHz control loop with
 margin): p99 <= 100 us, max <= 1 ms.
 """
 
@@ -29,6 +32,7 @@ import argparse
 import dataclasses
 import json
 import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -79,6 +83,31 @@ def _simulate_rate(scenario: fdi.Scenario, seconds: float) -> dict[str, float]:
     }
 
 
+#: Run in a fresh process: the import times of numba and of the kernel modules, s.
+_LOAD = """
+import json, time
+t0 = time.perf_counter(); import fdi; t1 = time.perf_counter()
+import numba; t2 = time.perf_counter()
+import fdi.observers._kalman_kernel; t3 = time.perf_counter()
+import fdi.detect._kernels; t4 = time.perf_counter()
+print(json.dumps({"import_fdi_s": t1 - t0, "import_numba_s": t2 - t1,
+                  "kalman_kernels_s": t3 - t2, "detector_kernels_s": t4 - t3}))
+"""
+
+
+def _compile_cost() -> dict[str, dict[str, float]]:
+    """The kernels' load in fresh processes: cold (an empty cache), then cached."""
+    out = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        for label in ("cold", "cached"):
+            done = subprocess.run(
+                [sys.executable, "-c", _LOAD], env=env, capture_output=True, text=True, check=True
+            )
+            out[label] = json.loads(done.stdout)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Time the monitor; print the JSON."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -94,6 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--simulate", type=float, default=0.0, metavar="SECONDS", help="also time fdi.simulate"
     )
+    ap.add_argument("--compile-cost", action="store_true", help="also time the kernels' load")
     args = ap.parse_args(argv)
     steps = 10_000 if args.quick else args.steps
 
@@ -159,6 +189,8 @@ def main(argv: list[str] | None = None) -> int:
     }
     if args.simulate > 0.0:
         out["simulate"] = _simulate_rate(scenario, args.simulate)
+    if args.compile_cost:
+        out["compile_cost_s"] = _compile_cost()
     json.dump(out, sys.stdout, indent=2)
     print()
     return 0

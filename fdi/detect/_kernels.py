@@ -24,7 +24,7 @@ _B2 = "boolean[:, ::1]"
 
 
 @numba.njit(
-    f"{_B2}({_F2}, {_F1}, {_F1}, {_F2}, float64, {_F1}, boolean, {_F2}, {_F2}, {_F2})",
+    f"void({_F2}, {_F1}, {_F1}, {_F2}, float64, {_F1}, boolean, {_F2}, {_F2}, {_F2}, {_B2})",
     cache=True,
 )
 def cusum_step(
@@ -38,10 +38,10 @@ def cusum_step(
     upper: np.ndarray,
     lower: np.ndarray,
     stat: np.ndarray,
-) -> np.ndarray:
-    """Two-sided CUSUM (:class:`fdi.detect.CusumDetector`); returns the alarms ``(B, nv)``."""
+    alarms: np.ndarray,
+) -> None:
+    """Two-sided CUSUM (:class:`fdi.detect.CusumDetector`); fills the alarms ``(B, nv)``."""
     batch, nv = x.shape
-    alarms = np.empty((batch, nv), dtype=np.bool_)
     for b in range(batch):
         for j in range(nv):
             zj = (x[b, j] - offset[j]) * inv_scale[j]
@@ -61,7 +61,6 @@ def cusum_step(
             if reset and hit:
                 sp = sm = 0.0
             upper[b, j], lower[b, j] = sp, sm
-    return alarms
 
 
 @numba.njit(
@@ -121,7 +120,9 @@ def glr_step(
     return q
 
 
-@numba.njit(f"{_B2}({_F2}, {_F1}, {_F1}, {_F2}, float64, {_F2}, {_F3}, int64, {_F2})", cache=True)
+@numba.njit(
+    f"void({_F2}, {_F1}, {_F1}, {_F2}, float64, {_F2}, {_F3}, int64, {_F2}, {_B2})", cache=True
+)
 def chi2_step(
     x: np.ndarray,
     offset: np.ndarray,
@@ -132,11 +133,11 @@ def chi2_step(
     ring: np.ndarray,
     pos: int,
     stat: np.ndarray,
-) -> np.ndarray:
-    """Windowed sum of the NIS (:class:`fdi.detect.Chi2Detector`); returns the alarms."""
+    alarms: np.ndarray,
+) -> None:
+    """Windowed sum of the NIS (:class:`fdi.detect.Chi2Detector`); fills the alarms."""
     batch, nv = x.shape
     window = ring.shape[0]
-    alarms = np.empty((batch, nv), dtype=np.bool_)
     for b in range(batch):
         for j in range(nv):
             zj = (x[b, j] - offset[j]) * inv_scale[j]
@@ -153,11 +154,10 @@ def chi2_step(
                 ring[pos, b, j] = c
             stat[b, j] = s
             alarms[b, j] = s > h
-    return alarms
 
 
 @numba.njit(
-    f"{_B2}({_F2}, {_F1}, {_F1}, {_F2}, {_F1}, int64, {_F3}, int64, int64[:, ::1], {_F2})",
+    f"void({_F2}, {_F1}, {_F1}, {_F2}, {_F1}, int64, {_F3}, int64, int64[:, ::1], {_F2}, {_B2})",
     cache=True,
 )
 def threshold_step(
@@ -171,15 +171,15 @@ def threshold_step(
     pos: int,
     since: np.ndarray,
     stat: np.ndarray,
-) -> np.ndarray:
-    """``|z|`` over ``debounce`` samples (:class:`fdi.detect.ThresholdDetector`); the alarms.
+    alarms: np.ndarray,
+) -> None:
+    """``|z|`` over ``debounce`` samples (:class:`fdi.detect.ThresholdDetector`); fills the alarms.
 
     ``ring (n, B, nv)`` holds the last ``n = debounce`` values of ``|z|``; ``pos`` is
     where this sample goes (the caller advances it).
     """
     batch, nv = x.shape
     n = ring.shape[0]
-    alarms = np.empty((batch, nv), dtype=np.bool_)
     for b in range(batch):
         for j in range(nv):
             zj = (x[b, j] - offset[j]) * inv_scale[j]
@@ -202,4 +202,22 @@ def threshold_step(
             else:
                 since[b, j] = 0 if raw else since[b, j] + 1
                 alarms[b, j] = since[b, j] <= hold
-    return alarms
+
+
+def _warm() -> None:
+    """Call each kernel once on one sample, at import.
+
+    numba's first call of a kernel with an argument type sets up its dispatch
+    (milliseconds in a large process): paid here, not by the first step.
+    """
+    x, one, z, stat = np.zeros((1, 1)), np.ones(1), np.zeros((1, 1)), np.zeros((1, 1))
+    a, b = np.zeros((1, 1)), np.zeros((1, 1))
+    ring, ring2 = np.zeros((1, 1, 1)), np.zeros((2, 1, 1))
+    alarms = np.zeros((1, 1), dtype=np.bool_)
+    cusum_step(x, one, one, z, 0.5, one, True, a, b, stat, alarms)
+    glr_step(x, one, one, z, one, True, a, ring2, 0, ring, np.zeros((1, 1, 1)), one, stat, alarms)
+    chi2_step(x, one, one, z, 1.0, a, ring, 0, stat, alarms)
+    threshold_step(x, one, one, z, one, 0, ring, 0, np.zeros((1, 1), dtype=np.int64), stat, alarms)
+
+
+_warm()

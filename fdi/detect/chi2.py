@@ -126,8 +126,8 @@ class Chi2Detector(Detector):
     has_kernel = True
 
     def _step_compiled(self, x: NDArray[np.float64]) -> NDArray[np.bool_]:
-        kernels = self._kernels
-        alarms: NDArray[np.bool_] = kernels.chi2_step(
+        alarms = np.empty(x.shape, dtype=bool)
+        self._kernels.chi2_step(
             x,
             self._offset,
             self._inv_scale,
@@ -137,6 +137,7 @@ class Chi2Detector(Detector):
             self._ring,
             self._pos,
             self._stat,
+            alarms,
         )
         if self.config.window > 1:
             self._pos = (self._pos + 1) % self.config.window

@@ -139,8 +139,8 @@ class CusumDetector(Detector):
     has_kernel = True
 
     def _step_compiled(self, x: NDArray[np.float64]) -> NDArray[np.bool_]:
-        kernels = self._kernels
-        return kernels.cusum_step(
+        alarms = np.empty(x.shape, dtype=bool)
+        self._kernels.cusum_step(
             x,
             self._offset,
             self._inv_scale,
@@ -151,7 +151,9 @@ class CusumDetector(Detector):
             self.upper,
             self.lower,
             self._stat,
+            alarms,
         )
+        return alarms
 
     def _run(
         self, x: NDArray[np.float64], t: NDArray[np.float64]

@@ -152,9 +152,8 @@ class GlrDetector(Detector):
     has_kernel = True
 
     def _step_compiled(self, x: NDArray[np.float64]) -> NDArray[np.bool_]:
-        kernels = self._kernels
         alarms = np.empty(x.shape, dtype=bool)
-        self._p = kernels.glr_step(
+        self._p = self._kernels.glr_step(
             x,
             self._offset,
             self._inv_scale,

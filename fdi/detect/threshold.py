@@ -117,9 +117,9 @@ class ThresholdDetector(Detector):
     has_kernel = True
 
     def _step_compiled(self, x: NDArray[np.float64]) -> NDArray[np.bool_]:
-        kernels = self._kernels
         cfg = self.config
-        alarms: NDArray[np.bool_] = kernels.threshold_step(
+        alarms = np.empty(x.shape, dtype=bool)
+        self._kernels.threshold_step(
             x,
             self._offset,
             self._inv_scale,
@@ -130,6 +130,7 @@ class ThresholdDetector(Detector):
             self._pos,
             self._since,
             self._stat,
+            alarms,
         )
         if cfg.debounce > 1:
             self._pos = (self._pos + 1) % cfg.debounce

@@ -221,3 +221,23 @@ def kalman_step(
                 d[i, k, b] = sym_d
                 d[k, i, b] = sym_d
             d_std[b, i] = np.sqrt(d[i, i, b])
+
+
+def _warm() -> None:
+    """Call each kernel once on one row of one joint, at import.
+
+    numba's first call of a kernel with an argument type sets up its dispatch
+    (milliseconds in a large process): paid here, not by the first step.
+    """
+    measurement_cov(np.ones((1, 1, 1)), np.ones(1), np.ones((1, 1, 1)))
+    for measured in (True, False):
+        a, c, d, q_pp, r = (np.ones((1, 1, 1)) for _ in range(5))
+        e, dh, y, raw = (np.zeros((1, 1)) for _ in range(4))
+        s = np.zeros((1, 1, 1))
+        kalman_step(
+            a, c, d, e, dh, y, s, np.zeros(1), raw, q_pp, np.ones(1), r,
+            np.array([measured]), 1e-3, np.zeros((1, 1)), np.zeros((1, 1)),
+        )  # fmt: skip
+
+
+_warm()
