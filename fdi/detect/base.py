@@ -134,7 +134,7 @@ class Detector(abc.ABC):
         self._stat = np.zeros((0, 0))
         self._offset_full = np.zeros((0, 0))
         self._inv_scale_full = np.zeros((0, 0))
-        self._kernels: Any = None  # fdi.detect._kernels once use_compiled() loads it
+        self._compiled = False  # update() runs _step_compiled (use_compiled)
 
     # -- the online interface -------------------------------------------------
 
@@ -186,7 +186,7 @@ class Detector(abc.ABC):
                 f"detector {self.name!r} was reset for shape {self._z.shape}, got {x.shape}"
             )
         self.time = float(t)
-        if self._kernels is not None:
+        if self._compiled:
             return self._step_compiled(np.ascontiguousarray(x))
         # z = (r - offset) / scale
         np.subtract(x, self._offset_full, out=self._z)
@@ -196,7 +196,7 @@ class Detector(abc.ABC):
     @property
     def compiled(self) -> bool:
         """Whether :meth:`update` runs the compiled kernel (:mod:`fdi.detect._kernels`)."""
-        return self._kernels is not None
+        return self._compiled
 
     def use_compiled(self, on: bool = True) -> bool:
         """Update with the compiled kernel (``on``) or the numpy reference; the state is kept.
@@ -207,13 +207,12 @@ class Detector(abc.ABC):
         Returns:
             Whether the detector now runs compiled.
         """
-        if on and self.has_kernel and self._kernels is None:
+        if on and self.has_kernel and Detector._kernels is None:
             from fdi.detect import _kernels
 
-            self._kernels = _kernels
-        elif not on:
-            self._kernels = None
-        return self._kernels is not None
+            Detector._kernels = _kernels  # on the class: an instance stays picklable
+        self._compiled = bool(on) and self.has_kernel
+        return self._compiled
 
     def restart(self, rows: ArrayLike) -> None:
         """Return rows ``rows`` to the state of a fresh :meth:`reset`; the other rows keep theirs.
@@ -291,6 +290,8 @@ class Detector(abc.ABC):
 
     #: Whether the class implements :meth:`_step_compiled`.
     has_kernel: ClassVar[bool] = False
+    #: :mod:`fdi.detect._kernels`, once a detector has switched to it.
+    _kernels: ClassVar[Any] = None
 
     def _step_compiled(self, x: NDArray[np.float64]) -> NDArray[np.bool_]:
         """:meth:`_step` on the raw sample ``x (B, nv)`` with the class's compiled kernel."""

@@ -71,6 +71,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from types import ModuleType
+from typing import ClassVar
 
 import numpy as np
 import pinocchio as pin
@@ -165,6 +166,9 @@ class KalmanObserver(Observer):
         H: Measurement matrix, (nv, 2 nv).
     """
 
+    #: :mod:`fdi.observers._kalman_kernel`, once an observer has switched to it.
+    _kernels: ClassVar[ModuleType | None] = None
+
     def __init__(
         self,
         robot: Robot,
@@ -215,13 +219,13 @@ class KalmanObserver(Observer):
         # B diag(s_tau^2) B^T = blockdiag(dt^2 diag(s_tau^2), 0): the measured torque's noise
         self._q_tau = (self.B @ np.diag(self._var_tau) @ self.B.T)[:nv, :nv]
         self._q_dd_diag = np.ascontiguousarray(np.diag(self._q_dd))
-        self._kernels: ModuleType | None = None
+        self._compiled = False  # step() runs the kernel (use_compiled)
         self._reset(1)
 
     @property
     def compiled(self) -> bool:
         """Whether :meth:`step` runs the compiled kernel (:mod:`fdi.observers._kalman_kernel`)."""
-        return self._kernels is not None
+        return self._compiled
 
     def use_compiled(self, on: bool = True) -> None:
         """Step with the compiled kernel (``on``) or the numpy reference; the state is kept.
@@ -230,15 +234,17 @@ class KalmanObserver(Observer):
         updates the state in place, so arrays read from the observer (``nis``,
         ``innovation``, ...) are overwritten by the next step, as the residual is.
         """
-        if on and self._kernels is None:
-            from fdi.observers import _kalman_kernel
+        if on and not self._compiled:
+            if KalmanObserver._kernels is None:
+                from fdi.observers import _kalman_kernel
 
-            self._kernels = _kalman_kernel
+                KalmanObserver._kernels = _kalman_kernel  # on the class: picklable instances
+            self._compiled = True
             for name in ("_e", "_dh", "_y", "_a", "_c", "_d", "_s", "_nis"):
                 setattr(self, name, np.ascontiguousarray(getattr(self, name)))
             self._d_std[...] = np.sqrt(np.diagonal(self._d, axis1=0, axis2=1))
         elif not on:
-            self._kernels = None
+            self._compiled = False
 
     def _reset(self, batch: int) -> None:
         # Batch-last storage (see fdi.observers._batched): vectors (nv, B), blocks (nv, nv, B).
@@ -266,7 +272,7 @@ class KalmanObserver(Observer):
     @property
     def d_std(self) -> np.ndarray:
         """Standard deviation of the disturbance estimate per joint, (B, nv), N m."""
-        if self._kernels is not None:
+        if self._compiled:
             return self._d_std  # sqrt(diag D), filled by the kernel at each step
         return np.sqrt(np.diagonal(self._d, axis1=0, axis2=1))
 
@@ -323,7 +329,7 @@ class KalmanObserver(Observer):
                 f"the Kalman observer needs M(q) every {self.mass_every} steps; these terms "
                 f"evaluate it every {terms.mass_every} (0: never); use an ObserverBank"
             )
-        kernels = self._kernels
+        kernels = KalmanObserver._kernels if self._compiled else None
         if terms.step % self.mass_every == 0:
             # R = M diag(s_v^2) M^T
             if kernels is not None:

@@ -12,6 +12,7 @@ detector bit for bit on 4 and 14 channels; and a whole faulty run through
 from __future__ import annotations
 
 import dataclasses
+import pickle
 import subprocess
 import sys
 
@@ -212,3 +213,15 @@ def test_building_a_diagnosis_loads_the_kernels_and_import_fdi_does_not() -> Non
 def test_every_shipped_detector_has_a_kernel() -> None:
     kinds: list[type[Detector]] = [CusumDetector, GlrDetector, Chi2Detector, ThresholdDetector]
     assert [k.__name__ for k in kinds if not k.has_kernel] == []
+
+
+def test_a_compiled_detector_pickles_and_steps_on_compiled() -> None:
+    det = GlrDetector(GlrConfig(window=5, threshold=3.0))
+    det.reset(1, 2)
+    det.use_compiled()
+    x = np.array([[0.5, 4.0]])
+    det.update(x, 0.0)
+    copy = pickle.loads(pickle.dumps(det))
+    assert copy.compiled
+    np.testing.assert_array_equal(copy.update(x, DT), det.update(x, DT))
+    np.testing.assert_array_equal(copy.statistic, det.statistic)
