@@ -14,8 +14,9 @@ numba is imported with the kernel modules when the first compiled diagnosis is
 built, not by ``import fdi``. The kernels carry their signatures, so importing a
 kernel module compiles them, or loads them from numba's on-disk cache: in the
 package's ``__pycache__`` folders, or, when those are not writable, in the user's
-cache directory (``~/.cache/numba``), or wherever ``NUMBA_CACHE_DIR`` points. The
-first step of a diagnosis then costs no compilation.
+cache directory (``~/.cache/numba``), or wherever ``NUMBA_CACHE_DIR`` points; each
+module then calls its kernels once on one sample (numba sets up a kernel's dispatch
+on its first call). The first step of a diagnosis pays neither.
 """
 
 from __future__ import annotations

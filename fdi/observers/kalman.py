@@ -48,6 +48,9 @@ which is filterpy's ``KalmanFilter`` on ``F, B, H, Q, R`` fed with ``z_k`` and
 ``u_{k-1}`` (the tests check every step to 1e-10). ``nis`` is chi-squared with nv
 degrees of freedom when the model holds. Rows with a non-finite measurement
 skip the correction (``y`` and ``nis`` are NaN), predicting from the held sample.
+:meth:`KalmanObserver.use_compiled` runs the same step as a numba kernel per row
+(:mod:`fdi.observers._kalman_kernel`; a diagnosis switches it with
+``[diagnosis] compiled``).
 
 Choosing ``q_d``: in steady state the disturbance estimate follows a step with
 a second-order response of natural frequency about ``(q_d / (R_ii dt))^(1/4)``
