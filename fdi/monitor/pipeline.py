@@ -78,6 +78,7 @@ from fdi.errors import ConfigError
 from fdi.faults.spec import FaultClass
 from fdi.isolate.isolator import Isolation, Isolator, IsolatorConfig, ResidualWindow
 from fdi.monitor.adaptation import ExcursionHold, ModelAdaptation
+from fdi.monitor.compiled import use_compiled
 from fdi.monitor.history import ISOLATION_HISTORY, History, bridge_lost
 from fdi.monitor.normalise import MotionScale
 from fdi.monitor.rebase import RebaseEvent, Rebaser
@@ -308,6 +309,8 @@ class BatchDiagnosis:
                 self._slots.append(slot)
         self.logged = tuple(self.outputs)
         self._z_noise = self._primary_residual_noise() if self.adaptation is not None else None
+        if spec.compiled:  # the kernels of fdi.monitor.compiled; numpy is the reference
+            use_compiled(observers.values(), (det for det, _, _ in self._detectors))
         self._alarmed = [False] * len(self._detectors)
         self._validity = OnsetTracker(
             VALIDITY,

@@ -48,6 +48,9 @@ which is filterpy's ``KalmanFilter`` on ``F, B, H, Q, R`` fed with ``z_k`` and
 ``u_{k-1}`` (the tests check every step to 1e-10). ``nis`` is chi-squared with nv
 degrees of freedom when the model holds. Rows with a non-finite measurement
 skip the correction (``y`` and ``nis`` are NaN), predicting from the held sample.
+:meth:`KalmanObserver.use_compiled` runs the same step as a numba kernel per row
+(:mod:`fdi.observers._kalman_kernel`; a diagnosis switches it with
+``[diagnosis] compiled``).
 
 Choosing ``q_d``: in steady state the disturbance estimate follows a step with
 a second-order response of natural frequency about ``(q_d / (R_ii dt))^(1/4)``
@@ -70,6 +73,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import ModuleType
+from typing import ClassVar
 
 import numpy as np
 import pinocchio as pin
@@ -164,6 +169,9 @@ class KalmanObserver(Observer):
         H: Measurement matrix, (nv, 2 nv).
     """
 
+    #: :mod:`fdi.observers._kalman_kernel`, once an observer has switched to it.
+    _kernels: ClassVar[ModuleType | None] = None
+
     def __init__(
         self,
         robot: Robot,
@@ -213,7 +221,33 @@ class KalmanObserver(Observer):
         self.H = np.hstack([eye, zero])
         # B diag(s_tau^2) B^T = blockdiag(dt^2 diag(s_tau^2), 0): the measured torque's noise
         self._q_tau = (self.B @ np.diag(self._var_tau) @ self.B.T)[:nv, :nv]
+        self._q_dd_diag = np.ascontiguousarray(np.diag(self._q_dd))
+        self._compiled = False  # step() runs the kernel (use_compiled)
         self._reset(1)
+
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`step` runs the compiled kernel (:mod:`fdi.observers._kalman_kernel`)."""
+        return self._compiled
+
+    def use_compiled(self, on: bool = True) -> None:
+        """Step with the compiled kernel (``on``) or the numpy reference; the state is kept.
+
+        The kernel module (and numba) is imported on the first call with ``on``; it
+        updates the state in place, so arrays read from the observer (``nis``,
+        ``innovation``, ...) are overwritten by the next step, as the residual is.
+        """
+        if on and not self._compiled:
+            if KalmanObserver._kernels is None:
+                from fdi.observers import _kalman_kernel
+
+                KalmanObserver._kernels = _kalman_kernel  # on the class: picklable instances
+            self._compiled = True
+            for name in ("_e", "_dh", "_y", "_a", "_c", "_d", "_s", "_nis"):
+                setattr(self, name, np.ascontiguousarray(getattr(self, name)))
+            self._d_std[...] = np.sqrt(np.diagonal(self._d, axis1=0, axis2=1))
+        elif not on:
+            self._compiled = False
 
     def _reset(self, batch: int) -> None:
         # Batch-last storage (see fdi.observers._batched): vectors (nv, B), blocks (nv, nv, B).
@@ -223,6 +257,7 @@ class KalmanObserver(Observer):
         self._a, self._c, self._d = np.zeros(square), np.zeros(square), np.zeros(square)
         self._q_pp, self._r, self._s = np.zeros(square), np.zeros(square), np.zeros(square)
         self._nis = np.zeros(batch)
+        self._d_std = np.zeros((batch, nv))  # sqrt(diag D), batch-first (the compiled step's)
         self._q_dd_last = np.ascontiguousarray(np.broadcast_to(self._q_dd[:, :, None], square))
 
     # -- results ------------------------------------------------------------------------------
@@ -240,6 +275,8 @@ class KalmanObserver(Observer):
     @property
     def d_std(self) -> np.ndarray:
         """Standard deviation of the disturbance estimate per joint, (B, nv), N m."""
+        if self._compiled:
+            return self._d_std  # sqrt(diag D), filled by the kernel at each step
         return np.sqrt(np.diagonal(self._d, axis1=0, axis2=1))
 
     @property
@@ -295,12 +332,36 @@ class KalmanObserver(Observer):
                 f"the Kalman observer needs M(q) every {self.mass_every} steps; these terms "
                 f"evaluate it every {terms.mass_every} (0: never); use an ObserverBank"
             )
+        kernels = KalmanObserver._kernels if self._compiled else None
         if terms.step % self.mass_every == 0:
             # R = M diag(s_v^2) M^T
-            mass = terms.mass.transpose(1, 2, 0)
-            self._r[...] = mm_last(mass * self._var_v[None, :, None], mass.transpose(1, 0, 2))
+            if kernels is not None:
+                kernels.measurement_cov(np.ascontiguousarray(terms.mass), self._var_v, self._r)
+            else:
+                mass = terms.mass.transpose(1, 2, 0)
+                self._r[...] = mm_last(mass * self._var_v[None, :, None], mass.transpose(1, 0, 2))
         if terms.step == 0:
             self._start(terms)
+            return self._residual
+        if kernels is not None:
+            kernels.kalman_step(
+                self._a,
+                self._c,
+                self._d,
+                self._e,
+                self._dh,
+                self._y,
+                self._s,
+                self._nis,
+                np.ascontiguousarray(terms.raw),
+                self._q_pp,
+                self._q_dd_diag,
+                self._r,
+                np.ascontiguousarray(terms.measured),
+                self.dt,
+                self._residual,
+                self._d_std,
+            )
             return self._residual
         dt, d_hat = self.dt, self._dh
         # A = A + dt (C + C^T) + dt^2 D + Q_pp ; C = C + dt D ; D = D + Q_dd
@@ -356,6 +417,7 @@ class KalmanObserver(Observer):
         self._s[...] = self._r
         self._y.fill(0.0)
         self._nis.fill(0.0)
+        self._d_std[...] = np.sqrt(np.diagonal(self._d, axis1=0, axis2=1))
         for i in range(terms.batch):
             # Q_pp = Q_q + dt^2 diag(s_tau^2), Q_q = dt^2 G diag(s_q^2 + h^2/12) G^T, G = dg/dq
             grad = pin.computeGeneralizedGravityDerivatives(
