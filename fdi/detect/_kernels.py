@@ -1,7 +1,7 @@
 """Compiled per-step updates of the shipped detectors for B rows (:mod:`fdi.detect`).
 
 Each kernel takes the raw sample ``x (B, nv)``, normalises it as
-:meth:`fdi.detect.Detector.update` does, ``z = (x - offset) · (1 / scale)``
+:meth:`fdi.detect.BatchDetector.update` does, ``z = (x - offset) · (1 / scale)``
 (into the detector's ``z`` buffer), and performs its detector's ``_step`` on
 the detector's own state arrays, in place, element by element in the numpy
 path's operation order: the statistics, the state and the alarms equal the

@@ -197,10 +197,10 @@ class BatchDetector(abc.ABC):
         Returns:
             Whether the detector now runs compiled.
         """
-        if on and self.has_kernel and Detector._kernels is None:
+        if on and self.has_kernel and BatchDetector._kernels is None:
             from fdi.detect import _kernels
 
-            Detector._kernels = _kernels  # on the class: an instance stays picklable
+            BatchDetector._kernels = _kernels  # on the class: an instance stays picklable
         self._compiled = bool(on) and self.has_kernel
         return self._compiled
 

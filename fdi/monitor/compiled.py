@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-from fdi.detect.base import Detector
+from fdi.detect.base import BatchDetector
 from fdi.observers.base import Observer
 from fdi.observers.kalman import KalmanObserver
 
@@ -31,7 +31,7 @@ __all__ = ["use_compiled"]
 
 
 def use_compiled(
-    observers: Iterable[Observer], detectors: Iterable[Detector], on: bool = True
+    observers: Iterable[Observer], detectors: Iterable[BatchDetector], on: bool = True
 ) -> list[str]:
     """Switch the observers and detectors that have a kernel to it (``on``) or to numpy.
 

@@ -22,11 +22,11 @@ from observers.test_kalman import DT, SENSORS, simulate
 
 import fdi
 from fdi.detect import (
+    BatchDetector,
     Chi2Config,
     Chi2Detector,
     CusumConfig,
     CusumDetector,
-    Detector,
     GlrConfig,
     GlrDetector,
     NoiseModel,
@@ -211,7 +211,7 @@ def test_building_a_diagnosis_loads_the_kernels_and_import_fdi_does_not() -> Non
 
 
 def test_every_shipped_detector_has_a_kernel() -> None:
-    kinds: list[type[Detector]] = [CusumDetector, GlrDetector, Chi2Detector, ThresholdDetector]
+    kinds: list[type[BatchDetector]] = [CusumDetector, GlrDetector, Chi2Detector, ThresholdDetector]
     assert [k.__name__ for k in kinds if not k.has_kernel] == []
 
 
