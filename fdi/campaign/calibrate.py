@@ -10,7 +10,10 @@ never recalibrate. A plan with a fitting scenario
 (:attr:`~fdi.campaign.plan.CampaignPlan.fit`) calibrates on copies of it instead;
 its runs on another plant than the fit's (a family with drifted friction, say) use
 the set deliberately, so their ``diagnosis.calibration_check`` is off (any other
-difference from the set's scenario is still refused).
+difference from the set's scenario is still refused). A motion normalisation the
+base leaves to the fit (:attr:`fdi.monitor.normalise.NormalisationSpec.to_fit`) is
+fitted with the thresholds, and every run gets its coefficients as numbers (those
+the set records in its context), so that workers never fit them.
 """
 
 from __future__ import annotations
@@ -19,6 +22,8 @@ import dataclasses
 from pathlib import Path
 
 from fdi.campaign.plan import CampaignPlan
+from fdi.detect.calibration_set import CalibrationSet
+from fdi.monitor.normalise import NormalisationSpec
 from fdi.sim.fit import calibrate_scenario
 from fdi.sim.prepare import diagnosis_enabled
 
@@ -55,12 +60,23 @@ def calibrated(plan: CampaignPlan, root: Path, *, cache: bool = True) -> Campaig
             )
             calibrate_scenario(base, cache=cache).save(path)
         files[kind] = path.resolve()
+    norms = {k: _recorded_normalisation(p) for k, p in files.items()}
     runs = []
     for r in plan.runs:
-        d = dataclasses.replace(
-            r.scenario.diagnosis, calibration=str(files[r.scenario.controller.kind.value])
-        )
+        kind = r.scenario.controller.kind.value
+        d = dataclasses.replace(r.scenario.diagnosis, calibration=str(files[kind]))
+        norm = norms[kind]
+        if d.normalisation.to_fit and norm is not None:
+            d = dataclasses.replace(d, normalisation=norm)
         if plan.fit is not None and r.scenario.plant != plan.fit.plant:
             d = dataclasses.replace(d, calibration_check=False)
         runs.append(dataclasses.replace(r, scenario=r.scenario.replace(diagnosis=d)))
     return dataclasses.replace(plan, runs=tuple(runs))
+
+
+def _recorded_normalisation(path: Path) -> NormalisationSpec | None:
+    """The motion normalisation a saved set was calibrated on (its context), or ``None``."""
+    table = CalibrationSet.load(path).context.get("diagnosis", {}).get("normalisation")
+    if not table or not (table.get("velocity") or table.get("acceleration")):
+        return None
+    return NormalisationSpec(**table)

@@ -20,6 +20,10 @@ runs across a set of trajectories (:func:`fit_normalisation`): the expected
 squared residual is ``σ0² s²``, linear in ``(1, v_f², a_f²)``, so a non-negative
 least-squares fit of ``r²`` on those columns gives ``σ0²``, ``σ0² c_v²`` and
 ``σ0² c_a²``.
+
+Given neither ``velocity`` nor ``acceleration``, a ``"motion"`` normalisation is
+fitted by :func:`fdi.fit` on fault-free runs of the scenario's training motions
+(``[diagnosis.training]``, :mod:`fdi.sim.training`; :attr:`NormalisationSpec.to_fit`).
 """
 
 from __future__ import annotations
@@ -34,7 +38,13 @@ import numpy as np
 from fdi._fields import validated
 from fdi.errors import ConfigError
 
-__all__ = ["MotionScale", "NormalisationKind", "NormalisationSpec", "fit_normalisation"]
+__all__ = [
+    "MotionScale",
+    "NormalisationKind",
+    "NormalisationSpec",
+    "fit_normalisation",
+    "motion_scale_series",
+]
 
 
 class NormalisationKind(enum.Enum):
@@ -54,6 +64,8 @@ class NormalisationSpec:
             a :class:`NormalisationKind` or its value.
         velocity: ``c_v`` per joint, s/rad (one value: every joint), >= 0.
         acceleration: ``c_a`` per joint, s²/rad (one value: every joint), >= 0.
+            With ``"motion"`` and neither list given, both are fitted by :func:`fdi.fit`
+            on the training motions (:attr:`to_fit`).
     """
 
     kind: NormalisationKind = NormalisationKind.NONE
@@ -77,17 +89,16 @@ class NormalisationSpec:
                 if not (math.isfinite(c) and c >= 0):
                     raise ConfigError(f"must be a finite number >= 0, got {c}", key=f"{name}[{i}]")
             object.__setattr__(self, name, tuple(float(c) for c in values))
-        if self.kind is NormalisationKind.MOTION and not (self.velocity or self.acceleration):
-            raise ConfigError(
-                "a motion normalisation needs velocity or acceleration coefficients "
-                "(fit them with fdi.monitor.normalise.fit_normalisation)",
-                key="velocity",
-            )
 
     @property
     def active(self) -> bool:
         """Whether the residual is normalised at all."""
         return self.kind is not NormalisationKind.NONE
+
+    @property
+    def to_fit(self) -> bool:
+        """A ``"motion"`` normalisation without coefficients: :func:`fdi.fit` fits them."""
+        return self.kind is NormalisationKind.MOTION and not (self.velocity or self.acceleration)
 
     def coefficients(self, nv: int) -> tuple[np.ndarray, np.ndarray]:
         """``(c_v, c_a)`` per joint, ``(nv,)`` each.
@@ -118,6 +129,13 @@ class MotionScale:
     """
 
     def __init__(self, spec: NormalisationSpec, nv: int, *, dt: float, kdt: float, batch: int):
+        if spec.to_fit:
+            raise ConfigError(
+                "a motion normalisation without coefficients runs only once fitted: "
+                "fdi.fit(scenario) fits them on the training motions, or give velocity "
+                "and acceleration",
+                key="diagnosis.normalisation.velocity",
+            )
         c_v, c_a = spec.coefficients(nv)
         self._cv2 = np.broadcast_to(c_v**2, (batch, nv)).copy()
         self._ca2 = np.broadcast_to(c_a**2, (batch, nv)).copy()
@@ -141,6 +159,28 @@ class MotionScale:
         # s = sqrt(1 + c_v² v_f² + c_a² a_f²)
         np.sqrt(1.0 + self._cv2 * self._v_f**2 + self._ca2 * self._a_f**2, out=self.scale)
         return self.scale
+
+
+def motion_scale_series(
+    spec: NormalisationSpec, velocities: np.ndarray, *, dt: float, kdt: float
+) -> np.ndarray:
+    """``s(t)`` of :class:`MotionScale` over whole series ``(n, B, nv)`` of measured velocity.
+
+    Stepped as the diagnosis steps it on ``v_h``, the last finite velocity (0 before
+    the first), so that ``r / s`` of a run recorded without the normalisation is the
+    residual the loop records with it.
+    """
+    v = np.asarray(velocities, dtype=float)
+    if v.ndim != 3:
+        raise ConfigError(f"needs velocities (n, B, nv), got shape {v.shape}", key="velocities")
+    n, batch, nv = v.shape
+    scale = MotionScale(spec, nv, dt=dt, kdt=kdt, batch=batch)
+    held = np.zeros((batch, nv))
+    out = np.empty_like(v)
+    for k in range(n):
+        np.copyto(held, v[k], where=np.isfinite(v[k]))
+        out[k] = scale.update(held)
+    return out
 
 
 def fit_normalisation(
@@ -169,7 +209,12 @@ def fit_normalisation(
     from scipy.optimize import nnls
     from scipy.signal import lfilter
 
-    if len(residuals) != len(velocities) or not residuals:
+    if not residuals:
+        raise ConfigError(
+            "needs at least one fault-free run (residual and velocity series), got none",
+            key="residuals",
+        )
+    if len(residuals) != len(velocities):
         raise ConfigError(
             f"needs one velocity series per residual, got {len(residuals)} and {len(velocities)}",
             key="velocities",

@@ -16,6 +16,7 @@ The ``[diagnosis]`` table of a scenario::
     # (fdi.monitor.identification_spec)
     holdout_runs = 8                       # further fault-free runs `fdi calibrate` checks it on
     calibration_check = true               # refuse a saved set fitted for another scenario
+    calibration_motions = "task"           # thresholds on the task's copies or "training" motions
 
     [diagnosis.kalman]
     disturbance_intensity = 1e-3           # (N m)^2/s; "calibrated": fitted on fault-free runs
@@ -34,6 +35,10 @@ The ``[diagnosis]`` table of a scenario::
 
     [diagnosis.rebase]                     # keep watching after an isolated fault
     enabled = false                        # (fdi.monitor.rebase)
+
+    [diagnosis.training]                   # the fault-free motions a fitted normalisation and
+    runs = 4                               # calibration_motions = "training" train on
+                                           # (fdi.monitor.training_spec)
 """
 
 from __future__ import annotations
@@ -52,6 +57,7 @@ from fdi.monitor.adaptation import AdaptationSpec
 from fdi.monitor.identification_spec import IdentificationSpec
 from fdi.monitor.normalise import NormalisationSpec
 from fdi.monitor.rebase import RebaseSpec
+from fdi.monitor.training_spec import CALIBRATION_MOTIONS, TrainingSpec
 from fdi.observers.kalman import KalmanSpec
 from fdi.observers.table import SHIPPED_OBSERVERS, observer_names
 
@@ -239,6 +245,11 @@ class DiagnosisSpec:
         normalisation: Normalisation of the residual by its spread along the motion
             (:mod:`fdi.monitor.normalise`).
         rebase: Re-basing on an isolated persistent fault (:mod:`fdi.monitor.rebase`).
+        calibration_motions: What a fitted calibration's fault-free copies follow:
+            ``"task"``, the scenario's trajectory (``calibration_runs`` copies), or
+            ``"training"``, the training motions (``training.runs`` copies of each).
+        training: The fault-free training motions of a fitted normalisation and of
+            ``calibration_motions = "training"`` (:mod:`fdi.monitor.training_spec`).
     """
 
     enabled: bool | None = None
@@ -263,8 +274,16 @@ class DiagnosisSpec:
     adaptation: AdaptationSpec = field(default_factory=AdaptationSpec)
     normalisation: NormalisationSpec = field(default_factory=NormalisationSpec)
     rebase: RebaseSpec = field(default_factory=RebaseSpec)
+    calibration_motions: str = "task"
+    training: TrainingSpec = field(default_factory=TrainingSpec)
 
     def __post_init__(self) -> None:
+        if self.calibration_motions not in CALIBRATION_MOTIONS:
+            raise ConfigError(
+                f"unknown value {self.calibration_motions!r}; valid: "
+                f"{', '.join(CALIBRATION_MOTIONS)}",
+                key="calibration_motions",
+            )
         for name in ("momentum_gain", "false_alarms_per_hour", "isolation_delay"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):

@@ -57,7 +57,7 @@ FIT_COPY_S = 10.0
 #: Longest fault-free copy a fit tries, s.
 FIT_COPY_MAX_S = 80.0
 #: Diagnosis sections a fingerprint includes only when they differ from their defaults.
-_OPTIONAL_SECTIONS = ("adaptation", "normalisation", "rebase")
+_OPTIONAL_SECTIONS = ("adaptation", "normalisation", "rebase", "training")
 
 
 def fingerprint(scenario: Scenario) -> str:
@@ -95,6 +95,8 @@ def fingerprint_parts(scenario: Scenario) -> dict[str, Any]:
     for name in _OPTIONAL_SECTIONS:  # left out at their defaults: older keys still hold
         if getattr(diag, name) == type(getattr(diag, name))():
             diag_table.pop(name, None)
+    if diag.calibration_motions == "task":
+        diag_table.pop("calibration_motions", None)
     kinds = [detector_entry(name) for name in diag.detector_names]
     parts = {
         "version": __version__,

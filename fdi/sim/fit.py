@@ -8,10 +8,15 @@ this order (each part on fault-free copies of the scenario's physical arm):
    ``"nominal"`` keeps the robot's URDF model (``None``);
 2. the Kalman intensity: ``disturbance_intensity = "calibrated"`` fits it on that
    model (:func:`fdi.sim.calibration_kalman.fit_intensity`), a number is kept;
-3. the detector calibration: the set ``diagnosis.calibration`` names (checked
+3. the motion normalisation: ``[diagnosis.normalisation] kind = "motion"``
+   without coefficients fits them on fault-free runs of the training motions
+   (``[diagnosis.training]``, :mod:`fdi.sim.training`); given ones are kept;
+4. the detector calibration: the set ``diagnosis.calibration`` names (checked
    against the scenario), else a fit on ``diagnosis.calibration_runs`` copies
    whose observers run on that model and intensity
-   (:func:`fdi.sim.calibration.fit_calibration`).
+   (:func:`fdi.sim.calibration.fit_calibration`), or with
+   ``calibration_motions = "training"`` on the union of the training motions' runs
+   (:func:`fdi.sim.training.calibrate_training`).
 
 :class:`Fitter` makes each fit once per :attr:`~fdi.sim.fitted.Fitted.fingerprint`
 in one call (the scenarios of a family share the fit of the first of them) and
@@ -51,6 +56,7 @@ from fdi.sim.holdout import copy_seeds, fault_free_outputs
 from fdi.sim.identification import Identifier
 from fdi.sim.identification import copy_seeds as identification_seeds
 from fdi.sim.prepare import RobotCache, load_model
+from fdi.sim.training import fit_on_training
 
 __all__ = [
     "FitCache",
@@ -176,14 +182,15 @@ class Fitter:
 def fits_anything(scenario: Scenario, record: dict[str, Any] | None = None) -> bool:
     """Whether ``scenario``'s fit fits a part on fault-free copies (else it only reads files).
 
-    That is a diagnosed scenario with ``"identified"``, ``"calibrated"`` or no
-    ``diagnosis.calibration``.
+    That is a diagnosed scenario with ``"identified"``, ``"calibrated"``, a motion
+    normalisation without coefficients, or no ``diagnosis.calibration``.
     """
     diagnosed = fit_record(scenario)["diagnosed"] if record is None else record["diagnosed"]
     spec = scenario.diagnosis
     return bool(diagnosed) and (
         spec.model == MODEL_IDENTIFIED
         or spec.kalman.disturbance_intensity == CALIBRATED
+        or spec.normalisation.to_fit
         or not spec.calibration
     )
 
@@ -321,11 +328,19 @@ def _fit(scenario: Scenario, robots: RobotCache, record: dict[str, Any], fp: str
         intensity_fit = kalman.fit(resolved)
     resolved = kalman(resolved)
     provenance["intensity"] = _intensity_provenance(resolved, intensity_fit)
-    calibration = Calibrator(robots)(resolved)
+    intensity = resolved.diagnosis.kalman.disturbance_intensity
+    if isinstance(intensity, str):  # the fitter leaves no sentinel behind
+        raise RuntimeError(f"unresolved Kalman intensity {intensity!r}")
+    # the training motions: a normalisation left to the fit, thresholds across motions
+    observers = Fitted(fp, record, True, model=model, intensity=intensity)
+    resolved, norm, calibration, trained = fit_on_training(resolved, robots, observers, fp)
+    provenance.update(trained)
+    if calibration is None:
+        calibration = Calibrator(robots)(resolved)
     del identifier
     if spec.calibration:
         provenance["calibration"] = {"source": "file", "path": spec.calibration}
-    else:
+    elif "calibration" not in provenance:
         data = [c.data for c in calibration.detectors.values()]
         provenance["calibration"] = {
             "source": "fitted",
@@ -334,14 +349,12 @@ def _fit(scenario: Scenario, robots: RobotCache, record: dict[str, Any], fp: str
             "copy_s": max((d.n_samples * d.dt for d in data), default=0.0),
             "description": data[0].source if data else "",
         }
-    intensity = resolved.diagnosis.kalman.disturbance_intensity
-    if isinstance(intensity, str):  # the fitter leaves no sentinel behind
-        raise RuntimeError(f"unresolved Kalman intensity {intensity!r}")
     return dataclasses.replace(
         Fitted(fp, record, True, provenance=provenance),
         model=model,
         intensity=intensity,
         calibration=calibration,
+        normalisation=norm,
     )
 
 

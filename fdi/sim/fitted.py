@@ -2,7 +2,8 @@
 
 A :class:`Fitted` holds the observers' model (an identified model, or ``None``
 for the robot's URDF), the Kalman disturbance intensity the observers run with,
-and the detector calibration, with the :func:`fit_record` of the scenario they
+the motion normalisation's fitted coefficients (when the scenario leaves them to
+the fit), and the detector calibration, with the :func:`fit_record` of the scenario they
 were fitted for (every setting the fit depends on, as plain values), its hash
 (:attr:`Fitted.fingerprint`) and the fit's provenance. :func:`fdi.sim.fit.fit`
 makes one; :meth:`Fitted.save` writes it as one JSON file, :func:`load_fitted`
@@ -15,7 +16,10 @@ File layout (JSON, written atomically)::
      "record": {...}, "provenance": {...}, "diagnosed": true,
      "intensity": 0.00154 | [q_1, ..., q_nv] | null,
      "model": {<IdentifiedModel.to_dict()>} | null,
+     "normalisation": {"kind": "motion", "velocity": [...], "acceleration": [...]} | null,
      "calibration": {<CalibrationSet.to_dict()>} | null}
+
+A file without ``normalisation`` reads as ``null``.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ from typing import TYPE_CHECKING, Any
 from fdi._output import write_text
 from fdi.detect.calibration_set import CalibrationSet, first_difference
 from fdi.errors import ConfigError
+from fdi.monitor.normalise import NormalisationSpec
 from fdi.scenario import Scenario
 from fdi.sim.calibration import fingerprint_parts
 from fdi.sim.identification import model_digest
@@ -86,6 +91,10 @@ class Fitted:
             one value or one per joint (the fitted one for ``"calibrated"``, else the
             scenario's number); ``None`` when not diagnosed.
         calibration: The detector calibration; ``None`` when not diagnosed.
+        normalisation: The motion normalisation with its coefficients fitted on the
+            training motions (:mod:`fdi.sim.training`) when the scenario's
+            ``[diagnosis.normalisation]`` leaves them to the fit; else ``None`` (the
+            scenario's own is used).
         provenance: How it was fitted: the scenario's name and seed, the package
             version, and per part its source, the fault-free copies' seeds and
             lengths, and the held-out figures.
@@ -99,6 +108,7 @@ class Fitted:
     model: IdentifiedModel | None = None
     intensity: float | tuple[float, ...] | None = None
     calibration: CalibrationSet | None = None
+    normalisation: NormalisationSpec | None = None
     provenance: Mapping[str, Any] = field(default_factory=dict)
     source: str = ""
 
@@ -142,6 +152,7 @@ class Fitted:
             "provenance": dict(self.provenance),
             "intensity": list(intensity) if isinstance(intensity, tuple) else intensity,
             "model": None if self.model is None else self.model.to_dict(),
+            "normalisation": _normalisation_table(self.normalisation),
             "calibration": None if cal is None else _drop_none(cal.to_dict()),
         }
 
@@ -208,6 +219,7 @@ class Fitted:
             model=model,
             intensity=_intensity(data.get("intensity"), where),
             calibration=calibration,
+            normalisation=_normalisation(data.get("normalisation"), where),
             provenance=dict(data.get("provenance") or {}),
             source=source,
         )
@@ -248,6 +260,34 @@ def _intensity(value: Any, source: str) -> float | tuple[float, ...] | None:
     raise ConfigError(
         f"must be a number or a list of numbers, got {value!r}", key="intensity", source=source
     )
+
+
+def _normalisation_table(spec: NormalisationSpec | None) -> dict[str, Any] | None:
+    """A normalisation as the file's ``normalisation`` table."""
+    if spec is None:
+        return None
+    return {
+        "kind": spec.kind.value,
+        "velocity": list(spec.velocity),
+        "acceleration": list(spec.acceleration),
+    }
+
+
+def _normalisation(value: Any, source: str) -> NormalisationSpec | None:
+    """A file's ``normalisation``: ``None``, or a table of kind, velocity and acceleration."""
+    if value is None:
+        return None
+    keys = {"kind", "velocity", "acceleration"}
+    if not isinstance(value, Mapping) or not set(value) <= keys:
+        raise ConfigError(
+            f"must be a table of {', '.join(sorted(keys))}, got {value!r}",
+            key="normalisation",
+            source=source,
+        )
+    try:
+        return NormalisationSpec(**value)
+    except ConfigError as e:
+        raise ConfigError(e.detail, key=f"normalisation.{e.key}", source=source) from e
 
 
 def _drop_none(value: Any) -> Any:

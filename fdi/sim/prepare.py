@@ -27,6 +27,7 @@ from fdi.detect.calibration_set import CalibrationSet
 from fdi.errors import ConfigError
 from fdi.faults.spec import FaultSpec, FaultType
 from fdi.faults.validate import ResolvedFault, validate_faults
+from fdi.monitor.normalise import NormalisationSpec
 from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL, DiagnosisSpec
 from fdi.robot import Robot
 from fdi.scenario import Injection, RobotOptions, Scenario
@@ -137,12 +138,18 @@ class Prepared:
 
     @property
     def diagnosis(self) -> DiagnosisSpec:
-        """The diagnosis the observers run: the scenario's, with the fitted Kalman intensity."""
+        """The diagnosis the observers run: the scenario's, with the fitted Kalman intensity.
+
+        And with the fitted coefficients of a motion normalisation the scenario leaves
+        to the fit (:attr:`fdi.sim.fitted.Fitted.normalisation`).
+        """
         spec = self.scenario.diagnosis
         fitted = self.fitted
-        if fitted is None or fitted.intensity is None:
+        if fitted is None:
             return spec
-        if spec.kalman.disturbance_intensity == fitted.intensity:
+        if fitted.normalisation is not None and spec.normalisation.to_fit:
+            spec = _with_normalisation(spec, fitted.normalisation)
+        if fitted.intensity is None or spec.kalman.disturbance_intensity == fitted.intensity:
             return spec
         return _with_intensity(spec, fitted.intensity)
 
@@ -152,6 +159,11 @@ def _with_intensity(spec: DiagnosisSpec, q_d: float | tuple[float, ...]) -> Diag
     # one spec per (diagnosis, intensity): a batch's rows then share it (their group key)
     kalman = dataclasses.replace(spec.kalman, disturbance_intensity=q_d)
     return dataclasses.replace(spec, kalman=kalman)
+
+
+@functools.lru_cache(maxsize=64)
+def _with_normalisation(spec: DiagnosisSpec, norm: NormalisationSpec) -> DiagnosisSpec:
+    return dataclasses.replace(spec, normalisation=norm)
 
 
 def disturbance_faults(scenario: Scenario, nv: int) -> tuple[FaultSpec, ...]:
