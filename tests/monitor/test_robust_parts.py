@@ -155,9 +155,11 @@ def test_bad_options_name_their_key(section, value, key):
     assert "stiction" in str(e.value) or "scaled" in str(e.value)
 
 
-def test_motion_normalisation_needs_coefficients_and_rebase_a_delay_past_isolation():
-    with pytest.raises(ConfigError, match="fit_normalisation"):
-        NormalisationSpec("motion")
+def test_motion_normalisation_without_coefficients_runs_only_once_fitted_and_rebase_delay():
+    left = NormalisationSpec("motion")
+    assert left.to_fit and not NormalisationSpec("motion", (1.0,)).to_fit
+    with pytest.raises(ConfigError, match=r"fdi\.fit\(scenario\) fits them"):
+        MotionScale(left, 2, dt=DT, kdt=KDT, batch=1)
     with pytest.raises(ConfigError, match="isolation_delay"):
         DiagnosisSpec(isolation_delay=0.05, rebase=RebaseSpec(enabled=True, delay=0.04))
     with pytest.raises(ConfigError, match="one per joint"):
