@@ -143,8 +143,10 @@ def fitting_copies(plan: CampaignPlan) -> list[FittingCopies]:
     for a ``"calibrated"`` Kalman intensity, ``calibration_runs`` copies of the
     scenario's length; for the detectors (unless a calibration file is given),
     ``calibration_runs`` copies of the scenario's length (a detector short of
-    data retries on longer copies: :func:`fdi.sim.calibration.fitting_durations`).
-    The last two once per controller kind. None without a diagnosis.
+    data retries on longer copies: :func:`fdi.sim.calibration.fitting_durations`),
+    or with ``calibration_motions = "training"`` (and for a motion normalisation
+    left to the fit) ``training.runs`` copies of each training motion. The last
+    ones once per controller kind. None without a diagnosis.
     """
     from fdi.monitor.spec import MODEL_IDENTIFIED
     from fdi.observers.kalman import CALIBRATED
@@ -170,7 +172,13 @@ def fitting_copies(plan: CampaignPlan) -> list[FittingCopies]:
         out.append(
             FittingCopies("kalman intensity", spec.calibration_runs, scenario.n_steps, kinds)
         )
-    if not spec.calibration:
+    training = spec.normalisation.to_fit or (
+        spec.calibration_motions == "training" and not spec.calibration
+    )
+    if training:  # fdi.sim.training: runs copies of each training motion
+        copies = spec.training.runs * len(spec.training.motions)
+        out.append(FittingCopies("training motions", copies, scenario.n_steps, kinds))
+    if not spec.calibration and spec.calibration_motions == "task":
         out.append(FittingCopies("calibration", spec.calibration_runs, scenario.n_steps, kinds))
     return out
 

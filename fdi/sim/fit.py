@@ -56,7 +56,7 @@ from fdi.sim.holdout import copy_seeds, fault_free_outputs
 from fdi.sim.identification import Identifier
 from fdi.sim.identification import copy_seeds as identification_seeds
 from fdi.sim.prepare import RobotCache, load_model
-from fdi.sim.training import fit_on_training
+from fdi.sim.training import fit_on_training, training_fingerprint
 
 __all__ = [
     "FitCache",
@@ -333,7 +333,8 @@ def _fit(scenario: Scenario, robots: RobotCache, record: dict[str, Any], fp: str
         raise RuntimeError(f"unresolved Kalman intensity {intensity!r}")
     # the training motions: a normalisation left to the fit, thresholds across motions
     observers = Fitted(fp, record, True, model=model, intensity=intensity)
-    resolved, norm, calibration, trained = fit_on_training(resolved, robots, observers, fp)
+    seeds_fp = training_fingerprint(record)
+    resolved, norm, calibration, trained = fit_on_training(resolved, robots, observers, seeds_fp)
     provenance.update(trained)
     if calibration is None:
         calibration = Calibrator(robots)(resolved)

@@ -14,9 +14,9 @@ detectors on the union of every motion's runs (``calibration_motions =
 "training"``), their residual normalised as the loop normalises it
 (:func:`fdi.monitor.normalise.motion_scale_series`).
 
-The copies' seeds come from the fit's fingerprint and the motion
-(``SeedSequence([fingerprint, tag, motion index])``), not from the scenario's seed:
-every seed of a scenario gets the same coefficients and thresholds.
+The copies' seeds come from the fit's record (:func:`training_fingerprint`) and
+the motion (``SeedSequence([fingerprint, tag, motion index])``), not from the
+scenario's seed: every seed of a scenario gets the same coefficients and thresholds.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ from fdi.scenario import Scenario, TimingKind
 from fdi.sim.calibration import fingerprint, fitting_durations, sensor_model
 from fdi.sim.calibration_context import calibration_context
 from fdi.sim.execute import run_group
-from fdi.sim.fitted import Fitted
+from fdi.sim.fitted import Fitted, fit_fingerprint
 from fdi.sim.identification import excitation_for, excitation_plan, excitation_spec
 from fdi.sim.plan import PlannedReference, plan_reference
 from fdi.sim.prepare import RobotCache, prepare
@@ -52,6 +52,7 @@ __all__ = [
     "fit_motion_normalisation",
     "pooled",
     "provenance",
+    "training_fingerprint",
     "training_motions",
     "training_outputs",
     "training_seeds",
@@ -100,6 +101,18 @@ class TrainingRuns:
     series: Mapping[str, np.ndarray]
     seeds: tuple[int, ...]
     ok: int
+
+
+def training_fingerprint(record: Mapping[str, Any]) -> str:
+    """The hash the training copies' seeds come from.
+
+    The fit's record without ``diagnosis.calibration_motions``: a calibration on the
+    task or on the training motions gets the same training runs and normalisation.
+    """
+    diag = {
+        k: v for k, v in dict(record.get("diagnosis", {})).items() if k != "calibration_motions"
+    }
+    return fit_fingerprint({**record, "diagnosis": diag})
 
 
 def training_seeds(fp: str, motion: str, runs: int) -> np.ndarray:
@@ -302,9 +315,7 @@ def pooled(runs: list[TrainingRuns], spec: DiagnosisSpec, dt: float) -> dict[str
     norm = spec.normalisation
     if norm.active:  # r <- r / s(t), as the loop normalises it
         kdt = spec.momentum_gain * dt
-        out["residual"] = out["residual"] / motion_scale_series(
-            norm, out["v_meas"], dt=dt, kdt=kdt
-        )
+        out["residual"] = out["residual"] / motion_scale_series(norm, out["v_meas"], dt=dt, kdt=kdt)
     return out
 
 
@@ -328,8 +339,8 @@ def calibrate_training(
     nominal = robots(scenario.robot, options=scenario.robot_options)
     error: ShortDataError | None = None
     for i, length in enumerate(fitting_durations(scenario)):
-        runs = first if i == 0 else training_outputs(
-            scenario, robots, observers, fp, duration=length
+        runs = (
+            first if i == 0 else training_outputs(scenario, robots, observers, fp, duration=length)
         )
         what = ", ".join(f"{tr.ok} of {tr.motion.name}" for tr in runs)
         source = f"fault-free training runs of {scenario.name} ({what}; {length:g} s each)"
