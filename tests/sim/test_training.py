@@ -20,9 +20,16 @@ from fdi.monitor.spec import DiagnosisSpec
 from fdi.monitor.training_spec import TRAINING_MOTIONS, TrainingSpec
 from fdi.monitor.wiring import calibrate_series
 from fdi.scenario import TimingKind
-from fdi.sim.fitted import Fitted, load_fitted
+from fdi.sim.fitted import Fitted, fit_fingerprint, fit_record, load_fitted
 from fdi.sim.prepare import RobotCache
-from fdi.sim.training import TrainingMotion, TrainingRuns, pooled, training_motions
+from fdi.sim.training import (
+    TrainingMotion,
+    TrainingRuns,
+    pooled,
+    training_fingerprint,
+    training_motions,
+    training_seeds,
+)
 
 DT, KDT = 1e-3, 0.1
 
@@ -201,3 +208,19 @@ def test_fit_on_training_motions_round_trips_and_runs(tmp_path):
     # the seed is not in the training copies' seeds: another seed, the same coefficients
     other = fdi.fit(s.replace(seed=s.seed + 1), cache=False)
     assert other.normalisation == norm
+
+
+def test_training_seeds_follow_the_record_but_not_calibration_motions_or_seed():
+    s = fdi.Scenario.load("arm2dof-nominal")
+    on = dataclasses.replace(s.diagnosis, normalisation=NormalisationSpec("motion"))
+    task = fit_record(s.replace(diagnosis=on))
+    train = fit_record(s.replace(diagnosis=dataclasses.replace(on, calibration_motions="training")))
+    assert fit_fingerprint(task) != fit_fingerprint(train)  # two fits ...
+    assert training_fingerprint(task) == training_fingerprint(train)  # ... on the same runs
+    assert training_fingerprint(fit_record(s.replace(seed=99, diagnosis=on))) == (
+        training_fingerprint(task)
+    )
+    other = fit_record(s.replace(diagnosis=dataclasses.replace(on, momentum_gain=50.0)))
+    assert training_fingerprint(other) != training_fingerprint(task)
+    a, b = training_seeds("00ff", "task", 3), training_seeds("00ff", "speed", 3)
+    assert len(set(a) | set(b)) == 6
