@@ -172,13 +172,12 @@ def fitting_copies(plan: CampaignPlan) -> list[FittingCopies]:
         out.append(
             FittingCopies("kalman intensity", spec.calibration_runs, scenario.n_steps, kinds)
         )
-    training = spec.normalisation.to_fit or (
-        spec.calibration_motions == "training" and not spec.calibration
-    )
+    on_training = spec.calibrates_on_training and not spec.calibration
+    training = spec.normalisation.to_fit or on_training
     if training:  # fdi.sim.training: runs copies of each training motion
         copies = spec.training.runs * len(spec.training.motions)
         out.append(FittingCopies("training motions", copies, scenario.n_steps, kinds))
-    if not spec.calibration and spec.calibration_motions == "task":
+    if not spec.calibration and not on_training:
         out.append(FittingCopies("calibration", spec.calibration_runs, scenario.n_steps, kinds))
     return out
 

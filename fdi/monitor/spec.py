@@ -16,7 +16,7 @@ The ``[diagnosis]`` table of a scenario::
     # (fdi.monitor.identification_spec)
     holdout_runs = 8                       # further fault-free runs `fdi calibrate` checks it on
     calibration_check = true               # refuse a saved set fitted for another scenario
-    calibration_motions = "task"           # thresholds on the task's copies or "training" motions
+    calibration_motions = "auto"           # thresholds on the "task" or "training" motions
 
     [diagnosis.kalman]
     disturbance_intensity = 1e-3           # (N m)^2/s; "calibrated": fitted on fault-free runs
@@ -247,7 +247,9 @@ class DiagnosisSpec:
         rebase: Re-basing on an isolated persistent fault (:mod:`fdi.monitor.rebase`).
         calibration_motions: What a fitted calibration's fault-free copies follow:
             ``"task"``, the scenario's trajectory (``calibration_runs`` copies), or
-            ``"training"``, the training motions (``training.runs`` copies of each).
+            ``"training"``, the training motions (``training.runs`` copies of each);
+            ``"auto"``: ``"training"`` with a normalisation left to the fit (whose
+            training runs then serve both), else ``"task"`` (:attr:`calibrates_on_training`).
         training: The fault-free training motions of a fitted normalisation and of
             ``calibration_motions = "training"`` (:mod:`fdi.monitor.training_spec`).
     """
@@ -274,7 +276,7 @@ class DiagnosisSpec:
     adaptation: AdaptationSpec = field(default_factory=AdaptationSpec)
     normalisation: NormalisationSpec = field(default_factory=NormalisationSpec)
     rebase: RebaseSpec = field(default_factory=RebaseSpec)
-    calibration_motions: str = "task"
+    calibration_motions: str = "auto"
     training: TrainingSpec = field(default_factory=TrainingSpec)
 
     def __post_init__(self) -> None:
@@ -338,6 +340,13 @@ class DiagnosisSpec:
                 f"estimated after it is isolated), got {self.rebase.delay}",
                 key="rebase.delay",
             )
+
+    @property
+    def calibrates_on_training(self) -> bool:
+        """Whether a fitted calibration runs on the training motions (``calibration_motions``)."""
+        if self.calibration_motions == "auto":
+            return self.normalisation.to_fit
+        return self.calibration_motions == "training"
 
     @property
     def detector_names(self) -> tuple[str, ...]:

@@ -3,7 +3,7 @@
 ::
 
     [diagnosis]
-    calibration_motions = "task"     # thresholds on the task ("task") or the training motions
+    calibration_motions = "auto"     # thresholds on "task", "training" or "auto" (see below)
 
     [diagnosis.training]
     motions = ["task", "speed", "rest_to_rest", "excitation"]
@@ -14,7 +14,9 @@ A motion normalisation whose coefficients are not given
 (``[diagnosis.normalisation] kind = "motion"`` without ``velocity`` and
 ``acceleration``) is fitted on fault-free runs of these motions, and with
 ``calibration_motions = "training"`` the detector thresholds are calibrated on
-the same runs (:mod:`fdi.sim.training`). Each motion is derived from the
+the same runs (:mod:`fdi.sim.training`); ``"auto"`` (the default) is
+``"training"`` when the fit runs the training motions anyway (a normalisation
+left to it) and ``"task"`` otherwise. Each motion is derived from the
 scenario, for any arm:
 
 - ``task``: the scenario's own trajectory;
@@ -39,8 +41,9 @@ __all__ = ["CALIBRATION_MOTIONS", "TRAINING_MOTIONS", "TrainingSpec"]
 
 #: The training motions a scenario derives, by name (see the module docstring).
 TRAINING_MOTIONS = ("task", "speed", "rest_to_rest", "excitation")
-#: Values of ``diagnosis.calibration_motions``: the task's copies, or the training motions'.
-CALIBRATION_MOTIONS = ("task", "training")
+#: Values of ``diagnosis.calibration_motions``: ``"auto"``, the task's copies, or the training
+#: motions' (``"auto"``: the training motions when the fit runs them for a normalisation).
+CALIBRATION_MOTIONS = ("auto", "task", "training")
 
 
 @validated
@@ -71,9 +74,7 @@ class TrainingSpec:
                     key=f"motions[{i}]",
                 )
         if len(set(self.motions)) != len(self.motions):
-            raise ConfigError(
-                f"lists a motion twice: {list(self.motions)}", key="motions"
-            )
+            raise ConfigError(f"lists a motion twice: {list(self.motions)}", key="motions")
         if self.runs < 1:
             raise ConfigError(
                 f"must be an integer >= 1 (fault-free runs per motion), got {self.runs}",

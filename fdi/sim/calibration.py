@@ -95,7 +95,7 @@ def fingerprint_parts(scenario: Scenario) -> dict[str, Any]:
     for name in _OPTIONAL_SECTIONS:  # left out at their defaults: older keys still hold
         if getattr(diag, name) == type(getattr(diag, name))():
             diag_table.pop(name, None)
-    if diag.calibration_motions == "task":
+    if diag.calibration_motions == "auto":
         diag_table.pop("calibration_motions", None)
     kinds = [detector_entry(name) for name in diag.detector_names]
     parts = {

@@ -402,7 +402,7 @@ def fit_on_training(
         saved set) or ``None``; and the provenance of both.
     """
     spec = scenario.diagnosis
-    on_training = spec.calibration_motions == "training" and not spec.calibration
+    on_training = spec.calibrates_on_training and not spec.calibration
     if not (spec.normalisation.to_fit or on_training):
         return scenario, None, None, {}
     runs = training_outputs(scenario, robots, observers, fp)

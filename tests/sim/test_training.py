@@ -213,10 +213,13 @@ def test_fit_on_training_motions_round_trips_and_runs(tmp_path):
 def test_training_seeds_follow_the_record_but_not_calibration_motions_or_seed():
     s = fdi.Scenario.load("arm2dof-nominal")
     on = dataclasses.replace(s.diagnosis, normalisation=NormalisationSpec("motion"))
-    task = fit_record(s.replace(diagnosis=on))
+    task = fit_record(s.replace(diagnosis=dataclasses.replace(on, calibration_motions="task")))
     train = fit_record(s.replace(diagnosis=dataclasses.replace(on, calibration_motions="training")))
     assert fit_fingerprint(task) != fit_fingerprint(train)  # two fits ...
     assert training_fingerprint(task) == training_fingerprint(train)  # ... on the same runs
+    assert on.calibrates_on_training  # "auto" with a normalisation left to the fit
+    assert not dataclasses.replace(on, calibration_motions="task").calibrates_on_training
+    assert not DiagnosisSpec().calibrates_on_training
     assert training_fingerprint(fit_record(s.replace(seed=99, diagnosis=on))) == (
         training_fingerprint(task)
     )
