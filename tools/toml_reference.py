@@ -229,6 +229,7 @@ def scenario_sections() -> Iterator[str]:
     from fdi.monitor.normalise import NormalisationSpec
     from fdi.monitor.rebase import RebaseSpec
     from fdi.monitor.spec import DiagnosisSpec, ToleranceSpec
+    from fdi.monitor.training_spec import TrainingSpec
     from fdi.observers.kalman import KalmanSpec
     from fdi.scenario import (
         DisturbanceSpec,
@@ -282,6 +283,12 @@ def scenario_sections() -> Iterator[str]:
     yield _section("`[diagnosis.adaptation]`", AdaptationSpec, "")
     yield _section("`[diagnosis.normalisation]`", NormalisationSpec, "")
     yield _section("`[diagnosis.rebase]`", RebaseSpec, "")
+    yield _section(
+        "`[diagnosis.training]`",
+        TrainingSpec,
+        "The fault-free motions a fitted normalisation and a calibration on training "
+        "motions run on (see [training motions](fit.md#training-motions)).",
+    )
 
 
 def detector_sections() -> Iterator[str]:
