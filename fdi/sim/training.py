@@ -106,13 +106,16 @@ class TrainingRuns:
 def training_fingerprint(record: Mapping[str, Any]) -> str:
     """The hash the training copies' seeds come from.
 
-    The fit's record without ``diagnosis.calibration_motions``: a calibration on the
-    task or on the training motions gets the same training runs and normalisation.
+    The fit's record without ``diagnosis.calibration_motions`` and a saved
+    calibration's content: a calibration on the task or on the training motions, and
+    a scenario naming the set either fitted, get the same training runs and so the
+    same normalisation (which a saved set is checked against).
     """
     diag = {
         k: v for k, v in dict(record.get("diagnosis", {})).items() if k != "calibration_motions"
     }
-    return fit_fingerprint({**record, "diagnosis": diag})
+    rest = {k: v for k, v in record.items() if k != "calibration_file"}
+    return fit_fingerprint({**rest, "diagnosis": diag})
 
 
 def training_seeds(fp: str, motion: str, runs: int) -> np.ndarray:

@@ -210,7 +210,7 @@ def test_fit_on_training_motions_round_trips_and_runs(tmp_path):
     assert other.normalisation == norm
 
 
-def test_training_seeds_follow_the_record_but_not_calibration_motions_or_seed():
+def test_training_seeds_follow_the_record_but_not_calibration_motions_or_seed(tmp_path):
     s = fdi.Scenario.load("arm2dof-nominal")
     on = dataclasses.replace(s.diagnosis, normalisation=NormalisationSpec("motion"))
     task = fit_record(s.replace(diagnosis=dataclasses.replace(on, calibration_motions="task")))
@@ -223,6 +223,10 @@ def test_training_seeds_follow_the_record_but_not_calibration_motions_or_seed():
     assert training_fingerprint(fit_record(s.replace(seed=99, diagnosis=on))) == (
         training_fingerprint(task)
     )
+    saved = tmp_path / "calibration.toml"
+    saved.write_text("# a saved set\n")
+    named = fit_record(s.replace(diagnosis=dataclasses.replace(on, calibration=str(saved))))
+    assert "calibration_file" in named and training_fingerprint(named) == training_fingerprint(task)
     other = fit_record(s.replace(diagnosis=dataclasses.replace(on, momentum_gain=50.0)))
     assert training_fingerprint(other) != training_fingerprint(task)
     a, b = training_seeds("00ff", "task", 3), training_seeds("00ff", "speed", 3)
