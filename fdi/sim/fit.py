@@ -15,7 +15,8 @@ this order (each part on fault-free copies of the scenario's physical arm):
    against the scenario), else a fit on ``diagnosis.calibration_runs`` copies
    whose observers run on that model and intensity
    (:func:`fdi.sim.calibration.fit_calibration`), or with
-   ``calibration_motions = "training"`` on the union of the training motions' runs
+   ``calibration_motions = "training"`` (``"auto"``, the default, when the
+   normalisation is left to the fit) on the union of the training motions' runs
    (:func:`fdi.sim.training.calibrate_training`).
 
 :class:`Fitter` makes each fit once per :attr:`~fdi.sim.fitted.Fitted.fingerprint`
