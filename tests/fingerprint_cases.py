@@ -55,7 +55,7 @@ def cases() -> dict[str, list[fdi.Scenario]]:
         nominal.diagnosis,
         tolerance=dataclasses.replace(nominal.diagnosis.tolerance, adapt=True, compensate=True),
     )
-    ur5 = fdi.Scenario.load("ur5-nominal").ideal().replace(duration=1.0)
+    ur5 = fdi.Scenario.load("ur5-nominal").ideal().replace(duration=2.0)
     shipped = fdi.Scenario.load("arm2dof-nominal").replace(duration=2.0)
     true_arm = shipped.replace(diagnosis=dataclasses.replace(shipped.diagnosis, enabled=False))
     return {
@@ -66,7 +66,7 @@ def cases() -> dict[str, list[fdi.Scenario]]:
             nominal.replace(name="a-free", seed=9),
         ],
         "arm2dof-tolerance": [nominal.replace(name="a-tol", faults=external, diagnosis=tol)],
-        "ur5": [ur5.replace(faults=(fdi.parse_fault("actuator_bias:joint=3,t=0.5,size=5"),))],
+        "ur5": [ur5.replace(faults=(fdi.parse_fault("actuator_bias:joint=3,t=1.5,size=5"),))],
         "arm2dof-true-arm": [
             true_arm.replace(name="t-free", seed=4),
             true_arm.replace(name="t-faults", faults=faults),
