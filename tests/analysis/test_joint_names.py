@@ -23,7 +23,10 @@ from fdi.faults import FaultClass, parse_fault, validate_faults
 from fdi.records import NO_JOINT, joint_label
 
 NAMES = ("shoulder", "elbow")
-BASE = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=1.0)
+_NOMINAL = fdi.Scenario.load("arm2dof-nominal").ideal()
+# 1 s runs with faults at 0.5 s: the plain residual, since the shipped adaptation's
+# detectors start watching only after its 1 s settle
+BASE = _NOMINAL.replace(duration=1.0, diagnosis=_NOMINAL.diagnosis.plain())
 DT = 1e-3
 
 
