@@ -242,15 +242,16 @@ def test_derived_sensing_scales_with_effort_and_turns_the_diagnosis_on() -> None
 
 @pytest.mark.slow
 def test_fdi_run_robot_runs_without_a_scenario_file(tmp_path: Path, capsys) -> None:
-    args = ["run", "--robot", "arm2dof", "--duration", "1", "--no-figures", "--no-compare"]
-    fault = ["--fault", "actuator_bias:joint=2,t=0.5,size=3"]
+    # 2 s with the bias at 1.5 s: the derived adaptation's detectors watch after 1 s
+    args = ["run", "--robot", "arm2dof", "--duration", "2", "--no-figures", "--no-compare"]
+    fault = ["--fault", "actuator_bias:joint=2,t=1.5,size=3"]
     assert main([*args, *fault, "--out", str(tmp_path), "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
     ((name, run),) = result["runs"].items()
     assert name == "arm2dof-derived-fuzzy_pid" and run["status"] == "ok"
     # the derived scenario is diagnosed: its detectors find the 3 N·m bias
     detections = [e for e in result["events"][name] if e["kind"] == "detection"]
-    assert detections and 0.5 <= detections[0]["time"] <= 0.7
+    assert detections and 1.5 <= detections[0]["time"] <= 1.7
     assert main(["run", "arm2dof-nominal", "--robot", "arm2dof"]) == 2
     assert "not both or neither" in capsys.readouterr().err
 

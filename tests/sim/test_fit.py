@@ -30,7 +30,8 @@ def _scenario() -> fdi.Scenario:
     learns), ``"calibrated"`` for the Kalman intensity, and the detectors fitted.
     """
     s = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=1.0)
-    spec = s.diagnosis
+    # 1 s runs: the plain residual (the shipped adaptation watches only after 1 s)
+    spec = s.diagnosis.plain()
     return s.replace(
         name="fit-test",
         plant=dataclasses.replace(s.plant, payload_kg=0.5),

@@ -10,12 +10,14 @@ import pytest
 import fdi
 from fdi._config import from_dict, to_dict
 from fdi.errors import ConfigError, FdiError
+from fdi.monitor.adaptation import AdaptationSpec
 from fdi.monitor.normalise import (
     NormalisationKind,
     NormalisationSpec,
     fit_normalisation,
     motion_scale_series,
 )
+from fdi.monitor.rebase import RebaseSpec
 from fdi.monitor.spec import DiagnosisSpec
 from fdi.monitor.training_spec import TRAINING_MOTIONS, TrainingSpec
 from fdi.monitor.wiring import calibrate_series
@@ -183,6 +185,10 @@ def test_fit_on_training_motions_round_trips_and_runs(tmp_path):
     spec = dataclasses.replace(
         s.diagnosis,
         model="nominal",
+        # the normalisation alone: the adaptation's hold follows the alarms, which differ
+        # between copies run before and after the coefficients are known
+        adaptation=AdaptationSpec(),
+        rebase=RebaseSpec(),
         normalisation=NormalisationSpec("motion"),
         calibration_motions="training",
         training=TrainingSpec(motions=("task", "rest_to_rest"), runs=2),
