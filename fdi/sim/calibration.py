@@ -22,8 +22,11 @@ import dataclasses
 import hashlib
 import json
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from fdi._config import to_dict
 from fdi._version import __version__
@@ -32,6 +35,7 @@ from fdi.detect.registry import DETECTORS
 from fdi.errors import ConfigError, ShortDataError
 from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL
 from fdi.monitor.wiring import calibrate_series
+from fdi.robot import Robot
 from fdi.scenario import Scenario
 from fdi.sim.calibration_context import calibration_context
 from fdi.sim.holdout import fault_free_outputs
@@ -194,6 +198,33 @@ def sensor_model(scenario: Scenario) -> dict[str, float]:
     }
 
 
+def calibrate_copies(
+    scenario: Scenario, nominal: Robot, series: Mapping[str, np.ndarray], source: str
+) -> CalibrationSet:
+    """Fit ``scenario``'s detectors on the outputs of its fault-free copies, with its context.
+
+    Args:
+        scenario: The scenario whose ``[diagnosis]`` is calibrated.
+        nominal: Its nominal robot (name, joint names, nv).
+        series: The copies' outputs, as :func:`fdi.monitor.wiring.calibrate_series` takes.
+        source: What the copies were, recorded in the set.
+
+    Raises:
+        ShortDataError: If a detector finds too little data in ``series``.
+    """
+    cal = calibrate_series(
+        scenario.diagnosis,
+        series,
+        dt=scenario.dt,
+        robot=nominal.name,
+        joint_names=tuple(nominal.joint_names),
+        fingerprint=fingerprint(scenario),
+        source=source,
+        sensors=sensor_model(scenario),
+    )
+    return dataclasses.replace(cal, context=calibration_context(scenario, nominal.nv))
+
+
 def fit_calibration(scenario: Scenario, robots: RobotCache) -> CalibrationSet:
     """Fit ``scenario``'s detectors on ``diagnosis.calibration_runs`` fault-free copies of it.
 
@@ -209,20 +240,9 @@ def fit_calibration(scenario: Scenario, robots: RobotCache) -> CalibrationSet:
             scenario, robots, spec.calibration_runs, duration=length
         )
         try:
-            cal = calibrate_series(
-                spec,
-                series,
-                dt=scenario.dt,
-                robot=nominal.name,
-                joint_names=tuple(nominal.joint_names),
-                fingerprint=fingerprint(scenario),
-                source=source,
-                sensors=sensor_model(scenario),
-            )
+            return calibrate_copies(scenario, nominal, series, source)
         except ShortDataError as e:
             error = e
-            continue
-        return dataclasses.replace(cal, context=calibration_context(scenario, nominal.nv))
     raise ShortDataError(
         f"{error.detail} (on copies of up to {length:g} s each)", key=error.key, source=error.source
     ) from error

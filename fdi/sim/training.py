@@ -33,10 +33,9 @@ from fdi.errors import ConfigError, ShortDataError
 from fdi.monitor.normalise import NormalisationSpec, fit_normalisation, motion_scale_series
 from fdi.monitor.spec import DiagnosisSpec
 from fdi.monitor.training_spec import TRAINING_MOTIONS
-from fdi.monitor.wiring import calibrate_series, warmup_steps
+from fdi.monitor.wiring import warmup_steps
 from fdi.scenario import Scenario
-from fdi.sim.calibration import fingerprint, fitting_durations, sensor_model
-from fdi.sim.calibration_context import calibration_context
+from fdi.sim.calibration import calibrate_copies, fitting_durations
 from fdi.sim.execute import run_group
 from fdi.sim.fitted import Fitted, fit_fingerprint
 from fdi.sim.prepare import RobotCache, prepare
@@ -224,21 +223,11 @@ def calibrate_training(
         what = ", ".join(f"{tr.ok} of {tr.motion.name}" for tr in runs)
         source = f"fault-free training runs of {scenario.name} ({what}; {length:g} s each)"
         try:
-            cal = calibrate_series(
-                spec,
-                pooled(runs, spec, scenario.dt),
-                dt=scenario.dt,
-                robot=nominal.name,
-                joint_names=tuple(nominal.joint_names),
-                fingerprint=fingerprint(scenario),
-                source=source,
-                sensors=sensor_model(scenario),
-            )
+            return calibrate_copies(
+                scenario, nominal, pooled(runs, spec, scenario.dt), source
+            ), runs
         except ShortDataError as e:
             error = e
-            continue
-        context = calibration_context(scenario, nominal.nv)
-        return dataclasses.replace(cal, context=context), runs
     if error is None:  # fitting_durations is never empty
         raise RuntimeError("no fitting duration")
     raise ShortDataError(
