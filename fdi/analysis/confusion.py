@@ -18,7 +18,7 @@ from fdi.records import NO_JOINT, Run, joint_label
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["NON_ISOLABLE_CLASSES", "confusion", "sort_confusion"]
+__all__ = ["NON_ISOLABLE_CLASSES", "confusion", "same_group", "sort_confusion"]
 
 #: Fault classes the residuals cannot tell apart (:mod:`fdi.isolate.signatures`): an
 #: actuator bias and an external step on one joint are the same torque; a collision
@@ -27,6 +27,22 @@ NON_ISOLABLE_CLASSES: tuple[frozenset[str], ...] = (
     frozenset({"actuator", "external"}),
     frozenset({"external", "model_change"}),
 )
+
+
+def same_group(true: str, isolated: str | None) -> bool:
+    """Whether an isolated class counts as right: the true class, or one of its pair.
+
+    Grouped scoring: the pairs of :data:`NON_ISOLABLE_CLASSES` count as one group, so
+    an actuator fault isolated as external (or the reverse) is right and a sensor
+    fault isolated as actuator is wrong; ``None`` (not isolated) is wrong.
+
+    Args:
+        true: The injected fault's class value.
+        isolated: The isolated class value, or ``None``.
+    """
+    if isolated is None:
+        return False
+    return isolated == true or frozenset({true, isolated}) in NON_ISOLABLE_CLASSES
 
 
 def confusion(runs: Iterable[Run], axis: str = "class") -> pd.DataFrame:

@@ -72,12 +72,12 @@ excluded windows ∩ [0, T)|`` and ``rate_per_hour = count / fault_free_s * 3600
 
 Isolations (any object or mapping with ``time`` s, ``joint`` from 1 or 0/None,
 or a URDF name or ``"none"``, and ``fault_class``, a :class:`~fdi.faults.FaultClass`
-or its value, and optionally ``confidence``) are matched to detected faults in the order of their
-confirming detections: each fault takes the first isolation not yet taken with
-``t_det <= time < ta + settle_margin``. ``joint_correct`` compares the isolated
-joint with the fault's joint (``None`` when the fault has no single joint, as
-for a payload, or when the fault was not isolated); ``class_correct`` compares
-classes (``None`` when not isolated).
+or its value, and optionally ``confidence``, ``low_confidence`` and ``margin``) are matched to
+detected faults in the order of their confirming detections: each fault takes the
+first isolation not yet taken with ``t_det <= time < ta + settle_margin``.
+``joint_correct`` compares the isolated joint with the fault's joint (``None``
+when the fault has no single joint, as for a payload, or when the fault was not
+isolated); ``class_correct`` compares classes (``None`` when not isolated).
 
 Joints. Every joint the result names (a fault's ``joint``, its ``detection_joint``
 and ``isolated_joint``, the false alarms' ``joints``) is the joint's URDF name from
@@ -189,7 +189,8 @@ def diagnosis_metrics(
         of its release window's margin, ``None`` without one),
         ``detected``, ``in_time``, ``delay``, ``detection_time``, ``detection_joint``,
         ``detector``, ``n_detections``, ``n_late``, ``late_time``,
-        ``isolated_joint``, ``isolated_class``, ``confidence``, ``joint_correct``,
+        ``isolated_joint``, ``isolated_class``, ``confidence``, ``low_confidence`` (the
+        isolation's flag, :mod:`fdi.isolate.confidence`), ``margin``, ``joint_correct``,
         ``class_correct``, ``blind_s``, ``blind_share``, ``rmse_before_m``,
         ``rmse_after_m``. ``false_alarms``: ``count``, ``times``, ``joints``,
         ``detectors``, ``fault_free_s``, ``rate_per_hour``. ``late_alarms``:
@@ -327,6 +328,8 @@ def diagnosis_metrics(
             "isolated_joint": NO_JOINT if iso is None else name(iso[0]),
             "isolated_class": None if iso is None else iso[1],
             "confidence": None if iso is None else iso[2],
+            "low_confidence": None if iso is None else iso[4],
+            "margin": None if iso is None else iso[5],
             "joint_correct": None if iso is None or joint is None else iso[0] == joint,
             "class_correct": None if iso is None else iso[1] == fclass,
         }
@@ -418,25 +421,28 @@ def _match_isolations(
     confirm: Sequence[DetectionEvent | None],
     upper: Sequence[float],
     names: Sequence[str],
-) -> list[tuple[int | None, str, float | None, float] | None]:
-    """Per fault, (joint from 1, class, confidence, time) of its isolation, or ``None``."""
+) -> list[tuple[int | None, str, float | None, float, bool, float | None] | None]:
+    """Per fault, (joint from 1, class, confidence, time, low confidence, margin)."""
     items = sorted(
         (_isolation(x, i, names) for i, x in enumerate(isolations)), key=lambda item: item[0]
     )
     taken = [False] * len(items)
-    out: list[tuple[int | None, str, float | None, float] | None] = [None] * len(confirm)
+    out: list[tuple[int | None, str, float | None, float, bool, float | None] | None]
+    out = [None] * len(confirm)
     order = sorted((float(d.time), i) for i, d in enumerate(confirm) if d is not None)
     for t_det, i in order:
-        for k, (time, joint, fclass, conf) in enumerate(items):
+        for k, (time, joint, fclass, conf, low, gap) in enumerate(items):
             if not taken[k] and t_det - _EPS <= time < upper[i] - _EPS:
                 taken[k] = True
-                out[i] = (joint, fclass, conf, time)
+                out[i] = (joint, fclass, conf, time, low, gap)
                 break
     return out
 
 
-def _isolation(x: Any, i: int, names: Sequence[str]) -> tuple[float, int | None, str, float | None]:
-    """(time, joint from 1 or ``None``, class value, confidence) of one isolation result."""
+def _isolation(
+    x: Any, i: int, names: Sequence[str]
+) -> tuple[float, int | None, str, float | None, bool, float | None]:
+    """(time, joint from 1 or ``None``, class, confidence, low confidence, margin) of one."""
 
     def get(name: str) -> Any:
         return x.get(name) if isinstance(x, Mapping) else getattr(x, name, None)
@@ -452,7 +458,8 @@ def _isolation(x: Any, i: int, names: Sequence[str]) -> tuple[float, int | None,
             key=f"isolations[{i}].fault_class",
         ) from e
     j = _joint_number(joint, names, f"isolations[{i}].joint")
-    return float(time), j or None, value, _num(conf)
+    low = bool(get("low_confidence") or False)
+    return float(time), j or None, value, _num(conf), low, _num(get("margin"))
 
 
 def _joint_number(joint: Any, names: Sequence[str], key: str) -> int:

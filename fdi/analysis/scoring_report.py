@@ -19,6 +19,7 @@ _COLUMNS = (
     ("delay_ms", "delay ms"),
     ("detector", "by"),
     ("isolated", "isolated as"),
+    ("confidence", "confidence"),
     ("right", "right"),
     ("late", "late alarms"),
     ("blind_s", "blind s"),
@@ -41,7 +42,9 @@ def diagnosis_rows(runs: Mapping[str, Any]) -> list[dict[str, Any]]:
     of no single joint), ``onset_s``, ``detected``, ``delay_ms``, ``detector``,
     ``isolated`` (``"<class> <joint>"``, ``"<class>"`` for no single joint; ``"not
     isolated"`` for a detected fault the isolator named nothing for, ``"n/a"`` for
-    an undetected one), ``right`` (joint and class right, ``"n/a"`` when not
+    an undetected one), ``confidence`` (the class's score, ``"low 0.31"`` when the
+    isolation was low confidence, :mod:`fdi.isolate.confidence`; ``"-"`` when not
+    isolated), ``right`` (joint and class right, ``"n/a"`` when not
     isolated), ``late`` (alarms after the fault's end, not detections), ``in_time``
     (detected within the deadline, :data:`~fdi.analysis.scoring.DEADLINE_S`),
     ``blind_s`` (time in alarm from its onset to the re-base after it, s), and
@@ -56,6 +59,9 @@ def diagnosis_rows(runs: Mapping[str, Any]) -> list[dict[str, Any]]:
             if e.get("isolated_class") is not None:
                 j = _joint(run, e.get("isolated_joint"))
                 iso = f"{e['isolated_class']} {j}" if j != NO_JOINT else str(e["isolated_class"])
+            conf = "-"
+            if e.get("isolated_class") is not None and e.get("confidence") is not None:
+                conf = ("low " if e.get("low_confidence") else "") + f"{e['confidence']:.2f}"
             right = "n/a"
             if e.get("class_correct") is not None:
                 jc = e.get("joint_correct")
@@ -72,6 +78,7 @@ def diagnosis_rows(runs: Mapping[str, Any]) -> list[dict[str, Any]]:
                     "delay_ms": "-" if delay is None else f"{1000.0 * delay:.0f}",
                     "detector": e.get("detector") or "-",
                     "isolated": iso,
+                    "confidence": conf,
                     "right": right,
                     "late": e.get("n_late", 0),
                     "blind_s": "-" if e.get("blind_s") is None else f"{e['blind_s']:.3g}",

@@ -30,7 +30,10 @@ actuator map of the command, which fits to the noise.
 with ``squash(x) = x² / (1 + x²)`` and the sharper ``squash4(x) = x⁴ / (1 + x⁴)`` for
 the inconsistency, a maximum over the window (about 3 sigma on a healthy one). The
 class is the best score (actuator and external within ``tie_margin`` of each other
-go to :attr:`IsolatorConfig.constant_torque_class`); the confidence is its score.
+go to :attr:`IsolatorConfig.constant_torque_class`); the confidence is its score
+and the margin its lead over its nearest rival class (actuator and external are
+not rivals: :mod:`fdi.isolate.confidence`); below :attr:`IsolatorConfig.min_margin`
+the isolation is low confidence.
 The joint (from 1) is the one with the largest inconsistency for a sensor fault,
 the one carrying the residual for a one-joint torque, the outermost joint with a
 significant residual for a collision (the contact link's parent joint), and 0 for
@@ -48,6 +51,7 @@ import numpy as np
 from fdi._fields import validated
 from fdi.errors import ConfigError
 from fdi.faults.spec import FaultClass
+from fdi.isolate.confidence import MIN_MARGIN, margin
 from fdi.isolate.signatures import (
     force_fit,
     inconsistency,
@@ -86,6 +90,9 @@ class IsolatorConfig:
         tie_margin: Scores within this of the best count as tied.
         constant_torque_class: The class a constant one-joint torque (actuator bias or
             external step, indistinguishable) is given.
+        min_margin: Margin of the best class over its nearest rival
+            (:func:`fdi.isolate.confidence.margin`) below which the isolation is
+            reported as low confidence, in [0, 1].
     """
 
     z_sensor: float = 8.0
@@ -98,6 +105,7 @@ class IsolatorConfig:
     z_quiet: float = 3.0
     tie_margin: float = 0.05
     constant_torque_class: FaultClass = FaultClass.ACTUATOR
+    min_margin: float = MIN_MARGIN
 
     def __post_init__(self) -> None:
         for key in (
@@ -111,6 +119,8 @@ class IsolatorConfig:
             value = getattr(self, key)
             if not (math.isfinite(value) and value > 0.0):
                 raise ConfigError(f"must be a finite number > 0, got {value}", key=key)
+        if not (math.isfinite(self.min_margin) and 0.0 <= self.min_margin <= 1.0):
+            raise ConfigError(f"must be in [0, 1], got {self.min_margin}", key="min_margin")
         if self.constant_torque_class not in (FaultClass.ACTUATOR, FaultClass.EXTERNAL):
             raise ConfigError(
                 f"must be actuator or external, got {self.constant_torque_class.value}",
@@ -162,6 +172,10 @@ class Isolation:
         scores: Score per class, summing to 1.
         explanation: The features that decided, in words.
         features: The numbers behind them.
+        margin: Score of the class less that of its nearest rival
+            (:func:`fdi.isolate.confidence.margin`; 0 without a class).
+        low_confidence: The margin is below :attr:`IsolatorConfig.min_margin`: the
+            class is the best one, not a sure one.
     """
 
     joint: int
@@ -170,6 +184,8 @@ class Isolation:
     scores: dict[FaultClass, float]
     explanation: str
     features: dict[str, float] = field(default_factory=dict)
+    margin: float = 0.0
+    low_confidence: bool = False
 
 
 def _squash(x: float, power: int = 2) -> float:
@@ -186,6 +202,9 @@ class Isolator:
         dt: Control period, s.
         noise: Sensor noise model (the inconsistency's variance).
         config: Thresholds.
+        velocity_weight: ``w`` of the position/velocity inconsistency (1: the toolkit's
+            semi-implicit Euler plant; 1/2: a continuous plant, as in a recording),
+            that of the consistency residual (:mod:`fdi.monitor.pipeline`).
     """
 
     def __init__(
@@ -194,9 +213,13 @@ class Isolator:
         dt: float,
         noise: SensorNoise,
         config: IsolatorConfig | None = None,
+        velocity_weight: float = 1.0,
     ) -> None:
         if not (math.isfinite(dt) and dt > 0.0):
             raise ConfigError(f"must be a finite period > 0 s, got {dt}", key="dt")
+        if not (math.isfinite(velocity_weight) and 0.0 <= velocity_weight <= 1.0):
+            raise ConfigError(f"must be in [0, 1], got {velocity_weight}", key="velocity_weight")
+        self.velocity_weight = float(velocity_weight)
         self.robot = robot
         self.dt = float(dt)
         self.config = config if config is not None else IsolatorConfig()
@@ -229,11 +252,11 @@ class Isolator:
             scores = {c: 0.0 for c in _CLASSES}
             scores[FaultClass.SENSOR] = 1.0
             return Isolation(
-                j + 1, FaultClass.SENSOR, 1.0, scores, "non-finite measurements", feats
+                j + 1, FaultClass.SENSOR, 1.0, scores, "non-finite measurements", feats, margin=1.0
             )
 
         # -- sensor: position/velocity inconsistency, post against pre ---------------------
-        c, c_std = inconsistency(w.q, w.v, self.dt, self._var_q, self._var_v)
+        c, c_std = inconsistency(w.q, w.v, self.dt, self._var_q, self._var_v, self.velocity_weight)
         ref = np.median(c[: w.split + 1], axis=0)
         z_inc_j = np.max(np.abs(c[w.split :] - ref) / c_std[w.split :], axis=0)
         j_inc = int(np.argmax(z_inc_j))
@@ -345,6 +368,9 @@ class Isolator:
         if cls in pair and all(scores[k] >= scores[cls] - cfg.tie_margin for k in pair):
             cls = cfg.constant_torque_class  # the indistinguishable pair: the configured class
         best = scores[cls]
+        gap = margin(scores, cls)  # margin = s_best - max over its rivals
+        low = gap < cfg.min_margin
+        feats["margin"] = gap
         if found < 0.5:
             return Isolation(0, None, best, scores, "no residual feature stands out", feats)
         if cls is FaultClass.SENSOR:
@@ -365,4 +391,6 @@ class Isolator:
                 f"residual fits a tool force {np.round(force, 2).tolist()} N "
                 f"(fit residual {rho_f:.2f}, quality {q_force:.2f})"
             )
-        return Isolation(joint, cls, best, scores, why, feats)
+        if low:
+            why = f"low confidence (margin {gap:.2f} < {cfg.min_margin:g}): {why}"
+        return Isolation(joint, cls, best, scores, why, feats, margin=gap, low_confidence=low)

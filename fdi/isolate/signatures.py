@@ -8,7 +8,10 @@ commanded ``tau`` and the Kalman NIS:
 - ``inconsistency``: position against velocity. The loop integrates
   ``q_k = q_{k-1} + dt v_k`` (semi-implicit Euler), so
   ``c_k = q_k - q_0 - dt sum_{i=1..k} v_i`` is pure sensor noise, of variance
-  ``2 var_q + k dt² var_v`` from the sensor model; a position bias, drift, freeze
+  ``2 var_q + k dt² var_v`` from the sensor model; a continuous plant (a recording)
+  integrates as the trapezoid does, and its ``c_k`` weighs ``v_i`` and ``v_{i-1}``
+  by halves (the consistency residual's ``w``), else every change of velocity
+  ``dv`` leaves ``dt dv / 2`` in ``c``; a position bias, drift, freeze
   or gain error, or a velocity bias, makes it step or ramp on the faulty joint.
   Non-finite samples (dropout) are a sensor fault outright.
 - ``joint pattern``: ``r`` on one joint only (the others within noise).
@@ -115,11 +118,22 @@ SIGNATURES: dict[FaultClass, Signature] = {
 
 
 def inconsistency(
-    q: np.ndarray, v: np.ndarray, dt: float, var_q: np.ndarray, var_v: np.ndarray
+    q: np.ndarray,
+    v: np.ndarray,
+    dt: float,
+    var_q: np.ndarray,
+    var_v: np.ndarray,
+    velocity_weight: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Position/velocity inconsistency and its standard deviation from the sensor model.
 
-    ``c_k = q_k - q_0 - dt sum_{i=1..k} v_i`` with ``var(c_k) = 2 var_q + k dt² var_v``.
+    ``c_k = q_k - q_0 - dt sum_{i=1..k} (w v_i + (1 - w) v_{i-1})``: the position less
+    the velocity integrated as the plant integrates it (``w = 1`` semi-implicit Euler,
+    exact for the toolkit's plant; ``w = 1/2`` the trapezoid, exact to ``O(dt³)`` per
+    step for a continuous plant: the weight of the consistency residual,
+    :mod:`fdi.monitor.pipeline`). Each ``v_i`` with ``0 < i < k`` enters with weight 1,
+    ``v_0`` with ``1 - w`` and ``v_k`` with ``w``, so
+    ``var(c_k) = 2 var_q + dt² var_v ((k - 1) + w² + (1 - w)²)`` for ``k >= 1``.
 
     Args:
         q: Measured positions, rad, ``(n, nv)`` (finite).
@@ -127,17 +141,21 @@ def inconsistency(
         dt: Control period, s.
         var_q: Position error variance per joint, rad², ``(nv,)``.
         var_v: Velocity error variance per joint, (rad/s)², ``(nv,)``.
+        velocity_weight: ``w`` in [0, 1].
 
     Returns:
         ``c`` and its standard deviation, both ``(n, nv)``, rad.
     """
-    # c_k = q_k - q_0 - dt sum_{i=1..k} v_i
+    w = float(velocity_weight)
+    # c_k = q_k - q_0 - dt sum_{i=1..k} (w v_i + (1 - w) v_{i-1})
+    step = w * v[1:] + (1.0 - w) * v[:-1]
     integral = np.zeros_like(v)
-    integral[1:] = np.cumsum(v[1:], axis=0) * dt
+    integral[1:] = np.cumsum(step, axis=0) * dt
     c = q - q[0] - integral
     k = np.arange(q.shape[0], dtype=np.float64)[:, None]
-    # var(c_k) = 2 var_q + k dt^2 var_v
-    std = np.sqrt(2.0 * var_q + k * dt * dt * var_v)
+    # var(c_k) = 2 var_q + dt^2 var_v ((k - 1) + w^2 + (1 - w)^2), k >= 1
+    terms = np.where(k >= 1, k - 1.0 + w * w + (1.0 - w) ** 2, 0.0)
+    std = np.sqrt(2.0 * var_q + terms * dt * dt * var_v)
     return c, std
 
 

@@ -120,6 +120,8 @@ class IsolationEvent:
         fault_class: Isolated class, or ``None``.
         confidence: Score of the class, in [0, 1].
         explanation: The features that decided, in words.
+        margin: Lead of the class over its nearest rival (:mod:`fdi.isolate.confidence`).
+        low_confidence: The margin is below the isolator's ``min_margin``.
     """
 
     time: float
@@ -128,9 +130,13 @@ class IsolationEvent:
     fault_class: FaultClass | None
     confidence: float
     explanation: str
+    margin: float = 0.0
+    low_confidence: bool = False
 
     def to_event(self, joint_names: Sequence[str]) -> Event:
-        """The run log's ``isolation`` event: class, joint and confidence in words.
+        """The run log's ``isolation`` event: class, joint, confidence and margin in words.
+
+        A low-confidence isolation's message starts with ``low-confidence``.
 
         Args:
             joint_names: The robot's joint names, in joint-space order.
@@ -138,12 +144,14 @@ class IsolationEvent:
         cls = self.fault_class.value if self.fault_class is not None else NO_JOINT
         joint = joint_name(joint_names, self.joint)
         where = f"joint {joint}" if joint is not None else "no single joint"
+        low = "low-confidence " if self.low_confidence else ""
         return Event(
             self.time,
             "isolation",
             joint,
             self.confidence,
-            f"{cls} on {where} (confidence {self.confidence:.2f}; detection at "
+            f"{low}{cls} on {where} (confidence {self.confidence:.2f}, margin "
+            f"{self.margin:.2f}; detection at "
             f"{self.detection_time:.3f} s): {self.explanation}",
             channel=cls,
         )
@@ -321,7 +329,11 @@ class BatchDiagnosis:
         self._valid_before = True  # every sample of the last check_validity step was valid
         self._detect = calibration is not None
         self._isolator = Isolator(
-            nominal, dt, noise, IsolatorConfig(observer_gain=spec.momentum_gain)
+            nominal,
+            dt,
+            noise,
+            IsolatorConfig(observer_gain=spec.momentum_gain),
+            velocity_weight=self._w,
         )
         self._delay = max(1, int(round(spec.isolation_delay / dt)))
         self._history = int(round(ISOLATION_HISTORY / dt))
@@ -719,6 +731,8 @@ class BatchDiagnosis:
                 fault_class=iso.fault_class,
                 confidence=iso.confidence,
                 explanation=iso.explanation,
+                margin=iso.margin,
+                low_confidence=iso.low_confidence,
             )
         )
         if iso.fault_class in (FaultClass.ACTUATOR, FaultClass.EXTERNAL) and iso.joint > 0:

@@ -62,6 +62,7 @@ import numpy as np
 from fdi._fields import validated
 from fdi.errors import ConfigError
 from fdi.faults.spec import FaultClass
+from fdi.isolate.confidence import margin
 from fdi.isolate.isolator import Isolation, IsolatorConfig
 from fdi.isolate.signatures import observer_filter, payload_fit, regress
 from fdi.records import Event, joint_name
@@ -221,7 +222,9 @@ class Rebaser:
             f"residual fits a payload change of {dm:.2f} kg on the {carried:.3g} kg carried "
             f"(fit residual {rho_m:.2f}): the payload released"
         )
-        return Isolation(0, FaultClass.MODEL_CHANGE, confidence, scores, why, dict(feats))
+        gap = margin(scores, FaultClass.MODEL_CHANGE)  # its lead over the nearest rival
+        low = gap < cfg.min_margin
+        return Isolation(0, FaultClass.MODEL_CHANGE, confidence, scores, why, dict(feats), gap, low)
 
     def decide(
         self,

@@ -170,7 +170,8 @@ class RecordingDiagnosis:
             if iso is not None:
                 cls = iso.fault_class.value if iso.fault_class is not None else "none"
                 where = names[iso.joint - 1] if iso.joint else NO_JOINT
-                what = f"  -> {cls} on {where} ({iso.confidence:.2f})"
+                low = ", low confidence" if iso.low_confidence else ""
+                what = f"  -> {cls} on {where} ({iso.confidence:.2f}{low})"
             lines.append(
                 f"{e.time:10.3f} s  {e.detector:<9} {joint:<24} "
                 f"{e.statistic:.4g} > {e.threshold:.4g}{what}"
