@@ -24,6 +24,7 @@ nav:
       - "Every listed arm: the per-robot table": robots.md
       - Sensing, drives and friction of the simulated arm: sensing.md
       - Faults and diagnosis: diagnosis.md
+      - "Isolation: groups, margin, low confidence": isolation.md
       - "One explicit fit: model, Kalman intensity, calibration": fit.md
       - "Identification: excitation and held-out check": identification.md
       - Residuals robust to motion-dependent model error: robustness.md
