@@ -60,7 +60,7 @@ import pandas as pd
 
 import fdi
 from fdi._config import read_toml, to_dict
-from fdi.analysis.confusion import NON_ISOLABLE_CLASSES
+from fdi.analysis.confusion import same_group
 from fdi.analysis.evaluation import delays, detection_probability, false_alarm_rate
 from fdi.analysis.pooling import size_at
 from fdi.campaign import load_campaign, make_plan
@@ -256,9 +256,7 @@ def fault_frame(rows: Iterable[dict[str, Any]], deadline: float = DEADLINE) -> p
 
 def _class_ok(true: str, isolated: str | None) -> bool:
     """Whether the isolated class is the true one or one the residuals cannot tell from it."""
-    if isolated is None:
-        return False
-    return isolated == true or frozenset({true, isolated}) in NON_ISOLABLE_CLASSES
+    return same_group(true, isolated)
 
 
 def detection_table(faults: pd.DataFrame) -> dict[str, Any]:
