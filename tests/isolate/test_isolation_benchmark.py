@@ -52,8 +52,9 @@ def test_scores_count_the_tied_pair_as_right(bench) -> None:
 
 @pytest.mark.slow
 def test_independent_arms_elbow_step_is_not_a_sensor_fault(bench, tmp_path: Path) -> None:
-    # the finding that opened this: a 4 N·m external step on the elbow of an arm simulated
-    # in continuous time, diagnosed from a jittered 500 Hz recording, came out "sensor"
+    # a 4 N·m external step on the elbow of an arm simulated in continuous time outside
+    # the toolkit, diagnosed from a jittered 500 Hz recording: a torque on the elbow (the
+    # Euler inconsistency, w = 1, would read its acceleration as a sensor fault)
     import numpy as np
 
     import fdi
