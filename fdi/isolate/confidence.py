@@ -37,7 +37,7 @@ __all__ = ["MIN_MARGIN", "TIED", "margin", "rivals"]
 #: :attr:`fdi.isolate.IsolatorConfig.min_margin`): below every sensor, one-joint torque
 #: and payload decision ``benchmarks/isolation.py`` measures on arm2dof's unseen motions
 #: at twice the MDF (0.28 and up), above the median of the small tool collisions whose
-#: rival is a payload (0.21); docs/isolation.md.
+#: rival is model change (0.21); docs/isolation.md.
 MIN_MARGIN = 0.2
 
 #: Classes the residuals cannot tell apart, which are not each other's rivals.
