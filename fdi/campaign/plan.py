@@ -89,7 +89,7 @@ class CampaignPlan:
         fit: The scenario the model, the Kalman intensity and the thresholds are
             fitted on, once for every run, when the campaign names one (``fit``) or
             has families (then the base); ``None``: fitted on the base and the
-            runs' own arms (:mod:`fdi.campaign.identify`).
+            runs' own controllers (:mod:`fdi.campaign.fits`).
     """
 
     spec: CampaignSpec

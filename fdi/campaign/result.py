@@ -79,6 +79,8 @@ class CampaignResult:
         worker_peak_rss_bytes: Largest peak resident memory a worker reported.
         counts: Runs in the whole dataset per ``(label, status)``.
         manifest: The manifest file.
+        fits_made: Fits made on fault-free copies before the runs (:mod:`fdi.campaign.fits`).
+        fits_cached: Fits read from the fit cache instead.
     """
 
     root: Path
@@ -94,6 +96,8 @@ class CampaignResult:
     counts: dict[tuple[str, str], int] = field(default_factory=dict)
     diagnosis: dict[str, LabelDiagnosis] = field(default_factory=dict)
     manifest: Path | None = None
+    fits_made: int = 0
+    fits_cached: int = 0
 
     @property
     def exit_code(self) -> int:

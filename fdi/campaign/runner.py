@@ -1,8 +1,9 @@
 """Run a campaign into a dataset folder, on any executor, resumably.
 
 :func:`run_campaign` plans every run first (all errors before any run starts),
-identifies the model, fits the Kalman intensity and calibrates the detectors
-once on fault-free runs (each when the scenario asks for it), groups the runs
+fits each distinct base scenario of the runs still to do once with
+:func:`fdi.fit` (:mod:`fdi.campaign.fits`: the model, the Kalman intensity, the
+normalisation and the thresholds, through the one fit cache), groups the runs
 still to do into lockstep batches of one robot and time grid, and hands the
 batches to an executor: a local process pool by default, or any
 :class:`concurrent.futures.Executor` (e.g. a Dask cluster's). Workers write the
@@ -36,10 +37,8 @@ import fdi
 from fdi._output import check_folder, write_bytes, write_text
 from fdi.campaign.batches import batch_rows
 from fdi.campaign.budget import budget_text
-from fdi.campaign.calibrate import calibrated
 from fdi.campaign.executors import local_executor
-from fdi.campaign.identify import identified
-from fdi.campaign.intensity import intensity_fitted
+from fdi.campaign.fits import FITS, CampaignFits, fit_campaign
 from fdi.campaign.options import check_count
 from fdi.campaign.plan import CampaignPlan, PlannedRun, make_plan
 from fdi.campaign.progress import Progress
@@ -63,8 +62,7 @@ _LOCK = ".campaign.lock"
 _FITTED = (
     CAMPAIGN_INFO,
     "campaign.toml",
-    "model*.toml",
-    "calibration*.toml",
+    f"{FITS}/*.json",
     MANIFEST,
     "README.md",
 )
@@ -165,17 +163,20 @@ def _run_into(
             if stale.is_file():
                 stale.unlink(missing_ok=True)  # runs in flight when a campaign stopped
         found = scan_runs(root)
-        plan = calibrated(intensity_fitted(identified(plan, root)), root)
         done = {
             k: r
             for k, r in found.items()
             if r["status"] in RUN_STATUSES and r.get("spec_hash") == plan.spec_hash
         }
         rows: dict[str, dict[str, Any]] = dict(found)
+        todo_ids = [r.run_id for r in plan.runs if r.run_id not in done]
+        fits = fit_campaign(plan, root, only=todo_ids, stream=_fit_stream(progress, stream))
+        plan = fits.plan
         todo = [r for r in plan.runs if r.run_id not in done]
         result = CampaignResult(root=root, planned=len(plan), skipped=len(plan) - len(todo))
+        result.fits_made, result.fits_cached = fits.made, fits.cached
         slots = workers if workers is not None else (os.cpu_count() or 1)
-        tasks = _tasks(plan, todo, root, batch_size, slots, batch_steps)
+        tasks = _tasks(plan, todo, root, batch_size, slots, batch_steps, fits)
         bar = (
             progress
             if isinstance(progress, Progress)
@@ -222,6 +223,13 @@ def _run_into(
             result.wall_s = time.perf_counter() - t0
             result.parent_peak_rss_bytes = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     return result
+
+
+def _fit_stream(progress: bool | Progress, stream: TextIO | None) -> TextIO | None:
+    """Where the fits' lines go: the progress stream, when progress is reported."""
+    if isinstance(progress, Progress):
+        return progress.stream
+    return (stream if stream is not None else sys.stderr) if progress else None
 
 
 def _record_timings(plan: CampaignPlan, timings: list[tuple[int, int, float]], slots: int) -> None:
@@ -325,6 +333,7 @@ def _tasks(
     batch_size: int | None,
     slots: int = 1,
     batch_steps: int | None = None,
+    fits: CampaignFits | None = None,
 ) -> list[Task]:
     groups: dict[tuple[Any, ...], list[PlannedRun]] = {}
     for r in todo:
@@ -347,6 +356,7 @@ def _tasks(
                         "spec_hash": plan.spec_hash,
                         "scenario": plan.spec.scenario or plan.base.name,
                     },
+                    None if fits is None else fits.fitted.get(r.run_id),
                 )
                 for r in members[start : start + size]
             )

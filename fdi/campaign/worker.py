@@ -33,6 +33,7 @@ from fdi.errors import FdiError
 from fdi.io import write_run
 from fdi.records import CONTROLLER_SERIES, SERIES, Run
 from fdi.scenario import Scenario
+from fdi.sim.fitted import Fitted
 from fdi.sim.scene import scene_batches
 from fdi.sim.simulate import simulate
 
@@ -60,11 +61,20 @@ def _on_term(signum: int, frame: Any) -> None:
 
 @dataclass(frozen=True)
 class TaskItem:
-    """One run of a task: its id, scenario and campaign facts."""
+    """One run of a task: its id, scenario, campaign facts and fit.
+
+    Attributes:
+        run_id: The run's id.
+        scenario: Its scenario.
+        facts: Its campaign facts.
+        fitted: The fit its diagnosis runs on (:mod:`fdi.campaign.fits`); ``None``:
+            the worker fits it (through its own fit cache).
+    """
 
     run_id: str
     scenario: Scenario
     facts: dict[str, Any]
+    fitted: Fitted | None = None
 
 
 @dataclass(frozen=True)
@@ -165,7 +175,11 @@ def _simulate(
 
     try:
         try:
-            simulate([i.scenario for i in items], on_run=on_run, batch_size=len(items))
+            fits = [i.fitted for i in items]
+            given = None if any(f is None for f in fits) else fits
+            simulate(
+                [i.scenario for i in items], on_run=on_run, batch_size=len(items), fitted=given
+            )
         finally:
             _Phase.writing = False
             if _Phase.stop:  # asked to stop while logging: every finished run is written

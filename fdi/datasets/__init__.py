@@ -5,7 +5,8 @@ A dataset folder, as ``fdi campaign run`` writes it::
     DIR/runs/<run id>.mcap     one run log each
     DIR/manifest.parquet       one row per run (see fdi.datasets.manifest)
     DIR/README.md              the dataset card
-    DIR/campaign.toml, campaign.json, calibration.toml
+    DIR/campaign.toml, campaign.json
+    DIR/fits/<fingerprint>.json  the fits the runs' diagnosis ran on (fdi.load_fitted)
 
 ``fdi.datasets.open(DIR)`` gives a :class:`Dataset`: the manifest as a pandas
 DataFrame, filtering by its columns, each run as :func:`fdi.load_run` returns it,

@@ -90,7 +90,7 @@ def write_card(root: str | os.PathLike[str], df: pd.DataFrame) -> Path:
         "runs/<run id>.failed.json a run that raised: its error\n",
         "manifest.parquet          one row per run (rebuild: fdi dataset index DIR)\n",
         "campaign.toml, campaign.json   the spec and its provenance\n",
-        "calibration.toml          detector thresholds, when the campaign calibrated them\n",
+        "fits/<fingerprint>.json   what the diagnosis ran on (fdi.load_fitted reads it)\n",
         "```\n\n",
         "## How to load it\n\n",
         "```python\n",

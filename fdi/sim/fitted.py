@@ -44,12 +44,15 @@ from fdi.sim.prepare import diagnosis_enabled
 if TYPE_CHECKING:  # fdi.identify loads scipy: only where a model is read
     from fdi.identify.model import IdentifiedModel
 
-__all__ = ["FORMAT", "VERSION", "Fitted", "fit_fingerprint", "fit_record", "load_fitted"]
+__all__ = ["FORMAT", "SERVING_KEYS", "VERSION", "Fitted", "fit_fingerprint", "fit_record", "load_fitted"]
 
 #: Value of a fitted file's ``format`` key.
 FORMAT = "fdi.fitted"
 #: Version of the file layout (and of the record's keys) this package writes and reads.
 VERSION = 1
+#: The record's entries a fit taken on purpose for another scenario must share with it
+#: (:meth:`Fitted.check` with ``diagnosis.calibration_check = false``).
+SERVING_KEYS = ("robot", "robot_options", "dt", "diagnosed", "detector_classes")
 
 
 def fit_record(scenario: Scenario) -> dict[str, Any]:
@@ -115,19 +118,32 @@ class Fitted:
     def check(self, scenario: Scenario) -> None:
         """Refuse this fit for ``scenario`` unless it was fitted for the same settings.
 
+        With ``diagnosis.calibration_check = false`` the scenario takes a fit of another
+        scenario on purpose (a campaign's motion families take the fit of its fitting
+        scenario): then only what the fit cannot serve without is compared, the robot
+        (and its options), the control period, whether the diagnosis runs and the
+        detector classes (:data:`SERVING_KEYS`).
+
         Args:
             scenario: The scenario it is to serve.
 
         Raises:
-            ConfigError: The fingerprints differ; names the first setting that
-                differs, its value in the scenario and in the fit.
+            ConfigError: The fingerprints differ; names both fingerprints, the first
+                setting that differs, its value in the scenario and in the fit.
         """
         record = fit_record(scenario)
-        if fit_fingerprint(record) == self.fingerprint:
+        fp = fit_fingerprint(record)
+        if fp == self.fingerprint:
+            return
+        mine = dict(self.record)
+        if not scenario.diagnosis.calibration_check:
+            record = {k: record.get(k) for k in SERVING_KEYS}
+            mine = {k: mine.get(k) for k in SERVING_KEYS}
+        diff = first_difference(record, mine)
+        if diff is None and not scenario.diagnosis.calibration_check:
             return
         where = f"fitted file {self.source}" if self.source else "the fit"
         of = self.provenance.get("scenario", "?")
-        diff = first_difference(record, dict(self.record))
         if diff is None:  # same settings, another hash: a record of another layout
             what = "its record is of another layout"
         else:
@@ -135,7 +151,8 @@ class Fitted:
             what = f"{key} is {here!r} in the scenario, {there!r} in the fit"
         raise ConfigError(
             f"{where} (fingerprint {self.fingerprint}, fitted for scenario {of!r}) is not "
-            f"this scenario's fit: {what}; fit it with fdi.fit(scenario)",
+            f"the fit of this scenario (fingerprint {fp}): {what}; fit it with "
+            "fdi.fit(scenario) or `fdi fit`",
             key="fitted",
             source=scenario.name,
         )
