@@ -363,7 +363,7 @@ def test_cli_run_index_and_errors(tmp_path):
     assert not (tmp_path / "x").exists()  # nothing started
 
 
-def test_diagnosed_campaign_calibrates_once_and_points_every_run_at_it(tmp_path):
+def test_diagnosed_campaign_fits_once_and_every_run_runs_on_the_fit(tmp_path):
     text = """
 name = "diag"
 scenario = "arm2dof-ideal"
@@ -386,11 +386,14 @@ calibration_runs = 1
     out = tmp_path / "ds"
     result = run_campaign(_spec(tmp_path, text), out, workers=2, progress=False)
     assert result.ok == 3
-    cal = (out / "calibration.toml").resolve()
-    assert cal.is_file()
+    (saved,) = (out / "fits").glob("*.json")  # one fit, for the one controller
+    fitted = fdi.load_fitted(saved)
+    assert fitted.calibration is not None and saved.stem == fitted.fingerprint
     ds = fdi.datasets.open(out)
     for run in ds:
-        assert run.metadata["scenario"]["diagnosis"]["calibration"] == str(cal)
+        assert run.metadata["scenario"]["diagnosis"]["calibration"] == ""  # left to the fit
+        assert run.metadata["fit"]["fingerprint"] == fitted.fingerprint
+        assert run.metadata["diagnosis"]["calibration"] == fitted.calibration.fingerprint
         assert run.residual is not None and run.labels is not None
     m = ds.manifest.set_index("label")
     assert m.loc["actuator_bias", "metric_diagnosis_detected"] == 1.0

@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 
 from fdi.campaign import load_campaign, make_plan
-from fdi.campaign.calibrate import calibrated
-from fdi.campaign.identify import identified
+from fdi.campaign.fits import fit_campaign
 from fdi.campaign.seeds import run_seed
 from fdi.errors import ConfigError
 from fdi.faults import format_fault
@@ -155,8 +154,7 @@ def test_the_fit_is_made_once_on_the_fit_scenario_and_handed_to_every_run(
     tmp_path: Path,
 ) -> None:
     from fdi._toml import dumps
-    from fdi.detect.calibration_set import CalibrationSet
-    from fdi.sim.calibration import fingerprint
+    from fdi.sim.fitted import fit_fingerprint, fit_record
 
     # a fit scenario of its own: the task ellipse started 45 deg later, 2 s long
     data = Scenario.load("arm2dof-nominal").to_dict()
@@ -169,15 +167,22 @@ def test_the_fit_is_made_once_on_the_fit_scenario_and_handed_to_every_run(
     root = tmp_path / "out"
     root.mkdir()
     plan = make_plan(load_campaign(_spec(tmp_path, text=text)))
-    plan = calibrated(identified(plan, root), root, cache=False)
-    assert sorted(p.name for p in root.iterdir()) == ["calibration.toml", "model.toml"]
-    model = str((root / "model.toml").resolve())
-    assert {r.scenario.diagnosis.model for r in plan.runs} == {model}
-    assert plan.fit is not None and plan.fit.diagnosis.model == model
-    # the thresholds are the fit scenario's, not those of a run's motion
-    cal = CalibrationSet.load(root / "calibration.toml")
-    assert cal.fingerprint == fingerprint(plan.fit)
-    assert cal.fingerprint != fingerprint(plan.runs[0].scenario)
-    # runs on another arm than the fit's use its thresholds deliberately; the others checked
-    check = {r.facts["family"]: r.scenario.diagnosis.calibration_check for r in plan.runs}
-    assert check == {"slow": True, "light": False}
+    fits = fit_campaign(plan, root, cache=False)
+    # one fit (one controller), on the fit scenario, written into the folder
+    assert [p.name for p in (root / "fits").iterdir()] == [f"{fits.files[0].stem}.json"]
+    assert (fits.made, fits.cached) == (1, 0)
+    (fitted,) = {id(f): f for f in fits.fitted.values()}.values()
+    assert fitted.model is not None and fitted.calibration is not None
+    assert plan.fit is not None and fitted.fingerprint == fit_fingerprint(fit_record(plan.fit))
+    # fitted on the fit scenario's copies, not on those of a run's motion
+    assert fitted.provenance["scenario"] == plan.fit.name == "fam-fit"
+    assert fitted.provenance["seed"] == plan.fit.seed
+    assert fitted.fingerprint != fit_fingerprint(fit_record(plan.runs[0].scenario))
+    # every run's motion or arm differs from the fit's: each takes the fit on purpose
+    assert {r.scenario.diagnosis.calibration_check for r in fits.plan.runs} == {False}
+    for r in fits.plan.runs:
+        fitted.check(r.scenario)  # accepted: same robot, period and detectors
+    # ... and a run the fit cannot serve (another period) is still refused
+    other = fits.plan.runs[0].scenario.replace(dt=0.002)
+    with pytest.raises(ConfigError, match=r"dt is 0\.002 in the scenario, 0\.001 in the fit"):
+        fitted.check(other)

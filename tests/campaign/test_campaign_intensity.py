@@ -1,4 +1,4 @@
-"""A campaign fits the Kalman intensity once, in the parent, and hands the number to its runs."""
+"""A campaign fits the Kalman intensity once per controller, in the parent, for its runs."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import pytest
 
 import fdi.datasets
 from fdi.campaign import load_campaign, local_executor, make_plan, run_campaign
-from fdi.campaign.intensity import intensity_fitted
+from fdi.campaign.fits import fit_campaign
 from fdi.sim.calibration_kalman import fingerprint
 from fdi.sim.fitted import load_fitted
 
@@ -103,7 +103,8 @@ def test_the_parent_fits_the_intensity_once_per_controller_and_the_workers_never
     intensity: dict[str, set[float]] = {}
     for run in fdi.datasets.open(out):
         scenario = run.metadata["scenario"]
-        q_d = scenario["diagnosis"]["kalman"]["disturbance_intensity"]
+        assert scenario["diagnosis"]["kalman"]["disturbance_intensity"] == "calibrated"
+        q_d = run.metadata["fit"]["intensity"]
         intensity.setdefault(scenario["controller"]["kind"], set()).add(q_d)
     # the same number in every run of a controller: the model misses the arm's friction,
     # and the fit moves the intensity well off the exact model's 1e-3 (N m)^2/s
@@ -117,33 +118,24 @@ def test_the_parent_fits_the_intensity_once_per_controller_and_the_workers_never
     assert sorted(f.intensity for f in fits) == sorted(v for s in intensity.values() for v in s)
 
 
-def test_the_plan_hands_each_controllers_runs_its_fitted_number(tmp_path: Path) -> None:
+def test_each_controllers_runs_get_the_fit_of_their_controller(tmp_path: Path) -> None:
     spec = tmp_path / "intensity.toml"
     spec.write_text(SPEC)
     plan = make_plan(load_campaign(spec))
-    fitted = intensity_fitted(plan)
-    assert fitted.base == plan.base  # the base keeps "calibrated"
-    by_fit: dict[str, set[float | tuple[float, ...] | str]] = {}
-    for before, after in zip(plan.runs, fitted.runs, strict=True):
-        assert before.scenario.diagnosis.kalman.disturbance_intensity == "calibrated"
-        kalman = after.scenario.diagnosis.kalman
-        q_d = kalman.disturbance_intensity
-        assert isinstance(q_d, float)
-        # nothing else changes
-        same = dataclasses.replace(kalman, disturbance_intensity="calibrated")
-        assert (
-            after.scenario.replace(
-                diagnosis=dataclasses.replace(after.scenario.diagnosis, kalman=same)
-            )
-            == before.scenario
-        )
-        by_fit.setdefault(fingerprint(before.scenario), set()).add(q_d)
+    fits = fit_campaign(plan)
+    assert fits.plan.runs == plan.runs  # the scenarios keep "calibrated"
+    by_fit: dict[str, set[float | tuple[float, ...] | None]] = {}
+    for r in plan.runs:
+        assert r.scenario.diagnosis.kalman.disturbance_intensity == "calibrated"
+        q_d = fits.fitted[r.run_id].intensity
+        assert isinstance(q_d, float) and q_d > 0
+        by_fit.setdefault(fingerprint(r.scenario), set()).add(q_d)
     assert len(by_fit) == 2 and all(len(v) == 1 for v in by_fit.values())
-    # without "calibrated" the plan is left as it is
+    # a number is kept as it is
     numeric = make_plan(
         load_campaign(_write(tmp_path, SPEC.replace('"calibrated"', "0.5"), "numeric.toml"))
     )
-    assert intensity_fitted(numeric) is numeric
+    assert {f.intensity for f in fit_campaign(numeric).fitted.values()} == {0.5}
 
 
 def _write(folder: Path, text: str, name: str) -> Path:
