@@ -182,13 +182,19 @@ def main(argv: list[str] | None = None) -> None:
         "families": {},
     }
     with tempfile.TemporaryDirectory() as tmp:
-        plan = op.fitted(make_plan(spec), Path(tmp))
-        cal_all = read_toml(Path(tmp) / "calibration.toml")["detectors"]
-        cal = dict(cal_all["cusum"])
-        runs = list(plan.runs)
+        fits = op.fitted(make_plan(spec), Path(tmp))
+        runs = list(fits.plan.runs)
+        fit0 = fits.fitted[runs[0].run_id]
+        if fit0.calibration is None:
+            raise SystemExit(f"{spec.source}: runs no diagnosis")
+        cal = dict(fit0.calibration.to_dict()["detectors"]["cusum"])
         diag0 = runs[0].scenario.diagnosis
         cal["kdt"] = float(diag0.momentum_gain) * float(runs[0].scenario.dt)
-        norm = diag0.normalisation if diag0.normalisation.kind is NormalisationKind.MOTION else None
+        norm = (
+            (fit0.normalisation or diag0.normalisation)
+            if diag0.normalisation.kind is NormalisationKind.MOTION
+            else None
+        )
         h = np.asarray(cal["detector"]["threshold"], dtype=float)
         k = float(cal["detector"]["shift"]) / 2.0
         scale = np.asarray(cal["noise"]["scale"], dtype=float)
@@ -205,7 +211,10 @@ def main(argv: list[str] | None = None) -> None:
         free: dict[str, list[np.ndarray]] = defaultdict(list)
         for i in range(0, len(runs), op.CHUNK):
             part = runs[i : i + op.CHUNK]
-            for planned, run in zip(part, fdi.simulate([r.scenario for r in part]), strict=True):
+            batch = fdi.simulate(
+                [r.scenario for r in part], fitted=[fits.fitted[r.run_id] for r in part]
+            )
+            for planned, run in zip(part, batch, strict=True):
                 fam = planned.facts["family"]
                 if planned.facts["fault"] is None:
                     free[fam].append(run.residual[run.t >= 1.0])

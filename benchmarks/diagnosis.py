@@ -52,8 +52,7 @@ from fdi.analysis.intervals import size_at
 from fdi.analysis.pooling import poisson_interval
 from fdi.analysis.scoring import DEADLINE_S
 from fdi.campaign import load_campaign, make_plan
-from fdi.campaign.calibrate import calibrated
-from fdi.campaign.identify import identified
+from fdi.campaign.fits import fit_campaign
 from fdi.campaign.size_axis import SizeUnit
 from fdi.campaign.sizes import Sizer
 from fdi.faults import FaultType
@@ -86,10 +85,11 @@ def campaign_spec(name: str, scenario: str | None, quick: bool) -> Any:
     return spec
 
 
-def chunks(scenarios: list[fdi.Scenario]) -> Any:
-    """Runs of ``scenarios`` in order, simulated ``CHUNK`` at a time."""
+def chunks(scenarios: list[fdi.Scenario], fitted: list[fdi.Fitted]) -> Any:
+    """Runs of ``scenarios`` on their fits, in order, simulated ``CHUNK`` at a time."""
     for k in range(0, len(scenarios), CHUNK):
-        yield from fdi.simulate(scenarios[k : k + CHUNK], batch_size=CHUNK)
+        part = slice(k, k + CHUNK)
+        yield from fdi.simulate(scenarios[part], batch_size=CHUNK, fitted=fitted[part])
 
 
 def second_trajectory(base: fdi.Scenario) -> fdi.Scenario:
@@ -243,8 +243,10 @@ def main() -> None:
 
     spec = campaign_spec(args.campaign, args.scenario, args.quick)
     with tempfile.TemporaryDirectory() as tmp:
-        # as a campaign does: the arm identified once, then calibrated on that model
-        plan = calibrated(identified(make_plan(spec), Path(tmp)), Path(tmp))
+        # as a campaign does: one fit per controller (the model, then the thresholds on it)
+        fits = fit_campaign(make_plan(spec), Path(tmp))
+        plan = fits.plan
+        fit0 = fits.fitted[plan.runs[0].run_id]
         base = plan.runs[0].scenario.replace(faults=())
         robot = fdi.Robot.load(base.robot)
         sizer = Sizer(plan.base, robot)
@@ -253,7 +255,8 @@ def main() -> None:
         groups: dict[tuple[str, str | None], list[dict[str, Any]]] = defaultdict(list)
         faulty = [r for r in plan.runs if r.facts["fault"] is not None]
         diverged = 0
-        for planned, run in zip(faulty, chunks([r.scenario for r in faulty]), strict=True):
+        runs = chunks([r.scenario for r in faulty], [fits.fitted[r.run_id] for r in faulty])
+        for planned, run in zip(faulty, runs, strict=True):
             if run.status != "ok":
                 diverged += 1
             fact = planned.facts["fault"]
@@ -271,10 +274,11 @@ def main() -> None:
                 }
             )
         t_faulty = time.perf_counter() - t0
-        free_specs = fault_free(base, hours, args.seed)
-        free = list(
-            zip([t for t, _ in free_specs], chunks([s for _, s in free_specs]), strict=True)
-        )
+        # the fault-free runs (longer, half on a second motion) take the base's fit on purpose
+        unchecked = dataclasses.replace(base.diagnosis, calibration_check=False)
+        free_specs = fault_free(base.replace(diagnosis=unchecked), hours, args.seed)
+        free_runs = chunks([s for _, s in free_specs], [fit0] * len(free_specs))
+        free = list(zip([t for t, _ in free_specs], free_runs, strict=True))
         # σ units read the calibration, whose model file lives in the folder
         order = {t.value: i for i, t in enumerate(FaultType)}
         names = robot.joint_names

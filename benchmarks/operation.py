@@ -3,9 +3,9 @@
 Runs the operation campaign of a robot (``datasets/campaigns/<robot>-operation.toml``):
 the model is identified, the Kalman intensity fitted and the detector thresholds
 calibrated once on the campaign's ``fit`` scenario (the shipped task motion), as
-``fdi campaign run`` does (:mod:`fdi.campaign.identify`, :mod:`fdi.campaign.intensity`,
-:mod:`fdi.campaign.calibrate`), then every run of every motion family
-(:mod:`fdi.campaign.families`) is simulated with those files, each with its own noise
+``fdi campaign run`` does (:mod:`fdi.campaign.fits`: one ``fdi.fit``), then every run
+of every motion family (:mod:`fdi.campaign.families`) is simulated on that fit, each
+with its own noise
 seed, and scored by the runs themselves (:func:`fdi.analysis.scoring.diagnosis_metrics`).
 
 Printed per motion family:
@@ -64,10 +64,8 @@ from fdi.analysis.confusion import NON_ISOLABLE_CLASSES
 from fdi.analysis.evaluation import delays, detection_probability, false_alarm_rate
 from fdi.analysis.pooling import size_at
 from fdi.campaign import load_campaign, make_plan
-from fdi.campaign.calibrate import calibrated
 from fdi.campaign.families import merged
-from fdi.campaign.identify import identified
-from fdi.campaign.intensity import intensity_fitted
+from fdi.campaign.fits import CampaignFits, fit_campaign
 from fdi.campaign.plan import CampaignPlan
 from fdi.campaign.spec import CampaignSpec, NominalSpec
 
@@ -146,19 +144,22 @@ def operation_spec(
     )
 
 
-def fitted(plan: CampaignPlan, root: Path) -> CampaignPlan:
-    """The plan with the model, the intensity and the thresholds fitted on its ``fit``."""
-    return calibrated(intensity_fitted(identified(plan, root)), root)
+def fitted(plan: CampaignPlan, root: Path) -> CampaignFits:
+    """The model, the intensity and the thresholds fitted on the plan's ``fit``, per run."""
+    return fit_campaign(plan, root)
 
 
-def simulate(plan: CampaignPlan) -> Iterator[dict[str, Any]]:
+def simulate(fits: CampaignFits) -> Iterator[dict[str, Any]]:
     """One row per run: its facts and the scores it holds, the series dropped."""
-    runs = list(plan.runs)
+    runs = list(fits.plan.runs)
     for k in range(0, len(runs), CHUNK):
         part = runs[k : k + CHUNK]
-        for planned, run in zip(
-            part, fdi.simulate([r.scenario for r in part], batch_size=CHUNK), strict=True
-        ):
+        batch = fdi.simulate(
+            [r.scenario for r in part],
+            batch_size=CHUNK,
+            fitted=[fits.fitted[r.run_id] for r in part],
+        )
+        for planned, run in zip(part, batch, strict=True):
             yield row_of(planned.facts, run.status, run.metrics)
 
 
@@ -636,16 +637,20 @@ def run(
     commit = _commit()  # the code that runs, not the checkout's state at the end
     spec = operation_spec(robot, hours, seed, quick, only, diagnosis, fault_free)
     with tempfile.TemporaryDirectory() as tmp:
-        plan = fitted(make_plan(spec), Path(tmp))
+        fits = fitted(make_plan(spec), Path(tmp))
+        plan = fits.plan
         t_fit = time.perf_counter() - t0
         fit = plan.fit
         if fit is None:  # the operation campaigns name one
             raise SystemExit(f"{spec.source}: names no fit scenario")
         detectors = list(fit.diagnosis.detector_names)
         # the Kalman settings the runs use, with the intensity fitted on the fit scenario
-        kalman = to_dict(next(iter(plan.runs)).scenario.diagnosis.kalman)
+        first = next(iter(plan.runs))
+        kalman = to_dict(first.scenario.diagnosis.kalman)
+        q_d = fits.fitted[first.run_id].intensity
+        kalman["disturbance_intensity"] = list(q_d) if isinstance(q_d, tuple) else q_d
         by_family: dict[str, list[dict[str, Any]]] = defaultdict(list)
-        for row in simulate(plan):
+        for row in simulate(fits):
             by_family[row["family"]].append(row)
     families = {}
     for name, fam in (spec.families or {}).items():

@@ -2,10 +2,11 @@
 
 For each arm ``fdi robots`` lists (or those ``--robot`` names), a campaign on the
 scenario :meth:`fdi.Scenario.for_robot` derives from its URDF (``robot = NAME`` alone,
-:mod:`fdi.campaign.spec`), made the way ``fdi campaign run`` makes one: the model is
-identified on excitation runs and checked on held-out ones (:mod:`fdi.campaign.identify`),
-the Kalman intensity fitted where the scenario asks, the thresholds calibrated
-(:mod:`fdi.campaign.calibrate`), then the fault-free and the faulty runs simulated.
+:mod:`fdi.campaign.spec`), made the way ``fdi campaign run`` makes one
+(:mod:`fdi.campaign.fits`: one ``fdi.fit`` per controller): the model is identified
+on excitation runs and checked on held-out ones, the Kalman intensity fitted where
+the scenario asks, the thresholds calibrated, then the fault-free and the faulty runs
+simulated on that fit.
 A derived scenario without velocity noise (which the diagnosis needs) gets the
 shipped scenarios' sensors (``datasets/ur5-nominal.toml``: 2e-5 rad position noise,
 1e-3 rad/s velocity noise, a 17-bit encoder); one with sensing of its own keeps it.
@@ -15,7 +16,7 @@ The JSON states the sensors each arm ran with. Printed per arm:
   after the transient (mm; mean and worst run), per joint the share of steps at the
   effort limit and the sign changes per second there (the worst run's,
   :mod:`fdi.analysis.effort`), and the runs' statuses;
-- identification, as ``model.toml`` stores it: the condition number of the fit's
+- identification, as the fit's model stores it: the condition number of the fit's
   regressor and the held-out torque-prediction RMS per joint of the URDF and of the
   identified model; a refused identification is reported with its message and the
   campaign runs on the URDF (``diagnosis.model = "nominal"``);
@@ -58,10 +59,8 @@ import fdi
 from fdi._config import to_dict
 from fdi._robot_names import available_robots
 from fdi.campaign import make_plan
-from fdi.campaign.calibrate import calibrated
+from fdi.campaign.fits import fit_campaign
 from fdi.campaign.grid import FaultGrid, NominalSpec
-from fdi.campaign.identify import identified
-from fdi.campaign.intensity import intensity_fitted
 from fdi.campaign.size_axis import SizeUnit
 from fdi.campaign.spec import CampaignSpec
 from fdi.errors import ConfigError, IdentificationError
@@ -188,28 +187,33 @@ def campaign_spec(
 
 
 def fit_plan(robot: str, st: Settings, seed: int, root: Path) -> tuple[Any, dict[str, Any]]:
-    """The fitted plan and the identification's figures (or why it was refused)."""
+    """The plan's fits and the identification's figures (or why it was refused).
+
+    The figures' ``wall_s`` is the whole fit's (model, intensity and thresholds).
+    """
     # a noise-free derived scenario runs no diagnosis: give it the shipped sensors
     derived = fdi.Scenario.for_robot(robot, duration=st.run_s)
     sensors = None if diagnosis_enabled(derived) else dict(SENSORS)
     plan = make_plan(campaign_spec(robot, st, seed, sensors=sensors))
     t0 = time.perf_counter()
     try:
-        plan = identified(plan, root)
+        fits = fit_campaign(plan, root)
     except ConfigError as err:  # a refused fit: an IdentificationError behind it
         if not isinstance(err.__cause__, IdentificationError):
             raise
         ident: dict[str, Any] = {"refused": str(err), "wall_s": round(time.perf_counter() - t0, 1)}
         plan = make_plan(campaign_spec(robot, st, seed, model="nominal", sensors=sensors))
-    else:
-        ident = identification_report(Path(plan.base.diagnosis.model))
-        ident["wall_s"] = round(time.perf_counter() - t0, 1)
-    return calibrated(intensity_fitted(plan), root), ident
+        return fit_campaign(plan, root), ident
+    model = fits.fitted[fits.plan.runs[0].run_id].model
+    if model is None:
+        raise SystemExit(f"{robot}: the campaign asks for no identified model")
+    ident = identification_report(model)
+    ident["wall_s"] = round(time.perf_counter() - t0, 1)
+    return fits, ident
 
 
-def identification_report(path: Path) -> dict[str, Any]:
-    """Condition number and held-out errors per joint from a ``model.toml``."""
-    model = IdentifiedModel.load(path)
+def identification_report(model: IdentifiedModel) -> dict[str, Any]:
+    """Condition number and held-out errors per joint of an identified model."""
     rep = model.report
     urdf, fit = list(rep.holdout_rms_nominal), list(rep.holdout_rms_identified)
     return {
@@ -223,13 +227,17 @@ def identification_report(path: Path) -> dict[str, Any]:
     }
 
 
-def simulate(plan: Any) -> list[tuple[dict[str, Any], dict[str, Any]]]:
+def simulate(fits: Any) -> list[tuple[dict[str, Any], dict[str, Any]]]:
     """One ``(row, fault-free check)`` per run; the check only for fault-free runs."""
     out = []
-    runs = list(plan.runs)
+    runs = list(fits.plan.runs)
     for k in range(0, len(runs), op.CHUNK):
         part = runs[k : k + op.CHUNK]
-        batch = fdi.simulate([r.scenario for r in part], batch_size=op.CHUNK)
+        batch = fdi.simulate(
+            [r.scenario for r in part],
+            batch_size=op.CHUNK,
+            fitted=[fits.fitted[r.run_id] for r in part],
+        )
         for planned, run in zip(part, batch, strict=True):
             row = op.row_of(planned.facts, run.status, run.metrics)
             if planned.facts["fault"] is not None:
@@ -324,9 +332,10 @@ def run_robot(robot: str, st: Settings, seed: int) -> dict[str, Any]:
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        plan, ident = fit_plan(robot, st, seed, Path(tmp))
+        fits, ident = fit_plan(robot, st, seed, Path(tmp))
+        plan = fits.plan
         t_fit = time.perf_counter() - t0
-        results = simulate(plan)
+        results = simulate(fits)
     base = plan.base
     opts = base.robot_options
     bot = fdi.Robot.load(base.robot, ee_frame=opts.tool_frame, locked=opts.locked_map)

@@ -3,8 +3,9 @@
 A campaign may evaluate the diagnosis on motions its fitting never saw: ``fit``
 names the scenario that the model is identified on, the Kalman intensity fitted
 on and the detector thresholds calibrated on (:mod:`fdi.campaign.fits`: one
-:func:`fdi.fit`, with each run's controller, handed to every run), and each ``[families.NAME]`` table is one set of runs on
-its own motion or arm, merged over the base scenario::
+:func:`fdi.fit` with each run's controller, handed to every run), and each
+``[families.NAME]`` table is one set of runs on its own motion or arm, merged over
+the base scenario::
 
     scenario = "arm2dof-nominal"         # base of every family
     fit = "arm2dof-nominal"              # fitted on this one's motion and arm

@@ -175,8 +175,8 @@ def _simulate(
 
     try:
         try:
-            fits = [i.fitted for i in items]
-            given = None if any(f is None for f in fits) else fits
+            fits = [i.fitted for i in items if i.fitted is not None]
+            given = fits if len(fits) == len(items) else None
             simulate(
                 [i.scenario for i in items], on_run=on_run, batch_size=len(items), fitted=given
             )

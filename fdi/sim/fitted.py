@@ -44,7 +44,15 @@ from fdi.sim.prepare import diagnosis_enabled
 if TYPE_CHECKING:  # fdi.identify loads scipy: only where a model is read
     from fdi.identify.model import IdentifiedModel
 
-__all__ = ["FORMAT", "SERVING_KEYS", "VERSION", "Fitted", "fit_fingerprint", "fit_record", "load_fitted"]
+__all__ = [
+    "FORMAT",
+    "SERVING_KEYS",
+    "VERSION",
+    "Fitted",
+    "fit_fingerprint",
+    "fit_record",
+    "load_fitted",
+]
 
 #: Value of a fitted file's ``format`` key.
 FORMAT = "fdi.fitted"
