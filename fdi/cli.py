@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from fdi import _interrupt
+from fdi import _interrupt, fit_cli
 from fdi._output import check_file
 from fdi._version import __version__
 from fdi.campaign import cli as campaign_cli
@@ -115,6 +115,16 @@ def _parser() -> argparse.ArgumentParser:
         "false)",
     )
     run.add_argument(
+        "--fitted",
+        action="append",
+        type=Path,
+        default=[],
+        metavar="FILE",
+        help="run on this fit (from `fdi fit`) instead of fitting; it serves the runs of its "
+        "scenario (the compared controller is fitted as usual unless another --fitted serves "
+        "it); a fit of another scenario is refused naming both fingerprints (repeatable)",
+    )
+    run.add_argument(
         "--no-cache",
         action="store_true",
         help="fit the scenario's diagnosis (identified model, Kalman intensity, calibration) "
@@ -215,6 +225,7 @@ def _parser() -> argparse.ArgumentParser:
         "prediction RMS on them is compared with the URDF's per joint, stored and printed, and "
         "a model worse on any joint is refused",
     )
+    fit_cli.add_commands(sub)
     campaign_cli.add_commands(sub)
     ros2_cli.add_commands(sub)
     return p
@@ -287,6 +298,8 @@ def _dispatch(args: argparse.Namespace) -> int:
         return _cmd_detectors(args)
     if args.command == "identify":
         return _cmd_identify(args)
+    if args.command in fit_cli.COMMANDS:
+        return fit_cli.dispatch(args)
     if args.command in campaign_cli.COMMANDS:
         return campaign_cli.dispatch(args)
     if args.command in ros2_cli.COMMANDS:
@@ -358,7 +371,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from fdi.analysis.gain_jitter import jitter_rows
     from fdi.sim.simulate import simulate
 
-    runs = simulate(variants, log_dir=args.out, cache=not args.no_cache)
+    runs = _simulate_variants(variants, args, simulate)
     by_name = {r.name: r for r in runs}
     figures = [] if args.no_figures else write_figures(by_name, args.out)
     if not args.no_figures and len(variants) > 2:
@@ -426,6 +439,27 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if live is not None and runs[0].path is not None:
         _stream(runs[0].path, live, args.live_speed, args.live_wait)
     return 0 if all(r.status == "ok" for r in runs) else 1
+
+
+def _simulate_variants(variants: list[Any], args: argparse.Namespace, simulate: Any) -> list[Any]:
+    """``fdi run``'s runs in order: those a ``--fitted`` file serves on it, the others fitted."""
+    if not args.fitted:
+        return list(simulate(variants, log_dir=args.out, cache=not args.no_cache))
+    given, _ = fit_cli.split_fitted(variants, args.fitted)
+    served = [i for i, f in enumerate(given) if f is not None]
+    rest = [i for i, f in enumerate(given) if f is None]
+    runs: list[Any] = [None] * len(variants)
+    if served:
+        done = simulate(
+            [variants[i] for i in served], log_dir=args.out, fitted=[given[i] for i in served]
+        )
+        for i, run in zip(served, done, strict=True):
+            runs[i] = run
+    if rest:
+        done = simulate([variants[i] for i in rest], log_dir=args.out, cache=not args.no_cache)
+        for i, run in zip(rest, done, strict=True):
+            runs[i] = run
+    return runs
 
 
 def _live_address(text: str) -> tuple[str, int]:

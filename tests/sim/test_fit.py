@@ -13,7 +13,7 @@ import pytest
 import fdi
 from fdi.errors import ConfigError
 from fdi.sim.fit import Fitter
-from fdi.sim.fitted import FORMAT, VERSION, Fitted, load_fitted
+from fdi.sim.fitted import FORMAT, VERSION, Fitted, fit_fingerprint, fit_record, load_fitted
 from fdi.sim.prepare import RobotCache
 
 #: Every array a run holds (the fingerprint test's list) and the observed series.
@@ -126,11 +126,27 @@ def test_a_fit_of_another_scenario_is_refused_naming_what_differs(tmp_path: Path
         fdi.simulate(other, fitted=load_fitted(path))
     text = str(info.value)
     assert str(path) in text and fitted.fingerprint in text
+    # both fingerprints: the fit's and the scenario's
+    assert fit_fingerprint(fit_record(other)) in text
+    assert fit_fingerprint(fit_record(other)) != fitted.fingerprint
     assert "sensors.velocity_noise_std is 0.02 in the scenario" in text
     assert f"{s.sensors.velocity_noise_std!r} in the fit" in text
     assert info.value.key == "fitted"
     # the seed, name and faults are not what a fit depends on
     fdi.simulate(s.replace(name="x", seed=3, faults=()), fitted=fitted)
+
+
+def test_a_fit_taken_on_purpose_serves_the_same_robot_period_and_detectors() -> None:
+    s = _off(_scenario())
+    fitted = fdi.fit(s, cache=False)
+    other = s.replace(sensors=dataclasses.replace(s.sensors, velocity_noise_std=0.02))
+    taken = other.replace(diagnosis=dataclasses.replace(other.diagnosis, calibration_check=False))
+    fitted.check(taken)  # another sensor model: taken on purpose
+    (run,) = fdi.simulate([taken], fitted=fitted)
+    assert run.status == "ok"
+    # ... but not another control period: the fit cannot serve it
+    with pytest.raises(ConfigError, match=r"dt is 0\.002 in the scenario, 0\.001 in the fit"):
+        fitted.check(taken.replace(dt=0.002))
 
 
 def test_simulate_takes_one_fit_per_scenario_or_refuses_the_count() -> None:
