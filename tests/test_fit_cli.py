@@ -13,6 +13,7 @@ import pytest
 import fdi
 from fdi._toml import dumps
 from fdi.cli import main
+from fdi.errors import ConfigError
 from fdi.sim.fitted import fit_fingerprint, fit_record
 
 
@@ -154,3 +155,21 @@ def test_fit_prints_the_identified_model_and_the_calibrated_intensity(
     ident = ", ".join(f"{x:.4g}" for x in report.holdout_rms_identified)
     assert f"URDF [{urdf}], identified [{ident}]" in text
     assert f"intensity: q_d = {fitted.intensity:.4g} (N m)^2/s, calibrated on" in text
+
+
+def test_the_monitor_runs_on_a_fit_file_and_refuses_one_of_another_scenario(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path, s = _write(tmp_path, identified=False)
+    out = tmp_path / "f.json"
+    assert main(["fit", str(path), "--out", str(out), "--json"]) == 0
+    capsys.readouterr()
+    fitted = fdi.load_fitted(out)
+    monitor = fdi.Monitor.from_scenario(s, fitted=fitted)
+    assert monitor.fit.calibration is fitted.calibration  # taken, not refitted
+    assert monitor.fit.spec.kalman.disturbance_intensity == fitted.intensity
+    shorter = s.replace(duration=0.8)
+    with pytest.raises(ConfigError) as info:
+        fdi.Monitor.from_scenario(shorter, fitted=fitted)
+    assert fitted.fingerprint in str(info.value)
+    assert fit_fingerprint(fit_record(shorter)) in str(info.value)

@@ -25,6 +25,7 @@ from fdi.robot import Robot
 if TYPE_CHECKING:
     from fdi.identify.model import IdentifiedModel
     from fdi.scenario import Scenario
+    from fdi.sim.fitted import Fitted
 
 __all__ = ["FittedDiagnosis", "fit_scenario"]
 
@@ -65,15 +66,19 @@ class FittedDiagnosis:
         return None if self.model is None else self.model.friction_function()
 
 
-def fit_scenario(scenario: Scenario | str, *, cache: bool = True) -> FittedDiagnosis:
+def fit_scenario(
+    scenario: Scenario | str, *, cache: bool = True, fitted: Fitted | None = None
+) -> FittedDiagnosis:
     """The diagnosis of ``scenario`` fitted as :func:`fdi.simulate` fits it for a run.
 
     Its model (nominal, a file, or identified on fault-free copies), the Kalman
     intensity and the detectors' calibration are resolved as a run of the scenario
-    resolves them (:func:`fdi.fit`; taken from, and saved to, its cache when ``cache``).
+    resolves them (:func:`fdi.fit`; taken from, and saved to, its cache when ``cache``),
+    or taken from ``fitted`` (:func:`fdi.load_fitted` of ``fdi fit``'s file).
 
     Raises:
-        ConfigError: If the scenario runs no diagnosis.
+        ConfigError: If the scenario runs no diagnosis, or ``fitted`` is the fit of
+            another scenario (:meth:`fdi.Fitted.check`, naming both fingerprints).
         FdiError: On a bad scenario, as :func:`fdi.simulate` raises it.
     """
     from fdi.scenario import Integrator, Scenario
@@ -82,7 +87,11 @@ def fit_scenario(scenario: Scenario | str, *, cache: bool = True) -> FittedDiagn
 
     s = scenario if isinstance(scenario, Scenario) else Scenario.load(str(scenario))
     robots = RobotCache()
-    (p,) = prepare([s], robots, fits=Fitter(robots, cache=cache))
+    if fitted is not None:
+        fitted.check(s)
+    given = fitted
+    fits = Fitter(robots, cache=cache) if given is None else (lambda _: given)
+    (p,) = prepare([s], robots, fits=fits)
     if not p.diagnosed or p.calibration is None:
         raise ConfigError(
             f"scenario {s.name!r} runs no diagnosis; a fitted diagnosis needs its detectors",

@@ -52,6 +52,7 @@ if TYPE_CHECKING:
     from fdi.ros2.diagnose import DiagnoseSettings
     from fdi.ros2.recording import Recording
     from fdi.scenario import Scenario
+    from fdi.sim.fitted import Fitted
 
 __all__ = ["MAX_GAP", "Monitor", "MonitorEvent"]
 
@@ -213,14 +214,20 @@ class Monitor:
     # -- built from a fitted diagnosis -----------------------------------------------------
     @classmethod
     def from_scenario(
-        cls, scenario: Scenario | str, *, cache: bool = True, max_gap: float = MAX_GAP
+        cls,
+        scenario: Scenario | str,
+        *,
+        cache: bool = True,
+        fitted: Fitted | None = None,
+        max_gap: float = MAX_GAP,
     ) -> Monitor:
         """The diagnosis of ``scenario`` fitted as :func:`fdi.simulate` fits it.
 
         See :func:`fdi.monitor.fitted.fit_scenario`: fed a run's measured samples and
-        commands, the monitor repeats the run's diagnosis.
+        commands, the monitor repeats the run's diagnosis. ``fitted``: run on this fit
+        (``fdi fit``'s file, :func:`fdi.load_fitted`) instead of fitting.
         """
-        return cls(fit_scenario(scenario, cache=cache), max_gap=max_gap)
+        return cls(fit_scenario(scenario, cache=cache, fitted=fitted), max_gap=max_gap)
 
     @classmethod
     def from_recording(
