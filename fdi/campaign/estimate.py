@@ -90,7 +90,7 @@ class FittingCopies:
         what: ``"identification"``, ``"kalman intensity"`` or ``"calibration"``.
         copies: Copies per fit.
         steps: Steps of each copy.
-        fits: How many such fits (one per arm or per controller kind).
+        fits: How many such fits (one per controller kind).
     """
 
     what: str
@@ -138,15 +138,14 @@ def fitting_copies(plan: CampaignPlan) -> list[FittingCopies]:
 
     On the fitting scenario (:attr:`CampaignPlan.fit`, else the base): for a
     ``"identified"`` model, ``identification_runs`` copies plus 2 held-out ones
-    with ``identification.validate``, each ``period x periods`` s, once per
-    physical arm (robot and plant) of the runs (once with a fitting scenario);
-    for a ``"calibrated"`` Kalman intensity, ``calibration_runs`` copies of the
+    with ``identification.validate``, each ``period x periods`` s; for a ``"calibrated"`` Kalman intensity, ``calibration_runs`` copies of the
     scenario's length; for the detectors (unless a calibration file is given),
     ``calibration_runs`` copies of the scenario's length (a detector short of
     data retries on longer copies: :func:`fdi.sim.calibration.fitting_durations`),
     or with ``calibration_motions = "training"`` (and for a motion normalisation
-    left to the fit) ``training.runs`` copies of each training motion. The last
-    ones once per controller kind. None without a diagnosis.
+    left to the fit) ``training.runs`` copies of each training motion. Each once
+    per controller kind: one :func:`fdi.fit` per kind (:mod:`fdi.campaign.fits`).
+    None without a diagnosis.
     """
     from fdi.monitor.spec import MODEL_IDENTIFIED
     from fdi.observers.kalman import CALIBRATED
@@ -160,14 +159,9 @@ def fitting_copies(plan: CampaignPlan) -> list[FittingCopies]:
     out: list[FittingCopies] = []
     if spec.model == MODEL_IDENTIFIED:
         ident = spec.identification
-        arms = (
-            1
-            if plan.fit is not None
-            else len({(r.scenario.robot, r.scenario.plant) for r in plan.runs})
-        )
         copies = spec.identification_runs + (2 if ident.validate else 0)
         steps = round(ident.duration / scenario.dt)
-        out.append(FittingCopies("identification", copies, steps, arms))
+        out.append(FittingCopies("identification", copies, steps, kinds))
     if spec.kalman.disturbance_intensity == CALIBRATED:
         out.append(
             FittingCopies("kalman intensity", spec.calibration_runs, scenario.n_steps, kinds)

@@ -84,11 +84,12 @@ EXPECTED = {
         | {"healthy": 6},
         [("calibration", 4, 6_000, 1)],
     ),
-    # 2 controllers x 8 fault-free runs of 8 s; the Kalman intensity fitted per controller
+    # 2 controllers x 8 fault-free runs of 8 s; one fit per controller (fdi.fit: the
+    # model identified under it, then the Kalman intensity and the thresholds)
     "paper": (
         {"healthy": 16},
         [
-            ("identification", 4, 10_000, 1),
+            ("identification", 4, 10_000, 2),
             ("kalman intensity", 4, 8_000, 2),
             ("calibration", 4, 8_000, 2),
         ],
