@@ -138,8 +138,9 @@ def fitting_copies(plan: CampaignPlan) -> list[FittingCopies]:
 
     On the fitting scenario (:attr:`CampaignPlan.fit`, else the base): for a
     ``"identified"`` model, ``identification_runs`` copies plus 2 held-out ones
-    with ``identification.validate``, each ``period x periods`` s; for a ``"calibrated"`` Kalman intensity, ``calibration_runs`` copies of the
-    scenario's length; for the detectors (unless a calibration file is given),
+    with ``identification.validate``, each ``period x periods`` s; for a
+    ``"calibrated"`` Kalman intensity, ``calibration_runs`` copies of the scenario's
+    length; for the detectors (unless a calibration file is given),
     ``calibration_runs`` copies of the scenario's length (a detector short of
     data retries on longer copies: :func:`fdi.sim.calibration.fitting_durations`),
     or with ``calibration_motions = "training"`` (and for a motion normalisation

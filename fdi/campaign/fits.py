@@ -104,31 +104,38 @@ def fit_campaign(
     by_fp: dict[str, Fitted] = {}
     made = cached = 0
     runs = []
+    # runs that differ only in name, seed and faults (what no fit reads) share one lookup
+    known: dict[Scenario, tuple[Fitted, bool]] = {}
     for r in plan.runs:
         if wanted is not None and r.run_id not in wanted:
             runs.append(r)
             continue
-        on = fit_scenario(plan, r)
-        fp = fit_fingerprint(fit_record(on))
-        if fp not in by_fp:
-            hits = _hits(fitter)
-            by_fp[fp] = fitter(on)
-            if _hits(fitter) > hits:
-                how = "read from the fit cache"
-                cached += 1
-            elif fits_anything(on):
-                how = "fitted on fault-free copies"
-                made += 1
-            else:
-                how = "read from the files the scenario names"
-            if stream is not None:
-                kind = r.scenario.controller.kind.value
-                print(f"campaign: fit {fp} ({kind}): {how}", file=stream, flush=True)
-        fit = by_fp[fp]
-        if fit.fingerprint != fit_fingerprint(fit_record(r.scenario)):
-            diag = dataclasses.replace(r.scenario.diagnosis, calibration_check=False)
-            r = dataclasses.replace(r, scenario=r.scenario.replace(diagnosis=diag))
-        fit.check(r.scenario)  # before any run: one another scenario's fit cannot serve
+        key = r.scenario.replace(name="", seed=0, faults=())
+        if key not in known:
+            on = fit_scenario(plan, r)
+            fp = fit_fingerprint(fit_record(on))
+            if fp not in by_fp:
+                hits = _hits(fitter)
+                by_fp[fp] = fitter(on)
+                if _hits(fitter) > hits:
+                    how = "read from the fit cache"
+                    cached += 1
+                elif fits_anything(on):
+                    how = "fitted on fault-free copies"
+                    made += 1
+                else:
+                    how = "read from the files the scenario names"
+                if stream is not None:
+                    kind = r.scenario.controller.kind.value
+                    print(f"campaign: fit {fp} ({kind}): {how}", file=stream, flush=True)
+            fit = by_fp[fp]
+            on_purpose = fit.fingerprint != fit_fingerprint(fit_record(r.scenario))
+            if on_purpose:  # before any run: a fit that cannot serve the run is refused
+                fit.check(_unchecked(r.scenario))
+            known[key] = (fit, on_purpose)
+        fit, on_purpose = known[key]
+        if on_purpose:  # another scenario's fit, taken on purpose
+            r = dataclasses.replace(r, scenario=_unchecked(r.scenario))
         fitted[r.run_id] = fit
         runs.append(r)
     files: list[Path] = []
@@ -145,6 +152,12 @@ def fit_campaign(
         cached=cached,
         files=tuple(files),
     )
+
+
+def _unchecked(scenario: Scenario) -> Scenario:
+    """``scenario`` with ``diagnosis.calibration_check`` off (it takes a fit on purpose)."""
+    diag = dataclasses.replace(scenario.diagnosis, calibration_check=False)
+    return scenario.replace(diagnosis=diag)
 
 
 def _hits(fitter: Fitter) -> int:
