@@ -256,6 +256,8 @@ def _run(args: argparse.Namespace) -> int:
                 "ok": result.ok,
                 "diverged": result.diverged,
                 "failed": result.failed,
+                "fits_made": result.fits_made,
+                "fits_cached": result.fits_cached,
                 "wall_s": round(result.wall_s, 3),
                 "counts": [
                     {"label": k[0], "status": k[1], "runs": v} for k, v in result.counts.items()
