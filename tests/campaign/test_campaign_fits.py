@@ -116,7 +116,8 @@ def test_campaign_runs_equal_simulate_with_their_fit_and_a_second_campaign_refit
     assert _entries(cache) == cached  # no file rewritten
 
 
-def test_a_resumed_campaign_with_every_run_done_fits_nothing(
+@pytest.mark.slow
+def test_a_resumed_or_second_campaign_fits_nothing(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setenv("FDI_CACHE_DIR", str(tmp_path / "cache"))
@@ -130,6 +131,12 @@ def test_a_resumed_campaign_with_every_run_done_fits_nothing(
     assert first.ok == 2 and first.fits_made == 1
     again = run_campaign(spec, out, workers=1, progress=False)
     assert again.skipped == 2 and (again.fits_made, again.fits_cached) == (0, 0)
+    # a second campaign on the same base, into another folder: the fit from the cache
+    cached = _entries(tmp_path / "cache")
+    assert len(cached) == 1
+    other = run_campaign(spec, tmp_path / "ds2", workers=1, progress=False)
+    assert other.ok == 2 and (other.fits_made, other.fits_cached) == (0, 1)
+    assert _entries(tmp_path / "cache") == cached  # read, not rewritten
 
 
 def test_the_fit_scenario_shares_the_runs_fingerprint_and_the_bases_seed(tmp_path: Path) -> None:
