@@ -3,6 +3,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 OUT    ?= out
+TEST_WORKERS ?= auto
 
 .PHONY: run test lint bench docs constraints clean
 
@@ -26,8 +27,10 @@ $(VENV)/.installed-docs: pyproject.toml constraints.txt | $(BIN)/python
 run: $(VENV)/.installed
 	$(BIN)/fdi campaign run small --out $(OUT)/small
 
+# the default suite on one worker process per core (pytest-xdist), a test file's tests on
+# one worker so that its module fixtures run once; `make test TEST_WORKERS=0` runs in one
 test: $(VENV)/.installed-test
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 lint: $(VENV)/.installed-test
 	$(BIN)/ruff check fdi tests benchmarks tools

@@ -14,9 +14,19 @@ from fdi.robot import Robot
 
 @pytest.fixture(autouse=True, scope="session")
 def _calibration_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
-    """Point ``FDI_CACHE_DIR`` at a session folder."""
+    """Point ``FDI_CACHE_DIR`` at a session folder.
+
+    Under pytest-xdist the workers of one session share it (the temporary folder all their
+    own ones sit in): a fit one worker made is read by the others, and fits are written
+    atomically (:class:`fdi.sim.fit.FitCache`).
+    """
     old = os.environ.get("FDI_CACHE_DIR")
-    os.environ["FDI_CACHE_DIR"] = str(tmp_path_factory.mktemp("fdi-cache"))
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        folder = tmp_path_factory.getbasetemp().parent / "fdi-cache"
+        folder.mkdir(exist_ok=True)
+    else:
+        folder = tmp_path_factory.mktemp("fdi-cache")
+    os.environ["FDI_CACHE_DIR"] = str(folder)
     yield
     if old is None:
         os.environ.pop("FDI_CACHE_DIR", None)

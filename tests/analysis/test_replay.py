@@ -50,7 +50,11 @@ def logs(tmp_path_factory: pytest.TempPathFactory) -> list[Run]:
 
 def test_every_shipped_detector_is_in_the_runs(logs) -> None:
     assert set(SHIPPED) <= set(DETECTORS.names())
-    assert logs[0].detectors == SHIPPED
+    # each once, in any order: the order of the log's channels is the order in which this
+    # process first declared them, which earlier runs of other detectors can change
+    for run in logs:
+        assert sorted(run.detectors) == sorted(SHIPPED)
+        assert sorted(run.metadata["diagnosis"]["detectors"]) == sorted(SHIPPED)
 
 
 @pytest.mark.parametrize("detector", SHIPPED)
