@@ -160,11 +160,10 @@ def test_shipped_campaigns_plan():
 
     names = available_campaigns()
     assert {"paper", "arm2dof-faults", "ur5-faults", "small"} <= set(names)
-    for name in names:
-        plan = make_plan(load_campaign(name))
-        assert len(plan) > 0
-    ur5 = make_plan(load_campaign("ur5-faults"))
-    assert {r.facts["label"] for r in ur5} == {"healthy", *(t.value for t in FaultType)}
+    plans = {name: make_plan(load_campaign(name)) for name in names}
+    assert all(len(plan) > 0 for plan in plans.values())
+    labels = {r.facts["label"] for r in plans["ur5-faults"]}
+    assert labels == {"healthy", *(t.value for t in FaultType)}
 
 
 # -- running ----------------------------------------------------------------------------------
