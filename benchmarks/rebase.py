@@ -12,7 +12,9 @@ family's (the task ellipse) with their own noise seeds, drawn from ``--seed``:
   3 % of the joint's effort limit at 6 s, ``--runs`` runs per joint: the share of
   runs whose scored decision (:func:`fdi.analysis.scoring.diagnosis_metrics`)
   detects the bias within the deadline (``in_time``: 200 ms; Wilson 95 % interval),
-  at all, the median delay, and the payload estimates;
+  at all, the median delay, the bias's isolation, the blind times and the payload
+  estimates; with ``--families`` also on those operation families' motions (their
+  first run's trajectory, e.g. ``region``: motions the fitting never saw);
 - ``putdown``: the payload family's own fault (0.5 kg picked up at 3 s and put down
   at 7 s), ``--runs`` runs: each re-base (class and estimate), the false alarms per
   hour of the runs' fault-free time (exact 95 % interval), the blind time
@@ -48,12 +50,18 @@ BIAS_FRACTION = 0.03
 SETTLE = 0.05
 
 
-def template(robot: str, diagnosis: dict[str, Any] | None, root: Path) -> fdi.Scenario:
-    """The payload family's first run, fitted, with re-basing on."""
+def templates(
+    robot: str, diagnosis: dict[str, Any] | None, root: Path, families: list[str]
+) -> dict[str, fdi.Scenario]:
+    """The first run of each named family (and the payload family's), fitted once, re-basing on."""
     extra = {**(diagnosis or {}), "rebase": {**(diagnosis or {}).get("rebase", {})}}
     extra["rebase"]["enabled"] = True
-    plan = fitted(make_plan(operation_spec(robot, 0.01, None, True, ["payload"], extra)), root)
-    return next(iter(plan.runs)).scenario
+    names = sorted({"payload", *families})
+    plan = fitted(make_plan(operation_spec(robot, 0.01, None, True, names, extra)), root)
+    first: dict[str, fdi.Scenario] = {}
+    for planned in plan.runs:
+        first.setdefault(planned.facts["family"], planned.scenario)
+    return first
 
 
 def _seeds(seed: int, n: int) -> list[int]:
@@ -63,7 +71,14 @@ def _seeds(seed: int, n: int) -> list[int]:
 
 
 def second_fault(base: fdi.Scenario, runs: int, seed: int) -> dict[str, Any]:
-    """The payload then a 3 % actuator bias 3 s later, per joint."""
+    """The payload then a 3 % actuator bias 3 s later, per joint.
+
+    Per joint: the bias detected within the deadline (Wilson 95 %), at all, its delays,
+    its isolation (class and joint as the scoring judges them), the blind time of the
+    payload and of the bias (``blind_s``), the payload's detection and estimates, and
+    the runs' false alarms (before the pick-up, and between the payload's re-base and
+    the bias).
+    """
     robot = fdi.Robot.load(base.robot)
     effort, names = np.asarray(robot.effort_max, dtype=float), robot.joint_names
     seeds = iter(_seeds(seed, runs * effort.size))
@@ -80,6 +95,7 @@ def second_fault(base: fdi.Scenario, runs: int, seed: int) -> dict[str, Any]:
             scenarios.append(base.replace(name=f"second-j{j}-{i}", seed=next(seeds), faults=faults))
             joints.append(j)
     out: dict[str, Any] = {}
+    false: list[tuple[int, dict[str, Any]]] = []
     for j in range(1, effort.size + 1):
         out[names[j - 1]] = {"bias_nm": round(BIAS_FRACTION * float(effort[j - 1]), 4)}
     rows = []
@@ -87,6 +103,7 @@ def second_fault(base: fdi.Scenario, runs: int, seed: int) -> dict[str, Any]:
         pay, bias = run.metrics["diagnosis"]
         masses = [r["estimate"] for r in run.metrics.get("rebases", []) if r["unit"] == "kg"]
         rows.append((j, bias, pay, masses[0] if masses else None, run.status))
+        false.append((int(run.metrics["false_alarms"]["count"]), run.metrics["false_alarms"]))
     for j in range(1, effort.size + 1):
         mine = [r for r in rows if r[0] == j]
         within = sum(bool(b["in_time"]) for _, b, *_ in mine)
@@ -101,10 +118,23 @@ def second_fault(base: fdi.Scenario, runs: int, seed: int) -> dict[str, Any]:
             detected_at_all=sum(bool(b["detected"]) for _, b, *_ in mine),
             median_delay_ms=round(1e3 * float(np.median(found)), 1) if found else None,
             max_delay_ms=round(1e3 * float(np.max(found)), 1) if found else None,
+            bias_class_correct=sum(bool(b["class_correct"]) for _, b, *_ in mine),
+            bias_joint_correct=sum(bool(b["joint_correct"]) for _, b, *_ in mine),
+            bias_isolated_as=sorted({str(b["isolated_class"]) for _, b, *_ in mine}),
+            blind_s_payload=_span([float(p["blind_s"]) for _, _, p, *_ in mine]),
+            blind_s_bias=_span([float(b["blind_s"]) for _, b, *_ in mine]),
             payload_detected=sum(bool(p["detected"]) for _, _, p, *_ in mine),
             payload_estimate_kg=[round(min(masses), 4), round(max(masses), 4)] if masses else None,
             runs_not_ok=sum(st != "ok" for *_, st in mine),
         )
+    count = sum(c for c, _ in false)
+    free_h = sum(float(f["fault_free_s"]) for _, f in false) / 3600.0
+    lo, hi = poisson_interval(count, free_h)
+    out["false_alarms"] = {
+        "count": count,
+        "fault_free_hours": round(free_h, 4),
+        "per_hour_95": [round(float(lo), 1), round(float(hi), 1)],
+    }
     return out
 
 
@@ -177,6 +207,10 @@ def main() -> None:
         "--cases", nargs="+", default=["second", "putdown"], choices=["second", "putdown"]
     )
     parser.add_argument(
+        "--families", nargs="+", default=["payload"],
+        help="operation families whose motion the second fault runs on (payload: the task)",
+    )  # fmt: skip
+    parser.add_argument(
         "--diagnosis", type=Path, default=None,
         help="a TOML file whose [diagnosis] table is merged over the campaign's",
     )  # fmt: skip
@@ -187,7 +221,8 @@ def main() -> None:
     commit = _commit()
     extra = read_toml(args.diagnosis).get("diagnosis") or {} if args.diagnosis else None
     with tempfile.TemporaryDirectory() as tmp:
-        base = template(args.robot, extra, Path(tmp))
+        bases = templates(args.robot, extra, Path(tmp), args.families)
+        base = bases["payload"]
         report: dict[str, Any] = {
             "benchmark": "rebase",
             "commit": commit,
@@ -202,6 +237,9 @@ def main() -> None:
         }
         if "second" in args.cases:
             report["second_fault"] = second_fault(base, args.runs, args.seed)
+            for k, fam in enumerate(f for f in args.families if f != "payload"):
+                seed = args.seed + 7 + k  # other noise seeds than the task's runs
+                report[f"second_fault_{fam}"] = second_fault(bases[fam], args.runs, seed)
         if "putdown" in args.cases:
             report["put_down"] = put_down(base, args.runs, args.seed)
     report["wall_s"] = round(time.perf_counter() - t0, 1)

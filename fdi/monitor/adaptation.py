@@ -23,6 +23,12 @@ error is ``e = -r``. Per row and joint (``λ = 1 - dt / T``, ``T`` the forgettin
     P         <- P - g phi_f' P ,  then P <- P / λ while trace P <= trace P_0
 
 (the bounded trace keeps ``P`` from winding up at rest, when nothing excites it).
+Once the detectors watch, a finite ``max_rate`` bounds the step along the current
+regressor, ``|delta theta . phi| <= max_rate tau_max dt`` (``delta theta`` scaled
+down, ``P`` updated as above): the terms are nearly collinear on a joint that does
+not reverse (``tanh(v / v_s) ≈ ±1`` beside the offset), so ``P`` stays large along
+their difference and a small change of the regressor moves the correction fast,
+within the detection delay, taking a fault near the floor with it.
 An abrupt fault moves the residual within ``5 / K`` seconds, far faster than the
 estimate follows (its memory is ``T``, tens of seconds), so it is detected before
 it is absorbed, while a change slower than ``T`` is tracked and not alarmed on:
@@ -75,6 +81,10 @@ class AdaptationSpec:
         settle: Seconds into a run before the detectors watch (the estimate converges
             from 0 meanwhile), >= 0.
         hold: Longest time one excursion freezes the update, s, >= 0.
+        max_rate: Largest change of the correction torque ``theta_hat . phi`` per second once
+            the detectors watch (after ``settle``), as a fraction of the joint's effort limit
+            per second, > 0; ``inf``: unbounded. During ``settle`` the estimate converges
+            unbounded.
         hold_level: ``|z|`` at which a residual excursion freezes the update, in the primary
             detector's fault-free σ, > 0; ``inf`` (the default): only the primary detector's
             alarms do. A level at the CUSUM's reference ``k = 2`` σ holds the update so often
@@ -89,6 +99,7 @@ class AdaptationSpec:
     coulomb_velocity: float = 0.2
     settle: float = 1.0
     hold: float = 0.5
+    max_rate: float = field(default=math.inf, metadata=ALLOW_INF)
     hold_level: float = field(default=math.inf, metadata=ALLOW_INF)
 
     def __post_init__(self) -> None:
@@ -111,6 +122,13 @@ class AdaptationSpec:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"must be a finite number >= 0 s, got {value!r}", key=name)
+        rate = self.max_rate
+        if not (isinstance(rate, int | float) and not isinstance(rate, bool) and rate > 0):
+            raise ConfigError(
+                f"must be a number > 0 (a fraction of the effort limit per second; inf: "
+                f"unbounded), got {rate!r}",
+                key="max_rate",
+            )
         level = self.hold_level
         if not (isinstance(level, int | float) and not isinstance(level, bool) and level > 0):
             raise ConfigError(
@@ -147,6 +165,8 @@ class ModelAdaptation:
         idx = np.arange(m)
         self._p[:, :, idx, idx] = p0[None, :, None]
         self._trace0 = m * np.broadcast_to(p0, (batch, nv))
+        # the largest |delta(theta_hat . phi)| per step once bounded, N·m (inf: unbounded)
+        self._step_max = spec.max_rate * tau_max * dt if math.isfinite(spec.max_rate) else None
         self.theta = np.zeros((batch, nv, m))
         self._phi = np.zeros((batch, nv, m))  # phi(v_h) of the last command
         self._phi_f = np.zeros((batch, nv, m))
@@ -165,11 +185,15 @@ class ModelAdaptation:
         self._regressor(v_h)
         return np.einsum("bjm,bjm->bj", self.theta, self._phi)
 
-    def update(self, residual: np.ndarray, frozen: np.ndarray | None) -> None:
+    def update(
+        self, residual: np.ndarray, frozen: np.ndarray | None, *, bounded: bool = False
+    ) -> None:
         """One RLS step on the momentum residual ``(B, nv)``; rows ``frozen`` ``(B,)`` keep theirs.
 
         Call after the observers measured the step that follows the command whose
-        ``phi`` :meth:`torque` kept.
+        ``phi`` :meth:`torque` kept. With ``bounded`` (the detectors watch) and a finite
+        ``spec.max_rate``, the step ``delta theta`` is scaled down so that the correction
+        torque moves by at most ``max_rate tau_max dt`` (``|delta theta . phi|``).
         """
         # phi_f,k = phi_f,k-1 + K dt (phi_{k-1} - phi_f,k-1)
         self._phi_f += self._kdt * (self._phi - self._phi_f)
@@ -178,7 +202,14 @@ class ModelAdaptation:
         s = self._lam + np.einsum("bjk,bjk->bj", f, pf)
         g = pf / s[:, :, None]
         e = np.where(np.isfinite(residual), -residual, 0.0)  # e = -r
-        theta = self.theta + g * e[:, :, None]
+        step = g * e[:, :, None]
+        if bounded and self._step_max is not None:
+            # |delta theta . phi| <= max_rate tau_max dt
+            moved = np.abs(np.einsum("bjm,bjm->bj", step, self._phi))
+            over = moved > self._step_max
+            if over.any():
+                step[over] *= (self._step_max / moved)[over][:, None]
+        theta = self.theta + step
         p = self._p - g[:, :, :, None] * pf[:, :, None, :]
         # P <- P / λ while trace P <= trace P_0 (bounded trace)
         grow = np.trace(p, axis1=2, axis2=3) <= self._trace0

@@ -379,7 +379,7 @@ class BatchDiagnosis:
         if self._rebaser is not None and self._rebaser.any:
             self._rebaser.correct(r, self._prev_q, self._prev_v, y_q, y_v)  # r <- r - c_f
         if self.adaptation is not None:
-            self.adaptation.update(r, self._frozen(k * self.dt))
+            self.adaptation.update(r, self._frozen(k * self.dt), bounded=k >= self._warmup)
         if self._scale is not None:
             np.copyto(self._r_iso, r)
             r /= self._scale.update(self._v_held)  # r <- r / s(t)

@@ -164,6 +164,46 @@ def test_a_held_excursion_keeps_the_estimate_that_the_step_would_otherwise_move(
     assert 0.1 < moved["free"] < 0.4, moved
 
 
+def test_a_bounded_rate_caps_what_the_estimate_takes_of_a_step_within_the_deadline():
+    tau_max = np.array([100.0])
+    step = 0.03 * tau_max  # 3 % of the effort limit, N·m
+    rate = 0.001  # 0.1 % of the effort limit per second: 0.1 N·m/s
+    rng = np.random.default_rng(3)
+    spec = AdaptationSpec(enabled=True, forgetting_time=20.0, max_rate=rate)
+    adapt = ModelAdaptation(spec, tau_max, dt=DT, kdt=KDT, batch=1)
+    # unbounded while the detectors do not watch: it converges on the 0.1 N·m error as
+    # the unbounded estimate does (the same seed, the same 5 s)
+    free = ModelAdaptation(AdaptationSpec(enabled=True, forgetting_time=20.0), tau_max,
+                           dt=DT, kdt=KDT, batch=1)  # fmt: skip
+    _moving_joint(adapt, np.array([[0.1]]), 0, 5000, rng)
+    _moving_joint(free, np.array([[0.1]]), 0, 5000, np.random.default_rng(3))
+    np.testing.assert_array_equal(adapt.theta, free.theta)
+    v = np.array([[0.5 * math.sin(0.8 * 5.2)]])
+    c0 = float(adapt.torque(v)[0, 0])
+    r = np.zeros((1, 1))
+    bias = np.array([[0.1]]) + step
+    corrections = []
+    for k in range(5000, 5200):  # 200 ms of the 3 % step, the detectors watching
+        vk = np.array([[0.5 * math.sin(0.8 * k * DT)]])
+        corrections.append(float(adapt.torque(vk)[0, 0]))
+        r += KDT * (-(bias - corrections[-1]) + 0.3 * rng.standard_normal((1, 1)) - r)
+        adapt.update(r, None, bounded=True)
+        # |delta theta . phi(v_k)| <= max_rate tau_max dt = 1e-4 N·m per step
+        moved_now = float(adapt.torque(vk)[0, 0]) - corrections[-1]
+        assert abs(moved_now) <= rate * float(tau_max[0]) * DT * (1 + 1e-9)
+    # the correction at the step's pose moved by at most 0.1 N·m/s x 0.2 s of the 3 N·m step
+    # (plus the regressor's change along the path): under 1 %, against 22 % unbounded
+    moved = (float(adapt.torque(v)[0, 0]) - c0) / float(step[0])
+    assert 0.0 < moved < 0.01, moved
+
+
+def test_max_rate_must_be_a_positive_number():
+    assert math.isinf(AdaptationSpec().max_rate)
+    with pytest.raises(ConfigError, match="max_rate") as e:
+        AdaptationSpec(max_rate=-0.1)
+    assert "got -0.1" in str(e.value)
+
+
 def test_hold_level_must_be_a_positive_number():
     assert math.isinf(AdaptationSpec(hold_level=math.inf).hold_level)
     with pytest.raises(ConfigError, match="hold_level") as e:
