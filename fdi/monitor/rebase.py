@@ -235,22 +235,24 @@ class Rebaser:
     ) -> tuple[FaultClass, int, float] | None:
         """What row ``row`` re-bases on: ``(class, joint, size)``, or ``None``.
 
-        The isolated fault's :meth:`estimate`; but on a row carrying a payload ``m`` > 0
-        kg, a one-joint torque whose window (``(n, nv)`` each, less the median of
-        ``before``) a payload release fits better is that release: ``payload_fit``'s
-        ``dm`` in ``[-(1 +`` :data:`RELEASE_MARGIN` ``) m, 0)`` with a relative fit
-        residual ``rho_m`` within ``fit_tolerance`` and below the one-joint torque's,
+        The isolated fault's :meth:`estimate`; but a one-joint torque whose window
+        (``(n, nv)`` each, less the median of ``before``) a payload change fits better is
+        that change: ``payload_fit``'s ``dm`` with a relative fit residual ``rho_m``
+        within ``fit_tolerance`` and below the one-joint torque's,
         ``rho_c = sqrt(rho_j² |r_j|² + sum_{i != j} |r_i|²) / |r|`` (``rho_j``: a
         constant on joint ``j`` from the window's start, filtered as the observer
-        filters it; the other joints left unexplained). An isolation decided on a
-        window that began before the release sees too little of it to tell.
+        filters it; the other joints left unexplained), and ``dm`` either a release,
+        in ``[-(1 +`` :data:`RELEASE_MARGIN` ``) m, 0)`` on a row carrying ``m`` > 0 kg,
+        or a pick-up, ``dm > 0``. An isolation decided on a window that began before
+        the change sees too little of it to tell (a pick-up isolated as a torque on
+        one joint, whose re-base would leave the payload's torque on the others).
         """
         ref = residual
         if before is not None and before.shape[0] > 0:
             ref = residual - np.median(before, axis=0)  # r - r_ref
         carried = float(self.payload[row])
         one_joint = fault_class in (FaultClass.ACTUATOR, FaultClass.EXTERNAL) and joint > 0
-        if carried > 0.0 and one_joint and residual.shape[0] >= 4:
+        if one_joint and residual.shape[0] >= 4:
             jac = self._robot.jacobian(q)[:, :3, :]
             xdot = np.einsum("kij,kj->ki", jac, v)
             tool_acc = np.diff(xdot, axis=0) / self.dt
@@ -262,8 +264,9 @@ class Rebaser:
             others = total - float(rj @ rj)
             rho_c = math.sqrt((rho_j**2 * float(rj @ rj) + others) / total) if total > 0 else 1.0
             tol = IsolatorConfig().fit_tolerance
-            released = -(1.0 + RELEASE_MARGIN) * carried <= dm < 0.0
-            if released and rho_m <= tol and rho_m < rho_c:
+            released = carried > 0.0 and -(1.0 + RELEASE_MARGIN) * carried <= dm < 0.0
+            picked_up = dm > 0.0
+            if (released or picked_up) and rho_m <= tol and rho_m < rho_c:
                 whole = self._whole(carried, float(dm))
                 lasts = self.persists(0, whole, q, ref)
                 return (FaultClass.MODEL_CHANGE, 0, whole) if lasts else None

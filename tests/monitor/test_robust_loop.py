@@ -120,3 +120,30 @@ def test_adaptation_tracks_a_slow_friction_drift_without_alarms_and_finds_a_step
             assert after and after[0] <= 0.2, dets
     assert alarms["adapted"] == 0
     assert alarms["plain"] >= 3  # the same drift alarms without the adaptation
+
+
+def test_the_shipped_robust_options_find_a_bias_3_s_after_a_payload_within_the_deadline(
+    identified, tmp_path
+):
+    shipped = Scenario.load("arm2dof-nominal").diagnosis
+    assert shipped.adaptation.enabled and shipped.rebase.enabled
+    s = _calibrated(
+        identified,
+        tmp_path,
+        adaptation=shipped.adaptation,
+        normalisation=shipped.normalisation,
+        rebase=shipped.rebase,
+    )
+    faults = (
+        FaultSpec(type=FaultType.PAYLOAD, t=3.0, size=0.5),
+        FaultSpec(type=FaultType.ACTUATOR_BIAS, t=6.0, joint=2, size=STEP),
+    )
+    runs = fdi.simulate([s.replace(name=f"p{i}", seed=700 + i, faults=faults) for i in range(2)])
+    for run in runs:
+        payload, bias = run.metrics["diagnosis"]
+        assert payload["detected"] and payload["isolated_class"] == "model_change"
+        # re-based 0.2 s after the payload's detection: blind for that long only
+        assert 0.19 <= payload["blind_s"] <= 0.25
+        # the 3 % elbow bias 3 s later: found within 200 ms and isolated on the elbow
+        assert bias["in_time"] and 0.0 <= bias["delay"] <= 0.2, bias
+        assert bias["isolated_joint"] == "elbow"
