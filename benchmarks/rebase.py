@@ -39,11 +39,14 @@ from operation import _commit, fitted, operation_spec
 
 import fdi
 from fdi._config import read_toml
+from fdi.analysis.confusion import NON_ISOLABLE_CLASSES
 from fdi.analysis.intervals import poisson_interval, wilson_interval
 from fdi.campaign import make_plan
 from fdi.faults import FaultSpec, FaultType
 
 PICK_UP, SECOND, PUT_DOWN = 3.0, 6.0, 7.0  # s
+#: The non-isolable group of an actuator bias (fdi.analysis.confusion).
+BIAS_GROUP = next(g for g in NON_ISOLABLE_CLASSES if "actuator" in g)
 PAYLOAD_KG = 0.5
 BIAS_FRACTION = 0.03
 #: Time after a re-base left out of the residual's RMS, s (the filtered correction's start).
@@ -120,6 +123,8 @@ def second_fault(base: fdi.Scenario, runs: int, seed: int) -> dict[str, Any]:
             max_delay_ms=round(1e3 * float(np.max(found)), 1) if found else None,
             bias_class_correct=sum(bool(b["class_correct"]) for _, b, *_ in mine),
             bias_joint_correct=sum(bool(b["joint_correct"]) for _, b, *_ in mine),
+            # an actuator bias and an external torque on one joint are one group
+            bias_class_in_group=sum(b["isolated_class"] in BIAS_GROUP for _, b, *_ in mine),
             bias_isolated_as=sorted({str(b["isolated_class"]) for _, b, *_ in mine}),
             blind_s_payload=_span([float(p["blind_s"]) for _, _, p, *_ in mine]),
             blind_s_bias=_span([float(b["blind_s"]) for _, b, *_ in mine]),
@@ -181,7 +186,7 @@ def put_down(base: fdi.Scenario, runs: int, seed: int) -> dict[str, Any]:
             ),
         },
         "put_down_isolated_as_payload": sum(
-            len(x) > 1 and x[1][0] == "model_change" and x[1][1] == 0 for x in rebases
+            len(x) > 1 and x[1][0] == "model_change" and x[1][1] in (0, "none") for x in rebases
         ),
         "false_alarms": false,
         "fault_free_hours": round(hours, 4),
