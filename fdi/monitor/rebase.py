@@ -261,7 +261,7 @@ class Rebaser:
             rj = ref[:, joint - 1]
             _, rho_j = regress([ones, observer_filter(ones, self._kdt)], rj)
             total = float(np.sum(ref * ref))
-            others = total - float(rj @ rj)
+            others = max(0.0, total - float(rj @ rj))  # the other joints' |r_i|², >= 0
             rho_c = math.sqrt((rho_j**2 * float(rj @ rj) + others) / total) if total > 0 else 1.0
             tol = IsolatorConfig().fit_tolerance
             released = carried > 0.0 and -(1.0 + RELEASE_MARGIN) * carried <= dm < 0.0

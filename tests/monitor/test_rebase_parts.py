@@ -118,3 +118,28 @@ def test_a_fault_that_ended_within_the_window_is_not_re_based_on(arm) -> None:
     gone[100:] = pay[99] * 0.9 ** (k[100:, None] - 99)
     assert rb.decide(0, FaultClass.MODEL_CHANGE, 0, qs, vs, gone, None) is None
     assert not rb.any  # decide estimates; only add changes the model
+
+
+def test_a_pick_up_isolated_as_a_one_joint_torque_re_bases_on_the_payload(arm) -> None:
+    rb = Rebaser(arm, dt=DT, kdt=0.1, batch=1)  # carrying nothing
+    # a static arm whose residual is +0.5 kg's gravity torque from the window's start,
+    # filtered as the observer filters it: r_k = dm J^T g0 (1 - (1 - K dt)^k)
+    n, q = 200, np.array([0.3, -0.6])
+    jac = arm.jacobian(q)[:3]
+    g0 = np.array(arm.model.gravity.linear)
+    rise = 1.0 - (1.0 - 0.1) ** np.arange(n)
+    tau = jac.T @ g0  # N·m per kg, on both joints
+    assert np.all(np.abs(tau) > 0.5)
+    residual = 0.5 * rise[:, None] * tau[None, :]
+    qs, vs = np.tile(q, (n, 1)), np.zeros((n, 2))
+    # isolated as an external torque on joint 2: the payload fits the window (both
+    # joints) and the one-joint torque leaves joint 1 unexplained, so the payload
+    got = rb.decide(0, FaultClass.EXTERNAL, 2, qs, vs, residual, np.zeros((50, 2)))
+    assert got is not None and got[:2] == (FaultClass.MODEL_CHANGE, 0)
+    assert got[2] == pytest.approx(0.5, rel=1e-6)
+    # a torque on joint 2 alone, of the payload's size there: stays the one-joint torque
+    alone = residual.copy()
+    alone[:, 0] = 0.0
+    got = rb.decide(0, FaultClass.EXTERNAL, 2, qs, vs, alone, np.zeros((50, 2)))
+    assert got is not None and got[:2] == (FaultClass.EXTERNAL, 2)
+    assert got[2] == pytest.approx(float(np.mean(alone[n // 2 :, 1])))
