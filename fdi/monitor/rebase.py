@@ -46,7 +46,10 @@ confidence ``1 - rho_m / fit_tolerance``), and the re-base estimates ``dm`` on t
 residual since its detection, as for the first payload: the model then carries
 ``m + dm``, the payload fitted again on the new residual, or none when ``|m + dm|
 <=`` :data:`RELEASE_WHOLE` ``m`` (the whole payload put down: the two estimates'
-errors would otherwise add up to a remainder the model carries on). The blind time is the
+errors would otherwise add up to a remainder the model carries on). The same test takes
+a pick-up (``dm > 0``, on any row) that the isolator named a torque on one joint for
+the payload (:meth:`Rebaser.decide`): a constant torque re-based on one joint would
+leave the payload's torque on the others in alarm. The blind time is the
 scoring's ``blind_s`` (:mod:`fdi.analysis.scoring`): the time in alarm from a
 fault's onset to its re-base.
 """
