@@ -9,6 +9,7 @@
     motions = ["task", "speed", "rest_to_rest", "excitation"]
     runs = 4                         # fault-free runs per motion
     speed = 1.2                      # rate factor of the "speed" motion
+    seed = 0                         # which draw of the runs' noise (0: the fit's own)
 
 A motion normalisation whose coefficients are not given
 (``[diagnosis.normalisation] kind = "motion"`` without ``velocity`` and
@@ -55,11 +56,16 @@ class TrainingSpec:
         motions: Names from :data:`TRAINING_MOTIONS`, each once, at least one.
         runs: Fault-free runs of each motion, of the scenario's duration, >= 1.
         speed: Rate factor of the ``speed`` motion, > 0 and != 1.
+        seed: Which draw of the runs' noise seeds, >= 0: the seeds follow the fit's
+            record (:func:`fdi.sim.training.training_seeds`) and this number, so that
+            another value draws other runs of the same motions (to measure how much the
+            fitted coefficients and thresholds depend on the draw).
     """
 
     motions: tuple[str, ...] = TRAINING_MOTIONS
     runs: int = 4
     speed: float = 1.2
+    seed: int = 0
 
     def __post_init__(self) -> None:
         if isinstance(self.motions, str) or not self.motions:
@@ -80,6 +86,8 @@ class TrainingSpec:
                 f"must be an integer >= 1 (fault-free runs per motion), got {self.runs}",
                 key="runs",
             )
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError(f"must be an integer >= 0, got {self.seed!r}", key="seed")
         if not (math.isfinite(self.speed) and self.speed > 0 and self.speed != 1.0):
             raise ConfigError(
                 f"must be a finite rate factor > 0 other than 1, got {self.speed}",

@@ -91,10 +91,15 @@ def training_fingerprint(record: Mapping[str, Any]) -> str:
     return fit_fingerprint({**rest, "diagnosis": diag})
 
 
-def training_seeds(fp: str, motion: str, runs: int) -> np.ndarray:
-    """Noise seeds of ``runs`` copies of training motion ``motion`` of the fit ``fp``."""
+def training_seeds(fp: str, motion: str, runs: int, draw: int = 0) -> np.ndarray:
+    """Noise seeds of ``runs`` copies of training motion ``motion`` of the fit ``fp``.
+
+    ``draw`` is ``[diagnosis.training] seed``: 0 the fit's own draw, another value
+    another one.
+    """
     index = TRAINING_MOTIONS.index(motion)
-    return np.random.SeedSequence([int(fp, 16) % 2**32, _TAG, index]).generate_state(runs)
+    entropy = [int(fp, 16) % 2**32, _TAG, index] + ([draw] if draw else [])
+    return np.random.SeedSequence(entropy).generate_state(runs)
 
 
 def training_outputs(
@@ -126,7 +131,7 @@ def training_outputs(
     observers = dataclasses.replace(observers, calibration=None, normalisation=None)
     out = []
     for name, motion in training_motions(scenario.replace(duration=length), robots).items():
-        seeds = training_seeds(fp, name, runs)
+        seeds = training_seeds(fp, name, runs, spec.training.seed)
         base = motion.scenario.pin_arm().replace(
             duration=length, faults=(), disturbances=(), diagnosis=diag
         )

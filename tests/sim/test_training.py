@@ -142,6 +142,8 @@ def test_bad_training_input_names_the_key_and_the_valid_values():
         TrainingSpec(motions=("task", "task"))
     with pytest.raises(ConfigError, match="rate factor"):
         TrainingSpec(speed=1.0)
+    with pytest.raises(ConfigError, match=r"seed: must be an integer >= 0, got -1"):
+        TrainingSpec(seed=-1)
     with pytest.raises(ConfigError, match="calibration_motions: unknown value 'all'"):
         DiagnosisSpec(calibration_motions="all")
     with pytest.raises(ConfigError, match="at least one fault-free run"):
@@ -237,3 +239,11 @@ def test_training_seeds_follow_the_record_but_not_calibration_motions_or_seed(tm
     assert training_fingerprint(other) != training_fingerprint(task)
     a, b = training_seeds("00ff", "task", 3), training_seeds("00ff", "speed", 3)
     assert len(set(a) | set(b)) == 6
+    # another draw: other seeds; draw 0 is the fit's own
+    want = np.random.SeedSequence([0xFF, 0x7EA1, 0]).generate_state(3)
+    np.testing.assert_array_equal(training_seeds("00ff", "task", 3, 0), want)
+    assert not set(training_seeds("00ff", "task", 3, 2)) & set(a)
+    drawn = dataclasses.replace(on, training=TrainingSpec(seed=2))
+    assert training_fingerprint(fit_record(s.replace(diagnosis=drawn))) != (
+        training_fingerprint(task)
+    )
