@@ -16,8 +16,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_arm2dof_nominal_has_the_benchmarked_robust_settings() -> None:
-    # the values docs/operation.md measured: benchmarks/configs/robust-arm2dof.toml
-    config = read_toml(ROOT / "benchmarks" / "configs" / "robust-arm2dof.toml")["diagnosis"]
+    # the configuration docs/robustness.md measured: benchmarks/configs/robust-fitted.toml
+    config = read_toml(ROOT / "benchmarks" / "configs" / "robust-fitted.toml")["diagnosis"]
     want = Scenario.from_dict(
         {**Scenario.load("arm2dof-nominal").to_dict(), "diagnosis": config}
     ).diagnosis
@@ -25,8 +25,9 @@ def test_arm2dof_nominal_has_the_benchmarked_robust_settings() -> None:
     assert got.adaptation == want.adaptation and got.adaptation.enabled
     assert got.normalisation == want.normalisation
     assert got.normalisation.kind is NormalisationKind.MOTION
-    assert got.normalisation.velocity == (1.4034, 0.6236)
-    assert got.normalisation.acceleration == (1.899, 0.9942)
+    assert got.normalisation.to_fit  # no coefficients: fdi.fit fits them
+    assert got.training == want.training and got.training.runs == 5
+    assert got.calibrates_on_training  # "auto": thresholds on the training runs
     assert got.rebase == want.rebase and got.rebase.enabled
 
 
