@@ -76,6 +76,9 @@ def test_plain_turns_the_three_options_off_and_keeps_the_rest() -> None:
     )
     assert not plain.adaptation.enabled and not plain.rebase.enabled
     assert plain.normalisation.kind is NormalisationKind.NONE
+    # thresholds on the task's copies, as without the robust options
+    assert shipped.calibrates_on_training and not plain.calibrates_on_training
+    assert (plain.calibration_motions, plain.training) == (spec.calibration_motions, spec.training)
     assert plain.model == shipped.model == "identified"
     assert plain.detectors == shipped.detectors and plain.primary == shipped.primary
 

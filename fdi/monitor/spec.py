@@ -355,15 +355,18 @@ class DiagnosisSpec:
     def plain(self) -> DiagnosisSpec:
         """A copy with the plain residual evaluation: the robust options off.
 
-        ``adaptation``, ``normalisation`` and ``rebase`` at their defaults, the rest as
-        it is: the detectors watch the fixed model's momentum residual as it is. The
-        shipped bases turn the three on (``docs/robustness.md``).
+        ``adaptation``, ``normalisation``, ``rebase``, ``calibration_motions`` and
+        ``training`` at their defaults, the rest as it is: the detectors watch the
+        fixed model's momentum residual as it is, calibrated on the task's copies. The
+        shipped bases turn the robust options on (``docs/robustness.md``).
         """
         return dataclasses.replace(
             self,
             adaptation=AdaptationSpec(),
             normalisation=NormalisationSpec(),
             rebase=RebaseSpec(),
+            calibration_motions="auto",
+            training=TrainingSpec(),
         )
 
     @property

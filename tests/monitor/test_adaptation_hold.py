@@ -30,7 +30,10 @@ ONSET = 2.0
 def test_the_estimate_does_not_move_from_the_first_alarm_while_it_re_alarms():
     base = fdi.Scenario.load("arm2dof-nominal").ideal()
     diag = dataclasses.replace(
-        base.diagnosis, calibration_runs=4, adaptation=AdaptationSpec(enabled=True)
+        base.diagnosis,
+        calibration_runs=4,
+        calibration_motions="task",  # 4 task copies: the test is the hold, not the calibration
+        adaptation=AdaptationSpec(enabled=True),
     )
     healthy = base.replace(duration=2.4, diagnosis=diag)
     fit = fit_scenario(healthy)
