@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 from fdi._config import read_toml
+from fdi.campaign.families import merged as deep_merged
 from fdi.derive import ROBUST_DIAGNOSIS, derive_scenario
 from fdi.monitor.normalise import NormalisationKind
 from fdi.monitor.spec import DiagnosisSpec
@@ -16,18 +17,29 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_arm2dof_nominal_has_the_benchmarked_robust_settings() -> None:
-    # the values docs/operation.md measured: benchmarks/configs/robust-arm2dof.toml
-    config = read_toml(ROOT / "benchmarks" / "configs" / "robust-arm2dof.toml")["diagnosis"]
-    want = Scenario.from_dict(
-        {**Scenario.load("arm2dof-nominal").to_dict(), "diagnosis": config}
-    ).diagnosis
-    got = Scenario.load("arm2dof-nominal").diagnosis
-    assert got.adaptation == want.adaptation and got.adaptation.enabled
-    assert got.normalisation == want.normalisation
+    # docs/robustness.md#training-draws: robust-arm2dof.toml's coefficients, the thresholds
+    # on robust-fitted.toml's training motions
+    pasted = read_toml(ROOT / "benchmarks" / "configs" / "robust-arm2dof.toml")["diagnosis"]
+    fitted = read_toml(ROOT / "benchmarks" / "configs" / "robust-fitted.toml")["diagnosis"]
+    base = Scenario.load("arm2dof-nominal")
+
+    def merged(table: dict) -> DiagnosisSpec:
+        return Scenario.from_dict({**base.to_dict(), "diagnosis": table}).diagnosis
+
+    got = base.diagnosis
+    assert got.adaptation == merged(pasted).adaptation and got.adaptation.enabled
+    assert got.normalisation == merged(pasted).normalisation
     assert got.normalisation.kind is NormalisationKind.MOTION
     assert got.normalisation.velocity == (1.4034, 0.6236)
     assert got.normalisation.acceleration == (1.899, 0.9942)
-    assert got.rebase == want.rebase and got.rebase.enabled
+    assert got.training == merged(fitted).training and got.training.runs == 5
+    assert got.calibration_motions == "training" and got.calibrates_on_training
+    assert got.rebase == merged(pasted).rebase and got.rebase.enabled
+    # merged over the base as the operation benchmark merges it, robust-fitted.toml
+    # leaves the coefficients to the fit (a key it omitted would keep the base's)
+    over = deep_merged(base.to_dict()["diagnosis"], fitted)
+    assert merged(over).normalisation.to_fit
+    assert not merged(deep_merged(base.to_dict()["diagnosis"], pasted)).normalisation.to_fit
 
 
 @pytest.mark.parametrize("name", ["ur5-nominal", "panda-nominal"])
@@ -64,6 +76,9 @@ def test_plain_turns_the_three_options_off_and_keeps_the_rest() -> None:
     )
     assert not plain.adaptation.enabled and not plain.rebase.enabled
     assert plain.normalisation.kind is NormalisationKind.NONE
+    # thresholds on the task's copies, as without the robust options
+    assert shipped.calibrates_on_training and not plain.calibrates_on_training
+    assert (plain.calibration_motions, plain.training) == (spec.calibration_motions, spec.training)
     assert plain.model == shipped.model == "identified"
     assert plain.detectors == shipped.detectors and plain.primary == shipped.primary
 
