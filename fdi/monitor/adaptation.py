@@ -46,6 +46,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from types import ModuleType
+from typing import ClassVar
 
 import numpy as np
 
@@ -133,6 +135,9 @@ class ModelAdaptation:
         theta: ``(B, nv, m)`` coefficients of the terms ``spec.terms``, in their units.
     """
 
+    #: :mod:`fdi.monitor._adaptation_kernel`, once an adaptation has switched to it.
+    _kernels: ClassVar[ModuleType | None] = None
+
     def __init__(
         self, spec: AdaptationSpec, effort_max: np.ndarray, *, dt: float, kdt: float, batch: int
     ) -> None:
@@ -150,6 +155,33 @@ class ModelAdaptation:
         self.theta = np.zeros((batch, nv, m))
         self._phi = np.zeros((batch, nv, m))  # phi(v_h) of the last command
         self._phi_f = np.zeros((batch, nv, m))
+        self._compiled = False  # torque() and update() run the kernels (use_compiled)
+        self._codes = np.array([ADAPTATION_TERMS.index(t) for t in self.terms], dtype=np.int64)
+        self._coulomb = "coulomb" in self.terms
+        self._torque = np.zeros((batch, nv))
+        self._none_frozen = np.zeros(batch, dtype=bool)
+        self._scratch = np.zeros((2, m))
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the steps run the compiled kernels (:mod:`fdi.monitor._adaptation_kernel`)."""
+        return self._compiled
+
+    def use_compiled(self, on: bool = True) -> None:
+        """Step with the compiled kernels (``on``) or the numpy reference; the state is kept.
+
+        The kernel module (and numba) is imported on the first call with ``on``. The
+        compiled :meth:`torque` returns the adaptation's own buffer, overwritten by the
+        next call.
+        """
+        if on and ModelAdaptation._kernels is None:
+            from fdi.monitor import _adaptation_kernel
+
+            ModelAdaptation._kernels = _adaptation_kernel  # on the class: picklable instances
+        if on:
+            self.theta = np.ascontiguousarray(self.theta)
+            self._p = np.ascontiguousarray(self._p)
+        self._compiled = bool(on)
 
     def _regressor(self, v_h: np.ndarray) -> None:
         for i, term in enumerate(self.terms):
@@ -162,8 +194,21 @@ class ModelAdaptation:
 
     def torque(self, v_h: np.ndarray) -> np.ndarray:
         """``theta_hat . phi(v_h)`` ``(B, nv)``, N·m; keeps ``phi(v_h)`` for :meth:`update`."""
+        kernels = ModelAdaptation._kernels if self._compiled else None
+        if kernels is not None:
+            # tanh(v / v_s) by numpy, as the reference takes it
+            v_s = np.tanh(v_h * self._inv_vs) if self._coulomb else self._torque
+            kernels.adaptation_torque(
+                self.theta,
+                np.ascontiguousarray(v_h, dtype=np.float64),
+                np.ascontiguousarray(v_s, dtype=np.float64),
+                self._codes,
+                self._phi,
+                self._torque,
+            )
+            return self._torque
         self._regressor(v_h)
-        return np.einsum("bjm,bjm->bj", self.theta, self._phi)
+        return _dot_last(self.theta, self._phi)
 
     def update(self, residual: np.ndarray, frozen: np.ndarray | None) -> None:
         """One RLS step on the momentum residual ``(B, nv)``; rows ``frozen`` ``(B,)`` keep theirs.
@@ -171,17 +216,35 @@ class ModelAdaptation:
         Call after the observers measured the step that follows the command whose
         ``phi`` :meth:`torque` kept.
         """
+        kernels = ModelAdaptation._kernels if self._compiled else None
+        if kernels is not None:
+            kernels.adaptation_update(
+                self.theta,
+                self._p,
+                self._phi,
+                self._phi_f,
+                np.ascontiguousarray(residual, dtype=np.float64),
+                self._none_frozen if frozen is None else np.ascontiguousarray(frozen, dtype=bool),
+                self._kdt,
+                self._lam,
+                self._trace0,
+                self._scratch,
+            )
+            return
         # phi_f,k = phi_f,k-1 + K dt (phi_{k-1} - phi_f,k-1)
         self._phi_f += self._kdt * (self._phi - self._phi_f)
         f = self._phi_f
-        pf = np.einsum("bjkl,bjl->bjk", self._p, f)  # P phi_f
-        s = self._lam + np.einsum("bjk,bjk->bj", f, pf)
+        pf = _dot_last(self._p, f[:, :, None, :])  # P phi_f
+        s = self._lam + _dot_last(f, pf)
         g = pf / s[:, :, None]
         e = np.where(np.isfinite(residual), -residual, 0.0)  # e = -r
         theta = self.theta + g * e[:, :, None]
         p = self._p - g[:, :, :, None] * pf[:, :, None, :]
         # P <- P / λ while trace P <= trace P_0 (bounded trace)
-        grow = np.trace(p, axis1=2, axis2=3) <= self._trace0
+        trace = p[:, :, 0, 0].copy()
+        for i in range(1, p.shape[2]):
+            trace += p[:, :, i, i]
+        grow = trace <= self._trace0
         p = np.where(grow[:, :, None, None], p / self._lam, p)
         if frozen is None or not frozen.any():
             self.theta, self._p = theta, p
@@ -189,6 +252,14 @@ class ModelAdaptation:
         live = ~frozen
         self.theta[live] = theta[live]
         self._p[live] = p[live]
+
+
+def _dot_last(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``sum_i a[..., i] b[..., i]``, summed in increasing ``i`` (the kernels' order)."""
+    out = a[..., 0] * b[..., 0]
+    for i in range(1, a.shape[-1]):
+        out += a[..., i] * b[..., i]
+    return out
 
 
 class ExcursionHold:
@@ -212,9 +283,41 @@ class ExcursionHold:
         self._open = np.zeros(batch, dtype=bool)
         self._start = np.zeros(batch)
         self._last = np.zeros(batch)
+        self._frozen = np.zeros(batch, dtype=bool)
+        self._compiled = False
+
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`update` runs the compiled kernel (:mod:`fdi.monitor._adaptation_kernel`)."""
+        return self._compiled
+
+    def use_compiled(self, on: bool = True) -> None:
+        """Update with the compiled kernel (``on``, bit for bit) or numpy; the state is kept.
+
+        The compiled :meth:`update` returns the hold's own buffer, overwritten by the
+        next call.
+        """
+        if on and ModelAdaptation._kernels is None:
+            from fdi.monitor import _adaptation_kernel
+
+            ModelAdaptation._kernels = _adaptation_kernel
+        self._compiled = bool(on)
 
     def update(self, trigger: np.ndarray, t: float) -> np.ndarray:
         """The rows frozen at time ``t`` s given this step's triggers ``(B,)``."""
+        kernels = ModelAdaptation._kernels if self._compiled else None
+        if kernels is not None:
+            kernels.hold_update(
+                self._open,
+                self._start,
+                self._last,
+                np.ascontiguousarray(trigger, dtype=bool),
+                float(t),
+                self._gap,
+                self._hold,
+                self._frozen,
+            )
+            return self._frozen
         self._open &= t - self._last <= self._gap + 1e-12  # ended: no trigger for gap s
         new = trigger & ~self._open
         self._start[new] = t

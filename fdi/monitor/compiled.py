@@ -24,31 +24,43 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 from fdi.detect.base import BatchDetector
+from fdi.monitor.adaptation import ExcursionHold, ModelAdaptation
 from fdi.observers.base import Observer
 from fdi.observers.kalman import KalmanObserver
+from fdi.observers.momentum import MomentumObserver
 
 __all__ = ["use_compiled"]
 
 
 def use_compiled(
-    observers: Iterable[Observer], detectors: Iterable[BatchDetector], on: bool = True
+    observers: Iterable[Observer],
+    detectors: Iterable[BatchDetector],
+    on: bool = True,
+    parts: Iterable[ModelAdaptation | ExcursionHold | None] = (),
 ) -> list[str]:
-    """Switch the observers and detectors that have a kernel to it (``on``) or to numpy.
+    """Switch the parts that have a kernel to it (``on``) or to numpy.
 
     Args:
         observers: The diagnosis's observers.
         detectors: Its detectors.
         on: Compiled (``True``) or the numpy reference.
+        parts: Its model adaptation and excursion hold (``None``: not in the diagnosis).
 
     Returns:
-        The names of the detectors and observer classes now running compiled.
+        The names of the detectors and of the observer and part classes now running
+        compiled.
     """
     done = []
     for obs in observers:
-        if isinstance(obs, KalmanObserver):
+        if isinstance(obs, KalmanObserver | MomentumObserver):
             obs.use_compiled(on)
             if obs.compiled:
                 done.append(type(obs).__name__)
+    for part in parts:
+        if part is not None:
+            part.use_compiled(on)
+            if part.compiled:
+                done.append(type(part).__name__)
     for det in detectors:
         if det.use_compiled(on):
             done.append(det.name)

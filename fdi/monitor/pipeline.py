@@ -310,7 +310,11 @@ class BatchDiagnosis:
         self.logged = tuple(self.outputs)
         self._z_noise = self._primary_residual_noise() if self.adaptation is not None else None
         if spec.compiled:  # the kernels of fdi.monitor.compiled; numpy is the reference
-            use_compiled(observers.values(), (det for det, _, _ in self._detectors))
+            use_compiled(
+                observers.values(),
+                (det for det, _, _ in self._detectors),
+                parts=(self.adaptation, self._hold),
+            )
         self._alarmed = [False] * len(self._detectors)
         self._validity = OnsetTracker(
             VALIDITY,

@@ -176,6 +176,7 @@ class Rebaser:
         self.payload = np.zeros(batch)  # dm, kg
         self._c_f = np.zeros((batch, nv))
         self._active = np.zeros(batch, dtype=bool)
+        self._every = self._any_payload = False  # every row active; a payload on any
         self._target = np.zeros((batch, nv))
         # per row, J_p at the last step's q (3, nv), for the next step's tool acceleration
         self._jac: dict[int, np.ndarray] = {}
@@ -346,6 +347,8 @@ class Rebaser:
         # c_f starts at the residual itself: what is left is the new residual's noise
         self._c_f[row] += residual_now
         self._active[row] = True
+        self._every = bool(self._active.all())
+        self._any_payload = bool(self.payload.any())
 
     def correct(
         self,
@@ -359,6 +362,11 @@ class Rebaser:
 
         ``q_prev``, ``v_prev`` are the previous step's samples and ``q``, ``v`` this step's.
         """
+        if self._every and not self._any_payload:
+            # every row re-based on a joint offset: c_f = c_f + K dt (b - c_f) ;  r <- r - c_f
+            self._c_f += self._kdt * (self.offset - self._c_f)
+            residual -= self._c_f
+            return
         rows = np.flatnonzero(self._active)
         target = self._target
         np.copyto(target, self.offset)

@@ -35,6 +35,9 @@ with ``order = 1`` and ``alpha = K dt``): the momentum observer is a low-pass
 filter of the inverse-dynamics residual that needs no acceleration.
 
 Both forms need ``0 < K dt <= 1`` (the pole ``1 - K dt`` in ``[0, 1)``).
+:meth:`MomentumObserver.use_compiled` runs the ``step`` form as a numba kernel
+(:mod:`fdi.observers._momentum_kernel`, bit for bit; a diagnosis switches it with
+``[diagnosis] compiled``).
 """
 
 from __future__ import annotations
@@ -42,6 +45,8 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
+from types import ModuleType
+from typing import ClassVar
 
 import numpy as np
 
@@ -99,6 +104,9 @@ class MomentumObserver(Observer):
         gain: ``K`` per joint, (nv,), 1/s.
     """
 
+    #: :mod:`fdi.observers._momentum_kernel`, once an observer has switched to it.
+    _kernels: ClassVar[ModuleType | None] = None
+
     def __init__(
         self, robot: Robot, dt: float, config: MomentumObserverConfig | None = None
     ) -> None:
@@ -113,7 +121,8 @@ class MomentumObserver(Observer):
                 f"(valid: 0 < K <= {1.0 / self.dt:g} 1/s)",
                 key="gain",
             )
-        self._kdt = self.gain * self.dt
+        self._kdt = np.ascontiguousarray(self.gain * self.dt)
+        self._compiled = False  # step() runs the kernel (use_compiled)
         self._p_hat = np.zeros((1, robot.nv))
         self._drift = np.zeros((1, robot.nv))  # tau + C^T v - g of the last step
 
@@ -121,6 +130,24 @@ class MomentumObserver(Observer):
     def time_constant(self) -> np.ndarray:
         """Continuous-time constant ``1 / K`` per joint, s."""
         return 1.0 / self.gain
+
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`step` runs the compiled kernel (:mod:`fdi.observers._momentum_kernel`)."""
+        return self._compiled
+
+    def use_compiled(self, on: bool = True) -> None:
+        """Step with the compiled kernel (``on``) or the numpy reference; the state is kept.
+
+        Only the ``step`` form has a kernel; the ``coriolis`` form stays in numpy.
+        The kernel module (and numba) is imported on the first call with ``on``.
+        """
+        on = bool(on) and self.config.form is MomentumForm.STEP
+        if on and MomentumObserver._kernels is None:
+            from fdi.observers import _momentum_kernel
+
+            MomentumObserver._kernels = _momentum_kernel  # on the class: picklable instances
+        self._compiled = on
 
     def _reset(self, batch: int) -> None:
         self._p_hat = np.zeros((batch, self.robot.nv))
@@ -133,6 +160,10 @@ class MomentumObserver(Observer):
         if self.config.form is MomentumForm.CORIOLIS:
             return self._step_coriolis(terms)
         if terms.step > 0:
+            kernels = MomentumObserver._kernels if self._compiled else None
+            if kernels is not None:
+                kernels.momentum_step(self._residual, terms.raw, self._kdt)
+                return self._residual
             # r_k = r_{k-1} + K dt (raw_k - r_{k-1})
             r = self._residual
             r += self._kdt * (terms.raw - r)
