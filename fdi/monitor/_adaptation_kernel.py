@@ -12,10 +12,10 @@ Every sum runs over its index in increasing order, as the numpy path sums (term 
 term, not ``einsum``, whose order depends on the CPU's vector instructions), and
 ``tanh`` is numpy's, taken before the kernel: the kernels repeat the numpy path's
 floating-point operations, and the estimate, ``P`` and the torque equal the
-reference bit for bit (tested). A frozen row keeps its ``theta`` and ``P`` (its ``phi_f`` moves on, as
-in the reference). Compiled with numba on first use and cached on disk (next to
-this file, or in the user's cache directory when the package folder is not
-writable, or in ``NUMBA_CACHE_DIR``).
+reference bit for bit (tested). A frozen row keeps its ``theta`` and ``P`` (its
+``phi_f`` moves on, as in the reference). Compiled with numba on first use and
+cached on disk (next to this file, or in the user's cache directory when the
+package folder is not writable, or in ``NUMBA_CACHE_DIR``).
 """
 
 from __future__ import annotations

@@ -288,7 +288,7 @@ class ExcursionHold:
 
     @property
     def compiled(self) -> bool:
-        """Whether :meth:`update` runs the compiled kernel (:mod:`fdi.monitor._adaptation_kernel`)."""
+        """Whether :meth:`update` runs its kernel (:mod:`fdi.monitor._adaptation_kernel`)."""
         return self._compiled
 
     def use_compiled(self, on: bool = True) -> None:
