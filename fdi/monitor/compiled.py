@@ -28,6 +28,7 @@ from fdi.monitor.adaptation import ExcursionHold, ModelAdaptation
 from fdi.observers.base import Observer
 from fdi.observers.kalman import KalmanObserver
 from fdi.observers.momentum import MomentumObserver
+from fdi.observers.terms import DynamicsTerms
 
 __all__ = ["use_compiled"]
 
@@ -36,7 +37,7 @@ def use_compiled(
     observers: Iterable[Observer],
     detectors: Iterable[BatchDetector],
     on: bool = True,
-    parts: Iterable[ModelAdaptation | ExcursionHold | None] = (),
+    parts: Iterable[ModelAdaptation | ExcursionHold | DynamicsTerms | None] = (),
 ) -> list[str]:
     """Switch the parts that have a kernel to it (``on``) or to numpy.
 
@@ -44,7 +45,8 @@ def use_compiled(
         observers: The diagnosis's observers.
         detectors: Its detectors.
         on: Compiled (``True``) or the numpy reference.
-        parts: Its model adaptation and excursion hold (``None``: not in the diagnosis).
+        parts: Its model adaptation, excursion hold and the observers' shared terms
+            (``None``: not in the diagnosis).
 
     Returns:
         The names of the detectors and of the observer and part classes now running

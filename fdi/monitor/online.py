@@ -114,6 +114,7 @@ class Monitor:
         self._q = np.zeros((1, self.nv))  # the last sample, to bridge missed ones
         self._v = np.zeros((1, self.nv))
         self._nan = np.full((1, self.nv), np.nan)
+        self._valid = np.ones((1, self.nv), dtype=bool)  # every sample of a step finite
         self._seen = [0, 0, 0]  # detection, isolation and rebase events returned
 
     @property
@@ -163,13 +164,15 @@ class Monitor:
             diag.measure(j, self._nan, self._nan)
             diag.command(j, self._tau)
             self.missed += 1
-        diag.check_validity(k, np.isfinite(y_q) & np.isfinite(y_v))
+        # a finite sum: every sample finite (a NaN or an infinity makes the sum one)
+        finite = math.isfinite(float(np.add.reduce(y_q, axis=None) + np.add.reduce(y_v, axis=None)))
+        diag.check_validity(k, self._valid if finite else np.isfinite(y_q) & np.isfinite(y_v))
         diag.measure(k, y_q, y_v)
         if k > self._k + 1 and self._k >= 0:
             diag.bridge_missed(self._k, self._q, self._v, k, y_q, y_v)
         np.copyto(self._q, y_q)
         np.copyto(self._v, y_v)
-        if np.isfinite(u).all():
+        if math.isfinite(float(np.add.reduce(u, axis=None))) or np.isfinite(u).all():
             np.copyto(self._tau, u)
         diag.command(k, self._tau)
         self._k = k

@@ -68,6 +68,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 
@@ -309,13 +310,19 @@ class BatchDiagnosis:
                 self._slots.append(slot)
         self.logged = tuple(self.outputs)
         self._z_noise = self._primary_residual_noise() if self.adaptation is not None else None
+        self._glue: ModuleType | None = None  # fdi.monitor._step_kernel when compiled
         if spec.compiled:  # the kernels of fdi.monitor.compiled; numpy is the reference
+            from fdi.monitor import _step_kernel
+
+            self._glue = _step_kernel
             use_compiled(
                 observers.values(),
                 (det for det, _, _ in self._detectors),
-                parts=(self.adaptation, self._hold),
+                parts=(self.adaptation, self._hold, self._bank.terms),
             )
         self._alarmed = [False] * len(self._detectors)
+        names = [det.name for det, _, _ in self._detectors]
+        self._primary = names.index(spec.primary) if spec.primary in names else -1
         self._validity = OnsetTracker(
             VALIDITY,
             min_separation=spec.min_separation,
@@ -393,6 +400,19 @@ class BatchDiagnosis:
             z = np.abs(r - off) * inv
             np.any(z > self.spec.adaptation.hold_level, axis=1, out=self._excursion)
         c = self.consistency[i]
+        if self._glue is not None:  # the same, compiled (fdi.monitor._step_kernel)
+            self._glue.consistency_step(
+                c,
+                np.ascontiguousarray(y_q, dtype=np.float64),
+                np.ascontiguousarray(y_v, dtype=np.float64),
+                self._prev_q,
+                self._prev_v,
+                1.0 / self.dt,
+                self._w,
+                k == 0,
+            )
+            self._watch(k, i)
+            return
         if k > 0:
             # c = (y_q[k] - y_q[k-1]) / dt - (w y_v[k] + (1 - w) y_v[k-1])
             np.subtract(y_q, self._prev_q, out=c)
@@ -511,10 +531,14 @@ class BatchDiagnosis:
     ) -> None:
         """Detector ``j``'s alarms ``(B, channels)`` at step ``k``: onsets, isolations opened."""
         t = k * self.dt
-        primary = det.name == self.spec.primary
+        primary = j == self._primary
+        hit = np.count_nonzero(alarms) > 0  # alarms.any(), cheaper on a few channels
         if primary and self.adaptation is not None:
-            np.any(alarms, axis=1, out=self._primary_alarm)
-        if alarms.any():
+            if hit:
+                np.any(alarms, axis=1, out=self._primary_alarm)
+            else:
+                self._primary_alarm.fill(False)
+        if hit:
             self._alarmed[j] = True
             onset = tracker.update(alarms, t, statistic, threshold)
             if primary and onset.any():
@@ -675,7 +699,7 @@ class BatchDiagnosis:
 
     def check_validity(self, k: int, valid: np.ndarray) -> None:
         """Record step ``k``'s measurement validity ``(B, nv)`` (False: a lost sample)."""
-        if self._valid_before and valid.all():
+        if self._valid_before and np.count_nonzero(valid) == valid.size:  # valid.all()
             return  # no sample lost now or at the last step: no onset, no change of state
         bad = ~valid
         self._valid_before = not bad.any()

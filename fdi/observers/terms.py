@@ -38,6 +38,8 @@ flags the rows whose current sample was finite.
 from __future__ import annotations
 
 import math
+from types import ModuleType
+from typing import ClassVar
 
 import numpy as np
 
@@ -65,6 +67,9 @@ class DynamicsTerms:
         mass_updated: Whether ``mass`` was evaluated at this step.
     """
 
+    #: :mod:`fdi.observers._terms_kernel`, once a terms object has switched to it.
+    _kernels: ClassVar[ModuleType | None] = None
+
     def __init__(self, robot: Robot, dt: float, *, mass_every: int = 0) -> None:
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f"dt must be a finite period > 0 s, got {dt}")
@@ -73,7 +78,24 @@ class DynamicsTerms:
         self.robot = robot
         self.dt = float(dt)
         self.mass_every = mass_every
+        self._compiled = False  # measure() takes the samples in the kernel (use_compiled)
         self.reset(1)
+
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`measure` runs the compiled kernel (:mod:`fdi.observers._terms_kernel`)."""
+        return self._compiled
+
+    def use_compiled(self, on: bool = True) -> None:
+        """Take the samples with the compiled kernel (``on``, bit for bit) or numpy.
+
+        The kernel module (and numba) is imported on the first call with ``on``.
+        """
+        if on and DynamicsTerms._kernels is None:
+            from fdi.observers import _terms_kernel
+
+            DynamicsTerms._kernels = _terms_kernel  # on the class: picklable instances
+        self._compiled = bool(on)
 
     def reset(self, batch: int) -> None:
         """Forget the past and size the buffers for ``batch`` rows."""
@@ -111,27 +133,49 @@ class DynamicsTerms:
         # Swap buffers: what was step k is now step k - 1.
         self._q0, self.q = self.q, self._q0
         self._v0, self.v = self.v, self._v0
-        np.copyto(self.q, q_meas)
-        np.copyto(self.v, v_meas)
-        if math.isfinite(float(self.q.sum() + self.v.sum())):
-            self.measured.fill(True)
-        else:
-            # rows that are not finite keep the previous step's values (zeros after a reset)
-            for cur, old in ((self.q, self._q0), (self.v, self._v0)):
-                bad = ~np.isfinite(cur)
-                cur[bad] = old[bad]
-            self.measured = np.isfinite(q_meas).all(axis=1) & np.isfinite(v_meas).all(axis=1)
         self.step += 1
+        kernels = DynamicsTerms._kernels if self._compiled else None
+        if kernels is not None:  # the same, compiled (fdi.observers._terms_kernel)
+            kernels.measure_step(
+                np.ascontiguousarray(q_meas, dtype=np.float64),
+                np.ascontiguousarray(v_meas, dtype=np.float64),
+                self.q,
+                self.v,
+                self._q0,
+                self._v0,
+                self.measured,
+                self._acc,
+                1.0 / self.dt,
+                self.step == 0,
+            )
+        else:
+            np.copyto(self.q, q_meas)
+            np.copyto(self.v, v_meas)
+            if math.isfinite(float(self.q.sum() + self.v.sum())):
+                self.measured.fill(True)
+            else:
+                # rows that are not finite keep the previous step's values (zeros after a reset)
+                for cur, old in ((self.q, self._q0), (self.v, self._v0)):
+                    bad = ~np.isfinite(cur)
+                    cur[bad] = old[bad]
+                finite = np.isfinite(q_meas).all(axis=1) & np.isfinite(v_meas).all(axis=1)
+                np.copyto(self.measured, finite)
+            if self.step > 0:
+                # a_{k-1} = (v_k - v_{k-1}) / dt
+                acc = np.subtract(self.v, self._v0, out=self._acc)
+                acc *= 1.0 / self.dt
+        self._dynamics()
+
+    def _dynamics(self) -> None:
+        """``M(q_k)`` when due, and ``raw_k`` from ``a_{k-1}`` (in ``_acc``) after step 0."""
         self.mass_updated = bool(self.mass_every) and self.step % self.mass_every == 0
         if self.mass_updated:
             self._mass()
         if self.step == 0:
             return
-        # a_{k-1} = (v_k - v_{k-1}) / dt
-        acc = np.subtract(self.v, self._v0, out=self._acc)
-        acc *= 1.0 / self.dt
         # raw_k = RNEA(q_{k-1}, v_{k-1}, a_{k-1}) - tau_{k-1}   (tau still holds step k - 1's)
-        np.subtract(self.robot.inverse_dynamics(self._q0, self._v0, acc), self.tau, out=self.raw)
+        rnea = self.robot.inverse_dynamics(self._q0, self._v0, self._acc)
+        np.subtract(rnea, self.tau, out=self.raw)
 
     def command(self, tau_cmd: np.ndarray) -> None:
         """Take step ``k``'s command (B, nv), held over the step; a non-finite one holds."""
