@@ -185,13 +185,12 @@ class Monitor:
 
     def _new(self) -> list[MonitorEvent]:
         diag, seen = self._diag, self._seen
-        lists: tuple[Sequence[MonitorEvent], ...] = (
-            diag.detections(0) if self._any_detection() else [],
-            diag.isolations[0],
-            diag.rebases[0],
-        )
         out: list[MonitorEvent] = []
-        for i, events in enumerate(lists):
+        if self._any_detection():
+            events: Sequence[MonitorEvent] = diag.detections(0)
+            out += events[seen[0] :]
+            seen[0] = len(events)
+        for i, events in ((1, diag.isolations[0]), (2, diag.rebases[0])):
             if len(events) > seen[i]:
                 out += events[seen[i] :]
                 seen[i] = len(events)

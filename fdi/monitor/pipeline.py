@@ -515,9 +515,10 @@ class BatchDiagnosis:
             t = k * self.dt
             for j, (det, tracker, buf) in enumerate(self._detectors):
                 alarms = det.update(buf, t)
-                self._statistics[j][i] = det.statistic
+                statistic = det.statistic
+                self._statistics[j][i] = statistic
                 self._alarm_log[j][i] = alarms
-                self._onsets(j, det, tracker, alarms, k, det.statistic, det.threshold)
+                self._onsets(j, det, tracker, alarms, k, statistic)
 
     def _onsets(
         self,
@@ -527,9 +528,12 @@ class BatchDiagnosis:
         alarms: np.ndarray,
         k: int,
         statistic: np.ndarray,
-        threshold: np.ndarray,
+        threshold: np.ndarray | None = None,
     ) -> None:
-        """Detector ``j``'s alarms ``(B, channels)`` at step ``k``: onsets, isolations opened."""
+        """Detector ``j``'s alarms ``(B, channels)`` at step ``k``: onsets, isolations opened.
+
+        ``threshold`` ``None``: the detector's, read only when an alarm needs it.
+        """
         t = k * self.dt
         primary = j == self._primary
         hit = np.count_nonzero(alarms) > 0  # alarms.any(), cheaper on a few channels
@@ -540,12 +544,14 @@ class BatchDiagnosis:
                 self._primary_alarm.fill(False)
         if hit:
             self._alarmed[j] = True
-            onset = tracker.update(alarms, t, statistic, threshold)
+            h = det.threshold if threshold is None else threshold
+            onset = tracker.update(alarms, t, statistic, h)
             if primary and onset.any():
                 self._open(k, np.flatnonzero(onset.any(axis=1)))
         elif self._alarmed[j]:  # the tracker must see the alarms end
             self._alarmed[j] = False
-            tracker.update(alarms, t, statistic, threshold)
+            h = det.threshold if threshold is None else threshold
+            tracker.update(alarms, t, statistic, h)
 
     def bridge_missed(
         self, k0: int, q0: np.ndarray, v0: np.ndarray, k: int, q: np.ndarray, v: np.ndarray
