@@ -11,7 +11,7 @@ which a busy machine's preemption does not inflate), one process, BLAS pinned to
 one thread, the garbage collector as a user's process has it::
 
     python benchmarks/monitor.py [--quick] [--steps 100000] [--scenario panda-nominal]
-        [--no-compiled] [--simulate SECONDS] [--compile-cost]
+        [--no-compiled] [--simulate SECONDS] [--compile-cost] [--parts]
 
 ``--quick`` times 10,000 steps. ``--no-compiled`` runs the diagnosis's numpy
 reference instead of its compiled kernels (``[diagnosis] compiled = false``,
@@ -22,14 +22,23 @@ faults replaced by the bias, its diagnosis on and its run log written, batch 1,
 ``SECONDS`` long: ``simulate.run_steps_per_s``. ``--compile-cost`` also times, in
 fresh processes, ``import numba`` and the import of the kernel modules (which
 compiles them or loads them from the cache) with an empty ``NUMBA_CACHE_DIR``
-(cold) and again on the cache that run wrote (cached). Targets (a 1 kHz control loop with
+(cold) and again on the cache that run wrote (cached). ``--parts`` times the parts of
+the step in a second pass over the same samples (each call of the methods in
+:data:`PARTS` wrapped in a wall-clock timer, ``time.perf_counter_ns``, which adds
+about 0.2 us to each): ``parts_us`` gives per part its calls, its time per step of
+the run (``per_step``, which a preempted call inflates) and its p50 per call (which
+preemption does not move), inclusive of the parts it calls. ``slowest_steps`` lists the
+five slowest steps and the events each returned. Targets (a 1 kHz control loop with
 margin): p99 <= 100 us, max <= 1 ms.
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
 import dataclasses
+import functools
+import importlib
 import json
 import os
 import subprocess
@@ -48,6 +57,67 @@ from fdi.monitor.fitted import fit_scenario  # noqa: E402
 
 #: Latency targets, µs.
 TARGET_P99_US, TARGET_MAX_US = 100.0, 1000.0
+
+#: The parts ``--parts`` times: (module, class, method) -> label.
+PARTS = {
+    ("fdi.monitor.online", "Monitor", "step"): "Monitor.step",
+    ("fdi.monitor.pipeline", "BatchDiagnosis", "measure"): "diagnosis.measure",
+    ("fdi.monitor.pipeline", "BatchDiagnosis", "command"): "diagnosis.command",
+    ("fdi.monitor.pipeline", "BatchDiagnosis", "_watch"): "detectors and onsets",
+    ("fdi.detect.base", "BatchDetector", "update"): "detector.update",
+    ("fdi.monitor.pipeline", "BatchDiagnosis", "_onsets"): "onsets",
+    ("fdi.observers.base", "ObserverBank", "measure"): "observers.measure",
+    ("fdi.observers.terms", "DynamicsTerms", "measure"): "terms (RNEA, M(q))",
+    ("fdi.observers.terms", "DynamicsTerms", "_mass"): "M(q)",
+    ("fdi.observers.momentum", "MomentumObserver", "step"): "momentum observer",
+    ("fdi.observers.kalman", "KalmanObserver", "step"): "Kalman observer",
+    ("fdi.observers.base", "ObserverBank", "command"): "observers.command",
+    ("fdi.monitor.adaptation", "ModelAdaptation", "update"): "adaptation.update",
+    ("fdi.monitor.adaptation", "ModelAdaptation", "torque"): "adaptation.torque",
+    ("fdi.monitor.adaptation", "ExcursionHold", "update"): "adaptation hold",
+    ("fdi.monitor.rebase", "Rebaser", "correct"): "re-base correction",
+    ("fdi.monitor.history", "History", "write"): "isolation history",
+    ("fdi.monitor.pipeline", "BatchDiagnosis", "check_validity"): "validity check",
+    ("fdi.monitor.pipeline", "BatchDiagnosis", "_isolate"): "isolation",
+    ("fdi.monitor.pipeline", "BatchDiagnosis", "_rebase"): "re-basing",
+    ("fdi.monitor.online", "Monitor", "_new"): "events returned",
+}
+
+
+def _time_parts(fit: object, t: list[float], q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> dict:
+    """Wall time of each part of :data:`PARTS` over one more pass of the samples, µs."""
+    spent: dict[str, list[int]] = collections.defaultdict(list)
+    saved = []
+    for (module, cls_name, method), label in PARTS.items():
+        cls = getattr(importlib.import_module(module), cls_name)
+        original = cls.__dict__[method]
+        saved.append((cls, method, original))
+
+        def timed(*a, _f=original, _out=spent[label], **kw):  # noqa: ANN002, ANN003, ANN202
+            start = time.perf_counter_ns()
+            try:
+                return _f(*a, **kw)
+            finally:
+                _out.append(time.perf_counter_ns() - start)
+
+        setattr(cls, method, functools.wraps(original)(timed))
+    try:
+        monitor = fdi.Monitor(fit)
+        for k in range(len(t)):
+            monitor.step(t[k], q[k], v[k], tau[k])
+    finally:
+        for cls, method, original in saved:
+            setattr(cls, method, original)
+    out = {}
+    for label, calls in sorted(spent.items(), key=lambda kv: -sum(kv[1])):
+        us = np.asarray(calls) / 1e3
+        out[label] = {
+            "calls": len(us),
+            "per_step": float(us.sum() / len(t)),
+            "p50_per_call": float(np.median(us)),
+            "max": float(us.max()),
+        }
+    return out
 
 
 def _samples(scenario: fdi.Scenario, steps: int) -> fdi.Run:
@@ -124,6 +194,7 @@ def main(argv: list[str] | None = None) -> int:
         "--simulate", type=float, default=0.0, metavar="SECONDS", help="also time fdi.simulate"
     )
     ap.add_argument("--compile-cost", action="store_true", help="also time the kernels' load")
+    ap.add_argument("--parts", action="store_true", help="also time the parts of the step")
     args = ap.parse_args(argv)
     steps = 10_000 if args.quick else args.steps
 
@@ -145,13 +216,16 @@ def main(argv: list[str] | None = None) -> int:
     lat = np.empty(steps, dtype=np.int64)
     cpu = np.empty(steps, dtype=np.int64)
     n_events = 0
+    raised: dict[int, list[str]] = {}
     clock, thread = time.perf_counter_ns, time.thread_time_ns
     for k in range(steps):
         start, start_cpu = clock(), thread()
         found = monitor.step(t[k], q[k], v[k], tau[k])
         cpu[k] = thread() - start_cpu
         lat[k] = clock() - start
-        n_events += len(found)
+        if found:
+            n_events += len(found)
+            raised[k] = [type(e).__name__ for e in found]
     us, cpu_us = lat / 1e3, cpu / 1e3
     worst = int(np.argmax(lat))
     p = {f"p{q:g}": float(np.percentile(us, q)) for q in (50, 90, 99, 99.9)}
@@ -174,7 +248,18 @@ def main(argv: list[str] | None = None) -> int:
             "us": float(us[worst]),
             "cpu_us": float(cpu_us[worst]),
         },
+        "slowest_steps": [
+            {
+                "k": int(k),
+                "us": float(us[k]),
+                "cpu_us": float(cpu_us[k]),
+                "raised": raised.get(k, []),
+            }
+            for k in np.argsort(cpu)[::-1][:5].tolist()
+        ],
         "steps_over_100us": int((us > 100.0).sum()),
+        "cpu_steps_over_100us": int((cpu_us > 100.0).sum()),
+        "cpu_steps_over_1ms": int((cpu_us > 1000.0).sum()),
         "steps_over_1ms": int((us > 1000.0).sum()),
         "events": n_events,
         "event_kinds": {k: kinds.count(k) for k in sorted(set(kinds))},
@@ -191,6 +276,8 @@ def main(argv: list[str] | None = None) -> int:
         out["simulate"] = _simulate_rate(scenario, args.simulate)
     if args.compile_cost:
         out["compile_cost_s"] = _compile_cost()
+    if args.parts:
+        out["parts_us"] = _time_parts(fit, t[:steps], q, v, tau)
     json.dump(out, sys.stdout, indent=2)
     print()
     return 0
