@@ -183,6 +183,19 @@ class BatchDetector(abc.ABC):
         np.multiply(self._z, self._inv_scale_full, out=self._z)
         return self._step(self._z)
 
+    def update_buffer(self, x: NDArray[np.float64], t: float) -> NDArray[np.bool_]:
+        """:meth:`update` of a C-contiguous float64 array of the reset shape, unchecked.
+
+        For a caller that owns such a buffer and steps it at every sample (the
+        diagnosis step); anything else goes through :meth:`update`.
+        """
+        self.time = t
+        if self._compiled:
+            return self._step_compiled(x)
+        np.subtract(x, self._offset_full, out=self._z)
+        np.multiply(self._z, self._inv_scale_full, out=self._z)
+        return self._step(self._z)
+
     @property
     def compiled(self) -> bool:
         """Whether :meth:`update` runs the compiled kernel (:mod:`fdi.detect._kernels`)."""

@@ -321,6 +321,10 @@ class BatchDiagnosis:
                 parts=(self.adaptation, self._hold, self._bank.terms),
             )
         self._alarmed = [False] * len(self._detectors)
+        self._updates = [
+            det.update_buffer if type(det).update is BatchDetector.update else det.update
+            for det, _, _ in self._detectors
+        ]
         names = [det.name for det, _, _ in self._detectors]
         self._primary = names.index(spec.primary) if spec.primary in names else -1
         self._validity = OnsetTracker(
@@ -514,7 +518,8 @@ class BatchDiagnosis:
                 dest[...] = src[i]
             t = k * self.dt
             for j, (det, tracker, buf) in enumerate(self._detectors):
-                alarms = det.update(buf, t)
+                # unchecked on the diagnosis's own buffer (update() where a class overrides it)
+                alarms = self._updates[j](buf, t)
                 statistic = det.statistic
                 self._statistics[j][i] = statistic
                 self._alarm_log[j][i] = alarms
