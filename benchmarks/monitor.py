@@ -64,7 +64,8 @@ PARTS = {
     ("fdi.monitor.pipeline", "BatchDiagnosis", "measure"): "diagnosis.measure",
     ("fdi.monitor.pipeline", "BatchDiagnosis", "command"): "diagnosis.command",
     ("fdi.monitor.pipeline", "BatchDiagnosis", "_watch"): "detectors and onsets",
-    ("fdi.detect.base", "BatchDetector", "update"): "detector.update",
+    ("fdi.detect.base", "BatchDetector", "update"): "detector update",
+    ("fdi.detect.base", "BatchDetector", "update_buffer"): "detector update",
     ("fdi.monitor.pipeline", "BatchDiagnosis", "_onsets"): "onsets",
     ("fdi.observers.base", "ObserverBank", "measure"): "observers.measure",
     ("fdi.observers.terms", "DynamicsTerms", "measure"): "terms (RNEA, M(q))",
@@ -90,7 +91,9 @@ def _time_parts(fit: object, t: list[float], q: np.ndarray, v: np.ndarray, tau: 
     saved = []
     for (module, cls_name, method), label in PARTS.items():
         cls = getattr(importlib.import_module(module), cls_name)
-        original = cls.__dict__[method]
+        original = cls.__dict__.get(method)
+        if original is None:  # not in this version of the package
+            continue
         saved.append((cls, method, original))
 
         def timed(*a, _f=original, _out=spent[label], **kw):  # noqa: ANN002, ANN003, ANN202
@@ -110,6 +113,8 @@ def _time_parts(fit: object, t: list[float], q: np.ndarray, v: np.ndarray, tau: 
             setattr(cls, method, original)
     out = {}
     for label, calls in sorted(spent.items(), key=lambda kv: -sum(kv[1])):
+        if not calls:
+            continue
         us = np.asarray(calls) / 1e3
         out[label] = {
             "calls": len(us),
