@@ -1,14 +1,17 @@
-"""The compiled diagnosis step: numba kernels for the Kalman observer and the detectors.
+"""The compiled diagnosis step: numba kernels for the observers, adaptation and detectors.
 
 With ``[diagnosis] compiled = true`` (the default) a :class:`~fdi.monitor.pipeline.BatchDiagnosis`
-steps its Kalman observer (:mod:`fdi.observers._kalman_kernel`) and its CUSUM, GLR,
-χ² and threshold detectors (:mod:`fdi.detect._kernels`) with compiled per-row
-loops instead of numpy calls on small arrays; the momentum observer (one numpy
-expression a step), the isolation and any detector without a kernel stay in
-numpy. The numpy path is the reference: the detectors' kernels perform its
-floating-point operations in its order (bit for bit), the Kalman kernel too on
-arms of up to two joints and up to rounding in ``S^-1`` above (an LU factorisation
-where numpy calls LAPACK).
+steps with compiled per-row loops instead of numpy calls on small arrays: the
+observers' intake of a sample (:mod:`fdi.observers._terms_kernel`), the momentum
+observer (:mod:`fdi.observers._momentum_kernel`), the Kalman observer
+(:mod:`fdi.observers._kalman_kernel`), the model adaptation and its hold
+(:mod:`fdi.monitor._adaptation_kernel`), the consistency residual
+(:mod:`fdi.monitor._step_kernel`) and the CUSUM, GLR, χ² and threshold detectors
+(:mod:`fdi.detect._kernels`); the dynamics (Pinocchio), the onsets, the isolation,
+the re-basing and any detector without a kernel stay in Python. The numpy path is
+the reference: the kernels perform its floating-point operations in its order (bit
+for bit), the Kalman kernel too on arms of up to two joints and up to rounding in
+``S^-1`` above (an LU factorisation where numpy calls LAPACK).
 
 numba is imported with the kernel modules when the first compiled diagnosis is
 built, not by ``import fdi``. The kernels carry their signatures, so importing a
