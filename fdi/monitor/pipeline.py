@@ -68,6 +68,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 
@@ -317,9 +318,23 @@ class BatchDiagnosis:
                 self._slots.append(slot)
         self.logged = tuple(self.outputs)
         self._z_noise = self._primary_residual_noise() if self.adaptation is not None else None
+        self._glue: ModuleType | None = None  # fdi.monitor._step_kernel when compiled
         if spec.compiled:  # the kernels of fdi.monitor.compiled; numpy is the reference
-            use_compiled(observers.values(), (det for det, _, _ in self._detectors))
+            from fdi.monitor import _step_kernel
+
+            self._glue = _step_kernel
+            use_compiled(
+                observers.values(),
+                (det for det, _, _ in self._detectors),
+                parts=(self.adaptation, self._hold, self._bank.terms),
+            )
         self._alarmed = [False] * len(self._detectors)
+        self._updates = [
+            det.update_buffer if type(det).update is BatchDetector.update else det.update
+            for det, _, _ in self._detectors
+        ]
+        names = [det.name for det, _, _ in self._detectors]
+        self._primary = names.index(spec.primary) if spec.primary in names else -1
         self._validity = OnsetTracker(
             VALIDITY,
             min_separation=spec.min_separation,
@@ -401,6 +416,19 @@ class BatchDiagnosis:
             z = np.abs(r - off) * inv
             np.any(z > self.spec.adaptation.hold_level, axis=1, out=self._excursion)
         c = self.consistency[i]
+        if self._glue is not None:  # the same, compiled (fdi.monitor._step_kernel)
+            self._glue.consistency_step(
+                c,
+                np.ascontiguousarray(y_q, dtype=np.float64),
+                np.ascontiguousarray(y_v, dtype=np.float64),
+                self._prev_q,
+                self._prev_v,
+                1.0 / self.dt,
+                self._w,
+                k == 0,
+            )
+            self._watch(k, i)
+            return
         if k > 0:
             # c = (y_q[k] - y_q[k-1]) / dt - (w y_v[k] + (1 - w) y_v[k-1])
             np.subtract(y_q, self._prev_q, out=c)
@@ -502,10 +530,12 @@ class BatchDiagnosis:
                 dest[...] = src[i]
             t = k * self.dt
             for j, (det, tracker, buf) in enumerate(self._detectors):
-                alarms = det.update(buf, t)
-                self._statistics[j][i] = det.statistic
+                # unchecked on the diagnosis's own buffer (update() where a class overrides it)
+                alarms = self._updates[j](buf, t)
+                statistic = det.statistic
+                self._statistics[j][i] = statistic
                 self._alarm_log[j][i] = alarms
-                self._onsets(j, det, tracker, alarms, k, det.statistic, det.threshold)
+                self._onsets(j, det, tracker, alarms, k, statistic)
 
     def _onsets(
         self,
@@ -515,21 +545,30 @@ class BatchDiagnosis:
         alarms: np.ndarray,
         k: int,
         statistic: np.ndarray,
-        threshold: np.ndarray,
+        threshold: np.ndarray | None = None,
     ) -> None:
-        """Detector ``j``'s alarms ``(B, channels)`` at step ``k``: onsets, isolations opened."""
+        """Detector ``j``'s alarms ``(B, channels)`` at step ``k``: onsets, isolations opened.
+
+        ``threshold`` ``None``: the detector's, read only when an alarm needs it.
+        """
         t = k * self.dt
-        primary = det.name == self.spec.primary
+        primary = j == self._primary
+        hit = np.count_nonzero(alarms) > 0  # alarms.any(), cheaper on a few channels
         if primary and self.adaptation is not None:
-            np.any(alarms, axis=1, out=self._primary_alarm)
-        if alarms.any():
+            if hit:
+                np.any(alarms, axis=1, out=self._primary_alarm)
+            else:
+                self._primary_alarm.fill(False)
+        if hit:
             self._alarmed[j] = True
-            onset = tracker.update(alarms, t, statistic, threshold)
+            h = det.threshold if threshold is None else threshold
+            onset = tracker.update(alarms, t, statistic, h)
             if primary and onset.any():
                 self._open(k, np.flatnonzero(onset.any(axis=1)))
         elif self._alarmed[j]:  # the tracker must see the alarms end
             self._alarmed[j] = False
-            tracker.update(alarms, t, statistic, threshold)
+            h = det.threshold if threshold is None else threshold
+            tracker.update(alarms, t, statistic, h)
 
     def bridge_missed(
         self, k0: int, q0: np.ndarray, v0: np.ndarray, k: int, q: np.ndarray, v: np.ndarray
@@ -683,7 +722,7 @@ class BatchDiagnosis:
 
     def check_validity(self, k: int, valid: np.ndarray) -> None:
         """Record step ``k``'s measurement validity ``(B, nv)`` (False: a lost sample)."""
-        if self._valid_before and valid.all():
+        if self._valid_before and np.count_nonzero(valid) == valid.size:  # valid.all()
             return  # no sample lost now or at the last step: no onset, no change of state
         bad = ~valid
         self._valid_before = not bad.any()
