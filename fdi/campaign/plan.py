@@ -34,7 +34,7 @@ from fdi.campaign.families import (
     fit_scenario,
     with_tables,
 )
-from fdi.campaign.seeds import SeedBook
+from fdi.campaign.seeds import SeedBook, run_seeds
 from fdi.campaign.size_axis import SizeUnit
 from fdi.campaign.sizes import Sizer
 from fdi.campaign.spec import CampaignSpec, FaultGrid, SamplingMode
@@ -180,13 +180,11 @@ def make_plan(spec: CampaignSpec) -> CampaignPlan:
     robot = Robot.load(base.robot, ee_frame=opts.tool_frame, locked=opts.locked_map)
     kinds = _controllers(spec, base, source)
     split = _Split(spec)
-    runs: list[PlannedRun] = []
+    # (scenario, facts, changes, seed identity) of every run; the seeds are made at once
+    pending: list[tuple[Scenario, dict[str, Any], dict[str, Any], str]] = []
 
-    def add(scenario: Scenario, facts: dict[str, Any], **changes: Any) -> None:
-        i = len(runs)
-        run_id = f"{i:05d}-{facts.pop('what')}"
-        facts = {"campaign": spec.name, "index": i, "run_id": run_id, **facts}
-        runs.append(PlannedRun(i, run_id, scenario.replace(name=run_id, **changes), facts))
+    def add(scenario: Scenario, facts: dict[str, Any], identity: str, **changes: Any) -> None:
+        pending.append((scenario, facts, changes, identity))
 
     book = SeedBook(spec.seed)  # every run its own noise draw (fdi.campaign.seeds)
     families: dict[str | None, MotionFamily | None] = dict(spec.families or {None: None})
@@ -197,19 +195,27 @@ def make_plan(spec: CampaignSpec) -> CampaignPlan:
         for kind in kinds:
             variant = moved.replace(controller=dataclasses.replace(moved.controller, kind=kind))
             for r in range(nominal.runs):
-                seed = book.seed(kind.value, "nominal", "", r, family=family or "")
-                add(variant, _facts("nominal", kind, seed, *_NONE, family), seed=seed)
+                ident = book.identity(kind.value, "nominal", "", r, family=family or "")
+                add(variant, _facts("nominal", kind, 0, *_NONE, family), ident)
             if grid is not None:
                 sizer = Sizer(variant, robot)
                 for fault, level, sjoint, r in _fault_draws(spec, grid, robot, sizer):
                     text = format_fault(fault)
-                    seed = book.seed(kind.value, "fault", text, r, family=family or "")
+                    ident = book.identity(kind.value, "fault", text, r, family=family or "")
                     facts = _facts(
-                        "fault", kind, seed, fault, level, sjoint, family, text, robot=robot
+                        "fault", kind, 0, fault, level, sjoint, family, text, robot=robot
                     )
-                    add(variant, facts, seed=seed, faults=(fault,))
+                    add(variant, facts, ident, faults=(fault,))
         if motion is not None:
             _check_reference(moved, robot, source, f"family {family}'s")
+    runs: list[PlannedRun] = []
+    seeds = run_seeds(spec.seed, [p[3] for p in pending])
+    for i, ((scenario, facts, changes, _), seed) in enumerate(zip(pending, seeds, strict=True)):
+        facts["seed"] = seed
+        run_id = f"{i:05d}-{facts.pop('what')}"
+        facts = {"campaign": spec.name, "index": i, "run_id": run_id, **facts}
+        made = scenario.replace(name=run_id, seed=seed, **changes)
+        runs.append(PlannedRun(i, run_id, made, facts))
     if not runs:
         raise ConfigError("the campaign holds no run", key="faults", source=source)
     _check_seeds(runs, source)

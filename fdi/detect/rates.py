@@ -28,10 +28,6 @@ def poisson_interval(count: int, hours: float, *, level: float = 0.95) -> tuple[
     Raises:
         ValueError: On a negative count, a non-positive time or a level outside (0, 1).
     """
-    # chi2(p; 2k) = 2 P^-1(k, p), P the regularised lower incomplete gamma function:
-    # what scipy.stats.chi2.ppf computes, without importing scipy.stats (about 1 s)
-    from scipy.special import gammaincinv
-
     if count < 0:
         raise ValueError(f"count must be >= 0, got {count}")
     if not (math.isfinite(hours) and hours > 0):
@@ -39,9 +35,49 @@ def poisson_interval(count: int, hours: float, *, level: float = 0.95) -> tuple[
     if not 0 < level < 1:
         raise ValueError(f"level must be in (0, 1), got {level}")
     alpha = 1.0 - level
-    lo = 0.0 if count == 0 else float(2 * gammaincinv(count, alpha / 2)) / (2 * hours)
-    hi = float(2 * gammaincinv(count + 1, 1 - alpha / 2)) / (2 * hours)
+    # chi2(p; 2k) / 2 = P^-1(k, p), P the regularised lower incomplete gamma function
+    lo = 0.0 if count == 0 else _gamma_quantile(count, alpha / 2) / hours
+    hi = _gamma_quantile(count + 1, 1 - alpha / 2) / hours
     return lo, hi
+
+
+#: Largest shape the series of :func:`_gamma_quantile` is used for (``e^-y`` stays a
+#: normal float at its quantiles); above it, ``scipy.special.gammaincinv``.
+_SERIES_SHAPE = 200
+
+
+def _gamma_quantile(k: int, p: float) -> float:
+    """``P^-1(k, p)`` for an integer shape ``k >= 1``: the ``y`` with ``P(k, y) = p``.
+
+    For an integer shape the upper function is a Poisson sum,
+    ``Q(k, y) = 1 - P(k, y) = e^-y sum_{i<k} y^i / i!``, decreasing in ``y``: bisected
+    to the float's resolution (no import of ``scipy.special``, about 0.2 s of a
+    command's start). Above :data:`_SERIES_SHAPE`, ``scipy.special.gammaincinv``.
+    """
+    if k > _SERIES_SHAPE:
+        from scipy.special import gammaincinv
+
+        return float(gammaincinv(k, p))
+
+    def upper(y: float) -> float:
+        # Q(k, y) = e^-y sum_{i<k} y^i / i!, term_i = term_{i-1} y / i
+        term = total = math.exp(-y)
+        for i in range(1, k):
+            term *= y / i
+            total += term
+        return total
+
+    lo, hi = 0.0, k + 20.0 * math.sqrt(k) + 50.0  # Q(k, hi) < 1e-20 for k <= 200
+    target = 1.0 - p
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        if upper(mid) > target:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
 
 
 def hours_to_bound(rate: float, *, factor: float = 2.0, level: float = 0.95) -> float:

@@ -128,6 +128,10 @@ def test_a_shipped_campaign_plans_the_runs_and_fits_its_spec_implies(name: str) 
     assert plan.run_steps == sum(r.scenario.n_steps for r in plan.runs)
     assert [(f.what, f.copies, f.steps, f.fits) for f in fitting_copies(plan)] == fits
     assert fitting_steps(plan) == sum(c * s * k for _, c, s, k in fits)
+    # and the time estimate `fdi campaign plan` prints, from the cost model alone
+    est = estimate(plan, 2)
+    assert 0 < est.low_s < est.seconds < est.high_s
+    assert est.fitting_steps == fitting_steps(plan) and est.workers == 2
 
 
 def _cost(monkeypatch, tmp_path: Path, robot: str, figures: tuple[float, float, float]) -> None:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from fdi.campaign import load_campaign, make_plan
-from fdi.campaign.seeds import SeedBook, run_seed
+from fdi.campaign.seeds import SeedBook, run_seed, run_seeds
 
 SPEC = """
 name = "seeds"
@@ -78,3 +78,14 @@ def test_the_seed_is_the_documented_derivation() -> None:
     assert first == run_seed(5, "pid|fault|x|0|0") and second == run_seed(5, "pid|fault|x|0|1")
     assert first != second
     assert run_seed(6, identity) != want
+
+
+@pytest.mark.parametrize("campaign_seed", [0, 5, 2**32 - 1, 2**32, 2**62 + 3])
+def test_the_seeds_made_at_once_are_numpys_seed_sequence_seeds(campaign_seed: int) -> None:
+    ids = [
+        f"fuzzy_pid|fault|actuator_bias:joint={j},t=1,size={j / 7:g}|{j % 3}|0" for j in range(64)
+    ]
+    assert run_seeds(campaign_seed, ids) == [run_seed(campaign_seed, i) for i in ids]
+    assert run_seeds(campaign_seed, []) == []
+    with pytest.raises(ValueError, match="campaign seed"):
+        run_seeds(-1, ids)

@@ -28,3 +28,15 @@ def test_budget_warning_states_the_time_and_what_would_do() -> None:
     assert f"[nominal] runs >= {need} of 3 s" in text
     assert budget_warning(1.0, need, 3.0, what="x") is None
     assert budget_warning(1.0, need - 1, 3.0, what="x") is not None
+
+
+@pytest.mark.parametrize("count", [1, 2, 7, 40, 199, 200, 201, 500])
+def test_the_poisson_interval_matches_scipys_chi2_quantiles(count: int) -> None:
+    # Garwood: [χ²(α/2; 2k) / 2T, χ²(1 - α/2; 2k + 2) / 2T]; the series below 200, scipy above
+    from fdi.detect.rates import poisson_interval
+
+    for level in (0.95, 0.99):
+        a = 1.0 - level
+        lo, hi = poisson_interval(count, 3.0, level=level)
+        assert lo == pytest.approx(stats.chi2.ppf(a / 2, 2 * count) / 6.0, rel=1e-9)
+        assert hi == pytest.approx(stats.chi2.ppf(1 - a / 2, 2 * count + 2) / 6.0, rel=1e-9)
