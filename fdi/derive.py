@@ -333,7 +333,12 @@ def derive_scenario(
         "seed": seed,
         "plant": {"mismatch": to_dict(mismatch)},
         "sensors": derived_sensors(model.effort_max),
-        "diagnosis": {"model": "identified", **{k: dict(v) for k, v in ROBUST_DIAGNOSIS.items()}},
+        "diagnosis": {
+            "model": "identified",
+            # the gains are checked on the task: the excitations check their own lag margin
+            "identification": {"lag_check": True},
+            **{k: dict(v) for k, v in ROBUST_DIAGNOSIS.items()},
+        },
     }
     found = None
     reasons: list[str] = []

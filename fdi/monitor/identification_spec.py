@@ -11,6 +11,7 @@
     amplitude = 0.5             # rad (m for a prismatic joint: x 0.2), largest move from it
     seed = 0                    # seed of the excitation's design
     validate = true             # check the fit on held-out motions; refuse it when worse
+    lag_check = false           # slow a joint's PID on the excitations where it would chatter
 
 The number of fitting runs is ``diagnosis.identification_runs``. Held-out
 motions (never fitted on): the scenario's own task and a second Fourier
@@ -59,6 +60,12 @@ class IdentificationSpec:
         seed: Seed of the excitation's design (its random starts).
         validate: Predict the torque of held-out runs with the fitted and the URDF
             model and refuse the fit when it is worse on any joint.
+        lag_check: Run the excitations (fitting and held-out) with each joint's PID
+            slowed where the smallest effective inertia along them leaves its
+            derivative loop less than the margin of :mod:`fdi.control.lag`
+            (:func:`fdi.sim.identification.lag_checked_controller`); the task
+            held-out run keeps the scenario's gains. A derived scenario turns it on:
+            its gains are checked on its task only (:mod:`fdi.derive`).
     """
 
     trajectory: str = "excitation"
@@ -69,6 +76,7 @@ class IdentificationSpec:
     amplitude: float = 0.5
     seed: int = 0
     validate: bool = True
+    lag_check: bool = False
 
     def __post_init__(self) -> None:
         if self.trajectory not in TRAJECTORIES:

@@ -103,6 +103,7 @@ def fault_free_runs(
     *,
     duration: float | None = None,
     plan: PlannedReference | None = None,
+    controller: ControllerSpec | None = None,
 ) -> list[Run]:
     """The completed runs of fault-free copies of ``scenario``: the same physical arm.
 
@@ -122,6 +123,7 @@ def fault_free_runs(
         plan: The joint reference the copies track instead of the scenario's
             trajectory (e.g. an excitation), ``duration / dt`` samples; no
             reference step is then applied.
+        controller: The copies' controller (default :func:`measured_controller`).
 
     Returns:
         The copies that did not diverge (a status in
@@ -133,7 +135,7 @@ def fault_free_runs(
         faults=(),
         disturbances=tuple(d for d in steps if d.point is Injection.REFERENCE and d.t < length),
         diagnosis=diagnosis,
-        controller=measured_controller(scenario),
+        controller=measured_controller(scenario) if controller is None else controller,
         duration=length,
     )
     rows = [
@@ -153,6 +155,56 @@ def fault_free_runs(
     nominal = robots(scenario.robot, options=scenario.robot_options)
     runs = [make_run(p, nominal, result, i) for i, p in enumerate(prepared)]
     return [r for r in runs if r.status in COMPLETED_STATUSES]
+
+
+def lag_checked_controller(
+    scenario: Scenario, plan: PlannedReference, robot: Robot
+) -> tuple[ControllerSpec, tuple[float, ...]]:
+    """The copies' controller on ``plan``, each joint's PID slowed to keep its lag margin.
+
+    The scenario's gains hold the derivative loop's margin on its task; an
+    excitation can take a joint where it moves far less inertia (:mod:`fdi.control.lag`:
+    the Kinova Jaco2's fourth joint, 0.27 x its task's smallest ``m_eff``, chattered at
+    its effort limit on the held-out motion). A joint whose derivative step along
+    ``plan`` (its smallest ``m_eff``, nominal model, about 200 samples) exceeds
+    :data:`fdi.control.lag.STABILITY_SHARE` of the limit has its ``ω`` scaled down;
+    the other joints, and a computed-torque controller, keep their gains.
+
+    Returns:
+        The controller (:func:`measured_controller`, with explicit gains where some
+        joint was slowed) and each joint's scale of ``ω`` (1: unchanged).
+    """
+    from fdi.control import ControllerKind
+    from fdi.control.lag import lag_checked_gains
+    from fdi.control.rulebase import load_rule_base
+    from fdi.control.tuning import effective_inertia
+
+    controller = measured_controller(scenario)
+    if controller.kind is ControllerKind.COMPUTED_TORQUE:
+        return controller, (1.0,) * robot.nv
+    gains = controller.base_gains(robot, dt=scenario.dt)
+    fuzzy = controller.kind is ControllerKind.FUZZY_PID
+    factor = float(load_rule_base(controller.rules).kp.max) if fuzzy else 1.0
+    m_eff = effective_inertia(robot, plan.q[:: max(1, len(plan.q) // 200)])
+    slowed, scale = lag_checked_gains(
+        gains, m_eff, factor=factor, delay=scenario.plant.mismatch.actuator_delay, dt=scenario.dt
+    )
+    if np.all(scale == 1.0):
+        return controller, tuple(float(x) for x in scale)
+    out = dataclasses.replace(
+        controller,
+        gain_preset=None,
+        kp=tuple(float(x) for x in slowed.kp),
+        ki=tuple(float(x) for x in slowed.ki),
+        kd=tuple(float(x) for x in slowed.kd),
+    )
+    return out, tuple(float(x) for x in scale)
+
+
+def _slowed_text(scale: tuple[float, ...], names: tuple[str, ...]) -> str:
+    """``"; gains slowed for the lag margin: j4 x 0.56"`` (empty where none was)."""
+    parts = [f"{n} x {s:.3g}" for n, s in zip(names, scale, strict=True) if s < 1.0]
+    return f"; gains slowed for the lag margin: {', '.join(parts)}" if parts else ""
 
 
 def fingerprint(scenario: Scenario) -> str:
@@ -353,8 +405,22 @@ def fit_model(scenario: Scenario, robots: RobotCache) -> IdentifiedModel:
     duration = ident.duration
 
     def runs(what: str, seed: np.ndarray, plan: PlannedReference | None) -> list[Run]:
-        return fault_free_runs(scenario, copies, seed, robots, what, duration=duration, plan=plan)
+        controller = None
+        if plan is not None and ident.lag_check:  # the gains keep their lag margin on it
+            controller, scale = lag_checked_controller(scenario, plan, nominal)
+            slowed.append(_slowed_text(scale, nominal.joint_names))
+        return fault_free_runs(
+            scenario,
+            copies,
+            seed,
+            robots,
+            what,
+            duration=duration,
+            plan=plan,
+            controller=controller,
+        )
 
+    slowed: list[str] = [""]
     if ident.trajectory == "excitation":
         design = excitation_for(scenario, nominal, excitation_spec(ident), ident)
         plan = excitation_plan(design, nominal, scenario.dt, duration)
@@ -362,7 +428,7 @@ def fit_model(scenario: Scenario, robots: RobotCache) -> IdentifiedModel:
         what = (
             f"excitation: Fourier series of {ident.harmonics} harmonics of 1/{ident.period:g} s, "
             f"{ident.periods} period(s) per run, design seed {ident.seed}, planned condition "
-            f"number {design.condition_number:.4g}"
+            f"number {design.condition_number:.4g}{slowed[-1]}"
         )
     else:
         ok = runs("identification", seeds[:n], None)
@@ -387,6 +453,8 @@ def fit_model(scenario: Scenario, robots: RobotCache) -> IdentifiedModel:
                 key="diagnosis.identification.validate",
                 source=scenario.name,
             )
+        if slowed[-1]:
+            what += f"; held-out motion{slowed[-1]}"
     try:
         with one_blas_thread():
             return identify(ok, nominal, v_s=None, holdout=held, trajectory=what)
