@@ -6,7 +6,9 @@ process, twice: ``cold`` with an empty cache folder (``FDI_CACHE_DIR``: no
 remembered URDF check, planned reference, model or calibration), then ``warm``
 with the cache the first left. A campaign sized in residual σ calibrates on
 full-length copies when cold. The target is at most 2 s warm. A busy machine
-inflates every figure: the load average is printed with them.
+inflates every wall time: the load average is printed with them, and each
+command's CPU time (user + system of the child process, ``*_cpu_s``), which
+a shared machine inflates far less.
 
     python benchmarks/plan.py [--workers 2] [--campaigns small ur5-faults]
 """
@@ -16,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -24,7 +27,14 @@ import time
 from fdi.campaign import available_campaigns
 
 
-def _command(name: str, workers: int, cache: str) -> tuple[float, dict]:
+def _children_cpu() -> float:
+    use = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return use.ru_utime + use.ru_stime
+
+
+def _command(name: str, workers: int, cache: str) -> tuple[float, float, dict]:
+    """Wall time, CPU time and JSON output of one ``fdi campaign plan`` process."""
+    c0 = _children_cpu()
     t0 = time.perf_counter()
     done = subprocess.run(
         [sys.executable, "-c", "import sys; from fdi.cli import main; sys.exit(main())"]
@@ -34,7 +44,7 @@ def _command(name: str, workers: int, cache: str) -> tuple[float, dict]:
         text=True,
         env={**os.environ, "FDI_CACHE_DIR": cache},
     )
-    return time.perf_counter() - t0, json.loads(done.stdout)
+    return time.perf_counter() - t0, _children_cpu() - c0, json.loads(done.stdout)
 
 
 def main() -> None:
@@ -46,12 +56,14 @@ def main() -> None:
     load = os.getloadavg()
     for name in args.campaigns or available_campaigns():
         with tempfile.TemporaryDirectory() as cache:
-            cold, _ = _command(name, args.workers, cache)
-            warm, out = _command(name, args.workers, cache)
+            cold, cold_cpu, _ = _command(name, args.workers, cache)
+            warm, warm_cpu, out = _command(name, args.workers, cache)
         est = out["estimate"]
         rows[name] = {
             "cold_s": round(cold, 2),
             "warm_s": round(warm, 2),
+            "cold_cpu_s": round(cold_cpu, 2),
+            "warm_cpu_s": round(warm_cpu, 2),
             "runs": out["runs"],
             "estimate_s": est["seconds"],
             "estimate_range_s": [est["low_s"], est["high_s"]],

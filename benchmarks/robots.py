@@ -40,6 +40,7 @@ import argparse
 import dataclasses
 import importlib.util
 import json
+import math
 import platform
 import re
 import sys
@@ -97,6 +98,7 @@ class Settings:
         onset_s: Fault onset, s.
         fault_s: Fault window, s.
         repeats: Runs per fault size and joint.
+        faults: Whether the fault grid runs (``--fault-free-hours``: fault-free runs only).
     """
 
     run_s: float
@@ -107,6 +109,7 @@ class Settings:
     onset_s: float
     fault_s: float
     repeats: int
+    faults: bool = True
 
 
 QUICK = Settings(
@@ -173,6 +176,8 @@ def campaign_spec(
         duration=st.fault_s,
         repeats=st.repeats,
     )
+    if not st.faults:
+        grid = None
     return CampaignSpec(
         name=f"{robot}-robots",
         robot=robot,
@@ -303,10 +308,12 @@ def targets(rep: dict[str, Any]) -> dict[str, Any]:
         out["condition_ok"] = ident["condition_number"] <= CONDITION_MAX
     else:
         out["identification_worse_joints"] = "refused"
-    over = []
+    over: list[int] | None = []
     for j, m in enumerate(rep["mdf_actuator_bias"], start=1):
         if m is None or m["mdf_95"] is None or m["mdf_95"] > ACTUATOR_MDF_MAX:
             over.append(j)
+    if all(m is None for m in rep["mdf_actuator_bias"]):
+        over = None  # no fault run (--fault-free-hours): not measured
     out["actuator_mdf_over_3pct_joints"] = over
     # fitting and held-out runs the effort guard flagged (their warnings name them)
     out["identification_runs_flagged"] = sorted(
@@ -357,11 +364,21 @@ def run_robot(robot: str, st: Settings, seed: int) -> dict[str, Any]:
     return rep
 
 
-def run(robots: Sequence[str], quick: bool, seed: int) -> dict[str, Any]:
+def fault_free(hours: float) -> Settings:
+    """The full mode's runs and calibration, fault-free only: ``hours`` of 10 s runs per arm."""
+    if not hours > 0:
+        raise SystemExit(f"--fault-free-hours must be > 0, got {hours}")
+    runs = math.ceil(hours * 3600.0 / FULL.run_s - 1e-9)
+    return dataclasses.replace(FULL, nominal_runs=runs, faults=False)
+
+
+def run(
+    robots: Sequence[str], quick: bool, seed: int, hours: float | None = None
+) -> dict[str, Any]:
     """Every arm's report, and what was run."""
     t0 = time.perf_counter()
     commit = op._commit()
-    st = QUICK if quick else FULL
+    st = fault_free(hours) if hours is not None else QUICK if quick else FULL
     arms = []
     for name in robots:
         print(f"[robots] {name} ...", file=sys.stderr, flush=True)
@@ -406,10 +423,16 @@ def markdown(report: dict[str, Any]) -> str:
         f"Commit {report['commit']}, "
         + ", ".join(f"`{c}`" for c in report["command"].split(" + "))
         + (" (quick)" if report["quick"] else "")
-        + f": per arm {st['nominal_runs']} fault-free runs of {st['run_s']:g} s, "
-        f"{st['calibration_runs']} calibration runs, one fault run per size and joint"
-        + (f" × {st['repeats']}" if st["repeats"] > 1 else "")
-        + f" (onset {st['onset_s']:g} s, held {st['fault_s']:g} s).",
+        + f": per arm {st['nominal_runs']} fault-free runs of {st['run_s']:g} s "
+        f"({st['nominal_runs'] * st['run_s'] / 3600:.3g} h), "
+        f"{st['calibration_runs']} calibration runs, "
+        + (
+            "one fault run per size and joint"
+            + (f" × {st['repeats']}" if st["repeats"] > 1 else "")
+            + f" (onset {st['onset_s']:g} s, held {st['fault_s']:g} s)."
+            if st.get("faults", True)
+            else "no fault run."
+        ),
         "",
         "| arm | status (runs) | RMSE (mm) | at the limit, worst joint (%) | chatter (/s) "
         "| cond. | held-out RMS URDF → identified, per joint | false alarms / h [95 %] |",
@@ -461,7 +484,7 @@ def markdown(report: dict[str, Any]) -> str:
             missed.append(f"identification worse j{_list(t['identification_worse_joints'], 'd')}")
         if t["condition_ok"] is False:
             missed.append("condition number > 1,000")
-        if t["actuator_mdf_over_3pct_joints"]:
+        if t["actuator_mdf_over_3pct_joints"]:  # None: not measured
             missed.append(f"actuator MDF > 3 % j{_list(t['actuator_mdf_over_3pct_joints'], 'd')}")
         for run in t["identification_runs_flagged"]:
             notes.append(f"identification run {run}")
@@ -505,6 +528,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--quick", action="store_true", help="the small version (minutes)")
     parser.add_argument("--seed", type=int, default=1, help="the campaigns' seed")
     parser.add_argument(
+        "--fault-free-hours", type=float, default=None, metavar="H",
+        help="the full mode's fault-free runs only, H hours of them per arm (no fault grid)",
+    )  # fmt: skip
+    parser.add_argument(
         "--out", type=Path, default=None, help="also write the JSON (with --from: merged) here"
     )
     parser.add_argument("--markdown", type=Path, default=None, help="page to write the tables in")
@@ -516,7 +543,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     if args.inputs:
         report = merge([json.loads(p.read_text(encoding="utf-8")) for p in args.inputs])
     else:
-        report = run(args.robot or names, args.quick, args.seed)
+        report = run(args.robot or names, args.quick, args.seed, args.fault_free_hours)
         print(json.dumps(report, indent=1))
     if args.out is not None:
         args.out.write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
