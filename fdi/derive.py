@@ -32,7 +32,10 @@ Sensors are the shipped bases', scaled to the arm's effort limits
 except ``diagnosis.model = "identified"`` (the true arm has friction the URDF lacks)
 and :data:`ROBUST_DIAGNOSIS`: the friction adaptation and the re-basing of
 ``docs/robustness.md`` on, as on the shipped bases; the motion normalisation stays
-off, its coefficients being fitted per arm and model.
+off, its coefficients being fitted per arm and model. The gains are checked on the
+task only: ``diagnosis.identification.lag_check`` is on, so that the identification's
+excitations, which can take a joint where it moves far less inertia, slow that
+joint's PID to keep its derivative loop's lag margin (:mod:`fdi.control.lag`).
 The derivation is a scenario table (:attr:`Derivation.table`), which
 :meth:`fdi.Scenario.for_robot` builds: this module sits below the scenario.
 """

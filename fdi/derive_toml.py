@@ -92,7 +92,9 @@ def derived_toml(derivation: Derivation) -> str:
         "constant error assumed: docs/sensing.md).",
         "# Diagnosis: the spec's defaults, on an identified model, with the friction adaptation "
         "and the re-basing on ([diagnosis.adaptation], [diagnosis.rebase]; docs/robustness.md); "
-        "the motion normalisation is off: its coefficients are fitted per arm and model.",
+        "the motion normalisation is off: its coefficients are fitted per arm and model; the "
+        "identification's excitations slow a joint's PID where they would cost its lag margin "
+        "([diagnosis.identification] lag_check; fdi.control.lag).",
     ]
     return "\n".join([*(_wrapped(line) for line in lines), "", s.to_toml()])
 
