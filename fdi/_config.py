@@ -115,10 +115,23 @@ def _hints(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
 
+#: Field metadata key: the field is left out of :func:`to_dict` while at its default, so
+#: that a key added later leaves the tables (and the hashes of them) of older settings as
+#: they were.
+OMIT_DEFAULT = "omit_default"
+
+
 def to_dict(obj: Any) -> Any:
-    """Turn a configuration dataclass back into plain TOML/JSON-compatible values."""
+    """Turn a configuration dataclass back into plain TOML/JSON-compatible values.
+
+    A field whose metadata has :data:`OMIT_DEFAULT` is left out while at its default.
+    """
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+        return {
+            f.name: to_dict(getattr(obj, f.name))
+            for f in dataclasses.fields(obj)
+            if not (f.metadata.get(OMIT_DEFAULT) and getattr(obj, f.name) == f.default)
+        }
     if isinstance(obj, enum.Enum) or hasattr(type(obj), "from_config"):
         return obj.value
     if isinstance(obj, tuple | list):

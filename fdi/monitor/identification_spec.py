@@ -22,8 +22,9 @@ each of ``period x periods`` s.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+from fdi._config import OMIT_DEFAULT
 from fdi._fields import validated
 from fdi.errors import ConfigError
 
@@ -76,7 +77,8 @@ class IdentificationSpec:
     amplitude: float = 0.5
     seed: int = 0
     validate: bool = True
-    lag_check: bool = False
+    # left out of the tables while off: the fits and hashes of settings without it hold
+    lag_check: bool = field(default=False, metadata={OMIT_DEFAULT: True})
 
     def __post_init__(self) -> None:
         if self.trajectory not in TRAJECTORIES:

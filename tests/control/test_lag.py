@@ -88,3 +88,17 @@ def test_the_kinovas_held_out_excitation_chatters_with_the_task_gains_and_not_wh
     # the guard rails' levels (fdi.analysis.effort): <= 1 % of steps at the limit, <= 5 /s
     assert status == "ok"
     assert max(e["saturation_share"]) <= 0.01 and max(e["chatter_hz"]) <= 5.0
+
+
+def test_lag_check_is_left_out_of_the_tables_while_off() -> None:
+    # off: the table (and the fingerprints hashed from it) of settings made without the key
+    from fdi._config import from_dict, to_dict
+    from fdi.monitor.identification_spec import IdentificationSpec
+
+    off, on = IdentificationSpec(), IdentificationSpec(lag_check=True)
+    assert "lag_check" not in to_dict(off) and to_dict(on)["lag_check"] is True
+    assert from_dict(IdentificationSpec, to_dict(on)) == on
+    assert from_dict(IdentificationSpec, to_dict(off)) == off
+    derived = Scenario.for_robot("arm2dof", duration=1.0)
+    assert derived.diagnosis.identification.lag_check
+    assert Scenario.from_dict(derived.to_dict()) == derived
