@@ -32,7 +32,10 @@ Sensors are the shipped bases', scaled to the arm's effort limits
 except ``diagnosis.model = "identified"`` (the true arm has friction the URDF lacks)
 and :data:`ROBUST_DIAGNOSIS`: the friction adaptation and the re-basing of
 ``docs/robustness.md`` on, as on the shipped bases; the motion normalisation stays
-off, its coefficients being fitted per arm and model.
+off, its coefficients being fitted per arm and model. The gains are checked on the
+task only: ``diagnosis.identification.lag_check`` is on, so that the identification's
+excitations, which can take a joint where it moves far less inertia, slow that
+joint's PID to keep its derivative loop's lag margin (:mod:`fdi.control.lag`).
 The derivation is a scenario table (:attr:`Derivation.table`), which
 :meth:`fdi.Scenario.for_robot` builds: this module sits below the scenario.
 """
@@ -333,7 +336,12 @@ def derive_scenario(
         "seed": seed,
         "plant": {"mismatch": to_dict(mismatch)},
         "sensors": derived_sensors(model.effort_max),
-        "diagnosis": {"model": "identified", **{k: dict(v) for k, v in ROBUST_DIAGNOSIS.items()}},
+        "diagnosis": {
+            "model": "identified",
+            # the gains are checked on the task: the excitations check their own lag margin
+            "identification": {"lag_check": True},
+            **{k: dict(v) for k, v in ROBUST_DIAGNOSIS.items()},
+        },
     }
     found = None
     reasons: list[str] = []

@@ -11,6 +11,7 @@
     amplitude = 0.5             # rad (m for a prismatic joint: x 0.2), largest move from it
     seed = 0                    # seed of the excitation's design
     validate = true             # check the fit on held-out motions; refuse it when worse
+    lag_check = false           # slow a joint's PID on the excitations where it would chatter
 
 The number of fitting runs is ``diagnosis.identification_runs``. Held-out
 motions (never fitted on): the scenario's own task and a second Fourier
@@ -21,8 +22,9 @@ each of ``period x periods`` s.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+from fdi._config import OMIT_DEFAULT
 from fdi._fields import validated
 from fdi.errors import ConfigError
 
@@ -59,6 +61,12 @@ class IdentificationSpec:
         seed: Seed of the excitation's design (its random starts).
         validate: Predict the torque of held-out runs with the fitted and the URDF
             model and refuse the fit when it is worse on any joint.
+        lag_check: Run the excitations (fitting and held-out) with each joint's PID
+            slowed where the smallest effective inertia along them leaves its
+            derivative loop less than the margin of :mod:`fdi.control.lag`
+            (:func:`fdi.sim.identification.lag_checked_controller`); the task
+            held-out run keeps the scenario's gains. A derived scenario turns it on:
+            its gains are checked on its task only (:mod:`fdi.derive`).
     """
 
     trajectory: str = "excitation"
@@ -69,6 +77,8 @@ class IdentificationSpec:
     amplitude: float = 0.5
     seed: int = 0
     validate: bool = True
+    # left out of the tables while off: the fits and hashes of settings without it hold
+    lag_check: bool = field(default=False, metadata={OMIT_DEFAULT: True})
 
     def __post_init__(self) -> None:
         if self.trajectory not in TRAJECTORIES:
