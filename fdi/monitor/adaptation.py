@@ -241,7 +241,8 @@ class ModelAdaptation:
         torque moves by at most ``max_rate tau_max dt`` (``|delta theta . phi|``).
         """
         kernels = ModelAdaptation._kernels if self._compiled else None
-        if kernels is not None:
+        if kernels is not None and not (bounded and self._step_max is not None):
+            # the compiled step has no rate bound: a bounded step takes the numpy path
             kernels.adaptation_update(
                 self.theta,
                 self._p,

@@ -164,7 +164,8 @@ def test_a_held_excursion_keeps_the_estimate_that_the_step_would_otherwise_move(
     assert 0.1 < moved["free"] < 0.4, moved
 
 
-def test_a_bounded_rate_caps_what_the_estimate_takes_of_a_step_within_the_deadline():
+@pytest.mark.parametrize("compiled", [False, True])
+def test_a_bounded_rate_caps_what_the_estimate_takes_of_a_step_within_the_deadline(compiled):
     tau_max = np.array([100.0])
     step = 0.03 * tau_max  # 3 % of the effort limit, N·m
     rate = 0.001  # 0.1 % of the effort limit per second: 0.1 N·m/s
@@ -175,6 +176,8 @@ def test_a_bounded_rate_caps_what_the_estimate_takes_of_a_step_within_the_deadli
     # the unbounded estimate does (the same seed, the same 5 s)
     free = ModelAdaptation(AdaptationSpec(enabled=True, forgetting_time=20.0), tau_max,
                            dt=DT, kdt=KDT, batch=1)  # fmt: skip
+    adapt.use_compiled(compiled)
+    free.use_compiled(compiled)
     _moving_joint(adapt, np.array([[0.1]]), 0, 5000, rng)
     _moving_joint(free, np.array([[0.1]]), 0, 5000, np.random.default_rng(3))
     np.testing.assert_array_equal(adapt.theta, free.theta)
