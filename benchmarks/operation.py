@@ -172,6 +172,11 @@ def row_of(facts: dict[str, Any], status: str, metrics: dict[str, Any]) -> dict[
         "fault_free_s": float(metrics["false_alarms"]["fault_free_s"]),
         "false_alarms": {"primary": int(metrics["false_alarms"]["count"])},
         "entry": None,
+        # where and when the decision's false alarms are: URDF joint names, s into the run
+        "alarms": {
+            "joints": [str(j) for j in metrics["false_alarms"].get("joints", ())],
+            "times": [round(float(t), 3) for t in metrics["false_alarms"].get("times", ())],
+        },
     }
     for name, d in (metrics.get("detectors") or {}).items():
         row["false_alarms"][name] = int(d["false_alarms"])
@@ -217,6 +222,58 @@ def false_alarm_table(rows: Sequence[dict[str, Any]], detectors: Sequence[str]) 
             "per_hour_95": [_r(rec["lower"]), _r(rec["upper"])],
         }
     return {k: out[k] for k in ("primary", *detectors) if k in out}
+
+
+def alarm_breakdown(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Where the decision's false alarms fall, over the rows :func:`false_alarm_table` counts.
+
+    ``by_joint``: alarms per URDF joint name, most first; ``by_second``: alarms per
+    whole second of run time (index ``k``: ``k <= t < k + 1`` s); ``runs_with_alarms``
+    of ``runs``; ``most_in_one_run``. Rows without the alarms' joints and times (reports
+    of an older benchmark) are left out; ``{}`` when none has them.
+    """
+    free = [r for r in rows if r["fault"] is None] or list(rows)
+    have = [r for r in free if "alarms" in r]
+    if not have:
+        return {}
+    joints: dict[str, int] = defaultdict(int)
+    seconds: dict[int, int] = defaultdict(int)
+    for r in have:
+        for j in r["alarms"]["joints"]:
+            joints[j] += 1
+        for t in r["alarms"]["times"]:
+            seconds[int(math.floor(t))] += 1
+    per_run = [len(r["alarms"]["times"]) for r in have]
+    last = max(seconds, default=-1)
+    return {
+        "runs": len(have),
+        "runs_with_alarms": sum(n > 0 for n in per_run),
+        "most_in_one_run": max(per_run, default=0),
+        "by_joint": dict(sorted(joints.items(), key=lambda kv: (-kv[1], kv[0]))),
+        "by_second": [seconds.get(k, 0) for k in range(last + 1)],
+    }
+
+
+def pooled_breakdown(parts: Iterable[dict[str, Any]]) -> dict[str, Any]:
+    """The :func:`alarm_breakdown`s of disjoint run sets summed into one (``{}`` if none)."""
+    parts = [p for p in parts if p]
+    if not parts:
+        return {}
+    joints: dict[str, int] = defaultdict(int)
+    width = max(len(p["by_second"]) for p in parts)
+    seconds = [0] * width
+    for p in parts:
+        for j, n in p["by_joint"].items():
+            joints[j] += n
+        for k, n in enumerate(p["by_second"]):
+            seconds[k] += n
+    return {
+        "runs": sum(p["runs"] for p in parts),
+        "runs_with_alarms": sum(p["runs_with_alarms"] for p in parts),
+        "most_in_one_run": max(p["most_in_one_run"] for p in parts),
+        "by_joint": dict(sorted(joints.items(), key=lambda kv: (-kv[1], kv[0]))),
+        "by_second": seconds,
+    }
 
 
 def fault_frame(rows: Iterable[dict[str, Any]], deadline: float = DEADLINE) -> pd.DataFrame:
@@ -342,6 +399,7 @@ def family_report(rows: Sequence[dict[str, Any]], detectors: Sequence[str]) -> d
         "runs_faulty": sum(r["fault"] is not None for r in rows),
         "runs_not_ok": sum(r["status"] != "ok" for r in rows),
         "false_alarms": false_alarm_table(rows, detectors),
+        "primary_alarms": alarm_breakdown(rows),
         "detection": detection_table(faults),
         "mdf": mdf_table(faults),
         "isolation": isolation_table(faults),
@@ -413,6 +471,9 @@ def combined(reports: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                 "per_hour_95": [_r(lo), _r(hi)],
             }
         into["fault_free_pooled"] = pooled
+        into["fault_free_pooled_alarms"] = pooled_breakdown(
+            f.get("primary_alarms") or {} for f in into["families"].values()
+        )
     return out
 
 
@@ -563,6 +624,7 @@ def markdown(reports: Sequence[dict[str, Any]]) -> str:
 def fault_free_markdown(rep: dict[str, Any]) -> list[str]:
     """The section of a fault-free-only report: false alarms per family and pooled."""
     pooled = rep["fault_free_pooled"].get("primary") or {}
+    breakdown = any(f.get("primary_alarms") for f in rep["families"].values())
     out = [
         f"### {rep['robot']}: {pooled.get('hours', 0):g} h of fault-free operation "
         f"(commit {rep['commit']}, {rep['command']})",
@@ -577,20 +639,29 @@ def fault_free_markdown(rep: dict[str, Any]) -> list[str]:
         "",
         "| family | runs | hours | false alarms / h, primary [95 %] | "
         + " | ".join(f"{d} / h" for d in rep["detectors"])
-        + " |",
-        "|---|---|---|---|" + "---|" * len(rep["detectors"]),
+        + (" | primary alarms by joint; runs with any |" if breakdown else " |"),
+        "|---|---|---|---|" + "---|" * (len(rep["detectors"]) + breakdown),
     ]
-    rows = [(n, f["false_alarms"]) for n, f in rep["families"].items()]
-    rows.append(("**pooled**", rep["fault_free_pooled"]))
-    for name, fa in rows:
+    rows = [(n, f["false_alarms"], f.get("primary_alarms")) for n, f in rep["families"].items()]
+    rows.append(("**pooled**", rep["fault_free_pooled"], rep.get("fault_free_pooled_alarms")))
+    for name, fa, where in rows:
         p = fa.get("primary") or {}
         out.append(
             f"| {name} | {p.get('runs', 0)} | {p.get('hours', 0):.4g} | {_rate(p)} | "
             + " | ".join("—" if d not in fa else _rate(fa[d]) for d in rep["detectors"])
-            + " |"
+            + (f" | {_where(where)} |" if breakdown else " |")
         )
     out.append("")
     return out
+
+
+def _where(b: dict[str, Any] | None) -> str:
+    """Joints and runs of a :func:`alarm_breakdown`: ``elbow 12, shoulder 1; 9 of 540 runs``."""
+    if not b:
+        return "—"
+    joints = ", ".join(f"{j} {n}" for j, n in b["by_joint"].items()) or "none"
+    most = f", ≤ {b['most_in_one_run']} in one" if b["most_in_one_run"] > 1 else ""
+    return f"{joints}; {b['runs_with_alarms']} of {b['runs']} runs{most}"
 
 
 def _hours(hours: float | list[float]) -> str:
@@ -679,6 +750,7 @@ def run(
         },
         "families": families,
         "fault_free_pooled": false_alarm_table(unseen, detectors),
+        "fault_free_pooled_alarms": alarm_breakdown(unseen),
         "wall_fit_s": round(t_fit, 1),
         "wall_s": round(time.perf_counter() - t0, 1),
     }

@@ -273,3 +273,36 @@ def test_fault_free_reports_split_by_family_join_into_one(op) -> None:  # noqa: 
     apart = op.combined([a, {**b, "commit": "0000000"}])
     assert [list(r["families"]) for r in apart] == [["slow"], ["fast"]]
     assert apart[1]["fault_free_pooled"]["primary"]["false_alarms"] == 1
+
+
+def _alarmed(run: str, joints: list[str], times: list[float]) -> dict[str, Any]:
+    row = _free(run, 10.0, len(times))
+    row["alarms"] = {"joints": joints, "times": times}
+    return row
+
+
+def test_the_alarms_are_broken_down_by_joint_and_second(op) -> None:  # noqa: ANN001
+    rows = [
+        _alarmed("a", ["elbow", "elbow"], [1.2, 3.7]),
+        _alarmed("b", ["shoulder"], [3.0]),
+        _alarmed("c", [], []),
+        {**_faulty("d", "actuator_bias", 0.01, 0.05), "alarms": {"joints": ["x"], "times": [5.0]}},
+    ]
+    b = op.alarm_breakdown(rows)
+    # the faulty run is not fault-free operation: its alarm is left out
+    assert b == {
+        "runs": 3,
+        "runs_with_alarms": 2,
+        "most_in_one_run": 2,
+        "by_joint": {"elbow": 2, "shoulder": 1},
+        "by_second": [0, 1, 0, 2],
+    }
+    assert op.alarm_breakdown([_free("old", 10.0, 1)]) == {}  # a report without joints
+    other = op.alarm_breakdown([_alarmed("e", ["shoulder", "shoulder"], [0.5, 0.6])])
+    both = op.pooled_breakdown([b, {}, other])
+    assert both["by_joint"] == {"shoulder": 3, "elbow": 2}  # most first
+    assert both["by_second"] == [2, 1, 0, 2] and both["runs"] == 4
+    assert (both["runs_with_alarms"], both["most_in_one_run"]) == (3, 2)
+    rep = _fault_free_report(op, {"slow": rows[:3]}, "cmd")
+    text = op.markdown(op.combined([rep]))
+    assert "| elbow 2, shoulder 1; 2 of 3 runs, ≤ 2 in one |" in text
