@@ -607,7 +607,9 @@ def markdown(reports: Sequence[dict[str, Any]]) -> str:
             f"already; —: no size tested; {min(per_size, default=0)} or more runs per size):",
             "",
             "| family | "
-            + " | ".join(f"{t} {j} ({u})" if j else f"{t} ({u})" for (t, j), u in keys.items())
+            + " | ".join(
+                f"{t} {_joint(j)} ({u})" if j else f"{t} ({u})" for (t, j), u in keys.items()
+            )
             + " |",
             "|---|" + "---|" * len(cols),
         ]
@@ -653,6 +655,11 @@ def fault_free_markdown(rep: dict[str, Any]) -> list[str]:
         )
     out.append("")
     return out
+
+
+def _joint(j: str | int) -> str:
+    """A joint's column name: its URDF name, or ``j1`` for a 1-based index (older reports)."""
+    return f"j{j}" if isinstance(j, int) else str(j)
 
 
 def _where(b: dict[str, Any] | None) -> str:

@@ -306,3 +306,5 @@ def test_the_alarms_are_broken_down_by_joint_and_second(op) -> None:  # noqa: AN
     rep = _fault_free_report(op, {"slow": rows[:3]}, "cmd")
     text = op.markdown(op.combined([rep]))
     assert "| elbow 2, shoulder 1; 2 of 3 runs, ≤ 2 in one |" in text
+    # MDF columns: URDF names as they are, the 1-based indices of older reports as j1, j2
+    assert (op._joint("elbow"), op._joint(2)) == ("elbow", "j2")
