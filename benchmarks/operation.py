@@ -477,6 +477,21 @@ def combined(reports: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
+def _thresholds(path: str, detector: str) -> dict[str, Any]:
+    """The calibrated threshold of ``detector`` per channel in the set at ``path`` (``{}``)."""
+    from fdi.detect.calibration_set import CalibrationSet
+
+    if not path or detector not in (cal := CalibrationSet.load(Path(path))).detectors:
+        return {}
+    got = cal.detectors[detector]
+    value = getattr(got.detector, "threshold", None)
+    if value is None:
+        return {}
+    values = [_r(x) for x in np.atleast_1d(np.asarray(value, dtype=float))]
+    names = list(got.joint_names) or [str(k) for k in range(len(values))]
+    return dict(zip(names, values, strict=False))
+
+
 def _same_code(a: str, b: str) -> bool:
     """Whether two reports' commits run the same toolkit and campaigns.
 
@@ -721,7 +736,12 @@ def run(
             raise SystemExit(f"{spec.source}: names no fit scenario")
         detectors = list(fit.diagnosis.detector_names)
         # the Kalman settings the runs use, with the intensity fitted on the fit scenario
-        kalman = to_dict(next(iter(plan.runs)).scenario.diagnosis.kalman)
+        first = next(iter(plan.runs)).scenario.diagnosis
+        kalman = to_dict(first.kalman)
+        # the normalisation the runs use (its coefficients fitted when the fit fits them)
+        # and the primary detector's thresholds per channel, as calibrated
+        normalisation = to_dict(first.normalisation)
+        thresholds = _thresholds(first.calibration, fit.diagnosis.primary)
         by_family: dict[str, list[dict[str, Any]]] = defaultdict(list)
         for row in simulate(plan):
             by_family[row["family"]].append(row)
@@ -754,6 +774,8 @@ def run(
             "calibration_runs": fit.diagnosis.calibration_runs,
             "identification_runs": fit.diagnosis.identification_runs,
             "kalman": kalman,
+            "normalisation": normalisation,
+            "thresholds": thresholds,
         },
         "families": families,
         "fault_free_pooled": false_alarm_table(unseen, detectors),
