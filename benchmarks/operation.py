@@ -799,8 +799,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     )  # fmt: skip
     parser.add_argument("--markdown", type=Path, default=None, help="page to write the tables in")
     parser.add_argument(
-        "--diagnosis", type=Path, default=None,
-        help="a TOML file whose [diagnosis] table is merged over the campaign's",
+        "--diagnosis", type=Path, nargs="+", default=None,
+        help="TOML files whose [diagnosis] tables are merged over the campaign's, in order",
     )  # fmt: skip
     parser.add_argument(
         "--from", dest="inputs", type=Path, nargs="+", default=None,
@@ -814,8 +814,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         if not (math.isfinite(hours) and hours > 0):
             parser.error(f"--hours must be > 0, got {hours}")
         extra = None
-        if args.diagnosis is not None:
-            extra = read_toml(args.diagnosis).get("diagnosis") or {}
+        for path in args.diagnosis or ():
+            extra = merged(extra or {}, read_toml(path).get("diagnosis") or {})
         reports = [
             run(
                 args.robot, hours, args.seed, args.quick, args.families, extra,
