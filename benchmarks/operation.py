@@ -650,7 +650,7 @@ def fault_free_markdown(rep: dict[str, Any]) -> list[str]:
         f"{_hours(rep['hours_per_family'])} h of fault-free {rep['run_s']:g} s runs per family, "
         f"{len(rep['families'])} famil{'y' if len(rep['families']) == 1 else 'ies'}; "
         "diagnosis overrides: "
-        + (", ".join(f"`[diagnosis.{k}]`" for k in rep["diagnosis_overrides"]) or "none")
+        + (", ".join(_override(k, v) for k, v in rep["diagnosis_overrides"].items()) or "none")
         + _kalman_note(rep["fit"].get("kalman"))
         + f"; {rep['wall_s']:.0f} s wall.",
         "",
@@ -684,6 +684,11 @@ def _where(b: dict[str, Any] | None) -> str:
     joints = ", ".join(f"{j} {n}" for j, n in b["by_joint"].items()) or "none"
     most = f", ≤ {b['most_in_one_run']} in one" if b["most_in_one_run"] > 1 else ""
     return f"{joints}; {b['runs_with_alarms']} of {b['runs']} runs{most}"
+
+
+def _override(key: str, value: Any) -> str:
+    """One ``--diagnosis`` override: a table by its name, a value with it."""
+    return f"`[diagnosis.{key}]`" if isinstance(value, dict) else f"`{key} = {json.dumps(value)}`"
 
 
 def _hours(hours: float | list[float]) -> str:

@@ -266,6 +266,8 @@ def test_fault_free_reports_split_by_family_join_into_one(op) -> None:  # noqa: 
     pooled = "| **pooled** | 3 | 2 | 1.5 [0.309, 4.38] (3 in 2 h) | 1 [0.121, 3.61] (2 in 2 h) |"
     assert pooled in text
     assert "`[diagnosis.rebase]`" in text and joined["hours_per_family"] == [1.0, 0.5]
+    keyed = {**a, "diagnosis_overrides": {"calibration_runs": 21, "rebase": {}}}
+    assert "overrides: `calibration_runs = 21`, `[diagnosis.rebase]`;" in op.markdown([keyed])
     assert "; 1 or 0.5 h of fault-free 10 s runs per family, 2 families;" in text
     with pytest.raises(SystemExit, match="family 'slow' is in two reports"):
         op.combined([a, a])
