@@ -33,10 +33,12 @@ small version (0.25 h per family, one onset per fault size, 10 payload runs);
 ``--families`` runs only the named ones; ``--fault-free-only`` runs only the fault-free
 runs (no fault grid, no family of faulty runs only, e.g. ``payload``), for long
 false-alarm measurements, and its page section is one table of false alarms per family
-and pooled, with the hours (fault-free-only reports of one run set split by
-``--families`` are joined: :func:`combined`); ``--markdown PAGE`` writes the tables of
-one or more reports (``--from`` JSON files, or this run's) between the markers of a
-page (``docs/operation.md``).
+and pooled, with the hours and the joints and runs the decision's alarms are on
+(:func:`alarm_breakdown`; fault-free-only reports of one run set split by
+``--families`` are joined: :func:`combined`); ``--diagnosis`` merges one or more TOML
+files' ``[diagnosis]`` tables over the campaign's, in order; ``--markdown PAGE`` writes
+the tables of one or more reports (``--from`` JSON files, or this run's) between the
+markers of a page (``docs/operation.md``).
 """
 
 from __future__ import annotations
