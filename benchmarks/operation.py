@@ -33,10 +33,12 @@ small version (0.25 h per family, one onset per fault size, 10 payload runs);
 ``--families`` runs only the named ones; ``--fault-free-only`` runs only the fault-free
 runs (no fault grid, no family of faulty runs only, e.g. ``payload``), for long
 false-alarm measurements, and its page section is one table of false alarms per family
-and pooled, with the hours (fault-free-only reports of one run set split by
-``--families`` are joined: :func:`combined`); ``--markdown PAGE`` writes the tables of
-one or more reports (``--from`` JSON files, or this run's) between the markers of a
-page (``docs/operation.md``).
+and pooled, with the hours and the joints and runs the decision's alarms are on
+(:func:`alarm_breakdown`; fault-free-only reports of one run set split by
+``--families`` are joined: :func:`combined`); ``--diagnosis`` merges one or more TOML
+files' ``[diagnosis]`` tables over the campaign's, in order; ``--markdown PAGE`` writes
+the tables of one or more reports (``--from`` JSON files, or this run's) between the
+markers of a page (``docs/operation.md``).
 """
 
 from __future__ import annotations
@@ -68,6 +70,7 @@ from fdi.campaign.families import merged
 from fdi.campaign.fits import CampaignFits, fit_campaign
 from fdi.campaign.plan import CampaignPlan
 from fdi.campaign.spec import CampaignSpec, NominalSpec
+from fdi.detect.calibration_set import CalibrationSet
 
 #: Detection deadline after onset, s.
 DEADLINE = 0.2
@@ -173,6 +176,11 @@ def row_of(facts: dict[str, Any], status: str, metrics: dict[str, Any]) -> dict[
         "fault_free_s": float(metrics["false_alarms"]["fault_free_s"]),
         "false_alarms": {"primary": int(metrics["false_alarms"]["count"])},
         "entry": None,
+        # where and when the decision's false alarms are: URDF joint names, s into the run
+        "alarms": {
+            "joints": [str(j) for j in metrics["false_alarms"].get("joints", ())],
+            "times": [round(float(t), 3) for t in metrics["false_alarms"].get("times", ())],
+        },
     }
     for name, d in (metrics.get("detectors") or {}).items():
         row["false_alarms"][name] = int(d["false_alarms"])
@@ -218,6 +226,58 @@ def false_alarm_table(rows: Sequence[dict[str, Any]], detectors: Sequence[str]) 
             "per_hour_95": [_r(rec["lower"]), _r(rec["upper"])],
         }
     return {k: out[k] for k in ("primary", *detectors) if k in out}
+
+
+def alarm_breakdown(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Where the decision's false alarms fall, over the rows :func:`false_alarm_table` counts.
+
+    ``by_joint``: alarms per URDF joint name, most first; ``by_second``: alarms per
+    whole second of run time (index ``k``: ``k <= t < k + 1`` s); ``runs_with_alarms``
+    of ``runs``; ``most_in_one_run``. Rows without the alarms' joints and times (reports
+    of an older benchmark) are left out; ``{}`` when none has them.
+    """
+    free = [r for r in rows if r["fault"] is None] or list(rows)
+    have = [r for r in free if "alarms" in r]
+    if not have:
+        return {}
+    joints: dict[str, int] = defaultdict(int)
+    seconds: dict[int, int] = defaultdict(int)
+    for r in have:
+        for j in r["alarms"]["joints"]:
+            joints[j] += 1
+        for t in r["alarms"]["times"]:
+            seconds[int(math.floor(t))] += 1
+    per_run = [len(r["alarms"]["times"]) for r in have]
+    last = max(seconds, default=-1)
+    return {
+        "runs": len(have),
+        "runs_with_alarms": sum(n > 0 for n in per_run),
+        "most_in_one_run": max(per_run, default=0),
+        "by_joint": dict(sorted(joints.items(), key=lambda kv: (-kv[1], kv[0]))),
+        "by_second": [seconds.get(k, 0) for k in range(last + 1)],
+    }
+
+
+def pooled_breakdown(parts: Iterable[dict[str, Any]]) -> dict[str, Any]:
+    """The :func:`alarm_breakdown`s of disjoint run sets summed into one (``{}`` if none)."""
+    parts = [p for p in parts if p]
+    if not parts:
+        return {}
+    joints: dict[str, int] = defaultdict(int)
+    width = max(len(p["by_second"]) for p in parts)
+    seconds = [0] * width
+    for p in parts:
+        for j, n in p["by_joint"].items():
+            joints[j] += n
+        for k, n in enumerate(p["by_second"]):
+            seconds[k] += n
+    return {
+        "runs": sum(p["runs"] for p in parts),
+        "runs_with_alarms": sum(p["runs_with_alarms"] for p in parts),
+        "most_in_one_run": max(p["most_in_one_run"] for p in parts),
+        "by_joint": dict(sorted(joints.items(), key=lambda kv: (-kv[1], kv[0]))),
+        "by_second": seconds,
+    }
 
 
 def fault_frame(rows: Iterable[dict[str, Any]], deadline: float = DEADLINE) -> pd.DataFrame:
@@ -341,6 +401,7 @@ def family_report(rows: Sequence[dict[str, Any]], detectors: Sequence[str]) -> d
         "runs_faulty": sum(r["fault"] is not None for r in rows),
         "runs_not_ok": sum(r["status"] != "ok" for r in rows),
         "false_alarms": false_alarm_table(rows, detectors),
+        "primary_alarms": alarm_breakdown(rows),
         "detection": detection_table(faults),
         "mdf": mdf_table(faults),
         "isolation": isolation_table(faults),
@@ -412,7 +473,23 @@ def combined(reports: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                 "per_hour_95": [_r(lo), _r(hi)],
             }
         into["fault_free_pooled"] = pooled
+        into["fault_free_pooled_alarms"] = pooled_breakdown(
+            f.get("primary_alarms") or {} for f in into["families"].values()
+        )
     return out
+
+
+def _thresholds(cal: CalibrationSet | None, detector: str) -> dict[str, Any]:
+    """The calibrated threshold of ``detector`` per channel in the fitted set (``{}``)."""
+    if cal is None or detector not in cal.detectors:
+        return {}
+    got = cal.detectors[detector]
+    value = getattr(got.detector, "threshold", None)
+    if value is None:
+        return {}
+    values = [_r(x) for x in np.atleast_1d(np.asarray(value, dtype=float))]
+    names = list(got.joint_names) or [str(k) for k in range(len(values))]
+    return dict(zip(names, values, strict=False))
 
 
 def _same_code(a: str, b: str) -> bool:
@@ -545,7 +622,9 @@ def markdown(reports: Sequence[dict[str, Any]]) -> str:
             f"already; —: no size tested; {min(per_size, default=0)} or more runs per size):",
             "",
             "| family | "
-            + " | ".join(f"{t} {j} ({u})" if j else f"{t} ({u})" for (t, j), u in keys.items())
+            + " | ".join(
+                f"{t} {_joint(j)} ({u})" if j else f"{t} ({u})" for (t, j), u in keys.items()
+            )
             + " |",
             "|---|" + "---|" * len(cols),
         ]
@@ -562,6 +641,7 @@ def markdown(reports: Sequence[dict[str, Any]]) -> str:
 def fault_free_markdown(rep: dict[str, Any]) -> list[str]:
     """The section of a fault-free-only report: false alarms per family and pooled."""
     pooled = rep["fault_free_pooled"].get("primary") or {}
+    breakdown = any(f.get("primary_alarms") for f in rep["families"].values())
     out = [
         f"### {rep['robot']}: {pooled.get('hours', 0):g} h of fault-free operation "
         f"(commit {rep['commit']}, {rep['command']})",
@@ -570,26 +650,45 @@ def fault_free_markdown(rep: dict[str, Any]) -> list[str]:
         f"{_hours(rep['hours_per_family'])} h of fault-free {rep['run_s']:g} s runs per family, "
         f"{len(rep['families'])} famil{'y' if len(rep['families']) == 1 else 'ies'}; "
         "diagnosis overrides: "
-        + (", ".join(f"`[diagnosis.{k}]`" for k in rep["diagnosis_overrides"]) or "none")
+        + (", ".join(_override(k, v) for k, v in rep["diagnosis_overrides"].items()) or "none")
         + _kalman_note(rep["fit"].get("kalman"))
         + f"; {rep['wall_s']:.0f} s wall.",
         "",
         "| family | runs | hours | false alarms / h, primary [95 %] | "
         + " | ".join(f"{d} / h" for d in rep["detectors"])
-        + " |",
-        "|---|---|---|---|" + "---|" * len(rep["detectors"]),
+        + (" | primary alarms by joint; runs with any |" if breakdown else " |"),
+        "|---|---|---|---|" + "---|" * (len(rep["detectors"]) + breakdown),
     ]
-    rows = [(n, f["false_alarms"]) for n, f in rep["families"].items()]
-    rows.append(("**pooled**", rep["fault_free_pooled"]))
-    for name, fa in rows:
+    rows = [(n, f["false_alarms"], f.get("primary_alarms")) for n, f in rep["families"].items()]
+    rows.append(("**pooled**", rep["fault_free_pooled"], rep.get("fault_free_pooled_alarms")))
+    for name, fa, where in rows:
         p = fa.get("primary") or {}
         out.append(
             f"| {name} | {p.get('runs', 0)} | {p.get('hours', 0):.4g} | {_rate(p)} | "
             + " | ".join("—" if d not in fa else _rate(fa[d]) for d in rep["detectors"])
-            + " |"
+            + (f" | {_where(where)} |" if breakdown else " |")
         )
     out.append("")
     return out
+
+
+def _joint(j: str | int) -> str:
+    """A joint's column name: its URDF name, or ``j1`` for a 1-based index (older reports)."""
+    return f"j{j}" if isinstance(j, int) else str(j)
+
+
+def _where(b: dict[str, Any] | None) -> str:
+    """Joints and runs of a :func:`alarm_breakdown`: ``elbow 12, shoulder 1; 9 of 540 runs``."""
+    if not b:
+        return "—"
+    joints = ", ".join(f"{j} {n}" for j, n in b["by_joint"].items()) or "none"
+    most = f", ≤ {b['most_in_one_run']} in one" if b["most_in_one_run"] > 1 else ""
+    return f"{joints}; {b['runs_with_alarms']} of {b['runs']} runs{most}"
+
+
+def _override(key: str, value: Any) -> str:
+    """One ``--diagnosis`` override: a table by its name, a value with it."""
+    return f"`[diagnosis.{key}]`" if isinstance(value, dict) else f"`{key} = {json.dumps(value)}`"
 
 
 def _hours(hours: float | list[float]) -> str:
@@ -644,9 +743,14 @@ def run(
         detectors = list(fit.diagnosis.detector_names)
         # the Kalman settings the runs use, with the intensity fitted on the fit scenario
         first = next(iter(plan.runs))
+        got = fits.fitted[first.run_id]
         kalman = to_dict(first.scenario.diagnosis.kalman)
-        q_d = fits.fitted[first.run_id].intensity
+        q_d = got.intensity
         kalman["disturbance_intensity"] = list(q_d) if isinstance(q_d, tuple) else q_d
+        # the normalisation the runs use (its coefficients fitted when the fit fits them)
+        # and the primary detector's thresholds per channel, as calibrated
+        normalisation = to_dict(got.normalisation or first.scenario.diagnosis.normalisation)
+        thresholds = _thresholds(got.calibration, fit.diagnosis.primary)
         by_family: dict[str, list[dict[str, Any]]] = defaultdict(list)
         for row in simulate(fits):
             by_family[row["family"]].append(row)
@@ -679,9 +783,12 @@ def run(
             "calibration_runs": fit.diagnosis.calibration_runs,
             "identification_runs": fit.diagnosis.identification_runs,
             "kalman": kalman,
+            "normalisation": normalisation,
+            "thresholds": thresholds,
         },
         "families": families,
         "fault_free_pooled": false_alarm_table(unseen, detectors),
+        "fault_free_pooled_alarms": alarm_breakdown(unseen),
         "wall_fit_s": round(t_fit, 1),
         "wall_s": round(time.perf_counter() - t0, 1),
     }
@@ -701,8 +808,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     )  # fmt: skip
     parser.add_argument("--markdown", type=Path, default=None, help="page to write the tables in")
     parser.add_argument(
-        "--diagnosis", type=Path, default=None,
-        help="a TOML file whose [diagnosis] table is merged over the campaign's",
+        "--diagnosis", type=Path, nargs="+", default=None,
+        help="TOML files whose [diagnosis] tables are merged over the campaign's, in order",
     )  # fmt: skip
     parser.add_argument(
         "--from", dest="inputs", type=Path, nargs="+", default=None,
@@ -716,8 +823,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         if not (math.isfinite(hours) and hours > 0):
             parser.error(f"--hours must be > 0, got {hours}")
         extra = None
-        if args.diagnosis is not None:
-            extra = read_toml(args.diagnosis).get("diagnosis") or {}
+        for path in args.diagnosis or ():
+            extra = merged(extra or {}, read_toml(path).get("diagnosis") or {})
         reports = [
             run(
                 args.robot, hours, args.seed, args.quick, args.families, extra,
