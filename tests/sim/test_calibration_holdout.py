@@ -30,8 +30,13 @@ def test_arm_calibrated_to_100_per_hour_holds_on_held_out_runs() -> None:
     # 0.44 h of fit data hold 11 alarms per channel at 25/h (100/h over 4 channels): every
     # threshold comes from the data. 120 held-out runs (0.33 h) expect 33 alarms each.
     base = fdi.Scenario.load("arm2dof-nominal").ideal()
+    # on the task's copies: the shipped base calibrates on 4 training motions x 5 runs
     spec = dataclasses.replace(
-        base.diagnosis, false_alarms_per_hour=100.0, calibration_runs=160, holdout_runs=120
+        base.diagnosis,
+        false_alarms_per_hour=100.0,
+        calibration_runs=160,
+        holdout_runs=120,
+        calibration_motions="task",
     )
     s = base.replace(diagnosis=spec)
     cal = calibrate_scenario(s, cache=False)
