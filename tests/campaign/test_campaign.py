@@ -160,9 +160,12 @@ def test_shipped_campaigns_plan():
 
     names = available_campaigns()
     assert {"paper", "arm2dof-faults", "ur5-faults", "small"} <= set(names)
-    plans = {name: make_plan(load_campaign(name)) for name in names}
+    # the UR5, Panda and sigma-sized campaigns solve references or calibrate when planned
+    # cold (tens of seconds each): the slow plan-estimate tests plan and count them
+    slow = {"arm2dof-mdf", "arm2dof-operation", "panda-faults", "ur5-faults", "ur5-operation"}
+    plans = {name: make_plan(load_campaign(name)) for name in names if name not in slow}
     assert all(len(plan) > 0 for plan in plans.values())
-    labels = {r.facts["label"] for r in plans["ur5-faults"]}
+    labels = {r.facts["label"] for r in plans["arm2dof-faults"]}
     assert labels == {"healthy", *(t.value for t in FaultType)}
 
 
