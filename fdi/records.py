@@ -439,16 +439,26 @@ class Run:
 
     @property
     def detectors(self) -> tuple[str, ...]:
-        """Names of the detectors whose statistic the run carries (see :meth:`statistic`)."""
+        """Names of the detectors whose statistic the run carries (see :meth:`statistic`).
+
+        In the order of the run's diagnosis settings (``metadata["diagnosis"]["detectors"]``),
+        whatever order the channels were registered in; a detector the settings do not name
+        comes after them, in channel order.
+        """
         prefix = DETECTOR_TOPIC.format(name="")
-        return tuple(
+        names = [
             c.topic[len(prefix) :]
             for c in DIAGNOSIS_CHANNELS.values()
             if c.topic.startswith(prefix)
             and not c.constant
             and c.series
             and c.series[0].name in self.observed
-        )
+        ]
+        diagnosis = self.metadata.get("diagnosis")
+        settings = diagnosis.get("detectors") if isinstance(diagnosis, Mapping) else None
+        named = list(settings) if isinstance(settings, Mapping | list | tuple) else []
+        order = {name: k for k, name in enumerate(named) if isinstance(name, str)}
+        return tuple(sorted(names, key=lambda n: order.get(n, len(order))))
 
     @property
     def joint_names(self) -> tuple[str, ...]:

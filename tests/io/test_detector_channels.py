@@ -62,6 +62,18 @@ def test_every_detector_logs_its_statistic_and_threshold_per_watched_output(logg
     assert got == want and want
 
 
+def test_the_detectors_follow_the_runs_settings_whatever_the_channel_order(
+    logged, monkeypatch
+) -> None:
+    run, back = logged
+    settings = tuple(run.metadata["diagnosis"]["detectors"])
+    # plugins registered and removed re-order the channel table; the runs' order stays
+    reversed_table = dict(reversed(list(DIAGNOSIS_CHANNELS.items())))
+    monkeypatch.setattr("fdi.records.DIAGNOSIS_CHANNELS", reversed_table)
+    assert run.detectors == back.detectors == settings
+    assert len(settings) > 1 and settings != tuple(reversed(settings))
+
+
 def test_each_diagnosis_channel_is_in_chunks_of_its_own(logged) -> None:
     _, back = logged
     log = McapLog(back.path)
