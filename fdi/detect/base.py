@@ -175,13 +175,7 @@ class BatchDetector(abc.ABC):
             raise ValueError(
                 f"detector {self.name!r} was reset for shape {self._z.shape}, got {x.shape}"
             )
-        self.time = float(t)
-        if self._compiled:
-            return self._step_compiled(np.ascontiguousarray(x))
-        # z = (r - offset) / scale
-        np.subtract(x, self._offset_full, out=self._z)
-        np.multiply(self._z, self._inv_scale_full, out=self._z)
-        return self._step(self._z)
+        return self.update_buffer(np.ascontiguousarray(x), float(t))
 
     def update_buffer(self, x: NDArray[np.float64], t: float) -> NDArray[np.bool_]:
         """:meth:`update` of a C-contiguous float64 array of the reset shape, unchecked.
@@ -192,6 +186,7 @@ class BatchDetector(abc.ABC):
         self.time = t
         if self._compiled:
             return self._step_compiled(x)
+        # z = (r - offset) / scale
         np.subtract(x, self._offset_full, out=self._z)
         np.multiply(self._z, self._inv_scale_full, out=self._z)
         return self._step(self._z)
