@@ -23,11 +23,12 @@ this order (each part on fault-free copies of the scenario's physical arm):
 in one call (the scenarios of a family share the fit of the first of them) and
 keeps it in the disk cache (:class:`FitCache`) when it fits anything
 (:func:`fits_anything`; a fit that only reads the files a scenario names is not
-cached): one ``<fingerprint>-<seed>.json``
+cached): one ``<fingerprint>-<seed>-<source>.json``
 file per fit in the ``fits`` folder of the cache folder
 (:func:`fdi.sim.disk_cache.default_cache_dir`). The seed is in the file's name
-because the calibration's copies draw their noise from it: a cached fit is
-exactly the one the scenario would make.
+because the calibration's copies draw their noise from it, and the source digest
+(:func:`fdi._source_digest.source_digest`) because other code may fit otherwise:
+a cached fit is exactly the one this build would make for the scenario.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from fdi._source_digest import source_digest
 from fdi._version import __version__
 from fdi.detect.calibration_set import CalibrationSet
 from fdi.detect.events import alarm_onsets
@@ -80,7 +82,7 @@ def default_fit_dir() -> Path:
 
 
 class FitCache(FileCache):
-    """Fits on disk, one ``<fingerprint>-<seed>.json`` each.
+    """Fits on disk, one ``<fingerprint>-<seed>-<source>.json`` each.
 
     Args:
         folder: The folder (default: :func:`default_fit_dir`, read when used).
@@ -170,7 +172,7 @@ class Fitter:
             # a scenario that names every part (a model file or the URDF, a number, a
             # saved set) is read, not fitted: nothing to cache
             cache = self.cache if fits_anything(scenario, record) else None
-            key = f"{fp}-{scenario.seed:x}"
+            key = f"{fp}-{scenario.seed:x}-{source_digest()}"
             got = cache.get(key, fp) if cache is not None else None
             if got is None:
                 got = _fit(scenario, self.robots, record, fp)

@@ -7,9 +7,10 @@ solves a warm-started damped-least-squares IK at every control step
 the trajectory, the reference disturbance, the time grid and the limit policy,
 so it is stored under ``<cache>/references/<key>.pickle`` (the cache folder of
 :func:`fdi.sim.disk_cache.default_cache_dir`) with ``key`` the SHA-256 of those,
-the Pinocchio model serialised whole. An entry holds the arrays as computed
-(float64, bit for bit), so a cached plan gives the same runs. Only plans that
-succeed are stored; an unreadable entry is planned again.
+the Pinocchio model serialised whole, and of the package's source
+(:func:`fdi._source_digest.source_digest`: a planner changed by other code misses).
+An entry holds the arrays as computed (float64, bit for bit), so a cached plan gives
+the same runs. Only plans that succeed are stored; an unreadable entry is planned again.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from fdi._output import write_bytes
+from fdi._source_digest import source_digest
 from fdi.sim.disk_cache import default_cache_dir
 
 if TYPE_CHECKING:
@@ -37,7 +39,7 @@ _WORTH_S = 0.05
 def reference_key(robot: Robot, parts: tuple[Any, ...]) -> str:
     """SHA-256 of the robot's model and end-effector frame and ``parts`` (their ``repr``)."""
     h = hashlib.sha256()
-    h.update(f"reference-v{REFERENCE_FORMAT}\n".encode())
+    h.update(f"reference-v{REFERENCE_FORMAT}\n{source_digest()}\n".encode())
     h.update(robot.model.saveToString().encode())
     h.update(f"\n{robot.ee_frame}\n{robot.q_min.tolist()}\n{robot.q_max.tolist()}\n".encode())
     h.update(f"{robot.v_max.tolist()}\n".encode())

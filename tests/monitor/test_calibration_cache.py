@@ -8,6 +8,7 @@ import pytest
 
 import fdi
 from fdi import _toml
+from fdi._source_digest import source_digest
 from fdi.cli import main
 from fdi.detect import CalibrationSet
 from fdi.sim.disk_cache import default_cache_dir
@@ -31,7 +32,7 @@ def cache_dir(tmp_path, monkeypatch):
 
 def _key(scenario):
     """The file name of ``scenario``'s fit in the cache's ``fits`` folder."""
-    return f"{fit_fingerprint(fit_record(scenario))}-{scenario.seed:x}.json"
+    return f"{fit_fingerprint(fit_record(scenario))}-{scenario.seed:x}-{source_digest()}.json"
 
 
 def _mark(path):

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import fdi
+from fdi._source_digest import source_digest
 from fdi.errors import ConfigError
 from fdi.sim.fit import Fitter
 from fdi.sim.fitted import FORMAT, VERSION, Fitted, fit_fingerprint, fit_record, load_fitted
@@ -104,11 +105,19 @@ def test_the_fit_cache_serves_the_second_call(tmp_path: Path, monkeypatch) -> No
     assert (first.fits, first.cache is not None) == (1, True)
     assert first.cache is not None and first.cache.writes == 1
     (entry,) = (tmp_path / "fits").iterdir()
-    assert entry.name == f"{a.fingerprint}-{s.seed:x}.json"
+    assert entry.name == f"{a.fingerprint}-{s.seed:x}-{source_digest()}.json"
     again = Fitter(RobotCache())
     b = again(s.replace(name="renamed", faults=()))  # name and faults: the same fit
     assert again.fits == 0 and again.cache is not None and again.cache.hits == 1
     assert b.fingerprint == a.fingerprint and b.to_dict() == a.to_dict()
+    # a build of other code does not read this build's entry: it fits and adds its own
+    monkeypatch.setattr("fdi.sim.fit.source_digest", lambda: "0" * 12)
+    other = Fitter(RobotCache())
+    other(s)
+    assert other.fits == 1 and other.cache is not None and other.cache.hits == 0
+    assert sorted(p.name for p in (tmp_path / "fits").iterdir()) == sorted(
+        [entry.name, f"{a.fingerprint}-{s.seed:x}-{'0' * 12}.json"]
+    )
 
 
 def _off(s: fdi.Scenario) -> fdi.Scenario:
