@@ -43,8 +43,9 @@ a payload or no finding.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass, field
+from typing import TypeVar, cast
 
 import numpy as np
 
@@ -62,9 +63,14 @@ from fdi.isolate.signatures import (
 from fdi.observers.sensor_model import SensorNoise
 from fdi.robot import Robot
 
-__all__ = ["Isolation", "Isolator", "IsolatorConfig", "ResidualWindow"]
+__all__ = ["STAGES", "Isolation", "Isolator", "IsolatorConfig", "ResidualWindow", "run_out"]
+
+#: Parts of :meth:`Isolator.stages` (a window with non-finite samples: one).
+STAGES = 6
 
 _CLASSES = tuple(FaultClass)
+
+T = TypeVar("T")
 
 
 @validated
@@ -233,6 +239,9 @@ class Isolator:
                 key="observer_gain",
             )
         self._g0 = np.array(robot.model.gravity.linear, dtype=np.float64)
+        #: Where the tool Jacobians of a window come from: ``robot.jacobian``, or a cache
+        #: of the same values (:class:`fdi.monitor.jacobians.JacobianCache`).
+        self.jacobian: Callable[[np.ndarray], np.ndarray] = robot.jacobian
 
     def isolate_many(self, windows: Sequence[ResidualWindow]) -> list[Isolation]:
         """Isolate each run of a batch (one window per run)."""
@@ -240,6 +249,19 @@ class Isolator:
 
     def isolate(self, window: ResidualWindow) -> Isolation:
         """Isolate the fault of one window."""
+        return run_out(self.stages(window))
+
+    def stages(self, window: ResidualWindow) -> Generator[None, None, Isolation]:
+        """:meth:`isolate` in parts: each ``next`` runs one, the last returns the result.
+
+        The features of :meth:`isolate` in their order, in :data:`STAGES` parts (the
+        sensor test; the torque test; the one-joint fits of a constant and of the
+        command; that of the velocity; the tool force fit; the payload fit and the
+        scores; a window with non-finite samples ends at the first), for
+        a caller that spreads one isolation over several control steps
+        (:class:`fdi.monitor.BatchDiagnosis`). The result is :meth:`isolate`'s, the
+        same operations in the same order.
+        """
         cfg = self.config
         w = window
         feats: dict[str, float] = {}
@@ -264,6 +286,7 @@ class Isolator:
         s_sens = _squash(z_inc / cfg.z_sensor, 4)  # a maximum over the window: sharper
         feats["z_inconsistency"] = z_inc
 
+        yield
         # -- torque: residual on the post window against the reference ---------------------
         # robust reference: the detection may come some samples after the onset
         pre = w.residual[: w.split] if w.split >= 2 else w.residual[:1]
@@ -279,6 +302,7 @@ class Isolator:
         u = 1.0 - _squash(off / cfg.z_quiet)
         feats.update(z_residual=z_r, single_joint_share=u)
 
+        yield
         q_post, tau_post, v_post = w.q[w.split :], w.tau[w.split :], w.v[w.split :]
         # one joint: r_j ~ a + c f + b F[x] for x = tau_j (actuator) or v_j (friction)
         rj = dr[:, j_r]
@@ -286,6 +310,7 @@ class Isolator:
         f1 = observer_filter(ones, self._kdt)
         _, rho_c = regress([ones, f1], rj)  # constant torque from the detection
         coef_t, rho_t = regress([ones, f1, observer_filter(tau_post[:, j_r], self._kdt)], rj)
+        yield
         coef_v, rho_v = regress([ones, f1, observer_filter(v_post[:, j_r], self._kdt)], rj)
         # explained by the command or the velocity: RMS of the explained part against the
         # noise averaged over n_eff ~ n K dt / 2 independent samples of the filtered residual
@@ -320,9 +345,11 @@ class Isolator:
             velocity_slope=float(coef_v[2]),
         )
 
+        yield
         # several joints: tool force and payload fits
-        jac_p = self.robot.jacobian(q_post)[:, :3, :]
+        jac_p = self.jacobian(q_post)[:, :3, :]
         force, rho_f = force_fit(jac_p, dr, self._kdt)
+        yield
         # tool acceleration a_k = J_p,k (v_{k+1} - v_k) / dt (the last sample repeated)
         acc = np.diff(v_post, axis=0, append=v_post[-1:]) / self.dt
         acc[-1] = acc[-2] if acc.shape[0] > 1 else 0.0
@@ -394,3 +421,12 @@ class Isolator:
         if low:
             why = f"low confidence (margin {gap:.2f} < {cfg.min_margin:g}): {why}"
         return Isolation(joint, cls, best, scores, why, feats, margin=gap, low_confidence=low)
+
+
+def run_out(stages: Generator[None, None, T]) -> T:
+    """The result of a computation's remaining stages (:meth:`Isolator.stages`), run at once."""
+    while True:
+        try:
+            next(stages)
+        except StopIteration as done:
+            return cast(T, done.value)

@@ -66,7 +66,7 @@ whose observer series exist already, run its second half on them
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Generator, Mapping, Sequence
 from dataclasses import dataclass
 from types import ModuleType
 
@@ -77,10 +77,18 @@ from fdi.detect.calibration_set import CalibrationSet
 from fdi.detect.events import OnsetTracker
 from fdi.errors import ConfigError
 from fdi.faults.spec import FaultClass
-from fdi.isolate.isolator import Isolation, Isolator, IsolatorConfig, ResidualWindow
+from fdi.isolate.isolator import (
+    STAGES,
+    Isolation,
+    Isolator,
+    IsolatorConfig,
+    ResidualWindow,
+    run_out,
+)
 from fdi.monitor.adaptation import ExcursionHold, ModelAdaptation
 from fdi.monitor.compiled import use_compiled
 from fdi.monitor.history import ISOLATION_HISTORY, History, bridge_lost
+from fdi.monitor.jacobians import JacobianCache
 from fdi.monitor.normalise import MotionScale
 from fdi.monitor.rebase import RebaseEvent, Rebaser
 from fdi.monitor.spec import VALIDITY, DiagnosisSpec
@@ -108,6 +116,10 @@ from fdi.records import (
 from fdi.robot import Robot
 
 __all__ = ["ISOLATION_HISTORY", "BatchDiagnosis", "IsolationEvent"]
+
+#: Rows whose windows' Jacobians the cache holds at once (more rows pending: computed
+#: when their windows are read, as without the cache).
+_CACHED_ROWS = 8
 
 
 @dataclass(frozen=True)
@@ -195,6 +207,9 @@ class BatchDiagnosis:
         isolations: Per row, its isolation results.
         rebases: Per row, its re-basing events (``rebase`` enabled), in time order.
         adaptation: The model adaptation (``adaptation`` enabled), else ``None``.
+        jacobians: The tool Jacobians of the samples since a detection, computed one
+            per step while an isolation or a re-base is due, that the isolator and the
+            re-basing read (:class:`fdi.monitor.jacobians.JacobianCache`).
         diagnosed: ``(B, nv)`` bool: joints isolated with an actuator or external fault.
     """
 
@@ -279,6 +294,10 @@ class BatchDiagnosis:
         self._isolated = np.zeros(batch, dtype=bool)  # isolated and not yet re-based
         self.rebases: list[list[RebaseEvent]] = [[] for _ in range(batch)]
         self._rebase_due: list[tuple[int, int, int, Isolation]] = []
+        # re-base estimates under way, one stage per step: (row, detection step, stages)
+        self._rebasing: list[
+            tuple[int, int, Generator[None, None, tuple[FaultClass, int, float] | None]]
+        ] = []
         self._rebased_at = [0] * batch  # per row, the step of its last re-base
         self._warmup = warmup_steps(spec, dt) if watch_from is None else int(watch_from)
         # Each detector reads one input buffer (B, channels), filled once per step for
@@ -353,13 +372,23 @@ class BatchDiagnosis:
         self._delay = max(1, int(round(spec.isolation_delay / dt)))
         self._history = int(round(ISOLATION_HISTORY / dt))
         self._rebase_steps = max(1, int(round(spec.rebase.delay / dt)))
+        # the window of an isolation, or of a re-base (whose isolation may end its
+        # stages after the re-base was due)
         size = self._history + self._delay + 1
         if self._rebaser is not None:
-            size = max(size, self._history + self._rebase_steps + 2)
+            size = max(size, self._history + self._rebase_steps + 2, size + STAGES)
         self._recent = History(size, batch, nv)
+        # J(q) of each sample since a detection, computed as it arrives (one Pinocchio
+        # call per step and pending row) rather than all at once when the window is read
+        self.jacobians = JacobianCache(nominal, size * min(batch, _CACHED_ROWS))
+        self._isolator.jacobian = self.jacobians.jacobian
+        if self._rebaser is not None:
+            self._rebaser.jacobian = self.jacobians.jacobian
         # the whole series the isolator reads instead (feed): q, v, tau, residual, nis
         self._source: tuple[np.ndarray, ...] | None = None
         self._pending: list[tuple[int, int, int]] = []  # (due step, row, detection step)
+        # isolations under way, one stage per step: (window end, row, detection, stages)
+        self._staged: list[tuple[int, int, int, Generator[None, None, Isolation]]] = []
         self._last_open = np.full(batch, -np.inf)
         self.isolations: list[list[IsolationEvent]] = [[] for _ in range(batch)]
         self.diagnosed = np.zeros((batch, nv), dtype=bool)
@@ -600,10 +629,24 @@ class BatchDiagnosis:
         if self._detect:  # what the isolator reads back
             r = self._r_iso if self._scale is not None else self.residual[i]
             self._recent.write(k, self._y_q, self._y_v, tau_cmd, r, self.nis[i])
+            if self._pending or self._rebase_due:
+                self._keep_jacobians()
+        if self._staged:
+            self._advance()
         if self._pending:
             self._isolate_due(k)
+        if self._rebasing:
+            self._advance_rebases(k)
         if self._rebase_due:
             self._rebase(k)
+
+    def _keep_jacobians(self) -> None:
+        """``J(q_k)`` of this step's sample on each row with an isolation or a re-base due."""
+        rows = {b for _, b, _ in self._pending}
+        rows.update(job[1] for job in self._staged)
+        rows.update(due[1] for due in self._rebase_due)
+        for b in rows:
+            self.jacobians.add(self._y_q[b])
 
     def _frozen(self, t: float) -> np.ndarray:
         """Rows whose adaptation holds: an excursion under test (for ``hold`` s), or isolated."""
@@ -637,49 +680,72 @@ class BatchDiagnosis:
         return None
 
     def _rebase(self, k: int) -> None:
-        """Re-base the rows due at step ``k``: estimate, correct, restart their detectors."""
+        """Start the re-bases due at step ``k``: their estimate's first stage now.
+
+        The estimate's stages (:meth:`fdi.monitor.rebase.Rebaser.decide_stages`) run one
+        per step, this one and the next ones' :meth:`command`; the re-base (the
+        correction, the detectors' restart, its event) happens at the step of the last.
+        """
         if self._rebaser is None:  # only scheduled with a rebaser
             return
         keep = []
         for due, b, k_det, iso in self._rebase_due:
-            if due > k:
-                keep.append((due, b, k_det, iso))
+            if due > k or iso.fault_class is None:
+                if due > k:
+                    keep.append((due, b, k_det, iso))
+                else:
+                    self._isolated[b] = False
                 continue
             # the healthy reference: before the detection, after the row's last re-base
             k0 = max(0, k_det - self._history, self._rebased_at[b])
             q, v, _, residual, _ = self._recent.read(k0, k + 1, b)
             m = k_det - k0
-            found = (
-                None
-                if iso.fault_class is None
-                else self._rebaser.decide(
-                    b, iso.fault_class, iso.joint, q[m:], v[m:], residual[m:], residual[:m]
-                )
+            stages = self._rebaser.decide_stages(
+                b, iso.fault_class, iso.joint, q[m:], v[m:], residual[m:], residual[:m]
             )
-            self._isolated[b] = False
-            if found is None:
-                continue
-            cls, joint, size = found
-            self._rebaser.add(b, joint, size, self._r_iso_row(k, b))
-            for det, tracker, _ in self._detectors:
-                det.restart([b])
-                tracker.restart([b])
-            self._primary_alarm[b] = False
-            self._excursion[b] = False
-            if self._hold is not None:
-                self._hold.restart([b])
-            self._rebased_at[b] = k
-            self.rebases[b].append(
-                RebaseEvent(
-                    time=k * self.dt,
-                    detection_time=k_det * self.dt,
-                    joint=joint,
-                    fault_class=cls,
-                    estimate=size,
-                    unit="N·m" if joint > 0 else "kg",
-                )
-            )
+            self._rebasing.append((b, k_det, stages))
+            self._advance_rebases(k, len(self._rebasing) - 1)
         self._rebase_due = keep
+
+    def _advance_rebases(self, k: int, first: int = 0) -> None:
+        """One stage of each re-base estimate under way from ``first``; re-base those that end."""
+        keep = self._rebasing[:first]
+        for job in self._rebasing[first:]:
+            try:
+                next(job[2])
+            except StopIteration as done:
+                self._rebased(k, job[0], job[1], done.value)
+            else:
+                keep.append(job)
+        self._rebasing = keep
+
+    def _rebased(
+        self, k: int, b: int, k_det: int, found: tuple[FaultClass, int, float] | None
+    ) -> None:
+        """Re-base row ``b`` at step ``k`` on its estimate ``found`` (``None``: not)."""
+        self._isolated[b] = False
+        if found is None or self._rebaser is None:
+            return
+        cls, joint, size = found
+        self._rebaser.add(b, joint, size, self._r_iso_row(k, b))
+        for det, tracker, _ in self._detectors:
+            det.restart([b])
+            tracker.restart([b])
+        self._primary_alarm[b] = False
+        self._excursion[b] = False
+        if self._hold is not None:
+            self._hold.restart([b])
+        self._rebased_at[b] = k
+        self.rebases[b].append(
+            RebaseEvent(
+                time=k * self.dt,
+                detection_time=k_det * self.dt,
+                joint=joint,
+                fault_class=cls,
+                estimate=size,
+                unit="N·m" if joint > 0 else "kg",
+            )
+        )
 
     def _r_iso_row(self, k: int, b: int) -> np.ndarray:
         """Row ``b``'s residual at step ``k`` before normalisation ``(nv,)``."""
@@ -742,12 +808,21 @@ class BatchDiagnosis:
         keep = []
         for due, b, k_det in self._pending:
             if due <= k or force:
-                self._isolate(min(due, k), b, k_det)
+                self._isolate(min(due, k), b, k_det, now=force)
             else:
                 keep.append((due, b, k_det))
         self._pending = keep
 
-    def _isolate(self, k: int, b: int, k_det: int) -> None:
+    def _isolate(self, k: int, b: int, k_det: int, now: bool = False) -> None:
+        """Isolate row ``b``'s window ``k_det - history .. k``: its first stage now.
+
+        The isolator's stages (:meth:`fdi.isolate.Isolator.stages`) run one per step,
+        this one and the next ones' :meth:`command`, and the result is taken at the
+        last: an isolation of :data:`~fdi.isolate.isolator.STAGES` stages due at ``k``
+        is known at step ``k + STAGES - 1`` (its event keeps the time of ``k``, the
+        end of its window). Series given to :meth:`feed`, ``now`` or a run finishing:
+        all its stages at once (nothing there reads it in between).
+        """
         k0 = max(0, k_det - self._history)
         split = k_det - k0
         if k + 1 - k0 < split + 2:
@@ -759,7 +834,27 @@ class BatchDiagnosis:
         if self._bridge:
             q, v = bridge_lost(q), bridge_lost(v)
         window = ResidualWindow(residual=residual, q=q, v=v, tau=tau, split=split, nis=nis)
-        iso: Isolation = self._isolator.isolate(window)
+        stages = self._isolator.stages(window)
+        if now or self._source is not None:
+            self._isolated_as(k, b, k_det, run_out(stages))
+            return
+        self._staged.append((k, b, k_det, stages))
+        self._advance(len(self._staged) - 1)
+
+    def _advance(self, first: int = 0) -> None:
+        """One stage of each isolation under way from ``first``; take those that end."""
+        keep = self._staged[:first]
+        for job in self._staged[first:]:
+            try:
+                next(job[3])
+            except StopIteration as done:
+                self._isolated_as(job[0], job[1], job[2], done.value)
+            else:
+                keep.append(job)
+        self._staged = keep
+
+    def _isolated_as(self, k: int, b: int, k_det: int, iso: Isolation) -> None:
+        """Take row ``b``'s isolation ``iso`` of the window ending at step ``k``."""
         if self._rebaser is not None:  # a payload carried and released
             iso = self._rebaser.payload_change(b, iso, self._isolator.config)
         self.isolations[b].append(
@@ -781,6 +876,7 @@ class BatchDiagnosis:
             # a payload (change) supersedes the row's pending re-base: the change at the
             # tool explains what an earlier window, which began before it, saw of it
             self._rebase_due = [d for d in self._rebase_due if d[1] != b]
+            self._rebasing = [job for job in self._rebasing if job[0] != b]
             self._isolated[b] = False
         if self._rebaser is not None and _rebases_on(iso) and not self._isolated[b]:
             self._isolated[b] = True
@@ -788,6 +884,9 @@ class BatchDiagnosis:
 
     def finish(self, n: int) -> None:
         """Close the run at ``n`` steps: isolate what is still pending with the data there is."""
+        staged, self._staged = self._staged, []
+        for k, b, k_det, stages in staged:  # the isolations under way, at once
+            self._isolated_as(k, b, k_det, run_out(stages))
         if self._pending:
             self._isolate_due(n - 1, force=True)
 

@@ -57,7 +57,7 @@ fault's onset to its re-base.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -66,13 +66,14 @@ from fdi._fields import validated
 from fdi.errors import ConfigError
 from fdi.faults.spec import FaultClass
 from fdi.isolate.confidence import margin
-from fdi.isolate.isolator import Isolation, IsolatorConfig
+from fdi.isolate.isolator import Isolation, IsolatorConfig, run_out
 from fdi.isolate.signatures import observer_filter, payload_fit, regress
 from fdi.records import Event, joint_name
 from fdi.robot import Robot
 
 __all__ = [
     "ACCELERATION_FILTER",
+    "DECIDE_STAGES",
     "FIT_SLACK",
     "PERSISTENCE",
     "RELEASE_MARGIN",
@@ -96,6 +97,8 @@ RELEASE_WHOLE = 0.25
 #: 0.1 s collision has ended before a 0.2 s re-base; taken into the model, it would leave
 #: its torque as a false residual of the opposite sign).
 PERSISTENCE = 0.5
+#: Parts of :meth:`Rebaser.decide_stages`, at most.
+DECIDE_STAGES = 5
 #: How much worse than a constant tool force (relative fit residual) a payload change may
 #: fit: on a planar arm a force at the tool fits any residual of two joints, the tool's
 #: inertia included.
@@ -185,6 +188,9 @@ class Rebaser:
         # per row, J_p at the last step's q (3, nv), for the next step's tool acceleration
         self._jac: dict[int, np.ndarray] = {}
         self._acc_f = np.zeros((batch, 3))  # a_f, m/s²
+        #: Where the tool Jacobians of a window come from: ``model.jacobian``, or a cache
+        #: of the same values (:class:`fdi.monitor.jacobians.JacobianCache`).
+        self.jacobian: Callable[[np.ndarray], np.ndarray] = model.jacobian
 
     @property
     def any(self) -> bool:
@@ -254,16 +260,38 @@ class Rebaser:
         the change sees too little of it to tell (a pick-up isolated as a torque on
         one joint, whose re-base would leave the payload's torque on the others).
         """
+        return run_out(self.decide_stages(row, fault_class, joint, q, v, residual, before))
+
+    def decide_stages(
+        self,
+        row: int,
+        fault_class: FaultClass,
+        joint: int,
+        q: np.ndarray,
+        v: np.ndarray,
+        residual: np.ndarray,
+        before: np.ndarray | None = None,
+    ) -> Generator[None, None, tuple[FaultClass, int, float] | None]:
+        """:meth:`decide` in parts: each ``next`` runs one, the last returns its result.
+
+        The same operations in the same order, in at most :data:`DECIDE_STAGES` parts
+        (the tool's motion; the payload fit; the one-joint fit and, for a payload, its
+        persistence; the estimate; its persistence), for a caller that spreads one
+        re-base over several control steps (:class:`fdi.monitor.BatchDiagnosis`). The
+        row's payload is read in the first.
+        """
         ref = residual
         if before is not None and before.shape[0] > 0:
             ref = residual - np.median(before, axis=0)  # r - r_ref
         carried = float(self.payload[row])
         one_joint = fault_class in (FaultClass.ACTUATOR, FaultClass.EXTERNAL) and joint > 0
         if one_joint and residual.shape[0] >= 4:
-            jac = self._robot.jacobian(q)[:, :3, :]
+            jac = self.jacobian(q)[:, :3, :]
             xdot = np.einsum("kij,kj->ki", jac, v)
             tool_acc = np.diff(xdot, axis=0) / self.dt
+            yield
             dm, rho_m = payload_fit(jac[:-1], self._g0, ref[1:], self._kdt, tool_acc)
+            yield
             ones = np.ones(ref.shape[0])
             rj = ref[:, joint - 1]
             _, rho_j = regress([ones, observer_filter(ones, self._kdt)], rj)
@@ -277,9 +305,11 @@ class Rebaser:
                 whole = self._whole(carried, float(dm))
                 lasts = self.persists(0, whole, q, ref)
                 return (FaultClass.MODEL_CHANGE, 0, whole) if lasts else None
+            yield
         size = self.estimate(fault_class, joint, q, v, residual, before=before)
         if size is not None and fault_class is FaultClass.MODEL_CHANGE and joint == 0:
             size = self._whole(carried, size)
+        yield
         if size is None or not self.persists(joint, size, q, ref):
             return None
         return fault_class, joint, size
@@ -300,7 +330,7 @@ class Rebaser:
             c = np.zeros((tail, ref.shape[1]))
             c[:, joint - 1] = size
         else:
-            jac = self._robot.jacobian(np.ascontiguousarray(q[n - tail :]))[:, :3, :]
+            jac = self.jacobian(np.ascontiguousarray(q[n - tail :]))[:, :3, :]
             c = size * np.einsum("kij,i->kj", jac, self._g0)  # dm J_p^T g0
         norm = float(np.sum(c * c))
         if not (norm > 0.0 and np.isfinite(norm)):
@@ -339,7 +369,7 @@ class Rebaser:
         if fault_class in (FaultClass.ACTUATOR, FaultClass.EXTERNAL) and joint > 0:
             return float(np.mean(residual[n // 2 :, joint - 1]))
         if fault_class is FaultClass.MODEL_CHANGE and joint == 0:
-            jac = self._robot.jacobian(q)[:, :3, :]
+            jac = self.jacobian(q)[:, :3, :]
             # a_k = (J_p(q_k) v_k - J_p(q_{k-1}) v_{k-1}) / dt, paired with r_k and J_p(q_{k-1})
             xdot = np.einsum("kij,kj->ki", jac, v)
             tool_acc = np.diff(xdot, axis=0) / self.dt
