@@ -629,7 +629,7 @@ class BatchDiagnosis:
         if self._detect:  # what the isolator reads back
             r = self._r_iso if self._scale is not None else self.residual[i]
             self._recent.write(k, self._y_q, self._y_v, tau_cmd, r, self.nis[i])
-            if self._pending or self._rebase_due:
+            if self._pending or self._staged or self._rebase_due:
                 self._keep_jacobians()
         if self._staged:
             self._advance()

@@ -98,7 +98,7 @@ RELEASE_WHOLE = 0.25
 #: its torque as a false residual of the opposite sign).
 PERSISTENCE = 0.5
 #: Parts of :meth:`Rebaser.decide_stages`, at most.
-DECIDE_STAGES = 5
+DECIDE_STAGES = 4
 #: How much worse than a constant tool force (relative fit residual) a payload change may
 #: fit: on a planar arm a force at the tool fits any residual of two joints, the tool's
 #: inertia included.
@@ -276,7 +276,7 @@ class Rebaser:
 
         The same operations in the same order, in at most :data:`DECIDE_STAGES` parts
         (the tool's motion; the payload fit; the one-joint fit and, for a payload, its
-        persistence; the estimate; its persistence), for a caller that spreads one
+        persistence; the estimate and its persistence), for a caller that spreads one
         re-base over several control steps (:class:`fdi.monitor.BatchDiagnosis`). The
         row's payload is read in the first.
         """
@@ -309,7 +309,6 @@ class Rebaser:
         size = self.estimate(fault_class, joint, q, v, residual, before=before)
         if size is not None and fault_class is FaultClass.MODEL_CHANGE and joint == 0:
             size = self._whole(carried, size)
-        yield
         if size is None or not self.persists(joint, size, q, ref):
             return None
         return fault_class, joint, size
