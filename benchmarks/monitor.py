@@ -13,8 +13,10 @@ one thread, the garbage collector as a user's process has it::
     python benchmarks/monitor.py [--quick] [--steps 100000] [--scenario panda-nominal]
         [--no-compiled] [--simulate SECONDS] [--compile-cost] [--parts]
 
-``--quick`` times 10,000 steps. ``--no-compiled`` runs the diagnosis's numpy
-reference instead of its compiled kernels (``[diagnosis] compiled = false``,
+``--quick`` times 10,000 steps. ``cpu_us_by_phase`` splits the CPU per step by phase:
+before the fault, from its onset on, and the steps that evaluate ``M(q)``.
+``--no-compiled`` runs the diagnosis's numpy reference instead of its compiled
+kernels (``[diagnosis] compiled = false``,
 :mod:`fdi.monitor.compiled`). ``build_s`` is the construction of the monitor (it
 loads the kernels from numba's cache, or compiles them when there is none).
 ``--simulate`` also times one warm :func:`fdi.simulate` of the scenario with its
@@ -81,8 +83,11 @@ PARTS = {
     ("fdi.monitor.rebase", "Rebaser", "correct"): "re-base correction",
     ("fdi.monitor.history", "History", "write"): "isolation history",
     ("fdi.monitor.pipeline", "BatchDiagnosis", "check_validity"): "validity check",
-    ("fdi.monitor.pipeline", "BatchDiagnosis", "_isolate"): "isolation",
-    ("fdi.monitor.pipeline", "BatchDiagnosis", "_rebase"): "re-basing",
+    ("fdi.monitor.pipeline", "BatchDiagnosis", "_isolate"): "isolation (its first stage)",
+    ("fdi.monitor.pipeline", "BatchDiagnosis", "_advance"): "isolation (a later stage)",
+    ("fdi.monitor.pipeline", "BatchDiagnosis", "_rebase"): "re-basing (its first stage)",
+    ("fdi.monitor.pipeline", "BatchDiagnosis", "_advance_rebases"): "re-basing (a later stage)",
+    ("fdi.monitor.jacobians", "JacobianCache", "add"): "window Jacobians, kept",
     ("fdi.monitor.online", "Monitor", "_new"): "events returned",
 }
 
@@ -124,6 +129,30 @@ def _time_parts(fit: object, t: list[float], q: np.ndarray, v: np.ndarray, tau: 
             "p50_per_call": float(np.median(us)),
             "max": float(us.max()),
         }
+    return out
+
+
+def _phases(cpu_us: np.ndarray, mass_every: int) -> dict[str, dict[str, float]]:
+    """p50/p99/max of the CPU per step, µs, by phase of the run (:func:`_samples`)."""
+    n = len(cpu_us)
+    k = np.arange(n)
+    mass = (k % mass_every == 0) if mass_every else np.zeros(n, dtype=bool)
+    onset = int(0.6 * n)
+    phases = {
+        "before_fault": (k < onset) & ~mass,
+        "from_fault": (k >= onset) & ~mass,
+        "mass_matrix_steps": mass,
+    }
+    out = {}
+    for name, sel in phases.items():
+        x = cpu_us[sel]
+        if x.size:
+            out[name] = {
+                "steps": int(x.size),
+                "p50": float(np.percentile(x, 50)),
+                "p99": float(np.percentile(x, 99)),
+                "max": float(x.max()),
+            }
     return out
 
 
@@ -267,6 +296,9 @@ def main(argv: list[str] | None = None) -> int:
             }
             for k in np.argsort(cpu)[::-1][:5].tolist()
         ],
+        # the thread's CPU per step before the fault's onset and from it on (alarms,
+        # isolation, re-basing and its correction), and on the steps that evaluate M(q)
+        "cpu_us_by_phase": _phases(cpu_us, monitor.diagnosis.bank.terms.mass_every),
         "steps_over_100us": int((us > 100.0).sum()),
         "cpu_steps_over_100us": int((cpu_us > 100.0).sum()),
         "cpu_steps_over_1ms": int((cpu_us > 1000.0).sum()),

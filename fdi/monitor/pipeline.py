@@ -36,6 +36,19 @@ commanded torque) and names the joint and the class. A later event, after
 ring buffer of the last ``ISOLATION_HISTORY + isolation_delay`` seconds, and
 reads nothing back from the loop.
 
+The isolation of a window runs in :data:`~fdi.isolate.isolator.STAGES` stages,
+one per step (:meth:`fdi.isolate.Isolator.stages`), and is taken at the last:
+``STAGES - 1`` steps after it fell due, its event keeping the time of its
+window's end. The re-basing's estimate likewise
+(:meth:`fdi.monitor.rebase.Rebaser.decide_stages`, at most
+:data:`~fdi.monitor.rebase.DECIDE_STAGES`), the re-base happening at its last
+stage. The tool Jacobians those windows read are computed one per step as their
+samples arrive (:class:`fdi.monitor.jacobians.JacobianCache`). So no step
+carries a whole isolation or estimate. The loop and the monitor run this
+schedule; :meth:`BatchDiagnosis.feed` (given series, no re-basing, nothing that
+reads an isolation before it is taken) runs an isolation's stages at once, with
+the same result.
+
 Three options make the residual evaluation hold off the conditions it was fitted
 in, each in its own module and off by default (then the steps above are all):
 
