@@ -58,6 +58,9 @@ import numpy as np  # noqa: E402
 import fdi  # noqa: E402
 from fdi.faults import parse_fault  # noqa: E402
 from fdi.monitor.fitted import fit_scenario  # noqa: E402
+from fdi.monitor.pipeline import IsolationEvent  # noqa: E402
+from fdi.monitor.rebase import RebaseEvent  # noqa: E402
+from fdi.monitor.spec import DiagnosisSpec  # noqa: E402
 
 #: Latency targets, µs.
 TARGET_P99_US, TARGET_MAX_US = 100.0, 1000.0
@@ -154,6 +157,41 @@ def _phases(cpu_us: np.ndarray, mass_every: int) -> dict[str, dict[str, float]]:
                 "max": float(x.max()),
             }
     return out
+
+
+def _work_steps(monitor: fdi.Monitor, spec: DiagnosisSpec, cpu_us: np.ndarray) -> list[dict]:
+    """The CPU of the steps that ran each isolation and re-base: from its due step to its event.
+
+    An isolation is due ``isolation_delay`` after its detection, a re-base
+    ``rebase.delay`` after it; each is returned at the step that took it (the last of
+    its stages), whose index is found from the steps' events.
+    """
+    dt = monitor.dt
+    out = []
+    for e in monitor.events:
+        if not isinstance(e, IsolationEvent | RebaseEvent):
+            continue
+        name = type(e).__name__
+        delay = spec.isolation_delay if name == "IsolationEvent" else spec.rebase.delay
+        due = round((e.detection_time + delay) / dt)
+        taken = max(due, round(e.time / dt))
+        for k in range(due, min(due + 16, len(cpu_us))):  # the step that returned it
+            if e in _returned.get(k, ()):
+                taken = k
+                break
+        out.append(
+            {
+                "event": name,
+                "due_step": due,
+                "taken_at_step": taken,
+                "cpu_us": [round(float(x), 1) for x in cpu_us[due : taken + 1]],
+            }
+        )
+    return out
+
+
+#: Step -> the events it returned (filled by :func:`main`'s timed loop).
+_returned: dict[int, list[object]] = {}
 
 
 def _samples(scenario: fdi.Scenario, steps: int) -> fdi.Run:
@@ -265,6 +303,7 @@ def main(argv: list[str] | None = None) -> int:
         if found:
             n_events += len(found)
             raised[k] = [type(e).__name__ for e in found]
+            _returned[k] = list(found)
     us, cpu_us = lat / 1e3, cpu / 1e3
     worst = int(np.argmax(lat))
     p = {f"p{q:g}": float(np.percentile(us, q)) for q in (50, 90, 99, 99.9)}
@@ -299,6 +338,7 @@ def main(argv: list[str] | None = None) -> int:
         # the thread's CPU per step before the fault's onset and from it on (alarms,
         # isolation, re-basing and its correction), and on the steps that evaluate M(q)
         "cpu_us_by_phase": _phases(cpu_us, monitor.diagnosis.bank.terms.mass_every),
+        "work_steps": _work_steps(monitor, fit.spec, cpu_us),
         "steps_over_100us": int((us > 100.0).sum()),
         "cpu_steps_over_100us": int((cpu_us > 100.0).sum()),
         "cpu_steps_over_1ms": int((cpu_us > 1000.0).sum()),
