@@ -130,8 +130,8 @@ from fdi.robot import Robot
 
 __all__ = ["ISOLATION_HISTORY", "BatchDiagnosis", "IsolationEvent"]
 
-#: Rows whose windows' Jacobians the cache holds at once (more rows pending: computed
-#: when their windows are read, as without the cache).
+#: The widest batch whose windows' Jacobians are computed as their samples arrive (a
+#: wider one computes them when a window is read).
 _CACHED_ROWS = 8
 
 
@@ -222,7 +222,8 @@ class BatchDiagnosis:
         adaptation: The model adaptation (``adaptation`` enabled), else ``None``.
         jacobians: The tool Jacobians of the samples since a detection, computed one
             per step while an isolation or a re-base is due, that the isolator and the
-            re-basing read (:class:`fdi.monitor.jacobians.JacobianCache`).
+            re-basing read (:class:`fdi.monitor.jacobians.JacobianCache`; on batches
+            of up to 8 rows, a wider one computes them when read).
         diagnosed: ``(B, nv)`` bool: joints isolated with an actuator or external fault.
     """
 
@@ -392,8 +393,10 @@ class BatchDiagnosis:
             size = max(size, self._history + self._rebase_steps + 2, size + STAGES)
         self._recent = History(size, batch, nv)
         # J(q) of each sample since a detection, computed as it arrives (one Pinocchio
-        # call per step and pending row) rather than all at once when the window is read
-        self.jacobians = JacobianCache(nominal, size * min(batch, _CACHED_ROWS))
+        # call per step and pending row) rather than all at once when the window is read;
+        # a wide batch (throughput, not latency) computes them when read
+        self._keeps_jacobians = batch <= _CACHED_ROWS
+        self.jacobians = JacobianCache(nominal, size * batch if self._keeps_jacobians else 1)
         self._isolator.jacobian = self.jacobians.jacobian
         if self._rebaser is not None:
             self._rebaser.jacobian = self.jacobians.jacobian
@@ -642,7 +645,7 @@ class BatchDiagnosis:
         if self._detect:  # what the isolator reads back
             r = self._r_iso if self._scale is not None else self.residual[i]
             self._recent.write(k, self._y_q, self._y_v, tau_cmd, r, self.nis[i])
-            if self._pending or self._staged or self._rebase_due:
+            if self._keeps_jacobians and (self._pending or self._staged or self._rebase_due):
                 self._keep_jacobians()
         if self._staged:
             self._advance()
