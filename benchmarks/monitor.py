@@ -13,8 +13,10 @@ one thread, the garbage collector as a user's process has it::
     python benchmarks/monitor.py [--quick] [--steps 100000] [--scenario panda-nominal]
         [--no-compiled] [--simulate SECONDS] [--compile-cost] [--parts]
 
-``--quick`` times 10,000 steps. ``--no-compiled`` runs the diagnosis's numpy
-reference instead of its compiled kernels (``[diagnosis] compiled = false``,
+``--quick`` times 10,000 steps. ``cpu_us_by_phase`` splits the CPU per step by phase:
+before the fault, from its onset on, and the steps that evaluate ``M(q)``.
+``--no-compiled`` runs the diagnosis's numpy reference instead of its compiled
+kernels (``[diagnosis] compiled = false``,
 :mod:`fdi.monitor.compiled`). ``build_s`` is the construction of the monitor (it
 loads the kernels from numba's cache, or compiles them when there is none).
 ``--simulate`` also times one warm :func:`fdi.simulate` of the scenario with its
@@ -56,6 +58,9 @@ import numpy as np  # noqa: E402
 import fdi  # noqa: E402
 from fdi.faults import parse_fault  # noqa: E402
 from fdi.monitor.fitted import fit_scenario  # noqa: E402
+from fdi.monitor.pipeline import IsolationEvent  # noqa: E402
+from fdi.monitor.rebase import RebaseEvent  # noqa: E402
+from fdi.monitor.spec import DiagnosisSpec  # noqa: E402
 
 #: Latency targets, µs.
 TARGET_P99_US, TARGET_MAX_US = 100.0, 1000.0
@@ -81,8 +86,11 @@ PARTS = {
     ("fdi.monitor.rebase", "Rebaser", "correct"): "re-base correction",
     ("fdi.monitor.history", "History", "write"): "isolation history",
     ("fdi.monitor.pipeline", "BatchDiagnosis", "check_validity"): "validity check",
-    ("fdi.monitor.pipeline", "BatchDiagnosis", "_isolate"): "isolation",
-    ("fdi.monitor.pipeline", "BatchDiagnosis", "_rebase"): "re-basing",
+    ("fdi.monitor.pipeline", "BatchDiagnosis", "_isolate"): "isolation (its first stage)",
+    ("fdi.monitor.pipeline", "BatchDiagnosis", "_advance"): "isolation (a later stage)",
+    ("fdi.monitor.pipeline", "BatchDiagnosis", "_rebase"): "re-basing (its first stage)",
+    ("fdi.monitor.pipeline", "BatchDiagnosis", "_advance_rebases"): "re-basing (a later stage)",
+    ("fdi.monitor.jacobians", "JacobianCache", "add"): "window Jacobians, kept",
     ("fdi.monitor.online", "Monitor", "_new"): "events returned",
 }
 
@@ -125,6 +133,65 @@ def _time_parts(fit: object, t: list[float], q: np.ndarray, v: np.ndarray, tau: 
             "max": float(us.max()),
         }
     return out
+
+
+def _phases(cpu_us: np.ndarray, mass_every: int) -> dict[str, dict[str, float]]:
+    """p50/p99/max of the CPU per step, µs, by phase of the run (:func:`_samples`)."""
+    n = len(cpu_us)
+    k = np.arange(n)
+    mass = (k % mass_every == 0) if mass_every else np.zeros(n, dtype=bool)
+    onset = int(0.6 * n)
+    phases = {
+        "before_fault": (k < onset) & ~mass,
+        "from_fault": (k >= onset) & ~mass,
+        "mass_matrix_steps": mass,
+    }
+    out = {}
+    for name, sel in phases.items():
+        x = cpu_us[sel]
+        if x.size:
+            out[name] = {
+                "steps": int(x.size),
+                "p50": float(np.percentile(x, 50)),
+                "p99": float(np.percentile(x, 99)),
+                "max": float(x.max()),
+            }
+    return out
+
+
+def _work_steps(monitor: fdi.Monitor, spec: DiagnosisSpec, cpu_us: np.ndarray) -> list[dict]:
+    """The CPU of the steps that ran each isolation and re-base: from its due step to its event.
+
+    An isolation is due ``isolation_delay`` after its detection, a re-base
+    ``rebase.delay`` after it; each is returned at the step that took it (the last of
+    its stages), whose index is found from the steps' events.
+    """
+    dt = monitor.dt
+    out = []
+    for e in monitor.events:
+        if not isinstance(e, IsolationEvent | RebaseEvent):
+            continue
+        name = type(e).__name__
+        delay = spec.isolation_delay if name == "IsolationEvent" else spec.rebase.delay
+        due = round((e.detection_time + delay) / dt)
+        taken = max(due, round(e.time / dt))
+        for k in range(due, min(due + 16, len(cpu_us))):  # the step that returned it
+            if e in _returned.get(k, ()):
+                taken = k
+                break
+        out.append(
+            {
+                "event": name,
+                "due_step": due,
+                "taken_at_step": taken,
+                "cpu_us": [round(float(x), 1) for x in cpu_us[due : taken + 1]],
+            }
+        )
+    return out
+
+
+#: Step -> the events it returned (filled by :func:`main`'s timed loop).
+_returned: dict[int, list[object]] = {}
 
 
 def _samples(scenario: fdi.Scenario, steps: int) -> fdi.Run:
@@ -236,6 +303,7 @@ def main(argv: list[str] | None = None) -> int:
         if found:
             n_events += len(found)
             raised[k] = [type(e).__name__ for e in found]
+            _returned[k] = list(found)
     us, cpu_us = lat / 1e3, cpu / 1e3
     worst = int(np.argmax(lat))
     p = {f"p{q:g}": float(np.percentile(us, q)) for q in (50, 90, 99, 99.9)}
@@ -267,6 +335,10 @@ def main(argv: list[str] | None = None) -> int:
             }
             for k in np.argsort(cpu)[::-1][:5].tolist()
         ],
+        # the thread's CPU per step before the fault's onset and from it on (alarms,
+        # isolation, re-basing and its correction), and on the steps that evaluate M(q)
+        "cpu_us_by_phase": _phases(cpu_us, monitor.diagnosis.bank.terms.mass_every),
+        "work_steps": _work_steps(monitor, fit.spec, cpu_us),
         "steps_over_100us": int((us > 100.0).sum()),
         "cpu_steps_over_100us": int((cpu_us > 100.0).sum()),
         "cpu_steps_over_1ms": int((cpu_us > 1000.0).sum()),
