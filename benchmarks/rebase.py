@@ -43,6 +43,7 @@ from fdi.analysis.confusion import NON_ISOLABLE_CLASSES
 from fdi.analysis.intervals import poisson_interval, wilson_interval
 from fdi.campaign import make_plan
 from fdi.faults import FaultSpec, FaultType
+from fdi.sim.fitted import Fitted
 
 PICK_UP, SECOND, PUT_DOWN = 3.0, 6.0, 7.0  # s
 #: The non-isolable group of an actuator bias (fdi.analysis.confusion).
@@ -55,15 +56,15 @@ SETTLE = 0.05
 
 def templates(
     robot: str, diagnosis: dict[str, Any] | None, root: Path, families: list[str]
-) -> dict[str, fdi.Scenario]:
-    """The first run of each named family (and the payload family's), fitted once, re-basing on."""
+) -> dict[str, tuple[fdi.Scenario, Fitted]]:
+    """The first run of each named family (and the payload family's) and its fit, re-basing on."""
     extra = {**(diagnosis or {}), "rebase": {**(diagnosis or {}).get("rebase", {})}}
     extra["rebase"]["enabled"] = True
     names = sorted({"payload", *families})
-    plan = fitted(make_plan(operation_spec(robot, 0.01, None, True, names, extra)), root)
-    first: dict[str, fdi.Scenario] = {}
-    for planned in plan.runs:
-        first.setdefault(planned.facts["family"], planned.scenario)
+    fits = fitted(make_plan(operation_spec(robot, 0.01, None, True, names, extra)), root)
+    first: dict[str, tuple[fdi.Scenario, Fitted]] = {}
+    for planned in fits.plan.runs:
+        first.setdefault(planned.facts["family"], (planned.scenario, fits.fitted[planned.run_id]))
     return first
 
 
@@ -73,7 +74,7 @@ def _seeds(seed: int, n: int) -> list[int]:
     return [int(x) for x in rng.choice(2**31 - 1, size=n, replace=False)]
 
 
-def second_fault(base: fdi.Scenario, runs: int, seed: int) -> dict[str, Any]:
+def second_fault(base: fdi.Scenario, fit: Fitted, runs: int, seed: int) -> dict[str, Any]:
     """The payload then a 3 % actuator bias 3 s later, per joint.
 
     Per joint: the bias detected within the deadline (Wilson 95 %), at all, its delays,
@@ -102,7 +103,7 @@ def second_fault(base: fdi.Scenario, runs: int, seed: int) -> dict[str, Any]:
     for j in range(1, effort.size + 1):
         out[names[j - 1]] = {"bias_nm": round(BIAS_FRACTION * float(effort[j - 1]), 4)}
     rows = []
-    for j, run in zip(joints, fdi.simulate(scenarios), strict=True):
+    for j, run in zip(joints, fdi.simulate(scenarios, fitted=fit), strict=True):
         pay, bias = run.metrics["diagnosis"]
         masses = [r["estimate"] for r in run.metrics.get("rebases", []) if r["unit"] == "kg"]
         rows.append((j, bias, pay, masses[0] if masses else None, run.status))
@@ -143,7 +144,7 @@ def second_fault(base: fdi.Scenario, runs: int, seed: int) -> dict[str, Any]:
     return out
 
 
-def put_down(base: fdi.Scenario, runs: int, seed: int) -> dict[str, Any]:
+def put_down(base: fdi.Scenario, fit: Fitted, runs: int, seed: int) -> dict[str, Any]:
     """The payload family's pick-up and put-down, re-based on both."""
     faults = (
         FaultSpec(type=FaultType.PAYLOAD, t=PICK_UP, duration=PUT_DOWN - PICK_UP, size=PAYLOAD_KG),
@@ -154,7 +155,7 @@ def put_down(base: fdi.Scenario, runs: int, seed: int) -> dict[str, Any]:
     ]
     dt = base.dt
     false, free_s, blind, ratios, rebases = 0, 0.0, [], [], []
-    for run in fdi.simulate(scenarios):
+    for run in fdi.simulate(scenarios, fitted=fit):
         m = run.metrics
         false += int(m["false_alarms"]["count"])
         free_s += float(m["false_alarms"]["fault_free_s"])
@@ -227,7 +228,7 @@ def main() -> None:
     extra = read_toml(args.diagnosis).get("diagnosis") or {} if args.diagnosis else None
     with tempfile.TemporaryDirectory() as tmp:
         bases = templates(args.robot, extra, Path(tmp), args.families)
-        base = bases["payload"]
+        base, fit = bases["payload"]
         report: dict[str, Any] = {
             "benchmark": "rebase",
             "commit": commit,
@@ -241,12 +242,12 @@ def main() -> None:
             "seed": args.seed,
         }
         if "second" in args.cases:
-            report["second_fault"] = second_fault(base, args.runs, args.seed)
+            report["second_fault"] = second_fault(base, fit, args.runs, args.seed)
             for k, fam in enumerate(f for f in args.families if f != "payload"):
                 seed = args.seed + 7 + k  # other noise seeds than the task's runs
-                report[f"second_fault_{fam}"] = second_fault(bases[fam], args.runs, seed)
+                report[f"second_fault_{fam}"] = second_fault(*bases[fam], args.runs, seed)
         if "putdown" in args.cases:
-            report["put_down"] = put_down(base, args.runs, args.seed)
+            report["put_down"] = put_down(base, fit, args.runs, args.seed)
     report["wall_s"] = round(time.perf_counter() - t0, 1)
     print(json.dumps(report, indent=1))
 

@@ -285,6 +285,16 @@ class ModelAdaptation:
         self.theta[live] = theta[live]
         self._p[live] = p[live]
 
+    def snapshot(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of every row's estimate ``theta_hat`` and covariance ``P``."""
+        return self.theta.copy(), self._p.copy()
+
+    def restore(self, rows: np.ndarray | list[int], state: tuple[np.ndarray, np.ndarray]) -> None:
+        """Rows ``rows`` take back ``theta_hat`` and ``P`` from an earlier :meth:`snapshot`."""
+        theta, p = state
+        self.theta[rows] = theta[rows]
+        self._p[rows] = p[rows]
+
 
 def _dot_last(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``sum_i a[..., i] b[..., i]``, summed in increasing ``i`` (the kernels' order)."""

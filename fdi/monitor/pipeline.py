@@ -107,7 +107,10 @@ from fdi.records import (
 )
 from fdi.robot import Robot
 
-__all__ = ["ISOLATION_HISTORY", "BatchDiagnosis", "IsolationEvent"]
+__all__ = ["ISOLATION_HISTORY", "ROLLBACK_EVERY", "BatchDiagnosis", "IsolationEvent"]
+
+#: Period of the adaptation's snapshots a detection rolls back to, s.
+ROLLBACK_EVERY = 0.02
 
 
 @dataclass(frozen=True)
@@ -277,6 +280,10 @@ class BatchDiagnosis:
             else None
         )
         self._isolated = np.zeros(batch, dtype=bool)  # isolated and not yet re-based
+        # the adaptation's state every ROLLBACK_EVERY s, back to ISOLATION_HISTORY s: a
+        # detection restores the row's from before the fault's onset (what it learnt of it)
+        self._snap_every = max(1, int(round(ROLLBACK_EVERY / dt)))
+        self._snaps: list[tuple[int, tuple[np.ndarray, np.ndarray]]] = []
         self.rebases: list[list[RebaseEvent]] = [[] for _ in range(batch)]
         self._rebase_due: list[tuple[int, int, int, Isolation]] = []
         self._rebased_at = [0] * batch  # per row, the step of its last re-base
@@ -407,6 +414,8 @@ class BatchDiagnosis:
             self._rebaser.correct(r, self._prev_q, self._prev_v, y_q, y_v)  # r <- r - c_f
         if self.adaptation is not None:
             self.adaptation.update(r, self._frozen(k * self.dt), bounded=k >= self._warmup)
+            if self._detect and k % self._snap_every == 0:
+                self._snapshot(k)
         if self._scale is not None:
             np.copyto(self._r_iso, r)
             r /= self._scale.update(self._v_held)  # r <- r / s(t)
@@ -731,12 +740,34 @@ class BatchDiagnosis:
         if self._detect and onset.any():
             self._open(k, np.flatnonzero(onset.any(axis=1)))
 
+    def _snapshot(self, k: int) -> None:
+        """Keep the adaptation's state at step ``k``, and those back to the isolator's history."""
+        if self.adaptation is None:
+            return
+        self._snaps.append((k, self.adaptation.snapshot()))
+        while len(self._snaps) > 1 and self._snaps[1][0] <= k - self._history:
+            self._snaps.pop(0)
+
+    def _roll_back(self, k: int, b: int) -> None:
+        """Row ``b``'s adaptation takes back its state from ``ISOLATION_HISTORY`` s before ``k``.
+
+        Between a fault's onset and its detection the adaptation learns from the fault's
+        residual (the hold starts at the detection); restored, the correction is the
+        fault-free one again, the residual shows all of the fault, and a fault that ends
+        leaves no correction of it behind.
+        """
+        if self.adaptation is None or not self._snaps:
+            return
+        before = [state for step, state in self._snaps if step <= k - self._history]
+        self.adaptation.restore([b], before[-1] if before else self._snaps[0][1])
+
     def _open(self, k: int, rows: np.ndarray) -> None:
         t = k * self.dt
         for b in rows.tolist():
             if t - self._last_open[b] >= self.spec.min_separation:
                 self._last_open[b] = t
                 self._pending.append((k + self._delay, b, k))
+                self._roll_back(k, b)
 
     def _isolate_due(self, k: int, force: bool = False) -> None:
         keep = []
