@@ -12,9 +12,11 @@ family's (the task ellipse) with their own noise seeds, drawn from ``--seed``:
   3 % of the joint's effort limit at 6 s, ``--runs`` runs per joint: the share of
   runs whose scored decision (:func:`fdi.analysis.scoring.diagnosis_metrics`)
   detects the bias within the deadline (``in_time``: 200 ms; Wilson 95 % interval),
-  at all, the median delay, the bias's isolation, the blind times and the payload
-  estimates; with ``--families`` also on those operation families' motions (their
-  first run's trajectory, e.g. ``region``: motions the fitting never saw);
+  at all, the median delay, the bias's isolation, the blind times, the payload
+  estimates, and the false alarms after each re-base per hour of that time (the
+  payload's to the bias's onset, the bias's to the run's end; exact 95 % interval);
+  with ``--families`` also on those operation families' motions (their first run's
+  trajectory, e.g. ``region``: motions the fitting never saw);
 - ``putdown``: the payload family's own fault (0.5 kg picked up at 3 s and put down
   at 7 s), ``--runs`` runs: each re-base (class and estimate), the false alarms per
   hour of the runs' fault-free time (exact 95 % interval), the blind time
@@ -100,6 +102,7 @@ def second_fault(base: fdi.Scenario, fit: Fitted, runs: int, seed: int) -> dict[
             joints.append(j)
     out: dict[str, Any] = {}
     false: list[tuple[int, dict[str, Any]]] = []
+    post: list[tuple[int, float, int, float]] = []  # per run: after the payload's, the bias's
     for j in range(1, effort.size + 1):
         out[names[j - 1]] = {"bias_nm": round(BIAS_FRACTION * float(effort[j - 1]), 4)}
     rows = []
@@ -108,6 +111,7 @@ def second_fault(base: fdi.Scenario, fit: Fitted, runs: int, seed: int) -> dict[
         masses = [r["estimate"] for r in run.metrics.get("rebases", []) if r["unit"] == "kg"]
         rows.append((j, bias, pay, masses[0] if masses else None, run.status))
         false.append((int(run.metrics["false_alarms"]["count"]), run.metrics["false_alarms"]))
+        post.append(_post_rebase(run.metrics, float(run.t[-1]) + base.dt))
     for j in range(1, effort.size + 1):
         mine = [r for r in rows if r[0] == j]
         within = sum(bool(b["in_time"]) for _, b, *_ in mine)
@@ -141,7 +145,33 @@ def second_fault(base: fdi.Scenario, fit: Fitted, runs: int, seed: int) -> dict[
         "fault_free_hours": round(free_h, 4),
         "per_hour_95": [round(float(lo), 1), round(float(hi), 1)],
     }
+    out["post_rebase"] = {}
+    for name, (c, h) in {"payload": (0, 1), "bias": (2, 3)}.items():
+        n_fa, hours = sum(p[c] for p in post), sum(p[h] for p in post) / 3600.0
+        lo, hi = poisson_interval(n_fa, hours)
+        out["post_rebase"][name] = {
+            "false_alarms": n_fa,
+            "hours": round(hours, 4),
+            "per_hour": round(n_fa / hours, 1) if hours > 0 else None,
+            "per_hour_95": [round(float(lo), 1), round(float(hi), 1)],
+        }
     return out
+
+
+def _post_rebase(metrics: dict[str, Any], end: float) -> tuple[int, float, int, float]:
+    """False alarms and seconds after the payload's re-base and after the bias's.
+
+    The payload's span is ``[its first kg re-base, SECOND)``, the bias's ``[the first N·m
+    re-base after SECOND, end)``; an absent re-base gives an empty span.
+    """
+    times = [float(x) for x in metrics["false_alarms"]["times"]]
+    done = metrics.get("rebases", [])
+    pay = next((float(r["time"]) for r in done if r["unit"] == "kg"), SECOND)
+    bias = next((float(r["time"]) for r in done if r["unit"] != "kg" and r["time"] > SECOND), end)
+    pay = min(pay, SECOND)
+    n_pay = sum(pay <= x < SECOND for x in times)
+    n_bias = sum(bias <= x < end for x in times)
+    return n_pay, SECOND - pay, n_bias, end - bias
 
 
 def put_down(base: fdi.Scenario, fit: Fitted, runs: int, seed: int) -> dict[str, Any]:

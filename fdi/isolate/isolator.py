@@ -93,6 +93,10 @@ class IsolatorConfig:
         min_margin: Margin of the best class over its nearest rival
             (:func:`fdi.isolate.confidence.margin`) below which the isolation is
             reported as low confidence, in [0, 1].
+        persistence_time: Time after a detection at which a payload isolation (a mass
+            added at the tool) is confirmed, s: its torque must still be in the residual
+            then (:mod:`fdi.isolate.persistence`), else the tool force has ended and
+            was a collision. 0 confirms at the isolation itself.
     """
 
     z_sensor: float = 8.0
@@ -106,6 +110,7 @@ class IsolatorConfig:
     tie_margin: float = 0.05
     constant_torque_class: FaultClass = FaultClass.ACTUATOR
     min_margin: float = MIN_MARGIN
+    persistence_time: float = 0.2
 
     def __post_init__(self) -> None:
         for key in (
@@ -119,6 +124,11 @@ class IsolatorConfig:
             value = getattr(self, key)
             if not (math.isfinite(value) and value > 0.0):
                 raise ConfigError(f"must be a finite number > 0, got {value}", key=key)
+        if not (math.isfinite(self.persistence_time) and self.persistence_time >= 0.0):
+            raise ConfigError(
+                f"must be a finite number of seconds >= 0, got {self.persistence_time}",
+                key="persistence_time",
+            )
         if not (math.isfinite(self.min_margin) and 0.0 <= self.min_margin <= 1.0):
             raise ConfigError(f"must be in [0, 1], got {self.min_margin}", key="min_margin")
         if self.constant_torque_class not in (FaultClass.ACTUATOR, FaultClass.EXTERNAL):
@@ -371,6 +381,10 @@ class Isolator:
         gap = margin(scores, cls)  # margin = s_best - max over its rivals
         low = gap < cfg.min_margin
         feats["margin"] = gap
+        # a tool collision's joint: the outermost with a significant residual (its link's parent)
+        significant = np.nonzero(z_j >= cfg.z_quiet)[0]
+        collision_joint = int(significant[-1]) + 1 if significant.size else j_r + 1
+        feats["collision_joint"] = float(collision_joint)
         if found < 0.5:
             return Isolation(0, None, best, scores, "no residual feature stands out", feats)
         if cls is FaultClass.SENSOR:
@@ -385,8 +399,7 @@ class Isolator:
         elif cls is FaultClass.MODEL_CHANGE:
             joint, why = 0, f"residual fits a tool mass of {dm:.2f} kg (fit residual {rho_m:.2f})"
         else:
-            significant = np.nonzero(z_j >= cfg.z_quiet)[0]
-            joint = int(significant[-1]) + 1 if significant.size else j_r + 1
+            joint = collision_joint
             why = (
                 f"residual fits a tool force {np.round(force, 2).tolist()} N "
                 f"(fit residual {rho_f:.2f}, quality {q_force:.2f})"

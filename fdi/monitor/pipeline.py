@@ -78,6 +78,7 @@ from fdi.detect.events import OnsetTracker
 from fdi.errors import ConfigError
 from fdi.faults.spec import FaultClass
 from fdi.isolate.isolator import Isolation, Isolator, IsolatorConfig, ResidualWindow
+from fdi.isolate.persistence import ended_collision, persists, tail_length
 from fdi.monitor.adaptation import ExcursionHold, ModelAdaptation
 from fdi.monitor.compiled import use_compiled
 from fdi.monitor.history import ISOLATION_HISTORY, History, bridge_lost
@@ -363,6 +364,10 @@ class BatchDiagnosis:
         size = self._history + self._delay + 1
         if self._rebaser is not None:
             size = max(size, self._history + self._rebase_steps + 2)
+        # a payload isolation is confirmed persistence_time s after its detection
+        self._confirm_steps = int(round(self._isolator.config.persistence_time / dt))
+        self._confirm: list[tuple[int, int, int, Isolation]] = []  # (due, row, k_det, iso)
+        size = max(size, self._history + self._confirm_steps + 2)
         self._recent = History(size, batch, nv)
         # the whole series the isolator reads instead (feed): q, v, tau, residual, nis
         self._source: tuple[np.ndarray, ...] | None = None
@@ -611,6 +616,8 @@ class BatchDiagnosis:
             self._recent.write(k, self._y_q, self._y_v, tau_cmd, r, self.nis[i])
         if self._pending:
             self._isolate_due(k)
+        if self._confirm:
+            self._confirm_due(k)
         if self._rebase_due:
             self._rebase(k)
 
@@ -783,16 +790,64 @@ class BatchDiagnosis:
         split = k_det - k0
         if k + 1 - k0 < split + 2:
             return
-        if self._source is not None:  # fed series: the window from them
-            q, v, tau, residual, nis = (a[k0 : k + 1, b] for a in self._source)
-        else:
-            q, v, tau, residual, nis = self._recent.read(k0, k + 1, b)
-        if self._bridge:
-            q, v = bridge_lost(q), bridge_lost(v)
+        q, v, tau, residual, nis = self._window(k0, k + 1, b)
         window = ResidualWindow(residual=residual, q=q, v=v, tau=tau, split=split, nis=nis)
         iso: Isolation = self._isolator.isolate(window)
         if self._rebaser is not None:  # a payload carried and released
             iso = self._rebaser.payload_change(b, iso, self._isolator.config)
+        if _picked_up(iso) and k < k_det + self._confirm_steps:
+            # a payload or a collision pushing down: told apart by whether it lasts
+            self._confirm.append((k_det + self._confirm_steps, b, k_det, iso))
+            return
+        self._accept(k, b, k_det, iso)
+
+    def _window(self, k0: int, k1: int, b: int) -> tuple[np.ndarray, ...]:
+        """Row ``b``'s ``q, v, tau, residual, nis`` over ``[k0, k1)``, lost samples bridged."""
+        if self._source is not None:  # fed series: the window from them
+            q, v, tau, residual, nis = (a[k0:k1, b] for a in self._source)
+        else:
+            q, v, tau, residual, nis = self._recent.read(k0, k1, b)
+        if self._bridge:
+            q, v = bridge_lost(q), bridge_lost(v)
+        return q, v, tau, residual, nis
+
+    def _confirm_due(self, k: int, force: bool = False) -> None:
+        keep = []
+        for due, b, k_det, iso in self._confirm:
+            if due <= k or force:
+                self._confirm_payload(min(due, k), b, k_det, iso)
+            else:
+                keep.append((due, b, k_det, iso))
+        self._confirm = keep
+
+    def _confirm_payload(self, k: int, b: int, k_det: int, iso: Isolation) -> None:
+        """Record the payload isolation ``iso`` of row ``b`` at step ``k``, or its collision.
+
+        Its static torque ``dm J_p(q)^T g0`` must still be in the residual since the
+        detection (less the median before it) over the window's last quarter
+        (:func:`fdi.isolate.persistence.persists`); a tool force that has ended is the
+        collision it was (:func:`~fdi.isolate.persistence.ended_collision`), not re-based on.
+        """
+        k0 = max(0, k_det - self._history)
+        split = k_det - k0
+        q, _, _, residual, _ = self._window(k0, k + 1, b)
+        ref = residual[split:]
+        if split > 0:
+            ref = ref - np.median(residual[:split], axis=0)  # r - r_ref
+        n = ref.shape[0]
+        tail = tail_length(n)
+        robot = self._isolator.robot
+        jac = robot.jacobian(np.ascontiguousarray(q[split + n - tail :]))[:, :3, :]
+        g0 = np.asarray(robot.model.gravity.linear, dtype=np.float64)
+        torque = float(iso.features["payload_kg"]) * np.einsum("kij,i->kj", jac, g0)
+        if n >= 4 and persists(torque, ref[n - tail :]):
+            self._accept(k, b, k_det, iso)
+            return
+        ended = ended_collision(iso, (k - k_det) * self.dt, self._isolator.config)
+        self._accept(k, b, k_det, ended, rebase=False)
+
+    def _accept(self, k: int, b: int, k_det: int, iso: Isolation, rebase: bool = True) -> None:
+        """Row ``b``'s isolation ``iso`` at step ``k``: its event, and the re-base it asks for."""
         self.isolations[b].append(
             IsolationEvent(
                 time=k * self.dt,
@@ -813,7 +868,7 @@ class BatchDiagnosis:
             # tool explains what an earlier window, which began before it, saw of it
             self._rebase_due = [d for d in self._rebase_due if d[1] != b]
             self._isolated[b] = False
-        if self._rebaser is not None and _rebases_on(iso) and not self._isolated[b]:
+        if self._rebaser is not None and rebase and _rebases_on(iso) and not self._isolated[b]:
             self._isolated[b] = True
             self._rebase_due.append((max(k, k_det + self._rebase_steps), b, k_det, iso))
 
@@ -821,6 +876,8 @@ class BatchDiagnosis:
         """Close the run at ``n`` steps: isolate what is still pending with the data there is."""
         if self._pending:
             self._isolate_due(n - 1, force=True)
+        if self._confirm:
+            self._confirm_due(n - 1, force=True)
 
     @property
     def statistics(self) -> dict[str, np.ndarray]:
@@ -850,8 +907,22 @@ class BatchDiagnosis:
         return sorted(events, key=lambda e: e.time)
 
 
+def _picked_up(iso: Isolation) -> bool:
+    """Whether an isolation names a payload added at the tool (``dm > 0``), to be confirmed."""
+    return (
+        iso.fault_class is FaultClass.MODEL_CHANGE
+        and iso.joint == 0
+        and float(iso.features.get("payload_kg", 0.0)) > 0.0
+    )
+
+
 def _rebases_on(iso: Isolation) -> bool:
-    """Whether an isolation names a fault the diagnosis re-bases on (:mod:`fdi.monitor.rebase`)."""
+    """Whether an isolation names a fault the diagnosis re-bases on (:mod:`fdi.monitor.rebase`).
+
+    A low-confidence isolation does not: a wrong class taken into the model stays there.
+    """
+    if iso.low_confidence:
+        return False
     one_joint = iso.fault_class in (FaultClass.ACTUATOR, FaultClass.EXTERNAL) and iso.joint > 0
     payload = iso.fault_class is FaultClass.MODEL_CHANGE and iso.joint == 0
     return one_joint or payload

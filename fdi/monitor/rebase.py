@@ -67,6 +67,7 @@ from fdi.errors import ConfigError
 from fdi.faults.spec import FaultClass
 from fdi.isolate.confidence import margin
 from fdi.isolate.isolator import Isolation, IsolatorConfig
+from fdi.isolate.persistence import PERSISTENCE, persists, tail_length
 from fdi.isolate.signatures import observer_filter, payload_fit, regress
 from fdi.records import Event, joint_name
 from fdi.robot import Robot
@@ -91,11 +92,6 @@ RELEASE_MARGIN = 0.5
 #: A release of ``m`` within this fraction of ``m`` is the whole payload put down: the
 #: model then carries none (its own estimates' errors, a few %, do not add up).
 RELEASE_WHOLE = 0.25
-#: A fault is re-based on only while it lasts: over the last quarter of the window, the
-#: residual's projection on the estimated fault's torque is at least this share of it (a
-#: 0.1 s collision has ended before a 0.2 s re-base; taken into the model, it would leave
-#: its torque as a false residual of the opposite sign).
-PERSISTENCE = 0.5
 #: How much worse than a constant tool force (relative fit residual) a payload change may
 #: fit: on a planar arm a force at the tool fits any residual of two joints, the tool's
 #: inertia included.
@@ -295,18 +291,14 @@ class Rebaser:
         would stay in the model after it is gone.
         """
         n = ref.shape[0]
-        tail = max(2, n // 4)
+        tail = tail_length(n)
         if joint > 0:
             c = np.zeros((tail, ref.shape[1]))
             c[:, joint - 1] = size
         else:
             jac = self._robot.jacobian(np.ascontiguousarray(q[n - tail :]))[:, :3, :]
             c = size * np.einsum("kij,i->kj", jac, self._g0)  # dm J_p^T g0
-        norm = float(np.sum(c * c))
-        if not (norm > 0.0 and np.isfinite(norm)):
-            return False
-        share = float(np.sum(ref[n - tail :] * c)) / norm
-        return bool(np.isfinite(share) and share >= PERSISTENCE)
+        return persists(c, ref[n - tail :])
 
     @staticmethod
     def _whole(carried: float, dm: float) -> float:
