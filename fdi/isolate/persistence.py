@@ -14,7 +14,9 @@ projection on it is at least :data:`PERSISTENCE` of it::
 
 :func:`ended_collision` turns a payload isolation whose tool force has ended into
 the collision it was: class ``external`` on the outermost joint the force loaded
-(the isolator's ``collision_joint`` feature), with the pair's two scores.
+(the isolator's ``collision_joint`` feature), with the pair's two scores;
+:func:`confirmed_payload` gives a payload whose torque stayed the pair's two scores
+(the doubt between the two, which the margin measured, is resolved).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from fdi.faults.spec import FaultClass
 from fdi.isolate.confidence import margin
 from fdi.isolate.isolator import Isolation, IsolatorConfig
 
-__all__ = ["PERSISTENCE", "ended_collision", "persists", "tail_length"]
+__all__ = ["PERSISTENCE", "confirmed_payload", "ended_collision", "persists", "tail_length"]
 
 #: Share of the estimated fault's torque the residual keeps over the tail of the window
 #: for the fault to count as still acting (halfway between gone, 0, and there, 1).
@@ -64,20 +66,43 @@ def ended_collision(iso: Isolation, after: float, config: IsolatorConfig) -> Iso
     a significant residual), confidence the payload's and the external score summed
     (the force's end tells the pair apart), model change 0.
     """
-    scores = dict(iso.scores)
-    scores[FaultClass.EXTERNAL] += scores[FaultClass.MODEL_CHANGE]
-    scores[FaultClass.MODEL_CHANGE] = 0.0
-    best = scores[FaultClass.EXTERNAL]
-    gap = margin(scores, FaultClass.EXTERNAL)
-    low = gap < config.min_margin
-    joint = int(iso.features.get("collision_joint", 0))
     why = (
         f"a tool force along gravity (as a payload of {iso.features.get('payload_kg', 0.0):.2f} "
         f"kg) that ended within {after:.3g} s of its detection: a collision"
     )
+    joint = int(iso.features.get("collision_joint", 0))
+    return _decided(iso, FaultClass.EXTERNAL, FaultClass.MODEL_CHANGE, joint, why, config)
+
+
+def confirmed_payload(iso: Isolation, after: float, config: IsolatorConfig) -> Isolation:
+    """The payload isolation ``iso``, its torque still there ``after`` s on: not a collision.
+
+    Class ``model_change`` at the tool (joint 0), confidence the payload's and the
+    external score summed (a collision pushing down would have ended), external 0.
+    """
+    why = (
+        f"{iso.explanation.split(': ', 1)[-1] if iso.low_confidence else iso.explanation}; "
+        f"still there {after:.3g} s after its detection: a payload, not a collision"
+    )
+    return _decided(iso, FaultClass.MODEL_CHANGE, FaultClass.EXTERNAL, 0, why, config)
+
+
+def _decided(
+    iso: Isolation,
+    cls: FaultClass,
+    other: FaultClass,
+    joint: int,
+    why: str,
+    config: IsolatorConfig,
+) -> Isolation:
+    """``iso`` decided for ``cls`` over ``other``, the pair's two scores on ``cls``."""
+    scores = dict(iso.scores)
+    scores[cls] += scores[other]
+    scores[other] = 0.0
+    best = scores[cls]
+    gap = margin(scores, cls)
+    low = gap < config.min_margin
     if low:
         why = f"low confidence (margin {gap:.2f} < {config.min_margin:g}): {why}"
     feats = {**iso.features, "margin": gap}
-    return Isolation(
-        joint, FaultClass.EXTERNAL, best, scores, why, feats, margin=gap, low_confidence=low
-    )
+    return Isolation(joint, cls, best, scores, why, feats, margin=gap, low_confidence=low)

@@ -78,7 +78,7 @@ from fdi.detect.events import OnsetTracker
 from fdi.errors import ConfigError
 from fdi.faults.spec import FaultClass
 from fdi.isolate.isolator import Isolation, Isolator, IsolatorConfig, ResidualWindow
-from fdi.isolate.persistence import ended_collision, persists, tail_length
+from fdi.isolate.persistence import confirmed_payload, ended_collision, persists, tail_length
 from fdi.monitor.adaptation import ExcursionHold, ModelAdaptation
 from fdi.monitor.compiled import use_compiled
 from fdi.monitor.history import ISOLATION_HISTORY, History, bridge_lost
@@ -825,8 +825,10 @@ class BatchDiagnosis:
 
         Its static torque ``dm J_p(q)^T g0`` must still be in the residual since the
         detection (less the median before it) over the window's last quarter
-        (:func:`fdi.isolate.persistence.persists`); a tool force that has ended is the
-        collision it was (:func:`~fdi.isolate.persistence.ended_collision`), not re-based on.
+        (:func:`fdi.isolate.persistence.persists`): then it is a payload, not a collision
+        (:func:`~fdi.isolate.persistence.confirmed_payload`); a tool force that has ended
+        is the collision it was (:func:`~fdi.isolate.persistence.ended_collision`), not
+        re-based on.
         """
         k0 = max(0, k_det - self._history)
         split = k_det - k0
@@ -840,10 +842,11 @@ class BatchDiagnosis:
         jac = robot.jacobian(np.ascontiguousarray(q[split + n - tail :]))[:, :3, :]
         g0 = np.asarray(robot.model.gravity.linear, dtype=np.float64)
         torque = float(iso.features["payload_kg"]) * np.einsum("kij,i->kj", jac, g0)
+        after = (k - k_det) * self.dt
         if n >= 4 and persists(torque, ref[n - tail :]):
-            self._accept(k, b, k_det, iso)
+            self._accept(k, b, k_det, confirmed_payload(iso, after, self._isolator.config))
             return
-        ended = ended_collision(iso, (k - k_det) * self.dt, self._isolator.config)
+        ended = ended_collision(iso, after, self._isolator.config)
         self._accept(k, b, k_det, ended, rebase=False)
 
     def _accept(self, k: int, b: int, k_det: int, iso: Isolation, rebase: bool = True) -> None:

@@ -7,7 +7,13 @@ import pytest
 
 from fdi.faults import FaultClass
 from fdi.isolate.isolator import Isolation, IsolatorConfig
-from fdi.isolate.persistence import PERSISTENCE, ended_collision, persists, tail_length
+from fdi.isolate.persistence import (
+    PERSISTENCE,
+    confirmed_payload,
+    ended_collision,
+    persists,
+    tail_length,
+)
 from fdi.monitor.adaptation import AdaptationSpec, ModelAdaptation
 from fdi.monitor.pipeline import _rebases_on
 
@@ -77,3 +83,18 @@ def test_the_adaptation_restores_a_snapshot_row_by_row() -> None:
     ad.restore([0], kept)  # row 0 back, row 1 as it is
     assert np.array_equal(ad.theta[0], theta0[0]) and np.array_equal(ad._p[0], p0[0])
     assert np.array_equal(ad.theta[1], moved)
+
+
+def test_a_payload_still_there_takes_the_pairs_scores_and_loses_its_doubt() -> None:
+    scores = {
+        FaultClass.SENSOR: 0.1, FaultClass.ACTUATOR: 0.1,
+        FaultClass.EXTERNAL: 0.35, FaultClass.MODEL_CHANGE: 0.45,
+    }  # fmt: skip
+    why = "low confidence (margin 0.10 < 0.2): residual fits a tool mass"
+    doubt = Isolation(0, FaultClass.MODEL_CHANGE, 0.45, scores, why, {"payload_kg": 0.5}, 0.1, True)
+    got = confirmed_payload(doubt, 0.2, IsolatorConfig())
+    assert (got.fault_class, got.joint) == (FaultClass.MODEL_CHANGE, 0)
+    # 0.45 + 0.35; its rivals sensor and actuator 0.1 each, external now 0: margin 0.7
+    assert got.confidence == pytest.approx(0.8) and got.margin == pytest.approx(0.7)
+    assert not got.low_confidence and _rebases_on(got) and not _rebases_on(doubt)
+    assert got.explanation.startswith("residual fits a tool mass; still there 0.2 s")
