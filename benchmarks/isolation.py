@@ -108,13 +108,17 @@ def isolation_spec(
     return dataclasses.replace(spec, nominal=NominalSpec(runs=0), faults=grid, families=families)
 
 
-def rows_of(plan: Any) -> list[dict[str, Any]]:
+def rows_of(fits: Any) -> list[dict[str, Any]]:
     """One row per faulty run: family, type, joint, size and its first isolation's scores."""
-    runs = list(plan.runs)
+    runs = list(fits.plan.runs)
     out = []
     for k in range(0, len(runs), CHUNK):
         part = runs[k : k + CHUNK]
-        sims = fdi.simulate([r.scenario for r in part], batch_size=CHUNK)
+        sims = fdi.simulate(
+            [r.scenario for r in part],
+            batch_size=CHUNK,
+            fitted=[fits.fitted[r.run_id] for r in part],
+        )
         for planned, run in zip(part, sims, strict=True):
             f = planned.facts["fault"]
             (e,) = run.metrics["diagnosis"]
@@ -220,8 +224,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         args.robot, sizes, args.onsets, args.repeats, args.families, extra, args.payload_runs
     )
     with tempfile.TemporaryDirectory() as tmp:
-        plan = fitted(make_plan(spec), Path(tmp))
-        rows = rows_of(plan)
+        fits = fitted(make_plan(spec), Path(tmp))
+        rows = rows_of(fits)
     return {
         "benchmark": "isolation",
         "commit": commit,
