@@ -32,8 +32,11 @@ The first event of the primary detector (or of the validity check) opens an
 isolation: ``isolation_delay`` seconds later the isolator scores the window from
 ``0.2 s`` before the event to now (momentum residual, measured ``q``, ``v``,
 commanded torque) and names the joint and the class. A later event, after
-``min_separation``, opens another. The diagnosis keeps that window itself, a
-ring buffer of the last ``ISOLATION_HISTORY + isolation_delay`` seconds, and
+``min_separation``, opens another. A payload (a mass added at the tool) is
+confirmed ``IsolatorConfig.persistence_time`` after the event: a tool force
+pushing down that has ended by then is the collision it was
+(:mod:`fdi.isolate.persistence`). The diagnosis keeps that window itself, a
+ring buffer of the last ``ISOLATION_HISTORY`` seconds and the longest wait, and
 reads nothing back from the loop.
 
 Three options make the residual evaluation hold off the conditions it was fitted
@@ -41,7 +44,10 @@ in, each in its own module and off by default (then the steps above are all):
 
 - ``adaptation`` (:mod:`fdi.monitor.adaptation`): a slowly adapted correction of
   the model's friction and offset, ``theta_hat . phi(v_h)``, is taken off the torque
-  the observers see besides ``tau_f(v_h)``, and updated on each step's residual;
+  the observers see besides ``tau_f(v_h)``, and updated on each step's residual; an
+  event that opens an isolation restores the row's estimate from ``ISOLATION_HISTORY``
+  seconds before it (kept every :data:`ROLLBACK_EVERY` s), so that what it learnt of
+  the fault before its detection is not left in the model;
 - ``rebase`` (:mod:`fdi.monitor.rebase`): ``rebase.delay`` after the detection of
   a fault isolated as an actuator, external (one joint) or payload fault, it is
   estimated and its filtered torque taken off the residual, and the detectors of
