@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fdi.errors import ConfigError
 from fdi.faults import FaultClass
 from fdi.isolate.isolator import Isolation, IsolatorConfig
 from fdi.isolate.persistence import (
@@ -98,3 +99,9 @@ def test_a_payload_still_there_takes_the_pairs_scores_and_loses_its_doubt() -> N
     assert got.confidence == pytest.approx(0.8) and got.margin == pytest.approx(0.7)
     assert not got.low_confidence and _rebases_on(got) and not _rebases_on(doubt)
     assert got.explanation.startswith("residual fits a tool mass; still there 0.2 s")
+
+
+@pytest.mark.parametrize("bad", [-0.1, float("nan"), float("inf")])
+def test_a_bad_persistence_time_is_refused(bad: float) -> None:
+    with pytest.raises(ConfigError, match="persistence_time.*seconds >= 0"):
+        IsolatorConfig(persistence_time=bad)
