@@ -670,6 +670,7 @@ class BatchDiagnosis:
             # the healthy reference: before the detection, after the row's last re-base
             k0 = max(0, k_det - self._history, self._rebased_at[b])
             q, v, _, residual, _ = self._recent.read(k0, k + 1, b)
+            q, v = bridge_lost(q), bridge_lost(v)  # a lost sample in the window: the last one
             m = k_det - k0
             found = (
                 None
