@@ -12,9 +12,11 @@ family's (the task ellipse) with their own noise seeds, drawn from ``--seed``:
   3 % of the joint's effort limit at 6 s, ``--runs`` runs per joint: the share of
   runs whose scored decision (:func:`fdi.analysis.scoring.diagnosis_metrics`)
   detects the bias within the deadline (``in_time``: 200 ms; Wilson 95 % interval),
-  at all, the median delay, the bias's isolation, the blind times and the payload
-  estimates; with ``--families`` also on those operation families' motions (their
-  first run's trajectory, e.g. ``region``: motions the fitting never saw);
+  at all, the median delay, the bias's isolation, the blind times, the payload
+  estimates, and the false alarms after each re-base per hour of that time (the
+  payload's to the bias's onset, the bias's to the run's end; exact 95 % interval);
+  with ``--families`` also on those operation families' motions (their first run's
+  trajectory, e.g. ``region``: motions the fitting never saw);
 - ``putdown``: the payload family's own fault (0.5 kg picked up at 3 s and put down
   at 7 s), ``--runs`` runs: each re-base (class and estimate), the false alarms per
   hour of the runs' fault-free time (exact 95 % interval), the blind time
@@ -43,6 +45,7 @@ from fdi.analysis.confusion import NON_ISOLABLE_CLASSES
 from fdi.analysis.intervals import poisson_interval, wilson_interval
 from fdi.campaign import make_plan
 from fdi.faults import FaultSpec, FaultType
+from fdi.sim.fitted import Fitted
 
 PICK_UP, SECOND, PUT_DOWN = 3.0, 6.0, 7.0  # s
 #: The non-isolable group of an actuator bias (fdi.analysis.confusion).
@@ -55,15 +58,15 @@ SETTLE = 0.05
 
 def templates(
     robot: str, diagnosis: dict[str, Any] | None, root: Path, families: list[str]
-) -> dict[str, fdi.Scenario]:
-    """The first run of each named family (and the payload family's), fitted once, re-basing on."""
+) -> dict[str, tuple[fdi.Scenario, Fitted]]:
+    """The first run of each named family (and the payload family's) and its fit, re-basing on."""
     extra = {**(diagnosis or {}), "rebase": {**(diagnosis or {}).get("rebase", {})}}
     extra["rebase"]["enabled"] = True
     names = sorted({"payload", *families})
-    plan = fitted(make_plan(operation_spec(robot, 0.01, None, True, names, extra)), root)
-    first: dict[str, fdi.Scenario] = {}
-    for planned in plan.runs:
-        first.setdefault(planned.facts["family"], planned.scenario)
+    fits = fitted(make_plan(operation_spec(robot, 0.01, None, True, names, extra)), root)
+    first: dict[str, tuple[fdi.Scenario, Fitted]] = {}
+    for planned in fits.plan.runs:
+        first.setdefault(planned.facts["family"], (planned.scenario, fits.fitted[planned.run_id]))
     return first
 
 
@@ -73,7 +76,7 @@ def _seeds(seed: int, n: int) -> list[int]:
     return [int(x) for x in rng.choice(2**31 - 1, size=n, replace=False)]
 
 
-def second_fault(base: fdi.Scenario, runs: int, seed: int) -> dict[str, Any]:
+def second_fault(base: fdi.Scenario, fit: Fitted, runs: int, seed: int) -> dict[str, Any]:
     """The payload then a 3 % actuator bias 3 s later, per joint.
 
     Per joint: the bias detected within the deadline (Wilson 95 %), at all, its delays,
@@ -99,14 +102,16 @@ def second_fault(base: fdi.Scenario, runs: int, seed: int) -> dict[str, Any]:
             joints.append(j)
     out: dict[str, Any] = {}
     false: list[tuple[int, dict[str, Any]]] = []
+    post: list[tuple[int, float, int, float]] = []  # per run: after the payload's, the bias's
     for j in range(1, effort.size + 1):
         out[names[j - 1]] = {"bias_nm": round(BIAS_FRACTION * float(effort[j - 1]), 4)}
     rows = []
-    for j, run in zip(joints, fdi.simulate(scenarios), strict=True):
+    for j, run in zip(joints, fdi.simulate(scenarios, fitted=fit), strict=True):
         pay, bias = run.metrics["diagnosis"]
         masses = [r["estimate"] for r in run.metrics.get("rebases", []) if r["unit"] == "kg"]
         rows.append((j, bias, pay, masses[0] if masses else None, run.status))
         false.append((int(run.metrics["false_alarms"]["count"]), run.metrics["false_alarms"]))
+        post.append(_post_rebase(run.metrics, float(run.t[-1]) + base.dt))
     for j in range(1, effort.size + 1):
         mine = [r for r in rows if r[0] == j]
         within = sum(bool(b["in_time"]) for _, b, *_ in mine)
@@ -140,10 +145,36 @@ def second_fault(base: fdi.Scenario, runs: int, seed: int) -> dict[str, Any]:
         "fault_free_hours": round(free_h, 4),
         "per_hour_95": [round(float(lo), 1), round(float(hi), 1)],
     }
+    out["post_rebase"] = {}
+    for name, (c, h) in {"payload": (0, 1), "bias": (2, 3)}.items():
+        n_fa, hours = sum(p[c] for p in post), sum(p[h] for p in post) / 3600.0
+        lo, hi = poisson_interval(n_fa, hours)
+        out["post_rebase"][name] = {
+            "false_alarms": n_fa,
+            "hours": round(hours, 4),
+            "per_hour": round(n_fa / hours, 1) if hours > 0 else None,
+            "per_hour_95": [round(float(lo), 1), round(float(hi), 1)],
+        }
     return out
 
 
-def put_down(base: fdi.Scenario, runs: int, seed: int) -> dict[str, Any]:
+def _post_rebase(metrics: dict[str, Any], end: float) -> tuple[int, float, int, float]:
+    """False alarms and seconds after the payload's re-base and after the bias's.
+
+    The payload's span is ``[its first kg re-base, SECOND)``, the bias's ``[the first N·m
+    re-base after SECOND, end)``; an absent re-base gives an empty span.
+    """
+    times = [float(x) for x in metrics["false_alarms"]["times"]]
+    done = metrics.get("rebases", [])
+    pay = next((float(r["time"]) for r in done if r["unit"] == "kg"), SECOND)
+    bias = next((float(r["time"]) for r in done if r["unit"] != "kg" and r["time"] > SECOND), end)
+    pay = min(pay, SECOND)
+    n_pay = sum(pay <= x < SECOND for x in times)
+    n_bias = sum(bias <= x < end for x in times)
+    return n_pay, SECOND - pay, n_bias, end - bias
+
+
+def put_down(base: fdi.Scenario, fit: Fitted, runs: int, seed: int) -> dict[str, Any]:
     """The payload family's pick-up and put-down, re-based on both."""
     faults = (
         FaultSpec(type=FaultType.PAYLOAD, t=PICK_UP, duration=PUT_DOWN - PICK_UP, size=PAYLOAD_KG),
@@ -154,7 +185,7 @@ def put_down(base: fdi.Scenario, runs: int, seed: int) -> dict[str, Any]:
     ]
     dt = base.dt
     false, free_s, blind, ratios, rebases = 0, 0.0, [], [], []
-    for run in fdi.simulate(scenarios):
+    for run in fdi.simulate(scenarios, fitted=fit):
         m = run.metrics
         false += int(m["false_alarms"]["count"])
         free_s += float(m["false_alarms"]["fault_free_s"])
@@ -227,7 +258,7 @@ def main() -> None:
     extra = read_toml(args.diagnosis).get("diagnosis") or {} if args.diagnosis else None
     with tempfile.TemporaryDirectory() as tmp:
         bases = templates(args.robot, extra, Path(tmp), args.families)
-        base = bases["payload"]
+        base, fit = bases["payload"]
         report: dict[str, Any] = {
             "benchmark": "rebase",
             "commit": commit,
@@ -241,12 +272,12 @@ def main() -> None:
             "seed": args.seed,
         }
         if "second" in args.cases:
-            report["second_fault"] = second_fault(base, args.runs, args.seed)
+            report["second_fault"] = second_fault(base, fit, args.runs, args.seed)
             for k, fam in enumerate(f for f in args.families if f != "payload"):
                 seed = args.seed + 7 + k  # other noise seeds than the task's runs
-                report[f"second_fault_{fam}"] = second_fault(bases[fam], args.runs, seed)
+                report[f"second_fault_{fam}"] = second_fault(*bases[fam], args.runs, seed)
         if "putdown" in args.cases:
-            report["put_down"] = put_down(base, args.runs, args.seed)
+            report["put_down"] = put_down(base, fit, args.runs, args.seed)
     report["wall_s"] = round(time.perf_counter() - t0, 1)
     print(json.dumps(report, indent=1))
 

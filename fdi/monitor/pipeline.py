@@ -32,8 +32,11 @@ The first event of the primary detector (or of the validity check) opens an
 isolation: ``isolation_delay`` seconds later the isolator scores the window from
 ``0.2 s`` before the event to now (momentum residual, measured ``q``, ``v``,
 commanded torque) and names the joint and the class. A later event, after
-``min_separation``, opens another. The diagnosis keeps that window itself, a
-ring buffer of the last ``ISOLATION_HISTORY + isolation_delay`` seconds, and
+``min_separation``, opens another. A payload (a mass added at the tool) is
+confirmed ``IsolatorConfig.persistence_time`` after the event: a tool force
+pushing down that has ended by then is the collision it was
+(:mod:`fdi.isolate.persistence`). The diagnosis keeps that window itself, a
+ring buffer of the last ``ISOLATION_HISTORY`` seconds and the longest wait, and
 reads nothing back from the loop.
 
 The isolation of a window runs in :data:`~fdi.isolate.isolator.STAGES` stages,
@@ -54,7 +57,10 @@ in, each in its own module and off by default (then the steps above are all):
 
 - ``adaptation`` (:mod:`fdi.monitor.adaptation`): a slowly adapted correction of
   the model's friction and offset, ``theta_hat . phi(v_h)``, is taken off the torque
-  the observers see besides ``tau_f(v_h)``, and updated on each step's residual;
+  the observers see besides ``tau_f(v_h)``, and updated on each step's residual; an
+  event that opens an isolation restores the row's estimate from ``ISOLATION_HISTORY``
+  seconds before it (kept every :data:`ROLLBACK_EVERY` s), so that what it learnt of
+  the fault before its detection is not left in the model;
 - ``rebase`` (:mod:`fdi.monitor.rebase`): ``rebase.delay`` after the detection of
   a fault isolated as an actuator, external (one joint) or payload fault, it is
   estimated and its filtered torque taken off the residual, and the detectors of
@@ -98,6 +104,7 @@ from fdi.isolate.isolator import (
     ResidualWindow,
     run_out,
 )
+from fdi.isolate.persistence import confirmed_payload, ended_collision, persists, tail_length
 from fdi.monitor.adaptation import ExcursionHold, ModelAdaptation
 from fdi.monitor.compiled import use_compiled
 from fdi.monitor.history import ISOLATION_HISTORY, History, bridge_lost
@@ -128,7 +135,10 @@ from fdi.records import (
 )
 from fdi.robot import Robot
 
-__all__ = ["ISOLATION_HISTORY", "BatchDiagnosis", "IsolationEvent"]
+__all__ = ["ISOLATION_HISTORY", "ROLLBACK_EVERY", "BatchDiagnosis", "IsolationEvent"]
+
+#: Period of the adaptation's snapshots a detection rolls back to, s.
+ROLLBACK_EVERY = 0.02
 
 #: The widest batch whose windows' Jacobians are computed as their samples arrive (a
 #: wider one computes them when a window is read).
@@ -306,6 +316,10 @@ class BatchDiagnosis:
             else None
         )
         self._isolated = np.zeros(batch, dtype=bool)  # isolated and not yet re-based
+        # the adaptation's state every ROLLBACK_EVERY s, back to ISOLATION_HISTORY s: a
+        # detection restores the row's from before the fault's onset (what it learnt of it)
+        self._snap_every = max(1, int(round(ROLLBACK_EVERY / dt)))
+        self._snaps: list[tuple[int, tuple[np.ndarray, np.ndarray]]] = []
         self.rebases: list[list[RebaseEvent]] = [[] for _ in range(batch)]
         self._rebase_due: list[tuple[int, int, int, Isolation]] = []
         # re-base estimates under way, one stage per step: (row, detection step, stages)
@@ -391,6 +405,10 @@ class BatchDiagnosis:
         size = self._history + self._delay + 1
         if self._rebaser is not None:
             size = max(size, self._history + self._rebase_steps + 2, size + STAGES)
+        # a payload isolation is confirmed persistence_time s after its detection
+        self._confirm_steps = int(round(self._isolator.config.persistence_time / dt))
+        self._confirm: list[tuple[int, int, int, Isolation]] = []  # (due, row, k_det, iso)
+        size = max(size, self._history + self._confirm_steps + 2)
         self._recent = History(size, batch, nv)
         # J(q) of each sample since a detection, computed as it arrives (one Pinocchio
         # call per step and pending row) rather than all at once when the window is read;
@@ -452,6 +470,8 @@ class BatchDiagnosis:
             self._rebaser.correct(r, self._prev_q, self._prev_v, y_q, y_v)  # r <- r - c_f
         if self.adaptation is not None:
             self.adaptation.update(r, self._frozen(k * self.dt), bounded=k >= self._warmup)
+            if self._detect and k % self._snap_every == 0:
+                self._snapshot(k)
         if self._scale is not None:
             np.copyto(self._r_iso, r)
             r /= self._scale.update(self._v_held)  # r <- r / s(t)
@@ -645,21 +665,29 @@ class BatchDiagnosis:
         if self._detect:  # what the isolator reads back
             r = self._r_iso if self._scale is not None else self.residual[i]
             self._recent.write(k, self._y_q, self._y_v, tau_cmd, r, self.nis[i])
-            if self._keeps_jacobians and (self._pending or self._staged or self._rebase_due):
+            waiting = self._pending or self._staged or self._confirm or self._rebase_due
+            if self._keeps_jacobians and waiting:
                 self._keep_jacobians()
         if self._staged:
             self._advance()
         if self._pending:
             self._isolate_due(k)
+        if self._confirm:
+            self._confirm_due(k)
         if self._rebasing:
             self._advance_rebases(k)
         if self._rebase_due:
             self._rebase(k)
 
     def _keep_jacobians(self) -> None:
-        """``J(q_k)`` of this step's sample on each row with an isolation or a re-base due."""
+        """``J(q_k)`` of this step's sample on each row with an isolation or a re-base due.
+
+        That is an isolation pending or in its stages, a payload awaiting its
+        confirmation, or a re-base due.
+        """
         rows = {b for _, b, _ in self._pending}
         rows.update(job[1] for job in self._staged)
+        rows.update(c[1] for c in self._confirm)
         rows.update(due[1] for due in self._rebase_due)
         for b in rows:
             self.jacobians.add(self._y_q[b])
@@ -715,6 +743,7 @@ class BatchDiagnosis:
             # the healthy reference: before the detection, after the row's last re-base
             k0 = max(0, k_det - self._history, self._rebased_at[b])
             q, v, _, residual, _ = self._recent.read(k0, k + 1, b)
+            q, v = bridge_lost(q), bridge_lost(v)  # a lost sample in the window: the last one
             m = k_det - k0
             stages = self._rebaser.decide_stages(
                 b, iso.fault_class, iso.joint, q[m:], v[m:], residual[m:], residual[:m]
@@ -813,12 +842,34 @@ class BatchDiagnosis:
         if self._detect and onset.any():
             self._open(k, np.flatnonzero(onset.any(axis=1)))
 
+    def _snapshot(self, k: int) -> None:
+        """Keep the adaptation's state at step ``k``, and those back to the isolator's history."""
+        if self.adaptation is None:
+            return
+        self._snaps.append((k, self.adaptation.snapshot()))
+        while len(self._snaps) > 1 and self._snaps[1][0] <= k - self._history:
+            self._snaps.pop(0)
+
+    def _roll_back(self, k: int, b: int) -> None:
+        """Row ``b``'s adaptation takes back its state from ``ISOLATION_HISTORY`` s before ``k``.
+
+        Between a fault's onset and its detection the adaptation learns from the fault's
+        residual (the hold starts at the detection); restored, the correction is the
+        fault-free one again, the residual shows all of the fault, and a fault that ends
+        leaves no correction of it behind.
+        """
+        if self.adaptation is None or not self._snaps:
+            return
+        before = [state for step, state in self._snaps if step <= k - self._history]
+        self.adaptation.restore([b], before[-1] if before else self._snaps[0][1])
+
     def _open(self, k: int, rows: np.ndarray) -> None:
         t = k * self.dt
         for b in rows.tolist():
             if t - self._last_open[b] >= self.spec.min_separation:
                 self._last_open[b] = t
                 self._pending.append((k + self._delay, b, k))
+                self._roll_back(k, b)
 
     def _isolate_due(self, k: int, force: bool = False) -> None:
         keep = []
@@ -843,12 +894,7 @@ class BatchDiagnosis:
         split = k_det - k0
         if k + 1 - k0 < split + 2:
             return
-        if self._source is not None:  # fed series: the window from them
-            q, v, tau, residual, nis = (a[k0 : k + 1, b] for a in self._source)
-        else:
-            q, v, tau, residual, nis = self._recent.read(k0, k + 1, b)
-        if self._bridge:
-            q, v = bridge_lost(q), bridge_lost(v)
+        q, v, tau, residual, nis = self._window(k0, k + 1, b)
         window = ResidualWindow(residual=residual, q=q, v=v, tau=tau, split=split, nis=nis)
         stages = self._isolator.stages(window)
         if now or self._source is not None:
@@ -873,6 +919,62 @@ class BatchDiagnosis:
         """Take row ``b``'s isolation ``iso`` of the window ending at step ``k``."""
         if self._rebaser is not None:  # a payload carried and released
             iso = self._rebaser.payload_change(b, iso, self._isolator.config)
+        if _picked_up(iso) and k < k_det + self._confirm_steps:
+            # a payload or a collision pushing down: told apart by whether it lasts
+            self._confirm.append((k_det + self._confirm_steps, b, k_det, iso))
+            return
+        self._accept(k, b, k_det, iso)
+
+    def _window(self, k0: int, k1: int, b: int) -> tuple[np.ndarray, ...]:
+        """Row ``b``'s ``q, v, tau, residual, nis`` over ``[k0, k1)``, lost samples bridged."""
+        if self._source is not None:  # fed series: the window from them
+            q, v, tau, residual, nis = (a[k0:k1, b] for a in self._source)
+        else:
+            q, v, tau, residual, nis = self._recent.read(k0, k1, b)
+        if self._bridge:
+            q, v = bridge_lost(q), bridge_lost(v)
+        return q, v, tau, residual, nis
+
+    def _confirm_due(self, k: int, force: bool = False) -> None:
+        keep = []
+        for due, b, k_det, iso in self._confirm:
+            if due <= k or force:
+                self._confirm_payload(min(due, k), b, k_det, iso)
+            else:
+                keep.append((due, b, k_det, iso))
+        self._confirm = keep
+
+    def _confirm_payload(self, k: int, b: int, k_det: int, iso: Isolation) -> None:
+        """Record the payload isolation ``iso`` of row ``b`` at step ``k``, or its collision.
+
+        Its static torque ``dm J_p(q)^T g0`` must still be in the residual since the
+        detection (less the median before it) over the window's last quarter
+        (:func:`fdi.isolate.persistence.persists`): then it is a payload, not a collision
+        (:func:`~fdi.isolate.persistence.confirmed_payload`); a tool force that has ended
+        is the collision it was (:func:`~fdi.isolate.persistence.ended_collision`), not
+        re-based on.
+        """
+        k0 = max(0, k_det - self._history)
+        split = k_det - k0
+        q, _, _, residual, _ = self._window(k0, k + 1, b)
+        ref = residual[split:]
+        if split > 0:
+            ref = ref - np.median(residual[:split], axis=0)  # r - r_ref
+        n = ref.shape[0]
+        tail = tail_length(n)
+        robot = self._isolator.robot
+        jac = self._isolator.jacobian(np.ascontiguousarray(q[split + n - tail :]))[:, :3, :]
+        g0 = np.asarray(robot.model.gravity.linear, dtype=np.float64)
+        torque = float(iso.features["payload_kg"]) * np.einsum("kij,i->kj", jac, g0)
+        after = (k - k_det) * self.dt
+        if n >= 4 and persists(torque, ref[n - tail :]):
+            self._accept(k, b, k_det, confirmed_payload(iso, after, self._isolator.config))
+            return
+        ended = ended_collision(iso, after, self._isolator.config)
+        self._accept(k, b, k_det, ended, rebase=False)
+
+    def _accept(self, k: int, b: int, k_det: int, iso: Isolation, rebase: bool = True) -> None:
+        """Row ``b``'s isolation ``iso`` at step ``k``: its event, and the re-base it asks for."""
         self.isolations[b].append(
             IsolationEvent(
                 time=k * self.dt,
@@ -894,7 +996,7 @@ class BatchDiagnosis:
             self._rebase_due = [d for d in self._rebase_due if d[1] != b]
             self._rebasing = [job for job in self._rebasing if job[0] != b]
             self._isolated[b] = False
-        if self._rebaser is not None and _rebases_on(iso) and not self._isolated[b]:
+        if self._rebaser is not None and rebase and _rebases_on(iso) and not self._isolated[b]:
             self._isolated[b] = True
             self._rebase_due.append((max(k, k_det + self._rebase_steps), b, k_det, iso))
 
@@ -905,6 +1007,8 @@ class BatchDiagnosis:
             self._isolated_as(k, b, k_det, run_out(stages))
         if self._pending:
             self._isolate_due(n - 1, force=True)
+        if self._confirm:
+            self._confirm_due(n - 1, force=True)
 
     @property
     def statistics(self) -> dict[str, np.ndarray]:
@@ -934,8 +1038,22 @@ class BatchDiagnosis:
         return sorted(events, key=lambda e: e.time)
 
 
+def _picked_up(iso: Isolation) -> bool:
+    """Whether an isolation names a payload added at the tool (``dm > 0``), to be confirmed."""
+    return (
+        iso.fault_class is FaultClass.MODEL_CHANGE
+        and iso.joint == 0
+        and float(iso.features.get("payload_kg", 0.0)) > 0.0
+    )
+
+
 def _rebases_on(iso: Isolation) -> bool:
-    """Whether an isolation names a fault the diagnosis re-bases on (:mod:`fdi.monitor.rebase`)."""
+    """Whether an isolation names a fault the diagnosis re-bases on (:mod:`fdi.monitor.rebase`).
+
+    A low-confidence isolation does not: a wrong class taken into the model stays there.
+    """
+    if iso.low_confidence:
+        return False
     one_joint = iso.fault_class in (FaultClass.ACTUATOR, FaultClass.EXTERNAL) and iso.joint > 0
     payload = iso.fault_class is FaultClass.MODEL_CHANGE and iso.joint == 0
     return one_joint or payload
