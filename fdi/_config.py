@@ -8,6 +8,7 @@ around them; nested tables become nested dataclasses, arrays of tables
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import enum
 import functools
@@ -121,19 +122,46 @@ def _hints(cls: type) -> dict[str, Any]:
 OMIT_DEFAULT = "omit_default"
 
 
+@functools.cache
+def _fields_of(cls: type) -> tuple[tuple[str, bool, Any], ...]:
+    """A dataclass's fields as (name, left out at its default, default), read once per class."""
+    return tuple(
+        (f.name, bool(f.metadata.get(OMIT_DEFAULT)), f.default) for f in dataclasses.fields(cls)
+    )
+
+
 def to_dict(obj: Any) -> Any:
     """Turn a configuration dataclass back into plain TOML/JSON-compatible values.
 
     A field whose metadata has :data:`OMIT_DEFAULT` is left out while at its default.
     """
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {
-            f.name: to_dict(getattr(obj, f.name))
-            for f in dataclasses.fields(obj)
-            if not (f.metadata.get(OMIT_DEFAULT) and getattr(obj, f.name) == f.default)
-        }
+        out = {}
+        for name, omit, default in _fields_of(type(obj)):
+            value = getattr(obj, name)
+            if not (omit and value == default):
+                out[name] = to_dict(value)
+        return out
     if isinstance(obj, enum.Enum) or hasattr(type(obj), "from_config"):
         return obj.value
     if isinstance(obj, tuple | list):
         return [to_dict(v) for v in obj]
     return obj
+
+
+def plain_copy(value: Any) -> Any:
+    """A deep copy of plain values (dicts, lists, tuples of str, numbers, bools, ``None``).
+
+    :func:`copy.deepcopy` of the same, without its memo, for the metadata a run carries;
+    anything else inside is deep-copied by :func:`copy.deepcopy`.
+    """
+    kind = type(value)
+    if kind is dict:
+        return {k: plain_copy(v) for k, v in value.items()}
+    if kind is list:
+        return [plain_copy(v) for v in value]
+    if kind is tuple:
+        return tuple(plain_copy(v) for v in value)
+    if value is None or isinstance(value, str | int | float):
+        return value
+    return copy.deepcopy(value)

@@ -84,3 +84,26 @@ def test_read_toml_errors(tmp_path):
     bad.write_text("a = 1\nb = = 2\n")
     with pytest.raises(ConfigError, match=r"bad.toml: invalid TOML: .*line"):
         read_toml(bad)
+
+
+def test_plain_copy_equals_deepcopy_and_shares_no_container():
+    import copy
+
+    import numpy as np
+
+    from fdi._config import plain_copy
+
+    value = {
+        "a": [1, 2.5, {"b": None, "c": (True, "x")}],
+        "d": {"e": [[1.0], [2.0]]},
+        "f": np.arange(3.0),
+    }
+    got = plain_copy(value)
+    want = copy.deepcopy(value)
+    assert got.keys() == want.keys() and got["a"] == want["a"] and got["d"] == want["d"]
+    np.testing.assert_array_equal(got["f"], want["f"])
+    got["a"][2]["b"] = 1
+    got["d"]["e"][0].append(9.0)
+    got["f"][0] = 7.0
+    assert value["a"][2]["b"] is None and value["d"]["e"][0] == [1.0] and value["f"][0] == 0.0
+    assert type(got["a"][2]["c"]) is tuple

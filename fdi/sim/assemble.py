@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import functools
 import warnings
@@ -10,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from fdi._config import to_dict
+from fdi._config import plain_copy, to_dict
 from fdi._version import __version__
 from fdi.analysis.alarm_state import in_alarm
 from fdi.analysis.effort import effort_guard, effort_warning, fault_free_steps
@@ -190,7 +189,7 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
         assert p.calibration is not None
         # the same for every run of a calibration: built once, copied per run
         settings = _settings(_Same(p.calibration), p.diagnosis, p.scenario.dt)
-        run.metadata["diagnosis"] = copy.deepcopy(settings)
+        run.metadata["diagnosis"] = plain_copy(settings)
     return run
 
 
@@ -200,7 +199,7 @@ def _fit_record(fitted: Fitted) -> dict[str, Any]:
     return {
         "fingerprint": fitted.fingerprint,
         "intensity": list(q_d) if isinstance(q_d, tuple) else q_d,
-        "provenance": copy.deepcopy(dict(fitted.provenance)),
+        "provenance": plain_copy(dict(fitted.provenance)),
     }
 
 

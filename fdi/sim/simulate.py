@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, overload
 
@@ -182,20 +183,37 @@ def _simulate(
         groups.setdefault(group_key(p), []).append(i)
 
     runs: list[Run | None] = [None] * len(loaded)
-    for members in groups.values():
-        for start in range(0, len(members), batch_size):
-            rows = members[start : start + batch_size]
-            batch = [prepared[i] for i in rows]
-            result = run_group(batch, robots)
-            first = batch[0].scenario
-            nominal = robots(first.robot, options=first.robot_options)
-            for j, i in enumerate(rows):
-                run = make_run(prepared[i], nominal, result, j)
-                if out_dir is not None:
-                    run.path = write_run(run, out_dir / files[i], extra=scene_batches(run, nominal))
-                runs[i] = run
-                if on_run is not None:
-                    on_run(run)
+
+    def finish(i: int, run: Run, written: Future[Path] | None) -> None:
+        if written is not None:
+            run.path = written.result()  # a failed write raises here
+        runs[i] = run
+        if on_run is not None:
+            on_run(run)
+
+    # One log is written (encoded, compressed, flushed to the disk) in a thread while
+    # the next run is cut out of its batch: zstd, the CRCs and fsync release the GIL.
+    # A run is finished, in input order, once its log is complete.
+    with ThreadPoolExecutor(1, thread_name_prefix="fdi-log") as writer:
+        pending: tuple[int, Run, Future[Path] | None] | None = None
+        for members in groups.values():
+            for start in range(0, len(members), batch_size):
+                rows = members[start : start + batch_size]
+                batch = [prepared[i] for i in rows]
+                result = run_group(batch, robots)
+                first = batch[0].scenario
+                nominal = robots(first.robot, options=first.robot_options)
+                for j, i in enumerate(rows):
+                    run = make_run(prepared[i], nominal, result, j)
+                    written = None
+                    if out_dir is not None:
+                        extra = scene_batches(run, nominal)  # Pinocchio: this thread only
+                        written = writer.submit(write_run, run, out_dir / files[i], extra=extra)
+                    if pending is not None:
+                        finish(*pending)
+                    pending = (i, run, written)
+        if pending is not None:
+            finish(*pending)
     return [r for r in runs if r is not None]
 
 
