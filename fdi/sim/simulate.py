@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+from collections import deque
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
@@ -23,7 +24,11 @@ from fdi.sim.fitted import Fitted
 from fdi.sim.prepare import RobotCache, prepare
 from fdi.sim.scene import scene_batches
 
-__all__ = ["log_names", "simulate"]
+__all__ = ["LOG_THREADS", "log_names", "simulate"]
+
+#: Threads writing logs while the runs after theirs are assembled; at most this many
+#: assembled runs wait for their logs.
+LOG_THREADS = 2
 
 
 @overload
@@ -191,11 +196,11 @@ def _simulate(
         if on_run is not None:
             on_run(run)
 
-    # One log is written (encoded, compressed, flushed to the disk) in a thread while
-    # the next run is cut out of its batch: zstd, the CRCs and fsync release the GIL.
-    # A run is finished, in input order, once its log is complete.
-    with ThreadPoolExecutor(1, thread_name_prefix="fdi-log") as writer:
-        pending: tuple[int, Run, Future[Path] | None] | None = None
+    # Logs are written (encoded, compressed, flushed to the disk) in LOG_THREADS threads
+    # while the next runs are cut out of their batch: zstd, the CRCs and fsync release
+    # the GIL. A run is finished, in input order, once its log is complete.
+    pending: deque[tuple[int, Run, Future[Path] | None]] = deque()
+    with ThreadPoolExecutor(LOG_THREADS, thread_name_prefix="fdi-log") as writer:
         for members in groups.values():
             for start in range(0, len(members), batch_size):
                 rows = members[start : start + batch_size]
@@ -209,11 +214,11 @@ def _simulate(
                     if out_dir is not None:
                         extra = scene_batches(run, nominal)  # Pinocchio: this thread only
                         written = writer.submit(write_run, run, out_dir / files[i], extra=extra)
-                    if pending is not None:
-                        finish(*pending)
-                    pending = (i, run, written)
-        if pending is not None:
-            finish(*pending)
+                    pending.append((i, run, written))
+                    while len(pending) > LOG_THREADS:
+                        finish(*pending.popleft())
+        while pending:
+            finish(*pending.popleft())
     return [r for r in runs if r is not None]
 
 

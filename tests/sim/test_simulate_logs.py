@@ -48,13 +48,19 @@ def test_the_logs_are_the_bytes_write_run_gives_the_same_run(tmp_path):
 
 
 def test_an_error_in_on_run_stops_the_call_and_leaves_only_complete_logs(tmp_path):
+    from fdi.sim.simulate import LOG_THREADS
+
+    called = []
+
     def on_run(run):
+        called.append(run.name)
         raise RuntimeError(f"stop at {run.name}")
 
     with pytest.raises(RuntimeError, match="stop at run0"):
-        fdi.simulate(_scenarios(3), log_dir=tmp_path, on_run=on_run)
+        fdi.simulate(_scenarios(LOG_THREADS + 2), log_dir=tmp_path, on_run=on_run)
+    assert called == ["run0"]
+    # run0's log and those whose writing had begun when run0 was handed on, each whole
     names = sorted(p.name for p in tmp_path.iterdir())
-    # run0's log, and run1's, whose writing had begun when run0 was handed on; no partial file
-    assert names == ["run0.mcap", "run1.mcap"]
+    assert names == [f"run{i}.mcap" for i in range(LOG_THREADS + 1)]
     for p in tmp_path.iterdir():
         assert fdi.load_run(p).n_steps == 200
