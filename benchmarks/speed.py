@@ -257,6 +257,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             out["target"] = " ".join(map(str, TARGETS[row]))
         report["rows"][row] = out
         print(f"{row}: {json.dumps(out)}", file=sys.stderr)
+        if args.out is not None:  # the rows so far, should a later one not finish
+            partial = {**report, "load_average_end": [round(x, 2) for x in os.getloadavg()]}
+            args.out.write_text(json.dumps(partial, indent=1) + "\n", encoding="utf-8")
     report["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
     report["wall_s"] = round(time.perf_counter() - t_start, 1)
     report["python"] = sys.version.split()[0]
