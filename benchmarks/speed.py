@@ -22,6 +22,10 @@ Each row is timed through the public entry points, not the loop alone:
   threshold, as in :mod:`benchmarks.analysis`;
 - ``import``: ``import fdi`` over ``import pinocchio``, fresh processes in turn
   (median of ``--repeat`` ratios).
+- ``log_threads``: ``fdi.simulate(..., log_dir=DIR)`` of ``--ab-batch`` runs of
+  ``--duration-n`` s (logs written in threads) against ``fdi.simulate`` without logs
+  followed by ``fdi.write_run`` of each run in turn (the same bytes, written serially),
+  in alternated pairs (A B, B A, ...): the median wall and CPU ratios.
 
 In-process rows are the best of ``--repeat`` after a first call that fills the fit
 cache (a new folder of the measurement's own, ``FDI_CACHE_DIR``) and the caches of the
@@ -67,6 +71,7 @@ ROWS = (
     "ur5_cold_fit",
     "glr_replay",
     "import",
+    "log_threads",
 )
 #: The issue's targets, per row: (figure, at least / at most, value).
 TARGETS: dict[str, tuple[str, str, float]] = {
@@ -222,6 +227,49 @@ def _imports(repeat: int) -> dict[str, Any]:
     }
 
 
+def _log_threads(batch: int, duration: float, pairs: int) -> dict[str, Any]:
+    import fdi
+    import fdi.sim.simulate
+    from fdi.robot import Robot
+    from fdi.sim.scene import scene_batches
+
+    # a checkout that writes its logs serially compares serial with serial
+    log_threads = getattr(fdi.sim.simulate, "LOG_THREADS", 0)
+    scenarios = _module("throughput")._scenarios(batch, duration)
+    robot = Robot.load(scenarios[0].robot)
+    with tempfile.TemporaryDirectory() as tmp:
+        fdi.simulate(scenarios[:1], log_dir=tmp)  # warm
+
+        def threads() -> None:
+            fdi.simulate(scenarios, log_dir=tmp)
+
+        def serial() -> None:
+            for r in fdi.simulate(scenarios):
+                fdi.write_run(r, f"{tmp}/{r.name}.mcap", extra=scene_batches(r, robot))
+
+        times: dict[str, list[tuple[float, float]]] = {"threads": [], "serial": []}
+        for i in range(pairs):
+            for name in ("threads", "serial") if i % 2 == 0 else ("serial", "threads"):
+                t0, c0 = time.perf_counter(), time.process_time()
+                (threads if name == "threads" else serial)()
+                times[name].append((time.perf_counter() - t0, time.process_time() - c0))
+    a, b = times["threads"], times["serial"]
+    wall = [x[0] / y[0] for x, y in zip(a, b, strict=True)]
+    cpu = [x[1] / y[1] for x, y in zip(a, b, strict=True)]
+    return {
+        "runs": batch,
+        "steps_per_run": scenarios[0].n_steps,
+        "log_threads": log_threads,
+        "pairs": pairs,
+        "wall_s_threads": [round(w, 2) for w, _ in a],
+        "wall_s_serial": [round(w, 2) for w, _ in b],
+        "cpu_s_threads": [round(c, 2) for _, c in a],
+        "cpu_s_serial": [round(c, 2) for _, c in b],
+        "wall_ratio_median": round(statistics.median(wall), 3),
+        "cpu_ratio_median": round(statistics.median(cpu), 3),
+    }
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
     """Measure the rows asked for."""
     tp = _module("throughput")
@@ -249,6 +297,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             out = _ur5_cold(numba_cold=True)
         elif row == "ur5_cold_fit":
             out = _ur5_cold(numba_cold=False)
+        elif row == "log_threads":
+            out = _log_threads(args.ab_batch, args.duration_n, args.pairs)
         elif row == "glr_replay":
             out = _glr_replay(args.replay_runs, args.replay_steps, args.repeat + 1)
         else:
@@ -277,6 +327,7 @@ _LABELS = {
     "ur5_cold_fit": "UR5 `fdi.simulate`, one fault, cold fits, numba cached (s)",
     "glr_replay": "GLR replay (samples/s)",
     "import": "`import fdi` / `import pinocchio`",
+    "log_threads": "logs in threads / written after, wall (CPU) ratio, batch 64",
 }
 
 
@@ -287,6 +338,8 @@ def _figure(row: str, r: dict[str, Any] | None) -> str:
         return f"{r['run_steps_per_s']:,} ({r['run_steps_per_cpu_s']:,} per CPU s)"
     if row == "glr_replay":
         return f"{r['samples_per_s'] / 1e6:.1f} M ({r['samples_per_cpu_s'] / 1e6:.1f} M per CPU s)"
+    if row == "log_threads":
+        return f"{r['wall_ratio_median']:.2f} ({r['cpu_ratio_median']:.2f})"
     if row == "import":
         return (
             f"{r['ratio_fdi_over_pinocchio']:.2f}× ({r['import_fdi_s']:.2f} s / "
@@ -337,6 +390,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--duration-1", type=float, default=8.0, help="s per run at batch 1")
     p.add_argument("--duration-n", type=float, default=2.0, help="s per run at --batch")
     p.add_argument("--repeat", type=int, default=2, help="best (or median) of this many")
+    p.add_argument("--ab-batch", type=int, default=64, help="runs of the log_threads pairs")
+    p.add_argument("--pairs", type=int, default=2, help="alternated pairs of log_threads")
     p.add_argument("--replay-runs", type=int, default=512)
     p.add_argument("--replay-steps", type=int, default=8000)
     p.add_argument("--only", nargs="+", choices=ROWS, default=None, help="only these rows")
