@@ -366,7 +366,7 @@ def markdown(reports: list[dict[str, Any]]) -> str:
         if not any(row in r["rows"] for r in reports):
             continue
         t = TARGETS.get(row)
-        target = "—" if t is None else f"{'≥' if t[1] == '>=' else '≤'} {t[2]:,g}"
+        target = "—" if t is None else f"{'≥' if t[1] == '>=' else '≤'} {t[2]:,.10g}"
         cells = " | ".join(_figure(row, r["rows"].get(row)) for r in reports)
         out.append(f"| {_LABELS[row]} | {cells} | {target} |")
     out.append("")
