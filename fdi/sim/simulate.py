@@ -200,6 +200,7 @@ def _simulate(
     # while the next runs are cut out of their batch: zstd, the CRCs and fsync release
     # the GIL. A run is finished, in input order, once its log is complete.
     pending: deque[tuple[int, Run, Future[Path] | None]] = deque()
+    waiting = LOG_THREADS if out_dir is not None else 0  # without logs, hand each on at once
     with ThreadPoolExecutor(LOG_THREADS, thread_name_prefix="fdi-log") as writer:
         for members in groups.values():
             for start in range(0, len(members), batch_size):
@@ -215,7 +216,7 @@ def _simulate(
                         extra = scene_batches(run, nominal)  # Pinocchio: this thread only
                         written = writer.submit(write_run, run, out_dir / files[i], extra=extra)
                     pending.append((i, run, written))
-                    while len(pending) > LOG_THREADS:
+                    while len(pending) > waiting:
                         finish(*pending.popleft())
         while pending:
             finish(*pending.popleft())

@@ -64,3 +64,9 @@ def test_an_error_in_on_run_stops_the_call_and_leaves_only_complete_logs(tmp_pat
     assert names == [f"run{i}.mcap" for i in range(LOG_THREADS + 1)]
     for p in tmp_path.iterdir():
         assert fdi.load_run(p).n_steps == 200
+
+
+def test_without_logs_the_runs_are_handed_on_in_order_with_no_path():
+    seen = []
+    fdi.simulate(_scenarios(3), on_run=lambda run: seen.append((run.name, run.path)))
+    assert seen == [("run0", None), ("run1", None), ("run2", None)]
