@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+from collections import deque
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, overload
 
@@ -22,7 +24,11 @@ from fdi.sim.fitted import Fitted
 from fdi.sim.prepare import RobotCache, prepare
 from fdi.sim.scene import scene_batches
 
-__all__ = ["log_names", "simulate"]
+__all__ = ["LOG_THREADS", "log_names", "simulate"]
+
+#: Threads writing logs while the runs after theirs are assembled; at most this many
+#: assembled runs wait for their logs.
+LOG_THREADS = 2
 
 
 @overload
@@ -182,20 +188,38 @@ def _simulate(
         groups.setdefault(group_key(p), []).append(i)
 
     runs: list[Run | None] = [None] * len(loaded)
-    for members in groups.values():
-        for start in range(0, len(members), batch_size):
-            rows = members[start : start + batch_size]
-            batch = [prepared[i] for i in rows]
-            result = run_group(batch, robots)
-            first = batch[0].scenario
-            nominal = robots(first.robot, options=first.robot_options)
-            for j, i in enumerate(rows):
-                run = make_run(prepared[i], nominal, result, j)
-                if out_dir is not None:
-                    run.path = write_run(run, out_dir / files[i], extra=scene_batches(run, nominal))
-                runs[i] = run
-                if on_run is not None:
-                    on_run(run)
+
+    def finish(i: int, run: Run, written: Future[Path] | None) -> None:
+        if written is not None:
+            run.path = written.result()  # a failed write raises here
+        runs[i] = run
+        if on_run is not None:
+            on_run(run)
+
+    # Logs are written (encoded, compressed, flushed to the disk) in LOG_THREADS threads
+    # while the next runs are cut out of their batch: zstd, the CRCs and fsync release
+    # the GIL. A run is finished, in input order, once its log is complete.
+    pending: deque[tuple[int, Run, Future[Path] | None]] = deque()
+    waiting = LOG_THREADS if out_dir is not None else 0  # without logs, hand each on at once
+    with ThreadPoolExecutor(LOG_THREADS, thread_name_prefix="fdi-log") as writer:
+        for members in groups.values():
+            for start in range(0, len(members), batch_size):
+                rows = members[start : start + batch_size]
+                batch = [prepared[i] for i in rows]
+                result = run_group(batch, robots)
+                first = batch[0].scenario
+                nominal = robots(first.robot, options=first.robot_options)
+                for j, i in enumerate(rows):
+                    run = make_run(prepared[i], nominal, result, j)
+                    written = None
+                    if out_dir is not None:
+                        extra = scene_batches(run, nominal)  # Pinocchio: this thread only
+                        written = writer.submit(write_run, run, out_dir / files[i], extra=extra)
+                    pending.append((i, run, written))
+                    while len(pending) > waiting:
+                        finish(*pending.popleft())
+        while pending:
+            finish(*pending.popleft())
     return [r for r in runs if r is not None]
 
 
