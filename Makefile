@@ -27,10 +27,12 @@ $(VENV)/.installed-docs: pyproject.toml constraints.txt | $(BIN)/python
 run: $(VENV)/.installed
 	$(BIN)/fdi campaign run small --out $(OUT)/small
 
-# the default suite on one worker process per core (pytest-xdist), a test file's tests on
-# one worker so that its module fixtures run once; `make test TEST_WORKERS=0` runs in one
+# the default suite on one worker process per core (pytest-xdist); tests/conftest.py groups
+# a file's tests on one worker (its module fixtures run once) but spreads the free tests of
+# the longest files, hands those files out first and compiles the numba kernels once;
+# `make test TEST_WORKERS=0` runs in one
 test: $(VENV)/.installed-test
-	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
 lint: $(VENV)/.installed-test
 	$(BIN)/ruff check fdi tests benchmarks tools
