@@ -22,6 +22,7 @@ __all__ = [
     "RecordingError",
     "RobotLoadError",
     "ShortDataError",
+    "ThresholdOutlierError",
     "UnreachableTarget",
 ]
 
@@ -97,6 +98,18 @@ class ConformanceError(FdiError, AssertionError):
 
 class IdentificationError(FdiError, ValueError):
     """Runs that cannot identify a model: another robot, too few usable samples, no excitation."""
+
+
+class ThresholdOutlierError(FdiError, ValueError):
+    """A calibrated threshold far above its output's other channels (threshold sanity).
+
+    Attributes:
+        outliers: The flagged channels (:class:`~fdi.monitor.threshold_sanity.ThresholdOutlier`).
+    """
+
+    def __init__(self, message: str, *, outliers: tuple[object, ...] = ()) -> None:
+        super().__init__(message)
+        self.outliers = outliers
 
 
 class RecordingError(FdiError, ValueError):

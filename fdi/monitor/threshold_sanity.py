@@ -1,0 +1,163 @@
+"""Per-channel threshold sanity: a calibrated threshold far above its siblings is flagged.
+
+A detector's thresholds are calibrated channel by channel on fault-free runs
+(:func:`fdi.detect.fitting.calibrate`). One channel whose threshold comes out
+many times above the others of the same output says that its fault-free
+statistic there was unlike the rest: a training motion that moves that joint
+where the task never does (the UR5's wrist 3 turns 0.8 rad at up to 1.7 rad/s in
+the identification's Fourier excitation and not at all on its task), a tail fit
+dominated by one excursion, or a noise scale near zero. Its detection floor rises
+with it: a CUSUM of reference ``k`` and threshold ``h`` finds a step of ``δ``
+noise scales within ``D`` samples only when ``δ >= k + h / D``.
+
+:func:`threshold_outliers` compares each channel's threshold with the median of
+the detector's channels of the same output (the momentum residual's channels
+with each other, the consistency residual's with each other)::
+
+    ratio_j = h_j / median_{i in output(j)} h_i      flagged when ratio_j > factor
+
+and :func:`check_thresholds` refuses a calibration with such a channel, naming
+the detector, joint, threshold, median and factor.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from fdi.detect.calibration_set import CalibrationSet
+from fdi.detect.record import Calibration
+from fdi.errors import ThresholdOutlierError
+
+__all__ = ["DEFAULT_FACTOR", "ThresholdOutlier", "check_thresholds", "threshold_outliers"]
+
+#: Ratio to the output's median threshold above which a channel is flagged. The task-
+#: calibrated UR5 CUSUM thresholds span 4.7-58.7 (ratios 0.5-6.3 to their median 9.3);
+#: with the excitation among the calibration motions wrist 3's reached 312-492 (26-43x).
+DEFAULT_FACTOR = 10.0
+
+
+@dataclass(frozen=True)
+class ThresholdOutlier:
+    """One channel whose threshold is far above its output's median.
+
+    Attributes:
+        detector: The detector's name (``"cusum"``).
+        channel: The channel's name (``"wrist_3_joint"``, ``"wrist_3_joint/consistency"``).
+        threshold: Its threshold, in the detector's statistic unit.
+        median: The median threshold of the detector's channels of the same output.
+        ratio: ``threshold / median``.
+    """
+
+    detector: str
+    channel: str
+    threshold: float
+    median: float
+    ratio: float
+
+    def describe(self) -> str:
+        """One line: detector, channel, threshold, median and ratio."""
+        return (
+            f"{self.detector} threshold on {self.channel} is {self.threshold:.4g}, "
+            f"{self.ratio:.1f}x the median {self.median:.4g} of its output's channels"
+        )
+
+
+def _output(channel: str) -> str:
+    """The output a channel belongs to: the part after the joint name, ``""`` for the first."""
+    return channel.split("/", 1)[1] if "/" in channel else ""
+
+
+def _thresholds(cal: Calibration) -> dict[str, float]:
+    """Channel name -> threshold of one calibrated detector (``{}`` without one)."""
+    value = getattr(cal.detector, "threshold", None)
+    if value is None:
+        return {}
+    values = np.atleast_1d(np.asarray(value, dtype=float))
+    names = list(cal.joint_names) or [str(k) for k in range(values.size)]
+    if values.size == 1 and len(names) > 1:  # one threshold shared by every channel
+        values = np.full(len(names), values[0])
+    if len(names) != values.size:
+        names = [str(k) for k in range(values.size)]
+    return dict(zip(names, (float(v) for v in values), strict=True))
+
+
+def threshold_outliers(
+    calibration: CalibrationSet | Mapping[str, Calibration],
+    factor: float = DEFAULT_FACTOR,
+) -> tuple[ThresholdOutlier, ...]:
+    """The channels whose threshold exceeds ``factor`` times their output's median.
+
+    Args:
+        calibration: A calibration set, or detector name -> its calibration.
+        factor: The ratio to the median above which a channel is flagged, > 1.
+
+    Returns:
+        The flagged channels, by detector in the set's order and channel order; an
+        output with fewer than three channels has no median to stand against and
+        is not checked.
+
+    Raises:
+        ConfigError: ``factor`` is not a finite number > 1.
+    """
+    from fdi.errors import ConfigError
+
+    if not (
+        isinstance(factor, int | float)
+        and not isinstance(factor, bool)
+        and math.isfinite(factor)
+        and factor > 1
+    ):
+        raise ConfigError(
+            f"must be a finite ratio > 1 to the median threshold, got {factor!r}",
+            key="factor",
+        )
+    detectors = calibration.detectors if isinstance(calibration, CalibrationSet) else calibration
+    out: list[ThresholdOutlier] = []
+    for name, cal in detectors.items():
+        by_output: dict[str, dict[str, float]] = defaultdict(dict)
+        for channel, h in _thresholds(cal).items():
+            by_output[_output(channel)][channel] = h
+        for group in by_output.values():
+            finite = [h for h in group.values() if math.isfinite(h) and h > 0]
+            if len(finite) < 3:
+                continue
+            median = float(np.median(finite))
+            for channel, h in group.items():
+                if math.isfinite(h) and h > factor * median:
+                    out.append(ThresholdOutlier(name, channel, h, median, h / median))
+    return tuple(out)
+
+
+def check_thresholds(
+    calibration: CalibrationSet | Mapping[str, Calibration],
+    factor: float = DEFAULT_FACTOR,
+    *,
+    source: str = "",
+) -> None:
+    """Refuse a calibration with a channel :func:`threshold_outliers` flags.
+
+    Args:
+        calibration: A calibration set, or detector name -> its calibration.
+        factor: The ratio to the median above which a channel is refused, > 1.
+        source: Where the calibration came from (a scenario or file), for the message.
+
+    Raises:
+        ThresholdOutlierError: Names every flagged channel and what would be valid.
+    """
+    found = threshold_outliers(calibration, factor)
+    if not found:
+        return
+    where = f"{source}: " if source else ""
+    lines = "; ".join(o.describe() for o in found)
+    raise ThresholdOutlierError(
+        f"{where}{lines} (at most {factor:g}x is accepted): its fault-free statistic was "
+        "unlike the other joints' (a calibration motion that moves the joint where the "
+        "task does not, one excursion dominating the tail fit, or a noise scale near "
+        "zero); calibrate on motions that cover the task's joint ranges",
+        outliers=found,
+    )

@@ -1,0 +1,82 @@
+"""Per-channel threshold sanity (fdi.monitor.threshold_sanity) on real calibrations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fdi.detect.cusum import CusumConfig
+from fdi.detect.fitting import calibrate
+from fdi.errors import ConfigError, FdiError, ThresholdOutlierError
+from fdi.monitor.threshold_sanity import check_thresholds, threshold_outliers
+
+JOINTS = ("j1", "j2", "j3", "j4", "j5", "j6")
+
+
+def _cusum(series: np.ndarray):
+    """A CUSUM calibrated on ``series`` (n, 6), channels named after JOINTS."""
+    return calibrate(series, CusumConfig(shift=4.0), dt=1e-3, joint_names=JOINTS)
+
+
+def _series(bump: float, seed: int = 0) -> np.ndarray:
+    """20 s of white unit noise on six channels, the sixth with two bumps of ``bump`` σ.
+
+    The bumps (Gaussian, 0.15 s half-width, at 5 and 15 s) stand for a model error that one
+    motion makes on one joint against a small noise scale (the UR5's elbow at a slow
+    velocity reversal, the Stribeck friction the model lacks): its CUSUM climbs far above
+    the reference k = 2 σ while the robust noise scale stays the white noise's.
+    """
+    rng = np.random.default_rng(seed)
+    x = rng.standard_normal((20_000, 6))
+    t = np.arange(20_000) * 1e-3
+    x[:, 5] += bump * np.exp(-((((t % 10.0) - 5.0) / 0.15) ** 2))
+    return x
+
+
+def test_a_bumped_channel_is_flagged_and_refused_with_its_name():
+    cal = _cusum(_series(3.0))
+    h = np.asarray(cal.detector.threshold, dtype=float)
+    ratio = h[5] / np.median(h)
+    assert ratio > 10.0  # the precondition: a ≥ 10x outlier from a real calibration
+    found = threshold_outliers({"cusum": cal})
+    assert [(o.detector, o.channel) for o in found] == [("cusum", "j6")]
+    assert found[0].ratio == pytest.approx(ratio)
+    assert found[0].median == pytest.approx(float(np.median(h)))
+    with pytest.raises(ThresholdOutlierError) as err:
+        check_thresholds({"cusum": cal}, source="ur5-nominal")
+    msg = str(err.value)
+    assert msg.startswith("ur5-nominal: cusum threshold on j6 is ")
+    assert f"{ratio:.1f}x the median" in msg and "at most 10x is accepted" in msg
+    assert isinstance(err.value, FdiError) and isinstance(err.value, ValueError)
+    assert err.value.outliers == found
+
+
+def test_white_channels_pass_and_the_factor_decides():
+    white = _cusum(_series(0.0))
+    assert threshold_outliers({"cusum": white}) == ()
+    check_thresholds({"cusum": white})  # does not raise
+    cal = _cusum(_series(3.0))
+    h = np.asarray(cal.detector.threshold, dtype=float)
+    ratio = h[5] / np.median(h)
+    assert [o.channel for o in threshold_outliers({"cusum": cal}, factor=0.99 * ratio)] == ["j6"]
+    assert threshold_outliers({"cusum": cal}, factor=1.01 * ratio) == ()
+
+
+def test_outputs_are_compared_within_themselves():
+    # a consistency output whose thresholds are all 10x the residual's is not an outlier
+    res = _cusum(_series(0.0))
+    names = JOINTS + tuple(f"{j}/consistency" for j in JOINTS)
+    both = calibrate(
+        np.hstack([_series(0.0, 1), 10.0 * _series(0.0, 2)]),
+        CusumConfig(shift=4.0),
+        dt=1e-3,
+        joint_names=names,
+    )
+    assert threshold_outliers({"cusum": res, "cusum2": both}) == ()
+
+
+@pytest.mark.parametrize("factor", [1.0, 0.5, float("nan"), float("inf"), True])
+def test_a_factor_not_above_one_is_refused(factor):
+    cal = _cusum(_series(0.0))
+    with pytest.raises(ConfigError, match="factor: must be a finite ratio > 1"):
+        threshold_outliers({"cusum": cal}, factor=factor)
