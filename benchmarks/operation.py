@@ -71,6 +71,7 @@ from fdi.campaign.fits import CampaignFits, fit_campaign
 from fdi.campaign.plan import CampaignPlan
 from fdi.campaign.spec import CampaignSpec, NominalSpec
 from fdi.detect.calibration_set import CalibrationSet
+from fdi.monitor.threshold_sanity import threshold_outliers
 
 #: Detection deadline after onset, s.
 DEADLINE = 0.2
@@ -785,6 +786,12 @@ def run(
             "kalman": kalman,
             "normalisation": normalisation,
             "thresholds": thresholds,
+            # channels whose threshold is over 10x their output's median (threshold sanity)
+            "threshold_outliers": [
+                dataclasses.asdict(o) for o in threshold_outliers(got.calibration.detectors)
+            ]
+            if got.calibration is not None
+            else [],
         },
         "families": families,
         "fault_free_pooled": false_alarm_table(unseen, detectors),

@@ -37,7 +37,7 @@ __all__ = ["DEFAULT_FACTOR", "ThresholdOutlier", "check_thresholds", "threshold_
 
 #: Ratio to the output's median threshold above which a channel is flagged. The task-
 #: calibrated UR5 CUSUM thresholds span 4.7-58.7 (ratios 0.5-6.3 to their median 9.3);
-#: with the excitation among the calibration motions wrist 3's reached 312-492 (26-43x).
+#: with the excitation among the calibration motions wrist 3's reached 312-492 (18-43x).
 DEFAULT_FACTOR = 10.0
 
 
