@@ -75,6 +75,7 @@ SATURATION_MAX = 0.01  # share of steps at the effort limit, per joint
 CHATTER_MAX_HZ = 5.0  # sign changes/s at the limit (fdi.analysis.effort's level)
 CONDITION_MAX = 1000.0
 ACTUATOR_MDF_MAX = 3.0  # % of the joint's effort limit
+FALSE_ALARMS_MAX = 1.0  # fault-free false alarms per hour of the primary decision
 #: The shipped scenarios' sensors (datasets/ur5-nominal.toml, panda-nominal.toml).
 SENSORS = {
     "position_noise_std": 2e-5,
@@ -286,6 +287,20 @@ def fault_free_report(checks: Sequence[dict[str, Any]], effort: Sequence[float])
     }
 
 
+def alarm_runs(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The fault-free runs with a false alarm: which detectors, and the decision's joints and times.
+
+    ``joints`` and ``times`` (s into the run) are the primary decision's alarms; ``detectors``
+    counts each detector's own alarms in the run.
+    """
+    out = []
+    for r in rows:
+        counts = {k: v for k, v in r["false_alarms"].items() if v and k != "primary"}
+        if r["fault"] is None and (counts or r["false_alarms"]["primary"]):
+            out.append({"run": r["run"], "detectors": counts, **r["alarms"]})
+    return out
+
+
 def mdf(faults: Any, kind: str, joints: Sequence[str]) -> list[dict[str, Any]]:
     """Per joint, the 95 % MDF of ``kind`` (display units) and its curve."""
     sub = faults[faults["type"] == kind]
@@ -323,6 +338,15 @@ def targets(rep: dict[str, Any]) -> dict[str, Any]:
     if all(m is None for m in rep["mdf_actuator_bias"]):
         over = None  # no fault run (--fault-free-hours): not measured
     out["actuator_mdf_over_3pct_joints"] = over
+    # the primary decision's rate against 1/h: True when its 95 % interval lies at or below
+    # it, False when above, None when the interval holds 1/h (or nothing was run)
+    fa = rep["false_alarms"].get("primary")
+    out["false_alarms_ok"] = None
+    if fa:
+        lo, hi = fa["per_hour_95"]
+        out["false_alarms_ok"] = (
+            True if hi <= FALSE_ALARMS_MAX else False if lo > FALSE_ALARMS_MAX else None
+        )
     # fitting and held-out runs the effort guard flagged (their warnings name them)
     out["identification_runs_flagged"] = sorted(
         {f"{m.group(1)} {m.group(2)}" for w in rep["warnings"] if (m := _FLAGGED.search(w))}
@@ -361,6 +385,7 @@ def run_robot(robot: str, st: Settings, seed: int) -> dict[str, Any]:
         "fault_free": fault_free_report(checks, effort),
         "identification": ident,
         "false_alarms": op.false_alarm_table(rows, detectors),
+        "false_alarm_runs": alarm_runs(rows),
         "detection": op.detection_table(faults),
         "mdf_actuator_bias": mdf(faults, "actuator_bias", bot.joint_names),
         "mdf_sensor_bias": mdf(faults, "sensor_bias", bot.joint_names),
@@ -391,7 +416,7 @@ def run(
     arms = []
     for name in robots:
         print(f"[robots] {name} ...", file=sys.stderr, flush=True)
-        arms.append(run_robot(name, st, seed))
+        arms.append({"commit": commit, **run_robot(name, st, seed)})
         print(f"[robots] {name}: {arms[-1]['wall_s']} s", file=sys.stderr, flush=True)
     return {
         "benchmark": "robots",
@@ -408,6 +433,7 @@ def run(
             "chatter_max_hz": CHATTER_MAX_HZ,
             "condition_number_max": CONDITION_MAX,
             "actuator_bias_mdf_95_max_pct": ACTUATOR_MDF_MAX,
+            "false_alarms_per_hour_max": FALSE_ALARMS_MAX,
         },
         "robots": arms,
         "wall_s": round(time.perf_counter() - t0, 1),
@@ -443,9 +469,10 @@ def markdown(report: dict[str, Any]) -> str:
             else "no fault run."
         ),
         "",
-        "| arm | status (runs) | RMSE (mm) | at the limit, worst joint (%) | chatter (/s) "
-        "| cond. | held-out RMS URDF → identified, per joint | false alarms / h [95 %] |",
-        "|---|---|---|---|---|---|---|---|",
+        "| arm | commit | status (runs) | RMSE (mm) | at the limit, worst joint (%) "
+        "| chatter (/s) | cond. | held-out RMS URDF → identified, per joint "
+        "| false alarms / h [95 %] |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for a in report["robots"]:
         ff, ident = a["fault_free"], a["identification"]
@@ -467,7 +494,8 @@ def markdown(report: dict[str, Any]) -> str:
                 )
             )
         out.append(
-            f"| {a['robot']} | {status} | {ff['rmse_mm_mean']:.3g} | {100 * sat:.3g} "
+            f"| {a['robot']} | {a.get('commit', report['commit'])} | {status} "
+            f"| {ff['rmse_mm_mean']:.3g} | {100 * sat:.3g} "
             f"| {chat:.3g} | {cond} | {held} | {op._rate(a['false_alarms'].get('primary'))} |"
         )
     out += [
@@ -493,10 +521,18 @@ def markdown(report: dict[str, Any]) -> str:
             missed.append(f"identification worse j{_list(t['identification_worse_joints'], 'd')}")
         if t["condition_ok"] is False:
             missed.append("condition number > 1,000")
+        if t.get("false_alarms_ok") is False:
+            missed.append("false alarms > 1/h")
         if t["actuator_mdf_over_3pct_joints"]:  # None: not measured
             missed.append(f"actuator MDF > 3 % j{_list(t['actuator_mdf_over_3pct_joints'], 'd')}")
         for run in t["identification_runs_flagged"]:
             notes.append(f"identification run {run}")
+        if "faults_from" in a:
+            f = a["faults_from"]
+            mode = "quick" if f["quick"] else "full"
+            notes.append(
+                f"MDFs: {mode} mode on {f['commit']}, {f['repeats']} run(s) per size and joint"
+            )
         out.append(
             f"| {a['robot']} | {_mdf(a['mdf_actuator_bias'])} | {_mdf(a['mdf_sensor_bias'])} "
             f"| {'; '.join(missed) or 'none'} | {'; '.join(notes)} |"
@@ -521,11 +557,40 @@ def merge(reports: Sequence[dict[str, Any]]) -> dict[str, Any]:
     for other in reports[1:]:
         if other["settings"] != first["settings"] or other["quick"] != first["quick"]:
             raise SystemExit("--from: the reports were made with different settings")
-    first["robots"] = [a for rep in reports for a in rep["robots"]]
+    first["robots"] = [{"commit": rep["commit"], **a} for rep in reports for a in rep["robots"]]
     first["commit"] = ", ".join(dict.fromkeys(rep["commit"] for rep in reports))
     first["command"] = " + ".join(dict.fromkeys(rep["command"] for rep in reports))
     first["wall_s"] = round(sum(rep["wall_s"] for rep in reports), 1)
     return first
+
+
+def with_faults(report: dict[str, Any], faults: dict[str, Any]) -> dict[str, Any]:
+    """``report`` with the MDFs of ``faults`` for each arm that ran no fault grid.
+
+    An arm takes the entries of the same arm in ``faults`` (another mode, say the quick
+    one's fault grid), and ``faults_from`` states where they come from.
+    """
+    by = {a["robot"]: a for a in faults["robots"]}
+    arms = []
+    for a in report["robots"]:
+        measured = any(m is not None for m in a["mdf_actuator_bias"] + a["mdf_sensor_bias"])
+        other = by.get(a["robot"])
+        if not measured and other is not None:
+            st = faults["settings"]
+            a = {
+                **a,
+                "mdf_actuator_bias": other["mdf_actuator_bias"],
+                "mdf_sensor_bias": other["mdf_sensor_bias"],
+                "faults_from": {
+                    "commit": other.get("commit", faults["commit"]),
+                    "quick": faults["quick"],
+                    "repeats": st["repeats"],
+                    "onset_s": st["onset_s"],
+                    "fault_s": st["fault_s"],
+                },
+            }
+        arms.append(a)
+    return {**report, "robots": arms}
 
 
 # -- main -----------------------------------------------------------------------------------
@@ -548,9 +613,15 @@ def main(argv: Sequence[str] | None = None) -> None:
         "--from", dest="inputs", type=Path, nargs="+", default=None,
         help="render these JSON reports (merged, in order) instead of running",
     )  # fmt: skip
+    parser.add_argument(
+        "--faults-from", type=Path, default=None, metavar="JSON",
+        help="with --from: the MDFs of arms that ran no fault grid, from this report",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     if args.inputs:
         report = merge([json.loads(p.read_text(encoding="utf-8")) for p in args.inputs])
+        if args.faults_from is not None:
+            report = with_faults(report, json.loads(args.faults_from.read_text(encoding="utf-8")))
     else:
         report = run(args.robot or names, args.quick, args.seed, args.fault_free_hours)
         print(json.dumps(report, indent=1))
