@@ -309,3 +309,25 @@ def test_a_campaign_names_a_scenario_or_a_robot(tmp_path: Path) -> None:
 
 if __name__ == "__main__":
     sys.exit(pytest.main([__file__]))
+
+
+def test_derived_thresholds_are_calibrated_below_the_arm_target(tmp_path: Path) -> None:
+    from fdi.campaign.budget import budget_text
+    from fdi.derive import CALIBRATION_TARGET
+
+    derivation = derive_scenario("arm2dof", duration=2.0)
+    scenario = Scenario.from_dict(derivation.table)
+    assert CALIBRATION_TARGET == 0.1 and scenario.diagnosis.false_alarms_per_hour == 0.1
+    text = derived_toml(derivation)
+    assert "false_alarms_per_hour = 0.1\n" in text and "thresholds calibrated for 0.1" in text
+    path = tmp_path / "c.toml"
+    campaign = 'name = "d"\nrobot = "arm2dof"\nduration = 2.0\n[nominal]\nruns = 2\n'
+    path.write_text(campaign)
+    plan = make_plan(load_campaign(path))
+    assert plan.base.diagnosis.false_alarms_per_hour == 0.1
+    # showing <= 0.1/h takes -ln(0.025) / 0.1 = 36.9 h without an alarm (exact 95 % interval)
+    text = budget_text(plan)
+    assert text is not None and "target of 0.1 false alarm(s)/h" in text and "needs 36.9 h" in text
+    # a campaign's [diagnosis] sets its own target over the derived one
+    path.write_text(campaign + "[diagnosis]\nfalse_alarms_per_hour = 1.0\n")
+    assert make_plan(load_campaign(path)).base.diagnosis.false_alarms_per_hour == 1.0

@@ -1,0 +1,117 @@
+"""The per-robot benchmark's scores on hand-made rows and reports (benchmarks/robots.py)."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+_PATH = Path(__file__).resolve().parents[2] / "benchmarks" / "robots.py"
+
+
+@pytest.fixture(scope="module")
+def rb():  # noqa: ANN201
+    spec = importlib.util.spec_from_file_location("robots_benchmark", _PATH)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def _row(run: str, primary: int, fault: Any = None, **others: int) -> dict[str, Any]:
+    joints = ["j1"] * primary
+    return {
+        "run": run,
+        "fault": fault,
+        "false_alarms": {"primary": primary, **others},
+        "alarms": {"joints": joints, "times": [1.5] * primary},
+    }
+
+
+def _arm(name: str, per_hour_95: tuple[float, float], mdf: float | None) -> dict[str, Any]:
+    entry = None if mdf is None else {"mdf_95": mdf, "mdf_95_where": "interpolated"}
+    return {
+        "robot": name,
+        "fault_free": {"saturation_share_max": [0.0], "chatter_hz_max": [0.0]},
+        "identification": {"condition_number": 10.0, "better_than_urdf": [True]},
+        "false_alarms": {
+            "primary": {"per_hour_95": list(per_hour_95), "false_alarms": 5, "hours": 0.5}
+            | {"per_hour": 10.0}
+        },
+        "mdf_actuator_bias": [entry],
+        "mdf_sensor_bias": [entry],
+        "warnings": [],
+    }
+
+
+def test_alarm_runs_lists_fault_free_runs_with_any_detector_alarm(rb) -> None:  # noqa: ANN001
+    rows = [
+        _row("a", 1, cusum=1),
+        _row("b", 0, threshold=1),  # a detector's alarm the decision did not raise
+        _row("c", 0, cusum=0),
+        _row("d", 2, fault={"type": "actuator_bias"}, cusum=2),  # a faulty run: not counted
+    ]
+    out = rb.alarm_runs(rows)
+    assert [r["run"] for r in out] == ["a", "b"]
+    assert out[0] == {"run": "a", "detectors": {"cusum": 1}, "joints": ["j1"], "times": [1.5]}
+    assert out[1]["detectors"] == {"threshold": 1} and out[1]["joints"] == []
+
+
+def test_the_false_alarm_target_is_met_missed_or_not_shown_by_the_interval(rb) -> None:  # noqa: ANN001
+    # 0 alarms in 3.69 h bounds the rate at 0.81/h; 5 in 0.5 h is [3.25, 23.3]/h
+    assert rb.targets(_arm("a", (0.0, 0.812), 1.0))["false_alarms_ok"] is True
+    assert rb.targets(_arm("a", (3.25, 23.3), 1.0))["false_alarms_ok"] is False
+    assert rb.targets(_arm("a", (0.0506, 11.1), 1.0))["false_alarms_ok"] is None
+    report = {
+        "commit": "abc",
+        "command": "python benchmarks/robots.py",
+        "quick": False,
+        "deadline_s": 0.2,
+        "settings": {"nominal_runs": 1, "run_s": 10.0, "calibration_runs": 1, "faults": False},
+        "robots": [
+            {**_arm("a", (3.25, 23.3), 1.0), "fault_free": _ff(), "identification": _ident()}
+        ],
+    }
+    page = rb.markdown(report)
+    assert "false alarms > 1/h" in page
+
+
+def _ff() -> dict[str, Any]:
+    return {
+        "statuses": {"ok": 1},
+        "rmse_mm_mean": 1.0,
+        "saturation_share_max": [0.0],
+        "chatter_hz_max": [0.0],
+    }
+
+
+def _ident() -> dict[str, Any]:
+    return {
+        "condition_number": 10.0,
+        "holdout_rms_urdf": [1.0],
+        "holdout_rms_identified": [0.5],
+        "better_than_urdf": [True],
+    }
+
+
+def test_with_faults_fills_only_the_arms_without_a_fault_grid(rb) -> None:  # noqa: ANN001
+    settings = {"repeats": 1, "onset_s": 1.5, "fault_s": 1.0}
+    quick = {
+        "commit": "q1",
+        "quick": True,
+        "settings": settings,
+        "robots": [_arm("a", (0, 1), 0.3), _arm("b", (0, 1), 0.9)],
+    }
+    report = {"robots": [_arm("a", (0, 1), None), _arm("b", (0, 1), 2.0), _arm("c", (0, 1), None)]}
+    out = rb.with_faults(report, quick)
+    a, b, c = out["robots"]
+    assert a["mdf_actuator_bias"][0]["mdf_95"] == 0.3 and a["faults_from"]["commit"] == "q1"
+    assert a["faults_from"]["quick"] is True
+    # an arm with its own fault grid keeps it; one the other report lacks stays unmeasured
+    assert b["mdf_actuator_bias"][0]["mdf_95"] == 2.0 and "faults_from" not in b
+    assert c["mdf_actuator_bias"] == [None] and "faults_from" not in c
+    assert report["robots"][0]["mdf_actuator_bias"] == [None]  # the input is left as it is
