@@ -537,8 +537,34 @@ def markdown(report: dict[str, Any]) -> str:
             f"| {a['robot']} | {_mdf(a['mdf_actuator_bias'])} | {_mdf(a['mdf_sensor_bias'])} "
             f"| {'; '.join(missed) or 'none'} | {'; '.join(notes)} |"
         )
+    out += _alarm_table(report)
     out.append("")
     return "\n".join(out)
+
+
+def _alarm_table(report: dict[str, Any]) -> list[str]:
+    """Per arm, each detector's false alarms and where the primary decision's were."""
+    arms = [a for a in report["robots"] if "false_alarm_runs" in a]
+    if not arms:
+        return []
+    names = list(dict.fromkeys(k for a in arms for k in a["false_alarms"] if k != "primary"))
+    out = [
+        "",
+        "False alarms per detector on the fault-free runs (count in the hours the row rests "
+        "on) and the primary decision's alarms, joint @ s into the run:",
+        "",
+        "| arm | " + " | ".join(names) + " | primary alarms |",
+        "|---|" + "---|" * len(names) + "---|",
+    ]
+    for a in arms:
+        where = [
+            f"{j} @ {t:g}"
+            for r in a["false_alarm_runs"]
+            for j, t in zip(r["joints"], r["times"], strict=True)
+        ]
+        counts = [op._rate(a["false_alarms"].get(k)) for k in names]
+        out.append(f"| {a['robot']} | " + " | ".join(counts) + f" | {', '.join(where) or '—'} |")
+    return out
 
 
 def write_page(page: Path, report: dict[str, Any]) -> None:
