@@ -523,6 +523,8 @@ def markdown(report: dict[str, Any]) -> str:
             missed.append("condition number > 1,000")
         if t.get("false_alarms_ok") is False:
             missed.append("false alarms > 1/h")
+        elif "false_alarms_ok" in t and t["false_alarms_ok"] is None:
+            notes.append("≤ 1/h neither shown nor refuted (the interval holds 1/h)")
         if t["actuator_mdf_over_3pct_joints"]:  # None: not measured
             missed.append(f"actuator MDF > 3 % j{_list(t['actuator_mdf_over_3pct_joints'], 'd')}")
         for run in t["identification_runs_flagged"]:

@@ -78,11 +78,15 @@ def test_the_false_alarm_target_is_met_missed_or_not_shown_by_the_interval(rb) -
     }
     page = rb.markdown(report)
     assert "false alarms > 1/h" in page and "primary alarms" not in page
+    assert "neither shown nor refuted" not in page
     arm = report["robots"][0]
     arm["false_alarms"]["cusum"] = arm["false_alarms"]["primary"]
     arm["false_alarm_runs"] = [{"run": "r", "detectors": {"cusum": 5}, "joints": ["j1", "j2"]}]
     arm["false_alarm_runs"][0]["times"] = [1.5, 6.25]
     assert "| a | 10 [3.25, 23.3] (5 in 0.5 h) | j1 @ 1.5, j2 @ 6.25 |" in rb.markdown(report)
+    arm["false_alarms"]["primary"] = {**arm["false_alarms"]["primary"], "per_hour_95": [0.05, 11]}
+    page = rb.markdown(report)
+    assert "false alarms > 1/h" not in page and "neither shown nor refuted" in page
 
 
 def _ff() -> dict[str, Any]:
