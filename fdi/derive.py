@@ -115,7 +115,7 @@ ROBUST_DIAGNOSIS: dict[str, dict[str, bool]] = {
 #: ``β`` 22 % low puts the rate at ``10^(0.22 · 3.7) ≈ 6.5`` times the target. Aimed at
 #: 1/h, the derived Kinova Jaco2 raised 10/h [3.2, 23] in 0.5 h and the UR3 14/h [7.7, 23]
 #: in 1 h (``benchmarks/robots.py --fault-free-hours``); aimed at 0.1/h, the Kinova 2/h
-#: [0.05, 11] in 0.5 h (``docs/robots.md``).
+#: [0.24, 7.2] and the UR3 6/h [2.2, 13] in 1 h (``docs/robots.md``).
 CALIBRATION_TARGET = 0.1
 #: Sample period of the checked plans, s (the run plans on its own dt; the margins cover it).
 _SEARCH_DT = 0.01
