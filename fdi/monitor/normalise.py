@@ -7,8 +7,7 @@ threshold fitted on one motion is too tight on a faster or jerkier one. With
 residual divided by its expected spread along the current motion, relative to
 the spread at rest::
 
-    s_j(t) = sqrt(1 + (c_v,j |v_f,j|)² + (c_a,j |a_f,j|)² + c_r,j² w(v_f,j))   r_j <- r_j / s_j(t)
-    w(v) = sech²(v / v_r) = 1 - tanh²(v / v_r)
+    s_j(t) = sqrt(1 + (c_v,j |v_f,j|)² + (c_a,j |a_f,j|)²)          r_j <- r_j / s_j(t)
 
 with ``v_f`` the measured velocity and ``a_f`` its difference quotient, each
 filtered as the momentum observer filters its input (``x_f,k = x_f,k-1 + K dt
@@ -16,23 +15,13 @@ filtered as the momentum observer filters its input (``x_f,k = x_f,k-1 + K dt
 as the residual. The residual keeps its unit (N·m) and its value at rest; the
 thresholds are calibrated on the normalised residual as on the raw one.
 
-The reversal term ``c_r² w(v_f)`` (off unless ``reversal_velocity`` is given) is the
-friction model's uncertainty where the joint's velocity is near zero: the
-identified friction ``F_v v + F_c tanh(v / v_s)`` is a smooth sign change, while a
-real joint's friction through a reversal (Stribeck and stiction, the Coulomb
-level's load dependence, the sign change's width) is not in that family, and the
-adapted Coulomb and offset terms cannot follow it there (their regressors are
-nearly collinear at low speed). ``w`` is 1 at rest and falls to 0.07 at
-``|v| = 2 v_r``; with ``v_r`` the Coulomb width, it covers the band where
-``tanh(v / v_s)`` turns.
+The coefficients ``c_v`` (s/rad) and ``c_a`` (s²/rad) are fitted on fault-free
+runs across a set of trajectories (:func:`fit_normalisation`): the expected
+squared residual is ``σ0² s²``, linear in ``(1, v_f², a_f²)``, so a non-negative
+least-squares fit of ``r²`` on those columns gives ``σ0²``, ``σ0² c_v²`` and
+``σ0² c_a²``.
 
-The coefficients ``c_v`` (s/rad), ``c_a`` (s²/rad) and ``c_r`` (dimensionless) are
-fitted on fault-free runs across a set of trajectories (:func:`fit_normalisation`):
-the expected squared residual is ``σ0² s²``, linear in ``(1, v_f², a_f², w(v_f))``,
-so a non-negative least-squares fit of ``r²`` on those columns gives ``σ0²``,
-``σ0² c_v²``, ``σ0² c_a²`` and ``σ0² c_r²``.
-
-Given none of ``velocity``, ``acceleration`` and ``reversal``, a ``"motion"`` normalisation is
+Given neither ``velocity`` nor ``acceleration``, a ``"motion"`` normalisation is
 fitted by :func:`fdi.fit` on fault-free runs of the scenario's training motions
 (``[diagnosis.training]``, :mod:`fdi.sim.training`; :attr:`NormalisationSpec.to_fit`).
 """
@@ -42,11 +31,10 @@ from __future__ import annotations
 import enum
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from fdi._config import OMIT_DEFAULT
 from fdi._fields import validated
 from fdi.errors import ConfigError
 
@@ -76,20 +64,13 @@ class NormalisationSpec:
             a :class:`NormalisationKind` or its value.
         velocity: ``c_v`` per joint, s/rad (one value: every joint), >= 0.
         acceleration: ``c_a`` per joint, s²/rad (one value: every joint), >= 0.
-        reversal: ``c_r`` per joint, dimensionless (one value: every joint), >= 0: the
-            residual's spread at rest relative to ``σ0`` is ``sqrt(1 + c_r²)``. Only with
-            ``reversal_velocity`` > 0.
-        reversal_velocity: Width ``v_r`` of the reversal term ``sech²(v / v_r)``, rad/s,
-            >= 0; 0 (the default): no reversal term. With ``"motion"`` and none of the
-            three lists given, every coefficient (``c_r`` with ``v_r`` > 0) is fitted by
-            :func:`fdi.fit` on the training motions (:attr:`to_fit`).
+            With ``"motion"`` and neither list given, both are fitted by :func:`fdi.fit`
+            on the training motions (:attr:`to_fit`).
     """
 
     kind: NormalisationKind = NormalisationKind.NONE
     velocity: tuple[float, ...] = ()
     acceleration: tuple[float, ...] = ()
-    reversal: tuple[float, ...] = field(default=(), metadata={OMIT_DEFAULT: True})
-    reversal_velocity: float = field(default=0.0, metadata={OMIT_DEFAULT: True})
 
     def __post_init__(self) -> None:
         try:
@@ -99,7 +80,7 @@ class NormalisationSpec:
             raise ConfigError(
                 f"unknown normalisation {self.kind!r}; valid: {valid}", key="kind"
             ) from e
-        for name in ("velocity", "acceleration", "reversal"):
+        for name in ("velocity", "acceleration"):
             raw = getattr(self, name)
             values = (raw,) if isinstance(raw, int | float) else tuple(raw)
             for i, c in enumerate(values):
@@ -108,27 +89,6 @@ class NormalisationSpec:
                 if not (math.isfinite(c) and c >= 0):
                     raise ConfigError(f"must be a finite number >= 0, got {c}", key=f"{name}[{i}]")
             object.__setattr__(self, name, tuple(float(c) for c in values))
-        v_r = self.reversal_velocity
-        if isinstance(v_r, bool) or not (
-            isinstance(v_r, int | float) and math.isfinite(v_r) and v_r >= 0
-        ):
-            raise ConfigError(
-                f"must be a finite number >= 0 rad/s (0: no reversal term), got {v_r!r}",
-                key="reversal_velocity",
-            )
-        object.__setattr__(self, "reversal_velocity", float(v_r))
-        if self.reversal and v_r == 0:
-            raise ConfigError(
-                f"reversal coefficients {list(self.reversal)} need reversal_velocity > 0 "
-                "rad/s (the width of sech²(v / v_r))",
-                key="reversal",
-            )
-        if v_r > 0 and not self.reversal and (self.velocity or self.acceleration):
-            raise ConfigError(
-                "a reversal term needs its coefficients beside velocity and acceleration, or "
-                "leave all three out and fdi.fit fits them on the training motions",
-                key="reversal",
-            )
 
     @property
     def active(self) -> bool:
@@ -138,9 +98,7 @@ class NormalisationSpec:
     @property
     def to_fit(self) -> bool:
         """A ``"motion"`` normalisation without coefficients: :func:`fdi.fit` fits them."""
-        return self.kind is NormalisationKind.MOTION and not (
-            self.velocity or self.acceleration or self.reversal
-        )
+        return self.kind is NormalisationKind.MOTION and not (self.velocity or self.acceleration)
 
     def coefficients(self, nv: int) -> tuple[np.ndarray, np.ndarray]:
         """``(c_v, c_a)`` per joint, ``(nv,)`` each.
@@ -157,19 +115,6 @@ class NormalisationSpec:
                 )
             out.append(np.broadcast_to(np.array(values or (0.0,)), (nv,)).astype(float))
         return out[0], out[1]
-
-    def reversal_coefficients(self, nv: int) -> np.ndarray:
-        """``c_r`` per joint ``(nv,)`` (zeros without a reversal term).
-
-        Raises:
-            ConfigError: If ``reversal`` has neither one value nor one per joint.
-        """
-        if len(self.reversal) not in (0, 1, nv):
-            raise ConfigError(
-                f"needs one value or one per joint ({nv}), got {len(self.reversal)}",
-                key="reversal",
-            )
-        return np.broadcast_to(np.array(self.reversal or (0.0,)), (nv,)).astype(float)
 
 
 class MotionScale:
@@ -192,13 +137,8 @@ class MotionScale:
                 key="diagnosis.normalisation.velocity",
             )
         c_v, c_a = spec.coefficients(nv)
-        c_r = spec.reversal_coefficients(nv)
         self._cv2 = np.broadcast_to(c_v**2, (batch, nv)).copy()
         self._ca2 = np.broadcast_to(c_a**2, (batch, nv)).copy()
-        # the reversal term, when there is one: c_r² and 1 / v_r
-        self._cr2 = np.broadcast_to(c_r**2, (batch, nv)).copy() if c_r.any() else None
-        self._inv_vr = 1.0 / spec.reversal_velocity if self._cr2 is not None else 0.0
-        self._w = np.zeros((batch, nv)) if self._cr2 is not None else None
         self._inv_dt, self._kdt = 1.0 / dt, kdt
         self._v_f = np.zeros((batch, nv))
         self._a_f = np.zeros((batch, nv))
@@ -216,13 +156,8 @@ class MotionScale:
         # x_f,k = x_f,k-1 + K dt (x_k - x_f,k-1)
         self._v_f += self._kdt * (v_h - self._v_f)
         self._a_f += self._kdt * (a - self._a_f)
-        # s = sqrt(1 + c_v² v_f² + c_a² a_f² [+ c_r² sech²(v_f / v_r)])
-        s2 = 1.0 + self._cv2 * self._v_f**2 + self._ca2 * self._a_f**2
-        if self._cr2 is not None and self._w is not None:
-            # w = sech²(v_f / v_r) = 1 - tanh²(v_f / v_r)
-            np.tanh(self._v_f * self._inv_vr, out=self._w)
-            s2 += self._cr2 * (1.0 - self._w * self._w)
-        np.sqrt(s2, out=self.scale)
+        # s = sqrt(1 + c_v² v_f² + c_a² a_f²)
+        np.sqrt(1.0 + self._cv2 * self._v_f**2 + self._ca2 * self._a_f**2, out=self.scale)
         return self.scale
 
 
@@ -255,9 +190,8 @@ def fit_normalisation(
     dt: float,
     kdt: float,
     skip: int = 0,
-    reversal_velocity: float = 0.0,
 ) -> NormalisationSpec:
-    """Fit ``c_v``, ``c_a`` (and ``c_r``) per joint on fault-free series of several trajectories.
+    """Fit ``c_v`` and ``c_a`` per joint on fault-free series of several trajectories.
 
     Args:
         residuals: Per trajectory (or run), the momentum residual ``(n, nv)``, N·m.
@@ -265,10 +199,9 @@ def fit_normalisation(
         dt: Control period, s.
         kdt: The momentum observer's ``K dt``.
         skip: Leading samples of each run left out (the observers' warm-up).
-        reversal_velocity: ``v_r`` of the reversal term, rad/s; 0: none fitted.
 
     Returns:
-        A ``"motion"`` normalisation with the fitted coefficients (and ``v_r``).
+        A ``"motion"`` normalisation with the fitted coefficients.
 
     Raises:
         ConfigError: If the lists differ in length or shape, or hold no samples.
@@ -300,30 +233,18 @@ def fit_normalisation(
         a = np.diff(v, axis=0, prepend=v[:1]) / dt
         af = lfilter([kdt], [1.0, kdt - 1.0], a, axis=0)
         keep = slice(skip, None)
-        col = [vf[keep] ** 2, af[keep] ** 2]
-        if reversal_velocity > 0:
-            # w = sech²(v_f / v_r)
-            col.append(1.0 - np.tanh(vf[keep] / reversal_velocity) ** 2)
-        cols.append(col)
+        cols.append([vf[keep] ** 2, af[keep] ** 2])
         r2.append(r[keep] ** 2)
-    nv, m = r2[0].shape[1], len(cols[0])
-    c = np.zeros((m, nv))  # c_v, c_a (, c_r) per joint
+    nv = r2[0].shape[1]
+    c_v, c_a = np.zeros(nv), np.zeros(nv)
     for j in range(nv):
         y = np.concatenate([x[:, j] for x in r2])
         ok = np.isfinite(y)
         x = np.column_stack(
-            [np.ones(y.size)] + [np.concatenate([cl[i][:, j] for cl in cols]) for i in range(m)]
+            [np.ones(y.size)] + [np.concatenate([c[i][:, j] for c in cols]) for i in range(2)]
         )
         coef, _ = nnls(x[ok], y[ok])
         s0 = coef[0]
         if s0 > 0:
-            c[:, j] = np.sqrt(coef[1:] / s0)
-    if reversal_velocity > 0:
-        return NormalisationSpec(
-            NormalisationKind.MOTION,
-            tuple(c[0].tolist()),
-            tuple(c[1].tolist()),
-            tuple(c[2].tolist()),
-            float(reversal_velocity),
-        )
-    return NormalisationSpec(NormalisationKind.MOTION, tuple(c[0].tolist()), tuple(c[1].tolist()))
+            c_v[j], c_a[j] = math.sqrt(coef[1] / s0), math.sqrt(coef[2] / s0)
+    return NormalisationSpec(NormalisationKind.MOTION, tuple(c_v.tolist()), tuple(c_a.tolist()))

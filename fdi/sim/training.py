@@ -161,7 +161,7 @@ def training_outputs(
 def fit_motion_normalisation(
     spec: DiagnosisSpec, runs: list[TrainingRuns], dt: float
 ) -> NormalisationSpec:
-    """``c_v``, ``c_a`` (``c_r``) fitted on every training run's residual and measured velocity."""
+    """``c_v``, ``c_a`` fitted on every training run's residual and measured velocity."""
     residuals, velocities = [], []
     for tr in runs:
         r, v = tr.series["residual"], tr.series["v_meas"]
@@ -174,7 +174,6 @@ def fit_motion_normalisation(
         dt=dt,
         kdt=spec.momentum_gain * dt,
         skip=warmup_steps(spec, dt),
-        reversal_velocity=spec.normalisation.reversal_velocity,
     )
 
 
