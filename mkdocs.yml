@@ -32,6 +32,8 @@ nav:
       - Guard rails against saturation and chatter: guard-rails.md
       - "Scoring: seeds, deadline, MDF, blind time": scoring.md
       - "The diagnosis in operation: unseen motions": operation.md
+      - "Operation on the UR5: the elbow and wrist 3": operation-ur5.md
+      - "Alarms after velocity reversals": operation-reversals.md
       - "What limits detection within 200 ms": detection-limits.md
       - Campaigns and datasets: campaigns.md
       - ROS 2 and Foxglove: ros2.md
@@ -47,6 +49,7 @@ nav:
       - "Plugins: detectors, observers, fault kinds": plugins.md
       - API: api.md
   - Results: results.md
+  - Speed: speed.md
 
 theme:
   name: mkdocs
