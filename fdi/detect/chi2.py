@@ -21,59 +21,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from fdi._fields import ALLOW_INF, validated
 from fdi.detect.base import BatchDetector
+from fdi.detect.protocol import NativeDetector
 from fdi.detect.noise import NoiseModel
 from fdi.errors import ConfigError
 
-__all__ = ["Chi2Config", "Chi2Detector"]
-
-
-@validated
-@dataclass(frozen=True)
-class Chi2Config:
-    """χ²-test settings.
-
-    Attributes:
-        false_alarm_probability: Per-sample false-alarm probability ``p`` under
-            the χ² hypothesis, in (0, 1).
-        dof: Degrees of freedom ``m`` of each NIS sample (innovation dimension), >= 1.
-        window: Samples ``W`` summed, >= 1.
-        threshold: Explicit threshold on the windowed NIS, > 0, replacing the one
-            from ``false_alarm_probability`` (set by an empirical calibration).
-    """
-
-    kind: ClassVar[str] = "chi2"
-
-    false_alarm_probability: float = 1e-6
-    dof: int = 1
-    window: int = 1
-    threshold: float | None = field(default=None, metadata=ALLOW_INF)
-
-    def __post_init__(self) -> None:
-        p = self.false_alarm_probability
-        if not 0.0 < p < 1.0:
-            raise ConfigError(f"must be in (0, 1), got {p}", key="false_alarm_probability")
-        if self.dof < 1:
-            raise ConfigError(f"must be >= 1, got {self.dof}", key="dof")
-        if self.window < 1:
-            raise ConfigError(f"must be >= 1 sample, got {self.window}", key="window")
-        if self.threshold is not None and (math.isnan(self.threshold) or self.threshold <= 0):
-            raise ConfigError(f"must be > 0, got {self.threshold}", key="threshold")
-
-    @property
-    def h(self) -> float:
-        """Threshold in use: ``threshold`` or ``chi2.isf(p, dof · window)``."""
-        if self.threshold is not None:
-            return self.threshold
-        from scipy import stats
-
-        return float(stats.chi2.isf(self.false_alarm_probability, self.dof * self.window))
+__all__ = ["Chi2", "Chi2Config", "Chi2Detector"]
 
 
 class Chi2Detector(BatchDetector):
@@ -90,14 +49,14 @@ class Chi2Detector(BatchDetector):
 
     def __init__(
         self,
-        config: Chi2Config | None = None,
+        config: Chi2 | None = None,
         *,
         noise: NoiseModel | None = None,
         dt: float = 1e-3,
         name: str | None = None,
     ) -> None:
         super().__init__(noise=noise, dt=dt, name=name)
-        self.config = config if config is not None else Chi2Config()
+        self.config = config if config is not None else Chi2()
         self._h = self.config.h
 
     @property
@@ -165,3 +124,59 @@ class Chi2Detector(BatchDetector):
         self._stat[...] = stat[-1]
         self.time = float(t[-1])
         return stat > self._h, stat
+
+
+@validated
+@dataclass(eq=False)
+class Chi2(NativeDetector):
+    """χ²-test settings.
+
+    Attributes:
+        false_alarm_probability: Per-sample false-alarm probability ``p`` under
+            the χ² hypothesis, in (0, 1).
+        dof: Degrees of freedom ``m`` of each NIS sample (innovation dimension), >= 1.
+        window: Samples ``W`` summed, >= 1.
+        threshold: Explicit threshold on the windowed NIS, > 0, replacing the one
+            from ``false_alarm_probability`` (set by an empirical calibration).
+    """
+
+    name: ClassVar[str] = "chi2"
+    watches: ClassVar[tuple[str, ...]] = ("nis",)
+    statistic_name: ClassVar[str] = "windowed NIS"
+    unit: ClassVar[str] = "1"
+    description: ClassVar[str] = "windowed chi-squared test on the Kalman filter's NIS"
+    engine: ClassVar[type[BatchDetector]] = Chi2Detector
+
+    false_alarm_probability: float = 1e-6
+    dof: int = 1
+    window: int = 1
+    threshold: float | None = field(default=None, metadata=ALLOW_INF)
+
+    @classmethod
+    def defaults(cls, ctx: Any) -> dict[str, Any]:
+        """Its parameters in a diagnosis: ``nv`` degrees of freedom per sample, the diagnosis's ``chi2_window`` samples."""
+        return {"dof": ctx.nv, "window": ctx.window}
+
+    def __post_init__(self) -> None:
+        p = self.false_alarm_probability
+        if not 0.0 < p < 1.0:
+            raise ConfigError(f"must be in (0, 1), got {p}", key="false_alarm_probability")
+        if self.dof < 1:
+            raise ConfigError(f"must be >= 1, got {self.dof}", key="dof")
+        if self.window < 1:
+            raise ConfigError(f"must be >= 1 sample, got {self.window}", key="window")
+        if self.threshold is not None and (math.isnan(self.threshold) or self.threshold <= 0):
+            raise ConfigError(f"must be > 0, got {self.threshold}", key="threshold")
+
+    @property
+    def h(self) -> float:
+        """Threshold in use: ``threshold`` or ``chi2.isf(p, dof · window)``."""
+        if self.threshold is not None:
+            return self.threshold
+        from scipy import stats
+
+        return float(stats.chi2.isf(self.false_alarm_probability, self.dof * self.window))
+
+
+#: The name of its settings in earlier releases.
+Chi2Config = Chi2

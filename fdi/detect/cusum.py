@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,48 +25,16 @@ from numpy.typing import NDArray
 from fdi._fields import ALLOW_INF, validated
 from fdi.detect._levels import Levels, check_levels, levels
 from fdi.detect.base import BatchDetector
+from fdi.detect.protocol import NativeDetector
 from fdi.detect.noise import NoiseModel
 from fdi.errors import ConfigError
 
-__all__ = ["CusumConfig", "CusumDetector"]
+__all__ = ["Cusum", "CusumConfig", "CusumDetector"]
 
 # Offline passes over at most this many channels, each at least this many times
 # longer than the channel count, run as scalar loops.
 _SCALAR_LOOP_CHANNELS = 64
 _SCALAR_LOOP_FACTOR = 64
-
-
-@validated
-@dataclass(frozen=True)
-class CusumConfig:
-    """CUSUM settings, in standard deviations of the normalised residual.
-
-    Attributes:
-        shift: Size ``δ`` of the mean shift the test is tuned for, > 0.
-        drift: Reference value ``k``, >= 0; ``None`` means ``δ / 2`` (optimal for ``δ``).
-        threshold: Decision threshold ``h``, > 0; one value for every channel or one per channel
-            (a calibration fits one per channel).
-        reset: Restart both sums from 0 after an alarm.
-    """
-
-    kind: ClassVar[str] = "cusum"
-
-    shift: float = 1.0
-    drift: float | None = None
-    threshold: Levels = field(default=5.0, metadata=ALLOW_INF)
-    reset: bool = True
-
-    def __post_init__(self) -> None:
-        if math.isnan(self.shift) or self.shift <= 0:
-            raise ConfigError(f"must be > 0 standard deviations, got {self.shift}", key="shift")
-        if self.drift is not None and not self.drift >= 0:
-            raise ConfigError(f"must be >= 0 standard deviations, got {self.drift}", key="drift")
-        check_levels(self.threshold)
-
-    @property
-    def k(self) -> float:
-        """The reference value in use, ``drift`` or ``shift / 2``."""
-        return self.shift / 2.0 if self.drift is None else self.drift
 
 
 class CusumDetector(BatchDetector):
@@ -87,7 +55,7 @@ class CusumDetector(BatchDetector):
 
     def __init__(
         self,
-        config: CusumConfig | None = None,
+        config: Cusum | None = None,
         *,
         noise: NoiseModel | None = None,
         dt: float = 1e-3,
@@ -95,7 +63,7 @@ class CusumDetector(BatchDetector):
     ) -> None:
         super().__init__(noise=noise, dt=dt, name=name)
         self._h = np.zeros(0)
-        self.config = config if config is not None else CusumConfig()
+        self.config = config if config is not None else Cusum()
         self.upper = np.zeros((0, 0))
         self.lower = np.zeros((0, 0))
 
@@ -186,3 +154,50 @@ class CusumDetector(BatchDetector):
         self._stat[...] = stat[-1]
         self.time = float(t[-1])
         return stat > self._h, stat
+
+
+@validated
+@dataclass(eq=False)
+class Cusum(NativeDetector):
+    """CUSUM settings, in standard deviations of the normalised residual.
+
+    Attributes:
+        shift: Size ``δ`` of the mean shift the test is tuned for, > 0.
+        drift: Reference value ``k``, >= 0; ``None`` means ``δ / 2`` (optimal for ``δ``).
+        threshold: Decision threshold ``h``, > 0; one value for every channel or one per channel
+            (a calibration fits one per channel).
+        reset: Restart both sums from 0 after an alarm.
+    """
+
+    name: ClassVar[str] = "cusum"
+    watches: ClassVar[tuple[str, ...]] = ("residual", "consistency")
+    statistic_name: ClassVar[str] = "CUSUM g"
+    unit: ClassVar[str] = "σ"
+    description: ClassVar[str] = "two-sided CUSUM for a mean shift of the normalised residual"
+    engine: ClassVar[type[BatchDetector]] = CusumDetector
+
+    shift: float = 1.0
+    drift: float | None = None
+    threshold: Levels = field(default=5.0, metadata=ALLOW_INF)
+    reset: bool = True
+
+    @classmethod
+    def defaults(cls, ctx: Any) -> dict[str, Any]:
+        """Its parameters in a diagnosis: a shift of 4 standard deviations."""
+        return {"shift": 4.0}
+
+    def __post_init__(self) -> None:
+        if math.isnan(self.shift) or self.shift <= 0:
+            raise ConfigError(f"must be > 0 standard deviations, got {self.shift}", key="shift")
+        if self.drift is not None and not self.drift >= 0:
+            raise ConfigError(f"must be >= 0 standard deviations, got {self.drift}", key="drift")
+        check_levels(self.threshold)
+
+    @property
+    def k(self) -> float:
+        """The reference value in use, ``drift`` or ``shift / 2``."""
+        return self.shift / 2.0 if self.drift is None else self.drift
+
+
+#: The name of its settings in earlier releases.
+CusumConfig = Cusum

@@ -14,15 +14,16 @@ settings of a class of the detector protocol (:class:`fdi.Detector`) are its
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, TypeAlias
 
 from fdi._config import from_dict, to_dict
-from fdi.detect.chi2 import Chi2Config
-from fdi.detect.cusum import CusumConfig
-from fdi.detect.glr import GlrConfig
+from fdi.detect.chi2 import Chi2
+from fdi.detect.cusum import Cusum
+from fdi.detect.glr import Glr
 from fdi.detect.protocol import Detector, make_instance
 from fdi.detect.registry import DETECTORS, entry_for_config, make_detector
-from fdi.detect.threshold import ThresholdConfig
+from fdi.detect.threshold import Threshold
 from fdi.errors import ConfigError
 
 __all__ = [
@@ -32,9 +33,9 @@ __all__ = [
     "make_detector",
 ]
 
-#: A shipped detector's configuration (a registered entry's is any dataclass, or a
-#: protocol detector, :class:`fdi.Detector`).
-DetectorConfig: TypeAlias = ThresholdConfig | CusumConfig | GlrConfig | Chi2Config
+#: A shipped detector (a registered entry's configuration is any protocol detector,
+#: :class:`fdi.Detector`, or a dataclass).
+DetectorConfig: TypeAlias = Threshold | Cusum | Glr | Chi2
 
 
 def detector_config_from_dict(data: dict[str, Any], *, key: str = "", source: str = "") -> Any:
@@ -52,22 +53,22 @@ def detector_config_from_dict(data: dict[str, Any], *, key: str = "", source: st
         )
     entry = DETECTORS.get(data["kind"], key=prefix + "kind", source=source)
     rest = {k: v for k, v in data.items() if k != "kind"}
-    if issubclass(entry.config, Detector):
-        try:
-            return make_instance(entry.config, rest, key=key)
-        except ConfigError as e:
-            raise ConfigError(e.detail, key=e.key, source=source) from e
-    return from_dict(entry.config, rest, key=key, source=source)
+    if dataclasses.is_dataclass(entry.config):  # the shipped ones: typed fields
+        return from_dict(entry.config, rest, key=key, source=source)
+    try:
+        return make_instance(entry.config, rest, key=key)
+    except ConfigError as e:
+        raise ConfigError(e.detail, key=e.key, source=source) from e
 
 
 def detector_config_to_dict(config: Any) -> dict[str, Any]:
     """The configuration as a plain table with its ``kind`` first (``None`` entries left out).
 
-    A protocol detector's table holds the parameters that differ from the defaults
-    of its class.
+    The table of a shipped detector (a dataclass) holds its fields; that of
+    another protocol detector the parameters that differ from its class's defaults.
     """
     out: dict[str, Any] = {"kind": entry_for_config(config).kind}
-    if isinstance(config, Detector):
+    if isinstance(config, Detector) and not dataclasses.is_dataclass(config):
         defaults = type(config)().get_params()
         out.update({k: v for k, v in config.get_params().items() if v != defaults.get(k)})
         return out

@@ -63,12 +63,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fdi.detect.arl import ArlMethod, cusum_arl, cusum_threshold_for_arl
-from fdi.detect.chi2 import Chi2Config
-from fdi.detect.cusum import CusumConfig
+from fdi.detect.chi2 import Chi2
+from fdi.detect.cusum import Cusum
 from fdi.detect.events import alarm_onsets
 from fdi.detect.factory import DetectorConfig
 from fdi.detect.noise import NoiseModel, as_series
-from fdi.detect.protocol import Detector
+from fdi.detect.protocol import Detector, NativeDetector
 from fdi.detect.protocol_fit import fit_protocol
 from fdi.detect.record import (
     Calibration,
@@ -78,7 +78,7 @@ from fdi.detect.record import (
 )
 from fdi.detect.registry import entry_for_config, make_detector
 from fdi.detect.tail import ChannelFit, fit_channel
-from fdi.detect.threshold import ThresholdConfig
+from fdi.detect.threshold import Threshold
 from fdi.errors import ConfigError, ShortDataError
 
 if TYPE_CHECKING:
@@ -123,8 +123,8 @@ def calibrate(
         ConfigError: If ``method = theory`` for a detector without theory (GLR).
         ValueError: If the series is too short or flat to fit the noise or the tail.
     """
-    if isinstance(detector, Detector):  # the protocol: its own fit
-        return fit_protocol(
+    if isinstance(detector, Detector) and not isinstance(detector, NativeDetector):
+        return fit_protocol(  # a plugin's own fit
             residuals,
             detector,
             dt=dt,
@@ -135,20 +135,63 @@ def calibrate(
             quantum=quantum,
             sensors=sensors,
         )
-    from scipy import stats
-
     target = target if target is not None else CalibrationTarget()
     if not dt > 0:
         raise ValueError(f"dt must be > 0 s, got {dt}")
     x = as_series(residuals, name="residuals")
-    n, batch, nv = x.shape
+    nv = x.shape[2]
     if joint_names and len(joint_names) != nv:
         raise ValueError(f"joint_names must name {nv} channels, got {len(joint_names)}")
-    kind = entry_for_config(detector).kind
-    if isinstance(detector, Chi2Config):
+    if isinstance(detector, Chi2):
         noise = NoiseModel.fit_nis(x, detector.dof, robust=target.robust)
     else:
         noise = NoiseModel.fit(x, robust=target.robust, quantum=quantum)
+    config, used, rate, record = _fit_threshold(x, detector, noise, dt, target, source)
+    return Calibration(
+        detector=config,
+        noise=noise,
+        method=used,
+        false_alarms_per_hour=float(rate),
+        target=target,
+        data=record,
+        robot=robot,
+        joint_names=tuple(joint_names),
+        sensors=sensors,
+    )
+
+
+def fit_normalised(
+    z: ArrayLike, detector: DetectorConfig, *, dt: float, false_alarms_per_hour: float
+) -> DetectorConfig:
+    """``detector`` with the threshold :func:`calibrate` fits, on an already normalised series.
+
+    What :meth:`fdi.Detector.fit` of a shipped detector does: steps 2 and 3 of the
+    module docstring on ``z (n, B, c)`` with the identity noise model and the
+    default :class:`CalibrationTarget` at ``false_alarms_per_hour``.
+    """
+    x = as_series(z, name="z")
+    target = CalibrationTarget(false_alarms_per_hour=false_alarms_per_hour)
+    return _fit_threshold(x, detector, NoiseModel.identity(x.shape[2]), dt, target, "")[0]
+
+
+def _fit_threshold(
+    x: NDArray[np.float64],
+    detector: DetectorConfig,
+    noise: NoiseModel,
+    dt: float,
+    target: CalibrationTarget,
+    source: str,
+) -> tuple[DetectorConfig, CalibrationMethod, float, CalibrationData]:
+    """Steps 2 and 3 of the module docstring on ``x (n, B, nv)`` normalised by ``noise``.
+
+    Returns:
+        The detector with its threshold, the method used, the predicted rate, 1/h,
+        and the description of the data.
+    """
+    from scipy import stats
+
+    n, batch, nv = x.shape
+    kind = entry_for_config(detector).kind
     z = noise.normalise(x)
     rho = _lag1(z if kind != "chi2" else z - np.nanmean(z, axis=(0, 1)))
     hours = n * batch * dt / _SECONDS_PER_HOUR
@@ -156,12 +199,12 @@ def calibrate(
     stat = make_detector(_with_threshold(detector, math.inf), noise=noise, dt=dt).run(x).statistic
     # a closed-form rate: the fixed threshold, the resetting CUSUM and the χ² test (not the
     # GLR, nor a plugin's detector, whose threshold is fitted to its statistic's tail)
-    has_theory = isinstance(detector, (ThresholdConfig, Chi2Config)) or (
-        isinstance(detector, CusumConfig) and detector.reset
+    has_theory = isinstance(detector, (Threshold, Chi2)) or (
+        isinstance(detector, Cusum) and detector.reset
     )
     method = target.method
     if method is CalibrationMethod.THEORY and not isinstance(
-        detector, (ThresholdConfig, Chi2Config, CusumConfig)
+        detector, (Threshold, Chi2, Cusum)
     ):
         label = "the GLR" if kind == "glr" else f"detector {kind!r}"
         raise ConfigError(
@@ -217,17 +260,7 @@ def calibrate(
         extrapolation=None if fits is None else tuple(f.extrapolation for f in fits),
         hours_needed=None if fits is None else target.min_count * nv / lam,
     )
-    return Calibration(
-        detector=config,
-        noise=noise,
-        method=used,
-        false_alarms_per_hour=float(rate),
-        target=target,
-        data=record,
-        robot=robot,
-        joint_names=tuple(joint_names),
-        sensors=sensors,
-    )
+    return config, used, rate, record
 
 
 def _with_threshold(config: DetectorConfig, h: float | tuple[float, ...]) -> DetectorConfig:
@@ -257,7 +290,7 @@ def _theory(
     from scipy import optimize, stats
 
     c = per_channel * dt / _SECONDS_PER_HOUR  # alarms per sample
-    if isinstance(config, ThresholdConfig):
+    if isinstance(config, Threshold):
         n = config.debounce
         # (1 - p) p^n = c on p in (0, n / (n + 1)], where the left side increases.
         top = n / (n + 1.0)
@@ -269,11 +302,11 @@ def _theory(
             )
         h = float(stats.norm.isf(p / 2.0))
         return _with_threshold(config, h), (1.0 - p) * p**n / dt * _SECONDS_PER_HOUR
-    if isinstance(config, CusumConfig):
+    if isinstance(config, Cusum):
         h = cusum_threshold_for_arl(1.0 / c, config.k, method=arl_method)
         arl0 = cusum_arl(config.k, h, method=arl_method)
         return _with_threshold(config, h), _SECONDS_PER_HOUR / (dt * arl0)
-    if isinstance(config, Chi2Config):
+    if isinstance(config, Chi2):
         return dataclasses.replace(config, false_alarm_probability=c, threshold=None), per_channel
     raise ConfigError(f"no theory for {entry_for_config(config).kind}", key="method")
 
@@ -303,7 +336,7 @@ def _empirical(
     target: CalibrationTarget,
 ) -> tuple[DetectorConfig, float, list[ChannelFit]]:
     """Per-channel thresholds for ``lam / nv`` alarms per hour each; the predicted total rate."""
-    squared = isinstance(config, ThresholdConfig)
+    squared = isinstance(config, Threshold)
     # y on the log-likelihood scale: s²/2 for |z|, s itself for CUSUM, GLR and χ².
     y = 0.5 * stat * stat if squared else stat
     nv = y.shape[2]

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,36 +32,13 @@ from numpy.typing import NDArray
 from fdi._fields import ALLOW_INF, validated
 from fdi.detect._levels import Levels, check_levels, levels
 from fdi.detect.base import BatchDetector
+from fdi.detect.protocol import NativeDetector
 from fdi.detect.noise import NoiseModel
 from fdi.errors import ConfigError
 
-__all__ = ["GlrConfig", "GlrDetector"]
+__all__ = ["Glr", "GlrConfig", "GlrDetector"]
 
 _CHUNK_ELEMENTS = 1 << 16  # samples times channels per chunk of the offline pass (fits in cache)
-
-
-@validated
-@dataclass(frozen=True)
-class GlrConfig:
-    """GLR settings.
-
-    Attributes:
-        window: Longest change age ``L`` considered, samples, >= 1.
-        threshold: Decision threshold ``h`` on the log-likelihood ratio, > 0; one value
-            for every channel or one per channel (a calibration fits one per channel).
-        reset: Clear the window after an alarm.
-    """
-
-    kind: ClassVar[str] = "glr"
-
-    window: int = 50
-    threshold: Levels = field(default=12.0, metadata=ALLOW_INF)
-    reset: bool = True
-
-    def __post_init__(self) -> None:
-        if self.window < 1:
-            raise ConfigError(f"must be >= 1 sample, got {self.window}", key="window")
-        check_levels(self.threshold)
 
 
 class GlrDetector(BatchDetector):
@@ -78,7 +55,7 @@ class GlrDetector(BatchDetector):
 
     def __init__(
         self,
-        config: GlrConfig | None = None,
+        config: Glr | None = None,
         *,
         noise: NoiseModel | None = None,
         dt: float = 1e-3,
@@ -86,7 +63,7 @@ class GlrDetector(BatchDetector):
     ) -> None:
         super().__init__(noise=noise, dt=dt, name=name)
         self._h = np.zeros(0)
-        self.config = config if config is not None else GlrConfig()
+        self.config = config if config is not None else Glr()
         window = self.config.window
         # 1 / (2 n) for n = 1..L
         self._inv2n = 1.0 / (2.0 * np.arange(1, window + 1))
@@ -328,3 +305,41 @@ class GlrDetector(BatchDetector):
             np.multiply(sums, self._inv2n[i - 1], out=sums)
             np.maximum(g, sums, out=g)
         return cpad
+
+
+@validated
+@dataclass(eq=False)
+class Glr(NativeDetector):
+    """GLR settings.
+
+    Attributes:
+        window: Longest change age ``L`` considered, samples, >= 1.
+        threshold: Decision threshold ``h`` on the log-likelihood ratio, > 0; one value
+            for every channel or one per channel (a calibration fits one per channel).
+        reset: Clear the window after an alarm.
+    """
+
+    name: ClassVar[str] = "glr"
+    watches: ClassVar[tuple[str, ...]] = ("residual", "consistency")
+    statistic_name: ClassVar[str] = "GLR log-likelihood ratio"
+    unit: ClassVar[str] = "1"
+    description: ClassVar[str] = "sliding-window GLR for a mean change of unknown size"
+    engine: ClassVar[type[BatchDetector]] = GlrDetector
+
+    window: int = 50
+    threshold: Levels = field(default=12.0, metadata=ALLOW_INF)
+    reset: bool = True
+
+    @classmethod
+    def defaults(cls, ctx: Any) -> dict[str, Any]:
+        """Its parameters in a diagnosis: a window of 30 samples."""
+        return {"window": 30}
+
+    def __post_init__(self) -> None:
+        if self.window < 1:
+            raise ConfigError(f"must be >= 1 sample, got {self.window}", key="window")
+        check_levels(self.threshold)
+
+
+#: The name of its settings in earlier releases.
+GlrConfig = Glr

@@ -48,11 +48,11 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fdi.detect.base import BatchDetector
+from fdi.detect.base import BatchDetector, DetectorTrace
 from fdi.detect.noise import NoiseModel
 from fdi.errors import ConfigError
 
-__all__ = ["Detector", "ProtocolDetector", "init_parameters", "make_instance"]
+__all__ = ["Detector", "NativeDetector", "ProtocolDetector", "init_parameters", "make_instance"]
 
 
 class Detector(abc.ABC):
@@ -75,6 +75,9 @@ class Detector(abc.ABC):
     watches: ClassVar[tuple[str, ...]] = ("residual",)
     statistic_name: ClassVar[str] = "statistic"
     unit: ClassVar[str] = "1"
+    description: ClassVar[str] = ""
+    #: The batched detector the diagnosis runs it as (``None``: :class:`ProtocolDetector`).
+    engine: ClassVar[type[BatchDetector] | None] = None
     threshold: float | NDArray[np.float64] | tuple[float, ...] = math.inf
 
     @abc.abstractmethod
@@ -106,6 +109,28 @@ class Detector(abc.ABC):
     def kind(cls) -> str:
         """Its registry name: :attr:`name`, or the class name in snake case."""
         return cls.name or re.sub(r"(?<!^)(?=[A-Z])", "_", cls.__name__).lower()
+
+    @classmethod
+    def defaults(cls, ctx: Any) -> dict[str, Any]:
+        """Its parameters in a diagnosis, from the context (:class:`DetectorContext`); default none."""
+        return {}
+
+    def batched(
+        self, *, noise: NoiseModel | None = None, dt: float = 1e-3, name: str | None = None
+    ) -> BatchDetector:
+        """The batched detector running it (:attr:`engine`, else :class:`ProtocolDetector`)."""
+        engine: Any = type(self).engine or ProtocolDetector
+        out: BatchDetector = engine(self, noise=noise, dt=dt, name=name or self.kind())
+        return out
+
+    def run(self, z: ArrayLike, dt: float = 1e-3) -> DetectorTrace:
+        """Its alarms, statistic and threshold over a whole series ``(n, c)`` or ``(n, B, c)``.
+
+        Args:
+            z: The normalised series (NaN: a lost sample).
+            dt: Sampling period, s.
+        """
+        return self.batched(dt=dt).run(z)
 
     def get_params(self) -> dict[str, Any]:
         """The ``__init__`` parameters and their values (arrays as tuples of floats)."""
@@ -220,3 +245,56 @@ class ProtocolDetector(BatchDetector):
             )
         self._stat[...] = s
         return self._stat > self._h
+
+
+class NativeDetector(Detector):
+    """A detector whose :attr:`~Detector.engine` does the work: the shipped ones.
+
+    The engine (a :class:`~fdi.detect.base.BatchDetector` subclass built as
+    ``engine(self, noise=, dt=, name=)``, with an exact offline pass and a compiled
+    kernel) is what the diagnosis runs; :meth:`update` steps one on the normalised
+    samples, and :meth:`fit` is the theory-or-tail fit of :func:`fdi.detect.calibrate`
+    on the normalised series. Subclasses are validated dataclasses whose fields are
+    the parameters. The diagnosis restarts rows through the engine, so a
+    ``reset`` parameter (restart after an alarm) may take the name of
+    :meth:`Detector.reset`.
+    """
+
+    engine: ClassVar[type[BatchDetector]]
+    _stepper: BatchDetector | None = None
+
+    def fit(self, z: NDArray[np.float64], dt: float, false_alarms_per_hour: float) -> Detector:
+        """Fit the threshold on the normalised fault-free ``z (n, B, c)``; returns ``self``."""
+        from fdi.detect.fitting import fit_normalised
+
+        fitted = fit_normalised(z, self, dt=dt, false_alarms_per_hour=false_alarms_per_hour)
+        for key, value in fitted.get_params().items():
+            setattr(self, key, value)
+        self._stepper = None
+        return self
+
+    def update(self, z: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The statistic ``(B, c)`` after the normalised sample ``z (B, c)`` (see :attr:`alarms`)."""
+        x = np.asarray(z, dtype=np.float64)
+        det = self._stepper
+        if det is None or det.statistic.shape != x.shape:
+            det = self._stepper = self.batched()
+            det.reset(*x.shape)
+            self._alarms = np.zeros(x.shape, dtype=bool)
+        self._alarms = det.update(x, 0.0 if math.isnan(det.time) else det.time + det.dt)
+        return det.statistic.copy()
+
+    @property
+    def alarms(self) -> NDArray[np.bool_]:
+        """The alarms ``(B, c)`` of the last :meth:`update` (debounce, hold and resets applied)."""
+        if self._stepper is None:
+            raise ValueError(f"detector {self.kind()!r} has not been updated")
+        return self._alarms.copy()
+
+    def restart(self, rows: NDArray[np.intp]) -> None:
+        """Return rows ``rows`` of the batch :meth:`update` steps to their state before any sample.
+
+        (Its ``reset`` may be a parameter: restarting after an alarm.)
+        """
+        if self._stepper is not None:
+            self._stepper.restart(rows)

@@ -20,6 +20,7 @@ A detector of your own is one class (:class:`fdi.Detector`), registered as it is
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -133,9 +134,9 @@ class DetectorEntry:
             ConfigError: On an unknown or bad option, naming its key path.
         """
         table = {**self.defaults(ctx), **dict(options or {})}
-        if isinstance(self.config, type) and issubclass(self.config, Detector):
-            return make_instance(self.config, table, key=key)
-        return from_dict(self.config, table, key=key)
+        if dataclasses.is_dataclass(self.config):  # the shipped ones: typed fields
+            return from_dict(self.config, table, key=key)
+        return make_instance(self.config, table, key=key)
 
 
 def _check_signature(cls: type, method: str, expected: tuple[str, ...], where: str) -> None:
@@ -173,7 +174,8 @@ def entry_of(cls: Any) -> DetectorEntry:
         raise PluginError(f"{where}: does not define {', '.join(missing)} (see fdi.Detector)")
     _check_signature(cls, "fit", ("z", "dt", "false_alarms_per_hour"), where)
     _check_signature(cls, "update", ("z",), where)
-    _check_signature(cls, "reset", ("rows",), where)
+    if cls.engine is None:  # the diagnosis calls reset(rows) through ProtocolDetector
+        _check_signature(cls, "reset", ("rows",), where)
     try:
         instance = cls()
     except Exception as e:
@@ -189,11 +191,12 @@ def entry_of(cls: Any) -> DetectorEntry:
     return DetectorEntry(
         cls.kind(),
         cls,
-        ProtocolDetector,
+        cls.engine or ProtocolDetector,
         tuple(cls.watches),
         cls.statistic_name,
         cls.unit,
-        description=(inspect.getdoc(cls) or "").split("\n")[0],
+        defaults=cls.defaults,
+        description=cls.description or (inspect.getdoc(cls) or "").split("\n")[0],
     )
 
 

@@ -17,7 +17,7 @@ rate ``(1 - p) p^n`` per sample.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
@@ -26,38 +26,11 @@ from numpy.typing import NDArray
 from fdi._fields import ALLOW_INF, validated
 from fdi.detect._levels import Levels, check_levels, levels
 from fdi.detect.base import BatchDetector
+from fdi.detect.protocol import NativeDetector
 from fdi.detect.noise import NoiseModel
 from fdi.errors import ConfigError
 
-__all__ = ["ThresholdConfig", "ThresholdDetector"]
-
-
-@validated
-@dataclass(frozen=True)
-class ThresholdConfig:
-    """Fixed-threshold detector settings.
-
-    Attributes:
-        threshold: ``h`` on ``|z|``: in units of ``scale`` (standard deviations when
-            the detector has a fitted noise model, the residual's own unit
-            otherwise), > 0; one value for every channel or one per channel
-            (a calibration fits one per channel).
-        debounce: Consecutive samples above ``h`` needed to raise the alarm, >= 1.
-        hold: Samples the alarm stays on after the last exceeding run, >= 0.
-    """
-
-    kind: ClassVar[str] = "threshold"
-
-    threshold: Levels = field(default=5.0, metadata=ALLOW_INF)
-    debounce: int = 1
-    hold: int = 0
-
-    def __post_init__(self) -> None:
-        check_levels(self.threshold)
-        if self.debounce < 1:
-            raise ConfigError(f"must be >= 1 sample, got {self.debounce}", key="debounce")
-        if self.hold < 0:
-            raise ConfigError(f"must be >= 0 samples, got {self.hold}", key="hold")
+__all__ = ["Threshold", "ThresholdConfig", "ThresholdDetector"]
 
 
 class ThresholdDetector(BatchDetector):
@@ -74,7 +47,7 @@ class ThresholdDetector(BatchDetector):
 
     def __init__(
         self,
-        config: ThresholdConfig | None = None,
+        config: Threshold | None = None,
         *,
         noise: NoiseModel | None = None,
         dt: float = 1e-3,
@@ -82,7 +55,7 @@ class ThresholdDetector(BatchDetector):
     ) -> None:
         super().__init__(noise=noise, dt=dt, name=name)
         self._h = np.zeros(0)
-        self.config = config if config is not None else ThresholdConfig()
+        self.config = config if config is not None else Threshold()
 
     @property
     def threshold(self) -> NDArray[np.float64]:
@@ -168,3 +141,45 @@ class ThresholdDetector(BatchDetector):
         self._stat[...] = stat[-1]
         self.time = float(t[-1])
         return alarms, np.ascontiguousarray(stat)
+
+
+@validated
+@dataclass(eq=False)
+class Threshold(NativeDetector):
+    """Fixed-threshold detector settings.
+
+    Attributes:
+        threshold: ``h`` on ``|z|``: in units of ``scale`` (standard deviations when
+            the detector has a fitted noise model, the residual's own unit
+            otherwise), > 0; one value for every channel or one per channel
+            (a calibration fits one per channel).
+        debounce: Consecutive samples above ``h`` needed to raise the alarm, >= 1.
+        hold: Samples the alarm stays on after the last exceeding run, >= 0.
+    """
+
+    name: ClassVar[str] = "threshold"
+    watches: ClassVar[tuple[str, ...]] = ("residual", "consistency")
+    statistic_name: ClassVar[str] = "|z|"
+    unit: ClassVar[str] = "σ"
+    description: ClassVar[str] = "fixed threshold on the normalised residual, with debounce and hold"
+    engine: ClassVar[type[BatchDetector]] = ThresholdDetector
+
+    threshold: Levels = field(default=5.0, metadata=ALLOW_INF)
+    debounce: int = 1
+    hold: int = 0
+
+    @classmethod
+    def defaults(cls, ctx: Any) -> dict[str, Any]:
+        """Its parameters in a diagnosis: a debounce of 3 samples."""
+        return {"debounce": 3}
+
+    def __post_init__(self) -> None:
+        check_levels(self.threshold)
+        if self.debounce < 1:
+            raise ConfigError(f"must be >= 1 sample, got {self.debounce}", key="debounce")
+        if self.hold < 0:
+            raise ConfigError(f"must be >= 0 samples, got {self.hold}", key="hold")
+
+
+#: The name of its settings in earlier releases.
+ThresholdConfig = Threshold
