@@ -141,7 +141,7 @@ def mdf_row(key: tuple[str, str | None], runs: list[dict[str, Any]], sizer: Size
     names = sizer.robot.joint_names  # the facts name the joint; the sizer counts from 1
     joint = names.index(key[1]) + 1 if key[1] in names else 1
     axis = runs[0]["unit"]
-    row: dict[str, Any] = {"type": ft.value, "joint": key[1], "axis": axis}
+    row: dict[str, Any] = {"type": ft, "joint": key[1], "axis": axis}
     row["deadline_ms"] = round(1e3 * deadline(ft))
     if axis is None:  # a type without a size: one point
         row["runs"] = len(runs)
@@ -262,7 +262,7 @@ def main() -> None:
             fact = planned.facts["fault"]
             ft = FaultType(fact["type"])
             (e,) = run.metrics["diagnosis"]
-            groups[ft.value, fact["joint"]].append(
+            groups[ft, fact["joint"]].append(
                 {
                     "level": fact["size_level"],
                     "unit": fact["size_unit"],
@@ -280,7 +280,7 @@ def main() -> None:
         free_runs = chunks([s for _, s in free_specs], [fit0] * len(free_specs))
         free = list(zip([t for t, _ in free_specs], free_runs, strict=True))
         # σ units read the calibration, whose model file lives in the folder
-        order = {t.value: i for i, t in enumerate(FaultType)}
+        order = {t: i for i, t in enumerate(FaultType)}
         names = robot.joint_names
         keys = sorted(
             groups, key=lambda k: (order[k[0]], names.index(k[1]) if k[1] in names else -1)

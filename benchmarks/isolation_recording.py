@@ -146,9 +146,9 @@ class Independent:
             if fault is None or not ONSET <= time < (fault.t + (fault.duration or 1e9)):
                 return d
             j = int(fault.joint) - 1
-            if fault.type.value == "external_step":
+            if fault.type == "external_step":
                 d[j] = fault.size
-            elif fault.type.value == "actuator_bias":
+            elif fault.type == "actuator_bias":
                 d[j] = fault.size
             return d
 
@@ -173,7 +173,7 @@ class Independent:
         q, v = sol.y[:nv].T, sol.y[nv:].T
         tau = np.array([self.control(float(s), a, b) for s, a, b in zip(t, q, v, strict=True)])
         rng = np.random.default_rng(seed)
-        if fault is not None and fault.type.value == "sensor_bias":
+        if fault is not None and fault.type == "sensor_bias":
             q[t >= fault.t, int(fault.joint) - 1] += fault.size
         q = q + rng.normal(0.0, 2e-5, q.shape)
         v = v + rng.normal(0.0, 1e-3, v.shape)

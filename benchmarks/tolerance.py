@@ -111,21 +111,21 @@ def tolerance(base: fdi.Scenario, robot: fdi.Robot, seeds: list[int]) -> list[di
                 cases.append((ft, frac, j, size))
                 for mode in MODES:
                     for seed in seeds:
-                        name = f"{ft.value}-{frac}-j{j}-{mode}-s{seed}"
+                        name = f"{ft}-{frac}-j{j}-{mode}-s{seed}"
                         scenarios.append(_scenario(base, name, seed, mode, (fault,)))
     runs = {r.name: r for r in fdi.simulate(scenarios)}
     out = []
     for ft, frac, j, size in cases:
         modes: dict[str, dict[str, Any]] = {}
         for mode in MODES:
-            rows = [_tolerance_case(runs[f"{ft.value}-{frac}-j{j}-{mode}-s{s}"], j) for s in seeds]
+            rows = [_tolerance_case(runs[f"{ft}-{frac}-j{j}-{mode}-s{s}"], j) for s in seeds]
             agg = {k: _mean([r[k] for r in rows]) for k in rows[0] if k != "diagnosed"}
             agg["diagnosed_rate"] = _mean([r["diagnosed"] for r in rows])
             modes[mode] = agg
         ref = modes["none"]["mean_error_m"]
         for agg in modes.values():
             agg["error_ratio"] = agg.pop("mean_error_m") / ref if ref else None
-        entry = {"type": ft.value, "fraction": frac, "joint": j, "size": size, "modes": modes}
+        entry = {"type": ft, "fraction": frac, "joint": j, "size": size, "modes": modes}
         out.append(entry)
     return out
 

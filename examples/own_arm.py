@@ -35,7 +35,7 @@ def main() -> None:
 
     print(f"{robot.name}: {robot.nv} joints {', '.join(robot.joint_names)}; run {run.status}")
     print(f"tracking RMSE {run.metrics['rmse_m'] * 1e3:.3f} mm; log {run.path}")
-    print(f"fault: {fault.type.value} of {size:.4g} N·m on joint {args.joint} from {onset:g} s")
+    print(f"fault: {fault.type} of {size:.4g} N·m on joint {args.joint} from {onset:g} s")
     for e in run.events:
         if e.kind in ("detection", "isolation") and e.time >= onset:
             print(f"  {e.time - onset:+.3f} s after onset  {e.kind}: {e.message}")

@@ -132,7 +132,7 @@ def to_dict(obj: Any) -> Any:
             for f in dataclasses.fields(obj)
             if not (f.metadata.get(OMIT_DEFAULT) and getattr(obj, f.name) == f.default)
         }
-    if isinstance(obj, enum.Enum) or hasattr(type(obj), "from_config"):
+    if isinstance(obj, enum.Enum):
         return obj.value
     if isinstance(obj, tuple | list):
         return [to_dict(v) for v in obj]

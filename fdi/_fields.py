@@ -19,8 +19,7 @@ The rules, by annotation:
   checked after the class's own ``__post_init__``, whose messages come first);
 - ``int``: an integer (NumPy integers are turned into ``int``), never a ``bool``;
 - ``bool``, ``str``: that type (an ``os.PathLike`` is turned into ``str``);
-- an ``Enum``: a member, or a member's value (turned into the member); classes with
-  a ``from_config`` class method (the fault-type registry's key) likewise;
+- an ``Enum``: a member, or a member's value (turned into the member);
 - ``X | None`` and unions: ``None``, or the first member type that accepts the value;
 - ``tuple[T, ...]`` and fixed ``tuple[T1, T2]``: a tuple, list or 1-D array (turned
   into a tuple), each item checked, a fixed tuple's length too;
@@ -131,7 +130,7 @@ def checker(tp: Any) -> _Check:
         raise TypeError(f"unsupported configuration annotation {tp!r}")
     if dataclasses.is_dataclass(tp):
         return _dataclass(tp)
-    if hasattr(tp, "from_config") or issubclass(tp, enum.Enum):
+    if issubclass(tp, enum.Enum):
         return _member(tp)
     if tp is float:
         return _Check(_float, (float, int, np.floating, np.integer), "float", frozenset({float}))
@@ -234,24 +233,18 @@ def _dataclass(tp: type) -> _Check:
     return _Check(check, (tp, dict), f"a {tp.__name__} table", frozenset({tp}))
 
 
-def _member(tp: type) -> _Check:
-    convert: Callable[[Any], Any] = getattr(tp, "from_config", tp)
-    if issubclass(tp, enum.Enum):
-        valid = ", ".join(repr(m.value) for m in tp)
-        name = "one of " + valid
-    else:
-        valid, name = "", tp.__name__
+def _member(tp: type[enum.Enum]) -> _Check:
+    valid = ", ".join(repr(m.value) for m in tp)
+    name = "one of " + valid
 
     def check(value: Any, key: str, source: str, table: Table | None) -> Any:
         if isinstance(value, tp):
             return value
         try:
-            return convert(value)
+            return tp(value)
         except (ValueError, TypeError) as e:
-            if valid:
-                message = f"unknown value {value!r}; valid: {valid}"
-                raise ConfigError(message, key=key, source=source) from e
-            raise ConfigError(str(e), key=key, source=source) from e
+            message = f"unknown value {value!r}; valid: {valid}"
+            raise ConfigError(message, key=key, source=source) from e
 
     return _Check(check, (tp, str), name, frozenset({tp}))
 

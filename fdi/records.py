@@ -118,7 +118,7 @@ class ChannelDecl:
     constant: bool = False
 
 
-#: Ground-truth fault codes per joint (0 healthy, see :class:`fdi.faults.FaultType`).
+#: Ground-truth fault codes per joint (0 healthy, see :attr:`fdi.faults.FaultKind.code`).
 LABELS_CHANNEL = ChannelDecl(
     "/faults/labels",
     "fdi.FaultLabels",

@@ -13,6 +13,7 @@ from toy_plugins import LOWPASS
 
 import fdi
 from fdi.errors import ConfigError, PluginError
+from fdi.faults.kinds import fault_kind, fault_types
 from fdi.plugins import GROUPS, Registry, load_plugins, registry
 from fdi.records import DIAGNOSIS_CHANNELS
 
@@ -93,11 +94,11 @@ def test_registering_an_observer_declares_its_log_channel_and_removing_withdraws
 
 def test_a_registered_fault_kind_is_a_fault_type_until_removed():
     with fdi.FAULTS.registered(_fault_kind()):
-        ft = fdi.FaultType("toy_kind")
-        assert ft is fdi.FaultType.TOY_KIND and ft.code == 120 and ft in fdi.FaultType
-    assert ft not in fdi.FaultType
+        assert fault_kind("toy_kind").code == 120 and "toy_kind" in fault_types()
+        assert fdi.FaultSpec("toy_kind", t=0.0, joint=1, size=1.0).type == "toy_kind"
+    assert "toy_kind" not in fault_types()
     with pytest.raises(ValueError, match="unknown fault type 'toy_kind'"):
-        fdi.FaultType("toy_kind")
+        fault_kind("toy_kind")
 
 
 class NoUpdate(fdi.Detector):

@@ -50,7 +50,7 @@ def event_raster(ax: Axes, run: Run, windows: list[FaultWindow], detectors: list
             lw=0.8,
             gid=f"truth_{w.joint}",
         )
-        ax.annotate(w.fault_type.value, (w.onset, y), xytext=(3, 0), **note)  # type: ignore[arg-type]
+        ax.annotate(w.fault_type, (w.onset, y), xytext=(3, 0), **note)  # type: ignore[arg-type]
     false = _false_alarms(run)
     isolations: list[tuple[float, str, int]] = []  # (time, label, count)
     index = {name: j for j, name in enumerate(run.joint_names)}

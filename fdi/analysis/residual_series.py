@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from fdi.errors import ConfigError
-from fdi.faults import FaultType
+from fdi.faults import fault_type_of_code
 from fdi.records import Run
 
 __all__ = ["FaultWindow", "chi2_statistic", "fault_windows", "has_diagnosis"]
@@ -45,7 +45,7 @@ class FaultWindow:
     """
 
     joint: int
-    fault_type: FaultType
+    fault_type: str
     onset: float
     end: float
     start_step: int
@@ -85,7 +85,7 @@ def fault_windows(run: Run) -> list[FaultWindow]:
             if code == 0:
                 continue
             try:
-                ftype = FaultType.from_code(code)
+                ftype = fault_type_of_code(code)
             except ValueError as e:
                 raise ConfigError(f"run {run.name!r}: {e}", key=f"labels[{a}, {j}]") from e
             end = float(t[b]) if b < n else float(t[-1]) + dt

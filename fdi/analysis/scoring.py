@@ -303,10 +303,10 @@ def diagnosis_metrics(
     for i, f in enumerate(faults):
         spec, c, iso, window = f.spec, confirm[i], isolated[i], rel[i]
         joint = None if f.joint is None else f.joint + 1
-        fclass = spec.type.fault_class.value
+        fclass = spec.fault_class.value
         entry: dict[str, Any] = {
             "index": int(f.index),
-            "type": spec.type.value,
+            "type": spec.type,
             "fault_class": fclass,
             "size": _num(spec.size),
             "joint": name(joint),

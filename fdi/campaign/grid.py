@@ -14,8 +14,9 @@ from typing import Any
 from fdi._fields import validated
 from fdi.campaign.size_axis import SizeUnit, size_axes, size_values
 from fdi.errors import ConfigError
+from fdi.faults.kinds import fault_kind, fault_types
 from fdi.faults.sizing import NOISE_SIZED
-from fdi.faults.spec import FaultClass, FaultType, fault_keys
+from fdi.faults.spec import FaultClass, fault_keys
 
 __all__ = [
     "DEFAULT_SENSOR_SIZES",
@@ -112,25 +113,26 @@ class FaultGrid:
             raise ConfigError(f"must be > 0 s, got {self.duration}", key="duration")
         self._check_options()
 
-    def fault_types(self) -> tuple[FaultType, ...]:
+    def fault_types(self) -> tuple[str, ...]:
         """The fault types, groups expanded, in taxonomy order without repeats."""
-        groups = {c.value: [t for t in FaultType if t.fault_class is c] for c in FaultClass}
-        chosen: set[FaultType] = set()
+        every = fault_types()
+        groups = {c.value: [t for t in every if fault_kind(t).fault_class is c] for c in FaultClass}
+        chosen: set[str] = set()
         for i, name in enumerate(self.types):
             if name == "all":
-                chosen.update(FaultType)
+                chosen.update(every)
             elif name in groups:
                 chosen.update(groups[name])
             else:
                 try:
-                    chosen.add(FaultType(name))
+                    chosen.add(fault_kind(name).name)
                 except ValueError as e:
                     raise ConfigError(
                         f"unknown fault type {name!r}; valid: all, "
-                        + ", ".join(list(groups) + [t.value for t in FaultType]),
+                        + ", ".join(list(groups) + list(every)),
                         key=f"types[{i}]",
                     ) from e
-        return tuple(t for t in FaultType if t in chosen)
+        return tuple(t for t in every if t in chosen)
 
     def onset_times(self) -> tuple[float, ...]:
         """Grid onsets, s: ``onsets`` evenly spaced points over the range (1: the midpoint)."""
@@ -140,17 +142,17 @@ class FaultGrid:
         step = (hi - lo) / (self.onsets - 1)
         return tuple(lo + i * step for i in range(self.onsets))
 
-    def size_axis(self, fault_type: FaultType) -> tuple[SizeUnit, tuple[float, ...]]:
+    def size_axis(self, fault_type: str) -> tuple[SizeUnit, tuple[float, ...]]:
         """The unit and sizes of one type's faults.
 
         Its ``by_type`` axis; else, for a sensor type of :data:`NOISE_SIZED` in a
         ``fraction`` grid with ``sensor_unit = "noise"``, ``sensor_sizes`` in
         measurement-noise σ; else the grid's.
         """
-        table = (self.by_type or {}).get(fault_type.value)
+        table = (self.by_type or {}).get(fault_type)
         if table is None:
             if (
-                fault_type.value in NOISE_SIZED
+                fault_type in NOISE_SIZED
                 and self.unit is SizeUnit.FRACTION
                 and self.sensor_unit == "noise"
             ):
@@ -161,9 +163,9 @@ class FaultGrid:
     def _axes(self) -> dict[str, dict[str, Any]] | None:
         return size_axes(self.by_type, self.unit)
 
-    def type_options(self, fault_type: FaultType) -> dict[str, Any]:
+    def type_options(self, fault_type: str) -> dict[str, Any]:
         """Extra keys of the faults of one type."""
-        return dict((self.options or {}).get(fault_type.value, {}))
+        return dict((self.options or {}).get(fault_type, {}))
 
     def _check_options(self) -> None:
         if self.options is None:
@@ -171,13 +173,7 @@ class FaultGrid:
         if not isinstance(self.options, dict):
             raise ConfigError("expected a table of fault type -> table of keys", key="options")
         for name, table in self.options.items():
-            try:
-                ft = FaultType(name)
-            except ValueError as e:
-                raise ConfigError(
-                    f"unknown fault type {name!r}; valid: {', '.join(t.value for t in FaultType)}",
-                    key=f"options.{name}",
-                ) from e
+            ft = fault_kind(name, key=f"options.{name}").name
             if not isinstance(table, dict):
                 raise ConfigError("expected a table of fault keys", key=f"options.{name}")
             required, optional = fault_keys(ft)
@@ -185,7 +181,7 @@ class FaultGrid:
             for k in table:
                 if k not in valid:
                     raise ConfigError(
-                        f"{ft.value} takes no key {k!r} here; valid: {', '.join(valid) or '(none)'}"
+                        f"{ft} takes no key {k!r} here; valid: {', '.join(valid) or '(none)'}"
                         + (
                             " (type, t, joint and size come from the grid)"
                             if k in _GRID_KEYS

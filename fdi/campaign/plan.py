@@ -40,7 +40,7 @@ from fdi.campaign.sizes import Sizer
 from fdi.campaign.spec import CampaignSpec, FaultGrid, SamplingMode
 from fdi.control import ControllerKind
 from fdi.errors import ConfigError, FdiError
-from fdi.faults import FaultSpec, FaultType, fault_from_dict, format_fault, validate_faults
+from fdi.faults import FaultSpec, fault_from_dict, fault_kind, format_fault, validate_faults
 from fdi.robot import Robot
 from fdi.scenario import Scenario
 
@@ -343,13 +343,13 @@ def _facts(
     where = f"-j{joint}" if joint is not None else ""
     unit = None if level is None else level[0]
     return {
-        "what": f"{prefix}{fault.type.value}{where}{tag}",
+        "what": f"{prefix}{fault.type}{where}{tag}",
         "kind": kind,
         "controller": controller.value,
         "seed": seed,
-        "label": fault.type.value,
+        "label": fault.type,
         "fault": {
-            "type": fault.type.value,
+            "type": fault.type,
             "class": fault.fault_class.value,
             "code": fault.code,
             "joint": _joint_name(robot, joint),
@@ -394,8 +394,8 @@ def _fault_draws(
             )
     tool_joint = _tool_joint(robot)
 
-    def cells(ft: FaultType) -> list[tuple[int | None, tuple[SizeUnit, float] | None]]:
-        js: tuple[int | None, ...] = (None,) if ft.kind.target != "joint" else joints
+    def cells(ft: str) -> list[tuple[int | None, tuple[SizeUnit, float] | None]]:
+        js: tuple[int | None, ...] = (None,) if fault_kind(ft).target != "joint" else joints
         unit, values = grid.size_axis(ft)
         sizes: list[Any] = [(unit, v) for v in values] if _sized(ft) else [None]
         return list(itertools.product(js, sizes))
@@ -403,7 +403,7 @@ def _fault_draws(
     made: dict[tuple[Any, ...], tuple[FaultSpec, Any, int]] = {}
 
     def make(
-        ft: FaultType, joint: int | None, level: tuple[SizeUnit, float] | None, onset: float
+        ft: str, joint: int | None, level: tuple[SizeUnit, float] | None, onset: float
     ) -> tuple:
         # a cell's fault is parsed and sized once; its other onsets are copies
         t = _on_grid(onset, base.dt)
@@ -415,14 +415,14 @@ def _fault_draws(
         return cell
 
     def build(
-        ft: FaultType, joint: int | None, level: tuple[SizeUnit, float] | None, onset: float
+        ft: str, joint: int | None, level: tuple[SizeUnit, float] | None, onset: float
     ) -> tuple:
-        target = ft.kind.target
+        target = fault_kind(ft).target
         sjoint = tool_joint if target == "link" else (1 if joint is None else joint)
-        table: dict[str, Any] = {"type": ft.value, "t": _on_grid(onset, base.dt)}
+        table: dict[str, Any] = {"type": ft, "t": _on_grid(onset, base.dt)}
         if grid.duration is not None:
             table["duration"] = grid.duration
-        table.update(ft.kind.grid)
+        table.update(fault_kind(ft).grid)
         table.update(grid.type_options(ft))
         if joint is not None:
             table["joint"] = joint
@@ -434,7 +434,7 @@ def _fault_draws(
             if size is not None:
                 # 12 significant digits: 0.05 x 90.59 is 4.5295, not 4.5295000000000005
                 table[_size_key(ft)] = float(f"{size:.12g}")
-        key = f"faults.options.{ft.value}" if grid.options else "faults"
+        key = f"faults.options.{ft}" if grid.options else "faults"
         return fault_from_dict(table, key=key, source=spec.source), level, sjoint
 
     if spec.sampling.mode is SamplingMode.GRID:
@@ -455,14 +455,14 @@ def _fault_draws(
         yield fault, lvl, sjoint, draw
 
 
-def _sized(ft: FaultType) -> bool:
+def _sized(ft: str) -> bool:
     """Whether a fault type takes a size (its entry has a size rule)."""
-    return ft.kind.size is not None
+    return fault_kind(ft).size is not None
 
 
-def _size_key(ft: FaultType) -> str:
+def _size_key(ft: str) -> str:
     """The key a relative size sets (``size``, or ``viscous`` for friction)."""
-    rule = ft.kind.size
+    rule = fault_kind(ft).size
     return "size" if rule is None else rule.key
 
 

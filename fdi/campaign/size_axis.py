@@ -20,7 +20,7 @@ import math
 from typing import Any
 
 from fdi.errors import ConfigError
-from fdi.faults.spec import FaultType
+from fdi.faults.kinds import fault_kind
 
 __all__ = ["SizeUnit", "size_axes", "size_values"]
 
@@ -107,13 +107,7 @@ def size_axes(by_type: Any, unit_default: SizeUnit) -> dict[str, dict[str, Any]]
     out = {}
     for name, table in by_type.items():
         key = f"by_type.{name}"
-        try:
-            FaultType(name)
-        except ValueError as e:
-            raise ConfigError(
-                f"unknown fault type {name!r}; valid: {', '.join(t.value for t in FaultType)}",
-                key=key,
-            ) from e
+        fault_kind(name, key=key)
         if not isinstance(table, dict) or "sizes" not in table:
             raise ConfigError("expected a table with sizes (and unit)", key=key)
         extra = sorted(set(table) - {"unit", "sizes"})

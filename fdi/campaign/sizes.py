@@ -112,36 +112,36 @@ class Sizer:
                 self._sigma = residual_sigma(cal)
         return self._sigma
 
-    def natural(self, ft: FaultType, unit: SizeUnit, value: float, joint: int) -> float | None:
+    def natural(self, ft: str, unit: SizeUnit, value: float, joint: int) -> float | None:
         """The size in ``ft``'s own unit of ``value`` in ``unit`` on ``joint`` (from 1)."""
         if unit is SizeUnit.NATURAL:
             return value
         if unit is SizeUnit.FRACTION:
-            peak = self.peak if ft is FaultType.ACTUATOR_SATURATION else None
+            peak = self.peak if ft == FaultType.ACTUATOR_SATURATION else None
             return fault_size(ft, value, self.robot, joint, peak_command=peak)
         if unit is SizeUnit.NOISE:
             sigma_q = noise_unit(ft, self.base.sensors)
             if sigma_q is None:
                 raise ConfigError(
-                    f"{ft.value} has no size in measurement-noise σ (only "
+                    f"{ft} has no size in measurement-noise σ (only "
                     f"{', '.join(NOISE_SIZED)}); give it its own axis in "
-                    f"[faults.by_type.{ft.value}]",
+                    f"[faults.by_type.{ft}]",
                     key="faults.unit",
                 )
             return value * sigma_q
         one = self.sigma_unit(ft, joint)
         if one is None:
             raise ConfigError(
-                f"{ft.value} has no size in σ (see fdi.faults.sizing); give it its own axis "
-                f"in [faults.by_type.{ft.value}] with unit = 'natural' or 'fraction'",
+                f"{ft} has no size in σ (see fdi.faults.sizing); give it its own axis "
+                f"in [faults.by_type.{ft}] with unit = 'natural' or 'fraction'",
                 key="faults.unit",
             )
         return value * one
 
-    def sigma_unit(self, ft: FaultType, joint: int) -> float | None:
+    def sigma_unit(self, ft: str, joint: int) -> float | None:
         """:func:`fdi.faults.sizing.sigma_unit` of ``ft`` on ``joint`` (from 1)."""
         sr, sc = self.sigma
-        peak = self.peak if ft is FaultType.LOSS_OF_EFFECTIVENESS else None
+        peak = self.peak if ft == FaultType.LOSS_OF_EFFECTIVENESS else None
         return sigma_unit(
             ft,
             self.robot,

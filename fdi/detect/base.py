@@ -18,15 +18,17 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass
+from importlib import import_module
 from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fdi.detect._levels import levels
 from fdi.detect.events import DetectionEvent, alarm_events
 from fdi.detect.noise import NoiseModel, as_series
 
-__all__ = ["BatchDetector", "DetectionEvent", "DetectorTrace"]
+__all__ = ["BatchDetector", "DetectionEvent", "DetectorTrace", "LevelDetector"]
 
 
 @dataclass(frozen=True)
@@ -302,3 +304,38 @@ class BatchDetector(abc.ABC):
     @abc.abstractmethod
     def _step(self, z: NDArray[np.float64]) -> NDArray[np.bool_]:
         """Update on the normalised sample ``z (B, nv)``, fill ``self._stat``, return alarms."""
+
+
+class LevelDetector(BatchDetector):
+    """The batched detector of a shipped kind: its parameters, a threshold per channel.
+
+    Args:
+        config: The detector whose parameters it runs (default: its kind's defaults).
+        noise: Input normalisation (identity when ``None``).
+        dt: Sampling period, s.
+        name: Name reported in events (default: its kind).
+    """
+
+    def __init__(
+        self,
+        config: Any = None,
+        *,
+        noise: NoiseModel | None = None,
+        dt: float = 1e-3,
+        name: str | None = None,
+    ) -> None:
+        super().__init__(noise=noise, dt=dt, name=name)
+        if config is None:
+            config = import_module("fdi.detect.kinds").DETECTORS.get(self.kind).config()
+        self.config = config
+        self._h = np.zeros(0)
+
+    @property
+    def threshold(self) -> NDArray[np.float64]:
+        """``h`` per channel, ``(nv,)``."""
+        return self._h.copy()
+
+    def _reset_levels(self) -> None:
+        """``h`` per channel, and as a full ``(B, nv)`` operand (no broadcast per step)."""
+        self._h = levels(self.config.threshold, self.nv, self.name)
+        self._h_full = np.tile(self._h, (self.batch, 1))

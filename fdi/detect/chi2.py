@@ -27,15 +27,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fdi._fields import ALLOW_INF, validated
-from fdi.detect.base import BatchDetector
+from fdi.detect.base import BatchDetector, LevelDetector
 from fdi.detect.protocol import NativeDetector
-from fdi.detect.noise import NoiseModel
 from fdi.errors import ConfigError
 
 __all__ = ["Chi2", "Chi2Config", "Chi2Detector"]
 
 
-class Chi2Detector(BatchDetector):
+class Chi2Detector(LevelDetector):
     """Windowed χ² test on NIS channels.
 
     Args:
@@ -47,16 +46,8 @@ class Chi2Detector(BatchDetector):
 
     kind = "chi2"
 
-    def __init__(
-        self,
-        config: Chi2 | None = None,
-        *,
-        noise: NoiseModel | None = None,
-        dt: float = 1e-3,
-        name: str | None = None,
-    ) -> None:
-        super().__init__(noise=noise, dt=dt, name=name)
-        self.config = config if config is not None else Chi2()
+    def __init__(self, config: Chi2 | None = None, **kw: Any) -> None:
+        super().__init__(config, **kw)
         self._h = self.config.h
 
     @property
@@ -150,11 +141,12 @@ class Chi2(NativeDetector):
     false_alarm_probability: float = 1e-6
     dof: int = 1
     window: int = 1
-    threshold: float | None = field(default=None, metadata=ALLOW_INF)
+    # None: the threshold from false_alarm_probability
+    threshold: float | None = field(default=None, metadata=ALLOW_INF)  # type: ignore[assignment]
 
     @classmethod
     def defaults(cls, ctx: Any) -> dict[str, Any]:
-        """Its parameters in a diagnosis: ``nv`` degrees of freedom per sample, the diagnosis's ``chi2_window`` samples."""
+        """Its parameters in a diagnosis: ``nv`` degrees of freedom, ``chi2_window`` samples."""
         return {"dof": ctx.nv, "window": ctx.window}
 
     def __post_init__(self) -> None:

@@ -23,10 +23,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fdi._fields import ALLOW_INF, validated
-from fdi.detect._levels import Levels, check_levels, levels
-from fdi.detect.base import BatchDetector
+from fdi.detect._levels import Levels, check_levels
+from fdi.detect.base import BatchDetector, LevelDetector
 from fdi.detect.protocol import NativeDetector
-from fdi.detect.noise import NoiseModel
 from fdi.errors import ConfigError
 
 __all__ = ["Cusum", "CusumConfig", "CusumDetector"]
@@ -37,14 +36,8 @@ _SCALAR_LOOP_CHANNELS = 64
 _SCALAR_LOOP_FACTOR = 64
 
 
-class CusumDetector(BatchDetector):
+class CusumDetector(LevelDetector):
     """Two-sided CUSUM per channel.
-
-    Args:
-        config: Shift, drift, threshold and reset.
-        noise: Input normalisation (identity when ``None``).
-        dt: Sampling period, s.
-        name: Name reported in events (default ``"cusum"``).
 
     Attributes:
         upper: ``S⁺`` after the last update, ``(B, nv)``.
@@ -53,28 +46,8 @@ class CusumDetector(BatchDetector):
 
     kind = "cusum"
 
-    def __init__(
-        self,
-        config: Cusum | None = None,
-        *,
-        noise: NoiseModel | None = None,
-        dt: float = 1e-3,
-        name: str | None = None,
-    ) -> None:
-        super().__init__(noise=noise, dt=dt, name=name)
-        self._h = np.zeros(0)
-        self.config = config if config is not None else Cusum()
-        self.upper = np.zeros((0, 0))
-        self.lower = np.zeros((0, 0))
-
-    @property
-    def threshold(self) -> NDArray[np.float64]:
-        """``h`` per channel, ``(nv,)``."""
-        return self._h.copy()
-
     def _reset_state(self) -> None:
-        self._h = levels(self.config.threshold, self.nv, self.name)
-        self._h_full = np.tile(self._h, (self.batch, 1))  # full operand: no broadcast per step
+        self._reset_levels()
         self.upper = np.zeros((self.batch, self.nv))
         self.lower = np.zeros((self.batch, self.nv))
         self._tmp = np.zeros((self.batch, self.nv))
@@ -179,7 +152,7 @@ class Cusum(NativeDetector):
     shift: float = 1.0
     drift: float | None = None
     threshold: Levels = field(default=5.0, metadata=ALLOW_INF)
-    reset: bool = True
+    reset: bool = True  # type: ignore[assignment]  # a parameter: restarts via the engine
 
     @classmethod
     def defaults(cls, ctx: Any) -> dict[str, Any]:

@@ -123,18 +123,6 @@ def calibrate(
         ConfigError: If ``method = theory`` for a detector without theory (GLR).
         ValueError: If the series is too short or flat to fit the noise or the tail.
     """
-    if isinstance(detector, Detector) and not isinstance(detector, NativeDetector):
-        return fit_protocol(  # a plugin's own fit
-            residuals,
-            detector,
-            dt=dt,
-            target=target,
-            robot=robot,
-            joint_names=joint_names,
-            source=source,
-            quantum=quantum,
-            sensors=sensors,
-        )
     target = target if target is not None else CalibrationTarget()
     if not dt > 0:
         raise ValueError(f"dt must be > 0 s, got {dt}")
@@ -146,7 +134,11 @@ def calibrate(
         noise = NoiseModel.fit_nis(x, detector.dof, robust=target.robust)
     else:
         noise = NoiseModel.fit(x, robust=target.robust, quantum=quantum)
-    config, used, rate, record = _fit_threshold(x, detector, noise, dt, target, source)
+    if isinstance(detector, Detector) and not isinstance(detector, NativeDetector):
+        fit = fit_protocol(x, detector, noise, dt, target, source)  # a plugin's own fit
+    else:
+        fit = _fit_threshold(x, detector, noise, dt, target, source)
+    config, used, rate, record = fit
     return Calibration(
         detector=config,
         noise=noise,
@@ -203,9 +195,7 @@ def _fit_threshold(
         isinstance(detector, Cusum) and detector.reset
     )
     method = target.method
-    if method is CalibrationMethod.THEORY and not isinstance(
-        detector, (Threshold, Chi2, Cusum)
-    ):
+    if method is CalibrationMethod.THEORY and not isinstance(detector, (Threshold, Chi2, Cusum)):
         label = "the GLR" if kind == "glr" else f"detector {kind!r}"
         raise ConfigError(
             f"{label} has no closed-form false-alarm rate; use 'empirical' or 'auto'",

@@ -30,10 +30,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fdi._fields import ALLOW_INF, validated
-from fdi.detect._levels import Levels, check_levels, levels
-from fdi.detect.base import BatchDetector
+from fdi.detect._levels import Levels, check_levels
+from fdi.detect.base import BatchDetector, LevelDetector
 from fdi.detect.protocol import NativeDetector
-from fdi.detect.noise import NoiseModel
 from fdi.errors import ConfigError
 
 __all__ = ["Glr", "GlrConfig", "GlrDetector"]
@@ -41,37 +40,16 @@ __all__ = ["Glr", "GlrConfig", "GlrDetector"]
 _CHUNK_ELEMENTS = 1 << 16  # samples times channels per chunk of the offline pass (fits in cache)
 
 
-class GlrDetector(BatchDetector):
-    """Sliding-window GLR for a mean change of unknown size, per channel.
-
-    Args:
-        config: Window, threshold and reset.
-        noise: Input normalisation (identity when ``None``).
-        dt: Sampling period, s.
-        name: Name reported in events (default ``"glr"``).
-    """
+class GlrDetector(LevelDetector):
+    """Sliding-window GLR for a mean change of unknown size, per channel."""
 
     kind = "glr"
 
-    def __init__(
-        self,
-        config: Glr | None = None,
-        *,
-        noise: NoiseModel | None = None,
-        dt: float = 1e-3,
-        name: str | None = None,
-    ) -> None:
-        super().__init__(noise=noise, dt=dt, name=name)
-        self._h = np.zeros(0)
-        self.config = config if config is not None else Glr()
+    def __init__(self, config: Glr | None = None, **kw: Any) -> None:
+        super().__init__(config, **kw)
         window = self.config.window
         # 1 / (2 n) for n = 1..L
         self._inv2n = 1.0 / (2.0 * np.arange(1, window + 1))
-
-    @property
-    def threshold(self) -> NDArray[np.float64]:
-        """``h`` per channel, ``(nv,)``."""
-        return self._h.copy()
 
     @property
     def change_size(self) -> NDArray[np.float64]:
@@ -91,8 +69,7 @@ class GlrDetector(BatchDetector):
         return np.asarray(self.time - (self.change_age - 1) * self.dt, dtype=np.float64)
 
     def _reset_state(self) -> None:
-        self._h = levels(self.config.threshold, self.nv, self.name)
-        self._h_full = np.tile(self._h, (self.batch, 1))  # full operand: no broadcast per step
+        self._reset_levels()
         window = self.config.window
         self._csum = np.zeros((self.batch, self.nv))  # C_k
         # C_{k-1}, ..., C_{k-L} newest first, stored twice so ring[p:p + L] is the window.
@@ -328,7 +305,7 @@ class Glr(NativeDetector):
 
     window: int = 50
     threshold: Levels = field(default=12.0, metadata=ALLOW_INF)
-    reset: bool = True
+    reset: bool = True  # type: ignore[assignment]  # a parameter: restarts via the engine
 
     @classmethod
     def defaults(cls, ctx: Any) -> dict[str, Any]:

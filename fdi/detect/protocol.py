@@ -43,7 +43,7 @@ import abc
 import inspect
 import math
 import re
-from typing import Any, ClassVar
+from typing import Any, ClassVar, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -112,7 +112,7 @@ class Detector(abc.ABC):
 
     @classmethod
     def defaults(cls, ctx: Any) -> dict[str, Any]:
-        """Its parameters in a diagnosis, from the context (:class:`DetectorContext`); default none."""
+        """Its parameters in a diagnosis from the context (a ``DetectorContext``); default none."""
         return {}
 
     def batched(
@@ -267,14 +267,15 @@ class NativeDetector(Detector):
         """Fit the threshold on the normalised fault-free ``z (n, B, c)``; returns ``self``."""
         from fdi.detect.fitting import fit_normalised
 
-        fitted = fit_normalised(z, self, dt=dt, false_alarms_per_hour=false_alarms_per_hour)
+        far = false_alarms_per_hour
+        fitted = fit_normalised(z, cast(Any, self), dt=dt, false_alarms_per_hour=far)
         for key, value in fitted.get_params().items():
             setattr(self, key, value)
         self._stepper = None
         return self
 
     def update(self, z: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The statistic ``(B, c)`` after the normalised sample ``z (B, c)`` (see :attr:`alarms`)."""
+        """The statistic ``(B, c)`` after the normalised sample ``z (B, c)``; see :attr:`alarms`."""
         x = np.asarray(z, dtype=np.float64)
         det = self._stepper
         if det is None or det.statistic.shape != x.shape:

@@ -9,49 +9,39 @@ the alarms its threshold raises there: the rate the calibration records.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, cast
-
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import NDArray
 
 from fdi.detect.events import alarm_onsets
-from fdi.detect.noise import NoiseModel, as_series
+from fdi.detect.noise import NoiseModel
 from fdi.detect.protocol import Detector, ProtocolDetector
-from fdi.detect.record import Calibration, CalibrationData, CalibrationMethod, CalibrationTarget
+from fdi.detect.record import CalibrationData, CalibrationMethod, CalibrationTarget
 from fdi.errors import PluginError
-
-if TYPE_CHECKING:
-    from fdi.scenario import SensorSpec
 
 __all__ = ["fit_protocol"]
 
 
 def fit_protocol(
-    residuals: Any,
+    x: NDArray[np.float64],
     detector: Detector,
-    *,
+    noise: NoiseModel,
     dt: float,
-    target: CalibrationTarget | None,
-    robot: str = "",
-    joint_names: tuple[str, ...] = (),
-    source: str = "",
-    quantum: ArrayLike | None = None,
-    sensors: SensorSpec | None = None,
-) -> Calibration:
-    """The calibration of a protocol detector: the noise, then its own :meth:`~Detector.fit`.
+    target: CalibrationTarget,
+    source: str,
+) -> tuple[Detector, CalibrationMethod, float, CalibrationData]:
+    """A copy of ``detector`` fitted by its own ``fit`` on ``x (n, B, c)`` normalised by ``noise``.
 
-    The noise model is the median and ``1.4826 · MAD`` of each channel (the mean
-    and standard deviation when ``target.robust`` is false); a copy of
-    ``detector`` is fitted on the normalised series, then run on it, and the
-    alarms it raises there give the recorded rate.
+    The copy is then run on the normalised series, and the alarms it raises
+    there give the recorded rate (:func:`fdi.detect.calibrate` builds the record).
+
+    Returns:
+        The fitted copy, the method (empirical), its rate on the data, 1/h, and
+        the description of the data.
 
     Raises:
         PluginError: If its ``fit`` does not return the detector (or ``None``).
     """
-    target = target if target is not None else CalibrationTarget()
-    x = as_series(residuals, name="residuals")
-    n, runs, nv = x.shape
-    noise = NoiseModel.fit(x, robust=target.robust, quantum=quantum)
+    n, runs, _ = x.shape
     z = noise.normalise(x)
     fitted = detector.clone()
     out = fitted.fit(z, dt, target.false_alarms_per_hour)
@@ -72,14 +62,4 @@ def fit_protocol(
         alarms=alarms,
         source=source,
     )
-    return Calibration(
-        detector=cast(Any, fitted.clone()),  # a protocol detector is its own configuration
-        noise=noise,
-        method=CalibrationMethod.EMPIRICAL,
-        false_alarms_per_hour=alarms / hours,
-        target=target,
-        data=data,
-        robot=robot,
-        joint_names=tuple(joint_names),
-        sensors=sensors,
-    )
+    return fitted.clone(), CalibrationMethod.EMPIRICAL, alarms / hours, data

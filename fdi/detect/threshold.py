@@ -24,47 +24,21 @@ from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import NDArray
 
 from fdi._fields import ALLOW_INF, validated
-from fdi.detect._levels import Levels, check_levels, levels
-from fdi.detect.base import BatchDetector
+from fdi.detect._levels import Levels, check_levels
+from fdi.detect.base import BatchDetector, LevelDetector
 from fdi.detect.protocol import NativeDetector
-from fdi.detect.noise import NoiseModel
 from fdi.errors import ConfigError
 
 __all__ = ["Threshold", "ThresholdConfig", "ThresholdDetector"]
 
 
-class ThresholdDetector(BatchDetector):
-    """Alarm when ``debounce`` consecutive ``|z|`` exceed ``threshold``; hold it ``hold`` samples.
-
-    Args:
-        config: Threshold, debounce and hold.
-        noise: Input normalisation (identity when ``None``).
-        dt: Sampling period, s.
-        name: Name reported in events (default ``"threshold"``).
-    """
+class ThresholdDetector(LevelDetector):
+    """Alarm when ``debounce`` consecutive ``|z|`` exceed ``threshold``; held ``hold`` samples."""
 
     kind = "threshold"
 
-    def __init__(
-        self,
-        config: Threshold | None = None,
-        *,
-        noise: NoiseModel | None = None,
-        dt: float = 1e-3,
-        name: str | None = None,
-    ) -> None:
-        super().__init__(noise=noise, dt=dt, name=name)
-        self._h = np.zeros(0)
-        self.config = config if config is not None else Threshold()
-
-    @property
-    def threshold(self) -> NDArray[np.float64]:
-        """``h`` per channel, ``(nv,)``."""
-        return self._h.copy()
-
     def _reset_state(self) -> None:
-        self._h = levels(self.config.threshold, self.nv, self.name)
-        self._h_full = np.tile(self._h, (self.batch, 1))  # full operand: no broadcast per step
+        self._reset_levels()
         n = self.config.debounce
         self._abs = np.zeros((n, self.batch, self.nv))  # ring of the last n |z|
         self._pos = 0
@@ -161,7 +135,9 @@ class Threshold(NativeDetector):
     watches: ClassVar[tuple[str, ...]] = ("residual", "consistency")
     statistic_name: ClassVar[str] = "|z|"
     unit: ClassVar[str] = "σ"
-    description: ClassVar[str] = "fixed threshold on the normalised residual, with debounce and hold"
+    description: ClassVar[str] = (
+        "fixed threshold on the normalised residual, with debounce and hold"
+    )
     engine: ClassVar[type[BatchDetector]] = ThresholdDetector
 
     threshold: Levels = field(default=5.0, metadata=ALLOW_INF)

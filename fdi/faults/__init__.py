@@ -25,6 +25,8 @@ from fdi.faults.kinds import (
     SizeRule,
     fault_kind,
     fault_kinds,
+    fault_type_of_code,
+    fault_types,
 )
 from fdi.faults.parse import fault_from_dict, format_fault, parse_fault, parse_faults
 from fdi.faults.plant import PlantChanges, friction_torque, payload_plant
@@ -58,6 +60,8 @@ __all__ = [
     "fault_keys",
     "fault_kind",
     "fault_kinds",
+    "fault_type_of_code",
+    "fault_types",
     "format_fault",
     "friction_torque",
     "movable_links",

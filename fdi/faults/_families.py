@@ -95,8 +95,8 @@ class SensorFaults:
         index = np.array([f.index for f in items.faults], dtype=np.int64)
         self.prob = np.array([s.dropout_probability for s in specs])
         self.t0 = np.array([s.t for s in specs])
-        noisy = np.array([s.type.value == "sensor_noise" for s in specs], dtype=bool)
-        lossy = np.array([s.type.value == "sensor_dropout" for s in specs], dtype=bool)
+        noisy = np.array([s.type == "sensor_noise" for s in specs], dtype=bool)
+        lossy = np.array([s.type == "sensor_dropout" for s in specs], dtype=bool)
         lossy &= self.prob < 1.0
         # Each random item draws from its own stream; slot = its row in the draws of its kind.
         self.slot = np.full(items.n, -1, dtype=np.intp)

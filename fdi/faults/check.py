@@ -12,7 +12,7 @@ and friction torques, the payload mass and the labels. It checks that
   valid keys, and the command-line form round-trips;
 - the default size validates against the robot;
 - the labels carry the pinned code on the fault's joints during the window and
-  0 elsewhere, and ``FaultType.from_code`` gives the kind back;
+  0 elsewhere, and ``fault_type_of_code`` gives the kind back;
 - the fault changes an injected series in its window and none outside it;
 - the same seed gives the same series (bit for bit);
 - a row's series are the same alone as in a batch of 3 (with a healthy row and
@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from fdi.errors import ConfigError
-from fdi.faults.kinds import FaultKind, FaultType, fault_kind
+from fdi.faults.kinds import FaultKind, fault_kind, fault_type_of_code
 from fdi.faults.parse import fault_from_dict, format_fault, parse_fault
 from fdi.faults.schedule import FaultSchedule
 from fdi.faults.sizing import fault_size
@@ -44,7 +44,7 @@ _ONSET, _DURATION = 0.1, 0.2  # s
 
 
 def example_fault(
-    kind: FaultKind | FaultType | str, robot: Robot, *, t: float = _ONSET, joint: int = 1
+    kind: FaultKind | str, robot: Robot, *, t: float = _ONSET, joint: int = 1
 ) -> FaultSpec:
     """A fault of the kind at its default size: onset ``t`` s, 0.2 s long unless its grid says.
 
@@ -105,7 +105,7 @@ def injected_series(
     return {n: np.array(x) for n, x in out.items()}
 
 
-def check_fault_kind(kind: FaultKind | FaultType | str, robot: Robot | None = None) -> None:
+def check_fault_kind(kind: FaultKind | str, robot: Robot | None = None) -> None:
     """Check that a registered fault kind behaves as the schedule and the datasets expect.
 
     Args:
@@ -137,8 +137,8 @@ def check_fault_kind(kind: FaultKind | FaultType | str, robot: Robot | None = No
         (resolved,) = validate_faults([spec], robot, duration=_STEPS * _DT, dt=_DT)
     except ConfigError as e:
         raise fail("default_size", f"the example does not validate on {robot.name!r}: {e}") from e
-    if FaultType.from_code(k.code) is not k.type:
-        raise fail("labels", f"FaultType.from_code({k.code}) is not {k.name}")
+    if fault_type_of_code(k.code) != k.name:
+        raise fail("labels", f"fault_type_of_code({k.code}) is not {k.name}")
     # labels: the pinned code on the fault's joints in the window, 0 elsewhere
     alone = injected_series(robot, [[spec]], [7])
     want = np.zeros((_STEPS, robot.nv), dtype=alone["labels"].dtype)
@@ -178,7 +178,7 @@ def check_fault_kind(kind: FaultKind | FaultType | str, robot: Robot | None = No
         if not _same(x[:, 0], batch[name][:, 1]).all():
             raise fail("batch_invariance", f"{name} of the row differs alone and in a batch of 3")
     # class: as fdi faults prints it
-    if k.describe().split(";")[0] != k.fault_class.value or k.type.fault_class is not k.fault_class:
+    if k.describe().split(";")[0] != k.fault_class.value:
         raise fail("class", f"fdi faults prints {k.describe()!r}, the class is {k.fault_class}")
 
 

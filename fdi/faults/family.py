@@ -70,7 +70,7 @@ class Items:
     def __init__(self, entries: Sequence[tuple[int, ResolvedFault]], types: set[str]):
         sel = []
         for e, (row, f) in enumerate(entries):
-            if f.spec.type.value in types:
+            if f.spec.type in types:
                 sensor = f.spec.fault_class is FaultClass.SENSOR
                 for c in _CHANNELS[f.spec.sensor_channel] if sensor else (0,):
                     sel.append((e, row, f, c))
@@ -86,7 +86,7 @@ class Items:
         self.k1 = np.array([f.k_end for f in self.faults], dtype=np.int64)
         self._mask: dict[tuple[str, int | None], np.ndarray] = {}
         for t in types:
-            of_type = np.array([s.type.value == t for s in self.specs], dtype=bool)
+            of_type = np.array([s.type == t for s in self.specs], dtype=bool)
             for ch in (None, 0, 1):
                 mask = of_type if ch is None else of_type & (self.channel == ch)
                 if mask.any():

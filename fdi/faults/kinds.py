@@ -8,10 +8,9 @@ injects it, the relative size its checks use, and its documentation. Parsing,
 validation, sizing, the schedule, campaign planning and ``fdi faults`` read the
 entry; nothing else names a type.
 
-:class:`FaultType` is the value of a fault's ``type``: ``FaultType("actuator_bias")``
-or ``FaultType.ACTUATOR_BIAS`` gives the key of a registered kind (its ``value`` is
-the kind's name), and iterating ``FaultType`` gives every registered type in code
-order.
+A fault's ``type`` is its kind's name, a plain string (``"actuator_bias"``,
+also :attr:`FaultType.ACTUATOR_BIAS`); :func:`fault_kind` gives the entry of a
+name, :func:`fault_types` every registered name in code order.
 
 Label codes: 0 (:data:`HEALTHY`) is a healthy joint; every kind pins its own code
 in 1..127 (labels are ``int8``), which never changes once a dataset holds it, so
@@ -21,10 +20,12 @@ inserting a kind never renumbers stored labels.
 from __future__ import annotations
 
 import enum
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from importlib import import_module
 from typing import TYPE_CHECKING, Any, ClassVar, Literal, Protocol
+
+from fdi.errors import ConfigError
 
 if TYPE_CHECKING:  # pragma: no cover - annotations only
     from fdi.faults.spec import FaultSpec
@@ -43,6 +44,8 @@ __all__ = [
     "Target",
     "fault_kind",
     "fault_kinds",
+    "fault_type_of_code",
+    "fault_types",
 ]
 
 #: Label code of a healthy joint.
@@ -168,11 +171,6 @@ class FaultKind:
     check_run: Callable[[FaultSpec, Robot, int | None, float], None] | None = None
     doc: str = ""
 
-    @property
-    def type(self) -> FaultType:
-        """The registry key of this kind (it must be registered)."""
-        return FaultType(self.name)
-
     def keys_of(self, *, required: bool) -> tuple[str, ...]:
         """Names of the required or optional keys, ``type``, ``t`` and ``duration`` included."""
         own = tuple(k.name for k in self.keys if k.required == required)
@@ -193,119 +191,39 @@ class FaultKind:
         return f"{self.fault_class.value}; code {self.code}; keys {keys}{size}"
 
 
-# -- the key of a registered kind --------------------------------------------------------------
+# -- a fault type is its kind's name ---------------------------------------------------------
 
-_MEMBERS: dict[str, FaultType] = {}  # name -> its key, kept so identity survives re-registration
+
+class FaultType:
+    """The names of the shipped fault types: ``FaultType.ACTUATOR_BIAS == "actuator_bias"``.
+
+    A fault's type is the name of a registered kind (:data:`fdi.FAULTS`), a plain
+    ``str``; these are the shipped names as constants. Every registered name, a
+    plugin's too, in code order: :func:`fault_types`.
+    """
+
+    ACTUATOR_BIAS = "actuator_bias"
+    LOSS_OF_EFFECTIVENESS = "loss_of_effectiveness"
+    ACTUATOR_STUCK = "actuator_stuck"
+    ACTUATOR_SATURATION = "actuator_saturation"
+    SENSOR_BIAS = "sensor_bias"
+    SENSOR_DRIFT = "sensor_drift"
+    SENSOR_FREEZE = "sensor_freeze"
+    SENSOR_NOISE = "sensor_noise"
+    SENSOR_DROPOUT = "sensor_dropout"
+    SENSOR_GAIN = "sensor_gain"
+    EXTERNAL_IMPULSE = "external_impulse"
+    EXTERNAL_STEP = "external_step"
+    EXTERNAL_SINE = "external_sine"
+    COLLISION = "collision"
+    PAYLOAD = "payload"
+    FRICTION = "friction"
 
 
 def _kinds() -> Mapping[str, FaultKind]:
     """The registered kinds by name, in registration order (:data:`fdi.faults.registry.FAULTS`)."""
     table: Mapping[str, FaultKind] = import_module("fdi.faults.registry").FAULTS.by_name
     return table
-
-
-def _lookup(name: str) -> FaultKind | None:
-    """The registered kind ``name``, loading the ``fdi.faults`` entry points on the first miss."""
-    table = _kinds()
-    if name not in table:
-        import_module("fdi.faults.registry").FAULTS.load_plugins()
-    return table.get(name)
-
-
-class _FaultTypeMeta(type):
-    """Makes the class :class:`FaultType` behave as an ``Enum`` of the registered kinds."""
-
-    def __iter__(cls) -> Iterator[FaultType]:
-        kinds = _kinds()
-        return iter(_member(k.name) for k in sorted(kinds.values(), key=lambda k: k.code))
-
-    def __len__(cls) -> int:
-        return len(_kinds())
-
-    def __contains__(cls, item: object) -> bool:
-        return isinstance(item, FaultType) and item.value in _kinds()
-
-    def __getattr__(cls, attr: str) -> FaultType:
-        if attr.isupper() and attr.lower() in _kinds():
-            return _member(attr.lower())
-        raise AttributeError(f"FaultType has no member {attr!r}")
-
-
-class FaultType(metaclass=_FaultTypeMeta):
-    """A registered fault type; ``value`` is its name in scenario files and on the CLI.
-
-    ``FaultType("sensor_bias")``, ``FaultType.SENSOR_BIAS`` and ``list(FaultType)``
-    give the keys of the kinds of the registry (:data:`fdi.FAULTS`), shipped or
-    registered later alike.
-    """
-
-    __slots__ = ("value",)
-    value: str
-
-    def __new__(cls, value: object) -> FaultType:
-        """The registered member named ``value`` (``ValueError`` if none is)."""
-        name = value.value if isinstance(value, FaultType) else value
-        if isinstance(name, str) and _lookup(name) is not None:
-            return _member(name)
-        raise ValueError(f"unknown fault type {value!r}; valid: {', '.join(_kinds())}")
-
-    @property
-    def name(self) -> str:
-        """The member's name, e.g. ``ACTUATOR_BIAS``."""
-        return self.value.upper()
-
-    @property
-    def kind(self) -> FaultKind:
-        """The registry entry of this type."""
-        kind = _kinds().get(self.value)
-        if kind is None:
-            raise ValueError(f"fault type {self.value!r} is no longer registered")
-        return kind
-
-    @property
-    def code(self) -> int:
-        """Ground-truth label code, pinned in the type's entry (0 is healthy)."""
-        return self.kind.code
-
-    @property
-    def fault_class(self) -> FaultClass:
-        """The class of the fault (actuator, sensor, external, model change)."""
-        return self.kind.fault_class
-
-    @classmethod
-    def from_config(cls, value: object) -> FaultType:
-        """The member named ``value`` (how :mod:`fdi._config` builds one from a table)."""
-        return cls(value)
-
-    @classmethod
-    def from_code(cls, code: int) -> FaultType:
-        """The type of a label code.
-
-        Raises:
-            ValueError: For 0 (healthy) or a code that names no type.
-        """
-        for name, kind in _kinds().items():
-            if kind.code == code:
-                return _member(name)
-        raise ValueError(f"label code {code} names no fault type; valid: {_code_ranges()}")
-
-    def __repr__(self) -> str:
-        return f"<FaultType.{self.name}: {self.value!r}>"
-
-    def __str__(self) -> str:
-        return f"FaultType.{self.name}"
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return (FaultType, (self.value,))
-
-
-def _member(name: str) -> FaultType:
-    """The key of ``name``, made once."""
-    if name not in _MEMBERS:
-        member = object.__new__(FaultType)
-        object.__setattr__(member, "value", name)
-        _MEMBERS[name] = member
-    return _MEMBERS[name]
 
 
 def _code_ranges() -> str:
@@ -322,15 +240,42 @@ def _code_ranges() -> str:
     return ", ".join(parts) or "none"
 
 
-def fault_kind(fault_type: FaultType | str) -> FaultKind:
-    """The entry of a registered type (a :class:`FaultType` or its name).
+def fault_kind(fault_type: str, *, key: str = "type", source: str = "") -> FaultKind:
+    """The entry of a registered fault type (loading the ``fdi.faults`` entry points on a miss).
 
     Raises:
-        ValueError: For a name that no registered kind has.
+        ConfigError: For a name that no registered kind has (a ``ValueError``), listing
+            the valid ones; ``key`` and ``source`` say where the name was read.
     """
-    return FaultType(fault_type).kind
+    table = _kinds()
+    if isinstance(fault_type, str) and fault_type not in table:
+        import_module("fdi.faults.registry").FAULTS.load_plugins()
+    kind = table.get(fault_type) if isinstance(fault_type, str) else None
+    if kind is None:
+        valid = ", ".join(table)
+        raise ConfigError(
+            f"unknown fault type {fault_type!r}; valid: {valid}", key=key, source=source
+        )
+    return kind
 
 
 def fault_kinds() -> tuple[FaultKind, ...]:
     """Every registered kind, in code order."""
     return tuple(sorted(_kinds().values(), key=lambda k: k.code))
+
+
+def fault_types() -> tuple[str, ...]:
+    """Every registered fault type's name, in code order."""
+    return tuple(k.name for k in fault_kinds())
+
+
+def fault_type_of_code(code: int) -> str:
+    """The fault type of a ground-truth label code.
+
+    Raises:
+        ValueError: For 0 (healthy) or a code that names no type.
+    """
+    for kind in _kinds().values():
+        if kind.code == code:
+            return kind.name
+    raise ValueError(f"label code {code} names no fault type; valid: {_code_ranges()}")

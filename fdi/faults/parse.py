@@ -20,7 +20,8 @@ from typing import Any
 
 from fdi._config import from_dict
 from fdi.errors import ConfigError
-from fdi.faults.spec import FaultSpec, FaultType, fault_keys
+from fdi.faults.kinds import fault_kind, fault_types
+from fdi.faults.spec import FaultSpec, fault_keys
 
 __all__ = ["fault_from_dict", "format_fault", "parse_fault", "parse_faults"]
 
@@ -31,19 +32,14 @@ _ORDER = ("joint", "t", "duration", "size")
 
 
 def _valid_types() -> str:
-    return ", ".join(m.value for m in FaultType)
+    return ", ".join(fault_types())
 
 
-def _fault_type(name: Any, key: str, source: str) -> FaultType:
-    try:
-        return FaultType(name)
-    except ValueError as e:
-        raise ConfigError(
-            f"unknown fault type {name!r}; valid: {_valid_types()}", key=key, source=source
-        ) from e
+def _fault_type(name: Any, key: str, source: str) -> str:
+    return fault_kind(name, key=key, source=source).name
 
 
-def _check_keys(fault_type: FaultType, names: Sequence[str], prefix: str, source: str) -> None:
+def _check_keys(fault_type: str, names: Sequence[str], prefix: str, source: str) -> None:
     """Name the first key the type does not take, with the keys it does."""
     required, optional = fault_keys(fault_type)
     valid = set(required) | set(optional)
@@ -53,7 +49,7 @@ def _check_keys(fault_type: FaultType, names: Sequence[str], prefix: str, source
                 " (optional: " + ", ".join(optional) + ")" if optional else ""
             )
             raise ConfigError(
-                f"unknown key {name!r} for {fault_type.value}; valid keys: {listing}",
+                f"unknown key {name!r} for {fault_type}; valid keys: {listing}",
                 key=prefix + name,
                 source=source,
             )
@@ -153,7 +149,7 @@ def parse_fault(text: str, *, key: str = "", source: str | None = None) -> Fault
     if not name:
         raise ConfigError(f"empty fault; expected TYPE:KEY=VALUE,..., e.g. {_EXAMPLE}", source=src)
     fault_type = _fault_type(name, prefix + "type", src)
-    table: dict[str, Any] = {"type": fault_type.value}
+    table: dict[str, Any] = {"type": fault_type}
     for item in _split(body) if sep and body.strip() else []:
         k, eq, v = item.partition("=")
         k, v = k.strip(), v.strip()

@@ -33,7 +33,7 @@ the families of one stage apply in the order their kinds were registered (the
 shipped ones in the order above).
 
 Label codes: pinned in each kind's entry (:mod:`fdi.faults.table`; 0 healthy,
-else ``FaultType.code``).
+else the kind's ``code``).
 Where two faults overlap on a joint, its label is the fault started last (on a
 tie, the later one in the scenario's list).
 """
@@ -130,7 +130,7 @@ class FaultSchedule:
         ctx = FamilyContext(robot, (batch, self.nv), self.dt, self.seeds)
         self._families: list[Any] = []  # one per family with items, in registration order
         self._stage: dict[Stage, list[Any]] = {s: [] for s in Stage}
-        present = {f.spec.type.value for _, f in ent}
+        present = {f.spec.type for _, f in ent}
         kinds = [k for k in FAULTS.entries() if k.name in present]
         for family in dict.fromkeys(k.family for k in kinds):
             items = Items(ent, {k.name for k in kinds if k.family is family})
@@ -325,7 +325,7 @@ class FaultSchedule:
     def labels(self, k: int) -> np.ndarray:
         """Ground-truth label codes at step ``k``: ``(B, nv)`` of :data:`LABEL_DTYPE`.
 
-        0 is healthy, else the :attr:`FaultType.code` of the fault active on the
+        0 is healthy, else the :attr:`FaultKind.code` of the fault active on the
         joint (the one started last where faults overlap).
         """
         lo, hi = self._l_seg

@@ -75,7 +75,7 @@ import numpy as np
 import pinocchio as pin
 
 from fdi.errors import ConfigError
-from fdi.faults.kinds import FaultType, fault_kind, fault_kinds
+from fdi.faults.kinds import fault_kind
 from fdi.robot import Robot
 from fdi.sensors import SensorSpec
 
@@ -89,7 +89,6 @@ __all__ = [
     "noise_unit",
     "sensor_noise_multiple",
     "sigma_unit",
-    "sized_types",
     "size_collision",
     "size_fraction",
     "size_friction",
@@ -99,11 +98,6 @@ __all__ = [
     "size_torque",
     "tool_distance",
 ]
-
-
-def sized_types() -> tuple[FaultType, ...]:
-    """The registered fault types that take a size, in code order."""
-    return tuple(k.type for k in fault_kinds() if k.size is not None)
 
 
 def tool_distance(robot: Robot, joint: int) -> float:
@@ -121,7 +115,7 @@ def tool_distance(robot: Robot, joint: int) -> float:
 
 
 def fault_size(
-    fault_type: FaultType | str,
+    fault_type: str,
     fraction: float,
     robot: Robot,
     joint: int | str | None = None,
@@ -147,13 +141,7 @@ def fault_size(
         ConfigError: On an unknown type, a fraction outside (0, 1], an unknown
             joint, or a joint without a finite effort limit.
     """
-    try:
-        kind = fault_kind(fault_type)
-    except ValueError as e:
-        raise ConfigError(
-            f"unknown fault type {fault_type!r}; valid: {', '.join(t.value for t in FaultType)}",
-            key="type",
-        ) from e
+    kind = fault_kind(fault_type)
     if isinstance(fraction, bool) or not (math.isfinite(fraction) and 0.0 < fraction <= 1.0):
         raise ConfigError(f"relative size must be in (0, 1], got {fraction!r}", key="size")
     rule = kind.size
@@ -166,7 +154,7 @@ def fault_size(
 
 
 def sigma_unit(
-    fault_type: FaultType | str,
+    fault_type: str,
     robot: Robot,
     joint: int | str | None,
     *,
@@ -193,14 +181,8 @@ def sigma_unit(
         ConfigError: On an unknown type or joint, or a loss of effectiveness without
             ``peak_command``.
     """
-    try:
-        kind = fault_kind(fault_type)
-    except ValueError as e:
-        raise ConfigError(
-            f"unknown fault type {fault_type!r}; valid: {', '.join(t.value for t in FaultType)}",
-            key="type",
-        ) from e
-    name = kind.type.value
+    kind = fault_kind(fault_type)
+    name = kind.name
     j = 0 if kind.target == "tool" else _joint(robot, joint)
     sr, sc = float(sigma_residual[j]), float(sigma_consistency[j])
     if name in _TORQUE_TYPES:
@@ -238,7 +220,7 @@ def position_noise_sigma(sensors: SensorSpec) -> float:
     return math.sqrt(sensors.position_noise_std**2 + step * step / 12.0)
 
 
-def noise_unit(fault_type: FaultType | str, sensors: SensorSpec) -> float | None:
+def noise_unit(fault_type: str, sensors: SensorSpec) -> float | None:
     """One σ of the measurement noise in a sensor fault type's unit (module docstring).
 
     Returns:
@@ -248,7 +230,7 @@ def noise_unit(fault_type: FaultType | str, sensors: SensorSpec) -> float | None
     Raises:
         ConfigError: When the position sensor is exact (no noise, no encoder step).
     """
-    name = fault_type.value if isinstance(fault_type, FaultType) else str(fault_type)
+    name = str(fault_type)
     if name not in NOISE_SIZED:
         return None
     sigma = position_noise_sigma(sensors)
@@ -262,11 +244,9 @@ def noise_unit(fault_type: FaultType | str, sensors: SensorSpec) -> float | None
     return sigma  # rad, or rad/s for a drift (1 σ per second)
 
 
-def sensor_noise_multiple(
-    fault_type: FaultType | str, size: float, sensors: SensorSpec
-) -> float | None:
+def sensor_noise_multiple(fault_type: str, size: float, sensors: SensorSpec) -> float | None:
     """``|size| / σ_q`` of a sensor fault, or ``None`` (not sized in noise, exact sensor)."""
-    name = fault_type.value if isinstance(fault_type, FaultType) else str(fault_type)
+    name = str(fault_type)
     if name not in NOISE_SIZED:
         return None
     sigma = position_noise_sigma(sensors)

@@ -22,7 +22,7 @@ from typing import Any
 
 from fdi._fields import validated
 from fdi.errors import ConfigError
-from fdi.faults.kinds import HEALTHY, FaultClass, FaultType, fault_kind
+from fdi.faults.kinds import HEALTHY, FaultClass, FaultKind, FaultType, fault_kind
 
 __all__ = [
     "FRICTION_EPSILON",
@@ -46,7 +46,7 @@ class SensorChannel(enum.Enum):
     BOTH = "both"
 
 
-def fault_keys(fault_type: FaultType) -> tuple[tuple[str, ...], tuple[str, ...]]:
+def fault_keys(fault_type: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """Keys a fault type takes: ``(required, optional)``, common keys included.
 
     ``type`` and ``t`` are always required and ``duration`` is optional unless the
@@ -62,7 +62,7 @@ class FaultSpec:
     """One fault of a scenario (see the module docstring for every type's keys and units).
 
     Attributes:
-        type: The fault type (a :class:`FaultType` or its name).
+        type: The fault type: the name of a registered kind (e.g. ``"actuator_bias"``).
         t: Onset, s from the start of the run.
         duration: Length of the fault window, s; ``None`` means until the end of the run.
         joint: Joint index from 1, or joint name.
@@ -85,7 +85,7 @@ class FaultSpec:
             key relative to the fault's table and the valid range).
     """
 
-    type: FaultType
+    type: str
     t: float
     duration: float | None = None
     joint: int | str | None = None
@@ -103,15 +103,7 @@ class FaultSpec:
     epsilon: float | None = None
 
     def __post_init__(self) -> None:
-        if not isinstance(self.type, FaultType):
-            try:
-                object.__setattr__(self, "type", FaultType(self.type))
-            except ValueError as e:
-                raise ConfigError(
-                    f"unknown fault type {self.type!r}; valid: "
-                    + ", ".join(m.value for m in FaultType),
-                    key="type",
-                ) from e
+        fault_kind(self.type)
         if isinstance(self.channel, str):
             try:
                 object.__setattr__(self, "channel", SensorChannel(self.channel))
@@ -137,11 +129,11 @@ class FaultSpec:
         for name in required:
             if name not in given:
                 raise ConfigError(
-                    f"{self.type.value} needs {name}; its keys: {_key_list(self.type)}", key=name
+                    f"{self.type} needs {name}; its keys: {_key_list(self.type)}", key=name
                 )
         for name in sorted(given - set(required) - set(optional)):
             raise ConfigError(
-                f"{self.type.value} does not take {name}; its keys: {_key_list(self.type)}",
+                f"{self.type} does not take {name}; its keys: {_key_list(self.type)}",
                 key=name,
             )
 
@@ -164,11 +156,10 @@ class FaultSpec:
             )
         if self.size is not None:
             _finite(self.size, "size", "")
-            rule = self.type.kind.size
+            rule = self.kind.size
             if rule is not None and rule.valid is not None and not rule.valid(self.size):
                 raise ConfigError(
-                    f"{self.type.value} size {self.size} is outside its valid range: "
-                    f"{rule.valid_text}",
+                    f"{self.type} size {self.size} is outside its valid range: {rule.valid_text}",
                     key="size",
                 )
         if self.probability is not None and not 0.0 < self.probability <= 1.0:
@@ -195,21 +186,26 @@ class FaultSpec:
             raise ConfigError(
                 "must be a nonzero world-frame vector, got [0, 0, 0]", key="direction"
             )
-        check = self.type.kind.check
+        check = self.kind.check
         if check is not None:
             check(self)
 
     # -- derived values ------------------------------------------------------------------------
 
     @property
+    def kind(self) -> FaultKind:
+        """The registry entry of the fault's type."""
+        return fault_kind(self.type)
+
+    @property
     def fault_class(self) -> FaultClass:
         """The fault's class."""
-        return self.type.fault_class
+        return self.kind.fault_class
 
     @property
     def code(self) -> int:
         """Ground-truth label code of the fault's type (pinned in its entry)."""
-        return self.type.code
+        return self.kind.code
 
     @property
     def end(self) -> float:
@@ -238,7 +234,7 @@ class FaultSpec:
             value = getattr(self, f.name)
             if value is None:
                 continue
-            if isinstance(value, enum.Enum | FaultType):
+            if isinstance(value, enum.Enum):
                 value = value.value
             elif isinstance(value, tuple):
                 value = list(value)
@@ -246,7 +242,7 @@ class FaultSpec:
         return out
 
 
-def _key_list(fault_type: FaultType) -> str:
+def _key_list(fault_type: str) -> str:
     required, optional = fault_keys(fault_type)
     return ", ".join(required) + (" (optional: " + ", ".join(optional) + ")" if optional else "")
 

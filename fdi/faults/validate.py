@@ -115,7 +115,7 @@ def _resolve_where(
     robot: Robot, spec: FaultSpec, key: str, source: str
 ) -> tuple[int | None, tuple[int, ...], int | None]:
     """(joint, label joints, frame id) of one fault."""
-    target = spec.type.kind.target
+    target = spec.kind.target
     if target == "tool":
         fid = robot.ee_frame_id
         return None, _support(robot, int(robot.model.frames[fid].parentJoint)), fid
@@ -139,7 +139,7 @@ def _resolve_where(
         parent = int(robot.model.frames[fid].parentJoint)
         return int(robot.model.joints[parent].idx_v), _support(robot, parent), fid
     if spec.joint is None:  # pragma: no cover - FaultSpec requires it for every other type
-        raise ConfigError(f"{spec.type.value} needs joint", key=f"{key}.joint", source=source)
+        raise ConfigError(f"{spec.type} needs joint", key=f"{key}.joint", source=source)
     j = _joint_index(robot, spec.joint, f"{key}.joint", source)
     return j, (j,), None
 
@@ -171,7 +171,7 @@ def _check_run(
             key=f"{key}.duration",
             source=src,
         )
-    check = spec.type.kind.check_run
+    check = spec.kind.check_run
     if check is not None:
         try:
             check(spec, robot, j, dt)

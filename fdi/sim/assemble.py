@@ -71,7 +71,7 @@ def _fault_events(
             continue  # reported as disturbance events
         joint = None if f.joint is None else names[f.joint]
         size = 0.0 if f.spec.size is None else float(f.spec.size)
-        text, kind = format_fault(f.spec), f.spec.type.value
+        text, kind = format_fault(f.spec), f.spec.type
         events.append(Event(float(f.spec.t), "fault_onset", joint, size, text, channel=kind))
         if f.spec.duration is not None and f.spec.t + f.spec.duration < duration:
             end = float(f.spec.t + f.spec.duration)

@@ -16,7 +16,7 @@ from fdi.analysis import FIGURE_FILES, write_figures
 from fdi.analysis.residual_figures import diagnosis_figure, write_diagnosis_figures, zoom_span
 from fdi.analysis.residual_series import chi2_statistic, fault_windows, has_diagnosis
 from fdi.errors import ConfigError
-from fdi.faults import FaultType
+from fdi.faults import FaultType, fault_kind
 from fdi.records import Event, Run
 
 DT = 1e-3
@@ -33,7 +33,7 @@ def synthetic_run(name: str = "synthetic") -> Run:
     rng = np.random.default_rng(3)
     t = np.arange(N) * DT
     labels = np.zeros((N, 2), dtype=np.int8)
-    labels[ON:OFF, 1] = FaultType.ACTUATOR_BIAS.code
+    labels[ON:OFF, 1] = fault_kind(FaultType.ACTUATOR_BIAS).code
     residual = rng.normal(0.0, [0.1, 0.02], (N, 2))
     residual[ON:OFF, 1] += 5.0
     d_hat = residual * 0.5
@@ -132,7 +132,7 @@ def test_fault_windows_follow_the_labels(run):
     assert (w.onset, w.end) == pytest.approx((ON * DT, OFF * DT))
     # labels read back from a log are float64; a label lasting to the end ends at t[-1] + dt
     labels = run.labels.astype(np.float64)
-    labels[2500:, 0] = FaultType.SENSOR_BIAS.code
+    labels[2500:, 0] = fault_kind(FaultType.SENSOR_BIAS).code
     w1, w2 = fault_windows(dataclasses.replace(run, labels=labels))
     assert (w2.joint, w2.fault_type, w2.start_step, w2.stop_step) == (
         1,
@@ -146,7 +146,7 @@ def test_fault_windows_follow_the_labels(run):
 
 def test_fault_windows_split_where_the_label_changes(run):
     labels = run.labels.copy()
-    labels[1200:OFF, 1] = FaultType.FRICTION.code
+    labels[1200:OFF, 1] = fault_kind(FaultType.FRICTION).code
     a, b = fault_windows(dataclasses.replace(run, labels=labels))
     assert (a.fault_type, a.start_step, a.stop_step) == (FaultType.ACTUATOR_BIAS, ON, 1200)
     assert (b.fault_type, b.start_step, b.stop_step) == (FaultType.FRICTION, 1200, OFF)

@@ -17,7 +17,8 @@ from fdi.campaign import load_campaign, make_plan, run_campaign
 from fdi.campaign.progress import Progress
 from fdi.cli import main
 from fdi.errors import ConfigError
-from fdi.faults import FaultType
+from fdi.faults import FaultType, fault_kind
+from fdi.faults.kinds import fault_types
 from fdi.faults.sizing import fault_size
 
 FDI = [sys.executable, "-m", "fdi.cli"]
@@ -70,7 +71,7 @@ def test_grid_plan_counts_ids_seeds_and_sizes(tmp_path):
     assert [r.scenario.name for r in plan] == ids
     robot = fdi.Robot.load("arm2dof")
     first = plan.runs[2].scenario.faults[0]
-    assert first.type is FaultType.ACTUATOR_BIAS and first.joint == 1
+    assert first.type == FaultType.ACTUATOR_BIAS and first.joint == 1
     assert first.size == pytest.approx(0.02 * 286.2)
     assert first.t == pytest.approx(0.1) and plan.runs[3].scenario.faults[0].t == pytest.approx(0.2)
     # a sensor bias in σ of the measurement noise: σ_q = √((2e-5)² + (2π / 2^17)² / 12)
@@ -166,7 +167,7 @@ def test_shipped_campaigns_plan():
     plans = {name: make_plan(load_campaign(name)) for name in names if name not in slow}
     assert all(len(plan) > 0 for plan in plans.values())
     labels = {r.facts["label"] for r in plans["arm2dof-faults"]}
-    assert labels == {"healthy", *(t.value for t in FaultType)}
+    assert labels == {"healthy", *(t for t in fault_types())}
 
 
 # -- running ----------------------------------------------------------------------------------
@@ -196,7 +197,10 @@ def test_campaign_writes_every_run_and_a_manifest(small):
     for row in m.itertuples():
         assert row.message_count == fdi.inspect_log(out / row.file)["messages"]
     bias = m[m["fault_type"] == "actuator_bias"].iloc[0]
-    assert bias["fault_class"] == "actuator" and bias["fault_code"] == FaultType.ACTUATOR_BIAS.code
+    assert (
+        bias["fault_class"] == "actuator"
+        and bias["fault_code"] == fault_kind(FaultType.ACTUATOR_BIAS).code
+    )
     assert bias["fault_size_fraction"] == pytest.approx(0.02)
     assert bias["fault_size"] == pytest.approx(0.02 * 286.2)
     sensor = m[m["fault_type"] == "sensor_bias"].iloc[0]
@@ -294,7 +298,7 @@ def test_limit_samples_every_label_in_proportion(tmp_path):
     full = make_plan(load_campaign("arm2dof-faults"))
     kept = {r.facts["label"] for r in full.limited(20).runs}
     assert kept == {r.facts["label"] for r in full.runs} and "healthy" in kept
-    assert kept >= {t.value for t in FaultType}
+    assert kept >= {t for t in fault_types()}
 
 
 def test_limit_runs_a_sample_of_the_plan(tmp_path):

@@ -142,7 +142,7 @@ def test_the_operation_campaigns_plan(name: str) -> None:
         np.testing.assert_allclose(m.coulomb, k * np.asarray(nominal.coulomb), rtol=1e-12)
     payload = [r for r in plan.runs if r.facts["family"] == "payload"]
     assert len(payload) == 20
-    kept = {(f.type.value, f.size, f.t, f.duration) for r in payload for f in r.scenario.faults}
+    kept = {(f.type, f.size, f.t, f.duration) for r in payload for f in r.scenario.faults}
     assert kept == {("payload", 0.5, 3.0, 4.0)}
     # every run, fault-free or faulty, has its own noise seed
     seeds = [r.scenario.seed for r in plan.runs]

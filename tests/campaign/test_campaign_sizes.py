@@ -12,6 +12,7 @@ from fdi.campaign.size_axis import SizeUnit, size_values
 from fdi.campaign.sizes import Sizer, peak_command, residual_sigma
 from fdi.errors import ConfigError
 from fdi.faults import FaultType
+from fdi.faults.kinds import fault_types
 from fdi.faults.sizing import fault_size, sigma_unit
 from fdi.sim.fit import calibrate_scenario
 
@@ -126,7 +127,7 @@ def test_sigma_units_of_each_type():
     robot = fdi.Robot.load("arm2dof")
     sr, sc, dt = [0.2, 0.02], [0.03, 0.04], 1e-3
     kw = dict(sigma_residual=sr, sigma_consistency=sc, dt=dt, peak_command=[30.0, 2.0])
-    unit = {t: sigma_unit(t, robot, 2, **kw) for t in FaultType}
+    unit = {t: sigma_unit(t, robot, 2, **kw) for t in fault_types()}
     assert unit[FaultType.ACTUATOR_BIAS] == unit[FaultType.EXTERNAL_STEP] == 0.02
     assert math.isclose(unit[FaultType.COLLISION], 0.02 / 0.3, rel_tol=1e-12)  # d_2 = 0.3 m
     assert math.isclose(unit[FaultType.LOSS_OF_EFFECTIVENESS], 0.01, rel_tol=1e-12)

@@ -20,6 +20,7 @@ import pytest
 
 import fdi
 from fdi.faults import FaultClass, FaultSpec, FaultType
+from fdi.faults.kinds import fault_kind, fault_types
 from fdi.faults.sizing import fault_size
 from fdi.isolate import observer_filter
 
@@ -31,31 +32,31 @@ SATURATION = {1: 15.0, 2: 1.0}  # N m, about half the peak command of each joint
 SENSOR_TOL = 2e-4  # rad: 17-bit quantisation (4.8e-5) plus 5 sigma of the 2e-5 rad noise
 
 _T = FaultType
-CASES = [(ft, None) if ft is _T.PAYLOAD else (ft, j) for ft in FaultType for j in (1, 2)]
+CASES = [(ft, None) if ft == _T.PAYLOAD else (ft, j) for ft in fault_types() for j in (1, 2)]
 CASES = list(dict.fromkeys(CASES))
 
 
 def _spec(ft: FaultType, joint: int | None, robot: fdi.Robot) -> FaultSpec:
-    kw: dict = {"type": ft, "t": T0, "duration": 0.05 if ft is _T.EXTERNAL_IMPULSE else LENGTH}
+    kw: dict = {"type": ft, "t": T0, "duration": 0.05 if ft == _T.EXTERNAL_IMPULSE else LENGTH}
     size = fault_size(ft, 0.05, robot, joint)
     if joint is not None:
         kw["joint"] = joint
-    if ft is _T.ACTUATOR_SATURATION:
+    if ft == _T.ACTUATOR_SATURATION:
         size = SATURATION[joint]
-    if ft is _T.FRICTION:
+    if ft == _T.FRICTION:
         kw["viscous"] = size
     elif size is not None:
         kw["size"] = size
-    if ft is _T.EXTERNAL_SINE:
+    if ft == _T.EXTERNAL_SINE:
         kw["frequency"] = 2.0
-    if ft is _T.COLLISION:
+    if ft == _T.COLLISION:
         kw["point"] = (L1 if joint == 1 else L2, 0.0, 0.0)  # the link's far end
         kw["direction"] = (0.0, 0.0, 1.0)  # straight up
     return FaultSpec(**kw)
 
 
 def _name(ft: FaultType, joint: int | None) -> str:
-    return f"{ft.value}-j{joint or 0}"
+    return f"{ft}-j{joint or 0}"
 
 
 @pytest.fixture(scope="module")
@@ -76,15 +77,15 @@ def _torque(ft: FaultType, spec: FaultSpec, run: fdi.Run, robot: fdi.Robot) -> n
     tau = np.zeros((n, run.nv))
     j = None if spec.joint is None else int(spec.joint) - 1
     k1 = K0 + round(spec.duration / DT)
-    if ft is _T.EXTERNAL_STEP:
+    if ft == _T.EXTERNAL_STEP:
         tau[K0:k1, j] = spec.size
-    elif ft is _T.EXTERNAL_SINE:
+    elif ft == _T.EXTERNAL_SINE:
         tt = run.t[K0:k1] - T0
         tau[K0:k1, j] = spec.size * np.sin(2 * math.pi * spec.frequency * tt)
-    elif ft is _T.EXTERNAL_IMPULSE:
+    elif ft == _T.EXTERNAL_IMPULSE:
         m = k1 - K0
         tau[K0:k1, j] = spec.size * np.sin(math.pi * (np.arange(m) + 0.5) / m)
-    elif ft is _T.COLLISION:
+    elif ft == _T.COLLISION:
         q1, q12 = run.q[K0:k1, 0], run.q[K0:k1].sum(axis=1)
         # upward force F at the elbow (joint 1) or tool (joint 2): tau = J_p^T F
         if spec.joint == 1:
@@ -92,13 +93,13 @@ def _torque(ft: FaultType, spec: FaultSpec, run: fdi.Run, robot: fdi.Robot) -> n
         else:
             tau[K0:k1, 0] = spec.size * (L1 * np.cos(q1) + L2 * np.cos(q12))
             tau[K0:k1, 1] = spec.size * L2 * np.cos(q12)
-    elif ft is _T.PAYLOAD:
+    elif ft == _T.PAYLOAD:
         jac = robot.jacobian(run.q[K0:k1])[:, :3, :]
         g0 = np.array([0.0, 0.0, -9.81])
         qdd = (run.v[K0 + 1 : k1 + 1] - run.v[K0:k1]) / DT  # semi-implicit Euler
         acc = np.einsum("kij,kj->ki", jac, qdd)  # a = J_p qdd (J_p' v left out)
         tau[K0:k1] = spec.size * np.einsum("kij,ki->kj", jac, g0 - acc)  # dm J_p^T (g0 - a)
-    elif ft is _T.FRICTION:
+    elif ft == _T.FRICTION:
         tau[K0:k1, j] = -spec.viscous * run.v[K0:k1, j]  # -b v
     return tau
 
@@ -114,41 +115,41 @@ def test_fault_effect_labels_and_detection(runs, ft: FaultType, joint: int | Non
     # labels: the fault's code exactly in its window, on the joints it acts on
     acts_on = {_T.PAYLOAD: [0, 1], _T.COLLISION: list(range(j + 1))}.get(ft, [j])
     expected = np.zeros_like(run.labels)
-    expected[K0:k1, acts_on] = ft.code
+    expected[K0:k1, acts_on] = fault_kind(ft).code
     np.testing.assert_array_equal(run.labels, expected)
 
     # the effect in the series
     cmd, app = run.tau_cmd[:, j], run.tau_applied[:, j]
     err = run.q_meas[:, j] - run.q[:, j]
-    if ft.fault_class is FaultClass.ACTUATOR:
+    if fault_kind(ft).fault_class is FaultClass.ACTUATOR:
         np.testing.assert_array_equal(run.tau_applied[:, 1 - j], run.tau_cmd[:, 1 - j])
         np.testing.assert_allclose(app[outside], cmd[outside], atol=1e-12)
-    if ft is _T.ACTUATOR_BIAS:
+    if ft == _T.ACTUATOR_BIAS:
         np.testing.assert_allclose(app[inside] - cmd[inside], spec.size, rtol=1e-12)
-    elif ft is _T.LOSS_OF_EFFECTIVENESS:
+    elif ft == _T.LOSS_OF_EFFECTIVENESS:
         np.testing.assert_allclose(app[inside], (1 - spec.size) * cmd[inside], rtol=1e-12)
-    elif ft is _T.ACTUATOR_STUCK:
+    elif ft == _T.ACTUATOR_STUCK:
         assert np.ptp(app[inside]) == 0.0 and np.ptp(cmd[inside]) > 0.1
-    elif ft is _T.ACTUATOR_SATURATION:
+    elif ft == _T.ACTUATOR_SATURATION:
         np.testing.assert_allclose(app[inside], np.clip(cmd[inside], -spec.size, spec.size))
         assert (np.abs(cmd[inside]) > spec.size + 0.1).mean() > 0.5
-    elif ft.fault_class is FaultClass.SENSOR:
+    elif fault_kind(ft).fault_class is FaultClass.SENSOR:
         assert np.abs(err[outside]).max() < SENSOR_TOL
         tt = run.t[inside] - T0
-        if ft is _T.SENSOR_BIAS:
+        if ft == _T.SENSOR_BIAS:
             np.testing.assert_allclose(err[inside], spec.size, atol=SENSOR_TOL)
-        elif ft is _T.SENSOR_DRIFT:
+        elif ft == _T.SENSOR_DRIFT:
             np.testing.assert_allclose(err[inside], spec.size * tt, atol=SENSOR_TOL)
-        elif ft is _T.SENSOR_FREEZE:
+        elif ft == _T.SENSOR_FREEZE:
             assert np.ptp(run.q_meas[inside, j]) == 0.0 and np.ptp(run.q[inside, j]) > 1e-2
-        elif ft is _T.SENSOR_NOISE:
+        elif ft == _T.SENSOR_NOISE:
             assert np.std(err[inside]) == pytest.approx(spec.size, rel=0.15)
-        elif ft is _T.SENSOR_DROPOUT:
+        elif ft == _T.SENSOR_DROPOUT:
             assert np.isnan(run.q_meas[inside, j]).all()
             assert (
                 np.isfinite(run.q_meas[outside]).all() and np.isfinite(run.q_meas[:, 1 - j]).all()
             )
-        elif ft is _T.SENSOR_GAIN:
+        elif ft == _T.SENSOR_GAIN:
             np.testing.assert_allclose(err[inside], spec.size * run.q[inside, j], atol=SENSOR_TOL)
     else:
         # torques on the plant: the residual follows them through the observer's filter

@@ -19,6 +19,7 @@ from fdi.faults import (
     FaultClass,
     FaultKey,
     FaultKind,
+    FaultSpec,
     FaultType,
     Stage,
     check_fault_kind,
@@ -26,6 +27,8 @@ from fdi.faults import (
     fault_codes,
     fault_kind,
     fault_kinds,
+    fault_type_of_code,
+    fault_types,
 )
 from fdi.faults.table import SHIPPED
 from fdi.io import load_run, write_run
@@ -57,9 +60,7 @@ def test_the_label_codes_are_pinned_unique_and_leave_0_to_healthy():
     codes = [k.code for k in fault_kinds()]
     assert len(set(codes)) == len(codes) and HEALTHY == 0 and 0 not in codes
     assert max(codes) <= np.iinfo(LABEL_DTYPE).max
-    assert all(
-        FaultType(n).code == c and FaultType.from_code(c).value == n for n, c in PINNED.items()
-    )
+    assert all(fault_kind(n).code == c and fault_type_of_code(c) == n for n, c in PINNED.items())
 
 
 def test_the_class_of_each_kind_is_the_one_fdi_faults_prints(capsys):
@@ -69,7 +70,6 @@ def test_the_class_of_each_kind_is_the_one_fdi_faults_prints(capsys):
     for kind in fault_kinds():
         cls, code = listing[kind.name].split("; ")[:2]
         assert (cls, code) == (kind.fault_class.value, f"code {kind.code}")
-        assert FaultType(kind.name).fault_class is kind.fault_class
     main(["faults"])
     text = capsys.readouterr().out.splitlines()
     assert text[13].split()[:4] == ["collision", "external;", "code", "14;"]
@@ -166,12 +166,12 @@ def test_registration_refuses_a_bad_entry_naming_its_field(change, key, match):
 def test_unregistering_removes_a_kind_and_its_member():
     entry = dataclasses.replace(fault_kind("actuator_bias"), name="temporary", code=122)
     assert FAULTS.register(entry) is entry
-    member = FaultType("temporary")
-    assert FaultType.TEMPORARY is member and member in FaultType and len(FaultType) == 17
+    assert fault_kind("temporary") is entry and fault_types()[-1] == "temporary"
+    assert len(fault_types()) == 17
     assert FAULTS.unregister("temporary") is entry
-    assert member not in FaultType and len(FaultType) == 16
-    with pytest.raises(AttributeError):
-        _ = FaultType.TEMPORARY
+    assert "temporary" not in fault_types() and len(fault_types()) == 16
+    with pytest.raises(ValueError, match="unknown fault type 'temporary'"):
+        fault_kind("temporary")
     with pytest.raises(ConfigError, match="no fault kind 'temporary' is registered"):
         FAULTS.unregister("temporary")
     with pytest.raises(ConfigError):  # the context manager unregisters on an error too
@@ -180,18 +180,15 @@ def test_unregistering_removes_a_kind_and_its_member():
     assert "temporary" not in fault_codes()
 
 
-def test_fault_types_behave_as_enum_members_for_users():
-    ft = FaultType.SENSOR_BIAS
-    assert ft is FaultType("sensor_bias") is FaultType(ft)
-    assert (ft.name, ft.value, repr(ft), str(ft)) == (
-        "SENSOR_BIAS",
-        "sensor_bias",
-        "<FaultType.SENSOR_BIAS: 'sensor_bias'>",
-        "FaultType.SENSOR_BIAS",
-    )
-    assert ft.kind is fault_kind("sensor_bias") and ft.fault_class is FaultClass.SENSOR
-    with pytest.raises(ValueError, match="unknown fault type 'shock'"):
-        FaultType("shock")
+def test_fault_types_are_the_names_of_the_kinds_with_constants_for_the_shipped_ones():
+    constants = {k: v for k, v in vars(FaultType).items() if k.isupper()}
+    assert constants == {n.upper(): n for n in PINNED}
+    assert fault_types() == tuple(PINNED) and all(type(t) is str for t in fault_types())
+    spec = FaultSpec(FaultType.SENSOR_BIAS, t=0.0, joint=1, size=0.1)
+    assert spec.type == "sensor_bias" and spec.to_dict()["type"] == "sensor_bias"
+    assert spec.kind is fault_kind("sensor_bias") and spec.fault_class is FaultClass.SENSOR
+    with pytest.raises(ValueError, match="unknown fault type 'shock'; valid: actuator_bias, "):
+        fault_kind("shock")
 
 
 # -- labels decode from the log's own table ----------------------------------------------------

@@ -20,6 +20,7 @@ from fdi.faults import (
     parse_fault,
     validate_faults,
 )
+from fdi.faults.kinds import fault_types
 from fdi.robot import Robot
 
 if sys.version_info >= (3, 11):
@@ -98,10 +99,10 @@ _vec = st.tuples(_signed, _signed, _signed)
 
 @st.composite
 def specs(draw) -> FaultSpec:
-    fault_type = draw(st.sampled_from(list(FaultType)))
+    fault_type = draw(st.sampled_from(list(fault_types())))
     T = FaultType
     kw: dict = {"t": draw(_time)}
-    if fault_type is T.EXTERNAL_IMPULSE or draw(st.booleans()):
+    if fault_type == T.EXTERNAL_IMPULSE or draw(st.booleans()):
         kw["duration"] = draw(_num)
     required, optional = fault_keys(fault_type)
     if "joint" in required:
@@ -113,7 +114,7 @@ def specs(draw) -> FaultSpec:
         }.get(fault_type, draw(_signed))
         if fault_type in (T.ACTUATOR_SATURATION, T.SENSOR_NOISE, T.EXTERNAL_SINE, T.COLLISION):
             kw["size"] = abs(kw["size"])
-        if fault_type is T.PAYLOAD:
+        if fault_type == T.PAYLOAD:
             kw["size"] = abs(kw["size"])
     if "channel" in optional and draw(st.booleans()):
         kw["channel"] = draw(st.sampled_from(list(SensorChannel)))
@@ -121,17 +122,17 @@ def specs(draw) -> FaultSpec:
         kw["seed"] = draw(st.integers(0, 2**40))
     if "probability" in optional and draw(st.booleans()):
         kw["probability"] = draw(st.floats(0.01, 1.0))
-    if fault_type is T.EXTERNAL_SINE:
+    if fault_type == T.EXTERNAL_SINE:
         kw["frequency"] = draw(_num)
         if draw(st.booleans()):
             kw["phase"] = draw(_signed)
-    if fault_type is T.COLLISION:
+    if fault_type == T.COLLISION:
         kw["direction"] = draw(_vec)
         if draw(st.booleans()):
             kw["point"] = draw(_vec)
         if draw(st.booleans()):
             kw[draw(st.sampled_from(["link", "joint"]))] = draw(_joint.map(str)) or "forearm"
-    if fault_type is T.FRICTION:
+    if fault_type == T.FRICTION:
         kw["viscous"] = draw(_num)
         if draw(st.booleans()):
             kw["coulomb"] = draw(_num)
@@ -149,16 +150,16 @@ def test_cli_round_trip(spec):
     assert fault_from_dict(spec.to_dict()) == spec
 
 
-@pytest.mark.parametrize("fault_type", list(FaultType), ids=lambda t: t.value)
+@pytest.mark.parametrize("fault_type", list(fault_types()), ids=str)
 def test_every_type_parses_from_its_required_keys(fault_type):
     values = {"t": "0.1", "joint": "1", "size": "0.5", "duration": "0.2", "frequency": "3"}
     values["direction"] = "[0,0,1]"
     required, _ = fault_keys(fault_type)
     items = [f"{k}={values[k]}" for k in required if k in values]
-    if fault_type is FaultType.FRICTION:
+    if fault_type == FaultType.FRICTION:
         items.append("viscous=1")
-    spec = parse_fault(f"{fault_type.value}:" + ",".join(items))
-    assert spec.type is fault_type
+    spec = parse_fault(f"{fault_type}:" + ",".join(items))
+    assert spec.type == fault_type
     assert parse_fault(format_fault(spec)) == spec
 
 
@@ -421,4 +422,4 @@ def test_unknown_type_in_python_lists_the_valid_ones():
         FaultSpec("gremlin", t=0.0)  # type: ignore[arg-type]
     assert info.value.key == "type"
     assert info.value.detail == f"unknown fault type 'gremlin'; valid: {VALID_TYPES}"
-    assert FaultSpec("payload", t=0.0, size=1.0).type is FaultType.PAYLOAD  # type: ignore[arg-type]
+    assert FaultSpec("payload", t=0.0, size=1.0).type == FaultType.PAYLOAD  # type: ignore[arg-type]

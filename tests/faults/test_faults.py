@@ -13,6 +13,9 @@ from fdi.faults import (
     FaultSchedule,
     FaultSpec,
     FaultType,
+    fault_kind,
+    fault_type_of_code,
+    fault_types,
     payload_plant,
 )
 from fdi.faults._streams import CHUNK, STREAM
@@ -108,7 +111,7 @@ def point_jacobian_fd(robot: Robot, q: np.ndarray, frame: str, point, h: float =
     return np.column_stack(cols)
 
 
-@pytest.mark.parametrize("fault_type", list(FaultType), ids=lambda t: t.value)
+@pytest.mark.parametrize("fault_type", fault_types(), ids=str)
 def test_every_fault_type_has_its_closed_form_in_its_window_only(arm2dof, fault_type):
     spec = FaultSpec(fault_type, t=T0, duration=DUR, **CASES[fault_type])
     schedule = FaultSchedule(arm2dof, [[spec], [], [OTHER]], dt=DT, n_steps=N, seeds=SEEDS)
@@ -125,57 +128,57 @@ def test_every_fault_type_has_its_closed_form_in_its_window_only(arm2dof, fault_
         "payload": np.zeros(tau.shape[:2]),
     }
     exp["tau"][100:, 2, 0] -= 3.0  # OTHER on row 2
-    exp["labels"][100:, 2, 0] = FaultType.ACTUATOR_BIAS.code
+    exp["labels"][100:, 2, 0] = fault_kind(FaultType.ACTUATOR_BIAS).code
     t = np.arange(N) * DT
     s = spec.size
     T = FaultType
-    if fault_type is T.ACTUATOR_BIAS:
+    if fault_type == T.ACTUATOR_BIAS:
         exp["tau"][W, 0, J] += s  # tau = tau_cmd + size
-    elif fault_type is T.LOSS_OF_EFFECTIVENESS:
+    elif fault_type == T.LOSS_OF_EFFECTIVENESS:
         exp["tau"][W, 0, J] *= 1 - s  # tau = (1 - size) tau_cmd
-    elif fault_type is T.ACTUATOR_STUCK:
+    elif fault_type == T.ACTUATOR_STUCK:
         exp["tau"][W, 0, J] = tau[K0, 0, J]
-    elif fault_type is T.ACTUATOR_SATURATION:
+    elif fault_type == T.ACTUATOR_SATURATION:
         assert np.abs(tau[W, 0, J]).max() > s  # the limit bites
         exp["tau"][W, 0, J] = np.clip(tau[W, 0, J], -s, s)
-    elif fault_type is T.SENSOR_BIAS:
+    elif fault_type == T.SENSOR_BIAS:
         exp["q_meas"][W, 0, J] += s
-    elif fault_type is T.SENSOR_DRIFT:
+    elif fault_type == T.SENSOR_DRIFT:
         exp["q_meas"][W, 0, J] += s * (t[W] - T0)
-    elif fault_type is T.SENSOR_FREEZE:
+    elif fault_type == T.SENSOR_FREEZE:
         exp["q_meas"][W, 0, J] = q[K0, 0, J]
-    elif fault_type is T.SENSOR_NOISE:
+    elif fault_type == T.SENSOR_NOISE:
         draws = reference_draws(SEEDS[0], 0, 0, K1 - K0, normal=True)
         exp["q_meas"][W, 0, J] += s * draws
-    elif fault_type is T.SENSOR_DROPOUT:
+    elif fault_type == T.SENSOR_DROPOUT:
         exp["q_meas"][W, 0, J] = np.nan
-    elif fault_type is T.SENSOR_GAIN:
+    elif fault_type == T.SENSOR_GAIN:
         exp["v_meas"][W, 0, J] *= 1 + s  # y = (1 + size) y, on the velocity channel
-    elif fault_type is T.EXTERNAL_IMPULSE:
+    elif fault_type == T.EXTERNAL_IMPULSE:
         i = np.arange(K1 - K0)
         exp["ext"][W, 0, J] = s * np.sin(np.pi * (i + 0.5) / (K1 - K0))
-    elif fault_type is T.EXTERNAL_STEP:
+    elif fault_type == T.EXTERNAL_STEP:
         exp["ext"][W, 0, J] = s
-    elif fault_type is T.EXTERNAL_SINE:
+    elif fault_type == T.EXTERNAL_SINE:
         exp["ext"][W, 0, J] = s * np.sin(2 * np.pi * 25.0 * (t[W] - T0) + 0.3)
-    elif fault_type is T.COLLISION:
+    elif fault_type == T.COLLISION:
         force = s * np.array(DIRECTION) / np.linalg.norm(DIRECTION)
         for k in range(K0, K1):
             jac = point_jacobian_fd(arm2dof, q[k, 0], "forearm", POINT)
             exp["ext"][k, 0] = jac.T @ force  # tau_ext = J_p^T F
-    elif fault_type is T.PAYLOAD:
+    elif fault_type == T.PAYLOAD:
         exp["payload"][W, 0] = s
-    elif fault_type is T.FRICTION:
+    elif fault_type == T.FRICTION:
         vj = v[W, 0, J]
         exp["fric"][W, 0, J] = -(2.0 * vj + 1.5 * np.tanh(vj / FRICTION_EPSILON))
     joints = [0, 1] if fault_type in (T.COLLISION, T.PAYLOAD) else [J]
     for j in joints:
-        exp["labels"][W, 0, j] = fault_type.code
+        exp["labels"][W, 0, j] = fault_kind(fault_type).code
 
-    tol = 1e-7 if fault_type is T.COLLISION else 1e-12
+    tol = 1e-7 if fault_type == T.COLLISION else 1e-12
     for name in exp:
         np.testing.assert_allclose(out[name], exp[name], rtol=0, atol=tol, err_msg=name)
-    if fault_type is T.COLLISION:
+    if fault_type == T.COLLISION:
         assert np.abs(exp["ext"][W, 0]).min() > 1.0  # a real torque on both joints
     # Labels as one offline series equal the per-step labels.
     np.testing.assert_array_equal(schedule.label_series(), out["labels"])
@@ -210,7 +213,7 @@ def test_collision_matches_finite_differences_on_ur5():
         np.testing.assert_allclose(tau[b], jac.T @ force, rtol=0, atol=1e-6)
         assert tau[b, 4:] == pytest.approx([0.0, 0.0], abs=1e-12)  # wrist 2 and 3 do not carry it
     labels = schedule.labels(3)
-    assert labels[0].tolist() == [FaultType.COLLISION.code] * 4 + [0, 0]
+    assert labels[0].tolist() == [fault_kind(FaultType.COLLISION).code] * 4 + [0, 0]
     assert schedule.faults[0][0].joint == 3  # the link's parent joint, wrist_1_joint
 
 
@@ -292,7 +295,7 @@ def test_faults_compose_on_one_joint_and_the_last_started_labels_it(arm2dof):
     assert tau[30:40].tolist() == [10.0] * 10  # + 4 + 1
     assert tau[40:50].tolist() == [6.0] * 10  # + 1
     assert tau[50:].tolist() == [5.0] * 10
-    code = {t: t.code for t in FaultType}
+    code = {t: fault_kind(t).code for t in fault_types()}
     expected = [0] * 10 + [code[FaultType.LOSS_OF_EFFECTIVENESS]] * 10
     expected += [code[FaultType.ACTUATOR_BIAS]] * 30 + [code[FaultType.LOSS_OF_EFFECTIVENESS]] * 10
     assert labels.tolist() == expected
@@ -376,11 +379,11 @@ def test_friction_closed_form_and_rows(arm2dof):
 
 
 def test_label_codes_and_classes():
-    assert [t.code for t in FaultType] == list(range(1, 17))
-    assert all(FaultType.from_code(t.code) is t for t in FaultType)
+    assert [fault_kind(t).code for t in fault_types()] == list(range(1, 17))
+    assert all(fault_type_of_code(fault_kind(t).code) == t for t in fault_types())
     with pytest.raises(ValueError, match="label code 0 names no fault type; valid: 1..16"):
-        FaultType.from_code(0)
-    classes = [t.fault_class for t in FaultType]
+        fault_type_of_code(0)
+    classes = [fault_kind(t).fault_class for t in fault_types()]
     assert (
         classes
         == [FaultClass.ACTUATOR] * 4
@@ -388,7 +391,7 @@ def test_label_codes_and_classes():
         + [FaultClass.EXTERNAL] * 4
         + [FaultClass.MODEL_CHANGE] * 2
     )
-    assert [t.value for t in FaultType] == [
+    assert list(fault_types()) == [
         "actuator_bias",
         "loss_of_effectiveness",
         "actuator_stuck",

@@ -20,12 +20,12 @@ from fdi.cli import main
 from fdi.errors import ConfigError
 from fdi.faults import (
     FAULTS,
-    FaultType,
     check_fault_kind,
     decode_labels,
     fault_codes,
     parse_fault,
 )
+from fdi.faults.kinds import fault_kind, fault_types
 from fdi.faults.sizing import fault_size
 from fdi.io import load_run, write_run
 
@@ -55,9 +55,8 @@ def test_a_registered_toy_kind_is_parsed_sized_planned_run_logged_and_listed(tmp
     arm = fdi.Robot.load("arm2dof")
     with FAULTS.registered(toy_fault.KIND) as kind:
         assert kind is toy_fault.KIND and FAULTS.get("torque_doubling") is kind
-        ft = FaultType("torque_doubling")
-        assert ft is FaultType.TORQUE_DOUBLING
-        assert ft.code == toy_fault.CODE and list(FaultType)[-1] is ft
+        ft = "torque_doubling"
+        assert fault_kind(ft).code == toy_fault.CODE and fault_types()[-1] == ft
         spec = parse_fault("torque_doubling:joint=2,t=0.2,duration=0.2,size=3")
         assert (spec.type, spec.joint, spec.size, spec.code) == (ft, 2, 3.0, 100)
         with pytest.raises(ConfigError) as err:
@@ -95,7 +94,7 @@ def test_a_registered_toy_kind_is_parsed_sized_planned_run_logged_and_listed(tmp
 
     # gone once the block ends; the log still decodes with its own code table
     with pytest.raises(ValueError, match="unknown fault type 'torque_doubling'"):
-        FaultType("torque_doubling")
+        fault_kind("torque_doubling")
     with pytest.raises(ConfigError, match="unknown fault type 'torque_doubling'"):
         parse_fault("torque_doubling:joint=2,t=0.2,duration=0.2,size=3")
     assert "torque_doubling" not in fault_codes()

@@ -12,7 +12,8 @@ import pytest
 import fdi
 from fdi.detect import CalibrationSet
 from fdi.errors import ConfigError, FdiError
-from fdi.faults import FaultType, parse_fault
+from fdi.faults import FaultType, fault_kind, parse_fault
+from fdi.faults.kinds import fault_types
 from fdi.sim.fit import calibrate_scenario
 
 BASE = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=1.0)
@@ -118,7 +119,7 @@ def test_diagnosis_series_and_metrics_round_trip_through_the_log(batch):
     for name in ("residual", "d_hat", "d_std", "nis"):
         np.testing.assert_array_equal(getattr(back, name), getattr(run, name))
     np.testing.assert_array_equal(back.labels, run.labels.astype(np.float64))
-    code = FaultType.ACTUATOR_BIAS.code
+    code = fault_kind(FaultType.ACTUATOR_BIAS).code
     assert np.all(run.labels[500:, 1] == code) and not run.labels[:500].any()
     assert not run.labels[:, 0].any()
     assert back.metrics == json.loads(json.dumps(run.metrics))
@@ -214,5 +215,5 @@ def test_cli_calibrate_writes_a_set_the_run_reuses(tmp_path, capsys):
     assert "--out" in capsys.readouterr().err
     assert main(["faults", "--json"]) == 0
     listing = json.loads(capsys.readouterr().out)
-    assert list(listing) == [t.value for t in FaultType]
+    assert list(listing) == [t for t in fault_types()]
     assert listing["collision"].startswith("external;")
