@@ -122,8 +122,6 @@ def _type_text(tp: Any) -> str:
         return "[" + ", ".join(_type_text(a) for a in args) + "]"
     if dataclasses.is_dataclass(tp):
         return "table"
-    if isinstance(tp, type) and hasattr(tp, "from_config"):
-        return "fault type name (`fdi faults`)"
     if isinstance(tp, type) and issubclass(tp, enum.Enum):
         return " | ".join(f'`"{m.value}"`' for m in tp)
     names = {float: "number", int: "integer", bool: "true or false", str: "string"}

@@ -6,19 +6,18 @@ of unknown size, and a windowed χ² test on the NIS. Thresholds are calibrated
 from fault-free series to a target false-alarm rate per hour, and the
 calibration is saved to a TOML or JSON file that later runs reuse::
 
-    cal = calibrate(fault_free_residual, CusumConfig(shift=1.0), dt=1e-3,
+    cal = calibrate(fault_free_residual, Cusum(shift=1.0), dt=1e-3,
                     target=CalibrationTarget(false_alarms_per_hour=1.0), robot="arm2dof")
     cal.save("cusum.toml")
     det = Calibration.load("cusum.toml", robot="arm2dof", nv=2).make_detector()
     trace = det.run(residual)            # (n, nv) -> alarms, statistic
     events = trace.events(min_separation=0.5)
 
-The detector kinds form one registry (:data:`DETECTORS`, :mod:`fdi.detect.registry`;
-the shipped entries in :mod:`fdi.detect.kinds`): each entry declares its
-configuration and detector classes, the diagnosis outputs it watches, its
-fitting function and its statistic. A detector of your own is one class of the
-detector protocol (:class:`Detector`, :mod:`fdi.detect.protocol`), passed as an
-object or registered with ``DETECTORS.register``; :func:`check_detector` runs
+The detectors form one registry (:data:`DETECTORS`, :mod:`fdi.detect.registry`),
+of classes of the detector protocol (:class:`Detector`, :mod:`fdi.detect.protocol`):
+the shipped :class:`Threshold`, :class:`Cusum`, :class:`Glr` and :class:`Chi2`
+(:mod:`fdi.detect.kinds`) as any of your own, passed as an object or registered
+with ``DETECTORS.register``; :func:`check_detector` runs
 the family's conformance rules on a registered kind. Calibration files share one format
 (:mod:`fdi.detect.record` for one detector, :mod:`fdi.detect.calibration_set`
 for a scenario family's set).
@@ -32,11 +31,11 @@ from fdi._lazy import lazy_names
 
 if TYPE_CHECKING:
     from fdi.detect.arl import ArlMethod, cusum_arl, cusum_arl_one_sided, cusum_threshold_for_arl
-    from fdi.detect.base import BatchDetector, DetectionEvent, DetectorTrace
+    from fdi.detect.base import BatchDetector, DetectionEvent, DetectorTrace, LevelDetector
     from fdi.detect.calibration_set import CalibrationSet
     from fdi.detect.check import check_detector
-    from fdi.detect.chi2 import Chi2Config, Chi2Detector
-    from fdi.detect.cusum import CusumConfig, CusumDetector
+    from fdi.detect.chi2 import Chi2, Chi2Config, Chi2Detector
+    from fdi.detect.cusum import Cusum, CusumConfig, CusumDetector
     from fdi.detect.events import OnsetTracker, alarm_events, alarm_onsets
     from fdi.detect.factory import (
         DetectorConfig,
@@ -45,10 +44,10 @@ if TYPE_CHECKING:
         make_detector,
     )
     from fdi.detect.fitting import calibrate
-    from fdi.detect.glr import GlrConfig, GlrDetector
+    from fdi.detect.glr import Glr, GlrConfig, GlrDetector
     from fdi.detect.kinds import SHIPPED
     from fdi.detect.noise import NoiseModel
-    from fdi.detect.protocol import Detector
+    from fdi.detect.protocol import Detector, NativeDetector
     from fdi.detect.rates import RateEstimate, poisson_interval
     from fdi.detect.record import (
         Calibration,
@@ -57,7 +56,7 @@ if TYPE_CHECKING:
         CalibrationTarget,
     )
     from fdi.detect.registry import DETECTORS, DetectorContext, DetectorEntry
-    from fdi.detect.threshold import ThresholdConfig, ThresholdDetector
+    from fdi.detect.threshold import Threshold, ThresholdConfig, ThresholdDetector
 
 #: Name -> its module, imported on first access: importing one piece of fdi.detect
 #: (a scenario's table, say) does not load the whole package.
@@ -68,8 +67,10 @@ _LAZY = {
     "CalibrationMethod": "fdi.detect.record",
     "CalibrationSet": "fdi.detect.calibration_set",
     "CalibrationTarget": "fdi.detect.record",
+    "Chi2": "fdi.detect.chi2",
     "Chi2Config": "fdi.detect.chi2",
     "Chi2Detector": "fdi.detect.chi2",
+    "Cusum": "fdi.detect.cusum",
     "CusumConfig": "fdi.detect.cusum",
     "CusumDetector": "fdi.detect.cusum",
     "DetectionEvent": "fdi.detect.base",
@@ -80,12 +81,16 @@ _LAZY = {
     "DetectorContext": "fdi.detect.registry",
     "DetectorEntry": "fdi.detect.registry",
     "DetectorTrace": "fdi.detect.base",
+    "Glr": "fdi.detect.glr",
     "GlrConfig": "fdi.detect.glr",
     "GlrDetector": "fdi.detect.glr",
+    "LevelDetector": "fdi.detect.base",
+    "NativeDetector": "fdi.detect.protocol",
     "NoiseModel": "fdi.detect.noise",
     "OnsetTracker": "fdi.detect.events",
     "RateEstimate": "fdi.detect.rates",
     "SHIPPED": "fdi.detect.kinds",
+    "Threshold": "fdi.detect.threshold",
     "ThresholdConfig": "fdi.detect.threshold",
     "ThresholdDetector": "fdi.detect.threshold",
     "alarm_events": "fdi.detect.events",
@@ -112,8 +117,10 @@ __all__ = [
     "CalibrationMethod",
     "CalibrationSet",
     "CalibrationTarget",
+    "Chi2",
     "Chi2Config",
     "Chi2Detector",
+    "Cusum",
     "CusumConfig",
     "CusumDetector",
     "DetectionEvent",
@@ -122,11 +129,15 @@ __all__ = [
     "DetectorContext",
     "DetectorEntry",
     "DetectorTrace",
+    "Glr",
     "GlrConfig",
     "GlrDetector",
+    "LevelDetector",
+    "NativeDetector",
     "NoiseModel",
     "OnsetTracker",
     "RateEstimate",
+    "Threshold",
     "ThresholdConfig",
     "ThresholdDetector",
     "alarm_events",

@@ -17,11 +17,11 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, TypeAlias
 
-from fdi._config import from_dict, to_dict
+from fdi._config import to_dict
 from fdi.detect.chi2 import Chi2
 from fdi.detect.cusum import Cusum
 from fdi.detect.glr import Glr
-from fdi.detect.protocol import Detector, make_instance
+from fdi.detect.protocol import Detector
 from fdi.detect.registry import DETECTORS, entry_for_config, make_detector
 from fdi.detect.threshold import Threshold
 from fdi.errors import ConfigError
@@ -53,12 +53,7 @@ def detector_config_from_dict(data: dict[str, Any], *, key: str = "", source: st
         )
     entry = DETECTORS.get(data["kind"], key=prefix + "kind", source=source)
     rest = {k: v for k, v in data.items() if k != "kind"}
-    if dataclasses.is_dataclass(entry.config):  # the shipped ones: typed fields
-        return from_dict(entry.config, rest, key=key, source=source)
-    try:
-        return make_instance(entry.config, rest, key=key)
-    except ConfigError as e:
-        raise ConfigError(e.detail, key=e.key, source=source) from e
+    return entry.make_config(None, rest, key=key, source=source)
 
 
 def detector_config_to_dict(config: Any) -> dict[str, Any]:

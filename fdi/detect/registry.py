@@ -126,17 +126,25 @@ class DetectorEntry:
             raise ConfigError("must name at least one diagnosis output", key="watches")
 
     def make_config(
-        self, ctx: DetectorContext, options: Mapping[str, Any] | None = None, *, key: str = ""
+        self,
+        ctx: DetectorContext | None,
+        options: Mapping[str, Any] | None = None,
+        *,
+        key: str = "",
+        source: str = "",
     ) -> Any:
-        """The configuration: the defaults for ``ctx`` overridden by ``options``.
+        """The configuration: the defaults for ``ctx`` (``None``: none) overridden by ``options``.
 
         Raises:
-            ConfigError: On an unknown or bad option, naming its key path.
+            ConfigError: On an unknown or bad option, naming its key path (and ``source``).
         """
-        table = {**self.defaults(ctx), **dict(options or {})}
+        table = {**(self.defaults(ctx) if ctx is not None else {}), **dict(options or {})}
         if dataclasses.is_dataclass(self.config):  # the shipped ones: typed fields
-            return from_dict(self.config, table, key=key)
-        return make_instance(self.config, table, key=key)
+            return from_dict(self.config, table, key=key, source=source)
+        try:
+            return make_instance(self.config, table, key=key)
+        except ConfigError as e:
+            raise ConfigError(e.detail, key=e.key, source=source) from e
 
 
 def _check_signature(cls: type, method: str, expected: tuple[str, ...], where: str) -> None:

@@ -70,11 +70,6 @@ class PlantChanges:
     payload_masses: tuple[float, ...]
     friction_rows: tuple[int, ...]
 
-    @property
-    def has_payload(self) -> bool:
-        """Whether some row's true model changes mass."""
-        return bool(self.payload_steps)
-
     def plants(self, robot: Robot) -> dict[float, Robot]:
         """The true model for every mass in :attr:`payload_masses`, nominal ``robot`` for 0."""
         return {m: robot if m == 0.0 else payload_plant(robot, m) for m in self.payload_masses}

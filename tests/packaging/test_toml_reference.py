@@ -125,9 +125,9 @@ def test_literal_defaults_read_back_as_the_dataclass_defaults() -> None:
 
 def test_the_detector_tables_show_a_diagnosis_defaults() -> None:
     cells = _documented()
-    assert cells["fdi.detect.cusum.CusumConfig"]["shift"] == "`4.0`"
-    assert cells["fdi.detect.glr.GlrConfig"]["window"] == "`30`"
-    assert cells["fdi.detect.threshold.ThresholdConfig"]["debounce"] == "`3`"
+    assert cells["fdi.detect.cusum.Cusum"]["shift"] == "`4.0`"
+    assert cells["fdi.detect.glr.Glr"]["window"] == "`30`"
+    assert cells["fdi.detect.threshold.Threshold"]["debounce"] == "`3`"
 
 
 def test_the_page_examples_load(tmp_path: Path) -> None:
