@@ -134,8 +134,9 @@ def test_get_params_are_the_table_and_the_clone(det):
 @pytest.mark.slow
 def test_a_shipped_detector_object_runs_in_a_simulation_beside_the_scenarios_own():
     scenario = fdi.Scenario.load("arm2dof-nominal")
-    diagnosis = dataclasses.replace(scenario.diagnosis, detectors=("threshold",))
+    diagnosis = dataclasses.replace(
+        scenario.diagnosis, detectors=("threshold",), primary="threshold"
+    )
     run = fdi.simulate(scenario.replace(diagnosis=diagnosis), detectors=[Cusum(shift=3.0)])
-    listed = run.metadata["diagnosis"]["detectors"]
-    assert listed[-1]["kind"] == "cusum" and listed[-1]["shift"] == 3.0
     assert run.statistic("cusum").shape == run.statistic("threshold").shape
+    assert np.isfinite(run.threshold("cusum")).all()
