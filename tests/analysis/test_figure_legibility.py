@@ -22,7 +22,7 @@ from fdi.analysis import (
 from fdi.analysis._canvas import shaded_windows
 from fdi.analysis.adaptation_figures import adaptation_figure
 from fdi.analysis.event_raster import RASTER_LABEL_GID
-from fdi.faults import FaultType
+from fdi.faults import FaultType, fault_kind
 from fdi.records import Event, Run
 
 DT, N = 1e-3, 3000
@@ -38,11 +38,11 @@ def _run(name: str, controller: str, scale: float) -> Run:
     labels = np.zeros((N, 2), dtype=np.int8)
     events = []
     for joint, a, b, kind in FAULTS:
-        labels[a:b, joint - 1] = kind.code
-        spec = f"{kind.value}:joint={joint},t={a * DT},size=1"
+        labels[a:b, joint - 1] = fault_kind(kind).code
+        spec = f"{kind}:joint={joint},t={a * DT},size=1"
         events += [
-            Event(a * DT, "fault_onset", f"joint{joint}", 1.0, spec, channel=kind.value),
-            Event(b * DT, "fault_end", f"joint{joint}", 0.0, spec, channel=kind.value),
+            Event(a * DT, "fault_onset", f"joint{joint}", 1.0, spec, channel=kind),
+            Event(b * DT, "fault_end", f"joint{joint}", 0.0, spec, channel=kind),
         ]
     for point, on, off in DISTURBANCES:
         events += [
