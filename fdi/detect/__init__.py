@@ -46,8 +46,9 @@ if TYPE_CHECKING:
     from fdi.detect.fitting import calibrate
     from fdi.detect.glr import Glr, GlrConfig, GlrDetector
     from fdi.detect.kinds import SHIPPED
+    from fdi.detect.native import NativeDetector
     from fdi.detect.noise import NoiseModel
-    from fdi.detect.protocol import Detector, NativeDetector
+    from fdi.detect.protocol import Detector
     from fdi.detect.rates import RateEstimate, poisson_interval
     from fdi.detect.record import (
         Calibration,
@@ -85,7 +86,7 @@ _LAZY = {
     "GlrConfig": "fdi.detect.glr",
     "GlrDetector": "fdi.detect.glr",
     "LevelDetector": "fdi.detect.base",
-    "NativeDetector": "fdi.detect.protocol",
+    "NativeDetector": "fdi.detect.native",
     "NoiseModel": "fdi.detect.noise",
     "OnsetTracker": "fdi.detect.events",
     "RateEstimate": "fdi.detect.rates",

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from fdi._fields import ALLOW_INF, validated
 from fdi.detect.base import BatchDetector, LevelDetector
-from fdi.detect.protocol import NativeDetector
+from fdi.detect.native import NativeDetector
 from fdi.errors import ConfigError
 
 __all__ = ["Chi2", "Chi2Config", "Chi2Detector"]

@@ -15,16 +15,18 @@ settings of a class of the detector protocol (:class:`fdi.Detector`) are its
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, TypeAlias
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 from fdi._config import to_dict
-from fdi.detect.chi2 import Chi2
-from fdi.detect.cusum import Cusum
-from fdi.detect.glr import Glr
 from fdi.detect.protocol import Detector
 from fdi.detect.registry import DETECTORS, entry_for_config, make_detector
-from fdi.detect.threshold import Threshold
 from fdi.errors import ConfigError
+
+if TYPE_CHECKING:
+    from fdi.detect.chi2 import Chi2
+    from fdi.detect.cusum import Cusum
+    from fdi.detect.glr import Glr
+    from fdi.detect.threshold import Threshold
 
 __all__ = [
     "DetectorConfig",
@@ -35,7 +37,7 @@ __all__ = [
 
 #: A shipped detector (a registered entry's configuration is any protocol detector,
 #: :class:`fdi.Detector`, or a dataclass).
-DetectorConfig: TypeAlias = Threshold | Cusum | Glr | Chi2
+DetectorConfig: TypeAlias = "Threshold | Cusum | Glr | Chi2"
 
 
 def detector_config_from_dict(data: dict[str, Any], *, key: str = "", source: str = "") -> Any:

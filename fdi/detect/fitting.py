@@ -57,18 +57,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fdi.detect.arl import ArlMethod, cusum_arl, cusum_threshold_for_arl
-from fdi.detect.chi2 import Chi2
-from fdi.detect.cusum import Cusum
 from fdi.detect.events import alarm_onsets
-from fdi.detect.factory import DetectorConfig
 from fdi.detect.noise import NoiseModel, as_series
-from fdi.detect.protocol import Detector, NativeDetector
+from fdi.detect.protocol import Detector
 from fdi.detect.protocol_fit import fit_protocol
 from fdi.detect.record import (
     Calibration,
@@ -78,10 +75,10 @@ from fdi.detect.record import (
 )
 from fdi.detect.registry import entry_for_config, make_detector
 from fdi.detect.tail import ChannelFit, fit_channel
-from fdi.detect.threshold import Threshold
 from fdi.errors import ConfigError, ShortDataError
 
 if TYPE_CHECKING:
+    from fdi.detect.factory import DetectorConfig
     from fdi.scenario import SensorSpec
 
 __all__ = ["calibrate"]
@@ -130,17 +127,17 @@ def calibrate(
     nv = x.shape[2]
     if joint_names and len(joint_names) != nv:
         raise ValueError(f"joint_names must name {nv} channels, got {len(joint_names)}")
-    if isinstance(detector, Chi2):
-        noise = NoiseModel.fit_nis(x, detector.dof, robust=target.robust)
+    if isinstance(detector, Detector) and detector.kind() == "chi2":
+        noise = NoiseModel.fit_nis(x, cast(Any, detector).dof, robust=target.robust)
     else:
         noise = NoiseModel.fit(x, robust=target.robust, quantum=quantum)
-    if isinstance(detector, Detector) and not isinstance(detector, NativeDetector):
+    if isinstance(detector, Detector) and type(detector).engine is None:
         fit = fit_protocol(x, detector, noise, dt, target, source)  # a plugin's own fit
     else:
         fit = _fit_threshold(x, detector, noise, dt, target, source)
     config, used, rate, record = fit
     return Calibration(
-        detector=config,
+        detector=cast(Any, config),  # a plugin detector is its own configuration
         noise=noise,
         method=used,
         false_alarms_per_hour=float(rate),
@@ -191,11 +188,9 @@ def _fit_threshold(
     stat = make_detector(_with_threshold(detector, math.inf), noise=noise, dt=dt).run(x).statistic
     # a closed-form rate: the fixed threshold, the resetting CUSUM and the χ² test (not the
     # GLR, nor a plugin's detector, whose threshold is fitted to its statistic's tail)
-    has_theory = isinstance(detector, (Threshold, Chi2)) or (
-        isinstance(detector, Cusum) and detector.reset
-    )
+    has_theory = kind in ("threshold", "chi2") or (kind == "cusum" and detector.reset)
     method = target.method
-    if method is CalibrationMethod.THEORY and not isinstance(detector, (Threshold, Chi2, Cusum)):
+    if method is CalibrationMethod.THEORY and kind not in ("threshold", "chi2", "cusum"):
         label = "the GLR" if kind == "glr" else f"detector {kind!r}"
         raise ConfigError(
             f"{label} has no closed-form false-alarm rate; use 'empirical' or 'auto'",
@@ -274,13 +269,14 @@ def _lag1(z: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def _theory(
-    config: DetectorConfig, dt: float, per_channel: float, arl_method: ArlMethod
+    config: Any, dt: float, per_channel: float, arl_method: ArlMethod
 ) -> tuple[DetectorConfig, float]:
     """Threshold for ``per_channel`` false alarms per hour on white input; the rate it gives."""
     from scipy import optimize, stats
 
     c = per_channel * dt / _SECONDS_PER_HOUR  # alarms per sample
-    if isinstance(config, Threshold):
+    kind = entry_for_config(config).kind
+    if kind == "threshold":
         n = config.debounce
         # (1 - p) p^n = c on p in (0, n / (n + 1)], where the left side increases.
         top = n / (n + 1.0)
@@ -292,11 +288,11 @@ def _theory(
             )
         h = float(stats.norm.isf(p / 2.0))
         return _with_threshold(config, h), (1.0 - p) * p**n / dt * _SECONDS_PER_HOUR
-    if isinstance(config, Cusum):
+    if kind == "cusum":
         h = cusum_threshold_for_arl(1.0 / c, config.k, method=arl_method)
         arl0 = cusum_arl(config.k, h, method=arl_method)
         return _with_threshold(config, h), _SECONDS_PER_HOUR / (dt * arl0)
-    if isinstance(config, Chi2):
+    if kind == "chi2":
         return dataclasses.replace(config, false_alarm_probability=c, threshold=None), per_channel
     raise ConfigError(f"no theory for {entry_for_config(config).kind}", key="method")
 
@@ -326,7 +322,7 @@ def _empirical(
     target: CalibrationTarget,
 ) -> tuple[DetectorConfig, float, list[ChannelFit]]:
     """Per-channel thresholds for ``lam / nv`` alarms per hour each; the predicted total rate."""
-    squared = isinstance(config, Threshold)
+    squared = entry_for_config(config).kind == "threshold"
     # y on the log-likelihood scale: s²/2 for |z|, s itself for CUSUM, GLR and χ².
     y = 0.5 * stat * stat if squared else stat
     nv = y.shape[2]

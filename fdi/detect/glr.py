@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from fdi._fields import ALLOW_INF, validated
 from fdi.detect._levels import Levels, check_levels
 from fdi.detect.base import BatchDetector, LevelDetector
-from fdi.detect.protocol import NativeDetector
+from fdi.detect.native import NativeDetector
 from fdi.errors import ConfigError
 
 __all__ = ["Glr", "GlrConfig", "GlrDetector"]

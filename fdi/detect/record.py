@@ -47,7 +47,7 @@ from fdi.detect.registry import make_detector
 from fdi.errors import ConfigError
 
 if TYPE_CHECKING:
-    from fdi.scenario import SensorSpec
+    from fdi.sensors import SensorSpec
 
 __all__ = [
     "FORMAT",
@@ -398,9 +398,7 @@ def _method(value: Any, source: str) -> CalibrationMethod:
 def _sensors(data: Mapping[str, Any], source: str) -> SensorSpec | None:
     if "sensors" not in data:
         return None
-    # The scenario layer sits above the detectors (fdi.scenario -> fdi.monitor.spec ->
-    # fdi.detect): its sensor table is read only when a file records one.
-    from fdi.scenario import SensorSpec
+    from fdi.sensors import SensorSpec
 
     return from_dict(SensorSpec, data["sensors"], key="sensors", source=source)
 
