@@ -30,7 +30,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from fdi import _toml
 from fdi._config import from_dict, read_toml, to_dict
@@ -45,9 +45,7 @@ from fdi.detect.factory import (
 from fdi.detect.noise import NoiseModel
 from fdi.detect.registry import make_detector
 from fdi.errors import ConfigError
-
-if TYPE_CHECKING:
-    from fdi.sensors import SensorSpec
+from fdi.sensors import SensorSpec
 
 __all__ = [
     "FORMAT",
@@ -398,8 +396,6 @@ def _method(value: Any, source: str) -> CalibrationMethod:
 def _sensors(data: Mapping[str, Any], source: str) -> SensorSpec | None:
     if "sensors" not in data:
         return None
-    from fdi.sensors import SensorSpec
-
     return from_dict(SensorSpec, data["sensors"], key="sensors", source=source)
 
 
