@@ -55,7 +55,7 @@ from fdi.campaign import load_campaign, make_plan
 from fdi.campaign.fits import fit_campaign
 from fdi.campaign.size_axis import SizeUnit
 from fdi.campaign.sizes import Sizer
-from fdi.faults import FaultType
+from fdi.faults import fault_kind, fault_types
 
 CAMPAIGN = "arm2dof-mdf"
 CHUNK = 256
@@ -66,7 +66,7 @@ DEADLINE = DEADLINE_S
 FREE_RUN_S = 10.0
 
 
-def deadline(ft: FaultType) -> float:
+def deadline(ft: str) -> float:
     """Deadline of a fault type, s: :data:`DEADLINE` for every type."""
     return DEADLINE
 
@@ -137,11 +137,11 @@ def mdf_row(key: tuple[str, str | None], runs: list[dict[str, Any]], sizer: Size
     (for a saturation the natural size, the reduced limit, falls as the fraction
     grows); each size found is given in the axis unit, in natural units and in σ.
     """
-    ft = FaultType(key[0])
+    ft = fault_kind(key[0]).name
     names = sizer.robot.joint_names  # the facts name the joint; the sizer counts from 1
     joint = names.index(key[1]) + 1 if key[1] in names else 1
     axis = runs[0]["unit"]
-    row: dict[str, Any] = {"type": ft.value, "joint": key[1], "axis": axis}
+    row: dict[str, Any] = {"type": ft, "joint": key[1], "axis": axis}
     row["deadline_ms"] = round(1e3 * deadline(ft))
     if axis is None:  # a type without a size: one point
         row["runs"] = len(runs)
@@ -260,9 +260,9 @@ def main() -> None:
             if run.status != "ok":
                 diverged += 1
             fact = planned.facts["fault"]
-            ft = FaultType(fact["type"])
+            ft = fault_kind(fact["type"]).name
             (e,) = run.metrics["diagnosis"]
-            groups[ft.value, fact["joint"]].append(
+            groups[ft, fact["joint"]].append(
                 {
                     "level": fact["size_level"],
                     "unit": fact["size_unit"],
@@ -280,7 +280,7 @@ def main() -> None:
         free_runs = chunks([s for _, s in free_specs], [fit0] * len(free_specs))
         free = list(zip([t for t, _ in free_specs], free_runs, strict=True))
         # σ units read the calibration, whose model file lives in the folder
-        order = {t.value: i for i, t in enumerate(FaultType)}
+        order = {t: i for i, t in enumerate(fault_types())}
         names = robot.joint_names
         keys = sorted(
             groups, key=lambda k: (order[k[0]], names.index(k[1]) if k[1] in names else -1)

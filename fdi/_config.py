@@ -142,7 +142,7 @@ def to_dict(obj: Any) -> Any:
             if not (omit and value == default):
                 out[name] = to_dict(value)
         return out
-    if isinstance(obj, enum.Enum) or hasattr(type(obj), "from_config"):
+    if isinstance(obj, enum.Enum):
         return obj.value
     if isinstance(obj, tuple | list):
         return [to_dict(v) for v in obj]

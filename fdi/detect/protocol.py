@@ -48,7 +48,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fdi.detect.base import BatchDetector
+from fdi.detect.base import BatchDetector, DetectorTrace
 from fdi.detect.noise import NoiseModel
 from fdi.errors import ConfigError
 
@@ -75,6 +75,9 @@ class Detector(abc.ABC):
     watches: ClassVar[tuple[str, ...]] = ("residual",)
     statistic_name: ClassVar[str] = "statistic"
     unit: ClassVar[str] = "1"
+    description: ClassVar[str] = ""
+    #: The batched detector the diagnosis runs it as (``None``: :class:`ProtocolDetector`).
+    engine: ClassVar[type[BatchDetector] | None] = None
     threshold: float | NDArray[np.float64] | tuple[float, ...] = math.inf
 
     @abc.abstractmethod
@@ -106,6 +109,28 @@ class Detector(abc.ABC):
     def kind(cls) -> str:
         """Its registry name: :attr:`name`, or the class name in snake case."""
         return cls.name or re.sub(r"(?<!^)(?=[A-Z])", "_", cls.__name__).lower()
+
+    @classmethod
+    def defaults(cls, ctx: Any) -> dict[str, Any]:
+        """Its parameters in a diagnosis from the context (a ``DetectorContext``); default none."""
+        return {}
+
+    def batched(
+        self, *, noise: NoiseModel | None = None, dt: float = 1e-3, name: str | None = None
+    ) -> BatchDetector:
+        """The batched detector running it (:attr:`engine`, else :class:`ProtocolDetector`)."""
+        engine: Any = type(self).engine or ProtocolDetector
+        out: BatchDetector = engine(self, noise=noise, dt=dt, name=name or self.kind())
+        return out
+
+    def run(self, z: ArrayLike, dt: float = 1e-3) -> DetectorTrace:
+        """Its alarms, statistic and threshold over a whole series ``(n, c)`` or ``(n, B, c)``.
+
+        Args:
+            z: The normalised series (NaN: a lost sample).
+            dt: Sampling period, s.
+        """
+        return self.batched(dt=dt).run(z)
 
     def get_params(self) -> dict[str, Any]:
         """The ``__init__`` parameters and their values (arrays as tuples of floats)."""
