@@ -101,13 +101,14 @@ EXPECTED = {
         {**_all_types(1, 1, 1, 1), "healthy": 4},
         [("identification", 4, 10_000, 1), ("training motions", 20, 4_000, 1)],
     ),
+    # the UR5 base calibrates on 3 task-derived motions x 7 runs of 10 s
     "ur5-faults": (
         {**_all_types(6, 3, 2, 5), "healthy": 20},
-        [("identification", 4, 10_000, 1), ("calibration", 4, 10_000, 1)],
+        [("identification", 4, 10_000, 1), ("training motions", 21, 10_000, 1)],
     ),
     "ur5-operation": (
         _operation(6),
-        [("identification", 4, 10_000, 1), ("calibration", 20, 10_000, 1)],
+        [("identification", 4, 10_000, 1), ("training motions", 21, 10_000, 1)],
     ),
 }
 # planning these solves a UR5 or Panda reference by numeric IK, or calibrates on
