@@ -1,6 +1,6 @@
-"""Ctrl-C during start-up and during imports that would swallow it.
+"""Ctrl-C during start-up, during imports that would swallow it, and in libraries that do.
 
-Two moments of a command escape the ``except KeyboardInterrupt`` of
+Three moments of a command escape the ``except KeyboardInterrupt`` of
 :func:`fdi.cli.main`:
 
 - the import of the package itself, before ``main`` runs: ``fdi/__init__.py``
@@ -9,7 +9,13 @@ Two moments of a command escape the ``except KeyboardInterrupt`` of
   ``fdi: interrupted`` and exits with 130, as it does later;
 - imports of packages that catch ``BaseException`` around their optional imports
   (trimesh, under yourdfpy): :func:`import_module` defers the signal to the end
-  of the import and raises :class:`KeyboardInterrupt` there, so it cannot be lost.
+  of the import and raises :class:`KeyboardInterrupt` there, so it cannot be lost;
+- code that swallows the :class:`KeyboardInterrupt` and fails another way: numba's
+  compiler, interrupted inside a ctypes callback, reports it as unraisable and then
+  raises a ``RuntimeError``, and its half-built objects fail in ``__del__`` at exit.
+  :func:`remember`'s handler notes the signal (:func:`interrupted`) and silences
+  unraisable exceptions from then on, so ``main`` reports any exception after
+  Ctrl-C as the one line ``fdi: interrupted``.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ import sys
 import threading
 from types import FrameType, ModuleType
 
-__all__ = ["exit_on_interrupt", "import_module", "restore_default"]
+__all__ = ["exit_on_interrupt", "import_module", "interrupted", "remember", "restore_default"]
 
 #: The exit code of a command stopped by SIGINT (128 + 2), as :func:`fdi.cli.main` returns.
 EXIT_INTERRUPTED = 130
@@ -54,6 +60,34 @@ def exit_on_interrupt() -> None:
         and signal.getsignal(signal.SIGINT) is signal.default_int_handler
     ):
         signal.signal(signal.SIGINT, _exit)
+
+
+#: Whether SIGINT arrived since :func:`remember` was last called.
+_received = False
+
+
+def _quiet(unraisable: object) -> None:
+    """Drop an unraisable exception: after Ctrl-C it is the interruption's echo."""
+
+
+def _remember(signum: int, frame: FrameType | None) -> None:
+    global _received
+    _received = True
+    sys.unraisablehook = _quiet
+    raise KeyboardInterrupt
+
+
+def remember() -> None:
+    """From here on Ctrl-C raises :class:`KeyboardInterrupt`, noted for :func:`interrupted`."""
+    global _received
+    _received = False
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, _remember)
+
+
+def interrupted() -> bool:
+    """Whether SIGINT arrived since :func:`remember`."""
+    return _received
 
 
 def restore_default() -> None:

@@ -244,7 +244,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         130 when interrupted (SIGINT), 141 when stdout was closed (SIGPIPE).
     """
     try:
-        _interrupt.restore_default()  # from here on Ctrl-C is the KeyboardInterrupt below
+        _interrupt.restore_default()
+        _interrupt.remember()  # from here on Ctrl-C is the KeyboardInterrupt below
         args = _parser().parse_args(argv)
         from fdi.plugins import load_plugins
 
@@ -254,19 +255,32 @@ def main(argv: Sequence[str] | None = None) -> int:
             code = _dispatch(args)
         sys.stdout.flush()  # a closed pipe shows here, not at exit
         return code
-    except FdiError as e:
-        print(f"fdi: error: {_one_line(str(e))}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print("fdi: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:
+    except Exception as e:
+        if _interrupt.interrupted():  # a library that swallowed Ctrl-C and failed after it
+            print("fdi: interrupted", file=sys.stderr)
+            return 130
+        if isinstance(e, FdiError):
+            print(f"fdi: error: {_one_line(str(e))}", file=sys.stderr)
+            return 2
+        reported = _other_error(e)
+        if reported is None:
+            raise
+        return reported
+
+
+def _other_error(e: Exception) -> int | None:
+    """The exit code of an exception that is no :class:`FdiError`; ``None``: not ours to report."""
+    if isinstance(e, BrokenPipeError):
         _drop_stdout()
         return 141
-    except OSError as e:  # a file the toolkit did not wrap: one line naming it and the cause
+    if isinstance(e, OSError):  # a file the toolkit did not wrap: one line naming it and the cause
         where = f"{e.filename}: " if e.filename is not None else ""
         print(f"fdi: error: {where}{_one_line(e.strerror or str(e))}", file=sys.stderr)
         return 2
+    return None
 
 
 def _show_warning(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -22,11 +23,13 @@ def _mapped(pid: int, name: str) -> bool:
         return False
 
 
-def _start_and_interrupt(args: list[str], after_import_s: float) -> subprocess.CompletedProcess:
+def _start_and_interrupt(
+    args: list[str], after_import_s: float, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess:
     """Start ``fdi ARGS``, wait until it is loading Pinocchio (inside ``import fdi``), then
     ``after_import_s`` more, and send SIGINT."""
     proc = subprocess.Popen(
-        FDI + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
+        FDI + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env
     )
     deadline = time.monotonic() + 60.0
     while not _mapped(proc.pid, "pinocchio") and proc.poll() is None:
@@ -80,6 +83,23 @@ def test_ctrl_c_at_any_moment_of_a_command_is_one_line(
     assert done.returncode in (130, -signal.SIGINT) and last == "fdi: interrupted"
     assert all(line.startswith("fdi: warning: ") for line in before), before
     assert float(took) < 20.0  # stopped, not run to the end
+
+
+@needs_proc
+@pytest.mark.slow
+@pytest.mark.parametrize("after", [1.5, 2.0, 2.5, 3.0])
+def test_ctrl_c_while_the_kernels_compile_is_one_line(tmp_path: Path, after: float) -> None:
+    # an empty numba cache: the kernels compile for seconds, and numba's compiler swallows
+    # a KeyboardInterrupt raised in its ctypes callbacks (then fails with a RuntimeError,
+    # or runs on to the end with exit 0)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    args = ["calibrate", "arm2dof-ideal", "--no-cache", "--out", str(tmp_path / "c.toml")]
+    done = _start_and_interrupt(args, after, env)
+    err, _ = done.stderr.rsplit("|", 1)
+    *before, last = err.splitlines()
+    assert (done.returncode, last) == (130, "fdi: interrupted")
+    assert all(line.startswith("fdi: warning: ") for line in before), before
+    assert not (tmp_path / "c.toml").exists()
 
 
 def test_an_import_that_swallows_ctrl_c_is_interrupted_after_it(tmp_path: Path) -> None:

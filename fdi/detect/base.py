@@ -24,6 +24,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fdi import _interrupt
 from fdi.detect._levels import levels
 from fdi.detect.events import DetectionEvent, alarm_events
 from fdi.detect.noise import NoiseModel, as_series
@@ -208,6 +209,8 @@ class BatchDetector(abc.ABC):
             Whether the detector now runs compiled.
         """
         if on and self.has_kernel and BatchDetector._kernels is None:
+            # compiled at import (seconds, once): Ctrl-C waits for the import's end
+            _interrupt.import_module("fdi.detect._kernels")
             from fdi.detect import _kernels
 
             BatchDetector._kernels = _kernels  # on the class: an instance stays picklable

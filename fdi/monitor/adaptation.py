@@ -57,6 +57,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from fdi import _interrupt
 from fdi._fields import ALLOW_INF, validated
 from fdi.errors import ConfigError
 
@@ -195,6 +196,8 @@ class ModelAdaptation:
         next call.
         """
         if on and ModelAdaptation._kernels is None:
+            # compiled at import (seconds, once): Ctrl-C waits for the import's end
+            _interrupt.import_module("fdi.monitor._adaptation_kernel")
             from fdi.monitor import _adaptation_kernel
 
             ModelAdaptation._kernels = _adaptation_kernel  # on the class: picklable instances
@@ -340,6 +343,8 @@ class ExcursionHold:
         next call.
         """
         if on and ModelAdaptation._kernels is None:
+            # compiled at import (seconds, once): Ctrl-C waits for the import's end
+            _interrupt.import_module("fdi.monitor._adaptation_kernel")
             from fdi.monitor import _adaptation_kernel
 
             ModelAdaptation._kernels = _adaptation_kernel

@@ -91,6 +91,7 @@ from types import ModuleType
 
 import numpy as np
 
+from fdi import _interrupt
 from fdi.detect.base import BatchDetector, DetectionEvent
 from fdi.detect.calibration_set import CalibrationSet
 from fdi.detect.events import OnsetTracker
@@ -367,6 +368,8 @@ class BatchDiagnosis:
         self._z_noise = self._primary_residual_noise() if self.adaptation is not None else None
         self._glue: ModuleType | None = None  # fdi.monitor._step_kernel when compiled
         if spec.compiled:  # the kernels of fdi.monitor.compiled; numpy is the reference
+            # compiled at import (seconds, once): Ctrl-C waits for the import's end
+            _interrupt.import_module("fdi.monitor._step_kernel")
             from fdi.monitor import _step_kernel
 
             self._glue = _step_kernel

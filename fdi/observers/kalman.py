@@ -79,6 +79,7 @@ from typing import ClassVar
 import numpy as np
 import pinocchio as pin
 
+from fdi import _interrupt
 from fdi._fields import validated
 from fdi.errors import ConfigError
 from fdi.observers._batched import inv_last, mm_last, mv_last, symmetrise_last
@@ -239,6 +240,8 @@ class KalmanObserver(Observer):
         """
         if on and not self._compiled:
             if KalmanObserver._kernels is None:
+                # compiled at import (seconds, once): Ctrl-C waits for the import's end
+                _interrupt.import_module("fdi.observers._kalman_kernel")
                 from fdi.observers import _kalman_kernel
 
                 KalmanObserver._kernels = _kalman_kernel  # on the class: picklable instances

@@ -50,6 +50,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from fdi import _interrupt
 from fdi._fields import validated
 from fdi.errors import ConfigError
 from fdi.observers.base import Observer
@@ -144,6 +145,8 @@ class MomentumObserver(Observer):
         """
         on = bool(on) and self.config.form is MomentumForm.STEP
         if on and MomentumObserver._kernels is None:
+            # compiled at import (seconds, once): Ctrl-C waits for the import's end
+            _interrupt.import_module("fdi.observers._momentum_kernel")
             from fdi.observers import _momentum_kernel
 
             MomentumObserver._kernels = _momentum_kernel  # on the class: picklable instances

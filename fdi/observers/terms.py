@@ -43,6 +43,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from fdi import _interrupt
 from fdi.robot import Robot
 
 __all__ = ["DynamicsTerms"]
@@ -92,6 +93,8 @@ class DynamicsTerms:
         The kernel module (and numba) is imported on the first call with ``on``.
         """
         if on and DynamicsTerms._kernels is None:
+            # compiled at import (seconds, once): Ctrl-C waits for the import's end
+            _interrupt.import_module("fdi.observers._terms_kernel")
             from fdi.observers import _terms_kernel
 
             DynamicsTerms._kernels = _terms_kernel  # on the class: picklable instances
