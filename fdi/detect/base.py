@@ -209,11 +209,8 @@ class BatchDetector(abc.ABC):
             Whether the detector now runs compiled.
         """
         if on and self.has_kernel and BatchDetector._kernels is None:
-            # compiled at import (seconds, once): Ctrl-C waits for the import's end
-            _interrupt.import_module("fdi.detect._kernels")
-            from fdi.detect import _kernels
-
-            BatchDetector._kernels = _kernels  # on the class: an instance stays picklable
+            # compiled at import (Ctrl-C waits for its end); on the class: picklable instances
+            BatchDetector._kernels = _interrupt.import_module("fdi.detect._kernels")
         self._compiled = bool(on) and self.has_kernel
         return self._compiled
 

@@ -196,11 +196,8 @@ class ModelAdaptation:
         next call.
         """
         if on and ModelAdaptation._kernels is None:
-            # compiled at import (seconds, once): Ctrl-C waits for the import's end
-            _interrupt.import_module("fdi.monitor._adaptation_kernel")
-            from fdi.monitor import _adaptation_kernel
-
-            ModelAdaptation._kernels = _adaptation_kernel  # on the class: picklable instances
+            # compiled at import (Ctrl-C waits for its end); on the class: picklable instances
+            ModelAdaptation._kernels = _interrupt.import_module("fdi.monitor._adaptation_kernel")
         if on:
             self.theta = np.ascontiguousarray(self.theta)
             self._p = np.ascontiguousarray(self._p)
@@ -343,11 +340,8 @@ class ExcursionHold:
         next call.
         """
         if on and ModelAdaptation._kernels is None:
-            # compiled at import (seconds, once): Ctrl-C waits for the import's end
-            _interrupt.import_module("fdi.monitor._adaptation_kernel")
-            from fdi.monitor import _adaptation_kernel
-
-            ModelAdaptation._kernels = _adaptation_kernel
+            # compiled at import: Ctrl-C waits for its end
+            ModelAdaptation._kernels = _interrupt.import_module("fdi.monitor._adaptation_kernel")
         self._compiled = bool(on)
 
     def update(self, trigger: np.ndarray, t: float) -> np.ndarray:

@@ -368,11 +368,8 @@ class BatchDiagnosis:
         self._z_noise = self._primary_residual_noise() if self.adaptation is not None else None
         self._glue: ModuleType | None = None  # fdi.monitor._step_kernel when compiled
         if spec.compiled:  # the kernels of fdi.monitor.compiled; numpy is the reference
-            # compiled at import (seconds, once): Ctrl-C waits for the import's end
-            _interrupt.import_module("fdi.monitor._step_kernel")
-            from fdi.monitor import _step_kernel
-
-            self._glue = _step_kernel
+            # compiled at import: Ctrl-C waits for its end
+            self._glue = _interrupt.import_module("fdi.monitor._step_kernel")
             use_compiled(
                 observers.values(),
                 (det for det, _, _ in self._detectors),

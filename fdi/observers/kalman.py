@@ -240,11 +240,8 @@ class KalmanObserver(Observer):
         """
         if on and not self._compiled:
             if KalmanObserver._kernels is None:
-                # compiled at import (seconds, once): Ctrl-C waits for the import's end
-                _interrupt.import_module("fdi.observers._kalman_kernel")
-                from fdi.observers import _kalman_kernel
-
-                KalmanObserver._kernels = _kalman_kernel  # on the class: picklable instances
+                # compiled at import (Ctrl-C waits for its end); on the class: picklable instances
+                KalmanObserver._kernels = _interrupt.import_module("fdi.observers._kalman_kernel")
             self._compiled = True
             for name in ("_e", "_dh", "_y", "_a", "_c", "_d", "_s", "_nis"):
                 setattr(self, name, np.ascontiguousarray(getattr(self, name)))

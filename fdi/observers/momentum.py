@@ -145,11 +145,8 @@ class MomentumObserver(Observer):
         """
         on = bool(on) and self.config.form is MomentumForm.STEP
         if on and MomentumObserver._kernels is None:
-            # compiled at import (seconds, once): Ctrl-C waits for the import's end
-            _interrupt.import_module("fdi.observers._momentum_kernel")
-            from fdi.observers import _momentum_kernel
-
-            MomentumObserver._kernels = _momentum_kernel  # on the class: picklable instances
+            # compiled at import (Ctrl-C waits for its end); on the class: picklable instances
+            MomentumObserver._kernels = _interrupt.import_module("fdi.observers._momentum_kernel")
         self._compiled = on
 
     def _reset(self, batch: int) -> None:

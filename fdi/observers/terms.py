@@ -93,11 +93,8 @@ class DynamicsTerms:
         The kernel module (and numba) is imported on the first call with ``on``.
         """
         if on and DynamicsTerms._kernels is None:
-            # compiled at import (seconds, once): Ctrl-C waits for the import's end
-            _interrupt.import_module("fdi.observers._terms_kernel")
-            from fdi.observers import _terms_kernel
-
-            DynamicsTerms._kernels = _terms_kernel  # on the class: picklable instances
+            # compiled at import (Ctrl-C waits for its end); on the class: picklable instances
+            DynamicsTerms._kernels = _interrupt.import_module("fdi.observers._terms_kernel")
         self._compiled = bool(on)
 
     def reset(self, batch: int) -> None:
