@@ -707,14 +707,19 @@ def _kalman_note(kalman: dict[str, Any] | None) -> str:
     return f"; Kalman intensity {text} (N·m)²/s, {term} the torque noise as an input noise"
 
 
+def write_between(page: Path, begin: str, end: str, body: str) -> None:
+    """Replace what lies between the markers ``begin`` and ``end`` of ``page`` with ``body``."""
+    text = page.read_text(encoding="utf-8")
+    if begin not in text or end not in text:
+        raise SystemExit(f"{page}: needs the markers {begin} and {end}")
+    head, rest = text.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    page.write_text(f"{head}{begin}\n{body}{end}{tail}", encoding="utf-8")
+
+
 def write_page(page: Path, reports: Sequence[dict[str, Any]]) -> None:
     """Replace what lies between the page's markers with the reports' tables."""
-    text = page.read_text(encoding="utf-8")
-    if BEGIN not in text or END not in text:
-        raise SystemExit(f"{page}: needs the markers {BEGIN} and {END}")
-    head, rest = text.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
-    page.write_text(f"{head}{BEGIN}\n{markdown(reports)}{END}{tail}", encoding="utf-8")
+    write_between(page, BEGIN, END, markdown(reports))
 
 
 # -- main ---------------------------------------------------------------------------------

@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib.util
 import json
 import math
 import platform
@@ -51,7 +50,6 @@ import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -134,19 +132,10 @@ FULL = Settings(
 )
 
 
-def _operation() -> ModuleType:
-    """``benchmarks/operation.py``: its false-alarm, detection and MDF tables."""
-    path = Path(__file__).resolve().parent / "operation.py"
-    spec = importlib.util.spec_from_file_location("operation_benchmark", path)
-    if spec is None or spec.loader is None:  # pragma: no cover - the file ships beside this one
-        raise SystemExit(f"{path}: cannot be imported")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+# its false-alarm, detection and MDF tables: the benchmarks import each other by name
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import operation as op  # noqa: E402
 
-
-op = _operation()
 _r = op._r
 
 
@@ -571,12 +560,7 @@ def _alarm_table(report: dict[str, Any]) -> list[str]:
 
 def write_page(page: Path, report: dict[str, Any]) -> None:
     """Replace what lies between the page's markers with the report's tables."""
-    text = page.read_text(encoding="utf-8")
-    if BEGIN not in text or END not in text:
-        raise SystemExit(f"{page}: needs the markers {BEGIN} and {END}")
-    head, rest = text.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
-    page.write_text(f"{head}{BEGIN}\n{markdown(report)}{END}{tail}", encoding="utf-8")
+    op.write_between(page, BEGIN, END, markdown(report))
 
 
 def merge(reports: Sequence[dict[str, Any]]) -> dict[str, Any]:

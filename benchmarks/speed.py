@@ -41,6 +41,7 @@ recorded at the start and the end.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import statistics
@@ -99,17 +100,10 @@ print(time.perf_counter() - t0)
 
 
 def _module(name: str) -> Any:
-    """A benchmark beside this one (``throughput``, ``analysis``), imported from its file."""
-    import importlib.util
-
-    path = HERE / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(f"{name}_benchmark", path)
-    if spec is None or spec.loader is None:  # pragma: no cover - the file ships beside this one
-        raise SystemExit(f"{path}: cannot be imported")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+    """A benchmark beside this one (``throughput``, ``analysis``), imported by its name."""
+    if str(HERE) not in sys.path:
+        sys.path.insert(0, str(HERE))
+    return importlib.import_module(name)
 
 
 def _commit() -> str:
@@ -375,12 +369,7 @@ def markdown(reports: list[dict[str, Any]]) -> str:
 
 def write_page(page: Path, reports: list[dict[str, Any]]) -> None:
     """Replace what lies between the page's markers with the table of ``reports``."""
-    text = page.read_text(encoding="utf-8")
-    if BEGIN not in text or END not in text:
-        raise SystemExit(f"{page}: needs the markers {BEGIN} and {END}")
-    head, rest = text.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
-    page.write_text(f"{head}{BEGIN}\n{markdown(reports)}{END}{tail}", encoding="utf-8")
+    _module("operation").write_between(page, BEGIN, END, markdown(reports))
 
 
 def main(argv: list[str] | None = None) -> int:
