@@ -111,7 +111,7 @@ from fdi.monitor.compiled import use_compiled
 from fdi.monitor.history import ISOLATION_HISTORY, History, bridge_lost
 from fdi.monitor.jacobians import JacobianCache
 from fdi.monitor.normalise import MotionScale
-from fdi.monitor.rebase import RebaseEvent, Rebaser
+from fdi.monitor.rebase import RebaseDecision, RebaseEvent, Rebaser
 from fdi.monitor.spec import VALIDITY, DiagnosisSpec
 from fdi.monitor.wiring import (
     CONSISTENCY,
@@ -324,9 +324,7 @@ class BatchDiagnosis:
         self.rebases: list[list[RebaseEvent]] = [[] for _ in range(batch)]
         self._rebase_due: list[tuple[int, int, int, Isolation]] = []
         # re-base estimates under way, one stage per step: (row, detection step, stages)
-        self._rebasing: list[
-            tuple[int, int, Generator[None, None, tuple[FaultClass, int, float] | None]]
-        ] = []
+        self._rebasing: list[tuple[int, int, Generator[None, None, RebaseDecision | None]]] = []
         self._rebased_at = [0] * batch  # per row, the step of its last re-base
         self._warmup = warmup_steps(spec, dt) if watch_from is None else int(watch_from)
         # Each detector reads one input buffer (B, channels), filled once per step for
@@ -764,15 +762,13 @@ class BatchDiagnosis:
                 keep.append(job)
         self._rebasing = keep
 
-    def _rebased(
-        self, k: int, b: int, k_det: int, found: tuple[FaultClass, int, float] | None
-    ) -> None:
+    def _rebased(self, k: int, b: int, k_det: int, found: RebaseDecision | None) -> None:
         """Re-base row ``b`` at step ``k`` on its estimate ``found`` (``None``: not)."""
         self._isolated[b] = False
         if found is None or self._rebaser is None:
             return
-        cls, joint, size = found
-        self._rebaser.add(b, joint, size, self._r_iso_row(k, b))
+        cls, joint, size, coulomb = found
+        self._rebaser.add(b, joint, size, self._r_iso_row(k, b), coulomb)
         for det, tracker, _ in self._detectors:
             det.restart([b])
             tracker.restart([b])
@@ -788,7 +784,8 @@ class BatchDiagnosis:
                 joint=joint,
                 fault_class=cls,
                 estimate=size,
-                unit="N·m" if joint > 0 else "kg",
+                unit=found.unit,
+                coulomb=coulomb,
             )
         )
 
@@ -1055,5 +1052,5 @@ def _rebases_on(iso: Isolation) -> bool:
     if iso.low_confidence:
         return False
     one_joint = iso.fault_class in (FaultClass.ACTUATOR, FaultClass.EXTERNAL) and iso.joint > 0
-    payload = iso.fault_class is FaultClass.MODEL_CHANGE and iso.joint == 0
-    return one_joint or payload
+    # a model change at the tool is a payload; on one joint, a friction change
+    return one_joint or iso.fault_class is FaultClass.MODEL_CHANGE

@@ -15,11 +15,19 @@ new residual (:class:`RebaseEvent`, the run log's ``rebase`` event):
   ``a_k = (J_p(q_k) v_k - J_p(q_{k-1}) v_{k-1}) / dt`` (``J_p qdd + Jdot_p v``: the
   point mass's gravity and inertia torque at the observer's one-step acceleration);
 
+- a friction change on joint ``j`` (the isolator's velocity-correlated one-joint
+  class, ``model_change`` on ``j``; or an actuator or external torque whose window
+  the friction form explains, :func:`friction_fit`): the plant's friction form
+  (:func:`fdi.faults.friction_torque`), viscous ``b_v`` and Coulomb ``b_c``,
+  ``r_j,k ≈ α (1 - K dt)^k - F[b_v v_j + b_c tanh(v_j / ε)]_k``: a constant torque
+  would leave ``-b_v (v_j - v̄_j)`` in the residual as the motion goes on;
+
 each on the residual less its median over the ``0.2 s`` before the detection (the
 healthy reference the isolator takes: the model's own error at that pose is not
 taken for the fault).
 
-The model's missing torque ``c_k = b + dm J_p(q_{k-1})^T (g0 - a_f,k)``
+The model's missing torque ``c_k = b + dm J_p(q_{k-1})^T (g0 - a_f,k)
+- (b_v v_{k-1} + b_c tanh(v_{k-1} / ε))``
 (accumulated over successive re-bases) takes the tool's acceleration low-passed,
 ``a_f,k = a_f,k-1 + β (a_k - a_f,k-1)`` (:data:`ACCELERATION_FILTER`: the one-step
 acceleration of noisy velocities would add ``dm J_p^T J_p`` times their difference
@@ -59,12 +67,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from fdi._fields import validated
 from fdi.errors import ConfigError
-from fdi.faults.spec import FaultClass
+from fdi.faults.spec import FRICTION_EPSILON, FaultClass
 from fdi.isolate.confidence import margin
 from fdi.isolate.isolator import Isolation, IsolatorConfig, run_out
 from fdi.isolate.persistence import PERSISTENCE, persists, tail_length
@@ -76,12 +85,16 @@ __all__ = [
     "ACCELERATION_FILTER",
     "DECIDE_STAGES",
     "FIT_SLACK",
+    "FRICTION_MIN_SPEED",
+    "FRICTION_Z",
     "PERSISTENCE",
     "RELEASE_MARGIN",
     "RELEASE_WHOLE",
+    "RebaseDecision",
     "RebaseEvent",
     "RebaseSpec",
     "Rebaser",
+    "friction_fit",
 ]
 
 #: ``β`` of the tool acceleration's low-pass in the payload's torque (time constant
@@ -99,6 +112,16 @@ DECIDE_STAGES = 4
 #: fit: on a planar arm a force at the tool fits any residual of two joints, the tool's
 #: inertia included.
 FIT_SLACK = 0.1
+#: How far (noise standard deviations of the filtered residual, over the window's
+#: ``n K dt / 2`` independent samples) the friction form must explain a one-joint
+#: torque's window better than a constant for the re-base to take it as friction:
+#: twice the isolator's ``z_variation`` (3), so that a constant bias, whose window the
+#: two extra terms fit to the noise, stays a constant.
+FRICTION_Z = 6.0
+#: The joint's largest speed in the window below which a friction change is not
+#: fitted, rad/s (``10 ε``, :data:`fdi.faults.spec.FRICTION_EPSILON`): near rest the
+#: velocity terms are the noise's and their coefficients unbounded.
+FRICTION_MIN_SPEED = 10.0 * FRICTION_EPSILON
 
 
 @validated
@@ -126,6 +149,62 @@ class RebaseSpec:
             raise ConfigError(f"must be > 0 s, got {self.delay}", key="delay")
 
 
+class RebaseDecision(NamedTuple):
+    """What a row re-bases on (:meth:`Rebaser.decide`).
+
+    Attributes:
+        fault_class: The class re-based on.
+        joint: Its joint from 1 (0: a payload at the tool).
+        size: A torque (N·m), a payload (kg), or a friction's viscous coefficient
+            ``b_v`` (N·m·s/rad, ``coulomb`` set).
+        coulomb: A friction's Coulomb torque ``b_c``, N·m; ``None`` for the others.
+    """
+
+    fault_class: FaultClass
+    joint: int
+    size: float
+    coulomb: float | None = None
+
+    @property
+    def unit(self) -> str:
+        """``"N·m"``, ``"kg"`` or ``"N·m·s/rad"`` (a friction's viscous coefficient)."""
+        if self.coulomb is not None:
+            return "N·m·s/rad"
+        return "N·m" if self.joint > 0 else "kg"
+
+
+def friction_fit(
+    v: np.ndarray, r: np.ndarray, kdt: float, epsilon: float = FRICTION_EPSILON
+) -> tuple[float, float, float, np.ndarray]:
+    """A friction change fitted on one joint's window: ``b_v``, ``b_c``, ``rho``, its residual.
+
+    The momentum residual of a torque ``tau_f = -(b_v v + b_c tanh(v / ε))`` (the
+    plant's friction form, :func:`fdi.faults.friction_torque`) from a window's start,
+    where it stood at ``α``::
+
+        r_k ≈ α (1 - K dt)^k - b_v F[v]_k - b_c F[tanh(v / ε)]_k
+
+    (``F``: :func:`~fdi.isolate.signatures.observer_filter`), least squares.
+
+    Args:
+        v: The joint's measured velocity over the window ``(n,)``, rad/s.
+        r: Its residual (less the healthy reference) ``(n,)``, N·m.
+        kdt: The momentum observer's ``K dt``.
+        epsilon: The Coulomb term's smoothing velocity, rad/s.
+
+    Returns:
+        ``b_v`` (N·m·s/rad), ``b_c`` (N·m), the relative fit residual ``|r - X c| / |r|``,
+        and the fitted friction's residual ``-F[b_v v + b_c tanh(v / ε)]`` ``(n,)``, N·m.
+    """
+    n = r.shape[0]
+    decay = (1.0 - kdt) ** np.arange(n)
+    fv = observer_filter(v, kdt)
+    fc = observer_filter(np.tanh(v / epsilon), kdt)
+    coef, rho = regress([decay, -fv, -fc], r)
+    b_v, b_c = float(coef[1]), float(coef[2])
+    return b_v, b_c, rho, -(b_v * fv + b_c * fc)
+
+
 @dataclass(frozen=True)
 class RebaseEvent:
     """The diagnosis taking an estimated fault into its model.
@@ -135,8 +214,10 @@ class RebaseEvent:
         detection_time: The detection of the fault, s.
         joint: The fault's joint from 1 (0: a payload).
         fault_class: The isolated class.
-        estimate: The fault's estimate: the torque (N·m), or the payload (kg).
-        unit: ``"N·m"`` or ``"kg"``.
+        estimate: The fault's estimate: the torque (N·m), the payload (kg), or a
+            friction's viscous coefficient (N·m·s/rad).
+        unit: ``"N·m"``, ``"kg"`` or ``"N·m·s/rad"``.
+        coulomb: A friction's Coulomb torque, N·m (``None``: not a friction).
     """
 
     time: float
@@ -145,19 +226,27 @@ class RebaseEvent:
     fault_class: FaultClass
     estimate: float
     unit: str
+    coulomb: float | None = None
 
     def to_event(self, joint_names: Sequence[str]) -> Event:
         """The run log's ``rebase`` event (``joint_names``: the robot's, in order)."""
-        what = "payload" if self.unit == "kg" else f"{self.fault_class.value} torque"
         joint = joint_name(joint_names, self.joint)
         where = f"joint {joint}" if joint is not None else "the tool"
+        if self.coulomb is not None:
+            what = (
+                f"friction change (viscous {self.estimate:.4g} {self.unit}, Coulomb "
+                f"{self.coulomb:.4g} N·m)"
+            )
+        else:
+            kind = "payload" if self.unit == "kg" else f"{self.fault_class.value} torque"
+            what = f"{kind} of {self.estimate:.4g} {self.unit}"
         return Event(
             self.time,
             "rebase",
             joint,
             self.estimate,
-            f"re-based on a {what} of {self.estimate:.4g} {self.unit} at {where} (detection "
-            f"at {self.detection_time:.3f} s); the detectors watch the new residual",
+            f"re-based on a {what} at {where} (detection at {self.detection_time:.3f} s); "
+            "the detectors watch the new residual",
         )
 
 
@@ -177,9 +266,12 @@ class Rebaser:
         self._g0 = np.array(model.model.gravity.linear, dtype=np.float64)
         self.offset = np.zeros((batch, nv))  # b, N·m
         self.payload = np.zeros(batch)  # dm, kg
+        self.viscous = np.zeros((batch, nv))  # b_v, N·m·s/rad
+        self.coulomb = np.zeros((batch, nv))  # b_c, N·m
         self._c_f = np.zeros((batch, nv))
         self._active = np.zeros(batch, dtype=bool)
         self._every = self._any_payload = False  # every row active; a payload on any
+        self._any_friction = False
         self._target = np.zeros((batch, nv))
         # per row, J_p at the last step's q (3, nv), for the next step's tool acceleration
         self._jac: dict[int, np.ndarray] = {}
@@ -241,8 +333,8 @@ class Rebaser:
         v: np.ndarray,
         residual: np.ndarray,
         before: np.ndarray | None = None,
-    ) -> tuple[FaultClass, int, float] | None:
-        """What row ``row`` re-bases on: ``(class, joint, size)``, or ``None``.
+    ) -> RebaseDecision | None:
+        """What row ``row`` re-bases on (:class:`RebaseDecision`), or ``None``.
 
         The isolated fault's :meth:`estimate`; but a one-joint torque whose window
         (``(n, nv)`` each, less the median of ``before``) a payload change fits better is
@@ -255,6 +347,16 @@ class Rebaser:
         or a pick-up, ``dm > 0``. An isolation decided on a window that began before
         the change sees too little of it to tell (a pick-up isolated as a torque on
         one joint, whose re-base would leave the payload's torque on the others).
+
+        A friction change (``model_change`` on joint ``j`` > 0) is re-based on in the
+        friction form (:func:`friction_fit`), and so is a one-joint torque whose window
+        that form explains better than a constant: ``b_v > 0`` (friction added) and
+        ``sqrt(rho_j² - rho_v²) |r_j| / σ_j sqrt(n K dt / 2) >=`` :data:`FRICTION_Z`
+        (``σ_j``: ``1.4826`` times the median absolute deviation of ``before``'s joint
+        ``j``; the explained part's size over the noise averaged over the window's
+        independent samples, as the isolator's ``z_velocity``), the joint moving
+        (:data:`FRICTION_MIN_SPEED`). Re-based as a constant, a friction change would
+        leave ``-b_v (v_j - v̄_j)`` in the residual as the motion goes on.
         """
         return run_out(self.decide_stages(row, fault_class, joint, q, v, residual, before))
 
@@ -267,12 +369,12 @@ class Rebaser:
         v: np.ndarray,
         residual: np.ndarray,
         before: np.ndarray | None = None,
-    ) -> Generator[None, None, tuple[FaultClass, int, float] | None]:
+    ) -> Generator[None, None, RebaseDecision | None]:
         """:meth:`decide` in parts: each ``next`` runs one, the last returns its result.
 
         The same operations in the same order, in at most :data:`DECIDE_STAGES` parts
-        (the tool's motion; the payload fit; the one-joint fit and, for a payload, its
-        persistence; the estimate and its persistence), for a caller that spreads one
+        (the tool's motion; the payload fit; the one-joint and friction fits and, for a
+        payload, its persistence; the estimate and its persistence), for a caller that spreads one
         re-base over several control steps (:class:`fdi.monitor.BatchDiagnosis`). The
         row's payload is read in the first.
         """
@@ -281,6 +383,8 @@ class Rebaser:
             ref = residual - np.median(before, axis=0)  # r - r_ref
         carried = float(self.payload[row])
         one_joint = fault_class in (FaultClass.ACTUATOR, FaultClass.EXTERNAL) and joint > 0
+        if fault_class is FaultClass.MODEL_CHANGE and joint > 0:  # a friction change
+            return self._friction(joint, v, ref) if residual.shape[0] >= 4 else None
         if one_joint and residual.shape[0] >= 4:
             jac = self.jacobian(q)[:, :3, :]
             xdot = np.einsum("kij,kj->ki", jac, v)
@@ -300,14 +404,51 @@ class Rebaser:
             if (released or picked_up) and rho_m <= tol and rho_m < rho_c:
                 whole = self._whole(carried, float(dm))
                 lasts = self.persists(0, whole, q, ref)
-                return (FaultClass.MODEL_CHANGE, 0, whole) if lasts else None
+                return RebaseDecision(FaultClass.MODEL_CHANGE, 0, whole) if lasts else None
+            if self._friction_explains(joint, v, ref, rho_j, before):
+                return self._friction(joint, v, ref)
             yield
         size = self.estimate(fault_class, joint, q, v, residual, before=before)
         if size is not None and fault_class is FaultClass.MODEL_CHANGE and joint == 0:
             size = self._whole(carried, size)
         if size is None or not self.persists(joint, size, q, ref):
             return None
-        return fault_class, joint, size
+        return RebaseDecision(fault_class, joint, size)
+
+    def _friction_explains(
+        self, joint: int, v: np.ndarray, ref: np.ndarray, rho_j: float, before: np.ndarray | None
+    ) -> bool:
+        """Whether the friction form explains joint ``joint``'s window beyond a constant.
+
+        See :meth:`decide`: ``b_v > 0`` and ``z >=`` :data:`FRICTION_Z`, the joint moving.
+        """
+        vj, rj = v[:, joint - 1], ref[:, joint - 1]
+        if before is None or before.shape[0] < 4 or not np.max(np.abs(vj)) >= FRICTION_MIN_SPEED:
+            return False
+        b_v, _, rho_v, _ = friction_fit(vj, rj, self._kdt)
+        pre = before[:, joint - 1]
+        sigma = 1.4826 * float(np.median(np.abs(pre - np.median(pre))))
+        if not (b_v > 0.0 and sigma > 0.0):
+            return False
+        # z = sqrt(rho_j² - rho_v²) |r_j| / σ_j  sqrt(n K dt / 2): the explained RMS in noise σ
+        rms = math.sqrt(float(rj @ rj) / rj.shape[0])
+        root_n = math.sqrt(max(1.0, rj.shape[0] * self._kdt / 2.0))
+        z = math.sqrt(max(rho_j**2 - rho_v**2, 0.0)) * rms / sigma * root_n
+        return z >= FRICTION_Z
+
+    def _friction(self, joint: int, v: np.ndarray, ref: np.ndarray) -> RebaseDecision | None:
+        """A friction change on ``joint`` fitted on the window, if it moves and lasts."""
+        vj, rj = v[:, joint - 1], ref[:, joint - 1]
+        if not np.max(np.abs(vj)) >= FRICTION_MIN_SPEED:
+            return None  # at rest the velocity terms are the noise's
+        b_v, b_c, _, fitted = friction_fit(vj, rj, self._kdt)
+        n = ref.shape[0]
+        tail = tail_length(n)
+        c = np.zeros((tail, ref.shape[1]))
+        c[:, joint - 1] = fitted[n - tail :]  # the fitted friction's residual, filtered
+        if not persists(c, ref[n - tail :]):
+            return None
+        return RebaseDecision(FaultClass.MODEL_CHANGE, joint, b_v, b_c)
 
     def persists(self, joint: int, size: float, q: np.ndarray, ref: np.ndarray) -> bool:
         """Whether an estimated fault is still in the last quarter of its window.
@@ -368,9 +509,24 @@ class Rebaser:
             return float(dm)
         return None
 
-    def add(self, row: int, joint: int, size: float, residual_now: np.ndarray) -> None:
-        """Take a fault estimate into row ``row``'s model; ``residual_now`` ``(nv,)`` is ``r_k``."""
-        if joint > 0:
+    def add(
+        self,
+        row: int,
+        joint: int,
+        size: float,
+        residual_now: np.ndarray,
+        coulomb: float | None = None,
+    ) -> None:
+        """Take a fault estimate into row ``row``'s model; ``residual_now`` ``(nv,)`` is ``r_k``.
+
+        ``size`` is a torque on ``joint`` (N·m), a payload (``joint = 0``, kg), or, with
+        ``coulomb`` (N·m) given, a friction change's viscous coefficient (N·m·s/rad).
+        """
+        if coulomb is not None:
+            self.viscous[row, joint - 1] += size
+            self.coulomb[row, joint - 1] += coulomb
+            self._any_friction = True
+        elif joint > 0:
             self.offset[row, joint - 1] += size
         else:
             self.payload[row] += size
@@ -392,7 +548,7 @@ class Rebaser:
 
         ``q_prev``, ``v_prev`` are the previous step's samples and ``q``, ``v`` this step's.
         """
-        if self._every and not self._any_payload:
+        if self._every and not (self._any_payload or self._any_friction):
             # every row re-based on a joint offset: c_f = c_f + K dt (b - c_f) ;  r <- r - c_f
             self._c_f += self._kdt * (self.offset - self._c_f)
             residual -= self._c_f
@@ -419,6 +575,11 @@ class Rebaser:
             target[pay] += self.payload[pay, None] * np.where(np.isfinite(phi), phi, 0.0)
             for i, b in enumerate(pay.tolist()):
                 self._jac[b] = now[i]
+        if self._any_friction:
+            # c_k -= b_v v_{k-1} + b_c tanh(v_{k-1} / ε) (a lost sample: none)
+            vp = np.where(np.isfinite(v_prev[rows]), v_prev[rows], 0.0)
+            fric = self.viscous[rows] * vp + self.coulomb[rows] * np.tanh(vp / FRICTION_EPSILON)
+            target[rows] -= fric
         # c_f,k = c_f,k-1 + K dt (c_k - c_f,k-1) ;  r <- r - c_f
         self._c_f[rows] += self._kdt * (target[rows] - self._c_f[rows])
         residual[rows] -= self._c_f[rows]

@@ -313,6 +313,7 @@ def _rebase_metrics(rebases: list[Any], t_end: float, names: tuple[str, ...]) ->
                 "class": r.fault_class.value,
                 "estimate": r.estimate,
                 "unit": r.unit,
+                **({} if r.coulomb is None else {"coulomb": r.coulomb}),
             }
             for r in done
         ]

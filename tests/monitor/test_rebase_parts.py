@@ -68,7 +68,7 @@ def test_a_window_a_release_fits_re_bases_on_the_whole_payload(arm) -> None:
     # isolated as an external torque on joint 2: the window says a release, within
     # 25 % of the 0.5 kg carried, so all of it
     got = rb.decide(0, FaultClass.EXTERNAL, 2, qs, vs, residual, np.zeros((50, 2)))
-    assert got == (FaultClass.MODEL_CHANGE, 0, -0.5)
+    assert got is not None and got[:3] == (FaultClass.MODEL_CHANGE, 0, -0.5)
     # on a row carrying nothing it stays the one-joint torque: the mean of the window's
     # second half on joint 2
     b = float(np.mean(residual[n // 2 :, 1]))
@@ -78,7 +78,7 @@ def test_a_window_a_release_fits_re_bases_on_the_whole_payload(arm) -> None:
     # a payload isolated on the carrying row: dm -0.48 is the whole 0.5 kg released;
     # -0.3 kg is not (|0.5 - 0.3| > 0.25 x 0.5) and is kept as fitted
     got = rb.decide(0, FaultClass.MODEL_CHANGE, 0, qs, vs, residual, None)
-    assert got == (FaultClass.MODEL_CHANGE, 0, -0.5)
+    assert got is not None and got[:3] == (FaultClass.MODEL_CHANGE, 0, -0.5)
     part = residual * (0.3 / 0.48)
     got = rb.decide(0, FaultClass.MODEL_CHANGE, 0, qs, vs, part, None)
     assert got is not None and got[2] == pytest.approx(-0.3, abs=1e-6)
@@ -143,3 +143,78 @@ def test_a_pick_up_isolated_as_a_one_joint_torque_re_bases_on_the_payload(arm) -
     got = rb.decide(0, FaultClass.EXTERNAL, 2, qs, vs, alone, np.zeros((50, 2)))
     assert got is not None and got[:2] == (FaultClass.EXTERNAL, 2)
     assert got[2] == pytest.approx(float(np.mean(alone[n // 2 :, 1])))
+
+
+def _friction_window(n: int, b_v: float, b_c: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The elbow at ``v = 0.6 sin(2 pi 1.5 t)`` rad/s from t = 0.05 s, its friction's residual.
+
+    ``tau_f = -(b_v v + b_c tanh(v / 0.01))`` (fdi.faults.friction_torque), filtered as the
+    observer filters it from the window's start: ``r_k = r_{k-1} + K dt (tau_{k-1} - r_{k-1})``.
+    """
+    t = 0.05 + DT * np.arange(n)
+    v = np.zeros((n, 2))
+    v[:, 0] = 0.3
+    v[:, 1] = 0.6 * np.sin(2 * np.pi * 1.5 * t)
+    tau = -(b_v * v[:, 1] + b_c * np.tanh(v[:, 1] / 0.01))
+    r = np.zeros((n, 2))
+    for k in range(1, n):
+        r[k, 1] = r[k - 1, 1] + 0.1 * (tau[k - 1] - r[k - 1, 1])
+    q = np.tile(np.array([0.3, -0.6]), (n, 1))
+    return q, v, r
+
+
+def test_a_friction_change_is_re_based_on_in_the_friction_form(arm) -> None:
+    rb = Rebaser(arm, dt=DT, kdt=0.1, batch=1)
+    # 2 N·m·s/rad viscous and 0.5 N·m Coulomb on the elbow: the window's fit gives both
+    q, v, r = _friction_window(200, 2.0, 0.5)
+    got = rb.decide(0, FaultClass.MODEL_CHANGE, 2, q, v, r, None)
+    assert got is not None and got[:2] == (FaultClass.MODEL_CHANGE, 2)
+    assert got.size == pytest.approx(2.0, abs=1e-6)
+    assert got.coulomb == pytest.approx(0.5, abs=1e-6)
+    assert got.unit == "N·m·s/rad"
+    # at rest (|v| < 10 eps = 0.1 rad/s) nothing is fitted
+    assert rb.decide(0, FaultClass.MODEL_CHANGE, 2, q, 0.05 * v, r, None) is None
+
+
+def test_a_re_based_friction_cancels_its_residual_as_the_motion_goes_on(arm) -> None:
+    # the same friction over 1.2 s, re-based at 0.2 s: the correction follows b_v v + b_c
+    # tanh(v / eps) through the velocity's reversals (t = 1/3, 2/3 and 1 s) to 1e-9 N·m;
+    # the constant a one-joint torque's re-base takes (the window's second half's mean,
+    # v from 0.43 to 0.6 rad/s: -1.62 N·m) leaves 1.7 + 1.62 = 3.32 N·m at v = -0.6 rad/s
+    n, k0 = 1200, 200
+    q, v, r = _friction_window(n, 2.0, 0.5)
+    rb = Rebaser(arm, dt=DT, kdt=0.1, batch=1)
+    found = rb.decide(0, FaultClass.MODEL_CHANGE, 2, q[:k0], v[:k0], r[:k0], None)
+    assert found is not None
+    rb.add(0, found.joint, found.size, r[k0 - 1], found.coulomb)
+    constant = Rebaser(arm, dt=DT, kdt=0.1, batch=1)
+    size = constant.estimate(FaultClass.EXTERNAL, 2, q[:k0], v[:k0], r[:k0])
+    assert size == pytest.approx(-1.62, abs=0.01)
+    constant.add(0, 2, size, r[k0 - 1])
+    left, left_c = np.zeros((n, 2)), np.zeros((n, 2))
+    for k in range(k0, n):
+        left[k], left_c[k] = r[k], r[k]
+        rb.correct(left[k : k + 1], q[k - 1 : k], v[k - 1 : k], q[k : k + 1], v[k : k + 1])
+        constant.correct(left_c[k : k + 1], q[k - 1 : k], v[k - 1 : k], q[k : k + 1], v[k : k + 1])
+    assert np.max(np.abs(left[k0:])) < 1e-9
+    assert np.max(np.abs(left_c[k0:, 1])) == pytest.approx(3.32, abs=0.01)
+
+
+def test_a_one_joint_torque_that_follows_the_velocity_is_re_based_on_as_friction(arm) -> None:
+    rng = np.random.default_rng(3)
+    before = rng.normal(0.0, 0.05, (200, 2))  # sigma 0.05 N·m before the detection
+    q, v, r = _friction_window(200, 2.0, 0.5)
+    noisy = r + rng.normal(0.0, 0.05, r.shape)
+    rb = Rebaser(arm, dt=DT, kdt=0.1, batch=1)
+    got = rb.decide(0, FaultClass.EXTERNAL, 2, q, v, noisy, before)
+    assert got is not None and got[:2] == (FaultClass.MODEL_CHANGE, 2)
+    assert got.size == pytest.approx(2.0, abs=0.3)
+    # a constant 4 N·m on the elbow, the same motion and noise: the friction form explains
+    # no more than the noise, and it stays the one-joint torque
+    rise = 1.0 - 0.9 ** np.arange(200)
+    bias = np.zeros((200, 2))
+    bias[:, 1] = 4.0 * rise
+    bias += rng.normal(0.0, 0.05, bias.shape)
+    got = rb.decide(0, FaultClass.EXTERNAL, 2, q, v, bias, before)
+    assert got is not None and got[:2] == (FaultClass.EXTERNAL, 2)
+    assert got.coulomb is None
