@@ -767,8 +767,8 @@ class BatchDiagnosis:
         self._isolated[b] = False
         if found is None or self._rebaser is None:
             return
-        cls, joint, size, coulomb = found
-        self._rebaser.add(b, joint, size, self._r_iso_row(k, b), coulomb)
+        cls, joint, size, coulomb = found.fault_class, found.joint, found.size, found.coulomb
+        self._rebaser.add(b, joint, size, self._r_iso_row(k, b), coulomb, found.joint_kg)
         for det, tracker, _ in self._detectors:
             det.restart([b])
             tracker.restart([b])

@@ -87,6 +87,8 @@ __all__ = [
     "FIT_SLACK",
     "FRICTION_MIN_SPEED",
     "FRICTION_Z",
+    "JOINT_SHARE",
+    "JOINT_SPREAD",
     "PERSISTENCE",
     "RELEASE_MARGIN",
     "RELEASE_WHOLE",
@@ -122,6 +124,13 @@ FRICTION_Z = 6.0
 #: fitted, rad/s (``10 ε``, :data:`fdi.faults.spec.FRICTION_EPSILON`): near rest the
 #: velocity terms are the noise's and their coefficients unbounded.
 FRICTION_MIN_SPEED = 10.0 * FRICTION_EPSILON
+#: How far a joint's payload (:meth:`Rebaser.joint_masses`) may lie from the common fit,
+#: as a fraction of it: 10 times the shipped torque-constant error's 2 % 1σ
+#: (``[sensors.torque] gain_error``, docs/sensing.md), the rest the window's noise.
+JOINT_SPREAD = 0.2
+#: A joint whose payload torque (RMS of ``phi_j`` over the window) is below this share of
+#: the largest joint's takes the common fit: its own is the noise's.
+JOINT_SHARE = 0.1
 
 
 @validated
@@ -158,12 +167,15 @@ class RebaseDecision(NamedTuple):
         size: A torque (N·m), a payload (kg), or a friction's viscous coefficient
             ``b_v`` (N·m·s/rad, ``coulomb`` set).
         coulomb: A friction's Coulomb torque ``b_c``, N·m; ``None`` for the others.
+        joint_kg: A payload as each joint's torque sensing sees it
+            (:meth:`Rebaser.joint_masses`), kg per joint; ``None``: ``size`` on every joint.
     """
 
     fault_class: FaultClass
     joint: int
     size: float
     coulomb: float | None = None
+    joint_kg: tuple[float, ...] | None = None
 
     @property
     def unit(self) -> str:
@@ -266,6 +278,7 @@ class Rebaser:
         self._g0 = np.array(model.model.gravity.linear, dtype=np.float64)
         self.offset = np.zeros((batch, nv))  # b, N·m
         self.payload = np.zeros(batch)  # dm, kg
+        self.payload_joint = np.zeros((batch, nv))  # dm_j, kg: as joint j's sensing sees it
         self.viscous = np.zeros((batch, nv))  # b_v, N·m·s/rad
         self.coulomb = np.zeros((batch, nv))  # b_c, N·m
         self._c_f = np.zeros((batch, nv))
@@ -403,8 +416,10 @@ class Rebaser:
             picked_up = dm > 0.0
             if (released or picked_up) and rho_m <= tol and rho_m < rho_c:
                 whole = self._whole(carried, float(dm))
-                lasts = self.persists(0, whole, q, ref)
-                return RebaseDecision(FaultClass.MODEL_CHANGE, 0, whole) if lasts else None
+                if not self.persists(0, whole, q, ref):
+                    return None
+                each = self._joint_kg(row, whole, jac[:-1], tool_acc, ref[1:])
+                return RebaseDecision(FaultClass.MODEL_CHANGE, 0, whole, joint_kg=each)
             if self._friction_explains(joint, v, ref, rho_j, before):
                 return self._friction(joint, v, ref)
             yield
@@ -413,7 +428,60 @@ class Rebaser:
             size = self._whole(carried, size)
         if size is None or not self.persists(joint, size, q, ref):
             return None
+        if joint == 0:  # a payload: as each joint's sensing sees it
+            jac, tool_acc = self._tool_motion(q, v)
+            each = self._joint_kg(row, size, jac[:-1], tool_acc, ref[1:])
+            return RebaseDecision(fault_class, 0, size, joint_kg=each)
         return RebaseDecision(fault_class, joint, size)
+
+    def _tool_motion(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``J_p(q_k)`` ``(n, 3, nv)`` and ``a_k = (J_p(q_k) v_k - J_p(q_{k-1}) v_{k-1}) / dt``."""
+        jac = self.jacobian(q)[:, :3, :]
+        xdot = np.einsum("kij,kj->ki", jac, v)
+        return jac, np.diff(xdot, axis=0) / self.dt
+
+    def _joint_kg(
+        self, row: int, dm: float, jac: np.ndarray, tool_acc: np.ndarray, ref: np.ndarray
+    ) -> tuple[float, ...]:
+        """:meth:`joint_masses`, or the whole of what row ``row`` carries for a whole release."""
+        if self.payload[row] > 0.0 and dm == -float(self.payload[row]):
+            return tuple(-float(x) for x in self.payload_joint[row])  # all of it put down
+        return tuple(float(x) for x in self.joint_masses(dm, jac, tool_acc, ref))
+
+    def joint_masses(
+        self, dm: float, jac: np.ndarray, tool_acc: np.ndarray, ref: np.ndarray
+    ) -> np.ndarray:
+        """A payload ``dm`` as each joint's torque sensing sees it, kg ``(nv,)``.
+
+        A motor current measures ``(1 + e_j)`` times the joint's torque (its torque
+        constant's error, docs/sensing.md), and the identified model its own errors per
+        joint: one mass fitted on all joints leaves ``((1 + e_j) dm - dm) phi_j`` on each,
+        a torque that changes with the pose, and that the adaptation's terms learn as
+        a constant until the joint's velocity reverses. Per joint ``j``, on the window
+        (``jac`` ``(n, 3, nv)``, ``tool_acc`` ``(n, 3)``, ``ref`` ``(n, nv)`` paired as in
+        :func:`~fdi.isolate.signatures.payload_fit`)::
+
+            r_j,k ≈ dm_j F[phi_j]_k + α_j (1 - K dt)^k ,   phi_k = J_p,k^T (g0 - a_k)
+
+        least squares, ``dm_j`` within ``dm (1 ±`` :data:`JOINT_SPREAD` ``)``; a joint whose
+        ``phi_j`` (RMS) is below :data:`JOINT_SHARE` of the largest joint's takes ``dm``.
+        """
+        phi = np.einsum("kij,ki->kj", jac, self._g0[None, :] - tool_acc)  # J^T (g0 - a)
+        phi = np.where(np.isfinite(phi), phi, 0.0)
+        n, nv = phi.shape
+        out = np.full(nv, float(dm))
+        size = np.sqrt(np.mean(phi * phi, axis=0))
+        if n < 4 or not float(size.max()) > 0.0 or dm == 0.0:
+            return out
+        decay = (1.0 - self._kdt) ** np.arange(n)
+        filtered = observer_filter(phi, self._kdt)
+        lo, hi = sorted((dm * (1.0 - JOINT_SPREAD), dm * (1.0 + JOINT_SPREAD)))
+        for j in range(nv):
+            if size[j] >= JOINT_SHARE * float(size.max()):
+                coef, _ = regress([filtered[:, j], decay], ref[:, j])
+                if math.isfinite(float(coef[0])):
+                    out[j] = min(max(float(coef[0]), lo), hi)
+        return out
 
     def _friction_explains(
         self, joint: int, v: np.ndarray, ref: np.ndarray, rho_j: float, before: np.ndarray | None
@@ -516,11 +584,13 @@ class Rebaser:
         size: float,
         residual_now: np.ndarray,
         coulomb: float | None = None,
+        joint_kg: Sequence[float] | None = None,
     ) -> None:
         """Take a fault estimate into row ``row``'s model; ``residual_now`` ``(nv,)`` is ``r_k``.
 
-        ``size`` is a torque on ``joint`` (N·m), a payload (``joint = 0``, kg), or, with
-        ``coulomb`` (N·m) given, a friction change's viscous coefficient (N·m·s/rad).
+        ``size`` is a torque on ``joint`` (N·m), a payload (``joint = 0``, kg; as each
+        joint sees it, ``joint_kg``, else ``size`` on every joint), or, with ``coulomb``
+        (N·m) given, a friction change's viscous coefficient (N·m·s/rad).
         """
         if coulomb is not None:
             self.viscous[row, joint - 1] += size
@@ -530,6 +600,9 @@ class Rebaser:
             self.offset[row, joint - 1] += size
         else:
             self.payload[row] += size
+            self.payload_joint[row] += size if joint_kg is None else np.asarray(joint_kg)
+            if self.payload[row] == 0.0:  # all of it put down
+                self.payload_joint[row] = 0.0
         # c_f starts at the residual itself: what is left is the new residual's noise
         self._c_f[row] += residual_now
         self._active[row] = True
@@ -558,7 +631,7 @@ class Rebaser:
         np.copyto(target, self.offset)
         pay = rows[self.payload[rows] != 0.0]
         if pay.size:
-            # c_k = b + dm J_p(q_{k-1})^T (g0 - a_f,k)
+            # c_k = b + dm_j J_p(q_{k-1})^T (g0 - a_f,k), per joint j
             # a_k = (J_p(q_k) v_k - J_p(q_{k-1}) v_{k-1}) / dt
             now = self._robot.jacobian(np.ascontiguousarray(q[pay])).reshape(pay.size, 6, -1)
             now = now[:, :3, :]
@@ -572,7 +645,7 @@ class Rebaser:
             # a_f,k = a_f,k-1 + β (a_k - a_f,k-1)
             self._acc_f[pay] += ACCELERATION_FILTER * (acc - self._acc_f[pay])
             phi = np.einsum("bij,bi->bj", before, self._g0[None, :] - self._acc_f[pay])
-            target[pay] += self.payload[pay, None] * np.where(np.isfinite(phi), phi, 0.0)
+            target[pay] += self.payload_joint[pay] * np.where(np.isfinite(phi), phi, 0.0)
             for i, b in enumerate(pay.tolist()):
                 self._jac[b] = now[i]
         if self._any_friction:
