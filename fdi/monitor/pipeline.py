@@ -62,8 +62,9 @@ in, each in its own module and off by default (then the steps above are all):
   seconds before it (kept every :data:`ROLLBACK_EVERY` s), so that what it learnt of
   the fault before its detection is not left in the model;
 - ``rebase`` (:mod:`fdi.monitor.rebase`): ``rebase.delay`` after the detection of
-  a fault isolated as an actuator, external (one joint) or payload fault, it is
-  estimated and its filtered torque taken off the residual, and the detectors of
+  a fault isolated as an actuator, external (one joint), friction (a model change on
+  one joint) or payload fault, it is estimated and its filtered torque taken off the
+  residual, and the detectors of
   the row restart (a ``rebase`` event, :attr:`BatchDiagnosis.rebases`); on a row
   carrying a payload, its release is a payload change
   (:meth:`fdi.monitor.rebase.Rebaser.payload_change`, :meth:`~fdi.monitor.rebase.Rebaser.decide`);

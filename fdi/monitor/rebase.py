@@ -13,8 +13,9 @@ new residual (:class:`RebaseEvent`, the run log's ``rebase`` event):
   :func:`fdi.isolate.signatures.payload_fit` on the window, ``r_k ≈ dm phi_k`` with
   ``phi_k = J_p(q_{k-1})^T (g0 - a_k)`` and the tool's acceleration over the step
   ``a_k = (J_p(q_k) v_k - J_p(q_{k-1}) v_{k-1}) / dt`` (``J_p qdd + Jdot_p v``: the
-  point mass's gravity and inertia torque at the observer's one-step acceleration);
-
+  point mass's gravity and inertia torque at the observer's one-step acceleration),
+  and per joint the mass that joint's torque sensing sees, ``dm_j``
+  (:meth:`Rebaser.joint_masses`: a motor current reads ``1 + e_j`` times the torque);
 - a friction change on joint ``j`` (the isolator's velocity-correlated one-joint
   class, ``model_change`` on ``j``; or an actuator or external torque whose window
   the friction form explains, :func:`friction_fit`): the plant's friction form
@@ -26,8 +27,8 @@ each on the residual less its median over the ``0.2 s`` before the detection (th
 healthy reference the isolator takes: the model's own error at that pose is not
 taken for the fault).
 
-The model's missing torque ``c_k = b + dm J_p(q_{k-1})^T (g0 - a_f,k)
-- (b_v v_{k-1} + b_c tanh(v_{k-1} / ε))``
+The model's missing torque, per joint ``j``, ``c_k,j = b_j + dm_j (J_p(q_{k-1})^T
+(g0 - a_f,k))_j - (b_v,j v_j,k-1 + b_c,j tanh(v_j,k-1 / ε))``
 (accumulated over successive re-bases) takes the tool's acceleration low-passed,
 ``a_f,k = a_f,k-1 + β (a_k - a_f,k-1)`` (:data:`ACCELERATION_FILTER`: the one-step
 acceleration of noisy velocities would add ``dm J_p^T J_p`` times their difference

@@ -115,3 +115,31 @@ def test_a_3_percent_bias_3_s_after_a_payload_is_found_within_200_ms(rebased, jo
         after = later[0]
         assert after["joint"] == ("shoulder", "elbow")[joint - 1]
         assert after["estimate"] == pytest.approx(size, rel=0.1)
+
+
+def test_a_friction_change_is_re_based_on_in_the_friction_form(rebased) -> None:
+    # 20 N·m·s/rad of viscous friction added on the elbow at 2 s, kept: isolated as an
+    # actuator torque on the elbow, whose window the friction form explains (FRICTION_Z),
+    # so re-based on as a friction change of about its size; what the residual keeps of
+    # the fault's torque 20 v afterwards (the elbow moving at up to 0.42 rad/s) is below
+    # 5 % of it, where a constant would keep 20 (v - v_window), above half of it
+    s = rebased
+    fric = FaultSpec(type=FaultType.FRICTION, t=2.0, joint=2, viscous=20.0)
+    runs = fdi.simulate([s.replace(name=f"f{i}", seed=900 + i, faults=(fric,)) for i in range(3)])
+    for run in runs:
+        first = run.metrics["rebases"][0]
+        assert (first["class"], first["joint"], first["unit"]) == (
+            "model_change", "elbow", "N·m·s/rad",
+        )  # fmt: skip
+        assert first["estimate"] == pytest.approx(20.0, rel=0.05)
+        assert abs(first["coulomb"]) < 0.5  # none injected
+        assert 2.0 < first["time"] < 2.3
+        event = next(e for e in run.events if e.kind == "rebase")
+        assert "friction change (viscous" in event.message
+        dt = s.dt
+        k0, k_det = int(round((first["time"] + SETTLE) / dt)), int(first["detection_time"] / dt)
+        after = np.asarray(run.residual)[k0:, 1]
+        v = np.asarray(run.v_meas)[:, 1]
+        fault = 20.0 * v[k0:]
+        window = 20.0 * (v[k0:] - np.mean(v[k_det + 100 : k0]))  # a constant's leftover
+        assert float(_rms(after)) < 0.05 * float(_rms(fault)) < 0.05 * 2.0 * float(_rms(window))

@@ -218,3 +218,41 @@ def test_a_one_joint_torque_that_follows_the_velocity_is_re_based_on_as_friction
     got = rb.decide(0, FaultClass.EXTERNAL, 2, q, v, bias, before)
     assert got is not None and got[:2] == (FaultClass.EXTERNAL, 2)
     assert got.coulomb is None
+
+
+def test_a_payload_is_re_based_on_as_each_joints_torque_sensing_sees_it(arm) -> None:
+    # torque constants 1.03 and 0.955 (motor currents read 1 + e_j times the torque): a
+    # 0.5 kg payload's residual on a static arm is r_j,k = (1 + e_j) 0.5 phi_j rise_k,
+    # phi = J_p^T g0; one mass fitted on both joints is sum_j (1 + e_j) 0.5 phi_j² /
+    # sum_j phi_j², each joint's own (1 + e_j) 0.5 = 0.515 and 0.4775 kg
+    n, q = 200, np.array([0.3, -0.6])
+    phi = arm.jacobian(q)[:3].T @ np.array(arm.model.gravity.linear)
+    gain = np.array([1.03, 0.955])
+    rise = 1.0 - 0.9 ** np.arange(n)
+    residual = rise[:, None] * (gain * 0.5 * phi)[None, :]
+    qs, vs = np.tile(q, (n, 1)), np.zeros((n, 2))
+    rb = Rebaser(arm, dt=DT, kdt=0.1, batch=1)
+    got = rb.decide(0, FaultClass.MODEL_CHANGE, 0, qs, vs, residual, None)
+    assert got is not None and got[:2] == (FaultClass.MODEL_CHANGE, 0)
+    common = float(np.sum(gain * 0.5 * phi**2) / np.sum(phi**2))
+    assert got.size == pytest.approx(common, abs=1e-6)
+    assert got.joint_kg == pytest.approx((0.515, 0.4775), abs=1e-6)
+    # carried, the correction cancels the residual at another pose to 1e-9 N·m; the common
+    # mass would leave (1 + e_j) 0.5 phi_j - m phi_j there
+    rb.add(0, 0, got.size, residual[-1], joint_kg=got.joint_kg)
+    other = np.array([0.9, -0.2])
+    phi2 = arm.jacobian(other)[:3].T @ np.array(arm.model.gravity.linear)
+    left = np.zeros((1, 2))
+    for _ in range(300):
+        left[0] = gain * 0.5 * phi2  # the residual settles on the true torque there
+        rb.correct(left, other[None], np.zeros((1, 2)), other[None], np.zeros((1, 2)))
+    assert np.max(np.abs(left)) < 1e-9
+    assert np.max(np.abs((gain * 0.5 - common) * phi2)) > 0.05
+    # a joint seen 1.5 times as heavy is held at 1.2 times the common fit (JOINT_SPREAD)
+    far = rise[:, None] * (np.array([1.0, 1.5]) * 0.5 * phi)[None, :]
+    got = rb.joint_masses(0.5, np.tile(arm.jacobian(q)[:3], (n, 1, 1)), np.zeros((n, 3)), far)
+    assert got == pytest.approx((0.5, 0.6), abs=1e-9)
+    # putting all of it down removes each joint's share
+    carried = float(rb.payload[0])
+    rb.add(0, 0, -carried, np.zeros(2), joint_kg=tuple(-rb.payload_joint[0]))
+    assert rb.payload[0] == 0.0 and not rb.payload_joint.any()
