@@ -364,7 +364,10 @@ class Rebaser:
 
         A friction change (``model_change`` on joint ``j`` > 0) is re-based on in the
         friction form (:func:`friction_fit`), and so is a one-joint torque whose window
-        that form explains better than a constant: ``b_v > 0`` (friction added) and
+        that form explains better than a constant: ``b_v > 0`` (friction added), or a
+        release of the viscous ``B_v > 0`` the joint carries (``-(1 +``
+        :data:`RELEASE_MARGIN` ``) B_v <= b_v < 0``; within :data:`RELEASE_WHOLE` of all
+        of it, all of it), and
         ``sqrt(rho_j² - rho_v²) |r_j| / σ_j sqrt(n K dt / 2) >=`` :data:`FRICTION_Z`
         (``σ_j``: ``1.4826`` times the median absolute deviation of ``before``'s joint
         ``j``; the explained part's size over the noise averaged over the window's
@@ -398,7 +401,7 @@ class Rebaser:
         carried = float(self.payload[row])
         one_joint = fault_class in (FaultClass.ACTUATOR, FaultClass.EXTERNAL) and joint > 0
         if fault_class is FaultClass.MODEL_CHANGE and joint > 0:  # a friction change
-            return self._friction(joint, v, ref) if residual.shape[0] >= 4 else None
+            return self._friction(row, joint, v, ref) if residual.shape[0] >= 4 else None
         if one_joint and residual.shape[0] >= 4:
             jac = self.jacobian(q)[:, :3, :]
             xdot = np.einsum("kij,kj->ki", jac, v)
@@ -421,8 +424,8 @@ class Rebaser:
                     return None
                 each = self._joint_kg(row, whole, jac[:-1], tool_acc, ref[1:])
                 return RebaseDecision(FaultClass.MODEL_CHANGE, 0, whole, joint_kg=each)
-            if self._friction_explains(joint, v, ref, rho_j, before):
-                return self._friction(joint, v, ref)
+            if self._friction_explains(row, joint, v, ref, rho_j, before):
+                return self._friction(row, joint, v, ref)
             yield
         size = self.estimate(fault_class, joint, q, v, residual, before=before)
         if size is not None and fault_class is FaultClass.MODEL_CHANGE and joint == 0:
@@ -485,11 +488,19 @@ class Rebaser:
         return out
 
     def _friction_explains(
-        self, joint: int, v: np.ndarray, ref: np.ndarray, rho_j: float, before: np.ndarray | None
+        self,
+        row: int,
+        joint: int,
+        v: np.ndarray,
+        ref: np.ndarray,
+        rho_j: float,
+        before: np.ndarray | None,
     ) -> bool:
         """Whether the friction form explains joint ``joint``'s window beyond a constant.
 
-        See :meth:`decide`: ``b_v > 0`` and ``z >=`` :data:`FRICTION_Z`, the joint moving.
+        See :meth:`decide`: ``b_v > 0``, or on a joint carrying a friction change ``B_v > 0``
+        a release ``-(1 +`` :data:`RELEASE_MARGIN` ``) B_v <= b_v < 0``, and ``z >=``
+        :data:`FRICTION_Z`, the joint moving.
         """
         vj, rj = v[:, joint - 1], ref[:, joint - 1]
         if before is None or before.shape[0] < 4 or not np.max(np.abs(vj)) >= FRICTION_MIN_SPEED:
@@ -497,7 +508,9 @@ class Rebaser:
         b_v, _, rho_v, _ = friction_fit(vj, rj, self._kdt)
         pre = before[:, joint - 1]
         sigma = 1.4826 * float(np.median(np.abs(pre - np.median(pre))))
-        if not (b_v > 0.0 and sigma > 0.0):
+        carried = float(self.viscous[row, joint - 1])
+        released = carried > 0.0 and -(1.0 + RELEASE_MARGIN) * carried <= b_v < 0.0
+        if not ((b_v > 0.0 or released) and sigma > 0.0):
             return False
         # z = sqrt(rho_j² - rho_v²) |r_j| / σ_j  sqrt(n K dt / 2): the explained RMS in noise σ
         rms = math.sqrt(float(rj @ rj) / rj.shape[0])
@@ -505,8 +518,14 @@ class Rebaser:
         z = math.sqrt(max(rho_j**2 - rho_v**2, 0.0)) * rms / sigma * root_n
         return z >= FRICTION_Z
 
-    def _friction(self, joint: int, v: np.ndarray, ref: np.ndarray) -> RebaseDecision | None:
-        """A friction change on ``joint`` fitted on the window, if it moves and lasts."""
+    def _friction(
+        self, row: int, joint: int, v: np.ndarray, ref: np.ndarray
+    ) -> RebaseDecision | None:
+        """A friction change on ``joint`` fitted on the window, if it moves and lasts.
+
+        A release within :data:`RELEASE_WHOLE` of the viscous term row ``row`` carries
+        there, ``|B_v + b_v| <= w B_v``, is all of it: the model then carries none.
+        """
         vj, rj = v[:, joint - 1], ref[:, joint - 1]
         if not np.max(np.abs(vj)) >= FRICTION_MIN_SPEED:
             return None  # at rest the velocity terms are the noise's
@@ -517,6 +536,9 @@ class Rebaser:
         c[:, joint - 1] = fitted[n - tail :]  # the fitted friction's residual, filtered
         if not persists(c, ref[n - tail :]):
             return None
+        carried = float(self.viscous[row, joint - 1])
+        if carried > 0.0 and b_v < 0.0 and abs(carried + b_v) <= RELEASE_WHOLE * carried:
+            b_v, b_c = -carried, -float(self.coulomb[row, joint - 1])  # all of it gone
         return RebaseDecision(FaultClass.MODEL_CHANGE, joint, b_v, b_c)
 
     def persists(self, joint: int, size: float, q: np.ndarray, ref: np.ndarray) -> bool:

@@ -218,6 +218,17 @@ def test_a_one_joint_torque_that_follows_the_velocity_is_re_based_on_as_friction
     got = rb.decide(0, FaultClass.EXTERNAL, 2, q, v, bias, before)
     assert got is not None and got[:2] == (FaultClass.EXTERNAL, 2)
     assert got.coulomb is None
+    # carried, the friction's end reads as a torque that follows -v: b_v = -1.9 to -2.1
+    # is within 25 % of the 2 N·m·s/rad carried, so all of it (and its Coulomb) is removed
+    rb.add(0, 2, 2.0, np.zeros(2), coulomb=0.5)
+    _, _, gone = _friction_window(200, -2.0, -0.5)
+    got = rb.decide(0, FaultClass.EXTERNAL, 2, q, v, gone + rng.normal(0.0, 0.05, r.shape), before)
+    assert got == (FaultClass.MODEL_CHANGE, 2, -2.0, -0.5, None)
+    # on a row carrying no friction the same window stays a constant: friction is not
+    # taken off that is not there
+    fresh = Rebaser(arm, dt=DT, kdt=0.1, batch=1)
+    got = fresh.decide(0, FaultClass.EXTERNAL, 2, q, v, gone, before)
+    assert got is not None and got[:2] == (FaultClass.EXTERNAL, 2)
 
 
 def test_a_payload_is_re_based_on_as_each_joints_torque_sensing_sees_it(arm) -> None:
