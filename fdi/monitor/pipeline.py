@@ -62,8 +62,9 @@ in, each in its own module and off by default (then the steps above are all):
   seconds before it (kept every :data:`ROLLBACK_EVERY` s), so that what it learnt of
   the fault before its detection is not left in the model;
 - ``rebase`` (:mod:`fdi.monitor.rebase`): ``rebase.delay`` after the detection of
-  a fault isolated as an actuator, external (one joint) or payload fault, it is
-  estimated and its filtered torque taken off the residual, and the detectors of
+  a fault isolated as an actuator, external (one joint), friction (a model change on
+  one joint) or payload fault, it is estimated and its filtered torque taken off the
+  residual, and the detectors of
   the row restart (a ``rebase`` event, :attr:`BatchDiagnosis.rebases`); on a row
   carrying a payload, its release is a payload change
   (:meth:`fdi.monitor.rebase.Rebaser.payload_change`, :meth:`~fdi.monitor.rebase.Rebaser.decide`);
@@ -111,7 +112,7 @@ from fdi.monitor.compiled import use_compiled
 from fdi.monitor.history import ISOLATION_HISTORY, History, bridge_lost
 from fdi.monitor.jacobians import JacobianCache
 from fdi.monitor.normalise import MotionScale
-from fdi.monitor.rebase import RebaseEvent, Rebaser
+from fdi.monitor.rebase import RebaseDecision, RebaseEvent, Rebaser
 from fdi.monitor.spec import VALIDITY, DiagnosisSpec
 from fdi.monitor.wiring import (
     CONSISTENCY,
@@ -324,9 +325,7 @@ class BatchDiagnosis:
         self.rebases: list[list[RebaseEvent]] = [[] for _ in range(batch)]
         self._rebase_due: list[tuple[int, int, int, Isolation]] = []
         # re-base estimates under way, one stage per step: (row, detection step, stages)
-        self._rebasing: list[
-            tuple[int, int, Generator[None, None, tuple[FaultClass, int, float] | None]]
-        ] = []
+        self._rebasing: list[tuple[int, int, Generator[None, None, RebaseDecision | None]]] = []
         self._rebased_at = [0] * batch  # per row, the step of its last re-base
         self._warmup = warmup_steps(spec, dt) if watch_from is None else int(watch_from)
         # Each detector reads one input buffer (B, channels), filled once per step for
@@ -764,15 +763,13 @@ class BatchDiagnosis:
                 keep.append(job)
         self._rebasing = keep
 
-    def _rebased(
-        self, k: int, b: int, k_det: int, found: tuple[FaultClass, int, float] | None
-    ) -> None:
+    def _rebased(self, k: int, b: int, k_det: int, found: RebaseDecision | None) -> None:
         """Re-base row ``b`` at step ``k`` on its estimate ``found`` (``None``: not)."""
         self._isolated[b] = False
         if found is None or self._rebaser is None:
             return
-        cls, joint, size = found
-        self._rebaser.add(b, joint, size, self._r_iso_row(k, b))
+        cls, joint, size, coulomb = found.fault_class, found.joint, found.size, found.coulomb
+        self._rebaser.add(b, joint, size, self._r_iso_row(k, b), coulomb, found.joint_kg)
         for det, tracker, _ in self._detectors:
             det.restart([b])
             tracker.restart([b])
@@ -788,7 +785,8 @@ class BatchDiagnosis:
                 joint=joint,
                 fault_class=cls,
                 estimate=size,
-                unit="N·m" if joint > 0 else "kg",
+                unit=found.unit,
+                coulomb=coulomb,
             )
         )
 
@@ -1055,5 +1053,5 @@ def _rebases_on(iso: Isolation) -> bool:
     if iso.low_confidence:
         return False
     one_joint = iso.fault_class in (FaultClass.ACTUATOR, FaultClass.EXTERNAL) and iso.joint > 0
-    payload = iso.fault_class is FaultClass.MODEL_CHANGE and iso.joint == 0
-    return one_joint or payload
+    # a model change at the tool is a payload; on one joint, a friction change
+    return one_joint or iso.fault_class is FaultClass.MODEL_CHANGE
