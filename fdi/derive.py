@@ -30,7 +30,8 @@ Everything comes from the model's numbers and is stated in :class:`Derivation`:
 Sensors are the shipped bases', scaled to the arm's effort limits
 (:mod:`fdi.derive_sensing`); drive and diagnosis keep the spec's defaults,
 except ``diagnosis.model = "identified"`` (the true arm has friction the URDF lacks),
-the calibration target :data:`CALIBRATION_TARGET` (a margin for the thresholds' tail fit)
+the calibration margin :data:`CALIBRATION_MARGIN` (thresholds fitted for a tenth of the
+``false_alarms_per_hour`` target, a margin for their tail fit)
 and :data:`ROBUST_DIAGNOSIS`: the friction adaptation and the re-basing of
 ``docs/robustness.md`` on, as on the shipped bases; the motion normalisation stays
 off, its coefficients being fitted per arm and model. The gains are checked on the
@@ -63,7 +64,7 @@ from fdi.robot import Robot
 from fdi.trajectory import Ellipse, NativeTiming, plan_joint_reference
 
 __all__ = [
-    "CALIBRATION_TARGET",
+    "CALIBRATION_MARGIN",
     "EFFORT_FRACTION",
     "INERTIA_MARGIN",
     "LAG_PHASE",
@@ -107,16 +108,18 @@ ROBUST_DIAGNOSIS: dict[str, dict[str, bool]] = {
     "adaptation": {"enabled": True},
     "rebase": {"enabled": True},
 }
-#: ``diagnosis.false_alarms_per_hour`` of a derived scenario: the false alarms per hour its
-#: thresholds are calibrated for, a tenth of the 1/h an arm is held to. The fit extrapolates
-#: the statistic's exponential tail from its fault-free copies (:mod:`fdi.detect.tail`): on
-#: 20 copies of 10 s (0.05 h watched) and 12 channels, 3.7 decades of rate beyond the data, on a
-#: scale ``β`` fitted to the 20 largest peaks (relative error ``1/√20 ≈ 0.22``), so a
-#: ``β`` 22 % low puts the rate at ``10^(0.22 · 3.7) ≈ 6.5`` times the target. Aimed at
-#: 1/h, the derived Kinova Jaco2 raised 10/h [3.2, 23] in 0.5 h and the UR3 14/h [7.7, 23]
-#: in 1 h (``benchmarks/robots.py --fault-free-hours``); aimed at 0.1/h, the Kinova 2/h
-#: [0.24, 7.2] and the UR3 6/h [2.2, 13] in 1 h (``docs/robots.md``).
-CALIBRATION_TARGET = 0.1
+#: ``diagnosis.calibration_margin`` of a derived scenario: its thresholds are calibrated for
+#: ``false_alarms_per_hour / CALIBRATION_MARGIN``, 0.1/h for the default target of 1/h an
+#: arm is held to. The fit extrapolates the statistic's exponential tail from its fault-free
+#: copies (:mod:`fdi.detect.tail`): on 20 copies of 10 s (0.05 h watched) and 12 channels,
+#: 3.7 decades of rate beyond the data, on a scale ``β`` fitted to the 20 largest peaks
+#: (relative error ``1/√20 ≈ 0.22``), so a ``β`` 22 % low puts the rate at
+#: ``10^(0.22 · 3.7) ≈ 6.5`` times the rate calibrated for. Calibrated for 1/h, the derived
+#: Kinova Jaco2 raised 10/h [3.2, 23] in 0.5 h and the UR3 14/h [7.7, 23] in 1 h
+#: (``benchmarks/robots.py --fault-free-hours``); for 0.1/h, the Kinova 2/h [0.24, 7.2] and
+#: the UR3 6/h [2.2, 13] in 1 h (``docs/robots.md``). The target itself stays the user's:
+#: the budget warning checks a campaign's fault-free hours against it.
+CALIBRATION_MARGIN = 10.0
 #: Sample period of the checked plans, s (the run plans on its own dt; the margins cover it).
 _SEARCH_DT = 0.01
 _AXES = ("x", "y", "z")
@@ -350,7 +353,7 @@ def derive_scenario(
         "sensors": derived_sensors(model.effort_max),
         "diagnosis": {
             "model": "identified",
-            "false_alarms_per_hour": CALIBRATION_TARGET,
+            "calibration_margin": CALIBRATION_MARGIN,
             # the gains are checked on the task: the excitations check their own lag margin
             "identification": {"lag_check": True},
             **{k: dict(v) for k, v in ROBUST_DIAGNOSIS.items()},

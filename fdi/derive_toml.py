@@ -5,7 +5,7 @@ from __future__ import annotations
 import textwrap
 
 from fdi.derive import (
-    CALIBRATION_TARGET,
+    CALIBRATION_MARGIN,
     EFFORT_FRACTION,
     EXPECTED_ERROR,
     INERTIA_MARGIN,
@@ -92,8 +92,9 @@ def derived_toml(derivation: Derivation) -> str:
         "# (UR CB3 ±5 N·m, Panda 0.16-1.0 N·m RMS after identification, Gaz et al.; ripple and "
         "constant error assumed: docs/sensing.md).",
         "# Diagnosis: the spec's defaults, on an identified model, with the thresholds "
-        f"calibrated for {CALIBRATION_TARGET:g} false alarms/h (a margin for their tail fit's "
-        "extrapolation, fdi.derive.CALIBRATION_TARGET), with the friction adaptation "
+        f"calibrated for 1/{CALIBRATION_MARGIN:g} of the false-alarm target (calibration_margin, "
+        "a margin for their tail fit's extrapolation, fdi.derive.CALIBRATION_MARGIN), with the "
+        "friction adaptation "
         "and the re-basing on ([diagnosis.adaptation], [diagnosis.rebase]; docs/robustness.md); "
         "the motion normalisation is off: its coefficients are fitted per arm and model; the "
         "identification's excitations slow a joint's PID where they would cost its lag margin "

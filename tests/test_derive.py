@@ -307,27 +307,57 @@ def test_a_campaign_names_a_scenario_or_a_robot(tmp_path: Path) -> None:
         load_campaign(path)
 
 
-if __name__ == "__main__":
-    sys.exit(pytest.main([__file__]))
-
-
 def test_derived_thresholds_are_calibrated_below_the_arm_target(tmp_path: Path) -> None:
     from fdi.campaign.budget import budget_text
-    from fdi.derive import CALIBRATION_TARGET
+    from fdi.derive import CALIBRATION_MARGIN
 
     derivation = derive_scenario("arm2dof", duration=2.0)
-    scenario = Scenario.from_dict(derivation.table)
-    assert CALIBRATION_TARGET == 0.1 and scenario.diagnosis.false_alarms_per_hour == 0.1
+    diagnosis = Scenario.from_dict(derivation.table).diagnosis
+    assert CALIBRATION_MARGIN == 10.0 and diagnosis.calibration_margin == 10.0
+    # the target stays the user's 1/h; the thresholds are fitted for 1 / 10 of it
+    assert diagnosis.false_alarms_per_hour == 1.0 and diagnosis.calibration_rate == 0.1
     text = derived_toml(derivation)
-    assert "false_alarms_per_hour = 0.1\n" in text and "thresholds calibrated for 0.1" in text
+    assert "calibration_margin = 10.0\n" in text and "thresholds calibrated for 1/10 of" in text
     path = tmp_path / "c.toml"
     campaign = 'name = "d"\nrobot = "arm2dof"\nduration = 2.0\n[nominal]\nruns = 2\n'
     path.write_text(campaign)
     plan = make_plan(load_campaign(path))
-    assert plan.base.diagnosis.false_alarms_per_hour == 0.1
-    # showing <= 0.1/h takes -ln(0.025) / 0.1 = 36.9 h without an alarm (exact 95 % interval)
-    text = budget_text(plan)
-    assert text is not None and "target of 0.1 false alarm(s)/h" in text and "needs 36.9 h" in text
-    # a campaign's [diagnosis] sets its own target over the derived one
-    path.write_text(campaign + "[diagnosis]\nfalse_alarms_per_hour = 1.0\n")
-    assert make_plan(load_campaign(path)).base.diagnosis.false_alarms_per_hour == 1.0
+    assert plan.base.diagnosis.calibration_rate == 0.1
+    # the warning holds 2 x 2 s against the target of 1/h, not the 0.1/h calibrated for:
+    # one alarm in 4 s reads as 900/h, none bounds the rate below -ln(0.025) x 900 = 3.32e3/h,
+    # showing <= 1/h takes -ln(0.025) = 3.69 h = 6640 runs of 2 s
+    assert budget_text(plan) == (
+        "campaign d: its healthy runs (2 x 2 s = 4 s of fault-free time) cannot support the "
+        "target of 1 false alarm(s)/h: one alarm there reads as 900/h and none bounds the rate "
+        "only below 3.32e+03/h (95 %); showing <= 1/h needs 3.69 h ([nominal] runs >= 6640 of "
+        "2 s), measuring it within a factor 2 about 12 h (21600 runs)"
+    )
+    # a campaign's [diagnosis] sets its own target; the derived margin stays
+    path.write_text(campaign + "[diagnosis]\nfalse_alarms_per_hour = 0.5\n")
+    diagnosis = make_plan(load_campaign(path)).base.diagnosis
+    assert diagnosis.false_alarms_per_hour == 0.5 and diagnosis.calibration_rate == 0.05
+
+
+def test_a_derived_campaign_with_enough_fault_free_hours_does_not_warn(tmp_path: Path) -> None:
+    from fdi.campaign.budget import budget_text
+
+    path = tmp_path / "c.toml"
+    campaign = 'name = "d"\nrobot = "arm2dof"\nduration = 60.0\n[nominal]\nruns = {}\n'
+    # 222 x 60 s = 3.7 h >= 3.69 h: no alarm there would show <= 1/h
+    path.write_text(campaign.format(222))
+    assert budget_text(make_plan(load_campaign(path))) is None
+    path.write_text(campaign.format(221))  # 3.68 h: one run short
+    text = budget_text(make_plan(load_campaign(path)))
+    assert text is not None
+    assert "showing <= 1/h needs 3.69 h ([nominal] runs >= 222 of 60 s)" in text
+
+
+def test_a_calibration_margin_below_one_is_refused() -> None:
+    from fdi.monitor.spec import DiagnosisSpec
+
+    with pytest.raises(ConfigError, match=r"calibration_margin.*finite factor >= 1.*got 0.5"):
+        DiagnosisSpec(calibration_margin=0.5)
+
+
+if __name__ == "__main__":
+    sys.exit(pytest.main([__file__]))

@@ -7,7 +7,8 @@ The ``[diagnosis]`` table of a scenario::
     observers = ["momentum", "kalman"]     # from the observer table (fdi.observers.registry)
     detectors = ["threshold", "cusum", {kind = "glr", window = 50}, "chi2"]   # kinds or tables
     primary = "cusum"                      # drives isolation and fault-tolerant control
-    false_alarms_per_hour = 1.0            # calibration target
+    false_alarms_per_hour = 1.0            # the false-alarm target
+    calibration_margin = 1.0               # thresholds fitted for target / margin
     calibration = "calibration.toml"       # saved thresholds; "" = calibrate from fault-free runs
     calibration_runs = 4                   # fault-free runs a calibration is fitted on
     model = "nominal"                      # observers' model: "nominal", "identified" or a file
@@ -49,6 +50,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from fdi._config import OMIT_DEFAULT
 from fdi._fields import validated
 from fdi.detect.factory import detector_config_to_dict
 from fdi.detect.kinds import SHIPPED
@@ -224,7 +226,13 @@ class DiagnosisSpec:
             :class:`DetectorTable`; a mapping or a detector configuration is
             turned into one), one per kind. See :attr:`detector_names`.
         primary: The detector whose events drive isolation and tolerance; one of ``detectors``.
-        false_alarms_per_hour: Calibration target per detector, 1/h, > 0.
+        false_alarms_per_hour: False-alarm target per detector, 1/h, > 0: what the
+            fault-free runs are held to (a campaign's budget warning checks its
+            fault-free hours against it).
+        calibration_margin: Factor the thresholds are calibrated below the target,
+            >= 1: they are fitted for ``false_alarms_per_hour / calibration_margin``
+            (:attr:`calibration_rate`), a margin for the tail fit's extrapolation
+            (:data:`fdi.derive.CALIBRATION_MARGIN` on a derived scenario).
         calibration: Saved calibration set (TOML) to reuse; ``""`` calibrates on
             fault-free copies of the scenario before the runs.
         calibration_runs: Fault-free runs of the scenario's length for calibration, >= 1.
@@ -275,6 +283,7 @@ class DiagnosisSpec:
     detectors: tuple[Any, ...] = DETECTOR_KINDS
     primary: str = "cusum"
     false_alarms_per_hour: float = 1.0
+    calibration_margin: float = field(default=1.0, metadata={OMIT_DEFAULT: True})
     calibration: str = ""
     calibration_runs: int = 4
     model: str = MODEL_NOMINAL
@@ -305,6 +314,13 @@ class DiagnosisSpec:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"must be a finite number > 0, got {value}", key=name)
+        margin = self.calibration_margin
+        if isinstance(margin, bool) or not (math.isfinite(margin) and margin >= 1):
+            raise ConfigError(
+                f"must be a finite factor >= 1 (thresholds fitted for false_alarms_per_hour "
+                f"/ calibration_margin), got {margin!r}",
+                key="calibration_margin",
+            )
         for name in ("min_separation", "grace"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
@@ -368,6 +384,11 @@ class DiagnosisSpec:
             calibration_motions="auto",
             training=TrainingSpec(),
         )
+
+    @property
+    def calibration_rate(self) -> float:
+        """False alarms per hour the thresholds are fitted for: the target over the margin."""
+        return self.false_alarms_per_hour / self.calibration_margin
 
     @property
     def calibrates_on_training(self) -> bool:

@@ -44,7 +44,7 @@ def calibration_context(scenario: Scenario, nv: int) -> dict[str, Any]:
         "observers": list(spec.observers),
         "momentum_gain": spec.momentum_gain,
         "kalman": to_dict(spec.kalman),
-        "false_alarms_per_hour": spec.false_alarms_per_hour,
+        "false_alarms_per_hour": spec.calibration_rate,  # what the thresholds are fitted for
         "detectors": detectors,
     }
     for name in ("adaptation", "normalisation"):  # recorded when set: they move the residual
