@@ -18,6 +18,7 @@ The ``[diagnosis]`` table of a scenario::
     holdout_runs = 8                       # further fault-free runs `fdi calibrate` checks it on
     calibration_check = true               # refuse a saved set fitted for another scenario
     calibration_motions = "auto"           # thresholds on the "task" or "training" motions
+    threshold_check = "warn"               # a threshold > 10x its output's median: "refuse", "off"
 
     [diagnosis.kalman]
     disturbance_intensity = 1e-3           # (N m)^2/s; "calibrated": fitted on fault-free runs
@@ -61,6 +62,7 @@ from fdi.monitor.adaptation import AdaptationSpec
 from fdi.monitor.identification_spec import IdentificationSpec
 from fdi.monitor.normalise import NormalisationSpec
 from fdi.monitor.rebase import RebaseSpec
+from fdi.monitor.threshold_sanity import THRESHOLD_CHECKS
 from fdi.monitor.training_spec import CALIBRATION_MOTIONS, TrainingSpec
 from fdi.observers.kalman import KalmanSpec
 from fdi.observers.registry import OBSERVERS, SHIPPED_OBSERVERS
@@ -272,6 +274,11 @@ class DiagnosisSpec:
             ``"training"``, the training motions (``training.runs`` copies of each);
             ``"auto"``: ``"training"`` with a normalisation left to the fit (whose
             training runs then serve both), else ``"task"`` (:attr:`calibrates_on_training`).
+        threshold_check: What the fit does with a calibrated threshold above
+            :data:`~fdi.monitor.threshold_sanity.DEFAULT_FACTOR` times the median of its
+            output's channels (:func:`~fdi.monitor.threshold_sanity.review_thresholds`):
+            ``"warn"``, ``"refuse"`` (a :class:`~fdi.errors.ThresholdOutlierError`) or
+            ``"off"``.
         training: The fault-free training motions of a fitted normalisation and of
             ``calibration_motions = "training"`` (:mod:`fdi.monitor.training_spec`).
     """
@@ -301,6 +308,7 @@ class DiagnosisSpec:
     rebase: RebaseSpec = field(default_factory=RebaseSpec)
     compiled: bool = True
     calibration_motions: str = "auto"
+    threshold_check: str = field(default="warn", metadata={OMIT_DEFAULT: True})
     training: TrainingSpec = field(default_factory=TrainingSpec)
 
     def __post_init__(self) -> None:
@@ -309,6 +317,11 @@ class DiagnosisSpec:
                 f"unknown value {self.calibration_motions!r}; valid: "
                 f"{', '.join(CALIBRATION_MOTIONS)}",
                 key="calibration_motions",
+            )
+        if self.threshold_check not in THRESHOLD_CHECKS:
+            raise ConfigError(
+                f"unknown value {self.threshold_check!r}; valid: {', '.join(THRESHOLD_CHECKS)}",
+                key="threshold_check",
             )
         for name in ("momentum_gain", "false_alarms_per_hour", "isolation_delay"):
             value = getattr(self, name)

@@ -17,12 +17,16 @@ with each other, the consistency residual's with each other)::
     ratio_j = h_j / median_{i in output(j)} h_i      flagged when ratio_j > factor
 
 and :func:`check_thresholds` refuses a calibration with such a channel, naming
-the detector, joint, threshold, median and factor.
+the detector, joint, threshold, median and factor. :func:`review_thresholds` is what
+:func:`fdi.fit` calls on every fit's calibration, as ``diagnosis.threshold_check``
+says: ``"warn"`` (the default) warns with that message, ``"refuse"`` raises it,
+``"off"`` skips the check.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from collections import defaultdict
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -33,12 +37,21 @@ from fdi.detect.calibration_set import CalibrationSet
 from fdi.detect.record import Calibration
 from fdi.errors import ThresholdOutlierError
 
-__all__ = ["DEFAULT_FACTOR", "ThresholdOutlier", "check_thresholds", "threshold_outliers"]
+__all__ = [
+    "DEFAULT_FACTOR",
+    "THRESHOLD_CHECKS",
+    "ThresholdOutlier",
+    "check_thresholds",
+    "review_thresholds",
+    "threshold_outliers",
+]
 
 #: Ratio to the output's median threshold above which a channel is flagged. The task-
 #: calibrated UR5 CUSUM thresholds span 4.7-58.7 (ratios 0.5-6.3 to their median 9.3);
 #: with the excitation among the calibration motions wrist 3's reached 312-492 (18-43x).
 DEFAULT_FACTOR = 10.0
+#: Values of ``diagnosis.threshold_check``: what a fit does with a flagged channel.
+THRESHOLD_CHECKS = ("warn", "refuse", "off")
 
 
 @dataclass(frozen=True)
@@ -150,14 +163,62 @@ def check_thresholds(
         ThresholdOutlierError: Names every flagged channel and what would be valid.
     """
     found = threshold_outliers(calibration, factor)
-    if not found:
-        return
+    if found:
+        raise ThresholdOutlierError(_message(found, factor, source), outliers=found)
+
+
+def review_thresholds(
+    calibration: CalibrationSet | Mapping[str, Calibration],
+    mode: str = "warn",
+    factor: float = DEFAULT_FACTOR,
+    *,
+    source: str = "",
+) -> tuple[ThresholdOutlier, ...]:
+    """The fit's check: warn about, refuse or skip the channels :func:`threshold_outliers` flags.
+
+    Args:
+        calibration: A calibration set, or detector name -> its calibration.
+        mode: One of :data:`THRESHOLD_CHECKS`: ``"warn"`` issues a ``RuntimeWarning``
+            with :func:`check_thresholds`'s message, ``"refuse"`` raises it, ``"off"``
+            checks nothing.
+        factor: The ratio to the median above which a channel is flagged, > 1.
+        source: Where the calibration came from (a scenario or file), for the message.
+
+    Returns:
+        The flagged channels (``()`` with ``"off"``).
+
+    Raises:
+        ThresholdOutlierError: With ``"refuse"`` and a flagged channel.
+        ConfigError: An unknown ``mode`` or a ``factor`` not > 1.
+    """
+    from fdi.errors import ConfigError
+
+    if mode not in THRESHOLD_CHECKS:
+        raise ConfigError(
+            f"unknown value {mode!r}; valid: {', '.join(THRESHOLD_CHECKS)}", key="threshold_check"
+        )
+    if mode == "off":
+        return ()
+    found = threshold_outliers(calibration, factor)
+    if found and mode == "refuse":
+        raise ThresholdOutlierError(_message(found, factor, source), outliers=found)
+    if found:
+        text = _message(found, factor, source)
+        warnings.warn(
+            f'{text} (diagnosis.threshold_check = "refuse" refuses it)',
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    return found
+
+
+def _message(found: tuple[ThresholdOutlier, ...], factor: float, source: str) -> str:
+    """The flagged channels and what would be valid, in one line."""
     where = f"{source}: " if source else ""
     lines = "; ".join(o.describe() for o in found)
-    raise ThresholdOutlierError(
+    return (
         f"{where}{lines} (at most {factor:g}x is accepted): its fault-free statistic was "
         "unlike the other joints' (a calibration motion that moves the joint where the "
         "task does not, one excursion dominating the tail fit, or a noise scale near "
-        "zero); calibrate on motions that cover the task's joint ranges",
-        outliers=found,
+        "zero); calibrate on motions that cover the task's joint ranges"
     )

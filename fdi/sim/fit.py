@@ -48,6 +48,7 @@ from fdi.detect.events import alarm_onsets
 from fdi.detect.rates import RateEstimate
 from fdi.errors import ConfigError, FdiError, ShortDataError
 from fdi.monitor.spec import MODEL_IDENTIFIED, MODEL_NOMINAL
+from fdi.monitor.threshold_sanity import review_thresholds
 from fdi.monitor.wiring import detector_slots, stack, warmup_steps
 from fdi.observers.kalman import CALIBRATED
 from fdi.scenario import Scenario
@@ -162,9 +163,14 @@ class Fitter:
     def __call__(self, scenario: Scenario) -> Fitted:
         """The fit of ``scenario``: from this call, the disk cache, or new.
 
+        A calibration with a threshold far above its output's other channels is
+        warned about, or refused, as ``diagnosis.threshold_check`` says
+        (:func:`fdi.monitor.threshold_sanity.review_thresholds`).
+
         Raises:
             FdiError: A fit that fails (every copy diverged, an identification
-                refused, a saved calibration of another scenario), naming the key.
+                refused, a saved calibration of another scenario, a threshold
+                outlier with ``threshold_check = "refuse"``), naming the key.
         """
         record = fit_record(scenario)
         fp = fit_fingerprint(record)
@@ -179,6 +185,9 @@ class Fitter:
                 self.fits += 1
                 if cache is not None:
                     cache.put(key, got)
+            if got.calibration is not None:  # a fit's or a file's thresholds, as the spec says
+                spec = scenario.diagnosis
+                review_thresholds(got.calibration, spec.threshold_check, source=scenario.name)
             self._done[fp] = got
         return self._done[fp]
 

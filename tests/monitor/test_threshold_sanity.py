@@ -80,3 +80,88 @@ def test_a_factor_not_above_one_is_refused(factor):
     cal = _cusum(_series(0.0))
     with pytest.raises(ConfigError, match="factor: must be a finite ratio > 1"):
         threshold_outliers({"cusum": cal}, factor=factor)
+
+
+def _ur5(tmp_path, monkeypatch, **diag):
+    """The UR5 on its URDF, plain residual, calibrated on 2 fault-free copies of 2 s."""
+    import dataclasses
+
+    import fdi
+
+    monkeypatch.setenv("FDI_CACHE_DIR", str(tmp_path / "cache"))
+    s = fdi.Scenario.load("ur5-nominal").ideal().replace(duration=2.0)
+    plain = s.diagnosis.plain()
+    return s.replace(
+        diagnosis=dataclasses.replace(plain, model="nominal", calibration_runs=2, **diag)
+    )
+
+
+@pytest.mark.slow
+def test_the_fit_warns_about_an_outlier_channel_and_refuses_it_when_asked(tmp_path, monkeypatch):
+    import dataclasses
+    import warnings
+
+    import fdi
+    from fdi import _toml
+    from fdi.sim.fit import calibrate_scenario
+
+    base = _ur5(tmp_path, monkeypatch)
+    table = _toml.loads(calibrate_scenario(base).save(tmp_path / "fit.toml").read_text())
+    cusum = table["detectors"]["cusum"]
+    names = cusum["joint_names"]
+    levels = [float(x) for x in cusum["detector"]["threshold"]]
+    elbow = names.index("elbow_joint")
+    levels[elbow] *= 50.0  # the constructed outlier: the elbow's level 50 x its fitted one
+    cusum["detector"]["threshold"] = levels
+    path = tmp_path / "cal.toml"
+    path.write_text(_toml.dumps(table))
+    median = float(np.median(levels[:6]))  # the residual's six channels, elbow included
+    ratio = levels[elbow] / median
+    assert ratio > 10.0
+    expected = (
+        f"{base.name}: cusum threshold on elbow_joint is {levels[elbow]:.4g}, {ratio:.1f}x the "
+        f"median {median:.4g} of its output's channels (at most 10x is accepted): its "
+        "fault-free statistic was unlike the other joints' (a calibration motion that moves "
+        "the joint where the task does not, one excursion dominating the tail fit, or a noise "
+        "scale near zero); calibrate on motions that cover the task's joint ranges"
+    )
+
+    def on_file(check: str) -> fdi.Scenario:
+        diag = dataclasses.replace(base.diagnosis, calibration=str(path), threshold_check=check)
+        return base.replace(diagnosis=diag)
+
+    with pytest.warns(RuntimeWarning) as seen:
+        fitted = fdi.fit(on_file("warn"), cache=False)
+    assert [str(w.message) for w in seen] == [
+        expected + ' (diagnosis.threshold_check = "refuse" refuses it)'
+    ]
+    assert fitted.calibration is not None  # a warning only: the fit is returned
+    with pytest.raises(ThresholdOutlierError) as err:
+        fdi.fit(on_file("refuse"), cache=False)
+    assert str(err.value) == expected
+    assert [o.channel for o in err.value.outliers] == ["elbow_joint"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        fdi.fit(on_file("off"), cache=False)
+
+
+@pytest.mark.slow
+def test_a_normal_fit_passes_the_check_even_refusing(tmp_path, monkeypatch):
+    import warnings
+
+    import fdi
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        fitted = fdi.fit(_ur5(tmp_path, monkeypatch, threshold_check="refuse"), cache=False)
+    assert fitted.calibration is not None
+    levels = np.asarray(fitted.calibration.detectors["cusum"].detector.threshold, dtype=float)
+    assert levels.shape == (12,) and levels.max() / levels.min() > 1.5  # fitted per channel
+    assert threshold_outliers(fitted.calibration) == ()
+
+
+def test_an_unknown_threshold_check_is_refused():
+    from fdi.monitor.spec import DiagnosisSpec
+
+    with pytest.raises(ConfigError, match=r"threshold_check.*'loud'.*valid: warn, refuse, off"):
+        DiagnosisSpec(threshold_check="loud")
