@@ -443,12 +443,15 @@ def _mdf(entries: Sequence[dict[str, Any] | None]) -> str:
 def markdown(report: dict[str, Any]) -> str:
     """The report's tables: one row per arm, per-joint values in joint order."""
     st = report["settings"]
+    counts = st["nominal_runs"] if isinstance(st["nominal_runs"], list) else [st["nominal_runs"]]
+    runs = " or ".join(f"{n:,}" for n in counts)
+    hours = " or ".join(f"{n * st['run_s'] / 3600:.3g}" for n in counts)
+    each = "; the status column counts each arm's" if len(counts) > 1 else ""
     out = [
         f"Commit {report['commit']}, "
         + ", ".join(f"`{c}`" for c in report["command"].split(" + "))
         + (" (quick)" if report["quick"] else "")
-        + f": per arm {st['nominal_runs']} fault-free runs of {st['run_s']:g} s "
-        f"({st['nominal_runs'] * st['run_s'] / 3600:.3g} h), "
+        + f": per arm {runs} fault-free runs of {st['run_s']:g} s ({hours} h{each}), "
         f"{st['calibration_runs']} calibration runs, "
         + (
             "one fault run per size and joint"
@@ -564,12 +567,30 @@ def write_page(page: Path, report: dict[str, Any]) -> None:
 
 
 def merge(reports: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """One report of several (one arm each, say), in the order given; settings must agree."""
+    """One report of several (one arm each, say), in the order given.
+
+    Their settings must agree but for ``nominal_runs`` (``--fault-free-hours``): each
+    arm then keeps its own count (``nominal_runs`` in its entry) and the merged
+    settings list the distinct counts in order.
+    """
     first = dict(reports[0])
+
+    def rest(st: dict[str, Any]) -> dict[str, Any]:
+        return {k: v for k, v in st.items() if k != "nominal_runs"}
+
     for other in reports[1:]:
-        if other["settings"] != first["settings"] or other["quick"] != first["quick"]:
+        if rest(other["settings"]) != rest(first["settings"]) or other["quick"] != first["quick"]:
             raise SystemExit("--from: the reports were made with different settings")
-    first["robots"] = [{"commit": rep["commit"], **a} for rep in reports for a in rep["robots"]]
+    counts = list(dict.fromkeys(rep["settings"]["nominal_runs"] for rep in reports))
+    first["settings"] = {
+        **first["settings"],
+        "nominal_runs": counts[0] if len(counts) == 1 else counts,
+    }
+    first["robots"] = [
+        {"commit": rep["commit"], "nominal_runs": rep["settings"]["nominal_runs"], **a}
+        for rep in reports
+        for a in rep["robots"]
+    ]
     first["commit"] = ", ".join(dict.fromkeys(rep["commit"] for rep in reports))
     first["command"] = " + ".join(dict.fromkeys(rep["command"] for rep in reports))
     first["wall_s"] = round(sum(rep["wall_s"] for rep in reports), 1)

@@ -124,3 +124,34 @@ def test_with_faults_fills_only_the_arms_without_a_fault_grid(rb) -> None:  # no
     assert b["mdf_actuator_bias"][0]["mdf_95"] == 2.0 and "faults_from" not in b
     assert c["mdf_actuator_bias"] == [None] and "faults_from" not in c
     assert report["robots"][0]["mdf_actuator_bias"] == [None]  # the input is left as it is
+
+
+def test_merge_takes_reports_of_other_fault_free_hours_and_no_other_difference(rb) -> None:  # noqa: ANN001
+    def report(name: str, runs: int, commit: str) -> dict[str, Any]:
+        settings = {"nominal_runs": runs, "run_s": 10.0, "calibration_runs": 20, "faults": False}
+        arm = {**_arm(name, (0.0, 1.0), None), "fault_free": _ff(), "identification": _ident()}
+        arm["fault_free"]["statuses"] = {"ok": runs}
+        return {
+            "commit": commit,
+            "command": f"python benchmarks/robots.py --robot {name}",
+            "quick": False,
+            "deadline_s": 0.2,
+            "settings": settings,
+            "robots": [arm],
+            "wall_s": 1.0,
+        }
+
+    merged = rb.merge([report("a", 360, "c1"), report("b", 1332, "c2")])
+    assert merged["settings"]["nominal_runs"] == [360, 1332]
+    assert [(a["robot"], a["nominal_runs"], a["commit"]) for a in merged["robots"]] == [
+        ("a", 360, "c1"),
+        ("b", 1332, "c2"),
+    ]
+    page = rb.markdown(merged)
+    assert "per arm 360 or 1,332 fault-free runs of 10 s (1 or 3.7 h; the status column" in page
+    assert "| b | c2 | ok 1332 |" in page
+    assert rb.merge([report("a", 360, "c1")])["settings"]["nominal_runs"] == 360
+    other = report("b", 360, "c2")
+    other["settings"]["calibration_runs"] = 4
+    with pytest.raises(SystemExit, match="different settings"):
+        rb.merge([report("a", 360, "c1"), other])
