@@ -227,6 +227,7 @@ def replay(
     *,
     factors: ArrayLike | None = None,
     thresholds: ArrayLike | None = None,
+    compiled: bool = True,
 ) -> Replay:
     """Replay ``detector`` over ``runs`` at each threshold.
 
@@ -236,6 +237,9 @@ def replay(
         factors: Thresholds as factors of each run's calibrated threshold, > 0;
             default ``[1.0]``, the calibrated one.
         thresholds: Thresholds as values of the statistic, > 0 (instead of ``factors``).
+        compiled: Run the detector's compiled kernels where it has them
+            (:meth:`fdi.detect.BatchDetector.use_compiled`; the GLR's whole pass is one
+            kernel); ``False`` runs the numpy reference. Both give the same events.
 
     Raises:
         ConfigError: If both ``factors`` and ``thresholds`` are given, or a value is
@@ -272,6 +276,7 @@ def replay(
             t = np.arange(first.warmup, first.warmup + x.shape[0]) * first.dt
             for i, v in enumerate(values):
                 det = _detector(first, v if thresholds is not None else None, v)
+                det.use_compiled(compiled)
                 trace = det.run(x, t)
                 limits[i, part, : trace.threshold.shape[0]] = trace.threshold
                 found = _events_by_run(

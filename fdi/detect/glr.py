@@ -17,7 +17,11 @@ cleared after an alarm.
 The window sums come from the running sum ``C_k = C_{k-1} + z_k`` (since the
 start or the last reset) as ``S_n = C_k - C_{k-n}``: ``O(L)`` per sample and
 channel in a few vectorised operations, with a rounding error of about
-``1e-16 |C_k|`` (negligible until ``|C_k|`` reaches ~1e10).
+``1e-16 |C_k|`` (negligible until ``|C_k|`` reaches ~1e10). With
+:meth:`~fdi.detect.BatchDetector.use_compiled` the offline pass (:meth:`run`) is
+one numba kernel (:func:`fdi.detect._kernels.glr_run`) doing the online
+operations sample by sample, one channel at a time; it equals the numpy pass bit
+for bit.
 """
 
 from __future__ import annotations
@@ -142,14 +146,20 @@ class GlrDetector(LevelDetector):
         # State after sample j: C_j and the last L running sums C_{j-L+1..j}, oldest first.
         csum = np.zeros(k)
         hist = np.zeros((window, k))
-        rows = max(1, _CHUNK_ELEMENTS // k)
         last = np.zeros((window + 1, k))  # C_{j-L}, ..., C_j at the last sample, before a reset
-        for pos in range(0, n, rows):
-            end = min(n, pos + rows)
-            g, hit = stat[pos:end], alarms[pos:end]
-            cpad = self._pass(z[pos:end], csum, hist, g)
-            np.greater(g, h, out=hit)
-            csum, hist, last = self._repair(z[pos:end], cpad, g, hit, h)
+        if self._compiled:  # the online operations per sample, one channel at a time
+            self._kernels.glr_run(
+                np.ascontiguousarray(z), h, bool(self.config.reset), self._inv2n,
+                csum, hist, stat, alarms, last,
+            )  # fmt: skip
+        else:  # the numpy reference: passes over chunks, repaired after each alarm
+            rows = max(1, _CHUNK_ELEMENTS // k)
+            for pos in range(0, n, rows):
+                end = min(n, pos + rows)
+                g, hit = stat[pos:end], alarms[pos:end]
+                cpad = self._pass(z[pos:end], csum, hist, g)
+                np.greater(g, h, out=hit)
+                csum, hist, last = self._repair(z[pos:end], cpad, g, hit, h)
         # Leave the online state as after the last sample (sums before any reset there).
         shape = (batch, nv)
         sums = last[-1] - last[-2::-1]

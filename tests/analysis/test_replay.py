@@ -130,3 +130,23 @@ def test_the_toy_detector_replays_as_it_ran(tmp_path) -> None:
         online = online_detections(back, "peak")
         assert online and replay([back], "peak").run_events(0, 0) == online
         assert back.statistic("peak").shape == (1000, 2)
+
+
+@pytest.mark.parametrize("detector", ["glr", "cusum"])
+def test_the_compiled_replay_equals_the_reference_replay(logs, detector) -> None:
+    """48 runs of 4,000 samples drawn from the calibrated noise, a 1-sigma shift on every 4th."""
+    template = replay_input(logs[1], detector)
+    noise = template.calibration.noise
+    offset, scale = np.asarray(noise.offset), np.asarray(noise.scale)
+    rng = np.random.default_rng(3)
+    inputs = []
+    for b in range(48):
+        z = rng.standard_normal((4000, template.x.shape[1]))
+        z[2000:] += 1.0 if b % 4 == 0 else 0.0
+        inputs.append(dataclasses.replace(template, run=f"r{b}", x=offset + scale * z))
+    com = replay(inputs, detector, factors=[0.7, 1.0, 2.0])
+    ref = replay(inputs, detector, factors=[0.7, 1.0, 2.0], compiled=False)
+    assert com.counts()[0, ::4].min() > 0  # at 0.7 times the threshold every shifted run alarms
+    np.testing.assert_array_equal(com.counts(), ref.counts())
+    assert com.events == ref.events  # times, statistics, channels
+    np.testing.assert_array_equal(com.thresholds, ref.thresholds)
