@@ -124,11 +124,14 @@ def varint_columns(values: np.ndarray, length: int) -> np.ndarray:
     return out
 
 
+#: The smallest value whose varint takes ``k + 2`` bytes: ``2^(7 (k + 1))``, k = 0..8.
+_VARINT_STEPS = np.array([1 << (7 * k) for k in range(1, 10)], dtype=np.uint64)
+
+
 def varint_lengths(values: np.ndarray) -> np.ndarray:
-    """Bytes of the protobuf varint of each non-negative value: ceil(bits / 7), at least 1."""
-    bits = np.zeros(np.shape(values), dtype=np.int64)
+    """Bytes of the protobuf varint of each non-negative value: ceil(bits / 7), at least 1.
+
+    One plus the number of the powers ``2^7, 2^14, ..., 2^63`` the value reaches.
+    """
     v = np.asarray(values).astype(np.uint64)
-    while np.any(v):
-        bits += v > 0
-        v = v >> np.uint64(1)
-    return np.maximum(1, (bits + 6) // 7)
+    return 1 + np.searchsorted(_VARINT_STEPS, v, side="right").astype(np.int64)

@@ -109,20 +109,24 @@ def frame_transforms(
     """
     stamps = np.asarray(stamps_ns, dtype=np.int64)
     sec, nsec = np.divmod(stamps, 1_000_000_000)
-    lens = np.stack(
-        [varint_lengths(sec), varint_lengths(nsec)], axis=1
-    )  # the only per-row layout choice
+    # the varint lengths of the stamp are the only per-row layout choice (each <= 10)
+    sec_len, nsec_len = varint_lengths(sec), varint_lengths(nsec)
+    layout = sec_len * 16 + nsec_len
+    # x, y, z of the translation then x, y, z, w of the rotation, per row and edge
+    nums = np.concatenate([trans, quat], axis=2).astype("<f8")
     out: list[bytes] = [b""] * len(stamps)
-    for key in np.unique(lens, axis=0):
-        (rows,) = np.nonzero(np.all(lens == key, axis=1))
-        template, slots = _template(edges, int(key[0]), int(key[1]))
+    for key in np.unique(layout).tolist():
+        ls, ln = divmod(key, 16)
+        (rows,) = np.nonzero(layout == key)
+        template, slots = _template(edges, ls, ln)
         buf = np.tile(np.frombuffer(template, np.uint8), (len(rows), 1))
+        sec_bytes, nsec_bytes = varint_columns(sec[rows], ls), varint_columns(nsec[rows], ln)
+        values = nums[rows].view(np.uint8).reshape(len(rows), len(edges), 7, 8)
         for k, (o_sec, o_nsec, o_num) in enumerate(slots):
-            buf[:, o_sec : o_sec + key[0]] = varint_columns(sec[rows], int(key[0]))
-            buf[:, o_nsec : o_nsec + key[1]] = varint_columns(nsec[rows], int(key[1]))
-            nums = np.concatenate([trans[rows, k], quat[rows, k]], axis=1).astype("<f8")
+            buf[:, o_sec : o_sec + ls] = sec_bytes
+            buf[:, o_nsec : o_nsec + ln] = nsec_bytes
             for j, off in enumerate(o_num):
-                buf[:, off : off + 8] = nums[:, j : j + 1].view(np.uint8)
+                buf[:, off : off + 8] = values[:, k, j]
         for i, r in enumerate(rows.tolist()):
             out[r] = buf[i].tobytes()
     return out

@@ -108,3 +108,15 @@ def test_a_robot_built_in_code_gets_no_scene_and_a_run_without_one_is_refused(ma
     assert scene_batches(run, fdi.Robot(ur5.model, ee_frame="tool0")) == ()
     with pytest.raises(RobotLoadError, match="names no robot"):
         scene_batches(run)
+
+
+def test_varint_lengths_at_every_byte_boundary():
+    from fdi.io.encode import varint
+    from fdi.io.foreign import varint_columns, varint_lengths
+
+    edges = [(1 << (7 * k)) + d for k in range(1, 10) for d in (-1, 0)]
+    values = np.array([0, 1, *edges, (1 << 64) - 1], dtype=np.uint64)
+    lengths = varint_lengths(values)
+    assert lengths.tolist() == [len(varint(int(v))) for v in values]
+    for v, n in zip(values, lengths, strict=True):
+        assert varint_columns(np.array([v]), int(n))[0].tobytes() == varint(int(v))
