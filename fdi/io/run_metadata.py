@@ -198,18 +198,53 @@ def read_json_record(log: McapLog, name: str) -> dict[str, Any]:
 
 
 # -- helpers -------------------------------------------------------------------------------
+def _drop_none(value: Any) -> Any:
+    """``value`` without its ``None`` entries, at any depth (TOML has no null: absent = default)."""
+    if isinstance(value, Mapping):
+        return {k: _drop_none(v) for k, v in value.items() if v is not None}
+    if isinstance(value, list | tuple):
+        return [_drop_none(v) for v in value]
+    return value
+
+
+def _is_section(value: Any) -> bool:
+    """Whether TOML writes ``value`` as a ``[section]`` (a table or a list of tables)."""
+    if isinstance(value, Mapping):
+        return True
+    return (
+        isinstance(value, list | tuple)
+        and bool(value)
+        and all(isinstance(v, Mapping) for v in value)
+    )
+
+
+@functools.lru_cache(maxsize=512)
+def _section_toml(key: str, plain: str) -> str:
+    """The TOML of the top-level section ``key`` whose plain values have the JSON ``plain``."""
+    return _toml.dumps({key: _drop_none(json.loads(plain))})
+
+
 def _scenario_toml(scenario: Mapping[str, Any], target: Path) -> str:
-    """The scenario's TOML; a ``None`` entry is left out (TOML has no null: absent = default)."""
+    """The scenario's TOML; a ``None`` entry is left out (TOML has no null: absent = default).
 
-    def drop_none(value: Any) -> Any:
-        if isinstance(value, Mapping):
-            return {k: drop_none(v) for k, v in value.items() if v is not None}
-        if isinstance(value, list | tuple):
-            return [drop_none(v) for v in value]
-        return value
-
+    The text is that of :func:`fdi._toml.dumps`: the top-level values, then each
+    section after a blank line. The scenarios of a batch differ in their name and seed
+    (top-level values) and share most sections, so each section's text is kept by the
+    JSON of its values and written once per process.
+    """
     try:
-        return _toml.dumps(drop_none(scenario))
+        clean = {k: v for k, v in scenario.items() if v is not None}
+        top = {k: v for k, v in clean.items() if not _is_section(v)}
+        parts = [_toml.dumps(top)] if top else []
+        for key, value in clean.items():
+            if _is_section(value):
+                try:
+                    plain = json.dumps(value, allow_nan=True)
+                except (TypeError, ValueError):  # not plain JSON: written as it is
+                    parts.append(_toml.dumps({key: _drop_none(value)}))
+                else:
+                    parts.append(_section_toml(key, plain))
+        return "\n".join(parts) if parts else _toml.dumps({})
     except TypeError as e:
         raise LogFormatError(f"{target}: the scenario cannot be stored as TOML: {e}") from e
 

@@ -52,6 +52,7 @@ The Metadata records (``pin-fdi``, ``scenario``, ``run.metadata``,
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import os
 from collections.abc import Callable, Mapping, Sequence
@@ -209,6 +210,7 @@ CONTROLLER_CHANNELS: tuple[ChannelMap, ...] = (
 )
 
 
+@functools.lru_cache(maxsize=256)
 def _channel_map(decl: ChannelDecl) -> ChannelMap:
     return ChannelMap(
         decl.topic,
