@@ -15,6 +15,7 @@ from __future__ import annotations
 import functools
 import os
 import struct
+import threading
 import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -73,6 +74,32 @@ def _channel_record(
     if widths is not None:
         meta["fdi.widths"] = ",".join(map(str, widths))
     return _records.channel(channel_id, schema_id, topic, message_encoding, meta)
+
+
+_buffers = threading.local()  # per thread: (layout, steps) -> (buffer, views)
+_BUFFERS_KEPT = 32
+
+
+def _step_buffer(layout: StepLayout, steps: int) -> tuple[np.ndarray, list[dict[str, np.ndarray]]]:
+    """A buffer of ``steps`` steps of ``layout`` with its constant bytes set, and its views.
+
+    Writing a chunk overwrites every variable byte of the steps it fills (sequence, log
+    times, fields) and leaves the constant ones, so a buffer serves every chunk and log
+    of its layout written in this thread: its template is copied in once.
+    """
+    kept: dict[tuple[int, int], tuple[StepLayout, np.ndarray, list[dict[str, np.ndarray]]]]
+    kept = getattr(_buffers, "kept", None) or {}
+    _buffers.kept = kept
+    key = (id(layout), steps)
+    hit = kept.get(key)
+    if hit is not None and hit[0] is layout:
+        return hit[1], hit[2]
+    if len(kept) >= _BUFFERS_KEPT:
+        kept.pop(next(iter(kept)))
+    buffer = layout.empty(steps)
+    views = layout.field_views(buffer)
+    kept[key] = (layout, buffer, views)
+    return buffer, views
 
 
 class McapWriter:
@@ -251,8 +278,7 @@ class McapWriter:
             tuple((i, c.message, c.widths) for i, c in zip(ids, channels, strict=True))
         )
         per_chunk = max(1, min(n, self._chunk_bytes // layout.itemsize))
-        buffer = layout.empty(per_chunk)
-        views = layout.field_views(buffer)
+        buffer, views = _step_buffer(layout, per_chunk)
         counter = np.arange(per_chunk, dtype=np.uint32)
         for start in range(0, n, per_chunk):
             stop = min(n, start + per_chunk)
