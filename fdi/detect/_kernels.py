@@ -15,7 +15,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["chi2_step", "cusum_step", "glr_run", "glr_step", "threshold_step"]
+__all__ = ["chi2_step", "cusum_step", "glr_step", "threshold_step"]
 
 # Signatures given, so that importing this module compiles (or loads from the cache) every
 # kernel, before the first step: C-contiguous arrays, samples (B, nv), rings (W, B, nv).
@@ -204,81 +204,6 @@ def threshold_step(
                 alarms[b, j] = since[b, j] <= hold
 
 
-@numba.njit(
-    f"void({_F2}, {_F1}, boolean, {_F1}, {_F1}, {_F2}, {_F2}, {_B2}, {_F2})",
-    cache=True,
-)
-def glr_run(
-    z: np.ndarray,
-    h: np.ndarray,
-    reset: bool,
-    inv2n: np.ndarray,
-    csum: np.ndarray,
-    hist: np.ndarray,
-    stat: np.ndarray,
-    alarms: np.ndarray,
-    last: np.ndarray,
-) -> None:
-    """Offline GLR pass (:meth:`fdi.detect.GlrDetector.run`) over ``z (m, K)``, resets included.
-
-    ``z`` is normalised with missing samples set to 0; its ``K`` columns are
-    independent channels with thresholds ``h (K,)``, stepped through one column
-    at a time. Each sample performs the arithmetic of :func:`glr_step` (the
-    maximum is exact in any order), so the statistic and the alarms equal the
-    online update's bit for bit. ``csum (K,)`` and ``hist (L, K)`` (``C_{a-L},
-    ..., C_{a-1}``, oldest first) are the state before the first sample and are
-    overwritten with the state after the last one; ``last (L + 1, K)`` receives
-    ``C_{b-L}, ..., C_b`` at the last sample ``b`` before its reset.
-    """
-    m, k_all = z.shape
-    window = inv2n.shape[0]
-    # buf[j:j + L] holds C_{k-L}, ..., C_{k-1} (oldest first) at sample j: lag n = L - i
-    buf = np.empty(m + window)
-    rev = inv2n[::-1].copy()
-    big = np.finfo(np.float64).max
-    for col in range(k_all):
-        for i in range(window):
-            buf[i] = hist[i, col]
-        c = csum[col]
-        # the window holds a non-finite C (an overflow) up to this sample: NaN-aware maximum
-        odd_until = -1
-        for i in range(window):
-            if not abs(buf[i]) <= big:
-                odd_until = i
-        for j in range(m):
-            # C_k = C_{k-1} + z_k ;  S_n = C_k - C_{k-n} ;  g_n = S_n² / (2 n) ;  s = max_n g_n
-            c = c + z[j, col]
-            s = -np.inf
-            if abs(c) <= big and j > odd_until:
-                for i in range(window):
-                    sn = c - buf[j + i]
-                    g = (sn * sn) * rev[i]
-                    s = g if g > s else s
-            else:  # as glr_step: a NaN propagates
-                for i in range(window):
-                    sn = c - buf[j + i]
-                    g = (sn * sn) * rev[i]
-                    if g > s or g != g:
-                        s = g
-            buf[j + window] = c
-            if not abs(c) <= big:
-                odd_until = j + window
-            stat[j, col] = s
-            hit = s > h[col]
-            alarms[j, col] = hit
-            if j == m - 1:
-                for i in range(window + 1):
-                    last[i, col] = buf[j + i]
-            if reset and hit:
-                c = 0.0
-                for i in range(j + 1, j + window + 1):
-                    buf[i] = 0.0
-                odd_until = -1
-        csum[col] = c
-        for i in range(window):
-            hist[i, col] = buf[m + i]
-
-
 def _warm() -> None:
     """Call each kernel once on one sample, at import.
 
@@ -293,7 +218,6 @@ def _warm() -> None:
     glr_step(x, one, one, z, one, True, a, ring2, 0, ring, np.zeros((1, 1, 1)), one, stat, alarms)
     chi2_step(x, one, one, z, 1.0, a, ring, 0, stat, alarms)
     threshold_step(x, one, one, z, one, 0, ring, 0, np.zeros((1, 1), dtype=np.int64), stat, alarms)
-    glr_run(z, one, True, one, np.zeros(1), a, stat, alarms, np.zeros((2, 1)))
 
 
 _warm()

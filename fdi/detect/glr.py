@@ -19,7 +19,7 @@ start or the last reset) as ``S_n = C_k - C_{k-n}``: ``O(L)`` per sample and
 channel in a few vectorised operations, with a rounding error of about
 ``1e-16 |C_k|`` (negligible until ``|C_k|`` reaches ~1e10). With
 :meth:`~fdi.detect.BatchDetector.use_compiled` the offline pass (:meth:`run`) is
-one numba kernel (:func:`fdi.detect._kernels.glr_run`) doing the online
+one numba kernel (:func:`fdi.detect._glr_run.glr_run`) doing the online
 operations sample by sample, one channel at a time; it equals the numpy pass bit
 for bit.
 """
@@ -33,6 +33,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from fdi import _interrupt
 from fdi._fields import ALLOW_INF, validated
 from fdi.detect._levels import Levels, check_levels
 from fdi.detect.base import BatchDetector, LevelDetector
@@ -148,7 +149,7 @@ class GlrDetector(LevelDetector):
         hist = np.zeros((window, k))
         last = np.zeros((window + 1, k))  # C_{j-L}, ..., C_j at the last sample, before a reset
         if self._compiled:  # the online operations per sample, one channel at a time
-            self._kernels.glr_run(
+            _interrupt.import_module("fdi.detect._glr_run").glr_run(
                 np.ascontiguousarray(z), h, bool(self.config.reset), self._inv2n,
                 csum, hist, stat, alarms, last,
             )  # fmt: skip

@@ -1,6 +1,6 @@
 """The GLR's offline pass, which replays run, equals its online loop where alarms are dense.
 
-The compiled pass (:func:`fdi.detect._kernels.glr_run`, what :func:`fdi.analysis.replay.replay`
+The compiled pass (:func:`fdi.detect._glr_run.glr_run`, what :func:`fdi.analysis.replay.replay`
 runs) equals the numpy pass bit for bit, state after the pass included.
 """
 
