@@ -16,12 +16,12 @@ import numpy as np
 
 from fdi.detect import (
     CalibrationTarget,
-    Chi2Config,
-    CusumConfig,
+    Chi2,
+    Cusum,
     DetectorConfig,
-    GlrConfig,
+    Glr,
     NoiseModel,
-    ThresholdConfig,
+    Threshold,
     calibrate,
     make_detector,
 )
@@ -30,21 +30,21 @@ DT = 1e-3
 BATCH = 256
 
 CASES: dict[str, DetectorConfig] = {
-    "threshold": ThresholdConfig(),
-    "threshold_debounce3_hold10": ThresholdConfig(debounce=3, hold=10),
-    "cusum": CusumConfig(),
-    "glr_window25": GlrConfig(window=25),
-    "glr_window50": GlrConfig(window=50),
-    "glr_window100": GlrConfig(window=100),
-    "chi2": Chi2Config(),
-    "chi2_window10": Chi2Config(window=10),
+    "threshold": Threshold(),
+    "threshold_debounce3_hold10": Threshold(debounce=3, hold=10),
+    "cusum": Cusum(),
+    "glr_window25": Glr(window=25),
+    "glr_window50": Glr(window=50),
+    "glr_window100": Glr(window=100),
+    "chi2": Chi2(),
+    "chi2_window10": Chi2(window=10),
 }
 
 
 def step_us(config: DetectorConfig, batch: int, nv: int, *, number: int = 500) -> float:
     rng = np.random.default_rng(0)
     x = rng.standard_normal((batch, nv))
-    if isinstance(config, Chi2Config):
+    if isinstance(config, Chi2):
         x = x * x
     det = make_detector(config, noise=NoiseModel.identity(nv), dt=DT)
     det.reset(batch, nv)
@@ -84,8 +84,8 @@ def main() -> None:
             entry[f"nv{nv}_per_run_step"] = round(per_step / BATCH, 4)
         entry["batch1_nv2_per_step"] = round(step_us(config, 1, 2, number=2000), 2)
         det = make_detector(config, dt=DT)
-        a = one * one if isinstance(config, Chi2Config) else one
-        b = sixteen * sixteen if isinstance(config, Chi2Config) else sixteen
+        a = one * one if isinstance(config, Chi2) else one
+        b = sixteen * sixteen if isinstance(config, Chi2) else sixteen
         entry["offline_60s_1run_s"] = round(best_s(lambda a=a, det=det: det.run(a)), 4)
         entry["offline_60s_16runs_s"] = round(best_s(lambda b=b, det=det: det.run(b), repeat=1), 4)
         entry["calibrate_60s_s"] = round(

@@ -19,7 +19,7 @@ from fdi._fields import ALLOW_INF, SPECS, validated
 from fdi.campaign.spec import CampaignSpec, available_campaigns, load_campaign
 from fdi.control import ControllerSpec
 from fdi.control.pid_config import PIDConfig, SignalSource
-from fdi.detect.cusum import CusumConfig
+from fdi.detect.cusum import Cusum
 from fdi.detect.registry import DETECTORS, DetectorContext
 from fdi.errors import ConfigError, ConfigTypeError, FdiError
 from fdi.faults.spec import FaultSpec
@@ -242,10 +242,10 @@ def test_gains_need_one_value_per_joint_each():
 
 
 def test_a_threshold_may_be_infinite_but_not_nan():
-    assert CusumConfig(threshold=math.inf).threshold == math.inf
-    assert CusumConfig(threshold=(1.0, math.inf)).threshold == (1.0, math.inf)
+    assert Cusum(threshold=math.inf).threshold == math.inf
+    assert Cusum(threshold=(1.0, math.inf)).threshold == (1.0, math.inf)
     with pytest.raises(ConfigError, match=r"threshold"):
-        CusumConfig(threshold=(1.0, math.nan))
+        Cusum(threshold=(1.0, math.nan))
     with pytest.raises(ConfigError, match=r"^momentum_gain: must be a finite number"):
         DiagnosisSpec(momentum_gain=math.inf)
 

@@ -34,8 +34,8 @@ if TYPE_CHECKING:
     from fdi.detect.base import BatchDetector, DetectionEvent, DetectorTrace, LevelDetector
     from fdi.detect.calibration_set import CalibrationSet
     from fdi.detect.check import check_detector
-    from fdi.detect.chi2 import Chi2, Chi2Config, Chi2Detector
-    from fdi.detect.cusum import Cusum, CusumConfig, CusumDetector
+    from fdi.detect.chi2 import Chi2, Chi2Detector
+    from fdi.detect.cusum import Cusum, CusumDetector
     from fdi.detect.events import OnsetTracker, alarm_events, alarm_onsets
     from fdi.detect.factory import (
         DetectorConfig,
@@ -44,7 +44,7 @@ if TYPE_CHECKING:
         make_detector,
     )
     from fdi.detect.fitting import calibrate
-    from fdi.detect.glr import Glr, GlrConfig, GlrDetector
+    from fdi.detect.glr import Glr, GlrDetector
     from fdi.detect.kinds import SHIPPED
     from fdi.detect.native import NativeDetector
     from fdi.detect.noise import NoiseModel
@@ -57,7 +57,7 @@ if TYPE_CHECKING:
         CalibrationTarget,
     )
     from fdi.detect.registry import DETECTORS, DetectorContext, DetectorEntry
-    from fdi.detect.threshold import Threshold, ThresholdConfig, ThresholdDetector
+    from fdi.detect.threshold import Threshold, ThresholdDetector
 
 #: Name -> its module, imported on first access: importing one piece of fdi.detect
 #: (a scenario's table, say) does not load the whole package.
@@ -69,10 +69,8 @@ _LAZY = {
     "CalibrationSet": "fdi.detect.calibration_set",
     "CalibrationTarget": "fdi.detect.record",
     "Chi2": "fdi.detect.chi2",
-    "Chi2Config": "fdi.detect.chi2",
     "Chi2Detector": "fdi.detect.chi2",
     "Cusum": "fdi.detect.cusum",
-    "CusumConfig": "fdi.detect.cusum",
     "CusumDetector": "fdi.detect.cusum",
     "DetectionEvent": "fdi.detect.base",
     "BatchDetector": "fdi.detect.base",
@@ -83,7 +81,6 @@ _LAZY = {
     "DetectorEntry": "fdi.detect.registry",
     "DetectorTrace": "fdi.detect.base",
     "Glr": "fdi.detect.glr",
-    "GlrConfig": "fdi.detect.glr",
     "GlrDetector": "fdi.detect.glr",
     "LevelDetector": "fdi.detect.base",
     "NativeDetector": "fdi.detect.native",
@@ -92,7 +89,6 @@ _LAZY = {
     "RateEstimate": "fdi.detect.rates",
     "SHIPPED": "fdi.detect.kinds",
     "Threshold": "fdi.detect.threshold",
-    "ThresholdConfig": "fdi.detect.threshold",
     "ThresholdDetector": "fdi.detect.threshold",
     "alarm_events": "fdi.detect.events",
     "alarm_onsets": "fdi.detect.events",
@@ -119,10 +115,8 @@ __all__ = [
     "CalibrationSet",
     "CalibrationTarget",
     "Chi2",
-    "Chi2Config",
     "Chi2Detector",
     "Cusum",
-    "CusumConfig",
     "CusumDetector",
     "DetectionEvent",
     "Detector",
@@ -131,7 +125,6 @@ __all__ = [
     "DetectorEntry",
     "DetectorTrace",
     "Glr",
-    "GlrConfig",
     "GlrDetector",
     "LevelDetector",
     "NativeDetector",
@@ -139,7 +132,6 @@ __all__ = [
     "OnsetTracker",
     "RateEstimate",
     "Threshold",
-    "ThresholdConfig",
     "ThresholdDetector",
     "alarm_events",
     "alarm_onsets",

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass
-from importlib import import_module
 from typing import Any, ClassVar
 
 import numpy as np
@@ -310,11 +309,15 @@ class LevelDetector(BatchDetector):
     """The batched detector of a shipped kind: its parameters, a threshold per channel.
 
     Args:
-        config: The detector whose parameters it runs (default: its kind's defaults).
+        config: The detector whose parameters it runs (default: ``config_type()``).
         noise: Input normalisation (identity when ``None``).
         dt: Sampling period, s.
         name: Name reported in events (default: its kind).
     """
+
+    #: The class of its parameters, set by the :class:`~fdi.detect.native.NativeDetector`
+    #: subclass naming it as its ``engine``.
+    config_type: ClassVar[type | None] = None
 
     def __init__(
         self,
@@ -326,7 +329,9 @@ class LevelDetector(BatchDetector):
     ) -> None:
         super().__init__(noise=noise, dt=dt, name=name)
         if config is None:
-            config = import_module("fdi.detect.kinds").DETECTORS.get(self.kind).config()
+            if self.config_type is None:
+                raise TypeError(f"{type(self).__name__} needs its config: no class names it")
+            config = self.config_type()
         self.config = config
         self._h = np.zeros(0)
 

@@ -31,7 +31,7 @@ from fdi.detect.base import BatchDetector, LevelDetector
 from fdi.detect.native import NativeDetector
 from fdi.errors import ConfigError
 
-__all__ = ["Chi2", "Chi2Config", "Chi2Detector"]
+__all__ = ["Chi2", "Chi2Detector"]
 
 
 class Chi2Detector(LevelDetector):
@@ -168,7 +168,3 @@ class Chi2(NativeDetector):
         from scipy import stats
 
         return float(stats.chi2.isf(self.false_alarm_probability, self.dof * self.window))
-
-
-#: The name of its settings in earlier releases.
-Chi2Config = Chi2

@@ -28,7 +28,7 @@ from fdi.detect.base import BatchDetector, LevelDetector
 from fdi.detect.native import NativeDetector
 from fdi.errors import ConfigError
 
-__all__ = ["Cusum", "CusumConfig", "CusumDetector"]
+__all__ = ["Cusum", "CusumDetector"]
 
 # Offline passes over at most this many channels, each at least this many times
 # longer than the channel count, run as scalar loops.
@@ -170,7 +170,3 @@ class Cusum(NativeDetector):
     def k(self) -> float:
         """The reference value in use, ``drift`` or ``shift / 2``."""
         return self.shift / 2.0 if self.drift is None else self.drift
-
-
-#: The name of its settings in earlier releases.
-CusumConfig = Cusum

@@ -35,7 +35,7 @@ from fdi.detect.base import BatchDetector, LevelDetector
 from fdi.detect.native import NativeDetector
 from fdi.errors import ConfigError
 
-__all__ = ["Glr", "GlrConfig", "GlrDetector"]
+__all__ = ["Glr", "GlrDetector"]
 
 _CHUNK_ELEMENTS = 1 << 16  # samples times channels per chunk of the offline pass (fits in cache)
 
@@ -316,7 +316,3 @@ class Glr(NativeDetector):
         if self.window < 1:
             raise ConfigError(f"must be >= 1 sample, got {self.window}", key="window")
         check_levels(self.threshold)
-
-
-#: The name of its settings in earlier releases.
-GlrConfig = Glr

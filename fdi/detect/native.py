@@ -8,7 +8,7 @@ from typing import Any, ClassVar, cast
 import numpy as np
 from numpy.typing import NDArray
 
-from fdi.detect.base import BatchDetector
+from fdi.detect.base import BatchDetector, LevelDetector
 from fdi.detect.fitting import fit_normalised
 from fdi.detect.protocol import Detector
 
@@ -30,6 +30,14 @@ class NativeDetector(Detector):
 
     engine: ClassVar[type[BatchDetector]]
     _stepper: BatchDetector | None = None
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """Make the first class naming an engine its default parameters (``engine()`` runs it)."""
+        super().__init_subclass__(**kwargs)
+        engine = vars(cls).get("engine")
+        if isinstance(engine, type) and issubclass(engine, LevelDetector):
+            if vars(engine).get("config_type") is None:
+                engine.config_type = cls
 
     def fit(self, z: NDArray[np.float64], dt: float, false_alarms_per_hour: float) -> Detector:
         """Fit the threshold on the normalised fault-free ``z (n, B, c)``; returns ``self``."""

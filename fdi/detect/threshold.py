@@ -29,7 +29,7 @@ from fdi.detect.base import BatchDetector, LevelDetector
 from fdi.detect.native import NativeDetector
 from fdi.errors import ConfigError
 
-__all__ = ["Threshold", "ThresholdConfig", "ThresholdDetector"]
+__all__ = ["Threshold", "ThresholdDetector"]
 
 
 class ThresholdDetector(LevelDetector):
@@ -155,7 +155,3 @@ class Threshold(NativeDetector):
             raise ConfigError(f"must be >= 1 sample, got {self.debounce}", key="debounce")
         if self.hold < 0:
             raise ConfigError(f"must be >= 0 samples, got {self.hold}", key="hold")
-
-
-#: The name of its settings in earlier releases.
-ThresholdConfig = Threshold

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fdi.detect.glr import GlrConfig, GlrDetector
+from fdi.detect.glr import Glr, GlrDetector
 
 
 @pytest.mark.parametrize(
@@ -20,7 +20,7 @@ def test_offline_glr_equals_the_online_loop_with_resets_on_many_channels(
     x = rng.standard_normal((n, batch, nv))
     x[n // 2 :, ::3, 1] += 1.5  # a shift on some runs
     x[17, 2, 0] = np.nan
-    config = GlrConfig(window=window, threshold=threshold, reset=reset)
+    config = Glr(window=window, threshold=threshold, reset=reset)
     offline = GlrDetector(config)
     trace = offline.run(x)
     online = GlrDetector(config)

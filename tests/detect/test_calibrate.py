@@ -17,12 +17,12 @@ from fdi.detect import (
     Calibration,
     CalibrationMethod,
     CalibrationTarget,
-    Chi2Config,
-    CusumConfig,
+    Chi2,
+    Cusum,
     DetectorConfig,
-    GlrConfig,
+    Glr,
     NoiseModel,
-    ThresholdConfig,
+    Threshold,
     alarm_onsets,
     calibrate,
     cusum_arl,
@@ -48,7 +48,7 @@ def nis(seed: int, shape: tuple[int, ...] = (N60, 2)) -> np.ndarray:
 
 
 def data_for(config: DetectorConfig, seed: int, shape: tuple[int, ...] = (N60, 2)) -> np.ndarray:
-    return nis(seed, shape) if isinstance(config, Chi2Config) else residual(seed, shape)
+    return nis(seed, shape) if isinstance(config, Chi2) else residual(seed, shape)
 
 
 def onsets(cal: Calibration, x: np.ndarray) -> int:
@@ -57,12 +57,12 @@ def onsets(cal: Calibration, x: np.ndarray) -> int:
 
 
 CONFIGS = [
-    ThresholdConfig(),
-    ThresholdConfig(debounce=3, hold=10),
-    CusumConfig(shift=1.0),
-    GlrConfig(window=50),
-    Chi2Config(dof=1),
-    Chi2Config(dof=1, window=10),
+    Threshold(),
+    Threshold(debounce=3, hold=10),
+    Cusum(shift=1.0),
+    Glr(window=50),
+    Chi2(dof=1),
+    Chi2(dof=1, window=10),
 ]
 
 
@@ -76,14 +76,14 @@ def test_no_false_alarm_on_a_fresh_fault_free_60s_series(
     )
     # 60 s hold 0.017 alarms at 1/h: the data alone cannot set it, a tail fit extrapolates
     expected = CalibrationMethod.TAIL
-    if method is CalibrationMethod.AUTO and not isinstance(config, GlrConfig):
+    if method is CalibrationMethod.AUTO and not isinstance(config, Glr):
         expected = CalibrationMethod.THEORY  # white Gaussian data: the theory holds
     assert cal.method is expected
     assert cal.false_alarms_per_hour <= 1.0 + 1e-9
     assert cal.data.alarms == 0  # none on its own data either
     assert onsets(cal, data_for(config, 1)) == 0
     # The noise fit recovers each joint's offset and std (robust estimate, 60 000 samples).
-    if not isinstance(config, Chi2Config):
+    if not isinstance(config, Chi2):
         np.testing.assert_allclose(cal.noise.scale, STD, rtol=0.02)
         assert (np.abs(np.array(cal.noise.offset) - OFFSET) < 0.02 * STD).all()
     else:
@@ -94,27 +94,27 @@ def test_theory_thresholds_by_hand() -> None:
     # 1 alarm per hour on 2 joints at 1 kHz: c = 0.5 / 3.6e6 alarms per sample and joint.
     c = 0.5 / 3.6e6
     x = residual(0)
-    thr = calibrate(x, ThresholdConfig(), target=CalibrationTarget(1.0)).detector
-    assert isinstance(thr, ThresholdConfig)
+    thr = calibrate(x, Threshold(), target=CalibrationTarget(1.0)).detector
+    assert isinstance(thr, Threshold)
     # p (1 - p) = c, h = Q⁻¹(p / 2): h = 5.2667
     assert thr.threshold == pytest.approx(5.2667, abs=1e-4)
-    cus = calibrate(x, CusumConfig(shift=1.0), target=CalibrationTarget(1.0)).detector
-    assert isinstance(cus, CusumConfig)
+    cus = calibrate(x, Cusum(shift=1.0), target=CalibrationTarget(1.0)).detector
+    assert isinstance(cus, Cusum)
     assert cusum_arl(0.5, cus.threshold) == pytest.approx(1 / c, rel=1e-6)
     assert cus.threshold == pytest.approx(14.631, abs=1e-3)
     # Siegmund's approximation is 0.8 % off in ARL there: 0.008 in h.
     target = CalibrationTarget(1.0, arl_method=ArlMethod.SIEGMUND)
-    sieg = calibrate(x, CusumConfig(shift=1.0), target=target).detector
-    assert isinstance(sieg, CusumConfig)
+    sieg = calibrate(x, Cusum(shift=1.0), target=target).detector
+    assert isinstance(sieg, Cusum)
     assert sieg.threshold == pytest.approx(cus.threshold, abs=0.02)
-    chi = calibrate(nis(0), Chi2Config(), target=CalibrationTarget(1.0)).detector
-    assert isinstance(chi, Chi2Config)
+    chi = calibrate(nis(0), Chi2(), target=CalibrationTarget(1.0)).detector
+    assert isinstance(chi, Chi2)
     assert chi.false_alarm_probability == pytest.approx(c) and chi.threshold is None
 
 
 @pytest.mark.parametrize(
     "config",
-    [ThresholdConfig(), ThresholdConfig(debounce=2), CusumConfig(), Chi2Config()],
+    [Threshold(), Threshold(debounce=2), Cusum(), Chi2()],
     ids=repr,
 )
 def test_theory_calibration_gives_the_target_rate(config: DetectorConfig) -> None:
@@ -126,7 +126,7 @@ def test_theory_calibration_gives_the_target_rate(config: DetectorConfig) -> Non
     assert abs(count - expected) <= 4 * math.sqrt(expected)
 
 
-@pytest.mark.parametrize("config", [ThresholdConfig(), CusumConfig(), GlrConfig()], ids=repr)
+@pytest.mark.parametrize("config", [Threshold(), Cusum(), Glr()], ids=repr)
 def test_empirical_calibration_rate(config: DetectorConfig) -> None:
     expected = 720.0 * 600 / 3600
     x = data_for(config, 10, (N60, 10, 2))  # a batch of ten fault-free runs
@@ -158,7 +158,7 @@ def coloured(seed: int, n: int = N60, rho: float = 0.95) -> np.ndarray:
 
 
 def test_auto_uses_the_empirical_tail_on_coloured_residuals() -> None:
-    auto = calibrate(coloured(0), CusumConfig(), target=CalibrationTarget(1.0))
+    auto = calibrate(coloured(0), Cusum(), target=CalibrationTarget(1.0))
     assert auto.method is CalibrationMethod.TAIL
     assert auto.data.extrapolation is not None and min(auto.data.extrapolation) > 2
     assert auto.data.hours_needed == pytest.approx(10 * 2 / 1.0)
@@ -166,7 +166,7 @@ def test_auto_uses_the_empirical_tail_on_coloured_residuals() -> None:
     assert onsets(auto, coloured(1)) == 0
     # The white-noise theory would alarm all the time on the same residual.
     forced = calibrate(
-        coloured(0), CusumConfig(), target=CalibrationTarget(1.0, CalibrationMethod.THEORY)
+        coloured(0), Cusum(), target=CalibrationTarget(1.0, CalibrationMethod.THEORY)
     )
     assert onsets(forced, coloured(1)) > 50
 
@@ -174,11 +174,9 @@ def test_auto_uses_the_empirical_tail_on_coloured_residuals() -> None:
 def test_auto_falls_back_when_the_data_contradict_the_theory() -> None:
     # White but heavy-tailed (Student t, 3 degrees of freedom): the Gaussian tail is wrong.
     heavy = np.random.default_rng(4).standard_t(3, size=(N60, 2))
-    theory = calibrate(
-        heavy, ThresholdConfig(), target=CalibrationTarget(1.0, CalibrationMethod.THEORY)
-    )
+    theory = calibrate(heavy, Threshold(), target=CalibrationTarget(1.0, CalibrationMethod.THEORY))
     assert theory.data.alarms > 5
-    auto = calibrate(heavy, ThresholdConfig(), target=CalibrationTarget(1.0))
+    auto = calibrate(heavy, Threshold(), target=CalibrationTarget(1.0))
     assert auto.method is CalibrationMethod.TAIL
     fresh = np.random.default_rng(5).standard_t(3, size=(N60, 2))
     assert onsets(auto, fresh) < onsets(theory, fresh) / 5
@@ -190,7 +188,7 @@ def test_calibration_file_round_trip(tmp_path: Path, suffix: str) -> None:
     sensors = SensorSpec(position_noise_std=1e-4, velocity_noise_std=2e-3)
     cal = calibrate(
         residual(0),
-        CusumConfig(shift=1.5),
+        Cusum(shift=1.5),
         target=CalibrationTarget(0.5),
         robot=robot.name,
         joint_names=robot.joint_names,
@@ -213,7 +211,7 @@ def test_calibration_file_round_trip(tmp_path: Path, suffix: str) -> None:
 
 
 def test_loading_a_calibration_for_another_robot_names_both(tmp_path: Path) -> None:
-    cal = calibrate(residual(0), CusumConfig(), robot="arm2dof")
+    cal = calibrate(residual(0), Cusum(), robot="arm2dof")
     path = cal.save(tmp_path / "cal.toml")
     msg = (
         "calibration made for robot 'arm2dof' with 2 joints cannot be used for robot 'ur5' "
@@ -231,7 +229,7 @@ def test_loading_a_calibration_for_another_robot_names_both(tmp_path: Path) -> N
 
 
 def test_bad_calibration_files(tmp_path: Path) -> None:
-    table = calibrate(residual(0), GlrConfig(), robot="arm2dof").to_dict()
+    table = calibrate(residual(0), Glr(), robot="arm2dof").to_dict()
     bad = dict(table, detector=dict(table["detector"], threshold=-1.0))
     path = tmp_path / "bad.json"
     path.write_text(json.dumps(bad))
@@ -270,16 +268,16 @@ def test_bad_targets_name_the_key(kwargs: dict, key: str) -> None:
 
 def test_glr_has_no_theory_and_short_series_are_refused() -> None:
     with pytest.raises(ConfigError, match="GLR has no closed-form") as info:
-        calibrate(residual(0), GlrConfig(), target=CalibrationTarget(1.0, CalibrationMethod.THEORY))
+        calibrate(residual(0), Glr(), target=CalibrationTarget(1.0, CalibrationMethod.THEORY))
     assert info.value.key == "method"
     with pytest.raises(ValueError, match="give a longer fault-free series"):
         calibrate(
             residual(0, (300, 2)),
-            GlrConfig(),
+            Glr(),
             target=CalibrationTarget(1.0, CalibrationMethod.EMPIRICAL),
         )
     with pytest.raises(ValueError, match="no spread"):
-        calibrate(np.zeros((1000, 2)), CusumConfig())
+        calibrate(np.zeros((1000, 2)), Cusum())
 
 
 def test_robust_noise_fit_ignores_outliers_and_dropouts() -> None:
@@ -298,4 +296,4 @@ def test_too_little_data_for_the_empirical_fit_is_a_config_error_naming_the_dete
     # 0.5 s of a GLR's input: no tail to fit, no theory to fall back on
     x = np.random.default_rng(3).normal(size=(500, 1, 2))
     with pytest.raises(ConfigError, match=r"glr: cannot be calibrated on 0.5 s of fault-free data"):
-        calibrate(x, GlrConfig(), target=CalibrationTarget(1.0))
+        calibrate(x, Glr(), target=CalibrationTarget(1.0))

@@ -12,9 +12,9 @@ import pytest
 from fdi.detect import (
     CalibrationMethod,
     CalibrationTarget,
-    CusumConfig,
+    Cusum,
     NoiseModel,
-    ThresholdConfig,
+    Threshold,
     alarm_onsets,
     calibrate,
 )
@@ -95,7 +95,7 @@ def test_fit_channel_takes_the_data_when_they_hold_the_target() -> None:
 
 @pytest.mark.parametrize(
     "config",
-    [ThresholdConfig(debounce=3), pytest.param(CusumConfig(shift=4.0), marks=pytest.mark.slow)],
+    [Threshold(debounce=3), pytest.param(Cusum(shift=4.0), marks=pytest.mark.slow)],
     ids=repr,
 )
 def test_per_channel_thresholds_hold_the_target_on_a_lattice_channel(config) -> None:
@@ -123,7 +123,7 @@ def test_calibrated_rate_holds_on_held_out_data_within_a_factor_2(target: float)
     # Calibration: 0.5 h (supports 100/h from the data, 10/h through a 1-decade tail fit).
     # Held out: enough hours for 24 expected alarms, so that the 95 % interval of the
     # count is within a factor 2 of it.
-    config = CusumConfig(shift=4.0)
+    config = Cusum(shift=4.0)
     x = series(0, 225_000, 8)
     cal = calibrate(x, config, dt=DT, target=CalibrationTarget(target), quantum=[0.0, STEP])
     hours = 2 * hours_to_bound(target)

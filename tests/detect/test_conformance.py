@@ -13,7 +13,7 @@ from fdi.detect import (
     SHIPPED,
     Detector,
     DetectorEntry,
-    ThresholdConfig,
+    Threshold,
     ThresholdDetector,
     check_detector,
 )
@@ -91,5 +91,5 @@ def test_a_detector_that_breaks_a_rule_is_named_with_the_rule(cls, rule):
         check_detector(entry, calibration=False)
 
 
-class _Config(ThresholdConfig):
+class _Config(Threshold):
     """The threshold test's settings under another class (one config class per kind)."""

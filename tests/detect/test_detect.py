@@ -13,16 +13,16 @@ from fdi._config import from_dict
 from fdi.detect import (
     ArlMethod,
     BatchDetector,
-    Chi2Config,
+    Chi2,
     Chi2Detector,
-    CusumConfig,
+    Cusum,
     CusumDetector,
     DetectionEvent,
-    GlrConfig,
+    Glr,
     GlrDetector,
     NoiseModel,
     OnsetTracker,
-    ThresholdConfig,
+    Threshold,
     ThresholdDetector,
     alarm_events,
     alarm_onsets,
@@ -90,7 +90,7 @@ def test_cusum_false_alarm_run_length_matches_theory() -> None:
     # k = 0.5, h = 5: two-sided ARL0 = 465.4 samples (integral equation).
     theory = cusum_arl(0.5, 5.0)
     assert theory == pytest.approx(465.4, abs=0.1)
-    rl = run_lengths(CusumDetector(CusumConfig(shift=1.0, threshold=5.0)), 3000, 0.0, 20000, 1)
+    rl = run_lengths(CusumDetector(Cusum(shift=1.0, threshold=5.0)), 3000, 0.0, 20000, 1)
     # Standard error of the mean run length ≈ ARL / √3000 ≈ 1.8 %.
     assert rl.mean() == pytest.approx(theory, rel=0.10)
     assert rl.mean() == pytest.approx(cusum_arl(0.5, 5.0, method=ArlMethod.SIEGMUND), rel=0.10)
@@ -101,7 +101,7 @@ def test_cusum_false_alarm_run_length_matches_theory() -> None:
 def test_cusum_detection_delay_matches_arl1() -> None:
     # A +2 N·m step on a residual of std 2 N·m and offset 0.3 N·m is a 1σ shift.
     noise = NoiseModel(offset=(0.3,), scale=(2.0,))
-    det = CusumDetector(CusumConfig(shift=1.0, threshold=5.0), noise=noise)
+    det = CusumDetector(Cusum(shift=1.0, threshold=5.0), noise=noise)
     rng = np.random.default_rng(2)
     batch = 4000
     det.reset(batch, 1)
@@ -120,7 +120,7 @@ def test_cusum_detection_delay_matches_arl1() -> None:
 
 
 def test_cusum_sides_and_reset() -> None:
-    det = CusumDetector(CusumConfig(shift=2.0, threshold=3.0))
+    det = CusumDetector(Cusum(shift=2.0, threshold=3.0))
     det.reset(1, 2)
     # z = +2 on channel 1 and -2 on channel 2: S+ and S- grow by 1 per sample.
     for k in range(3):
@@ -145,7 +145,7 @@ def test_cusum_sides_and_reset() -> None:
 def test_chi2_threshold_gives_the_false_alarm_probability(dof: int, p: float) -> None:
     n = 200_000
     samples = np.random.default_rng(dof).chisquare(dof, size=(n, 1))
-    det = Chi2Detector(Chi2Config(false_alarm_probability=p, dof=dof))
+    det = Chi2Detector(Chi2(false_alarm_probability=p, dof=dof))
     det.reset(1, 1)
     assert det.threshold[0] == pytest.approx(stats.chi2.isf(p, dof))
     count = int(det.run(samples).alarms.sum())
@@ -157,7 +157,7 @@ def test_windowed_chi2_threshold_gives_the_false_alarm_probability() -> None:
     # The sum over a window of W samples of χ²(2) is χ²(2W): per-sample probability p.
     dof, window, p, runs = 2, 5, 0.01, 100_000
     samples = np.random.default_rng(7).chisquare(dof, size=(window, runs, 1))
-    det = Chi2Detector(Chi2Config(false_alarm_probability=p, dof=dof, window=window))
+    det = Chi2Detector(Chi2(false_alarm_probability=p, dof=dof, window=window))
     trace = det.run(samples)
     assert trace.threshold[0] == pytest.approx(stats.chi2.isf(p, dof * window))
     np.testing.assert_allclose(trace.statistic[-1], samples.sum(axis=0), rtol=1e-12)
@@ -175,7 +175,7 @@ def test_glr_detects_a_step_and_estimates_its_size_and_onset() -> None:
     r = 0.5 * rng.standard_normal((onset + 2 * window, runs, 1))
     r[onset:] += size
     noise = NoiseModel(offset=(0.0,), scale=(0.5,))
-    det = GlrDetector(GlrConfig(window=window, threshold=16.0, reset=False), noise=noise)
+    det = GlrDetector(Glr(window=window, threshold=16.0, reset=False), noise=noise)
     det.reset(runs, 1)
     first = np.full(runs, -1)
     size_at_window = onset_est = None
@@ -197,7 +197,7 @@ def test_glr_detects_a_step_and_estimates_its_size_and_onset() -> None:
 
 
 def test_glr_statistic_by_hand() -> None:
-    det = GlrDetector(GlrConfig(window=3, threshold=100.0))
+    det = GlrDetector(Glr(window=3, threshold=100.0))
     z = [1.0, 2.0, -1.0, 4.0]
     stats_seen = []
     det.reset(1, 1)
@@ -219,13 +219,13 @@ def test_glr_statistic_by_hand() -> None:
 
 def test_threshold_debounce_and_hold() -> None:
     r = np.array([0, 3, 3, 0, 3, 3, 3, 0, 0, 0, 0, 3, -3, 3, 0, 0], dtype=float)[:, None]
-    plain = ThresholdDetector(ThresholdConfig(threshold=2.0)).run(r).alarms[:, 0]
+    plain = ThresholdDetector(Threshold(threshold=2.0)).run(r).alarms[:, 0]
     np.testing.assert_array_equal(plain, np.abs(r[:, 0]) > 2)
-    debounced = ThresholdDetector(ThresholdConfig(threshold=2.0, debounce=3)).run(r).alarms[:, 0]
+    debounced = ThresholdDetector(Threshold(threshold=2.0, debounce=3)).run(r).alarms[:, 0]
     expected = np.zeros(len(r), dtype=bool)
     expected[[6, 13]] = True  # third consecutive exceedance (|-3| counts too)
     np.testing.assert_array_equal(debounced, expected)
-    held = ThresholdDetector(ThresholdConfig(threshold=2.0, debounce=3, hold=2)).run(r)
+    held = ThresholdDetector(Threshold(threshold=2.0, debounce=3, hold=2)).run(r)
     expected[[7, 8, 14, 15]] = True
     np.testing.assert_array_equal(held.alarms[:, 0], expected)
     np.testing.assert_array_equal(held.statistic[6], [3.0])  # min |r| over the debounce window
@@ -233,7 +233,7 @@ def test_threshold_debounce_and_hold() -> None:
 
 def test_threshold_in_units_of_the_fitted_std() -> None:
     noise = NoiseModel(offset=(1.0, -1.0), scale=(0.1, 10.0))
-    det = ThresholdDetector(ThresholdConfig(threshold=3.0), noise=noise)
+    det = ThresholdDetector(Threshold(threshold=3.0), noise=noise)
     det.reset(1, 2)
     # 1.35 is 3.5σ from 1.0 on joint 1; 25 is 2.6σ from -1 on joint 2.
     assert det.update(np.array([[1.35, 25.0]]), 0.0).tolist() == [[True, False]]
@@ -243,15 +243,15 @@ def test_threshold_in_units_of_the_fitted_std() -> None:
 # -- offline == online ---------------------------------------------------------------------
 
 CONFIGS = [
-    ThresholdConfig(threshold=2.5),
-    ThresholdConfig(threshold=2.0, debounce=3, hold=4),
-    CusumConfig(threshold=4.0),
-    CusumConfig(shift=0.5, drift=0.1, threshold=4.0, reset=False),
-    GlrConfig(window=20, threshold=6.0),
-    GlrConfig(window=20, threshold=6.0, reset=False),
-    GlrConfig(window=1, threshold=3.0),
-    Chi2Config(false_alarm_probability=1e-3),
-    Chi2Config(false_alarm_probability=1e-2, dof=2, window=7),
+    Threshold(threshold=2.5),
+    Threshold(threshold=2.0, debounce=3, hold=4),
+    Cusum(threshold=4.0),
+    Cusum(shift=0.5, drift=0.1, threshold=4.0, reset=False),
+    Glr(window=20, threshold=6.0),
+    Glr(window=20, threshold=6.0, reset=False),
+    Glr(window=1, threshold=3.0),
+    Chi2(false_alarm_probability=1e-3),
+    Chi2(false_alarm_probability=1e-2, dof=2, window=7),
 ]
 
 
@@ -267,7 +267,7 @@ def _series(shape: tuple[int, ...], seed: int) -> np.ndarray:
 @pytest.mark.parametrize("shape", [(1500, 3, 2), (1500, 2)], ids=["batch", "single"])
 def test_offline_run_equals_online_loop(config: object, shape: tuple[int, ...]) -> None:
     x = _series(shape, 5)
-    if isinstance(config, Chi2Config):
+    if isinstance(config, Chi2):
         x = x * x  # NIS-like, non-negative
     noise = NoiseModel(offset=(0.1, -0.2), scale=(0.9, 1.3))
     t = np.arange(shape[0]) * DT
@@ -294,7 +294,7 @@ def test_offline_run_equals_online_loop(config: object, shape: tuple[int, ...]) 
 
 def test_batch_rows_are_independent() -> None:
     x = _series((800, 4, 2), 3)
-    det = CusumDetector(CusumConfig(threshold=3.0))
+    det = CusumDetector(Cusum(threshold=3.0))
     whole = det.run(x)
     for b in range(4):
         np.testing.assert_array_equal(det.run(x[:, b]).alarms, whole.alarms[:, b])
@@ -315,7 +315,7 @@ def test_onsets_merge_alarms_closer_than_the_separation() -> None:
 
 def test_events_offline_and_online_agree() -> None:
     x = _series((2000, 3, 2), 8)
-    det = CusumDetector(CusumConfig(threshold=4.0), name="cusum-tau")
+    det = CusumDetector(Cusum(threshold=4.0), name="cusum-tau")
     trace = det.run(x)
     by_run = trace.events_by_run(min_separation=0.05, joints=(1, 2))
     tracker = OnsetTracker("cusum-tau", min_separation=0.05)
@@ -365,21 +365,21 @@ def test_alarm_events_report_statistic_threshold_and_joint() -> None:
 @pytest.mark.parametrize(
     ("cls", "kwargs", "key"),
     [
-        (ThresholdConfig, {"threshold": -1.0}, "threshold"),
-        (ThresholdConfig, {"threshold": 0.0}, "threshold"),
-        (ThresholdConfig, {"debounce": 0}, "debounce"),
-        (ThresholdConfig, {"hold": -1}, "hold"),
-        (CusumConfig, {"threshold": -2.0}, "threshold"),
-        (CusumConfig, {"shift": 0.0}, "shift"),
-        (CusumConfig, {"drift": -0.1}, "drift"),
-        (GlrConfig, {"window": 0}, "window"),
-        (GlrConfig, {"threshold": -5.0}, "threshold"),
-        (Chi2Config, {"false_alarm_probability": 0.0}, "false_alarm_probability"),
-        (Chi2Config, {"false_alarm_probability": 1.0}, "false_alarm_probability"),
-        (Chi2Config, {"false_alarm_probability": 1.5}, "false_alarm_probability"),
-        (Chi2Config, {"window": 0}, "window"),
-        (Chi2Config, {"dof": 0}, "dof"),
-        (Chi2Config, {"threshold": -1.0}, "threshold"),
+        (Threshold, {"threshold": -1.0}, "threshold"),
+        (Threshold, {"threshold": 0.0}, "threshold"),
+        (Threshold, {"debounce": 0}, "debounce"),
+        (Threshold, {"hold": -1}, "hold"),
+        (Cusum, {"threshold": -2.0}, "threshold"),
+        (Cusum, {"shift": 0.0}, "shift"),
+        (Cusum, {"drift": -0.1}, "drift"),
+        (Glr, {"window": 0}, "window"),
+        (Glr, {"threshold": -5.0}, "threshold"),
+        (Chi2, {"false_alarm_probability": 0.0}, "false_alarm_probability"),
+        (Chi2, {"false_alarm_probability": 1.0}, "false_alarm_probability"),
+        (Chi2, {"false_alarm_probability": 1.5}, "false_alarm_probability"),
+        (Chi2, {"window": 0}, "window"),
+        (Chi2, {"dof": 0}, "dof"),
+        (Chi2, {"threshold": -1.0}, "threshold"),
     ],
 )
 def test_bad_config_names_the_key(cls: type, kwargs: dict, key: str) -> None:

@@ -13,10 +13,10 @@ from fdi.detect import (
     SHIPPED,
     Calibration,
     CalibrationSet,
-    CusumConfig,
+    Cusum,
     DetectorContext,
-    GlrConfig,
-    ThresholdConfig,
+    Glr,
+    Threshold,
     ThresholdDetector,
     calibrate,
     detector_config_from_dict,
@@ -37,7 +37,7 @@ def test_the_shipped_kinds_are_the_table_and_the_default_diagnosis():
     ctx = DetectorContext(nv=6, window=25)
     chi2 = DETECTORS.get("chi2").make_config(ctx)
     assert (chi2.dof, chi2.window) == (6, 25)
-    assert DETECTORS.get("cusum").make_config(ctx, {"shift": 2.0}) == CusumConfig(shift=2.0)
+    assert DETECTORS.get("cusum").make_config(ctx, {"shift": 2.0}) == Cusum(shift=2.0)
 
 
 def test_an_unknown_kind_lists_the_table():
@@ -51,7 +51,7 @@ def test_a_diagnosis_lists_detector_tables_beside_bare_names():
     assert isinstance(spec.detectors[1], DetectorTable) and spec.detectors[0] == "cusum"
     assert spec.detector_options("glr") == {"window": 50} and spec.detector_options("cusum") == {}
     slots = detector_slots(spec, 2, ("shoulder", "elbow"))
-    assert slots[1].config == GlrConfig(window=50)
+    assert slots[1].config == Glr(window=50)
     assert slots[0].joints == (1, 2, 1, 2)
     assert slots[0].channel_names == (
         "shoulder",
@@ -60,7 +60,7 @@ def test_a_diagnosis_lists_detector_tables_beside_bare_names():
         "elbow/consistency",
     )
     # a configuration object is a table too; a table without options is its bare name
-    same = DiagnosisSpec(detectors=(CusumConfig(shift=2.0), {"kind": "chi2"}), primary="chi2")
+    same = DiagnosisSpec(detectors=(Cusum(shift=2.0), {"kind": "chi2"}), primary="chi2")
     assert same.detectors[0] == {"kind": "cusum", "shift": 2.0, "reset": True, "threshold": 5.0}
     assert same.detectors[1] == "chi2"
     assert hash(spec) == hash(dataclasses.replace(spec))
@@ -97,7 +97,7 @@ def test_a_scenario_file_takes_detector_tables_and_runs_them():
 
 def test_calibration_files_share_one_format_and_read_the_legacy_names(tmp_path):
     rng = np.random.default_rng(0)
-    cal = calibrate(rng.standard_normal((20_000, 2)), ThresholdConfig(debounce=2), robot="arm")
+    cal = calibrate(rng.standard_normal((20_000, 2)), Threshold(debounce=2), robot="arm")
     one = cal.to_dict()
     assert (one["format"], one["version"], one["scope"]) == ("pin-fdi-calibration", 2, "detector")
     the_set = CalibrationSet(robot="arm", dt=1e-3, nv=2, fingerprint="f", detectors={"t": cal})
@@ -125,7 +125,7 @@ class _HalvedDetector(ThresholdDetector):
     kind = "halved"
 
     def __init__(self, config, **kw):
-        super().__init__(ThresholdConfig(threshold=config.threshold / 2), **kw)
+        super().__init__(Threshold(threshold=config.threshold / 2), **kw)
 
 
 def test_registration_is_undone_and_kinds_are_unique():
@@ -141,7 +141,7 @@ def test_registration_is_undone_and_kinds_are_unique():
         with pytest.raises(ConfigError, match="registered already"):
             DETECTORS.register(entry)
         with pytest.raises(ConfigError, match="configuration of 'cusum'"):
-            DETECTORS.register(dataclasses.replace(entry, kind="other", config=CusumConfig))
+            DETECTORS.register(dataclasses.replace(entry, kind="other", config=Cusum))
     assert "halved" not in DETECTORS.names()
     with pytest.raises(ConfigError, match="unknown detector 'halved'"):
         DiagnosisSpec(detectors=("halved",), primary="halved")

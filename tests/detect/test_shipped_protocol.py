@@ -17,7 +17,7 @@ import fdi
 from fdi.detect import DETECTORS, detector_config_from_dict, detector_config_to_dict
 from fdi.detect.arl import cusum_threshold_for_arl
 from fdi.detect.chi2 import Chi2, Chi2Detector
-from fdi.detect.cusum import Cusum, CusumConfig, CusumDetector
+from fdi.detect.cusum import Cusum, CusumDetector
 from fdi.detect.glr import Glr, GlrDetector
 from fdi.detect.threshold import Threshold, ThresholdDetector
 
@@ -68,7 +68,20 @@ def test_the_shipped_detectors_are_registered_by_their_classes_with_their_engine
         entry = DETECTORS.get(cls.kind())
         assert (entry.config, entry.detector) == (cls, engine)
         assert issubclass(cls, fdi.Detector) and cls.kind() in DETECTORS.shipped
-    assert CusumConfig is Cusum  # the earlier name
+
+
+def test_an_engine_built_without_parameters_runs_its_classes_defaults():
+    engines = {Threshold: ThresholdDetector, Cusum: CusumDetector, Glr: GlrDetector}
+    engines[Chi2] = Chi2Detector
+    for cls, engine in engines.items():
+        assert engine.config_type is cls
+        assert engine().config == cls() == DETECTORS.get(cls.kind()).config()
+
+    class Orphan(CusumDetector):
+        config_type = None
+
+    with pytest.raises(TypeError, match="Orphan needs its config: no class names it"):
+        Orphan()
 
 
 def test_cusum_run_equals_the_recursion_bit_for_bit_on_the_stated_series():

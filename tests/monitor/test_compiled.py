@@ -23,14 +23,14 @@ from observers.test_kalman import DT, SENSORS, simulate
 import fdi
 from fdi.detect import (
     BatchDetector,
-    Chi2Config,
+    Chi2,
     Chi2Detector,
-    CusumConfig,
+    Cusum,
     CusumDetector,
-    GlrConfig,
+    Glr,
     GlrDetector,
     NoiseModel,
-    ThresholdConfig,
+    Threshold,
     ThresholdDetector,
 )
 from fdi.faults import parse_fault
@@ -111,16 +111,16 @@ def _series(channels: int, *, seed: int) -> np.ndarray:
 
 
 DETECTORS = [
-    ("cusum", lambda: CusumDetector(CusumConfig(shift=1.0, threshold=4.0))),
-    ("cusum-no-reset", lambda: CusumDetector(CusumConfig(shift=0.6, threshold=3.0, reset=False))),
-    ("glr", lambda: GlrDetector(GlrConfig(window=20, threshold=8.0))),
-    ("glr-no-reset", lambda: GlrDetector(GlrConfig(window=7, threshold=5.0, reset=False))),
-    ("chi2", lambda: Chi2Detector(Chi2Config(window=1, threshold=6.0))),
-    ("chi2-window", lambda: Chi2Detector(Chi2Config(window=20, threshold=40.0))),
-    ("threshold", lambda: ThresholdDetector(ThresholdConfig(threshold=1.0))),
+    ("cusum", lambda: CusumDetector(Cusum(shift=1.0, threshold=4.0))),
+    ("cusum-no-reset", lambda: CusumDetector(Cusum(shift=0.6, threshold=3.0, reset=False))),
+    ("glr", lambda: GlrDetector(Glr(window=20, threshold=8.0))),
+    ("glr-no-reset", lambda: GlrDetector(Glr(window=7, threshold=5.0, reset=False))),
+    ("chi2", lambda: Chi2Detector(Chi2(window=1, threshold=6.0))),
+    ("chi2-window", lambda: Chi2Detector(Chi2(window=20, threshold=40.0))),
+    ("threshold", lambda: ThresholdDetector(Threshold(threshold=1.0))),
     (
         "threshold-debounced",
-        lambda: ThresholdDetector(ThresholdConfig(threshold=0.8, debounce=3, hold=5)),
+        lambda: ThresholdDetector(Threshold(threshold=0.8, debounce=3, hold=5)),
     ),
 ]
 
@@ -216,7 +216,7 @@ def test_every_shipped_detector_has_a_kernel() -> None:
 
 
 def test_a_compiled_detector_pickles_and_steps_on_compiled() -> None:
-    det = GlrDetector(GlrConfig(window=5, threshold=3.0))
+    det = GlrDetector(Glr(window=5, threshold=3.0))
     det.reset(1, 2)
     det.use_compiled()
     x = np.array([[0.5, 4.0]])

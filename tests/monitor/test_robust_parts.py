@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 from fdi.detect import (
-    Chi2Config,
+    Chi2,
     Chi2Detector,
-    CusumConfig,
+    Cusum,
     CusumDetector,
-    GlrConfig,
+    Glr,
     GlrDetector,
-    ThresholdConfig,
+    Threshold,
     ThresholdDetector,
 )
 from fdi.errors import ConfigError
@@ -217,10 +217,10 @@ def test_hold_level_must_be_a_positive_number():
 @pytest.mark.parametrize(
     "make",
     [
-        lambda: CusumDetector(config=CusumConfig(threshold=50.0)),
-        lambda: GlrDetector(config=GlrConfig(window=5, threshold=1e6)),
-        lambda: Chi2Detector(config=Chi2Config(window=4, threshold=1e6)),
-        lambda: ThresholdDetector(config=ThresholdConfig(threshold=1e6, debounce=3)),
+        lambda: CusumDetector(config=Cusum(threshold=50.0)),
+        lambda: GlrDetector(config=Glr(window=5, threshold=1e6)),
+        lambda: Chi2Detector(config=Chi2(window=4, threshold=1e6)),
+        lambda: ThresholdDetector(config=Threshold(threshold=1e6, debounce=3)),
     ],
     ids=["cusum", "glr", "chi2", "threshold"],
 )

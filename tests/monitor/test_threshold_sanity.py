@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fdi.detect.cusum import CusumConfig
+from fdi.detect.cusum import Cusum
 from fdi.detect.fitting import calibrate
 from fdi.errors import ConfigError, FdiError, ThresholdOutlierError
 from fdi.monitor.threshold_sanity import check_thresholds, threshold_outliers
@@ -15,7 +15,7 @@ JOINTS = ("j1", "j2", "j3", "j4", "j5", "j6")
 
 def _cusum(series: np.ndarray):
     """A CUSUM calibrated on ``series`` (n, 6), channels named after JOINTS."""
-    return calibrate(series, CusumConfig(shift=4.0), dt=1e-3, joint_names=JOINTS)
+    return calibrate(series, Cusum(shift=4.0), dt=1e-3, joint_names=JOINTS)
 
 
 def _series(bump: float, seed: int = 0) -> np.ndarray:
@@ -68,7 +68,7 @@ def test_outputs_are_compared_within_themselves():
     names = JOINTS + tuple(f"{j}/consistency" for j in JOINTS)
     both = calibrate(
         np.hstack([_series(0.0, 1), 10.0 * _series(0.0, 2)]),
-        CusumConfig(shift=4.0),
+        Cusum(shift=4.0),
         dt=1e-3,
         joint_names=names,
     )
