@@ -25,7 +25,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
-__all__ = ["from_dict", "read_toml", "to_dict"]
+__all__ = ["drop_none", "from_dict", "read_toml", "to_dict"]
 
 T = TypeVar("T")
 
@@ -147,6 +147,15 @@ def to_dict(obj: Any) -> Any:
     if isinstance(obj, tuple | list):
         return [to_dict(v) for v in obj]
     return obj
+
+
+def drop_none(value: Any) -> Any:
+    """Tables without ``None`` entries at any depth, as TOML leaves them out; arrays as lists."""
+    if isinstance(value, dict):
+        return {k: drop_none(v) for k, v in value.items() if v is not None}
+    if isinstance(value, list | tuple):
+        return [drop_none(v) for v in value]
+    return value
 
 
 def plain_copy(value: Any) -> Any:

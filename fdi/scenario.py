@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from fdi import _toml
-from fdi._config import from_dict, read_toml, to_dict
+from fdi._config import drop_none, from_dict, read_toml, to_dict
 from fdi._data import data_dir, list_names, resolve_file
 from fdi._fields import validated
 from fdi._output import check_name
@@ -462,7 +462,7 @@ class Scenario:
             if self.robot_options.locked:
                 table["locked"] = self.robot_options.locked_map
             out["robot"] = table
-        return _drop_none(out)
+        return drop_none(out)
 
     def to_toml(self) -> str:
         """The scenario as TOML text; :meth:`from_toml` of it gives an equal scenario."""
@@ -584,11 +584,3 @@ def _positive(obj: object, names: tuple[str, ...]) -> None:
         for v in values:
             if v is not None and not v > 0:
                 raise ConfigError(f"must be > 0, got {value}", key=name)
-
-
-def _drop_none(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _drop_none(v) for k, v in value.items() if v is not None}
-    if isinstance(value, list):
-        return [_drop_none(v) for v in value]
-    return value

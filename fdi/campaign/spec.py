@@ -67,7 +67,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from fdi._config import from_dict, read_toml, to_dict
+from fdi._config import drop_none, from_dict, read_toml, to_dict
 from fdi._data import data_dir, resolve_file
 from fdi._fields import validated
 from fdi._output import check_name
@@ -226,7 +226,7 @@ class CampaignSpec:
             from fdi.campaign.families import families_dict
 
             out["families"] = families_dict(self.families)
-        return _drop_none(out)
+        return drop_none(out)
 
     def digest(self, base: dict[str, Any]) -> str:
         """Hash of the spec (but its ``deadline``) and its resolved base scenario (16 hex digits).
@@ -262,11 +262,3 @@ def available_campaigns() -> list[str]:
     """Names of the campaigns shipped in ``datasets/campaigns/``."""
     folder = data_dir("datasets") / "campaigns"
     return sorted(p.stem for p in folder.glob("*.toml")) if folder.is_dir() else []
-
-
-def _drop_none(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _drop_none(v) for k, v in value.items() if v is not None}
-    if isinstance(value, list):
-        return [_drop_none(v) for v in value]
-    return value

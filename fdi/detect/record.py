@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from fdi import _toml
-from fdi._config import from_dict, read_toml, to_dict
+from fdi._config import drop_none, from_dict, read_toml, to_dict
 from fdi._output import write_text
 from fdi.detect.arl import ArlMethod
 from fdi.detect.base import BatchDetector
@@ -252,7 +252,7 @@ class Calibration:
             "detector": detector_config_to_dict(self.detector),
             "noise": to_dict(self.noise),
             "target": to_dict(self.target),
-            "data": _drop_none(to_dict(self.data)),
+            "data": drop_none(to_dict(self.data)),
         }
         if self.sensors is not None:
             out["sensors"] = to_dict(self.sensors)
@@ -397,7 +397,3 @@ def _sensors(data: Mapping[str, Any], source: str) -> SensorSpec | None:
     if "sensors" not in data:
         return None
     return from_dict(SensorSpec, data["sensors"], key="sensors", source=source)
-
-
-def _drop_none(table: dict[str, Any]) -> dict[str, Any]:
-    return {k: v for k, v in table.items() if v is not None}

@@ -14,7 +14,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from fdi._config import to_dict
+from fdi._config import drop_none, to_dict
 from fdi._toml import tomllib
 from fdi.detect.factory import detector_config_to_dict
 from fdi.monitor.wiring import detector_slots
@@ -94,12 +94,4 @@ def _without_run_names(value: Any) -> Any:
 
 def _plain(value: Any) -> Any:
     """Plain TOML values: tables without ``None`` entries (a saved file leaves them out)."""
-
-    def drop(x: Any) -> Any:
-        if isinstance(x, dict):
-            return {k: drop(v) for k, v in x.items() if v is not None}
-        if isinstance(x, list):
-            return [drop(v) for v in x]
-        return x
-
-    return drop(json.loads(json.dumps(value, default=str)))
+    return drop_none(json.loads(json.dumps(value, default=str)))

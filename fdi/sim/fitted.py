@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from fdi._config import drop_none
 from fdi._output import write_text
 from fdi.detect.calibration_set import CalibrationSet, first_difference
 from fdi.errors import ConfigError
@@ -178,7 +179,7 @@ class Fitted:
             "intensity": list(intensity) if isinstance(intensity, tuple) else intensity,
             "model": None if self.model is None else self.model.to_dict(),
             "normalisation": _normalisation_table(self.normalisation),
-            "calibration": None if cal is None else _drop_none(cal.to_dict()),
+            "calibration": None if cal is None else drop_none(cal.to_dict()),
         }
 
     def save(self, path: str | os.PathLike[str]) -> Path:
@@ -313,15 +314,6 @@ def _normalisation(value: Any, source: str) -> NormalisationSpec | None:
         return NormalisationSpec(**value)
     except ConfigError as e:
         raise ConfigError(e.detail, key=f"normalisation.{e.key}", source=source) from e
-
-
-def _drop_none(value: Any) -> Any:
-    """Tables without ``None`` entries, as a calibration's TOML file leaves them out."""
-    if isinstance(value, dict):
-        return {k: _drop_none(v) for k, v in value.items() if v is not None}
-    if isinstance(value, list | tuple):
-        return [_drop_none(v) for v in value]
-    return value
 
 
 def _plain(value: Any) -> Any:
