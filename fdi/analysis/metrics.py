@@ -257,15 +257,15 @@ def tracking_metrics(run: Run, *, settings: MetricSettings | None = None) -> dic
         "n_steps": int(n),
         "dt_s": float(np.median(np.diff(t))) if n > 1 else None,
         "duration_s": float(t[-1] - t[0]),
-        "rmse_m": _rms(e),
+        "rmse_m": rms_or_none(e),
         "peak_error_m": _max(e),
         "peak_time_s": None if peak_i is None else float(t[peak_i]),
-        "rmse_after_transient_m": _rms(e[after]),
+        "rmse_after_transient_m": rms_or_none(e[after]),
         "peak_error_after_transient_m": _max(e[after]),
-        "rmse_undisturbed_m": _rms(e[undisturbed]),
-        "joint_rmse_rad": [_rms(ej[:, j]) for j in range(ej.shape[1])],
+        "rmse_undisturbed_m": rms_or_none(e[undisturbed]),
+        "joint_rmse_rad": [rms_or_none(ej[:, j]) for j in range(ej.shape[1])],
         "joint_peak_error_rad": [_max(np.abs(ej[:, j])) for j in range(ej.shape[1])],
-        "tau_cmd_rms_nm": [_rms(tau[:, j]) for j in range(tau.shape[1])],
+        "tau_cmd_rms_nm": [rms_or_none(tau[:, j]) for j in range(tau.shape[1])],
         "tau_cmd_peak_nm": [_max(np.abs(tau[:, j])) for j in range(tau.shape[1])],
         "disturbances": dist_rows,
         "settings": asdict(s),
@@ -287,7 +287,7 @@ def _disturbance_row(
         idx = np.flatnonzero(before)
     dt = float(np.median(np.diff(t))) if n > 1 else s.baseline_window_s
     count = max(1, int(round(s.baseline_window_s / dt)))
-    baseline = _rms(e[idx[-count:]])
+    baseline = rms_or_none(e[idx[-count:]])
     band = s.band_floor_m if baseline is None else max(s.band_factor * baseline, s.band_floor_m)
     peak_i = _argmax(e[i0:i1])
     recovery = None if w.end is None else _recovery(t, e, w.end, i1, band, s.hold_s)
@@ -358,7 +358,7 @@ def _check_run(run: Run) -> np.ndarray:
     return t
 
 
-def _rms(x: np.ndarray) -> float | None:
+def rms_or_none(x: np.ndarray) -> float | None:
     """Root mean square, or ``None`` when empty or not finite."""
     if x.size == 0:
         return None

@@ -104,6 +104,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from fdi.analysis.metrics import rms_or_none
 from fdi.analysis.settling import settle_margins
 from fdi.errors import ConfigError, LogFormatError
 from fdi.faults.spec import FaultClass
@@ -347,8 +348,8 @@ def diagnosis_metrics(
         if err is not None:
             before = (times >= onset[i] - baseline - _EPS) & (times < onset[i] - _EPS)
             after = (times >= onset[i] + settle - _EPS) & (times < stop[i] - _EPS)
-            entry["rmse_before_m"] = _rms(err[before])
-            entry["rmse_after_m"] = _rms(err[after])
+            entry["rmse_before_m"] = rms_or_none(err[before])
+            entry["rmse_after_m"] = rms_or_none(err[after])
         entries.append(entry)
 
     excluded = [*zip(onset, upper, strict=True), *(w for w in rel if w is not None)]
@@ -524,12 +525,4 @@ def _num(x: Any) -> float | None:
     if x is None:
         return None
     value = float(x)
-    return value if math.isfinite(value) else None
-
-
-def _rms(x: np.ndarray) -> float | None:
-    """Root mean square, or ``None`` when empty or not finite."""
-    if x.size == 0:
-        return None
-    value = float(np.sqrt(np.mean(np.square(x))))
     return value if math.isfinite(value) else None
