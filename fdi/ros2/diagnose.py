@@ -271,6 +271,15 @@ def _split(rec: Recording, until: float) -> int:
     return int(np.searchsorted(rec.t, until))
 
 
+def _same_data(a: Recording, b: Recording) -> bool:
+    """Whether two recordings hold the same samples (the same bag given twice, or a copy)."""
+    return (
+        a.stamp0_ns == b.stamp0_ns
+        and a.q.shape == b.q.shape
+        and np.array_equal(a.q, b.q, equal_nan=True)
+    )
+
+
 def diagnose(
     recording: Recording | str | os.PathLike[str],
     robot: Robot | str | os.PathLike[str],
@@ -302,136 +311,108 @@ def diagnose(
         IdentificationError: Nominal data that does not identify the arm.
     """
     with one_blas_thread():
-        return _diagnose(
-            recording,
-            robot,
-            nominal=nominal,
-            nominal_until=nominal_until,
-            settings=settings,
-            fit=fit,
-        )
+        cfg = settings or DiagnoseSettings()
+        if fit is not None:
+            return _diagnose_fitted(recording, robot, fit, cfg)
+        spec = cfg.diagnosis
+        if (nominal is None) == (nominal_until is None):
+            raise ConfigError(
+                "give fault-free data to calibrate on: a nominal recording (--nominal BAG) "
+                "or the fault-free part of this one (--nominal-until T), one of them",
+                key="nominal",
+            )
+        seconds: dict[str, float] = {}
+        t0 = time.perf_counter()
+        arm = _load_robot(robot)
+        rec = recording if isinstance(recording, Recording) else cfg.read(recording, arm)
+        nom: Recording | None = None
+        if nominal is not None:
+            nom = nominal if isinstance(nominal, Recording) else cfg.read(nominal, arm)
+        seconds["read"] = time.perf_counter() - t0
+        for r in (rec, nom):
+            if r is not None:
+                _check(r, arm)
+        if nom is not None and _same_data(nom, rec):
+            warnings.warn(
+                f"the nominal recording {nom.source} holds the same samples as the diagnosed "
+                f"one {rec.source}: thresholds fitted on the data they judge cannot raise an "
+                "alarm there; give a fault-free recording of another time, or --nominal-until T",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+        if nom is not None and abs(nom.rate_hz - rec.rate_hz) > 1e-9 * rec.rate_hz:
+            raise RecordingError(
+                f"the nominal recording's grid is {nom.rate_hz:g} Hz, this one's "
+                f"{rec.rate_hz:g} Hz; give both the same rate (--rate)"
+            )
+        dt = rec.dt
+        split = 0 if nominal_until is None else _split(rec, nominal_until)
+        healthy = nom if nom is not None else recording_rows(rec, slice(0, split))
+        source = healthy.source if nom is not None else f"{rec.source} before {nominal_until:g} s"
+        tau = hold_finite(torque_input(rec))
+        tau_h = torque_input(healthy)
 
+        t0 = time.perf_counter()
+        noise, model = _identify(healthy, arm, tau_h, cfg)
+        diag_model = model.to_robot(arm)
+        friction = model.friction_function()
+        seconds["identify"] = time.perf_counter() - t0
 
-def _same_data(a: Recording, b: Recording) -> bool:
-    """Whether two recordings hold the same samples (the same bag given twice, or a copy)."""
-    return (
-        a.stamp0_ns == b.stamp0_ns
-        and a.q.shape == b.q.shape
-        and np.array_equal(a.q, b.q, equal_nan=True)
-    )
+        def run_observers(r: Recording, u: np.ndarray) -> dict[str, np.ndarray]:
+            return observe(
+                r.q,
+                r.v,
+                u,
+                spec=spec,
+                model=diag_model,
+                noise=noise,
+                dt=dt,
+                friction=friction,
+                batch=cfg.segments,
+                velocity_weight=cfg.velocity_weight,
+            )
 
+        t0 = time.perf_counter()
+        series = run_observers(rec, tau)
+        nominal_series = series if nom is None else run_observers(nom, tau_h)
+        seconds["observe"] = time.perf_counter() - t0
 
-def _diagnose(
-    recording: Recording | str | os.PathLike[str],
-    robot: Robot | str | os.PathLike[str],
-    *,
-    nominal: Recording | str | os.PathLike[str] | None = None,
-    nominal_until: float | None = None,
-    settings: DiagnoseSettings | None = None,
-    fit: FittedDiagnosis | None = None,
-) -> RecordingDiagnosis:
-    cfg = settings or DiagnoseSettings()
-    if fit is not None:
-        return _diagnose_fitted(recording, robot, fit, cfg)
-    spec = cfg.diagnosis
-    if (nominal is None) == (nominal_until is None):
-        raise ConfigError(
-            "give fault-free data to calibrate on: a nominal recording (--nominal BAG) "
-            "or the fault-free part of this one (--nominal-until T), one of them",
-            key="nominal",
-        )
-    seconds: dict[str, float] = {}
-    t0 = time.perf_counter()
-    arm = _load_robot(robot)
-    rec = recording if isinstance(recording, Recording) else cfg.read(recording, arm)
-    nom: Recording | None = None
-    if nominal is not None:
-        nom = nominal if isinstance(nominal, Recording) else cfg.read(nominal, arm)
-    seconds["read"] = time.perf_counter() - t0
-    for r in (rec, nom):
-        if r is not None:
-            _check(r, arm)
-    if nom is not None and _same_data(nom, rec):
-        warnings.warn(
-            f"the nominal recording {nom.source} holds the same samples as the diagnosed one "
-            f"{rec.source}: thresholds fitted on the data they judge cannot raise an alarm there; "
-            "give a fault-free recording of another time, or --nominal-until T",
-            RuntimeWarning,
-            stacklevel=3,
-        )
-    if nom is not None and abs(nom.rate_hz - rec.rate_hz) > 1e-9 * rec.rate_hz:
-        raise RecordingError(
-            f"the nominal recording's grid is {nom.rate_hz:g} Hz, this one's {rec.rate_hz:g} Hz; "
-            "give both the same rate (--rate)"
-        )
-    dt = rec.dt
-    split = 0 if nominal_until is None else _split(rec, nominal_until)
-    healthy = nom if nom is not None else recording_rows(rec, slice(0, split))
-    source = healthy.source if nom is not None else f"{rec.source} before {nominal_until:g} s"
-    tau = hold_finite(torque_input(rec))
-    tau_h = torque_input(healthy)
+        t0 = time.perf_counter()
+        stop = split if nom is None else nom.n
+        calibration = calibrate_nominal(nominal_series, stop, spec, robot=arm, dt=dt, source=source)
+        seconds["calibrate"] = time.perf_counter() - t0
 
-    t0 = time.perf_counter()
-    noise, model = _identify(healthy, arm, tau_h, cfg)
-    diag_model = model.to_robot(arm)
-    friction = model.friction_function()
-    seconds["identify"] = time.perf_counter() - t0
-
-    def run_observers(r: Recording, u: np.ndarray) -> dict[str, np.ndarray]:
-        return observe(
-            r.q,
-            r.v,
-            u,
+        t0 = time.perf_counter()
+        watch_from = max(warmup_steps(spec, dt), split)
+        detections, isolations = watch_series(
+            series,
+            q=rec.q,
+            v=rec.v,
+            tau=tau,
+            calibration=calibration,
             spec=spec,
             model=diag_model,
             noise=noise,
             dt=dt,
-            friction=friction,
-            batch=cfg.segments,
-            velocity_weight=cfg.velocity_weight,
+            start=watch_from,
         )
-
-    t0 = time.perf_counter()
-    series = run_observers(rec, tau)
-    nominal_series = series if nom is None else run_observers(nom, tau_h)
-    seconds["observe"] = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    stop = split if nom is None else nom.n
-    calibration = calibrate_nominal(nominal_series, stop, spec, robot=arm, dt=dt, source=source)
-    seconds["calibrate"] = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    watch_from = max(warmup_steps(spec, dt), split)
-    detections, isolations = watch_series(
-        series,
-        q=rec.q,
-        v=rec.v,
-        tau=tau,
-        calibration=calibration,
-        spec=spec,
-        model=diag_model,
-        noise=noise,
-        dt=dt,
-        start=watch_from,
-    )
-    seconds["detect"] = time.perf_counter() - t0
-    return RecordingDiagnosis(
-        recording=rec,
-        robot=arm,
-        model=model,
-        calibration=calibration,
-        noise=noise,
-        series=series,
-        tau=tau,
-        detections=detections,
-        isolations=isolations,
-        watch_from=watch_from,
-        nominal_source=source,
-        settings=cfg,
-        seconds=seconds,
-        nominal_steps=split,
-    )
+        seconds["detect"] = time.perf_counter() - t0
+        return RecordingDiagnosis(
+            recording=rec,
+            robot=arm,
+            model=model,
+            calibration=calibration,
+            noise=noise,
+            series=series,
+            tau=tau,
+            detections=detections,
+            isolations=isolations,
+            watch_from=watch_from,
+            nominal_source=source,
+            settings=cfg,
+            seconds=seconds,
+            nominal_steps=split,
+        )
 
 
 def _diagnose_fitted(
