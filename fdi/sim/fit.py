@@ -53,7 +53,7 @@ from fdi.observers.kalman import CALIBRATED
 from fdi.scenario import Scenario
 from fdi.sim.calibration import Calibrator
 from fdi.sim.calibration_kalman import IntensityFit, IntensityFitter, intensity_seeds
-from fdi.sim.disk_cache import FileCache, default_cache_dir
+from fdi.sim.disk_cache import default_cache_dir
 from fdi.sim.fitted import Fitted, fit_fingerprint, fit_record, load_fitted
 from fdi.sim.holdout import copy_seeds, fault_free_outputs
 from fdi.sim.identification import Identifier
@@ -81,7 +81,7 @@ def default_fit_dir() -> Path:
     return default_cache_dir() / "fits"
 
 
-class FitCache(FileCache):
+class FitCache:
     """Fits on disk, one ``<fingerprint>-<seed>-<source>.json`` each.
 
     Args:
@@ -93,7 +93,14 @@ class FitCache(FileCache):
     """
 
     def __init__(self, folder: str | Path | None = None) -> None:
-        super().__init__(folder, default_fit_dir)
+        self._folder = Path(folder) if folder is not None else None
+        self.hits = 0
+        self.writes = 0
+
+    @property
+    def folder(self) -> Path:
+        """The cache folder."""
+        return self._folder if self._folder is not None else default_fit_dir()
 
     def path(self, key: str) -> Path:
         """The file of cache key ``key``."""
