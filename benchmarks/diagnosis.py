@@ -49,12 +49,12 @@ import numpy as np
 
 import fdi
 from fdi.analysis.intervals import size_at
-from fdi.analysis.pooling import poisson_interval
 from fdi.analysis.scoring import DEADLINE_S
 from fdi.campaign import load_campaign, make_plan
 from fdi.campaign.fits import fit_campaign
 from fdi.campaign.size_axis import SizeUnit
 from fdi.campaign.sizes import Sizer
+from fdi.detect.rates import poisson_interval
 from fdi.faults import fault_kind, fault_types
 
 CAMPAIGN = "arm2dof-mdf"

@@ -417,7 +417,7 @@ def combined(reports: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     (:func:`_same_code`), become one report (one family set each, run by separate
     commands; every run's seed comes from its family and index, so the split does not
     change a run): their families in order, the pooled false alarms summed over them
-    with the exact (Garwood) 95 % interval (:func:`fdi.analysis.pooling.poisson_interval`),
+    with the exact (Garwood) 95 % interval (:func:`fdi.detect.rates.poisson_interval`),
     the commands joined by ``;``, the commits by ``, ``, the wall times summed,
     ``hours_per_family`` the list of the reports' hours when they differ. Any other
     report is kept.
@@ -425,7 +425,7 @@ def combined(reports: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     Raises:
         SystemExit: If two joined reports hold the same family.
     """
-    from fdi.analysis.pooling import poisson_interval
+    from fdi.detect.rates import poisson_interval
 
     out: list[dict[str, Any]] = []
     groups: dict[tuple[Any, ...], list[dict[str, Any]]] = {}

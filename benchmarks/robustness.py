@@ -20,7 +20,7 @@ three on, its normalisation coefficients fitted as ``motion`` fits them);
 training motions none of the above is, :func:`training_motions`;
 ``adapt``: online adaptation of offset and friction; ``motion+adapt``: both; see
 ``docs/robustness.md``) and motion: the primary detector's false alarms per hour
-with the exact 95 % Poisson interval (:func:`fdi.analysis.pooling.poisson_interval`),
+with the exact 95 % Poisson interval (:func:`fdi.detect.rates.poisson_interval`),
 and the fraction of runs in which an actuator step of 3 % of the elbow's effort at
 ``t = 5 s`` is detected within 200 ms, with the median delay. Then (``--rebase-runs``)
 the re-basing case: a 0.5 kg payload at 3 s and the same step at 6 s, with
@@ -51,7 +51,7 @@ from typing import Any
 import numpy as np
 
 import fdi
-from fdi.analysis.pooling import poisson_interval
+from fdi.detect.rates import poisson_interval
 from fdi.faults import FaultSpec, FaultType
 from fdi.monitor.spec import DiagnosisSpec
 from fdi.scenario import PathKind, Scenario, TimingKind

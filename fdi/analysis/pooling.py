@@ -5,13 +5,12 @@
 size, say) and gives per group the detection rate, the delays, the isolation
 accuracies and the false-alarm rate of the matching fault-free runs.
 :func:`size_at` (:func:`fdi.analysis.intervals.size_at`, the one MDF definition)
-reads the size at a detection probability off a size grid, :func:`poisson_interval`
-the exact interval of a false-alarm rate.
+reads the size at a detection probability off a size grid; the exact interval of a
+false-alarm rate is :func:`fdi.detect.rates.poisson_interval`.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -21,7 +20,7 @@ from fdi.analysis.intervals import size_at
 from fdi.errors import ConfigError
 from fdi.records import NO_JOINT
 
-__all__ = ["aggregate", "poisson_interval", "size_at"]
+__all__ = ["aggregate", "size_at"]
 
 _HOUR = 3600.0
 
@@ -138,28 +137,3 @@ def _fault_figures(entries: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
             sum(e["class_correct"] is True for e in found) / len(found) if found else None
         ),
     }
-
-
-def poisson_interval(count: int, exposure: float, confidence: float = 0.95) -> tuple[float, float]:
-    """Exact (Garwood) interval of a Poisson rate: ``count`` events in ``exposure``.
-
-    ``lo = χ²_(α/2)(2k) / 2 / exposure`` (0 for ``k = 0``) and
-    ``hi = χ²_(1-α/2)(2k + 2) / 2 / exposure``, ``α = 1 - confidence``; per hour
-    when ``exposure`` is in hours.
-
-    Raises:
-        ConfigError: On a negative count, an exposure not > 0 or a confidence
-            outside (0, 1).
-    """
-    from scipy.stats import chi2
-
-    if count < 0:
-        raise ConfigError(f"must be >= 0, got {count}", key="count")
-    if not (math.isfinite(exposure) and exposure > 0):
-        raise ConfigError(f"must be > 0, got {exposure}", key="exposure")
-    if not 0 < confidence < 1:
-        raise ConfigError(f"must be in (0, 1), got {confidence}", key="confidence")
-    alpha = 1.0 - confidence
-    lo = 0.0 if count == 0 else float(chi2.ppf(alpha / 2, 2 * count)) / 2.0
-    hi = float(chi2.ppf(1 - alpha / 2, 2 * count + 2)) / 2.0
-    return lo / exposure, hi / exposure

@@ -433,7 +433,7 @@ def test_size_at_interpolates_in_log_size():
 def test_poisson_interval_is_garwoods():
     from scipy.stats import poisson
 
-    from fdi.analysis.pooling import poisson_interval
+    from fdi.detect.rates import poisson_interval
 
     lo, hi = poisson_interval(0, 1.0)
     assert lo == 0.0 and abs(hi - 3.6888794541139363) < 1e-9  # -ln(0.025)
@@ -441,5 +441,5 @@ def test_poisson_interval_is_garwoods():
     # at the bounds, P(X >= 5 | 10 lo) = 2.5 % and P(X <= 5 | 10 hi) = 2.5 %
     assert abs(poisson.sf(4, 10 * lo) - 0.025) < 1e-9
     assert abs(poisson.cdf(5, 10 * hi) - 0.025) < 1e-9
-    with pytest.raises(ConfigError, match="exposure"):
+    with pytest.raises(ValueError, match="hours must be finite and > 0, got 0.0"):
         poisson_interval(1, 0.0)

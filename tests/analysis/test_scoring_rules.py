@@ -15,7 +15,6 @@ import pytest
 from scipy import stats
 
 from fdi.analysis import evaluation as ev
-from fdi.analysis import pooling
 from fdi.analysis.intervals import poisson_interval, wilson_interval
 from fdi.analysis.scoring import DEADLINE_S, diagnosis_metrics
 from fdi.analysis.settling import SETTLE_LONGEST_S, settle_margins
@@ -207,7 +206,6 @@ def test_the_rate_and_proportion_intervals_have_their_textbook_values() -> None:
     # -ln(0.025) is the k = 0 upper limit in closed form
     assert hi[0] == pytest.approx(-math.log(0.025), rel=1e-12)
     for i, k in enumerate((0, 5)):
-        assert pooling.poisson_interval(k, 1.0) == pytest.approx((lo[i], hi[i]), rel=1e-12)
         assert rate_interval(k, 1.0) == pytest.approx((lo[i], hi[i]), rel=1e-12)
     # Wilson: 19/20 at 95 %, [0.764, 0.991], and its closed form with z = Φ⁻¹(0.975)
     wl, wh = wilson_interval(19, 20)
