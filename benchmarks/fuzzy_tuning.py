@@ -257,14 +257,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        from fdi.sim.calibration_kalman import IntensityFitter
+        from fdi.sim.calibration_kalman import resolve_intensity
         from fdi.sim.fit import calibrate_scenario
         from fdi.sim.identification import identify_scenario
         from fdi.sim.prepare import RobotCache
 
         model = identify_scenario(base).save(folder / "model.toml")
         base = base.replace(diagnosis=dataclasses.replace(base.diagnosis, model=str(model)))
-        base = IntensityFitter(RobotCache())(base)
+        base = resolve_intensity(base, RobotCache())[0]
         print(
             f"model {base.diagnosis.model}, Kalman intensity "
             f"{base.diagnosis.kalman.disturbance_intensity} (N m)^2/s",

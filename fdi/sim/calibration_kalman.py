@@ -43,21 +43,19 @@ on the copies' measured samples and commands, which gives the NIS the loop's
 observer would compute on them. The fit runs before the calibration, whose
 detectors (the χ² test of the NIS among them) are then fitted with the number.
 
-:class:`IntensityFitter` keeps the fit per :func:`fingerprint` for one call; on disk
-it is cached as part of the scenario's whole fit (:class:`fdi.sim.fit.FitCache`).
+:func:`resolve_intensity` puts the fitted number in a scenario's place of
+``"calibrated"``; on disk the fit is cached as part of the scenario's whole fit
+(:class:`fdi.sim.fit.FitCache`).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from fdi._config import to_dict
 from fdi.errors import ConfigError, ShortDataError
 from fdi.monitor.spec import MODEL_IDENTIFIED
 from fdi.monitor.wiring import warmup_steps
@@ -66,21 +64,20 @@ from fdi.robot import Robot
 from fdi.scenario import Scenario
 from fdi.sim.estimate import GATE_RATE
 from fdi.sim.execute import make_diagnosis
-from fdi.sim.identification import fault_free_runs, model_digest
+from fdi.sim.identification import fault_free_runs
 from fdi.sim.identification import fingerprint as arm_fingerprint
 from fdi.sim.prepare import Prepared, RobotCache, diagnosis_enabled, prepare
 
 __all__ = [
     "BOUNDS",
     "IntensityFit",
-    "IntensityFitter",
     "consistent_mean",
     "fault_free_samples",
-    "fingerprint",
     "fit_intensity",
     "gated_mean",
     "intensity_seeds",
     "replay_nis",
+    "resolve_intensity",
 ]
 
 #: Intensities the fit searches, (N m)²/s: from the default, the response chosen for an
@@ -133,29 +130,6 @@ class IntensityFit:
     median: float
     above_gate: float
     runs: int
-
-
-def fingerprint(scenario: Scenario) -> str:
-    """Hash of what the fit depends on.
-
-    That is the arm, trajectory, controller and sensors
-    (:func:`fdi.sim.identification.fingerprint`), the observers' model (a file by its
-    content), the Kalman settings, the momentum gain (the warm-up) and
-    ``diagnosis.calibration_runs``.
-    """
-    spec = scenario.diagnosis
-    model = spec.model
-    if model != "nominal":
-        model = f"sha256:{model_digest(model)}"
-    parts = {
-        "arm": arm_fingerprint(scenario),
-        "model": model,
-        "kalman": to_dict(spec.kalman),
-        "momentum_gain": spec.momentum_gain,
-        "runs": spec.calibration_runs,
-    }
-    text = json.dumps(parts, sort_keys=True, default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def _with_intensity(scenario: Scenario, q_d: float | tuple[float, ...] | str) -> Scenario:
@@ -297,44 +271,23 @@ def _round(x: float) -> float:
     return float(f"{x:.3g}")
 
 
-class IntensityFitter:
-    """Each scenario with ``"calibrated"`` given its fitted intensity (see the module docstring).
+def resolve_intensity(
+    scenario: Scenario, robots: RobotCache
+) -> tuple[Scenario, IntensityFit | None]:
+    """``scenario`` with a number for ``"calibrated"``, and the fit that gave it (else ``None``).
 
-    Args:
-        robots: Robot cache to load through.
-
-    Attributes:
-        fits: Intensities fitted (not found in this call) so far.
+    Raises:
+        ConfigError: An unresolved ``"identified"`` model, or a failed fit.
     """
-
-    def __init__(self, robots: RobotCache) -> None:
-        self.robots = robots
-        self.fits = 0
-        self._done: dict[str, IntensityFit] = {}
-
-    def __call__(self, scenario: Scenario) -> Scenario:
-        """``scenario`` with a number for ``"calibrated"`` (unchanged otherwise).
-
-        Raises:
-            ConfigError: An unresolved ``"identified"`` model, or a failed fit.
-        """
-        if scenario.diagnosis.kalman.disturbance_intensity != CALIBRATED or not diagnosis_enabled(
-            scenario
-        ):
-            return scenario
-        if scenario.diagnosis.model == MODEL_IDENTIFIED:
-            raise ConfigError(
-                "the Kalman intensity is fitted on the identified model: identify first "
-                "(fdi.sim.identification.Identifier)",
-                key="diagnosis.kalman.disturbance_intensity",
-                source=scenario.name,
-            )
-        return _with_intensity(scenario, self.fit(scenario).intensity)
-
-    def fit(self, scenario: Scenario) -> IntensityFit:
-        """The fit of ``scenario`` (from this call, or new)."""
-        fp = fingerprint(scenario)
-        if fp not in self._done:
-            self._done[fp] = fit_intensity(scenario, self.robots)
-            self.fits += 1
-        return self._done[fp]
+    spec = scenario.diagnosis
+    if spec.kalman.disturbance_intensity != CALIBRATED or not diagnosis_enabled(scenario):
+        return scenario, None
+    if spec.model == MODEL_IDENTIFIED:
+        raise ConfigError(
+            "the Kalman intensity is fitted on the identified model: identify first "
+            "(fdi.sim.identification.Identifier)",
+            key="diagnosis.kalman.disturbance_intensity",
+            source=scenario.name,
+        )
+    fit = fit_intensity(scenario, robots)
+    return _with_intensity(scenario, fit.intensity), fit

@@ -52,7 +52,7 @@ from fdi.monitor.wiring import detector_slots, stack, warmup_steps
 from fdi.observers.kalman import CALIBRATED
 from fdi.scenario import Scenario
 from fdi.sim.calibration import Calibrator
-from fdi.sim.calibration_kalman import IntensityFit, IntensityFitter, intensity_seeds
+from fdi.sim.calibration_kalman import IntensityFit, intensity_seeds, resolve_intensity
 from fdi.sim.disk_cache import default_cache_dir
 from fdi.sim.fitted import Fitted, fit_fingerprint, fit_record, load_fitted
 from fdi.sim.holdout import copy_seeds, fault_free_outputs
@@ -353,11 +353,7 @@ def _fit(scenario: Scenario, robots: RobotCache, record: dict[str, Any], fp: str
     if resolved.diagnosis.model != MODEL_NOMINAL:
         model = load_model(resolved.diagnosis.model, nominal, source=scenario.name)
     provenance["model"] = _model_provenance(scenario, model)
-    kalman = IntensityFitter(robots)
-    intensity_fit = None
-    if spec.kalman.disturbance_intensity == CALIBRATED:
-        intensity_fit = kalman.fit(resolved)
-    resolved = kalman(resolved)
+    resolved, intensity_fit = resolve_intensity(resolved, robots)
     provenance["intensity"] = _intensity_provenance(resolved, intensity_fit)
     intensity = resolved.diagnosis.kalman.disturbance_intensity
     if isinstance(intensity, str):  # the fitter leaves no sentinel behind

@@ -13,8 +13,8 @@ import pytest
 import fdi.datasets
 from fdi.campaign import load_campaign, local_executor, make_plan, run_campaign
 from fdi.campaign.fits import fit_campaign
-from fdi.sim.calibration_kalman import fingerprint
 from fdi.sim.fitted import load_fitted
+from fdi.sim.identification import fingerprint
 
 SPEC = """
 name = "intensity"

@@ -17,12 +17,12 @@ from fdi.observers.kalman import CALIBRATED, DEFAULT_INTENSITY, KalmanObserver, 
 from fdi.observers.sensor_model import SensorNoise
 from fdi.robot import Robot
 from fdi.sim.calibration_kalman import (
-    IntensityFitter,
     consistent_mean,
     fault_free_samples,
     fit_intensity,
     gated_mean,
     replay_nis,
+    resolve_intensity,
 )
 from fdi.sim.identification import identify_scenario
 from fdi.sim.prepare import RobotCache, prepare
@@ -93,19 +93,17 @@ def test_on_the_ideal_arm_the_fit_keeps_the_default() -> None:
     assert fit.gated_mean < fit.target  # consistent there already: every smaller q_d is too
 
 
-def test_the_fitter_fits_once_per_call_and_leaves_numbers_alone() -> None:
+def test_the_intensity_is_resolved_in_a_copy_and_numbers_are_left_alone() -> None:
     s = fdi.Scenario.load("paper-feasible").ideal().replace(duration=0.5)
     s = s.replace(diagnosis=dataclasses.replace(s.diagnosis, calibration_runs=1))
-    first = IntensityFitter(RobotCache())
-    resolved = first(s)
-    assert first.fits == 1
-    assert resolved.diagnosis.kalman.disturbance_intensity == DEFAULT_INTENSITY
-    assert first(s.replace(seed=7, name="other")).diagnosis.kalman == resolved.diagnosis.kalman
-    assert first.fits == 1  # the seed and name are not in the fit's fingerprint
+    resolved, fit = resolve_intensity(s, RobotCache())
+    assert fit is not None and resolved.diagnosis.kalman.disturbance_intensity == fit.intensity
+    assert fit.intensity == DEFAULT_INTENSITY
+    assert s.diagnosis.kalman.disturbance_intensity == CALIBRATED  # the scenario is kept
     explicit = _with(s, 0.25)
-    assert first(explicit) is explicit
+    assert resolve_intensity(explicit, RobotCache()) == (explicit, None)
     with pytest.raises(ConfigError, match="identify first"):
-        first(fdi.Scenario.load("paper-feasible"))
+        resolve_intensity(fdi.Scenario.load("paper-feasible"), RobotCache())
 
 
 def test_calibrated_is_the_only_word_and_the_observer_needs_a_number(arm2dof: Robot) -> None:

@@ -217,7 +217,6 @@ def test_cli_run_model_names_a_missing_file(tmp_path: Path, capsys) -> None:
 def test_every_error_rate_source_shares_one_fit() -> None:
     """The fit's copies read the measurement, so the loop's signal source is not in its key."""
     from fdi.control.pid_config import SignalSource
-    from fdi.sim.calibration_kalman import fingerprint as kalman_fingerprint
 
     paper = fdi.Scenario.load("paper")
     o = SignalSource.OBSERVER
@@ -230,7 +229,6 @@ def test_every_error_rate_source_shares_one_fit() -> None:
         )
     )
     assert fingerprint(observer) == fingerprint(measured)
-    assert kalman_fingerprint(observer) == kalman_fingerprint(measured)
     # the gains are part of the arm's motion, hence of the key
     gains = {"kp": (300.0, 200.0), "ki": (10.0, 10.0), "kd": (20.0, 10.0)}
     stiffer = dataclasses.replace(paper.controller, **gains)
