@@ -382,37 +382,11 @@ def diagnose(
         calibration = calibrate_nominal(nominal_series, stop, spec, robot=arm, dt=dt, source=source)
         seconds["calibrate"] = time.perf_counter() - t0
 
-        t0 = time.perf_counter()
-        watch_from = max(warmup_steps(spec, dt), split)
-        detections, isolations = watch_series(
-            series,
-            q=rec.q,
-            v=rec.v,
-            tau=tau,
-            calibration=calibration,
-            spec=spec,
-            model=diag_model,
-            noise=noise,
-            dt=dt,
-            start=watch_from,
+        fitted = FittedDiagnosis(
+            spec, arm, model, noise, calibration, dt, cfg.velocity_weight, source
         )
-        seconds["detect"] = time.perf_counter() - t0
-        return RecordingDiagnosis(
-            recording=rec,
-            robot=arm,
-            model=model,
-            calibration=calibration,
-            noise=noise,
-            series=series,
-            tau=tau,
-            detections=detections,
-            isolations=isolations,
-            watch_from=watch_from,
-            nominal_source=source,
-            settings=cfg,
-            seconds=seconds,
-            nominal_steps=split,
-        )
+        start = max(warmup_steps(spec, dt), split)
+        return _watched(rec, arm, fitted, cfg, diag_model, tau, series, start, seconds, split)
 
 
 def _diagnose_fitted(
@@ -449,19 +423,34 @@ def _diagnose_fitted(
         velocity_weight=fit.velocity_weight,
     )
     seconds["observe"] = time.perf_counter() - t0
+    return _watched(rec, arm, fit, cfg, model, tau, series, warmup_steps(spec, fit.dt), seconds)
+
+
+def _watched(
+    rec: Recording,
+    arm: Robot,
+    fit: FittedDiagnosis,
+    cfg: DiagnoseSettings,
+    model: Robot,
+    tau: np.ndarray,
+    series: dict[str, np.ndarray],
+    start: int,
+    seconds: dict[str, float],
+    nominal_steps: int = 0,
+) -> RecordingDiagnosis:
+    """Stage 4 of :func:`diagnose`: the detectors and the isolator on ``series`` from ``start``."""
     t0 = time.perf_counter()
-    watch_from = warmup_steps(spec, fit.dt)
     detections, isolations = watch_series(
         series,
         q=rec.q,
         v=rec.v,
         tau=tau,
         calibration=fit.calibration,
-        spec=spec,
+        spec=fit.spec,
         model=model,
         noise=fit.noise,
         dt=fit.dt,
-        start=watch_from,
+        start=start,
         velocity_weight=fit.velocity_weight,
     )
     seconds["detect"] = time.perf_counter() - t0
@@ -475,8 +464,9 @@ def _diagnose_fitted(
         tau=tau,
         detections=detections,
         isolations=isolations,
-        watch_from=watch_from,
+        watch_from=start,
         nominal_source=fit.source,
-        settings=dataclasses.replace(cfg, diagnosis=spec, velocity_weight=fit.velocity_weight),
+        settings=dataclasses.replace(cfg, diagnosis=fit.spec, velocity_weight=fit.velocity_weight),
         seconds=seconds,
+        nominal_steps=nominal_steps,
     )

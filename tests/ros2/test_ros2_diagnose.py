@@ -15,7 +15,7 @@ import fdi
 from fdi.analysis.replay import online_detections, replay
 from fdi.errors import ConfigError, RecordingError, RobotLoadError
 from fdi.io import load_run
-from fdi.ros2.diagnose import DiagnoseSettings, diagnose
+from fdi.ros2.diagnose import DiagnoseSettings, diagnose, fit_nominal
 from fdi.ros2.diagnosis_log import write_outputs
 from fdi.ros2.export import export_run
 from fdi.ros2.nominal import estimate_noise
@@ -274,3 +274,13 @@ def test_a_monitor_fitted_on_the_nominal_bag_equals_the_diagnosis_with_its_fit(b
     assert [e.to_event(names) for e in events] == diagnosis_events(
         res.detections.events, res.isolations, names
     )
+
+
+def test_a_nominal_bag_diagnoses_as_its_fit_does(bags, result):
+    """Both paths run the isolator with the settings' velocity weight (w = 1 here)."""
+    healthy, faulty, _ = bags
+    fitted = fit_nominal(healthy, "arm2dof", settings=SIM)
+    again = diagnose(faulty, "arm2dof", fit=fitted, settings=SIM)
+    assert again.detections.events == result.detections.events
+    assert again.isolations == result.isolations and result.isolations
+    assert again.settings == result.settings and result.settings.velocity_weight == 1.0
