@@ -40,6 +40,8 @@ TRUTH_EVENTS = ("fault_onset", "fault_end")
 
 #: A message builder: the bag's type store's ``types`` -> the message.
 Builder = Callable[[Any], Any]
+#: One ``DiagnosticStatus``: level, name, message and its key -> value pairs.
+_Status = tuple[int, str, str, dict[str, str]]
 
 
 def diagnosis_messages(
@@ -147,31 +149,13 @@ def _state_array(
         level, text = WARN, "alarm, not isolated"
     else:
         level, text = ERROR, isolation.message
-
-    def build(T: Any) -> Any:
-        status, kv = T["diagnostic_msgs/msg/DiagnosticStatus"], T["diagnostic_msgs/msg/KeyValue"]
-        summary = status(
-            level=level,
-            name="fdi/diagnosis",
-            message=text,
-            hardware_id=hw,
-            values=[kv(key="joint", value=where or NO_JOINT)],
-        )
-        joints = [
-            status(
-                level=ERROR if level == ERROR and name == where else OK,
-                name=f"fdi/joint/{name}",
-                message="isolated" if level == ERROR and name == where else "ok",
-                hardware_id=hw,
-                values=[],
-            )
-            for name in names
-        ]
-        return T["diagnostic_msgs/msg/DiagnosticArray"](
-            header=ros_header(T, stamp), status=[summary, *joints]
-        )
-
-    return build
+    joints: list[_Status] = []
+    for n in names:
+        hit = level == ERROR and n == where
+        joints.append((ERROR if hit else OK, f"fdi/joint/{n}", "isolated" if hit else "ok", {}))
+    return _array(
+        stamp, hw, [(level, "fdi/diagnosis", text, {"joint": where or NO_JOINT}), *joints]
+    )
 
 
 def _labels(
@@ -194,28 +178,26 @@ def _labels(
 
 
 def _label_array(stamp: int, row: list[tuple[str, int, str]], hw: str) -> Builder:
-    def build(T: Any) -> Any:
-        status, kv = T["diagnostic_msgs/msg/DiagnosticStatus"], T["diagnostic_msgs/msg/KeyValue"]
-        return T["diagnostic_msgs/msg/DiagnosticArray"](
-            header=ros_header(T, stamp),
-            status=[
-                status(
-                    level=ERROR if code else OK,
-                    name=f"fdi/fault/{joint}",
-                    message=kind,
-                    hardware_id=hw,
-                    values=[kv(key="code", value=str(code))],
-                )
-                for joint, code, kind in row
-            ],
-        )
-
-    return build
+    statuses = [
+        (ERROR if code else OK, f"fdi/fault/{joint}", kind, {"code": str(code)})
+        for joint, code, kind in row
+    ]
+    return _array(stamp, hw, statuses)
 
 
 def _event_array(stamp: int, event: Event, names: tuple[str, ...], hw: str) -> Builder:
     joint = _joint_name(event.joint, names)
     level = {"detection": WARN, "isolation": ERROR if joint else WARN}.get(event.kind, OK)
+    values = {
+        "time": repr(float(event.time)),
+        "joint": joint or NO_JOINT,
+        "value": repr(float(event.value)),
+    }
+    return _array(stamp, hw, [(level, f"fdi/event/{event.kind}", event.message, values)])
+
+
+def _array(stamp: int, hw: str, statuses: list[_Status]) -> Builder:
+    """A ``DiagnosticArray`` of ``(level, name, message, key -> value)`` statuses at ``stamp``."""
 
     def build(T: Any) -> Any:
         status, kv = T["diagnostic_msgs/msg/DiagnosticStatus"], T["diagnostic_msgs/msg/KeyValue"]
@@ -224,15 +206,12 @@ def _event_array(stamp: int, event: Event, names: tuple[str, ...], hw: str) -> B
             status=[
                 status(
                     level=level,
-                    name=f"fdi/event/{event.kind}",
-                    message=event.message,
+                    name=name,
+                    message=message,
                     hardware_id=hw,
-                    values=[
-                        kv(key="time", value=repr(float(event.time))),
-                        kv(key="joint", value=joint or NO_JOINT),
-                        kv(key="value", value=repr(float(event.value))),
-                    ],
+                    values=[kv(key=k, value=v) for k, v in values.items()],
                 )
+                for level, name, message, values in statuses
             ],
         )
 
