@@ -45,7 +45,7 @@ def test_offline_glr_equals_the_online_loop_with_resets_on_many_channels(
     np.testing.assert_array_equal(offline.change_age, online.change_age)
 
 
-def _pair(config: GlrConfig, x: np.ndarray) -> tuple[GlrDetector, GlrDetector]:
+def _pair(config: Glr, x: np.ndarray) -> tuple[GlrDetector, GlrDetector]:
     """The numpy and the compiled detector, each run over ``x``."""
     ref, com = GlrDetector(config), GlrDetector(config)
     assert com.use_compiled() and not ref.compiled
@@ -66,7 +66,7 @@ def test_compiled_pass_equals_the_numpy_pass(
     x = rng.standard_normal((2000, 37, 4))  # 148 channels: several blocks of the numpy pass
     x[900:, ::4, 2] += 2.0
     x[rng.random(x.shape) < 0.005] = np.nan  # missing samples count as 0
-    ref, com = _pair(GlrConfig(window=window, threshold=threshold, reset=reset), x)
+    ref, com = _pair(Glr(window=window, threshold=threshold, reset=reset), x)
     assert int(np.count_nonzero(ref.run(x).alarms)) > 100
     com.run(x)
     more = rng.standard_normal((40, 37, 4))
@@ -82,8 +82,8 @@ def test_compiled_pass_propagates_an_overflow_as_the_numpy_pass_does() -> None:
     x[200:230, 1, 2] = 1.7e308
     for reset in (True, False):
         with np.errstate(over="ignore", invalid="ignore"):
-            ref = GlrDetector(GlrConfig(window=5, threshold=3.0, reset=reset))
-            com = GlrDetector(GlrConfig(window=5, threshold=3.0, reset=reset))
+            ref = GlrDetector(Glr(window=5, threshold=3.0, reset=reset))
+            com = GlrDetector(Glr(window=5, threshold=3.0, reset=reset))
             com.use_compiled()
             a, b = ref.run(x), com.run(x)
         assert np.isinf(a.statistic).any()
