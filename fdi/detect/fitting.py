@@ -34,7 +34,8 @@ per hour of operation of one run (summed over its ``nv`` channels, so
    threshold for ``λ / nv`` alarms per hour (:func:`fdi.detect.tail.fit_channel`):
    from the data alone when they hold at least ``min_count`` alarms at that
    rate, otherwise by an exponential tail fitted to the largest excursions and
-   extrapolated, the decades of extrapolation recorded with the time the data
+   extrapolated (its fewest peaks and a margin in standard errors: ``target.tail``,
+   :class:`~fdi.detect.tail.TailSpec`), the decades of extrapolation recorded with the time the data
    would need not to extrapolate (a channel with too few excursions for a fit
    of its own shares one fitted over every channel). A threshold is the one
    fitted for the target:
@@ -56,6 +57,7 @@ saves to and loads from TOML or JSON.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import TYPE_CHECKING, Any, cast
 
@@ -298,7 +300,7 @@ def _theory(
 
 
 def _pooled_fit(
-    rows: NDArray[np.float64], hours: float, rate: float, q: float, least: int
+    rows: NDArray[np.float64], hours: float, rate: float, q: float, target: CalibrationTarget
 ) -> ChannelFit:
     """:func:`fit_channel` from the quantile ``q``, else the first of 0.95, 0.9, 0.8 that fits.
 
@@ -306,12 +308,13 @@ def _pooled_fit(
         ValueError: The last quantile's, when none fits.
     """
     quantiles = [q, *(x for x in (0.95, 0.9, 0.8) if x < q)]
+    fit = functools.partial(fit_channel, min_count=target.min_count, tail=target.tail)
     for quantile in quantiles[:-1]:
         try:
-            return fit_channel(rows, hours, rate, tail_quantile=quantile, min_count=least)
+            return fit(rows, hours, rate, tail_quantile=quantile)
         except ValueError:
             pass
-    return fit_channel(rows, hours, rate, tail_quantile=quantiles[-1], min_count=least)
+    return fit(rows, hours, rate, tail_quantile=quantiles[-1])
 
 
 def _empirical(
@@ -332,7 +335,14 @@ def _empirical(
     for j in range(nv):
         try:
             fits.append(
-                fit_channel(y[:, :, j].T, hours, lam / nv, tail_quantile=q, min_count=least)
+                fit_channel(
+                    y[:, :, j].T,
+                    hours,
+                    lam / nv,
+                    tail_quantile=q,
+                    min_count=least,
+                    tail=target.tail,
+                )
             )
         except ValueError:
             # Too few excursions on the channel: one fit over every channel, as a run
@@ -342,7 +352,7 @@ def _empirical(
             if pooled is None:
                 rows = np.moveaxis(y, 0, -1).reshape(-1, y.shape[0])
                 try:
-                    pooled = _pooled_fit(rows, hours * nv, lam / nv, q, least)
+                    pooled = _pooled_fit(rows, hours * nv, lam / nv, q, target)
                 except ValueError as e:
                     raise ShortDataError(
                         f"{entry_for_config(config).kind}: cannot be calibrated on "

@@ -44,6 +44,7 @@ from fdi.detect.factory import (
 )
 from fdi.detect.noise import NoiseModel
 from fdi.detect.registry import make_detector
+from fdi.detect.tail import TailSpec
 from fdi.errors import ConfigError
 from fdi.sensors import SensorSpec
 
@@ -101,6 +102,7 @@ class CalibrationTarget:
             threshold set from the data alone, without a tail fit, >= 1.
         arl_method: How the CUSUM's in-control ARL is computed for the theory
             threshold (Siegmund's approximation or the integral equation).
+        tail: The tail fit's fewest peaks and margin (:class:`~fdi.detect.tail.TailSpec`).
     """
 
     false_alarms_per_hour: float = 1.0
@@ -111,6 +113,7 @@ class CalibrationTarget:
     tail_quantile: float = 0.99
     arl_method: ArlMethod = ArlMethod.INTEGRAL
     min_count: int = 10
+    tail: TailSpec = dataclasses.field(default_factory=TailSpec)
 
     def __post_init__(self) -> None:
         lam = self.false_alarms_per_hour

@@ -36,6 +36,10 @@ The ``[diagnosis]`` table of a scenario::
     [diagnosis.rebase]                     # keep watching after an isolated fault
     enabled = false                        # (fdi.monitor.rebase)
 
+    [diagnosis.tail]                       # a threshold's tail fit (fdi.detect.tail.TailSpec)
+    peaks = 20                             # fewest largest excursion peaks it is fitted to
+    margin = 0.0                           # standard errors of its scale added (0: point estimate)
+
     [diagnosis.training]                   # the fault-free motions a fitted normalisation and
     runs = 4                               # calibration_motions = "training" train on
                                            # (fdi.monitor.training_spec)
@@ -54,6 +58,7 @@ from fdi.detect.factory import detector_config_to_dict
 from fdi.detect.kinds import SHIPPED
 from fdi.detect.protocol import Detector
 from fdi.detect.registry import DETECTORS, DetectorContext, entry_for_config
+from fdi.detect.tail import TailSpec
 from fdi.errors import ConfigError
 from fdi.monitor.adaptation import AdaptationSpec
 from fdi.monitor.identification_spec import IdentificationSpec
@@ -266,6 +271,9 @@ class DiagnosisSpec:
             training runs then serve both), else ``"task"`` (:attr:`calibrates_on_training`).
         training: The fault-free training motions of a fitted normalisation and of
             ``calibration_motions = "training"`` (:mod:`fdi.monitor.training_spec`).
+        tail: How a calibration extrapolates a threshold beyond its data: the tail
+            fit's fewest peaks and its margin in standard errors
+            (:class:`~fdi.detect.tail.TailSpec`).
     """
 
     enabled: bool | None = None
@@ -293,6 +301,7 @@ class DiagnosisSpec:
     compiled: bool = True
     calibration_motions: str = "auto"
     training: TrainingSpec = field(default_factory=TrainingSpec)
+    tail: TailSpec = field(default_factory=TailSpec)
 
     def __post_init__(self) -> None:
         if self.calibration_motions not in CALIBRATION_MOTIONS:

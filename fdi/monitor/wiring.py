@@ -203,7 +203,7 @@ def calibrate_series(
             key="duration",
         )
     nv = len(joint_names)
-    target = CalibrationTarget(false_alarms_per_hour=spec.false_alarms_per_hour)
+    target = CalibrationTarget(false_alarms_per_hour=spec.false_alarms_per_hour, tail=spec.tail)
     warm = {name: s[k0:] for name, s in series.items()}
     detectors = {}
     for slot in detector_slots(spec, nv, joint_names):

@@ -61,7 +61,7 @@ FIT_COPY_S = 10.0
 #: Longest fault-free copy a fit tries, s.
 FIT_COPY_MAX_S = 80.0
 #: Diagnosis sections a fingerprint includes only when they differ from their defaults.
-_OPTIONAL_SECTIONS = ("adaptation", "normalisation", "rebase", "training")
+_OPTIONAL_SECTIONS = ("adaptation", "normalisation", "rebase", "tail", "training")
 
 
 def fingerprint(scenario: Scenario) -> str:
