@@ -21,6 +21,7 @@ def test_arm2dof_nominal_has_the_benchmarked_robust_settings() -> None:
     # on robust-fitted.toml's training motions
     pasted = read_toml(ROOT / "benchmarks" / "configs" / "robust-arm2dof.toml")["diagnosis"]
     fitted = read_toml(ROOT / "benchmarks" / "configs" / "robust-fitted.toml")["diagnosis"]
+    spread = read_toml(ROOT / "benchmarks" / "configs" / "tail-spread.toml")["diagnosis"]
     base = Scenario.load("arm2dof-nominal")
 
     def merged(table: dict) -> DiagnosisSpec:
@@ -32,7 +33,10 @@ def test_arm2dof_nominal_has_the_benchmarked_robust_settings() -> None:
     assert got.normalisation.kind is NormalisationKind.MOTION
     assert got.normalisation.velocity == (1.4034, 0.6236)
     assert got.normalisation.acceleration == (1.899, 0.9942)
-    assert got.training == merged(fitted).training and got.training.runs == 5
+    # docs/calibration-spread.md: 15 runs per motion, the tail on 60 peaks, one standard error
+    assert got.training.motions == merged(fitted).training.motions
+    assert got.training == merged(spread).training and got.training.runs == 15
+    assert got.tail == merged(spread).tail and (got.tail.peaks, got.tail.margin) == (60, 1.0)
     assert got.calibration_motions == "training" and got.calibrates_on_training
     assert got.rebase == merged(pasted).rebase and got.rebase.enabled
     # merged over the base as the operation benchmark merges it, robust-fitted.toml

@@ -222,6 +222,7 @@ def scenario_sections() -> Iterator[str]:
     from fdi.drive import DriveSpec
     from fdi.faults.spec import FaultSpec
     from fdi.mismatch import FrictionDriftSpec, MismatchSpec
+    from fdi.detect.tail import TailSpec
     from fdi.monitor.adaptation import AdaptationSpec
     from fdi.monitor.identification_spec import IdentificationSpec
     from fdi.monitor.normalise import NormalisationSpec
@@ -286,6 +287,12 @@ def scenario_sections() -> Iterator[str]:
         TrainingSpec,
         "The fault-free motions a fitted normalisation and a calibration on training "
         "motions run on (see [training motions](fit.md#training-motions)).",
+    )
+    yield _section(
+        "`[diagnosis.tail]`",
+        TailSpec,
+        "How a threshold is extrapolated beyond its fault-free data (see "
+        "[calibration spread](calibration-spread.md)).",
     )
 
 

@@ -68,7 +68,7 @@ class TailSpec:
 
     Attributes:
         peaks: Fewest of the largest excursion peaks the exponential tail is fitted
-            to (when 30 % of the peaks hold that many), >= :data:`MIN_EXCURSIONS`.
+            to (when 30 % of the peaks hold that many), >= 10 (:data:`MIN_EXCURSIONS`).
             More peaks give a ``β̂`` of smaller standard error ``β̂ / √m`` from a lower
             ``u₂``; scale it with the data's length to keep ``u₂`` where it was.
         margin: Standard errors ``z >= 0`` of ``β̂`` the extrapolated level is raised
