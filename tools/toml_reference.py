@@ -219,10 +219,10 @@ def _section(title: str, cls: type, intro: str, **kw: Any) -> str:
 def scenario_sections() -> Iterator[str]:
     """The scenario file's tables."""
     from fdi.control import ControllerSpec
+    from fdi.detect.tail import TailSpec
     from fdi.drive import DriveSpec
     from fdi.faults.spec import FaultSpec
     from fdi.mismatch import FrictionDriftSpec, MismatchSpec
-    from fdi.detect.tail import TailSpec
     from fdi.monitor.adaptation import AdaptationSpec
     from fdi.monitor.identification_spec import IdentificationSpec
     from fdi.monitor.normalise import NormalisationSpec
