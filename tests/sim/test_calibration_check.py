@@ -131,7 +131,7 @@ def test_cli_calibrate_prints_the_table_it_saves(tmp_path, capsys) -> None:
         name = str(r["name"])
         det = report["detectors"][name]
         assert r["method"] == det["method"] == saved.detectors[name].method.value
-        assert float(str(r["predicted"])) == pytest.approx(det["predicted_per_hour"], rel=1e-3)
+        assert r["predicted"] == f"{det['predicted_per_hour']:.3g}"  # as printed: 3 digits
         hold = det["holdout"]
         assert int(str(r["alarms"])) == hold["alarms"] == saved.detectors[name].data.holdout_alarms
         hours = 3 * (1.0 - 0.05) / 3600  # three runs after the 50 ms observer warm-up
