@@ -219,6 +219,7 @@ def _section(title: str, cls: type, intro: str, **kw: Any) -> str:
 def scenario_sections() -> Iterator[str]:
     """The scenario file's tables."""
     from fdi.control import ControllerSpec
+    from fdi.detect.tail import TailSpec
     from fdi.drive import DriveSpec
     from fdi.faults.spec import FaultSpec
     from fdi.mismatch import FrictionDriftSpec, MismatchSpec
@@ -286,6 +287,12 @@ def scenario_sections() -> Iterator[str]:
         TrainingSpec,
         "The fault-free motions a fitted normalisation and a calibration on training "
         "motions run on (see [training motions](fit.md#training-motions)).",
+    )
+    yield _section(
+        "`[diagnosis.tail]`",
+        TailSpec,
+        "How a threshold is extrapolated beyond its fault-free data (see "
+        "[calibration spread](calibration-spread.md)).",
     )
 
 
