@@ -15,7 +15,7 @@ import math
 import numpy as np
 import pytest
 
-from fdi.detect import CalibrationMethod, CalibrationTarget, CusumConfig, calibrate
+from fdi.detect import CalibrationMethod, CalibrationTarget, Cusum, calibrate
 from fdi.detect.tail import TailSpec, fit_channel
 from fdi.errors import ConfigError
 from fdi.monitor.spec import DiagnosisSpec
@@ -102,10 +102,8 @@ def test_calibrate_takes_the_tail_from_its_target() -> None:
     # one channel of white noise, 0.1 h at 1/h: a tail fit of the CUSUM statistic
     x = np.random.default_rng(4).standard_normal((360_000, 1, 1))
     target = CalibrationTarget(1.0, method=CalibrationMethod.EMPIRICAL)
-    point = calibrate(x, CusumConfig(), target=target)
-    raised = calibrate(
-        x, CusumConfig(), target=dataclasses.replace(target, tail=TailSpec(margin=2.0))
-    )
+    point = calibrate(x, Cusum(), target=target)
+    raised = calibrate(x, Cusum(), target=dataclasses.replace(target, tail=TailSpec(margin=2.0)))
     assert point.method is CalibrationMethod.TAIL and point.data.tail_level is not None
     u2 = point.data.tail_level
     assert float(raised.detector.threshold) - u2 == pytest.approx(
