@@ -7,19 +7,38 @@ call (``w`` the velocity weight)::
     y_q[k-1] <- y_q[k] ;  y_v[k-1] <- y_v[k]
 
 the numpy path's floating-point operations in its order, so ``c`` equals the
-reference bit for bit (tested). Compiled with numba on first use and cached on
+reference bit for bit (tested).
+
+The observers of one step after the dynamics terms in one call, :func:`observe_step`:
+the Kalman observer's step and the momentum observer's (their own kernels,
+:mod:`fdi.observers._kalman_kernel` and :mod:`fdi.observers._momentum_kernel`,
+called from here), then their outputs copied into the step's records.
+
+The detectors of one step in one call, :func:`detect_step`: at most one each of
+the CUSUM, GLR, χ² and threshold detectors (:mod:`fdi.detect._kernels`, called
+from here, so their floating-point operations are those of each detector's own
+kernel), each writing its statistic into the step's record and its alarms into
+the step's alarm log, and returning which of them alarmed (:mod:`fdi.monitor.fused`
+gathers the arguments). Compiled with numba on first use and cached on
 disk (next to this file, or in the user's cache directory when the package folder
 is not writable, or in ``NUMBA_CACHE_DIR``).
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 import numba
 import numpy as np
 
-__all__ = ["consistency_step"]
+from fdi.detect._kernels import chi2_step, cusum_step, glr_step, threshold_step
+from fdi.observers._kalman_kernel import kalman_step
+from fdi.observers._momentum_kernel import momentum_step
 
-_F2 = "float64[:, ::1]"
+__all__ = ["consistency_step", "detect_step", "observe_step"]
+
+_F1, _F2, _F3 = "float64[::1]", "float64[:, ::1]", "float64[:, :, ::1]"
+_B2 = "boolean[:, ::1]"
 
 
 @numba.njit(f"void({_F2}, {_F2}, {_F2}, {_F2}, {_F2}, float64, float64, boolean)", cache=True)
@@ -49,10 +68,183 @@ def consistency_step(
             prev_v[b, j] = y_v[b, j]
 
 
+@numba.njit(
+    f"void({_F3}, {_F3}, {_F3}, {_F2}, {_F2}, {_F2}, {_F3}, {_F1}, {_F2}, {_F3}, {_F1}, {_F3}, "
+    f"boolean[::1], float64, {_F2}, {_F2}, {_F2}, {_F1}, {_F2}, {_F2}, {_F2}, {_F1})",
+    cache=True,
+)
+def observe_step(  # noqa: PLR0913 (one argument per state array of the two observers)
+    a: np.ndarray,
+    c: np.ndarray,
+    d: np.ndarray,
+    e: np.ndarray,
+    dh: np.ndarray,
+    y: np.ndarray,
+    s: np.ndarray,
+    nis: np.ndarray,
+    raw: np.ndarray,
+    q_pp: np.ndarray,
+    q_dd: np.ndarray,
+    r: np.ndarray,
+    measured: np.ndarray,
+    dt: float,
+    d_hat: np.ndarray,
+    d_std: np.ndarray,
+    residual: np.ndarray,
+    kdt: np.ndarray,
+    out_residual: np.ndarray,
+    out_d_hat: np.ndarray,
+    out_d_std: np.ndarray,
+    out_nis: np.ndarray,
+) -> None:
+    """The Kalman and momentum observers' step on ``raw_k``, and their outputs recorded.
+
+    ``a`` to ``d_std``: :func:`~fdi.observers._kalman_kernel.kalman_step`'s arguments
+    (``d_hat`` its residual); ``residual``, ``kdt``: the momentum observer's
+    (:func:`~fdi.observers._momentum_kernel.momentum_step`, on the same ``raw``);
+    ``out_*``: the step's slots of the records of ``residual``, ``d_hat``, ``d_std``
+    ``(B, nv)`` and ``nis`` ``(B,)``.
+    """
+    kalman_step(a, c, d, e, dh, y, s, nis, raw, q_pp, q_dd, r, measured, dt, d_hat, d_std)
+    momentum_step(residual, raw, kdt)
+    out_residual[...] = residual
+    out_d_hat[...] = d_hat
+    out_d_std[...] = d_std
+    out_nis[...] = nis
+
+
+_CUSUM = f"{_F2}, {_F1}, {_F1}, {_F2}, float64, {_F1}, boolean, {_F2}, {_F2}, {_F2}, {_B2}, {_F2}"
+_GLR = (
+    f"{_F2}, {_F1}, {_F1}, {_F2}, {_F1}, boolean, {_F2}, {_F3}, {_F3}, {_F3}, {_F1}, {_F2}, "
+    f"{_B2}, {_F2}"
+)
+_CHI2 = f"{_F2}, {_F1}, {_F1}, {_F2}, float64, {_F2}, {_F3}, {_F2}, {_B2}, {_F2}"
+_THRESHOLD = f"{_F2}, {_F1}, {_F1}, {_F2}, {_F1}, int64, {_F3}, int64[:, ::1], {_F2}, {_B2}, {_F2}"
+
+
+@numba.njit(f"int64(boolean[::1], int64[::1], {_CUSUM}, {_GLR}, {_CHI2}, {_THRESHOLD})", cache=True)
+def detect_step(  # noqa: PLR0913 (one argument per state array of four detectors)
+    use: np.ndarray,
+    pos: np.ndarray,
+    c_x: np.ndarray,
+    c_off: np.ndarray,
+    c_inv: np.ndarray,
+    c_z: np.ndarray,
+    c_k: float,
+    c_h: np.ndarray,
+    c_reset: bool,
+    c_up: np.ndarray,
+    c_lo: np.ndarray,
+    c_stat: np.ndarray,
+    c_alarms: np.ndarray,
+    c_out: np.ndarray,
+    g_x: np.ndarray,
+    g_off: np.ndarray,
+    g_inv: np.ndarray,
+    g_z: np.ndarray,
+    g_h: np.ndarray,
+    g_reset: bool,
+    g_csum: np.ndarray,
+    g_ring: np.ndarray,
+    g_sums: np.ndarray,
+    g_llr: np.ndarray,
+    g_inv2n: np.ndarray,
+    g_stat: np.ndarray,
+    g_alarms: np.ndarray,
+    g_out: np.ndarray,
+    x_x: np.ndarray,
+    x_off: np.ndarray,
+    x_inv: np.ndarray,
+    x_z: np.ndarray,
+    x_h: float,
+    x_csum: np.ndarray,
+    x_ring: np.ndarray,
+    x_stat: np.ndarray,
+    x_alarms: np.ndarray,
+    x_out: np.ndarray,
+    t_x: np.ndarray,
+    t_off: np.ndarray,
+    t_inv: np.ndarray,
+    t_z: np.ndarray,
+    t_h: np.ndarray,
+    t_hold: int,
+    t_ring: np.ndarray,
+    t_since: np.ndarray,
+    t_stat: np.ndarray,
+    t_alarms: np.ndarray,
+    t_out: np.ndarray,
+) -> int:
+    """One step of the CUSUM, GLR, χ² and threshold detectors flagged in ``use`` ``(4,)``.
+
+    Each detector's arguments are those of its kernel in :mod:`fdi.detect._kernels`
+    (the alarms: the step's slot of the alarm log), then ``out``, the step's slot of
+    its statistic's record, which receives a copy of the statistic. ``pos`` ``(4,)``:
+    the ring positions in that order (the CUSUM's unused), advanced here as each
+    detector's Python side advances its own.
+
+    Returns:
+        A bit mask: bit ``i`` set when detector ``i`` (in that order) raised an alarm.
+    """
+    mask = 0
+    if use[0]:
+        cusum_step(c_x, c_off, c_inv, c_z, c_k, c_h, c_reset, c_up, c_lo, c_stat, c_alarms)
+        c_out[...] = c_stat
+        if c_alarms.any():
+            mask |= 1
+    if use[1]:
+        pos[1] = glr_step(
+            g_x, g_off, g_inv, g_z, g_h, g_reset, g_csum, g_ring, pos[1], g_sums, g_llr,
+            g_inv2n, g_stat, g_alarms,
+        )  # fmt: skip
+        g_out[...] = g_stat
+        if g_alarms.any():
+            mask |= 2
+    if use[2]:
+        chi2_step(x_x, x_off, x_inv, x_z, x_h, x_csum, x_ring, pos[2], x_stat, x_alarms)
+        window = x_ring.shape[0]
+        if window > 1:
+            pos[2] = (pos[2] + 1) % window
+        x_out[...] = x_stat
+        if x_alarms.any():
+            mask |= 4
+    if use[3]:
+        threshold_step(
+            t_x, t_off, t_inv, t_z, t_h, t_hold, t_ring, pos[3], t_since, t_stat, t_alarms
+        )
+        debounce = t_ring.shape[0]
+        if debounce > 1:
+            pos[3] = (pos[3] + 1) % debounce
+        t_out[...] = t_stat
+        if t_alarms.any():
+            mask |= 8
+    return mask
+
+
+def detect_placeholders() -> tuple[tuple[Any, ...], ...]:
+    """The arguments of one absent detector of each kind (one channel, never stepped)."""
+    f1, f2, f3 = np.ones(1), np.zeros((1, 1)), np.zeros((1, 1, 1))
+    b2 = np.zeros((1, 1), dtype=np.bool_)
+    cusum = (f2, f1, f1, f2, 0.5, f1, True, f2, f2, f2, b2, f2)
+    glr = (f2, f1, f1, f2, f1, True, f2, np.zeros((2, 1, 1)), f3, f3, f1, f2, b2, f2)
+    chi2 = (f2, f1, f1, f2, 1.0, f2, f3, f2, b2, f2)
+    threshold = (f2, f1, f1, f2, f1, 0, f3, np.zeros((1, 1), dtype=np.int64), f2, b2, f2)
+    return cusum, glr, chi2, threshold
+
+
 def _warm() -> None:
-    """Call the kernel once at import (numba sets up its dispatch on the first call)."""
+    """Call the kernels once at import (numba sets up its dispatch on the first call)."""
     z = np.zeros((1, 1))
     consistency_step(z, z.copy(), z.copy(), z.copy(), z.copy(), 1e3, 0.5, False)
+    f1, f2 = np.zeros(1), np.zeros((1, 1))
+    a, c, d, q_pp, r = (np.ones((1, 1, 1)) for _ in range(5))
+    observe_step(
+        a, c, d, f2.copy(), f2.copy(), f2.copy(), np.zeros((1, 1, 1)), f1.copy(), f2.copy(),
+        q_pp, np.ones(1), r, np.ones(1, dtype=np.bool_), 1e-3, f2.copy(), f2.copy(), f2.copy(),
+        np.ones(1), f2.copy(), f2.copy(), f2.copy(), f1.copy(),
+    )  # fmt: skip
+    cusum, glr, chi2, threshold = detect_placeholders()
+    use = np.zeros(4, dtype=np.bool_)
+    detect_step(use, np.zeros(4, dtype=np.int64), *cusum, *glr, *chi2, *threshold)
 
 
 _warm()

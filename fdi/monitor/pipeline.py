@@ -108,6 +108,7 @@ from fdi.isolate.isolator import (
 from fdi.isolate.persistence import confirmed_payload, ended_collision, persists, tail_length
 from fdi.monitor.adaptation import ExcursionHold, ModelAdaptation
 from fdi.monitor.compiled import use_compiled
+from fdi.monitor.fused import FusedDetectors, FusedObservers
 from fdi.monitor.history import ISOLATION_HISTORY, History, bridge_lost
 from fdi.monitor.jacobians import JacobianCache
 from fdi.monitor.normalise import MotionScale
@@ -375,6 +376,18 @@ class BatchDiagnosis:
                 (det for det, _, _ in self._detectors),
                 parts=(self.adaptation, self._hold, self._bank.terms),
             )
+        # the observers, and the detectors of the shipped kinds, in one kernel call each
+        # per step (fdi.monitor.fused)
+        self._observe: FusedObservers | None = None
+        if self._glue is not None:
+            observe = FusedObservers(self._glue, self._bank, self._record)
+            self._observe = observe if observe.active else None
+        self._fused: FusedDetectors | None = None
+        if self._glue is not None and self._detectors:
+            dets, bufs = [d for d, _, _ in self._detectors], [b for _, _, b in self._detectors]
+            fused = FusedDetectors(self._glue, dets, bufs)
+            self._fused = fused if fused.any else None
+        self._at: tuple[int, list[np.ndarray], list[np.ndarray]] | None = None
         self._alarmed = [False] * len(self._detectors)
         self._updates = [
             det.update_buffer if type(det).update is BatchDetector.update else det.update
@@ -460,10 +473,13 @@ class BatchDiagnosis:
                 np.copyto(self._v_held, y_v)
             else:
                 np.copyto(self._v_held, y_v, where=np.isfinite(y_v))
-        self._bank.measure(y_q, y_v)
         i = k if self._keep else 0
-        for series, obs, attr in self._record:
-            series[i] = getattr(obs, attr)
+        if self._observe is not None:  # the same, one kernel call after RNEA
+            self._observe.measure(y_q, y_v, i)
+        else:
+            self._bank.measure(y_q, y_v)
+            for series, obs, attr in self._record:
+                series[i] = getattr(obs, attr)
         self._y_q, self._y_v = y_q, y_v
         r = self.residual[i]
         if self._rebaser is not None and self._rebaser.any:
@@ -594,6 +610,9 @@ class BatchDiagnosis:
             for dest, src in self._fill:
                 dest[...] = src[i]
             t = k * self.dt
+            if self._fused is not None:
+                self._watch_fused(k, i, t)
+                return
             for j, (det, tracker, buf) in enumerate(self._detectors):
                 # unchecked on the diagnosis's own buffer (update() where a class overrides it)
                 alarms = self._updates[j](buf, t)
@@ -601,6 +620,33 @@ class BatchDiagnosis:
                 self._statistics[j][i] = statistic
                 self._alarm_log[j][i] = alarms
                 self._onsets(j, det, tracker, alarms, k, statistic)
+
+    def _watch_fused(self, k: int, i: int, t: float) -> None:
+        """:meth:`_watch`'s detectors, those of :attr:`_fused` in one kernel call."""
+        fused = self._fused
+        if fused is None:
+            return
+        at = self._at
+        if at is None or at[0] != i:  # the record's slots of step slot i
+            at = self._at = (i, [s[i] for s in self._statistics], [a[i] for a in self._alarm_log])
+        _, stats, logs = at
+        mask = fused.step(t, stats, logs)
+        detectors, alarmed = self._detectors, self._alarmed
+        for kind, j in enumerate(fused.fused):
+            if j < 0:
+                continue
+            if (mask >> kind) & 1 or alarmed[j]:
+                det, tracker, _ = detectors[j]
+                self._onsets(j, det, tracker, logs[j], k, det.statistic)
+            elif j == self._primary and self.adaptation is not None:
+                self._primary_alarm.fill(False)
+        for j in fused.rest:
+            det, tracker, buf = detectors[j]
+            alarms = self._updates[j](buf, t)
+            statistic = det.statistic
+            stats[j][...] = statistic
+            logs[j][...] = alarms
+            self._onsets(j, det, tracker, alarms, k, statistic)
 
     def _onsets(
         self,

@@ -1,0 +1,236 @@
+"""The observers and the detectors of a diagnosis step in one compiled call each.
+
+A compiled :class:`~fdi.monitor.pipeline.BatchDiagnosis` with the Kalman and the
+momentum observer (its ``step`` form) steps both, after the dynamics terms
+(Pinocchio), in one call (:class:`FusedObservers`,
+:func:`fdi.monitor._step_kernel.observe_step`) that also records their outputs;
+bit for bit their own compiled steps (the same kernels). A
+:class:`~fdi.observers.KalmanObserver` or :class:`~fdi.observers.MomentumObserver`
+subclass, another observer, or another output recorded keeps the bank's step.
+
+A compiled :class:`~fdi.monitor.pipeline.BatchDiagnosis` steps its detectors of the
+shipped kinds with a kernel (:class:`~fdi.detect.CusumDetector`,
+:class:`~fdi.detect.GlrDetector`, :class:`~fdi.detect.Chi2Detector`,
+:class:`~fdi.detect.ThresholdDetector`, at most one of each) in one call per step
+instead of one call each: each detector's own kernel, on its own state, in one
+compiled function that also records the statistic and the alarms of the step.
+The results are those of each detector's :meth:`~fdi.detect.BatchDetector.update_buffer`
+bit for bit (the same kernels); a detector of another class, or a second one of a
+kind, keeps its own call.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from types import ModuleType
+from typing import Any, TypeVar
+
+import numpy as np
+
+from fdi.detect.base import BatchDetector
+from fdi.detect.chi2 import Chi2Detector
+from fdi.detect.cusum import CusumDetector
+from fdi.detect.glr import GlrDetector
+from fdi.detect.threshold import ThresholdDetector
+from fdi.observers.base import Observer, ObserverBank
+from fdi.observers.kalman import KalmanObserver
+from fdi.observers.momentum import MomentumObserver
+
+__all__ = ["FusedDetectors", "FusedObservers"]
+
+_D = TypeVar("_D", bound=BatchDetector)
+
+#: The kinds the kernel steps, in its order (bit ``i`` of its mask).
+_KINDS: tuple[type[BatchDetector], ...] = (
+    CusumDetector,
+    GlrDetector,
+    Chi2Detector,
+    ThresholdDetector,
+)
+
+
+class FusedDetectors:
+    """The detectors of one step whose kernel :func:`~fdi.monitor._step_kernel.detect_step` runs.
+
+    Args:
+        kernels: :mod:`fdi.monitor._step_kernel`.
+        detectors: The diagnosis's detectors, in its order, each compiled or not.
+        buffers: The input buffer ``(B, channels)`` each detector reads.
+
+    Attributes:
+        fused: Per kind slot of the kernel, the index of its detector (-1: none).
+        rest: The indices of the detectors stepped by their own call.
+    """
+
+    def __init__(
+        self,
+        kernels: ModuleType,
+        detectors: Sequence[BatchDetector],
+        buffers: Sequence[np.ndarray],
+    ) -> None:
+        self._kernels = kernels
+        self._detectors = list(detectors)
+        self._buffers = list(buffers)
+        self.fused = [-1] * len(_KINDS)
+        self.rest: list[int] = []
+        for j, det in enumerate(self._detectors):
+            slot = next((i for i, kind in enumerate(_KINDS) if type(det) is kind), -1)
+            if slot < 0 or not det.compiled or self.fused[slot] >= 0:
+                self.rest.append(j)
+            else:
+                self.fused[slot] = j
+        self._use = np.array([j >= 0 for j in self.fused], dtype=np.bool_)
+        self._pos = np.zeros(len(_KINDS), dtype=np.int64)
+        self._empty: tuple[tuple[Any, ...], ...] = kernels.detect_placeholders()
+        self.any = bool(self._use.any())
+        pick = self._detectors
+        self._cusum = _of(CusumDetector, pick, self.fused[0])
+        self._glr = _of(GlrDetector, pick, self.fused[1])
+        self._chi2 = _of(Chi2Detector, pick, self.fused[2])
+        self._threshold = _of(ThresholdDetector, pick, self.fused[3])
+
+    def step(self, t: float, statistics: Sequence[np.ndarray], alarms: Sequence[np.ndarray]) -> int:
+        """Step the fused detectors at time ``t``, s; return the kernel's alarm mask.
+
+        Args:
+            t: The step's time, s (each detector's :attr:`~fdi.detect.BatchDetector.time`).
+            statistics: Per detector (the diagnosis's order), the step's slot of its
+                statistic's record ``(B, channels)``.
+            alarms: Per detector, the step's slot of its alarm log ``(B, channels)``.
+
+        Returns:
+            Bit ``i`` set when the detector of kind slot ``i`` raised an alarm.
+        """
+        bufs, fused, pos = self._buffers, self.fused, self._pos
+        cusum, glr, chi2, threshold = self._empty
+        d = self._cusum
+        if d is not None:
+            j = fused[0]
+            d.time = t
+            cusum = (
+                bufs[j], d._offset, d._inv_scale, d._z, d.config.k, d._h, d.config.reset,
+                d.upper, d.lower, d._stat, alarms[j], statistics[j],
+            )  # fmt: skip
+        g = self._glr
+        if g is not None:
+            j = fused[1]
+            g.time = t
+            pos[1] = g._p
+            glr = (
+                bufs[j], g._offset, g._inv_scale, g._z, g._h, g.config.reset, g._csum,
+                g._ring, g._sums, g._llr, g._inv2n, g._stat, alarms[j], statistics[j],
+            )  # fmt: skip
+        c = self._chi2
+        if c is not None:
+            j = fused[2]
+            c.time = t
+            pos[2] = c._pos
+            chi2 = (
+                bufs[j], c._offset, c._inv_scale, c._z, float(c._h), c._csum, c._ring,
+                c._stat, alarms[j], statistics[j],
+            )  # fmt: skip
+        h = self._threshold
+        if h is not None:
+            j = fused[3]
+            h.time = t
+            pos[3] = h._pos
+            threshold = (
+                bufs[j], h._offset, h._inv_scale, h._z, h._h, h.config.hold, h._abs,
+                h._since, h._stat, alarms[j], statistics[j],
+            )  # fmt: skip
+        mask = int(self._kernels.detect_step(self._use, pos, *cusum, *glr, *chi2, *threshold))
+        if g is not None:
+            g._p = int(pos[1])
+        if c is not None:
+            c._pos = int(pos[2])
+        if h is not None:
+            h._pos = int(pos[3])
+        return mask
+
+
+def _of(kind: type[_D], detectors: Sequence[BatchDetector], j: int) -> _D | None:
+    """Detector ``j`` as the kind it was picked as (``None`` for -1)."""
+    if j < 0:
+        return None
+    det = detectors[j]
+    if not isinstance(det, kind):
+        raise TypeError(f"detector {det.name!r} is a {type(det).__name__}, not a {kind.__name__}")
+    return det
+
+
+class FusedObservers:
+    """The Kalman and momentum observers of a bank stepped by one kernel call per step.
+
+    Args:
+        kernels: :mod:`fdi.monitor._step_kernel`.
+        bank: The diagnosis's observers.
+        record: The diagnosis's records, ``(series, observer, attribute)``: each output
+            series ``(n, B, nv)`` or ``(n, B)`` and where it is read after a step.
+
+    Attributes:
+        active: Whether the bank is one compiled Kalman and one compiled momentum
+            observer on terms that evaluate ``M(q)`` when the Kalman observer needs it,
+            recording ``residual`` (the momentum observer's), ``d_hat``, ``d_std`` and
+            ``nis``; else :meth:`measure` is the bank's own step.
+    """
+
+    def __init__(
+        self,
+        kernels: ModuleType,
+        bank: ObserverBank,
+        record: Sequence[tuple[np.ndarray, Observer, str]],
+    ) -> None:
+        self._kernels, self._bank, self._record = kernels, bank, list(record)
+        kf = [o for o in bank.observers.values() if type(o) is KalmanObserver]
+        mo = [o for o in bank.observers.values() if type(o) is MomentumObserver]
+        self._kf = kf[0] if len(kf) == 1 and kf[0].compiled else None
+        self._mo = mo[0] if len(mo) == 1 and mo[0].compiled else None
+        self._cov = KalmanObserver._kernels  # fdi.observers._kalman_kernel once compiled
+        terms = bank.terms
+        series = {(id(obs), attr): s for s, obs, attr in self._record}
+        self.active = (
+            self._kf is not None
+            and self._cov is not None
+            and self._mo is not None
+            and len(bank.observers) == 2
+            and bool(terms.mass_every)
+            and self._kf.mass_every % terms.mass_every == 0
+            and len(self._record) == 4
+        )
+        self._series: tuple[np.ndarray, ...] = ()
+        if self.active and self._kf is not None and self._mo is not None:
+            want = [(self._mo, "residual")] + [(self._kf, a) for a in ("d_hat", "d_std", "nis")]
+            found = [series.get((id(obs), attr)) for obs, attr in want]
+            self._series = tuple(s for s in found if s is not None)
+            self.active = len(self._series) == 4
+        self._at: tuple[int, tuple[np.ndarray, ...]] | None = None
+
+    def measure(self, y_q: np.ndarray, y_v: np.ndarray, i: int) -> None:
+        """:meth:`~fdi.observers.base.ObserverBank.measure` and the records' slot ``i``."""
+        bank, kf, mo, cov = self._bank, self._kf, self._mo, self._cov
+        terms = bank.terms
+        if not self.active or kf is None or mo is None or cov is None:
+            bank.measure(y_q, y_v)
+            for series, obs, attr in self._record:
+                series[i] = getattr(obs, attr)
+            return
+        terms.measure(y_q, y_v)  # the samples, M(q) when due, raw_k (Pinocchio)
+        if terms.step == 0:  # the observers' start
+            kf.step(terms)
+            mo.step(terms)
+            for series, obs, attr in self._record:
+                series[i] = getattr(obs, attr)
+            return
+        if terms.step % kf.mass_every == 0:
+            # R = M diag(s_v^2) M^T (the Kalman observer's step)
+            cov.measurement_cov(np.ascontiguousarray(terms.mass), kf._var_v, kf._r)
+        at = self._at
+        if at is None or at[0] != i:
+            at = self._at = (i, tuple(s[i] for s in self._series))
+        out_r, out_dh, out_ds, out_nis = at[1]
+        self._kernels.observe_step(
+            kf._a, kf._c, kf._d, kf._e, kf._dh, kf._y, kf._s, kf._nis,
+            np.ascontiguousarray(terms.raw), kf._q_pp, kf._q_dd_diag, kf._r,
+            np.ascontiguousarray(terms.measured), kf.dt, kf._residual, kf._d_std,
+            mo._residual, mo._kdt, out_r, out_dh, out_ds, out_nis,
+        )  # fmt: skip
