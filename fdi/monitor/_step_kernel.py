@@ -38,7 +38,7 @@ from fdi.observers._momentum_kernel import momentum_step
 __all__ = ["consistency_step", "detect_step", "observe_step"]
 
 _F1, _F2, _F3 = "float64[::1]", "float64[:, ::1]", "float64[:, :, ::1]"
-_B2 = "boolean[:, ::1]"
+_B3 = "boolean[:, :, ::1]"
 
 
 @numba.njit(f"void({_F2}, {_F2}, {_F2}, {_F2}, {_F2}, float64, float64, boolean)", cache=True)
@@ -70,7 +70,7 @@ def consistency_step(
 
 @numba.njit(
     f"void({_F3}, {_F3}, {_F3}, {_F2}, {_F2}, {_F2}, {_F3}, {_F1}, {_F2}, {_F3}, {_F1}, {_F3}, "
-    f"boolean[::1], float64, {_F2}, {_F2}, {_F2}, {_F1}, {_F2}, {_F2}, {_F2}, {_F1})",
+    f"boolean[::1], float64, {_F2}, {_F2}, {_F2}, {_F1}, int64, {_F3}, {_F3}, {_F3}, {_F2})",
     cache=True,
 )
 def observe_step(  # noqa: PLR0913 (one argument per state array of the two observers)
@@ -92,6 +92,7 @@ def observe_step(  # noqa: PLR0913 (one argument per state array of the two obse
     d_std: np.ndarray,
     residual: np.ndarray,
     kdt: np.ndarray,
+    i: int,
     out_residual: np.ndarray,
     out_d_hat: np.ndarray,
     out_d_std: np.ndarray,
@@ -102,30 +103,34 @@ def observe_step(  # noqa: PLR0913 (one argument per state array of the two obse
     ``a`` to ``d_std``: :func:`~fdi.observers._kalman_kernel.kalman_step`'s arguments
     (``d_hat`` its residual); ``residual``, ``kdt``: the momentum observer's
     (:func:`~fdi.observers._momentum_kernel.momentum_step`, on the same ``raw``);
-    ``out_*``: the step's slots of the records of ``residual``, ``d_hat``, ``d_std``
-    ``(B, nv)`` and ``nis`` ``(B,)``.
+    ``out_*``: the records of ``residual``, ``d_hat``, ``d_std`` ``(n, B, nv)`` and
+    ``nis`` ``(n, B)``, of which slot ``i`` receives the step's.
     """
     kalman_step(a, c, d, e, dh, y, s, nis, raw, q_pp, q_dd, r, measured, dt, d_hat, d_std)
     momentum_step(residual, raw, kdt)
-    out_residual[...] = residual
-    out_d_hat[...] = d_hat
-    out_d_std[...] = d_std
-    out_nis[...] = nis
+    out_residual[i] = residual
+    out_d_hat[i] = d_hat
+    out_d_std[i] = d_std
+    out_nis[i] = nis
 
 
-_CUSUM = f"{_F2}, {_F1}, {_F1}, {_F2}, float64, {_F1}, boolean, {_F2}, {_F2}, {_F2}, {_B2}, {_F2}"
+_CUSUM = f"{_F2}, {_F1}, {_F1}, {_F2}, float64, {_F1}, boolean, {_F2}, {_F2}, {_F2}, {_B3}, {_F3}"
 _GLR = (
     f"{_F2}, {_F1}, {_F1}, {_F2}, {_F1}, boolean, {_F2}, {_F3}, {_F3}, {_F3}, {_F1}, {_F2}, "
-    f"{_B2}, {_F2}"
+    f"{_B3}, {_F3}"
 )
-_CHI2 = f"{_F2}, {_F1}, {_F1}, {_F2}, float64, {_F2}, {_F3}, {_F2}, {_B2}, {_F2}"
-_THRESHOLD = f"{_F2}, {_F1}, {_F1}, {_F2}, {_F1}, int64, {_F3}, int64[:, ::1], {_F2}, {_B2}, {_F2}"
+_CHI2 = f"{_F2}, {_F1}, {_F1}, {_F2}, float64, {_F2}, {_F3}, {_F2}, {_B3}, {_F3}"
+_THRESHOLD = f"{_F2}, {_F1}, {_F1}, {_F2}, {_F1}, int64, {_F3}, int64[:, ::1], {_F2}, {_B3}, {_F3}"
 
 
-@numba.njit(f"int64(boolean[::1], int64[::1], {_CUSUM}, {_GLR}, {_CHI2}, {_THRESHOLD})", cache=True)
+@numba.njit(
+    f"int64(boolean[::1], int64[::1], int64, {_CUSUM}, {_GLR}, {_CHI2}, {_THRESHOLD})",
+    cache=True,
+)
 def detect_step(  # noqa: PLR0913 (one argument per state array of four detectors)
     use: np.ndarray,
     pos: np.ndarray,
+    i: int,
     c_x: np.ndarray,
     c_off: np.ndarray,
     c_inv: np.ndarray,
@@ -177,8 +182,9 @@ def detect_step(  # noqa: PLR0913 (one argument per state array of four detector
     """One step of the CUSUM, GLR, χ² and threshold detectors flagged in ``use`` ``(4,)``.
 
     Each detector's arguments are those of its kernel in :mod:`fdi.detect._kernels`
-    (the alarms: the step's slot of the alarm log), then ``out``, the step's slot of
-    its statistic's record, which receives a copy of the statistic. ``pos`` ``(4,)``:
+    (but the alarms: the whole alarm log ``(n, B, channels)``, of which slot ``i``
+    receives the step's), then ``out``, its statistic's record ``(n, B, channels)``,
+    of which slot ``i`` receives a copy of the statistic. ``pos`` ``(4,)``:
     the ring positions in that order (the CUSUM's unused), advanced here as each
     detector's Python side advances its own.
 
@@ -187,35 +193,37 @@ def detect_step(  # noqa: PLR0913 (one argument per state array of four detector
     """
     mask = 0
     if use[0]:
-        cusum_step(c_x, c_off, c_inv, c_z, c_k, c_h, c_reset, c_up, c_lo, c_stat, c_alarms)
-        c_out[...] = c_stat
-        if c_alarms.any():
+        alarms = c_alarms[i]
+        cusum_step(c_x, c_off, c_inv, c_z, c_k, c_h, c_reset, c_up, c_lo, c_stat, alarms)
+        c_out[i] = c_stat
+        if alarms.any():
             mask |= 1
     if use[1]:
+        alarms = g_alarms[i]
         pos[1] = glr_step(
             g_x, g_off, g_inv, g_z, g_h, g_reset, g_csum, g_ring, pos[1], g_sums, g_llr,
-            g_inv2n, g_stat, g_alarms,
+            g_inv2n, g_stat, alarms,
         )  # fmt: skip
-        g_out[...] = g_stat
-        if g_alarms.any():
+        g_out[i] = g_stat
+        if alarms.any():
             mask |= 2
     if use[2]:
-        chi2_step(x_x, x_off, x_inv, x_z, x_h, x_csum, x_ring, pos[2], x_stat, x_alarms)
+        alarms = x_alarms[i]
+        chi2_step(x_x, x_off, x_inv, x_z, x_h, x_csum, x_ring, pos[2], x_stat, alarms)
         window = x_ring.shape[0]
         if window > 1:
             pos[2] = (pos[2] + 1) % window
-        x_out[...] = x_stat
-        if x_alarms.any():
+        x_out[i] = x_stat
+        if alarms.any():
             mask |= 4
     if use[3]:
-        threshold_step(
-            t_x, t_off, t_inv, t_z, t_h, t_hold, t_ring, pos[3], t_since, t_stat, t_alarms
-        )
+        alarms = t_alarms[i]
+        threshold_step(t_x, t_off, t_inv, t_z, t_h, t_hold, t_ring, pos[3], t_since, t_stat, alarms)
         debounce = t_ring.shape[0]
         if debounce > 1:
             pos[3] = (pos[3] + 1) % debounce
-        t_out[...] = t_stat
-        if t_alarms.any():
+        t_out[i] = t_stat
+        if alarms.any():
             mask |= 8
     return mask
 
@@ -223,11 +231,11 @@ def detect_step(  # noqa: PLR0913 (one argument per state array of four detector
 def detect_placeholders() -> tuple[tuple[Any, ...], ...]:
     """The arguments of one absent detector of each kind (one channel, never stepped)."""
     f1, f2, f3 = np.ones(1), np.zeros((1, 1)), np.zeros((1, 1, 1))
-    b2 = np.zeros((1, 1), dtype=np.bool_)
-    cusum = (f2, f1, f1, f2, 0.5, f1, True, f2, f2, f2, b2, f2)
-    glr = (f2, f1, f1, f2, f1, True, f2, np.zeros((2, 1, 1)), f3, f3, f1, f2, b2, f2)
-    chi2 = (f2, f1, f1, f2, 1.0, f2, f3, f2, b2, f2)
-    threshold = (f2, f1, f1, f2, f1, 0, f3, np.zeros((1, 1), dtype=np.int64), f2, b2, f2)
+    b3 = np.zeros((1, 1, 1), dtype=np.bool_)
+    cusum = (f2, f1, f1, f2, 0.5, f1, True, f2, f2, f2, b3, f3)
+    glr = (f2, f1, f1, f2, f1, True, f2, np.zeros((2, 1, 1)), f3, f3, f1, f2, b3, f3)
+    chi2 = (f2, f1, f1, f2, 1.0, f2, f3, f2, b3, f3)
+    threshold = (f2, f1, f1, f2, f1, 0, f3, np.zeros((1, 1), dtype=np.int64), f2, b3, f3)
     return cusum, glr, chi2, threshold
 
 
@@ -240,11 +248,11 @@ def _warm() -> None:
     observe_step(
         a, c, d, f2.copy(), f2.copy(), f2.copy(), np.zeros((1, 1, 1)), f1.copy(), f2.copy(),
         q_pp, np.ones(1), r, np.ones(1, dtype=np.bool_), 1e-3, f2.copy(), f2.copy(), f2.copy(),
-        np.ones(1), f2.copy(), f2.copy(), f2.copy(), f1.copy(),
+        np.ones(1), 0, np.zeros((1, 1, 1)), np.zeros((1, 1, 1)), np.zeros((1, 1, 1)), f2.copy(),
     )  # fmt: skip
     cusum, glr, chi2, threshold = detect_placeholders()
     use = np.zeros(4, dtype=np.bool_)
-    detect_step(use, np.zeros(4, dtype=np.int64), *cusum, *glr, *chi2, *threshold)
+    detect_step(use, np.zeros(4, dtype=np.int64), 0, *cusum, *glr, *chi2, *threshold)
 
 
 _warm()

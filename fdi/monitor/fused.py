@@ -56,10 +56,13 @@ class FusedDetectors:
         kernels: :mod:`fdi.monitor._step_kernel`.
         detectors: The diagnosis's detectors, in its order, each compiled or not.
         buffers: The input buffer ``(B, channels)`` each detector reads.
+        statistics: Each detector's statistic record ``(n, B, channels)``.
+        alarms: Each detector's alarm log ``(n, B, channels)``.
 
     Attributes:
         fused: Per kind slot of the kernel, the index of its detector (-1: none).
         rest: The indices of the detectors stepped by their own call.
+        any: Whether the kernel steps any detector.
     """
 
     def __init__(
@@ -67,10 +70,12 @@ class FusedDetectors:
         kernels: ModuleType,
         detectors: Sequence[BatchDetector],
         buffers: Sequence[np.ndarray],
+        statistics: Sequence[np.ndarray],
+        alarms: Sequence[np.ndarray],
     ) -> None:
         self._kernels = kernels
         self._detectors = list(detectors)
-        self._buffers = list(buffers)
+        self._buffers, self._statistics, self._alarms = list(buffers), statistics, alarms
         self.fused = [-1] * len(_KINDS)
         self.rest: list[int] = []
         for j, det in enumerate(self._detectors):
@@ -81,64 +86,66 @@ class FusedDetectors:
                 self.fused[slot] = j
         self._use = np.array([j >= 0 for j in self.fused], dtype=np.bool_)
         self._pos = np.zeros(len(_KINDS), dtype=np.int64)
-        self._empty: tuple[tuple[Any, ...], ...] = kernels.detect_placeholders()
         self.any = bool(self._use.any())
         pick = self._detectors
         self._cusum = _of(CusumDetector, pick, self.fused[0])
         self._glr = _of(GlrDetector, pick, self.fused[1])
         self._chi2 = _of(Chi2Detector, pick, self.fused[2])
         self._threshold = _of(ThresholdDetector, pick, self.fused[3])
+        self._timed = [pick[j] for j in self.fused if j >= 0]
+        self._args: tuple[Any, ...] = ()
+        self.refresh()
 
-    def step(self, t: float, statistics: Sequence[np.ndarray], alarms: Sequence[np.ndarray]) -> int:
-        """Step the fused detectors at time ``t``, s; return the kernel's alarm mask.
-
-        Args:
-            t: The step's time, s (each detector's :attr:`~fdi.detect.BatchDetector.time`).
-            statistics: Per detector (the diagnosis's order), the step's slot of its
-                statistic's record ``(B, channels)``.
-            alarms: Per detector, the step's slot of its alarm log ``(B, channels)``.
-
-        Returns:
-            Bit ``i`` set when the detector of kind slot ``i`` raised an alarm.
-        """
-        bufs, fused, pos = self._buffers, self.fused, self._pos
-        cusum, glr, chi2, threshold = self._empty
+    def refresh(self) -> None:
+        """Take the detectors' state arrays again (after a reset that replaced them)."""
+        bufs, stats, logs, fused = self._buffers, self._statistics, self._alarms, self.fused
+        cusum, glr, chi2, threshold = self._kernels.detect_placeholders()
         d = self._cusum
         if d is not None:
             j = fused[0]
-            d.time = t
             cusum = (
-                bufs[j], d._offset, d._inv_scale, d._z, d.config.k, d._h, d.config.reset,
-                d.upper, d.lower, d._stat, alarms[j], statistics[j],
+                bufs[j], d._offset, d._inv_scale, d._z, float(d.config.k), d._h,
+                bool(d.config.reset), d.upper, d.lower, d._stat, logs[j], stats[j],
             )  # fmt: skip
         g = self._glr
         if g is not None:
             j = fused[1]
-            g.time = t
-            pos[1] = g._p
             glr = (
-                bufs[j], g._offset, g._inv_scale, g._z, g._h, g.config.reset, g._csum,
-                g._ring, g._sums, g._llr, g._inv2n, g._stat, alarms[j], statistics[j],
+                bufs[j], g._offset, g._inv_scale, g._z, g._h, bool(g.config.reset), g._csum,
+                g._ring, g._sums, g._llr, g._inv2n, g._stat, logs[j], stats[j],
             )  # fmt: skip
         c = self._chi2
         if c is not None:
             j = fused[2]
-            c.time = t
-            pos[2] = c._pos
             chi2 = (
                 bufs[j], c._offset, c._inv_scale, c._z, float(c._h), c._csum, c._ring,
-                c._stat, alarms[j], statistics[j],
+                c._stat, logs[j], stats[j],
             )  # fmt: skip
         h = self._threshold
         if h is not None:
             j = fused[3]
-            h.time = t
-            pos[3] = h._pos
             threshold = (
-                bufs[j], h._offset, h._inv_scale, h._z, h._h, h.config.hold, h._abs,
-                h._since, h._stat, alarms[j], statistics[j],
+                bufs[j], h._offset, h._inv_scale, h._z, h._h, int(h.config.hold), h._abs,
+                h._since, h._stat, logs[j], stats[j],
             )  # fmt: skip
-        mask = int(self._kernels.detect_step(self._use, pos, *cusum, *glr, *chi2, *threshold))
+        self._args = (*cusum, *glr, *chi2, *threshold)
+
+    def step(self, t: float, i: int) -> int:
+        """Step the fused detectors at time ``t``, s, into slot ``i`` of the records.
+
+        Returns:
+            Bit ``m`` set when the detector of kind slot ``m`` raised an alarm.
+        """
+        for det in self._timed:
+            det.time = t
+        pos, g, c, h = self._pos, self._glr, self._chi2, self._threshold
+        if g is not None:
+            pos[1] = g._p
+        if c is not None:
+            pos[2] = c._pos
+        if h is not None:
+            pos[3] = h._pos
+        mask = int(self._kernels.detect_step(self._use, pos, i, *self._args))
         if g is not None:
             g._p = int(pos[1])
         if c is not None:
@@ -203,7 +210,6 @@ class FusedObservers:
             found = [series.get((id(obs), attr)) for obs, attr in want]
             self._series = tuple(s for s in found if s is not None)
             self.active = len(self._series) == 4
-        self._at: tuple[int, tuple[np.ndarray, ...]] | None = None
 
     def measure(self, y_q: np.ndarray, y_v: np.ndarray, i: int) -> None:
         """:meth:`~fdi.observers.base.ObserverBank.measure` and the records' slot ``i``."""
@@ -224,13 +230,10 @@ class FusedObservers:
         if terms.step % kf.mass_every == 0:
             # R = M diag(s_v^2) M^T (the Kalman observer's step)
             cov.measurement_cov(np.ascontiguousarray(terms.mass), kf._var_v, kf._r)
-        at = self._at
-        if at is None or at[0] != i:
-            at = self._at = (i, tuple(s[i] for s in self._series))
-        out_r, out_dh, out_ds, out_nis = at[1]
+        out_r, out_dh, out_ds, out_nis = self._series
         self._kernels.observe_step(
             kf._a, kf._c, kf._d, kf._e, kf._dh, kf._y, kf._s, kf._nis,
             np.ascontiguousarray(terms.raw), kf._q_pp, kf._q_dd_diag, kf._r,
             np.ascontiguousarray(terms.measured), kf.dt, kf._residual, kf._d_std,
-            mo._residual, mo._kdt, out_r, out_dh, out_ds, out_nis,
+            mo._residual, mo._kdt, i, out_r, out_dh, out_ds, out_nis,
         )  # fmt: skip

@@ -149,7 +149,7 @@ class Monitor:
         t = float(t)
         if not math.isfinite(t):
             raise ConfigError(f"must be a finite time, s, got {t}", key="t")
-        y_q, y_v, u = (self._row(x, name) for x, name in ((q, "q"), (v, "v"), (tau, "tau")))
+        y_q, y_v, u = self._row(q, "q"), self._row(v, "v"), self._row(tau, "tau")
         if self._k < 0:
             self._t0 = t
         k = int(round((t - self._t0) / self.dt))

@@ -385,9 +385,8 @@ class BatchDiagnosis:
         self._fused: FusedDetectors | None = None
         if self._glue is not None and self._detectors:
             dets, bufs = [d for d, _, _ in self._detectors], [b for _, _, b in self._detectors]
-            fused = FusedDetectors(self._glue, dets, bufs)
+            fused = FusedDetectors(self._glue, dets, bufs, self._statistics, self._alarm_log)
             self._fused = fused if fused.any else None
-        self._at: tuple[int, list[np.ndarray], list[np.ndarray]] | None = None
         self._alarmed = [False] * len(self._detectors)
         self._updates = [
             det.update_buffer if type(det).update is BatchDetector.update else det.update
@@ -626,26 +625,22 @@ class BatchDiagnosis:
         fused = self._fused
         if fused is None:
             return
-        at = self._at
-        if at is None or at[0] != i:  # the record's slots of step slot i
-            at = self._at = (i, [s[i] for s in self._statistics], [a[i] for a in self._alarm_log])
-        _, stats, logs = at
-        mask = fused.step(t, stats, logs)
-        detectors, alarmed = self._detectors, self._alarmed
+        mask = fused.step(t, i)
+        detectors, alarmed, logs = self._detectors, self._alarmed, self._alarm_log
         for kind, j in enumerate(fused.fused):
             if j < 0:
                 continue
             if (mask >> kind) & 1 or alarmed[j]:
                 det, tracker, _ = detectors[j]
-                self._onsets(j, det, tracker, logs[j], k, det.statistic)
+                self._onsets(j, det, tracker, logs[j][i], k, det.statistic)
             elif j == self._primary and self.adaptation is not None:
                 self._primary_alarm.fill(False)
         for j in fused.rest:
             det, tracker, buf = detectors[j]
             alarms = self._updates[j](buf, t)
             statistic = det.statistic
-            stats[j][...] = statistic
-            logs[j][...] = alarms
+            self._statistics[j][i] = statistic
+            logs[j][i] = alarms
             self._onsets(j, det, tracker, alarms, k, statistic)
 
     def _onsets(
@@ -822,6 +817,8 @@ class BatchDiagnosis:
         for det, tracker, _ in self._detectors:
             det.restart([b])
             tracker.restart([b])
+        if self._fused is not None:  # the kernel's arguments: the detectors' state arrays
+            self._fused.refresh()
         self._primary_alarm[b] = False
         self._excursion[b] = False
         if self._hold is not None:

@@ -174,6 +174,10 @@ class DynamicsTerms:
         if self.step == 0:
             return
         # raw_k = RNEA(q_{k-1}, v_{k-1}, a_{k-1}) - tau_{k-1}   (tau still holds step k - 1's)
+        if self.batch == 1:  # one row: Pinocchio's single-state call, as a batch of one takes
+            rnea = self.robot.inverse_dynamics(self._q0[0], self._v0[0], self._acc[0])
+            np.subtract(rnea, self.tau[0], out=self.raw[0])
+            return
         rnea = self.robot.inverse_dynamics(self._q0, self._v0, self._acc)
         np.subtract(rnea, self.tau, out=self.raw)
 
