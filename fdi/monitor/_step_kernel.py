@@ -14,6 +14,11 @@ the Kalman observer's step and the momentum observer's (their own kernels,
 :mod:`fdi.observers._kalman_kernel` and :mod:`fdi.observers._momentum_kernel`,
 called from here), then their outputs copied into the step's records.
 
+The command of one step in one call, :func:`command_step`: the torque the observers
+see, ``tau_o = clip(tau_cmd, ±tau_max) - tau_f(v_h) - theta . phi(v_h)`` (the
+adaptation's torque by its kernel, :mod:`fdi.monitor._adaptation_kernel`), and the
+dynamics terms' held command (a non-finite one holds the last).
+
 The detectors of one step in one call, :func:`detect_step`: at most one each of
 the CUSUM, GLR, χ² and threshold detectors (:mod:`fdi.detect._kernels`, called
 from here, so their floating-point operations are those of each detector's own
@@ -32,10 +37,11 @@ import numba
 import numpy as np
 
 from fdi.detect._kernels import chi2_step, cusum_step, glr_step, threshold_step
+from fdi.monitor._adaptation_kernel import adaptation_torque
 from fdi.observers._kalman_kernel import kalman_step
 from fdi.observers._momentum_kernel import momentum_step
 
-__all__ = ["consistency_step", "detect_step", "observe_step"]
+__all__ = ["command_step", "consistency_step", "detect_step", "observe_step"]
 
 _F1, _F2, _F3 = "float64[::1]", "float64[:, ::1]", "float64[:, :, ::1]"
 _B3 = "boolean[:, :, ::1]"
@@ -112,6 +118,54 @@ def observe_step(  # noqa: PLR0913 (one argument per state array of the two obse
     out_d_hat[i] = d_hat
     out_d_std[i] = d_std
     out_nis[i] = nis
+
+
+@numba.njit(
+    f"void({_F2}, {_F2}, {_F2}, {_F2}, boolean, {_F2}, boolean, {_F3}, {_F2}, {_F2}, "
+    f"int64[::1], {_F3}, {_F2}, {_F2}, {_F2})",
+    cache=True,
+)
+def command_step(  # noqa: PLR0913 (one argument per array of the command's parts)
+    tau_cmd: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    tau_obs: np.ndarray,
+    with_friction: bool,
+    friction: np.ndarray,
+    adapt: bool,
+    theta: np.ndarray,
+    v_h: np.ndarray,
+    tanh_v: np.ndarray,
+    codes: np.ndarray,
+    phi: np.ndarray,
+    torque: np.ndarray,
+    tau: np.ndarray,
+    tau_prev: np.ndarray,
+) -> None:
+    """``tau_obs`` ``(B, nv)`` from the command, and the terms' held torque ``tau``.
+
+    ``tau_o = min(max(tau_cmd, lo), hi)`` (NaN propagates, as numpy's), less
+    ``friction`` (``with_friction``) and the adaptation's ``theta . phi(v_h)``
+    (``adapt``: :func:`~fdi.monitor._adaptation_kernel.adaptation_torque`'s arguments,
+    its result in ``torque``); ``tau = tau_o`` where finite, else ``tau_prev``.
+    """
+    if adapt:
+        adaptation_torque(theta, v_h, tanh_v, codes, phi, torque)
+    batch, nv = tau_cmd.shape
+    for b in range(batch):
+        for j in range(nv):
+            x = tau_cmd[b, j]
+            # clip(tau_cmd, lo, hi)
+            if x == x and x < lo[b, j]:
+                x = lo[b, j]
+            if x == x and x > hi[b, j]:
+                x = hi[b, j]
+            if with_friction:
+                x -= friction[b, j]  # - tau_f(v_h)
+            if adapt:
+                x -= torque[b, j]  # - theta . phi(v_h)
+            tau_obs[b, j] = x
+            tau[b, j] = x if np.isfinite(x) else tau_prev[b, j]
 
 
 _CUSUM = f"{_F2}, {_F1}, {_F1}, {_F2}, float64, {_F1}, boolean, {_F2}, {_F2}, {_F2}, {_B3}, {_F3}"
@@ -249,6 +303,11 @@ def _warm() -> None:
         a, c, d, f2.copy(), f2.copy(), f2.copy(), np.zeros((1, 1, 1)), f1.copy(), f2.copy(),
         q_pp, np.ones(1), r, np.ones(1, dtype=np.bool_), 1e-3, f2.copy(), f2.copy(), f2.copy(),
         np.ones(1), 0, np.zeros((1, 1, 1)), np.zeros((1, 1, 1)), np.zeros((1, 1, 1)), f2.copy(),
+    )  # fmt: skip
+    one = np.ones((1, 1))
+    command_step(
+        one, -one, one, f2.copy(), False, f2, True, np.ones((1, 1, 1)), f2, f2,
+        np.zeros(1, dtype=np.int64), np.zeros((1, 1, 1)), f2.copy(), f2.copy(), f2.copy(),
     )  # fmt: skip
     cusum, glr, chi2, threshold = detect_placeholders()
     use = np.zeros(4, dtype=np.bool_)

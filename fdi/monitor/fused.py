@@ -32,6 +32,7 @@ from fdi.detect.chi2 import Chi2Detector
 from fdi.detect.cusum import CusumDetector
 from fdi.detect.glr import GlrDetector
 from fdi.detect.threshold import ThresholdDetector
+from fdi.monitor.adaptation import ModelAdaptation
 from fdi.observers.base import Observer, ObserverBank
 from fdi.observers.kalman import KalmanObserver
 from fdi.observers.momentum import MomentumObserver
@@ -205,6 +206,7 @@ class FusedObservers:
             and len(self._record) == 4
         )
         self._series: tuple[np.ndarray, ...] = ()
+        self._empty = (np.zeros((1, 1)), np.zeros((1, 1, 1)), np.zeros(1, dtype=np.int64))
         if self.active and self._kf is not None and self._mo is not None:
             want = [(self._mo, "residual")] + [(self._kf, a) for a in ("d_hat", "d_std", "nis")]
             found = [series.get((id(obs), attr)) for obs, attr in want]
@@ -236,4 +238,39 @@ class FusedObservers:
             np.ascontiguousarray(terms.raw), kf._q_pp, kf._q_dd_diag, kf._r,
             np.ascontiguousarray(terms.measured), kf.dt, kf._residual, kf._d_std,
             mo._residual, mo._kdt, i, out_r, out_dh, out_ds, out_nis,
+        )  # fmt: skip
+
+    def command(
+        self,
+        tau_cmd: np.ndarray,
+        tau_obs: np.ndarray,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        friction: np.ndarray | None,
+        adaptation: ModelAdaptation | None,
+        v_h: np.ndarray,
+    ) -> None:
+        """The torque the observers see into ``tau_obs``, and the terms take it.
+
+        :meth:`~fdi.monitor.pipeline.BatchDiagnosis.command`'s
+        ``tau_o = clip(tau_cmd) - tau_f(v_h) - theta . phi(v_h)`` and
+        :meth:`~fdi.observers.base.ObserverBank.command` (the two observers take
+        nothing from it), in one kernel call, with ``friction`` the model's
+        ``tau_f(v_h)`` (``None``: none) and ``adaptation`` compiled (or ``None``).
+        """
+        terms = self._bank.terms
+        terms._tau0, terms.tau = terms.tau, terms._tau0
+        f2, f3, codes = self._empty
+        theta, phi, torque, tanh_v = f3, f3, f2, f2
+        if adaptation is not None:
+            a = adaptation
+            theta, phi, torque, codes = a.theta, a._phi, a._torque, a._codes
+            # tanh(v / v_s) by numpy, as the adaptation's own step takes it
+            tanh_v = np.ascontiguousarray(np.tanh(v_h * a._inv_vs)) if a._coulomb else torque
+        self._kernels.command_step(
+            np.ascontiguousarray(tau_cmd, dtype=np.float64), lo, hi, tau_obs,
+            friction is not None,
+            f2 if friction is None else np.ascontiguousarray(np.broadcast_to(friction, lo.shape)),
+            adaptation is not None, theta, v_h, tanh_v, codes, phi, torque,
+            terms.tau, terms._tau0,
         )  # fmt: skip

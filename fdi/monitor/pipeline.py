@@ -284,7 +284,8 @@ class BatchDiagnosis:
         self._prev_q = np.zeros((batch, nv))
         self._prev_v = np.zeros((batch, nv))
         # The observers see the command the actuators can deliver: clip(tau_cmd, ±tau_max).
-        self._tau_hi = np.ascontiguousarray(np.broadcast_to(nominal.effort_max, (batch, nv)))
+        hi = np.broadcast_to(nominal.effort_max, (batch, nv))
+        self._tau_hi = np.array(hi, dtype=np.float64, order="C")  # writable: a kernel's argument
         self._tau_lo = -self._tau_hi
         self._tau_obs = np.empty((batch, nv))
         self._friction = friction
@@ -691,6 +692,16 @@ class BatchDiagnosis:
     def command(self, k: int, tau_cmd: np.ndarray) -> None:
         """Take step ``k``'s command ``(B, nv)``, after :meth:`measure` of that step."""
         tau_obs = self._tau_obs
+        adaptation = self.adaptation
+        fused = self._observe is not None and (adaptation is None or adaptation.compiled)
+        if fused and self._observe is not None and np.shape(tau_cmd) == tau_obs.shape:
+            # the same, one kernel call (fdi.monitor.fused)
+            friction = self._friction(self._v_held) if self._friction is not None else None
+            self._observe.command(
+                tau_cmd, tau_obs, self._tau_lo, self._tau_hi, friction, adaptation, self._v_held
+            )
+            self._schedule(k, k if self._keep else 0, tau_cmd)
+            return
         np.minimum(np.maximum(tau_cmd, self._tau_lo, out=tau_obs), self._tau_hi, out=tau_obs)
         if self._friction is not None:
             # tau_o = clip(tau_cmd) - tau_f(v_h)
