@@ -41,6 +41,7 @@ __all__ = ["FusedDetectors", "FusedObservers"]
 
 _D = TypeVar("_D", bound=BatchDetector)
 
+
 #: The kinds the kernel steps, in its order (bit ``i`` of its mask).
 _KINDS: tuple[type[BatchDetector], ...] = (
     CusumDetector,
@@ -268,9 +269,14 @@ class FusedObservers:
             # tanh(v / v_s) by numpy, as the adaptation's own step takes it
             tanh_v = np.ascontiguousarray(np.tanh(v_h * a._inv_vs)) if a._coulomb else torque
         self._kernels.command_step(
-            np.ascontiguousarray(tau_cmd, dtype=np.float64), lo, hi, tau_obs,
+            _writable(tau_cmd), lo, hi, tau_obs,
             friction is not None,
-            f2 if friction is None else np.ascontiguousarray(np.broadcast_to(friction, lo.shape)),
+            f2 if friction is None else _writable(np.broadcast_to(friction, lo.shape)),
             adaptation is not None, theta, v_h, tanh_v, codes, phi, torque,
             terms.tau, terms._tau0,
         )  # fmt: skip
+
+
+def _writable(x: np.ndarray) -> np.ndarray:
+    """``x`` as a C-contiguous, writable float64 array (a kernel's signature), copied if not."""
+    return np.require(x, np.float64, ("C", "W"))

@@ -216,6 +216,9 @@ class BatchDiagnosis:
         bridge: The isolator reads ``q`` and ``v`` interpolated linearly over lost
             (non-finite) samples of its window (a recording's dropped messages, a
             monitor's missed samples); ``False`` reads them as measured.
+        fused: With ``spec.compiled``, step the observers, the command and the
+            detectors in one kernel call each (:mod:`fdi.monitor.fused`); ``False``:
+            one kernel call per part (the same results, bit for bit).
 
     Attributes:
         outputs: Every output by name (its observers' declared outputs, the
@@ -253,6 +256,7 @@ class BatchDiagnosis:
         friction: Callable[[np.ndarray], np.ndarray] | None = None,
         watch_from: int | None = None,
         bridge: bool = False,
+        fused: bool = True,
     ) -> None:
         nv = nominal.nv
         self._keep = n_steps is not None  # every step recorded, else the last one only
@@ -380,14 +384,14 @@ class BatchDiagnosis:
         # the observers, and the detectors of the shipped kinds, in one kernel call each
         # per step (fdi.monitor.fused)
         self._observe: FusedObservers | None = None
-        if self._glue is not None:
+        if self._glue is not None and fused:
             observe = FusedObservers(self._glue, self._bank, self._record)
             self._observe = observe if observe.active else None
         self._fused: FusedDetectors | None = None
-        if self._glue is not None and self._detectors:
+        if self._glue is not None and fused and self._detectors:
             dets, bufs = [d for d, _, _ in self._detectors], [b for _, _, b in self._detectors]
-            fused = FusedDetectors(self._glue, dets, bufs, self._statistics, self._alarm_log)
-            self._fused = fused if fused.any else None
+            together = FusedDetectors(self._glue, dets, bufs, self._statistics, self._alarm_log)
+            self._fused = together if together.any else None
         self._alarmed = [False] * len(self._detectors)
         self._updates = [
             det.update_buffer if type(det).update is BatchDetector.update else det.update
