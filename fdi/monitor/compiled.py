@@ -8,7 +8,9 @@ observer (:mod:`fdi.observers._momentum_kernel`), the Kalman observer
 (:mod:`fdi.monitor._adaptation_kernel`), the consistency residual
 (:mod:`fdi.monitor._step_kernel`) and the CUSUM, GLR, χ² and threshold detectors
 (:mod:`fdi.detect._kernels`); the dynamics (Pinocchio), the onsets, the isolation,
-the re-basing and any detector without a kernel stay in Python. The numpy path is
+the re-basing and any detector without a kernel stay in Python. The regular step
+calls them as three fused kernel calls (:mod:`fdi.monitor.fused`: the observers,
+the command, the detectors), bit for bit the per-part calls. The numpy path is
 the reference: the kernels perform its floating-point operations in its order (bit
 for bit), the Kalman kernel too on arms of up to two joints and up to rounding in
 ``S^-1`` above (an LU factorisation where numpy calls LAPACK).

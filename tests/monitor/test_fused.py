@@ -5,7 +5,8 @@ and its detectors in one kernel call each; ``BatchDiagnosis(..., fused=False)``
 makes one call per part (the kernels of :mod:`fdi.monitor.compiled`, themselves
 tested against numpy in ``test_compiled.py`` and ``test_compiled_steps.py``). Over
 runs with faults, a lost measurement, a missed sample, re-basing and the model
-adaptation, every output, statistic, alarm and event agrees bit for bit.
+adaptation, every output, statistic, alarm and event agrees bit for bit. (The
+default suite's ``test_compiled.py`` compares the fused compiled step with numpy.)
 """
 
 from __future__ import annotations
@@ -86,6 +87,7 @@ def test_the_fused_step_equals_a_kernel_call_per_part_on_the_panda() -> None:
     assert np.isnan(fused.consistency[missed]).all() and np.isnan(fused.nis[missed]).all()
 
 
+@pytest.mark.slow
 def test_the_fused_step_equals_a_kernel_call_per_part_on_two_joints() -> None:
     base = fdi.Scenario.load("arm2dof-nominal")
     scenario = base.replace(
