@@ -109,6 +109,7 @@ from fdi.isolate.isolator import (
 from fdi.isolate.persistence import confirmed_payload, ended_collision, persists, tail_length
 from fdi.monitor.adaptation import ExcursionHold, ModelAdaptation
 from fdi.monitor.compiled import use_compiled
+from fdi.monitor.fused import FusedDetectors, FusedObservers
 from fdi.monitor.history import ISOLATION_HISTORY, History, bridge_lost
 from fdi.monitor.jacobians import JacobianCache
 from fdi.monitor.normalise import MotionScale
@@ -216,6 +217,9 @@ class BatchDiagnosis:
         bridge: The isolator reads ``q`` and ``v`` interpolated linearly over lost
             (non-finite) samples of its window (a recording's dropped messages, a
             monitor's missed samples); ``False`` reads them as measured.
+        fused: With ``spec.compiled``, step the observers, the command and the
+            detectors in one kernel call each (:mod:`fdi.monitor.fused`); ``False``:
+            one kernel call per part (the same results, bit for bit).
 
     Attributes:
         outputs: Every output by name (its observers' declared outputs, the
@@ -253,6 +257,7 @@ class BatchDiagnosis:
         friction: Callable[[np.ndarray], np.ndarray] | None = None,
         watch_from: int | None = None,
         bridge: bool = False,
+        fused: bool = True,
     ) -> None:
         nv = nominal.nv
         self._keep = n_steps is not None  # every step recorded, else the last one only
@@ -284,7 +289,8 @@ class BatchDiagnosis:
         self._prev_q = np.zeros((batch, nv))
         self._prev_v = np.zeros((batch, nv))
         # The observers see the command the actuators can deliver: clip(tau_cmd, ±tau_max).
-        self._tau_hi = np.ascontiguousarray(np.broadcast_to(nominal.effort_max, (batch, nv)))
+        hi = np.broadcast_to(nominal.effort_max, (batch, nv))
+        self._tau_hi = np.array(hi, dtype=np.float64, order="C")  # writable: a kernel's argument
         self._tau_lo = -self._tau_hi
         self._tau_obs = np.empty((batch, nv))
         self._friction = friction
@@ -374,6 +380,17 @@ class BatchDiagnosis:
                 (det for det, _, _ in self._detectors),
                 parts=(self.adaptation, self._hold, self._bank.terms),
             )
+        # the observers, and the detectors of the shipped kinds, in one kernel call each
+        # per step (fdi.monitor.fused)
+        self._observe: FusedObservers | None = None
+        if self._glue is not None and fused:
+            observe = FusedObservers(self._glue, self._bank, self._record)
+            self._observe = observe if observe.active else None
+        self._fused: FusedDetectors | None = None
+        if self._glue is not None and fused and self._detectors:
+            dets, bufs = [d for d, _, _ in self._detectors], [b for _, _, b in self._detectors]
+            together = FusedDetectors(self._glue, dets, bufs, self._statistics, self._alarm_log)
+            self._fused = together if together.any else None
         self._alarmed = [False] * len(self._detectors)
         self._updates = [
             det.update_buffer if type(det).update is BatchDetector.update else det.update
@@ -459,10 +476,13 @@ class BatchDiagnosis:
                 np.copyto(self._v_held, y_v)
             else:
                 np.copyto(self._v_held, y_v, where=np.isfinite(y_v))
-        self._bank.measure(y_q, y_v)
         i = k if self._keep else 0
-        for series, obs, attr in self._record:
-            series[i] = getattr(obs, attr)
+        if self._observe is not None:  # the same, one kernel call after RNEA
+            self._observe.measure(y_q, y_v, i)
+        else:
+            self._bank.measure(y_q, y_v)
+            for series, obs, attr in self._record:
+                series[i] = getattr(obs, attr)
         self._y_q, self._y_v = y_q, y_v
         r = self.residual[i]
         if self._rebaser is not None and self._rebaser.any:
@@ -593,6 +613,9 @@ class BatchDiagnosis:
             for dest, src in self._fill:
                 dest[...] = src[i]
             t = k * self.dt
+            if self._fused is not None:
+                self._watch_fused(k, i, t)
+                return
             for j, (det, tracker, buf) in enumerate(self._detectors):
                 # unchecked on the diagnosis's own buffer (update() where a class overrides it)
                 alarms = self._updates[j](buf, t)
@@ -600,6 +623,29 @@ class BatchDiagnosis:
                 self._statistics[j][i] = statistic
                 self._alarm_log[j][i] = alarms
                 self._onsets(j, det, tracker, alarms, k, statistic)
+
+    def _watch_fused(self, k: int, i: int, t: float) -> None:
+        """:meth:`_watch`'s detectors, those of :attr:`_fused` in one kernel call."""
+        fused = self._fused
+        if fused is None:
+            return
+        mask = fused.step(t, i)
+        detectors, alarmed, logs = self._detectors, self._alarmed, self._alarm_log
+        for kind, j in enumerate(fused.fused):
+            if j < 0:
+                continue
+            if (mask >> kind) & 1 or alarmed[j]:
+                det, tracker, _ = detectors[j]
+                self._onsets(j, det, tracker, logs[j][i], k, det.statistic)
+            elif j == self._primary and self.adaptation is not None:
+                self._primary_alarm.fill(False)
+        for j in fused.rest:
+            det, tracker, buf = detectors[j]
+            alarms = self._updates[j](buf, t)
+            statistic = det.statistic
+            self._statistics[j][i] = statistic
+            logs[j][i] = alarms
+            self._onsets(j, det, tracker, alarms, k, statistic)
 
     def _onsets(
         self,
@@ -649,6 +695,16 @@ class BatchDiagnosis:
     def command(self, k: int, tau_cmd: np.ndarray) -> None:
         """Take step ``k``'s command ``(B, nv)``, after :meth:`measure` of that step."""
         tau_obs = self._tau_obs
+        adaptation = self.adaptation
+        fused = self._observe is not None and (adaptation is None or adaptation.compiled)
+        if fused and self._observe is not None and np.shape(tau_cmd) == tau_obs.shape:
+            # the same, one kernel call (fdi.monitor.fused)
+            friction = self._friction(self._v_held) if self._friction is not None else None
+            self._observe.command(
+                tau_cmd, tau_obs, self._tau_lo, self._tau_hi, friction, adaptation, self._v_held
+            )
+            self._schedule(k, k if self._keep else 0, tau_cmd)
+            return
         np.minimum(np.maximum(tau_cmd, self._tau_lo, out=tau_obs), self._tau_hi, out=tau_obs)
         if self._friction is not None:
             # tau_o = clip(tau_cmd) - tau_f(v_h)
@@ -773,6 +829,8 @@ class BatchDiagnosis:
         for det, tracker, _ in self._detectors:
             det.restart([b])
             tracker.restart([b])
+        if self._fused is not None:  # the kernel's arguments: the detectors' state arrays
+            self._fused.refresh()
         self._primary_alarm[b] = False
         self._excursion[b] = False
         if self._hold is not None:
