@@ -12,11 +12,18 @@ import numpy as np
 import pinocchio as pin
 
 from fdi.errors import IdentificationError
-from fdi.identify.fit import DEFAULT_RIDGE, coulomb_velocity, fit
-from fdi.identify.holdout import holdout_errors, require_better
-from fdi.identify.model import FitReport, IdentifiedModel
+from fdi.identify.fit import (
+    DEFAULT_RIDGE,
+    STRIBECK_VELOCITIES,
+    V_S_BOUNDS,
+    coulomb_velocity,
+    fit,
+    friction_velocities,
+)
+from fdi.identify.holdout import HoldoutErrors, holdout_errors, require_better
+from fdi.identify.model import DEFAULT_STRIBECK_VELOCITY, FitReport, IdentifiedModel
 from fdi.identify.regressor import DEFAULT_V_S
-from fdi.identify.samples import DEFAULT_CUTOFF_HZ, prepare_samples
+from fdi.identify.samples import DEFAULT_CUTOFF_HZ, Samples, prepare_samples
 from fdi.records import COMPLETED_STATUSES, Run
 from fdi.robot import Robot
 from fdi.robot_of_run import run_robot
@@ -136,6 +143,53 @@ def _link_names(robot: Robot) -> tuple[str, ...]:
     return tuple(out)
 
 
+def _relative_error(errors: HoldoutErrors) -> float:
+    """``sum_j (e_identified_j / e_nominal_j)^2``: the held-out error, each joint alike."""
+    ident, nom = np.asarray(errors.identified), np.asarray(errors.nominal)
+    return float(np.sum(np.square(ident / np.maximum(nom, 1e-12))))
+
+
+def _fitted(
+    arm: Robot,
+    samples: Samples,
+    v_s: float,
+    ridge: float,
+    v_st: float | None,
+    cutoff_hz: float,
+    trajectory: str,
+) -> IdentifiedModel:
+    """The model :func:`fdi.identify.fit.fit` gives the samples, with its report."""
+    result = fit(arm, samples, v_s, ridge, v_st)
+    _warn_if_undetermined(result.base.condition_number, samples.n, result.base.n_params)
+    report = FitReport(
+        rms_before=tuple(float(x) for x in result.rms_before),
+        rms_after=tuple(float(x) for x in result.rms_after),
+        rank=result.base.rank,
+        n_params=result.base.n_params,
+        condition_number=result.base.condition_number,
+        samples=samples.n,
+        runs=samples.run_names,
+        torque_sources=samples.torque_sources,
+        cutoff_hz=float(cutoff_hz),
+        ridge=float(ridge),
+        friction_at_bound=result.at_bound,
+        trajectory=trajectory,
+    )
+    return IdentifiedModel(
+        robot=arm.name,
+        joint_names=arm.joint_names,
+        links=_link_names(arm),
+        inertial=tuple(tuple(float(x) for x in row) for row in result.inertial),
+        viscous=tuple(float(x) for x in result.viscous),
+        coulomb=tuple(float(x) for x in result.coulomb),
+        v_s=float(v_s),
+        report=report,
+        stribeck=tuple(float(x) for x in result.stribeck),
+        offset=tuple(float(x) for x in result.offset),
+        stribeck_velocity=DEFAULT_STRIBECK_VELOCITY if v_st is None else v_st,
+    )
+
+
 def identify(
     runs: Sequence[Run | str | os.PathLike[str]],
     robot: Robot | str | None = None,
@@ -145,6 +199,8 @@ def identify(
     ridge: float = DEFAULT_RIDGE,
     holdout: Sequence[Run | str | os.PathLike[str]] = (),
     trajectory: str = "",
+    stribeck: bool = True,
+    stribeck_velocity: float | None = None,
 ) -> IdentifiedModel:
     """Fit an arm's link inertias and joint friction to fault-free runs.
 
@@ -159,12 +215,21 @@ def identify(
             a name or URDF path; default the robot the runs' metadata names.
         cutoff_hz: Cut-off of the zero-phase low-pass on q, v and torque, Hz.
         v_s: Velocity scale of the smooth Coulomb term ``tanh(v / v_s)``, rad/s; ``None``
-            fits it to the runs (:func:`fdi.identify.fit.coulomb_velocity`).
+            fits it to the runs (:func:`fdi.identify.fit.friction_velocities`).
         ridge: Weight of the pull toward the nominal parameters (see :mod:`fdi.identify.fit`).
         holdout: Fault-free runs of the same arm not fitted on (other motions): the
             model's torque-prediction error on them is compared with the URDF's
-            per joint (:mod:`fdi.identify.holdout`) and stored in its report.
+            per joint (:mod:`fdi.identify.holdout`) and stored in its report. With
+            ``stribeck``, the model without the Stribeck term and offset is fitted
+            too and its held-out error stored beside; when it predicts the held-out
+            torque as well or better (``sum_j (e_j / e_URDF,j)^2``), it is the one
+            returned, with a warning.
         trajectory: What the runs followed, stored in the report (free text).
+        stribeck: Fit a Stribeck excess and an offset per joint beside the viscous and
+            Coulomb terms (:mod:`fdi.identify.regressor`); ``False``: viscous and Coulomb
+            only.
+        stribeck_velocity: Its velocity ``v_st``, rad/s; ``None`` chooses it from
+            :data:`fdi.identify.fit.STRIBECK_VELOCITIES` by the fit's residual.
 
     Returns:
         The identified model with its fit report.
@@ -181,48 +246,49 @@ def identify(
         raise IdentificationError("no runs given; identification needs at least one run")
     if v_s is not None and not (v_s > 0):
         raise IdentificationError(f"v_s must be > 0 rad/s, got {v_s}")
+    if stribeck_velocity is not None and not (stribeck_velocity > 0):
+        raise IdentificationError(f"stribeck_velocity must be > 0 rad/s, got {stribeck_velocity}")
     if not (ridge > 0):
         raise IdentificationError(f"ridge must be > 0, got {ridge}")
     arm = _check_runs(loaded, robot)
     samples = prepare_samples(loaded, arm.nv, cutoff_hz)
-    if v_s is None:
+    v_st: float | None = None
+    v_s_given = v_s
+    if stribeck:
+        grid = STRIBECK_VELOCITIES if stribeck_velocity is None else (stribeck_velocity,)
+        v_s, v_st = friction_velocities(
+            arm, samples, V_S_BOUNDS if v_s is None else (v_s, v_s), grid
+        )
+    elif v_s is None:
         v_s = coulomb_velocity(arm, samples)
-    result = fit(arm, samples, v_s, ridge)
-    _warn_if_undetermined(result.base.condition_number, samples.n, result.base.n_params)
-    report = FitReport(
-        rms_before=tuple(float(x) for x in result.rms_before),
-        rms_after=tuple(float(x) for x in result.rms_after),
-        rank=result.base.rank,
-        n_params=result.base.n_params,
-        condition_number=result.base.condition_number,
-        samples=samples.n,
-        runs=samples.run_names,
-        torque_sources=samples.torque_sources,
-        cutoff_hz=float(cutoff_hz),
-        ridge=float(ridge),
-        friction_at_bound=result.at_bound,
-        trajectory=trajectory,
-    )
-    model = IdentifiedModel(
-        robot=arm.name,
-        joint_names=arm.joint_names,
-        links=_link_names(arm),
-        inertial=tuple(tuple(float(x) for x in row) for row in result.inertial),
-        viscous=tuple(float(x) for x in result.viscous),
-        coulomb=tuple(float(x) for x in result.coulomb),
-        v_s=float(v_s),
-        report=report,
-    )
+    model = _fitted(arm, samples, v_s, ridge, v_st, cutoff_hz, trajectory)
     if not holdout:
         return model
     held = [_load(r) for r in holdout]
     _check_runs(held, arm)
     errors = holdout_errors(model, held, arm, cutoff_hz=cutoff_hz)
+    coulomb_only: tuple[float, ...] = ()
+    if v_st is not None:  # the family without the Stribeck term, on the same held-out runs
+        v_s_plain = coulomb_velocity(arm, samples) if v_s_given is None else v_s_given
+        plain = _fitted(arm, samples, v_s_plain, ridge, None, cutoff_hz, trajectory)
+        plain_errors = holdout_errors(plain, held, arm, cutoff_hz=cutoff_hz)
+        coulomb_only = plain_errors.identified
+        if _relative_error(plain_errors) <= _relative_error(errors):
+            warnings.warn(
+                "the Stribeck term and offset do not predict the held-out runs' torque better "
+                f"(relative squared error {_relative_error(errors):.4g} against "
+                f"{_relative_error(plain_errors):.4g} without them): the model is fitted "
+                "with viscous and Coulomb friction only",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+            model, errors = plain, plain_errors
     checked = dataclasses.replace(
-        report,
+        model.report,
         holdout_runs=errors.runs,
         holdout_rms_nominal=errors.nominal,
         holdout_rms_identified=errors.identified,
+        holdout_rms_coulomb=coulomb_only,
     )
     require_better(errors, arm.joint_names)
     return dataclasses.replace(model, report=checked)

@@ -1,7 +1,8 @@
 """The regularised, physically consistent least-squares fit of link inertias and friction.
 
-With ``A = [Y | diag(v) | diag(tanh(v / v_s))]`` stacked over the samples (see
-:mod:`fdi.identify.regressor`), rows of joint ``j`` divided by ``s_j``, the RMS of
+With ``A = [Y | diag(v) | diag(tanh(v / v_s)) | ...]`` stacked over the samples (see
+:mod:`fdi.identify.regressor`; with a Stribeck velocity ``v_st`` also the Stribeck
+and offset columns), rows of joint ``j`` divided by ``s_j``, the RMS of
 its measured torque (so each joint counts alike, whatever its torque range),
 and ``N`` rows, the fit minimises::
 
@@ -9,9 +10,10 @@ and ``N`` rows, the fit minimises::
 
 over ``z = (xi, f)``: ``xi`` the links' log-Cholesky coordinates (see
 :mod:`fdi.identify.consistency`), so every link stays physically consistent;
-``xi_0`` those of the URDF's nominal inertias (the prior); ``f`` the viscous and
-Coulomb coefficients, bounded to ``f >= 0`` (a coefficient the data would make
-negative stays at 0 and is listed in the report); ``A_k`` a friction column.
+``xi_0`` those of the URDF's nominal inertias (the prior); ``f`` the viscous,
+Coulomb and Stribeck coefficients, bounded to ``f >= 0`` (a coefficient the data
+would make negative stays at 0 and is listed in the report), and the offsets,
+unbounded; ``A_k`` a friction column.
 The first term is the weighted mean square residual relative to the torques'
 own size (1 for a zero model). ``lambda`` (:data:`DEFAULT_RIDGE` = 1e-5) is
 small against what the data determine (a 0.3 % torque residual costs 1e-5, a
@@ -36,6 +38,16 @@ smallest residual::
 On two fault-free 8 s runs of ``paper``'s true arm (``F_c tanh(v / 0.2)``) it finds
 0.199 rad/s, and the fit's torque residual falls from 1.11 / 0.39 N·m (joints 1 / 2)
 at the fixed 0.01 to 0.063 / 0.050.
+
+The Stribeck velocity ``v_st`` is chosen the same way, one for every joint, from the
+small grid :data:`STRIBECK_VELOCITIES` (:func:`friction_velocities`): for each
+candidate the ``v_s`` search above runs with the Stribeck columns beside the Coulomb
+ones, and the pair with the smallest residual is kept. A grid, not a continuous
+search: the Stribeck columns are non-zero only below about ``2 v_st``, a small share
+of any run's samples, and neighbouring values fit them alike. The literature gives
+no Stribeck velocity for these arms (../shared/REFERENCES.md lists none); the grid
+spans 0.02-0.1 rad/s around the simulated arms' assumed 0.05 (a quarter of the
+Coulomb width 0.2 rad/s, docs/sensing.md).
 """
 
 from __future__ import annotations
@@ -58,10 +70,12 @@ from fdi.robot import Robot
 
 __all__ = [
     "DEFAULT_RIDGE",
+    "STRIBECK_VELOCITIES",
     "V_S_BOUNDS",
     "FitResult",
     "coulomb_velocity",
     "fit",
+    "friction_velocities",
     "nominal_parameters",
     "planned_condition",
     "planned_regressor",
@@ -73,6 +87,8 @@ DEFAULT_RIDGE = 1e-5
 V_S_BOUNDS = (1e-3, 1.0)
 #: Points of its log-spaced grid, before the refinement around the best one.
 _V_S_GRID = 31
+#: Stribeck velocities :func:`friction_velocities` chooses from, rad/s.
+STRIBECK_VELOCITIES = (0.02, 0.03, 0.05, 0.07, 0.1)
 
 
 @dataclass(frozen=True)
@@ -83,6 +99,8 @@ class FitResult:
         inertial: Per body ``[m, m c (3), I (6)]``, ``(L, 10)``.
         viscous: Per joint, N·m·s/rad.
         coulomb: Per joint, N·m.
+        stribeck: Per joint, N·m (0 when the fit has no Stribeck term).
+        offset: Per joint, N·m (0 when the fit has no Stribeck term).
         rms_before: Residual RMS per joint of the nominal model without friction, N·m.
         rms_after: Residual RMS per joint of the fitted model, N·m.
         base: Rank and conditioning of the weighted regressor.
@@ -92,6 +110,8 @@ class FitResult:
     inertial: np.ndarray
     viscous: np.ndarray
     coulomb: np.ndarray
+    stribeck: np.ndarray
+    offset: np.ndarray
     rms_before: np.ndarray
     rms_after: np.ndarray
     base: BaseAnalysis
@@ -130,7 +150,9 @@ def planned_regressor(
     """The fit's weighted rows ``(n nv, p)`` on a planned motion, before any run.
 
     The weights are the RMS of the nominal model's torque along the motion (the
-    measured torque is not known yet); the columns are those of :func:`fit`.
+    measured torque is not known yet); the columns are those of :func:`fit`
+    without the Stribeck and offset columns (a design is chosen for the rigid
+    body and the viscous and Coulomb terms).
     """
     a3 = regressor(robot, q, v, a, v_s)
     theta = nominal_parameters(robot).reshape(-1)
@@ -153,39 +175,40 @@ def _column_basis(w: np.ndarray) -> np.ndarray:
     return u[:, sv > sv[0] * np.finfo(float).eps * max(w.shape)]
 
 
-def coulomb_velocity(
-    robot: Robot, samples: Samples, bounds: tuple[float, float] = V_S_BOUNDS
-) -> float:
-    """The Coulomb velocity scale ``v_s`` the samples fit best (see the module docstring), rad/s.
+def _velocity_search(
+    robot: Robot, samples: Samples, bounds: tuple[float, float], v_st: float | None
+) -> tuple[float, float]:
+    """``(v_s, residual)``: the best ``v_s`` in ``bounds`` and its least-squares residual.
 
-    Only the ``nv`` Coulomb columns depend on ``v_s``, so the other columns are
-    projected out once: with ``P`` the projector off their span, the least-squares
-    residual is ``min_c |P (C(v_s) c - b)|^2``, a fit of ``nv`` columns per ``v_s``.
-
-    Args:
-        robot: The arm (its kinematics).
-        samples: Filtered samples (:func:`fdi.identify.samples.prepare_samples`).
-        bounds: The range searched, rad/s.
+    Only the Coulomb (and Stribeck) columns depend on ``v_s``, so the other columns
+    are projected out once: with ``P`` the projector off their span, the residual is
+    ``min_c |P (C(v_s) c - b)|^2``, a fit of ``nv`` (or ``2 nv``) columns per ``v_s``.
     """
     nv = robot.nv
-    a3 = regressor(robot, samples.q, samples.v, samples.a, 1.0)
-    n_rigid = a3.shape[2] - 2 * nv
+    a3 = regressor(robot, samples.q, samples.v, samples.a, 1.0, v_st)
+    n_rigid = 10 * (robot.model.njoints - 1)
     w, b = _weighted(a3, samples.tau)
-    basis = _column_basis(np.delete(w, n_rigid + nv + np.arange(nv), axis=1))
+    varying = n_rigid + nv + np.arange(nv if v_st is None else 2 * nv)
+    basis = _column_basis(np.delete(w, varying, axis=1))
     b_off = b - basis @ (basis.T @ b)  # P b
     scale = _torque_scale(samples.tau)
-    coulomb = np.zeros((w.shape[0], nv))
+    cols = np.zeros((w.shape[0], varying.size))
 
     def cost(log_v_s: float) -> float:
-        # |A(v_s) x - tau|^2 at the least-squares x, Coulomb columns tanh(v / v_s) / s_j
-        for j in range(nv):  # joint j's rows are j, j + nv, ... (see _weighted)
-            coulomb[j::nv, j] = np.tanh(samples.v[:, j] / 10.0**log_v_s) / scale[j]
-        c_off = coulomb - basis @ (basis.T @ coulomb)  # P C(v_s)
+        # |A(v_s) x - tau|^2 at the least-squares x; rows of joint j are j, j + nv, ...
+        tanh = np.tanh(samples.v / 10.0**log_v_s)
+        for j in range(nv):
+            cols[j::nv, j] = tanh[:, j] / scale[j]  # tanh(v / v_s) / s_j
+            if v_st is not None:  # exp(-(v / v_st)^2) tanh(v / v_s) / s_j
+                cols[j::nv, nv + j] = np.exp(-((samples.v[:, j] / v_st) ** 2)) * cols[j::nv, j]
+        c_off = cols - basis @ (basis.T @ cols)  # P C(v_s)
         x, *_ = np.linalg.lstsq(c_off, b_off, rcond=None)
         r = c_off @ x - b_off
         return float(r @ r)
 
     lo, hi = np.log10(bounds[0]), np.log10(bounds[1])
+    if lo == hi:  # v_s given
+        return float(bounds[0]), cost(lo)
     grid = np.linspace(lo, hi, _V_S_GRID)
     i = int(np.argmin([cost(g) for g in grid]))
     best = optimize.minimize_scalar(
@@ -194,10 +217,48 @@ def coulomb_velocity(
         method="bounded",
         options={"xatol": 1e-4},
     )
-    return float(f"{10.0 ** float(best.x):.3g}")
+    return float(f"{10.0 ** float(best.x):.3g}"), float(best.fun)
 
 
-def fit(robot: Robot, samples: Samples, v_s: float, ridge: float = DEFAULT_RIDGE) -> FitResult:
+def coulomb_velocity(
+    robot: Robot, samples: Samples, bounds: tuple[float, float] = V_S_BOUNDS
+) -> float:
+    """The Coulomb velocity scale ``v_s`` the samples fit best (see the module docstring), rad/s.
+
+    Args:
+        robot: The arm (its kinematics).
+        samples: Filtered samples (:func:`fdi.identify.samples.prepare_samples`).
+        bounds: The range searched, rad/s.
+    """
+    return _velocity_search(robot, samples, bounds, None)[0]
+
+
+def friction_velocities(
+    robot: Robot,
+    samples: Samples,
+    bounds: tuple[float, float] = V_S_BOUNDS,
+    stribeck: tuple[float, ...] = STRIBECK_VELOCITIES,
+) -> tuple[float, float]:
+    """``(v_s, v_st)``: the Coulomb scale and Stribeck velocity the samples fit best, rad/s.
+
+    Args:
+        robot: The arm (its kinematics).
+        samples: Filtered samples (:func:`fdi.identify.samples.prepare_samples`).
+        bounds: The range of ``v_s`` searched, rad/s (``(v_s, v_s)``: ``v_s`` given).
+        stribeck: The candidate Stribeck velocities, rad/s (see the module docstring).
+    """
+    found = [(*_velocity_search(robot, samples, bounds, v_st), v_st) for v_st in stribeck]
+    v_s, _, v_st = min(found, key=lambda f: f[1])
+    return v_s, float(v_st)
+
+
+def fit(
+    robot: Robot,
+    samples: Samples,
+    v_s: float,
+    ridge: float = DEFAULT_RIDGE,
+    v_st: float | None = None,
+) -> FitResult:
     """Fit the links' inertial parameters and per-joint friction to the samples.
 
     Args:
@@ -205,6 +266,8 @@ def fit(robot: Robot, samples: Samples, v_s: float, ridge: float = DEFAULT_RIDGE
         samples: Filtered samples (:func:`fdi.identify.samples.prepare_samples`).
         v_s: Velocity scale of the smooth Coulomb term, rad/s.
         ridge: Weight ``lambda`` of the pull toward the prior.
+        v_st: Stribeck velocity, rad/s, fitting the Stribeck excess and an offset per
+            joint too; ``None``: viscous and Coulomb only.
 
     Returns:
         The fit.
@@ -216,7 +279,8 @@ def fit(robot: Robot, samples: Samples, v_s: float, ridge: float = DEFAULT_RIDGE
     theta0 = nominal_parameters(robot)
     n_body = theta0.shape[0]
     n_rigid = 10 * n_body
-    a3 = regressor(robot, samples.q, samples.v, samples.a, v_s)  # (n, nv, p)
+    a3 = regressor(robot, samples.q, samples.v, samples.a, v_s, v_st)  # (n, nv, p)
+    n_fric = a3.shape[2] - n_rigid  # m nv: viscous, Coulomb[, Stribeck, offset]
     tau = samples.tau
     # s_j: the RMS of joint j's torque, floored so a joint that carries nothing still counts
     w, b = _weighted(a3, tau)
@@ -247,7 +311,7 @@ def fit(robot: Robot, samples: Samples, v_s: float, ridge: float = DEFAULT_RIDGE
             ]
         )
 
-    n_z = n_rigid + 2 * nv
+    n_z = n_rigid + n_fric
     reg_jac = np.zeros((n_z, n_z))
     reg_jac[np.arange(n_rigid), np.arange(n_rigid)] = root
     reg_jac[np.arange(n_rigid, n_z), np.arange(n_rigid, n_z)] = root * fric_norm
@@ -262,8 +326,10 @@ def fit(robot: Robot, samples: Samples, v_s: float, ridge: float = DEFAULT_RIDGE
     # friction start: its least-squares value with the nominal inertias, kept inside f > 0
     rest = b - w[:, :n_rigid] @ theta0.reshape(-1)
     f0, *_ = np.linalg.lstsq(w[:, n_rigid:], rest, rcond=None)
-    lower = np.concatenate([np.full(n_rigid, -np.inf), np.zeros(2 * nv)])
-    f0 = np.maximum(f0, 1e-6)
+    # f_v, f_c, f_s >= 0; the offsets are free
+    lower = np.concatenate([np.full(n_rigid, -np.inf), np.zeros(n_fric)])
+    lower[n_rigid + 3 * nv :] = -np.inf
+    f0 = np.where(np.isfinite(lower[n_rigid:]), np.maximum(f0, 1e-6), f0)
     sol = optimize.least_squares(
         residual,
         np.concatenate([xi0, f0]),
@@ -283,13 +349,15 @@ def fit(robot: Robot, samples: Samples, v_s: float, ridge: float = DEFAULT_RIDGE
         why = check_link(t)
         if why:  # cannot happen through the parametrisation, unless round-off ate a margin
             raise IdentificationError(f"fitted body {i + 1} is not physically consistent: {why}")
-    viscous, coulomb = x[n_rigid : n_rigid + nv], x[n_rigid + nv :]
+    fric = x[n_rigid:].reshape(-1, nv)  # one row per kind
+    viscous, coulomb = fric[0], fric[1]
+    stribeck, offset = (fric[2], fric[3]) if v_st is not None else (np.zeros(nv),) * 2
+    bounded = [("viscous", viscous), ("coulomb", coulomb)]
+    if v_st is not None:
+        bounded.append(("stribeck", stribeck))
     # a bound is active when the fit ended on it (within round-off of the solver's steps)
     at_bound = tuple(
-        f"{kind}[{j + 1}]"
-        for kind, values in (("viscous", viscous), ("coulomb", coulomb))
-        for j in range(nv)
-        if values[j] <= 1e-9
+        f"{kind}[{j + 1}]" for kind, values in bounded for j in range(nv) if values[j] <= 1e-9
     )
     before = tau - np.einsum("njp,p->nj", a3[:, :, :n_rigid], theta0.reshape(-1))
     after = tau - np.einsum("njp,p->nj", a3, x)
@@ -297,6 +365,8 @@ def fit(robot: Robot, samples: Samples, v_s: float, ridge: float = DEFAULT_RIDGE
         inertial=inertial,
         viscous=viscous,
         coulomb=coulomb,
+        stribeck=stribeck,
+        offset=offset,
         rms_before=_rms(before),
         rms_after=_rms(after),
         base=base,

@@ -3,15 +3,19 @@
 The model's torque::
 
     tau = M(q) a + C(q, v) v + g(q) + friction(v)
-    friction(v)_j = viscous_j v_j + coulomb_j tanh(v_j / v_s)
+    friction(v)_j = viscous_j v_j + (coulomb_j + stribeck_j exp(-(v_j / v_st)^2)) tanh(v_j / v_s)
+                    + offset_j
 
 ``M, C, g`` from the identified inertias (:meth:`IdentifiedModel.to_robot`);
 ``friction(v)`` is the torque the drive spends on friction (the plant's
 ``friction`` fault adds its negative to the applied torque).
 
 File layout (``format = "fdi.identified_model"``, ``version = 1``): top-level
-``format, version, robot, joint_names, v_s``; ``[friction]`` with ``viscous``
-and ``coulomb`` lists; one ``[[link]]`` per moving body with ``name``,
+``format, version, robot, joint_names, v_s`` and ``stribeck_velocity`` (``v_st``,
+rad/s); ``[friction]`` with ``viscous``, ``coulomb``, ``stribeck`` and ``offset``
+lists (a file without ``stribeck``, ``offset`` or ``stribeck_velocity``, as
+written before the Stribeck term, reads them as 0, 0 and
+:data:`DEFAULT_STRIBECK_VELOCITY`); one ``[[link]]`` per moving body with ``name``,
 ``joint``, ``mass`` (kg), ``first_moment`` (``m c``, kg m, joint frame) and
 ``inertia`` (``I_xx, I_xy, I_yy, I_xz, I_yz, I_zz`` about the joint-frame
 origin, kg m^2); ``[fit]`` with the report's fields (among them
@@ -38,12 +42,14 @@ from fdi.errors import ConfigError
 from fdi.identify.consistency import check_link
 from fdi.robot import Robot
 
-__all__ = ["FORMAT", "VERSION", "FitReport", "IdentifiedModel"]
+__all__ = ["DEFAULT_STRIBECK_VELOCITY", "FORMAT", "VERSION", "FitReport", "IdentifiedModel"]
 
 #: Value of the file's ``format`` key.
 FORMAT = "fdi.identified_model"
 #: Version of the file layout this code writes and reads.
 VERSION = 1
+#: ``v_st`` of a model without a Stribeck term (it multiplies ``stribeck = 0``), rad/s.
+DEFAULT_STRIBECK_VELOCITY = 0.05
 
 
 def _floats(x: Any) -> tuple[float, ...]:
@@ -59,7 +65,8 @@ class FitReport:
             friction, N·m (or N).
         rms_after: The same for the identified model.
         rank: Number of identifiable parameter combinations (base parameters).
-        n_params: Number of parameters fitted (10 per body + 2 per joint).
+        n_params: Number of parameters fitted (10 per body + 2 per joint, 4 with the
+            Stribeck term and offset).
         condition_number: Of the base regressor, columns normalised.
         samples: Samples used (after the dropped margins), over every run.
         runs: Names of the source runs.
@@ -72,6 +79,8 @@ class FitReport:
         holdout_rms_nominal: Per joint, the URDF model's torque-prediction RMS error on
             them, N·m (or N) (:mod:`fdi.identify.holdout`).
         holdout_rms_identified: The same for the identified model.
+        holdout_rms_coulomb: The same for the model fitted without the Stribeck term
+            and offset (none: not fitted).
     """
 
     rms_before: tuple[float, ...]
@@ -89,6 +98,7 @@ class FitReport:
     holdout_runs: tuple[str, ...] = ()
     holdout_rms_nominal: tuple[float, ...] = ()
     holdout_rms_identified: tuple[float, ...] = ()
+    holdout_rms_coulomb: tuple[float, ...] = ()
 
 
 #: ``[fit]`` keys a file may leave out (their defaults: none given).
@@ -98,6 +108,7 @@ _OPTIONAL_FIT = {
     "holdout_runs",
     "holdout_rms_nominal",
     "holdout_rms_identified",
+    "holdout_rms_coulomb",
 }
 
 
@@ -115,6 +126,11 @@ class IdentifiedModel:
         coulomb: Per joint, N·m (>= 0).
         v_s: Velocity scale of the smooth Coulomb term, rad/s.
         report: The fit.
+        stribeck: Per joint, the Stribeck excess over Coulomb at rest, N·m (>= 0);
+            empty: 0 on every joint.
+        offset: Per joint, a constant friction torque, N·m; empty: 0 on every joint.
+        stribeck_velocity: ``v_st``, the velocity over which the Stribeck excess
+            decays, rad/s.
 
     Raises:
         ConfigError: On sizes that do not match, a negative friction coefficient,
@@ -129,29 +145,39 @@ class IdentifiedModel:
     coulomb: tuple[float, ...]
     v_s: float
     report: FitReport
+    stribeck: tuple[float, ...] = ()
+    offset: tuple[float, ...] = ()
+    stribeck_velocity: float = DEFAULT_STRIBECK_VELOCITY
 
     def __post_init__(self) -> None:
         # plain floats (not numpy scalars), so that the TOML writer and == see numbers
-        object.__setattr__(self, "inertial", tuple(_floats(t) for t in self.inertial))
-        object.__setattr__(self, "viscous", _floats(self.viscous))
-        object.__setattr__(self, "coulomb", _floats(self.coulomb))
-        object.__setattr__(self, "v_s", float(self.v_s))
         nv = len(self.joint_names)
-        if len(self.viscous) != nv or len(self.coulomb) != nv:
-            raise ConfigError(
-                f"friction has {len(self.viscous)} viscous and {len(self.coulomb)} Coulomb "
-                f"values; the robot has {nv} joints",
-                key="friction",
-            )
+        object.__setattr__(self, "inertial", tuple(_floats(t) for t in self.inertial))
+        for kind in ("viscous", "coulomb", "stribeck", "offset"):
+            values = _floats(getattr(self, kind))
+            if kind in ("stribeck", "offset") and not values:
+                values = (0.0,) * nv
+            if len(values) != nv:
+                raise ConfigError(
+                    f"{len(values)} values; the robot has {nv} joints", key=f"friction.{kind}"
+                )
+            object.__setattr__(self, kind, values)
+        object.__setattr__(self, "v_s", float(self.v_s))
+        object.__setattr__(self, "stribeck_velocity", float(self.stribeck_velocity))
         if len(self.links) != len(self.inertial):
             raise ConfigError(f"{len(self.links)} link names for {len(self.inertial)} bodies")
-        for kind in ("viscous", "coulomb"):
+        for kind in ("viscous", "coulomb", "stribeck"):
             for j, value in enumerate(getattr(self, kind)):
                 if not (np.isfinite(value) and value >= 0):
                     raise ConfigError(f"must be >= 0, got {value}", key=f"friction.{kind}[{j}]")
-        if not (np.isfinite(self.v_s) and self.v_s > 0):
-            raise ConfigError(f"must be > 0 rad/s, got {self.v_s}", key="v_s")
-        for kind in ("holdout_rms_nominal", "holdout_rms_identified"):
+        for j, value in enumerate(self.offset):
+            if not np.isfinite(value):
+                raise ConfigError(f"must be finite, got {value}", key=f"friction.offset[{j}]")
+        for key in ("v_s", "stribeck_velocity"):
+            value = getattr(self, key)
+            if not (np.isfinite(value) and value > 0):
+                raise ConfigError(f"must be > 0 rad/s, got {value}", key=key)
+        for kind in ("holdout_rms_nominal", "holdout_rms_identified", "holdout_rms_coulomb"):
             values = getattr(self.report, kind)
             if values and len(values) != nv:
                 raise ConfigError(
@@ -169,24 +195,39 @@ class IdentifiedModel:
         """Per body ``[m, m c, I]``, ``(L, 10)``."""
         return np.array(self.inertial, dtype=np.float64)
 
+    @property
+    def has_stribeck(self) -> bool:
+        """Whether any joint has a Stribeck excess or an offset."""
+        return any(self.stribeck) or any(self.offset)
+
     def friction_function(self) -> Callable[[np.ndarray], np.ndarray]:
         """:meth:`friction` without its checks, its coefficients as arrays (a loop's own)."""
         viscous, coulomb, v_s = np.array(self.viscous), np.array(self.coulomb), self.v_s
+        if not self.has_stribeck:
 
-        def tau_f(v: np.ndarray) -> np.ndarray:
-            # tau_f(v) = viscous v + coulomb tanh(v / v_s)
-            return viscous * v + coulomb * np.tanh(v / v_s)
+            def tau_f(v: np.ndarray) -> np.ndarray:
+                # tau_f(v) = viscous v + coulomb tanh(v / v_s)
+                return viscous * v + coulomb * np.tanh(v / v_s)
 
-        return tau_f
+            return tau_f
+        stribeck, offset = np.array(self.stribeck), np.array(self.offset)
+        v_st = self.stribeck_velocity
+
+        def tau_f_stribeck(v: np.ndarray) -> np.ndarray:
+            # tau_f(v) = viscous v + (coulomb + stribeck exp(-(v / v_st)²)) tanh(v / v_s) + offset
+            level = coulomb + stribeck * np.exp(-np.square(v / v_st))
+            return viscous * v + level * np.tanh(v / v_s) + offset
+
+        return tau_f_stribeck
 
     def friction(self, v: Any) -> np.ndarray:
-        """Friction torque ``viscous v + coulomb tanh(v / v_s)``, N·m, for ``v`` ``(..., nv)``."""
+        """The module docstring's ``friction(v)``, N·m, for velocities ``v`` ``(..., nv)``."""
         v = np.asarray(v, dtype=np.float64)
         if v.shape[-1:] != (len(self.joint_names),):
             raise ValueError(
                 f"friction takes velocities of shape (..., {len(self.joint_names)}), got {v.shape}"
             )
-        return np.asarray(self.viscous) * v + np.asarray(self.coulomb) * np.tanh(v / self.v_s)
+        return self.friction_function()(v)
 
     def to_robot(self, base: Robot | None = None) -> Robot:
         """A new robot whose Pinocchio model carries the identified inertias.
@@ -226,7 +267,13 @@ class IdentifiedModel:
             "robot": self.robot,
             "joint_names": list(self.joint_names),
             "v_s": self.v_s,
-            "friction": {"viscous": list(self.viscous), "coulomb": list(self.coulomb)},
+            "stribeck_velocity": self.stribeck_velocity,
+            "friction": {
+                "viscous": list(self.viscous),
+                "coulomb": list(self.coulomb),
+                "stribeck": list(self.stribeck),
+                "offset": list(self.offset),
+            },
             "link": [
                 {
                     "name": name,
@@ -276,9 +323,15 @@ class IdentifiedModel:
                 f"version {data.get('version')!r} is not supported; this reads {VERSION}",
                 key="version",
             )
-        _keys(data, {"format", "version", "robot", "joint_names", "v_s", "friction", "link", "fit"})
+        top = {"format", "version", "robot", "joint_names", "v_s", "friction", "link", "fit"}
+        _keys(data, top | {"stribeck_velocity"}, optional={"stribeck_velocity"})
         friction = _table(data, "friction")
-        _keys(friction, {"viscous", "coulomb"}, "friction.")
+        _keys(
+            friction,
+            {"viscous", "coulomb", "stribeck", "offset"},
+            "friction.",
+            optional={"stribeck", "offset"},
+        )
         links = data["link"] if isinstance(data.get("link"), list) else None
         if not links:
             raise ConfigError("expected one [[link]] table per moving body", key="link")
@@ -308,6 +361,9 @@ class IdentifiedModel:
                 coulomb=_floats(friction["coulomb"]),
                 v_s=float(data["v_s"]),
                 report=report,
+                stribeck=_floats(friction.get("stribeck", [])),
+                offset=_floats(friction.get("offset", [])),
+                stribeck_velocity=float(data.get("stribeck_velocity", DEFAULT_STRIBECK_VELOCITY)),
             )
         except (TypeError, ValueError) as e:
             if isinstance(e, ConfigError):

@@ -213,7 +213,7 @@ def fingerprint(scenario: Scenario) -> str:
     That is the package version, the robot, trajectory (with its reference steps; the
     held-out check runs it), controller, sensors, plant, period ``dt``,
     ``diagnosis.identification_runs`` and ``diagnosis.identification``, and the fit's
-    method (the Coulomb velocity scale fitted). Not the run's duration (the fitting runs
+    method (the Coulomb velocity scale fitted, the Stribeck term and offset). Not the run's duration (the fitting runs
     have their own), the seed, the faults, nor the rest of the diagnosis (detectors,
     calibration).
     """
@@ -233,6 +233,7 @@ def fingerprint(scenario: Scenario) -> str:
         "identification": to_dict(scenario.diagnosis.identification),
         # the fit's method: the Coulomb scale fitted (a model cached before it had 0.01)
         "coulomb_velocity": "fitted",
+        "friction": "stribeck",
     }
     if scenario.robot_options != type(scenario.robot_options)():  # tool frame, locked joints
         parts["robot_options"] = to_dict(scenario.robot_options)
