@@ -199,7 +199,7 @@ def identify(
     ridge: float = DEFAULT_RIDGE,
     holdout: Sequence[Run | str | os.PathLike[str]] = (),
     trajectory: str = "",
-    stribeck: bool = True,
+    stribeck: bool = False,
     stribeck_velocity: float | None = None,
 ) -> IdentifiedModel:
     """Fit an arm's link inertias and joint friction to fault-free runs.
@@ -226,8 +226,11 @@ def identify(
             returned, with a warning.
         trajectory: What the runs followed, stored in the report (free text).
         stribeck: Fit a Stribeck excess and an offset per joint beside the viscous and
-            Coulomb terms (:mod:`fdi.identify.regressor`); ``False``: viscous and Coulomb
-            only.
+            Coulomb terms (:mod:`fdi.identify.regressor`). Off by default: on runs of one
+            task that holds a joint in a narrow range its offset is confounded with the
+            gravity terms (on the arm2dof ellipse the fit then misplaces a 2 kg payload's
+            gravity torque); fit it on an excitation and with held-out runs, as
+            ``[diagnosis.identification]`` does.
         stribeck_velocity: Its velocity ``v_st``, rad/s; ``None`` chooses it from
             :data:`fdi.identify.fit.STRIBECK_VELOCITIES` by the fit's residual.
 

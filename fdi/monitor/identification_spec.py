@@ -12,6 +12,7 @@
     seed = 0                    # seed of the excitation's design
     validate = true             # check the fit on held-out motions; refuse it when worse
     lag_check = false           # slow a joint's PID on the excitations where it would chatter
+    friction = "stribeck"       # the friction fitted: "stribeck" (with an offset) or "coulomb"
 
 The number of fitting runs is ``diagnosis.identification_runs``. Held-out
 motions (never fitted on): the scenario's own task and a second Fourier
@@ -28,12 +29,14 @@ from fdi._config import OMIT_DEFAULT
 from fdi._fields import validated
 from fdi.errors import ConfigError
 
-__all__ = ["CENTRES", "TRAJECTORIES", "IdentificationSpec"]
+__all__ = ["CENTRES", "FRICTIONS", "TRAJECTORIES", "IdentificationSpec"]
 
 #: Values of ``trajectory``: the designed excitation, or the scenario's own task.
 TRAJECTORIES = ("excitation", "task")
 #: Values of ``centre``: the task's start pose, or the middle of each joint's range.
 CENTRES = ("task", "middle")
+#: Values of ``friction``: the identified friction family.
+FRICTIONS = ("stribeck", "coulomb")
 
 
 @validated
@@ -67,6 +70,10 @@ class IdentificationSpec:
             (:func:`fdi.sim.identification.lag_checked_controller`); the task
             held-out run keeps the scenario's gains. A derived scenario turns it on:
             its gains are checked on its task only (:mod:`fdi.derive`).
+        friction: The friction family fitted (:mod:`fdi.identify.regressor`):
+            ``"stribeck"``, viscous, Coulomb, a Stribeck excess and an offset per joint
+            (kept only when it predicts the held-out runs better than the family without
+            them, with ``validate``); ``"coulomb"``, viscous and Coulomb only.
     """
 
     trajectory: str = "excitation"
@@ -79,12 +86,18 @@ class IdentificationSpec:
     validate: bool = True
     # left out of the tables while off: the fits and hashes of settings without it hold
     lag_check: bool = field(default=False, metadata={OMIT_DEFAULT: True})
+    friction: str = field(default="stribeck", metadata={OMIT_DEFAULT: True})
 
     def __post_init__(self) -> None:
         if self.trajectory not in TRAJECTORIES:
             raise ConfigError(
                 f"unknown trajectory {self.trajectory!r}; valid: {', '.join(TRAJECTORIES)}",
                 key="trajectory",
+            )
+        if self.friction not in FRICTIONS:
+            raise ConfigError(
+                f"unknown friction {self.friction!r}; valid: {', '.join(FRICTIONS)}",
+                key="friction",
             )
         if not (math.isfinite(self.period) and self.period > 0):
             raise ConfigError(f"must be a finite number > 0 s, got {self.period}", key="period")

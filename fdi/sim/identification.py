@@ -213,9 +213,9 @@ def fingerprint(scenario: Scenario) -> str:
     That is the package version, the robot, trajectory (with its reference steps; the
     held-out check runs it), controller, sensors, plant, period ``dt``,
     ``diagnosis.identification_runs`` and ``diagnosis.identification``, and the fit's
-    method (the Coulomb velocity scale fitted, the Stribeck term and offset). Not the run's duration (the fitting runs
-    have their own), the seed, the faults, nor the rest of the diagnosis (detectors,
-    calibration).
+    method (the Coulomb velocity scale fitted, the Stribeck term and offset). Not the
+    run's duration (the fitting runs have their own), the seed, the faults, nor the rest
+    of the diagnosis (detectors, calibration).
     """
     parts = {
         "version": __version__,
@@ -458,7 +458,14 @@ def fit_model(scenario: Scenario, robots: RobotCache) -> IdentifiedModel:
             what += f"; held-out motion{slowed[-1]}"
     try:
         with one_blas_thread():
-            return identify(ok, nominal, v_s=None, holdout=held, trajectory=what)
+            return identify(
+                ok,
+                nominal,
+                v_s=None,
+                holdout=held,
+                trajectory=what,
+                stribeck=ident.friction == "stribeck",
+            )
     except IdentificationError as e:
         raise ConfigError(
             f"identification on {len(ok)} fault-free runs failed: {e}",
