@@ -176,48 +176,60 @@ def _column_basis(w: np.ndarray) -> np.ndarray:
 
 
 def _velocity_search(
-    robot: Robot, samples: Samples, bounds: tuple[float, float], v_st: float | None
-) -> tuple[float, float]:
-    """``(v_s, residual)``: the best ``v_s`` in ``bounds`` and its least-squares residual.
+    robot: Robot,
+    samples: Samples,
+    bounds: tuple[float, float],
+    stribeck: tuple[float, ...] | None,
+) -> list[tuple[float, float]]:
+    """Per Stribeck velocity (or once, for ``None``), the best ``v_s`` and its residual.
 
-    Only the Coulomb (and Stribeck) columns depend on ``v_s``, so the other columns
-    are projected out once: with ``P`` the projector off their span, the residual is
-    ``min_c |P (C(v_s) c - b)|^2``, a fit of ``nv`` (or ``2 nv``) columns per ``v_s``.
+    Only the Coulomb (and Stribeck) columns depend on ``v_s`` and ``v_st``, so the other
+    columns are projected out once: with ``P`` the projector off their span, the
+    residual is ``min_c |P (C(v_s) c - b)|^2``, a fit of ``nv`` (or ``2 nv``) columns
+    per ``v_s``.
+
+    Returns:
+        ``[(v_s, residual), ...]``, one per entry of ``stribeck`` (one for ``None``).
     """
     nv = robot.nv
-    a3 = regressor(robot, samples.q, samples.v, samples.a, 1.0, v_st)
+    a3 = regressor(robot, samples.q, samples.v, samples.a, 1.0, None if stribeck is None else 1.0)
     n_rigid = 10 * (robot.model.njoints - 1)
     w, b = _weighted(a3, samples.tau)
-    varying = n_rigid + nv + np.arange(nv if v_st is None else 2 * nv)
+    varying = n_rigid + nv + np.arange(nv if stribeck is None else 2 * nv)
     basis = _column_basis(np.delete(w, varying, axis=1))
     b_off = b - basis @ (basis.T @ b)  # P b
     scale = _torque_scale(samples.tau)
     cols = np.zeros((w.shape[0], varying.size))
-
-    def cost(log_v_s: float) -> float:
-        # |A(v_s) x - tau|^2 at the least-squares x; rows of joint j are j, j + nv, ...
-        tanh = np.tanh(samples.v / 10.0**log_v_s)
-        for j in range(nv):
-            cols[j::nv, j] = tanh[:, j] / scale[j]  # tanh(v / v_s) / s_j
-            if v_st is not None:  # exp(-(v / v_st)^2) tanh(v / v_s) / s_j
-                cols[j::nv, nv + j] = np.exp(-((samples.v[:, j] / v_st) ** 2)) * cols[j::nv, j]
-        c_off = cols - basis @ (basis.T @ cols)  # P C(v_s)
-        x, *_ = np.linalg.lstsq(c_off, b_off, rcond=None)
-        r = c_off @ x - b_off
-        return float(r @ r)
-
     lo, hi = np.log10(bounds[0]), np.log10(bounds[1])
-    if lo == hi:  # v_s given
-        return float(bounds[0]), cost(lo)
-    grid = np.linspace(lo, hi, _V_S_GRID)
-    i = int(np.argmin([cost(g) for g in grid]))
-    best = optimize.minimize_scalar(
-        cost,
-        bounds=(grid[max(i - 1, 0)], grid[min(i + 1, _V_S_GRID - 1)]),
-        method="bounded",
-        options={"xatol": 1e-4},
-    )
-    return float(f"{10.0 ** float(best.x):.3g}"), float(best.fun)
+    found = []
+    for v_st in (None,) if stribeck is None else stribeck:
+        decay = None if v_st is None else np.exp(-np.square(samples.v / v_st))
+
+        def cost(log_v_s: float, decay: np.ndarray | None = decay) -> float:
+            # |A(v_s) x - tau|^2 at the least-squares x; rows of joint j are j, j + nv, ...
+            tanh = np.tanh(samples.v / 10.0**log_v_s)
+            for j in range(nv):
+                cols[j::nv, j] = tanh[:, j] / scale[j]  # tanh(v / v_s) / s_j
+                if decay is not None:  # exp(-(v / v_st)^2) tanh(v / v_s) / s_j
+                    cols[j::nv, nv + j] = decay[:, j] * cols[j::nv, j]
+            c_off = cols - basis @ (basis.T @ cols)  # P C(v_s)
+            x, *_ = np.linalg.lstsq(c_off, b_off, rcond=None)
+            r = c_off @ x - b_off
+            return float(r @ r)
+
+        if lo == hi:  # v_s given
+            found.append((float(bounds[0]), cost(lo)))
+            continue
+        grid = np.linspace(lo, hi, _V_S_GRID)
+        i = int(np.argmin([cost(g) for g in grid]))
+        best = optimize.minimize_scalar(
+            cost,
+            bounds=(grid[max(i - 1, 0)], grid[min(i + 1, _V_S_GRID - 1)]),
+            method="bounded",
+            options={"xatol": 1e-4},
+        )
+        found.append((float(f"{10.0 ** float(best.x):.3g}"), float(best.fun)))
+    return found
 
 
 def coulomb_velocity(
@@ -230,7 +242,7 @@ def coulomb_velocity(
         samples: Filtered samples (:func:`fdi.identify.samples.prepare_samples`).
         bounds: The range searched, rad/s.
     """
-    return _velocity_search(robot, samples, bounds, None)[0]
+    return _velocity_search(robot, samples, bounds, None)[0][0]
 
 
 def friction_velocities(
@@ -247,9 +259,9 @@ def friction_velocities(
         bounds: The range of ``v_s`` searched, rad/s (``(v_s, v_s)``: ``v_s`` given).
         stribeck: The candidate Stribeck velocities, rad/s (see the module docstring).
     """
-    found = [(*_velocity_search(robot, samples, bounds, v_st), v_st) for v_st in stribeck]
-    v_s, _, v_st = min(found, key=lambda f: f[1])
-    return v_s, float(v_st)
+    found = _velocity_search(robot, samples, bounds, tuple(stribeck))
+    i = int(np.argmin([residual for _, residual in found]))
+    return found[i][0], float(stribeck[i])
 
 
 def fit(
