@@ -46,6 +46,18 @@ the gain is still about ``1 / (5000 φ²)`` per step, so a 3 % step on a moving
 joint is 10-20 % absorbed within 200 ms (docs/detection-limits.md). The
 detectors start watching ``settle`` seconds into the run, while the estimate
 converges from 0 (:func:`fdi.monitor.wiring.warmup_steps`).
+
+The identified model's Stribeck excess (``f_s exp(-(v / v_st)^2) tanh(v / v_s)``,
+:mod:`fdi.identify.regressor`) is not an adapted term: it stays as fitted, in
+``tau_f``. Its regressor is non-zero only below about ``2 v_st`` (0.1 rad/s on the
+shipped arms), which a joint crosses for tens of milliseconds per reversal, and
+there it is collinear with the viscous and Coulomb terms (all three are a constant
+times ``v`` as ``v -> 0``). Adapted, it would be excited almost never and then
+confounded with the others: ``P`` along it would stay near ``P_0`` and each
+reversal would move it by the whole residual, a drift the bounded trace does not
+stop. Fitted once on the excitation (where the elbow of the UR5 spends 10 % of its
+samples below 0.1 rad/s and reverses 1.5 times a second), it takes the low-speed
+bend out of the residual the adapted terms see.
 """
 
 from __future__ import annotations
