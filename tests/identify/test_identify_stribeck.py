@@ -146,3 +146,11 @@ def test_scenario_identification_recovers_the_true_arm_s_stribeck_term() -> None
     # better on held-out motions than the URDF and than the family without the term
     assert np.all(np.asarray(rep.holdout_rms_identified) < np.asarray(rep.holdout_rms_coulomb))
     assert math.isfinite(rep.condition_number) and rep.condition_number < 1000
+
+
+def test_the_friction_family_is_a_checked_identification_key() -> None:
+    from fdi.monitor.identification_spec import IdentificationSpec
+
+    assert IdentificationSpec().friction == "stribeck"
+    with pytest.raises(ConfigError, match=r"unknown friction 'lugre'; valid: stribeck, coulomb"):
+        IdentificationSpec(friction="lugre")
