@@ -225,6 +225,12 @@ def _parser() -> argparse.ArgumentParser:
         "prediction RMS on them is compared with the URDF's per joint, stored and printed, and "
         "a model worse on any joint is refused",
     )
+    ident.add_argument(
+        "--stribeck",
+        action="store_true",
+        help="also fit a Stribeck excess and an offset per joint (for excitation runs; with "
+        "--holdout, kept only when it predicts the held-out runs better; docs/identification.md)",
+    )
     fit_cli.add_commands(sub)
     campaign_cli.add_commands(sub)
     ros2_cli.add_commands(sub)
@@ -611,7 +617,13 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     from fdi.identify import format_report, identify, report_dict
 
     check_file(args.out)  # before the work; the file is then replaced whole or kept
-    model = identify(args.runs, args.robot, v_s=args.coulomb_velocity, holdout=args.holdout)
+    model = identify(
+        args.runs,
+        args.robot,
+        v_s=args.coulomb_velocity,
+        holdout=args.holdout,
+        stribeck=args.stribeck,
+    )
     model.save(args.out)
     if args.json:
         _print_json({**report_dict(model), "path": str(args.out)})

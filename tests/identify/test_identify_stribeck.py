@@ -154,3 +154,26 @@ def test_the_friction_family_is_a_checked_identification_key() -> None:
     assert IdentificationSpec().friction == "stribeck"
     with pytest.raises(ConfigError, match=r"unknown friction 'lugre'; valid: stribeck, coulomb"):
         IdentificationSpec(friction="lugre")
+
+
+@pytest.mark.slow
+def test_cli_identify_fits_the_stribeck_family_on_request(tmp_path, capsys) -> None:
+    import json
+
+    from fdi.cli import main
+    from fdi.identify.fit import STRIBECK_VELOCITIES
+    from fdi.monitor.spec import DiagnosisSpec
+
+    scenario = fdi.Scenario.load("arm2dof-ideal").replace(
+        duration=4.0,
+        diagnosis=DiagnosisSpec(enabled=False),
+        faults=(fdi.parse_fault("friction:joint=1,t=0,viscous=1.0,coulomb=2.0"),),
+    )
+    run = fdi.simulate(scenario, tmp_path)
+    out = tmp_path / "model.toml"
+    assert main(["identify", str(run.path), "--out", str(out), "--json", "--stribeck"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    # 10 per body, viscous, Coulomb, Stribeck and offset per joint
+    assert report["n_params"] == 28 and report["stribeck_velocity"] in STRIBECK_VELOCITIES
+    assert set(report["joints"][0]) >= {"stribeck", "offset"}
+    assert IdentifiedModel.load(out).stribeck_velocity == report["stribeck_velocity"]
