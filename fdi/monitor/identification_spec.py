@@ -12,7 +12,7 @@
     seed = 0                    # seed of the excitation's design
     validate = true             # check the fit on held-out motions; refuse it when worse
     lag_check = false           # slow a joint's PID on the excitations where it would chatter
-    friction = "stribeck"       # the friction fitted: "stribeck" (with an offset) or "coulomb"
+    friction = "coulomb"        # the friction fitted: "coulomb" or "stribeck" (with an offset)
 
 The number of fitting runs is ``diagnosis.identification_runs``. Held-out
 motions (never fitted on): the scenario's own task and a second Fourier
@@ -71,9 +71,11 @@ class IdentificationSpec:
             held-out run keeps the scenario's gains. A derived scenario turns it on:
             its gains are checked on its task only (:mod:`fdi.derive`).
         friction: The friction family fitted (:mod:`fdi.identify.regressor`):
-            ``"stribeck"``, viscous, Coulomb, a Stribeck excess and an offset per joint
-            (kept only when it predicts the held-out runs better than the family without
-            them, with ``validate``); ``"coulomb"``, viscous and Coulomb only.
+            ``"coulomb"``, viscous and Coulomb only; ``"stribeck"``, also a Stribeck
+            excess and an offset per joint (kept only when it predicts the held-out runs
+            better than the family without them, with ``validate``). ``ur5-nominal``
+            sets ``"stribeck"``; on arm2dof-nominal it raised the fault-free alarms on
+            unseen motions from 3 to 18 in 2.1 h (docs/identification.md).
     """
 
     trajectory: str = "excitation"
@@ -86,7 +88,7 @@ class IdentificationSpec:
     validate: bool = True
     # left out of the tables while off: the fits and hashes of settings without it hold
     lag_check: bool = field(default=False, metadata={OMIT_DEFAULT: True})
-    friction: str = field(default="stribeck", metadata={OMIT_DEFAULT: True})
+    friction: str = field(default="coulomb", metadata={OMIT_DEFAULT: True})
 
     def __post_init__(self) -> None:
         if self.trajectory not in TRAJECTORIES:

@@ -217,7 +217,9 @@ def fingerprint(scenario: Scenario) -> str:
     run's duration (the fitting runs have their own), the seed, the faults, nor the rest
     of the diagnosis (detectors, calibration).
     """
-    parts = {
+    identification = to_dict(scenario.diagnosis.identification)
+    friction = identification.pop("friction", "coulomb")
+    parts: dict[str, object] = {
         "version": __version__,
         "robot": scenario.robot,
         "trajectory": to_dict(scenario.trajectory),
@@ -230,11 +232,12 @@ def fingerprint(scenario: Scenario) -> str:
             to_dict(d) for d in scenario.disturbances if d.point is Injection.REFERENCE
         ],
         "identification_runs": scenario.diagnosis.identification_runs,
-        "identification": to_dict(scenario.diagnosis.identification),
+        "identification": identification,
         # the fit's method: the Coulomb scale fitted (a model cached before it had 0.01)
         "coulomb_velocity": "fitted",
-        "friction": "stribeck",
     }
+    if friction == "stribeck":  # the viscous + Coulomb family keeps the hashes it had
+        parts["friction"] = "stribeck"
     if scenario.robot_options != type(scenario.robot_options)():  # tool frame, locked joints
         parts["robot_options"] = to_dict(scenario.robot_options)
     text = json.dumps(parts, sort_keys=True, default=str)

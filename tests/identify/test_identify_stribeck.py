@@ -135,7 +135,12 @@ def test_scenario_identification_recovers_the_true_arm_s_stribeck_term() -> None
     arm = dataclasses.replace(
         base.plant.mismatch, stribeck=(2.85, 0.9), stribeck_velocity=V_ST, offset=(0.3, -0.1)
     )
-    model = identify_scenario(base.replace(plant=dataclasses.replace(base.plant, mismatch=arm)))
+    ident = dataclasses.replace(base.diagnosis.identification, friction="stribeck")
+    base = base.replace(
+        plant=dataclasses.replace(base.plant, mismatch=arm),
+        diagnosis=dataclasses.replace(base.diagnosis, identification=ident),
+    )
+    model = identify_scenario(base)
     assert model.stribeck_velocity == V_ST and model.v_s == pytest.approx(V_S, rel=0.02)
     # measured: Stribeck 2.846 / 0.9025, offset 0.271 / -0.097 (held-out RMS 0.0268 / 0.0047
     # N·m against 0.098 / 0.029 without the term)
@@ -151,7 +156,7 @@ def test_scenario_identification_recovers_the_true_arm_s_stribeck_term() -> None
 def test_the_friction_family_is_a_checked_identification_key() -> None:
     from fdi.monitor.identification_spec import IdentificationSpec
 
-    assert IdentificationSpec().friction == "stribeck"
+    assert IdentificationSpec().friction == "coulomb"
     with pytest.raises(ConfigError, match=r"unknown friction 'lugre'; valid: stribeck, coulomb"):
         IdentificationSpec(friction="lugre")
 
