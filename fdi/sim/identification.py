@@ -213,11 +213,13 @@ def fingerprint(scenario: Scenario) -> str:
     That is the package version, the robot, trajectory (with its reference steps; the
     held-out check runs it), controller, sensors, plant, period ``dt``,
     ``diagnosis.identification_runs`` and ``diagnosis.identification``, and the fit's
-    method (the Coulomb velocity scale fitted). Not the run's duration (the fitting runs
-    have their own), the seed, the faults, nor the rest of the diagnosis (detectors,
-    calibration).
+    method (the Coulomb velocity scale fitted, the Stribeck term and offset). Not the
+    run's duration (the fitting runs have their own), the seed, the faults, nor the rest
+    of the diagnosis (detectors, calibration).
     """
-    parts = {
+    identification = to_dict(scenario.diagnosis.identification)
+    friction = identification.pop("friction", "coulomb")
+    parts: dict[str, object] = {
         "version": __version__,
         "robot": scenario.robot,
         "trajectory": to_dict(scenario.trajectory),
@@ -230,10 +232,12 @@ def fingerprint(scenario: Scenario) -> str:
             to_dict(d) for d in scenario.disturbances if d.point is Injection.REFERENCE
         ],
         "identification_runs": scenario.diagnosis.identification_runs,
-        "identification": to_dict(scenario.diagnosis.identification),
+        "identification": identification,
         # the fit's method: the Coulomb scale fitted (a model cached before it had 0.01)
         "coulomb_velocity": "fitted",
     }
+    if friction == "stribeck":  # the viscous + Coulomb family keeps the hashes it had
+        parts["friction"] = "stribeck"
     if scenario.robot_options != type(scenario.robot_options)():  # tool frame, locked joints
         parts["robot_options"] = to_dict(scenario.robot_options)
     text = json.dumps(parts, sort_keys=True, default=str)
@@ -457,7 +461,14 @@ def fit_model(scenario: Scenario, robots: RobotCache) -> IdentifiedModel:
             what += f"; held-out motion{slowed[-1]}"
     try:
         with one_blas_thread():
-            return identify(ok, nominal, v_s=None, holdout=held, trajectory=what)
+            return identify(
+                ok,
+                nominal,
+                v_s=None,
+                holdout=held,
+                trajectory=what,
+                stribeck=ident.friction == "stribeck",
+            )
     except IdentificationError as e:
         raise ConfigError(
             f"identification on {len(ok)} fault-free runs failed: {e}",
