@@ -26,6 +26,7 @@ nav:
       - Faults and diagnosis: diagnosis.md
       - "Isolation: groups, margin, low confidence": isolation.md
       - "One explicit fit: model, Kalman intensity, calibration": fit.md
+      - "Threshold spread between training draws": calibration-spread.md
       - "Identification: excitation and held-out check": identification.md
       - Residuals robust to motion-dependent model error: robustness.md
       - "Re-basing: payload put down, a second fault, blind time": rebase.md
