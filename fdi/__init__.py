@@ -28,45 +28,78 @@ from fdi import _interrupt  # noqa: F401
 from fdi._lazy import lazy_names
 from fdi._version import __version__
 from fdi.errors import FdiError
-from fdi.faults import FAULTS, FaultSpec, FaultType, parse_fault
-from fdi.records import Event, Run, events_frame
-from fdi.robot import Robot, available_robots
-from fdi.scenario import Scenario, available_scenarios
 
 if TYPE_CHECKING:
     from fdi import datasets, identify, ros2
     from fdi.detect.protocol import Detector
     from fdi.detect.registry import DETECTORS
+    from fdi.faults import FAULTS, FaultSpec, FaultType, parse_fault
     from fdi.io import inspect_log, load_run, write_run
     from fdi.monitor.online import Monitor
     from fdi.observers.registry import OBSERVERS
     from fdi.plugins import load_plugins
+    from fdi.records import Event, Run, events_frame
+    from fdi.robot import Robot, available_robots
+    from fdi.scenario import Scenario, available_scenarios
     from fdi.sim.fit import calibrate_scenario, fit
     from fdi.sim.fitted import Fitted, load_fitted
     from fdi.sim.simulate import simulate
 
-# Loaded on first use, not with fdi (SPEC 1 lazy loading): the simulator brings the
-# detectors' scipy (about 1.5 s to import), the run logs mcap and protobuf, and
-# fdi.datasets pandas and pyarrow. Name -> the module that defines it.
+# Every name but the version and the error base is loaded on first use (SPEC 1 lazy
+# loading), so that `import fdi` costs what its first use needs: the scenarios and
+# robots bring Pinocchio and the detector and observer registries (about 0.2 s of
+# this package's own modules), the simulator the detectors' scipy and numba's
+# kernels, the run logs mcap and protobuf, fdi.datasets pandas and pyarrow.
+# Name -> the module that defines it.
 _LAZY = {
     "DETECTORS": "fdi.detect.kinds",
     "Detector": "fdi.detect.protocol",
-    "OBSERVERS": "fdi.observers.registry",
-    "Monitor": "fdi.monitor.online",
-    "calibrate_scenario": "fdi.sim.fit",
-    "fit": "fdi.sim.fit",
+    "Event": "fdi.records",
+    "FAULTS": "fdi.faults",
+    "FaultSpec": "fdi.faults",
+    "FaultType": "fdi.faults",
     "Fitted": "fdi.sim.fitted",
-    "load_fitted": "fdi.sim.fitted",
-    "simulate": "fdi.sim.simulate",
+    "Monitor": "fdi.monitor.online",
+    "OBSERVERS": "fdi.observers.registry",
+    "Robot": "fdi.robot",
+    "Run": "fdi.records",
+    "Scenario": "fdi.scenario",
+    "available_robots": "fdi.robot",
+    "available_scenarios": "fdi.scenario",
+    "calibrate_scenario": "fdi.sim.fit",
+    "events_frame": "fdi.records",
+    "fit": "fdi.sim.fit",
     "inspect_log": "fdi.io",
-    "load_run": "fdi.io",
+    "load_fitted": "fdi.sim.fitted",
     "load_plugins": "fdi.plugins",
+    "load_run": "fdi.io",
+    "parse_fault": "fdi.faults",
+    "simulate": "fdi.sim.simulate",
     "write_run": "fdi.io",
 }
 
-#: Subpackages loaded on first use: datasets (pandas, pyarrow), identification
-#: (scipy's solvers), ROS 2 recordings (rosbags).
-_SUBPACKAGES = ("datasets", "identify", "ros2")
+#: Subpackages and modules loaded as attributes on first use (``fdi.faults.X`` after a
+#: plain ``import fdi``): datasets (pandas, pyarrow), identification (scipy's
+#: solvers), ROS 2 recordings (rosbags), and those the names above live in.
+_SUBPACKAGES = (
+    "analysis",
+    "campaign",
+    "control",
+    "datasets",
+    "detect",
+    "faults",
+    "identify",
+    "io",
+    "isolate",
+    "monitor",
+    "observers",
+    "records",
+    "robot",
+    "ros2",
+    "scenario",
+    "sim",
+    "trajectory",
+)
 
 
 __all__ = [

@@ -67,6 +67,9 @@ class Registry(Generic[E]):
         added: Called with each entry once it is registered (an observer declares
             its log channel).
         removed: Called with each entry once it is removed.
+        shipped_in: The module whose import ships the toolkit's entries
+            (:meth:`ship`), imported on the registry's first use, so that the
+            entries are there whichever module was imported first.
     """
 
     def __init__(
@@ -78,6 +81,7 @@ class Registry(Generic[E]):
         admit: Callable[[Any, Registry[E]], E] | None = None,
         added: Callable[[E], None] | None = None,
         removed: Callable[[E], None] | None = None,
+        shipped_in: str | None = None,
     ) -> None:
         self.family = family
         self.group = group
@@ -85,9 +89,22 @@ class Registry(Generic[E]):
         self._admit = admit
         self._added = added
         self._removed = removed
-        self._entries: dict[str, E] = {}
+        self._table: dict[str, E] = {}
         self._shipped: frozenset[str] = frozenset()
         self._loaded = False
+        self._shipped_in = shipped_in
+
+    @property
+    def _entries(self) -> dict[str, E]:
+        """The entries by name, after the import of ``shipped_in`` (once)."""
+        module, self._shipped_in = self._shipped_in, None
+        if module is not None:
+            try:
+                importlib.import_module(module)  # it calls ship(), which reads this
+            except BaseException:
+                self._shipped_in = module
+                raise
+        return self._table
 
     def ship(self, entries: tuple[Any, ...]) -> tuple[E, ...]:
         """Register the toolkit's own entries; their names can be neither taken nor replaced."""

@@ -165,9 +165,11 @@ class Chi2(NativeDetector):
         """Threshold in use: ``threshold`` or ``chi2.isf(p, dof · window)``."""
         if self.threshold is not None:
             return self.threshold
-        from scipy import stats
+        # chi2.isf(p, k) is chdtri(k, p), the inverse of the upper tail (what
+        # scipy.stats.chi2.isf evaluates), without importing scipy.stats (about 1 s)
+        from scipy.special import chdtri
 
-        return float(stats.chi2.isf(self.false_alarm_probability, self.dof * self.window))
+        return float(chdtri(self.dof * self.window, self.false_alarm_probability))
 
 
 #: The name of its settings in earlier releases.

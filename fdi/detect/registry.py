@@ -222,7 +222,11 @@ def _admit(item: Any, registry: Registry[DetectorEntry]) -> DetectorEntry:
 
 #: The detector kinds, by name, in registration order (the shipped ones first).
 DETECTORS: Registry[DetectorEntry] = Registry(
-    "detector", "fdi.detectors", name_of=lambda e: e.kind, admit=_admit
+    "detector",
+    "fdi.detectors",
+    name_of=lambda e: e.kind,
+    admit=_admit,
+    shipped_in="fdi.detect.kinds",
 )
 
 

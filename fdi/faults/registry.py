@@ -107,7 +107,11 @@ def _admit(kind: Any, registry: Registry[FaultKind]) -> FaultKind:
 #: The fault kinds, by name, in registration order (the order families of one stage
 #: apply; the shipped ones, :mod:`fdi.faults.table`, first).
 FAULTS: Registry[FaultKind] = Registry(
-    "fault kind", "fdi.faults", name_of=lambda k: k.name, admit=_admit
+    "fault kind",
+    "fdi.faults",
+    name_of=lambda k: k.name,
+    admit=_admit,
+    shipped_in="fdi.faults.table",
 )
 
 

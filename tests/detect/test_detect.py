@@ -153,6 +153,14 @@ def test_chi2_threshold_gives_the_false_alarm_probability(dof: int, p: float) ->
     assert abs(count - n * p) <= 4 * sd
 
 
+@pytest.mark.parametrize("p", [1e-9, 1e-6, 0.001, 0.01, 0.05, 0.5])
+@pytest.mark.parametrize(("dof", "window"), [(1, 1), (2, 5), (6, 1), (7, 50)])
+def test_chi2_threshold_is_scipy_stats_isf_exactly(dof: int, window: int, p: float) -> None:
+    # the detector evaluates chi2.isf without scipy.stats: the same float, not a nearby one
+    h = Chi2Config(false_alarm_probability=p, dof=dof, window=window).h
+    assert h == float(stats.chi2.isf(p, dof * window))
+
+
 def test_windowed_chi2_threshold_gives_the_false_alarm_probability() -> None:
     # The sum over a window of W samples of χ²(2) is χ²(2W): per-sample probability p.
     dof, window, p, runs = 2, 5, 0.01, 100_000
