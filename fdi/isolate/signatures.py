@@ -240,10 +240,17 @@ def observer_filter(x: np.ndarray, kdt: float) -> np.ndarray:
         x: Series ``(n,)`` or ``(n, m)``.
         kdt: The observer's ``K dt`` in (0, 1].
     """
-    from scipy.signal import lfilter
-
-    # y_k = (1 - K dt) y_{k-1} + K dt x_{k-1}
-    return np.asarray(lfilter([0.0, kdt], [1.0, kdt - 1.0], x, axis=0), dtype=np.float64)
+    x = np.asarray(x, dtype=np.float64)
+    y = np.empty_like(x)
+    # The filter b = (0, K dt), a = (1, K dt - 1) in the transposed direct form, with
+    # scipy.signal.lfilter's arithmetic (to the bit) and without its import (about 1 s):
+    # y_k = z + 0 x_k, z <- K dt x_k - (K dt - 1) y_k
+    a1 = kdt - 1.0
+    z = np.zeros(x.shape[1:])
+    for k in range(x.shape[0]):
+        y[k] = z + 0.0 * x[k]
+        z = kdt * x[k] - a1 * y[k]
+    return y
 
 
 def regress(columns: list[np.ndarray], y: np.ndarray) -> tuple[np.ndarray, float]:

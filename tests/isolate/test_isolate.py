@@ -16,6 +16,7 @@ from fdi.isolate import (
     ResidualWindow,
     force_fit,
     inconsistency,
+    observer_filter,
     payload_fit,
 )
 from fdi.observers import (
@@ -286,3 +287,20 @@ def test_bad_inputs(arm2dof: Robot) -> None:
         ResidualWindow(z, np.zeros((10, 3)), z, z)
     with pytest.raises(ValueError, match="split must be in"):
         ResidualWindow(z, z, z, z, split=9)
+
+
+@pytest.mark.parametrize("kdt", [1e-3, 0.1, 1.0 / 3.0, 1.0])
+@pytest.mark.parametrize("shape", [(0,), (1,), (700,), (400, 3), (300, 2, 4)])
+def test_observer_filter_is_lfilter_to_the_bit(kdt: float, shape: tuple[int, ...]) -> None:
+    # the oracle: scipy's transposed direct form of b = (0, K dt), a = (1, K dt - 1)
+    from scipy.signal import lfilter
+
+    rng = np.random.default_rng(len(shape) + round(kdt * 1000))
+    x = rng.standard_normal(shape) * 10.0 ** rng.uniform(-3, 3, shape)
+    want = lfilter([0.0, kdt], [1.0, kdt - 1.0], x, axis=0)
+    got = observer_filter(x, kdt)
+    assert got.dtype == np.float64 and got.shape == x.shape
+    np.testing.assert_array_equal(got, want)
+    # y_0 = 0, y_k = y_{k-1} + K dt (x_{k-1} - y_{k-1}): a step settles to it
+    step = observer_filter(np.ones(50), kdt)
+    assert step[0] == 0.0 and step[1] == pytest.approx(kdt)
