@@ -59,6 +59,14 @@ def _parser() -> argparse.ArgumentParser:
         "--no-compare", action="store_true", help="run only the scenario's own controller"
     )
     run.add_argument("--no-figures", action="store_true", help="do not write PNG figures")
+    run.add_argument(
+        "--figure-workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="processes drawing the figures side by side (default: the cores this process may "
+        "use; 1: one after the other)",
+    )
     run.add_argument("--json", action="store_true", help="print the results as JSON")
     run.add_argument(
         "--report",
@@ -356,6 +364,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
             f"{args.live_wait}",
             key="live",
         )
+    if args.figure_workers is not None and args.figure_workers < 1:
+        raise ConfigError(
+            f"--figure-workers must be >= 1, got {args.figure_workers}", key="figure-workers"
+        )
     if args.robot is not None:
         duration = {} if args.duration is None else {"duration": args.duration}
         base = Scenario.for_robot(args.robot, **duration)
@@ -382,12 +394,21 @@ def _cmd_run(args: argparse.Namespace) -> int:
         variants += controller_variants(base)
     # imported once the input is valid, so that an error in it is reported at once
     from fdi.analysis import compare, format_table, write_figures
+    from fdi.analysis.figures_pool import available_cores
     from fdi.analysis.gain_jitter import jitter_rows
     from fdi.sim.simulate import simulate
 
     runs = _simulate_variants(variants, args, simulate)
     by_name = {r.name: r for r in runs}
-    figures = [] if args.no_figures else write_figures(by_name, args.out)
+    figures = (
+        []
+        if args.no_figures
+        else write_figures(
+            by_name,
+            args.out,
+            workers=args.figure_workers if args.figure_workers is not None else available_cores(),
+        )
+    )
     if not args.no_figures and len(variants) > 2:
         from fdi._paper import write_adaptation_figures
 

@@ -37,8 +37,9 @@ from fdi.analysis._canvas import (
     shaded_windows,
 )
 from fdi.analysis._runs import RunsLike, named_runs
+from fdi.analysis.figures_pool import FigureJob, run_jobs
 from fdi.analysis.metrics import DisturbanceWindow, disturbance_windows
-from fdi.analysis.residual_figures import write_diagnosis_figures
+from fdi.analysis.residual_figures import diagnosis_jobs
 from fdi.errors import ConfigError
 from fdi.records import Run
 
@@ -273,6 +274,7 @@ def write_figures(
     *,
     max_points: int = MAX_POINTS,
     diagnosis: bool = True,
+    workers: int = 1,
 ) -> list[Path]:
     """Write the four figures of :data:`FIGURE_FILES` into ``out_dir`` (created if needed).
 
@@ -283,6 +285,9 @@ def write_figures(
         diagnosis: Also write, per run with the diagnosis series, its diagnosis
             figure and the zoom on its first fault
             (:func:`~fdi.analysis.residual_figures.write_diagnosis_figures`).
+        workers: Processes to draw the figures in, side by side (forked from this
+            one: :mod:`fdi.analysis.figures_pool`); 1 draws them here, in order.
+            The files are the same either way.
 
     Returns:
         The written files, in the order paths, tracking error, controller output,
@@ -297,13 +302,13 @@ def write_figures(
         "controller_output": plot_torques,
         "gains": plot_gains,
     }
-    written = [
-        writer(named, out / FIGURE_FILES[key], max_points=max_points)
-        for key, writer in writers.items()
+    options = {"max_points": max_points}
+    jobs: list[FigureJob] = [
+        (writer, (named, out / FIGURE_FILES[key]), options) for key, writer in writers.items()
     ]
     if diagnosis:
-        written += write_diagnosis_figures(named, out, max_points=max_points)
-    return written
+        jobs += diagnosis_jobs(named, out, max_points=max_points)
+    return run_jobs(jobs, workers)
 
 
 def _windows(run: Run) -> list[DisturbanceWindow]:

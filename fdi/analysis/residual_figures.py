@@ -43,6 +43,7 @@ from fdi.analysis._canvas import (
 )
 from fdi.analysis._runs import RunsLike, named_runs
 from fdi.analysis.event_raster import declutter, event_raster
+from fdi.analysis.figures_pool import FigureJob
 from fdi.analysis.residual_series import (
     _detector_rows,
     _diagnosis_meta,
@@ -62,6 +63,7 @@ __all__ = [
     "ZOOM_AFTER",
     "ZOOM_BEFORE",
     "diagnosis_figure",
+    "diagnosis_jobs",
     "plot_diagnosis",
     "write_diagnosis_figures",
     "zoom_span",
@@ -251,25 +253,35 @@ def write_diagnosis_figures(
     Returns:
         The written files, per run in order: the figure, then its zoom.
     """
+    return [
+        f(*args, **kwargs)
+        for f, args, kwargs in diagnosis_jobs(runs, out_dir, zoom=zoom, max_points=max_points)
+    ]
+
+
+def diagnosis_jobs(
+    runs: RunsLike, out_dir: str | Path, *, zoom: bool = True, max_points: int = MAX_POINTS
+) -> list[FigureJob]:
+    """The :func:`plot_diagnosis` calls of :func:`write_diagnosis_figures`, in its order.
+
+    Each is ``(function, args, kwargs)``; the output folder is created here.
+    """
     named = named_runs(runs)
     out = Path(out_dir)
-    written: list[Path] = []
+    jobs: list[FigureJob] = []
     used: set[str] = set()
     for label, run in named.items():
         if not has_diagnosis(run):
             continue
         out.mkdir(parents=True, exist_ok=True)
         name = _unique(_SAFE.sub("_", label).strip("_") or "run", used)
-        written.append(
-            plot_diagnosis(
-                run, out / DIAGNOSIS_FILE.format(name=name), label=label, max_points=max_points
-            )
-        )
+        options = {"label": label, "max_points": max_points}
+        jobs.append((plot_diagnosis, (run, out / DIAGNOSIS_FILE.format(name=name)), options))
         span = zoom_span(run) if zoom else None
         if span is not None and span[1] > span[0]:
             path = out / DIAGNOSIS_ZOOM_FILE.format(name=name)
-            written.append(plot_diagnosis(run, path, span=span, label=label, max_points=max_points))
-    return written
+            jobs.append((plot_diagnosis, (run, path), {**options, "span": span}))
+    return jobs
 
 
 # -- layout and panels ---------------------------------------------------------------------------

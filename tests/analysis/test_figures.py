@@ -1,7 +1,9 @@
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import matplotlib.image as mpimg
 import numpy as np
@@ -201,3 +203,32 @@ def test_plotting_never_imports_pyplot(tmp_path):
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_figures_drawn_in_worker_processes_are_the_same_files(runs, tmp_path):
+    serial = write_figures(runs, tmp_path / "one")
+    forked = write_figures(runs, tmp_path / "two", workers=2)
+    assert [p.name for p in forked] == [p.name for p in serial]
+    assert [p.parent for p in forked] == [tmp_path / "two"] * len(serial)
+    for a, b in zip(serial, forked, strict=True):
+        assert a.read_bytes() == b.read_bytes(), a.name
+
+
+def test_figure_pool_keeps_job_order_and_raises_a_job_error_here(tmp_path):
+    from fdi.analysis.figures_pool import run_jobs
+
+    def write(name: str) -> Path:
+        if name == "bad":
+            raise ConfigError("cannot draw bad", key="figure")
+        path = tmp_path / f"{name}-{os.getpid()}.txt"
+        path.write_text(name)
+        return path
+
+    names = ["a", "b", "c", "d", "e"]
+    paths = run_jobs([(write, (n,), {}) for n in names], workers=2)
+    assert [p.read_text() for p in paths] == names
+    assert all(p.name.split("-")[1] != f"{os.getpid()}.txt" for p in paths), "drawn in workers"
+    with pytest.raises(ConfigError, match="cannot draw bad"):
+        run_jobs([(write, (n,), {}) for n in ["a", "bad", "c"]], workers=2)
+    with pytest.raises(ConfigError, match="workers: must be an integer >= 1, got 0"):
+        run_jobs([(write, ("a",), {})], workers=0)
