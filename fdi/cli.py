@@ -64,8 +64,8 @@ def _parser() -> argparse.ArgumentParser:
         type=int,
         default=None,
         metavar="N",
-        help="processes drawing the figures side by side (default: the cores this process may "
-        "use; 1: one after the other)",
+        help="processes drawing the figures side by side, forked from this one (default 1: one "
+        "after the other; more pays on idle cores only, each worker costing CPU of its own)",
     )
     run.add_argument("--json", action="store_true", help="print the results as JSON")
     run.add_argument(
@@ -394,21 +394,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
         variants += controller_variants(base)
     # imported once the input is valid, so that an error in it is reported at once
     from fdi.analysis import compare, format_table, write_figures
-    from fdi.analysis.figures_pool import available_cores
     from fdi.analysis.gain_jitter import jitter_rows
     from fdi.sim.simulate import simulate
 
     runs = _simulate_variants(variants, args, simulate)
     by_name = {r.name: r for r in runs}
-    figures = (
-        []
-        if args.no_figures
-        else write_figures(
-            by_name,
-            args.out,
-            workers=args.figure_workers if args.figure_workers is not None else available_cores(),
-        )
-    )
+    workers = 1 if args.figure_workers is None else args.figure_workers
+    figures = [] if args.no_figures else write_figures(by_name, args.out, workers=workers)
     if not args.no_figures and len(variants) > 2:
         from fdi._paper import write_adaptation_figures
 

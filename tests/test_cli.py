@@ -142,6 +142,14 @@ def test_bad_input_is_one_line_and_exit_2(args, message):
     assert "Traceback" not in proc.stderr
 
 
+def test_figure_workers_below_one_is_refused_before_any_run(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["run", "arm2dof-nominal", "--figure-workers", "0", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err == "fdi: error: figure-workers: --figure-workers must be >= 1, got 0\n"
+    assert not out.exists()
+
+
 def test_bad_scenario_key_names_it(tmp_path, capsys):
     spec = _short_scenario(tmp_path)
     spec.write_text(spec.read_text().replace("[sensors]", "[sensors]\nnoise = 1.0"))
