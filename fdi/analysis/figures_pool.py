@@ -2,7 +2,7 @@
 
 Drawing a figure is Python-bound (matplotlib's ticks and text layout: about 0.4 s
 of CPU for each of ``fdi run``'s eight figures here), so the figures of one call
-can be spread over worker processes, at most one per job and per core. The
+can be spread over worker processes, at most one per job. The
 workers are forked from the caller, so they inherit its imports and the runs to
 draw (nothing is pickled but each job's index and the written path), and they
 ignore Ctrl-C: the caller stops them when it is interrupted. A job that fails in
@@ -15,7 +15,6 @@ each job is the same call either way.
 from __future__ import annotations
 
 import multiprocessing
-import os
 import signal
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -23,7 +22,7 @@ from typing import Any
 
 from fdi.errors import ConfigError
 
-__all__ = ["FigureJob", "available_cores", "run_jobs"]
+__all__ = ["FigureJob", "run_jobs"]
 
 #: One figure to write: a function, its positional and its keyword arguments; the
 #: function returns the written path.
@@ -31,14 +30,6 @@ FigureJob = tuple[Callable[..., Path], tuple[Any, ...], dict[str, Any]]
 
 # The jobs of the pool being run, read by its forked workers (set before they fork).
 _JOBS: Sequence[FigureJob] = ()
-
-
-def available_cores() -> int:
-    """Cores this process may run on (its CPU affinity where the platform has one)."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not on Linux
-        return max(1, os.cpu_count() or 1)
 
 
 def run_jobs(jobs: Sequence[FigureJob], workers: int = 1) -> list[Path]:
