@@ -59,6 +59,14 @@ def _parser() -> argparse.ArgumentParser:
         "--no-compare", action="store_true", help="run only the scenario's own controller"
     )
     run.add_argument("--no-figures", action="store_true", help="do not write PNG figures")
+    run.add_argument(
+        "--figure-workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="processes drawing the figures side by side, forked from this one (default 1: one "
+        "after the other; more pays on idle cores only, each worker costing CPU of its own)",
+    )
     run.add_argument("--json", action="store_true", help="print the results as JSON")
     run.add_argument(
         "--report",
@@ -362,6 +370,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
             f"{args.live_wait}",
             key="live",
         )
+    if args.figure_workers is not None and args.figure_workers < 1:
+        raise ConfigError(
+            f"--figure-workers must be >= 1, got {args.figure_workers}", key="figure-workers"
+        )
     if args.robot is not None:
         duration = {} if args.duration is None else {"duration": args.duration}
         base = Scenario.for_robot(args.robot, **duration)
@@ -393,7 +405,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     runs = _simulate_variants(variants, args, simulate)
     by_name = {r.name: r for r in runs}
-    figures = [] if args.no_figures else write_figures(by_name, args.out)
+    workers = 1 if args.figure_workers is None else args.figure_workers
+    figures = [] if args.no_figures else write_figures(by_name, args.out, workers=workers)
     if not args.no_figures and len(variants) > 2:
         from fdi._paper import write_adaptation_figures
 
