@@ -51,6 +51,7 @@ nav:
       - API: api.md
   - Results: results.md
   - Speed: speed.md
+  - "Start-up, campaign plan, warm run": startup.md
 
 theme:
   name: mkdocs
