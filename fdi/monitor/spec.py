@@ -393,10 +393,12 @@ class DiagnosisSpec:
     def plain(self) -> DiagnosisSpec:
         """A copy with the plain residual evaluation: the robust options off.
 
-        ``adaptation``, ``normalisation``, ``rebase``, ``calibration_motions`` and
-        ``training`` at their defaults, the rest as it is: the detectors watch the
-        fixed model's momentum residual as it is, calibrated on the task's copies. The
-        shipped bases turn the robust options on (``docs/robustness.md``).
+        ``adaptation``, ``normalisation``, ``rebase``, ``calibration_motions``,
+        ``training`` and ``tail`` at their defaults, the rest as it is: the detectors
+        watch the fixed model's momentum residual as it is, calibrated on the task's
+        copies (the tail's fewest peaks are sized to the training runs' length, so they
+        go back with them). The shipped bases turn the robust options on
+        (``docs/robustness.md``).
         """
         return dataclasses.replace(
             self,
@@ -405,6 +407,7 @@ class DiagnosisSpec:
             rebase=RebaseSpec(),
             calibration_motions="auto",
             training=TrainingSpec(),
+            tail=TailSpec(),
         )
 
     @property

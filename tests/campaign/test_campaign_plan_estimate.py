@@ -66,18 +66,18 @@ EXPECTED = {
     "arm2dof-faults": (
         {**_all_types(2, 3, 2, 5), "healthy": 20},
         # identified: 2 excitation + 2 held-out runs of 5 s x 2 periods; thresholds on
-        # 4 training motions x 5 fault-free runs of 10 s
-        [("identification", 4, 10_000, 1), ("training motions", 20, 10_000, 1)],
+        # 4 training motions x 15 fault-free runs of 10 s
+        [("identification", 4, 10_000, 1), ("training motions", 60, 10_000, 1)],
     ),
     # 10 sizes, 5 onsets, 2 repeats, no fault-free run; σ-sized sensor faults take the
     # 10 sizes of the grid
     "arm2dof-mdf": (
         _all_types(2, 10, 5, 10, repeats=2),
-        [("identification", 4, 10_000, 1), ("training motions", 20, 10_000, 1)],
+        [("identification", 4, 10_000, 1), ("training motions", 60, 10_000, 1)],
     ),
     "arm2dof-operation": (
         _operation(2),
-        [("identification", 4, 10_000, 1), ("training motions", 20, 10_000, 1)],
+        [("identification", 4, 10_000, 1), ("training motions", 60, 10_000, 1)],
     ),
     # joints 2 and 4, 2 sizes, one onset; the nominal model: nothing identified
     "panda-faults": (
@@ -96,10 +96,10 @@ EXPECTED = {
         ],
     ),
     # every type once on joint 2 (sensor faults at 10 σ), 4 fault-free runs of 4 s;
-    # thresholds on 4 training motions x 5 runs of the runs' 4 s
+    # thresholds on 4 training motions x 15 runs of the runs' 4 s
     "small": (
         {**_all_types(1, 1, 1, 1), "healthy": 4},
-        [("identification", 4, 10_000, 1), ("training motions", 20, 4_000, 1)],
+        [("identification", 4, 10_000, 1), ("training motions", 60, 4_000, 1)],
     ),
     # the UR5 base calibrates on 3 task-derived motions x 7 runs of 10 s
     "ur5-faults": (
@@ -147,23 +147,23 @@ def test_the_estimate_deals_the_runners_batches_to_the_workers(monkeypatch, tmp_
     # c0 = 400 us, c1 = 10 us, c2 = 20 ms. small: 20 runs of 4,000 steps on 2 workers are
     # 2 batches of 10: 4000 (400 + 10 x 10) us + 10 x 20 ms = 2.2 s each, one per worker.
     # Fits: 4 identification copies of 10,000 steps, 10000 x 440 us + 80 ms = 4.48 s;
-    # 20 training-motion copies of 4,000 (the thresholds): 4000 x 600 us + 400 ms = 2.8 s.
+    # 60 training-motion copies of 4,000 (the thresholds): 4000 x 1000 us + 1.2 s = 5.2 s.
     _cost(monkeypatch, tmp_path, "arm2dof", (400e-6, 10e-6, 0.02))
     plan = make_plan(load_campaign("small"))
     est = estimate(plan, 2)
     assert (est.batches, est.workers, est.runs) == (2, 2, 20)
-    assert est.fitting_s == pytest.approx(4.48 + 2.8)
-    assert est.seconds == pytest.approx(2.2 + 7.28)
+    assert est.fitting_s == pytest.approx(4.48 + 5.2)
+    assert est.seconds == pytest.approx(2.2 + 9.68)
     assert est.cost.source == "campaign" and est.cost.uncertainty == UNCERTAINTY["campaign"]
-    assert (est.low_s, est.high_s) == pytest.approx((9.48 / 1.3, 9.48 * 1.3))
+    assert (est.low_s, est.high_s) == pytest.approx((11.88 / 1.3, 11.88 * 1.3))
     # one worker: one batch of 20, 4000 (400 + 20 x 10) us + 20 x 20 ms = 2.8 s;
     # batch_size 3: 7 batches (6 of 3 and 1 of 2)
-    assert estimate(plan, 1).seconds == pytest.approx(2.8 + 7.28)
+    assert estimate(plan, 1).seconds == pytest.approx(2.8 + 9.68)
     seven = estimate(plan, 2, batch_size=3)
     assert seven.batches == 7
     b3, b2 = 4000 * (400e-6 + 3 * 10e-6) + 3 * 0.02, 4000 * (400e-6 + 2 * 10e-6) + 2 * 0.02
     # longest first: 3 batches of 3 on each worker, then the batch of 2 on one of them
-    assert seven.seconds == pytest.approx(3 * b3 + b2 + 7.28)
+    assert seven.seconds == pytest.approx(3 * b3 + b2 + 9.68)
 
 
 def test_without_figures_of_this_machine_the_shipped_ones_say_so(monkeypatch, tmp_path) -> None:
@@ -201,8 +201,8 @@ def test_plan_cli_prints_an_estimate_and_fits_nothing(capsys, tmp_path, monkeypa
     e = out["estimate"]
     assert e["source"] == "shipped" and e["low_s"] < e["seconds"] < e["high_s"]
     assert (e["workers"], e["batches"]) == (1, 1)
-    # 4 identification copies of 10 s and 2 calibration copies of 4 s
-    assert e["fitting_steps"] == 4 * 10_000 + 20 * 4_000
+    # 4 identification copies of 10 s and 60 training-motion copies of 4 s
+    assert e["fitting_steps"] == 4 * 10_000 + 60 * 4_000
     # 4 healthy runs of 4 s cannot show 1 false alarm/h
     assert out["warning"].startswith("campaign small: its healthy runs (4 x 4 s = 16 s")
     cache = tmp_path / "cache"
