@@ -403,9 +403,7 @@ class Rebaser:
         if fault_class is FaultClass.MODEL_CHANGE and joint > 0:  # a friction change
             return self._friction(row, joint, v, ref) if residual.shape[0] >= 4 else None
         if one_joint and residual.shape[0] >= 4:
-            jac = self.jacobian(q)[:, :3, :]
-            xdot = np.einsum("kij,kj->ki", jac, v)
-            tool_acc = np.diff(xdot, axis=0) / self.dt
+            jac, tool_acc = self._tool_motion(q, v)
             yield
             dm, rho_m = payload_fit(jac[:-1], self._g0, ref[1:], self._kdt, tool_acc)
             yield
@@ -424,8 +422,9 @@ class Rebaser:
                     return None
                 each = self._joint_kg(row, whole, jac[:-1], tool_acc, ref[1:])
                 return RebaseDecision(FaultClass.MODEL_CHANGE, 0, whole, joint_kg=each)
-            if self._friction_explains(row, joint, v, ref, rho_j, before):
-                return self._friction(row, joint, v, ref)
+            fit = self._friction_explains(row, joint, v, ref, rho_j, before)
+            if fit is not None:
+                return self._friction(row, joint, v, ref, fit)
             yield
         size = self.estimate(fault_class, joint, q, v, residual, before=before)
         if size is not None and fault_class is FaultClass.MODEL_CHANGE and joint == 0:
@@ -495,41 +494,48 @@ class Rebaser:
         ref: np.ndarray,
         rho_j: float,
         before: np.ndarray | None,
-    ) -> bool:
-        """Whether the friction form explains joint ``joint``'s window beyond a constant.
+    ) -> tuple[float, float, float, np.ndarray] | None:
+        """The window's :func:`friction_fit` if that form explains it beyond a constant.
 
         See :meth:`decide`: ``b_v > 0``, or on a joint carrying a friction change ``B_v > 0``
         a release ``-(1 +`` :data:`RELEASE_MARGIN` ``) B_v <= b_v < 0``, and ``z >=``
-        :data:`FRICTION_Z`, the joint moving.
+        :data:`FRICTION_Z`, the joint moving; ``None`` otherwise.
         """
         vj, rj = v[:, joint - 1], ref[:, joint - 1]
         if before is None or before.shape[0] < 4 or not np.max(np.abs(vj)) >= FRICTION_MIN_SPEED:
-            return False
-        b_v, _, rho_v, _ = friction_fit(vj, rj, self._kdt)
+            return None
+        fit = friction_fit(vj, rj, self._kdt)
+        b_v, _, rho_v, _ = fit
         pre = before[:, joint - 1]
         sigma = 1.4826 * float(np.median(np.abs(pre - np.median(pre))))
         carried = float(self.viscous[row, joint - 1])
         released = carried > 0.0 and -(1.0 + RELEASE_MARGIN) * carried <= b_v < 0.0
         if not ((b_v > 0.0 or released) and sigma > 0.0):
-            return False
+            return None
         # z = sqrt(rho_j² - rho_v²) |r_j| / σ_j  sqrt(n K dt / 2): the explained RMS in noise σ
         rms = math.sqrt(float(rj @ rj) / rj.shape[0])
         root_n = math.sqrt(max(1.0, rj.shape[0] * self._kdt / 2.0))
         z = math.sqrt(max(rho_j**2 - rho_v**2, 0.0)) * rms / sigma * root_n
-        return z >= FRICTION_Z
+        return fit if z >= FRICTION_Z else None
 
     def _friction(
-        self, row: int, joint: int, v: np.ndarray, ref: np.ndarray
+        self,
+        row: int,
+        joint: int,
+        v: np.ndarray,
+        ref: np.ndarray,
+        fit: tuple[float, float, float, np.ndarray] | None = None,
     ) -> RebaseDecision | None:
         """A friction change on ``joint`` fitted on the window, if it moves and lasts.
 
-        A release within :data:`RELEASE_WHOLE` of the viscous term row ``row`` carries
-        there, ``|B_v + b_v| <= w B_v``, is all of it: the model then carries none.
+        ``fit``: the window's :func:`friction_fit` when already made. A release within
+        :data:`RELEASE_WHOLE` of the viscous term row ``row`` carries there,
+        ``|B_v + b_v| <= w B_v``, is all of it: the model then carries none.
         """
         vj, rj = v[:, joint - 1], ref[:, joint - 1]
         if not np.max(np.abs(vj)) >= FRICTION_MIN_SPEED:
             return None  # at rest the velocity terms are the noise's
-        b_v, b_c, _, fitted = friction_fit(vj, rj, self._kdt)
+        b_v, b_c, _, fitted = fit if fit is not None else friction_fit(vj, rj, self._kdt)
         n = ref.shape[0]
         tail = tail_length(n)
         c = np.zeros((tail, ref.shape[1]))
