@@ -14,6 +14,7 @@ import enum
 import functools
 import sys
 import typing
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -151,7 +152,7 @@ def to_dict(obj: Any) -> Any:
 
 def drop_none(value: Any) -> Any:
     """Tables without ``None`` entries at any depth, as TOML leaves them out; arrays as lists."""
-    if isinstance(value, dict):
+    if isinstance(value, Mapping):
         return {k: drop_none(v) for k, v in value.items() if v is not None}
     if isinstance(value, list | tuple):
         return [drop_none(v) for v in value]

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from fdi import _toml
+from fdi._config import drop_none
 from fdi._version import __version__
 from fdi.errors import LogFormatError
 from fdi.io.encode import EPOCH_ISO, EPOCH_NS
@@ -198,15 +199,6 @@ def read_json_record(log: McapLog, name: str) -> dict[str, Any]:
 
 
 # -- helpers -------------------------------------------------------------------------------
-def _drop_none(value: Any) -> Any:
-    """``value`` without its ``None`` entries, at any depth (TOML has no null: absent = default)."""
-    if isinstance(value, Mapping):
-        return {k: _drop_none(v) for k, v in value.items() if v is not None}
-    if isinstance(value, list | tuple):
-        return [_drop_none(v) for v in value]
-    return value
-
-
 def _is_section(value: Any) -> bool:
     """Whether TOML writes ``value`` as a ``[section]`` (a table or a list of tables)."""
     if isinstance(value, Mapping):
@@ -221,7 +213,7 @@ def _is_section(value: Any) -> bool:
 @functools.lru_cache(maxsize=512)
 def _section_toml(key: str, plain: str) -> str:
     """The TOML of the top-level section ``key`` whose plain values have the JSON ``plain``."""
-    return _toml.dumps({key: _drop_none(json.loads(plain))})
+    return _toml.dumps({key: drop_none(json.loads(plain))})
 
 
 def _scenario_toml(scenario: Mapping[str, Any], target: Path) -> str:
@@ -241,7 +233,7 @@ def _scenario_toml(scenario: Mapping[str, Any], target: Path) -> str:
                 try:
                     plain = json.dumps(value, allow_nan=True)
                 except (TypeError, ValueError):  # not plain JSON: written as it is
-                    parts.append(_toml.dumps({key: _drop_none(value)}))
+                    parts.append(_toml.dumps({key: drop_none(value)}))
                 else:
                     parts.append(_section_toml(key, plain))
         return "\n".join(parts) if parts else _toml.dumps({})

@@ -8,7 +8,8 @@ import pytest
 
 import fdi
 from fdi import _toml
-from fdi.io.run_metadata import _drop_none, _scenario_toml
+from fdi._config import drop_none
+from fdi.io.run_metadata import _scenario_toml
 
 
 @pytest.mark.parametrize("name", ["paper", "arm2dof-nominal", "ur5-nominal"])
@@ -17,7 +18,7 @@ def test_the_text_of_shipped_scenarios_equals_the_writers(name: str) -> None:
     for k in range(3):  # the second and third reuse the first's sections
         d = base.replace(name=f"{name}-{k}", seed=base.seed + k).to_dict()
         text = _scenario_toml(d, Path("x.mcap"))
-        assert text == _toml.dumps(_drop_none(d))
+        assert text == _toml.dumps(drop_none(d))
         assert _toml.loads(text)["seed"] == base.seed + k
 
 
@@ -33,8 +34,8 @@ def test_the_text_of_shipped_scenarios_equals_the_writers(name: str) -> None:
     ],
 )
 def test_edge_tables_equal_the_writers(table: dict) -> None:
-    assert _scenario_toml(table, Path("x.mcap")) == _toml.dumps(_drop_none(table))
-    assert _scenario_toml(table, Path("x.mcap")) == _toml.dumps(_drop_none(table))  # cached
+    assert _scenario_toml(table, Path("x.mcap")) == _toml.dumps(drop_none(table))
+    assert _scenario_toml(table, Path("x.mcap")) == _toml.dumps(drop_none(table))  # cached
 
 
 def test_a_value_without_toml_form_names_the_file() -> None:
