@@ -6,12 +6,16 @@ Per row and joint, from the controller's command to the drive's output ``tau_d``
     y_k   = y_{k-1} + α (u_k - y_{k-1})                      low-pass, α = 1 - exp(-2π f_c dt)
     tau_d = tau_d_{k-1} + clip(y_k - tau_d_{k-1}, -ρ dt, ρ dt)   rate limit ρ
 
-Both filter stages start at the first command.
+Both filter stages start at the first command. A batch of a few joint values
+(``batch * nv`` at most :data:`fdi.control._small.SMALL_BATCH`) runs the two stages
+on Python floats: the same IEEE operations in the same order, so the same bits.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from fdi.control._small import SMALL_BATCH, Packer, is_plain
 
 __all__ = ["CommandDelay", "Drive"]
 
@@ -82,6 +86,16 @@ class Drive:
         self._out = np.empty((batch, nv))
         self._work = np.empty((batch, nv))
         self._started = False
+        self._shape = (batch, nv)
+        self._small: tuple[list[float] | None, list[float] | None, list[float] | None] | None
+        self._small = None
+        if batch * nv <= SMALL_BATCH:
+            self._pack = Packer(batch * nv)
+            self._small = (
+                None if self._alpha is None else self._alpha.ravel().tolist(),
+                None if self._step is None else self._step.ravel().tolist(),
+                None if self._step is None else self._neg_step.ravel().tolist(),
+            )
 
     @property
     def passes_through(self) -> bool:
@@ -95,6 +109,8 @@ class Drive:
             self._y[...] = u
             self._out[...] = u
             self._started = True
+        if self._small is not None and is_plain(u, self._shape):
+            return self._small_step(u.ravel().tolist(), *self._small)
         if self._alpha is not None:
             # y_k = y_{k-1} + α (u_k - y_{k-1})
             np.subtract(u, self._y, out=self._work)
@@ -108,4 +124,33 @@ class Drive:
         np.subtract(u, self._out, out=self._work)
         np.clip(self._work, self._neg_step, self._step, out=self._work)
         np.add(self._out, self._work, out=self._out)
+        return self._out
+
+    def _small_step(
+        self,
+        u: list[float],
+        alpha: list[float] | None,
+        step: list[float] | None,
+        neg_step: list[float] | None,
+    ) -> np.ndarray:
+        """:meth:`__call__`'s two stages on the floats ``u`` of a small batch."""
+        if alpha is not None:
+            # y_k = y_{k-1} + α (u_k - y_{k-1})
+            y = self._y.ravel().tolist()
+            u = [y_j + (u_j - y_j) * a_j for y_j, u_j, a_j in zip(y, u, alpha, strict=True)]
+            self._pack.into(self._y, u)
+        if step is None or neg_step is None:
+            self._pack.into(self._out, u)
+            return self._out
+        # tau_d = tau_d_{k-1} + clip(y_k - tau_d_{k-1}, -ρ dt, ρ dt)
+        out = self._out.ravel().tolist()
+        for j, (o, y_j, lo, hi) in enumerate(zip(out, u, neg_step, step, strict=True)):
+            w = y_j - o
+            # np.clip's float rule: min(max(w, lo), hi), a NaN w kept, ties to the bound
+            if not (w > lo or w != w):
+                w = lo
+            if not (w < hi or w != w):
+                w = hi
+            out[j] = o + w
+        self._pack.into(self._out, out)
         return self._out
