@@ -24,8 +24,6 @@ true torque ``tau_cmd + tau_ext``)::
 - :class:`ObserverBank` runs several on one model evaluation per step
   (:class:`DynamicsTerms`); :func:`run_offline` runs one over logged series
   ``(n, nv)`` or ``(n, batch, nv)``.
-- :class:`BatchKalmanFilter`: filterpy's ``KalmanFilter`` vectorised over a batch,
-  for any linear model.
 
 The observer registry (:data:`OBSERVERS`, :mod:`fdi.observers.registry`) declares
 each observer a diagnosis can run and its outputs.
@@ -41,7 +39,6 @@ from fdi._lazy import lazy_names
 
 if TYPE_CHECKING:
     from fdi.observers.base import Observer, ObserverBank, run_offline
-    from fdi.observers.batch_kf import BatchKalmanFilter
     from fdi.observers.check import check_observer
     from fdi.observers.inverse_dynamics import InverseDynamicsConfig, InverseDynamicsResidual
     from fdi.observers.kalman import KalmanObserver, KalmanSpec
@@ -59,7 +56,6 @@ if TYPE_CHECKING:
 #: (a scenario's table, say) does not load the whole package.
 _LAZY = {
     "OBSERVERS": "fdi.observers.registry",
-    "BatchKalmanFilter": "fdi.observers.batch_kf",
     "DynamicsTerms": "fdi.observers.terms",
     "InverseDynamicsConfig": "fdi.observers.inverse_dynamics",
     "InverseDynamicsResidual": "fdi.observers.inverse_dynamics",
@@ -82,7 +78,6 @@ _LAZY = {
 __all__ = [
     "OBSERVERS",
     "SHIPPED_OBSERVERS",
-    "BatchKalmanFilter",
     "DynamicsTerms",
     "InverseDynamicsConfig",
     "InverseDynamicsResidual",

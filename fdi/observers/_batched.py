@@ -11,64 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = [
-    "bmm",
-    "bmv",
-    "inv",
-    "inv_last",
-    "mm_last",
-    "mv_last",
-    "symmetrise",
-    "symmetrise_last",
-]
-
-_LOOP_INNER = 8  # inner dimension up to which a batched product is a sum of broadcasts
-
-
-def bmm(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise matrix product of (B, i, j) and (B, j, k) stacks."""
-    inner = a.shape[-1]
-    if inner > _LOOP_INNER:
-        return np.matmul(a, b)
-    out = a[:, :, 0, None] * b[:, None, 0, :]
-    for j in range(1, inner):
-        out += a[:, :, j, None] * b[:, None, j, :]
-    return out
-
-
-def bmv(a: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Row-wise matrix-vector product of (B, i, j) and (B, j)."""
-    inner = a.shape[-1]
-    if inner > _LOOP_INNER:
-        return np.einsum("bij,bj->bi", a, x)
-    out = a[:, :, 0] * x[:, 0, None]
-    for j in range(1, inner):
-        out += a[:, :, j] * x[:, j, None]
-    return out
-
-
-def inv(s: np.ndarray) -> np.ndarray:
-    """Row-wise inverse of a (B, m, m) stack (closed form for m <= 2)."""
-    m = s.shape[-1]
-    if m == 1:
-        return 1.0 / s
-    if m == 2:
-        a, b, c, d = s[:, 0, 0], s[:, 0, 1], s[:, 1, 0], s[:, 1, 1]
-        inv_det = 1.0 / (a * d - b * c)
-        out = np.empty_like(s)
-        out[:, 0, 0] = d * inv_det
-        out[:, 0, 1] = -b * inv_det
-        out[:, 1, 0] = -c * inv_det
-        out[:, 1, 1] = a * inv_det
-        return out
-    return np.linalg.inv(s)
-
-
-def symmetrise(p: np.ndarray) -> None:
-    """In place, row-wise ``P = (P + P^T) / 2``."""
-    p += p.transpose(0, 2, 1)
-    p *= 0.5
-
+__all__ = ["inv_last", "mm_last", "mv_last", "symmetrise_last"]
 
 # -- batch-last stacks: (i, j, B), each entry a contiguous row of the batch ----------------------
 

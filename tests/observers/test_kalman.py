@@ -1,4 +1,4 @@
-"""The batch Kalman filter against filterpy, and the disturbance Kalman observer on the arm."""
+"""The disturbance Kalman observer on the arm, against filterpy."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from scipy import stats
 
 from fdi._config import from_dict
 from fdi.errors import ConfigError
-from fdi.observers import BatchKalmanFilter, KalmanObserver, KalmanSpec, SensorNoise
+from fdi.observers import KalmanObserver, KalmanSpec, SensorNoise
 from fdi.robot import Robot
 
 DT = 0.001
@@ -85,56 +85,6 @@ def _close(actual: np.ndarray, desired: np.ndarray, what: str) -> None:
     """Equal to RTOL relative to the largest entry of the same block (rows of one quantity)."""
     scale = np.max(np.abs(desired))
     np.testing.assert_allclose(actual, desired, rtol=RTOL, atol=RTOL * scale, err_msg=what)
-
-
-# -- the batch filter against filterpy ------------------------------------------------------------
-
-
-def _random_spd(rng: np.random.Generator, m: int, scale: float) -> np.ndarray:
-    a = rng.standard_normal((m, m))
-    return scale * (a @ a.T + m * np.eye(m))
-
-
-@pytest.mark.parametrize(("n", "m", "batch"), [(3, 1, 1), (3, 2, 4), (4, 3, 3), (2, 2, 1)])
-def test_batch_filter_equals_filterpy_on_random_models(n: int, m: int, batch: int) -> None:
-    rng = np.random.default_rng(n * 10 + m)
-    F = np.eye(n) + 0.05 * rng.standard_normal((n, n))
-    H = rng.standard_normal((m, n))
-    B = rng.standard_normal((n, 2))
-    Q = np.stack([_random_spd(rng, n, 1e-3) for _ in range(batch)])
-    x0 = rng.standard_normal((batch, n))
-    P0 = np.stack([_random_spd(rng, n, 1.0) for _ in range(batch)])
-    kf = BatchKalmanFilter(F, H, B, Q)
-    kf.reset(x0, P0)
-    refs = [_filterpy(F, B, H, Q[b], x0[b], P0[b]) for b in range(batch)]
-    for _ in range(60):
-        u = rng.standard_normal((batch, 2))
-        z = rng.standard_normal((batch, m))
-        R = np.stack([_random_spd(rng, m, 0.1) for _ in range(batch)])
-        kf.predict(u)
-        kf.update(z, R)
-        for b, f in enumerate(refs):
-            f.predict(u=u[b].reshape(-1, 1))
-            f.update(z[b].reshape(-1, 1), R=R[b])
-            _close(kf.x[b], f.x[:, 0], "x")
-            _close(kf.P[b], f.P, "P")
-            _close(kf.y[b], f.y[:, 0], "y")
-            _close(kf.S[b], f.S, "S")
-            _close(kf.nis[b], (f.y.T @ f.SI @ f.y).item(), "nis")
-            assert kf.nis[b] == pytest.approx(f.mahalanobis**2, rel=RTOL)
-
-
-def test_batch_filter_masked_rows_keep_the_prediction() -> None:
-    F, H = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[1.0, 0.0]])
-    kf = BatchKalmanFilter(F, H, Q=0.01 * np.eye(2))
-    kf.reset(np.array([[1.0, 2.0], [1.0, 2.0]]), np.eye(2))
-    kf.predict()
-    x_prior, p_prior = kf.x.copy(), kf.P.copy()
-    kf.update(np.array([[0.5], [np.nan]]), np.array([[0.1]]), mask=np.array([True, False]))
-    np.testing.assert_array_equal(kf.x[1], x_prior[1])
-    np.testing.assert_array_equal(kf.P[1], p_prior[1])
-    assert np.isnan(kf.nis[1]) and np.isnan(kf.y[1, 0])
-    assert np.isfinite(kf.nis[0]) and not np.array_equal(kf.x[0], x_prior[0])
 
 
 # -- the disturbance observer ----------------------------------------------------------------------
