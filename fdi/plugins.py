@@ -45,7 +45,7 @@ E = TypeVar("E")
 GROUPS = {
     "fdi.observers": ("fdi.observers.registry", "OBSERVERS"),
     "fdi.detectors": ("fdi.detect.kinds", "DETECTORS"),
-    "fdi.faults": ("fdi.faults.registry", "FAULTS"),
+    "fdi.faults": ("fdi.faults.spec", "FAULTS"),
 }
 
 

@@ -13,7 +13,7 @@ from toy_plugins import LOWPASS
 
 import fdi
 from fdi.errors import ConfigError, PluginError
-from fdi.faults.kinds import fault_kind, fault_types
+from fdi.faults.spec import fault_kind, fault_types
 from fdi.plugins import GROUPS, Registry, load_plugins, registry
 from fdi.records import DIAGNOSIS_CHANNELS
 

@@ -14,9 +14,8 @@ from typing import Any
 from fdi._fields import validated
 from fdi.campaign.size_axis import SizeUnit, size_axes, size_values
 from fdi.errors import ConfigError
-from fdi.faults.kinds import fault_kind, fault_types
 from fdi.faults.sizing import NOISE_SIZED
-from fdi.faults.spec import FaultClass, fault_keys
+from fdi.faults.spec import FaultClass, fault_keys, fault_kind, fault_types
 
 __all__ = [
     "DEFAULT_SENSOR_SIZES",

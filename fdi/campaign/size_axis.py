@@ -20,7 +20,7 @@ import math
 from typing import Any
 
 from fdi.errors import ConfigError
-from fdi.faults.kinds import fault_kind
+from fdi.faults.spec import fault_kind
 
 __all__ = ["SizeUnit", "size_axes", "size_values"]
 

@@ -16,23 +16,22 @@ from __future__ import annotations
 from fdi.faults import table as _table  # noqa: F401  (registers the shipped kinds)
 from fdi.faults.check import check_fault_kind
 from fdi.faults.family import FamilyContext, Items, Stage
-from fdi.faults.kinds import (
-    HEALTHY,
-    FaultClass,
-    FaultKey,
-    FaultKind,
-    FaultType,
-    SizeRule,
+from fdi.faults.kinds import HEALTHY, FaultClass, FaultKey, FaultKind, FaultType, SizeRule
+from fdi.faults.parse import fault_from_dict, format_fault, parse_fault, parse_faults
+from fdi.faults.plant import PlantChanges, friction_torque, payload_plant
+from fdi.faults.registry import decode_labels, fault_codes
+from fdi.faults.schedule import LABEL_DTYPE, FaultSchedule
+from fdi.faults.spec import (
+    FAULTS,
+    FRICTION_EPSILON,
+    FaultSpec,
+    SensorChannel,
+    fault_keys,
     fault_kind,
     fault_kinds,
     fault_type_of_code,
     fault_types,
 )
-from fdi.faults.parse import fault_from_dict, format_fault, parse_fault, parse_faults
-from fdi.faults.plant import PlantChanges, friction_torque, payload_plant
-from fdi.faults.registry import FAULTS, decode_labels, fault_codes
-from fdi.faults.schedule import LABEL_DTYPE, FaultSchedule
-from fdi.faults.spec import FRICTION_EPSILON, FaultSpec, SensorChannel, fault_keys
 from fdi.faults.validate import ResolvedFault, movable_links, step_index, validate_faults
 
 __all__ = [

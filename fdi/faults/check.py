@@ -28,11 +28,11 @@ from typing import Any
 import numpy as np
 
 from fdi.errors import ConfigError
-from fdi.faults.kinds import FaultKind, fault_kind, fault_type_of_code
+from fdi.faults.kinds import FaultKind
 from fdi.faults.parse import fault_from_dict, format_fault, parse_fault
 from fdi.faults.schedule import FaultSchedule
 from fdi.faults.sizing import fault_size
-from fdi.faults.spec import FaultSpec
+from fdi.faults.spec import FaultSpec, fault_kind, fault_type_of_code
 from fdi.faults.validate import validate_faults
 from fdi.robot import Robot
 

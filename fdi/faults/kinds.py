@@ -2,15 +2,15 @@
 
 A fault type is declared once, as a :class:`FaultKind` entry (the shipped ones in
 :mod:`fdi.faults.table`, a user's registered with
-:data:`fdi.faults.registry.FAULTS`, also ``fdi.FAULTS``): its class, its pinned label
+:data:`fdi.faults.FAULTS`, also ``fdi.FAULTS``): its class, its pinned label
 code, its keys with their units and meaning, its size rule, the family that
 injects it, the relative size its checks use, and its documentation. Parsing,
 validation, sizing, the schedule, campaign planning and ``fdi faults`` read the
 entry; nothing else names a type.
 
 A fault's ``type`` is its kind's name, a plain string (``"actuator_bias"``,
-also :attr:`FaultType.ACTUATOR_BIAS`); :func:`fault_kind` gives the entry of a
-name, :func:`fault_types` every registered name in code order.
+also :attr:`FaultType.ACTUATOR_BIAS`); :func:`fdi.faults.fault_kind` gives the
+entry of a name, :func:`fdi.faults.fault_types` every registered name in code order.
 
 Label codes: 0 (:data:`HEALTHY`) is a healthy joint; every kind pins its own code
 in 1..127 (labels are ``int8``), which never changes once a dataset holds it, so
@@ -22,10 +22,7 @@ from __future__ import annotations
 import enum
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from importlib import import_module
 from typing import TYPE_CHECKING, Any, ClassVar, Literal, Protocol
-
-from fdi.errors import ConfigError
 
 if TYPE_CHECKING:  # pragma: no cover - annotations only
     from fdi.faults.spec import FaultSpec
@@ -42,10 +39,6 @@ __all__ = [
     "SizeRule",
     "Stage",
     "Target",
-    "fault_kind",
-    "fault_kinds",
-    "fault_type_of_code",
-    "fault_types",
 ]
 
 #: Label code of a healthy joint.
@@ -218,64 +211,3 @@ class FaultType:
     COLLISION = "collision"
     PAYLOAD = "payload"
     FRICTION = "friction"
-
-
-def _kinds() -> Mapping[str, FaultKind]:
-    """The registered kinds by name, in registration order (:data:`fdi.faults.registry.FAULTS`)."""
-    table: Mapping[str, FaultKind] = import_module("fdi.faults.registry").FAULTS.by_name
-    return table
-
-
-def _code_ranges() -> str:
-    """The codes in use, runs written ``a..b``."""
-    codes = sorted(k.code for k in _kinds().values())
-    parts: list[str] = []
-    i = 0
-    while i < len(codes):
-        j = i
-        while j + 1 < len(codes) and codes[j + 1] == codes[j] + 1:
-            j += 1
-        parts.append(str(codes[i]) if i == j else f"{codes[i]}..{codes[j]}")
-        i = j + 1
-    return ", ".join(parts) or "none"
-
-
-def fault_kind(fault_type: str, *, key: str = "type", source: str = "") -> FaultKind:
-    """The entry of a registered fault type (loading the ``fdi.faults`` entry points on a miss).
-
-    Raises:
-        ConfigError: For a name that no registered kind has (a ``ValueError``), listing
-            the valid ones; ``key`` and ``source`` say where the name was read.
-    """
-    table = _kinds()
-    if isinstance(fault_type, str) and fault_type not in table:
-        import_module("fdi.faults.registry").FAULTS.load_plugins()
-    kind = table.get(fault_type) if isinstance(fault_type, str) else None
-    if kind is None:
-        valid = ", ".join(table)
-        raise ConfigError(
-            f"unknown fault type {fault_type!r}; valid: {valid}", key=key, source=source
-        )
-    return kind
-
-
-def fault_kinds() -> tuple[FaultKind, ...]:
-    """Every registered kind, in code order."""
-    return tuple(sorted(_kinds().values(), key=lambda k: k.code))
-
-
-def fault_types() -> tuple[str, ...]:
-    """Every registered fault type's name, in code order."""
-    return tuple(k.name for k in fault_kinds())
-
-
-def fault_type_of_code(code: int) -> str:
-    """The fault type of a ground-truth label code.
-
-    Raises:
-        ValueError: For 0 (healthy) or a code that names no type.
-    """
-    for kind in _kinds().values():
-        if kind.code == code:
-            return kind.name
-    raise ValueError(f"label code {code} names no fault type; valid: {_code_ranges()}")

@@ -20,8 +20,7 @@ from typing import Any
 
 from fdi._config import from_dict
 from fdi.errors import ConfigError
-from fdi.faults.kinds import fault_kind, fault_types
-from fdi.faults.spec import FaultSpec, fault_keys
+from fdi.faults.spec import FaultSpec, fault_keys, fault_kind, fault_types
 
 __all__ = ["fault_from_dict", "format_fault", "parse_fault", "parse_faults"]
 

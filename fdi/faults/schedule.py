@@ -48,8 +48,7 @@ import numpy as np
 from fdi.errors import ConfigError
 from fdi.faults.family import FamilyContext, Items, Stage
 from fdi.faults.plant import PlantChanges
-from fdi.faults.registry import FAULTS
-from fdi.faults.spec import FaultSpec
+from fdi.faults.spec import FAULTS, FaultSpec
 from fdi.faults.validate import ResolvedFault, validate_faults
 from fdi.robot import Robot
 

@@ -75,7 +75,7 @@ import numpy as np
 import pinocchio as pin
 
 from fdi.errors import ConfigError
-from fdi.faults.kinds import fault_kind
+from fdi.faults.spec import fault_kind
 from fdi.robot import Robot
 from fdi.sensors import SensorSpec
 

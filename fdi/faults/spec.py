@@ -1,4 +1,4 @@
-"""Fault specifications: one fault as a user declares it, with the keys its type takes.
+"""Fault specifications, and the registry of the fault kinds they name.
 
 A :class:`FaultSpec` is one fault as a user declares it, in a scenario's
 ``[[fault]]`` table or on the command line (``actuator_bias:joint=2,t=1.0,size=5``).
@@ -10,6 +10,17 @@ permanent); ``joint`` (index from 1 or joint name); ``size`` (the natural unit o
 the fault). Which keys a type takes, its size range and its label code are in its
 :class:`~fdi.faults.kinds.FaultKind` entry (the shipped ones, with their
 equations and units, in :mod:`fdi.faults.table`; ``fdi faults`` lists them).
+
+A new fault type is one module (its family, see :mod:`fdi.faults.family`) and
+one entry, registered with :data:`FAULTS` (also ``fdi.FAULTS``; the API of every
+plugin family, :class:`fdi.plugins.Registry`)::
+
+    from fdi.faults import FAULTS, FaultClass, FaultKind
+    FAULTS.register(FaultKind("torque_doubling", FaultClass.ACTUATOR, code=100,
+                              family=DoublingFaults, keys=(...), ...))
+
+after which it parses, validates, sizes, plans, runs, labels and lists like a
+shipped one (``with FAULTS.registered(kind):`` for a block).
 """
 
 from __future__ import annotations
@@ -17,14 +28,18 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
+import re
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from fdi._fields import validated
-from fdi.errors import ConfigError
-from fdi.faults.kinds import HEALTHY, FaultClass, FaultKind, FaultType, fault_kind
+from fdi.errors import ConfigError, PluginError
+from fdi.faults.kinds import HEALTHY, MAX_CODE, FaultClass, FaultKind, FaultType, Stage
+from fdi.plugins import Registry
 
 __all__ = [
+    "FAULTS",
     "FRICTION_EPSILON",
     "HEALTHY",
     "FaultClass",
@@ -32,6 +47,10 @@ __all__ = [
     "FaultType",
     "SensorChannel",
     "fault_keys",
+    "fault_kind",
+    "fault_kinds",
+    "fault_type_of_code",
+    "fault_types",
 ]
 
 #: Default velocity scale ε of the smoothed Coulomb term coulomb·tanh(v / ε), rad/s.
@@ -251,3 +270,116 @@ def _finite(value: float, key: str, unit: str) -> None:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         where = f" in {unit}" if unit else ""
         raise ConfigError(f"expected a finite number{where}, got {value!r}", key=key)
+
+
+# -- the registry of fault kinds ----------------------------------------------------------------
+
+_NAME = re.compile(r"[a-z][a-z0-9_]*")
+_SPEC_KEYS = {f.name for f in dataclasses.fields(FaultSpec)} - {"type", "t"}
+_TARGETS = ("joint", "link", "tool")
+
+
+def _admit(kind: Any, registry: Registry[FaultKind]) -> FaultKind:
+    """``kind`` checked against the registry.
+
+    Raises:
+        PluginError: On a code already taken, a code outside 1..127 (0 is
+            healthy), a key that is not a field of :class:`FaultSpec`, a family
+            without a :class:`~fdi.faults.family.Stage`, or a bad target (each
+            naming the entry's field and what would be valid).
+    """
+    if not isinstance(kind, FaultKind):
+        raise PluginError(f"fault kind {kind!r}: names a {type(kind).__name__}, not a FaultKind")
+
+    def refuse(message: str, key: str) -> PluginError:
+        return PluginError(message, key=key, source=f"fault kind {kind.name!r}")
+
+    if not (isinstance(kind.name, str) and _NAME.fullmatch(kind.name)):
+        raise refuse(f"expected a lower-case name ([a-z][a-z0-9_]*), got {kind.name!r}", "name")
+    if isinstance(kind.code, bool) or not isinstance(kind.code, int):
+        raise refuse(f"expected an integer, got {kind.code!r}", "code")
+    if not 1 <= kind.code <= MAX_CODE:
+        raise refuse(f"must be in 1..{MAX_CODE} (0 is healthy), got {kind.code}", "code")
+    taken = {k.code: k.name for k in registry.entries() if k.name != kind.name}
+    if kind.code in taken:
+        free = min(c for c in range(1, MAX_CODE + 1) if c not in taken)
+        raise refuse(
+            f"code {kind.code} is taken by {taken[kind.code]}; codes are pinned, take a free "
+            f"one (the lowest is {free})",
+            "code",
+        )
+    if not isinstance(kind.fault_class, FaultClass):
+        valid = ", ".join(c.value for c in FaultClass)
+        raise refuse(
+            f"expected a FaultClass, got {kind.fault_class!r}; valid: {valid}", "fault_class"
+        )
+    for key in kind.keys:
+        if key.name not in _SPEC_KEYS:
+            valid = ", ".join(sorted(_SPEC_KEYS))
+            raise refuse(f"key {key.name!r} is not a fault key; valid: {valid}", "keys")
+    if not isinstance(getattr(kind.family, "STAGE", None), Stage):
+        valid = ", ".join(f"Stage.{s.name}" for s in Stage)
+        raise refuse(f"family {kind.family!r} has no STAGE; valid: {valid}", "family")
+    if kind.target not in _TARGETS:
+        raise refuse(f"unknown target {kind.target!r}; valid: {', '.join(_TARGETS)}", "target")
+    return kind
+
+
+#: The fault kinds, by name, in registration order (the order families of one stage
+#: apply; the shipped ones, :mod:`fdi.faults.table`, first).
+FAULTS: Registry[FaultKind] = Registry(
+    "fault kind",
+    "fdi.faults",
+    name_of=lambda k: k.name,
+    admit=_admit,
+    shipped_in="fdi.faults.table",
+)
+
+
+def fault_kind(fault_type: str, *, key: str = "type", source: str = "") -> FaultKind:
+    """The entry of a registered fault type (loading the ``fdi.faults`` entry points on a miss).
+
+    Raises:
+        ConfigError: For a name that no registered kind has (a ``ValueError``), listing
+            the valid ones; ``key`` and ``source`` say where the name was read.
+    """
+    table: Mapping[str, FaultKind] = FAULTS.by_name
+    if isinstance(fault_type, str) and fault_type not in table:
+        FAULTS.load_plugins()
+    kind = table.get(fault_type) if isinstance(fault_type, str) else None
+    if kind is None:
+        raise ConfigError(
+            f"unknown fault type {fault_type!r}; valid: {', '.join(table)}", key=key, source=source
+        )
+    return kind
+
+
+def fault_kinds() -> tuple[FaultKind, ...]:
+    """Every registered kind, in code order."""
+    return tuple(sorted(FAULTS.entries(), key=lambda k: k.code))
+
+
+def fault_types() -> tuple[str, ...]:
+    """Every registered fault type's name, in code order."""
+    return tuple(k.name for k in fault_kinds())
+
+
+def fault_type_of_code(code: int) -> str:
+    """The fault type of a ground-truth label code.
+
+    Raises:
+        ValueError: For 0 (healthy) or a code that names no type, listing the codes in use.
+    """
+    codes = sorted(k.code for k in FAULTS.entries())
+    for kind in FAULTS.entries():
+        if kind.code == code:
+            return kind.name
+    # The codes in use, runs written a..b.
+    runs: list[list[int]] = []
+    for c in codes:
+        if runs and c == runs[-1][-1] + 1:
+            runs[-1].append(c)
+        else:
+            runs.append([c])
+    valid = ", ".join(str(r[0]) if len(r) == 1 else f"{r[0]}..{r[-1]}" for r in runs) or "none"
+    raise ValueError(f"label code {code} names no fault type; valid: {valid}")

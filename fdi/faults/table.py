@@ -73,8 +73,7 @@ from fdi.faults._families import (
     SensorFaults,
 )
 from fdi.faults.kinds import FaultClass, FaultKey, FaultKind, SizeRule
-from fdi.faults.registry import FAULTS
-from fdi.faults.spec import FaultSpec
+from fdi.faults.spec import FAULTS, FaultSpec
 from fdi.robot import Robot
 
 __all__ = ["SHIPPED"]

@@ -18,8 +18,8 @@ from fdi.campaign.progress import Progress
 from fdi.cli import main
 from fdi.errors import ConfigError
 from fdi.faults import FaultType, fault_kind
-from fdi.faults.kinds import fault_types
 from fdi.faults.sizing import fault_size
+from fdi.faults.spec import fault_types
 
 FDI = [sys.executable, "-m", "fdi.cli"]
 

@@ -12,8 +12,8 @@ from fdi.campaign.size_axis import SizeUnit, size_values
 from fdi.campaign.sizes import Sizer, peak_command, residual_sigma
 from fdi.errors import ConfigError
 from fdi.faults import FaultType
-from fdi.faults.kinds import fault_types
 from fdi.faults.sizing import fault_size, sigma_unit
+from fdi.faults.spec import fault_types
 from fdi.sim.fit import calibrate_scenario
 
 SPEC = """

@@ -20,8 +20,8 @@ import pytest
 
 import fdi
 from fdi.faults import FaultClass, FaultSpec, FaultType
-from fdi.faults.kinds import fault_kind, fault_types
 from fdi.faults.sizing import fault_size
+from fdi.faults.spec import fault_kind, fault_types
 from fdi.isolate import observer_filter
 
 T0, LENGTH, RUN = 1.5, 0.5, 2.5  # s

@@ -20,7 +20,7 @@ from fdi.faults import (
     parse_fault,
     validate_faults,
 )
-from fdi.faults.kinds import fault_types
+from fdi.faults.spec import fault_types
 from fdi.robot import Robot
 
 if sys.version_info >= (3, 11):

@@ -25,8 +25,8 @@ from fdi.faults import (
     fault_codes,
     parse_fault,
 )
-from fdi.faults.kinds import fault_kind, fault_types
 from fdi.faults.sizing import fault_size
+from fdi.faults.spec import fault_kind, fault_types
 from fdi.io import load_run, write_run
 
 CAMPAIGN = """

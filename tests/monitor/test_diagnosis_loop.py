@@ -13,7 +13,7 @@ import fdi
 from fdi.detect import CalibrationSet
 from fdi.errors import ConfigError, FdiError
 from fdi.faults import FaultType, fault_kind, parse_fault
-from fdi.faults.kinds import fault_types
+from fdi.faults.spec import fault_types
 from fdi.sim.fit import calibrate_scenario
 
 BASE = fdi.Scenario.load("arm2dof-nominal").ideal().replace(duration=1.0)
