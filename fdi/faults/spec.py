@@ -122,85 +122,43 @@ class FaultSpec:
     epsilon: float | None = None
 
     def __post_init__(self) -> None:
-        fault_kind(self.type)
-        if isinstance(self.channel, str):
-            try:
-                object.__setattr__(self, "channel", SensorChannel(self.channel))
-            except ValueError as e:
-                raise ConfigError(
-                    f"unknown channel {self.channel!r}; valid: "
-                    + ", ".join(m.value for m in SensorChannel),
-                    key="channel",
-                ) from e
-        for name in ("point", "direction"):
-            value = getattr(self, name)
-            if value is not None:
-                vec = tuple(float(x) for x in value)
-                if len(vec) != 3:
-                    raise ConfigError(f"expected 3 numbers, got {len(vec)}", key=name)
-                object.__setattr__(self, name, vec)
-        self._check_keys()
-        self._check_values()
-
-    def _check_keys(self) -> None:
+        # Types, enums, 3-vectors and finiteness are checked by @validated around this.
         required, optional = fault_keys(self.type)
         given = {f.name for f in dataclasses.fields(self) if getattr(self, f.name) is not None}
-        for name in required:
-            if name not in given:
-                raise ConfigError(
-                    f"{self.type} needs {name}; its keys: {_key_list(self.type)}", key=name
-                )
-        for name in sorted(given - set(required) - set(optional)):
+        for name in [n for n in required if n not in given] + sorted(
+            given - set(required) - set(optional)
+        ):
+            does = "needs" if name in required else "does not take"
             raise ConfigError(
-                f"{self.type} does not take {name}; its keys: {_key_list(self.type)}",
-                key=name,
+                f"{self.type} {does} {name}; its keys: {_key_list(self.type)}", key=name
             )
-
-    def _check_values(self) -> None:
-        _finite(self.t, "t", "s")
         if self.t < 0:
             raise ConfigError(f"onset must be >= 0 s, got {self.t}", key="t")
-        if self.duration is not None:
-            _finite(self.duration, "duration", "s")
-            if not self.duration > 0:
-                raise ConfigError(
-                    f"must be > 0 s (or absent for a permanent fault), got {self.duration}",
-                    key="duration",
-                )
-        if self.joint is not None and (
-            isinstance(self.joint, bool) or not isinstance(self.joint, int | str)
-        ):
+        if self.duration is not None and not self.duration > 0:
             raise ConfigError(
-                f"expected a joint index from 1 or a joint name, got {self.joint!r}", key="joint"
+                f"must be > 0 s (or absent for a permanent fault), got {self.duration}",
+                key="duration",
             )
-        if self.size is not None:
-            _finite(self.size, "size", "")
-            rule = self.kind.size
-            if rule is not None and rule.valid is not None and not rule.valid(self.size):
+        rule = self.kind.size
+        if self.size is not None and rule is not None and rule.valid is not None:
+            if not rule.valid(self.size):
                 raise ConfigError(
                     f"{self.type} size {self.size} is outside its valid range: {rule.valid_text}",
                     key="size",
                 )
         if self.probability is not None and not 0.0 < self.probability <= 1.0:
             raise ConfigError(f"must be in (0, 1], got {self.probability}", key="probability")
-        if self.seed is not None and (
-            isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0
-        ):
+        if self.seed is not None and self.seed < 0:
             raise ConfigError(f"must be an integer >= 0, got {self.seed!r}", key="seed")
-        for name, unit in (("frequency", "Hz"), ("epsilon", "rad/s")):
+        for name, unit, low in (
+            ("frequency", "Hz", False),
+            ("epsilon", "rad/s", False),
+            ("viscous", "N·m·s/rad", True),
+            ("coulomb", "N·m", True),
+        ):
             value = getattr(self, name)
-            if value is not None and not (math.isfinite(value) and value > 0):
-                raise ConfigError(f"must be > 0 {unit}, got {value}", key=name)
-        if self.phase is not None:
-            _finite(self.phase, "phase", "rad")
-        for name, unit in (("viscous", "N·m·s/rad"), ("coulomb", "N·m")):
-            value = getattr(self, name)
-            if value is not None and not (math.isfinite(value) and value >= 0):
-                raise ConfigError(f"must be >= 0 {unit}, got {value}", key=name)
-        for name in ("point", "direction"):
-            vec = getattr(self, name)
-            if vec is not None and not all(math.isfinite(x) for x in vec):
-                raise ConfigError(f"must be finite, got {list(vec)}", key=name)
+            if value is not None and not (value >= 0 if low else value > 0):
+                raise ConfigError(f"must be {'>=' if low else '>'} 0 {unit}, got {value}", key=name)
         if self.direction is not None and not any(self.direction):
             raise ConfigError(
                 "must be a nonzero world-frame vector, got [0, 0, 0]", key="direction"
@@ -264,12 +222,6 @@ class FaultSpec:
 def _key_list(fault_type: str) -> str:
     required, optional = fault_keys(fault_type)
     return ", ".join(required) + (" (optional: " + ", ".join(optional) + ")" if optional else "")
-
-
-def _finite(value: float, key: str, unit: str) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        where = f" in {unit}" if unit else ""
-        raise ConfigError(f"expected a finite number{where}, got {value!r}", key=key)
 
 
 # -- the registry of fault kinds ----------------------------------------------------------------
