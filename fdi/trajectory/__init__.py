@@ -25,7 +25,6 @@ from fdi.trajectory.reference import (
     reference_from_cartesian,
     replan_with_offset,
 )
-from fdi.trajectory.seed import paper_ellipse, paper_feasible_ellipse, paper_timing
 from fdi.trajectory.timing import CartesianSamples, NativeTiming, ProfileTiming, Timing
 
 __all__ = [
@@ -49,9 +48,6 @@ __all__ = [
     "check_limits",
     "finite_difference",
     "interpolation_count",
-    "paper_ellipse",
-    "paper_feasible_ellipse",
-    "paper_timing",
     "plan_joint_reference",
     "reference_from_cartesian",
     "replan_with_offset",

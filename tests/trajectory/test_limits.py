@@ -4,6 +4,14 @@ import math
 
 import numpy as np
 import pytest
+from paper_path import (
+    FEASIBLE_CENTER,
+    PAPER_ELBOW,
+    PAPER_OMEGA,
+    paper_ellipse,
+    paper_feasible_ellipse,
+    paper_timing,
+)
 
 from fdi.errors import ConfigError, LimitViolation
 from fdi.kinematics import Elbow
@@ -14,14 +22,6 @@ from fdi.trajectory import (
     check_limits,
     plan_joint_reference,
     require_within_limits,
-)
-from fdi.trajectory.seed import (
-    FEASIBLE_CENTER,
-    PAPER_ELBOW,
-    PAPER_OMEGA,
-    paper_ellipse,
-    paper_feasible_ellipse,
-    paper_timing,
 )
 
 

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from paper_path import PAPER_OMEGA, PAPER_PERIOD, paper_ellipse, paper_timing
 
 from fdi.errors import ConfigError, UnreachableTarget
 from fdi.kinematics import Elbow
@@ -22,7 +23,6 @@ from fdi.trajectory import (
     plan_joint_reference,
     replan_with_offset,
 )
-from fdi.trajectory.seed import PAPER_OMEGA, PAPER_PERIOD, paper_ellipse, paper_timing
 
 DT = 1e-3
 

@@ -1,4 +1,4 @@
-"""The seed paper's reference trajectory and a variant its arm can follow.
+"""Test helpers: the seed paper's reference trajectory and a variant its arm can follow.
 
 ``paper``: eq. 20, ``x = 0.3 cos(pi t / 4)``, ``y = 0.7 sin(pi t / 4)`` in the arm's
 plane, world ``(x, z)`` for ``arm2dof``: period 8 s, perimeter 3.268567 m. On the
