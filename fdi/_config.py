@@ -12,19 +12,13 @@ import copy
 import dataclasses
 import enum
 import functools
-import sys
 import typing
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
 from fdi._fields import checker
+from fdi._toml import drop_none, tomllib
 from fdi.errors import ConfigError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib
 
 __all__ = ["drop_none", "from_dict", "read_toml", "to_dict"]
 
@@ -148,15 +142,6 @@ def to_dict(obj: Any) -> Any:
     if isinstance(obj, tuple | list):
         return [to_dict(v) for v in obj]
     return obj
-
-
-def drop_none(value: Any) -> Any:
-    """Tables without ``None`` entries at any depth, as TOML leaves them out; arrays as lists."""
-    if isinstance(value, Mapping):
-        return {k: drop_none(v) for k, v in value.items() if v is not None}
-    if isinstance(value, list | tuple):
-        return [drop_none(v) for v in value]
-    return value
 
 
 def plain_copy(value: Any) -> Any:

@@ -23,7 +23,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
-__all__ = ["dumps", "loads"]
+__all__ = ["drop_none", "dumps", "loads"]
 
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 
@@ -44,7 +44,7 @@ def dumps(table: Mapping[str, Any], *, skip_none: bool = False) -> str:
             its key path.
     """
     lines: list[str] = []
-    _table(_without_none(table) if skip_none else table, (), lines)
+    _table(drop_none(table) if skip_none else table, (), lines)
     return "\n".join(lines).strip("\n") + "\n"
 
 
@@ -60,11 +60,12 @@ def loads(text: str, *, source: str = "<toml>") -> dict[str, Any]:
         raise ConfigError(f"invalid TOML: {e}", source=source) from e
 
 
-def _without_none(value: Any) -> Any:
+def drop_none(value: Any) -> Any:
+    """Tables without ``None`` entries at any depth, as TOML leaves them out; arrays as lists."""
     if isinstance(value, Mapping):
-        return {k: _without_none(v) for k, v in value.items() if v is not None}
-    if _is_tables(value):
-        return [_without_none(v) for v in value]
+        return {k: drop_none(v) for k, v in value.items() if v is not None}
+    if isinstance(value, list | tuple):
+        return [drop_none(v) for v in value]
     return value
 
 
