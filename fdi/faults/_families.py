@@ -15,8 +15,7 @@ from typing import ClassVar
 import numpy as np
 import pinocchio as pin
 
-from fdi.faults._streams import Draws
-from fdi.faults.family import Adder, FamilyContext, Items, Latch, Stage, dense
+from fdi.faults.family import Adder, Draws, FamilyContext, Items, Latch, Stage, dense
 from fdi.faults.plant import friction_torque
 
 __all__ = ["ActuatorFaults", "ExternalFaults", "FrictionFaults", "PayloadFaults", "SensorFaults"]
@@ -76,7 +75,7 @@ class _Channel:
 class SensorFaults:
     """Gain, bias, drift, noise, freeze and dropout of measured positions and velocities.
 
-    Random faults draw from their own seeded streams (:mod:`fdi.faults._streams`).
+    Random faults draw from their own seeded streams (:class:`fdi.faults.family.Draws`).
     """
 
     STAGE: ClassVar[Stage] = Stage.SENSOR

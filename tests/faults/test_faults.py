@@ -18,7 +18,7 @@ from fdi.faults import (
     fault_types,
     payload_plant,
 )
-from fdi.faults._streams import CHUNK, STREAM
+from fdi.faults.family import CHUNK, STREAM
 from fdi.robot import Robot
 
 DT, N = 1e-3, 200
