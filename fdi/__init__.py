@@ -50,32 +50,21 @@ if TYPE_CHECKING:
 # robots bring Pinocchio and the detector and observer registries (about 0.2 s of
 # this package's own modules), the simulator the detectors' scipy and numba's
 # kernels, the run logs mcap and protobuf, fdi.datasets pandas and pyarrow.
-# Name -> the module that defines it.
+# Module -> the names it defines.
 _LAZY = {
-    "DETECTORS": "fdi.detect.kinds",
-    "Detector": "fdi.detect.protocol",
-    "Event": "fdi.records",
-    "FAULTS": "fdi.faults",
-    "FaultSpec": "fdi.faults",
-    "FaultType": "fdi.faults",
-    "Fitted": "fdi.sim.fitted",
-    "Monitor": "fdi.monitor.online",
-    "OBSERVERS": "fdi.observers.registry",
-    "Robot": "fdi.robot",
-    "Run": "fdi.records",
-    "Scenario": "fdi.scenario",
-    "available_robots": "fdi.robot",
-    "available_scenarios": "fdi.scenario",
-    "calibrate_scenario": "fdi.sim.fit",
-    "events_frame": "fdi.records",
-    "fit": "fdi.sim.fit",
-    "inspect_log": "fdi.io",
-    "load_fitted": "fdi.sim.fitted",
-    "load_plugins": "fdi.plugins",
-    "load_run": "fdi.io",
-    "parse_fault": "fdi.faults",
-    "simulate": "fdi.sim.simulate",
-    "write_run": "fdi.io",
+    "fdi.detect.kinds": ("DETECTORS",),
+    "fdi.detect.protocol": ("Detector",),
+    "fdi.faults": ("FAULTS", "FaultSpec", "FaultType", "parse_fault"),
+    "fdi.io": ("inspect_log", "load_run", "write_run"),
+    "fdi.monitor.online": ("Monitor",),
+    "fdi.observers.registry": ("OBSERVERS",),
+    "fdi.plugins": ("load_plugins",),
+    "fdi.records": ("Event", "Run", "events_frame"),
+    "fdi.robot": ("Robot", "available_robots"),
+    "fdi.scenario": ("Scenario", "available_scenarios"),
+    "fdi.sim.fit": ("calibrate_scenario", "fit"),
+    "fdi.sim.fitted": ("Fitted", "load_fitted"),
+    "fdi.sim.simulate": ("simulate",),
 }
 
 #: Subpackages and modules loaded as attributes on first use (``fdi.faults.X`` after a

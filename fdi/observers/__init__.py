@@ -52,26 +52,22 @@ if TYPE_CHECKING:
     from fdi.observers.sensor_model import SensorNoise
     from fdi.observers.terms import DynamicsTerms
 
-#: Name -> its module, imported on first access: importing one piece of fdi.observers
-#: (a scenario's table, say) does not load the whole package.
+#: Module -> the names it defines, imported on first access: importing one piece of
+#: fdi.observers (a scenario's table, say) does not load the whole package.
 _LAZY = {
-    "OBSERVERS": "fdi.observers.registry",
-    "DynamicsTerms": "fdi.observers.terms",
-    "InverseDynamicsConfig": "fdi.observers.inverse_dynamics",
-    "InverseDynamicsResidual": "fdi.observers.inverse_dynamics",
-    "KalmanObserver": "fdi.observers.kalman",
-    "KalmanSpec": "fdi.observers.kalman",
-    "MomentumForm": "fdi.observers.momentum",
-    "MomentumObserver": "fdi.observers.momentum",
-    "MomentumObserverConfig": "fdi.observers.momentum",
-    "Observer": "fdi.observers.base",
-    "ObserverBank": "fdi.observers.base",
-    "ObserverContext": "fdi.observers.registry",
-    "ObserverEntry": "fdi.observers.registry",
-    "SHIPPED_OBSERVERS": "fdi.observers.registry",
-    "SensorNoise": "fdi.observers.sensor_model",
-    "check_observer": "fdi.observers.check",
-    "run_offline": "fdi.observers.base",
+    "fdi.observers.base": ("Observer", "ObserverBank", "run_offline"),
+    "fdi.observers.check": ("check_observer",),
+    "fdi.observers.inverse_dynamics": ("InverseDynamicsConfig", "InverseDynamicsResidual"),
+    "fdi.observers.kalman": ("KalmanObserver", "KalmanSpec"),
+    "fdi.observers.momentum": ("MomentumForm", "MomentumObserver", "MomentumObserverConfig"),
+    "fdi.observers.registry": (
+        "OBSERVERS",
+        "ObserverContext",
+        "ObserverEntry",
+        "SHIPPED_OBSERVERS",
+    ),
+    "fdi.observers.sensor_model": ("SensorNoise",),
+    "fdi.observers.terms": ("DynamicsTerms",),
 }
 
 
