@@ -18,8 +18,8 @@ Four rules, one function or context manager each:
 - **A multi-file output is committed by one marker file.** The marker (a
   report's ``index.html``, a bag's ``metadata.yaml``) is removed first by
   :func:`retract` and written last, so an interrupted rewrite never shows two
-  generations under a marker; :func:`replacing_folder` builds a whole folder
-  under a temporary name and renames it into place.
+  generations under a marker; a folder made whole in :func:`scratch_beside` is
+  renamed into place by :func:`move_into_place`.
 - **Every failure is one line.** An ``OSError`` on an output path becomes an
   :class:`~fdi.errors.OutputError` naming the path and the cause (read-only,
   no space left, file too large, permission denied, exists, not a folder);
@@ -50,7 +50,6 @@ __all__ = [
     "relocated",
     "replacing",
     "move_into_place",
-    "replacing_folder",
     "scratch_beside",
     "retract",
     "sync_folder",
@@ -409,26 +408,3 @@ def move_into_place(src: str | os.PathLike[str], path: str | os.PathLike[str]) -
     except OSError as e:
         raise output_error(e, target) from e
     return target
-
-
-@contextmanager
-def replacing_folder(path: str | os.PathLike[str]) -> Iterator[Path]:
-    """Yield a temporary folder beside ``path``; on success rename it to ``path``.
-
-    ``path`` must not exist (checked first, with :func:`check_free`); the folder
-    appears whole, under its name, or not at all. On any error the temporary
-    folder is removed.
-
-    Raises:
-        OutputError: ``path`` exists, its folder takes no files, or an ``OSError``
-            while writing or renaming.
-    """
-    target = check_free(path, hint="give a new name")
-    with scratch_beside(target) as work:
-        tmp = work / target.name
-        tmp.mkdir()
-        try:
-            yield tmp
-        except OSError as e:
-            raise output_error(e, target) from e
-        move_into_place(tmp, target)

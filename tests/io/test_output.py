@@ -235,20 +235,6 @@ def test_replacing_yields_a_path_beside_the_target_and_removes_it_on_error(
     assert target.read_text() == "new" and _leftovers(tmp_path) == []
 
 
-def test_a_folder_output_appears_whole_or_not_at_all(tmp_path: Path) -> None:
-    target = tmp_path / "bag"
-    with pytest.raises(RuntimeError), _output.replacing_folder(target) as work:
-        (work / "a.mcap").write_bytes(b"x" * 10)
-        raise RuntimeError("stopped before metadata.yaml")
-    assert list(tmp_path.iterdir()) == []
-    with _output.replacing_folder(target) as work:
-        (work / "a.mcap").write_bytes(b"x")
-        (work / "metadata.yaml").write_text("m")
-    assert sorted(p.name for p in target.iterdir()) == ["a.mcap", "metadata.yaml"]
-    with pytest.raises(OutputError, match="exists already"), _output.replacing_folder(target):
-        pass
-
-
 @pytest.mark.slow
 def test_fdi_identify_under_a_file_size_limit_keeps_the_old_model(tmp_path: Path) -> None:
     import resource
