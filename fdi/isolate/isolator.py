@@ -253,10 +253,6 @@ class Isolator:
         #: of the same values (:class:`fdi.monitor.jacobians.JacobianCache`).
         self.jacobian: Callable[[np.ndarray], np.ndarray] = robot.jacobian
 
-    def isolate_many(self, windows: Sequence[ResidualWindow]) -> list[Isolation]:
-        """Isolate each run of a batch (one window per run)."""
-        return [self.isolate(w) for w in windows]
-
     def isolate(self, window: ResidualWindow) -> Isolation:
         """Isolate the fault of one window."""
         return run_out(self.stages(window))
