@@ -23,7 +23,6 @@ from fdi.trajectory.reference import (
     finite_difference,
     plan_joint_reference,
     reference_from_cartesian,
-    replan_with_offset,
 )
 from fdi.trajectory.timing import CartesianSamples, NativeTiming, ProfileTiming, Timing
 
@@ -50,7 +49,6 @@ __all__ = [
     "interpolation_count",
     "plan_joint_reference",
     "reference_from_cartesian",
-    "replan_with_offset",
     "require_within_limits",
     "sample_times",
 ]

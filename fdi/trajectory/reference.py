@@ -39,7 +39,6 @@ __all__ = [
     "finite_difference",
     "plan_joint_reference",
     "reference_from_cartesian",
-    "replan_with_offset",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -297,23 +296,3 @@ def plan_joint_reference(
         t = np.asarray(times, dtype=float).reshape(-1)
     c = timing.sample(path, t)
     return reference_from_cartesian(robot, c.t, c.p, c.pd, c.pdd, elbow=elbow, offset=offset, q0=q0)
-
-
-def replan_with_offset(
-    robot: Robot, reference: JointReference, offset: CartesianOffset
-) -> JointReference:
-    """Re-plan ``reference`` with ``offset`` added to its nominal Cartesian reference.
-
-    Uses the same times, branch and starting joints; any offset already in
-    ``reference`` is replaced.
-    """
-    return reference_from_cartesian(
-        robot,
-        reference.t,
-        reference.x_nominal,
-        reference.xd,
-        reference.xdd,
-        elbow=reference.branch or Elbow.UP,
-        offset=offset,
-        q0=reference.q[0],
-    )

@@ -21,7 +21,6 @@ from fdi.trajectory import (
     Trapezoidal,
     finite_difference,
     plan_joint_reference,
-    replan_with_offset,
 )
 
 DT = 1e-3
@@ -92,11 +91,11 @@ def test_reference_offset_step_on_x(arm2dof: Robot) -> None:
     np.testing.assert_allclose(arm2dof.end_effector_position(ref.q), ref.x, atol=1e-12)
     assert np.all(np.abs(ref.q[k] - nominal.q[k]) > 1e-3)  # the joints step
     assert "Cartesian offset (0.01, 0.0, 0.0) m for 0.15 <= t < inf s" in ref.notes
-    again = replan_with_offset(arm2dof, nominal, step)
-    np.testing.assert_allclose(again.q, ref.q, atol=1e-12)
-    np.testing.assert_allclose(again.qd, ref.qd, atol=1e-12)
     # a bounded window returns to the nominal reference
-    pulse = replan_with_offset(arm2dof, nominal, CartesianOffset(0.15, 0.25, (0.01, 0, 0)))
+    window = CartesianOffset(0.15, 0.25, (0.01, 0, 0))
+    pulse = plan_joint_reference(
+        arm2dof, paper_ellipse(), paper_timing(), duration=0.5, offset=window
+    )
     np.testing.assert_allclose(pulse.q[250:], nominal.q[250:], atol=1e-12)
 
 
