@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -132,8 +133,8 @@ def alarm_events(
         raise ValueError(f"statistic must have shape {a.shape}, got {stat.shape}")
     nv = a.shape[1]
     thr = np.broadcast_to(np.asarray(threshold, dtype=np.float64), (nv,))
-    names = _joint_numbers(joints, nv)
-    labels = _channel_labels(channels, nv)
+    names = _per_channel(joints, tuple(range(1, nv + 1)), "joints")
+    labels = _per_channel(channels, ("",) * nv, "channels")
     times = np.asarray(t, dtype=np.float64)
     ks, js = np.nonzero(alarm_onsets(a, times, min_separation=min_separation))
     return [
@@ -149,20 +150,13 @@ def alarm_events(
     ]
 
 
-def _joint_numbers(joints: tuple[int, ...] | None, nv: int) -> tuple[int, ...]:
-    if joints is None:
-        return tuple(range(1, nv + 1))
-    if len(joints) != nv:
-        raise ValueError(f"joints must name {nv} channels, got {len(joints)}: {joints}")
-    return tuple(int(j) for j in joints)
-
-
-def _channel_labels(channels: tuple[str, ...] | None, nv: int) -> tuple[str, ...]:
-    if channels is None:
-        return ("",) * nv
-    if len(channels) != nv:
-        raise ValueError(f"channels must name {nv} channels, got {len(channels)}: {channels}")
-    return tuple(str(c) for c in channels)
+def _per_channel(values: tuple[Any, ...] | None, default: tuple[Any, ...], what: str) -> tuple:
+    """``values`` (one per channel, checked) or ``default``."""
+    if values is None:
+        return default
+    if len(values) != len(default):
+        raise ValueError(f"{what} must name {len(default)} channels, got {len(values)}: {values}")
+    return tuple(type(d)(v) for d, v in zip(default, values, strict=True))
 
 
 class OnsetTracker:
@@ -194,8 +188,8 @@ class OnsetTracker:
 
     def reset(self, batch: int, nv: int) -> None:
         """Clear the state and the collected events for ``batch`` runs of ``nv`` channels."""
-        self._names = _joint_numbers(self.joints, nv)
-        self._labels = _channel_labels(self.channels, nv)
+        self._names = _per_channel(self.joints, tuple(range(1, nv + 1)), "joints")
+        self._labels = _per_channel(self.channels, ("",) * nv, "channels")
         self._prev = np.zeros((batch, nv), dtype=bool)
         self._last = np.full((batch, nv), -np.inf)
         self.events = [[] for _ in range(batch)]

@@ -1,4 +1,4 @@
-"""Row-wise linear algebra on stacks of small matrices, (B, i, j) or batch-last (i, j, B).
+"""Row-wise linear algebra on batch-last stacks of small matrices, (i, j, B).
 
 ``np.matmul`` on stacks of small matrices costs about 0.15 us per matrix; a sum
 of broadcast products over the inner dimension costs a few elementwise passes
@@ -12,8 +12,6 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["inv_last", "mm_last", "mv_last", "symmetrise_last"]
-
-# -- batch-last stacks: (i, j, B), each entry a contiguous row of the batch ----------------------
 
 
 def mm_last(a: np.ndarray, b: np.ndarray) -> np.ndarray:
