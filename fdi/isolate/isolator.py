@@ -43,7 +43,7 @@ a payload or no finding.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Generator, Sequence
+from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
 from typing import TypeVar, cast
 
@@ -252,10 +252,6 @@ class Isolator:
         #: Where the tool Jacobians of a window come from: ``robot.jacobian``, or a cache
         #: of the same values (:class:`fdi.monitor.jacobians.JacobianCache`).
         self.jacobian: Callable[[np.ndarray], np.ndarray] = robot.jacobian
-
-    def isolate_many(self, windows: Sequence[ResidualWindow]) -> list[Isolation]:
-        """Isolate each run of a batch (one window per run)."""
-        return [self.isolate(w) for w in windows]
 
     def isolate(self, window: ResidualWindow) -> Isolation:
         """Isolate the fault of one window."""

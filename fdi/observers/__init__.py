@@ -24,8 +24,6 @@ true torque ``tau_cmd + tau_ext``)::
 - :class:`ObserverBank` runs several on one model evaluation per step
   (:class:`DynamicsTerms`); :func:`run_offline` runs one over logged series
   ``(n, nv)`` or ``(n, batch, nv)``.
-- :class:`BatchKalmanFilter`: filterpy's ``KalmanFilter`` vectorised over a batch,
-  for any linear model.
 
 The observer registry (:data:`OBSERVERS`, :mod:`fdi.observers.registry`) declares
 each observer a diagnosis can run and its outputs.
@@ -41,7 +39,6 @@ from fdi._lazy import lazy_names
 
 if TYPE_CHECKING:
     from fdi.observers.base import Observer, ObserverBank, run_offline
-    from fdi.observers.batch_kf import BatchKalmanFilter
     from fdi.observers.check import check_observer
     from fdi.observers.inverse_dynamics import InverseDynamicsConfig, InverseDynamicsResidual
     from fdi.observers.kalman import KalmanObserver, KalmanSpec
@@ -55,34 +52,28 @@ if TYPE_CHECKING:
     from fdi.observers.sensor_model import SensorNoise
     from fdi.observers.terms import DynamicsTerms
 
-#: Name -> its module, imported on first access: importing one piece of fdi.observers
-#: (a scenario's table, say) does not load the whole package.
+#: Module -> the names it defines, imported on first access: importing one piece of
+#: fdi.observers (a scenario's table, say) does not load the whole package.
 _LAZY = {
-    "OBSERVERS": "fdi.observers.registry",
-    "BatchKalmanFilter": "fdi.observers.batch_kf",
-    "DynamicsTerms": "fdi.observers.terms",
-    "InverseDynamicsConfig": "fdi.observers.inverse_dynamics",
-    "InverseDynamicsResidual": "fdi.observers.inverse_dynamics",
-    "KalmanObserver": "fdi.observers.kalman",
-    "KalmanSpec": "fdi.observers.kalman",
-    "MomentumForm": "fdi.observers.momentum",
-    "MomentumObserver": "fdi.observers.momentum",
-    "MomentumObserverConfig": "fdi.observers.momentum",
-    "Observer": "fdi.observers.base",
-    "ObserverBank": "fdi.observers.base",
-    "ObserverContext": "fdi.observers.registry",
-    "ObserverEntry": "fdi.observers.registry",
-    "SHIPPED_OBSERVERS": "fdi.observers.registry",
-    "SensorNoise": "fdi.observers.sensor_model",
-    "check_observer": "fdi.observers.check",
-    "run_offline": "fdi.observers.base",
+    "fdi.observers.base": ("Observer", "ObserverBank", "run_offline"),
+    "fdi.observers.check": ("check_observer",),
+    "fdi.observers.inverse_dynamics": ("InverseDynamicsConfig", "InverseDynamicsResidual"),
+    "fdi.observers.kalman": ("KalmanObserver", "KalmanSpec"),
+    "fdi.observers.momentum": ("MomentumForm", "MomentumObserver", "MomentumObserverConfig"),
+    "fdi.observers.registry": (
+        "OBSERVERS",
+        "ObserverContext",
+        "ObserverEntry",
+        "SHIPPED_OBSERVERS",
+    ),
+    "fdi.observers.sensor_model": ("SensorNoise",),
+    "fdi.observers.terms": ("DynamicsTerms",),
 }
 
 
 __all__ = [
     "OBSERVERS",
     "SHIPPED_OBSERVERS",
-    "BatchKalmanFilter",
     "DynamicsTerms",
     "InverseDynamicsConfig",
     "InverseDynamicsResidual",
