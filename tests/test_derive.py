@@ -308,7 +308,7 @@ def test_a_campaign_names_a_scenario_or_a_robot(tmp_path: Path) -> None:
 
 
 def test_derived_thresholds_are_calibrated_below_the_arm_target(tmp_path: Path) -> None:
-    from fdi.campaign.budget import budget_text
+    from fdi.campaign.plan import budget_text
     from fdi.derive import CALIBRATION_MARGIN
 
     derivation = derive_scenario("arm2dof", duration=2.0)
@@ -339,7 +339,7 @@ def test_derived_thresholds_are_calibrated_below_the_arm_target(tmp_path: Path) 
 
 
 def test_a_derived_campaign_with_enough_fault_free_hours_does_not_warn(tmp_path: Path) -> None:
-    from fdi.campaign.budget import budget_text
+    from fdi.campaign.plan import budget_text
 
     path = tmp_path / "c.toml"
     campaign = 'name = "d"\nrobot = "arm2dof"\nduration = 60.0\n[nominal]\nruns = {}\n'

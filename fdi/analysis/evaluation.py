@@ -357,7 +357,7 @@ def residual_sigma(
         a = getattr(run, output, None)
         if a is None:
             continue
-        k0 = warmup if warmup is not None else _warmup(run)
+        k0 = int(_diag(run).get("warmup_steps", 0)) if warmup is None else warmup
         x = np.asarray(a, dtype=np.float64)[k0:]
         x = x[np.isfinite(x).all(axis=1)]
         names = names or run.joint_names
@@ -407,16 +407,15 @@ def _score_batch(
                     for j, b in enumerate(have)}  # fmt: skip
         for b, per_factor in rows.items():
             run, (resolved, grace, duration, short) = batch[b], faults[b]
-            score = _score(run, det)
+            watched = _watched(run, det)
+            score = _score(run, watched)
             rebases = [float(e.time) for e in run.events if e.kind == REBASE_EVENT]
-            settle_z = normalised_residuals(
-                run.residual, run.consistency, run.metadata.get("diagnosis") or {}
-            )
+            settle_z = normalised_residuals(run.residual, run.consistency, _diag(run))
             for i, factor in enumerate(factors):
                 m = diagnosis_metrics(
                     resolved, per_factor[i], t=run.t, dt=_dt(run), duration=duration,
                     grace=grace, short_window=short, detector=None, deadline=deadline,
-                    rebases=rebases, in_alarm=_in_alarm(run, det, float(factor)),
+                    rebases=rebases, in_alarm=in_alarm(run, watched, float(factor)),
                     settle_z=settle_z, joint_names=run.joint_names,
                 )  # fmt: skip
                 for e in m["diagnosis"]:
@@ -450,7 +449,7 @@ def _decision_events(
     out: dict[int, list[list[Any]]] = {}
     by_primary: dict[str, list[int]] = {}
     for b, run in enumerate(batch):
-        primary = (run.metadata.get("diagnosis") or {}).get("primary")
+        primary = _diag(run).get("primary")
         if primary:
             by_primary.setdefault(str(primary), []).append(b)
     for primary, members in by_primary.items():
@@ -480,27 +479,22 @@ def _logged(run: Run, det: str) -> list[DetectionEvent]:
     ]
 
 
-def _in_alarm(run: Run, det: str, factor: float) -> np.ndarray | None:
-    """:func:`~fdi.analysis.alarm_state.in_alarm` of ``det`` (the decision: its primary)."""
-    if det == DECISION:
-        det = str((run.metadata.get("diagnosis") or {}).get("primary") or "")
-    return in_alarm(run, det, factor)
+def _diag(run: Run) -> dict[str, Any]:
+    """The run's diagnosis settings as logged (empty without a diagnosis)."""
+    return run.metadata.get("diagnosis") or {}
+
+
+def _watched(run: Run, det: str) -> str:
+    """The detector whose statistic scores ``det``: itself, or the decision's primary."""
+    return str(_diag(run).get("primary") or "") if det == DECISION else det
 
 
 def _detectors(batch: list[Run]) -> list[str]:
-    names: dict[str, None] = {}
-    for r in batch:
-        names.update(dict.fromkeys((r.metadata.get("diagnosis") or {}).get("detectors") or {}))
-    return list(names)
+    return list(dict.fromkeys(d for r in batch for d in _diag(r).get("detectors") or {}))
 
 
 def _replayable(run: Run, det: str) -> bool:
-    settings = ((run.metadata.get("diagnosis") or {}).get("detectors") or {}).get(det) or {}
-    return "calibration" in settings
-
-
-def _warmup(run: Run) -> int:
-    return int((run.metadata.get("diagnosis") or {}).get("warmup_steps", 0))
+    return "calibration" in ((_diag(run).get("detectors") or {}).get(det) or {})
 
 
 def _dt(run: Run) -> float:
@@ -508,12 +502,7 @@ def _dt(run: Run) -> float:
 
 
 def _score(run: Run, det: str) -> float:
-    """The run's largest statistic over threshold after the warm-up (NaN if not logged).
-
-    The decision's is its primary detector's.
-    """
-    if det == DECISION:
-        det = str((run.metadata.get("diagnosis") or {}).get("primary") or "")
+    """The run's largest statistic of ``det`` over threshold (NaN if not logged)."""
     if det not in run.detectors:
         return math.nan
     s, h = run.statistic(det), run.threshold(det)

@@ -41,7 +41,6 @@ FIGURES = ("detection", "delay_cdf", "roc", "mdf", "confusion", "false_alarms")
 _STYLES = ("-", "--", ":", "-.")
 #: Text as text in the SVG, and one font size the margins (in inches) are laid out for.
 _RC: dict[Any, Any] = {"svg.fonttype": "none", "font.size": 9}
-_MARKERS = ("o", "s", "^", "D", "v", "P")
 
 
 def write_figures(tables: dict[str, pd.DataFrame], out: Path) -> dict[str, tuple[Path, Path]]:
@@ -83,37 +82,20 @@ def _colours(names: list[str]) -> dict[str, Any]:
 
 
 def _figure(
-    ncols: int,
-    nrows: int,
-    aw: float,
-    ah: float,
-    *,
-    left: float = 0.75,
-    bottom: float = 0.55,
-    top: float = 0.85,
-    right: float = 0.2,
-    wgap: float = 0.75,
-    hgap: float = 0.75,
+    ncols: int, nrows: int, aw: float, ah: float, **margins: float
 ) -> tuple[Figure, np.ndarray]:
-    """A figure of ``nrows x ncols`` axes of ``aw x ah`` inches, every margin in inches."""
+    """A figure of ``nrows x ncols`` axes of ``aw x ah`` inches, every margin in inches.
+
+    ``margins`` replaces any of ``left`` 0.75, ``bottom`` 0.55, ``top`` 0.85,
+    ``right`` 0.2, ``wgap`` 0.75 and ``hgap`` 0.75.
+    """
     from fdi.analysis._canvas import inch_grid
 
-    width = left + right + ncols * aw + (ncols - 1) * wgap
-    height = bottom + top + nrows * ah + (nrows - 1) * hgap
-    return inch_grid(
-        width,
-        height,
-        nrows,
-        ncols,
-        aw,
-        ah,
-        left=left,
-        bottom=bottom,
-        top=top,
-        right=right,
-        wgap=wgap,
-        hgap=hgap,
-    )
+    m: dict[str, Any] = dict(left=0.75, bottom=0.55, top=0.85, right=0.2, wgap=0.75, hgap=0.75)
+    m.update(margins)
+    width = m["left"] + m["right"] + ncols * aw + (ncols - 1) * m["wgap"]
+    height = m["bottom"] + m["top"] + nrows * ah + (nrows - 1) * m["hgap"]
+    return inch_grid(width, height, nrows, ncols, aw, ah, **m)
 
 
 def _grid(n: int, ncols: int, w: float = 2.6, h: float = 1.8) -> tuple[Figure, np.ndarray]:

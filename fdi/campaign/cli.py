@@ -149,10 +149,9 @@ def dispatch(args: argparse.Namespace) -> int:
 
 
 def _plan(args: argparse.Namespace) -> int:
-    from fdi.campaign.budget import budget_text
     from fdi.campaign.estimate import estimate, measure
     from fdi.campaign.executors import default_workers
-    from fdi.campaign.plan import make_plan
+    from fdi.campaign.plan import budget_text, make_plan
     from fdi.campaign.progress import format_seconds
     from fdi.campaign.spec import load_campaign
 

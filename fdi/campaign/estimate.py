@@ -2,7 +2,7 @@
 
 Nothing is simulated or fitted for an estimate. A lockstep batch of ``rows``
 runs of ``n`` steps costs ``n (c0 + c1 rows) + c2 rows`` seconds in one worker
-process (simulation, full diagnosis and logs; :mod:`fdi.campaign.batches`): a
+process (simulation, full diagnosis and logs): a
 fixed cost per step, a cost per run-step, and a cost per run (its preparation
 and the fixed part of its assembly and log), with the figures ``(c0, c1, c2)``
 from:
@@ -18,7 +18,7 @@ from:
   joint counts), within a factor 2 on another machine or load.
 
 The plan's runs are cut into batches as the runner cuts them
-(:func:`fdi.campaign.batches.batch_rows`) and the batches are dealt to the
+(:func:`batch_rows`) and the batches are dealt to the
 workers longest first. Before the runs, the parent fits on fault-free copies
 (:func:`fitting_copies`, the fitting chain's known counts and lengths) at the
 same cost, one batch per fit; a fit found in the caches or the dataset folder
@@ -36,13 +36,15 @@ from typing import Any
 
 import tomllib
 
-from fdi.campaign.batches import batch_rows
 from fdi.campaign.plan import CampaignPlan
 
 __all__ = [
+    "MAX_BATCH_ROWS",
+    "MAX_BATCH_STEPS",
     "Estimate",
     "FittingCopies",
     "StepCost",
+    "batch_rows",
     "estimate",
     "fitting_copies",
     "fitting_steps",
@@ -55,6 +57,33 @@ __all__ = [
 UNCERTAINTY = {"campaign": 0.3, "probe": 0.5, "shipped": 1.0}
 _SHIPPED = Path(__file__).with_name("step_costs.toml")
 _CACHE_FILE = "step_costs.json"
+
+#: Largest lockstep batch the runner makes by itself, rows.
+MAX_BATCH_ROWS = 512
+#: Largest batch by itself in run-steps (rows x steps): 512 runs of 10 s at 1 kHz, about
+#: 1.7 GB of series in a worker (the memory bound of a batch).
+MAX_BATCH_STEPS = 5_120_000
+
+
+def batch_rows(runs: int, steps: int, slots: int, batch_steps: int | None = None) -> int:
+    """Rows per batch of a group of ``runs`` runs of ``steps`` steps over ``slots`` workers.
+
+    Runs of one group (:attr:`fdi.campaign.plan.PlannedRun.group`) run in lockstep,
+    and a batch's step costs ``c0 + c1 rows`` (:class:`StepCost`), so wider batches
+    are cheaper per run-step (arm2dof, full diagnosis and logs: 0.37 ms + 6.5 us rows
+    per step on one core, so 30 rows cost 18.8 us a run-step and 250 rows 8.0 us).
+    The cap is ``min(MAX_BATCH_ROWS, MAX_BATCH_STEPS / steps, batch_steps / steps)``
+    rows (at least 1). The group is cut into ``b`` batches, ``b`` the smallest
+    multiple of ``min(slots, runs)`` that keeps every batch within the cap (so that
+    no worker idles at the end), and ``ceil(runs / b)`` rows each: 200 runs of 5 s
+    on 2 workers make 2 batches of 100; 1,100 runs of 10 s make 4 of 275.
+    """
+    steps = max(1, steps)
+    work = MAX_BATCH_STEPS if batch_steps is None else min(MAX_BATCH_STEPS, batch_steps)
+    cap = max(1, min(MAX_BATCH_ROWS, work // steps))
+    share = max(1, min(slots, runs))
+    batches = share * math.ceil(math.ceil(runs / cap) / share)
+    return max(1, min(cap, math.ceil(runs / batches)))
 
 
 @dataclass(frozen=True)
@@ -190,19 +219,15 @@ def _cache_path() -> Path:
 
 def _shipped(nv: int) -> tuple[float, float, float, str]:
     """``(c0, c1, c2)`` of ``step_costs.toml`` for ``nv`` joints, interpolated, and its note."""
+    import numpy as np
+
     table = tomllib.loads(_SHIPPED.read_text())
     points = sorted((int(k), v) for k, v in table["joints"].items())
-    if nv <= points[0][0]:
-        lo = hi = points[0]
-    elif nv >= points[-1][0]:
-        lo = hi = points[-1]
-    else:
-        lo = max(p for p in points if p[0] <= nv)
-        hi = min(p for p in points if p[0] >= nv)
-    w = 0.0 if hi[0] == lo[0] else (nv - lo[0]) / (hi[0] - lo[0])
-    c0 = (1 - w) * lo[1]["c0_us"] + w * hi[1]["c0_us"]
-    c1 = (1 - w) * lo[1]["c1_us"] + w * hi[1]["c1_us"]
-    c2 = (1 - w) * lo[1]["c2_ms"] + w * hi[1]["c2_ms"]
+    # linear between the two nearest joint counts, the end figures outside them
+    c0, c1, c2 = (
+        float(np.interp(nv, [n for n, _ in points], [v[key] for _, v in points]))
+        for key in ("c0_us", "c1_us", "c2_ms")
+    )
     return c0 * 1e-6, c1 * 1e-6, c2 * 1e-3, str(table["measured"])
 
 

@@ -20,13 +20,13 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import warnings
+from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-import fdi
 from fdi.campaign.families import (
     MotionFamily,
     campaign_scenario,
@@ -44,7 +44,7 @@ from fdi.faults import FaultSpec, fault_from_dict, fault_kind, format_fault, val
 from fdi.robot import Robot
 from fdi.scenario import Scenario
 
-__all__ = ["CampaignPlan", "PlannedRun", "make_plan"]
+__all__ = ["CampaignPlan", "PlannedRun", "budget_text", "make_plan"]
 
 #: The fault, size and sizing joint of a fault-free run's facts.
 _NONE = (None, None, None)
@@ -161,10 +161,27 @@ class CampaignPlan:
 
     def counts(self) -> dict[str, int]:
         """Runs per label (``healthy`` or the fault type)."""
-        out: dict[str, int] = {}
-        for r in self.runs:
-            out[r.facts["label"]] = out.get(r.facts["label"], 0) + 1
-        return out
+        return dict(Counter(r.facts["label"] for r in self.runs))
+
+
+def budget_text(plan: CampaignPlan) -> str | None:
+    """Why the plan's healthy runs cannot show its false-alarm target, or ``None``.
+
+    The target is the base scenario's ``diagnosis.false_alarms_per_hour``; the
+    time is that of the runs labelled ``healthy`` (see
+    :func:`fdi.detect.rates.budget_warning`). ``None`` without a diagnosis.
+    """
+    from fdi.detect.rates import budget_warning
+    from fdi.sim.prepare import diagnosis_enabled
+
+    if not diagnosis_enabled(plan.base):
+        return None
+    return budget_warning(
+        plan.base.diagnosis.false_alarms_per_hour,
+        plan.counts().get("healthy", 0),
+        plan.base.duration,
+        what=f"campaign {plan.spec.name}: its healthy runs",
+    )
 
 
 def make_plan(spec: CampaignSpec) -> CampaignPlan:
@@ -179,7 +196,6 @@ def make_plan(spec: CampaignSpec) -> CampaignPlan:
     opts = base.robot_options
     robot = Robot.load(base.robot, ee_frame=opts.tool_frame, locked=opts.locked_map)
     kinds = _controllers(spec, base, source)
-    split = _Split(spec)
     # (scenario, facts, changes, seed identity) of every run; the seeds are made at once
     pending: list[tuple[Scenario, dict[str, Any], dict[str, Any], str]] = []
 
@@ -196,15 +212,13 @@ def make_plan(spec: CampaignSpec) -> CampaignPlan:
             variant = moved.replace(controller=dataclasses.replace(moved.controller, kind=kind))
             for r in range(nominal.runs):
                 ident = book.identity(kind.value, "nominal", "", r, family=family or "")
-                add(variant, _facts("nominal", kind, 0, *_NONE, family), ident)
+                add(variant, _facts("nominal", kind, *_NONE, family), ident)
             if grid is not None:
                 sizer = Sizer(variant, robot)
                 for fault, level, sjoint, r in _fault_draws(spec, grid, robot, sizer):
                     text = format_fault(fault)
                     ident = book.identity(kind.value, "fault", text, r, family=family or "")
-                    facts = _facts(
-                        "fault", kind, 0, fault, level, sjoint, family, text, robot=robot
-                    )
+                    facts = _facts("fault", kind, fault, level, sjoint, family, text, robot=robot)
                     add(variant, facts, ident, faults=(fault,))
         if motion is not None:
             _check_reference(moved, robot, source, f"family {family}'s")
@@ -220,8 +234,9 @@ def make_plan(spec: CampaignSpec) -> CampaignPlan:
         raise ConfigError("the campaign holds no run", key="faults", source=source)
     _check_seeds(runs, source)
     _warn_sensor_sizes(runs, base, source)
-    for run, part in zip(runs, split.draw(len(runs)), strict=True):
-        run.facts["split"] = part
+    test = np.random.default_rng(spec.split.seed).random(len(runs)) < spec.split.test_fraction
+    for run, is_test in zip(runs, test, strict=True):
+        run.facts["split"] = "test" if is_test else "train"
     _check_faults(runs, robot, source)
     _check_reference(base, robot, source)
     fit = fit_scenario(spec, base, source) if spec.fit or spec.families else None
@@ -317,7 +332,6 @@ def _controllers(spec: CampaignSpec, base: Scenario, source: str) -> list[Contro
 def _facts(
     kind: str,
     controller: ControllerKind,
-    seed: int,
     fault: FaultSpec | None,
     level: tuple[SizeUnit, float] | None,
     sizing_joint: int | None,
@@ -333,7 +347,7 @@ def _facts(
             "what": f"{prefix}nominal",
             "kind": kind,
             "controller": controller.value,
-            "seed": seed,
+            "seed": 0,
             "label": "healthy",
             "fault": None,
             **where_from,
@@ -346,7 +360,7 @@ def _facts(
         "what": f"{prefix}{fault.type}{where}{tag}",
         "kind": kind,
         "controller": controller.value,
-        "seed": seed,
+        "seed": 0,
         "label": fault.type,
         "fault": {
             "type": fault.type,
@@ -397,7 +411,7 @@ def _fault_draws(
     def cells(ft: str) -> list[tuple[int | None, tuple[SizeUnit, float] | None]]:
         js: tuple[int | None, ...] = (None,) if fault_kind(ft).target != "joint" else joints
         unit, values = grid.size_axis(ft)
-        sizes: list[Any] = [(unit, v) for v in values] if _sized(ft) else [None]
+        sizes: list[Any] = [None] if fault_kind(ft).size is None else [(unit, v) for v in values]
         return list(itertools.product(js, sizes))
 
     made: dict[tuple[Any, ...], tuple[FaultSpec, Any, int]] = {}
@@ -455,11 +469,6 @@ def _fault_draws(
         yield fault, lvl, sjoint, draw
 
 
-def _sized(ft: str) -> bool:
-    """Whether a fault type takes a size (its entry has a size rule)."""
-    return fault_kind(ft).size is not None
-
-
 def _size_key(ft: str) -> str:
     """The key a relative size sets (``size``, or ``viscous`` for friction)."""
     rule = fault_kind(ft).size
@@ -482,16 +491,6 @@ def _tool_joint(robot: Robot) -> int:
 def _on_grid(t: float, dt: float) -> float:
     """``t`` rounded to the control grid (so that ids and windows do not depend on float noise)."""
     return round(round(t / dt) * dt, 9)
-
-
-class _Split:
-    def __init__(self, spec: CampaignSpec) -> None:
-        self.fraction = spec.split.test_fraction
-        self.seed = spec.split.seed
-
-    def draw(self, n: int) -> list[str]:
-        u = np.random.default_rng(self.seed).random(n)
-        return ["test" if x < self.fraction else "train" for x in u]
 
 
 def _check_faults(runs: list[PlannedRun], robot: Robot, source: str) -> None:
@@ -518,5 +517,5 @@ def _check_reference(
 
     try:
         plan_reference(base, robot)
-    except fdi.FdiError as e:
+    except FdiError as e:
         raise ConfigError(f"the {what} reference: {e}", source=source) from e

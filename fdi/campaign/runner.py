@@ -10,7 +10,7 @@ batches to an executor: a local process pool by default, or any
 logs and return only manifest rows, so the parent's memory does not grow with
 the logs. Re-running into the same folder skips the runs whose log is
 complete, redoes the partial and failed ones, and never writes a run twice.
-Batches are as wide as the caps allow (:mod:`fdi.campaign.batches`); an
+Batches are as wide as the caps allow (:func:`fdi.campaign.estimate.batch_rows`); an
 interrupted campaign (Ctrl-C) keeps every run whose batch has finished its loop,
 its workers writing the remaining logs before they exit; a killed one (SIGKILL)
 loses the batches in flight.
@@ -35,19 +35,17 @@ from typing import Any, TextIO
 
 import fdi
 from fdi._output import check_folder, write_bytes, write_text
-from fdi.campaign.batches import batch_rows
-from fdi.campaign.budget import budget_text
+from fdi.campaign.estimate import batch_rows
 from fdi.campaign.executors import local_executor
 from fdi.campaign.fits import FITS, CampaignFits, fit_campaign
 from fdi.campaign.options import check_count
-from fdi.campaign.plan import CampaignPlan, PlannedRun, make_plan
+from fdi.campaign.plan import CampaignPlan, PlannedRun, budget_text, make_plan
 from fdi.campaign.progress import Progress
 from fdi.campaign.result import CampaignResult, diagnosis_table
 from fdi.campaign.spec import CampaignSpec, load_campaign
 from fdi.campaign.worker import Task, TaskItem, TaskResult, _record_failure, run_task
 from fdi.datasets.card import CAMPAIGN_INFO, write_card
-from fdi.datasets.index import scan_runs
-from fdi.datasets.manifest import MANIFEST, RUNS, build_manifest, write_manifest
+from fdi.datasets.manifest import MANIFEST, RUNS, build_manifest, scan_runs, write_manifest
 from fdi.errors import ConfigError
 from fdi.io import git_revision
 from fdi.records import COMPLETED_STATUSES, RUN_STATUSES
@@ -98,9 +96,9 @@ def run_campaign(
         limit: Run only a sample of ``limit`` runs that keeps every label in proportion
             (:meth:`~fdi.campaign.plan.CampaignPlan.limited`).
         batch_size: Most runs per lockstep batch (one task); default: the group's runs
-            shared evenly over the workers (:func:`fdi.campaign.batches.batch_rows`),
-            at most :data:`~fdi.campaign.batches.MAX_BATCH_ROWS` rows and
-            :data:`~fdi.campaign.batches.MAX_BATCH_STEPS` run-steps per batch.
+            shared evenly over the workers (:func:`fdi.campaign.estimate.batch_rows`),
+            at most :data:`~fdi.campaign.estimate.MAX_BATCH_ROWS` rows and
+            :data:`~fdi.campaign.estimate.MAX_BATCH_STEPS` run-steps per batch.
         batch_steps: Most run-steps (runs x steps) per batch when ``batch_size`` is
             not given (default: the memory cap only); narrower batches bound the
             loop time an interruption loses, at a cost in throughput.

@@ -18,13 +18,14 @@ from __future__ import annotations
 
 from fdi.datasets.card import write_card
 from fdi.datasets.dataset import Dataset, open_dataset
-from fdi.datasets.index import index_dataset, scan_runs
 from fdi.datasets.manifest import (
     COLUMNS,
     MANIFEST,
     TIMING_COLUMNS,
     build_manifest,
+    index_dataset,
     read_manifest,
+    scan_runs,
     write_manifest,
 )
 

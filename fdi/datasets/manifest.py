@@ -1,5 +1,7 @@
 """The dataset manifest: one row per run, built from the run's log alone.
 
+:func:`index_dataset` (``fdi dataset index DIR``) rebuilds it from the run logs.
+
 A row holds the run's campaign facts (stored in the log as
 ``run.metadata["campaign"]``), what the log's summary says (status, message
 count, size) and the run's scalar metrics flattened into ``metric_*`` columns.
@@ -23,9 +25,11 @@ timing (``start_time``, ``end_time`` in UTC, ``wall_s``), provenance
 
 from __future__ import annotations
 
+import json
 import math
 import os
 from collections.abc import Iterable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +37,7 @@ import numpy as np
 import pandas as pd
 
 from fdi._output import replacing
-from fdi.errors import LogFormatError
+from fdi.errors import FdiError, LogFormatError
 from fdi.io import McapLog
 from fdi.io.run_metadata import read_json_record
 
@@ -45,8 +49,10 @@ __all__ = [
     "TIMING_COLUMNS",
     "build_manifest",
     "failure_row",
+    "index_dataset",
     "read_manifest",
     "row_from_log",
+    "scan_runs",
     "write_manifest",
 ]
 
@@ -59,39 +65,12 @@ FAILED_SUFFIX = ".failed.json"
 
 #: The fixed columns, in order; metric columns (``metric_*``) follow, sorted.
 COLUMNS: tuple[str, ...] = (
-    "run_id",
-    "index",
-    "campaign",
-    "spec_hash",
-    "robot",
-    "scenario",
-    "controller",
-    "seed",
-    "kind",
-    "label",
-    "fault_type",
-    "fault_class",
-    "fault_code",
-    "fault_joint",
-    "fault_size",
-    "fault_size_fraction",
-    "fault_onset_s",
-    "fault_duration_s",
-    "fault_spec",
-    "split",
-    "status",
-    "error",
-    "file",
-    "size_bytes",
-    "message_count",
-    "n_steps",
-    "duration_s",
-    "start_time",
-    "end_time",
-    "wall_s",
-    "package_version",
-    "git_revision",
-)
+    "run_id", "index", "campaign", "spec_hash", "robot", "scenario", "controller", "seed",
+    "kind", "label", "fault_type", "fault_class", "fault_code", "fault_joint", "fault_size",
+    "fault_size_fraction", "fault_onset_s", "fault_duration_s", "fault_spec", "split",
+    "status", "error", "file", "size_bytes", "message_count", "n_steps", "duration_s",
+    "start_time", "end_time", "wall_s", "package_version", "git_revision",
+)  # fmt: skip
 #: Columns that differ between two runs of the same campaign (wall-clock times).
 TIMING_COLUMNS: tuple[str, ...] = ("start_time", "end_time", "wall_s")
 
@@ -106,29 +85,22 @@ _FAULT_KEYS = {
     "fault_duration_s": "duration_s",
     "fault_spec": "spec",
 }
+# The fixed columns' dtypes: Int64, float64, UTC datetimes, and string for the others.
+_INT_COLUMNS = ("index", "seed", "fault_code", "size_bytes", "message_count", "n_steps")
+_FLOAT_COLUMNS = ("fault_size", "fault_size_fraction", "fault_onset_s", "fault_duration_s",
+                  "duration_s", "wall_s")  # fmt: skip
+_TIME_COLUMNS = ("start_time", "end_time")
 # Metrics that are not one number per run (settings, per-disturbance tables).
 _SKIPPED_METRICS = ("settings", "disturbances", "status", "n_steps", "duration_s", "dt_s")
 
 
 def _fact_columns(facts: Mapping[str, Any]) -> dict[str, Any]:
     fault = facts.get("fault") or {}
-    row = {
-        "run_id": facts.get("run_id"),
-        "index": facts.get("index"),
-        "campaign": facts.get("campaign"),
-        "spec_hash": facts.get("spec_hash"),
-        "scenario": facts.get("scenario"),
-        "controller": facts.get("controller"),
-        "seed": facts.get("seed"),
-        "kind": facts.get("kind"),
-        "label": facts.get("label"),
-        "split": facts.get("split"),
-    }
-    for col, key in _FAULT_KEYS.items():
-        row[col] = fault.get(key)
+    keys = ("run_id", "index", "campaign", "spec_hash", "scenario", "controller", "seed",
+            "kind", "label", "split")  # fmt: skip
+    row = {k: facts.get(k) for k in keys} | {c: fault.get(k) for c, k in _FAULT_KEYS.items()}
     start, end = facts.get("start_ns"), facts.get("end_ns")
-    row["start_time"] = start
-    row["end_time"] = end
+    row.update(start_time=start, end_time=end)
     row["wall_s"] = (end - start) / 1e9 if start is not None and end is not None else None
     return row
 
@@ -241,25 +213,11 @@ def build_manifest(rows: Iterable[Mapping[str, Any]]) -> pd.DataFrame:
     extra = list(dict.fromkeys(k for r in rows for k in r if k not in known))
     columns = list(COLUMNS) + extra
     df = pd.DataFrame.from_records([{c: r.get(c) for c in columns} for r in rows], columns=columns)
-    for c in (
-        "index",
-        "seed",
-        "fault_code",
-        "size_bytes",
-        "message_count",
-        "n_steps",
-    ):
+    for c in _INT_COLUMNS:
         df[c] = pd.array([None if _missing(v) else int(v) for v in df[c]], dtype="Int64")
-    for c in (
-        "fault_size",
-        "fault_size_fraction",
-        "fault_onset_s",
-        "fault_duration_s",
-        "duration_s",
-        "wall_s",
-    ):
+    for c in _FLOAT_COLUMNS:
         df[c] = pd.to_numeric(df[c], errors="coerce").astype("float64")
-    for c in ("start_time", "end_time"):
+    for c in _TIME_COLUMNS:
         df[c] = pd.to_datetime(
             pd.array([None if _missing(v) else int(v) for v in df[c]], dtype="Int64"),
             unit="ns",
@@ -268,29 +226,10 @@ def build_manifest(rows: Iterable[Mapping[str, Any]]) -> pd.DataFrame:
     for c in columns:
         if c.startswith("metric_") and df[c].map(_is_number_or_missing).all():
             df[c] = pd.to_numeric(df[c], errors="coerce").astype("float64")
-    for c in (
-        "run_id",
-        "campaign",
-        "spec_hash",
-        "robot",
-        "scenario",
-        "controller",
-        "kind",
-        "label",
-        "fault_type",
-        "fault_class",
-        "fault_joint",
-        "fault_spec",
-        "split",
-        "status",
-        "error",
-        "file",
-        "package_version",
-        "git_revision",
-    ):
+    typed = {*_INT_COLUMNS, *_FLOAT_COLUMNS, *_TIME_COLUMNS}
+    for c in (c for c in COLUMNS if c not in typed):  # the others hold text
         df[c] = df[c].astype("string")
-    df = df.sort_values("index", kind="stable").reset_index(drop=True)
-    return df
+    return df.sort_values("index", kind="stable").reset_index(drop=True)
 
 
 def _index(v: Any) -> int:
@@ -329,3 +268,54 @@ def read_manifest(path: str | os.PathLike[str]) -> pd.DataFrame:
         raise LogFormatError(
             f"{path}: unreadable manifest ({e}); rebuild it with `fdi dataset index`"
         ) from e
+
+
+def scan_runs(root: str | os.PathLike[str], *, threads: int = 4) -> dict[str, dict[str, Any]]:
+    """Manifest rows of every finished run in ``<root>/runs``, by run id.
+
+    Complete logs (``*.mcap``) give their rows; ``*.failed.json`` records give
+    the rows of runs that raised (a log of the same run wins); ``*.partial``
+    files (runs in flight when a campaign stopped) and unreadable logs are skipped.
+
+    Raises:
+        LogFormatError: If ``root`` has no ``runs`` folder.
+    """
+    root = Path(root)
+    runs = root / RUNS
+    if not runs.is_dir():
+        raise LogFormatError(f"{root}: not a dataset folder (no {RUNS}/ inside)")
+    logs = sorted(runs.glob("*.mcap"))
+
+    def read(path: Path) -> dict[str, Any] | None:
+        try:
+            return row_from_log(path, root)
+        except FdiError:
+            return None
+
+    with ThreadPoolExecutor(max(1, threads)) as pool:
+        found = [r for r in pool.map(read, logs) if r is not None]
+    rows = {str(r["run_id"]): r for r in found}
+    for path in sorted(runs.glob(f"*{FAILED_SUFFIX}")):
+        try:
+            record = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        row = failure_row(record)
+        rows.setdefault(str(row["run_id"]), row)
+    return rows
+
+
+def index_dataset(root: str | os.PathLike[str], *, card: bool = True) -> pd.DataFrame:
+    """Rebuild ``<root>/manifest.parquet`` (and the dataset card) from the run logs.
+
+    Returns:
+        The manifest.
+    """
+    from fdi.datasets.card import write_card
+
+    root = Path(root)
+    df = build_manifest(scan_runs(root).values())
+    write_manifest(df, root / MANIFEST)
+    if card:
+        write_card(root, df)
+    return df

@@ -39,6 +39,7 @@ import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -184,29 +185,79 @@ class RecordingDiagnosis:
         return self.recording.dt
 
 
-def _check_velocity(rec: Recording) -> None:
-    if rec.velocity_missing:
-        raise RecordingError(
-            f"topic {rec.topic!r} carries no velocity; the observers need measured velocities"
-        )
-
-
-def _check(r: Recording, arm: Robot) -> None:
-    """A recording of ``arm``'s joints, with velocities."""
+def _read(
+    recording: Recording | str | os.PathLike[str], arm: Robot, cfg: DiagnoseSettings
+) -> Recording:
+    """The recording (read with ``cfg`` from a path) of ``arm``'s joints, with velocities."""
+    r = recording if isinstance(recording, Recording) else cfg.read(recording, arm)
     if r.joints != arm.joint_names:
         raise RecordingError(
             f"recording {r.source}: joints {list(r.joints)}, robot {arm.name!r} "
             f"has {list(arm.joint_names)}"
         )
-    _check_velocity(r)
+    if r.velocity_missing:
+        raise RecordingError(
+            f"topic {r.topic!r} carries no velocity; the observers need measured velocities"
+        )
+    return r
 
 
-def _identify(
-    healthy: Recording, arm: Robot, tau_h: np.ndarray, cfg: DiagnoseSettings
-) -> tuple[SensorNoise, IdentifiedModel]:
-    """The sensor noise (unless given) and the model identified on the nominal data."""
+def _observe(
+    r: Recording,
+    tau: np.ndarray,
+    spec: DiagnosisSpec,
+    arm: Robot,
+    model: IdentifiedModel | None,
+    noise: SensorNoise,
+    segments: int | None,
+    velocity_weight: float,
+) -> dict[str, np.ndarray]:
+    """Stage 3 of :func:`diagnose`: the observers over ``r`` on ``model`` (``arm`` if None)."""
+    return observe(
+        r.q,
+        r.v,
+        tau,
+        spec=spec,
+        model=arm if model is None else model.to_robot(arm),
+        noise=noise,
+        dt=r.dt,
+        friction=None if model is None else model.friction_function(),
+        batch=segments,
+        velocity_weight=velocity_weight,
+    )
+
+
+def _fit(
+    healthy: Recording,
+    arm: Robot,
+    cfg: DiagnoseSettings,
+    seconds: dict[str, float],
+    *,
+    observed: tuple[Recording, np.ndarray, int] | None = None,
+    source: str | None = None,
+) -> tuple[FittedDiagnosis, dict[str, np.ndarray]]:
+    """Stage 2 of :func:`diagnose`: noise, model and thresholds from the nominal data.
+
+    The thresholds are fitted on the observers' outputs over ``healthy``, or over
+    the first ``stop`` points of ``observed = (recording, torque, stop)`` (the
+    recording whose nominal part ``healthy`` is). Returns the fit and the
+    observers' outputs it was calibrated on.
+    """
+    spec, src = cfg.diagnosis, source or healthy.source
+    tau_h = torque_input(healthy)
+    t0 = time.perf_counter()
     noise = cfg.noise or estimate_noise(healthy)
-    return noise, identify(identification_runs(healthy, arm, tau_h), arm, v_s=None)
+    model = identify(identification_runs(healthy, arm, tau_h), arm, v_s=None)
+    seconds["identify"] = time.perf_counter() - t0
+    rec, tau, stop = observed or (healthy, tau_h, healthy.n)
+    t0 = time.perf_counter()
+    series = _observe(rec, tau, spec, arm, model, noise, cfg.segments, cfg.velocity_weight)
+    seconds["observe"] = seconds.get("observe", 0.0) + time.perf_counter() - t0
+    t0 = time.perf_counter()
+    calibration = calibrate_nominal(series, stop, spec, robot=arm, dt=rec.dt, source=src)
+    seconds["calibrate"] = time.perf_counter() - t0
+    fit = FittedDiagnosis(spec, arm, model, noise, calibration, rec.dt, cfg.velocity_weight, src)
+    return fit, series
 
 
 def fit_nominal(
@@ -225,35 +276,7 @@ def fit_nominal(
     cfg = settings or DiagnoseSettings()
     with one_blas_thread():
         arm = _load_robot(robot)
-        nom = nominal if isinstance(nominal, Recording) else cfg.read(nominal, arm)
-        _check(nom, arm)
-        tau_h = torque_input(nom)
-        noise, model = _identify(nom, arm, tau_h, cfg)
-        series = observe(
-            nom.q,
-            nom.v,
-            tau_h,
-            spec=cfg.diagnosis,
-            model=model.to_robot(arm),
-            noise=noise,
-            dt=nom.dt,
-            friction=model.friction_function(),
-            batch=cfg.segments,
-            velocity_weight=cfg.velocity_weight,
-        )
-        calibration = calibrate_nominal(
-            series, nom.n, cfg.diagnosis, robot=arm, dt=nom.dt, source=nom.source
-        )
-    return FittedDiagnosis(
-        spec=cfg.diagnosis,
-        robot=arm,
-        model=model,
-        noise=noise,
-        calibration=calibration,
-        dt=nom.dt,
-        velocity_weight=cfg.velocity_weight,
-        source=nom.source,
-    )
+        return _fit(_read(nominal, arm, cfg), arm, cfg, {})[0]
 
 
 def _load_robot(robot: Robot | str | os.PathLike[str]) -> Robot:
@@ -269,15 +292,6 @@ def _split(rec: Recording, until: float) -> int:
             key="nominal_until",
         )
     return int(np.searchsorted(rec.t, until))
-
-
-def _same_data(a: Recording, b: Recording) -> bool:
-    """Whether two recordings hold the same samples (the same bag given twice, or a copy)."""
-    return (
-        a.stamp0_ns == b.stamp0_ns
-        and a.q.shape == b.q.shape
-        and np.array_equal(a.q, b.q, equal_nan=True)
-    )
 
 
 def diagnose(
@@ -310,163 +324,91 @@ def diagnose(
         RobotLoadError: An unknown robot or a bad URDF.
         IdentificationError: Nominal data that does not identify the arm.
     """
+    cfg = settings or DiagnoseSettings()
+    if fit is None and (nominal is None) == (nominal_until is None):
+        raise ConfigError(
+            "give fault-free data to calibrate on: a nominal recording (--nominal BAG) "
+            "or the fault-free part of this one (--nominal-until T), one of them",
+            key="nominal",
+        )
     with one_blas_thread():
-        cfg = settings or DiagnoseSettings()
-        if fit is not None:
-            return _diagnose_fitted(recording, robot, fit, cfg)
-        spec = cfg.diagnosis
-        if (nominal is None) == (nominal_until is None):
-            raise ConfigError(
-                "give fault-free data to calibrate on: a nominal recording (--nominal BAG) "
-                "or the fault-free part of this one (--nominal-until T), one of them",
-                key="nominal",
-            )
         seconds: dict[str, float] = {}
         t0 = time.perf_counter()
         arm = _load_robot(robot)
-        rec = recording if isinstance(recording, Recording) else cfg.read(recording, arm)
-        nom: Recording | None = None
-        if nominal is not None:
-            nom = nominal if isinstance(nominal, Recording) else cfg.read(nominal, arm)
+        rec = _read(recording, arm, cfg)
+        nom = None if nominal is None or fit is not None else _read(nominal, arm, cfg)
         seconds["read"] = time.perf_counter() - t0
-        for r in (rec, nom):
-            if r is not None:
-                _check(r, arm)
-        if nom is not None and _same_data(nom, rec):
-            warnings.warn(
-                f"the nominal recording {nom.source} holds the same samples as the diagnosed "
-                f"one {rec.source}: thresholds fitted on the data they judge cannot raise an "
-                "alarm there; give a fault-free recording of another time, or --nominal-until T",
-                RuntimeWarning,
-                stacklevel=2,
-            )
-        if nom is not None and abs(nom.rate_hz - rec.rate_hz) > 1e-9 * rec.rate_hz:
-            raise RecordingError(
-                f"the nominal recording's grid is {nom.rate_hz:g} Hz, this one's "
-                f"{rec.rate_hz:g} Hz; give both the same rate (--rate)"
-            )
-        dt = rec.dt
-        split = 0 if nominal_until is None else _split(rec, nominal_until)
-        healthy = nom if nom is not None else recording_rows(rec, slice(0, split))
-        source = healthy.source if nom is not None else f"{rec.source} before {nominal_until:g} s"
         tau = hold_finite(torque_input(rec))
-        tau_h = torque_input(healthy)
-
-        t0 = time.perf_counter()
-        noise, model = _identify(healthy, arm, tau_h, cfg)
-        diag_model = model.to_robot(arm)
-        friction = model.friction_function()
-        seconds["identify"] = time.perf_counter() - t0
-
-        def run_observers(r: Recording, u: np.ndarray) -> dict[str, np.ndarray]:
-            return observe(
-                r.q,
-                r.v,
-                u,
-                spec=spec,
-                model=diag_model,
-                noise=noise,
-                dt=dt,
-                friction=friction,
-                batch=cfg.segments,
-                velocity_weight=cfg.velocity_weight,
+        split, series = 0, None
+        if fit is not None:
+            if abs(rec.dt - fit.dt) > 1e-9 * fit.dt:
+                raise RecordingError(
+                    f"recording {rec.source}: its grid is {rec.rate_hz:g} Hz, the fit's "
+                    f"{1.0 / fit.dt:g} Hz ({fit.source}); give the fit's rate (--rate)"
+                )
+            fitted = fit
+        elif nom is None:  # the part before nominal_until is the nominal data
+            until = cast(float, nominal_until)
+            split = _split(rec, until)
+            healthy = recording_rows(rec, slice(0, split))
+            source = f"{rec.source} before {until:g} s"
+            fitted, series = _fit(
+                healthy, arm, cfg, seconds, observed=(rec, tau, split), source=source
             )
-
+        else:
+            if nom.stamp0_ns == rec.stamp0_ns and np.array_equal(nom.q, rec.q, equal_nan=True):
+                warnings.warn(
+                    f"the nominal recording {nom.source} holds the same samples as the "
+                    f"diagnosed one {rec.source}: thresholds fitted on the data they judge "
+                    "cannot raise an alarm there; give a fault-free recording of another "
+                    "time, or --nominal-until T",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
+            if abs(nom.rate_hz - rec.rate_hz) > 1e-9 * rec.rate_hz:
+                raise RecordingError(
+                    f"the nominal recording's grid is {nom.rate_hz:g} Hz, this one's "
+                    f"{rec.rate_hz:g} Hz; give both the same rate (--rate)"
+                )
+            fitted = _fit(nom, arm, cfg, seconds)[0]
+        if series is None:
+            t0 = time.perf_counter()
+            f = fitted
+            series = _observe(
+                rec, tau, f.spec, f.robot, f.model, f.noise, cfg.segments, f.velocity_weight
+            )
+            seconds["observe"] = seconds.get("observe", 0.0) + time.perf_counter() - t0
+        start = max(warmup_steps(fitted.spec, fitted.dt), split)
         t0 = time.perf_counter()
-        series = run_observers(rec, tau)
-        nominal_series = series if nom is None else run_observers(nom, tau_h)
-        seconds["observe"] = time.perf_counter() - t0
-
-        t0 = time.perf_counter()
-        stop = split if nom is None else nom.n
-        calibration = calibrate_nominal(nominal_series, stop, spec, robot=arm, dt=dt, source=source)
-        seconds["calibrate"] = time.perf_counter() - t0
-
-        fitted = FittedDiagnosis(
-            spec, arm, model, noise, calibration, dt, cfg.velocity_weight, source
+        detections, isolations = watch_series(
+            series,
+            q=rec.q,
+            v=rec.v,
+            tau=tau,
+            calibration=fitted.calibration,
+            spec=fitted.spec,
+            model=fitted.diagnosis_model,
+            noise=fitted.noise,
+            dt=fitted.dt,
+            start=start,
+            velocity_weight=fitted.velocity_weight,
         )
-        start = max(warmup_steps(spec, dt), split)
-        return _watched(rec, arm, fitted, cfg, diag_model, tau, series, start, seconds, split)
-
-
-def _diagnose_fitted(
-    recording: Recording | str | os.PathLike[str],
-    robot: Robot | str | os.PathLike[str],
-    fit: FittedDiagnosis,
-    cfg: DiagnoseSettings,
-) -> RecordingDiagnosis:
-    """Stages 1, 3 and 4 of :func:`diagnose` on a diagnosis fitted beforehand."""
-    seconds: dict[str, float] = {}
-    t0 = time.perf_counter()
-    arm = _load_robot(robot)
-    rec = recording if isinstance(recording, Recording) else cfg.read(recording, arm)
-    _check(rec, arm)
-    if abs(rec.dt - fit.dt) > 1e-9 * fit.dt:
-        raise RecordingError(
-            f"recording {rec.source}: its grid is {rec.rate_hz:g} Hz, the fit's "
-            f"{1.0 / fit.dt:g} Hz ({fit.source}); give the fit's rate (--rate)"
-        )
-    seconds["read"] = time.perf_counter() - t0
-    spec, model = fit.spec, fit.diagnosis_model
-    tau = hold_finite(torque_input(rec))
-    t0 = time.perf_counter()
-    series = observe(
-        rec.q,
-        rec.v,
-        tau,
-        spec=spec,
-        model=model,
-        noise=fit.noise,
-        dt=fit.dt,
-        friction=fit.friction,
-        batch=cfg.segments,
-        velocity_weight=fit.velocity_weight,
-    )
-    seconds["observe"] = time.perf_counter() - t0
-    return _watched(rec, arm, fit, cfg, model, tau, series, warmup_steps(spec, fit.dt), seconds)
-
-
-def _watched(
-    rec: Recording,
-    arm: Robot,
-    fit: FittedDiagnosis,
-    cfg: DiagnoseSettings,
-    model: Robot,
-    tau: np.ndarray,
-    series: dict[str, np.ndarray],
-    start: int,
-    seconds: dict[str, float],
-    nominal_steps: int = 0,
-) -> RecordingDiagnosis:
-    """Stage 4 of :func:`diagnose`: the detectors and the isolator on ``series`` from ``start``."""
-    t0 = time.perf_counter()
-    detections, isolations = watch_series(
-        series,
-        q=rec.q,
-        v=rec.v,
-        tau=tau,
-        calibration=fit.calibration,
-        spec=fit.spec,
-        model=model,
-        noise=fit.noise,
-        dt=fit.dt,
-        start=start,
-        velocity_weight=fit.velocity_weight,
-    )
-    seconds["detect"] = time.perf_counter() - t0
+        seconds["detect"] = time.perf_counter() - t0
     return RecordingDiagnosis(
         recording=rec,
         robot=arm,
-        model=fit.model,
-        calibration=fit.calibration,
-        noise=fit.noise,
+        model=fitted.model,
+        calibration=fitted.calibration,
+        noise=fitted.noise,
         series=series,
         tau=tau,
         detections=detections,
         isolations=isolations,
         watch_from=start,
-        nominal_source=fit.source,
-        settings=dataclasses.replace(cfg, diagnosis=fit.spec, velocity_weight=fit.velocity_weight),
+        nominal_source=fitted.source,
+        settings=dataclasses.replace(
+            cfg, diagnosis=fitted.spec, velocity_weight=fitted.velocity_weight
+        ),
         seconds=seconds,
-        nominal_steps=nominal_steps,
+        nominal_steps=split,
     )

@@ -3,7 +3,7 @@
 ``diagnosis.mcap`` is a run log (:func:`fdi.io.write_run`) that
 :func:`fdi.io.load_run`, :mod:`fdi.analysis` and Foxglove read like a simulated
 run's: the recorded joint states (``q_meas``, ``v_meas``; see
-:mod:`fdi.ros2.run_of`), the torque input, every observer output, each
+:func:`fdi.ros2.nominal.recording_run`), the torque input, every observer output, each
 detector's statistic and threshold (``/detector/<name>`` and
 ``.../threshold``), the detection and isolation events, the detectors'
 calibration in ``metadata["diagnosis"]`` (so :mod:`fdi.analysis.replay`
@@ -31,7 +31,7 @@ from fdi.io import write_run
 from fdi.monitor.wiring import diagnosis_outputs, warmup_steps
 from fdi.records import NO_JOINT, Run, declare_channel, detector_channels
 from fdi.ros2.diagnose import RecordingDiagnosis
-from fdi.ros2.run_of import recording_run
+from fdi.ros2.nominal import recording_run
 from fdi.sim.scene import scene_batches
 
 __all__ = ["LOG_NAME", "EVENTS_NAME", "diagnosis_run", "write_outputs"]

@@ -3,7 +3,14 @@
 - the torque input of a recording (:func:`torque_input`);
 - the sensor noise the observers assume (:func:`estimate_noise`);
 - the runs the arm is identified on (:func:`identification_runs`);
-- the detectors' calibration on the observers' outputs (:func:`calibrate_nominal`).
+- the detectors' calibration on the observers' outputs (:func:`calibrate_nominal`);
+- a recording as a :class:`~fdi.records.Run` (:func:`recording_run`), what
+  identification and the run log read. A recording has no reference and no
+  true state: the run's ``q_meas`` and ``v_meas`` are the recorded samples (NaN
+  where a grid point is lost), its ``q`` and ``v`` the same held over lost
+  points (what the 3D scene draws), its reference the recorded motion itself
+  (``q_ref = q``, ``v_ref = v``, ``a_ref = 0``: no tracking error is claimed),
+  its ``tau_cmd`` and ``tau_applied`` the torque input, and its gains zero.
 """
 
 from __future__ import annotations
@@ -11,18 +18,19 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 from collections.abc import Mapping
-from typing import Any
 
 import numpy as np
 
+from fdi._version import __version__
 from fdi.detect.calibration_set import CalibrationSet
 from fdi.errors import ConfigError, RecordingError
 from fdi.monitor.spec import DiagnosisSpec
 from fdi.monitor.wiring import calibrate_series
 from fdi.observers.sensor_model import SensorNoise
+from fdi.records import Run
 from fdi.robot import Robot
+from fdi.ros2.observe import hold_finite
 from fdi.ros2.recording import Recording
-from fdi.ros2.run_of import recording_run
 
 __all__ = [
     "IDENTIFY_BLOCK",
@@ -32,6 +40,7 @@ __all__ = [
     "estimate_noise",
     "identification_runs",
     "recording_rows",
+    "recording_run",
     "torque_input",
 ]
 
@@ -85,7 +94,7 @@ def estimate_noise(rec: Recording) -> SensorNoise:
     )
 
 
-def identification_runs(rec: Recording, robot: Robot, tau: np.ndarray) -> list[Any]:
+def identification_runs(rec: Recording, robot: Robot, tau: np.ndarray) -> list[Run]:
     """The nominal data as runs for :func:`fdi.identify.identify`.
 
     At most :data:`IDENTIFY_SECONDS` of it, in blocks of :data:`IDENTIFY_BLOCK` s
@@ -150,3 +159,58 @@ def calibrate_nominal(
             f"{e}; give a longer fault-free recording",
             key="nominal",
         ) from e
+
+
+def recording_run(
+    rec: Recording,
+    robot: Robot,
+    tau: np.ndarray,
+    *,
+    name: str,
+    ee_pos: np.ndarray | None = None,
+) -> Run:
+    """The recording as a run of ``robot`` with the torque input ``tau (n, nv)``.
+
+    Args:
+        rec: The recording.
+        robot: Its arm.
+        tau: The torque input, N·m.
+        name: The run's name.
+        ee_pos: Tool positions ``(n, 3)``, m (default zeros).
+    """
+    n, nv = rec.q.shape
+    q, v = hold_finite(rec.q), hold_finite(rec.v)
+    ee = np.zeros((n, 3)) if ee_pos is None else ee_pos
+    return Run(
+        name=name,
+        t=np.asarray(rec.t, dtype=float),
+        q=q,
+        v=v,
+        q_meas=np.asarray(rec.q, dtype=float),
+        v_meas=np.asarray(rec.v, dtype=float),
+        q_ref=q,
+        v_ref=v,
+        a_ref=np.zeros((n, nv)),
+        tau_cmd=np.asarray(tau, dtype=float),
+        tau_applied=np.asarray(tau, dtype=float),
+        gains=np.zeros((n, nv, 3)),
+        ee_pos=ee,
+        ee_ref=ee,
+        metadata={
+            "robot": robot.name,
+            "joint_names": list(robot.joint_names),
+            "dt": rec.dt,
+            "package_version": __version__,
+            "recording": {
+                "source": rec.source,
+                "topic": rec.topic,
+                "effort_topic": rec.effort_topic,
+                "rate_hz": rec.rate_hz,
+                "stamp0_ns": int(rec.stamp0_ns),
+                "torque_constants": None
+                if rec.torque_constants is None
+                else list(rec.torque_constants),
+                "counts": rec.counts.as_dict(),
+            },
+        },
+    )

@@ -456,7 +456,7 @@ def test_run_campaign_refuses_bad_counts_before_making_the_folder(tmp_path):
 
 
 def test_default_batches_share_the_runs_evenly_within_the_caps():
-    from fdi.campaign.batches import MAX_BATCH_ROWS, MAX_BATCH_STEPS, batch_rows
+    from fdi.campaign.estimate import MAX_BATCH_ROWS, MAX_BATCH_STEPS, batch_rows
     from fdi.campaign.runner import _tasks
 
     # 122 runs of 10 s at 1 kHz on two workers: two batches of 61 (1.22 M run-steps in
