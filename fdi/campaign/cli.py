@@ -188,9 +188,7 @@ def _plan(args: argparse.Namespace) -> int:
         "fitting_s": round(est.fitting_s, 1),
     }
     if args.json:
-        json.dump(out, sys.stdout, indent=2)
-        sys.stdout.write("\n")
-        return 0
+        return _print_json(out)
     print(f"campaign {out['campaign']} (spec hash {out['spec_hash']})")
     print(
         f"runs: {out['runs']}  simulated: {out['simulated_s']:.0f} s "
@@ -246,7 +244,7 @@ def _run(args: argparse.Namespace) -> int:
             client.close()
     if args.json:
         report = _dataset_report(result.root) if args.report else None
-        json.dump(
+        _print_json(
             {
                 "dataset": str(result.root),
                 "manifest": str(result.manifest),
@@ -262,11 +260,8 @@ def _run(args: argparse.Namespace) -> int:
                     {"label": k[0], "status": k[1], "runs": v} for k, v in result.counts.items()
                 ],
                 **({"report": str(report.index)} if report is not None else {}),
-            },
-            sys.stdout,
-            indent=2,
+            }
         )
-        sys.stdout.write("\n")
     else:
         print(result.summary())
         if result.failed:
@@ -331,15 +326,14 @@ def _index(args: argparse.Namespace) -> int:
     df = index_dataset(args.dir)
     counts = df.groupby("status").size().to_dict() if len(df) else {}
     if args.json:
-        json.dump(
-            {"dataset": str(args.dir), "runs": len(df), "status": counts}, sys.stdout, indent=2
-        )
-        sys.stdout.write("\n")
-    else:
-        print(
-            f"{args.dir}/manifest.parquet: {len(df)} runs "
-            + "("
-            + ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
-            + ")"
-        )
+        return _print_json({"dataset": str(args.dir), "runs": len(df), "status": counts})
+    shown = ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
+    print(f"{args.dir}/manifest.parquet: {len(df)} runs ({shown})")
+    return 0
+
+
+def _print_json(data: dict[str, Any]) -> int:
+    """Print ``data`` as indented JSON on stdout; returns the exit code 0."""
+    json.dump(data, sys.stdout, indent=2)
+    sys.stdout.write("\n")
     return 0

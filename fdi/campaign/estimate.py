@@ -49,6 +49,7 @@ __all__ = [
     "fitting_copies",
     "fitting_steps",
     "measure",
+    "record_batches",
     "record_cost",
     "step_cost",
 ]
@@ -290,6 +291,27 @@ def record_cost(robot: str, cost: tuple[float, float, float], source: str, what:
         pass
 
 
+def record_batches(plan: CampaignPlan, timings: list[tuple[int, int, float]], slots: int) -> None:
+    """Store the figures of a campaign's batches ``(rows, steps, s)`` for the next estimates.
+
+    The figures :func:`step_cost` had for the robot are fitted to (or scaled by)
+    the batches' wall times (:func:`fit_cost`).
+    """
+    base = plan.base
+    cost = fit_cost(timings, step_cost(base.robot, _joints(plan)))
+    runs = sum(t[0] for t in timings)
+    what = f"campaign {plan.spec.name} ({runs} runs in {len(timings)} batches, {slots} workers)"
+    record_cost(base.robot, cost, "campaign", what)
+
+
+def _joints(plan: CampaignPlan) -> int:
+    """Joints of the plan's arm."""
+    from fdi.robot import Robot
+
+    opts = plan.base.robot_options
+    return Robot.load(plan.base.robot, ee_frame=opts.tool_frame, locked=opts.locked_map).nv
+
+
 def fit_cost(samples: list[tuple[int, int, float]], prior: StepCost) -> tuple[float, float, float]:
     """``(c0, c1, c2)`` from batches ``(rows, steps, seconds)`` (least squares on time).
 
@@ -321,12 +343,7 @@ def estimate(plan: CampaignPlan, workers: int, *, batch_size: int | None = None)
         workers: Worker processes.
         batch_size: The campaign's ``batch_size`` (default: the runner's batches).
     """
-    from fdi.robot import Robot
-
-    base = plan.base
-    opts = base.robot_options
-    nv = Robot.load(base.robot, ee_frame=opts.tool_frame, locked=opts.locked_map).nv
-    cost = step_cost(base.robot, nv)
+    cost = step_cost(plan.base.robot, _joints(plan))
     groups: dict[tuple[Any, ...], list[int]] = {}
     for r in plan.runs:
         groups.setdefault(r.group, []).append(r.scenario.n_steps)
@@ -377,7 +394,6 @@ def measure(
     from fdi.io import write_run
     from fdi.monitor.spec import MODEL_NOMINAL
     from fdi.observers.kalman import CALIBRATED
-    from fdi.robot import Robot
     from fdi.sim.assemble import make_run
     from fdi.sim.execute import run_group
     from fdi.sim.prepare import RobotCache, diagnosis_enabled, prepare
@@ -416,8 +432,7 @@ def measure(
     with tempfile.TemporaryDirectory() as tmp:
         timed(max(r for r, _ in shapes), 0.02, tmp)  # warm-up: robots, kernels, pools
         samples = [timed(rows, seconds, tmp) for rows, seconds in shapes]
-    opts = base.robot_options
-    nv = Robot.load(base.robot, ee_frame=opts.tool_frame, locked=opts.locked_map).nv
+    nv = _joints(plan)
     cost = fit_cost(samples, step_cost(base.robot, nv))
     shown = ", ".join(f"{r} x {n} steps" for r, n, _ in samples)
     record_cost(base.robot, cost, "probe", f"a probe ({shown})")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -157,49 +158,38 @@ def diagnosis_table(df: Any) -> dict[str, LabelDiagnosis]:
     ``metric_false_alarms_count`` over ``metric_false_alarms_fault_free_s`` (the
     run's length when a manifest has no fault-free time).
     """
-    det_c, delay_c, cls_c = (
-        "metric_diagnosis_detected",
-        "metric_diagnosis_delay",
-        "metric_diagnosis_class_correct",
-    )
-    fa_c, free_c = "metric_false_alarms_count", "metric_false_alarms_fault_free_s"
-    time_c = "metric_diagnosis_in_time"
-    if fa_c not in df.columns:
+    if "metric_false_alarms_count" not in df.columns:
         return {}
     out = {}
     for label, g in df[df["status"] != "failed"].groupby("label"):
-        faulty = det_c in g.columns and bool(g[det_c].notna().any())
-        det = g[det_c].astype("float64") if faulty else None
-        found = det == 1.0 if det is not None else None
-        if free_c in g.columns:
-            free = g[free_c].astype("float64").fillna(0.0)
+        col = functools.partial(_column, g)
+        det, cls, in_time = (
+            col(f"metric_diagnosis_{c}") for c in ("detected", "class_correct", "in_time")
+        )
+        faulty = bool(det.notna().any())
+        found = det == 1.0  # all False for fault-free runs
+        n_det = int(found.sum())
+        if "metric_false_alarms_fault_free_s" in g.columns:
+            free = col("metric_false_alarms_fault_free_s").fillna(0.0)
         else:
-            free = g["duration_s"].astype("float64")
+            free = col("duration_s")
+        has_cls = "metric_diagnosis_class_correct" in g.columns
         out[str(label)] = LabelDiagnosis(
             runs=len(g),
-            detected=float(det.mean()) if det is not None else math.nan,
-            delay_s=(
-                float(g.loc[found, delay_c].astype("float64").mean())
-                if found is not None and found.any()
-                else math.nan
-            ),
-            n_detected=int(found.sum()) if found is not None else 0,
-            n_isolated=(
-                int(g.loc[found, cls_c].notna().sum())
-                if found is not None and cls_c in g.columns
-                else 0
-            ),
-            class_ok=(
-                float((g.loc[found, cls_c] == 1.0).sum() / found.sum())
-                if found is not None and found.any() and cls_c in g.columns
-                else math.nan
-            ),
-            false_alarms=int(g[fa_c].fillna(0).astype("int64").sum()),
+            detected=float(det.mean()) if faulty else math.nan,
+            delay_s=float(col("metric_diagnosis_delay")[found].mean()) if n_det else math.nan,
+            n_detected=n_det,
+            n_isolated=int(cls[found].notna().sum()),
+            class_ok=float((cls[found] == 1.0).sum() / n_det) if n_det and has_cls else math.nan,
+            false_alarms=int(g["metric_false_alarms_count"].fillna(0).astype("int64").sum()),
             fault_free_s=float(free.sum()),
-            in_time=(
-                float(g[time_c].astype("float64").mean())
-                if faulty and time_c in g.columns and g[time_c].notna().any()
-                else math.nan
-            ),
+            in_time=float(in_time.mean()) if faulty and in_time.notna().any() else math.nan,
         )
     return out
+
+
+def _column(g: Any, name: str) -> Any:
+    """Column ``name`` of the frame ``g`` as float64 (NaN where the manifest has none)."""
+    import pandas as pd
+
+    return g[name].astype("float64") if name in g.columns else pd.Series(math.nan, index=g.index)

@@ -35,7 +35,7 @@ from typing import Any, TextIO
 
 import fdi
 from fdi._output import check_folder, write_bytes, write_text
-from fdi.campaign.estimate import batch_rows
+from fdi.campaign.estimate import batch_rows, record_batches
 from fdi.campaign.executors import local_executor
 from fdi.campaign.fits import FITS, CampaignFits, fit_campaign
 from fdi.campaign.options import check_count
@@ -114,12 +114,8 @@ def run_campaign(
             before any folder or file is made).
     """
     t0 = time.perf_counter()
-    for key, value in (
-        ("workers", workers),
-        ("limit", limit),
-        ("batch_size", batch_size),
-        ("batch_steps", batch_steps),
-    ):
+    counts = dict(workers=workers, limit=limit, batch_size=batch_size, batch_steps=batch_steps)
+    for key, value in counts.items():
         check_count(value, key)
     if not isinstance(spec, CampaignSpec):
         spec = load_campaign(Path(spec))
@@ -202,8 +198,8 @@ def _run_into(
                 if bar is not None:
                     bar.update(finished_now, counts["failed"], counts["diverged"])
             finished = True
-            if timings and executor is None:
-                _record_timings(plan, timings, slots)
+            if timings and executor is None:  # only local pools are measured
+                record_batches(plan, timings, slots)
         finally:
             if bar is not None:
                 bar.close()
@@ -228,25 +224,6 @@ def _fit_stream(progress: bool | Progress, stream: TextIO | None) -> TextIO | No
     if isinstance(progress, Progress):
         return progress.stream
     return (stream if stream is not None else sys.stderr) if progress else None
-
-
-def _record_timings(plan: CampaignPlan, timings: list[tuple[int, int, float]], slots: int) -> None:
-    """Store the cost figures of this machine's batches for the next plans' estimates.
-
-    The figures :func:`fdi.campaign.estimate.step_cost` had for the robot are
-    fitted to (or scaled by) the batches' wall times
-    (:func:`~fdi.campaign.estimate.fit_cost`); only local pools are measured.
-    """
-    from fdi.campaign.estimate import fit_cost, record_cost, step_cost
-    from fdi.robot import Robot
-
-    base = plan.base
-    opts = base.robot_options
-    nv = Robot.load(base.robot, ee_frame=opts.tool_frame, locked=opts.locked_map).nv
-    cost = fit_cost(timings, step_cost(base.robot, nv))
-    runs = sum(t[0] for t in timings)
-    what = f"campaign {plan.spec.name} ({runs} runs in {len(timings)} batches, {slots} workers)"
-    record_cost(base.robot, cost, "campaign", what)
 
 
 @contextmanager
