@@ -347,29 +347,47 @@ def residual_sigma(
         output: The series, ``(n, nv)`` per run.
         warmup: Steps left out at the start (default: each run's recorded warm-up).
     """
-    total: np.ndarray | None = None
-    sq: np.ndarray | None = None
+    sums: list[np.ndarray] = []
     count = 0
     names: tuple[str, ...] = ()
     for run in runs:
-        if run.metrics.get("diagnosis"):
-            continue
-        a = getattr(run, output, None)
-        if a is None:
-            continue
-        k0 = int(_diag(run).get("warmup_steps", 0)) if warmup is None else warmup
-        x = np.asarray(a, dtype=np.float64)[k0:]
-        x = x[np.isfinite(x).all(axis=1)]
-        names = names or run.joint_names
-        # σ² = E[x²] - E[x]², accumulated over the runs
-        s1, s2 = x.sum(axis=0), (x * x).sum(axis=0)
-        total = s1 if total is None else total + s1
-        sq = s2 if sq is None else sq + s2
-        count += x.shape[0]
-    if total is None or sq is None or count < 2:
+        x = fault_free_samples(run, output, warmup)
+        if x is not None:
+            names = names or run.joint_names
+            sums = add_moments(sums, x)
+            count += x.shape[0]
+    return pooled_sigma(sums, count, names)
+
+
+def fault_free_samples(run: Run, output: str, warmup: int | None = None) -> np.ndarray | None:
+    """``output (n, nv)`` of a fault-free run after the warm-up, rows with a NaN left out.
+
+    ``None`` for a run whose metrics score a fault, or without the series; ``warmup``
+    defaults to the run's recorded warm-up.
+    """
+    a = getattr(run, output, None)
+    if run.metrics.get("diagnosis") or a is None:
+        return None
+    k0 = int(_diag(run).get("warmup_steps", 0)) if warmup is None else warmup
+    x = np.asarray(a, dtype=np.float64)[k0:]
+    return x[np.isfinite(x).all(axis=1)]
+
+
+def add_moments(sums: list[np.ndarray], x: np.ndarray) -> list[np.ndarray]:
+    """``[Σx, Σx²]`` per column with the rows of ``x`` added (``[]`` to start)."""
+    s1, s2 = x.sum(axis=0), (x * x).sum(axis=0)
+    return [s1, s2] if not sums else [sums[0] + s1, sums[1] + s2]
+
+
+def pooled_sigma(sums: list[np.ndarray], n: int, names: Sequence[str]) -> dict[str, float]:
+    """σ per column, by name, of ``n`` rows from their ``[Σx, Σx²]``.
+
+    ``σ² = (Σx² - (Σx)²/n) / (n - 1)``, the unbiased variance.
+    """
+    if not sums or n < 2:
         return {}
-    mean = total / count
-    var = np.maximum(sq / count - mean * mean, 0.0) * count / (count - 1)
+    mean = sums[0] / n
+    var = np.maximum(sums[1] / n - mean * mean, 0.0) * n / (n - 1)
     return {names[j]: float(math.sqrt(v)) for j, v in enumerate(var)}
 
 

@@ -25,6 +25,7 @@ the calibrated threshold (factor 1), their joints in the runs' joint order with
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from collections.abc import Sequence
@@ -80,7 +81,7 @@ class Accumulator:
         self._faults: list[pd.DataFrame] = []
         self._runs: list[pd.DataFrame] = []
         self._confusion: dict[str, list[pd.DataFrame]] = {"class": [], "joint": []}
-        self._sums: dict[str, list[np.ndarray]] = {}
+        self._sums: dict[str, list[np.ndarray]] = {o: [] for o in _SIGMA_OUTPUTS}
         self._count: dict[str, int] = dict.fromkeys(_SIGMA_OUTPUTS, 0)
 
     def add(self, runs: list[Run]) -> None:
@@ -95,20 +96,10 @@ class Accumulator:
         self._runs.append(scores.runs)
         for axis, parts in self._confusion.items():
             parts.append(ev.confusion(runs, axis))
-        for run in runs:
-            if run.metrics.get("diagnosis"):
-                continue
-            k0 = int((run.metadata.get("diagnosis") or {}).get("warmup_steps", 0))
-            for output in _SIGMA_OUTPUTS:
-                a = getattr(run, output, None)
-                if a is None:
-                    continue
-                x = np.asarray(a, dtype=np.float64)[k0:]
-                x = x[np.isfinite(x).all(axis=1)]
-                # Σx, Σx² per joint, for σ² = (Σx² - (Σx)²/n) / (n - 1)
-                s = self._sums.setdefault(output, [np.zeros(x.shape[1]), np.zeros(x.shape[1])])
-                s[0] += x.sum(axis=0)
-                s[1] += (x * x).sum(axis=0)
+        for run, output in itertools.product(runs, _SIGMA_OUTPUTS):
+            x = ev.fault_free_samples(run, output)
+            if x is not None:
+                self._sums[output] = ev.add_moments(self._sums[output], x)
                 self._count[output] += x.shape[0]
 
     def scores(self) -> ev.Scores:
@@ -125,16 +116,11 @@ class Accumulator:
 
     def sigma(self, output: str) -> dict[str, float]:
         """σ per joint (URDF name) of ``output`` over the fault-free runs, as ``residual_sigma``."""
-        n = self._count.get(output, 0)
-        if output not in self._sums or n < 2:
-            return {}
-        total, sq = self._sums[output]
-        mean = total / n
-        var = np.maximum(sq / n - mean * mean, 0.0) * n / (n - 1)
+        sums = self._sums.get(output) or []
         names = self.first.joint_names if self.first is not None else ()
-        if len(names) != var.size:
-            names = tuple(f"joint{j}" for j in range(1, var.size + 1))
-        return {names[j]: float(math.sqrt(v)) for j, v in enumerate(var)}
+        if sums and len(names) != sums[0].size:
+            names = tuple(f"joint{j}" for j in range(1, sums[0].size + 1))
+        return ev.pooled_sigma(sums, self._count.get(output, 0), names)
 
     def confusion(self, axis: str) -> pd.DataFrame:
         """Isolation counts over every run added, as :func:`~fdi.analysis.confusion.confusion`."""
@@ -343,13 +329,12 @@ def _empty(columns: list[str]) -> pd.DataFrame:
 
 
 def _robot(run: Run) -> tuple[Any, float]:
-    from fdi.robot import Robot
+    from fdi.robot_of_run import load_robot
     from fdi.scenario import Scenario
 
     scenario = Scenario.from_dict(run.metadata["scenario"], source=f"run {run.name!r}")
     opts = scenario.robot_options
-    robot = Robot.load(scenario.robot, ee_frame=opts.tool_frame, locked=dict(opts.locked))
-    return robot, float(scenario.dt)
+    return load_robot(scenario.robot, opts.tool_frame, opts.locked), float(scenario.dt)
 
 
 def _clean(value: Any) -> Any:

@@ -122,20 +122,14 @@ class SeedBook:
         self.campaign_seed = int(campaign_seed)
         self._seen: dict[str, int] = {}
 
-    def seed(self, controller: str, kind: str, fault: str, repeat: int, *, family: str = "") -> int:
-        """The seed of the next run with this identity (module docstring).
+    def identity(
+        self, controller: str, kind: str, fault: str, repeat: int, *, family: str = ""
+    ) -> str:
+        """The identity of the next run with these parts, counted (its seed: :func:`run_seeds`).
 
         A motion family's run (``family``) has the family's name before its identity:
         ``"<family>/<controller>|..."``; a run of no family keeps the plain identity.
         """
-        return run_seed(
-            self.campaign_seed, self.identity(controller, kind, fault, repeat, family=family)
-        )
-
-    def identity(
-        self, controller: str, kind: str, fault: str, repeat: int, *, family: str = ""
-    ) -> str:
-        """The identity of the next run with these parts, counted (its seed: :func:`run_seeds`)."""
         base = f"{controller}|{kind}|{fault}|{repeat}"
         if family:
             base = f"{family}/{base}"

@@ -121,9 +121,13 @@ class Dataset:
 
     def __iter__(self) -> Iterator[Run]:
         """Every run that has a log, in manifest order."""
-        for _, file in zip(self.manifest["run_id"], self.manifest["file"], strict=True):
-            if not pd.isna(file):
-                yield load_run(self.root / str(file))
+        for _, file in self._logged():
+            yield load_run(self.root / file)
+
+    def _logged(self) -> list[tuple[str, str]]:
+        """``(run id, file)`` of every run that has a log, in manifest order."""
+        pairs = zip(self.manifest["run_id"], self.manifest["file"], strict=True)
+        return [(str(r), str(f)) for r, f in pairs if not pd.isna(f)]
 
     def series(self, name: str, *, run_ids: list[str] | None = None) -> dict[str, np.ndarray]:
         """One series of every run with a log, decoded from its channel alone.
@@ -145,15 +149,7 @@ class Dataset:
             raise ConfigError(
                 f"unknown series {name!r}; valid: {', '.join(sorted(_sources()))}", key="series"
             )
-        ids = (
-            run_ids
-            if run_ids is not None
-            else [
-                str(r)
-                for r, f in zip(self.manifest["run_id"], self.manifest["file"], strict=True)
-                if not pd.isna(f)
-            ]
-        )
+        ids = run_ids if run_ids is not None else [r for r, _ in self._logged()]
         paths = [self.path(r) for r in ids]
         with ThreadPoolExecutor(max(1, self.threads)) as pool:
             arrays = list(pool.map(lambda p: _read_series(p, sources), paths))

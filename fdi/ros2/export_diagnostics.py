@@ -67,20 +67,12 @@ def diagnosis_messages(
 
     for i, builder in _states(run, names, stamps, every, at, hw):
         out.setdefault(i, []).append(("/diagnostics", builder))
-    for event in run.events:
-        if event.kind not in TRUTH_EVENTS:
-            i = at(event.time)
-            out.setdefault(i, []).append(
-                ("/diagnostics", _event_array(int(stamps[i]), event, names, hw))
-            )
     for i, builder in _labels(run, names, stamps, hw):
         out.setdefault(i, []).append(("/fdi/ground_truth", builder))
-    for event in run.events:
-        if event.kind in TRUTH_EVENTS:
-            i = at(event.time)
-            out.setdefault(i, []).append(
-                ("/fdi/ground_truth", _event_array(int(stamps[i]), event, names, hw))
-            )
+    for event in run.events:  # a topic's events after its states or labels
+        i = at(event.time)
+        topic = "/fdi/ground_truth" if event.kind in TRUTH_EVENTS else "/diagnostics"
+        out.setdefault(i, []).append((topic, _event_array(int(stamps[i]), event, names, hw)))
     return {i: sorted(msgs, key=lambda m: m[0] != "/diagnostics") for i, msgs in out.items()}
 
 

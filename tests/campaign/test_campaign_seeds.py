@@ -74,7 +74,7 @@ def test_the_seed_is_the_documented_derivation() -> None:
     assert run_seed(5, identity) == want == 6709805468694129563  # pinned: seeds are stable
     assert 0 <= want < 2**63
     book = SeedBook(5)
-    first, second = book.seed("pid", "fault", "x", 0), book.seed("pid", "fault", "x", 0)
+    first, second = (run_seed(5, book.identity("pid", "fault", "x", 0)) for _ in range(2))
     assert first == run_seed(5, "pid|fault|x|0|0") and second == run_seed(5, "pid|fault|x|0|1")
     assert first != second
     assert run_seed(6, identity) != want
