@@ -12,7 +12,7 @@ isolator on a recording (``fdi diagnose``), and
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
 from fdi._lazy import lazy_names
 from fdi.errors import ExportError, RecordingError
@@ -29,7 +29,20 @@ _LAZY = {
     **dict.fromkeys(("Recording", "RecordingCounts"), "fdi.ros2.recording"),
 }
 
+#: ROS 2 distribution -> (rosbag2 metadata version, ``rosbags`` message store name) an
+#: exported bag is written for. Humble's ``ros2 bag`` reads metadata up to version 8,
+#: whose QoS profiles are one YAML string; Jazzy writes version 9 (QoS profiles as a
+#: list) and reads both.
+DISTROS: dict[str, tuple[Literal[8, 9], str]] = {
+    "humble": (8, "ROS2_HUMBLE"),
+    "jazzy": (9, "ROS2_JAZZY"),
+}
+#: The distribution a bag is written for unless told: Humble's bags Jazzy reads too.
+DEFAULT_DISTRO = "humble"
+
 __all__ = [
+    "DEFAULT_DISTRO",
+    "DISTROS",
     "EFFORT_SOURCE_TYPES",
     "TOPICS",
     "ExportError",

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from fdi.errors import ConfigError, ExportError
-from fdi.ros2.distros import DEFAULT_DISTRO, DISTROS
+from fdi.ros2 import DEFAULT_DISTRO, DISTROS
 
 __all__ = ["COMMANDS", "add_commands", "dispatch"]
 

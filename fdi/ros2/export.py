@@ -31,7 +31,7 @@ run log (header stamps equal to the log times):
   is active, its type as the message), and the fault onset and end events.
 
 The bag's format and message definitions follow the ROS 2 distribution that is
-to read it (:mod:`fdi.ros2.distros`: version 8 for Humble, 9 for Jazzy), and the
+to read it (:data:`fdi.ros2.DISTROS`: version 8 for Humble, 9 for Jazzy), and the
 metadata's ``ros_distro`` names it.
 """
 
@@ -50,7 +50,7 @@ from fdi.kinematics.frames import edge_transforms, frame_edges
 from fdi.records import Run
 from fdi.robot import Robot
 from fdi.robot_of_run import run_robot
-from fdi.ros2.distros import DEFAULT_DISTRO, DISTROS
+from fdi.ros2 import DEFAULT_DISTRO, DISTROS
 from fdi.ros2.export_diagnostics import diagnosis_messages, ros_header
 
 __all__ = ["DEFAULT_DISTRO", "DISTROS", "TOPICS", "export_run"]
