@@ -153,10 +153,11 @@ def report_sources(source: str | os.PathLike[str] | Sequence[str | os.PathLike[s
 
 @dataclass(frozen=True)
 class _Campaign:
-    """What a dataset folder says of its campaign: the planned run ids and the spec hash."""
+    """What a dataset folder says of its campaign: planned run ids, spec hash, deadline (s)."""
 
     planned: tuple[str, ...] | None
     spec_hash: str | None
+    deadline: float | None = None
 
 
 def _campaign(root: Path) -> _Campaign:
@@ -167,22 +168,25 @@ def _campaign(root: Path) -> _Campaign:
         info = loaded if isinstance(loaded, dict) else {}
     except (OSError, ValueError):
         pass
-    planned = info.get("planned_runs")
-    spec_hash = info.get("spec_hash")
+    planned, spec_hash = info.get("planned_runs"), info.get("spec_hash")
+    spec = info.get("spec")
+    deadline = spec.get("deadline") if isinstance(spec, dict) else None
+    deadline = float(deadline) if isinstance(deadline, int | float) else None
     if isinstance(planned, list):
-        return _Campaign(tuple(str(r) for r in planned), spec_hash)
+        return _Campaign(tuple(str(r) for r in planned), spec_hash, deadline)
     if (root / _MANIFEST).is_file():
         import pyarrow.parquet as pq
 
         try:
             ids = pq.read_table(root / _MANIFEST, columns=["run_id"]).column("run_id")
-            return _Campaign(tuple(str(r) for r in ids.to_pylist() if r is not None), spec_hash)
+            planned = [str(r) for r in ids.to_pylist() if r is not None]
+            return _Campaign(tuple(planned), spec_hash, deadline)
         except (OSError, ValueError, KeyError) as e:
             raise LogFormatError(
                 f"{root / _MANIFEST}: unreadable manifest ({e}); rebuild it with "
                 f"`fdi dataset index {root}`"
             ) from e
-    return _Campaign(None, spec_hash)
+    return _Campaign(None, spec_hash, deadline)
 
 
 def _named(root: Path, logs: list[Path]) -> tuple[list[Path], list[Path]]:
@@ -233,12 +237,17 @@ def write_report(
         ConfigError: On no logs, or a factor or deadline that is not finite and > 0.
     """
     from fdi.analysis import report_figures, report_html, report_tables
+    from fdi.analysis.scoring import DEADLINE_S
 
     logs = report_sources(source)
     values = sorted({1.0, *(float(f) for f in factors)})
     if not all(np.isfinite(values)) or min(values) <= 0:
         raise ConfigError(f"must be finite and > 0, got {list(factors)}", key="factors")
-    deadline = _deadline(source) if deadline is None else float(deadline)
+    root = Path(source) if isinstance(source, str | os.PathLike) else None
+    dataset = _campaign(root) if root is not None and root.is_dir() else None
+    if deadline is None:  # the campaign's, else the default
+        deadline = (dataset.deadline if dataset is not None else None) or DEADLINE_S
+    deadline = float(deadline)
     if not (np.isfinite(deadline) and deadline > 0):
         raise ConfigError(f"must be finite and > 0 s, got {deadline}", key="deadline")
     first = read_diagnosis(logs[0])  # fails now on a log that is not a diagnosed run
@@ -253,8 +262,6 @@ def write_report(
     else:
         out_dir = Path(out)
     check_folder(out_dir)  # before the work: the folder takes files
-    root = Path(source) if isinstance(source, str | os.PathLike) else None
-    dataset = _campaign(root) if root is not None and root.is_dir() else None
     foreign: list[Path] = []
 
     # the files are made in a scratch folder inside the report folder and committed by
@@ -343,24 +350,6 @@ def _with_unlabelled(
         out["detectors"] = list(diag.get("detectors") or {})
         out["primary_detector"] = diag.get("primary")
     return report_tables._clean(out)
-
-
-def _deadline(source: Any) -> float:
-    """The campaign's ``deadline`` recorded in a dataset folder, else the default."""
-    import json
-
-    from fdi.analysis.scoring import DEADLINE_S
-    from fdi.datasets.card import CAMPAIGN_INFO
-
-    if isinstance(source, str | os.PathLike) and Path(source).is_dir():
-        info = Path(source) / CAMPAIGN_INFO
-        try:
-            spec = json.loads(info.read_text()).get("spec") or {}
-        except (OSError, ValueError):
-            spec = {}
-        if isinstance(spec.get("deadline"), int | float):
-            return float(spec["deadline"])
-    return DEADLINE_S
 
 
 @contextmanager

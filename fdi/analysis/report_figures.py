@@ -34,7 +34,7 @@ if TYPE_CHECKING:
     import pandas as pd
     from matplotlib.figure import Figure
 
-__all__ = ["FIGURES", "draw", "write_figures"]
+__all__ = ["FIGURES", "draw", "save_figure", "write_figures"]
 
 #: The figures, in the order the report shows them.
 FIGURES = ("detection", "delay_cdf", "roc", "mdf", "confusion", "false_alarms")
@@ -49,21 +49,25 @@ def write_figures(tables: dict[str, pd.DataFrame], out: Path) -> dict[str, tuple
     Returns:
         Figure name -> (PNG path, SVG path), in :data:`FIGURES` order.
     """
-    import matplotlib
-
     written = {}
     for name in FIGURES:
         fig = draw(name, tables)
-        if fig is None:
-            continue
-        png, svg = out / f"{name}.png", out / f"{name}.svg"
-        with matplotlib.rc_context(_RC):
-            with replacing(png) as tmp:
-                fig.savefig(tmp, format="png", dpi=fig.dpi)
-            with replacing(svg) as tmp:
-                fig.savefig(tmp, format="svg")
-        written[name] = (png, svg)
+        if fig is not None:
+            written[name] = save_figure(fig, out / name)
     return written
+
+
+def save_figure(fig: Figure, stem: Path) -> tuple[Path, Path]:
+    """Write ``fig`` as ``<stem>.png`` and ``<stem>.svg`` (text as text), each written whole."""
+    import matplotlib
+
+    png, svg = stem.with_suffix(".png"), stem.with_suffix(".svg")
+    with matplotlib.rc_context(_RC):
+        with replacing(png) as tmp:
+            fig.savefig(tmp, format="png", dpi=fig.dpi)
+        with replacing(svg) as tmp:
+            fig.savefig(tmp, format="svg")
+    return png, svg
 
 
 def draw(name: str, tables: dict[str, pd.DataFrame]) -> Figure | None:

@@ -25,7 +25,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from fdi._output import replacing
 from fdi.analysis.joint_order import joint_order
 from fdi.records import NO_JOINT, Run
 
@@ -125,18 +124,10 @@ def alarms_table(rows: list[dict[str, Any]]) -> pd.DataFrame:
 
 def write_figure(run: Run, stem: Path) -> tuple[Path, Path]:
     """The run's diagnosis figure as ``<stem>.png`` and ``<stem>.svg``."""
-    import matplotlib
-
+    from fdi.analysis.report_figures import save_figure
     from fdi.analysis.residual_figures import diagnosis_figure
 
-    fig = diagnosis_figure(run, label=f"{run.name} (no fault labels)")
-    png, svg = stem.with_suffix(".png"), stem.with_suffix(".svg")
-    with matplotlib.rc_context({"svg.fonttype": "none"}):
-        with replacing(png) as tmp:
-            fig.savefig(tmp, format="png", dpi=fig.dpi)
-        with replacing(svg) as tmp:
-            fig.savefig(tmp, format="svg")
-    return png, svg
+    return save_figure(diagnosis_figure(run, label=f"{run.name} (no fault labels)"), stem)
 
 
 def _duration(run: Run) -> float:

@@ -249,9 +249,6 @@ def load_campaign(name_or_path: str | Path) -> CampaignSpec:
     """
     path = resolve_file(data_dir("datasets") / "campaigns", name_or_path, "campaign")
     data = read_toml(path)
-    if not isinstance(data, dict):  # pragma: no cover - tomllib returns a dict
-        raise ConfigError("expected a table", source=str(path))
-    data = dict(data)
     if "source" in data:
         raise ConfigError("unknown key 'source'", key="source", source=str(path))
     data["source"] = str(path)
