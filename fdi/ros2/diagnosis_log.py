@@ -122,27 +122,16 @@ def diagnosis_run(res: RecordingDiagnosis, name: str = "diagnosis") -> Run:
     return run
 
 
-def write_events_csv(res: RecordingDiagnosis, path: str | os.PathLike[str]) -> Path:
-    """``events.csv``: every detection and isolation, in time order."""
-    names = res.robot.joint_names
-    rows: list[tuple[float, str, str, str, float, str]] = []
-    for e in res.detections.events:
-        ev = e.to_event(names)
-        rows.append(
-            (e.time, "detection", e.detector, ev.joint or NO_JOINT, e.statistic, ev.message)
-        )
-    for i in res.isolations:
-        ev = i.to_event(names)
-        primary = res.settings.diagnosis.primary
-        rows.append((i.time, "isolation", primary, ev.joint or NO_JOINT, ev.value, ev.message))
-    rows.sort(key=lambda r: r[0])
-    target = Path(path)
-    with replacing(target) as tmp, tmp.open("w", newline="", encoding="utf-8") as f:
+def _write_events_csv(run: Run, primary: str, path: Path) -> Path:
+    """``events.csv``: the run's detections and isolations (by ``primary``), in time order."""
+    with replacing(path) as tmp, tmp.open("w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
         w.writerow(("time_s", "kind", "detector", "joint", "value", "message"))
-        for r in rows:
-            w.writerow((f"{r[0]:.6f}", r[1], r[2], r[3], f"{r[4]:.6g}", r[5]))
-    return target
+        for e in run.events:
+            detector = e.detector if e.kind == "detection" else primary
+            joint = e.joint or NO_JOINT
+            w.writerow((f"{e.time:.6f}", e.kind, detector, joint, f"{e.value:.6g}", e.message))
+    return path
 
 
 def write_outputs(res: RecordingDiagnosis, out: str | os.PathLike[str]) -> dict[str, Path]:
@@ -154,4 +143,5 @@ def write_outputs(res: RecordingDiagnosis, out: str | os.PathLike[str]) -> dict[
     folder = check_folder(out)
     run = diagnosis_run(res)
     log = write_run(run, folder / LOG_NAME, extra=scene_batches(run, res.robot))
-    return {"log": log, "events": write_events_csv(res, folder / EVENTS_NAME)}
+    primary = res.settings.diagnosis.primary
+    return {"log": log, "events": _write_events_csv(run, primary, folder / EVENTS_NAME)}

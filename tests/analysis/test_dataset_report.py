@@ -303,7 +303,7 @@ def test_unlabelled_alarms_are_counted_per_detector_and_joint(runs):
 
 
 def test_the_deadline_is_a_report_option_and_the_campaigns_by_default(dataset, tmp_path) -> None:
-    from fdi.analysis.dataset_report import _deadline
+    from fdi.analysis.dataset_report import _campaign
 
     # 1 ms: no fault of the dataset is detected that fast; detected at all is unchanged
     quick = write_report(dataset, tmp_path / "quick", factors=(1.0,), deadline=0.001)
@@ -312,11 +312,11 @@ def test_the_deadline_is_a_report_option_and_the_campaigns_by_default(dataset, t
     assert full["in_time"] < full["detected"]  # some detections take longer than 1 ms
     for d in quick.summary["per_detector"].values():
         assert d["in_time"] <= d["detected"] and d["detection_probability"] == d["in_time"] / 10
-    assert _deadline(dataset) == 0.2  # the campaign's own (its spec's default)
+    assert _campaign(dataset).deadline == 0.2  # the campaign's own (its spec's default)
     folder = tmp_path / "ds"
     folder.mkdir()
     (folder / "campaign.json").write_text('{"spec": {"deadline": 0.5}}')
-    assert _deadline(folder) == 0.5 and _deadline(tmp_path / "nothing") == 0.2
+    assert _campaign(folder).deadline == 0.5 and _campaign(tmp_path / "nothing").deadline is None
     with pytest.raises(ConfigError, match="deadline"):
         write_report(dataset, tmp_path / "bad", deadline=0.0)
 
