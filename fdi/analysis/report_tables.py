@@ -181,12 +181,15 @@ class Accumulator:
             return {}
         robot, dt = _robot(self.first)
         out = {}
+        names = list(robot.joint_names)
         for kind, joint in detection[["type", "joint"]].drop_duplicates().itertuples(index=False):
+            # the joint (from 1) a row names; 1 for a fault of no single joint
+            number = names.index(str(joint)) + 1 if str(joint) in names else 1
             try:
                 one = sigma_unit(
                     kind,
                     robot,
-                    _number(robot.joint_names, str(joint)),
+                    number,
                     sigma_residual=list(sr.values()),
                     sigma_consistency=list(sc.values()),
                     dt=dt,
@@ -196,11 +199,6 @@ class Accumulator:
             if one:
                 out[(str(kind), str(joint))] = float(one)
         return out
-
-
-def _number(names: Sequence[str], joint: str) -> int:
-    """The joint (from 1) a score row names; 1 for a fault of no single joint."""
-    return list(names).index(joint) + 1 if joint in names else 1
 
 
 def size_unit(fault_type: str) -> str:

@@ -91,7 +91,7 @@ class FaultGrid:
             if j < 1:
                 raise ConfigError(f"joint indices start at 1, got {j}", key=f"joints[{i}]")
         object.__setattr__(self, "sizes", size_values(self.sizes, self.unit, "sizes"))
-        object.__setattr__(self, "by_type", self._axes())
+        object.__setattr__(self, "by_type", size_axes(self.by_type, self.unit))
         if self.sensor_unit not in ("noise", "grid"):
             raise ConfigError(
                 f"must be 'noise' or 'grid', got {self.sensor_unit!r}", key="sensor_unit"
@@ -159,9 +159,6 @@ class FaultGrid:
                 return SizeUnit.NOISE, tuple(self.sensor_sizes)
             return self.unit, self.sizes
         return SizeUnit(table["unit"]), tuple(table["sizes"])
-
-    def _axes(self) -> dict[str, dict[str, Any]] | None:
-        return size_axes(self.by_type, self.unit)
 
     def type_options(self, fault_type: str) -> dict[str, Any]:
         """Extra keys of the faults of one type."""

@@ -64,8 +64,9 @@ def run_seeds(campaign_seed: int, identities: list[str]) -> list[int]:
     head = int(campaign_seed)
     if head < 0:
         raise ValueError(f"campaign seed must be >= 0, got {head}")
-    # an int's entropy words: 32 bits each, least significant first
-    seed_words = [head >> (32 * i) & 0xFFFFFFFF for i in range(max(1, _n_words(head)))]
+    # an int's entropy words (NumPy's): 32 bits each, least significant first
+    n_words = max(1, (head.bit_length() + 31) // 32)
+    seed_words = [head >> (32 * i) & 0xFFFFFFFF for i in range(n_words)]
     digests = b"".join(hashlib.sha256(i.encode()).digest() for i in identities)
     words = np.frombuffer(digests, dtype="<u4").reshape(len(identities), 8).astype(np.uint32)
     lead = np.broadcast_to(
@@ -104,11 +105,6 @@ def run_seeds(campaign_seed: int, identities: list[str]) -> list[int]:
         out.append((value ^ (value >> np.uint32(16))).astype(np.uint64))
     state = out[0] | (out[1] << np.uint64(32))
     return [int(x) >> 1 for x in state]
-
-
-def _n_words(value: int) -> int:
-    """32-bit words of a non-negative int (NumPy's entropy of it)."""
-    return (int(value).bit_length() + 31) // 32
 
 
 class SeedBook:
