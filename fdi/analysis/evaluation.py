@@ -44,6 +44,7 @@ from fdi.analysis.alarm_state import in_alarm
 from fdi.analysis.confusion import NON_ISOLABLE_CLASSES, confusion
 from fdi.analysis.joint_order import sort_by_joint
 from fdi.analysis.replay import BATCH_RUNS, replay, replay_input
+from fdi.analysis.residual_series import _dt
 from fdi.analysis.scoring import DEADLINE_S, REBASE_EVENT, diagnosis_metrics
 from fdi.analysis.settling import normalised_residuals
 from fdi.monitor.spec import VALIDITY
@@ -513,10 +514,6 @@ def _detectors(batch: list[Run]) -> list[str]:
 
 def _replayable(run: Run, det: str) -> bool:
     return "calibration" in ((_diag(run).get("detectors") or {}).get(det) or {})
-
-
-def _dt(run: Run) -> float:
-    return float(run.metadata.get("dt", run.t[1] - run.t[0] if run.n_steps > 1 else 1e-3))
 
 
 def _score(run: Run, det: str) -> float:
