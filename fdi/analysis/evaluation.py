@@ -44,6 +44,7 @@ from fdi.analysis.alarm_state import in_alarm
 from fdi.analysis.confusion import NON_ISOLABLE_CLASSES, confusion
 from fdi.analysis.joint_order import sort_by_joint
 from fdi.analysis.replay import BATCH_RUNS, replay, replay_input
+from fdi.analysis.residual_series import _dt
 from fdi.analysis.scoring import DEADLINE_S, REBASE_EVENT, diagnosis_metrics
 from fdi.analysis.settling import normalised_residuals
 from fdi.monitor.spec import VALIDITY
@@ -347,29 +348,47 @@ def residual_sigma(
         output: The series, ``(n, nv)`` per run.
         warmup: Steps left out at the start (default: each run's recorded warm-up).
     """
-    total: np.ndarray | None = None
-    sq: np.ndarray | None = None
+    sums: list[np.ndarray] = []
     count = 0
     names: tuple[str, ...] = ()
     for run in runs:
-        if run.metrics.get("diagnosis"):
-            continue
-        a = getattr(run, output, None)
-        if a is None:
-            continue
-        k0 = warmup if warmup is not None else _warmup(run)
-        x = np.asarray(a, dtype=np.float64)[k0:]
-        x = x[np.isfinite(x).all(axis=1)]
-        names = names or run.joint_names
-        # σ² = E[x²] - E[x]², accumulated over the runs
-        s1, s2 = x.sum(axis=0), (x * x).sum(axis=0)
-        total = s1 if total is None else total + s1
-        sq = s2 if sq is None else sq + s2
-        count += x.shape[0]
-    if total is None or sq is None or count < 2:
+        x = fault_free_samples(run, output, warmup)
+        if x is not None:
+            names = names or run.joint_names
+            sums = add_moments(sums, x)
+            count += x.shape[0]
+    return pooled_sigma(sums, count, names)
+
+
+def fault_free_samples(run: Run, output: str, warmup: int | None = None) -> np.ndarray | None:
+    """``output (n, nv)`` of a fault-free run after the warm-up, rows with a NaN left out.
+
+    ``None`` for a run whose metrics score a fault, or without the series; ``warmup``
+    defaults to the run's recorded warm-up.
+    """
+    a = getattr(run, output, None)
+    if run.metrics.get("diagnosis") or a is None:
+        return None
+    k0 = int(_diag(run).get("warmup_steps", 0)) if warmup is None else warmup
+    x = np.asarray(a, dtype=np.float64)[k0:]
+    return x[np.isfinite(x).all(axis=1)]
+
+
+def add_moments(sums: list[np.ndarray], x: np.ndarray) -> list[np.ndarray]:
+    """``[Σx, Σx²]`` per column with the rows of ``x`` added (``[]`` to start)."""
+    s1, s2 = x.sum(axis=0), (x * x).sum(axis=0)
+    return [s1, s2] if not sums else [sums[0] + s1, sums[1] + s2]
+
+
+def pooled_sigma(sums: list[np.ndarray], n: int, names: Sequence[str]) -> dict[str, float]:
+    """σ per column, by name, of ``n`` rows from their ``[Σx, Σx²]``.
+
+    ``σ² = (Σx² - (Σx)²/n) / (n - 1)``, the unbiased variance.
+    """
+    if not sums or n < 2:
         return {}
-    mean = total / count
-    var = np.maximum(sq / count - mean * mean, 0.0) * count / (count - 1)
+    mean = sums[0] / n
+    var = np.maximum(sums[1] / n - mean * mean, 0.0) * n / (n - 1)
     return {names[j]: float(math.sqrt(v)) for j, v in enumerate(var)}
 
 
@@ -407,16 +426,15 @@ def _score_batch(
                     for j, b in enumerate(have)}  # fmt: skip
         for b, per_factor in rows.items():
             run, (resolved, grace, duration, short) = batch[b], faults[b]
-            score = _score(run, det)
+            watched = _watched(run, det)
+            score = _score(run, watched)
             rebases = [float(e.time) for e in run.events if e.kind == REBASE_EVENT]
-            settle_z = normalised_residuals(
-                run.residual, run.consistency, run.metadata.get("diagnosis") or {}
-            )
+            settle_z = normalised_residuals(run.residual, run.consistency, _diag(run))
             for i, factor in enumerate(factors):
                 m = diagnosis_metrics(
                     resolved, per_factor[i], t=run.t, dt=_dt(run), duration=duration,
                     grace=grace, short_window=short, detector=None, deadline=deadline,
-                    rebases=rebases, in_alarm=_in_alarm(run, det, float(factor)),
+                    rebases=rebases, in_alarm=in_alarm(run, watched, float(factor)),
                     settle_z=settle_z, joint_names=run.joint_names,
                 )  # fmt: skip
                 for e in m["diagnosis"]:
@@ -450,7 +468,7 @@ def _decision_events(
     out: dict[int, list[list[Any]]] = {}
     by_primary: dict[str, list[int]] = {}
     for b, run in enumerate(batch):
-        primary = (run.metadata.get("diagnosis") or {}).get("primary")
+        primary = _diag(run).get("primary")
         if primary:
             by_primary.setdefault(str(primary), []).append(b)
     for primary, members in by_primary.items():
@@ -480,40 +498,26 @@ def _logged(run: Run, det: str) -> list[DetectionEvent]:
     ]
 
 
-def _in_alarm(run: Run, det: str, factor: float) -> np.ndarray | None:
-    """:func:`~fdi.analysis.alarm_state.in_alarm` of ``det`` (the decision: its primary)."""
-    if det == DECISION:
-        det = str((run.metadata.get("diagnosis") or {}).get("primary") or "")
-    return in_alarm(run, det, factor)
+def _diag(run: Run) -> dict[str, Any]:
+    """The run's diagnosis settings as logged (empty without a diagnosis)."""
+    return run.metadata.get("diagnosis") or {}
+
+
+def _watched(run: Run, det: str) -> str:
+    """The detector whose statistic scores ``det``: itself, or the decision's primary."""
+    return str(_diag(run).get("primary") or "") if det == DECISION else det
 
 
 def _detectors(batch: list[Run]) -> list[str]:
-    names: dict[str, None] = {}
-    for r in batch:
-        names.update(dict.fromkeys((r.metadata.get("diagnosis") or {}).get("detectors") or {}))
-    return list(names)
+    return list(dict.fromkeys(d for r in batch for d in _diag(r).get("detectors") or {}))
 
 
 def _replayable(run: Run, det: str) -> bool:
-    settings = ((run.metadata.get("diagnosis") or {}).get("detectors") or {}).get(det) or {}
-    return "calibration" in settings
-
-
-def _warmup(run: Run) -> int:
-    return int((run.metadata.get("diagnosis") or {}).get("warmup_steps", 0))
-
-
-def _dt(run: Run) -> float:
-    return float(run.metadata.get("dt", run.t[1] - run.t[0] if run.n_steps > 1 else 1e-3))
+    return "calibration" in ((_diag(run).get("detectors") or {}).get(det) or {})
 
 
 def _score(run: Run, det: str) -> float:
-    """The run's largest statistic over threshold after the warm-up (NaN if not logged).
-
-    The decision's is its primary detector's.
-    """
-    if det == DECISION:
-        det = str((run.metadata.get("diagnosis") or {}).get("primary") or "")
+    """The run's largest statistic of ``det`` over threshold (NaN if not logged)."""
     if det not in run.detectors:
         return math.nan
     s, h = run.statistic(det), run.threshold(det)

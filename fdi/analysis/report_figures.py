@@ -34,14 +34,13 @@ if TYPE_CHECKING:
     import pandas as pd
     from matplotlib.figure import Figure
 
-__all__ = ["FIGURES", "draw", "write_figures"]
+__all__ = ["FIGURES", "draw", "save_figure", "write_figures"]
 
 #: The figures, in the order the report shows them.
 FIGURES = ("detection", "delay_cdf", "roc", "mdf", "confusion", "false_alarms")
 _STYLES = ("-", "--", ":", "-.")
 #: Text as text in the SVG, and one font size the margins (in inches) are laid out for.
 _RC: dict[Any, Any] = {"svg.fonttype": "none", "font.size": 9}
-_MARKERS = ("o", "s", "^", "D", "v", "P")
 
 
 def write_figures(tables: dict[str, pd.DataFrame], out: Path) -> dict[str, tuple[Path, Path]]:
@@ -50,21 +49,25 @@ def write_figures(tables: dict[str, pd.DataFrame], out: Path) -> dict[str, tuple
     Returns:
         Figure name -> (PNG path, SVG path), in :data:`FIGURES` order.
     """
-    import matplotlib
-
     written = {}
     for name in FIGURES:
         fig = draw(name, tables)
-        if fig is None:
-            continue
-        png, svg = out / f"{name}.png", out / f"{name}.svg"
-        with matplotlib.rc_context(_RC):
-            with replacing(png) as tmp:
-                fig.savefig(tmp, format="png", dpi=fig.dpi)
-            with replacing(svg) as tmp:
-                fig.savefig(tmp, format="svg")
-        written[name] = (png, svg)
+        if fig is not None:
+            written[name] = save_figure(fig, out / name)
     return written
+
+
+def save_figure(fig: Figure, stem: Path) -> tuple[Path, Path]:
+    """Write ``fig`` as ``<stem>.png`` and ``<stem>.svg`` (text as text), each written whole."""
+    import matplotlib
+
+    png, svg = stem.with_suffix(".png"), stem.with_suffix(".svg")
+    with matplotlib.rc_context(_RC):
+        with replacing(png) as tmp:
+            fig.savefig(tmp, format="png", dpi=fig.dpi)
+        with replacing(svg) as tmp:
+            fig.savefig(tmp, format="svg")
+    return png, svg
 
 
 def draw(name: str, tables: dict[str, pd.DataFrame]) -> Figure | None:
@@ -83,37 +86,20 @@ def _colours(names: list[str]) -> dict[str, Any]:
 
 
 def _figure(
-    ncols: int,
-    nrows: int,
-    aw: float,
-    ah: float,
-    *,
-    left: float = 0.75,
-    bottom: float = 0.55,
-    top: float = 0.85,
-    right: float = 0.2,
-    wgap: float = 0.75,
-    hgap: float = 0.75,
+    ncols: int, nrows: int, aw: float, ah: float, **margins: float
 ) -> tuple[Figure, np.ndarray]:
-    """A figure of ``nrows x ncols`` axes of ``aw x ah`` inches, every margin in inches."""
+    """A figure of ``nrows x ncols`` axes of ``aw x ah`` inches, every margin in inches.
+
+    ``margins`` replaces any of ``left`` 0.75, ``bottom`` 0.55, ``top`` 0.85,
+    ``right`` 0.2, ``wgap`` 0.75 and ``hgap`` 0.75.
+    """
     from fdi.analysis._canvas import inch_grid
 
-    width = left + right + ncols * aw + (ncols - 1) * wgap
-    height = bottom + top + nrows * ah + (nrows - 1) * hgap
-    return inch_grid(
-        width,
-        height,
-        nrows,
-        ncols,
-        aw,
-        ah,
-        left=left,
-        bottom=bottom,
-        top=top,
-        right=right,
-        wgap=wgap,
-        hgap=hgap,
-    )
+    m: dict[str, Any] = dict(left=0.75, bottom=0.55, top=0.85, right=0.2, wgap=0.75, hgap=0.75)
+    m.update(margins)
+    width = m["left"] + m["right"] + ncols * aw + (ncols - 1) * m["wgap"]
+    height = m["bottom"] + m["top"] + nrows * ah + (nrows - 1) * m["hgap"]
+    return inch_grid(width, height, nrows, ncols, aw, ah, **m)
 
 
 def _grid(n: int, ncols: int, w: float = 2.6, h: float = 1.8) -> tuple[Figure, np.ndarray]:

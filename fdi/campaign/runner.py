@@ -10,7 +10,7 @@ batches to an executor: a local process pool by default, or any
 logs and return only manifest rows, so the parent's memory does not grow with
 the logs. Re-running into the same folder skips the runs whose log is
 complete, redoes the partial and failed ones, and never writes a run twice.
-Batches are as wide as the caps allow (:mod:`fdi.campaign.batches`); an
+Batches are as wide as the caps allow (:func:`fdi.campaign.estimate.batch_rows`); an
 interrupted campaign (Ctrl-C) keeps every run whose batch has finished its loop,
 its workers writing the remaining logs before they exit; a killed one (SIGKILL)
 loses the batches in flight.
@@ -35,19 +35,17 @@ from typing import Any, TextIO
 
 import fdi
 from fdi._output import check_folder, write_bytes, write_text
-from fdi.campaign.batches import batch_rows
-from fdi.campaign.budget import budget_text
+from fdi.campaign.estimate import batch_rows, record_batches
 from fdi.campaign.executors import local_executor
 from fdi.campaign.fits import FITS, CampaignFits, fit_campaign
 from fdi.campaign.options import check_count
-from fdi.campaign.plan import CampaignPlan, PlannedRun, make_plan
+from fdi.campaign.plan import CampaignPlan, PlannedRun, budget_text, make_plan
 from fdi.campaign.progress import Progress
 from fdi.campaign.result import CampaignResult, diagnosis_table
 from fdi.campaign.spec import CampaignSpec, load_campaign
 from fdi.campaign.worker import Task, TaskItem, TaskResult, _record_failure, run_task
 from fdi.datasets.card import CAMPAIGN_INFO, write_card
-from fdi.datasets.index import scan_runs
-from fdi.datasets.manifest import MANIFEST, RUNS, build_manifest, write_manifest
+from fdi.datasets.manifest import MANIFEST, RUNS, build_manifest, scan_runs, write_manifest
 from fdi.errors import ConfigError
 from fdi.io import git_revision
 from fdi.records import COMPLETED_STATUSES, RUN_STATUSES
@@ -98,9 +96,9 @@ def run_campaign(
         limit: Run only a sample of ``limit`` runs that keeps every label in proportion
             (:meth:`~fdi.campaign.plan.CampaignPlan.limited`).
         batch_size: Most runs per lockstep batch (one task); default: the group's runs
-            shared evenly over the workers (:func:`fdi.campaign.batches.batch_rows`),
-            at most :data:`~fdi.campaign.batches.MAX_BATCH_ROWS` rows and
-            :data:`~fdi.campaign.batches.MAX_BATCH_STEPS` run-steps per batch.
+            shared evenly over the workers (:func:`fdi.campaign.estimate.batch_rows`),
+            at most :data:`~fdi.campaign.estimate.MAX_BATCH_ROWS` rows and
+            :data:`~fdi.campaign.estimate.MAX_BATCH_STEPS` run-steps per batch.
         batch_steps: Most run-steps (runs x steps) per batch when ``batch_size`` is
             not given (default: the memory cap only); narrower batches bound the
             loop time an interruption loses, at a cost in throughput.
@@ -116,12 +114,8 @@ def run_campaign(
             before any folder or file is made).
     """
     t0 = time.perf_counter()
-    for key, value in (
-        ("workers", workers),
-        ("limit", limit),
-        ("batch_size", batch_size),
-        ("batch_steps", batch_steps),
-    ):
+    counts = dict(workers=workers, limit=limit, batch_size=batch_size, batch_steps=batch_steps)
+    for key, value in counts.items():
         check_count(value, key)
     if not isinstance(spec, CampaignSpec):
         spec = load_campaign(Path(spec))
@@ -204,8 +198,8 @@ def _run_into(
                 if bar is not None:
                     bar.update(finished_now, counts["failed"], counts["diverged"])
             finished = True
-            if timings and executor is None:
-                _record_timings(plan, timings, slots)
+            if timings and executor is None:  # only local pools are measured
+                record_batches(plan, timings, slots)
         finally:
             if bar is not None:
                 bar.close()
@@ -230,25 +224,6 @@ def _fit_stream(progress: bool | Progress, stream: TextIO | None) -> TextIO | No
     if isinstance(progress, Progress):
         return progress.stream
     return (stream if stream is not None else sys.stderr) if progress else None
-
-
-def _record_timings(plan: CampaignPlan, timings: list[tuple[int, int, float]], slots: int) -> None:
-    """Store the cost figures of this machine's batches for the next plans' estimates.
-
-    The figures :func:`fdi.campaign.estimate.step_cost` had for the robot are
-    fitted to (or scaled by) the batches' wall times
-    (:func:`~fdi.campaign.estimate.fit_cost`); only local pools are measured.
-    """
-    from fdi.campaign.estimate import fit_cost, record_cost, step_cost
-    from fdi.robot import Robot
-
-    base = plan.base
-    opts = base.robot_options
-    nv = Robot.load(base.robot, ee_frame=opts.tool_frame, locked=opts.locked_map).nv
-    cost = fit_cost(timings, step_cost(base.robot, nv))
-    runs = sum(t[0] for t in timings)
-    what = f"campaign {plan.spec.name} ({runs} runs in {len(timings)} batches, {slots} workers)"
-    record_cost(base.robot, cost, "campaign", what)
 
 
 @contextmanager

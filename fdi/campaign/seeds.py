@@ -64,8 +64,9 @@ def run_seeds(campaign_seed: int, identities: list[str]) -> list[int]:
     head = int(campaign_seed)
     if head < 0:
         raise ValueError(f"campaign seed must be >= 0, got {head}")
-    # an int's entropy words: 32 bits each, least significant first
-    seed_words = [head >> (32 * i) & 0xFFFFFFFF for i in range(max(1, _n_words(head)))]
+    # an int's entropy words (NumPy's): 32 bits each, least significant first
+    n_words = max(1, (head.bit_length() + 31) // 32)
+    seed_words = [head >> (32 * i) & 0xFFFFFFFF for i in range(n_words)]
     digests = b"".join(hashlib.sha256(i.encode()).digest() for i in identities)
     words = np.frombuffer(digests, dtype="<u4").reshape(len(identities), 8).astype(np.uint32)
     lead = np.broadcast_to(
@@ -106,11 +107,6 @@ def run_seeds(campaign_seed: int, identities: list[str]) -> list[int]:
     return [int(x) >> 1 for x in state]
 
 
-def _n_words(value: int) -> int:
-    """32-bit words of a non-negative int (NumPy's entropy of it)."""
-    return (int(value).bit_length() + 31) // 32
-
-
 class SeedBook:
     """Seeds of one campaign's runs, each identity counted as it recurs.
 
@@ -122,20 +118,14 @@ class SeedBook:
         self.campaign_seed = int(campaign_seed)
         self._seen: dict[str, int] = {}
 
-    def seed(self, controller: str, kind: str, fault: str, repeat: int, *, family: str = "") -> int:
-        """The seed of the next run with this identity (module docstring).
+    def identity(
+        self, controller: str, kind: str, fault: str, repeat: int, *, family: str = ""
+    ) -> str:
+        """The identity of the next run with these parts, counted (its seed: :func:`run_seeds`).
 
         A motion family's run (``family``) has the family's name before its identity:
         ``"<family>/<controller>|..."``; a run of no family keeps the plain identity.
         """
-        return run_seed(
-            self.campaign_seed, self.identity(controller, kind, fault, repeat, family=family)
-        )
-
-    def identity(
-        self, controller: str, kind: str, fault: str, repeat: int, *, family: str = ""
-    ) -> str:
-        """The identity of the next run with these parts, counted (its seed: :func:`run_seeds`)."""
         base = f"{controller}|{kind}|{fault}|{repeat}"
         if family:
             base = f"{family}/{base}"
