@@ -41,6 +41,7 @@ from fdi.campaign.spec import CampaignSpec, FaultGrid, SamplingMode
 from fdi.control import ControllerKind
 from fdi.errors import ConfigError, FdiError
 from fdi.faults import FaultSpec, fault_from_dict, fault_kind, format_fault, validate_faults
+from fdi.faults.check import tool_joint_of
 from fdi.robot import Robot
 from fdi.scenario import Scenario
 
@@ -406,7 +407,7 @@ def _fault_draws(
                 key=f"faults.joints[{i}]",
                 source=spec.source,
             )
-    tool_joint = _tool_joint(robot)
+    tool_joint = tool_joint_of(robot)
 
     def cells(ft: str) -> list[tuple[int | None, tuple[SizeUnit, float] | None]]:
         js: tuple[int | None, ...] = (None,) if fault_kind(ft).target != "joint" else joints
@@ -480,12 +481,6 @@ def _joint_name(robot: Robot | None, joint: int | str | None) -> int | str | Non
     if joint is None or isinstance(joint, str) or robot is None:
         return joint
     return robot.joint_names[int(joint) - 1]
-
-
-def _tool_joint(robot: Robot) -> int:
-    """Joint (from 1) that carries the end-effector frame."""
-    parent = int(robot.model.frames[robot.ee_frame_id].parentJoint)
-    return int(robot.model.joints[parent].idx_v) + 1
 
 
 def _on_grid(t: float, dt: float) -> float:

@@ -62,7 +62,7 @@ def example_fault(
     if k.target == "joint":
         table["joint"] = joint
     if k.size is not None and k.default_size is not None:
-        sjoint = _tool_joint(robot) if k.target == "link" else joint
+        sjoint = tool_joint_of(robot) if k.target == "link" else joint
         size = fault_size(k.name, k.default_size, robot, sjoint)
         table[k.size.key] = float(f"{size:.12g}")
     for name in k.keys_of(required=True):
@@ -204,7 +204,7 @@ def _same(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return (a == b) | (np.isnan(a) & np.isnan(b))
 
 
-def _tool_joint(robot: Robot) -> int:
+def tool_joint_of(robot: Robot) -> int:
     """Joint (from 1) that carries the end-effector frame."""
     parent = int(robot.model.frames[robot.ee_frame_id].parentJoint)
     return int(robot.model.joints[parent].idx_v) + 1
