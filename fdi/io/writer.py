@@ -17,11 +17,11 @@ import os
 import struct
 import threading
 import zlib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import BinaryIO
+from typing import Any, BinaryIO, TypeVar, cast
 
 import numpy as np
 import zstandard
@@ -29,7 +29,7 @@ import zstandard
 from fdi._output import output_error, sync_folder
 from fdi.errors import LogFormatError
 from fdi.io import _records
-from fdi.io.encode import ChannelData, StepLayout, step_layout
+from fdi.io.encode import MESSAGE_HEADER, ChannelData, StepLayout, step_layout
 from fdi.io.foreign import ForeignSchema
 from fdi.io.schema import MessageSpec
 
@@ -45,8 +45,7 @@ DEFAULT_CHUNK_BYTES = 1 << 20
 DEFAULT_ZSTD_LEVEL = -3
 
 _CHUNK_HEAD = struct.Struct("<BQQQQI")  # opcode, length, start, end, uncompressed size, crc
-_INDEX_HEAD = struct.Struct("<BQHI")  # opcode, length, channel id, byte length of entries
-_MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log/publish time
+_T = TypeVar("_T")
 
 
 @dataclass(frozen=True)
@@ -76,8 +75,36 @@ def _channel_record(
     return _records.channel(channel_id, schema_id, topic, message_encoding, meta)
 
 
-_buffers = threading.local()  # per thread: (layout, steps) -> (buffer, views)
+_buffers = threading.local()  # per thread: (kind, layout, steps) -> (layout, arrays)
 _BUFFERS_KEPT = 32
+#: The header of a Message record: opcode, length, channel, sequence, log and publish time.
+_MESSAGE_DTYPE = np.dtype(
+    [
+        ("op", "u1"),
+        ("length", "<u8"),
+        ("channel", "<u2"),
+        ("sequence", "<u4"),
+        ("log_time", "<u8"),
+        ("publish_time", "<u8"),
+    ],
+    align=False,
+)
+
+
+def _kept(kind: str, layout: StepLayout, steps: int, make: Callable[[], _T]) -> _T:
+    """This thread's ``make()`` for ``(kind, layout, steps)``, made once and reused."""
+    kept: dict[tuple[str, int, int], tuple[StepLayout, Any]]
+    kept = getattr(_buffers, "kept", None) or {}
+    _buffers.kept = kept
+    key = (kind, id(layout), steps)
+    hit = kept.get(key)
+    if hit is not None and hit[0] is layout:
+        return cast(_T, hit[1])
+    if len(kept) >= _BUFFERS_KEPT:
+        kept.pop(next(iter(kept)))
+    value = make()
+    kept[key] = (layout, value)
+    return value
 
 
 def _step_buffer(layout: StepLayout, steps: int) -> tuple[np.ndarray, list[dict[str, np.ndarray]]]:
@@ -87,19 +114,55 @@ def _step_buffer(layout: StepLayout, steps: int) -> tuple[np.ndarray, list[dict[
     times, fields) and leaves the constant ones, so a buffer serves every chunk and log
     of its layout written in this thread: its template is copied in once.
     """
-    kept: dict[tuple[int, int], tuple[StepLayout, np.ndarray, list[dict[str, np.ndarray]]]]
-    kept = getattr(_buffers, "kept", None) or {}
-    _buffers.kept = kept
-    key = (id(layout), steps)
-    hit = kept.get(key)
-    if hit is not None and hit[0] is layout:
-        return hit[1], hit[2]
-    if len(kept) >= _BUFFERS_KEPT:
-        kept.pop(next(iter(kept)))
-    buffer = layout.empty(steps)
-    views = layout.field_views(buffer)
-    kept[key] = (layout, buffer, views)
-    return buffer, views
+
+    def make() -> tuple[np.ndarray, list[dict[str, np.ndarray]]]:
+        buffer = layout.empty(steps)
+        return buffer, layout.field_views(buffer)
+
+    return _kept("steps", layout, steps, make)
+
+
+def _index_dtype(entries: int) -> np.dtype:
+    """One MessageIndex record of ``entries`` entries: opcode, length, channel, entries."""
+    return np.dtype(
+        [
+            ("op", "u1"),
+            ("length", "<u8"),
+            ("channel", "<u2"),
+            ("bytes", "<u4"),
+            ("entries", "<u8", (entries, 2)),  # (log_time, offset in the chunk)
+        ],
+        align=False,
+    )
+
+
+def _message_indexes(ids: Sequence[int], offsets: np.ndarray) -> np.ndarray:
+    """The MessageIndex records ``(channels,)`` of a chunk, log times left to fill.
+
+    Args:
+        ids: Channel ids, one record each.
+        offsets: Each message's offset in the chunk, ``(channels, entries)``.
+    """
+    entries = offsets.shape[1]
+    out = np.zeros(len(ids), _index_dtype(entries))
+    out["op"] = 0x07
+    out["length"] = 2 + 4 + 16 * entries  # channel id, byte length, entries
+    out["channel"] = ids
+    out["bytes"] = 16 * entries
+    out["entries"][:, :, 1] = offsets
+    return out
+
+
+def _step_indexes(layout: StepLayout, steps: int) -> np.ndarray:
+    """This thread's MessageIndex records of a chunk of ``steps`` steps of ``layout``."""
+
+    def make() -> np.ndarray:
+        # a channel's message of step k lies at k·itemsize + its offset in the step
+        at = np.arange(steps, dtype=np.uint64) * np.uint64(layout.itemsize)
+        offsets = np.asarray(layout.offsets, np.uint64)[:, None] + at[None, :]
+        return _message_indexes(layout.channel_ids, offsets)
+
+    return _kept("index", layout, steps, make)
 
 
 class McapWriter:
@@ -290,11 +353,9 @@ class McapWriter:
                 v["publish_time"][:m] = t
                 for name, a in c.arrays.items():
                     v[name][:m] = a[start:stop]
-            steps = np.arange(m, dtype=np.uint64) * np.uint64(layout.itemsize)
-            offsets = {
-                cid: steps + np.uint64(off) for cid, off in zip(ids, layout.offsets, strict=True)
-            }
-            self._write_chunk(buffer[:m].view(np.uint8).data, t, offsets)
+            indexes = _step_indexes(layout, m)
+            indexes["entries"][:, :, 0] = t
+            self._write_chunk(buffer[:m].view(np.uint8).data, t, indexes)
             for cid in ids:
                 self._counts[cid] += m
 
@@ -318,29 +379,39 @@ class McapWriter:
             raise LogFormatError(
                 f"channel {topic}: {len(payloads)} messages for {len(log_time)} log times"
             )
-        order = sorted(range(len(payloads)), key=lambda i: int(log_time[i]))
+        n = len(payloads)
+        if n == 0:
+            return
+        times = np.asarray(log_time, dtype=np.uint64)
+        order = np.argsort(times, kind="stable")  # log-time order, ties as given
+        times = times[order]
+        data = [bytes(payloads[k]) for k in order.tolist()]
+        sizes = np.array([len(d) for d in data], dtype=np.uint64) + np.uint64(MESSAGE_HEADER)
+        ends = np.cumsum(sizes)  # each record's end in the messages' bytes
+        first = self._counts[cid]
+        self._counts[cid] += n
         i = 0
-        while i < len(order):
-            parts: list[bytes] = []
-            times: list[int] = []
-            offsets: list[int] = []
-            size = 0
-            while i < len(order) and (not parts or size < self._chunk_bytes):
-                k = order[i]
-                t = int(log_time[k])
-                data = bytes(payloads[k])
-                offsets.append(size)
-                times.append(t)
-                rec = _MESSAGE_HEAD.pack(0x05, 22 + len(data), cid, self._counts[cid], t, t) + data
-                parts.append(rec)
-                size += len(rec)
-                self._counts[cid] += 1
-                i += 1
-            self._write_chunk(
-                b"".join(parts),
-                np.asarray(times, np.uint64),
-                {cid: np.asarray(offsets, np.uint64)},
-            )
+        while i < n:
+            # a chunk takes messages while the bytes before each are under chunk_bytes
+            base = int(ends[i - 1]) if i else 0
+            j = min(n, int(np.searchsorted(ends, base + self._chunk_bytes, side="left")) + 1)
+            heads = np.empty(j - i, _MESSAGE_DTYPE)
+            heads["op"] = 0x05
+            heads["length"] = sizes[i:j] - np.uint64(9)  # the record after opcode and length
+            heads["channel"] = cid
+            heads["sequence"] = np.arange(first + i, first + j, dtype=np.uint32)
+            heads["log_time"] = heads["publish_time"] = times[i:j]
+            starts = ends[i:j] - sizes[i:j] - np.uint64(base)
+            records = np.empty(int(ends[j - 1]) - base, np.uint8)
+            head_at = (starts[:, None] + np.arange(MESSAGE_HEADER, dtype=np.uint64)).ravel()
+            is_payload = np.ones(records.size, bool)
+            is_payload[head_at] = False
+            records[head_at] = heads.view(np.uint8)
+            records[is_payload] = np.frombuffer(b"".join(data[i:j]), np.uint8)
+            indexes = _message_indexes((cid,), starts[None, :])
+            indexes["entries"][:, :, 0] = times[i:j]
+            self._write_chunk(records.data, times[i:j], indexes)
+            i = j
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         """Write a Metadata record (a named map of strings) and index it."""
@@ -367,26 +438,33 @@ class McapWriter:
         self._crc = zlib.crc32(data, self._crc)
 
     def _write_chunk(
-        self, records: bytes | memoryview, log_time: np.ndarray, offsets: Mapping[int, np.ndarray]
+        self, records: bytes | memoryview, log_time: np.ndarray, indexes: np.ndarray
     ) -> None:
-        """Compress one chunk of Message records; write it and its MessageIndex records."""
+        """Compress one chunk of Message records; write it and its MessageIndex records.
+
+        Args:
+            records: The chunk's Message records.
+            log_time: Their log times, ns.
+            indexes: Their MessageIndex records, one per channel (:func:`_message_indexes`),
+                log times filled in.
+        """
         start, end = int(log_time.min()), int(log_time.max())
         compressed = self._zstd.compress(records)
         crc = zlib.crc32(records)
         body = 8 + 8 + 8 + 4 + 4 + 4 + 8 + len(compressed)
         chunk_offset = self._pos
-        self._write(_CHUNK_HEAD.pack(0x06, body, start, end, len(records), crc))
-        self._write(b"\x04\x00\x00\x00zstd" + struct.pack("<Q", len(compressed)))
+        self._write(
+            _CHUNK_HEAD.pack(0x06, body, start, end, len(records), crc)
+            + b"\x04\x00\x00\x00zstd"
+            + struct.pack("<Q", len(compressed))
+        )
         self._write(compressed)
         index_start = self._pos
-        index_offsets: dict[int, int] = {}
-        for cid, off in offsets.items():
-            entries = np.empty((off.shape[0], 2), "<u8")  # (log_time, offset in the chunk)
-            entries[:, 0] = log_time
-            entries[:, 1] = off
-            index_offsets[cid] = self._pos
-            self._write(_INDEX_HEAD.pack(0x07, 6 + entries.nbytes, cid, entries.nbytes))
-            self._write(entries.tobytes())
+        size = indexes.dtype.itemsize
+        index_offsets = {
+            int(cid): index_start + k * size for k, cid in enumerate(indexes["channel"].tolist())
+        }
+        self._write(indexes.view(np.uint8).data)
         self._chunk_indexes.append(
             _records.chunk_index(
                 start,
