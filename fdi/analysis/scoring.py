@@ -99,7 +99,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -114,7 +114,7 @@ from fdi.records import NO_JOINT
 if TYPE_CHECKING:  # annotations only: scoring reads .time, .joint, .detector
     from fdi.detect.events import DetectionEvent
 
-__all__ = ["DEADLINE_S", "REBASE_EVENT", "diagnosis_metrics"]
+__all__ = ["DEADLINE_S", "REBASE_EVENT", "detector_metrics", "diagnosis_metrics"]
 
 #: Detection deadline after onset, s: the report's, the MDF's and the figures'.
 DEADLINE_S = 0.2
@@ -207,15 +207,11 @@ def diagnosis_metrics(
         LogFormatError: When ``t`` is not an increasing 1-D array, or
             ``ee_error`` is not shaped ``(len(t), 3)`` or ``in_alarm`` ``(len(t),)``.
     """
-    _check_settings(dt, duration, grace, baseline, settle, short_window)
-    if not (math.isfinite(deadline) and deadline > 0):
-        raise ConfigError(f"must be finite and > 0 s, got {deadline}", key="deadline")
-    rebase_times = sorted(float(r) for r in rebases)
-    if not all(math.isfinite(r) for r in rebase_times):
-        raise ConfigError(f"must be finite times, s; got {rebase_times}", key="rebases")
-    times = np.asarray(t, dtype=np.float64)
-    if times.ndim != 1 or (times.size > 1 and not np.all(np.diff(times) > 0)):
-        raise LogFormatError(f"t must be an increasing 1-D array, got shape {times.shape}")
+    w = _windows(
+        faults, t, dt, duration, grace, short_window, baseline, settle, deadline, rebases,
+        settle_z, joint_names,
+    )  # fmt: skip
+    times = w.times
     err = None
     if ee_error is not None:
         arr = np.asarray(ee_error, dtype=np.float64)
@@ -227,15 +223,86 @@ def diagnosis_metrics(
         alarm = np.asarray(in_alarm, dtype=bool)
         if alarm.shape != times.shape:
             raise LogFormatError(f"in_alarm has shape {alarm.shape}, expected ({times.size},)")
+    return _scored(w, faults, detections, isolations, detector, err, alarm)
+
+
+def detector_metrics(
+    faults: Sequence[ResolvedFault],
+    detections: Sequence[DetectionEvent],
+    detectors: Sequence[str],
+    *,
+    t: ArrayLike,
+    dt: float,
+    duration: float,
+    grace: float = 0.2,
+    short_window: float = 0.05,
+    baseline: float = 1.0,
+    settle: float = 0.5,
+    deadline: float = DEADLINE_S,
+    rebases: Sequence[float] = (),
+    settle_z: ArrayLike | None = None,
+    joint_names: Sequence[str],
+) -> dict[str, dict[str, Any]]:
+    """:func:`diagnosis_metrics` of each detector's events, the faults' windows found once.
+
+    ``detector_metrics(faults, detections, names, **kw)[name]`` equals
+    ``diagnosis_metrics(faults, detections, detector=name, **kw)`` (no isolations,
+    end-effector error or alarm state); the windows and settling margins, the same for
+    every detector, are computed once.
+
+    Raises:
+        ConfigError: As :func:`diagnosis_metrics`.
+        LogFormatError: As :func:`diagnosis_metrics`.
+    """
+    w = _windows(
+        faults, t, dt, duration, grace, short_window, baseline, settle, deadline, rebases,
+        settle_z, joint_names,
+    )  # fmt: skip
+    return {name: _scored(w, faults, detections, (), name, None, None) for name in detectors}
+
+
+class _Windows(NamedTuple):
+    """A run's fault windows (module docstring), shared by the scores of its detectors."""
+
+    times: np.ndarray
+    names: tuple[str, ...]
+    T: float
+    onset: list[float]
+    stop: list[float]
+    active: list[float]
+    upper: list[float]
+    rel: list[tuple[float, float] | None]
+    rebase_times: list[float]
+    settings: dict[str, float]
+
+
+def _windows(
+    faults: Sequence[ResolvedFault],
+    t: ArrayLike,
+    dt: float,
+    duration: float,
+    grace: float,
+    short_window: float,
+    baseline: float,
+    settle: float,
+    deadline: float,
+    rebases: Sequence[float],
+    settle_z: ArrayLike | None,
+    joint_names: Sequence[str],
+) -> _Windows:
+    """The checked settings and each fault's windows."""
+    _check_settings(dt, duration, grace, baseline, settle, short_window)
+    if not (math.isfinite(deadline) and deadline > 0):
+        raise ConfigError(f"must be finite and > 0 s, got {deadline}", key="deadline")
+    rebase_times = sorted(float(r) for r in rebases)
+    if not all(math.isfinite(r) for r in rebase_times):
+        raise ConfigError(f"must be finite times, s; got {rebase_times}", key="rebases")
+    times = np.asarray(t, dtype=np.float64)
+    if times.ndim != 1 or (times.size > 1 and not np.all(np.diff(times) > 0)):
+        raise LogFormatError(f"t must be an increasing 1-D array, got shape {times.shape}")
     names = tuple(str(n) for n in joint_names)
     for i, f in enumerate(faults):
         _check_fault(f, i, dt, len(names))
-
-    def name(j: int | None) -> str:  # a joint from 1 (0 or None: none) by its URDF name
-        return names[j - 1] if j else NO_JOINT
-
-    dets = [d for d in detections if detector is None or d.detector == detector]
-    dets = sorted(dets, key=lambda d: float(d.time))  # stable: ties keep their order
     T = float(duration)
     onset = [float(f.spec.t) for f in faults]
     declared = [_end(f, T) for f in faults]  # t1: end, or the run's end when permanent
@@ -264,6 +331,38 @@ def diagnosis_metrics(
     rel: list[tuple[float, float] | None] = [None] * len(faults)
     for n, (i, (lo, hi)) in enumerate(released):
         rel[i] = (lo, min(hi, T) + margins[len(active) + n])
+
+    settings = {
+        "grace": grace,
+        "short_window": short_window,
+        "baseline": baseline,
+        "settle": settle,
+        "dt": dt,
+        "deadline": deadline,
+    }
+    return _Windows(times, names, T, onset, stop, active, upper, rel, rebase_times, settings)
+
+
+def _scored(
+    w: _Windows,
+    faults: Sequence[ResolvedFault],
+    detections: Sequence[DetectionEvent],
+    isolations: Sequence[Any],
+    detector: str | None,
+    err: np.ndarray | None,
+    alarm: np.ndarray | None,
+) -> dict[str, Any]:
+    """:func:`diagnosis_metrics` of one detector's events (all with ``None``) in windows ``w``."""
+    times, names, T, onset, stop = w.times, w.names, w.T, w.onset, w.stop
+    active, upper, rel, rebase_times = w.active, w.upper, w.rel, w.rebase_times
+    dt, deadline = w.settings["dt"], w.settings["deadline"]
+    baseline, settle = w.settings["baseline"], w.settings["settle"]
+
+    def name(j: int | None) -> str:  # a joint from 1 (0 or None: none) by its URDF name
+        return names[j - 1] if j else NO_JOINT
+
+    dets = [d for d in detections if detector is None or d.detector == detector]
+    dets = sorted(dets, key=lambda d: float(d.time))  # stable: ties keep their order
 
     def within(x: float, lo: float, hi: float) -> bool:
         return lo - _EPS <= x < hi - _EPS
@@ -369,14 +468,7 @@ def diagnosis_metrics(
         },
         "late_alarms": {"count": len(late), "times": [float(d.time) for d in late]},
         "blind_s": None if alarm is None else float(np.count_nonzero(alarm & blind_mask)) * dt,
-        "settings": {
-            "grace": grace,
-            "short_window": short_window,
-            "baseline": baseline,
-            "settle": settle,
-            "dt": dt,
-            "deadline": deadline,
-        },
+        "settings": dict(w.settings),
     }
 
 

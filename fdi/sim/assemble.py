@@ -14,7 +14,7 @@ from fdi._version import __version__
 from fdi.analysis.alarm_state import in_alarm
 from fdi.analysis.effort import effort_guard, effort_warning, fault_free_steps
 from fdi.analysis.metrics import tracking_metrics
-from fdi.analysis.scoring import REBASE_EVENT, diagnosis_metrics
+from fdi.analysis.scoring import REBASE_EVENT, detector_metrics, diagnosis_metrics
 from fdi.analysis.settling import normalised_residuals
 from fdi.detect.calibration_set import CalibrationSet
 from fdi.faults.parse import format_fault
@@ -275,8 +275,8 @@ def _diagnosis(
         **kwargs,
     )
     per: dict[str, Any] = {}
-    for name in (*spec.detector_names, VALIDITY):
-        m = diagnosis_metrics(p.faults, detections, (), detector=name, **kwargs)
+    scores = detector_metrics(p.faults, detections, (*spec.detector_names, VALIDITY), **kwargs)
+    for name, m in scores.items():
         per[name] = {
             "detected": [e["detected"] for e in m["diagnosis"]],
             "delay": [e["delay"] for e in m["diagnosis"]],

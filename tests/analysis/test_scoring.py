@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from fdi.analysis.pooling import aggregate
-from fdi.analysis.scoring import diagnosis_metrics
+from fdi.analysis.scoring import detector_metrics, diagnosis_metrics
 from fdi.detect.base import DetectionEvent
 from fdi.errors import ConfigError, LogFormatError
 from fdi.faults import FaultClass, FaultSpec, validate_faults
@@ -215,6 +215,33 @@ def test_detector_filter(arm2dof):
     assert abs(pooled["diagnosis"][0]["delay"] - 0.01) < 1e-12
     assert pooled["diagnosis"][0]["detector"] == "cusum"
     assert pooled["false_alarms"]["times"] == [0.5, 7.0]
+
+
+def test_detector_metrics_equal_one_call_per_detector(arm2dof):
+    fs = faults(
+        arm2dof,
+        "actuator_bias:joint=1,t=1.0,duration=1.0,size=5",
+        "payload:t=3.0,duration=3.0,size=1.5",  # re-based at 4 s, released at 6 s
+        "sensor_bias:joint=2,t=8.0,duration=0.02,size=0.01",
+    )
+    rng = np.random.default_rng(3)
+    z = rng.normal(size=(T.size, 4))
+    z[(T >= 2.0) & (T < 2.4)] += 6.0  # out of band after the first fault's end
+    names = ("chi2", "cusum", "glr", "absent")
+    at, joints, which = rng.uniform(0, DURATION, 40), rng.integers(0, 3, 40), rng.integers(0, 3, 40)
+    dets = [det(float(x), int(j), names[k]) for x, j, k in zip(at, joints, which, strict=True)]
+    kw = dict(t=T, dt=DT, duration=DURATION, rebases=[4.0, 6.5], settle_z=z, grace=0.1)
+    kw["joint_names"] = ("shoulder", "elbow")
+    got = detector_metrics(fs, dets, names, **kw)
+    assert list(got) == list(names)
+    for name in names:
+        assert got[name] == diagnosis_metrics(fs, dets, detector=name, **kw)
+    assert got["absent"]["false_alarms"]["count"] == 0
+    assert sum(m["false_alarms"]["count"] for m in got.values()) > 0
+    # the margin after the first fault follows the residuals back into their band
+    assert abs(got["cusum"]["diagnosis"][0]["settle_end"] - 2.4) < 1e-9
+    with pytest.raises(ConfigError, match="deadline"):
+        detector_metrics(fs, dets, names, deadline=0.0, **kw)
 
 
 def test_isolation_matching_and_correctness(arm2dof):
