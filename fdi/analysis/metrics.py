@@ -231,11 +231,12 @@ def tracking_metrics(run: Run, *, settings: MetricSettings | None = None) -> dic
     windows = disturbance_windows(run.events, float(t[-1]), s.post_window_s)
     faults = disturbance_windows(run.events, float(t[-1]), s.post_window_s, kinds=_FAULT)
 
+    dt = float(np.median(np.diff(t))) if n > 1 else None  # the sample period, s
     after = t >= s.transient_s - _EPS
     excluded = np.zeros(n, dtype=bool)  # from each onset to its recovery or window end
     dist_rows = []
     for w in windows:
-        row = _disturbance_row(t, e, w, excluded, s)
+        row = _disturbance_row(t, e, w, excluded, s, dt)
         dist_rows.append(row)
         recovery = row["recovery_s"]
         stop = w.limit if recovery is None or w.end is None else w.end + recovery
@@ -244,7 +245,7 @@ def tracking_metrics(run: Run, *, settings: MetricSettings | None = None) -> dic
             excluded[t >= w.onset - _EPS] = True
     undisturbed = after & ~excluded
     for w in faults:  # the same interval for an injected fault, kept out of the rows
-        row = _disturbance_row(t, e, w, ~undisturbed, s)
+        row = _disturbance_row(t, e, w, ~undisturbed, s, dt)
         recovery = row["recovery_s"]
         stop = w.limit if recovery is None or w.end is None else w.end + recovery
         undisturbed &= ~((t >= w.onset - _EPS) & (t < max(stop, w.onset) - _EPS))
@@ -255,7 +256,7 @@ def tracking_metrics(run: Run, *, settings: MetricSettings | None = None) -> dic
     return {
         "status": str(run.status),
         "n_steps": int(n),
-        "dt_s": float(np.median(np.diff(t))) if n > 1 else None,
+        "dt_s": dt,
         "duration_s": float(t[-1] - t[0]),
         "rmse_m": rms_or_none(e),
         "peak_error_m": _max(e),
@@ -273,9 +274,17 @@ def tracking_metrics(run: Run, *, settings: MetricSettings | None = None) -> dic
 
 
 def _disturbance_row(
-    t: np.ndarray, e: np.ndarray, w: DisturbanceWindow, excluded: np.ndarray, s: MetricSettings
+    t: np.ndarray,
+    e: np.ndarray,
+    w: DisturbanceWindow,
+    excluded: np.ndarray,
+    s: MetricSettings,
+    dt: float | None,
 ) -> dict[str, Any]:
-    """Peak, band and recovery of one disturbance; ``excluded`` marks earlier ones."""
+    """Peak, band and recovery of one disturbance; ``excluded`` marks earlier ones.
+
+    ``dt`` is the median sample period, s (``None`` for a single sample).
+    """
     n = t.shape[0]
     i0 = int(np.searchsorted(t, w.onset - _EPS, side="left"))
     i1 = n if w.limit >= t[-1] - _EPS else int(np.searchsorted(t, w.limit - _EPS, side="left"))
@@ -285,8 +294,8 @@ def _disturbance_row(
     idx = np.flatnonzero(before & (t >= s.transient_s - _EPS))
     if idx.size == 0:
         idx = np.flatnonzero(before)
-    dt = float(np.median(np.diff(t))) if n > 1 else s.baseline_window_s
-    count = max(1, int(round(s.baseline_window_s / dt)))
+    period = dt if dt is not None else s.baseline_window_s
+    count = max(1, int(round(s.baseline_window_s / period)))
     baseline = rms_or_none(e[idx[-count:]])
     band = s.band_floor_m if baseline is None else max(s.band_factor * baseline, s.band_floor_m)
     peak_i = _argmax(e[i0:i1])

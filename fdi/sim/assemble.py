@@ -31,6 +31,7 @@ from fdi.scenario import Scenario
 from fdi.sim.disturbances import disturbance_events
 from fdi.sim.loop import BatchResult
 from fdi.sim.prepare import Prepared
+from fdi.sim.sections import SectionsKey
 from fdi.sim.torque_sensing import scenario_sensing
 
 if TYPE_CHECKING:
@@ -145,7 +146,7 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
         observed=observed,
         alarm_flags=alarm_flags,
         metadata={
-            "scenario": scenario.to_dict(),
+            "scenario": _scenario_table(scenario),
             "seed": scenario.seed,
             "package_version": __version__,
             "git_revision": git_revision(),
@@ -191,6 +192,22 @@ def make_run(p: Prepared, nominal: Robot, result: BatchResult, row: int) -> Run:
         settings = _settings(_Same(p.calibration), p.diagnosis, p.scenario.dt)
         run.metadata["diagnosis"] = plain_copy(settings)
     return run
+
+
+#: The scenario's fields in which the runs of a batch differ.
+_PER_RUN = frozenset({"name", "seed"})
+
+
+@functools.lru_cache(maxsize=4)
+def _table(same: SectionsKey) -> dict[str, Any]:
+    return same.scenario.to_dict()
+
+
+def _scenario_table(scenario: Scenario) -> dict[str, Any]:
+    """``scenario.to_dict()``, the table of the sections a batch shares built once."""
+    out: dict[str, Any] = plain_copy(_table(SectionsKey(scenario, _PER_RUN)))
+    out["name"], out["seed"] = scenario.name, scenario.seed  # their own, in their place
+    return out
 
 
 def _fit_record(fitted: Fitted) -> dict[str, Any]:

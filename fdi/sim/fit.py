@@ -60,6 +60,7 @@ from fdi.sim.holdout import copy_seeds, fault_free_outputs
 from fdi.sim.identification import Identifier
 from fdi.sim.identification import copy_seeds as identification_seeds
 from fdi.sim.prepare import RobotCache, load_model
+from fdi.sim.sections import SectionsKey
 from fdi.sim.training import fit_on_training, training_fingerprint
 
 __all__ = [
@@ -149,6 +150,10 @@ class FitCache:
         return path
 
 
+#: The scenario's fields its fit does not depend on (:func:`fdi.sim.fitted.fit_record`).
+_NOT_FITTED_ON = frozenset({"name", "seed", "faults"})
+
+
 class Fitter:
     """The fit of each scenario (see the module docstring).
 
@@ -166,6 +171,7 @@ class Fitter:
         self.cache = FitCache() if cache else None
         self.fits = 0
         self._done: dict[str, Fitted] = {}
+        self._same: dict[SectionsKey, Fitted] = {}
 
     def __call__(self, scenario: Scenario) -> Fitted:
         """The fit of ``scenario``: from this call, the disk cache, or new.
@@ -179,6 +185,10 @@ class Fitter:
                 refused, a saved calibration of another scenario, a threshold
                 outlier with ``threshold_check = "refuse"``), naming the key.
         """
+        # a copy that differs in its name, seed or faults only has the same record
+        same = SectionsKey(scenario, _NOT_FITTED_ON)
+        if same in self._same:
+            return self._same[same]
         record = fit_record(scenario)
         fp = fit_fingerprint(record)
         if fp not in self._done:
@@ -196,6 +206,7 @@ class Fitter:
                 spec = scenario.diagnosis
                 review_thresholds(got.calibration, spec.threshold_check, source=scenario.name)
             self._done[fp] = got
+        self._same[same] = self._done[fp]
         return self._done[fp]
 
 
