@@ -15,13 +15,12 @@ from __future__ import annotations
 import functools
 import os
 import struct
-import threading
 import zlib
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Any, BinaryIO, TypeVar, cast
+from typing import BinaryIO
 
 import numpy as np
 import zstandard
@@ -29,6 +28,7 @@ import zstandard
 from fdi._output import output_error, sync_folder
 from fdi.errors import LogFormatError
 from fdi.io import _records
+from fdi.io._chunk_records import message_indexes, message_records, step_buffer, step_indexes
 from fdi.io.encode import MESSAGE_HEADER, ChannelData, StepLayout, step_layout
 from fdi.io.foreign import ForeignSchema
 from fdi.io.schema import MessageSpec
@@ -45,7 +45,6 @@ DEFAULT_CHUNK_BYTES = 1 << 20
 DEFAULT_ZSTD_LEVEL = -3
 
 _CHUNK_HEAD = struct.Struct("<BQQQQI")  # opcode, length, start, end, uncompressed size, crc
-_T = TypeVar("_T")
 
 
 @dataclass(frozen=True)
@@ -73,96 +72,6 @@ def _channel_record(
     if widths is not None:
         meta["fdi.widths"] = ",".join(map(str, widths))
     return _records.channel(channel_id, schema_id, topic, message_encoding, meta)
-
-
-_buffers = threading.local()  # per thread: (kind, layout, steps) -> (layout, arrays)
-_BUFFERS_KEPT = 32
-#: The header of a Message record: opcode, length, channel, sequence, log and publish time.
-_MESSAGE_DTYPE = np.dtype(
-    [
-        ("op", "u1"),
-        ("length", "<u8"),
-        ("channel", "<u2"),
-        ("sequence", "<u4"),
-        ("log_time", "<u8"),
-        ("publish_time", "<u8"),
-    ],
-    align=False,
-)
-
-
-def _kept(kind: str, layout: StepLayout, steps: int, make: Callable[[], _T]) -> _T:
-    """This thread's ``make()`` for ``(kind, layout, steps)``, made once and reused."""
-    kept: dict[tuple[str, int, int], tuple[StepLayout, Any]]
-    kept = getattr(_buffers, "kept", None) or {}
-    _buffers.kept = kept
-    key = (kind, id(layout), steps)
-    hit = kept.get(key)
-    if hit is not None and hit[0] is layout:
-        return cast(_T, hit[1])
-    if len(kept) >= _BUFFERS_KEPT:
-        kept.pop(next(iter(kept)))
-    value = make()
-    kept[key] = (layout, value)
-    return value
-
-
-def _step_buffer(layout: StepLayout, steps: int) -> tuple[np.ndarray, list[dict[str, np.ndarray]]]:
-    """A buffer of ``steps`` steps of ``layout`` with its constant bytes set, and its views.
-
-    Writing a chunk overwrites every variable byte of the steps it fills (sequence, log
-    times, fields) and leaves the constant ones, so a buffer serves every chunk and log
-    of its layout written in this thread: its template is copied in once.
-    """
-
-    def make() -> tuple[np.ndarray, list[dict[str, np.ndarray]]]:
-        buffer = layout.empty(steps)
-        return buffer, layout.field_views(buffer)
-
-    return _kept("steps", layout, steps, make)
-
-
-def _index_dtype(entries: int) -> np.dtype:
-    """One MessageIndex record of ``entries`` entries: opcode, length, channel, entries."""
-    return np.dtype(
-        [
-            ("op", "u1"),
-            ("length", "<u8"),
-            ("channel", "<u2"),
-            ("bytes", "<u4"),
-            ("entries", "<u8", (entries, 2)),  # (log_time, offset in the chunk)
-        ],
-        align=False,
-    )
-
-
-def _message_indexes(ids: Sequence[int], offsets: np.ndarray) -> np.ndarray:
-    """The MessageIndex records ``(channels,)`` of a chunk, log times left to fill.
-
-    Args:
-        ids: Channel ids, one record each.
-        offsets: Each message's offset in the chunk, ``(channels, entries)``.
-    """
-    entries = offsets.shape[1]
-    out = np.zeros(len(ids), _index_dtype(entries))
-    out["op"] = 0x07
-    out["length"] = 2 + 4 + 16 * entries  # channel id, byte length, entries
-    out["channel"] = ids
-    out["bytes"] = 16 * entries
-    out["entries"][:, :, 1] = offsets
-    return out
-
-
-def _step_indexes(layout: StepLayout, steps: int) -> np.ndarray:
-    """This thread's MessageIndex records of a chunk of ``steps`` steps of ``layout``."""
-
-    def make() -> np.ndarray:
-        # a channel's message of step k lies at k·itemsize + its offset in the step
-        at = np.arange(steps, dtype=np.uint64) * np.uint64(layout.itemsize)
-        offsets = np.asarray(layout.offsets, np.uint64)[:, None] + at[None, :]
-        return _message_indexes(layout.channel_ids, offsets)
-
-    return _kept("index", layout, steps, make)
 
 
 class McapWriter:
@@ -341,7 +250,7 @@ class McapWriter:
             tuple((i, c.message, c.widths) for i, c in zip(ids, channels, strict=True))
         )
         per_chunk = max(1, min(n, self._chunk_bytes // layout.itemsize))
-        buffer, views = _step_buffer(layout, per_chunk)
+        buffer, views = step_buffer(layout, per_chunk)
         counter = np.arange(per_chunk, dtype=np.uint32)
         for start in range(0, n, per_chunk):
             stop = min(n, start + per_chunk)
@@ -353,7 +262,7 @@ class McapWriter:
                 v["publish_time"][:m] = t
                 for name, a in c.arrays.items():
                     v[name][:m] = a[start:stop]
-            indexes = _step_indexes(layout, m)
+            indexes = step_indexes(layout, m)
             indexes["entries"][:, :, 0] = t
             self._write_chunk(buffer[:m].view(np.uint8).data, t, indexes)
             for cid in ids:
@@ -395,20 +304,8 @@ class McapWriter:
             # a chunk takes messages while the bytes before each are under chunk_bytes
             base = int(ends[i - 1]) if i else 0
             j = min(n, int(np.searchsorted(ends, base + self._chunk_bytes, side="left")) + 1)
-            heads = np.empty(j - i, _MESSAGE_DTYPE)
-            heads["op"] = 0x05
-            heads["length"] = sizes[i:j] - np.uint64(9)  # the record after opcode and length
-            heads["channel"] = cid
-            heads["sequence"] = np.arange(first + i, first + j, dtype=np.uint32)
-            heads["log_time"] = heads["publish_time"] = times[i:j]
-            starts = ends[i:j] - sizes[i:j] - np.uint64(base)
-            records = np.empty(int(ends[j - 1]) - base, np.uint8)
-            head_at = (starts[:, None] + np.arange(MESSAGE_HEADER, dtype=np.uint64)).ravel()
-            is_payload = np.ones(records.size, bool)
-            is_payload[head_at] = False
-            records[head_at] = heads.view(np.uint8)
-            records[is_payload] = np.frombuffer(b"".join(data[i:j]), np.uint8)
-            indexes = _message_indexes((cid,), starts[None, :])
+            records, starts = message_records(cid, first + i, times[i:j], data[i:j])
+            indexes = message_indexes((cid,), starts[None, :])
             indexes["entries"][:, :, 0] = times[i:j]
             self._write_chunk(records.data, times[i:j], indexes)
             i = j
@@ -445,8 +342,8 @@ class McapWriter:
         Args:
             records: The chunk's Message records.
             log_time: Their log times, ns.
-            indexes: Their MessageIndex records, one per channel (:func:`_message_indexes`),
-                log times filled in.
+            indexes: Their MessageIndex records, one per channel, log times filled in
+                (:func:`fdi.io._chunk_records.message_indexes`).
         """
         start, end = int(log_time.min()), int(log_time.max())
         compressed = self._zstd.compress(records)

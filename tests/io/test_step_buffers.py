@@ -8,7 +8,7 @@ from pathlib import Path
 from mcap.reader import make_reader
 from test_io import synthetic_run, write
 
-from fdi.io import writer
+from fdi.io import _chunk_records
 
 
 def _messages(path: Path) -> list[tuple[str, int, int, bytes]]:
@@ -22,7 +22,7 @@ def _messages(path: Path) -> list[tuple[str, int, int, bytes]]:
 def test_reused_buffers_write_the_bytes_of_fresh_ones(tmp_path: Path) -> None:
     a, b = synthetic_run(n=2500, nv=3, seed=1), synthetic_run(n=700, nv=2, seed=2)
     short = synthetic_run(n=2500, nv=3, seed=3)
-    writer._buffers.__dict__.clear()
+    _chunk_records._buffers.__dict__.clear()
     fresh = write(a, tmp_path / "fresh.mcap", chunk_bytes=30_000).read_bytes()
     # b and a shorter a-like run fill the same buffers with other values in between
     write(b, tmp_path / "b.mcap", chunk_bytes=30_000)
