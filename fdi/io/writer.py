@@ -15,7 +15,6 @@ from __future__ import annotations
 import functools
 import os
 import struct
-import threading
 import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -29,7 +28,8 @@ import zstandard
 from fdi._output import output_error, sync_folder
 from fdi.errors import LogFormatError
 from fdi.io import _records
-from fdi.io.encode import ChannelData, StepLayout, step_layout
+from fdi.io._chunk_records import message_indexes, message_records, step_buffer, step_indexes
+from fdi.io.encode import MESSAGE_HEADER, ChannelData, StepLayout, step_layout
 from fdi.io.foreign import ForeignSchema
 from fdi.io.schema import MessageSpec
 
@@ -45,8 +45,6 @@ DEFAULT_CHUNK_BYTES = 1 << 20
 DEFAULT_ZSTD_LEVEL = -3
 
 _CHUNK_HEAD = struct.Struct("<BQQQQI")  # opcode, length, start, end, uncompressed size, crc
-_INDEX_HEAD = struct.Struct("<BQHI")  # opcode, length, channel id, byte length of entries
-_MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log/publish time
 
 
 @dataclass(frozen=True)
@@ -74,32 +72,6 @@ def _channel_record(
     if widths is not None:
         meta["fdi.widths"] = ",".join(map(str, widths))
     return _records.channel(channel_id, schema_id, topic, message_encoding, meta)
-
-
-_buffers = threading.local()  # per thread: (layout, steps) -> (buffer, views)
-_BUFFERS_KEPT = 32
-
-
-def _step_buffer(layout: StepLayout, steps: int) -> tuple[np.ndarray, list[dict[str, np.ndarray]]]:
-    """A buffer of ``steps`` steps of ``layout`` with its constant bytes set, and its views.
-
-    Writing a chunk overwrites every variable byte of the steps it fills (sequence, log
-    times, fields) and leaves the constant ones, so a buffer serves every chunk and log
-    of its layout written in this thread: its template is copied in once.
-    """
-    kept: dict[tuple[int, int], tuple[StepLayout, np.ndarray, list[dict[str, np.ndarray]]]]
-    kept = getattr(_buffers, "kept", None) or {}
-    _buffers.kept = kept
-    key = (id(layout), steps)
-    hit = kept.get(key)
-    if hit is not None and hit[0] is layout:
-        return hit[1], hit[2]
-    if len(kept) >= _BUFFERS_KEPT:
-        kept.pop(next(iter(kept)))
-    buffer = layout.empty(steps)
-    views = layout.field_views(buffer)
-    kept[key] = (layout, buffer, views)
-    return buffer, views
 
 
 class McapWriter:
@@ -278,7 +250,7 @@ class McapWriter:
             tuple((i, c.message, c.widths) for i, c in zip(ids, channels, strict=True))
         )
         per_chunk = max(1, min(n, self._chunk_bytes // layout.itemsize))
-        buffer, views = _step_buffer(layout, per_chunk)
+        buffer, views = step_buffer(layout, per_chunk)
         counter = np.arange(per_chunk, dtype=np.uint32)
         for start in range(0, n, per_chunk):
             stop = min(n, start + per_chunk)
@@ -290,11 +262,9 @@ class McapWriter:
                 v["publish_time"][:m] = t
                 for name, a in c.arrays.items():
                     v[name][:m] = a[start:stop]
-            steps = np.arange(m, dtype=np.uint64) * np.uint64(layout.itemsize)
-            offsets = {
-                cid: steps + np.uint64(off) for cid, off in zip(ids, layout.offsets, strict=True)
-            }
-            self._write_chunk(buffer[:m].view(np.uint8).data, t, offsets)
+            indexes = step_indexes(layout, m)
+            indexes["entries"][:, :, 0] = t
+            self._write_chunk(buffer[:m].view(np.uint8).data, t, indexes)
             for cid in ids:
                 self._counts[cid] += m
 
@@ -318,29 +288,27 @@ class McapWriter:
             raise LogFormatError(
                 f"channel {topic}: {len(payloads)} messages for {len(log_time)} log times"
             )
-        order = sorted(range(len(payloads)), key=lambda i: int(log_time[i]))
+        n = len(payloads)
+        if n == 0:
+            return
+        times = np.asarray(log_time, dtype=np.uint64)
+        order = np.argsort(times, kind="stable")  # log-time order, ties as given
+        times = times[order]
+        data = [bytes(payloads[k]) for k in order.tolist()]
+        sizes = np.array([len(d) for d in data], dtype=np.uint64) + np.uint64(MESSAGE_HEADER)
+        ends = np.cumsum(sizes)  # each record's end in the messages' bytes
+        first = self._counts[cid]
+        self._counts[cid] += n
         i = 0
-        while i < len(order):
-            parts: list[bytes] = []
-            times: list[int] = []
-            offsets: list[int] = []
-            size = 0
-            while i < len(order) and (not parts or size < self._chunk_bytes):
-                k = order[i]
-                t = int(log_time[k])
-                data = bytes(payloads[k])
-                offsets.append(size)
-                times.append(t)
-                rec = _MESSAGE_HEAD.pack(0x05, 22 + len(data), cid, self._counts[cid], t, t) + data
-                parts.append(rec)
-                size += len(rec)
-                self._counts[cid] += 1
-                i += 1
-            self._write_chunk(
-                b"".join(parts),
-                np.asarray(times, np.uint64),
-                {cid: np.asarray(offsets, np.uint64)},
-            )
+        while i < n:
+            # a chunk takes messages while the bytes before each are under chunk_bytes
+            base = int(ends[i - 1]) if i else 0
+            j = min(n, int(np.searchsorted(ends, base + self._chunk_bytes, side="left")) + 1)
+            records, starts = message_records(cid, first + i, times[i:j], data[i:j])
+            indexes = message_indexes((cid,), starts[None, :])
+            indexes["entries"][:, :, 0] = times[i:j]
+            self._write_chunk(records.data, times[i:j], indexes)
+            i = j
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         """Write a Metadata record (a named map of strings) and index it."""
@@ -367,26 +335,33 @@ class McapWriter:
         self._crc = zlib.crc32(data, self._crc)
 
     def _write_chunk(
-        self, records: bytes | memoryview, log_time: np.ndarray, offsets: Mapping[int, np.ndarray]
+        self, records: bytes | memoryview, log_time: np.ndarray, indexes: np.ndarray
     ) -> None:
-        """Compress one chunk of Message records; write it and its MessageIndex records."""
+        """Compress one chunk of Message records; write it and its MessageIndex records.
+
+        Args:
+            records: The chunk's Message records.
+            log_time: Their log times, ns.
+            indexes: Their MessageIndex records, one per channel, log times filled in
+                (:func:`fdi.io._chunk_records.message_indexes`).
+        """
         start, end = int(log_time.min()), int(log_time.max())
         compressed = self._zstd.compress(records)
         crc = zlib.crc32(records)
         body = 8 + 8 + 8 + 4 + 4 + 4 + 8 + len(compressed)
         chunk_offset = self._pos
-        self._write(_CHUNK_HEAD.pack(0x06, body, start, end, len(records), crc))
-        self._write(b"\x04\x00\x00\x00zstd" + struct.pack("<Q", len(compressed)))
+        self._write(
+            _CHUNK_HEAD.pack(0x06, body, start, end, len(records), crc)
+            + b"\x04\x00\x00\x00zstd"
+            + struct.pack("<Q", len(compressed))
+        )
         self._write(compressed)
         index_start = self._pos
-        index_offsets: dict[int, int] = {}
-        for cid, off in offsets.items():
-            entries = np.empty((off.shape[0], 2), "<u8")  # (log_time, offset in the chunk)
-            entries[:, 0] = log_time
-            entries[:, 1] = off
-            index_offsets[cid] = self._pos
-            self._write(_INDEX_HEAD.pack(0x07, 6 + entries.nbytes, cid, entries.nbytes))
-            self._write(entries.tobytes())
+        size = indexes.dtype.itemsize
+        index_offsets = {
+            int(cid): index_start + k * size for k, cid in enumerate(indexes["channel"].tolist())
+        }
+        self._write(indexes.view(np.uint8).data)
         self._chunk_indexes.append(
             _records.chunk_index(
                 start,
