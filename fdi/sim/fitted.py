@@ -124,6 +124,11 @@ class Fitted:
     provenance: Mapping[str, Any] = field(default_factory=dict)
     source: str = ""
 
+    def __post_init__(self) -> None:
+        # the provenance as a saved fit reads it back (keys sorted, tuples as lists), so
+        # a fresh fit and the same fit from the cache log the same bytes
+        object.__setattr__(self, "provenance", _plain(dict(self.provenance)))
+
     def check(self, scenario: Scenario) -> None:
         """Refuse this fit for ``scenario`` unless it was fitted for the same settings.
 

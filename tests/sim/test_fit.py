@@ -110,6 +110,8 @@ def test_the_fit_cache_serves_the_second_call(tmp_path: Path, monkeypatch) -> No
     b = again(s.replace(name="renamed", faults=()))  # name and faults: the same fit
     assert again.fits == 0 and again.cache is not None and again.cache.hits == 1
     assert b.fingerprint == a.fingerprint and b.to_dict() == a.to_dict()
+    # in the same key order too: the runs' logs of a fresh and a cached fit are the same bytes
+    assert json.dumps(b.provenance) == json.dumps(a.provenance)
     # a build of other code does not read this build's entry: it fits and adds its own
     monkeypatch.setattr("fdi.sim.fit.source_digest", lambda: "0" * 12)
     other = Fitter(RobotCache())
@@ -194,3 +196,8 @@ def test_a_fit_round_trips_through_its_table() -> None:
     again = Fitted.from_dict(json.loads(json.dumps(fitted.to_dict())))
     assert again.to_dict() == fitted.to_dict()
     assert again.provenance["scenario"] == "fit-test" and again.provenance["seed"] == s.seed
+
+
+def test_a_fits_provenance_is_held_as_a_saved_fit_reads_it_back() -> None:
+    fitted = Fitted("f", {}, False, provenance={"b": (1, 2.5), "a": {"d": 1, "c": "x"}})
+    assert json.dumps(fitted.provenance) == '{"a": {"c": "x", "d": 1}, "b": [1, 2.5]}'
