@@ -138,6 +138,17 @@ class FusedDetectors:
         Returns:
             Bit ``m`` set when the detector of kind slot ``m`` raised an alarm.
         """
+        args = self.before(t)
+        mask = int(self._kernels.detect_step(self._use, self._pos, i, *args))
+        self.after()
+        return mask
+
+    def before(self, t: float) -> tuple[Any, ...]:
+        """The detectors' time ``t`` (s) and ring positions set for a kernel step; its arguments.
+
+        The kernel is :func:`~fdi.monitor._step_kernel.detect_step` on ``use``, ``pos``
+        (the attributes of that name), the step's slot and these; then call :meth:`after`.
+        """
         for det in self._timed:
             det.time = t
         pos, g, c, h = self._pos, self._glr, self._chi2, self._threshold
@@ -147,14 +158,32 @@ class FusedDetectors:
             pos[2] = c._pos
         if h is not None:
             pos[3] = h._pos
-        mask = int(self._kernels.detect_step(self._use, pos, i, *self._args))
+        return self._args
+
+    def after(self) -> None:
+        """The detectors take back their ring positions from a kernel step."""
+        pos, g, c, h = self._pos, self._glr, self._chi2, self._threshold
         if g is not None:
             g._p = int(pos[1])
         if c is not None:
             c._pos = int(pos[2])
         if h is not None:
             h._pos = int(pos[3])
-        return mask
+
+    @property
+    def use(self) -> np.ndarray:
+        """Per kind slot of the kernel, whether it steps a detector ``(4,)``."""
+        return self._use
+
+    @property
+    def pos(self) -> np.ndarray:
+        """The ring positions the kernel advances ``(4,)`` (set by :meth:`before`)."""
+        return self._pos
+
+    @property
+    def args(self) -> tuple[Any, ...]:
+        """The detectors' kernel arguments after ``use``, ``pos`` and the slot."""
+        return self._args
 
 
 def _of(kind: type[_D], detectors: Sequence[BatchDetector], j: int) -> _D | None:

@@ -117,6 +117,7 @@ class Monitor:
         self._nan = np.full((1, self.nv), np.nan)
         self._valid = np.ones((1, self.nv), dtype=bool)  # every sample of a step finite
         self._seen = [0, 0, 0]  # detection, isolation and rebase events returned
+        self._checks = 0  # the diagnosis's onset checks when its detections were last counted
 
     @property
     def diagnosis(self) -> BatchDiagnosis:
@@ -201,7 +202,11 @@ class Monitor:
         return out
 
     def _any_detection(self) -> bool:
-        return self._diag.detection_count(0) > self._seen[0]
+        diag = self._diag
+        if diag.onset_checks == self._checks:  # no onset checked: no detection added
+            return False
+        self._checks = diag.onset_checks
+        return diag.detection_count(0) > self._seen[0]
 
     def _row(self, x: np.ndarray, name: str) -> np.ndarray:
         a = np.asarray(x, dtype=np.float64)

@@ -114,6 +114,7 @@ from fdi.monitor.history import ISOLATION_HISTORY, History, bridge_lost
 from fdi.monitor.jacobians import JacobianCache
 from fdi.monitor.normalise import MotionScale
 from fdi.monitor.rebase import RebaseDecision, RebaseEvent, Rebaser
+from fdi.monitor.regular import RegularStep
 from fdi.monitor.spec import VALIDITY, DiagnosisSpec
 from fdi.monitor.wiring import (
     CONSISTENCY,
@@ -392,6 +393,9 @@ class BatchDiagnosis:
             together = FusedDetectors(self._glue, dets, bufs, self._statistics, self._alarm_log)
             self._fused = together if together.any else None
         self._alarmed = [False] * len(self._detectors)
+        #: Onset checks run (any detector's or the validity check's): a count that moves
+        #: whenever an event may have been added.
+        self.onset_checks = 0
         self._updates = [
             det.update_buffer if type(det).update is BatchDetector.update else det.update
             for det, _, _ in self._detectors
@@ -443,6 +447,11 @@ class BatchDiagnosis:
         self.isolations: list[list[IsolationEvent]] = [[] for _ in range(batch)]
         self.diagnosed = np.zeros((batch, nv), dtype=bool)
         self._y_q = self._y_v = np.zeros((batch, nv))  # step k's samples, for command()
+        # steps k > 0 in three kernel calls and one RNEA call (fdi.monitor.regular)
+        self._regular: RegularStep | None = None
+        if self._observe is not None:
+            regular = _interrupt.import_module("fdi.monitor._regular_kernel")
+            self._regular = RegularStep.of(regular, self)
 
     @property
     def bank(self) -> ObserverBank:
@@ -470,6 +479,16 @@ class BatchDiagnosis:
         diagnosis of step ``k`` is known before the controller acts; :meth:`command`
         then takes ``tau_k`` (and runs the isolations due at ``k``).
         """
+        regular = self._regular
+        if regular is not None and regular.covers(y_q, y_v):  # the same, in three kernel calls
+            i = k if self._keep else 0
+            mask = regular.measure(k, i, y_q, y_v)
+            self._y_q, self._y_v = y_q, y_v
+            if self.adaptation is not None and self._detect and k % self._snap_every == 0:
+                self._snapshot(k)
+            if mask or True in self._alarmed:
+                self._fused_onsets(k, i, mask)
+            return
         if self._hold_v:
             # v_h: the last finite measured velocity, for tau_f(v_h) in command()
             if math.isfinite(np.add.reduce(y_v, axis=None)):  # every sample finite
@@ -647,6 +666,19 @@ class BatchDiagnosis:
             logs[j][i] = alarms
             self._onsets(j, det, tracker, alarms, k, statistic)
 
+    def _fused_onsets(self, k: int, i: int, mask: int) -> None:
+        """The onsets of the fused detectors alarming at step ``k`` (slot ``i``) or at ``k - 1``.
+
+        ``mask``: bit ``m`` set when the detector of kind slot ``m`` alarmed.
+        """
+        fused = self._fused
+        if fused is None:
+            return
+        for kind, j in enumerate(fused.fused):
+            if j >= 0 and ((mask >> kind) & 1 or self._alarmed[j]):
+                det, tracker, _ = self._detectors[j]
+                self._onsets(j, det, tracker, self._alarm_log[j][i], k, det.statistic)
+
     def _onsets(
         self,
         j: int,
@@ -671,12 +703,14 @@ class BatchDiagnosis:
                 self._primary_alarm.fill(False)
         if hit:
             self._alarmed[j] = True
+            self.onset_checks += 1
             h = det.threshold if threshold is None else threshold
             onset = tracker.update(alarms, t, statistic, h)
             if primary and onset.any():
                 self._open(k, np.flatnonzero(onset.any(axis=1)))
         elif self._alarmed[j]:  # the tracker must see the alarms end
             self._alarmed[j] = False
+            self.onset_checks += 1
             h = det.threshold if threshold is None else threshold
             tracker.update(alarms, t, statistic, h)
 
@@ -695,6 +729,12 @@ class BatchDiagnosis:
     def command(self, k: int, tau_cmd: np.ndarray) -> None:
         """Take step ``k``'s command ``(B, nv)``, after :meth:`measure` of that step."""
         tau_obs = self._tau_obs
+        i = k if self._keep else 0
+        if self._regular is not None and np.shape(tau_cmd) == tau_obs.shape:
+            # the same and the history's write, one kernel call (fdi.monitor.regular)
+            self._regular.command(k, i, tau_cmd)
+            self._schedule(k, i, tau_cmd, written=True)
+            return
         adaptation = self.adaptation
         fused = self._observe is not None and (adaptation is None or adaptation.compiled)
         if fused and self._observe is not None and np.shape(tau_cmd) == tau_obs.shape:
@@ -715,11 +755,12 @@ class BatchDiagnosis:
         self._bank.command(tau_obs)
         self._schedule(k, k if self._keep else 0, tau_cmd)
 
-    def _schedule(self, k: int, i: int, tau_cmd: np.ndarray) -> None:
-        """Keep step ``k``'s window samples (slot ``i``); run the isolations and re-basings due."""
+    def _schedule(self, k: int, i: int, tau_cmd: np.ndarray, written: bool = False) -> None:
+        """Keep step ``k``'s window samples (slot ``i``, unless ``written``); run what is due."""
         if self._detect:  # what the isolator reads back
-            r = self._r_iso if self._scale is not None else self.residual[i]
-            self._recent.write(k, self._y_q, self._y_v, tau_cmd, r, self.nis[i])
+            if not written:
+                r = self._r_iso if self._scale is not None else self.residual[i]
+                self._recent.write(k, self._y_q, self._y_v, tau_cmd, r, self.nis[i])
             waiting = self._pending or self._staged or self._confirm or self._rebase_due
             if self._keeps_jacobians and waiting:
                 self._keep_jacobians()
@@ -893,6 +934,7 @@ class BatchDiagnosis:
             return  # no sample lost now or at the last step: no onset, no change of state
         bad = ~valid
         self._valid_before = not bad.any()
+        self.onset_checks += 1
         t = k * self.dt
         onset = self._validity.update(bad, t, bad.astype(np.float64), 0.5)
         if self._detect and onset.any():
