@@ -98,12 +98,15 @@ MEASURE = (
     "b3 x_alarms", "f3 x_out",
     "f2 t_x", "f1 t_off", "f1 t_inv", "f2 t_z", "f1 t_h", "f3 t_ring", "i2 t_since",
     "f2 t_stat", "b3 t_alarms", "f3 t_out",
+    # the normalisation: v_h, its state (MotionScale), s(t), the residual before it
+    "f2 v_h", "f2 v_prev", "f2 v_f", "f2 a_f", "f2 cv2", "f2 ca2", "f2 scale", "f2 r_iso",
 )  # fmt: skip
 
 #: The numbers :func:`measure_step` reads from its constants, in order.
 CONSTANTS = (
     "dt", "inv_dt", "w", "rebase_kdt", "adapt", "adapt_kdt", "lam", "gap", "hold",
-    "z_test", "z_level", "c_k", "c_reset", "g_reset", "x_h", "t_hold",
+    "z_test", "z_level", "c_k", "c_reset", "g_reset", "x_h", "t_hold", "normalise",
+    "scale_inv_dt", "scale_kdt",
 )  # fmt: skip
 
 #: The arrays :func:`command_record_step` reads from its table, in order.
@@ -316,6 +319,23 @@ def measure_step(  # noqa: PLR0915 (the step's parts in order)
         for b in range(batch):
             frozen[b] = held[b] or isolated[b]
         adaptation_update(theta, p, phi, phi_f, rec, frozen, const[5], const[6], trace0, scratch)
+    if const[16] != 0.0:  # the normalisation (MotionScale.update), r_iso <- r ; r <- r / s
+        v_h, v_prev, v_f, a_f = _f2(tab, 94), _f2(tab, 95), _f2(tab, 96), _f2(tab, 97)
+        cv2, ca2, scale, r_iso = _f2(tab, 98), _f2(tab, 99), _f2(tab, 100), _f2(tab, 101)
+        scale_inv_dt, scale_kdt = const[17], const[18]
+        for b in range(batch):
+            for j in range(nv):
+                r_iso[b, j] = rec[b, j]
+                x = v_h[b, j]
+                acc = (x - v_prev[b, j]) * scale_inv_dt
+                v_prev[b, j] = x
+                # x_f,k = x_f,k-1 + K dt (x_k - x_f,k-1)
+                v_f[b, j] += scale_kdt * (x - v_f[b, j])
+                a_f[b, j] += scale_kdt * (acc - a_f[b, j])
+                # s = sqrt(1 + c_v² v_f² + c_a² a_f²)
+                vf, af = v_f[b, j], a_f[b, j]
+                scale[b, j] = math.sqrt(1.0 + cv2[b, j] * (vf * vf) + ca2[b, j] * (af * af))
+                rec[b, j] /= scale[b, j]
     if const[9] != 0.0:
         z_off, z_inv, z_level = _f1(tab, 40), _f1(tab, 41), const[10]
         # any_j |r_j - offset_j| / scale_j > hold_level
@@ -356,7 +376,7 @@ def measure_step(  # noqa: PLR0915 (the step's parts in order)
 
 @numba.njit(
     f"void(int64[:, ::1], {_F2}, boolean, {_F2}, boolean, {_F2}, {_F2}, {_F2}, boolean, "
-    f"int64, int64, {_F2}, {_F2})",
+    f"int64, int64, int64, {_F2}, {_F2})",
     cache=True,
 )
 def command_record_step(
@@ -371,6 +391,7 @@ def command_record_step(
     record: bool,
     slot: int,
     i: int,
+    r_slot: int,
     y_q: np.ndarray,
     y_v: np.ndarray,
 ) -> None:
@@ -379,7 +400,8 @@ def command_record_step(
     ``tab``: the arrays of :data:`COMMAND` (as :func:`measure_step`'s); the others as
     :func:`~fdi.monitor._step_kernel.command_step`'s. ``record``: slot ``slot`` of the
     history rings (:class:`fdi.monitor.history.History`) takes ``y_q``, ``y_v``,
-    ``tau_cmd``, and slot ``i`` of the residual and NIS records.
+    ``tau_cmd``, slot ``r_slot`` of the residual entry (the residual record, or the
+    residual before normalisation as one slot) and slot ``i`` of the NIS record.
     """
     command_step(
         tau_cmd, _f2(tab, 0), _f2(tab, 1), _f2(tab, 2), with_friction, friction, adapt,
@@ -389,5 +411,5 @@ def command_record_step(
         _f3(tab, 8)[slot] = y_q
         _f3(tab, 9)[slot] = y_v
         _f3(tab, 10)[slot] = tau_cmd
-        _f3(tab, 11)[slot] = _f3(tab, 13)[i]
+        _f3(tab, 11)[slot] = _f3(tab, 13)[r_slot]
         _f2(tab, 12)[slot] = _f2(tab, 14)[i]

@@ -308,4 +308,6 @@ class FusedObservers:
 
 def _writable(x: np.ndarray) -> np.ndarray:
     """``x`` as a C-contiguous, writable float64 array (a kernel's signature), copied if not."""
+    if type(x) is np.ndarray and x.dtype == np.float64 and x.flags.carray:
+        return x  # C-contiguous, aligned and writable already
     return np.require(x, np.float64, ("C", "W"))

@@ -115,7 +115,6 @@ class Monitor:
         self._q = np.zeros((1, self.nv))  # the last sample, to bridge missed ones
         self._v = np.zeros((1, self.nv))
         self._nan = np.full((1, self.nv), np.nan)
-        self._valid = np.ones((1, self.nv), dtype=bool)  # every sample of a step finite
         self._seen = [0, 0, 0]  # detection, isolation and rebase events returned
         self._checks = 0  # the diagnosis's onset checks when its detections were last counted
 
@@ -150,7 +149,8 @@ class Monitor:
         t = float(t)
         if not math.isfinite(t):
             raise ConfigError(f"must be a finite time, s, got {t}", key="t")
-        y_q, y_v, u = self._row(q, "q"), self._row(v, "v"), self._row(tau, "tau")
+        whole = self._sample(q, v, tau)  # (3, nv), a copy: its rows are kept
+        y_q, y_v, u = whole[0:1], whole[1:2], whole[2:3]
         if self._k < 0:
             self._t0 = t
         k = int(round((t - self._t0) / self.dt))
@@ -166,16 +166,15 @@ class Monitor:
             diag.measure(j, self._nan, self._nan)
             diag.command(j, self._tau)
             self.missed += 1
-        # a finite sum: every sample finite (a NaN or an infinity makes the sum one)
-        finite = math.isfinite(float(np.add.reduce(y_q, axis=None) + np.add.reduce(y_v, axis=None)))
-        diag.check_validity(k, self._valid if finite else np.isfinite(y_q) & np.isfinite(y_v))
+        # a finite sum: every value finite (a NaN or an infinity makes the sum one)
+        finite = math.isfinite(float(np.add.reduce(whole, axis=None)))
+        diag.check_validity(k, None if finite else np.isfinite(y_q) & np.isfinite(y_v))
         diag.measure(k, y_q, y_v)
         if k > self._k + 1 and self._k >= 0:
             diag.bridge_missed(self._k, self._q, self._v, k, y_q, y_v)
-        np.copyto(self._q, y_q)
-        np.copyto(self._v, y_v)
-        if math.isfinite(float(np.add.reduce(u, axis=None))) or np.isfinite(u).all():
-            np.copyto(self._tau, u)
+        self._q, self._v = y_q, y_v
+        if finite or np.isfinite(u).all():
+            self._tau = u
         diag.command(k, self._tau)
         self._k = k
         return self._new()
@@ -207,6 +206,21 @@ class Monitor:
             return False
         self._checks = diag.onset_checks
         return diag.detection_count(0) > self._seen[0]
+
+    def _sample(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """``q``, ``v`` and ``tau`` copied into the rows of one ``(3, nv)`` array.
+
+        Raises:
+            ConfigError: If one of them is not ``(nv,)``.
+        """
+        try:
+            whole = np.array((q, v, tau), dtype=np.float64)
+        except (TypeError, ValueError):  # ragged: the one that is not (nv,) is named below
+            whole = None
+        if whole is None or whole.shape != (3, self.nv):
+            rows = (self._row(q, "q"), self._row(v, "v"), self._row(tau, "tau"))
+            whole = np.concatenate(rows)
+        return whole
 
     def _row(self, x: np.ndarray, name: str) -> np.ndarray:
         a = np.asarray(x, dtype=np.float64)

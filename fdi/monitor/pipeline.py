@@ -482,8 +482,7 @@ class BatchDiagnosis:
         regular = self._regular
         if regular is not None and regular.covers(y_q, y_v):  # the same, in three kernel calls
             i = k if self._keep else 0
-            mask = regular.measure(k, i, y_q, y_v)
-            self._y_q, self._y_v = y_q, y_v
+            mask = regular.measure(k, i, y_q, y_v)  # sets _y_q, _y_v
             if self.adaptation is not None and self._detect and k % self._snap_every == 0:
                 self._snapshot(k)
             if mask or True in self._alarmed:
@@ -928,10 +927,15 @@ class BatchDiagnosis:
                 self.outputs[h_decl.name] = np.broadcast_to(h[cols], (n_steps, self.batch, self.nv))
                 col += self.nv
 
-    def check_validity(self, k: int, valid: np.ndarray) -> None:
-        """Record step ``k``'s measurement validity ``(B, nv)`` (False: a lost sample)."""
-        if self._valid_before and np.count_nonzero(valid) == valid.size:  # valid.all()
+    def check_validity(self, k: int, valid: np.ndarray | None) -> None:
+        """Record step ``k``'s measurement validity ``(B, nv)`` (False: a lost sample).
+
+        ``None``: every sample valid.
+        """
+        if self._valid_before and (valid is None or np.count_nonzero(valid) == valid.size):
             return  # no sample lost now or at the last step: no onset, no change of state
+        if valid is None:
+            valid = np.ones((self.batch, self.nv), dtype=bool)
         bad = ~valid
         self._valid_before = not bad.any()
         self.onset_checks += 1

@@ -16,7 +16,7 @@ The kernels run the per-part kernels on the same state in the same order, so a
 regular step equals the fused calls' (and one kernel call per part) bit for bit.
 What it does not cover runs the fused calls for that step: the first step, a row
 re-based on a payload or on friction (or a batch re-based on some rows only), a
-sample not ``(B, nv)``; and for the whole run a diagnosis with normalisation, a
+sample not ``(B, nv)``; and for the whole run a diagnosis with a
 rate-bounded adaptation (finite ``max_rate``), a detector outside the fused call,
 or detector inputs from more than two sets of outputs.
 """
@@ -83,12 +83,15 @@ class RegularStep:
         self._detectors: tuple[Any, ...] | None = None  # the detector arguments of the table
         self._tab = self._const = self._command = np.zeros((0, 5), dtype=np.int64)
         self._alive: list[np.ndarray] = []  # every array a table points into
+        self._samples = (np.zeros(0), np.zeros(0))  # the last measure's y_q, y_v, contiguous
+        #: Steps the regular kernels measured.
+        self.steps = 0
 
     @classmethod
     def of(cls, kernels: ModuleType, diag: BatchDiagnosis) -> RegularStep | None:
         """The regular step of ``diag``, or ``None`` when it does not cover the diagnosis."""
         adaptation = diag.adaptation
-        if diag._observe is None or diag._scale is not None:
+        if diag._observe is None:
             return None
         if adaptation is not None and (not adaptation.compiled or adaptation._step_max is not None):
             return None
@@ -124,6 +127,12 @@ class RegularStep:
         (buf_a, codes_a), (buf_b, codes_b) = self._fills
         primary_log = diag._alarm_log[diag._primary] if self._track else np.zeros((1, 1, 1), bool)
         use, pos = (self._fused.use, self._fused.pos) if self._fused else (np.zeros(4, bool), i1)
+        ms = diag._scale
+        scaled = (
+            [ms._v_prev, ms._v_f, ms._a_f, ms._cv2, ms._ca2, ms.scale]
+            if ms is not None
+            else [f2] * 6
+        )
         arrays = [
             terms.raw, terms.measured, terms.mass, kf._a, kf._c, kf._d, kf._e, kf._dh, kf._y,
             kf._s, kf._nis, kf._q_pp, kf._q_dd_diag, kf._r, kf._var_v, kf._residual, kf._d_std,
@@ -133,13 +142,15 @@ class RegularStep:
             *z_arrays, diag.consistency, diag._prev_q, diag._prev_v, buf_a, codes_a, buf_b,
             codes_b, primary_log, use, pos,
             *(x for x in detectors if isinstance(x, np.ndarray)),
+            diag._v_held, *scaled, diag._r_iso,
         ]  # fmt: skip
         scalars = [float(x) for x in detectors if not isinstance(x, np.ndarray)]
         gap, limit = (hold._gap, hold._hold) if hold is not None else (0.0, 0.0)
         const = [
             kf.dt, self._inv_dt, diag._w, rb._kdt if rb is not None else 0.0, a is not None,
             a._kdt if a is not None else 0.0, a._lam if a is not None else 1.0, gap, limit,
-            z is not None, diag.spec.adaptation.hold_level, *scalars,
+            z is not None, diag.spec.adaptation.hold_level, *scalars, ms is not None,
+            ms._inv_dt if ms is not None else 0.0, ms._kdt if ms is not None else 0.0,
         ]  # fmt: skip
         k = self._kernels
         self._tab = _table(k.MEASURE, arrays)
@@ -151,7 +162,7 @@ class RegularStep:
         )
         command = [
             diag._tau_lo, diag._tau_hi, diag._tau_obs, theta, diag._v_held, codes, phi, torque,
-            *diag._recent._arrays, diag.residual, diag.nis,
+            *diag._recent._arrays, diag.residual if ms is None else diag._r_iso[None], diag.nis,
         ]  # fmt: skip
         self._command = _table(k.COMMAND, command)
         self._alive = arrays + command
@@ -160,6 +171,8 @@ class RegularStep:
     def covers(self, y_q: np.ndarray, y_v: np.ndarray) -> bool:
         """Whether this step (``k > 0``) runs here: the re-basing is none or on joint offsets."""
         if y_q.shape != self._shape or y_v.shape != self._shape or self._terms.step < 0:
+            return False
+        if self._diag._scale is not None and not self._diag._scale._started:
             return False
         rb = self._diag._rebaser
         if rb is None or not rb._every:
@@ -178,6 +191,7 @@ class RegularStep:
             self._build(fused.args if fused is not None else self._placeholders)
         y_q = np.ascontiguousarray(y_q, dtype=np.float64)
         y_v = np.ascontiguousarray(y_v, dtype=np.float64)
+        self._samples = (diag._y_q, diag._y_v) = (y_q, y_v)
         # swap buffers: what was step k is now step k - 1
         terms._q0, terms.q = terms.q, terms._q0
         terms._v0, terms.v = terms.v, terms._v0
@@ -208,6 +222,7 @@ class RegularStep:
         )  # fmt: skip
         if fused is not None and watch:
             fused.after()
+        self.steps += 1
         return mask
 
     def command(self, k: int, i: int, tau_cmd: np.ndarray) -> None:
@@ -226,9 +241,16 @@ class RegularStep:
             self._command, _writable(tau_cmd), friction is not None,
             f2 if friction is None else _writable(np.broadcast_to(friction, self._shape)),
             a is not None, tanh_v, terms.tau, terms._tau0, diag._detect, k % diag._recent.size,
-            i, np.ascontiguousarray(diag._y_q, dtype=np.float64),
-            np.ascontiguousarray(diag._y_v, dtype=np.float64),
+            i, i if diag._scale is None else 0, *self._contiguous(diag._y_q, diag._y_v),
         )  # fmt: skip
+
+    def _contiguous(self, y_q: np.ndarray, y_v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The step's samples as C-contiguous float64 arrays (those :meth:`measure` took)."""
+        if self._samples[0] is y_q and self._samples[1] is y_v:
+            return self._samples
+        return np.ascontiguousarray(y_q, dtype=np.float64), np.ascontiguousarray(
+            y_v, dtype=np.float64
+        )
 
 
 def _table(layout: tuple[str, ...], arrays: list[np.ndarray]) -> np.ndarray:
