@@ -82,6 +82,8 @@ PARTS = {
     ("fdi.monitor.fused", "FusedObservers", "measure"): "observers, fused (terms, RNEA, kernel)",
     ("fdi.monitor.fused", "FusedObservers", "command"): "command, fused",
     ("fdi.monitor.fused", "FusedDetectors", "step"): "detectors, fused",
+    ("fdi.monitor.regular", "RegularStep", "measure"): "regular measure (intake, RNEA, kernel)",
+    ("fdi.monitor.regular", "RegularStep", "command"): "regular command (kernel)",
     ("fdi.observers.base", "ObserverBank", "command"): "observers.command",
     ("fdi.monitor.adaptation", "ModelAdaptation", "update"): "adaptation.update",
     ("fdi.monitor.adaptation", "ModelAdaptation", "torque"): "adaptation.torque",
