@@ -729,7 +729,7 @@ class BatchDiagnosis:
         """Take step ``k``'s command ``(B, nv)``, after :meth:`measure` of that step."""
         tau_obs = self._tau_obs
         i = k if self._keep else 0
-        if self._regular is not None and np.shape(tau_cmd) == tau_obs.shape:
+        if self._regular is not None and getattr(tau_cmd, "shape", None) == tau_obs.shape:
             # the same and the history's write, one kernel call (fdi.monitor.regular)
             self._regular.command(k, i, tau_cmd)
             self._schedule(k, i, tau_cmd, written=True)
