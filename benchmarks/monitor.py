@@ -23,12 +23,11 @@ loads the kernels from numba's cache, or compiles them when there is none).
 faults replaced by the bias, its diagnosis on and its run log written, batch 1,
 ``SECONDS`` long: ``simulate.run_steps_per_s``. ``--compile-cost`` also times, in
 fresh processes, ``import numba`` and the import of the kernel modules (the Kalman
-observer's, the detectors', then the terms', momentum observer's, adaptation's and
-step glue's together, ``step_kernels_s``; importing compiles them or loads them from
-the cache) with an empty ``NUMBA_CACHE_DIR``
-(cold) and again on the cache that run wrote (cached). ``--parts`` times the parts of
-the step in a second pass over the same samples (each call of the methods in
-:data:`PARTS` wrapped in a wall-clock timer, ``time.perf_counter_ns``, which adds
+observer's, the detectors', then the terms', momentum observer's, adaptation's,
+step glue's and regular step's together, ``step_kernels_s``; importing compiles
+them or loads them from the cache) with an empty ``NUMBA_CACHE_DIR`` (cold) and
+again on the cache that run wrote (cached). ``--parts`` times the parts of the step
+in a second pass over the same samples (each call of the methods in :data:`PARTS` wrapped in a wall-clock timer, ``time.perf_counter_ns``, which adds
 about 0.2 us to each): ``parts_us`` gives per part its calls, its time per step of
 the run (``per_step``, which a preempted call inflates) and its p50 per call (which
 preemption does not move), inclusive of the parts it calls. ``slowest_steps`` lists the
@@ -240,7 +239,8 @@ import numba; t2 = time.perf_counter()
 import fdi.observers._kalman_kernel; t3 = time.perf_counter()
 import fdi.detect._kernels; t4 = time.perf_counter()
 import fdi.observers._terms_kernel, fdi.observers._momentum_kernel
-import fdi.monitor._adaptation_kernel, fdi.monitor._step_kernel; t5 = time.perf_counter()
+import fdi.monitor._adaptation_kernel, fdi.monitor._step_kernel
+import fdi.monitor._regular_kernel; t5 = time.perf_counter()
 print(json.dumps({"import_fdi_s": t1 - t0, "import_numba_s": t2 - t1,
                   "kalman_kernels_s": t3 - t2, "detector_kernels_s": t4 - t3,
                   "step_kernels_s": t5 - t4}))
