@@ -15,24 +15,23 @@ one thread, the garbage collector as a user's process has it::
 
 ``--quick`` times 10,000 steps. ``cpu_us_by_phase`` splits the CPU per step by phase:
 before the fault, from its onset on, and the steps that evaluate ``M(q)``.
-``--no-compiled`` runs the diagnosis's numpy reference instead of its compiled
-kernels (``[diagnosis] compiled = false``,
-:mod:`fdi.monitor.compiled`). ``build_s`` is the construction of the monitor (it
-loads the kernels from numba's cache, or compiles them when there is none).
-``--simulate`` also times one warm :func:`fdi.simulate` of the scenario with its
-faults replaced by the bias, its diagnosis on and its run log written, batch 1,
-``SECONDS`` long: ``simulate.run_steps_per_s``. ``--compile-cost`` also times, in
-fresh processes, ``import numba`` and the import of the kernel modules (the Kalman
-observer's, the detectors', then the terms', momentum observer's, adaptation's,
-step glue's and regular step's together, ``step_kernels_s``; importing compiles
-them or loads them from the cache) with an empty ``NUMBA_CACHE_DIR`` (cold) and
-again on the cache that run wrote (cached). ``--parts`` times the parts of the step
-in a second pass over the same samples (each call of the methods in :data:`PARTS` wrapped in a wall-clock timer, ``time.perf_counter_ns``, which adds
-about 0.2 us to each): ``parts_us`` gives per part its calls, its time per step of
-the run (``per_step``, which a preempted call inflates) and its p50 per call (which
-preemption does not move), inclusive of the parts it calls. ``slowest_steps`` lists the
-five slowest steps and the events each returned. Targets (a 1 kHz control loop with
-margin): p99 <= 100 us, max <= 1 ms.
+``--no-compiled`` runs the diagnosis's numpy reference instead of its compiled kernels
+(``[diagnosis] compiled = false``, :mod:`fdi.monitor.compiled`). ``build_s`` is the
+construction of the monitor (it loads the kernels from numba's cache, or compiles them
+when there is none). ``--simulate`` also times one warm :func:`fdi.simulate` of the
+scenario with its faults replaced by the bias, its diagnosis on and its run log written,
+batch 1, ``SECONDS`` long: ``simulate.run_steps_per_s``. ``--compile-cost`` also times,
+in fresh processes, ``import numba`` and the import of the kernel modules (the Kalman
+observer's, the detectors', then the terms', momentum observer's, adaptation's, step
+glue's and regular step's together, ``step_kernels_s``; importing compiles them or loads
+them from the cache) with an empty ``NUMBA_CACHE_DIR`` (cold) and again on the cache
+that run wrote (cached). ``--parts`` times the parts of the step in a second pass over
+the same samples (each call of the methods in :data:`PARTS` wrapped in a wall-clock
+timer, ``time.perf_counter_ns``, which adds about 0.2 us to each): ``parts_us`` gives
+per part its calls, its time per step of the run (``per_step``, which a preempted call
+inflates) and its p50 per call (which preemption does not move), inclusive of the parts
+it calls. ``slowest_steps`` lists the five slowest steps and the events each returned.
+Targets (a 1 kHz control loop with margin): p99 <= 100 us, max <= 1 ms.
 """
 
 from __future__ import annotations
