@@ -111,6 +111,10 @@ class RegularStep:
             return None
         return cls(kernels, diag, fills)
 
+    def __reduce_ex__(self, protocol: object) -> Any:
+        """Not copied: its tables point into this diagnosis's arrays."""
+        raise TypeError("a regular step is not copied: its tables point into its diagnosis")
+
     def _build(self, detectors: tuple[Any, ...]) -> None:
         """The kernels' tables of arrays and constants, on ``detectors`` (``detect_step``'s)."""
         kf, mo, diag, terms = self._kf, self._mo, self._diag, self._terms
@@ -172,9 +176,12 @@ class RegularStep:
         """Whether this step (``k > 0``) runs here: the re-basing is none or on joint offsets."""
         if y_q.shape != self._shape or y_v.shape != self._shape or self._terms.step < 0:
             return False
-        if self._diag._scale is not None and not self._diag._scale._started:
+        diag = self._diag
+        if diag._scale is not None and not diag._scale._started:
             return False
-        rb = self._diag._rebaser
+        if diag.adaptation is not None and not diag.adaptation.compiled:
+            return False  # switched to numpy since: its arrays may be replaced
+        rb = diag._rebaser
         if rb is None or not rb._every:
             # no row re-based (every row when any, on one row)
             return rb is None or self._shape[0] == 1 or not rb.any
