@@ -36,7 +36,9 @@ false-alarm measurements, and its page section is one table of false alarms per 
 and pooled, with the hours and the joints and runs the decision's alarms are on
 (:func:`alarm_breakdown`; fault-free-only reports of one run set split by
 ``--families`` are joined: :func:`combined`); ``--diagnosis`` merges one or more TOML
-files' ``[diagnosis]`` tables over the campaign's, in order; ``--markdown PAGE`` writes
+files' ``[diagnosis]`` tables over the campaign's, in order, and ``--training-seed N``
+sets ``[diagnosis.training] seed`` after them (another draw of the fit's training runs:
+:func:`diagnosis_overrides`); ``--markdown PAGE`` writes
 the tables of one or more reports (``--from`` JSON files, or this run's) between the
 markers of a page (``docs/operation.md``).
 """
@@ -723,6 +725,30 @@ def write_page(page: Path, reports: Sequence[dict[str, Any]]) -> None:
 
 
 # -- main ---------------------------------------------------------------------------------
+def diagnosis_overrides(
+    paths: Sequence[Path], training_seed: int | None = None
+) -> dict[str, Any] | None:
+    """The ``[diagnosis]`` tables of ``paths`` merged in order, then the training draw.
+
+    ``training_seed`` is ``[diagnosis.training] seed`` (0: the fit's own draw of its
+    training runs' noise seeds, another value another draw,
+    :func:`fdi.sim.training.training_seeds`), merged last so that it wins over a file's;
+    the other training keys keep the files' or the campaign's values. ``None`` when
+    there is nothing to merge.
+
+    Raises:
+        SystemExit: On a negative ``training_seed``.
+    """
+    extra: dict[str, Any] | None = None
+    for path in paths:
+        extra = merged(extra or {}, read_toml(path).get("diagnosis") or {})
+    if training_seed is not None:
+        if training_seed < 0:
+            raise SystemExit(f"--training-seed must be >= 0, got {training_seed}")
+        extra = merged(extra or {}, {"training": {"seed": training_seed}})
+    return extra
+
+
 def run(
     robot: str,
     hours: float,
@@ -824,6 +850,10 @@ def main(argv: Sequence[str] | None = None) -> None:
         help="TOML files whose [diagnosis] tables are merged over the campaign's, in order",
     )  # fmt: skip
     parser.add_argument(
+        "--training-seed", type=int, default=None,
+        help="[diagnosis.training] seed, after the --diagnosis files: another training draw",
+    )  # fmt: skip
+    parser.add_argument(
         "--from", dest="inputs", type=Path, nargs="+", default=None,
         help="render these JSON reports instead of running",
     )  # fmt: skip
@@ -834,9 +864,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         hours = args.hours if args.hours is not None else (QUICK_HOURS if args.quick else 10.0)
         if not (math.isfinite(hours) and hours > 0):
             parser.error(f"--hours must be > 0, got {hours}")
-        extra = None
-        for path in args.diagnosis or ():
-            extra = merged(extra or {}, read_toml(path).get("diagnosis") or {})
+        extra = diagnosis_overrides(args.diagnosis or (), args.training_seed)
         reports = [
             run(
                 args.robot, hours, args.seed, args.quick, args.families, extra,
