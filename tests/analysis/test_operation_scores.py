@@ -310,3 +310,41 @@ def test_the_alarms_are_broken_down_by_joint_and_second(op) -> None:  # noqa: AN
     assert "| elbow 2, shoulder 1; 2 of 3 runs, ≤ 2 in one |" in text
     # MDF columns: URDF names as they are, the 1-based indices of older reports as j1, j2
     assert (op._joint("elbow"), op._joint(2)) == ("elbow", "j2")
+
+
+def test_the_training_seed_is_merged_after_the_diagnosis_files(op, tmp_path: Path) -> None:  # noqa: ANN001
+    first = tmp_path / "a.toml"
+    first.write_text(
+        "[diagnosis]\ncalibration_runs = 21\n[diagnosis.training]\nseed = 5\nruns = 3\n"
+    )
+    got = op.diagnosis_overrides([first], 2)
+    # the option wins over the file's seed; the file's other keys stay
+    assert got == {"calibration_runs": 21, "training": {"seed": 2, "runs": 3}}
+    assert op.diagnosis_overrides([first]) == {
+        "calibration_runs": 21,
+        "training": {"seed": 5, "runs": 3},
+    }
+    assert op.diagnosis_overrides([]) is None
+    with pytest.raises(SystemExit, match="--training-seed must be >= 0, got -1"):
+        op.diagnosis_overrides([], -1)
+
+
+def test_a_training_seed_reaches_the_fit_and_keeps_its_other_settings(op) -> None:  # noqa: ANN001
+    from fdi.campaign import make_plan
+
+    base = make_plan(op.operation_spec("arm2dof", 0.01, None, False, ["slow"], None, True)).fit
+    extra = op.diagnosis_overrides([], 3)
+    plan = make_plan(op.operation_spec("arm2dof", 0.01, None, False, ["slow"], extra, True))
+    assert plan.fit is not None and base is not None
+    assert base.diagnosis.training.seed == 0 and plan.fit.diagnosis.training.seed == 3
+    # arm2dof-nominal's 4 motions x 15 runs and its tail fit are kept
+    assert plan.fit.diagnosis.training.runs == base.diagnosis.training.runs == 15
+    assert plan.fit.diagnosis.tail == base.diagnosis.tail
+    # the evaluation runs are those of the shipped fit, seed for seed
+    runs = [
+        r.scenario.seed
+        for r in make_plan(
+            op.operation_spec("arm2dof", 0.01, None, False, ["slow"], None, True)
+        ).runs
+    ]
+    assert [r.scenario.seed for r in plan.runs] == runs
