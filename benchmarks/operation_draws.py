@@ -250,7 +250,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     print(json.dumps(got, indent=1))
     if args.markdown is not None:
         command = "python benchmarks/operation_draws.py --from " + " ".join(
-            p.name for p in args.inputs
+            str(p) for p in args.inputs
         )
         write_between(args.markdown, markdown(got, command))
 
