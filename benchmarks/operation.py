@@ -74,6 +74,7 @@ from fdi.campaign.plan import CampaignPlan
 from fdi.campaign.spec import CampaignSpec, NominalSpec
 from fdi.detect.calibration_set import CalibrationSet
 from fdi.monitor.threshold_sanity import threshold_outliers
+from fdi.records import Event
 
 #: Detection deadline after onset, s.
 DEADLINE = 0.2
@@ -158,6 +159,7 @@ def fitted(plan: CampaignPlan, root: Path) -> CampaignFits:
 def simulate(fits: CampaignFits) -> Iterator[dict[str, Any]]:
     """One row per run: its facts and the scores it holds, the series dropped."""
     runs = list(fits.plan.runs)
+    primary = fits.plan.fit.diagnosis.primary if fits.plan.fit is not None else None
     for k in range(0, len(runs), CHUNK):
         part = runs[k : k + CHUNK]
         batch = fdi.simulate(
@@ -166,11 +168,24 @@ def simulate(fits: CampaignFits) -> Iterator[dict[str, Any]]:
             fitted=[fits.fitted[r.run_id] for r in part],
         )
         for planned, run in zip(part, batch, strict=True):
-            yield row_of(planned.facts, run.status, run.metrics)
+            yield row_of(planned.facts, run.status, run.metrics, run.events, primary)
 
 
-def row_of(facts: dict[str, Any], status: str, metrics: dict[str, Any]) -> dict[str, Any]:
-    """What the report needs of one run: family, fault facts, alarms and its one fault's score."""
+def row_of(
+    facts: dict[str, Any],
+    status: str,
+    metrics: dict[str, Any],
+    events: Sequence[Event] = (),
+    primary: str | None = None,
+) -> dict[str, Any]:
+    """What the report needs of one run: family, fault facts, alarms and its one fault's score.
+
+    With the run's ``events`` and the ``primary`` detector's name, each false alarm's
+    ``channels`` entry is the statistic column of the primary detector's detection at
+    its time (``"consistency:elbow"``, ``"residual:shoulder"``; ``""`` when none is at
+    that time, e.g. an alarm of the validity check).
+    """
+    times = [float(t) for t in metrics["false_alarms"].get("times", ())]
     row: dict[str, Any] = {
         "run": facts["run_id"],
         "family": facts.get("family"),
@@ -182,9 +197,16 @@ def row_of(facts: dict[str, Any], status: str, metrics: dict[str, Any]) -> dict[
         # where and when the decision's false alarms are: URDF joint names, s into the run
         "alarms": {
             "joints": [str(j) for j in metrics["false_alarms"].get("joints", ())],
-            "times": [round(float(t), 3) for t in metrics["false_alarms"].get("times", ())],
+            "times": [round(t, 3) for t in times],
         },
     }
+    if primary is not None:
+        found = {
+            float(e.time): e.channel or ""
+            for e in reversed(events)
+            if e.kind == "detection" and e.detector == primary
+        }
+        row["alarms"]["channels"] = [found.get(t, "") for t in times]
     for name, d in (metrics.get("detectors") or {}).items():
         row["false_alarms"][name] = int(d["false_alarms"])
     if facts["fault"] is not None:
@@ -234,7 +256,8 @@ def false_alarm_table(rows: Sequence[dict[str, Any]], detectors: Sequence[str]) 
 def alarm_breakdown(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Where the decision's false alarms fall, over the rows :func:`false_alarm_table` counts.
 
-    ``by_joint``: alarms per URDF joint name, most first; ``by_second``: alarms per
+    ``by_joint``: alarms per URDF joint name, most first; ``by_channel`` (rows that have
+    the alarms' ``channels``): alarms per primary statistic column; ``by_second``: alarms per
     whole second of run time (index ``k``: ``k <= t < k + 1`` s); ``runs_with_alarms``
     of ``runs``; ``most_in_one_run``. Rows without the alarms' joints and times (reports
     of an older benchmark) are left out; ``{}`` when none has them.
@@ -245,20 +268,30 @@ def alarm_breakdown(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         return {}
     joints: dict[str, int] = defaultdict(int)
     seconds: dict[int, int] = defaultdict(int)
+    channels: dict[str, int] = defaultdict(int)
     for r in have:
         for j in r["alarms"]["joints"]:
             joints[j] += 1
+        for c in r["alarms"].get("channels", ()):
+            channels[c] += 1
         for t in r["alarms"]["times"]:
             seconds[int(math.floor(t))] += 1
     per_run = [len(r["alarms"]["times"]) for r in have]
     last = max(seconds, default=-1)
-    return {
+    out = {
         "runs": len(have),
         "runs_with_alarms": sum(n > 0 for n in per_run),
         "most_in_one_run": max(per_run, default=0),
-        "by_joint": dict(sorted(joints.items(), key=lambda kv: (-kv[1], kv[0]))),
+        "by_joint": _most_first(joints),
         "by_second": [seconds.get(k, 0) for k in range(last + 1)],
     }
+    if any("channels" in r["alarms"] for r in have):
+        out["by_channel"] = _most_first(channels)
+    return out
+
+
+def _most_first(counts: dict[str, int]) -> dict[str, int]:
+    return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
 
 
 def pooled_breakdown(parts: Iterable[dict[str, Any]]) -> dict[str, Any]:
@@ -267,20 +300,26 @@ def pooled_breakdown(parts: Iterable[dict[str, Any]]) -> dict[str, Any]:
     if not parts:
         return {}
     joints: dict[str, int] = defaultdict(int)
+    channels: dict[str, int] = defaultdict(int)
     width = max(len(p["by_second"]) for p in parts)
     seconds = [0] * width
     for p in parts:
         for j, n in p["by_joint"].items():
             joints[j] += n
+        for c, n in p.get("by_channel", {}).items():
+            channels[c] += n
         for k, n in enumerate(p["by_second"]):
             seconds[k] += n
-    return {
+    out = {
         "runs": sum(p["runs"] for p in parts),
         "runs_with_alarms": sum(p["runs_with_alarms"] for p in parts),
         "most_in_one_run": max(p["most_in_one_run"] for p in parts),
-        "by_joint": dict(sorted(joints.items(), key=lambda kv: (-kv[1], kv[0]))),
+        "by_joint": _most_first(joints),
         "by_second": seconds,
     }
+    if all("by_channel" in p for p in parts):
+        out["by_channel"] = _most_first(channels)
+    return out
 
 
 def fault_frame(rows: Iterable[dict[str, Any]], deadline: float = DEADLINE) -> pd.DataFrame:

@@ -348,3 +348,49 @@ def test_a_training_seed_reaches_the_fit_and_keeps_its_other_settings(op) -> Non
         ).runs
     ]
     assert [r.scenario.seed for r in plan.runs] == runs
+
+
+def test_each_false_alarm_gets_its_primary_channel(op) -> None:  # noqa: ANN001
+    from fdi.records import Event
+
+    facts = {"run_id": "r", "family": "slow", "fault": None}
+    metrics = {
+        "false_alarms": {
+            "fault_free_s": 10.0,
+            "count": 3,
+            "times": [2.5, 7.125, 9.0],
+            "joints": ["elbow", "shoulder", "elbow"],
+        }
+    }
+    events = [
+        Event(2.5, "detection", "elbow", detector="glr", channel="residual:elbow"),
+        Event(2.5, "detection", "elbow", detector="cusum", channel="consistency:elbow"),
+        Event(7.125, "detection", "shoulder", detector="cusum", channel="residual:shoulder"),
+        Event(8.0, "detection", "elbow", detector="cusum", channel="residual:elbow"),
+        Event(9.0, "validity", "elbow"),
+    ]
+    row = op.row_of(facts, "ok", metrics, events, "cusum")
+    # the primary detector's event at each alarm's time; none at 9 s (not a cusum detection)
+    assert row["alarms"]["channels"] == ["consistency:elbow", "residual:shoulder", ""]
+    assert "channels" not in op.row_of(facts, "ok", metrics)["alarms"]
+    other = op.row_of(
+        facts,
+        "ok",
+        {
+            **metrics,
+            "false_alarms": {
+                **metrics["false_alarms"],
+                "count": 1,
+                "times": [7.125],
+                "joints": ["shoulder"],
+            },
+        },
+        events,
+        "cusum",
+    )
+    b = op.alarm_breakdown([row])
+    assert b["by_channel"] == {"": 1, "consistency:elbow": 1, "residual:shoulder": 1}
+    both = op.pooled_breakdown([b, op.alarm_breakdown([other])])
+    assert both["by_channel"] == {"residual:shoulder": 2, "": 1, "consistency:elbow": 1}
+    # a part without channels (an older report) leaves the pooled count out
+    assert "by_channel" not in op.pooled_breakdown([b, op.alarm_breakdown([_alarmed("x", [], [])])])
