@@ -310,3 +310,87 @@ def test_the_alarms_are_broken_down_by_joint_and_second(op) -> None:  # noqa: AN
     assert "| elbow 2, shoulder 1; 2 of 3 runs, ≤ 2 in one |" in text
     # MDF columns: URDF names as they are, the 1-based indices of older reports as j1, j2
     assert (op._joint("elbow"), op._joint(2)) == ("elbow", "j2")
+
+
+def test_the_training_seed_is_merged_after_the_diagnosis_files(op, tmp_path: Path) -> None:  # noqa: ANN001
+    first = tmp_path / "a.toml"
+    first.write_text(
+        "[diagnosis]\ncalibration_runs = 21\n[diagnosis.training]\nseed = 5\nruns = 3\n"
+    )
+    got = op.diagnosis_overrides([first], 2)
+    # the option wins over the file's seed; the file's other keys stay
+    assert got == {"calibration_runs": 21, "training": {"seed": 2, "runs": 3}}
+    assert op.diagnosis_overrides([first]) == {
+        "calibration_runs": 21,
+        "training": {"seed": 5, "runs": 3},
+    }
+    assert op.diagnosis_overrides([]) is None
+    with pytest.raises(SystemExit, match="--training-seed must be >= 0, got -1"):
+        op.diagnosis_overrides([], -1)
+
+
+def test_a_training_seed_reaches_the_fit_and_keeps_its_other_settings(op) -> None:  # noqa: ANN001
+    from fdi.campaign import make_plan
+
+    base = make_plan(op.operation_spec("arm2dof", 0.01, None, False, ["slow"], None, True)).fit
+    extra = op.diagnosis_overrides([], 3)
+    plan = make_plan(op.operation_spec("arm2dof", 0.01, None, False, ["slow"], extra, True))
+    assert plan.fit is not None and base is not None
+    assert base.diagnosis.training.seed == 0 and plan.fit.diagnosis.training.seed == 3
+    # arm2dof-nominal's 4 motions x 15 runs and its tail fit are kept
+    assert plan.fit.diagnosis.training.runs == base.diagnosis.training.runs == 15
+    assert plan.fit.diagnosis.tail == base.diagnosis.tail
+    # the evaluation runs are those of the shipped fit, seed for seed
+    runs = [
+        r.scenario.seed
+        for r in make_plan(
+            op.operation_spec("arm2dof", 0.01, None, False, ["slow"], None, True)
+        ).runs
+    ]
+    assert [r.scenario.seed for r in plan.runs] == runs
+
+
+def test_each_false_alarm_gets_its_primary_channel(op) -> None:  # noqa: ANN001
+    from fdi.records import Event
+
+    facts = {"run_id": "r", "family": "slow", "fault": None}
+    metrics = {
+        "false_alarms": {
+            "fault_free_s": 10.0,
+            "count": 3,
+            "times": [2.5, 7.125, 9.0],
+            "joints": ["elbow", "shoulder", "elbow"],
+        }
+    }
+    events = [
+        Event(2.5, "detection", "elbow", detector="glr", channel="residual:elbow"),
+        Event(2.5, "detection", "elbow", detector="cusum", channel="consistency:elbow"),
+        Event(7.125, "detection", "shoulder", detector="cusum", channel="residual:shoulder"),
+        Event(8.0, "detection", "elbow", detector="cusum", channel="residual:elbow"),
+        Event(9.0, "validity", "elbow"),
+    ]
+    row = op.row_of(facts, "ok", metrics, events, "cusum")
+    # the primary detector's event at each alarm's time; none at 9 s (not a cusum detection)
+    assert row["alarms"]["channels"] == ["consistency:elbow", "residual:shoulder", ""]
+    assert "channels" not in op.row_of(facts, "ok", metrics)["alarms"]
+    other = op.row_of(
+        facts,
+        "ok",
+        {
+            **metrics,
+            "false_alarms": {
+                **metrics["false_alarms"],
+                "count": 1,
+                "times": [7.125],
+                "joints": ["shoulder"],
+            },
+        },
+        events,
+        "cusum",
+    )
+    b = op.alarm_breakdown([row])
+    assert b["by_channel"] == {"": 1, "consistency:elbow": 1, "residual:shoulder": 1}
+    both = op.pooled_breakdown([b, op.alarm_breakdown([other])])
+    assert both["by_channel"] == {"residual:shoulder": 2, "": 1, "consistency:elbow": 1}
+    # a part without channels (an older report) leaves the pooled count out
+    assert "by_channel" not in op.pooled_breakdown([b, op.alarm_breakdown([_alarmed("x", [], [])])])
