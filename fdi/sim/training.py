@@ -5,7 +5,8 @@
 task at another rate, the task's path from rest to rest, and the identification's
 excitation. :func:`training_outputs` runs ``training.runs`` fault-free copies of
 each (the scenario's physical arm, controller and sensors; the observers on the
-fit's model and Kalman intensity; no normalisation), one batch per motion.
+fit's model and Kalman intensity; no normalisation), every motion's copies in one
+batch.
 On those runs :func:`fit_motion_normalisation` fits the coefficients of a
 ``"motion"`` normalisation given without them
 (:func:`fdi.monitor.normalise.fit_normalisation`, on the residual and measured
@@ -36,9 +37,10 @@ from fdi.monitor.training_spec import TRAINING_MOTIONS
 from fdi.monitor.wiring import warmup_steps
 from fdi.scenario import Scenario
 from fdi.sim.calibration import calibrate_copies, fitting_durations
-from fdi.sim.execute import run_group
+from fdi.sim.execute import group_key, run_group
 from fdi.sim.fitted import Fitted, fit_fingerprint
-from fdi.sim.prepare import RobotCache, prepare
+from fdi.sim.loop import BatchResult
+from fdi.sim.prepare import Prepared, RobotCache, prepare
 from fdi.sim.training_motions import TrainingMotion, training_motions
 
 __all__ = [
@@ -110,7 +112,7 @@ def training_outputs(
     *,
     duration: float | None = None,
 ) -> list[TrainingRuns]:
-    """Run ``training.runs`` fault-free copies of each training motion (one batch each).
+    """Run ``training.runs`` fault-free copies of each training motion, all in one batch.
 
     Args:
         scenario: The scenario (its model a file or ``"nominal"``, its intensity a number).
@@ -129,33 +131,60 @@ def training_outputs(
         spec, enabled=True, calibration="", normalisation=NormalisationSpec()
     )
     observers = dataclasses.replace(observers, calibration=None, normalisation=None)
-    out = []
-    for name, motion in training_motions(scenario.replace(duration=length), robots).items():
-        seeds = training_seeds(fp, name, runs, spec.training.seed)
+    motions = training_motions(scenario.replace(duration=length), robots)
+    seeds = {name: training_seeds(fp, name, runs, spec.training.seed) for name in motions}
+    prepared: list[Prepared] = []
+    for name, motion in motions.items():
         base = motion.scenario.pin_arm().replace(
             duration=length, faults=(), disturbances=(), diagnosis=diag
         )
         rows = [
             base.replace(name=f"{scenario.name}-training-{name}-{i}", seed=int(s))
-            for i, s in enumerate(seeds)
+            for i, s in enumerate(seeds[name])
         ]
-        prepared = prepare(rows, robots, fits=lambda _: observers)
+        done = prepare(rows, robots, fits=lambda _: observers)
         if motion.plan is not None:
-            for p in prepared:
+            for p in done:
                 p.plan = motion.plan
-        result = run_group(prepared, robots)
-        ok = result.diverged_at < 0
-        if result.diagnosis is None or not ok.any():
+        prepared += done
+    # every motion's copies in one lockstep batch per group key (one when the motions
+    # share the controller and length): each row's series is the same as in a batch of
+    # its motion alone, the loop being row by row
+    results = _run_grouped(prepared, robots)
+    out = []
+    for m, (name, motion) in enumerate(motions.items()):
+        batch = results[m * runs][0]  # a motion's copies differ in their seeds alone
+        cols = np.array([results[m * runs + i][1] for i in range(runs)])
+        ok = batch.diverged_at[cols] < 0
+        if batch.diagnosis is None or not ok.any():
             raise ConfigError(
                 f"every fault-free run of training motion {name!r} ({motion.description}) "
                 "diverged; leave it out of diagnosis.training.motions",
                 key="diagnosis.training.motions",
                 source=scenario.name,
             )
-        series = {k: a[:, ok] for k, a in result.diagnosis.outputs.items()}
-        series["v_meas"] = result.series["v_meas"][:, ok]
-        out.append(TrainingRuns(motion, series, tuple(int(s) for s in seeds), int(ok.sum())))
+        keep = cols[ok]
+        series = {k: a[:, keep] for k, a in batch.diagnosis.outputs.items()}
+        series["v_meas"] = batch.series["v_meas"][:, keep]
+        out.append(TrainingRuns(motion, series, tuple(int(s) for s in seeds[name]), int(ok.sum())))
     return out
+
+
+def _run_grouped(prepared: list[Prepared], robots: RobotCache) -> list[tuple[BatchResult, int]]:
+    """Run ``prepared`` in one batch per :func:`~fdi.sim.execute.group_key`.
+
+    Returns:
+        Per row of ``prepared``, in order: its batch's result and its column there.
+    """
+    groups: dict[tuple[object, ...], list[int]] = {}
+    for i, p in enumerate(prepared):
+        groups.setdefault(group_key(p), []).append(i)
+    where: list[tuple[BatchResult, int] | None] = [None] * len(prepared)
+    for rows in groups.values():
+        result = run_group([prepared[i] for i in rows], robots)
+        for col, i in enumerate(rows):
+            where[i] = (result, col)
+    return [w for w in where if w is not None]
 
 
 def fit_motion_normalisation(

@@ -247,3 +247,41 @@ def test_training_seeds_follow_the_record_but_not_calibration_motions_or_seed(tm
     assert training_fingerprint(fit_record(s.replace(diagnosis=drawn))) != (
         training_fingerprint(task)
     )
+
+
+def test_training_copies_in_one_batch_match_one_batch_per_motion():
+    # the motions' copies run in one lockstep batch; each row's outputs are those of a
+    # batch of its motion alone (the oracle below), bit for bit, with the same seeds
+    from fdi.sim.execute import run_group
+    from fdi.sim.prepare import prepare
+    from fdi.sim.training import training_outputs
+
+    s = fdi.Scenario.load("arm2dof-nominal")
+    spec = dataclasses.replace(
+        s.diagnosis,
+        model="nominal",
+        normalisation=NormalisationSpec("motion"),
+        training=TrainingSpec(motions=("task", "rest_to_rest", "excitation"), runs=2),
+    )
+    s = s.replace(name="batch-test", duration=0.6, diagnosis=spec)
+    robots = RobotCache()
+    observers = Fitted("0" * 16, {}, True, intensity=1e-3)
+    got = training_outputs(s, robots, observers, "00ff")
+    assert [tr.motion.name for tr in got] == ["task", "rest_to_rest", "excitation"]
+    diag = dataclasses.replace(
+        spec, enabled=True, calibration="", normalisation=NormalisationSpec()
+    )
+    for tr in got:
+        seeds = training_seeds("00ff", tr.motion.name, 2)
+        assert tr.seeds == tuple(int(x) for x in seeds) and tr.ok == 2
+        base = tr.motion.scenario.pin_arm().replace(faults=(), disturbances=(), diagnosis=diag)
+        rows = [base.replace(name=f"alone-{i}", seed=int(x)) for i, x in enumerate(seeds)]
+        prepared = prepare(rows, robots, fits=lambda _: observers)
+        for p in prepared:
+            p.plan = tr.motion.plan if tr.motion.plan is not None else p.plan
+        alone = run_group(prepared, robots)
+        assert alone.diagnosis is not None
+        assert set(tr.series) == {*alone.diagnosis.outputs, "v_meas"}
+        for name, a in alone.diagnosis.outputs.items():
+            np.testing.assert_array_equal(tr.series[name], a, err_msg=name)
+        np.testing.assert_array_equal(tr.series["v_meas"], alone.series["v_meas"])
