@@ -98,7 +98,12 @@ class NoiseModel:
         ``sqrt(σ̂² + Δ² / 12)``, the spread of its samples plus the variance of a
         uniform rounding error: a residual that takes only a few levels (a nearly
         still joint) has a median-based spread far below one step, which would put
-        every step many standard deviations out.
+        every step many standard deviations out. Where the median-based spread is
+        below half a step, ``σ̂`` is the samples' standard deviation instead: on such
+        a lattice the median absolute deviation measures the noise between the
+        levels, not the steps (a still joint on an encoder edge whose consistency
+        residual sits at 0 in over half its samples and flickers by 1-3 counts in
+        the rest).
 
         Args:
             series: Fault-free residuals ``(n, nv)`` or ``(n, B, nv)``.
@@ -127,6 +132,10 @@ class NoiseModel:
         step = np.broadcast_to(np.asarray(quantum, dtype=np.float64), scale.shape)
         if not np.all(np.isfinite(step) & (step >= 0)):
             raise ValueError(f"quantum must be finite and >= 0 per channel, got {quantum}")
+        if robust:  # σ̂ = std where the median spread resolves less than Δ / 2
+            lattice = scale < 0.5 * step
+            if lattice.any():
+                scale = np.where(lattice, np.nanstd(x, axis=0, ddof=1), scale)
         # scale² = σ̂² + Δ²/12
         scale = np.sqrt(scale * scale + step * step / 12.0)
         _check_spread(scale)

@@ -72,12 +72,26 @@ def test_a_quantised_channel_keeps_a_scale_of_its_rounding_error() -> None:
     # one count is ~20 of it.
     assert robust.scale[0] < 0.003 and STEP / robust.scale[0] > 15
     floored = NoiseModel.fit(c, quantum=STEP)
-    # scale² = σ̂² + Δ²/12
-    assert floored.scale[0] == pytest.approx(math.hypot(robust.scale[0], STEP / math.sqrt(12)))
+    # the median spread resolves less than half a step: σ̂ = std; scale² = σ̂² + Δ²/12
+    spread = float(np.std(c, ddof=1))
+    assert spread == pytest.approx(0.0332, abs=0.001)  # ~0.69 counts of 0.0479 rad/s
+    assert floored.scale[0] == pytest.approx(math.hypot(spread, STEP / math.sqrt(12)))
     assert floored.quantum == (STEP,)
+    # a 3-count flicker is 4 scales out (10 with the median spread floored by Δ²/12 alone)
+    assert 3 * STEP / floored.scale[0] == pytest.approx(4.0, abs=0.1)
     # a channel without a step keeps its scale
     both = NoiseModel.fit(np.stack([gaussian(1, 100_000)[:, 0], c[:, 0]], 1), quantum=[0, STEP])
-    assert both.scale[0] == pytest.approx(0.3, rel=0.02) and both.scale[1] > STEP / 4
+    assert both.scale[0] == pytest.approx(0.3, rel=0.02) and both.scale[1] > STEP / 2
+
+
+def test_a_quantised_channel_spread_over_many_steps_keeps_its_median_spread() -> None:
+    # 0.3 rad/s (6 steps) of Gaussian noise with 1 % of samples 10x out: the median
+    # spread resolves the steps, so it stays robust to the outliers (the std is ~1.0).
+    x = gaussian(2, 100_000)[:, 0]
+    x[::100] *= 10.0
+    fit = NoiseModel.fit(x[:, None], quantum=STEP)
+    assert np.std(x) > 0.4
+    assert fit.scale[0] == pytest.approx(math.hypot(0.3, STEP / math.sqrt(12)), rel=0.02)
 
 
 def test_fit_channel_takes_the_data_when_they_hold_the_target() -> None:
@@ -104,7 +118,8 @@ def test_per_channel_thresholds_hold_the_target_on_a_lattice_channel(config) -> 
     cal = calibrate(x, config, dt=DT, target=CalibrationTarget(100.0), quantum=[0.0, STEP])
     assert cal.method is CalibrationMethod.EMPIRICAL
     h = np.array(cal.detector.threshold)
-    assert h.shape == (2,) and h[1] > 2 * h[0]
+    # the lattice channel's levels are discrete: a heavier tail in its own scale
+    assert h.shape == (2,) and h[1] > 1.1 * h[0]
     # Held out: 0.8 h, 80 alarms expected, 40 per channel; each within a factor 2
     fresh = series(100, 180_000, 16)
     held = count(cal, fresh)
