@@ -60,6 +60,7 @@ from fdi._robot_names import available_robots
 from fdi.campaign import make_plan
 from fdi.campaign.fits import fit_campaign
 from fdi.campaign.grid import FaultGrid, NominalSpec
+from fdi.campaign.seeds import run_seed
 from fdi.campaign.size_axis import SizeUnit
 from fdi.campaign.spec import CampaignSpec
 from fdi.errors import ConfigError, IdentificationError
@@ -347,12 +348,27 @@ _FLAGGED = re.compile(r"run '[^']*-identification-([^']*)' is (saturated|chatter
 
 
 # -- one arm --------------------------------------------------------------------------------
+def arm_seed(seed: int, robot: str) -> int:
+    """The campaign seed of one arm: ``seed`` and the arm's name, hashed.
+
+    :func:`fdi.campaign.seeds.run_seed` of the identity ``"robots/<robot>"``, as
+    ``benchmarks/operation.py``'s families put their name in their runs' identities: run
+    ``n`` of one arm and run ``n`` of another draw independent noise (and independent
+    identification and calibration runs), so the arms' alarm counts are independent.
+    """
+    return run_seed(seed, f"robots/{robot}")
+
+
 def run_robot(robot: str, st: Settings, seed: int) -> dict[str, Any]:
-    """The campaign of one arm, fitted and simulated, and its scores."""
+    """The campaign of one arm, fitted and simulated, and its scores.
+
+    ``seed`` is the benchmark's; the arm's campaign runs on :func:`arm_seed` of it.
+    """
     t0 = time.perf_counter()
+    campaign_seed = arm_seed(seed, robot)
     with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        fits, ident = fit_plan(robot, st, seed, Path(tmp))
+        fits, ident = fit_plan(robot, st, campaign_seed, Path(tmp))
         plan = fits.plan
         t_fit = time.perf_counter() - t0
         results = simulate(fits)
@@ -366,6 +382,7 @@ def run_robot(robot: str, st: Settings, seed: int) -> dict[str, Any]:
     detectors = list(base.diagnosis.detector_names)
     rep: dict[str, Any] = {
         "robot": robot,
+        "campaign_seed": campaign_seed,
         "joints": list(bot.joint_names),
         "effort_limit": effort,
         "primary": base.diagnosis.primary,
@@ -633,7 +650,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     names = list(available_robots())
     parser.add_argument("--robot", nargs="+", default=None, choices=names, help="only these arms")
     parser.add_argument("--quick", action="store_true", help="the small version (minutes)")
-    parser.add_argument("--seed", type=int, default=1, help="the campaigns' seed")
+    parser.add_argument("--seed", type=int, default=1, help="the seed (per arm: arm_seed)")
     parser.add_argument(
         "--fault-free-hours", type=float, default=None, metavar="H",
         help="the full mode's fault-free runs only, H hours of them per arm (no fault grid)",

@@ -38,9 +38,13 @@ per hour of operation of one run (summed over its ``nv`` channels, so
    :class:`~fdi.detect.tail.TailSpec`), the decades of extrapolation recorded with the time the data
    would need not to extrapolate (a channel with too few excursions for a fit
    of its own shares one fitted over every channel). A threshold is the one
-   fitted for the target:
-   no margin is added unless ``safety_factor`` asks for one, and the predicted
-   rate is that of the threshold used.
+   fitted for the target, but never below its **white-noise floor**: the level
+   the statistic needs for ``λ / nv`` per hour on white input, by the theory of
+   step 2 (fixed threshold, CUSUM, χ² on one sample; no floor for the GLR and a
+   longer χ² window, :mod:`fdi.detect.white`), where a tail fit extrapolated
+   below the white-noise level. No margin is added unless ``safety_factor`` asks
+   for one, and the predicted rate is that of the threshold used: the larger of
+   the fit's and white noise's there.
 
 The noise scale of a channel whose input is quantised (a residual computed from
 encoder counts) is ``sqrt(σ̂² + Δ² / 12)``, ``Δ`` the residual's quantisation
@@ -64,7 +68,6 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fdi.detect.arl import ArlMethod, cusum_arl, cusum_threshold_for_arl
 from fdi.detect.events import alarm_onsets
 from fdi.detect.noise import NoiseModel, as_series
 from fdi.detect.protocol import Detector
@@ -77,6 +80,7 @@ from fdi.detect.record import (
 )
 from fdi.detect.registry import entry_for_config, make_detector
 from fdi.detect.tail import ChannelFit, fit_channel
+from fdi.detect.white import white_floor, white_rate, white_threshold
 from fdi.errors import ConfigError, ShortDataError
 
 if TYPE_CHECKING:
@@ -210,10 +214,10 @@ def _fit_threshold(
             or float(np.nanmax(np.abs(rho))) > target.max_autocorrelation
         )
     ):
-        config, rate, fits = _empirical(detector, stat, hours, lam, target)
+        config, rate, fits = _empirical(detector, stat, hours, lam, target, dt)
         seen = None
     else:
-        config, rate = _theory(detector, dt, lam / nv, target.arl_method)
+        config, rate = white_threshold(detector, dt, lam / nv, target.arl_method)
         rate *= nv
         seen = _alarms(config, noise, dt, x)
         if (
@@ -222,7 +226,7 @@ def _fit_threshold(
             and stats.poisson.sf(seen - 1, lam * hours) < _POISSON_CHECK
         ):
             # More alarms on the data than the theory allows: its tails are heavier.
-            config, rate, fits = _empirical(detector, stat, hours, lam, target)
+            config, rate, fits = _empirical(detector, stat, hours, lam, target, dt)
             seen = None
     if fits is None:
         used = CalibrationMethod.THEORY
@@ -270,35 +274,6 @@ def _lag1(z: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.divide(num, den, out=np.zeros_like(num), where=den > 0)
 
 
-def _theory(
-    config: Any, dt: float, per_channel: float, arl_method: ArlMethod
-) -> tuple[DetectorConfig, float]:
-    """Threshold for ``per_channel`` false alarms per hour on white input; the rate it gives."""
-    from scipy import optimize, stats
-
-    c = per_channel * dt / _SECONDS_PER_HOUR  # alarms per sample
-    kind = entry_for_config(config).kind
-    if kind == "threshold":
-        n = config.debounce
-        # (1 - p) p^n = c on p in (0, n / (n + 1)], where the left side increases.
-        top = n / (n + 1.0)
-        if (1.0 - top) * top**n <= c:
-            p = top
-        else:
-            p = optimize.brentq(
-                lambda q: n * math.log(q) + math.log1p(-q) - math.log(c), 1e-300, top, xtol=1e-300
-            )
-        h = float(stats.norm.isf(p / 2.0))
-        return _with_threshold(config, h), (1.0 - p) * p**n / dt * _SECONDS_PER_HOUR
-    if kind == "cusum":
-        h = cusum_threshold_for_arl(1.0 / c, config.k, method=arl_method)
-        arl0 = cusum_arl(config.k, h, method=arl_method)
-        return _with_threshold(config, h), _SECONDS_PER_HOUR / (dt * arl0)
-    if kind == "chi2":
-        return dataclasses.replace(config, false_alarm_probability=c, threshold=None), per_channel
-    raise ConfigError(f"no theory for {entry_for_config(config).kind}", key="method")
-
-
 def _pooled_fit(
     rows: NDArray[np.float64], hours: float, rate: float, q: float, target: CalibrationTarget
 ) -> ChannelFit:
@@ -323,8 +298,14 @@ def _empirical(
     hours: float,
     lam: float,
     target: CalibrationTarget,
+    dt: float,
 ) -> tuple[DetectorConfig, float, list[ChannelFit]]:
-    """Per-channel thresholds for ``lam / nv`` alarms per hour each; the predicted total rate."""
+    """Per-channel thresholds for ``lam / nv`` alarms per hour each; the predicted total rate.
+
+    Each channel's fitted level is raised to the white-noise floor where it lies below
+    (:func:`fdi.detect.white.white_floor`), and its predicted rate is the larger of the
+    fit's and white noise's at the threshold used.
+    """
     squared = entry_for_config(config).kind == "threshold"
     # y on the log-likelihood scale: s²/2 for |z|, s itself for CUSUM, GLR and χ².
     y = 0.5 * stat * stat if squared else stat
@@ -361,17 +342,21 @@ def _empirical(
                         key="diagnosis.detectors",
                     ) from e
             fits.append(pooled)
+    # the white-noise floor: the least threshold white input needs at λ / nv per channel
+    floor = white_floor(config, dt, lam / nv, target.arl_method)
     h = []
+    rate = 0.0
     for f in fits:
         level = math.sqrt(2.0 * max(f.level, 0.0)) if squared else f.level
-        h.append(target.safety_factor * level)
-    rate = 0.0
-    for f, hj in zip(fits, h, strict=True):
-        if target.safety_factor == 1.0:
-            rate += f.rate
+        floored = floor is not None and level < floor
+        hj = target.safety_factor * (floor if floored and floor is not None else level)
+        h.append(hj)
+        if target.safety_factor == 1.0 and not floored:
+            fitted = f.rate
         else:  # the rate at the raised threshold, on the tail fit or the data's peaks
-            y_h = 0.5 * hj * hj if squared else hj
-            rate += _rate_at(f, y_h)
+            fitted = _rate_at(f, 0.5 * hj * hj if squared else hj)
+        white = white_rate(config, dt, hj, target.arl_method) if floor is not None else None
+        rate += fitted if white is None else max(fitted, white)
     return _with_levels(config, tuple(h)), rate, fits
 
 
