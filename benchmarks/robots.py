@@ -150,6 +150,7 @@ def campaign_spec(
 ) -> CampaignSpec:
     """The robot-only campaign: fault-free runs and an actuator and sensor bias grid.
 
+    ``seed`` is the benchmark's; the campaign's is the arm's own, :func:`arm_seed`.
     ``sensors`` is merged over the derived scenario's ``[sensors]`` (``None``: kept).
     """
     sizes = {
@@ -173,7 +174,7 @@ def campaign_spec(
         robot=robot,
         description=f"benchmarks/robots.py on {robot}'s derived scenario",
         duration=st.run_s,
-        seed=seed,
+        seed=arm_seed(seed, robot),
         deadline=DEADLINE,
         sensors=sensors,
         diagnosis={"model": model, "calibration_runs": st.calibration_runs},
@@ -365,10 +366,9 @@ def run_robot(robot: str, st: Settings, seed: int) -> dict[str, Any]:
     ``seed`` is the benchmark's; the arm's campaign runs on :func:`arm_seed` of it.
     """
     t0 = time.perf_counter()
-    campaign_seed = arm_seed(seed, robot)
     with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        fits, ident = fit_plan(robot, st, campaign_seed, Path(tmp))
+        fits, ident = fit_plan(robot, st, seed, Path(tmp))
         plan = fits.plan
         t_fit = time.perf_counter() - t0
         results = simulate(fits)
@@ -382,7 +382,7 @@ def run_robot(robot: str, st: Settings, seed: int) -> dict[str, Any]:
     detectors = list(base.diagnosis.detector_names)
     rep: dict[str, Any] = {
         "robot": robot,
-        "campaign_seed": campaign_seed,
+        "campaign_seed": plan.spec.seed,
         "joints": list(bot.joint_names),
         "effort_limit": effort,
         "primary": base.diagnosis.primary,

@@ -155,3 +155,27 @@ def test_merge_takes_reports_of_other_fault_free_hours_and_no_other_difference(r
     other["settings"]["calibration_runs"] = 4
     with pytest.raises(SystemExit, match="different settings"):
         rb.merge([report("a", 360, "c1"), other])
+
+
+def test_each_arm_has_its_own_campaign_seed(rb) -> None:  # noqa: ANN001
+    from fdi._robot_names import available_robots
+    from fdi.campaign.seeds import run_seed, run_seeds
+
+    names = list(available_robots())
+    seeds = {name: rb.arm_seed(1, name) for name in names}
+    assert len(set(seeds.values())) == len(names) >= 9
+    assert seeds["xarm7"] == run_seed(1, "robots/xarm7") != rb.arm_seed(2, "xarm7")
+    assert rb.campaign_spec("panda", rb.QUICK, 1).seed == seeds["panda"]
+    # run n of one arm and run n of another: 400 fault-free identities, no seed in common
+    ids = [f"fuzzy|nominal||{n}|0" for n in range(400)]
+    assert not set(run_seeds(seeds["xarm7"], ids)) & set(run_seeds(seeds["panda"], ids))
+
+
+@pytest.mark.slow
+def test_two_arms_plans_draw_different_noise_for_run_n(rb) -> None:  # noqa: ANN001
+    plans = [rb.make_plan(rb.campaign_spec(arm, rb.QUICK, 1)) for arm in ("arm2dof", "so101")]
+    nominal = [[r for r in p.runs if r.facts["fault"] is None] for p in plans]
+    assert len(nominal[0]) == len(nominal[1]) == rb.QUICK.nominal_runs
+    for a, b in zip(*nominal, strict=True):
+        assert a.run_id == b.run_id and a.scenario.seed != b.scenario.seed
+    assert plans[0].spec.seed == rb.arm_seed(1, "arm2dof")
