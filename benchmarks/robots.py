@@ -20,6 +20,8 @@ The JSON states the sensors each arm ran with. Printed per arm:
   regressor and the held-out torque-prediction RMS per joint of the URDF and of the
   identified model; a refused identification is reported with its message and the
   campaign runs on the URDF (``diagnosis.model = "nominal"``);
+- the channels whose calibrated threshold is the white-noise floor (``white_floor``,
+  :func:`fdi.monitor.threshold_sanity.at_white_floor`);
 - false alarms per hour of the fault-free runs with the exact (Garwood) Poisson 95 %
   interval (:func:`fdi.analysis.evaluation.false_alarm_rate`);
 - per joint, the minimum detectable actuator bias (% of the joint's effort limit) and
@@ -65,6 +67,7 @@ from fdi.campaign.size_axis import SizeUnit
 from fdi.campaign.spec import CampaignSpec
 from fdi.errors import ConfigError, IdentificationError
 from fdi.identify.model import IdentifiedModel
+from fdi.monitor.threshold_sanity import at_white_floor
 from fdi.sim.prepare import diagnosis_enabled
 
 #: Detection deadline after onset, s (the issue's target: 95 % within 200 ms).
@@ -373,6 +376,8 @@ def run_robot(robot: str, st: Settings, seed: int) -> dict[str, Any]:
         t_fit = time.perf_counter() - t0
         results = simulate(fits)
     base = plan.base
+    calibration = fits.fitted[plan.runs[0].run_id].calibration
+    floored = {} if calibration is None else at_white_floor(calibration)
     opts = base.robot_options
     bot = fdi.Robot.load(base.robot, ee_frame=opts.tool_frame, locked=opts.locked_map)
     effort = [float(x) for x in bot.effort_max]
@@ -390,6 +395,7 @@ def run_robot(robot: str, st: Settings, seed: int) -> dict[str, Any]:
         "sensors": to_dict(base.sensors),
         "fault_free": fault_free_report(checks, effort),
         "identification": ident,
+        "white_floor": {name: list(channels) for name, channels in floored.items()},
         "false_alarms": op.false_alarm_table(rows, detectors),
         "false_alarm_runs": alarm_runs(rows),
         "detection": op.detection_table(faults),

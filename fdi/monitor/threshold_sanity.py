@@ -17,7 +17,9 @@ with each other, the consistency residual's with each other)::
     ratio_j = h_j / median_{i in output(j)} h_i      flagged when ratio_j > factor
 
 and :func:`check_thresholds` refuses a calibration with such a channel, naming
-the detector, joint, threshold, median and factor. :func:`review_thresholds` is what
+the detector, joint, threshold, median and factor. :func:`at_white_floor` names the
+channels at the other end: those whose tail fit extrapolated below the level white
+noise needs, raised to that floor (:mod:`fdi.detect.white`). :func:`review_thresholds` is what
 :func:`fdi.fit` calls on every fit's calibration, as ``diagnosis.threshold_check``
 says: ``"warn"`` (the default) warns with that message, ``"refuse"`` raises it,
 ``"off"`` skips the check.
@@ -39,6 +41,7 @@ from fdi.errors import ThresholdOutlierError
 
 __all__ = [
     "DEFAULT_FACTOR",
+    "at_white_floor",
     "THRESHOLD_CHECKS",
     "ThresholdOutlier",
     "check_thresholds",
@@ -222,3 +225,38 @@ def _message(found: tuple[ThresholdOutlier, ...], factor: float, source: str) ->
         "task does not, one excursion dominating the tail fit, or a noise scale near "
         "zero); calibrate on motions that cover the task's joint ranges"
     )
+
+
+def at_white_floor(
+    calibration: CalibrationSet | Mapping[str, Calibration],
+) -> dict[str, tuple[str, ...]]:
+    """Per detector, the channels whose threshold is its white-noise floor.
+
+    A channel's threshold is at the floor when it equals ``safety_factor`` times
+    :func:`fdi.detect.white.white_floor` at the calibration's per-channel rate
+    (its target over its input's channels), to a relative 1e-9: its fitted level lay
+    below.
+
+    Args:
+        calibration: A calibration set, or detector name -> its calibration.
+
+    Returns:
+        Detector name -> the floored channels' names, for the detectors with any.
+    """
+    from fdi.detect.white import white_floor
+
+    detectors = calibration.detectors if isinstance(calibration, CalibrationSet) else calibration
+    out: dict[str, tuple[str, ...]] = {}
+    for name, cal in detectors.items():
+        levels = _thresholds(cal)
+        if not levels:
+            continue
+        per_channel = cal.target.false_alarms_per_hour / cal.noise.nv
+        floor = white_floor(cal.detector, cal.data.dt, per_channel, cal.target.arl_method)
+        if floor is None:
+            continue
+        h = cal.target.safety_factor * floor
+        hit = tuple(c for c, v in levels.items() if math.isclose(v, h, rel_tol=1e-9))
+        if hit:
+            out[name] = hit
+    return out

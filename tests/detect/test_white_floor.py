@@ -23,6 +23,7 @@ from fdi.detect import (
 from fdi.detect.registry import make_detector
 from fdi.detect.tail import fit_channel
 from fdi.detect.white import white_floor, white_rate
+from fdi.monitor.threshold_sanity import at_white_floor
 
 DT = 1e-3
 
@@ -89,7 +90,7 @@ def test_a_tail_fit_below_white_noise_is_raised_to_the_floor() -> None:
     x = np.random.default_rng(0).uniform(-1.0, 1.0, (10_000, 20, 2))
     config = Cusum(shift=1.0)
     target = CalibrationTarget(1.0, CalibrationMethod.EMPIRICAL)
-    cal = calibrate(x, config, dt=DT, target=target)
+    cal = calibrate(x, config, dt=DT, target=target, joint_names=("a", "b"))
     floor = white_floor(config, DT, 0.5)
     assert floor == pytest.approx(14.631, abs=1e-3)
     # the tail fit alone, on the same statistic
@@ -111,6 +112,7 @@ def test_a_tail_fit_below_white_noise_is_raised_to_the_floor() -> None:
     assert cal.detector.threshold == pytest.approx(floor, rel=1e-12)
     # the rate predicted at the floor is white noise's there: the target
     assert cal.false_alarms_per_hour == pytest.approx(1.0, rel=1e-6)
+    assert at_white_floor({"cusum": cal}) == {"cusum": ("a", "b")}
     # a safety factor multiplies the floored level
     safe = calibrate(
         x,
@@ -135,3 +137,4 @@ def test_a_fit_above_the_floor_is_kept() -> None:
     assert floor is not None
     h = np.atleast_1d(cal.detector.threshold)
     assert (h > 2 * floor).all()
+    assert at_white_floor({"cusum": cal}) == {}
