@@ -28,10 +28,22 @@ from fdi.monitor.threshold_sanity import at_white_floor
 DT = 1e-3
 
 
+def floor_of(config: DetectorConfig, per_channel: float) -> float:
+    h = white_floor(config, DT, per_channel)
+    assert h is not None
+    return h
+
+
+def rate_of(config: DetectorConfig, h: float) -> float:
+    rate = white_rate(config, DT, h)
+    assert rate is not None
+    return rate
+
+
 def test_floors_are_the_closed_forms() -> None:
     # The xArm 7's case: 0.1/h over 14 channels, CUSUM k = 2: ARL0 = 1 / c samples.
     c = 0.1 / 14 * DT / 3600
-    h = white_floor(Cusum(shift=4.0), DT, 0.1 / 14)
+    h = floor_of(Cusum(shift=4.0), 0.1 / 14)
     assert h == pytest.approx(4.6388, abs=1e-4)
     assert cusum_arl(2.0, h) == pytest.approx(1 / c, rel=1e-6)
     # Fixed threshold at 0.5/h per channel: p (1 - p) = c, h = Q⁻¹(p / 2) = 5.2667.
@@ -40,8 +52,8 @@ def test_floors_are_the_closed_forms() -> None:
     from scipy import stats
 
     c = 2.0 * DT / 3600
-    h = white_floor(Chi2(dof=3), DT, 2.0)
-    assert h is not None and stats.chi2.sf(h, 3) == pytest.approx(c / (1 - c), rel=1e-9)
+    h = floor_of(Chi2(dof=3), 2.0)
+    assert stats.chi2.sf(h, 3) == pytest.approx(c / (1 - c), rel=1e-9)
     # No closed-form onset rate: no floor.
     assert white_floor(Glr(), DT, 1.0) is None
     assert white_floor(Chi2(window=10), DT, 1.0) is None
@@ -66,11 +78,9 @@ def test_white_rate_matches_white_noise_simulated(config: DetectorConfig, h: flo
         x = rng.chisquare(2, shape)
     else:
         x = rng.standard_normal(shape)
-    trace = make_detector(dataclasses.replace(config, threshold=h), dt=DT).run(x)  # type: ignore[arg-type]
+    trace = make_detector(dataclasses.replace(config, threshold=h), dt=DT).run(x)
     count = int(np.count_nonzero(alarm_onsets(trace.alarms, trace.t)))
-    rate = white_rate(config, DT, h)
-    assert rate is not None
-    expected = rate * 2 * 600 / 3600
+    expected = rate_of(config, h) * 2 * 600 / 3600
     assert expected > 150
     # Poisson spread, and 3 % for the two-sided CUSUM's Lucas-Crosier combination
     assert abs(count - expected) <= 4 * math.sqrt(expected) + 0.03 * expected
@@ -79,9 +89,8 @@ def test_white_rate_matches_white_noise_simulated(config: DetectorConfig, h: flo
 @pytest.mark.parametrize("per_channel", [0.05, 1.0, 100.0])
 def test_white_rate_inverts_the_floor(per_channel: float) -> None:
     for config in (Cusum(), Cusum(shift=4.0), Threshold(debounce=3), Chi2(dof=2)):
-        h = white_floor(config, DT, per_channel)
-        assert h is not None
-        assert white_rate(config, DT, h) == pytest.approx(per_channel, rel=1e-6)
+        h = floor_of(config, per_channel)
+        assert rate_of(config, h) == pytest.approx(per_channel, rel=1e-6)
 
 
 def test_a_tail_fit_below_white_noise_is_raised_to_the_floor() -> None:
@@ -91,7 +100,7 @@ def test_a_tail_fit_below_white_noise_is_raised_to_the_floor() -> None:
     config = Cusum(shift=1.0)
     target = CalibrationTarget(1.0, CalibrationMethod.EMPIRICAL)
     cal = calibrate(x, config, dt=DT, target=target, joint_names=("a", "b"))
-    floor = white_floor(config, DT, 0.5)
+    floor = floor_of(config, 0.5)
     assert floor == pytest.approx(14.631, abs=1e-3)
     # the tail fit alone, on the same statistic
     stat = make_detector(Cusum(shift=1.0, threshold=math.inf), noise=cal.noise, dt=DT).run(x)
@@ -121,9 +130,7 @@ def test_a_tail_fit_below_white_noise_is_raised_to_the_floor() -> None:
         target=CalibrationTarget(1.0, CalibrationMethod.EMPIRICAL, safety_factor=1.2),
     )
     assert safe.detector.threshold == pytest.approx(1.2 * floor, rel=1e-12)
-    assert safe.false_alarms_per_hour == pytest.approx(
-        2 * white_rate(config, DT, 1.2 * floor), rel=1e-9
-    )
+    assert safe.false_alarms_per_hour == pytest.approx(2 * rate_of(config, 1.2 * floor), rel=1e-9)
 
 
 def test_a_fit_above_the_floor_is_kept() -> None:
@@ -133,8 +140,7 @@ def test_a_fit_above_the_floor_is_kept() -> None:
     w = np.random.default_rng(3).standard_normal((62_000, 2))
     x = lfilter([1.0], [1.0, -0.95], w, axis=0)[2000:]
     cal = calibrate(x, Cusum(), dt=DT, target=CalibrationTarget(1.0, CalibrationMethod.EMPIRICAL))
-    floor = white_floor(Cusum(), DT, 0.5)
-    assert floor is not None
-    h = np.atleast_1d(cal.detector.threshold)
+    floor = floor_of(Cusum(), 0.5)
+    h = np.atleast_1d(np.asarray(cal.detector.threshold, dtype=float))
     assert (h > 2 * floor).all()
     assert at_white_floor({"cusum": cal}) == {}
