@@ -20,6 +20,8 @@ The JSON states the sensors each arm ran with. Printed per arm:
   regressor and the held-out torque-prediction RMS per joint of the URDF and of the
   identified model; a refused identification is reported with its message and the
   campaign runs on the URDF (``diagnosis.model = "nominal"``);
+- the channels whose calibrated threshold is the white-noise floor (``white_floor``,
+  :func:`fdi.monitor.threshold_sanity.at_white_floor`);
 - false alarms per hour of the fault-free runs with the exact (Garwood) Poisson 95 %
   interval (:func:`fdi.analysis.evaluation.false_alarm_rate`);
 - per joint, the minimum detectable actuator bias (% of the joint's effort limit) and
@@ -60,10 +62,12 @@ from fdi._robot_names import available_robots
 from fdi.campaign import make_plan
 from fdi.campaign.fits import fit_campaign
 from fdi.campaign.grid import FaultGrid, NominalSpec
+from fdi.campaign.seeds import run_seed
 from fdi.campaign.size_axis import SizeUnit
 from fdi.campaign.spec import CampaignSpec
 from fdi.errors import ConfigError, IdentificationError
 from fdi.identify.model import IdentifiedModel
+from fdi.monitor.threshold_sanity import at_white_floor
 from fdi.sim.prepare import diagnosis_enabled
 
 #: Detection deadline after onset, s (the issue's target: 95 % within 200 ms).
@@ -149,6 +153,7 @@ def campaign_spec(
 ) -> CampaignSpec:
     """The robot-only campaign: fault-free runs and an actuator and sensor bias grid.
 
+    ``seed`` is the benchmark's; the campaign's is the arm's own, :func:`arm_seed`.
     ``sensors`` is merged over the derived scenario's ``[sensors]`` (``None``: kept).
     """
     sizes = {
@@ -172,7 +177,7 @@ def campaign_spec(
         robot=robot,
         description=f"benchmarks/robots.py on {robot}'s derived scenario",
         duration=st.run_s,
-        seed=seed,
+        seed=arm_seed(seed, robot),
         deadline=DEADLINE,
         sensors=sensors,
         diagnosis={"model": model, "calibration_runs": st.calibration_runs},
@@ -347,8 +352,22 @@ _FLAGGED = re.compile(r"run '[^']*-identification-([^']*)' is (saturated|chatter
 
 
 # -- one arm --------------------------------------------------------------------------------
+def arm_seed(seed: int, robot: str) -> int:
+    """The campaign seed of one arm: ``seed`` and the arm's name, hashed.
+
+    :func:`fdi.campaign.seeds.run_seed` of the identity ``"robots/<robot>"``, as
+    ``benchmarks/operation.py``'s families put their name in their runs' identities: run
+    ``n`` of one arm and run ``n`` of another draw independent noise (and independent
+    identification and calibration runs), so the arms' alarm counts are independent.
+    """
+    return run_seed(seed, f"robots/{robot}")
+
+
 def run_robot(robot: str, st: Settings, seed: int) -> dict[str, Any]:
-    """The campaign of one arm, fitted and simulated, and its scores."""
+    """The campaign of one arm, fitted and simulated, and its scores.
+
+    ``seed`` is the benchmark's; the arm's campaign runs on :func:`arm_seed` of it.
+    """
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -357,6 +376,8 @@ def run_robot(robot: str, st: Settings, seed: int) -> dict[str, Any]:
         t_fit = time.perf_counter() - t0
         results = simulate(fits)
     base = plan.base
+    calibration = fits.fitted[plan.runs[0].run_id].calibration
+    floored = {} if calibration is None else at_white_floor(calibration)
     opts = base.robot_options
     bot = fdi.Robot.load(base.robot, ee_frame=opts.tool_frame, locked=opts.locked_map)
     effort = [float(x) for x in bot.effort_max]
@@ -366,6 +387,7 @@ def run_robot(robot: str, st: Settings, seed: int) -> dict[str, Any]:
     detectors = list(base.diagnosis.detector_names)
     rep: dict[str, Any] = {
         "robot": robot,
+        "campaign_seed": plan.spec.seed,
         "joints": list(bot.joint_names),
         "effort_limit": effort,
         "primary": base.diagnosis.primary,
@@ -373,6 +395,7 @@ def run_robot(robot: str, st: Settings, seed: int) -> dict[str, Any]:
         "sensors": to_dict(base.sensors),
         "fault_free": fault_free_report(checks, effort),
         "identification": ident,
+        "white_floor": {name: list(channels) for name, channels in floored.items()},
         "false_alarms": op.false_alarm_table(rows, detectors),
         "false_alarm_runs": alarm_runs(rows),
         "detection": op.detection_table(faults),
@@ -633,7 +656,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     names = list(available_robots())
     parser.add_argument("--robot", nargs="+", default=None, choices=names, help="only these arms")
     parser.add_argument("--quick", action="store_true", help="the small version (minutes)")
-    parser.add_argument("--seed", type=int, default=1, help="the campaigns' seed")
+    parser.add_argument("--seed", type=int, default=1, help="the seed (per arm: arm_seed)")
     parser.add_argument(
         "--fault-free-hours", type=float, default=None, metavar="H",
         help="the full mode's fault-free runs only, H hours of them per arm (no fault grid)",
