@@ -29,6 +29,7 @@ import argparse
 import itertools
 import json
 import math
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -37,6 +38,9 @@ from scipy import stats
 
 from fdi.detect.rates import poisson_interval
 from fdi.errors import ConfigError
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from operation import write_between  # noqa: E402
 
 BEGIN, END = "<!-- operation-draws:begin -->", "<!-- operation-draws:end -->"
 
@@ -226,16 +230,6 @@ def markdown(got: dict[str, Any], command: str) -> str:
     return "\n".join(out)
 
 
-def write_between(page: Path, body: str) -> None:
-    """Replace what lies between the page's draws markers with ``body``."""
-    text = page.read_text(encoding="utf-8")
-    if BEGIN not in text or END not in text:
-        raise SystemExit(f"{page}: needs the markers {BEGIN} and {END}")
-    head, rest = text.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
-    page.write_text(f"{head}{BEGIN}\n{body}{END}{tail}", encoding="utf-8")
-
-
 def main(argv: Sequence[str] | None = None) -> None:
     """Join the reports, print the JSON, write the page section when asked."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -252,7 +246,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         command = "python benchmarks/operation_draws.py --from " + " ".join(
             str(p) for p in args.inputs
         )
-        write_between(args.markdown, markdown(got, command))
+        write_between(args.markdown, BEGIN, END, markdown(got, command))
 
 
 if __name__ == "__main__":

@@ -114,7 +114,7 @@ def test_the_page_gets_the_section_between_its_markers(dr, tmp_path: Path) -> No
     got = dr.draws(
         [_report(1800, {"shoulder": 124.3}, 0, 3.5), _report(2100, {"shoulder": 99.0}, 6, 3.5)]
     )
-    dr.write_between(page, dr.markdown(got, "cmd"))
+    dr.write_between(page, dr.BEGIN, dr.END, dr.markdown(got, "cmd"))
     text = page.read_text(encoding="utf-8")
     assert text.startswith("head\n") and text.endswith(f"{dr.END}\ntail\n") and "stale" not in text
     assert "| **pooled** (2 draws) | | | | 7 | 6 | 0.857 [0.315, 1.87] |" in text
