@@ -70,10 +70,12 @@ Indistinguishable from these residuals (the plant sees the same torque):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from fdi import _interrupt
 from fdi.faults.spec import FaultClass
 
 __all__ = [
@@ -84,7 +86,11 @@ __all__ = [
     "observer_filter",
     "payload_fit",
     "regress",
+    "use_compiled_filter",
 ]
+
+#: The compiled :func:`observer_filter` (:func:`use_compiled_filter`), when loaded.
+_KERNEL: list[Callable[[np.ndarray, float, np.ndarray], None]] = []
 
 
 @dataclass(frozen=True)
@@ -234,13 +240,20 @@ def payload_fit(
 def observer_filter(x: np.ndarray, kdt: float) -> np.ndarray:
     """A series filtered like the momentum residual, from 0 (first axis is time).
 
-    ``y_0 = 0``, ``y_k = y_{k-1} + K dt (x_{k-1} - y_{k-1})``.
+    ``y_0 = 0``, ``y_k = y_{k-1} + K dt (x_{k-1} - y_{k-1})``. Once
+    :func:`use_compiled_filter` has run (a compiled diagnosis runs it), by the
+    compiled loop of :mod:`fdi.isolate._filter_kernel`, bit for bit this one's.
 
     Args:
         x: Series ``(n,)`` or ``(n, m)``.
         kdt: The observer's ``K dt`` in (0, 1].
     """
     x = np.asarray(x, dtype=np.float64)
+    if _KERNEL and x.ndim >= 1 and x.size > 0:
+        flat = np.ascontiguousarray(x.reshape(x.shape[0], -1))
+        out = np.empty_like(flat)
+        _KERNEL[0](flat, float(kdt), out)
+        return out.reshape(x.shape)
     y = np.empty_like(x)
     # The filter b = (0, K dt), a = (1, K dt - 1) in the transposed direct form, with
     # scipy.signal.lfilter's arithmetic (to the bit) and without its import (about 1 s):
@@ -251,6 +264,19 @@ def observer_filter(x: np.ndarray, kdt: float) -> np.ndarray:
         y[k] = z + 0.0 * x[k]
         z = kdt * x[k] - a1 * y[k]
     return y
+
+
+def use_compiled_filter(on: bool = True) -> None:
+    """Run :func:`observer_filter` by its compiled loop (``on``) or by numpy.
+
+    The kernel module (and numba) is imported on the first call with ``on``; the two
+    give the same output bit for bit, so the switch holds for the whole process.
+    """
+    if not on:
+        _KERNEL.clear()
+    elif not _KERNEL:
+        # compiled at import: Ctrl-C waits for its end
+        _KERNEL.append(_interrupt.import_module("fdi.isolate._filter_kernel").filter_columns)
 
 
 def regress(columns: list[np.ndarray], y: np.ndarray) -> tuple[np.ndarray, float]:

@@ -107,6 +107,7 @@ from fdi.isolate.isolator import (
     run_out,
 )
 from fdi.isolate.persistence import confirmed_payload, ended_collision, persists, tail_length
+from fdi.isolate.signatures import use_compiled_filter
 from fdi.monitor.adaptation import ExcursionHold, ModelAdaptation
 from fdi.monitor.compiled import use_compiled
 from fdi.monitor.fused import FusedDetectors, FusedObservers
@@ -376,6 +377,7 @@ class BatchDiagnosis:
         if spec.compiled:  # the kernels of fdi.monitor.compiled; numpy is the reference
             # compiled at import: Ctrl-C waits for its end
             self._glue = _interrupt.import_module("fdi.monitor._step_kernel")
+            use_compiled_filter()  # the isolation's and the re-base's window filters
             use_compiled(
                 observers.values(),
                 (det for det, _, _ in self._detectors),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
@@ -18,7 +19,9 @@ from fdi.isolate import (
     inconsistency,
     observer_filter,
     payload_fit,
+    signatures,
 )
+from fdi.isolate.signatures import use_compiled_filter
 from fdi.observers import (
     KalmanObserver,
     MomentumObserver,
@@ -289,12 +292,26 @@ def test_bad_inputs(arm2dof: Robot) -> None:
         ResidualWindow(z, z, z, z, split=9)
 
 
+@pytest.fixture(params=[False, True], ids=["numpy", "compiled"])
+def filter_path(request: pytest.FixtureRequest) -> Iterator[bool]:
+    """:func:`observer_filter` by numpy or by its compiled loop, restored after."""
+    had = bool(signatures._KERNEL)
+    use_compiled_filter(request.param)
+    try:
+        yield request.param
+    finally:
+        use_compiled_filter(had)
+
+
 @pytest.mark.parametrize("kdt", [1e-3, 0.1, 1.0 / 3.0, 1.0])
 @pytest.mark.parametrize("shape", [(0,), (1,), (700,), (400, 3), (300, 2, 4)])
-def test_observer_filter_is_lfilter_to_the_bit(kdt: float, shape: tuple[int, ...]) -> None:
+def test_observer_filter_is_lfilter_to_the_bit(
+    kdt: float, shape: tuple[int, ...], filter_path: bool
+) -> None:
     # the oracle: scipy's transposed direct form of b = (0, K dt), a = (1, K dt - 1)
     from scipy.signal import lfilter
 
+    assert bool(signatures._KERNEL) is filter_path
     rng = np.random.default_rng(len(shape) + round(kdt * 1000))
     x = rng.standard_normal(shape) * 10.0 ** rng.uniform(-3, 3, shape)
     want = lfilter([0.0, kdt], [1.0, kdt - 1.0], x, axis=0)
@@ -304,3 +321,21 @@ def test_observer_filter_is_lfilter_to_the_bit(kdt: float, shape: tuple[int, ...
     # y_0 = 0, y_k = y_{k-1} + K dt (x_{k-1} - y_{k-1}): a step settles to it
     step = observer_filter(np.ones(50), kdt)
     assert step[0] == 0.0 and step[1] == pytest.approx(kdt)
+
+
+def test_compiled_observer_filter_keeps_non_finite_samples_to_the_bit() -> None:
+    # a lost sample (nan) or an overflow (inf) propagates as numpy's loop propagates it
+    rng = np.random.default_rng(7)
+    x = rng.standard_normal((200, 7))
+    x[3, 2], x[5, 4], x[9, 0] = np.nan, np.inf, -np.inf
+    had = bool(signatures._KERNEL)
+    try:
+        use_compiled_filter(False)
+        with np.errstate(invalid="ignore"):
+            want = observer_filter(x, 0.05)
+        use_compiled_filter(True)
+        got = observer_filter(x[:, None, :], 0.05)[:, 0, :]
+    finally:
+        use_compiled_filter(had)
+    assert np.isnan(want[3:, 2]).all() and np.isfinite(want[:3, 2]).all()
+    np.testing.assert_array_equal(got.view(np.int64), want.view(np.int64))
