@@ -23,8 +23,8 @@ scenario with its faults replaced by the bias, its diagnosis on and its run log 
 batch 1, ``SECONDS`` long: ``simulate.run_steps_per_s``. ``--compile-cost`` also times,
 in fresh processes, ``import numba`` and the import of the kernel modules (the Kalman
 observer's, the detectors', then the terms', momentum observer's, adaptation's, step
-glue's and regular step's together, ``step_kernels_s``; importing compiles them or loads
-them from the cache) with an empty ``NUMBA_CACHE_DIR`` (cold) and again on the cache
+glue's, regular step's and window filter's together, ``step_kernels_s``; importing
+compiles them or loads them from the cache) with an empty ``NUMBA_CACHE_DIR`` (cold) and again on the cache
 that run wrote (cached). ``--parts`` times the parts of the step in a second pass over
 the same samples (each call of the methods in :data:`PARTS` wrapped in a wall-clock
 timer, ``time.perf_counter_ns``, which adds about 0.2 us to each): ``parts_us`` gives
@@ -239,7 +239,7 @@ import fdi.observers._kalman_kernel; t3 = time.perf_counter()
 import fdi.detect._kernels; t4 = time.perf_counter()
 import fdi.observers._terms_kernel, fdi.observers._momentum_kernel
 import fdi.monitor._adaptation_kernel, fdi.monitor._step_kernel
-import fdi.monitor._regular_kernel; t5 = time.perf_counter()
+import fdi.monitor._regular_kernel, fdi.isolate._filter_kernel; t5 = time.perf_counter()
 print(json.dumps({"import_fdi_s": t1 - t0, "import_numba_s": t2 - t1,
                   "kalman_kernels_s": t3 - t2, "detector_kernels_s": t4 - t3,
                   "step_kernels_s": t5 - t4}))
