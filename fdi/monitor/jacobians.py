@@ -64,16 +64,16 @@ class JacobianCache:
         x = np.ascontiguousarray(q, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != self.nv:
             return self.robot.jacobian(q)  # one sample, or the robot's own shape error
-        out = np.empty((x.shape[0], 6, self.nv))
         kept, robot = self._kept, self.robot
-        hits = 0
-        for i in range(x.shape[0]):
-            found = kept.get(x[i].tobytes())
-            if found is None:
-                out[i] = robot.jacobian(x[i])
-            else:
-                out[i] = found
-                hits += 1
+        raw, size = x.tobytes(), 8 * self.nv  # a sample's key: its row's bytes
+        found = [kept.get(raw[i : i + size]) for i in range(0, len(raw), size)]
+        hits = len(found)
+        for i, jac in enumerate(found):
+            if jac is None:
+                found[i] = robot.jacobian(x[i])
+                hits -= 1
         self.hits += hits
         self.misses += x.shape[0] - hits
-        return out
+        if not found:
+            return np.empty((0, 6, self.nv))
+        return np.array(found, dtype=np.float64)  # copies: the kept rows stay the cache's
