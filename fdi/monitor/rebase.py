@@ -426,7 +426,7 @@ class Rebaser:
             if fit is not None:
                 return self._friction(row, joint, v, ref, fit)
             yield
-        size = self.estimate(fault_class, joint, q, v, residual, before=before)
+        size = self.estimate(fault_class, joint, q, v, ref)  # ref: less the median already
         if size is not None and fault_class is FaultClass.MODEL_CHANGE and joint == 0:
             size = self._whole(carried, size)
         if size is None or not self.persists(joint, size, q, ref):
