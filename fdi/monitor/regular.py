@@ -23,6 +23,7 @@ or detector inputs from more than two sets of outputs.
 
 from __future__ import annotations
 
+import functools
 from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
@@ -260,6 +261,17 @@ class RegularStep:
         )
 
 
+@functools.lru_cache(maxsize=8)
+def _entries(layout: tuple[str, ...]) -> tuple[tuple[np.dtype[Any], int, str], ...]:
+    """A table's ``layout`` parsed: each entry's dtype, dimensions and name."""
+    kinds = {"f": np.float64, "b": np.bool_, "i": np.int64}
+    out = []
+    for entry in layout:
+        kind, name = entry.split()
+        out.append((np.dtype(kinds[kind[0]]), int(kind[1]), name))
+    return tuple(out)
+
+
 def _table(layout: tuple[str, ...], arrays: list[np.ndarray]) -> np.ndarray:
     """A kernel's table ``(n, 5)``: each array's data address and shape, checked against ``layout``.
 
@@ -268,15 +280,11 @@ def _table(layout: tuple[str, ...], arrays: list[np.ndarray]) -> np.ndarray:
     """
     if len(arrays) != len(layout):
         raise TypeError(f"the table holds {len(layout)} arrays, got {len(arrays)}")
-    kinds = {"f": np.float64, "b": np.bool_, "i": np.int64}
-    tab = np.zeros((len(arrays), 5), dtype=np.int64)
-    for row, (entry, x) in enumerate(zip(layout, arrays, strict=True)):
-        kind, name = entry.split()
-        if x.dtype != kinds[kind[0]] or x.ndim != int(kind[1]) or not x.flags.c_contiguous:
+    rows = []
+    for (dtype, ndim, name), x in zip(_entries(layout), arrays, strict=True):
+        if x.dtype != dtype or x.ndim != ndim or not x.flags.c_contiguous:
             raise TypeError(
-                f"{name}: must be a C-contiguous {kind[1]}-d {np.dtype(kinds[kind[0]])} array, "
-                f"got {x.ndim}-d {x.dtype}"
+                f"{name}: must be a C-contiguous {ndim}-d {dtype} array, got {x.ndim}-d {x.dtype}"
             )
-        tab[row, 0] = x.__array_interface__["data"][0]
-        tab[row, 1 : 1 + x.ndim] = x.shape
-    return tab
+        rows.append([x.ctypes.data, *x.shape, *(0,) * (4 - ndim)])  # address, shape, 0s
+    return np.array(rows, dtype=np.int64).reshape(len(arrays), 5)
