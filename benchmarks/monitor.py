@@ -24,13 +24,14 @@ batch 1, ``SECONDS`` long: ``simulate.run_steps_per_s``. ``--compile-cost`` also
 in fresh processes, ``import numba`` and the import of the kernel modules (the Kalman
 observer's, the detectors', then the terms', momentum observer's, adaptation's, step
 glue's, regular step's and window filter's together, ``step_kernels_s``; importing
-compiles them or loads them from the cache) with an empty ``NUMBA_CACHE_DIR`` (cold) and again on the cache
-that run wrote (cached). ``--parts`` times the parts of the step in a second pass over
-the same samples (each call of the methods in :data:`PARTS` wrapped in a wall-clock
-timer, ``time.perf_counter_ns``, which adds about 0.2 us to each): ``parts_us`` gives
-per part its calls, its time per step of the run (``per_step``, which a preempted call
-inflates) and its p50 per call (which preemption does not move), inclusive of the parts
-it calls. ``slowest_steps`` lists the five slowest steps and the events each returned.
+compiles them or loads them from the cache) with an empty ``NUMBA_CACHE_DIR`` (cold) and
+again on the cache that run wrote (cached). ``--parts`` times the parts of the step in a
+second pass over the same samples (each call of the methods in :data:`PARTS` wrapped in
+a wall-clock timer, ``time.perf_counter_ns``, which adds about 0.2 us to each):
+``parts_us`` gives per part its calls, its time per step of the run (``per_step``, which
+a preempted call inflates) and its p50 per call (which preemption does not move),
+inclusive of the parts it calls. ``slowest_steps`` lists the five slowest steps and the
+events each returned.
 Targets (a 1 kHz control loop with margin): p99 <= 100 us, max <= 1 ms.
 """
 
