@@ -125,9 +125,11 @@ class Fitted:
     source: str = ""
 
     def __post_init__(self) -> None:
-        # the provenance as a saved fit reads it back (keys sorted, tuples as lists), so
-        # a fresh fit and the same fit from the cache log the same bytes
-        object.__setattr__(self, "provenance", _plain(dict(self.provenance)))
+        # the provenance as a saved fit reads it back (plain JSON values, tuples as lists,
+        # keys in the order the stages wrote them), so a fresh fit and the same fit from
+        # the cache log the same bytes
+        plain = json.loads(json.dumps(dict(self.provenance), default=str))
+        object.__setattr__(self, "provenance", plain)
 
     def check(self, scenario: Scenario) -> None:
         """Refuse this fit for ``scenario`` unless it was fitted for the same settings.
@@ -196,7 +198,7 @@ class Fitted:
         Raises:
             OutputError: The file cannot be written.
         """
-        return write_text(path, json.dumps(self.to_dict(), indent=1, sort_keys=True) + "\n")
+        return write_text(path, json.dumps(self.to_dict(), indent=1) + "\n")
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "") -> Fitted:

@@ -200,4 +200,4 @@ def test_a_fit_round_trips_through_its_table() -> None:
 
 def test_a_fits_provenance_is_held_as_a_saved_fit_reads_it_back() -> None:
     fitted = Fitted("f", {}, False, provenance={"b": (1, 2.5), "a": {"d": 1, "c": "x"}})
-    assert json.dumps(fitted.provenance) == '{"a": {"c": "x", "d": 1}, "b": [1, 2.5]}'
+    assert json.dumps(fitted.provenance) == '{"b": [1, 2.5], "a": {"d": 1, "c": "x"}}'
