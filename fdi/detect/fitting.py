@@ -44,7 +44,9 @@ per hour of operation of one run (summed over its ``nv`` channels, so
    longer χ² window, :mod:`fdi.detect.white`), where a tail fit extrapolated
    below the white-noise level. No margin is added unless ``safety_factor`` asks
    for one, and the predicted rate is that of the threshold used: the larger of
-   the fit's and white noise's there.
+   the fit's and white noise's there. The floor takes no tail to be lighter than
+   white noise's; a channel whose tail is (the bounded levels of a quantised
+   residual, summed by a CUSUM) alarms below its share at the floor.
 
 The noise scale of a channel whose input is quantised (a residual computed from
 encoder counts) is ``sqrt(σ̂² + Δ² / 12)``, ``Δ`` the residual's quantisation
