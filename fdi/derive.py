@@ -32,8 +32,8 @@ Sensors are the shipped bases', scaled to the arm's effort limits
 except ``diagnosis.model = "identified"`` (the true arm has friction the URDF lacks),
 the calibration margin :data:`CALIBRATION_MARGIN` (thresholds fitted for a tenth of the
 ``false_alarms_per_hour`` target, a margin for their tail fit)
-and :data:`ROBUST_DIAGNOSIS`: the friction adaptation and the re-basing of
-``docs/robustness.md`` on, as on the shipped bases; the motion normalisation stays
+and :data:`ROBUST_DIAGNOSIS`: the friction adaptation (offset and viscous terms, no
+Coulomb term) and the re-basing of ``docs/robustness.md`` on; the motion normalisation stays
 off, its coefficients being fitted per arm and model. The gains are checked on the
 task only: ``diagnosis.identification.lag_check`` is on, so that the identification's
 excitations, which can take a joint where it moves far less inertia, slow that
