@@ -32,8 +32,8 @@ Sensors are the shipped bases', scaled to the arm's effort limits
 except ``diagnosis.model = "identified"`` (the true arm has friction the URDF lacks),
 the calibration margin :data:`CALIBRATION_MARGIN` (thresholds fitted for a tenth of the
 ``false_alarms_per_hour`` target, a margin for their tail fit)
-and :data:`ROBUST_DIAGNOSIS`: the friction adaptation (offset and viscous terms, no
-Coulomb term) and the re-basing of ``docs/robustness.md`` on; the motion normalisation stays
+and :data:`ROBUST_DIAGNOSIS`: the friction adaptation and the re-basing of
+``docs/robustness.md`` on, as on the shipped bases; the motion normalisation stays
 off, its coefficients being fitted per arm and model. The gains are checked on the
 task only: ``diagnosis.identification.lag_check`` is on, so that the identification's
 excitations, which can take a joint where it moves far less inertia, slow that
@@ -104,17 +104,8 @@ DEFAULT_DURATION = 10.0
 #: The ``[diagnosis]`` subtables of a derived scenario: the online friction adaptation
 #: (:mod:`fdi.monitor.adaptation`) and the re-basing after an isolated fault
 #: (:mod:`fdi.monitor.rebase`) on, with their defaults; neither needs per-arm coefficients.
-#: The adaptation tracks the offset and the viscous term, not the Coulomb term
-#: ``tanh(v / v_s)``: the identified model's Coulomb torque is fitted on an excitation
-#: that reverses every joint many times, while the adaptation converges from 0 in the
-#: first seconds of the task, where a joint that turns slowly holds a torque error that is
-#: not friction (the motor-current ripple ``A sin(P q + φ)`` is a constant while ``q``
-#: stands still). Learnt as Coulomb there, it flips sign at the reversal: on the derived
-#: UR3 the elbow turns at 1.1 s (0.09 rad/s²), its residual fell by a further
-#: 0.15 N·m after it, and the CUSUM raised 6 false alarms in 1 h at 1.56-1.77 s of the
-#: run; with offset and viscous alone, 0 in 1 h (``docs/robots-ff-ur3-adapt-*.json``).
-ROBUST_DIAGNOSIS: dict[str, dict[str, Any]] = {
-    "adaptation": {"enabled": True, "terms": ("offset", "viscous")},
+ROBUST_DIAGNOSIS: dict[str, dict[str, bool]] = {
+    "adaptation": {"enabled": True},
     "rebase": {"enabled": True},
 }
 #: ``diagnosis.calibration_margin`` of a derived scenario: its thresholds are calibrated for

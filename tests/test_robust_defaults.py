@@ -63,12 +63,10 @@ def test_a_derived_scenario_adapts_and_re_bases() -> None:
     table = derive_scenario("arm2dof").table
     d = Scenario.from_dict(table).diagnosis
     assert d.adaptation.enabled and d.rebase.enabled
-    # no Coulomb correction: learnt near a slow reversal, it flips sign with the velocity
-    assert d.adaptation.terms == ("offset", "viscous")
     assert d.normalisation.kind is NormalisationKind.NONE
     # the table holds copies: editing it leaves the module's constant as it is
     table["diagnosis"]["adaptation"]["enabled"] = False
-    assert ROBUST_DIAGNOSIS["adaptation"] == {"enabled": True, "terms": ("offset", "viscous")}
+    assert ROBUST_DIAGNOSIS["adaptation"] == {"enabled": True}
 
 
 def test_plain_turns_the_three_options_off_and_keeps_the_rest() -> None:
