@@ -44,9 +44,10 @@ per hour of operation of one run (summed over its ``nv`` channels, so
    longer χ² window, :mod:`fdi.detect.white`), where a tail fit extrapolated
    below the white-noise level. No margin is added unless ``safety_factor`` asks
    for one, and the predicted rate is that of the threshold used: the larger of
-   the fit's and white noise's there. The floor takes no tail to be lighter than
-   white noise's; a channel whose tail is (the bounded levels of a quantised
-   residual, summed by a CUSUM) alarms below its share at the floor.
+   the fit's and white noise's there. A quantised channel (an encoder-derived
+   residual) has no floor: its few bounded levels, summed by a CUSUM, can make a
+   tail lighter than white noise's, and at the floor it would alarm far below its
+   share.
 
 The noise scale of a channel whose input is quantised (a residual computed from
 encoder counts) is ``sqrt(σ̂² + Δ² / 12)``, ``Δ`` the residual's quantisation
@@ -216,7 +217,7 @@ def _fit_threshold(
             or float(np.nanmax(np.abs(rho))) > target.max_autocorrelation
         )
     ):
-        config, rate, fits = _empirical(detector, stat, hours, lam, target, dt)
+        config, rate, fits = _empirical(detector, stat, hours, lam, target, dt, noise.quantum)
         seen = None
     else:
         config, rate = white_threshold(detector, dt, lam / nv, target.arl_method)
@@ -228,7 +229,7 @@ def _fit_threshold(
             and stats.poisson.sf(seen - 1, lam * hours) < _POISSON_CHECK
         ):
             # More alarms on the data than the theory allows: its tails are heavier.
-            config, rate, fits = _empirical(detector, stat, hours, lam, target, dt)
+            config, rate, fits = _empirical(detector, stat, hours, lam, target, dt, noise.quantum)
             seen = None
     if fits is None:
         used = CalibrationMethod.THEORY
@@ -301,12 +302,15 @@ def _empirical(
     lam: float,
     target: CalibrationTarget,
     dt: float,
+    quantum: tuple[float, ...] = (),
 ) -> tuple[DetectorConfig, float, list[ChannelFit]]:
     """Per-channel thresholds for ``lam / nv`` alarms per hour each; the predicted total rate.
 
     Each channel's fitted level is raised to the white-noise floor where it lies below
     (:func:`fdi.detect.white.white_floor`), and its predicted rate is the larger of the
-    fit's and white noise's at the threshold used.
+    fit's and white noise's at the threshold used. A quantised channel (``quantum > 0``,
+    one per statistic channel) keeps its fitted level: its few bounded levels can make
+    a tail lighter than white noise's, which the floor would over-shoot.
     """
     squared = entry_for_config(config).kind == "threshold"
     # y on the log-likelihood scale: s²/2 for |z|, s itself for CUSUM, GLR and χ².
@@ -348,16 +352,18 @@ def _empirical(
     floor = white_floor(config, dt, lam / nv, target.arl_method)
     h = []
     rate = 0.0
-    for f in fits:
+    steps = quantum if len(quantum) == len(fits) else (0.0,) * len(fits)
+    for f, step in zip(fits, steps, strict=True):
         level = math.sqrt(2.0 * max(f.level, 0.0)) if squared else f.level
-        floored = floor is not None and level < floor
-        hj = target.safety_factor * (floor if floored and floor is not None else level)
+        own = None if step > 0 else floor  # no floor on a quantised channel
+        floored = own is not None and level < own
+        hj = target.safety_factor * (own if floored and own is not None else level)
         h.append(hj)
         if target.safety_factor == 1.0 and not floored:
             fitted = f.rate
         else:  # the rate at the raised threshold, on the tail fit or the data's peaks
             fitted = _rate_at(f, 0.5 * hj * hj if squared else hj)
-        white = white_rate(config, dt, hj, target.arl_method) if floor is not None else None
+        white = white_rate(config, dt, hj, target.arl_method) if own is not None else None
         rate += fitted if white is None else max(fitted, white)
     return _with_levels(config, tuple(h)), rate, fits
 

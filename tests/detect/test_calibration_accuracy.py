@@ -113,19 +113,10 @@ def test_fit_channel_takes_the_data_when_they_hold_the_target() -> None:
     [Threshold(debounce=3), pytest.param(Cusum(shift=4.0), marks=pytest.mark.slow)],
     ids=repr,
 )
-def test_per_channel_thresholds_hold_the_target_on_a_lattice_channel(config, monkeypatch) -> None:
+def test_per_channel_thresholds_hold_the_target_on_a_lattice_channel(config) -> None:
     # 0.8 h of calibration data at 100/h: 40 alarms per channel, from the data alone.
     x = series(0, 180_000, 16)
     fresh = series(100, 180_000, 16)
-    # With the white-noise floor, a CUSUM on the lattice channel (bounded levels: a tail
-    # lighter than white noise's) is raised to the floor and alarms far below its share
-    floored = calibrate(x, config, dt=DT, target=CalibrationTarget(100.0), quantum=[0.0, STEP])
-    floor = white_floor(config, DT, 50.0)
-    if isinstance(config, Cusum):
-        assert floor is not None and floored.detector.threshold[1] == floor
-        assert count(floored, fresh)[1] < 20
-    # the fit itself, without the floor
-    monkeypatch.setattr("fdi.detect.fitting.white_floor", lambda *a, **k: None)
     cal = calibrate(x, config, dt=DT, target=CalibrationTarget(100.0), quantum=[0.0, STEP])
     assert cal.method is CalibrationMethod.EMPIRICAL
     h = np.array(cal.detector.threshold)
@@ -134,6 +125,9 @@ def test_per_channel_thresholds_hold_the_target_on_a_lattice_channel(config, mon
     # of bounded levels a lighter one)
     assert h.shape == (2,)
     assert h[1] > 1.1 * h[0] if isinstance(config, Threshold) else h[1] < h[0] / 1.1
+    # the quantised channel has no white-noise floor: a CUSUM's fitted level stands below it
+    floor = white_floor(config, DT, 50.0)
+    assert floor is not None and (h[1] < floor or isinstance(config, Threshold))
     # Held out: 0.8 h, 80 alarms expected, 40 per channel; each within a factor 2
     held = count(cal, fresh)
     assert (20 <= held).all() and (held <= 80).all() and 56 <= held.sum() <= 114, held
@@ -147,12 +141,7 @@ def test_per_channel_thresholds_hold_the_target_on_a_lattice_channel(config, mon
 
 @pytest.mark.slow  # 3.4 h of synthetic fault-free data through the CUSUM
 @pytest.mark.parametrize("target", [100.0, 10.0])
-def test_calibrated_rate_holds_on_held_out_data_within_a_factor_2(
-    target: float, monkeypatch
-) -> None:
-    # the tail fit's accuracy: without the white-noise floor, which raises the lattice
-    # channel's CUSUM above what its bounded levels need (the test above)
-    monkeypatch.setattr("fdi.detect.fitting.white_floor", lambda *a, **k: None)
+def test_calibrated_rate_holds_on_held_out_data_within_a_factor_2(target: float) -> None:
     # Calibration: 0.5 h (supports 100/h from the data, 10/h through a 1-decade tail fit).
     # Held out: enough hours for 24 expected alarms, so that the 95 % interval of the
     # count is within a factor 2 of it.

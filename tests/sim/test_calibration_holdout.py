@@ -26,11 +26,7 @@ def test_holdout_runs_are_new_seeds_and_count_every_detector() -> None:
 
 
 @pytest.mark.slow  # 160 + 120 fault-free runs of 10 s: a few minutes
-def test_arm_calibrated_to_100_per_hour_holds_on_held_out_runs(monkeypatch) -> None:
-    # the fit's accuracy, without the white-noise floor: the floor raises the quantised
-    # consistency channels' CUSUM thresholds above what their stationary levels need, so
-    # with it the held-out rate falls below the target (tests/detect/test_white_floor.py)
-    monkeypatch.setattr("fdi.detect.fitting.white_floor", lambda *a, **k: None)
+def test_arm_calibrated_to_100_per_hour_holds_on_held_out_runs() -> None:
     # 0.44 h of fit data hold 11 alarms per channel at 25/h (100/h over 4 channels): every
     # threshold comes from the data. 120 held-out runs (0.33 h) expect 33 alarms each.
     base = fdi.Scenario.load("arm2dof-nominal").ideal()
