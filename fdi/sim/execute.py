@@ -15,7 +15,7 @@ from fdi.sim.loop import BatchReference, BatchResult, run_batch
 from fdi.sim.parts import loop_parts
 from fdi.sim.prepare import Prepared, RobotCache
 
-__all__ = ["group_key", "make_diagnosis", "run_group"]
+__all__ = ["group_key", "group_rows", "make_diagnosis", "run_group"]
 
 
 def group_key(p: Prepared) -> tuple[object, ...]:
@@ -40,6 +40,14 @@ def group_key(p: Prepared) -> tuple[object, ...]:
         if p.model is not None:
             key += (p.model,)
     return (*key, p.diagnosed)
+
+
+def group_rows(prepared: Sequence[Prepared]) -> list[list[int]]:
+    """The rows of ``prepared`` by :func:`group_key`, in order of first appearance."""
+    groups: dict[tuple[object, ...], list[int]] = {}
+    for i, p in enumerate(prepared):
+        groups.setdefault(group_key(p), []).append(i)
+    return list(groups.values())
 
 
 def make_diagnosis(rows: Sequence[Prepared], nominal: Robot) -> BatchDiagnosis | None:

@@ -8,7 +8,7 @@ from collections import deque
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
-from typing import Any, overload
+from typing import overload
 
 from fdi._output import check_folder, check_name
 from fdi.detect.protocol import Detector
@@ -18,7 +18,7 @@ from fdi.io import write_run
 from fdi.records import Run
 from fdi.scenario import Scenario
 from fdi.sim.assemble import make_run
-from fdi.sim.execute import group_key, run_group
+from fdi.sim.execute import group_rows, run_group
 from fdi.sim.fit import Fitter
 from fdi.sim.fitted import Fitted
 from fdi.sim.prepare import RobotCache, prepare
@@ -183,10 +183,6 @@ def _simulate(
     if out_dir is not None:
         check_folder(out_dir)
 
-    groups: dict[tuple[Any, ...], list[int]] = {}
-    for i, p in enumerate(prepared):
-        groups.setdefault(group_key(p), []).append(i)
-
     runs: list[Run | None] = [None] * len(loaded)
 
     def finish(i: int, run: Run, written: Future[Path] | None) -> None:
@@ -202,7 +198,7 @@ def _simulate(
     pending: deque[tuple[int, Run, Future[Path] | None]] = deque()
     waiting = LOG_THREADS if out_dir is not None else 0  # without logs, hand each on at once
     with ThreadPoolExecutor(LOG_THREADS, thread_name_prefix="fdi-log") as writer:
-        for members in groups.values():
+        for members in group_rows(prepared):
             for start in range(0, len(members), batch_size):
                 rows = members[start : start + batch_size]
                 batch = [prepared[i] for i in rows]

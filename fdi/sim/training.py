@@ -37,7 +37,7 @@ from fdi.monitor.training_spec import TRAINING_MOTIONS
 from fdi.monitor.wiring import warmup_steps
 from fdi.scenario import Scenario
 from fdi.sim.calibration import calibrate_copies, fitting_durations
-from fdi.sim.execute import group_key, run_group
+from fdi.sim.execute import group_rows, run_group
 from fdi.sim.fitted import Fitted, fit_fingerprint
 from fdi.sim.loop import BatchResult
 from fdi.sim.prepare import Prepared, RobotCache, prepare
@@ -171,16 +171,13 @@ def training_outputs(
 
 
 def _run_grouped(prepared: list[Prepared], robots: RobotCache) -> list[tuple[BatchResult, int]]:
-    """Run ``prepared`` in one batch per :func:`~fdi.sim.execute.group_key`.
+    """Run ``prepared`` in one batch per :func:`~fdi.sim.execute.group_rows` group.
 
     Returns:
         Per row of ``prepared``, in order: its batch's result and its column there.
     """
-    groups: dict[tuple[object, ...], list[int]] = {}
-    for i, p in enumerate(prepared):
-        groups.setdefault(group_key(p), []).append(i)
     where: list[tuple[BatchResult, int] | None] = [None] * len(prepared)
-    for rows in groups.values():
+    for rows in group_rows(prepared):
         result = run_group([prepared[i] for i in rows], robots)
         for col, i in enumerate(rows):
             where[i] = (result, col)
