@@ -76,6 +76,9 @@ from fdi.detect.calibration_set import CalibrationSet
 from fdi.monitor.threshold_sanity import threshold_outliers
 from fdi.records import Event
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from operation_isolation import isolation_markdown, isolation_table, pooled  # noqa: E402
+
 #: Detection deadline after onset, s.
 DEADLINE = 0.2
 LEVELS = (0.5, 0.95)
@@ -213,6 +216,9 @@ def row_of(
         (e,) = metrics["diagnosis"]
         keep = ("detected", "delay", "isolated_class", "class_correct", "joint_correct")
         row["entry"] = {k: e[k] for k in (*keep, "fault_class")}
+        # how sure the isolation was (fdi.isolate.confidence) and the joint it named
+        for k in ("isolated_joint", "confidence", "margin", "low_confidence"):
+            row["entry"][k] = e.get(k)
     return row
 
 
@@ -350,10 +356,19 @@ def fault_frame(rows: Iterable[dict[str, Any]], deadline: float = DEADLINE) -> p
                 in_time=bool(e["detected"]) and delay <= deadline + 1e-9,
                 delay=delay,
                 class_ok=_class_ok(f["class"], e["isolated_class"]) if e["detected"] else None,
+                isolated_class=e["isolated_class"],
+                isolated_joint=e.get("isolated_joint"),
+                # a fault on one joint: its isolation named that joint (not isolated: no)
+                joint_ok=None if joint is None else bool(e["joint_correct"]),
+                confidence=e.get("confidence"),
+                margin=e.get("margin"),
+                low_confidence=bool(e.get("low_confidence") or False),
             )
         )
     columns = ["detector", "run", "type", "fault_class", "joint", "size"]
     columns += ["detected_at_all", "detected", "in_time", "delay", "class_ok"]
+    columns += ["isolated_class", "isolated_joint", "joint_ok", "confidence", "margin"]
+    columns += ["low_confidence"]
     return pd.DataFrame(out, columns=columns)
 
 
@@ -424,15 +439,6 @@ def mdf_table(faults: pd.DataFrame) -> list[dict[str, Any]]:
             }
         rows.append(row)
     return rows
-
-
-def isolation_table(faults: pd.DataFrame) -> dict[str, Any]:
-    """Class isolation over every detected fault (non-isolable classes as one)."""
-    found = faults[faults["detected_at_all"]]
-    return {
-        "n_detected": len(found),
-        "class_accuracy": _r(float(found["class_ok"].mean())) if len(found) else None,
-    }
 
 
 def family_report(rows: Sequence[dict[str, Any]], detectors: Sequence[str]) -> dict[str, Any]:
@@ -656,6 +662,7 @@ def markdown(reports: Sequence[dict[str, Any]]) -> str:
         cols = list(keys)
         if not cols:  # no sized fault (a payload family only)
             out.append("")
+            out += isolation_markdown(rep)
             continue
         per_size = [m["runs_per_size"] for fam in rep["families"].values() for m in fam["mdf"]]
         out += [
@@ -677,6 +684,7 @@ def markdown(reports: Sequence[dict[str, Any]]) -> str:
             cells = [_size(by[k]["mdf_95"], by[k]["mdf_95_where"]) if k in by else "" for k in cols]
             out.append(f"| {name} | " + " | ".join(cells) + " |")
         out.append("")
+        out += isolation_markdown(rep)
     return "\n".join(out)
 
 
@@ -866,6 +874,7 @@ def run(
         "families": families,
         "fault_free_pooled": false_alarm_table(unseen, detectors),
         "fault_free_pooled_alarms": alarm_breakdown(unseen),
+        "isolation_pooled": pooled(f["isolation"] for f in families.values()),
         "wall_fit_s": round(t_fit, 1),
         "wall_s": round(time.perf_counter() - t0, 1),
     }

@@ -148,7 +148,7 @@ def test_the_mdf_stays_above_the_level_interpolated_in_log_size(op) -> None:  # 
     # isolation over every detection: 2 bias (external: one group with actuator), 2 sensor
     # (one right), 1 collision (not isolated)
     iso = op.isolation_table(op.fault_frame(rows))
-    assert iso == {"n_detected": 7, "class_accuracy": round(5 / 7, 4)}
+    assert (iso["n_detected"], iso["class_accuracy"]) == (7, round(5 / 7, 4))
 
 
 def test_the_page_gets_the_tables_between_its_markers(op, tmp_path: Path) -> None:  # noqa: ANN001
