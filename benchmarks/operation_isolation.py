@@ -150,13 +150,13 @@ def misses(faults: pd.DataFrame) -> list[dict[str, Any]]:
             {
                 "run": r["run"],
                 "type": r["type"],
-                "joint": None if r["joint"] in (0, None) else r["joint"],
+                "joint": None if r["joint"] in (0, None) else _name(r["joint"]),
                 "size": _r(r["size"]),
                 "mdf_95": None if math.isnan(m) else _r(m),
                 "x_mdf": None if math.isnan(m) else _r(r["size"] / m, 3),
                 "fault_class": r["fault_class"],
-                "isolated_class": r["isolated_class"],
-                "isolated_joint": r["isolated_joint"],
+                "isolated_class": _text(r["isolated_class"]),
+                "isolated_joint": _text(r["isolated_joint"]),
                 "confidence": _r(r["confidence"], 3),
                 "margin": _r(r["margin"], 3),
                 "low_confidence": bool(r["low_confidence"]),
@@ -218,6 +218,16 @@ def cell(entry: dict[str, Any] | None) -> str:
     lo, hi = g["share_95"]
     low = f"; {entry['low_confidence']} low" if entry["low_confidence"] else ""
     return f"{g['share']:.2f} [{lo:.2f}, {hi:.2f}] ({g['k']} of {g['n']}{low})"
+
+
+def _name(x: Any) -> str | int:
+    """A joint as the report holds it: its URDF name, or a 1-based index (hand-made rows)."""
+    return x if isinstance(x, str) else int(x)
+
+
+def _text(x: Any) -> str | None:
+    """A name of the frame, ``None`` for a missing one (pandas holds ``None`` as NaN)."""
+    return x if isinstance(x, str) else None
 
 
 def _r(x: Any, nd: int = 4) -> float | None:

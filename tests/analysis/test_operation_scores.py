@@ -46,6 +46,9 @@ def _faulty(
     isolated: str | None = None,
     seconds: float = 9.5,
     primary: int = 0,
+    low: bool = False,
+    margin: float | None = None,
+    joint_ok: bool | None = None,
 ) -> dict[str, Any]:
     return {
         "run": run,
@@ -60,7 +63,9 @@ def _faulty(
             "isolated_class": isolated,
             "fault_class": fclass,
             "class_correct": None,
-            "joint_correct": None,
+            "joint_correct": joint_ok,
+            "low_confidence": low,
+            "margin": margin,
         },
     }
 
@@ -394,3 +399,129 @@ def test_each_false_alarm_gets_its_primary_channel(op) -> None:  # noqa: ANN001
     assert both["by_channel"] == {"residual:shoulder": 2, "": 1, "consistency:elbow": 1}
     # a part without channels (an older report) leaves the pooled count out
     assert "by_channel" not in op.pooled_breakdown([b, op.alarm_breakdown([_alarmed("x", [], [])])])
+
+
+def _wilson(k: int, n: int) -> list[float]:
+    # centre (p + z²/2n) / (1 + z²/n), half z √(p(1 - p)/n + z²/4n²) / (1 + z²/n)
+    z, p = 1.959963984540054, k / n
+    denom = 1 + z * z / n
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    centre = (p + z * z / (2 * n)) / denom
+    return [pytest.approx(centre - half, rel=1e-3), pytest.approx(centre + half, rel=1e-3)]
+
+
+def _grid(op, family: str = "f") -> list[dict[str, Any]]:  # noqa: ANN001
+    """A made-up grid whose runs at twice the MDF are known by hand."""
+    a = "actuator_bias"
+    rows = [
+        # actuator bias, joint 1: 1/2 within the deadline at 1 % (one late), 2/2 from 2 %:
+        # s95 = 1 % · 2^((0.95 - 0.5) / 0.5) = 1.866 %; twice 3.73 %: 4 % and 8 % count
+        _faulty("a1", a, 0.01, 0.1, isolated="external", joint_ok=True),
+        _faulty("a2", a, 0.01, 0.5, isolated="external", joint_ok=True),  # late
+        _faulty("a3", a, 0.02, 0.1, isolated="sensor", joint_ok=True),
+        _faulty("a4", a, 0.02, 0.1, isolated="actuator", joint_ok=True),
+        _faulty("a5", a, 0.04, 0.1, isolated="sensor", joint_ok=False, margin=0.6),
+        _faulty("a6", a, 0.04, 0.1, isolated="actuator", joint_ok=True, low=True, margin=0.1),
+        _faulty("a7", a, 0.08, 0.1, isolated="external", joint_ok=True),
+        _faulty("a8", a, 0.08, 0.1, isolated="actuator", joint_ok=True),
+        # sensor bias, joint 2: found at every size, s95 ≤ 0.1 mrad: 0.2 mrad (= 2 s95) counts
+        _faulty("s1", "sensor_bias", 1e-4, 0.0, joint=2, fclass="sensor", isolated="actuator"),
+        _faulty("s2", "sensor_bias", 2e-4, 0.0, joint=2, fclass="sensor", isolated="sensor",
+                joint_ok=True),
+        # external step: found at 1 %, not at 10 %: the curve never stays at 95 %, none count
+        _faulty("e1", "external_step", 0.01, 0.1, fclass="external", isolated="actuator"),
+        _faulty("e2", "external_step", 0.1, None, fclass="external"),
+        # collision: s95 ≤ 1 N, 4 N counts (model change: one group with external)
+        _faulty("c1", "collision", 1.0, 0.1, joint=2, fclass="external"),  # not isolated
+        _faulty("c2", "collision", 4.0, 0.1, joint=2, fclass="external",
+                isolated="model_change"),
+        # the payload: no size grid, scored over every size only
+        _faulty("p1", "payload", 0.5, 0.1, joint=2, fclass="model_change",
+                isolated="model_change"),
+    ]  # fmt: skip
+    for r in rows:
+        r["family"] = family
+    return rows
+
+
+def test_isolation_at_twice_the_mdf_counts_the_sizes_the_rule_names(op) -> None:  # noqa: ANN001
+    faults = op.fault_frame(_grid(op))
+    rule = sys.modules["operation_isolation"].twice_mdf_mask  # imported by operation.py
+    kept = faults.loc[rule(faults), "run"]
+    assert sorted(kept) == ["a5", "a6", "a7", "a8", "c2", "s2"]
+    iso = op.isolation_table(faults)
+    # every detected size: 8 bias (a3, a5 wrong), 2 sensor (s1 wrong), e1, c1 (not isolated),
+    # c2, p1: 10 of 14
+    every = iso["all_sizes"]
+    assert (every["runs"], every["detected"], every["grouped"]["k"]) == (15, 14, 10)
+    assert iso["class_accuracy"] == round(10 / 14, 4) and iso["n_detected"] == 14
+    assert iso["class_accuracy_95"] == _wilson(10, 14)
+    at = iso["at_twice_mdf_95"]
+    # a5 (sensor) wrong; a6 right but low confidence; a7, a8, s2, c2 right
+    assert (at["runs"], at["detected"], at["grouped"]["k"]) == (6, 6, 5)
+    assert at["grouped"]["share_95"] == _wilson(5, 6)
+    assert (at["low_confidence"], at["low_confidence_right"]) == (1, 1)
+    assert (at["confident_grouped"]["k"], at["confident_grouped"]["n"]) == (4, 5)
+    # joint: the five one-joint faults (the collision has none), a5 named the wrong one
+    assert (at["joint"]["k"], at["joint"]["n"]) == (4, 5)
+    assert at["by_type"]["actuator_bias"]["grouped"]["k"] == 3
+    assert set(at["by_type"]) == {"actuator_bias", "collision", "sensor_bias"}
+    assert at["isolated_as"] == {
+        "actuator": {"actuator": 2, "external": 1, "sensor": 1},
+        "external": {"model_change": 1},
+        "sensor": {"sensor": 1},
+    }
+    # the misses: detected outside the group or low confidence, with size / MDF
+    miss = {m["run"]: m for m in iso["misses"]}
+    assert sorted(miss) == ["a3", "a5", "a6", "c1", "s1"]
+    assert miss["a5"]["x_mdf"] == 2.14  # 4 % / 1.866 %, to 3 digits
+    assert miss["a6"]["low_confidence"] and miss["a6"]["class_ok"] and miss["a6"]["margin"] == 0.1
+    assert miss["c1"]["isolated_class"] is None and miss["s1"]["x_mdf"] == 1.0
+
+
+def test_the_isolation_pools_over_families_and_reaches_the_page(op) -> None:  # noqa: ANN001
+    one = op.family_report(_grid(op, "f"), [])
+    # a second family: one actuator bias found at each of 1 % and 2 %, s95 ≤ 1 %: 2 % counts
+    two = op.family_report(
+        [
+            {**_faulty("b1", "actuator_bias", 0.01, 0.1, isolated="sensor"), "family": "g"},
+            {
+                **_faulty("b2", "actuator_bias", 0.02, 0.1, isolated="external", joint_ok=True),
+                "family": "g",
+            },
+        ],  # fmt: skip
+        [],
+    )
+    pool = op.pooled([one["isolation"], two["isolation"], {"n_detected": 3}])  # and an old one
+    assert pool["families"] == 2
+    at = pool["at_twice_mdf_95"]
+    assert (at["detected"], at["grouped"]["k"], at["grouped"]["n"]) == (7, 6, 7)
+    assert at["grouped"]["share_95"] == _wilson(6, 7)
+    assert (at["confident_grouped"]["k"], at["confident_grouped"]["n"]) == (5, 6)
+    assert at["by_type"]["actuator_bias"]["grouped"] == {
+        "k": 4, "n": 5, "share": 0.8, "share_95": _wilson(4, 5),
+    }  # fmt: skip
+    assert pool["all_sizes"]["grouped"]["k"] == 11 and pool["all_sizes"]["detected"] == 16
+    report = {
+        "robot": "arm2dof",
+        "commit": "abc1234",
+        "command": "cmd",
+        "fit": {"scenario": "arm2dof-nominal"},
+        "primary": "cusum",
+        "deadline_s": 0.2,
+        "hours_per_family": 0.25,
+        "quick": True,
+        "detectors": [],
+        "families": {"f": one, "g": two},
+        "isolation_pooled": pool,
+    }
+    text = op.markdown([report])
+    lo, hi = (float(x.expected) for x in _wilson(6, 7))
+    assert "| **pooled** | 0.69 [" in text
+    assert f"0.86 [{lo:.2f}, {hi:.2f}] (6 of 7; 1 low)" in text
+    assert "f actuator_bias 1 at 2.14× MDF → wrong: sensor (margin 0.60)" in text
+    assert "f actuator_bias 1 at 2.14× MDF → low confidence, actuator (margin 0.10)" in text
+    # an older report without the counts renders without the section
+    old = {**report, "isolation_pooled": None}
+    old["families"] = {"f": {**one, "isolation": {"n_detected": 14, "class_accuracy": 0.71}}}
+    assert "every detected size" not in op.markdown([old])
