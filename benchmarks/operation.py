@@ -436,6 +436,7 @@ def mdf_table(faults: pd.DataFrame) -> list[dict[str, Any]]:
                 "size": _r(factor * float(above[0])),
                 "n_detected": len(at),
                 "class_accuracy": _r(float(at["class_ok"].mean())) if len(at) else None,
+                "low_confidence": int(at["low_confidence"].sum()),
             }
         rows.append(row)
     return rows

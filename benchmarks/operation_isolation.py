@@ -74,6 +74,19 @@ def twice_mdf_mask(faults: pd.DataFrame, factor: float = TWICE) -> pd.Series:
     return (faults["size"] >= factor * s95 * (1.0 - _RTOL)) & s95.notna()
 
 
+def first_size_mask(faults: pd.DataFrame, factor: float = TWICE) -> pd.Series:
+    """The runs of :func:`twice_mdf_mask` at its smallest size per type and joint.
+
+    The grid size nearest above ``factor`` times the MDF: the hardest of the sizes the
+    rule keeps (every larger fault stands out more).
+    """
+    keep = twice_mdf_mask(faults, factor)
+    first = faults.loc[keep].groupby(["type", "joint"], sort=False)["size"].transform("min")
+    out = pd.Series(False, index=faults.index)
+    out.loc[first.index] = faults.loc[first.index, "size"] == first
+    return out
+
+
 def scores(faults: pd.DataFrame) -> dict[str, Any]:
     """The isolation shares of the detected faults among ``faults``.
 
@@ -82,7 +95,8 @@ def scores(faults: pd.DataFrame) -> dict[str, Any]:
     reported low confidence, ``low_confidence_right`` of them in their group;
     ``confident_grouped``: the grouped share of the others; ``joint``: the isolated joint
     is the fault's (faults on one joint); ``isolated_as``: true class → isolated class
-    (``none``: detected, not isolated) → count.
+    (``none``: detected, but the isolator named no class, nothing in its window standing
+    out: wrong in ``grouped``; :func:`not_isolated`) → count.
     """
     found = faults.loc[faults["detected_at_all"].astype(bool)]
     ok = found["class_ok"].astype(bool)
@@ -103,17 +117,25 @@ def scores(faults: pd.DataFrame) -> dict[str, Any]:
     }
 
 
+def not_isolated(entry: dict[str, Any]) -> int:
+    """How many detected faults of a :func:`scores` entry were named no class."""
+    return sum(row.get("none", 0) for row in entry["isolated_as"].values())
+
+
 def isolation_table(faults: pd.DataFrame) -> dict[str, Any]:
     """A family's isolation: over every detected size, and at twice the MDF per type.
 
     The top-level ``n_detected`` and ``class_accuracy`` are those over every detected
     size (as reports have always held them); ``class_accuracy_95`` its Wilson interval;
     ``all_sizes`` the :func:`scores` of every run; ``at_twice_mdf_95`` those of the runs
-    :func:`twice_mdf_mask` keeps, with ``by_type`` per fault type; ``misses`` each
+    :func:`twice_mdf_mask` keeps, with ``by_type`` per fault type; ``at_first_size``
+    those at the smallest of those sizes per type and joint (:func:`first_size_mask`),
+    with ``by_type``; ``misses`` each
     detected run isolated outside its group or low confidence (:func:`misses`).
     """
     every = scores(faults)
     at = faults.loc[twice_mdf_mask(faults)] if len(faults) else faults
+    first = faults.loc[first_size_mask(faults)] if len(faults) else faults
     grouped = every["grouped"]
     return {
         "n_detected": every["detected"],
@@ -124,6 +146,11 @@ def isolation_table(faults: pd.DataFrame) -> dict[str, Any]:
             "rule": f"size >= {TWICE:g} x the type's and joint's {round(LEVEL * 100)} % MDF",
             **scores(at),
             "by_type": {t: scores(g) for t, g in at.groupby("type", sort=True)},
+        },
+        "at_first_size": {
+            "rule": "the smallest grid size of the rule above, per type and joint",
+            **scores(first),
+            "by_type": {t: scores(g) for t, g in first.groupby("type", sort=True)},
         },
         "misses": misses(faults),
     }
@@ -179,25 +206,28 @@ def pooled(families: Iterable[dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {"families": len(have)}
     if not have:
         return out
-    for part in ("all_sizes", "at_twice_mdf_95"):
-        out[part] = _summed([f[part] for f in have])
-    types = sorted({t for f in have for t in f["at_twice_mdf_95"]["by_type"]})
-    out["at_twice_mdf_95"]["by_type"] = {
-        t: _summed(
-            [
-                f["at_twice_mdf_95"]["by_type"][t]
-                for f in have
-                if t in f["at_twice_mdf_95"]["by_type"]
-            ]
-        )
-        for t in types
-    }
+    out["all_sizes"] = _summed([f["all_sizes"] for f in have])
+    for part in ("at_twice_mdf_95", "at_first_size"):
+        parts = [f[part] for f in have if part in f]
+        if len(parts) < len(have):
+            continue  # a family of an older report without it
+        out[part] = _summed(parts)
+        types = sorted({t for p in parts for t in p["by_type"]})
+        out[part]["by_type"] = {
+            t: _summed([p["by_type"][t] for p in parts if t in p["by_type"]]) for t in types
+        }
     return out
 
 
 def _summed(parts: list[dict[str, Any]]) -> dict[str, Any]:
     def k(key: str) -> tuple[int, int]:
         return sum(p[key]["k"] for p in parts), sum(p[key]["n"] for p in parts)
+
+    table: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
+    for p in parts:
+        for true, row in p["isolated_as"].items():
+            for iso, n in row.items():
+                table[true][iso] += n
 
     return {
         "runs": sum(p["runs"] for p in parts),
@@ -207,16 +237,22 @@ def _summed(parts: list[dict[str, Any]]) -> dict[str, Any]:
         "low_confidence_right": sum(p["low_confidence_right"] for p in parts),
         "confident_grouped": share(*k("confident_grouped")),
         "joint": share(*k("joint")),
+        "isolated_as": {t: dict(sorted(v.items())) for t, v in sorted(table.items())},
     }
 
 
 def cell(entry: dict[str, Any] | None) -> str:
-    """A grouped share as shown: ``0.95 [0.84, 0.99] (38 of 40; 2 low)``; ``—`` without runs."""
+    """A grouped share as shown: ``0.95 [0.84, 0.99] (38 of 40; 2 low; 1 not isolated)``.
+
+    ``—`` without detected runs.
+    """
     if not entry or not entry["grouped"]["n"]:
         return "—"
     g = entry["grouped"]
     lo, hi = g["share_95"]
     low = f"; {entry['low_confidence']} low" if entry["low_confidence"] else ""
+    none = not_isolated(entry)
+    low += f"; {none} not isolated" if none else ""
     return f"{g['share']:.2f} [{lo:.2f}, {hi:.2f}] ({g['k']} of {g['n']}{low})"
 
 
@@ -240,29 +276,32 @@ def _r(x: Any, nd: int = 4) -> float | None:
 def isolation_markdown(rep: dict[str, Any]) -> list[str]:
     """The isolation section of a report: per family and pooled, and the misses at 2× MDF.
 
-    Empty for a report without the counts (an older benchmark's).
+    Empty for a report without the counts (an older benchmark's). The pooled row is
+    :func:`pooled` of the families shown.
     """
     fams = {n: f["isolation"] for n, f in rep["families"].items() if "all_sizes" in f["isolation"]}
-    pool = rep.get("isolation_pooled") or {}
-    if not fams or "all_sizes" not in pool:
+    if not fams:
         return []
+    pool = pooled(fams.values())  # re-pooled: the report's own may predate a key
     out = [
         "Class isolation of the detected faults, actuator/external and external/model change "
         "as one group [Wilson 95 %] (k of n; low: reported low confidence, its best class "
-        "scored): over every detected size, and at the sizes at or above twice the type's "
-        "and joint's 95 % MDF of the family (the payload has no size grid and counts in the "
-        "first only); confident: the decisions not low confidence:",
+        "scored; not isolated: no class named, counted wrong): over every detected size, and "
+        "at the sizes at or above twice the type's and joint's 95 % MDF of the family (the "
+        "payload has no size grid and counts in the first only); confident: the decisions not "
+        "low confidence:",
         "",
         "| family | every detected size | at ≥ 2× MDF₉₅ | at ≥ 2× MDF₉₅, confident | "
-        "joint at ≥ 2× MDF₉₅ |",
-        "|---|---|---|---|---|",
+        "joint at ≥ 2× MDF₉₅ | at the first size ≥ 2× MDF₉₅ |",
+        "|---|---|---|---|---|---|",
     ]
     rows = [*fams.items(), ("**pooled**", pool)]
     for name, iso in rows:
         at = iso["at_twice_mdf_95"]
         out.append(
             f"| {name} | {cell(iso['all_sizes'])} | {cell(at)} | "
-            f"{_plain(at['confident_grouped'])} | {_plain(at['joint'])} |"
+            f"{_plain(at['confident_grouped'])} | {_plain(at['joint'])} | "
+            f"{cell(iso.get('at_first_size'))} |"
         )
     by_type = pool["at_twice_mdf_95"].get("by_type") or {}
     if by_type:
@@ -270,12 +309,15 @@ def isolation_markdown(rep: dict[str, Any]) -> list[str]:
             "",
             "Pooled at ≥ 2× MDF₉₅, per fault type:",
             "",
-            "| fault type | runs | detected | class isolation [95 %] | joint [95 %] |",
-            "|---|---|---|---|---|",
+            "| fault type | runs | detected | class isolation [95 %] | joint [95 %] | "
+            "at the first size ≥ 2× MDF₉₅ |",
+            "|---|---|---|---|---|---|",
         ]
+        firsts = (pool.get("at_first_size") or {}).get("by_type") or {}
         for t, e in by_type.items():
             out.append(
-                f"| {t} | {e['runs']} | {e['detected']} | {cell(e)} | {_plain(e['joint'])} |"
+                f"| {t} | {e['runs']} | {e['detected']} | {cell(e)} | {_plain(e['joint'])} | "
+                f"{cell(firsts.get(t))} |"
             )
     wrong = [
         (n, m)

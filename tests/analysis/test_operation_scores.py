@@ -142,7 +142,9 @@ def test_the_mdf_stays_above_the_level_interpolated_in_log_size(op) -> None:  # 
     assert bias["mdf_50"] == pytest.approx(10**-0.5, rel=1e-3)
     assert bias["mdf_95_where"] == "interpolated"
     # twice 0.89 % is 1.78 %: the grid size above is 10 %, isolated as external: one group
-    assert bias["isolation_at_2x_mdf_95"] == {"size": 10.0, "n_detected": 2, "class_accuracy": 1.0}
+    assert bias["isolation_at_2x_mdf_95"] == {
+        "size": 10.0, "n_detected": 2, "class_accuracy": 1.0, "low_confidence": 0,
+    }  # fmt: skip
     sensor = table["sensor_bias", 2]
     assert sensor["unit"] == "mrad" and sensor["mdf_95"] == 0.02
     assert sensor["mdf_95_where"] == "below_grid" and op._size(0.02, "below_grid") == "≤ 0.02"
@@ -461,10 +463,19 @@ def test_isolation_at_twice_the_mdf_counts_the_sizes_the_rule_names(op) -> None:
     assert (at["runs"], at["detected"], at["grouped"]["k"]) == (6, 6, 5)
     assert at["grouped"]["share_95"] == _wilson(5, 6)
     assert (at["low_confidence"], at["low_confidence_right"]) == (1, 1)
+    assert every["isolated_as"]["external"] == {"actuator": 1, "model_change": 1, "none": 1}
+    not_isolated = sys.modules["operation_isolation"].not_isolated
+    assert (not_isolated(at), not_isolated(every)) == (0, 1)  # c1
     assert (at["confident_grouped"]["k"], at["confident_grouped"]["n"]) == (4, 5)
     # joint: the five one-joint faults (the collision has none), a5 named the wrong one
     assert (at["joint"]["k"], at["joint"]["n"]) == (4, 5)
     assert at["by_type"]["actuator_bias"]["grouped"]["k"] == 3
+    # the first grid size of the rule per type and joint: 4 % (a5, a6), 0.2 mrad, 4 N
+    first = iso["at_first_size"]
+    assert (first["detected"], first["grouped"]["k"], first["low_confidence"]) == (4, 3, 1)
+    assert first["by_type"]["actuator_bias"]["grouped"] == {
+        "k": 1, "n": 2, "share": 0.5, "share_95": _wilson(1, 2),
+    }  # fmt: skip
     assert set(at["by_type"]) == {"actuator_bias", "collision", "sensor_bias"}
     assert at["isolated_as"] == {
         "actuator": {"actuator": 2, "external": 1, "sensor": 1},
@@ -502,6 +513,13 @@ def test_the_isolation_pools_over_families_and_reaches_the_page(op) -> None:  # 
         "k": 4, "n": 5, "share": 0.8, "share_95": _wilson(4, 5),
     }  # fmt: skip
     assert pool["all_sizes"]["grouped"]["k"] == 11 and pool["all_sizes"]["detected"] == 16
+    # first sizes: f's a5, a6, s2, c2 and g's b2
+    assert pool["at_first_size"]["grouped"] == {
+        "k": 4, "n": 5, "share": 0.8, "share_95": _wilson(4, 5),
+    }  # fmt: skip
+    assert pool["all_sizes"]["isolated_as"]["actuator"] == {
+        "actuator": 3, "external": 4, "sensor": 3,
+    }  # fmt: skip
     report = {
         "robot": "arm2dof",
         "commit": "abc1234",
@@ -522,6 +540,6 @@ def test_the_isolation_pools_over_families_and_reaches_the_page(op) -> None:  # 
     assert "f actuator_bias 1 at 2.14× MDF → wrong: sensor (margin 0.60)" in text
     assert "f actuator_bias 1 at 2.14× MDF → low confidence, actuator (margin 0.10)" in text
     # an older report without the counts renders without the section
-    old = {**report, "isolation_pooled": None}
+    old = dict(report)
     old["families"] = {"f": {**one, "isolation": {"n_detected": 14, "class_accuracy": 0.71}}}
     assert "every detected size" not in op.markdown([old])
