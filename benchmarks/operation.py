@@ -25,8 +25,12 @@ Printed per motion family:
   external step in % of the joint's effort limit, sensor bias in mrad, loss of
   effectiveness in %, a tip collision in N;
 - class isolation of the detected faults, the classes the residuals cannot tell
-  apart (:data:`fdi.analysis.confusion.NON_ISOLABLE_CLASSES`) counted as one, over
-  every detection and at the grid size nearest above twice the 95 % MDF.
+  apart (:data:`fdi.analysis.confusion.NON_ISOLABLE_CLASSES`) counted as one, with
+  Wilson 95 % intervals, per family and pooled (:mod:`operation_isolation`): over
+  every detected size; at the sizes at or above twice the type's and joint's 95 %
+  MDF (the target's rule), per type too; at the first such grid size; low-confidence
+  decisions counted apart, detected faults named no class as not isolated, and each
+  detected fault isolated outside its group or low confidence listed (``misses``).
 
 ``--hours`` sets the fault-free hours per family (default 10); ``--quick`` makes a
 small version (0.25 h per family, one onset per fault size, 10 payload runs);
