@@ -537,6 +537,8 @@ def test_the_isolation_pools_over_families_and_reaches_the_page(op) -> None:  # 
     lo, hi = (float(x.expected) for x in _wilson(6, 7))
     assert "| **pooled** | 0.69 [" in text
     assert f"0.86 [{lo:.2f}, {hi:.2f}] (6 of 7; 1 low)" in text
+    # over every size: f's 10 of 14 and g's b2, c1 detected but named no class
+    assert "0.69 [0.44, 0.86] (11 of 16; 1 low; 1 not isolated)" in text
     assert "f actuator_bias 1 at 2.14× MDF → wrong: sensor (margin 0.60)" in text
     assert "f actuator_bias 1 at 2.14× MDF → low confidence, actuator (margin 0.10)" in text
     # an older report without the counts renders without the section
