@@ -47,7 +47,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fdi.detect.base import BatchDetector, DetectorTrace
+from fdi.detect.base import BatchDetector, DetectorTrace, Onsets
 from fdi.detect.events import DetectionEvent
 from fdi.detect.record import Calibration
 from fdi.errors import ConfigError, LogFormatError
@@ -272,18 +272,32 @@ def replay(
         per_pass = max(1, min(PASS_CHANNELS, PASS_ELEMENTS // max(n, 1)) // c)
         for start in range(0, len(rows), per_pass):
             part = rows[start : start + per_pass]
-            x = stack_inputs([inputs[b] for b in part])[first.warmup :]
-            t = np.arange(first.warmup, first.warmup + x.shape[0]) * first.dt
+            n_part = max(inputs[b].n_steps for b in part)
+            t = np.arange(first.warmup, max(first.warmup, n_part), dtype=np.float64) * first.dt
+            x: NDArray[np.float64] | None = None  # the stacked series, for a pass with a trace
             for i, v in enumerate(values):
                 det = _detector(first, v if thresholds is not None else None, v)
                 det.use_compiled(compiled)
-                trace = det.run(x, t)
-                limits[i, part, : trace.threshold.shape[0]] = trace.threshold
+                if det.compiled and det.has_onset_kernel:  # the onsets in one kernel
+                    onsets = det.onsets_compiled(
+                        [inputs[b].x for b in part],
+                        t,
+                        start=first.warmup,
+                        min_separation=first.min_separation,
+                    )
+                    threshold = det.threshold
+                else:
+                    if x is None:
+                        x = stack_inputs([inputs[b] for b in part])[first.warmup :]
+                    trace = det.run(x, t)
+                    onsets = _trace_onsets(trace, t, first.min_separation)
+                    threshold = trace.threshold
+                limits[i, part, : threshold.shape[0]] = threshold
                 found = _events_by_run(
-                    trace,
+                    onsets,
                     t,
+                    threshold,
                     det.name,
-                    min_separation=first.min_separation,
                     joints=first.joints,
                     channels=first.channels,
                 )
@@ -395,27 +409,17 @@ def online_detections(run: Run, detector: str) -> list[Event]:
 
 
 # -- helpers -------------------------------------------------------------------------------
-def _events_by_run(
-    trace: DetectorTrace,
-    t: NDArray[np.float64],
-    name: str,
-    *,
-    min_separation: float,
-    joints: tuple[int, ...],
-    channels: tuple[str, ...] = (),
-) -> dict[int, list[DetectionEvent]]:
-    """The onset events of each run of ``trace (n, B, c)`` that alarms, by run index.
+def _trace_onsets(trace: DetectorTrace, t: NDArray[np.float64], min_separation: float) -> Onsets:
+    """The onsets of each run of ``trace (n, B, c)``, by run, then time, then channel.
 
     An onset as :func:`~fdi.detect.events.alarm_onsets` finds it, from the alarm
     samples alone: an alarm at ``k`` whose channel's previous alarm ``k'`` (if any)
-    is not ``k - 1`` and lies ``t_k - t_k' >= min_separation`` before it. The events
-    are those :func:`~fdi.detect.events.alarm_events` makes for one run: in time
-    order, ties by channel.
+    is not ``k - 1`` and lies ``t_k - t_k' >= min_separation`` before it.
     """
     n, _, c = trace.alarms.shape
-    cols, ks = np.nonzero(trace.alarms.reshape(n, -1).T)  # by channel, then time
-    if ks.size == 0:
-        return {}
+    ks, cols = np.nonzero(trace.alarms.reshape(n, -1))  # by time, then channel
+    order = np.argsort(cols, kind="stable")  # by channel, then time
+    ks, cols = ks[order], cols[order]
     new = np.ones(ks.size, dtype=bool)
     new[1:] = cols[1:] != cols[:-1]
     prev = np.roll(ks, 1)
@@ -424,11 +428,30 @@ def _events_by_run(
     bs, js = np.divmod(cols, c)
     order = np.lexsort((js, ks, bs))  # by run, then time, then channel
     ks, bs, js = ks[order], bs[order], js[order]
-    stat = trace.statistic[ks, bs, js].tolist()
-    times = t[ks].tolist()
-    thr = np.broadcast_to(np.asarray(trace.threshold, dtype=np.float64), (c,)).tolist()
+    return Onsets(bs, ks, js, trace.statistic[ks, bs, js])
+
+
+def _events_by_run(
+    onsets: Onsets,
+    t: NDArray[np.float64],
+    threshold: NDArray[np.float64],
+    name: str,
+    *,
+    joints: tuple[int, ...],
+    channels: tuple[str, ...] = (),
+) -> dict[int, list[DetectionEvent]]:
+    """The onset events of each run that alarms, by run index.
+
+    The events are those :func:`~fdi.detect.events.alarm_events` makes for one
+    run: in time order, ties by channel.
+    """
+    c = len(joints)
+    times = t[onsets.sample].tolist()
+    stat = onsets.statistic.tolist()
+    thr = np.broadcast_to(np.asarray(threshold, dtype=np.float64), (c,)).tolist()
     out: dict[int, list[DetectionEvent]] = {}
-    for k, b, j in zip(range(ks.size), bs.tolist(), js.tolist(), strict=True):
+    runs, cols = onsets.run.tolist(), onsets.channel.tolist()
+    for k, b, j in zip(range(len(times)), runs, cols, strict=True):
         event = DetectionEvent(
             time=float(times[k]),
             joint=int(joints[j]),

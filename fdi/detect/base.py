@@ -17,6 +17,7 @@ the detector updates its decision statistic ``s`` and raises an alarm where
 from __future__ import annotations
 
 import abc
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -28,7 +29,7 @@ from fdi.detect._levels import levels
 from fdi.detect.events import DetectionEvent, alarm_events
 from fdi.detect.noise import NoiseModel, as_series
 
-__all__ = ["BatchDetector", "DetectionEvent", "DetectorTrace", "LevelDetector"]
+__all__ = ["BatchDetector", "DetectionEvent", "DetectorTrace", "LevelDetector", "Onsets"]
 
 
 @dataclass(frozen=True)
@@ -88,6 +89,23 @@ class DetectorTrace:
                 f"trace holds a batch of {self.alarms.shape[1]} runs; use events_by_run()"
             )
         return self.events_by_run(min_separation=min_separation, joints=joints)[0]
+
+
+@dataclass(frozen=True)
+class Onsets:
+    """Alarm onsets of a pass over runs, ordered by run, then sample, then channel.
+
+    Attributes:
+        run: Index of the run of each onset ``(E,)``.
+        sample: Its sample, from the first watched one ``(E,)``.
+        channel: Its channel ``(E,)``.
+        statistic: The decision statistic there ``(E,)``.
+    """
+
+    run: NDArray[np.int64]
+    sample: NDArray[np.int64]
+    channel: NDArray[np.int64]
+    statistic: NDArray[np.float64]
 
 
 class BatchDetector(abc.ABC):
@@ -295,6 +313,32 @@ class BatchDetector(abc.ABC):
     def _step_compiled(self, x: NDArray[np.float64]) -> NDArray[np.bool_]:
         """:meth:`_step` on the raw sample ``x (B, nv)`` with the class's compiled kernel."""
         raise NotImplementedError(f"{type(self).__name__} has no compiled kernel")
+
+    #: Whether the class implements :meth:`onsets_compiled`.
+    has_onset_kernel: ClassVar[bool] = False
+
+    def onsets_compiled(
+        self,
+        runs: Sequence[NDArray[np.float64]],
+        t: NDArray[np.float64],
+        *,
+        start: int = 0,
+        min_separation: float = 0.0,
+    ) -> Onsets:
+        """The alarm onsets of :meth:`run` over each run, in one compiled pass.
+
+        What :func:`fdi.analysis.replay.replay` runs where a class has it
+        (:attr:`has_onset_kernel`): the onsets of each run's alarms as
+        :func:`fdi.detect.events.alarm_onsets` finds them, without the trace.
+
+        Args:
+            runs: Each run's raw samples ``(n_b, nv)``; a run is watched from row
+                ``start`` to its end.
+            t: Time of each watched row ``start + k``, s, ``(max n_b - start,)``.
+            start: First row watched (the observers' warm-up), samples.
+            min_separation: Shortest gap between two episodes on a channel, s.
+        """
+        raise NotImplementedError(f"{type(self).__name__} has no compiled onset pass")
 
     @abc.abstractmethod
     def _reset_state(self) -> None:

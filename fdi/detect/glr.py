@@ -27,6 +27,7 @@ for bit.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -36,13 +37,21 @@ from numpy.typing import NDArray
 from fdi import _interrupt
 from fdi._fields import ALLOW_INF, validated
 from fdi.detect._levels import Levels, check_levels
-from fdi.detect.base import BatchDetector, LevelDetector
+from fdi.detect.base import BatchDetector, LevelDetector, Onsets
 from fdi.detect.native import NativeDetector
 from fdi.errors import ConfigError
 
 __all__ = ["Glr", "GlrDetector"]
 
 _CHUNK_ELEMENTS = 1 << 16  # samples times channels per chunk of the offline pass (fits in cache)
+#: Channels stepped together by :meth:`GlrDetector.onsets_compiled` (its window ring in cache).
+ONSET_LANES = 64
+_ONSETS = 1024  # room for this many onsets before the onset pass runs again with more
+
+
+def _no_onsets() -> Onsets:
+    empty = np.zeros(0, dtype=np.int64)
+    return Onsets(empty, empty, empty, np.zeros(0))
 
 
 class GlrDetector(LevelDetector):
@@ -129,6 +138,59 @@ class GlrDetector(LevelDetector):
             alarms,
         )
         return alarms
+
+    has_onset_kernel = True
+
+    def onsets_compiled(
+        self,
+        runs: Sequence[NDArray[np.float64]],
+        t: NDArray[np.float64],
+        *,
+        start: int = 0,
+        min_separation: float = 0.0,
+    ) -> Onsets:
+        """The alarm onsets of :meth:`run` over each run (:meth:`BatchDetector.onsets_compiled`).
+
+        One kernel (:func:`fdi.detect._glr_run.glr_onsets`) normalises each run's
+        samples as it reads them and steps the runs in groups of :data:`ONSET_LANES`
+        channels with the online update's arithmetic, so the onsets and their
+        statistics equal those of :meth:`run`'s trace bit for bit. The detector is
+        left reset for one run of ``nv`` channels, not in the state after the pass.
+
+        Raises:
+            ValueError: If the runs' channels differ, or ``t`` is shorter than the
+                longest run's watched rows.
+        """
+        from numba.typed import List
+
+        kernel = _interrupt.import_module("fdi.detect._glr_run").glr_onsets
+        if not runs:
+            return _no_onsets()
+        nv = int(np.shape(runs[0])[1]) if np.ndim(runs[0]) == 2 else 0
+        arrays = List()
+        for b, r in enumerate(runs):
+            if np.ndim(r) != 2 or np.shape(r)[1] != nv or nv == 0:
+                raise ValueError(f"run {b} must be shaped (n, {nv}) like run 0, got {np.shape(r)}")
+            arrays.append(np.ascontiguousarray(r, dtype=np.float64))
+        ends = np.array([max(0, a.shape[0] - start) for a in arrays], dtype=np.int64)
+        times = np.ascontiguousarray(t, dtype=np.float64)
+        if times.ndim != 1 or times.shape[0] < int(ends.max()):
+            raise ValueError(f"t must have at least {int(ends.max())} samples, got {times.shape}")
+        self.reset(1, nv)
+        cap = _ONSETS
+        while True:
+            ks, js, bs = (np.empty(cap, dtype=np.int64) for _ in range(3))
+            stat = np.empty(cap)
+            found = kernel(
+                arrays, start, ends, self._offset, self._inv_scale, self._h,
+                bool(self.config.reset), self._inv2n, times, float(min_separation),
+                ONSET_LANES, bs, ks, js, stat,
+            )  # fmt: skip
+            if found <= cap:
+                break
+            cap = found  # the same pass again, with room for every onset
+        order = np.lexsort((js[:found], ks[:found], bs[:found]))  # by run, sample, channel
+        return Onsets(bs[order], ks[order], js[order], stat[order])
 
     def _run(
         self, x: NDArray[np.float64], t: NDArray[np.float64]

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fdi.detect.events import alarm_onsets
 from fdi.detect.glr import Glr, GlrDetector
 
 
@@ -89,3 +90,73 @@ def test_compiled_pass_propagates_an_overflow_as_the_numpy_pass_does() -> None:
         assert np.isinf(a.statistic).any()
         np.testing.assert_array_equal(b.statistic, a.statistic)  # NaN where NaN
         np.testing.assert_array_equal(b.alarms, a.alarms)
+
+
+def _reference_onsets(
+    config: Glr, runs: list[np.ndarray], start: int, t: np.ndarray, sep: float
+) -> tuple[np.ndarray, ...]:
+    """Onsets of the numpy pass over the NaN-padded runs, as alarm_onsets finds them."""
+    n, c = max(len(r) for r in runs), runs[0].shape[1]
+    x = np.full((n, len(runs), c), np.nan)
+    for b, r in enumerate(runs):
+        x[: len(r), b] = r
+    with np.errstate(over="ignore", invalid="ignore"):
+        trace = GlrDetector(config).run(x[start:], t)
+    found = []
+    for b, r in enumerate(runs):
+        end = max(0, len(r) - start)
+        ks, js = np.nonzero(alarm_onsets(trace.alarms[:end, b], t[:end], min_separation=sep))
+        found += [(b, k, j, trace.statistic[k, b, j]) for k, j in zip(ks, js, strict=True)]
+    cols = list(zip(*found, strict=True)) if found else [(), (), (), ()]
+    return tuple(np.array(col) for col in cols)
+
+
+@pytest.mark.parametrize(
+    ("window", "threshold", "reset", "sep"),
+    [
+        (30, (208.9, 4.9, 12.07, 2.0), True, 50 / 1024),
+        (7, 1.0, True, 0.0),  # dense: more onsets than the kernel's first allocation
+        (50, 3.0, False, 4 / 1024),
+        (1, 2.0, True, 2 / 1024),
+    ],
+)
+def test_compiled_onsets_equal_the_onsets_of_the_numpy_pass(
+    window: int, threshold: float | tuple[float, ...], reset: bool, sep: float
+) -> None:
+    rng = np.random.default_rng(8)
+    start, c = 40, 4
+    # 37 runs of various lengths (two end within the warm-up): groups of ONSET_LANES
+    # channels and a partial last group, runs ending inside a group
+    lengths = rng.integers(600, 1500, size=37)
+    lengths[[3, 20]] = (start - 5, start)
+    runs = [rng.standard_normal((int(m), c)) for m in lengths]
+    for r in runs[::4]:
+        r[len(r) // 2 :, 2] += 2.0  # a shift: bursts of alarms
+    for r in runs[1::5]:
+        r[rng.random(r.shape) < 0.01] = np.nan  # missing samples count as 0
+    runs[7][300:302, 1] = 1e308  # C_k overflows: NaN statistics for L samples
+    runs[9][200:230, 3] = 1.7e308
+    # a period of 2^-10 s: gaps of exactly min_separation occur (an onset at >=)
+    t = (start + np.arange(int(lengths.max()) - start)) / 1024
+    config = Glr(window=window, threshold=threshold, reset=reset)
+    det = GlrDetector(config)
+    assert det.use_compiled()
+    with np.errstate(over="ignore", invalid="ignore"):
+        got = det.onsets_compiled(runs, t, start=start, min_separation=sep)
+    run, sample, channel, stat = _reference_onsets(config, runs, start, t, sep)
+    assert run.size > 50
+    if threshold == 1.0:
+        assert run.size > 1024
+    np.testing.assert_array_equal(got.run, run)
+    np.testing.assert_array_equal(got.sample, sample)
+    np.testing.assert_array_equal(got.channel, channel)
+    np.testing.assert_array_equal(got.statistic, stat)  # bit for bit
+
+
+def test_compiled_onsets_reject_runs_of_other_channels() -> None:
+    det = GlrDetector(Glr(window=5, threshold=3.0))
+    t = np.arange(100) * 1e-3
+    with pytest.raises(ValueError, match=r"run 1 must be shaped \(n, 4\)"):
+        det.onsets_compiled([np.zeros((100, 4)), np.zeros((100, 3))], t)
+    with pytest.raises(ValueError, match="t must have at least 120 samples"):
+        det.onsets_compiled([np.zeros((120, 4))], t)

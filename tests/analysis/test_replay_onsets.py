@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fdi.analysis.replay import _events_by_run
+from fdi.analysis.replay import _events_by_run, _trace_onsets
 from fdi.detect.base import DetectorTrace
 from fdi.detect.events import alarm_events
 
@@ -24,7 +24,7 @@ def test_batch_onsets_equal_alarm_events_of_each_run(sep: float) -> None:
     thr = np.array([4.0, 5.0, 6.0])
     trace = DetectorTrace("glr", t, alarms, stat, thr)
     joints = (1, 2, 0)
-    found = _events_by_run(trace, t, "glr", min_separation=sep, joints=joints)
+    found = _events_by_run(_trace_onsets(trace, t, sep), t, thr, "glr", joints=joints)
     for run in range(b):
         expected = alarm_events(
             alarms[:, run], t, stat[:, run], thr, "glr", min_separation=sep, joints=joints
