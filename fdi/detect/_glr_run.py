@@ -1,8 +1,14 @@
 """Compiled offline pass of the GLR (:meth:`fdi.detect.GlrDetector.run` with compiled kernels).
 
+:func:`glr_run` is the whole trace of :meth:`~fdi.detect.GlrDetector.run`,
+:func:`glr_onsets` only the alarm onsets of runs
+(:meth:`~fdi.detect.GlrDetector.onsets_compiled`, what :func:`fdi.analysis.replay.replay`
+runs). Both step a group of channels together, a channel per lane, the lanes
+innermost, so that the window maximum of every lane is one vector loop per lag.
 Apart from :mod:`fdi.detect._kernels` (the per-step kernels) so that a process which
 never replays a GLR offline does not compile it: imported, and compiled or loaded
-from numba's disk cache, on the first compiled :meth:`~fdi.detect.GlrDetector.run`.
+from numba's disk cache, on the first compiled :meth:`~fdi.detect.GlrDetector.run`
+or :meth:`~fdi.detect.GlrDetector.onsets_compiled`.
 """
 
 from __future__ import annotations
@@ -13,6 +19,50 @@ import numpy as np
 __all__ = ["glr_onsets", "glr_run"]
 
 _F1, _F2, _B2 = "float64[::1]", "float64[:, ::1]", "boolean[:, ::1]"
+#: Channels stepped together (the window ring of a group, ``2 L`` rows, stays in cache).
+LANES = 64
+
+
+@numba.njit(
+    "float64[::1](float64[::1], float64[:, ::1], int64, float64[::1], float64[:, ::1], boolean)",
+    cache=True,
+)
+def _window_max(
+    csum: np.ndarray,
+    ring: np.ndarray,
+    p: int,
+    inv2n: np.ndarray,
+    tops: np.ndarray,
+    nan_aware: bool,
+) -> np.ndarray:
+    """``s = max_n g_n`` of each lane, ``n = 1..L``, in lag order; a row of ``tops (2, w)``.
+
+    ``S_n = C_k - C_{k-n}`` with ``C_{k-n} = ring[p + n - 1]`` and ``g_n = S_n² / (2 n)``
+    (``inv2n[n - 1]``). With ``nan_aware`` a NaN ``g_n`` makes ``s`` NaN (as
+    :func:`fdi.detect._kernels.glr_step`); without, NaNs are left out (the same
+    maximum where there are none). The running maximum passes from one row of
+    ``tops`` to the other at each lag: a store of a plain maximum (``vmaxpd``), where
+    an update in place compiles to a masked store.
+    """
+    window, w = inv2n.shape[0], csum.shape[0]
+    for lane in range(w):
+        tops[0, lane] = -np.inf
+    for i in range(window):
+        c2n = inv2n[i]
+        row, src, dst = ring[p + i], tops[i % 2], tops[(i + 1) % 2]
+        if nan_aware:
+            for lane in range(w):
+                sn = csum[lane] - row[lane]
+                g = (sn * sn) * c2n
+                cur = src[lane]
+                dst[lane] = g if (g > cur) | (g != g) else cur
+        else:
+            for lane in range(w):
+                sn = csum[lane] - row[lane]
+                g = (sn * sn) * c2n
+                cur = src[lane]
+                dst[lane] = g if g > cur else cur
+    return tops[window % 2]
 
 
 @numba.njit(
@@ -33,65 +83,72 @@ def glr_run(
     """Offline GLR pass (:meth:`fdi.detect.GlrDetector.run`) over ``z (m, K)``, resets included.
 
     ``z`` is normalised with missing samples set to 0; its ``K`` columns are
-    independent channels with thresholds ``h (K,)``, stepped through one column
-    at a time. Each sample performs the arithmetic of :func:`fdi.detect._kernels.glr_step` (the
-    maximum is exact in any order), so the statistic and the alarms equal the
-    online update's bit for bit. ``csum (K,)`` and ``hist (L, K)`` (``C_{a-L},
-    ..., C_{a-1}``, oldest first) are the state before the first sample and are
-    overwritten with the state after the last one; ``last (L + 1, K)`` receives
-    ``C_{b-L}, ..., C_b`` at the last sample ``b`` before its reset.
+    independent channels with thresholds ``h (K,)``, stepped through in groups of
+    :data:`LANES` columns, a channel per lane, the lanes innermost. Each sample
+    performs the arithmetic of :func:`fdi.detect._kernels.glr_step` (the maximum is
+    exact in any order; a NaN-propagating one where a window holds a non-finite
+    ``C``), so the statistic and the alarms equal the online update's bit for bit.
+    ``csum (K,)`` and ``hist (L, K)`` (``C_{a-L}, ..., C_{a-1}``, oldest first) are
+    the state before the first sample and are overwritten with the state after the
+    last one; ``last (L + 1, K)`` receives ``C_{b-L}, ..., C_b`` at the last sample
+    ``b`` before its reset.
     """
     m, k_all = z.shape
     window = inv2n.shape[0]
-    # buf[j:j + L] holds C_{k-L}, ..., C_{k-1} (oldest first) at sample j: lag n = L - i
-    buf = np.empty(m + window)
-    rev = inv2n[::-1].copy()
-    big = np.finfo(np.float64).max
-    for col in range(k_all):
+    for c0 in range(0, k_all, LANES):
+        w = min(LANES, k_all - c0)
+        # C_{k-1}, ..., C_{k-L} newest first, stored twice so ring[p:p + L] is the window
+        ring = np.empty((2 * window, w))
         for i in range(window):
-            buf[i] = hist[i, col]
-        c = csum[col]
-        # the window holds a non-finite C (an overflow) up to this sample: NaN-aware maximum
+            for lane in range(w):
+                ring[i, lane] = hist[window - 1 - i, c0 + lane]
+                ring[i + window, lane] = hist[window - 1 - i, c0 + lane]
+        cs = csum[c0 : c0 + w].copy()
+        tops = np.empty((2, w))
+        p = 0
+        # a window holding a non-finite C (an overflow) up to this sample: NaN-aware maximum
         odd_until = -1
         for i in range(window):
-            if not abs(buf[i]) <= big:
-                odd_until = i
+            for lane in range(w):
+                if not np.isfinite(hist[i, c0 + lane]):
+                    odd_until = max(odd_until, i)
         for j in range(m):
-            # C_k = C_{k-1} + z_k ;  S_n = C_k - C_{k-n} ;  g_n = S_n² / (2 n) ;  s = max_n g_n
-            c = c + z[j, col]
-            s = -np.inf
-            if abs(c) <= big and j > odd_until:
+            zrow = z[j, c0 : c0 + w]
+            odd = False
+            for lane in range(w):  # C_k = C_{k-1} + z_k
+                cs[lane] = cs[lane] + zrow[lane]
+                odd |= not np.isfinite(cs[lane])
+            top = _window_max(cs, ring, p, inv2n, tops, odd or j <= odd_until)
+            if j == m - 1:  # C_{b-L}, ..., C_b before a reset at b
                 for i in range(window):
-                    sn = c - buf[j + i]
-                    g = (sn * sn) * rev[i]
-                    s = g if g > s else s
-            else:  # as glr_step: a NaN propagates
-                for i in range(window):
-                    sn = c - buf[j + i]
-                    g = (sn * sn) * rev[i]
-                    if g > s or g != g:
-                        s = g
-            buf[j + window] = c
-            if not abs(c) <= big:
+                    for lane in range(w):
+                        last[window - 1 - i, c0 + lane] = ring[p + i, lane]
+                for lane in range(w):
+                    last[window, c0 + lane] = cs[lane]
+            p = (p - 1) % window
+            for lane in range(w):
+                ring[p, lane] = cs[lane]
+                ring[p + window, lane] = cs[lane]
+            if odd:
                 odd_until = j + window
-            stat[j, col] = s
-            hit = s > h[col]
-            alarms[j, col] = hit
-            if j == m - 1:
-                for i in range(window + 1):
-                    last[i, col] = buf[j + i]
-            if reset and hit:
-                c = 0.0
-                for i in range(j + 1, j + window + 1):
-                    buf[i] = 0.0
-                odd_until = -1
-        csum[col] = c
+            srow, arow, hrow = stat[j, c0 : c0 + w], alarms[j, c0 : c0 + w], h[c0 : c0 + w]
+            for lane in range(w):
+                s = top[lane]
+                srow[lane] = s
+                hit = s > hrow[lane]
+                arow[lane] = hit
+                if reset and hit:
+                    cs[lane] = 0.0
+                    for i in range(2 * window):
+                        ring[i, lane] = 0.0
+        for lane in range(w):
+            csum[c0 + lane] = cs[lane]
         for i in range(window):
-            hist[i, col] = buf[m + i]
+            for lane in range(w):
+                hist[i, c0 + lane] = ring[p + window - 1 - i, lane]
 
 
 _RUNS = numba.types.ListType(numba.types.float64[:, ::1])
-_I1 = "int64[::1]"
 #: Samples normalised at a time into a group's block (a block of ``(rows, lanes)`` in cache).
 _ROWS = 256
 
@@ -184,16 +241,7 @@ def glr_onsets(
                 # C_k = C_{k-1} + z_k ;  S_n = C_k - C_{k-n} ;  g_n = S_n² / (2 n)
                 for lane in range(w):
                     csum[lane] = csum[lane] + z[r, lane]
-                    tops[0, lane] = -np.inf
-                for i in range(window):  # the largest g_n that is not NaN, in tops[L % 2]
-                    c2n = inv2n[i]
-                    row, src, dst = ring[p + i], tops[i % 2], tops[(i + 1) % 2]
-                    for lane in range(w):  # src to dst: a store a plain maximum, not masked
-                        sn = csum[lane] - row[lane]
-                        g = (sn * sn) * c2n
-                        cur = src[lane]
-                        dst[lane] = g if g > cur else cur
-                top = tops[window % 2]
+                top = _window_max(csum, ring, p, inv2n, tops, False)  # NaN g_n left out
                 for lane in range(w):  # s = max_n g_n exceeds h only if top does
                     if not top[lane] > hl[lane]:
                         continue
