@@ -278,7 +278,10 @@ def replay(
             for i, v in enumerate(values):
                 det = _detector(first, v if thresholds is not None else None, v)
                 det.use_compiled(compiled)
-                if det.compiled and det.has_onset_kernel:  # the onsets in one kernel
+                if t.size == 0:  # every run ends within the warm-up: nothing watched
+                    det.reset(1, c)
+                    onsets, threshold = Onsets.none(), det.threshold
+                elif det.compiled and det.has_onset_kernel:  # the onsets in one kernel
                     onsets = det.onsets_compiled(
                         [inputs[b].x for b in part],
                         t,

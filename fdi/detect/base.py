@@ -107,6 +107,12 @@ class Onsets:
     channel: NDArray[np.int64]
     statistic: NDArray[np.float64]
 
+    @classmethod
+    def none(cls) -> Onsets:
+        """No onsets."""
+        empty = np.zeros(0, dtype=np.int64)
+        return cls(empty, empty, empty, np.zeros(0))
+
 
 class BatchDetector(abc.ABC):
     """A batched, stateful change detector on ``nv`` channels.

@@ -49,11 +49,6 @@ ONSET_LANES = 64
 _ONSETS = 1024  # room for this many onsets before the onset pass runs again with more
 
 
-def _no_onsets() -> Onsets:
-    empty = np.zeros(0, dtype=np.int64)
-    return Onsets(empty, empty, empty, np.zeros(0))
-
-
 class GlrDetector(LevelDetector):
     """Sliding-window GLR for a mean change of unknown size, per channel."""
 
@@ -165,7 +160,7 @@ class GlrDetector(LevelDetector):
 
         kernel = _interrupt.import_module("fdi.detect._glr_run").glr_onsets
         if not runs:
-            return _no_onsets()
+            return Onsets.none()
         nv = int(np.shape(runs[0])[1]) if np.ndim(runs[0]) == 2 else 0
         arrays = List()
         for b, r in enumerate(runs):

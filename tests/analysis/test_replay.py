@@ -150,3 +150,15 @@ def test_the_compiled_replay_equals_the_reference_replay(logs, detector) -> None
     np.testing.assert_array_equal(com.counts(), ref.counts())
     assert com.events == ref.events  # times, statistics, channels
     np.testing.assert_array_equal(com.thresholds, ref.thresholds)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+@pytest.mark.parametrize("detector", ["glr", "cusum"])
+def test_runs_ending_within_the_warm_up_replay_to_no_events(logs, detector, compiled) -> None:
+    template = replay_input(logs[1], detector)
+    short = dataclasses.replace(template, run="short", x=template.x[: template.warmup - 10])
+    r = replay([short, short], detector, factors=[1.0, 2.0], compiled=compiled)
+    assert r.events == (((), ()), ((), ()))
+    np.testing.assert_array_equal(r.hours, [0.0, 0.0])
+    h = np.asarray(logs[1].metadata["diagnosis"]["detectors"][detector]["threshold"])
+    np.testing.assert_allclose(r.thresholds[:, 0], np.outer([1.0, 2.0], h), rtol=1e-12)
