@@ -78,6 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     run = fdi.simulate(fdi.Scenario.load("arm2dof-nominal").replace(duration=1.0))
     factors = np.geomspace(0.5, 2.0, args.sweep)
     result: dict = {
+        "load_average_start": [round(x, 2) for x in os.getloadavg()],
         "runs": args.runs,
         "steps_per_run": args.steps,
         "sweep_thresholds": args.sweep,
@@ -98,6 +99,7 @@ def main(argv: list[str] | None = None) -> int:
             "calibrated_threshold": _rate(samples, one),
             "sweep": _rate(samples * args.sweep, sweep),
         }
+    result["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
     result["python"] = sys.version.split()[0]
     result["numpy"] = np.__version__
     json.dump(result, sys.stdout, indent=2)

@@ -6,8 +6,10 @@ detector's calibration (configuration, noise model) with the observer warm-up an
 the minimum separation of events. :func:`replay_input` rebuilds from these the
 input one detector saw online; :func:`replay` runs the detector over many runs
 at once with the detector's own offline pass (:meth:`fdi.detect.BatchDetector.run` on
-the stacked series ``(n, B, channels)``), one pass per threshold, and turns the
-alarms into onset events exactly as the loop does
+the stacked series ``(n, B, channels)``, or, for a detector with a compiled onset
+pass such as the GLR, :meth:`~fdi.detect.BatchDetector.onsets_compiled` on the runs'
+own series), one pass per threshold, and turns the alarms into onset events exactly
+as the loop does
 (the onsets of :func:`fdi.detect.events.alarm_onsets` found on every run at once,
 the events as :func:`fdi.detect.events.alarm_events` makes them)::
 

@@ -20,8 +20,10 @@ channel in a few vectorised operations, with a rounding error of about
 ``1e-16 |C_k|`` (negligible until ``|C_k|`` reaches ~1e10). With
 :meth:`~fdi.detect.BatchDetector.use_compiled` the offline pass (:meth:`run`) is
 one numba kernel (:func:`fdi.detect._glr_run.glr_run`) doing the online
-operations sample by sample, one channel at a time; it equals the numpy pass bit
-for bit.
+operations sample by sample on groups of channels; it equals the numpy pass bit
+for bit. :meth:`GlrDetector.onsets_compiled` returns only the alarm onsets of
+many runs (what :func:`fdi.analysis.replay.replay` asks for), in one kernel that
+reads the runs' raw samples.
 """
 
 from __future__ import annotations
