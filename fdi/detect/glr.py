@@ -155,11 +155,16 @@ class GlrDetector(LevelDetector):
         left reset for one run of ``nv`` channels, not in the state after the pass.
 
         Raises:
-            ValueError: If the runs' channels differ, or ``t`` is shorter than the
-                longest run's watched rows.
+            ValueError: If the runs' channels differ, ``t`` is shorter than the
+                longest run's watched rows, ``start`` is negative or
+                ``min_separation`` is negative or NaN.
         """
         from numba.typed import List
 
+        if isinstance(start, bool) or not isinstance(start, int | np.integer) or start < 0:
+            raise ValueError(f"start must be a sample index >= 0, got {start!r}")
+        if not min_separation >= 0:
+            raise ValueError(f"min_separation must be >= 0 s, got {min_separation}")
         kernel = _interrupt.import_module("fdi.detect._glr_run").glr_onsets
         if not runs:
             return Onsets.none()

@@ -160,3 +160,7 @@ def test_compiled_onsets_reject_runs_of_other_channels() -> None:
         det.onsets_compiled([np.zeros((100, 4)), np.zeros((100, 3))], t)
     with pytest.raises(ValueError, match="t must have at least 120 samples"):
         det.onsets_compiled([np.zeros((120, 4))], t)
+    with pytest.raises(ValueError, match="start must be a sample index >= 0, got -1"):
+        det.onsets_compiled([np.zeros((100, 4))], t, start=-1)
+    with pytest.raises(ValueError, match="min_separation must be >= 0 s, got nan"):
+        det.onsets_compiled([np.zeros((100, 4))], t, min_separation=float("nan"))
