@@ -48,7 +48,8 @@ __all__ = ["Glr", "GlrDetector"]
 _CHUNK_ELEMENTS = 1 << 16  # samples times channels per chunk of the offline pass (fits in cache)
 #: Channels stepped together by :meth:`GlrDetector.onsets_compiled` (its window ring in cache).
 ONSET_LANES = 64
-_ONSETS = 1024  # room for this many onsets before the onset pass runs again with more
+# room for max(_ONSETS, _ONSETS_PER_CHANNEL · channels) onsets before the pass runs again with more
+_ONSETS, _ONSETS_PER_CHANNEL = 1024, 8
 
 
 class GlrDetector(LevelDetector):
@@ -179,7 +180,7 @@ class GlrDetector(LevelDetector):
         if times.ndim != 1 or times.shape[0] < int(ends.max()):
             raise ValueError(f"t must have at least {int(ends.max())} samples, got {times.shape}")
         self.reset(1, nv)
-        cap = _ONSETS
+        cap = max(_ONSETS, _ONSETS_PER_CHANNEL * len(arrays) * nv)
         while True:
             ks, js, bs = (np.empty(cap, dtype=np.int64) for _ in range(3))
             stat = np.empty(cap)

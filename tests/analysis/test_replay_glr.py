@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fdi.detect import glr
 from fdi.detect.events import alarm_onsets
 from fdi.detect.glr import Glr, GlrDetector
 
@@ -145,8 +146,8 @@ def test_compiled_onsets_equal_the_onsets_of_the_numpy_pass(
         got = det.onsets_compiled(runs, t, start=start, min_separation=sep)
     run, sample, channel, stat = _reference_onsets(config, runs, start, t, sep)
     assert run.size > 50
-    if threshold == 1.0:
-        assert run.size > 1024
+    if threshold == 1.0:  # the pass ran again with room for every onset
+        assert run.size > max(glr._ONSETS, glr._ONSETS_PER_CHANNEL * len(runs) * c)
     np.testing.assert_array_equal(got.run, run)
     np.testing.assert_array_equal(got.sample, sample)
     np.testing.assert_array_equal(got.channel, channel)
