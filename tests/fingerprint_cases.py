@@ -9,6 +9,12 @@ meant to alter outputs (and say so in its commit)::
 and to record a new case, keeping the recorded ones::
 
     python tests/fingerprint_cases.py --add
+
+The cases run with numpy's kernels above x86-64-v3 switched off (:data:`REFERENCE_ENV`):
+the AVX-512 kernels of functions such as ``sin`` round differently in the last bit, and a
+closed loop carries that into every array, so fingerprints recorded on one x86-64 machine
+would not hold on another. ``--write``/``--add`` restart themselves under that setting, and
+``--print CASE`` prints one case's fingerprints as JSON (the test runs it as a child process).
 """
 
 from __future__ import annotations
@@ -16,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -25,6 +32,11 @@ import numpy as np
 import fdi
 
 DATA = Path(__file__).parent / "data" / "fingerprints.json"
+
+#: The environment the fingerprints are computed in: numpy's dispatch targets above
+#: x86-64-v3 disabled (it must be set before numpy is imported; names a machine lacks are
+#: ignored).
+REFERENCE_ENV = {"NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR"}
 
 #: Array attributes of a run, fingerprinted when present.
 ARRAYS = (
@@ -116,9 +128,23 @@ def compute(name: str) -> dict[str, dict[str, str]]:
     return {r.name: fingerprint(r) for r in runs}
 
 
+def _in_reference_env() -> bool:
+    """Whether this process was started with :data:`REFERENCE_ENV`."""
+    return all(os.environ.get(k) == v for k, v in REFERENCE_ENV.items())
+
+
 if __name__ == "__main__":
+    usage = "usage: python tests/fingerprint_cases.py --write | --add | --print CASE"
+    if not _in_reference_env():
+        # numpy is imported already: start again with its AVX-512 kernels disabled
+        os.execve(sys.executable, [sys.executable, *sys.argv], os.environ | REFERENCE_ENV)
+    if sys.argv[1:2] == ["--print"]:
+        if len(sys.argv) != 3 or sys.argv[2] not in cases():
+            raise SystemExit(f"{usage}; CASE one of {', '.join(sorted(cases()))}")
+        print(json.dumps(compute(sys.argv[2]), sort_keys=True))
+        raise SystemExit(0)
     if sys.argv[1:] not in (["--write"], ["--add"]):
-        raise SystemExit("usage: python tests/fingerprint_cases.py --write | --add")
+        raise SystemExit(usage)
     DATA.parent.mkdir(exist_ok=True)
     known = json.loads(DATA.read_text()) if sys.argv[1] == "--add" and DATA.exists() else {}
     # --add records the cases not recorded yet and keeps every recorded one as it is
