@@ -21,7 +21,10 @@ GAINS = PIDGains.from_values(kp=[1000.0, 300.0], ki=[4000.0, 1500.0], kd=[50.0, 
 
 # A 1.5 s run of arm2dof-nominal with a 5 % actuator bias on joint 1 at 0.8 s for 0.5 s
 # (14.3 N m), tolerance off: the last state and command of the loop as it was before the
-# tolerance hooks existed, and of the same run without the fault.
+# tolerance hooks existed, and of the same run without the fault. They are compared to
+# round-off (a relative 1e-9): numpy's AVX-512 kernels round some functions differently in
+# the last bit, and the closed loop carries that into its state (the bit-for-bit record of
+# the loop is tests/data/fingerprints.json, computed with those kernels off).
 REF_FAULT = FaultSpec(type=FaultType.ACTUATOR_BIAS, joint=1, t=0.8, duration=0.5, size=14.3)
 REF_Q = ("0x1.fdfa94bf7570cp-2", "-0x1.859f66f780df7p-1")
 REF_TAU = ("0x1.b61371e40ff8dp+4", "0x1.016af13a131bap+1")
@@ -175,9 +178,8 @@ def test_no_tolerance_is_the_loop_as_it_was() -> None:
         ]
     )
     off, free, free_both = runs
-    assert [x.hex() for x in off.q[-1].tolist()] == list(REF_Q)
-    assert [x.hex() for x in off.tau_cmd[-1].tolist()] == list(REF_TAU)
-    assert [x.hex() for x in free.q[-1].tolist()] == list(REF_Q_FREE)
+    for got, want in ((off.q[-1], REF_Q), (off.tau_cmd[-1], REF_TAU), (free.q[-1], REF_Q_FREE)):
+        np.testing.assert_allclose(got, [float.fromhex(x) for x in want], rtol=1e-9, atol=0)
     for name in ("q", "v", "tau_cmd", "tau_applied", "gains"):
         np.testing.assert_array_equal(getattr(free_both, name), getattr(free, name))
 
