@@ -4,7 +4,9 @@ The fingerprints in ``tests/data/fingerprints.json`` were recorded on the code a
 stood before the package was reorganised (see ``tests/fingerprint_cases.py``); every
 array, event list and metrics dictionary of those runs must hash the same. Each case runs
 in a child process started with :data:`fingerprint_cases.REFERENCE_ENV` (numpy's
-AVX-512 kernels off), so that the recorded hashes hold on any x86-64-v3 machine.
+AVX-512 kernels off), so that the recorded hashes hold on any x86-64-v3 machine, and
+with a cache folder of its own: a fit the suite's other tests wrote into the session's
+cache was computed with those kernels on.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from fingerprint_cases import DATA, REFERENCE_ENV, cases
@@ -21,11 +24,11 @@ RECORDED = json.loads(DATA.read_text())
 SCRIPT = DATA.parent.parent / "fingerprint_cases.py"
 
 
-def _compute_in_child(case: str) -> dict[str, dict[str, str]]:
-    """Run name -> fingerprint of ``case``, computed by a child process."""
+def _compute_in_child(case: str, cache: Path) -> dict[str, dict[str, str]]:
+    """Run name -> fingerprint of ``case``, computed by a child process fitting into ``cache``."""
     done = subprocess.run(
         [sys.executable, str(SCRIPT), "--print", case],
-        env=os.environ | REFERENCE_ENV,
+        env=os.environ | REFERENCE_ENV | {"FDI_CACHE_DIR": str(cache)},
         capture_output=True,
         text=True,
         check=False,
@@ -36,8 +39,8 @@ def _compute_in_child(case: str) -> dict[str, dict[str, str]]:
 
 
 @pytest.mark.parametrize("case", sorted(cases()))
-def test_outputs_match_the_recorded_fingerprints(case: str) -> None:
-    got = _compute_in_child(case)
+def test_outputs_match_the_recorded_fingerprints(case: str, tmp_path: Path) -> None:
+    got = _compute_in_child(case, tmp_path)
     want = RECORDED[case]
     assert sorted(got) == sorted(want)
     for run, fp in want.items():
