@@ -46,6 +46,7 @@ from fdi.errors import ConfigError
 from fdi.monitor.fitted import FittedDiagnosis, fit_scenario
 from fdi.monitor.pipeline import BatchDiagnosis, IsolationEvent
 from fdi.monitor.rebase import RebaseEvent
+from fdi.monitor.warm import rehearse
 from fdi.robot import Robot
 
 if TYPE_CHECKING:
@@ -95,6 +96,7 @@ class Monitor:
         self.missed = self.late = self.restarts = 0
         self.events: list[MonitorEvent] = []
         self._start()
+        self.warm()
 
     def _start(self) -> None:
         fit = self.fit
@@ -117,6 +119,18 @@ class Monitor:
         self._nan = np.full((1, self.nv), np.nan)
         self._seen = [0, 0, 0]  # detection, isolation and rebase events returned
         self._checks = 0  # the diagnosis's onset checks when its detections were last counted
+        self._diag.warm()  # its kernels' tables: built now, not by the first step
+
+    def warm(self) -> None:
+        """Make the first calls of every part of a step now, so that no :meth:`step` pays them.
+
+        The constructor calls it. A scratch diagnosis of the same fit steps a synthetic
+        detection, isolation and re-base (:func:`fdi.monitor.warm.rehearse`): each
+        kernel's dispatch, each Pinocchio algorithm and Python path a step, an isolation's
+        stages or a re-base run is then set up. The monitor's own diagnosis is untouched
+        (its kernels' tables were built with it).
+        """
+        rehearse(self.fit)
 
     @property
     def diagnosis(self) -> BatchDiagnosis:

@@ -455,6 +455,14 @@ class BatchDiagnosis:
             regular = _interrupt.import_module("fdi.monitor._regular_kernel")
             self._regular = RegularStep.of(regular, self)
 
+    def warm(self) -> None:
+        """Build the regular step's kernel tables now, not at the first step's :meth:`command`.
+
+        :meth:`fdi.monitor.regular.RegularStep.prepare`; the results are the same.
+        """
+        if self._regular is not None:
+            self._regular.prepare()
+
     @property
     def bank(self) -> ObserverBank:
         """The observers and their shared terms, as after the last :meth:`step` (read only)."""

@@ -173,6 +173,11 @@ class RegularStep:
         self._alive = arrays + command
         self._detectors = detectors
 
+    def prepare(self) -> None:
+        """Build the kernels' tables now, as the first step would (with its diagnosis)."""
+        if self._detectors is None:
+            self._build(self._fused.args if self._fused is not None else self._placeholders)
+
     def covers(self, y_q: np.ndarray, y_v: np.ndarray) -> bool:
         """Whether this step (``k > 0``) runs here: the re-basing is none or on joint offsets."""
         if y_q.shape != self._shape or y_v.shape != self._shape or self._terms.step < 0:
@@ -195,8 +200,13 @@ class RegularStep:
         watch = diag._detect and k >= diag._warmup
         detectors = fused.before(t) if fused is not None and watch else self._detectors
         if detectors is not self._detectors or detectors is None:
-            # the first step, or the detectors' state replaced (a restart)
-            self._build(fused.args if fused is not None else self._placeholders)
+            # the first step, or the detectors' arguments taken again (a restart): the
+            # tables are built again only if an array or a constant among them changed
+            old = self._detectors
+            if detectors is None or old is None or not _same(detectors, old):
+                self._build(fused.args if fused is not None else self._placeholders)
+            else:
+                self._detectors = detectors
         y_q = np.ascontiguousarray(y_q, dtype=np.float64)
         y_v = np.ascontiguousarray(y_v, dtype=np.float64)
         self._samples = (diag._y_q, diag._y_v) = (y_q, y_v)
@@ -259,6 +269,19 @@ class RegularStep:
         return np.ascontiguousarray(y_q, dtype=np.float64), np.ascontiguousarray(
             y_v, dtype=np.float64
         )
+
+
+def _same(new: tuple[Any, ...], old: tuple[Any, ...]) -> bool:
+    """Whether two detector argument tuples hold the same arrays and equal constants."""
+    if len(new) != len(old):
+        return False
+    for a, b in zip(new, old, strict=True):
+        if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+            if a is not b:
+                return False
+        elif float(a) != float(b):
+            return False
+    return True
 
 
 @functools.lru_cache(maxsize=8)
