@@ -227,14 +227,22 @@ class BatchDetector(abc.ABC):
         kept = {k: v for k, v in vars(self).items() if isinstance(v, np.ndarray)}
         scalars = {k: v for k, v in vars(self).items() if not isinstance(v, np.ndarray)}
         self._reset_state()
+        # one row (a monitor's batch) restarting: the whole arrays, copied without indexing
+        whole = self.batch == 1 and idx.size == 1 and int(idx[0]) in (0, -1)
         for name, fresh in list(vars(self).items()):
             old = kept.get(name)
             if not isinstance(fresh, np.ndarray) or old is None or old.shape != fresh.shape:
                 continue
             if fresh.ndim == 3 and fresh.shape[1] == self.batch:
-                old[:, idx] = fresh[:, idx]
+                if whole:
+                    np.copyto(old, fresh)
+                else:
+                    old[:, idx] = fresh[:, idx]
             elif fresh.ndim >= 1 and fresh.shape[0] == self.batch:
-                old[idx] = fresh[idx]
+                if whole:
+                    np.copyto(old, fresh)
+                else:
+                    old[idx] = fresh[idx]
             setattr(self, name, old)
         for name, value in scalars.items():
             setattr(self, name, value)
