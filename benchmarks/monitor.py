@@ -32,6 +32,15 @@ a wall-clock timer, ``time.perf_counter_ns``, which adds about 0.2 us to each):
 a preempted call inflates) and its p50 per call (which preemption does not move),
 inclusive of the parts it calls. ``slowest_steps`` lists the five slowest steps and the
 events each returned.
+
+Each step's involuntary context switches (``getrusage(RUSAGE_THREAD).ru_nivcsw``, read
+between the timed calls) mark the steps the scheduler preempted: ``preemption`` gives
+how many steps were, how many of the steps over the p99 were preempted in the step or in
+the one before (the caches the process finds cold after another ran), and the CPU
+percentiles of the steps neither was (``cpu_us_unpreempted``). ``--fifo PRIORITY`` times
+the steps under ``SCHED_FIFO`` at that priority (as a real-time control loop runs; the
+kernel's real-time throttling still leaves 5 % of each second to the other processes),
+and ``--cpu N`` pins the process to core ``N``.
 Targets (a 1 kHz control loop with margin): p99 <= 100 us, max <= 1 ms.
 """
 
@@ -44,6 +53,7 @@ import functools
 import importlib
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -163,6 +173,40 @@ def _phases(cpu_us: np.ndarray, mass_every: int) -> dict[str, dict[str, float]]:
     return out
 
 
+def _schedule(fifo: int, cpu: int) -> dict[str, object]:
+    """Pin to core ``cpu`` (>= 0) and run under ``SCHED_FIFO`` at ``fifo`` (> 0); what was set."""
+    out: dict[str, object] = {"policy": "SCHED_OTHER", "cpu": None}
+    if cpu >= 0:
+        os.sched_setaffinity(0, {cpu})
+        out["cpu"] = cpu
+    if fifo > 0:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(fifo))
+        except PermissionError as exc:
+            out["fifo_refused"] = str(exc)
+        else:
+            out.update(policy="SCHED_FIFO", priority=fifo)
+    return out
+
+
+def _preemption(cpu_us: np.ndarray, switches: np.ndarray) -> dict[str, object]:
+    """The steps preempted (an involuntary context switch in them) and the tail they make."""
+    hit = switches > 0
+    near = hit | np.r_[False, hit[:-1]]  # preempted in the step or in the one before
+    tail = cpu_us > np.percentile(cpu_us, 99)
+    clean = cpu_us[~near]
+    return {
+        "preempted_steps": int(hit.sum()),
+        "steps_over_p99": int(tail.sum()),
+        "over_p99_preempted_in_or_before": int((tail & near).sum()),
+        "cpu_us_unpreempted": {
+            "steps": int(clean.size),
+            **{f"p{q:g}": float(np.percentile(clean, q)) for q in (50, 90, 99, 99.9)},
+            "max": float(clean.max()) if clean.size else float("nan"),
+        },
+    }
+
+
 def _work_steps(monitor: fdi.Monitor, spec: DiagnosisSpec, cpu_us: np.ndarray) -> list[dict]:
     """The CPU of the steps that ran each isolation and re-base: from its due step to its event.
 
@@ -277,6 +321,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--compile-cost", action="store_true", help="also time the kernels' load")
     ap.add_argument("--parts", action="store_true", help="also time the parts of the step")
+    ap.add_argument(
+        "--fifo", type=int, default=0, metavar="PRIORITY", help="time under SCHED_FIFO (1-99)"
+    )
+    ap.add_argument("--cpu", type=int, default=-1, metavar="N", help="pin to core N")
     args = ap.parse_args(argv)
     steps = 10_000 if args.quick else args.steps
 
@@ -297,18 +345,27 @@ def main(argv: list[str] | None = None) -> int:
     t, q, v, tau = run.t.tolist(), run.q_meas, run.v_meas, run.tau_cmd
     lat = np.empty(steps, dtype=np.int64)
     cpu = np.empty(steps, dtype=np.int64)
+    switches = np.empty(steps, dtype=np.int64)
     n_events = 0
     raised: dict[int, list[str]] = {}
     clock, thread = time.perf_counter_ns, time.thread_time_ns
-    for k in range(steps):
-        start, start_cpu = clock(), thread()
-        found = monitor.step(t[k], q[k], v[k], tau[k])
-        cpu[k] = thread() - start_cpu
-        lat[k] = clock() - start
-        if found:
-            n_events += len(found)
-            raised[k] = [type(e).__name__ for e in found]
-            _returned[k] = list(found)
+    usage, me = resource.getrusage, resource.RUSAGE_THREAD
+    scheduling = _schedule(args.fifo, args.cpu)
+    try:
+        for k in range(steps):
+            before = usage(me).ru_nivcsw
+            start, start_cpu = clock(), thread()
+            found = monitor.step(t[k], q[k], v[k], tau[k])
+            cpu[k] = thread() - start_cpu
+            lat[k] = clock() - start
+            switches[k] = usage(me).ru_nivcsw - before
+            if found:
+                n_events += len(found)
+                raised[k] = [type(e).__name__ for e in found]
+                _returned[k] = list(found)
+    finally:
+        if args.fifo:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     us, cpu_us = lat / 1e3, cpu / 1e3
     worst = int(np.argmax(lat))
     p = {f"p{q:g}": float(np.percentile(us, q)) for q in (50, 90, 99, 99.9)}
@@ -337,6 +394,7 @@ def main(argv: list[str] | None = None) -> int:
                 "us": float(us[k]),
                 "cpu_us": float(cpu_us[k]),
                 "raised": raised.get(k, []),
+                "preempted": bool(switches[k] or (k > 0 and switches[k - 1])),
             }
             for k in np.argsort(cpu)[::-1][:5].tolist()
         ],
@@ -344,6 +402,8 @@ def main(argv: list[str] | None = None) -> int:
         # isolation, re-basing and its correction), and on the steps that evaluate M(q)
         "cpu_us_by_phase": _phases(cpu_us, monitor.diagnosis.bank.terms.mass_every),
         "work_steps": _work_steps(monitor, fit.spec, cpu_us),
+        "preemption": _preemption(cpu_us, switches),
+        "scheduling": scheduling,
         "steps_over_100us": int((us > 100.0).sum()),
         "cpu_steps_over_100us": int((cpu_us > 100.0).sum()),
         "cpu_steps_over_1ms": int((cpu_us > 1000.0).sum()),

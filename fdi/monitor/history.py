@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["ISOLATION_HISTORY", "History", "bridge_lost"]
@@ -56,6 +58,8 @@ def bridge_lost(x: np.ndarray) -> np.ndarray:
     Held at the ends; a column without any finite value is left as it is.
     """
     out = np.array(x, dtype=float)
+    if math.isfinite(np.add.reduce(out, axis=None)):  # every value finite: nothing lost
+        return out
     k = np.arange(len(out))
     for j in range(out.shape[1]):
         ok = np.isfinite(out[:, j])

@@ -39,22 +39,30 @@ class JacobianCache:
         if capacity < 1:
             raise ValueError(f"capacity must be >= 1 sample, got {capacity}")
         self.robot, self.capacity, self.nv = robot, int(capacity), robot.nv
-        self._kept: dict[bytes, np.ndarray] = {}
+        # the kept Jacobians in a ring of slots, the oldest replaced first; a sample's slot
+        self._ring = np.zeros((self.capacity, 6, self.nv))
+        self._keys: list[bytes | None] = [None] * self.capacity
+        self._slot: dict[bytes, int] = {}
+        self._next = 0
         self.hits = self.misses = 0
 
     def __len__(self) -> int:
-        return len(self._kept)
+        return len(self._slot)
 
     def add(self, q: np.ndarray) -> None:
         """Compute and keep ``J(q)`` of one finite sample ``q`` ``(nv,)`` (rad)."""
         row = np.ascontiguousarray(q, dtype=np.float64)
         key = row.tobytes()
-        kept = self._kept
-        if key in kept or not np.isfinite(np.add.reduce(row)):
+        slot = self._slot
+        if key in slot or not np.isfinite(np.add.reduce(row)):
             return
-        kept[key] = self.robot.jacobian(row)
-        if len(kept) > self.capacity:
-            del kept[next(iter(kept))]  # the oldest (dicts keep insertion order)
+        i = self._next
+        old = self._keys[i]
+        if old is not None:
+            del slot[old]  # the oldest kept
+        self._ring[i] = self.robot.jacobian(row)
+        self._keys[i], slot[key] = key, i
+        self._next = (i + 1) % self.capacity
 
     def jacobian(self, q: Any) -> np.ndarray:
         """:meth:`fdi.robot.Robot.jacobian` of ``q`` ``(nv,)`` or ``(n, nv)``, bit for bit.
@@ -64,16 +72,15 @@ class JacobianCache:
         x = np.ascontiguousarray(q, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != self.nv:
             return self.robot.jacobian(q)  # one sample, or the robot's own shape error
-        kept, robot = self._kept, self.robot
+        slot, robot = self._slot, self.robot
         raw, size = x.tobytes(), 8 * self.nv  # a sample's key: its row's bytes
-        found = [kept.get(raw[i : i + size]) for i in range(0, len(raw), size)]
-        hits = len(found)
-        for i, jac in enumerate(found):
-            if jac is None:
-                found[i] = robot.jacobian(x[i])
-                hits -= 1
-        self.hits += hits
-        self.misses += x.shape[0] - hits
-        if not found:
-            return np.empty((0, 6, self.nv))
-        return np.array(found, dtype=np.float64)  # copies: the kept rows stay the cache's
+        found = np.array(
+            [slot.get(raw[i : i + size], -1) for i in range(0, len(raw), size)], dtype=np.intp
+        )
+        out = self._ring[np.maximum(found, 0)]  # a copy: the kept rows stay the cache's
+        missed = np.flatnonzero(found < 0).tolist()
+        for i in missed:
+            out[i] = robot.jacobian(x[i])
+        self.hits += x.shape[0] - len(missed)
+        self.misses += len(missed)
+        return out
