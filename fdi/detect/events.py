@@ -205,7 +205,12 @@ class OnsetTracker:
     ) -> NDArray[np.bool_]:
         """Record the onsets among this step's alarms ``(B, nv)``; return the onset flags."""
         a = np.asarray(alarms, dtype=bool)
-        onset = a & ~self._prev & ((t - self._last) >= self.min_separation)
+        fresh = np.greater(a, self._prev)  # a & ~prev: alarming now and not at the last step
+        if not fresh.any():  # an episode going on, or none: no onset (the common step)
+            np.copyto(self._last, t, where=a)
+            self._prev[...] = a
+            return fresh
+        onset = fresh & ((t - self._last) >= self.min_separation)
         np.copyto(self._last, t, where=a)
         self._prev[...] = a
         if onset.any():
