@@ -64,6 +64,7 @@ from fdi.identify.consistency import (
     log_cholesky_jacobian,
     to_log_cholesky,
 )
+from fdi.identify.projection import FrictionProjection
 from fdi.identify.regressor import BaseAnalysis, base_analysis, regressor
 from fdi.identify.samples import Samples
 from fdi.robot import Robot
@@ -184,9 +185,9 @@ def _velocity_search(
     """Per Stribeck velocity (or once, for ``None``), the best ``v_s`` and its residual.
 
     Only the Coulomb (and Stribeck) columns depend on ``v_s`` and ``v_st``, so the other
-    columns are projected out once: with ``P`` the projector off their span, the
-    residual is ``min_c |P (C(v_s) c - b)|^2``, a fit of ``nv`` (or ``2 nv``) columns
-    per ``v_s``.
+    columns are projected out once (:class:`fdi.identify.projection.FrictionProjection`):
+    each ``v_s`` costs a fit of ``nv`` (or ``2 nv``) columns, and the grid's points share
+    one pass over the data.
 
     Returns:
         ``[(v_s, residual), ...]``, one per entry of ``stribeck`` (one for ``None``).
@@ -196,32 +197,22 @@ def _velocity_search(
     n_rigid = 10 * (robot.model.njoints - 1)
     w, b = _weighted(a3, samples.tau)
     varying = n_rigid + nv + np.arange(nv if stribeck is None else 2 * nv)
-    basis = _column_basis(np.delete(w, varying, axis=1))
-    b_off = b - basis @ (basis.T @ b)  # P b
-    scale = _torque_scale(samples.tau)
-    cols = np.zeros((w.shape[0], varying.size))
+    projection = FrictionProjection(
+        _column_basis(np.delete(w, varying, axis=1)), b, samples.v, _torque_scale(samples.tau)
+    )
     lo, hi = np.log10(bounds[0]), np.log10(bounds[1])
     found = []
     for v_st in (None,) if stribeck is None else stribeck:
-        decay = None if v_st is None else np.exp(-np.square(samples.v / v_st))
 
-        def cost(log_v_s: float, decay: np.ndarray | None = decay) -> float:
-            # |A(v_s) x - tau|^2 at the least-squares x; rows of joint j are j, j + nv, ...
-            tanh = np.tanh(samples.v / 10.0**log_v_s)
-            for j in range(nv):
-                cols[j::nv, j] = tanh[:, j] / scale[j]  # tanh(v / v_s) / s_j
-                if decay is not None:  # exp(-(v / v_st)^2) tanh(v / v_s) / s_j
-                    cols[j::nv, nv + j] = decay[:, j] * cols[j::nv, j]
-            c_off = cols - basis @ (basis.T @ cols)  # P C(v_s)
-            x, *_ = np.linalg.lstsq(c_off, b_off, rcond=None)
-            r = c_off @ x - b_off
-            return float(r @ r)
+        def cost(log_v_s: float, v_st: float | None = v_st) -> float:
+            # |A(v_s) x - tau|^2 at the least-squares x
+            return float(projection.residuals(np.array([log_v_s]), v_st)[0])
 
         if lo == hi:  # v_s given
             found.append((float(bounds[0]), cost(lo)))
             continue
         grid = np.linspace(lo, hi, _V_S_GRID)
-        i = int(np.argmin([cost(g) for g in grid]))
+        i = int(np.argmin(projection.residuals(grid, v_st)))
         best = optimize.minimize_scalar(
             cost,
             bounds=(grid[max(i - 1, 0)], grid[min(i + 1, _V_S_GRID - 1)]),
@@ -296,15 +287,17 @@ def fit(
     tau = samples.tau
     # s_j: the RMS of joint j's torque, floored so a joint that carries nothing still counts
     w, b = _weighted(a3, tau)
-    n_rows = w.shape[0]
+    n_rows, n_cols = w.shape
+    # R and c = Q^T b from one QR of [w | b]: its R is [[R, Q^T b], [0, rho]]
+    r_aug: np.ndarray = np.asarray(np.linalg.qr(np.column_stack([w, b]), mode="r"))
+    k = min(n_rows, n_cols)
+    r_mat, c = r_aug[:k, :n_cols], r_aug[:k, n_cols]
     base = base_analysis(w)
     if base.rank == 0:
         raise IdentificationError(
             "the samples excite no parameter (the regressor is zero); identification needs "
             "runs in which the arm moves"
         )
-    q_mat, r_mat = np.linalg.qr(w)
-    c = q_mat.T @ b
     sqrt_n = np.sqrt(n_rows)
     xi0 = np.concatenate([to_log_cholesky(t) for t in theta0])
     fric_norm = np.linalg.norm(w[:, n_rigid:], axis=0) / sqrt_n

@@ -132,12 +132,13 @@ def base_analysis(w: np.ndarray) -> BaseAnalysis:
     norms = np.linalg.norm(w, axis=0)
     scale = np.where(norms > 0, norms, 1.0)
     wn = w / scale
-    _, r, piv = scipy.linalg.qr(wn, mode="economic", pivoting=True)
+    r, piv = scipy.linalg.qr(wn, mode="r", pivoting=True)
     diag = np.abs(np.diag(r))
     rank = int(np.sum(diag > RANK_TOL * diag[0])) if diag.size and diag[0] > 0 else 0
     cols = tuple(int(c) for c in piv[:rank])
     if rank:
-        sv = np.linalg.svd(wn[:, list(cols)], compute_uv=False)
+        # wn[:, cols] = Q R[:, :rank]: the same singular values
+        sv = np.linalg.svd(r[:, :rank], compute_uv=False)
         cond = float(sv[0] / sv[-1])
     else:
         cond = float("inf")
