@@ -7,6 +7,7 @@ which its error message quotes.
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -80,23 +81,24 @@ def ik_dls(
     target = np.asarray(target_xyz, dtype=float).reshape(3)
     q_min, q_max = np.asarray(robot.q_min, float), np.asarray(robot.q_max, float)
     q = np.clip(np.asarray(q0, dtype=float).reshape(robot.nv).copy(), q_min, q_max)
-    lam2 = damping * damping
-    err = target - robot.end_effector_position(q)
-    norm = float(np.linalg.norm(err))
+    damped = (damping * damping) * np.eye(3)  # lambda^2 I
+    position, jacobian = robot.end_effector_position, robot.jacobian
+    err = target - position(q)
+    norm = math.sqrt(err.dot(err))  # |e|
     for _ in range(max_iter):
         if norm <= tol:
             return q
-        jac = robot.jacobian(q)[:3]
+        jac = jacobian(q)[:3]
         # dq = J^T (J J^T + lambda^2 I)^-1 e
-        dq = jac.T @ np.linalg.solve(jac @ jac.T + lam2 * np.eye(3), err)
-        step = float(np.linalg.norm(dq))
+        dq = jac.T @ np.linalg.solve(jac @ jac.T + damped, err)
+        step = math.sqrt(dq.dot(dq))
         if step > max_step:
             dq *= max_step / step
         # backtrack on the step length until the residual decreases
         for _ in range(12):
-            q_new = np.clip(q + dq, q_min, q_max)
-            err_new = target - robot.end_effector_position(q_new)
-            norm_new = float(np.linalg.norm(err_new))
+            q_new = np.minimum(np.maximum(q + dq, q_min), q_max)  # clamp to the limits
+            err_new = target - position(q_new)
+            norm_new = math.sqrt(err_new.dot(err_new))
             if norm_new < norm:
                 break
             dq *= 0.5
