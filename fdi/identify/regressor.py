@@ -133,6 +133,7 @@ def base_analysis(w: np.ndarray) -> BaseAnalysis:
     scale = np.where(norms > 0, norms, 1.0)
     wn = w / scale
     r, piv = scipy.linalg.qr(wn, mode="r", pivoting=True)
+    r = r[: min(wn.shape)]  # the rows below are zero
     diag = np.abs(np.diag(r))
     rank = int(np.sum(diag > RANK_TOL * diag[0])) if diag.size and diag[0] > 0 else 0
     cols = tuple(int(c) for c in piv[:rank])
