@@ -9,8 +9,9 @@ in the files that took longest (:data:`HEAVY_FIRST`) only the tests that use a m
 class-scoped fixture are grouped and every other test goes to whichever worker is free.
 Those files are handed out first, longest first, so that no worker is left alone with a
 long file at the end. Under xdist the controller compiles the numba
-kernels into numba's on-disk cache while the workers collect (:mod:`_numba_warm`), and each
-worker waits for that before its first test instead of compiling the same kernels itself.
+kernels into numba's on-disk cache while the workers collect and run tests
+(:mod:`_numba_warm`), and a worker's first import of a kernel module waits until that
+module is cached instead of compiling the same kernels itself.
 """
 
 from __future__ import annotations
@@ -143,13 +144,9 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    """In the controller of an xdist session, start compiling the numba kernels."""
+    """Under xdist, compile the numba kernels in the controller; wait for them in a worker."""
     _numba_warm.start(config)
-
-
-def pytest_collection_finish(session: pytest.Session) -> None:
-    """In an xdist worker, wait for the controller's numba compilation before any test."""
-    _numba_warm.wait()
+    _numba_warm.install()
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:
