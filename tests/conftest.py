@@ -69,15 +69,17 @@ def make_run_fixture():  # noqa: ANN201
 #: Test files in the order their tests are handed out first, the longest first: those whose
 #: summed test durations came to 25 s or more in a default run on 2 workers at 75329f4
 #: (under a load of 15, about five times their quiet durations); the files not listed
-#: follow in collection order.
+#: follow in collection order. The three heavy files whose runs have no diagnosis (they
+#: import no numba kernel) lead, so that on a fresh clone both workers have tests to run
+#: while the kernels compile.
 HEAVY_FIRST = (
-    "tests/analysis/test_dataset_report.py",
-    "tests/test_interrupt.py",
-    "tests/test_cli.py",
     "tests/campaign/test_campaign_crash.py",
+    "tests/test_interrupt.py",
+    "tests/campaign/test_campaign_dask.py",
+    "tests/analysis/test_dataset_report.py",
+    "tests/test_cli.py",
     "tests/campaign/test_campaign.py",
     "tests/io/test_live.py",
-    "tests/campaign/test_campaign_dask.py",
     "tests/ros2/test_ros2_diagnose.py",
     "tests/sim/test_identification.py",
     "tests/campaign/test_campaign_families.py",
