@@ -4,11 +4,17 @@ N runs of 10 s at 1 kHz on arm2dof (random faults of the whole taxonomy plus
 fault-free runs, full diagnosis: momentum observer, Kalman observer, four
 detectors calibrated once, isolation; every run logged) on a local process
 pool, then the time to open the dataset and load every run's momentum residual.
-Reports wall time, runs/s, run-steps/s, the peak resident memory of the parent
-and of a worker, the dataset's size on disk, and the loading rate in samples/s
-(one sample = one joint value at one step). With the campaign package's cost
-model (:mod:`fdi.campaign.estimate`), the estimate made before the run and its
-source are printed too, and a finished run stores this machine's figures there.
+Reports wall time split into the parent's fits, the batches (first handed out to
+last back) and the manifest; CPU time (user + system) of the parent, of the pool's
+workers (their rusage once they have ended) and of the batches as the workers
+measured them; runs/s, run-steps/s per wall second and per CPU second of the
+batches; the peak resident memory of the parent and of a worker, the dataset's
+size on disk, the load average before and after, and the loading rate in
+samples/s (one sample = one joint value at one step). The fits go through the
+fit cache (``$FDI_CACHE_DIR``): point it at an empty folder to time a cold fit.
+With the campaign package's cost model (:mod:`fdi.campaign.estimate`), the
+estimate made before the run and its source are printed too, and a finished run
+stores this machine's figures there.
 
     python benchmarks/campaign.py [--runs 1000 4000] [--workers 2] [--batch-size N]
         [--batch-steps N] [--duration 10]
@@ -24,6 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import sys
 import tempfile
@@ -35,6 +42,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import fdi.datasets  # noqa: E402
 from fdi.campaign import load_campaign, make_plan, run_campaign  # noqa: E402
+from fdi.io import git_revision  # noqa: E402
 
 SPEC = """
 name = "bench-{runs}"
@@ -63,6 +71,10 @@ calibration_runs = {calibration}
 
 def _dir_bytes(path: Path) -> int:
     return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+
+
+def _cpu(usage: resource.struct_rusage) -> float:
+    return usage.ru_utime + usage.ru_stime
 
 
 def _estimate(plan, workers: int, batch_size: int | None) -> dict:  # noqa: ANN001
@@ -109,6 +121,9 @@ def bench(
     plan = make_plan(load_campaign(spec_path))
     before = _estimate(plan, workers, batch_size)
     out = tmp / f"bench-{runs}"
+    self0 = resource.getrusage(resource.RUSAGE_SELF)
+    kids0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    load0 = os.getloadavg()
     t0 = time.perf_counter()
     result = run_campaign(
         spec_path,
@@ -119,6 +134,10 @@ def bench(
         progress=False,
     )
     wall = time.perf_counter() - t0
+    # CPU (user + system), s: this process, and the pool's workers once they have ended
+    parent_cpu = _cpu(resource.getrusage(resource.RUSAGE_SELF)) - _cpu(self0)
+    children_cpu = _cpu(resource.getrusage(resource.RUSAGE_CHILDREN)) - _cpu(kids0)
+    load1 = os.getloadavg()
     size = _dir_bytes(out)
     t1 = time.perf_counter()
     ds = fdi.datasets.open(out)
@@ -141,8 +160,20 @@ def bench(
         "failed": result.failed,
         "wall_s": round(wall, 2),
         **before,
+        "fits_made": result.fits_made,
+        "fits_cached": result.fits_cached,
+        "fit_s": round(result.fit_s, 2),
+        "runs_s": round(result.runs_s, 2),
+        "manifest_s": round(result.manifest_s, 2),
+        "parent_cpu_s": round(parent_cpu, 2),
+        "workers_cpu_s": round(children_cpu, 2),
+        "batches_cpu_s": round(result.worker_cpu_s, 2),
         "runs_per_s": round(len(plan) / wall, 2),
         "run_steps_per_s": round(plan.run_steps / wall),
+        "run_steps_per_s_in_runs": round(plan.run_steps / result.runs_s),
+        "run_steps_per_cpu_s": round(plan.run_steps / result.worker_cpu_s),
+        "load_average_before": [round(x, 2) for x in load0],
+        "load_average_after": [round(x, 2) for x in load1],
         "parent_peak_rss_mb": round(result.parent_peak_rss_bytes / 2**20, 1),
         "worker_peak_rss_mb": round(result.worker_peak_rss_bytes / 2**20, 1),
         "dataset_bytes": size,
@@ -183,7 +214,13 @@ def main() -> None:
             )
             for n in args.runs
         ]
-    out = {"benchmark": "campaign", "load_average": os.getloadavg(), "results": results}
+    out = {
+        "benchmark": "campaign",
+        "git_revision": git_revision(),
+        "cpus": os.cpu_count(),
+        "load_average": os.getloadavg(),
+        "results": results,
+    }
     json.dump(out, sys.stdout, indent=2)
     sys.stdout.write("\n")
 

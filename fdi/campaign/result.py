@@ -82,6 +82,10 @@ class CampaignResult:
         manifest: The manifest file.
         fits_made: Fits made on fault-free copies before the runs (:mod:`fdi.campaign.fits`).
         fits_cached: Fits read from the fit cache instead.
+        fit_s: Time of the fits in this process before the runs, s (planning left out).
+        runs_s: Time from the first batch handed out to the last result back, s.
+        manifest_s: Time writing the manifest and the dataset card, s.
+        worker_cpu_s: CPU time (user + system) the batches took in their workers, s.
     """
 
     root: Path
@@ -99,6 +103,10 @@ class CampaignResult:
     manifest: Path | None = None
     fits_made: int = 0
     fits_cached: int = 0
+    fit_s: float = 0.0
+    runs_s: float = 0.0
+    manifest_s: float = 0.0
+    worker_cpu_s: float = 0.0
 
     @property
     def exit_code(self) -> int:

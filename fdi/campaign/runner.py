@@ -164,11 +164,13 @@ def _run_into(
         }
         rows: dict[str, dict[str, Any]] = dict(found)
         todo_ids = [r.run_id for r in plan.runs if r.run_id not in done]
+        t_fit = time.perf_counter()
         fits = fit_campaign(plan, root, only=todo_ids, stream=_fit_stream(progress, stream))
         plan = fits.plan
         todo = [r for r in plan.runs if r.run_id not in done]
         result = CampaignResult(root=root, planned=len(plan), skipped=len(plan) - len(todo))
         result.fits_made, result.fits_cached = fits.made, fits.cached
+        result.fit_s = time.perf_counter() - t_fit
         slots = workers if workers is not None else (os.cpu_count() or 1)
         tasks = _tasks(plan, todo, root, batch_size, slots, batch_steps, fits)
         bar = (
@@ -177,11 +179,13 @@ def _run_into(
             else (Progress(len(todo), stream=stream) if progress else None)
         )
         finished = False
+        t_runs = time.perf_counter()
         results = _execute(tasks, executor, workers, root)
         timings: list[tuple[int, int, float]] = []  # (rows simulated, steps, s) per batch
         try:
             for res in results:
                 result.worker_peak_rss_bytes = max(result.worker_peak_rss_bytes, res.peak_rss_bytes)
+                result.worker_cpu_s += res.cpu_s
                 if res.simulated and res.steps:
                     timings.append((res.simulated, res.steps, res.wall_s))
                 counts = {"ok": 0, "diverged": 0, "failed": 0}
@@ -206,6 +210,8 @@ def _run_into(
             if not finished:  # interrupted: logs may exist whose rows never came back
                 results.close()  # stop the workers first (and remove their partial logs)
                 rows.update({k: v for k, v in scan_runs(root).items() if k not in rows})
+            t_manifest = time.perf_counter()
+            result.runs_s = t_manifest - t_runs
             df = build_manifest(rows.values())
             result.manifest = write_manifest(df, root / MANIFEST)
             write_card(root, df)
@@ -214,6 +220,7 @@ def _run_into(
                 for k, v in df.groupby(["label", "status"]).size().items()
             }
             result.diagnosis = diagnosis_table(df)
+            result.manifest_s = time.perf_counter() - t_manifest
             result.wall_s = time.perf_counter() - t0
             result.parent_peak_rss_bytes = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     return result

@@ -109,6 +109,7 @@ class TaskResult:
         pid: The worker's process id.
         simulated: Runs the task simulated (not read from complete logs).
         steps: Control steps of each run.
+        cpu_s: CPU time (user + system) of the task in its worker, s.
     """
 
     task_id: int
@@ -118,6 +119,7 @@ class TaskResult:
     pid: int = 0
     simulated: int = 0
     steps: int = 0
+    cpu_s: float = 0.0
 
 
 def run_task(task: Task) -> TaskResult:
@@ -127,7 +129,7 @@ def run_task(task: Task) -> TaskResult:
     batched simulation is retried run by run, so that only the failing run is
     recorded as failed.
     """
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     root = Path(task.root)
     runs_dir = root / RUNS
     runs_dir.mkdir(parents=True, exist_ok=True)
@@ -152,6 +154,7 @@ def run_task(task: Task) -> TaskResult:
         pid=os.getpid(),
         simulated=len(todo),
         steps=task.items[0].scenario.n_steps if task.items else 0,
+        cpu_s=time.process_time() - cpu0,
     )
 
 

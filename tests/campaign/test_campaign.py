@@ -219,6 +219,15 @@ def test_campaign_writes_every_run_and_a_manifest(small):
     assert "label" in result.summary() and "healthy" in result.summary()
 
 
+def test_the_stages_times_add_up_within_the_wall_time(small):
+    _, _, result = small
+    stages = (result.fit_s, result.runs_s, result.manifest_s)
+    assert all(s >= 0.0 for s in stages) and result.runs_s > 0.0 and result.manifest_s > 0.0
+    assert sum(stages) <= result.wall_s
+    # the batches' CPU, as the two workers measured it, within their share of the batches' time
+    assert 0.0 < result.worker_cpu_s <= 2 * result.runs_s
+
+
 def test_rerun_skips_complete_runs_and_redoes_partial_ones(small, tmp_path):
     spec, out, _ = small
     copy = tmp_path / "ds"
