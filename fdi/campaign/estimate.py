@@ -61,8 +61,8 @@ _CACHE_FILE = "step_costs.json"
 
 #: Largest lockstep batch the runner makes by itself, rows.
 MAX_BATCH_ROWS = 512
-#: Largest batch by itself in run-steps (rows x steps): 512 runs of 10 s at 1 kHz, about
-#: 1.7 GB of series in a worker (the memory bound of a batch).
+#: Largest batch by itself in run-steps (rows x steps): 512 runs of 10 s at 1 kHz (the
+#: memory bound of a batch: a worker of 500 arm2dof runs of 10 s peaked at 4.1 GB).
 MAX_BATCH_STEPS = 5_120_000
 
 
