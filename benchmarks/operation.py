@@ -221,7 +221,10 @@ def row_of(
         keep = ("detected", "delay", "isolated_class", "class_correct", "joint_correct")
         row["entry"] = {k: e[k] for k in (*keep, "fault_class")}
         # how sure the isolation was (fdi.isolate.confidence) and the joint it named
+        # and when, by which attempt (fdi.isolate.retry)
         for k in ("isolated_joint", "confidence", "margin", "low_confidence"):
+            row["entry"][k] = e.get(k)
+        for k in ("detection_time", "isolation_time", "isolation_attempt"):
             row["entry"][k] = e.get(k)
     return row
 
@@ -337,7 +340,9 @@ def fault_frame(rows: Iterable[dict[str, Any]], deadline: float = DEADLINE) -> p
 
     ``detected_at_all`` is the run's own detection (any time the fault is active);
     ``detected`` and ``in_time`` (the column :func:`detection_probability` counts)
-    require its delay to be at most ``deadline`` s.
+    require its delay to be at most ``deadline`` s. ``attempt`` is the isolation's
+    (1, or 2: the second attempt of :mod:`fdi.isolate.retry`; 0 when not isolated) and
+    ``isolation_delay`` its time after the detection, s (NaN when not isolated).
     """
     out = []
     for r in rows:
@@ -367,13 +372,20 @@ def fault_frame(rows: Iterable[dict[str, Any]], deadline: float = DEADLINE) -> p
                 confidence=e.get("confidence"),
                 margin=e.get("margin"),
                 low_confidence=bool(e.get("low_confidence") or False),
+                attempt=int(e.get("isolation_attempt") or 0),
+                isolation_delay=_after(e.get("isolation_time"), e.get("detection_time")),
             )
         )
     columns = ["detector", "run", "type", "fault_class", "joint", "size"]
     columns += ["detected_at_all", "detected", "in_time", "delay", "class_ok"]
     columns += ["isolated_class", "isolated_joint", "joint_ok", "confidence", "margin"]
-    columns += ["low_confidence"]
+    columns += ["low_confidence", "attempt", "isolation_delay"]
     return pd.DataFrame(out, columns=columns)
+
+
+def _after(t: float | None, t0: float | None) -> float:
+    """``t - t0`` s, NaN when either is missing (a report of an older benchmark)."""
+    return math.nan if t is None or t0 is None else float(t) - float(t0)
 
 
 def _class_ok(true: str, isolated: str | None) -> bool:

@@ -96,7 +96,10 @@ def scores(faults: pd.DataFrame) -> dict[str, Any]:
     ``confident_grouped``: the grouped share of the others; ``joint``: the isolated joint
     is the fault's (faults on one joint); ``isolated_as``: true class → isolated class
     (``none``: detected, but the isolator named no class, nothing in its window standing
-    out: wrong in ``grouped``; :func:`not_isolated`) → count.
+    out: wrong in ``grouped``; :func:`not_isolated`) → count; ``second_attempts``: the
+    decisions of a second attempt on a longer window (:mod:`fdi.isolate.retry`), with
+    ``right`` (in their group), ``low_confidence`` and their isolation delays after the
+    detection, ``delay_ms`` (min, median, max; ``None`` without any).
     """
     found = faults.loc[faults["detected_at_all"].astype(bool)]
     ok = found["class_ok"].astype(bool)
@@ -105,6 +108,7 @@ def scores(faults: pd.DataFrame) -> dict[str, Any]:
     table: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
     for true, iso in zip(found["fault_class"], found["isolated_class"], strict=True):
         table[str(true)][str(iso) if isinstance(iso, str) else "none"] += 1
+    second = found["attempt"] == 2 if "attempt" in found else pd.Series(False, index=found.index)
     return {
         "runs": len(faults),
         "detected": len(found),
@@ -114,6 +118,18 @@ def scores(faults: pd.DataFrame) -> dict[str, Any]:
         "confident_grouped": share(int((ok & ~low).sum()), int((~low).sum())),
         "joint": share(int(jointed["joint_ok"].astype(bool).sum()), len(jointed)),
         "isolated_as": {t: dict(sorted(v.items())) for t, v in sorted(table.items())},
+        "second_attempts": _seconds(found.loc[second]),
+    }
+
+
+def _seconds(found: pd.DataFrame) -> dict[str, Any]:
+    """The second attempts' count, right (grouped), low confidence and delays (ms)."""
+    ms = np.sort(found["isolation_delay"].to_numpy(dtype=float) * 1e3) if len(found) else []
+    return {
+        "n": len(found),
+        "right": int(found["class_ok"].astype(bool).sum()),
+        "low_confidence": int(found["low_confidence"].astype(bool).sum()),
+        "delay_ms": [_r(ms[0]), _r(float(np.median(ms))), _r(ms[-1])] if len(ms) else None,
     }
 
 
@@ -162,7 +178,8 @@ def misses(faults: pd.DataFrame) -> list[dict[str, Any]]:
     Per run: ``run``, ``type``, ``joint``, ``size`` (campaign units), ``mdf_95`` of its
     type and joint and ``x_mdf`` (size / MDF; ``None`` when it has none), the true and
     isolated class and joint, ``confidence``, ``margin``, ``low_confidence``, ``delay``
-    (s) and ``class_ok``.
+    (s), ``attempt`` (the isolation's, 0 when none) and ``isolation_delay`` (s after the
+    detection) and ``class_ok``.
     """
     if faults.empty:
         return []
@@ -188,6 +205,8 @@ def misses(faults: pd.DataFrame) -> list[dict[str, Any]]:
                 "margin": _r(r["margin"], 3),
                 "low_confidence": bool(r["low_confidence"]),
                 "delay": _r(r["delay"]),
+                "attempt": int(r["attempt"]) if "attempt" in r else None,
+                "isolation_delay": _r(r["isolation_delay"]) if "isolation_delay" in r else None,
                 "class_ok": bool(r["class_ok"]),
             }
         )
@@ -238,6 +257,25 @@ def _summed(parts: list[dict[str, Any]]) -> dict[str, Any]:
         "confident_grouped": share(*k("confident_grouped")),
         "joint": share(*k("joint")),
         "isolated_as": {t: dict(sorted(v.items())) for t, v in sorted(table.items())},
+        "second_attempts": _seconds_summed([p.get("second_attempts") for p in parts]),
+    }
+
+
+def _seconds_summed(parts: list[dict[str, Any] | None]) -> dict[str, Any]:
+    """The second attempts of several :func:`scores`: counts summed, delays' range.
+
+    ``delay_ms``: the smallest and the largest of the parts' (the median is not
+    poolable from them: ``None`` in its place).
+    """
+    have = [p for p in parts if p]
+    ranges = [p["delay_ms"] for p in have if p["delay_ms"]]
+    return {
+        "n": sum(p["n"] for p in have),
+        "right": sum(p["right"] for p in have),
+        "low_confidence": sum(p["low_confidence"] for p in have),
+        "delay_ms": [min(r[0] for r in ranges), None, max(r[2] for r in ranges)]
+        if ranges
+        else None,
     }
 
 

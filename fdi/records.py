@@ -297,6 +297,9 @@ class Event:
             point (``"actuator"``, ``"sensor"``, ``"reference"``); for a fault its
             type (``"actuator_bias"``); for an isolation the isolated class
             (``"none"`` when not isolated); ``None`` otherwise.
+        attempt: For an isolation, which one of its detection's window: 1, or 2 for the
+            second attempt on a longer window after a first that named no class
+            (:mod:`fdi.isolate.retry`); ``None`` for other kinds.
     """
 
     time: float
@@ -306,6 +309,7 @@ class Event:
     message: str = ""
     detector: str | None = None
     channel: str | None = None
+    attempt: int | None = None
 
 
 #: The label of a channel of no single joint, and of "not isolated", in tables and CSVs.

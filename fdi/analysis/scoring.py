@@ -72,7 +72,8 @@ excluded windows ∩ [0, T)|`` and ``rate_per_hour = count / fault_free_s * 3600
 
 Isolations (any object or mapping with ``time`` s, ``joint`` from 1 or 0/None,
 or a URDF name or ``"none"``, and ``fault_class``, a :class:`~fdi.faults.FaultClass`
-or its value, and optionally ``confidence``, ``low_confidence`` and ``margin``) are matched to
+or its value, and optionally ``confidence``, ``low_confidence``, ``margin`` and
+``attempt``, 1 unless given) are matched to
 detected faults in the order of their confirming detections: each fault takes the
 first isolation not yet taken with ``t_det <= time < ta + settle_margin``.
 ``joint_correct`` compares the isolated joint with the fault's joint (``None``
@@ -191,7 +192,9 @@ def diagnosis_metrics(
         ``detected``, ``in_time``, ``delay``, ``detection_time``, ``detection_joint``,
         ``detector``, ``n_detections``, ``n_late``, ``late_time``,
         ``isolated_joint``, ``isolated_class``, ``confidence``, ``low_confidence`` (the
-        isolation's flag, :mod:`fdi.isolate.confidence`), ``margin``, ``joint_correct``,
+        isolation's flag, :mod:`fdi.isolate.confidence`), ``margin``,
+        ``isolation_time`` (s) and ``isolation_attempt`` (1, or 2: the second attempt of
+        :mod:`fdi.isolate.retry`), ``joint_correct``,
         ``class_correct``, ``blind_s``, ``blind_share``, ``rmse_before_m``,
         ``rmse_after_m``. ``false_alarms``: ``count``, ``times``, ``joints``,
         ``detectors``, ``fault_free_s``, ``rate_per_hour``. ``late_alarms``:
@@ -430,6 +433,8 @@ def _scored(
             "confidence": None if iso is None else iso[2],
             "low_confidence": None if iso is None else iso[4],
             "margin": None if iso is None else iso[5],
+            "isolation_time": None if iso is None else iso[3],
+            "isolation_attempt": None if iso is None else iso[6],
             "joint_correct": None if iso is None or joint is None else iso[0] == joint,
             "class_correct": None if iso is None else iso[1] == fclass,
         }
@@ -514,28 +519,28 @@ def _match_isolations(
     confirm: Sequence[DetectionEvent | None],
     upper: Sequence[float],
     names: Sequence[str],
-) -> list[tuple[int | None, str, float | None, float, bool, float | None] | None]:
-    """Per fault, (joint from 1, class, confidence, time, low confidence, margin)."""
+) -> list[tuple[int | None, str, float | None, float, bool, float | None, int] | None]:
+    """Per fault, (joint from 1, class, confidence, time, low confidence, margin, attempt)."""
     items = sorted(
         (_isolation(x, i, names) for i, x in enumerate(isolations)), key=lambda item: item[0]
     )
     taken = [False] * len(items)
-    out: list[tuple[int | None, str, float | None, float, bool, float | None] | None]
+    out: list[tuple[int | None, str, float | None, float, bool, float | None, int] | None]
     out = [None] * len(confirm)
     order = sorted((float(d.time), i) for i, d in enumerate(confirm) if d is not None)
     for t_det, i in order:
-        for k, (time, joint, fclass, conf, low, gap) in enumerate(items):
+        for k, (time, joint, fclass, conf, low, gap, attempt) in enumerate(items):
             if not taken[k] and t_det - _EPS <= time < upper[i] - _EPS:
                 taken[k] = True
-                out[i] = (joint, fclass, conf, time, low, gap)
+                out[i] = (joint, fclass, conf, time, low, gap, attempt)
                 break
     return out
 
 
 def _isolation(
     x: Any, i: int, names: Sequence[str]
-) -> tuple[float, int | None, str, float | None, bool, float | None]:
-    """(time, joint from 1 or ``None``, class, confidence, low confidence, margin) of one."""
+) -> tuple[float, int | None, str, float | None, bool, float | None, int]:
+    """(time, joint from 1 or ``None``, class, confidence, low confidence, margin, attempt)."""
 
     def get(name: str) -> Any:
         return x.get(name) if isinstance(x, Mapping) else getattr(x, name, None)
@@ -552,7 +557,8 @@ def _isolation(
         ) from e
     j = _joint_number(joint, names, f"isolations[{i}].joint")
     low = bool(get("low_confidence") or False)
-    return float(time), j or None, value, _num(conf), low, _num(get("margin"))
+    attempt = int(get("attempt") or 1)
+    return float(time), j or None, value, _num(conf), low, _num(get("margin")), attempt
 
 
 def _joint_number(joint: Any, names: Sequence[str], key: str) -> int:

@@ -467,6 +467,7 @@ def event_payloads(events: list[Event], joint_names: tuple[str, ...]) -> list[by
             joint_name=e.joint or "",
             detector=e.detector or "",
             channel=e.channel or "",
+            attempt=e.attempt or 0,
         )
         out.append(m.SerializeToString(deterministic=True))
     return out
@@ -515,6 +516,7 @@ def log_events(log: McapLog, joint_names: tuple[str, ...] = ()) -> list[Event]:
                 message=m.message,
                 detector=m.detector or None,
                 channel=m.channel or None,
+                attempt=m.attempt or None,
             )
         )
     return events

@@ -297,7 +297,8 @@ RESIDUAL = diagnosis_message(MOMENTUM_CHANNEL)
 KALMAN = diagnosis_message(KALMAN_CHANNEL)
 #: ``/residual/consistency``: kinematic ``consistency`` residual per joint (rad/s).
 CONSISTENCY = diagnosis_message(CONSISTENCY_CHANNEL)
-#: ``/events``: one :class:`fdi.records.Event` (``joint`` from 1, 0 for none).
+#: ``/events``: one :class:`fdi.records.Event` (``joint`` from 1, 0 for none; ``attempt``
+#: 0 for none).
 EVENT = MessageSpec(
     "fdi.Event",
     (
@@ -309,5 +310,6 @@ EVENT = MessageSpec(
         FieldSpec("joint_name", FieldKind.STRING),
         FieldSpec("detector", FieldKind.STRING),
         FieldSpec("channel", FieldKind.STRING),
+        FieldSpec("attempt", FieldKind.INT32),
     ),
 )

@@ -107,6 +107,7 @@ from fdi.isolate.isolator import (
     run_out,
 )
 from fdi.isolate.persistence import confirmed_payload, ended_collision, persists, tail_length
+from fdi.isolate.retry import FIRST, SECOND, second_steps
 from fdi.isolate.signatures import use_compiled_filter
 from fdi.monitor.adaptation import ExcursionHold, ModelAdaptation
 from fdi.monitor.compiled import use_compiled
@@ -163,6 +164,9 @@ class IsolationEvent:
         explanation: The features that decided, in words.
         margin: Lead of the class over its nearest rival (:mod:`fdi.isolate.confidence`).
         low_confidence: The margin is below the isolator's ``min_margin``.
+        attempt: Which isolation of its detection's window it is: 1, or 2 for the
+            second attempt on a longer window after a first that named no class
+            (:mod:`fdi.isolate.retry`).
     """
 
     time: float
@@ -173,11 +177,13 @@ class IsolationEvent:
     explanation: str
     margin: float = 0.0
     low_confidence: bool = False
+    attempt: int = 1
 
     def to_event(self, joint_names: Sequence[str]) -> Event:
         """The run log's ``isolation`` event: class, joint, confidence and margin in words.
 
-        A low-confidence isolation's message starts with ``low-confidence``.
+        A low-confidence isolation's message starts with ``low-confidence``; a second
+        attempt's (:attr:`attempt`, also the event's typed ``attempt``) names it.
 
         Args:
             joint_names: The robot's joint names, in joint-space order.
@@ -186,6 +192,11 @@ class IsolationEvent:
         joint = joint_name(joint_names, self.joint)
         where = f"joint {joint}" if joint is not None else "no single joint"
         low = "low-confidence " if self.low_confidence else ""
+        again = (
+            f", attempt {self.attempt} on {self.time - self.detection_time:.3f} s"
+            if self.attempt > 1
+            else ""
+        )
         return Event(
             self.time,
             "isolation",
@@ -193,8 +204,9 @@ class IsolationEvent:
             self.confidence,
             f"{low}{cls} on {where} (confidence {self.confidence:.2f}, margin "
             f"{self.margin:.2f}; detection at "
-            f"{self.detection_time:.3f} s): {self.explanation}",
+            f"{self.detection_time:.3f} s{again}): {self.explanation}",
             channel=cls,
+            attempt=self.attempt,
         )
 
 
@@ -420,16 +432,20 @@ class BatchDiagnosis:
             velocity_weight=self._w,
         )
         self._delay = max(1, int(round(spec.isolation_delay / dt)))
+        # a first attempt that names no class: a second on the window to this after the
+        # detection (fdi.isolate.retry)
+        self._second = second_steps(self._delay)
         self._history = int(round(ISOLATION_HISTORY / dt))
         self._rebase_steps = max(1, int(round(spec.rebase.delay / dt)))
         # the window of an isolation, or of a re-base (whose isolation may end its
         # stages after the re-base was due)
-        size = self._history + self._delay + 1
+        size = self._history + self._second + 1
         if self._rebaser is not None:
             size = max(size, self._history + self._rebase_steps + 2, size + STAGES)
         # a payload isolation is confirmed persistence_time s after its detection
         self._confirm_steps = int(round(self._isolator.config.persistence_time / dt))
-        self._confirm: list[tuple[int, int, int, Isolation]] = []  # (due, row, k_det, iso)
+        # (due, row, k_det, iso, attempt)
+        self._confirm: list[tuple[int, int, int, Isolation, int]] = []
         size = max(size, self._history + self._confirm_steps + 2)
         self._recent = History(size, batch, nv)
         # J(q) of each sample since a detection, computed as it arrives (one Pinocchio
@@ -442,9 +458,11 @@ class BatchDiagnosis:
             self._rebaser.jacobian = self.jacobians.jacobian
         # the whole series the isolator reads instead (feed): q, v, tau, residual, nis
         self._source: tuple[np.ndarray, ...] | None = None
-        self._pending: list[tuple[int, int, int]] = []  # (due step, row, detection step)
-        # isolations under way, one stage per step: (window end, row, detection, stages)
-        self._staged: list[tuple[int, int, int, Generator[None, None, Isolation]]] = []
+        # (due step, row, detection step, attempt)
+        self._pending: list[tuple[int, int, int, int]] = []
+        # isolations under way, one stage per step: (window end, row, detection, stages,
+        # attempt)
+        self._staged: list[tuple[int, int, int, Generator[None, None, Isolation], int]] = []
         self._last_open = np.full(batch, -np.inf)
         self.isolations: list[list[IsolationEvent]] = [[] for _ in range(batch)]
         self.diagnosed = np.zeros((batch, nv), dtype=bool)
@@ -782,7 +800,7 @@ class BatchDiagnosis:
         That is an isolation pending or in its stages, a payload awaiting its
         confirmation, or a re-base due.
         """
-        rows = {b for _, b, _ in self._pending}
+        rows = {p[1] for p in self._pending}
         rows.update(job[1] for job in self._staged)
         rows.update(c[1] for c in self._confirm)
         rows.update(due[1] for due in self._rebase_due)
@@ -972,19 +990,20 @@ class BatchDiagnosis:
         for b in rows.tolist():
             if t - self._last_open[b] >= self.spec.min_separation:
                 self._last_open[b] = t
-                self._pending.append((k + self._delay, b, k))
+                self._pending.append((k + self._delay, b, k, FIRST))
                 self._roll_back(k, b)
 
     def _isolate_due(self, k: int, force: bool = False) -> None:
+        pending, self._pending = self._pending, []  # a first attempt may add a second
         keep = []
-        for due, b, k_det in self._pending:
+        for due, b, k_det, attempt in pending:
             if due <= k or force:
-                self._isolate(min(due, k), b, k_det, now=force)
+                self._isolate(min(due, k), b, k_det, now=force, attempt=attempt)
             else:
-                keep.append((due, b, k_det))
-        self._pending = keep
+                keep.append((due, b, k_det, attempt))
+        self._pending = keep + self._pending
 
-    def _isolate(self, k: int, b: int, k_det: int, now: bool = False) -> None:
+    def _isolate(self, k: int, b: int, k_det: int, now: bool = False, attempt: int = FIRST) -> None:
         """Isolate row ``b``'s window ``k_det - history .. k``: its first stage now.
 
         The isolator's stages (:meth:`fdi.isolate.Isolator.stages`) run one per step,
@@ -992,19 +1011,28 @@ class BatchDiagnosis:
         last: an isolation of :data:`~fdi.isolate.isolator.STAGES` stages due at ``k``
         is known at step ``k + STAGES - 1`` (its event keeps the time of ``k``, the
         end of its window). Series given to :meth:`feed`, ``now`` or a run finishing:
-        all its stages at once (nothing there reads it in between).
+        all its stages at once (nothing there reads it in between). A second attempt
+        (:mod:`fdi.isolate.retry`) is dropped when another isolation of the row opened
+        after its detection, when the row was re-based since, or when its window ends
+        no later than the first's.
         """
         k0 = max(0, k_det - self._history)
         split = k_det - k0
         if k + 1 - k0 < split + 2:
             return
+        if attempt != FIRST and (
+            self._last_open[b] > k_det * self.dt
+            or self._rebased_at[b] > k_det
+            or k <= k_det + self._delay
+        ):
+            return
         q, v, tau, residual, nis = self._window(k0, k + 1, b)
         window = ResidualWindow(residual=residual, q=q, v=v, tau=tau, split=split, nis=nis)
         stages = self._isolator.stages(window)
         if now or self._source is not None:
-            self._isolated_as(k, b, k_det, run_out(stages))
+            self._isolated_as(k, b, k_det, run_out(stages), attempt)
             return
-        self._staged.append((k, b, k_det, stages))
+        self._staged.append((k, b, k_det, stages, attempt))
         self._advance(len(self._staged) - 1)
 
     def _advance(self, first: int = 0) -> None:
@@ -1014,20 +1042,22 @@ class BatchDiagnosis:
             try:
                 next(job[3])
             except StopIteration as done:
-                self._isolated_as(job[0], job[1], job[2], done.value)
+                self._isolated_as(job[0], job[1], job[2], done.value, job[4])
             else:
                 keep.append(job)
         self._staged = keep
 
-    def _isolated_as(self, k: int, b: int, k_det: int, iso: Isolation) -> None:
-        """Take row ``b``'s isolation ``iso`` of the window ending at step ``k``."""
+    def _isolated_as(
+        self, k: int, b: int, k_det: int, iso: Isolation, attempt: int = FIRST
+    ) -> None:
+        """Take row ``b``'s isolation ``iso`` (its ``attempt``) of the window ending at ``k``."""
         if self._rebaser is not None:  # a payload carried and released
             iso = self._rebaser.payload_change(b, iso, self._isolator.config)
         if _picked_up(iso) and k < k_det + self._confirm_steps:
             # a payload or a collision pushing down: told apart by whether it lasts
-            self._confirm.append((k_det + self._confirm_steps, b, k_det, iso))
+            self._confirm.append((k_det + self._confirm_steps, b, k_det, iso, attempt))
             return
-        self._accept(k, b, k_det, iso)
+        self._accept(k, b, k_det, iso, attempt=attempt)
 
     def _window(self, k0: int, k1: int, b: int) -> tuple[np.ndarray, ...]:
         """Row ``b``'s ``q, v, tau, residual, nis`` over ``[k0, k1)``, lost samples bridged."""
@@ -1041,14 +1071,16 @@ class BatchDiagnosis:
 
     def _confirm_due(self, k: int, force: bool = False) -> None:
         keep = []
-        for due, b, k_det, iso in self._confirm:
+        for due, b, k_det, iso, attempt in self._confirm:
             if due <= k or force:
-                self._confirm_payload(min(due, k), b, k_det, iso)
+                self._confirm_payload(min(due, k), b, k_det, iso, attempt)
             else:
-                keep.append((due, b, k_det, iso))
+                keep.append((due, b, k_det, iso, attempt))
         self._confirm = keep
 
-    def _confirm_payload(self, k: int, b: int, k_det: int, iso: Isolation) -> None:
+    def _confirm_payload(
+        self, k: int, b: int, k_det: int, iso: Isolation, attempt: int = FIRST
+    ) -> None:
         """Record the payload isolation ``iso`` of row ``b`` at step ``k``, or its collision.
 
         Its static torque ``dm J_p(q)^T g0`` must still be in the residual since the
@@ -1072,13 +1104,26 @@ class BatchDiagnosis:
         torque = float(iso.features["payload_kg"]) * np.einsum("kij,i->kj", jac, g0)
         after = (k - k_det) * self.dt
         if n >= 4 and persists(torque, ref[n - tail :]):
-            self._accept(k, b, k_det, confirmed_payload(iso, after, self._isolator.config))
+            confirmed = confirmed_payload(iso, after, self._isolator.config)
+            self._accept(k, b, k_det, confirmed, attempt=attempt)
             return
         ended = ended_collision(iso, after, self._isolator.config)
-        self._accept(k, b, k_det, ended, rebase=False)
+        self._accept(k, b, k_det, ended, rebase=False, attempt=attempt)
 
-    def _accept(self, k: int, b: int, k_det: int, iso: Isolation, rebase: bool = True) -> None:
-        """Row ``b``'s isolation ``iso`` at step ``k``: its event, and the re-base it asks for."""
+    def _accept(
+        self,
+        k: int,
+        b: int,
+        k_det: int,
+        iso: Isolation,
+        rebase: bool = True,
+        attempt: int = FIRST,
+    ) -> None:
+        """Row ``b``'s isolation ``iso`` at step ``k``: its event, and the re-base it asks for.
+
+        A first attempt that names no class schedules the second
+        (:mod:`fdi.isolate.retry`) ``SECOND_WINDOW`` times its delay after the detection.
+        """
         self.isolations[b].append(
             IsolationEvent(
                 time=k * self.dt,
@@ -1089,8 +1134,11 @@ class BatchDiagnosis:
                 explanation=iso.explanation,
                 margin=iso.margin,
                 low_confidence=iso.low_confidence,
+                attempt=attempt,
             )
         )
+        if iso.fault_class is None and attempt == FIRST:
+            self._pending.append((k_det + self._second, b, k_det, SECOND))
         if iso.fault_class in (FaultClass.ACTUATOR, FaultClass.EXTERNAL) and iso.joint > 0:
             self.diagnosed[b, iso.joint - 1] = True
         payload = iso.fault_class is FaultClass.MODEL_CHANGE and iso.joint == 0
@@ -1107,8 +1155,8 @@ class BatchDiagnosis:
     def finish(self, n: int) -> None:
         """Close the run at ``n`` steps: isolate what is still pending with the data there is."""
         staged, self._staged = self._staged, []
-        for k, b, k_det, stages in staged:  # the isolations under way, at once
-            self._isolated_as(k, b, k_det, run_out(stages))
+        for k, b, k_det, stages, attempt in staged:  # the isolations under way, at once
+            self._isolated_as(k, b, k_det, run_out(stages), attempt)
         if self._pending:
             self._isolate_due(n - 1, force=True)
         if self._confirm:

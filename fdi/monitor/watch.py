@@ -9,7 +9,8 @@ equal to stepping it), its onsets
 primary detector at least ``min_separation`` after the last that opened one, on
 the window from ``0.2 s`` before it to ``isolation_delay`` after it (momentum
 residual, measured ``q``, ``v``, the torque input, NIS), cut short at the end
-of the series. Nothing of the scheduling is repeated here. The re-basing
+of the series, and a second attempt on a longer window when the first names no
+class (:mod:`fdi.isolate.retry`). Nothing of the scheduling is repeated here. The re-basing
 (:mod:`fdi.monitor.rebase`) corrects the observers' residual as they run, so
 series computed beforehand are watched without it (``diagnosis.rebase`` is
 ignored here): their detections and isolations are those of a loop up to its

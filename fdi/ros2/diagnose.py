@@ -153,7 +153,8 @@ class RecordingDiagnosis:
     def summary_lines(self) -> list[str]:
         """One line per event: time, detector, joint, and the class isolated from it.
 
-        Isolations open on the primary detector's events; its lines name the result.
+        Isolations open on the primary detector's events; its lines name the result,
+        that of the last attempt on the event's window (:mod:`fdi.isolate.retry`).
         """
         names, primary = self.robot.joint_names, self.settings.diagnosis.primary
         lines = []
@@ -162,7 +163,7 @@ class RecordingDiagnosis:
             iso = next(
                 (
                     i
-                    for i in self.isolations
+                    for i in reversed(self.isolations)
                     if e.detector == primary and abs(i.detection_time - e.time) < 0.5 * self.dt
                 ),
                 None,
@@ -172,7 +173,8 @@ class RecordingDiagnosis:
                 cls = iso.fault_class.value if iso.fault_class is not None else "none"
                 where = names[iso.joint - 1] if iso.joint else NO_JOINT
                 low = ", low confidence" if iso.low_confidence else ""
-                what = f"  -> {cls} on {where} ({iso.confidence:.2f}{low})"
+                again = f", attempt {iso.attempt}" if iso.attempt > 1 else ""
+                what = f"  -> {cls} on {where} ({iso.confidence:.2f}{low}{again})"
             lines.append(
                 f"{e.time:10.3f} s  {e.detector:<9} {joint:<24} "
                 f"{e.statistic:.4g} > {e.threshold:.4g}{what}"
