@@ -253,11 +253,13 @@ class Isolator:
         #: of the same values (:class:`fdi.monitor.jacobians.JacobianCache`).
         self.jacobian: Callable[[np.ndarray], np.ndarray] = robot.jacobian
 
-    def isolate(self, window: ResidualWindow) -> Isolation:
-        """Isolate the fault of one window."""
-        return run_out(self.stages(window))
+    def isolate(self, window: ResidualWindow, averaged: bool = False) -> Isolation:
+        """Isolate the fault of one window (``averaged``: see :meth:`stages`)."""
+        return run_out(self.stages(window, averaged))
 
-    def stages(self, window: ResidualWindow) -> Generator[None, None, Isolation]:
+    def stages(
+        self, window: ResidualWindow, averaged: bool = False
+    ) -> Generator[None, None, Isolation]:
         """:meth:`isolate` in parts: each ``next`` runs one, the last returns the result.
 
         The features of :meth:`isolate` in their order, in :data:`STAGES` parts (the
@@ -267,6 +269,12 @@ class Isolator:
         a caller that spreads one isolation over several control steps
         (:class:`fdi.monitor.BatchDiagnosis`). The result is :meth:`isolate`'s, the
         same operations in the same order.
+
+        ``averaged`` (the second attempt of :mod:`fdi.isolate.retry`): the torque test
+        takes per joint the larger of the residual's RMS and its mean shift over the
+        post window against the noise averaged over ``n_eff = n K dt / 2`` samples,
+        ``z_j = max(rms_j, |mean_j| sqrt(n_eff)) / sigma_j``: a constant torque that
+        a longer window averages stands out by its mean where its RMS does not.
         """
         cfg = self.config
         w = window
@@ -300,6 +308,12 @@ class Isolator:
         sigma = np.maximum(1.4826 * np.median(np.abs(pre - base), axis=0), self._floor)
         dr = w.residual[w.split :] - base
         z_j = np.sqrt(np.mean(dr * dr, axis=0)) / sigma
+        if averaged:
+            # z_j = max(rms_j, |mean_j| sqrt(n_eff)) / sigma_j, n_eff = n K dt / 2
+            n_eff = max(1.0, dr.shape[0] * self._kdt / 2.0)
+            z_mean = np.abs(np.mean(dr, axis=0)) * math.sqrt(n_eff) / sigma
+            feats["z_mean_shift"] = float(np.max(z_mean))
+            z_j = np.maximum(z_j, z_mean)
         j_r = int(np.argmax(z_j))
         z_r = float(z_j[j_r])
         s_torq = _squash(z_r / cfg.z_torque)

@@ -9,12 +9,22 @@ isolates once more, on the window from the same start to
     t_2 = t_det + SECOND_WINDOW · isolation_delay
 
 the same healthy reference before the detection and ``SECOND_WINDOW`` times as much
-of the fault after it. A fault's residual RMS over its window grows with the
-window's length only where the fault lasts, and its filtered command, velocity and
-tool force fits gain samples, so a class the first window left in the noise can
-stand out. The second attempt's result is reported as its own event (its time
-``t_2``, its confidence and margin, ``attempt = 2``); the first's "not isolated"
-stays in the run's events as what was known at ``t_det + isolation_delay``.
+of the fault after it, with the torque test averaged (``averaged`` of
+:meth:`fdi.isolate.Isolator.stages`)::
+
+    z_j = max(rms_j, |mean_j| sqrt(n_eff)) / sigma_j,    n_eff = n K dt / 2
+
+``mean_j`` and ``rms_j`` of the residual's change over the ``n`` samples after the
+detection, ``sigma_j`` the reference's robust spread, ``n_eff`` the independent
+samples of the observer-filtered residual (gain ``K``). A constant torque near the
+detectable size leaves an RMS of about ``1.5 - 2 sigma`` however long the window
+(the bar is ``z_torque = 2``), while its mean over ``n_eff`` samples stands out by
+``sqrt(n_eff)`` (2.2 over 101 samples at ``K dt = 0.1``); the detection has already
+found it, and the class and margin come from the same fits as the first attempt's,
+so a doubtful class is reported low confidence. The second attempt's result is
+reported as its own event (its time ``t_2``, its confidence and margin, ``attempt =
+2``); the first's "not isolated" stays in the run's events as what was known at
+``t_det + isolation_delay``.
 
 It does not run when:
 

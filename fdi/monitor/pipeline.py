@@ -1028,7 +1028,7 @@ class BatchDiagnosis:
             return
         q, v, tau, residual, nis = self._window(k0, k + 1, b)
         window = ResidualWindow(residual=residual, q=q, v=v, tau=tau, split=split, nis=nis)
-        stages = self._isolator.stages(window)
+        stages = self._isolator.stages(window, averaged=attempt != FIRST)
         if now or self._source is not None:
             self._isolated_as(k, b, k_det, run_out(stages), attempt)
             return

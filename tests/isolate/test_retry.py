@@ -68,6 +68,31 @@ def test_a_ramp_too_small_for_the_first_window_is_isolated_on_the_second(isolato
     assert not second.low_confidence and second.margin >= 0.2
 
 
+def test_the_averaged_test_takes_the_mean_shift_against_the_averaged_noise(isolator):
+    # the second attempt's torque test: z_j = max(rms_j, |mean_j| sqrt(n K dt / 2)) / sigma_j
+    n = 101
+    slope = 1.5 * 1.4826 * SIGMA / _rms_ramp(51)
+    plain = isolator.isolate(_window(n, slope))
+    got = isolator.isolate(_window(n, slope), averaged=True)
+    mean = slope * (n - 1) / 2
+    z_mean = mean * math.sqrt(n * 100.0 * 1e-3 / 2) / (1.4826 * SIGMA)
+    assert got.features["z_mean_shift"] == pytest.approx(z_mean, rel=1e-12)
+    assert got.features["z_residual"] == pytest.approx(max(z_mean, 2.9926), rel=1e-4)
+    assert "z_mean_shift" not in plain.features
+    assert got.fault_class is not None and got.joint == 1 and not got.low_confidence
+    # a constant torque whose RMS over the window stays below the bar: its mean does not
+    alt = SIGMA * (-1.0) ** np.arange(SPLIT + n)
+    r = np.stack([alt, alt], axis=1)
+    r[SPLIT:, 0] = 1.5 * 1.4826 * SIGMA  # rms = mean = 1.5 sigma_ref: z_mean = 1.5 sqrt(5.05)
+    q = np.tile([0.3, -0.5], (SPLIT + n, 1))
+    tau = np.tile([4.0, 1.0], (SPLIT + n, 1))
+    w = ResidualWindow(r, q, np.zeros_like(q), tau, split=SPLIT)
+    assert isolator.isolate(w).fault_class is None
+    step = isolator.isolate(w, averaged=True)
+    assert step.features["z_residual"] == pytest.approx(1.5 * math.sqrt(5.05), rel=1e-9)
+    assert step.fault_class is not None and step.joint == 1
+
+
 def test_the_second_window_is_twice_the_first_and_needs_one():
     assert SECOND_WINDOW == 2
     assert [second_steps(d) for d in (1, 50, 73)] == [2, 100, 146]
