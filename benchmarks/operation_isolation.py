@@ -99,7 +99,8 @@ def scores(faults: pd.DataFrame) -> dict[str, Any]:
     out: wrong in ``grouped``; :func:`not_isolated`) → count; ``second_attempts``: the
     decisions of a second attempt on a longer window (:mod:`fdi.isolate.retry`), with
     ``right`` (in their group), ``low_confidence`` and their isolation delays after the
-    detection, ``delay_ms`` (min, median, max; ``None`` without any).
+    fault's detection, ``delays_ms`` (sorted) and ``delay_ms`` (min, median, max;
+    ``None`` without any).
     """
     found = faults.loc[faults["detected_at_all"].astype(bool)]
     ok = found["class_ok"].astype(bool)
@@ -129,6 +130,7 @@ def _seconds(found: pd.DataFrame) -> dict[str, Any]:
         "n": len(found),
         "right": int(found["class_ok"].astype(bool).sum()),
         "low_confidence": int(found["low_confidence"].astype(bool).sum()),
+        "delays_ms": [_r(x) for x in ms],
         "delay_ms": [_r(ms[0]), _r(float(np.median(ms))), _r(ms[-1])] if len(ms) else None,
     }
 
@@ -262,20 +264,18 @@ def _summed(parts: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _seconds_summed(parts: list[dict[str, Any] | None]) -> dict[str, Any]:
-    """The second attempts of several :func:`scores`: counts summed, delays' range.
+    """The second attempts of several :func:`scores`: counts summed, delays pooled.
 
-    ``delay_ms``: the smallest and the largest of the parts' (the median is not
-    poolable from them: ``None`` in its place).
+    Parts without ``delays_ms`` (an older report's) give none.
     """
     have = [p for p in parts if p]
-    ranges = [p["delay_ms"] for p in have if p["delay_ms"]]
+    ms = sorted(x for p in have for x in p.get("delays_ms", ()))
     return {
         "n": sum(p["n"] for p in have),
         "right": sum(p["right"] for p in have),
         "low_confidence": sum(p["low_confidence"] for p in have),
-        "delay_ms": [min(r[0] for r in ranges), None, max(r[2] for r in ranges)]
-        if ranges
-        else None,
+        "delays_ms": ms,
+        "delay_ms": [ms[0], _r(float(np.median(ms))), ms[-1]] if ms else None,
     }
 
 

@@ -545,3 +545,33 @@ def test_the_isolation_pools_over_families_and_reaches_the_page(op) -> None:  # 
     old = dict(report)
     old["families"] = {"f": {**one, "isolation": {"n_detected": 14, "class_accuracy": 0.71}}}
     assert "every detected size" not in op.markdown([old])
+
+
+def test_second_attempts_are_counted_with_their_delays_and_pooled(op) -> None:  # noqa: ANN001
+    # a second attempt (fdi.isolate.retry) at 0.1 s and one at 0.25 s after the detection,
+    # a first attempt, and a run named no class
+    def row(run: str, isolated: str | None, attempt: int | None, t_iso: float | None):
+        r = _faulty(run, "actuator_bias", 0.01, 0.05, isolated=isolated, joint_ok=True)
+        r["entry"].update(detection_time=2.05, isolation_time=t_iso, isolation_attempt=attempt)
+        return r
+
+    rows = [
+        row("a", "external", 2, 2.15),
+        row("b", "sensor", 2, 2.30),
+        row("c", "actuator", 1, 2.10),
+        row("d", None, None, None),
+    ]
+    faults = op.fault_frame(rows)
+    assert faults["attempt"].tolist() == [2, 2, 1, 0]
+    assert faults["isolation_delay"].iloc[:3].round(12).tolist() == [0.1, 0.25, 0.05]
+    assert math.isnan(faults["isolation_delay"].iloc[3])
+    second = op.isolation_table(faults)["all_sizes"]["second_attempts"]
+    assert second == {
+        "n": 2, "right": 1, "low_confidence": 0, "delays_ms": [100.0, 250.0],
+        "delay_ms": [100.0, 175.0, 250.0],
+    }  # fmt: skip
+    miss = {m["run"]: m for m in op.isolation_table(faults)["misses"]}
+    assert (miss["b"]["attempt"], miss["b"]["isolation_delay"]) == (2, 0.25)
+    pooled = op.pooled([op.isolation_table(faults), op.isolation_table(faults)])
+    assert pooled["all_sizes"]["second_attempts"]["delays_ms"] == [100.0, 100.0, 250.0, 250.0]
+    assert pooled["all_sizes"]["second_attempts"]["n"] == 4
