@@ -31,7 +31,10 @@ reaction and ``M(q)``, ``g(q)``) may stay quiet. The residual detectors watch
 The first event of the primary detector (or of the validity check) opens an
 isolation: ``isolation_delay`` seconds later the isolator scores the window from
 ``0.2 s`` before the event to now (momentum residual, measured ``q``, ``v``,
-commanded torque) and names the joint and the class. A later event, after
+commanded torque) and names the joint and the class. When nothing in that window
+stands out (no class), a second attempt scores the window to ``2 isolation_delay``
+after the event, its torque test on the mean shift (:mod:`fdi.isolate.retry`), as an
+event of its own (``attempt = 2``). A later event, after
 ``min_separation``, opens another. A payload (a mass added at the tool) is
 confirmed ``IsolatorConfig.persistence_time`` after the event: a tool force
 pushing down that has ended by then is the collision it was
