@@ -12,12 +12,23 @@ long file at the end. Under xdist the controller compiles the numba
 kernels into numba's on-disk cache while the workers collect and run tests
 (:mod:`_numba_warm`), and a worker's first import of a kernel module waits until that
 module is cached instead of compiling the same kernels itself.
+
+Floating point: numpy's AVX-512 kernels (x86-64-v4) round ``sin``, ``cos``, ``exp`` and
+others differently in the last bit from its AVX2 ones, and a closed loop carries that into
+every later sample, so a value recorded on one x86-64 machine (a fingerprint, the README's
+printed output, an alarm count on a fixed seed) would not hold on the other. The suite
+sets ``NPY_DISABLE_CPU_FEATURES`` to the targets above x86-64-v3 before numpy is imported
+(unless it is set already; names a machine lacks are ignored), for its own processes and
+the children they start.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
+
+os.environ.setdefault("NPY_DISABLE_CPU_FEATURES", "X86_V4 AVX512_ICL AVX512_SPR")
+
+from collections.abc import Iterator  # noqa: E402
 
 import _numba_warm
 import pytest

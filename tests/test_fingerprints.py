@@ -63,3 +63,11 @@ def test_the_reference_environment_disables_numpys_avx512_kernels() -> None:
     )
     enabled = done.stdout
     assert "X86_V4" not in enabled and "AVX512_SKX" not in enabled and "AVX512_ICL" not in enabled
+
+
+def test_the_suite_runs_numpy_without_its_avx512_kernels() -> None:
+    """conftest.py switched numpy's AVX-512 kernels off before numpy was imported."""
+    from numpy._core import _multiarray_umath as m
+
+    assert not m.__cpu_features__["X86_V4"]
+    assert not m.__cpu_features__["AVX512_ICL"]
