@@ -3,14 +3,17 @@
 The same equations as :class:`fdi.monitor.adaptation.ModelAdaptation`, per row and
 joint, on its own arrays, in place (``m`` terms, ``λ`` the forgetting factor)::
 
-    torque:  phi = [1, v_h, tanh(v_h / v_s)] (the chosen terms) ;  tau_a = theta . phi
+    torque:  phi = [1, v_h, tanh_v] (the chosen terms) ;  tau_a = theta . phi
     update:  phi_f = phi_f + K dt (phi - phi_f)
              pf = P phi_f ;  s = λ + phi_f' pf ;  g = pf / s ;  e = -r (0 where r is NaN)
              theta = theta + g e ;  P = P - g pf' ;  P = P / λ while trace P <= trace P_0
 
 Every sum runs over its index in increasing order, as the numpy path sums (term by
 term, not ``einsum``, whose order depends on the CPU's vector instructions), and
-``tanh`` is numpy's, taken before the kernel: the kernels repeat the numpy path's
+the Coulomb column ``tanh_v`` is numpy's, taken before the kernel with its reversal
+gate (``tanh(v_h / v_s)``, 0 on a joint not yet reversed:
+:meth:`~fdi.monitor.adaptation.ModelAdaptation.coulomb_regressor`, the one the
+reference calls): the kernels repeat the numpy path's
 floating-point operations, and the estimate, ``P`` and the torque equal the
 reference bit for bit (tested). A frozen row keeps its ``theta`` and ``P`` (its
 ``phi_f`` moves on, as in the reference). Compiled with numba on first use and
@@ -46,7 +49,9 @@ def adaptation_torque(
 ) -> None:
     """``out = theta . phi(v_h)`` ``(B, nv)``, N·m; fills ``phi (B, nv, m)`` for the update.
 
-    ``tanh_v`` is ``tanh(v_h / v_s)`` (read only when a term is the Coulomb one).
+    ``tanh_v`` is the Coulomb column, ``tanh(v_h / v_s)`` or 0 on a joint not yet reversed
+    (:meth:`~fdi.monitor.adaptation.ModelAdaptation.coulomb_regressor`; read only when a
+    term is the Coulomb one).
     """
     batch, nv, m = theta.shape
     for b in range(batch):

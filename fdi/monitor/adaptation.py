@@ -23,6 +23,25 @@ error is ``e = -r``. Per row and joint (``λ = 1 - dt / T``, ``T`` the forgettin
     P         <- P - g phi_f' P ,  then P <- P / λ while trace P <= trace P_0
 
 (the bounded trace keeps ``P`` from winding up at rest, when nothing excites it).
+
+The Coulomb column is zero on a joint until the joint has reversed: until its velocity
+``v_h`` has been at or beyond ``+v_r`` and at or beyond ``-v_r`` since the start of the
+run, ``v_r = reversal v_s``::
+
+    phi_c(v) = tanh(v / v_s)   once max v_h >= v_r and min v_h <= -v_r,  else 0
+
+Before that ``tanh(v / v_s)`` is, to within its curvature, a combination of the offset
+and viscous columns: of one sign it is a constant beside ``1``, and below ``v_s`` it is
+``v / v_s`` beside ``v``. Adapted then, the three coefficients are told apart only by
+the noise and by what else the residual carries: a joint that dwells near its turning
+point in the first second (the derived UR3's elbow, whose motor-current ripple is a
+constant 0.14 N·m there, docs/robots.md) has part of that constant learnt as Coulomb, a
+torque that changes sign with the velocity and doubles as an error after the reversal.
+With the column zero, ``phi_f``'s Coulomb entry stays 0 and so does the coefficient
+(``P``'s Coulomb row and column stay diagonal: an unexcited direction, bounded by the
+trace as any other); from the reversal the column is ``tanh`` and ``phi_f`` filters it
+from 0, as the observer filters a correction that starts then. A joint that never
+reverses keeps the identified model's Coulomb torque.
 Once the detectors watch, a finite ``max_rate`` bounds the step along the current
 regressor, ``|delta theta . phi| <= max_rate tau_max dt`` (``delta theta`` scaled
 down, ``P`` updated as above): the terms are nearly collinear on a joint that does
@@ -100,6 +119,11 @@ class AdaptationSpec:
             the detectors watch (after ``settle``), as a fraction of the joint's effort limit
             per second, > 0; ``inf``: unbounded. During ``settle`` the estimate converges
             unbounded.
+        reversal: The Coulomb term is adapted on a joint once its velocity has been at or
+            beyond ``+reversal v_s`` and ``-reversal v_s`` (``v_s`` the ``coulomb_velocity``)
+            since the run's start, >= 0 (a multiple of ``v_s``); ``0``: from the start. At
+            ``1`` the column has spanned ``tanh`` beyond ``±0.76``, where it is told apart
+            from both the offset and the viscous column.
         hold_level: ``|z|`` at which a residual excursion freezes the update, in the primary
             detector's fault-free σ, > 0; ``inf`` (the default): only the primary detector's
             alarms do. A level at the CUSUM's reference ``k = 2`` σ holds the update so often
@@ -115,6 +139,7 @@ class AdaptationSpec:
     settle: float = 1.0
     hold: float = 0.5
     max_rate: float = field(default=math.inf, metadata=ALLOW_INF)
+    reversal: float = 1.0
     hold_level: float = field(default=math.inf, metadata=ALLOW_INF)
 
     def __post_init__(self) -> None:
@@ -137,6 +162,18 @@ class AdaptationSpec:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"must be a finite number >= 0 s, got {value!r}", key=name)
+        rev = self.reversal
+        if not (
+            isinstance(rev, int | float)
+            and not isinstance(rev, bool)
+            and math.isfinite(rev)
+            and rev >= 0
+        ):
+            raise ConfigError(
+                f"must be a finite number >= 0 (a multiple of coulomb_velocity; 0: the "
+                f"Coulomb term adapted from the start), got {rev!r}",
+                key="reversal",
+            )
         rate = self.max_rate
         if not (isinstance(rate, int | float) and not isinstance(rate, bool) and rate > 0):
             raise ConfigError(
@@ -191,6 +228,13 @@ class ModelAdaptation:
         self._compiled = False  # torque() and update() run the kernels (use_compiled)
         self._codes = np.array([ADAPTATION_TERMS.index(t) for t in self.terms], dtype=np.int64)
         self._coulomb = "coulomb" in self.terms
+        # the reversal gate of the Coulomb column: v_r, the velocity's extremes since the
+        # start (from 0, so that v_r = 0 opens it at once), and the joints open
+        self._v_r = spec.reversal * spec.coulomb_velocity
+        self._v_hi = np.zeros((batch, nv))
+        self._v_lo = np.zeros((batch, nv))
+        self._reversed = np.full((batch, nv), self._v_r == 0.0)
+        self._all_reversed = self._v_r == 0.0
         self._torque = np.zeros((batch, nv))
         self._none_frozen = np.zeros(batch, dtype=bool)
         self._scratch = np.zeros((2, m))
@@ -215,6 +259,27 @@ class ModelAdaptation:
             self._p = np.ascontiguousarray(self._p)
         self._compiled = bool(on)
 
+    @property
+    def reversed(self) -> np.ndarray:
+        """``(B, nv)``: the joints whose Coulomb column is open (reversed, or ``reversal = 0``)."""
+        return self._reversed.copy()
+
+    def coulomb_regressor(self, v_h: np.ndarray) -> np.ndarray:
+        """``tanh(v_h / v_s)`` ``(B, nv)``, 0 on a joint not yet reversed; C-contiguous.
+
+        Takes ``v_h`` into the velocity's extremes first (a NaN is ignored), so call it
+        once per command, as :meth:`torque` does (the compiled steps call it for theirs).
+        """
+        col = np.tanh(v_h * self._inv_vs)
+        if not self._all_reversed:
+            # reversed once max v_h >= v_r and min v_h <= -v_r
+            np.fmax(self._v_hi, v_h, out=self._v_hi)
+            np.fmin(self._v_lo, v_h, out=self._v_lo)
+            self._reversed |= (self._v_hi >= self._v_r) & (self._v_lo <= -self._v_r)
+            self._all_reversed = bool(self._reversed.all())
+            col = np.where(self._reversed, col, 0.0)
+        return np.ascontiguousarray(col, dtype=np.float64)
+
     def _regressor(self, v_h: np.ndarray) -> None:
         for i, term in enumerate(self.terms):
             if term == "offset":
@@ -222,14 +287,14 @@ class ModelAdaptation:
             elif term == "viscous":
                 self._phi[:, :, i] = v_h
             else:
-                self._phi[:, :, i] = np.tanh(v_h * self._inv_vs)
+                self._phi[:, :, i] = self.coulomb_regressor(v_h)
 
     def torque(self, v_h: np.ndarray) -> np.ndarray:
         """``theta_hat . phi(v_h)`` ``(B, nv)``, N·m; keeps ``phi(v_h)`` for :meth:`update`."""
         kernels = ModelAdaptation._kernels if self._compiled else None
         if kernels is not None:
-            # tanh(v / v_s) by numpy, as the reference takes it
-            v_s = np.tanh(v_h * self._inv_vs) if self._coulomb else self._torque
+            # tanh(v / v_s) by numpy (0 before the reversal), as the reference takes it
+            v_s = self.coulomb_regressor(v_h) if self._coulomb else self._torque
             kernels.adaptation_torque(
                 self.theta,
                 np.ascontiguousarray(v_h, dtype=np.float64),

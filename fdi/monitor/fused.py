@@ -295,8 +295,8 @@ class FusedObservers:
         if adaptation is not None:
             a = adaptation
             theta, phi, torque, codes = a.theta, a._phi, a._torque, a._codes
-            # tanh(v / v_s) by numpy, as the adaptation's own step takes it
-            tanh_v = np.ascontiguousarray(np.tanh(v_h * a._inv_vs)) if a._coulomb else torque
+            # tanh(v / v_s) by numpy (0 before the reversal), as the adaptation's own step takes it
+            tanh_v = a.coulomb_regressor(v_h) if a._coulomb else torque
         self._kernels.command_step(
             _writable(tau_cmd), lo, hi, tau_obs,
             friction is not None,

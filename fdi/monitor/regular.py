@@ -242,8 +242,8 @@ class RegularStep:
         f2 = self._empty[0]
         a, v_h, tanh_v = diag.adaptation, diag._v_held, f2
         if a is not None and a._coulomb:
-            # tanh(v / v_s) by numpy, as the adaptation's own step takes it
-            tanh_v = np.ascontiguousarray(np.tanh(v_h * a._inv_vs))
+            # tanh(v / v_s) by numpy (0 before the reversal), as the adaptation's own step takes it
+            tanh_v = a.coulomb_regressor(v_h)
         friction = diag._friction(v_h) if diag._friction is not None else None
         self._kernels.command_record_step(
             self._command, _writable(tau_cmd), friction is not None,

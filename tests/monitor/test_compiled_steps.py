@@ -35,8 +35,11 @@ def test_the_adaptation_kernels_equal_the_numpy_reference(terms: tuple[str, ...]
     com.use_compiled()
     assert com.compiled and not ref.compiled
     rng = np.random.default_rng(3)
+    # per row and joint a speed scale: some joints reverse (beyond ±v_s = 0.2 rad/s) within
+    # a few samples, some after hundreds, the slowest never: the Coulomb column's gate
+    speed = np.linspace(0.02, 0.4, 21).reshape(3, 7)
     for k in range(3000):
-        v = rng.standard_normal((3, 7)) * 0.4
+        v = rng.standard_normal((3, 7)) * speed
         r = rng.standard_normal((3, 7)) * 0.3 + 0.5
         if k % 97 == 0:
             r[1, 2] = np.nan  # a lost residual: no correction from it
@@ -49,8 +52,12 @@ def test_the_adaptation_kernels_equal_the_numpy_reference(terms: tuple[str, ...]
             np.testing.assert_array_equal(ref.theta[2], kept)
         np.testing.assert_array_equal(com.theta, ref.theta, f"theta at {k}")
         np.testing.assert_array_equal(com._p, ref._p, f"P at {k}")
+    if "coulomb" in terms:  # the gate: open on the fast joints, shut on the slowest
+        np.testing.assert_array_equal(com.reversed, ref.reversed)
+        assert ref.reversed[2].all() and not ref.reversed[0, 0]
+        assert np.all((ref.theta[..., -1] == 0.0) == ~ref.reversed)
     # the estimate learnt: the offset towards the residual's mean (e = -r < 0)
-    assert np.all(ref.theta[0] != 0.0)
+    assert np.all(ref.theta[2] != 0.0)
     if terms[0] == "offset":
         assert np.all(ref.theta[0, :, 0] < 0.0)
 
