@@ -119,3 +119,49 @@ def test_reversal_must_be_a_finite_number_at_least_zero():
         assert f"got {bad!r}" in str(e.value) and "coulomb_velocity" in str(e.value)
     with pytest.raises(ConfigError, match="reversal: expected a number, got bool True"):
         AdaptationSpec(reversal=True)
+
+
+def test_a_monitor_restart_closes_the_gate_again_as_a_fresh_monitor_starts():
+    # the arm2dof task's first 4.6 s (no diagnosis in the loop) fed to a monitor with the
+    # adaptation on at reversal = 0.5 (v_r = 0.1 rad/s), on a short plain fit's thresholds:
+    # the gate's state is what is tested, not the alarms
+    import dataclasses
+
+    import fdi
+    from fdi.monitor.fitted import fit_scenario
+
+    base = fdi.Scenario.load("arm2dof-nominal").ideal()
+    plain = base.replace(diagnosis=base.diagnosis.plain())
+    fitted = fit_scenario(plain.replace(duration=1.0))
+    adaptation = AdaptationSpec(enabled=True, reversal=0.5)
+    fit = dataclasses.replace(fitted, spec=dataclasses.replace(fitted.spec, adaptation=adaptation))
+    off = dataclasses.replace(plain.diagnosis, enabled=False)
+    loop = fdi.simulate(plain.replace(duration=4.6, diagnosis=off))
+    v_r = 0.5 * adaptation.coulomb_velocity
+    # the joints reversed by 3.4 s, and those reversed between 3.5 s and the end
+    v, cut, restart = loop.v_meas, 3400, 3500
+    early = (v[:cut].max(axis=0) >= v_r) & (v[:cut].min(axis=0) <= -v_r)
+    late = (v[restart:].max(axis=0) >= v_r) & (v[restart:].min(axis=0) <= -v_r)
+    assert early.any() and late.any() and (early != late).any()
+
+    def step(m: fdi.Monitor, k: int) -> None:
+        m.step(loop.t[k], loop.q_meas[k], loop.v_meas[k], loop.tau_cmd[k])
+
+    monitor = fdi.Monitor(fit, max_gap=0.05)
+    for k in range(cut):
+        step(monitor, k)
+    np.testing.assert_array_equal(monitor.diagnosis.adaptation.reversed[0], early)
+    # 0.1 s without samples: a restart, from which the monitor is a fresh one started there
+    fresh = fdi.Monitor(fit, max_gap=0.05)
+    for k in range(restart, len(loop.t)):
+        step(monitor, k)
+        step(fresh, k)
+        a, b = monitor.diagnosis.adaptation, fresh.diagnosis.adaptation
+        np.testing.assert_array_equal(a.reversed, b.reversed)
+        np.testing.assert_array_equal(a.theta, b.theta)
+        np.testing.assert_array_equal(monitor.diagnosis.residual[0], fresh.diagnosis.residual[0])
+        if k == restart:  # the first sample after the restart: every Coulomb column closed
+            assert not a.reversed.any()
+            np.testing.assert_array_equal(a._phi[0, :, 2], 0.0)
+    assert monitor.restarts == 1
+    np.testing.assert_array_equal(monitor.diagnosis.adaptation.reversed[0], late)
