@@ -41,7 +41,10 @@ With the column zero, ``phi_f``'s Coulomb entry stays 0 and so does the coeffici
 (``P``'s Coulomb row and column stay diagonal: an unexcited direction, bounded by the
 trace as any other); from the reversal the column is ``tanh`` and ``phi_f`` filters it
 from 0, as the observer filters a correction that starts then. A joint that never
-reverses keeps the identified model's Coulomb torque.
+reverses keeps the identified model's Coulomb torque. The gate records the run since
+its start: a re-base keeps it with the estimate, the roll-back at a detection
+(:meth:`ModelAdaptation.restore`) takes back ``theta`` and ``P`` only, and a restart of
+:class:`fdi.Monitor` after a gap builds a new adaptation, every column closed.
 Once the detectors watch, a finite ``max_rate`` bounds the step along the current
 regressor, ``|delta theta . phi| <= max_rate tau_max dt`` (``delta theta`` scaled
 down, ``P`` updated as above): the terms are nearly collinear on a joint that does
