@@ -24,9 +24,10 @@ error is ``e = -r``. Per row and joint (``λ = 1 - dt / T``, ``T`` the forgettin
 
 (the bounded trace keeps ``P`` from winding up at rest, when nothing excites it).
 
-The Coulomb column is zero on a joint until the joint has reversed: until its velocity
-``v_h`` has been at or beyond ``+v_r`` and at or beyond ``-v_r`` since the start of the
-run, ``v_r = reversal v_s``::
+With ``reversal > 0`` the Coulomb column is zero on a joint until the joint has
+reversed: until its velocity ``v_h`` has been at or beyond ``+v_r`` and at or beyond
+``-v_r`` since the start of the run, ``v_r = reversal v_s`` (``reversal = 0``, the
+default, adapts it from the start)::
 
     phi_c(v) = tanh(v / v_s)   once max v_h >= v_r and min v_h <= -v_r,  else 0
 
@@ -92,6 +93,7 @@ from typing import ClassVar
 import numpy as np
 
 from fdi import _interrupt
+from fdi._config import OMIT_DEFAULT
 from fdi._fields import ALLOW_INF, validated
 from fdi.errors import ConfigError
 
@@ -124,7 +126,8 @@ class AdaptationSpec:
             unbounded.
         reversal: The Coulomb term is adapted on a joint once its velocity has been at or
             beyond ``+reversal v_s`` and ``-reversal v_s`` (``v_s`` the ``coulomb_velocity``)
-            since the run's start, >= 0 (a multiple of ``v_s``); ``0``: from the start. At
+            since the run's start, >= 0 (a multiple of ``v_s``); ``0`` (the default): from
+            the start. At
             ``1`` the column has spanned ``tanh`` beyond ``±0.76``, where it is told apart
             from both the offset and the viscous column.
         hold_level: ``|z|`` at which a residual excursion freezes the update, in the primary
@@ -142,7 +145,8 @@ class AdaptationSpec:
     settle: float = 1.0
     hold: float = 0.5
     max_rate: float = field(default=math.inf, metadata=ALLOW_INF)
-    reversal: float = 1.0
+    # at 0 left out of the tables and their hashes (OMIT_DEFAULT)
+    reversal: float = field(default=0.0, metadata={OMIT_DEFAULT: True})
     hold_level: float = field(default=math.inf, metadata=ALLOW_INF)
 
     def __post_init__(self) -> None:

@@ -43,8 +43,8 @@ def test_a_joint_that_never_reverses_adapts_no_coulomb_term():
     def velocity(t: float) -> float:
         return 0.3 + 0.2 * math.sin(0.8 * t)
 
-    gated = ModelAdaptation(AdaptationSpec(enabled=True), np.array([100.0]), dt=DT, kdt=KDT,
-                            batch=1)  # fmt: skip
+    gate = AdaptationSpec(enabled=True, reversal=1.0)
+    gated = ModelAdaptation(gate, np.array([100.0]), dt=DT, kdt=KDT, batch=1)
     coulomb = _run(gated, velocity, _coulomb_error, 5000)
     assert coulomb == [0.0] * 5000  # exactly: its column is zero, so is its gain
     assert not gated.reversed.any()
@@ -53,8 +53,8 @@ def test_a_joint_that_never_reverses_adapts_no_coulomb_term():
     np.testing.assert_array_equal(p[2, :2], [0.0, 0.0])
     assert p[2, 2] >= (0.01 * 100.0) ** 2
     # the offset and viscous terms learn as they do without the Coulomb term
-    two = ModelAdaptation(AdaptationSpec(enabled=True, terms=("offset", "viscous")),
-                          np.array([100.0]), dt=DT, kdt=KDT, batch=1)  # fmt: skip
+    two_terms = AdaptationSpec(enabled=True, terms=("offset", "viscous"), reversal=1.0)
+    two = ModelAdaptation(two_terms, np.array([100.0]), dt=DT, kdt=KDT, batch=1)
     r = np.zeros((1, 1))
     for k in range(5000):
         v = np.array([[velocity(k * DT)]])
@@ -75,7 +75,7 @@ def test_after_one_reversal_the_coulomb_term_is_learnt():
         return 0.5 * math.sin(0.8 * t)
 
     assert velocity(4.441) > -V_S >= velocity(4.442)
-    spec = AdaptationSpec(enabled=True, forgetting_time=5.0)
+    spec = AdaptationSpec(enabled=True, forgetting_time=5.0, reversal=1.0)
     adapt = ModelAdaptation(spec, np.array([100.0]), dt=DT, kdt=KDT, batch=1)
     adapt.use_compiled()  # the kernels' step (the numpy reference's, bit for bit)
     coulomb = _run(adapt, velocity, _coulomb_error, 4442)
@@ -112,7 +112,7 @@ def test_the_coulomb_column_opens_at_the_reversal_and_ignores_lost_samples():
 
 
 def test_reversal_must_be_a_finite_number_at_least_zero():
-    assert AdaptationSpec().reversal == 1.0
+    assert AdaptationSpec().reversal == 0.0  # off: the Coulomb term adapted from the start
     for bad in (-0.5, math.inf):
         with pytest.raises(ConfigError, match="reversal") as e:
             AdaptationSpec(reversal=bad)

@@ -30,7 +30,7 @@ PANDA_EFFORT = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
 
 @pytest.mark.parametrize("terms", [("offset", "viscous", "coulomb"), ("viscous",)])
 def test_the_adaptation_kernels_equal_the_numpy_reference(terms: tuple[str, ...]) -> None:
-    spec = AdaptationSpec(enabled=True, terms=terms)
+    spec = AdaptationSpec(enabled=True, terms=terms, reversal=1.0)
     ref, com = (ModelAdaptation(spec, PANDA_EFFORT, dt=DT, kdt=0.1, batch=3) for _ in range(2))
     com.use_compiled()
     assert com.compiled and not ref.compiled

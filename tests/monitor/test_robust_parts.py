@@ -160,9 +160,7 @@ def test_a_held_excursion_keeps_the_estimate_that_the_step_would_otherwise_move(
             assert not np.allclose(adapt.theta, before, atol=0.05 * float(step[0]))
     assert abs(moved["held"]) < 1e-3
     # without the hold the estimate takes a share of the step within the detection deadline
-    # (0.30 on this toy joint: 5 s into the run the gain is still far above dt / T, and its
-    # Coulomb term, adapted from the reversal at 4.44 s, starts from its prior; 0.22 with
-    # reversal = 0)
+    # (0.22 on this toy joint: 5 s into the run the gain is still far above dt / T)
     assert 0.1 < moved["free"] < 0.4, moved
 
 
