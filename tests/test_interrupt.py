@@ -54,7 +54,8 @@ needs_proc = pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="ne
 def test_ctrl_c_while_the_package_imports_is_one_line(tmp_path: Path, after: float) -> None:
     done = _start_and_interrupt(["run", "arm2dof-ideal", "--out", str(tmp_path)], after)
     err, _ = done.stderr.rsplit("|", 1)
-    assert (done.returncode, err) == (130, "fdi: interrupted\n")
+    # 130, or ended by the signal itself after its line (a shell shows 130 for both)
+    assert done.returncode in (130, -signal.SIGINT) and err == "fdi: interrupted\n"
     assert not list(tmp_path.iterdir())
 
 

@@ -13,6 +13,7 @@ import pytest
 
 import fdi
 from fdi.analysis import evaluation as ev
+from fdi.analysis.confusion import sort_confusion
 from fdi.analysis.dataset_report import write_report
 from fdi.analysis.diagnosis_log import read_diagnosis
 from fdi.analysis.report_tables import CSV_TABLES, Accumulator
@@ -120,7 +121,24 @@ def test_the_csv_tables_list_joints_in_the_robots_order(report) -> None:
     for _, g in conf.groupby("true", sort=False):
         iso = g["isolated"].tolist()
         assert iso == sorted(iso, key=order.index)
-    assert "none" in set(conf["isolated"])  # a stuck joint's faults go unisolated
+    # every fault of this campaign is isolated (the stuck elbow by the second attempt):
+    # "none" last is pinned on rows made here, in the order the report sorts them
+    made = pd.DataFrame(
+        {
+            "true": ["elbow", "shoulder", "elbow", "shoulder", "shoulder"],
+            "isolated": ["none", "elbow", "elbow", "none", "shoulder"],
+            "count": 1,
+            "non_isolable": False,
+        }
+    )
+    got = sort_confusion(made, "joint", ("shoulder", "elbow"))
+    assert list(zip(got["true"], got["isolated"], strict=True)) == [
+        ("shoulder", "shoulder"),
+        ("shoulder", "elbow"),
+        ("shoulder", "none"),
+        ("elbow", "elbow"),
+        ("elbow", "none"),
+    ]
     for table in report.summary["sigma"].values():
         assert list(table) == ["shoulder", "elbow"]
 

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import fdi.sim.plan as sim_plan
+import fdi.sim.reference_cache as reference_cache
 from fdi._urdf_check import check_urdf
 from fdi.errors import RobotLoadError
 from fdi.robot import Robot
@@ -25,10 +26,13 @@ def test_a_numeric_ik_reference_is_planned_once_and_read_back_bit_for_bit(
     tmp_path, monkeypatch, ur5
 ) -> None:
     monkeypatch.setenv("FDI_CACHE_DIR", str(tmp_path))
+    # every plan is worth keeping here: 500 IK solves take 40-90 ms, about the 50 ms
+    # below which a plan is not stored
+    monkeypatch.setattr(reference_cache, "_WORTH_S", 0.0)
     s = Scenario.load("ur5-nominal").replace(duration=0.5)
     first = plan_reference(s, ur5)
     entries = list((tmp_path / "references").glob("*.pickle"))
-    assert len(entries) == 1  # 500 IK solves: slower than the 50 ms worth keeping
+    assert len(entries) == 1
     sim_plan._PLANNED.clear()
 
     def replan(*args: object) -> None:
@@ -48,10 +52,19 @@ def test_a_numeric_ik_reference_is_planned_once_and_read_back_bit_for_bit(
     # a truncated entry is planned again, not read
     monkeypatch.undo()
     monkeypatch.setenv("FDI_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(reference_cache, "_WORTH_S", 0.0)
     sim_plan._PLANNED.clear()
     entries[0].write_bytes(entries[0].read_bytes()[:100])
     redone = plan_reference(s, ur5)
     assert np.array_equal(redone.q, first.q)
+
+
+def test_a_plan_faster_than_the_threshold_is_not_stored(tmp_path, monkeypatch, ur5) -> None:
+    monkeypatch.setenv("FDI_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(reference_cache, "_WORTH_S", 1e9)
+    sim_plan._PLANNED.clear()
+    plan_reference(Scenario.load("ur5-nominal").replace(duration=0.2), ur5)
+    assert not list((tmp_path / "references").glob("*.pickle"))
 
 
 def test_a_checked_urdf_is_not_read_again_but_a_changed_one_is(tmp_path) -> None:
