@@ -17,10 +17,14 @@ Reports are joined into one draw when their fits have the same thresholds, chann
 channel: the thresholds are a function of the training draw (the identification and the
 Kalman intensity do not depend on it), and equal thresholds on every channel mean the
 same draw. ``--markdown PAGE`` writes the section between the page's
-``<!-- operation-draws:begin -->`` and ``<!-- operation-draws:end -->`` markers::
+``<!-- operation-draws:begin -->`` and ``<!-- operation-draws:end -->`` markers
+(``--marker NAME``: between ``<!-- NAME:begin -->`` and ``<!-- NAME:end -->``, so that
+one page holds the sections of several robots or fits)::
 
     python benchmarks/operation_draws.py --from docs/operation-arm2dof-draw-*.json \\
         --markdown docs/operation.md
+    python benchmarks/operation_draws.py --from docs/operation-ur5-draw-*.json \\
+        --markdown docs/operation.md --marker operation-draws-ur5
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ import argparse
 import itertools
 import json
 import math
+import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -44,8 +49,27 @@ from operation import write_between  # noqa: E402
 
 BEGIN, END = "<!-- operation-draws:begin -->", "<!-- operation-draws:end -->"
 
+#: What a marker name may hold: lower-case letters, digits and inner hyphens.
+_MARKER = re.compile(r"[a-z0-9]+(-[a-z0-9]+)*")
+
 #: Relative tolerance when comparing a possible outcome's statistic with the observed one.
 _TIE = 1e-9
+
+
+def markers(name: str) -> tuple[str, str]:
+    """The page markers ``<!-- name:begin -->`` and ``<!-- name:end -->`` of a section.
+
+    Raises:
+        ConfigError: On a name that is not lower-case letters and digits joined by
+            single hyphens (``operation-draws-ur5``).
+    """
+    if not _MARKER.fullmatch(name):
+        raise ConfigError(
+            f"must be lower-case letters and digits joined by single hyphens "
+            f"(e.g. operation-draws-ur5), got {name!r}",
+            key="marker",
+        )
+    return f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
 
 
 def dispersion(counts: Sequence[int], hours: Sequence[float]) -> dict[str, Any]:
@@ -238,7 +262,12 @@ def main(argv: Sequence[str] | None = None) -> None:
         help="fault-free-only JSON reports of benchmarks/operation.py",
     )  # fmt: skip
     parser.add_argument("--markdown", type=Path, default=None, help="page to write the table in")
+    parser.add_argument(
+        "--marker", default="operation-draws",
+        help="the section's marker name on the page: <!-- NAME:begin --> ... <!-- NAME:end -->",
+    )  # fmt: skip
     args = parser.parse_args(argv)
+    begin, end = markers(args.marker)
     reports = [json.loads(p.read_text(encoding="utf-8")) for p in args.inputs]
     got = draws(reports)
     print(json.dumps(got, indent=1))
@@ -246,7 +275,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         command = "python benchmarks/operation_draws.py --from " + " ".join(
             str(p) for p in args.inputs
         )
-        write_between(args.markdown, BEGIN, END, markdown(got, command))
+        write_between(args.markdown, begin, end, markdown(got, command))
 
 
 if __name__ == "__main__":

@@ -119,3 +119,33 @@ def test_the_page_gets_the_section_between_its_markers(dr, tmp_path: Path) -> No
     assert text.startswith("head\n") and text.endswith(f"{dr.END}\ntail\n") and "stale" not in text
     assert "| **pooled** (2 draws) | | | | 7 | 6 | 0.857 [0.315, 1.87] |" in text
     assert "exact conditional p = 0.031" in text
+
+
+def test_a_named_marker_writes_its_own_section_and_leaves_the_others(dr, tmp_path: Path) -> None:  # noqa: ANN001
+    from fdi.errors import ConfigError
+
+    begin, end = dr.markers("operation-draws-ur5")
+    assert (begin, end) == (
+        "<!-- operation-draws-ur5:begin -->",
+        "<!-- operation-draws-ur5:end -->",
+    )
+    assert dr.markers("operation-draws") == (dr.BEGIN, dr.END)
+    page = tmp_path / "p.md"
+    page.write_text(
+        f"{dr.BEGIN}\narm2dof\n{dr.END}\n{begin}\nstale text\n{end}\n", encoding="utf-8"
+    )
+    ur5 = {"elbow_joint": 30.13, "wrist_3_joint": 40.0}
+    got = dr.draws(
+        [
+            _report(3100, ur5, 0, 2.1),
+            _report(3200, {**ur5, "elbow_joint": 17.05}, 9, 2.1, training_seed=1),
+        ]
+    )
+    dr.write_between(page, begin, end, dr.markdown(got, "cmd"))
+    text = page.read_text(encoding="utf-8")
+    assert f"{dr.BEGIN}\narm2dof\n{dr.END}" in text and "stale" not in text
+    assert "(elbow_joint, wrist_3_joint)" in text and "1 | 17.05 / 40 | 3200 |" in text
+    assert "| **pooled** (2 draws) | | | | 4.2 | 9 | 2.14 [0.98, 4.07] |" in text
+    for bad in ("", "UR5", "draws--ur5", "-draws", "draws ur5"):
+        with pytest.raises(ConfigError, match="lower-case letters and digits joined by single"):
+            dr.markers(bad)
