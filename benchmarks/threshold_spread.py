@@ -7,10 +7,15 @@ calibration was fitted on are kept; every tail-fit variant (``--variants PEAKS,M
 :class:`fdi.detect.tail.TailSpec`) then recalibrates the detectors on those same series
 (:func:`fdi.monitor.wiring.calibrate_series`), so the variants are compared on the same
 draws. Printed per variant and detector: each channel's threshold per draw and its min,
-median, max and coefficient of variation; per draw the fit's wall time. See
+median, max and coefficient of variation; per variant, draw and channel of the CUSUM
+(``tails``) what its tail fit rests on: the excursions above the tail quantile, ``u₂``,
+``β̂`` and the decades extrapolated (``None`` where the threshold is not a tail fit's
+level, e.g. raised to the white-noise floor); per draw the fit's wall time. See
 ``docs/calibration-spread.md``::
 
     python benchmarks/threshold_spread.py --draws 0 1 2 3 4 5 --runs 15 --variants 20,0 60,0 60,1
+    python benchmarks/threshold_spread.py --base ur5-nominal --draws 0 1 2 --runs 21 \\
+        --variants 20,0 60,0 60,1
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from typing import Any
 import numpy as np
 
 import fdi
+import fdi.detect.fitting as fitting
 import fdi.sim.training as training
 from fdi.detect.tail import TailSpec
 from fdi.monitor.wiring import calibrate_series
@@ -59,24 +65,57 @@ def draw_series(base: str, draw: int, runs: int | None) -> tuple[Any, dict, Any,
     return scenario, kept["series"], kept["spec"], wall
 
 
-def thresholds(scenario: Any, series: dict, spec: Any, tail: TailSpec) -> dict[str, list[float]]:
-    """Each detector's thresholds per channel, calibrated on ``series`` with ``tail``."""
+def thresholds(
+    scenario: Any, series: dict, spec: Any, tail: TailSpec
+) -> tuple[dict[str, list[float]], list[dict[str, Any] | None]]:
+    """Each detector's thresholds per channel, calibrated on ``series`` with ``tail``.
+
+    Returns:
+        The thresholds by detector, and per CUSUM channel the tail fit whose level is
+        its threshold (``excursions``, ``u2``, ``beta``, ``decades``), else ``None``.
+    """
     robot = Robot.load(scenario.robot)
-    cal = calibrate_series(
-        dataclasses.replace(spec, tail=tail),
-        series,
-        dt=scenario.dt,
-        robot=robot.name,
-        joint_names=tuple(robot.joint_names),
-        fingerprint="spread",
-        sensors=sensor_model(scenario),
-    )
+    made: list[Any] = []
+    fit_channel = fitting.fit_channel
+
+    def keep(*args: Any, **kw: Any) -> Any:
+        out = fit_channel(*args, **kw)
+        made.append(out)
+        return out
+
+    fitting.fit_channel = keep  # the calibration's own calls, observed, results unchanged
+    try:
+        cal = calibrate_series(
+            dataclasses.replace(spec, tail=tail),
+            series,
+            dt=scenario.dt,
+            robot=robot.name,
+            joint_names=tuple(robot.joint_names),
+            fingerprint="spread",
+            sensors=sensor_model(scenario),
+        )
+    finally:
+        fitting.fit_channel = fit_channel
     out = {}
     for name, c in cal.detectors.items():
         th = getattr(c.detector, "threshold", None)
         if th is not None:
             out[name] = [float(x) for x in np.atleast_1d(th)]
-    return out
+    tails: list[dict[str, Any] | None] = []
+    for h in out.get("cusum", []):
+        match = [f for f in made if f.tail_level is not None and abs(f.level - h) <= 1e-9 * h]
+        f = match[0] if match else None
+        tails.append(
+            None
+            if f is None
+            else {
+                "excursions": f.excursions,
+                "u2": round(float(f.tail_level), 3),
+                "beta": round(float(f.tail_scale), 3),
+                "decades": round(f.extrapolation, 3),
+            }
+        )
+    return out, tails
 
 
 def summary(rows: list[list[float]]) -> dict[str, list[float]]:
@@ -98,13 +137,16 @@ def main(argv: Sequence[str] | None = None) -> None:
     args = parser.parse_args(argv)
     tails = {v: TailSpec(int(v.split(",")[0]), float(v.split(",")[1])) for v in args.variants}
     rows: dict[str, dict[str, list[list[float]]]] = {v: {} for v in tails}
+    fits: dict[str, list[list[dict[str, Any] | None]]] = {v: [] for v in tails}
     walls = []
     for draw in args.draws:
         scenario, series, spec, wall = draw_series(args.base, draw, args.runs)
         walls.append(round(wall, 1))
         for v, tail in tails.items():
-            for name, th in thresholds(scenario, series, spec, tail).items():
+            got, cusum_tails = thresholds(scenario, series, spec, tail)
+            for name, th in got.items():
                 rows[v].setdefault(name, []).append(th)
+            fits[v].append(cusum_tails)
     report = {
         "base": args.base,
         "draws": args.draws,
@@ -115,6 +157,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             v: {name: {"per_draw": r, **summary(r)} for name, r in by.items()}
             for v, by in rows.items()
         },
+        "tails": fits,
     }
     print(json.dumps(report, indent=1))
 
