@@ -203,5 +203,9 @@ def test_ctrl_c_during_run_is_one_line_and_exit_130_keeping_finished_logs(tmp_pa
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr
     assert stderr.strip().splitlines() == ["fdi: interrupted"]
-    assert sorted(p.name for p in out.iterdir()) == ["long-fuzzy_pid.mcap"]  # no .partial
-    assert load_run(first).n_steps == 10_000
+    # no .partial; the second log too when it was complete before the signal arrived (the
+    # two runs are simulated together and their logs written one after the other)
+    names = sorted(p.name for p in out.iterdir())
+    assert names in (["long-fuzzy_pid.mcap"], ["long-fuzzy_pid.mcap", "long-pid.mcap"])
+    for name in names:
+        assert load_run(out / name).n_steps == 10_000
