@@ -68,10 +68,16 @@ def test_ctrl_c_at_any_moment_of_a_command_is_one_line(
 ) -> None:
     args = {
         "run": ["run", "arm2dof-nominal", "--out", str(tmp_path)],
+        # 100 + 60 fault-free runs: about 10 s on a free core, so that 3.5 s after the
+        # imports is still inside the command (the scenario's own 4 + 8 take 4 s)
         "calibrate": [
             "calibrate",
             "arm2dof-ideal",
             "--no-cache",
+            "--runs",
+            "100",
+            "--holdout-runs",
+            "60",
             "--out",
             str(tmp_path / "c.toml"),
         ],
