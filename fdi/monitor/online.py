@@ -130,7 +130,7 @@ class Monitor:
         stages or a re-base run is then set up. The monitor's own diagnosis is untouched
         (its kernels' tables were built with it).
         """
-        rehearse(self.fit)
+        rehearse(self.fit, self._model)
 
     @property
     def diagnosis(self) -> BatchDiagnosis:

@@ -15,8 +15,8 @@ at rest the model's residual is 0 until the step of torque ``b`` on the first jo
 at ``k_fault``, which every calibrated detector sees. The detectors of the scratch
 watch from step :data:`WATCH_FROM` (its observers' warm-up left out: nothing here
 is a measurement); it is discarded, and nothing it computed reaches the monitor's
-diagnosis (the two share only the robot model, whose Pinocchio data every call
-writes before it reads).
+diagnosis (a monitor passes its own model, so the two share only that robot, whose
+Pinocchio data every call writes before it reads).
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ import numpy as np
 
 from fdi.monitor.fitted import FittedDiagnosis
 from fdi.monitor.pipeline import BatchDiagnosis
+from fdi.robot import Robot
 
 __all__ = ["FAULT_SHARE", "WATCH_FROM", "rehearse"]
 
@@ -36,18 +37,22 @@ FAULT_SHARE = 0.2
 _LONGEST = 1.0
 
 
-def rehearse(fit: FittedDiagnosis) -> BatchDiagnosis:
+def rehearse(fit: FittedDiagnosis, model: Robot | None = None) -> BatchDiagnosis:
     """Step a scratch diagnosis of ``fit`` through a detection, isolation and re-base.
 
     Args:
         fit: The fitted diagnosis a monitor runs.
+        model: ``fit.diagnosis_model`` as the caller holds it (a monitor's own, so that
+            the rehearsal neither builds a second one nor warms another robot);
+            default built from ``fit``.
 
     Returns:
         The scratch diagnosis (one row, streaming), after the step that re-based (or,
         without re-basing, isolated), or after :data:`_LONGEST` s of the synthetic
         fault when neither came.
     """
-    robot, nv = fit.diagnosis_model, fit.robot.nv
+    robot = fit.diagnosis_model if model is None else model
+    nv = fit.robot.nv
     diag = BatchDiagnosis(
         fit.spec,
         robot,
